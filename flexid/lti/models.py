@@ -1,0 +1,363 @@
+"""Linear time-invariant model objects shared by identification and control.
+
+Conventions (see docs/methods.md):
+
+* discrete transfer functions (``domain="z"``) hold ``num`` and ``den`` in ascending
+  powers of ``z^-1``: ``H(z^-1) = (b0 + b1 z^-1 + ...)/(1 + a1 z^-1 + ...)``, the order
+  :func:`scipy.signal.dlti` takes when both have the same length;
+* continuous transfer functions (``domain="s"``) hold descending powers of ``s``, as
+  :func:`scipy.signal.freqs` takes them;
+* ``dt`` is the sample time in seconds, ``None`` for continuous models.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Sequence
+
+import numpy as np
+
+from flexid.errors import OptionError
+
+__all__ = ["Mode", "TransferFunction", "StateSpace", "roots_to_modes"]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One pole or zero (a complex pair listed once) as frequency and damping.
+
+    Attributes
+    ----------
+    freq_hz : float
+        Natural (undamped) frequency [Hz].
+    damping : float
+        Damping ratio [1]; 1 for a real root, negative for an unstable root.
+    root : complex
+        The root itself: in the s-plane for continuous models, the z-plane for discrete.
+    freq_hz_stderr, damping_stderr : float or None
+        Standard errors propagated from a parameter covariance, when known.
+    """
+
+    freq_hz: float
+    damping: float
+    root: complex
+    freq_hz_stderr: float | None = None
+    damping_stderr: float | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "freq_hz": float(self.freq_hz),
+            "damping": float(self.damping),
+            "freq_hz_stderr": None if self.freq_hz_stderr is None else float(self.freq_hz_stderr),
+            "damping_stderr": None if self.damping_stderr is None else float(self.damping_stderr),
+        }
+
+
+def _s_roots(roots: np.ndarray, dt: float | None) -> np.ndarray:
+    roots = np.asarray(roots, dtype=complex)
+    if dt is None:
+        return roots
+    with np.errstate(divide="ignore"):
+        return np.log(roots) / dt
+
+
+def roots_to_modes(roots: Sequence[complex], dt: float | None = None, *, tol: float = 1e-9) -> list[Mode]:
+    """Convert roots to natural frequency [Hz] and damping, complex pairs listed once.
+
+    Parameters
+    ----------
+    roots : sequence of complex, shape (n,)
+        Poles or zeros, in the s-plane (``dt=None``) or the z-plane (``dt`` in s). For
+        discrete roots the equivalent s-plane root is ``log(z)/dt``.
+    dt : float or None
+        Sample time [s] for z-plane roots.
+
+    Returns
+    -------
+    list of Mode
+        Sorted by frequency. Roots at z = 0 (pure delays) and at infinity are dropped;
+        roots on the negative real z-axis are reported with the Nyquist frequency.
+    """
+    roots = np.asarray(roots, dtype=complex).ravel()
+    if dt is not None:
+        roots = roots[np.abs(roots) > tol]
+    s = _s_roots(roots, dt)
+    modes: list[Mode] = []
+    used = np.zeros(len(roots), dtype=bool)
+    for i, (r, si) in enumerate(zip(roots, s)):
+        if used[i] or not np.isfinite(si):
+            continue
+        used[i] = True
+        if abs(r.imag) > tol * max(1.0, abs(r)):
+            # skip the conjugate partner
+            for j in range(i + 1, len(roots)):
+                if not used[j] and abs(roots[j] - np.conj(r)) <= 1e-6 * max(1.0, abs(r)):
+                    used[j] = True
+                    break
+            if si.imag < 0:
+                si = np.conj(si)
+                r = np.conj(r)
+        wn = abs(si)
+        zeta = -si.real / wn if wn > 0 else 1.0
+        modes.append(Mode(freq_hz=float(wn / (2 * np.pi)), damping=float(zeta), root=complex(r)))
+    modes.sort(key=lambda m: m.freq_hz)
+    return modes
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    """A SISO transfer function, discrete (``domain="z"``) or continuous (``"s"``).
+
+    Parameters
+    ----------
+    num, den : array_like, shape (n,)
+        Numerator and denominator coefficients. For ``"z"``: ascending powers of
+        ``z^-1``. For ``"s"``: descending powers of ``s``.
+    dt : float or None
+        Sample time [s]; required for ``"z"``, ``None`` for ``"s"``.
+    input, output : str
+        Names of the input and output signals (for reports and model files).
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    dt: float | None = None
+    input: str = "u"
+    output: str = "y"
+
+    def __post_init__(self) -> None:
+        num = np.atleast_1d(np.asarray(self.num, dtype=float))
+        den = np.atleast_1d(np.asarray(self.den, dtype=float))
+        if den.size == 0 or not np.any(den):
+            raise OptionError(f"transfer function: denominator must have a nonzero coefficient, got {den.tolist()}")
+        if self.dt is not None and not (self.dt > 0):
+            raise OptionError(f"transfer function: dt must be > 0 s or None, got {self.dt}")
+        object.__setattr__(self, "num", num)
+        object.__setattr__(self, "den", den)
+
+    @property
+    def domain(self) -> Literal["z", "s"]:
+        return "s" if self.dt is None else "z"
+
+    # -- polynomial views -------------------------------------------------------------
+    def _z_polys(self) -> tuple[np.ndarray, np.ndarray]:
+        """num, den as polynomials in z (descending), equal length."""
+        n = max(len(self.num), len(self.den))
+        num = np.concatenate([self.num, np.zeros(n - len(self.num))])
+        den = np.concatenate([self.den, np.zeros(n - len(self.den))])
+        return num, den
+
+    def poles(self) -> np.ndarray:
+        """Poles, shape (n,), in the z-plane (discrete) or s-plane (continuous)."""
+        den = self._z_polys()[1] if self.dt is not None else self.den
+        return np.roots(np.trim_zeros(den, "f")) if self.dt is None else np.roots(den)
+
+    def zeros(self) -> np.ndarray:
+        """Zeros, shape (m,); for discrete models roots at z = 0 from delays are included."""
+        if self.dt is None:
+            return np.roots(np.trim_zeros(self.num, "f")) if np.any(self.num) else np.array([])
+        num = self._z_polys()[0]
+        return np.roots(num) if np.any(num) else np.array([])
+
+    def pole_modes(self) -> list[Mode]:
+        return roots_to_modes(self.poles(), self.dt)
+
+    def zero_modes(self) -> list[Mode]:
+        return roots_to_modes(self.zeros(), self.dt)
+
+    def freqresp(self, freq_hz: np.ndarray) -> np.ndarray:
+        """Complex frequency response at ``freq_hz`` [Hz], shape like ``freq_hz``."""
+        f = np.asarray(freq_hz, dtype=float)
+        if self.dt is None:
+            s = 2j * np.pi * f
+            return np.polyval(self.num, s) / np.polyval(self.den, s)
+        zi = np.exp(-2j * np.pi * f * self.dt)  # z^-1
+        return np.polyval(self.num[::-1], zi) / np.polyval(self.den[::-1], zi)
+
+    def dcgain(self) -> float:
+        """Gain at zero frequency [output units / input units] (inf for an integrator)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.dt is None:
+                return float(self.num[-1] / self.den[-1]) if self.den[-1] != 0 else float("inf")
+            d = self.den.sum()
+            return float(self.num.sum() / d) if d != 0 else float("inf")
+
+    def series(self, other: "TransferFunction") -> "TransferFunction":
+        """Series connection ``self * other`` (same domain and dt)."""
+        if self.dt != other.dt:
+            raise OptionError(f"series: dt differ ({self.dt} vs {other.dt})")
+        return TransferFunction(np.convolve(self.num, other.num), np.convolve(self.den, other.den),
+                                self.dt, other.input, self.output)
+
+    # -- conversions --------------------------------------------------------------------
+    def to_scipy(self):
+        """A :class:`scipy.signal.TransferFunction` (``dt`` set for discrete models)."""
+        from scipy import signal
+
+        if self.dt is None:
+            return signal.TransferFunction(self.num, self.den)
+        num, den = self._z_polys()
+        return signal.TransferFunction(num, den, dt=self.dt)
+
+    def to_control(self):
+        """A :class:`control.TransferFunction` (python-control)."""
+        import control
+
+        if self.dt is None:
+            return control.tf(self.num, self.den)
+        num, den = self._z_polys()
+        return control.tf(num, den, self.dt)
+
+    def to_state_space(self) -> "StateSpace":
+        """Controller canonical form (thesis eq. 3.8), see :meth:`StateSpace.controller_canonical`."""
+        return StateSpace.controller_canonical(self)
+
+    def to_dict(self) -> dict:
+        return {"domain": self.domain, "dt": self.dt, "num": self.num.tolist(), "den": self.den.tolist(),
+                "input": self.input, "output": self.output}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TransferFunction":
+        return cls(np.asarray(d["num"], float), np.asarray(d["den"], float), d.get("dt"),
+                   d.get("input", "u"), d.get("output", "y"))
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """State-space model ``x' = A x + B u, y = C x + D u`` (``dt`` None) or its discrete twin.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n, m)
+    C : ndarray, shape (p, n)
+    D : ndarray, shape (p, m)
+    dt : float or None
+        Sample time [s]; ``None`` for continuous time.
+    states, inputs, outputs : tuple of str
+        Names, for reports and for selecting channels.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    dt: float | None = None
+    states: tuple[str, ...] = field(default=())
+    inputs: tuple[str, ...] = field(default=())
+    outputs: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        A = np.atleast_2d(np.asarray(self.A, dtype=float))
+        n = A.shape[0]
+        B = np.asarray(self.B, dtype=float).reshape(n, -1)
+        C = np.asarray(self.C, dtype=float).reshape(-1, n)
+        D = np.asarray(self.D, dtype=float).reshape(C.shape[0], B.shape[1])
+        if A.shape != (n, n):
+            raise OptionError(f"state space: A must be square, got shape {A.shape}")
+        for name, val, size in (("states", self.states, n), ("inputs", self.inputs, B.shape[1]),
+                                ("outputs", self.outputs, C.shape[0])):
+            if val and len(val) != size:
+                raise OptionError(f"state space: {len(val)} {name} names for {size} {name}")
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "C", C)
+        object.__setattr__(self, "D", D)
+        object.__setattr__(self, "states", tuple(self.states) or tuple(f"x{i+1}" for i in range(n)))
+        object.__setattr__(self, "inputs", tuple(self.inputs) or tuple(f"u{i+1}" for i in range(B.shape[1])))
+        object.__setattr__(self, "outputs", tuple(self.outputs) or tuple(f"y{i+1}" for i in range(C.shape[0])))
+
+    @property
+    def domain(self) -> Literal["z", "s"]:
+        return "s" if self.dt is None else "z"
+
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of A, shape (n,)."""
+        return np.linalg.eigvals(self.A)
+
+    def pole_modes(self) -> list[Mode]:
+        return roots_to_modes(self.poles(), self.dt)
+
+    def _index(self, names: tuple[str, ...], key: str | int, what: str) -> int:
+        if isinstance(key, int):
+            return key
+        if key not in names:
+            from flexid.errors import NotFoundError
+
+            raise NotFoundError(f"state space: no {what} '{key}' (has: {', '.join(names)})")
+        return names.index(key)
+
+    def transfer_function(self, input: str | int = 0, output: str | int = 0) -> TransferFunction:
+        """SISO transfer function from one input to one output."""
+        from scipy import signal
+
+        i = self._index(self.inputs, input, "input")
+        o = self._index(self.outputs, output, "output")
+        num, den = signal.ss2tf(self.A, self.B[:, [i]], self.C[[o], :], self.D[[o]][:, [i]])
+        num = np.atleast_2d(num)[0]
+        num[np.abs(num) < 1e-12 * max(1.0, np.abs(num).max())] = 0.0
+        if self.dt is None:
+            num = np.trim_zeros(num, "f") if np.any(num) else np.array([0.0])
+            return TransferFunction(num, den, None, self.inputs[i], self.outputs[o])
+        return TransferFunction(num, den, self.dt, self.inputs[i], self.outputs[o])
+
+    def freqresp(self, freq_hz: np.ndarray) -> np.ndarray:
+        """Frequency response, shape (p, m, len(freq_hz))."""
+        f = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        s = 2j * np.pi * f if self.dt is None else np.exp(2j * np.pi * f * self.dt)
+        n = self.A.shape[0]
+        out = np.empty((self.C.shape[0], self.B.shape[1], len(f)), dtype=complex)
+        for k, sk in enumerate(s):
+            out[:, :, k] = self.C @ np.linalg.solve(sk * np.eye(n) - self.A, self.B) + self.D
+        return out
+
+    def to_scipy(self):
+        from scipy import signal
+
+        if self.dt is None:
+            return signal.StateSpace(self.A, self.B, self.C, self.D)
+        return signal.StateSpace(self.A, self.B, self.C, self.D, dt=self.dt)
+
+    def to_control(self):
+        import control
+
+        if self.dt is None:
+            return control.ss(self.A, self.B, self.C, self.D)
+        return control.ss(self.A, self.B, self.C, self.D, self.dt)
+
+    def discretize(self, dt: float, method: str = "zoh") -> "StateSpace":
+        """Discrete equivalent with sample time ``dt`` [s] (``scipy.signal.cont2discrete``)."""
+        from scipy import signal
+
+        if self.dt is not None:
+            raise OptionError("discretize: model is already discrete")
+        Ad, Bd, Cd, Dd, _ = signal.cont2discrete((self.A, self.B, self.C, self.D), dt, method=method)
+        return StateSpace(Ad, Bd, Cd, Dd, dt, self.states, self.inputs, self.outputs)
+
+    @classmethod
+    def controller_canonical(cls, tf: TransferFunction) -> "StateSpace":
+        """Controller canonical form of a transfer function (thesis eq. 3.8).
+
+        For a discrete ``H(z^-1) = (b0 + ... + bm z^-m)/(1 + a1 z^-1 + ... + an z^-n)``
+        the state is ``x(k) = [y~(k-1) ... y~(k-n)]`` of the partial state ``y~`` and
+        ``A = [[-a1 ... -an], [I 0]]``, ``B = e1``, ``C`` built from the b's.
+        """
+        from scipy import signal
+
+        if tf.dt is None:
+            A, B, C, D = signal.tf2ss(tf.num, tf.den)
+        else:
+            num, den = tf._z_polys()
+            A, B, C, D = signal.tf2ss(num, den)
+        return cls(A, B, C, D, tf.dt, (), (tf.input,), (tf.output,))
+
+    def to_dict(self) -> dict:
+        return {"domain": self.domain, "dt": self.dt, "A": self.A.tolist(), "B": self.B.tolist(),
+                "C": self.C.tolist(), "D": self.D.tolist(), "states": list(self.states),
+                "inputs": list(self.inputs), "outputs": list(self.outputs)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StateSpace":
+        return cls(np.asarray(d["A"], float), np.asarray(d["B"], float), np.asarray(d["C"], float),
+                   np.asarray(d["D"], float), d.get("dt"), tuple(d.get("states", ())),
+                   tuple(d.get("inputs", ())), tuple(d.get("outputs", ())))
