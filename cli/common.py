@@ -1,0 +1,97 @@
+"""What every command shares: error handling, JSON output, result writing.
+
+Use :func:`run` around the body of a command::
+
+    @app.command()
+    def arx(...):
+        with common.run():
+            rec = read(file)
+            res = fit_arx(...)
+            common.emit(res, json_out=json_out, output=output)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import typer
+
+from flexid.errors import FlexidError
+
+
+@dataclass
+class _State:
+    debug: bool = False
+
+
+STATE = _State()
+
+#: builtin exceptions raised by the libraries we call that mean "bad input", not a bug
+_INPUT_ERRORS = (FlexidError, FileNotFoundError, IsADirectoryError, PermissionError)
+
+
+def fail(message: str, code: int = 2) -> None:
+    """Print ``flexid: error: message`` on stderr and exit with ``code``."""
+    typer.echo(f"flexid: error: {message}", err=True)
+    raise typer.Exit(code)
+
+
+@contextlib.contextmanager
+def run() -> Iterator[None]:
+    """Map library errors to a one-line message and exit code 2 (traceback with --debug)."""
+    try:
+        yield
+    except typer.Exit:
+        raise
+    except _INPUT_ERRORS as e:
+        if STATE.debug:
+            traceback.print_exc()
+        msg = str(e) if not isinstance(e, KeyError) or isinstance(e, FlexidError) else str(e.args[0])
+        if isinstance(e, OSError) and e.filename:
+            msg = f"{e.filename}: {e.strerror}"
+        fail(msg.splitlines()[0] if msg else e.__class__.__name__)
+
+
+def check_output(output: Path | None, inputs: Sequence[str | os.PathLike] = ()) -> None:
+    """Refuse to write onto an input file, or into a folder that does not exist."""
+    if output is None:
+        return
+    out = Path(output)
+    for i in inputs:
+        if out.exists() and Path(i).exists() and os.path.samefile(out, i):
+            fail(f"-o {out}: is an input file; inputs are never modified")
+    if not out.parent.exists() and str(out.parent) not in ("", "."):
+        fail(f"-o {out}: folder '{out.parent}' does not exist")
+
+
+def print_json(obj: Any) -> None:
+    """Print one JSON object on stdout."""
+    typer.echo(json.dumps(obj, indent=2, allow_nan=False, default=str))
+
+
+def emit(result: Any, *, json_out: bool, output: Path | None = None, also: Sequence[Any] = ()) -> None:
+    """Write ``result`` to ``output`` (if given), then print JSON or the readable summary."""
+    if output is not None:
+        result.save(output, also=also) if also else result.save(output)
+    if json_out:
+        print_json(result.to_dict())
+    else:
+        typer.echo(result.summary().text)
+        if output is not None:
+            typer.echo(f"written: {output}")
+
+
+def parse_floats(text: str, option: str) -> list[float]:
+    """``"1,-2,1"`` -> ``[1.0, -2.0, 1.0]`` with an error naming the option."""
+    try:
+        return [float(x) for x in text.replace(" ", "").split(",") if x != ""]
+    except ValueError:
+        fail(f"{option}: expected comma-separated numbers, got {text!r}")
+        raise  # unreachable

@@ -1,0 +1,476 @@
+"""Typed, validated objects of the recording contract (docs/data-format.md).
+
+``Recording`` (one file) -> ``Experiment`` (one test) -> ``Signal`` (one channel).
+Objects are immutable and validated when constructed, so a pipeline that receives one
+can trust it: equal lengths, finite values, units on every signal, a positive sample
+rate, segments in range and not overlapping.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from flexid.errors import NotFoundError, ValidationError
+
+__all__ = [
+    "FORMAT_VERSION",
+    "KINDS",
+    "SOURCES",
+    "Signal",
+    "Segments",
+    "Experiment",
+    "Recording",
+    "Parameter",
+]
+
+#: the version of the HDF5 contract this code reads and writes
+FORMAT_VERSION = 1
+#: experiment kinds of the contract
+KINDS = ("random", "stepped_sine", "sine", "rundown", "breakaway", "static", "quasi_static",
+         "constant_velocity", "trajectory", "step", "free")
+SOURCES = ("synthetic", "recorded")
+ROLES = ("input", "output")
+NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
+
+
+def _where(file: str | None, exp: str | None = None, sig: str | None = None) -> str:
+    parts = []
+    if file:
+        parts.append(f"{file}")
+    if exp:
+        parts.append(f"experiment '{exp}'")
+    if sig:
+        parts.append(f"signal '{sig}'")
+    return ": ".join(parts) if parts else "recording"
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A named scalar with units (``/nominal`` and ``/truth`` entries).
+
+    Attributes
+    ----------
+    value : float
+        Value in ``units``.
+    units : str
+        SI units string.
+    """
+
+    value: float
+    units: str
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "value", float(self.value))
+
+
+@dataclass(frozen=True, eq=False)
+class Signal:
+    """One equally sampled channel.
+
+    Attributes
+    ----------
+    name : str
+        Signal name, ``[A-Za-z0-9_.-]+``.
+    values : ndarray, shape (N,)
+        float64 samples (a read-only copy is kept).
+    units : str
+        SI units string, required ("rad", "N*m", "1", "counts", ...).
+    quantity, role : str or None
+        Optional descriptors ("angle", "torque"...; "input" or "output").
+    axis : int or None
+        1-based axis number.
+    resolution : float or None
+        Quantisation step in ``units``.
+    """
+
+    name: str
+    values: np.ndarray
+    units: str
+    quantity: str | None = None
+    axis: int | None = None
+    resolution: float | None = None
+    role: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "values", _readonly(np.asarray(self.values)))
+
+    def __len__(self) -> int:
+        return int(self.values.shape[0])
+
+    def validate(self, *, file: str | None = None, experiment: str | None = None) -> None:
+        """Raise :class:`ValidationError` if the signal breaks a rule of the contract."""
+        w = _where(file, experiment, self.name)
+        if not isinstance(self.name, str) or not NAME_RE.match(self.name):
+            raise ValidationError(f"{_where(file, experiment)}: signal name {self.name!r} must match [A-Za-z0-9_.-]+")
+        if self.values.ndim != 1:
+            raise ValidationError(f"{w}: must be 1-D, got shape {self.values.shape}")
+        if not isinstance(self.units, str) or not self.units.strip():
+            raise ValidationError(f"{w}: attribute 'units' is required (an SI string such as 'rad'), got {self.units!r}")
+        bad = ~np.isfinite(self.values)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValidationError(f"{w}: values must be finite, got {self.values[i]} at sample {i} "
+                                  f"({int(bad.sum())} non-finite samples)")
+        if self.role is not None and self.role not in ROLES:
+            raise ValidationError(f"{w}: attribute 'role' must be one of {ROLES}, got {self.role!r}")
+        if self.axis is not None and (int(self.axis) != self.axis or self.axis < 1):
+            raise ValidationError(f"{w}: attribute 'axis' must be a 1-based integer, got {self.axis!r}")
+        if self.resolution is not None and not (math.isfinite(self.resolution) and self.resolution > 0):
+            raise ValidationError(f"{w}: attribute 'resolution' must be > 0, got {self.resolution!r}")
+
+    def with_values(self, values: np.ndarray) -> "Signal":
+        """A copy with other samples (same units and descriptors)."""
+        return Signal(self.name, values, self.units, self.quantity, self.axis, self.resolution, self.role)
+
+
+@dataclass(frozen=True, eq=False)
+class Segments:
+    """The segments table of a ``stepped_sine`` experiment: one row per frequency.
+
+    Attributes
+    ----------
+    frequency : ndarray, shape (K,)
+        Excitation frequency of each segment [Hz].
+    start, stop : ndarray of int, shape (K,)
+        Sample indices; ``stop`` is exclusive. Transients are inside each segment.
+    settle_periods : int or None
+        Periods to discard at the start of each segment (None: the estimator chooses).
+    """
+
+    frequency: np.ndarray
+    start: np.ndarray
+    stop: np.ndarray
+    settle_periods: int | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "frequency", _readonly(np.asarray(self.frequency, float).ravel()))
+        for k in ("start", "stop"):
+            a = np.asarray(getattr(self, k))
+            if a.size and not np.all(np.isfinite(a.astype(float))):
+                raise ValidationError(f"segments: '{k}' must be finite sample indices")
+            if a.size and np.any(a.astype(float) != np.round(a.astype(float))):
+                raise ValidationError(f"segments: '{k}' must hold integer sample indices, got {a[:5].tolist()}")
+            ai = np.array(a, dtype=np.int64).ravel()
+            ai.setflags(write=False)
+            object.__setattr__(self, k, ai)
+
+    def __len__(self) -> int:
+        return int(self.frequency.shape[0])
+
+    def validate(self, n_samples: int, *, file: str | None = None, experiment: str | None = None) -> None:
+        """Check equal lengths, indices in range, order and no overlap."""
+        w = _where(file, experiment) + ": segments"
+        k = len(self.frequency)
+        if not (len(self.start) == len(self.stop) == k):
+            raise ValidationError(f"{w}: frequency, start and stop must have equal lengths, got "
+                                  f"{k}, {len(self.start)}, {len(self.stop)}")
+        if k == 0:
+            raise ValidationError(f"{w}: table is empty (need one row per excitation frequency)")
+        f = self.frequency
+        if np.any(~np.isfinite(f)) or np.any(f <= 0):
+            i = int(np.argmax(~np.isfinite(f) | (f <= 0)))
+            raise ValidationError(f"{w}: frequency must be finite and > 0 Hz, got {f[i]} in row {i}")
+        for i in range(k):
+            s, e = int(self.start[i]), int(self.stop[i])
+            if s < 0 or e > n_samples or s >= e:
+                raise ValidationError(f"{w}: row {i} [start={s}, stop={e}) must satisfy 0 <= start < stop <= "
+                                      f"{n_samples} (the number of samples)")
+        order = np.argsort(self.start, kind="stable")
+        for a, b in zip(order[:-1], order[1:]):
+            if self.start[b] < self.stop[a]:
+                raise ValidationError(f"{w}: rows {a} [{self.start[a]}, {self.stop[a]}) and {b} "
+                                      f"[{self.start[b]}, {self.stop[b]}) overlap")
+        if self.settle_periods is not None and (int(self.settle_periods) != self.settle_periods
+                                                or self.settle_periods < 0):
+            raise ValidationError(f"{w}: attribute settle_periods must be an integer >= 0, got {self.settle_periods!r}")
+
+    def to_pandas(self):
+        """A DataFrame with columns ``frequency_hz``, ``start``, ``stop``."""
+        import pandas as pd
+
+        return pd.DataFrame({"frequency_hz": self.frequency, "start": self.start, "stop": self.stop})
+
+
+def _tuple_or_none(v: Any, typ: type) -> tuple | None:
+    if v is None:
+        return None
+    if isinstance(v, (str, bytes)) or np.isscalar(v):
+        v = [v]
+    return tuple(typ(x.decode() if isinstance(x, bytes) else x) for x in v)
+
+
+@dataclass(frozen=True, eq=False)
+class Experiment:
+    """One experiment: equal-length signals plus kind, sample rate and metadata.
+
+    Attributes
+    ----------
+    name : str
+        ``[A-Za-z0-9_.-]+``.
+    kind : str
+        One of :data:`KINDS`.
+    signals : mapping of str to Signal
+        In file order.
+    sample_rate : float or None
+        [Hz]; required for every kind but ``"static"``.
+    pose : tuple of float or None
+        Link angles [rad] where the robot was held.
+    clamped : tuple of str or None
+        Axes or coordinates held by brakes.
+    excited : tuple of str or None
+        Input signals that were driven.
+    notes : str or None
+    segments : Segments or None
+        Only for ``stepped_sine``.
+    attrs : mapping
+        Further attributes (e.g. ``frequency`` [Hz] of a ``sine`` experiment).
+    """
+
+    name: str
+    kind: str
+    signals: Mapping[str, Signal]
+    sample_rate: float | None = None
+    pose: tuple[float, ...] | None = None
+    clamped: tuple[str, ...] | None = None
+    excited: tuple[str, ...] | None = None
+    notes: str | None = None
+    segments: Segments | None = None
+    attrs: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        sigs = self.signals
+        if not isinstance(sigs, Mapping):
+            sigs = {s.name: s for s in sigs}
+        object.__setattr__(self, "signals", MappingProxyType(dict(sigs)))
+        object.__setattr__(self, "attrs", MappingProxyType(dict(self.attrs)))
+        if self.sample_rate is not None:
+            object.__setattr__(self, "sample_rate", float(self.sample_rate))
+        object.__setattr__(self, "pose", _tuple_or_none(self.pose, float))
+        object.__setattr__(self, "clamped", _tuple_or_none(self.clamped, str))
+        object.__setattr__(self, "excited", _tuple_or_none(self.excited, str))
+
+    # -------------------------------------------------------------- access
+    def signal(self, name: str) -> Signal:
+        """The signal called ``name``; the error lists the signals that exist."""
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise NotFoundError(f"experiment '{self.name}' has no signal '{name}' "
+                                f"(has: {', '.join(self.signals) or 'none'})") from None
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.signal(name).values
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.signals
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples (rows for ``static``)."""
+        return len(next(iter(self.signals.values()))) if self.signals else 0
+
+    @property
+    def dt(self) -> float:
+        """Sample time [s]."""
+        if not self.sample_rate:
+            raise ValidationError(f"experiment '{self.name}' (kind {self.kind}) has no sample_rate")
+        return 1.0 / self.sample_rate
+
+    @property
+    def time(self) -> np.ndarray:
+        """Sample times [s], shape (N,), starting at 0."""
+        return np.arange(self.n_samples) * self.dt
+
+    @property
+    def duration(self) -> float:
+        """Duration [s] (N / sample_rate)."""
+        return self.n_samples * self.dt
+
+    def to_pandas(self):
+        """A DataFrame, one column per signal; index ``time_s`` (``row`` for static).
+
+        Units are in ``df.attrs["units"]`` (``{signal: units}``).
+        """
+        import pandas as pd
+
+        data = {k: np.asarray(s.values) for k, s in self.signals.items()}
+        if self.sample_rate:
+            index = pd.Index(self.time, name="time_s")
+        else:
+            index = pd.RangeIndex(self.n_samples, name="row")
+        df = pd.DataFrame(data, index=index)
+        df.attrs["units"] = {k: s.units for k, s in self.signals.items()}
+        df.attrs["experiment"] = self.name
+        df.attrs["kind"] = self.kind
+        return df
+
+    def slice(self, start: int, stop: int, *, name: str | None = None) -> "Experiment":
+        """Samples ``start:stop`` as a new experiment (segments table dropped)."""
+        sigs = {k: s.with_values(s.values[start:stop]) for k, s in self.signals.items()}
+        return Experiment(name or self.name, self.kind, sigs, self.sample_rate, self.pose, self.clamped,
+                          self.excited, self.notes, None, self.attrs)
+
+    # -------------------------------------------------------------- rules
+    def validate(self, *, file: str | None = None) -> None:
+        """Raise :class:`ValidationError` naming the rule broken and the value seen."""
+        w = _where(file, self.name)
+        if not isinstance(self.name, str) or not NAME_RE.match(self.name):
+            raise ValidationError(f"{_where(file)}: experiment name {self.name!r} must match [A-Za-z0-9_.-]+")
+        if self.kind not in KINDS:
+            raise ValidationError(f"{w}: attribute 'kind' must be one of {', '.join(KINDS)}; got {self.kind!r}")
+        if self.kind != "static":
+            if self.sample_rate is None:
+                raise ValidationError(f"{w}: attribute 'sample_rate' [Hz] is required for kind '{self.kind}'")
+        if self.sample_rate is not None and not (math.isfinite(self.sample_rate) and self.sample_rate > 0):
+            raise ValidationError(f"{w}: attribute 'sample_rate' must be a finite number > 0 Hz, got {self.sample_rate}")
+        if not self.signals:
+            raise ValidationError(f"{w}: holds no signal")
+        lengths = {k: len(s) for k, s in self.signals.items()}
+        for k, s in self.signals.items():
+            if k != s.name:
+                raise ValidationError(f"{w}: signal stored as '{k}' is named '{s.name}'")
+            s.validate(file=file, experiment=self.name)
+        if len(set(lengths.values())) > 1:
+            first = next(iter(lengths))
+            other = next(k for k in lengths if lengths[k] != lengths[first])
+            raise ValidationError(f"{w}: all signals must have the same length; '{first}' has {lengths[first]} "
+                                  f"samples, '{other}' has {lengths[other]}")
+        if self.n_samples == 0:
+            raise ValidationError(f"{w}: signals are empty (0 samples)")
+        if self.pose is not None and not all(math.isfinite(p) for p in self.pose):
+            raise ValidationError(f"{w}: attribute 'pose' must hold finite angles in rad, got {list(self.pose)}")
+        if self.excited is not None:
+            miss = [e for e in self.excited if e not in self.signals]
+            if miss:
+                raise ValidationError(f"{w}: attribute 'excited' names signal(s) {miss} that the experiment does not hold "
+                                      f"(has: {', '.join(self.signals)})")
+        if self.kind == "stepped_sine":
+            if self.segments is None:
+                raise ValidationError(f"{w}: kind 'stepped_sine' needs a segments/ table (frequency, start, stop)")
+            self.segments.validate(self.n_samples, file=file, experiment=self.name)
+        elif self.segments is not None:
+            raise ValidationError(f"{w}: a segments/ table is only allowed for kind 'stepped_sine', not '{self.kind}'")
+        if self.kind == "sine":
+            f = self.attrs.get("frequency")
+            try:
+                ok = f is not None and math.isfinite(float(f)) and float(f) > 0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ValidationError(f"{w}: kind 'sine' needs attribute 'frequency' > 0 Hz, got {f!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """One recording session on one setup: experiments plus nominal and true parameters.
+
+    Attributes
+    ----------
+    experiments : mapping of str to Experiment
+    source : str
+        ``"synthetic"`` or ``"recorded"``.
+    setup : str or None
+        Setup name, e.g. ``"two-link-flexible-joint"``.
+    description : str or None
+    nominal, truth : mapping of str to Parameter
+        ``/nominal`` (analytical / data-sheet values) and ``/truth`` (synthetic only; no
+        pipeline may read it).
+    path : str or None
+        The file this recording was read from.
+    sha256 : str or None
+        Hash of that file (provenance of results).
+    """
+
+    experiments: Mapping[str, Experiment]
+    source: str = "synthetic"
+    setup: str | None = None
+    description: str | None = None
+    nominal: Mapping[str, Parameter] = field(default_factory=dict)
+    truth: Mapping[str, Parameter] = field(default_factory=dict)
+    path: str | None = None
+    sha256: str | None = None
+
+    def __post_init__(self) -> None:
+        exps = self.experiments
+        if not isinstance(exps, Mapping):
+            exps = {e.name: e for e in exps}
+        object.__setattr__(self, "experiments", MappingProxyType(dict(exps)))
+        for k in ("nominal", "truth"):
+            d = {n: (p if isinstance(p, Parameter) else Parameter(*p)) for n, p in dict(getattr(self, k)).items()}
+            object.__setattr__(self, k, MappingProxyType(d))
+
+    def experiment(self, name: str) -> Experiment:
+        """The experiment called ``name``; the error lists those that exist."""
+        try:
+            return self.experiments[name]
+        except KeyError:
+            where = f"{self.path}: " if self.path else ""
+            raise NotFoundError(f"{where}no experiment '{name}' (has: {', '.join(self.experiments) or 'none'})") from None
+
+    def __getitem__(self, name: str) -> Experiment:
+        return self.experiment(name)
+
+    def __iter__(self) -> Iterator[Experiment]:
+        return iter(self.experiments.values())
+
+    def __len__(self) -> int:
+        return len(self.experiments)
+
+    def select(self, *, kind: str | Sequence[str] | None = None, **attrs: Any) -> list[Experiment]:
+        """Experiments of a kind (or kinds) whose attributes equal the given values."""
+        kinds = (kind,) if isinstance(kind, str) else (tuple(kind) if kind is not None else None)
+        out = []
+        for e in self:
+            if kinds is not None and e.kind not in kinds:
+                continue
+            ok = True
+            for k, v in attrs.items():
+                have = getattr(e, k) if hasattr(e, k) else e.attrs.get(k)
+                if isinstance(have, np.ndarray):
+                    have = have.tolist()
+                if isinstance(have, tuple):
+                    have = list(have)
+                if isinstance(v, tuple):
+                    v = list(v)
+                if have != v:
+                    ok = False
+                    break
+            if ok:
+                out.append(e)
+        return out
+
+    def with_experiments(self, experiments: Sequence[Experiment] | Mapping[str, Experiment]) -> "Recording":
+        """A copy holding other experiments (same setup, nominal, truth)."""
+        return Recording(experiments, self.source, self.setup, self.description, self.nominal, self.truth)
+
+    def validate(self) -> None:
+        """Check every rule of the contract; raise :class:`ValidationError` at the first broken one."""
+        w = _where(self.path)
+        if self.source not in SOURCES:
+            raise ValidationError(f"{w}: root attribute 'source' must be one of {SOURCES}, got {self.source!r}")
+        if self.truth and self.source != "synthetic":
+            raise ValidationError(f"{w}: /truth is only allowed in synthetic recordings (source is {self.source!r})")
+        for k, e in self.experiments.items():
+            if k != e.name:
+                raise ValidationError(f"{w}: experiment stored as '{k}' is named '{e.name}'")
+            e.validate(file=self.path)
+        for grp in ("nominal", "truth"):
+            for n, p in getattr(self, grp).items():
+                if not NAME_RE.match(n):
+                    raise ValidationError(f"{w}: /{grp}/{n}: parameter name must match [A-Za-z0-9_.-]+")
+                if not math.isfinite(p.value):
+                    raise ValidationError(f"{w}: /{grp}/{n}: value must be finite, got {p.value}")
+                if not p.units:
+                    raise ValidationError(f"{w}: /{grp}/{n}: attribute 'units' is required")

@@ -1,0 +1,489 @@
+"""The result object every pipeline returns (shape: docs/results.md).
+
+A :class:`Result` is a frozen dataclass with named parameters, their covariance and
+standard errors, ``conf_int()``, fit diagnostics, the settings it ran with, provenance
+(input files with their SHA-256, flexid version, creation time), ``summary()`` (text,
+HTML and a table), ``to_dict()`` (what ``--json`` prints) and ``save()``/``load()`` to
+HDF5 under ``/results/<name>/``. LTI results also carry the model object.
+
+Pipelines subclass it only to add convenience accessors; everything that must survive
+``save``/``load`` lives in the base fields (``arrays`` for time/frequency histories,
+``tables`` for report tables).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import html as _html
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Mapping, Sequence
+
+import h5py
+import numpy as np
+
+from flexid import __version__
+from flexid.data.io import atomic_h5, file_sha256, read_attr
+from flexid.errors import DataFormatError, NotFoundError, OptionError
+from flexid.lti import Mode, StateSpace, TransferFunction
+
+__all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref"]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One named estimate: value, standard error and units."""
+
+    name: str
+    value: float
+    stderr: float | None
+    units: str
+
+    def to_dict(self) -> dict:
+        return {"value": _num(self.value), "stderr": _num(self.stderr), "units": self.units}
+
+
+@dataclass(frozen=True)
+class InputRef:
+    """Provenance of one input: file path, its SHA-256 and the experiment used."""
+
+    path: str
+    sha256: str | None
+    experiment: str | None = None
+
+    def to_dict(self) -> dict:
+        return {"path": self.path, "sha256": self.sha256, "experiment": self.experiment}
+
+
+def input_ref(recording: Any, experiment: str | None = None) -> InputRef:
+    """An :class:`InputRef` for a :class:`~flexid.data.Recording` (or a path)."""
+    if isinstance(recording, (str, os.PathLike)):
+        p = str(recording)
+        return InputRef(p, file_sha256(p) if os.path.exists(p) else None, experiment)
+    return InputRef(recording.path or "<memory>", recording.sha256, experiment)
+
+
+@dataclass(frozen=True)
+class Table:
+    """A report table: column names (with units) and rows."""
+
+    columns: tuple[str, ...]
+    rows: tuple[tuple[Any, ...], ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "columns", tuple(self.columns))
+        object.__setattr__(self, "rows", tuple(tuple(r) for r in self.rows))
+        for i, r in enumerate(self.rows):
+            if len(r) != len(self.columns):
+                raise OptionError(f"table: row {i} has {len(r)} cells for {len(self.columns)} columns")
+
+    def to_dict(self) -> dict:
+        return {"columns": list(self.columns), "rows": [[_jsonable(c) for c in r] for r in self.rows]}
+
+    def to_pandas(self):
+        import pandas as pd
+
+        return pd.DataFrame(list(self.rows), columns=list(self.columns))
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> "Table":
+        return cls(tuple(d["columns"]), tuple(tuple(r) for r in d["rows"]))
+
+
+def _num(v: Any) -> Any:
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, (np.floating, float)):
+        return _num(v)
+    if isinstance(v, (np.integer,)):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.ndarray):
+        return [_jsonable(x) for x in v.tolist()]
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, Mapping):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, complex):
+        return {"re": _num(v.real), "im": _num(v.imag)}
+    if dataclasses.is_dataclass(v) and hasattr(v, "to_dict"):
+        return v.to_dict()
+    return v
+
+
+@dataclass(frozen=True)
+class Summary:
+    """A result summary: plain text, HTML and the parameter table (pandas)."""
+
+    text: str
+    html: str
+    table: Any
+
+    def __str__(self) -> str:
+        return self.text
+
+
+def _model_to_dict(model: TransferFunction | StateSpace | None) -> dict | None:
+    return None if model is None else model.to_dict()
+
+
+def _model_from_dict(d: Mapping | None) -> TransferFunction | StateSpace | None:
+    if d is None:
+        return None
+    return StateSpace.from_dict(d) if "A" in d else TransferFunction.from_dict(d)
+
+
+def _mode_from_dict(d: Mapping) -> Mode:
+    return Mode(d["freq_hz"], d["damping"], complex(d.get("root_re", 0.0), d.get("root_im", 0.0)),
+                d.get("freq_hz_stderr"), d.get("damping_stderr"))
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """Result of an identification (or design/validation) step.
+
+    Attributes
+    ----------
+    method : str
+        ``"arx"``, ``"stepped_sine"``, ``"frf"``, ``"regress"``, ``"friction.rundown"``...
+    names : tuple of str
+        Parameter names, in the seeds' symbols where one exists.
+    values : ndarray, shape (p,)
+        Estimates.
+    units : tuple of str
+        Units of each parameter.
+    covariance : ndarray, shape (p, p), or None
+        Covariance of ``values``.
+    stderr : ndarray, shape (p,), or None
+        Standard errors; default ``sqrt(diag(covariance))``.
+    settings : mapping
+        The options the pipeline ran with (JSON-serialisable).
+    inputs : tuple of InputRef
+        Provenance.
+    model : TransferFunction or StateSpace or None
+        LTI results only.
+    poles, zeros : tuple of Mode
+    fit, diagnostics : mapping
+        E.g. ``nrmse_simulation_pct``; ``condition_number``, ``rank``.
+    warnings : tuple of str
+    tables : mapping of str to Table
+    stages : tuple of Result
+        Stage pipelines: one result per stage.
+    arrays : mapping of str to ndarray
+        Histories a report plots (residuals, FRF, time responses). Saved to HDF5, not
+        printed by ``to_dict`` unless ``arrays=True``.
+    name : str
+        Group name under ``/results``; default ``method``.
+    """
+
+    method: str
+    names: tuple[str, ...] = ()
+    values: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    units: tuple[str, ...] = ()
+    covariance: np.ndarray | None = None
+    stderr: np.ndarray | None = None
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    inputs: tuple[InputRef, ...] = ()
+    model: TransferFunction | StateSpace | None = None
+    poles: tuple[Mode, ...] = ()
+    zeros: tuple[Mode, ...] = ()
+    fit: Mapping[str, float] = field(default_factory=dict)
+    diagnostics: Mapping[str, Any] = field(default_factory=dict)
+    warnings: tuple[str, ...] = ()
+    tables: Mapping[str, Table] = field(default_factory=dict)
+    stages: tuple["Result", ...] = ()
+    arrays: Mapping[str, np.ndarray] = field(default_factory=dict)
+    name: str = ""
+    flexid_version: str = __version__
+    created: str = ""
+
+    def __post_init__(self) -> None:
+        values = np.asarray(self.values, dtype=float).ravel()
+        p = values.size
+        object.__setattr__(self, "values", values)
+        object.__setattr__(self, "names", tuple(self.names))
+        units = tuple(self.units) if self.units else tuple("1" for _ in range(p))
+        object.__setattr__(self, "units", units)
+        if len(self.names) != p or len(units) != p:
+            raise OptionError(f"result '{self.method}': {len(self.names)} names and {len(units)} units for {p} values")
+        if len(set(self.names)) != p:
+            raise OptionError(f"result '{self.method}': parameter names must be unique, got {list(self.names)}")
+        if self.covariance is not None:
+            cov = np.asarray(self.covariance, dtype=float)
+            if cov.shape != (p, p):
+                raise OptionError(f"result '{self.method}': covariance shape {cov.shape} for {p} parameters")
+            object.__setattr__(self, "covariance", cov)
+            if self.stderr is None:
+                object.__setattr__(self, "stderr", np.sqrt(np.clip(np.diag(cov), 0, None)))
+        if self.stderr is not None:
+            se = np.asarray(self.stderr, dtype=float).ravel()
+            if se.size != p:
+                raise OptionError(f"result '{self.method}': {se.size} standard errors for {p} parameters")
+            object.__setattr__(self, "stderr", se)
+        object.__setattr__(self, "inputs", tuple(self.inputs))
+        object.__setattr__(self, "poles", tuple(self.poles))
+        object.__setattr__(self, "zeros", tuple(self.zeros))
+        object.__setattr__(self, "warnings", tuple(self.warnings))
+        object.__setattr__(self, "stages", tuple(self.stages))
+        object.__setattr__(self, "settings", MappingProxyType(dict(self.settings)))
+        object.__setattr__(self, "fit", MappingProxyType(dict(self.fit)))
+        object.__setattr__(self, "diagnostics", MappingProxyType(dict(self.diagnostics)))
+        object.__setattr__(self, "tables", MappingProxyType({k: (v if isinstance(v, Table) else Table.from_dict(v))
+                                                             for k, v in dict(self.tables).items()}))
+        object.__setattr__(self, "arrays", MappingProxyType({k: np.asarray(v) for k, v in dict(self.arrays).items()}))
+        if not self.name:
+            object.__setattr__(self, "name", self.method.replace(".", "_"))
+        if not self.created:
+            object.__setattr__(self, "created", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+
+    # ------------------------------------------------------------- access
+    @property
+    def params(self) -> dict[str, Estimate]:
+        """``{name: Estimate}`` in parameter order."""
+        se = self.stderr
+        return {n: Estimate(n, float(v), None if se is None else float(se[i]), u)
+                for i, (n, v, u) in enumerate(zip(self.names, self.values, self.units))}
+
+    def __getitem__(self, name: str) -> float:
+        return self.param(name).value
+
+    def param(self, name: str) -> Estimate:
+        """One estimate by name; the error lists the names that exist."""
+        try:
+            i = self.names.index(name)
+        except ValueError:
+            raise NotFoundError(f"result '{self.name}': no parameter '{name}' (has: {', '.join(self.names) or 'none'})") from None
+        se = None if self.stderr is None else float(self.stderr[i])
+        return Estimate(name, float(self.values[i]), se, self.units[i])
+
+    def conf_int(self, level: float = 0.95) -> np.ndarray:
+        """Normal-approximation confidence intervals, shape (p, 2) (NaN without stderr)."""
+        from scipy.stats import norm
+
+        if not 0 < level < 1:
+            raise OptionError(f"conf_int: level must be in (0, 1), got {level}")
+        z = norm.ppf(0.5 + level / 2)
+        se = self.stderr if self.stderr is not None else np.full(self.values.shape, np.nan)
+        return np.column_stack([self.values - z * se, self.values + z * se])
+
+    def stage(self, name: str) -> "Result":
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise NotFoundError(f"result '{self.name}': no stage '{name}' (has: {', '.join(s.name for s in self.stages) or 'none'})")
+
+    # ------------------------------------------------------------- output
+    def to_dict(self, *, arrays: bool = False) -> dict:
+        """The JSON shape of docs/results.md."""
+        d: dict[str, Any] = {
+            "flexid_version": self.flexid_version,
+            "method": self.method,
+            "name": self.name,
+            "created": self.created,
+            "inputs": [i.to_dict() for i in self.inputs],
+            "settings": _jsonable(dict(self.settings)),
+            "params": {n: e.to_dict() for n, e in self.params.items()},
+        }
+        if self.covariance is not None:
+            d["covariance"] = _jsonable(self.covariance)
+        if self.model is not None:
+            d["model"] = _jsonable(self.model.to_dict())
+        if self.poles:
+            d["poles"] = [m.to_dict() for m in self.poles]
+        if self.zeros:
+            d["zeros"] = [m.to_dict() for m in self.zeros]
+        d["fit"] = _jsonable(dict(self.fit))
+        d["diagnostics"] = _jsonable(dict(self.diagnostics))
+        d["warnings"] = list(self.warnings)
+        if self.tables:
+            d["tables"] = {k: t.to_dict() for k, t in self.tables.items()}
+        if self.stages:
+            d["stages"] = [s.to_dict(arrays=arrays) for s in self.stages]
+        if arrays and self.arrays:
+            d["arrays"] = {k: _jsonable(v) for k, v in self.arrays.items()}
+        return d
+
+    def to_json(self, **kw: Any) -> str:
+        return json.dumps(self.to_dict(**kw), indent=2, allow_nan=False)
+
+    def summary(self) -> Summary:
+        """Parameter table with 95 % intervals, fit, diagnostics and numbered notes."""
+        import pandas as pd
+
+        ci = self.conf_int()
+        se = self.stderr if self.stderr is not None else np.full(self.values.shape, np.nan)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.abs(se / self.values) * 100
+        df = pd.DataFrame({"value": self.values, "stderr": se, "rel_std_pct": rel,
+                           "ci95_low": ci[:, 0], "ci95_high": ci[:, 1], "units": list(self.units)},
+                          index=pd.Index(list(self.names), name="parameter"))
+        lines = [f"flexid {self.method} result '{self.name}'"]
+        for i in self.inputs:
+            lines.append(f"  input: {i.path}" + (f" [{i.experiment}]" if i.experiment else ""))
+        if len(df):
+            lines.append(df.to_string(float_format=lambda v: f"{v:.6g}"))
+        if self.poles:
+            lines.append("poles:")
+            lines += [f"  {m.freq_hz:10.4f} Hz  damping {m.damping:8.4f}" + _pm(m) for m in self.poles]
+        if self.zeros:
+            lines.append("zeros:")
+            lines += [f"  {m.freq_hz:10.4f} Hz  damping {m.damping:8.4f}" + _pm(m) for m in self.zeros]
+        if self.fit:
+            lines.append("fit: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in self.fit.items()))
+        if self.diagnostics:
+            lines.append("diagnostics: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in self.diagnostics.items()
+                                                     if not isinstance(v, (dict, list, tuple))))
+        for s in self.stages:
+            lines.append(f"stage {s.name}: " + ", ".join(f"{e.name} = {e.value:.6g} {e.units}" for e in s.params.values()))
+        if self.warnings:
+            lines.append("notes:")
+            lines += [f"  [{k + 1}] {w}" for k, w in enumerate(self.warnings)]
+        text = "\n".join(lines)
+        h = [f"<h3>{_html.escape(self.method)} result '{_html.escape(self.name)}'</h3>",
+             df.to_html(float_format=lambda v: f"{v:.6g}", escape=True)]
+        if self.warnings:
+            h.append("<ol>" + "".join(f"<li>{_html.escape(w)}</li>" for w in self.warnings) + "</ol>")
+        return Summary(text, "\n".join(h), df)
+
+    def __str__(self) -> str:
+        return self.summary().text
+
+    def replace(self, **changes: Any) -> "Result":
+        return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------- HDF5
+    def _write(self, g: h5py.Group) -> None:
+        g.attrs["method"] = self.method
+        g.attrs["settings"] = json.dumps(_jsonable(dict(self.settings)))
+        g.attrs["flexid_version"] = self.flexid_version
+        g.attrs["created"] = self.created
+        g.attrs["inputs"] = json.dumps([i.to_dict() for i in self.inputs])
+        ds = g.create_dataset("params", data=self.values)
+        ds.attrs["names"] = list(self.names)
+        ds.attrs["units"] = list(self.units)
+        if self.covariance is not None:
+            g.create_dataset("covariance", data=self.covariance)
+        if self.stderr is not None:
+            g.create_dataset("stderr", data=self.stderr)
+        if self.model is not None:
+            mg = g.create_group("model")
+            md = self.model.to_dict()
+            for k in ("num", "den", "A", "B", "C", "D"):
+                if k in md:
+                    mg.create_dataset(k, data=np.asarray(md[k], float))
+            if self.model.dt is not None:
+                mg.attrs["dt"] = float(self.model.dt)
+            mg.attrs["json"] = json.dumps(_jsonable(md))
+        extra = {"poles": [dict(m.to_dict(), root_re=m.root.real, root_im=m.root.imag) for m in self.poles],
+                 "zeros": [dict(m.to_dict(), root_re=m.root.real, root_im=m.root.imag) for m in self.zeros],
+                 "fit": _jsonable(dict(self.fit)), "diagnostics": _jsonable(dict(self.diagnostics)),
+                 "warnings": list(self.warnings), "tables": {k: t.to_dict() for k, t in self.tables.items()}}
+        g.attrs["extra"] = json.dumps(extra, allow_nan=False)
+        if self.arrays:
+            ag = g.create_group("arrays")
+            for k, v in self.arrays.items():
+                ag.create_dataset(k, data=v)
+        if self.stages:
+            sg = g.create_group("stages")
+            for i, s in enumerate(self.stages):
+                sub = sg.create_group(f"{i:03d}")
+                sub.attrs["name"] = s.name
+                s._write(sub)
+
+    @classmethod
+    def _read(cls, g: h5py.Group, name: str) -> "Result":
+        ds = g["params"]
+        extra = json.loads(read_attr(g, "extra", "{}"))
+        model = None
+        if "model" in g:
+            model = _model_from_dict(json.loads(read_attr(g["model"], "json")))
+        stages = ()
+        if "stages" in g:
+            stages = tuple(Result._read(g["stages"][k], read_attr(g["stages"][k], "name", k)) for k in sorted(g["stages"]))
+        return cls(method=read_attr(g, "method"), names=tuple(read_attr(ds, "names", [])), values=ds[()],
+                   units=tuple(read_attr(ds, "units", [])),
+                   covariance=g["covariance"][()] if "covariance" in g else None,
+                   stderr=g["stderr"][()] if "stderr" in g else None,
+                   settings=json.loads(read_attr(g, "settings", "{}")),
+                   inputs=tuple(InputRef(**i) for i in json.loads(read_attr(g, "inputs", "[]"))),
+                   model=model, poles=tuple(_mode_from_dict(m) for m in extra.get("poles", [])),
+                   zeros=tuple(_mode_from_dict(m) for m in extra.get("zeros", [])),
+                   fit=extra.get("fit", {}), diagnostics=extra.get("diagnostics", {}),
+                   warnings=tuple(extra.get("warnings", [])),
+                   tables={k: Table.from_dict(t) for k, t in extra.get("tables", {}).items()},
+                   stages=stages, arrays={k: v[()] for k, v in g["arrays"].items()} if "arrays" in g else {},
+                   name=name, flexid_version=read_attr(g, "flexid_version", ""), created=read_attr(g, "created", ""))
+
+    def save(self, path: str | os.PathLike, *, also: Sequence["Result"] = ()) -> None:
+        """Write this result (and ``also``) to a NEW result file, atomically.
+
+        The file has root attrs ``flexid_format = 1`` and ``content = "result"``.
+        """
+        results = [self, *also]
+        names = [r.name for r in results]
+        if len(set(names)) != len(names):
+            raise OptionError(f"save: result names must be unique in one file, got {names}")
+        with atomic_h5(path) as f:
+            f.attrs["flexid_format"] = 1
+            f.attrs["content"] = "result"
+            root = f.create_group("results")
+            for r in results:
+                r._write(root.create_group(r.name))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, name: str | None = None) -> "Result":
+        """Read one result from a result file (the only one, or the one called ``name``)."""
+        return load_result(path, name, cls=cls)
+
+
+def list_results(path: str | os.PathLike) -> list[str]:
+    """Names of the results stored in a result file."""
+    p = str(path)
+    if not os.path.exists(p):
+        raise NotFoundError(f"{p}: no such file")
+    try:
+        with h5py.File(p, "r") as f:
+            if read_attr(f, "content") != "result" or "results" not in f:
+                raise DataFormatError(f"{p}: is not a flexid result file (root attribute content = 'result' expected)")
+            return list(f["results"])
+    except OSError as e:
+        raise DataFormatError(f"{p}: not an HDF5 file ({str(e).splitlines()[0]})") from None
+
+
+def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] = Result) -> Result:
+    """Load a result saved by :meth:`Result.save`."""
+    p = str(path)
+    names = list_results(p)
+    if name is None:
+        if len(names) != 1:
+            raise OptionError(f"{p}: holds {len(names)} results ({', '.join(names)}); name the one to load")
+        name = names[0]
+    if name not in names:
+        raise NotFoundError(f"{p}: no result '{name}' (has: {', '.join(names)})")
+    with h5py.File(p, "r") as f:
+        return cls._read(f["results"][name], name)
+
+
+def _pm(m: Mode) -> str:
+    parts = []
+    if m.freq_hz_stderr is not None:
+        parts.append(f"± {m.freq_hz_stderr:.2g} Hz")
+    if m.damping_stderr is not None:
+        parts.append(f"± {m.damping_stderr:.2g}")
+    return ("  (" + ", ".join(parts) + ")") if parts else ""
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
