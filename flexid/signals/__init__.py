@@ -1,0 +1,45 @@
+"""Shared signal processing: prefilters, derivatives, Fourier coefficients, excitations, trajectories.
+
+Pure functions of numpy arrays (no I/O). Time runs along the last axis unless an
+``axis`` option says otherwise; sample rates ``fs`` are in Hz, frequencies ``*_hz`` in Hz.
+"""
+
+from flexid.signals.derivatives import (
+    Derivatives,
+    central_difference,
+    derivatives,
+    filtered_derivative,
+    gear5,
+    savgol_derivative,
+)
+from flexid.signals.excitation import (
+    SteppedSinePlan,
+    SteppedSineSegments,
+    SteppedSineSignal,
+    band_limited_noise,
+    multisine,
+    ramp,
+    stepped_sine_plan,
+    stepped_sine_signal,
+    steps,
+)
+from flexid.signals.filters import Prefilter, butterworth, parse_prefilter
+from flexid.signals.fourier import fourier_coefficient, integer_periods, per_period_coefficients
+from flexid.signals.trajectories import (
+    PolyTrajectory,
+    TrajectorySamples,
+    line_profile,
+    poly5,
+    poly5_limited,
+    poly9,
+    poly_limited,
+)
+
+__all__ = [
+    "Prefilter", "butterworth", "parse_prefilter",
+    "Derivatives", "gear5", "central_difference", "filtered_derivative", "savgol_derivative", "derivatives",
+    "fourier_coefficient", "integer_periods", "per_period_coefficients",
+    "band_limited_noise", "multisine", "SteppedSinePlan", "SteppedSineSegments", "SteppedSineSignal",
+    "stepped_sine_plan", "stepped_sine_signal", "ramp", "steps",
+    "PolyTrajectory", "TrajectorySamples", "poly5", "poly9", "poly5_limited", "poly_limited", "line_profile",
+]
