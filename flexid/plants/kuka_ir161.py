@@ -350,6 +350,25 @@ class KukaIR161(Plant):
             g3 + p.Ac * w2 * w2 * s3 + tau3,
         ])
 
+    def accelerations(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
+                      coulomb_sign: np.ndarray | None = None) -> np.ndarray:
+        """q'' in closed form (motors decoupled, 2x2 link block via W of sec. 9.5), shape (4,)."""
+        p = self.params
+        h = self.smooth_forces(q, qd)
+        if coulomb_sign is None:
+            s0, s1 = float(np.sign(qd[0])), float(np.sign(qd[1]))
+        else:
+            s0, s1 = float(coulomb_sign[0]), float(coulomb_sign[1])
+        c = math.cos(q[3])
+        A22 = p.A2 + 2.0 * p.Ac * c
+        A23 = p.Iz3 + p.Ac * c
+        mcc = A22 * p.Iz3 - A23 * A23
+        r2, r3 = -h[2], -h[3]
+        return np.array([(float(u[0]) - h[0] - p.Fm2 * s0) / p.Im2,
+                         (float(u[1]) - h[1] - p.Fm3 * s1) / p.Im3,
+                         (p.Iz3 * r2 - A23 * r3) / mcc,
+                         (A22 * r3 - A23 * r2) / mcc])
+
     def coulomb(self) -> np.ndarray:
         """[Fm2, Fm3, 0, 0] [N*m]: Coulomb friction on the motors only."""
         return np.array([self.params.Fm2, self.params.Fm3, 0.0, 0.0])

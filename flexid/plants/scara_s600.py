@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Sequence
 
 import numpy as np
 import scipy.linalg
@@ -250,6 +250,26 @@ class ScaraS600(Plant):
             hc * w1 * w1 - e2,
         ])
 
+    def accelerations(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray,
+                      coulomb_sign: np.ndarray | None = None) -> np.ndarray:
+        """q'' in closed form (motors decoupled, then a 2x2 solve for the links), shape (4,)."""
+        p = self.params
+        h = self.smooth_forces(q, qd)
+        if coulomb_sign is None:
+            s0, s1 = float(np.sign(qd[0])), float(np.sign(qd[1]))
+        else:
+            s0, s1 = float(coulomb_sign[0]), float(coulomb_sign[1])
+        cpl = p.m2 * p.L1 * p.Lc2 * math.cos(q[3])
+        a22 = p.m2 * p.Lc2**2 + p.I2
+        a11 = p.m1 * p.Lc1**2 + p.m2 * p.L1**2 + p.I1 + a22 + 2.0 * cpl
+        a12 = a22 + cpl
+        r2, r3 = -h[2], -h[3]
+        det = a11 * a22 - a12 * a12
+        return np.array([(float(u[0]) - h[0] - p.Fs1 * s0) / p.Jm1,
+                         (float(u[1]) - h[1] - p.Fs2 * s1) / p.Jm2,
+                         (a22 * r2 - a12 * r3) / det,
+                         (a11 * r3 - a12 * r2) / det])
+
     def coulomb(self) -> np.ndarray:
         """[Fs1, Fs2, 0, 0] [N*m]: dry friction on the motor side (eq. 3)."""
         return np.array([self.params.Fs1, self.params.Fs2, 0.0, 0.0])
@@ -309,15 +329,16 @@ class ScaraS600(Plant):
         y = p.L1 * np.sin(q1) + p.L2 * np.sin(q12)
         return (x[()], y[()])
 
-    def inverse_kinematics(self, x, y, *, elbow: Literal["negative", "positive"] = "negative"):
+    def inverse_kinematics(self, x, y, *, elbow: int = -1):
         """Link angles that put the end effector at (x, y), inverse of eq. 1.
 
         Parameters
         ----------
         x, y : float or ndarray
             Position [m].
-        elbow : {"negative", "positive"}
-            Sign of q2 in the solution (both poses of Farah Table 3 have q2 < 0).
+        elbow : {-1, 1}
+            Sign of q2 in the solution (default -1: both poses of Farah Table 3 have q2 < 0;
+            same convention as the two-link plant).
 
         Returns
         -------
@@ -330,8 +351,8 @@ class ScaraS600(Plant):
             A point outside the annulus |L1 - L2| <= r <= L1 + L2, or a bad ``elbow``.
         """
         p = self.params
-        if elbow not in ("negative", "positive"):
-            raise OptionError(f"scara-s600: elbow must be 'negative' or 'positive', got {elbow!r}")
+        if elbow not in (1, -1):
+            raise OptionError(f"scara-s600: elbow must be 1 or -1 (sign of q2), got {elbow!r}")
         x = np.asarray(x, float)
         y = np.asarray(y, float)
         r2 = x**2 + y**2
@@ -342,7 +363,7 @@ class ScaraS600(Plant):
             raise OptionError(f"scara-s600: point(s) out of reach: distance {np.atleast_1d(r).tolist()} m "
                               f"outside [{abs(p.L1 - p.L2):.6f}, {p.L1 + p.L2:.6f}] m")
         c2 = np.clip(c2, -1.0, 1.0)
-        s2 = np.sqrt(1.0 - c2**2) * (1.0 if elbow == "positive" else -1.0)
+        s2 = np.sqrt(1.0 - c2**2) * float(elbow)
         q2 = np.arctan2(s2, c2)
         q1 = np.arctan2(y, x) - np.arctan2(p.L2 * s2, p.L1 + p.L2 * c2)
         q1 = np.angle(np.exp(1j * q1))  # wrap to (-pi, pi]

@@ -192,6 +192,18 @@ def test_nominal_is_table_9_3_analytical():
     assert nom["m3gx3c"] == (835.0, "N*m") and nom["m3gl2_m2gx2c"][0] == 4030.0
 
 
+def test_closed_form_accelerations_match_generic_solve():
+    from flexid.plants.base import Plant
+
+    kuka = get_plant("kuka-ir161")
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q, qd, u = rng.normal(size=4) * [50, 50, 1, 1], rng.normal(size=4), rng.normal(size=2) * 10
+        sgn = rng.uniform(-1, 1, 4)
+        assert kuka.accelerations(q, qd, u, sgn) == pytest.approx(Plant.accelerations(kuka, q, qd, u, sgn), rel=1e-8)
+        assert kuka.accelerations(q, qd, u) == pytest.approx(Plant.accelerations(kuka, q, qd, u), rel=1e-8)
+
+
 def test_bad_parameters_raise():
     with pytest.raises(OptionError, match="unknown parameter.*Kj4"):
         get_plant("kuka-ir161", Kj4=1.0)

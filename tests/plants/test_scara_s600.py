@@ -130,12 +130,12 @@ def test_forward_kinematics_against_table_3():
     assert (x, y) == pytest.approx((0.275019, 0.324489), abs=1e-12)
 
 
-@pytest.mark.parametrize("elbow,sign", [("negative", -1.0), ("positive", 1.0)])
-def test_kinematics_round_trip(elbow, sign):
+@pytest.mark.parametrize("elbow", [-1, 1])
+def test_kinematics_round_trip(elbow):
     scara = get_plant("scara-s600")
     rng = np.random.default_rng(3)
     q1 = rng.uniform(-3.0, 3.0, 50)
-    q2 = sign * rng.uniform(0.05, 3.0, 50)
+    q2 = elbow * rng.uniform(0.05, 3.0, 50)
     x, y = scara.forward_kinematics(q1, q2)
     r1, r2 = scara.inverse_kinematics(x, y, elbow=elbow)
     assert r2 == pytest.approx(q2, abs=1e-9)
@@ -143,7 +143,7 @@ def test_kinematics_round_trip(elbow, sign):
     # scalar in, scalar out; independent check of the reach: |tip| from the law of cosines
     xs, ys = scara.forward_kinematics(0.0, 1.0)
     assert math.hypot(xs, ys) == pytest.approx(math.sqrt(L1**2 + L2**2 + 2 * L1 * L2 * math.cos(1.0)))
-    assert float(scara.inverse_kinematics(xs, ys, elbow="positive")[1]) == pytest.approx(1.0)
+    assert float(scara.inverse_kinematics(xs, ys, elbow=1)[1]) == pytest.approx(1.0)
 
 
 def test_measure_currents_and_tip():
@@ -161,6 +161,18 @@ def test_measure_currents_and_tip():
     assert out["y_tip"] == pytest.approx(L1 * np.sin(th) + L2 * np.cos(th))
 
 
+def test_closed_form_accelerations_match_generic_solve():
+    from flexid.plants.base import Plant
+
+    scara = get_plant("scara-s600")
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        q, qd, u = rng.normal(size=4), rng.normal(size=4), rng.normal(size=2) * 10
+        sgn = rng.uniform(-1, 1, 4)
+        assert scara.accelerations(q, qd, u, sgn) == pytest.approx(Plant.accelerations(scara, q, qd, u, sgn), rel=1e-9)
+        assert scara.accelerations(q, qd, u) == pytest.approx(Plant.accelerations(scara, q, qd, u), rel=1e-9)
+
+
 def test_bad_inputs_raise():
     with pytest.raises(OptionError, match="unknown parameter.*L3"):
         get_plant("scara-s600", L3=0.1)
@@ -170,6 +182,6 @@ def test_bad_inputs_raise():
     with pytest.raises(OptionError, match="out of reach"):
         scara.inverse_kinematics(1.0, 0.0)
     with pytest.raises(OptionError, match="elbow must be"):
-        scara.inverse_kinematics(0.3, 0.2, elbow="up")
+        scara.inverse_kinematics(0.3, 0.2, elbow=0)
     with pytest.raises(OptionError, match="pose must be"):
         scara.equilibrium([0.1])
