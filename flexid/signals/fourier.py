@@ -234,9 +234,9 @@ def per_period_coefficients(x: np.ndarray, freq_hz: float, fs: float, start: int
         Period ``i`` spans samples ``[start + round(i P), start + round((i+1) P))`` with
         ``P = fs/f``, and uses the same time origin ``start`` as
         :func:`fourier_coefficient`, so a steady sine gives the same value in every
-        period (exactly when ``P`` is an integer, else within the leakage bound
-        ``A/(2 m_i cos(pi f/fs))`` of :func:`integer_periods`, ``m_i`` the period's
-        samples). The mean over periods approximates :func:`fourier_coefficient`;
+        period (exactly when ``P`` is an integer; otherwise both ends of a period are
+        rounded, the window misses ``P`` by less than one sample and the leakage is
+        below ``A/m_i``, ``m_i`` the period's samples). The mean over periods approximates :func:`fourier_coefficient`;
         the spread estimates its noise (``var(mean) = var(periods)/p``).
     """
     freq_hz, fs = _check_freq(freq_hz, fs, "per_period_coefficients")
