@@ -1,0 +1,173 @@
+"""Small dense linear-algebra helpers shared by the identification pipelines.
+
+* :func:`tsqr_r` -- the R factor of a tall matrix given as row blocks (blocked "TSQR":
+  QR of each block stacked under the previous R), so an N x p regressor never has to
+  exist in one piece;
+* :func:`lstsq_from_r` -- least squares, rank and covariance from the R factor of
+  ``[A | b]``;
+* :func:`total_least_squares` / :func:`tls_from_r` -- total least squares by SVD (the
+  stepped-sine pipeline reuses these);
+* :func:`solve_scaled_spd` -- a symmetric positive (semi)definite solve after diagonal
+  equilibration, with the scaled condition number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+import numpy as np
+import scipy.linalg as sla
+
+from flexid.errors import IdentificationError
+
+__all__ = ["tsqr_r", "LstsqSolution", "lstsq_from_r", "TlsSolution", "tls_from_r", "total_least_squares",
+           "solve_scaled_spd"]
+
+
+def tsqr_r(blocks: Iterable[np.ndarray]) -> np.ndarray:
+    """R factor of the row-stacked blocks, shape (q, q) with q the number of columns.
+
+    Parameters
+    ----------
+    blocks : iterable of ndarray, each shape (m_i, q)
+        Row blocks of the tall matrix; any m_i >= 0.
+
+    Returns
+    -------
+    ndarray, shape (q, q)
+        Upper triangular ``R`` with ``R.T @ R == M.T @ M`` for the stacked matrix ``M``
+        (Householder accuracy; rows beyond ``min(m, q)`` are zero).
+    """
+    r: np.ndarray | None = None
+    q = None
+    for blk in blocks:
+        blk = np.asarray(blk, dtype=float)
+        q = blk.shape[1]
+        stacked = blk if r is None else np.vstack([r, blk])
+        if stacked.shape[0] == 0:
+            continue
+        rr = sla.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0]
+        r = rr[: min(rr.shape[0], q)]
+    if r is None or q is None:
+        raise IdentificationError("tsqr: no rows given")
+    out = np.zeros((q, q))
+    out[: r.shape[0]] = r
+    return out
+
+
+@dataclass(frozen=True)
+class LstsqSolution:
+    """Least-squares solution from an R factor.
+
+    Attributes
+    ----------
+    x : ndarray, shape (p,)
+        Minimum-norm solution.
+    rss : float
+        Residual sum of squares.
+    rank : int
+        Numerical rank of ``A``.
+    singular_values : ndarray, shape (p,)
+        Singular values of ``A`` (descending).
+    cov_unscaled : ndarray, shape (p, p)
+        ``pinv(A.T A)``; multiply by the noise variance for the covariance.
+    """
+
+    x: np.ndarray
+    rss: float
+    rank: int
+    singular_values: np.ndarray
+    cov_unscaled: np.ndarray
+
+
+def lstsq_from_r(r_aug: np.ndarray, *, rcond: float | None = None) -> LstsqSolution:
+    """Solve ``min |A x - b|`` given the R factor of ``[A | b]``, shape (p+1, p+1)."""
+    p = r_aug.shape[1] - 1
+    r11 = r_aug[:p, :p]
+    r12 = r_aug[:p, p]
+    u, s, vt = np.linalg.svd(r11)
+    tol = (rcond if rcond is not None else max(r11.shape) * np.finfo(float).eps) * (s[0] if s.size else 0.0)
+    rank = int(np.sum(s > tol))
+    sinv = np.zeros_like(s)
+    sinv[:rank] = 1.0 / s[:rank]
+    x = vt.T @ (sinv * (u.T @ r12))
+    res_extra = r12 - r11 @ x
+    rss = float(r_aug[p, p] ** 2 + res_extra @ res_extra)
+    cov = (vt.T * sinv**2) @ vt
+    return LstsqSolution(x, rss, rank, s, cov)
+
+
+@dataclass(frozen=True)
+class TlsSolution:
+    """Total-least-squares solution of ``A x ~ b``.
+
+    Attributes
+    ----------
+    x : ndarray, shape (p,)
+    singular_values : ndarray, shape (p+1,)
+        Of ``[A | b]``, descending; the last one measures the misfit.
+    cov_unscaled : ndarray, shape (p, p)
+        ``(1 + |x|^2) (A.T A - s_min^2 I)^-1``; times ``s_min^2 / (m - p)`` this is the
+        first-order (errors-in-variables) covariance of ``x``.
+    """
+
+    x: np.ndarray
+    singular_values: np.ndarray
+    cov_unscaled: np.ndarray
+
+
+def tls_from_r(r_aug: np.ndarray) -> TlsSolution:
+    """TLS from the R factor of ``[A | b]`` (same right singular vectors), shape (p+1, p+1)."""
+    p = r_aug.shape[1] - 1
+    _, s, vt = np.linalg.svd(r_aug)
+    v = vt[-1]
+    if abs(v[p]) < 1e-14 * np.linalg.norm(v):
+        raise IdentificationError("total least squares: the smallest singular vector has no b component "
+                                  "(the problem has no TLS solution; use the qr solver)")
+    x = -v[:p] / v[p]
+    ata = r_aug[:p, :p].T @ r_aug[:p, :p]
+    m = ata - s[-1] ** 2 * np.eye(p)
+    try:
+        cov = (1.0 + x @ x) * np.linalg.inv(m)
+    except np.linalg.LinAlgError:
+        cov = np.full((p, p), np.nan)
+    return TlsSolution(x, s, cov)
+
+
+def total_least_squares(a: np.ndarray, b: np.ndarray) -> TlsSolution:
+    """Total least squares of ``A x ~ b`` by SVD of ``[A | b]``.
+
+    Parameters
+    ----------
+    a : ndarray, shape (m, p)
+    b : ndarray, shape (m,)
+
+    Returns
+    -------
+    TlsSolution
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float).reshape(-1, 1)
+    return tls_from_r(tsqr_r([np.hstack([a, b])]))
+
+
+def solve_scaled_spd(g: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:
+    """Solve ``G x = h`` for symmetric positive definite ``G`` after equilibration.
+
+    Returns ``(x, kappa)`` with ``kappa`` the condition number of the equilibrated
+    ``G`` (``inf`` when it is singular). ``h`` may be shape (p,) or (p, k).
+    """
+    d = np.sqrt(np.diag(g))
+    if np.any(d == 0) or not np.all(np.isfinite(d)):
+        return np.full(np.shape(h), np.nan), float("inf")
+    gs = g / np.outer(d, d)
+    w = np.linalg.eigvalsh(gs)
+    kappa = float(w[-1] / w[0]) if w[0] > 0 else float("inf")
+    try:
+        c = sla.cho_factor(gs, check_finite=False)
+    except np.linalg.LinAlgError:
+        return np.full(np.shape(h), np.nan), float("inf")
+    hs = h / (d if np.ndim(h) == 1 else d[:, None])
+    x = sla.cho_solve(c, hs, check_finite=False)
+    return (x / d if np.ndim(h) == 1 else x / d[:, None]), kappa

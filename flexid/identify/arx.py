@@ -1,0 +1,1123 @@
+"""Time-domain least-squares ARX identification (thesis sec. 3.3.1, eq. 3.8-3.13; sec. 6.3.2).
+
+The model (eq. 3.11-3.13, with an input delay ``nk``)::
+
+    y(k) + a1 y(k-1) + ... + a_na y(k-na) = b0 u(k-nk) + ... + b_nb u(k-nk-nb) + e(k)
+
+is fitted to one experiment or several stacked (no regressor row crosses an experiment
+boundary), optionally after a Butterworth prefilter applied identically to input and
+output (:mod:`flexid.signals.filters`), with a-priori known coefficients moved to the
+left-hand side (e.g. the double-integrator denominator ``1 -2 1`` of thesis eq. 6.3).
+
+Solvers
+-------
+``"qr"`` (default)
+    Linear least squares to QR accuracy. For long records the normal matrix is built from
+    lagged dot products (no N x p matrix is formed) and the solution is refined with
+    residuals computed directly from the data until the correction is at round-off level
+    (iterative refinement, accurate to cond(Phi) * eps); badly conditioned problems fall
+    back to a blocked Householder QR (:func:`flexid.identify._linalg.tsqr_r`).
+``"tls"``
+    Total least squares of ``[Phi | y]`` (SVD of the blocked R factor).
+``"iv"``
+    Simplified refined instrumental variables (SRIV, Young): instruments from the
+    noise-free simulated model output, data and instruments prefiltered with ``1/A``,
+    iterated to convergence. Consistent under (white or coloured) output noise, where plain
+    least squares is biased.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import warnings
+from dataclasses import dataclass, replace
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+from scipy import signal as ss
+from scipy import stats
+
+from flexid.data.model import Experiment, Recording
+from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
+from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, tls_from_r, tsqr_r
+from flexid.lti import Mode, StateSpace, TransferFunction, roots_to_modes
+from flexid.results import Result, Table, input_ref
+from flexid.signals.filters import Prefilter, butterworth
+
+__all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
+
+SOLVERS = ("qr", "tls", "iv")
+_CHUNK = 65536
+_EPS = np.finfo(float).eps
+
+
+# ----------------------------------------------------------------------------- result
+@dataclass(frozen=True, eq=False)
+class ArxResult(Result):
+    """Result of :func:`fit_arx` / :func:`series_submodels` (method ``"arx"``).
+
+    All content lives in the :class:`flexid.results.Result` fields; this class adds
+    accessors. ``model`` is the discrete :class:`~flexid.lti.TransferFunction`
+    (ascending powers of ``z^-1``, ``dt`` in s).
+    """
+
+    @property
+    def tf(self) -> TransferFunction:
+        """The identified discrete transfer function."""
+        if not isinstance(self.model, TransferFunction):
+            raise OptionError(f"result '{self.name}': holds no transfer function")
+        return self.model
+
+    def ss(self) -> StateSpace:
+        """The model in controller canonical form (thesis eq. 3.8)."""
+        return self.tf.to_state_space()
+
+    def to_scipy(self):
+        """The model as :class:`scipy.signal.TransferFunction` (``dt`` set)."""
+        return self.tf.to_scipy()
+
+    def to_control(self):
+        """The model as a python-control transfer function."""
+        return self.tf.to_control()
+
+    def _gain(self, name: str) -> float | None:
+        t = self.tables.get("gains")
+        if t is None:
+            return None
+        for row in t.rows:
+            if row[0] == name:
+                return None if row[1] is None else float(row[1])
+        return None
+
+    @property
+    def dcgain(self) -> float | None:
+        """Gain at zero frequency [output units / input units] (None for an integrator)."""
+        return self._gain("dc_gain")
+
+    @property
+    def n_a(self) -> float | None:
+        """Acceleration feedforward gain N_a (thesis eq. 3.24-3.26) [input units * s^2 / output units].
+
+        None unless the denominator holds a double root at z = 1 (a double integrator).
+        """
+        return self._gain("N_a")
+
+
+# ----------------------------------------------------------------------------- checks
+def _int_opt(v: object, name: str, lo: int = 0) -> int:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+        raise OptionError(f"arx: {name} must be an integer >= {lo}, got {v!r}")
+    return int(v)
+
+
+def _first_row(na: int, nb: int, nk: int) -> int:
+    return max(na, nk + nb)
+
+
+def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int, nk: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ARX regressor matrix and target of eq. 3.13 for one record.
+
+    Parameters
+    ----------
+    y : array_like, shape (N,)
+        Output samples [output units].
+    u : array_like, shape (N,)
+        Input samples [input units].
+    na, nb, nk : int
+        Denominator order (>= 0), numerator order (>= 0; ``nb + 1`` coefficients
+        ``b0..b_nb``) and input delay in samples (>= 0).
+
+    Returns
+    -------
+    phi : ndarray, shape (N - k0, na + nb + 1)
+        Rows ``psi(k)^T = [-y(k-1) ... -y(k-na), u(k-nk) ... u(k-nk-nb)]`` for
+        ``k = k0 .. N-1`` with ``k0 = max(na, nk + nb)`` (no row reaches before the start).
+    target : ndarray, shape (N - k0,)
+        ``y(k)`` for the same rows.
+
+    Examples
+    --------
+    >>> phi, t = build_arx_regressor(np.arange(5.0), np.ones(5), na=1, nb=0, nk=1)
+    >>> phi.tolist(), t.tolist()
+    ([[-0.0, 1.0], [-1.0, 1.0], [-2.0, 1.0], [-3.0, 1.0]], [1.0, 2.0, 3.0, 4.0])
+    """
+    na = _int_opt(na, "na")
+    nb = _int_opt(nb, "nb")
+    nk = _int_opt(nk, "nk")
+    y = np.asarray(y, dtype=float).ravel()
+    u = np.asarray(u, dtype=float).ravel()
+    if y.shape != u.shape:
+        raise OptionError(f"arx regressor: y and u must have equal lengths, got {y.size} and {u.size}")
+    n = y.size
+    k0 = _first_row(na, nb, nk)
+    if n <= k0:
+        raise IdentificationError(f"arx regressor: {n} samples are too few for na={na}, nb={nb}, nk={nk} "
+                                  f"(the first row needs {k0} past samples)")
+    cols = [-y[k0 - i: n - i] for i in range(1, na + 1)] + [u[k0 - nk - j: n - nk - j] for j in range(nb + 1)]
+    phi = np.column_stack(cols) if cols else np.zeros((n - k0, 0))
+    return phi, y[k0:].copy()
+
+
+# ----------------------------------------------------------------------------- internals
+@dataclass(frozen=True)
+class _Seg:
+    """One experiment ready for fitting: (prefiltered) u, y and the first row used."""
+
+    name: str
+    u: np.ndarray
+    y: np.ndarray
+    k0: int
+    u_raw: np.ndarray
+    y_raw: np.ndarray
+
+    @property
+    def rows(self) -> int:
+        return self.y.size - self.k0
+
+
+class _Spec:
+    """Column bookkeeping: parameter order a1..a_na, b0..b_nb; free/fixed split."""
+
+    def __init__(self, na: int, nb: int, nk: int, fixed_den: np.ndarray | None, fixed_num: np.ndarray | None):
+        self.na, self.nb, self.nk = na, nb, nk
+        self.p = na + nb + 1
+        # column c: (signal 'y'|'u', lag, sign)
+        self.cols = [("y", i, -1.0) for i in range(1, na + 1)] + [("u", nk + j, 1.0) for j in range(nb + 1)]
+        theta = np.full(self.p, np.nan)
+        if fixed_den is not None:
+            theta[:na] = fixed_den[1:]
+        if fixed_num is not None:
+            theta[na:] = fixed_num
+        self.fixed_mask = np.isfinite(theta)
+        self.fixed_values = np.where(self.fixed_mask, theta, 0.0)
+        self.free = np.flatnonzero(~self.fixed_mask)
+        self.fixed = np.flatnonzero(self.fixed_mask)
+        self.names = tuple(f"a{i}" for i in range(1, na + 1)) + tuple(f"b{j}" for j in range(nb + 1))
+
+    def full(self, theta_free: np.ndarray) -> np.ndarray:
+        th = self.fixed_values.copy()
+        th[self.free] = theta_free
+        return th
+
+    def polys(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(num, den) in ascending powers of z^-1 (num with nk leading zeros)."""
+        den = np.concatenate([[1.0], theta[: self.na]])
+        num = np.concatenate([np.zeros(self.nk), theta[self.na:]])
+        return num, den
+
+
+def _view(seg: _Seg, which: str, lag: int) -> np.ndarray:
+    x = seg.y if which == "y" else seg.u
+    return x[seg.k0 - lag: x.size - lag]
+
+
+def _gram(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
+    """Normal matrix of [Phi | y] (p+1 square) from lagged dot products of views."""
+    cols = list(spec.cols) + [("y", 0, 1.0)]
+    q = len(cols)
+    g = np.zeros((q, q))
+    for seg in segs:
+        views = [_view(seg, w, lag) for (w, lag, _) in cols]
+        for i in range(q):
+            for j in range(i, q):
+                v = cols[i][2] * cols[j][2] * float(np.dot(views[i], views[j]))
+                g[i, j] += v
+                if i != j:
+                    g[j, i] += v
+    return g
+
+
+def _equation_error(seg: _Seg, spec: _Spec, theta: np.ndarray) -> np.ndarray:
+    """A(q) y - B(q) u over the rows k0..N-1, computed from the data directly."""
+    num, den = spec.polys(theta)
+    n = seg.y.size
+    r = np.convolve(seg.y, den)[seg.k0:n]
+    r -= np.convolve(seg.u, num)[seg.k0:n] if np.any(num) else 0.0
+    return r
+
+
+def _phi_t(seg: _Seg, spec: _Spec, r: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    out = np.empty(idx.size)
+    for m, c in enumerate(idx):
+        w, lag, sign = spec.cols[c]
+        out[m] = sign * float(np.dot(_view(seg, w, lag), r))
+    return out
+
+
+def _blocks(segs: Sequence[_Seg], spec: _Spec, cols_idx: np.ndarray, *, chunk: int = _CHUNK,
+            target: bool = True) -> Iterable[np.ndarray]:
+    """Row blocks of [Phi_free | y - Phi_fixed theta_fixed] (never the whole matrix)."""
+    for seg in segs:
+        n = seg.y.size
+        for s in range(seg.k0, n, chunk):
+            e = min(n, s + chunk)
+            blk = np.empty((e - s, cols_idx.size + (1 if target else 0)))
+            for m, c in enumerate(cols_idx):
+                w, lag, sign = spec.cols[c]
+                x = seg.y if w == "y" else seg.u
+                blk[:, m] = sign * x[s - lag: e - lag]
+            if target:
+                t = seg.y[s:e].copy()
+                for c in spec.fixed:
+                    w, lag, sign = spec.cols[c]
+                    x = seg.y if w == "y" else seg.u
+                    t -= spec.fixed_values[c] * sign * x[s - lag: e - lag]
+                blk[:, -1] = t
+            yield blk
+
+
+@dataclass(frozen=True)
+class _Solve:
+    theta_free: np.ndarray
+    cov_free: np.ndarray
+    rss: float
+    rank: int
+    cond: float
+    path: str
+    iterations: int = 0
+    converged: bool = True
+    residuals: tuple[np.ndarray, ...] = ()
+
+
+def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
+    f = spec.free
+    pf = f.size
+    dof = max(n_rows - pf, 1)
+    g = _gram(segs, spec)
+    gff = g[np.ix_(f, f)]
+    h0 = g[f, -1] - g[np.ix_(f, spec.fixed)] @ spec.fixed_values[spec.fixed]
+    x, kappa = solve_scaled_spd(gff, h0)
+    if np.isfinite(kappa) and kappa * _EPS < 1e-4 and np.all(np.isfinite(x)):
+        contraction = min(1.0, kappa * _EPS * 10 * pf)
+        rss = None
+        for it in range(8):
+            rs = [_equation_error(s, spec, spec.full(x)) for s in segs]
+            h = sum(_phi_t(s, spec, r, f) for s, r in zip(segs, rs))
+            d, _ = solve_scaled_spd(gff, h)
+            x = x + d
+            rss = float(sum(r @ r for r in rs)) - float(d @ h)
+            if np.linalg.norm(d) * contraction <= 1e-15 * max(np.linalg.norm(x), 1e-300):
+                break
+        w = np.linalg.eigvalsh(gff)
+        cond = float(math.sqrt(w[-1] / w[0])) if w[0] > 0 else float("inf")
+        ds = np.sqrt(np.diag(gff))
+        ginv = np.linalg.inv(gff / np.outer(ds, ds)) / np.outer(ds, ds)
+        rss = max(float(rss), 0.0)
+        return _Solve(x, rss / dof * ginv, rss, pf, cond, "normal equations + iterative refinement", it + 1)
+    # badly conditioned: blocked Householder QR
+    r = tsqr_r(_blocks(segs, spec, f))
+    sol = lstsq_from_r(r)
+    s = sol.singular_values
+    cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
+    return _Solve(sol.x, sol.rss / dof * sol.cov_unscaled, sol.rss, sol.rank, cond, "blocked QR (TSQR)")
+
+
+def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
+    f = spec.free
+    r = tsqr_r(_blocks(segs, spec, f))
+    sol = tls_from_r(r)
+    s_a = np.linalg.svd(r[: f.size, : f.size], compute_uv=False)
+    cond = float(s_a[0] / s_a[-1]) if s_a[-1] > 0 else float("inf")
+    rank = int(np.sum(s_a > s_a[0] * f.size * _EPS))
+    sigma2 = sol.singular_values[-1] ** 2 / max(n_rows - f.size, 1)
+    rss = float(sum(float(e @ e) for e in (_equation_error(sg, spec, spec.full(sol.x)) for sg in segs)))
+    return _Solve(sol.x, sigma2 * sol.cov_unscaled, rss, rank, cond, "total least squares (SVD)")
+
+
+def _stable_den(den: np.ndarray) -> np.ndarray:
+    """Denominator usable as a filter 1/A: roots reflected into the unit circle, |z| <= 0.9995."""
+    if den.size <= 1:
+        return den
+    roots = np.roots(den)
+    mag = np.abs(roots)
+    if np.all(mag < 0.9995):
+        return den
+    roots = np.where(mag > 1, 1 / np.conj(roots), roots)
+    mag = np.abs(roots)
+    roots = np.where(mag > 0.9995, roots * (0.9995 / np.maximum(mag, 1e-300)), roots)
+    return np.real(np.poly(roots))
+
+
+def _solve_iv(segs: Sequence[_Seg], spec: _Spec, n_rows: int, *, max_iter: int, tol: float) -> _Solve:
+    f = spec.free
+    pf = f.size
+    ls = _solve_ls(segs, spec, n_rows)
+    y_free = [c for c in f if spec.cols[c][0] == "y"]
+    if not y_free:  # denominator known: the regressors hold no output noise, LS is the IV estimate
+        return replace(ls, path="least squares (denominator fixed: regressors are noise free)")
+    x = ls.theta_free
+    converged = False
+    it = 0
+    for it in range(1, max_iter + 1):
+        num, den = spec.polys(spec.full(x))
+        fden = _stable_den(den)
+        zz = np.zeros((pf, pf))
+        zp = np.zeros((pf, pf))
+        zt = np.zeros(pf)
+        parts = []
+        for seg in segs:
+            xhat = ss.lfilter(num, den if np.all(np.abs(np.roots(den)) < 1) or den.size == 1 else fden, seg.u)
+            yf = ss.lfilter([1.0], fden, seg.y)
+            uf = ss.lfilter([1.0], fden, seg.u)
+            xf = ss.lfilter([1.0], fden, xhat)
+            phi, t = build_arx_regressor(yf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
+            zeta, _ = build_arx_regressor(xf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
+            skip = seg.k0 - _first_row(spec.na, spec.nb, spec.nk)
+            phi, t, zeta = phi[skip:], t[skip:], zeta[skip:]
+            t = t - phi[:, spec.fixed] @ spec.fixed_values[spec.fixed]
+            phi, zeta = phi[:, f], zeta[:, f]
+            zz += zeta.T @ zeta
+            zp += zeta.T @ phi
+            zt += zeta.T @ t
+            parts.append((phi, t))
+        try:
+            x_new = np.linalg.solve(zp, zt)
+        except np.linalg.LinAlgError:
+            raise IdentificationError("arx: the instrumental-variable normal matrix is singular "
+                                      "(instruments do not excite every parameter; lower na/nb or use --solver qr)") from None
+        step = np.linalg.norm(x_new - x)
+        x = x_new
+        if step <= tol * max(np.linalg.norm(x), 1e-300):
+            converged = True
+            break
+    res = tuple(t - phi @ x for phi, t in parts)
+    rss = float(sum(r @ r for r in res))
+    sigma2 = rss / max(n_rows - pf, 1)
+    zpi = np.linalg.inv(zp)
+    cov = sigma2 * zpi @ zz @ zpi.T
+    sv = np.linalg.svd(zp, compute_uv=False)
+    return _Solve(x, cov, rss, int(np.sum(sv > sv[0] * pf * _EPS)), ls.cond, "SRIV (simplified refined IV)",
+                  it, converged, res)
+
+
+# ----------------------------------------------------------------------------- uncertainty
+def _root_grad(root: complex, coeffs_poly: np.ndarray) -> np.ndarray:
+    """d root / d c_i for the monic-free polynomial sum c_i z^(n-i) (descending), shape (n+1,)."""
+    n = coeffs_poly.size - 1
+    dp = np.polyval(np.polyder(coeffs_poly), root) if n >= 1 else 0.0
+    powers = np.array([root ** (n - i) for i in range(n + 1)], dtype=complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return -powers / dp
+
+
+def _modes_with_stderr(poly_desc: np.ndarray, idx: np.ndarray, cov: np.ndarray, dt: float,
+                       fixed_root_tol: float = 1e-9) -> tuple[list[Mode], list[tuple[complex, float]]]:
+    """Modes of a polynomial whose coefficients ``poly_desc[k]`` (descending in z) are the
+    parameters ``idx[k]`` (-1 for a constant), with delta-method standard errors.
+
+    Returns modes and (root, root_stderr) of every root (for cancellation checks).
+    """
+    if poly_desc.size <= 1 or not np.any(poly_desc):
+        return [], []
+    lead = np.flatnonzero(poly_desc != 0)[0]
+    poly = poly_desc[lead:]
+    pidx = idx[lead:]
+    roots = np.roots(poly)
+    modes = roots_to_modes(roots, dt)
+    sub = np.where(pidx >= 0, pidx, 0)
+    csub = cov[np.ix_(sub, sub)] * np.outer(pidx >= 0, pidx >= 0)
+    out = []
+    rinfo = []
+    for r in roots:
+        gr = _root_grad(r, poly)
+        v = float(np.real(gr.real @ csub @ gr.real + gr.imag @ csub @ gr.imag)) if np.all(np.isfinite(gr)) else np.nan
+        rinfo.append((complex(r), math.sqrt(v) if v >= 0 else np.nan))
+    for m in modes:
+        r = m.root
+        gr = _root_grad(r, poly)
+        if not np.all(np.isfinite(gr)) or np.all(csub == 0):
+            fs = ds = (0.0 if np.all(csub == 0) else None)
+            out.append(replace(m, freq_hz_stderr=fs, damping_stderr=ds))
+            continue
+        s = np.log(r) / dt
+        gs = gr / (r * dt)  # d s / d c
+        wn = abs(s)
+        gw = np.real(np.conj(s) * gs) / wn
+        gz = -np.real(gs) / wn + s.real * np.real(np.conj(s) * gs) / wn**3
+        gf = gw / (2 * np.pi)
+        vf = float(gf @ csub @ gf)
+        vz = float(gz @ csub @ gz)
+        out.append(replace(m, freq_hz_stderr=math.sqrt(max(vf, 0.0)), damping_stderr=math.sqrt(max(vz, 0.0))))
+    return out, rinfo
+
+
+def _gains(num: np.ndarray, den: np.ndarray, num_idx: np.ndarray, den_idx: np.ndarray, cov: np.ndarray,
+           dt: float) -> dict[str, tuple[float | None, float | None]]:
+    """DC gain and N_a (eq. 3.26) with delta-method standard errors."""
+    p = cov.shape[0]
+
+    def var(grad: np.ndarray) -> float:
+        return float(grad @ cov @ grad)
+
+    out: dict[str, tuple[float | None, float | None]] = {}
+    bsum = float(num.sum())
+    asum = float(den.sum())
+    scale = max(np.abs(den).sum(), 1e-300)
+    gb = np.zeros(p)
+    for k, i in enumerate(num_idx):
+        if i >= 0:
+            gb[i] += 1.0
+    if abs(asum) > 1e-10 * scale:
+        dc = bsum / asum
+        g = gb / asum
+        for k, i in enumerate(den_idx):
+            if i >= 0:
+                g[i] -= dc / asum
+        out["dc_gain"] = (dc, math.sqrt(max(var(g), 0.0)))
+    else:
+        out["dc_gain"] = (None, None)
+    # N_a: deflate A by (1 - z^-1)^2 when it has a double root at z = 1
+    q, rem = np.polydiv(den[::-1], np.array([1.0, -2.0, 1.0])[::-1])
+    if den.size >= 3 and np.all(np.abs(rem) <= 1e-8 * scale):
+        # den(z^-1) = (1 - z^-1)^2 * a'(z^-1); q holds a' in descending powers of z^-1
+        a1 = float(np.sum(q))
+        if abs(bsum) > 0 and abs(a1) > 0:
+            inv_na = bsum / a1 / dt**2  # acceleration per input unit
+            na_val = 1.0 / inv_na
+            g = -na_val / bsum * gb
+            # dependence on free denominator coefficients through a'(1) = A''-deflated sum:
+            # A(1 - eps) expansions are second order; with a double root the free a's are
+            # constrained, so the usual case (fixed 1 -2 1) has zero denominator variance.
+            out["N_a"] = (na_val, math.sqrt(max(var(g), 0.0)))
+        else:
+            out["N_a"] = (None, None)
+    else:
+        out["N_a"] = (None, None)
+    return out
+
+
+# ----------------------------------------------------------------------------- diagnostics
+def _nrmse(y: np.ndarray, yhat: np.ndarray) -> float:
+    d = np.linalg.norm(y - np.mean(y))
+    if d == 0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / d))
+
+
+def _xcorr_stats(res: Sequence[np.ndarray], inp: Sequence[np.ndarray], max_lag: int) -> dict[str, Any]:
+    """Residual autocorrelation (Ljung-Box) and residual-input cross-correlation, pooled."""
+    n = sum(r.size for r in res)
+    r0 = sum(float(r @ r) for r in res)
+    u0 = sum(float(v @ v) for v in inp)
+    ac = np.zeros(max_lag + 1)
+    xc = np.zeros(2 * max_lag + 1)  # lags -M..M: sum e(k) u(k - tau)
+    for r, v in zip(res, inp):
+        m = r.size
+        for t in range(max_lag + 1):
+            if t < m:
+                ac[t] += float(r[t:] @ r[: m - t])
+        for j, t in enumerate(range(-max_lag, max_lag + 1)):
+            if abs(t) < m:
+                xc[j] += float(r[t:] @ v[: m - t]) if t >= 0 else float(r[: m + t] @ v[-t:])
+    rho = ac[1:] / r0 if r0 > 0 else np.zeros(max_lag)
+    rxu = xc / math.sqrt(r0 * u0) if r0 > 0 and u0 > 0 else np.zeros_like(xc)
+    lags = np.arange(1, max_lag + 1)
+    q = n * (n + 2) * float(np.sum(rho**2 / (n - lags)))
+    p_lb = float(stats.chi2.sf(q, max_lag))
+    bound = 1.96 / math.sqrt(n)
+    pos = rxu[max_lag:]
+    s_xu = n * float(np.sum(pos**2))
+    p_xu = float(stats.chi2.sf(s_xu, pos.size))
+    return {"rho": rho, "rxu": rxu, "ljung_box_q": q, "ljung_box_p": p_lb, "bound": bound,
+            "xcorr_p": p_xu, "n": n}
+
+
+def detect_saturation(x: np.ndarray, *, min_run: int = 3, ratio: float = 3.0) -> str | None:
+    """Describe a flat top (clipping / saturation) at an extreme of ``x``, or None.
+
+    A signal is flagged when it sits on its maximum (or minimum) for runs of at least
+    ``min_run`` samples and the extreme value holds ``ratio`` times more samples than the
+    neighbouring levels do on average (a smooth, merely quantised peak does not: the
+    arcsine distribution of a sine gives about 1.4).
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+
+    Returns
+    -------
+    str or None
+        E.g. ``"flat top at +200 (12 samples, longest run 5)"``.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    rng_ = float(np.ptp(x)) if x.size else 0.0
+    if rng_ == 0 or x.size < 10:
+        return None
+    tol = 1e-9 * rng_
+    diffs = np.diff(np.unique(x))
+    q = float(diffs[diffs > tol].min()) if np.any(diffs > tol) else rng_
+    found = []
+    for ext, sgn in ((float(x.max()), 1.0), (float(x.min()), -1.0)):
+        at = np.abs(x - ext) <= tol
+        n_ext = int(at.sum())
+        if n_ext < min_run:
+            continue
+        padded = np.concatenate([[0], at.astype(np.int8), [0]])
+        edges = np.flatnonzero(np.diff(padded))
+        runs = edges[1::2] - edges[::2]
+        longest = int(runs.max())
+        if longest < min_run:
+            continue
+        w = max(0.02 * rng_, 2 * q)
+        band = (sgn * (ext - x) > tol) & (sgn * (ext - x) <= w + tol)
+        levels = max(w / q, 1.0) if q < rng_ else 1.0
+        per_level = band.sum() / levels
+        if n_ext > ratio * max(per_level, 1.0):
+            found.append(f"flat top at {ext:+g} ({n_ext} samples, longest run {longest})")
+    return "; ".join(found) if found else None
+
+
+def _welch(segs: Sequence[_Seg], fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    nmin = min(s.y_raw.size for s in segs)
+    nper = int(min(4096, max(32, 2 ** int(math.floor(math.log2(max(nmin / 8, 32)))))))
+    nper = min(nper, nmin)
+    puu = pyy = puy = 0.0
+    n_avg = 0
+    f = np.zeros(0)
+    for s in segs:
+        f, a = ss.welch(s.u_raw, fs=fs, nperseg=nper)
+        _, b = ss.welch(s.y_raw, fs=fs, nperseg=nper)
+        _, c = ss.csd(s.u_raw, s.y_raw, fs=fs, nperseg=nper)
+        w = s.y_raw.size
+        puu = puu + w * a
+        pyy = pyy + w * b
+        puy = puy + w * c
+        n_avg += max(1, (s.y_raw.size - nper) // (nper // 2) + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = puy / puu
+        coh = np.abs(puy) ** 2 / (puu * pyy)
+    return f, h, np.nan_to_num(coh), np.asarray(puu, float), n_avg
+
+
+# ----------------------------------------------------------------------------- public fit
+def _as_experiments(experiments: Any, recording: Recording | None, what: str) -> list[Experiment]:
+    if experiments is None:
+        return []
+    if isinstance(experiments, Recording):
+        if len(experiments) != 1:
+            raise OptionError(f"arx: {what}: the recording holds {len(experiments)} experiments "
+                              f"({', '.join(experiments.experiments)}); name the ones to use")
+        return list(experiments)
+    if isinstance(experiments, (Experiment, str)):
+        experiments = [experiments]
+    out = []
+    for e in experiments:
+        if isinstance(e, str):
+            if recording is None:
+                raise OptionError(f"arx: {what}: experiment name {e!r} given without recording=")
+            out.append(recording.experiment(e))
+        elif isinstance(e, Experiment):
+            out.append(e)
+        else:
+            raise OptionError(f"arx: {what}: expected an Experiment or a name, got {type(e).__name__}")
+    return out
+
+
+def _signal(exp: Experiment, name: str, role: str) -> tuple[np.ndarray, str]:
+    try:
+        s = exp.signal(name)
+    except NotFoundError as e:
+        raise NotFoundError(f"arx: {role}: {e}") from None
+    v = s.values
+    if v.ndim != 1:
+        raise OptionError(f"arx: experiment '{exp.name}' signal '{name}' must be 1-D, got shape {v.shape}")
+    bad = ~np.isfinite(v)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise IdentificationError(f"arx: experiment '{exp.name}' signal '{name}' holds non-finite values "
+                                  f"({int(bad.sum())} samples, first {v[i]} at sample {i}); "
+                                  f"clean or cut the record before fitting")
+    return v, s.units
+
+
+def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float).ravel()
+    if a.size != n:
+        raise OptionError(f"arx: {name} must hold {n} coefficients (NaN = estimate), got {a.size}: {a.tolist()}")
+    if monic and a[0] != 1.0:
+        raise OptionError(f"arx: {name} must start with 1 (monic denominator), got {a[0]!r}")
+    if np.any(np.isinf(a)):
+        raise OptionError(f"arx: {name} must be finite (or NaN for free coefficients), got {a.tolist()}")
+    return a
+
+
+def _resolve_prefilter(prefilter: Any, fs: float) -> Prefilter | None:
+    if prefilter is None:
+        return None
+    if isinstance(prefilter, Prefilter):
+        if abs(prefilter.fs - fs) > 1e-9 * fs:
+            raise OptionError(f"arx: prefilter designed for fs={prefilter.fs:g} Hz, data sampled at {fs:g} Hz")
+        return prefilter
+    try:
+        order, cutoff = prefilter
+    except (TypeError, ValueError):
+        raise OptionError(f"arx: prefilter must be None, a Prefilter or (order, cutoff_hz), got {prefilter!r}") from None
+    return butterworth(order, cutoff, fs)
+
+
+def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str, output: str,
+            na: int, nb: int, nk: int = 1, prefilter: Prefilter | tuple[int, float] | None = None,
+            fixed_den: Sequence[float] | None = None, fixed_num: Sequence[float] | None = None,
+            solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
+            recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
+            iv_tol: float = 1e-10, max_lag: int = 25, coherence_min: float = 0.9,
+            name: str = "arx") -> ArxResult:
+    """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
+
+    Parameters
+    ----------
+    experiments : Experiment, sequence of Experiment or names, or Recording
+        Estimation data. Several experiments are stacked: each contributes rows
+        ``k = k0 .. N-1`` of its own, so no regressor row crosses a boundary. Names need
+        ``recording``; a Recording must hold exactly one experiment.
+    input, output : str
+        Signal names of ``u`` and ``y``; all experiments must hold both and share one
+        sample rate [Hz].
+    na, nb, nk : int
+        Denominator order (>= 0), numerator order (>= 0; coefficients ``b0..b_nb``) and
+        input delay [samples] (>= 0).
+    prefilter : Prefilter or (order, cutoff_hz) or None
+        Butterworth low-pass applied causally and identically to ``u`` and ``y`` of every
+        experiment (thesis: 2nd order, cutoff a little above the highest mode). Rows in
+        the filter's start transient are dropped.
+    fixed_den : sequence of float, shape (na + 1,), optional
+        Known denominator ``[1, a1, ..., a_na]``; NaN entries are estimated. Known terms
+        move to the left-hand side (thesis 6.3.2: ``[1, -2, 1]`` for a double integrator).
+    fixed_num : sequence of float, shape (nb + 1,), optional
+        Known numerator ``[b0, ..., b_nb]``; NaN entries are estimated.
+    solver : {"qr", "tls", "iv"}
+        See the module docstring. ``"iv"`` is the one to use under output noise.
+    validate_on : Experiment, sequence of Experiment or names, optional
+        Validation data (same signals): one-step and simulation NRMSE are reported as
+        ``validation_*`` fit entries.
+    recording : Recording, optional
+        Resolves experiment names and gives provenance (file, SHA-256).
+    diagnostics : bool
+        False skips the residual tests, fits, Welch check and warnings (timing runs).
+    iv_max_iter, iv_tol : int, float
+        SRIV iteration limit and relative step tolerance.
+    max_lag : int
+        Lags of the residual correlation tests.
+    coherence_min : float
+        Coherence above which the Welch FRF counts as reliable for the model check.
+    name : str
+        Result name.
+
+    Returns
+    -------
+    ArxResult
+        ``params`` a1..a_na, b0..b_nb (fixed ones with stderr 0), ``covariance``,
+        ``model`` (discrete TransferFunction), ``poles``/``zeros`` in Hz and damping with
+        delta-method stderr, ``tables["gains"]`` (DC gain, N_a), ``fit`` (NRMSE [%],
+        one-step and simulation, estimation and validation), ``diagnostics`` (condition
+        number, rank, residual tests, Welch deviation), ``warnings``.
+
+    Raises
+    ------
+    NotFoundError
+        Unknown experiment or signal (the message lists what exists).
+    OptionError
+        Bad orders, solver, coefficients, prefilter (cutoff above Nyquist) or sample rates.
+    IdentificationError
+        Too few samples, non-finite values, constant or not persistently exciting input.
+
+    Examples
+    --------
+    >>> from flexid.data import Experiment, Signal
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(500)
+    >>> y = ss.lfilter([0, 0.5], [1, -0.9], u)
+    >>> e = Experiment("e", "random", [Signal("u", u, "N*m"), Signal("y", y, "rad")], 100.0)
+    >>> r = fit_arx(e, input="u", output="y", na=1, nb=0, nk=1)
+    >>> np.round(r.values, 6).tolist()
+    [-0.9, 0.5]
+    """
+    na = _int_opt(na, "na")
+    nb = _int_opt(nb, "nb")
+    nk = _int_opt(nk, "nk")
+    if solver not in SOLVERS:
+        raise OptionError(f"arx: solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    _int_opt(max_lag, "max_lag", 1)
+    exps = _as_experiments(experiments, recording, "experiments")
+    if not exps:
+        raise OptionError("arx: no estimation experiment given")
+    vals = _as_experiments(validate_on, recording, "validate_on")
+    fs = exps[0].sample_rate
+    for e in exps + vals:
+        if not e.sample_rate or not (e.sample_rate > 0):
+            raise OptionError(f"arx: experiment '{e.name}' has no sample_rate")
+        if abs(e.sample_rate - fs) > 1e-9 * fs:
+            raise OptionError(f"arx: experiments must share one sample rate; '{exps[0].name}' has {fs:g} Hz, "
+                              f"'{e.name}' has {e.sample_rate:g} Hz")
+    dt = 1.0 / fs
+    fden = _coeffs(fixed_den, na + 1, "fixed_den", monic=True)
+    fnum = _coeffs(fixed_num, nb + 1, "fixed_num", monic=False)
+    spec = _Spec(na, nb, nk, fden, fnum)
+    if spec.free.size == 0:
+        raise OptionError("arx: every coefficient is fixed; nothing to estimate")
+    pf = _resolve_prefilter(prefilter, fs)
+    k0 = _first_row(na, nb, nk)
+    edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
+
+    def prepare(e: Experiment, role: str) -> _Seg:
+        u, uu = _signal(e, input, f"{role} input")
+        y, yu = _signal(e, output, f"{role} output")
+        kk = k0 + min(edge, e.n_samples // 4)
+        if e.n_samples - kk < spec.free.size + 1:
+            raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
+                                      f"na={na}, nb={nb}, nk={nk}" + (f" and the prefilter transient ({edge} samples)" if edge else "")
+                                      + f": need more than {kk + spec.free.size} samples")
+        if np.ptp(u) == 0:
+            raise IdentificationError(f"arx: input '{input}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
+                                      f"it excites nothing; use a random or swept excitation")
+        uf = pf.apply(u) if pf is not None else u
+        yf = pf.apply(y) if pf is not None else y
+        return _Seg(e.name, uf, yf, kk, u, y)
+
+    segs = [prepare(e, "experiment") for e in exps]
+    vsegs = [prepare(e, "validate_on") for e in vals]
+    units_u = exps[0].signal(input).units
+    units_y = exps[0].signal(output).units
+    n_rows = sum(s.rows for s in segs)
+    if n_rows <= spec.free.size:
+        raise IdentificationError(f"arx: {n_rows} regressor rows for {spec.free.size} unknowns; need more data")
+
+    # persistent excitation of the input block (exact linear dependence of the u lags)
+    ucols = [c for c in spec.free if spec.cols[c][0] == "u"]
+    if len(ucols) > 1:
+        gu = np.zeros((len(ucols), len(ucols)))
+        for s in segs:
+            vs = [_view(s, "u", spec.cols[c][1]) for c in ucols]
+            gu += np.array([[float(a @ b) for b in vs] for a in vs])
+        d = np.sqrt(np.diag(gu))
+        w = np.linalg.eigvalsh(gu / np.outer(d, d))
+        if w[0] <= 1e-11 * w[-1]:
+            order = int(np.sum(w > 1e-11 * w[-1]))
+            raise IdentificationError(f"arx: input '{input}' is not persistently exciting of order {len(ucols)} "
+                                      f"(the {len(ucols)} numerator regressors span only {order} dimensions); "
+                                      f"lower nb or use a richer excitation (random, swept sine)")
+
+    if solver == "qr":
+        sol = _solve_ls(segs, spec, n_rows)
+    elif solver == "tls":
+        sol = _solve_tls(segs, spec, n_rows)
+    else:
+        sol = _solve_iv(segs, spec, n_rows, max_iter=_int_opt(iv_max_iter, "iv_max_iter", 1), tol=iv_tol)
+
+    theta = spec.full(sol.theta_free)
+    p = spec.p
+    cov = np.zeros((p, p))
+    cov[np.ix_(spec.free, spec.free)] = sol.cov_free
+    num, den = spec.polys(theta)
+    model = TransferFunction(num, den, dt, input, output)
+
+    # poles / zeros with stderr; parameter index maps for the polynomials (descending z)
+    den_idx = np.array([-1] + list(range(na)))
+    num_idx = np.array([-1] * nk + list(range(na, p)))
+    poles, proots = _modes_with_stderr(den, den_idx, cov, dt)
+    zeros, zroots = _modes_with_stderr(np.trim_zeros(num, "f") if np.any(num) else num,
+                                       num_idx[np.flatnonzero(num)[0]:] if np.any(num) else num_idx, cov, dt)
+    gains = _gains(num, den, num_idx, den_idx, cov, dt)
+    uu_ = f"({units_u})" if any(c in units_u for c in "*/ ^") else units_u
+    bu = units_y if units_u == "1" else (f"{units_y}/{uu_}" if units_y != "1" else f"1/{uu_}")
+    units = tuple("1" for _ in range(na)) + tuple(bu for _ in range(nb + 1))
+    yu_ = f"({units_y})" if any(c in units_y for c in "*/ ^") else units_y
+    na_units = f"{units_u}*s^2/{yu_}" if units_y != "1" else f"{units_u}*s^2"
+    gtable = Table(("quantity", "value", "stderr", "units"),
+                   (("dc_gain", gains["dc_gain"][0], gains["dc_gain"][1], bu),
+                    ("N_a", gains["N_a"][0], gains["N_a"][1], na_units)))
+
+    warn: list[str] = []
+    diag: dict[str, Any] = {"condition_number": sol.cond, "rank": sol.rank, "n_parameters_free": int(spec.free.size),
+                            "n_rows": int(n_rows), "solver_path": sol.path}
+    if solver == "iv":
+        diag["iv_iterations"] = sol.iterations
+        diag["iv_converged"] = sol.converged
+        if not sol.converged:
+            warn.append(f"SRIV did not converge in {sol.iterations} iterations; the estimate may be poor")
+    fit: dict[str, float] = {}
+    settings: dict[str, Any] = {"input": input, "output": output, "na": na, "nb": nb, "nk": nk, "solver": solver,
+                                "prefilter": None if pf is None else {"order": pf.order, "cutoff_hz": pf.cutoff_hz},
+                                "fixed_den": None if fden is None else [None if np.isnan(v) else float(v) for v in fden],
+                                "fixed_num": None if fnum is None else [None if np.isnan(v) else float(v) for v in fnum],
+                                "fixed": [spec.names[i] for i in spec.fixed],
+                                "experiments": [e.name for e in exps], "validate_on": [e.name for e in vals],
+                                "sample_rate_hz": fs}
+    arrays: dict[str, np.ndarray] = {}
+    tables: dict[str, Table] = {"gains": gtable}
+    if sol.rank < spec.free.size:
+        warn.append(f"order too high: the regressor has rank {sol.rank} for {spec.free.size} unknowns "
+                    f"(na={na}, nb={nb}); the estimate is not unique, lower the orders")
+
+    if diagnostics:
+        _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output,
+                  exps, proots, zroots, poles, fit, diag, warn, arrays, tables)
+
+    for w in warn:
+        warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=2)
+    inputs = tuple(input_ref(recording, e.name) for e in exps + vals) if recording is not None else ()
+    return ArxResult(method="arx", names=spec.names, values=theta, units=units, covariance=cov,
+                     stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), settings=settings, inputs=inputs, model=model,
+                     poles=tuple(poles), zeros=tuple(zeros), fit=fit, diagnostics=diag, warnings=tuple(warn),
+                     tables=tables, arrays=arrays, name=name)
+
+
+def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
+              proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
+    num, den = model.num, model.den
+    stable = bool(np.all(np.abs(model.poles()) < 1.0)) if den.size > 1 else True
+    diag["stable"] = stable
+    rows = []
+    res_list, u_list = [], []
+    y_all, y1_all, ys_all = [], [], []
+    for s in segs:
+        e1 = _equation_error(s, spec, theta)
+        ysim = ss.lfilter(num, den, s.u)[s.k0:]
+        yt = s.y[s.k0:]
+        y_all.append(yt)
+        y1_all.append(yt - e1)
+        ys_all.append(ysim)
+        res_list.append(e1)
+        u_list.append(s.u[s.k0:])
+        rows.append((s.name, "estimation", _nrmse(yt, yt - e1), _nrmse(yt, ysim)))
+    if solver == "iv" and sol.residuals:
+        res_list = list(sol.residuals)
+        u_list = [s.u[s.k0:][-r.size:] for s, r in zip(segs, res_list)]
+    yc, y1c, ysc = (np.concatenate(a) for a in (y_all, y1_all, ys_all))
+    fit["nrmse_one_step_pct"] = _nrmse(yc, y1c)
+    fit["nrmse_simulation_pct"] = _nrmse(yc, ysc)
+    e_all = np.concatenate([r for r in res_list])
+    fit["rms_residual"] = float(np.sqrt(np.mean(e_all**2)))
+    if vsegs:
+        vy, v1, vs = [], [], []
+        for s in vsegs:
+            e1 = _equation_error(s, spec, theta)
+            ysim = ss.lfilter(num, den, s.u)[s.k0:]
+            yt = s.y[s.k0:]
+            vy.append(yt)
+            v1.append(yt - e1)
+            vs.append(ysim)
+            rows.append((s.name, "validation", _nrmse(yt, yt - e1), _nrmse(yt, ysim)))
+        vyc, v1c, vsc = (np.concatenate(a) for a in (vy, v1, vs))
+        fit["validation_nrmse_one_step_pct"] = _nrmse(vyc, v1c)
+        fit["validation_nrmse_simulation_pct"] = _nrmse(vyc, vsc)
+    tables["fit"] = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
+
+    m = int(min(max_lag, max(1, min(r.size for r in res_list) // 4)))
+    xs = _xcorr_stats(res_list, u_list, m)
+    diag["residual_whiteness_p"] = xs["ljung_box_p"]
+    diag["residual_ljung_box_q"] = xs["ljung_box_q"]
+    diag["residual_corr_bound"] = xs["bound"]
+    diag["residual_autocorr_max"] = float(np.max(np.abs(xs["rho"])))
+    diag["residual_autocorr_outside"] = int(np.sum(np.abs(xs["rho"]) > xs["bound"]))
+    diag["residual_input_xcorr_max"] = float(np.max(np.abs(xs["rxu"])))
+    diag["residual_input_xcorr_outside"] = int(np.sum(np.abs(xs["rxu"]) > xs["bound"]))
+    diag["residual_input_xcorr_p"] = xs["xcorr_p"]
+    diag["residual_max_lag"] = m
+    diag["residual_kind"] = "output error (SRIV)" if solver == "iv" else "equation error (one-step prediction)"
+    arrays["residual_autocorr"] = np.concatenate([[1.0], xs["rho"]])
+    arrays["residual_input_xcorr"] = xs["rxu"]
+    exact = fit["rms_residual"] <= 1e-9 * max(float(np.sqrt(np.mean(yc**2))), 1e-300)
+    if solver in ("qr", "tls") and not exact and xs["ljung_box_p"] < 0.01 and spec.free.size and \
+            any(spec.cols[c][0] == "y" for c in spec.free):
+        warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
+                    f"{xs['ljung_box_p']:.2g}), so the estimates are likely biased; try --solver iv")
+    if not exact and xs["xcorr_p"] < 0.01:
+        warn.append(f"residuals correlate with the input (p = {xs['xcorr_p']:.2g}): unmodelled dynamics; "
+                    f"check na, nb and nk")
+    if not stable:
+        warn.append("the identified model is unstable (a pole outside the unit circle); simulation fits diverge")
+
+    # nonparametric check: Welch FRF with coherence
+    f, h, coh, puu, n_avg = _welch(segs, fs)
+    hm = model.freqresp(f)
+    good = (coh >= coherence_min) & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dev = 20 * np.log10(np.abs(hm) / np.abs(h))
+    if np.any(good):
+        k = int(np.nanargmax(np.where(good, np.abs(dev), -np.inf)))
+        diag["welch_max_dev_db"] = float(np.abs(dev[k]))
+        diag["welch_max_dev_freq_hz"] = float(f[k])
+        diag["welch_band_hz"] = [float(f[good].min()), float(f[good].max())]
+    else:
+        diag["welch_max_dev_db"] = None
+        diag["welch_band_hz"] = None
+    diag["welch_coherence_min"] = coherence_min
+    diag["welch_nperseg"] = int(2 * (f.size - 1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        std = np.abs(h) * np.sqrt((1 - coh) / (2 * max(n_avg, 1) * coh))
+    tables["frf"] = Table(("freq_hz", "re", "im", "std", "quality", "distortion"),
+                          [(float(fi), float(hi.real), float(hi.imag), float(si), float(ci), None)
+                           for fi, hi, si, ci in zip(f, np.nan_to_num(h), np.nan_to_num(std, nan=np.inf), coh)])
+    arrays["welch_freq_hz"] = f
+    arrays["welch_frf"] = np.nan_to_num(h)
+    arrays["welch_coherence"] = coh
+    arrays["model_frf"] = hm
+
+    # poorly excited band: input power at each resonance
+    pmax = float(np.max(puu[1:])) if puu.size > 1 else 0.0
+    for mo in poles:
+        if mo.damping < 1 and 0 < mo.freq_hz < 0.95 * fs / 2 and pmax > 0:
+            rel = float(np.interp(mo.freq_hz, f, puu)) / pmax
+            if rel < 1e-4:
+                warn.append(f"poorly excited band: the input power at the {mo.freq_hz:.3g} Hz pole is "
+                            f"{10 * math.log10(max(rel, 1e-300)):.0f} dB below its peak; the mode is weakly determined")
+
+    # clipping / saturation
+    for e in exps:
+        for sig in (input, output):
+            msg = detect_saturation(e.signal(sig).values)
+            if msg:
+                warn.append(f"clipped or saturated signal: experiment '{e.name}' signal '{sig}' has a {msg}; "
+                            f"the data are not linear there (cut the clipped parts or lower the excitation)")
+
+    # near pole-zero cancellation
+    for pr, ps in proots:
+        for zr, zs in zroots:
+            if abs(pr) < 1e-6 or abs(zr) < 1e-6:
+                continue
+            d = abs(pr - zr)
+            tol = max(1e-8 * max(abs(pr), 1.0), 2.0 * ((ps if np.isfinite(ps) else 0.0) + (zs if np.isfinite(zs) else 0.0)))
+            if d <= tol:
+                fr = abs(np.log(pr)) * fs / (2 * np.pi)
+                warn.append(f"order too high: a pole and a zero near {fr:.3g} Hz cancel within their uncertainty "
+                            f"(|p - z| = {d:.2g}); lower na and nb")
+                break
+        else:
+            continue
+        break
+    if sol.cond > 1e10:
+        warn.append(f"the regressor is badly conditioned (condition number {sol.cond:.2g}); estimates are fragile")
+
+
+# ----------------------------------------------------------------------------- series models
+def series_submodels(h1: ArxResult | TransferFunction, h2: ArxResult | TransferFunction, *,
+                     prefilter: Prefilter | tuple[int, float] | None = None, name: str = "arx_series") -> ArxResult:
+    """Combine two identified submodels in series, H3 = H2 * H1 (thesis 6.3.2, eq. 6.3-6.5).
+
+    Each pole and zero is estimated once: H1 (input -> strain) carries the resonance,
+    H2 (strain -> motor angle, denominator known) the anti-resonance. The two estimates
+    are treated as independent (block-diagonal covariance).
+
+    Parameters
+    ----------
+    h1 : ArxResult or TransferFunction
+        First block (its input is the input of H3).
+    h2 : ArxResult or TransferFunction
+        Second block (its output is the output of H3); same ``dt``.
+    prefilter : Prefilter or (order, cutoff_hz), optional
+        The identification/measurement filter whose transfer function (eq. 6.5) is
+        appended: the model becomes ``Hf * H2 * H1`` (input -> filtered output).
+
+    Returns
+    -------
+    ArxResult
+        ``method = "arx.series"``; params ``H1.*`` and ``H2.*``; ``model`` the series
+        transfer function; poles and zeros of the blocks with their stderr (the prefilter's
+        with stderr 0); ``tables["gains"]`` with the DC gain and N_a of H3 (eq. 3.26);
+        ``stages`` the two block results.
+    """
+    blocks = []
+    for lab, h in (("H1", h1), ("H2", h2)):
+        if isinstance(h, ArxResult) or (isinstance(h, Result) and isinstance(h.model, TransferFunction)):
+            tf = h.model
+            cov = h.covariance if h.covariance is not None else np.zeros((h.values.size, h.values.size))
+            na = len(tf.den) - 1
+            nkk = int(np.argmax(tf.num != 0)) if np.any(tf.num) else 0
+            blocks.append((lab, tf, h, cov, na, nkk))
+        elif isinstance(h, TransferFunction):
+            blocks.append((lab, h, None, None, len(h.den) - 1, 0))
+        else:
+            raise OptionError(f"series_submodels: {lab} must be an ArxResult or a TransferFunction, got {type(h).__name__}")
+    (_, t1, r1, c1, na1, nk1), (_, t2, r2, c2, na2, nk2) = blocks
+    if t1.dt is None or t2.dt is None or abs(t1.dt - t2.dt) > 1e-12 * t1.dt:
+        raise OptionError(f"series_submodels: H1 and H2 must be discrete with one dt, got {t1.dt} and {t2.dt}")
+    dt = t1.dt
+    h3 = t2.series(t1)
+    names: list[str] = []
+    values: list[float] = []
+    units: list[str] = []
+    covs = []
+    offs = []
+    for lab, tf, r, c, _, _ in blocks:
+        offs.append(len(names))
+        if r is not None:
+            names += [f"{lab}.{n}" for n in r.names]
+            values += list(r.values)
+            units += list(r.units)
+            covs.append(c)
+    cov = np.zeros((len(names), len(names)))
+    o = 0
+    for c in covs:
+        cov[o:o + c.shape[0], o:o + c.shape[0]] = c
+        o += c.shape[0]
+    poles: list[Mode] = []
+    zeros: list[Mode] = []
+    for (lab, tf, r, c, na, nkk), off in zip(blocks, offs):
+        if r is not None and r.poles:
+            poles += list(r.poles)
+            zeros += list(r.zeros)
+        else:
+            poles += tf.pole_modes()
+            zeros += tf.zero_modes()
+    model = h3
+    pf = None
+    if prefilter is not None:
+        pf = _resolve_prefilter(prefilter, 1.0 / dt)
+        ftf = pf.transfer_function(input=h3.output, output=h3.output)
+        model = ftf.series(h3)
+        poles += [replace(m, freq_hz_stderr=0.0, damping_stderr=0.0) for m in ftf.pole_modes()]
+        zeros += [replace(m, freq_hz_stderr=0.0, damping_stderr=0.0) for m in ftf.zero_modes()]
+    poles.sort(key=lambda m: m.freq_hz)
+    zeros.sort(key=lambda m: m.freq_hz)
+    # gains of H3 (without the filter, whose DC gain is 1) by the delta method via finite steps
+    gains = _series_gains(blocks, offs, cov, dt, len(names))
+    gtable = Table(("quantity", "value", "stderr", "units"),
+                   (("dc_gain", gains["dc_gain"][0], gains["dc_gain"][1], ""),
+                    ("N_a", gains["N_a"][0], gains["N_a"][1], "")))
+    stages = tuple(r.replace(name=lab) for lab, _, r, _, _, _ in blocks if r is not None)
+    settings = {"h1": {"num": t1.num.tolist(), "den": t1.den.tolist()},
+                "h2": {"num": t2.num.tolist(), "den": t2.den.tolist()},
+                "prefilter": None if pf is None else {"order": pf.order, "cutoff_hz": pf.cutoff_hz},
+                "includes_prefilter": pf is not None, "dt": dt}
+    return ArxResult(method="arx.series", names=tuple(names), values=np.array(values), units=tuple(units),
+                     covariance=cov if names else None, settings=settings, model=model, poles=tuple(poles),
+                     zeros=tuple(zeros), tables={"gains": gtable}, stages=stages, name=name,
+                     inputs=tuple(i for _, _, r, _, _, _ in blocks if r is not None for i in r.inputs))
+
+
+def _series_gains(blocks, offs, cov, dt, p) -> dict[str, tuple[float | None, float | None]]:
+    def compute(vec: np.ndarray | None) -> tuple[float | None, float | None]:
+        tfs = []
+        for (lab, tf, r, _, na, nkk), off in zip(blocks, offs):
+            if r is None or vec is None:
+                tfs.append(tf)
+                continue
+            th = vec[off:off + r.values.size]
+            den = np.concatenate([[1.0], th[:na]])
+            num = np.concatenate([np.zeros(nkk), th[na:]])
+            tfs.append(TransferFunction(num, den, dt))
+        h3 = tfs[1].series(tfs[0])
+        g = _gains(h3.num, h3.den, np.full(h3.num.size, -1), np.full(h3.den.size, -1), np.zeros((0, 0)), dt)
+        return g["dc_gain"][0], g["N_a"][0]
+
+    base = np.array([v for (lab, tf, r, _, _, _) in blocks if r is not None for v in r.values]) if p else None
+    v0 = compute(base)
+    out: dict[str, tuple[float | None, float | None]] = {}
+    for k, key in enumerate(("dc_gain", "N_a")):
+        if v0[k] is None or base is None:
+            out[key] = (v0[k], None)
+            continue
+        grad = np.zeros(p)
+        for i in range(p):
+            h = 1e-7 * max(abs(base[i]), 1e-12)
+            b2 = base.copy()
+            b2[i] += h
+            vi = compute(b2)[k]
+            grad[i] = (vi - v0[k]) / h if vi is not None else np.nan
+        var = float(grad @ cov @ grad) if np.all(np.isfinite(grad)) else np.nan
+        out[key] = (v0[k], math.sqrt(var) if var >= 0 else None)
+    return out
