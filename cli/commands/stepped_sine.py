@@ -1,0 +1,109 @@
+"""``flexid frf``, ``flexid stepped-sine`` and ``flexid compare`` (thesis 3.3.2, fig. 6.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from cli import common
+
+
+def _experiments(rec, names: List[str]):
+    return [rec.experiment(n) for n in names]
+
+
+def _provenance(res, rec, names: List[str]):
+    from flexid.results import input_ref
+
+    return res.replace(inputs=tuple(input_ref(rec, n) for n in names))
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("frf")
+    def frf_cmd(
+        file: Path = typer.Argument(..., help="Recording (.h5)."),
+        experiment: List[str] = typer.Option(..., "--experiment", "-e",
+                                             help="A stepped_sine experiment, or several sine experiments (repeat)."),
+        input: str = typer.Option(..., "--input", help="Excitation signal."),
+        output_signal: List[str] = typer.Option(..., "--output", help="Response signal; repeat for several."),
+        settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
+                                                     help="Periods to discard per segment (default: convergence check)."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        out: Optional[Path] = typer.Option(None, "-o", help="Write the FRF result (.h5)."),
+    ) -> None:
+        """Measured frequency response (nonparametric FRF) of stepped-sine data."""
+        with common.run():
+            from flexid.data import read
+            from flexid.identify.stepped_sine import measure_frf
+
+            common.check_output(out, [file])
+            rec = read(file)
+            res = measure_frf(_experiments(rec, experiment), input=input, outputs=list(output_signal),
+                              settle_periods=settle_periods)
+            common.emit(_provenance(res, rec, experiment), json_out=json_out, output=out)
+
+    @app.command("stepped-sine")
+    def stepped_sine_cmd(
+        file: Path = typer.Argument(..., help="Recording (.h5)."),
+        experiment: List[str] = typer.Option(..., "--experiment", "-e",
+                                             help="A stepped_sine experiment, or several sine experiments (repeat)."),
+        input: str = typer.Option(..., "--input", help="Excitation signal."),
+        output_signal: str = typer.Option(..., "--output", help="Response signal."),
+        na: int = typer.Option(..., "--na", help="Denominator order."),
+        nb: int = typer.Option(..., "--nb", help="Numerator order."),
+        nk: int = typer.Option(0, "--nk", help="Delay [samples] (domain z)."),
+        domain: str = typer.Option("z", "--domain", help="z (discrete) or s (continuous)."),
+        dt: Optional[float] = typer.Option(None, "--dt", help="Model sample time [s] (default 1/sample_rate)."),
+        weighting: str = typer.Option("variance", "--weighting", help="none or variance."),
+        settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
+                                                     help="Periods to discard per segment (default: convergence check)."),
+        no_refine: bool = typer.Option(False, "--no-refine", help="Plain TLS (eq. 3.16), no SK/ML refinement."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        out: Optional[Path] = typer.Option(None, "-o", help="Write the model result (.h5)."),
+    ) -> None:
+        """FRF plus a TLS transfer-function fit with SK and maximum-likelihood refinement."""
+        with common.run():
+            from flexid.data import read
+            from flexid.identify.stepped_sine import fit_stepped_sine
+
+            common.check_output(out, [file])
+            rec = read(file)
+            res = fit_stepped_sine(_experiments(rec, experiment), input=input, output=output_signal, na=na, nb=nb,
+                                   nk=nk, domain=domain, dt=dt, weighting=weighting, settle_periods=settle_periods,
+                                   refine=not no_refine)
+            common.emit(_provenance(res, rec, experiment), json_out=json_out, output=out)
+
+    @app.command("compare")
+    def compare_cmd(
+        model: Path = typer.Argument(..., help="Model result file (.h5), e.g. from `flexid arx -o`."),
+        frf: Path = typer.Option(..., "--frf", help="FRF result file (.h5) from `flexid frf -o`."),
+        name: Optional[str] = typer.Option(None, "--name", help="Result in the model file (if it holds several)."),
+        output_signal: Optional[str] = typer.Option(None, "--output", help="Output of a multi-output FRF."),
+        min_quality: float = typer.Option(20.0, "--min-quality", help="Least output SNR [dB] of compared points."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        out: Optional[Path] = typer.Option(None, "-o", help="Write the comparison (.h5)."),
+    ) -> None:
+        """Compare an LTI model with a measured FRF: dB/degree errors and the confidence-band check."""
+        with common.run():
+            from flexid.identify.stepped_sine import compare_model_frf
+            from flexid.results import Result, input_ref, list_results
+
+            common.check_output(out, [model, frf])
+            m = Result.load(model, name) if name or len(list_results(model)) == 1 else _first_model(model)
+            f = Result.load(frf)
+            res = compare_model_frf(m, f, output=output_signal, min_quality_db=min_quality)
+            res = res.replace(inputs=(input_ref(model), input_ref(frf)))
+            common.emit(res, json_out=json_out, output=out)
+
+
+def _first_model(path: Path):
+    from flexid.errors import DataFormatError
+    from flexid.results import Result, list_results
+
+    for n in list_results(path):
+        r = Result.load(path, n)
+        if r.model is not None:
+            return r
+    raise DataFormatError(f"{path}: holds no result with an LTI model")

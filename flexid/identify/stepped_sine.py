@@ -1,0 +1,990 @@
+"""Stepped-sine frequency response and total-least-squares transfer-function fits.
+
+Thesis 3.3.2 (eq. 3.14-3.17), 6.3.2 (fig. 6.3) and 9.4.2.
+
+Three public functions, one per step:
+
+* :func:`measure_frf` -- the nonparametric FRF ``H(f_i) = Y_i / U_i`` (eq. 3.14) of a
+  ``stepped_sine`` experiment (one row of its segments table per frequency) or of
+  several ``sine`` experiments, with a noise variance, a 95 % confidence radius, a
+  quality (output SNR) and a harmonic distortion ratio per point (method ``"frf"``);
+* :func:`fit_frf` -- a transfer function ``H(z^-1)`` or ``H(s)`` fitted to it: the
+  homogeneous real TLS system of eq. 3.16 solved by SVD and scaled so the leading
+  denominator coefficient is 1, Sanathanan-Koerner iterations, then a weighted
+  nonlinear least-squares (maximum-likelihood for Gaussian FRF noise) step with the
+  per-point variances; parameter covariance from the Jacobian and delta-method
+  standard errors of every pole and zero frequency and damping (method
+  ``"stepped_sine"``);
+* :func:`compare_model_frf` -- any LTI model against a measured FRF: largest dB and
+  degree errors in the band of good points, and whether the model stays inside the
+  FRF's confidence band (the fig. 6.3 check, method ``"compare"``).
+
+:func:`fit_stepped_sine` chains the first two (the ``flexid stepped-sine`` command).
+
+How a segment is reduced (``measure_frf``)
+------------------------------------------
+The segment is cut into blocks of ``L = round(fs/f)`` samples (about one period; a
+whole number of periods ``round(m fs/f)`` with ``L >= 16`` at high frequencies). In
+each block the samples are fitted, by linear least squares, with a constant, a linear
+trend (``detrend``), and ``cos``/``sin`` at ``f``, ``2f`` and ``3f``. For a block of an
+exact whole number of periods and ``detrend="none"`` this is eq. 3.14's Fourier
+coefficient ``a + jb = 2/N sum x_k exp(-j w t_k)`` (convention of
+:mod:`flexid.signals.fourier`: ``x = a cos(w t) - b sin(w t)``); when ``fs/f`` is not
+an integer the least-squares fit has no leakage from the image frequency, the offset
+(e.g. a velocity with a free rigid-body mode) or a drift (an encoder angle), which
+a plain Fourier sum over a non-integer number of periods would pick up. Phases are
+referred to the segment start, so successive blocks of a steady response give the
+same coefficient. All blocks of all signals are one matrix product per signal and
+segment (a single pass over the data).
+
+Settling: the first ``settle`` blocks are discarded. By default ``settle`` is the
+first block after which the per-block ratio ``Y_q/U_q`` stays within
+``3.5 sigma + settle_tol |H|`` of the steady value (``sigma``: per-block spread of the
+later half, two passes); the chosen value is reported per point, in periods.
+
+Noise: with ``n`` used blocks, ``U = mean U_q``, ``Y = mean Y_q``, ``H = Y/U`` and the
+block residuals ``e_q = Y_q - H U_q``, ``var(H) = sum |e_q|^2 / (n (n - 1) |U|^2)``
+(the variance ``E|H - H0|^2`` of the complex value; each of re and im has half of it).
+Segments repeated at one frequency are combined by inverse-variance weighting; the
+variance is then the larger of the propagated one and the spread between repeats.
+The 95 % confidence region of a point is the circle of radius
+``sqrt(-ln(0.05) var(H))`` (circular complex Gaussian).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import warnings as _warnings
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from flexid.data import Experiment
+from flexid.errors import DataFormatError, FlexidWarning, IdentificationError, OptionError
+from flexid.lti import Mode, StateSpace, TransferFunction
+from flexid.results import Result, Table
+
+__all__ = [
+    "FrfResult",
+    "SteppedSineResult",
+    "measure_frf",
+    "fit_frf",
+    "fit_stepped_sine",
+    "compare_model_frf",
+]
+
+FRF_COLUMNS = ("freq_hz", "re", "im", "std", "quality", "distortion")
+_MIN_BLOCK = 16
+_HARMONICS = (1, 2, 3)
+
+
+# ====================================================================== result classes
+class FrfResult(Result):
+    """A measured frequency response (method ``"frf"``).
+
+    Everything lives in the base :class:`~flexid.results.Result` fields, so a saved and
+    reloaded plain ``Result`` works with :func:`fit_frf` and
+    :func:`compare_model_frf` as well. ``arrays`` holds (``K`` frequencies, ``m``
+    outputs, in ``settings["outputs"]`` order):
+
+    ``freq_hz`` (K,) [Hz]; ``frf`` (m, K) complex [output units / input units];
+    ``frf_var`` (m, K) variance ``E|dH|^2``; ``ci95_radius`` (m, K); ``quality_db``
+    (m, K) output SNR [dB]: fundamental power over the per-sample residual noise power;
+    ``coherence`` (m, K) the coherence equivalent of the per-block SNR, in [0, 1];
+    ``distortion`` (m, K) ``sqrt(|Y_2|^2 + |Y_3|^2)/|Y_1|``; ``input_distortion`` (K,);
+    ``nonlinear`` (m, K) 1 where distortion exceeds the limit; ``u_coef`` (K,) and
+    ``y_coef`` (m, K) complex Fourier coefficients; ``settle_periods`` (K,) periods
+    discarded (largest over repeats); ``periods_used`` (K,); ``n_segments`` (K,).
+    """
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        return tuple(self.settings.get("outputs", ()))
+
+    @property
+    def freq_hz(self) -> np.ndarray:
+        """Excitation frequencies [Hz], shape (K,)."""
+        return np.asarray(self.arrays["freq_hz"], float)
+
+    def response(self, output: str | None = None) -> np.ndarray:
+        """Complex FRF of one output, shape (K,)."""
+        return _frf_data(self, output)["frf"]
+
+    def std(self, output: str | None = None) -> np.ndarray:
+        """Standard deviation of the complex FRF value, shape (K,)."""
+        return np.sqrt(_frf_data(self, output)["var"])
+
+
+class SteppedSineResult(FrfResult):
+    """A transfer function fitted to a stepped-sine FRF (method ``"stepped_sine"``).
+
+    Besides the FRF arrays of :class:`FrfResult` (for the fitted output only):
+    ``model_frf`` (K,) complex, ``residual`` (K,) complex ``H - H_model``,
+    ``residual_normalized`` (K,) ``|H - H_model| / std``, ``fit_mask`` (K,) 1 for
+    the points used. ``params`` are the free coefficients (``a0 = 1`` not included).
+    """
+
+
+# ====================================================================== helpers
+def _check_kwargs(who: str, kwargs: Mapping[str, Any]) -> None:
+    if kwargs:
+        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))}")
+
+
+def _as_experiments(x: Any, who: str) -> list[Experiment]:
+    if isinstance(x, Experiment):
+        return [x]
+    if isinstance(x, (list, tuple)) and x and all(isinstance(e, Experiment) for e in x):
+        return list(x)
+    raise OptionError(f"{who}: expected an Experiment or a non-empty sequence of them, got {type(x).__name__}")
+
+
+def _segments_of(exp: Experiment, who: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int | None]:
+    """(frequency, start, stop, settle_periods attr) of a stepped_sine or sine experiment."""
+    if exp.kind == "stepped_sine":
+        seg = exp.segments
+        if seg is None or len(seg) == 0:
+            raise DataFormatError(f"{who}: experiment '{exp.name}' (kind 'stepped_sine') has no segments table "
+                                  f"(frequency, start, stop); one row per excitation frequency is required")
+        seg.validate(exp.n_samples, experiment=exp.name)
+        return (np.asarray(seg.frequency, float), np.asarray(seg.start, int), np.asarray(seg.stop, int),
+                seg.settle_periods)
+    if exp.kind == "sine":
+        f = exp.attrs.get("frequency")
+        try:
+            f = float(f)
+        except (TypeError, ValueError):
+            f = float("nan")
+        if not (math.isfinite(f) and f > 0):
+            raise DataFormatError(f"{who}: experiment '{exp.name}' (kind 'sine') needs attribute 'frequency' > 0 Hz, "
+                                  f"got {exp.attrs.get('frequency')!r}")
+        return np.array([f]), np.array([0]), np.array([exp.n_samples]), None
+    raise DataFormatError(f"{who}: experiment '{exp.name}' is kind '{exp.kind}'; an FRF needs kind 'stepped_sine' "
+                          f"with a segments table, or kind 'sine' experiments with attribute 'frequency'")
+
+
+def _block_layout(f: float, fs: float) -> tuple[int, float]:
+    """Block length [samples] and periods per block for frequency f."""
+    P = fs / f
+    m = max(1, math.ceil(_MIN_BLOCK / P))
+    L = max(int(round(m * P)), 2)
+    return L, L / P
+
+
+def _basis(L: int, f: float, fs: float, detrend: str) -> tuple[np.ndarray, list[int]]:
+    """Least-squares projector, shape (ncol, L), and the harmonics it holds."""
+    r = np.arange(L)
+    cols = []
+    if detrend in ("constant", "linear"):
+        cols.append(np.ones(L))
+    if detrend == "linear":
+        cols.append((r - (L - 1) / 2) / L)
+    harm = [h for h in _HARMONICS if h * f < 0.98 * fs / 2 or h == 1]
+    for h in harm:
+        ang = 2 * np.pi * ((r * (h * f / fs)) % 1.0)
+        cols.append(np.cos(ang))
+        cols.append(np.sin(ang))
+    B = np.column_stack(cols)
+    W = np.linalg.pinv(B, rcond=1e-10)  # (ncol, L)
+    return W, harm
+
+
+def _settle_blocks(Hq: np.ndarray, tol: float) -> int:
+    """First block after which the per-block ratios stay at the steady value.
+
+    Pass 1 finds the last block whose deviation from the steady value (mean of the
+    later blocks) exceeds ``3.5 sigma + tol |H|``. A lightly damped transient that has
+    just dropped below the per-block noise would still bias the average over the
+    remaining ``n`` blocks by about ``3.5 sigma tau / n`` (``tau`` its decay time in
+    blocks), so the decay rate is fitted to the deviations above the noise and the
+    settle point is moved on until the extrapolated transient is below
+    ``0.2 sigma / sqrt(n) + tol |H|``.
+    """
+    n = Hq.size
+    s = 0
+    ref = Hq.mean()
+    sig = 0.0
+    for _ in range(3):
+        tail = Hq[max(s, n // 2):]
+        ref = tail.mean()
+        sig = math.sqrt(float(np.mean(np.abs(tail - ref) ** 2))) if tail.size > 1 else 0.0
+        thresh = 3.5 * sig + tol * abs(ref) + 1e-300
+        over = np.nonzero(np.abs(Hq - ref) > thresh)[0]
+        s_new = int(over[-1]) + 1 if over.size else 0
+        if s_new == s:
+            break
+        s = s_new
+    if s >= 3:
+        dev = np.abs(Hq[:s] - ref)
+        thresh = 3.5 * sig + tol * abs(ref) + 1e-300
+        q = np.nonzero(dev > thresh)[0]
+        if q.size >= 3:
+            slope, icpt = np.polyfit(q.astype(float), np.log(dev[q]), 1)
+            if slope < 0:
+                target = 0.2 * sig / math.sqrt(max(n - s, 1)) + tol * abs(ref) + 1e-300
+                q_end = (math.log(target) - icpt) / slope
+                s = max(s, min(int(math.ceil(q_end)), max(s, n // 2)))
+    return s
+
+
+def _phasor(x: np.ndarray, W: np.ndarray, harm: list[int], L: int, Q: int, f: float, fs: float,
+            off: int) -> np.ndarray:
+    """Per-block complex coefficients (Q, H) of x (already the segment), phase origin = segment start."""
+    co = x[off:off + Q * L].reshape(Q, L) @ W.T  # (Q, ncol)
+    nh = len(harm)
+    ab = co[:, -2 * nh:]
+    c = ab[:, 0::2] - 1j * ab[:, 1::2]
+    k0 = off + np.arange(Q) * L
+    rot = np.exp(-2j * np.pi * ((np.outer(k0, np.asarray(harm)) * (f / fs)) % 1.0))
+    return c * rot
+
+
+# ====================================================================== measure_frf
+def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, outputs: str | Sequence[str],
+                settle_periods: int | None = None, settle_tol: float = 1e-3, detrend: str = "linear",
+                distortion_limit: float = 0.05, level: float = 0.95, **kwargs: Any) -> FrfResult:
+    """Nonparametric FRF from stepped-sine or sine experiments (thesis eq. 3.14).
+
+    Parameters
+    ----------
+    experiments : Experiment or sequence of Experiment
+        One ``stepped_sine`` experiment with its segments table, or several ``sine``
+        experiments (attribute ``frequency`` [Hz]); all with the same sample rate.
+        Segments (or experiments) at the same frequency are repeats and are combined.
+    input : str
+        Name of the excitation signal ``u``.
+    outputs : str or sequence of str
+        Name(s) of the response signal(s) ``y``.
+    settle_periods : int, optional
+        Periods to discard at the start of every segment. Default: the segments
+        table's ``settle_periods`` attribute if set, else a per-segment convergence
+        check (module docstring).
+    settle_tol : float
+        Relative deviation from the steady value [1] below which a block counts as
+        settled (default check only).
+    detrend : {"linear", "constant", "none"}
+        Offset/drift terms fitted in every block next to the sines.
+    distortion_limit : float
+        Harmonic-to-fundamental ratio [1] above which a point is flagged as dominated
+        by nonlinearity (e.g. Coulomb friction).
+    level : float
+        Confidence level of ``ci95_radius`` (the array keeps its name).
+
+    Returns
+    -------
+    FrfResult
+        Method ``"frf"``; table ``"frf"`` (one output) or ``"frf:<output>"`` with
+        columns ``freq_hz, re, im, std, quality, distortion`` (``quality`` is the
+        output SNR in dB); table ``"frf_points"`` with the settle periods, periods
+        used and repeats per point; arrays described in :class:`FrfResult`.
+
+    Raises
+    ------
+    DataFormatError
+        Wrong experiment kind, missing segments table, unknown signal, frequency at or
+        above Nyquist, mixed sample rates.
+    IdentificationError
+        A segment shorter than 2 periods after settling, zero input amplitude.
+    OptionError
+        Bad option values.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from flexid.data import Experiment, Signal
+    >>> fs, f = 1000.0, 10.0
+    >>> t = np.arange(2000) / fs
+    >>> u = np.sin(2 * np.pi * f * t)
+    >>> y = 0.5 * np.sin(2 * np.pi * f * t - 0.3)
+    >>> e = Experiment("s1", "sine", {"u": Signal("u", u, "N*m"), "y": Signal("y", y, "rad")},
+    ...                sample_rate=fs, attrs={"frequency": f})
+    >>> r = measure_frf(e, input="u", outputs="y", settle_periods=0)
+    >>> h = r.response()[0]
+    >>> bool(abs(abs(h) - 0.5) < 1e-9 and abs(np.angle(h) + 0.3) < 1e-9)
+    True
+    """
+    who = "measure_frf"
+    _check_kwargs(who, kwargs)
+    exps = _as_experiments(experiments, who)
+    outs = [outputs] if isinstance(outputs, str) else list(outputs)
+    if not outs or not all(isinstance(o, str) for o in outs):
+        raise OptionError(f"{who}: outputs must be a signal name or a non-empty list of names, got {outputs!r}")
+    if len(set(outs)) != len(outs):
+        raise OptionError(f"{who}: outputs must be distinct, got {outs}")
+    if not isinstance(input, str):
+        raise OptionError(f"{who}: input must be a signal name, got {input!r}")
+    if input in outs:
+        raise OptionError(f"{who}: input '{input}' is also listed as an output")
+    if settle_periods is not None and (isinstance(settle_periods, bool) or not isinstance(settle_periods, numbers.Integral)
+                                       or settle_periods < 0):
+        raise OptionError(f"{who}: settle_periods must be an integer >= 0 or None, got {settle_periods!r}")
+    if detrend not in ("linear", "constant", "none"):
+        raise OptionError(f"{who}: detrend must be 'linear', 'constant' or 'none', got {detrend!r}")
+    if not (isinstance(settle_tol, numbers.Real) and 0 < settle_tol < 1):
+        raise OptionError(f"{who}: settle_tol must be in (0, 1), got {settle_tol!r}")
+    if not (isinstance(distortion_limit, numbers.Real) and distortion_limit > 0):
+        raise OptionError(f"{who}: distortion_limit must be > 0, got {distortion_limit!r}")
+    if not (isinstance(level, numbers.Real) and 0 < level < 1):
+        raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
+
+    fs = exps[0].sample_rate
+    if not fs:
+        raise DataFormatError(f"{who}: experiment '{exps[0].name}' has no sample_rate")
+    for e in exps[1:]:
+        if e.sample_rate != fs:
+            raise DataFormatError(f"{who}: experiments must share one sample rate; '{exps[0].name}' has {fs:g} Hz, "
+                                  f"'{e.name}' has {e.sample_rate} Hz")
+    kinds = {e.kind for e in exps}
+    if len(exps) > 1 and kinds != {"sine"}:
+        raise DataFormatError(f"{who}: several experiments must all be kind 'sine' (got kinds {sorted(kinds)}); "
+                              f"a stepped_sine experiment is passed alone")
+
+    m = len(outs)
+    seg_rows: list[dict] = []
+    for e in exps:
+        freq, start, stop, settle_attr = _segments_of(e, who)
+        u_all = np.asarray(e.signal(input).values, float)
+        ys = [np.asarray(e.signal(o).values, float) for o in outs]
+        upeak = float(np.max(np.abs(u_all))) if u_all.size else 0.0
+        settle_opt = settle_periods if settle_periods is not None else settle_attr
+        for i, (f, s0, e0) in enumerate(zip(freq, start, stop)):
+            where = f"experiment '{e.name}' segment {i} ({f:g} Hz)" if e.kind == "stepped_sine" \
+                else f"experiment '{e.name}' ({f:g} Hz)"
+            if not (f < fs / 2):
+                raise DataFormatError(f"{who}: {where}: excitation frequency {f:g} Hz is at or above the Nyquist "
+                                      f"frequency {fs / 2:g} Hz (sample_rate {fs:g} Hz)")
+            seg_rows.append(_reduce_segment(u_all[s0:e0], [y[s0:e0] for y in ys], f, fs, settle_opt, settle_tol,
+                                            detrend, upeak, where, who))
+
+    # ---- group repeats by frequency
+    fr = np.array([r["f"] for r in seg_rows])
+    order = np.argsort(fr, kind="stable")
+    groups: list[list[int]] = []
+    for idx in order:
+        if groups and abs(fr[idx] - fr[groups[-1][0]]) <= 1e-9 * fr[idx]:
+            groups[-1].append(int(idx))
+        else:
+            groups.append([int(idx)])
+    K = len(groups)
+    freq_hz = np.array([fr[g[0]] for g in groups])
+    H = np.zeros((m, K), complex)
+    V = np.zeros((m, K))
+    qdb = np.zeros((m, K))
+    coh = np.zeros((m, K))
+    dist = np.zeros((m, K))
+    udist = np.zeros(K)
+    ucoef = np.zeros(K, complex)
+    ycoef = np.zeros((m, K), complex)
+    settle_out = np.zeros(K)
+    used_out = np.zeros(K)
+    nseg = np.zeros(K, int)
+    for k, g in enumerate(groups):
+        rows = [seg_rows[i] for i in g]
+        nseg[k] = len(rows)
+        settle_out[k] = max(r["settle_periods"] for r in rows)
+        used_out[k] = sum(r["periods_used"] for r in rows)
+        ucoef[k] = np.mean([r["U"] for r in rows])
+        udist[k] = np.mean([r["udist"] for r in rows])
+        for j in range(m):
+            h = np.array([r["H"][j] for r in rows])
+            v = np.array([r["var"][j] for r in rows])
+            w = 1.0 / np.maximum(v, 1e-300)
+            hm = np.sum(w * h) / np.sum(w)
+            vv = 1.0 / np.sum(w)
+            if len(rows) > 1:
+                vb = float(np.sum(np.abs(h - h.mean()) ** 2) / (len(rows) * (len(rows) - 1)))
+                vv = max(vv, vb)
+            H[j, k] = hm
+            V[j, k] = vv
+            qdb[j, k] = 10 * np.log10(np.mean([r["snr"][j] for r in rows]))
+            coh[j, k] = np.mean([r["coh"][j] for r in rows])
+            dist[j, k] = np.mean([r["dist"][j] for r in rows])
+            ycoef[j, k] = np.mean([r["Y"][j] for r in rows])
+    nonlin = (dist > distortion_limit).astype(np.int8)
+    radius = np.sqrt(-np.log(1 - level) * V)
+
+    warn: list[str] = []
+    for j, o in enumerate(outs):
+        bad = freq_hz[nonlin[j] > 0]
+        if bad.size:
+            warn.append(f"output '{o}': harmonic distortion above {distortion_limit:g} at {bad.size} point(s) "
+                        f"({', '.join(f'{b:.4g}' for b in bad[:8])}{' ...' if bad.size > 8 else ''} Hz): "
+                        f"nonlinearity (e.g. Coulomb friction) dominates there")
+    unsettled = [r["where"] for r in seg_rows if r["unsettled"]]
+    if unsettled:
+        warn.append(f"{len(unsettled)} segment(s) did not settle within half their length "
+                    f"(first: {unsettled[0]}); lengthen the segments or give settle_periods")
+    lowin = [r["where"] for r in seg_rows if r["u_snr"] < 100.0]
+    if lowin:
+        warn.append(f"{len(lowin)} segment(s) with input SNR below 20 dB (first: {lowin[0]}); the FRF is biased there")
+
+    tables = {}
+    for j, o in enumerate(outs):
+        rows = [(float(freq_hz[k]), float(H[j, k].real), float(H[j, k].imag), float(np.sqrt(V[j, k])),
+                 float(qdb[j, k]), float(dist[j, k])) for k in range(K)]
+        tables["frf" if m == 1 else f"frf:{o}"] = Table(FRF_COLUMNS, rows)
+    tables["frf_points"] = Table(("freq_hz", "settle_periods", "periods_used", "n_segments"),
+                                 [(float(freq_hz[k]), float(settle_out[k]), float(used_out[k]), int(nseg[k]))
+                                  for k in range(K)])
+    arrays = {"freq_hz": freq_hz, "frf": H, "frf_var": V, "ci95_radius": radius, "quality_db": qdb,
+              "coherence": coh, "distortion": dist, "input_distortion": udist, "nonlinear": nonlin,
+              "u_coef": ucoef, "y_coef": ycoef, "settle_periods": settle_out, "periods_used": used_out,
+              "n_segments": nseg}
+    units = {"input": exps[0].signal(input).units, "outputs": [exps[0].signal(o).units for o in outs]}
+    settings = {"input": input, "outputs": outs, "settle_periods": settle_periods, "settle_tol": settle_tol,
+                "detrend": detrend, "distortion_limit": distortion_limit, "level": level, "sample_rate": fs,
+                "experiments": [e.name for e in exps], "units": units}
+    diagnostics = {"n_points": K, "n_segments": len(seg_rows), "n_nonlinear": int(nonlin.sum()),
+                   "min_quality_db": float(qdb.min()), "max_settle_periods": float(settle_out.max())}
+    return FrfResult(method="frf", settings=settings, diagnostics=diagnostics, warnings=tuple(warn), tables=tables,
+                     arrays=arrays)
+
+
+def _distortion(cq: np.ndarray, c1: complex) -> float:
+    """Harmonic ratio sqrt(sum_h max(|C_h|^2 - 3 var C_h, 0)) / |C_1| of block coefficients (n, H), noise floor removed."""
+    if cq.shape[1] < 2 or abs(c1) == 0:
+        return float("nan")
+    n = cq.shape[0]
+    ch = cq[:, 1:]
+    m = ch.mean(0)
+    v = np.sum(np.abs(ch - m) ** 2, axis=0) / (n * (n - 1))
+    p = np.abs(m) ** 2 - 3.0 * v  # remove the noise floor (3x its expected power)
+    return float(np.sqrt(max(float(np.sum(p)), 0.0)) / abs(c1))
+
+
+def _reduce_segment(u: np.ndarray, ys: list[np.ndarray], f: float, fs: float, settle_opt: int | None,
+                    tol: float, detrend: str, upeak: float, where: str, who: str) -> dict:
+    n = u.size
+    L, ppb = _block_layout(f, fs)
+    P = fs / f
+    Q = n // L
+    if Q < 2:
+        raise IdentificationError(f"{who}: {where}: segment of {n} samples holds {n / P:.3g} periods; "
+                                  f"need at least 2 periods after settling")
+    W, harm = _basis(L, f, fs, detrend)
+    Uq = _phasor(u, W, harm, L, Q, f, fs, 0)
+    Yq = [_phasor(y, W, harm, L, Q, f, fs, 0) for y in ys]
+    if settle_opt is None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = max(_settle_blocks(y[:, 0] / Uq[:, 0], tol) if np.all(Uq[:, 0] != 0) else 0 for y in Yq)
+        unsettled = s > Q // 2
+        s = min(s, Q - 2)
+    else:
+        s = int(math.ceil(settle_opt / ppb - 1e-9))
+        unsettled = False
+    n_used = Q - s
+    periods_used = n_used * ppb
+    if n_used < 2 or periods_used < 2 - 1.0 / P:
+        raise IdentificationError(f"{who}: {where}: {max(periods_used, 0):.3g} periods left after discarding "
+                                  f"{s * ppb:.3g} settle periods (segment of {n} samples = {n / P:.3g} periods); "
+                                  f"need at least 2")
+    Uu = Uq[s:]
+    U = Uu[:, 0].mean()
+    if abs(U) <= 1e-9 * upeak or upeak == 0.0 or not np.isfinite(abs(U)):
+        raise IdentificationError(f"{who}: {where}: input amplitude at the excitation frequency is zero "
+                                  f"(|U| = {abs(U):.3g}, input peak {upeak:.3g}); every segment must be excited")
+    wc, ws = W[-2 * len(harm)], W[-2 * len(harm) + 1]
+    gain = float(wc @ wc + ws @ ws)  # E|e_c|^2 per unit white-noise variance
+    eu = Uu[:, 0] - U
+    u_snr = (abs(U) ** 2 / 2) / max(float(np.sum(np.abs(eu) ** 2)) / max(n_used - 1, 1) / gain, 1e-300)
+    res: dict[str, Any] = {"f": f, "U": U, "where": where, "unsettled": unsettled, "settle_periods": s * ppb,
+                           "periods_used": periods_used, "u_snr": u_snr,
+                           "udist": _distortion(Uu, U),
+                           "H": [], "var": [], "snr": [], "coh": [], "dist": [], "Y": []}
+    for yq in Yq:
+        yu = yq[s:]
+        Y = yu[:, 0].mean()
+        h = Y / U
+        e = yu[:, 0] - h * Uu[:, 0]
+        se2 = float(np.sum(np.abs(e) ** 2)) / (n_used - 1)  # per-block residual power
+        var = se2 / (n_used * abs(U) ** 2)
+        snr = (abs(Y) ** 2 / 2) / max(se2 / gain, 1e-300)
+        res["H"].append(h)
+        res["var"].append(max(var, 1e-300 * abs(h) ** 2 + 1e-300))
+        res["snr"].append(max(snr, 1e-30))
+        res["coh"].append(abs(Y) ** 2 / (abs(Y) ** 2 + se2) if (abs(Y) + se2) > 0 else 0.0)
+        res["dist"].append(_distortion(yu, Y))
+        res["Y"].append(Y)
+    return res
+
+
+# ====================================================================== FRF access
+def _frf_data(frf: Result, output: str | None = None) -> dict[str, np.ndarray]:
+    """freq, frf, var, quality, nonlinear of one output from an FRF-carrying result."""
+    who = "frf"
+    if not isinstance(frf, Result) or "frf" not in frf.arrays or "freq_hz" not in frf.arrays:
+        got = frf.method if isinstance(frf, Result) else type(frf).__name__
+        raise DataFormatError(f"{who}: expected a measured FRF (a result of measure_frf, method 'frf'), got {got!r}")
+    outs = list(frf.settings.get("outputs", []))
+    Hall = np.atleast_2d(np.asarray(frf.arrays["frf"]))
+    if output is None:
+        if Hall.shape[0] != 1:
+            raise OptionError(f"{who}: the FRF has {Hall.shape[0]} outputs ({', '.join(outs)}); name one with output=")
+        j = 0
+    else:
+        if output not in outs:
+            raise OptionError(f"{who}: the FRF has no output '{output}' (has: {', '.join(outs) or 'none'})")
+        j = outs.index(output)
+
+    def row(name: str, default: float) -> np.ndarray:
+        if name not in frf.arrays:
+            return np.full(Hall.shape[1], default)
+        return np.atleast_2d(np.asarray(frf.arrays[name]))[j]
+
+    return {"freq": np.asarray(frf.arrays["freq_hz"], float).ravel(), "frf": Hall[j].astype(complex),
+            "var": row("frf_var", np.nan).astype(float), "radius": row("ci95_radius", np.nan).astype(float),
+            "quality": row("quality_db", np.inf).astype(float), "nonlinear": row("nonlinear", 0).astype(bool),
+            "distortion": row("distortion", np.nan).astype(float),
+            "output": outs[j] if outs else "y", "j": j}
+
+
+# ====================================================================== fit_frf
+def _phi(freq_hz: np.ndarray, domain: str, dt: float | None, scale: float, powers: np.ndarray) -> np.ndarray:
+    """Basis (K, len(powers)): exp(-j w k dt) for z, (j w / scale)^k for s."""
+    w = 2 * np.pi * freq_hz
+    if domain == "z":
+        return np.exp(-1j * np.outer(w * dt, powers))
+    return (1j * w[:, None] / scale) ** powers[None, :]
+
+
+def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | None = None, nk: int = 0,
+            weighting: str = "variance", freq_scale: float | None = None, refine: bool = True,
+            sk_iterations: int = 20, output: str | None = None, band: tuple[float, float] | None = None,
+            exclude_nonlinear: bool = False, **kwargs: Any) -> SteppedSineResult:
+    """Fit ``H(z^-1)`` or ``H(s)`` to a measured FRF (thesis eq. 3.15-3.17, then refined).
+
+    Parameters
+    ----------
+    frf : FrfResult or Result
+        A measured FRF (:func:`measure_frf`, or a saved one reloaded with
+        ``Result.load``).
+    na, nb : int
+        Denominator and numerator orders. ``z``: ``A = 1 + a1 z^-1 + ... + a_na z^-na``,
+        ``B = z^-nk (b0 + b1 z^-1 + ... + b_nb z^-nb)`` (parameters ``b<nk+i>``).
+        ``s``: ``A = s^na + a_{na-1} s^{na-1} + ... + a0``,
+        ``B = b_nb s^nb + ... + b0`` (parameter ``a<k>``/``b<k>`` multiplies ``s^k``).
+    domain : {"z", "s"}
+        Discrete (sample time ``dt``) or continuous model.
+    dt : float, optional
+        Model sample time [s] for ``"z"``; default the FRF's ``1/sample_rate``.
+    nk : int
+        Pure delay [samples] in front of the numerator (``"z"`` only).
+    weighting : {"variance", "none"}
+        ``"variance"``: every point weighted by ``1/std`` (TLS, SK and the final
+        maximum-likelihood step); ``"none"``: equal weights.
+    freq_scale : float, optional
+        ``"s"`` only: the fit is done in ``s / freq_scale`` [rad/s] for conditioning;
+        default the largest excitation pulsation.
+    refine : bool
+        False: return the TLS solution of eq. 3.16 (no covariance). True (default):
+        Sanathanan-Koerner iterations, then weighted nonlinear least squares on
+        ``H_i - B/A`` with the per-point variances and a Jacobian covariance.
+    sk_iterations : int
+        Largest number of Sanathanan-Koerner iterations.
+    output : str, optional
+        Which output of a multi-output FRF.
+    band : (float, float), optional
+        Use only points with ``band[0] <= f <= band[1]`` [Hz].
+    exclude_nonlinear : bool
+        Drop points flagged as dominated by nonlinearity.
+
+    Returns
+    -------
+    SteppedSineResult
+        Method ``"stepped_sine"``; ``model`` (TransferFunction, leading denominator
+        coefficient 1); ``poles``/``zeros`` with delta-method standard errors of
+        frequency [Hz] and damping [1]; ``params`` and ``covariance`` of the free
+        coefficients; the FRF table and arrays, plus ``model_frf``, ``residual``,
+        ``residual_normalized``; ``fit`` (``rms_residual``, ``chi2_per_dof``,
+        ``max_rel_error_pct``); ``diagnostics`` (condition number of the TLS system,
+        SK iterations, optimiser status).
+
+    Raises
+    ------
+    IdentificationError
+        Fewer real equations (2 per frequency point) than unknowns, or a degenerate
+        solution.
+    OptionError
+        Bad option values.
+    """
+    who = "fit_frf"
+    _check_kwargs(who, kwargs)
+    for nm, v, lo in (("na", na, 1), ("nb", nb, 0), ("nk", nk, 0), ("sk_iterations", sk_iterations, 0)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+            raise OptionError(f"{who}: {nm} must be an integer >= {lo}, got {v!r}")
+    if domain not in ("z", "s"):
+        raise OptionError(f"{who}: domain must be 'z' or 's', got {domain!r}")
+    if weighting not in ("variance", "none"):
+        raise OptionError(f"{who}: weighting must be 'variance' or 'none', got {weighting!r}")
+    if domain == "s" and nk:
+        raise OptionError(f"{who}: nk (a delay in samples) only applies to domain 'z', got nk={nk}")
+    if domain == "s" and nb > na:
+        raise OptionError(f"{who}: domain 's' needs nb <= na (a proper model), got na={na}, nb={nb}")
+    d = _frf_data(frf, output)
+    fsr = frf.settings.get("sample_rate")
+    if domain == "z":
+        if dt is None:
+            if not fsr:
+                raise OptionError(f"{who}: domain 'z' needs dt [s] (the FRF has no sample_rate)")
+            dt = 1.0 / float(fsr)
+        if not (isinstance(dt, numbers.Real) and dt > 0):
+            raise OptionError(f"{who}: dt must be a sample time > 0 s, got {dt!r}")
+        dt = float(dt)
+    else:
+        dt = None
+    mask = np.isfinite(d["frf"])
+    if band is not None:
+        lo, hi = float(band[0]), float(band[1])
+        if not lo < hi:
+            raise OptionError(f"{who}: band must be (f_low, f_high) with f_low < f_high [Hz], got {band!r}")
+        mask &= (d["freq"] >= lo) & (d["freq"] <= hi)
+    if exclude_nonlinear:
+        mask &= ~d["nonlinear"]
+    if domain == "z" and np.any(d["freq"][mask] >= 0.5 / dt):
+        raise OptionError(f"{who}: FRF points at or above the model's Nyquist frequency {0.5 / dt:g} Hz (dt={dt:g} s)")
+    f = d["freq"][mask]
+    H = d["frf"][mask]
+    K = f.size
+    p = na + nb + 1
+    if 2 * K <= p:
+        raise IdentificationError(f"{who}: {K} frequency points give {2 * K} real equations for {p} unknowns "
+                                  f"(na + nb + 1 with na={na}, nb={nb}); need more points than "
+                                  f"{p / 2:g} or lower orders")
+    var = d["var"][mask]
+    if weighting == "variance":
+        if not np.all(np.isfinite(var) & (var > 0)):
+            raise OptionError(f"{who}: weighting 'variance' needs a positive variance at every point; "
+                              f"use weighting='none'")
+        wt = 1.0 / np.sqrt(var)
+    else:
+        wt = np.ones(K)
+    scale = 1.0
+    if domain == "s":
+        scale = float(freq_scale) if freq_scale is not None else float(2 * np.pi * f.max())
+        if not (math.isfinite(scale) and scale > 0):
+            raise OptionError(f"{who}: freq_scale must be > 0 rad/s, got {freq_scale!r}")
+    den_pow = np.arange(na + 1)
+    num_pow = np.arange(nb + 1) + (nk if domain == "z" else 0)
+    PA = _phi(f, domain, dt, scale, den_pow)   # (K, na+1)
+    PB = _phi(f, domain, dt, scale, num_pow)   # (K, nb+1)
+    lead = 0 if domain == "z" else na          # normalised denominator coefficient
+    free_a = [k for k in range(na + 1) if k != lead]
+
+    # ---- eq. 3.16: homogeneous TLS by SVD
+    M = np.hstack([PA * H[:, None], -PB]) * wt[:, None]
+    Mr = np.vstack([M.real, M.imag])
+    cn = np.linalg.norm(Mr, axis=0)
+    cn[cn == 0] = 1.0
+    _, sv, Vh = np.linalg.svd(Mr / cn, full_matrices=False)
+    theta = Vh[-1] / cn
+    cond = float(sv[0] / sv[-2]) if sv.size > 1 and sv[-2] > 0 else float("inf")
+    if abs(theta[lead]) < 1e-12 * np.abs(theta).max():
+        raise IdentificationError(f"{who}: the TLS solution has a zero leading denominator coefficient "
+                                  f"(na={na}, nb={nb}); try other orders")
+    theta = theta / theta[lead]
+    a = theta[:na + 1]
+    b = theta[na + 1:]
+    notes: list[str] = []
+    sk_done = 0
+    status = "tls"
+    cov_scaled = None
+    if refine:
+        # ---- Sanathanan-Koerner
+        for it in range(sk_iterations):
+            Aprev = PA @ a
+            w2 = wt / np.maximum(np.abs(Aprev), 1e-300)
+            Mf = np.hstack([PA[:, free_a] * H[:, None], -PB]) * w2[:, None]
+            rhs = -(PA[:, lead] * H) * w2
+            sol, *_ = np.linalg.lstsq(np.vstack([Mf.real, Mf.imag]), np.concatenate([rhs.real, rhs.imag]), rcond=None)
+            a_new = np.empty(na + 1)
+            a_new[lead] = 1.0
+            a_new[free_a] = sol[:na]
+            b_new = sol[na:]
+            change = np.linalg.norm(np.concatenate([a_new - a, b_new - b])) / max(np.linalg.norm(np.concatenate([a, b])), 1e-300)
+            a, b = a_new, b_new
+            sk_done = it + 1
+            if change < 1e-10:
+                break
+        # ---- weighted nonlinear least squares / ML
+        from scipy.optimize import least_squares
+
+        def model(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            aa = np.empty(na + 1)
+            aa[lead] = 1.0
+            aa[free_a] = x[:na]
+            A = PA @ aa
+            B = PB @ x[na:]
+            return A, B, aa
+
+        wr = wt * (math.sqrt(2.0) if weighting == "variance" else 1.0)
+
+        def fun(x: np.ndarray) -> np.ndarray:
+            A, B, _ = model(x)
+            r = wr * (H - B / A)
+            return np.concatenate([r.real, r.imag])
+
+        def jac(x: np.ndarray) -> np.ndarray:
+            A, B, _ = model(x)
+            dA = (B / A ** 2)[:, None] * PA[:, free_a]      # d(-G)/da = +B phi/A^2
+            dB = -(1.0 / A)[:, None] * PB                   # d(-G)/db = -phi/A
+            Jc = np.hstack([dA, dB]) * wr[:, None]
+            return np.vstack([Jc.real, Jc.imag])
+
+        x0 = np.concatenate([a[free_a], b])
+        sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+        x = sol.x
+        status = f"lm: {sol.message}"
+        J = jac(x)
+        r = fun(x)
+        dof = 2 * K - p
+        chi2 = float(r @ r) / dof
+        U_, S_, Vt_ = np.linalg.svd(J, full_matrices=False)
+        Sinv = np.where(S_ > S_[0] * 1e-14, 1.0 / np.maximum(S_, 1e-300), 0.0)
+        cov0 = (Vt_.T * Sinv ** 2) @ Vt_
+        factor = chi2 if weighting == "none" else max(1.0, chi2)
+        cov_scaled = cov0 * factor
+        if weighting == "variance" and chi2 > 2.0:
+            notes.append(f"chi-square per degree of freedom is {chi2:.3g} (> 2): the model does not explain the FRF "
+                         f"within its noise (order too low, nonlinearity); the covariance is scaled by it")
+        _, _, aa = model(x)
+        a = aa
+        b = x[na:]
+    # ---- back to physical coefficients
+    # scaled s-polynomials: A'(s') with s' = s/scale -> multiply by scale^na to make the s^na coefficient 1
+    if domain == "s":
+        sa = scale ** (na - den_pow).astype(float)
+        sb = scale ** (na - num_pow).astype(float)
+    else:
+        sa = np.ones(na + 1)
+        sb = np.ones(nb + 1)
+    a_phys = a * sa
+    b_phys = b * sb
+    Dsc = np.concatenate([sa[free_a], sb])
+    cov = None if cov_scaled is None else cov_scaled * np.outer(Dsc, Dsc)
+    outname = d["output"]
+    inname = frf.settings.get("input", "u")
+    if domain == "z":
+        num = np.concatenate([np.zeros(nk), b_phys])
+        tf = TransferFunction(num, a_phys, dt, inname, outname)
+        names = [f"a{k}" for k in free_a] + [f"b{k}" for k in num_pow]
+        units = ["1"] * na + ["1"] * (nb + 1)
+    else:
+        tf = TransferFunction(b_phys[::-1], a_phys[::-1], None, inname, outname)
+        names = [f"a{k}" for k in free_a] + [f"b{k}" for k in num_pow]
+        units = [f"s^{k - na}" for k in free_a] + [f"s^{k - na}" for k in num_pow]
+    values = np.concatenate([a_phys[free_a], b_phys])
+    # ---- modes with delta-method standard errors (in the fitted, scaled coordinates)
+    poles = _modes(a, range(na + 1), free_a, 0, cov_scaled, domain, dt, scale, lead_index=lead)
+    zeros = _modes(b, list(num_pow), list(range(nb + 1)), na, cov_scaled, domain, dt, scale, lead_index=None)
+    Gm = tf.freqresp(d["freq"])
+    resid = d["frf"] - Gm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rn = np.abs(resid) / np.sqrt(d["var"])
+        rel = np.abs(resid[mask]) / np.abs(d["frf"][mask])
+    fit = {"rms_residual": float(np.sqrt(np.mean(np.abs(resid[mask]) ** 2))),
+           "max_rel_error_pct": float(100 * rel.max())}
+    if refine:
+        fit["chi2_per_dof"] = chi2
+    diagnostics = {"tls_condition_number": cond, "n_points": int(K), "n_unknowns": int(p),
+                   "sk_iterations": int(sk_done), "optimizer": status, "domain": domain}
+    if domain == "s":
+        diagnostics["freq_scale_rad_s"] = scale
+    unstable = [m_.freq_hz for m_ in poles if m_.damping < 0]
+    if unstable:
+        notes.append(f"the fitted model has unstable pole(s) at {', '.join(f'{u:.4g}' for u in unstable)} Hz")
+    settings = {"na": na, "nb": nb, "nk": nk, "domain": domain, "dt": dt, "weighting": weighting,
+                "freq_scale": freq_scale, "refine": refine, "sk_iterations": sk_iterations, "output": outname,
+                "band": list(band) if band is not None else None, "exclude_nonlinear": exclude_nonlinear,
+                "input": inname, "outputs": [outname], "sample_rate": fsr,
+                "frf_settings": dict(frf.settings)}
+    j = d["j"]
+    arrays = {}
+    for k_, v_ in frf.arrays.items():
+        v_ = np.asarray(v_)
+        arrays[k_] = v_[j:j + 1] if (v_.ndim == 2) else v_
+    arrays.update({"model_frf": Gm, "residual": resid, "residual_normalized": rn, "fit_mask": mask.astype(np.int8)})
+    tables = {"frf": frf.tables.get("frf" if "frf" in frf.tables else f"frf:{outname}")} \
+        if ("frf" in frf.tables or f"frf:{outname}" in frf.tables) else {}
+    if "frf_points" in frf.tables:
+        tables["frf_points"] = frf.tables["frf_points"]
+    return SteppedSineResult(method="stepped_sine", names=tuple(names), values=values, units=tuple(units),
+                             covariance=cov, settings=settings, inputs=frf.inputs, model=tf, poles=tuple(poles),
+                             zeros=tuple(zeros), fit=fit, diagnostics=diagnostics,
+                             warnings=tuple(list(frf.warnings) + notes), tables=tables, arrays=arrays)
+
+
+def _modes(coef_asc: np.ndarray, powers: Sequence[int], free: Sequence[int], offset: int, cov: np.ndarray | None,
+           domain: str, dt: float | None, scale: float, lead_index: int | None) -> list[Mode]:
+    """Roots of a fitted polynomial as Modes, with delta-method standard errors.
+
+    ``coef_asc[i]`` multiplies ``x^powers[i]`` (x = z^-1 for "z", s' = s/scale for "s");
+    parameter ``offset + free.index(i)`` of ``cov`` is ``coef_asc[i]`` for ``i`` in ``free``.
+    """
+    c = np.asarray(coef_asc, float)
+    pw = np.asarray(list(powers))
+    if domain == "z":
+        # polynomial in z: sum c_i z^(pmax - p_i)
+        pmax = int(pw.max())
+        deg_of = pmax - pw
+    else:
+        deg_of = pw
+    deg = int(deg_of.max())
+    poly = np.zeros(deg + 1)
+    for ci, dg in zip(c, deg_of):
+        poly[deg - dg] += ci
+    nz = np.nonzero(np.abs(poly) > 0)[0]
+    if nz.size == 0:
+        return []
+    poly_t = poly[nz[0]:]
+    if poly_t.size < 2:
+        return []
+    roots = np.roots(poly_t)
+    dpoly = np.polyder(poly_t)
+    out: list[Mode] = []
+    for r in roots:
+        if r.imag < -1e-12 * max(1.0, abs(r)):
+            continue
+        if domain == "z" and abs(r) < 1e-9:
+            continue
+        dP = np.polyval(dpoly, r)
+        # dr/dc_i = -r^(deg_i) / P'(r)
+        g = np.zeros(0 if cov is None else cov.shape[0], complex)
+        if cov is not None and dP != 0:
+            for i, ci in enumerate(free):
+                g[offset + i] = -(r ** deg_of[ci]) / dP
+        if domain == "z":
+            s = np.log(complex(r)) / dt
+            ds = g / (r * dt)
+        else:
+            s = complex(r) * scale
+            ds = g * scale
+        wn = abs(s)
+        if wn == 0 or not np.isfinite(wn):
+            out.append(Mode(0.0, 1.0, complex(r) * (scale if domain == "s" else 1.0), None, None))
+            continue
+        zeta = -s.real / wn
+        fse = dse = None
+        if cov is not None and dP != 0:
+            gw = (s.real * ds.real + s.imag * ds.imag) / wn
+            gz = (-s.imag ** 2 * ds.real + s.real * s.imag * ds.imag) / wn ** 3
+            fse = float(math.sqrt(max(gw @ cov @ gw, 0.0)) / (2 * np.pi))
+            dse = float(math.sqrt(max(gz @ cov @ gz, 0.0)))
+        root = complex(r) if domain == "z" else complex(r) * scale
+        out.append(Mode(float(wn / (2 * np.pi)), float(zeta), root, fse, dse))
+    out.sort(key=lambda m_: m_.freq_hz)
+    return out
+
+
+# ====================================================================== convenience
+def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: str, output: str, na: int, nb: int,
+                     settle_periods: int | None = None, domain: str = "z", dt: float | None = None, nk: int = 0,
+                     weighting: str = "variance", freq_scale: float | None = None, refine: bool = True,
+                     **kwargs: Any) -> SteppedSineResult:
+    """:func:`measure_frf` then :func:`fit_frf` (what ``flexid stepped-sine`` runs).
+
+    Parameters are those of the two functions; ``kwargs`` go to :func:`fit_frf`
+    (``band``, ``exclude_nonlinear``, ``sk_iterations``).
+
+    Returns
+    -------
+    SteppedSineResult
+    """
+    frf = measure_frf(experiments, input=input, outputs=[output], settle_periods=settle_periods)
+    return fit_frf(frf, na=na, nb=nb, domain=domain, dt=dt, nk=nk, weighting=weighting, freq_scale=freq_scale,
+                   refine=refine, **kwargs)
+
+
+# ====================================================================== compare
+def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result, *, output: str | None = None,
+                      min_quality_db: float = 20.0, exclude_nonlinear: bool = True,
+                      band: tuple[float, float] | None = None, **kwargs: Any) -> Result:
+    """Compare an LTI model with a measured FRF (thesis fig. 6.3).
+
+    Parameters
+    ----------
+    model : TransferFunction, StateSpace or Result
+        The model (a result's ``model`` is used, e.g. ``Result.load("arx.h5")``). A
+        state-space model is compared from its input matching the FRF's input (or the
+        first) to the output matching the FRF's output (or the first).
+    frf : Result
+        A measured FRF (:func:`measure_frf` or a saved one).
+    output : str, optional
+        Which output of a multi-output FRF.
+    min_quality_db : float
+        Points with output SNR below this [dB] are outside the compared band.
+    exclude_nonlinear : bool
+        Leave out points flagged as dominated by nonlinearity.
+    band : (float, float), optional
+        Frequency band [Hz] to compare in.
+
+    Returns
+    -------
+    Result
+        Method ``"compare"``; ``fit``: ``max_mag_error_db``, ``max_phase_error_deg``,
+        ``rms_mag_error_db``, ``fraction_inside_ci95``; ``diagnostics``:
+        ``inside_confidence_band`` (every compared point inside its 95 % circle),
+        ``n_points``, ``band_hz``; table ``"compare"`` per point (freq_hz,
+        measured and model magnitude [dB] and phase [deg], errors, inside); arrays
+        ``freq_hz``, ``model_frf``, ``frf``, ``in_band``, ``inside``.
+    """
+    who = "compare_model_frf"
+    _check_kwargs(who, kwargs)
+    inputs: tuple = ()
+    if isinstance(model, Result):
+        if model.model is None:
+            raise DataFormatError(f"{who}: result '{model.name}' (method {model.method}) holds no LTI model")
+        inputs = model.inputs
+        model = model.model
+    if not isinstance(model, (TransferFunction, StateSpace)):
+        raise OptionError(f"{who}: model must be a TransferFunction, StateSpace or a result with a model, "
+                          f"got {type(model).__name__}")
+    d = _frf_data(frf, output)
+    f = d["freq"]
+    fs = frf.settings.get("sample_rate")
+    if model.dt is not None and np.any(f >= 0.5 / model.dt):
+        raise OptionError(f"{who}: FRF points at or above the model's Nyquist frequency {0.5 / model.dt:g} Hz")
+    if isinstance(model, TransferFunction):
+        G = model.freqresp(f)
+    else:
+        inn = frf.settings.get("input")
+        i = model.inputs.index(inn) if inn in getattr(model, "inputs", ()) else 0
+        o = model.outputs.index(d["output"]) if d["output"] in getattr(model, "outputs", ()) else 0
+        G = model.freqresp(f)[o, i]
+    H = d["frf"]
+    inb = np.isfinite(H) & (d["quality"] >= min_quality_db)
+    if exclude_nonlinear:
+        inb &= ~d["nonlinear"]
+    if band is not None:
+        inb &= (f >= float(band[0])) & (f <= float(band[1]))
+    if not inb.any():
+        raise IdentificationError(f"{who}: no FRF point has quality >= {min_quality_db:g} dB"
+                                  f"{' and no nonlinearity flag' if exclude_nonlinear else ''}; "
+                                  f"lower min_quality_db")
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = G / H
+        emag = 20 * np.log10(np.abs(ratio))
+        eph = np.degrees(np.angle(ratio))
+    radius = d["radius"]
+    inside = np.abs(G - H) <= radius
+    warn = []
+    if not np.all(np.isfinite(radius[inb])):
+        warn.append("the FRF has no confidence radius; 'inside' is False everywhere")
+    ib = inb
+    fit = {"max_mag_error_db": float(np.max(np.abs(emag[ib]))), "max_phase_error_deg": float(np.max(np.abs(eph[ib]))),
+           "rms_mag_error_db": float(np.sqrt(np.mean(emag[ib] ** 2))),
+           "fraction_inside_ci95": float(np.mean(inside[ib]))}
+    worst = int(np.argmax(np.where(ib, np.abs(emag), -np.inf)))
+    diagnostics = {"inside_confidence_band": bool(np.all(inside[ib])), "n_points": int(ib.sum()),
+                   "band_hz": [float(f[ib].min()), float(f[ib].max())], "worst_mag_freq_hz": float(f[worst])}
+    rows = [(float(f[k]), float(20 * np.log10(abs(H[k]))), float(20 * np.log10(abs(G[k]))),
+             float(np.degrees(np.angle(H[k]))), float(np.degrees(np.angle(G[k]))), float(emag[k]), float(eph[k]),
+             bool(inside[k]), bool(ib[k])) for k in range(f.size)]
+    table = Table(("freq_hz", "frf_mag_db", "model_mag_db", "frf_phase_deg", "model_phase_deg", "mag_error_db",
+                   "phase_error_deg", "inside_ci95", "in_band"), rows)
+    settings = {"output": d["output"], "min_quality_db": min_quality_db, "exclude_nonlinear": exclude_nonlinear,
+                "band": list(band) if band is not None else None, "model": model.to_dict(), "sample_rate": fs}
+    return Result(method="compare", settings=settings, inputs=tuple(inputs) + tuple(frf.inputs), model=model,
+                  fit=fit, diagnostics=diagnostics, warnings=tuple(warn), tables={"compare": table},
+                  arrays={"freq_hz": f, "model_frf": G, "frf": H, "in_band": ib.astype(np.int8),
+                          "inside": inside.astype(np.int8)})
