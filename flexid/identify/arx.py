@@ -763,8 +763,9 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
 
     def prepare(e: Experiment, role: str) -> _Seg:
-        u, uu = _signal(e, input, f"{role} input")
-        y, yu = _signal(e, output, f"{role} output")
+        pre = "" if role == "experiment" else f"{role} "
+        u, uu = _signal(e, input, f"{pre}input")
+        y, yu = _signal(e, output, f"{pre}output")
         kk = k0 + min(edge, e.n_samples // 4)
         if e.n_samples - kk < spec.free.size + 1:
             raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
@@ -868,7 +869,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
 def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
               proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
     num, den = model.num, model.den
-    stable = bool(np.all(np.abs(model.poles()) < 1.0)) if den.size > 1 else True
+    stable = bool(np.all(np.abs(model.poles()) <= 1.0 + 1e-6)) if den.size > 1 else True
     diag["stable"] = stable
     rows = []
     res_list, u_list = [], []
@@ -933,7 +934,8 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
 
     # nonparametric check: Welch FRF with coherence
     f, h, coh, puu, n_avg = _welch(segs, fs)
-    hm = model.freqresp(f)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        hm = model.freqresp(f)
     good = (coh >= coherence_min) & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dev = 20 * np.log10(np.abs(hm) / np.abs(h))
@@ -955,7 +957,7 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     arrays["welch_freq_hz"] = f
     arrays["welch_frf"] = np.nan_to_num(h)
     arrays["welch_coherence"] = coh
-    arrays["model_frf"] = hm
+    arrays["model_frf"] = np.nan_to_num(hm, nan=0.0, posinf=0.0, neginf=0.0)
 
     # poorly excited band: input power at each resonance
     pmax = float(np.max(puu[1:])) if puu.size > 1 else 0.0
@@ -981,7 +983,7 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
                 continue
             d = abs(pr - zr)
             tol = max(1e-8 * max(abs(pr), 1.0), 2.0 * ((ps if np.isfinite(ps) else 0.0) + (zs if np.isfinite(zs) else 0.0)))
-            if d <= tol:
+            if d <= tol and d < 0.02:
                 fr = abs(np.log(pr)) * fs / (2 * np.pi)
                 warn.append(f"order too high: a pole and a zero near {fr:.3g} Hz cancel within their uncertainty "
                             f"(|p - z| = {d:.2g}); lower na and nb")

@@ -1,0 +1,53 @@
+"""``flexid arx``: time-domain least-squares ARX identification (thesis 3.3.1, 6.3.2)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from cli import common
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("arx")
+    def arx_cmd(
+        file: Path = typer.Argument(..., help="A flexid HDF5 recording."),
+        experiment: List[str] = typer.Option(..., "--experiment", "-e",
+                                             help="Estimation experiment; repeat to stack several."),
+        input: str = typer.Option(..., "--input", "-u", help="Input signal name."),
+        output: str = typer.Option(..., "--output", "-y", help="Output signal name."),
+        na: int = typer.Option(..., "--na", help="Denominator order."),
+        nb: int = typer.Option(..., "--nb", help="Numerator order (nb + 1 coefficients b0..b_nb)."),
+        nk: int = typer.Option(1, "--nk", help="Input delay [samples]."),
+        fixed_den: Optional[str] = typer.Option(None, "--fixed-den",
+                                                help="Known denominator 1,a1,...,a_na (nan = estimate), e.g. 1,-2,1."),
+        fixed_num: Optional[str] = typer.Option(None, "--fixed-num", help="Known numerator b0,...,b_nb (nan = estimate)."),
+        prefilter: Optional[str] = typer.Option(None, "--prefilter", help="Butterworth low-pass ORDER:CUTOFF_HZ, e.g. 2:10."),
+        solver: str = typer.Option("qr", "--solver", help="qr | tls | iv (use iv under output noise)."),
+        validate_on: Optional[List[str]] = typer.Option(None, "--validate-on", help="Validation experiment(s)."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out-file", help="Write the model/result file (.h5)."),
+    ) -> None:
+        """Fit y(k) + a1 y(k-1) + ... = b0 u(k-nk) + ... and report parameters, modes, fits and checks."""
+        with common.run():
+            import warnings
+
+            from flexid.data import read
+            from flexid.errors import FlexidWarning
+            from flexid.identify.arx import fit_arx
+            from flexid.signals.filters import parse_prefilter
+
+            common.check_output(out, [file])
+            pf = parse_prefilter(prefilter) if prefilter else None
+            fden = common.parse_floats(fixed_den, "--fixed-den") if fixed_den else None
+            fnum = common.parse_floats(fixed_num, "--fixed-num") if fixed_num else None
+            rec = read(file)
+            with warnings.catch_warnings():
+                # the warnings are part of the result (printed in the notes / JSON)
+                warnings.simplefilter("ignore", FlexidWarning)
+                res = fit_arx(list(experiment), recording=rec, input=input, output=output, na=na, nb=nb, nk=nk,
+                              prefilter=pf, fixed_den=fden, fixed_num=fnum, solver=solver,
+                              validate_on=list(validate_on) if validate_on else None)
+            common.emit(res, json_out=json_out, output=out)
