@@ -194,24 +194,35 @@ def _settle_blocks(Hq: np.ndarray, tol: float) -> int:
     """First block after which the per-block ratios stay at the steady value.
 
     Pass 1 finds the last block whose deviation from the steady value (mean of the
-    later blocks) exceeds ``3.5 sigma + tol |H|``. A lightly damped transient that has
+    later blocks) exceeds ``3.5 sigma + tol |H|`` (``sigma``: per-block spread over the
+    last quarter). A lightly damped transient that has
     just dropped below the per-block noise would still bias the average over the
     remaining ``n`` blocks by about ``3.5 sigma tau / n`` (``tau`` its decay time in
     blocks), so the decay rate is fitted to the deviations above the noise and the
     settle point is moved on until the extrapolated transient is below
-    ``0.2 sigma / sqrt(n) + tol |H|``.
+    ``0.2 sigma / sqrt(n)`` (discarding at most three quarters of the blocks). Means over
+    windows of 2, 4, 8... blocks are tested too (threshold ``3.5 sigma / sqrt(w)``),
+    so that a transient below the per-block noise is still seen.
     """
     n = Hq.size
     s = 0
     ref = Hq.mean()
-    sig = 0.0
+    # the noise level comes from the last quarter, the least touched by the transient
+    last = Hq[(3 * n) // 4:] if n >= 8 else Hq[n // 2:]
+    sig = math.sqrt(float(np.sum(np.abs(last - last.mean()) ** 2)) / max(last.size - 1, 1))
     for _ in range(3):
         tail = Hq[max(s, n // 2):]
         ref = tail.mean()
-        sig = math.sqrt(float(np.mean(np.abs(tail - ref) ** 2))) if tail.size > 1 else 0.0
-        thresh = 3.5 * sig + tol * abs(ref) + 1e-300
-        over = np.nonzero(np.abs(Hq - ref) > thresh)[0]
-        s_new = int(over[-1]) + 1 if over.size else 0
+        s_new = 0
+        w = 1
+        while w <= max(1, n // 4):  # window means find transients below the per-block noise
+            m = n // w
+            dev = np.abs(Hq[:m * w].reshape(m, w).mean(1) - ref)
+            over = np.nonzero(dev > 3.5 * sig / math.sqrt(w) + tol * abs(ref) + 1e-300)[0]
+            if over.size:
+                s_new = max(s_new, (int(over[-1]) + 1) * w)
+            w *= 2
+        s_new = min(s_new, n - 2)
         if s_new == s:
             break
         s = s_new
@@ -222,9 +233,9 @@ def _settle_blocks(Hq: np.ndarray, tol: float) -> int:
         if q.size >= 3:
             slope, icpt = np.polyfit(q.astype(float), np.log(dev[q]), 1)
             if slope < 0:
-                target = 0.2 * sig / math.sqrt(max(n - s, 1)) + tol * abs(ref) + 1e-300
+                target = 0.2 * sig / math.sqrt(max(n - s, 1)) + 1e-300
                 q_end = (math.log(target) - icpt) / slope
-                s = max(s, min(int(math.ceil(q_end)), max(s, n // 2)))
+                s = max(s, min(int(math.ceil(q_end)), max(s, (3 * n) // 4)))
     return s
 
 
@@ -242,7 +253,7 @@ def _phasor(x: np.ndarray, W: np.ndarray, harm: list[int], L: int, Q: int, f: fl
 
 # ====================================================================== measure_frf
 def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, outputs: str | Sequence[str],
-                settle_periods: int | None = None, settle_tol: float = 1e-3, detrend: str = "linear",
+                settle_periods: int | None = None, settle_tol: float = 1e-4, detrend: str = "linear",
                 distortion_limit: float = 0.05, level: float = 0.95, **kwargs: Any) -> FrfResult:
     """Nonparametric FRF from stepped-sine or sine experiments (thesis eq. 3.14).
 
