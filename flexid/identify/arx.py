@@ -212,20 +212,34 @@ def _view(seg: _Seg, which: str, lag: int) -> np.ndarray:
     return x[seg.k0 - lag: x.size - lag]
 
 
+def _lag_products(seg: _Seg, x1: str, lags1: Sequence[int], x2: str, l2: int) -> np.ndarray:
+    """``sum_{k=k0}^{N-1} s1(k - l1) s2(k - l2)`` for every l1 in ``lags1``."""
+    s1 = seg.y if x1 == "y" else seg.u
+    s2 = seg.y if x2 == "y" else seg.u
+    lmin, lmax = min(lags1), max(lags1)
+    n = s1.size
+    v = s2[seg.k0 - l2: n - l2]
+    return np.array([float(np.dot(s1[seg.k0 - l1: n - l1], v)) for l1 in lags1])
+
+
 def _gram(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
-    """Normal matrix of [Phi | y] (p+1 square) from lagged dot products of views."""
+    """Normal matrix of [Phi | y] (p+1 square) from lagged dot products of views (no N x p matrix).
+
+    (``np.correlate`` over the lag range was measured slower than BLAS dots here.)
+    """
     cols = list(spec.cols) + [("y", 0, 1.0)]
     q = len(cols)
     g = np.zeros((q, q))
+    sign = np.array([c[2] for c in cols])
     for seg in segs:
-        views = [_view(seg, w, lag) for (w, lag, _) in cols]
-        for i in range(q):
-            for j in range(i, q):
-                v = cols[i][2] * cols[j][2] * float(np.dot(views[i], views[j]))
-                g[i, j] += v
-                if i != j:
-                    g[j, i] += v
-    return g
+        for which in ("y", "u"):
+            idx = [i for i, c in enumerate(cols) if c[0] == which]
+            if not idx:
+                continue
+            lags = [cols[i][1] for i in idx]
+            for j, (w2, l2, _) in enumerate(cols):
+                g[idx, j] += _lag_products(seg, which, lags, w2, l2)
+    return g * np.outer(sign, sign)
 
 
 def _equation_error(seg: _Seg, spec: _Spec, theta: np.ndarray) -> np.ndarray:
@@ -238,10 +252,18 @@ def _equation_error(seg: _Seg, spec: _Spec, theta: np.ndarray) -> np.ndarray:
 
 
 def _phi_t(seg: _Seg, spec: _Spec, r: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Phi[:, idx]^T r by dot products of views."""
     out = np.empty(idx.size)
-    for m, c in enumerate(idx):
-        w, lag, sign = spec.cols[c]
-        out[m] = sign * float(np.dot(_view(seg, w, lag), r))
+    n = seg.y.size
+    for which in ("y", "u"):
+        sel = [m for m, c in enumerate(idx) if spec.cols[c][0] == which]
+        if not sel:
+            continue
+        lags = [spec.cols[idx[m]][1] for m in sel]
+        s1 = seg.y if which == "y" else seg.u
+        lmin, lmax = min(lags), max(lags)
+        for m, l1 in zip(sel, lags):
+            out[m] = spec.cols[idx[m]][2] * float(np.dot(s1[seg.k0 - l1: n - l1], r))
     return out
 
 
@@ -789,10 +811,11 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     # persistent excitation of the input block (exact linear dependence of the u lags)
     ucols = [c for c in spec.free if spec.cols[c][0] == "u"]
     if len(ucols) > 1:
+        ulags = [spec.cols[c][1] for c in ucols]
         gu = np.zeros((len(ucols), len(ucols)))
-        for s in segs:
-            vs = [_view(s, "u", spec.cols[c][1]) for c in ucols]
-            gu += np.array([[float(a @ b) for b in vs] for a in vs])
+        for sg in segs:
+            for j, l2 in enumerate(ulags):
+                gu[:, j] += _lag_products(sg, "u", ulags, "u", l2)
         d = np.sqrt(np.diag(gu))
         w = np.linalg.eigvalsh(gu / np.outer(d, d))
         if w[0] <= 1e-11 * w[-1]:
