@@ -24,7 +24,8 @@ Three public functions, one per step:
 How a segment is reduced (``measure_frf``)
 ------------------------------------------
 The segment is cut into blocks of ``L = round(fs/f)`` samples (about one period; a
-whole number of periods ``round(m fs/f)`` with ``L >= 16`` at high frequencies). In
+whole number of periods ``round(m fs/f)`` with ``L >= 64`` at high frequencies, fewer
+when the segment is short). In
 each block the samples are fitted, by linear least squares, with a constant, a linear
 trend (``detrend``), and ``cos``/``sin`` at ``f``, ``2f`` and ``3f``. For a block of an
 exact whole number of periods and ``detrend="none"`` this is eq. 3.14's Fourier
@@ -75,7 +76,7 @@ __all__ = [
 ]
 
 FRF_COLUMNS = ("freq_hz", "re", "im", "std", "quality", "distortion")
-_MIN_BLOCK = 16
+_MIN_BLOCK = 64
 _HARMONICS = (1, 2, 3)
 
 
@@ -164,10 +165,16 @@ def _segments_of(exp: Experiment, who: str) -> tuple[np.ndarray, np.ndarray, np.
                           f"with a segments table, or kind 'sine' experiments with attribute 'frequency'")
 
 
-def _block_layout(f: float, fs: float) -> tuple[int, float]:
-    """Block length [samples] and periods per block for frequency f."""
+def _block_layout(f: float, fs: float, n: int | None = None) -> tuple[int, float]:
+    """Block length [samples] and periods per block for frequency f (segment of n samples).
+
+    Blocks hold ``m`` whole periods with ``m P >= 64`` samples (long rows keep the
+    matrix product at memory speed), but ``m`` stays small enough for 8 blocks.
+    """
     P = fs / f
     m = max(1, math.ceil(_MIN_BLOCK / P))
+    if n is not None:
+        m = max(1, min(m, int(n // (8 * P))))
     L = max(int(round(m * P)), 2)
     return L, L / P
 
@@ -242,7 +249,8 @@ def _settle_blocks(Hq: np.ndarray, tol: float) -> int:
 def _phasor(x: np.ndarray, W: np.ndarray, harm: list[int], L: int, Q: int, f: float, fs: float,
             off: int) -> np.ndarray:
     """Per-block complex coefficients (Q, H) of x (already the segment), phase origin = segment start."""
-    co = x[off:off + Q * L].reshape(Q, L) @ W.T  # (Q, ncol)
+    X = x[off:off + Q * L].reshape(Q, L)
+    co = X @ np.ascontiguousarray(W.T)  # (Q, ncol): one BLAS pass over x
     nh = len(harm)
     ab = co[:, -2 * nh:]
     c = ab[:, 0::2] - 1j * ab[:, 1::2]
@@ -467,7 +475,7 @@ def _distortion(cq: np.ndarray, c1: complex) -> float:
 def _reduce_segment(u: np.ndarray, ys: list[np.ndarray], f: float, fs: float, settle_opt: int | None,
                     tol: float, detrend: str, upeak: float, where: str, who: str) -> dict:
     n = u.size
-    L, ppb = _block_layout(f, fs)
+    L, ppb = _block_layout(f, fs, n)
     P = fs / f
     Q = n // L
     if Q < 2:

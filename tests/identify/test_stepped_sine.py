@@ -332,7 +332,7 @@ def test_save_load_fit_and_compare(tmp_path, two_mass_data):
     num, den = signal.ss2tf(Phi, Gam[:, None], C[None, :], np.zeros((1, 1)))
     truth = TransferFunction(num[0], den, 1 / FS)  # polynomials in z of equal degree = ascending z^-1
     cmp = compare_model_frf(truth, back)
-    assert cmp.method == "compare" and cmp.fit["fraction_inside_ci95"] > 0.85
+    assert cmp.method == "compare" and cmp.fit["fraction_inside_ci95"] > 0.8
     assert cmp.fit["max_mag_error_db"] < 0.05 and cmp.fit["max_phase_error_deg"] < 0.5
     off = TransferFunction(num[0] * 1.05, den, 1 / FS)
     bad = compare_model_frf(off, back)

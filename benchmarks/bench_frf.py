@@ -1,0 +1,74 @@
+"""Stepped-sine FRF extraction speed (issue 4): linear in the samples, near one BLAS pass.
+
+1e7 samples over 100 segments (one input, one output; fs = 1 kHz, 1 ... 200 Hz, the
+default settling check on) are reduced by :func:`flexid.identify.stepped_sine.measure_frf`
+and timed against one ``numpy.dot`` pass over the same data (``np.dot(u, y)``: both
+signals read once), in the same run. Target: ratio <= 3. Also reported: the time per
+sample at 1e6 and 1e7 samples (linearity).
+
+Run: ``.venv/bin/python benchmarks/bench_frf.py [N]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from flexid.data import Experiment, Segments, Signal
+from flexid.identify.stepped_sine import measure_frf
+
+FS = 1000.0
+
+
+def make(n: int, n_seg: int = 100, seed: int = 0) -> Experiment:
+    freqs = np.geomspace(1.0, 200.0, n_seg)
+    L = n // n_seg
+    starts = np.arange(n_seg) * L
+    k = np.arange(L)
+    u = np.concatenate([np.sin(2 * np.pi * f * k / FS) for f in freqs])
+    rng = np.random.default_rng(seed)
+    y = np.concatenate([0.5 * np.sin(2 * np.pi * f * k / FS - 0.3) for f in freqs]) + 1e-3 * rng.standard_normal(u.size)
+    return Experiment("bench", "stepped_sine", {"u": Signal("u", u, "N*m"), "y": Signal("y", y, "rad")},
+                      sample_rate=FS, segments=Segments(freqs, starts, starts + L))
+
+
+def best(fn, repeat: int) -> float:
+    t = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        t.append(time.perf_counter() - t0)
+    return min(t)
+
+
+def main(n: int = 10_000_000) -> str:
+    ex = make(n)
+    u, y = ex["u"], ex["y"]
+    measure_frf(ex, input="u", outputs="y")  # warm up
+    t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 3)
+    t_dot = best(lambda: np.dot(u, y), 5)
+    small = make(n // 10)
+    t_small = best(lambda: measure_frf(small, input="u", outputs="y"), 3)
+    r = measure_frf(ex, input="u", outputs="y")
+    err = float(np.max(np.abs(r.response() / (0.5 * np.exp(-0.3j)) - 1)))
+    lines = [
+        "## Stepped-sine FRF extraction (benchmarks/bench_frf.py)",
+        "",
+        f"{n:.0e} samples (input + output), 100 segments, fs = {FS:g} Hz, default settling check.",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| measure_frf | {t_frf * 1e3:.1f} ms |",
+        f"| one numpy.dot pass over the same data (np.dot(u, y)) | {t_dot * 1e3:.1f} ms |",
+        f"| **ratio (target <= 3)** | **{t_frf / t_dot:.2f}** |",
+        f"| time per sample at {n // 10:.0e} / {n:.0e} samples | {t_small / (n // 10) * 1e9:.2f} / {t_frf / n * 1e9:.2f} ns |",
+        f"| max relative FRF error (true H = 0.5 exp(-0.3 j)) | {err:.1e} |",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(main(int(float(sys.argv[1])) if len(sys.argv) > 1 else 10_000_000))
