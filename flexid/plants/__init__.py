@@ -7,7 +7,7 @@ __all__ = ["Equilibrium", "Plant", "SignalSpec", "get_plant", "param_table", "pl
 # built-in plants register themselves on import; a module that is not written yet is skipped
 import importlib as _importlib
 
-for _mod in ("one_link_beam", "two_link", "kuka_ir161", "scara_s600"):
+for _mod in ("motor_stand", "one_link_beam", "two_link", "kuka_ir161", "scara_s600"):
     try:
         _importlib.import_module(f"flexid.plants.{_mod}")
     except ModuleNotFoundError as _e:  # pragma: no cover - only while a module is missing

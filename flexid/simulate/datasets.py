@@ -1,0 +1,179 @@
+"""The embedded datasets (``datasets/*.h5``): one small recording per setup.
+
+Each dataset is a list of :class:`ExperimentSpec` simulated with a fixed seed by
+:func:`build_dataset`; ``flexid datasets build`` regenerates every file, so the data
+in the repository is reproducible from this module alone. Keep each file < 5 MB.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from flexid.data import Experiment, Recording, Signal, read, write
+from flexid.errors import NotFoundError
+from flexid.plants import get_plant
+from flexid.simulate.experiments import simulate_experiment
+
+__all__ = ["ExperimentSpec", "DatasetSpec", "DATASETS", "dataset_dir", "dataset_path", "build_dataset",
+           "build_all", "list_datasets"]
+
+
+@dataclass(frozen=True)
+class ExperimentSpec:
+    """One experiment of a dataset: a kind plus options of :func:`simulate_experiment`.
+
+    ``plant`` overrides the dataset's plant (e.g. a motor stand); ``params`` are plant
+    parameter overrides; ``rename`` maps plant signal names to the dataset's names.
+    """
+
+    name: str
+    kind: str
+    options: dict[str, Any] = field(default_factory=dict)
+    plant: str | None = None
+    params: dict[str, float] = field(default_factory=dict)
+    rename: dict[str, str] = field(default_factory=dict)
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    """A dataset: file name, plant, description and its experiments."""
+
+    name: str
+    plant: str
+    description: str
+    experiments: tuple[ExperimentSpec, ...]
+    seed: int = 1
+
+
+def _two_link_stand(axis: int) -> dict[str, float]:
+    p = get_plant("two-link-flexible-joint").params
+    if axis == 1:
+        return {"I": p.Im1, "C": p.Cm1, "F": p.Fm1, "counts_per_rev": 1024000.0, "torque_limit": 200.0}
+    im2 = getattr(p, "Im2", 0.25)
+    return {"I": im2, "C": p.Cm2, "F": p.Fm2, "counts_per_rev": 655360.0, "torque_limit": 45.0}
+
+
+DATASETS: dict[str, DatasetSpec] = {
+    "one_link_beam": DatasetSpec(
+        "one_link_beam", "one-link-beam",
+        "one-link flexible beam (thesis ch. 3, 6): random excitation for ARX, stepped sine for the FRF",
+        (
+            ExperimentSpec("noise_1", "random", {"duration": 60.0, "cutoff_hz": 20.0}),
+            ExperimentSpec("noise_2", "random", {"duration": 30.0, "cutoff_hz": 20.0}),
+            ExperimentSpec("stepped_sine", "stepped_sine", {"f_min": 1.0, "f_max": 12.0, "periods": 10,
+                                                            "settle_periods": 30}),
+        ),
+    ),
+    "two_link": DatasetSpec(
+        "two_link", "two-link-flexible-joint",
+        "two-link robot with a flexible first joint (thesis ch. 8): motor stands, noise at poses",
+        (
+            ExperimentSpec("stand1_random", "random", {"duration": 30.0, "feedback": True}, plant="motor-stand",
+                           params=_two_link_stand(1), rename={"torque": "torque1", "theta": "theta_m1"},
+                           attrs={"stand": 1}),
+            ExperimentSpec("stand1_rundown_pos", "rundown", {"velocity": 3.0}, plant="motor-stand",
+                           params=_two_link_stand(1), rename={"torque": "torque1", "theta": "theta_m1"},
+                           attrs={"stand": 1}),
+            ExperimentSpec("stand1_rundown_neg", "rundown", {"velocity": -2.0}, plant="motor-stand",
+                           params=_two_link_stand(1), rename={"torque": "torque1", "theta": "theta_m1"},
+                           attrs={"stand": 1}),
+            ExperimentSpec("noise_pose0", "random", {"duration": 60.0, "pose": [0.0, 0.0]}),
+            ExperimentSpec("noise_pose1", "random", {"duration": 60.0, "pose": [0.0, math.pi / 2]}),
+            ExperimentSpec("noise_pose2", "random", {"duration": 60.0, "pose": [0.0, -math.pi / 3]}),
+        ),
+    ),
+    "kuka_ir161": DatasetSpec(
+        "kuka_ir161", "kuka-ir161",
+        "KUKA IR 161/60 axes 2-3 (thesis ch. 9): static loads, quasi-static steps, breakaway, noise",
+        (
+            ExperimentSpec("static_loads", "static", {}),
+            ExperimentSpec("quasi_static_2", "quasi_static", {"excited": ["torque2"], "duration": 30.0}),
+            ExperimentSpec("breakaway_2", "breakaway", {"excited": ["torque2"]}),
+            ExperimentSpec("noise", "random", {"duration": 40.0}),
+        ),
+    ),
+    "scara_s600": DatasetSpec(
+        "scara_s600", "scara-s600",
+        "SCARA Adept Cobra S600 with flexible joints (Farah et al. 2021): low-speed axis motion, free vibration",
+        (
+            ExperimentSpec("const_vel_1", "constant_velocity", {"excited": ["torque1"], "duration": 10.0}),
+            ExperimentSpec("const_vel_2", "constant_velocity", {"excited": ["torque2"], "duration": 10.0}),
+            ExperimentSpec("free_pose0", "free", {"duration": 1.0, "pose": [math.pi / 2, 0.0]}),
+            ExperimentSpec("noise", "random", {"duration": 10.0}),
+        ),
+    ),
+}
+
+
+def dataset_dir() -> Path:
+    """The repository's ``datasets/`` folder."""
+    return Path(__file__).resolve().parents[2] / "datasets"
+
+
+def dataset_path(name: str) -> Path:
+    """Path of an embedded dataset by name (``one_link_beam``...); the error lists the names."""
+    if name not in DATASETS:
+        raise NotFoundError(f"datasets: no dataset '{name}' (has: {', '.join(DATASETS)})")
+    return dataset_dir() / f"{name}.h5"
+
+
+def _experiment(spec: ExperimentSpec, default_plant: str, seed: int) -> Experiment:
+    plant = get_plant(spec.plant or default_plant, **spec.params)
+    e = simulate_experiment(plant, spec.kind, seed=seed, name=spec.name, **spec.options)
+    if spec.rename or spec.attrs:
+        sigs = {}
+        for s in e.signals.values():
+            n = spec.rename.get(s.name, s.name)
+            sigs[n] = Signal(n, s.values, s.units, s.quantity, s.axis, s.resolution, s.role)
+        excited = tuple(spec.rename.get(x, x) for x in e.excited) if e.excited else None
+        attrs = dict(e.attrs)
+        attrs.update(spec.attrs)
+        if spec.plant:
+            attrs["plant"] = spec.plant
+            for k, v in spec.params.items():
+                attrs[f"plant_{k}"] = v
+        e = Experiment(e.name, e.kind, sigs, e.sample_rate, e.pose, e.clamped, excited, e.notes, e.segments, attrs)
+    return e
+
+
+def build_dataset(name: str, *, folder: Path | None = None, progress: Callable[[str], None] | None = None) -> Path:
+    """Simulate and write one dataset; returns its path."""
+    spec = DATASETS.get(name)
+    if spec is None:
+        raise NotFoundError(f"datasets: no dataset '{name}' (has: {', '.join(DATASETS)})")
+    plant = get_plant(spec.plant)
+    exps = []
+    for i, es in enumerate(spec.experiments):
+        if progress:
+            progress(f"{name}: {es.name}")
+        exps.append(_experiment(es, spec.plant, spec.seed * 1000 + i))
+    rec = Recording(exps, "synthetic", plant.name, spec.description, plant.nominal(), plant.truth())
+    out = (folder or dataset_dir()) / f"{name}.h5"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write(rec, out)
+    return out
+
+
+def build_all(*, folder: Path | None = None, names: list[str] | None = None,
+              progress: Callable[[str], None] | None = None) -> list[Path]:
+    """Build every dataset (or ``names``)."""
+    return [build_dataset(n, folder=folder, progress=progress) for n in (names or list(DATASETS))]
+
+
+def list_datasets(folder: Path | None = None) -> list[dict[str, Any]]:
+    """Name, plant, description, path, size and experiments of each embedded dataset."""
+    out = []
+    for n, spec in DATASETS.items():
+        p = (folder or dataset_dir()) / f"{n}.h5"
+        d: dict[str, Any] = {"name": n, "plant": spec.plant, "description": spec.description, "path": str(p),
+                             "exists": p.exists()}
+        if p.exists():
+            rec = read(p)
+            d["size_bytes"] = p.stat().st_size
+            d["experiments"] = [{"name": e.name, "kind": e.kind, "n_samples": e.n_samples} for e in rec]
+        out.append(d)
+    return out

@@ -1,0 +1,519 @@
+"""Experiment generators: simulate a plant under the excitations the data contract names.
+
+Every generator returns an :class:`~flexid.data.Experiment` whose signals follow the
+plant's canonical names and units; :func:`simulate` wraps one or several into a
+:class:`~flexid.data.Recording` with ``/truth`` (the parameters used) and
+``/nominal`` (the plant's analytical values).
+
+Where an experiment needs it (a robot with a rigid-body mode drifts away under random
+torques), a stabilising state feedback runs at the sample rate, as in a real
+closed-loop excitation: its torque is part of the recorded torques, so pipelines see
+the torque that actually drove the plant. The feedback is an LQR design on the
+plant's linearisation at the pose (Coulomb friction left out), with a low bandwidth
+so that the excitation dominates above ~1 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from flexid.data import Experiment, Recording, Segments, Signal
+from flexid.errors import OptionError
+from flexid.plants.base import Plant, get_plant
+from flexid.simulate.integrate import Trajectory, integrate
+from flexid.simulate.sensors import SensorOptions, apply_sensors
+
+__all__ = ["EXPERIMENT_KINDS", "simulate", "simulate_experiment", "stabilizer", "default_noise", "torque_limits"]
+
+EXPERIMENT_KINDS = ("random", "stepped_sine", "sine", "rundown", "breakaway", "static", "quasi_static",
+                    "constant_velocity", "trajectory", "step", "free")
+
+
+def torque_limits(plant: Plant) -> np.ndarray:
+    """Input torque limits [N*m], shape (m,): the plant's ``torque_limits()``, else 100 N*m."""
+    fn = getattr(plant, "torque_limits", None)
+    if callable(fn):
+        lim = fn()
+        if lim is not None:
+            return np.asarray(lim, float).reshape(plant.m)
+    names = [f"max_torque{j + 1}" for j in range(plant.m)]
+    if all(hasattr(plant, n) for n in names):
+        return np.array([getattr(plant, n) for n in names], float)
+    if plant.m == 1 and hasattr(plant, "max_torque"):
+        return np.array([plant.max_torque], float)
+    if hasattr(plant.params, "torque_limit"):
+        return np.full(plant.m, float(plant.params.torque_limit))
+    return np.full(plant.m, 100.0)
+
+
+def default_noise(plant: Plant) -> dict[str, float]:
+    """Default sensor noise: one resolution step (std) on every quantised output."""
+    return {s.name: s.resolution for s in plant.signal_specs() if s.role == "output" and s.resolution}
+
+
+def _input_coordinates(plant: Plant) -> list[int]:
+    B = plant.input_matrix()
+    return [int(np.argmax(np.abs(B[:, j]))) for j in range(plant.m)]
+
+
+def stabilizer(plant: Plant, pose=None, *, bandwidth_hz: float = 0.5, damping: float = 0.9) -> np.ndarray:
+    """State-feedback gain K, shape (m, 2n), holding the plant near ``pose``.
+
+    LQR on the linearisation (``scipy.linalg.solve_continuous_are``) with weights
+    chosen so the slowest closed-loop modes sit near ``bandwidth_hz``.
+    """
+    from scipy.linalg import solve_continuous_are
+
+    lin = plant.linearize(pose)
+    n = plant.n
+    A, B = lin.A, lin.B
+    M = plant.mass_matrix(plant.equilibrium(pose).q)
+    # inertia each input sees at low frequency: the rigid sum of the mass matrix rows it drives
+    J = np.array([max(float(np.sum(M[i])), float(M[i, i])) for i in _input_coordinates(plant)])
+    wc = 2 * math.pi * bandwidth_hz
+    # with R = I, Q_pos = (J wc^2)^2 gives Kp ~ J wc^2 on a rigid body
+    qpos = np.zeros(n)
+    qvel = np.zeros(n)
+    for j, i in enumerate(_input_coordinates(plant)):
+        qpos[i] = (J[j] * wc**2) ** 2
+        qvel[i] = (2 * damping * J[j] * wc) ** 2 * 0.25
+    Q = np.diag(np.concatenate([qpos, qvel])) + 1e-9 * np.eye(2 * n)
+    R = np.eye(plant.m)
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P)
+
+
+@dataclass
+class _Feedback:
+    K: np.ndarray
+    q_ref: Callable[[float], np.ndarray]
+    qd_ref: Callable[[float], np.ndarray]
+    u0: np.ndarray
+    limit: np.ndarray
+
+    def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        x = np.concatenate([q - self.q_ref(t), qd - self.qd_ref(t)])
+        return self.u0 - self.K @ x
+
+
+def _const(v: np.ndarray) -> Callable[[float], np.ndarray]:
+    return lambda t: v
+
+
+def _pose(plant: Plant, pose) -> np.ndarray:
+    return plant.default_pose() if pose is None else np.asarray(pose, float)
+
+
+def _make_experiment(plant: Plant, traj: Trajectory, *, name: str, kind: str, fs: float, rng: np.random.Generator,
+                     sensors: SensorOptions, pose, extra_signals: Mapping[str, Signal] | None = None,
+                     segments: Segments | None = None, attrs: Mapping[str, Any] | None = None,
+                     excited: Sequence[str] | None = None, notes: str | None = None,
+                     clamped: Sequence[str] | None = None) -> Experiment:
+    true = plant.measure(traj.q, traj.qd, traj.qdd, traj.u)
+    inputs = {nm: traj.u[j] for j, nm in enumerate(plant.inputs)}
+    sigs = apply_sensors(plant, true, inputs, rng, sensors)
+    if extra_signals:
+        sigs.update(extra_signals)
+    return Experiment(name, kind, sigs, fs, tuple(np.asarray(pose, float)), clamped, excited, notes, segments,
+                      dict(attrs or {}))
+
+
+def _resolve_inputs(plant: Plant, excited: Sequence[str] | None) -> list[int]:
+    if excited is None:
+        return list(range(plant.m))
+    bad = [e for e in excited if e not in plant.inputs]
+    if bad:
+        raise OptionError(f"simulate: plant '{plant.name}' has no input(s) {bad} (has: {', '.join(plant.inputs)})")
+    return [plant.inputs.index(e) for e in excited]
+
+
+def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duration: float | None = None,
+                        fs: float | None = None, pose: Sequence[float] | None = None, name: str | None = None,
+                        noise: Mapping[str, float] | None = None, quantize: bool = True,
+                        resolution: Mapping[str, float] | None = None, excited: Sequence[str] | None = None,
+                        rms: float | Sequence[float] | None = None, cutoff_hz: float = 20.0,
+                        amplitude: float | Sequence[float] | None = None, frequency: float | None = None,
+                        f_min: float | None = None, f_max: float | None = None, periods: int = 20,
+                        settle_periods: int = 30, velocity: float | None = None, velocities: Sequence[float] | None = None,
+                        ramp_rate: float | None = None, loads: Sequence[Sequence[float]] | None = None,
+                        poses: Sequence[Sequence[float]] | None = None, target: Sequence[float] | None = None,
+                        order: int = 5, feedback: bool = True, substeps: int | None = None) -> Experiment:
+    """Simulate one experiment of ``kind`` on ``plant``.
+
+    Parameters
+    ----------
+    plant : Plant or str
+        A plant object or a registered plant name.
+    kind : str
+        One of :data:`EXPERIMENT_KINDS` (docs/data-format.md).
+    seed : int
+        Seed of the random generator (excitation and noise).
+    duration : float, optional
+        [s]; default per kind.
+    fs : float, optional
+        Sample rate [Hz]; default :meth:`Plant.default_sample_rate`.
+    pose : sequence of float, optional
+        Link angles [rad] to start from / hold.
+    noise : mapping of str to float, optional
+        Sensor noise std per output signal (in its units); default one quantisation
+        step on each quantised output. Pass ``{}`` for none.
+    quantize : bool
+        Quantise outputs to their resolution.
+    resolution : mapping, optional
+        Resolution overrides (e.g. ``{"theta": 2*pi/2**20}``).
+    excited : sequence of str, optional
+        Inputs to drive (default: all for random, the first for single-axis kinds).
+    rms : float or sequence, optional
+        RMS of the random torque [N*m]; default 5 % of the torque limits.
+    cutoff_hz : float
+        Bandwidth of the random torque [Hz] (thesis 8.3: 20 Hz).
+    amplitude : float or sequence, optional
+        Sine / step / ramp amplitude [N*m].
+    frequency : float, optional
+        Frequency of a ``sine`` experiment [Hz].
+    f_min, f_max : float, optional
+        Range of a stepped sine [Hz]; the grid is denser near the plant's resonances
+        and anti-resonances at the pose.
+    periods, settle_periods : int
+        Measured and settling periods per stepped-sine segment.
+    velocity : float, optional
+        Run-down start speed [rad/s]; constant-velocity level.
+    velocities : sequence of float, optional
+        Constant-velocity plateaus [rad/s].
+    ramp_rate : float, optional
+        Breakaway torque ramp rate [N*m/s].
+    loads : sequence of sequence of float, optional
+        ``static``: external torques on the link coordinates per load case [N*m].
+    poses : sequence of sequence of float, optional
+        ``static``: pose per load case (default ``pose`` for all).
+    target : sequence of float, optional
+        ``trajectory``: final link angles [rad].
+    order : int
+        ``trajectory``: polynomial order 5 or 9.
+    feedback : bool
+        Add the stabilising feedback where the kind uses one.
+
+    Returns
+    -------
+    Experiment
+    """
+    if isinstance(plant, str):
+        plant = get_plant(plant)
+    if kind not in EXPERIMENT_KINDS:
+        raise OptionError(f"simulate: --experiment must be one of {', '.join(EXPERIMENT_KINDS)}; got {kind!r}")
+    fs = float(fs or plant.default_sample_rate())
+    if not fs > 0:
+        raise OptionError(f"simulate: fs must be > 0 Hz, got {fs}")
+    if duration is not None and not duration > 0:
+        raise OptionError(f"simulate: duration must be > 0 s, got {duration}")
+    rng = np.random.default_rng(seed)
+    pose_v = _pose(plant, pose)
+    sensors = SensorOptions(quantize=quantize, noise=default_noise(plant) if noise is None else noise,
+                            resolution=resolution)
+    name = name or kind
+    lim = torque_limits(plant)
+    eq = plant.equilibrium(pose_v)
+    common = dict(name=name, fs=fs, rng=rng, sensors=sensors, pose=pose_v)
+    ctrl = None
+    if feedback and kind in ("random", "stepped_sine", "sine", "step", "quasi_static", "trajectory"):
+        K = stabilizer(plant, pose_v)
+        ctrl = _Feedback(K, _const(eq.q), _const(np.zeros(plant.n)), eq.u, lim)
+
+    if kind == "random":
+        from flexid.signals.excitation import band_limited_noise
+
+        T = duration or 60.0
+        N = int(round(T * fs))
+        idx = _resolve_inputs(plant, excited)
+        r = np.broadcast_to(np.asarray(0.05 * lim if rms is None else rms, float), (plant.m,))
+        u = np.zeros((plant.m, N))
+        for j in idx:
+            u[j] = band_limited_noise(N, fs, cutoff_hz=cutoff_hz, rms=float(r[j]), rng=rng)
+        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j] for j in idx],
+                                attrs={"cutoff_hz": cutoff_hz}, notes="band-limited random torque with a "
+                                "stabilising LQR feedback; recorded torques include the feedback" if ctrl else None,
+                                **common)
+
+    if kind in ("stepped_sine", "sine"):
+        from flexid.signals.excitation import stepped_sine_plan, stepped_sine_signal
+
+        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+        amp = float(np.broadcast_to(np.asarray(0.05 * lim if amplitude is None else amplitude, float),
+                                    (plant.m,))[idx[0]])
+        if kind == "sine":
+            if frequency is None or not frequency > 0:
+                raise OptionError(f"simulate: a sine experiment needs frequency > 0 Hz, got {frequency}")
+            if frequency >= fs / 2:
+                raise OptionError(f"simulate: frequency {frequency} Hz must be below the Nyquist frequency {fs / 2} Hz")
+            T = duration or (periods + settle_periods) / frequency
+            N = int(round(T * fs))
+            u = np.zeros((plant.m, N))
+            u[idx[0]] = amp * np.sin(2 * np.pi * frequency * np.arange(N) / fs)
+            traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
+            return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]],
+                                    attrs={"frequency": float(frequency)}, **common)
+        res, anti = _interesting_frequencies(plant, pose_v, idx[0])
+        lo = f_min or max(0.2, 0.3 * (min(anti + res) if (anti + res) else 1.0))
+        hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
+        plan = stepped_sine_plan(lo, hi, resonances=res, antiresonances=anti, periods=periods,
+                                 settle_periods=settle_periods, fs=fs)
+        sig = stepped_sine_signal(plan, amplitude=amp, fs=fs)
+        N = len(sig.u)
+        u = np.zeros((plant.m, N))
+        u[idx[0]] = sig.u
+        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
+        seg = Segments(sig.segments.freq_hz, sig.segments.start, sig.segments.stop, None)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]], segments=seg,
+                                attrs={"resonances_hz": list(res), "antiresonances_hz": list(anti)}, **common)
+
+    if kind == "rundown":
+        j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
+        i = _input_coordinates(plant)[j]
+        v0 = 5.0 if velocity is None else float(velocity)
+        if v0 == 0:
+            raise OptionError("simulate: a run-down needs a start velocity != 0 rad/s")
+        M = plant.mass_matrix(eq.q)
+        J = float(np.sum(M[i]))
+        spin = 1.0
+        kv = J * 2 * math.pi * 5.0  # 5 Hz velocity loop
+
+        def spin_up(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            u = np.zeros(plant.m)
+            if t < spin:
+                u[j] = np.clip(kv * (v0 * min(1.0, t / (0.5 * spin)) - qd[i]) + plant.coulomb()[i] * np.sign(v0)
+                               + plant.smooth_forces(q, qd)[i], -lim[j], lim[j])
+            return u
+
+        T = duration or (spin + _rundown_time(plant, i, v0) + 0.5)
+        N = int(round(T * fs))
+        traj = integrate(plant, fs=fs, n_samples=N, controller=spin_up, q0=eq.q, substeps=substeps)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]],
+                                attrs={"torque_off_s": spin, "velocity0": v0}, **common)
+
+    if kind == "breakaway":
+        j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
+        i = _input_coordinates(plant)[j]
+        Fc = float(plant.coulomb()[i])
+        peak = float(amplitude) if amplitude is not None else max(1.5 * Fc, 0.01 * lim[j])
+        rate = ramp_rate or peak / 5.0
+        tr = peak / rate
+        # 0 -> +peak -> 0 (pause) -> -peak -> 0: slow ramps in both directions
+        seq = np.concatenate([np.linspace(0, peak, int(tr * fs)), np.linspace(peak, 0, int(tr * fs)),
+                              np.zeros(int(fs)), np.linspace(0, -peak, int(tr * fs)),
+                              np.linspace(-peak, 0, int(tr * fs)), np.zeros(int(fs))])
+        u = np.zeros((plant.m, len(seq)))
+        u[j] = seq
+        traj = integrate(plant, fs=fs, n_samples=len(seq), u=u, q0=eq.q, substeps=substeps)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]],
+                                attrs={"ramp_rate": rate}, **common)
+
+    if kind == "static":
+        return _static(plant, name=name, loads=loads, poses=poses, pose=pose_v, rng=rng, sensors=sensors)
+
+    if kind == "quasi_static":
+        from flexid.signals.excitation import steps
+
+        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+        T = duration or 40.0
+        N = int(round(T * fs))
+        amp = float(np.broadcast_to(np.asarray(0.1 * lim if amplitude is None else amplitude, float),
+                                    (plant.m,))[idx[0]])
+        u = np.zeros((plant.m, N))
+        st = steps(fs, step=amp / 4, n_steps=4, hold_time=T / 17)
+        N = len(st)
+        u = np.zeros((plant.m, N))
+        u[idx[0]] = st
+        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]], **common)
+
+    if kind == "constant_velocity":
+        j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
+        i = _input_coordinates(plant)[j]
+        levels = list(velocities) if velocities is not None else [s * v for v in (0.05, 0.1, 0.2, 0.4, 0.8)
+                                                                   for s in (1, -1)]
+        plateau = duration / len(levels) if duration else 3.0
+        M = plant.mass_matrix(eq.q)
+        J = float(np.sum(M[i]))
+        kv = J * 2 * math.pi * 8.0
+        ki = kv * 2 * math.pi * 1.0
+        N = int(round(plateau * fs)) * len(levels)
+        state = {"int": 0.0}
+        K = stabilizer(plant, pose_v)
+
+        def vel_loop(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+            lev = levels[min(int(t // plateau), len(levels) - 1)]
+            e = lev - qd[i]
+            state["int"] += e / fs
+            u = eq.u - K @ np.concatenate([q - eq.q, qd]) if plant.m > 1 else np.zeros(plant.m)
+            u = np.array(u, float)
+            u[j] = kv * e + ki * state["int"]
+            return np.clip(u, -lim, lim)
+
+        traj = integrate(plant, fs=fs, n_samples=N, controller=vel_loop, q0=eq.q, substeps=substeps)
+        lv = np.repeat(np.asarray(levels, float), int(round(plateau * fs)))
+        extra = {"velocity_setpoint": Signal("velocity_setpoint", lv, "rad/s", "velocity", j + 1, None, "input")}
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]], extra_signals=extra,
+                                attrs={"plateau_s": plateau}, **common)
+
+    if kind == "trajectory":
+        from flexid.signals.trajectories import poly5, poly9
+
+        npose = len(pose_v)
+        tgt = np.asarray(target if target is not None else pose_v + 0.5, float)
+        if tgt.shape != (npose,):
+            raise OptionError(f"simulate: target must have {npose} link angles, got {tgt.tolist()}")
+        if order not in (5, 9):
+            raise OptionError(f"simulate: trajectory order must be 5 or 9, got {order}")
+        Tm = 1.0
+        T = duration or 3.0
+        prof = (poly5 if order == 5 else poly9)(0.0, 1.0, Tm)  # normalised path s(t) in [0, 1]
+        names = plant.pose_names()
+        eq1 = plant.equilibrium(tgt)
+        dq = eq1.q - eq.q
+
+        def q_ref(t: float) -> np.ndarray:
+            return eq.q + float(np.ravel(prof.position(t))[0]) * dq
+
+        def qd_ref(t: float) -> np.ndarray:
+            return float(np.ravel(prof.velocity(t))[0]) * dq
+
+        K = stabilizer(plant, pose_v, bandwidth_hz=2.0)
+        fb = _Feedback(K, q_ref, qd_ref, eq.u, lim)
+        N = int(round(T * fs))
+        traj = integrate(plant, fs=fs, n_samples=N, controller=fb, q0=eq.q, substeps=substeps)
+        t = np.arange(N) / fs
+        s_t = np.ravel(prof.position(t))
+        extra = {f"{nm}_desired": Signal(f"{nm}_desired", pose_v[c] + s_t * (tgt[c] - pose_v[c]), "rad", "angle",
+                                         c + 1, None, "input") for c, nm in enumerate(names)}
+        return _make_experiment(plant, traj, kind=kind, extra_signals=extra,
+                                attrs={"order": order, "move_time_s": Tm, "target": tgt.tolist()}, **common)
+
+    if kind == "step":
+        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+        T = duration or 5.0
+        N = int(round(T * fs))
+        amp = float(np.broadcast_to(np.asarray(0.05 * lim if amplitude is None else amplitude, float),
+                                    (plant.m,))[idx[0]])
+        u = np.zeros((plant.m, N))
+        u[idx[0], int(0.1 * N):] = amp
+        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]], **common)
+
+    # free vibration: release from a deflected state with the inputs at their equilibrium values
+    T = duration or 5.0
+    N = int(round(T * fs))
+    lin = plant.linearize(pose_v)
+    nf = lin.A.shape[0] // 2
+    Kq = -lin.A[nf:, :nf]
+    w2, V = np.linalg.eig(Kq)
+    order_ = np.argsort(w2.real)
+    flex = [k for k in order_ if w2[k].real > 1e-6]
+    q0 = eq.q.copy()
+    if flex:
+        mode = V[:, flex[0]].real
+        q0 = q0 + 0.01 * mode / np.max(np.abs(mode))
+    u = np.repeat(eq.u[:, None], N, axis=1)
+    traj = integrate(plant, fs=fs, n_samples=N, u=u, q0=q0, substeps=substeps)
+    return _make_experiment(plant, traj, kind=kind, notes="release from a deflection along the first flexible mode",
+                            **common)
+
+
+def _rundown_time(plant: Plant, i: int, v0: float) -> float:
+    M = plant.mass_matrix(plant.equilibrium(None).q)
+    J = float(np.sum(M[i]))
+    z = np.zeros(plant.n)
+    dv = np.zeros(plant.n)
+    dv[i] = 1.0
+    C = float(plant.smooth_forces(z, dv)[i] - plant.smooth_forces(z, z)[i])
+    F = float(plant.coulomb()[i])
+    if C > 0 and F > 0:
+        return J / C * math.log1p(abs(v0) * C / F) * 1.1
+    if F > 0:
+        return J * abs(v0) / F * 1.1
+    if C > 0:
+        return 5 * J / C
+    raise OptionError(f"simulate: coordinate '{plant.coordinates[i]}' has no friction; a run-down never stops")
+
+
+def _interesting_frequencies(plant: Plant, pose, j: int) -> tuple[list[float], list[float]]:
+    """Resonances and anti-resonances [Hz] of input j to the coordinate it drives."""
+    from scipy import signal as sps
+
+    i = _input_coordinates(plant)[j]
+    lin = plant.linearize(pose, outputs=[plant.coordinates[i]])
+    res = [float(f) for f in plant.natural_frequencies(pose)]
+    try:
+        tf = lin.transfer_function(j, 0)
+        z = tf.zero_modes()
+        anti = sorted(float(m.freq_hz) for m in z if m.freq_hz > 1e-3)
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover
+        anti = []
+    del sps
+    return res, anti
+
+
+def _static(plant: Plant, *, name: str, loads, poses, pose, rng, sensors) -> Experiment:
+    """Load cases: external link torques at poses, motors held by brakes; rows are load cases."""
+    from scipy.optimize import fsolve
+
+    names = plant.pose_names()
+    if loads is None:
+        loads = [[0.0] * len(names)] + [[s * 0.1 * float(l) for l in torque_limits(plant)[: len(names)]]
+                                        for s in (1, -1, 2, -2)]
+    loads = np.asarray(loads, float)
+    if loads.ndim != 2 or loads.shape[1] != len(names):
+        raise OptionError(f"simulate: static loads must be rows of {len(names)} torques ({', '.join(names)}), "
+                          f"got shape {loads.shape}")
+    poses_a = np.asarray(poses, float) if poses is not None else np.repeat(np.asarray(pose, float)[None, :], len(loads), 0)
+    if poses_a.shape != loads.shape:
+        raise OptionError(f"simulate: static poses must match the loads' shape {loads.shape}, got {poses_a.shape}")
+    link_idx = [plant.coordinates.index(nm) for nm in names]
+    motor_idx = [i for i in range(plant.n) if i not in link_idx]
+    rows_q = []
+    for load, ps in zip(loads, poses_a):
+        eq = plant.equilibrium(ps)  # unloaded: motors where they hold the links at the pose
+        qm = eq.q[motor_idx]
+
+        def resid(ql: np.ndarray) -> np.ndarray:
+            q = eq.q.copy()
+            q[link_idx] = ql
+            q[motor_idx] = qm
+            f = plant.smooth_forces(q, np.zeros(plant.n))
+            return f[link_idx] - load
+
+        ql, info, ier, msg = fsolve(resid, eq.q[link_idx], full_output=True, xtol=1e-13)
+        if ier != 1:
+            raise OptionError(f"simulate: static equilibrium not found for load {load.tolist()} ({msg})")
+        q = eq.q.copy()
+        q[link_idx] = ql
+        rows_q.append(q)
+    Q = np.array(rows_q).T
+    Z = np.zeros_like(Q)
+    U = np.zeros((plant.m, Q.shape[1]))
+    true = plant.measure(Q, Z, Z, U)
+    sigs = apply_sensors(plant, true, {}, rng, sensors)
+    for c, nm in enumerate(names):
+        sigs[f"load_torque{c + 1}"] = Signal(f"load_torque{c + 1}", loads[:, c], "N*m", "torque", c + 1, None, "input")
+        sigs[f"pose{c + 1}"] = Signal(f"pose{c + 1}", poses_a[:, c], "rad", "angle", c + 1, None, "input")
+    clamped = tuple(plant.coordinates[i] for i in motor_idx)
+    return Experiment(name, "static", sigs, None, tuple(np.asarray(pose, float)), clamped, None,
+                      "rows are load cases: external torque on the links with the motors clamped", None, {})
+
+
+def simulate(plant: Plant | str, kind: str | Sequence[str], *, seed: int = 0, description: str | None = None,
+             **options: Any) -> Recording:
+    """Simulate one experiment (or one per kind in a list) and return a Recording with /truth.
+
+    Options are those of :func:`simulate_experiment`.
+    """
+    if isinstance(plant, str):
+        plant = get_plant(plant)
+    kinds = [kind] if isinstance(kind, str) else list(kind)
+    exps = [simulate_experiment(plant, k, seed=seed + i, **options) for i, k in enumerate(kinds)]
+    return Recording(exps, "synthetic", plant.name, description or f"simulated by flexid: {plant.name}",
+                     plant.nominal(), plant.truth())

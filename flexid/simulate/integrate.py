@@ -1,0 +1,217 @@
+"""Fixed-step integration of a :class:`~flexid.plants.Plant` under sampled inputs.
+
+The input is held constant over each sample interval (zero-order hold, as a digital
+controller or a data-acquisition card applies it). Each interval is integrated with
+``substeps`` classical Runge-Kutta (RK4) steps, so the input discontinuities fall on
+step boundaries and never inside a step: the local error is O(h^5) of the smooth
+dynamics only. The number of substeps is chosen from the fastest mode of the plant's
+linearisation (``omega_max * h <= 0.25`` by default, where RK4's error per step is
+below 1e-5 of the mode's amplitude).
+
+Coulomb friction ``F sgn(q')`` is handled as a stick-slip (Karnopp) model, not by a
+smoothed sign: at the start of every step a coordinate whose speed is below the
+velocity change friction can cause in one step is tested for sticking — the friction
+force needed to hold it at rest is computed from the equations of motion with that
+coordinate locked, and the coordinate sticks (speed exactly zero) while that force is
+within ``F``. Otherwise it slips with the sign of the force that drives it. The sign is
+frozen over a step. This reproduces the exact stop of a run-down and the breakaway
+torque of a ramp, which a smoothed sign cannot (it creeps below breakaway).
+
+Integration error is measured in ``tests/simulate/test_integrate.py`` against
+``scipy.integrate.solve_ivp(method="DOP853", rtol=1e-11)`` integrated interval by
+interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Protocol
+
+import numpy as np
+
+from flexid.errors import OptionError, SimulationError
+from flexid.plants.base import Plant
+
+__all__ = ["Trajectory", "Controller", "integrate", "choose_substeps"]
+
+
+class Controller(Protocol):
+    """A sampled feedback law: ``u_k = controller(k, t_k, q_k, qd_k)``, shape (m,)."""
+
+    def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Sampled motion of a plant.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Sample times [s].
+    q, qd, qdd : ndarray, shape (n, N)
+        Coordinates, velocities and accelerations at the sample instants (``qdd`` is
+        the acceleration at the start of the interval, with the input held then).
+    u : ndarray, shape (m, N)
+        Input held over ``[t_k, t_k+1)``.
+    substeps : int
+        RK4 steps per sample interval that were used.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    u: np.ndarray
+    substeps: int
+
+
+def choose_substeps(plant: Plant, fs: float, *, pose=None, omega_h: float = 0.25) -> int:
+    """RK4 steps per sample so that ``omega_max * h <= omega_h``.
+
+    ``omega_max`` is the largest eigenvalue modulus of the linearisation at ``pose``.
+    """
+    try:
+        lin = plant.linearize(pose)
+        wmax = float(np.max(np.abs(np.linalg.eigvals(lin.A)))) if lin.A.size else 0.0
+    except np.linalg.LinAlgError:  # pragma: no cover - singular mass matrix
+        wmax = 0.0
+    return max(1, int(np.ceil(wmax / (fs * omega_h))))
+
+
+def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None = None,
+              controller: Controller | None = None, q0: np.ndarray | None = None,
+              qd0: np.ndarray | None = None, substeps: int | None = None,
+              pose=None) -> Trajectory:
+    """Simulate ``plant`` for ``n_samples`` samples at ``fs`` [Hz].
+
+    Parameters
+    ----------
+    plant : Plant
+    fs : float
+        Sample (and zero-order-hold) rate [Hz].
+    n_samples : int
+        Number of samples N.
+    u : ndarray, shape (m, N), optional
+        Open-loop input torques [N*m] per sample.
+    controller : callable, optional
+        Feedback evaluated at every sample from the state at that sample; its output is
+        ADDED to ``u`` and the sum is recorded in the trajectory.
+    q0, qd0 : ndarray, shape (n,), optional
+        Initial state; default the equilibrium of ``pose``, at rest.
+    substeps : int, optional
+        RK4 steps per sample; default :func:`choose_substeps`.
+
+    Returns
+    -------
+    Trajectory
+    """
+    if not (fs > 0):
+        raise OptionError(f"simulate: fs must be > 0 Hz, got {fs}")
+    if n_samples < 1:
+        raise OptionError(f"simulate: n_samples must be >= 1, got {n_samples}")
+    n, m = plant.n, plant.m
+    if u is None:
+        u = np.zeros((m, n_samples))
+    u = np.asarray(u, float).reshape(m, n_samples) if m else np.zeros((0, n_samples))
+    if not np.all(np.isfinite(u)):
+        raise SimulationError("simulate: input torques must be finite")
+    eq = plant.equilibrium(pose)
+    q = np.array(eq.q if q0 is None else q0, float)
+    qd = np.zeros(n) if qd0 is None else np.array(qd0, float)
+    if substeps is None:
+        substeps = choose_substeps(plant, fs, pose=pose)
+    h = 1.0 / (fs * substeps)
+    F = np.asarray(plant.coulomb(), float)
+    has_coulomb = bool(np.any(F > 0))
+    cidx = np.flatnonzero(F > 0)
+    B = plant.input_matrix()
+    Minv_diag_max = None
+    Q = np.empty((n, n_samples))
+    QD = np.empty((n, n_samples))
+    QDD = np.empty((n, n_samples))
+    U = np.empty((m, n_samples))
+    acc = plant.accelerations
+
+    def accel_stuck(qq: np.ndarray, vv: np.ndarray, uu: np.ndarray, sign: np.ndarray, stuck: np.ndarray) -> np.ndarray:
+        rhs = B @ uu - plant.smooth_forces(qq, vv) - F * sign
+        a = np.zeros(n)
+        free = ~stuck
+        M = plant.mass_matrix(qq)
+        a[free] = np.linalg.solve(M[np.ix_(free, free)], rhs[free])
+        return a
+
+    def stick_state(qq: np.ndarray, vv: np.ndarray, uu: np.ndarray, vtol: np.ndarray):
+        """Sign to use and stuck mask at the start of a step (Karnopp)."""
+        sign = np.sign(vv)
+        stuck = np.zeros(n, dtype=bool)
+        cand = [i for i in cidx if abs(vv[i]) <= vtol[i]]
+        if not cand:
+            return sign, stuck
+        stuck[cand] = True
+        M = plant.mass_matrix(qq)
+        for _ in range(len(cand) + 1):
+            sign_c = sign.copy()
+            sign_c[stuck] = 0.0
+            rhs = B @ uu - plant.smooth_forces(qq, vv * ~stuck) - F * sign_c
+            a = np.zeros(n)
+            free = ~stuck
+            if free.any():
+                a[free] = np.linalg.solve(M[np.ix_(free, free)], rhs[free])
+            need = rhs - M @ a  # friction each locked coordinate must supply (positive = along +q)
+            release = [i for i in np.flatnonzero(stuck) if abs(need[i]) > F[i]]
+            if not release:
+                break
+            for i in release:
+                stuck[i] = False
+                sign[i] = np.sign(need[i])
+        return sign, stuck
+
+    if has_coulomb:
+        M0 = plant.mass_matrix(q)
+        Minv_diag_max = np.abs(np.diag(np.linalg.inv(M0)))
+        # the speed friction can change in one step, with margin
+        vtol = 2.0 * F * Minv_diag_max * h
+    else:
+        vtol = np.zeros(n)
+
+    t = np.arange(n_samples) / fs
+    for k in range(n_samples):
+        uk = u[:, k]
+        if controller is not None:
+            uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(m)
+        U[:, k] = uk
+        Q[:, k] = q
+        QD[:, k] = qd
+        for s in range(substeps):
+            if has_coulomb:
+                sign, stuck = stick_state(q, qd, uk, vtol)
+                if stuck.any():
+                    qd = qd * ~stuck
+                    f = lambda qq, vv: accel_stuck(qq, vv, uk, sign, stuck)  # noqa: E731
+                else:
+                    f = lambda qq, vv: acc(qq, vv, uk, sign)  # noqa: E731
+            else:
+                sign = None
+                f = lambda qq, vv: acc(qq, vv, uk, None)  # noqa: E731
+            a1 = f(q, qd)
+            if s == 0:
+                QDD[:, k] = a1
+            k1q, k1v = qd, a1
+            k2q = qd + 0.5 * h * k1v
+            k2v = f(q + 0.5 * h * k1q, k2q)
+            k3q = qd + 0.5 * h * k2v
+            k3v = f(q + 0.5 * h * k2q, k3q)
+            k4q = qd + h * k3v
+            k4v = f(q + h * k3q, k4q)
+            q = q + (h / 6.0) * (k1q + 2 * k2q + 2 * k3q + k4q)
+            qd = qd + (h / 6.0) * (k1v + 2 * k2v + 2 * k3v + k4v)
+            if has_coulomb and sign is not None:
+                # a slipping coordinate whose speed changed sign within the step stopped in it
+                for i in cidx:
+                    if sign[i] != 0 and qd[i] * sign[i] < 0 and abs(qd[i]) <= vtol[i]:
+                        qd[i] = 0.0
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            raise SimulationError(f"simulate: plant '{plant.name}' diverged at t = {t[k]:.4g} s "
+                                  f"(substeps={substeps}; increase substeps or lower the excitation)")
+    return Trajectory(t, Q, QD, QDD, U, substeps)
