@@ -251,8 +251,8 @@ def import_text(paths: Sequence[str | os.PathLike], *, columns: Sequence[ColumnM
             dev = np.abs(d - step)
             if dev.max() > rel_tol * step:
                 k = int(np.argmax(dev))
-                raise DataFormatError(f"{file}: time column '{time_column}' is not uniform: step {d[k]:.6g} s at row "
-                                      f"{k + 1} against the median {step:.6g} s (tolerance {rel_tol:.0e} relative)")
+                raise DataFormatError(f"{file}: time column '{time_column}' is not uniform: step {d[k]:.6g} s at data row "
+                                      f"{k + 1} (0-based) against the median {step:.6g} s (tolerance {rel_tol:.0e} relative)")
             fs = float(f"{1.0 / step:.10g}")  # text times are rounded: 1/0.002 -> 500, not 499.99999999999955
         sigs = {}
         for c in columns:

@@ -253,9 +253,9 @@ def write(recording: Recording, path: str | os.PathLike, *, overwrite: bool = Tr
             f.attrs["setup"] = recording.setup
         if recording.description:
             f.attrs["description"] = recording.description
-        root = f.create_group("experiments")
+        root = f.create_group("experiments", track_order=True)
         for e in recording:
-            g = root.create_group(e.name)
+            g = root.create_group(e.name, track_order=True)
             g.attrs["kind"] = e.kind
             if e.sample_rate is not None:
                 g.attrs["sample_rate"] = float(e.sample_rate)

@@ -472,23 +472,28 @@ def _static(plant: Plant, *, name: str, loads, poses, pose, rng, sensors) -> Exp
     poses_a = np.asarray(poses, float) if poses is not None else np.repeat(np.asarray(pose, float)[None, :], len(loads), 0)
     if poses_a.shape != loads.shape:
         raise OptionError(f"simulate: static poses must match the loads' shape {loads.shape}, got {poses_a.shape}")
-    link_idx = [plant.coordinates.index(nm) for nm in names]
+    pose_idx = [plant.coordinates.index(nm) for nm in names]
+    actuated = set(_input_coordinates(plant))
+    # links driven directly by a motor (no spring between) are held by that motor's brake
+    link_idx = [i for i in pose_idx if i not in actuated]
     motor_idx = [i for i in range(plant.n) if i not in link_idx]
+    free_cols = [c for c, i in enumerate(pose_idx) if i in link_idx]
     rows_q = []
     for load, ps in zip(loads, poses_a):
         eq = plant.equilibrium(ps)  # unloaded: motors where they hold the links at the pose
         qm = eq.q[motor_idx]
+        load_f = load[free_cols]
 
         def resid(ql: np.ndarray) -> np.ndarray:
             q = eq.q.copy()
             q[link_idx] = ql
             q[motor_idx] = qm
             f = plant.smooth_forces(q, np.zeros(plant.n))
-            return f[link_idx] - load
+            return f[link_idx] - (load_f + plant.smooth_forces(eq.q, np.zeros(plant.n))[link_idx])
 
         ql, info, ier, msg = fsolve(resid, eq.q[link_idx], full_output=True, xtol=1e-13)
-        if ier != 1:
-            raise OptionError(f"simulate: static equilibrium not found for load {load.tolist()} ({msg})")
+        if ier != 1 and np.max(np.abs(resid(ql))) > 1e-9 * (1 + np.max(np.abs(load_f))):
+            raise OptionError(f"simulate: static equilibrium not found for load {load.tolist()} ({msg.strip()})")
         q = eq.q.copy()
         q[link_idx] = ql
         rows_q.append(q)
