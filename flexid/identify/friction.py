@@ -1,0 +1,561 @@
+"""Motor friction: run-down (coast-down) fits, breakaway torques and friction maps.
+
+* :func:`fit_rundown` (thesis 8.3 step 1): after the torque is set to zero at speed,
+  ``-I th'' = C th' + F sgn(th')`` with the inertia ``I`` known. Two methods:
+  ``"ls"`` (least squares on the decay, velocity and acceleration by central
+  differences of the encoder) and ``"trajectory"`` (the closed-form piecewise solution
+  fitted to the angle itself by nonlinear least squares, no differentiation). Several
+  run-downs (different speeds, both directions) are fitted together; ``asymmetric=True``
+  gives ``F_pos``/``F_neg``.
+* :func:`fit_breakaway` (thesis 9.4.1): ``F = (T+ - T-)/2`` from slow torque ramps in
+  both directions; motion onset from the encoder with a threshold in counts.
+* :func:`fit_friction_map` (Farah fig. 8, thesis fig. 8.3): mean torque against mean
+  velocity on constant-velocity plateaus, Coulomb + viscous by linear least squares,
+  optionally a Stribeck curve by nonlinear least squares.
+
+Parameter names follow the seeds: ``Cm<axis>`` [N*m*s/rad] and ``Fm<axis>`` [N*m]
+(``C``/``F`` when the angle signal carries no axis number).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from flexid.data import Experiment
+from flexid.errors import IdentificationError, OptionError
+from flexid.results import Result, Table
+
+__all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
+           "stribeck_torque", "friction_names"]
+
+
+def _check_kwargs(who: str, kwargs: Mapping[str, Any]) -> None:
+    if kwargs:
+        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))}")
+
+
+def _as_list(x: Experiment | Sequence[Experiment], who: str) -> list[Experiment]:
+    exps = [x] if isinstance(x, Experiment) else list(x)
+    if not exps:
+        raise OptionError(f"{who}: no experiment given")
+    for e in exps:
+        if not isinstance(e, Experiment):
+            raise OptionError(f"{who}: expected Experiment objects, got {type(e).__name__}")
+        if not e.sample_rate:
+            raise OptionError(f"{who}: experiment '{e.name}' has no sample_rate")
+    return exps
+
+
+def _pick(exp: Experiment, name: str | None, quantity: str, who: str) -> str:
+    if name is not None:
+        exp.signal(name)  # raises with the list of signals
+        return name
+    cands = [s.name for s in exp.signals.values() if s.quantity == quantity and s.role != "input"]
+    if quantity == "torque":
+        cands = [s.name for s in exp.signals.values() if s.quantity == "torque" and s.role == "input"] or \
+                [s.name for s in exp.signals.values() if s.quantity == "torque"]
+    if exp.excited and quantity == "torque":
+        ex = [c for c in cands if c in exp.excited]
+        cands = ex or cands
+    if len(cands) != 1:
+        raise OptionError(f"{who}: experiment '{exp.name}' has {len(cands)} {quantity} signals "
+                          f"({', '.join(cands) or 'none'}); name one with the "
+                          f"{'torque' if quantity == 'torque' else 'angle'} option")
+    return cands[0]
+
+
+def friction_names(axis: int | None, asymmetric: bool = False) -> tuple[str, ...]:
+    """``("Cm1", "Fm1")`` for axis 1 (``("C", "F")`` without axis); asymmetric: ``Fm1_pos``, ``Fm1_neg``."""
+    s = "" if axis is None else f"m{axis}"
+    if asymmetric:
+        return (f"C{s}", f"F{s}_pos", f"F{s}_neg")
+    return (f"C{s}", f"F{s}")
+
+
+def _resolution(exp: Experiment, angle: str, resolution: float | None) -> float:
+    r = resolution if resolution is not None else exp.signal(angle).resolution
+    if r is None or not r > 0:
+        raise OptionError(f"experiment '{exp.name}': signal '{angle}' has no encoder resolution; "
+                          f"pass resolution= (rad per count)")
+    return float(r)
+
+
+# ====================================================================== run-down
+@dataclass(frozen=True)
+class RundownSegment:
+    """The coast-down part of one run-down record.
+
+    Attributes
+    ----------
+    experiment : str
+    start : int
+        First sample with zero torque (the torque-off instant).
+    stop : int
+        First sample at rest (angle constant within the threshold from there on).
+    direction : int
+        +1 or -1, sign of the velocity while coasting.
+    """
+
+    experiment: str
+    start: int
+    stop: int
+    direction: int
+
+
+def detect_rundown(exp: Experiment, *, torque: str | None = None, angle: str | None = None,
+                   torque_tol: float | None = None, stop_counts: float = 2.0,
+                   resolution: float | None = None) -> RundownSegment:
+    """Find the torque-off instant and the stop of a run-down record.
+
+    The torque-off instant is the start of the last run of samples with
+    ``|torque| <= torque_tol`` (default 1e-6 of the peak torque) that lasts to the end of
+    the record; the stop is the first sample after which the angle stays within
+    ``stop_counts`` encoder counts of the final angle.
+
+    Raises
+    ------
+    IdentificationError
+        No zero-torque segment at the end of the record, no motion after torque-off, or
+        no stop before the end of the record.
+    """
+    who = f"rundown: experiment '{exp.name}'"
+    tq = _pick(exp, torque, "torque", "rundown")
+    an = _pick(exp, angle, "angle", "rundown")
+    u = np.asarray(exp[tq], float)
+    th = np.asarray(exp[an], float)
+    res = _resolution(exp, an, resolution)
+    peak = float(np.max(np.abs(u))) if u.size else 0.0
+    tol = torque_tol if torque_tol is not None else 1e-6 * max(peak, 1e-12)
+    off = np.abs(u) <= tol
+    if peak == 0.0 or not off[-1] or off.all():
+        raise IdentificationError(f"{who}: no zero-torque segment after a driven phase in signal '{tq}' "
+                                  f"(|torque| <= {tol:.3g} N*m must hold from the torque-off instant to the end; "
+                                  f"peak {peak:.3g} N*m, last value {u[-1] if u.size else float('nan'):.3g} N*m)")
+    k0 = int(np.nonzero(~off)[0][-1]) + 1
+    # rest angle and noise level from the tail (the record must end at rest)
+    tail = th[max(k0, len(th) - max(10, (len(th) - k0) // 10)):]
+    final = float(np.median(tail))
+    sigma = float(np.std(np.diff(tail, 2)) / math.sqrt(6.0)) if tail.size > 3 else 0.0
+    thr = max(stop_counts * res, 5.0 * sigma)
+    far = np.abs(th - final) > thr
+    far[:k0] = True
+    idx = np.nonzero(far)[0]
+    k1 = int(idx[-1]) + 1 if idx.size else k0
+    if k1 >= len(th) - 1:
+        raise IdentificationError(f"{who}: the motor does not come to rest before the end of the record "
+                                  f"(angle still changing by more than {thr:.3g} rad at the last samples)")
+    if k1 - k0 < 8:
+        raise IdentificationError(f"{who}: only {k1 - k0} samples of coasting after torque-off at sample {k0}; "
+                                  f"need at least 8 (start the run-down from a higher speed)")
+    d = int(np.sign(th[k1] - th[k0]))
+    if d == 0:
+        raise IdentificationError(f"{who}: no motion after torque-off (sample {k0})")
+    return RundownSegment(exp.name, k0, k1, d)
+
+
+def _closed_form(t: np.ndarray, v0: float, C: float, F: float, I: float) -> np.ndarray:
+    """Displacement from rest-free start with speed v0 (sign kept), Coulomb F for that direction."""
+    s = 1.0 if v0 >= 0 else -1.0
+    va = abs(v0)
+    if C <= 0:
+        raise IdentificationError(f"rundown: trajectory fit reached C = {C:.3g} N*m*s/rad <= 0")
+    tau = I / C
+    vf = max(F, 0.0) / C
+    t_stop = tau * math.log1p(va / vf) if vf > 0 else np.inf
+    tt = np.minimum(t, t_stop)
+    return s * ((va + vf) * tau * (-np.expm1(-tt / tau)) - vf * tt)
+
+
+def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: float, method: str = "trajectory",
+                asymmetric: bool = False, torque: str | None = None, angle: str | None = None,
+                resolution: float | None = None, stop_counts: float = 2.0, edge_samples: int = 3,
+                **kwargs: Any) -> Result:
+    """Viscous and Coulomb friction from one or several run-downs (thesis 8.3 step 1).
+
+    Parameters
+    ----------
+    experiments : Experiment or sequence of Experiment
+        Run-down records (torque then zero torque, coasting to rest), any speeds and
+        directions; fitted together.
+    inertia : float
+        Known motor inertia ``I`` [kg*m^2] (``/nominal``, or an earlier result).
+    method : {"trajectory", "ls"}
+        ``"trajectory"``: closed form ``th(t)`` fitted to the angle (per record the
+        initial angle and speed are nuisance parameters). ``"ls"``: least squares of
+        ``[th', sgn th'] [C, F]^T = -I th''`` on central differences, ``edge_samples``
+        dropped at torque-off and at the stop.
+    asymmetric : bool
+        Separate Coulomb levels for positive and negative speed (``F..._pos``, ``F..._neg``).
+    torque, angle : str, optional
+        Signal names (default: the experiment's only torque input / angle output).
+    resolution : float, optional
+        Encoder step [rad] (default: the angle signal's ``resolution``).
+    stop_counts : float
+        Rest detection threshold [counts].
+
+    Returns
+    -------
+    Result
+        ``method = "friction.rundown"``, params ``Cm<axis>`` [N*m*s/rad], ``Fm<axis>``
+        [N*m] (or ``_pos``/``_neg``) with standard errors; per-record table ``rundowns``.
+
+    Examples
+    --------
+    >>> import math
+    >>> from flexid.simulate import simulate_experiment
+    >>> e = simulate_experiment("motor-stand", "rundown", velocity=5.0, resolution={"theta": 2 * math.pi / 2**20})
+    >>> r = fit_rundown(e, inertia=1.936)
+    >>> abs(r["Cm1"] / 1.4 - 1) < 0.01 and abs(r["Fm1"] / 5.28 - 1) < 0.01
+    True
+    """
+    _check_kwargs("fit_rundown", kwargs)
+    exps = _as_list(experiments, "fit_rundown")
+    if not (inertia > 0 and math.isfinite(inertia)):
+        raise OptionError(f"fit_rundown: inertia must be > 0 kg*m^2, got {inertia}")
+    if method not in ("trajectory", "ls"):
+        raise OptionError(f"fit_rundown: method must be 'trajectory' or 'ls', got {method!r}")
+    segs = [detect_rundown(e, torque=torque, angle=angle, stop_counts=stop_counts, resolution=resolution)
+            for e in exps]
+    an = [_pick(e, angle, "angle", "rundown") for e in exps]
+    axis = exps[0].signal(an[0]).axis
+    dirs = {s.direction for s in segs}
+    if asymmetric and len(dirs) < 2:
+        raise IdentificationError(f"fit_rundown: asymmetric friction needs run-downs in both directions; "
+                                  f"all {len(segs)} go {'positive' if 1 in dirs else 'negative'}")
+    names = friction_names(axis, asymmetric)
+    units = ("N*m*s/rad",) + ("N*m",) * (len(names) - 1)
+    I = float(inertia)
+    warnings: list[str] = []
+    rows = []
+    if method == "ls":
+        A_rows, b_rows = [], []
+        for e, s, a in zip(exps, segs, an):
+            th = np.asarray(e[a], float)
+            k0, k1 = s.start, s.stop
+            # derivatives from the coasting part only (no kink from the torque switch)
+            part = th[k0:k1 + 1]
+            from flexid.signals import central_difference
+
+            v = central_difference(part, e.sample_rate, order=1)
+            acc = central_difference(part, e.sample_rate, order=2)
+            sl = slice(edge_samples, len(part) - 1 - edge_samples)
+            v, acc = v[sl], acc[sl]
+            if v.size < 4:
+                raise IdentificationError(f"fit_rundown: experiment '{e.name}' has {v.size} usable coasting "
+                                          f"samples after dropping {edge_samples} at each end; need >= 4")
+            cols = [v]
+            if asymmetric:
+                cols += [(v > 0).astype(float), -(v < 0).astype(float)]
+            else:
+                cols += [np.sign(v)]
+            A_rows.append(np.column_stack(cols))
+            b_rows.append(-I * acc)
+            rows.append((e.name, k0, k1, s.direction, float(np.max(np.abs(v)))))
+        A = np.vstack(A_rows)
+        b = np.concatenate(b_rows)
+        theta, *_ = np.linalg.lstsq(A, b, rcond=None)
+        r = b - A @ theta
+        dof = max(len(b) - len(theta), 1)
+        s2 = float(r @ r) / dof
+        cov = s2 * np.linalg.inv(A.T @ A)
+        cond = float(np.linalg.cond(A))
+        fit = {"rms_residual_Nm": math.sqrt(s2), "n_samples": int(len(b))}
+        arrays = {"residual_Nm": r}
+    else:
+        from scipy.optimize import least_squares
+
+        data = []
+        for e, s, a in zip(exps, segs, an):
+            th = np.asarray(e[a], float)
+            k0 = s.start
+            k1 = min(len(th), s.stop + max(5, (s.stop - s.start) // 10))
+            t = (np.arange(k0, k1) - k0) / e.sample_rate
+            y = th[k0:k1]
+            v_init = (th[k0 + 2] - th[k0]) * e.sample_rate / 2
+            data.append((t, y, v_init))
+        nf = 2 if asymmetric else 1
+        # start: from the LS method on the same data (robust and close)
+        x0_phys = _ls_start(exps, segs, an, I, asymmetric)
+        x0 = list(x0_phys)
+        for t, y, v_init in data:
+            x0 += [y[0], v_init]
+        x0 = np.asarray(x0, float)
+        scale = np.abs(x0) + 1e-6
+
+        def model(x: np.ndarray) -> list[np.ndarray]:
+            C = x[0]
+            out = []
+            for k, (t, y, _) in enumerate(data):
+                th0, v0 = x[1 + nf + 2 * k], x[2 + nf + 2 * k]
+                F = x[1] if nf == 1 else (x[1] if v0 >= 0 else x[2])
+                out.append(th0 + _closed_form(t, v0, C, F, I))
+            return out
+
+        def resid(x: np.ndarray) -> np.ndarray:
+            return np.concatenate([m - d[1] for m, d in zip(model(x), data)])
+
+        sol = least_squares(resid, x0, x_scale=scale, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        x = sol.x
+        r = sol.fun
+        J = sol.jac
+        dof = max(len(r) - len(x), 1)
+        s2 = float(r @ r) / dof
+        try:
+            covx = s2 * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            raise IdentificationError("fit_rundown: the trajectory fit is singular (are C and F both "
+                                      "identifiable? need a record that decays visibly and stops)") from None
+        theta = x[:1 + nf]
+        cov = covx[:1 + nf, :1 + nf]
+        cond = float(np.linalg.cond(J / np.maximum(np.abs(x), 1e-12)))
+        fit = {"rms_residual_rad": math.sqrt(s2), "rms_residual_counts":
+               math.sqrt(s2) / _resolution(exps[0], an[0], resolution), "n_samples": int(len(r))}
+        arrays = {"residual_rad": r}
+        for k, (e, s) in enumerate(zip(exps, segs)):
+            rows.append((e.name, s.start, s.stop, s.direction, float(abs(x[2 + nf + 2 * k]))))
+        if not sol.success:
+            warnings.append(f"trajectory fit did not converge: {sol.message}")
+    if theta[0] <= 0 or np.any(theta[1:] < 0):
+        warnings.append(f"non-physical estimate {dict(zip(names, np.round(theta, 6).tolist()))}: "
+                        f"C must be > 0 and F >= 0")
+    table = Table(("experiment", "torque_off_sample", "stop_sample", "direction", "speed0_rad_s"), rows)
+    return Result(method="friction.rundown", names=names, values=theta, units=units, covariance=cov,
+                  settings={"method": method, "inertia_kgm2": I, "asymmetric": asymmetric,
+                            "stop_counts": stop_counts, "edge_samples": edge_samples,
+                            "experiments": [e.name for e in exps]},
+                  fit=fit, diagnostics={"condition_number": cond, "n_rundowns": len(exps)},
+                  warnings=tuple(warnings), tables={"rundowns": table}, arrays=arrays)
+
+
+def _ls_start(exps, segs, an, I, asymmetric) -> np.ndarray:
+    res = fit_rundown(exps, inertia=I, method="ls", asymmetric=asymmetric, angle=an[0] if len(set(an)) == 1 else None)
+    v = res.values.copy()
+    v[0] = max(v[0], 1e-6)
+    v[1:] = np.maximum(v[1:], 1e-9)
+    return v
+
+
+# ====================================================================== breakaway
+def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_counts: float = 1.0,
+                  refine: bool = True, torque: str | None = None, angle: str | None = None,
+                  resolution: float | None = None, **kwargs: Any) -> Result:
+    """Coulomb friction from the breakaway torques of slow ramps, thesis 9.4.1.
+
+    For each direction the motion onset is the first sample, during the torque of that
+    sign, at which the angle has moved more than ``threshold_counts`` counts from where
+    it rested when the ramp began; ``T+``/``T-`` is the torque there. With ``refine``
+    the onset is moved back to where the motion began: after breakaway under a linear
+    torque ramp the displacement grows as ``(t - t0)^3``, so ``cbrt(dtheta)`` is fitted
+    by a line over the samples up to 20 thresholds and ``t0`` is its root.
+    ``F = (T+ - T-)/2`` and the offset ``(T+ + T-)/2``.
+
+    Returns
+    -------
+    Result
+        ``method = "friction.breakaway"``, params ``Fm<axis>`` [N*m], ``T_pos``,
+        ``T_neg`` [N*m] (stderr: half a torque step of the ramp over sqrt(3) per
+        onset, combined over records).
+
+    Raises
+    ------
+    IdentificationError
+        No onset detected in a direction (torque too small or threshold too large).
+    """
+    _check_kwargs("fit_breakaway", kwargs)
+    exps = _as_list(experiments, "fit_breakaway")
+    if not threshold_counts > 0:
+        raise OptionError(f"fit_breakaway: threshold_counts must be > 0, got {threshold_counts}")
+    tp, tn, se_p, se_n, rows = [], [], [], [], []
+    axis = None
+    for e in exps:
+        tq = _pick(e, torque, "torque", "breakaway")
+        an = _pick(e, angle, "angle", "breakaway")
+        axis = e.signal(an).axis
+        u = np.asarray(e[tq], float)
+        th = np.asarray(e[an], float)
+        res = _resolution(e, an, resolution)
+        for sgn, store, sstore in ((1, tp, se_p), (-1, tn, se_n)):
+            drive = sgn * u > 0
+            if not drive.any():
+                raise IdentificationError(f"breakaway: experiment '{e.name}' has no {'positive' if sgn > 0 else 'negative'} "
+                                          f"torque in '{tq}'; ramps in both directions are needed")
+            first = int(np.nonzero(drive)[0][0])
+            # rest angle and sensor noise from the start of the ramp (before any motion)
+            quiet = th[first:first + max(10, int(np.sum(drive)) // 10)]
+            rest = float(np.median(quiet[:10]))
+            sigma = float(np.std(np.diff(quiet, 2)) / math.sqrt(6.0)) if quiet.size > 3 else 0.0
+            thr = max(threshold_counts * res, 5.0 * sigma)
+            moved = drive & (np.abs(th - rest) > thr)
+            moved[:first] = False
+            if not moved.any():
+                raise IdentificationError(
+                    f"breakaway: experiment '{e.name}': no motion onset detected for "
+                    f"{'positive' if sgn > 0 else 'negative'} torque (angle never moved more than "
+                    f"{threshold_counts} counts; peak torque {float(np.max(sgn * u)):.3g} N*m); "
+                    f"raise the ramp peak or lower threshold_counts")
+            k = int(np.nonzero(moved)[0][0])
+            T = float(u[k])
+            step = float(np.median(np.abs(np.diff(u[first:k + 1])))) if k > first else abs(T)
+            se = step / math.sqrt(12.0)
+            how = "threshold"
+            if refine:
+                lim = np.nonzero(np.abs(th[k:] - rest) > 20 * thr)[0]
+                kend = k + (int(lim[0]) if lim.size else 0)
+                idx = np.arange(k, max(kend, k + 4))
+                idx = idx[idx < len(th)]
+                d = np.abs(th[idx] - rest)
+                if idx.size >= 4 and np.all(np.sign(u[idx]) == sgn):
+                    cb = np.cbrt(d)
+                    p = np.polyfit(idx.astype(float), cb, 1)
+                    if p[0] > 0:
+                        k0 = -p[1] / p[0]
+                        if first <= k0 <= k:
+                            T = float(np.interp(k0, np.arange(len(u)), u))
+                            how = "cubic back-extrapolation"
+            store.append(T)
+            sstore.append(se)
+            rows.append((e.name, "positive" if sgn > 0 else "negative", k, float(u[k]), T, how))
+    Tp = float(np.mean(tp))
+    Tn = float(np.mean(tn))
+    sp = math.sqrt(max(float(np.var(tp, ddof=1)) if len(tp) > 1 else 0.0, float(np.mean(se_p)) ** 2) / len(tp))
+    sn = math.sqrt(max(float(np.var(tn, ddof=1)) if len(tn) > 1 else 0.0, float(np.mean(se_n)) ** 2) / len(tn))
+    F = 0.5 * (Tp - Tn)
+    names = (friction_names(axis)[1], "T_pos", "T_neg", "T_offset")
+    J = np.array([[0.5, -0.5], [1, 0], [0, 1], [0.5, 0.5]])
+    cov = J @ np.diag([sp**2, sn**2]) @ J.T
+    warnings = []
+    if F <= 0:
+        warnings.append(f"T+ = {Tp:.4g} N*m is not above T- = {Tn:.4g} N*m: no friction seen")
+    return Result(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
+                  units=("N*m",) * 4, covariance=cov,
+                  settings={"threshold_counts": threshold_counts, "refine": refine,
+                            "experiments": [e.name for e in exps]},
+                  warnings=tuple(warnings),
+                  tables={"onsets": Table(("experiment", "direction", "onset_sample", "torque_at_threshold_Nm",
+                                           "breakaway_torque_Nm", "onset_method"), rows)})
+
+
+# ====================================================================== friction map
+def stribeck_torque(v: np.ndarray, *, C: float, Fc: float, Fs: float, vs: float, delta: float = 2.0) -> np.ndarray:
+    """Stribeck friction ``sgn(v) (Fc + (Fs - Fc) exp(-|v/vs|^delta)) + C v`` [N*m]."""
+    v = np.asarray(v, float)
+    return np.sign(v) * (Fc + (Fs - Fc) * np.exp(-np.abs(v / vs) ** delta)) + C * v
+
+
+def _plateaus(exp: Experiment, setpoint: str, settle: float) -> list[tuple[int, int, float]]:
+    sp = np.asarray(exp[setpoint], float)
+    edges = np.nonzero(np.diff(sp) != 0)[0] + 1
+    starts = np.concatenate([[0], edges])
+    stops = np.concatenate([edges, [len(sp)]])
+    out = []
+    for a, b in zip(starts, stops):
+        a2 = a + int(settle * (b - a))
+        if b - a2 >= 4:
+            out.append((int(a2), int(b), float(sp[a])))
+    return out
+
+
+def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, stribeck: bool = False,
+                     asymmetric: bool = False, torque: str | None = None, angle: str | None = None,
+                     setpoint: str = "velocity_setpoint", settle: float = 0.5, delta: float = 2.0,
+                     **kwargs: Any) -> Result:
+    """Friction torque against velocity from constant-velocity plateaus.
+
+    Each plateau (a constant value of the ``setpoint`` signal) after its first
+    ``settle`` fraction gives one point: mean torque and mean velocity (slope of the
+    angle by least squares). Coulomb + viscous ``T = C v + F sgn(v)`` is fitted by linear
+    least squares; with ``stribeck=True`` also ``sgn(v)(Fc + (Fs - Fc) exp(-|v/vs|^delta)) +
+    C v`` by nonlinear least squares (``delta`` fixed). Confidence intervals come from
+    the covariance (``Result.conf_int``).
+
+    Returns
+    -------
+    Result
+        ``method = "friction.map"``, params ``Cm<axis>``, ``Fm<axis>`` (and
+        ``Fs<axis>``, ``vs<axis>`` [rad/s] with Stribeck; then ``Fm`` is the Coulomb
+        level ``Fc``); table ``map`` with one row per plateau.
+    """
+    _check_kwargs("fit_friction_map", kwargs)
+    exps = _as_list(experiments, "fit_friction_map")
+    if not 0 <= settle < 1:
+        raise OptionError(f"fit_friction_map: settle must be in [0, 1), got {settle}")
+    V, T, rows = [], [], []
+    axis = None
+    for e in exps:
+        tq = _pick(e, torque, "torque", "friction map")
+        an = _pick(e, angle, "angle", "friction map")
+        axis = e.signal(an).axis
+        if setpoint not in e:
+            raise IdentificationError(f"friction map: experiment '{e.name}' has no plateau signal '{setpoint}' "
+                                      f"(has: {', '.join(e.signals)})")
+        th = np.asarray(e[an], float)
+        u = np.asarray(e[tq], float)
+        for a, b, lev in _plateaus(e, setpoint, settle):
+            if lev == 0:
+                continue
+            t = np.arange(a, b) / e.sample_rate
+            v = float(np.polyfit(t, th[a:b], 1)[0])
+            tm = float(np.mean(u[a:b]))
+            V.append(v)
+            T.append(tm)
+            rows.append((e.name, a, b, lev, v, tm, float(np.std(u[a:b], ddof=1) / math.sqrt(b - a))))
+    V = np.asarray(V)
+    T = np.asarray(T)
+    if V.size < 3 or not (np.any(V > 0) or np.any(V < 0)):
+        raise IdentificationError(f"friction map: {V.size} non-zero velocity plateaus found; need at least 3")
+    if asymmetric and not (np.any(V > 0) and np.any(V < 0)):
+        raise IdentificationError("friction map: asymmetric friction needs plateaus in both directions")
+    names = list(friction_names(axis, asymmetric))
+    A = np.column_stack([V, (V > 0) * 1.0, -(V < 0) * 1.0]) if asymmetric else np.column_stack([V, np.sign(V)])
+    if A.shape[0] <= A.shape[1]:
+        raise IdentificationError(f"friction map: {A.shape[0]} plateaus for {A.shape[1]} parameters")
+    theta, *_ = np.linalg.lstsq(A, T, rcond=None)
+    r = T - A @ theta
+    s2 = float(r @ r) / (len(T) - len(theta))
+    cov = s2 * np.linalg.inv(A.T @ A)
+    units = ["N*m*s/rad"] + ["N*m"] * (len(names) - 1)
+    fit = {"rms_residual_Nm": math.sqrt(s2)}
+    warnings = []
+    stages = ()
+    lin = Result(method="friction.map", names=names, values=theta, units=units, covariance=cov,
+                 name="coulomb_viscous", fit=fit)
+    if stribeck:
+        from scipy.optimize import least_squares
+
+        if asymmetric:
+            raise OptionError("fit_friction_map: stribeck=True with asymmetric=True is not supported")
+        if len(T) <= 4:
+            raise IdentificationError(f"friction map: Stribeck model has 4 parameters; {len(T)} plateaus given")
+        C0, F0 = theta
+        lowv = np.min(np.abs(V))
+        x0 = np.array([C0, F0, F0 * 1.3, max(lowv, 1e-3) * 2])
+
+        def res(x):
+            return stribeck_torque(V, C=x[0], Fc=x[1], Fs=x[2], vs=abs(x[3]), delta=delta) - T
+
+        sol = least_squares(res, x0, method="lm", x_scale=np.abs(x0) + 1e-9)
+        x = sol.x.copy()
+        x[3] = abs(x[3])
+        J = sol.jac
+        dof = len(T) - 4
+        s2s = float(sol.fun @ sol.fun) / dof
+        try:
+            covs = s2s * np.linalg.inv(J.T @ J)
+        except np.linalg.LinAlgError:
+            covs = None
+            warnings.append("Stribeck fit: singular Jacobian (plateaus do not resolve the Stribeck region)")
+        stages = (lin,)
+        names = [names[0], names[1], names[1].replace("F", "Fs", 1), "vs" + names[1][1:]]
+        theta, cov, units = x, covs, ["N*m*s/rad", "N*m", "N*m", "rad/s"]
+        fit = {"rms_residual_Nm": math.sqrt(s2s), "rms_residual_coulomb_viscous_Nm": lin.fit["rms_residual_Nm"]}
+    table = Table(("experiment", "start", "stop", "setpoint_rad_s", "velocity_rad_s", "torque_Nm", "torque_stderr_Nm"),
+                  rows)
+    return Result(method="friction.map", names=tuple(names), values=theta, units=tuple(units), covariance=cov,
+                  settings={"stribeck": stribeck, "asymmetric": asymmetric, "settle": settle, "delta": delta,
+                            "experiments": [e.name for e in exps]},
+                  fit=fit, diagnostics={"n_plateaus": int(len(T))}, warnings=tuple(warnings),
+                  tables={"map": table}, stages=stages)
