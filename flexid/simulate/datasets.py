@@ -62,10 +62,12 @@ DATASETS: dict[str, DatasetSpec] = {
         "one_link_beam", "one-link-beam",
         "one-link flexible beam (thesis ch. 3, 6): random excitation for ARX, stepped sine for the FRF",
         (
-            ExperimentSpec("noise_1", "random", {"duration": 60.0, "cutoff_hz": 20.0}),
-            ExperimentSpec("noise_2", "random", {"duration": 30.0, "cutoff_hz": 20.0}),
+            # 60 N m rms (30 % of the 200 N m limit) keeps the 6 N m Coulomb friction small
+            # against the excitation, as in the thesis' experiments
+            ExperimentSpec("noise_1", "random", {"duration": 60.0, "cutoff_hz": 20.0, "rms": 60.0}),
+            ExperimentSpec("noise_2", "random", {"duration": 30.0, "cutoff_hz": 20.0, "rms": 60.0}),
             ExperimentSpec("stepped_sine", "stepped_sine", {"f_min": 1.0, "f_max": 12.0, "periods": 10,
-                                                            "settle_periods": 30}),
+                                                            "settle_periods": 30, "amplitude": 60.0}),
         ),
     ),
     "two_link": DatasetSpec(
