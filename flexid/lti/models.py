@@ -53,6 +53,12 @@ class Mode:
         }
 
 
+def _trim(p: np.ndarray) -> np.ndarray:
+    """Drop leading (highest-power) zero coefficients; keep one zero for a zero polynomial."""
+    nz = np.flatnonzero(np.abs(p) > 0)
+    return p[nz[0]:] if nz.size else np.zeros(1)
+
+
 def _s_roots(roots: np.ndarray, dt: float | None) -> np.ndarray:
     roots = np.asarray(roots, dtype=complex)
     if dt is None:
@@ -195,18 +201,20 @@ class TransferFunction:
         from scipy import signal
 
         if self.dt is None:
-            return signal.TransferFunction(self.num, self.den)
+            return signal.TransferFunction(_trim(self.num), self.den)
         num, den = self._z_polys()
-        return signal.TransferFunction(num, den, dt=self.dt)
+        # leading zeros of the z-polynomial numerator (input delays) are exact to drop and
+        # would make scipy warn about badly conditioned coefficients
+        return signal.TransferFunction(_trim(num), den, dt=self.dt)
 
     def to_control(self):
         """A :class:`control.TransferFunction` (python-control)."""
         import control
 
         if self.dt is None:
-            return control.tf(self.num, self.den)
+            return control.tf(_trim(self.num), self.den)
         num, den = self._z_polys()
-        return control.tf(num, den, self.dt)
+        return control.tf(_trim(num), den, self.dt)
 
     def to_state_space(self) -> "StateSpace":
         """Controller canonical form (thesis eq. 3.8), see :meth:`StateSpace.controller_canonical`."""

@@ -97,4 +97,4 @@ def test_arx_unknown_signal(rec_file):
     r = _runner().invoke(app, ["arx", str(rec_file), "-e", "noise_1", "--input", "volts", "--output", "theta",
                                "--na", "2", "--nb", "1"])
     assert r.exit_code == 2
-    assert "has no signal 'volts' (has: theta, torque)" in r.stderr
+    assert "has no signal 'volts' (has: torque, theta)" in r.stderr
