@@ -1,0 +1,27 @@
+"""``flexid report RESULT... -o report.html``: one self-contained HTML report."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from cli import common
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("report")
+    def report_cmd(
+        results: List[Path] = typer.Argument(..., help="Result files (.h5) from flexid commands or batch jobs."),
+        out: Path = typer.Option(..., "-o", "--output", help="HTML file to write."),
+        title: str = typer.Option("flexid report", "--title", help="Report title."),
+        description: str = typer.Option("", "--description", help="A paragraph under the title."),
+    ) -> None:
+        """Render results (never recomputed) with Bode plots, fits, residual tests, tables and provenance."""
+        with common.run():
+            from flexid.report import write_report
+
+            common.check_output(out, results)
+            p = write_report(list(results), out, title=title, description=description)
+            typer.echo(f"report: {p}")

@@ -1,0 +1,415 @@
+"""Batch job files (TOML): schema, validation with line numbers, task expansion.
+
+A job file lists its inputs, the steps to run on every input and where outputs go::
+
+    name = "one_link_arx"                    # [A-Za-z0-9_.-]+
+    description = "ARX models of the one-link beam"
+    inputs = ["dataset:one_link_beam", "data/*.h5"]   # globs, relative to this file
+    output = "_build/one_link_arx"           # folder, relative to this file
+
+    [[steps]]
+    name = "H1"                              # unique; the result file is <input>/<name>.h5
+    run = "arx"                              # a step of flexid.batch.steps.STEPS
+    experiments = ["noise_1"]                # steps on experiments
+    [steps.options]                          # keyword options of the library function
+    input = "torque"
+    output = "strain"
+    na = 2
+    nb = 0
+
+    [[steps]]
+    name = "H3"
+    run = "arx.series"
+    uses = {h1 = "H1", h2 = "H2"}            # steps on results: argument -> earlier step
+
+    [report]                                 # optional: one HTML report of all results
+    file = "report.html"                     # relative to output
+    title = "..."
+    [[report.published]]                     # seed numbers shown beside flexid's
+    quantity = "resonance"
+    published = 4.89
+    units = "Hz"
+    source = "thesis eq. 6.3"
+    step = "H1"
+    value = "pole.freq_hz"                   # see flexid.report.select_value
+    tol_pct = 5.0
+
+A job may instead hold ``include = ["a.toml", "b.toml"]`` (a job of jobs, e.g.
+``reports/all.toml``). Everything is checked by :func:`load_job` before any work
+starts; errors are :class:`~flexid.errors.ConfigError` naming the file, the line and
+the key (``job.toml:12: steps[1].options.na: ...``).
+"""
+
+from __future__ import annotations
+
+import glob
+import math
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from flexid.errors import ConfigError
+
+__all__ = ["Job", "Step", "ReportSpec", "Published", "load_job", "parse_job", "locate_key", "expand_inputs"]
+
+_NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
+_TOP_KEYS = {"name", "description", "inputs", "output", "steps", "report", "include", "workers"}
+_STEP_KEYS = {"name", "run", "experiments", "uses", "options", "description"}
+_REPORT_KEYS = {"file", "title", "description", "published", "conclusion"}
+_PUB_KEYS = {"quantity", "published", "units", "source", "step", "value", "tol_pct", "near_hz", "note"}
+
+
+# ----------------------------------------------------------------------------- key locator
+def _key_lines(text: str) -> dict[tuple, int]:
+    """Map key paths (str parts, int indices of arrays of tables) to 1-based line numbers."""
+    out: dict[tuple, int] = {}
+    counts: dict[tuple, int] = {}
+    header: tuple = ()
+    key_re = re.compile(r"""^\s*((?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*')(?:\s*\.\s*(?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*'))*)\s*=""")
+
+    def parts(s: str) -> list[str]:
+        return [p.strip().strip("\"'") for p in re.findall(r"""[A-Za-z0-9_\-]+|"[^"]*"|'[^']*'""", s)]
+
+    def resolve(raw: list[str]) -> tuple:
+        # insert the current index of every array of tables on the way
+        path: list = []
+        for p in raw:
+            path.append(p)
+            k = tuple(path)
+            if k in counts:
+                path.append(counts[k])
+        return tuple(path)
+
+    in_multiline = None
+    for no, line in enumerate(text.splitlines(), 1):
+        s = line.strip()
+        if in_multiline:
+            if in_multiline in s:
+                in_multiline = None
+            continue
+        if not s or s.startswith("#"):
+            continue
+        m = re.match(r"^\[\[\s*(.+?)\s*\]\]", s)
+        if m:
+            raw = parts(m.group(1))
+            parent = resolve(raw[:-1]) + (raw[-1],)
+            counts[parent] = counts.get(parent, -1) + 1
+            header = parent + (counts[parent],)
+            out.setdefault(header, no)
+            out.setdefault(parent, no)
+            continue
+        m = re.match(r"^\[\s*(.+?)\s*\]", s)
+        if m:
+            header = resolve(parts(m.group(1)))
+            out.setdefault(header, no)
+            continue
+        m = key_re.match(line)
+        if m:
+            path = header + tuple(parts(m.group(1)))
+            out.setdefault(path, no)
+            rest = line[m.end():]
+            for q in ('"""', "'''"):
+                if rest.count(q) == 1:
+                    in_multiline = q
+    return out
+
+
+def locate_key(text: str, path: Sequence[Any]) -> int | None:
+    """Line (1-based) where the key ``path`` (e.g. ``("steps", 1, "options", "na")``) is set.
+
+    Falls back to the nearest enclosing key that has a line (inline tables, arrays).
+    """
+    lines = _key_lines(text)
+    p = tuple(path)
+    while p:
+        if p in lines:
+            return lines[p]
+        p = p[:-1]
+    return None
+
+
+def _fmt_path(path: Sequence[Any]) -> str:
+    s = ""
+    for p in path:
+        s += f"[{p}]" if isinstance(p, int) else (f".{p}" if s else str(p))
+    return s
+
+
+class _Checker:
+    def __init__(self, file: str, text: str):
+        self.file, self.text = file, text
+
+    def fail(self, path: Sequence[Any], msg: str) -> None:
+        line = locate_key(self.text, path)
+        where = f"{self.file}:{line}" if line else self.file
+        key = _fmt_path(path)
+        raise ConfigError(f"{where}: {key}: {msg}" if key else f"{where}: {msg}")
+
+    def typed(self, d: Mapping, key: str, path: tuple, typ: type | tuple, what: str, *, required: bool = False,
+              default: Any = None) -> Any:
+        if key not in d:
+            if required:
+                self.fail(path, f"missing key '{key}' ({what})")
+            return default
+        v = d[key]
+        ok = isinstance(v, typ) and not (typ in (int, float, (int, float)) and isinstance(v, bool))
+        if not ok:
+            self.fail(path + (key,), f"must be {what}, got {v!r}")
+        return v
+
+    def str_list(self, d: Mapping, key: str, path: tuple, what: str, *, required: bool = False) -> list[str]:
+        if key not in d:
+            if required:
+                self.fail(path, f"missing key '{key}' ({what})")
+            return []
+        v = d[key]
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            self.fail(path + (key,), f"must be {what} (a list of strings), got {v!r}")
+        return list(v)
+
+    def known(self, d: Mapping, allowed: set[str], path: tuple, what: str) -> None:
+        for k in d:
+            if k not in allowed:
+                self.fail(path + (k,), f"unknown key in {what} (allowed: {', '.join(sorted(allowed))})")
+
+
+# ----------------------------------------------------------------------------- objects
+@dataclass(frozen=True)
+class Step:
+    """One step of a job: a registered step kind run with options."""
+
+    name: str
+    run: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+    experiments: tuple[str, ...] = ()
+    uses: Mapping[str, str] = field(default_factory=dict)
+    description: str = ""
+
+    def spec(self) -> dict[str, Any]:
+        """What identifies the step's settings (part of the cache key)."""
+        return {"run": self.run, "options": _plain(dict(self.options)), "experiments": list(self.experiments),
+                "uses": dict(self.uses)}
+
+
+@dataclass(frozen=True)
+class Published:
+    """One published (seed) number to show beside flexid's."""
+
+    quantity: str
+    published: float
+    units: str = ""
+    source: str = ""
+    step: str = ""
+    value: str = ""
+    tol_pct: float | None = None
+    near_hz: float | None = None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ReportSpec:
+    file: str = "report.html"
+    title: str = ""
+    description: str = ""
+    conclusion: str = ""
+    published: tuple[Published, ...] = ()
+
+
+@dataclass(frozen=True)
+class Job:
+    """A validated job file (see the module docstring)."""
+
+    name: str
+    path: Path | None
+    description: str = ""
+    inputs: tuple[str, ...] = ()
+    output: Path = Path("_build")
+    steps: tuple[Step, ...] = ()
+    report: ReportSpec | None = None
+    include: tuple[Path, ...] = ()
+    workers: int | None = None
+    text: str = ""
+    root: Path = Path(".")
+
+    @property
+    def base(self) -> Path:
+        """Folder that relative paths of the job are resolved against."""
+        return self.root
+
+    def step(self, name: str) -> Step:
+        for s in self.steps:
+            if s.name == name:
+                return s
+        raise ConfigError(f"job '{self.name}': no step '{name}' (has: {', '.join(s.name for s in self.steps)})")
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, float) and math.isnan(v):
+        return "nan"
+    if isinstance(v, Mapping):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    return v
+
+
+def load_job(path: str | os.PathLike) -> Job:
+    """Read and validate a job file; raises :class:`ConfigError` naming the line and key."""
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"{p}: no such job file")
+    text = p.read_text(encoding="utf-8")
+    return parse_job(text, path=p)
+
+
+def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | os.PathLike | None = None) -> Job:
+    """Validate the TOML ``text`` of a job; ``path`` names the file in errors and anchors relative paths."""
+    from flexid.batch.steps import STEPS, check_options
+
+    file = str(path) if path is not None else "<job>"
+    c = _Checker(file, text)
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{file}: not valid TOML: {e}") from None
+    c.known(d, _TOP_KEYS, (), "the job")
+    p = Path(path).resolve() if path is not None else None
+    root = p.parent if p is not None else Path(base or ".").resolve()
+    name = c.typed(d, "name", (), str, "the job name", default=(p.stem if p is not None else "job"))
+    if not _NAME.match(name):
+        c.fail(("name",), f"must match [A-Za-z0-9_.-]+, got {name!r}")
+    description = c.typed(d, "description", (), str, "a string", default="")
+    workers = c.typed(d, "workers", (), int, "an integer >= 0")
+    if workers is not None and workers < 0:
+        c.fail(("workers",), f"must be an integer >= 0, got {workers}")
+    include = c.str_list(d, "include", (), "job files to run")
+    if include:
+        for k in ("steps", "inputs"):
+            if k in d:
+                c.fail((k,), "a job with 'include' runs other job files and has no inputs or steps of its own")
+        incs = []
+        for i, f in enumerate(include):
+            q = (root / f).resolve()
+            if not q.exists():
+                c.fail(("include",), f"entry {i}: no such job file {str(q)!r}")
+            incs.append(q)
+        return Job(name=name, path=p, description=description, include=tuple(incs), workers=workers, text=text, root=root)
+
+    inputs = c.str_list(d, "inputs", (), "input files or globs (or dataset:<name>)", required=True)
+    if not inputs:
+        c.fail(("inputs",), "is empty; list at least one file, glob or dataset:<name>")
+    output = c.typed(d, "output", (), str, "an output folder", default=f"_build/{name}")
+    steps_raw = d.get("steps")
+    if steps_raw is None:
+        c.fail((), "missing key 'steps' (at least one [[steps]] table)")
+    if not isinstance(steps_raw, list) or not steps_raw or not all(isinstance(s, dict) for s in steps_raw):
+        c.fail(("steps",), "must be one or more [[steps]] tables")
+    steps: list[Step] = []
+    seen: set[str] = set()
+    for i, s in enumerate(steps_raw):
+        sp = ("steps", i)
+        c.known(s, _STEP_KEYS, sp, "a step")
+        sname = c.typed(s, "name", sp, str, "the step name", required=True)
+        if not _NAME.match(sname):
+            c.fail(sp + ("name",), f"must match [A-Za-z0-9_.-]+, got {sname!r}")
+        if sname in seen:
+            c.fail(sp + ("name",), f"step name {sname!r} is used twice")
+        run = c.typed(s, "run", sp, str, "a step kind", required=True)
+        if run not in STEPS:
+            c.fail(sp + ("run",), f"unknown step {run!r} (known: {', '.join(sorted(STEPS))})")
+        kind = STEPS[run]
+        opts = c.typed(s, "options", sp, dict, "a table of options", default={})
+        exps = c.str_list(s, "experiments", sp, "experiment names")
+        uses = c.typed(s, "uses", sp, dict, "a table argument = step name", default={})
+        if kind.data == "experiments":
+            if not exps:
+                c.fail(sp, f"missing key 'experiments' (step {run!r} runs on experiments of the input)")
+            if uses:
+                c.fail(sp + ("uses",), f"step {run!r} runs on experiments, not on results")
+        else:
+            if exps:
+                c.fail(sp + ("experiments",), f"step {run!r} runs on results of earlier steps ('uses'), not on experiments")
+            for arg in kind.uses:
+                if arg not in uses:
+                    c.fail(sp, f"missing 'uses.{arg}' (step {run!r} needs: {', '.join(kind.uses)})")
+            for arg, ref in uses.items():
+                if arg not in kind.uses:
+                    c.fail(sp + ("uses", arg), f"step {run!r} takes no result {arg!r} (takes: {', '.join(kind.uses)})")
+                if not isinstance(ref, str) or ref not in seen:
+                    c.fail(sp + ("uses", arg), f"must name an earlier step (have: {', '.join(sorted(seen)) or 'none'}), got {ref!r}")
+        problem = check_options(run, opts)
+        if problem is not None:
+            key, msg = problem
+            c.fail(sp + ("options",) + ((key,) if key else ()), msg)
+        seen.add(sname)
+        steps.append(Step(sname, run, dict(opts), tuple(exps), dict(uses), c.typed(s, "description", sp, str, "a string", default="")))
+
+    report = None
+    if "report" in d:
+        r = c.typed(d, "report", (), dict, "a [report] table")
+        c.known(r, _REPORT_KEYS, ("report",), "[report]")
+        pubs = []
+        praw = r.get("published", [])
+        if not isinstance(praw, list) or not all(isinstance(x, dict) for x in praw):
+            c.fail(("report", "published"), "must be [[report.published]] tables")
+        for j, x in enumerate(praw):
+            pp = ("report", "published", j)
+            c.known(x, _PUB_KEYS, pp, "[[report.published]]")
+            q = c.typed(x, "quantity", pp, str, "a string", required=True)
+            v = c.typed(x, "published", pp, (int, float), "a number", required=True)
+            st = c.typed(x, "step", pp, str, "a step name", default="")
+            if st and st not in seen:
+                c.fail(pp + ("step",), f"no step {st!r} in this job (have: {', '.join(sorted(seen))})")
+            sel = c.typed(x, "value", pp, str, "a value selector", default="")
+            if sel:
+                from flexid.report.select import check_selector
+
+                err = check_selector(sel)
+                if err:
+                    c.fail(pp + ("value",), err)
+            if bool(st) != bool(sel):
+                c.fail(pp, "give both 'step' and 'value' (which flexid number to compare), or neither")
+            tol = c.typed(x, "tol_pct", pp, (int, float), "a number [%]")
+            near = c.typed(x, "near_hz", pp, (int, float), "a frequency [Hz]")
+            pubs.append(Published(q, float(v), c.typed(x, "units", pp, str, "a string", default=""),
+                                  c.typed(x, "source", pp, str, "a string", default=""), st, sel,
+                                  None if tol is None else float(tol), None if near is None else float(near),
+                                  c.typed(x, "note", pp, str, "a string", default="")))
+        report = ReportSpec(c.typed(r, "file", ("report",), str, "a file name", default="report.html"),
+                            c.typed(r, "title", ("report",), str, "a string", default=name),
+                            c.typed(r, "description", ("report",), str, "a string", default=description),
+                            c.typed(r, "conclusion", ("report",), str, "a string", default=""), tuple(pubs))
+    job = Job(name=name, path=p, description=description, inputs=tuple(inputs), output=(root / output),
+              steps=tuple(steps), report=report, workers=workers, text=text, root=root)
+    # inputs must match something (checked up front, the error names the line)
+    for i, pat in enumerate(inputs):
+        if not _expand_one(pat, root):
+            c.fail(("inputs",), f"entry {i} ({pat!r}) matches no file")
+    return job
+
+
+def _expand_one(pattern: str, root: Path) -> list[Path]:
+    if pattern.startswith("dataset:"):
+        from flexid.simulate.datasets import DATASETS, dataset_path
+
+        n = pattern.split(":", 1)[1]
+        if n not in DATASETS:
+            return []
+        q = dataset_path(n)
+        return [q] if q.exists() else []
+    pat = pattern if os.path.isabs(pattern) else str(root / pattern)
+    return sorted(Path(x).resolve() for x in glob.glob(pat, recursive=True) if os.path.isfile(x))
+
+
+def expand_inputs(job: Job) -> list[Path]:
+    """The input files of a job, in order, without duplicates."""
+    seen: dict[Path, None] = {}
+    for pat in job.inputs:
+        for q in _expand_one(pat, job.base):
+            seen.setdefault(q, None)
+    return list(seen)

@@ -1,0 +1,504 @@
+"""Running a job: inputs x steps -> tasks -> in-process, a local process pool, or Dask.
+
+* Each task runs one step on one input by :func:`execute_task` (the same function on
+  every path, so the results are identical) and writes its result to its own file
+  ``<output>/<input stem>/<step>.h5``: first into ``<output>/.partial/`` and then renamed,
+  so a killed run (even SIGKILL) leaves only complete result files. Leftovers in
+  ``.partial/`` are removed at the next start.
+* The result's ``settings["batch"]`` holds the task key: a SHA-256 of the input file's
+  SHA-256, the step settings and the keys of the results it uses. A rerun skips every
+  task whose result file exists with the same key (status ``cached``).
+* A failing task never stops the others; its error goes into the summary, and the
+  tasks that use its result fail with "dependency ... failed".
+* The summary (one row per task) is written as ``summary.csv`` and ``summary.parquet``.
+
+BLAS threads are pinned to one per worker (``OMP_NUM_THREADS`` etc., set before numpy
+loads in the worker); Dask workers are started with ``threads_per_worker=1`` and the same
+environment. With ``scheduler=ADDRESS`` the workers must see the input and output paths
+(a shared file system).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Sequence
+
+from flexid.batch._worker_init import blas_env, pin_blas_threads
+from flexid.batch.job import Job, expand_inputs, load_job
+from flexid.errors import ConfigError
+
+__all__ = ["Task", "TaskRecord", "Progress", "BatchSummary", "plan_tasks", "execute_task", "run_job"]
+
+PARTIAL = ".partial"
+
+
+@dataclass(frozen=True)
+class Task:
+    """One step on one input (picklable; what a worker receives)."""
+
+    id: str
+    job: str
+    input: str
+    input_sha256: str
+    step: str
+    run: str
+    options: dict
+    experiments: tuple[str, ...]
+    uses: dict  # argument -> (task id, result file)
+    out: str
+    key: str
+    partial_dir: str
+
+
+@dataclass
+class TaskRecord:
+    """What happened to one task (one row of the summary)."""
+
+    id: str
+    job: str
+    input: str
+    input_sha256: str
+    step: str
+    run: str
+    status: str  # ok | cached | failed
+    result_file: str | None = None
+    error: str | None = None
+    seconds: float = 0.0
+    method: str | None = None
+    metrics: dict = field(default_factory=dict)
+
+    def row(self) -> dict[str, Any]:
+        d = {"job": self.job, "input": self.input, "input_sha256": self.input_sha256, "step": self.step,
+             "run": self.run, "status": self.status, "error": self.error, "result_file": self.result_file,
+             "seconds": self.seconds, "method": self.method}
+        d.update(self.metrics)
+        return d
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Progress of a run, passed to the ``progress`` callback after every change."""
+
+    total: int
+    done: int
+    failed: int
+    cached: int
+    running: int
+    last: str | None = None
+
+    @property
+    def remaining(self) -> int:
+        return self.total - self.done - self.failed - self.cached
+
+
+@dataclass
+class BatchSummary:
+    """Outcome of :func:`run_job`: one record per task, summary files, report."""
+
+    job: str
+    records: list[TaskRecord]
+    output: Path | None
+    summary_csv: Path | None = None
+    summary_parquet: Path | None = None
+    reports: list[Path] = field(default_factory=list)
+    report_errors: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    scheduler: str = "local"
+    workers: int = 1
+    children: list["BatchSummary"] = field(default_factory=list)
+
+    def count(self, status: str) -> int:
+        return sum(r.status == status for r in self.records)
+
+    @property
+    def n_ok(self) -> int:
+        return self.count("ok")
+
+    @property
+    def n_cached(self) -> int:
+        return self.count("cached")
+
+    @property
+    def n_failed(self) -> int:
+        return self.count("failed")
+
+    @property
+    def exit_code(self) -> int:
+        """0 when every task succeeded (or was cached) and every report was built, else 1."""
+        return 1 if (self.n_failed or self.report_errors) else 0
+
+    def to_pandas(self):
+        import pandas as pd
+
+        return pd.DataFrame([r.row() for r in self.records])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"job": self.job, "tasks": len(self.records), "ok": self.n_ok, "cached": self.n_cached,
+                "failed": self.n_failed, "seconds": self.seconds, "scheduler": self.scheduler, "workers": self.workers,
+                "summary_csv": None if self.summary_csv is None else str(self.summary_csv),
+                "summary_parquet": None if self.summary_parquet is None else str(self.summary_parquet),
+                "reports": [str(p) for p in self.reports], "report_errors": list(self.report_errors),
+                "failures": [{"task": r.id, "error": r.error} for r in self.records if r.status == "failed"]}
+
+
+# ----------------------------------------------------------------------------- planning
+def _sha(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _stems(inputs: Sequence[Path]) -> dict[Path, str]:
+    names: dict[Path, str] = {}
+    used: set[str] = set()
+    for p in inputs:
+        s = p.stem
+        if s in used:
+            s = f"{p.parent.name}_{p.stem}"
+        k = 2
+        base = s
+        while s in used:
+            s = f"{base}_{k}"
+            k += 1
+        used.add(s)
+        names[p] = s
+    return names
+
+
+def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None) -> list[Task]:
+    """Tasks of a job in dependency order (every task after the tasks it uses)."""
+    from flexid.data import file_sha256
+
+    inputs = expand_inputs(job)
+    if not inputs:
+        raise ConfigError(f"job '{job.name}': the inputs match no file")
+    stems = _stems(inputs)
+    out = Path(job.output)
+    tasks: list[Task] = []
+    for p in inputs:
+        h = (hashes or {}).get(str(p)) or file_sha256(p)
+        by_step: dict[str, Task] = {}
+        for s in job.steps:
+            uses = {a: (by_step[ref].id, by_step[ref].out) for a, ref in s.uses.items()}
+            key = _sha({"input_sha256": h, "step": s.spec(), "uses": {a: by_step[ref].key for a, ref in s.uses.items()}})
+            t = Task(id=f"{stems[p]}/{s.name}", job=job.name, input=str(p), input_sha256=h, step=s.name, run=s.run,
+                     options=dict(s.options), experiments=tuple(s.experiments), uses=uses,
+                     out=str(out / stems[p] / f"{s.name}.h5"), key=key, partial_dir=str(out / PARTIAL))
+            by_step[s.name] = t
+            tasks.append(t)
+    return tasks
+
+
+def _stored_key(path: str) -> str | None:
+    """The batch key stored in a result file, or None (missing, unreadable, other)."""
+    if not os.path.exists(path):
+        return None
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            for g in f["results"].values():
+                s = json.loads(g.attrs.get("settings", "{}"))
+                return (s.get("batch") or {}).get("key")
+    except Exception:  # a foreign or damaged file is simply recomputed
+        return None
+    return None
+
+
+# ----------------------------------------------------------------------------- the task
+_PINNED = False
+
+
+def _pin_once() -> None:
+    global _PINNED
+    if not _PINNED:
+        pin_blas_threads(1)
+        _PINNED = True
+
+
+def execute_task(task: Task) -> dict[str, Any]:
+    """Run one task and write its result file atomically; never raises for a task failure.
+
+    Returns a dict (``status`` ``"ok"`` or ``"failed"``, ``error``, ``seconds``,
+    ``method``) so that it crosses process and Dask boundaries unchanged.
+    """
+    _pin_once()
+    t0 = time.perf_counter()
+    try:
+        from flexid.batch.steps import StepInput, run_step
+        from flexid.results import load_result
+
+        deps = {a: load_result(f) for a, (_, f) in task.uses.items()}
+        res = run_step(task.run, StepInput(task.input, task.experiments, deps), task.options)
+        settings = dict(res.settings)
+        settings["batch"] = {"job": task.job, "step": task.step, "run": task.run, "key": task.key,
+                             "input": task.input, "input_sha256": task.input_sha256}
+        res = res.replace(settings=settings, name=task.step.replace(".", "_"))
+        Path(task.partial_dir).mkdir(parents=True, exist_ok=True)
+        Path(task.out).parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(task.partial_dir) / f"{task.id.replace('/', '__')}.{os.getpid()}.h5"
+        res.save(tmp)  # itself atomic inside .partial/
+        os.replace(tmp, task.out)
+        return {"id": task.id, "status": "ok", "error": None, "seconds": time.perf_counter() - t0,
+                "method": res.method}
+    except Exception as e:  # one failing input never stops the others
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        err = f"{type(e).__name__}: {msg}" if msg else type(e).__name__
+        from flexid.errors import FlexidError
+
+        if not isinstance(e, (FlexidError, OSError, KeyError, ValueError)):
+            err += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
+        return {"id": task.id, "status": "failed", "error": err, "seconds": time.perf_counter() - t0, "method": None}
+
+
+# ----------------------------------------------------------------------------- executors
+class _Inline:
+    """Runs tasks in this process (workers = 0)."""
+
+    def submit(self, task: Task):
+        return execute_task(task)
+
+    def close(self) -> None:
+        pass
+
+
+@contextlib.contextmanager
+def _blas_env() -> Iterator[None]:
+    old = {k: os.environ.get(k) for k in blas_env()}
+    os.environ.update(blas_env())
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _mp_context():
+    """``forkserver`` (POSIX): workers fork from a server that imported flexid once, with the
+    BLAS variables already set; ``spawn`` elsewhere. Never plain ``fork`` (threads)."""
+    import multiprocessing as mp
+
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["flexid.batch.runner", "flexid.batch.steps"])
+        return ctx
+    return mp.get_context("spawn")
+
+
+def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callable[[dict], None], workers: int,
+              scheduler: str | None) -> None:
+    """Submit ready tasks, wait for any to finish, repeat, on a process pool or Dask."""
+    if workers == 0 and scheduler is None:
+        while True:
+            batch = ready()
+            if not batch:
+                return
+            for t in batch:
+                finish(execute_task(t))
+    if scheduler is None:
+        import concurrent.futures as cf
+
+        with _blas_env(), cf.ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
+                                                 initializer=pin_blas_threads, initargs=(1,)) as ex:
+            pending: dict = {}
+            while True:
+                for t in ready():
+                    pending[ex.submit(execute_task, t)] = t
+                if not pending:
+                    return
+                done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+                for f in done:
+                    t = pending.pop(f)
+                    try:
+                        finish(f.result())
+                    except Exception as e:  # a worker died (e.g. killed): the task failed
+                        finish({"id": t.id, "status": "failed", "error": f"{type(e).__name__}: {e}", "seconds": 0.0,
+                                "method": None})
+    else:
+        import distributed
+
+        cluster = None
+        if scheduler == "local":
+            with _blas_env():
+                cluster = distributed.LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
+                                                   dashboard_address=None, env=blas_env(), silence_logs=40)
+            client = distributed.Client(cluster)
+        else:
+            client = distributed.Client(scheduler)
+        try:
+            pending = {}
+            while True:
+                for t in ready():
+                    pending[client.submit(execute_task, t, pure=False, key=f"flexid-{t.key[:16]}-{t.id}")] = t
+                if not pending:
+                    return
+                res = distributed.wait(list(pending), return_when="FIRST_COMPLETED")
+                for f in res.done:
+                    t = pending.pop(f)
+                    try:
+                        finish(f.result())
+                    except Exception as e:
+                        finish({"id": t.id, "status": "failed", "error": f"{type(e).__name__}: {e}", "seconds": 0.0,
+                                "method": None})
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+# ----------------------------------------------------------------------------- run
+def _metrics(path: str) -> tuple[str | None, dict]:
+    """Headline numbers of a result for the summary table (fit.*, first poles)."""
+    from flexid.results import load_result
+
+    r = load_result(path)
+    m: dict[str, Any] = {"n_params": len(r.names)}
+    for k, v in r.fit.items():
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            m[f"fit.{k}"] = float(v)
+    for i, p in enumerate([p for p in r.poles if p.damping < 1][:2]):
+        m[f"pole{i + 1}_hz"] = float(p.freq_hz)
+        m[f"pole{i + 1}_damping"] = float(p.damping)
+    m["n_warnings"] = len(r.warnings)
+    return r.method, m
+
+
+def _write_summary(summary: BatchSummary, out: Path) -> None:
+    from flexid.data import atomic_path
+
+    df = summary.to_pandas()
+    for c in df.columns:  # parquet wants one type per column
+        if df[c].dtype == object:
+            df[c] = df[c].map(lambda v: None if v is None else str(v))
+    with atomic_path(out / "summary.csv") as tmp:
+        df.to_csv(tmp, index=False)
+    with atomic_path(out / "summary.parquet") as tmp:
+        df.to_parquet(tmp, index=False)
+    summary.summary_csv = out / "summary.csv"
+    summary.summary_parquet = out / "summary.parquet"
+
+
+def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
+            progress: Callable[[Progress], None] | None = None, force: bool = False,
+            report: bool = True) -> BatchSummary:
+    """Run every task of a job; see the module docstring.
+
+    Parameters
+    ----------
+    job : Job or path of a job file
+        A job with ``include`` runs each included job in turn (``children``).
+    workers : int, optional
+        Worker processes; 0 runs in this process. Default: the job's ``workers``, else
+        the number of CPUs.
+    scheduler : str, optional
+        ``None``: local process pool. ``"local"``: a Dask LocalCluster with ``workers``
+        single-threaded workers. Anything else: the address of a Dask scheduler.
+    progress : callable, optional
+        Called with a :class:`Progress` after every task.
+    force : bool
+        Recompute tasks even if their result file is current.
+    report : bool
+        Build the job's ``[report]`` (if any) from its results.
+
+    Returns
+    -------
+    BatchSummary
+        ``exit_code`` is 1 if any task failed or a report could not be built.
+    """
+    if not isinstance(job, Job):
+        job = load_job(job)
+    t0 = time.perf_counter()
+    if workers is None:
+        workers = job.workers if job.workers is not None else (os.cpu_count() or 1)
+    if workers < 0:
+        raise ConfigError(f"batch: workers must be >= 0, got {workers}")
+    if job.include:
+        top = BatchSummary(job.name, [], None, scheduler=scheduler or "local", workers=workers)
+        for p in job.include:
+            child = run_job(p, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report)
+            top.children.append(child)
+            top.records.extend(child.records)
+            top.reports.extend(child.reports)
+            top.report_errors.extend(child.report_errors)
+        top.seconds = time.perf_counter() - t0
+        return top
+
+    tasks = plan_tasks(job)
+    out = Path(job.output)
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(out / PARTIAL, ignore_errors=True)  # what a killed run left half-written
+    records: dict[str, TaskRecord] = {}
+    by_id = {t.id: t for t in tasks}
+    status: dict[str, str] = {}
+    for t in tasks:
+        if not force and _stored_key(t.out) == t.key:
+            status[t.id] = "cached"
+            records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, "cached", t.out)
+    counts = {"ok": 0, "failed": 0, "cached": len(records), "running": 0}
+
+    def emit(last: str | None = None) -> None:
+        if progress is not None:
+            progress(Progress(len(tasks), counts["ok"], counts["failed"], counts["cached"], counts["running"], last))
+
+    submitted: set[str] = set(status)
+
+    def ready() -> list[Task]:
+        out_ = []
+        for t in tasks:
+            if t.id in submitted:
+                continue
+            deps = [d for d, _ in t.uses.values()]
+            if any(status.get(d) == "failed" for d in deps):
+                bad = [by_id[d].step for d in deps if status.get(d) == "failed"]
+                submitted.add(t.id)
+                status[t.id] = "failed"
+                records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, "failed",
+                                           error=f"dependency {', '.join(bad)} failed")
+                counts["failed"] += 1
+                emit(t.id)
+                continue
+            if all(status.get(d) in ("ok", "cached") for d in deps):
+                submitted.add(t.id)
+                counts["running"] += 1
+                out_.append(t)
+        return out_
+
+    def finish(r: dict) -> None:
+        t = by_id[r["id"]]
+        status[t.id] = r["status"]
+        counts["running"] -= 1
+        counts[r["status"]] += 1
+        records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, r["status"],
+                                   t.out if r["status"] == "ok" else None, r["error"], float(r["seconds"]),
+                                   r.get("method"))
+        emit(t.id)
+
+    emit()
+    _run_pool(tasks, ready, finish, workers, scheduler)
+    summary = BatchSummary(job.name, [records[t.id] for t in tasks], out, scheduler=scheduler or "local",
+                           workers=workers)
+    for rec in summary.records:
+        if rec.status in ("ok", "cached") and rec.result_file:
+            try:
+                rec.method, rec.metrics = _metrics(rec.result_file)
+            except Exception as e:  # noqa: BLE001 - reported, not fatal
+                rec.metrics = {"metrics_error": str(e)}
+    if report and job.report is not None:
+        try:
+            from flexid.report import build_job_report
+
+            summary.reports.append(build_job_report(job, summary))
+        except Exception as e:  # noqa: BLE001 - the results stay; the failure is reported
+            summary.report_errors.append(f"{job.name}: report: {type(e).__name__}: {e}")
+    _write_summary(summary, out)
+    summary.seconds = time.perf_counter() - t0
+    return summary

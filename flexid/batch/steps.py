@@ -1,0 +1,256 @@
+"""The step registry: step names of job files -> the library functions the CLI calls.
+
+Every step is a :class:`StepKind`: the library function (its signature is used to check
+a job's options up front), whether it runs on experiments of the input recording or on
+results of earlier steps, and a small adapter that calls it.
+
+Adding a pipeline (e.g. when ``flexid.identify.regression`` lands)::
+
+    from flexid.batch.steps import register_step
+
+    register_step("regress", fit_regression, data="experiments")             # fit(experiments, *, recording=..., **options)
+    register_step("design", design_controller, data="results", uses=("model",))  # fit(model=<Result>, **options)
+
+The default adapters are:
+
+``data="experiments"``
+    ``func([recording.experiment(n) for n in experiments], **options)`` or, when the
+    function takes ``recording=``, ``func(experiment_names, recording=recording, **options)``.
+    Provenance (input file, SHA-256, experiment) is filled in when the result has none.
+``data="results"``
+    ``func(**{arg: result_of_step for arg, step in uses.items()}, **options)``.
+
+Pass ``call=`` for anything else. Lazily registered steps (``_LAZY``) are imported only
+when a job names them, so a missing optional pipeline never breaks the others.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import numbers
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+from flexid.errors import ConfigError, FlexidWarning
+
+__all__ = ["StepKind", "StepInput", "STEPS", "register_step", "check_options", "run_step", "known_steps"]
+
+
+@dataclass
+class StepInput:
+    """What a step runs on: the input file, its recording (read lazily), experiment names and earlier results."""
+
+    path: str
+    experiments: tuple[str, ...] = ()
+    results: Mapping[str, Any] = field(default_factory=dict)
+    _recording: Any = None
+
+    @property
+    def recording(self):
+        if self._recording is None:
+            from flexid.data import read
+
+            self._recording = read(self.path)
+        return self._recording
+
+
+@dataclass(frozen=True)
+class StepKind:
+    """A registered step: name, library function, data it runs on, result arguments, adapter."""
+
+    name: str
+    func: Callable[..., Any]
+    data: str = "experiments"
+    uses: tuple[str, ...] = ()
+    call: Callable[[StepInput, dict], Any] | None = None
+    convert: Mapping[str, Callable[[Any], Any]] = field(default_factory=dict)
+    doc: str = ""
+
+    def signature_params(self) -> dict[str, inspect.Parameter]:
+        sig = inspect.signature(self.func)
+        ps = list(sig.parameters.values())
+        skip = {"recording", *self.uses}
+        out = {}
+        for i, p in enumerate(ps):
+            if p.kind in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
+                continue
+            if self.data == "experiments" and i == 0:
+                continue  # the data argument
+            if p.name in skip:
+                continue
+            out[p.name] = p
+        return out
+
+
+class _Registry(dict):
+    """``STEPS``: a dict of the registered steps that imports lazy ones on first access."""
+
+    def _load(self, name: str) -> bool:
+        spec = _LAZY.get(name)
+        if spec is None:
+            return False
+        mod, fn, data, uses = spec
+        try:
+            f = getattr(importlib.import_module(mod), fn)
+        except (ImportError, AttributeError):
+            return False
+        register_step(name, f, data=data, uses=uses)
+        return True
+
+    def __contains__(self, name: object) -> bool:
+        return dict.__contains__(self, name) or (isinstance(name, str) and self._load(name))
+
+    def __getitem__(self, name: str) -> StepKind:
+        if not dict.__contains__(self, name) and not self._load(name):
+            raise ConfigError(f"batch: unknown step {name!r} (known: {', '.join(known_steps())})")
+        return dict.__getitem__(self, name)
+
+
+STEPS: _Registry = _Registry()
+
+#: steps of pipelines that may or may not be installed yet: name -> (module, function, data, uses)
+_LAZY: dict[str, tuple[str, str, str, tuple[str, ...]]] = {}
+
+
+def register_step(name: str, func: Callable[..., Any], *, data: str = "experiments", uses: Sequence[str] = (),
+                  call: Callable[[StepInput, dict], Any] | None = None,
+                  convert: Mapping[str, Callable[[Any], Any]] | None = None, doc: str = "") -> StepKind:
+    """Register (or replace) a step kind; see the module docstring."""
+    if data not in ("experiments", "results"):
+        raise ConfigError(f"register_step: data must be 'experiments' or 'results', got {data!r}")
+    k = StepKind(name, func, data, tuple(uses), call, dict(convert or {}), doc or (inspect.getdoc(func) or "").split("\n")[0])
+    dict.__setitem__(STEPS, name, k)
+    return k
+
+
+def register_lazy(name: str, module: str, function: str, *, data: str = "experiments", uses: Sequence[str] = ()) -> None:
+    """Register a step whose module is imported only when a job uses it."""
+    _LAZY[name] = (module, function, data, tuple(uses))
+
+
+def known_steps() -> list[str]:
+    names = set(dict.keys(STEPS))
+    for n in _LAZY:
+        if n in STEPS:
+            names.add(n)
+    return sorted(names)
+
+
+# ----------------------------------------------------------------------------- option checks
+def _type_ok(ann: Any, v: Any) -> bool:
+    if isinstance(v, str) and v.startswith(("nominal:", "truth:")):
+        return not v.startswith("truth:")  # pipelines may read /nominal, never /truth
+    a = ann if isinstance(ann, str) else getattr(ann, "__name__", str(ann))
+    a = a.replace(" ", "")
+    if a == "int":
+        return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+    if a == "float":
+        return isinstance(v, numbers.Real) and not isinstance(v, bool)
+    if a == "bool":
+        return isinstance(v, bool)
+    if a == "str":
+        return isinstance(v, str)
+    return True
+
+
+def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str] | None:
+    """``None`` if ``options`` suit step ``run``, else ``(key or None, message)``."""
+    kind = STEPS[run]
+    params = kind.signature_params()
+    for k, v in options.items():
+        if k not in params:
+            return k, (f"step {run!r} has no option {k!r} (options of {kind.func.__module__}.{kind.func.__name__}: "
+                       f"{', '.join(params)})")
+        if k not in kind.convert and not _type_ok(params[k].annotation, v):
+            return k, f"must be of type {params[k].annotation}, got {v!r}"
+    missing = [n for n, p in params.items() if p.default is inspect.Parameter.empty and n not in options]
+    if missing:
+        return None, f"step {run!r} needs option(s) {', '.join(missing)}"
+    return None
+
+
+# ----------------------------------------------------------------------------- running
+def _tuple(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list) else v
+
+
+def _nan_list(v: Any) -> Any:
+    return None if v is None else [float("nan") if (isinstance(x, str) and x.lower() == "nan") else x for x in v]
+
+
+def _resolve_ref(data: StepInput, key: str, v: Any) -> Any:
+    """``"nominal:<name>"`` -> the value of ``/nominal/<name>`` of the input recording."""
+    if isinstance(v, str) and v.startswith("nominal:"):
+        from flexid.errors import NotFoundError
+
+        n = v.split(":", 1)[1]
+        nom = data.recording.nominal
+        if n not in nom:
+            raise NotFoundError(f"option {key} = {v!r}: {data.path} has no /nominal/{n} (has: {', '.join(nom) or 'none'})")
+        return float(nom[n].value)
+    return v
+
+
+def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
+    """Run step ``run`` on ``data`` with ``options``; returns the library's result object."""
+    from flexid.results import input_ref
+
+    kind = STEPS[run]
+    opts = {k: _resolve_ref(data, k, v) for k, v in options.items()}
+    opts = {k: (kind.convert[k](v) if k in kind.convert else v) for k, v in opts.items()}
+    with warnings.catch_warnings():
+        # a pipeline's warnings are part of its result (``warnings``), not console noise
+        warnings.simplefilter("ignore", FlexidWarning)
+        if kind.call is not None:
+            res = kind.call(data, opts)
+        elif kind.data == "experiments":
+            names = list(data.experiments)
+            rec = data.recording
+            if "recording" in inspect.signature(kind.func).parameters:
+                res = kind.func(names, recording=rec, **opts)
+            else:
+                res = kind.func([rec.experiment(n) for n in names], **opts)
+        else:
+            res = kind.func(**{a: data.results[a] for a in kind.uses}, **opts)
+    if kind.data == "experiments" and hasattr(res, "inputs") and not res.inputs:
+        res = res.replace(inputs=tuple(input_ref(data.recording, n) for n in data.experiments))
+    elif kind.data == "results" and hasattr(res, "inputs") and not res.inputs:
+        ins = []
+        for r in data.results.values():
+            ins.extend(getattr(r, "inputs", ()))
+        res = res.replace(inputs=tuple(dict.fromkeys(ins)))
+    return res
+
+
+# ----------------------------------------------------------------------------- built-in steps
+def _register_builtin() -> None:
+    from flexid.identify.arx import fit_arx, series_submodels
+    from flexid.identify.stepped_sine import compare_model_frf, fit_frf, fit_stepped_sine, measure_frf
+
+    conv = {"prefilter": _tuple, "fixed_den": _nan_list, "fixed_num": _nan_list, "band": _tuple}
+    register_step("arx", fit_arx, convert=conv)
+    register_step("frf", measure_frf)
+    register_step("stepped_sine", fit_stepped_sine, convert={"band": _tuple})
+    register_step("frf.fit", fit_frf, data="results", uses=("frf",), convert={"band": _tuple})
+    register_step("arx.series", series_submodels, data="results", uses=("h1", "h2"), convert={"prefilter": _tuple})
+    register_step("compare", compare_model_frf, data="results", uses=("model", "frf"), convert={"band": _tuple})
+
+
+_register_builtin()
+
+# pipelines written in parallel (issues 5-8): picked up as soon as their modules exist.
+# The function names follow ARCHITECTURE.md (fit_<thing>); adjust here if a module names them otherwise.
+for _name, _mod, _fn, _data, _uses in (
+    ("regress", "flexid.identify.regression", "fit_regression", "experiments", ()),
+    ("friction.rundown", "flexid.identify.friction", "fit_rundown", "experiments", ()),
+    ("friction.map", "flexid.identify.friction", "fit_friction_map", "experiments", ()),
+    ("friction.breakaway", "flexid.identify.friction", "fit_breakaway", "experiments", ()),
+    ("spring.static", "flexid.identify.springs", "fit_spring_static", "experiments", ()),
+    ("spring.quasi_static", "flexid.identify.springs", "fit_spring_quasi_static", "experiments", ()),
+    ("spring.frequency", "flexid.identify.springs", "fit_spring_frequency", "experiments", ()),
+    ("design", "flexid.control", "design", "results", ("model",)),
+    ("validate", "flexid.validate", "validate", "results", ("controller",)),
+):
+    register_lazy(_name, _mod, _fn, data=_data, uses=_uses)

@@ -1,0 +1,430 @@
+"""One self-contained HTML report from result objects (never recomputes an identification).
+
+The page has no script, no external URL, no web font: styles are inline, plots are
+inline SVG from :mod:`flexid.report.svg`. Every string that comes from a data file, a
+result or a job goes through jinja2's autoescape (the SVG code escapes its own labels).
+
+Sections, each present only when a result carries the data:
+
+* published (seed) numbers beside flexid's with a sentence on agreement;
+* batch tasks (status, error, time);
+* per result: parameters with 95 % intervals against ``/nominal`` and ``/truth`` of the
+  input recording (names that match), poles and zeros, fit and diagnostics, warnings;
+  Bode plots of a measured FRF (arrays ``freq_hz``/``frf``/``ci95_radius``) with its
+  confidence band against the fitted models (every LTI result of the report whose
+  input/output match); the Welch estimate against an ARX model; residual correlation
+  tests; time histories (arrays ``time`` or ``t`` with arrays of the same length);
+  friction maps (tables with a velocity and a torque/force column); every other table
+  (spring cross-method, controller comparison, ...); stages;
+* provenance: inputs with SHA-256, settings, flexid version, creation time.
+
+Extension point: :data:`SECTION_HOOKS` maps a method prefix (``"friction"``,
+``"validate"``...) to a function ``(result, context) -> list of (title, html)``; the
+HTML it returns must be markup it escaped itself (e.g. from :func:`flexid.report.svg.plot`).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html as _html
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+from jinja2 import Environment
+from markupsafe import Markup
+
+from flexid import __version__
+from flexid.report import svg
+from flexid.report.select import select_value
+
+__all__ = ["render_report", "write_report", "build_job_report", "SECTION_HOOKS", "compare_published"]
+
+SECTION_HOOKS: dict[str, Callable[[Any, dict], list[tuple[str, str]]]] = {}
+
+_CSS = """
+body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:24px auto;max-width:1100px;color:#222;line-height:1.4}
+h1{font-size:1.6em;margin-bottom:.2em} h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:2em}
+h3{margin-top:1.4em} table{border-collapse:collapse;margin:.5em 0;font-size:.88em}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:right} th{background:#f4f4f4}
+td.s,th.s{text-align:left} .ok{color:#1a7f37;font-weight:600} .bad{color:#c62828;font-weight:600}
+.meta{color:#666;font-size:.9em} .warn{background:#fff8e1;border-left:4px solid #f9a825;padding:4px 10px}
+svg.plot text{font-size:11px;fill:#333} svg.plot text.t{font-size:12px;font-weight:600} svg.plot text.l{font-size:11px}
+pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:.8em} details{margin:.4em 0}
+.plots{display:flex;flex-wrap:wrap;gap:8px}
+"""
+
+_TEMPLATE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; style-src 'unsafe-inline'; img-src data:">
+<title>{{ title }}</title><style>{{ css }}</style></head>
+<body>
+<h1>{{ title }}</h1>
+{% if description %}<p>{{ description }}</p>{% endif %}
+<p class="meta">flexid {{ version }} &middot; generated {{ generated }} &middot; {{ results|length }} result(s)</p>
+{% if published %}
+<h2 id="published">Published values and flexid</h2>
+<table><tr><th class="s">quantity</th><th class="s">source</th><th class="s">input</th><th>published</th><th>flexid</th><th>&plusmn; std</th><th class="s">units</th><th>difference</th><th class="s">agreement</th></tr>
+{% for p in published %}<tr><td class="s">{{ p.quantity }}</td><td class="s">{{ p.source }}</td><td class="s">{{ p.input }}</td>
+<td>{{ p.published|num }}</td><td>{{ p.value|num }}</td><td>{{ p.stderr|num }}</td><td class="s">{{ p.units }}</td>
+<td>{% if p.diff_pct is not none %}{{ "%+.2f"|format(p.diff_pct) }} %{% endif %}</td>
+<td class="s"><span class="{{ p.cls }}">{{ p.verdict }}</span> {{ p.sentence }}</td></tr>
+{% endfor %}</table>
+{% if conclusion %}<p>{{ conclusion }}</p>{% endif %}
+{% endif %}
+{% if tasks %}
+<h2 id="tasks">Batch tasks</h2>
+<p>{{ tasks|length }} task(s): {{ counts.ok }} computed, {{ counts.cached }} reused, {{ counts.failed }} failed.</p>
+<table><tr><th class="s">task</th><th class="s">step</th><th class="s">status</th><th>time [s]</th><th class="s">error</th></tr>
+{% for t in tasks %}<tr><td class="s">{{ t.id }}</td><td class="s">{{ t.run }}</td>
+<td class="s {{ 'bad' if t.status == 'failed' else 'ok' }}">{{ t.status }}</td><td>{{ "%.2f"|format(t.seconds) }}</td><td class="s">{{ t.error or '' }}</td></tr>
+{% endfor %}</table>
+{% endif %}
+{% for rec in recordings %}
+<h2>Input {{ rec.path }}</h2>
+<p class="meta">SHA-256 {{ rec.sha256 }}{% if rec.setup %} &middot; setup {{ rec.setup }}{% endif %}{% if rec.source %} &middot; {{ rec.source }}{% endif %}</p>
+{% if rec.description %}<p>{{ rec.description }}</p>{% endif %}
+{% if rec.nominal or rec.truth %}<table><tr><th class="s">parameter</th><th>nominal</th><th>truth</th><th class="s">units</th></tr>
+{% for n in rec.names %}<tr><td class="s">{{ n }}</td><td>{{ rec.nominal.get(n, {}).get('value')|num }}</td><td>{{ rec.truth.get(n, {}).get('value')|num }}</td><td class="s">{{ (rec.nominal.get(n) or rec.truth.get(n)).units }}</td></tr>
+{% endfor %}</table>{% endif %}
+{% endfor %}
+{% for r in results %}
+<h2 id="r{{ loop.index }}">{{ r.label }} <small class="meta">({{ r.method }})</small></h2>
+{% if r.warnings %}<div class="warn"><b>Notes</b><ol>{% for w in r.warnings %}<li>{{ w }}</li>{% endfor %}</ol></div>{% endif %}
+{% if r.params %}<h3>Parameters</h3>
+<table><tr><th class="s">parameter</th><th>value</th><th>std</th><th>95 % low</th><th>95 % high</th><th class="s">units</th>{% if r.has_nominal %}<th>/nominal</th>{% endif %}{% if r.has_truth %}<th>/truth</th><th>truth inside 95 %</th>{% endif %}</tr>
+{% for p in r.params %}<tr><td class="s">{{ p.name }}</td><td>{{ p.value|num }}</td><td>{{ p.stderr|num }}</td><td>{{ p.lo|num }}</td><td>{{ p.hi|num }}</td><td class="s">{{ p.units }}</td>{% if r.has_nominal %}<td>{{ p.nominal|num }}</td>{% endif %}{% if r.has_truth %}<td>{{ p.truth|num }}</td><td>{{ p.inside }}</td>{% endif %}</tr>
+{% endfor %}</table>{% endif %}
+{% if r.modes %}<h3>Poles and zeros</h3>
+<table><tr><th class="s">kind</th><th>frequency [Hz]</th><th>&plusmn; [Hz]</th><th>damping [1]</th><th>&plusmn;</th></tr>
+{% for m in r.modes %}<tr><td class="s">{{ m.kind }}</td><td>{{ m.f|num }}</td><td>{{ m.fs|num }}</td><td>{{ m.d|num }}</td><td>{{ m.ds|num }}</td></tr>{% endfor %}</table>{% endif %}
+{% if r.model %}<p class="meta">model: {{ r.model }}</p>{% endif %}
+{% if r.fit or r.diag %}<h3>Fit and diagnostics</h3><table>
+{% for k, v in r.fit %}<tr><td class="s">fit: {{ k }}</td><td>{{ v|num }}</td></tr>{% endfor %}
+{% for k, v in r.diag %}<tr><td class="s">{{ k }}</td><td class="s">{{ v }}</td></tr>{% endfor %}</table>{% endif %}
+{% for title, body in r.plots %}<h3>{{ title }}</h3><div class="plots">{{ body }}</div>{% endfor %}
+{% for t in r.tables %}{% if t.big %}<details><summary>table {{ t.name }} ({{ t.rows|length }} rows)</summary>{% else %}<h3>Table {{ t.name }}</h3>{% endif %}
+<table><tr>{% for c in t.columns %}<th>{{ c }}</th>{% endfor %}</tr>
+{% for row in t.rows %}<tr>{% for c in row %}<td{% if c is string %} class="s"{% endif %}>{{ c|num }}</td>{% endfor %}</tr>{% endfor %}</table>
+{% if t.big %}</details>{% endif %}{% endfor %}
+{% for s in r.stages %}<h3>Stage {{ s.name }}</h3><table><tr><th class="s">parameter</th><th>value</th><th>std</th><th class="s">units</th></tr>
+{% for p in s.params %}<tr><td class="s">{{ p[0] }}</td><td>{{ p[1]|num }}</td><td>{{ p[2]|num }}</td><td class="s">{{ p[3] }}</td></tr>{% endfor %}</table>{% endfor %}
+<details><summary>Provenance</summary>
+<table>{% for i in r.inputs %}<tr><td class="s">input</td><td class="s">{{ i.path }}{% if i.experiment %} [{{ i.experiment }}]{% endif %}</td><td class="s">{{ i.sha256 }}</td></tr>{% endfor %}
+<tr><td class="s">flexid</td><td class="s" colspan="2">{{ r.version }}, created {{ r.created }}</td></tr></table>
+<pre>{{ r.settings }}</pre></details>
+{% endfor %}
+</body></html>
+"""
+
+
+def _num(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        if not math.isfinite(v):
+            return "" if math.isnan(v) else str(v)
+        return f"{v:.6g}"
+    return str(v)
+
+
+_ENV = Environment(autoescape=True, trim_blocks=False)
+_ENV.filters["num"] = _num
+_TPL = _ENV.from_string(_TEMPLATE)
+
+
+def _label(r: Any) -> str:
+    b = r.settings.get("batch") if hasattr(r, "settings") else None
+    if isinstance(b, Mapping) and b.get("step"):
+        return f"{Path(str(b.get('input', ''))).stem} / {b['step']}"
+    return r.name
+
+
+def _recording_info(path: str) -> dict | None:
+    try:
+        import h5py
+
+        from flexid.data import read_attr
+
+        with h5py.File(path, "r") as f:
+            def group(n):
+                out = {}
+                if n in f:
+                    for k, ds in f[n].items():
+                        try:
+                            out[k] = {"value": float(np.asarray(ds[()]).ravel()[0]), "units": read_attr(ds, "units", "")}
+                        except Exception:  # noqa: BLE001 - a non-scalar entry is just not shown
+                            pass
+                return out
+
+            nom, tru = group("nominal"), group("truth")
+            return {"path": path, "setup": read_attr(f, "setup", ""), "source": read_attr(f, "source", ""),
+                    "description": read_attr(f, "description", ""), "nominal": nom, "truth": tru,
+                    "names": list(dict.fromkeys([*nom, *tru]))}
+    except Exception:  # noqa: BLE001 - provenance only; a moved input must not break the report
+        return None
+
+
+def _frf_outputs(r: Any) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray | None]]:
+    a = r.arrays
+    if "freq_hz" not in a or "frf" not in a:
+        return []
+    f = np.asarray(a["freq_hz"], float)
+    H = np.atleast_2d(np.asarray(a["frf"]))
+    rad = a.get("ci95_radius")
+    rad = None if rad is None else np.atleast_2d(np.asarray(rad, float))
+    outs = list(r.settings.get("outputs") or [r.settings.get("output", "y")])
+    res = []
+    for i in range(H.shape[0]):
+        res.append((outs[i] if i < len(outs) else f"y{i + 1}", f, H[i], None if rad is None else rad[i]))
+    return res
+
+
+def _model_curves(models: Sequence[Any], inp: str | None, out: str, fmin: float, fmax: float, own: Any) -> list:
+    curves = []
+    f = np.logspace(math.log10(max(fmin, 1e-6) / 1.5), math.log10(fmax * 1.5), 400)
+    for m in models:
+        tf = m.model
+        if tf is None:
+            continue
+        try:
+            if hasattr(tf, "num"):
+                if tf.output != out or (inp and tf.input != inp):
+                    if m is not own:
+                        continue
+                ff = f[f < 0.5 / tf.dt] if tf.dt else f
+                curves.append((f"model {_label(m)}", ff, tf.freqresp(ff)))
+            else:
+                if out in tf.outputs and (not inp or inp in tf.inputs):
+                    ff = f[f < 0.5 / tf.dt] if tf.dt else f
+                    G = tf.freqresp(ff)[tf.outputs.index(out), tf.inputs.index(inp) if inp else 0]
+                    curves.append((f"model {_label(m)}", ff, G))
+        except Exception:  # noqa: BLE001 - a model that cannot be evaluated is left out of the plot
+            continue
+    return curves
+
+
+def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
+    plots: list[tuple[str, Markup]] = []
+    a = r.arrays
+    models = [m for m in all_results if m.model is not None]
+    if r.method in ("frf", "stepped_sine") or ("frf" in a and "freq_hz" in a and r.method != "compare"):
+        units = r.settings.get("units") or {}
+        for out, f, H, rad in _frf_outputs(r):
+            own = r if r.model is not None else None
+            curves = _model_curves(models, r.settings.get("input"), out, float(np.nanmin(f)), float(np.nanmax(f)), own)
+            plots.append((f"Bode plot: {r.settings.get('input', 'u')} \u2192 {out}, measured FRF and models",
+                          Markup(svg.bode(f, H, rad, curves))))
+            if rad is not None and "residual_normalized" in a:
+                rn = np.asarray(a["residual_normalized"], float)
+                plots.append(("FRF fit residual |H - H_model| / std", Markup(svg.plot(
+                    [svg.Series(f, rn, "normalized residual", style="stem")], xlabel="frequency [Hz]",
+                    ylabel="|residual| / std", xlog=True, hlines=[1.0, 2.0]))))
+    if r.method == "compare" and "frf" in a and "model_frf" in a:
+        f = np.asarray(a["freq_hz"], float)
+        plots.append(("Model against measured FRF", Markup(svg.bode(f, a["frf"], None, [("model", f, a["model_frf"])]))))
+    if "welch_freq_hz" in a and "welch_frf" in a:
+        f = np.asarray(a["welch_freq_hz"], float)
+        curves = [("ARX model", f, a["model_frf"])] if "model_frf" in a and len(a["model_frf"]) == len(f) else []
+        plots.append(("Welch estimate from the time data against the model",
+                      Markup(svg.bode(f[1:], np.asarray(a["welch_frf"])[1:], None, [(l, ff[1:], g[1:]) for l, ff, g in curves]))))
+    bound = r.diagnostics.get("residual_corr_bound")
+    hl = [bound, -bound] if isinstance(bound, (int, float)) else []
+    for key, title in (("residual_autocorr", "Residual autocorrelation (whiteness test)"),
+                       ("residual_input_xcorr", "Residual-input cross-correlation (independence test)")):
+        if key in a:
+            v = np.asarray(a[key], float).ravel()
+            lags = np.arange(v.size) if key == "residual_autocorr" else np.arange(v.size) - v.size // 2
+            plots.append((title, Markup(svg.plot([svg.Series(lags, v, key, style="stem")], xlabel="lag [samples]",
+                                                 ylabel="correlation [1]", hlines=hl))))
+    tkey = "time" if "time" in a else ("t" if "t" in a else None)
+    if tkey is not None:
+        t = np.asarray(a[tkey], float).ravel()
+        ser = [svg.Series(t, np.asarray(v, float).ravel(), k) for k, v in a.items()
+               if k != tkey and np.asarray(v).ndim == 1 and np.asarray(v).size == t.size and not np.iscomplexobj(v)]
+        groups: dict[str, list] = {}
+        for s in ser:
+            groups.setdefault(s.label.split("_")[0], []).append(s)
+        for g, ss in groups.items():
+            plots.append((f"Time history: {g}", Markup(svg.plot(ss, xlabel="time [s]", ylabel=g))))
+    for name, tab in r.tables.items():
+        cols = [c.lower() for c in tab.columns]
+        vi = next((i for i, c in enumerate(cols) if c.startswith("velocity") or c.startswith("omega") or c.startswith("qd")), None)
+        ti = next((i for i, c in enumerate(cols) if c.startswith(("torque", "friction", "force", "tau"))), None)
+        if vi is not None and ti is not None and tab.rows:
+            try:
+                x = np.array([float(row[vi]) for row in tab.rows])
+                y = np.array([float(row[ti]) for row in tab.rows])
+                plots.append((f"Friction map ({name})", Markup(svg.plot([svg.Series(x, y, tab.columns[ti], style="points")],
+                                                                       xlabel=tab.columns[vi], ylabel=tab.columns[ti]))))
+            except (TypeError, ValueError):
+                pass
+    for prefix, hook in SECTION_HOOKS.items():
+        if r.method.startswith(prefix):
+            plots.extend((t, Markup(h)) for t, h in hook(r, {"results": all_results}))
+    return plots
+
+
+def _result_view(r: Any, all_results: Sequence[Any], rec: dict | None) -> dict:
+    ci = r.conf_int() if len(r.names) else np.zeros((0, 2))
+    nom = (rec or {}).get("nominal", {})
+    tru = (rec or {}).get("truth", {})
+    params = []
+    for i, (n, e) in enumerate(r.params.items()):
+        p = {"name": n, "value": e.value, "stderr": e.stderr, "lo": ci[i, 0], "hi": ci[i, 1], "units": e.units,
+             "nominal": nom.get(n, {}).get("value"), "truth": tru.get(n, {}).get("value"), "inside": ""}
+        if p["truth"] is not None and e.stderr is not None:
+            p["inside"] = "yes" if ci[i, 0] <= p["truth"] <= ci[i, 1] else "no"
+        params.append(p)
+    modes = [{"kind": k, "f": m.freq_hz, "fs": m.freq_hz_stderr, "d": m.damping, "ds": m.damping_stderr}
+             for k, ms in (("pole", r.poles), ("zero", r.zeros)) for m in ms]
+    model = ""
+    if r.model is not None and hasattr(r.model, "num"):
+        md = r.model
+        model = (f"{md.input} \u2192 {md.output}: num = [{', '.join(f'{v:.6g}' for v in md.num)}], "
+                 f"den = [{', '.join(f'{v:.6g}' for v in md.den)}]" + (f", dt = {md.dt:g} s" if md.dt else " (continuous)"))
+    tables = []
+    for name, t in r.tables.items():
+        tables.append({"name": name, "columns": t.columns, "rows": t.rows, "big": len(t.rows) > 12 or name.startswith("frf")})
+    diag = [(k, _num(v) if not isinstance(v, (list, dict)) else json.dumps(v, default=str)[:200])
+            for k, v in r.diagnostics.items()]
+    settings = {k: v for k, v in r.settings.items()}
+    return {"label": _label(r), "method": r.method, "warnings": list(r.warnings), "params": params,
+            "has_nominal": any(p["nominal"] is not None for p in params),
+            "has_truth": any(p["truth"] is not None for p in params), "modes": modes, "model": model,
+            "fit": [(k, v) for k, v in r.fit.items()], "diag": diag, "plots": _plots(r, all_results),
+            "tables": tables, "stages": [{"name": s.name, "params": [(e.name, e.value, e.stderr, e.units)
+                                                                     for e in s.params.values()]} for s in r.stages],
+            "inputs": [i.to_dict() for i in r.inputs], "version": r.flexid_version, "created": r.created,
+            "settings": json.dumps(settings, indent=1, default=str, allow_nan=True)}
+
+
+def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[dict]:
+    """Rows of the published-vs-flexid table: value, difference and a sentence on agreement."""
+    rows = []
+    for p in published:
+        matches = [r for r in results if (r.settings.get("batch") or {}).get("step") == p.step] if p.step else []
+        if not matches:
+            rows.append({"quantity": p.quantity, "source": p.source, "input": "", "published": p.published,
+                         "value": None, "stderr": None, "units": p.units, "diff_pct": None, "cls": "",
+                         "verdict": "not compared" if not p.step else "missing",
+                         "sentence": p.note or ("" if not p.step else f"step {p.step!r} has no result (failed?)")})
+            continue
+        for r in matches:
+            row = {"quantity": p.quantity, "source": p.source, "input": Path(str(r.settings["batch"].get("input", ""))).name,
+                   "published": p.published, "units": p.units}
+            try:
+                near = p.near_hz if p.near_hz is not None else (p.published if p.value.endswith("freq_hz") else None)
+                v = select_value(r, p.value, near=near)
+            except Exception as e:  # noqa: BLE001 - shown in the row, not fatal
+                row.update(value=None, stderr=None, diff_pct=None, cls="bad", verdict="error", sentence=str(e))
+                rows.append(row)
+                continue
+            diff = (float(v) - p.published) / abs(p.published) * 100 if p.published != 0 else None
+            se = v.stderr
+            parts = []
+            if diff is None:
+                parts.append(f"flexid gives {float(v):.4g} {p.units} where the seed gives 0.")
+                cls, verdict = "", "compared"
+            elif p.tol_pct is not None:
+                if abs(diff) <= p.tol_pct:
+                    cls, verdict = "ok", "agrees"
+                    parts.append(f"flexid is within {abs(diff):.2g} % of the published value (tolerance {p.tol_pct:g} %).")
+                else:
+                    cls, verdict = "bad", "differs"
+                    parts.append(f"flexid differs by {abs(diff):.3g} %, more than the tolerance of {p.tol_pct:g} %.")
+            else:
+                cls, verdict = "", "compared"
+                parts.append(f"flexid differs by {abs(diff):.3g} % (no tolerance given).")
+            if se:
+                k = abs(float(v) - p.published) / se
+                parts.append(f"The published value is {k:.2g} standard errors from flexid's estimate.")
+            if p.note:
+                parts.append(p.note)
+            row.update(value=float(v), stderr=se, diff_pct=diff, cls=cls, verdict=verdict, sentence=" ".join(parts))
+            rows.append(row)
+    return rows
+
+
+def render_report(results: Sequence[Any], *, title: str = "flexid report", description: str = "",
+                  published: Sequence[Any] = (), conclusion: str = "", tasks: Sequence[Any] = ()) -> str:
+    """The report as one HTML string (see the module docstring).
+
+    Parameters
+    ----------
+    results : sequence of Result
+        What to show, in order.
+    title, description, conclusion : str
+        Free text (escaped).
+    published : sequence of :class:`flexid.batch.Published`
+        Seed numbers to put beside flexid's.
+    tasks : sequence of :class:`flexid.batch.TaskRecord`
+        Batch task records to list (status and errors).
+    """
+    paths = []
+    for r in results:
+        for i in r.inputs:
+            if i.path and i.path not in paths and os.path.exists(i.path):
+                try:
+                    import h5py
+
+                    with h5py.File(i.path, "r") as f:
+                        if f.attrs.get("content") == "result":
+                            continue
+                except Exception:  # noqa: BLE001
+                    continue
+                paths.append(i.path)
+    recs = {p: _recording_info(p) for p in paths}
+    sha = {i.path: i.sha256 for r in results for i in r.inputs}
+    rec_views = [dict(v, sha256=sha.get(p)) for p, v in recs.items() if v is not None]
+
+    def rec_of(r):
+        for i in r.inputs:
+            if recs.get(i.path):
+                return recs[i.path]
+        return None
+
+    views = [_result_view(r, results, rec_of(r)) for r in results]
+    counts = {s: sum(t.status == s for t in tasks) for s in ("ok", "cached", "failed")}
+    return _TPL.render(title=title, description=description, css=Markup(_CSS), version=__version__,
+                       generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                       results=views, recordings=rec_views, published=compare_published(published, results),
+                       conclusion=conclusion, tasks=list(tasks), counts=counts)
+
+
+def write_report(results: Sequence[Any | str | os.PathLike], path: str | os.PathLike, **kw: Any) -> Path:
+    """Render results (objects, or result files: every result in each file) to ``path``, atomically."""
+    from flexid.data import atomic_path
+    from flexid.results import list_results, load_result
+
+    objs = []
+    for r in results:
+        if isinstance(r, (str, os.PathLike)):
+            objs.extend(load_result(r, n) for n in list_results(r))
+        else:
+            objs.append(r)
+    html_text = render_report(objs, **kw)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(p, ".html.tmp") as tmp:
+        tmp.write_text(html_text, encoding="utf-8")
+    return p
+
+
+def build_job_report(job: Any, summary: Any) -> Path:
+    """The ``[report]`` of a batch job, from the results of its tasks (ok or cached)."""
+    from flexid.results import load_result
+
+    results = [load_result(t.result_file) for t in summary.records if t.status in ("ok", "cached") and t.result_file]
+    spec = job.report
+    return write_report(results, Path(job.output) / spec.file, title=spec.title or job.name,
+                        description=spec.description or job.description, published=spec.published,
+                        conclusion=spec.conclusion, tasks=summary.records)
