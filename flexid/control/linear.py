@@ -1,0 +1,526 @@
+"""Linear state feedback for the flexible one-link robot (thesis 3.4-3.5, 6.4).
+
+Model (thesis 6.3.5, eq. 6.7, without the measurement filter): from the two identified
+submodels ``H1 = strain/torque = b(z^-1)/a(z^-1)`` (carries the resonance) and
+``H2 = theta_m/strain = c(z^-1)/(1 - z^-1)^2`` (the anti-resonance and the rigid body),
+the state is
+
+    x(k) = [y~(k-1) ... y~(k-n1),  theta_m(k),  theta_m(k-1)]
+
+with ``y~`` the partial state of H1 (``a(q^-1) y~ = u``, ``strain = b(q^-1) y~``,
+controller canonical form, eq. 3.8) and the two measured motor angles. The first block
+is estimated by a reduced-order current estimator (eq. 3.19-3.21) from the strain, the
+only output that sees both the resonance and the anti-resonance (6.4.1); the last two
+states are measured.
+
+Control law (eq. 3.22, 6.8):
+
+    u(k) = u_ff(k) - K (x^(k) - x_d(k)) + T_i(k)
+
+* ``K`` by pole placement (python-control ``acker``: repeated poles are allowed): only the
+  poles that are bad for tracking are replaced - lightly damped (``zeta < 0.5``) or slower
+  than the dominant frequency, i.e. the resonance pair and the double pole at z = 1 -
+  the others (delays, filter poles) are copied (3.4.2.1). Replacements: two at
+  ``omega0 = 2 pi f`` with ``zeta = 1``, two with ``zeta = 0.707``, alternating. Or LQR
+  (``control.dlqr``).
+* acceleration feedforward ``u_ff = N_a y''_d`` with ``1/N_a`` the low-frequency gain of
+  ``(1 - z^-1)^2 H3`` (eq. 3.24-3.26, 6.10);
+* quasi-static desired states (eq. 6.11-6.20): ``strain_d = H1(1) u_ff``,
+  ``theta_d = (y_d - a_p1 strain_d)/a_p2``, ``y~_d = u_ff/a(1)`` (= ``N_x strain_d``);
+* integral action ``T_i(k) = k_i T_s e(k) + T_i(k-1)`` only while the output is within
+  ``delta_i`` of the final position (eq. 3.27);
+* phasing out ``u_fb* = u_fb V/delta_m`` when ``V < delta_m`` once the reference has
+  stopped (eq. 3.28). ``V = (y - y_d)^2`` of the tracked output - the tip when the tip
+  relation is given, which includes the beam deflection (closer to the thesis' preferred
+  "energy in the controlled modes" than eq. 3.29's ``(theta - theta_d)^2``, which lets
+  the beam ring on a stuck motor). It scales the state feedback only, not the
+  integral torque: scaling both (one reading of eq. 3.28) makes the integral wind up to
+  ``F_m delta_m / V`` before the motor can break away, i.e. it cancels eq. 3.27.
+
+The static tip relation ``y = a_p1 strain + a_p2 theta_m`` (eq. 6.6) comes from data too:
+:func:`fit_tip_relation` fits it by least squares to a recording with a tip measurement
+(thesis 6.3.4 used a static experiment).
+
+Seed inconsistency: 6.4.3 prints ``delta_m = 2.35 rad^2`` (phasing out within 1.5 rad of
+the target, i.e. over a quarter of the motion); the value cannot be in rad^2. The default
+here is ``(1.5 mm / 0.84 m)^2``, the 1.5 mm reading.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from flexid.control.controller import Controller, DesignError
+from flexid.errors import OptionError
+from flexid.lti import TransferFunction
+from flexid.results import InputRef, Result
+
+__all__ = ["fit_tip_relation", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets", "LinearRuntime",
+           "current_estimator_gain"]
+
+
+def fit_tip_relation(experiment: Any, *, strain: str = "strain", theta: str = "theta_m",
+                     tip: str = "y_tip") -> tuple[float, float]:
+    """Least-squares ``(a_p1, a_p2)`` of ``y_tip = a_p1 strain + a_p2 theta_m`` (eq. 6.6, 6.3.4).
+
+    Parameters
+    ----------
+    experiment : Experiment
+        A recording with the strain [1], motor angle [rad] and tip position [m] signals.
+
+    Returns
+    -------
+    (float, float)
+        ``a_p1`` [m per unit strain], ``a_p2`` [m/rad].
+    """
+    from flexid.errors import NotFoundError
+
+    cols = []
+    for nm in (strain, theta, tip):
+        if nm not in experiment.signals:
+            raise NotFoundError(f"fit_tip_relation: experiment '{experiment.name}' has no signal '{nm}' "
+                                f"(has: {', '.join(experiment.signals)})")
+        cols.append(np.asarray(experiment.signals[nm].values, float))
+    A = np.column_stack(cols[:2])
+    sol, *_ = np.linalg.lstsq(A, cols[2], rcond=None)
+    return float(sol[0]), float(sol[1])
+
+
+class CascadeModel:
+    """The one-link state-space model of eq. 6.7 built from H1 and H2 (see the module docstring).
+
+    Attributes
+    ----------
+    F : ndarray, shape (n, n)
+    G : ndarray, shape (n,)
+    c_strain : ndarray, shape (n,)
+        Output row of the strain.
+    c_theta : ndarray, shape (n,)
+        Output row of the motor angle (``e_{n1}``).
+    n1 : int
+        Number of partial states (estimated block).
+    h1, h2 : TransferFunction
+    dt : float
+    """
+
+    def __init__(self, h1: TransferFunction, h2: TransferFunction) -> None:
+        if h1.dt is None or h2.dt is None or abs(h1.dt - h2.dt) > 1e-12 * h1.dt:
+            raise DesignError(f"pole-placement: H1 and H2 must be discrete with one sample time, got dt "
+                              f"{h1.dt} and {h2.dt}")
+        if abs(h1.den[0] - 1.0) > 1e-12:
+            raise DesignError(f"pole-placement: H1 denominator must be monic (1, a1, ...), got {h1.den.tolist()}")
+        b = np.asarray(h1.num, float)
+        if b.size == 0 or not np.any(b):
+            raise DesignError("pole-placement: H1 (torque -> strain) has a zero numerator")
+        if abs(b[0]) > 1e-14 * np.max(np.abs(b)):
+            raise DesignError(f"pole-placement: H1 (torque -> strain) must have an input delay nk >= 1 "
+                              f"(b0 = 0), got b0 = {b[0]:g}; identify it with nk=1")
+        d2 = np.asarray(h2.den, float)
+        if d2.size != 3 or np.max(np.abs(d2 - [1.0, -2.0, 1.0])) > 1e-9:
+            raise DesignError(f"pole-placement: H2 (strain -> theta_m) must have the double-integrator "
+                              f"denominator 1, -2, 1 (identify it with fixed_den=[1,-2,1]), got {d2.tolist()}")
+        a = np.asarray(h1.den, float)[1:]
+        c2 = np.asarray(h2.num, float)
+        na, nb, m2 = a.size, b.size - 1, c2.size
+        n1 = max(na, nb + max(m2 - 2, 0), 1)
+        n = n1 + 2
+        F = np.zeros((n, n))
+        G = np.zeros(n)
+        F[0, :na] = -a
+        G[0] = 1.0
+        for i in range(1, n1):
+            F[i, i - 1] = 1.0
+
+        def eps_row(lag: int) -> np.ndarray:
+            """Row giving strain(k - lag) from x(k), lag >= 0."""
+            r = np.zeros(n)
+            for i in range(1, nb + 1):
+                j = i + lag - 1
+                if b[i] != 0:
+                    if j >= n1:
+                        raise DesignError("pole-placement: internal state too short")  # pragma: no cover
+                    r[j] += b[i]
+            return r
+
+        c_strain = eps_row(0)
+        # theta(k+1) = 2 theta(k) - theta(k-1) + c0 eps(k+1) + sum_j c_j eps(k+1-j)
+        row_next_eps = c_strain @ F
+        g_next_eps = float(c_strain @ G)
+        F[n1, n1] = 2.0
+        F[n1, n1 + 1] = -1.0
+        F[n1] += c2[0] * row_next_eps
+        G[n1] = c2[0] * g_next_eps
+        for j in range(1, m2):
+            F[n1] += c2[j] * eps_row(j - 1)
+        F[n1 + 1, n1] = 1.0
+        c_theta = np.zeros(n)
+        c_theta[n1] = 1.0
+        self.F, self.G, self.c_strain, self.c_theta = F, G, c_strain, c_theta
+        self.n1, self.h1, self.h2, self.dt = n1, h1, h2, float(h1.dt)
+        self.a_sum = float(1.0 + a.sum())
+        self.h1_dc = float(b.sum() / self.a_sum) if self.a_sum != 0 else float("inf")
+        self.c2_sum = float(c2.sum())
+
+    @property
+    def n(self) -> int:
+        return self.F.shape[0]
+
+    def inv_na(self, a_p1: float = 0.0, a_p2: float = 1.0) -> float:
+        """``1/N_a = y''/u`` [output units / (N m s^2)] of ``y = a_p2 theta + a_p1 strain`` (eq. 3.26)."""
+        return a_p2 * self.c2_sum * self.h1_dc / self.dt**2
+
+    def freqresp(self, freq_hz: np.ndarray, row: np.ndarray) -> np.ndarray:
+        z = np.exp(2j * np.pi * np.asarray(freq_hz, float) * self.dt)
+        return np.array([row @ np.linalg.solve(zk * np.eye(self.n) - self.F, self.G) for zk in z])
+
+
+def _submodels(model: Any, h2: Any = None) -> tuple[TransferFunction, TransferFunction, list[InputRef]]:
+    """H1, H2 from a series result (stages H1/H2), or from two results / transfer functions."""
+    refs: list[InputRef] = []
+
+    def tf_of(r: Any, what: str) -> TransferFunction:
+        if isinstance(r, TransferFunction):
+            return r
+        if isinstance(r, Result):
+            refs.extend(r.inputs)
+            if isinstance(r.model, TransferFunction):
+                return r.model
+            raise DesignError(f"pole-placement: {what} result '{r.name}' (method '{r.method}') holds no transfer "
+                              f"function" + (f" but parameters {', '.join(r.names[:6])}...: use --method decoupling"
+                                             if r.names else ""))
+        raise DesignError(f"pole-placement: {what} must be a Result or TransferFunction, got {type(r).__name__}")
+
+    if h2 is not None:
+        return tf_of(model, "H1"), tf_of(h2, "H2"), refs
+    if isinstance(model, Result) and model.stages and {s.name for s in model.stages} >= {"H1", "H2"}:
+        refs.extend(model.inputs)
+        st = {s.name: s for s in model.stages}
+        return tf_of(st["H1"], "H1"), tf_of(st["H2"], "H2"), refs
+    if isinstance(model, Result) and model.model is None:
+        raise DesignError(f"pole-placement: result '{model.name}' (method '{model.method}') is a parameter result "
+                          f"(names {', '.join(model.names[:6])}), not a linear model; use --method decoupling "
+                          f"for a flexible-joint robot, or give the ARX submodels H1 (torque -> strain) and "
+                          f"H2 (strain -> theta_m)")
+    what = "a single transfer function"
+    if isinstance(model, Result) and isinstance(model.model, TransferFunction):
+        what = f"a single transfer function {model.model.input} -> {model.model.output} (result '{model.name}')"
+    raise DesignError(f"pole-placement: the one-link design needs the two submodels H1 (torque -> strain) and "
+                      f"H2 (strain -> theta_m) of thesis 6.3.2 (a series result of series_submodels, or two "
+                      f"model files), got {what}")
+
+
+def cascade_model(model: Any, h2: Any = None) -> CascadeModel:
+    """The eq. 6.7 model from a series result or from H1 and H2 (results or transfer functions)."""
+    t1, t2, _ = _submodels(model, h2)
+    return CascadeModel(t1, t2)
+
+
+def _pattern(count: int, omega: float, zetas: Sequence[float]) -> list[complex]:
+    """``count`` s-plane poles at ``omega`` [rad/s]: zeta = 1 gives a double real pole, else a pair."""
+    out: list[complex] = []
+    i = 0
+    while len(out) < count:
+        z = zetas[i % len(zetas)]
+        i += 1
+        if count - len(out) == 1:
+            out.append(complex(-omega))
+            break
+        if z >= 1.0:
+            out += [complex(-omega), complex(-omega)]
+        else:
+            wd = omega * math.sqrt(1 - z * z)
+            out += [complex(-z * omega, wd), complex(-z * omega, -wd)]
+    return out
+
+
+def replaced_pole_targets(open_loop: np.ndarray, dt: float, f_hz: float, *, zeta_bad: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Desired z-plane poles: keep the good open-loop poles, replace the bad ones (3.4.2.1).
+
+    Returns ``(desired, replaced_mask)``; a pole is bad if its damping is below
+    ``zeta_bad`` or its frequency below ``f_hz`` (this catches the poles at z = 1).
+    """
+    z = np.asarray(open_loop, complex)
+    bad = np.zeros(z.size, bool)
+    for i, zi in enumerate(z):
+        if abs(zi) < 1e-9:
+            continue
+        s = np.log(zi) / dt
+        wn = abs(s)
+        zeta = -s.real / wn if wn > 0 else -1.0
+        bad[i] = (wn < 2 * np.pi * f_hz) or (zeta < zeta_bad)
+    new = np.exp(np.array(_pattern(int(bad.sum()), 2 * np.pi * f_hz, (1.0, 0.707))) * dt)
+    desired = np.concatenate([z[~bad], new])
+    return desired, bad
+
+
+def _check_poles(poles: np.ndarray, n: int, who: str) -> np.ndarray:
+    p = np.asarray(poles, complex).ravel()
+    if p.size != n:
+        raise DesignError(f"{who}: {p.size} poles given for a model of order {n}")
+    if np.any(np.abs(p) >= 1.0):
+        bad = p[np.abs(p) >= 1.0]
+        raise DesignError(f"{who}: poles {np.round(bad, 5).tolist()} cannot be placed: a stable discrete loop needs "
+                          f"|z| < 1")
+    if abs(np.prod(np.poly(p)).imag) > 1e-9 or np.max(np.abs(np.poly(p).imag)) > 1e-8:
+        raise DesignError(f"{who}: poles {np.round(p, 5).tolist()} cannot be placed by a real gain: complex poles "
+                          f"must come in conjugate pairs")
+    return p
+
+
+def _acker(A: np.ndarray, B: np.ndarray, poles: np.ndarray, who: str) -> np.ndarray:
+    """Single-input pole placement (Ackermann) with a controllability check naming the problem."""
+    n = A.shape[0]
+    Wc = np.column_stack([np.linalg.matrix_power(A, i) @ B for i in range(n)])
+    sv = np.linalg.svd(Wc, compute_uv=False)
+    if sv[-1] <= 1e-11 * sv[0]:
+        raise DesignError(f"{who}: the poles cannot be placed: the model is not controllable from the torque "
+                          f"(controllability matrix rank {int(np.sum(sv > 1e-11 * sv[0]))} < order {n}); "
+                          f"check for a pole-zero cancellation in the identified model")
+    coeffs = np.real(np.poly(poles))
+    phi = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeffs))
+    en = np.zeros(n)
+    en[-1] = 1.0
+    return en @ np.linalg.solve(Wc, phi)
+
+
+def current_estimator_gain(A: np.ndarray, c: np.ndarray, poles: np.ndarray, who: str = "estimator") -> np.ndarray:
+    """Gain ``L`` of the current estimator (eq. 3.19-3.21): eig(A - L c A) = ``poles``."""
+    cA = np.atleast_2d(c @ A)
+    return _acker(A.T, cA.T.ravel(), poles, f"{who} (observability)")
+
+
+def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-placement", f_dominant: float = 5.0,
+                          poles: Sequence[complex] | None = None, f_estimator: float = 20.0,
+                          estimator_poles: Sequence[complex] | None = None, q_weight: float | None = None,
+                          r_weight: float | None = None, tip: tuple[float, float] | None = None,
+                          ki: float | None = None, ki_hz: float = 0.5, delta_i: float | None = None,
+                          delta_m: float | None = None, integral: bool = True,
+                          phasing: bool = True, max_torque: float = 200.0,
+                          source: InputRef | None = None) -> Controller:
+    """State feedback with estimator, feedforward and near-target actions (thesis 3.4-3.5, 6.4).
+
+    Parameters
+    ----------
+    model : Result or TransferFunction
+        A series result (``flexid.identify.arx.series_submodels``: stages ``H1``, ``H2``)
+        or H1 (torque -> strain, ``nk >= 1``) when ``h2`` is given.
+    h2 : Result or TransferFunction, optional
+        H2 (strain -> theta_m) with the denominator ``1 -2 1``.
+    method : {"pole-placement", "lqr"}
+    f_dominant : float
+        Frequency [Hz] of the replacing poles (thesis 6.4.2: 7 Hz on the real setup; the
+        design is checked on the plant).
+    poles : sequence of complex, optional
+        All closed-loop z-plane poles instead of the rule.
+    f_estimator : float
+        Estimator bandwidth [Hz] (thesis 6.4.1: 20 Hz), pairs with zeta = 0.707.
+    estimator_poles : sequence of complex, optional
+        Estimator z-plane poles (``n1`` of them).
+    q_weight, r_weight : float, optional
+        LQR: ``Q = q c_y^T c_y`` on the tracked output, ``R = r`` (defaults: 1/(1 mrad)^2 and
+        1/(20 N m)^2; Bryson's rule).
+    tip : (a_p1, a_p2), optional
+        Static tip relation ``y = a_p1 strain + a_p2 theta_m`` (eq. 6.6, [m], [m/rad]); the
+        reference is then the tip (task angle times ``a_p2``). Default: track the motor angle.
+    ki : float, optional
+        Integral gain [N m / (output unit s)]; default ``K_static 2 pi ki_hz``.
+    delta_i : float, optional
+        Integral action zone around the final position [output units]; default 2.5 mm
+        (thesis 6.4.3) for the tip, 3 mrad for the motor angle.
+    delta_m : float, optional
+        Phasing-out threshold on ``V = (y - y_d)^2`` of the tracked output [output units^2];
+        default (1.5 mm)^2 for the tip, (1.8 mrad)^2 for the motor angle.
+    integral, phasing : bool
+        Switch the near-target actions.
+    max_torque : float
+        Torque limit [N m] the law saturates to.
+    source : InputRef, optional
+        Provenance of the model file.
+
+    Returns
+    -------
+    Controller
+        ``arrays``: ``F, G, K, L, c_strain, c_theta``; ``settings``: ``N_a``, ``n1``, gains.
+
+    Raises
+    ------
+    DesignError
+        Wrong model kind, uncontrollable/unobservable model, poles outside the unit circle.
+    """
+    if method not in ("pole-placement", "lqr"):
+        raise OptionError(f"design_state_feedback: method must be 'pole-placement' or 'lqr', got {method!r}")
+    t1, t2, refs = _submodels(model, h2)
+    cm = CascadeModel(t1, t2)
+    dt = cm.dt
+    if not (f_dominant > 0 and f_dominant < 0.5 / dt):
+        raise DesignError(f"{method}: f_dominant must be in (0, {0.5 / dt:g}) Hz (Nyquist), got {f_dominant}")
+    if not (f_estimator > 0 and f_estimator < 0.5 / dt):
+        raise DesignError(f"{method}: f_estimator must be in (0, {0.5 / dt:g}) Hz (Nyquist), got {f_estimator}")
+    a_p1, a_p2 = (0.0, 1.0) if tip is None else (float(tip[0]), float(tip[1]))
+    if a_p2 == 0:
+        raise OptionError("design_state_feedback: tip a_p2 must be nonzero")
+    c_y = a_p2 * cm.c_theta + a_p1 * cm.c_strain
+    if delta_i is None:
+        delta_i = 2.5e-3 if tip is not None else 3e-3
+    if delta_m is None:
+        delta_m = (1.5e-3) ** 2 if tip is not None else (1.8e-3) ** 2
+    if not (delta_i > 0 and delta_m > 0):
+        raise OptionError(f"design_state_feedback: delta_i and delta_m must be > 0, got {delta_i}, {delta_m}")
+    open_loop = np.linalg.eigvals(cm.F)
+    replaced = None
+    if method == "pole-placement":
+        if poles is not None:
+            desired = _check_poles(np.asarray(poles, complex), cm.n, method)
+        else:
+            desired, replaced = replaced_pole_targets(open_loop, dt, f_dominant)
+        K = _acker(cm.F, cm.G, desired, method)
+    else:
+        import control
+
+        q = (1.0 / 1e-3**2) if q_weight is None else float(q_weight)
+        r = (1.0 / 20.0**2) if r_weight is None else float(r_weight)
+        if not (q > 0 and r > 0):
+            raise OptionError(f"lqr: q_weight and r_weight must be > 0, got {q}, {r}")
+        Q = q * np.outer(c_y, c_y) / a_p2**2 + 1e-9 * np.eye(cm.n)
+        try:
+            Kl, _, _ = control.dlqr(cm.F, cm.G.reshape(-1, 1), Q, np.array([[r]]))
+        except Exception as e:  # python-control raises plain ValueError/LinAlgError
+            raise DesignError(f"lqr: no stabilising solution of the Riccati equation ({e})") from None
+        K = np.asarray(Kl, float).ravel()
+    cl = np.linalg.eigvals(cm.F - np.outer(cm.G, K))
+    if np.max(np.abs(cl)) >= 1.0:
+        raise DesignError(f"{method}: the designed loop is unstable on the model (largest |z| = "
+                          f"{np.max(np.abs(cl)):.4f})")
+    A1 = cm.F[:cm.n1, :cm.n1]
+    c1 = cm.c_strain[:cm.n1]
+    if estimator_poles is not None:
+        ep = _check_poles(np.asarray(estimator_poles, complex), cm.n1, "estimator")
+    else:
+        ep = np.exp(np.array(_pattern(cm.n1, 2 * np.pi * f_estimator, (0.707,))) * dt)
+    L = current_estimator_gain(A1, c1, ep, "estimator")
+    inv_na = cm.inv_na(a_p1, a_p2)
+    if not (np.isfinite(inv_na) and inv_na != 0):
+        raise DesignError(f"{method}: the model has no rigid-body gain (1/N_a = {inv_na}); H2 numerator sums to "
+                          f"{cm.c2_sum:g}")
+    k_static = float(K[cm.n1] + K[cm.n1 + 1]) / a_p2
+    if ki is None:
+        ki = abs(k_static) * 2 * np.pi * ki_hz
+    settings = {"N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
+                "f_dominant_hz": f_dominant, "f_estimator_hz": f_estimator, "ki": float(ki),
+                "delta_i": float(delta_i), "delta_m": None if delta_m is None else float(delta_m),
+                "integral": bool(integral), "phasing": bool(phasing),
+                "max_torque": float(max_torque), "k_static": k_static, "h1_dc": cm.h1_dc, "a_sum": cm.a_sum,
+                "output": "tip" if tip is not None else "theta_m",
+                "h1": {"num": t1.num.tolist(), "den": t1.den.tolist()},
+                "h2": {"num": t2.num.tolist(), "den": t2.den.tolist()},
+                "replaced_open_loop_poles": [] if replaced is None else
+                [[float(p.real), float(p.imag)] for p in open_loop[replaced]]}
+    if method == "lqr":
+        settings.update({"q_weight": q_weight, "r_weight": r_weight})
+    src = source if source is not None else (refs[0] if refs else None)
+    return Controller(method=method, plant="one-link-beam", dt=dt,
+                      arrays={"F": cm.F, "G": cm.G, "K": K, "L": L, "c_strain": cm.c_strain, "c_theta": cm.c_theta,
+                              "estimator_poles": ep},
+                      settings=settings, source=src, design_poles=cl)
+
+
+class LinearRuntime:
+    """The sampled law of a :func:`design_state_feedback` controller on a ``joint`` task.
+
+    ``step(k, y)`` takes the measured ``theta_m`` [rad] and ``strain`` [1] at sample ``k``
+    and returns the torque [N m] (shape (1,)).
+    """
+
+    signals = ("theta_m", "strain")
+
+    def __init__(self, ctrl: Controller, task: Any, *, torque_limits: np.ndarray | None = None) -> None:
+        from flexid.control.tasks import get_task
+
+        task = get_task(task)
+        if task.kind != "joint":
+            raise OptionError(f"controller '{ctrl.method}': task '{task.name}' is a '{task.kind}' task; the one-link "
+                              f"state feedback needs a joint-angle task such as 'one-link-6.4.3'")
+        s = ctrl.settings
+        self.ctrl, self.task = ctrl, task
+        self.dt = ctrl.dt
+        self.F, self.G = ctrl.array("F"), ctrl.array("G")
+        self.K, self.L = ctrl.array("K"), ctrl.array("L")
+        self.c_strain = ctrl.array("c_strain")
+        self.n1 = int(s["n1"])
+        self.a_p1, self.a_p2 = float(s["a_p1"]), float(s["a_p2"])
+        self.N = task.n_samples(self.dt)
+        lim = float(s["max_torque"]) if torque_limits is None else float(np.min(np.asarray(torque_limits)))
+        self.umax = lim
+        prof = task.profile()
+        t = np.arange(self.N) * self.dt
+        theta_task = np.asarray(prof.position(t), float).reshape(-1)
+        acc_task = np.asarray(prof.acceleration(t), float).reshape(-1)
+        y_d = self.a_p2 * theta_task
+        uff = float(s["N_a"]) * self.a_p2 * acc_task
+        eps_d = float(s["h1_dc"]) * uff
+        theta_d = (y_d - self.a_p1 * eps_d) / self.a_p2
+        ytil = uff / float(s["a_sum"])
+        xd = np.zeros((self.F.shape[0], self.N))
+        for i in range(self.n1):
+            xd[i, i + 1:] = ytil[: self.N - i - 1]
+            xd[i, : i + 1] = ytil[0]
+        xd[self.n1] = theta_d
+        xd[self.n1 + 1, 1:] = theta_d[:-1]
+        xd[self.n1 + 1, 0] = theta_d[0]
+        self.uff, self.xd, self.theta_d, self.y_d = uff, xd, theta_d, y_d
+        self.k_end = int(math.ceil(task.T / self.dt))
+        self.y_final = float(y_d[-1])
+        self.theta_final = float(theta_d[-1])
+        self.reset()
+
+    def reset(self) -> None:
+        self.xt = np.zeros(self.n1)
+        self.th_prev: float | None = None
+        self.Ti = 0.0
+        self.u_last = 0.0
+
+    # state for linearisation: [x~ (n1), theta_prev, Ti]
+    def get_state(self) -> np.ndarray:
+        return np.concatenate([self.xt, [self.th_prev if self.th_prev is not None else 0.0]])
+
+    def set_state(self, v: np.ndarray) -> None:
+        self.xt = np.array(v[: self.n1], float)
+        self.th_prev = float(v[self.n1])
+
+    def step(self, k: int, y: dict[str, float], *, linear: bool = False) -> np.ndarray:
+        """Torque at sample ``k`` from the measurements ``y``; ``linear`` skips integral/phasing/saturation."""
+        th = float(y["theta_m"])
+        eps = float(y["strain"])
+        if self.th_prev is None:
+            self.th_prev = th
+        kk = min(int(k), self.N - 1)
+        xh1 = self.xt + self.L * (eps - self.c_strain[: self.n1] @ self.xt)
+        x = np.concatenate([xh1, [th, self.th_prev]])
+        u_fb = -float(self.K @ (x - self.xd[:, kk]))
+        s = self.ctrl.settings
+        if linear:
+            u = self.uff[kk] + u_fb
+        else:
+            y_meas = self.a_p2 * th + self.a_p1 * eps
+            e = self.y_final - y_meas
+            if s["integral"] and abs(e) < s["delta_i"]:
+                self.Ti += s["ki"] * self.dt * e
+            if s["phasing"] and kk >= self.k_end:
+                V = (y_meas - self.y_final) ** 2 if s.get("phasing_on_output", True) else (th - self.theta_final) ** 2
+                if V < s["delta_m"]:
+                    u_fb *= V / s["delta_m"]
+            u_c = 0.0
+            if s.get("coulomb_F"):
+                from flexid.control.friction_compensation import coulomb_compensation
+
+                v = (th - self.th_prev) / self.dt
+                u_c = float(coulomb_compensation(v, F=s["coulomb_F"], deadband=s["coulomb_deadband"],
+                                                 fraction=s["coulomb_fraction"], ramp=bool(s.get("coulomb_ramp", False))))
+            u = float(np.clip(self.uff[kk] + u_fb + self.Ti + u_c, -self.umax, self.umax))
+        self.xt = self.F[: self.n1, : self.n1] @ xh1 + self.G[: self.n1] * u
+        self.th_prev = th
+        self.u_last = u
+        return np.array([u])

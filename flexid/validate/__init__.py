@@ -1,0 +1,6 @@
+"""Validation of controllers and models: closed-loop simulation, metrics, model checks on data."""
+
+from flexid.validate.closed_loop import (ValidationResult, closed_loop_poles, comparison_table, measure_outputs,
+                                         simulate_closed_loop)
+
+__all__ = ["ValidationResult", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs"]

@@ -1,0 +1,301 @@
+"""Closed-loop simulation of a controller on a plant, metrics and comparison tables (issue 7).
+
+:func:`simulate_closed_loop` runs :func:`flexid.simulate.integrate.integrate` (RK4 with
+zero-order hold at the control rate, stick-slip Coulomb friction) with the controller's
+sampled law in the loop. The law never sees the true state: every sample the plant's
+outputs are computed from it (:meth:`Plant.measure`) and quantised at the plant's sensor
+resolutions (:func:`flexid.simulate.sensors.quantize`), unmeasured states are estimated
+by the controller, and the torques are saturated at the plant's limits.
+
+Metrics (:class:`ValidationResult`, ``metrics``):
+
+* ``max_error_m`` - largest tip tracking error; for a Cartesian line also its normal and
+  tangential components (``max_normal_error_m``, ``max_tangential_error_m``) and per joint
+  (``max_joint_error_rad``);
+* ``steady_state_error_m`` - mean tip error over the last 10 % of the run (>= 0.2 s);
+* ``settling_time_s`` - time from the start of the motion after which the tip error stays
+  below the task tolerance (``tolerance_m``);
+* ``overshoot_m`` - largest tip excursion past the final position along the motion;
+* ``max_closed_loop_pole_modulus`` - largest eigenvalue modulus of the loop linearised
+  at the final pose (plant without Coulomb friction + controller + estimator, numerical
+  Jacobian of one sample of the implemented law), < 1 means asymptotically stable;
+* one-link only: ``residual_amplitude_res_m`` / ``residual_amplitude_antires_m`` - tip
+  oscillation amplitude at the true resonance and anti-resonance after the motion, and
+  ``limit_cycle_pp_rad`` - peak-to-peak motor angle over the last second.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from flexid.control.controller import Controller
+from flexid.control.tasks import Task, get_task, link_reference
+from flexid.errors import OptionError
+from flexid.plants.base import Plant, get_plant
+from flexid.results import Result, Table
+from flexid.simulate.integrate import integrate
+from flexid.simulate.sensors import quantize
+
+__all__ = ["ValidationResult", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs"]
+
+
+@dataclass(frozen=True, eq=False)
+class ValidationResult(Result):
+    """Result of :func:`simulate_closed_loop` (method ``"validate.closed_loop"``).
+
+    ``fit`` holds the metrics (see the module docstring), ``arrays`` the time histories
+    (``t``, ``u``, ``q``, tip and desired tip, errors), ``settings`` the task and controller.
+    """
+
+    @property
+    def metrics(self) -> Mapping[str, float]:
+        return self.fit
+
+
+def _resolutions(plant: Plant) -> dict[str, float | None]:
+    return {s.name: s.resolution for s in plant.signal_specs() if s.role == "output"}
+
+
+def measure_outputs(plant: Plant, q: np.ndarray, qd: np.ndarray, names: Sequence[str], *,
+                    quantise: bool = True) -> dict[str, float]:
+    """Sensor values of ``names`` at one state, quantised at the plant's resolutions."""
+    n = plant.n
+    z = np.zeros((n, 1))
+    vals = plant.measure(np.asarray(q, float).reshape(n, 1), np.asarray(qd, float).reshape(n, 1), z,
+                         np.zeros((plant.m, 1)))
+    res = _resolutions(plant)
+    out = {}
+    for nm in names:
+        if nm not in vals:
+            raise OptionError(f"validate: plant '{plant.name}' has no output '{nm}' the controller needs "
+                              f"(has: {', '.join(vals)})")
+        v = float(np.asarray(vals[nm]).ravel()[0])
+        out[nm] = float(quantize(v, res.get(nm))) if quantise else v
+    return out
+
+
+def _limits(plant: Plant) -> np.ndarray:
+    from flexid.simulate.experiments import torque_limits
+
+    return torque_limits(plant)
+
+
+def _start_state(plant: Plant, task: Task) -> tuple[np.ndarray, Any]:
+    if task.kind == "line":
+        p = plant.params
+        from flexid.control.tasks import _ik
+
+        t1, t2 = _ik(task, p.l1, p.l2, np.array([task.start[0]]), np.array([task.start[1]]))
+        pose = [float(t1[0]), float(t2[0])]
+    else:
+        pose = [task.start[0]]
+    return plant.equilibrium(pose).q, pose
+
+
+def closed_loop_poles(ctrl: Controller, plant: Plant, task: Task | str, *, eps: float = 1e-7) -> np.ndarray:
+    """Eigenvalues of the sampled loop linearised at the task's final pose (see module doc).
+
+    The plant is copied with its Coulomb friction set to zero (non-smooth at rest); the
+    controller's integral action, phasing out and saturation are left out (they only act
+    near the target or at the limits), and sensor quantisation is off.
+    """
+    task = get_task(task)
+    names = {f.name for f in dataclasses.fields(plant.params)}
+    zero_fric = {k: 0.0 for k in names if k.startswith("Fm")}
+    lin_plant = type(plant)(dataclasses.replace(plant.params, **zero_fric))
+    rt = ctrl.runtime(task)
+    # final equilibrium of the plant: run the reference to its end point
+    if task.kind == "line":
+        from flexid.control.tasks import _ik
+
+        p = plant.params
+        t1, t2 = _ik(task, p.l1, p.l2, np.array([task.end[0]]), np.array([task.end[1]]))
+        q_eq = plant.equilibrium([float(t1[0]), float(t2[0])]).q
+    else:
+        q_eq = plant.equilibrium([task.end[0]]).q
+    n = plant.n
+    kf = rt.N - 1
+    # controller internal state at the equilibrium: let it converge on constant measurements
+    rt.reset()
+    y0 = measure_outputs(plant, q_eq, np.zeros(n), rt.signals, quantise=False)
+    for _ in range(400):
+        u_eq = rt.step(kf, y0, linear=True)
+    c0 = rt.get_state()
+    fs = 1.0 / ctrl.dt
+
+    def one(x: np.ndarray) -> np.ndarray:
+        q, qd, c = x[:n], x[n:2 * n], x[2 * n:]
+        rt.set_state(c)
+        y = measure_outputs(lin_plant, q, qd, rt.signals, quantise=False)
+        u = rt.step(kf, y, linear=True)
+        c1 = rt.get_state()
+        tr = integrate(lin_plant, fs=fs, n_samples=2, u=np.column_stack([u, u]), q0=q, qd0=qd)
+        return np.concatenate([tr.q[:, 1], tr.qd[:, 1], c1])
+
+    x0 = np.concatenate([q_eq, np.zeros(n), c0])
+    f0 = one(x0)
+    J = np.zeros((x0.size, x0.size))
+    for i in range(x0.size):
+        h = eps * max(1.0, abs(x0[i]))
+        xp = x0.copy()
+        xp[i] += h
+        xm = x0.copy()
+        xm[i] -= h
+        J[:, i] = (one(xp) - one(xm)) / (2 * h)
+    del f0, u_eq
+    return np.linalg.eigvals(J)
+
+
+def _settling(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
+    above = np.flatnonzero(err >= tol)
+    if above.size == 0:
+        return 0.0
+    last = above[-1]
+    if last == err.size - 1:
+        return None
+    return float(t[last + 1])
+
+
+def _amp_at(x: np.ndarray, f: float, fs: float) -> float:
+    """Amplitude of the sinusoid at ``f`` [Hz] in ``x`` (least squares with a linear trend)."""
+    t = np.arange(x.size) / fs
+    A = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t), np.ones_like(t), t])
+    c, *_ = np.linalg.lstsq(A, x, rcond=None)
+    return float(math.hypot(c[0], c[1]))
+
+
+def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str, *, quantise: bool = True,
+                         substeps: int | None = None, poles: bool = True, name: str | None = None) -> ValidationResult:
+    """Simulate ``ctrl`` on ``plant`` doing ``task`` and compute the metrics.
+
+    Parameters
+    ----------
+    ctrl : Controller
+    plant : Plant or str
+        The simulated plant (its true, or perturbed, parameters).
+    task : Task or str
+    quantise : bool
+        Quantise the measured outputs at the plant's resolutions.
+    substeps : int, optional
+        RK4 steps per control sample.
+    poles : bool
+        Also compute the linearised closed-loop eigenvalues.
+
+    Returns
+    -------
+    ValidationResult
+    """
+    plant = get_plant(plant) if isinstance(plant, str) else plant
+    task = get_task(task)
+    if plant.name != ctrl.plant:
+        raise OptionError(f"validate: controller '{ctrl.method}' is for plant '{ctrl.plant}', got plant '{plant.name}'")
+    if task.plant != plant.name:
+        raise OptionError(f"validate: task '{task.name}' is for plant '{task.plant}', got plant '{plant.name}'")
+    lim = _limits(plant)
+    rt = ctrl.runtime(task, torque_limits=lim)
+    N = rt.N
+    fs = 1.0 / ctrl.dt
+    q0, pose = _start_state(plant, task)
+    sat = np.zeros(N, bool)
+
+    def law(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        y = measure_outputs(plant, q, qd, rt.signals, quantise=quantise)
+        u = np.asarray(rt.step(k, y), float)
+        uc = np.clip(u, -lim, lim)
+        sat[k] = bool(np.any(uc != u))
+        return uc
+
+    tr = integrate(plant, fs=fs, n_samples=N, controller=law, q0=q0, substeps=substeps)
+    t = tr.t
+    metrics: dict[str, float | None] = {}
+    arrays: dict[str, np.ndarray] = {"t": t, "u": tr.u, "q": tr.q}
+    k_end = int(math.ceil(task.T * fs))
+    win = max(int(0.1 * N), int(0.2 * fs))
+    if task.kind == "line":
+        p = plant.params
+        ref = link_reference(task, p.l1, p.l2, ctrl.dt, N)
+        x, yy = plant.forward_kinematics(tr.q[1], tr.q[2])
+        tip = np.vstack([x, yy])
+        e = tip - ref.tip
+        tan = ref.tangent
+        nrm = np.array([-tan[1], tan[0]])
+        e_t = tan @ e
+        e_n = nrm @ e
+        en = np.hypot(e[0], e[1])
+        joint_err = tr.q[[1, 2]] - ref.theta[0]
+        metrics.update({"max_error_m": float(en.max()), "max_normal_error_m": float(np.abs(e_n).max()),
+                        "max_tangential_error_m": float(np.abs(e_t).max()),
+                        "max_joint1_error_rad": float(np.abs(joint_err[0]).max()),
+                        "max_joint2_error_rad": float(np.abs(joint_err[1]).max()),
+                        "steady_state_error_m": float(en[-win:].mean()),
+                        "steady_state_normal_error_m": float(np.abs(e_n[-win:]).mean()),
+                        "steady_state_tangential_error_m": float(np.abs(e_t[-win:]).mean()),
+                        "overshoot_m": float(max(0.0, (tan @ (tip - ref.tip[:, -1:]))[k_end:].max()))})
+        arrays.update({"tip": tip, "tip_desired": ref.tip, "error_normal": e_n, "error_tangential": e_t})
+        err = en
+    else:
+        meas = plant.measure(tr.q, tr.qd, tr.qdd, tr.u)
+        l = float(getattr(plant.params, "l", 1.0))
+        prof = task.profile()
+        th_d = np.asarray(prof.position(t), float).reshape(-1)
+        y_d = l * th_d
+        y_tip = np.asarray(meas["y_tip"], float)
+        e = y_tip - y_d
+        err = np.abs(e)
+        direction = np.sign(task.end[0] - task.start[0]) or 1.0
+        th = tr.q[0]
+        metrics.update({"max_error_m": float(err.max()), "max_joint1_error_rad": float(np.abs(th - th_d).max()),
+                        "steady_state_error_m": float(err[-win:].mean()),
+                        "steady_state_motor_error_rad": float(np.abs(th - th_d)[-win:].mean()),
+                        "final_error_m": float(err[-1]),
+                        "overshoot_m": float(max(0.0, (direction * (y_tip - y_d[-1]))[k_end:].max()))})
+        post = e[min(k_end + int(0.5 * fs), N - 1):]
+        if post.size > int(fs):
+            res_f = [float(f) for f in np.atleast_1d(plant.resonance_hz())][:1]
+            anti_f = [float(f) for f in np.atleast_1d(plant.antiresonance_hz())][:1]
+            metrics["residual_amplitude_res_m"] = _amp_at(post, res_f[0], fs)
+            metrics["residual_amplitude_antires_m"] = _amp_at(post, anti_f[0], fs)
+        last = th[-int(fs):]
+        metrics["limit_cycle_pp_rad"] = float(np.ptp(last))
+        v = tr.qd[0, -int(fs):]
+        metrics["motor_velocity_reversals_last_s"] = float(np.sum(np.diff(np.sign(v[np.abs(v) > 0])) != 0))
+        arrays.update({"y_tip": y_tip, "y_desired": y_d, "error": e})
+    ts = _settling(t, err, task.tolerance)
+    metrics["settling_time_s"] = ts
+    metrics["tolerance_m"] = task.tolerance
+    metrics["saturated_fraction"] = float(sat.mean())
+    metrics["max_torque_Nm"] = [float(v) for v in np.abs(tr.u).max(axis=1)] if tr.u.shape[0] > 1 else float(np.abs(tr.u).max())
+    if poles:
+        ev = closed_loop_poles(ctrl, plant, task)
+        metrics["max_closed_loop_pole_modulus"] = float(np.max(np.abs(ev)))
+        arrays["closed_loop_poles"] = ev
+    settings = {"controller": ctrl.method, "plant": plant.name, "task": task.to_dict(), "dt": ctrl.dt,
+                "quantise": quantise, "controller_source": None if ctrl.source is None else ctrl.source.to_dict(),
+                "plant_params": {f.name: getattr(plant.params, f.name) for f in dataclasses.fields(plant.params)}}
+    warn = []
+    if metrics["saturated_fraction"] > 0:
+        warn.append(f"the torque saturated in {100 * metrics['saturated_fraction']:.1f} % of the samples")
+    if ts is None:
+        warn.append(f"the tip error did not settle within {task.tolerance * 1e3:g} mm by the end of the run")
+    fit = {}
+    for k, v in metrics.items():
+        fit[k] = v
+    return ValidationResult(method="validate.closed_loop", settings=settings, fit=fit, arrays=arrays,
+                            warnings=tuple(warn), name=name or f"{ctrl.method}_{task.name}".replace("-", "_"))
+
+
+def comparison_table(results: Sequence[ValidationResult], *, keys: Sequence[str] | None = None) -> Table:
+    """Controllers side by side on one task: one row per metric, one column per result."""
+    if not results:
+        raise OptionError("comparison_table: no results given")
+    if keys is None:
+        keys = [k for k in results[0].fit if all(k in r.fit for r in results)
+                and all(isinstance(r.fit[k], (int, float)) or r.fit[k] is None for r in results)]
+    cols = ("metric",) + tuple(r.name for r in results)
+    rows = [(k,) + tuple(r.fit.get(k) for r in results) for k in keys]
+    return Table(cols, tuple(rows))
