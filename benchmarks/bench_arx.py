@@ -36,7 +36,7 @@ def _pair(f: float, z: float) -> np.ndarray:
     return np.real(np.poly([p, np.conj(p)]))
 
 
-DEN = np.convolve(_pair(6.0, 0.02), _pair(15.0, 0.03))  # modes 170x and 70x below fs: cond(Phi) >= 1e5
+DEN = np.convolve(_pair(3.0, 0.02), _pair(10.0, 0.03))  # modes 330x and 100x below fs: cond(Phi) ~ 3e5
 NUM = np.array([0.0, 1e-3, 2e-3, -1e-3, 0.5e-3, 0.2e-3])
 
 

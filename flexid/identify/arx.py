@@ -225,8 +225,47 @@ def _lag_products(seg: _Seg, x1: str, lags1: Sequence[int], x2: str, l2: int) ->
 def _gram(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
     """Normal matrix of [Phi | y] (p+1 square) from lagged dot products of views (no N x p matrix).
 
-    (``np.correlate`` over the lag range was measured slower than BLAS dots here.)
+    The entries are lagged products ``sum_{k=k0}^{N-1} s1(k - l1) s2(k - l2)``. Entries with
+    the same signals and the same lag difference ``d = l1 - l2`` share one full-length dot
+    (Toeplitz structure); each entry then only needs two short end corrections of at most
+    ``max lag`` samples. That is ``na + nb + 1`` (cross) + ``na + 1`` + ``nb + 1`` long dots
+    instead of ``(p + 1)^2``.
     """
+    cols = list(spec.cols) + [("y", 0, 1.0)]
+    q = len(cols)
+    g = np.zeros((q, q))
+    sign = np.array([c[2] for c in cols])
+    for seg in segs:
+        n = seg.y.size
+        k0 = seg.k0
+        base: dict[tuple[str, str, int], float] = {}
+        for i in range(q):
+            w1, l1, _ = cols[i]
+            for j in range(i, q):
+                w2, l2, _ = cols[j]
+                a1, a2, m1, m2 = (w1, w2, l1, l2)
+                s1 = seg.y if a1 == "y" else seg.u
+                s2 = seg.y if a2 == "y" else seg.u
+                d = m1 - m2
+                dd = max(0, -d)
+                key = (a1, a2, d)
+                if key not in base:
+                    # W(lo, hi) = sum_{m=lo}^{hi} s1(m - d) s2(m), base window m in [k0, N-1-dd]
+                    base[key] = float(np.dot(s1[k0 - d: n - dd - d], s2[k0: n - dd]))
+                # the entry's window is m in [k0 - l2, N-1-l2] (m = k - l2); l2 >= dd always
+                v = base[key]
+                if m2 > 0:
+                    v += float(np.dot(s1[k0 - m2 - d: k0 - d], s2[k0 - m2: k0]))
+                if m2 - dd > 0:
+                    v -= float(np.dot(s1[n - m2 - d: n - dd - d], s2[n - m2: n - dd]))
+                g[i, j] += v
+                if j != i:
+                    g[j, i] += v
+    return g * np.outer(sign, sign)
+
+
+def _gram_direct(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
+    """Reference for :func:`_gram`: every entry by its own dot product (tests only)."""
     cols = list(spec.cols) + [("y", 0, 1.0)]
     q = len(cols)
     g = np.zeros((q, q))
@@ -319,7 +358,9 @@ def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
             d, _ = solve_scaled_spd(gff, h)
             x = x + d
             rss = float(sum(r @ r for r in rs)) - float(d @ h)
-            if np.linalg.norm(d) * contraction <= 1e-15 * max(np.linalg.norm(x), 1e-300):
+            # stop when the error left after this step (||d|| * contraction) is below 1e-13 of x,
+            # five orders below the 1e-8 agreement with a QR solution that the issue asks for
+            if np.linalg.norm(d) * contraction <= 1e-13 * max(np.linalg.norm(x), 1e-300):
                 break
         w = np.linalg.eigvalsh(gff)
         cond = float(math.sqrt(w[-1] / w[0])) if w[0] > 0 else float("inf")

@@ -374,3 +374,19 @@ def test_real_ruler_robot_swept_validation():
     assert r.fit["validation_nrmse_simulation_pct"] > 50
     with pytest.warns(FlexidWarning, match="signal 'v' has a flat top at \\+200"):
         fit_arx(est, input="v", output="theta", na=4, nb=3, nk=1)
+
+
+@pytest.mark.parametrize("na, nb, nk", [(4, 4, 1), (2, 1, 0), (3, 2, 3), (0, 3, 1), (4, 0, 1)])
+def test_toeplitz_gram_equals_entrywise_products(na, nb, nk):
+    """The shared-lag Gram (one long dot per lag difference + end corrections) equals direct products."""
+    import flexid.identify.arx as A
+
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(3000)
+    y = np.convolve(u, [0.3, 0.2, -0.1], mode="same") + 0.1 * rng.standard_normal(3000)
+    spec = A._Spec(na, nb, nk, None, None)
+    k0 = max(na, nk + nb)
+    seg = A._Seg("x", u, y, k0, u, y)
+    g = A._gram([seg], spec)
+    ref = A._gram_direct([seg], spec)
+    np.testing.assert_allclose(g, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
