@@ -484,6 +484,8 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
 
     emit()
     _run_pool(tasks, ready, finish, workers, scheduler)
+    with contextlib.suppress(OSError):
+        (out / PARTIAL).rmdir()  # empty after a complete run
     summary = BatchSummary(job.name, [records[t.id] for t in tasks], out, scheduler=scheduler or "local",
                            workers=workers)
     for rec in summary.records:
