@@ -1,0 +1,121 @@
+"""``flexid friction rundown|breakaway|map`` (thesis 8.3, 9.4.1; Farah fig. 8)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from cli import common
+
+friction_app = typer.Typer(help="Motor friction: run-down, breakaway, friction map.", no_args_is_help=True)
+
+
+def _experiments(rec, names: List[str], kind: str):
+    from flexid.errors import NotFoundError
+
+    if names:
+        return [rec.experiment(n) for n in names]
+    exps = rec.select(kind=kind)
+    if not exps:
+        raise NotFoundError(f"{rec.path}: no '{kind}' experiment (has: {', '.join(rec.experiments)}); name one with -e")
+    return exps
+
+
+def _provenance(res, rec, exps):
+    from flexid.results import input_ref
+
+    return res.replace(inputs=tuple(input_ref(rec, e.name) for e in exps))
+
+
+def _nominal_inertia(rec, exps, angle: Optional[str]) -> float:
+    from flexid.errors import OptionError
+
+    e = exps[0]
+    ax = None
+    for s in e.signals.values():
+        if (angle is None and s.quantity == "angle") or s.name == angle:
+            ax = s.axis
+            break
+    for key in ([f"Im{ax}"] if ax is not None else []) + ["I"]:
+        if key in rec.nominal:
+            return float(rec.nominal[key].value)
+    raise OptionError(f"{rec.path}: /nominal has no inertia ({'Im' + str(ax) + ' or ' if ax else ''}I); "
+                      f"pass --inertia [kg*m^2]")
+
+
+@friction_app.command("rundown")
+def rundown_cmd(
+    file: Path = typer.Argument(..., help="Recording (.h5)."),
+    experiment: List[str] = typer.Option([], "--experiment", "-e", help="Run-down experiment (repeat; default: all)."),
+    inertia: Optional[float] = typer.Option(None, "--inertia", help="Known inertia [kg*m^2] (default: /nominal)."),
+    method: str = typer.Option("trajectory", "--method", help="trajectory (closed form to the angle) or ls."),
+    asymmetric: bool = typer.Option(False, "--asymmetric", help="Separate F_pos / F_neg."),
+    torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
+    angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+) -> None:
+    """Viscous and Coulomb friction from run-downs (torque off at speed, coasting to rest)."""
+    with common.run():
+        from flexid.data import read
+        from flexid.identify.friction import fit_rundown
+
+        common.check_output(out, [file])
+        rec = read(file)
+        exps = _experiments(rec, experiment, "rundown")
+        I = inertia if inertia is not None else _nominal_inertia(rec, exps, angle)
+        res = fit_rundown(exps, inertia=I, method=method, asymmetric=asymmetric, torque=torque, angle=angle)
+        common.emit(_provenance(res, rec, exps), json_out=json_out, output=out)
+
+
+@friction_app.command("breakaway")
+def breakaway_cmd(
+    file: Path = typer.Argument(..., help="Recording (.h5)."),
+    experiment: List[str] = typer.Option([], "--experiment", "-e", help="Breakaway experiment (repeat; default: all)."),
+    threshold_counts: float = typer.Option(1.0, "--threshold-counts", help="Motion onset threshold [encoder counts]."),
+    no_refine: bool = typer.Option(False, "--no-refine", help="Torque at the threshold crossing, no back-extrapolation."),
+    torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
+    angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+) -> None:
+    """Coulomb friction F = (T+ - T-)/2 from slow torque ramps in both directions."""
+    with common.run():
+        from flexid.data import read
+        from flexid.identify.friction import fit_breakaway
+
+        common.check_output(out, [file])
+        rec = read(file)
+        exps = _experiments(rec, experiment, "breakaway")
+        res = fit_breakaway(exps, threshold_counts=threshold_counts, refine=not no_refine, torque=torque, angle=angle)
+        common.emit(_provenance(res, rec, exps), json_out=json_out, output=out)
+
+
+@friction_app.command("map")
+def map_cmd(
+    file: Path = typer.Argument(..., help="Recording (.h5)."),
+    experiment: List[str] = typer.Option([], "--experiment", "-e",
+                                         help="Constant-velocity experiment (repeat; default: all)."),
+    stribeck: bool = typer.Option(False, "--stribeck", help="Also fit a Stribeck curve (NLS)."),
+    asymmetric: bool = typer.Option(False, "--asymmetric", help="Separate F_pos / F_neg."),
+    torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
+    angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+) -> None:
+    """Friction torque against velocity from constant-velocity plateaus (Coulomb + viscous, Stribeck)."""
+    with common.run():
+        from flexid.data import read
+        from flexid.identify.friction import fit_friction_map
+
+        common.check_output(out, [file])
+        rec = read(file)
+        exps = _experiments(rec, experiment, "constant_velocity")
+        res = fit_friction_map(exps, stribeck=stribeck, asymmetric=asymmetric, torque=torque, angle=angle)
+        common.emit(_provenance(res, rec, exps), json_out=json_out, output=out)
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(friction_app, name="friction")

@@ -1,0 +1,52 @@
+"""``flexid geometry circles`` (Farah sec. 2.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from cli import common
+
+geometry_app = typer.Typer(help="Geometric identification (arm lengths from circles).", no_args_is_help=True)
+
+
+@geometry_app.command("circles")
+def circles_cmd(
+    points: Optional[Path] = typer.Argument(None, help="JSON with points_q1, points_q2 [m] (and validation_points, "
+                                                      "validation_q)."),
+    simulate: bool = typer.Option(False, "--simulate", help="Simulate the tracker points instead (Farah's protocol)."),
+    plant: str = typer.Option("scara-s600", "--plant", help="Plant for --simulate."),
+    seed: int = typer.Option(0, "--seed", help="Noise seed for --simulate."),
+    noise: float = typer.Option(15e-6, "--noise", help="Tracker noise std [m] for --simulate."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+) -> None:
+    """Plane and circle fits: centres, radii, L1 = |O1 O2|, L2, validation error."""
+    with common.run():
+        import json
+
+        from flexid.errors import DataFormatError, OptionError
+        from flexid.identify.geometry import CircleMeasurements, fit_circles, simulate_circle_measurements
+        from flexid.plants import get_plant
+        from flexid.results import input_ref
+
+        common.check_output(out, [points] if points else [])
+        if simulate == (points is not None):
+            raise OptionError("geometry circles: give a points file or --simulate (exactly one)")
+        if simulate:
+            p = get_plant(plant)
+            m = simulate_circle_measurements(p, seed=seed, noise_m=noise)
+            res = fit_circles(m, plant=p)
+        else:
+            try:
+                d = json.loads(Path(points).read_text())
+            except json.JSONDecodeError as e:
+                raise DataFormatError(f"{points}: not valid JSON ({e.msg} at line {e.lineno})") from None
+            res = fit_circles(CircleMeasurements.from_dict(d)).replace(inputs=(input_ref(str(points)),))
+        common.emit(res, json_out=json_out, output=out)
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(geometry_app, name="geometry")
