@@ -1,0 +1,275 @@
+"""Equations linear in the parameters, declared as named regressor columns (thesis 1.3).
+
+A model of a robot is written as a set of equations
+
+    Psi_1(x, x', x'') theta = Psi_2(u, x, x', x'')                               (thesis 1.3)
+
+with one *column* (a signal, sample by sample) per unknown parameter on the left and
+the known torque terms on the right. A :class:`RegressorModel` declares them; the
+built-in plants (``flexid.plants.regressors``) and a user's own model use the same
+mechanism::
+
+    from flexid.identify.regression import Equation, Param, RegressorModel, register_model
+
+    def _motor(s):                      # s is a Kinematics view of one experiment
+        return {"I": s.a("theta"), "C": s.v("theta"), "F": s.sgn("theta")}, s.u("torque")
+
+    MODEL = register_model(RegressorModel(
+        name="my-motor", params=(Param("I", "kg*m^2"), Param("C", "N*m*s/rad"), Param("F", "N*m")),
+        equations=(Equation("motor", ("I", "C", "F"), ("theta", "torque"), _motor,
+                            "I theta'' + C theta' + F sgn(theta') = torque"),)))
+
+Each equation function receives a :class:`Kinematics` view (positions, velocities,
+accelerations, torques and the signs of velocities with a dead zone, all on the same
+sample grid) and returns ``(columns, rhs)``: a mapping parameter -> column (ndarray,
+shape (N,)) and the right-hand side (ndarray, shape (N,), or a scalar 0). Parameters an
+equation leaves out have a zero column.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from flexid.errors import ConfigError, NotFoundError
+
+__all__ = ["Param", "Equation", "RegressorModel", "Kinematics", "register_model", "get_model", "model_names"]
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter of a regressor model: name (seed symbol), units, lower bound, note.
+
+    ``lower`` is the physical bound used by the constrained estimator (0 for inertias,
+    friction and stiffness; ``None`` when the sign is free, e.g. a gravity constant).
+    """
+
+    name: str
+    units: str
+    lower: float | None = 0.0
+    doc: str = ""
+
+
+EquationFn = Callable[["Kinematics"], tuple[Mapping[str, np.ndarray], "np.ndarray | float"]]
+
+
+@dataclass(frozen=True)
+class Equation:
+    """One equation of motion, linear in the parameters.
+
+    Attributes
+    ----------
+    name : str
+        The seed's equation number where there is one (``"8.1"``), else a short name.
+    params : tuple of str
+        Parameters that have a column in this equation.
+    signals : tuple of str
+        Recorded (or derived) signals the equation reads.
+    build : callable
+        ``build(kin) -> (columns, rhs)``, see the module docstring.
+    text : str
+        The equation in words/symbols, for reports.
+    units : str
+        Units of the equation (of its residual), default ``"N*m"``.
+    """
+
+    name: str
+    params: tuple[str, ...]
+    signals: tuple[str, ...]
+    build: EquationFn
+    text: str = ""
+    units: str = "N*m"
+
+
+@dataclass(frozen=True)
+class RegressorModel:
+    """A set of equations sharing parameters (one robot model).
+
+    Attributes
+    ----------
+    name : str
+        Model name used in job files (``model = "two-link-flexible-joint"``).
+    params : tuple of Param
+        Every parameter any equation uses.
+    equations : tuple of Equation
+    setup : str or None
+        The plant / setup name of recordings this model fits (``Recording.setup``).
+    derived : mapping of str to callable
+        Signals computed from recorded ones before differentiation, e.g.
+        ``theta_l1 = theta_m1 + q_j1``: ``{"theta_l1": (("theta_m1", "q_j1"), fn)}``
+        with ``fn(*arrays) -> ndarray``.
+    constants : mapping of str to float
+        Known model constants (gear ratios, compensation stiffness), readable in the
+        equations through ``kin.c(name)`` and overridable per stage.
+    reference : str
+        Where the equations come from.
+    """
+
+    name: str
+    params: tuple[Param, ...]
+    equations: tuple[Equation, ...]
+    setup: str | None = None
+    derived: Mapping[str, tuple[tuple[str, ...], Callable[..., np.ndarray]]] = field(default_factory=dict)
+    constants: Mapping[str, float] = field(default_factory=dict)
+    reference: str = ""
+
+    def __post_init__(self) -> None:
+        names = [p.name for p in self.params]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"regressor model '{self.name}': parameter names must be unique, got {names}")
+        eqs = [e.name for e in self.equations]
+        if len(set(eqs)) != len(eqs):
+            raise ConfigError(f"regressor model '{self.name}': equation names must be unique, got {eqs}")
+        for e in self.equations:
+            bad = [p for p in e.params if p not in names]
+            if bad:
+                raise ConfigError(f"regressor model '{self.name}': equation '{e.name}' uses undeclared "
+                                  f"parameter(s) {bad} (declared: {', '.join(names)})")
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+    def param(self, name: str) -> Param:
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise NotFoundError(f"regressor model '{self.name}': no parameter '{name}' "
+                            f"(has: {', '.join(self.param_names)})")
+
+    def equation(self, name: str) -> Equation:
+        for e in self.equations:
+            if e.name == name:
+                return e
+        raise NotFoundError(f"regressor model '{self.name}': no equation '{name}' "
+                            f"(has: {', '.join(e.name for e in self.equations)})")
+
+
+class Kinematics:
+    """Positions, velocities, accelerations and torques of one experiment, by signal name.
+
+    Built by :func:`flexid.identify.regression.stages.build_regressor`; equation
+    functions only read it. ``x(name)`` position (after the prefilter when it acts on
+    the signals), ``v``/``a`` its first/second derivative, ``u(name)`` a torque (or any
+    signal used as is), ``sgn(name)`` the sign of the velocity with the dead zone,
+    ``c(name)`` a model constant.
+    """
+
+    def __init__(self, x: Mapping[str, np.ndarray], v: Mapping[str, np.ndarray], a: Mapping[str, np.ndarray],
+                 deadzone: float, constants: Mapping[str, float], experiment: str) -> None:
+        self._x, self._v, self._a = x, v, a
+        self._dz = float(deadzone)
+        self._c = dict(constants)
+        self.experiment = experiment
+        #: signals whose velocity sign was used (their dead-zone samples may be dropped)
+        self.sign_used: list[str] = []
+
+    def _get(self, d: Mapping[str, np.ndarray], name: str, what: str) -> np.ndarray:
+        try:
+            return d[name]
+        except KeyError:
+            raise NotFoundError(f"regress: experiment '{self.experiment}' has no {what} of signal '{name}' "
+                                f"(has: {', '.join(sorted(d)) or 'none'})") from None
+
+    def x(self, name: str) -> np.ndarray:
+        return self._get(self._x, name, "value")
+
+    def u(self, name: str) -> np.ndarray:
+        return self._get(self._x, name, "value")
+
+    def v(self, name: str) -> np.ndarray:
+        return self._get(self._v, name, "velocity")
+
+    def a(self, name: str) -> np.ndarray:
+        return self._get(self._a, name, "acceleration")
+
+    def sgn(self, name: str) -> np.ndarray:
+        """sgn(velocity) with 0 inside the dead zone ``|v| <= deadzone`` (thesis eq. 8.5: sgn(0) = 0)."""
+        v = self.v(name)
+        if name not in self.sign_used:
+            self.sign_used.append(name)
+        return np.where(v > self._dz, 1.0, np.where(v < -self._dz, -1.0, 0.0))
+
+    def c(self, name: str) -> float:
+        try:
+            return float(self._c[name])
+        except KeyError:
+            raise NotFoundError(f"regress: no model constant '{name}' (has: {', '.join(sorted(self._c)) or 'none'})") from None
+
+    @property
+    def n(self) -> int:
+        for d in (self._x, self._v):
+            for arr in d.values():
+                return int(arr.shape[-1])
+        return 0
+
+
+_MODELS: dict[str, RegressorModel] = {}
+_BUILTIN = ("motor_stand", "two_link", "kuka_ir161", "scara_s600")
+
+
+def register_model(model: RegressorModel) -> RegressorModel:
+    """Make a model available by name to job files; returns it (use at module level)."""
+    _MODELS[model.name] = model
+    return model
+
+
+def _load_builtin() -> None:
+    for m in _BUILTIN:
+        importlib.import_module(f"flexid.plants.regressors.{m}")
+
+
+def model_names() -> list[str]:
+    """Registered model names, sorted."""
+    _load_builtin()
+    return sorted(_MODELS)
+
+
+def get_model(name: str) -> RegressorModel:
+    """A registered model by name, or ``"package.module:ATTR"`` / ``"package.module"`` (attr ``MODEL``).
+
+    The second form loads a user's own model module (it must be importable).
+    """
+    _load_builtin()
+    if name in _MODELS:
+        return _MODELS[name]
+    if "." in name or ":" in name:
+        mod, _, attr = name.partition(":")
+        try:
+            module = importlib.import_module(mod)
+        except ModuleNotFoundError as e:
+            raise NotFoundError(f"regress: model module '{mod}' cannot be imported ({e}); "
+                                f"built-in models: {', '.join(sorted(_MODELS))}") from None
+        obj = getattr(module, attr or "MODEL", None)
+        if not isinstance(obj, RegressorModel):
+            raise NotFoundError(f"regress: module '{mod}' has no RegressorModel '{attr or 'MODEL'}'")
+        return obj
+    raise NotFoundError(f"regress: unknown model '{name}' (has: {', '.join(sorted(_MODELS))}; "
+                        f"or 'package.module:MODEL' for a model of your own)")
+
+
+def zeros_like_n(kin: Kinematics) -> np.ndarray:
+    return np.zeros(kin.n)
+
+
+def check_columns(model: RegressorModel, eq: Equation, cols: Mapping[str, np.ndarray], n: int) -> None:
+    bad = sorted(set(cols) - set(eq.params))
+    if bad:
+        raise ConfigError(f"regressor model '{model.name}': equation '{eq.name}' returned column(s) {bad} "
+                          f"it does not declare (declares: {', '.join(eq.params)})")
+    for k, c in cols.items():
+        if np.shape(c) != (n,):
+            raise ConfigError(f"regressor model '{model.name}': equation '{eq.name}' column '{k}' has shape "
+                              f"{np.shape(c)}, expected ({n},)")
+
+
+def columns_for(seq: Sequence[str], cols: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+    out = np.zeros((n, len(seq)))
+    for j, p in enumerate(seq):
+        c = cols.get(p)
+        if c is not None:
+            out[:, j] = c
+    return out

@@ -1,0 +1,233 @@
+"""Estimators for stacked regressor equations ``A theta = b``.
+
+* ``"ols"``: least squares by (column-scaled) QR, thesis 8.3;
+* ``"wls"``: weighted LS with per-equation noise scaling: every row of equation ``e``
+  is divided by that equation's residual standard deviation (two-pass feasible GLS:
+  OLS, estimate the per-equation variances, solve again);
+* ``"tls"``: total least squares on the scaled ``[A b]`` (errors in the columns too);
+* ``"constrained"``: least squares with physical bounds (lower/upper per parameter,
+  e.g. positive inertias or ``nominal * (1 +- 50 %)``) via cvxpy;
+* ``"huber"``: robust Huber loss by iteratively re-weighted LS (scale by the MAD).
+
+Every estimator checks the rank first (:func:`flexid.identify.regression.identifiability.analyse`)
+and raises :class:`~flexid.errors.IdentificationError` naming the unidentifiable
+parameters and the combination the data does identify, instead of returning garbage.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Literal, Mapping, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from flexid.errors import FlexidWarning, IdentificationError, OptionError
+
+__all__ = ["ESTIMATORS", "Solution", "solve"]
+
+ESTIMATORS = ("ols", "wls", "tls", "constrained", "huber")
+Method = Literal["ols", "wls", "tls", "constrained", "huber"]
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """Estimates of one solve.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (p,)
+    covariance : ndarray, shape (p, p)
+        ``s^2 (A^T W A)^-1`` from the (weighted) residual; for TLS and constrained LS
+        the OLS formula at the estimate (an approximation, stated in the result).
+    residual : ndarray, shape (n,)
+        ``b - A theta`` (unweighted).
+    row_weights : ndarray, shape (n,)
+        Weights the rows had in the final solve (1 for OLS).
+    condition_number : float
+        Of the column-scaled regressor.
+    rank : int
+    method : str
+    active_bounds : tuple of str
+        Parameters at a bound (constrained LS only).
+    """
+
+    theta: np.ndarray
+    covariance: np.ndarray
+    residual: np.ndarray
+    row_weights: np.ndarray
+    condition_number: float
+    rank: int
+    method: str
+    active_bounds: tuple[str, ...] = ()
+
+    @property
+    def stderr(self) -> np.ndarray:
+        return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+
+def _scaled(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    s = np.sqrt(np.einsum("ij,ij->j", A, A))
+    s = np.where(s > 0, s, 1.0)
+    return A / s, s
+
+
+def _ls(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """QR least squares on column-scaled A: theta, (A^T A)^-1, condition number."""
+    As, s = _scaled(A)
+    Q, R = scipy.linalg.qr(As, mode="economic", check_finite=False)
+    x = scipy.linalg.solve_triangular(R, Q.T @ b, check_finite=False)
+    Rinv = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]), check_finite=False)
+    sv = scipy.linalg.svdvals(R)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    inv = (Rinv @ Rinv.T) / np.outer(s, s)
+    return x / s, inv, cond
+
+
+def _cov(inv: np.ndarray, r: np.ndarray, n: int, p: int) -> np.ndarray:
+    dof = max(n - p, 1)
+    return inv * float(r @ r) / dof
+
+
+def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method = "ols",
+          groups: np.ndarray | None = None, lower: Mapping[str, float] | None = None,
+          upper: Mapping[str, float] | None = None, huber_k: float = 1.345, max_iter: int = 50,
+          context: str = "regress") -> Solution:
+    """Solve ``A theta = b`` in the least-squares sense with one of :data:`ESTIMATORS`.
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, p)
+        Stacked regressor (rows: samples of every equation and experiment).
+    b : ndarray, shape (n,)
+        Right-hand side.
+    names : sequence of str, length p
+        Parameter names (for messages and bounds).
+    method : {"ols", "wls", "tls", "constrained", "huber"}
+    groups : ndarray of int, shape (n,), optional
+        Equation index of each row (``"wls"`` scales each group by its residual std).
+    lower, upper : mapping of str to float, optional
+        Bounds for ``"constrained"`` (parameters not named are free on that side).
+    huber_k : float
+        Huber threshold in robust standard deviations.
+    context : str
+        Prefix of error messages (the stage name).
+
+    Returns
+    -------
+    Solution
+
+    Raises
+    ------
+    IdentificationError
+        Rank-deficient regressor (names the parameters and the identifiable
+        combination), or no samples.
+    """
+    from flexid.identify.regression.identifiability import analyse
+
+    if method not in ESTIMATORS:
+        raise OptionError(f"{context}: estimator must be one of {', '.join(ESTIMATORS)}, got {method!r}")
+    A = np.asarray(A, float)
+    b = np.asarray(b, float)
+    n, p = A.shape
+    names = list(names)
+    if n <= p:
+        raise IdentificationError(f"{context}: {n} equations for {p} parameters ({', '.join(names)}); "
+                                  f"select more experiments or samples")
+    rep = analyse(A, names)
+    if rep.rank < p:
+        raise IdentificationError(f"{context}: the regressor is rank deficient (rank {rep.rank} of {p}, "
+                                  f"condition number {rep.condition_number:.3g}): {rep.message()}")
+    ones = np.ones(n)
+    if method in ("ols", "tls", "constrained", "huber", "wls"):
+        theta, inv, cond = _ls(A, b)
+    r = b - A @ theta
+    w = ones
+    active: tuple[str, ...] = ()
+    if method == "wls":
+        if groups is None:
+            groups = np.zeros(n, int)
+        w = np.empty(n)
+        for g in np.unique(groups):
+            m = groups == g
+            sd = float(np.sqrt(np.mean(r[m] ** 2))) if m.any() else 1.0
+            w[m] = 1.0 / max(sd, 1e-300)
+        Aw, bw = A * w[:, None], b * w
+        theta, inv, cond = _ls(Aw, bw)
+        r = b - A @ theta
+        rw = r * w
+        cov = _cov(inv, rw, n, p)
+    elif method == "tls":
+        As, s = _scaled(A)
+        bs = float(np.linalg.norm(b)) or 1.0
+        C = np.column_stack([As, b / bs])
+        _, sv, Vt = np.linalg.svd(C, full_matrices=False)
+        v = Vt[-1]
+        if abs(v[-1]) < 1e-12:
+            raise IdentificationError(f"{context}: total least squares has no solution (the right-hand side is "
+                                      f"orthogonal to the smallest singular vector)")
+        theta = -v[:-1] / v[-1] * bs / s
+        r = b - A @ theta
+        cov = _cov(inv, r, n, p)
+    elif method == "huber":
+        for _ in range(max_iter):
+            mad = float(np.median(np.abs(r - np.median(r)))) * 1.4826 or 1e-300
+            u = np.abs(r) / (huber_k * mad)
+            w2 = np.where(u <= 1, 1.0, 1.0 / np.maximum(u, 1e-300))
+            w = np.sqrt(w2)
+            th_new, inv, cond = _ls(A * w[:, None], b * w)
+            done = np.allclose(th_new, theta, rtol=1e-9, atol=0)
+            theta = th_new
+            r = b - A @ theta
+            if done:
+                break
+        cov = _cov(inv, r * w, n, p)
+    elif method == "constrained":
+        theta, active = _constrained(A, b, names, lower or {}, upper or {}, context)
+        r = b - A @ theta
+        cov = _cov(inv, r, n, p)
+    else:
+        cov = _cov(inv, r, n, p)
+    if cond > 1e8:
+        warnings.warn(f"{context}: condition number {cond:.3g} of the scaled regressor: estimates are "
+                      f"poorly determined", FlexidWarning, stacklevel=2)
+    return Solution(theta, cov, r, w, float(cond), rep.rank, method, active)
+
+
+def _constrained(A: np.ndarray, b: np.ndarray, names: list[str], lower: Mapping[str, float],
+                 upper: Mapping[str, float], context: str) -> tuple[np.ndarray, tuple[str, ...]]:
+    import cvxpy as cp
+
+    bad = sorted((set(lower) | set(upper)) - set(names))
+    if bad:
+        raise OptionError(f"{context}: bounds on unknown parameter(s) {bad} (unknowns: {', '.join(names)})")
+    As, s = _scaled(A)
+    # QR first: minimise ||R z - Q^T b|| (p x p problem, independent of the number of samples)
+    Q, R = np.linalg.qr(As)
+    c = Q.T @ b
+    z = cp.Variable(len(names))
+    cons = []
+    for j, nm in enumerate(names):
+        if nm in lower and lower[nm] is not None:
+            cons.append(z[j] >= lower[nm] * s[j])
+        if nm in upper and upper[nm] is not None:
+            cons.append(z[j] <= upper[nm] * s[j])
+        if nm in lower and nm in upper and lower[nm] is not None and upper[nm] is not None and lower[nm] > upper[nm]:
+            raise OptionError(f"{context}: bounds of '{nm}' are empty (lower {lower[nm]} > upper {upper[nm]})")
+    prob = cp.Problem(cp.Minimize(cp.sum_squares(R @ z - c)), cons)
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError:  # pragma: no cover - fallback solver
+        prob.solve()
+    if z.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+        raise IdentificationError(f"{context}: constrained least squares failed (status {prob.status})")
+    theta = np.asarray(z.value, float) / s
+    active = []
+    for j, nm in enumerate(names):
+        scale = max(abs(theta[j]), 1e-12)
+        if nm in lower and lower[nm] is not None and abs(theta[j] - lower[nm]) <= 1e-6 * max(scale, abs(lower[nm])):
+            active.append(nm)
+        elif nm in upper and upper[nm] is not None and abs(theta[j] - upper[nm]) <= 1e-6 * max(scale, abs(upper[nm])):
+            active.append(nm)
+    return theta, tuple(active)

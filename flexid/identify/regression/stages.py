@@ -1,0 +1,986 @@
+"""Staged regressor identification (thesis 8.3, 9.4.1; Farah 2.4.2): typed jobs, stages, results.
+
+"Trying to identify all the parameters in one step gives unreliable identification
+results" (thesis 8.3): a :class:`Job` lists :class:`StageConfig` s. Each stage names its
+experiments (:class:`Selection`), the equations of the :class:`RegressorModel`, the
+unknown parameters, the parameters that come from earlier stages (``known``: moved to
+the right-hand side, their covariance carried into this stage's covariance), given
+values (``fixed``) and parameters whose columns are dropped (``neglect``). Every
+parameter of a stage's equations must be in exactly one of those lists.
+
+Signal processing (:class:`Processing`): zero-phase Butterworth prefilter applied alike
+to every position signal and to the torques (``filter_on = "signals"``, the thesis'
+"prefiltering of input and output data") or to every regressor column and the
+right-hand side (``filter_on = "columns"``, parallel filtering of the assembled
+equation, exact for any linear filter); derivatives by the 5th-order Gear formula
+(eq. 8.4), central differences or filtered differentiation; trimming of the filter
+edges; decimation; a velocity dead zone for ``sgn()``.
+
+:func:`run_job` returns a :class:`RegressionResult` (a :class:`flexid.results.Result`,
+``method = "regress"``) holding every stage with its provenance, the comparison with
+``/nominal`` and the statistics over repeats as ``tables``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Mapping, Sequence
+
+import numpy as np
+
+from flexid.data import Experiment, Recording
+from flexid.errors import ConfigError, IdentificationError, NotFoundError, OptionError
+from flexid.identify.regression.columns import (Kinematics, RegressorModel, check_columns, columns_for,
+                                                get_model)
+from flexid.identify.regression.estimators import ESTIMATORS, Solution, solve
+from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
+from flexid.results import InputRef, Result, Table, input_ref
+from flexid.signals import butterworth, derivatives
+
+__all__ = ["Selection", "Processing", "StageConfig", "Job", "Regressor", "StageResult", "RegressionResult",
+           "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability"]
+
+_DERIV = ("gear5", "central", "filtered")
+_NON_DIFF = ("torque", "current", "force")
+
+
+# ====================================================================== configs
+@dataclass(frozen=True)
+class Selection:
+    """Which experiments a stage uses: by name, or by kind and attributes.
+
+    ``attrs`` compares with the experiment's fields (``pose``) or its ``attrs``
+    (``stand = 1``), as :meth:`flexid.data.Recording.select`.
+    """
+
+    names: tuple[str, ...] = ()
+    kind: str | None = None
+    attrs: Mapping[str, Any] = field(default_factory=dict)
+
+    def resolve(self, recording: Recording, stage: str) -> list[Experiment]:
+        if self.names:
+            out = []
+            for n in self.names:
+                if n not in recording.experiments:
+                    raise NotFoundError(f"regress: stage '{stage}': no experiment '{n}' in "
+                                        f"{recording.path or 'the recording'} (has: {', '.join(recording.experiments)})")
+                out.append(recording.experiments[n])
+            return out
+        exps = recording.select(kind=self.kind, **dict(self.attrs))
+        if not exps:
+            have = ", ".join(f"{e.name} (kind {e.kind}" + "".join(f", {k}={v}" for k, v in e.attrs.items()
+                                                                  if k in self.attrs) + ")" for e in recording)
+            raise NotFoundError(f"regress: stage '{stage}': no experiment matches {self.describe()} "
+                                f"(has: {have or 'none'})")
+        return exps
+
+    def describe(self) -> str:
+        if self.names:
+            return "names " + ", ".join(self.names)
+        parts = ([f"kind={self.kind}"] if self.kind else []) + [f"{k}={v}" for k, v in self.attrs.items()]
+        return " ".join(parts) or "all experiments"
+
+    def to_dict(self) -> dict:
+        if self.names:
+            return {"names": list(self.names)}
+        d: dict[str, Any] = {"kind": self.kind} if self.kind else {}
+        d.update({k: (list(v) if isinstance(v, tuple) else v) for k, v in self.attrs.items()})
+        return d
+
+
+@dataclass(frozen=True)
+class Processing:
+    """How the regressor columns are computed from the recorded signals.
+
+    Attributes
+    ----------
+    prefilter_order : int or None
+        Butterworth order (None: no prefilter). Thesis 8.3: 2.
+    prefilter_cutoff_hz : float or None
+        Cut-off [Hz]. Thesis 8.3: 10 Hz at fs = 100 Hz.
+    filter_on : {"signals", "columns"}
+        Filter the positions and torques before differentiation, or the assembled
+        columns and right-hand side (see the module docstring).
+    derivative : {"gear5", "central", "filtered"}
+        Eq. 8.4 (applied twice for the acceleration), central differences, or
+        Butterworth-smoothed central differences (``derivative_cutoff_hz``).
+    derivative_cutoff_hz : float or None
+        Cut-off of the ``"filtered"`` differentiator [Hz].
+    decimate : int
+        Keep every ``decimate``-th sample after filtering.
+    trim : int or None
+        Samples dropped at each end (default: the prefilter's settling length plus
+        the differentiator's start-up).
+    deadzone : float
+        ``sgn(v) = 0`` for ``|v| <= deadzone`` [rad/s].
+    stiction : {"drop", "keep"}
+        ``"drop"`` (default): samples where a velocity whose sign enters an equation
+        is inside the dead zone (the axis sticks, and the friction torque is anything
+        up to the Coulomb level, not ``F sgn(v)``) are removed, with ``stiction_margin``
+        samples either side; ``"keep"``: they stay, with ``sgn = 0`` (thesis eq. 8.5).
+    stiction_margin : int or None
+        Samples dropped either side of a stuck interval (default: ``fs / cutoff_hz``
+        of the prefilter, else 3).
+    zoh_inputs : bool
+        The torques are zero-order-hold commands (``u[k]`` acts on ``[t_k, t_k+1)``,
+        as the simulator and a digital controller apply them): the torque that goes
+        with the accelerations at ``t_k`` is ``(u[k-1] + u[k]) / 2`` (a half-sample
+        alignment). Without it the estimates are biased by several % at 100 Hz.
+    """
+
+    prefilter_order: int | None = 2
+    prefilter_cutoff_hz: float | None = 10.0
+    filter_on: Literal["signals", "columns"] = "columns"
+    derivative: Literal["gear5", "central", "filtered"] = "gear5"
+    derivative_cutoff_hz: float | None = None
+    decimate: int = 1
+    trim: int | None = None
+    deadzone: float = 0.01
+    stiction: Literal["drop", "keep"] = "drop"
+    stiction_margin: int | None = None
+    zoh_inputs: bool = True
+
+    def __post_init__(self) -> None:
+        if self.filter_on not in ("signals", "columns"):
+            raise ConfigError(f"regress: filter_on must be 'signals' or 'columns', got {self.filter_on!r}")
+        if self.derivative not in _DERIV:
+            raise ConfigError(f"regress: derivative must be one of {', '.join(_DERIV)}, got {self.derivative!r}")
+        if self.derivative == "filtered" and not self.derivative_cutoff_hz:
+            raise ConfigError("regress: derivative = 'filtered' needs derivative_cutoff_hz [Hz]")
+        if not (isinstance(self.decimate, int) and self.decimate >= 1):
+            raise ConfigError(f"regress: decimate must be an integer >= 1, got {self.decimate!r}")
+        if self.trim is not None and not (isinstance(self.trim, int) and self.trim >= 0):
+            raise ConfigError(f"regress: trim must be an integer >= 0 samples, got {self.trim!r}")
+        if not self.deadzone >= 0:
+            raise ConfigError(f"regress: deadzone must be >= 0 rad/s, got {self.deadzone!r}")
+        if self.stiction not in ("drop", "keep"):
+            raise ConfigError(f"regress: stiction must be 'drop' or 'keep', got {self.stiction!r}")
+        if (self.prefilter_order is None) != (self.prefilter_cutoff_hz is None):
+            raise ConfigError("regress: prefilter needs both order and cutoff_hz (or neither)")
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"filter_on": self.filter_on, "derivative": self.derivative,
+                             "decimate": self.decimate, "deadzone": self.deadzone, "stiction": self.stiction}
+        if self.stiction_margin is not None:
+            d["stiction_margin"] = self.stiction_margin
+        d["zoh_inputs"] = self.zoh_inputs
+        if self.prefilter_order is not None:
+            d["prefilter"] = {"order": self.prefilter_order, "cutoff_hz": self.prefilter_cutoff_hz}
+        if self.derivative_cutoff_hz is not None:
+            d["derivative_cutoff_hz"] = self.derivative_cutoff_hz
+        if self.trim is not None:
+            d["trim"] = self.trim
+        return d
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """One identification stage (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+    equations : tuple of str
+        Equation names of the model (``"8.2"``, ``"8.3"``).
+    unknowns : tuple of str
+        Parameters estimated here.
+    known : tuple of str
+        Parameters estimated by an earlier stage, moved to the right-hand side with
+        their uncertainty.
+    fixed : mapping of str to float
+        Given values (no uncertainty), moved to the right-hand side.
+    neglect : tuple of str
+        Parameters whose columns are dropped in this stage (their terms assumed
+        negligible in these experiments, e.g. inertia at constant low speed).
+    experiments : Selection
+    estimator : {"ols", "wls", "tls", "constrained", "huber"}
+    bounds : mapping of str to (lower, upper)
+        Extra bounds for ``"constrained"`` (None = open).
+    nominal_bounds_pct : float or None
+        ``"constrained"``: bound every unknown with a ``/nominal`` value to
+        ``nominal * (1 +- pct/100)``.
+    repeat : bool
+        Also solve each experiment alone, for statistics over repeats (poses, noise
+        records).
+    processing : Processing
+    constants : mapping of str to float
+        Overrides of the model constants (gear ratios...).
+    """
+
+    name: str
+    equations: tuple[str, ...]
+    unknowns: tuple[str, ...]
+    experiments: Selection
+    known: tuple[str, ...] = ()
+    fixed: Mapping[str, float] = field(default_factory=dict)
+    neglect: tuple[str, ...] = ()
+    estimator: str = "ols"
+    bounds: Mapping[str, tuple[float | None, float | None]] = field(default_factory=dict)
+    nominal_bounds_pct: float | None = None
+    repeat: bool = True
+    processing: Processing = field(default_factory=Processing)
+    constants: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for k in ("equations", "unknowns", "known", "neglect"):
+            object.__setattr__(self, k, tuple(getattr(self, k)))
+        if self.estimator not in ESTIMATORS:
+            raise ConfigError(f"regress: stage '{self.name}': estimator must be one of {', '.join(ESTIMATORS)}, "
+                              f"got {self.estimator!r}")
+        if not self.unknowns:
+            raise ConfigError(f"regress: stage '{self.name}': lists no unknowns")
+        if not self.equations:
+            raise ConfigError(f"regress: stage '{self.name}': lists no equations")
+        seen: dict[str, str] = {}
+        for k in ("unknowns", "known", "neglect"):
+            for p in getattr(self, k):
+                if p in seen:
+                    raise ConfigError(f"regress: stage '{self.name}': parameter '{p}' is both in {seen[p]} and {k}")
+                seen[p] = k
+        for p in self.fixed:
+            if p in seen:
+                raise ConfigError(f"regress: stage '{self.name}': parameter '{p}' is both in {seen[p]} and fixed")
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"name": self.name, "equations": list(self.equations), "unknowns": list(self.unknowns)}
+        if self.known:
+            d["known"] = list(self.known)
+        if self.fixed:
+            d["fixed"] = dict(self.fixed)
+        if self.neglect:
+            d["neglect"] = list(self.neglect)
+        d["experiments"] = self.experiments.to_dict()
+        d["estimator"] = self.estimator
+        if self.bounds:
+            d["bounds"] = {k: list(v) for k, v in self.bounds.items()}
+        if self.nominal_bounds_pct is not None:
+            d["nominal_bounds_pct"] = self.nominal_bounds_pct
+        d["repeat"] = self.repeat
+        d["processing"] = self.processing.to_dict()
+        if self.constants:
+            d["constants"] = dict(self.constants)
+        return d
+
+
+@dataclass(frozen=True)
+class Job:
+    """A staged identification job: model, stages, and optionally the data file."""
+
+    model: str
+    stages: tuple[StageConfig, ...]
+    data: str | None = None
+    name: str = "regress"
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "stages", tuple(self.stages))
+        if not self.stages:
+            raise ConfigError(f"regress: job '{self.name}' has no stages")
+        names = [s.name for s in self.stages]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"regress: job '{self.name}': stage names must be unique, got {names}")
+
+    def check(self, model: RegressorModel | None = None) -> RegressorModel:
+        """Check the stages against the model: equations, parameters, earlier-stage knowns."""
+        m = model or get_model(self.model)
+        produced: list[str] = []
+        for st in self.stages:
+            where = f"regress: stage '{st.name}'"
+            for e in st.equations:
+                if e not in [q.name for q in m.equations]:
+                    raise ConfigError(f"{where}: model '{m.name}' has no equation '{e}' "
+                                      f"(has: {', '.join(q.name for q in m.equations)})")
+            for grp in ("unknowns", "known", "neglect"):
+                for p in getattr(st, grp):
+                    if p not in m.param_names:
+                        raise ConfigError(f"{where}: {grp} lists '{p}', not a parameter of model '{m.name}' "
+                                          f"(has: {', '.join(m.param_names)})")
+            for p in st.fixed:
+                if p not in m.param_names:
+                    raise ConfigError(f"{where}: fixed lists '{p}', not a parameter of model '{m.name}' "
+                                      f"(has: {', '.join(m.param_names)})")
+            for p in st.known:
+                if p not in produced:
+                    raise ConfigError(f"{where}: parameter '{p}' is listed as known but no earlier stage estimates "
+                                      f"it (earlier stages estimate: {', '.join(produced) or 'nothing'}); "
+                                      f"use fixed = {{{p} = VALUE}} for a given value")
+            covered = set(st.unknowns) | set(st.known) | set(st.fixed) | set(st.neglect)
+            for e in st.equations:
+                eq = m.equation(e)
+                miss = [p for p in eq.params if p not in covered]
+                if miss:
+                    raise ConfigError(f"{where}: equation '{e}' has parameter(s) {', '.join(miss)} that are neither "
+                                      f"unknowns, known (earlier stage), fixed nor neglected")
+            used = set().union(*(m.equation(e).params for e in st.equations))
+            idle = [p for p in st.unknowns if p not in used]
+            if idle:
+                raise ConfigError(f"{where}: unknown(s) {', '.join(idle)} appear in none of the equations "
+                                  f"{', '.join(st.equations)}")
+            produced += [p for p in st.unknowns if p not in produced]
+        return m
+
+    def to_dict(self) -> dict:
+        job: dict[str, Any] = {"name": self.name, "model": self.model}
+        if self.data:
+            job["data"] = self.data
+        return {"job": job, "stage": [s.to_dict() for s in self.stages]}
+
+    def to_toml(self) -> str:
+        return _to_toml(self.to_dict())
+
+
+# ====================================================================== TOML
+_STAGE_KEYS = {"name", "equations", "unknowns", "known", "fixed", "neglect", "experiments", "estimator", "bounds",
+               "nominal_bounds_pct", "repeat", "processing", "constants"}
+_PROC_KEYS = {"prefilter", "filter_on", "derivative", "derivative_cutoff_hz", "decimate", "trim", "deadzone",
+              "stiction", "stiction_margin", "zoh_inputs"}
+
+
+def _processing(d: Mapping[str, Any], base: Processing, where: str) -> Processing:
+    bad = sorted(set(d) - _PROC_KEYS)
+    if bad:
+        raise ConfigError(f"{where}: unknown processing key(s) {bad} (allowed: {', '.join(sorted(_PROC_KEYS))})")
+    kw: dict[str, Any] = {}
+    if "prefilter" in d:
+        pf = d["prefilter"]
+        if pf is False or pf == "none" or pf == {}:
+            kw["prefilter_order"] = None
+            kw["prefilter_cutoff_hz"] = None
+        elif isinstance(pf, Mapping) and set(pf) <= {"order", "cutoff_hz"} and "cutoff_hz" in pf:
+            kw["prefilter_order"] = int(pf.get("order", 2))
+            kw["prefilter_cutoff_hz"] = float(pf["cutoff_hz"])
+        else:
+            raise ConfigError(f"{where}: prefilter must be {{order = 2, cutoff_hz = 10.0}} or false, got {pf!r}")
+    for k in ("filter_on", "derivative", "derivative_cutoff_hz", "decimate", "trim", "deadzone", "stiction",
+              "stiction_margin", "zoh_inputs"):
+        if k in d:
+            kw[k] = d[k]
+    try:
+        return dataclasses.replace(base, **kw)
+    except ConfigError as e:
+        raise ConfigError(f"{where}: {str(e).removeprefix('regress: ')}") from None
+
+
+def _strs(v: Any, key: str, where: str) -> tuple[str, ...]:
+    if isinstance(v, str):
+        return (v,)
+    if not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v):
+        raise ConfigError(f"{where}: '{key}' must be a list of names, got {v!r}")
+    return tuple(v)
+
+
+def parse_job(d: Mapping[str, Any], *, source: str | None = None) -> Job:
+    """Build a :class:`Job` from the TOML structure (``[job]``, ``[defaults]``, ``[[stage]]``)."""
+    src = source or "<job>"
+    bad = sorted(set(d) - {"job", "defaults", "stage"})
+    if bad:
+        raise ConfigError(f"{src}: unknown top-level key(s) {bad} (allowed: job, defaults, stage)")
+    job = d.get("job", {})
+    if "model" not in job:
+        raise ConfigError(f"{src}: [job] needs 'model' (e.g. model = \"two-link-flexible-joint\")")
+    badj = sorted(set(job) - {"name", "model", "data"})
+    if badj:
+        raise ConfigError(f"{src}: unknown [job] key(s) {badj} (allowed: name, model, data)")
+    base = _processing(d.get("defaults", {}), Processing(), f"{src}: [defaults]")
+    stages = []
+    raw = d.get("stage", [])
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(f"{src}: no [[stage]] tables")
+    for i, s in enumerate(raw):
+        where = f"{src}: stage {i + 1}" + (f" '{s['name']}'" if "name" in s else "")
+        badk = sorted(set(s) - _STAGE_KEYS)
+        if badk:
+            raise ConfigError(f"{where}: unknown key(s) {badk} (allowed: {', '.join(sorted(_STAGE_KEYS))})")
+        if "name" not in s:
+            raise ConfigError(f"{where}: needs a 'name'")
+        ex = s.get("experiments")
+        if ex is None:
+            raise ConfigError(f"{where}: needs 'experiments' (names = [...] or kind = ... with attributes)")
+        if isinstance(ex, (list, str)):
+            sel = Selection(names=_strs(ex, "experiments", where))
+        elif isinstance(ex, Mapping):
+            ex = dict(ex)
+            names = _strs(ex.pop("names"), "experiments.names", where) if "names" in ex else ()
+            kind = ex.pop("kind", None)
+            sel = Selection(names=names, kind=kind, attrs=ex)
+        else:
+            raise ConfigError(f"{where}: 'experiments' must be a list of names or a table, got {ex!r}")
+        fixed = s.get("fixed", {})
+        if not isinstance(fixed, Mapping) or not all(isinstance(v, (int, float)) for v in fixed.values()):
+            raise ConfigError(f"{where}: 'fixed' must be a table of numbers, got {fixed!r}")
+        bounds = {}
+        for k, v in dict(s.get("bounds", {})).items():
+            if not (isinstance(v, list) and len(v) == 2):
+                raise ConfigError(f"{where}: bounds.{k} must be [lower, upper] (use \"none\" for open), got {v!r}")
+            bounds[k] = tuple(None if x in ("none", None) else float(x) for x in v)
+        try:
+            stages.append(StageConfig(
+                name=str(s["name"]), equations=_strs(s.get("equations", []), "equations", where),
+                unknowns=_strs(s.get("unknowns", []), "unknowns", where),
+                known=_strs(s.get("known", []), "known", where), fixed={k: float(v) for k, v in fixed.items()},
+                neglect=_strs(s.get("neglect", []), "neglect", where), experiments=sel,
+                estimator=str(s.get("estimator", "ols")), bounds=bounds,
+                nominal_bounds_pct=s.get("nominal_bounds_pct"), repeat=bool(s.get("repeat", True)),
+                processing=_processing(s.get("processing", {}), base, where),
+                constants={k: float(v) for k, v in dict(s.get("constants", {})).items()}))
+        except ConfigError as e:
+            raise ConfigError(f"{src}: {str(e).removeprefix('regress: ')}") from None
+    data = job.get("data")
+    if data and source and not os.path.isabs(data):
+        data = str((Path(source).parent / data))
+    j = Job(model=str(job["model"]), stages=tuple(stages), data=data, name=str(job.get("name", "regress")),
+            source=source)
+    return j
+
+
+def load_job(path: str | os.PathLike) -> Job:
+    """Read a TOML job file; syntax errors carry the TOML line and column."""
+    p = str(path)
+    try:
+        with open(p, "rb") as f:
+            d = tomllib.load(f)
+    except FileNotFoundError:
+        raise NotFoundError(f"regress: job file {p}: no such file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{p}: invalid TOML: {e}") from None
+    return parse_job(d, source=p)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{" + ", ".join(f"{_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    if v is None:
+        return '"none"'
+    raise ConfigError(f"regress: cannot write {v!r} to TOML")
+
+
+def _key(k: str) -> str:
+    return k if k.replace("_", "").replace("-", "").isalnum() else _toml_value(k)
+
+
+def _to_toml(d: Mapping[str, Any]) -> str:
+    lines = ["[job]"] + [f"{_key(k)} = {_toml_value(v)}" for k, v in d["job"].items()]
+    for s in d["stage"]:
+        lines += ["", "[[stage]]"] + [f"{_key(k)} = {_toml_value(v)}" for k, v in s.items()]
+    return "\n".join(lines) + "\n"
+
+
+# ====================================================================== regressor
+@dataclass(frozen=True, eq=False)
+class Regressor:
+    """Stacked equations of one or more experiments.
+
+    Attributes
+    ----------
+    A : ndarray, shape (n, p)
+        Columns in the order of ``names``.
+    b : ndarray, shape (n,)
+        Right-hand side (torques and known constant terms).
+    names : tuple of str
+    groups : ndarray of int, shape (n,)
+        Index into ``equations`` of each row.
+    equations : tuple of str
+    experiment_index : ndarray of int, shape (n,)
+        Index into ``experiments`` of each row.
+    experiments : tuple of str
+    """
+
+    A: np.ndarray
+    b: np.ndarray
+    names: tuple[str, ...]
+    groups: np.ndarray
+    equations: tuple[str, ...]
+    experiment_index: np.ndarray
+    experiments: tuple[str, ...]
+
+    def take(self, mask: np.ndarray) -> "Regressor":
+        return Regressor(self.A[mask], self.b[mask], self.names, self.groups[mask], self.equations,
+                         self.experiment_index[mask], self.experiments)
+
+    @staticmethod
+    def stack(parts: Sequence["Regressor"]) -> "Regressor":
+        exps: list[str] = []
+        idx = []
+        for r in parts:
+            off = len(exps)
+            exps += list(r.experiments)
+            idx.append(r.experiment_index + off)
+        return Regressor(np.concatenate([r.A for r in parts]), np.concatenate([r.b for r in parts]),
+                         parts[0].names, np.concatenate([r.groups for r in parts]), parts[0].equations,
+                         np.concatenate(idx), tuple(exps))
+
+
+def _signal_values(exp: Experiment, model: RegressorModel, needed: Sequence[str], stage: str
+                   ) -> tuple[dict[str, np.ndarray], set[str]]:
+    """Recorded and derived signals; returns values and the names that are not differentiated."""
+    raw: dict[str, np.ndarray] = {}
+    nodiff: set[str] = set()
+
+    def get(nm: str) -> np.ndarray:
+        if nm in raw:
+            return raw[nm]
+        if nm in exp.signals:
+            sig = exp.signals[nm]
+            raw[nm] = np.asarray(sig.values, float)
+            if (sig.quantity or "") in _NON_DIFF or nm.startswith("torque"):
+                nodiff.add(nm)
+            return raw[nm]
+        if nm in model.derived:
+            srcs, fn = model.derived[nm]
+            miss = [s for s in srcs if s not in exp.signals]
+            if not miss:
+                raw[nm] = np.asarray(fn(*[get(s) for s in srcs]), float)
+                return raw[nm]
+            raise NotFoundError(f"regress: stage '{stage}': experiment '{exp.name}' has no signal "
+                                f"'{nm}' (derived from {', '.join(srcs)}; missing {', '.join(miss)}) "
+                                f"(has: {', '.join(exp.signals)})")
+        raise NotFoundError(f"regress: stage '{stage}': experiment '{exp.name}' has no signal '{nm}' "
+                            f"(has: {', '.join(exp.signals)})")
+
+    for nm in needed:
+        get(nm)
+    return raw, nodiff
+
+
+def build_regressor(experiment: Experiment, model: RegressorModel, equations: Sequence[str],
+                    names: Sequence[str], *, processing: Processing | None = None,
+                    constants: Mapping[str, float] | None = None, stage: str = "regress") -> Regressor:
+    """Regressor columns of ``equations`` on one experiment (public; used by every stage).
+
+    Parameters
+    ----------
+    experiment : Experiment
+        Needs a sample rate and the equations' signals (``model.derived`` ones may be
+        computed from others).
+    model : RegressorModel
+    equations : sequence of str
+    names : sequence of str
+        Parameters, i.e. the column order; parameters not in an equation get zeros,
+        equation parameters not listed are dropped.
+    processing : Processing, optional
+    constants : mapping, optional
+        Overrides of ``model.constants``.
+
+    Returns
+    -------
+    Regressor
+        Rows ordered equation by equation; filter edges trimmed, decimated.
+    """
+    pr = processing or Processing()
+    fs = experiment.sample_rate
+    if not fs:
+        raise ConfigError(f"regress: stage '{stage}': experiment '{experiment.name}' has no sample rate "
+                          f"(kind {experiment.kind}); regressor stages need time series")
+    eqs = [model.equation(e) for e in equations]
+    needed: list[str] = []
+    for e in eqs:
+        needed += [s for s in e.signals if s not in needed]
+    raw, nodiff = _signal_values(experiment, model, needed, stage)
+    n = experiment.n_samples
+    filt = butterworth(pr.prefilter_order, pr.prefilter_cutoff_hz, fs) if pr.prefilter_order else None
+    keys = list(raw)
+    if pr.zoh_inputs:
+        for k in nodiff:
+            u = raw[k]
+            raw[k] = np.concatenate([u[:1], 0.5 * (u[1:] + u[:-1])])
+    X = np.vstack([raw[k] for k in keys])
+    if filt is not None and pr.filter_on == "signals":
+        X = filt.apply(X, zero_phase=True, axis=-1)
+    x = {k: X[i] for i, k in enumerate(keys)}
+    dk = [k for k in keys if k not in nodiff]
+    v: dict[str, np.ndarray] = {}
+    a: dict[str, np.ndarray] = {}
+    if dk:
+        opts = {"cutoff_hz": pr.derivative_cutoff_hz} if pr.derivative == "filtered" else {}
+        D = derivatives(np.vstack([x[k] for k in dk]), fs, method=pr.derivative, **opts)
+        for i, k in enumerate(dk):
+            v[k], a[k] = D.velocity[i], D.acceleration[i]
+    const = dict(model.constants)
+    const.update(constants or {})
+    kin = Kinematics(x, v, a, pr.deadzone, const, experiment.name)
+    names = list(names)
+    blocks, rhs, signs = [], [], []
+    for e in eqs:
+        kin.sign_used = []
+        cols, r = e.build(kin)
+        check_columns(model, e, cols, n)
+        blocks.append(columns_for(names, cols, n))
+        rhs.append(np.broadcast_to(np.asarray(r, float), (n,)))
+        signs.append(list(kin.sign_used))
+    if filt is not None and pr.filter_on == "columns":
+        M = np.concatenate([np.column_stack([B, r]) for B, r in zip(blocks, rhs)], axis=1)
+        M = filt.apply(M, zero_phase=True, axis=0)
+        w = len(names) + 1
+        blocks = [M[:, i * w:i * w + len(names)] for i in range(len(eqs))]
+        rhs = [M[:, i * w + len(names)] for i in range(len(eqs))]
+    trim = pr.trim
+    if trim is None:
+        trim = (filt.edge_samples() if filt is not None else 0) + 12
+    base = np.zeros(n, bool)
+    base[trim:n - trim:pr.decimate] = True
+    if not base.any():
+        raise ConfigError(f"regress: stage '{stage}': experiment '{experiment.name}' has {n} samples, fewer than "
+                          f"the {2 * trim} trimmed at the filter edges")
+    marg = pr.stiction_margin
+    if marg is None:
+        marg = int(math.ceil(fs / pr.prefilter_cutoff_hz)) if filt is not None else 3
+    A_parts, b_parts, g_parts = [], [], []
+    for i, e in enumerate(eqs):
+        keep = base.copy()
+        if pr.stiction == "drop" and signs[i]:
+            # rows where an axis whose friction sign enters this equation sticks: the friction
+            # torque there is anything up to the Coulomb level, not F sgn(v)
+            stuck = np.zeros(n, bool)
+            for nm in signs[i]:
+                stuck |= np.abs(v[nm]) <= pr.deadzone
+            if stuck.any() and marg > 0:
+                stuck = np.convolve(stuck.astype(float), np.ones(2 * marg + 1), mode="same") > 0.5
+            keep &= ~stuck
+        A_parts.append(blocks[i][keep])
+        b_parts.append(rhs[i][keep])
+        g_parts.append(np.full(int(keep.sum()), i))
+    A = np.concatenate(A_parts)
+    b = np.concatenate(b_parts)
+    groups = np.concatenate(g_parts)
+    return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,))
+
+
+# ====================================================================== results
+@dataclass(frozen=True, eq=False)
+class StageResult:
+    """What one stage produced (typed; :meth:`to_result` gives the shared Result shape).
+
+    Attributes
+    ----------
+    config : StageConfig
+    names, units : tuple of str
+        The stage's unknowns.
+    values, stderr : ndarray, shape (p,)
+    covariance : ndarray, shape (p, p)
+        Includes the propagated covariance of the ``known`` parameters.
+    known : mapping of str to (value, stderr)
+        Values moved to the right-hand side (from earlier stages or ``fixed``).
+    experiments : tuple of str
+    n_samples : int
+        Rows of the stacked regressor.
+    condition_number : float
+    identifiability : IdentifiabilityReport
+    residual_rms : mapping of str to float
+        Per equation [N*m].
+    fit_pct : mapping of str to float
+        Per equation, ``100 (1 - ||b - A theta|| / ||b - mean b||)``.
+    repeats : tuple of (str, ndarray)
+        Estimates per experiment (when ``repeat`` and several experiments).
+    warnings : tuple of str
+    arrays : mapping of str to ndarray
+        Measured (``<eq>:measured``) and reconstructed (``<eq>:reconstructed``)
+        right-hand side of the first experiment.
+    """
+
+    config: StageConfig
+    names: tuple[str, ...]
+    units: tuple[str, ...]
+    values: np.ndarray
+    stderr: np.ndarray
+    covariance: np.ndarray
+    known: Mapping[str, tuple[float, float]]
+    experiments: tuple[str, ...]
+    n_samples: int
+    condition_number: float
+    identifiability: IdentifiabilityReport
+    residual_rms: Mapping[str, float]
+    fit_pct: Mapping[str, float]
+    repeats: tuple[tuple[str, np.ndarray], ...] = ()
+    warnings: tuple[str, ...] = ()
+    arrays: Mapping[str, np.ndarray] = field(default_factory=dict)
+    inputs: tuple[InputRef, ...] = ()
+
+    def value(self, name: str) -> float:
+        return float(self.values[self.names.index(name)])
+
+    def repeat_table(self) -> Table | None:
+        if len(self.repeats) < 2:
+            return None
+        V = np.array([r[1] for r in self.repeats])
+        rows = []
+        for j, nm in enumerate(self.names):
+            mu, sd = float(V[:, j].mean()), float(V[:, j].std(ddof=1))
+            rows.append((self.config.name, nm, self.units[j], len(V), mu, sd,
+                         abs(sd / mu) * 100 if mu else None, float(V[:, j].min()), float(V[:, j].max())))
+        return Table(("stage", "parameter", "units", "n", "mean", "std", "deviation_pct", "min", "max"), rows)
+
+    def to_result(self) -> Result:
+        rel = {n: (abs(s / v) * 100 if v else None) for n, v, s in zip(self.names, self.values, self.stderr)}
+        tables = {}
+        rt = self.repeat_table()
+        if rt is not None:
+            tables["repeats"] = rt
+        if self.repeats:
+            tables["per_experiment"] = Table(("experiment",) + self.names,
+                                             [(e,) + tuple(float(x) for x in v) for e, v in self.repeats])
+        return Result(method="regress.stage", names=self.names, values=self.values, units=self.units,
+                      covariance=self.covariance, settings=self.config.to_dict(), inputs=self.inputs,
+                      fit={f"fit_pct:{k}": v for k, v in self.fit_pct.items()},
+                      diagnostics={"condition_number": self.condition_number, "rank": self.identifiability.rank,
+                                   "n_samples": self.n_samples, "experiments": list(self.experiments),
+                                   "residual_rms": dict(self.residual_rms), "rel_std_pct": rel,
+                                   "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()}},
+                      warnings=self.warnings, tables=tables, arrays=dict(self.arrays), name=self.config.name)
+
+
+@dataclass(frozen=True, eq=False)
+class RegressionResult(Result):
+    """The result of :func:`run_job`: a :class:`Result` plus the typed stage results."""
+
+    stage_results: tuple[StageResult, ...] = ()
+
+
+def _bounds(cfg: StageConfig, model: RegressorModel, nominal: Mapping[str, float]
+            ) -> tuple[dict[str, float], dict[str, float]]:
+    lo: dict[str, float] = {}
+    hi: dict[str, float] = {}
+    for p in cfg.unknowns:
+        lb = model.param(p).lower
+        if lb is not None:
+            lo[p] = lb
+        if cfg.nominal_bounds_pct is not None and p in nominal:
+            nv = nominal[p]
+            a, b = sorted((nv * (1 - cfg.nominal_bounds_pct / 100), nv * (1 + cfg.nominal_bounds_pct / 100)))
+            lo[p] = max(lo.get(p, -math.inf), a)
+            hi[p] = b
+        if p in cfg.bounds:
+            l2, h2 = cfg.bounds[p]
+            if l2 is not None:
+                lo[p] = l2
+            if h2 is not None:
+                hi[p] = h2
+    return lo, hi
+
+
+def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
+                 known_cov: np.ndarray, nominal: Mapping[str, float]) -> tuple[Solution, np.ndarray, np.ndarray]:
+    p = len(cfg.unknowns)
+    A = reg.A[:, :p]
+    kn = list(known_vals)
+    b = reg.b.copy()
+    Ak = reg.A[:, p:]
+    if kn:
+        b = b - Ak @ np.array([known_vals[k][0] for k in kn])
+    lo, hi = _bounds(cfg, model, nominal)
+    sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi,
+                context=f"regress: stage '{cfg.name}'")
+    cov = sol.covariance
+    if kn and np.any(known_cov):
+        w = sol.row_weights[:, None]
+        G = np.linalg.lstsq(A * w, Ak * w, rcond=None)[0]
+        cov = cov + G @ known_cov @ G.T
+    return sol, cov, b
+
+
+def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel | str,
+              known: Mapping[str, tuple[float, float]] | None = None, known_covariance: np.ndarray | None = None
+              ) -> StageResult:
+    """Run one stage on a recording.
+
+    Parameters
+    ----------
+    cfg : StageConfig
+    recording : Recording
+    model : RegressorModel or str
+    known : mapping of str to (value, stderr)
+        Values of ``cfg.known`` (from earlier stages); ``cfg.fixed`` is added with
+        stderr 0.
+    known_covariance : ndarray, optional
+        Covariance of ``cfg.known`` in that order (default diag(stderr^2)).
+    """
+    m = get_model(model) if isinstance(model, str) else model
+    known = dict(known or {})
+    miss = [k for k in cfg.known if k not in known]
+    if miss:
+        raise ConfigError(f"regress: stage '{cfg.name}': parameter(s) {', '.join(miss)} are listed as known but no "
+                          f"earlier stage produced them")
+    kvals = {k: known[k] for k in cfg.known}
+    kvals.update({k: (float(v), 0.0) for k, v in cfg.fixed.items()})
+    nk = len(kvals)
+    kc = np.zeros((nk, nk))
+    nknown = len(cfg.known)
+    if known_covariance is not None:
+        kc[:nknown, :nknown] = known_covariance
+    else:
+        kc[:nknown, :nknown] = np.diag([known[k][1] ** 2 for k in cfg.known])
+    names = list(cfg.unknowns) + list(kvals)
+    exps = cfg.experiments.resolve(recording, cfg.name)
+    parts = [build_regressor(e, m, cfg.equations, names, processing=cfg.processing, constants=cfg.constants,
+                             stage=cfg.name) for e in exps]
+    reg = Regressor.stack(parts)
+    if len(reg.b) <= len(cfg.unknowns):
+        raise IdentificationError(f"regress: stage '{cfg.name}': {len(reg.b)} usable samples for {len(cfg.unknowns)} "
+                                  f"unknowns after trimming and dropping the samples where an axis sticks "
+                                  f"(|v| <= deadzone = {cfg.processing.deadzone} rad/s); lower deadzone or "
+                                  f"stiction_margin, or use stiction = \"keep\"")
+    nominal = {k: p.value for k, p in recording.nominal.items()}
+    p = len(cfg.unknowns)
+    ident = analyse(reg.A[:, :p], cfg.unknowns)
+    sol, cov, b = _solve_stage(reg, cfg, m, kvals, kc, nominal)
+    fitted = reg.A[:, :p] @ sol.theta
+    rms, fit = {}, {}
+    arrays: dict[str, np.ndarray] = {}
+    for gi, eqn in enumerate(reg.equations):
+        mk = reg.groups == gi
+        r = b[mk] - fitted[mk]
+        rms[eqn] = float(np.sqrt(np.mean(r**2)))
+        den = float(np.linalg.norm(b[mk] - b[mk].mean()))
+        fit[eqn] = float(100 * (1 - np.linalg.norm(r) / den)) if den > 0 else float("nan")
+        first = mk & (reg.experiment_index == 0)
+        arrays[f"{eqn}:measured"] = b[first]
+        arrays[f"{eqn}:reconstructed"] = fitted[first]
+    repeats = []
+    warns = []
+    if cfg.repeat and len(parts) > 1:
+        for i, part in enumerate(parts):
+            try:
+                s_i, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal)
+                repeats.append((part.experiments[0], s_i.theta))
+            except IdentificationError as e:
+                warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
+    if sol.active_bounds:
+        warns.append(f"stage '{cfg.name}': parameter(s) at a bound: {', '.join(sol.active_bounds)}")
+    if sol.method in ("tls", "constrained"):
+        warns.append(f"stage '{cfg.name}': {sol.method} standard errors use the least-squares formula at the estimate")
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    units = tuple(m.param(n).units for n in cfg.unknowns)
+    inputs = tuple(input_ref(recording, e.name) for e in exps)
+    return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
+                       len(reg.b), sol.condition_number, ident, rms, fit, tuple(repeats), tuple(warns), arrays,
+                       inputs)
+
+
+def run_job(job: Job, recording: Recording | None = None) -> RegressionResult:
+    """Run every stage in order; later stages read earlier estimates (with covariance).
+
+    Parameters
+    ----------
+    job : Job
+    recording : Recording, optional
+        Default: read ``job.data``.
+
+    Returns
+    -------
+    RegressionResult
+        ``method = "regress"``; ``params`` are the unknowns of every stage (a later
+        stage's estimate of the same name supersedes an earlier one); ``stages`` one
+        Result per stage; ``tables["nominal"]`` compares with ``/nominal``;
+        ``tables["repeats"]`` has the statistics over experiments (poses, noise
+        records) of every stage that repeats.
+    """
+    from flexid.data import read
+
+    model = job.check()
+    if recording is None:
+        if not job.data:
+            raise ConfigError(f"regress: job '{job.name}' names no data file; pass a recording or set [job] data")
+        recording = read(job.data)
+    if model.setup and recording.setup and recording.setup != model.setup:
+        raise ConfigError(f"regress: model '{model.name}' is for setup '{model.setup}', the recording "
+                          f"{recording.path or ''} is of setup '{recording.setup}'")
+    est: dict[str, tuple[float, float]] = {}
+    cov_of: dict[str, tuple[int, np.ndarray, tuple[str, ...]]] = {}
+    results: list[StageResult] = []
+    for st in job.stages:
+        kc = np.diag([est[k][1] ** 2 for k in st.known]) if st.known else None
+        if st.known:
+            # full covariance when the known parameters come from one stage
+            srcs = {cov_of[k][0] for k in st.known}
+            if len(srcs) == 1:
+                _, C, nm = cov_of[st.known[0]]
+                ix = [nm.index(k) for k in st.known]
+                kc = C[np.ix_(ix, ix)]
+        r = run_stage(st, recording, model=model, known=est, known_covariance=kc)
+        results.append(r)
+        for j, nm in enumerate(r.names):
+            est[nm] = (float(r.values[j]), float(r.stderr[j]))
+            cov_of[nm] = (len(results) - 1, r.covariance, r.names)
+    names = list(est)
+    values = np.array([est[n][0] for n in names])
+    stderr = np.array([est[n][1] for n in names])
+    units = tuple(model.param(n).units for n in names)
+    rows = []
+    for n, v, s, u in zip(names, values, stderr, units):
+        nom = recording.nominal.get(n)
+        nv = nom.value if nom is not None else None
+        dev = (v - nv) / nv * 100 if nv else None
+        rows.append((n, u, float(v), float(s), abs(s / v) * 100 if v else None, nv, dev))
+    tables = {"nominal": Table(("parameter", "units", "identified", "stderr", "rel_std_pct", "nominal",
+                                "deviation_from_nominal_pct"), rows)}
+    rep_rows = []
+    for r in results:
+        t = r.repeat_table()
+        if t is not None:
+            rep_rows += list(t.rows)
+    if rep_rows:
+        tables["repeats"] = Table(("stage", "parameter", "units", "n", "mean", "std", "deviation_pct", "min", "max"),
+                                  rep_rows)
+    tables["stages"] = Table(("stage", "equations", "unknowns", "known", "experiments", "n_samples",
+                              "condition_number") + ("fit_pct",),
+                             [(r.config.name, ",".join(r.config.equations), ",".join(r.names),
+                               ",".join(r.known), ",".join(r.experiments), r.n_samples, r.condition_number,
+                               ", ".join(f"{k}: {v:.2f}" for k, v in r.fit_pct.items())) for r in results])
+    warns = [w for r in results for w in r.warnings]
+    inputs: list[InputRef] = []
+    for r in results:
+        for i in r.inputs:
+            if i not in inputs:
+                inputs.append(i)
+    return RegressionResult(
+        method="regress", names=tuple(names), values=values, units=units, stderr=stderr,
+        settings={"job": job.name, "model": model.name, "source": job.source, "stages": [s.to_dict() for s in job.stages]},
+        inputs=tuple(inputs), fit={f"fit_pct:{r.config.name}:{k}": v for r in results for k, v in r.fit_pct.items()},
+        diagnostics={"condition_number": {r.config.name: r.condition_number for r in results},
+                     "n_stages": len(results)},
+        warnings=tuple(warns), tables=tables, stages=tuple(r.to_result() for r in results), name=job.name,
+        stage_results=tuple(results))
+
+
+def regress(job: Job | str | os.PathLike, recording: Recording | str | os.PathLike | None = None) -> RegressionResult:
+    """Convenience: load a job (path or Job) and a recording (path or Recording), run it."""
+    from flexid.data import read
+
+    j = job if isinstance(job, Job) else load_job(job)
+    rec = recording
+    if isinstance(rec, (str, os.PathLike)):
+        rec = read(rec)
+    return run_job(j, rec)
+
+
+def identifiability(recording: Recording, *, model: RegressorModel | str, equations: Sequence[str],
+                    params: Sequence[str] | None = None, experiments: Selection | Sequence[str] | None = None,
+                    processing: Processing | None = None) -> IdentifiabilityReport:
+    """Which of ``params`` (default: every parameter of the equations) the data identifies."""
+    m = get_model(model) if isinstance(model, str) else model
+    if params is None:
+        params = []
+        for e in equations:
+            params += [p for p in m.equation(e).params if p not in params]
+    if experiments is None:
+        sel = Selection(names=tuple(recording.experiments))
+    elif isinstance(experiments, Selection):
+        sel = experiments
+    else:
+        sel = Selection(names=tuple(experiments))
+    exps = sel.resolve(recording, "identifiability")
+    reg = Regressor.stack([build_regressor(e, m, equations, params, processing=processing, stage="identifiability")
+                           for e in exps])
+    return analyse(reg.A, params)

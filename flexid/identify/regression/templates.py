@@ -1,0 +1,176 @@
+"""Built-in jobs that reproduce the seeds' staged procedures, bound to a recording.
+
+* ``two-link-flexible-joint`` (thesis 8.3): step 1 motor inertias and friction on the
+  motor stands (random excitation, then run-downs with the inertia known), step 2
+  ``Kj1`` from eq. 8.1, step 3 ``A1, A2, Ac`` from eq. 8.2-8.3 together, repeated at
+  every pose (statistics over poses).
+* ``kuka-ir161`` (thesis 9.4.1): rigid-body parameters from single-axis motions at
+  several poses, eq. 9.6-9.7 stacked; the Coulomb friction is compensated in the
+  excitation (``fixed`` Fm2, Fm3: the breakaway values of 9.4.1 unless the recording's
+  ``/nominal`` has them; the friction pipeline's estimates belong there); the gravity
+  constants come out of the same stage because the poses differ.
+* ``scara-s600`` (Farah 2.4.2): dry and viscous friction first from the low-speed
+  axis-by-axis motions (inertial terms neglected), then the inertial base parameters
+  from the faster motion with the friction known (eq. 6: least squares on the torque).
+
+Experiments are picked from the recording by the plant's documented kinds and canonical
+signal names; when one setup has several sample rates of the same experiments the
+highest is used (the derivative estimator is the accuracy limit, see ``regress`` in
+docs). The job lists them by name, so it is explicit and editable.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable, Sequence
+
+from flexid.data import Experiment, Recording, read
+from flexid.errors import ConfigError, NotFoundError
+from flexid.identify.regression.stages import Job, Processing, Selection, StageConfig
+
+__all__ = ["TEMPLATES", "template", "template_names"]
+
+_ALIASES = {"two-link": "two-link-flexible-joint", "kuka": "kuka-ir161", "scara": "scara-s600"}
+
+
+def _processing(exps: Sequence[Experiment], cutoff_hz: float = 10.0) -> Processing:
+    fs = min(e.sample_rate or 0.0 for e in exps)
+    # the thesis' 100 Hz: eq. 8.4 (Gear) and a 10 Hz prefilter; at higher rates central
+    # differences and, on the robot, a wider prefilter (measured in tests/identify)
+    if fs < 150:
+        return Processing(derivative="gear5")
+    return Processing(derivative="central", prefilter_cutoff_hz=min(cutoff_hz, 0.2 * fs))
+
+
+def _best_rate(exps: list[Experiment]) -> list[Experiment]:
+    if not exps:
+        return exps
+    top = max(e.sample_rate or 0.0 for e in exps)
+    return [e for e in exps if (e.sample_rate or 0.0) == top]
+
+
+def _need(exps: list[Experiment], what: str, rec: Recording, template: str) -> list[Experiment]:
+    if not exps:
+        have = ", ".join(f"{e.name} ({e.kind}, {', '.join(e.signals)})" for e in rec) or "none"
+        raise NotFoundError(f"regress: template '{template}': {rec.path or 'the recording'} has no {what} "
+                            f"(has: {have})")
+    return exps
+
+
+def _names(exps: Sequence[Experiment]) -> Selection:
+    return Selection(names=tuple(e.name for e in exps))
+
+
+def _has(e: Experiment, *sigs: str) -> bool:
+    return all(s in e.signals for s in sigs)
+
+
+def _two_link(rec: Recording) -> list[StageConfig]:
+    t = "two-link-flexible-joint"
+    st = {ax: [e for e in rec if e.attrs.get("stand") == ax] for ax in (1, 2)}
+    robot = _best_rate(_need([e for e in rec if e.kind == "random" and "stand" not in e.attrs
+                              and _has(e, "torque1", "torque2", "theta_m1", "theta_l2", "q_j1")],
+                             "random experiments of the robot (signals torque1, torque2, theta_m1, theta_l2, q_j1)",
+                             rec, t))
+    stages: list[StageConfig] = []
+    s1r = _best_rate(_need([e for e in st[1] if e.kind == "random" and _has(e, "torque1", "theta_m1")],
+                           "motor-1 stand experiment (kind random, attribute stand = 1)", rec, t))
+    pr = _processing(s1r)
+    stages.append(StageConfig("stand1", ("stand1",), ("Im1", "Cm1", "Fm1"), _names(s1r), processing=pr, repeat=False))
+    s1d = _best_rate([e for e in st[1] if e.kind == "rundown"])
+    if s1d:
+        stages.append(StageConfig("stand1_rundown", ("stand1",), ("Cm1", "Fm1"), _names(s1d), known=("Im1",),
+                                  processing=_processing(s1d)))
+    s2r = _best_rate([e for e in st[2] if e.kind == "random" and _has(e, "torque2", "theta_l2")])
+    s2d = _best_rate([e for e in st[2] if e.kind == "rundown"])
+    motor2 = bool(s2r)
+    if motor2:
+        stages.append(StageConfig("stand2", ("stand2",), ("Im2", "Cm2", "Fm2"), _names(s2r),
+                                  processing=_processing(s2r), repeat=False))
+        if s2d:
+            stages.append(StageConfig("stand2_rundown", ("stand2",), ("Cm2", "Fm2"), _names(s2d), known=("Im2",),
+                                      processing=_processing(s2d)))
+    prr = _processing(robot, 20.0)
+    stages.append(StageConfig("spring", ("8.1",), ("Kj1",), _names(robot), known=("Im1", "Cm1", "Fm1"), processing=prr))
+    if motor2:
+        stages.append(StageConfig("links", ("8.2", "8.3"), ("A1", "A2", "Ac"), _names(robot),
+                                  known=("Kj1", "Cm2", "Fm2"), estimator="wls", processing=prr))
+    else:  # no motor-2 stand: its friction is estimated with the link inertias
+        stages.append(StageConfig("links", ("8.2", "8.3"), ("A1", "A2", "Ac", "Cm2", "Fm2"), _names(robot),
+                                  known=("Kj1",), estimator="wls", processing=prr))
+    return stages
+
+
+def _kuka(rec: Recording) -> list[StageConfig]:
+    t = "kuka-ir161"
+    sig = ("torque2", "torque3", "theta_m2", "theta_m3", "theta_l2", "theta_l3")
+    single = [e for e in rec if e.kind in ("random", "trajectory", "sine") and _has(e, *sig)
+              and e.excited is not None and len(e.excited) == 1]
+    single = _best_rate(_need(single, "single-axis motions (kind random/trajectory with one excited input, "
+                              "signals " + ", ".join(sig) + ")", rec, t))
+    poses = {tuple(round(x, 6) for x in (e.pose or ())) for e in single}
+    if len(poses) < 2:
+        raise ConfigError(f"regress: template '{t}': the single-axis motions are all at one pose {sorted(poses)}; "
+                          f"the two gravity constants need at least two poses (thesis 9.4.1 uses three)")
+    fixed = {}
+    for k, v in (("Fm2", 0.670), ("Fm3", 0.487)):
+        fixed[k] = rec.nominal[k].value if k in rec.nominal else v
+    return [StageConfig("rigid", ("9.6", "9.7"),
+                        ("A2", "Ac", "Iz3", "Im2", "Im3", "m3gx3c", "m3gl2_m2gx2c", "Cm2", "Cm3"),
+                        _names(single), fixed=fixed, estimator="wls", processing=_processing(single))]
+
+
+def _scara(rec: Recording) -> list[StageConfig]:
+    t = "scara-s600"
+    sig = ("torque1", "torque2", "theta_m1", "theta_m2", "q1", "q2")
+    slow = _need([e for e in rec if e.kind == "constant_velocity" and _has(e, *sig)],
+                 "low-speed axis-by-axis motions (kind constant_velocity)", rec, t)
+    fast = _need([e for e in rec if e.kind in ("random", "trajectory") and _has(e, *sig)],
+                 "faster motions (kind random or trajectory)", rec, t)
+    stages = []
+    for ax in (1, 2):
+        mine = [e for e in slow if e.excited and e.excited[0] == f"torque{ax}"] or slow
+        stages.append(StageConfig(f"friction{ax}", (f"joint{ax}",), (f"Fs{ax}", f"Fv{ax}"), _names(mine),
+                                  neglect=tuple(p for p in ("Jm1", "ZZ1", "ZZ2", "MXL", "Jm2") if
+                                                p in (("Jm1", "ZZ1", "ZZ2", "MXL") if ax == 1 else ("Jm2", "ZZ2", "MXL"))),
+                                  processing=_processing(mine)))
+    stages.append(StageConfig("inertia", ("joint1", "joint2"), ("ZZ1", "ZZ2", "MXL", "Jm1", "Jm2"), _names(fast),
+                              known=("Fs1", "Fv1", "Fs2", "Fv2"), processing=_processing(fast)))
+    return stages
+
+
+TEMPLATES: dict[str, Callable[[Recording], list[StageConfig]]] = {
+    "two-link-flexible-joint": _two_link, "kuka-ir161": _kuka, "scara-s600": _scara}
+
+_DEFAULT_DATA = {"two-link-flexible-joint": "two_link", "kuka-ir161": "kuka_ir161", "scara-s600": "scara_s600"}
+
+
+def template_names() -> list[str]:
+    return sorted(TEMPLATES) + sorted(_ALIASES)
+
+
+def template(name: str, data: Recording | str | os.PathLike | None = None) -> Job:
+    """The seeds' procedure for a plant as a :class:`Job` bound to a recording.
+
+    Parameters
+    ----------
+    name : str
+        ``"two-link-flexible-joint"`` (``"two-link"``), ``"kuka-ir161"`` (``"kuka"``) or
+        ``"scara-s600"`` (``"scara"``).
+    data : Recording or path, optional
+        Default: the embedded dataset of that plant (``datasets/*.h5``).
+    """
+    key = _ALIASES.get(name, name)
+    if key not in TEMPLATES:
+        raise NotFoundError(f"regress: unknown template '{name}' (has: {', '.join(template_names())})")
+    if data is None:
+        from flexid.simulate.datasets import dataset_path
+
+        data = dataset_path(_DEFAULT_DATA[key])
+    rec = data if isinstance(data, Recording) else read(data)
+    if rec.setup and rec.setup != key:
+        raise ConfigError(f"regress: template '{key}' needs a recording of setup '{key}', "
+                          f"{rec.path or 'the recording'} is of setup '{rec.setup}'")
+    stages = TEMPLATES[key](rec)
+    path = rec.path if rec.path else None
+    return Job(model=key, stages=tuple(stages), data=os.path.abspath(path) if path else None, name=key.replace("-", "_"))
