@@ -1,0 +1,424 @@
+"""SCARA S600 control laws of Farah et al. (2021), sec. 3: MBC, rigid computed torque, FF + PD.
+
+Three sampled control laws for the ``scara-s600`` plant (coordinates ``theta_m1,
+theta_m2, q1, q2``, all link side of the gearbox; inputs the joint motor torques):
+
+``mbc`` (fig. 10, eq. 7-8, 11-12)
+    ``U = q''_d + Kp e + Kd e'`` on the link-side error ``e = q_d - q_e``; the link
+    torque ``Gamma = A^(q_e) U + C^(q_e, q_e') q_e'`` (eq. 11) must pass through the
+    joint spring, so the controller computes the deflection it needs,
+    ``Delta q_e = Gamma / (k^ + p xi^)`` (eq. 7, a first-order filter discretised exactly
+    at the control rate), the motor reference ``theta_m,ref = q_e + Delta q_e`` and the
+    motor torque ``Gamma_m = Gamma + Jm^ U + Fv^ theta_m' + Fs^ sgn + motor servo``.
+    The servo ``Kpm (theta_m,ref - theta_m) + Kdm (theta_m,ref' - theta_m')`` stands in
+    for the motion-controlled 0.15 kg segments of the authors' Adams model (sec. 3.2):
+    flexid's plant has a torque-driven rotor inertia ``Jm`` (assumed, see the plant).
+    The link angle ``q_e`` is the plant's link coordinate (the paper's co-simulation
+    has it too); the identified ``k^, xi^`` act through the deflection the motor is
+    asked to produce, so their errors reach the link torque as ``(k + p xi)/(k^ + p xi^)``.
+``rigid-ct`` (fig. 13)
+    Computed torque of the rigid model on the *motor-side* angles (the encoders are
+    before the transmission): ``Gamma_m = (A^(theta_m) + Jm^) U + C^ theta_m' + F^``.
+``ff-pd`` (fig. 14, eq. 10)
+    ``Gamma_m = rigid inverse dynamics of (q_d, q_d', q_d'') + Kp e_m + Kd e_m'`` on the
+    motor-side error.
+
+Gains: eq. 9 (``wd = 5/t_r5%``, ``Kp = wd^2``, ``Kd = 2 wd``) for ``mbc`` and
+``rigid-ct``; eq. 10 for ``ff-pd`` read as ``Kp = a11 wd^2``, ``Kd = 2 a11 xi wd - c11``
+(xi = 1). The printed eq. 10 has ``Kp = a11 wd``, and the text swaps Kp and Kd with
+respect to Table 4; ``a11 wd^2`` with a11 = 1.9117 and t_r5% = 0.103 s gives
+Table 4's Kp = 4441 (wd = 48.2) and Kd = 184, so Table 4 is followed.
+
+Dry friction is compensated with the sign of the motor speed, and at rest (|speed|
+below ``v_rest``) with the sign of the PD/servo correction, so that the loop is not
+left stuck at ``Fs / Kp`` from the target (the paper has no integrator, sec. 3.1).
+
+Every design is refused when its gains make the sampled loop unstable at the control
+rate: the one-sample map of the closed loop (plant RK4 under zero-order hold +
+controller, friction off) is linearised at the target pose and its spectral radius
+must be below 1.
+
+The model parameters come from a parameter :class:`~flexid.results.Result` (e.g. the
+modal fit of k1, k2, c1, c2); anything it lacks is filled from the named defaults of
+:class:`~flexid.plants.scara_s600.ScaraS600Params` and recorded in
+:attr:`ScaraModel.sources`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from flexid.errors import OptionError
+from flexid.plants.scara_s600 import ScaraS600, ScaraS600Params
+from flexid.signals.trajectories import PolyTrajectory, poly_limited
+
+__all__ = ["LAWS", "SCARA_MODEL_PARAMS", "ScaraModel", "ScaraGains", "ScaraController", "scara_model",
+           "gains_eq9", "gains_eq10", "fmt_gain", "design_scara", "table3_trajectory", "closed_loop_spectral_radius",
+           "TABLE3_Q0", "TABLE3_Q1", "SCARA_VMAX", "SCARA_AMAX"]
+
+LAWS = ("mbc", "rigid-ct", "ff-pd")
+
+#: parameters the three laws use (all of ScaraS600Params except the current constants)
+SCARA_MODEL_PARAMS = ("m1", "m2", "Lc1", "Lc2", "I1", "I2", "L1", "L2", "Fs1", "Fs2", "Fv1", "Fv2",
+                      "k1", "k2", "c1", "c2", "Jm1", "Jm2")
+
+#: Farah Table 3: initial and desired link angles [rad]
+TABLE3_Q0 = np.array([math.pi / 2, -math.pi / 2])
+TABLE3_Q1 = np.array([3 * math.pi / 4, -1.0])
+#: sec. 3.3: joint limits 386 and 720 deg/s, 386 and 720 deg/s^2
+SCARA_VMAX = np.radians([386.0, 720.0])
+SCARA_AMAX = np.radians([386.0, 720.0])
+
+#: eq. 10: c11 = 1.14 (paper's value, its definition is not given); a11 is computed from the model
+C11_PAPER = 1.14
+
+
+def table3_trajectory() -> PolyTrajectory:
+    """Farah Table 3 task: q = (pi/2, -pi/2) -> (3 pi/4, -1) rad, fifth-degree, within the joint limits."""
+    return poly_limited(TABLE3_Q0, TABLE3_Q1, vmax=SCARA_VMAX, amax=SCARA_AMAX, order=5)
+
+
+# ---------------------------------------------------------------------------- model
+@dataclass(frozen=True)
+class ScaraModel:
+    """Identified SCARA model the controllers use.
+
+    Attributes
+    ----------
+    params : ScaraS600Params
+    sources : mapping of str to str
+        Per parameter: ``"result:<method>"`` (taken from the parameter result) or
+        ``"default:<source>"`` (filled from ScaraS600Params).
+    """
+
+    params: ScaraS600Params
+    sources: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def plant(self) -> ScaraS600:
+        return ScaraS600(self.params)
+
+    @property
+    def from_defaults(self) -> list[str]:
+        return [k for k, v in self.sources.items() if v.startswith("default")]
+
+    def scaled(self, *, inertia: float = 1.0, stiffness: float = 1.0, damping: float = 1.0) -> "ScaraModel":
+        """The model with inertial parameters (m, I, Jm), k and c multiplied by the factors."""
+        p = self.params
+        ch = dict(m1=p.m1 * inertia, m2=p.m2 * inertia, I1=p.I1 * inertia, I2=p.I2 * inertia,
+                  Jm1=p.Jm1 * inertia, Jm2=p.Jm2 * inertia, k1=p.k1 * stiffness, k2=p.k2 * stiffness,
+                  c1=p.c1 * damping, c2=p.c2 * damping)
+        return ScaraModel(dataclasses.replace(p, **ch), dict(self.sources))
+
+
+def _model_name(obj: Any) -> str | None:
+    for key in ("plant", "model", "robot"):
+        for src in (getattr(obj, "settings", {}) or {}, getattr(obj, "diagnostics", {}) or {}):
+            v = src.get(key) if hasattr(src, "get") else None
+            if isinstance(v, str):
+                return v
+    return None
+
+
+def scara_model(params: Any = None) -> ScaraModel:
+    """Build the controller's model from a parameter result.
+
+    Parameters
+    ----------
+    params : Result, mapping, ScaraS600, ScaraModel or None
+        A :class:`~flexid.results.Result` (or ``{name: value}``) holding some of
+        :data:`SCARA_MODEL_PARAMS` (e.g. k1, k2, c1, c2 from the modal fit); a
+        ``scara-s600`` plant; or None (all defaults, recorded as such).
+
+    Raises
+    ------
+    OptionError
+        For a non-SCARA model: a plant other than scara-s600, a result whose
+        ``settings['plant']`` names another plant, or a result with none of the SCARA
+        parameters.
+    """
+    if isinstance(params, ScaraModel):
+        return params
+    defaults = ScaraS600Params()
+    meta = {f.name: f.metadata.get("source", "") for f in dataclasses.fields(ScaraS600Params)}
+    if params is None:
+        return ScaraModel(defaults, {k: f"default:{meta[k]}" for k in SCARA_MODEL_PARAMS})
+    if hasattr(params, "params") and hasattr(params, "coordinates") and hasattr(params, "name"):  # a Plant
+        if not isinstance(params, ScaraS600):
+            raise OptionError(f"scara control: model '{params.name}' is not a SCARA S600 model "
+                              f"(need plant 'scara-s600' with coordinates theta_m1, theta_m2, q1, q2)")
+        return ScaraModel(params.params, {k: "plant" for k in SCARA_MODEL_PARAMS})
+    name = _model_name(params)
+    if name is not None and name != "scara-s600":
+        raise OptionError(f"scara control: model '{name}' is not a SCARA S600 model (need 'scara-s600')")
+    if hasattr(params, "names") and hasattr(params, "values"):
+        vals = {n: float(v) for n, v in zip(params.names, params.values)}
+        tag = f"result:{getattr(params, 'method', 'result')}"
+    elif isinstance(params, Mapping):
+        vals = {str(k): float(v) for k, v in params.items()}
+        tag = "result:mapping"
+    else:
+        raise OptionError(f"scara control: cannot read a SCARA model from {type(params).__name__}")
+    found = {k: v for k, v in vals.items() if k in SCARA_MODEL_PARAMS}
+    if not found:
+        raise OptionError(f"scara control: the parameter result holds none of the SCARA S600 parameters "
+                          f"({', '.join(SCARA_MODEL_PARAMS)}); got {sorted(vals)[:8]} — not a SCARA model")
+    p = dataclasses.replace(defaults, **found)
+    return ScaraModel(p, {k: (tag if k in found else f"default:{meta[k]}") for k in SCARA_MODEL_PARAMS})
+
+
+# ---------------------------------------------------------------------------- gains
+@dataclass(frozen=True)
+class ScaraGains:
+    """PD gains of one law (same on both axes, as in the paper)."""
+
+    law: str
+    t_r: float
+    wd: float
+    kp: float | tuple[float, float]
+    kd: float | tuple[float, float]
+    rule: str
+
+    @property
+    def kp_vec(self) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.kp, float), (2,))
+
+    @property
+    def kd_vec(self) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.kd, float), (2,))
+
+
+def fmt_gain(g) -> str:
+    """``4441`` or ``5905/1366`` (per axis)."""
+    if isinstance(g, (tuple, list, np.ndarray)):
+        return "/".join(f"{float(x):.4g}" for x in g)
+    return f"{float(g):.4g}"
+
+
+def gains_eq9(t_r: float, law: str = "mbc") -> ScaraGains:
+    """Eq. 9: ``wd = 5/t_r5%``, ``Kp = wd^2``, ``Kd = 2 wd``."""
+    if not (t_r > 0 and math.isfinite(t_r)):
+        raise OptionError(f"scara control: t_r5% must be > 0 s, got {t_r}")
+    wd = 5.0 / t_r
+    return ScaraGains(law, float(t_r), wd, wd * wd, 2.0 * wd, "eq. 9")
+
+
+def gains_eq10(t_r: float, a11, c11: float = C11_PAPER, xi: float = 1.0) -> ScaraGains:
+    """Eq. 10 (as Table 4 uses it): ``Kp = a11 wd^2``, ``Kd = 2 a11 xi wd - c11``.
+
+    ``a11`` may be one value (the paper: the largest element of A_max, same gains on both
+    axes) or one per axis (``diag A_max``, then the gains are per axis).
+    """
+    if not (t_r > 0 and math.isfinite(t_r)):
+        raise OptionError(f"scara control: t_r5% must be > 0 s, got {t_r}")
+    wd = 5.0 / t_r
+    a = np.asarray(a11, float)
+    kp = a * wd * wd
+    kd = 2.0 * a * xi * wd - c11
+    if a.ndim:
+        return ScaraGains("ff-pd", float(t_r), wd, tuple(kp.tolist()), tuple(kd.tolist()), "eq. 10 per axis")
+    return ScaraGains("ff-pd", float(t_r), wd, float(kp), float(kd), "eq. 10")
+
+
+# ---------------------------------------------------------------------------- controller
+@dataclass
+class ScaraController:
+    """A sampled SCARA law, callable as ``u = ctrl(k, t, q, qd)`` (see :func:`flexid.simulate.integrate`).
+
+    Stateful for ``mbc`` (the deflection filter): call :meth:`reset` before a new run.
+    """
+
+    law: str
+    gains: ScaraGains
+    model: ScaraModel
+    fs: float
+    trajectory: PolyTrajectory
+    friction: bool = True
+    v_rest: float = 1e-4
+    servo_wn: float = 0.0
+    servo_kpm: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    servo_kdm: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    spectral_radius: float = float("nan")
+
+    def __post_init__(self) -> None:
+        p = self.model.params
+        self._plant = ScaraS600(p)
+        self._k = np.array([p.k1, p.k2])
+        self._c = np.array([p.c1, p.c2])
+        self._jm = np.array([p.Jm1, p.Jm2])
+        self._fv = np.array([p.Fv1, p.Fv2])
+        self._fs = np.array([p.Fs1, p.Fs2])
+        T = 1.0 / self.fs
+        with np.errstate(divide="ignore"):
+            self._a = np.where(self._c > 0, np.exp(-self._k * T / np.where(self._c > 0, self._c, 1.0)), 0.0)
+        if self.law == "mbc" and not np.any(self.servo_kdm):
+            # motor servo: damp the rotor-spring mode (Jm s^2 + (c + Kdm) s + k + Kpm) to zeta ~ 0.7
+            # within the sampled-loop limit Kdm T / Jm <= 0.5
+            kpm = 0.0 * self._k
+            wn = np.sqrt((self._k + kpm) / self._jm)
+            kdm = np.clip(2 * 0.7 * wn * self._jm - self._c, 0.0, 0.5 * self._jm * self.fs)
+            self.servo_kpm, self.servo_kdm = kpm, kdm
+        self.reset()
+
+    def reset(self) -> None:
+        self._delta = None  # deflection filter state [rad]
+
+    @property
+    def state(self) -> np.ndarray:
+        return np.zeros(2) if self._delta is None else self._delta.copy()
+
+    @state.setter
+    def state(self, v: np.ndarray) -> None:
+        self._delta = np.array(v, float)
+
+    def desired(self, t: float):
+        tr = self.trajectory
+        return tr.position(t), tr.velocity(t), tr.acceleration(t)
+
+    def _coulomb(self, v: np.ndarray, push: np.ndarray) -> np.ndarray:
+        if not self.friction:
+            return np.zeros(2)
+        s = np.where(np.abs(v) > self.v_rest, np.sign(v), np.sign(push))
+        return self._fs * s
+
+    def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        qd_d, vd_d, ad_d = self.desired(t)
+        g = self.gains
+        th, thd = q[:2], qd[:2]
+        pl = self._plant
+        fv = self._fv * thd if self.friction else np.zeros(2)
+        if self.law == "mbc":
+            qe, qed = q[2:], qd[2:]
+            U = ad_d + g.kp * (qd_d - qe) + g.kd * (vd_d - qed)
+            tau = pl.link_mass_matrix(float(qe[1])) @ U + pl.coriolis(float(qe[1]), float(qed[0]), float(qed[1]))
+            # eq. 7: Delta q_e = Gamma / (k + p xi), ZOH-exact first order
+            if self._delta is None:
+                self._delta = tau / self._k
+            delta_prev = self._delta
+            self._delta = self._a * delta_prev + (1.0 - self._a) * tau / self._k
+            ddelta = np.where(self._c > 0, (tau - self._k * self._delta) / np.where(self._c > 0, self._c, 1.0), 0.0)
+            th_ref = qe + self._delta
+            thd_ref = qed + ddelta
+            servo = self.servo_kpm * (th_ref - th) + self.servo_kdm * (thd_ref - thd)
+            return tau + self._jm * U + fv + self._coulomb(thd, servo) + servo
+        e, ed = qd_d - th, vd_d - thd
+        if self.law == "rigid-ct":
+            U = ad_d + g.kp * e + g.kd * ed
+            A = pl.link_mass_matrix(float(th[1])) + np.diag(self._jm)
+            pd = A @ (g.kp * e + g.kd * ed)
+            return A @ U + pl.coriolis(float(th[1]), float(thd[0]), float(thd[1])) + fv + self._coulomb(thd, pd)
+        if self.law == "ff-pd":
+            A = pl.link_mass_matrix(float(qd_d[1])) + np.diag(self._jm)
+            ff = A @ ad_d + pl.coriolis(float(qd_d[1]), float(vd_d[0]), float(vd_d[1]))
+            pd = g.kp_vec * e + g.kd_vec * ed
+            ffv = self._fv * vd_d if self.friction else 0.0
+            return ff + ffv + pd + self._coulomb(thd, pd)
+        raise OptionError(f"scara control: unknown law '{self.law}' (choose {', '.join(LAWS)})")
+
+
+# ---------------------------------------------------------------------------- discrete stability
+def _rk4_sample(plant: ScaraS600, q: np.ndarray, qd: np.ndarray, u: np.ndarray, T: float, substeps: int):
+    h = T / substeps
+    zero = np.zeros(2)
+
+    def f(qq, vv):
+        return plant.accelerations(qq, vv, u, zero)
+
+    for _ in range(substeps):
+        a1 = f(q, qd)
+        k2q = qd + 0.5 * h * a1
+        a2 = f(q + 0.5 * h * qd, k2q)
+        k3q = qd + 0.5 * h * a2
+        a3 = f(q + 0.5 * h * k2q, k3q)
+        k4q = qd + h * a3
+        a4 = f(q + h * k3q, k4q)
+        q = q + (h / 6.0) * (qd + 2 * k2q + 2 * k3q + k4q)
+        qd = qd + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
+    return q, qd
+
+
+def closed_loop_spectral_radius(ctrl: ScaraController, plant: ScaraS600, *, substeps: int = 8,
+                                eps: float = 1e-7) -> float:
+    """Spectral radius of the sampled closed loop linearised at the end of the task (friction off)."""
+    T = 1.0 / ctrl.fs
+    t_end = ctrl.trajectory.T + 1.0
+    qf = np.asarray(ctrl.trajectory.position(t_end), float)
+    c0 = dataclasses.replace(ctrl, friction=False)
+    pl = ScaraS600(dataclasses.replace(plant.params, Fs1=0.0, Fs2=0.0))
+    tau0 = np.zeros(2)
+    x0 = np.concatenate([qf, qf, np.zeros(4), tau0 / c0._k])  # theta_m, q, velocities, deflection
+
+    def step(x):
+        c0.state = x[8:10]
+        q, qd = x[:4].copy(), x[4:8].copy()
+        u = c0(0, t_end, q, qd)
+        q1, qd1 = _rk4_sample(pl, q, qd, u, T, substeps)
+        return np.concatenate([q1, qd1, c0.state])
+
+    f0 = step(x0)
+    n = x0.size
+    J = np.empty((n, n))
+    scale = np.array([1.0] * 4 + [100.0] * 4 + [1.0] * 2) * eps
+    for i in range(n):
+        dx = np.zeros(n)
+        dx[i] = scale[i]
+        J[:, i] = (step(x0 + dx) - step(x0 - dx)) / (2 * scale[i])
+    if ctrl.law != "mbc":  # the filter state is unused: drop it (eigenvalue of the a-factor otherwise)
+        J = J[:8, :8]
+    return float(np.max(np.abs(np.linalg.eigvals(J))))
+
+
+def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0,
+                 trajectory: PolyTrajectory | None = None, plant: ScaraS600 | None = None,
+                 check: bool = True, margin: float = 0.999, ff_per_axis: bool = True) -> ScaraController:
+    """Design one SCARA law at a chosen t_r5%.
+
+    Parameters
+    ----------
+    law : {"mbc", "rigid-ct", "ff-pd"}
+    t_r : float
+        Response time at 5 % [s]; gains by eq. 9 (mbc, rigid-ct) or eq. 10 (ff-pd).
+    params : Result, mapping, plant or None
+        The controller's model (:func:`scara_model`).
+    fs : float
+        Control rate [Hz].
+    trajectory : PolyTrajectory, optional
+        Default :func:`table3_trajectory`.
+    plant : ScaraS600, optional
+        The plant the stability check linearises; default the model itself.
+    check : bool
+        Refuse gains whose sampled loop is unstable (spectral radius >= ``margin``).
+
+    Raises
+    ------
+    OptionError
+        Unknown law, non-SCARA model, t_r <= 0, or an unstable sampled loop (the message
+        gives the spectral radius, wd * T and the control rate).
+    """
+    if law not in LAWS:
+        raise OptionError(f"scara control: unknown law '{law}' (choose {', '.join(LAWS)})")
+    if not (fs > 0):
+        raise OptionError(f"scara control: control rate must be > 0 Hz, got {fs}")
+    model = scara_model(params)
+    if law == "ff-pd":
+        amax = np.max([np.diag(model.plant.link_mass_matrix(q2)) for q2 in np.linspace(-math.pi, math.pi, 73)],
+                      axis=0) + np.array([model.params.Jm1, model.params.Jm2])
+        gains = gains_eq10(t_r, amax if ff_per_axis else float(amax[0]))
+    else:
+        gains = gains_eq9(t_r, law)
+    gains = dataclasses.replace(gains, law=law)
+    ctrl = ScaraController(law, gains, model, float(fs), trajectory or table3_trajectory())
+    if check:
+        rho = closed_loop_spectral_radius(ctrl, plant if plant is not None else model.plant)
+        ctrl.spectral_radius = rho
+        if not (rho < margin):
+            raise OptionError(
+                f"scara control: {law} with t_r5% = {t_r:g} s (wd = {gains.wd:.4g} rad/s, Kp = {fmt_gain(gains.kp)}, "
+                f"Kd = {fmt_gain(gains.kd)}) is unstable at the control rate {fs:g} Hz: the sampled closed loop has "
+                f"spectral radius {rho:.4f} >= 1 (wd*T = {gains.wd / fs:.3g}); choose a longer t_r5%")
+    return ctrl

@@ -1,0 +1,389 @@
+"""SCARA S600: the Table 3 task, the Table 4 comparison and the Table 5 sensitivity (Farah et al. 2021).
+
+* :func:`simulate_task` runs one closed loop of the Table 3 pick-and-place motion on the
+  ``scara-s600`` plant (RK4, zero-order hold at the control rate, Karnopp stick-slip of
+  the motors' dry friction). Because the plant's mass matrix is block diagonal (rotors
+  decoupled from the links), the stick test is one scalar per motor; the result is the
+  same as :func:`flexid.simulate.integrate` (checked in the tests) and several times
+  faster when the motors stand still.
+* :func:`task_metrics`: the largest Cartesian tracking error in x and y, the time from
+  which the tip stays within 1 um of the target of Table 3, and the final precision
+  (largest distance to the target over the last 50 ms).
+* :func:`search_t_r`: for one law, the shortest t_r5% on a grid whose sampled loop is
+  stable and whose simulation settles within 1 um without sustained vibration.
+* :func:`compare`: Table 4 (flexid beside the paper) and the ordering check.
+* :func:`sensitivity`: Table 5, model errors in inertia (2 % steps), stiffness (1 %)
+  or damping (1 %), run in a ``ProcessPoolExecutor(2)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, ScaraModel, design_scara, scara_model,
+                                  table3_trajectory)
+from flexid.errors import OptionError, SimulationError
+from flexid.plants.scara_s600 import ScaraS600
+from flexid.results import Result, Table
+
+__all__ = ["TaskRun", "simulate_task", "task_metrics", "search_t_r", "compare", "sensitivity",
+           "T_R_GRID", "PAPER_TABLE4", "PAPER_TABLE5", "SENSITIVITY_STEPS"]
+
+#: candidate t_r5% [s], shortest first: wd = 5 / t_r from 500 down to 6 rad/s, 10 ms steps in 0.2-0.4 s
+T_R_GRID = tuple(sorted(set([round(5.0 / wd, 5) for wd in (500, 400, 350, 300, 250, 200, 175, 150, 125, 100, 85, 70,
+                                                        60, 50, 42, 35, 30)]
+                            + [round(0.2 + 0.01 * i, 5) for i in range(21)] + [0.5, 0.6, 0.7, 0.85])))
+
+#: Farah Table 4: law -> (max err x [m], max err y [m], t_r5% [s], Kp, Kd, time to 1 um [s], final precision [m])
+PAPER_TABLE4 = {
+    "mbc": (1.1e-3, 0.58e-3, 0.0143, 122500.0, 700.0, 0.913, 1e-9),
+    "rigid-ct": (1.4e-3, 0.6e-3, 0.3846, 169.0, 26.0, 1.498, 1e-6),
+    "ff-pd": (1.2e-3, 0.58e-3, 0.103, 4441.0, 184.0, 1.0205, 1e-6),
+}
+#: Farah Table 5: defect -> (t_r5% [s], Kp, Kd, time to 1 um [s]); sec. 4: vibration from 12 % (inertia),
+#: 3 % (stiffness), 3 % (damping)
+PAPER_TABLE5 = {
+    "none": (0.0143, 122500.0, 700.0, 0.913),
+    "inertia": (0.0154, 105625.0, 650.0, 0.923, 0.12),
+    "stiffness": (0.0286, 30625.0, 350.0, 0.932, 0.03),
+    "damping": (0.0358, 19600.0, 280.0, 0.942, 0.03),
+}
+#: sec. 4: error steps
+SENSITIVITY_STEPS = {"inertia": 0.02, "stiffness": 0.01, "damping": 0.01}
+
+TOL = 1e-6  # 1 um
+
+
+@dataclass(frozen=True)
+class TaskRun:
+    """One closed-loop run: samples ``t`` (N,), ``q``/``qd`` (4, N), ``u`` (2, N), and metrics."""
+
+    law: str
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    metrics: dict
+
+
+def simulate_task(ctrl: ScaraController, plant: ScaraS600 | None = None, *, duration: float = 2.0,
+                  substeps: int = 6) -> TaskRun:
+    """Closed loop of the Table 3 task at ``ctrl.fs`` for ``duration`` s.
+
+    Raises
+    ------
+    SimulationError
+        If the state diverges (reported with the time).
+    """
+    plant = plant if plant is not None else ctrl.model.plant
+    if not isinstance(plant, ScaraS600):
+        raise OptionError(f"scara validation: plant '{getattr(plant, 'name', plant)}' is not scara-s600")
+    fs = ctrl.fs
+    n = int(round(duration * fs))
+    T = 1.0 / fs
+    h = T / substeps
+    p = plant.params
+    Fs = np.array([p.Fs1, p.Fs2])
+    Jm = np.array([p.Jm1, p.Jm2])
+    vtol = 2.0 * Fs / Jm * h
+    ctrl.reset()
+    q = np.concatenate([TABLE3_Q0, TABLE3_Q0]).astype(float)
+    qd = np.zeros(4)
+    Q = np.empty((4, n))
+    QD = np.empty((4, n))
+    U = np.empty((2, n))
+    acc = plant.accelerations
+    sgn = np.zeros(2)
+    for k in range(n):
+        u = np.asarray(ctrl(k, k * T, q, qd), float)
+        Q[:, k] = q
+        QD[:, k] = qd
+        U[:, k] = u
+        for _ in range(substeps):
+            stuck = np.zeros(2, bool)
+            for i in (0, 1):
+                if abs(qd[i]) <= vtol[i]:
+                    # force on the rotor at rest, without dry friction
+                    qq = qd.copy()
+                    qq[i] = 0.0
+                    hsm = plant.smooth_forces(q, qq)[i]
+                    need = u[i] - hsm
+                    if abs(need) <= Fs[i]:
+                        stuck[i] = True
+                        qd[i] = 0.0
+                        sgn[i] = 0.0
+                    else:
+                        sgn[i] = math.copysign(1.0, need)
+                else:
+                    sgn[i] = math.copysign(1.0, qd[i])
+            if stuck.any():
+                def f(qq, vv, _s=stuck):
+                    a = acc(qq, vv * np.r_[~_s, True, True], u, sgn)
+                    a[:2][_s] = 0.0
+                    return a
+                qd = qd * np.r_[~stuck, True, True]
+            else:
+                def f(qq, vv):
+                    return acc(qq, vv, u, sgn)
+            a1 = f(q, qd)
+            k2q = qd + 0.5 * h * a1
+            a2 = f(q + 0.5 * h * qd, k2q)
+            k3q = qd + 0.5 * h * a2
+            a3 = f(q + 0.5 * h * k2q, k3q)
+            k4q = qd + h * a3
+            a4 = f(q + h * k3q, k4q)
+            q = q + (h / 6.0) * (qd + 2 * k2q + 2 * k3q + k4q)
+            qd = qd + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
+            for i in (0, 1):
+                if sgn[i] != 0 and qd[i] * sgn[i] < 0 and abs(qd[i]) <= vtol[i]:
+                    qd[i] = 0.0
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))) or np.max(np.abs(q)) > 1e3:
+            Q[:, k + 1:] = np.nan
+            QD[:, k + 1:] = np.nan
+            U[:, k + 1:] = np.nan
+            run = TaskRun(ctrl.law, np.arange(n) * T, Q, QD, U, {})
+            raise SimulationError(f"scara {ctrl.law}: closed loop diverged at t = {k * T:.4g} s "
+                                  f"(t_r5% = {ctrl.gains.t_r:g} s)") from None
+    t = np.arange(n) * T
+    run = TaskRun(ctrl.law, t, Q, QD, U, {})
+    return dataclasses.replace(run, metrics=task_metrics(plant, ctrl, run))
+
+
+def task_metrics(plant: ScaraS600, ctrl: ScaraController, run: TaskRun, *, tol: float = TOL) -> dict:
+    """Table 4 metrics of one run.
+
+    Returns
+    -------
+    dict
+        ``max_err_x``, ``max_err_y`` [m] (tip tracking error against the desired motion),
+        ``t_1um`` [s] (time from which the tip stays within ``tol`` of the Table 3 target;
+        None if it does not by the end, or stays less than 0.1 s), ``final_precision`` [m]
+        (largest distance to the target over the last 50 ms), ``residual_vibration`` [m]
+        (peak-to-peak of the tip distance over the last 0.2 s), ``settled`` (bool).
+    """
+    tr = ctrl.trajectory
+    x, y = plant.forward_kinematics(run.q[2], run.q[3])
+    qd = tr.position(run.t).T
+    xd, yd = plant.forward_kinematics(qd[0], qd[1])
+    qf = tr.position(tr.T + 1.0)
+    xf, yf = plant.forward_kinematics(qf[0], qf[1])
+    dist = np.hypot(x - xf, y - yf)
+    out = np.flatnonzero(~(dist <= tol))
+    fs = ctrl.fs
+    duration = run.t[-1] + 1.0 / fs
+    if out.size == 0:
+        t1 = 0.0
+    elif out[-1] + 1 < run.t.size:
+        t1 = float(run.t[out[-1] + 1])
+    else:
+        t1 = None
+    if t1 is not None and duration - t1 < 0.1:
+        t1 = None
+    tail = dist[-max(1, int(0.05 * fs)):]
+    tail2 = dist[-max(1, int(0.2 * fs)):]
+    return {
+        "max_err_x": float(np.max(np.abs(x - xd))),
+        "max_err_y": float(np.max(np.abs(y - yd))),
+        "t_1um": t1,
+        "final_precision": float(np.max(tail)),
+        "residual_vibration": float(np.max(tail2) - np.min(tail2)),
+        "settled": t1 is not None,
+    }
+
+
+def _try(law: str, t_r: float, model: ScaraModel, plant: ScaraS600, duration: float, substeps: int):
+    try:
+        ctrl = design_scara(law, t_r, model, plant=plant)
+    except OptionError as e:
+        return None, None, f"refused: {e}"
+    try:
+        run = simulate_task(ctrl, plant, duration=duration, substeps=substeps)
+    except SimulationError as e:
+        return ctrl, None, str(e)
+    if not run.metrics["settled"]:
+        return ctrl, run, "does not settle within 1 um (sustained vibration or offset)"
+    return ctrl, run, ""
+
+
+def search_t_r(law: str, params: Any = None, *, plant: ScaraS600 | None = None,
+               grid: Sequence[float] = T_R_GRID, duration: float = 2.0, substeps: int = 6):
+    """Shortest t_r5% of ``grid`` at which ``law`` is stable and settles on ``plant``.
+
+    Returns
+    -------
+    (ScaraController, TaskRun, list of (t_r, reason))
+        The chosen design and its run, and the candidates tried before it with the
+        reason each was rejected.
+
+    Raises
+    ------
+    OptionError
+        If no candidate settles.
+    """
+    model = scara_model(params)
+    plant = plant if plant is not None else model.plant
+    rejected = []
+    for t_r in sorted(grid):
+        ctrl, run, why = _try(law, t_r, model, plant, duration, substeps)
+        if not why:
+            return ctrl, run, rejected
+        rejected.append((t_r, why))
+    raise OptionError(f"scara {law}: no t_r5% in [{min(grid):g}, {max(grid):g}] s settles; last: {rejected[-1][1]}")
+
+
+def _law_job(args):
+    law, model, plant, grid, duration, substeps = args
+    ctrl, run, rejected = search_t_r(law, model, plant=plant, grid=grid, duration=duration, substeps=substeps)
+    return law, ctrl.gains, ctrl.spectral_radius, run.metrics, rejected
+
+
+def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | None = None,
+            grid: Sequence[float] = T_R_GRID, duration: float = 2.0, substeps: int = 6,
+            workers: int = 2) -> Result:
+    """Table 4: the three laws on the Table 3 task, each at its shortest settling t_r5%.
+
+    Parameters
+    ----------
+    params : parameter Result, mapping, plant or None
+        The controllers' model (:func:`flexid.control.scara.scara_model`); what it lacks
+        comes from named defaults, listed in ``settings['model_sources']``.
+    plant : ScaraS600, optional
+        The simulated robot; default the plant with its true (default) parameters.
+    t_r : dict, optional
+        ``{law: t_r5%}`` to skip the search for some laws.
+
+    Returns
+    -------
+    Result
+        method ``"scara.compare"``; ``tables['table4']`` with flexid's and the paper's
+        numbers; ``diagnostics['ordering_holds']`` (MBC reaches 1 um first, FF+PD second,
+        rigid CT last) and ``diagnostics['all_stable']``.
+    """
+    model = scara_model(params)
+    plant = plant if plant is not None else ScaraS600()
+    jobs = []
+    for law in LAWS:
+        g = (t_r[law],) if t_r and law in t_r else tuple(grid)
+        jobs.append((law, model, plant, g, duration, substeps))
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as ex:
+            out = list(ex.map(_law_job, jobs))
+    else:
+        out = [_law_job(j) for j in jobs]
+    rows, names, values, units = [], [], [], []
+    per = {}
+    for law, gains, rho, m, rejected in out:
+        pp = PAPER_TABLE4[law]
+        per[law] = {"t_r": gains.t_r, "kp": fmt_gain(gains.kp), "kd": fmt_gain(gains.kd), "rule": gains.rule, "spectral_radius": rho, **m,
+                    "rejected": [[a, b] for a, b in rejected]}
+        rows.append((law, m["max_err_x"] * 1e3, pp[0] * 1e3, m["max_err_y"] * 1e3, pp[1] * 1e3, gains.t_r, pp[2],
+                     fmt_gain(gains.kp), pp[3], fmt_gain(gains.kd), pp[4], m["t_1um"], pp[5], m["final_precision"], pp[6], rho))
+        for key, val, unit in (("t_r", gains.t_r, "s"),
+                               ("kp1", gains.kp_vec[0], "gain"), ("kp2", gains.kp_vec[1], "gain"),
+                               ("kd1", gains.kd_vec[0], "gain"), ("kd2", gains.kd_vec[1], "gain"),
+                               ("t_1um", m["t_1um"] if m["t_1um"] is not None else math.nan, "s"),
+                               ("max_err_x", m["max_err_x"], "m"), ("max_err_y", m["max_err_y"], "m"),
+                               ("final_precision", m["final_precision"], "m")):
+            names.append(f"{law}.{key}")
+            values.append(val)
+            units.append(unit)
+    t1 = {law: per[law]["t_1um"] for law in LAWS}
+    ordering = all(v is not None for v in t1.values()) and t1["mbc"] < t1["ff-pd"] < t1["rigid-ct"]
+    stable = all(per[law]["spectral_radius"] < 1 and per[law]["settled"] for law in LAWS)
+    table = Table(("law", "max err x flexid [mm]", "max err x paper [mm]", "max err y flexid [mm]",
+                   "max err y paper [mm]", "t_r5% flexid [s]", "t_r5% paper [s]", "Kp flexid", "Kp paper",
+                   "Kd flexid", "Kd paper", "time to 1 um flexid [s]", "time to 1 um paper [s]",
+                   "final precision flexid [m]", "final precision paper [m]", "spectral radius"), rows)
+    warnings = []
+    if model.from_defaults:
+        warnings.append("model parameters filled from defaults: " + ", ".join(model.from_defaults))
+    return Result("scara.compare", tuple(names), np.array(values, float), tuple(units),
+                  settings={"fs": 1000.0, "duration": duration, "substeps": substeps, "plant": "scara-s600",
+                            "grid": list(grid), "model_sources": dict(model.sources),
+                            "task": "Farah Table 3: q (pi/2, -pi/2) -> (3pi/4, -1) rad, poly5 within limits"},
+                  diagnostics={"ordering_holds": bool(ordering), "all_stable": bool(stable),
+                               "time_to_1um": t1, "laws": per},
+                  warnings=tuple(warnings), tables={"table4": table}, name="scara_compare")
+
+
+# ---------------------------------------------------------------------------- sensitivity
+def _sens_job(args):
+    parameter, err, model, plant, t_r0, grid, duration, substeps = args
+    wrong = model.scaled(**{parameter: 1.0 + err})
+    ctrl, run, why = _try("mbc", t_r0, wrong, plant, duration, substeps)
+    nominal_ok = not why
+    if nominal_ok:
+        return err, True, why, ctrl.gains, run.metrics
+    longer = [t for t in grid if t > t_r0]
+    try:
+        ctrl, run, _ = search_t_r("mbc", wrong, plant=plant, grid=longer, duration=duration, substeps=substeps)
+    except OptionError as e:
+        return err, False, why + f"; no retuning settles ({e})", None, None
+    return err, False, why, ctrl.gains, run.metrics
+
+
+def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float | None = None,
+                plant: ScaraS600 | None = None, t_r0: float | None = None, grid: Sequence[float] = T_R_GRID,
+                duration: float = 2.0, substeps: int = 6, workers: int = 2, sign: float = 1.0) -> Result:
+    """Table 5: MBC with a model error on one parameter, in ``steps`` steps.
+
+    The controller's model carries ``(1 + sign * i * step)`` times the plant's inertial
+    parameters (m1, m2, I1, I2, Jm), stiffnesses (k1, k2) or damping (c1, c2), for
+    ``i = 1..steps`` (default step: 2 % inertia, 1 % stiffness and damping, sec. 4).
+    For each error the MBC at the nominal t_r5% (default: the shortest settling one on
+    the exact model) is simulated; if it does not settle, the shortest longer t_r5% of
+    ``grid`` that settles is found (the retuned gains).
+
+    Raises
+    ------
+    OptionError
+        Unknown parameter, or ``steps < 1``.
+    """
+    if parameter not in SENSITIVITY_STEPS:
+        raise OptionError(f"scara sensitivity: parameter must be one of {', '.join(SENSITIVITY_STEPS)}, "
+                          f"got {parameter!r}")
+    if not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise OptionError(f"scara sensitivity: need at least one error step (--steps >= 1), got {steps!r}")
+    step = SENSITIVITY_STEPS[parameter] if step is None else float(step)
+    if not (step > 0):
+        raise OptionError(f"scara sensitivity: step must be > 0, got {step}")
+    model = scara_model(params)
+    plant = plant if plant is not None else ScaraS600(model.params)
+    if t_r0 is None:
+        ctrl0, _, _ = search_t_r("mbc", model, plant=plant, grid=grid, duration=duration, substeps=substeps)
+        t_r0 = ctrl0.gains.t_r
+    errs = [sign * step * i for i in range(0, steps + 1)]
+    jobs = [(parameter, e, model, plant, t_r0, tuple(grid), duration, substeps) for e in errs]
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as ex:
+            out = list(ex.map(_sens_job, jobs))
+    else:
+        out = [_sens_job(j) for j in jobs]
+    rows = []
+    onset = None
+    for err, ok, why, gains, m in out:
+        if not ok and onset is None and err != 0:
+            onset = err
+        rows.append((f"{err * 100:+.0f}% on {parameter}" if err else "no", bool(ok),
+                     gains.t_r if gains else None, fmt_gain(gains.kp) if gains else None,
+                     fmt_gain(gains.kd) if gains else None,
+                     m["t_1um"] if m else None, why or ""))
+    pp = PAPER_TABLE5[parameter]
+    table = Table(("type of defect", "settles at nominal gains", "t_r5% [s]", "Kp", "Kd",
+                   "time to 1 um [s]", "reason at nominal gains"), rows)
+    paper = Table(("type of defect", "t_r5% [s]", "Kp", "Kd", "time to 1 um [s]", "vibration from"),
+                  (("no",) + PAPER_TABLE5["none"] + (None,),
+                   (f"{parameter} (paper: +10-12%)",) + pp[:4] + (pp[4],)))
+    return Result("scara.sensitivity", ("onset_error", "t_r0"),
+                  np.array([math.nan if onset is None else onset, t_r0]), ("1", "s"),
+                  settings={"parameter": parameter, "steps": int(steps), "step": step, "sign": sign,
+                            "duration": duration, "substeps": substeps, "model_sources": dict(model.sources)},
+                  diagnostics={"onset_error": onset, "paper_onset_error": pp[4],
+                               "rows": [list(r) for r in rows]},
+                  tables={"table5": table, "table5_paper": paper}, name=f"scara_sensitivity_{parameter}")

@@ -1,0 +1,121 @@
+"""SCARA S600 control laws (Farah et al. 2021, sec. 3-4): Table 4 ordering, stability, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from flexid.control.scara import (TABLE3_Q0, TABLE3_Q1, design_scara, gains_eq9, gains_eq10, scara_model,
+                                  table3_trajectory)
+from flexid.errors import OptionError
+from flexid.plants import get_plant
+from flexid.plants.scara_s600 import ScaraS600
+from flexid.results import Result
+from flexid.simulate.integrate import integrate
+from flexid.validate.scara import PAPER_TABLE4, compare, sensitivity, simulate_task
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def table4():
+    return compare()
+
+
+def test_gain_rules_reproduce_the_paper():
+    g = gains_eq9(5.0 / 350.0)
+    assert g.kp == pytest.approx(122500.0) and g.kd == pytest.approx(700.0)
+    g = gains_eq9(0.3846)
+    assert g.kp == pytest.approx(169.0, rel=1e-3) and g.kd == pytest.approx(26.0, rel=1e-3)
+    # eq. 10 with a11 = 1.9117, c11 = 1.14: Table 4's Kp = 4441, Kd = 184 (wd = 48.2)
+    g = gains_eq10(5.0 / 48.2, 1.9117)
+    assert g.kp == pytest.approx(4441.0, rel=1e-3) and g.kd == pytest.approx(183.2, abs=1.0)
+
+
+def test_table3_task():
+    tr = table3_trajectory()
+    np.testing.assert_allclose(tr.position(0.0), TABLE3_Q0)
+    np.testing.assert_allclose(tr.position(tr.T), TABLE3_Q1, atol=1e-12)
+    t = np.linspace(0, tr.T, 2001)
+    assert np.all(np.abs(tr.velocity(t)) <= np.radians([386, 720]) * (1 + 1e-9))
+    assert np.all(np.abs(tr.acceleration(t)) <= np.radians([386, 720]) * (1 + 1e-9))
+    x, y = ScaraS600().forward_kinematics(*TABLE3_Q1)
+    assert (x, y) == pytest.approx((-0.1709, 0.498), abs=2e-3)  # Table 3 desired position
+
+
+def test_fast_simulation_matches_integrate():
+    plant = ScaraS600()
+    ctrl = design_scara("rigid-ct", 0.3, plant)
+    run = simulate_task(ctrl, plant, duration=1.0, substeps=6)
+    ctrl.reset()
+    ref = integrate(plant, fs=1000.0, n_samples=1000, controller=ctrl,
+                    q0=np.concatenate([TABLE3_Q0, TABLE3_Q0]), substeps=6)
+    np.testing.assert_allclose(run.q, ref.q, atol=1e-10)
+
+
+def test_ordering_and_stability(table4):
+    d = table4.diagnostics
+    t1 = d["time_to_1um"]
+    assert d["all_stable"], d["laws"]
+    for law, v in d["laws"].items():
+        assert v["spectral_radius"] < 1.0, law
+        assert v["settled"] and v["final_precision"] < 1e-6, law
+    # the paper's ordering: MBC first, feedforward + PD second, rigid CT last
+    assert t1["mbc"] < t1["ff-pd"] < t1["rigid-ct"], t1
+    assert d["ordering_holds"]
+    # MBC at least as fast as the paper's tuning, the rigid laws much slower
+    assert d["laws"]["mbc"]["t_r"] <= PAPER_TABLE4["mbc"][2]
+    assert d["laws"]["rigid-ct"]["t_r"] > 10 * d["laws"]["mbc"]["t_r"]
+    tab = table4.tables["table4"]
+    assert "time to 1 um paper [s]" in tab.columns and len(tab.rows) == 3
+
+
+def test_params_taken_from_result_and_recorded():
+    fit = Result("modal_fit", ("k1", "k2", "c1", "c2"), np.array([120000.0, 12500.0, 55.0, 13.5]),
+                 ("N*m/rad", "N*m/rad", "N*m*s/rad", "N*m*s/rad"), settings={"plant": "scara-s600"})
+    m = scara_model(fit)
+    assert (m.params.k1, m.params.k2, m.params.c1, m.params.c2) == (120000.0, 12500.0, 55.0, 13.5)
+    assert m.sources["k1"] == "result:modal_fit"
+    assert m.sources["m2"].startswith("default:") and "m2" in m.from_defaults
+    ctrl = design_scara("mbc", 0.0143, fit, plant=ScaraS600())
+    assert ctrl.model.params.k2 == 12500.0
+
+
+def test_non_scara_model_refused():
+    with pytest.raises(OptionError, match="not a SCARA S600 model"):
+        design_scara("mbc", 0.0143, get_plant("two-link-flexible-joint"))
+    kuka = Result("regress", ("k2",), np.array([1.0]), settings={"plant": "kuka-ir161"})
+    with pytest.raises(OptionError, match="'kuka-ir161' is not a SCARA"):
+        scara_model(kuka)
+    other = Result("arx", ("a1", "b1"), np.array([0.5, 1.0]))
+    with pytest.raises(OptionError, match="none of the SCARA S600 parameters"):
+        scara_model(other)
+    with pytest.raises(OptionError, match="unknown law"):
+        design_scara("lqr", 0.1)
+
+
+def test_unstable_t_r_refused_with_reason():
+    with pytest.raises(OptionError, match=r"unstable at the control rate 1000 Hz.*spectral radius"):
+        design_scara("rigid-ct", 0.0143)  # the MBC's t_r on the rigid law
+    with pytest.raises(OptionError, match="unstable at the control rate"):
+        design_scara("ff-pd", 0.103)  # the paper's FF tuning, with flexid's rotor inertia at 1 kHz
+    with pytest.raises(OptionError, match="t_r5% must be > 0"):
+        design_scara("mbc", 0.0)
+
+
+def test_sensitivity_without_steps_refused():
+    with pytest.raises(OptionError, match="at least one error step"):
+        sensitivity("damping", 0)
+    with pytest.raises(OptionError, match="parameter must be one of"):
+        sensitivity("mass", 3)
+    r = runner.invoke(app, ["scara", "sensitivity", "--parameter", "damping", "--steps", "0"])
+    assert r.exit_code == 2
+    assert "at least one error step" in r.output
+
+
+def test_sensitivity_one_step_runs():
+    r = sensitivity("inertia", 1, t_r0=0.0143, workers=1)
+    rows = r.tables["table5"].rows
+    assert len(rows) == 2 and rows[0][0] == "no" and rows[0][1] is True
