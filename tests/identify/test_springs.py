@@ -184,3 +184,34 @@ def test_compare_springs():
     r3 = compare_springs([a, b, c])
     assert r3.diagnostics["verdict"]["Kj2"].startswith("inconsistent") and "static" in r3.diagnostics["verdict"]["Kj2"]
     assert r3.warnings
+
+
+def test_stepped_sine_pipeline_to_spring_constant():
+    """Stepped-sine FRF + fit (flexid.identify.stepped_sine) -> poles/zeros -> Kj1 by the generic path."""
+    from scipy import signal
+
+    from flexid.data import Experiment, Segments, Signal
+    from flexid.identify import fit_stepped_sine
+    from flexid.signals import stepped_sine_plan, stepped_sine_signal
+
+    p = get_plant("two-link-flexible-joint")
+    cl = ("theta_l2",)  # link 2 held: a two-mass system seen from motor 1
+    lin = p.linearize(None, clamped=cl, outputs=["theta_m1"])
+    res = predict_frequencies(p, [SpringFrequency(1.0, None, "resonance", clamped=cl)])
+    anti = predict_frequencies(p, [SpringFrequency(1.0, None, "antiresonance", "torque1", "theta_m1", cl)])
+    fs = 200.0
+    plan = stepped_sine_plan(1.0, 15.0, fs=fs, resonances=res, antiresonances=anti, periods=10, settle_periods=20)
+    sig = stepped_sine_signal(plan, amplitude=5.0, fs=fs)
+    sysd = signal.cont2discrete((lin.A, lin.B[:, [0]], lin.C, lin.D[:, [0]]), 1 / fs, method="zoh")
+    _, y, _ = signal.dlsim(sysd[:4] + (1 / fs,), sig.u)
+    y = y.ravel() + 1e-7 * np.random.default_rng(0).standard_normal(len(sig.u))
+    e = Experiment("ss", "stepped_sine", {"torque1": Signal("torque1", sig.u, "N*m"),
+                                          "theta_m1": Signal("theta_m1", y, "rad")}, sample_rate=fs,
+                   segments=Segments(sig.segments.freq_hz, sig.segments.start, sig.segments.stop, None))
+    r = fit_stepped_sine(e, input="torque1", output="theta_m1", na=4, nb=2, domain="s")
+    meas = [frequency_from_result(r, kind="resonance", clamped=cl),
+            frequency_from_result(r, kind="antiresonance", input="torque1", output="theta_m1", clamped=cl)]
+    k = fit_spring_frequencies(get_plant("two-link-flexible-joint", Kj1=900.0), meas, params=["Kj1"])
+    assert abs(k["Kj1"] / 1223.0 - 1) < 0.01
+    lo, hi = k.conf_int(0.999)[0]
+    assert lo < 1223.0 < hi
