@@ -1,4 +1,4 @@
-"""``flexid spring static|quasi-static|stepped-sine|modal|compare`` (thesis 9.4.2, Farah 2.4)."""
+"""``flexid spring static|quasi-static|noise|stepped-sine|modal|compare`` (thesis 9.4.2, Farah 2.4)."""
 
 from __future__ import annotations
 
@@ -116,6 +116,28 @@ def quasi_static_cmd(
         kn.update(_known(known))
         res = fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff, friction=not no_friction)
         common.emit(res.replace(inputs=tuple(input_ref(rec, e.name) for e in exps)), json_out=json_out, output=out)
+
+
+@spring_app.command("noise")
+def noise_cmd(
+    file: Path = typer.Argument(..., help="Recording (.h5) with band-limited noise experiments."),
+    experiment: List[str] = typer.Option(..., "--experiment", "-e", help="Noise experiment (repeat)."),
+    spring: List[str] = typer.Option(..., "--spring", help="Spring constant to estimate (repeat), e.g. Kj2."),
+    fixed: Optional[str] = typer.Option(None, "--fixed", help="Known parameters, e.g. 'Im2=0.013,Cm2=0.006,Fm2=0.67'."),
+    model: Optional[str] = typer.Option(None, "--model", help="Regressor model (default: the recording's setup)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+) -> None:
+    """Spring constants from noise records through one stage of the regression pipeline (thesis 9.4.2)."""
+    with common.run():
+        from flexid.data import read
+        from flexid.identify.springs import fit_noise_springs
+        from flexid.results import input_ref
+
+        common.check_output(out, [file])
+        rec = read(file)
+        res = fit_noise_springs(rec, experiments=experiment, springs=spring, fixed=_known(fixed), model=model)
+        common.emit(res.replace(inputs=tuple(input_ref(rec, e) for e in experiment)), json_out=json_out, output=out)
 
 
 def _measurements(table: Optional[Path], table_9_4: bool):

@@ -15,12 +15,12 @@ from flexid.identify.friction import (detect_rundown, fit_breakaway, fit_frictio
                                       stribeck_torque)
 from flexid.identify.geometry import CircleMeasurements, fit_circles, simulate_circle_measurements  # noqa: E402
 from flexid.identify.springs import (SpringFrequency, compare_springs, fit_modal_springs,  # noqa: E402
-                                     fit_quasi_static_springs, fit_spring_frequencies, fit_static_springs,
-                                     frequency_from_result, kuka_load_torques, predict_frequencies,
-                                     table_9_4_measurements)
+                                     fit_noise_springs, fit_quasi_static_springs, fit_spring_frequencies,
+                                     fit_static_springs, frequency_from_result, kuka_load_torques,
+                                     predict_frequencies, table_9_4_measurements)
 
 __all__ += ["detect_rundown", "fit_breakaway", "fit_friction_map", "fit_rundown", "stribeck_torque",
             "CircleMeasurements", "fit_circles", "simulate_circle_measurements",
-            "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_quasi_static_springs",
+            "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_noise_springs", "fit_quasi_static_springs",
             "fit_spring_frequencies", "fit_static_springs", "frequency_from_result", "kuka_load_torques",
             "predict_frequencies", "table_9_4_measurements"]

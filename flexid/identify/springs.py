@@ -36,7 +36,7 @@ from flexid.results import Result, Table
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
            "table_9_4_measurements", "frequency_from_result", "predict_frequencies", "fit_spring_frequencies",
-           "fit_modal_springs", "farah_table_1", "compare_springs"]
+           "fit_modal_springs", "farah_table_1", "compare_springs", "fit_noise_springs"]
 
 _K_UNITS = "N*m/rad"
 
@@ -826,3 +826,106 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
                   diagnostics={"verdict": verdicts}, warnings=tuple(warnings),
                   tables={"comparison": Table(tuple(cols), rows),
                           "estimates": Table(("parameter", "method", "value", "stderr"), est_rows)})
+
+
+# ====================================================================== noise (regression stage)
+_KUKA_MOTOR_MODEL = "kuka-ir161-motor-springs"
+
+
+def _kuka_motor_model():
+    """Eq. 9.4-9.5 (the motor equations) as regressor columns, registered with the regression package once."""
+    from flexid.identify.regression.columns import Equation, Param, RegressorModel, get_model, model_names, \
+        register_model
+    from flexid.plants.kuka_ir161 import KukaIR161Params
+
+    if _KUKA_MOTOR_MODEL in model_names():
+        return get_model(_KUKA_MOTOR_MODEL)
+
+    def motor(i: int):
+        def build(s):
+            return ({f"Im{i}": s.a(f"theta_m{i}"), f"Cm{i}": s.v(f"theta_m{i}"), f"Fm{i}": s.sgn(f"theta_m{i}"),
+                     f"Kj{i}": -s.x(f"q_j{i}") / s.c(f"r{i}")}, s.u(f"torque{i}"))
+        return build
+
+    p = KukaIR161Params()
+    params = []
+    for i in (2, 3):
+        params += [Param(f"Im{i}", "kg*m^2", 0.0, f"motor {i} inertia"),
+                   Param(f"Cm{i}", "N*m*s/rad", 0.0, f"viscous friction of motor {i}"),
+                   Param(f"Fm{i}", "N*m", 0.0, f"Coulomb friction of motor {i}"),
+                   Param(f"Kj{i}", _K_UNITS, 0.0, f"spring constant of joint {i}")]
+    eqs = tuple(Equation(f"9.{2 + i}", (f"Im{i}", f"Cm{i}", f"Fm{i}", f"Kj{i}"),
+                         (f"theta_m{i}", f"q_j{i}", f"torque{i}"), motor(i),
+                         f"Im{i} th_m{i}'' + Cm{i} th_m{i}' + Fm{i} sgn(th_m{i}') - Kj{i}/r{i} q_j{i} = T{i}")
+                for i in (2, 3))
+    return register_model(RegressorModel(name=_KUKA_MOTOR_MODEL, setup="kuka-ir161",
+                                         reference="Adams 1992, eq. 9.4-9.5 (motor equations)",
+                                         params=tuple(params), equations=eqs,
+                                         constants={"r2": p.r2, "r3": p.r3}))
+
+
+def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequence[str],
+                      model: str | None = None, equations: Sequence[str] | None = None,
+                      known: Mapping[str, tuple[float, float]] | None = None,
+                      fixed: Mapping[str, float] | None = None, processing: Any = None,
+                      estimator: str = "ols", **kwargs: Any) -> Result:
+    """Spring constants from band-limited noise records through ONE stage of the regression pipeline.
+
+    This does not reimplement the regression: it builds a
+    :class:`flexid.identify.regression.StageConfig` and runs
+    :func:`flexid.identify.regression.run_stage` (prefilter, derivatives, stiction
+    handling, estimator, covariance with the known parameters propagated), then keeps
+    the spring constants. Thesis 9.4.2: "considering the yet identified parameters
+    (inertial, gravitational and friction coefficients) as known parameters improves the
+    identification results" - pass them as ``known`` (value, stderr) or ``fixed``.
+
+    Parameters
+    ----------
+    recording : Recording
+    experiments : sequence of str
+        Noise experiments (thesis: each motor excited separately).
+    springs : sequence of str
+        The unknowns (``("Kj1",)``, ``("Kj2", "Kj3")``); other unknowns of the equations
+        must be in ``known``/``fixed``.
+    model : str, optional
+        Regressor model name; default the recording's setup, and for ``kuka-ir161`` the
+        motor equations 9.4-9.5 (registered here as ``kuka-ir161-motor-springs``).
+    equations : sequence of str, optional
+        Default: every equation of the model that has a column of one of ``springs``.
+
+    Returns
+    -------
+    Result
+        ``method = "spring.noise"``, params the spring constants with the stage's
+        covariance; ``stages`` holds the full regression stage result.
+    """
+    _check_kwargs("fit_noise_springs", kwargs)
+    from flexid.identify.regression import Processing, Selection, StageConfig, get_model, run_stage
+
+    name = model or recording.setup
+    if name is None:
+        raise OptionError("spring noise: the recording names no setup; pass model=")
+    if name == "kuka-ir161":
+        m = _kuka_motor_model()
+    else:
+        m = get_model(name)
+    springs = tuple(springs)
+    eqs = tuple(equations) if equations is not None else tuple(e.name for e in m.equations
+                                                               if any(k in e.params for k in springs))
+    if not eqs:
+        raise IdentificationError(f"spring noise: model '{m.name}' has no equation with {', '.join(springs)}")
+    known = dict(known or {})
+    fixed = dict(fixed or {})
+    cfg = StageConfig("noise_springs", eqs, springs, Selection(names=tuple(experiments)), known=tuple(known),
+                      fixed=fixed, estimator=estimator,
+                      processing=processing if processing is not None else Processing())
+    st = run_stage(cfg, recording, model=m, known=known)
+    idx = [list(st.names).index(k) for k in springs]
+    cov = np.asarray(st.covariance)[np.ix_(idx, idx)]
+    stage = st.to_result()
+    return Result(method="spring.noise", names=springs, values=[st.values[i] for i in idx],
+                  units=tuple(st.units[i] for i in idx), covariance=cov,
+                  settings={"model": m.name, "equations": list(eqs), "experiments": list(experiments),
+                            "known": {k: list(v) for k, v in known.items()}, "fixed": fixed, "estimator": estimator},
+                  diagnostics={"condition_number": st.condition_number, "n_samples": st.n_samples},
+                  warnings=tuple(st.warnings), stages=(stage,), inputs=stage.inputs)

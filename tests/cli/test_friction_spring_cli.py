@@ -40,7 +40,8 @@ def files(tmp_path_factory):
     write(Recording(exps, "synthetic", p.name, None, p.nominal(), p.truth()), rec)
     k = get_plant("kuka-ir161")
     kexps = [simulate_experiment(k, "static", seed=1, name="st"),
-             simulate_experiment(k, "quasi_static", seed=1, excited=["torque2"], name="qs2", duration=15.0)]
+             simulate_experiment(k, "quasi_static", seed=1, excited=["torque2"], name="qs2", duration=15.0),
+             simulate_experiment(k, "random", seed=5, excited=["torque2"], name="n2", duration=10.0)]
     krec = d / "kuka.h5"
     write(Recording(kexps, "synthetic", k.name, None, k.nominal(), k.truth()), krec)
     return d, rec, krec
@@ -148,3 +149,12 @@ def test_geometry_circles(files):
     out = d / "g.h5"
     _one_line_error(run("geometry", "circles", bad, "-o", out), "collinear")
     assert not out.exists()
+
+
+def test_spring_noise(files):
+    _, _, krec = files
+    r = run("spring", "noise", krec, "-e", "n2", "--spring", "Kj2", "--fixed", "Im2=0.013,Cm2=0.006,Fm2=0.67", "--json")
+    assert r.exit_code == 0, r.stderr
+    j = json.loads(r.stdout)
+    assert j["method"] == "spring.noise" and abs(j["params"]["Kj2"]["value"] / 1.722e6 - 1) < 0.01
+    _one_line_error(run("spring", "noise", krec, "-e", "n2", "--spring", "Kj2", "--fixed", "Im2"), "NAME=VALUE")

@@ -215,3 +215,22 @@ def test_stepped_sine_pipeline_to_spring_constant():
     assert abs(k["Kj1"] / 1223.0 - 1) < 0.01
     lo, hi = k.conf_int(0.999)[0]
     assert lo < 1223.0 < hi
+
+
+def test_noise_springs_through_regression_stage(kuka):
+    """The noise path runs a stage of flexid.identify.regression (motor eq. 9.4-9.5, friction and inertia known)."""
+    from flexid.data import Recording
+    from flexid.identify.springs import fit_noise_springs
+
+    p = kuka.params
+    exps = [simulate_experiment(kuka, "random", seed=1, excited=["torque2"], name="n2", duration=15.0),
+            simulate_experiment(kuka, "random", seed=2, excited=["torque3"], name="n3", duration=15.0)]
+    rec = Recording(exps, "synthetic", kuka.name, None, kuka.nominal(), {})
+    fixed = {k: getattr(p, k) for k in ("Im2", "Im3", "Cm2", "Cm3", "Fm2", "Fm3")}
+    r = fit_noise_springs(rec, experiments=["n2", "n3"], springs=("Kj2", "Kj3"), fixed=fixed)
+    assert r.method == "spring.noise" and r.names == ("Kj2", "Kj3") and r.units == ("N*m/rad",) * 2
+    assert abs(r["Kj2"] / KJ2 - 1) < 0.01 and abs(r["Kj3"] / KJ3 - 1) < 0.01
+    assert r.stages[0].method == "regress.stage"
+    cmp = compare_springs([r, Result(method="spring.stepped_sine", names=("Kj2", "Kj3"), values=[KJ2, KJ3],
+                                     units=("N*m/rad",) * 2, stderr=[0.01e6, 0.005e6])])
+    assert cmp.diagnostics["verdict"]["Kj3"].startswith("consistent")
