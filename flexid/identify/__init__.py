@@ -24,3 +24,13 @@ __all__ += ["detect_rundown", "fit_breakaway", "fit_friction_map", "fit_rundown"
             "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_noise_springs", "fit_quasi_static_springs",
             "fit_spring_frequencies", "fit_static_springs", "frequency_from_result", "kuka_load_torques",
             "predict_frequencies", "table_9_4_measurements"]
+
+# staged regressor identification (issue 5)
+from flexid.identify.regression import (IdentifiabilityReport, Job, Processing, RegressionResult,  # noqa: E402
+                                        RegressorModel, Selection, StageConfig, StageResult, build_regressor,
+                                        identifiability, load_job, regress, run_job, run_stage)
+from flexid.identify.regression.templates import template as regression_template  # noqa: E402
+
+__all__ += ["IdentifiabilityReport", "Job", "Processing", "RegressionResult", "RegressorModel", "Selection",
+            "StageConfig", "StageResult", "build_regressor", "identifiability", "load_job", "regress", "run_job",
+            "run_stage", "regression_template"]

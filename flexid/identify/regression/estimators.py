@@ -224,10 +224,10 @@ def _constrained(A: np.ndarray, b: np.ndarray, names: list[str], lower: Mapping[
         raise IdentificationError(f"{context}: constrained least squares failed (status {prob.status})")
     theta = np.asarray(z.value, float) / s
     active = []
+    zs = np.asarray(z.value, float)
+    tol = 1e-6 * max(float(np.linalg.norm(zs)), 1e-300)
     for j, nm in enumerate(names):
-        scale = max(abs(theta[j]), 1e-12)
-        if nm in lower and lower[nm] is not None and abs(theta[j] - lower[nm]) <= 1e-6 * max(scale, abs(lower[nm])):
-            active.append(nm)
-        elif nm in upper and upper[nm] is not None and abs(theta[j] - upper[nm]) <= 1e-6 * max(scale, abs(upper[nm])):
-            active.append(nm)
+        for bnd in (lower.get(nm), upper.get(nm)):
+            if bnd is not None and abs(zs[j] - bnd * s[j]) <= tol and nm not in active:
+                active.append(nm)
     return theta, tuple(active)

@@ -1,0 +1,66 @@
+"""``flexid regress``: staged regressor identification of nonlinear robot models (thesis 8.3, 9.4.1)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from cli import common
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("regress")
+    def regress_cmd(
+        job: Optional[Path] = typer.Argument(None, help="A TOML job file ([job], [[stage]] tables)."),
+        template: Optional[str] = typer.Option(None, "--template", "-t",
+                                               help="Write the built-in job of a plant: two-link-flexible-joint, "
+                                                    "kuka-ir161, scara-s600 (or two-link, kuka, scara)."),
+        data: Optional[Path] = typer.Option(None, "--data", "-d",
+                                            help="Recording to bind the template to / to run the job on "
+                                                 "(default: the job's [job] data, or the plant's embedded dataset)."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out-file",
+                                           help="Result file (.h5) when running a job; the job file (.toml) "
+                                                "with --template (default: print it)."),
+    ) -> None:
+        """Run a staged regression job, or write a template job bound to a recording."""
+        with common.run():
+            from flexid.data import read
+
+            if template is not None:
+                if job is not None:
+                    common.fail("regress: give either a JOB file or --template, not both")
+                from flexid.identify.regression.templates import template as make_template
+
+                j = make_template(template, str(data) if data else None)
+                text = j.to_toml()
+                if out is None:
+                    typer.echo(text, nl=False)
+                else:
+                    common.check_output(out, [data] if data else [])
+                    from flexid.data.io import atomic_path
+
+                    with atomic_path(out) as tmp:
+                        Path(tmp).write_text(text)
+                    typer.echo(f"written: {out}", err=json_out)
+                return
+            if job is None:
+                common.fail("regress: give a JOB.toml file or --template NAME (see flexid regress --help)")
+            from flexid.identify.regression import load_job, run_job
+
+            j = load_job(job)
+            src = data or (Path(j.data) if j.data else None)
+            if src is None:
+                common.fail(f"regress: {job}: [job] names no data file; pass --data FILE.h5")
+            common.check_output(out, [src, job])
+            rec = read(src)
+            import warnings
+
+            from flexid.errors import FlexidWarning
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", FlexidWarning)
+                res = run_job(j, rec)
+            common.emit(res, json_out=json_out, output=out)
