@@ -16,6 +16,11 @@ theta_m2, q1, q2``, all link side of the gearbox; inputs the joint motor torques
     The link angle ``q_e`` is the plant's link coordinate (the paper's co-simulation
     has it too); the identified ``k^, xi^`` act through the deflection the motor is
     asked to produce, so their errors reach the link torque as ``(k + p xi)/(k^ + p xi^)``.
+    ``link="estimated"`` is the literal reading of eq. 7: ``q_e = theta_m - Delta q_e``
+    with the deflection estimated from the motor-side elastic torque (held torque minus
+    friction and rotor inertia, one sample late). At 1 kHz with flexid's rotor inertia
+    it is stable only for slow gains (t_r5% >= about 0.5 s; refused below by the
+    sampled-loop check), so Tables 4 and 5 use the measured link angle.
 ``rigid-ct`` (fig. 13)
     Computed torque of the rigid model on the *motor-side* angles (the encoders are
     before the transmission): ``Gamma_m = (A^(theta_m) + Jm^) U + C^ theta_m' + F^``.
@@ -196,8 +201,8 @@ class ScaraGains:
 def fmt_gain(g) -> str:
     """``4441`` or ``5905/1366`` (per axis)."""
     if isinstance(g, (tuple, list, np.ndarray)):
-        return "/".join(f"{float(x):.4g}" for x in g)
-    return f"{float(g):.4g}"
+        return "/".join(f"{float(x):.6g}" for x in g)
+    return f"{float(g):.6g}"
 
 
 def gains_eq9(t_r: float, law: str = "mbc") -> ScaraGains:
@@ -240,7 +245,7 @@ class ScaraController:
     trajectory: PolyTrajectory
     friction: bool = True
     v_rest: float = 1e-4
-    servo_wn: float = 0.0
+    link: str = "measured"
     servo_kpm: np.ndarray = field(default_factory=lambda: np.zeros(2))
     servo_kdm: np.ndarray = field(default_factory=lambda: np.zeros(2))
     spectral_radius: float = float("nan")
@@ -267,14 +272,44 @@ class ScaraController:
 
     def reset(self) -> None:
         self._delta = None  # deflection filter state [rad]
+        self._est = None  # link estimator: [delta_hat(2), u_prev(2), th_prev(2), thd_prev(2), ge_prev(2)]
 
     @property
     def state(self) -> np.ndarray:
-        return np.zeros(2) if self._delta is None else self._delta.copy()
+        d = np.zeros(2) if self._delta is None else self._delta
+        if self.link == "estimated":
+            return np.concatenate([d, np.zeros(10) if self._est is None else self._est])
+        return d.copy()
 
     @state.setter
     def state(self, v: np.ndarray) -> None:
-        self._delta = np.array(v, float)
+        v = np.array(v, float)
+        self._delta = v[:2].copy()
+        if self.link == "estimated":
+            self._est = v[2:12].copy()
+
+    def _link_estimate(self, th: np.ndarray, thd: np.ndarray):
+        """Eq. 7: q_e = theta_m - Delta q_e, Delta q_e = Gamma_e / (k^ + p xi^), Gamma_e from the motor side.
+
+        Gamma_e over the last interval = held torque - Fv^ (mean rotor speed) - Jm^ (mean rotor
+        acceleration) - dry friction (its sign from the motion; a rotor that did not move is
+        assumed to hold Gamma_e within Fs^ of its previous value).
+        """
+        if self._est is None:
+            self._est = np.concatenate([np.zeros(2), np.zeros(2), th, thd, np.zeros(2)])
+            return th.copy(), thd.copy()
+        T = 1.0 / self.fs
+        dh, up, thp, thdp, gep = (self._est[i:i + 2] for i in range(0, 10, 2))
+        dth = th - thp
+        ge = up - self._fv * dth / T - self._jm * (thd - thdp) / T
+        if self.friction:
+            moved = (np.abs(dth) > 0) | (thd != 0) | (thdp != 0)
+            fr = np.where(moved, self._fs * np.sign(dth), np.clip(ge - gep, -self._fs, self._fs))
+            ge = ge - fr
+        dh = self._a * dh + (1.0 - self._a) * ge / self._k
+        ddh = np.where(self._c > 0, (ge - self._k * dh) / np.where(self._c > 0, self._c, 1.0), 0.0)
+        self._est = np.concatenate([dh, up, th, thd, ge])
+        return th - dh, thd - ddh
 
     def desired(self, t: float):
         tr = self.trajectory
@@ -293,7 +328,10 @@ class ScaraController:
         pl = self._plant
         fv = self._fv * thd if self.friction else np.zeros(2)
         if self.law == "mbc":
-            qe, qed = q[2:], qd[2:]
+            if self.link == "estimated":
+                qe, qed = self._link_estimate(th, thd)
+            else:
+                qe, qed = q[2:], qd[2:]
             U = ad_d + g.kp * (qd_d - qe) + g.kd * (vd_d - qed)
             tau = pl.link_mass_matrix(float(qe[1])) @ U + pl.coriolis(float(qe[1]), float(qed[0]), float(qed[1]))
             # eq. 7: Delta q_e = Gamma / (k + p xi), ZOH-exact first order
@@ -305,7 +343,10 @@ class ScaraController:
             th_ref = qe + self._delta
             thd_ref = qed + ddelta
             servo = self.servo_kpm * (th_ref - th) + self.servo_kdm * (thd_ref - thd)
-            return tau + self._jm * U + fv + self._coulomb(thd, servo) + servo
+            out = tau + self._jm * U + fv + self._coulomb(thd, servo) + servo
+            if self._est is not None:
+                self._est[2:4] = out
+            return out
         e, ed = qd_d - th, vd_d - thd
         if self.law == "rigid-ct":
             U = ad_d + g.kp * e + g.kd * ed
@@ -351,10 +392,13 @@ def closed_loop_spectral_radius(ctrl: ScaraController, plant: ScaraS600, *, subs
     c0 = dataclasses.replace(ctrl, friction=False)
     pl = ScaraS600(dataclasses.replace(plant.params, Fs1=0.0, Fs2=0.0))
     tau0 = np.zeros(2)
-    x0 = np.concatenate([qf, qf, np.zeros(4), tau0 / c0._k])  # theta_m, q, velocities, deflection
+    xc = np.zeros(12 if ctrl.link == "estimated" else 2)
+    if ctrl.link == "estimated":
+        xc[6:8] = qf
+    x0 = np.concatenate([qf, qf, np.zeros(4), xc])  # theta_m, q, velocities, controller state
 
     def step(x):
-        c0.state = x[8:10]
+        c0.state = x[8:]
         q, qd = x[:4].copy(), x[4:8].copy()
         u = c0(0, t_end, q, qd)
         q1, qd1 = _rk4_sample(pl, q, qd, u, T, substeps)
@@ -363,19 +407,26 @@ def closed_loop_spectral_radius(ctrl: ScaraController, plant: ScaraS600, *, subs
     f0 = step(x0)
     n = x0.size
     J = np.empty((n, n))
-    scale = np.array([1.0] * 4 + [100.0] * 4 + [1.0] * 2) * eps
+    scale = np.array([1.0] * 4 + [100.0] * 4 + [1.0] * xc.size) * eps
+    if ctrl.link == "estimated":
+        scale[8 + 2:8 + 4] *= 1e4  # torques
+        scale[8 + 6:8 + 8] *= 100.0  # speeds
+        scale[8 + 8:8 + 10] *= 1e4
     for i in range(n):
         dx = np.zeros(n)
         dx[i] = scale[i]
         J[:, i] = (step(x0 + dx) - step(x0 - dx)) / (2 * scale[i])
     if ctrl.law != "mbc":  # the filter state is unused: drop it (eigenvalue of the a-factor otherwise)
         J = J[:8, :8]
+    elif ctrl.link == "estimated":  # keep the states the loop uses
+        J = J[np.ix_(list(range(10)) + list(range(10, 20)), list(range(10)) + list(range(10, 20)))]
     return float(np.max(np.abs(np.linalg.eigvals(J))))
 
 
 def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0,
                  trajectory: PolyTrajectory | None = None, plant: ScaraS600 | None = None,
-                 check: bool = True, margin: float = 0.999, ff_per_axis: bool = True) -> ScaraController:
+                 check: bool = True, margin: float = 0.999, ff_per_axis: bool = True,
+                 link: str = "measured") -> ScaraController:
     """Design one SCARA law at a chosen t_r5%.
 
     Parameters
@@ -412,7 +463,9 @@ def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0
     else:
         gains = gains_eq9(t_r, law)
     gains = dataclasses.replace(gains, law=law)
-    ctrl = ScaraController(law, gains, model, float(fs), trajectory or table3_trajectory())
+    if link not in ("measured", "estimated"):
+        raise OptionError(f"scara control: link must be 'measured' or 'estimated', got {link!r}")
+    ctrl = ScaraController(law, gains, model, float(fs), trajectory or table3_trajectory(), link=link)
     if check:
         rho = closed_loop_spectral_radius(ctrl, plant if plant is not None else model.plant)
         ctrl.spectral_radius = rho

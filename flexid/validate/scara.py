@@ -353,6 +353,8 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
     step = SENSITIVITY_STEPS[parameter] if step is None else float(step)
     if not (step > 0):
         raise OptionError(f"scara sensitivity: step must be > 0, got {step}")
+    if sign * step * steps <= -1.0:
+        raise OptionError(f"scara sensitivity: {steps} steps of {-step * 100:g} % would make {parameter} <= 0")
     model = scara_model(params)
     plant = plant if plant is not None else ScaraS600(model.params)
     if t_r0 is None:

@@ -119,3 +119,11 @@ def test_sensitivity_one_step_runs():
     r = sensitivity("inertia", 1, t_r0=0.0143, workers=1)
     rows = r.tables["table5"].rows
     assert len(rows) == 2 and rows[0][0] == "no" and rows[0][1] is True
+
+
+def test_literal_eq7_link_estimate_refused_at_paper_gains():
+    # link angle estimated from the motor-side elastic torque (eq. 7): unstable at 1 kHz at the paper's t_r5%
+    with pytest.raises(OptionError, match="unstable at the control rate"):
+        design_scara("mbc", 0.0143, link="estimated")
+    with pytest.raises(OptionError, match="link must be"):
+        design_scara("mbc", 0.0143, link="observer")
