@@ -483,6 +483,10 @@ class LinearRuntime:
         self.u_last = 0.0
 
     # state for linearisation: [x~ (n1), theta_prev, Ti]
+    def equilibrium_state(self) -> np.ndarray:
+        """Internal state at rest on the final position (for linearising the loop)."""
+        return np.concatenate([np.zeros(self.n1), [self.theta_final]])
+
     def get_state(self) -> np.ndarray:
         return np.concatenate([self.xt, [self.th_prev if self.th_prev is not None else 0.0]])
 

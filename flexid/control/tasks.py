@@ -113,7 +113,7 @@ _DIR = np.array([-0.60, 0.80])
 
 
 def two_link_line_task(*, p0: tuple[float, float] = _P0, p1: tuple[float, float] | None = None,
-                       T: float = 1.0, settle: float = 2.0, order: int = 9, elbow: int = 1) -> Task:
+                       T: float = 1.0, settle: float = 3.0, order: int = 9, elbow: int = 1) -> Task:
     """Thesis 8.5: 0.858 m straight line in 1.0 s (order 9), tip tolerance 2 mm."""
     if p1 is None:
         p1 = tuple(float(v) for v in np.asarray(p0) + 0.858 * _DIR)
@@ -185,11 +185,12 @@ def check_workspace(task: Task, l1: float, l2: float, *, margin: float = 0.005) 
                           f"(l1 = {l1} m, l2 = {l2} m, margin {margin} m to the singular boundary)")
 
 
-def link_reference(task: Task, l1: float, l2: float, dt: float, n_samples: int) -> LinkReference:
+def link_reference(task: Task, l1: float, l2: float, dt: float, n_samples: int, *, t0: float = 0.0) -> LinkReference:
     """Link angles and their derivatives 0..4 for a ``line`` task (inverse kinematics, App. C).
 
     The angles are computed on a fine grid (1 kHz or finer) and interpolated by a degree-9
-    spline, whose derivatives give velocity to snap; after ``T`` the arm rests.
+    spline, whose derivatives give velocity to snap; after ``T`` the arm rests. The grid
+    is ``t0 + k dt`` (``t0 = dt/2`` gives the mid-sample values a zero-order hold needs).
     """
     from scipy.interpolate import make_interp_spline
 
@@ -202,7 +203,7 @@ def link_reference(task: Task, l1: float, l2: float, dt: float, n_samples: int) 
     p = prof.position(tf)
     t1, t2 = _ik(task, l1, l2, p[:, 0], p[:, 1])
     spl = make_interp_spline(tf, np.vstack([t1, t2]).T, k=9)
-    t = np.arange(n_samples) * dt
+    t = t0 + np.arange(n_samples) * dt
     tc = np.clip(t, 0.0, task.T)
     theta = np.empty((5, 2, n_samples))
     for j in range(5):

@@ -120,12 +120,7 @@ def closed_loop_poles(ctrl: Controller, plant: Plant, task: Task | str, *, eps: 
         q_eq = plant.equilibrium([task.end[0]]).q
     n = plant.n
     kf = rt.N - 1
-    # controller internal state at the equilibrium: let it converge on constant measurements
-    rt.reset()
-    y0 = measure_outputs(plant, q_eq, np.zeros(n), rt.signals, quantise=False)
-    for _ in range(400):
-        u_eq = rt.step(kf, y0, linear=True)
-    c0 = rt.get_state()
+    c0 = rt.equilibrium_state()
     fs = 1.0 / ctrl.dt
 
     def one(x: np.ndarray) -> np.ndarray:
@@ -147,7 +142,7 @@ def closed_loop_poles(ctrl: Controller, plant: Plant, task: Task | str, *, eps: 
         xm = x0.copy()
         xm[i] -= h
         J[:, i] = (one(xp) - one(xm)) / (2 * h)
-    del f0, u_eq
+    del f0
     return np.linalg.eigvals(J)
 
 

@@ -1,0 +1,83 @@
+"""``flexid design``: controller design from an identified model file (thesis 3.4-3.5, 4, 6.4, 8.4)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from cli import common
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("design")
+    def design_cmd(
+        model: Path = typer.Argument(..., help="Model/result file: an ARX series (H1+H2) model, or a parameter "
+                                               "(regression) result."),
+        h2: Optional[Path] = typer.Argument(None, help="H2 (strain -> theta_m) model file when MODEL is H1."),
+        method: str = typer.Option(..., "--method", "-m",
+                                   help="pole-placement | lqr | decoupling | rigid-decoupling."),
+        f_dominant: Optional[float] = typer.Option(None, "--f-dominant", help="Replacing pole frequency [Hz] (linear)."),
+        f_estimator: Optional[float] = typer.Option(None, "--f-estimator", help="Estimator bandwidth [Hz] (linear)."),
+        tip: Optional[str] = typer.Option(None, "--tip", help="Static tip relation a_p1,a_p2 (eq. 6.6) [m, m/rad]."),
+        tip_from: Optional[Path] = typer.Option(None, "--tip-from",
+                                                help="Recording with strain, theta_m, y_tip to fit a_p1, a_p2."),
+        experiment: Optional[str] = typer.Option(None, "--experiment", "-e", help="Experiment of --tip-from."),
+        task: Optional[str] = typer.Option(None, "--task", help="Task for the decoupling gains (two-link-line)."),
+        fill_defaults: Optional[str] = typer.Option(None, "--fill-defaults",
+                                                    help="Parameters to take from the plant defaults, e.g. l1,l2."),
+        no_integral: bool = typer.Option(False, "--no-integral", help="No integral action near the target."),
+        no_phasing: bool = typer.Option(False, "--no-phasing", help="No phasing out of the feedback."),
+        json_out: bool = typer.Option(False, "--json", help="Print the controller as JSON."),
+        out: Path = typer.Option(..., "-o", "--out-file", help="Controller file to write (.h5)."),
+    ) -> None:
+        """Design a controller from an identified model and write the controller file."""
+        with common.run():
+            from flexid.control.design import design
+
+            common.check_output(out, [model] + ([h2] if h2 else []))
+            opts: dict = {}
+            if method in ("pole-placement", "lqr"):
+                if f_dominant is not None:
+                    opts["f_dominant"] = f_dominant
+                if f_estimator is not None:
+                    opts["f_estimator"] = f_estimator
+                if tip and tip_from:
+                    common.fail("--tip and --tip-from: give one of them")
+                if tip:
+                    vals = common.parse_floats(tip, "--tip")
+                    if len(vals) != 2:
+                        common.fail(f"--tip: expected two numbers a_p1,a_p2, got {tip!r}")
+                    opts["tip"] = (vals[0], vals[1])
+                if tip_from:
+                    from flexid.control.linear import fit_tip_relation
+                    from flexid.data import read
+
+                    rec = read(tip_from)
+                    if experiment is None:
+                        common.fail("--tip-from needs --experiment NAME")
+                    if experiment not in rec.experiments:
+                        common.fail(f"--experiment: {tip_from} has no experiment '{experiment}' "
+                                    f"(has: {', '.join(rec.experiments)})")
+                    opts["tip"] = fit_tip_relation(rec.experiments[experiment])
+            else:
+                for flag, val in (("--f-dominant", f_dominant), ("--f-estimator", f_estimator), ("--tip", tip),
+                                  ("--tip-from", tip_from)):
+                    if val is not None:
+                        common.fail(f"{flag}: only for --method pole-placement or lqr")
+                if task:
+                    opts["task"] = task
+                if fill_defaults is not None:
+                    opts["fill_defaults"] = tuple(x for x in fill_defaults.replace(" ", "").split(",") if x)
+            if no_integral:
+                opts["integral"] = False
+            if no_phasing:
+                opts["phasing"] = False
+            ctrl = design(str(model), method=method, h2=str(h2) if h2 else None, **opts)
+            ctrl.save(out)
+            if json_out:
+                common.print_json(ctrl.to_dict())
+            else:
+                typer.echo(ctrl.summary().text)
+                typer.echo(f"written: {out}")

@@ -1,0 +1,85 @@
+"""``flexid validate`` (closed loop on a simulated plant) and ``flexid validate-model`` (model on data)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from cli import common
+
+
+def _plant_params(path: Path, plant_name: str):
+    import dataclasses
+    import json
+
+    from flexid.plants.base import get_plant
+
+    base = get_plant(plant_name)
+    fields = {f.name for f in dataclasses.fields(base.params)}
+    if path.suffix.lower() == ".json":
+        try:
+            vals = json.loads(path.read_text())
+        except ValueError as e:
+            common.fail(f"--plant-params {path}: not valid JSON ({e})")
+        if not isinstance(vals, dict):
+            common.fail(f"--plant-params {path}: expected a JSON object {{name: value}}")
+    else:
+        from flexid.results import Result
+
+        r = Result.load(path)
+        vals = {n: r[n] for n in r.names if n in fields}
+    bad = sorted(set(vals) - fields)
+    if bad:
+        common.fail(f"--plant-params {path}: unknown parameter(s) {bad} for plant '{plant_name}' "
+                    f"(has: {', '.join(sorted(fields))})")
+    return get_plant(plant_name, **{k: float(v) for k, v in vals.items()})
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("validate")
+    def validate_cmd(
+        controller: Path = typer.Argument(..., help="Controller file written by flexid design."),
+        plant: str = typer.Option(..., "--plant", help="Simulated plant, e.g. one-link-beam."),
+        plant_params: Optional[Path] = typer.Option(None, "--plant-params",
+                                                    help="Perturbed plant parameters: JSON {name: value} or a "
+                                                         "result file."),
+        task: str = typer.Option(..., "--task", help="one-link-6.4.3 | two-link-line."),
+        no_quantise: bool = typer.Option(False, "--no-quantise", help="Do not quantise the measurements."),
+        json_out: bool = typer.Option(False, "--json", help="Print the validation result as JSON."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out-file", help="Write the validation result (.h5)."),
+    ) -> None:
+        """Simulate the closed loop on a plant doing a task; report tracking, settling and stability metrics."""
+        with common.run():
+            from flexid.control.controller import Controller
+            from flexid.plants.base import get_plant
+            from flexid.validate import simulate_closed_loop
+
+            common.check_output(out, [controller])
+            ctrl = Controller.load(controller)
+            p = _plant_params(plant_params, plant) if plant_params else get_plant(plant)
+            res = simulate_closed_loop(ctrl, p, task, quantise=not no_quantise)
+            common.emit(res, json_out=json_out, output=out)
+
+    @app.command("validate-model")
+    def validate_model_cmd(
+        model: Path = typer.Argument(..., help="Model file (ARX / stepped-sine / series)."),
+        data: Path = typer.Option(..., "--data", help="Recording with the validation experiment."),
+        experiment: str = typer.Option(..., "--experiment", "-e", help="Experiment name."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out-file", help="Write the result (.h5)."),
+    ) -> None:
+        """Simulate the model with the recorded input; simulation fit and residual tests."""
+        with common.run():
+            from flexid.control.design import load_model
+            from flexid.data import read
+            from flexid.validate import validate_model
+
+            common.check_output(out, [model, data])
+            m = load_model(model)
+            rec = read(data)
+            if experiment not in rec.experiments:
+                common.fail(f"--experiment: {data} has no experiment '{experiment}' (has: {', '.join(rec.experiments)})")
+            res = validate_model(m, rec.experiments[experiment], recording=rec)
+            common.emit(res, json_out=json_out, output=out)

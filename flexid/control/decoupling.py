@@ -1,0 +1,522 @@
+"""Generalized nonlinear decoupling for the two-link robot with a flexible joint (thesis ch. 4, 8.4-8.5).
+
+The model of eq. 8.7 in the coordinates ``q = [theta_m1, theta_l2, q_j1]`` (actuated
+``q0 = [theta_m1, theta_l2]``, flexible ``qf = [q_j1]``, ``theta_l1 = theta_m1 + q_j1``):
+
+    M(theta_l2) q'' + F(x) = [T1, T2, 0]^T,     W = M^-1 = [[W11, W12], [W12^T, W22]]
+
+is built from the identified parameters (``Im1, Cm1, Kj1, A1, A2, Ac, Cm2`` and the
+Coulomb levels ``Fm1, Fm2``) through the plant's own equations of motion
+(:class:`flexid.plants.TwoLinkFlexibleJoint` instantiated with the *identified* values, so
+the law never sees the simulated plant's truth). Control law (eq. 4.12-4.15, 8.8-8.10):
+
+    T = T_ff + W11^-1(theta_l2d) T_fb,       T_fb = -K (x^ - x_d)
+    T_ff = F0(x_d) + W11^-1 W12 Ff(x_d) + W11^-1 q0''_d
+
+* ``K`` (2 x 6) by pole placement on the model linearised at the final position
+  (eq. 4.16-4.20), zero-order-hold discretised; default continuous poles of 8.4.2
+  ``-2 pi [1.91, 2.33, 2.75 (1 +- i), 3.18 (1 +- i)]`` rad/s;
+* the feedforward uses the desired motion at the middle of each sample interval (the
+  torque is held over it; at the sample instant it would lag by half a sample);
+* desired states (5.4.2, 8.4.2): link angles, velocities, accelerations by inverse
+  kinematics of the Cartesian line (order-9 profile), ``q_j1d`` from the link equation
+  (8.3) with the desired motion, ``theta_m1d = theta_l1d - q_j1d``, derivatives by
+  central differences on a 10x finer grid;
+* state estimation (8.4.1): nonlinear current estimator - measurement update with a
+  constant gain ``L`` (pole placement at ``-2 pi [10, 10, 10 (1 +- i), 15 (1 +- i)]`` on the
+  linearised, discretised model at the final position), time update by integrating the
+  nonlinear model over one sample (one RK4 step here; the thesis used a first-order rule)
+  with the law's torque *before* friction compensation (the compensation cancels the
+  plant friction the model leaves out);
+* Coulomb compensation at 90 % with a velocity dead band (eq. 8.11), through
+  :func:`flexid.control.friction_compensation.coulomb_compensation`, on the estimated
+  motor velocities;
+* integral action near the target and phasing out of the feedback once the reference
+  has stopped (8.4.3, eq. 3.27-3.29), on the motor positions.
+
+Baseline (8.5.1, eq. 8.13): rigid nonlinear decoupling - the rigid model
+``M11 theta'' + F_r = T`` with ``theta_m1`` taken for ``theta_l1``, computed torque
+``T = F_r(theta_d) + M11(theta_l2d) (theta''_d - Kp e - Kd e')`` at 1.5 Hz (critically
+damped), velocities from a double-integrator current estimator per axis (poles at
+15 Hz); no friction compensation, integral action or phasing out (the thesis' baseline).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from flexid.control.controller import Controller, DesignError
+from flexid.control.linear import current_estimator_gain
+from flexid.control.tasks import Task, check_workspace, get_task, link_reference
+from flexid.errors import OptionError
+from flexid.results import InputRef, Result
+
+__all__ = ["TWO_LINK_PARAMS", "FlexibleJointModel", "params_from_result", "design_decoupling",
+           "DecouplingRuntime", "desired_states", "DEFAULT_POLES_HZ", "DEFAULT_ESTIMATOR_POLES_HZ"]
+
+#: dynamic parameters a regression result must provide (thesis Table 8.1)
+TWO_LINK_PARAMS = ("Im1", "Cm1", "Fm1", "Kj1", "A1", "A2", "Ac", "Cm2", "Fm2")
+#: 8.4.2 controller poles, as (frequency [Hz], damping); pairs where damping < 1
+DEFAULT_POLES_HZ = ((1.91, 1.0), (2.33, 1.0), (2.75 * math.sqrt(2), 1 / math.sqrt(2)),
+                    (3.18 * math.sqrt(2), 1 / math.sqrt(2)))
+#: 8.4.1 estimator poles
+DEFAULT_ESTIMATOR_POLES_HZ = ((10.0, 1.0), (10.0, 1.0), (10.0 * math.sqrt(2), 1 / math.sqrt(2)),
+                              (15.0 * math.sqrt(2), 1 / math.sqrt(2)))
+_P = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])  # q_old = P q_new
+
+
+def _s_poles(spec: Sequence[tuple[float, float]]) -> np.ndarray:
+    out: list[complex] = []
+    for f, z in spec:
+        w = 2 * np.pi * f
+        if z >= 1.0:
+            out.append(complex(-w))
+        else:
+            wd = w * math.sqrt(1 - z * z)
+            out += [complex(-z * w, wd), complex(-z * w, -wd)]
+    return np.array(out)
+
+
+def params_from_result(result: Result, plant: str = "two-link-flexible-joint", *,
+                       fill_defaults: Sequence[str] = ("l1", "l2")) -> tuple[Any, list[str]]:
+    """Plant parameter set from a result whose ``names`` cover the dynamic parameters.
+
+    Parameters missing from the result are taken from the plant defaults only if named
+    in ``fill_defaults`` (the geometry ``l1, l2`` by default: a dynamic regression does
+    not estimate it); the names filled are returned so they can be recorded.
+    """
+    from flexid.plants.base import get_plant
+
+    if not isinstance(result, Result):
+        raise DesignError(f"decoupling: needs a parameter result, got {type(result).__name__}")
+    cls = type(get_plant(plant))
+    fields = [f.name for f in dataclasses.fields(cls.params_type)]
+    have = set(result.names)
+    if not have & set(TWO_LINK_PARAMS):
+        kind = "a transfer function" if result.model is not None else f"parameters {', '.join(result.names) or 'none'}"
+        raise DesignError(f"decoupling: result '{result.name}' (method '{result.method}') holds {kind}, not the "
+                          f"plant parameters {', '.join(TWO_LINK_PARAMS)} of a regression result; use --method "
+                          f"pole-placement for an ARX model of the one-link beam")
+    values: dict[str, float] = {}
+    filled: list[str] = []
+    missing: list[str] = []
+    defaults = cls.params_type()
+    for f in fields:
+        if f in have:
+            values[f] = float(result[f])
+        elif f in fill_defaults:
+            values[f] = float(getattr(defaults, f))
+            filled.append(f)
+        else:
+            missing.append(f)
+    if missing:
+        raise DesignError(f"decoupling: result '{result.name}' has no parameter(s) {', '.join(missing)} "
+                          f"(has: {', '.join(result.names)}); pass fill_defaults={missing} to take the plant "
+                          f"defaults for them")
+    try:
+        cls(cls.params_type(**values))
+    except OptionError as e:
+        raise DesignError(f"decoupling: result '{result.name}' gives an invalid model: {e}") from None
+    return cls.params_type(**values), filled
+
+
+class FlexibleJointModel:
+    """The identified model in the coordinates of eq. 8.7 (``[theta_m1, theta_l2, q_j1]``)."""
+
+    def __init__(self, params: Any) -> None:
+        from flexid.plants.two_link import TwoLinkFlexibleJoint
+
+        self.params = params
+        self.robot = TwoLinkFlexibleJoint(params)
+
+    def M(self, q: np.ndarray) -> np.ndarray:
+        return _P.T @ self.robot.mass_matrix(_P @ q) @ _P
+
+    def W(self, q: np.ndarray) -> np.ndarray:
+        return np.linalg.inv(self.M(q))
+
+    def F(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Smooth forces (no Coulomb friction), shape (3,)."""
+        return _P.T @ self.robot.smooth_forces(_P @ q, _P @ qd)
+
+    def f(self, x: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """State derivative ``[q', W ([T, 0] - F)]``."""
+        q, qd = x[:3], x[3:]
+        rhs = np.array([T[0], T[1], 0.0]) - self.F(q, qd)
+        return np.concatenate([qd, np.linalg.solve(self.M(q), rhs)])
+
+    def rk4(self, x: np.ndarray, T: np.ndarray, dt: float) -> np.ndarray:
+        k1 = self.f(x, T)
+        k2 = self.f(x + 0.5 * dt * k1, T)
+        k3 = self.f(x + 0.5 * dt * k2, T)
+        k4 = self.f(x + dt * k3, T)
+        return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    def linearize(self, q: np.ndarray, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, B_fb, B_T)`` at rest at ``q``: eq. 4.20 input ``T_fb`` and the torque input."""
+        z = np.zeros(3)
+        Kq = np.zeros((3, 3))
+        Cq = np.zeros((3, 3))
+        for j in range(3):
+            d = np.zeros(3)
+            d[j] = eps
+            Kq[:, j] = (self.F(q + d, z) - self.F(q - d, z)) / (2 * eps)
+            Cq[:, j] = (self.F(q, d) - self.F(q, -d)) / (2 * eps)
+        W = self.W(q)
+        A = np.block([[np.zeros((3, 3)), np.eye(3)], [-W @ Kq, -W @ Cq]])
+        W11, W12 = W[:2, :2], W[:2, 2:]
+        Bfb = np.vstack([np.zeros((3, 2)), np.eye(2), W12.T @ np.linalg.inv(W11)])
+        BT = np.vstack([np.zeros((3, 2)), W[:, :2]])
+        return A, Bfb, BT
+
+
+def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.linalg import expm
+
+    n, m = B.shape
+    E = expm(np.block([[A, B], [np.zeros((m, n + m))]]) * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def _final_pose(task: Task, l1: float, l2: float) -> np.ndarray:
+    from flexid.control.tasks import _ik
+
+    t1, t2 = _ik(task, l1, l2, np.array([task.end[0]]), np.array([task.end[1]]))
+    return np.array([float(t1[0]), float(t2[0])])
+
+
+def desired_states(model: FlexibleJointModel, task: Task, dt: float, n_samples: int, *,
+                   t0: float = 0.0) -> dict[str, np.ndarray]:
+    """Desired states of the flexible model along a line task (5.4.2, 8.4.2).
+
+    Returns ``{"x": (6, N), "qdd0": (2, N), "theta": (5, 2, N) link derivatives, "tip": (2, N)}``.
+    """
+    p = model.params
+    sub = 10
+    ref = link_reference(task, p.l1, p.l2, dt / sub, (n_samples - 1) * sub + 1, t0=t0)
+    th, thd, thdd = ref.theta[0], ref.theta[1], ref.theta[2]
+    n = th.shape[1]
+    qj = np.empty(n)
+    for i in range(n):
+        qo = np.array([th[0, i], th[0, i], th[1, i]])
+        qdo = np.array([thd[0, i], thd[0, i], thd[1, i]])
+        qddo = np.array([thdd[0, i], thdd[0, i], thdd[1, i]])
+        M = model.robot.mass_matrix(qo)
+        h = model.robot.smooth_forces(qo, qdo)  # spring term is 0 with q_j1 = 0
+        qj[i] = -(M[1] @ qddo + h[1]) / p.Kj1
+    h_f = dt / sub
+    qjd = np.gradient(qj, h_f, edge_order=2)
+    qjdd = np.gradient(qjd, h_f, edge_order=2)
+    sl = slice(0, n, sub)
+    thm = th[0, sl] - qj[sl]
+    x = np.vstack([thm, th[1, sl], qj[sl], thd[0, sl] - qjd[sl], thd[1, sl], qjd[sl]])
+    qdd0 = np.vstack([thdd[0, sl] - qjdd[sl], thdd[1, sl]])
+    return {"x": x, "qdd0": qdd0, "theta": ref.theta[:, :, sl], "tip": ref.tip[:, sl]}
+
+
+def _feedforward(model: FlexibleJointModel, x: np.ndarray, qdd0: np.ndarray) -> np.ndarray:
+    N = x.shape[1]
+    T = np.empty((2, N))
+    for k in range(N):
+        q, qd = x[:3, k], x[3:, k]
+        W = model.W(q)
+        W11i = np.linalg.inv(W[:2, :2])
+        F = model.F(q, qd)
+        T[:, k] = F[:2] + W11i @ W[:2, 2:] @ F[2:] + W11i @ qdd0[:, k]
+    return T
+
+
+def _rigid_terms(p: Any, th: np.ndarray, thd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(M_r, F_r)`` of eq. 8.13 at one configuration."""
+    c, s = math.cos(th[1]), p.Ac * math.sin(th[1])
+    a11, a12 = p.A1 + 2 * p.Ac * c, p.A2 + p.Ac * c
+    M = np.array([[p.Im1 + a11, a12], [a12, p.A2]])
+    F = np.array([p.Cm1 * thd[0] - s * (2 * thd[0] * thd[1] + thd[1] ** 2), p.Cm2 * thd[1] + s * thd[0] ** 2])
+    return M, F
+
+
+def _check_torques(T: np.ndarray, limits: np.ndarray, task: Task, dt: float, who: str) -> None:
+    for j in range(T.shape[0]):
+        peak = float(np.max(np.abs(T[j])))
+        if peak > limits[j]:
+            k = int(np.argmax(np.abs(T[j])))
+            raise DesignError(f"{who}: task '{task.name}' needs {peak:.1f} N m on torque{j + 1} at t = {k * dt:.3f} s "
+                              f"(feedforward of the identified model), past the limit {limits[j]:g} N m; "
+                              f"slow the motion down (T = {task.T:g} s)")
+
+
+def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rigid: bool = False,
+                      plant: str = "two-link-flexible-joint", poles: Sequence[complex] | None = None,
+                      estimator_poles: Sequence[complex] | None = None, dt: float | None = None,
+                      f_rigid: float = 1.5, friction: bool = True, deadband: float = 0.02,
+                      fraction: float = 0.9, integral: bool = True, ki_hz: float = 1.0, delta_i: float = 5e-3,
+                      phasing: bool = True, delta_m: float = (2e-3) ** 2, phasing_on: str = "motor",
+                      fill_defaults: Sequence[str] = ("l1", "l2"), source: InputRef | None = None) -> Controller:
+    """Generalized nonlinear decoupling (or the rigid baseline) from a parameter result.
+
+    Parameters
+    ----------
+    result : Result
+        Any result whose ``names`` cover :data:`TWO_LINK_PARAMS` (a regression result).
+    task : Task or str
+        The motion; the gains come from the linearisation at its final position.
+    rigid : bool
+        The rigid nonlinear decoupling baseline (8.5.1) instead.
+    poles : sequence of complex, optional
+        Continuous closed-loop poles [rad/s] (6 for the flexible law, 4 for the rigid one).
+    estimator_poles : sequence of complex, optional
+        Continuous estimator poles [rad/s] (6; rigid: 2 per axis, shared).
+    dt : float, optional
+        Control sample time [s]; default the plant's (100 Hz, 8.3).
+    f_rigid : float
+        Rigid baseline bandwidth [Hz] (8.5.1: 1.5 Hz).
+    friction, deadband, fraction : bool, float, float
+        Coulomb compensation (eq. 8.11): dead band [rad/s] and compensated fraction.
+    integral, ki_hz, delta_i : bool, float, float
+        Integral action near the target: gain as a frequency [Hz] times the static
+        stiffness of the loop, zone [rad].
+    phasing, delta_m, phasing_on : bool, float, str
+        Phasing out when ``V < delta_m`` [rad^2]; ``V`` sums the squared errors of the
+        motor angles (``"motor"``, eq. 3.29) or of the link angles (``"link"``:
+        ``theta_l1 = theta_m1 + q_j1`` and ``theta_l2``).
+    fill_defaults : sequence of str
+        Parameters the result may lack, taken from the plant defaults (recorded).
+
+    Raises
+    ------
+    DesignError
+        Wrong result kind, missing parameters, poles that cannot be placed, a task past
+        the torque limits; OptionError for a task outside the workspace.
+    """
+    from scipy.signal import place_poles
+
+    from flexid.plants.base import get_plant
+
+    who = "rigid-decoupling" if rigid else "decoupling"
+    task = get_task(task)
+    if task.plant != plant or task.kind != "line":
+        raise DesignError(f"{who}: task '{task.name}' is not a Cartesian task of plant '{plant}'")
+    params, filled = params_from_result(result, plant, fill_defaults=fill_defaults)
+    model = FlexibleJointModel(params)
+    pl = get_plant(plant)
+    dt = 1.0 / pl.default_sample_rate() if dt is None else float(dt)
+    if not dt > 0:
+        raise OptionError(f"{who}: dt must be > 0 s, got {dt}")
+    if phasing_on not in ("link", "motor"):
+        raise OptionError(f"{who}: phasing_on must be 'link' or 'motor', got {phasing_on!r}")
+    check_workspace(task, params.l1, params.l2)
+    limits = np.array([pl.max_torque1, pl.max_torque2], float)
+    N = task.n_samples(dt)
+    ds = desired_states(model, task, dt, N)
+    pose = _final_pose(task, params.l1, params.l2)
+    q_f = np.array([pose[0], pose[1], 0.0])
+    settings: dict[str, Any] = {"task": task.to_dict(), "filled_from_defaults": list(filled),
+                                "friction": bool(friction), "deadband_rad_s": float(deadband),
+                                "fraction": float(fraction), "final_pose_rad": pose.tolist()}
+    arrays: dict[str, np.ndarray] = {}
+    if rigid:
+        T = np.empty((2, N))
+        th = ds["theta"]
+        for k in range(N):
+            M, F = _rigid_terms(params, th[0, :, k], th[1, :, k])
+            T[:, k] = F + M @ th[2, :, k]
+        _check_torques(T, limits, task, dt, who)
+        if poles is not None:
+            sp = np.asarray(poles, complex)
+            if sp.size != 2 or np.any(sp.real >= 0):
+                raise DesignError(f"{who}: poles {sp.tolist()} cannot be placed: give 2 stable continuous poles "
+                                  f"[rad/s] per axis")
+            kp, kd = float(np.real(sp[0] * sp[1])), float(np.real(-(sp[0] + sp[1])))
+        else:
+            w = 2 * np.pi * f_rigid
+            kp, kd = w * w, 2 * w
+        if not (kp > 0 and kd > 0):
+            raise DesignError(f"{who}: f_rigid must be > 0 Hz, got {f_rigid}")
+        Ad = np.array([[1.0, dt], [0.0, 1.0]])
+        ep = np.exp(_s_poles(((15.0, 1.0), (15.0, 1.0))) * dt) if estimator_poles is None else \
+            np.exp(np.asarray(estimator_poles, complex) * dt)
+        Le = current_estimator_gain(Ad, np.array([1.0, 0.0]), ep, f"{who} estimator")
+        arrays.update({"Kp": np.array([kp, kp]), "Kd": np.array([kd, kd]), "Le": Le})
+        settings.update({"f_rigid_hz": f_rigid, "integral": False, "phasing": False})
+        settings["friction"] = False
+        # closed loop on the rigid model: per axis s^2 + kd s + kp
+        s_cl = np.roots([1.0, kd, kp])
+        dpoles = np.exp(np.concatenate([s_cl, s_cl]) * dt)
+    else:
+        T = _feedforward(model, ds["x"], ds["qdd0"])
+        _check_torques(T, limits, task, dt, who)
+        A, Bfb, BT = model.linearize(q_f)
+        Ad, Bd = _zoh(A, Bfb, dt)
+        sp = _s_poles(DEFAULT_POLES_HZ) if poles is None else np.asarray(poles, complex)
+        if sp.size != 6 or np.any(sp.real >= 0):
+            raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: give 6 stable continuous "
+                              f"poles [rad/s] (real part < 0)")
+        zp = np.exp(sp * dt)
+        try:
+            K = place_poles(Ad, Bd, zp).gain_matrix
+        except ValueError as e:
+            raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: {e}") from None
+        dpoles = np.linalg.eigvals(Ad - Bd @ K)
+        if max(float(np.min(np.abs(dpoles - z))) for z in zp) > 1e-4:
+            raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed (the placement is "
+                              f"inaccurate: the linearised model is not controllable enough from the torques)")
+        Phi, Gam = _zoh(A, BT, dt)
+        se = _s_poles(DEFAULT_ESTIMATOR_POLES_HZ) if estimator_poles is None else np.asarray(estimator_poles, complex)
+        if se.size != 6 or np.any(se.real >= 0):
+            raise DesignError(f"{who}: estimator poles {np.round(se, 3).tolist()} cannot be placed: give 6 stable "
+                              f"continuous poles [rad/s]")
+        C = np.hstack([np.eye(3), np.zeros((3, 3))])
+        try:
+            L = place_poles(Phi.T, (C @ Phi).T, np.exp(se * dt)).gain_matrix.T
+        except ValueError as e:
+            raise DesignError(f"{who}: estimator poles cannot be placed: {e}") from None
+        W = model.W(q_f)
+        W11i = np.linalg.inv(W[:2, :2])
+        kstat = np.abs(np.diag(W11i @ K[:, :2]))
+        ki = kstat * 2 * np.pi * ki_hz
+        arrays.update({"K": K, "L": L, "Ad": Ad, "Bd": Bd, "ki": ki})
+        settings.update({"poles_rad_s": [[float(p.real), float(p.imag)] for p in sp],
+                         "estimator_poles_rad_s": [[float(p.real), float(p.imag)] for p in se],
+                         "integral": bool(integral), "ki_hz": ki_hz, "delta_i_rad": float(delta_i),
+                         "phasing": bool(phasing), "delta_m_rad2": float(delta_m), "phasing_on": phasing_on})
+    warnings = [f"parameters {', '.join(filled)} taken from the plant defaults"] if filled else []
+    src = source if source is not None else (result.inputs[0] if result.inputs else None)
+    return Controller(method=who, plant=plant, dt=dt, arrays=arrays, settings=settings,
+                      params={f.name: getattr(params, f.name) for f in dataclasses.fields(params)},
+                      source=src, design_poles=dpoles, warnings=tuple(warnings))
+
+
+class DecouplingRuntime:
+    """Sampled law of a decoupling controller on a line task (see the module docstring).
+
+    ``step(k, y)`` takes ``theta_m1``, ``theta_l2`` [rad] and ``q_j1`` [rad] (LVDT) and
+    returns ``[torque1, torque2]`` [N m].
+    """
+
+    def __init__(self, ctrl: Controller, task: Any, *, torque_limits: np.ndarray | None = None) -> None:
+        from flexid.plants.two_link import TwoLinkParams
+
+        task = get_task(task)
+        if task.kind != "line":
+            raise OptionError(f"controller '{ctrl.method}': task '{task.name}' is not a Cartesian line task")
+        self.ctrl, self.task, self.dt = ctrl, task, ctrl.dt
+        self.rigid = ctrl.method == "rigid-decoupling"
+        self.signals = ("theta_m1", "theta_l2") if self.rigid else ("theta_m1", "theta_l2", "q_j1")
+        self.p = TwoLinkParams(**dict(ctrl.params))
+        self.model = FlexibleJointModel(self.p)
+        self.N = task.n_samples(self.dt)
+        self.umax = np.array([200.0, 45.0]) if torque_limits is None else np.asarray(torque_limits, float)
+        ds = desired_states(self.model, task, self.dt, self.N)
+        # the torque is held over [t_k, t_k+1): feedforward from the mid-sample desired motion
+        dm = desired_states(self.model, task, self.dt, self.N, t0=0.5 * self.dt)
+        self.ds = ds
+        self.k_end = int(math.ceil(task.T / self.dt))
+        s = ctrl.settings
+        if self.rigid:
+            th = ds["theta"]
+            self.Mr = np.empty((self.N, 2, 2))
+            self.Fr = np.empty((2, self.N))
+            for k in range(self.N):
+                self.Mr[k], self.Fr[:, k] = _rigid_terms(self.p, th[0, :, k], th[1, :, k])
+            self.acc_ff = dm["theta"][2]
+            Mm = np.empty((self.N, 2, 2))
+            Fm = np.empty((2, self.N))
+            for k in range(self.N):
+                Mm[k], Fm[:, k] = _rigid_terms(self.p, dm["theta"][0, :, k], dm["theta"][1, :, k])
+            self.Tff_r = Fm + np.einsum("kij,jk->ik", Mm, self.acc_ff)
+            self.Kp, self.Kd, self.Le = ctrl.array("Kp"), ctrl.array("Kd"), ctrl.array("Le")
+        else:
+            self.Tff = _feedforward(self.model, dm["x"], dm["qdd0"])
+            self.W11i = np.empty((self.N, 2, 2))
+            for k in range(self.N):
+                W = self.model.W(ds["x"][:3, k])
+                self.W11i[k] = np.linalg.inv(W[:2, :2])
+            self.K, self.L, self.ki = ctrl.array("K"), ctrl.array("L"), ctrl.array("ki")
+        self.s = s
+        self.reset()
+
+    def reset(self) -> None:
+        x0 = self.ds["x"][:, 0].copy()
+        if self.rigid:
+            th = self.ds["theta"]
+            self.xr = np.array([[th[0, 0, 0], 0.0], [th[0, 1, 0], 0.0]])  # per axis [pos, vel] prediction
+            self.acc_prev = np.zeros(2)
+        else:
+            self.xt = x0
+        self.Ti = np.zeros(2)
+
+    def equilibrium_state(self) -> np.ndarray:
+        """Internal state at rest on the final desired state (for linearising the loop)."""
+        xf = self.ds["x"][:, -1]
+        if self.rigid:
+            th = self.ds["theta"][0, :, -1]
+            return np.array([th[0], 0.0, th[1], 0.0])
+        return xf.copy()
+
+    def get_state(self) -> np.ndarray:
+        return self.xr.ravel().copy() if self.rigid else self.xt.copy()
+
+    def set_state(self, v: np.ndarray) -> None:
+        if self.rigid:
+            self.xr = np.array(v, float).reshape(2, 2)
+        else:
+            self.xt = np.array(v, float)
+
+    def step(self, k: int, y: dict[str, float], *, linear: bool = False) -> np.ndarray:
+        kk = min(int(k), self.N - 1)
+        if self.rigid:
+            return self._step_rigid(kk, y, linear)
+        meas = np.array([y["theta_m1"], y["theta_l2"], y["q_j1"]], float)
+        xh = self.xt + self.L @ (meas - self.xt[:3])
+        xd = self.ds["x"][:, kk]
+        Tfb = -self.K @ (xh - xd)
+        fb = self.W11i[kk] @ Tfb
+        T = self.Tff[:, kk].copy()
+        Tc = np.zeros(2)
+        if not linear:
+            s = self.s
+            e = xd[:2] - meas[:2]
+            if kk >= self.k_end:
+                if s["integral"]:
+                    near = np.abs(e) < s["delta_i_rad"]
+                    self.Ti = self.Ti + near * self.ki * self.dt * e
+                if s["phasing"]:
+                    if s.get("phasing_on", "motor") == "link":
+                        el = np.array([xd[0] + xd[2] - meas[0] - meas[2], e[1]])
+                        V = float(el @ el)
+                    else:
+                        V = float(e @ e)
+                    if V < s["delta_m_rad2"]:
+                        fb = fb * (V / s["delta_m_rad2"])
+            if s["friction"]:
+                from flexid.control.friction_compensation import coulomb_compensation
+
+                Tc = coulomb_compensation(np.array([xh[3], xh[4]]), F=np.array([self.p.Fm1, self.p.Fm2]),
+                                          deadband=s["deadband_rad_s"], fraction=s["fraction"])
+        T = T + fb + self.Ti
+        u = T + Tc
+        if not linear:
+            u = np.clip(u, -self.umax, self.umax)
+        T_model = u - Tc
+        self.xt = self.model.rk4(xh, T_model, self.dt)
+        return u
+
+    def _step_rigid(self, kk: int, y: dict[str, float], linear: bool) -> np.ndarray:
+        meas = np.array([y["theta_m1"], y["theta_l2"]], float)
+        xh = self.xr + np.outer(meas - self.xr[:, 0], self.Le)
+        th = self.ds["theta"]
+        e = xh[:, 0] - th[0, :, kk]
+        ed = xh[:, 1] - th[1, :, kk]
+        fb = -self.Kp * e - self.Kd * ed
+        acc = th[2, :, kk] + fb
+        u = self.Tff_r[:, kk] + self.Mr[kk] @ fb
+        if not linear:
+            u = np.clip(u, -self.umax, self.umax)
+        dt = self.dt
+        # time update of the double-integrator estimator with the commanded acceleration
+        self.xr = np.column_stack([xh[:, 0] + dt * xh[:, 1] + 0.5 * dt * dt * acc, xh[:, 1] + dt * acc])
+        return u

@@ -1,0 +1,95 @@
+"""Model validation on recorded data: simulate the identified model with the recorded input.
+
+:func:`validate_model` runs the model's difference equation (``scipy.signal.lfilter``
+with the ascending ``z^-1`` coefficients) on the recorded input, compares the simulated
+with the recorded output and tests the residuals: the simulation fit
+``100 (1 - ||y - y_sim|| / ||y - mean y||)`` [%], the one-step-ahead fit, and the
+whiteness (autocorrelation) and independence (cross-correlation with the input) of the
+one-step residuals at the 99 % level over ``max_lag`` lags.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal as ss
+
+from flexid.errors import NotFoundError, OptionError
+from flexid.lti import TransferFunction
+from flexid.results import Result, input_ref
+
+__all__ = ["validate_model"]
+
+
+def _fit(y: np.ndarray, yh: np.ndarray) -> float:
+    d = np.linalg.norm(y - y.mean())
+    return float(100.0 * (1.0 - np.linalg.norm(y - yh) / d)) if d > 0 else float("nan")
+
+
+def _corr_test(a: np.ndarray, b: np.ndarray, max_lag: int, skip0: bool) -> tuple[float, int]:
+    a = a - a.mean()
+    b = b - b.mean()
+    n = a.size
+    den = np.sqrt((a @ a) * (b @ b)) or 1.0
+    lags = range(1 if skip0 else 0, max_lag + 1)
+    r = np.array([(a[k:] @ b[: n - k]) / den for k in lags])
+    bound = 2.576 / np.sqrt(n)
+    return float(np.max(np.abs(r))), int(np.sum(np.abs(r) > bound))
+
+
+def validate_model(model: Result | TransferFunction, experiment, *, input: str | None = None,
+                   output: str | None = None, max_lag: int = 25, recording=None) -> Result:
+    """Simulate ``model`` with the recorded input of ``experiment`` and compare with the output.
+
+    Parameters
+    ----------
+    model : Result or TransferFunction
+        A discrete transfer-function model (ARX, stepped-sine, series).
+    experiment : Experiment
+    input, output : str, optional
+        Signal names; default the model's ``input``/``output`` names.
+
+    Returns
+    -------
+    Result
+        ``method = "validate.model"``; ``fit``: ``simulation_fit_pct``, ``one_step_fit_pct``,
+        ``residual_rms``; ``diagnostics``: residual auto/cross-correlation maxima and the
+        number of lags outside the 99 % band; ``arrays``: ``y``, ``y_sim``, ``residual``.
+    """
+    tf = model.model if isinstance(model, Result) else model
+    if not isinstance(tf, TransferFunction) or tf.dt is None:
+        name = model.name if isinstance(model, Result) else type(model).__name__
+        raise OptionError(f"validate-model: '{name}' holds no discrete transfer function (a parameter result "
+                          f"is validated by simulating the plant, not here)")
+    u_name = input or tf.input
+    y_name = output or tf.output
+    for nm in (u_name, y_name):
+        if nm not in experiment.signals:
+            raise NotFoundError(f"validate-model: experiment '{experiment.name}' has no signal '{nm}' "
+                                f"(has: {', '.join(experiment.signals)})")
+    if experiment.sample_rate and abs(1.0 / experiment.sample_rate - tf.dt) > 1e-9 * tf.dt:
+        raise OptionError(f"validate-model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
+                          f"Hz, the model at {1.0 / tf.dt:g} Hz")
+    u = np.asarray(experiment.signals[u_name].values, float)
+    y = np.asarray(experiment.signals[y_name].values, float)
+    num, den = tf.num, tf.den
+    # simulation from rest, offset-free around the first sample
+    y_sim = ss.lfilter(num, den, u - 0.0) + y[0]
+    # one-step-ahead prediction: y^(k) = -sum a_i y(k-i) + sum b_j u(k-j)
+    pred = ss.lfilter(num, [1.0], u) - ss.lfilter(np.concatenate([[0.0], den[1:]]), [1.0], y)
+    res = y - pred
+    k0 = max(len(num), len(den))
+    r = res[k0:]
+    ra, na = _corr_test(r, r, max_lag, True)
+    rc, nc = _corr_test(r, u[k0:], max_lag, False)
+    fit = {"simulation_fit_pct": _fit(y, y_sim), "one_step_fit_pct": _fit(y[k0:], pred[k0:]),
+           "residual_rms": float(np.sqrt(np.mean(r * r)))}
+    diag = {"residual_autocorr_max": ra, "residual_autocorr_lags_outside_99pct": na,
+            "residual_input_xcorr_max": rc, "residual_input_xcorr_lags_outside_99pct": nc,
+            "residuals_white": na <= max(1, int(0.01 * max_lag) + 1), "residuals_independent": nc <= 1}
+    inputs = list(model.inputs) if isinstance(model, Result) else []
+    if recording is not None:
+        inputs.append(input_ref(recording, experiment.name))
+    return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag,
+                                                      "experiment": experiment.name},
+                  inputs=tuple(inputs), fit=fit, diagnostics=diag,
+                  arrays={"y": y, "y_sim": y_sim, "residual": res}, name="validate_model")
