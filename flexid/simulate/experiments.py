@@ -260,6 +260,8 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         res, anti = _interesting_frequencies(plant, pose_v, idx[0])
         lo = f_min or max(0.2, 0.3 * (min(anti + res) if (anti + res) else 1.0))
         hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
+        res = [f for f in res if lo < f < hi]
+        anti = [f for f in anti if lo < f < hi]
         plan = stepped_sine_plan(lo, hi, resonances=res, antiresonances=anti, periods=periods,
                                  settle_periods=settle_periods, fs=fs)
         sig = stepped_sine_signal(plan, amplitude=amp, fs=fs)
@@ -306,8 +308,9 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         seq = np.concatenate([np.linspace(0, peak, int(tr * fs)), np.linspace(peak, 0, int(tr * fs)),
                               np.zeros(int(fs)), np.linspace(0, -peak, int(tr * fs)),
                               np.linspace(-peak, 0, int(tr * fs)), np.zeros(int(fs))])
-        u = np.zeros((plant.m, len(seq)))
-        u[j] = seq
+        # ramps on top of the torques that hold the pose (gravity), so motion starts at breakaway
+        u = np.repeat(eq.u[:, None], len(seq), axis=1)
+        u[j] += seq
         traj = integrate(plant, fs=fs, n_samples=len(seq), u=u, q0=eq.q, substeps=substeps)
         return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]],
                                 attrs={"ramp_rate": rate}, **common)
@@ -450,7 +453,9 @@ def _interesting_frequencies(plant: Plant, pose, j: int) -> tuple[list[float], l
     try:
         tf = lin.transfer_function(j, 0)
         z = tf.zero_modes()
-        anti = sorted(float(m.freq_hz) for m in z if m.freq_hz > 1e-3)
+        # lightly damped complex zeros only: real zeros (e.g. a free link with viscous friction)
+        # are not anti-resonances worth a denser grid
+        anti = sorted(float(m.freq_hz) for m in z if m.freq_hz > 1e-3 and m.damping < 0.5)
     except (ValueError, np.linalg.LinAlgError):  # pragma: no cover
         anti = []
     del sps
