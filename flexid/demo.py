@@ -41,8 +41,13 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
         {"name": "H3_vs_FRF", "run": "compare", "uses": {"model": "H3", "frf": "FRF"}, "options": {"output": "theta_m"}},
     ],
     "two_link": [
+        {"name": "regress", "run": "regress", "options": {"template": "two-link"}},
         {"name": "friction1", "run": "friction.rundown", "experiments": ["stand1_rundown_pos", "stand1_rundown_neg"],
          "options": {"inertia": "nominal:Im1"}},
+    ],
+    "scara_s600": [
+        # design + validate: the three control laws of Farah Table 4 on the simulated robot
+        {"name": "table4", "run": "scara.compare", "options": {"workers": 2}},
     ],
 }
 
@@ -98,7 +103,7 @@ def _headline(path: str | None) -> str:
     from flexid.results import load_result
 
     r = load_result(path)
-    modes = [m for m in r.poles if m.damping < 1 and m.freq_hz > 0]
+    modes = [m for m in r.poles if 0 < m.damping < 1 and m.freq_hz > 0]
     if modes:
         return "poles " + ", ".join(f"{m.freq_hz:.3g} Hz (zeta {m.damping:.2g})" for m in modes[:2])
     if r.method == "compare":

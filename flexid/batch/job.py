@@ -331,15 +331,22 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
                 c.fail(sp, f"missing key 'experiments' (step {run!r} runs on experiments of the input)")
             if uses:
                 c.fail(sp + ("uses",), f"step {run!r} runs on experiments, not on results")
+        elif kind.data == "recording":
+            if exps or uses:
+                c.fail(sp + (("experiments",) if exps else ("uses",)),
+                       f"step {run!r} runs on the whole input recording; it takes no 'experiments' or 'uses'")
         else:
             if exps:
                 c.fail(sp + ("experiments",), f"step {run!r} runs on results of earlier steps ('uses'), not on experiments")
-            for arg in kind.uses:
-                if arg not in uses:
-                    c.fail(sp, f"missing 'uses.{arg}' (step {run!r} needs: {', '.join(kind.uses)})")
+            if kind.data == "results" and kind.uses != ("*",):
+                for arg in kind.uses:
+                    if arg not in uses:
+                        c.fail(sp, f"missing 'uses.{arg}' (step {run!r} needs: {', '.join(kind.uses)})")
+            if kind.data == "results" and kind.uses == ("*",) and not uses:
+                c.fail(sp, f"missing 'uses' (step {run!r} takes the results of one or more earlier steps)")
             for arg, ref in uses.items():
-                if arg not in kind.uses:
-                    c.fail(sp + ("uses", arg), f"step {run!r} takes no result {arg!r} (takes: {', '.join(kind.uses)})")
+                if arg not in kind.uses and kind.uses != ("*",):
+                    c.fail(sp + ("uses", arg), f"step {run!r} takes no result {arg!r} (takes: {', '.join(kind.uses) or 'none'})")
                 if not isinstance(ref, str) or ref not in seen:
                     c.fail(sp + ("uses", arg), f"must name an earlier step (have: {', '.join(sorted(seen)) or 'none'}), got {ref!r}")
         problem = check_options(run, opts)

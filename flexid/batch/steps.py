@@ -76,8 +76,10 @@ class StepKind:
         for i, p in enumerate(ps):
             if p.kind in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
                 continue
-            if self.data == "experiments" and i == 0:
+            if self.data in ("experiments", "recording") and i == 0:
                 continue  # the data argument
+            if self.data == "results" and self.uses == ("*",) and i == 0:
+                continue
             if p.name in skip:
                 continue
             out[p.name] = p
@@ -110,6 +112,11 @@ class _Registry(dict):
 
 STEPS: _Registry = _Registry()
 
+#: what a step runs on: experiments of the input; results of earlier steps (``uses``, all
+#: required; ``uses=("*",)``: any number, passed as one list); the whole input recording;
+#: nothing (designs and validations from parameters; ``uses`` optional)
+DATA_KINDS = ("experiments", "results", "recording", "none")
+
 #: steps of pipelines that may or may not be installed yet: name -> (module, function, data, uses)
 _LAZY: dict[str, tuple[str, str, str, tuple[str, ...]]] = {}
 
@@ -118,8 +125,8 @@ def register_step(name: str, func: Callable[..., Any], *, data: str = "experimen
                   call: Callable[[StepInput, dict], Any] | None = None,
                   convert: Mapping[str, Callable[[Any], Any]] | None = None, doc: str = "") -> StepKind:
     """Register (or replace) a step kind; see the module docstring."""
-    if data not in ("experiments", "results"):
-        raise ConfigError(f"register_step: data must be 'experiments' or 'results', got {data!r}")
+    if data not in DATA_KINDS:
+        raise ConfigError(f"register_step: data must be one of {', '.join(DATA_KINDS)}, got {data!r}")
     k = StepKind(name, func, data, tuple(uses), call, dict(convert or {}), doc or (inspect.getdoc(func) or "").split("\n")[0])
     dict.__setitem__(STEPS, name, k)
     return k
@@ -212,11 +219,17 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
                 res = kind.func(names, recording=rec, **opts)
             else:
                 res = kind.func([rec.experiment(n) for n in names], **opts)
+        elif kind.data == "recording":
+            res = kind.func(data.recording, **opts)
+        elif kind.uses == ("*",):
+            res = kind.func(list(data.results.values()), **opts)
         else:
-            res = kind.func(**{a: data.results[a] for a in kind.uses}, **opts)
+            res = kind.func(**{a: data.results[a] for a in kind.uses if a in data.results}, **opts)
+    if kind.data in ("experiments", "recording") and hasattr(res, "inputs") and not res.inputs:
+        res = res.replace(inputs=(input_ref(data.recording),)) if kind.data == "recording" else res
     if kind.data == "experiments" and hasattr(res, "inputs") and not res.inputs:
         res = res.replace(inputs=tuple(input_ref(data.recording, n) for n in data.experiments))
-    elif kind.data == "results" and hasattr(res, "inputs") and not res.inputs:
+    elif kind.data in ("results", "none") and hasattr(res, "inputs") and not res.inputs:
         ins = []
         for r in data.results.values():
             ins.extend(getattr(r, "inputs", ()))
@@ -240,16 +253,71 @@ def _register_builtin() -> None:
 
 _register_builtin()
 
+# ----------------------------------------------------------------------------- adapters
+# Thin wrappers where the library function's call shape differs from the step's; each
+# calls exactly the function the CLI command calls.
+def regress_step(recording: Any, *, template: str | None = None, job: str | None = None) -> Any:
+    """Staged regression (``flexid regress``): a built-in ``template`` bound to the input, or a ``job`` file."""
+    from flexid.identify.regression import load_job, run_job
+    from flexid.identify.regression.templates import template as make_template
+
+    if (template is None) == (job is None):
+        raise ConfigError("regress: give exactly one of the options 'template' (two-link, kuka, scara) or 'job'")
+    j = make_template(template, recording) if template is not None else load_job(job)
+    return run_job(j, recording)
+
+
+def scara_compare_step(*, params: Any = None, workers: int = 1) -> Any:
+    """Farah Table 4 (``flexid scara compare``): MBC vs rigid CT vs FF+PD on the Table 3 task.
+
+    ``workers`` is the library's own process count; 1 by default inside a batch, whose
+    pool is the parallel layer."""
+    from flexid.validate.scara import compare
+
+    return compare(params, workers=workers)
+
+
+def scara_sensitivity_step(*, parameter: str, steps: int, params: Any = None, t_r: float | None = None,
+                           workers: int = 1) -> Any:
+    """Farah Table 5 (``flexid scara sensitivity``): MBC with model errors on one parameter."""
+    from flexid.validate.scara import sensitivity
+
+    return sensitivity(parameter, steps, params, t_r0=t_r, workers=workers)
+
+
+def _register_adapters() -> None:
+    try:
+        import flexid.identify.regression  # noqa: F401
+
+        register_step("regress", regress_step, data="recording")
+    except ImportError:
+        pass
+    try:
+        import flexid.validate.scara  # noqa: F401
+
+        register_step("scara.compare", scara_compare_step, data="none", uses=("params",))
+        register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
+    except ImportError:
+        pass
+    try:
+        from flexid.identify import springs
+
+        register_step("spring.static", springs.fit_static_springs,
+                      call=lambda d, o: springs.fit_static_springs(d.recording.experiment(d.experiments[0]), **o))
+        register_step("spring.quasi_static", springs.fit_quasi_static_springs)
+        register_step("spring.compare", springs.compare_springs, data="results", uses=("*",))
+    except ImportError:
+        pass
+
+
+_register_adapters()
+
 # pipelines written in parallel (issues 5-8): picked up as soon as their modules exist.
 # The function names follow ARCHITECTURE.md (fit_<thing>); adjust here if a module names them otherwise.
 for _name, _mod, _fn, _data, _uses in (
-    ("regress", "flexid.identify.regression", "fit_regression", "experiments", ()),
     ("friction.rundown", "flexid.identify.friction", "fit_rundown", "experiments", ()),
     ("friction.map", "flexid.identify.friction", "fit_friction_map", "experiments", ()),
     ("friction.breakaway", "flexid.identify.friction", "fit_breakaway", "experiments", ()),
-    ("spring.static", "flexid.identify.springs", "fit_spring_static", "experiments", ()),
-    ("spring.quasi_static", "flexid.identify.springs", "fit_spring_quasi_static", "experiments", ()),
-    ("spring.frequency", "flexid.identify.springs", "fit_spring_frequency", "experiments", ()),
     ("design", "flexid.control", "design", "results", ("model",)),
     ("validate", "flexid.validate", "validate", "results", ("controller",)),
 ):

@@ -215,7 +215,7 @@ def _model_curves(models: Sequence[Any], inp: str | None, out: str, fmin: float,
 def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     plots: list[tuple[str, Markup]] = []
     a = r.arrays
-    models = [m for m in all_results if m.model is not None]
+    models = [m for m in all_results if m.model is not None and m.method != "compare"]
     if r.method in ("frf", "stepped_sine") or ("frf" in a and "freq_hz" in a and r.method != "compare"):
         units = r.settings.get("units") or {}
         for out, f, H, rad in _frf_outputs(r):
@@ -326,6 +326,12 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
                 v = select_value(r, p.value, near=near)
             except Exception as e:  # noqa: BLE001 - shown in the row, not fatal
                 row.update(value=None, stderr=None, diff_pct=None, cls="bad", verdict="error", sentence=str(e))
+                rows.append(row)
+                continue
+            if not math.isfinite(float(v)):
+                row.update(value=None, stderr=None, diff_pct=None, cls="bad", verdict="no value",
+                           sentence=f"flexid has no finite value for {p.value} (e.g. the event did not occur in the "
+                                    f"range explored). " + p.note)
                 rows.append(row)
                 continue
             diff = (float(v) - p.published) / abs(p.published) * 100 if p.published != 0 else None

@@ -23,8 +23,8 @@ from flexid.errors import NotFoundError, OptionError
 
 __all__ = ["select_value", "check_selector", "SelectedValue"]
 
-_RE = re.compile(r"^(?:stage\.[A-Za-z0-9_\-]+\.)*(?:(pole|zero)\.(freq_hz|damping)|(param|stderr)\.[^.\s]+|(fit|diag)\.[^.\s]+|"
-                 r"(num|den)\[\d+\]|table\.[^.\s]+\.[^.\s]+(?:\.[^.\s]+)?)$")
+_RE = re.compile(r"^(?:stage\.[A-Za-z0-9_\-]+\.)*(?:(pole|zero)\.(freq_hz|damping)|(param|stderr)\.\S+|(fit|diag)\.\S+|"
+                 r"(num|den)\[\d+\]|table\.[^.]+\.[^.]+(?:\..+)?)$")
 
 
 class SelectedValue(float):
@@ -47,12 +47,16 @@ def check_selector(sel: str) -> str | None:
             f"stage.<name>.<selector>)")
 
 
+def _STAGE_DONE(sel: str) -> bool:  # noqa: N802 - "stage.<name>.<rest>" always has a rest
+    return sel.count(".") < 2
+
+
 def select_value(result: Any, sel: str, *, near: float | None = None) -> SelectedValue:
     """The number ``sel`` names in ``result`` (see the module docstring)."""
     err = check_selector(sel)
     if err:
         raise OptionError(err)
-    while sel.startswith("stage."):
+    while sel.startswith("stage.") and not _STAGE_DONE(sel):
         _, st, sel = sel.split(".", 2)
         result = result.stage(st)
     head, _, rest = sel.partition(".")

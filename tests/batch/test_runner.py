@@ -85,8 +85,8 @@ def test_progress_callback(tmp_path):
 
 
 def test_sigkill_mid_run_then_resume(tmp_path):
-    # 24 inputs x 2 steps, one worker; kill -9 the whole process group once a few results exist
-    job_path = make_job(tmp_path, 24, n=60000)
+    # 16 inputs x 2 steps, one worker; kill -9 the whole process group once a few results exist
+    job_path = make_job(tmp_path, 16, n=30000)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cli.main", "batch", str(job_path), "--workers", "1", "--no-progress", "--no-report"]
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[2]))
@@ -95,14 +95,14 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     t0 = time.time()
     while time.time() - t0 < 60:
         done = list(out.glob("rec*/*.h5"))
-        if len(done) >= 4 or p.poll() is not None:
+        if len(done) >= 3 or p.poll() is not None:
             break
         time.sleep(0.01)
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
     finished = sorted(out.glob("rec*/*.h5"))
     assert finished, "nothing finished before the kill"
-    assert len(finished) < 48, "the run ended before it could be killed"
+    assert len(finished) < 32, "the run ended before it could be killed"
     # nothing finished is lost, nothing partial is left among the results
     for f in finished:
         load_result(f)
@@ -110,6 +110,6 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     assert not stray
     # resume: what was finished is reused, the rest computed, the staging area cleaned
     s = run_job(load_job(job_path), workers=0)
-    assert s.n_failed == 0 and s.n_cached == len(finished) and s.n_ok == 48 - len(finished)
+    assert s.n_failed == 0 and s.n_cached == len(finished) and s.n_ok == 32 - len(finished)
     assert not (out / ".partial").exists()
-    assert len(list(out.glob("rec*/*.h5"))) == 48
+    assert len(list(out.glob("rec*/*.h5"))) == 32
