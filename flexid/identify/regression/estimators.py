@@ -25,7 +25,7 @@ import scipy.linalg
 
 from flexid.errors import FlexidWarning, IdentificationError, OptionError
 
-__all__ = ["ESTIMATORS", "Solution", "solve"]
+__all__ = ["ESTIMATORS", "Solution", "solve", "solve_ols_gram"]
 
 ESTIMATORS = ("ols", "wls", "tls", "constrained", "huber")
 Method = Literal["ols", "wls", "tls", "constrained", "huber"]
@@ -68,13 +68,34 @@ class Solution:
 
 
 def _scaled(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    s = np.sqrt(np.einsum("ij,ij->j", A, A))
+    s = np.sqrt(np.einsum("ij,ij->j", A, A)) if A.flags.c_contiguous else np.linalg.norm(A, axis=0)
     s = np.where(s > 0, s, 1.0)
     return A / s, s
 
 
+_GRAM_ROWS = 200_000
+
+
 def _ls(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """QR least squares on column-scaled A: theta, (A^T A)^-1, condition number."""
+    """Least squares on column-scaled A: theta, (A^T A)^-1, condition number.
+
+    QR for up to 2e5 rows; above, the scaled normal equations (one BLAS pass, Cholesky)
+    with one step of iterative refinement on the residual, which restores QR accuracy
+    for the condition numbers the rank check lets through (< 1e8 scaled).
+    """
+    if A.shape[0] > _GRAM_ROWS:
+        G = A.T @ A
+        s = np.sqrt(np.clip(np.diag(G), 0, None))
+        s = np.where(s > 0, s, 1.0)
+        Gs = G / np.outer(s, s)
+        c = scipy.linalg.cho_factor(Gs, check_finite=False)
+        x = scipy.linalg.cho_solve(c, (A.T @ b) / s, check_finite=False)
+        r = b - A @ (x / s)
+        x = x + scipy.linalg.cho_solve(c, (A.T @ r) / s, check_finite=False)
+        inv = scipy.linalg.cho_solve(c, np.eye(len(s)), check_finite=False) / np.outer(s, s)
+        ev = np.linalg.eigvalsh(Gs)
+        cond = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
+        return x / s, inv, cond
     As, s = _scaled(A)
     Q, R = scipy.linalg.qr(As, mode="economic", check_finite=False)
     x = scipy.linalg.solve_triangular(R, Q.T @ b, check_finite=False)
@@ -93,7 +114,7 @@ def _cov(inv: np.ndarray, r: np.ndarray, n: int, p: int) -> np.ndarray:
 def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method = "ols",
           groups: np.ndarray | None = None, lower: Mapping[str, float] | None = None,
           upper: Mapping[str, float] | None = None, huber_k: float = 1.345, max_iter: int = 50,
-          context: str = "regress") -> Solution:
+          context: str = "regress", report=None) -> Solution:
     """Solve ``A theta = b`` in the least-squares sense with one of :data:`ESTIMATORS`.
 
     Parameters
@@ -135,7 +156,7 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
     if n <= p:
         raise IdentificationError(f"{context}: {n} equations for {p} parameters ({', '.join(names)}); "
                                   f"select more experiments or samples")
-    rep = analyse(A, names)
+    rep = report if report is not None else analyse(A, names)
     if rep.rank < p:
         raise IdentificationError(f"{context}: the regressor is rank deficient (rank {rep.rank} of {p}, "
                                   f"condition number {rep.condition_number:.3g}): {rep.message()}")
@@ -231,3 +252,37 @@ def _constrained(A: np.ndarray, b: np.ndarray, names: list[str], lower: Mapping[
             if bnd is not None and abs(zs[j] - bnd * s[j]) <= tol and nm not in active:
                 active.append(nm)
     return theta, tuple(active)
+
+
+def solve_ols_gram(A: np.ndarray, b: np.ndarray, gram: np.ndarray, atb: np.ndarray, names: Sequence[str], *,
+                   context: str = "regress", report=None) -> tuple[Solution, np.ndarray]:
+    """OLS from a precomputed Gram ``A^T A`` and ``A^T b`` (large data sets: 2 passes over ``A``).
+
+    Scaled normal equations (Cholesky) plus one step of iterative refinement on the
+    residual. Returns the solution and the residual ``b - A theta``.
+    """
+    from flexid.identify.regression.identifiability import analyse
+
+    n, p = A.shape
+    names = list(names)
+    if n <= p:
+        raise IdentificationError(f"{context}: {n} equations for {p} parameters ({', '.join(names)}); "
+                                  f"select more experiments or samples")
+    rep = report if report is not None else analyse(None, names, gram=gram)
+    if rep.rank < p:
+        raise IdentificationError(f"{context}: the regressor is rank deficient (rank {rep.rank} of {p}, "
+                                  f"condition number {rep.condition_number:.3g}): {rep.message()}")
+    s = np.sqrt(np.clip(np.diag(gram), 0, None))
+    s = np.where(s > 0, s, 1.0)
+    Gs = gram / np.outer(s, s)
+    c = scipy.linalg.cho_factor(Gs, check_finite=False)
+    x = scipy.linalg.cho_solve(c, atb / s, check_finite=False) / s
+    r = b - A @ x
+    x = x + scipy.linalg.cho_solve(c, (A.T @ r) / s, check_finite=False) / s
+    r = b - A @ x
+    inv = scipy.linalg.cho_solve(c, np.eye(p), check_finite=False) / np.outer(s, s)
+    cond = rep.condition_number
+    if cond > 1e8:
+        warnings.warn(f"{context}: condition number {cond:.3g} of the scaled regressor: estimates are "
+                      f"poorly determined", FlexidWarning, stacklevel=2)
+    return Solution(x, _cov(inv, r, n, p), r, np.ones(n), float(cond), rep.rank, "ols"), r

@@ -78,7 +78,8 @@ def _fmt(c: float) -> str:
     return f"{c:.4g}"
 
 
-def analyse(A: np.ndarray, names: Sequence[str], *, rtol: float = 1e-7) -> IdentifiabilityReport:
+def analyse(A: np.ndarray | None, names: Sequence[str], *, rtol: float = 1e-7,
+            gram: np.ndarray | None = None) -> IdentifiabilityReport:
     """Rank, base parameters and identifiable combinations of a regressor.
 
     Parameters
@@ -87,16 +88,21 @@ def analyse(A: np.ndarray, names: Sequence[str], *, rtol: float = 1e-7) -> Ident
     names : sequence of str, length p
     rtol : float
         Relative singular-value threshold of the column-scaled regressor.
+    gram : ndarray, shape (p, p), optional
+        ``A^T A`` when already computed (``A`` may then be None).
     """
-    A = np.asarray(A, float)
     names = tuple(names)
-    p = A.shape[1]
-    s = np.sqrt(np.einsum("ij,ij->j", A, A))
+    if gram is None:
+        A = np.asarray(A, float)
+        G0 = A.T @ A
+    else:
+        G0 = np.asarray(gram, float)
+    p = G0.shape[0]
+    s = np.sqrt(np.clip(np.diag(G0), 0, None))
     zero_cols = [j for j in range(p) if not s[j] > 0]
     s = np.where(s > 0, s, 1.0)
-    As = A / s
-    # the Gram is p x p: cheap for millions of rows
-    G = As.T @ As
+    # the Gram is p x p: cheap for millions of rows (one BLAS pass)
+    G = G0 / np.outer(s, s)
     ev = np.sqrt(np.clip(np.linalg.eigvalsh(G)[::-1], 0, None))
     sv = ev
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")

@@ -37,7 +37,7 @@ from flexid.data import Experiment, Recording
 from flexid.errors import ConfigError, IdentificationError, NotFoundError, OptionError
 from flexid.identify.regression.columns import (Kinematics, RegressorModel, check_columns, columns_for,
                                                 get_model)
-from flexid.identify.regression.estimators import ESTIMATORS, Solution, solve
+from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
 from flexid.results import InputRef, Result, Table, input_ref
 from flexid.signals import butterworth, derivatives
@@ -518,7 +518,10 @@ class Regressor:
             off = len(exps)
             exps += list(r.experiments)
             idx.append(r.experiment_index + off)
-        return Regressor(np.concatenate([r.A for r in parts]), np.concatenate([r.b for r in parts]),
+        if len(parts) == 1:
+            return parts[0]
+        A = np.concatenate([r.A.T for r in parts], axis=1).T  # Fortran order, like build_regressor's
+        return Regressor(A, np.concatenate([r.b for r in parts]),
                          parts[0].names, np.concatenate([r.groups for r in parts]), parts[0].equations,
                          np.concatenate(idx), tuple(exps))
 
@@ -596,10 +599,11 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
         for k in nodiff:
             u = raw[k]
             raw[k] = np.concatenate([u[:1], 0.5 * (u[1:] + u[:-1])])
-    X = np.vstack([raw[k] for k in keys])
     if filt is not None and pr.filter_on == "signals":
-        X = filt.apply(X, zero_phase=True, axis=-1)
-    x = {k: X[i] for i, k in enumerate(keys)}
+        X = filt.apply(np.vstack([raw[k] for k in keys]), zero_phase=True, axis=-1)
+        x = {k: X[i] for i, k in enumerate(keys)}
+    else:
+        x = dict(raw)
     dk = [k for k in keys if k not in nodiff]
     v: dict[str, np.ndarray] = {}
     a: dict[str, np.ndarray] = {}
@@ -612,20 +616,34 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     const.update(constants or {})
     kin = Kinematics(x, v, a, pr.deadzone, const, experiment.name)
     names = list(names)
-    blocks, rhs, signs = [], [], []
+    p = len(names)
+    # rows layout (p + 1, n) per equation: C-contiguous time rows filter fast, and the
+    # transposed view is the Fortran-ordered regressor LAPACK wants
+    blocks, signs, nonzero = [], [], []
     for e in eqs:
         kin.sign_used = []
         cols, r = e.build(kin)
         check_columns(model, e, cols, n)
-        blocks.append(columns_for(names, cols, n))
-        rhs.append(np.broadcast_to(np.asarray(r, float), (n,)))
+        R = np.zeros((p + 1, n))
+        nz = []
+        for j, nm in enumerate(names):
+            c = cols.get(nm)
+            if c is not None:
+                R[j] = c
+                nz.append(j)
+        if np.ndim(r) or float(r) != 0.0:
+            R[p] = r
+            nz.append(p)
+        blocks.append(R)
+        nonzero.append(nz)
         signs.append(list(kin.sign_used))
     if filt is not None and pr.filter_on == "columns":
-        M = np.concatenate([np.column_stack([B, r]) for B, r in zip(blocks, rhs)], axis=1)
-        M = filt.apply(M, zero_phase=True, axis=0)
-        w = len(names) + 1
-        blocks = [M[:, i * w:i * w + len(names)] for i in range(len(eqs))]
-        rhs = [M[:, i * w + len(names)] for i in range(len(eqs))]
+        # parallel filtering: every non-zero column and the right-hand side, in one pass
+        idx = [(i, j) for i, nz in enumerate(nonzero) for j in nz]
+        if idx:
+            Y = filt.apply(np.vstack([blocks[i][j] for i, j in idx]), zero_phase=True, axis=-1)
+            for k, (i, j) in enumerate(idx):
+                blocks[i][j] = Y[k]
     trim = pr.trim
     if trim is None:
         trim = (filt.edge_samples() if filt is not None else 0) + 12
@@ -637,7 +655,7 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     marg = pr.stiction_margin
     if marg is None:
         marg = int(math.ceil(fs / pr.prefilter_cutoff_hz)) if filt is not None else 3
-    A_parts, b_parts, g_parts = [], [], []
+    R_parts, g_parts = [], []
     for i, e in enumerate(eqs):
         keep = base.copy()
         if pr.stiction == "drop" and signs[i]:
@@ -649,11 +667,11 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
             if stuck.any() and marg > 0:
                 stuck = np.convolve(stuck.astype(float), np.ones(2 * marg + 1), mode="same") > 0.5
             keep &= ~stuck
-        A_parts.append(blocks[i][keep])
-        b_parts.append(rhs[i][keep])
+        R_parts.append(blocks[i][:, keep])
         g_parts.append(np.full(int(keep.sum()), i))
-    A = np.concatenate(A_parts)
-    b = np.concatenate(b_parts)
+    R = np.concatenate(R_parts, axis=1) if len(R_parts) > 1 else R_parts[0]
+    A = R[:p].T
+    b = R[p]
     groups = np.concatenate(g_parts)
     return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,))
 
@@ -771,23 +789,41 @@ def _bounds(cfg: StageConfig, model: RegressorModel, nominal: Mapping[str, float
 
 
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
-                 known_cov: np.ndarray, nominal: Mapping[str, float]) -> tuple[Solution, np.ndarray, np.ndarray]:
+                 known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None
+                 ) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None]:
     p = len(cfg.unknowns)
     A = reg.A[:, :p]
     kn = list(known_vals)
-    b = reg.b.copy()
     Ak = reg.A[:, p:]
-    if kn:
-        b = b - Ak @ np.array([known_vals[k][0] for k in kn])
+    th_k = np.array([known_vals[k][0] for k in kn])
+    b = reg.b - Ak @ th_k if kn else reg.b
+    if cfg.estimator == "ols" and len(b) > _GRAM_ROWS:
+        # large data: one Gram of [A Ak] serves the rank check, the solve and the propagation
+        H = reg.A.T @ reg.A
+        atb = reg.A[:, :p].T @ b
+        rep = analyse(None, cfg.unknowns, gram=H[:p, :p])
+        sol, _ = solve_ols_gram(A, b, H[:p, :p], atb, cfg.unknowns, context=f"regress: stage '{cfg.name}'",
+                                report=rep)
+        cov = sol.covariance
+        if kn and np.any(known_cov):
+            G = np.linalg.solve(H[:p, :p], H[:p, p:])
+            cov = cov + G @ known_cov @ G.T
+        return sol, cov, b, rep
     lo, hi = _bounds(cfg, model, nominal)
     sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi,
-                context=f"regress: stage '{cfg.name}'")
+                context=f"regress: stage '{cfg.name}'", report=report)
     cov = sol.covariance
     if kn and np.any(known_cov):
-        w = sol.row_weights[:, None]
-        G = np.linalg.lstsq(A * w, Ak * w, rcond=None)[0]
+        w = sol.row_weights
+        Aw = A * w[:, None] if sol.method in ("wls", "huber") else A
+        Akw = Ak * w[:, None] if sol.method in ("wls", "huber") else Ak
+        G = np.linalg.solve(Aw.T @ Aw, Aw.T @ Akw)
         cov = cov + G @ known_cov @ G.T
-    return sol, cov, b
+    return sol, cov, b, report
+
+
+def _gram(A: np.ndarray) -> np.ndarray:
+    return A.T @ A
 
 
 def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel | str,
@@ -833,9 +869,10 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
                                   f"stiction_margin, or use stiction = \"keep\"")
     nominal = {k: p.value for k, p in recording.nominal.items()}
     p = len(cfg.unknowns)
-    ident = analyse(reg.A[:, :p], cfg.unknowns)
-    sol, cov, b = _solve_stage(reg, cfg, m, kvals, kc, nominal)
-    fitted = reg.A[:, :p] @ sol.theta
+    big = cfg.estimator == "ols" and len(reg.b) > _GRAM_ROWS
+    ident = None if big else analyse(reg.A[:, :p], cfg.unknowns)
+    sol, cov, b, ident = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident)
+    fitted = b - sol.residual
     rms, fit = {}, {}
     arrays: dict[str, np.ndarray] = {}
     for gi, eqn in enumerate(reg.equations):
@@ -852,7 +889,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
-                s_i, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal)
+                s_i, _, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal)
                 repeats.append((part.experiments[0], s_i.theta))
             except IdentificationError as e:
                 warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
