@@ -274,3 +274,45 @@ def test_thesis_rate_100hz_does_not_reach_2pct():
                      fixed={"Cm2": 0.4, "Fm2": 1.37}, estimator="wls")
     r = run_stage(st, rec, model="two-link-flexible-joint", known={"Kj1": (1223.0, 0.0)})
     assert abs(r.value("Ac") / 1.05 - 1) > 0.02
+
+
+def _dup(s):
+    return {"I": s.a("theta"), "Ib": 2.0 * s.a("theta"), "C": s.v("theta")}, s.u("torque")
+
+
+register_model(RegressorModel(
+    name="test-dup", params=(Param("I", "kg*m^2"), Param("Ib", "kg*m^2"), Param("C", "N*m*s/rad")),
+    equations=(Equation("m", ("I", "Ib", "C"), ("theta", "torque"), _dup),)))
+
+
+def test_rank_deficient_stage_never_returns_garbage():
+    rec = _stand_rec(100.0, noise=False)
+    st = StageConfig("dup", ("m",), ("I", "Ib", "C"), Selection(names=("r",)), processing=Processing(stiction="keep"))
+    with pytest.raises(IdentificationError, match=r"stage 'dup'.*rank 2 of 3.*I, Ib are not identifiable separately"
+                                                   r".*identifies only (I \+ 2\*Ib|Ib \+ 0\.5\*I)"):
+        run_stage(st, rec, model="test-dup")
+
+
+def test_constrained_stage_with_nominal_bounds_from_toml(tmp_path):
+    rec = read(dataset_path("two_link"))
+    text = """
+[job]
+model = "two-link-flexible-joint"
+[defaults]
+processing = {derivative = "central"}
+[[stage]]
+name = "links"
+equations = ["8.2", "8.3"]
+unknowns = ["A1", "A2", "Ac"]
+fixed = {Kj1 = 1223.0, Cm2 = 0.4, Fm2 = 1.37}
+experiments = {names = ["noise_pose0_400", "noise_pose1_400", "noise_pose2_400"]}
+estimator = "constrained"
+nominal_bounds_pct = 5.0
+"""
+    p = tmp_path / "j.toml"
+    # [defaults] takes processing keys directly
+    p.write_text(text.replace('processing = {derivative = "central"}', 'derivative = "central"\nprefilter = {order = 2, cutoff_hz = 20.0}'))
+    res = run_job(load_job(p), rec)
+    # A1's nominal is 7.17 (Table 8.1 analytical): the truth 6.42 is outside +-5 %, so A1 sits at the bound
+    assert res["A1"] == pytest.approx(7.17 * 0.95, rel=1e-6)
+    assert any("at a bound: A1" in w for w in res.warnings)
