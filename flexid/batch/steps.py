@@ -285,6 +285,64 @@ def scara_sensitivity_step(*, parameter: str, steps: int, params: Any = None, t_
     return sensitivity(parameter, steps, params, t_r0=t_r, workers=workers)
 
 
+def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | None = None, cutoff_hz: float = 5.0,
+                             friction: bool = True) -> Any:
+    """``flexid spring quasi-static``: r, Im, Cm, Fm from the setup's plant parameters, then
+    ``/nominal``, then ``known`` overrides."""
+    import dataclasses
+
+    from flexid.identify.springs import fit_quasi_static_springs
+    from flexid.plants import get_plant
+
+    kn: dict = {}
+    if recording.setup:
+        p = get_plant(recording.setup).params
+        kn = {f.name: float(getattr(p, f.name)) for f in dataclasses.fields(p)
+              if isinstance(getattr(p, f.name), (int, float))}
+    kn.update({k: v.value for k, v in recording.nominal.items()})
+    kn.update(known or {})
+    exps = [recording.experiment(e) if isinstance(e, str) else e for e in experiments]
+    return fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff_hz, friction=friction)
+
+
+def spring_frequencies_step(*, plant: str, table_9_4: bool = True, params: list | None = None,
+                            source: str = "generic", pose: list | None = None) -> Any:
+    """``flexid spring stepped-sine --table-9-4``: springs matching the measured resonances."""
+    from flexid.identify.springs import fit_spring_frequencies, table_9_4_measurements
+    from flexid.plants import get_plant
+
+    if not table_9_4:
+        raise ConfigError("spring.frequencies: only the thesis' Table 9.4 measurements are wired (table_9_4 = true)")
+    return fit_spring_frequencies(get_plant(plant), table_9_4_measurements(), params=tuple(params or ("Kj2", "Kj3")),
+                                  source=source, pose=pose)
+
+
+def spring_modal_step(*, plant: str = "scara-s600", farah: bool = True) -> Any:
+    """``flexid spring modal --farah``: stiffness from Farah Table 1's natural frequencies (Table 2's K as reference)."""
+    from flexid.identify.springs import farah_table_1, fit_modal_springs
+    from flexid.plants import get_plant
+
+    if not farah:
+        raise ConfigError("spring.modal: only Farah's Table 1 is wired (farah = true)")
+    p = get_plant(plant)
+    freqs, zeta = farah_table_1()
+    return fit_modal_springs(freqs, mass_matrix=p.link_mass_matrix, stderr_hz=None, zeta=zeta,
+                             reference_k=[p.params.k1, p.params.k2])
+
+
+def spring_compare_step(results: list, *, labels: list | None = None, level: float = 0.95,
+                        table_9_5: bool = False) -> Any:
+    """``flexid spring compare``: cross-method table (like Table 9.5), optionally with the thesis' columns."""
+    from flexid.identify.springs import compare_springs
+
+    ref = None
+    if table_9_5:
+        from flexid.plants.kuka_ir161 import TABLE_9_5
+
+        ref = {f"thesis {k}": v for k, v in TABLE_9_5.items() if "Kj2" in v}
+    return compare_springs(results, labels=labels or None, level=level, reference=ref)
+
+
 def _register_adapters() -> None:
     try:
         import flexid.identify.regression  # noqa: F401
@@ -304,8 +362,11 @@ def _register_adapters() -> None:
 
         register_step("spring.static", springs.fit_static_springs,
                       call=lambda d, o: springs.fit_static_springs(d.recording.experiment(d.experiments[0]), **o))
-        register_step("spring.quasi_static", springs.fit_quasi_static_springs)
-        register_step("spring.compare", springs.compare_springs, data="results", uses=("*",))
+        register_step("spring.quasi_static", spring_quasi_static_step)
+        register_step("spring.noise", springs.fit_noise_springs, data="recording")
+        register_step("spring.frequencies", spring_frequencies_step, data="none")
+        register_step("spring.modal", spring_modal_step, data="none")
+        register_step("spring.compare", spring_compare_step, data="results", uses=("*",))
     except ImportError:
         pass
 
