@@ -212,6 +212,40 @@ def _model_curves(models: Sequence[Any], inp: str | None, out: str, fmin: float,
     return curves
 
 
+def _time_fit(r: Any, max_samples: int = 3000) -> list[tuple[str, Markup]]:
+    """Measured output against the model's simulation on the estimation data (first samples).
+
+    Rendering only: the identified model is simulated (``lfilter``) on the recorded input;
+    nothing is re-estimated. Skipped when the input file is not at hand.
+    """
+    tf = r.model
+    inp, out = r.settings.get("input"), r.settings.get("output")
+    if tf is None or not hasattr(tf, "num") or not tf.dt or not r.inputs or not isinstance(inp, str) \
+            or not isinstance(out, str):
+        return []
+    ref = r.inputs[0]
+    if not ref.path or not ref.experiment or not os.path.exists(ref.path):
+        return []
+    try:
+        import h5py
+        from scipy.signal import lfilter
+
+        with h5py.File(ref.path, "r") as f:
+            g = f["experiments"][ref.experiment]
+            u = np.asarray(g[inp][:max_samples], float)
+            y = np.asarray(g[out][:max_samples], float)
+        ysim = lfilter(tf.num, tf.den, u)
+        ysim += np.mean(y[: min(50, y.size)]) - np.mean(ysim[: min(50, y.size)])
+    except Exception:  # noqa: BLE001 - the plot is optional; the data may have moved or differ
+        return []
+    t = np.arange(u.size) * tf.dt
+    return [(f"Time-domain fit on '{ref.experiment}': measured {out} and the model's simulation (first {u.size} samples)",
+             Markup(svg.plot([svg.Series(t, y, f"measured {out}"), svg.Series(t, ysim, "model simulation", dash=True)],
+                             xlabel="time [s]", ylabel=out)
+                    + svg.plot([svg.Series(t, y - ysim, "measured - simulated")], xlabel="time [s]",
+                               ylabel="simulation error", height=180)))]
+
+
 def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     plots: list[tuple[str, Markup]] = []
     a = r.arrays
@@ -235,7 +269,9 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
         f = np.asarray(a["welch_freq_hz"], float)
         curves = [("ARX model", f, a["model_frf"])] if "model_frf" in a and len(a["model_frf"]) == len(f) else []
         plots.append(("Welch estimate from the time data against the model",
-                      Markup(svg.bode(f[1:], np.asarray(a["welch_frf"])[1:], None, [(l, ff[1:], g[1:]) for l, ff, g in curves]))))
+                      Markup(svg.bode(f[1:], np.asarray(a["welch_frf"])[1:], None, [(lab, ff[1:], g[1:]) for lab, ff, g in curves],
+                                      measured_label="Welch estimate"))))
+    plots.extend(_time_fit(r))
     bound = r.diagnostics.get("residual_corr_bound")
     hl = [bound, -bound] if isinstance(bound, (int, float)) else []
     for key, title in (("residual_autocorr", "Residual autocorrelation (whiteness test)"),

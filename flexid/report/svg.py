@@ -7,6 +7,7 @@ insert into the report as markup.
 from __future__ import annotations
 
 import html
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -14,6 +15,8 @@ from typing import Sequence
 import numpy as np
 
 __all__ = ["Series", "Band", "plot", "bode"]
+
+_IDS = itertools.count(1)
 
 COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf")
 
@@ -137,8 +140,9 @@ def plot(series: Sequence[Series], *, bands: Sequence[Band] = (), title: str = "
     if ylabel:
         out.append(f'<text x="12" y="{mt + ph / 2:.1f}" text-anchor="middle" '
                    f'transform="rotate(-90 12 {mt + ph / 2:.1f})">{e(ylabel)}</text>')
-    out.append(f'<clipPath id="c{id(series)}"><rect x="{ml}" y="{mt}" width="{pw}" height="{ph}"/></clipPath>'
-               f'<g clip-path="url(#c{id(series)})">')
+    cid = f"clip{next(_IDS)}"
+    out.append(f'<clipPath id="{cid}"><rect x="{ml}" y="{mt}" width="{pw}" height="{ph}"/></clipPath>'
+               f'<g clip-path="url(#{cid})">')
     for h in hlines:
         y = float(py(h))
         out.append(f'<line x1="{ml}" y1="{y:.1f}" x2="{ml + pw}" y2="{y:.1f}" stroke="#888" stroke-dasharray="4 3"/>')
@@ -190,7 +194,8 @@ def plot(series: Sequence[Series], *, bands: Sequence[Band] = (), title: str = "
 
 
 def bode(freq_hz: np.ndarray, measured: np.ndarray | None = None, radius: np.ndarray | None = None,
-         models: Sequence[tuple[str, np.ndarray, np.ndarray]] = (), *, title: str = "", units: str = "") -> str:
+         models: Sequence[tuple[str, np.ndarray, np.ndarray]] = (), *, title: str = "", units: str = "",
+         measured_label: str = "measured FRF") -> str:
     """Magnitude [dB] and phase [deg] plots: measured FRF points with their confidence band
     (``|H| -+ radius``) and model curves ``(label, freq_hz, H)``."""
     mag_s, ph_s, bands = [], [], []
@@ -198,8 +203,8 @@ def bode(freq_hz: np.ndarray, measured: np.ndarray | None = None, radius: np.nda
         H = np.asarray(measured, complex)
         f = np.asarray(freq_hz, float)
         with np.errstate(divide="ignore", invalid="ignore"):
-            mag_s.append(Series(f, 20 * np.log10(np.abs(H)), "measured FRF", COLORS[0], "points"))
-            ph_s.append(Series(f, np.degrees(np.unwrap(np.angle(H))), "measured FRF", COLORS[0], "points"))
+            mag_s.append(Series(f, 20 * np.log10(np.abs(H)), measured_label, COLORS[0], "points"))
+            ph_s.append(Series(f, np.degrees(np.unwrap(np.angle(H))), measured_label, COLORS[0], "points"))
             if radius is not None:
                 r = np.asarray(radius, float)
                 lo = np.abs(H) - r
