@@ -252,9 +252,10 @@ def _check_torques(T: np.ndarray, limits: np.ndarray, task: Task, dt: float, who
 def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rigid: bool = False,
                       plant: str = "two-link-flexible-joint", poles: Sequence[complex] | None = None,
                       estimator_poles: Sequence[complex] | None = None, dt: float | None = None,
-                      f_rigid: float = 1.5, friction: bool = True, deadband: float = 0.02,
+                      f_rigid: float = 1.5, friction: bool = True, deadband: float = 0.01,
                       fraction: float = 0.9, integral: bool = True, ki_hz: float = 1.0, delta_i: float = 5e-3,
                       phasing: bool = True, delta_m: float = (2e-3) ** 2, phasing_on: str = "motor",
+                      phasing_scope: str = "all",
                       fill_defaults: Sequence[str] = ("l1", "l2"), source: InputRef | None = None) -> Controller:
     """Generalized nonlinear decoupling (or the rigid baseline) from a parameter result.
 
@@ -306,6 +307,8 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
     dt = 1.0 / pl.default_sample_rate() if dt is None else float(dt)
     if not dt > 0:
         raise OptionError(f"{who}: dt must be > 0 s, got {dt}")
+    if phasing_scope not in ("all", "rigid"):
+        raise OptionError(f"{who}: phasing_scope must be 'all' or 'rigid', got {phasing_scope!r}")
     if phasing_on not in ("link", "motor"):
         raise OptionError(f"{who}: phasing_on must be 'link' or 'motor', got {phasing_on!r}")
     check_workspace(task, params.l1, params.l2)
@@ -382,7 +385,8 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
         settings.update({"poles_rad_s": [[float(p.real), float(p.imag)] for p in sp],
                          "estimator_poles_rad_s": [[float(p.real), float(p.imag)] for p in se],
                          "integral": bool(integral), "ki_hz": ki_hz, "delta_i_rad": float(delta_i),
-                         "phasing": bool(phasing), "delta_m_rad2": float(delta_m), "phasing_on": phasing_on})
+                         "phasing": bool(phasing), "delta_m_rad2": float(delta_m), "phasing_on": phasing_on,
+                         "phasing_scope": phasing_scope})
     warnings = [f"parameters {', '.join(filled)} taken from the plant defaults"] if filled else []
     src = source if source is not None else (result.inputs[0] if result.inputs else None)
     return Controller(method=who, plant=plant, dt=dt, arrays=arrays, settings=settings,
@@ -473,8 +477,9 @@ class DecouplingRuntime:
         meas = np.array([y["theta_m1"], y["theta_l2"], y["q_j1"]], float)
         xh = self.xt + self.L @ (meas - self.xt[:3])
         xd = self.ds["x"][:, kk]
-        Tfb = -self.K @ (xh - xd)
-        fb = self.W11i[kk] @ Tfb
+        dx = xh - xd
+        fb_flex = self.W11i[kk] @ (-self.K[:, [2, 5]] @ dx[[2, 5]])
+        fb = self.W11i[kk] @ (-self.K @ dx)
         T = self.Tff[:, kk].copy()
         Tc = np.zeros(2)
         if not linear:
@@ -491,7 +496,10 @@ class DecouplingRuntime:
                     else:
                         V = float(e @ e)
                     if V < s["delta_m_rad2"]:
-                        fb = fb * (V / s["delta_m_rad2"])
+                        if s.get("phasing_scope", "all") == "rigid":
+                            fb = fb_flex + (fb - fb_flex) * (V / s["delta_m_rad2"])
+                        else:
+                            fb = fb * (V / s["delta_m_rad2"])
             if s["friction"]:
                 from flexid.control.friction_compensation import coulomb_compensation
 

@@ -29,11 +29,10 @@ Control law (eq. 3.22, 6.8):
   ``theta_d = (y_d - a_p1 strain_d)/a_p2``, ``y~_d = u_ff/a(1)`` (= ``N_x strain_d``);
 * integral action ``T_i(k) = k_i T_s e(k) + T_i(k-1)`` only while the output is within
   ``delta_i`` of the final position (eq. 3.27);
-* phasing out ``u_fb* = u_fb V/delta_m`` when ``V < delta_m`` once the reference has
-  stopped (eq. 3.28). ``V = (y - y_d)^2`` of the tracked output - the tip when the tip
-  relation is given, which includes the beam deflection (closer to the thesis' preferred
-  "energy in the controlled modes" than eq. 3.29's ``(theta - theta_d)^2``, which lets
-  the beam ring on a stuck motor). It scales the state feedback only, not the
+* phasing out ``u_fb* = u_fb V/delta_m`` when ``V = (theta_m - theta_md)^2 < delta_m``
+  once the reference has stopped (eq. 3.28-3.29). (A ``V`` on the tip error, which
+  includes the beam deflection, keeps the feedback on and gives a stick-slip limit cycle
+  in simulation; it is not offered.) It scales the state feedback only, not the
   integral torque: scaling both (one reading of eq. 3.28) makes the integral wind up to
   ``F_m delta_m / V`` before the motor can break away, i.e. it cancels eq. 3.27.
 
@@ -297,7 +296,7 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
                           estimator_poles: Sequence[complex] | None = None, q_weight: float | None = None,
                           r_weight: float | None = None, tip: tuple[float, float] | None = None,
                           ki: float | None = None, ki_hz: float = 0.5, delta_i: float | None = None,
-                          delta_m: float | None = None, integral: bool = True,
+                          delta_m: float | None = None, phasing_scope: str = "all", integral: bool = True,
                           phasing: bool = True, max_torque: float = 200.0,
                           source: InputRef | None = None) -> Controller:
     """State feedback with estimator, feedforward and near-target actions (thesis 3.4-3.5, 6.4).
@@ -331,8 +330,12 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         Integral action zone around the final position [output units]; default 2.5 mm
         (thesis 6.4.3) for the tip, 3 mrad for the motor angle.
     delta_m : float, optional
-        Phasing-out threshold on ``V = (y - y_d)^2`` of the tracked output [output units^2];
-        default (1.5 mm)^2 for the tip, (1.8 mrad)^2 for the motor angle.
+        Phasing-out threshold on ``V = (theta_m - theta_md)^2`` (eq. 3.29) [rad^2]; default
+        (1.8 mrad)^2 (1.5 mm of tip arc).
+    phasing_scope : {"all", "rigid"}
+        ``"all"`` (eq. 3.28): phase out the whole state feedback; ``"rigid"``: only the
+        feedback of the motor-angle states, keeping the strain-state feedback that damps
+        the beam (suppresses the ringing on a stuck motor, but the motor then keeps moving).
     integral, phasing : bool
         Switch the near-target actions.
     max_torque : float
@@ -366,7 +369,9 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     if delta_i is None:
         delta_i = 2.5e-3 if tip is not None else 3e-3
     if delta_m is None:
-        delta_m = (1.5e-3) ** 2 if tip is not None else (1.8e-3) ** 2
+        delta_m = (1.8e-3) ** 2
+    if phasing_scope not in ("all", "rigid"):
+        raise OptionError(f"design_state_feedback: phasing_scope must be 'all' or 'rigid', got {phasing_scope!r}")
     if not (delta_i > 0 and delta_m > 0):
         raise OptionError(f"design_state_feedback: delta_i and delta_m must be > 0, got {delta_i}, {delta_m}")
     open_loop = np.linalg.eigvals(cm.F)
@@ -411,7 +416,7 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     settings = {"N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
                 "f_dominant_hz": f_dominant, "f_estimator_hz": f_estimator, "ki": float(ki),
                 "delta_i": float(delta_i), "delta_m": None if delta_m is None else float(delta_m),
-                "integral": bool(integral), "phasing": bool(phasing),
+                "integral": bool(integral), "phasing": bool(phasing), "phasing_scope": phasing_scope,
                 "max_torque": float(max_torque), "k_static": k_static, "h1_dc": cm.h1_dc, "a_sum": cm.a_sum,
                 "output": "tip" if tip is not None else "theta_m",
                 "h1": {"num": t1.num.tolist(), "den": t1.den.tolist()},
@@ -457,7 +462,8 @@ class LinearRuntime:
         prof = task.profile()
         t = np.arange(self.N) * self.dt
         theta_task = np.asarray(prof.position(t), float).reshape(-1)
-        acc_task = np.asarray(prof.acceleration(t), float).reshape(-1)
+        # the torque is held over [t_k, t_k+1): feedforward from the mid-sample acceleration
+        acc_task = np.asarray(prof.acceleration(t + 0.5 * self.dt), float).reshape(-1)
         y_d = self.a_p2 * theta_task
         uff = float(s["N_a"]) * self.a_p2 * acc_task
         eps_d = float(s["h1_dc"]) * uff
@@ -503,7 +509,10 @@ class LinearRuntime:
         kk = min(int(k), self.N - 1)
         xh1 = self.xt + self.L * (eps - self.c_strain[: self.n1] @ self.xt)
         x = np.concatenate([xh1, [th, self.th_prev]])
-        u_fb = -float(self.K @ (x - self.xd[:, kk]))
+        dx = x - self.xd[:, kk]
+        u_flex = -float(self.K[: self.n1] @ dx[: self.n1])
+        u_rigid = -float(self.K[self.n1:] @ dx[self.n1:])
+        u_fb = u_flex + u_rigid
         s = self.ctrl.settings
         if linear:
             u = self.uff[kk] + u_fb
@@ -513,9 +522,12 @@ class LinearRuntime:
             if s["integral"] and abs(e) < s["delta_i"]:
                 self.Ti += s["ki"] * self.dt * e
             if s["phasing"] and kk >= self.k_end:
-                V = (y_meas - self.y_final) ** 2 if s.get("phasing_on_output", True) else (th - self.theta_final) ** 2
+                V = (th - self.theta_final) ** 2
                 if V < s["delta_m"]:
-                    u_fb *= V / s["delta_m"]
+                    if s.get("phasing_scope", "all") == "rigid":
+                        u_fb = u_flex + u_rigid * V / s["delta_m"]
+                    else:
+                        u_fb *= V / s["delta_m"]
             u_c = 0.0
             if s.get("coulomb_F"):
                 from flexid.control.friction_compensation import coulomb_compensation

@@ -1,8 +1,13 @@
 """Motion tasks: the thesis' test motions, their references, workspace and torque checks.
 
 * ``"one-link-6.4.3"`` (thesis 6.4.3): one motor revolution, ``2 pi`` rad (5.28 m of tip
-  arc length with the 0.84 m beam) in 1.34 s along a fifth-order profile (the "parabolic
-  acceleration profile" of App. C, eq. C.2), then rest.
+  arc length with the 0.84 m beam) in 1.34 s, then rest. The thesis used the fifth-order
+  "parabolic acceleration profile" (App. C, eq. C.2); the default here is order 9: with
+  quasi-static desired states (eq. 6.11-6.12) the motor reference contains the strain,
+  i.e. the acceleration, so its velocity contains the jerk, which a fifth-order profile
+  steps at both ends - a 0.52 rad/s step of the motor reference at 1.34 s that stops the
+  motor abruptly on its Coulomb friction and rings the beam (the argument of 5.4.3 for
+  flexible joints applies to the tip-tracking one-link law as well).
 * ``"two-link-line"`` (thesis 8.5): a 0.858 m straight line in the x-y plane in 1.0 s,
   starting with the arm almost completely extended, timed by a ninth-order profile
   (8.4.2: order 9 so that the snap, which the motor reference needs, is continuous);
@@ -101,9 +106,12 @@ class Task:
                 "elbow": self.elbow, "tolerance_m": self.tolerance, "description": self.description}
 
 
-def one_link_task(*, revolutions: float = 1.0, T: float = 1.34, settle: float = 2.66) -> Task:
-    """Thesis 6.4.3: ``revolutions`` motor turns (1 = 5.28 m of tip arc) in ``T`` s, order 5."""
-    return Task("one-link-6.4.3", "one-link-beam", "joint", (0.0,), (2 * math.pi * revolutions,), T, settle, 5,
+def one_link_task(*, revolutions: float = 1.0, T: float = 1.34, settle: float = 2.66, order: int = 9) -> Task:
+    """Thesis 6.4.3: ``revolutions`` motor turns (1 = 5.28 m of tip arc) in ``T`` s.
+
+    ``order=9`` by default (see the module docstring); ``order=5`` is the thesis' profile.
+    """
+    return Task("one-link-6.4.3", "one-link-beam", "joint", (0.0,), (2 * math.pi * revolutions,), T, settle, order,
                 tolerance=0.5e-3, description="thesis 6.4.3: 5.28 m (one motor revolution) in 1.34 s")
 
 

@@ -13,6 +13,8 @@ Metrics (:class:`ValidationResult`, ``metrics``):
   tangential components (``max_normal_error_m``, ``max_tangential_error_m``) and per joint
   (``max_joint_error_rad``);
 * ``steady_state_error_m`` - mean tip error over the last 10 % of the run (>= 0.2 s);
+  one-link also ``steady_state_offset_m`` (the signed mean there: the static offset with
+  any ringing averaged out) and ``steady_state_motor_error_rad``;
 * ``settling_time_s`` - time from the start of the motion after which the tip error stays
   below the task tolerance (``tolerance_m``);
 * ``overshoot_m`` - largest tip excursion past the final position along the motion;
@@ -247,6 +249,7 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
         metrics.update({"max_error_m": float(err.max()), "max_joint1_error_rad": float(np.abs(th - th_d).max()),
                         "steady_state_error_m": float(err[-win:].mean()),
                         "steady_state_motor_error_rad": float(np.abs(th - th_d)[-win:].mean()),
+                        "steady_state_offset_m": float(abs(e[-win:].mean())),
                         "final_error_m": float(err[-1]),
                         "overshoot_m": float(max(0.0, (direction * (y_tip - y_d[-1]))[k_end:].max()))})
         post = e[min(k_end + int(0.5 * fs), N - 1):]
