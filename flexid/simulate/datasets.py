@@ -106,8 +106,10 @@ DATASETS: dict[str, DatasetSpec] = {
               for ax in (1, 2) for nm, kind, opt in ((f"stand{ax}_random", "random", {"feedback": True}),
                                                      (f"stand{ax}_rundown_pos", "rundown", {"velocity": 3.0}),
                                                      (f"stand{ax}_rundown_neg", "rundown", {"velocity": -2.0}))),
-            *(ExperimentSpec(f"noise_pose{i}_400", "random", {"duration": 30.0, "fs": 400.0, "pose": pose},
-                             attrs={"rate": 400})
+            # random torque rms 10 % of the limits (the default 5 % leaves the motors stuck in Coulomb
+            # friction most of the time, which costs the link stage its information on Ac)
+            *(ExperimentSpec(f"noise_pose{i}_400", "random", {"duration": 30.0, "fs": 400.0, "pose": pose,
+                                                             "rms": [20.0, 4.5]}, attrs={"rate": 400})
               for i, pose in enumerate(([0.0, 0.0], [0.0, math.pi / 2], [0.0, -math.pi / 3]))),
         ),
     ),
