@@ -166,6 +166,7 @@ class Kinematics:
         self.experiment = experiment
         #: signals whose velocity sign was used (their dead-zone samples may be dropped)
         self.sign_used: list[str] = []
+        self._cache: dict[tuple[str, str], np.ndarray] = {}
 
     def _get(self, d: Mapping[str, np.ndarray], name: str, what: str) -> np.ndarray:
         try:
@@ -192,6 +193,20 @@ class Kinematics:
         if name not in self.sign_used:
             self.sign_used.append(name)
         return np.where(v > self._dz, 1.0, np.where(v < -self._dz, -1.0, 0.0))
+
+    def cos(self, name: str) -> np.ndarray:
+        """cos of a position, computed once per experiment."""
+        key = ("cos", name)
+        if key not in self._cache:
+            self._cache[key] = np.cos(self.x(name))
+        return self._cache[key]
+
+    def sin(self, name: str) -> np.ndarray:
+        """sin of a position, computed once per experiment."""
+        key = ("sin", name)
+        if key not in self._cache:
+            self._cache[key] = np.sin(self.x(name))
+        return self._cache[key]
 
     def c(self, name: str) -> float:
         try:

@@ -617,33 +617,25 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     kin = Kinematics(x, v, a, pr.deadzone, const, experiment.name)
     names = list(names)
     p = len(names)
-    # rows layout (p + 1, n) per equation: C-contiguous time rows filter fast, and the
-    # transposed view is the Fortran-ordered regressor LAPACK wants
-    blocks, signs, nonzero = [], [], []
+    # per equation: {row index: column}, row p = right-hand side; zero columns are not stored
+    rows: list[dict[int, np.ndarray]] = []
+    signs = []
     for e in eqs:
         kin.sign_used = []
         cols, r = e.build(kin)
         check_columns(model, e, cols, n)
-        R = np.zeros((p + 1, n))
-        nz = []
-        for j, nm in enumerate(names):
-            c = cols.get(nm)
-            if c is not None:
-                R[j] = c
-                nz.append(j)
+        d = {j: np.asarray(cols[nm], float) for j, nm in enumerate(names) if nm in cols}
         if np.ndim(r) or float(r) != 0.0:
-            R[p] = r
-            nz.append(p)
-        blocks.append(R)
-        nonzero.append(nz)
+            d[p] = np.broadcast_to(np.asarray(r, float), (n,))
+        rows.append(d)
         signs.append(list(kin.sign_used))
     if filt is not None and pr.filter_on == "columns":
         # parallel filtering: every non-zero column and the right-hand side, in one pass
-        idx = [(i, j) for i, nz in enumerate(nonzero) for j in nz]
+        idx = [(i, j) for i, d in enumerate(rows) for j in d]
         if idx:
-            Y = filt.apply(np.vstack([blocks[i][j] for i, j in idx]), zero_phase=True, axis=-1)
+            Y = filt.apply(np.vstack([rows[i][j] for i, j in idx]), zero_phase=True, axis=-1)
             for k, (i, j) in enumerate(idx):
-                blocks[i][j] = Y[k]
+                rows[i][j] = Y[k]
     trim = pr.trim
     if trim is None:
         trim = (filt.edge_samples() if filt is not None else 0) + 12
@@ -655,9 +647,9 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     marg = pr.stiction_margin
     if marg is None:
         marg = int(math.ceil(fs / pr.prefilter_cutoff_hz)) if filt is not None else 3
-    R_parts, g_parts = [], []
+    keeps = []
     for i, e in enumerate(eqs):
-        keep = base.copy()
+        keep = base
         if pr.stiction == "drop" and signs[i]:
             # rows where an axis whose friction sign enters this equation sticks: the friction
             # torque there is anything up to the Coulomb level, not F sgn(v)
@@ -666,13 +658,19 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
                 stuck |= np.abs(v[nm]) <= pr.deadzone
             if stuck.any() and marg > 0:
                 stuck = np.convolve(stuck.astype(float), np.ones(2 * marg + 1), mode="same") > 0.5
-            keep &= ~stuck
-        R_parts.append(blocks[i][:, keep])
-        g_parts.append(np.full(int(keep.sum()), i))
-    R = np.concatenate(R_parts, axis=1) if len(R_parts) > 1 else R_parts[0]
+            keep = base & ~stuck
+        keeps.append(keep)
+    counts = [int(k.sum()) for k in keeps]
+    R = np.zeros((p + 1, sum(counts)))  # C order: R[:p].T is the Fortran-ordered regressor
+    off = 0
+    for i, d in enumerate(rows):
+        sl = slice(off, off + counts[i])
+        for j, col in d.items():
+            R[j, sl] = col[keeps[i]]
+        off += counts[i]
     A = R[:p].T
     b = R[p]
-    groups = np.concatenate(g_parts)
+    groups = np.repeat(np.arange(len(eqs)), counts)
     return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,))
 
 
