@@ -14,6 +14,16 @@
 * :func:`compare`: Table 4 (flexid beside the paper) and the ordering check.
 * :func:`sensitivity`: Table 5, model errors in inertia (2 % steps), stiffness (1 %)
   or damping (1 %), run in a ``ProcessPoolExecutor(2)``.
+
+Findings (default plant, 1 kHz, MBC at its shortest settling t_r5% = 0.0125 s, measured
+link angle): Table 4's ordering holds (time to 1 um: MBC 0.817 s, FF+PD 1.190 s, rigid
+CT 1.201 s; the FF+PD / rigid CT margin is only 1 %: both are limited by the sampled
+loop's stability on the rotor-spring mode of the assumed Jm, not by link vibration).
+Table 5: the paper's steps (inertia to 12 %, stiffness and damping to 5 %) never cause
+vibration. Wider sweeps: vibration from +26 % on damping and from -26 % on stiffness
+(both lengthen the deflection filter xi/k of eq. 7; retuned t_r5% 0.0143 and 0.0167 s),
+inertia from +74 % / -66 %. Damping and stiffness are the critical ones, as the paper
+concludes, but at about ten times the paper's 3 % onset.
 """
 
 from __future__ import annotations
