@@ -317,3 +317,14 @@ nominal_bounds_pct = 5.0
     # A1's nominal is 7.17 (Table 8.1 analytical): the truth 6.42 is outside +-5 %, so A1 sits at the bound
     assert res["A1"] == pytest.approx(7.17 * 0.95, rel=1e-6)
     assert any("at a bound: A1" in w for w in res.warnings)
+
+
+def test_scara_template_friction_first_then_inertia():
+    """Farah 2.4.2 on the embedded SCARA data: friction from the low-speed axis motions, then the
+    inertial base parameters. The 10 s noise record excites the coupling MXL poorly (about 12 % off)."""
+    p = get_plant("scara-s600").params
+    res = run_job(template("scara"))
+    assert [s.name for s in res.stages] == ["friction1", "friction2", "inertia"]
+    for n, v, tol in (("Fs1", p.Fs1, 0.02), ("Fv1", p.Fv1, 0.02), ("Fs2", p.Fs2, 0.02), ("Fv2", p.Fv2, 0.05),
+                      ("ZZ1", p.m1 * p.Lc1**2 + p.I1 + p.m2 * p.L1**2, 0.03), ("ZZ2", p.m2 * p.Lc2**2 + p.I2, 0.03)):
+        assert res[n] == pytest.approx(v, rel=tol), n

@@ -21,6 +21,7 @@ docs). The job lists them by name, so it is explicit and editable.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from typing import Callable, Sequence
 
@@ -133,9 +134,12 @@ def _scara(rec: Recording) -> list[StageConfig]:
         stages.append(StageConfig(f"friction{ax}", (f"joint{ax}",), (f"Fs{ax}", f"Fv{ax}"), _names(mine),
                                   neglect=tuple(p for p in ("Jm1", "ZZ1", "ZZ2", "MXL", "Jm2") if
                                                 p in (("Jm1", "ZZ1", "ZZ2", "MXL") if ax == 1 else ("Jm2", "ZZ2", "MXL"))),
-                                  processing=_processing(mine)))
-    stages.append(StageConfig("inertia", ("joint1", "joint2"), ("ZZ1", "ZZ2", "MXL", "Jm1", "Jm2"), _names(fast),
-                              known=("Fs1", "Fv1", "Fs2", "Fv2"), processing=_processing(fast)))
+                                  processing=dataclasses.replace(_processing(mine), stiction_margin=20)))
+    # Farah eq. 2 is the rigid model: the motor-side inertias (an assumption of the plant, not
+    # in the paper, 0.02 kg m^2 against link inertias near 1 kg m^2) are neglected
+    stages.append(StageConfig("inertia", ("joint1", "joint2"), ("ZZ1", "ZZ2", "MXL"), _names(fast),
+                              known=("Fs1", "Fv1", "Fs2", "Fv2"), neglect=("Jm1", "Jm2"),
+                              processing=dataclasses.replace(_processing(fast), stiction_margin=20)))
     return stages
 
 
