@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from typing import Any, Sequence
 
 import numpy as np
@@ -360,7 +361,9 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                               f"poles [rad/s] (real part < 0)")
         zp = np.exp(sp * dt)
         try:
-            K = place_poles(Ad, Bd, zp).gain_matrix
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # YT convergence; accuracy is checked below
+                K = place_poles(Ad, Bd, zp).gain_matrix
         except ValueError as e:
             raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: {e}") from None
         dpoles = np.linalg.eigvals(Ad - Bd @ K)
@@ -374,7 +377,9 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                               f"continuous poles [rad/s]")
         C = np.hstack([np.eye(3), np.zeros((3, 3))])
         try:
-            L = place_poles(Phi.T, (C @ Phi).T, np.exp(se * dt)).gain_matrix.T
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                L = place_poles(Phi.T, (C @ Phi).T, np.exp(se * dt)).gain_matrix.T
         except ValueError as e:
             raise DesignError(f"{who}: estimator poles cannot be placed: {e}") from None
         W = model.W(q_f)
@@ -387,11 +392,11 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                          "integral": bool(integral), "ki_hz": ki_hz, "delta_i_rad": float(delta_i),
                          "phasing": bool(phasing), "delta_m_rad2": float(delta_m), "phasing_on": phasing_on,
                          "phasing_scope": phasing_scope})
-    warnings = [f"parameters {', '.join(filled)} taken from the plant defaults"] if filled else []
+    notes = [f"parameters {', '.join(filled)} taken from the plant defaults"] if filled else []
     src = source if source is not None else (result.inputs[0] if result.inputs else None)
     return Controller(method=who, plant=plant, dt=dt, arrays=arrays, settings=settings,
                       params={f.name: getattr(params, f.name) for f in dataclasses.fields(params)},
-                      source=src, design_poles=dpoles, warnings=tuple(warnings))
+                      source=src, design_poles=dpoles, warnings=tuple(notes))
 
 
 class DecouplingRuntime:
