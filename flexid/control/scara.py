@@ -364,23 +364,11 @@ class ScaraController:
 
 # ---------------------------------------------------------------------------- discrete stability
 def _rk4_sample(plant: ScaraS600, q: np.ndarray, qd: np.ndarray, u: np.ndarray, T: float, substeps: int):
-    h = T / substeps
-    zero = np.zeros(2)
+    """State after one control period ``T`` with ``u`` held (the simulator's RK4, no second copy)."""
+    from flexid.simulate.integrate import integrate
 
-    def f(qq, vv):
-        return plant.accelerations(qq, vv, u, zero)
-
-    for _ in range(substeps):
-        a1 = f(q, qd)
-        k2q = qd + 0.5 * h * a1
-        a2 = f(q + 0.5 * h * qd, k2q)
-        k3q = qd + 0.5 * h * a2
-        a3 = f(q + 0.5 * h * k2q, k3q)
-        k4q = qd + h * a3
-        a4 = f(q + h * k3q, k4q)
-        q = q + (h / 6.0) * (qd + 2 * k2q + 2 * k3q + k4q)
-        qd = qd + (h / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
-    return q, qd
+    tr = integrate(plant, fs=1.0 / T, n_samples=2, u=np.column_stack([u, u]), q0=q, qd0=qd, substeps=substeps)
+    return tr.q[:, 1], tr.qd[:, 1]
 
 
 def closed_loop_spectral_radius(ctrl: ScaraController, plant: ScaraS600, *, substeps: int = 8,
