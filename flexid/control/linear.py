@@ -319,8 +319,9 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     estimator_poles : sequence of complex, optional
         Estimator z-plane poles (``n1`` of them).
     q_weight, r_weight : float, optional
-        LQR: ``Q = q c_y^T c_y`` on the tracked output, ``R = r`` (defaults: 1/(1 mrad)^2 and
-        1/(20 N m)^2; Bryson's rule).
+        LQR: ``Q = q c_y^T c_y / a_p2^2`` on the tracked output, ``R = r`` (defaults:
+        1/(1 mrad)^2 and 1/(2 N m)^2, Bryson's rule; with 1/(20 N m)^2 the loop is stable on
+        the identified model but unstable on the plant, like pole placement above ~6 Hz).
     tip : (a_p1, a_p2), optional
         Static tip relation ``y = a_p1 strain + a_p2 theta_m`` (eq. 6.6, [m], [m/rad]); the
         reference is then the tip (task angle times ``a_p2``). Default: track the motor angle.
@@ -386,7 +387,7 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         import control
 
         q = (1.0 / 1e-3**2) if q_weight is None else float(q_weight)
-        r = (1.0 / 20.0**2) if r_weight is None else float(r_weight)
+        r = (1.0 / 2.0**2) if r_weight is None else float(r_weight)
         if not (q > 0 and r > 0):
             raise OptionError(f"lqr: q_weight and r_weight must be > 0, got {q}, {r}")
         Q = q * np.outer(c_y, c_y) / a_p2**2 + 1e-9 * np.eye(cm.n)

@@ -57,10 +57,13 @@ def test_current_estimator_poles():
     np.testing.assert_allclose(np.sort(np.abs(ev)), np.sort(np.abs(c.arrays["estimator_poles"])), rtol=1e-6)
 
 
-def test_lqr_designs_a_stable_loop():
+def test_lqr_designs_a_loop_stable_on_the_true_plant():
+    from flexid.validate import closed_loop_poles
+
     _, _, s, tip, _ = beam_models()
     c = design_state_feedback(s, method="lqr", tip=tip)
     assert np.max(np.abs(c.design_poles)) < 1
+    assert np.max(np.abs(closed_loop_poles(c, get_plant("one-link-beam"), "one-link-6.4.3"))) < 1
 
 
 def test_wrong_model_kind_is_named():
