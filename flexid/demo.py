@@ -44,6 +44,15 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
         {"name": "regress", "run": "regress", "options": {"template": "two-link"}},
         {"name": "friction1", "run": "friction.rundown", "experiments": ["stand1_rundown_pos", "stand1_rundown_neg"],
          "options": {"inertia": "nominal:Im1"}},
+        # design + validate (thesis 8.5): generalized vs rigid decoupling from the identified model
+        {"name": "decoupling", "run": "design.validate", "uses": {"model": "regress"},
+         "options": {"method": "decoupling", "plant": "two-link-flexible-joint", "task": "two-link-line",
+                     "design_options": {"task": "two-link-line", "fill_defaults": ["l1", "l2"]}}},
+        {"name": "rigid", "run": "design.validate", "uses": {"model": "regress"},
+         "options": {"method": "rigid-decoupling", "plant": "two-link-flexible-joint", "task": "two-link-line",
+                     "design_options": {"task": "two-link-line", "fill_defaults": ["l1", "l2"]}}},
+        {"name": "controllers", "run": "validate.compare", "uses": {"decoupling": "decoupling", "rigid": "rigid"},
+         "options": {"labels": ["generalized decoupling", "rigid decoupling"]}},
     ],
     "scara_s600": [
         # design + validate: the three control laws of Farah Table 4 on the simulated robot
@@ -106,6 +115,9 @@ def _headline(path: str | None) -> str:
     modes = [m for m in r.poles if 0 < m.damping < 1 and m.freq_hz > 0]
     if modes:
         return "poles " + ", ".join(f"{m.freq_hz:.3g} Hz (zeta {m.damping:.2g})" for m in modes[:2])
+    if r.method == "validate.closed_loop":
+        return (f"max tip error {1e3 * r.fit.get('max_error_m', float('nan')):.3g} mm, "
+                f"settling {r.fit.get('settling_time_s')} s")
     if r.method == "compare":
         return (f"max |error| {r.fit.get('max_mag_error_db', float('nan')):.2g} dB, "
                 f"{100 * r.fit.get('fraction_inside_ci95', float('nan')):.0f} % inside the 95 % band")

@@ -59,7 +59,7 @@ _NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _TOP_KEYS = {"name", "description", "inputs", "output", "steps", "report", "include", "workers"}
 _STEP_KEYS = {"name", "run", "experiments", "uses", "options", "description"}
 _REPORT_KEYS = {"file", "title", "description", "published", "conclusion"}
-_PUB_KEYS = {"quantity", "published", "units", "source", "step", "value", "tol_pct", "near_hz", "note"}
+_PUB_KEYS = {"quantity", "published", "units", "source", "step", "value", "tol_pct", "near_hz", "note", "bound"}
 
 
 # ----------------------------------------------------------------------------- key locator
@@ -209,6 +209,7 @@ class Published:
     tol_pct: float | None = None
     near_hz: float | None = None
     note: str = ""
+    bound: str = ""  # "upper": flexid agrees when at or below the published value; "lower": at or above
 
 
 @dataclass(frozen=True)
@@ -383,10 +384,13 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
                 c.fail(pp, "give both 'step' and 'value' (which flexid number to compare), or neither")
             tol = c.typed(x, "tol_pct", pp, (int, float), "a number [%]")
             near = c.typed(x, "near_hz", pp, (int, float), "a frequency [Hz]")
+            bound = c.typed(x, "bound", pp, str, "'upper' or 'lower'", default="")
+            if bound not in ("", "upper", "lower"):
+                c.fail(pp + ("bound",), f"must be 'upper' or 'lower', got {bound!r}")
             pubs.append(Published(q, float(v), c.typed(x, "units", pp, str, "a string", default=""),
                                   c.typed(x, "source", pp, str, "a string", default=""), st, sel,
                                   None if tol is None else float(tol), None if near is None else float(near),
-                                  c.typed(x, "note", pp, str, "a string", default="")))
+                                  c.typed(x, "note", pp, str, "a string", default=""), bound))
         report = ReportSpec(c.typed(r, "file", ("report",), str, "a file name", default="report.html"),
                             c.typed(r, "title", ("report",), str, "a string", default=name),
                             c.typed(r, "description", ("report",), str, "a string", default=description),

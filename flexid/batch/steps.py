@@ -343,6 +343,44 @@ def spring_compare_step(results: list, *, labels: list | None = None, level: flo
     return compare_springs(results, labels=labels or None, level=level, reference=ref)
 
 
+def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: Any = None, quantise: bool = True,
+                         design_options: dict | None = None) -> Any:
+    """``flexid design`` then ``flexid validate``: the controller designed from ``model`` and simulated
+    in closed loop on ``plant`` doing ``task``. Returns the validation result; the controller's
+    method, gains and settings are kept in ``settings["controller"]`` (the batch stores results,
+    and a controller file is what ``flexid design -o`` writes)."""
+    from flexid.control.design import design
+    from flexid.plants import get_plant
+    from flexid.validate import simulate_closed_loop
+
+    opts = dict(design_options or {})
+    for k in ("fill_defaults",):
+        if isinstance(opts.get(k), list):
+            opts[k] = tuple(opts[k])
+    ctrl = design(model, method=method, h2=h2, **opts)
+    res = simulate_closed_loop(ctrl, get_plant(plant), task, quantise=quantise)
+    cinfo = {"method": ctrl.method, "plant": ctrl.plant, "dt": ctrl.dt, "settings": dict(ctrl.settings),
+             "params": dict(ctrl.params)}
+    return res.replace(settings={**res.settings, "controller": cinfo}, warnings=tuple(res.warnings) + tuple(ctrl.warnings))
+
+
+def validate_compare_step(results: list, *, labels: list | None = None) -> Any:
+    """The controller comparison table (:func:`flexid.validate.comparison_table`) as a result."""
+    from flexid.results import Result
+    from flexid.validate import comparison_table
+
+    t = comparison_table(results)
+    if labels:
+        if len(labels) != len(t.columns) - 1:
+            raise ConfigError(f"validate.compare: {len(labels)} labels for {len(t.columns) - 1} results")
+        from flexid.results import Table
+
+        t = Table((t.columns[0], *labels), t.rows)
+    ins = tuple(dict.fromkeys(i for r in results for i in r.inputs))
+    return Result(method="validate.compare", tables={"comparison": t}, inputs=ins,
+                  settings={"compared": [r.settings.get("controller", {}).get("method", r.name) for r in results]})
+
+
 def _register_adapters() -> None:
     try:
         import flexid.identify.regression  # noqa: F401
@@ -355,6 +393,14 @@ def _register_adapters() -> None:
 
         register_step("scara.compare", scara_compare_step, data="none", uses=("params",))
         register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
+    except ImportError:
+        pass
+    try:
+        import flexid.control.design  # noqa: F401
+        import flexid.validate  # noqa: F401
+
+        register_step("design.validate", design_validate_step, data="results", uses=("model",))
+        register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
     except ImportError:
         pass
     try:
@@ -379,7 +425,5 @@ for _name, _mod, _fn, _data, _uses in (
     ("friction.rundown", "flexid.identify.friction", "fit_rundown", "experiments", ()),
     ("friction.map", "flexid.identify.friction", "fit_friction_map", "experiments", ()),
     ("friction.breakaway", "flexid.identify.friction", "fit_breakaway", "experiments", ()),
-    ("design", "flexid.control", "design", "results", ("model",)),
-    ("validate", "flexid.validate", "validate", "results", ("controller",)),
 ):
     register_lazy(_name, _mod, _fn, data=_data, uses=_uses)

@@ -284,13 +284,21 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     tkey = "time" if "time" in a else ("t" if "t" in a else None)
     if tkey is not None:
         t = np.asarray(a[tkey], float).ravel()
-        ser = [svg.Series(t, np.asarray(v, float).ravel(), k) for k, v in a.items()
-               if k != tkey and np.asarray(v).ndim == 1 and np.asarray(v).size == t.size and not np.iscomplexobj(v)]
         groups: dict[str, list] = {}
-        for s in ser:
-            groups.setdefault(s.label.split("_")[0], []).append(s)
-        for g, ss in groups.items():
-            plots.append((f"Time history: {g}", Markup(svg.plot(ss, xlabel="time [s]", ylabel=g))))
+        for k, v in a.items():
+            v = np.asarray(v)
+            if k == tkey or np.iscomplexobj(v) or v.ndim > 2:
+                continue
+            if v.ndim == 2 and v.shape[0] != t.size and v.shape[1] == t.size:
+                v = v.T
+            if v.shape[0] != t.size:
+                continue
+            cols = [v] if v.ndim == 1 else [v[:, i] for i in range(v.shape[1])]
+            for i, c in enumerate(cols):
+                lab = k if len(cols) == 1 else f"{k}[{i + 1}]"
+                groups.setdefault(k.split("_")[0], []).append(svg.Series(t, np.asarray(c, float), lab))
+        for g, ss_ in list(groups.items())[:8]:
+            plots.append((f"Time history: {g}", Markup(svg.plot(ss_, xlabel="time [s]", ylabel=g))))
     for name, tab in r.tables.items():
         cols = [c.lower() for c in tab.columns]
         vi = next((i for i, c in enumerate(cols) if c.startswith("velocity") or c.startswith("omega") or c.startswith("qd")), None)
@@ -373,7 +381,13 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
             diff = (float(v) - p.published) / abs(p.published) * 100 if p.published != 0 else None
             se = v.stderr
             parts = []
-            if diff is None:
+            if p.bound:
+                ok = float(v) <= p.published if p.bound == "upper" else float(v) >= p.published
+                cls, verdict = ("ok", "agrees") if ok else ("bad", "differs")
+                rel = "at or below" if p.bound == "upper" else "at or above"
+                parts.append(f"flexid's {float(v):.4g} {p.units} is {'' if ok else 'not '}{rel} the published "
+                             f"{'limit' if p.bound == 'upper' else 'minimum'} of {p.published:g} {p.units}.")
+            elif diff is None:
                 parts.append(f"flexid gives {float(v):.4g} {p.units} where the seed gives 0.")
                 cls, verdict = "", "compared"
             elif p.tol_pct is not None:
@@ -386,7 +400,7 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
             else:
                 cls, verdict = "", "compared"
                 parts.append(f"flexid differs by {abs(diff):.3g} % (no tolerance given).")
-            if se:
+            if se and not p.bound:
                 k = abs(float(v) - p.published) / se
                 parts.append(f"The published value is {k:.2g} standard errors from flexid's estimate.")
             if p.note:

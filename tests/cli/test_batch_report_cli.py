@@ -75,4 +75,4 @@ def test_demo_command(tmp_path):
     r = _runner().invoke(app, ["demo", "--out", str(tmp_path / "demo")])
     assert r.exit_code == 0, r.output
     assert "report:" in r.stdout and (tmp_path / "demo" / "report.html").exists()
-    assert "H1" in r.stdout and "arx.series" in r.stdout and "failed" not in r.stdout
+    assert "H1" in r.stdout and "arx.series" in r.stdout and "failed" not in r.stdout, r.stdout
