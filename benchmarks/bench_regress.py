@@ -33,7 +33,7 @@ def _big(n: int) -> Recording:
     return Recording([big], setup=rec.setup, nominal=dict(rec.nominal))
 
 
-def _best(fn, repeat: int = 3) -> float:
+def _best(fn, repeat: int = 7) -> float:
     ts = []
     for _ in range(repeat):
         t = time.perf_counter()

@@ -207,6 +207,11 @@ class StageConfig:
     repeat : bool
         Also solve each experiment alone, for statistics over repeats (poses, noise
         records).
+    covariance : {"batch", "iid"}
+        ``"batch"`` (default): batch-means covariance, robust to the residual
+        correlation the prefilter and the model errors create (blocks of
+        ``4 fs / cutoff_hz`` samples); ``"iid"``: the textbook ``s^2 (A^T A)^-1``, which
+        assumes white residuals and is far too optimistic on filtered data.
     processing : Processing
     constants : mapping of str to float
         Overrides of the model constants (gear ratios...).
@@ -223,6 +228,7 @@ class StageConfig:
     bounds: Mapping[str, tuple[float | None, float | None]] = field(default_factory=dict)
     nominal_bounds_pct: float | None = None
     repeat: bool = True
+    covariance: Literal["batch", "iid"] = "batch"
     processing: Processing = field(default_factory=Processing)
     constants: Mapping[str, float] = field(default_factory=dict)
 
@@ -236,6 +242,9 @@ class StageConfig:
             raise ConfigError(f"regress: stage '{self.name}': lists no unknowns")
         if not self.equations:
             raise ConfigError(f"regress: stage '{self.name}': lists no equations")
+        if self.covariance not in ("batch", "iid"):
+            raise ConfigError(f"regress: stage '{self.name}': covariance must be 'batch' or 'iid', "
+                              f"got {self.covariance!r}")
         seen: dict[str, str] = {}
         for k in ("unknowns", "known", "neglect"):
             for p in getattr(self, k):
@@ -261,6 +270,7 @@ class StageConfig:
         if self.nominal_bounds_pct is not None:
             d["nominal_bounds_pct"] = self.nominal_bounds_pct
         d["repeat"] = self.repeat
+        d["covariance"] = self.covariance
         d["processing"] = self.processing.to_dict()
         if self.constants:
             d["constants"] = dict(self.constants)
@@ -336,7 +346,7 @@ class Job:
 
 # ====================================================================== TOML
 _STAGE_KEYS = {"name", "equations", "unknowns", "known", "fixed", "neglect", "experiments", "estimator", "bounds",
-               "nominal_bounds_pct", "repeat", "processing", "constants"}
+               "nominal_bounds_pct", "repeat", "covariance", "processing", "constants"}
 _PROC_KEYS = {"prefilter", "filter_on", "derivative", "derivative_cutoff_hz", "decimate", "trim", "deadzone",
               "stiction", "stiction_margin", "zoh_inputs"}
 
@@ -426,6 +436,7 @@ def parse_job(d: Mapping[str, Any], *, source: str | None = None) -> Job:
                 neglect=_strs(s.get("neglect", []), "neglect", where), experiments=sel,
                 estimator=str(s.get("estimator", "ols")), bounds=bounds,
                 nominal_bounds_pct=s.get("nominal_bounds_pct"), repeat=bool(s.get("repeat", True)),
+                covariance=str(s.get("covariance", "batch")),
                 processing=_processing(s.get("processing", {}), base, where),
                 constants={k: float(v) for k, v in dict(s.get("constants", {})).items()}))
         except ConfigError as e:
@@ -786,9 +797,46 @@ def _bounds(cfg: StageConfig, model: RegressorModel, nominal: Mapping[str, float
     return lo, hi
 
 
+def _batch_cov(A: np.ndarray, r: np.ndarray, w: np.ndarray, bounds: np.ndarray, block: int,
+               inv: np.ndarray) -> np.ndarray | None:
+    """Batch-means sandwich ``inv S inv`` with ``S = sum_b g_b g_b^T``, ``g_b = sum_{t in b} a_t w_t^2 r_t``.
+
+    Blocks of ``block`` rows never cross the boundaries of equations/experiments. None
+    when there are fewer than 10 blocks (then the iid formula is kept).
+    """
+    g = A * (w * w * r)[:, None]
+    sums = []
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        m = (hi - lo) // block
+        if m:
+            sums.append(g[lo:lo + m * block].reshape(m, block, -1).sum(axis=1))
+            rest = g[lo + m * block:hi]
+            if len(rest):
+                sums.append(rest.sum(axis=0, keepdims=True) * np.sqrt(block / len(rest)))
+        elif hi > lo:
+            sums.append(g[lo:hi].sum(axis=0, keepdims=True))
+    if not sums:
+        return None
+    Gb = np.concatenate(sums)
+    if len(Gb) < 10:
+        return None
+    S = Gb.T @ Gb
+    return inv @ S @ inv
+
+
+def _robust(sol: Solution, A: np.ndarray, reg: Regressor, cfg: StageConfig, block: int,
+            inv: np.ndarray) -> np.ndarray:
+    if cfg.covariance == "iid" or block <= 1:
+        return sol.covariance
+    key = reg.groups.astype(np.int64) * (len(reg.experiments) + 1) + reg.experiment_index
+    bounds = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1, [len(key)]])
+    c = _batch_cov(A, sol.residual, sol.row_weights, bounds, block, inv)
+    return sol.covariance if c is None else c
+
+
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
-                 known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None
-                 ) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None]:
+                 known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None,
+                 block: int = 0) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None]:
     p = len(cfg.unknowns)
     A = reg.A[:, :p]
     kn = list(known_vals)
@@ -802,7 +850,7 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
         rep = analyse(None, cfg.unknowns, gram=H[:p, :p])
         sol, _ = solve_ols_gram(A, b, H[:p, :p], atb, cfg.unknowns, context=f"regress: stage '{cfg.name}'",
                                 report=rep)
-        cov = sol.covariance
+        cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(H[:p, :p]))
         if kn and np.any(known_cov):
             G = np.linalg.solve(H[:p, :p], H[:p, p:])
             cov = cov + G @ known_cov @ G.T
@@ -810,7 +858,8 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
     lo, hi = _bounds(cfg, model, nominal)
     sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi,
                 context=f"regress: stage '{cfg.name}'", report=report)
-    cov = sol.covariance
+    Aw0 = A * sol.row_weights[:, None]
+    cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(Aw0.T @ Aw0))
     if kn and np.any(known_cov):
         w = sol.row_weights
         Aw = A * w[:, None] if sol.method in ("wls", "huber") else A
@@ -869,7 +918,10 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     p = len(cfg.unknowns)
     big = cfg.estimator == "ols" and len(reg.b) > _GRAM_ROWS
     ident = None if big else analyse(reg.A[:, :p], cfg.unknowns)
-    sol, cov, b, ident = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident)
+    fs0 = max(e.sample_rate or 0.0 for e in exps)
+    pr = cfg.processing
+    block = int(math.ceil(4 * fs0 / pr.prefilter_cutoff_hz / pr.decimate)) if pr.prefilter_cutoff_hz else 10
+    sol, cov, b, ident = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
     fitted = b - sol.residual
     rms, fit = {}, {}
     arrays: dict[str, np.ndarray] = {}
@@ -887,7 +939,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
-                s_i, _, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal)
+                s_i, _, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block)
                 repeats.append((part.experiments[0], s_i.theta))
             except IdentificationError as e:
                 warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
