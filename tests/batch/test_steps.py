@@ -1,0 +1,55 @@
+"""The step registry: built-in steps, how a new pipeline plugs in, option references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexid.batch import STEPS, known_steps, load_job, register_step, run_job
+from flexid.batch.steps import StepInput, check_options, run_step
+from flexid.errors import ConfigError
+from flexid.results import Result, load_result
+
+from .helpers import make_job
+
+
+def test_builtin_steps_call_the_library_functions():
+    from flexid.identify.arx import fit_arx
+    from flexid.identify.stepped_sine import fit_stepped_sine, measure_frf
+
+    assert STEPS["arx"].func is fit_arx and STEPS["stepped_sine"].func is fit_stepped_sine
+    assert STEPS["frf"].func is measure_frf
+    assert {"arx", "frf", "stepped_sine", "frf.fit", "arx.series", "compare"} <= set(known_steps())
+    assert check_options("arx", {"input": "u", "output": "y", "na": 2, "nb": 1}) is None
+    assert check_options("arx", {"input": "u", "output": "y", "na": 2})[1].startswith("step 'arx' needs option(s) nb")
+    with pytest.raises(ConfigError, match="unknown step 'nope'"):
+        STEPS["nope"]
+
+
+def _my_fit(experiments, *, signal: str, scale: float = 1.0) -> Result:
+    x = np.concatenate([e[signal] for e in experiments])
+    return Result(method="my.mean", names=("mean",), values=[scale * x.mean()], units=("rad",))
+
+
+def test_register_a_new_pipeline_and_nominal_reference(tmp_path):
+    register_step("my.mean", _my_fit)
+    try:
+        text = ('name = "x"\ninputs = ["data/*.h5"]\noutput = "out"\n\n[[steps]]\nname = "m"\nrun = "my.mean"\n'
+                'experiments = ["noise_1"]\n[steps.options]\nsignal = "theta"\nscale = "nominal:k"\n')
+        job = load_job(make_job(tmp_path, 1, text=text))
+        s = run_job(job, workers=0)
+        assert s.n_failed == 1 and "has no /nominal/k" in s.records[0].error
+        job = load_job(make_job(tmp_path, 0, text=text.replace('"nominal:k"', "2.0")))
+        s = run_job(job, workers=0)
+        r = load_result(s.records[0].result_file)
+        assert r.method == "my.mean" and r.inputs[0].experiment == "noise_1" and r.inputs[0].sha256
+        with pytest.raises(ConfigError, match=r"steps\[0\]\.options\.scale: must be of type float"):
+            load_job(make_job(tmp_path, 0, text=text.replace('"nominal:k"', '"truth:k"')))
+    finally:
+        dict.pop(STEPS, "my.mean")
+
+
+def test_run_step_directly(tmp_path):
+    p = make_job(tmp_path, 1).parent / "data" / "rec000.h5"
+    r = run_step("arx", StepInput(str(p), ("noise_1",)), {"input": "torque", "output": "theta", "na": 2, "nb": 1})
+    assert r.method == "arx" and r.inputs[0].path == str(p)
