@@ -34,8 +34,14 @@ A job file lists its inputs, the steps to run on every input and where outputs g
     value = "pole.freq_hz"                   # see flexid.report.select_value
     tol_pct = 5.0
 
+Steps run on the ``experiments`` of each input, on the results of earlier steps
+(``uses``), on the whole input recording (e.g. ``regress``) or on nothing but their
+options (designs and validations such as ``scara.compare``); ``flexid.batch.steps``
+lists which is which. An option value ``"nominal:<name>"`` is replaced by the input's
+``/nominal/<name>`` (never ``/truth``).
+
 A job may instead hold ``include = ["a.toml", "b.toml"]`` (a job of jobs, e.g.
-``reports/all.toml``). Everything is checked by :func:`load_job` before any work
+``reports/all.toml``); every included job is validated before anything runs. Everything is checked by :func:`load_job` before any work
 starts; errors are :class:`~flexid.errors.ConfigError` naming the file, the line and
 the key (``job.toml:12: steps[1].options.na: ...``).
 """
@@ -298,6 +304,7 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
             q = (root / f).resolve()
             if not q.exists():
                 c.fail(("include",), f"entry {i}: no such job file {str(q)!r}")
+            load_job(q)  # every included job is validated up front too (its errors name its own lines)
             incs.append(q)
         return Job(name=name, path=p, description=description, include=tuple(incs), workers=workers, text=text, root=root)
 
