@@ -19,7 +19,7 @@ import pytest
 from flexid.data import Recording, read
 from flexid.errors import ConfigError, IdentificationError, NotFoundError
 from flexid.identify.regression import (Equation, Job, Param, Processing, RegressorModel, Selection, StageConfig,
-                                        analyse, build_regressor, get_model, identifiability, load_job, parse_job,
+                                        analyse, get_model, identifiability, load_job, parse_job,
                                         register_model, run_job, run_stage, solve)
 from flexid.identify.regression.templates import template
 from flexid.plants import get_plant
@@ -328,3 +328,18 @@ def test_scara_template_friction_first_then_inertia():
     for n, v, tol in (("Fs1", p.Fs1, 0.02), ("Fv1", p.Fv1, 0.02), ("Fs2", p.Fs2, 0.02), ("Fv2", p.Fv2, 0.05),
                       ("ZZ1", p.m1 * p.Lc1**2 + p.I1 + p.m2 * p.L1**2, 0.03), ("ZZ2", p.m2 * p.Lc2**2 + p.I2, 0.03)):
         assert res[n] == pytest.approx(v, rel=tol), n
+
+
+@pytest.mark.parametrize("pr", [Processing(derivative="central"), Processing(derivative="gear5"),
+                                Processing(derivative="filtered", derivative_cutoff_hz=40.0),
+                                Processing(derivative="central", decimate=2),
+                                Processing(derivative="central", filter_on="signals")],
+                         ids=["central", "gear5", "filtered", "decimate2", "filter-signals"])
+def test_processing_options_on_a_noise_free_stand(pr):
+    """Every derivative estimator / option recovers the stand at 400 Hz; prefiltering the signals
+    instead of the columns breaks the sgn() column (the filtered sign is not the sign of the
+    filtered velocity), which shows as a large friction error."""
+    I, C, F = _stand_fit(_stand_rec(400.0, noise=False), pr)
+    assert I == pytest.approx(1.936, rel=0.02)
+    if pr.filter_on == "columns":
+        assert C == pytest.approx(1.4, rel=0.05) and F == pytest.approx(5.28, rel=0.02)

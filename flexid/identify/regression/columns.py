@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -266,10 +266,6 @@ def get_model(name: str) -> RegressorModel:
                         f"or 'package.module:MODEL' for a model of your own)")
 
 
-def zeros_like_n(kin: Kinematics) -> np.ndarray:
-    return np.zeros(kin.n)
-
-
 def check_columns(model: RegressorModel, eq: Equation, cols: Mapping[str, np.ndarray], n: int) -> None:
     bad = sorted(set(cols) - set(eq.params))
     if bad:
@@ -279,12 +275,3 @@ def check_columns(model: RegressorModel, eq: Equation, cols: Mapping[str, np.nda
         if np.shape(c) != (n,):
             raise ConfigError(f"regressor model '{model.name}': equation '{eq.name}' column '{k}' has shape "
                               f"{np.shape(c)}, expected ({n},)")
-
-
-def columns_for(seq: Sequence[str], cols: Mapping[str, np.ndarray], n: int) -> np.ndarray:
-    out = np.zeros((n, len(seq)))
-    for j, p in enumerate(seq):
-        c = cols.get(p)
-        if c is not None:
-            out[:, j] = c
-    return out

@@ -160,11 +160,9 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
     if rep.rank < p:
         raise IdentificationError(f"{context}: the regressor is rank deficient (rank {rep.rank} of {p}, "
                                   f"condition number {rep.condition_number:.3g}): {rep.message()}")
-    ones = np.ones(n)
-    if method in ("ols", "tls", "constrained", "huber", "wls"):
-        theta, inv, cond = _ls(A, b)
+    theta, inv, cond = _ls(A, b)
     r = b - A @ theta
-    w = ones
+    w = np.ones(n)
     active: tuple[str, ...] = ()
     if method == "wls":
         if groups is None:

@@ -20,8 +20,6 @@ exactly (substituting the link equation of eq. 3)::
 
 from __future__ import annotations
 
-import numpy as np
-
 from flexid.identify.regression.columns import Equation, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]

@@ -22,8 +22,6 @@ side of eq. 8.2.
 
 from __future__ import annotations
 
-import numpy as np
-
 from flexid.identify.regression.columns import Equation, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
