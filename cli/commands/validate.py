@@ -80,6 +80,7 @@ def register(app: typer.Typer) -> None:
             m = load_model(model)
             rec = read(data)
             if experiment not in rec.experiments:
-                common.fail(f"--experiment: {data} has no experiment '{experiment}' (has: {', '.join(rec.experiments)})")
+                common.fail(f"--experiment: {data} has no experiment '{experiment}' "
+                            f"(has: {', '.join(rec.experiments)})")
             res = validate_model(m, rec.experiments[experiment], recording=rec)
             common.emit(res, json_out=json_out, output=out)

@@ -254,7 +254,8 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                       plant: str = "two-link-flexible-joint", poles: Sequence[complex] | None = None,
                       estimator_poles: Sequence[complex] | None = None, dt: float | None = None,
                       f_rigid: float = 1.5, friction: bool = True, deadband: float = 0.01,
-                      fraction: float = 0.9, integral: bool = True, ki_hz: float = 1.0, delta_i: float = 5e-3,
+                      fraction: float = 0.9, ramp: bool = False, integral: bool = True, ki_hz: float = 1.0,
+                      delta_i: float = 5e-3,
                       phasing: bool = True, delta_m: float = (2e-3) ** 2, phasing_on: str = "motor",
                       phasing_scope: str = "all",
                       fill_defaults: Sequence[str] = ("l1", "l2"), source: InputRef | None = None) -> Controller:
@@ -276,8 +277,9 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
         Control sample time [s]; default the plant's (100 Hz, 8.3).
     f_rigid : float
         Rigid baseline bandwidth [Hz] (8.5.1: 1.5 Hz).
-    friction, deadband, fraction : bool, float, float
-        Coulomb compensation (eq. 8.11): dead band [rad/s] and compensated fraction.
+    friction, deadband, fraction, ramp : bool, float, float, bool
+        Coulomb compensation (eq. 8.11): dead band [rad/s] and compensated fraction;
+        ``ramp=True`` uses the linear ramp of eq. 8.12 inside the dead band.
     integral, ki_hz, delta_i : bool, float, float
         Integral action near the target: gain as a frequency [Hz] times the static
         stiffness of the loop, zone [rad].
@@ -320,7 +322,7 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
     q_f = np.array([pose[0], pose[1], 0.0])
     settings: dict[str, Any] = {"task": task.to_dict(), "filled_from_defaults": list(filled),
                                 "friction": bool(friction), "deadband_rad_s": float(deadband),
-                                "fraction": float(fraction), "final_pose_rad": pose.tolist()}
+                                "fraction": float(fraction), "ramp": bool(ramp), "final_pose_rad": pose.tolist()}
     arrays: dict[str, np.ndarray] = {}
     if rigid:
         T = np.empty((2, N))
@@ -509,7 +511,8 @@ class DecouplingRuntime:
                 from flexid.control.friction_compensation import coulomb_compensation
 
                 Tc = coulomb_compensation(np.array([xh[3], xh[4]]), F=np.array([self.p.Fm1, self.p.Fm2]),
-                                          deadband=s["deadband_rad_s"], fraction=s["fraction"])
+                                          deadband=s["deadband_rad_s"], fraction=s["fraction"],
+                                          ramp=bool(s.get("ramp", False)))
         T = T + fb + self.Ti
         u = T + Tc
         if not linear:

@@ -57,7 +57,8 @@ from flexid.errors import OptionError
 from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result
 
-__all__ = ["fit_tip_relation", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets", "LinearRuntime",
+__all__ = ["fit_tip_relation", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
+           "LinearRuntime",
            "current_estimator_gain"]
 
 
@@ -235,7 +236,8 @@ def _pattern(count: int, omega: float, zetas: Sequence[float]) -> list[complex]:
     return out
 
 
-def replaced_pole_targets(open_loop: np.ndarray, dt: float, f_hz: float, *, zeta_bad: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def replaced_pole_targets(open_loop: np.ndarray, dt: float, f_hz: float, *,
+                          zeta_bad: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Desired z-plane poles: keep the good open-loop poles, replace the bad ones (3.4.2.1).
 
     Returns ``(desired, replaced_mask)``; a pole is bad if its damping is below
@@ -529,14 +531,7 @@ class LinearRuntime:
                         u_fb = u_flex + u_rigid * V / s["delta_m"]
                     else:
                         u_fb *= V / s["delta_m"]
-            u_c = 0.0
-            if s.get("coulomb_F"):
-                from flexid.control.friction_compensation import coulomb_compensation
-
-                v = (th - self.th_prev) / self.dt
-                u_c = float(coulomb_compensation(v, F=s["coulomb_F"], deadband=s["coulomb_deadband"],
-                                                 fraction=s["coulomb_fraction"], ramp=bool(s.get("coulomb_ramp", False))))
-            u = float(np.clip(self.uff[kk] + u_fb + self.Ti + u_c, -self.umax, self.umax))
+            u = float(np.clip(self.uff[kk] + u_fb + self.Ti, -self.umax, self.umax))
         self.xt = self.F[: self.n1, : self.n1] @ xh1 + self.G[: self.n1] * u
         self.th_prev = th
         self.u_last = u

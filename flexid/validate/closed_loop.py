@@ -267,7 +267,8 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     metrics["settling_time_s"] = ts
     metrics["tolerance_m"] = task.tolerance
     metrics["saturated_fraction"] = float(sat.mean())
-    metrics["max_torque_Nm"] = [float(v) for v in np.abs(tr.u).max(axis=1)] if tr.u.shape[0] > 1 else float(np.abs(tr.u).max())
+    peak = np.abs(tr.u).max(axis=1)
+    metrics["max_torque_Nm"] = [float(v) for v in peak] if peak.size > 1 else float(peak[0])
     if poles:
         ev = closed_loop_poles(ctrl, plant, task)
         metrics["max_closed_loop_pole_modulus"] = float(np.max(np.abs(ev)))
