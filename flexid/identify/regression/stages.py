@@ -763,6 +763,7 @@ class StageResult:
                       diagnostics={"condition_number": self.condition_number, "rank": self.identifiability.rank,
                                    "n_samples": self.n_samples, "experiments": list(self.experiments),
                                    "residual_rms": dict(self.residual_rms), "rel_std_pct": rel,
+                                   "identifiability": self.identifiability.to_dict(),
                                    "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()}},
                       warnings=self.warnings, tables=tables, arrays=dict(self.arrays), name=self.config.name)
 
