@@ -483,6 +483,7 @@ class DecouplingRuntime:
             return self._step_rigid(kk, y, linear)
         meas = np.array([y["theta_m1"], y["theta_l2"], y["q_j1"]], float)
         xh = self.xt + self.L @ (meas - self.xt[:3])
+        self.x_hat = xh
         xd = self.ds["x"][:, kk]
         dx = xh - xd
         fb_flex = self.W11i[kk] @ (-self.K[:, [2, 5]] @ dx[[2, 5]])

@@ -512,6 +512,7 @@ class LinearRuntime:
         kk = min(int(k), self.N - 1)
         xh1 = self.xt + self.L * (eps - self.c_strain[: self.n1] @ self.xt)
         x = np.concatenate([xh1, [th, self.th_prev]])
+        self.x_hat = x
         dx = x - self.xd[:, kk]
         u_flex = -float(self.K[: self.n1] @ dx[: self.n1])
         u_rigid = -float(self.K[self.n1:] @ dx[self.n1:])

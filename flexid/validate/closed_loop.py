@@ -199,10 +199,13 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     fs = 1.0 / ctrl.dt
     q0, pose = _start_state(plant, task)
     sat = np.zeros(N, bool)
+    est: list[np.ndarray] = []
 
     def law(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         y = measure_outputs(plant, q, qd, rt.signals, quantise=quantise)
         u = np.asarray(rt.step(k, y), float)
+        if getattr(rt, "x_hat", None) is not None:
+            est.append(np.array(rt.x_hat, float))
         uc = np.clip(u, -lim, lim)
         sat[k] = bool(np.any(uc != u))
         return uc
@@ -210,7 +213,9 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     tr = integrate(plant, fs=fs, n_samples=N, controller=law, q0=q0, substeps=substeps)
     t = tr.t
     metrics: dict[str, float | None] = {}
-    arrays: dict[str, np.ndarray] = {"t": t, "u": tr.u, "q": tr.q}
+    arrays: dict[str, np.ndarray] = {"t": t, "u": tr.u, "q": tr.q, "qd": tr.qd}
+    if len(est) == N:
+        arrays["x_hat"] = np.array(est).T
     k_end = int(math.ceil(task.T * fs))
     win = max(int(0.1 * N), int(0.2 * fs))
     if task.kind == "line":

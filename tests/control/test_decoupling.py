@@ -150,3 +150,15 @@ def test_desired_states_rest_at_the_ends():
     np.testing.assert_allclose(x[2, [0, -1]], 0.0, atol=1e-6)       # no deflection at rest
     np.testing.assert_allclose(x[3:, -1], 0.0, atol=1e-6)
     assert np.max(np.abs(x[2])) > 1e-3                                  # deflection during the motion
+
+
+def test_nonlinear_current_estimator_tracks_the_true_state():
+    # 8.4.1: constant gain, nonlinear time update; velocities are not measured
+    c, r = _pair()["decoupling"]
+    q, qd, xh = r.arrays["q"], r.arrays["qd"], r.arrays["x_hat"]
+    true = np.vstack([q[0], q[2], q[1] - q[0], qd[0], qd[2], qd[1] - qd[0]])
+    err = xh - true
+    assert np.max(np.abs(err[:3])) < 2e-4                       # positions: a few encoder / LVDT counts
+    for i in (3, 4):                                            # motor velocities
+        assert np.sqrt(np.mean(err[i] ** 2)) < 0.03 * np.max(np.abs(true[i]))
+    assert np.sqrt(np.mean(err[5] ** 2)) < 0.15 * np.max(np.abs(true[5]))
