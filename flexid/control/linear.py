@@ -59,7 +59,7 @@ from flexid.results import InputRef, Result
 
 __all__ = ["fit_tip_relation", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
            "LinearRuntime",
-           "current_estimator_gain"]
+           "current_estimator_gain", "prediction_estimator_gain"]
 
 
 def fit_tip_relation(experiment: Any, *, strain: str = "strain", theta: str = "theta_m",
@@ -293,9 +293,15 @@ def current_estimator_gain(A: np.ndarray, c: np.ndarray, poles: np.ndarray, who:
     return _acker(A.T, cA.T.ravel(), poles, f"{who} (observability)")
 
 
+def prediction_estimator_gain(A: np.ndarray, c: np.ndarray, poles: np.ndarray, who: str = "estimator") -> np.ndarray:
+    """Gain ``L`` of the prediction estimator (3.4.1): eig(A - L c) = ``poles``."""
+    return _acker(A.T, np.asarray(c, float).ravel(), poles, f"{who} (observability)")
+
+
 def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-placement", f_dominant: float = 5.0,
                           poles: Sequence[complex] | None = None, f_estimator: float = 20.0,
-                          estimator_poles: Sequence[complex] | None = None, q_weight: float | None = None,
+                          estimator_poles: Sequence[complex] | None = None, estimator: str = "current",
+                          q_weight: float | None = None,
                           r_weight: float | None = None, tip: tuple[float, float] | None = None,
                           ki: float | None = None, ki_hz: float = 0.5, delta_i: float | None = None,
                           delta_m: float | None = None, phasing_scope: str = "all", integral: bool = True,
@@ -320,6 +326,9 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         Estimator bandwidth [Hz] (thesis 6.4.1: 20 Hz), pairs with zeta = 0.707.
     estimator_poles : sequence of complex, optional
         Estimator z-plane poles (``n1`` of them).
+    estimator : {"current", "prediction"}
+        Reduced-order current estimator (eq. 3.19-3.21, the thesis' choice: it uses the
+        measurement of the same sample) or prediction estimator (one sample older).
     q_weight, r_weight : float, optional
         LQR: ``Q = q c_y^T c_y / a_p2^2`` on the tracked output, ``R = r`` (defaults:
         1/(1 mrad)^2 and 1/(2 N m)^2, Bryson's rule; with 1/(20 N m)^2 the loop is stable on
@@ -408,7 +417,10 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         ep = _check_poles(np.asarray(estimator_poles, complex), cm.n1, "estimator")
     else:
         ep = np.exp(np.array(_pattern(cm.n1, 2 * np.pi * f_estimator, (0.707,))) * dt)
-    L = current_estimator_gain(A1, c1, ep, "estimator")
+    if estimator not in ("current", "prediction"):
+        raise OptionError(f"design_state_feedback: estimator must be 'current' or 'prediction', got {estimator!r}")
+    gain = current_estimator_gain if estimator == "current" else prediction_estimator_gain
+    L = gain(A1, c1, ep, "estimator")
     inv_na = cm.inv_na(a_p1, a_p2)
     if not (np.isfinite(inv_na) and inv_na != 0):
         raise DesignError(f"{method}: the model has no rigid-body gain (1/N_a = {inv_na}); H2 numerator sums to "
@@ -416,7 +428,7 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     k_static = float(K[cm.n1] + K[cm.n1 + 1]) / a_p2
     if ki is None:
         ki = abs(k_static) * 2 * np.pi * ki_hz
-    settings = {"N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
+    settings = {"estimator": estimator, "N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
                 "f_dominant_hz": f_dominant, "f_estimator_hz": f_estimator, "ki": float(ki),
                 "delta_i": float(delta_i), "delta_m": None if delta_m is None else float(delta_m),
                 "integral": bool(integral), "phasing": bool(phasing), "phasing_scope": phasing_scope,
@@ -510,7 +522,9 @@ class LinearRuntime:
         if self.th_prev is None:
             self.th_prev = th
         kk = min(int(k), self.N - 1)
-        xh1 = self.xt + self.L * (eps - self.c_strain[: self.n1] @ self.xt)
+        innov = eps - self.c_strain[: self.n1] @ self.xt
+        prediction = self.ctrl.settings.get("estimator", "current") == "prediction"
+        xh1 = self.xt if prediction else self.xt + self.L * innov
         x = np.concatenate([xh1, [th, self.th_prev]])
         self.x_hat = x
         dx = x - self.xd[:, kk]
@@ -534,6 +548,8 @@ class LinearRuntime:
                         u_fb *= V / s["delta_m"]
             u = float(np.clip(self.uff[kk] + u_fb + self.Ti, -self.umax, self.umax))
         self.xt = self.F[: self.n1, : self.n1] @ xh1 + self.G[: self.n1] * u
+        if prediction:
+            self.xt = self.xt + self.L * innov
         self.th_prev = th
         self.u_last = u
         return np.array([u])

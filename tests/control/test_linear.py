@@ -119,3 +119,18 @@ def test_controller_file_errors(tmp_path):
     s.save(tmp_path / "m.h5")
     with pytest.raises(DataFormatError, match="not a flexid controller file"):
         Controller.load(tmp_path / "m.h5")
+
+
+def test_prediction_estimator_is_stable_but_current_is_the_default():
+    from flexid.validate import closed_loop_poles
+
+    _, _, s, tip, _ = beam_models()
+    c = design_state_feedback(s, tip=tip, estimator="prediction")
+    n1 = c.settings["n1"]
+    A1 = c.arrays["F"][:n1, :n1]
+    ev = np.linalg.eigvals(A1 - np.outer(c.arrays["L"], c.arrays["c_strain"][:n1]))
+    np.testing.assert_allclose(np.sort(np.abs(ev)), np.sort(np.abs(c.arrays["estimator_poles"])), rtol=1e-6)
+    assert np.max(np.abs(closed_loop_poles(c, get_plant("one-link-beam"), "one-link-6.4.3"))) < 1
+    assert design_state_feedback(s).settings["estimator"] == "current"
+    with pytest.raises(Exception, match="estimator must be"):
+        design_state_feedback(s, estimator="kalman")
