@@ -90,6 +90,13 @@ def analyse(A: np.ndarray | None, names: Sequence[str], *, rtol: float = 1e-7,
         Relative singular-value threshold of the column-scaled regressor.
     gram : ndarray, shape (p, p), optional
         ``A^T A`` when already computed (``A`` may then be None).
+
+    Examples
+    --------
+    >>> t = np.arange(10.0)
+    >>> rep = analyse(np.column_stack([t, np.ones(10), 2 * t]), ["I", "C", "J"])
+    >>> rep.rank, rep.unidentifiable, rep.combinations
+    (2, ('I', 'J'), ('I + 2*J',))
     """
     names = tuple(names)
     if gram is None:

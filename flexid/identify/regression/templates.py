@@ -150,6 +150,7 @@ _DEFAULT_DATA = {"two-link-flexible-joint": "two_link", "kuka-ir161": "kuka_ir16
 
 
 def template_names() -> list[str]:
+    """Template names accepted by :func:`template` (plant names and short aliases)."""
     return sorted(TEMPLATES) + sorted(_ALIASES)
 
 
