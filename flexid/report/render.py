@@ -296,7 +296,8 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
             cols = [v] if v.ndim == 1 else [v[:, i] for i in range(v.shape[1])]
             for i, c in enumerate(cols):
                 lab = k if len(cols) == 1 else f"{k}[{i + 1}]"
-                groups.setdefault(k.split("_")[0], []).append(svg.Series(t, np.asarray(c, float), lab))
+                dash = any(w in k for w in ("desired", "ref", "setpoint"))
+                groups.setdefault(k.split("_")[0], []).append(svg.Series(t, np.asarray(c, float), lab, dash=dash))
         for g, ss_ in list(groups.items())[:8]:
             plots.append((f"Time history: {g}", Markup(svg.plot(ss_, xlabel="time [s]", ylabel=g))))
     for name, tab in r.tables.items():
