@@ -258,7 +258,8 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                       delta_i: float = 5e-3,
                       phasing: bool = True, delta_m: float = (2e-3) ** 2, phasing_on: str = "motor",
                       phasing_scope: str = "all",
-                      fill_defaults: Sequence[str] = ("l1", "l2"), source: InputRef | None = None) -> Controller:
+                      gain_table: int = 0, fill_defaults: Sequence[str] = ("l1", "l2"),
+                      source: InputRef | None = None) -> Controller:
     """Generalized nonlinear decoupling (or the rigid baseline) from a parameter result.
 
     Parameters
@@ -287,6 +288,10 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
         Phasing out when ``V < delta_m`` [rad^2]; ``V`` sums the squared errors of the
         motor angles (``"motor"``, eq. 3.29) or of the link angles (``"link"``:
         ``theta_l1 = theta_m1 + q_j1`` and ``theta_l2``).
+    gain_table : int
+        0: constant gains from the final position (8.4.2). ``n >= 2``: a table of gains
+        placed on the model linearised (at rest) at ``n`` poses along the desired path,
+        interpolated in time (4.5.4).
     fill_defaults : sequence of str
         Parameters the result may lack, taken from the plant defaults (recorded).
 
@@ -362,16 +367,31 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
             raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: give 6 stable continuous "
                               f"poles [rad/s] (real part < 0)")
         zp = np.exp(sp * dt)
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # YT convergence; accuracy is checked below
-                K = place_poles(Ad, Bd, zp).gain_matrix
-        except ValueError as e:
-            raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: {e}") from None
-        dpoles = np.linalg.eigvals(Ad - Bd @ K)
-        if max(float(np.min(np.abs(dpoles - z))) for z in zp) > 1e-4:
-            raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed (the placement is "
-                              f"inaccurate: the linearised model is not controllable enough from the torques)")
+
+        def place(Ad: np.ndarray, Bd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", UserWarning)  # YT convergence; accuracy is checked below
+                    K = place_poles(Ad, Bd, zp).gain_matrix
+            except ValueError as e:
+                raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: {e}") from None
+            ev = np.linalg.eigvals(Ad - Bd @ K)
+            if max(float(np.min(np.abs(ev - z))) for z in zp) > 1e-4:
+                raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed (the placement is "
+                                  f"inaccurate: the linearised model is not controllable enough from the torques)")
+            return K, ev
+
+        K, dpoles = place(Ad, Bd)
+        if gain_table:
+            if int(gain_table) < 2:
+                raise OptionError(f"{who}: gain_table must be 0 (constant gains) or >= 2 poses, got {gain_table}")
+            kt = np.linspace(0, int(math.ceil(task.T / dt)), int(gain_table)).round().astype(int)
+            table = []
+            for k in kt:
+                qk = np.array([ds["theta"][0, 0, k], ds["theta"][0, 1, k], 0.0])
+                Ak, Bk, _ = model.linearize(qk)
+                table.append(place(*_zoh(Ak, Bk, dt))[0])
+            arrays.update({"K_table": np.array(table), "K_table_k": kt.astype(float)})
         Phi, Gam = _zoh(A, BT, dt)
         se = _s_poles(DEFAULT_ESTIMATOR_POLES_HZ) if estimator_poles is None else np.asarray(estimator_poles, complex)
         if se.size != 6 or np.any(se.real >= 0):
@@ -447,6 +467,12 @@ class DecouplingRuntime:
                 W = self.model.W(ds["x"][:3, k])
                 self.W11i[k] = np.linalg.inv(W[:2, :2])
             self.K, self.L, self.ki = ctrl.array("K"), ctrl.array("L"), ctrl.array("ki")
+            self.K_seq = None
+            if "K_table" in ctrl.arrays:
+                tab, kt = ctrl.array("K_table"), ctrl.array("K_table_k")
+                ks = np.arange(self.N)
+                self.K_seq = np.stack([np.stack([np.interp(ks, kt, tab[:, i, j]) for j in range(tab.shape[2])], -1)
+                                       for i in range(tab.shape[1])], 1)
         self.s = s
         self.reset()
 
@@ -486,8 +512,9 @@ class DecouplingRuntime:
         self.x_hat = xh
         xd = self.ds["x"][:, kk]
         dx = xh - xd
-        fb_flex = self.W11i[kk] @ (-self.K[:, [2, 5]] @ dx[[2, 5]])
-        fb = self.W11i[kk] @ (-self.K @ dx)
+        K = self.K if self.K_seq is None or linear else self.K_seq[kk]
+        fb_flex = self.W11i[kk] @ (-K[:, [2, 5]] @ dx[[2, 5]])
+        fb = self.W11i[kk] @ (-K @ dx)
         T = self.Tff[:, kk].copy()
         Tc = np.zeros(2)
         if not linear:

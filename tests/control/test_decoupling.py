@@ -162,3 +162,17 @@ def test_nonlinear_current_estimator_tracks_the_true_state():
     for i in (3, 4):                                            # motor velocities
         assert np.sqrt(np.mean(err[i] ** 2)) < 0.03 * np.max(np.abs(true[i]))
     assert np.sqrt(np.mean(err[5] ** 2)) < 0.15 * np.max(np.abs(true[5]))
+
+
+def test_gain_table_over_poses():
+    # 4.5.4: gains tabled along the path; the last entry is the final-pose gain of 8.4.2
+    res = two_link_regression()
+    c = design_decoupling(res, gain_table=5)
+    tab = c.arrays["K_table"]
+    assert tab.shape == (5, 2, 6)
+    np.testing.assert_allclose(tab[-1], c.arrays["K"], rtol=1e-6, atol=1e-9)
+    assert np.max(np.abs(tab[0] - tab[-1])) > 1e-3 * np.max(np.abs(tab[-1]))   # the gains do change
+    r = simulate_closed_loop(c, "two-link-flexible-joint", "two-link-line", poles=False)
+    assert r.fit["max_error_m"] < 10e-3
+    with pytest.raises(OptionError, match="gain_table must be"):
+        design_decoupling(res, gain_table=1)
