@@ -7,20 +7,30 @@ prefilter and derivative passes alone (zero-phase 2nd-order Butterworth over the
 recorded signals, velocity and acceleration of the three position signals), the work
 any regressor pipeline has to do. Target: ratio <= 3.
 
+Times are the best CPU (process) time of 7 runs with single-threaded BLAS, so that a
+loaded, shared machine does not distort the ratio (wall-clock ratios under load ranged
+from 2.8 to 5.3 in the same session).
+
 Run: ``.venv/bin/python benchmarks/bench_regress.py [N]``.
 """
 
 from __future__ import annotations
 
-import sys
-import time
+import os
 
-import numpy as np
+# single-threaded BLAS: CPU times then measure work, not idle spinning of BLAS threads
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
 
-from flexid.data import Experiment, Recording, Signal, read
-from flexid.identify.regression import Processing, Selection, StageConfig, run_stage
-from flexid.signals import butterworth, derivatives
-from flexid.simulate.datasets import dataset_path
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from flexid.data import Experiment, Recording, Signal, read  # noqa: E402
+from flexid.identify.regression import Processing, Selection, StageConfig, run_stage  # noqa: E402
+from flexid.signals import butterworth, derivatives  # noqa: E402
+from flexid.simulate.datasets import dataset_path  # noqa: E402
 
 
 def _big(n: int) -> Recording:
@@ -34,11 +44,12 @@ def _big(n: int) -> Recording:
 
 
 def _best(fn, repeat: int = 7) -> float:
+    """Best CPU time of ``repeat`` runs (process time: robust to a loaded, shared machine)."""
     ts = []
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        ts.append(time.perf_counter() - t)
+        ts.append(time.process_time() - t)
     return min(ts)
 
 
@@ -78,7 +89,7 @@ def main(n: int = 1_000_000) -> str:
         f"N = {n:.0e} samples, two-link eq. 8.2 + 8.3, unknowns A1, A2, Ac (Kj1, Cm2, Fm2 known), "
         f"prefilter 2nd order 20 Hz zero phase, central differences, columns filtered in parallel.",
         "",
-        "| step | time [s] |",
+        "| step | CPU time [s] |",
         "|---|---|",
         f"| prefilter (5 signals) + derivatives (3 positions) | {t_pass:.3f} |",
         f"| build regressor + solve one stage (`run_stage`) | {t_full:.3f} |",
