@@ -121,6 +121,12 @@ DATASETS: dict[str, DatasetSpec] = {
             ExperimentSpec("quasi_static_2", "quasi_static", {"excited": ["torque2"], "duration": 30.0}),
             ExperimentSpec("breakaway_2", "breakaway", {"excited": ["torque2"]}),
             ExperimentSpec("noise", "random", {"duration": 40.0}),
+        ) + tuple(
+            # single-axis motions at three poses for the rigid-body stage (thesis 9.4.1)
+            ExperimentSpec(f"axis_pose{i}_{ax}", "random", {"duration": 8.0, "pose": list(pose), "excited": [ax]})
+            for i, pose in enumerate([(math.pi / 4, -math.pi / 4), (math.pi / 3, -math.pi / 3),
+                                      (math.pi / 2, -math.pi / 2)])
+            for ax in ("torque2", "torque3")
         ),
     ),
     "scara_s600": DatasetSpec(
