@@ -275,6 +275,13 @@ def _acker(A: np.ndarray, B: np.ndarray, poles: np.ndarray, who: str) -> np.ndar
     """Single-input pole placement (Ackermann) with a controllability check naming the problem."""
     n = A.shape[0]
     Wc = np.column_stack([np.linalg.matrix_power(A, i) @ B for i in range(n)])
+    # balance the states (partial states and angles differ by orders of magnitude)
+    d = np.max(np.abs(Wc), axis=1)
+    d[d == 0] = 1.0
+    D = 1.0 / d
+    A = (D[:, None] * A) / D[None, :]
+    B = D * B
+    Wc = D[:, None] * Wc
     sv = np.linalg.svd(Wc, compute_uv=False)
     if sv[-1] <= 1e-11 * sv[0]:
         raise DesignError(f"{who}: the poles cannot be placed: the model is not controllable from the torque "
@@ -284,7 +291,7 @@ def _acker(A: np.ndarray, B: np.ndarray, poles: np.ndarray, who: str) -> np.ndar
     phi = sum(c * np.linalg.matrix_power(A, n - i) for i, c in enumerate(coeffs))
     en = np.zeros(n)
     en[-1] = 1.0
-    return en @ np.linalg.solve(Wc, phi)
+    return (en @ np.linalg.solve(Wc, phi)) * D
 
 
 def current_estimator_gain(A: np.ndarray, c: np.ndarray, poles: np.ndarray, who: str = "estimator") -> np.ndarray:
@@ -306,6 +313,7 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
                           ki: float | None = None, ki_hz: float = 0.5, delta_i: float | None = None,
                           delta_m: float | None = None, phasing_scope: str = "all", integral: bool = True,
                           phasing: bool = True, max_torque: float = 200.0,
+                          measurement_filter: tuple[int, float] | None = None,
                           source: InputRef | None = None) -> Controller:
     """State feedback with estimator, feedforward and near-target actions (thesis 3.4-3.5, 6.4).
 
@@ -352,6 +360,11 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         Switch the near-target actions.
     max_torque : float
         Torque limit [N m] the law saturates to.
+    measurement_filter : (order, cutoff_hz), optional
+        Butterworth low-pass applied to the measured strain and motor angle (thesis 6.3.3,
+        eq. 6.5: order 2 at 10 Hz against spill-over), appended to the model: the first
+        block becomes ``Hf H1`` (its poles are copied to the closed loop by the pole rule)
+        and the motor-angle states are the filtered angles (eq. 6.13-6.14).
     source : InputRef, optional
         Provenance of the model file.
 
@@ -368,7 +381,18 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     if method not in ("pole-placement", "lqr"):
         raise OptionError(f"design_state_feedback: method must be 'pole-placement' or 'lqr', got {method!r}")
     t1, t2, refs = _submodels(model, h2)
-    cm = CascadeModel(t1, t2)
+    filt = None
+    if measurement_filter is not None:
+        from flexid.signals.filters import butterworth
+
+        if t1.dt is None:
+            raise DesignError(f"{method}: H1 must be discrete")
+        order, fc = measurement_filter
+        filt = butterworth(int(order), float(fc), 1.0 / t1.dt)
+        t1_model = filt.transfer_function(input=t1.output, output=t1.output).series(t1)
+    else:
+        t1_model = t1
+    cm = CascadeModel(t1_model, t2)
     dt = cm.dt
     if not (f_dominant > 0 and f_dominant < 0.5 / dt):
         raise DesignError(f"{method}: f_dominant must be in (0, {0.5 / dt:g}) Hz (Nyquist), got {f_dominant}")
@@ -428,7 +452,10 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     k_static = float(K[cm.n1] + K[cm.n1 + 1]) / a_p2
     if ki is None:
         ki = abs(k_static) * 2 * np.pi * ki_hz
-    settings = {"estimator": estimator, "N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
+    settings = {"measurement_filter": None if filt is None else {"b": filt.b.tolist(), "a": filt.a.tolist(),
+                                                                  "order": int(filt.order),
+                                                                  "cutoff_hz": float(filt.cutoff_hz)},
+                "estimator": estimator, "N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
                 "f_dominant_hz": f_dominant, "f_estimator_hz": f_estimator, "ki": float(ki),
                 "delta_i": float(delta_i), "delta_m": None if delta_m is None else float(delta_m),
                 "integral": bool(integral), "phasing": bool(phasing), "phasing_scope": phasing_scope,
@@ -488,37 +515,71 @@ class LinearRuntime:
         for i in range(self.n1):
             xd[i, i + 1:] = ytil[: self.N - i - 1]
             xd[i, : i + 1] = ytil[0]
-        xd[self.n1] = theta_d
-        xd[self.n1 + 1, 1:] = theta_d[:-1]
-        xd[self.n1 + 1, 0] = theta_d[0]
+        mf = s.get("measurement_filter")
+        self.mf = mf
+        if mf:
+            from scipy.signal import lfilter, lfilter_zi
+
+            b, a = np.asarray(mf["b"], float), np.asarray(mf["a"], float)
+            zi = lfilter_zi(b, a)
+            theta_df = lfilter(b, a, theta_d, zi=zi * theta_d[0])[0]        # eq. 6.14
+            self._fb, self._fa, self._zi0 = b, a, zi
+        else:
+            theta_df = theta_d
+        xd[self.n1] = theta_df
+        xd[self.n1 + 1, 1:] = theta_df[:-1]
+        xd[self.n1 + 1, 0] = theta_df[0]
         self.uff, self.xd, self.theta_d, self.y_d = uff, xd, theta_d, y_d
         self.k_end = int(math.ceil(task.T / self.dt))
         self.y_final = float(y_d[-1])
         self.theta_final = float(theta_d[-1])
+        self.eps_final = float(eps_d[-1])
         self.reset()
 
     def reset(self) -> None:
         self.xt = np.zeros(self.n1)
         self.th_prev: float | None = None
+        self._zth = None
+        self._zeps = None
         self.Ti = 0.0
         self.u_last = 0.0
 
     # state for linearisation: [x~ (n1), theta_prev, Ti]
     def equilibrium_state(self) -> np.ndarray:
         """Internal state at rest on the final position (for linearising the loop)."""
-        return np.concatenate([np.zeros(self.n1), [self.theta_final]])
+        v = [np.zeros(self.n1), [self.theta_final]]
+        if self.mf:
+            v += [self._zi0 * self.theta_final, self._zi0 * self.eps_final]
+        return np.concatenate(v)
 
     def get_state(self) -> np.ndarray:
-        return np.concatenate([self.xt, [self.th_prev if self.th_prev is not None else 0.0]])
+        v = [self.xt, [self.th_prev if self.th_prev is not None else 0.0]]
+        if self.mf:
+            v += [self._zth, self._zeps]
+        return np.concatenate(v)
 
     def set_state(self, v: np.ndarray) -> None:
         self.xt = np.array(v[: self.n1], float)
         self.th_prev = float(v[self.n1])
+        if self.mf:
+            m = self._zi0.size
+            self._zth = np.array(v[self.n1 + 1: self.n1 + 1 + m], float)
+            self._zeps = np.array(v[self.n1 + 1 + m: self.n1 + 1 + 2 * m], float)
 
     def step(self, k: int, y: dict[str, float], *, linear: bool = False) -> np.ndarray:
         """Torque at sample ``k`` from the measurements ``y``; ``linear`` skips integral/phasing/saturation."""
-        th = float(y["theta_m"])
-        eps = float(y["strain"])
+        th_raw = float(y["theta_m"])
+        eps_raw = float(y["strain"])
+        th, eps = th_raw, eps_raw
+        if self.mf:
+            from scipy.signal import lfilter
+
+            if self._zth is None:
+                self._zth, self._zeps = self._zi0 * th_raw, self._zi0 * eps_raw
+            o, self._zth = lfilter(self._fb, self._fa, [th_raw], zi=self._zth)
+            th = float(o[0])
+            o, self._zeps = lfilter(self._fb, self._fa, [eps_raw], zi=self._zeps)
+            eps = float(o[0])
         if self.th_prev is None:
             self.th_prev = th
         kk = min(int(k), self.N - 1)
@@ -535,12 +596,12 @@ class LinearRuntime:
         if linear:
             u = self.uff[kk] + u_fb
         else:
-            y_meas = self.a_p2 * th + self.a_p1 * eps
+            y_meas = self.a_p2 * th_raw + self.a_p1 * eps_raw
             e = self.y_final - y_meas
             if s["integral"] and abs(e) < s["delta_i"]:
                 self.Ti += s["ki"] * self.dt * e
             if s["phasing"] and kk >= self.k_end:
-                V = (th - self.theta_final) ** 2
+                V = (th_raw - self.theta_final) ** 2
                 if V < s["delta_m"]:
                     if s.get("phasing_scope", "all") == "rigid":
                         u_fb = u_flex + u_rigid * V / s["delta_m"]

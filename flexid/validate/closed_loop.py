@@ -22,8 +22,10 @@ Metrics (:class:`ValidationResult`, ``metrics``):
   at the final pose (plant without Coulomb friction + controller + estimator, numerical
   Jacobian of one sample of the implemented law), < 1 means asymptotically stable;
 * one-link only: ``residual_amplitude_res_m`` / ``residual_amplitude_antires_m`` - tip
-  oscillation amplitude at the true resonance and anti-resonance after the motion, and
-  ``limit_cycle_pp_rad`` - peak-to-peak motor angle over the last second.
+  oscillation amplitude at the true resonance and anti-resonance from 0.5 s after the
+  motion to the end, ``final_amplitude_res_m`` / ``final_amplitude_antires_m`` the same
+  over the last second, and ``limit_cycle_pp_rad`` - peak-to-peak motor angle over the
+  last second (with ``motor_velocity_reversals_last_s``).
 """
 
 from __future__ import annotations
@@ -263,6 +265,9 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
             anti_f = [float(f) for f in np.atleast_1d(plant.antiresonance_hz())][:1]
             metrics["residual_amplitude_res_m"] = _amp_at(post, res_f[0], fs)
             metrics["residual_amplitude_antires_m"] = _amp_at(post, anti_f[0], fs)
+            last_s = e[-int(fs):]
+            metrics["final_amplitude_res_m"] = _amp_at(last_s, res_f[0], fs)
+            metrics["final_amplitude_antires_m"] = _amp_at(last_s, anti_f[0], fs)
         last = th[-int(fs):]
         metrics["limit_cycle_pp_rad"] = float(np.ptp(last))
         v = tr.qd[0, -int(fs):]

@@ -134,3 +134,20 @@ def test_prediction_estimator_is_stable_but_current_is_the_default():
     assert design_state_feedback(s).settings["estimator"] == "current"
     with pytest.raises(Exception, match="estimator must be"):
         design_state_feedback(s, estimator="kalman")
+
+
+def test_measurement_filter_goes_into_the_model():
+    # 6.3.3 / eq. 6.5-6.7: the 10 Hz Butterworth on strain and angle extends the model; its
+    # poles are copied to the closed loop; with it the 7 Hz design of 6.4.2 is stable on the plant
+    from flexid.signals.filters import butterworth
+    from flexid.validate import closed_loop_poles
+
+    _, _, s, tip, _ = beam_models()
+    c = design_state_feedback(s, tip=tip, f_dominant=7.0, measurement_filter=(2, 10.0))
+    assert c.settings["n1"] == 4                                   # x1..x4 as in eq. 6.7
+    fp = np.roots(butterworth(2, 10.0, 200.0).a)
+    for p in fp:
+        assert np.min(np.abs(c.design_poles - p)) < 1e-6
+    assert np.max(np.abs(closed_loop_poles(c, get_plant("one-link-beam"), "one-link-6.4.3"))) < 1
+    c0 = design_state_feedback(s, tip=tip, f_dominant=7.0)
+    assert np.max(np.abs(closed_loop_poles(c0, get_plant("one-link-beam"), "one-link-6.4.3"))) > 1

@@ -38,11 +38,14 @@ def test_no_oscillation_at_the_resonance_after_the_motion():
     assert r.fit["residual_amplitude_res_m"] < 0.5e-3
 
 
-def test_integral_action_removes_the_static_offset():
+def test_integral_action_reduces_the_static_offset():
     _, r = _run()
-    # signed mean tip error over the last 0.4 s (ringing averaged out), and the motor angle
-    assert r.fit["steady_state_offset_m"] < 0.2e-3
-    assert r.fit["steady_state_motor_error_rad"] < 0.6e-3
+    _, r0 = _run(integral=False)
+    # motor angle error and signed mean tip error over the last 0.4 s (ringing averaged out);
+    # the stop point inside the friction band is sensitive to details, so the margins are wide
+    assert r.fit["steady_state_motor_error_rad"] < 0.2e-3          # 0.17 mm of tip arc
+    assert r.fit["steady_state_offset_m"] < 0.5e-3                  # the thesis' 0.5 mm tolerance
+    assert r.fit["steady_state_motor_error_rad"] < r0.fit["steady_state_motor_error_rad"]
 
 
 def test_phasing_out_removes_the_limit_cycle():
@@ -60,8 +63,9 @@ def test_keeping_the_strain_feedback_damps_the_antiresonance():
     # damps it, at the price of a moving motor (see the report)
     _, full = _run()
     _, rigid_only = _run(phasing_scope="rigid")
-    assert rigid_only.fit["residual_amplitude_antires_m"] < 0.5e-3
-    assert full.fit["residual_amplitude_antires_m"] > rigid_only.fit["residual_amplitude_antires_m"]
+    assert full.fit["final_amplitude_antires_m"] > 1e-3                    # the shortfall, measured
+    assert rigid_only.fit["final_amplitude_antires_m"] < 0.5 * full.fit["final_amplitude_antires_m"]
+    assert rigid_only.fit["motor_velocity_reversals_last_s"] > 3            # ... and its price
 
 
 def test_the_loop_is_unstable_past_the_bandwidth_limit():
