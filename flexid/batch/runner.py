@@ -246,7 +246,7 @@ def execute_task(task: Task) -> dict[str, Any]:
         res.save(tmp)  # itself atomic inside .partial/
         os.replace(tmp, task.out)
         return {"id": task.id, "status": "ok", "error": None, "seconds": time.perf_counter() - t0,
-                "method": res.method}
+                "method": res.method, "metrics": _metrics_of(res)}
     except Exception as e:  # one failing input never stops the others
         msg = str(e).strip().splitlines()[0] if str(e).strip() else ""
         err = f"{type(e).__name__}: {msg}" if msg else type(e).__name__
@@ -357,10 +357,15 @@ def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callab
 
 # ----------------------------------------------------------------------------- run
 def _metrics(path: str) -> tuple[str | None, dict]:
-    """Headline numbers of a result for the summary table (fit.*, first poles)."""
+    """Method and headline numbers of a result file."""
     from flexid.results import load_result
 
     r = load_result(path)
+    return r.method, _metrics_of(r)
+
+
+def _metrics_of(r: Any) -> dict:
+    """Headline numbers of a result for the summary table (fit.*, first poles)."""
     m: dict[str, Any] = {"n_params": len(r.names)}
     for k, v in r.fit.items():
         if isinstance(v, (int, float)) and not isinstance(v, bool):
@@ -369,7 +374,7 @@ def _metrics(path: str) -> tuple[str | None, dict]:
         m[f"pole{i + 1}_hz"] = float(p.freq_hz)
         m[f"pole{i + 1}_damping"] = float(p.damping)
     m["n_warnings"] = len(r.warnings)
-    return r.method, m
+    return m
 
 
 def _write_summary(summary: BatchSummary, out: Path) -> None:
@@ -479,7 +484,7 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         counts[r["status"]] += 1
         records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, r["status"],
                                    t.out if r["status"] == "ok" else None, r["error"], float(r["seconds"]),
-                                   r.get("method"))
+                                   r.get("method"), dict(r.get("metrics") or {}))
         emit(t.id)
 
     emit()
@@ -489,7 +494,7 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
     summary = BatchSummary(job.name, [records[t.id] for t in tasks], out, scheduler=scheduler or "local",
                            workers=workers)
     for rec in summary.records:
-        if rec.status in ("ok", "cached") and rec.result_file:
+        if rec.status == "cached" and rec.result_file:
             try:
                 rec.method, rec.metrics = _metrics(rec.result_file)
             except Exception as e:  # noqa: BLE001 - reported, not fatal
