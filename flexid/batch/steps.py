@@ -138,6 +138,7 @@ def register_lazy(name: str, module: str, function: str, *, data: str = "experim
 
 
 def known_steps() -> list[str]:
+    """Names of the steps a job can run now (built-in, registered, and lazy ones that import)."""
     names = set(dict.keys(STEPS))
     for n in _LAZY:
         if n in STEPS:
