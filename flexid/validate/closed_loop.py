@@ -16,7 +16,8 @@ Metrics (:class:`ValidationResult`, ``metrics``):
   one-link also ``steady_state_offset_m`` (the signed mean there: the static offset with
   any ringing averaged out) and ``steady_state_motor_error_rad``;
 * ``settling_time_s`` - time from the start of the motion after which the tip error stays
-  below the task tolerance (``tolerance_m``);
+  below the task tolerance (``tolerance_m``); ``first_within_tolerance_s`` - the first
+  time after the end of the reference at which it is below it;
 * ``overshoot_m`` - largest tip excursion past the final position along the motion;
 * ``max_closed_loop_pole_modulus`` - largest eigenvalue modulus of the loop linearised
   at the final pose (plant without Coulomb friction + controller + estimator, numerical
@@ -275,6 +276,8 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
         arrays.update({"y_tip": y_tip, "y_desired": y_d, "error": e})
     ts = _settling(t, err, task.tolerance)
     metrics["settling_time_s"] = ts
+    inside = np.flatnonzero((t >= task.T) & (err < task.tolerance))
+    metrics["first_within_tolerance_s"] = float(t[inside[0]]) if inside.size else None
     metrics["tolerance_m"] = task.tolerance
     metrics["saturated_fraction"] = float(sat.mean())
     peak = np.abs(tr.u).max(axis=1)
