@@ -78,6 +78,8 @@ def test_generalized_decoupling_beats_rigid_decoupling():
     assert g["max_error_m"] < 10e-3
     assert g["steady_state_error_m"] < 2e-3
     assert r["steady_state_error_m"] / g["steady_state_error_m"] >= 5    # see the report: 10 not reached robustly
+    assert g["first_within_tolerance_s"] is not None and g["first_within_tolerance_s"] < 1.5   # thesis: 1.3 s
+    assert r["first_within_tolerance_s"] is None                          # rigid never reaches 2 mm
 
 
 def test_every_loop_is_stable_on_the_true_plant():
