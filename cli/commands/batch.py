@@ -75,6 +75,8 @@ def register(app: typer.Typer) -> None:
                         typer.echo(f"summary: {ch.summary_csv} (+ .parquet)")
                 for p in summary.reports:
                     typer.echo(f"report: {p}")
+                if summary.index is not None:
+                    typer.echo(f"index: {summary.index}")
                 for e in summary.report_errors:
                     typer.echo(f"report failed: {e}")
             if summary.exit_code:

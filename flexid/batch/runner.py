@@ -114,6 +114,7 @@ class BatchSummary:
     scheduler: str = "local"
     workers: int = 1
     children: list["BatchSummary"] = field(default_factory=list)
+    index: Path | None = None
 
     def count(self, status: str) -> int:
         return sum(r.status == status for r in self.records)
@@ -428,12 +429,24 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         raise ConfigError(f"batch: workers must be >= 0, got {workers}")
     if job.include:
         top = BatchSummary(job.name, [], None, scheduler=scheduler or "local", workers=workers)
+        entries = []
         for p in job.include:
-            child = run_job(p, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report)
+            cj = load_job(p)
+            child = run_job(cj, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report)
+            entries.append((cj, child))
             top.children.append(child)
             top.records.extend(child.records)
             top.reports.extend(child.reports)
             top.report_errors.extend(child.report_errors)
+        outs = {Path(c.output).parent for c in top.children if c.output is not None}
+        if report and len(outs) == 1 and top.reports:
+            # the children share one build folder (reports/_build): an index of their reports
+            try:
+                from flexid.report import write_index
+
+                top.index = write_index(entries, outs.pop() / "index.html", title=job.description or job.name)
+            except Exception as e:  # noqa: BLE001 - reported, the reports themselves exist
+                top.report_errors.append(f"{job.name}: index: {type(e).__name__}: {e}")
         top.seconds = time.perf_counter() - t0
         return top
 

@@ -41,7 +41,7 @@ from flexid import __version__
 from flexid.report import svg
 from flexid.report.select import select_value
 
-__all__ = ["render_report", "write_report", "build_job_report", "SECTION_HOOKS", "compare_published"]
+__all__ = ["render_report", "write_report", "build_job_report", "write_index", "SECTION_HOOKS", "compare_published"]
 
 SECTION_HOOKS: dict[str, Callable[[Any, dict], list[tuple[str, str]]]] = {}
 
@@ -464,12 +464,53 @@ def write_report(results: Sequence[Any | str | os.PathLike], path: str | os.Path
 
     objs = []
     for r in results:
-        if isinstance(r, (str, os.PathLike)):
+        if isinstance(r, (str, os.PathLike)) and Path(r).is_dir():
+            # a batch output folder: every result file in it (not the staging area)
+            for f in sorted(Path(r).rglob("*.h5")):
+                if ".partial" not in f.parts:
+                    objs.extend(load_result(f, n) for n in list_results(f))
+        elif isinstance(r, (str, os.PathLike)):
             objs.extend(load_result(r, n) for n in list_results(r))
         else:
             objs.append(r)
     html_text = render_report(objs, **kw)
     p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(p, ".html.tmp") as tmp:
+        tmp.write_text(html_text, encoding="utf-8")
+    return p
+
+
+_INDEX = """<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; style-src 'unsafe-inline'">
+<title>{{ title }}</title><style>{{ css }}</style></head><body><h1>{{ title }}</h1>
+<p class="meta">flexid {{ version }} &middot; generated {{ generated }}</p>
+<table><tr><th class="s">report</th><th class="s">job</th><th>tasks</th><th>failed</th><th>published values</th><th>agree</th><th>differ</th><th>shown for information</th><th class="s">description</th></tr>
+{% for r in rows %}<tr><td class="s"><a href="{{ r.href }}">{{ r.title }}</a></td><td class="s">{{ r.job }}</td><td>{{ r.tasks }}</td>
+<td class="{{ 'bad' if r.failed else '' }}">{{ r.failed }}</td><td>{{ r.n_pub }}</td><td class="ok">{{ r.agree }}</td><td class="bad">{{ r.differ }}</td><td>{{ r.n_pub - r.agree - r.differ }}</td><td class="s">{{ r.description }}</td></tr>
+{% endfor %}</table></body></html>
+"""
+
+
+def write_index(entries: Sequence[tuple[Any, Any]], path: str | os.PathLike, *, title: str = "flexid reports") -> Path:
+    """An index page linking the reports of several jobs: ``entries`` are ``(job, BatchSummary)``."""
+    from flexid.data import atomic_path
+    from flexid.results import load_result
+
+    p = Path(path)
+    rows = []
+    for job, summary in entries:
+        if job.report is None or not summary.reports:
+            continue
+        results = [load_result(t.result_file) for t in summary.records if t.status in ("ok", "cached") and t.result_file]
+        pub = compare_published(job.report.published, results)
+        rows.append({"href": os.path.relpath(summary.reports[0], p.parent), "title": job.report.title or job.name,
+                     "job": job.name, "tasks": len(summary.records), "failed": summary.n_failed, "n_pub": len(pub),
+                     "agree": sum(r["verdict"] == "agrees" for r in pub),
+                     "differ": sum(r["verdict"] in ("differs", "no value", "error", "missing") for r in pub),
+                     "description": job.description})
+    html_text = _ENV.from_string(_INDEX).render(title=title, css=Markup(_CSS), version=__version__, rows=rows,
+                                                generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
     p.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(p, ".html.tmp") as tmp:
         tmp.write_text(html_text, encoding="utf-8")

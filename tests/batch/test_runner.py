@@ -113,3 +113,18 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     assert s.n_failed == 0 and s.n_cached == len(finished) and s.n_ok == 32 - len(finished)
     assert not (out / ".partial").exists()
     assert len(list(out.glob("rec*/*.h5"))) == 32
+
+
+def test_include_job_builds_reports_and_index(tmp_path):
+    from .helpers import JOB
+
+    make_job(tmp_path, 1)
+    rep = '\n[report]\ntitle = "T"\n[[report.published]]\nquantity = "f"\npublished = 5.0\nunits = "Hz"\nstep = "fit"\nvalue = "pole.freq_hz"\ntol_pct = 5.0\n'
+    for k in ("a", "b"):
+        (tmp_path / f"{k}.toml").write_text(JOB.replace('name = "t"', f'name = "{k}"').replace('output = "out"', f'output = "build/{k}"') + rep)
+    (tmp_path / "all.toml").write_text('include = ["a.toml", "b.toml"]\n')
+    s = run_job(load_job(tmp_path / "all.toml"), workers=0)
+    assert s.exit_code == 0 and len(s.children) == 2 and len(s.reports) == 2
+    html = s.index.read_text()
+    assert s.index == tmp_path / "build" / "index.html" and 'href="a/report.html"' in html
+    assert "agrees" in (tmp_path / "build" / "a" / "report.html").read_text()
