@@ -390,7 +390,7 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
                              f"{'limit' if p.bound == 'upper' else 'minimum'} of {p.published:g} {p.units}.")
             elif diff is None:
                 parts.append(f"flexid gives {float(v):.4g} {p.units} where the seed gives 0.")
-                cls, verdict = "", "compared"
+                cls, verdict = "", "for information"
             elif p.tol_pct is not None:
                 if abs(diff) <= p.tol_pct:
                     cls, verdict = "ok", "agrees"
@@ -399,7 +399,7 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
                     cls, verdict = "bad", "differs"
                     parts.append(f"flexid differs by {abs(diff):.3g} %, more than the tolerance of {p.tol_pct:g} %.")
             else:
-                cls, verdict = "", "compared"
+                cls, verdict = "", "for information"
                 parts.append(f"flexid differs by {abs(diff):.3g} % (no tolerance given).")
             if se and not p.bound:
                 k = abs(float(v) - p.published) / se
