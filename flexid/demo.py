@@ -39,6 +39,13 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
          "options": {"input": "torque", "outputs": ["theta_m", "strain"]}},
         {"name": "SS", "run": "frf.fit", "uses": {"frf": "FRF"}, "options": {"output": "theta_m", "na": 4, "nb": 3}},
         {"name": "H3_vs_FRF", "run": "compare", "uses": {"model": "H3", "frf": "FRF"}, "options": {"output": "theta_m"}},
+        # design + validate (thesis 6.4): state feedback from the identified series model, closed loop on the beam
+        {"name": "pole_placement", "run": "design.validate", "uses": {"model": "H3"},
+         "options": {"method": "pole-placement", "plant": "one-link-beam", "task": "one-link-6.4.3"}},
+        {"name": "lqr", "run": "design.validate", "uses": {"model": "H3"},
+         "options": {"method": "lqr", "plant": "one-link-beam", "task": "one-link-6.4.3"}},
+        {"name": "beam_control", "run": "validate.compare", "uses": {"pp": "pole_placement", "lqr": "lqr"},
+         "options": {"labels": ["pole placement", "LQR"]}},
     ],
     "two_link": [
         {"name": "regress", "run": "regress", "options": {"template": "two-link"}},
@@ -94,7 +101,7 @@ class DemoSummary:
         """The short summary ``flexid demo`` prints."""
         lines = [f"flexid demo: {len(self.steps)} steps in {self.seconds:.1f} s"]
         for s in self.steps:
-            lines.append(f"  {s.dataset:14s} {s.name:12s} {s.run:18s} {s.status:7s} {s.headline or (s.error or '')}")
+            lines.append(f"  {s.dataset:14s} {s.name:15s} {s.run:18s} {s.status:7s} {s.headline or (s.error or '')}")
         if self.unavailable:
             lines.append("  not available yet: " + ", ".join(self.unavailable))
         lines.append(f"report: {self.report}")
@@ -116,8 +123,9 @@ def _headline(path: str | None) -> str:
     if modes:
         return "poles " + ", ".join(f"{m.freq_hz:.3g} Hz (zeta {m.damping:.2g})" for m in modes[:2])
     if r.method == "validate.closed_loop":
+        st = r.fit.get("settling_time_s")
         return (f"max tip error {1e3 * r.fit.get('max_error_m', float('nan')):.3g} mm, "
-                f"settling {r.fit.get('settling_time_s')} s")
+                + (f"settles in {st:.3g} s" if isinstance(st, (int, float)) else "does not settle in the task time"))
     if r.method == "compare":
         return (f"max |error| {r.fit.get('max_mag_error_db', float('nan')):.2g} dB, "
                 f"{100 * r.fit.get('fraction_inside_ci95', float('nan')):.0f} % inside the 95 % band")
