@@ -2,7 +2,7 @@
 
 * Each task runs one step on one input by :func:`execute_task` (the same function on
   every path, so the results are identical) and writes its result to its own file
-  ``<output>/<input stem>/<step>.h5``: first into ``<output>/.partial/`` and then renamed,
+  ``<output>/<input stem>/<step>.h5``: first into ``<output>/.partial/<pid>-<ms>/`` and then renamed,
   so a killed run (even SIGKILL) leaves only complete result files. Leftovers in
   ``.partial/`` are removed at the next start.
 * The result's ``settings["batch"]`` holds the task key: a SHA-256 of the input file's
@@ -172,7 +172,31 @@ def _stems(inputs: Sequence[Path]) -> dict[Path, str]:
     return names
 
 
-def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None) -> list[Task]:
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _clean_partial(out: Path) -> None:
+    """Remove what killed runs left in ``.partial/`` (staging folders of runs that are gone)."""
+    root = out / PARTIAL
+    if not root.is_dir():
+        return
+    for d in root.iterdir():
+        pid = d.name.split("-", 1)[0]
+        if d.is_dir() and pid.isdigit() and int(pid) != os.getpid() and _pid_alive(int(pid)):
+            continue  # another run on the same output folder is still staging here
+        shutil.rmtree(d, ignore_errors=True) if d.is_dir() else d.unlink(missing_ok=True)
+    with contextlib.suppress(OSError):
+        root.rmdir()
+
+
+def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None, staging: str | None = None) -> list[Task]:
     """Tasks of a job in dependency order (every task after the tasks it uses)."""
     from flexid.data import file_sha256
 
@@ -181,6 +205,7 @@ def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None) -> list[Task]:
         raise ConfigError(f"job '{job.name}': the inputs match no file")
     stems = _stems(inputs)
     out = Path(job.output)
+    staging = staging or str(out / PARTIAL / f"{os.getpid()}-{int(time.time() * 1e3)}")
     tasks: list[Task] = []
     for p in inputs:
         h = (hashes or {}).get(str(p)) or file_sha256(p)
@@ -190,7 +215,8 @@ def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None) -> list[Task]:
             key = _sha({"input_sha256": h, "step": s.spec(), "uses": {a: by_step[ref].key for a, ref in s.uses.items()}})
             t = Task(id=f"{stems[p]}/{s.name}", job=job.name, input=str(p), input_sha256=h, step=s.name, run=s.run,
                      options=dict(s.options), experiments=tuple(s.experiments), uses=uses,
-                     out=str(out / stems[p] / f"{s.name}.h5"), key=key, partial_dir=str(out / PARTIAL))
+                     out=str(out / stems[p] / f"{s.name}.h5"), key=key,
+                     partial_dir=staging)
             by_step[s.name] = t
             tasks.append(t)
     return tasks
@@ -453,7 +479,7 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
     tasks = plan_tasks(job)
     out = Path(job.output)
     out.mkdir(parents=True, exist_ok=True)
-    shutil.rmtree(out / PARTIAL, ignore_errors=True)  # what a killed run left half-written
+    _clean_partial(out)  # what killed runs left half-written
     records: dict[str, TaskRecord] = {}
     by_id = {t.id: t for t in tasks}
     status: dict[str, str] = {}
@@ -503,7 +529,9 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
     emit()
     _run_pool(tasks, ready, finish, workers, scheduler)
     with contextlib.suppress(OSError):
-        (out / PARTIAL).rmdir()  # empty after a complete run
+        Path(tasks[0].partial_dir).rmdir()  # empty after a complete run
+    with contextlib.suppress(OSError):
+        (out / PARTIAL).rmdir()
     summary = BatchSummary(job.name, [records[t.id] for t in tasks], out, scheduler=scheduler or "local",
                            workers=workers)
     for rec in summary.records:
