@@ -26,7 +26,6 @@ HTML it returns must be markup it escaped itself (e.g. from :func:`flexid.report
 from __future__ import annotations
 
 import datetime as _dt
-import html as _html
 import json
 import math
 import os
