@@ -13,22 +13,22 @@ from cli import common
 def _progress_bar():
     """A rich progress bar on stderr: done / failed / cached / remaining and the ETA."""
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     console = Console(stderr=True)
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TextColumn("done {task.fields[done]}  failed {task.fields[failed]}  cached {task.fields[cached]}  "
-                              "remaining {task.fields[remaining]}"),
-                   TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console,
-                   transient=False)
-    state = {"tid": None, "total": None}
+    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(bar_width=20), MofNCompleteColumn(),
+                   TextColumn("done {task.fields[done]} failed {task.fields[failed]} reused {task.fields[cached]} "
+                              "left {task.fields[remaining]}"),
+                   TextColumn("ETA"), TimeRemainingColumn(compact=True), console=console, transient=False)
+    state = {"tid": None, "job": None}
 
     def update(p) -> None:
-        if state["tid"] is None or state["total"] != p.total:
+        if state["tid"] is None or state["job"] != p.job:  # one bar per job (a job of jobs runs several)
             if state["tid"] is not None:
                 bar.stop_task(state["tid"])
-            state["tid"] = bar.add_task("batch", total=p.total, done=0, failed=0, cached=0, remaining=p.total)
-            state["total"] = p.total
+            state["tid"] = bar.add_task(p.job or "batch", total=p.total, done=0, failed=0, cached=0,
+                                        remaining=p.total)
+            state["job"] = p.job
         bar.update(state["tid"], completed=p.done + p.failed + p.cached, done=p.done, failed=p.failed,
                    cached=p.cached, remaining=p.remaining)
 

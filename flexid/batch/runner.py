@@ -93,6 +93,7 @@ class Progress:
     cached: int
     running: int
     last: str | None = None
+    job: str = ""
 
     @property
     def remaining(self) -> int:
@@ -491,7 +492,8 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
 
     def emit(last: str | None = None) -> None:
         if progress is not None:
-            progress(Progress(len(tasks), counts["ok"], counts["failed"], counts["cached"], counts["running"], last))
+            progress(Progress(len(tasks), counts["ok"], counts["failed"], counts["cached"], counts["running"], last,
+                              job.name))
 
     submitted: set[str] = set(status)
 

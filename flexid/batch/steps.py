@@ -234,6 +234,8 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
         ins = []
         for r in data.results.values():
             ins.extend(getattr(r, "inputs", ()))
+        if not ins and data.path:  # a step on options only: the job's input is its provenance
+            ins.append(input_ref(data.path))
         res = res.replace(inputs=tuple(dict.fromkeys(ins)))
     return res
 
