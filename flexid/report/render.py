@@ -311,6 +311,30 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
                                                                        xlabel=tab.columns[vi], ylabel=tab.columns[ti]))))
             except (TypeError, ValueError):
                 pass
+    # regression-type fits: "<equation>:measured" against "<equation>:reconstructed" (own and stages')
+    for owner, arrs in [("", a)] + [(f"stage {st.name}: ", st.arrays) for st in r.stages]:
+        for k in arrs:
+            if not k.endswith(":measured"):
+                continue
+            eq = k[: -len(":measured")]
+            rk = f"{eq}:reconstructed"
+            if rk not in arrs:
+                continue
+            m, rec = np.asarray(arrs[k], float).ravel(), np.asarray(arrs[rk], float).ravel()
+            if m.size != rec.size or m.size < 2:
+                continue
+            n = np.arange(m.size)
+            plots.append((f"{owner}equation {eq}: measured against reconstructed (time-domain fit) and residual",
+                          Markup(svg.plot([svg.Series(n, m, "measured"), svg.Series(n, rec, "reconstructed", dash=True)],
+                                          xlabel="sample (used rows)", ylabel=eq)
+                                 + svg.plot([svg.Series(n, m - rec, "residual")], xlabel="sample (used rows)",
+                                            ylabel="residual", height=160))))
+    for k, v in a.items():
+        v = np.asarray(v)
+        if k.startswith("residual") and k not in ("residual_autocorr", "residual_input_xcorr", "residual_normalized") \
+                and v.ndim == 1 and v.size > 2 and not np.iscomplexobj(v) and tkey is None:
+            plots.append((f"Residual {k}", Markup(svg.plot([svg.Series(np.arange(v.size), v.astype(float), k)],
+                                                            xlabel="sample", ylabel=k, height=180))))
     for prefix, hook in SECTION_HOOKS.items():
         if r.method.startswith(prefix):
             plots.extend((t, Markup(h)) for t, h in hook(r, {"results": all_results}))

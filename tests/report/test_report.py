@@ -65,9 +65,14 @@ def test_write_report_from_files_and_generic_sections(tmp_path):
                  tables={"comparison": Table(("controller", "rms error [rad]"), (("rigid", 0.1), ("decoupling", 0.01)))})
     fric = Result(method="friction.map", name="fm",
                   tables={"points": Table(("velocity [rad/s]", "torque [N*m]"), ((-1.0, -2.0), (1.0, 2.0), (2.0, 2.5)))})
-    vp, fp = tmp_path / "val.h5", tmp_path / "fm.h5"
+    stage = Result(method="regress.stage", name="links", names=("A1",), values=[6.4],
+                   arrays={"8.2:measured": np.sin(t), "8.2:reconstructed": np.sin(t) + 0.01})
+    reg = Result(method="regress", name="reg", names=("A1",), values=[6.4], stages=(stage,))
+    vp, fp, rp = tmp_path / "val.h5", tmp_path / "fm.h5", tmp_path / "reg.h5"
     val.save(vp)
     fric.save(fp)
-    out = write_report([*files, vp, fp], tmp_path / "rep" / "r.html", title="files")
+    reg.save(rp)
+    out = write_report([*files, vp, fp, rp], tmp_path / "rep" / "r.html", title="files")
     html = out.read_text()
     assert "Time history: q1" in html and "Friction map (points)" in html and "decoupling" in html
+    assert "stage links: equation 8.2: measured against reconstructed" in html
