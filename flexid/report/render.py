@@ -66,8 +66,9 @@ _TEMPLATE = """<!DOCTYPE html>
 <p class="meta">flexid {{ version }} &middot; generated {{ generated }} &middot; {{ results|length }} result(s)</p>
 {% if published %}
 <h2 id="published">Published values and flexid</h2>
-<table><tr><th class="s">quantity</th><th class="s">source</th><th class="s">input</th><th>published</th><th>flexid</th><th>&plusmn; std</th><th class="s">units</th><th>difference</th><th class="s">agreement</th></tr>
-{% for p in published %}<tr><td class="s">{{ p.quantity }}</td><td class="s">{{ p.source }}</td><td class="s">{{ p.input }}</td>
+{% if pub_plot %}<div class="plots">{{ pub_plot }}</div>{% endif %}
+<table><tr><th>#</th><th class="s">quantity</th><th class="s">source</th><th class="s">input</th><th>published</th><th>flexid</th><th>&plusmn; std</th><th class="s">units</th><th>difference</th><th class="s">agreement</th></tr>
+{% for p in published %}<tr><td>{{ loop.index }}</td><td class="s">{{ p.quantity }}</td><td class="s">{{ p.source }}</td><td class="s">{{ p.input }}</td>
 <td>{{ p.published|num }}</td><td>{{ p.value|num }}</td><td>{{ p.stderr|num }}</td><td class="s">{{ p.units }}</td>
 <td>{% if p.diff_pct is not none %}{{ "%+.2f"|format(p.diff_pct) }} %{% endif %}</td>
 <td class="s"><span class="{{ p.cls }}">{{ p.verdict }}</span> {{ p.sentence }}</td></tr>
@@ -434,6 +435,21 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
     return rows
 
 
+def _published_plot(rows: Sequence[dict]) -> Markup | None:
+    """flexid / published for every compared row (row numbers of the table), on a log scale."""
+    pts = [(i + 1, r["value"] / r["published"], r["cls"]) for i, r in enumerate(rows)
+           if r.get("value") is not None and r.get("published") and r["value"] / r["published"] > 0]
+    if len(pts) < 2:
+        return None
+    ser = []
+    for cls, col, lab in (("ok", "#1a7f37", "agrees"), ("bad", "#c62828", "differs"), ("", "#777777", "for information")):
+        sel = [(i, q) for i, q, c in pts if c == cls]
+        if sel:
+            ser.append(svg.Series(np.array([i for i, _ in sel], float), np.array([q for _, q in sel]), lab, col, "points"))
+    return Markup(svg.plot(ser, title="flexid / published, per row of the table", xlabel="row", ylabel="ratio [1]",
+                           ylog=True, hlines=[1.0], height=220))
+
+
 def render_report(results: Sequence[Any], *, title: str = "flexid report", description: str = "",
                   published: Sequence[Any] = (), conclusion: str = "", tasks: Sequence[Any] = ()) -> str:
     """The report as one HTML string (see the module docstring).
@@ -473,10 +489,12 @@ def render_report(results: Sequence[Any], *, title: str = "flexid report", descr
         return None
 
     views = [_result_view(r, results, rec_of(r)) for r in results]
+    pub = compare_published(published, results)
+    pub_plot = _published_plot(pub)
     counts = {s: sum(t.status == s for t in tasks) for s in ("ok", "cached", "failed")}
     return _TPL.render(title=title, description=description, css=Markup(_CSS), version=__version__,
                        generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                       results=views, recordings=rec_views, published=compare_published(published, results),
+                       results=views, recordings=rec_views, published=pub, pub_plot=pub_plot,
                        conclusion=conclusion, tasks=list(tasks), counts=counts)
 
 

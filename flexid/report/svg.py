@@ -94,7 +94,7 @@ def _range(values: list[np.ndarray], log: bool) -> tuple[float, float]:
         return (1.0, 10.0) if log else (0.0, 1.0)
     lo, hi = float(vs.min()), float(vs.max())
     if log:
-        return (lo, hi) if hi > lo else (lo / 2, hi * 2)
+        return (lo / 1.25, hi * 1.25) if hi > lo else (lo / 2, hi * 2)
     if hi == lo:
         d = abs(lo) * 0.1 or 1.0
         return lo - d, hi + d
