@@ -378,11 +378,16 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         u = np.asarray(e[tq], float)
         th = np.asarray(e[an], float)
         res = _resolution(e, an, resolution)
+        # directions are taken relative to the torque the record starts with: an axis under
+        # gravity is ramped up and down around the torque that holds it (T_offset)
+        u_rest = float(u[0])
+        du = u - u_rest
         for sgn, store, sstore in ((1, tp, se_p), (-1, tn, se_n)):
-            drive = sgn * u > 0
+            drive = sgn * du > 1e-12 * max(1.0, abs(u_rest))
             if not drive.any():
-                raise IdentificationError(f"breakaway: experiment '{e.name}' has no {'positive' if sgn > 0 else 'negative'} "
-                                          f"torque in '{tq}'; ramps in both directions are needed")
+                # a record may hold one direction only (each started from rest, which keeps the
+                # elastic preload of a stiff joint out of the other direction); checked below
+                continue
             first = int(np.nonzero(drive)[0][0])
             # rest angle and sensor noise from the start of the ramp (before any motion)
             quiet = th[first:first + max(10, int(np.sum(drive)) // 10)]
@@ -395,7 +400,7 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
                 raise IdentificationError(
                     f"breakaway: experiment '{e.name}': no motion onset detected for "
                     f"{'positive' if sgn > 0 else 'negative'} torque (angle never moved more than "
-                    f"{threshold_counts} counts; peak torque {float(np.max(sgn * u)):.3g} N*m); "
+                    f"{threshold_counts} counts; peak torque {float(np.max(sgn * du)):.3g} N*m from rest); "
                     f"raise the ramp peak or lower threshold_counts")
             k = int(np.nonzero(moved)[0][0])
             T = float(u[k])
@@ -408,7 +413,7 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
                 idx = np.arange(k, max(kend, k + 4))
                 idx = idx[idx < len(th)]
                 d = np.abs(th[idx] - rest)
-                if idx.size >= 4 and np.all(np.sign(u[idx]) == sgn):
+                if idx.size >= 4 and np.all(np.sign(du[idx]) == sgn):
                     cb = np.cbrt(d)
                     p = np.polyfit(idx.astype(float), cb, 1)
                     if p[0] > 0:
@@ -419,6 +424,11 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
             store.append(T)
             sstore.append(se)
             rows.append((e.name, "positive" if sgn > 0 else "negative", k, float(u[k]), T, how))
+    for lst, word in ((tp, "positive"), (tn, "negative")):
+        if not lst:
+            raise IdentificationError(f"breakaway: no {word} torque ramp in "
+                                      f"{', '.join(repr(e.name) for e in exps)}; ramps in both directions are needed "
+                                      f"(in one record or in separate records)")
     Tp = float(np.mean(tp))
     Tn = float(np.mean(tn))
     sp = math.sqrt(max(float(np.var(tp, ddof=1)) if len(tp) > 1 else 0.0, float(np.mean(se_p)) ** 2) / len(tp))

@@ -119,7 +119,10 @@ DATASETS: dict[str, DatasetSpec] = {
         (
             ExperimentSpec("static_loads", "static", {}),
             ExperimentSpec("quasi_static_2", "quasi_static", {"excited": ["torque2"], "duration": 30.0}),
-            ExperimentSpec("breakaway_2", "breakaway", {"excited": ["torque2"]}),
+            # one direction per record, each from rest: after slipping, the stiff joint keeps an
+            # elastic preload that would shift the breakaway torque of the other direction
+            ExperimentSpec("breakaway_2_pos", "breakaway", {"excited": ["torque2"], "directions": [1]}),
+            ExperimentSpec("breakaway_2_neg", "breakaway", {"excited": ["torque2"], "directions": [-1]}),
             ExperimentSpec("noise", "random", {"duration": 40.0}),
         ) + tuple(
             # single-axis motions at three poses for the rigid-body stage (thesis 9.4.1)

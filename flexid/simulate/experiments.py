@@ -141,7 +141,8 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
                         settle_periods: int = 30, velocity: float | None = None, velocities: Sequence[float] | None = None,
                         ramp_rate: float | None = None, loads: Sequence[Sequence[float]] | None = None,
                         poses: Sequence[Sequence[float]] | None = None, target: Sequence[float] | None = None,
-                        order: int = 5, feedback: bool = True, substeps: int | None = None) -> Experiment:
+                        order: int = 5, feedback: bool = True, substeps: int | None = None,
+                        directions: Sequence[int] = (1, -1)) -> Experiment:
     """Simulate one experiment of ``kind`` on ``plant``.
 
     Parameters
@@ -196,6 +197,10 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         ``trajectory``: polynomial order 5 or 9.
     feedback : bool
         Add the stabilising feedback where the kind uses one.
+    directions : sequence of {1, -1}
+        ``breakaway``: ramp directions, in order (a joint with a stiff spring keeps an
+        elastic preload after slipping, so each direction is best measured from rest in
+        a record of its own).
 
     Returns
     -------
@@ -304,10 +309,12 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         peak = float(amplitude) if amplitude is not None else max(1.5 * Fc, 0.01 * lim[j])
         rate = ramp_rate or peak / 5.0
         tr = peak / rate
-        # 0 -> +peak -> 0 (pause) -> -peak -> 0: slow ramps in both directions
-        seq = np.concatenate([np.linspace(0, peak, int(tr * fs)), np.linspace(peak, 0, int(tr * fs)),
-                              np.zeros(int(fs)), np.linspace(0, -peak, int(tr * fs)),
-                              np.linspace(-peak, 0, int(tr * fs)), np.zeros(int(fs))])
+        # for each direction: 0 -> peak -> 0, then a 1 s pause (slow ramps, thesis 9.4.1)
+        if not directions or any(d not in (1, -1) for d in directions):
+            raise OptionError(f"simulate: breakaway directions must be 1 and/or -1, got {list(directions)}")
+        seq = np.concatenate([np.concatenate([np.linspace(0, d * peak, int(tr * fs)),
+                                              np.linspace(d * peak, 0, int(tr * fs)), np.zeros(int(fs))])
+                              for d in directions])
         # ramps on top of the torques that hold the pose (gravity), so motion starts at breakaway
         u = np.repeat(eq.u[:, None], len(seq), axis=1)
         u[j] += seq

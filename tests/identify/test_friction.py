@@ -176,3 +176,20 @@ def test_compensation_from_result(rundowns):
     assert np.isclose(comp(1.0), 0.9 * r["Fm1"])
     two = CoulombCompensation((5.28, 0.67), 0.01, ramp=True)
     assert np.allclose(two(np.array([0.005, -1.0])), [0.45 * 5.28, -0.9 * 0.67])
+
+
+def test_breakaway_on_a_stiff_joint_from_separate_records():
+    """KUKA axis 2 under gravity: one record per direction, each ramped from the holding torque.
+
+    In one record the stiff joint keeps an elastic preload after the first slip and the
+    second direction breaks away early; separate records from rest recover Fm2 within 2 %.
+    """
+    p = get_plant("kuka-ir161")
+    es = [simulate_experiment(p, "breakaway", excited=["torque2"], directions=[d], name=f"b{d}", seed=i)
+          for i, d in enumerate([1, -1])]
+    r = fit_breakaway(es, torque="torque2", angle="theta_m2")
+    assert abs(r["Fm2"] / p.params.Fm2 - 1) < 0.02
+    # the offset is the torque that holds the axis against gravity (equilibrium of the pose)
+    assert r["T_offset"] == pytest.approx(p.equilibrium(p.default_pose()).u[0], rel=0.01)
+    with pytest.raises(IdentificationError, match="no negative torque ramp"):
+        fit_breakaway(es[:1], torque="torque2", angle="theta_m2")
