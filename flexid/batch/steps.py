@@ -226,16 +226,15 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
             res = kind.func(list(data.results.values()), **opts)
         else:
             res = kind.func(**{a: data.results[a] for a in kind.uses if a in data.results}, **opts)
-    if kind.data in ("experiments", "recording") and hasattr(res, "inputs") and not res.inputs:
-        res = res.replace(inputs=(input_ref(data.recording),)) if kind.data == "recording" else res
-    if kind.data == "experiments" and hasattr(res, "inputs") and not res.inputs:
-        res = res.replace(inputs=tuple(input_ref(data.recording, n) for n in data.experiments))
-    elif kind.data in ("results", "none") and hasattr(res, "inputs") and not res.inputs:
-        ins = []
-        for r in data.results.values():
-            ins.extend(getattr(r, "inputs", ()))
-        if not ins and data.path:  # a step on options only: the job's input is its provenance
-            ins.append(input_ref(data.path))
+    if hasattr(res, "inputs") and not res.inputs:  # provenance, when the pipeline left it empty
+        if kind.data == "recording":
+            ins = [input_ref(data.recording)]
+        elif kind.data == "experiments":
+            ins = [input_ref(data.recording, n) for n in data.experiments]
+        else:
+            ins = [i for r in data.results.values() for i in getattr(r, "inputs", ())]
+            if not ins and data.path:  # a step on options only: the job's input is its provenance
+                ins = [input_ref(data.path)]
         res = res.replace(inputs=tuple(dict.fromkeys(ins)))
     return res
 
