@@ -136,8 +136,8 @@ DATASETS: dict[str, DatasetSpec] = {
         "scara_s600", "scara-s600",
         "SCARA Adept Cobra S600 with flexible joints (Farah et al. 2021): low-speed axis motion, free vibration",
         (
-            ExperimentSpec("const_vel_1", "constant_velocity", {"excited": ["torque1"], "duration": 10.0}),
-            ExperimentSpec("const_vel_2", "constant_velocity", {"excited": ["torque2"], "duration": 10.0}),
+            ExperimentSpec("const_vel_1", "constant_velocity", {"excited": ["torque1"], "duration": 30.0}),
+            ExperimentSpec("const_vel_2", "constant_velocity", {"excited": ["torque2"], "duration": 30.0}),
             ExperimentSpec("free_pose0", "free", {"duration": 1.0, "pose": [math.pi / 2, 0.0]}),
             ExperimentSpec("noise", "random", {"duration": 10.0}),
         ),

@@ -60,6 +60,25 @@ def _input_coordinates(plant: Plant) -> list[int]:
     return [int(np.argmax(np.abs(B[:, j]))) for j in range(plant.m)]
 
 
+def low_frequency_inertia(plant: Plant, pose=None, j: int = 0, *, freq_hz: float = 0.05) -> float:
+    """Inertia [kg*m^2] input ``j`` drives below the flexible modes.
+
+    From the linearisation ``H`` of input ``j`` to the coordinate it acts on,
+    ``Re(1/H(j omega)) = K - J omega^2`` at two low frequencies (``freq_hz`` and twice
+    that) gives ``J`` whatever the damping and any (gravity) stiffness. Below the flexible
+    modes a joint spring is rigid, so this is the motor plus everything it carries (the
+    mass-matrix diagonal alone would give the rotor only).
+    """
+    i = _input_coordinates(plant)[j]
+    lin = plant.linearize(pose, outputs=[plant.coordinates[i]])
+    f = np.array([freq_hz, 2 * freq_hz])
+    h = lin.freqresp(f)[0, j, :]
+    w2 = (2 * math.pi * f) ** 2
+    re = np.real(1.0 / h)
+    J = float((re[0] - re[1]) / (w2[1] - w2[0]))
+    return J if J > 0 else float(plant.mass_matrix(plant.equilibrium(pose).q)[i, i])
+
+
 def stabilizer(plant: Plant, pose=None, *, bandwidth_hz: float = 0.5, damping: float = 0.9) -> np.ndarray:
     """State-feedback gain K, shape (m, 2n), holding the plant near ``pose``.
 
@@ -284,8 +303,7 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         v0 = 5.0 if velocity is None else float(velocity)
         if v0 == 0:
             raise OptionError("simulate: a run-down needs a start velocity != 0 rad/s")
-        M = plant.mass_matrix(eq.q)
-        J = float(np.sum(M[i]))
+        J = low_frequency_inertia(plant, pose_v, j)
         spin = 1.0
         kv = J * 2 * math.pi * 5.0  # 5 Hz velocity loop
 
@@ -347,8 +365,7 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         levels = list(velocities) if velocities is not None else [s * v for v in (0.05, 0.1, 0.2, 0.4, 0.8)
                                                                    for s in (1, -1)]
         plateau = duration / len(levels) if duration else 3.0
-        M = plant.mass_matrix(eq.q)
-        J = float(np.sum(M[i]))
+        J = low_frequency_inertia(plant, pose_v, j)
         kv = J * 2 * math.pi * 8.0
         ki = kv * 2 * math.pi * 1.0
         N = int(round(plateau * fs)) * len(levels)

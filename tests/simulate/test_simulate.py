@@ -174,3 +174,15 @@ def test_bad_options_are_named():
         simulate_experiment("one-link-beam", "random", excited=["torque9"], duration=1.0)
     with pytest.raises(OptionError, match=r"sensor: unknown signal\(s\) \['nope'\]"):
         simulate_experiment("one-link-beam", "random", noise={"nope": 1.0}, duration=1.0)
+
+
+def test_low_frequency_inertia_is_what_the_motor_drives():
+    """Velocity loops are tuned on the inertia below the flexible modes, not the rotor alone."""
+    from flexid.simulate.experiments import low_frequency_inertia
+
+    assert low_frequency_inertia(get_plant("motor-stand")) == pytest.approx(1.936, rel=1e-9)
+    beam = get_plant("one-link-beam")
+    assert low_frequency_inertia(beam) == pytest.approx(beam.params.It, rel=0.005)
+    scara = get_plant("scara-s600")
+    # the SCARA's joint-1 motor carries both links: far more than its 0.02 kg m^2 rotor
+    assert low_frequency_inertia(scara) > 50 * scara.mass_matrix(scara.equilibrium().q)[0, 0]
