@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-test
 
-.PHONY: demo test bench datasets reports clean
+.PHONY: demo test bench datasets reports docs clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -28,6 +28,9 @@ datasets: $(STAMP)
 
 reports: $(STAMP)
 	$(BIN)/flexid batch reports/all.toml
+
+docs: $(STAMP)
+	$(BIN)/python -m cli.gendocs > docs/cli.md
 
 clean:
 	rm -rf $(VENV) reports/_build .pytest_cache
