@@ -14,9 +14,11 @@ import os
 import platform
 import sys
 import traceback
+
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
 
 
 def machine() -> str:
@@ -43,12 +45,15 @@ def main(argv: list[str]) -> int:
             continue
         spec = importlib.util.spec_from_file_location(path.stem, path)
         mod = importlib.util.module_from_spec(spec)
+        sys.modules[path.stem] = mod  # worker processes pickle the module's functions by name
         buf = io.StringIO()
         print(f"running {path.name} ...", file=sys.stderr)
         try:
             with contextlib.redirect_stdout(buf):
                 spec.loader.exec_module(mod)
-                mod.main()
+                out = mod.main()
+                if isinstance(out, str) and not buf.getvalue().strip():
+                    print(out)  # some benchmarks return their section instead of printing it
         except Exception:  # a failing benchmark is reported, the others still run
             buf.write(f"\n**{path.name} failed:**\n\n```\n{traceback.format_exc()}```\n")
         sections.append(buf.getvalue())
