@@ -39,18 +39,21 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
          "options": {"input": "torque", "outputs": ["theta_m", "strain"]}},
         {"name": "SS", "run": "frf.fit", "uses": {"frf": "FRF"}, "options": {"output": "theta_m", "na": 4, "nb": 3}},
         {"name": "H3_vs_FRF", "run": "compare", "uses": {"model": "H3", "frf": "FRF"}, "options": {"output": "theta_m"}},
-        # design + validate (thesis 6.4): state feedback from the identified series model, closed loop on the beam
-        {"name": "pole_placement", "run": "design.validate", "uses": {"model": "H3"},
+        # design + validate (thesis 6.4): state feedback from the identified series model, tracking the
+        # tip through the static relation of eq. 6.6 fitted on the same record, closed loop on the beam
+        {"name": "TIP", "run": "tip_relation", "experiments": ["noise_1"]},
+        {"name": "pole_placement", "run": "design.validate", "uses": {"model": "H3", "tip": "TIP"},
          "options": {"method": "pole-placement", "plant": "one-link-beam", "task": "one-link-6.4.3"}},
-        {"name": "lqr", "run": "design.validate", "uses": {"model": "H3"},
+        {"name": "lqr", "run": "design.validate", "uses": {"model": "H3", "tip": "TIP"},
          "options": {"method": "lqr", "plant": "one-link-beam", "task": "one-link-6.4.3"}},
         {"name": "beam_control", "run": "validate.compare", "uses": {"pp": "pole_placement", "lqr": "lqr"},
          "options": {"labels": ["pole placement", "LQR"]}},
     ],
     "two_link": [
         {"name": "regress", "run": "regress", "options": {"template": "two-link"}},
+        # the run-down needs the rotor inertia: the one the regression identified (thesis 8.3 step 1)
         {"name": "friction1", "run": "friction.rundown", "experiments": ["stand1_rundown_pos", "stand1_rundown_neg"],
-         "options": {"inertia": "nominal:Im1"}},
+         "uses": {"regress": "regress"}, "options": {"inertia": "result:regress:Im1"}},
         # design + validate (thesis 8.5): generalized vs rigid decoupling from the identified model
         {"name": "decoupling", "run": "design.validate", "uses": {"model": "regress"},
          "options": {"method": "decoupling", "plant": "two-link-flexible-joint", "task": "two-link-line",

@@ -148,8 +148,8 @@ def known_steps() -> list[str]:
 
 # ----------------------------------------------------------------------------- option checks
 def _type_ok(ann: Any, v: Any) -> bool:
-    if isinstance(v, str) and v.startswith(("nominal:", "truth:")):
-        return not v.startswith("truth:")  # pipelines may read /nominal, never /truth
+    if isinstance(v, str) and v.startswith(("nominal:", "truth:", "result:")):
+        return not v.startswith("truth:")  # pipelines may read /nominal and earlier results, never /truth
     a = ann if isinstance(ann, str) else getattr(ann, "__name__", str(ann))
     a = a.replace(" ", "")
     if a == "int":
@@ -189,7 +189,20 @@ def _nan_list(v: Any) -> Any:
 
 
 def _resolve_ref(data: StepInput, key: str, v: Any) -> Any:
-    """``"nominal:<name>"`` -> the value of ``/nominal/<name>`` of the input recording."""
+    """``"nominal:<name>"`` -> the value of ``/nominal/<name>`` of the input recording;
+    ``"result:<use>:<param>"`` -> parameter ``<param>`` of the result the step uses as ``<use>``
+    (e.g. the inertia a run-down needs, from the regression that identified it)."""
+    if isinstance(v, str) and v.startswith("result:"):
+        from flexid.errors import ConfigError
+
+        parts = v.split(":")
+        if len(parts) != 3:
+            raise ConfigError(f"option {key} = {v!r}: expected 'result:<use>:<parameter>'")
+        _, use, prm = parts
+        if use not in data.results:
+            raise ConfigError(f"option {key} = {v!r}: the step uses no result '{use}' "
+                              f"(uses: {', '.join(data.results) or 'none'})")
+        return float(data.results[use][prm])
     if isinstance(v, str) and v.startswith("nominal:"):
         from flexid.errors import NotFoundError
 
@@ -345,8 +358,20 @@ def spring_compare_step(results: list, *, labels: list | None = None, level: flo
     return compare_springs(results, labels=labels or None, level=level, reference=ref)
 
 
-def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: Any = None, quantise: bool = True,
-                         design_options: dict | None = None) -> Any:
+def tip_relation_step(experiments: list, *, strain: str = "strain", theta: str = "theta_m",
+                      tip: str = "y_tip") -> Any:
+    """The static tip relation ``y_tip = a_p1 strain + a_p2 theta_m`` (thesis eq. 6.6) as a result,
+    fitted by :func:`flexid.control.linear.fit_tip_relation` on the first experiment."""
+    from flexid.control.linear import fit_tip_relation
+    from flexid.results import Result
+
+    a1, a2 = fit_tip_relation(experiments[0], strain=strain, theta=theta, tip=tip)
+    return Result(method="tip_relation", names=("a_p1", "a_p2"), values=[a1, a2], units=("m", "m/rad"),
+                  settings={"strain": strain, "theta": theta, "tip": tip})
+
+
+def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: Any = None, tip: Any = None,
+                         quantise: bool = True, design_options: dict | None = None) -> Any:
     """``flexid design`` then ``flexid validate``: the controller designed from ``model`` and simulated
     in closed loop on ``plant`` doing ``task``. Returns the validation result; the controller's
     method, gains and settings are kept in ``settings["controller"]`` (the batch stores results,
@@ -356,6 +381,8 @@ def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: 
     from flexid.validate import simulate_closed_loop
 
     opts = dict(design_options or {})
+    if tip is not None:  # a tip-relation result (step "tip_relation"): track the tip, eq. 6.6
+        opts.setdefault("tip", (tip["a_p1"], tip["a_p2"]))
     for k in ("fill_defaults",):
         if isinstance(opts.get(k), list):
             opts[k] = tuple(opts[k])
@@ -401,7 +428,8 @@ def _register_adapters() -> None:
         import flexid.control.design  # noqa: F401
         import flexid.validate  # noqa: F401
 
-        register_step("design.validate", design_validate_step, data="results", uses=("model",))
+        register_step("design.validate", design_validate_step, data="results", uses=("model", "h2", "tip"))
+        register_step("tip_relation", tip_relation_step, data="experiments")
         register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
     except ImportError:
         pass
