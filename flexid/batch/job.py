@@ -337,8 +337,10 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
         if kind.data == "experiments":
             if not exps:
                 c.fail(sp, f"missing key 'experiments' (step {run!r} runs on experiments of the input)")
-            if uses:
-                c.fail(sp + ("uses",), f"step {run!r} runs on experiments, not on results")
+            # an experiment step may still use earlier results in its options ("result:<use>:<param>")
+            for arg, ref in uses.items():
+                if not isinstance(ref, str) or ref not in seen:
+                    c.fail(sp + ("uses", arg), f"must name an earlier step (have: {', '.join(sorted(seen)) or 'none'}), got {ref!r}")
         elif kind.data == "recording":
             if exps or uses:
                 c.fail(sp + (("experiments",) if exps else ("uses",)),
@@ -347,8 +349,15 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
             if exps:
                 c.fail(sp + ("experiments",), f"step {run!r} runs on results of earlier steps ('uses'), not on experiments")
             if kind.data == "results" and kind.uses != ("*",):
+                import inspect as _inspect
+
+                try:
+                    sig = _inspect.signature(kind.func).parameters
+                except (TypeError, ValueError):  # pragma: no cover - builtins
+                    sig = {}
                 for arg in kind.uses:
-                    if arg not in uses:
+                    optional = arg in sig and sig[arg].default is not _inspect.Parameter.empty
+                    if arg not in uses and not optional:
                         c.fail(sp, f"missing 'uses.{arg}' (step {run!r} needs: {', '.join(kind.uses)})")
             if kind.data == "results" and kind.uses == ("*",) and not uses:
                 c.fail(sp, f"missing 'uses' (step {run!r} takes the results of one or more earlier steps)")
