@@ -352,7 +352,13 @@ def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callab
                         finish({"id": t.id, "status": "failed", "error": f"{type(e).__name__}: {e}", "seconds": 0.0,
                                 "method": None})
     else:
-        import distributed
+        try:
+            import distributed
+        except ImportError:
+            from flexid.errors import OptionError
+
+            raise OptionError(f"batch: --scheduler {scheduler} needs dask.distributed, which is not installed "
+                              "(pip install 'flexid[dask]')") from None
 
         cluster = None
         if scheduler == "local":
