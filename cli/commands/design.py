@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
                                                "(regression) result."),
         h2: Optional[Path] = typer.Argument(None, help="H2 (strain -> theta_m) model file when MODEL is H1."),
         method: str = typer.Option(..., "--method", "-m",
-                                   help="pole-placement | lqr | decoupling | rigid-decoupling."),
+                                   help="pole-placement | lqr | decoupling | rigid-decoupling | mbc | rigid-ct | ff-pd."),
         f_dominant: Optional[float] = typer.Option(None, "--f-dominant",
                                                    help="Replacing pole frequency [Hz] (linear)."),
         f_estimator: Optional[float] = typer.Option(None, "--f-estimator", help="Estimator bandwidth [Hz] (linear)."),
@@ -30,6 +30,8 @@ def register(app: typer.Typer) -> None:
                                                     help="Parameters to take from the plant defaults, e.g. l1,l2."),
         no_integral: bool = typer.Option(False, "--no-integral", help="No integral action near the target."),
         no_phasing: bool = typer.Option(False, "--no-phasing", help="No phasing out of the feedback."),
+        t_r: Optional[float] = typer.Option(None, "--t-r", help="5 % response time [s] of the SCARA laws "
+                                            "(mbc | rigid-ct | ff-pd; eq. 9-10)."),
         json_out: bool = typer.Option(False, "--json", help="Print the controller as JSON."),
         out: Path = typer.Option(..., "-o", "--out-file", help="Controller file to write (.h5)."),
     ) -> None:
@@ -67,6 +69,13 @@ def register(app: typer.Typer) -> None:
                                   ("--tip-from", tip_from)):
                     if val is not None:
                         common.fail(f"{flag}: only for --method pole-placement or lqr")
+                if method in ("mbc", "rigid-ct", "ff-pd"):
+                    if t_r is None:
+                        common.fail(f"--t-r: method {method} needs the 5 % response time [s] (flexid scara compare "
+                                    "searches the shortest that settles)")
+                    opts["t_r"] = t_r
+                elif t_r is not None:
+                    common.fail("--t-r: only for --method mbc, rigid-ct or ff-pd")
                 if task:
                     opts["task"] = task
                 if fill_defaults is not None:

@@ -57,3 +57,20 @@ def register(app: typer.Typer) -> None:
             common.check_output(output, [params] if params else [])
             res = sensitivity(parameter, steps, _params(params), t_r0=t_r0)
             common.emit(res, json_out=json_out, output=output)
+
+    @app.command("sensitivity")
+    def controller_sensitivity_cmd(
+        controller: Path = typer.Argument(..., help="An MBC controller file (flexid design --method mbc -o ...)."),
+        parameter: str = typer.Option(..., "--parameter", help="inertia | stiffness | damping"),
+        steps: int = typer.Option(..., "--steps", help="Number of error steps (2 % inertia, 1 % k and c)."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write the result (.h5)."),
+    ) -> None:
+        """Farah Table 5 for a designed MBC: its model carries errors against the plant; vibration onset and retuning."""
+        with common.run():
+            from flexid.control.controller import Controller
+            from flexid.validate.scara import controller_sensitivity
+
+            common.check_output(output, [controller])
+            res = controller_sensitivity(Controller.load(controller), parameter, steps)
+            common.emit(res, json_out=json_out, output=output)

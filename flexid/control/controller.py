@@ -34,7 +34,7 @@ from flexid.results import InputRef, _jsonable
 __all__ = ["Controller", "DesignError", "METHODS"]
 
 #: design methods (``flexid design --method``)
-METHODS = ("pole-placement", "lqr", "decoupling", "rigid-decoupling")
+METHODS = ("pole-placement", "lqr", "decoupling", "rigid-decoupling", "mbc", "rigid-ct", "ff-pd")
 
 
 class DesignError(FlexidError, ValueError):

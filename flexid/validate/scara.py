@@ -440,3 +440,17 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
                   diagnostics={"onset_error": onset, "paper_onset_error": pp[4],
                                "rows": [list(r) for r in rows]},
                   tables={"table5": table, "table5_paper": paper}, name=f"scara_sensitivity_{parameter}")
+
+
+def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Result:
+    """:func:`sensitivity` for a saved MBC controller (``flexid sensitivity CONTROLLER.h5``).
+
+    The controller's model parameters and t_r5% are the nominal design; the sweep puts
+    errors on ``parameter`` in that model against the simulated plant.
+    """
+    from flexid.control.controller import DesignError
+
+    if getattr(controller, "method", None) != "mbc" or getattr(controller, "plant", None) != "scara-s600":
+        raise DesignError(f"sensitivity: needs an MBC controller for the scara-s600 (flexid design --method mbc); "
+                          f"got method {getattr(controller, 'method', None)!r} for {getattr(controller, 'plant', None)!r}")
+    return sensitivity(parameter, steps, dict(controller.params), t_r0=float(controller.settings["t_r"]))
