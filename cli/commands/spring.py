@@ -196,6 +196,10 @@ def modal_cmd(
     table: Optional[Path] = typer.Option(None, "--table", help="JSON {'frequencies': {q2_deg: [f1, f2]}, "
                                                                "'stderr_hz': ..., 'zeta': [z1, z2]}."),
     farah: bool = typer.Option(False, "--farah", help="Use Farah's Table 1 (and Table 2's K as reference)."),
+    data: Optional[Path] = typer.Option(None, "--data", help="Recording with free-vibration (modal test) experiments."),
+    experiment: List[str] = typer.Option([], "--experiment", "-e", help="Modal-test experiment of --data (repeat, "
+                                                                        "one per pose)."),
+    outputs: str = typer.Option("q1,q2", "--outputs", help="Signals of the free response (comma-separated)."),
     plant: str = typer.Option("scara-s600", "--plant", help="Plant with link_mass_matrix(q2)."),
     reference_k: Optional[str] = typer.Option(None, "--reference-k", help="Published K to compare, e.g. '124743,12062'."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
@@ -207,13 +211,30 @@ def modal_cmd(
         from flexid.identify.springs import farah_table_1, fit_modal_springs
         from flexid.plants import get_plant
 
-        common.check_output(out, [table] if table else [])
-        if farah == (table is not None):
-            raise OptionError("spring modal: give --table FILE.json or --farah (exactly one)")
+        common.check_output(out, [x for x in (table, data) if x])
+        if sum((farah, table is not None, data is not None)) != 1:
+            raise OptionError("spring modal: give exactly one of --table FILE.json, --farah or --data FILE.h5")
         p = get_plant(plant)
         if not hasattr(p, "link_mass_matrix"):
             raise OptionError(f"spring modal: plant '{plant}' has no link_mass_matrix(q2)")
         ref = common.parse_floats(reference_k, "--reference-k") if reference_k else None
+        if data is not None:
+            from flexid.data import read
+            from flexid.identify.springs import fit_modal_springs_from_data
+            from flexid.results import input_ref
+
+            rec = read(data)
+            names = list(experiment) or [e.name for e in rec.select(kind="free") if e.name.startswith("modal")]
+            if not names:
+                raise OptionError(f"spring modal: {data} has no modal-test experiment; name them with -e "
+                                  f"(has: {', '.join(rec.experiments)})")
+            res = fit_modal_springs_from_data([rec.experiment(n) for n in names],
+                                              outputs=[o.strip() for o in outputs.split(",") if o.strip()],
+                                              mass_matrix=p.link_mass_matrix, reference_k=ref)
+            res = res.replace(inputs=tuple(input_ref(rec, n) for n in names))
+            common.emit(res, json_out=json_out, output=out)
+            _tables(res, json_out)
+            return
         if farah:
             freqs, zeta = farah_table_1()
             se = None

@@ -36,7 +36,8 @@ from flexid.results import Result, Table
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
            "table_9_4_measurements", "frequency_from_result", "predict_frequencies", "fit_spring_frequencies",
-           "fit_modal_springs", "farah_table_1", "compare_springs", "fit_noise_springs"]
+           "fit_modal_springs", "farah_table_1", "compare_springs", "fit_noise_springs",
+           "modes_from_free_response", "fit_modal_springs_from_data"]
 
 _K_UNITS = "N*m/rad"
 
@@ -929,3 +930,130 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
                             "known": {k: list(v) for k, v in known.items()}, "fixed": fixed, "estimator": estimator},
                   diagnostics={"condition_number": st.condition_number, "n_samples": st.n_samples},
                   warnings=tuple(st.warnings), stages=(stage,), inputs=stage.inputs)
+
+
+# ====================================================================== modal data from records
+def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], n_modes: int = 2,
+                             skip: int = 5) -> Result:
+    """Natural frequencies and damping of a free vibration record (modal test, Farah 2.4.3).
+
+    The outputs (e.g. the link angles after an impact, motors held) share one
+    autoregressive model ``y(k) = -a1 y(k-1) - ... - a_2n y(k-2n)`` (the homogeneous part
+    of the ARX model, thesis eq. 3.11), fitted by least squares on every output after the
+    mean is removed; its roots are the modes. Standard errors of the frequencies and
+    dampings come from the coefficient covariance by the delta method.
+
+    Parameters
+    ----------
+    experiment : Experiment
+        Kind ``free`` (or any record of a free response), with ``sample_rate``.
+    outputs : sequence of str
+        Signals of the free response.
+    n_modes : int
+        Number of lightly damped modes (AR order ``2 n_modes``).
+    skip : int
+        Samples dropped at the start (the release).
+
+    Returns
+    -------
+    Result
+        ``method = "spring.modes"``, params ``f1, zeta1, f2, zeta2, ...`` ([Hz], [1]) in
+        ascending frequency, with stderr; ``settings["pose"]`` from the experiment.
+
+    Raises
+    ------
+    IdentificationError
+        Too few samples, or fewer lightly damped complex modes than ``n_modes``.
+    """
+    from flexid.lti import roots_to_modes
+
+    if not n_modes >= 1:
+        raise OptionError(f"modes_from_free_response: n_modes must be >= 1, got {n_modes}")
+    fs = experiment.sample_rate
+    if not fs:
+        raise IdentificationError(f"modal: experiment '{experiment.name}' has no sample_rate")
+    na = 2 * int(n_modes)
+    rows, rhs = [], []
+    for nm in outputs:
+        y = np.asarray(experiment.signal(nm).values, float)[skip:]
+        y = y - y.mean()
+        if y.size < 10 * na:
+            raise IdentificationError(f"modal: experiment '{experiment.name}' signal '{nm}' has {y.size} samples "
+                                      f"after the release; need at least {10 * na}")
+        rows.append(np.column_stack([-y[na - i - 1: y.size - i - 1] for i in range(na)]))
+        rhs.append(y[na:])
+    A = np.vstack(rows)
+    b = np.concatenate(rhs)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    a, *_ = np.linalg.lstsq(A / scale, b, rcond=None)
+    a = a / scale
+    r = b - A @ a
+    dof = max(b.size - na, 1)
+    cov = float(r @ r) / dof * np.linalg.pinv(A.T @ A)
+
+    def modes_of(coef: np.ndarray) -> list:
+        ms = [m for m in roots_to_modes(np.roots(np.concatenate([[1.0], coef])), 1.0 / fs) if m.damping < 0.5]
+        return sorted(ms, key=lambda m: m.freq_hz)
+
+    ms = modes_of(a)
+    if len(ms) < n_modes:
+        raise IdentificationError(f"modal: experiment '{experiment.name}': found {len(ms)} lightly damped mode(s) in "
+                                  f"{', '.join(outputs)}, expected {n_modes}; the release does not excite them all")
+    ms = ms[:n_modes]
+    vals = np.array([x for m in ms for x in (m.freq_hz, m.damping)])
+    J = np.zeros((vals.size, na))
+    for j in range(na):
+        h = 1e-7 * max(abs(a[j]), 1e-3)
+        ap = a.copy()
+        ap[j] += h
+        mp = modes_of(ap)[:n_modes]
+        if len(mp) < n_modes:
+            continue
+        J[:, j] = (np.array([x for m in mp for x in (m.freq_hz, m.damping)]) - vals) / h
+    cv = J @ cov @ J.T
+    names = tuple(x for i in range(n_modes) for x in (f"f{i + 1}", f"zeta{i + 1}"))
+    units = tuple(x for _ in range(n_modes) for x in ("Hz", "1"))
+    return Result(method="spring.modes", names=names, values=vals, units=units, covariance=cv,
+                  settings={"experiment": experiment.name, "outputs": list(outputs), "n_modes": int(n_modes),
+                            "pose": list(experiment.pose) if experiment.pose is not None else None},
+                  fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})
+
+
+def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: Sequence[str],
+                                mass_matrix: Callable[[float], np.ndarray], zeta_pose: float | None = None,
+                                n_modes: int = 2, reference_k: Sequence[float] | None = None) -> Result:
+    """Farah eq. 4 on measured modal data: modes of free responses at several poses, then K and C.
+
+    Each experiment's pose gives the elbow angle ``q2`` (its second entry, [rad]); the
+    modes come from :func:`modes_from_free_response`, their standard errors are the
+    frequency errors of :func:`fit_modal_springs`, and the damping ratios measured at
+    ``zeta_pose`` [deg] (default: the first pose) give the damping coefficients.
+    """
+    if len(experiments) < 1:
+        raise OptionError("fit_modal_springs_from_data: no experiment given")
+    freqs: dict[float, list[float]] = {}
+    se: dict[float, list[float]] = {}
+    zetas: dict[float, list[float]] = {}
+    rows = []
+    for e in experiments:
+        if e.pose is None or len(e.pose) < 2:
+            raise IdentificationError(f"modal: experiment '{e.name}' has no pose (q1, q2) attribute")
+        q2 = round(math.degrees(e.pose[1]), 6)
+        if q2 in freqs:
+            raise IdentificationError(f"modal: two experiments at q2 = {q2} deg; give one per pose")
+        m = modes_from_free_response(e, outputs=outputs, n_modes=n_modes)
+        freqs[q2] = [m[f"f{i + 1}"] for i in range(n_modes)]
+        se[q2] = [max(m.param(f"f{i + 1}").stderr or 0.0, 1e-6 * m[f"f{i + 1}"]) for i in range(n_modes)]
+        zetas[q2] = [m[f"zeta{i + 1}"] for i in range(n_modes)]
+        rows.append((e.name, q2, *freqs[q2], *zetas[q2]))
+    zp = sorted(freqs)[0] if zeta_pose is None else float(zeta_pose)
+    if zp not in zetas:
+        raise OptionError(f"fit_modal_springs_from_data: zeta_pose {zp} deg is not a measured pose ({sorted(zetas)})")
+    res = fit_modal_springs(freqs, mass_matrix=mass_matrix, stderr_hz=se, zeta=zetas[zp], zeta_pose=zp,
+                            reference_k=reference_k)
+    cols = ("experiment", "q2_deg", *(f"f{i + 1}_hz" for i in range(n_modes)), *(f"zeta{i + 1}" for i in range(n_modes)))
+    tables = dict(res.tables)
+    tables["modes"] = Table(cols, rows)
+    return res.replace(tables=tables, settings={**res.settings, "experiments": [e.name for e in experiments],
+                                                "outputs": list(outputs)})

@@ -140,6 +140,13 @@ DATASETS: dict[str, DatasetSpec] = {
             ExperimentSpec("const_vel_2", "constant_velocity", {"excited": ["torque2"], "duration": 30.0}),
             ExperimentSpec("free_pose0", "free", {"duration": 1.0, "pose": [math.pi / 2, 0.0]}),
             ExperimentSpec("noise", "random", {"duration": 10.0}),
+        ) + tuple(
+            # modal tests (Farah 2.4.3): motors held (rotor inertia raised to 1e6 kg m^2), links released
+            # from an impact-like offset at three elbow angles
+            ExperimentSpec(f"modal_q2_{deg}", "free",
+                           {"duration": 1.0, "pose": [math.pi / 2, math.radians(deg)], "deflection": [0.002, -0.002]},
+                           params={"Jm1": 1e6, "Jm2": 1e6}, attrs={"motors": "held"})
+            for deg in (0, 45, 90)
         ),
     ),
 }

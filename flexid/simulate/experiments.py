@@ -161,7 +161,8 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
                         ramp_rate: float | None = None, loads: Sequence[Sequence[float]] | None = None,
                         poses: Sequence[Sequence[float]] | None = None, target: Sequence[float] | None = None,
                         order: int = 5, feedback: bool = True, substeps: int | None = None,
-                        directions: Sequence[int] = (1, -1)) -> Experiment:
+                        directions: Sequence[int] = (1, -1),
+                        deflection: Sequence[float] | None = None) -> Experiment:
     """Simulate one experiment of ``kind`` on ``plant``.
 
     Parameters
@@ -220,6 +221,9 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         ``breakaway``: ramp directions, in order (a joint with a stiff spring keeps an
         elastic preload after slipping, so each direction is best measured from rest in
         a record of its own).
+    deflection : sequence of float, optional
+        ``free``: initial offsets of the link angles from equilibrium [rad] (an impact-like
+        release that excites every mode); default a deflection along the first mode.
 
     Returns
     -------
@@ -434,20 +438,31 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
     # free vibration: release from a deflected state with the inputs at their equilibrium values
     T = duration or 5.0
     N = int(round(T * fs))
-    lin = plant.linearize(pose_v)
-    nf = lin.A.shape[0] // 2
-    Kq = -lin.A[nf:, :nf]
-    w2, V = np.linalg.eig(Kq)
-    order_ = np.argsort(w2.real)
-    flex = [k for k in order_ if w2[k].real > 1e-6]
     q0 = eq.q.copy()
-    if flex:
-        mode = V[:, flex[0]].real
-        q0 = q0 + 0.01 * mode / np.max(np.abs(mode))
+    if deflection is not None:
+        # an impact-like release: the link coordinates displaced from equilibrium by `deflection`
+        names = plant.pose_names()
+        d = np.asarray(deflection, float)
+        if d.shape != (len(names),):
+            raise OptionError(f"simulate: deflection must hold {len(names)} link offsets [rad] ({', '.join(names)}), "
+                              f"got {d.tolist()}")
+        for c, nm in enumerate(names):
+            q0[plant.coordinates.index(nm)] += d[c]
+        how = f"release from link offsets {d.tolist()} rad"
+    else:
+        lin = plant.linearize(pose_v)
+        nf = lin.A.shape[0] // 2
+        Kq = -lin.A[nf:, :nf]
+        w2, V = np.linalg.eig(Kq)
+        order_ = np.argsort(w2.real)
+        flex = [k for k in order_ if w2[k].real > 1e-6]
+        if flex:
+            mode = V[:, flex[0]].real
+            q0 = q0 + 0.01 * mode / np.max(np.abs(mode))
+        how = "release from a deflection along the first flexible mode"
     u = np.repeat(eq.u[:, None], N, axis=1)
     traj = integrate(plant, fs=fs, n_samples=N, u=u, q0=q0, substeps=substeps)
-    return _make_experiment(plant, traj, kind=kind, notes="release from a deflection along the first flexible mode",
-                            **common)
+    return _make_experiment(plant, traj, kind=kind, notes=how, **common)
 
 
 def _rundown_time(plant: Plant, i: int, v0: float) -> float:

@@ -158,3 +158,24 @@ def test_spring_noise(files):
     j = json.loads(r.stdout)
     assert j["method"] == "spring.noise" and abs(j["params"]["Kj2"]["value"] / 1.722e6 - 1) < 0.01
     _one_line_error(run("spring", "noise", krec, "-e", "n2", "--spring", "Kj2", "--fixed", "Im2"), "NAME=VALUE")
+
+
+def test_spring_modal_from_the_embedded_modal_tests(tmp_path):
+    """`flexid spring modal --data` on the SCARA dataset's modal tests; the result feeds `flexid scara`."""
+    from typer.testing import CliRunner as _R
+
+    from cli.main import app as _app
+    from flexid.plants import get_plant as _gp
+    from flexid.simulate.datasets import dataset_path
+
+    out = tmp_path / "modal.h5"
+    r = _R().invoke(_app, ["spring", "modal", "--data", str(dataset_path("scara_s600")), "--json", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    p = _gp("scara-s600").params
+    from flexid.results import Result as _Res
+
+    res = _Res.load(out)
+    assert res["k1"] == pytest.approx(p.k1, rel=0.01) and res["k2"] == pytest.approx(p.k2, rel=0.01)
+    assert {i.experiment for i in res.inputs} == {"modal_q2_0", "modal_q2_45", "modal_q2_90"}
+    r = _R().invoke(_app, ["spring", "modal", "--data", str(dataset_path("scara_s600")), "--farah"])
+    assert r.exit_code == 2 and "exactly one of" in r.stderr

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from flexid.errors import IdentificationError, OptionError
+from flexid.errors import IdentificationError, NotFoundError, OptionError
 from flexid.identify.springs import (SpringFrequency, compare_springs, farah_table_1, fit_modal_springs,
                                      fit_quasi_static_springs, fit_spring_frequencies, fit_static_springs,
                                      frequency_from_result, kuka_load_torques, predict_frequencies,
@@ -234,3 +234,44 @@ def test_noise_springs_through_regression_stage(kuka):
     cmp = compare_springs([r, Result(method="spring.stepped_sine", names=("Kj2", "Kj3"), values=[KJ2, KJ3],
                                      units=("N*m/rad",) * 2, stderr=[0.01e6, 0.005e6])])
     assert cmp.diagnostics["verdict"]["Kj3"].startswith("consistent")
+
+
+def _modal_tests(**params):
+    import math as _m
+
+    plant = get_plant("scara-s600", Jm1=1e6, Jm2=1e6, **params)  # motors held
+    return [simulate_experiment(plant, "free", pose=[_m.pi / 2, q2], deflection=[0.002, -0.002], duration=1.0,
+                                name=f"m{i}", seed=i) for i, q2 in enumerate([0.0, _m.pi / 4, _m.pi / 2])]
+
+
+def test_modal_springs_from_simulated_modal_tests():
+    """Free responses at three poses -> modes (AR of the free response) -> K through Farah eq. 4.
+
+    Undamped joints: the record's modes are the undamped eigenfrequencies of eq. 4 and K comes
+    back to 0.1 %. With the plant's (non-proportional) joint dampers the damped natural
+    frequencies differ slightly from the undamped ones that eq. 4 assumes: K stays within
+    1 % but outside its noise-only interval, and the chi-square flags that model error.
+    """
+    from flexid.identify.springs import fit_modal_springs_from_data, modes_from_free_response
+
+    p = get_plant("scara-s600")
+    es = _modal_tests(c1=0.0, c2=0.0)
+    m = modes_from_free_response(es[0], outputs=["q1", "q2"])
+    f_true = p.modal_frequencies([math.pi / 2, 0.0])
+    assert m["f1"] == pytest.approx(f_true[0], rel=1e-4) and m["f2"] == pytest.approx(f_true[1], rel=1e-4)
+    r = fit_modal_springs_from_data(es, outputs=["q1", "q2"], mass_matrix=p.link_mass_matrix)
+    assert r["k1"] == pytest.approx(p.params.k1, rel=1e-3) and r["k2"] == pytest.approx(p.params.k2, rel=1e-3)
+    assert "modes" in r.tables
+    rd = fit_modal_springs_from_data(_modal_tests(), outputs=["q1", "q2"], mass_matrix=p.link_mass_matrix)
+    assert rd["k1"] == pytest.approx(p.params.k1, rel=0.01) and rd["k2"] == pytest.approx(p.params.k2, rel=0.01)
+    assert rd.fit["chi2"] / rd.fit["dof"] > 10  # the undamped eq. 4 does not fit damped modes exactly
+
+
+def test_modal_from_free_response_errors():
+    from flexid.identify.springs import modes_from_free_response
+
+    e = _modal_tests()[0]
+    with pytest.raises(IdentificationError, match="found .* lightly damped mode"):
+        modes_from_free_response(e, outputs=["q1", "q2"], n_modes=3)
+    with pytest.raises(NotFoundError, match="has no signal 'nope'"):
+        modes_from_free_response(e, outputs=["nope"])
