@@ -65,8 +65,10 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
          "options": {"labels": ["generalized decoupling", "rigid decoupling"]}},
     ],
     "scara_s600": [
-        # design + validate: the three control laws of Farah Table 4 on the simulated robot
-        {"name": "table4", "run": "scara.compare", "options": {"workers": 2}},
+        # k1, k2, c1, c2 from the modal tests (Farah eq. 4, 2.4.3), then the three control laws of
+        # Farah Table 4 designed on that model and run on the simulated robot
+        {"name": "modal", "run": "spring.modal_data", "experiments": ["modal_q2_0", "modal_q2_45", "modal_q2_90"]},
+        {"name": "table4", "run": "scara.compare", "uses": {"params": "modal"}, "options": {"workers": 2}},
     ],
 }
 

@@ -345,6 +345,17 @@ def spring_modal_step(*, plant: str = "scara-s600", farah: bool = True) -> Any:
                              reference_k=[p.params.k1, p.params.k2])
 
 
+def spring_modal_data_step(experiments: list, *, plant: str = "scara-s600", outputs: list | None = None,
+                           n_modes: int = 2) -> Any:
+    """``flexid spring modal --data``: Farah eq. 4 on modal tests (free responses at several poses)."""
+    from flexid.identify.springs import fit_modal_springs_from_data
+    from flexid.plants import get_plant
+
+    p = get_plant(plant)
+    return fit_modal_springs_from_data(experiments, outputs=list(outputs or ["q1", "q2"]),
+                                       mass_matrix=p.link_mass_matrix, n_modes=n_modes)
+
+
 def spring_compare_step(results: list, *, labels: list | None = None, level: float = 0.95,
                         table_9_5: bool = False) -> Any:
     """``flexid spring compare``: cross-method table (like Table 9.5), optionally with the thesis' columns."""
@@ -442,6 +453,7 @@ def _register_adapters() -> None:
         register_step("spring.noise", springs.fit_noise_springs, data="recording")
         register_step("spring.frequencies", spring_frequencies_step, data="none")
         register_step("spring.modal", spring_modal_step, data="none")
+        register_step("spring.modal_data", spring_modal_data_step, data="experiments")
         register_step("spring.compare", spring_compare_step, data="results", uses=("*",))
     except ImportError:
         pass
