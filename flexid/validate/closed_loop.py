@@ -190,6 +190,10 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     -------
     ValidationResult
     """
+    if ctrl.method in ("mbc", "rigid-ct", "ff-pd"):  # the Farah et al. SCARA laws
+        from flexid.validate.scara import validate_scara_controller
+
+        return validate_scara_controller(ctrl, plant, task if isinstance(task, str) else getattr(task, "name", task))
     plant = get_plant(plant) if isinstance(plant, str) else plant
     task = get_task(task)
     if plant.name != ctrl.plant:

@@ -454,3 +454,31 @@ def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Resul
         raise DesignError(f"sensitivity: needs an MBC controller for the scara-s600 (flexid design --method mbc); "
                           f"got method {getattr(controller, 'method', None)!r} for {getattr(controller, 'plant', None)!r}")
     return sensitivity(parameter, steps, dict(controller.params), t_r0=float(controller.settings["t_r"]))
+
+
+def validate_scara_controller(controller: Any, plant: Any = None, task: str = "farah-table3") -> Result:
+    """Closed loop of a SCARA controller file (``flexid validate CTRL.h5 --plant scara-s600``).
+
+    The law is rebuilt from the controller's model parameters and t_r5%, run on ``plant``
+    (default: the plant with its true parameters) doing the Farah Table 3 task, and the
+    Table 4 metrics are returned.
+    """
+    from flexid.control.scara import design_scara
+
+    if task not in ("farah-table3", "table3"):
+        raise OptionError(f"validate: a SCARA controller runs the task 'farah-table3' (Farah Table 3), got {task!r}")
+    if plant is None or isinstance(plant, str):
+        from flexid.plants import get_plant
+
+        plant = get_plant(plant or "scara-s600")
+    if plant.name != "scara-s600":
+        raise OptionError(f"validate: controller '{controller.method}' is for plant 'scara-s600', got '{plant.name}'")
+    sc = design_scara(controller.method, float(controller.settings["t_r"]), dict(controller.params),
+                      fs=float(controller.settings.get("fs", 1000.0)))
+    run = simulate_task(sc, plant)
+    m = task_metrics(plant, sc, run)
+    fit = {k: v for k, v in m.items() if isinstance(v, (int, float, bool)) or v is None}
+    return Result(method="validate.closed_loop", name=f"{controller.method}_farah_table3",
+                  settings={"controller": controller.method, "plant": plant.name, "task": "farah-table3",
+                            "t_r": float(controller.settings["t_r"])},
+                  fit=fit, arrays={"t": run.t, "q": run.q, "u": run.u}, warnings=tuple(controller.warnings))

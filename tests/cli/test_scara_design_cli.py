@@ -59,3 +59,15 @@ def test_sensitivity_of_a_controller_file(tmp_path, modal_file):
     assert d["method"] == "scara.sensitivity" and d["params"]["t_r0"]["value"] == pytest.approx(0.0125)
     r = runner.invoke(app, ["sensitivity", str(out), "--parameter", "damping", "--steps", "0"])
     assert r.exit_code == 2
+
+
+def test_validate_a_scara_controller_file(tmp_path, modal_file):
+    out = tmp_path / "mbc.h5"
+    assert runner.invoke(app, ["design", str(modal_file), "--method", "mbc", "--t-r", "0.0125", "-o", str(out)]).exit_code == 0
+    r = runner.invoke(app, ["validate", str(out), "--plant", "scara-s600", "--task", "farah-table3", "--json"])
+    assert r.exit_code == 0, r.output
+    fit = json.loads(r.stdout)["fit"]
+    # the exact model (Table 2 K and the 2.4.3 damping): MBC reaches 1 um when the motion ends (0.82 s)
+    assert fit["settled"] is True and fit["t_1um"] < 0.85 and fit["max_err_x"] < 1e-5
+    r = runner.invoke(app, ["validate", str(out), "--plant", "scara-s600", "--task", "two-link-line"])
+    assert r.exit_code == 2 and "farah-table3" in r.stderr
