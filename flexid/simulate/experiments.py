@@ -466,8 +466,7 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
 
 
 def _rundown_time(plant: Plant, i: int, v0: float) -> float:
-    M = plant.mass_matrix(plant.equilibrium(None).q)
-    J = float(np.sum(M[i]))
+    J = low_frequency_inertia(plant, None, _input_coordinates(plant).index(i))
     z = np.zeros(plant.n)
     dv = np.zeros(plant.n)
     dv[i] = 1.0
