@@ -15,7 +15,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import sys
 import traceback
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,3 +94,27 @@ def parse_floats(text: str, option: str) -> list[float]:
     except ValueError:
         fail(f"{option}: expected comma-separated numbers, got {text!r}")
         raise  # unreachable
+
+
+def select_experiments(rec: Any, names: Sequence[str], kind: str | None = None) -> list:
+    """The experiments named with ``-e`` or, when none is named, every one of ``kind``.
+
+    Unknown names raise the data layer's error (it lists what exists); no experiment of
+    ``kind`` raises a NotFoundError that lists the experiments.
+    """
+    from flexid.errors import NotFoundError
+
+    if names:
+        return [rec.experiment(n) for n in names]
+    exps = rec.select(kind=kind) if kind is not None else []
+    if not exps:
+        raise NotFoundError(f"{rec.path}: no '{kind}' experiment (has: {', '.join(rec.experiments)}); name one with -e")
+    return exps
+
+
+def with_inputs(result: Any, rec: Any, experiments: Sequence[Any]) -> Any:
+    """``result`` with its provenance set to ``rec`` and the experiments (names or objects) used."""
+    from flexid.results import input_ref
+
+    names = [e if isinstance(e, str) else e.name for e in experiments]
+    return result.replace(inputs=tuple(input_ref(rec, n) for n in names))

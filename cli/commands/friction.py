@@ -12,23 +12,6 @@ from cli import common
 friction_app = typer.Typer(help="Motor friction: run-down, breakaway, friction map.", no_args_is_help=True)
 
 
-def _experiments(rec, names: List[str], kind: str):
-    from flexid.errors import NotFoundError
-
-    if names:
-        return [rec.experiment(n) for n in names]
-    exps = rec.select(kind=kind)
-    if not exps:
-        raise NotFoundError(f"{rec.path}: no '{kind}' experiment (has: {', '.join(rec.experiments)}); name one with -e")
-    return exps
-
-
-def _provenance(res, rec, exps):
-    from flexid.results import input_ref
-
-    return res.replace(inputs=tuple(input_ref(rec, e.name) for e in exps))
-
-
 def _nominal_inertia(rec, exps, angle: Optional[str]) -> float:
     from flexid.errors import OptionError
 
@@ -64,10 +47,10 @@ def rundown_cmd(
 
         common.check_output(out, [file])
         rec = read(file)
-        exps = _experiments(rec, experiment, "rundown")
+        exps = common.select_experiments(rec, experiment, "rundown")
         I = inertia if inertia is not None else _nominal_inertia(rec, exps, angle)
         res = fit_rundown(exps, inertia=I, method=method, asymmetric=asymmetric, torque=torque, angle=angle)
-        common.emit(_provenance(res, rec, exps), json_out=json_out, output=out)
+        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 
 @friction_app.command("breakaway")
@@ -88,9 +71,9 @@ def breakaway_cmd(
 
         common.check_output(out, [file])
         rec = read(file)
-        exps = _experiments(rec, experiment, "breakaway")
+        exps = common.select_experiments(rec, experiment, "breakaway")
         res = fit_breakaway(exps, threshold_counts=threshold_counts, refine=not no_refine, torque=torque, angle=angle)
-        common.emit(_provenance(res, rec, exps), json_out=json_out, output=out)
+        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 
 @friction_app.command("map")
@@ -112,9 +95,9 @@ def map_cmd(
 
         common.check_output(out, [file])
         rec = read(file)
-        exps = _experiments(rec, experiment, "constant_velocity")
+        exps = common.select_experiments(rec, experiment, "constant_velocity")
         res = fit_friction_map(exps, stribeck=stribeck, asymmetric=asymmetric, torque=torque, angle=angle)
-        common.emit(_provenance(res, rec, exps), json_out=json_out, output=out)
+        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 
 def register(app: typer.Typer) -> None:

@@ -58,7 +58,6 @@ def static_cmd(
         from flexid.data import read
         from flexid.errors import NotFoundError, OptionError
         from flexid.identify.springs import fit_static_springs, kuka_load_torques
-        from flexid.results import input_ref
 
         common.check_output(out, [file])
         rec = read(file)
@@ -76,7 +75,7 @@ def static_cmd(
             res = fit_static_springs(exp, torques=kuka_load_torques(mass, poses, l2=l2, l3=l3), torque_sign=-1.0)
         else:
             res = fit_static_springs(exp)
-        common.emit(res.replace(inputs=(input_ref(rec, exp.name),)), json_out=json_out, output=out)
+        common.emit(common.with_inputs(res, rec, [exp]), json_out=json_out, output=out)
 
 
 @spring_app.command("quasi-static")
@@ -99,7 +98,6 @@ def quasi_static_cmd(
         from flexid.errors import OptionError
         from flexid.identify.springs import fit_quasi_static_springs
         from flexid.plants import get_plant
-        from flexid.results import input_ref
 
         common.check_output(out, [file])
         rec = read(file)
@@ -115,7 +113,7 @@ def quasi_static_cmd(
         kn.update({k: v.value for k, v in rec.nominal.items()})
         kn.update(_known(known))
         res = fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff, friction=not no_friction)
-        common.emit(res.replace(inputs=tuple(input_ref(rec, e.name) for e in exps)), json_out=json_out, output=out)
+        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 
 @spring_app.command("noise")
@@ -132,12 +130,11 @@ def noise_cmd(
     with common.run():
         from flexid.data import read
         from flexid.identify.springs import fit_noise_springs
-        from flexid.results import input_ref
 
         common.check_output(out, [file])
         rec = read(file)
         res = fit_noise_springs(rec, experiments=experiment, springs=spring, fixed=_known(fixed), model=model)
-        common.emit(res.replace(inputs=tuple(input_ref(rec, e) for e in experiment)), json_out=json_out, output=out)
+        common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
 
 def _measurements(table: Optional[Path], table_9_4: bool):
@@ -221,7 +218,6 @@ def modal_cmd(
         if data is not None:
             from flexid.data import read
             from flexid.identify.springs import fit_modal_springs_from_data
-            from flexid.results import input_ref
 
             rec = read(data)
             names = list(experiment) or [e.name for e in rec.select(kind="free") if e.name.startswith("modal")]
@@ -231,7 +227,7 @@ def modal_cmd(
             res = fit_modal_springs_from_data([rec.experiment(n) for n in names],
                                               outputs=[o.strip() for o in outputs.split(",") if o.strip()],
                                               mass_matrix=p.link_mass_matrix, reference_k=ref)
-            res = res.replace(inputs=tuple(input_ref(rec, n) for n in names))
+            res = common.with_inputs(res, rec, names)
             common.emit(res, json_out=json_out, output=out)
             _tables(res, json_out)
             return

@@ -10,16 +10,6 @@ import typer
 from cli import common
 
 
-def _experiments(rec, names: List[str]):
-    return [rec.experiment(n) for n in names]
-
-
-def _provenance(res, rec, names: List[str]):
-    from flexid.results import input_ref
-
-    return res.replace(inputs=tuple(input_ref(rec, n) for n in names))
-
-
 def register(app: typer.Typer) -> None:
     @app.command("frf")
     def frf_cmd(
@@ -40,9 +30,9 @@ def register(app: typer.Typer) -> None:
 
             common.check_output(out, [file])
             rec = read(file)
-            res = measure_frf(_experiments(rec, experiment), input=input, outputs=list(output_signal),
+            res = measure_frf(common.select_experiments(rec, experiment), input=input, outputs=list(output_signal),
                               settle_periods=settle_periods)
-            common.emit(_provenance(res, rec, experiment), json_out=json_out, output=out)
+            common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("stepped-sine")
     def stepped_sine_cmd(
@@ -70,10 +60,10 @@ def register(app: typer.Typer) -> None:
 
             common.check_output(out, [file])
             rec = read(file)
-            res = fit_stepped_sine(_experiments(rec, experiment), input=input, output=output_signal, na=na, nb=nb,
+            res = fit_stepped_sine(common.select_experiments(rec, experiment), input=input, output=output_signal, na=na, nb=nb,
                                    nk=nk, domain=domain, dt=dt, weighting=weighting, settle_periods=settle_periods,
                                    refine=not no_refine)
-            common.emit(_provenance(res, rec, experiment), json_out=json_out, output=out)
+            common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("compare")
     def compare_cmd(

@@ -379,7 +379,6 @@ def closed_loop_spectral_radius(ctrl: ScaraController, plant: ScaraS600, *, subs
     qf = np.asarray(ctrl.trajectory.position(t_end), float)
     c0 = dataclasses.replace(ctrl, friction=False)
     pl = ScaraS600(dataclasses.replace(plant.params, Fs1=0.0, Fs2=0.0))
-    tau0 = np.zeros(2)
     xc = np.zeros(12 if ctrl.link == "estimated" else 2)
     if ctrl.link == "estimated":
         xc[6:8] = qf
@@ -392,7 +391,6 @@ def closed_loop_spectral_radius(ctrl: ScaraController, plant: ScaraS600, *, subs
         q1, qd1 = _rk4_sample(pl, q, qd, u, T, substeps)
         return np.concatenate([q1, qd1, c0.state])
 
-    f0 = step(x0)
     n = x0.size
     J = np.empty((n, n))
     scale = np.array([1.0] * 4 + [100.0] * 4 + [1.0] * xc.size) * eps

@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 
 from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal)
-from flexid.errors import DataFormatError, NotFoundError, ValidationError
+from flexid.errors import DataFormatError, NotFoundError
 
 __all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr"]
 

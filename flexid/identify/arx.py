@@ -216,7 +216,6 @@ def _lag_products(seg: _Seg, x1: str, lags1: Sequence[int], x2: str, l2: int) ->
     """``sum_{k=k0}^{N-1} s1(k - l1) s2(k - l2)`` for every l1 in ``lags1``."""
     s1 = seg.y if x1 == "y" else seg.u
     s2 = seg.y if x2 == "y" else seg.u
-    lmin, lmax = min(lags1), max(lags1)
     n = s1.size
     v = s2[seg.k0 - l2: n - l2]
     return np.array([float(np.dot(s1[seg.k0 - l1: n - l1], v)) for l1 in lags1])
@@ -300,7 +299,6 @@ def _phi_t(seg: _Seg, spec: _Spec, r: np.ndarray, idx: np.ndarray) -> np.ndarray
             continue
         lags = [spec.cols[idx[m]][1] for m in sel]
         s1 = seg.y if which == "y" else seg.u
-        lmin, lmax = min(lags), max(lags)
         for m, l1 in zip(sel, lags):
             out[m] = spec.cols[idx[m]][2] * float(np.dot(s1[seg.k0 - l1: n - l1], r))
     return out

@@ -56,13 +56,12 @@ from __future__ import annotations
 
 import math
 import numbers
-import warnings as _warnings
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import DataFormatError, FlexidWarning, IdentificationError, OptionError
+from flexid.errors import DataFormatError, IdentificationError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.results import Result, Table
 

@@ -251,7 +251,6 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     a = r.arrays
     models = [m for m in all_results if m.model is not None and m.method != "compare"]
     if r.method in ("frf", "stepped_sine") or ("frf" in a and "freq_hz" in a and r.method != "compare"):
-        units = r.settings.get("units") or {}
         for out, f, H, rad in _frf_outputs(r):
             own = r if r.model is not None else None
             curves = _model_curves(models, r.settings.get("input"), out, float(np.nanmin(f)), float(np.nanmax(f)), own)

@@ -57,6 +57,26 @@ def _two_link_stand(axis: int) -> dict[str, float]:
     return {"I": im2, "C": p.Cm2, "F": p.Fm2, "counts_per_rev": 655360.0, "torque_limit": 45.0}
 
 
+def _two_link_stands(rate: float | None = None) -> tuple[ExperimentSpec, ...]:
+    """Random excitation and run-downs (both directions) of each two-link motor on its stand.
+
+    With ``rate`` [Hz] the same experiments are sampled at that rate (names get ``_<rate>``).
+    """
+    specs = []
+    for ax in (1, 2):
+        rename = {"torque": f"torque{ax}", "theta": "theta_m1" if ax == 1 else "theta_l2"}
+        for nm, kind, opt in ((f"stand{ax}_random", "random", {"duration": 30.0, "feedback": True}),
+                              (f"stand{ax}_rundown_pos", "rundown", {"velocity": 3.0}),
+                              (f"stand{ax}_rundown_neg", "rundown", {"velocity": -2.0})):
+            attrs: dict[str, Any] = {"stand": ax}
+            if rate is not None:
+                nm, opt = f"{nm}_{rate:g}", dict(opt, fs=rate)
+                attrs["rate"] = int(rate) if float(rate).is_integer() else rate
+            specs.append(ExperimentSpec(nm, kind, opt, plant="motor-stand", params=_two_link_stand(ax),
+                                        rename=rename, attrs=attrs))
+    return tuple(specs)
+
+
 DATASETS: dict[str, DatasetSpec] = {
     "one_link_beam": DatasetSpec(
         "one_link_beam", "one-link-beam",
@@ -74,38 +94,15 @@ DATASETS: dict[str, DatasetSpec] = {
         "two_link", "two-link-flexible-joint",
         "two-link robot with a flexible first joint (thesis ch. 8): motor stands, noise at poses",
         (
-            ExperimentSpec("stand1_random", "random", {"duration": 30.0, "feedback": True}, plant="motor-stand",
-                           params=_two_link_stand(1), rename={"torque": "torque1", "theta": "theta_m1"},
-                           attrs={"stand": 1}),
-            ExperimentSpec("stand1_rundown_pos", "rundown", {"velocity": 3.0}, plant="motor-stand",
-                           params=_two_link_stand(1), rename={"torque": "torque1", "theta": "theta_m1"},
-                           attrs={"stand": 1}),
-            ExperimentSpec("stand1_rundown_neg", "rundown", {"velocity": -2.0}, plant="motor-stand",
-                           params=_two_link_stand(1), rename={"torque": "torque1", "theta": "theta_m1"},
-                           attrs={"stand": 1}),
-            # motor 2 on its own stand (thesis 8.3 step 1); the stand's inertia Im2 = 0.25 kg m^2 is an
-            # assumed value (the two-link plant has no Im2: A2 contains it), see _two_link_stand
-            ExperimentSpec("stand2_random", "random", {"duration": 30.0, "feedback": True}, plant="motor-stand",
-                           params=_two_link_stand(2), rename={"torque": "torque2", "theta": "theta_l2"},
-                           attrs={"stand": 2}),
-            ExperimentSpec("stand2_rundown_pos", "rundown", {"velocity": 3.0}, plant="motor-stand",
-                           params=_two_link_stand(2), rename={"torque": "torque2", "theta": "theta_l2"},
-                           attrs={"stand": 2}),
-            ExperimentSpec("stand2_rundown_neg", "rundown", {"velocity": -2.0}, plant="motor-stand",
-                           params=_two_link_stand(2), rename={"torque": "torque2", "theta": "theta_l2"},
-                           attrs={"stand": 2}),
+            # motor 2 on its own stand too (thesis 8.3 step 1); the stand's inertia Im2 = 0.25 kg m^2
+            # is an assumed value (the two-link plant has no Im2: A2 contains it), see _two_link_stand
+            *_two_link_stands(),
             ExperimentSpec("noise_pose0", "random", {"duration": 60.0, "pose": [0.0, 0.0]}),
             ExperimentSpec("noise_pose1", "random", {"duration": 60.0, "pose": [0.0, math.pi / 2]}),
             ExperimentSpec("noise_pose2", "random", {"duration": 60.0, "pose": [0.0, -math.pi / 3]}),
             # the same procedure sampled at 400 Hz: at the thesis' 100 Hz the derivative estimators
             # (eq. 8.4, central differences) limit the regressor stages to 2-7 % (issue 5, regress)
-            *(ExperimentSpec(f"{nm}_400", kind, dict(opt, fs=400.0, **({"duration": 30.0} if kind == "random" else {})),
-                             plant="motor-stand", params=_two_link_stand(ax),
-                             rename={"torque": f"torque{ax}", "theta": "theta_m1" if ax == 1 else "theta_l2"},
-                             attrs={"stand": ax, "rate": 400})
-              for ax in (1, 2) for nm, kind, opt in ((f"stand{ax}_random", "random", {"feedback": True}),
-                                                     (f"stand{ax}_rundown_pos", "rundown", {"velocity": 3.0}),
-                                                     (f"stand{ax}_rundown_neg", "rundown", {"velocity": -2.0}))),
+            *_two_link_stands(400.0),
             # random torque rms 10 % of the limits (the default 5 % leaves the motors stuck in Coulomb
             # friction most of the time, which costs the link stage its information on Ac)
             *(ExperimentSpec(f"noise_pose{i}_400", "random", {"duration": 30.0, "fs": 400.0, "pose": pose,

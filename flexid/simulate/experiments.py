@@ -483,8 +483,6 @@ def _rundown_time(plant: Plant, i: int, v0: float) -> float:
 
 def _interesting_frequencies(plant: Plant, pose, j: int) -> tuple[list[float], list[float]]:
     """Resonances and anti-resonances [Hz] of input j to the coordinate it drives."""
-    from scipy import signal as sps
-
     i = _input_coordinates(plant)[j]
     lin = plant.linearize(pose, outputs=[plant.coordinates[i]])
     res = [float(f) for f in plant.natural_frequencies(pose)]
@@ -496,7 +494,6 @@ def _interesting_frequencies(plant: Plant, pose, j: int) -> tuple[list[float], l
         anti = sorted(float(m.freq_hz) for m in z if m.freq_hz > 1e-3 and m.damping < 0.5)
     except (ValueError, np.linalg.LinAlgError):  # pragma: no cover
         anti = []
-    del sps
     return res, anti
 
 

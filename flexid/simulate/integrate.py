@@ -27,7 +27,7 @@ angle error is 2.4e-6 of the motion with the default substeps (2), 1.5e-7 with 4
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -128,7 +128,6 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
     has_coulomb = bool(np.any(F > 0))
     cidx = np.flatnonzero(F > 0)
     B = plant.input_matrix()
-    Minv_diag_max = None
     Q = np.empty((n, n_samples))
     QD = np.empty((n, n_samples))
     QDD = np.empty((n, n_samples))

@@ -36,8 +36,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, ScaraModel, design_scara, scara_model,
-                                  table3_trajectory)
+from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, ScaraModel, design_scara,
+                                  scara_model)
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.scara_s600 import ScaraS600
 from flexid.results import Result, Table
