@@ -32,7 +32,9 @@ the law never sees the simulated plant's truth). Control law (eq. 4.12-4.15, 8.8
   :func:`flexid.control.friction_compensation.coulomb_compensation`, on the estimated
   motor velocities;
 * integral action near the target and phasing out of the feedback once the reference
-  has stopped (8.4.3, eq. 3.27-3.29), on the motor positions.
+  has stopped (8.4.3, eq. 3.27-3.29), on the motor positions; the phasing factor scales
+  the Coulomb compensation too, and an axis' integral is reset when its error changes
+  sign (anti-windup; see :func:`design_decoupling`).
 
 Baseline (8.5.1, eq. 8.13): rigid nonlinear decoupling - the rigid model
 ``M11 theta'' + F_r = T`` with ``theta_m1`` taken for ``theta_l1``, computed torque
@@ -257,8 +259,8 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                       fraction: float = 0.9, ramp: bool = False, integral: bool = True, ki_hz: float = 1.0,
                       delta_i: float = 5e-3,
                       phasing: bool = True, delta_m: float = (2e-3) ** 2, phasing_on: str = "motor",
-                      phasing_scope: str = "all",
-                      gain_table: int = 0, fill_defaults: Sequence[str] = ("l1", "l2"),
+                      phasing_scope: str = "all", phase_compensation: bool = True,
+                      integral_reset: bool = True, gain_table: int = 0, fill_defaults: Sequence[str] = ("l1", "l2"),
                       source: InputRef | None = None) -> Controller:
     """Generalized nonlinear decoupling (or the rigid baseline) from a parameter result.
 
@@ -288,6 +290,18 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
         Phasing out when ``V < delta_m`` [rad^2]; ``V`` sums the squared errors of the
         motor angles (``"motor"``, eq. 3.29) or of the link angles (``"link"``:
         ``theta_l1 = theta_m1 + q_j1`` and ``theta_l2``).
+    phase_compensation : bool
+        Scale the Coulomb compensation by the phasing-out factor ``V/delta_m`` too
+        (eq. 3.28 phases out the control torque, of which the compensation is part,
+        eq. 5.21). Without it, a motor that the integral torque breaks away near the
+        target gets the full ``0.9 F`` on top the moment it leaves the dead band, jumps
+        past the target and the light motor 2 hunts.
+    integral_reset : bool
+        Anti-windup of eq. 3.27: an axis' integral torque is dropped when its error
+        changes sign (the motor has crossed its target). With Coulomb friction the
+        kinetic friction equals the breakaway torque the integral had to build, so the
+        integral would otherwise drive the motor on past the target at constant speed
+        (a slow stick-slip limit cycle of several mm).
     gain_table : int
         0: constant gains from the final position (8.4.2). ``n >= 2``: a table of gains
         placed on the model linearised (at rest) at ``n`` poses along the desired path,
@@ -413,7 +427,8 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                          "estimator_poles_rad_s": [[float(p.real), float(p.imag)] for p in se],
                          "integral": bool(integral), "ki_hz": ki_hz, "delta_i_rad": float(delta_i),
                          "phasing": bool(phasing), "delta_m_rad2": float(delta_m), "phasing_on": phasing_on,
-                         "phasing_scope": phasing_scope})
+                         "phasing_scope": phasing_scope, "phase_compensation": bool(phase_compensation),
+                         "integral_reset": bool(integral_reset)})
     notes = [f"parameters {', '.join(filled)} taken from the plant defaults"] if filled else []
     src = source if source is not None else (result.inputs[0] if result.inputs else None)
     return Controller(method=who, plant=plant, dt=dt, arrays=arrays, settings=settings,
@@ -485,6 +500,7 @@ class DecouplingRuntime:
         else:
             self.xt = x0
         self.Ti = np.zeros(2)
+        self.e_prev = np.zeros(2)
 
     def equilibrium_state(self) -> np.ndarray:
         """Internal state at rest on the final desired state (for linearising the loop)."""
@@ -520,10 +536,18 @@ class DecouplingRuntime:
         if not linear:
             s = self.s
             e = xd[:2] - meas[:2]
+            scale = 1.0
             if kk >= self.k_end:
                 if s["integral"]:
                     near = np.abs(e) < s["delta_i_rad"]
+                    if s.get("integral_reset", False):
+                        # anti-windup: an axis whose error changed sign has crossed its target;
+                        # the torque integrated to break it away would now drive it on
+                        # (kinetic friction = breakaway friction), so it is dropped
+                        crossed = (np.sign(e) != np.sign(self.e_prev)) & (self.e_prev != 0)
+                        self.Ti = np.where(crossed, 0.0, self.Ti)
                     self.Ti = self.Ti + near * self.ki * self.dt * e
+                self.e_prev = e.copy()
                 if s["phasing"]:
                     if s.get("phasing_on", "motor") == "link":
                         el = np.array([xd[0] + xd[2] - meas[0] - meas[2], e[1]])
@@ -531,6 +555,7 @@ class DecouplingRuntime:
                     else:
                         V = float(e @ e)
                     if V < s["delta_m_rad2"]:
+                        scale = V / s["delta_m_rad2"]
                         if s.get("phasing_scope", "all") == "rigid":
                             fb = fb_flex + (fb - fb_flex) * (V / s["delta_m_rad2"])
                         else:
@@ -541,6 +566,8 @@ class DecouplingRuntime:
                 Tc = coulomb_compensation(np.array([xh[3], xh[4]]), F=np.array([self.p.Fm1, self.p.Fm2]),
                                           deadband=s["deadband_rad_s"], fraction=s["fraction"],
                                           ramp=bool(s.get("ramp", False)))
+                if s.get("phase_compensation", False):
+                    Tc = Tc * scale
         T = T + fb + self.Ti
         u = T + Tc
         if not linear:

@@ -25,8 +25,15 @@ Control law (eq. 3.22, 6.8):
   (``control.dlqr``).
 * acceleration feedforward ``u_ff = N_a y''_d`` with ``1/N_a`` the low-frequency gain of
   ``(1 - z^-1)^2 H3`` (eq. 3.24-3.26, 6.10);
-* quasi-static desired states (eq. 6.11-6.20): ``strain_d = H1(1) u_ff``,
-  ``theta_d = (y_d - a_p1 strain_d)/a_p2``, ``y~_d = u_ff/a(1)`` (= ``N_x strain_d``);
+* desired states and feedforward by stable inversion of the identified cascade (default,
+  :func:`inverse_reference`): the input for which the model's tip follows ``y_d``
+  exactly, the non-minimum-phase zero of the tip inverted backward in time, and the
+  model's states under it; or the quasi-static desired states (eq. 6.11-6.20):
+  ``strain_d = H1(1) u_ff``, ``theta_d = (y_d - a_p1 strain_d)/a_p2``,
+  ``y~_d = u_ff/a(1)`` (= ``N_x strain_d``);
+* optional Coulomb friction compensation ``0.9 F_m sgn(theta_m')`` outside a velocity
+  dead band (eq. 5.21-5.22, 8.11) with the identified ``F_m``; the estimator is fed the
+  torque without it (5.6);
 * integral action ``T_i(k) = k_i T_s e(k) + T_i(k-1)`` only while the output is within
   ``delta_i`` of the final position (eq. 3.27);
 * phasing out ``u_fb* = u_fb V/delta_m`` when ``V = (theta_m - theta_md)^2 < delta_m``
@@ -35,6 +42,12 @@ Control law (eq. 3.22, 6.8):
   in simulation; it is not offered.) It scales the state feedback only, not the
   integral torque: scaling both (one reading of eq. 3.28) makes the integral wind up to
   ``F_m delta_m / V`` before the motor can break away, i.e. it cancels eq. 3.27.
+  ``phasing_measure="energy"`` adds the beam's vibration energy to ``V`` (3.5.2).
+
+Simulation note: the closed-loop results depend on the integrator's stick band (see
+:func:`flexid.validate.closed_loop.stick_substeps`): with one RK4 step per 5 ms sample
+the hub is stopped by an up to 0.065 rad/s velocity jump, which alone rings the beam by
+1-3 mm at the clamped mode.
 
 The static tip relation ``y = a_p1 strain + a_p2 theta_m`` (eq. 6.6) comes from data too:
 :func:`fit_tip_relation` fits it by least squares to a recording with a tip measurement
@@ -58,6 +71,7 @@ from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result
 
 __all__ = ["fit_tip_relation", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
+           "inverse_reference",
            "LinearRuntime",
            "current_estimator_gain", "prediction_estimator_gain"]
 
@@ -305,6 +319,103 @@ def prediction_estimator_gain(A: np.ndarray, c: np.ndarray, poles: np.ndarray, w
     return _acker(A.T, np.asarray(c, float).ravel(), poles, f"{who} (observability)")
 
 
+def inverse_reference(F: np.ndarray, G: np.ndarray, c: np.ndarray, y_d: np.ndarray, *,
+                      pre: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Input and states that make the model's output follow ``y_d`` exactly (stable inversion).
+
+    The model ``x(k+1) = F x(k) + G u(k)``, ``y = c x`` is inverted as
+    ``u = D(q)/N(q) y_d`` (``N/D`` its transfer function): the zeros of ``N`` inside the
+    unit circle forward in time, those outside (the non-minimum-phase zero of the tip of a
+    flexible link) backward in time, which is possible because the whole reference is
+    known in advance. The states are the model driven by that input from rest ``pre``
+    samples before the motion (the pre-action of the unstable zero decays within a few
+    samples; the plant cannot get it before ``t = 0`` and the feedback corrects that).
+    This is the desired-state calculation "based on the total dynamic model" of thesis
+    4.5.5 / 7.4 for the identified linear model, instead of the quasi-static states of
+    eq. 6.11-6.20.
+
+    Parameters
+    ----------
+    F, G, c : ndarray
+        Model (``n x n``, ``n``, ``n``); ``y`` in the units of ``y_d``.
+    y_d : ndarray, shape (N,)
+        Desired output per sample, at rest at both ends.
+    pre : int
+        Samples simulated before the first one.
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``u`` shape (N,) [input units], ``x`` shape (n, N).
+    """
+    from scipy.signal import ss2tf
+
+    num, den = ss2tf(F, np.asarray(G, float).reshape(-1, 1), np.asarray(c, float).reshape(1, -1),
+                     np.zeros((1, 1)))
+    num = np.trim_zeros(np.asarray(num[0], float), "f")
+    den = np.asarray(den, float)
+    if num.size == 0:
+        raise DesignError("inverse reference: the model output does not depend on the input")
+    zr = np.roots(num)
+    Nu = np.real(np.poly(zr[np.abs(zr) > 1.0]))
+    Ns = np.real(np.poly(zr[np.abs(zr) <= 1.0])) * num[0]
+    n = den.size - 1
+    N = y_d.size
+    post = 400 + n
+    Y = np.concatenate([np.full(pre, y_d[0]), y_d, np.full(post, y_d[-1])])
+    L = Y.size
+    w = np.zeros(L)
+    for i in range(n + 1):
+        w[: L - n] += den[i] * Y[n - i: L - i]
+    p = Nu.size - 1
+    v = np.zeros(L)
+    for k in range(L - 1 - p, -1, -1):            # anticausal part: Nu(q) v = w
+        v[k] = (w[k] - Nu[:p] @ v[k + p: k: -1]) / Nu[p] if p else w[k] / Nu[0]
+    q = Ns.size - 1
+    u = np.zeros(L)
+    for k in range(L - q):                         # causal part: Ns(q) u = v
+        u[k + q] = (v[k] - (Ns[1:] @ u[k + q - 1: k - 1 if k > 0 else None: -1] if q else 0.0)) / Ns[0]
+    x = np.zeros(F.shape[0])
+    X = np.empty((F.shape[0], N))
+    for k in range(pre + N):
+        if k >= pre:
+            X[:, k - pre] = x
+        x = F @ x + G * u[k]
+    return u[pre: pre + N].copy(), X
+
+
+def _clamped_period_samples(h2: TransferFunction, dt: float) -> int:
+    """Samples in one period of the slowest lightly damped zero pair of H2 (the anti-resonance).
+
+    With the motor stuck on its friction the beam rings at this (clamped) mode; the
+    ``"energy"`` phasing measure takes the peak strain over one period of it.
+    """
+    zr = np.roots(np.trim_zeros(np.asarray(h2.num, float), "f")) if np.any(h2.num) else np.array([])
+    f = [abs(np.log(z)) / (2 * np.pi * dt) for z in zr if abs(z.imag) > 1e-9 and 0 < abs(z) < 1.0 + 1e-6]
+    f_z = min(f) if f else 1.0 / (20 * dt)
+    return max(1, int(math.ceil(1.0 / (f_z * dt))))
+
+
+def _coulomb_level(friction: float | Result | None) -> float | None:
+    """Coulomb level [N m] from a number or a friction result (its ``Fm``/``F`` parameter)."""
+    if friction is None:
+        return None
+    if isinstance(friction, Result):
+        names = [n for n in friction.names if n in ("Fm", "Fm1", "F")]
+        if not names:
+            raise OptionError(f"design_state_feedback: friction result '{friction.name}' has no Coulomb parameter "
+                              f"Fm/Fm1/F (has: {', '.join(friction.names)})")
+        return float(friction[names[0]])
+    try:
+        F = float(friction)
+    except (TypeError, ValueError):
+        raise OptionError(f"design_state_feedback: friction must be a Coulomb level [N m] or a friction result, "
+                          f"got {type(friction).__name__}") from None
+    if not (F >= 0 and math.isfinite(F)):
+        raise OptionError(f"design_state_feedback: friction must be >= 0 N m, got {F}")
+    return F
+
+
 def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-placement", f_dominant: float = 5.0,
                           poles: Sequence[complex] | None = None, f_estimator: float = 20.0,
                           estimator_poles: Sequence[complex] | None = None, estimator: str = "current",
@@ -312,8 +423,10 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
                           r_weight: float | None = None, tip: tuple[float, float] | None = None,
                           ki: float | None = None, ki_hz: float = 0.5, delta_i: float | None = None,
                           delta_m: float | None = None, phasing_scope: str = "all", integral: bool = True,
-                          phasing: bool = True, max_torque: float = 200.0,
+                          phasing: bool = True, phasing_measure: str = "position", max_torque: float = 200.0,
                           measurement_filter: tuple[int, float] | None = None,
+                          friction: float | Result | None = None, deadband: float = 0.01, fraction: float = 0.9,
+                          ramp: bool = False, phase_compensation: bool = True, desired_states: str = "inverse",
                           source: InputRef | None = None) -> Controller:
     """State feedback with estimator, feedforward and near-target actions (thesis 3.4-3.5, 6.4).
 
@@ -358,6 +471,34 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         the beam (suppresses the ringing on a stuck motor, but the motor then keeps moving).
     integral, phasing : bool
         Switch the near-target actions.
+    phasing_measure : {"position", "energy"}
+        ``V`` of eq. 3.28: ``"position"`` is eq. 3.29, ``V = (theta_m - theta_md)^2``
+        [rad^2]; ``"energy"`` adds the energy of the beam vibration, as the peak
+        potential energy over one period of the clamped mode expressed in tip arc,
+        ``(a_p1/a_p2)^2 max (strain - strain_d)^2`` [rad^2] (the "total energy in the
+        controlled modes" that 3.5.2 suggests). Eq. 3.29 is the default: with the
+        energy measure the feedback stays on while the beam rings on a stuck motor and
+        the stick-slip hunting it causes is worse in simulation (see the tests).
+    friction : float or Result, optional
+        Identified motor Coulomb friction ``F_m`` [N m] (or a friction result, e.g. of
+        :func:`flexid.identify.friction.fit_breakaway`, with ``Fm``/``Fm1``) for the
+        cancelling torque of eq. 5.22 / 8.11 on the motor velocity (backward difference
+        of the measured angle). Default: no compensation.
+    deadband, fraction, ramp : float, float, bool
+        Compensation dead band ``th'_tr`` [rad/s], compensated part (0.9), and the
+        linear ramp of eq. 8.12 inside the dead band instead of zero.
+    phase_compensation : bool
+        Scale the compensation torque by the phasing-out factor ``V/delta_m`` as well
+        (eq. 3.28 phases out the whole control torque ``T``, of which the compensation
+        is part, eq. 5.21); it is zero at rest anyway.
+    desired_states : {"inverse", "quasi-static"}
+        ``"quasi-static"``: the desired states and feedforward of eq. 6.11-6.20 (rigid
+        acceleration feedforward, quasi-static strain). ``"inverse"`` (default): input
+        and states by stable inversion of the identified model so that its tip follows
+        the reference exactly (:func:`inverse_reference`; the "desired states based on
+        the total dynamic model" of 4.5.5 / 7.4). The quasi-static states leave a
+        dynamic tracking error of a few mm (the beam lags its quasi-static deflection
+        while decelerating, 2 mm at the stop) that rings the beam once the motor sticks.
     max_torque : float
         Torque limit [N m] the law saturates to.
     measurement_filter : (order, cutoff_hz), optional
@@ -408,6 +549,17 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         delta_m = (1.8e-3) ** 2
     if phasing_scope not in ("all", "rigid"):
         raise OptionError(f"design_state_feedback: phasing_scope must be 'all' or 'rigid', got {phasing_scope!r}")
+    if phasing_measure not in ("position", "energy"):
+        raise OptionError(f"design_state_feedback: phasing_measure must be 'position' or 'energy', "
+                          f"got {phasing_measure!r}")
+    if desired_states not in ("quasi-static", "inverse"):
+        raise OptionError(f"design_state_feedback: desired_states must be 'quasi-static' or 'inverse', "
+                          f"got {desired_states!r}")
+    F_c = _coulomb_level(friction)
+    if F_c is not None:
+        from flexid.control.friction_compensation import coulomb_compensation
+
+        coulomb_compensation(0.0, F=F_c, deadband=deadband, fraction=fraction)  # validates the options
     if not (delta_i > 0 and delta_m > 0):
         raise OptionError(f"design_state_feedback: delta_i and delta_m must be > 0, got {delta_i}, {delta_m}")
     open_loop = np.linalg.eigvals(cm.F)
@@ -459,6 +611,11 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
                 "f_dominant_hz": f_dominant, "f_estimator_hz": f_estimator, "ki": float(ki),
                 "delta_i": float(delta_i), "delta_m": None if delta_m is None else float(delta_m),
                 "integral": bool(integral), "phasing": bool(phasing), "phasing_scope": phasing_scope,
+                "desired_states": desired_states,
+                "phasing_measure": phasing_measure, "energy_window": _clamped_period_samples(t2, dt),
+                "friction_Fm": F_c, "deadband_rad_s": float(deadband), "fraction": float(fraction),
+                "phase_compensation": bool(phase_compensation),
+                "ramp": bool(ramp),
                 "max_torque": float(max_torque), "k_static": k_static, "h1_dc": cm.h1_dc, "a_sum": cm.a_sum,
                 "output": "tip" if tip is not None else "theta_m",
                 "h1": {"num": t1.num.tolist(), "den": t1.den.tolist()},
@@ -529,11 +686,22 @@ class LinearRuntime:
         xd[self.n1] = theta_df
         xd[self.n1 + 1, 1:] = theta_df[:-1]
         xd[self.n1 + 1, 0] = theta_df[0]
+        if s.get("desired_states", "quasi-static") == "inverse":
+            y_t = y_d
+            if mf:
+                from scipy.signal import lfilter
+
+                y_t = lfilter(self._fb, self._fa, y_d, zi=self._zi0 * y_d[0])[0]   # the filtered tip
+            c_y = self.a_p2 * ctrl.array("c_theta") + self.a_p1 * self.c_strain
+            uff, xd = inverse_reference(self.F, self.G, c_y, y_t)
+            theta_d = xd[self.n1] if not mf else theta_d
+            eps_d = self.c_strain @ xd
         self.uff, self.xd, self.theta_d, self.y_d = uff, xd, theta_d, y_d
         self.k_end = int(math.ceil(task.T / self.dt))
         self.y_final = float(y_d[-1])
         self.theta_final = float(theta_d[-1])
         self.eps_final = float(eps_d[-1])
+        self.n_window = int(s.get("energy_window", 1))
         self.reset()
 
     def reset(self) -> None:
@@ -543,6 +711,8 @@ class LinearRuntime:
         self._zeps = None
         self.Ti = 0.0
         self.u_last = 0.0
+        self.th_raw_prev: float | None = None
+        self._eps_hist: list[float] = []
 
     # state for linearisation: [x~ (n1), theta_prev, Ti]
     def equilibrium_state(self) -> np.ndarray:
@@ -593,6 +763,7 @@ class LinearRuntime:
         u_rigid = -float(self.K[self.n1:] @ dx[self.n1:])
         u_fb = u_flex + u_rigid
         s = self.ctrl.settings
+        scale = 1.0                                         # phasing-out factor V / delta_m
         if linear:
             u = self.uff[kk] + u_fb
         else:
@@ -600,15 +771,35 @@ class LinearRuntime:
             e = self.y_final - y_meas
             if s["integral"] and abs(e) < s["delta_i"]:
                 self.Ti += s["ki"] * self.dt * e
+            if s.get("phasing_measure", "position") == "energy":
+                self._eps_hist.append(eps_raw - self.eps_final)
+                if len(self._eps_hist) > self.n_window:
+                    del self._eps_hist[0]
             if s["phasing"] and kk >= self.k_end:
                 V = (th_raw - self.theta_final) ** 2
+                if s.get("phasing_measure", "position") == "energy":
+                    V += (self.a_p1 / self.a_p2) ** 2 * max(d * d for d in self._eps_hist)
                 if V < s["delta_m"]:
+                    scale = V / s["delta_m"]
                     if s.get("phasing_scope", "all") == "rigid":
                         u_fb = u_flex + u_rigid * V / s["delta_m"]
                     else:
                         u_fb *= V / s["delta_m"]
             u = float(np.clip(self.uff[kk] + u_fb + self.Ti, -self.umax, self.umax))
+        Tc = 0.0
+        if not linear and s.get("friction_Fm") is not None:
+            from flexid.control.friction_compensation import coulomb_compensation
+
+            v = 0.0 if self.th_raw_prev is None else (th_raw - self.th_raw_prev) / self.dt
+            Tc = float(coulomb_compensation(v, F=s["friction_Fm"], deadband=s["deadband_rad_s"],
+                                            fraction=s["fraction"], ramp=bool(s.get("ramp", False))))
+            if s.get("phase_compensation", False):
+                Tc *= scale
+        self.th_raw_prev = th_raw
+        # the estimator sees the torque before compensation (the compensation cancels the
+        # plant friction the model leaves out)
         self.xt = self.F[: self.n1, : self.n1] @ xh1 + self.G[: self.n1] * u
+        u = float(np.clip(u + Tc, -self.umax, self.umax))
         if prediction:
             self.xt = self.xt + self.L * innov
         self.th_prev = th

@@ -46,7 +46,8 @@ from flexid.results import Result, Table
 from flexid.simulate.integrate import integrate
 from flexid.simulate.sensors import quantize
 
-__all__ = ["ValidationResult", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs"]
+__all__ = ["ValidationResult", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs",
+           "stick_substeps"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,6 +152,50 @@ def closed_loop_poles(ctrl: Controller, plant: Plant, task: Task | str, *, eps: 
     return np.linalg.eigvals(J)
 
 
+def stick_substeps(plant: Plant, fs: float, q0: np.ndarray | None = None, *,
+                   stick_velocity: float = 5e-3) -> int:
+    """RK4 steps per sample for a closed loop on a plant with Coulomb friction.
+
+    The integrator's Karnopp model locks a coordinate whose speed is below the speed
+    friction can change in one step, ``v_tol = 2 F diag(M^-1) h`` (``h`` the RK4 step),
+    while the holding force is within ``F``: a stop within the band is an instantaneous
+    velocity jump of up to ``v_tol``. With one step per 5 ms sample that band is
+    0.065 rad/s on the one-link beam (Fm = 6 N m) and 0.03 rad/s on motor 2 of the
+    two-link robot - a hub that decelerates to rest through it is stopped by an impulse
+    that rings the beam (clamped mode, 2-3 mm at the tip) and makes the light motor 2
+    hunt. The substeps are raised until ``v_tol <= stick_velocity`` (default 5 mrad/s:
+    the metrics change by less than the sensor resolutions beyond it, checked at twice
+    and three times the steps), and never below
+    :func:`flexid.simulate.integrate.choose_substeps`.
+
+    Parameters
+    ----------
+    plant : Plant
+    fs : float
+        Control rate [Hz].
+    q0 : ndarray, optional
+        Configuration at which the mass matrix is evaluated (as the integrator does).
+    stick_velocity : float
+        Largest allowed stick band [rad/s], > 0.
+
+    Returns
+    -------
+    int
+    """
+    from flexid.simulate.integrate import choose_substeps
+
+    if not stick_velocity > 0:
+        raise OptionError(f"validate: stick_velocity must be > 0 rad/s, got {stick_velocity}")
+    base = choose_substeps(plant, fs)
+    F = np.asarray(plant.coulomb(), float)
+    if not np.any(F > 0):
+        return base
+    q = plant.equilibrium(None).q if q0 is None else np.asarray(q0, float)
+    minv = np.abs(np.diag(np.linalg.inv(plant.mass_matrix(q))))
+    v_tol_1 = float(np.max(2.0 * F * minv / fs))            # the band with one step per sample
+    return max(base, int(math.ceil(v_tol_1 / stick_velocity)))
+
+
 def _settling(t: np.ndarray, err: np.ndarray, tol: float) -> float | None:
     above = np.flatnonzero(err >= tol)
     if above.size == 0:
@@ -170,7 +215,8 @@ def _amp_at(x: np.ndarray, f: float, fs: float) -> float:
 
 
 def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str, *, quantise: bool = True,
-                         substeps: int | None = None, poles: bool = True, name: str | None = None) -> ValidationResult:
+                         substeps: int | None = None, stick_velocity: float = 5e-3, poles: bool = True,
+                         name: str | None = None) -> ValidationResult:
     """Simulate ``ctrl`` on ``plant`` doing ``task`` and compute the metrics.
 
     Parameters
@@ -182,7 +228,10 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     quantise : bool
         Quantise the measured outputs at the plant's resolutions.
     substeps : int, optional
-        RK4 steps per control sample.
+        RK4 steps per control sample; default :func:`stick_substeps`.
+    stick_velocity : float
+        Largest stick band [rad/s] of the Karnopp friction model the default
+        ``substeps`` allows (see :func:`stick_substeps`).
     poles : bool
         Also compute the linearised closed-loop eigenvalues.
 
@@ -217,6 +266,8 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
         sat[k] = bool(np.any(uc != u))
         return uc
 
+    if substeps is None:
+        substeps = stick_substeps(plant, fs, q0, stick_velocity=stick_velocity)
     tr = integrate(plant, fs=fs, n_samples=N, controller=law, q0=q0, substeps=substeps)
     t = tr.t
     metrics: dict[str, float | None] = {}

@@ -77,9 +77,30 @@ def test_generalized_decoupling_beats_rigid_decoupling():
     assert r["max_error_m"] / g["max_error_m"] >= 10          # thesis: factor 10
     assert g["max_error_m"] < 10e-3
     assert g["steady_state_error_m"] < 2e-3
-    assert r["steady_state_error_m"] / g["steady_state_error_m"] >= 5    # see the report: 10 not reached robustly
+    assert r["steady_state_error_m"] / g["steady_state_error_m"] >= 10   # thesis: 35 (1 mm vs 35 mm)
+    assert g["steady_state_error_m"] < 0.5e-3                  # fig. 3.3: 0.2 mm with integral + phasing
     assert g["first_within_tolerance_s"] is not None and g["first_within_tolerance_s"] < 1.5   # thesis: 1.3 s
+    assert g["settling_time_s"] is not None and g["settling_time_s"] < 1.5                     # ... and stays
     assert r["first_within_tolerance_s"] is None                          # rigid never reaches 2 mm
+
+
+@pytest.mark.parametrize("opts", [dict(ki_hz=0.8), dict(deadband=0.005), dict(deadband=0.02),
+                                  dict(delta_m=(1.5e-3) ** 2), dict(delta_i=8e-3)])
+def test_the_steady_state_factor_is_robust_to_the_near_target_options(opts):
+    # motor 2 (1.37 N m of friction on a light link) stops by stick-slip; the factor must not
+    # hinge on one lucky stop (measured over these: 0.13-0.38 mm, factors 24-68)
+    r = _pair()["rigid-decoupling"][1].fit
+    c = design_decoupling(two_link_regression(), **opts)
+    g = simulate_closed_loop(c, "two-link-flexible-joint", "two-link-line", poles=False).fit
+    assert r["steady_state_error_m"] / g["steady_state_error_m"] >= 10
+
+
+def test_integral_windup_past_the_target_makes_motor_2_hunt():
+    # without the reset at the target (anti-windup) the integral torque that broke a motor
+    # away drives it on past the target (kinetic = breakaway friction): a slow limit cycle
+    c = design_decoupling(two_link_regression(), integral_reset=False)
+    g = simulate_closed_loop(c, "two-link-flexible-joint", "two-link-line", poles=False).fit
+    assert g["steady_state_error_m"] > 2 * _pair()["decoupling"][1].fit["steady_state_error_m"]
 
 
 def test_every_loop_is_stable_on_the_true_plant():

@@ -70,3 +70,27 @@ def test_controller_plant_mismatch():
     c = design_decoupling(Result(method="regress", names=tuple(names), values=[getattr(p, n) for n in names]))
     with pytest.raises(OptionError, match="is for plant 'two-link-flexible-joint', got plant 'one-link-beam'"):
         simulate_closed_loop(c, "one-link-beam", "two-link-line")
+
+
+def test_stick_substeps_bound_the_karnopp_stick_band():
+    # the integrator locks a coordinate below v_tol = 2 F diag(M^-1) h; on the beam
+    # diag(M^-1)[theta_m] = (1 + dPsi1^2)/I_t (module doc of the plant), so at 200 Hz the
+    # band is 2 * 6 * 1.09 / 200 = 0.065 rad/s with one step per sample
+    import math
+
+    from flexid.validate.closed_loop import stick_substeps
+
+    p = get_plant("one-link-beam")
+    P = p.params
+    band_1 = 2 * P.Fm * (1 + P.dPsi1 ** 2) / P.It / 200.0
+    assert 0.05 < band_1 < 0.08
+    n = stick_substeps(p, 200.0)
+    assert n == math.ceil(band_1 / 5e-3)
+    assert band_1 / n <= 5e-3 < band_1 / (n - 1)
+    assert stick_substeps(p, 200.0, stick_velocity=1e-3) == math.ceil(band_1 / 1e-3)
+    free = get_plant("one-link-beam", Fm=0.0)
+    from flexid.simulate.integrate import choose_substeps
+
+    assert stick_substeps(free, 200.0) == choose_substeps(free, 200.0)
+    with pytest.raises(OptionError, match="stick_velocity"):
+        stick_substeps(p, 200.0, stick_velocity=0.0)
