@@ -23,9 +23,10 @@ Three public functions, one per step:
 
 How a segment is reduced (``measure_frf``)
 ------------------------------------------
-The segment is cut into blocks of ``L = round(fs/f)`` samples (about one period; a
-whole number of periods ``round(m fs/f)`` with ``L >= 64`` at high frequencies, fewer
-when the segment is short). In
+The segment is cut into blocks of ``L = round(m fs/f)`` samples: a whole number ``m``
+of periods, at least one, with ``L >= 64`` and at most about 128 blocks per segment
+(a long segment gets longer blocks; the per-block statistics need no more), and at
+least 8 blocks when the segment allows. In
 each block the samples are fitted, by linear least squares, with a constant, a linear
 trend (``detrend``), and ``cos``/``sin`` at ``f``, ``2f`` and ``3f``. For a block of an
 exact whole number of periods and ``detrend="none"`` this is eq. 3.14's Fourier
@@ -35,8 +36,12 @@ an integer the least-squares fit has no leakage from the image frequency, the of
 (e.g. a velocity with a free rigid-body mode) or a drift (an encoder angle), which
 a plain Fourier sum over a non-integer number of periods would pick up. Phases are
 referred to the segment start, so successive blocks of a steady response give the
-same coefficient. All blocks of all signals are one matrix product per signal and
-segment (a single pass over the data).
+same coefficient. All blocks of a signal in a segment are one matrix product
+``X (Q, L) @ W^T (L, 8)`` with the least-squares projector (a single pass over the
+data). The products run with single-threaded BLAS (its own threads only add
+synchronisation at this size); records of more than 2e6 values are split into one
+run of segments per core. Everything after that pass (settling, statistics, repeats)
+works on the block coefficients of all segments at once.
 
 Settling: the first ``settle`` blocks are discarded. By default ``settle`` is the
 first block after which the per-block ratio ``Y_q/U_q`` stays within
@@ -56,6 +61,8 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -76,6 +83,8 @@ __all__ = [
 
 FRF_COLUMNS = ("freq_hz", "re", "im", "std", "quality", "distortion")
 _MIN_BLOCK = 64
+_MAX_BLOCKS = 128
+_THREAD_MIN = 2_000_000  # samples (all signals) from which segments are projected in threads
 _HARMONICS = (1, 2, 3)
 
 
@@ -168,94 +177,255 @@ def _block_layout(f: float, fs: float, n: int | None = None) -> tuple[int, float
     """Block length [samples] and periods per block for frequency f (segment of n samples).
 
     Blocks hold ``m`` whole periods with ``m P >= 64`` samples (long rows keep the
-    matrix product at memory speed), but ``m`` stays small enough for 8 blocks.
+    matrix product at memory speed) and at most about ``_MAX_BLOCKS`` blocks per segment
+    (the per-block statistics need no more, and fewer, longer blocks halve the cost of
+    the projection), but ``m`` stays small enough for 8 blocks.
     """
     P = fs / f
     m = max(1, math.ceil(_MIN_BLOCK / P))
     if n is not None:
+        m = max(m, math.ceil(n / (_MAX_BLOCKS * P)))
         m = max(1, min(m, int(n // (8 * P))))
     L = max(int(round(m * P)), 2)
     return L, L / P
 
 
-def _basis(L: int, f: float, fs: float, detrend: str) -> tuple[np.ndarray, list[int]]:
-    """Least-squares projector, shape (ncol, L), and the harmonics it holds."""
-    r = np.arange(L)
-    cols = []
-    if detrend in ("constant", "linear"):
-        cols.append(np.ones(L))
-    if detrend == "linear":
-        cols.append((r - (L - 1) / 2) / L)
-    harm = [h for h in _HARMONICS if h * f < 0.98 * fs / 2 or h == 1]
-    for h in harm:
-        ang = 2 * np.pi * ((r * (h * f / fs)) % 1.0)
-        cols.append(np.cos(ang))
-        cols.append(np.sin(ang))
-    B = np.column_stack(cols)
-    W = np.linalg.pinv(B, rcond=1e-10)  # (ncol, L)
-    return W, harm
+def _n_threads(n_values: int) -> int:
+    """Threads for the projection of ``n_values`` samples: one for small data or when BLAS is pinned to one thread."""
+    if n_values < _THREAD_MIN:
+        return 1
+    for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        if os.environ.get(v, "").strip() == "1":
+            return 1  # a batch worker: the cores belong to the other workers
+    return max(1, min(4, os.cpu_count() or 1))
 
 
-def _settle_blocks(Hq: np.ndarray, tol: float) -> int:
-    """First block after which the per-block ratios stay at the steady value.
+def _settle_rows(R: np.ndarray, n: np.ndarray, tol: float) -> np.ndarray:
+    """First block after which the per-block ratios stay at the steady value, for every row.
+
+    ``R`` (r, Qmax) holds per-block ratios ``Y_q/U_q`` of ``r`` segment/output pairs,
+    each valid in its first ``n`` (r,) entries (``n >= 2``).
 
     Pass 1 finds the last block whose deviation from the steady value (mean of the
     later blocks) exceeds ``3.5 sigma + tol |H|`` (``sigma``: per-block spread over the
-    last quarter). A lightly damped transient that has
-    just dropped below the per-block noise would still bias the average over the
-    remaining ``n`` blocks by about ``3.5 sigma tau / n`` (``tau`` its decay time in
-    blocks), so the decay rate is fitted to the deviations above the noise and the
-    settle point is moved on until the extrapolated transient is below
-    ``0.2 sigma / sqrt(n)`` (discarding at most three quarters of the blocks). Means over
-    windows of 2, 4, 8... blocks are tested too (threshold ``3.5 sigma / sqrt(w)``),
-    so that a transient below the per-block noise is still seen.
+    last quarter). A lightly damped transient that has just dropped below the per-block
+    noise would still bias the average over the remaining ``n`` blocks by about
+    ``3.5 sigma tau / n`` (``tau`` its decay time in blocks), so the decay rate is
+    fitted to the deviations above the noise and the settle point is moved on until the
+    extrapolated transient is below ``0.2 sigma / sqrt(n)`` (discarding at most three
+    quarters of the blocks). Means over windows of 2, 4, 8... blocks are tested too
+    (threshold ``3.5 sigma / sqrt(w)``), so that a transient below the per-block noise
+    is still seen. Up to three passes, each with the steady value of the blocks kept by
+    the previous one. All rows are processed at once (a few array operations per
+    window size, whatever the number of segments).
     """
-    n = Hq.size
-    s = 0
-    ref = Hq.mean()
-    # the noise level comes from the last quarter, the least touched by the transient
-    last = Hq[(3 * n) // 4:] if n >= 8 else Hq[n // 2:]
-    sig = math.sqrt(float(np.sum(np.abs(last - last.mean()) ** 2)) / max(last.size - 1, 1))
+    r, Qm = R.shape
+    rows = np.arange(r)
+    idx = np.arange(Qm)
+    valid = idx[None, :] < n[:, None]
+    R = np.where(valid, R, 0.0)
+    C = np.zeros((r, Qm + 1), complex)
+    np.cumsum(R, axis=1, out=C[:, 1:])  # C[:, k] = sum of the first k blocks
+
+    def mean_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return (C[rows, b] - C[rows, a]) / np.maximum(b - a, 1)
+
+    a_last = np.where(n >= 8, (3 * n) // 4, n // 2)  # the last quarter: least touched by the transient
+    m_last = mean_between(a_last, n)
+    in_last = (idx[None, :] >= a_last[:, None]) & valid
+    sig = np.sqrt(np.sum(np.abs(R - m_last[:, None]) ** 2 * in_last, axis=1) / np.maximum(n - a_last - 1, 1))
+    s = np.zeros(r, int)
+    ref = mean_between(np.zeros(r, int), n)
+    active = np.ones(r, bool)
+    wmax = np.maximum(1, n // 4)
     for _ in range(3):
-        tail = Hq[max(s, n // 2):]
-        ref = tail.mean()
-        s_new = 0
+        ref = np.where(active, mean_between(np.maximum(s, n // 2), n), ref)
+        thr0 = tol * np.abs(ref) + 1e-300
+        s_new = np.zeros(r, int)
         w = 1
-        while w <= max(1, n // 4):  # window means find transients below the per-block noise
-            m = n // w
-            dev = np.abs(Hq[:m * w].reshape(m, w).mean(1) - ref)
-            over = np.nonzero(dev > 3.5 * sig / math.sqrt(w) + tol * abs(ref) + 1e-300)[0]
-            if over.size:
-                s_new = max(s_new, (int(over[-1]) + 1) * w)
+        while w <= max(1, Qm // 4):
+            K = Qm // w
+            ks = np.arange(K)
+            dev = np.abs((C[:, (ks + 1) * w] - C[:, ks * w]) / w - ref[:, None])
+            over = (dev > (3.5 * sig / math.sqrt(w) + thr0)[:, None]) & (ks[None, :] < (n // w)[:, None])
+            over &= (w <= wmax)[:, None]
+            s_new = np.maximum(s_new, np.max(np.where(over, ks[None, :] + 1, 0), axis=1) * w)
             w *= 2
-        s_new = min(s_new, n - 2)
-        if s_new == s:
+        s_new = np.minimum(s_new, n - 2)
+        changed = active & (s_new != s)
+        s = np.where(active, s_new, s)
+        active = changed
+        if not active.any():
             break
-        s = s_new
-    if s >= 3:
-        dev = np.abs(Hq[:s] - ref)
-        thresh = 3.5 * sig + tol * abs(ref) + 1e-300
-        q = np.nonzero(dev > thresh)[0]
-        if q.size >= 3:
-            slope, icpt = np.polyfit(q.astype(float), np.log(dev[q]), 1)
-            if slope < 0:
-                target = 0.2 * sig / math.sqrt(max(n - s, 1)) + 1e-300
-                q_end = (math.log(target) - icpt) / slope
-                s = max(s, min(int(math.ceil(q_end)), max(s, (3 * n) // 4)))
+    # extrapolate a lightly damped transient that has sunk below the noise
+    thresh = 3.5 * sig + tol * np.abs(ref) + 1e-300
+    dev = np.abs(R - ref[:, None])
+    M = (idx[None, :] < s[:, None]) & (dev > thresh[:, None]) & (s >= 3)[:, None]
+    N = M.sum(axis=1)
+    fit = N >= 3
+    if fit.any():
+        x = np.where(M, idx[None, :], 0.0)
+        yv = np.where(M, np.log(np.where(M, dev, 1.0)), 0.0)
+        Sx, Sy, Sxx, Sxy = x.sum(1), yv.sum(1), (x * x).sum(1), (x * yv).sum(1)
+        Nf = np.maximum(N, 1).astype(float)
+        den = Nf * Sxx - Sx ** 2
+        ok = fit & (den > 0)
+        slope = np.where(ok, (Nf * Sxy - Sx * Sy) / np.where(ok, den, 1.0), 0.0)
+        icpt = (Sy - slope * Sx) / Nf
+        ok &= slope < 0
+        if ok.any():
+            target = 0.2 * sig / np.sqrt(np.maximum(n - s, 1)) + 1e-300
+            q_end = (np.log(target) - icpt) / np.where(ok, slope, -1.0)
+            cap = np.maximum(s, (3 * n) // 4)
+            q_end = np.ceil(np.minimum(np.nan_to_num(q_end, nan=0.0, posinf=1e18, neginf=-1e18), cap))
+            s = np.where(ok, np.maximum(s, q_end.astype(int)), s)
     return s
 
 
-def _phasor(x: np.ndarray, W: np.ndarray, harm: list[int], L: int, Q: int, f: float, fs: float,
-            off: int) -> np.ndarray:
-    """Per-block complex coefficients (Q, H) of x (already the segment), phase origin = segment start."""
-    X = x[off:off + Q * L].reshape(Q, L)
-    co = X @ np.ascontiguousarray(W.T)  # (Q, ncol): one BLAS pass over x
-    nh = len(harm)
-    ab = co[:, -2 * nh:]
-    c = ab[:, 0::2] - 1j * ab[:, 1::2]
-    k0 = off + np.arange(Q) * L
-    rot = np.exp(-2j * np.pi * ((np.outer(k0, np.asarray(harm)) * (f / fs)) % 1.0))
-    return c * rot
+def _cis(n: int, nu: float) -> np.ndarray:
+    """``exp(2 pi j nu r)`` for ``r = 0 .. n-1`` as an outer product of two short tables (exact to rounding)."""
+    c = 32
+    small = np.exp(2j * np.pi * ((np.arange(c) * nu) % 1.0))
+    big = np.exp(2j * np.pi * ((np.arange(-(-n // c)) * (c * nu)) % 1.0))
+    return np.multiply.outer(big, small).ravel()[:n]
+
+
+def _basis(L: int, nu: float, nh: int, lead: int) -> np.ndarray:
+    """Least-squares projector ``W^T = B (B^T B)^-1`` of one block, shape (L, 2 nh + lead), C-contiguous.
+
+    ``B`` holds ``cos, sin`` of harmonics ``1..nh`` of the normalised frequency ``nu``
+    [cycles/sample], then the trend columns (constant, linear). Block coefficients
+    are ``X @ W^T``. The columns are well-conditioned (at least one period per block,
+    harmonics below 0.98 Nyquist), so the small Gram matrix is inverted directly.
+    """
+    e1 = _cis(L, nu)
+    B = np.empty((L, 2 * nh + lead))
+    e = e1
+    for h in range(nh):
+        if h:
+            e = e * e1
+        B[:, 2 * h] = e.real
+        B[:, 2 * h + 1] = e.imag
+    if lead:
+        B[:, 2 * nh] = 1.0
+    if lead == 2:
+        B[:, 2 * nh + 1] = (np.arange(L) - (L - 1) / 2) / L
+    return B @ np.linalg.inv(B.T @ B)
+
+
+def _cis_rows(n: int, nu: np.ndarray) -> np.ndarray:
+    """``exp(2 pi j nu_i r)`` for ``r = 0 .. n-1``, one row per ``nu_i``: (len(nu), n), from short tables."""
+    c = 32
+    small = np.exp(2j * np.pi * ((np.arange(c)[None, :] * nu[:, None]) % 1.0))
+    big = np.exp(2j * np.pi * ((np.arange(-(-n // c))[None, :] * (c * nu)[:, None]) % 1.0))
+    return (big[:, :, None] * small[:, None, :]).reshape(nu.size, -1)[:, :n]
+
+
+def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -> dict[str, Any]:
+    """Per-block complex coefficients of the input and the outputs of every segment (the pass over the data).
+
+    ``jobs``: ``(u, [y...], f, where)`` per segment. Blocks hold a whole number of
+    periods (:func:`_block_layout`); in each block the samples are fitted by least
+    squares with ``cos``/``sin`` of the harmonics below 0.98 Nyquist and the trend
+    terms: the coefficients are ``X @ W^T`` with the projector ``W^T = B (B^T B)^-1`` of
+    the block basis ``B`` (well-conditioned: at least one period per block). The bases
+    of all segments are built at once; the products (one per signal and segment) run
+    with single-threaded BLAS, spread over threads for large records.
+
+    Returns arrays padded to the largest block count ``Qm``: ``Q`` (S,), ``ppb`` (S,)
+    periods per block, ``U`` (S, Qm, 3) and ``Y`` (m, S, Qm, 3) coefficients of
+    harmonics 1..3 (phase origin = segment start; zero where not measured), ``hv``
+    (S, 3) harmonics measured, ``level`` (S,) the input level (offset and harmonics,
+    for the zero-amplitude check) and ``gain`` (S,) ``E|e_c|^2`` of the fundamental's
+    coefficient per unit white-noise variance.
+    """
+    S = len(jobs)
+    f = np.array([j[2] for j in jobs])
+    n = np.array([j[0].size for j in jobs])
+    Ls, ppb = np.empty(S, int), np.empty(S)
+    for i in range(S):
+        Ls[i], ppb[i] = _block_layout(float(f[i]), fs, int(n[i]))
+    Q = n // Ls
+    for i in np.nonzero(Q < 2)[0][:1]:
+        raise IdentificationError(f"{who}: {jobs[i][3]}: segment of {n[i]} samples holds {n[i] * f[i] / fs:.3g} "
+                                  f"periods; need at least 2 periods after settling")
+    H = len(_HARMONICS)
+    hv = (np.asarray(_HARMONICS)[None, :] * f[:, None] < 0.98 * fs / 2) | (np.asarray(_HARMONICS)[None, :] == 1)
+    lead = {"none": 0, "constant": 1, "linear": 2}[detrend]
+    nc = 2 * H + lead
+    Qm = int(Q.max())
+    cu = np.zeros((S, Qm, nc))
+    cy = np.zeros((m, S, Qm, 2 * H))
+    gain = np.zeros(S)
+
+    def project(i: int) -> None:
+        L, q = int(Ls[i]), int(Q[i])
+        nh = int(hv[i].sum())
+        WT = _basis(L, float(f[i]) / fs, nh, lead)
+        gain[i] = np.sum(WT[:, :2] ** 2)
+        u, ys = jobs[i][0], jobs[i][1]
+        # one BLAS pass over each signal: X (q, L) @ W^T (L, columns); the outputs skip the trend columns
+        if nh == H:
+            np.matmul(u[:q * L].reshape(q, L), WT, out=cu[i, :q])
+        else:  # harmonics above 0.98 Nyquist are not fitted (their coefficients stay 0)
+            c = u[:q * L].reshape(q, L) @ WT
+            cu[i, :q, :2 * nh] = c[:, :2 * nh]
+            cu[i, :q, 2 * H:] = c[:, 2 * nh:]
+        for j in range(m):
+            np.matmul(ys[j][:q * L].reshape(q, L), WT[:, :2 * nh], out=cy[j, i, :q, :2 * nh])
+
+    with _blas_single_thread():
+        nthreads = _n_threads(int(n.sum()) * (1 + m))
+        if nthreads > 1 and S > 1:
+            # one contiguous run of segments per thread, balanced by samples (fine-grained
+            # tasks would spend their gain on hand-overs of the GIL)
+            edges = np.searchsorted(np.cumsum(n), np.arange(1, nthreads) * n.sum() / nthreads)
+            runs = np.split(np.arange(S), edges)
+            with ThreadPoolExecutor(nthreads) as pool:
+                list(pool.map(lambda run: [project(int(i)) for i in run], runs))
+        else:
+            for i in range(S):
+                project(i)
+    rot = _cis_rows(Qm, -f * Ls / fs)  # phase of each block start (fundamental)
+    R = np.empty((S, Qm, H), complex)
+    R[:, :, 0] = rot
+    for h in range(1, H):
+        R[:, :, h] = R[:, :, h - 1] * rot
+    U = (cu[:, :, 0:2 * H:2] - 1j * cu[:, :, 1:2 * H:2]) * R
+    Y = (cy[..., 0::2] - 1j * cy[..., 1::2]) * R[None]
+    level = np.max(np.abs(cu[:, :, 2 * H]), axis=1) if lead else np.zeros(S)
+    level = level + np.max(np.sum(np.abs(U), axis=2), axis=1)
+    return {"Q": Q, "ppb": ppb, "U": U, "Y": Y, "hv": hv, "level": level, "gain": gain}
+
+
+_CONTROLLER: list[Any] = []
+
+
+def _blas_single_thread() -> Any:
+    """Context manager limiting BLAS to one thread (the threadpoolctl controller is built once)."""
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
+
+
+def _distortion_rows(cq: np.ndarray, use: np.ndarray, nu: np.ndarray, hv: np.ndarray) -> np.ndarray:
+    """Harmonic ratio ``sqrt(sum_h max(|C_h|^2 - 3 var C_h, 0)) / |C_1|`` per segment, noise floor removed.
+
+    ``cq`` (..., S, Qmax, H) block coefficients, ``use`` (S, Qmax) the blocks used,
+    ``nu`` (S,) their number, ``hv`` (S, H) the harmonics measured. NaN where no
+    harmonic above the fundamental is measured or the fundamental is zero.
+    """
+    u = use[..., None]
+    c1 = np.sum(cq[..., 0] * use, axis=-1) / nu
+    ch = cq[..., 1:]
+    mh = np.sum(ch * u, axis=-2) / nu[:, None]
+    v = np.sum(np.abs(ch - mh[..., None, :]) ** 2 * u, axis=-2) / (nu * (nu - 1))[:, None]
+    p = np.where(hv[:, 1:], np.abs(mh) ** 2 - 3.0 * v, 0.0)  # remove the noise floor (3x its expected power)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.sqrt(np.maximum(np.sum(p, axis=-1), 0.0)) / np.abs(c1)
+    return np.where(hv[:, 1:].any(axis=1) & (np.abs(c1) > 0), d, np.nan)
 
 
 # ====================================================================== measure_frf
@@ -359,66 +529,110 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
                               f"a stepped_sine experiment is passed alone")
 
     m = len(outs)
-    seg_rows: list[dict] = []
+    # ---- pass over the data: per-block coefficients of every segment (one matrix product per signal)
+    jobs: list[tuple] = []
+    info: list[tuple[float, str, int | None]] = []
     for e in exps:
         freq, start, stop, settle_attr = _segments_of(e, who)
         u_all = np.asarray(e.signal(input).values, float)
         ys = [np.asarray(e.signal(o).values, float) for o in outs]
-        upeak = float(np.max(np.abs(u_all))) if u_all.size else 0.0
         settle_opt = settle_periods if settle_periods is not None else settle_attr
         for i, (f, s0, e0) in enumerate(zip(freq, start, stop)):
+            f = float(f)
             where = f"experiment '{e.name}' segment {i} ({f:g} Hz)" if e.kind == "stepped_sine" \
                 else f"experiment '{e.name}' ({f:g} Hz)"
             if not (f < fs / 2):
                 raise DataFormatError(f"{who}: {where}: excitation frequency {f:g} Hz is at or above the Nyquist "
                                       f"frequency {fs / 2:g} Hz (sample_rate {fs:g} Hz)")
-            seg_rows.append(_reduce_segment(u_all[s0:e0], [y[s0:e0] for y in ys], f, fs, settle_opt, settle_tol,
-                                            detrend, upeak, where, who))
+            jobs.append((u_all[s0:e0], [y[s0:e0] for y in ys], f, where))
+            info.append((f, where, settle_opt))
+    pj = _project_all(jobs, fs, detrend, m, who)
 
-    # ---- group repeats by frequency
-    fr = np.array([r["f"] for r in seg_rows])
+    # ---- per-segment statistics, all segments at once (padded to the longest block count)
+    S = len(jobs)
+    Qs, ppb, Ub, Yb, hv, ulevel, gain = pj["Q"], pj["ppb"], pj["U"], pj["Y"], pj["hv"], pj["level"], pj["gain"]
+    Qm = Ub.shape[1]
+    fr = np.array([x[0] for x in info])
+    where_s = [x[1] for x in info]
+    opts = [x[2] for x in info]
+    blk = np.arange(Qm)
+    valid = blk[None, :] < Qs[:, None]
+
+    s = np.zeros(S, int)
+    unsettled = np.zeros(S, bool)
+    auto = np.array([o is None for o in opts])
+    if auto.any():
+        U0 = Ub[:, :, 0]
+        ok = auto & np.all((U0 != 0) | ~valid, axis=1)
+        if ok.any():
+            with np.errstate(divide="ignore", invalid="ignore"):
+                Rr = np.where(valid[ok][None], Yb[..., 0][:, ok] / np.where(valid[ok], U0[ok], 1.0)[None], 0.0)
+            sr = _settle_rows(Rr.reshape(-1, Qm), np.tile(Qs[ok], m), settle_tol).reshape(m, -1).max(axis=0)
+            s[ok] = sr
+        unsettled = auto & (s > Qs // 2)
+        s = np.where(auto, np.minimum(s, Qs - 2), s)
+    for i in np.nonzero(~auto)[0]:
+        s[i] = int(math.ceil(opts[i] / ppb[i] - 1e-9))
+    nu = Qs - s
+    periods_used = nu * ppb
+    P = fs / fr
+    bad = (nu < 2) | (periods_used < 2 - 1.0 / P)
+    use = (blk[None, :] >= s[:, None]) & valid
+    nuf = np.maximum(nu, 1).astype(float)
+    U = np.sum(Ub[:, :, 0] * use, axis=1) / nuf
+    zero = (U == 0) | (np.abs(U) <= 1e-9 * ulevel) | ~np.isfinite(np.abs(U))
+    for i in np.nonzero(bad | zero)[0][:1]:
+        if bad[i]:
+            raise IdentificationError(f"{who}: {where_s[i]}: {max(periods_used[i], 0):.3g} periods left after "
+                                      f"discarding {s[i] * ppb[i]:.3g} settle periods (segment of "
+                                      f"{int(round(Qs[i] * ppb[i] * P[i]))} samples = {Qs[i] * ppb[i]:.3g} periods); "
+                                      f"need at least 2")
+        raise IdentificationError(f"{who}: {where_s[i]}: input amplitude at the excitation frequency is zero "
+                                  f"(|U| = {abs(U[i]):.3g}, input level {ulevel[i]:.3g}); every segment must be excited")
+    eu = (Ub[:, :, 0] - U[:, None]) * use
+    u_snr = (np.abs(U) ** 2 / 2) / np.maximum(np.sum(np.abs(eu) ** 2, axis=1) / np.maximum(nu - 1, 1) / gain, 1e-300)
+    udist_s = _distortion_rows(Ub, use, nuf, hv)
+    Ys = np.sum(Yb[..., 0] * use, axis=-1) / nuf                      # (m, S)
+    hs = Ys / U
+    es = (Yb[..., 0] - hs[..., None] * Ub[None, :, :, 0]) * use
+    se2 = np.sum(np.abs(es) ** 2, axis=-1) / (nu - 1)                  # per-block residual power
+    var_s = np.maximum(se2 / (nu * np.abs(U) ** 2), 1e-300 * np.abs(hs) ** 2 + 1e-300)
+    snr_s = np.maximum((np.abs(Ys) ** 2 / 2) / np.maximum(se2 / gain, 1e-300), 1e-30)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coh_s = np.where(np.abs(Ys) + se2 > 0, np.abs(Ys) ** 2 / (np.abs(Ys) ** 2 + se2), 0.0)
+    dist_s = _distortion_rows(Yb, use, nuf, hv)
+
+    # ---- group repeats by frequency (segments at one frequency are combined)
     order = np.argsort(fr, kind="stable")
-    groups: list[list[int]] = []
-    for idx in order:
-        if groups and abs(fr[idx] - fr[groups[-1][0]]) <= 1e-9 * fr[idx]:
-            groups[-1].append(int(idx))
-        else:
-            groups.append([int(idx)])
-    K = len(groups)
-    freq_hz = np.array([fr[g[0]] for g in groups])
-    H = np.zeros((m, K), complex)
-    V = np.zeros((m, K))
-    qdb = np.zeros((m, K))
-    coh = np.zeros((m, K))
-    dist = np.zeros((m, K))
-    udist = np.zeros(K)
-    ucoef = np.zeros(K, complex)
-    ycoef = np.zeros((m, K), complex)
-    settle_out = np.zeros(K)
-    used_out = np.zeros(K)
-    nseg = np.zeros(K, int)
-    for k, g in enumerate(groups):
-        rows = [seg_rows[i] for i in g]
-        nseg[k] = len(rows)
-        settle_out[k] = max(r["settle_periods"] for r in rows)
-        used_out[k] = sum(r["periods_used"] for r in rows)
-        ucoef[k] = np.mean([r["U"] for r in rows])
-        udist[k] = np.mean([r["udist"] for r in rows])
-        for j in range(m):
-            h = np.array([r["H"][j] for r in rows])
-            v = np.array([r["var"][j] for r in rows])
-            w = 1.0 / np.maximum(v, 1e-300)
-            hm = np.sum(w * h) / np.sum(w)
-            vv = 1.0 / np.sum(w)
-            if len(rows) > 1:
-                vb = float(np.sum(np.abs(h - h.mean()) ** 2) / (len(rows) * (len(rows) - 1)))
-                vv = max(vv, vb)
-            H[j, k] = hm
-            V[j, k] = vv
-            qdb[j, k] = 10 * np.log10(np.mean([r["snr"][j] for r in rows]))
-            coh[j, k] = np.mean([r["coh"][j] for r in rows])
-            dist[j, k] = np.mean([r["dist"][j] for r in rows])
-            ycoef[j, k] = np.mean([r["Y"][j] for r in rows])
+    fo = fr[order]
+    new = np.ones(S, bool)
+    new[1:] = np.abs(np.diff(fo)) > 1e-9 * fo[1:]
+    starts = np.nonzero(new)[0]
+    K = starts.size
+    cnt = np.diff(np.append(starts, S))
+    freq_hz = fo[starts]
+
+    def gsum(a: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(a[..., order], starts, axis=-1)
+
+    w = 1.0 / np.maximum(var_s, 1e-300)
+    H = gsum(w * hs) / gsum(w)
+    V = 1.0 / gsum(w)
+    rep = cnt > 1
+    if rep.any():
+        hmean = gsum(hs) / cnt
+        dev2 = np.abs(hs[:, order] - np.repeat(hmean, cnt, axis=-1)) ** 2
+        vb = np.add.reduceat(dev2, starts, axis=-1) / np.maximum(cnt * (cnt - 1), 1)
+        V = np.where(rep, np.maximum(V, vb), V)
+    qdb = 10 * np.log10(gsum(snr_s) / cnt)
+    coh = gsum(coh_s) / cnt
+    dist = gsum(dist_s) / cnt
+    ycoef = gsum(Ys) / cnt
+    ucoef = gsum(U) / cnt
+    udist = gsum(udist_s) / cnt
+    settle_out = np.maximum.reduceat((s * ppb)[order], starts)
+    used_out = gsum(periods_used)
+    nseg = cnt.astype(int)
     nonlin = (dist > distortion_limit).astype(np.int8)
     radius = np.sqrt(-np.log(1 - level) * V)
 
@@ -429,11 +643,11 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
             warn.append(f"output '{o}': harmonic distortion above {distortion_limit:g} at {bad.size} point(s) "
                         f"({', '.join(f'{b:.4g}' for b in bad[:8])}{' ...' if bad.size > 8 else ''} Hz): "
                         f"nonlinearity (e.g. Coulomb friction) dominates there")
-    unsettled = [r["where"] for r in seg_rows if r["unsettled"]]
-    if unsettled:
-        warn.append(f"{len(unsettled)} segment(s) did not settle within half their length "
-                    f"(first: {unsettled[0]}); lengthen the segments or give settle_periods")
-    lowin = [r["where"] for r in seg_rows if r["u_snr"] < 100.0]
+    unsettled_w = [where_s[i] for i in np.nonzero(unsettled)[0]]
+    if unsettled_w:
+        warn.append(f"{len(unsettled_w)} segment(s) did not settle within half their length "
+                    f"(first: {unsettled_w[0]}); lengthen the segments or give settle_periods")
+    lowin = [where_s[i] for i in np.nonzero(u_snr < 100.0)[0]]
     if lowin:
         warn.append(f"{len(lowin)} segment(s) with input SNR below 20 dB (first: {lowin[0]}); the FRF is biased there")
 
@@ -453,78 +667,10 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     settings = {"input": input, "outputs": outs, "settle_periods": settle_periods, "settle_tol": settle_tol,
                 "detrend": detrend, "distortion_limit": distortion_limit, "level": level, "sample_rate": fs,
                 "experiments": [e.name for e in exps], "units": units}
-    diagnostics = {"n_points": K, "n_segments": len(seg_rows), "n_nonlinear": int(nonlin.sum()),
+    diagnostics = {"n_points": K, "n_segments": S, "n_nonlinear": int(nonlin.sum()),
                    "min_quality_db": float(qdb.min()), "max_settle_periods": float(settle_out.max())}
     return FrfResult(method="frf", settings=settings, diagnostics=diagnostics, warnings=tuple(warn), tables=tables,
                      arrays=arrays)
-
-
-def _distortion(cq: np.ndarray, c1: complex) -> float:
-    """Harmonic ratio sqrt(sum_h max(|C_h|^2 - 3 var C_h, 0)) / |C_1| of block coefficients (n, H), noise floor removed."""
-    if cq.shape[1] < 2 or abs(c1) == 0:
-        return float("nan")
-    n = cq.shape[0]
-    ch = cq[:, 1:]
-    m = ch.mean(0)
-    v = np.sum(np.abs(ch - m) ** 2, axis=0) / (n * (n - 1))
-    p = np.abs(m) ** 2 - 3.0 * v  # remove the noise floor (3x its expected power)
-    return float(np.sqrt(max(float(np.sum(p)), 0.0)) / abs(c1))
-
-
-def _reduce_segment(u: np.ndarray, ys: list[np.ndarray], f: float, fs: float, settle_opt: int | None,
-                    tol: float, detrend: str, upeak: float, where: str, who: str) -> dict:
-    n = u.size
-    L, ppb = _block_layout(f, fs, n)
-    P = fs / f
-    Q = n // L
-    if Q < 2:
-        raise IdentificationError(f"{who}: {where}: segment of {n} samples holds {n / P:.3g} periods; "
-                                  f"need at least 2 periods after settling")
-    W, harm = _basis(L, f, fs, detrend)
-    Uq = _phasor(u, W, harm, L, Q, f, fs, 0)
-    Yq = [_phasor(y, W, harm, L, Q, f, fs, 0) for y in ys]
-    if settle_opt is None:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = max(_settle_blocks(y[:, 0] / Uq[:, 0], tol) if np.all(Uq[:, 0] != 0) else 0 for y in Yq)
-        unsettled = s > Q // 2
-        s = min(s, Q - 2)
-    else:
-        s = int(math.ceil(settle_opt / ppb - 1e-9))
-        unsettled = False
-    n_used = Q - s
-    periods_used = n_used * ppb
-    if n_used < 2 or periods_used < 2 - 1.0 / P:
-        raise IdentificationError(f"{who}: {where}: {max(periods_used, 0):.3g} periods left after discarding "
-                                  f"{s * ppb:.3g} settle periods (segment of {n} samples = {n / P:.3g} periods); "
-                                  f"need at least 2")
-    Uu = Uq[s:]
-    U = Uu[:, 0].mean()
-    if abs(U) <= 1e-9 * upeak or upeak == 0.0 or not np.isfinite(abs(U)):
-        raise IdentificationError(f"{who}: {where}: input amplitude at the excitation frequency is zero "
-                                  f"(|U| = {abs(U):.3g}, input peak {upeak:.3g}); every segment must be excited")
-    wc, ws = W[-2 * len(harm)], W[-2 * len(harm) + 1]
-    gain = float(wc @ wc + ws @ ws)  # E|e_c|^2 per unit white-noise variance
-    eu = Uu[:, 0] - U
-    u_snr = (abs(U) ** 2 / 2) / max(float(np.sum(np.abs(eu) ** 2)) / max(n_used - 1, 1) / gain, 1e-300)
-    res: dict[str, Any] = {"f": f, "U": U, "where": where, "unsettled": unsettled, "settle_periods": s * ppb,
-                           "periods_used": periods_used, "u_snr": u_snr,
-                           "udist": _distortion(Uu, U),
-                           "H": [], "var": [], "snr": [], "coh": [], "dist": [], "Y": []}
-    for yq in Yq:
-        yu = yq[s:]
-        Y = yu[:, 0].mean()
-        h = Y / U
-        e = yu[:, 0] - h * Uu[:, 0]
-        se2 = float(np.sum(np.abs(e) ** 2)) / (n_used - 1)  # per-block residual power
-        var = se2 / (n_used * abs(U) ** 2)
-        snr = (abs(Y) ** 2 / 2) / max(se2 / gain, 1e-300)
-        res["H"].append(h)
-        res["var"].append(max(var, 1e-300 * abs(h) ** 2 + 1e-300))
-        res["snr"].append(max(snr, 1e-30))
-        res["coh"].append(abs(Y) ** 2 / (abs(Y) ** 2 + se2) if (abs(Y) + se2) > 0 else 0.0)
-        res["dist"].append(_distortion(yu, Y))
-        res["Y"].append(Y)
-    return res
 
 
 # ====================================================================== FRF access
