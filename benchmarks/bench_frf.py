@@ -49,6 +49,16 @@ def main(n: int = 10_000_000) -> str:
     measure_frf(ex, input="u", outputs="y")  # warm up
     t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 3)
     t_dot = best(lambda: np.dot(u, y), 5)
+    # the irreducible part: the same least-squares projections (8 columns for u, 6 for y),
+    # with the projectors already built, as bare BLAS products over the same data
+    from flexid.identify.stepped_sine import _blas_single_thread
+    prods = []
+    for f, s0, s1 in zip(ex.segments.frequency, ex.segments.start, ex.segments.stop):
+        L = int(round(FS / f * max(1, np.ceil((s1 - s0) / (128 * FS / f)))))
+        q = (s1 - s0) // L
+        prods.append((u[s0:s0 + q * L].reshape(q, L), y[s0:s0 + q * L].reshape(q, L), np.ones((L, 8))))
+    with _blas_single_thread():
+        t_prod = best(lambda: [(a @ w, b @ w[:, :6]) for a, b, w in prods], 5)
     small = make(n // 10)
     t_small = best(lambda: measure_frf(small, input="u", outputs="y"), 3)
     r = measure_frf(ex, input="u", outputs="y")
@@ -63,6 +73,8 @@ def main(n: int = 10_000_000) -> str:
         f"| measure_frf | {t_frf * 1e3:.1f} ms |",
         f"| one numpy.dot pass over the same data (np.dot(u, y)) | {t_dot * 1e3:.1f} ms |",
         f"| **ratio (target <= 3)** | **{t_frf / t_dot:.2f}** |",
+        f"| of which the bare projection products (same data, projectors given) | {t_prod * 1e3:.1f} ms "
+        f"= {t_prod / t_dot:.2f} x the dot pass |",
         f"| time per sample at {n // 10:.0e} / {n:.0e} samples | {t_small / (n // 10) * 1e9:.2f} / {t_frf / n * 1e9:.2f} ns |",
         f"| max relative FRF error (true H = 0.5 exp(-0.3 j)) | {err:.1e} |",
         "",

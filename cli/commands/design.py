@@ -28,6 +28,13 @@ def register(app: typer.Typer) -> None:
         task: Optional[str] = typer.Option(None, "--task", help="Task for the decoupling gains (two-link-line)."),
         fill_defaults: Optional[str] = typer.Option(None, "--fill-defaults",
                                                     help="Parameters to take from the plant defaults, e.g. l1,l2."),
+        friction: Optional[str] = typer.Option(None, "--friction",
+                                               help="Motor Coulomb friction to compensate at 90 % (eq. 5.22/8.11), "
+                                                    "linear methods: a level [N*m] or a friction result file "
+                                                    "(.h5, e.g. flexid friction breakaway -o)."),
+        desired_states: Optional[str] = typer.Option(None, "--desired-states",
+                                                     help="Linear methods: inverse (stable inversion of the "
+                                                          "identified model, default) or quasi-static (eq. 6.11-6.20)."),
         no_integral: bool = typer.Option(False, "--no-integral", help="No integral action near the target."),
         no_phasing: bool = typer.Option(False, "--no-phasing", help="No phasing out of the feedback."),
         t_r: Optional[float] = typer.Option(None, "--t-r", help="5 % response time [s] of the SCARA laws "
@@ -64,9 +71,23 @@ def register(app: typer.Typer) -> None:
                         common.fail(f"--experiment: {tip_from} has no experiment '{experiment}' "
                                     f"(has: {', '.join(rec.experiments)})")
                     opts["tip"] = fit_tip_relation(rec.experiments[experiment])
+                if desired_states is not None:
+                    opts["desired_states"] = desired_states
+                if friction is not None:
+                    try:
+                        opts["friction"] = float(friction)
+                    except ValueError:
+                        from flexid.results import load_result
+
+                        fpath = Path(friction)
+                        if not fpath.is_file():
+                            common.fail(f"--friction: expected a level [N*m] or a friction result file, "
+                                        f"got {friction!r} (no such file)")
+                        opts["friction"] = load_result(fpath)
             else:
                 for flag, val in (("--f-dominant", f_dominant), ("--f-estimator", f_estimator), ("--tip", tip),
-                                  ("--tip-from", tip_from)):
+                                  ("--tip-from", tip_from), ("--friction", friction),
+                                  ("--desired-states", desired_states)):
                     if val is not None:
                         common.fail(f"{flag}: only for --method pole-placement or lqr")
                 if method in ("mbc", "rigid-ct", "ff-pd"):

@@ -39,8 +39,7 @@ referred to the segment start, so successive blocks of a steady response give th
 same coefficient. All blocks of a signal in a segment are one matrix product
 ``X (Q, L) @ W^T (L, 8)`` with the least-squares projector (a single pass over the
 data). The products run with single-threaded BLAS (its own threads only add
-synchronisation at this size); records of more than 2e6 values are split into one
-run of segments per core. Everything after that pass (settling, statistics, repeats)
+synchronisation at this size). Everything after that pass (settling, statistics, repeats)
 works on the block coefficients of all segments at once.
 
 Settling: the first ``settle`` blocks are discarded. By default ``settle`` is the
@@ -61,8 +60,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -84,7 +81,6 @@ __all__ = [
 FRF_COLUMNS = ("freq_hz", "re", "im", "std", "quality", "distortion")
 _MIN_BLOCK = 64
 _MAX_BLOCKS = 128
-_THREAD_MIN = 2_000_000  # samples (all signals) from which segments are projected in threads
 _HARMONICS = (1, 2, 3)
 
 
@@ -190,16 +186,6 @@ def _block_layout(f: float, fs: float, n: int | None = None) -> tuple[int, float
     return L, L / P
 
 
-def _n_threads(n_values: int) -> int:
-    """Threads for the projection of ``n_values`` samples: one for small data or when BLAS is pinned to one thread."""
-    if n_values < _THREAD_MIN:
-        return 1
-    for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        if os.environ.get(v, "").strip() == "1":
-            return 1  # a batch worker: the cores belong to the other workers
-    return max(1, min(4, os.cpu_count() or 1))
-
-
 def _settle_rows(R: np.ndarray, n: np.ndarray, tol: float) -> np.ndarray:
     """First block after which the per-block ratios stay at the steady value, for every row.
 
@@ -282,37 +268,6 @@ def _settle_rows(R: np.ndarray, n: np.ndarray, tol: float) -> np.ndarray:
     return s
 
 
-def _cis(n: int, nu: float) -> np.ndarray:
-    """``exp(2 pi j nu r)`` for ``r = 0 .. n-1`` as an outer product of two short tables (exact to rounding)."""
-    c = 32
-    small = np.exp(2j * np.pi * ((np.arange(c) * nu) % 1.0))
-    big = np.exp(2j * np.pi * ((np.arange(-(-n // c)) * (c * nu)) % 1.0))
-    return np.multiply.outer(big, small).ravel()[:n]
-
-
-def _basis(L: int, nu: float, nh: int, lead: int) -> np.ndarray:
-    """Least-squares projector ``W^T = B (B^T B)^-1`` of one block, shape (L, 2 nh + lead), C-contiguous.
-
-    ``B`` holds ``cos, sin`` of harmonics ``1..nh`` of the normalised frequency ``nu``
-    [cycles/sample], then the trend columns (constant, linear). Block coefficients
-    are ``X @ W^T``. The columns are well-conditioned (at least one period per block,
-    harmonics below 0.98 Nyquist), so the small Gram matrix is inverted directly.
-    """
-    e1 = _cis(L, nu)
-    B = np.empty((L, 2 * nh + lead))
-    e = e1
-    for h in range(nh):
-        if h:
-            e = e * e1
-        B[:, 2 * h] = e.real
-        B[:, 2 * h + 1] = e.imag
-    if lead:
-        B[:, 2 * nh] = 1.0
-    if lead == 2:
-        B[:, 2 * nh + 1] = (np.arange(L) - (L - 1) / 2) / L
-    return B @ np.linalg.inv(B.T @ B)
-
-
 def _cis_rows(n: int, nu: np.ndarray) -> np.ndarray:
     """``exp(2 pi j nu_i r)`` for ``r = 0 .. n-1``, one row per ``nu_i``: (len(nu), n), from short tables."""
     c = 32
@@ -328,9 +283,9 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     periods (:func:`_block_layout`); in each block the samples are fitted by least
     squares with ``cos``/``sin`` of the harmonics below 0.98 Nyquist and the trend
     terms: the coefficients are ``X @ W^T`` with the projector ``W^T = B (B^T B)^-1`` of
-    the block basis ``B`` (well-conditioned: at least one period per block). The bases
-    of all segments are built at once; the products (one per signal and segment) run
-    with single-threaded BLAS, spread over threads for large records.
+    the block basis ``B`` (well-conditioned: at least one period per block). The
+    transcendental tables of all segments are computed at once; the products (one per
+    signal and segment) run with single-threaded BLAS.
 
     Returns arrays padded to the largest block count ``Qm``: ``Q`` (S,), ``ppb`` (S,)
     periods per block, ``U`` (S, Qm, 3) and ``Y`` (m, S, Qm, 3) coefficients of
@@ -356,36 +311,52 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     Qm = int(Q.max())
     cu = np.zeros((S, Qm, nc))
     cy = np.zeros((m, S, Qm, 2 * H))
+
+    # exp(2 pi j nu r) for r = 32 k + c is big_k small_c: two short tables per segment, all
+    # computed in one call each (exact to rounding); the bases are built per segment from them
+    nu = f / fs
+    nbig = -(-Ls // 32)
+    ob = np.concatenate([[0], np.cumsum(nbig)])
+    kk = np.arange(int(ob[-1])) - np.repeat(ob[:-1], nbig)
+    big = np.exp(2j * np.pi * ((kk * (32 * np.repeat(nu, nbig))) % 1.0))
+    small = np.exp(2j * np.pi * ((np.arange(32)[None, :] * nu[:, None]) % 1.0))
+    ramp = np.arange(int(nbig.max()) * 32, dtype=float)
+    diag = np.arange(2 * H)
+    miss = np.repeat(~hv, 2, axis=1)  # columns of unmeasured harmonics: zero, keep G invertible
     gain = np.zeros(S)
 
     def project(i: int) -> None:
-        L, q = int(Ls[i]), int(Q[i])
-        nh = int(hv[i].sum())
-        WT = _basis(L, float(f[i]) / fs, nh, lead)
-        gain[i] = np.sum(WT[:, :2] ** 2)
+        L, q, nb = int(Ls[i]), int(Q[i]), int(nbig[i])
+        Bp = np.empty((nb * 32, nc))
+        E = Bp[:, :2 * H].view(complex)  # cos, sin interleaved = complex exponentials
+        np.multiply.outer(big[ob[i]:ob[i + 1]], small[i], out=E[:, 0].reshape(nb, 32))
+        for h in range(1, H):
+            np.multiply(E[:, h - 1], E[:, 0], out=E[:, h])
+        if not hv[i].all():  # harmonics above 0.98 Nyquist are not fitted
+            E[:, ~hv[i]] = 0.0
+        if lead:
+            Bp[:, 2 * H] = 1.0
+        if lead == 2:
+            Bp[:, 2 * H + 1] = (ramp[:nb * 32] - (L - 1) / 2) / L
+        B = Bp[:L]
+        G = B.T @ B
+        G[diag, diag] += miss[i]
+        WT = B @ np.linalg.inv(G)  # the projector (L, columns)
+        gain[i] = WT[:, 0] @ WT[:, 0] + WT[:, 1] @ WT[:, 1]
         u, ys = jobs[i][0], jobs[i][1]
         # one BLAS pass over each signal: X (q, L) @ W^T (L, columns); the outputs skip the trend columns
-        if nh == H:
-            np.matmul(u[:q * L].reshape(q, L), WT, out=cu[i, :q])
-        else:  # harmonics above 0.98 Nyquist are not fitted (their coefficients stay 0)
-            c = u[:q * L].reshape(q, L) @ WT
-            cu[i, :q, :2 * nh] = c[:, :2 * nh]
-            cu[i, :q, 2 * H:] = c[:, 2 * nh:]
+        np.matmul(u[:q * L].reshape(q, L), WT, out=cu[i, :q])
+        WhT = WT[:, :2 * H]
         for j in range(m):
-            np.matmul(ys[j][:q * L].reshape(q, L), WT[:, :2 * nh], out=cy[j, i, :q, :2 * nh])
+            np.matmul(ys[j][:q * L].reshape(q, L), WhT, out=cy[j, i, :q])
 
+    # The products are small (a few columns against one segment): BLAS' own threads only add
+    # synchronisation there (10x slower seen with OpenBLAS on 2 cores), so BLAS runs
+    # single-threaded. (Splitting the segments over Python threads gained nothing measurable
+    # on 2 cores: the per-segment work between the products holds the GIL.)
     with _blas_single_thread():
-        nthreads = _n_threads(int(n.sum()) * (1 + m))
-        if nthreads > 1 and S > 1:
-            # one contiguous run of segments per thread, balanced by samples (fine-grained
-            # tasks would spend their gain on hand-overs of the GIL)
-            edges = np.searchsorted(np.cumsum(n), np.arange(1, nthreads) * n.sum() / nthreads)
-            runs = np.split(np.arange(S), edges)
-            with ThreadPoolExecutor(nthreads) as pool:
-                list(pool.map(lambda run: [project(int(i)) for i in run], runs))
-        else:
-            for i in range(S):
-                project(i)
+        for i in range(S):
+            project(i)
     rot = _cis_rows(Qm, -f * Ls / fs)  # phase of each block start (fundamental)
     R = np.empty((S, Qm, H), complex)
     R[:, :, 0] = rot

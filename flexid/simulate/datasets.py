@@ -86,8 +86,13 @@ DATASETS: dict[str, DatasetSpec] = {
             # against the excitation, as in the thesis' experiments
             ExperimentSpec("noise_1", "random", {"duration": 60.0, "cutoff_hz": 20.0, "rms": 60.0}),
             ExperimentSpec("noise_2", "random", {"duration": 30.0, "cutoff_hz": 20.0, "rms": 60.0}),
+            # the sine rides on 10 rad/s (the response's velocity amplitude is at most 6.5 rad/s at
+            # the resonance), so the motor never reverses and its Coulomb friction is a constant
+            # torque: the FRF is the linear plant's, not a friction describing function (without
+            # the bias: 29 % / 18 deg errors at the anti-resonance, damping 0.047 for 0.03)
             ExperimentSpec("stepped_sine", "stepped_sine", {"f_min": 1.0, "f_max": 12.0, "periods": 10,
-                                                            "settle_periods": 30, "amplitude": 60.0}),
+                                                            "settle_periods": 30, "amplitude": 60.0,
+                                                            "velocity_bias": 10.0}),
         ),
     ),
     "two_link": DatasetSpec(

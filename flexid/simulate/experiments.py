@@ -123,6 +123,32 @@ def _const(v: np.ndarray) -> Callable[[float], np.ndarray]:
     return lambda t: v
 
 
+def _biased_feedback(plant: Plant, ctrl: "_Feedback | None", pose: np.ndarray, j: int, v: float,
+                     lim: np.ndarray) -> "_Feedback":
+    """The stabilising feedback made to track ``v t`` on the coordinate driven by input ``j``, plus friction feedforward."""
+    if ctrl is None:
+        raise OptionError("simulate: velocity_bias needs the stabilising feedback (feedback=True) to hold the speed")
+    if not math.isfinite(v):
+        raise OptionError(f"simulate: velocity_bias must be a finite speed [rad/s], got {v}")
+    i = _input_coordinates(plant)[j]
+    e = np.zeros(plant.n)
+    e[i] = 1.0
+    moved = np.array(pose, float)  # link angles; input j drives link j
+    if j < moved.size:
+        moved[j] += 1.0
+    if not np.allclose(plant.linearize(pose).A, plant.linearize(moved).A, rtol=1e-9, atol=1e-12):
+        raise OptionError(f"simulate: velocity_bias: the dynamics of plant '{plant.name}' depend on the pose of the "
+                          f"driven coordinate; a constant-velocity bias would sweep the pose during the measurement")
+    q0 = ctrl.q_ref(0.0).copy()
+    qd = v * e
+    u0 = ctrl.u0.copy()
+    u0[j] += plant.coulomb()[i] * math.copysign(1.0, v) + plant.smooth_forces(q0, qd)[i]
+    if abs(u0[j]) >= lim[j]:
+        raise OptionError(f"simulate: velocity_bias {v:g} rad/s needs {u0[j]:.3g} N*m of friction torque, at or "
+                          f"above the torque limit {lim[j]:g} N*m")
+    return _Feedback(ctrl.K, lambda t: q0 + qd * t, lambda t: qd, u0, ctrl.limit)
+
+
 def _pose(plant: Plant, pose) -> np.ndarray:
     return plant.default_pose() if pose is None else np.asarray(pose, float)
 
@@ -162,7 +188,8 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
                         poses: Sequence[Sequence[float]] | None = None, target: Sequence[float] | None = None,
                         order: int = 5, feedback: bool = True, substeps: int | None = None,
                         directions: Sequence[int] = (1, -1),
-                        deflection: Sequence[float] | None = None) -> Experiment:
+                        deflection: Sequence[float] | None = None,
+                        velocity_bias: float | None = None) -> Experiment:
     """Simulate one experiment of ``kind`` on ``plant``.
 
     Parameters
@@ -224,6 +251,20 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
     deflection : sequence of float, optional
         ``free``: initial offsets of the link angles from equilibrium [rad] (an impact-like
         release that excites every mode); default a deflection along the first mode.
+    velocity_bias : float, optional
+        ``sine`` / ``stepped_sine``: constant velocity [rad/s] of the driven coordinate
+        that the sine rides on. The stabilising feedback tracks the ramp and a
+        feedforward supplies the friction at that speed. When the bias exceeds the
+        velocity amplitude of the response, the motor never reverses, Coulomb friction
+        is a constant torque (taken up by the offset term of the FRF estimator) and
+        the measured FRF is that of the linear plant with its viscous friction, instead
+        of a friction-dependent describing function (the classical way to measure
+        FRFs of axes with stick-slip). Only for plants whose dynamics do not depend on
+        the driven coordinate (the one-link beam, a motor stand); on a real rotating
+        beam the bias also stiffens the bending modes (centrifugal stiffening, about
+        ``omega^2 + 1.2 Omega^2`` for a uniform clamped-free beam), which the thesis'
+        model (eq. 3.4) and this simulator leave out: keep the bias well below the
+        first resonance.
 
     Returns
     -------
@@ -273,6 +314,8 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
         amp = float(np.broadcast_to(np.asarray(0.05 * lim if amplitude is None else amplitude, float),
                                     (plant.m,))[idx[0]])
+        if velocity_bias is not None and velocity_bias != 0:
+            ctrl = _biased_feedback(plant, ctrl, pose_v, idx[0], float(velocity_bias), lim)
         if kind == "sine":
             if frequency is None or not frequency > 0:
                 raise OptionError(f"simulate: a sine experiment needs frequency > 0 Hz, got {frequency}")

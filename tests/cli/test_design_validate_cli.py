@@ -84,3 +84,31 @@ def test_validate_model(beam_file):
     r = runner.invoke(app, ["validate-model", str(beam_file), "--data", str(dataset_path("one_link_beam")),
                             "--experiment", "nope"])
     assert r.exit_code == 2 and "no experiment 'nope'" in r.output
+
+
+def test_design_friction_compensation_from_a_value_or_a_friction_result(beam_file, tmp_path):
+    from flexid.results import Result
+
+    fric = tmp_path / "fric.h5"
+    Result(method="friction.breakaway", names=("Fm",), values=[5.9]).save(fric)
+    for arg in ("5.9", str(fric)):
+        out = tmp_path / "cf.h5"
+        out.unlink(missing_ok=True)
+        r = runner.invoke(app, ["design", str(beam_file), "--method", "pole-placement", "--tip", "123.4,0.84",
+                                "--friction", arg, "--desired-states", "quasi-static", "-o", str(out), "--json"])
+        assert r.exit_code == 0, r.output
+        s = json.loads(r.output)["settings"]
+        assert s["friction_Fm"] == 5.9 and s["desired_states"] == "quasi-static"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--friction", "nofile.h5"], "--friction: expected a level"),
+    (["--friction", "-1"], "friction must be >= 0 N m"),
+    (["--desired-states", "magic"], "desired_states must be 'quasi-static' or 'inverse'"),
+])
+def test_design_friction_bad_input(beam_file, tmp_path, args, message):
+    out = tmp_path / "bad.h5"
+    r = runner.invoke(app, ["design", str(beam_file), "--method", "pole-placement", *args, "-o", str(out)])
+    assert r.exit_code == 2 and message in r.output and not out.exists()
+    r = runner.invoke(app, ["design", str(beam_file), "--method", "decoupling", *args, "-o", str(out)])
+    assert r.exit_code == 2 and "only for --method pole-placement or lqr" in r.output
