@@ -47,8 +47,8 @@ def main(n: int = 10_000_000) -> str:
     ex = make(n)
     u, y = ex["u"], ex["y"]
     measure_frf(ex, input="u", outputs="y")  # warm up
-    t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 3)
-    t_dot = best(lambda: np.dot(u, y), 5)
+    t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 9)
+    t_dot = best(lambda: np.dot(u, y), 15)
     # the irreducible part: the same least-squares projections (8 columns for u, 6 for y),
     # with the projectors already built, as bare BLAS products over the same data
     from flexid.identify.stepped_sine import _blas_single_thread

@@ -323,32 +323,28 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     ramp = np.arange(int(nbig.max()) * 32, dtype=float)
     diag = np.arange(2 * H)
     miss = np.repeat(~hv, 2, axis=1)  # columns of unmeasured harmonics: zero, keep G invertible
-    gain = np.zeros(S)
-
-    def project(i: int) -> None:
-        L, q, nb = int(Ls[i]), int(Q[i]), int(nbig[i])
+    partial = [not bool(x) for x in hv.all(axis=1)]
+    Bs: list[np.ndarray] = []
+    G = np.empty((S, nc, nc))
+    for i in range(S):
+        L, nb = int(Ls[i]), int(nbig[i])
         Bp = np.empty((nb * 32, nc))
         E = Bp[:, :2 * H].view(complex)  # cos, sin interleaved = complex exponentials
         np.multiply.outer(big[ob[i]:ob[i + 1]], small[i], out=E[:, 0].reshape(nb, 32))
         for h in range(1, H):
             np.multiply(E[:, h - 1], E[:, 0], out=E[:, h])
-        if not hv[i].all():  # harmonics above 0.98 Nyquist are not fitted
+        if partial[i]:  # harmonics above 0.98 Nyquist are not fitted
             E[:, ~hv[i]] = 0.0
         if lead:
             Bp[:, 2 * H] = 1.0
         if lead == 2:
             Bp[:, 2 * H + 1] = (ramp[:nb * 32] - (L - 1) / 2) / L
         B = Bp[:L]
-        G = B.T @ B
-        G[diag, diag] += miss[i]
-        WT = B @ np.linalg.inv(G)  # the projector (L, columns)
-        gain[i] = WT[:, 0] @ WT[:, 0] + WT[:, 1] @ WT[:, 1]
-        u, ys = jobs[i][0], jobs[i][1]
-        # one BLAS pass over each signal: X (q, L) @ W^T (L, columns); the outputs skip the trend columns
-        np.matmul(u[:q * L].reshape(q, L), WT, out=cu[i, :q])
-        WhT = WT[:, :2 * H]
-        for j in range(m):
-            np.matmul(ys[j][:q * L].reshape(q, L), WhT, out=cy[j, i, :q])
+        np.matmul(B.T, B, out=G[i])
+        Bs.append(B)
+    G[:, diag, diag] += miss
+    Gi = np.linalg.inv(G)  # all segments in one call
+    gain = Gi[:, 0, 0] + Gi[:, 1, 1]  # W W^T = (B^T B)^-1: E|e_c|^2 per unit white-noise variance
 
     # The products are small (a few columns against one segment): BLAS' own threads only add
     # synchronisation there (10x slower seen with OpenBLAS on 2 cores), so BLAS runs
@@ -356,7 +352,14 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     # on 2 cores: the per-segment work between the products holds the GIL.)
     with _blas_single_thread():
         for i in range(S):
-            project(i)
+            L, q = int(Ls[i]), int(Q[i])
+            WT = Bs[i] @ Gi[i]  # the projector (L, columns); columns of unmeasured harmonics are zero
+            u, ys = jobs[i][0], jobs[i][1]
+            # one BLAS pass over each signal: X (q, L) @ W^T (L, columns); the outputs skip the trend columns
+            np.matmul(u[:q * L].reshape(q, L), WT, out=cu[i, :q])
+            WhT = WT[:, :2 * H]
+            for j in range(m):
+                np.matmul(ys[j][:q * L].reshape(q, L), WhT, out=cy[j, i, :q])
     rot = _cis_rows(Qm, -f * Ls / fs)  # phase of each block start (fundamental)
     R = np.empty((S, Qm, H), complex)
     R[:, :, 0] = rot
