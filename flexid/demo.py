@@ -129,8 +129,14 @@ def _headline(path: str | None) -> str:
         return "poles " + ", ".join(f"{m.freq_hz:.3g} Hz (zeta {m.damping:.2g})" for m in modes[:2])
     if r.method == "validate.closed_loop":
         st = r.fit.get("settling_time_s")
-        return (f"max tip error {1e3 * r.fit.get('max_error_m', float('nan')):.3g} mm, "
-                + (f"settles in {st:.3g} s" if isinstance(st, (int, float)) else "does not settle in the task time"))
+        tol = 1e3 * float(r.fit.get("tolerance_m", float("nan")))
+        if not isinstance(st, (int, float)):
+            tail = "does not settle in the task time"
+        elif st == 0:
+            tail = f"within {tol:.3g} mm throughout"
+        else:
+            tail = f"within {tol:.3g} mm from {st:.3g} s"
+        return f"max tip error {1e3 * r.fit.get('max_error_m', float('nan')):.3g} mm, " + tail
     if r.method == "compare":
         return (f"max |error| {r.fit.get('max_mag_error_db', float('nan')):.2g} dB, "
                 f"{100 * r.fit.get('fraction_inside_ci95', float('nan')):.0f} % inside the 95 % band")
