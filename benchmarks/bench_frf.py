@@ -59,6 +59,7 @@ def main(n: int = 10_000_000) -> str:
         prods.append((u[s0:s0 + q * L].reshape(q, L), y[s0:s0 + q * L].reshape(q, L), np.ones((L, 8))))
     with _blas_single_thread():
         t_prod = best(lambda: [(a @ w, b @ w[:, :6]) for a, b, w in prods], 5)
+        t_dot1 = best(lambda: np.dot(u, y), 15)  # the dot pass with BLAS on one thread, as measure_frf runs
     small = make(n // 10)
     t_small = best(lambda: measure_frf(small, input="u", outputs="y"), 3)
     r = measure_frf(ex, input="u", outputs="y")
@@ -71,8 +72,10 @@ def main(n: int = 10_000_000) -> str:
         "| quantity | value |",
         "|---|---|",
         f"| measure_frf | {t_frf * 1e3:.1f} ms |",
-        f"| one numpy.dot pass over the same data (np.dot(u, y)) | {t_dot * 1e3:.1f} ms |",
+        f"| one numpy.dot pass over the same data (np.dot(u, y), numpy's default BLAS threads) | {t_dot * 1e3:.1f} ms |",
         f"| **ratio (target <= 3)** | **{t_frf / t_dot:.2f}** |",
+        f"| the dot pass with BLAS on one thread (measure_frf pins BLAS to one) | {t_dot1 * 1e3:.1f} ms: "
+        f"ratio {t_frf / t_dot1:.2f} |",
         f"| of which the bare projection products (same data, projectors given) | {t_prod * 1e3:.1f} ms "
         f"= {t_prod / t_dot:.2f} x the dot pass |",
         f"| time per sample at {n // 10:.0e} / {n:.0e} samples | {t_small / (n // 10) * 1e9:.2f} / {t_frf / n * 1e9:.2f} ns |",
