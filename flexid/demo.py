@@ -37,7 +37,8 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
         {"name": "H3", "run": "arx.series", "uses": {"h1": "H1", "h2": "H2"}},
         {"name": "FRF", "run": "frf", "experiments": ["stepped_sine"],
          "options": {"input": "torque", "outputs": ["theta_m", "strain"]}},
-        {"name": "SS", "run": "frf.fit", "uses": {"frf": "FRF"}, "options": {"output": "theta_m", "na": 4, "nb": 3, "nk": 1}},
+        {"name": "SS", "run": "frf.fit", "uses": {"frf": "FRF"}, "options": {"output": "theta_m", "na": 2, "nb": 3, "nk": 1,
+                                                                       "den_factor": [1.0, -2.0, 1.0]}},
         {"name": "H3_vs_FRF", "run": "compare", "uses": {"model": "H3", "frf": "FRF"}, "options": {"output": "theta_m"}},
         # design + validate (thesis 6.4): state feedback from the identified series model, tracking the
         # tip through the static relation of eq. 6.6 fitted on the same record, closed loop on the beam

@@ -50,6 +50,10 @@ def register(app: typer.Typer) -> None:
         settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
                                                      help="Periods to discard per segment (default: convergence check)."),
         no_refine: bool = typer.Option(False, "--no-refine", help="Plain TLS (eq. 3.16), no SK/ML refinement."),
+        den_factor: Optional[str] = typer.Option(None, "--den-factor",
+                                                 help="Known denominator factor, comma-separated (z: ascending powers "
+                                                      "of z^-1, e.g. 1,-1 for a rigid-body pole at z = 1; s: descending "
+                                                      "powers of s); --na is then the order of the rest."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", help="Write the model result (.h5)."),
     ) -> None:
@@ -62,7 +66,8 @@ def register(app: typer.Typer) -> None:
             rec = read(file)
             res = fit_stepped_sine(common.select_experiments(rec, experiment), input=input, output=output_signal, na=na, nb=nb,
                                    nk=nk, domain=domain, dt=dt, weighting=weighting, settle_periods=settle_periods,
-                                   refine=not no_refine)
+                                   refine=not no_refine,
+                                   den_factor=common.parse_floats(den_factor, "--den-factor") if den_factor else None)
             common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("compare")

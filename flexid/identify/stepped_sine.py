@@ -58,6 +58,7 @@ The 95 % confidence region of a point is the circle of radius
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from typing import Any, Mapping, Sequence
@@ -67,6 +68,7 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import DataFormatError, IdentificationError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
+from flexid.lti.models import roots_to_modes
 from flexid.results import Result, Table
 
 __all__ = [
@@ -689,7 +691,8 @@ def _phi(freq_hz: np.ndarray, domain: str, dt: float | None, scale: float, power
 def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | None = None, nk: int = 0,
             weighting: str = "variance", freq_scale: float | None = None, refine: bool = True,
             sk_iterations: int = 20, output: str | None = None, band: tuple[float, float] | None = None,
-            exclude_nonlinear: bool = False, **kwargs: Any) -> SteppedSineResult:
+            exclude_nonlinear: bool = False, den_factor: Sequence[float] | None = None,
+            **kwargs: Any) -> SteppedSineResult:
     """Fit ``H(z^-1)`` or ``H(s)`` to a measured FRF (thesis eq. 3.15-3.17, then refined).
 
     Parameters
@@ -726,6 +729,14 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         Use only points with ``band[0] <= f <= band[1]`` [Hz].
     exclude_nonlinear : bool
         Drop points flagged as dominated by nonlinearity.
+    den_factor : sequence of float, optional
+        A known factor ``F`` of the denominator (the thesis' a-priori known
+        coefficients, 3.3.1, here for the FRF fit): ``z``: ascending powers of
+        ``z^-1`` (``[1, -1]``: a free rigid-body integrator, pole at z = 1); ``s``:
+        descending powers of ``s`` (``[1, 0]``: a pole at s = 0). The fit is done on
+        ``F H`` (variances ``|F|^2 var``) with ``na`` the order of the unknown part;
+        the model's denominator is ``F A``, and the poles of ``F`` are reported
+        without standard errors (they are not estimated).
 
     Returns
     -------
@@ -761,6 +772,16 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         raise OptionError(f"{who}: domain 's' needs nb <= na (a proper model), got na={na}, nb={nb}")
     d = _frf_data(frf, output)
     fsr = frf.settings.get("sample_rate")
+    Fk = None
+    if den_factor is not None:
+        try:
+            Fk = np.asarray(den_factor, float).ravel()
+        except (TypeError, ValueError):
+            raise OptionError(f"{who}: den_factor must be a list of numbers, got {den_factor!r}") from None
+        if Fk.size < 2 or not np.all(np.isfinite(Fk)) or Fk[0] == 0:
+            raise OptionError(f"{who}: den_factor must hold at least 2 finite coefficients with a nonzero leading "
+                              f"one (e.g. 1,-1 for a pole at z = 1), got {Fk.tolist()}")
+        Fk = Fk / Fk[0]
     if domain == "z":
         if dt is None:
             if not fsr:
@@ -771,6 +792,11 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         dt = float(dt)
     else:
         dt = None
+    H0, V0 = d["frf"], d["var"]
+    if Fk is not None:  # fit the known factor times the FRF: F H = B / A
+        w_ = 2 * np.pi * d["freq"]
+        Fv = (np.exp(-1j * np.outer(w_ * dt, np.arange(Fk.size))) @ Fk) if domain == "z" else np.polyval(Fk, 1j * w_)
+        d = dict(d, frf=H0 * Fv, var=V0 * np.abs(Fv) ** 2)
     mask = np.isfinite(d["frf"])
     if band is not None:
         lo, hi = float(band[0]), float(band[1])
@@ -915,11 +941,17 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
     # ---- modes with delta-method standard errors (in the fitted, scaled coordinates)
     poles = _modes(a, range(na + 1), free_a, 0, cov_scaled, domain, dt, scale, lead_index=lead)
     zeros = _modes(b, list(num_pow), list(range(nb + 1)), na, cov_scaled, domain, dt, scale, lead_index=None)
+    if Fk is not None:  # the known factor joins the model; its poles carry no estimation error
+        den_full = np.convolve(Fk, tf.den) if domain == "z" else np.polymul(Fk, tf.den)
+        tf = TransferFunction(tf.num, den_full, tf.dt, inname, outname)
+        froots = np.roots(Fk)  # z: the roots of z^m F(z^-1), whose coefficients are Fk too
+        known = [dataclasses.replace(m_, freq_hz_stderr=0.0, damping_stderr=0.0) for m_ in roots_to_modes(froots, dt)]
+        poles = sorted(list(poles) + known, key=lambda m_: m_.freq_hz)
     Gm = tf.freqresp(d["freq"])
-    resid = d["frf"] - Gm
+    resid = H0 - Gm
     with np.errstate(divide="ignore", invalid="ignore"):
-        rn = np.abs(resid) / np.sqrt(d["var"])
-        rel = np.abs(resid[mask]) / np.abs(d["frf"][mask])
+        rn = np.abs(resid) / np.sqrt(V0)
+        rel = np.abs(resid[mask]) / np.abs(H0[mask])
     fit = {"rms_residual": float(np.sqrt(np.mean(np.abs(resid[mask]) ** 2))),
            "max_rel_error_pct": float(100 * rel.max())}
     if refine:
@@ -934,6 +966,7 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
     settings = {"na": na, "nb": nb, "nk": nk, "domain": domain, "dt": dt, "weighting": weighting,
                 "freq_scale": freq_scale, "refine": refine, "sk_iterations": sk_iterations, "output": outname,
                 "band": list(band) if band is not None else None, "exclude_nonlinear": exclude_nonlinear,
+                "den_factor": None if Fk is None else Fk.tolist(),
                 "input": inname, "outputs": [outname], "sample_rate": fsr,
                 "frf_settings": dict(frf.settings)}
     j = d["j"]
@@ -1022,7 +1055,7 @@ def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: s
     """:func:`measure_frf` then :func:`fit_frf` (what ``flexid stepped-sine`` runs).
 
     Parameters are those of the two functions; ``kwargs`` go to :func:`fit_frf`
-    (``band``, ``exclude_nonlinear``, ``sk_iterations``).
+    (``band``, ``exclude_nonlinear``, ``sk_iterations``, ``den_factor``).
 
     Returns
     -------

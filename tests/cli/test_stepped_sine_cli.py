@@ -83,7 +83,24 @@ def test_stepped_sine_fit_and_compare(files):
     assert r.exit_code == 0, r.stderr and "poles:" in r.stdout
 
 
+def test_stepped_sine_with_a_known_denominator_factor(files):
+    # torque -> motor velocity has the rigid-body pole at z = 1: given as the factor 1,-1
+    d, rec, _ = files
+    r = run("stepped-sine", rec, "-e", "sweep", "--input", "torque", "--output", "w_m", "--na", 2, "--nb", 3,
+            "--den-factor", "1,-1", "--json")
+    assert r.exit_code == 0, r.stderr
+    j = json.loads(r.stdout)
+    assert abs(sum(j["model"]["den"])) < 1e-12          # A(z = 1) = 0
+    res = [p for p in j["poles"] if abs(p["freq_hz"] - 20.0) < 1.0][0]
+    assert abs(res["freq_hz"] / 20.0 - 1) < 0.002
+    assert j["settings"]["den_factor"] == [1.0, -1.0]
+
+
 @pytest.mark.parametrize("args, message", [
+    (["stepped-sine", "{rec}", "-e", "sweep", "--input", "torque", "--output", "w_m", "--na", 2, "--nb", 3,
+      "--den-factor", "1,x"], "--den-factor"),
+    (["stepped-sine", "{rec}", "-e", "sweep", "--input", "torque", "--output", "w_m", "--na", 2, "--nb", 3,
+      "--den-factor", "0,1"], "nonzero leading"),
     (["frf", "{rec}", "-e", "noise_1", "--input", "torque", "--output", "w_m"], "kind 'random'"),
     (["frf", "{rec}", "-e", "sweep", "--input", "torque", "--output", "nope"], "no signal 'nope'"),
     (["frf", "{rec}", "-e", "sweep", "--input", "torque", "--output", "w_m", "--settle-periods", "100000"],

@@ -276,6 +276,23 @@ def test_fit_two_mass_s_domain_continuous_excitation():
     assert res.model.domain == "s" and res.model.den[0] == 1.0
 
 
+def test_known_integrator_factor_in_the_s_domain():
+    # torque -> motor velocity of the free two-mass system has a pole at s = 0 (rigid body):
+    # with it given as a known factor s (den_factor [1, 0]) the fit estimates the rest, na = 2
+    A, B, C = two_mass()
+    freqs, lengths = grid_two_mass()
+    u, y, s, e = simulate(A, B, C, freqs, lengths, FS, mode="continuous")
+    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 6), s, e, freqs, FS), input="u", outputs="y")
+    res = fit_frf(frf, na=2, nb=2, domain="s", den_factor=[1.0, 0.0])
+    (pr,), (zr,) = true_modes(A, B, C)
+    assert res.model.den[-1] == 0.0 and res.model.den.size == 4       # s (s^2 + ...): the pole at s = 0 exactly
+    p, z = closest(res.poles, 20.0), closest(res.zeros, 10.0)
+    assert abs(p.freq_hz / pr[0] - 1) < 0.002 and abs(p.damping / pr[1] - 1) < 0.05
+    assert abs(z.freq_hz / zr[0] - 1) < 0.002 and abs(z.damping / zr[1] - 1) < 0.05
+    assert [m.freq_hz_stderr for m in res.poles if m.freq_hz == 0.0] == [0.0]
+    assert res.covariance.shape == (5, 5)   # a1, a0 of the rest and b0..b2; the known factor is not a parameter
+
+
 def test_fit_beam_two_modes():
     fs = 200.0
     A, B, C = beam()

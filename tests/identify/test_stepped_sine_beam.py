@@ -95,3 +95,36 @@ def test_embedded_beam_dataset_meets_the_tolerances():
     assert abs(poles[0].freq_hz / f_res - 1) < 0.002 and abs(poles[0].damping / z_res - 1) < 0.05
     assert abs(zeros[0].freq_hz / f_anti - 1) < 0.002 and abs(zeros[0].damping / z_anti - 1) < 0.05
     assert r.fit["chi2_per_dof"] < 3.0  # the model explains the FRF within its noise
+
+
+def test_known_double_integrator_factor_on_the_embedded_dataset():
+    # thesis 3.3.1's a-priori known coefficients, for the FRF fit: the free beam's 1 -2 1
+    p = get_plant("one-link-beam").params
+    f_res, f_anti = resonance_hz(p)[0], antiresonance_hz(p)[0]
+    e = read(dataset_path("one_link_beam")).experiments["stepped_sine"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = fit_stepped_sine(e, input="torque", output="theta_m", na=2, nb=3, nk=1, domain="z",
+                             den_factor=[1.0, -2.0, 1.0])
+    np.testing.assert_allclose(np.polynomial.polynomial.polyval(1.0, r.model.den), 0.0, atol=1e-12)  # F(1) A(1) = 0
+    rigid = [m for m in r.poles if m.freq_hz == 0.0]
+    assert len(rigid) == 2 and all(m.freq_hz_stderr == 0.0 for m in rigid)
+    res = [m for m in r.poles if abs(m.freq_hz - f_res) < 0.5][0]
+    anti = [m for m in r.zeros if abs(m.freq_hz - f_anti) < 0.5][0]
+    assert abs(res.freq_hz / f_res - 1) < 0.002 and abs(res.damping / p.zeta1 - 1) < 0.05
+    assert abs(anti.freq_hz / f_anti - 1) < 0.002
+    assert not any("unstable" in w for w in r.warnings)
+    assert r.fit["chi2_per_dof"] < 3.0 and r.settings["den_factor"] == [1.0, -2.0, 1.0]
+
+
+@pytest.mark.parametrize("factor, message", [
+    ([0.0, 1.0], "nonzero leading"),
+    ([1.0], "at least 2 finite coefficients"),
+    (["a", "b"], "must be a list of numbers"),
+])
+def test_den_factor_bad_input(factor, message):
+    _, e, f = _frf(10.0)
+    from flexid.identify.stepped_sine import fit_frf
+
+    with pytest.raises(OptionError, match=message):
+        fit_frf(f, na=2, nb=3, nk=1, den_factor=factor)
