@@ -34,7 +34,7 @@ import numpy as np
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.base import Plant
 
-__all__ = ["Trajectory", "Controller", "integrate", "choose_substeps"]
+__all__ = ["Trajectory", "Controller", "integrate", "choose_substeps", "stick_band"]
 
 
 class Controller(Protocol):
@@ -66,6 +66,16 @@ class Trajectory:
     qdd: np.ndarray
     u: np.ndarray
     substeps: int
+
+
+def stick_band(plant: Plant, q: np.ndarray, h: float) -> np.ndarray:
+    """Karnopp stick band per coordinate [rad/s]: the speed friction can change in one step, with margin.
+
+    ``v_tol = 2 F |diag(M(q)^-1)| h`` for a step ``h`` [s]; a coordinate slower than this
+    is tested for sticking at the start of a step (module docstring). Shape (n,).
+    """
+    F = np.asarray(plant.coulomb(), float)
+    return 2.0 * F * np.abs(np.diag(np.linalg.inv(plant.mass_matrix(q)))) * h
 
 
 def choose_substeps(plant: Plant, fs: float, *, pose=None, omega_h: float = 0.25) -> int:
@@ -168,13 +178,7 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
                 sign[i] = np.sign(need[i])
         return sign, stuck
 
-    if has_coulomb:
-        M0 = plant.mass_matrix(q)
-        Minv_diag_max = np.abs(np.diag(np.linalg.inv(M0)))
-        # the speed friction can change in one step, with margin
-        vtol = 2.0 * F * Minv_diag_max * h
-    else:
-        vtol = np.zeros(n)
+    vtol = stick_band(plant, q, h) if has_coulomb else np.zeros(n)
 
     t = np.arange(n_samples) / fs
     for k in range(n_samples):

@@ -182,17 +182,15 @@ def stick_substeps(plant: Plant, fs: float, q0: np.ndarray | None = None, *,
     -------
     int
     """
-    from flexid.simulate.integrate import choose_substeps
+    from flexid.simulate.integrate import choose_substeps, stick_band
 
     if not stick_velocity > 0:
         raise OptionError(f"validate: stick_velocity must be > 0 rad/s, got {stick_velocity}")
     base = choose_substeps(plant, fs)
-    F = np.asarray(plant.coulomb(), float)
-    if not np.any(F > 0):
+    if not np.any(np.asarray(plant.coulomb(), float) > 0):
         return base
     q = plant.equilibrium(None).q if q0 is None else np.asarray(q0, float)
-    minv = np.abs(np.diag(np.linalg.inv(plant.mass_matrix(q))))
-    v_tol_1 = float(np.max(2.0 * F * minv / fs))            # the band with one step per sample
+    v_tol_1 = float(np.max(stick_band(plant, q, 1.0 / fs)))  # the band with one step per sample
     return max(base, int(math.ceil(v_tol_1 / stick_velocity)))
 
 
