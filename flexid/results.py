@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 
 from flexid import __version__
-from flexid.data.io import atomic_h5, file_sha256, read_attr
+from flexid.data.io import atomic_h5, file_sha256, open_h5, read_attr
 from flexid.errors import DataFormatError, NotFoundError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 
@@ -449,15 +449,10 @@ class Result:
 def list_results(path: str | os.PathLike) -> list[str]:
     """Names of the results stored in a result file."""
     p = str(path)
-    if not os.path.exists(p):
-        raise NotFoundError(f"{p}: no such file")
-    try:
-        with h5py.File(p, "r") as f:
-            if read_attr(f, "content") != "result" or "results" not in f:
-                raise DataFormatError(f"{p}: is not a flexid result file (root attribute content = 'result' expected)")
-            return list(f["results"])
-    except OSError as e:
-        raise DataFormatError(f"{p}: not an HDF5 file ({str(e).splitlines()[0]})") from None
+    with open_h5(p) as f:
+        if read_attr(f, "content") != "result" or "results" not in f:
+            raise DataFormatError(f"{p}: is not a flexid result file (root attribute content = 'result' expected)")
+        return list(f["results"])
 
 
 def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] = Result) -> Result:

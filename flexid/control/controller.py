@@ -23,11 +23,10 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping
 
-import h5py
 import numpy as np
 
 from flexid import __version__
-from flexid.data.io import atomic_h5, read_attr
+from flexid.data.io import atomic_h5, open_h5, read_attr
 from flexid.errors import DataFormatError, FlexidError, NotFoundError
 from flexid.results import InputRef, _jsonable
 
@@ -168,13 +167,7 @@ class Controller:
     def load(cls, path: str | os.PathLike) -> "Controller":
         """Read a controller file written by :meth:`save`."""
         p = str(path)
-        if not os.path.exists(p):
-            raise NotFoundError(f"{p}: no such file")
-        try:
-            f = h5py.File(p, "r")
-        except OSError as e:
-            raise DataFormatError(f"{p}: not an HDF5 file ({str(e).splitlines()[0]})") from None
-        with f:
+        with open_h5(p) as f:
             if read_attr(f, "content") != "controller" or "controller" not in f:
                 raise DataFormatError(f"{p}: is not a flexid controller file (root attribute content = "
                                       f"'controller' expected, got {read_attr(f, 'content')!r})")

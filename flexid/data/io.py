@@ -24,7 +24,7 @@ import numpy as np
 from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal)
 from flexid.errors import DataFormatError, NotFoundError
 
-__all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr"]
+__all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5"]
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -151,6 +151,25 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
                       read_attr(g, "excited"), read_attr(g, "notes"), segments, extra)
 
 
+def open_h5(path: str | os.PathLike) -> h5py.File:
+    """Open an HDF5 file read-only, with the one-line errors of every flexid reader.
+
+    Raises
+    ------
+    NotFoundError
+        The file does not exist.
+    DataFormatError
+        The file exists but is not HDF5 (the message names the file and h5py's reason).
+    """
+    p = str(path)
+    if not os.path.exists(p):
+        raise NotFoundError(f"{p}: no such file")
+    try:
+        return h5py.File(p, "r")
+    except OSError as e:
+        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
+
+
 def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
     """Read a recording, opened read-only, validated once.
 
@@ -173,13 +192,7 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
         breaks a rule; the message names the file, the place and the value seen.
     """
     p = str(path)
-    if not os.path.exists(p):
-        raise NotFoundError(f"{p}: no such file")
-    try:
-        f = h5py.File(p, "r")
-    except OSError as e:
-        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
-    with f:
+    with open_h5(p) as f:
         ver = read_attr(f, "flexid_format")
         if ver is None:
             raise DataFormatError(f"{p}: root attribute 'flexid_format' is missing (expected {FORMAT_VERSION}); "
