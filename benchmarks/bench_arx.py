@@ -25,6 +25,8 @@ from flexid.data import Experiment, Signal
 from flexid.errors import FlexidWarning
 from flexid.identify import build_arx_regressor, fit_arx
 
+from _timing import best
+
 FS = 1000.0
 NA = NB = 4
 NK = 1
@@ -47,15 +49,6 @@ def data(n: int, noise: bool, seed: int = 0) -> Experiment:
     if noise:
         y = y + 0.01 * np.std(y) * rng.standard_normal(n)
     return Experiment("bench", "random", [Signal("u", u, "V"), Signal("y", y, "rad")], FS)
-
-
-def best(f, repeat: int = 5) -> tuple[float, object]:
-    ts, out = [], None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = f()
-        ts.append(time.perf_counter() - t)
-    return min(ts), out
 
 
 def reference(e: Experiment):

@@ -157,7 +157,7 @@ def main() -> None:
 
             t = time.perf_counter()
             with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                          dashboard_address=None, silence_logs=40) as c:
+                                          dashboard_address=None, silence_logs=40):
                 t_start = time.perf_counter() - t
             td, sd = _timed(job, workers=2, scheduler="local")
             vd = _values(sd)
@@ -170,10 +170,10 @@ def main() -> None:
         except ImportError:
             pass
         fail = s1.n_failed + s2.n_failed
-        print(f"## Batch jobs (`benchmarks/bench_batch.py`)\n")
+        print("## Batch jobs (`benchmarks/bench_batch.py`)\n")
         print(f"{n} recordings x (1e5-sample random + 1e5-sample stepped-sine experiment), ARX (2,1,1) step + "
               f"stepped-sine step = {tasks} tasks"
-              + ("" if n >= 200 else f" (scaled down from the issue's 200; set FLEXID_BENCH_BATCH_N=200 for the full size)")
+              + ("" if n >= 200 else " (scaled down from the issue's 200; set FLEXID_BENCH_BATCH_N=200 for the full size)")
               + f". Data generation {t_data:.1f} s, not timed below. Wall times include pool start-up and the "
               f"summary; best of 2 runs; BLAS pinned to 1 thread per worker. Load average at the start: "
               f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (a shared machine lowers the efficiency).\n")

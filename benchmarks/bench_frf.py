@@ -12,12 +12,13 @@ Run: ``.venv/bin/python benchmarks/bench_frf.py [N]``.
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
 
 from flexid.data import Experiment, Segments, Signal
 from flexid.identify.stepped_sine import measure_frf
+
+from _timing import best
 
 FS = 1000.0
 
@@ -34,21 +35,12 @@ def make(n: int, n_seg: int = 100, seed: int = 0) -> Experiment:
                       sample_rate=FS, segments=Segments(freqs, starts, starts + L))
 
 
-def best(fn, repeat: int) -> float:
-    t = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        t.append(time.perf_counter() - t0)
-    return min(t)
-
-
 def main(n: int = 10_000_000) -> str:
     ex = make(n)
     u, y = ex["u"], ex["y"]
     measure_frf(ex, input="u", outputs="y")  # warm up
-    t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 9)
-    t_dot = best(lambda: np.dot(u, y), 15)
+    t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 9)[0]
+    t_dot = best(lambda: np.dot(u, y), 15)[0]
     # the irreducible part: the same least-squares projections (8 columns for u, 6 for y),
     # with the projectors already built, as bare BLAS products over the same data
     from flexid.identify.stepped_sine import _blas_single_thread
@@ -58,10 +50,10 @@ def main(n: int = 10_000_000) -> str:
         q = (s1 - s0) // L
         prods.append((u[s0:s0 + q * L].reshape(q, L), y[s0:s0 + q * L].reshape(q, L), np.ones((L, 8))))
     with _blas_single_thread():
-        t_prod = best(lambda: [(a @ w, b @ w[:, :6]) for a, b, w in prods], 5)
-        t_dot1 = best(lambda: np.dot(u, y), 15)  # the dot pass with BLAS on one thread, as measure_frf runs
+        t_prod = best(lambda: [(a @ w, b @ w[:, :6]) for a, b, w in prods], 5)[0]
+        t_dot1 = best(lambda: np.dot(u, y), 15)[0]  # the dot pass with BLAS on one thread, as measure_frf runs
     small = make(n // 10)
-    t_small = best(lambda: measure_frf(small, input="u", outputs="y"), 3)
+    t_small = best(lambda: measure_frf(small, input="u", outputs="y"), 3)[0]
     r = measure_frf(ex, input="u", outputs="y")
     err = float(np.max(np.abs(r.response() / (0.5 * np.exp(-0.3j)) - 1)))
     lines = [

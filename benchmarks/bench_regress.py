@@ -32,6 +32,8 @@ from flexid.identify.regression import Processing, Selection, StageConfig, run_s
 from flexid.signals import butterworth, derivatives  # noqa: E402
 from flexid.simulate.datasets import dataset_path  # noqa: E402
 
+from _timing import best  # noqa: E402
+
 
 def _big(n: int) -> Recording:
     rec = read(dataset_path("two_link"))
@@ -41,16 +43,6 @@ def _big(n: int) -> Recording:
             for s in e.signals.values()]
     big = Experiment("big", "random", sigs, e.sample_rate, e.pose)
     return Recording([big], setup=rec.setup, nominal=dict(rec.nominal))
-
-
-def _best(fn, repeat: int = 7) -> float:
-    """Best CPU time of ``repeat`` runs (process time: robust to a loaded, shared machine)."""
-    ts = []
-    for _ in range(repeat):
-        t = time.process_time()
-        fn()
-        ts.append(time.process_time() - t)
-    return min(ts)
 
 
 def main(n: int = 1_000_000) -> str:
@@ -79,9 +71,9 @@ def main(n: int = 1_000_000) -> str:
         run_stage(stage_sig, rec, model="two-link-flexible-joint", known=known)
 
     full()  # warm-up (imports, model registry)
-    t_pass = _best(passes)
-    t_full = _best(full)
-    t_sig = _best(full_sig)
+    t_pass = best(passes, 7, clock=time.process_time)[0]
+    t_full = best(full, 7, clock=time.process_time)[0]
+    t_sig = best(full_sig, 7, clock=time.process_time)[0]
     ratio = t_full / t_pass
     lines = [
         "## Staged regression (issue 5): regressor + one stage vs prefilter + derivatives",
