@@ -52,7 +52,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexid.control.controller import Controller, DesignError
+from flexid.control.controller import Controller, DesignError, design_defaults
 from flexid.control.linear import current_estimator_gain
 from flexid.control.tasks import Task, check_workspace, get_task, link_reference
 from flexid.errors import OptionError
@@ -436,6 +436,14 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
                       source=src, design_poles=dpoles, warnings=tuple(notes))
 
 
+#: settings keys of a decoupling controller file the runtime reads -> keyword of design_decoupling
+_RUNTIME_KEYS = {"integral": "integral", "integral_reset": "integral_reset", "phasing": "phasing",
+                 "phasing_on": "phasing_on", "phasing_scope": "phasing_scope",
+                 "phase_compensation": "phase_compensation", "friction": "friction", "ramp": "ramp",
+                 "deadband_rad_s": "deadband", "fraction": "fraction", "delta_i_rad": "delta_i",
+                 "delta_m_rad2": "delta_m"}
+
+
 class DecouplingRuntime:
     """Sampled law of a decoupling controller on a line task (see the module docstring).
 
@@ -461,7 +469,12 @@ class DecouplingRuntime:
         dm = desired_states(self.model, task, self.dt, self.N, t0=0.5 * self.dt)
         self.ds = ds
         self.k_end = int(math.ceil(task.T / self.dt))
-        s = ctrl.settings
+        # keys a controller file may lack take design_decoupling's own defaults (the rigid
+        # baseline has no integral action, phasing or friction compensation: thesis 8.5.1)
+        defaults = design_defaults(design_decoupling, _RUNTIME_KEYS)
+        if self.rigid:
+            defaults.update(integral=False, phasing=False, friction=False)
+        s = {**defaults, **ctrl.settings}
         if self.rigid:
             th = ds["theta"]
             self.Mr = np.empty((self.N, 2, 2))
@@ -540,7 +553,7 @@ class DecouplingRuntime:
             if kk >= self.k_end:
                 if s["integral"]:
                     near = np.abs(e) < s["delta_i_rad"]
-                    if s.get("integral_reset", False):
+                    if s["integral_reset"]:
                         # anti-windup: an axis whose error changed sign has crossed its target;
                         # the torque integrated to break it away would now drive it on
                         # (kinetic friction = breakaway friction), so it is dropped
@@ -549,14 +562,14 @@ class DecouplingRuntime:
                     self.Ti = self.Ti + near * self.ki * self.dt * e
                 self.e_prev = e.copy()
                 if s["phasing"]:
-                    if s.get("phasing_on", "motor") == "link":
+                    if s["phasing_on"] == "link":
                         el = np.array([xd[0] + xd[2] - meas[0] - meas[2], e[1]])
                         V = float(el @ el)
                     else:
                         V = float(e @ e)
                     if V < s["delta_m_rad2"]:
                         scale = V / s["delta_m_rad2"]
-                        if s.get("phasing_scope", "all") == "rigid":
+                        if s["phasing_scope"] == "rigid":
                             fb = fb_flex + (fb - fb_flex) * (V / s["delta_m_rad2"])
                         else:
                             fb = fb * (V / s["delta_m_rad2"])
@@ -565,8 +578,8 @@ class DecouplingRuntime:
 
                 Tc = coulomb_compensation(np.array([xh[3], xh[4]]), F=np.array([self.p.Fm1, self.p.Fm2]),
                                           deadband=s["deadband_rad_s"], fraction=s["fraction"],
-                                          ramp=bool(s.get("ramp", False)))
-                if s.get("phase_compensation", False):
+                                          ramp=bool(s["ramp"]))
+                if s["phase_compensation"]:
                     Tc = Tc * scale
         T = T + fb + self.Ti
         u = T + Tc

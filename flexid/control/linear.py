@@ -65,7 +65,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexid.control.controller import Controller, DesignError
+from flexid.control.controller import Controller, DesignError, design_defaults
 from flexid.errors import OptionError
 from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result
@@ -631,6 +631,13 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
                       settings=settings, source=src, design_poles=cl)
 
 
+#: settings keys of a one-link controller file the runtime reads -> keyword of design_state_feedback
+_RUNTIME_KEYS = {"desired_states": "desired_states", "estimator": "estimator", "integral": "integral",
+                 "phasing": "phasing", "phasing_scope": "phasing_scope", "phasing_measure": "phasing_measure",
+                 "phase_compensation": "phase_compensation", "ramp": "ramp", "deadband_rad_s": "deadband",
+                 "fraction": "fraction", "max_torque": "max_torque"}
+
+
 class LinearRuntime:
     """The sampled law of a :func:`design_state_feedback` controller on a ``joint`` task.
 
@@ -647,7 +654,8 @@ class LinearRuntime:
         if task.kind != "joint":
             raise OptionError(f"controller '{ctrl.method}': task '{task.name}' is a '{task.kind}' task; the one-link "
                               f"state feedback needs a joint-angle task such as 'one-link-6.4.3'")
-        s = ctrl.settings
+        # keys a controller file may lack take design_state_feedback's own defaults
+        s = self.s = {**design_defaults(design_state_feedback, _RUNTIME_KEYS), **ctrl.settings}
         self.ctrl, self.task = ctrl, task
         self.dt = ctrl.dt
         self.F, self.G = ctrl.array("F"), ctrl.array("G")
@@ -686,7 +694,7 @@ class LinearRuntime:
         xd[self.n1] = theta_df
         xd[self.n1 + 1, 1:] = theta_df[:-1]
         xd[self.n1 + 1, 0] = theta_df[0]
-        if s.get("desired_states", "quasi-static") == "inverse":
+        if s["desired_states"] == "inverse":
             y_t = y_d
             if mf:
                 from scipy.signal import lfilter
@@ -754,7 +762,7 @@ class LinearRuntime:
             self.th_prev = th
         kk = min(int(k), self.N - 1)
         innov = eps - self.c_strain[: self.n1] @ self.xt
-        prediction = self.ctrl.settings.get("estimator", "current") == "prediction"
+        prediction = self.s["estimator"] == "prediction"
         xh1 = self.xt if prediction else self.xt + self.L * innov
         x = np.concatenate([xh1, [th, self.th_prev]])
         self.x_hat = x
@@ -762,7 +770,7 @@ class LinearRuntime:
         u_flex = -float(self.K[: self.n1] @ dx[: self.n1])
         u_rigid = -float(self.K[self.n1:] @ dx[self.n1:])
         u_fb = u_flex + u_rigid
-        s = self.ctrl.settings
+        s = self.s
         scale = 1.0                                         # phasing-out factor V / delta_m
         if linear:
             u = self.uff[kk] + u_fb
@@ -771,17 +779,17 @@ class LinearRuntime:
             e = self.y_final - y_meas
             if s["integral"] and abs(e) < s["delta_i"]:
                 self.Ti += s["ki"] * self.dt * e
-            if s.get("phasing_measure", "position") == "energy":
+            if s["phasing_measure"] == "energy":
                 self._eps_hist.append(eps_raw - self.eps_final)
                 if len(self._eps_hist) > self.n_window:
                     del self._eps_hist[0]
             if s["phasing"] and kk >= self.k_end:
                 V = (th_raw - self.theta_final) ** 2
-                if s.get("phasing_measure", "position") == "energy":
+                if s["phasing_measure"] == "energy":
                     V += (self.a_p1 / self.a_p2) ** 2 * max(d * d for d in self._eps_hist)
                 if V < s["delta_m"]:
                     scale = V / s["delta_m"]
-                    if s.get("phasing_scope", "all") == "rigid":
+                    if s["phasing_scope"] == "rigid":
                         u_fb = u_flex + u_rigid * V / s["delta_m"]
                     else:
                         u_fb *= V / s["delta_m"]
@@ -792,8 +800,8 @@ class LinearRuntime:
 
             v = 0.0 if self.th_raw_prev is None else (th_raw - self.th_raw_prev) / self.dt
             Tc = float(coulomb_compensation(v, F=s["friction_Fm"], deadband=s["deadband_rad_s"],
-                                            fraction=s["fraction"], ramp=bool(s.get("ramp", False))))
-            if s.get("phase_compensation", False):
+                                            fraction=s["fraction"], ramp=bool(s["ramp"])))
+            if s["phase_compensation"]:
                 Tc *= scale
         self.th_raw_prev = th_raw
         # the estimator sees the torque before compensation (the compensation cancels the

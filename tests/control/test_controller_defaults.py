@@ -1,0 +1,97 @@
+"""A controller file that lacks an optional setting runs the law its design specified.
+
+The runtimes used to carry fallbacks of their own (``desired_states`` fell back to
+"quasi-static" where the design's default is "inverse"; ``phase_compensation`` and
+``integral_reset`` to False where the design's are True), so a file missing a key ran a
+different control law in silence (issue 14). Each case writes the designed controller,
+removes one optional key from the file, reads it back, and drives both runtimes with the
+same measurements: the torques must agree to the last bit of the law (1e-12 N m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from flexid.control.controller import Controller
+from flexid.control.decoupling import _RUNTIME_KEYS as DECOUPLING_KEYS
+from flexid.control.linear import _RUNTIME_KEYS as LINEAR_KEYS
+
+from _issue7_fixtures import beam_models, two_link_regression
+
+
+@pytest.fixture(scope="module")
+def beam_controller():
+    from flexid.control.linear import design_state_feedback
+
+    _, _, series, tip, _ = beam_models()
+    return design_state_feedback(series, tip=tip, friction=6.0)
+
+
+@pytest.fixture(scope="module")
+def decoupling_controller():
+    from flexid.control.decoupling import design_decoupling
+
+    return design_decoupling(two_link_regression())
+
+
+def _without(ctrl: Controller, key: str, tmp_path) -> Controller:
+    """``ctrl`` written to a file, ``key`` deleted from the file's settings, read back."""
+    path = tmp_path / f"no_{key}.h5"
+    ctrl.save(path)
+    with h5py.File(path, "r+") as f:
+        holder = f["controller"]
+        settings = json.loads(holder.attrs["settings"])
+        assert key in settings, f"the design wrote no '{key}'"
+        del settings[key]
+        holder.attrs["settings"] = json.dumps(settings)
+    back = Controller.load(path)
+    assert key not in back.settings
+    return back
+
+
+def _drive(ctrl: Controller, task: str, seed: int) -> np.ndarray:
+    """Torques of ``ctrl``'s runtime fed its own desired states plus 0.1 mrad noise, through
+    the motion and 0.5 s past its end (where integral action and phasing-out act)."""
+    rt = ctrl.runtime(task)
+    rng = np.random.default_rng(seed)
+    n = rt.N + int(round(0.5 / rt.dt))
+    out = []
+    for k in range(n):
+        kk = min(k, rt.N - 1)
+        if hasattr(rt, "theta_d"):  # one-link: motor angle and strain
+            y = {"theta_m": float(rt.theta_d[kk]), "strain": float(rt.c_strain @ rt.xd[:, kk])}
+        else:  # two-link: motor 1, link 2, joint deflection 1
+            y = dict(zip(("theta_m1", "theta_l2", "q_j1"), map(float, rt.ds["x"][:3, kk])))
+        y = {s: v + 1e-4 * rng.standard_normal() for s, v in y.items()}
+        out.append(np.asarray(rt.step(k, y), float))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("key", sorted(LINEAR_KEYS))
+def test_one_link_file_missing_a_key_runs_the_designed_law(beam_controller, key, tmp_path):
+    ref = _drive(beam_controller, "one-link-6.4.3", 0)
+    got = _drive(_without(beam_controller, key, tmp_path), "one-link-6.4.3", 0)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12, err_msg=key)
+
+
+@pytest.mark.parametrize("key", sorted(DECOUPLING_KEYS))
+def test_decoupling_file_missing_a_key_runs_the_designed_law(decoupling_controller, key, tmp_path):
+    ref = _drive(decoupling_controller, "two-link-line", 1)
+    got = _drive(_without(decoupling_controller, key, tmp_path), "two-link-line", 1)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12, err_msg=key)
+
+
+def test_runtime_keys_name_real_design_keywords():
+    import inspect
+
+    from flexid.control.decoupling import design_decoupling
+    from flexid.control.linear import design_state_feedback
+
+    for fn, keys in ((design_state_feedback, LINEAR_KEYS), (design_decoupling, DECOUPLING_KEYS)):
+        params = inspect.signature(fn).parameters
+        assert set(keys.values()) <= set(params), fn.__name__
