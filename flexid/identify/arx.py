@@ -44,6 +44,7 @@ from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, tls_from_r, 
 from flexid.lti import Mode, StateSpace, TransferFunction, roots_to_modes
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
+from flexid.signals.metrics import fit_percent, simulate_response
 
 __all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
 
@@ -549,11 +550,6 @@ def _gains(num: np.ndarray, den: np.ndarray, num_idx: np.ndarray, den_idx: np.nd
 
 
 # ----------------------------------------------------------------------------- diagnostics
-def _nrmse(y: np.ndarray, yhat: np.ndarray) -> float:
-    d = np.linalg.norm(y - np.mean(y))
-    if d == 0:
-        return float("nan")
-    return float(100.0 * (1.0 - np.linalg.norm(y - yhat) / d))
 
 
 def _xcorr_stats(res: Sequence[np.ndarray], inp: Sequence[np.ndarray], max_lag: int) -> dict[str, Any]:
@@ -938,35 +934,35 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     y_all, y1_all, ys_all = [], [], []
     for s in segs:
         e1 = _equation_error(s, spec, theta)
-        ysim = ss.lfilter(num, den, s.u)[s.k0:]
+        ysim = simulate_response(num, den, s.u, s.y)[s.k0:]
         yt = s.y[s.k0:]
         y_all.append(yt)
         y1_all.append(yt - e1)
         ys_all.append(ysim)
         res_list.append(e1)
         u_list.append(s.u[s.k0:])
-        rows.append((s.name, "estimation", _nrmse(yt, yt - e1), _nrmse(yt, ysim)))
+        rows.append((s.name, "estimation", fit_percent(yt, yt - e1), fit_percent(yt, ysim)))
     if solver == "iv" and sol.residuals:
         res_list = list(sol.residuals)
         u_list = [s.u[s.k0:][-r.size:] for s, r in zip(segs, res_list)]
     yc, y1c, ysc = (np.concatenate(a) for a in (y_all, y1_all, ys_all))
-    fit["nrmse_one_step_pct"] = _nrmse(yc, y1c)
-    fit["nrmse_simulation_pct"] = _nrmse(yc, ysc)
+    fit["nrmse_one_step_pct"] = fit_percent(yc, y1c)
+    fit["nrmse_simulation_pct"] = fit_percent(yc, ysc)
     e_all = np.concatenate([r for r in res_list])
     fit["rms_residual"] = float(np.sqrt(np.mean(e_all**2)))
     if vsegs:
         vy, v1, vs = [], [], []
         for s in vsegs:
             e1 = _equation_error(s, spec, theta)
-            ysim = ss.lfilter(num, den, s.u)[s.k0:]
+            ysim = simulate_response(num, den, s.u, s.y)[s.k0:]
             yt = s.y[s.k0:]
             vy.append(yt)
             v1.append(yt - e1)
             vs.append(ysim)
-            rows.append((s.name, "validation", _nrmse(yt, yt - e1), _nrmse(yt, ysim)))
+            rows.append((s.name, "validation", fit_percent(yt, yt - e1), fit_percent(yt, ysim)))
         vyc, v1c, vsc = (np.concatenate(a) for a in (vy, v1, vs))
-        fit["validation_nrmse_one_step_pct"] = _nrmse(vyc, v1c)
-        fit["validation_nrmse_simulation_pct"] = _nrmse(vyc, vsc)
+        fit["validation_nrmse_one_step_pct"] = fit_percent(vyc, v1c)
+        fit["validation_nrmse_simulation_pct"] = fit_percent(vyc, vsc)
     tables["fit"] = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
 
     m = int(min(max_lag, max(1, min(r.size for r in res_list) // 4)))

@@ -228,14 +228,14 @@ def _time_fit(r: Any, max_samples: int = 3000) -> list[tuple[str, Markup]]:
         return []
     try:
         import h5py
-        from scipy.signal import lfilter
+
+        from flexid.signals.metrics import simulate_response
 
         with h5py.File(ref.path, "r") as f:
             g = f["experiments"][ref.experiment]
             u = np.asarray(g[inp][:max_samples], float)
             y = np.asarray(g[out][:max_samples], float)
-        ysim = lfilter(tf.num, tf.den, u)
-        ysim += np.mean(y[: min(50, y.size)]) - np.mean(ysim[: min(50, y.size)])
+        ysim = simulate_response(tf.num, tf.den, u, y)  # the initial state fitted, as fit_arx and validate-model do
     except Exception:  # noqa: BLE001 - the plot is optional; the data may have moved or differ
         return []
     t = np.arange(u.size) * tf.dt

@@ -3,7 +3,9 @@
 :func:`validate_model` runs the model's difference equation (``scipy.signal.lfilter``
 with the ascending ``z^-1`` coefficients) on the recorded input, compares the simulated
 with the recorded output and tests the residuals: the simulation fit
-``100 (1 - ||y - y_sim|| / ||y - mean y||)`` [%], the one-step-ahead fit, and the
+``100 (1 - ||y - y_sim|| / ||y - mean y||)`` [%] with the initial state estimated from
+the record (:mod:`flexid.signals.metrics`, the one convention of every caller), the
+one-step-ahead fit, and the
 whiteness (autocorrelation) and independence (cross-correlation with the input) of the
 one-step residuals at the 99 % level over ``max_lag`` lags.
 """
@@ -16,13 +18,9 @@ from scipy import signal as ss
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import TransferFunction
 from flexid.results import Result, input_ref
+from flexid.signals.metrics import fit_percent, simulate_response
 
 __all__ = ["validate_model"]
-
-
-def _fit(y: np.ndarray, yh: np.ndarray) -> float:
-    d = np.linalg.norm(y - y.mean())
-    return float(100.0 * (1.0 - np.linalg.norm(y - yh) / d)) if d > 0 else float("nan")
 
 
 def _corr_test(a: np.ndarray, b: np.ndarray, max_lag: int, skip0: bool) -> tuple[float, int]:
@@ -72,8 +70,8 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     u = np.asarray(experiment.signals[u_name].values, float)
     y = np.asarray(experiment.signals[y_name].values, float)
     num, den = tf.num, tf.den
-    # simulation from rest, offset-free around the first sample
-    y_sim = ss.lfilter(num, den, u - 0.0) + y[0]
+    # the simulation from the initial state that best fits the record (flexid.signals.metrics)
+    y_sim = simulate_response(num, den, u, y)
     # one-step-ahead prediction: y^(k) = -sum a_i y(k-i) + sum b_j u(k-j)
     pred = ss.lfilter(num, [1.0], u) - ss.lfilter(np.concatenate([[0.0], den[1:]]), [1.0], y)
     res = y - pred
@@ -81,7 +79,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     r = res[k0:]
     ra, na = _corr_test(r, r, max_lag, True)
     rc, nc = _corr_test(r, u[k0:], max_lag, False)
-    fit = {"simulation_fit_pct": _fit(y, y_sim), "one_step_fit_pct": _fit(y[k0:], pred[k0:]),
+    fit = {"simulation_fit_pct": fit_percent(y, y_sim), "one_step_fit_pct": fit_percent(y[k0:], pred[k0:]),
            "residual_rms": float(np.sqrt(np.mean(r * r)))}
     diag = {"residual_autocorr_max": ra, "residual_autocorr_lags_outside_99pct": na,
             "residual_input_xcorr_max": rc, "residual_input_xcorr_lags_outside_99pct": nc,

@@ -1,0 +1,63 @@
+"""The simulation fit: one convention (initial state estimated) for every caller.
+
+Data from a generator written here (not flexid's simulator): a lightly damped 2nd-order
+discrete system driven by noise, recorded from the middle of its motion (it does not
+start at rest, and its output does not start at zero), with white noise on the output.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import lfilter
+
+from flexid.signals.metrics import fit_percent, simulate_response
+
+# resonance at 2 Hz with zeta 0.05, fs = 100 Hz; a gain of ~1 at DC
+_R, _W = np.exp(-0.05 * 2 * np.pi * 2.0 / 100.0), 2 * np.pi * 2.0 / 100.0 * np.sqrt(1 - 0.05**2)
+DEN = np.array([1.0, -2 * _R * np.cos(_W), _R**2])
+NUM = np.array([0.0, 0.5, 0.5]) * DEN.sum()
+
+
+def test_fit_percent_definition():
+    y = np.array([1.0, 2.0, 3.0, 4.0])
+    assert fit_percent(y, y) == 100.0
+    assert fit_percent(y, np.full(4, 2.5)) == pytest.approx(0.0)
+    assert fit_percent(y, y + 1.0) == pytest.approx(100 * (1 - 2 / np.sqrt(5)))
+    assert np.isnan(fit_percent(np.ones(5), np.zeros(5)))
+
+
+def test_estimated_initial_state_recovers_a_record_that_does_not_start_at_rest():
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal(5000)
+    y_true = lfilter(NUM, DEN, u)[3000:]
+    u = u[3000:]
+    e = 0.02 * rng.standard_normal(u.size)
+    y = y_true + e
+    best = fit_percent(y, y_true)  # the exact model's fit: limited by the noise alone
+    est = fit_percent(y, simulate_response(NUM, DEN, u, y))
+    zero = fit_percent(y, simulate_response(NUM, DEN, u, y, initial="zero"))
+    # the fitted initial state absorbs a 2-parameter share of the noise: at most a hair better
+    assert best - 0.1 < est < best + 0.1
+    assert zero < best - 1.0, "a zero initial state is charged for the transient"
+
+
+def test_validate_model_uses_the_estimated_initial_state():
+    from flexid.data import Experiment, Signal
+    from flexid.lti import TransferFunction
+    from flexid.validate.model import validate_model
+
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(5000)
+    y_true = lfilter(NUM, DEN, u)[3000:]
+    u = u[3000:]
+    y = y_true + 0.02 * rng.standard_normal(u.size)
+    e = Experiment("mid", "random", [Signal("u", u, "N*m"), Signal("y", y, "rad")], 100.0)
+    tf = TransferFunction(NUM, DEN, 0.01, input="u", output="y")
+    res = validate_model(tf, e)
+    assert res.fit["simulation_fit_pct"] == pytest.approx(fit_percent(y, y_true), abs=0.1)
+
+
+def test_simulate_response_refuses_an_unknown_initial_condition():
+    with pytest.raises(ValueError, match="initial must be 'estimate' or 'zero', got 'first'"):
+        simulate_response(NUM, DEN, np.zeros(10), np.zeros(10), initial="first")
