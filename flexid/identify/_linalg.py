@@ -5,8 +5,8 @@
   exist in one piece;
 * :func:`lstsq_from_r` -- least squares, rank and covariance from the R factor of
   ``[A | b]``;
-* :func:`total_least_squares` / :func:`tls_from_r` -- total least squares by SVD (the
-  stepped-sine pipeline reuses these);
+* :func:`total_least_squares` -- total least squares by SVD, from ``[A | b]`` or its R
+  factor, optionally column-scaled (ARX, the regression stages and the stepped-sine fit);
 * :func:`solve_scaled_spd` -- a symmetric positive (semi)definite solve after diagonal
   equilibration, with the scaled condition number.
 """
@@ -21,7 +21,7 @@ import scipy.linalg as sla
 
 from flexid.errors import IdentificationError
 
-__all__ = ["tsqr_r", "LstsqSolution", "lstsq_from_r", "TlsSolution", "tls_from_r", "total_least_squares",
+__all__ = ["tsqr_r", "LstsqSolution", "lstsq_from_r", "TlsSolution", "total_least_squares",
            "solve_scaled_spd"]
 
 
@@ -106,50 +106,71 @@ class TlsSolution:
     ----------
     x : ndarray, shape (p,)
     singular_values : ndarray, shape (p+1,)
-        Of ``[A | b]``, descending; the last one measures the misfit.
-    cov_unscaled : ndarray, shape (p, p)
+        Of ``[A | b]`` (column-scaled when the solve scaled it), descending; the last one
+        measures the misfit.
+    cov_unscaled : ndarray, shape (p, p), or None
         ``(1 + |x|^2) (A.T A - s_min^2 I)^-1``; times ``s_min^2 / (m - p)`` this is the
-        first-order (errors-in-variables) covariance of ``x``.
+        first-order (errors-in-variables) covariance of ``x``. None for a column-scaled
+        solve (the formula holds for the unscaled problem).
     """
 
     x: np.ndarray
     singular_values: np.ndarray
-    cov_unscaled: np.ndarray
+    cov_unscaled: np.ndarray | None
 
 
-def tls_from_r(r_aug: np.ndarray) -> TlsSolution:
-    """TLS from the R factor of ``[A | b]`` (same right singular vectors), shape (p+1, p+1)."""
-    p = r_aug.shape[1] - 1
-    _, s, vt = np.linalg.svd(r_aug)
-    v = vt[-1]
-    if abs(v[p]) < 1e-14 * np.linalg.norm(v):
-        raise IdentificationError("total least squares: the smallest singular vector has no b component "
-                                  "(the problem has no TLS solution; use the qr solver)")
-    x = -v[:p] / v[p]
-    ata = r_aug[:p, :p].T @ r_aug[:p, :p]
-    m = ata - s[-1] ** 2 * np.eye(p)
-    try:
-        cov = (1.0 + x @ x) * np.linalg.inv(m)
-    except np.linalg.LinAlgError:
-        cov = np.full((p, p), np.nan)
-    return TlsSolution(x, s, cov)
+def total_least_squares(ab: np.ndarray, *, scale_columns: bool = False,
+                        context: str = "total least squares") -> TlsSolution:
+    """Total least squares of ``A x ~ b`` from ``[A | b]`` or its R factor, by SVD.
 
-
-def total_least_squares(a: np.ndarray, b: np.ndarray) -> TlsSolution:
-    """Total least squares of ``A x ~ b`` by SVD of ``[A | b]``.
+    The one TLS of flexid: ARX (``solver="tls"``, on the TSQR R factor), the regression
+    stages (``estimator="tls"``) and the stepped-sine fit (eq. 3.16, the homogeneous
+    problem with the normalised coefficient's column as ``b``) all call it.
 
     Parameters
     ----------
-    a : ndarray, shape (m, p)
-    b : ndarray, shape (m,)
+    ab : ndarray, shape (m, p+1)
+        ``[A | b]``, or its R factor (same right singular vectors), shape (p+1, p+1).
+    scale_columns : bool
+        Divide every column (``b`` too) by its norm before the SVD and undo it on the
+        solution. TLS is not scale invariant: scaling gives each column the same weight
+        in the errors-in-variables misfit, the usual choice when the columns have
+        different units.
+    context : str
+        Start of the error message (the pipeline and option).
 
     Returns
     -------
     TlsSolution
+
+    Raises
+    ------
+    IdentificationError
+        When the smallest singular vector has no ``b`` component (no TLS solution).
     """
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float).reshape(-1, 1)
-    return tls_from_r(tsqr_r([np.hstack([a, b])]))
+    ab = np.asarray(ab, dtype=float)
+    p = ab.shape[1] - 1
+    cn = np.ones(p + 1)
+    if scale_columns:
+        cn = np.linalg.norm(ab, axis=0)
+        cn[cn == 0] = 1.0
+    _, s, vt = np.linalg.svd(ab / cn, full_matrices=False)
+    v = vt[-1]
+    if abs(v[p]) < 1e-12:
+        raise IdentificationError(f"{context}: the smallest singular vector has no right-hand-side component "
+                                  f"(the problem has no TLS solution; use least squares or other orders)")
+    v = v / cn
+    x = -v[:p] / v[p]
+    cov = None
+    if not scale_columns:
+        # A^T A from the leading block (for an R factor, R11^T R11 = A^T A)
+        a = ab[:, :p]
+        m = a.T @ a - s[-1] ** 2 * np.eye(p)
+        try:
+            cov = (1.0 + x @ x) * np.linalg.inv(m)
+        except np.linalg.LinAlgError:
+            cov = np.full((p, p), np.nan)
+    return TlsSolution(x, s, cov)
 
 
 def solve_scaled_spd(g: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:

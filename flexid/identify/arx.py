@@ -40,7 +40,7 @@ from scipy import stats
 
 from flexid.data.model import Experiment, Recording
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
-from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, tls_from_r, tsqr_r
+from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, roots_to_modes
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
@@ -378,7 +378,7 @@ def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
 def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
     f = spec.free
     r = tsqr_r(_blocks(segs, spec, f))
-    sol = tls_from_r(r)
+    sol = total_least_squares(r, context="arx: solver 'tls'")
     s_a = np.linalg.svd(r[: f.size, : f.size], compute_uv=False)
     cond = float(s_a[0] / s_a[-1]) if s_a[-1] > 0 else float("inf")
     rank = int(np.sum(s_a > s_a[0] * f.size * _EPS))

@@ -69,6 +69,7 @@ from flexid.data import Experiment
 from flexid.errors import DataFormatError, IdentificationError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import roots_to_modes
+from flexid.identify._linalg import total_least_squares
 from flexid.results import Result, Table
 
 __all__ = [
@@ -838,15 +839,16 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
     # ---- eq. 3.16: homogeneous TLS by SVD
     M = np.hstack([PA * H[:, None], -PB]) * wt[:, None]
     Mr = np.vstack([M.real, M.imag])
-    cn = np.linalg.norm(Mr, axis=0)
-    cn[cn == 0] = 1.0
-    _, sv, Vh = np.linalg.svd(Mr / cn, full_matrices=False)
-    theta = Vh[-1] / cn
+    others = [k for k in range(Mr.shape[1]) if k != lead]
+    # M theta = 0 with theta[lead] = 1: M[:, others] theta[others] ~ -M[:, lead]
+    sol = total_least_squares(np.column_stack([Mr[:, others], -Mr[:, lead]]), scale_columns=True,
+                              context=f"{who}: TLS (na={na}, nb={nb}; the leading denominator coefficient "
+                                      f"comes out zero, try other orders)")
+    sv = sol.singular_values
     cond = float(sv[0] / sv[-2]) if sv.size > 1 and sv[-2] > 0 else float("inf")
-    if abs(theta[lead]) < 1e-12 * np.abs(theta).max():
-        raise IdentificationError(f"{who}: the TLS solution has a zero leading denominator coefficient "
-                                  f"(na={na}, nb={nb}); try other orders")
-    theta = theta / theta[lead]
+    theta = np.empty(Mr.shape[1])
+    theta[lead] = 1.0
+    theta[others] = sol.x
     a = theta[:na + 1]
     b = theta[na + 1:]
     notes: list[str] = []

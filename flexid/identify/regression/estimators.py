@@ -24,6 +24,7 @@ import numpy as np
 import scipy.linalg
 
 from flexid.errors import FlexidWarning, IdentificationError, OptionError
+from flexid.identify._linalg import total_least_squares
 
 __all__ = ["ESTIMATORS", "Solution", "solve", "solve_ols_gram"]
 
@@ -178,15 +179,8 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
         rw = r * w
         cov = _cov(inv, rw, n, p)
     elif method == "tls":
-        As, s = _scaled(A)
-        bs = float(np.linalg.norm(b)) or 1.0
-        C = np.column_stack([As, b / bs])
-        _, sv, Vt = np.linalg.svd(C, full_matrices=False)
-        v = Vt[-1]
-        if abs(v[-1]) < 1e-12:
-            raise IdentificationError(f"{context}: total least squares has no solution (the right-hand side is "
-                                      f"orthogonal to the smallest singular vector)")
-        theta = -v[:-1] / v[-1] * bs / s
+        theta = total_least_squares(np.column_stack([A, b]), scale_columns=True,
+                                    context=f"{context}: total least squares").x
         r = b - A @ theta
         cov = _cov(inv, r, n, p)
     elif method == "huber":
