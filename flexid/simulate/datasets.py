@@ -166,23 +166,32 @@ def dataset_path(name: str) -> Path:
     return dataset_dir() / f"{name}.h5"
 
 
+def _built_with() -> dict[str, str]:
+    """Provenance attributes of a simulated experiment: the library versions that computed it."""
+    import numpy
+    import scipy
+
+    from flexid import __version__
+
+    return {"flexid_version": __version__, "numpy_version": numpy.__version__, "scipy_version": scipy.__version__}
+
+
 def _experiment(spec: ExperimentSpec, default_plant: str, seed: int) -> Experiment:
     plant = get_plant(spec.plant or default_plant, **spec.params)
     e = simulate_experiment(plant, spec.kind, seed=seed, name=spec.name, **spec.options)
-    if spec.rename or spec.attrs:
-        sigs = {}
-        for s in e.signals.values():
-            n = spec.rename.get(s.name, s.name)
-            sigs[n] = Signal(n, s.values, s.units, s.quantity, s.axis, s.resolution, s.role)
-        excited = tuple(spec.rename.get(x, x) for x in e.excited) if e.excited else None
-        attrs = dict(e.attrs)
-        attrs.update(spec.attrs)
-        if spec.plant:
-            attrs["plant"] = spec.plant
-            for k, v in spec.params.items():
-                attrs[f"plant_{k}"] = v
-        e = Experiment(e.name, e.kind, sigs, e.sample_rate, e.pose, e.clamped, excited, e.notes, e.segments, attrs)
-    return e
+    sigs = {}
+    for s in e.signals.values():
+        n = spec.rename.get(s.name, s.name)
+        sigs[n] = Signal(n, s.values, s.units, s.quantity, s.axis, s.resolution, s.role)
+    excited = tuple(spec.rename.get(x, x) for x in e.excited) if e.excited else None
+    attrs = dict(e.attrs)
+    attrs.update(spec.attrs)
+    if spec.plant:
+        attrs["plant"] = spec.plant
+        for k, v in spec.params.items():
+            attrs[f"plant_{k}"] = v
+    attrs.update(_built_with())
+    return Experiment(e.name, e.kind, sigs, e.sample_rate, e.pose, e.clamped, excited, e.notes, e.segments, attrs)
 
 
 def build_dataset(name: str, *, folder: Path | None = None, progress: Callable[[str], None] | None = None) -> Path:

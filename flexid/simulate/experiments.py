@@ -250,7 +250,8 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         a record of its own).
     deflection : sequence of float, optional
         ``free``: initial offsets of the link angles from equilibrium [rad] (an impact-like
-        release that excites every mode); default a deflection along the first mode.
+        release that excites every mode); default a deflection along the first mode (0.01 rad on its largest
+        component, taken positive).
     velocity_bias : float, optional
         ``sine`` / ``stepped_sine``: constant velocity [rad/s] of the driven coordinate
         that the sine rides on. The stabilising feedback tracks the ramp and a
@@ -501,7 +502,11 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         flex = [k for k in order_ if w2[k].real > 1e-6]
         if flex:
             mode = V[:, flex[0]].real
-            q0 = q0 + 0.01 * mode / np.max(np.abs(mode))
+            # an eigenvector's sign is arbitrary and differs between LAPACK builds: fix it
+            # (largest component positive) so the release is the same on every machine
+            big = int(np.argmax(np.abs(mode)))
+            mode = mode * np.sign(mode[big]) / abs(mode[big])
+            q0 = q0 + 0.01 * mode
         how = "release from a deflection along the first flexible mode"
     u = np.repeat(eq.u[:, None], N, axis=1)
     traj = integrate(plant, fs=fs, n_samples=N, u=u, q0=q0, substeps=substeps)

@@ -26,15 +26,44 @@ angle error is 2.4e-6 of the motion with the default substeps (2), 1.5e-7 with 4
 
 from __future__ import annotations
 
+import contextlib
+from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Iterator, Protocol
 
 import numpy as np
 
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.base import Plant
 
-__all__ = ["Trajectory", "Controller", "integrate", "choose_substeps", "stick_band"]
+__all__ = ["Trajectory", "Controller", "integrate", "choose_substeps", "stick_band", "sample_horizon"]
+
+#: samples each :func:`integrate` call computes at most (None: all); see :func:`sample_horizon`
+_HORIZON: ContextVar[int | None] = ContextVar("flexid_simulate_horizon", default=None)
+
+
+@contextlib.contextmanager
+def sample_horizon(n_samples: int) -> Iterator[None]:
+    """Within the block, :func:`integrate` computes only the first ``n_samples`` samples.
+
+    The excitation, the sensor noise and every other random draw are made for the full
+    record as usual, so the first ``n_samples`` samples of a simulated experiment are
+    exactly those of the full simulation; the rest of the trajectory holds the last
+    computed state (and is not a simulation). This is what the datasets'
+    reproducibility check uses to re-simulate a prefix of every experiment quickly.
+
+    Parameters
+    ----------
+    n_samples : int
+        Samples to integrate per call, >= 1.
+    """
+    if int(n_samples) < 1:
+        raise OptionError(f"simulate: the sample horizon must be >= 1 sample, got {n_samples}")
+    token = _HORIZON.set(int(n_samples))
+    try:
+        yield
+    finally:
+        _HORIZON.reset(token)
 
 
 class Controller(Protocol):
@@ -181,7 +210,9 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
     vtol = stick_band(plant, q, h) if has_coulomb else np.zeros(n)
 
     t = np.arange(n_samples) / fs
-    for k in range(n_samples):
+    horizon = _HORIZON.get()
+    n_run = n_samples if horizon is None else min(n_samples, horizon)
+    for k in range(n_run):
         uk = u[:, k]
         if controller is not None:
             uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(m)
@@ -219,4 +250,9 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
             raise SimulationError(f"simulate: plant '{plant.name}' diverged at t = {t[k]:.4g} s "
                                   f"(substeps={substeps}; increase substeps or lower the excitation)")
+    if n_run < n_samples:  # sample_horizon: hold the last state (not a simulation)
+        Q[:, n_run:] = Q[:, n_run - 1:n_run]
+        QD[:, n_run:] = QD[:, n_run - 1:n_run]
+        QDD[:, n_run:] = 0.0
+        U[:, n_run:] = u[:, n_run:]
     return Trajectory(t, Q, QD, QDD, U, substeps)

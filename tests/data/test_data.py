@@ -186,17 +186,3 @@ def test_every_embedded_dataset_validates():
         assert p.stat().st_size < 5e6
         rec = validate_file(p)
         assert rec.source == "synthetic" and len(rec) >= 1 and rec.truth
-
-
-def test_embedded_datasets_are_reproducible_from_their_specs():
-    """`flexid datasets build` regenerates the committed files: the shortest experiment of each
-    dataset, simulated again from its spec and seed, equals the stored samples exactly."""
-    from flexid.simulate.datasets import DATASETS, _experiment, dataset_path
-
-    for name, spec in DATASETS.items():
-        stored = read(dataset_path(name))
-        i = min(range(len(spec.experiments)), key=lambda k: stored[spec.experiments[k].name].n_samples)
-        es = spec.experiments[i]
-        again = _experiment(es, spec.plant, spec.seed * 1000 + i)
-        for s in again.signals.values():
-            np.testing.assert_array_equal(stored[es.name][s.name], s.values, err_msg=f"{name}/{es.name}/{s.name}")
