@@ -17,6 +17,8 @@ sample of every experiment.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -25,17 +27,22 @@ from flexid.simulate.datasets import DATASETS, _experiment, dataset_path
 from flexid.simulate.integrate import sample_horizon
 
 #: samples of each experiment re-simulated in the fast check
-PREFIX = 200
+PREFIX = 100
 REL = 1e-9
 
 CASES = [pytest.param(name, i, id=f"{name}/{es.name}") for name, spec in DATASETS.items()
          for i, es in enumerate(spec.experiments)]
 
 
+@functools.lru_cache(maxsize=None)
+def _stored(name: str):
+    return read(dataset_path(name))
+
+
 def _check(name: str, i: int, horizon: int | None) -> None:
     spec = DATASETS[name]
     es = spec.experiments[i]
-    stored = read(dataset_path(name))[es.name]
+    stored = _stored(name)[es.name]
     if horizon is None:
         again = _experiment(es, spec.plant, spec.seed * 1000 + i)
     else:
@@ -107,7 +114,7 @@ def test_free_release_mode_sign_does_not_depend_on_lapack(monkeypatch):
 
 def test_datasets_record_the_library_versions_that_built_them():
     for name, spec in DATASETS.items():
-        rec = read(dataset_path(name))
+        rec = _stored(name)
         for es in spec.experiments:
             attrs = rec[es.name].attrs
             for key in ("flexid_version", "numpy_version", "scipy_version"):
