@@ -133,10 +133,6 @@ class Summary:
         return self.text
 
 
-def _model_to_dict(model: TransferFunction | StateSpace | None) -> dict | None:
-    return None if model is None else model.to_dict()
-
-
 def _model_from_dict(d: Mapping | None) -> TransferFunction | StateSpace | None:
     if d is None:
         return None

@@ -208,11 +208,6 @@ class _Spec:
         return num, den
 
 
-def _view(seg: _Seg, which: str, lag: int) -> np.ndarray:
-    x = seg.y if which == "y" else seg.u
-    return x[seg.k0 - lag: x.size - lag]
-
-
 def _lag_products(seg: _Seg, x1: str, lags1: Sequence[int], x2: str, l2: int) -> np.ndarray:
     """``sum_{k=k0}^{N-1} s1(k - l1) s2(k - l2)`` for every l1 in ``lags1``."""
     s1 = seg.y if x1 == "y" else seg.u

@@ -10,7 +10,6 @@ same measurements: the torques must agree to the last bit of the law (1e-12 N m)
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import h5py

@@ -869,10 +869,6 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
     return sol, cov, b, report
 
 
-def _gram(A: np.ndarray) -> np.ndarray:
-    return A.T @ A
-
-
 def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel | str,
               known: Mapping[str, tuple[float, float]] | None = None, known_covariance: np.ndarray | None = None
               ) -> StageResult:
