@@ -41,7 +41,7 @@ from scipy import stats
 from flexid.data.model import Experiment, Recording
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
-from flexid.lti import Mode, StateSpace, TransferFunction, roots_to_modes
+from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr, roots_to_modes
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.metrics import fit_percent, simulate_response
@@ -449,54 +449,13 @@ def _solve_iv(segs: Sequence[_Seg], spec: _Spec, n_rows: int, *, max_iter: int, 
 
 
 # ----------------------------------------------------------------------------- uncertainty
-def _root_grad(root: complex, coeffs_poly: np.ndarray) -> np.ndarray:
-    """d root / d c_i for the monic-free polynomial sum c_i z^(n-i) (descending), shape (n+1,)."""
-    n = coeffs_poly.size - 1
-    dp = np.polyval(np.polyder(coeffs_poly), root) if n >= 1 else 0.0
-    powers = np.array([root ** (n - i) for i in range(n + 1)], dtype=complex)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return -powers / dp
-
-
-def _modes_with_stderr(poly_desc: np.ndarray, idx: np.ndarray, cov: np.ndarray, dt: float,
-                       fixed_root_tol: float = 1e-9) -> tuple[list[Mode], list[tuple[complex, float]]]:
+def _modes_with_stderr(poly_desc: np.ndarray, idx: np.ndarray, cov: np.ndarray,
+                       dt: float) -> tuple[list[Mode], list[tuple[complex, float]]]:
     """Modes of a polynomial whose coefficients ``poly_desc[k]`` (descending in z) are the
-    parameters ``idx[k]`` (-1 for a constant), with delta-method standard errors.
-
-    Returns modes and (root, root_stderr) of every root (for cancellation checks).
-    """
-    if poly_desc.size <= 1 or not np.any(poly_desc):
-        return [], []
-    lead = np.flatnonzero(poly_desc != 0)[0]
-    poly = poly_desc[lead:]
-    pidx = idx[lead:]
-    roots = np.roots(poly)
-    modes = roots_to_modes(roots, dt)
-    sub = np.where(pidx >= 0, pidx, 0)
-    csub = cov[np.ix_(sub, sub)] * np.outer(pidx >= 0, pidx >= 0)
-    out = []
-    rinfo = []
-    for r in roots:
-        gr = _root_grad(r, poly)
-        v = float(np.real(gr.real @ csub @ gr.real + gr.imag @ csub @ gr.imag)) if np.all(np.isfinite(gr)) else np.nan
-        rinfo.append((complex(r), math.sqrt(v) if v >= 0 else np.nan))
-    for m in modes:
-        r = m.root
-        gr = _root_grad(r, poly)
-        if not np.all(np.isfinite(gr)) or np.all(csub == 0):
-            fs = ds = (0.0 if np.all(csub == 0) else None)
-            out.append(replace(m, freq_hz_stderr=fs, damping_stderr=ds))
-            continue
-        s = np.log(r) / dt
-        gs = gr / (r * dt)  # d s / d c
-        wn = abs(s)
-        gw = np.real(np.conj(s) * gs) / wn
-        gz = -np.real(gs) / wn + s.real * np.real(np.conj(s) * gs) / wn**3
-        gf = gw / (2 * np.pi)
-        vf = float(gf @ csub @ gf)
-        vz = float(gz @ csub @ gz)
-        out.append(replace(m, freq_hz_stderr=math.sqrt(max(vf, 0.0)), damping_stderr=math.sqrt(max(vz, 0.0))))
-    return out, rinfo
+    parameters ``idx[k]`` (-1 for a constant), by :func:`flexid.lti.modes_with_stderr`."""
+    sub = np.where(idx >= 0, idx, 0)
+    cpoly = cov[np.ix_(sub, sub)] * np.outer(idx >= 0, idx >= 0)
+    return modes_with_stderr(poly_desc, cpoly, dt=dt)
 
 
 def _gains(num: np.ndarray, den: np.ndarray, num_idx: np.ndarray, den_idx: np.ndarray, cov: np.ndarray,

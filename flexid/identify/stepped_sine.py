@@ -68,7 +68,7 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import DataFormatError, IdentificationError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
-from flexid.lti.models import roots_to_modes
+from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import total_least_squares
 from flexid.results import Result, Table
 
@@ -941,8 +941,8 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         units = [f"s^{k - na}" for k in free_a] + [f"s^{k - na}" for k in num_pow]
     values = np.concatenate([a_phys[free_a], b_phys])
     # ---- modes with delta-method standard errors (in the fitted, scaled coordinates)
-    poles = _modes(a, range(na + 1), free_a, 0, cov_scaled, domain, dt, scale, lead_index=lead)
-    zeros = _modes(b, list(num_pow), list(range(nb + 1)), na, cov_scaled, domain, dt, scale, lead_index=None)
+    poles = _modes(a, range(na + 1), free_a, 0, cov_scaled, domain, dt, scale)
+    zeros = _modes(b, list(num_pow), list(range(nb + 1)), na, cov_scaled, domain, dt, scale)
     if Fk is not None:  # the known factor joins the model; its poles carry no estimation error
         den_full = np.convolve(Fk, tf.den) if domain == "z" else np.polymul(Fk, tf.den)
         tf = TransferFunction(tf.num, den_full, tf.dt, inname, outname)
@@ -988,65 +988,29 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
 
 
 def _modes(coef_asc: np.ndarray, powers: Sequence[int], free: Sequence[int], offset: int, cov: np.ndarray | None,
-           domain: str, dt: float | None, scale: float, lead_index: int | None) -> list[Mode]:
-    """Roots of a fitted polynomial as Modes, with delta-method standard errors.
+           domain: str, dt: float | None, scale: float) -> list[Mode]:
+    """Roots of a fitted polynomial as Modes, with delta-method standard errors
+    (:func:`flexid.lti.modes_with_stderr`).
 
     ``coef_asc[i]`` multiplies ``x^powers[i]`` (x = z^-1 for "z", s' = s/scale for "s");
     parameter ``offset + free.index(i)`` of ``cov`` is ``coef_asc[i]`` for ``i`` in ``free``.
     """
     c = np.asarray(coef_asc, float)
     pw = np.asarray(list(powers))
-    if domain == "z":
-        # polynomial in z: sum c_i z^(pmax - p_i)
-        pmax = int(pw.max())
-        deg_of = pmax - pw
-    else:
-        deg_of = pw
+    # polynomial in z (descending: sum c_i z^(pmax - p_i)) or in s' (degree p_i)
+    deg_of = int(pw.max()) - pw if domain == "z" else pw
     deg = int(deg_of.max())
     poly = np.zeros(deg + 1)
     for ci, dg in zip(c, deg_of):
         poly[deg - dg] += ci
-    nz = np.nonzero(np.abs(poly) > 0)[0]
-    if nz.size == 0:
-        return []
-    poly_t = poly[nz[0]:]
-    if poly_t.size < 2:
-        return []
-    roots = np.roots(poly_t)
-    dpoly = np.polyder(poly_t)
-    out: list[Mode] = []
-    for r in roots:
-        if r.imag < -1e-12 * max(1.0, abs(r)):
-            continue
-        if domain == "z" and abs(r) < 1e-9:
-            continue
-        dP = np.polyval(dpoly, r)
-        # dr/dc_i = -r^(deg_i) / P'(r)
-        g = np.zeros(0 if cov is None else cov.shape[0], complex)
-        if cov is not None and dP != 0:
-            for i, ci in enumerate(free):
-                g[offset + i] = -(r ** deg_of[ci]) / dP
-        if domain == "z":
-            s = np.log(complex(r)) / dt
-            ds = g / (r * dt)
-        else:
-            s = complex(r) * scale
-            ds = g * scale
-        wn = abs(s)
-        if wn == 0 or not np.isfinite(wn):
-            out.append(Mode(0.0, 1.0, complex(r) * (scale if domain == "s" else 1.0), None, None))
-            continue
-        zeta = -s.real / wn
-        fse = dse = None
-        if cov is not None and dP != 0:
-            gw = (s.real * ds.real + s.imag * ds.imag) / wn
-            gz = (-s.imag ** 2 * ds.real + s.real * s.imag * ds.imag) / wn ** 3
-            fse = float(math.sqrt(max(gw @ cov @ gw, 0.0)) / (2 * np.pi))
-            dse = float(math.sqrt(max(gz @ cov @ gz, 0.0)))
-        root = complex(r) if domain == "z" else complex(r) * scale
-        out.append(Mode(float(wn / (2 * np.pi)), float(zeta), root, fse, dse))
-    out.sort(key=lambda m_: m_.freq_hz)
-    return out
+    cpoly = None
+    if cov is not None:
+        J = np.zeros((deg + 1, cov.shape[0]))      # d poly / d parameters
+        for i, ci in enumerate(free):
+            J[deg - deg_of[ci], offset + i] = 1.0
+        cpoly = J @ cov @ J.T
+    modes, _ = modes_with_stderr(poly, cpoly, dt=dt if domain == "z" else None, scale=scale)
+    return modes
 
 
 # ====================================================================== convenience

@@ -12,14 +12,15 @@ Conventions (see docs/methods.md):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Literal, Sequence
 
 import numpy as np
 
 from flexid.errors import OptionError
 
-__all__ = ["Mode", "TransferFunction", "StateSpace", "roots_to_modes"]
+__all__ = ["Mode", "TransferFunction", "StateSpace", "roots_to_modes", "modes_with_stderr"]
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,82 @@ def roots_to_modes(roots: Sequence[complex], dt: float | None = None, *, tol: fl
         modes.append(Mode(freq_hz=float(wn / (2 * np.pi)), damping=float(zeta), root=complex(r)))
     modes.sort(key=lambda m: m.freq_hz)
     return modes
+
+
+def modes_with_stderr(poly: Sequence[float], cov: np.ndarray | None = None, *, dt: float | None = None,
+                      scale: float = 1.0) -> tuple[list[Mode], list[tuple[complex, float]]]:
+    """Modes of the roots of a fitted polynomial, with delta-method standard errors.
+
+    The one root-to-mode uncertainty of flexid (ARX poles and zeros, the stepped-sine
+    fit's). A root ``r`` of ``P(x) = sum_k c_k x^(n-k)`` moves by ``dr/dc_k = -r^(n-k) /
+    P'(r)``; ``s = log(r)/dt`` (z-plane) or ``s = r * scale`` (s-plane), ``omega_n = |s|``
+    and ``zeta = -Re(s)/|s|``; their variances are ``g^T cov g`` with the chain-rule
+    gradients ``g``.
+
+    Parameters
+    ----------
+    poly : sequence of float, shape (n+1,)
+        Coefficients in descending powers of ``x`` (``x = z`` with ``dt``, else ``x = s /
+        scale``); leading zeros are dropped.
+    cov : ndarray, shape (n+1, n+1), optional
+        Covariance of the coefficients (zero rows for known ones). None: no errors.
+    dt : float, optional
+        Sample time [s] for z-plane polynomials; None for s-plane.
+    scale : float
+        Frequency scale [rad/s] of an s-plane polynomial in ``s / scale``.
+
+    Returns
+    -------
+    modes : list of Mode
+        As :func:`roots_to_modes`, with ``freq_hz_stderr`` [Hz] and ``damping_stderr``
+        (0 when ``cov`` is all zero, None where the gradient does not exist).
+    roots : list of (complex, float)
+        Every root (in the polynomial's variable ``x``) and its standard error, for
+        pole-zero cancellation checks.
+    """
+    c = np.asarray(poly, dtype=float).ravel()
+    nz = np.flatnonzero(c)
+    if nz.size == 0 or c.size - nz[0] < 2:
+        return [], []
+    c = c[nz[0]:]
+    C = None if cov is None else np.asarray(cov, float)[nz[0]:, nz[0]:]
+    n = c.size - 1
+    dpoly = np.polyder(c)
+
+    def grad(r: complex) -> np.ndarray | None:
+        dp = np.polyval(dpoly, r)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            g = -np.array([r ** (n - k) for k in range(n + 1)], dtype=complex) / dp
+        return g if np.all(np.isfinite(g)) else None
+
+    roots = np.roots(c)
+    rinfo: list[tuple[complex, float]] = []
+    for r in roots:
+        g = grad(r) if C is not None else None
+        v = float(np.real(g.real @ C @ g.real + g.imag @ C @ g.imag)) if g is not None else float("nan")
+        rinfo.append((complex(r), math.sqrt(v) if v >= 0 else float("nan")))
+    modes = roots_to_modes(roots if dt is not None else roots * scale, dt)
+    if C is None:
+        return modes, rinfo
+    if not np.any(C):
+        return [replace(m, freq_hz_stderr=0.0, damping_stderr=0.0) for m in modes], rinfo
+    out: list[Mode] = []
+    for m in modes:
+        x = m.root if dt is not None else m.root / scale
+        g = grad(x)
+        if dt is not None:
+            s, ds = (np.log(x) / dt, g / (x * dt)) if g is not None else (0j, None)
+        else:
+            s, ds = x * scale, (g * scale if g is not None else None)
+        wn = abs(s)
+        if ds is None or wn == 0 or not np.isfinite(wn):
+            out.append(replace(m, freq_hz_stderr=None, damping_stderr=None))
+            continue
+        gw = np.real(np.conj(s) * ds) / wn
+        gz = (-s.imag ** 2 * ds.real + s.real * s.imag * ds.imag) / wn ** 3
+        out.append(replace(m, freq_hz_stderr=math.sqrt(max(float(gw @ C @ gw), 0.0)) / (2 * np.pi),
+                           damping_stderr=math.sqrt(max(float(gz @ C @ gz), 0.0))))
+    return out, rinfo
 
 
 @dataclass(frozen=True)
