@@ -36,15 +36,14 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 from scipy import signal as ss
-from scipy import stats
 
 from flexid.data.model import Experiment, Recording
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
-from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr, roots_to_modes
+from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
-from flexid.signals.metrics import fit_percent, simulate_response
+from flexid.signals.metrics import fit_percent, residual_tests, simulate_response
 
 __all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
 
@@ -506,34 +505,6 @@ def _gains(num: np.ndarray, den: np.ndarray, num_idx: np.ndarray, den_idx: np.nd
 # ----------------------------------------------------------------------------- diagnostics
 
 
-def _xcorr_stats(res: Sequence[np.ndarray], inp: Sequence[np.ndarray], max_lag: int) -> dict[str, Any]:
-    """Residual autocorrelation (Ljung-Box) and residual-input cross-correlation, pooled."""
-    n = sum(r.size for r in res)
-    r0 = sum(float(r @ r) for r in res)
-    u0 = sum(float(v @ v) for v in inp)
-    ac = np.zeros(max_lag + 1)
-    xc = np.zeros(2 * max_lag + 1)  # lags -M..M: sum e(k) u(k - tau)
-    for r, v in zip(res, inp):
-        m = r.size
-        for t in range(max_lag + 1):
-            if t < m:
-                ac[t] += float(r[t:] @ r[: m - t])
-        for j, t in enumerate(range(-max_lag, max_lag + 1)):
-            if abs(t) < m:
-                xc[j] += float(r[t:] @ v[: m - t]) if t >= 0 else float(r[: m + t] @ v[-t:])
-    rho = ac[1:] / r0 if r0 > 0 else np.zeros(max_lag)
-    rxu = xc / math.sqrt(r0 * u0) if r0 > 0 and u0 > 0 else np.zeros_like(xc)
-    lags = np.arange(1, max_lag + 1)
-    q = n * (n + 2) * float(np.sum(rho**2 / (n - lags)))
-    p_lb = float(stats.chi2.sf(q, max_lag))
-    bound = 1.96 / math.sqrt(n)
-    pos = rxu[max_lag:]
-    s_xu = n * float(np.sum(pos**2))
-    p_xu = float(stats.chi2.sf(s_xu, pos.size))
-    return {"rho": rho, "rxu": rxu, "ljung_box_q": q, "ljung_box_p": p_lb, "bound": bound,
-            "xcorr_p": p_xu, "n": n}
-
-
 def detect_saturation(x: np.ndarray, *, min_run: int = 3, ratio: float = 3.0) -> str | None:
     """Describe a flat top (clipping / saturation) at an extreme of ``x``, or None.
 
@@ -920,26 +891,18 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     tables["fit"] = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
 
     m = int(min(max_lag, max(1, min(r.size for r in res_list) // 4)))
-    xs = _xcorr_stats(res_list, u_list, m)
-    diag["residual_whiteness_p"] = xs["ljung_box_p"]
-    diag["residual_ljung_box_q"] = xs["ljung_box_q"]
-    diag["residual_corr_bound"] = xs["bound"]
-    diag["residual_autocorr_max"] = float(np.max(np.abs(xs["rho"])))
-    diag["residual_autocorr_outside"] = int(np.sum(np.abs(xs["rho"]) > xs["bound"]))
-    diag["residual_input_xcorr_max"] = float(np.max(np.abs(xs["rxu"])))
-    diag["residual_input_xcorr_outside"] = int(np.sum(np.abs(xs["rxu"]) > xs["bound"]))
-    diag["residual_input_xcorr_p"] = xs["xcorr_p"]
-    diag["residual_max_lag"] = m
+    xs = residual_tests(res_list, u_list, m)   # flexid.signals.metrics: one test, one level (99 %)
+    diag.update(xs.diagnostics())
     diag["residual_kind"] = "output error (SRIV)" if solver == "iv" else "equation error (one-step prediction)"
-    arrays["residual_autocorr"] = np.concatenate([[1.0], xs["rho"]])
-    arrays["residual_input_xcorr"] = xs["rxu"]
+    arrays["residual_autocorr"] = np.concatenate([[1.0], xs.autocorr])
+    arrays["residual_input_xcorr"] = xs.input_xcorr
     exact = fit["rms_residual"] <= 1e-9 * max(float(np.sqrt(np.mean(yc**2))), 1e-300)
-    if solver in ("qr", "tls") and not exact and xs["ljung_box_p"] < 0.01 and spec.free.size and \
+    if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
-                    f"{xs['ljung_box_p']:.2g}), so the estimates are likely biased; try --solver iv")
-    if not exact and xs["xcorr_p"] < 0.01:
-        warn.append(f"residuals correlate with the input (p = {xs['xcorr_p']:.2g}): unmodelled dynamics; "
+                    f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; try --solver iv")
+    if not exact and not xs.independent:
+        warn.append(f"residuals correlate with the input (p = {xs.input_xcorr_p:.2g}): unmodelled dynamics; "
                     f"check na, nb and nk")
     if not stable:
         warn.append("the identified model is unstable (a pole outside the unit circle); simulation fits diverge")

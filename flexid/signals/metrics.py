@@ -18,14 +18,26 @@ fit is 81 %.
 The fit is the normalised root-mean-square error fit of MATLAB's ``compare``:
 ``100 (1 - ||y - y_sim|| / ||y - mean(y)||)`` [%]; 100 is perfect, 0 is no better than
 the mean, negative is worse.
+
+The residual tests (:func:`residual_tests`) are those of MATLAB's ``resid``, at one
+level for every caller (default 99 %, MATLAB's): the sample autocorrelation of the
+(demeaned) residuals at lags 1..M with the Ljung-Box portmanteau statistic (whiteness),
+and their cross-correlation with the (demeaned) input at lags -M..M with the sum of
+squares of the lags >= 0 (independence); each correlation has the band
+``z_((1+level)/2) / sqrt(N)``. Records made of several segments are pooled: products
+are summed within segments only, never across a joint.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["fit_percent", "simulate_response"]
+__all__ = ["fit_percent", "simulate_response", "ResidualTests", "residual_tests"]
 
 
 def fit_percent(y: np.ndarray, y_model: np.ndarray) -> float:
@@ -85,3 +97,122 @@ def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.nda
         return ys
     c, *_ = np.linalg.lstsq(basis, y - ys, rcond=None)
     return ys + basis @ c
+
+
+@dataclass(frozen=True)
+class ResidualTests:
+    """Whiteness and independence of residuals (:func:`residual_tests`).
+
+    Attributes
+    ----------
+    autocorr : ndarray, shape (M,)
+        Residual autocorrelation at lags 1..M [1].
+    input_xcorr : ndarray, shape (2M+1,)
+        Residual-input cross-correlation at lags -M..M, ``sum e(k) u(k - tau)`` [1].
+    bound : float
+        Band of each correlation at ``level`` [1].
+    level : float
+        Confidence level of the band and of the two tests.
+    ljung_box_q, ljung_box_p : float
+        Portmanteau statistic of the autocorrelation and its p-value (chi^2, M dof).
+    input_xcorr_p : float
+        p-value of ``N sum_{tau>=0} r_eu(tau)^2`` (chi^2, M+1 dof).
+    n : int
+        Residual samples.
+    """
+
+    autocorr: np.ndarray
+    input_xcorr: np.ndarray
+    bound: float
+    level: float
+    ljung_box_q: float
+    ljung_box_p: float
+    input_xcorr_p: float
+    n: int
+
+    @property
+    def max_lag(self) -> int:
+        return int(self.autocorr.size)
+
+    @property
+    def autocorr_outside(self) -> int:
+        """Lags whose autocorrelation leaves the band."""
+        return int(np.sum(np.abs(self.autocorr) > self.bound))
+
+    @property
+    def input_xcorr_outside(self) -> int:
+        """Lags whose cross-correlation leaves the band."""
+        return int(np.sum(np.abs(self.input_xcorr) > self.bound))
+
+    @property
+    def white(self) -> bool:
+        """The Ljung-Box test does not reject whiteness at ``level``."""
+        return bool(self.ljung_box_p >= 1.0 - self.level)
+
+    @property
+    def independent(self) -> bool:
+        """The cross-correlation test does not reject independence from the input at ``level``."""
+        return bool(self.input_xcorr_p >= 1.0 - self.level)
+
+    def diagnostics(self) -> dict[str, float | int | bool]:
+        """The diagnostics every pipeline reports under these names (``fit_arx``, ``validate_model``)."""
+        return {"residual_whiteness_p": self.ljung_box_p, "residual_ljung_box_q": self.ljung_box_q,
+                "residual_corr_bound": self.bound, "residual_test_level": self.level,
+                "residual_autocorr_max": float(np.max(np.abs(self.autocorr))) if self.autocorr.size else 0.0,
+                "residual_autocorr_outside": self.autocorr_outside,
+                "residual_input_xcorr_max": float(np.max(np.abs(self.input_xcorr))),
+                "residual_input_xcorr_outside": self.input_xcorr_outside,
+                "residual_input_xcorr_p": self.input_xcorr_p, "residual_max_lag": self.max_lag,
+                "residuals_white": self.white, "residuals_independent": self.independent}
+
+
+def residual_tests(residuals: Sequence[np.ndarray], inputs: Sequence[np.ndarray], max_lag: int, *,
+                   level: float = 0.99) -> ResidualTests:
+    """Whiteness and input independence of residuals, pooled over segments.
+
+    Parameters
+    ----------
+    residuals, inputs : sequence of ndarray
+        One residual and one input array per segment, equal lengths within a segment.
+    max_lag : int
+        Largest lag M [samples], >= 1.
+    level : float
+        Confidence level in (0, 1); default 0.99 (MATLAB ``resid``).
+
+    Returns
+    -------
+    ResidualTests
+    """
+    from scipy import stats
+
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"residual_tests: level must be in (0, 1), got {level}")
+    if int(max_lag) < 1:
+        raise ValueError(f"residual_tests: max_lag must be >= 1, got {max_lag}")
+    M = int(max_lag)
+    res = [np.asarray(r, float) for r in residuals]
+    inp = [np.asarray(v, float) for v in inputs]
+    n = sum(r.size for r in res)
+    rbar = sum(float(r.sum()) for r in res) / max(n, 1)
+    ubar = sum(float(v.sum()) for v in inp) / max(sum(v.size for v in inp), 1)
+    res = [r - rbar for r in res]
+    inp = [v - ubar for v in inp]
+    r0 = sum(float(r @ r) for r in res)
+    u0 = sum(float(v @ v) for v in inp)
+    ac = np.zeros(M + 1)
+    xc = np.zeros(2 * M + 1)
+    for r, v in zip(res, inp):
+        m = r.size
+        for t in range(min(M + 1, m)):
+            ac[t] += float(r[t:] @ r[: m - t])
+        for j, t in enumerate(range(-M, M + 1)):
+            if abs(t) < m:
+                xc[j] += float(r[t:] @ v[: m - t]) if t >= 0 else float(r[: m + t] @ v[-t:])
+    rho = ac[1:] / r0 if r0 > 0 else np.zeros(M)
+    rxu = xc / math.sqrt(r0 * u0) if r0 > 0 and u0 > 0 else np.zeros_like(xc)
+    lags = np.arange(1, M + 1)
+    q = n * (n + 2) * float(np.sum(rho**2 / np.maximum(n - lags, 1)))
+    pos = rxu[M:]
+    return ResidualTests(autocorr=rho, input_xcorr=rxu, bound=float(stats.norm.ppf(0.5 + level / 2) / math.sqrt(max(n, 1))),
+                         level=float(level), ljung_box_q=q, ljung_box_p=float(stats.chi2.sf(q, M)),
+                         input_xcorr_p=float(stats.chi2.sf(n * float(np.sum(pos**2)), pos.size)), n=n)

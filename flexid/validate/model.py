@@ -7,7 +7,7 @@ with the recorded output and tests the residuals: the simulation fit
 the record (:mod:`flexid.signals.metrics`, the one convention of every caller), the
 one-step-ahead fit, and the
 whiteness (autocorrelation) and independence (cross-correlation with the input) of the
-one-step residuals at the 99 % level over ``max_lag`` lags.
+one-step residuals at the 99 % level over ``max_lag`` lags (the tests of ``fit_arx``).
 """
 
 from __future__ import annotations
@@ -18,24 +18,13 @@ from scipy import signal as ss
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import TransferFunction
 from flexid.results import Result, input_ref
-from flexid.signals.metrics import fit_percent, simulate_response
+from flexid.signals.metrics import fit_percent, residual_tests, simulate_response
 
 __all__ = ["validate_model"]
 
 
-def _corr_test(a: np.ndarray, b: np.ndarray, max_lag: int, skip0: bool) -> tuple[float, int]:
-    a = a - a.mean()
-    b = b - b.mean()
-    n = a.size
-    den = np.sqrt((a @ a) * (b @ b)) or 1.0
-    lags = range(1 if skip0 else 0, max_lag + 1)
-    r = np.array([(a[k:] @ b[: n - k]) / den for k in lags])
-    bound = 2.576 / np.sqrt(n)
-    return float(np.max(np.abs(r))), int(np.sum(np.abs(r) > bound))
-
-
 def validate_model(model: Result | TransferFunction, experiment, *, input: str | None = None,
-                   output: str | None = None, max_lag: int = 25, recording=None) -> Result:
+                   output: str | None = None, max_lag: int = 25, level: float = 0.99, recording=None) -> Result:
     """Simulate ``model`` with the recorded input of ``experiment`` and compare with the output.
 
     Parameters
@@ -45,13 +34,17 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     experiment : Experiment
     input, output : str, optional
         Signal names; default the model's ``input``/``output`` names.
+    max_lag : int
+        Largest lag of the residual tests [samples].
+    level : float
+        Confidence level of the residual tests (:func:`flexid.signals.metrics.residual_tests`).
 
     Returns
     -------
     Result
         ``method = "validate.model"``; ``fit``: ``simulation_fit_pct``, ``one_step_fit_pct``,
-        ``residual_rms``; ``diagnostics``: residual auto/cross-correlation maxima and the
-        number of lags outside the 99 % band; ``arrays``: ``y``, ``y_sim``, ``residual``.
+        ``residual_rms``; ``diagnostics``: :meth:`ResidualTests.diagnostics` (the names
+        ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at ``level``); ``arrays``: ``y``, ``y_sim``, ``residual``.
     """
     tf = model.model if isinstance(model, Result) else model
     if not isinstance(tf, TransferFunction) or tf.dt is None:
@@ -77,17 +70,14 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     res = y - pred
     k0 = max(len(num), len(den))
     r = res[k0:]
-    ra, na = _corr_test(r, r, max_lag, True)
-    rc, nc = _corr_test(r, u[k0:], max_lag, False)
     fit = {"simulation_fit_pct": fit_percent(y, y_sim), "one_step_fit_pct": fit_percent(y[k0:], pred[k0:]),
            "residual_rms": float(np.sqrt(np.mean(r * r)))}
-    diag = {"residual_autocorr_max": ra, "residual_autocorr_lags_outside_99pct": na,
-            "residual_input_xcorr_max": rc, "residual_input_xcorr_lags_outside_99pct": nc,
-            "residuals_white": na <= max(1, int(0.01 * max_lag) + 1), "residuals_independent": nc <= 1}
+    # the residual tests of fit_arx, under the same names and at the same level
+    diag = residual_tests([r], [u[k0:]], max_lag, level=level).diagnostics()
     inputs = list(model.inputs) if isinstance(model, Result) else []
     if recording is not None:
         inputs.append(input_ref(recording, experiment.name))
-    return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag,
+    return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
                                                       "experiment": experiment.name},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag,
                   arrays={"y": y, "y_sim": y_sim, "residual": res}, name="validate_model")

@@ -61,3 +61,45 @@ def test_validate_model_uses_the_estimated_initial_state():
 def test_simulate_response_refuses_an_unknown_initial_condition():
     with pytest.raises(ValueError, match="initial must be 'estimate' or 'zero', got 'first'"):
         simulate_response(NUM, DEN, np.zeros(10), np.zeros(10), initial="first")
+
+
+# ----------------------------------------------------------------------------- residual tests
+from flexid.signals.metrics import residual_tests  # noqa: E402
+
+
+def test_residual_tests_band_is_the_stated_level():
+    rng = np.random.default_rng(0)
+    t = residual_tests([rng.standard_normal(2500)], [rng.standard_normal(2500)], 20)
+    assert t.bound == pytest.approx(2.5758293 / 50.0, rel=1e-6) and t.level == 0.99
+    assert residual_tests([rng.standard_normal(2500)], [rng.standard_normal(2500)], 20, level=0.95).bound == \
+        pytest.approx(1.959964 / 50.0, rel=1e-6)
+
+
+def test_white_residuals_are_rejected_about_one_time_in_a_hundred():
+    """Seeded Monte Carlo: 400 white records, independent of their input; at 99 % the tests
+    reject about 4 of them each (binomial: 0-12 holds with probability > 0.999)."""
+    rng = np.random.default_rng(7)
+    rej_w = rej_i = 0
+    for _ in range(400):
+        t = residual_tests([rng.standard_normal(600) + 3.0], [rng.standard_normal(600)], 15)  # offset: demeaned
+        rej_w += not t.white
+        rej_i += not t.independent
+    assert rej_w <= 12 and rej_i <= 12
+
+
+def test_coloured_or_input_dependent_residuals_are_rejected():
+    rng = np.random.default_rng(8)
+    u = rng.standard_normal(3000)
+    e = lfilter([1.0], [1.0, -0.3], rng.standard_normal(3000))          # AR(1) residual
+    t = residual_tests([e], [u], 20)
+    assert not t.white and t.autocorr_outside >= 1 and t.independent
+    t2 = residual_tests([rng.standard_normal(3000) + 0.3 * np.roll(u, 2)], [u], 20)  # input leaks in at lag 2
+    assert t2.white and not t2.independent
+    assert t2.input_xcorr[20 + 2] == pytest.approx(0.3 / np.sqrt(1.09), abs=0.05)
+
+
+def test_residual_tests_refuse_bad_options():
+    with pytest.raises(ValueError, match="level must be in \\(0, 1\\), got 99"):
+        residual_tests([np.zeros(10)], [np.zeros(10)], 3, level=99)
+    with pytest.raises(ValueError, match="max_lag must be >= 1, got 0"):
+        residual_tests([np.zeros(10)], [np.zeros(10)], 0)
