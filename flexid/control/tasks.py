@@ -163,16 +163,9 @@ class LinkReference:
 
 
 def _ik(task: Task, l1: float, l2: float, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    r = np.hypot(x, y)
-    lo, hi = abs(l1 - l2), l1 + l2
-    bad = (r > hi * (1 + 1e-12)) | (r < lo * (1 - 1e-12))
-    if np.any(bad):
-        i = int(np.argmax(bad))
-        raise OptionError(f"task '{task.name}': tip point ({x[i]:.4f}, {y[i]:.4f}) m at distance {r[i]:.4f} m "
-                          f"is outside the workspace [{lo:.3f}, {hi:.3f}] m of the arm (l1 = {l1} m, l2 = {l2} m)")
-    c2 = np.clip((r * r - l1 * l1 - l2 * l2) / (2 * l1 * l2), -1.0, 1.0)
-    t2 = task.elbow * np.arccos(c2)
-    t1 = np.arctan2(y, x) - np.arctan2(l2 * np.sin(t2), l1 + l2 * np.cos(t2))
+    from flexid.plants.kinematics import planar_inverse_kinematics
+
+    t1, t2 = planar_inverse_kinematics(x, y, l1, l2, elbow=task.elbow, who=f"task '{task.name}'")
     t1 = np.unwrap(t1)
     return t1, t2
 

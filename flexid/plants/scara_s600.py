@@ -350,22 +350,10 @@ class ScaraS600(Plant):
         OptionError
             A point outside the annulus |L1 - L2| <= r <= L1 + L2, or a bad ``elbow``.
         """
+        from flexid.plants.kinematics import planar_inverse_kinematics
+
         p = self.params
-        if elbow not in (1, -1):
-            raise OptionError(f"scara-s600: elbow must be 1 or -1 (sign of q2), got {elbow!r}")
-        x = np.asarray(x, float)
-        y = np.asarray(y, float)
-        r2 = x**2 + y**2
-        c2 = (r2 - p.L1**2 - p.L2**2) / (2.0 * p.L1 * p.L2)
-        tol = 1e-12
-        if np.any(c2 > 1.0 + tol) or np.any(c2 < -1.0 - tol):
-            r = np.sqrt(r2)
-            raise OptionError(f"scara-s600: point(s) out of reach: distance {np.atleast_1d(r).tolist()} m "
-                              f"outside [{abs(p.L1 - p.L2):.6f}, {p.L1 + p.L2:.6f}] m")
-        c2 = np.clip(c2, -1.0, 1.0)
-        s2 = np.sqrt(1.0 - c2**2) * float(elbow)
-        q2 = np.arctan2(s2, c2)
-        q1 = np.arctan2(y, x) - np.arctan2(p.L2 * s2, p.L1 + p.L2 * c2)
+        q1, q2 = planar_inverse_kinematics(x, y, p.L1, p.L2, elbow=elbow, who="scara-s600: inverse kinematics")
         q1 = np.angle(np.exp(1j * q1))  # wrap to (-pi, pi]
         return (q1[()], q2[()])
 

@@ -285,21 +285,11 @@ class TwoLinkFlexibleJoint(Plant):
             If ``elbow`` is not +-1 or a point is outside the annulus
             ``|l1 - l2| <= r <= l1 + l2``.
         """
-        if elbow not in (1, -1):
-            raise OptionError(f"inverse_kinematics: elbow must be 1 or -1, got {elbow!r}")
+        from flexid.plants.kinematics import planar_inverse_kinematics
+
         p = self.params
-        x = np.asarray(x, float)
-        y = np.asarray(y, float)
-        r2 = x * x + y * y
-        c2 = (r2 - p.l1**2 - p.l2**2) / (2 * p.l1 * p.l2)
-        tol = 1e-12
-        if np.any(c2 > 1 + tol) or np.any(c2 < -1 - tol):
-            r = np.sqrt(r2)
-            raise OptionError(f"inverse_kinematics: tip distance {np.round(r, 6).tolist()} m out of reach "
-                              f"(must be in [{abs(p.l1 - p.l2):.3f}, {p.l1 + p.l2:.3f}] m)")
-        c2 = np.clip(c2, -1.0, 1.0)
-        t2 = elbow * np.arccos(c2)
-        t1 = np.arctan2(y, x) - np.arctan2(p.l2 * np.sin(t2), p.l1 + p.l2 * np.cos(t2))
+        t1, t2 = planar_inverse_kinematics(x, y, p.l1, p.l2, elbow=elbow,
+                                           who="two-link-flexible-joint: inverse kinematics")
         t1 = (t1 + np.pi) % (2 * np.pi) - np.pi
         return t1, t2
 
