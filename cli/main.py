@@ -4,6 +4,11 @@ Each command module defines ``register(app: typer.Typer) -> None``. Commands are
 parse the options, call ONE library function, write the output. Errors from the
 library (:class:`flexid.errors.FlexidError`) become a one-line message on stderr and
 exit code 2; ``--debug`` shows the traceback instead.
+
+Two rules hold on every command, set here once for the whole tree (:func:`_harden`):
+help text is plain (no rich markup, so ``[samples]`` and ``[[stage]]`` show as written),
+and an option that takes one value given twice is a usage error instead of "the last one
+wins".
 """
 
 from __future__ import annotations
@@ -11,16 +16,43 @@ from __future__ import annotations
 import importlib
 import pkgutil
 import sys
+from collections import Counter
+from typing import Any, Optional
 
 import typer
+from typer.core import TyperCommand
 
 from cli import common
+
+
+class StrictCommand(TyperCommand):
+    """A command that refuses a non-repeatable option given more than once."""
+
+    def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
+        if not ctx.resilient_parsing:  # not during shell completion
+            _, _, order = self.make_parser(ctx).parse_args(args=list(args))
+            seen = Counter(id(p) for p in order)
+            for p in self.get_params(ctx):
+                if p.param_type_name == "option" and not p.multiple and seen[id(p)] > 1:
+                    names = "/".join(p.opts + p.secondary_opts)
+                    ctx.fail(f"option {names} given {seen[id(p)]} times; it takes one value")
+        return super().parse_args(ctx, args)
+
+
+def _show_version(value: bool) -> None:
+    if value:
+        from flexid import __version__
+
+        typer.echo(__version__)
+        raise typer.Exit(0)
+
 
 app = typer.Typer(
     name="flexid",
     help="Identify models of flexible robots from experiments, design controllers, validate them.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
+    rich_markup_mode=None,
     pretty_exceptions_enable=False,
 )
 
@@ -28,15 +60,22 @@ app = typer.Typer(
 @app.callback()
 def _root(
     debug: bool = typer.Option(False, "--debug", help="Show full tracebacks on errors."),
-    version: bool = typer.Option(False, "--version", help="Print the flexid version and exit.", is_eager=True),
+    version: Optional[bool] = typer.Option(None, "--version", help="Print the flexid version and exit.",
+                                           is_eager=True, callback=_show_version),
 ) -> None:
     """flexid: identification and control of flexible robots."""
     common.STATE.debug = debug
-    if version:
-        from flexid import __version__
 
-        typer.echo(__version__)
-        raise typer.Exit(0)
+
+def _harden(t: typer.Typer) -> None:
+    """Plain help and :class:`StrictCommand` on every command of ``t`` and its groups."""
+    t.rich_markup_mode = None
+    for info in t.registered_commands:
+        if info.cls in (None, TyperCommand):
+            info.cls = StrictCommand
+    for g in t.registered_groups:
+        if g.typer_instance is not None:
+            _harden(g.typer_instance)
 
 
 def _load_commands() -> None:
@@ -47,6 +86,7 @@ def _load_commands() -> None:
             continue
         module = importlib.import_module(f"cli.commands.{mod.name}")
         module.register(app)
+    _harden(app)
 
 
 _load_commands()
@@ -56,10 +96,7 @@ def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:]:
         common.STATE.debug = True
-    try:
-        app(standalone_mode=True)
-    except SystemExit:
-        raise
+    app(prog_name="flexid")
 
 
 if __name__ == "__main__":  # pragma: no cover
