@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from flexid.batch.job import Job, Step
 from flexid.batch.runner import BatchSummary, run_job
@@ -147,7 +147,19 @@ def _headline(path: str | None) -> str:
     return ""
 
 
-def run_demo(out: str | Path | None = None, *, workers: int = 0, force: bool = True) -> DemoSummary:
+def _step_progress(dataset: str, progress: Callable[[str], None]) -> Callable[[Any], None]:
+    """A batch progress callback that reports each finished step of ``dataset`` as one line."""
+
+    def update(p: Any) -> None:
+        finished = p.done + p.failed + p.cached
+        if p.last is not None:
+            progress(f"{dataset}: {finished}/{p.total} {p.last}")
+
+    return update
+
+
+def run_demo(out: str | Path | None = None, *, workers: int = 0, force: bool = True,
+             progress: Callable[[str], None] | None = None) -> DemoSummary:
     """Run the demo chain and write the report; returns a :class:`DemoSummary`.
 
     Parameters
@@ -158,6 +170,9 @@ def run_demo(out: str | Path | None = None, *, workers: int = 0, force: bool = T
         0 runs in this process (fastest for the small embedded data).
     force : bool
         Recompute every step (default) rather than reuse current result files.
+    progress : callable, optional
+        Called with a one-line message (``"one_link_beam: 3/7 arx"``) as each step ends and
+        before the report is written; the demo takes tens of seconds.
     """
     from flexid.report import write_report
     from flexid.results import load_result
@@ -184,9 +199,12 @@ def run_demo(out: str | Path | None = None, *, workers: int = 0, force: bool = T
             continue
         job = Job(name=f"demo_{ds}", path=None, inputs=(f"dataset:{ds}",), output=out / ds, steps=tuple(job_steps),
                   root=out)
-        batches.append(run_job(job, workers=workers, force=force, report=False))
+        batches.append(run_job(job, workers=workers, force=force, report=False,
+                               progress=_step_progress(ds, progress) if progress is not None else None))
     records = [(b.job.removeprefix("demo_"), r) for b in batches for r in b.records]
     results = [load_result(r.result_file) for _, r in records if r.status in ("ok", "cached") and r.result_file]
+    if progress is not None:
+        progress(f"report: {len(results)} results")
     report = write_report(results, out / "report.html", title="flexid demo: identification, design, validation",
                           description="The whole flexid chain on the embedded (simulated) datasets: ARX and stepped "
                                       "sine on the one-link flexible beam; friction, regression and springs on the "
