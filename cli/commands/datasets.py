@@ -34,11 +34,17 @@ def register(app: typer.Typer) -> None:
     @ds.command("build")
     def build_cmd(
         names: Optional[List[str]] = typer.Argument(None, help="Datasets to build (default: all)."),
-        folder: Optional[Path] = typer.Option(None, "--dir", help="Output folder (default: datasets/)."),
+        folder: Optional[Path] = typer.Option(None, "-o", "--out", help="Output folder (default: datasets/)."),
+        json_out: bool = typer.Option(False, "--json", help="Print the files written as JSON."),
     ) -> None:
-        """Regenerate the embedded datasets by simulation with fixed seeds."""
+        """Regenerate the embedded datasets by simulation with fixed seeds (progress on stderr)."""
         with common.run():
             from flexid.simulate.datasets import build_all
 
-            for p in build_all(folder=folder, names=names or None, progress=lambda m: typer.echo(f"  simulating {m}", err=True)):
+            paths = build_all(folder=folder, names=names or None,
+                              progress=lambda m: typer.echo(f"  simulating {m}", err=True))
+            if json_out:
+                common.print_json({"written": [{"path": str(p), "size_bytes": p.stat().st_size} for p in paths]})
+                return
+            for p in paths:
                 typer.echo(f"written: {p} ({p.stat().st_size / 1e6:.2f} MB)")
