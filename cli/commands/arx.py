@@ -28,7 +28,7 @@ def register(app: typer.Typer) -> None:
         solver: str = typer.Option("qr", "--solver", help="qr | tls | iv (use iv under output noise)."),
         validate_on: Optional[List[str]] = typer.Option(None, "--validate-on", help="Validation experiment(s)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
-        out: Optional[Path] = typer.Option(None, "-o", "--out-file", help="Write the model/result file (.h5)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model/result file (.h5)."),
     ) -> None:
         """Fit y(k) + a1 y(k-1) + ... = b0 u(k-nk) + ... and report parameters, modes, fits and checks."""
         with common.run():

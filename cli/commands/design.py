@@ -40,7 +40,7 @@ def register(app: typer.Typer) -> None:
         t_r: Optional[float] = typer.Option(None, "--t-r", help="5 % response time [s] of the SCARA laws "
                                             "(mbc | rigid-ct | ff-pd; eq. 9-10)."),
         json_out: bool = typer.Option(False, "--json", help="Print the controller as JSON."),
-        out: Path = typer.Option(..., "-o", "--out-file", help="Controller file to write (.h5)."),
+        out: Path = typer.Option(..., "-o", "--out", help="Controller file to write (.h5)."),
     ) -> None:
         """Design a controller from an identified model and write the controller file."""
         with common.run():

@@ -38,7 +38,7 @@ def rundown_cmd(
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Viscous and Coulomb friction from run-downs (torque off at speed, coasting to rest)."""
     with common.run():
@@ -62,7 +62,7 @@ def breakaway_cmd(
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Coulomb friction F = (T+ - T-)/2 from slow torque ramps in both directions."""
     with common.run():
@@ -86,7 +86,7 @@ def map_cmd(
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Friction torque against velocity from constant-velocity plateaus (Coulomb + viscous, Stribeck)."""
     with common.run():

@@ -21,7 +21,7 @@ def circles_cmd(
     seed: int = typer.Option(0, "--seed", help="Noise seed for --simulate."),
     noise: float = typer.Option(15e-6, "--noise", help="Tracker noise std [m] for --simulate."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Plane and circle fits: centres, radii, L1 = |O1 O2|, L2, validation error."""
     with common.run():

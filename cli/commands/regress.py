@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
                                             help="Recording to bind the template to / to run the job on "
                                                  "(default: the job's [job] data, or the plant's embedded dataset)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
-        out: Optional[Path] = typer.Option(None, "-o", "--out-file",
+        out: Optional[Path] = typer.Option(None, "-o", "--out",
                                            help="Result file (.h5) when running a job; the job file (.toml) "
                                                 "with --template (default: print it)."),
     ) -> None:

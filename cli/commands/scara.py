@@ -31,7 +31,7 @@ def register(app: typer.Typer) -> None:
         params: Optional[Path] = typer.Option(None, "--params", help="Parameter result (.h5), e.g. the modal fit "
                                               "(k1, k2, c1, c2); what it lacks comes from named defaults."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write the result (.h5)."),
+        output: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
         """MBC vs rigid computed torque vs feedforward + PD on the Table 3 task (Table 4)."""
         with common.run():
@@ -48,7 +48,7 @@ def register(app: typer.Typer) -> None:
         params: Optional[Path] = typer.Option(None, "--params", help="Parameter result (.h5)."),
         t_r0: Optional[float] = typer.Option(None, "--t-r", help="Nominal MBC t_r5% [s] (default: searched)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write the result (.h5)."),
+        output: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
         """MBC with model errors on one parameter (Table 5)."""
         with common.run():
@@ -64,7 +64,7 @@ def register(app: typer.Typer) -> None:
         parameter: str = typer.Option(..., "--parameter", help="inertia | stiffness | damping"),
         steps: int = typer.Option(..., "--steps", help="Number of error steps (2 % inertia, 1 % k and c)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        output: Optional[Path] = typer.Option(None, "-o", "--output", help="Write the result (.h5)."),
+        output: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
         """Farah Table 5 for a designed MBC: its model carries errors against the plant; vibration onset and retuning."""
         with common.run():

@@ -15,14 +15,14 @@ def register(app: typer.Typer) -> None:
     def simulate_cmd(
         plant: str = typer.Argument(..., help="Plant name (see `flexid plants`)."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e", help="Experiment kind; repeat for several."),
-        output: Path = typer.Option(..., "-o", "--output", help="Recording to write (.h5)."),
+        output: Path = typer.Option(..., "-o", "--out", help="Recording to write (.h5)."),
         seed: int = typer.Option(0, "--seed", help="Seed of the random generator."),
         duration: Optional[float] = typer.Option(None, "--duration", help="Duration [s] (default per kind)."),
         fs: Optional[float] = typer.Option(None, "--fs", help="Sample rate [Hz] (default: the seed's)."),
         pose: Optional[str] = typer.Option(None, "--pose", help="Link angles [rad], comma-separated."),
         frequency: Optional[float] = typer.Option(None, "--frequency", help="Sine frequency [Hz]."),
         noise_free: bool = typer.Option(False, "--noise-free", help="No sensor noise (quantisation stays)."),
-        no_quantize: bool = typer.Option(False, "--no-quantize", help="Do not quantise the outputs."),
+        no_quantise: bool = typer.Option(False, "--no-quantise", help="Do not quantise the outputs."),
         json_out: bool = typer.Option(False, "--json", help="Print the inventory as JSON."),
     ) -> None:
         """Simulate experiments on a plant with its true parameters; writes /truth."""
@@ -34,7 +34,7 @@ def register(app: typer.Typer) -> None:
             common.check_output(output)
             rec = simulate(plant, experiment, seed=seed, duration=duration, fs=fs,
                            pose=common.parse_floats(pose, "--pose") if pose else None, frequency=frequency,
-                           noise={} if noise_free else None, quantize=not no_quantize)
+                           noise={} if noise_free else None, quantize=not no_quantise)
             write(rec, output)
             rec = read(output)
             if json_out:

@@ -49,7 +49,7 @@ def static_cmd(
     l2: float = typer.Option(0.9728, "--l2", help="Joint 2 to joint 3 [m]."),
     l3: Optional[float] = typer.Option(None, "--l3", help="Joint 3 to the load [m]."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """K = -T/dq per joint from load cases with the motors clamped."""
     with common.run():
@@ -88,7 +88,7 @@ def quasi_static_cmd(
     cutoff: float = typer.Option(5.0, "--cutoff", help="Zero-phase low-pass on every term [Hz]."),
     no_friction: bool = typer.Option(False, "--no-friction", help="Leave the motor friction out (thesis formula)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """dq_j = -(r/K)(dT - Im th_m'' - dT_f) by least squares over the record."""
     with common.run():
@@ -124,7 +124,7 @@ def noise_cmd(
     fixed: Optional[str] = typer.Option(None, "--fixed", help="Known parameters, e.g. 'Im2=0.013,Cm2=0.006,Fm2=0.67'."),
     model: Optional[str] = typer.Option(None, "--model", help="Regressor model (default: the recording's setup)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Spring constants from noise records through one stage of the regression pipeline (thesis 9.4.2)."""
     with common.run():
@@ -173,7 +173,7 @@ def stepped_sine_cmd(
     source: str = typer.Option("generic", "--source", help="generic (linearisation) or analytical (eq. 9.8-9.10)."),
     pose: Optional[str] = typer.Option(None, "--pose", help="Link angles [rad], e.g. '0.489,-0.489'."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Spring constants matching measured resonance / anti-resonance frequencies (NLS)."""
     with common.run():
@@ -196,11 +196,12 @@ def modal_cmd(
     data: Optional[Path] = typer.Option(None, "--data", help="Recording with free-vibration (modal test) experiments."),
     experiment: List[str] = typer.Option([], "--experiment", "-e", help="Modal-test experiment of --data (repeat, "
                                                                         "one per pose)."),
-    outputs: str = typer.Option("q1,q2", "--outputs", help="Signals of the free response (comma-separated)."),
+    outputs: List[str] = typer.Option(["q1", "q2"], "-y", "--output",
+                                      help="Signal of the free response; repeat for several."),
     plant: str = typer.Option("scara-s600", "--plant", help="Plant with link_mass_matrix(q2)."),
     reference_k: Optional[str] = typer.Option(None, "--reference-k", help="Published K to compare, e.g. '124743,12062'."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the result (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
     """Diagonal joint stiffness from natural frequencies at several poses (Farah eq. 4), damping c = 2 zeta sqrt(K A)."""
     with common.run():
@@ -225,7 +226,7 @@ def modal_cmd(
                 raise OptionError(f"spring modal: {data} has no modal-test experiment; name them with -e "
                                   f"(has: {', '.join(rec.experiments)})")
             res = fit_modal_springs_from_data([rec.experiment(n) for n in names],
-                                              outputs=[o.strip() for o in outputs.split(",") if o.strip()],
+                                              outputs=list(outputs),
                                               mass_matrix=p.link_mass_matrix, reference_k=ref)
             res = common.with_inputs(res, rec, names)
             common.emit(res, json_out=json_out, output=out)
@@ -255,7 +256,7 @@ def compare_cmd(
     table_9_5: bool = typer.Option(False, "--table-9-5", help="Add the thesis' Table 9.5 columns as reference."),
     level: float = typer.Option(0.95, "--level", help="Confidence level of the intervals and the test."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-    out: Optional[Path] = typer.Option(None, "-o", help="Write the comparison (.h5)."),
+    out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the comparison (.h5)."),
 ) -> None:
     """Cross-method table of spring constants (like Table 9.5) with intervals and a consistency verdict."""
     with common.run():

@@ -16,12 +16,12 @@ def register(app: typer.Typer) -> None:
         file: Path = typer.Argument(..., help="Recording (.h5)."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e",
                                              help="A stepped_sine experiment, or several sine experiments (repeat)."),
-        input: str = typer.Option(..., "--input", help="Excitation signal."),
-        output_signal: List[str] = typer.Option(..., "--output", help="Response signal; repeat for several."),
+        input: str = typer.Option(..., "-u", "--input", help="Excitation signal."),
+        output_signal: List[str] = typer.Option(..., "-y", "--output", help="Response signal; repeat for several."),
         settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
                                                      help="Periods to discard per segment (default: convergence check)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        out: Optional[Path] = typer.Option(None, "-o", help="Write the FRF result (.h5)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the FRF result (.h5)."),
     ) -> None:
         """Measured frequency response (nonparametric FRF) of stepped-sine data."""
         with common.run():
@@ -39,8 +39,8 @@ def register(app: typer.Typer) -> None:
         file: Path = typer.Argument(..., help="Recording (.h5)."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e",
                                              help="A stepped_sine experiment, or several sine experiments (repeat)."),
-        input: str = typer.Option(..., "--input", help="Excitation signal."),
-        output_signal: str = typer.Option(..., "--output", help="Response signal."),
+        input: str = typer.Option(..., "-u", "--input", help="Excitation signal."),
+        output_signal: str = typer.Option(..., "-y", "--output", help="Response signal."),
         na: int = typer.Option(..., "--na", help="Denominator order."),
         nb: int = typer.Option(..., "--nb", help="Numerator order."),
         nk: int = typer.Option(0, "--nk", help="Delay [samples] (domain z)."),
@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
                                                       "of z^-1, e.g. 1,-1 for a rigid-body pole at z = 1; s: descending "
                                                       "powers of s); --na is then the order of the rest."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        out: Optional[Path] = typer.Option(None, "-o", help="Write the model result (.h5)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model result (.h5)."),
     ) -> None:
         """FRF plus a TLS transfer-function fit with SK and maximum-likelihood refinement."""
         with common.run():
@@ -75,10 +75,10 @@ def register(app: typer.Typer) -> None:
         model: Path = typer.Argument(..., help="Model result file (.h5), e.g. from `flexid arx -o`."),
         frf: Path = typer.Option(..., "--frf", help="FRF result file (.h5) from `flexid frf -o`."),
         name: Optional[str] = typer.Option(None, "--name", help="Result in the model file (if it holds several)."),
-        output_signal: Optional[str] = typer.Option(None, "--output", help="Output of a multi-output FRF."),
+        output_signal: Optional[str] = typer.Option(None, "-y", "--output", help="Output of a multi-output FRF."),
         min_quality: float = typer.Option(20.0, "--min-quality", help="Least output SNR [dB] of compared points."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        out: Optional[Path] = typer.Option(None, "-o", help="Write the comparison (.h5)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the comparison (.h5)."),
     ) -> None:
         """Compare an LTI model with a measured FRF: dB/degree errors and the confidence-band check."""
         with common.run():

@@ -48,7 +48,7 @@ def register(app: typer.Typer) -> None:
         task: str = typer.Option(..., "--task", help="one-link-6.4.3 | two-link-line | farah-table3."),
         no_quantise: bool = typer.Option(False, "--no-quantise", help="Do not quantise the measurements."),
         json_out: bool = typer.Option(False, "--json", help="Print the validation result as JSON."),
-        out: Optional[Path] = typer.Option(None, "-o", "--out-file", help="Write the validation result (.h5)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the validation result (.h5)."),
     ) -> None:
         """Simulate the closed loop on a plant doing a task; report tracking, settling and stability metrics."""
         with common.run():
@@ -68,7 +68,7 @@ def register(app: typer.Typer) -> None:
         data: Path = typer.Option(..., "--data", help="Recording with the validation experiment."),
         experiment: str = typer.Option(..., "--experiment", "-e", help="Experiment name."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
-        out: Optional[Path] = typer.Option(None, "-o", "--out-file", help="Write the result (.h5)."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
         """Simulate the model with the recorded input; simulation fit and residual tests."""
         with common.run():
