@@ -520,7 +520,7 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, stribeck
     if asymmetric and not (np.any(V > 0) and np.any(V < 0)):
         raise IdentificationError("friction map: asymmetric friction needs plateaus in both directions")
     names = list(friction_names(axis, asymmetric))
-    A = np.column_stack([V, (V > 0) * 1.0, -(V < 0) * 1.0]) if asymmetric else np.column_stack([V, np.sign(V)])
+    A = np.column_stack([V, (V > 0) * 1.0, (V < 0) * -1.0]) if asymmetric else np.column_stack([V, np.sign(V)])
     if A.shape[0] <= A.shape[1]:
         raise IdentificationError(f"friction map: {A.shape[0]} plateaus for {A.shape[1]} parameters")
     theta, *_ = np.linalg.lstsq(A, T, rcond=None)
