@@ -725,7 +725,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
             solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
             recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
             iv_tol: float = 1e-10, max_lag: int = 25, coherence_min: float = 0.9,
-            name: str = "arx") -> ArxResult:
+            name: str = "arx", **kwargs: Any) -> ArxResult:
     """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
 
     Parameters
@@ -781,7 +781,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     NotFoundError
         Unknown experiment or signal (the message lists what exists).
     OptionError
-        Bad orders, solver, coefficients, prefilter (cutoff above Nyquist) or sample rates.
+        Bad orders, solver, coefficients, prefilter (cutoff above Nyquist) or sample rates;
+        an unknown keyword; ``input`` or ``output`` not one signal name.
     IdentificationError
         Too few samples, non-finite values, constant or not persistently exciting input.
 
@@ -796,6 +797,15 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     >>> np.round(r.values, 6).tolist()
     [-0.9, 0.5]
     """
+    if kwargs:
+        import inspect
+
+        known = [k for k in inspect.signature(fit_arx).parameters if k not in ("experiments", "kwargs")]
+        raise OptionError(f"fit_arx: unknown option(s) {', '.join(sorted(kwargs))} (options: {', '.join(known)})")
+    for key, val in (("input", input), ("output", output)):
+        if not isinstance(val, str):
+            raise OptionError(f"fit_arx: {key} must be one signal name (str), got {val!r}; "
+                              "multivariable ARX is not supported")
     na = _int_opt(na, "na")
     nb = _int_opt(nb, "nb")
     nk = _int_opt(nk, "nk")
