@@ -36,11 +36,20 @@ def file_sha256(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+def _umask() -> int:
+    """The process umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
-    On any exception the temporary file is removed and ``path`` is left untouched.
+    On any exception the temporary file is removed and ``path`` is left untouched. The
+    file gets the mode a plain ``open()`` would give it (0666 less the umask), not the
+    0600 of the temporary file.
     """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
@@ -51,6 +60,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -147,8 +157,11 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
                               None if axis is None else int(axis), _opt_float(res, f"{w}: signal '{key}'", "resolution"),
                               read_attr(item, "role"))
     extra = {k: _decode(v) for k, v in g.attrs.items() if k not in _KNOWN_EXP_ATTRS}
-    return Experiment(name, str(kind), signals, sr, read_attr(g, "pose"), read_attr(g, "clamped"),
-                      read_attr(g, "excited"), read_attr(g, "notes"), segments, extra)
+    try:
+        return Experiment(name, str(kind), signals, sr, read_attr(g, "pose"), read_attr(g, "clamped"),
+                          read_attr(g, "excited"), read_attr(g, "notes"), segments, extra)
+    except DataFormatError as e:
+        raise DataFormatError(f"{file}: {e}") from None
 
 
 def open_h5(path: str | os.PathLike) -> h5py.File:
@@ -197,10 +210,9 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
         if ver is None:
             raise DataFormatError(f"{p}: root attribute 'flexid_format' is missing (expected {FORMAT_VERSION}); "
                                   "not a flexid recording")
-        try:
-            ver_i = int(ver)
-        except (TypeError, ValueError):
-            raise DataFormatError(f"{p}: root attribute 'flexid_format' must be an integer, got {ver!r}") from None
+        if isinstance(ver, bool) or not isinstance(ver, (int, np.integer)):
+            raise DataFormatError(f"{p}: root attribute 'flexid_format' must be an integer, got {ver!r}")
+        ver_i = int(ver)
         if ver_i != FORMAT_VERSION:
             raise DataFormatError(f"{p}: flexid_format {ver_i} is not supported (this flexid reads {FORMAT_VERSION})")
         if read_attr(f, "content") == "result":

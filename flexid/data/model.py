@@ -257,7 +257,11 @@ class Experiment:
         object.__setattr__(self, "attrs", MappingProxyType(dict(self.attrs)))
         if self.sample_rate is not None:
             object.__setattr__(self, "sample_rate", float(self.sample_rate))
-        object.__setattr__(self, "pose", _tuple_or_none(self.pose, float))
+        try:
+            object.__setattr__(self, "pose", _tuple_or_none(self.pose, float))
+        except (TypeError, ValueError):
+            raise ValidationError(f"experiment '{self.name}': attribute 'pose' must be joint angles in rad "
+                                  f"(numbers), got {self.pose!r}") from None
         object.__setattr__(self, "clamped", _tuple_or_none(self.clamped, str))
         object.__setattr__(self, "excited", _tuple_or_none(self.excited, str))
 
