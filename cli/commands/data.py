@@ -31,7 +31,7 @@ def register(app: typer.Typer) -> None:
     def import_cmd(
         files: List[Path] = typer.Argument(..., help="CSV or whitespace/tab separated text files, one experiment each."),
         output: Path = typer.Option(..., "-o", "--out", help="Recording to write (.h5)."),
-        maps: List[str] = typer.Option(..., "--map", "-m",
+        maps: List[str] = typer.Option(..., "--map",
                                        help="COLUMN=SIGNAL[:UNITS[:SCALE[:OFFSET]]], e.g. theta=theta_m:rad:2*pi/4096"),
         kind: str = typer.Option("random", "--kind", help="Experiment kind (docs/data-format.md)."),
         sample_rate: Optional[float] = typer.Option(None, "--sample-rate", help="Sample rate [Hz]."),

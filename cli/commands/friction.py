@@ -33,7 +33,7 @@ def rundown_cmd(
     file: Path = typer.Argument(..., help="Recording (.h5)."),
     experiment: List[str] = typer.Option([], "--experiment", "-e", help="Run-down experiment (repeat; default: all)."),
     inertia: Optional[float] = typer.Option(None, "--inertia", help="Known inertia [kg*m^2] (default: /nominal)."),
-    method: str = typer.Option("trajectory", "--method", help="trajectory (closed form to the angle) or ls."),
+    method: str = typer.Option("trajectory", "--method", "-m", help="trajectory (closed form to the angle) or ls."),
     asymmetric: bool = typer.Option(False, "--asymmetric", help="Separate F_pos / F_neg."),
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),

@@ -193,7 +193,7 @@ def modal_cmd(
     table: Optional[Path] = typer.Option(None, "--table", help="JSON {'frequencies': {q2_deg: [f1, f2]}, "
                                                                "'stderr_hz': ..., 'zeta': [z1, z2]}."),
     farah: bool = typer.Option(False, "--farah", help="Use Farah's Table 1 (and Table 2's K as reference)."),
-    data: Optional[Path] = typer.Option(None, "--data", help="Recording with free-vibration (modal test) experiments."),
+    data: Optional[Path] = typer.Option(None, "--data", "-d", help="Recording with free-vibration (modal test) experiments."),
     experiment: List[str] = typer.Option([], "--experiment", "-e", help="Modal-test experiment of --data (repeat, "
                                                                         "one per pose)."),
     outputs: List[str] = typer.Option(["q1", "q2"], "-y", "--output",

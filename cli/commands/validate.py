@@ -65,7 +65,7 @@ def register(app: typer.Typer) -> None:
     @app.command("validate-model")
     def validate_model_cmd(
         model: Path = typer.Argument(..., help="Model file (ARX / stepped-sine / series)."),
-        data: Path = typer.Option(..., "--data", help="Recording with the validation experiment."),
+        data: Path = typer.Option(..., "--data", "-d", help="Recording with the validation experiment."),
         experiment: str = typer.Option(..., "--experiment", "-e", help="Experiment name."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
