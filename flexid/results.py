@@ -123,14 +123,54 @@ def _jsonable(v: Any) -> Any:
 
 @dataclass(frozen=True)
 class Summary:
-    """A result summary: plain text, HTML and the parameter table (pandas)."""
+    """A result summary: plain text, HTML and the parameter table.
+
+    ``columns``/``rows`` hold the parameter table (first column the parameter name);
+    :attr:`table` gives it as a pandas DataFrame, importing pandas only when asked.
+    """
 
     text: str
     html: str
-    table: Any
+    columns: tuple[str, ...] = ()
+    rows: tuple[tuple[Any, ...], ...] = ()
+
+    @property
+    def table(self) -> Any:
+        """The parameter table as a pandas DataFrame indexed by ``parameter`` (None if empty)."""
+        if not self.columns:
+            return None
+        import pandas as pd
+
+        df = pd.DataFrame([r[1:] for r in self.rows], columns=list(self.columns[1:]))
+        df.index = pd.Index([r[0] for r in self.rows], name=self.columns[0])
+        return df
 
     def __str__(self) -> str:
         return self.text
+
+
+def _cell(v: Any) -> str:
+    if isinstance(v, (float, np.floating)):
+        return "NaN" if math.isnan(v) else f"{v:.6g}"
+    return str(v)
+
+
+def _text_table(columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """Fixed-width text table: the first column left-aligned, the others right-aligned."""
+    cells = [[_cell(v) for v in r] for r in rows]
+    width = [max([len(c)] + [len(r[j]) for r in cells]) for j, c in enumerate(columns)]
+    head = " ".join([columns[0].ljust(width[0])] + [c.rjust(w) for c, w in zip(columns[1:], width[1:])])
+    lines = [head] + [" ".join([r[0].ljust(width[0])] + [c.rjust(w) for c, w in zip(r[1:], width[1:])])
+                      for r in cells]
+    return "\n".join(lines)
+
+
+def _html_table(columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    esc = _html.escape
+    head = "".join(f"<th>{esc(c)}</th>" for c in columns)
+    body = "".join("<tr>" + f"<th>{esc(_cell(r[0]))}</th>" + "".join(f"<td>{esc(_cell(v))}</td>" for v in r[1:])
+                   + "</tr>" for r in rows)
+    return f'<table class="dataframe"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
 def _model_to_dict(model: TransferFunction | StateSpace | None) -> dict | None:
@@ -318,20 +358,19 @@ class Result:
 
     def summary(self) -> Summary:
         """Parameter table with 95 % intervals, fit, diagnostics and numbered notes."""
-        import pandas as pd
-
         ci = self.conf_int()
         se = self.stderr if self.stderr is not None else np.full(self.values.shape, np.nan)
         with np.errstate(divide="ignore", invalid="ignore"):
             rel = np.abs(se / self.values) * 100
-        df = pd.DataFrame({"value": self.values, "stderr": se, "rel_std_pct": rel,
-                           "ci95_low": ci[:, 0], "ci95_high": ci[:, 1], "units": list(self.units)},
-                          index=pd.Index(list(self.names), name="parameter"))
+        columns = ("parameter", "value", "stderr", "rel_std_pct", "ci95_low", "ci95_high", "units")
+        rows = tuple((str(n), float(v), float(e), float(r), float(lo), float(hi), str(u))
+                     for n, v, e, r, lo, hi, u in zip(self.names, self.values, se, rel, ci[:, 0], ci[:, 1],
+                                                      self.units))
         lines = [f"flexid {self.method} result '{self.name}'"]
         for i in self.inputs:
             lines.append(f"  input: {i.path}" + (f" [{i.experiment}]" if i.experiment else ""))
-        if len(df):
-            lines.append(df.to_string(float_format=lambda v: f"{v:.6g}"))
+        if rows:
+            lines.append(_text_table(columns, rows))
         if self.poles:
             lines.append("poles:")
             lines += [f"  {m.freq_hz:10.4f} Hz  damping {m.damping:8.4f}" + _pm(m) for m in self.poles]
@@ -350,10 +389,10 @@ class Result:
             lines += [f"  [{k + 1}] {w}" for k, w in enumerate(self.warnings)]
         text = "\n".join(lines)
         h = [f"<h3>{_html.escape(self.method)} result '{_html.escape(self.name)}'</h3>",
-             df.to_html(float_format=lambda v: f"{v:.6g}", escape=True)]
+             _html_table(columns, rows)]
         if self.warnings:
             h.append("<ol>" + "".join(f"<li>{_html.escape(w)}</li>" for w in self.warnings) + "</ol>")
-        return Summary(text, "\n".join(h), df)
+        return Summary(text, "\n".join(h), columns, rows)
 
     def __str__(self) -> str:
         return self.summary().text

@@ -140,7 +140,7 @@ class Controller:
             lines.append("notes:")
             lines += [f"  [{i + 1}] {w}" for i, w in enumerate(self.warnings)]
         text = "\n".join(lines)
-        return Summary(text, "<pre>" + text + "</pre>", None)
+        return Summary(text, "<pre>" + text + "</pre>")
 
     # ------------------------------------------------------------------ HDF5
     def save(self, path: str | os.PathLike) -> None:

@@ -1,36 +1,56 @@
-"""Identification pipelines: each ``fit_<thing>`` returns a result object."""
+"""Identification pipelines: each ``fit_<thing>`` returns a result object.
 
-from flexid.identify.arx import ArxResult, build_arx_regressor, detect_saturation, fit_arx, series_submodels
+The names below are loaded on first use (PEP 562), so ``from flexid.identify.arx import
+fit_arx`` or ``flexid.identify.fit_arx`` imports the ARX pipeline and nothing else: a
+command pays only for the pipeline it runs.
+"""
 
-__all__ = ["ArxResult", "build_arx_regressor", "detect_saturation", "fit_arx", "series_submodels"]
+from __future__ import annotations
 
+import importlib
+from typing import Any
+
+#: public name -> (module, attribute)
+_EXPORTS: dict[str, tuple[str, str]] = {}
+
+
+def _export(module: str, *names: str, **renamed: str) -> None:
+    for n in names:
+        _EXPORTS[n] = (module, n)
+    for public, attr in renamed.items():
+        _EXPORTS[public] = (module, attr)
+
+
+_export("flexid.identify.arx", "ArxResult", "build_arx_regressor", "detect_saturation", "fit_arx",
+        "series_submodels")
 # stepped sine (issue 4)
-from flexid.identify.stepped_sine import (FrfResult, SteppedSineResult, compare_model_frf, fit_frf,  # noqa: E402
-                                          fit_stepped_sine, measure_frf)
-
-__all__ += ["FrfResult", "SteppedSineResult", "compare_model_frf", "fit_frf", "fit_stepped_sine", "measure_frf"]
-
+_export("flexid.identify.stepped_sine", "FrfResult", "SteppedSineResult", "compare_model_frf", "fit_frf",
+        "fit_stepped_sine", "measure_frf")
 # friction, springs, geometry (issue 6)
-from flexid.identify.friction import (detect_rundown, fit_breakaway, fit_friction_map, fit_rundown,  # noqa: E402
-                                      stribeck_torque)
-from flexid.identify.geometry import CircleMeasurements, fit_circles, simulate_circle_measurements  # noqa: E402
-from flexid.identify.springs import (SpringFrequency, compare_springs, fit_modal_springs,  # noqa: E402
-                                     fit_noise_springs, fit_quasi_static_springs, fit_spring_frequencies,
-                                     fit_static_springs, frequency_from_result, kuka_load_torques,
-                                     predict_frequencies, table_9_4_measurements)
-
-__all__ += ["detect_rundown", "fit_breakaway", "fit_friction_map", "fit_rundown", "stribeck_torque",
-            "CircleMeasurements", "fit_circles", "simulate_circle_measurements",
-            "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_noise_springs", "fit_quasi_static_springs",
-            "fit_spring_frequencies", "fit_static_springs", "frequency_from_result", "kuka_load_torques",
-            "predict_frequencies", "table_9_4_measurements"]
-
+_export("flexid.identify.friction", "detect_rundown", "fit_breakaway", "fit_friction_map", "fit_rundown",
+        "stribeck_torque")
+_export("flexid.identify.geometry", "CircleMeasurements", "fit_circles", "simulate_circle_measurements")
+_export("flexid.identify.springs", "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_noise_springs",
+        "fit_quasi_static_springs", "fit_spring_frequencies", "fit_static_springs", "frequency_from_result",
+        "kuka_load_torques", "predict_frequencies", "table_9_4_measurements")
 # staged regressor identification (issue 5)
-from flexid.identify.regression import (IdentifiabilityReport, Job, Processing, RegressionResult,  # noqa: E402
-                                        RegressorModel, Selection, StageConfig, StageResult, build_regressor,
-                                        identifiability, load_job, regress, run_job, run_stage)
-from flexid.identify.regression.templates import template as regression_template  # noqa: E402
+_export("flexid.identify.regression", "IdentifiabilityReport", "Job", "Processing", "RegressionResult",
+        "RegressorModel", "Selection", "StageConfig", "StageResult", "build_regressor", "identifiability",
+        "load_job", "regress", "run_job", "run_stage")
+_export("flexid.identify.regression.templates", regression_template="template")
 
-__all__ += ["IdentifiabilityReport", "Job", "Processing", "RegressionResult", "RegressorModel", "Selection",
-            "StageConfig", "StageResult", "build_regressor", "identifiability", "load_job", "regress", "run_job",
-            "run_stage", "regression_template"]
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module, attr = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'flexid.identify' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
