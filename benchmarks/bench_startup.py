@@ -111,8 +111,10 @@ def heaviest_imports(argv: list[str], n: int = 4) -> str:
 
 
 def main(repeat: int = REPEAT) -> None:
+    load0 = os.getloadavg()[0]
     best = measure(repeat)
     lib = library_call(repeat)
+    load1 = os.getloadavg()[0]
     base_w, base_c = best["python -c pass"]
     print(f"## Start-up (benchmarks/bench_startup.py): whole processes, best of {repeat}\n")
     print("Wall and CPU (user + sys) time of each process, and the differences against `python -c pass` "
@@ -132,7 +134,7 @@ def main(repeat: int = REPEAT) -> None:
         extra_w, extra_c = w - bw, c - bc
         if k.startswith("flexid arx"):  # its computation is part of the command, not of the overhead
             extra_w, extra_c = extra_w - lib, extra_c - lib
-        goal = f"<= {GOAL} s over `{baseline}`" + (" (and over `python -c pass`)" if vs_pass else "")
+        goal = f"<= {GOAL} s over `{baseline}`" + (" and over `python -c pass`" if vs_pass and baseline != "python -c pass" else "")
         met = extra_c <= GOAL and (not vs_pass or c - base_c <= GOAL)
         print(f"| `{k}` | {extra_w:+.3f} / {extra_c:+.3f} | {goal} | {'yes' if met else 'no'} | "
               f"{heaviest_imports(PROCESSES[k])} |")
@@ -140,6 +142,8 @@ def main(repeat: int = REPEAT) -> None:
     aw, ac = best["flexid arx ... --solver iv"]
     print(f"\n`flexid arx` over the library doing the same work as a process: {aw - lw:+.3f} s wall, "
           f"{ac - lc:+.3f} s CPU (the CLI: typer, its pydantic coercion layer, the command modules).")
+    print(f"\nLoad average (1 min) at the start / end of the run: {load0:.1f} / {load1:.1f} on {os.cpu_count()} cores; "
+          "above the core count the wall times, and to a lesser degree the CPU times, are inflated.")
 
 
 if __name__ == "__main__":
