@@ -27,7 +27,7 @@ from flexid.plants.base import Plant, get_plant
 from flexid.simulate.integrate import Trajectory, integrate
 from flexid.simulate.sensors import SensorOptions, apply_sensors
 
-__all__ = ["EXPERIMENT_KINDS", "simulate", "simulate_experiment", "stabilizer", "default_noise", "torque_limits"]
+__all__ = ["EXPERIMENT_KINDS", "simulate", "simulate_experiment", "stabilizer", "default_noise", "torque_limits", "kind_options"]
 
 EXPERIMENT_KINDS = ("random", "stepped_sine", "sine", "rundown", "breakaway", "static", "quasi_static",
                     "constant_velocity", "trajectory", "step", "free")
@@ -176,6 +176,59 @@ def _resolve_inputs(plant: Plant, excited: Sequence[str] | None) -> list[int]:
     return [plant.inputs.index(e) for e in excited]
 
 
+#: options every kind takes (besides ``seed`` and ``name``)
+_COMMON_OPTIONS = ("fs", "pose", "noise", "quantize", "resolution", "substeps", "duration")
+#: the options each kind reads, beyond the common ones; anything else given is refused
+_KIND_OPTIONS: dict[str, tuple[str, ...]] = {
+    "random": ("excited", "rms", "cutoff_hz", "feedback"),
+    "stepped_sine": ("excited", "amplitude", "f_min", "f_max", "periods", "settle_periods", "feedback",
+                     "velocity_bias"),
+    "sine": ("excited", "amplitude", "frequency", "periods", "settle_periods", "feedback", "velocity_bias"),
+    "rundown": ("excited", "velocity"),
+    "breakaway": ("excited", "amplitude", "ramp_rate", "directions"),
+    "static": ("loads", "poses"),
+    "quasi_static": ("excited", "amplitude", "feedback"),
+    "constant_velocity": ("excited", "velocities"),
+    "trajectory": ("target", "order"),
+    "step": ("excited", "amplitude", "feedback"),
+    "free": ("deflection",),
+}
+#: common options a kind does not read (its length comes from its plan, or it has no time axis)
+_KIND_IGNORES = {"stepped_sine": ("duration",), "breakaway": ("duration",),
+                 "static": ("duration", "fs", "substeps")}
+
+
+def kind_options(kind: str) -> tuple[str, ...]:
+    """The options of :func:`simulate_experiment` that experiment ``kind`` reads (besides seed, name)."""
+    ign = _KIND_IGNORES.get(kind, ())
+    return tuple(o for o in _COMMON_OPTIONS if o not in ign) + _KIND_OPTIONS[kind]
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return list(a) == list(b)
+    try:
+        return bool(a == b)
+    except ValueError:  # arrays
+        return False
+
+
+def _check_options(kinds: Sequence[str], given: Mapping[str, Any]) -> None:
+    """Refuse an option none of ``kinds`` reads (it would be ignored without a word)."""
+    import inspect
+
+    defaults = {k: p.default for k, p in inspect.signature(simulate_experiment).parameters.items()}
+    used = {o for k in kinds for o in kind_options(k)}
+    for opt, v in given.items():
+        if opt in ("seed", "name") or opt in used or _same(v, defaults.get(opt)):
+            continue
+        takers = [k for k in EXPERIMENT_KINDS if opt in kind_options(k)]
+        what = f"a '{kinds[0]}' experiment does not use" if len(kinds) == 1 else \
+            f"none of the experiments {', '.join(kinds)} uses"
+        raise OptionError(f"simulate: {what} option '{opt}' (got {v!r}; it applies to: "
+                          f"{', '.join(takers) or 'no kind'})")
+
+
 def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duration: float | None = None,
                         fs: float | None = None, pose: Sequence[float] | None = None, name: str | None = None,
                         noise: Mapping[str, float] | None = None, quantize: bool = True,
@@ -275,6 +328,7 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         plant = get_plant(plant)
     if kind not in EXPERIMENT_KINDS:
         raise OptionError(f"simulate: --experiment must be one of {', '.join(EXPERIMENT_KINDS)}; got {kind!r}")
+    _check_options([kind], {k: v for k, v in locals().items() if k not in ("plant", "kind")})
     fs = float(fs or plant.default_sample_rate())
     if not fs > 0:
         raise OptionError(f"simulate: fs must be > 0 Hz, got {fs}")
@@ -607,6 +661,13 @@ def simulate(plant: Plant | str, kind: str | Sequence[str], *, seed: int = 0, de
     if isinstance(plant, str):
         plant = get_plant(plant)
     kinds = [kind] if isinstance(kind, str) else list(kind)
-    exps = [simulate_experiment(plant, k, seed=seed + i, **options) for i, k in enumerate(kinds)]
+    bad = [k for k in kinds if k not in EXPERIMENT_KINDS]
+    if bad:
+        raise OptionError(f"simulate: --experiment must be one of {', '.join(EXPERIMENT_KINDS)}; got {bad[0]!r}")
+    # options shared by several kinds: each must be read by at least one of them, and goes to those that read it
+    _check_options(kinds, options)
+    exps = [simulate_experiment(plant, k, seed=seed + i,
+                                **{o: v for o, v in options.items() if o in kind_options(k) or o == "name"})
+            for i, k in enumerate(kinds)]
     return Recording(exps, "synthetic", plant.name, description or f"simulated by flexid: {plant.name}",
                      plant.nominal(), plant.truth())

@@ -186,3 +186,29 @@ def test_low_frequency_inertia_is_what_the_motor_drives():
     scara = get_plant("scara-s600")
     # the SCARA's joint-1 motor carries both links: far more than its 0.02 kg m^2 rotor
     assert low_frequency_inertia(scara) > 50 * scara.mass_matrix(scara.equilibrium().q)[0, 0]
+
+
+# ----------------------------------------------------------------------------- options that do not apply
+def test_an_option_the_kind_does_not_read_is_refused():
+    """simulate_experiment used to accept loads=, directions=(7,), frequency=-3.0 for a random
+    experiment and ignore them without a word (issue 14)."""
+    from flexid.errors import OptionError
+    from flexid.simulate.experiments import simulate_experiment
+
+    for opt, val, takers in (("loads", [[1.0, 0.0]], "static"), ("directions", (7,), "breakaway"),
+                             ("frequency", -3.0, "sine")):
+        with pytest.raises(OptionError, match=f"a 'random' experiment does not use option '{opt}' "
+                                              f".*it applies to: {takers}"):
+            simulate_experiment("one-link-beam", "random", duration=0.1, **{opt: val})
+    with pytest.raises(OptionError, match="a 'static' experiment does not use option 'fs'"):
+        simulate_experiment("kuka-ir161", "static", fs=100.0)
+
+
+def test_shared_options_go_to_the_kinds_that_read_them():
+    from flexid.errors import OptionError
+    from flexid.simulate.experiments import simulate
+
+    rec = simulate("motor-stand", ["random", "rundown"], duration=2.0, velocity=3.0, cutoff_hz=10.0)
+    assert rec["random"].attrs["cutoff_hz"] == 10.0 and rec["rundown"].attrs["velocity0"] == 3.0
+    with pytest.raises(OptionError, match="none of the experiments random, rundown uses option 'target'"):
+        simulate("motor-stand", ["random", "rundown"], duration=2.0, target=[1.0])
