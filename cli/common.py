@@ -44,9 +44,16 @@ def fail(message: str, code: int = 2) -> None:
 
 @contextlib.contextmanager
 def run() -> Iterator[None]:
-    """Map library errors to a one-line message and exit code 2 (traceback with --debug)."""
+    """Map library errors to a one-line message and exit code 2 (traceback with --debug).
+
+    The body runs in one :func:`flexid.data.io.read_scope`: every file the command reads
+    is recorded, and no output may replace one of them (``OutputError``, exit 2).
+    """
+    from flexid.data.io import read_scope
+
     try:
-        yield
+        with read_scope():
+            yield
     except typer.Exit:
         raise
     except _INPUT_ERRORS as e:

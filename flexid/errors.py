@@ -17,6 +17,7 @@ __all__ = [
     "ConfigError",
     "IdentificationError",
     "SimulationError",
+    "OutputError",
     "FlexidWarning",
 ]
 
@@ -54,6 +55,10 @@ class IdentificationError(FlexidError, ValueError):
 
 class SimulationError(FlexidError, RuntimeError):
     """A simulation could not be carried out (diverged, bad input signal...)."""
+
+
+class OutputError(FlexidError, ValueError):
+    """An output path would replace a file the command reads, or a folder another job owns."""
 
 
 class FlexidWarning(UserWarning):

@@ -449,7 +449,7 @@ class Result:
 def list_results(path: str | os.PathLike) -> list[str]:
     """Names of the results stored in a result file."""
     p = str(path)
-    with open_h5(p) as f:
+    with open_h5(p, "a result file") as f:
         if read_attr(f, "content") != "result" or "results" not in f:
             raise DataFormatError(f"{p}: is not a flexid result file (root attribute content = 'result' expected)")
         return list(f["results"])
@@ -465,7 +465,7 @@ def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[R
         name = names[0]
     if name not in names:
         raise NotFoundError(f"{p}: no result '{name}' (has: {', '.join(names)})")
-    with h5py.File(p, "r") as f:
+    with open_h5(p, "a result file") as f:
         return cls._read(f["results"][name], name)
 
 

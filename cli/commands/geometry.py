@@ -40,8 +40,10 @@ def circles_cmd(
             m = simulate_circle_measurements(p, seed=seed, noise_m=noise)
             res = fit_circles(m, plant=p)
         else:
+            from flexid.data.io import read_text
+
             try:
-                d = json.loads(Path(points).read_text())
+                d = json.loads(read_text(points, "points JSON"))
             except json.JSONDecodeError as e:
                 raise DataFormatError(f"{points}: not valid JSON ({e.msg} at line {e.lineno})") from None
             res = fit_circles(CircleMeasurements.from_dict(d)).replace(inputs=(input_ref(str(points)),))

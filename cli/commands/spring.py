@@ -15,10 +15,11 @@ spring_app = typer.Typer(help="Joint spring constants from static, quasi-static,
 
 
 def _read_json(path: Path):
+    from flexid.data.io import read_text
     from flexid.errors import DataFormatError
 
     try:
-        return json.loads(Path(path).read_text())
+        return json.loads(read_text(path, "JSON table"))
     except json.JSONDecodeError as e:
         raise DataFormatError(f"{path}: not valid JSON ({e.msg} at line {e.lineno})") from None
 

@@ -14,13 +14,15 @@ def _plant_params(path: Path, plant_name: str):
     import dataclasses
     import json
 
+    from flexid.data.io import read_text
     from flexid.plants.base import get_plant
 
     base = get_plant(plant_name)
     fields = {f.name for f in dataclasses.fields(base.params)}
     if path.suffix.lower() == ".json":
+        text = read_text(path, "--plant-params JSON")
         try:
-            vals = json.loads(path.read_text())
+            vals = json.loads(text)
         except ValueError as e:
             common.fail(f"--plant-params {path}: not valid JSON ({e})")
         if not isinstance(vals, dict):

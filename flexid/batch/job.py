@@ -267,10 +267,14 @@ def _plain(v: Any) -> Any:
 
 def load_job(path: str | os.PathLike) -> Job:
     """Read and validate a job file; raises :class:`ConfigError` naming the line and key."""
+    from flexid.data.io import read_text
+    from flexid.errors import NotFoundError
+
     p = Path(path)
-    if not p.exists():
-        raise ConfigError(f"{p}: no such job file")
-    text = p.read_text(encoding="utf-8")
+    try:
+        text = read_text(p, "a job file")
+    except NotFoundError:
+        raise ConfigError(f"{p}: no such job file") from None
     return parse_job(text, path=p)
 
 

@@ -167,7 +167,7 @@ class Controller:
     def load(cls, path: str | os.PathLike) -> "Controller":
         """Read a controller file written by :meth:`save`."""
         p = str(path)
-        with open_h5(p) as f:
+        with open_h5(p, "a controller file") as f:
             if read_attr(f, "content") != "controller" or "controller" not in f:
                 raise DataFormatError(f"{p}: is not a flexid controller file (root attribute content = "
                                       f"'controller' expected, got {read_attr(f, 'content')!r})")

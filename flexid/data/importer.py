@@ -118,11 +118,11 @@ def read_table(path: str | os.PathLike, *, delimiter: str | None = None,
     names : list of str
     data : ndarray, shape (N, n_columns)
     """
+    from flexid.data.io import read_text
+
     p = Path(path)
-    if not p.exists():
-        raise NotFoundError(f"{p}: no such file")
     try:
-        text = p.read_text()
+        text = read_text(p, "table (CSV/text)")
     except UnicodeDecodeError:
         raise DataFormatError(f"{p}: not a text file") from None
     lines = text.splitlines()

@@ -6,15 +6,26 @@
 * :func:`write` writes to a temporary file in the target folder and renames it into
   place, so a failure never leaves a partial file.
 * :func:`atomic_h5` is the same mechanism for other writers (results, controllers).
+
+Inputs are never modified. Inside a :func:`read_scope` (the CLI opens one per command,
+a batch one per task) every file opened for reading is recorded: :func:`open_h5` (with
+the targets of HDF5 external links and the sources of virtual datasets),
+:func:`read_text` and :func:`read_bytes`. :func:`atomic_path` / :func:`atomic_h5`
+refuse a target that resolves (after symlinks, or as a hard link) to a recorded read
+with an :class:`~flexid.errors.OutputError`. Every reader first calls
+:func:`check_input`: regular files only (a named pipe would block the open forever).
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import hashlib
 import json
 import os
+import stat
 import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -22,13 +33,159 @@ import h5py
 import numpy as np
 
 from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal)
-from flexid.errors import DataFormatError, NotFoundError
+from flexid.errors import DataFormatError, NotFoundError, OutputError
 
-__all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5"]
+__all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5",
+           "check_input", "read_text", "read_bytes", "read_scope", "ReadLog", "register_read", "guard_output",
+           "linked_files"]
+
+
+# ----------------------------------------------------------------------------- input check
+_KINDS = ((stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"))
+
+
+def check_input(path: str | os.PathLike, what: str = "file") -> Path:
+    """The one input check of every reader: ``path`` exists and is a regular file (symlinks followed).
+
+    Returns the path. Raises :class:`~flexid.errors.NotFoundError` (missing) or
+    :class:`~flexid.errors.DataFormatError` (a folder, named pipe, socket or device: an
+    open of a pipe would block forever).
+    """
+    p = str(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise NotFoundError(f"{p}: no such file") from None
+    except NotADirectoryError:
+        raise NotFoundError(f"{p}: no such file (a parent is not a folder)") from None
+    if stat.S_ISREG(st.st_mode):
+        return Path(p)
+    if stat.S_ISDIR(st.st_mode):
+        raise DataFormatError(f"{p}: is a folder; expected a {what} (a regular file)")
+    seen = next((name for test, name in _KINDS if test(st.st_mode)), "not a regular file")
+    raise DataFormatError(f"{p}: is {seen}; expected a {what} (flexid reads regular files only)")
+
+
+# ----------------------------------------------------------------------------- read log
+def _resolve(path: str | os.PathLike) -> Path:
+    return Path(os.path.realpath(os.path.abspath(os.fspath(path))))
+
+
+def _inode(path: Path) -> tuple[int, int] | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino)
+
+
+@dataclass
+class ReadLog:
+    """The files one command (or one batch task) has read, and the files it has written.
+
+    ``reads`` maps resolved paths to how they were read ("a recording", "--plant-params
+    JSON"...); a file this command wrote itself is not an input when read back.
+    """
+
+    reads: dict[Path, str] = field(default_factory=dict)
+    inodes: dict[tuple[int, int], Path] = field(default_factory=dict)
+    written: set[Path] = field(default_factory=set)
+
+    def add(self, path: str | os.PathLike, what: str) -> None:
+        r = _resolve(path)
+        if r in self.written:
+            return
+        self.reads.setdefault(r, what)
+        ino = _inode(r)
+        if ino is not None:
+            self.inodes.setdefault(ino, r)
+
+    def find(self, path: str | os.PathLike) -> tuple[Path, str] | None:
+        """``(read path, how it was read)`` if ``path`` is (resolves to, or is a hard link of) a read."""
+        r = _resolve(path)
+        if r in self.reads:
+            return r, self.reads[r]
+        ino = _inode(r)
+        if ino is not None and ino in self.inodes:
+            q = self.inodes[ino]
+            return q, self.reads[q]
+        return None
+
+    def merge(self, other: "ReadLog") -> None:
+        for p, w in other.reads.items():
+            self.reads.setdefault(p, w)
+        for k, v in other.inodes.items():
+            self.inodes.setdefault(k, v)
+        self.written |= other.written
+
+
+_READS: contextvars.ContextVar[ReadLog | None] = contextvars.ContextVar("flexid_reads", default=None)
+
+
+@contextlib.contextmanager
+def read_scope(*, fresh: bool = False) -> Iterator[ReadLog]:
+    """Record every file read inside the block (see the module docstring).
+
+    A scope inside a scope is the same scope unless ``fresh`` (a batch task): a fresh
+    scope starts empty and is merged into the enclosing one on exit.
+    """
+    parent = _READS.get()
+    if parent is not None and not fresh:
+        yield parent
+        return
+    log = ReadLog()
+    token = _READS.set(log)
+    try:
+        yield log
+    finally:
+        _READS.reset(token)
+        if parent is not None:
+            parent.merge(log)
+
+
+def register_read(path: str | os.PathLike, what: str = "an input") -> None:
+    """Record ``path`` as read by the current scope (no-op outside a scope)."""
+    log = _READS.get()
+    if log is not None:
+        log.add(path, what)
+
+
+def guard_output(path: str | os.PathLike) -> None:
+    """Refuse to write ``path`` when it resolves to a file the current scope has read."""
+    log = _READS.get()
+    if log is None:
+        return
+    hit = log.find(path)
+    if hit is not None:
+        q, what = hit
+        same = "" if os.path.abspath(path) == str(q) else f" (= {q})"
+        raise OutputError(f"{path}: is an input of this command{same} (read as {what}); inputs are never modified")
+
+
+def _note_written(path: str | os.PathLike) -> None:
+    log = _READS.get()
+    if log is not None:
+        log.written.add(_resolve(path))
+
+
+def read_text(path: str | os.PathLike, what: str = "text file", *, encoding: str = "utf-8") -> str:
+    """The text of a file, after :func:`check_input`; recorded as read."""
+    p = check_input(path, what)
+    register_read(p, what)
+    return p.read_text(encoding=encoding)
+
+
+def read_bytes(path: str | os.PathLike, what: str = "file") -> bytes:
+    """The bytes of a file, after :func:`check_input`; recorded as read."""
+    p = check_input(path, what)
+    register_read(p, what)
+    return p.read_bytes()
 
 
 def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 hex digest of a file's bytes."""
+    """SHA-256 hex digest of a file's bytes (regular files only, see :func:`check_input`)."""
+    check_input(path)
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -41,8 +198,11 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     On any exception the temporary file is removed and ``path`` is left untouched.
+    Raises :class:`~flexid.errors.OutputError` when ``path`` is a file the current
+    :func:`read_scope` has read.
     """
     path = Path(path)
+    guard_output(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.exists():
         raise DataFormatError(f"{path}: output folder '{folder}' does not exist")
@@ -56,6 +216,7 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         raise
+    _note_written(path)
 
 
 @contextlib.contextmanager
@@ -64,6 +225,103 @@ def atomic_h5(path: str | os.PathLike) -> Iterator[h5py.File]:
     with atomic_path(path, ".h5.tmp") as tmp:
         with h5py.File(tmp, "w") as f:
             yield f
+
+
+# ----------------------------------------------------------------------------- HDF5 links
+def _source_path(name: str, parent: str) -> Path:
+    """Where HDF5 finds a relative external file: beside the file holding the link, else the cwd."""
+    if os.path.isabs(name):
+        return Path(name)
+    beside = Path(os.path.dirname(os.path.abspath(parent))) / name
+    return beside if beside.exists() else Path(os.path.abspath(name))
+
+
+def _links_of(f: h5py.File, where: str) -> list[tuple[Path, str]]:
+    """Files that ``f`` reads through external links and virtual datasets (one level)."""
+    out: list[tuple[Path, str]] = []
+    groups: list[h5py.Group] = [f]
+    dsets: list[h5py.Dataset] = []
+
+    def visit(_name: str, obj: Any) -> None:
+        (groups if isinstance(obj, h5py.Group) else dsets).append(obj)
+
+    f.visititems(visit)  # hard links only; external links are found below, group by group
+    for g in groups:
+        for key in g:
+            link = g.get(key, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                try:
+                    target = g[key].file.filename  # the file HDF5 actually opened
+                    out.append((Path(target), f"an external link of {where} ({g.name.rstrip('/')}/{key})"))
+                except (KeyError, OSError):
+                    out.append((_source_path(link.filename, where),
+                                f"an external link of {where} ({g.name.rstrip('/')}/{key})"))
+                obj = g.get(key)
+                if isinstance(obj, h5py.Dataset):
+                    dsets.append(obj)
+    for d in dsets:
+        if getattr(d, "is_virtual", False):
+            for vs in d.virtual_sources():
+                if vs.file_name != ".":
+                    out.append((_source_path(vs.file_name, d.file.filename),
+                                f"a virtual dataset source of {where} ({d.name})"))
+    return out
+
+
+def linked_files(path: str | os.PathLike) -> list[Path]:
+    """Every other file reading ``path`` reads: external-link targets and virtual-dataset sources, recursively."""
+    seen: dict[Path, str] = {}
+    _collect_links(str(path), seen)
+    return list(seen)
+
+
+def _collect_links(p: str, seen: dict[Path, str]) -> None:
+    try:
+        with h5py.File(p, "r") as f:
+            found = _links_of(f, p)
+    except OSError:
+        return
+    for q, what in found:
+        r = _resolve(q)
+        if r not in seen and r != _resolve(p):
+            seen[r] = what
+            if r.is_file():
+                _collect_links(str(r), seen)
+
+
+def open_h5(path: str | os.PathLike, what: str = "an HDF5 file") -> h5py.File:
+    """Open an HDF5 file read-only, with the one-line errors of every flexid reader.
+
+    The file, and every file it reaches through external links or virtual datasets, is
+    recorded as read (:func:`read_scope`).
+
+    Raises
+    ------
+    NotFoundError
+        The file does not exist.
+    DataFormatError
+        The file is not a regular file (a named pipe, a folder) or not HDF5 (the message
+        names the file and h5py's reason).
+    """
+    p = str(path)
+    check_input(p, "HDF5 file")
+    try:
+        f = h5py.File(p, "r")
+    except OSError as e:
+        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
+    if _READS.get() is not None:
+        register_read(p, what)
+        try:
+            found = _links_of(f, p)
+        except Exception:
+            f.close()
+            raise
+        for q, how in found:
+            register_read(q, how)
+            if q.is_file():
+                for r in linked_files(q):
+                    register_read(r, f"a file linked from {q}")
+    return f
 
 
 def _decode(v: Any) -> Any:
@@ -151,25 +409,6 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
                       read_attr(g, "excited"), read_attr(g, "notes"), segments, extra)
 
 
-def open_h5(path: str | os.PathLike) -> h5py.File:
-    """Open an HDF5 file read-only, with the one-line errors of every flexid reader.
-
-    Raises
-    ------
-    NotFoundError
-        The file does not exist.
-    DataFormatError
-        The file exists but is not HDF5 (the message names the file and h5py's reason).
-    """
-    p = str(path)
-    if not os.path.exists(p):
-        raise NotFoundError(f"{p}: no such file")
-    try:
-        return h5py.File(p, "r")
-    except OSError as e:
-        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
-
-
 def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
     """Read a recording, opened read-only, validated once.
 
@@ -192,7 +431,7 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
         breaks a rule; the message names the file, the place and the value seen.
     """
     p = str(path)
-    with open_h5(p) as f:
+    with open_h5(p, "a recording") as f:
         ver = read_attr(f, "flexid_format")
         if ver is None:
             raise DataFormatError(f"{p}: root attribute 'flexid_format' is missing (expected {FORMAT_VERSION}); "

@@ -37,6 +37,7 @@ from jinja2 import Environment
 from markupsafe import Markup
 
 from flexid import __version__
+from flexid.data.io import open_h5
 from flexid.report import svg
 from flexid.report.select import select_value
 
@@ -150,11 +151,9 @@ def _label(r: Any) -> str:
 
 def _recording_info(path: str) -> dict | None:
     try:
-        import h5py
-
         from flexid.data import read_attr
 
-        with h5py.File(path, "r") as f:
+        with open_h5(path, "a recording named in a result") as f:
             def group(n):
                 out = {}
                 if n in f:
@@ -227,10 +226,9 @@ def _time_fit(r: Any, max_samples: int = 3000) -> list[tuple[str, Markup]]:
     if not ref.path or not ref.experiment or not os.path.exists(ref.path):
         return []
     try:
-        import h5py
         from scipy.signal import lfilter
 
-        with h5py.File(ref.path, "r") as f:
+        with open_h5(ref.path, "a recording named in a result") as f:
             g = f["experiments"][ref.experiment]
             u = np.asarray(g[inp][:max_samples], float)
             y = np.asarray(g[out][:max_samples], float)
@@ -469,9 +467,7 @@ def render_report(results: Sequence[Any], *, title: str = "flexid report", descr
         for i in r.inputs:
             if i.path and i.path not in paths and os.path.exists(i.path):
                 try:
-                    import h5py
-
-                    with h5py.File(i.path, "r") as f:
+                    with open_h5(i.path, "a file named in a result") as f:
                         if f.attrs.get("content") == "result":
                             continue
                 except Exception:  # noqa: BLE001

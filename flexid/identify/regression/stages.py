@@ -451,10 +451,11 @@ def parse_job(d: Mapping[str, Any], *, source: str | None = None) -> Job:
 def load_job(path: str | os.PathLike) -> Job:
     """Read a TOML job file; syntax errors carry the TOML line and column."""
     p = str(path)
+    from flexid.data.io import read_text
+
     try:
-        with open(p, "rb") as f:
-            d = tomllib.load(f)
-    except FileNotFoundError:
+        d = tomllib.loads(read_text(p, "a regression job file"))
+    except NotFoundError:
         raise NotFoundError(f"regress: job file {p}: no such file") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: invalid TOML: {e}") from None
