@@ -419,12 +419,36 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
               steps=tuple(steps), report=report, workers=workers, text=text, root=root)
     # inputs must match something (checked up front, the error names the line)
     for i, pat in enumerate(inputs):
-        if not _expand_one(pat, root):
-            c.fail(("inputs",), f"entry {i} ({pat!r}) matches no file")
+        if not _expand_one(pat, root, job.output):
+            lit = Path(pat if os.path.isabs(pat) else root / pat)
+            if not glob.has_magic(pat) and not pat.startswith("dataset:") and os.path.exists(lit):
+                if _inside(lit.resolve(), job.output):
+                    c.fail(("inputs",), f"entry {i} ({pat!r}) is inside the job's output folder "
+                                        f"{str(job.output)!r}; results are never inputs")
+                from flexid.data.io import check_input
+
+                try:
+                    check_input(lit, "recording")
+                except Exception as e:  # noqa: BLE001 - a folder, a named pipe...: its one-line reason
+                    c.fail(("inputs",), f"entry {i}: {e}")
+            c.fail(("inputs",), f"entry {i} ({pat!r}) matches no file"
+                                f"{' outside the output folder' if _any_match(pat, root) else ''}")
     return job
 
 
-def _expand_one(pattern: str, root: Path) -> list[Path]:
+def _inside(p: Path, folder: Path | None) -> bool:
+    if folder is None:
+        return False
+    f = Path(os.path.realpath(folder))
+    return p == f or f in p.parents
+
+
+def _any_match(pattern: str, root: Path) -> bool:
+    return bool(_expand_one(pattern, root, None))
+
+
+def _expand_one(pattern: str, root: Path, exclude: Path | None = None) -> list[Path]:
+    """Regular files matching ``pattern``, never inside the folder ``exclude`` (the job's output)."""
     if pattern.startswith("dataset:"):
         from flexid.simulate.datasets import DATASETS, dataset_path
 
@@ -434,13 +458,14 @@ def _expand_one(pattern: str, root: Path) -> list[Path]:
         q = dataset_path(n)
         return [q] if q.exists() else []
     pat = pattern if os.path.isabs(pattern) else str(root / pattern)
-    return sorted(Path(x).resolve() for x in glob.glob(pat, recursive=True) if os.path.isfile(x))
+    found = sorted(Path(x).resolve() for x in glob.glob(pat, recursive=True) if os.path.isfile(x))
+    return [q for q in found if not _inside(q, exclude)]
 
 
 def expand_inputs(job: Job) -> list[Path]:
-    """The input files of a job, in order, without duplicates."""
+    """The input files of a job, in order, without duplicates; files in the job's output folder never match."""
     seen: dict[Path, None] = {}
     for pat in job.inputs:
-        for q in _expand_one(pat, job.base):
+        for q in _expand_one(pat, job.base, job.output):
             seen.setdefault(q, None)
     return list(seen)

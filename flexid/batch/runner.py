@@ -6,10 +6,21 @@
   so a killed run (even SIGKILL) leaves only complete result files. Leftovers in
   ``.partial/`` are removed at the next start.
 * The result's ``settings["batch"]`` holds the task key: a SHA-256 of the input file's
-  SHA-256, the step settings and the keys of the results it uses. A rerun skips every
-  task whose result file exists with the same key (status ``cached``).
+  SHA-256 (and of the files it reaches through HDF5 external links or virtual
+  datasets), the step settings and the keys of the results it uses; and ``reads``, the
+  SHA-256 of every file the task read (:func:`flexid.data.io.read_scope`: the input,
+  linked files, the results it used, option files). A rerun skips a task (status
+  ``cached``) only when its result file holds the same key and every file it read is
+  unchanged.
+* Inputs, results and reports never overwrite one another: input globs never match the
+  output folder; a ``report.file`` that is an input, a result or the job file is refused
+  before anything runs; each task's result may not replace a file it read. The output
+  folder records its job (``.flexid-job.json``); another job refuses it unless told to
+  share it (``share=True``, or ``force``).
 * A failing task never stops the others; its error goes into the summary, and the
-  tasks that use its result fail with "dependency ... failed".
+  tasks that use its result fail with "dependency ... failed". A pool worker that dies
+  fails only the task it was running (the summary says which signal or exit status);
+  the pool is restarted for the rest. Workers exit when the runner dies.
 * The summary (one row per task) is written as ``summary.csv`` and ``summary.parquet``.
 
 BLAS threads are pinned to one per worker (``OMP_NUM_THREADS`` etc., set before numpy
@@ -31,13 +42,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
-from flexid.batch._worker_init import blas_env, pin_blas_threads
+from flexid.batch._worker_init import blas_env, init_worker, pin_blas_threads
 from flexid.batch.job import Job, expand_inputs, load_job
-from flexid.errors import ConfigError
+from flexid.errors import ConfigError, OutputError
 
 __all__ = ["Task", "TaskRecord", "Progress", "BatchSummary", "plan_tasks", "execute_task", "run_job"]
 
 PARTIAL = ".partial"
+#: the file in an output folder that names the job(s) writing there
+OWNER = ".flexid-job.json"
+#: in a staging folder: one file per busy worker (named by its pid, holding the task id)
+RUNNING = ".running"
 
 
 @dataclass(frozen=True)
@@ -200,6 +215,7 @@ def _clean_partial(out: Path) -> None:
 def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None, staging: str | None = None) -> list[Task]:
     """Tasks of a job in dependency order (every task after the tasks it uses)."""
     from flexid.data import file_sha256
+    from flexid.data.io import linked_files
 
     inputs = expand_inputs(job)
     if not inputs:
@@ -210,10 +226,14 @@ def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None, staging: str |
     tasks: list[Task] = []
     for p in inputs:
         h = (hashes or {}).get(str(p)) or file_sha256(p)
+        linked = {str(q): file_sha256(q) for q in linked_files(p) if q.is_file()}
         by_step: dict[str, Task] = {}
         for s in job.steps:
             uses = {a: (by_step[ref].id, by_step[ref].out) for a, ref in s.uses.items()}
-            key = _sha({"input_sha256": h, "step": s.spec(), "uses": {a: by_step[ref].key for a, ref in s.uses.items()}})
+            kd = {"input_sha256": h, "step": s.spec(), "uses": {a: by_step[ref].key for a, ref in s.uses.items()}}
+            if linked:  # the files the input reads through external links / virtual datasets
+                kd["linked_sha256"] = linked
+            key = _sha(kd)
             t = Task(id=f"{stems[p]}/{s.name}", job=job.name, input=str(p), input_sha256=h, step=s.name, run=s.run,
                      options=dict(s.options), experiments=tuple(s.experiments), uses=uses,
                      out=str(out / stems[p] / f"{s.name}.h5"), key=key,
@@ -223,20 +243,97 @@ def plan_tasks(job: Job, *, hashes: dict[str, str] | None = None, staging: str |
     return tasks
 
 
-def _stored_key(path: str) -> str | None:
-    """The batch key stored in a result file, or None (missing, unreadable, other)."""
-    if not os.path.exists(path):
-        return None
+def _stored_batch(path: str) -> dict:
+    """``settings["batch"]`` of a result file, or ``{}`` (missing, unreadable, other)."""
+    if not os.path.isfile(path):
+        return {}
     try:
         import h5py
 
-        with h5py.File(path, "r") as f:
+        with h5py.File(path, "r") as f:  # not a read of the task: a stale result is replaced
             for g in f["results"].values():
                 s = json.loads(g.attrs.get("settings", "{}"))
-                return (s.get("batch") or {}).get("key")
+                return dict(s.get("batch") or {})
     except Exception:  # a foreign or damaged file is simply recomputed
-        return None
-    return None
+        return {}
+    return {}
+
+
+def _stored_key(path: str) -> str | None:
+    """The batch key stored in a result file, or None (missing, unreadable, other)."""
+    return _stored_batch(path).get("key")
+
+
+def _is_current(task: Task, memo: dict[str, str | None]) -> bool:
+    """The result file of ``task`` has its key and every file it read is unchanged."""
+    from flexid.data import file_sha256
+
+    b = _stored_batch(task.out)
+    if b.get("key") != task.key:
+        return False
+    for p, h in (b.get("reads") or {}).items():
+        if p not in memo:
+            try:
+                memo[p] = file_sha256(p) if os.path.isfile(p) else None
+            except OSError:
+                memo[p] = None
+        if memo[p] != h:
+            return False
+    return True
+
+
+def _owner_id(job: Job) -> str:
+    return str(job.path) if job.path is not None else f"job '{job.name}' (no file; base {job.root})"
+
+
+def claim_output(job: Job, out: Path, *, share: bool = False) -> None:
+    """Record ``job`` as the owner of ``out``; refuse a folder another job owns unless ``share``."""
+    from flexid.data import atomic_path
+
+    me = _owner_id(job)
+    marker = out / OWNER
+    owners: list[str] = []
+    if marker.is_file():
+        try:
+            owners = [str(x) for x in json.loads(marker.read_text(encoding="utf-8")).get("jobs", [])]
+        except (ValueError, AttributeError, OSError):
+            owners = []
+    if me in owners:
+        return
+    if owners and not share:
+        raise OutputError(f"{out}: output folder of {owners[0]} (recorded in {OWNER}); job '{job.name}' "
+                          f"({me}) would overwrite its results: give the job its own 'output', or --force to share it")
+    with atomic_path(marker) as tmp:
+        tmp.write_text(json.dumps({"jobs": owners + [me]}, indent=1), encoding="utf-8")
+
+
+def check_job_outputs(job: Job, tasks: Sequence[Task]) -> None:
+    """Before anything runs: no result and no report of ``job`` may replace an input, a result or the job file."""
+    from flexid.data.io import ReadLog
+
+    out = Path(job.output)
+    taken = ReadLog()
+    if job.path is not None:
+        taken.add(job.path, "the job file")
+    for t in tasks:
+        taken.add(t.input, "an input of the job")
+    for t in tasks:
+        hit = taken.find(t.out)
+        if hit is not None:
+            raise OutputError(f"{t.out}: is {hit[1]} (task {t.id} would write its result there); "
+                              "inputs are never modified")
+        taken.add(t.out, f"the result file of task {t.id}")
+    for n in ("summary.csv", "summary.parquet", OWNER):
+        hit = taken.find(out / n)
+        if hit is not None:
+            raise OutputError(f"{out / n}: is {hit[1]}; the job writes its summary there")
+        taken.add(out / n, "the job's summary" if n != OWNER else "the job's owner record")
+    if job.report is not None:
+        target = out / job.report.file
+        hit = taken.find(target)
+        if hit is not None:
+            raise OutputError(f"{target}: is {hit[1]} (report.file = {job.report.file!r}); "
+                              "the report must be a file of its own; inputs and results are never replaced")
 
 
 # ----------------------------------------------------------------------------- the task
@@ -258,21 +355,30 @@ def execute_task(task: Task) -> dict[str, Any]:
     """
     _pin_once()
     t0 = time.perf_counter()
+    busy = Path(task.partial_dir) / RUNNING / str(os.getpid())
     try:
         from flexid.batch.steps import StepInput, run_step
+        from flexid.data.io import file_sha256, guard_output, read_scope
         from flexid.results import load_result
 
-        deps = {a: load_result(f) for a, (_, f) in task.uses.items()}
-        res = run_step(task.run, StepInput(task.input, task.experiments, deps), task.options)
-        settings = dict(res.settings)
-        settings["batch"] = {"job": task.job, "step": task.step, "run": task.run, "key": task.key,
-                             "input": task.input, "input_sha256": task.input_sha256}
-        res = res.replace(settings=settings, name=task.step.replace(".", "_"))
-        Path(task.partial_dir).mkdir(parents=True, exist_ok=True)
-        Path(task.out).parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(task.partial_dir) / f"{task.id.replace('/', '__')}.{os.getpid()}.h5"
-        res.save(tmp)  # itself atomic inside .partial/
-        os.replace(tmp, task.out)
+        busy.parent.mkdir(parents=True, exist_ok=True)
+        busy.write_text(task.id, encoding="utf-8")  # which task this worker runs, if it dies
+        with read_scope(fresh=True) as log:
+            deps = {a: load_result(f) for a, (_, f) in task.uses.items()}
+            res = run_step(task.run, StepInput(task.input, task.experiments, deps), task.options)
+            staging = Path(os.path.realpath(task.partial_dir))
+            reads = {str(q): file_sha256(q) for q in log.reads
+                     if q.is_file() and staging not in q.parents and str(q) != os.path.realpath(task.out)}
+            settings = dict(res.settings)
+            settings["batch"] = {"job": task.job, "step": task.step, "run": task.run, "key": task.key,
+                                 "input": task.input, "input_sha256": task.input_sha256, "reads": reads}
+            res = res.replace(settings=settings, name=task.step.replace(".", "_"))
+            guard_output(task.out)  # a result never replaces a file its task read
+            Path(task.out).parent.mkdir(parents=True, exist_ok=True)
+            tmp = Path(task.partial_dir) / f"{task.id.replace('/', '__')}.{os.getpid()}.h5"
+            res.save(tmp)  # itself atomic inside .partial/
+            os.replace(tmp, task.out)
+            log.written.add(Path(os.path.realpath(task.out)))
         return {"id": task.id, "status": "ok", "error": None, "seconds": time.perf_counter() - t0,
                 "method": res.method, "metrics": _metrics_of(res)}
     except Exception as e:  # one failing input never stops the others
@@ -283,6 +389,9 @@ def execute_task(task: Task) -> dict[str, Any]:
         if not isinstance(e, (FlexidError, OSError, KeyError, ValueError)):
             err += " | " + traceback.format_exc(limit=3).strip().splitlines()[-1]
         return {"id": task.id, "status": "failed", "error": err, "seconds": time.perf_counter() - t0, "method": None}
+    finally:
+        with contextlib.suppress(OSError):
+            busy.unlink()
 
 
 # ----------------------------------------------------------------------------- executors
@@ -333,24 +442,7 @@ def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callab
             for t in batch:
                 finish(execute_task(t))
     if scheduler is None:
-        import concurrent.futures as cf
-
-        with _blas_env(), cf.ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(),
-                                                 initializer=pin_blas_threads, initargs=(1,)) as ex:
-            pending: dict = {}
-            while True:
-                for t in ready():
-                    pending[ex.submit(execute_task, t)] = t
-                if not pending:
-                    return
-                done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
-                for f in done:
-                    t = pending.pop(f)
-                    try:
-                        finish(f.result())
-                    except Exception as e:  # a worker died (e.g. killed): the task failed
-                        finish({"id": t.id, "status": "failed", "error": f"{type(e).__name__}: {e}", "seconds": 0.0,
-                                "method": None})
+        _run_process_pool(ready, finish, workers, Path(tasks[0].partial_dir) if tasks else None)
     else:
         try:
             import distributed
@@ -387,6 +479,118 @@ def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callab
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _failed(t: Task, error: str) -> dict:
+    return {"id": t.id, "status": "failed", "error": error, "seconds": 0.0, "method": None}
+
+
+def _exit_reason(code: int | None) -> str:
+    import signal
+
+    if code is None:
+        return "exit status unknown"
+    if code < 0:
+        try:
+            return f"killed by signal {-code} ({signal.Signals(-code).name})"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit status {code}"
+
+
+def _busy_workers(staging: Path | None) -> dict[int, str]:
+    """pid -> task id of the workers that were running a task (their ``.running`` files), then cleared."""
+    out: dict[int, str] = {}
+    if staging is None or not (staging / RUNNING).is_dir():
+        return out
+    for f in (staging / RUNNING).iterdir():
+        with contextlib.suppress(OSError, ValueError):
+            out[int(f.name)] = f.read_text(encoding="utf-8").strip()
+        with contextlib.suppress(OSError):
+            f.unlink()
+    return out
+
+
+def _run_process_pool(ready: Callable[[], list[Task]], finish: Callable[[dict], None], workers: int,
+                      staging: Path | None) -> None:
+    """The local process pool. At most ``workers`` tasks are on the pool at once, so that when a
+    worker dies (``BrokenProcessPool``) the task it ran is known: that task fails with the signal
+    or exit status, the pool is restarted, and the other tasks that were on it run again."""
+    import concurrent.futures as cf
+    import signal
+    from concurrent.futures.process import BrokenProcessPool
+
+    def new_pool() -> cf.ProcessPoolExecutor:
+        return cf.ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context(), initializer=init_worker,
+                                      initargs=(1, os.getpid()))
+
+    queue: list[Task] = []
+    again: set[str] = set()  # tasks already rerun once after a pool failure they did not cause
+    with _blas_env():
+        ex = new_pool()
+        procs: dict[int, Any] = {}
+        pending: dict = {}
+        try:
+            while True:
+                queue.extend(ready())
+                while queue and len(pending) < workers:
+                    t = queue.pop(0)
+                    pending[ex.submit(execute_task, t)] = t
+                    procs.update(getattr(ex, "_processes", None) or {})
+                if not pending:
+                    return
+                done, _ = cf.wait(list(pending), return_when=cf.FIRST_COMPLETED)
+                broken: list[Task] = []
+                for f in done:
+                    t = pending.pop(f)
+                    try:
+                        finish(f.result())
+                    except BrokenProcessPool:
+                        broken.append(t)
+                    except Exception as e:  # noqa: BLE001 - e.g. the task could not be pickled
+                        finish(_failed(t, f"{type(e).__name__}: {e}"))
+                if not broken:
+                    continue
+                # the pool is gone: every task still on it is broken too
+                cf.wait(list(pending))
+                for f, t in pending.items():
+                    try:
+                        finish(f.result())
+                    except BrokenProcessPool:
+                        broken.append(t)
+                    except Exception as e:  # noqa: BLE001
+                        finish(_failed(t, f"{type(e).__name__}: {e}"))
+                pending.clear()
+                procs.update(getattr(ex, "_processes", None) or {})
+                ex.shutdown(wait=True)
+                codes = {}
+                for pid, pr in procs.items():
+                    with contextlib.suppress(Exception):
+                        pr.join(1.0)
+                        codes[pid] = pr.exitcode
+                busy = _busy_workers(staging)
+                # the pool terminates (SIGTERM) the workers it did not lose: any other end is the cause
+                culprits = {tid: (pid, codes.get(pid)) for pid, tid in busy.items()
+                            if codes.get(pid) not in (None, 0, -int(signal.SIGTERM))}
+                started = set(busy.values())
+                for t in broken:
+                    if t.id in culprits:
+                        pid, code = culprits[t.id]
+                        finish(_failed(t, f"WorkerDied: worker process {pid} died while running this task "
+                                          f"({_exit_reason(code)}); the pool was restarted for the other tasks"))
+                    elif t.id in started and (t.id in again or not culprits):
+                        if t.id in again:
+                            finish(_failed(t, "WorkerDied: the process pool broke twice while this task was running "
+                                              "(a worker process died)"))
+                        else:
+                            again.add(t.id)
+                            queue.insert(0, t)
+                    else:  # queued on the pool, not started, or innocent: run it on the new pool
+                        queue.insert(0, t)
+                procs = {}
+                ex = new_pool()
+        finally:
+            ex.shutdown(wait=True, cancel_futures=True)
 
 
 # ----------------------------------------------------------------------------- run
@@ -428,7 +632,7 @@ def _write_summary(summary: BatchSummary, out: Path) -> None:
 
 def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
             progress: Callable[[Progress], None] | None = None, force: bool = False,
-            report: bool = True) -> BatchSummary:
+            report: bool = True, share: bool = False) -> BatchSummary:
     """Run every task of a job; see the module docstring.
 
     Parameters
@@ -444,15 +648,28 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
     progress : callable, optional
         Called with a :class:`Progress` after every task.
     force : bool
-        Recompute tasks even if their result file is current.
+        Recompute tasks even if their result file is current (and share the output folder,
+        as ``share``).
     report : bool
         Build the job's ``[report]`` (if any) from its results.
+    share : bool
+        Write into an output folder another job owns (``.flexid-job.json``); without it
+        that is an :class:`~flexid.errors.OutputError`.
 
     Returns
     -------
     BatchSummary
         ``exit_code`` is 1 if any task failed or a report could not be built.
     """
+    from flexid.data.io import read_scope
+
+    with read_scope():  # every file the run reads; the summary and report may not replace one
+        return _run_job(job, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report,
+                        share=share)
+
+
+def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: str | None,
+             progress: Callable[[Progress], None] | None, force: bool, report: bool, share: bool) -> BatchSummary:
     if not isinstance(job, Job):
         job = load_job(job)
     t0 = time.perf_counter()
@@ -465,7 +682,8 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         entries = []
         for p in job.include:
             cj = load_job(p)
-            child = run_job(cj, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report)
+            child = _run_job(cj, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report,
+                             share=share)
             entries.append((cj, child))
             top.children.append(child)
             top.records.extend(child.records)
@@ -484,14 +702,18 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         return top
 
     tasks = plan_tasks(job)
+    check_job_outputs(job, tasks)  # before anything is written
     out = Path(job.output)
     out.mkdir(parents=True, exist_ok=True)
+    claim_output(job, out, share=share or force)
     _clean_partial(out)  # what killed runs left half-written
     records: dict[str, TaskRecord] = {}
     by_id = {t.id: t for t in tasks}
     status: dict[str, str] = {}
+    memo: dict[str, str | None] = {t.input: t.input_sha256 for t in tasks}
     for t in tasks:
-        if not force and _stored_key(t.out) == t.key:
+        # current: same key, nothing it read has changed, and every result it uses is current too
+        if not force and all(status.get(d) == "cached" for d, _ in t.uses.values()) and _is_current(t, memo):
             status[t.id] = "cached"
             records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, "cached", t.out)
     counts = {"ok": 0, "failed": 0, "cached": len(records), "running": 0}
@@ -536,6 +758,8 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
 
     emit()
     _run_pool(tasks, ready, finish, workers, scheduler)
+    with contextlib.suppress(OSError):
+        (Path(tasks[0].partial_dir) / RUNNING).rmdir()
     with contextlib.suppress(OSError):
         Path(tasks[0].partial_dir).rmdir()  # empty after a complete run
     with contextlib.suppress(OSError):

@@ -106,7 +106,8 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     # nothing finished is lost, nothing partial is left among the results
     for f in finished:
         load_result(f)
-    stray = [q for q in out.rglob("*") if q.is_file() and ".partial" not in q.parts and q.suffix != ".h5"]
+    stray = [q for q in out.rglob("*") if q.is_file() and ".partial" not in q.parts and q.suffix != ".h5"
+             and q.name != ".flexid-job.json"]  # the folder's owner record is written first, on purpose
     assert not stray
     # resume: what was finished is reused, the rest computed, the staging area cleaned
     s = run_job(load_job(job_path), workers=0)
