@@ -69,6 +69,9 @@ def check_output(output: Path | None, inputs: Sequence[str | os.PathLike] = ()) 
     """Refuse to write onto an input file, or into a folder that does not exist."""
     if output is None:
         return
+    from flexid.data.io import declare_output
+
+    declare_output(output)  # refused if already read; any later read of it is refused before work starts
     out = Path(output)
     for i in inputs:
         if out.exists() and Path(i).exists() and os.path.samefile(out, i):

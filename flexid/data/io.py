@@ -37,7 +37,7 @@ from flexid.errors import DataFormatError, NotFoundError, OutputError
 
 __all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5",
            "check_input", "read_text", "read_bytes", "read_scope", "ReadLog", "register_read", "guard_output",
-           "linked_files"]
+           "linked_files", "declare_output"]
 
 
 # ----------------------------------------------------------------------------- input check
@@ -91,11 +91,16 @@ class ReadLog:
     reads: dict[Path, str] = field(default_factory=dict)
     inodes: dict[tuple[int, int], Path] = field(default_factory=dict)
     written: set[Path] = field(default_factory=set)
+    planned: dict[Path, str] = field(default_factory=dict)
 
     def add(self, path: str | os.PathLike, what: str) -> None:
         r = _resolve(path)
         if r in self.written:
             return
+        for q, given in self.planned.items():
+            if r == q or (r.exists() and q.exists() and os.path.samefile(r, q)):
+                raise OutputError(f"{given}: is an input of this command (read as {what}); "
+                                  "inputs are never modified")
         self.reads.setdefault(r, what)
         ino = _inode(r)
         if ino is not None:
@@ -113,6 +118,8 @@ class ReadLog:
         return None
 
     def merge(self, other: "ReadLog") -> None:
+        for p, w in other.planned.items():
+            self.planned.setdefault(p, w)
         for p, w in other.reads.items():
             self.reads.setdefault(p, w)
         for k, v in other.inodes.items():
@@ -161,6 +168,16 @@ def guard_output(path: str | os.PathLike) -> None:
         q, what = hit
         same = "" if os.path.abspath(path) == str(q) else f" (= {q})"
         raise OutputError(f"{path}: is an input of this command{same} (read as {what}); inputs are never modified")
+
+
+def declare_output(path: str | os.PathLike) -> None:
+    """Announce that the current scope will write ``path``: refused now if it was read, and
+    any later read of it (before it is written) is refused, so a command fails before it computes."""
+    log = _READS.get()
+    if log is None:
+        return
+    guard_output(path)
+    log.planned.setdefault(_resolve(path), str(path))
 
 
 def _note_written(path: str | os.PathLike) -> None:
@@ -305,22 +322,21 @@ def open_h5(path: str | os.PathLike, what: str = "an HDF5 file") -> h5py.File:
     """
     p = str(path)
     check_input(p, "HDF5 file")
+    register_read(p, what)
     try:
         f = h5py.File(p, "r")
     except OSError as e:
         raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
     if _READS.get() is not None:
-        register_read(p, what)
         try:
-            found = _links_of(f, p)
-        except Exception:
+            for q, how in _links_of(f, p):
+                register_read(q, how)
+                if q.is_file():
+                    for r in linked_files(q):
+                        register_read(r, f"a file linked from {q}")
+        except BaseException:
             f.close()
             raise
-        for q, how in found:
-            register_read(q, how)
-            if q.is_file():
-                for r in linked_files(q):
-                    register_read(r, f"a file linked from {q}")
     return f
 
 
