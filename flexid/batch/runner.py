@@ -283,7 +283,7 @@ def _is_current(task: Task, memo: dict[str, str | None]) -> bool:
 
 
 def _owner_id(job: Job) -> str:
-    return str(job.path) if job.path is not None else f"job '{job.name}' (no file; base {job.root})"
+    return str(job.path) if job.path is not None else f"job '{job.name}' (no job file)"
 
 
 def claim_output(job: Job, out: Path, *, share: bool = False) -> None:

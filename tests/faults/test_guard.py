@@ -15,7 +15,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 import warnings
 from pathlib import Path
@@ -334,22 +333,29 @@ def test_input_glob_never_matches_the_output_folder(tmp_path, data):
 
 
 # ----------------------------------------------------------------------------- named pipes
-def _in_thread(args: list[str], fifo: Path, timeout: float = 15.0):
-    """Invoke the CLI in a thread; if it blocks on the pipe, unblock it (open the writing end) and fail."""
-    box: dict = {}
+def _in_child(args: list[str], fifo: Path, timeout: float = 15.0):
+    """Invoke the CLI in a forked child (h5py holds the GIL while an open blocks); kill it if it blocks."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork")
+    rd, wr = ctx.Pipe(duplex=False)
 
     def go() -> None:
-        box["r"] = _runner().invoke(app, args)
+        r = _runner().invoke(app, args)
+        wr.send((r.exit_code, r.stdout, r.stderr))
 
-    th = threading.Thread(target=go, daemon=True)
-    th.start()
-    th.join(timeout)
-    if th.is_alive():
-        fd = os.open(fifo, os.O_WRONLY | os.O_NONBLOCK)
-        os.close(fd)
-        th.join(10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # fork with threads (3.12+)
+        p = ctx.Process(target=go, daemon=True)
+        p.start()
+    ok = rd.poll(timeout)
+    if not ok:
+        p.kill()
+        p.join()
         pytest.fail(f"flexid {' '.join(args)} blocked on the named pipe {fifo}")
-    return box["r"]
+    code, out, err = rd.recv()
+    p.join(5)
+    return code, out, err
 
 
 @pytest.mark.parametrize("where", ["recording", "plant-params", "job-input"])
@@ -364,10 +370,10 @@ def test_named_pipe_is_refused(tmp_path, where, controller):
     else:
         job = job_file(tmp_path, inputs=f'"{fifo}"')
         args = ["batch", str(job), "--no-progress"]
-    r = _in_thread(args, fifo)
-    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert r.exit_code == 2 and len(err) == 1, r.output + r.stderr
-    assert str(fifo) in err[0] and "named pipe" in err[0] and "Traceback" not in r.stderr
+    code, out, stderr = _in_child(args, fifo)
+    err = [ln for ln in stderr.splitlines() if ln.strip()]
+    assert code == 2 and len(err) == 1, out + stderr
+    assert str(fifo) in err[0] and "named pipe" in err[0] and "Traceback" not in stderr
     assert not leftovers(tmp_path)
 
 
