@@ -44,9 +44,16 @@ def fail(message: str, code: int = 2) -> None:
 
 @contextlib.contextmanager
 def run() -> Iterator[None]:
-    """Map library errors to a one-line message and exit code 2 (traceback with --debug)."""
+    """Map library errors to a one-line message and exit code 2 (traceback with --debug).
+
+    The body runs in one :func:`flexid.data.io.read_scope`: every file the command reads
+    is recorded, and no output may replace one of them (``OutputError``, exit 2).
+    """
+    from flexid.data.io import read_scope
+
     try:
-        yield
+        with read_scope():
+            yield
     except typer.Exit:
         raise
     except _INPUT_ERRORS as e:
@@ -62,6 +69,9 @@ def check_output(output: Path | None, inputs: Sequence[str | os.PathLike] = ()) 
     """Refuse to write onto an input file, or into a folder that does not exist."""
     if output is None:
         return
+    from flexid.data.io import declare_output
+
+    declare_output(output)  # refused if already read; any later read of it is refused before work starts
     out = Path(output)
     for i in inputs:
         if out.exists() and Path(i).exists() and os.path.samefile(out, i):
