@@ -43,7 +43,7 @@ def register(app: typer.Typer) -> None:
                                               help="Worker processes (default: the job's, else the CPU count; 0 = in-process)."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler",
                                                 help="Run on Dask: 'local' (a LocalCluster) or a scheduler ADDRESS."),
-        force: bool = typer.Option(False, "--force", help="Recompute results that are already current."),
+        force: bool = typer.Option(False, "--force", help="Recompute results that are already current, and write into an output folder another job owns (sharing it)."),
         no_report: bool = typer.Option(False, "--no-report", help="Do not build the job's HTML report."),
         no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
         json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
