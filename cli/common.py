@@ -97,6 +97,11 @@ def emit(result: Any, *, json_out: bool, output: Path | None = None, also: Seque
             typer.echo(f"written: {output}")
 
 
+def given(**options: Any) -> dict[str, Any]:
+    """The options the user gave (not None): the rest keep the library function's own defaults."""
+    return {k: v for k, v in options.items() if v is not None}
+
+
 def parse_floats(text: str, option: str) -> list[float]:
     """``"1,-2,1"`` -> ``[1.0, -2.0, 1.0]`` with an error naming the option."""
     try:

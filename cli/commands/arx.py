@@ -27,6 +27,15 @@ def register(app: typer.Typer) -> None:
         prefilter: Optional[str] = typer.Option(None, "--prefilter", help="Butterworth low-pass ORDER:CUTOFF_HZ, e.g. 2:10."),
         solver: str = typer.Option("qr", "--solver", help="qr | tls | iv (use iv under output noise)."),
         validate_on: Optional[List[str]] = typer.Option(None, "--validate-on", help="Validation experiment(s)."),
+        no_diagnostics: bool = typer.Option(False, "--no-diagnostics",
+                                            help="Skip the residual tests, fits, Welch check and warnings."),
+        iv_max_iter: Optional[int] = typer.Option(None, "--iv-max-iter", help="SRIV iteration limit."),
+        iv_tol: Optional[float] = typer.Option(None, "--iv-tol", help="SRIV relative step tolerance [1]."),
+        max_lag: Optional[int] = typer.Option(None, "--max-lag",
+                                              help="Lags of the residual correlation tests [samples]."),
+        coherence_min: Optional[float] = typer.Option(None, "--coherence-min",
+                                                      help="Coherence above which the Welch FRF counts as reliable "
+                                                           "for the model check [1]."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model/result file (.h5)."),
     ) -> None:
@@ -49,5 +58,7 @@ def register(app: typer.Typer) -> None:
                 warnings.simplefilter("ignore", FlexidWarning)
                 res = fit_arx(list(experiment), recording=rec, input=input, output=output, na=na, nb=nb, nk=nk,
                               prefilter=pf, fixed_den=fden, fixed_num=fnum, solver=solver,
-                              validate_on=list(validate_on) if validate_on else None)
+                              validate_on=list(validate_on) if validate_on else None, diagnostics=not no_diagnostics,
+                              **common.given(iv_max_iter=iv_max_iter, iv_tol=iv_tol, max_lag=max_lag,
+                                             coherence_min=coherence_min))
             common.emit(res, json_out=json_out, output=out)

@@ -9,6 +9,21 @@ import typer
 
 from cli import common
 
+# the measured-FRF options of measure_frf, on `flexid frf` and `flexid stepped-sine` alike; None
+# leaves the library's default (one place for defaults)
+def _frf_options():
+    return dict(
+        settle_tol=typer.Option(None, "--settle-tol", help="Relative deviation from the steady value [1] below "
+                                                           "which a block counts as settled (default check only)."),
+        detrend=typer.Option(None, "--detrend", help="Offset/drift terms fitted in every block next to the "
+                                                     "sines: linear, constant or none."),
+        distortion_limit=typer.Option(None, "--distortion-limit",
+                                      help="Harmonic-to-fundamental ratio above which a point is flagged "
+                                           "as nonlinear [1]."),
+        level=typer.Option(None, "--level", help="Confidence level of the FRF intervals (0-1)."),
+    )
+
+
 
 def register(app: typer.Typer) -> None:
     @app.command("frf")
@@ -20,6 +35,10 @@ def register(app: typer.Typer) -> None:
         output_signal: List[str] = typer.Option(..., "-y", "--output", help="Response signal; repeat for several."),
         settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
                                                      help="Periods to discard per segment (default: convergence check)."),
+        settle_tol: Optional[float] = _frf_options()["settle_tol"],
+        detrend: Optional[str] = _frf_options()["detrend"],
+        distortion_limit: Optional[float] = _frf_options()["distortion_limit"],
+        level: Optional[float] = _frf_options()["level"],
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the FRF result (.h5)."),
     ) -> None:
@@ -31,7 +50,8 @@ def register(app: typer.Typer) -> None:
             common.check_output(out, [file])
             rec = read(file)
             res = measure_frf(common.select_experiments(rec, experiment), input=input, outputs=list(output_signal),
-                              settle_periods=settle_periods)
+                              **common.given(settle_periods=settle_periods, settle_tol=settle_tol, detrend=detrend,
+                                             distortion_limit=distortion_limit, level=level))
             common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("stepped-sine")
@@ -49,7 +69,19 @@ def register(app: typer.Typer) -> None:
         weighting: str = typer.Option("variance", "--weighting", help="none or variance."),
         settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
                                                      help="Periods to discard per segment (default: convergence check)."),
+        settle_tol: Optional[float] = _frf_options()["settle_tol"],
+        detrend: Optional[str] = _frf_options()["detrend"],
+        distortion_limit: Optional[float] = _frf_options()["distortion_limit"],
+        level: Optional[float] = _frf_options()["level"],
         no_refine: bool = typer.Option(False, "--no-refine", help="Plain TLS (eq. 3.16), no SK/ML refinement."),
+        sk_iterations: Optional[int] = typer.Option(None, "--sk-iterations",
+                                                    help="Most Sanathanan-Koerner iterations before the ML step."),
+        freq_scale: Optional[float] = typer.Option(None, "--freq-scale",
+                                                   help="Frequency scale of an s-domain fit [rad/s] "
+                                                        "(default 2 pi times the highest frequency)."),
+        band: Optional[str] = typer.Option(None, "--band", help="Fit only in this band [Hz], as LOW,HIGH."),
+        exclude_nonlinear: bool = typer.Option(False, "--exclude-nonlinear",
+                                               help="Leave out points flagged as dominated by nonlinearity."),
         den_factor: Optional[str] = typer.Option(None, "--den-factor",
                                                  help="Known denominator factor, comma-separated (z: ascending powers "
                                                       "of z^-1, e.g. 1,-1 for a rigid-body pole at z = 1; s: descending "
@@ -64,10 +96,17 @@ def register(app: typer.Typer) -> None:
 
             common.check_output(out, [file])
             rec = read(file)
+            bands = common.parse_floats(band, "--band") if band else None
+            if bands is not None and len(bands) != 2:
+                common.fail(f"--band: expected LOW,HIGH in Hz, got {band!r}")
             res = fit_stepped_sine(common.select_experiments(rec, experiment), input=input, output=output_signal, na=na, nb=nb,
-                                   nk=nk, domain=domain, dt=dt, weighting=weighting, settle_periods=settle_periods,
-                                   refine=not no_refine,
-                                   den_factor=common.parse_floats(den_factor, "--den-factor") if den_factor else None)
+                                   nk=nk, domain=domain, dt=dt, weighting=weighting, refine=not no_refine,
+                                   exclude_nonlinear=exclude_nonlinear,
+                                   den_factor=common.parse_floats(den_factor, "--den-factor") if den_factor else None,
+                                   **common.given(settle_periods=settle_periods, settle_tol=settle_tol, detrend=detrend,
+                                                  distortion_limit=distortion_limit, level=level,
+                                                  sk_iterations=sk_iterations, freq_scale=freq_scale,
+                                                  band=tuple(bands) if bands else None))
             common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("compare")

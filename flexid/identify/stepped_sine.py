@@ -59,6 +59,7 @@ The 95 % confidence region of a point is the circle of radius
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import numbers
 from typing import Any, Mapping, Sequence
@@ -1014,22 +1015,49 @@ def _modes(coef_asc: np.ndarray, powers: Sequence[int], free: Sequence[int], off
 
 
 # ====================================================================== convenience
-def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: str, output: str, na: int, nb: int,
-                     settle_periods: int | None = None, domain: str = "z", dt: float | None = None, nk: int = 0,
-                     weighting: str = "variance", freq_scale: float | None = None, refine: bool = True,
-                     **kwargs: Any) -> SteppedSineResult:
+def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: str, output: str,
+                     **options: Any) -> SteppedSineResult:
     """:func:`measure_frf` then :func:`fit_frf` (what ``flexid stepped-sine`` runs).
 
-    Parameters are those of the two functions; ``kwargs`` go to :func:`fit_frf`
-    (``band``, ``exclude_nonlinear``, ``sk_iterations``, ``den_factor``).
+    Takes every option of the two functions, under their names and with their defaults
+    (its signature is theirs: the batch step and the CLI see them all): the FRF options
+    ``settle_periods``, ``settle_tol``, ``detrend``, ``distortion_limit``, ``level`` and
+    the fit options ``na``, ``nb`` (required), ``domain``, ``dt``, ``nk``, ``weighting``,
+    ``freq_scale``, ``refine``, ``sk_iterations``, ``band``, ``exclude_nonlinear``,
+    ``den_factor``. An unknown option is refused with the list of valid ones.
 
     Returns
     -------
     SteppedSineResult
     """
-    frf = measure_frf(experiments, input=input, outputs=[output], settle_periods=settle_periods)
-    return fit_frf(frf, na=na, nb=nb, domain=domain, dt=dt, nk=nk, weighting=weighting, freq_scale=freq_scale,
-                   refine=refine, **kwargs)
+    measure = {k: options.pop(k) for k in list(options) if k in _MEASURE_OPTIONS}
+    fit = {k: options.pop(k) for k in list(options) if k in _FIT_OPTIONS}
+    if options:
+        raise OptionError(f"stepped_sine: unknown option(s) {', '.join(sorted(options))} (options: "
+                          f"{', '.join(_MEASURE_OPTIONS + _FIT_OPTIONS)})")
+    missing = [k for k in ("na", "nb") if k not in fit]
+    if missing:
+        raise OptionError(f"stepped_sine: option(s) {', '.join(missing)} required (the fitted orders)")
+    frf = measure_frf(experiments, input=input, outputs=[output], **measure)
+    return fit_frf(frf, **fit)
+
+
+def _keyword_options(fn: Any, leave_out: Sequence[str]) -> list[inspect.Parameter]:
+    return [p for p in inspect.signature(fn).parameters.values()
+            if p.kind is p.KEYWORD_ONLY and p.name not in leave_out]
+
+
+_MEASURE_PARAMS = _keyword_options(measure_frf, ("input", "outputs"))
+_FIT_PARAMS = _keyword_options(fit_frf, ("output",))
+_MEASURE_OPTIONS = tuple(p.name for p in _MEASURE_PARAMS)
+_FIT_OPTIONS = tuple(p.name for p in _FIT_PARAMS)
+# the signature users, the CLI docs and the batch step's option check see: that of the two functions
+fit_stepped_sine.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+    [inspect.Parameter("experiments", inspect.Parameter.POSITIONAL_OR_KEYWORD),
+     inspect.Parameter("input", inspect.Parameter.KEYWORD_ONLY, annotation=str),
+     inspect.Parameter("output", inspect.Parameter.KEYWORD_ONLY, annotation=str),
+     *sorted(_FIT_PARAMS + _MEASURE_PARAMS, key=lambda p: p.default is not inspect.Parameter.empty)],
+    return_annotation=SteppedSineResult)
 
 
 # ====================================================================== compare

@@ -1,0 +1,78 @@
+"""One option surface per pipeline: every library option is reachable under the same name
+from the CLI and from a batch step, and a misspelled option is refused on all three
+(python-control's ``kwargs_test.py`` is the model). Issue 14, for the pipelines that have
+all three entry points: ARX, the measured FRF and the stepped-sine fit.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+import pytest
+from typer.main import get_command
+
+from cli.main import app
+from flexid.batch.steps import STEPS, check_options
+
+#: (library function, CLI command, batch step, library options with another CLI spelling,
+#:  library options the CLI sets itself)
+CASES = {
+    "arx": ("flexid.identify.arx:fit_arx", "arx", "arx", {"input": "--input", "output": "--output",
+                                                               "diagnostics": "--no-diagnostics"},
+            {"recording", "validate_on_recording", "name"}),
+    "frf": ("flexid.identify.stepped_sine:measure_frf", "frf", "frf", {"input": "--input", "outputs": "--output"},
+            set()),
+    "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
+                     {"input": "--input", "output": "--output", "refine": "--no-refine"}, set()),
+}
+
+
+def _func(ref: str):
+    import importlib
+
+    mod, fn = ref.split(":")
+    return getattr(importlib.import_module(mod), fn)
+
+
+def _library_options(fn) -> list[str]:
+    return [p.name for p in inspect.signature(fn).parameters.values() if p.kind is p.KEYWORD_ONLY]
+
+
+def _cli_options(command: str) -> set[str]:
+    cmd = get_command(app).commands[command]
+    return {o for p in cmd.params if p.param_type_name == "option" for o in p.opts + p.secondary_opts}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_every_library_option_is_on_the_cli_and_the_batch_step(name):
+    ref, command, step, spelled, cli_only = CASES[name]
+    fn = _func(ref)
+    opts = [o for o in _library_options(fn) if o not in cli_only]
+    on_cli = _cli_options(command)
+    missing_cli = [o for o in opts if spelled.get(o, "--" + o.replace("_", "-")) not in on_cli]
+    assert not missing_cli, f"flexid {command} lacks options of {fn.__name__}: {missing_cli}"
+    in_step = set(STEPS[step].signature_params())
+    missing_step = [o for o in opts if o not in in_step]
+    assert not missing_step, f"batch step {step!r} refuses options of {fn.__name__}: {missing_step}"
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_a_misspelled_option_is_refused_on_all_three(name):
+    from typer.testing import CliRunner
+
+    from flexid.errors import OptionError
+
+    ref, command, step, _, _ = CASES[name]
+    fn = _func(ref)
+    with pytest.raises(OptionError, match="unknown option|no option|unexpected"):
+        fn([], input="u", output="y", outputs=["y"], na=1, nb=1, settle_periodz=3)
+    res = check_options(step, {"settle_periodz": 3})
+    assert res is not None and "settle_periodz" in res[1] and "options of" in res[1]
+    out = CliRunner().invoke(app, [command, "x.h5", "--settle-periodz", "3"])
+    assert out.exit_code == 2 and "No such option: --settle-periodz" in out.output
+
+
+def test_stepped_sine_step_takes_den_factor_and_band():
+    """The batch step refused both, which `flexid stepped-sine` accepts (issue 14)."""
+    assert check_options("stepped_sine", {"input": "torque", "output": "theta_m", "na": 2, "nb": 3, "nk": 1,
+                                          "den_factor": [1, -2, 1], "band": [1.0, 10.0], "detrend": "constant"}) is None
