@@ -56,10 +56,28 @@ def main() -> None:
     """Console-script entry point."""
     if "--debug" in sys.argv[1:]:
         common.STATE.debug = True
+    try:  # typer >= 0.20 vendors click as typer._click; its exceptions are not click's
+        from typer._click import exceptions as click_exc
+    except ImportError:  # pragma: no cover - older typer on the real click
+        from click import exceptions as click_exc
+
     try:
-        app(standalone_mode=True)
-    except SystemExit:
-        raise
+        rv = app(standalone_mode=False, prog_name="flexid")
+    except click_exc.NoArgsIsHelpError as e:
+        typer.echo(e.ctx.get_help() if e.ctx is not None else str(e))
+        sys.exit(2)
+    except click_exc.UsageError as e:  # a missing option, "--na two", an unreadable FILE argument
+        msg = " ".join(e.format_message().split())
+        cmd = e.ctx.command_path if e.ctx is not None else "flexid"
+        typer.echo(f"flexid: error: {cmd}: {msg}", err=True)
+        sys.exit(2)
+    except click_exc.Abort:
+        typer.echo("flexid: aborted", err=True)
+        sys.exit(1)
+    except click_exc.ClickException as e:
+        typer.echo(f"flexid: error: {' '.join(e.format_message().split())}", err=True)
+        sys.exit(e.exit_code)
+    sys.exit(rv if isinstance(rv, int) else 0)
 
 
 if __name__ == "__main__":  # pragma: no cover
