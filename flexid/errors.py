@@ -17,6 +17,7 @@ __all__ = [
     "ConfigError",
     "IdentificationError",
     "SimulationError",
+    "OutputError",
     "FlexidWarning",
 ]
 
@@ -54,6 +55,13 @@ class IdentificationError(FlexidError, ValueError):
 
 class SimulationError(FlexidError, RuntimeError):
     """A simulation could not be carried out (diverged, bad input signal...)."""
+
+
+class OutputError(FlexidError, OSError):
+    """An output file could not be written (disk full, permission denied, read-only folder...)."""
+
+    def __str__(self) -> str:  # OSError would format "[Errno n] ..." from its args
+        return str(self.args[0]) if self.args else ""
 
 
 class FlexidWarning(UserWarning):

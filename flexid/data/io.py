@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 
 from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal)
-from flexid.errors import DataFormatError, NotFoundError
+from flexid.errors import DataFormatError, FlexidError, NotFoundError, OutputError
 
 __all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5"]
 
@@ -42,20 +42,37 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
 
     On any exception the temporary file is removed and ``path`` is left untouched.
     """
+    if not str(path).strip():
+        raise DataFormatError(f"output path {str(path)!r}: is empty; give a file name")
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.exists():
         raise DataFormatError(f"{path}: output folder '{folder}' does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=folder)
+    if path.is_dir():
+        raise DataFormatError(f"{path}: is a folder; give a file name to write")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=folder)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot be written ({e.strerror or e})") from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
         os.replace(tmp_path, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as e:
+        with contextlib.suppress(OSError):
             tmp_path.unlink()
+        if isinstance(e, OSError) and not isinstance(e, FlexidError):
+            # disk full, permission denied, read-only target: name the target, not the temporary
+            raise OutputError(f"{path}: cannot be written ({_os_reason(e)}); nothing was written") from None
         raise
+
+
+def _os_reason(e: OSError) -> str:
+    if e.strerror:
+        return e.strerror
+    text = str(e).splitlines()[0] if str(e) else e.__class__.__name__
+    return text
 
 
 @contextlib.contextmanager
@@ -78,11 +95,47 @@ def _decode(v: Any) -> Any:
     return v
 
 
+def _where_attr(obj: h5py.HLObject, key: str) -> str:
+    try:
+        file = obj.file.filename
+    except Exception:  # pragma: no cover - a closed object
+        file = "<hdf5>"
+    return f"{file}: {obj.name}: attribute '{key}'"
+
+
+def _check_text(v: Any, obj: h5py.HLObject, key: str) -> Any:
+    """Strings of an attribute must be valid UTF-8 (h5py keeps bad bytes as surrogates)."""
+    items = v if isinstance(v, list) else [v]
+    for x in items:
+        if isinstance(x, str):
+            try:
+                x.encode("utf-8")
+            except UnicodeEncodeError:
+                raise DataFormatError(f"{_where_attr(obj, key)}: is not valid UTF-8 text, got "
+                                      f"{x.encode('utf-8', 'surrogateescape')[:40]!r}") from None
+    return v
+
+
 def read_attr(obj: h5py.HLObject, key: str, default: Any = None) -> Any:
-    """An attribute as a plain Python value (str, float, int, list), or ``default``."""
+    """An attribute as a plain Python value (str, float, int, list), or ``default``.
+
+    Raises
+    ------
+    DataFormatError
+        A text attribute is not valid UTF-8 (the message names the file, object and key).
+    """
     if key not in obj.attrs:
         return default
-    return _decode(obj.attrs[key])
+    try:
+        v = _decode(obj.attrs[key])
+    except UnicodeDecodeError as e:
+        raise DataFormatError(f"{_where_attr(obj, key)}: is not valid UTF-8 text, got {e.object[:40]!r}") from None
+    return _check_text(v, obj, key)
+
+
+def read_attrs(obj: h5py.HLObject, skip: set[str] | frozenset[str] = frozenset()) -> dict[str, Any]:
+    """Every attribute of ``obj`` (but ``skip``) as plain values, checked like :func:`read_attr`."""
+    return {k: read_attr(obj, k) for k in obj.attrs.keys() if k not in skip}
 
 
 def _opt_float(v: Any, where: str, key: str) -> float | None:
@@ -129,8 +182,12 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
                 raise DataFormatError(f"{w}: segments/ lacks dataset(s) {', '.join(miss)} "
                                       f"(has: {', '.join(item) or 'none'})")
             sp = read_attr(item, "settle_periods", read_attr(g, "settle_periods"))
-            segments = Segments(item["frequency"][()], item["start"][()], item["stop"][()],
-                                None if sp is None else int(sp))
+            try:
+                segments = Segments(item["frequency"][()], item["start"][()], item["stop"][()],
+                                    None if sp is None else int(sp))
+            except (ValueError, TypeError, OverflowError) as e:
+                msg = str(e).removeprefix("segments: ")
+                raise DataFormatError(f"{w}: segments: {msg}") from None
             continue
         if not isinstance(item, h5py.Dataset):
             raise DataFormatError(f"{w}: '{key}' is a group; signals must be 1-D datasets")
@@ -146,7 +203,7 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
         signals[key] = Signal(key, item[()].astype(np.float64), str(units), read_attr(item, "quantity"),
                               None if axis is None else int(axis), _opt_float(res, f"{w}: signal '{key}'", "resolution"),
                               read_attr(item, "role"))
-    extra = {k: _decode(v) for k, v in g.attrs.items() if k not in _KNOWN_EXP_ATTRS}
+    extra = read_attrs(g, _KNOWN_EXP_ATTRS)
     return Experiment(name, str(kind), signals, sr, read_attr(g, "pose"), read_attr(g, "clamped"),
                       read_attr(g, "excited"), read_attr(g, "notes"), segments, extra)
 
@@ -164,10 +221,18 @@ def open_h5(path: str | os.PathLike) -> h5py.File:
     p = str(path)
     if not os.path.exists(p):
         raise NotFoundError(f"{p}: no such file")
+    if os.path.isdir(p):
+        raise DataFormatError(f"{p}: is a folder, not an HDF5 file")
     try:
         return h5py.File(p, "r")
     except OSError as e:
-        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
+        text = str(e).splitlines()[0] if str(e) else e.__class__.__name__
+        if "lock" in text.lower():
+            raise DataFormatError(f"{p}: is locked by another process (open for writing?); close it and retry "
+                                  f"({text})") from None
+        if isinstance(e, PermissionError):
+            raise DataFormatError(f"{p}: cannot be read (permission denied)") from None
+        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {text})") from None
 
 
 def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:

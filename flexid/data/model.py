@@ -37,6 +37,11 @@ KINDS = ("random", "stepped_sine", "sine", "rundown", "breakaway", "static", "qu
 SOURCES = ("synthetic", "recorded")
 ROLES = ("input", "output")
 NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")
+#: sample rates [Hz] outside this range are refused: beyond it dt, durations, frequency
+#: grids and their squares leave float range (1e300 Hz -> dt**2 underflows to 0)
+SAMPLE_RATE_RANGE = (1e-6, 1e9)
+#: shortest stepped-sine segment [samples]: the sine fit has three unknowns
+MIN_SEGMENT_SAMPLES = 4
 
 
 def _where(file: str | None, exp: str | None = None, sig: str | None = None) -> str:
@@ -169,8 +174,12 @@ class Segments:
     def __len__(self) -> int:
         return int(self.frequency.shape[0])
 
-    def validate(self, n_samples: int, *, file: str | None = None, experiment: str | None = None) -> None:
-        """Check equal lengths, indices in range, order and no overlap."""
+    def validate(self, n_samples: int, *, file: str | None = None, experiment: str | None = None,
+                 sample_rate: float | None = None) -> None:
+        """Check equal lengths, indices in range, order and no overlap.
+
+        With ``sample_rate`` [Hz] also: every frequency below Nyquist; every segment at
+        least :data:`MIN_SEGMENT_SAMPLES` long."""
         w = _where(file, experiment) + ": segments"
         k = len(self.frequency)
         if not (len(self.start) == len(self.stop) == k):
@@ -187,6 +196,15 @@ class Segments:
             if s < 0 or e > n_samples or s >= e:
                 raise ValidationError(f"{w}: row {i} [start={s}, stop={e}) must satisfy 0 <= start < stop <= "
                                       f"{n_samples} (the number of samples)")
+        if sample_rate is not None:
+            for i in range(k):
+                if not f[i] < sample_rate / 2:
+                    raise ValidationError(f"{w}: row {i} frequency {f[i]:g} Hz must be below the Nyquist frequency "
+                                          f"{sample_rate / 2:g} Hz (sample_rate {sample_rate:g} Hz)")
+                n_i = int(self.stop[i]) - int(self.start[i])
+                if n_i < MIN_SEGMENT_SAMPLES:
+                    raise ValidationError(f"{w}: row {i} is {n_i} samples long; a segment needs at least "
+                                          f"{MIN_SEGMENT_SAMPLES} samples to fit a sine (cos, sin, offset)")
         order = np.argsort(self.start, kind="stable")
         for a, b in zip(order[:-1], order[1:]):
             if self.start[b] < self.stop[a]:
@@ -335,6 +353,10 @@ class Experiment:
                 raise ValidationError(f"{w}: attribute 'sample_rate' [Hz] is required for kind '{self.kind}'")
         if self.sample_rate is not None and not (math.isfinite(self.sample_rate) and self.sample_rate > 0):
             raise ValidationError(f"{w}: attribute 'sample_rate' must be a finite number > 0 Hz, got {self.sample_rate}")
+        lo, hi = SAMPLE_RATE_RANGE
+        if self.sample_rate is not None and not lo <= self.sample_rate <= hi:
+            raise ValidationError(f"{w}: attribute 'sample_rate' must be between {lo:g} and {hi:g} Hz, "
+                                  f"got {self.sample_rate:g}")
         if not self.signals:
             raise ValidationError(f"{w}: holds no signal")
         lengths = {k: len(s) for k, s in self.signals.items()}
@@ -359,7 +381,7 @@ class Experiment:
         if self.kind == "stepped_sine":
             if self.segments is None:
                 raise ValidationError(f"{w}: kind 'stepped_sine' needs a segments/ table (frequency, start, stop)")
-            self.segments.validate(self.n_samples, file=file, experiment=self.name)
+            self.segments.validate(self.n_samples, file=file, experiment=self.name, sample_rate=self.sample_rate)
         elif self.segments is not None:
             raise ValidationError(f"{w}: a segments/ table is only allowed for kind 'stepped_sine', not '{self.kind}'")
         if self.kind == "sine":
