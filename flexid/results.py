@@ -19,6 +19,7 @@ import html as _html
 import json
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
@@ -28,10 +29,11 @@ import numpy as np
 
 from flexid import __version__
 from flexid.data.io import atomic_h5, file_sha256, open_h5, read_attr
-from flexid.errors import DataFormatError, NotFoundError, OptionError
+from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 
-__all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref"]
+__all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref",
+           "check_result"]
 
 
 @dataclass(frozen=True)
@@ -402,20 +404,54 @@ class Result:
 
     @classmethod
     def _read(cls, g: h5py.Group, name: str) -> "Result":
+        where = f"{g.file.filename}: {g.name}"
+        if "params" not in g or not isinstance(g["params"], h5py.Dataset):
+            raise DataFormatError(f"{where}: dataset 'params' is missing (has: {', '.join(g) or 'nothing'})")
         ds = g["params"]
-        extra = json.loads(read_attr(g, "extra", "{}"))
+        if ds.dtype.kind not in "fiu" or ds.ndim > 1:
+            raise DataFormatError(f"{where}/params: must be a 1-D numeric dataset, got dtype {ds.dtype} "
+                                  f"shape {ds.shape}")
+
+        def num_ds(key: str) -> np.ndarray | None:
+            if key not in g:
+                return None
+            d = g[key]
+            if not isinstance(d, h5py.Dataset) or d.dtype.kind not in "fiu":
+                raise DataFormatError(f"{where}/{key}: must be a numeric dataset, got "
+                                      f"{getattr(d, 'dtype', 'a group')}")
+            return d[()]
+
+        extra = _json_attr(g, "extra", "{}", where, dict)
         model = None
         if "model" in g:
-            model = _model_from_dict(json.loads(read_attr(g["model"], "json")))
+            try:
+                model = _model_from_dict(_json_attr(g["model"], "json", None, f"{where}/model", dict))
+            except FlexidError:
+                raise
+            except (KeyError, TypeError, ValueError) as e:
+                raise DataFormatError(f"{where}/model: not a valid model ({e.__class__.__name__}: {e})") from None
         stages = ()
         if "stages" in g:
             stages = tuple(Result._read(g["stages"][k], read_attr(g["stages"][k], "name", k)) for k in sorted(g["stages"]))
-        return cls(method=read_attr(g, "method"), names=tuple(read_attr(ds, "names", [])), values=ds[()],
-                   units=tuple(read_attr(ds, "units", [])),
-                   covariance=g["covariance"][()] if "covariance" in g else None,
-                   stderr=g["stderr"][()] if "stderr" in g else None,
-                   settings=json.loads(read_attr(g, "settings", "{}")),
-                   inputs=tuple(InputRef(**i) for i in json.loads(read_attr(g, "inputs", "[]"))),
+        names = read_attr(ds, "names", [])
+        units = read_attr(ds, "units", [])
+        for key, v in (("names", names), ("units", units)):
+            if isinstance(v, str):
+                v = [v]
+            if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+                raise DataFormatError(f"{where}/params: attribute '{key}' must be a list of strings, got {v!r}")
+        names = [names] if isinstance(names, str) else names
+        units = [units] if isinstance(units, str) else units
+        try:
+            inputs = tuple(InputRef(**i) for i in _json_attr(g, "inputs", "[]", where, list))
+        except TypeError as e:
+            raise DataFormatError(f"{where}: attribute 'inputs' is malformed ({e})") from None
+        return cls(method=read_attr(g, "method"), names=tuple(names), values=ds[()],
+                   units=tuple(units),
+                   covariance=num_ds("covariance"),
+                   stderr=num_ds("stderr"),
+                   settings=_json_attr(g, "settings", "{}", where, dict),
+                   inputs=inputs,
                    model=model, poles=tuple(_mode_from_dict(m) for m in extra.get("poles", [])),
                    zeros=tuple(_mode_from_dict(m) for m in extra.get("zeros", [])),
                    fit=extra.get("fit", {}), diagnostics=extra.get("diagnostics", {}),
@@ -455,8 +491,27 @@ def list_results(path: str | os.PathLike) -> list[str]:
         return list(f["results"])
 
 
-def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] = Result) -> Result:
-    """Load a result saved by :meth:`Result.save`."""
+def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] = Result,
+                check: str = "raise") -> Result:
+    """Load a result saved by :meth:`Result.save`, validated like a recording.
+
+    Parameters
+    ----------
+    path : str or path-like
+    name : str, optional
+        The result to load (required when the file holds several).
+    cls : type
+        Result subclass to build.
+    check : {"raise", "warn"}
+        What :func:`check_result` does with non-finite parameters or a bad covariance.
+
+    Raises
+    ------
+    DataFormatError
+        A missing ``params`` dataset, strings where numbers belong, names that do not
+        match the values, malformed JSON attributes, non-finite numbers...; the message
+        names the file and the result.
+    """
     p = str(path)
     names = list_results(p)
     if name is None:
@@ -465,8 +520,107 @@ def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[R
         name = names[0]
     if name not in names:
         raise NotFoundError(f"{p}: no result '{name}' (has: {', '.join(names)})")
-    with h5py.File(p, "r") as f:
-        return cls._read(f["results"][name], name)
+    if check not in ("raise", "warn"):
+        raise OptionError(f"load_result: check must be 'raise' or 'warn', got {check!r}")
+    with open_h5(p) as f:
+        where = f"{p}: /results/{name}"
+        try:
+            r = cls._read(f["results"][name], name)
+        except FlexidError as e:
+            msg = str(e)
+            raise DataFormatError(msg if msg.startswith(p) else f"{where}: {msg}") from None
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            raise DataFormatError(f"{where}: malformed result ({e.__class__.__name__}: {e})") from None
+    check_result(r, where=where, action=check)
+    return r
+
+
+def _json_attr(g: h5py.HLObject, key: str, default: str | None, where: str, typ: type) -> Any:
+    text = read_attr(g, key, default)
+    if text is None:
+        raise DataFormatError(f"{where}: attribute '{key}' is missing")
+    try:
+        v = json.loads(text)
+    except (TypeError, ValueError) as e:
+        raise DataFormatError(f"{where}: attribute '{key}' is not valid JSON ({e})") from None
+    if not isinstance(v, typ):
+        raise DataFormatError(f"{where}: attribute '{key}' must be a JSON {'object' if typ is dict else 'array'}, "
+                              f"got {type(v).__name__}")
+    return v
+
+
+def check_result(result: Result, *, where: str | None = None, action: str = "raise", rtol: float = 1e-8) -> list[str]:
+    """Check the numbers of a result like a recording's: finite values, a sane covariance.
+
+    Rules: every parameter and standard error finite (stderr >= 0); the covariance
+    finite, symmetric and positive semidefinite within ``rtol`` of its largest entry,
+    with a non-negative diagonal. Stages are checked too. LTI models: ``dt`` > 0 and a
+    non-empty denominator.
+
+    Parameters
+    ----------
+    result : Result
+    where : str, optional
+        Prefix of the messages (the file and group); default ``result '<name>'``.
+    action : {"raise", "warn"}
+        Raise :class:`DataFormatError` at the first problem, or emit one
+        :class:`FlexidWarning` per problem (what the report does).
+
+    Returns
+    -------
+    list of str
+        The problems found (empty when the result is sound).
+    """
+    w = where or f"result '{result.name}'"
+    problems: list[str] = []
+    names = result.names
+    for i, v in enumerate(result.values):
+        if not math.isfinite(v):
+            problems.append(f"{w}: parameter '{names[i]}' must be finite, got {v}")
+    if result.stderr is not None:
+        for i, v in enumerate(result.stderr):
+            if math.isinf(v) or v < 0:
+                problems.append(f"{w}: standard error of '{names[i]}' must be finite and >= 0, got {v}")
+    cov = result.covariance
+    if cov is not None and cov.size:
+        d = np.diag(cov)
+        bad = ~np.isfinite(cov)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            problems.append(f"{w}: covariance of '{names[i]}' and '{names[j]}' must be finite, got {cov[i, j]}")
+        else:
+            scale = float(np.max(np.abs(cov))) or 1.0
+            for i in np.flatnonzero(d < -rtol * scale):
+                problems.append(f"{w}: covariance of '{names[i]}' has a negative variance {d[i]:g}")
+            asym = np.abs(cov - cov.T)
+            if asym.max() > rtol * scale + 1e-300:
+                i, j = np.unravel_index(int(np.argmax(asym)), asym.shape)
+                problems.append(f"{w}: covariance must be symmetric; ['{names[i]}', '{names[j]}'] = {cov[i, j]:g} "
+                                f"but ['{names[j]}', '{names[i]}'] = {cov[j, i]:g}")
+            elif not (d < -rtol * scale).any():
+                ev = np.linalg.eigvalsh((cov + cov.T) / 2)
+                if ev.min() < -1e-6 * max(ev.max(), 0.0) - rtol * scale:
+                    problems.append(f"{w}: covariance must be positive semidefinite, smallest eigenvalue "
+                                    f"{ev.min():g} (largest {ev.max():g})")
+    m = result.model
+    if m is not None:
+        if m.dt is not None and not (isinstance(m.dt, (int, float)) and math.isfinite(m.dt) and m.dt > 0):
+            problems.append(f"{w}: model sample time dt must be a finite number > 0 s, got {m.dt!r}")
+        den = getattr(m, "den", None)
+        if den is not None and (np.size(den) == 0 or not np.any(np.asarray(den) != 0)):
+            problems.append(f"{w}: model denominator is empty (or all zero), got {np.asarray(den).tolist()}")
+        for k in ("num", "den", "A", "B", "C", "D"):
+            a = getattr(m, k, None)
+            if a is not None and not np.all(np.isfinite(np.asarray(a, float))):
+                problems.append(f"{w}: model {k} must be finite")
+    for st in result.stages:
+        problems += check_result(st, where=f"{w}: stage '{st.name}'", action="collect", rtol=rtol)
+    if action == "raise" and problems:
+        raise DataFormatError(problems[0] + (f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""))
+    if action == "warn":
+        for msg in problems:
+            warnings.warn(msg, FlexidWarning, stacklevel=2)
+    return problems
 
 
 def _pm(m: Mode) -> str:

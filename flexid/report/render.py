@@ -508,9 +508,9 @@ def write_report(results: Sequence[Any | str | os.PathLike], path: str | os.Path
             # a batch output folder: every result file in it (not the staging area)
             for f in sorted(Path(r).rglob("*.h5")):
                 if ".partial" not in f.parts:
-                    objs.extend(load_result(f, n) for n in list_results(f))
+                    objs.extend(load_result(f, n, check="warn") for n in list_results(f))
         elif isinstance(r, (str, os.PathLike)):
-            objs.extend(load_result(r, n) for n in list_results(r))
+            objs.extend(load_result(r, n, check="warn") for n in list_results(r))
         else:
             objs.append(r)
     html_text = render_report(objs, **kw)
