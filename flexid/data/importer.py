@@ -10,6 +10,7 @@ punctuation are stripped so ``$\\theta$`` is addressed as ``theta``.
 from __future__ import annotations
 
 import io
+import ast
 import math
 import os
 import re
@@ -54,20 +55,58 @@ class ColumnMap:
 
 
 _SAFE_EXPR = re.compile(r"^[0-9eE+\-*/(). pi]+$")
+_MAX_EXPR = 200  # characters of a scale or offset expression
+
+
+def _eval_arith(node: ast.AST, text: str, what: str) -> float:
+    """Evaluate numbers, pi, + - * / and parentheses; every value a finite float."""
+    def bad(why: str) -> OptionError:
+        return OptionError(f"import: {what} {text!r}: {why}")
+
+    if isinstance(node, ast.Expression):
+        return _eval_arith(node.body, text, what)
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        try:
+            v = float(node.value)
+        except OverflowError:
+            v = math.inf
+    elif isinstance(node, ast.Name) and node.id == "pi":
+        v = math.pi
+    elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.UAdd, ast.USub)):
+        v = _eval_arith(node.operand, text, what)
+        v = -v if isinstance(node.op, ast.USub) else v
+    elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
+        raise bad("exponents (**) are not allowed; write the number, e.g. 2*pi/4096 or 1e-3")
+    elif isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult, ast.Div)):
+        a, b = _eval_arith(node.left, text, what), _eval_arith(node.right, text, what)
+        if isinstance(node.op, ast.Div) and b == 0:
+            raise bad("division by zero")
+        with np.errstate(all="ignore"):
+            v = float({ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply,
+                       ast.Div: np.divide}[type(node.op)](a, b))
+    else:
+        raise bad("only numbers, pi, + - * / and parentheses are allowed")
+    if not math.isfinite(v):
+        raise bad(f"leaves the float range (|value| > {np.finfo(float).max:.3g}); must be finite")
+    return v
 
 
 def _number(text: str, what: str) -> float:
-    """A float from text such as ``2*pi/4096`` (digits, pi and + - * / only)."""
+    """A float from text such as ``2*pi/4096`` (numbers, pi, + - * / and parentheses only).
+
+    Parsed into a syntax tree and evaluated node by node (no ``eval``): exponents are
+    refused and every intermediate value must stay within float range.
+    """
     t = text.strip()
     if not t or not _SAFE_EXPR.match(t):
         raise OptionError(f"import: {what} must be a number or an arithmetic expression of numbers and pi, got {text!r}")
+    if len(t) > _MAX_EXPR:
+        raise OptionError(f"import: {what} expression is {len(t)} characters long (at most {_MAX_EXPR})")
     try:
-        v = float(eval(t, {"__builtins__": {}}, {"pi": math.pi}))  # noqa: S307 - checked against _SAFE_EXPR
-    except Exception:
+        tree = ast.parse(t, mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
         raise OptionError(f"import: {what} {text!r} is not a valid expression") from None
-    if not math.isfinite(v):
-        raise OptionError(f"import: {what} must be finite, got {text!r}")
-    return v
+    return _eval_arith(tree, text, what)
 
 
 def parse_column_map(spec: str) -> ColumnMap:
