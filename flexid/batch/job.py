@@ -265,25 +265,51 @@ def _plain(v: Any) -> Any:
     return v
 
 
-def load_job(path: str | os.PathLike) -> Job:
-    """Read and validate a job file; raises :class:`ConfigError` naming the line and key."""
+#: deepest chain of ``include`` files (a job of jobs of jobs...)
+MAX_INCLUDE_DEPTH = 16
+
+
+def read_toml(path: str | os.PathLike, what: str = "job file") -> tuple[str, dict]:
+    """The text and the parsed table of a TOML file, with one-line errors naming it.
+
+    Refuses text that is not UTF-8 and nesting deep enough to exhaust the parser's
+    recursion (``a = [[[[...]]]]``)."""
     p = Path(path)
     if not p.exists():
-        raise ConfigError(f"{p}: no such job file")
-    text = p.read_text(encoding="utf-8")
-    return parse_job(text, path=p)
+        raise ConfigError(f"{p}: no such {what}")
+    if p.is_dir():
+        raise ConfigError(f"{p}: is a folder, not a {what}")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: {what} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})") from None
+    return text, _loads(text, str(p))
 
 
-def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | os.PathLike | None = None) -> Job:
+def _loads(text: str, file: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{file}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(f"{file}: not valid TOML: arrays or tables nested too deeply") from None
+
+
+def load_job(path: str | os.PathLike, *, _chain: tuple[Path, ...] = ()) -> Job:
+    """Read and validate a job file; raises :class:`ConfigError` naming the line and key."""
+    p = Path(path)
+    text, _ = read_toml(p)
+    return parse_job(text, path=p, _chain=_chain)
+
+
+def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | os.PathLike | None = None,
+              _chain: tuple[Path, ...] = ()) -> Job:
     """Validate the TOML ``text`` of a job; ``path`` names the file in errors and anchors relative paths."""
     from flexid.batch.steps import STEPS, check_options
 
     file = str(path) if path is not None else "<job>"
     c = _Checker(file, text)
-    try:
-        d = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{file}: not valid TOML: {e}") from None
+    d = _loads(text, file)
     c.known(d, _TOP_KEYS, (), "the job")
     p = Path(path).resolve() if path is not None else None
     root = p.parent if p is not None else Path(base or ".").resolve()
@@ -300,11 +326,18 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
             if k in d:
                 c.fail((k,), "a job with 'include' runs other job files and has no inputs or steps of its own")
         incs = []
+        chain = (*_chain, p) if p is not None else _chain
+        if len(chain) > MAX_INCLUDE_DEPTH:
+            c.fail(("include",), f"jobs include jobs {len(chain)} levels deep (at most {MAX_INCLUDE_DEPTH}): "
+                                 f"{' -> '.join(x.name for x in chain)}")
         for i, f in enumerate(include):
             q = (root / f).resolve()
             if not q.exists():
                 c.fail(("include",), f"entry {i}: no such job file {str(q)!r}")
-            load_job(q)  # every included job is validated up front too (its errors name its own lines)
+            if q in chain:
+                c.fail(("include",), f"entry {i}: {str(q)!r} includes itself "
+                                     f"({' -> '.join(x.name for x in (*chain, q))})")
+            load_job(q, _chain=chain)  # every included job is validated up front too (its errors name its own lines)
             incs.append(q)
         return Job(name=name, path=p, description=description, include=tuple(incs), workers=workers, text=text, root=root)
 

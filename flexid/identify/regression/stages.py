@@ -453,11 +453,19 @@ def load_job(path: str | os.PathLike) -> Job:
     p = str(path)
     try:
         with open(p, "rb") as f:
-            d = tomllib.load(f)
+            raw = f.read()
     except FileNotFoundError:
         raise NotFoundError(f"regress: job file {p}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"regress: job file {p}: is a folder") from None
+    try:
+        d = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: job file is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})") from None
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: invalid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: invalid TOML: arrays or tables nested too deeply") from None
     return parse_job(d, source=p)
 
 
