@@ -32,7 +32,7 @@ import math
 import numbers
 import warnings
 from dataclasses import dataclass, replace
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy import signal as ss
@@ -805,6 +805,10 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     exps = _as_experiments(experiments, recording, "experiments")
     if not exps:
         raise OptionError("arx: no estimation experiment given")
+    longest = max(exps, key=lambda e: e.n_samples)
+    if na + nb + nk + 1 >= longest.n_samples:  # before anything of size na or nb is allocated
+        raise OptionError(f"arx: na={na}, nb={nb}, nk={nk} need more than {na + nb + nk + 1} samples; the longest "
+                          f"experiment '{longest.name}' has {longest.n_samples}; lower the orders")
     vals = _as_experiments(validate_on, recording, "validate_on")
     fs = exps[0].sample_rate
     for e in exps + vals:
@@ -928,6 +932,39 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                      tables=tables, arrays=arrays, name=name)
 
 
+#: a model whose one-step and simulation fits both stay below this [%] explains nothing
+EXPLAINS_NOTHING_PCT = 5.0
+#: gross outliers: LS residual scale above this many times the robust one (1.4826*MAD)
+OUTLIER_SCALE_RATIO = 3.0
+#: a residual beyond this many robust scales counts as an outlier
+OUTLIER_SIGMAS = 5.0
+
+
+def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: list, *, exact: bool,
+                   output: str) -> None:
+    """Warn when the model explains nothing, and when gross outliers inflate the residuals.
+
+    The robust residual scale is 1.4826 * MAD (the standard deviation for Gaussian
+    residuals); the LS one the residuals' RMS. Outliers of many standard deviations
+    inflate the second and leave the first."""
+    ls = float(np.sqrt(np.mean(e**2)))
+    med = float(np.median(e))
+    robust = 1.4826 * float(np.median(np.abs(e - med)))
+    diag["residual_scale_ls"] = ls
+    diag["residual_scale_robust"] = robust
+    n_out = int(np.sum(np.abs(e - med) > OUTLIER_SIGMAS * robust)) if robust > 0 else 0
+    diag["residual_outliers"] = n_out
+    one, sim = fit.get("nrmse_one_step_pct"), fit.get("nrmse_simulation_pct")
+    if not exact and one is not None and sim is not None and math.isfinite(one) and math.isfinite(sim) \
+            and max(one, sim) < EXPLAINS_NOTHING_PCT:
+        warn.append(f"the model explains nothing of output '{output}': one-step fit {one:.2f} %, simulation fit "
+                    f"{sim:.2f} % (below {EXPLAINS_NOTHING_PCT:g} %); the output may be unrelated to the input")
+    if not exact and robust > 0 and ls > OUTLIER_SCALE_RATIO * robust and n_out:
+        warn.append(f"gross outliers: {n_out} residuals ({100.0 * n_out / e.size:.2g} %) lie beyond "
+                    f"{OUTLIER_SIGMAS:g} robust scales; LS residual scale {ls:.4g} is {ls / robust:.3g} times the "
+                    f"robust scale 1.4826*MAD = {robust:.4g}; remove or clip the outliers before fitting")
+
+
 def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
               proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
     num, den = model.num, model.den
@@ -984,6 +1021,7 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     arrays["residual_autocorr"] = np.concatenate([[1.0], xs["rho"]])
     arrays["residual_input_xcorr"] = xs["rxu"]
     exact = fit["rms_residual"] <= 1e-9 * max(float(np.sqrt(np.mean(yc**2))), 1e-300)
+    _robust_checks(e_all, fit, diag, warn, exact=exact, output=output)
     if solver in ("qr", "tls") and not exact and xs["ljung_box_p"] < 0.01 and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
