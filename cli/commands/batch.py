@@ -47,6 +47,8 @@ def register(app: typer.Typer) -> None:
         no_report: bool = typer.Option(False, "--no-report", help="Do not build the job's HTML report."),
         no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),
         json_out: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+        allow_model_code: bool = typer.Option(False, "--allow-model-code",
+                                              help="Let regress jobs import model modules outside flexid (runs their code)."),
     ) -> None:
         """Run every step on every input; one result file per task, summary.csv/.parquet, exit 1 if any failed."""
         with common.run():
@@ -58,7 +60,7 @@ def register(app: typer.Typer) -> None:
                 bar.start()
             try:
                 summary = run_job(j, workers=workers, scheduler=scheduler, progress=update, force=force,
-                                  report=not no_report)
+                                  report=not no_report, allow_model_code=allow_model_code)
             finally:
                 if bar is not None:
                     bar.stop()

@@ -21,6 +21,9 @@ def register(app: typer.Typer) -> None:
                                             help="Recording to bind the template to / to run the job on "
                                                  "(default: the job's [job] data, or the plant's embedded dataset)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
+        allow_model_code: bool = typer.Option(False, "--allow-model-code",
+                                              help="Let the job's model = \"package.module:ATTR\" import a module "
+                                                   "outside flexid (runs its code)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out-file",
                                            help="Result file (.h5) when running a job; the job file (.toml) "
                                                 "with --template (default: print it)."),
@@ -51,6 +54,7 @@ def register(app: typer.Typer) -> None:
             from flexid.identify.regression import load_job, run_job
 
             j = load_job(job)
+            j.check(allow_model_code=allow_model_code)  # before reading data: a model module is code from the job
             src = data or (Path(j.data) if j.data else None)
             if src is None:
                 common.fail(f"regress: {job}: [job] names no data file; pass --data FILE.h5")
@@ -62,5 +66,5 @@ def register(app: typer.Typer) -> None:
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FlexidWarning)
-                res = run_job(j, rec)
+                res = run_job(j, rec, allow_model_code=allow_model_code)
             common.emit(res, json_out=json_out, output=out)

@@ -428,7 +428,7 @@ def _write_summary(summary: BatchSummary, out: Path) -> None:
 
 def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
             progress: Callable[[Progress], None] | None = None, force: bool = False,
-            report: bool = True) -> BatchSummary:
+            report: bool = True, allow_model_code: bool = False) -> BatchSummary:
     """Run every task of a job; see the module docstring.
 
     Parameters
@@ -445,6 +445,9 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         Called with a :class:`Progress` after every task.
     force : bool
         Recompute tasks even if their result file is current.
+    allow_model_code : bool
+        Let regress steps import model modules outside flexid that their job files name
+        (running that code). Not part of the cache key.
     report : bool
         Build the job's ``[report]`` (if any) from its results.
 
@@ -465,7 +468,8 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         entries = []
         for p in job.include:
             cj = load_job(p)
-            child = run_job(cj, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report)
+            child = run_job(cj, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report,
+                            allow_model_code=allow_model_code)
             entries.append((cj, child))
             top.children.append(child)
             top.records.extend(child.records)
@@ -484,6 +488,10 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
         return top
 
     tasks = plan_tasks(job)
+    if allow_model_code:  # after the keys are computed: a permission, not a setting of the result
+        for t in tasks:
+            if t.run == "regress":
+                t.options["allow_model_code"] = True
     out = Path(job.output)
     out.mkdir(parents=True, exist_ok=True)
     _clean_partial(out)  # what killed runs left half-written

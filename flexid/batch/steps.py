@@ -163,11 +163,18 @@ def _type_ok(ann: Any, v: Any) -> bool:
     return True
 
 
+#: keyword options a job file may not set: permissions the person running the job gives
+PERMISSION_OPTIONS = frozenset({"allow_model_code"})
+
+
 def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str] | None:
     """``None`` if ``options`` suit step ``run``, else ``(key or None, message)``."""
     kind = STEPS[run]
     params = kind.signature_params()
     for k, v in options.items():
+        if k in PERMISSION_OPTIONS:
+            return k, (f"is a permission, given only on the command line (flexid batch --allow-model-code) or to "
+                       f"run_job(allow_model_code=True), never by a job file")
         if k not in params:
             return k, (f"step {run!r} has no option {k!r} (options of {kind.func.__module__}.{kind.func.__name__}: "
                        f"{', '.join(params)})")
@@ -271,15 +278,19 @@ _register_builtin()
 # ----------------------------------------------------------------------------- adapters
 # Thin wrappers where the library function's call shape differs from the step's; each
 # calls exactly the function the CLI command calls.
-def regress_step(recording: Any, *, template: str | None = None, job: str | None = None) -> Any:
-    """Staged regression (``flexid regress``): a built-in ``template`` bound to the input, or a ``job`` file."""
+def regress_step(recording: Any, *, template: str | None = None, job: str | None = None,
+                 allow_model_code: bool = False) -> Any:
+    """Staged regression (``flexid regress``): a built-in ``template`` bound to the input, or a ``job`` file.
+
+    ``allow_model_code``: the job may name a model module outside flexid (its code runs);
+    ``flexid batch --allow-model-code`` sets it for every regress step."""
     from flexid.identify.regression import load_job, run_job
     from flexid.identify.regression.templates import template as make_template
 
     if (template is None) == (job is None):
         raise ConfigError("regress: give exactly one of the options 'template' (two-link, kuka, scara) or 'job'")
     j = make_template(template, recording) if template is not None else load_job(job)
-    return run_job(j, recording)
+    return run_job(j, recording, allow_model_code=allow_model_code)
 
 
 def scara_compare_step(*, params: Any = None, workers: int = 1) -> Any:

@@ -243,16 +243,55 @@ def model_names() -> list[str]:
     return sorted(_MODELS)
 
 
-def get_model(name: str) -> RegressorModel:
+def _module_origin(mod: str) -> str | None:
+    """The file that importing ``mod`` would run, found WITHOUT importing anything."""
+    import importlib.machinery
+
+    spec = None
+    path = None
+    for part in mod.split("."):
+        if not part.isidentifier():
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(part, path)
+        if spec is None:
+            return None
+        path = spec.submodule_search_locations
+    return None if spec is None else (spec.origin or (list(spec.submodule_search_locations or [None])[0]))
+
+
+def get_model(name: str, *, allow_code: bool = False, source: str | None = None) -> RegressorModel:
     """A registered model by name, or ``"package.module:ATTR"`` / ``"package.module"`` (attr ``MODEL``).
 
-    The second form loads a user's own model module (it must be importable).
+    The second form imports a user's own model module, which runs its code. Job files
+    travel with data, so that is refused unless ``allow_code`` is True (``flexid regress
+    --allow-model-code``); flexid's own modules (``flexid.*``) need no permission.
+
+    Parameters
+    ----------
+    name : str
+    allow_code : bool
+        Allow importing a module outside flexid.
+    source : str, optional
+        The job file that names the model (for the refusal message).
+
+    Raises
+    ------
+    ConfigError
+        A module outside flexid without ``allow_code``; the message names the file whose
+        code would run.
     """
     _load_builtin()
     if name in _MODELS:
         return _MODELS[name]
     if "." in name or ":" in name:
         mod, _, attr = name.partition(":")
+        top = mod.split(".")[0]
+        if top != "flexid" and not allow_code:
+            origin = _module_origin(mod)
+            where = f"{source}: " if source else ""
+            what = f"would import module '{mod}' and run its code ({origin or 'module not found on the path'})"
+            raise ConfigError(f"regress: {where}model = {name!r} {what}; models outside flexid run only with "
+                              f"--allow-model-code (allow_model_code=True)")
         try:
             module = importlib.import_module(mod)
         except ModuleNotFoundError as e:

@@ -294,9 +294,11 @@ class Job:
         if len(set(names)) != len(names):
             raise ConfigError(f"regress: job '{self.name}': stage names must be unique, got {names}")
 
-    def check(self, model: RegressorModel | None = None) -> RegressorModel:
-        """Check the stages against the model: equations, parameters, earlier-stage knowns."""
-        m = model or get_model(self.model)
+    def check(self, model: RegressorModel | None = None, *, allow_model_code: bool = False) -> RegressorModel:
+        """Check the stages against the model: equations, parameters, earlier-stage knowns.
+
+        ``allow_model_code`` lets a job name a model module outside flexid (its code runs)."""
+        m = model or get_model(self.model, allow_code=allow_model_code, source=self.source)
         produced: list[str] = []
         for st in self.stages:
             where = f"regress: stage '{st.name}'"
@@ -963,7 +965,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
                        inputs)
 
 
-def run_job(job: Job, recording: Recording | None = None) -> RegressionResult:
+def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: bool = False) -> RegressionResult:
     """Run every stage in order; later stages read earlier estimates (with covariance).
 
     Parameters
@@ -971,6 +973,9 @@ def run_job(job: Job, recording: Recording | None = None) -> RegressionResult:
     job : Job
     recording : Recording, optional
         Default: read ``job.data``.
+    allow_model_code : bool
+        Let the job's ``model = "package.module:ATTR"`` import a module outside flexid
+        (which runs its code). Off by default: job files travel with data.
 
     Returns
     -------
@@ -983,7 +988,7 @@ def run_job(job: Job, recording: Recording | None = None) -> RegressionResult:
     """
     from flexid.data import read
 
-    model = job.check()
+    model = job.check(allow_model_code=allow_model_code)
     if recording is None:
         if not job.data:
             raise ConfigError(f"regress: job '{job.name}' names no data file; pass a recording or set [job] data")
@@ -1049,15 +1054,18 @@ def run_job(job: Job, recording: Recording | None = None) -> RegressionResult:
         stage_results=tuple(results))
 
 
-def regress(job: Job | str | os.PathLike, recording: Recording | str | os.PathLike | None = None) -> RegressionResult:
-    """Convenience: load a job (path or Job) and a recording (path or Recording), run it."""
+def regress(job: Job | str | os.PathLike, recording: Recording | str | os.PathLike | None = None, *,
+            allow_model_code: bool = False) -> RegressionResult:
+    """Convenience: load a job (path or Job) and a recording (path or Recording), run it.
+
+    ``allow_model_code`` as in :func:`run_job`."""
     from flexid.data import read
 
     j = job if isinstance(job, Job) else load_job(job)
     rec = recording
     if isinstance(rec, (str, os.PathLike)):
         rec = read(rec)
-    return run_job(j, rec)
+    return run_job(j, rec, allow_model_code=allow_model_code)
 
 
 def identifiability(recording: Recording, *, model: RegressorModel | str, equations: Sequence[str],
