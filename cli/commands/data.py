@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
             from flexid.data import read
             from flexid.data.inventory import format_inventory, inventory
 
-            rec = read(file)
+            rec = read(file, samples=False)  # attributes and shapes; samples checked in chunks, not kept
             if json_out:
                 common.print_json(inventory(rec))
             else:

@@ -165,7 +165,23 @@ def _read_params(f: h5py.File, group: str, file: str) -> dict[str, Parameter]:
 _KNOWN_EXP_ATTRS = {"kind", "sample_rate", "pose", "clamped", "excited", "notes"}
 
 
-def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
+#: samples per chunk when values are checked without being kept (``read(..., samples=False)``)
+_CHUNK = 1 << 18
+
+
+def _check_chunks(item: h5py.Dataset, where: str) -> np.ndarray:
+    """Check a signal's samples are finite chunk by chunk; return a zero-memory placeholder."""
+    n = item.shape[0]
+    for a in range(0, n, _CHUNK):
+        v = np.asarray(item[a:a + _CHUNK], dtype=np.float64)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DataFormatError(f"{where}: values must be finite, got {v[i]} at sample {a + i}")
+    return np.broadcast_to(np.float64(0.0), (n,))
+
+
+def _read_experiment(g: h5py.Group, name: str, file: str, samples: bool = True) -> Experiment:
     w = f"{file}: experiment '{name}'"
     kind = read_attr(g, "kind")
     if kind is None:
@@ -200,7 +216,9 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
             raise DataFormatError(f"{w}: signal '{key}': attribute 'units' is required")
         axis = read_attr(item, "axis")
         res = read_attr(item, "resolution")
-        signals[key] = Signal(key, item[()].astype(np.float64), str(units), read_attr(item, "quantity"),
+        values = item[()].astype(np.float64) if samples or item.shape[0] < 2 else \
+            _check_chunks(item, f"{w}: signal '{key}'")
+        signals[key] = Signal(key, values, str(units), read_attr(item, "quantity"),
                               None if axis is None else int(axis), _opt_float(res, f"{w}: signal '{key}'", "resolution"),
                               read_attr(item, "role"))
     extra = read_attrs(g, _KNOWN_EXP_ATTRS)
@@ -235,7 +253,7 @@ def open_h5(path: str | os.PathLike) -> h5py.File:
         raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {text})") from None
 
 
-def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
+def read(path: str | os.PathLike, *, validate: bool = True, samples: bool = True) -> Recording:
     """Read a recording, opened read-only, validated once.
 
     Parameters
@@ -245,6 +263,10 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
     validate : bool
         Check every rule of the contract (default). Only tooling that reports all
         problems itself should switch this off.
+    samples : bool
+        Keep the samples (default). False reads attributes and shapes only and checks
+        the samples chunk by chunk without keeping them (``flexid inspect`` of a large
+        file); every signal then holds a constant placeholder, NOT for pipelines.
 
     Returns
     -------
@@ -275,7 +297,7 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
             raise DataFormatError(f"{p}: root attribute 'source' is required ('synthetic' or 'recorded')")
         if "experiments" not in f or not isinstance(f["experiments"], h5py.Group):
             raise DataFormatError(f"{p}: group /experiments is missing")
-        exps = {name: _read_experiment(g, name, p) for name, g in f["experiments"].items()
+        exps = {name: _read_experiment(g, name, p, samples) for name, g in f["experiments"].items()
                 if isinstance(g, h5py.Group)}
         bad = [name for name, g in f["experiments"].items() if not isinstance(g, h5py.Group)]
         if bad:

@@ -55,7 +55,15 @@ def _where(file: str | None, exp: str | None = None, sig: str | None = None) -> 
     return ": ".join(parts) if parts else "recording"
 
 
+def _is_placeholder(a: Any) -> bool:
+    """A read-only constant view (``np.broadcast_to``) standing for samples not loaded."""
+    return isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.float64 and a.strides == (0,) \
+        and not a.flags.writeable and a.size > 1
+
+
 def _readonly(a: np.ndarray) -> np.ndarray:
+    if _is_placeholder(a):  # header-only reads (flexid.data.read(..., samples=False)) keep the view
+        return a
     a = np.array(a, dtype=np.float64, copy=True)
     a.setflags(write=False)
     return a
@@ -123,7 +131,7 @@ class Signal:
             raise ValidationError(f"{w}: must be 1-D, got shape {self.values.shape}")
         if not isinstance(self.units, str) or not self.units.strip():
             raise ValidationError(f"{w}: attribute 'units' is required (an SI string such as 'rad'), got {self.units!r}")
-        bad = ~np.isfinite(self.values)
+        bad = ~np.isfinite(self.values[:1] if _is_placeholder(self.values) else self.values)
         if bad.any():
             i = int(np.argmax(bad))
             raise ValidationError(f"{w}: values must be finite, got {self.values[i]} at sample {i} "
