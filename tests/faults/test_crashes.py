@@ -26,7 +26,7 @@ from typer.testing import CliRunner
 
 from cli.main import app
 from flexid.data import Experiment, Recording, Segments, Signal, read, write
-from flexid.errors import ConfigError, DataFormatError, FlexidWarning, OptionError, OutputError, ValidationError
+from flexid.errors import ConfigError, DataFormatError, FlexidWarning, OptionError, ValidationError
 
 ROOT = Path(__file__).resolve().parents[2]
 runner = CliRunner()
@@ -138,13 +138,17 @@ def test_absurd_sample_rate_refused_at_the_boundary(base, tmp_path, cmd):
     _fails(tmp_path, [a.replace("{f}", str(f)) for a in cmd], str(f), "sample_rate", "1e+300")
 
 
-def test_absurd_sample_rate_regress(base, tmp_path):
-    f = _copy(base, tmp_path, "rec.h5")
-    _set_attr(f, "experiments/noise", "sample_rate", 1e-300)
+def test_absurd_sample_rate_regress(tmp_path):
     job = tmp_path / "job.toml"
-    job.write_text('[job]\nmodel = "two-link-flexible-joint"\n[[stage]]\nname = "s"\nequations = ["stand1"]\n'
-                   'unknowns = ["Im1", "Cm1", "Fm1"]\nexperiments = ["noise"]\n')
-    _fails(tmp_path, ["regress", job, "--data", f], str(f), "sample_rate")
+    r = runner.invoke(app, ["regress", "--template", "two-link", "-d", str(ROOT / "datasets" / "two_link.h5"),
+                            "-o", str(job)])
+    assert r.exit_code == 0, r.output
+    f = tmp_path / "two_link.h5"
+    shutil.copy(ROOT / "datasets" / "two_link.h5", f)
+    with h5py.File(f, "a") as h:
+        first = next(iter(h["experiments"]))
+        h["experiments"][first].attrs["sample_rate"] = 1e300
+    _fails(tmp_path, ["regress", job, "--data", f], str(f), "sample_rate", "1e+300")
 
 
 def test_sample_rate_range_library():
@@ -541,4 +545,5 @@ def test_locked_file_is_reported_as_locked(base, tmp_path):
     f = _copy(base, tmp_path, "rec.h5")
     with open(f, "rb+") as fd:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # what an h5py writer in another process holds
-        _fails(tmp_path, ["inspect", f], str(f), "locked")
+        line = _fails(tmp_path, ["inspect", f], str(f), "is locked by another process")
+    assert "not an HDF5 file" not in line
