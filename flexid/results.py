@@ -531,7 +531,9 @@ def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[R
             raise DataFormatError(msg if msg.startswith(p) else f"{where}: {msg}") from None
         except (KeyError, TypeError, ValueError, IndexError) as e:
             raise DataFormatError(f"{where}: malformed result ({e.__class__.__name__}: {e})") from None
-    check_result(r, where=where, action=check)
+    problems = check_result(r, where=where, action=check)
+    if problems:  # "warn": the problems also become notes of the result (the report shows them)
+        r = r.replace(warnings=r.warnings + tuple(problems))
     return r
 
 

@@ -366,6 +366,7 @@ def test_report_warns_on_non_finite_parameter(base, tmp_path):
     with pytest.warns(FlexidWarning, match=r"arx\.h5.*parameter 'a2' must be finite"):
         r = load_result(m, check="warn")
     assert np.isnan(r.values[1])
+    assert any("parameter 'a2' must be finite" in w for w in r.warnings)  # a note in the report
     with pytest.raises(DataFormatError, match=r"arx\.h5: /results/arx: parameter 'a2' must be finite"):
         load_result(m)
 
