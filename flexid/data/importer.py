@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from flexid.data.model import KINDS, NAME_RE, Experiment, Recording, Signal
+from flexid.data.model import KINDS, NAME_RE, SAMPLE_RATE_RANGE, Experiment, Recording, Signal
 from flexid.errors import DataFormatError, NotFoundError, OptionError
 
 __all__ = ["ColumnMap", "parse_column_map", "read_table", "import_text", "experiment_name_from_path"]
@@ -268,6 +268,9 @@ def import_text(paths: Sequence[str | os.PathLike], *, columns: Sequence[ColumnM
         raise OptionError("import: the sample rate is unknown; give --sample-rate HZ or --time-column NAME")
     if sample_rate is not None and not (math.isfinite(sample_rate) and sample_rate > 0):
         raise OptionError(f"import: --sample-rate must be > 0 Hz, got {sample_rate}")
+    lo, hi = SAMPLE_RATE_RANGE
+    if sample_rate is not None and not lo <= sample_rate <= hi:
+        raise OptionError(f"import: --sample-rate must be between {lo:g} and {hi:g} Hz, got {sample_rate:g}")
     seen = [c.signal for c in columns]
     dup = sorted({s for s in seen if seen.count(s) > 1})
     if dup:

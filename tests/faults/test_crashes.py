@@ -548,3 +548,10 @@ def test_locked_file_is_reported_as_locked(base, tmp_path):
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # what an h5py writer in another process holds
         line = _fails(tmp_path, ["inspect", f], str(f), "is locked by another process")
     assert "not an HDF5 file" not in line
+
+
+def test_import_absurd_sample_rate_names_the_option(tmp_path):
+    csv = tmp_path / "d.csv"
+    csv.write_text("t,u\n0,1\n0.01,2\n0.02,3\n0.03,1\n")
+    _fails(tmp_path, ["import", csv, "-o", tmp_path / "o.h5", "--map", "u=u:N*m", "--sample-rate", "1e300"],
+           "--sample-rate", "1e+300")
