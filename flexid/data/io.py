@@ -41,6 +41,14 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     On any exception the temporary file is removed and ``path`` is left untouched.
+
+    Raises
+    ------
+    DataFormatError
+        ``path`` is empty or a folder, or its folder does not exist.
+    OutputError
+        Writing failed (disk full, permission denied, read-only file system); the
+        message names ``path``, not the temporary file.
     """
     if not str(path).strip():
         raise DataFormatError(f"output path {str(path)!r}: is empty; give a file name")
@@ -62,7 +70,8 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
     except BaseException as e:
         with contextlib.suppress(OSError):
             tmp_path.unlink()
-        if isinstance(e, OSError) and not isinstance(e, FlexidError):
+        reading = isinstance(e, FileNotFoundError) and e.filename not in (None, str(tmp_path), str(path))
+        if isinstance(e, OSError) and not isinstance(e, FlexidError) and not reading:
             # disk full, permission denied, read-only target: name the target, not the temporary
             raise OutputError(f"{path}: cannot be written ({_os_reason(e)}); nothing was written") from None
         raise
