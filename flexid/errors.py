@@ -57,8 +57,12 @@ class SimulationError(FlexidError, RuntimeError):
     """A simulation could not be carried out (diverged, bad input signal...)."""
 
 
-class OutputError(FlexidError, ValueError):
-    """An output path would replace a file the command reads, or a folder another job owns."""
+class OutputError(FlexidError, OSError):
+    """An output cannot be written: it would replace a file the command reads, or a folder
+    another job owns, or the write failed (disk full, permission denied, read-only folder...)."""
+
+    def __str__(self) -> str:  # OSError would format "[Errno n] ..." from its args
+        return str(self.args[0]) if self.args else ""
 
 
 class FlexidWarning(UserWarning):

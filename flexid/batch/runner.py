@@ -632,7 +632,7 @@ def _write_summary(summary: BatchSummary, out: Path) -> None:
 
 def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, scheduler: str | None = None,
             progress: Callable[[Progress], None] | None = None, force: bool = False,
-            report: bool = True, share: bool = False) -> BatchSummary:
+            report: bool = True, share: bool = False, allow_model_code: bool = False) -> BatchSummary:
     """Run every task of a job; see the module docstring.
 
     Parameters
@@ -650,6 +650,9 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
     force : bool
         Recompute tasks even if their result file is current (and share the output folder,
         as ``share``).
+    allow_model_code : bool
+        Let regress steps import model modules outside flexid that their job files name
+        (running that code). Not part of the cache key.
     report : bool
         Build the job's ``[report]`` (if any) from its results.
     share : bool
@@ -665,11 +668,12 @@ def run_job(job: Job | str | os.PathLike, *, workers: int | None = None, schedul
 
     with read_scope():  # every file the run reads; the summary and report may not replace one
         return _run_job(job, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report,
-                        share=share)
+                        share=share, allow_model_code=allow_model_code)
 
 
 def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: str | None,
-             progress: Callable[[Progress], None] | None, force: bool, report: bool, share: bool) -> BatchSummary:
+             progress: Callable[[Progress], None] | None, force: bool, report: bool, share: bool,
+             allow_model_code: bool) -> BatchSummary:
     if not isinstance(job, Job):
         job = load_job(job)
     t0 = time.perf_counter()
@@ -683,7 +687,7 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
         for p in job.include:
             cj = load_job(p)
             child = _run_job(cj, workers=workers, scheduler=scheduler, progress=progress, force=force, report=report,
-                             share=share)
+                             share=share, allow_model_code=allow_model_code)
             entries.append((cj, child))
             top.children.append(child)
             top.records.extend(child.records)
@@ -703,6 +707,10 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
 
     tasks = plan_tasks(job)
     check_job_outputs(job, tasks)  # before anything is written
+    if allow_model_code:  # after the keys are computed: a permission, not a setting of the result
+        for t in tasks:
+            if t.run == "regress":
+                t.options["allow_model_code"] = True
     out = Path(job.output)
     out.mkdir(parents=True, exist_ok=True)
     claim_output(job, out, share=share or force)

@@ -33,7 +33,7 @@ import h5py
 import numpy as np
 
 from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal)
-from flexid.errors import DataFormatError, NotFoundError, OutputError
+from flexid.errors import DataFormatError, FlexidError, NotFoundError, OutputError
 
 __all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5",
            "check_input", "read_text", "read_bytes", "read_scope", "ReadLog", "register_read", "guard_output",
@@ -223,26 +223,52 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
 
     On any exception the temporary file is removed and ``path`` is left untouched. The
     file gets the mode a plain ``open()`` would give it (0666 less the umask), not the
-    0600 of the temporary file. Raises :class:`~flexid.errors.OutputError` when ``path``
-    is a file the current :func:`read_scope` has read.
+    0600 of the temporary file.
+
+    Raises
+    ------
+    DataFormatError
+        ``path`` is empty or a folder, or its folder does not exist.
+    OutputError
+        ``path`` is a file the current :func:`read_scope` has read; or writing failed
+        (disk full, permission denied, read-only file system): the message names
+        ``path``, not the temporary file.
     """
+    if not str(path).strip():
+        raise DataFormatError(f"output path {str(path)!r}: is empty; give a file name")
     path = Path(path)
     guard_output(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.exists():
         raise DataFormatError(f"{path}: output folder '{folder}' does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=folder)
+    if path.is_dir():
+        raise DataFormatError(f"{path}: is a folder; give a file name to write")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=folder)
+    except OSError as e:
+        raise OutputError(f"{path}: cannot be written ({e.strerror or e})") from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
         os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
+    except BaseException as e:
+        with contextlib.suppress(OSError):
             tmp_path.unlink()
+        reading = isinstance(e, FileNotFoundError) and e.filename not in (None, str(tmp_path), str(path))
+        if isinstance(e, OSError) and not isinstance(e, FlexidError) and not reading:
+            # disk full, permission denied, read-only target: name the target, not the temporary
+            raise OutputError(f"{path}: cannot be written ({_os_reason(e)}); nothing was written") from None
         raise
     _note_written(path)
+
+
+def _os_reason(e: OSError) -> str:
+    if e.strerror:
+        return e.strerror
+    text = str(e).splitlines()[0] if str(e) else e.__class__.__name__
+    return text
 
 
 @contextlib.contextmanager
@@ -335,7 +361,13 @@ def open_h5(path: str | os.PathLike, what: str = "an HDF5 file") -> h5py.File:
     try:
         f = h5py.File(p, "r")
     except OSError as e:
-        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {str(e).splitlines()[0]})") from None
+        text = str(e).splitlines()[0] if str(e) else e.__class__.__name__
+        if "lock" in text.lower():
+            raise DataFormatError(f"{p}: is locked by another process (open for writing?); close it and retry "
+                                  f"({text})") from None
+        if isinstance(e, PermissionError):
+            raise DataFormatError(f"{p}: cannot be read (permission denied)") from None
+        raise DataFormatError(f"{p}: not an HDF5 file ({e.__class__.__name__}: {text})") from None
     if _READS.get() is not None:
         try:
             for q, how in _links_of(f, p):
@@ -361,11 +393,47 @@ def _decode(v: Any) -> Any:
     return v
 
 
+def _where_attr(obj: h5py.HLObject, key: str) -> str:
+    try:
+        file = obj.file.filename
+    except Exception:  # pragma: no cover - a closed object
+        file = "<hdf5>"
+    return f"{file}: {obj.name}: attribute '{key}'"
+
+
+def _check_text(v: Any, obj: h5py.HLObject, key: str) -> Any:
+    """Strings of an attribute must be valid UTF-8 (h5py keeps bad bytes as surrogates)."""
+    items = v if isinstance(v, list) else [v]
+    for x in items:
+        if isinstance(x, str):
+            try:
+                x.encode("utf-8")
+            except UnicodeEncodeError:
+                raise DataFormatError(f"{_where_attr(obj, key)}: is not valid UTF-8 text, got "
+                                      f"{x.encode('utf-8', 'surrogateescape')[:40]!r}") from None
+    return v
+
+
 def read_attr(obj: h5py.HLObject, key: str, default: Any = None) -> Any:
-    """An attribute as a plain Python value (str, float, int, list), or ``default``."""
+    """An attribute as a plain Python value (str, float, int, list), or ``default``.
+
+    Raises
+    ------
+    DataFormatError
+        A text attribute is not valid UTF-8 (the message names the file, object and key).
+    """
     if key not in obj.attrs:
         return default
-    return _decode(obj.attrs[key])
+    try:
+        v = _decode(obj.attrs[key])
+    except UnicodeDecodeError as e:
+        raise DataFormatError(f"{_where_attr(obj, key)}: is not valid UTF-8 text, got {e.object[:40]!r}") from None
+    return _check_text(v, obj, key)
+
+
+def read_attrs(obj: h5py.HLObject, skip: set[str] | frozenset[str] = frozenset()) -> dict[str, Any]:
+    """Every attribute of ``obj`` (but ``skip``) as plain values, checked like :func:`read_attr`."""
+    return {k: read_attr(obj, k) for k in obj.attrs.keys() if k not in skip}
 
 
 def _opt_float(v: Any, where: str, key: str) -> float | None:
@@ -395,7 +463,23 @@ def _read_params(f: h5py.File, group: str, file: str) -> dict[str, Parameter]:
 _KNOWN_EXP_ATTRS = {"kind", "sample_rate", "pose", "clamped", "excited", "notes"}
 
 
-def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
+#: samples per chunk when values are checked without being kept (``read(..., samples=False)``)
+_CHUNK = 1 << 18
+
+
+def _check_chunks(item: h5py.Dataset, where: str) -> np.ndarray:
+    """Check a signal's samples are finite chunk by chunk; return a zero-memory placeholder."""
+    n = item.shape[0]
+    for a in range(0, n, _CHUNK):
+        v = np.asarray(item[a:a + _CHUNK], dtype=np.float64)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DataFormatError(f"{where}: values must be finite, got {v[i]} at sample {a + i}")
+    return np.broadcast_to(np.float64(0.0), (n,))
+
+
+def _read_experiment(g: h5py.Group, name: str, file: str, samples: bool = True) -> Experiment:
     w = f"{file}: experiment '{name}'"
     kind = read_attr(g, "kind")
     if kind is None:
@@ -412,8 +496,12 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
                 raise DataFormatError(f"{w}: segments/ lacks dataset(s) {', '.join(miss)} "
                                       f"(has: {', '.join(item) or 'none'})")
             sp = read_attr(item, "settle_periods", read_attr(g, "settle_periods"))
-            segments = Segments(item["frequency"][()], item["start"][()], item["stop"][()],
-                                None if sp is None else int(sp))
+            try:
+                segments = Segments(item["frequency"][()], item["start"][()], item["stop"][()],
+                                    None if sp is None else int(sp))
+            except (ValueError, TypeError, OverflowError) as e:
+                msg = str(e).removeprefix("segments: ")
+                raise DataFormatError(f"{w}: segments: {msg}") from None
             continue
         if not isinstance(item, h5py.Dataset):
             raise DataFormatError(f"{w}: '{key}' is a group; signals must be 1-D datasets")
@@ -426,10 +514,12 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
             raise DataFormatError(f"{w}: signal '{key}': attribute 'units' is required")
         axis = read_attr(item, "axis")
         res = read_attr(item, "resolution")
-        signals[key] = Signal(key, item[()].astype(np.float64), str(units), read_attr(item, "quantity"),
+        values = item[()].astype(np.float64) if samples or item.shape[0] < 2 else \
+            _check_chunks(item, f"{w}: signal '{key}'")
+        signals[key] = Signal(key, values, str(units), read_attr(item, "quantity"),
                               None if axis is None else int(axis), _opt_float(res, f"{w}: signal '{key}'", "resolution"),
                               read_attr(item, "role"))
-    extra = {k: _decode(v) for k, v in g.attrs.items() if k not in _KNOWN_EXP_ATTRS}
+    extra = read_attrs(g, _KNOWN_EXP_ATTRS)
     try:
         return Experiment(name, str(kind), signals, sr, read_attr(g, "pose"), read_attr(g, "clamped"),
                           read_attr(g, "excited"), read_attr(g, "notes"), segments, extra)
@@ -437,7 +527,7 @@ def _read_experiment(g: h5py.Group, name: str, file: str) -> Experiment:
         raise DataFormatError(f"{file}: {e}") from None
 
 
-def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
+def read(path: str | os.PathLike, *, validate: bool = True, samples: bool = True) -> Recording:
     """Read a recording, opened read-only, validated once.
 
     Parameters
@@ -447,6 +537,10 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
     validate : bool
         Check every rule of the contract (default). Only tooling that reports all
         problems itself should switch this off.
+    samples : bool
+        Keep the samples (default). False reads attributes and shapes only and checks
+        the samples chunk by chunk without keeping them (``flexid inspect`` of a large
+        file); every signal then holds a constant placeholder, NOT for pipelines.
 
     Returns
     -------
@@ -476,7 +570,7 @@ def read(path: str | os.PathLike, *, validate: bool = True) -> Recording:
             raise DataFormatError(f"{p}: root attribute 'source' is required ('synthetic' or 'recorded')")
         if "experiments" not in f or not isinstance(f["experiments"], h5py.Group):
             raise DataFormatError(f"{p}: group /experiments is missing")
-        exps = {name: _read_experiment(g, name, p) for name, g in f["experiments"].items()
+        exps = {name: _read_experiment(g, name, p, samples) for name, g in f["experiments"].items()
                 if isinstance(g, h5py.Group)}
         bad = [name for name, g in f["experiments"].items() if not isinstance(g, h5py.Group)]
         if bad:
