@@ -835,7 +835,7 @@ _KUKA_MOTOR_MODEL = "kuka-ir161-motor-springs"
 
 def _kuka_motor_model():
     """Eq. 9.4-9.5 (the motor equations) as regressor columns, registered with the regression package once."""
-    from flexid.identify.regression.columns import Equation, Param, RegressorModel, get_model, model_names, \
+    from flexid.regressors import Equation, Param, RegressorModel, get_model, model_names, \
         register_model
     from flexid.plants.kuka_ir161 import KukaIR161Params
 

@@ -13,3 +13,6 @@ for _mod in ("motor_stand", "one_link_beam", "two_link", "kuka_ir161", "scara_s6
     except ModuleNotFoundError as _e:  # pragma: no cover - only while a module is missing
         if _e.name != f"flexid.plants.{_mod}":
             raise
+
+# the built-in regressor models (flexid.regressors) register with their plants
+import flexid.plants.regressors  # noqa: E402,F401

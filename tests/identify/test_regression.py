@@ -72,7 +72,7 @@ def test_builtin_columns_match_the_plant_equations():
     m = get_model("two-link-flexible-joint")
     rng = np.random.default_rng(0)
     q, qd, qdd = rng.normal(size=(3, 3, 50))
-    from flexid.identify.regression.columns import Kinematics
+    from flexid.regressors import Kinematics
 
     x = {"theta_m1": q[0], "theta_l1": q[1], "theta_l2": q[2], "q_j1": q[1] - q[0],
          "torque1": np.zeros(50), "torque2": np.zeros(50)}

@@ -1,7 +1,9 @@
 """Regressor-based identification of nonlinear robot models, split into stages (issue 5).
 
-* :mod:`.columns` - equations linear in the parameters as named columns
-  (:class:`RegressorModel`, :class:`Equation`, :class:`Param`, :func:`register_model`);
+* :mod:`flexid.regressors` - equations linear in the parameters as named columns
+  (:class:`RegressorModel`, :class:`Equation`, :class:`Param`, :func:`register_model`),
+  re-exported here; the built-in plants' models register when :mod:`flexid.plants` is
+  imported, which this package does;
 * :mod:`.estimators` - OLS (QR), WLS, TLS, constrained (cvxpy), Huber;
 * :mod:`.identifiability` - rank, base parameters, identifiable combinations;
 * :mod:`.stages` - typed :class:`StageConfig` / :class:`StageResult` / :class:`Job`,
@@ -9,7 +11,8 @@
 * :mod:`.templates` - the seeds' procedures as jobs (two-link, KUKA, SCARA).
 """
 
-from flexid.identify.regression.columns import (Equation, Kinematics, Param, RegressorModel, get_model,
+import flexid.plants  # noqa: F401  (registers the built-in regressor models)
+from flexid.regressors import (Equation, Kinematics, Param, RegressorModel, get_model,
                                                 model_names, register_model)
 from flexid.identify.regression.estimators import ESTIMATORS, Solution, solve
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse

@@ -35,7 +35,7 @@ import numpy as np
 
 from flexid.data import Experiment, Recording
 from flexid.errors import ConfigError, IdentificationError, NotFoundError
-from flexid.identify.regression.columns import Kinematics, RegressorModel, check_columns, get_model
+from flexid.regressors import Kinematics, RegressorModel, check_columns, get_model
 from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
 from flexid.results import InputRef, Result, Table, input_ref

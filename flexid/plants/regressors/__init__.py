@@ -1,5 +1,5 @@
 """Regressor columns of the built-in plants (one module per plant), declared with
-:mod:`flexid.identify.regression.columns` — the same mechanism a user's own model uses.
+:mod:`flexid.regressors` — the same mechanism a user's own model uses.
 
 Importing a module registers its model under the plant's name:
 
@@ -8,3 +8,5 @@ Importing a module registers its model under the plant's name:
 * ``kuka_ir161`` -> ``"kuka-ir161"`` (eq. 9.6-9.7, rigid-body parameters),
 * ``scara_s600`` -> ``"scara-s600"`` (Farah eq. 2 in base parameters).
 """
+
+from flexid.plants.regressors import kuka_ir161, motor_stand, scara_s600, two_link  # noqa: E402,F401  (register)

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from flexid.identify.regression.columns import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
 

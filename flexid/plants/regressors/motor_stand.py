@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from flexid.identify.regression.columns import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
 

@@ -20,7 +20,7 @@ exactly (substituting the link equation of eq. 3)::
 
 from __future__ import annotations
 
-from flexid.identify.regression.columns import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
 

@@ -22,7 +22,7 @@ side of eq. 8.2.
 
 from __future__ import annotations
 
-from flexid.identify.regression.columns import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
 

@@ -1,4 +1,8 @@
-"""Equations linear in the parameters, declared as named regressor columns (thesis 1.3).
+"""The regressor DSL: equations linear in the parameters, as named columns (thesis 1.3).
+
+It sits below both :mod:`flexid.plants` (whose ``plants.regressors`` modules declare the
+built-in models with it; importing :mod:`flexid.plants` registers them) and
+:mod:`flexid.identify` (whose staged regression estimates them): docs/architecture.md.
 
 A model of a robot is written as a set of equations
 
@@ -9,7 +13,7 @@ the known torque terms on the right. A :class:`RegressorModel` declares them; th
 built-in plants (``flexid.plants.regressors``) and a user's own model use the same
 mechanism::
 
-    from flexid.identify.regression import Equation, Param, RegressorModel, register_model
+    from flexid.regressors import Equation, Param, RegressorModel, register_model
 
     def _motor(s):                      # s is a Kinematics view of one experiment
         return {"I": s.a("theta"), "C": s.v("theta"), "F": s.sgn("theta")}, s.u("torque")
@@ -223,7 +227,6 @@ class Kinematics:
 
 
 _MODELS: dict[str, RegressorModel] = {}
-_BUILTIN = ("motor_stand", "two_link", "kuka_ir161", "scara_s600")
 
 
 def register_model(model: RegressorModel) -> RegressorModel:
@@ -232,14 +235,8 @@ def register_model(model: RegressorModel) -> RegressorModel:
     return model
 
 
-def _load_builtin() -> None:
-    for m in _BUILTIN:
-        importlib.import_module(f"flexid.plants.regressors.{m}")
-
-
 def model_names() -> list[str]:
-    """Registered model names, sorted."""
-    _load_builtin()
+    """Registered model names, sorted (the built-in ones once :mod:`flexid.plants` is imported)."""
     return sorted(_MODELS)
 
 
@@ -280,7 +277,6 @@ def get_model(name: str, *, allow_code: bool = False, source: str | None = None)
         A module outside flexid without ``allow_code``; the message names the file whose
         code would run.
     """
-    _load_builtin()
     if name in _MODELS:
         return _MODELS[name]
     if "." in name or ":" in name:
