@@ -32,7 +32,8 @@ from typing import Any, Iterator
 import h5py
 import numpy as np
 
-from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal)
+from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal,
+                               deferred_validation)
 from flexid.errors import DataFormatError, FlexidError, NotFoundError, OutputError
 
 __all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5",
@@ -570,13 +571,15 @@ def read(path: str | os.PathLike, *, validate: bool = True, samples: bool = True
             raise DataFormatError(f"{p}: root attribute 'source' is required ('synthetic' or 'recorded')")
         if "experiments" not in f or not isinstance(f["experiments"], h5py.Group):
             raise DataFormatError(f"{p}: group /experiments is missing")
-        exps = {name: _read_experiment(g, name, p, samples) for name, g in f["experiments"].items()
-                if isinstance(g, h5py.Group)}
         bad = [name for name, g in f["experiments"].items() if not isinstance(g, h5py.Group)]
         if bad:
             raise DataFormatError(f"{p}: /experiments/{bad[0]} must be a group (one per experiment)")
-        rec = Recording(exps, str(source), read_attr(f, "setup"), read_attr(f, "description"),
-                        _read_params(f, "nominal", p), _read_params(f, "truth", p), p, None)
+        # objects validate themselves when built; the reader defers that and validates the
+        # recording once below, so every message names the file
+        with deferred_validation():
+            exps = {name: _read_experiment(g, name, p, samples) for name, g in f["experiments"].items()}
+            rec = Recording(exps, str(source), read_attr(f, "setup"), read_attr(f, "description"),
+                            _read_params(f, "nominal", p), _read_params(f, "truth", p), p, None)
     if validate:
         rec.validate()
     object.__setattr__(rec, "sha256", file_sha256(p))

@@ -1,15 +1,18 @@
 """Typed, validated objects of the recording contract (docs/data-format.md).
 
 ``Recording`` (one file) -> ``Experiment`` (one test) -> ``Signal`` (one channel).
-Objects are immutable and validated when constructed, so a pipeline that receives one
-can trust it: equal lengths, finite values, units on every signal, a positive sample
+Objects are immutable and validated when constructed (the file reader builds them with
+validation deferred, then validates the recording once with the file's name in every
+message), so a pipeline that receives one can trust it: equal lengths, finite values, units on every signal, a positive sample
 rate, segments in range and not overlapping.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Iterator, Mapping, Sequence
@@ -59,6 +62,22 @@ def _is_placeholder(a: Any) -> bool:
     """A read-only constant view (``np.broadcast_to``) standing for samples not loaded."""
     return isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.float64 and a.strides == (0,) \
         and not a.flags.writeable and a.size > 1
+
+
+#: True while the file reader builds objects: it validates the whole recording once afterwards,
+#: with the file's name in every message (:func:`deferred_validation`)
+_DEFERRED: ContextVar[bool] = ContextVar("flexid_deferred_validation", default=False)
+
+
+@contextlib.contextmanager
+def deferred_validation() -> Iterator[None]:
+    """Private fast path of the file reader: objects built in the block are not validated
+    on construction; the caller must call :meth:`Recording.validate` (which names the file)."""
+    token = _DEFERRED.set(True)
+    try:
+        yield
+    finally:
+        _DEFERRED.reset(token)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -118,6 +137,8 @@ class Signal:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "values", _readonly(np.asarray(self.values)))
+        if not _DEFERRED.get():
+            self.validate()
 
     def __len__(self) -> int:
         return int(self.values.shape[0])
@@ -290,6 +311,8 @@ class Experiment:
                                   f"(numbers), got {self.pose!r}") from None
         object.__setattr__(self, "clamped", _tuple_or_none(self.clamped, str))
         object.__setattr__(self, "excited", _tuple_or_none(self.excited, str))
+        if not _DEFERRED.get():
+            self.validate(signals=False)  # each Signal validated itself when it was built
 
     # -------------------------------------------------------------- access
     def signal(self, name: str) -> Signal:
@@ -353,8 +376,11 @@ class Experiment:
                           self.excited, self.notes, None, self.attrs)
 
     # -------------------------------------------------------------- rules
-    def validate(self, *, file: str | None = None) -> None:
-        """Raise :class:`ValidationError` naming the rule broken and the value seen."""
+    def validate(self, *, file: str | None = None, signals: bool = True) -> None:
+        """Raise :class:`ValidationError` naming the rule broken and the value seen.
+
+        ``signals=False`` skips the per-signal rules (names, units, finite samples).
+        """
         w = _where(file, self.name)
         if not isinstance(self.name, str) or not NAME_RE.match(self.name):
             raise ValidationError(f"{_where(file)}: experiment name {self.name!r} must match [A-Za-z0-9_.-]+")
@@ -375,7 +401,8 @@ class Experiment:
         for k, s in self.signals.items():
             if k != s.name:
                 raise ValidationError(f"{w}: signal stored as '{k}' is named '{s.name}'")
-            s.validate(file=file, experiment=self.name)
+            if signals:
+                s.validate(file=file, experiment=self.name)
         if len(set(lengths.values())) > 1:
             first = next(iter(lengths))
             other = next(k for k in lengths if lengths[k] != lengths[first])
@@ -444,6 +471,8 @@ class Recording:
         for k in ("nominal", "truth"):
             d = {n: (p if isinstance(p, Parameter) else Parameter(*p)) for n, p in dict(getattr(self, k)).items()}
             object.__setattr__(self, k, MappingProxyType(d))
+        if not _DEFERRED.get():
+            self.validate(experiments=False)  # each Experiment validated itself when it was built
 
     def experiment(self, name: str) -> Experiment:
         """The experiment called ``name``; the error lists those that exist."""
@@ -489,8 +518,11 @@ class Recording:
         """A copy holding other experiments (same setup, nominal, truth)."""
         return Recording(experiments, self.source, self.setup, self.description, self.nominal, self.truth)
 
-    def validate(self) -> None:
-        """Check every rule of the contract; raise :class:`ValidationError` at the first broken one."""
+    def validate(self, *, experiments: bool = True) -> None:
+        """Check every rule of the contract; raise :class:`ValidationError` at the first broken one.
+
+        ``experiments=False`` checks the recording's own rules and the experiments' names only.
+        """
         w = _where(self.path)
         if self.source not in SOURCES:
             raise ValidationError(f"{w}: root attribute 'source' must be one of {SOURCES}, got {self.source!r}")
@@ -499,7 +531,8 @@ class Recording:
         for k, e in self.experiments.items():
             if k != e.name:
                 raise ValidationError(f"{w}: experiment stored as '{k}' is named '{e.name}'")
-            e.validate(file=self.path)
+            if experiments:
+                e.validate(file=self.path)
         for grp in ("nominal", "truth"):
             for n, p in getattr(self, grp).items():
                 if not NAME_RE.match(n):

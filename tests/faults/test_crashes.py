@@ -152,10 +152,12 @@ def test_absurd_sample_rate_regress(tmp_path):
 
 
 def test_sample_rate_range_library():
+    # experiments validate themselves on construction (issue 14), so the object cannot even be built
     with pytest.raises(ValidationError, match=r"sample_rate' must be between .* got 1e\+300"):
-        _random_exp(fs=1e300).validate(file="x.h5")
-    with pytest.raises(ValidationError, match=r"x\.h5.*sample_rate"):
-        _random_exp(fs=1e-300).validate(file="x.h5")
+        _random_exp(fs=1e300)
+    with pytest.raises(ValidationError, match=r"experiment 'noise': attribute 'sample_rate' must be between .* "
+                                              r"got 1e-300"):
+        _random_exp(fs=1e-300)
 
 
 def _bad_units(path: Path) -> None:
