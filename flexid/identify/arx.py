@@ -43,7 +43,7 @@ from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
-from flexid.signals.metrics import fit_percent, residual_tests, simulate_response
+from flexid.signals.metrics import residual_tests, simulate_response
 
 __all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
 
@@ -550,6 +550,26 @@ def detect_saturation(x: np.ndarray, *, min_run: int = 3, ratio: float = 3.0) ->
     return "; ".join(found) if found else None
 
 
+def _welch_blocks(u: np.ndarray, y: np.ndarray, fs: float, nper: int,
+                  max_segments: int = 128) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``scipy.signal.welch``/``csd`` (Hann, half overlap) of ``u`` and ``y``, computed over
+    blocks of at most ``max_segments`` Welch segments: the same segments and the same
+    averages as one call on the whole record, in memory independent of its length (one
+    call on 1e8 samples allocated a (2049, 48827) complex array)."""
+    step = nper - nper // 2
+    n_seg = (u.size - nper) // step + 1
+    f = np.zeros(0)
+    puu = pyy = puy = 0.0
+    for k0 in range(0, n_seg, max_segments):
+        k = min(max_segments, n_seg - k0)
+        sl = slice(k0 * step, k0 * step + (k - 1) * step + nper)
+        f, a = ss.welch(u[sl], fs=fs, nperseg=nper)
+        _, b = ss.welch(y[sl], fs=fs, nperseg=nper)
+        _, c = ss.csd(u[sl], y[sl], fs=fs, nperseg=nper)
+        puu, pyy, puy = puu + k * a, pyy + k * b, puy + k * c
+    return f, puu / n_seg, pyy / n_seg, puy / n_seg
+
+
 def _welch(segs: Sequence[_Seg], fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
     nmin = min(s.y_raw.size for s in segs)
     nper = int(min(4096, max(32, 2 ** int(math.floor(math.log2(max(nmin / 8, 32)))))))
@@ -558,9 +578,7 @@ def _welch(segs: Sequence[_Seg], fs: float) -> tuple[np.ndarray, np.ndarray, np.
     n_avg = 0
     f = np.zeros(0)
     for s in segs:
-        f, a = ss.welch(s.u_raw, fs=fs, nperseg=nper)
-        _, b = ss.welch(s.y_raw, fs=fs, nperseg=nper)
-        _, c = ss.csd(s.u_raw, s.y_raw, fs=fs, nperseg=nper)
+        f, a, b, c = _welch_blocks(s.u_raw, s.y_raw, fs, nper)
         w = s.y_raw.size
         puu = puu + w * a
         pyy = pyy + w * b
@@ -896,6 +914,16 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
                     f"robust scale 1.4826*MAD = {robust:.4g}; remove or clip the outliers before fitting")
 
 
+def _pooled_fit(acc: np.ndarray, k: int) -> float:
+    """:func:`flexid.signals.metrics.fit_percent` from sums: ``acc = (n, sum y, sum y^2, ...)``,
+    ``acc[k]`` the squared error norm."""
+    n, sy, syy = acc[0], acc[1], acc[2]
+    d2 = syy - sy * sy / n if n > 0 else 0.0
+    if not d2 > 0:
+        return float("nan")
+    return float(100.0 * (1.0 - math.sqrt(max(acc[k], 0.0)) / math.sqrt(d2)))
+
+
 def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
               proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
     num, den = model.num, model.den
@@ -903,38 +931,35 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     diag["stable"] = stable
     rows = []
     res_list, u_list = [], []
-    y_all, y1_all, ys_all = [], [], []
-    for s in segs:
-        e1 = _equation_error(s, spec, theta)
-        ysim = simulate_response(num, den, s.u, s.y)[s.k0:]
-        yt = s.y[s.k0:]
-        y_all.append(yt)
-        y1_all.append(yt - e1)
-        ys_all.append(ysim)
-        res_list.append(e1)
-        u_list.append(s.u[s.k0:])
-        rows.append((s.name, "estimation", fit_percent(yt, yt - e1), fit_percent(yt, ysim)))
+
+    def fits(seg_list, label):
+        """Per-segment rows and the pooled one-step / simulation fits, from sums (no copies of
+        the record: on 1e7 samples the concatenated arrays were most of the peak memory)."""
+        acc = np.zeros(5)  # n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2
+        for s in seg_list:
+            e1 = _equation_error(s, spec, theta)
+            yt = s.y[s.k0:]
+            d_sim = yt - simulate_response(num, den, s.u, s.y)[s.k0:]
+            rows.append((s.name, label, _pooled_fit(np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, 0.0]), 3),
+                         _pooled_fit(np.array([yt.size, yt.sum(), yt @ yt, 0.0, d_sim @ d_sim]), 4)))
+            acc += [yt.size, yt.sum(), yt @ yt, e1 @ e1, d_sim @ d_sim]
+            del d_sim
+            if label == "estimation":
+                res_list.append(e1)
+                u_list.append(s.u[s.k0:])
+                est_acc[:] = acc
+        return _pooled_fit(acc, 3), _pooled_fit(acc, 4)
+
+    est_acc = np.zeros(5)
+
+    fit["nrmse_one_step_pct"], fit["nrmse_simulation_pct"] = fits(segs, "estimation")
     if solver == "iv" and sol.residuals:
         res_list = list(sol.residuals)
         u_list = [s.u[s.k0:][-r.size:] for s, r in zip(segs, res_list)]
-    yc, y1c, ysc = (np.concatenate(a) for a in (y_all, y1_all, ys_all))
-    fit["nrmse_one_step_pct"] = fit_percent(yc, y1c)
-    fit["nrmse_simulation_pct"] = fit_percent(yc, ysc)
-    e_all = np.concatenate([r for r in res_list])
-    fit["rms_residual"] = float(np.sqrt(np.mean(e_all**2)))
+    n_e = sum(r.size for r in res_list)
+    fit["rms_residual"] = float(np.sqrt(sum(float(r @ r) for r in res_list) / max(n_e, 1)))
     if vsegs:
-        vy, v1, vs = [], [], []
-        for s in vsegs:
-            e1 = _equation_error(s, spec, theta)
-            ysim = simulate_response(num, den, s.u, s.y)[s.k0:]
-            yt = s.y[s.k0:]
-            vy.append(yt)
-            v1.append(yt - e1)
-            vs.append(ysim)
-            rows.append((s.name, "validation", fit_percent(yt, yt - e1), fit_percent(yt, ysim)))
-        vyc, v1c, vsc = (np.concatenate(a) for a in (vy, v1, vs))
-        fit["validation_nrmse_one_step_pct"] = fit_percent(vyc, v1c)
-        fit["validation_nrmse_simulation_pct"] = fit_percent(vyc, vsc)
+        fit["validation_nrmse_one_step_pct"], fit["validation_nrmse_simulation_pct"] = fits(vsegs, "validation")
     tables["fit"] = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
 
     m = int(min(max_lag, max(1, min(r.size for r in res_list) // 4)))
@@ -943,8 +968,10 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     diag["residual_kind"] = "output error (SRIV)" if solver == "iv" else "equation error (one-step prediction)"
     arrays["residual_autocorr"] = np.concatenate([[1.0], xs.autocorr])
     arrays["residual_input_xcorr"] = xs.input_xcorr
-    exact = fit["rms_residual"] <= 1e-9 * max(float(np.sqrt(np.mean(yc**2))), 1e-300)
-    _robust_checks(e_all, fit, diag, warn, exact=exact, output=output)
+    y_rms = math.sqrt(est_acc[2] / est_acc[0]) if est_acc[0] > 0 else 0.0
+    exact = fit["rms_residual"] <= 1e-9 * max(y_rms, 1e-300)
+    _robust_checks(res_list[0] if len(res_list) == 1 else np.concatenate(res_list), fit, diag, warn, exact=exact,
+                   output=output)
     if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "

@@ -10,7 +10,8 @@ with ``InitialCondition = 'estimate'``): a record that does not start at rest (o
 zero output) is not charged for the transient the unknown initial state causes. The
 free response of a model with ``n = max(len(num), len(den)) - 1`` states is a linear
 combination of ``n`` basis responses (``scipy.signal.lfilter`` from each unit initial
-state); their weights are fitted to ``y - B/A u``. Before this module the three callers
+state); their weights are fitted to ``y - B/A u`` by normal equations summed over blocks
+of the record (memory independent of its length). Before this module the three callers
 used a zero state, the first sample as an offset, and the mean of the first 50
 samples, which on a record that does not start at zero gave 62 % where the model's
 fit is 81 %.
@@ -82,22 +83,30 @@ def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.nda
     num = np.atleast_1d(np.asarray(num, float))
     den = np.atleast_1d(np.asarray(den, float))
     u = np.asarray(u, float)
-    ys = lfilter(num, den, u)
     n = max(num.size, den.size) - 1
     if initial == "zero" or y is None or n == 0 or u.size <= n:
-        return ys
+        return lfilter(num, den, u)
+    # the output is linear in the initial state z: y_sim(z) = lfilter(num, den, u, zi=z), whose
+    # free part is sum_j z_j g_j (g_j: the response from the unit state e_j). The normal
+    # equations of min ||y - y_sim(z)|| are summed block by block, so no N x n basis is held.
     y = np.asarray(y, float)
-    zero = np.zeros(u.size)
-    basis = np.empty((u.size, n))
-    for j in range(n):
-        zi = np.zeros(n)
-        zi[j] = 1.0
-        basis[:, j] = lfilter(num, den, zero, zi=zi)[0]
-    if not np.all(np.isfinite(basis)):  # an unstable model's free response overflows: start at rest
-        return ys
-    c, *_ = np.linalg.lstsq(basis, y - ys, rcond=None)
-    return ys + basis @ c
-
+    ys = lfilter(num, den, u)
+    G = np.zeros((n, n))
+    h = np.zeros(n)
+    states = np.eye(n)
+    block = 1 << 16
+    zero = np.zeros(min(block, u.size))
+    for k0 in range(0, u.size, block):
+        m = min(block, u.size - k0)
+        cols = np.empty((m, n))
+        for j in range(n):
+            cols[:, j], states[j] = lfilter(num, den, zero[:m], zi=states[j])
+        if not np.all(np.isfinite(cols)):  # an unstable model's free response overflows: start at rest
+            return ys
+        G += cols.T @ cols
+        h += cols.T @ (y[k0:k0 + m] - ys[k0:k0 + m])
+    z = np.linalg.lstsq(G, h, rcond=1e-13)[0]
+    return lfilter(num, den, u, zi=z)[0]
 
 @dataclass(frozen=True)
 class ResidualTests:

@@ -10,7 +10,7 @@ import pytest
 from scipy import signal as ss
 
 from flexid.data import ColumnMap, Experiment, Recording, Signal, import_text
-from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
+from flexid.errors import ValidationError, FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify import ArxResult, build_arx_regressor, detect_saturation, fit_arx, series_submodels
 from flexid.lti import TransferFunction
 from flexid.signals.filters import butterworth
@@ -311,13 +311,14 @@ def test_bad_input_errors():
         fit_arx(e, input="u", output="y", na=2, nb=1, nk=1, fixed_den=[2, -2, 1])
 
 
-def test_nan_reaching_the_fit():
-    # Signal() does not validate on construction (read() does): what reaches fit_arx is refused
+def test_nan_cannot_reach_the_fit():
+    # Signal() validates on construction (issue 14): a record with a NaN never reaches fit_arx
     u = np.random.default_rng(16).standard_normal(300)
     y = ss.lfilter(B2, A2, u)
     y[100] = np.nan
-    with pytest.raises(IdentificationError, match=r"signal 'y' holds non-finite values \(1 samples, first nan at sample 100\)"):
-        fit_arx(experiment(u, y), input="u", output="y", na=2, nb=1, nk=1)
+    with pytest.raises(ValidationError, match=r"signal 'y': values must be finite, got nan at sample 100 "
+                                              r"\(1 non-finite samples\)"):
+        experiment(u, y)
 
 
 def test_constant_and_not_persistently_exciting_input():
@@ -390,3 +391,22 @@ def test_toeplitz_gram_equals_entrywise_products(na, nb, nk):
     g = A._gram([seg], spec)
     ref = A._gram_direct([seg], spec)
     np.testing.assert_allclose(g, ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+
+
+def test_welch_check_in_blocks_equals_one_scipy_call():
+    """The Welch check is computed over blocks of segments (memory independent of the
+    record's length, issue 22) and gives scipy's one-call averages."""
+    from scipy import signal as ss_
+
+    from flexid.identify.arx import _welch_blocks
+
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal(200_003)
+    y = ss_.lfilter([0, 0.5], [1, -0.9], u) + 0.1 * rng.standard_normal(u.size)
+    f, puu, pyy, puy = _welch_blocks(u, y, 1000.0, 512, max_segments=50)
+    f2, a2 = ss_.welch(u, fs=1000.0, nperseg=512)
+    _, b2 = ss_.welch(y, fs=1000.0, nperseg=512)
+    _, c2 = ss_.csd(u, y, fs=1000.0, nperseg=512)
+    np.testing.assert_allclose(f, f2)
+    for got, ref in ((puu, a2), (pyy, b2), (puy, c2)):
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(ref)))
