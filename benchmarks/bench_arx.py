@@ -127,6 +127,41 @@ def others(e: Experiment, t_ref: float) -> list[str]:
     return rows
 
 
+_RSS_CHILD = r"""
+import resource, sys, warnings
+import numpy as np
+from scipy import signal as ss
+from flexid.data import Experiment, Signal
+from flexid.identify import fit_arx
+N = int(float(sys.argv[1]))
+rng = np.random.default_rng(0)
+u = rng.standard_normal(N)
+y = ss.lfilter([0, 0.1, 0.05, 0.02, 0.01], [1, -1.5, 0.7, -0.1, 0.02], u) + 0.01 * rng.standard_normal(N)
+e = Experiment("e", "random", [Signal("u", u, "N*m"), Signal("y", y, "rad")], 1000.0)
+del u, y
+def rss():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS"):
+            return int(line.split()[1]) * 1024
+before = rss()
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")
+    fit_arx(e, input="u", output="y", na=4, nb=4, nk=1)
+print(before, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+"""
+
+
+def peak_rss(n: int) -> tuple[float, float, float]:
+    """Max RSS of a fresh process running ``fit_arx`` (with diagnostics) on ``n`` samples:
+    (RSS before the fit, peak RSS, input size) [bytes]. The process' own high-water mark,
+    which tracemalloc misses (it sees Python allocations only)."""
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", _RSS_CHILD, str(n)], capture_output=True, text=True, check=True)
+    before, peak = (float(x) for x in out.stdout.split())
+    return before, peak, 2 * n * 8.0
+
+
 def main(argv: list[str] | None = None) -> str:
     argv = sys.argv[1:] if argv is None else argv
     n = int(float(argv[0])) if argv else 10**6
@@ -143,6 +178,10 @@ def main(argv: list[str] | None = None) -> str:
     out += case(clean, "noise free")
     out += ["", f"Peak traced memory of `fit_arx` / size of u and y: **{memory(noisy):.2f}** "
             f"(inputs {2 * n * 8 / 1e6:.0f} MB)", ""]
+    b, pk, inp = peak_rss(10**7)
+    out += [f"Max RSS of a process fitting 1e7 samples (with diagnostics): {pk / 1e6:.0f} MB; RSS before the fit "
+            f"{b / 1e6:.0f} MB (libraries and the experiment); the fit adds **{(pk - b) / inp:.2f}** times the "
+            f"input signals ({inp / 1e6:.0f} MB); peak / input = {pk / inp:.2f} (target <= 3 for the increase).", ""]
     t_ref, _ = best(lambda: reference(noisy), 2)
     out += ["| other tool (same noisy data) | time [ms] | / reference | |", "|---|---|---|---|"]
     out += others(noisy, t_ref)

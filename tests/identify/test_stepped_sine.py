@@ -370,9 +370,9 @@ def test_bad_kind_or_missing_segments():
     rnd = Experiment("noise_1", "random", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=1000.0)
     with pytest.raises(DataFormatError, match="noise_1' is kind 'random'.*stepped_sine.*segments"):
         measure_frf(rnd, input="u", outputs="y")
-    noseg = Experiment("ss", "stepped_sine", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=1000.0)
-    with pytest.raises(DataFormatError, match="'ss'.*has no segments table"):
-        measure_frf(noseg, input="u", outputs="y")
+    # a stepped sine without its segments table cannot even be built (validated on construction)
+    with pytest.raises(DataFormatError, match="experiment 'ss': kind 'stepped_sine' needs a segments/ table"):
+        Experiment("ss", "stepped_sine", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=1000.0)
 
 
 def test_segment_shorter_than_two_periods_after_settling():
@@ -387,9 +387,10 @@ def test_segment_shorter_than_two_periods_after_settling():
 
 def test_frequency_at_or_above_nyquist():
     u, y = _one_segment()
-    ex = make_exp(u, y, np.array([0, 1000]), np.array([1000, 2000]), np.array([5.0, 500.0]), 1000.0)
-    with pytest.raises(DataFormatError, match="segment 1 \\(500 Hz\\).*at or above the Nyquist frequency 500 Hz"):
-        measure_frf(ex, input="u", outputs="y")
+    # refused when the experiment is built (the contract's Nyquist rule), before any pipeline sees it
+    with pytest.raises(DataFormatError, match="segments: row 1 frequency 500 Hz must be below the Nyquist frequency "
+                                              "500 Hz"):
+        make_exp(u, y, np.array([0, 1000]), np.array([1000, 2000]), np.array([5.0, 500.0]), 1000.0)
 
 
 def test_zero_input_amplitude_in_a_segment():
