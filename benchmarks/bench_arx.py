@@ -65,7 +65,7 @@ def fit(e: Experiment, diagnostics: bool = False):
 def case(e: Experiment, label: str) -> list[str]:
     t_ref, th_ref = best(lambda: reference(e), 3)
     t_fit, r = best(lambda: fit(e), 7)
-    t_full, _ = best(lambda: fit(e, True), 1)
+    t_full, _ = best(lambda: fit(e, True), 2)  # best of 2: the first call also imports scipy.stats
     rel = float(np.linalg.norm(r.values - th_ref) / np.linalg.norm(th_ref))
     rel_max = float(np.max(np.abs(r.values - th_ref) / np.abs(th_ref)))
     phi, _ = build_arx_regressor(e["y"][:200000], e["u"][:200000], na=NA, nb=NB, nk=NK)

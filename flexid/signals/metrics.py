@@ -11,7 +11,9 @@ zero output) is not charged for the transient the unknown initial state causes. 
 free response of a model with ``n = max(len(num), len(den)) - 1`` states is a linear
 combination of ``n`` basis responses (``scipy.signal.lfilter`` from each unit initial
 state); their weights are fitted to ``y - B/A u`` by normal equations summed over blocks
-of the record (memory independent of its length). Before this module the three callers
+of the record (memory independent of its length), until a stable model's free response
+has decayed below 1e-15 of its peak (a model with poles on or outside the unit circle
+uses the whole record). Before this module the three callers
 used a zero state, the first sample as an offset, and the mean of the first 50
 samples, which on a record that does not start at zero gave 62 % where the model's
 fit is 81 %.
@@ -94,8 +96,9 @@ def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.nda
     G = np.zeros((n, n))
     h = np.zeros(n)
     states = np.eye(n)
-    block = 1 << 16
+    block = 1 << 14
     zero = np.zeros(min(block, u.size))
+    peak = 0.0
     for k0 in range(0, u.size, block):
         m = min(block, u.size - k0)
         cols = np.empty((m, n))
@@ -105,6 +108,9 @@ def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.nda
             return ys
         G += cols.T @ cols
         h += cols.T @ (y[k0:k0 + m] - ys[k0:k0 + m])
+        peak = max(peak, float(np.max(np.abs(cols))))
+        if float(np.max(np.abs(states))) <= 1e-15 * peak:  # a stable model's free response has died out
+            break
     z = np.linalg.lstsq(G, h, rcond=1e-13)[0]
     return lfilter(num, den, u, zi=z)[0]
 
