@@ -395,16 +395,6 @@ def execute_task(task: Task) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- executors
-class _Inline:
-    """Runs tasks in this process (workers = 0)."""
-
-    def submit(self, task: Task):
-        return execute_task(task)
-
-    def close(self) -> None:
-        pass
-
-
 @contextlib.contextmanager
 def _blas_env() -> Iterator[None]:
     old = {k: os.environ.get(k) for k in blas_env()}

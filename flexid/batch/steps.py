@@ -21,7 +21,7 @@ The default adapters are:
     ``func(**{arg: result_of_step for arg, step in uses.items()}, **options)``.
 
 Pass ``call=`` for anything else. Lazily registered steps (``_LAZY``) are imported only
-when a job names them, so a missing optional pipeline never breaks the others.
+when a job names them; a module that fails to import raises (it is never silently dropped).
 """
 
 from __future__ import annotations
@@ -94,10 +94,8 @@ class _Registry(dict):
         if spec is None:
             return False
         mod, fn, data, uses = spec
-        try:
-            f = getattr(importlib.import_module(mod), fn)
-        except (ImportError, AttributeError):
-            return False
+        # a lazy step's module exists: if it does not import, that is a bug to see, not a step to hide
+        f = getattr(importlib.import_module(mod), fn)
         register_step(name, f, data=data, uses=uses)
         return True
 
@@ -433,47 +431,27 @@ def validate_compare_step(results: list, *, labels: list | None = None) -> Any:
 
 
 def _register_adapters() -> None:
-    try:
-        import flexid.identify.regression  # noqa: F401
+    from flexid.identify import springs
 
-        register_step("regress", regress_step, data="recording")
-    except ImportError:
-        pass
-    try:
-        import flexid.validate.scara  # noqa: F401
-
-        register_step("scara.compare", scara_compare_step, data="none", uses=("params",))
-        register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
-    except ImportError:
-        pass
-    try:
-        import flexid.control.design  # noqa: F401
-        import flexid.validate  # noqa: F401
-
-        register_step("design.validate", design_validate_step, data="results", uses=("model", "h2", "tip"))
-        register_step("tip_relation", tip_relation_step, data="experiments")
-        register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
-    except ImportError:
-        pass
-    try:
-        from flexid.identify import springs
-
-        register_step("spring.static", springs.fit_static_springs,
-                      call=lambda d, o: springs.fit_static_springs(d.recording.experiment(d.experiments[0]), **o))
-        register_step("spring.quasi_static", spring_quasi_static_step)
-        register_step("spring.noise", springs.fit_noise_springs, data="recording")
-        register_step("spring.frequencies", spring_frequencies_step, data="none")
-        register_step("spring.modal", spring_modal_step, data="none")
-        register_step("spring.modal_data", spring_modal_data_step, data="experiments")
-        register_step("spring.compare", spring_compare_step, data="results", uses=("*",))
-    except ImportError:
-        pass
+    register_step("regress", regress_step, data="recording")
+    register_step("scara.compare", scara_compare_step, data="none", uses=("params",))
+    register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
+    register_step("design.validate", design_validate_step, data="results", uses=("model", "h2", "tip"))
+    register_step("tip_relation", tip_relation_step, data="experiments")
+    register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
+    register_step("spring.static", springs.fit_static_springs,
+                  call=lambda d, o: springs.fit_static_springs(d.recording.experiment(d.experiments[0]), **o))
+    register_step("spring.quasi_static", spring_quasi_static_step)
+    register_step("spring.noise", springs.fit_noise_springs, data="recording")
+    register_step("spring.frequencies", spring_frequencies_step, data="none")
+    register_step("spring.modal", spring_modal_step, data="none")
+    register_step("spring.modal_data", spring_modal_data_step, data="experiments")
+    register_step("spring.compare", spring_compare_step, data="results", uses=("*",))
 
 
 _register_adapters()
 
-# pipelines written in parallel (issues 5-8): picked up as soon as their modules exist.
-# The function names follow ARCHITECTURE.md (fit_<thing>); adjust here if a module names them otherwise.
+# steps whose module is imported when a job first names one (an import error is raised, not hidden)
 for _name, _mod, _fn, _data, _uses in (
     ("friction.rundown", "flexid.identify.friction", "fit_rundown", "experiments", ()),
     ("friction.map", "flexid.identify.friction", "fit_friction_map", "experiments", ()),

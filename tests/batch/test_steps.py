@@ -53,3 +53,12 @@ def test_run_step_directly(tmp_path):
     p = make_job(tmp_path, 1).parent / "data" / "rec000.h5"
     r = run_step("arx", StepInput(str(p), ("noise_1",)), {"input": "torque", "output": "theta", "na": 2, "nb": 1})
     assert r.method == "arx" and r.inputs[0].path == str(p)
+
+
+def test_a_lazy_step_whose_module_fails_to_import_raises(monkeypatch):
+    """Issue 14: `try/except ImportError: pass` hid broken imports and dropped whole step families."""
+    from flexid.batch import steps
+
+    monkeypatch.setitem(steps._LAZY, "broken.step", ("flexid.no_such_module", "fit", "experiments", ()))
+    with pytest.raises(ModuleNotFoundError, match="flexid.no_such_module"):
+        steps.STEPS["broken.step"]
