@@ -52,11 +52,11 @@ import glob
 import math
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from flexid.data.io import parse_toml, read_toml
 from flexid.errors import ConfigError
 
 __all__ = ["Job", "Step", "ReportSpec", "Published", "load_job", "parse_job", "locate_key", "expand_inputs"]
@@ -269,39 +269,10 @@ def _plain(v: Any) -> Any:
 MAX_INCLUDE_DEPTH = 16
 
 
-def read_toml(path: str | os.PathLike, what: str = "job file") -> tuple[str, dict]:
-    """The text and the parsed table of a TOML file, with one-line errors naming it.
-
-    Refuses text that is not UTF-8 and nesting deep enough to exhaust the parser's
-    recursion (``a = [[[[...]]]]``)."""
-    from flexid.data.io import read_bytes
-    from flexid.errors import NotFoundError
-
-    p = Path(path)
-    try:
-        raw = read_bytes(p, f"a {what}")   # regular files only; recorded as read (output guard, cache)
-    except NotFoundError:
-        raise ConfigError(f"{p}: no such {what}") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"{p}: {what} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})") from None
-    return text, _loads(text, str(p))
-
-
-def _loads(text: str, file: str) -> dict:
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{file}: not valid TOML: {e}") from None
-    except RecursionError:
-        raise ConfigError(f"{file}: not valid TOML: arrays or tables nested too deeply") from None
-
-
 def load_job(path: str | os.PathLike, *, _chain: tuple[Path, ...] = ()) -> Job:
     """Read and validate a job file; raises :class:`ConfigError` naming the line and key."""
     p = Path(path)
-    text, _ = read_toml(p)
+    text, _ = read_toml(p, "job file")
     return parse_job(text, path=p, _chain=_chain)
 
 
@@ -312,7 +283,7 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
 
     file = str(path) if path is not None else "<job>"
     c = _Checker(file, text)
-    d = _loads(text, file)
+    d = parse_toml(text, file)
     c.known(d, _TOP_KEYS, (), "the job")
     p = Path(path).resolve() if path is not None else None
     root = p.parent if p is not None else Path(base or ".").resolve()

@@ -34,10 +34,10 @@ import numpy as np
 
 from flexid.data.model import (FORMAT_VERSION, Experiment, Parameter, Recording, Segments, Signal,
                                deferred_validation)
-from flexid.errors import DataFormatError, FlexidError, NotFoundError, OutputError
+from flexid.errors import ConfigError, DataFormatError, FlexidError, NotFoundError, OutputError
 
 __all__ = ["read", "write", "validate_file", "atomic_h5", "atomic_path", "file_sha256", "read_attr", "open_h5",
-           "check_input", "read_text", "read_bytes", "read_scope", "ReadLog", "register_read", "guard_output",
+           "check_input", "read_text", "read_bytes", "read_toml", "parse_toml", "read_scope", "ReadLog", "register_read", "guard_output",
            "linked_files", "declare_output"]
 
 
@@ -192,6 +192,39 @@ def read_text(path: str | os.PathLike, what: str = "text file", *, encoding: str
     p = check_input(path, what)
     register_read(p, what)
     return p.read_text(encoding=encoding)
+
+
+def parse_toml(text: str, file: str) -> dict:
+    """The table of TOML ``text`` read from ``file``; one-line :class:`ConfigError` naming it.
+
+    Nesting deep enough to exhaust the parser's recursion (``a = [[[[...]]]]``) is refused
+    like a syntax error."""
+    import tomllib
+
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{file}: not valid TOML: {e}") from None
+    except RecursionError:
+        raise ConfigError(f"{file}: not valid TOML: arrays or tables nested too deeply") from None
+
+
+def read_toml(path: str | os.PathLike, what: str) -> tuple[str, dict]:
+    """The text and the table of a TOML file (batch and regression job files).
+
+    Regular files only, recorded as read (:func:`read_bytes`); text that is not UTF-8 and
+    bad TOML are one-line :class:`~flexid.errors.ConfigError` naming the file.
+    """
+    p = Path(path)
+    try:
+        raw = read_bytes(p, f"a {what}")
+    except NotFoundError:
+        raise ConfigError(f"{p}: no such {what}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: {what} is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})") from None
+    return text, parse_toml(text, str(p))
 
 
 def read_bytes(path: str | os.PathLike, what: str = "file") -> bytes:

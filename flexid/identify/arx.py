@@ -43,7 +43,7 @@ from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
-from flexid.signals.metrics import residual_tests, simulate_response
+from flexid.signals.metrics import fit_percent_from_sums, residual_tests, simulate_response
 
 __all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
 
@@ -914,16 +914,6 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
                     f"robust scale 1.4826*MAD = {robust:.4g}; remove or clip the outliers before fitting")
 
 
-def _pooled_fit(acc: np.ndarray, k: int) -> float:
-    """:func:`flexid.signals.metrics.fit_percent` from sums: ``acc = (n, sum y, sum y^2, ...)``,
-    ``acc[k]`` the squared error norm."""
-    n, sy, syy = acc[0], acc[1], acc[2]
-    d2 = syy - sy * sy / n if n > 0 else 0.0
-    if not d2 > 0:
-        return float("nan")
-    return float(100.0 * (1.0 - math.sqrt(max(acc[k], 0.0)) / math.sqrt(d2)))
-
-
 def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
               proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
     num, den = model.num, model.den
@@ -940,15 +930,16 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
             e1 = _equation_error(s, spec, theta)
             yt = s.y[s.k0:]
             d_sim = yt - simulate_response(num, den, s.u, s.y)[s.k0:]
-            rows.append((s.name, label, _pooled_fit(np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, 0.0]), 3),
-                         _pooled_fit(np.array([yt.size, yt.sum(), yt @ yt, 0.0, d_sim @ d_sim]), 4)))
-            acc += [yt.size, yt.sum(), yt @ yt, e1 @ e1, d_sim @ d_sim]
+            sums = np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, d_sim @ d_sim])
+            rows.append((s.name, label, fit_percent_from_sums(*sums[[0, 1, 2, 3]]),
+                         fit_percent_from_sums(*sums[[0, 1, 2, 4]])))
+            acc += sums
             del d_sim
             if label == "estimation":
                 res_list.append(e1)
                 u_list.append(s.u[s.k0:])
                 est_acc[:] = acc
-        return _pooled_fit(acc, 3), _pooled_fit(acc, 4)
+        return fit_percent_from_sums(*acc[[0, 1, 2, 3]]), fit_percent_from_sums(*acc[[0, 1, 2, 4]])
 
     est_acc = np.zeros(5)
 

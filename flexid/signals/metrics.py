@@ -40,7 +40,7 @@ from typing import Sequence
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["fit_percent", "simulate_response", "ResidualTests", "residual_tests"]
+__all__ = ["fit_percent", "fit_percent_from_sums", "simulate_response", "ResidualTests", "residual_tests"]
 
 
 def fit_percent(y: np.ndarray, y_model: np.ndarray) -> float:
@@ -52,10 +52,20 @@ def fit_percent(y: np.ndarray, y_model: np.ndarray) -> float:
         Measured and modelled output, in the same units.
     """
     y = np.asarray(y, float)
-    d = np.linalg.norm(y - np.mean(y))
+    d = np.linalg.norm(y - np.mean(y))   # the two-pass form: no cancellation on a large mean
     if not d > 0:
         return float("nan")
     return float(100.0 * (1.0 - np.linalg.norm(y - np.asarray(y_model, float)) / d))
+
+
+def fit_percent_from_sums(n: float, sum_y: float, sum_y2: float, sum_e2: float) -> float:
+    """:func:`fit_percent` from sums over one or several records pooled: the sample count,
+    ``sum y``, ``sum y^2`` and ``sum (y - y_model)^2`` (no copy of the records; used by
+    ``fit_arx`` on long and multi-segment records)."""
+    d2 = sum_y2 - sum_y * sum_y / n if n > 0 else 0.0
+    if not d2 > 0:
+        return float("nan")
+    return float(100.0 * (1.0 - math.sqrt(max(sum_e2, 0.0)) / math.sqrt(d2)))
 
 
 def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray | None = None, *,

@@ -103,3 +103,14 @@ def test_residual_tests_refuse_bad_options():
         residual_tests([np.zeros(10)], [np.zeros(10)], 3, level=99)
     with pytest.raises(ValueError, match="max_lag must be >= 1, got 0"):
         residual_tests([np.zeros(10)], [np.zeros(10)], 0)
+
+
+def test_fit_from_pooled_sums_equals_the_fit_of_the_concatenated_records():
+    from flexid.signals.metrics import fit_percent_from_sums
+
+    rng = np.random.default_rng(9)
+    parts = [(rng.standard_normal(n) + 2.0, rng.standard_normal(n) * 0.3) for n in (500, 800)]
+    y = np.concatenate([a for a, _ in parts])
+    e = np.concatenate([b for _, b in parts])
+    sums = sum(np.array([a.size, a.sum(), a @ a, b @ b]) for a, b in parts)
+    assert fit_percent_from_sums(*sums) == pytest.approx(fit_percent(y, y - e), rel=1e-12)

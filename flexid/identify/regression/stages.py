@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence
@@ -452,24 +451,10 @@ def parse_job(d: Mapping[str, Any], *, source: str | None = None) -> Job:
 
 def load_job(path: str | os.PathLike) -> Job:
     """Read a TOML job file; syntax errors carry the TOML line and column."""
-    p = str(path)
-    from flexid.data.io import read_bytes
+    from flexid.data.io import read_toml
 
-    try:
-        raw = read_bytes(p, "a regression job file")   # regular files only; recorded as read
-    except NotFoundError:
-        raise NotFoundError(f"regress: job file {p}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"regress: job file {p}: is a folder") from None
-    try:
-        d = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"{p}: job file is not UTF-8 text (byte {e.object[e.start]:#04x} at offset {e.start})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: invalid TOML: {e}") from None
-    except RecursionError:
-        raise ConfigError(f"{p}: invalid TOML: arrays or tables nested too deeply") from None
-    return parse_job(d, source=p)
+    _, d = read_toml(path, "regression job file")
+    return parse_job(d, source=str(path))
 
 
 def _toml_value(v: Any) -> str:
