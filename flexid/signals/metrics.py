@@ -121,8 +121,16 @@ def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.nda
         peak = max(peak, float(np.max(np.abs(cols))))
         if float(np.max(np.abs(states))) <= 1e-15 * peak:  # a stable model's free response has died out
             break
+    end = k0 + m
     z = np.linalg.lstsq(G, h, rcond=1e-13)[0]
-    return lfilter(num, den, u, zi=z)[0]
+    # add the fitted free response to the forced one over the samples where it lives (the
+    # forced response is not filtered a second time)
+    for k0 in range(0, end, block):
+        m = min(block, end - k0)
+        free, z = lfilter(num, den, zero[:m], zi=z)
+        ys[k0:k0 + m] += free
+    return ys
+
 
 @dataclass(frozen=True)
 class ResidualTests:
