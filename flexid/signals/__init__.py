@@ -25,6 +25,7 @@ from flexid.signals.excitation import (
 )
 from flexid.signals.filters import Prefilter, butterworth, parse_prefilter
 from flexid.signals.fourier import fourier_coefficient, integer_periods, per_period_coefficients
+from flexid.signals.preprocess import DETREND_KINDS, Trend, detrend
 from flexid.signals.trajectories import (
     PolyTrajectory,
     TrajectorySamples,
@@ -36,6 +37,7 @@ from flexid.signals.trajectories import (
 )
 
 __all__ = [
+    "DETREND_KINDS", "Trend", "detrend",
     "Prefilter", "butterworth", "parse_prefilter",
     "Derivatives", "gear5", "central_difference", "filtered_derivative", "savgol_derivative", "derivatives",
     "fourier_coefficient", "integer_periods", "per_period_coefficients",
