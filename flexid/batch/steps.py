@@ -171,8 +171,8 @@ def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str
     params = kind.signature_params()
     for k, v in options.items():
         if k in PERMISSION_OPTIONS:
-            return k, (f"is a permission, given only on the command line (flexid batch --allow-model-code) or to "
-                       f"run_job(allow_model_code=True), never by a job file")
+            return k, ("is a permission, given only on the command line (flexid batch --allow-model-code) or to "
+                       "run_job(allow_model_code=True), never by a job file")
         if k not in params:
             return k, (f"step {run!r} has no option {k!r} (options of {kind.func.__module__}.{kind.func.__name__}: "
                        f"{', '.join(params)})")

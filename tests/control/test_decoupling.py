@@ -15,7 +15,7 @@ import pytest
 
 from _issue7_fixtures import two_link_regression
 from flexid.control import DesignError, design_decoupling, params_from_result
-from flexid.control.decoupling import FlexibleJointModel, TWO_LINK_PARAMS, desired_states
+from flexid.control.decoupling import FlexibleJointModel, desired_states
 from flexid.control.tasks import two_link_line_task
 from flexid.errors import OptionError
 from flexid.plants import get_plant
