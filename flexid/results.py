@@ -33,7 +33,7 @@ from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundE
 from flexid.lti import Mode, StateSpace, TransferFunction
 
 __all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref",
-           "check_result"]
+           "check_result", "result_class"]
 
 
 @dataclass(frozen=True)
@@ -150,6 +150,13 @@ class Summary:
     def __str__(self) -> str:
         return self.text
 
+    def __repr__(self) -> str:
+        first = self.text.splitlines()[0] if self.text else ""
+        return f"<Summary: {first} ({len(self.rows)} rows)>"
+
+    def _repr_html_(self) -> str:
+        return self.html
+
 
 def _cell(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
@@ -179,6 +186,11 @@ def _model_from_dict(d: Mapping | None) -> TransferFunction | StateSpace | None:
     if d is None:
         return None
     return StateSpace.from_dict(d) if "A" in d else TransferFunction.from_dict(d)
+
+
+def _mode_to_dict(m: Mode) -> dict:
+    """A mode as JSON, with its root (``root_re``, ``root_im``) so that it reads back whole."""
+    return dict(m.to_dict(), root_re=float(m.root.real), root_im=float(m.root.imag))
 
 
 def _mode_from_dict(d: Mapping) -> Mode:
@@ -337,9 +349,9 @@ class Result:
         if self.model is not None:
             d["model"] = _jsonable(self.model.to_dict())
         if self.poles:
-            d["poles"] = [m.to_dict() for m in self.poles]
+            d["poles"] = [_mode_to_dict(m) for m in self.poles]
         if self.zeros:
-            d["zeros"] = [m.to_dict() for m in self.zeros]
+            d["zeros"] = [_mode_to_dict(m) for m in self.zeros]
         d["fit"] = _jsonable(dict(self.fit))
         d["diagnostics"] = _jsonable(dict(self.diagnostics))
         d["warnings"] = list(self.warnings)
@@ -352,7 +364,112 @@ class Result:
         return d
 
     def to_json(self, **kw: Any) -> str:
+        """:meth:`to_dict` as indented JSON (NaN and infinity written as ``null``)."""
         return json.dumps(self.to_dict(**kw), indent=2, allow_nan=False)
+
+    @classmethod
+    def from_dict(cls, d: Mapping, *, where: str = "result") -> "Result":
+        """Rebuild a result from what :meth:`to_dict` wrote (the inverse of ``to_dict``).
+
+        Called on :class:`Result` itself, it builds the class registered for the stored
+        ``method`` (an :class:`~flexid.identify.arx.ArxResult` for ``"arx"``...), so that
+        its accessors (``to_control()``, ``dcgain``...) work after a round trip through
+        JSON. ``arrays`` are present only if ``to_dict(arrays=True)`` wrote them.
+
+        Parameters
+        ----------
+        d : mapping
+            The JSON shape of docs/results.md.
+        where : str
+            Named in error messages (a file name, for instance).
+
+        Raises
+        ------
+        DataFormatError
+            A required key is missing or a field has the wrong shape.
+        """
+        if not isinstance(d, Mapping) or "method" not in d:
+            raise DataFormatError(f"{where}: not a flexid result (a mapping with 'method' expected, got "
+                                  f"{type(d).__name__}{' without method' if isinstance(d, Mapping) else ''})")
+        target = result_class(str(d["method"])) if cls is Result else cls
+        try:
+            params = d.get("params", {})
+            names = tuple(params)
+            values = [np.nan if params[n].get("value") is None else params[n]["value"] for n in names]
+            se = [params[n].get("stderr") for n in names]
+            cov = d.get("covariance")
+            cov = None if cov is None else np.array([[np.nan if v is None else v for v in row] for row in cov], float)
+            return target(
+                method=str(d["method"]), names=names, values=np.asarray(values, float),
+                units=tuple(params[n].get("units", "1") for n in names), covariance=cov,
+                stderr=None if cov is not None or all(v is None for v in se) else
+                np.array([np.nan if v is None else v for v in se], float),
+                settings=d.get("settings", {}), inputs=tuple(InputRef(**i) for i in d.get("inputs", ())),
+                model=_model_from_dict(d.get("model")),
+                poles=tuple(_mode_from_dict(m) for m in d.get("poles", ())),
+                zeros=tuple(_mode_from_dict(m) for m in d.get("zeros", ())),
+                fit=d.get("fit", {}), diagnostics=d.get("diagnostics", {}), warnings=tuple(d.get("warnings", ())),
+                tables={k: Table.from_dict(t) for k, t in d.get("tables", {}).items()},
+                stages=tuple(Result.from_dict(st, where=f"{where}: stage {i}") for i, st in enumerate(d.get("stages", ()))),
+                arrays={k: np.asarray(v) for k, v in d.get("arrays", {}).items()},
+                name=str(d.get("name", "")), flexid_version=str(d.get("flexid_version", "")),
+                created=str(d.get("created", "")))
+        except FlexidError as e:
+            raise DataFormatError(f"{where}: {e}") from None
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise DataFormatError(f"{where}: malformed result ({e.__class__.__name__}: {e})") from None
+
+    @classmethod
+    def from_json(cls, text: str, *, where: str = "result") -> "Result":
+        """Rebuild a result from :meth:`to_json` output (see :meth:`from_dict`)."""
+        try:
+            d = json.loads(text)
+        except (json.JSONDecodeError, TypeError) as e:
+            raise DataFormatError(f"{where}: not valid JSON ({e})") from None
+        return cls.from_dict(d, where=where)
+
+    # ------------------------------------------------------------- notebooks
+    def __repr__(self) -> str:
+        """One short line: class, name, method, signals, the first parameters and the fit."""
+        parts = [f"{type(self).__name__} {self.name!r} (method {self.method!r})"]
+        io = [str(self.settings[k]) for k in ("input", "output") if isinstance(self.settings.get(k), str)]
+        if io:
+            parts.append(" -> ".join(io))
+        if self.names:
+            shown = ", ".join(f"{n}={v:.4g}" for n, v in zip(self.names[:6], self.values[:6]))
+            parts.append(f"{len(self.names)} parameters: {shown}" + (", ..." if len(self.names) > 6 else ""))
+        if self.poles:
+            parts.append("modes " + ", ".join(f"{m.freq_hz:.4g} Hz/{m.damping:.3g}" for m in self.poles[:3])
+                         + (", ..." if len(self.poles) > 3 else ""))
+        fits = [(k, v) for k, v in self.fit.items() if isinstance(v, (int, float)) and v is not None][:3]
+        if fits:
+            parts.append("fit " + ", ".join(f"{k}={v:.4g}" for k, v in fits))
+        if self.inputs:
+            i = self.inputs[0]
+            parts.append(f"from {os.path.basename(i.path)}" + (f"[{i.experiment}]" if i.experiment else "")
+                         + (f" +{len(self.inputs) - 1}" if len(self.inputs) > 1 else ""))
+        if self.warnings:
+            parts.append(f"{len(self.warnings)} note(s)")
+        text = "<" + "; ".join(parts) + ">"
+        return text if len(text) <= 1000 else text[:996] + "...>"
+
+    def _repr_html_(self) -> str:
+        """The summary's HTML (Jupyter shows it for a result at the end of a cell)."""
+        return self.summary().html
+
+    # ------------------------------------------------------------- interop
+    def _lti(self) -> TransferFunction | StateSpace:
+        if self.model is None:
+            raise OptionError(f"result '{self.name}' (method {self.method!r}) holds no LTI model")
+        return self.model
+
+    def to_control(self):
+        """The model as a python-control system, with input, output and system names."""
+        return self._lti().to_control(name=self.name)
+
+    def to_scipy(self):
+        """The model as a :mod:`scipy.signal` LTI object (``dt`` set for discrete models)."""
+        return self._lti().to_scipy()
 
     def summary(self) -> Summary:
         """Parameter table with 95 % intervals, fit, diagnostics and numbered notes."""
@@ -386,8 +503,17 @@ class Result:
             lines.append("notes:")
             lines += [f"  [{k + 1}] {w}" for k, w in enumerate(self.warnings)]
         text = "\n".join(lines)
-        h = [f"<h3>{_html.escape(self.method)} result '{_html.escape(self.name)}'</h3>",
-             _html_table(columns, rows)]
+        h = [f"<h3>{_html.escape(self.method)} result '{_html.escape(self.name)}'</h3>"]
+        h += [f"<p>input: {_html.escape(i.path)}" + (f" [{_html.escape(i.experiment)}]" if i.experiment else "")
+              + "</p>" for i in self.inputs]
+        if rows:
+            h.append(_html_table(columns, rows))
+        for label, modes in (("poles", self.poles), ("zeros", self.zeros)):
+            if modes:
+                h.append(_html_table((label, "freq_hz", "damping"),
+                                     [(str(k + 1), m.freq_hz, m.damping) for k, m in enumerate(modes)]))
+        if self.fit:
+            h.append("<p>fit: " + _html.escape(", ".join(f"{k} = {_fmt(v)}" for k, v in self.fit.items())) + "</p>")
         if self.warnings:
             h.append("<ol>" + "".join(f"<li>{_html.escape(w)}</li>" for w in self.warnings) + "</ol>")
         return Summary(text, "\n".join(h), columns, rows)
@@ -421,8 +547,8 @@ class Result:
             if self.model.dt is not None:
                 mg.attrs["dt"] = float(self.model.dt)
             mg.attrs["json"] = json.dumps(_jsonable(md))
-        extra = {"poles": [dict(m.to_dict(), root_re=m.root.real, root_im=m.root.imag) for m in self.poles],
-                 "zeros": [dict(m.to_dict(), root_re=m.root.real, root_im=m.root.imag) for m in self.zeros],
+        extra = {"poles": [_mode_to_dict(m) for m in self.poles],
+                 "zeros": [_mode_to_dict(m) for m in self.zeros],
                  "fit": _jsonable(dict(self.fit)), "diagnostics": _jsonable(dict(self.diagnostics)),
                  "warnings": list(self.warnings), "tables": {k: t.to_dict() for k, t in self.tables.items()}}
         g.attrs["extra"] = json.dumps(extra, allow_nan=False)
@@ -514,7 +640,7 @@ class Result:
     @classmethod
     def load(cls, path: str | os.PathLike, name: str | None = None) -> "Result":
         """Read one result from a result file (the only one, or the one called ``name``)."""
-        return load_result(path, name, cls=cls)
+        return load_result(path, name, cls=None if cls is Result else cls)
 
 
 def list_results(path: str | os.PathLike) -> list[str]:
@@ -526,7 +652,38 @@ def list_results(path: str | os.PathLike) -> list[str]:
         return list(f["results"])
 
 
-def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] = Result,
+_RESULT_GROUP = "flexid.results"
+
+
+def result_class(method: str) -> type[Result]:
+    """The :class:`Result` subclass registered for a method (``Result`` when none is).
+
+    Pipelines register their result classes as entry points of the group
+    ``flexid.results`` in ``pyproject.toml`` (``arx = "flexid.identify.arx:ArxResult"``),
+    so that this layer finds them without importing the pipelines, and a user's own
+    package can register its own methods the same way.
+
+    Parameters
+    ----------
+    method : str
+        The stored ``method`` (``"arx"``, ``"frf"``, ``"stepped_sine"``...).
+
+    Raises
+    ------
+    DataFormatError
+        A registered entry point does not name a Result subclass.
+    """
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=_RESULT_GROUP, name=method):
+        target = ep.load()
+        if not (isinstance(target, type) and issubclass(target, Result)):
+            raise DataFormatError(f"entry point {_RESULT_GROUP}:{method} = {ep.value} is not a Result subclass")
+        return target
+    return Result
+
+
+def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] | None = None,
                 check: str = "raise") -> Result:
     """Load a result saved by :meth:`Result.save`, validated like a recording.
 
@@ -535,8 +692,10 @@ def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[R
     path : str or path-like
     name : str, optional
         The result to load (required when the file holds several).
-    cls : type
-        Result subclass to build.
+    cls : type, optional
+        Result subclass to build; default the class registered for the stored method
+        (:func:`result_class`), so that ``load_result(p).to_control()`` works on an
+        ARX result.
     check : {"raise", "warn"}
         What :func:`check_result` does with non-finite parameters or a bad covariance.
 
@@ -559,8 +718,10 @@ def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[R
         raise OptionError(f"load_result: check must be 'raise' or 'warn', got {check!r}")
     with open_h5(p, "a result file") as f:
         where = f"{p}: /results/{name}"
+        g = f["results"][name]
+        target = cls or result_class(str(read_attr(g, "method", "")))
         try:
-            r = cls._read(f["results"][name], name)
+            r = target._read(g, name)
         except FlexidError as e:
             msg = str(e)
             raise DataFormatError(msg if msg.startswith(p) else f"{where}: {msg}") from None

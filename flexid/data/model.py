@@ -143,6 +143,9 @@ class Signal:
     def __len__(self) -> int:
         return int(self.values.shape[0])
 
+    def __repr__(self) -> str:
+        return f"<Signal {self.name!r} [{self.units}]: {len(self)} samples" + (f", role {self.role}" if self.role else "") + ">"
+
     def validate(self, *, file: str | None = None, experiment: str | None = None) -> None:
         """Raise :class:`ValidationError` if the signal breaks a rule of the contract."""
         w = _where(file, experiment, self.name)
@@ -369,6 +372,112 @@ class Experiment:
         df.attrs["kind"] = self.kind
         return df
 
+    @classmethod
+    def from_arrays(cls, signals: Mapping[str, Any], *, units: Mapping[str, str], sample_rate: float | None,
+                    name: str = "data", kind: str = "random", roles: Mapping[str, str] | None = None,
+                    **attrs: Any) -> "Experiment":
+        """An experiment from numpy arrays (one per signal), validated like a read file.
+
+        Parameters
+        ----------
+        signals : mapping of str to array_like, each shape (N,)
+            Samples of each signal, in file order.
+        units : mapping of str to str
+            Units of every signal ("rad", "N*m", "m/s", "1"...); each signal needs one.
+        sample_rate : float or None
+            [Hz]; None only for kind ``"static"``.
+        name, kind : str
+            Experiment name and kind (one of :data:`KINDS`).
+        roles : mapping of str to {"input", "output"}, optional
+            Role of the signals that have one.
+        **attrs
+            Further experiment attributes (``frequency`` [Hz] for a ``sine``...).
+
+        Raises
+        ------
+        ValidationError
+            A signal without units, a role for a signal that is not given, unequal
+            lengths, non-finite samples, a bad kind or sample rate.
+        """
+        roles = dict(roles or {})
+        for what, keys in (("units", units), ("roles", roles)):
+            extra = [k for k in keys if k not in signals]
+            if extra:
+                raise ValidationError(f"experiment '{name}': {what} given for signal(s) {extra} that are not among "
+                                      f"the arrays ({', '.join(signals) or 'none'})")
+        missing = [k for k in signals if not units.get(k)]
+        if missing:
+            raise ValidationError(f"experiment '{name}': no units for signal(s) {missing} (units={{name: 'rad', ...}} "
+                                  f"is required for every signal)")
+        sigs = {k: Signal(k, np.asarray(v, dtype=float).ravel() if np.ndim(v) != 1 else np.asarray(v, dtype=float),
+                          units[k], role=roles.get(k))
+                for k, v in signals.items()}
+        return cls(name, kind, sigs, sample_rate, attrs=attrs)
+
+    @classmethod
+    def from_pandas(cls, df: Any, *, units: Mapping[str, str] | None = None, sample_rate: float | None = None,
+                    name: str | None = None, kind: str | None = None, roles: Mapping[str, str] | None = None,
+                    **attrs: Any) -> "Experiment":
+        """An experiment from a pandas DataFrame (one column per signal).
+
+        The inverse of :meth:`to_pandas`: without ``units``, ``name``, ``kind`` the
+        frame's ``attrs`` (``units``, ``experiment``, ``kind``) are used, and without
+        ``sample_rate`` it is read from an equally spaced index named ``time_s`` [s].
+
+        Parameters
+        ----------
+        df : pandas.DataFrame
+            Numeric columns, one per signal; the index is the time [s] or a row number.
+        units, sample_rate, name, kind, roles, **attrs
+            As :meth:`from_arrays` (``kind`` default ``"random"``).
+
+        Raises
+        ------
+        ValidationError
+            A non-numeric column, no sample rate for a dynamic kind, an unequally spaced
+            time index, or what :meth:`from_arrays` refuses.
+        """
+        meta = dict(getattr(df, "attrs", {}) or {})
+        name = name or str(meta.get("experiment", "data"))
+        kind = kind or str(meta.get("kind", "random"))
+        units = dict(units if units is not None else meta.get("units", {}))
+        cols = {str(c): df[c] for c in df.columns}
+        bad = [c for c, v in cols.items() if v.dtype.kind not in "fiub"]
+        if bad:
+            raise ValidationError(f"experiment '{name}': column(s) {bad} are not numeric (dtype "
+                                  f"{cols[bad[0]].dtype}); drop them or convert them first")
+        if sample_rate is None and kind != "static":
+            idx = np.asarray(df.index, dtype=float) if df.index.dtype.kind in "fi" else None
+            if idx is None or df.index.name not in ("time_s", "t", "time") or idx.size < 2:
+                raise ValidationError(f"experiment '{name}': sample_rate= [Hz] is required (the index is not a "
+                                      f"time column named time_s)")
+            steps = np.diff(idx)
+            dt = float(np.median(steps))
+            if not dt > 0 or np.max(np.abs(steps - dt)) > 1e-6 * dt + 1e-12:
+                raise ValidationError(f"experiment '{name}': the time index is not equally spaced "
+                                      f"(steps from {steps.min():.6g} to {steps.max():.6g} s)")
+            sample_rate = 1.0 / dt
+        return cls.from_arrays({c: v.to_numpy(dtype=float) for c, v in cols.items()}, units=units,
+                               sample_rate=sample_rate, name=name, kind=kind, roles=roles, **attrs)
+
+    # -------------------------------------------------------------- notebooks
+    def __repr__(self) -> str:
+        rate = f", {self.sample_rate:g} Hz" if self.sample_rate else ""
+        sigs = ", ".join(f"{k} [{s.units}]" for k, s in list(self.signals.items())[:8])
+        more = f", +{len(self.signals) - 8}" if len(self.signals) > 8 else ""
+        return f"<Experiment {self.name!r} ({self.kind}, {self.n_samples} samples{rate}): {sigs}{more}>"
+
+    def _repr_html_(self) -> str:
+        import html
+
+        rows = "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(s.units)}</td><td>{html.escape(s.role or '')}</td>"
+                       f"<td>{float(np.min(s.values)):.6g}</td><td>{float(np.max(s.values)):.6g}</td></tr>"
+                       for k, s in self.signals.items())
+        rate = f", {self.sample_rate:g} Hz" if self.sample_rate else ""
+        return (f"<b>experiment {html.escape(self.name)}</b> ({html.escape(self.kind)}, {self.n_samples} samples{rate})"
+                f"<table><thead><tr><th>signal</th><th>units</th><th>role</th><th>min</th><th>max</th></tr></thead>"
+                f"<tbody>{rows}</tbody></table>")
+
     def slice(self, start: int, stop: int, *, name: str | None = None) -> "Experiment":
         """Samples ``start:stop`` as a new experiment (segments table dropped)."""
         sigs = {k: s.with_values(s.values[start:stop]) for k, s in self.signals.items()}
@@ -473,6 +582,22 @@ class Recording:
             object.__setattr__(self, k, MappingProxyType(d))
         if not _DEFERRED.get():
             self.validate(experiments=False)  # each Experiment validated itself when it was built
+
+    def __repr__(self) -> str:
+        where = f" from {self.path}" if self.path else ""
+        exps = ", ".join(f"{e.name} ({e.kind})" for e in list(self.experiments.values())[:8])
+        more = f", +{len(self.experiments) - 8}" if len(self.experiments) > 8 else ""
+        return f"<Recording{where} ({self.source}, setup {self.setup!r}): {len(self.experiments)} experiments: {exps}{more}>"
+
+    def _repr_html_(self) -> str:
+        import html
+
+        rows = "".join(f"<tr><th>{html.escape(e.name)}</th><td>{html.escape(e.kind)}</td><td>{e.n_samples}</td>"
+                       f"<td>{'' if e.sample_rate is None else f'{e.sample_rate:g}'}</td>"
+                       f"<td>{html.escape(', '.join(e.signals))}</td></tr>" for e in self.experiments.values())
+        head = html.escape(f"recording {self.path or ''} ({self.source}, setup {self.setup})")
+        return (f"<b>{head}</b><table><thead><tr><th>experiment</th><th>kind</th><th>samples</th>"
+                f"<th>sample_rate [Hz]</th><th>signals</th></tr></thead><tbody>{rows}</tbody></table>")
 
     def experiment(self, name: str) -> Experiment:
         """The experiment called ``name``; the error lists those that exist."""

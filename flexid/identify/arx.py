@@ -53,7 +53,7 @@ _EPS = np.finfo(float).eps
 
 
 # ----------------------------------------------------------------------------- result
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class ArxResult(Result):
     """Result of :func:`fit_arx` / :func:`series_submodels` (method ``"arx"``).
 
@@ -72,14 +72,6 @@ class ArxResult(Result):
     def ss(self) -> StateSpace:
         """The model in controller canonical form (thesis eq. 3.8)."""
         return self.tf.to_state_space()
-
-    def to_scipy(self):
-        """The model as :class:`scipy.signal.TransferFunction` (``dt`` set)."""
-        return self.tf.to_scipy()
-
-    def to_control(self):
-        """The model as a python-control transfer function."""
-        return self.tf.to_control()
 
     def _gain(self, name: str) -> float | None:
         t = self.tables.get("gains")

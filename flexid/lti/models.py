@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
 
@@ -284,14 +284,23 @@ class TransferFunction:
         # would make scipy warn about badly conditioned coefficients
         return signal.TransferFunction(_trim(num), den, dt=self.dt)
 
-    def to_control(self):
-        """A :class:`control.TransferFunction` (python-control)."""
+    def to_control(self, name: str | None = None):
+        """A :class:`control.TransferFunction` (python-control) with the signal names.
+
+        Parameters
+        ----------
+        name : str, optional
+            System name python-control shows (e.g. the result's name).
+        """
         import control
 
+        labels = {"inputs": self.input or "u", "outputs": self.output or "y"}
+        if name:
+            labels["name"] = name
         if self.dt is None:
-            return control.tf(_trim(self.num), self.den)
+            return control.tf(_trim(self.num), self.den, **labels)
         num, den = self._z_polys()
-        return control.tf(_trim(num), den, self.dt)
+        return control.tf(_trim(num), den, self.dt, **labels)
 
     def to_state_space(self) -> "StateSpace":
         """Controller canonical form (thesis eq. 3.8), see :meth:`StateSpace.controller_canonical`."""
@@ -403,12 +412,25 @@ class StateSpace:
             return signal.StateSpace(self.A, self.B, self.C, self.D)
         return signal.StateSpace(self.A, self.B, self.C, self.D, dt=self.dt)
 
-    def to_control(self):
+    def to_control(self, name: str | None = None):
+        """A :class:`control.StateSpace` (python-control) with state, input and output names.
+
+        Parameters
+        ----------
+        name : str, optional
+            System name python-control shows.
+        """
         import control
 
+        labels: dict[str, Any] = {}
+        for key, names in (("states", self.states), ("inputs", self.inputs), ("outputs", self.outputs)):
+            if names:
+                labels[key] = list(names)
+        if name:
+            labels["name"] = name
         if self.dt is None:
-            return control.ss(self.A, self.B, self.C, self.D)
-        return control.ss(self.A, self.B, self.C, self.D, self.dt)
+            return control.ss(self.A, self.B, self.C, self.D, **labels)
+        return control.ss(self.A, self.B, self.C, self.D, self.dt, **labels)
 
     def discretize(self, dt: float, method: str = "zoh") -> "StateSpace":
         """Discrete equivalent with sample time ``dt`` [s] (``scipy.signal.cont2discrete``)."""

@@ -50,7 +50,7 @@ __all__ = ["ValidationResult", "simulate_closed_loop", "closed_loop_poles", "com
            "stick_substeps"]
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class ValidationResult(Result):
     """Result of :func:`simulate_closed_loop` (method ``"validate.closed_loop"``).
 

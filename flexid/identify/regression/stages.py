@@ -764,7 +764,7 @@ class StageResult:
                       warnings=self.warnings, tables=tables, arrays=dict(self.arrays), name=self.config.name)
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class RegressionResult(Result):
     """The result of :func:`run_job`: a :class:`Result` plus the typed stage results."""
 
