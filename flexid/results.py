@@ -28,7 +28,7 @@ import h5py
 import numpy as np
 
 from flexid import __version__
-from flexid.data.io import atomic_h5, file_sha256, open_h5, read_attr
+from flexid.data.io import atomic_h5, atomic_path, file_sha256, open_h5, read_attr
 from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 
@@ -523,6 +523,65 @@ class Result:
 
     def replace(self, **changes: Any) -> "Result":
         return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------- export
+    def mat_dict(self) -> dict[str, Any]:
+        """The content :meth:`to_mat` writes, as a mapping of MATLAB variable names.
+
+        Parameters and their uncertainty (``names``, ``values``, ``stderr``, ``units``,
+        ``covariance``), and for LTI results the model: a discrete transfer function as
+        ``num``/``den`` in ascending powers of z^-1 with ``Ts`` [s] (what MATLAB's
+        ``tf(num, den, Ts, 'Variable', 'z^-1')`` takes), a continuous one as descending
+        powers of s, a state-space model as ``A``, ``B``, ``C``, ``D``; ``input`` and
+        ``output`` signal names; ``poles_hz``/``poles_damping``.
+        """
+        out: dict[str, Any] = {"method": self.method, "name": self.name, "flexid_version": self.flexid_version,
+                               "names": np.array(self.names, dtype=object), "values": self.values,
+                               "units": np.array(self.units, dtype=object)}
+        if self.stderr is not None:
+            out["stderr"] = self.stderr
+        if self.covariance is not None:
+            out["covariance"] = self.covariance
+        m = self.model
+        if isinstance(m, TransferFunction):
+            out.update(num=np.asarray(m.num, float), den=np.asarray(m.den, float), input=m.input, output=m.output,
+                       variable="z^-1" if m.dt is not None else "s")
+        elif isinstance(m, StateSpace):
+            out.update(A=m.A, B=m.B, C=m.C, D=m.D, input=np.array(m.inputs, dtype=object),
+                       output=np.array(m.outputs, dtype=object))
+        if m is not None:
+            out["Ts"] = 0.0 if m.dt is None else float(m.dt)
+        if self.poles:
+            out["poles_hz"] = np.array([p.freq_hz for p in self.poles])
+            out["poles_damping"] = np.array([p.damping for p in self.poles])
+        for k, v in self.fit.items():
+            if isinstance(v, (int, float)) and v is not None:
+                out[f"fit_{k}"] = float(v)
+        return out
+
+    def to_mat(self, path: str | os.PathLike) -> None:
+        """Write :meth:`mat_dict` to a NEW MATLAB v5 ``.mat`` file, atomically.
+
+        In MATLAB, for a discrete transfer function::
+
+            s = load('arx.mat'); G = tf(s.num, s.den, s.Ts, 'Variable', 'z^-1', ...
+                                        'InputName', s.input, 'OutputName', s.output);
+        """
+        from scipy.io import savemat
+
+        with atomic_path(path, suffix=".mat") as tmp:
+            savemat(str(tmp), self.mat_dict(), oned_as="row")
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        """Write the parameter table (parameter, value, stderr, 95 % interval, units) as CSV."""
+        import csv
+
+        s = self.summary()
+        with atomic_path(path, suffix=".csv") as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh)
+            w.writerow(s.columns)
+            for r in s.rows:
+                w.writerow([_cell(v) if isinstance(v, float) else v for v in r])
 
     # ------------------------------------------------------------- HDF5
     def _write(self, g: h5py.Group) -> None:

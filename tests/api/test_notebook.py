@@ -154,3 +154,49 @@ def test_experiment_from_arrays_and_pandas_bad_input():
     t = pd.Index([0.0, 0.1, 0.3], name="time_s")
     with pytest.raises(ValidationError, match=r"the time index is not equally spaced"):
         Experiment.from_pandas(pd.DataFrame({"u": [1.0, 2.0, 3.0]}, index=t), units={"u": "1"})
+
+
+# ----------------------------------------------------------------------------- export
+def test_to_mat_matches_the_model_and_cli_export(results, tmp_path):
+    from scipy.io import loadmat
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    arx = results["arx"]
+    src = tmp_path / "arx.h5"
+    arx.save(src)
+    before = src.read_bytes()
+    runner = CliRunner()
+    for fmt in ("mat", "json", "csv"):
+        out = tmp_path / f"out.{fmt}"
+        res = runner.invoke(app, ["export", str(src), "-o", str(out)])
+        assert res.exit_code == 0, res.output
+        assert out.exists()
+    assert src.read_bytes() == before
+    m = loadmat(tmp_path / "out.mat", squeeze_me=True)
+    # ascending z^-1, as MATLAB's tf(num, den, Ts, 'Variable', 'z^-1') takes them
+    np.testing.assert_allclose(m["den"], [1.0, arx["a1"]], rtol=1e-15)
+    np.testing.assert_allclose(np.atleast_1d(m["num"])[-1], arx["b0"], rtol=1e-15)
+    assert m["Ts"] == pytest.approx(0.01) and m["input"] == "torque" and m["output"] == "theta_m"
+    np.testing.assert_allclose(m["covariance"], arx.covariance, rtol=1e-15)
+    back = Result.from_json((tmp_path / "out.json").read_text())
+    assert type(back) is ArxResult and back["a1"] == pytest.approx(arx["a1"], rel=1e-15)
+    rows = pd.read_csv(tmp_path / "out.csv")
+    assert list(rows["parameter"]) == ["a1", "b0"]
+    assert rows["value"].to_numpy() == pytest.approx(arx.values, rel=1e-5)
+
+
+def test_export_bad_input(results, tmp_path):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    src = tmp_path / "arx.h5"
+    results["arx"].save(src)
+    runner = CliRunner()
+    res = runner.invoke(app, ["export", str(src), "-o", str(tmp_path / "x.xlsx")])
+    assert res.exit_code == 2 and "suffix '.xlsx': expected one of mat, json, csv" in res.output
+    res = runner.invoke(app, ["export", str(src), "-o", str(src), "--format", "json"])
+    assert res.exit_code == 2 and "is an input" in res.output
+    assert not (tmp_path / "x.xlsx").exists()
