@@ -22,7 +22,7 @@ $(STAMP): $(BIN)/python $(LOCK) pyproject.toml
 lock:
 	$(PY) -m venv .venv-lock
 	.venv-lock/bin/python -m pip install -q '$(UV)'
-	.venv-lock/bin/uv pip compile pyproject.toml requirements-build.in --extra test --extra dask \
+	.venv-lock/bin/uv pip compile pyproject.toml requirements-build.in --extra test --extra dask --extra plot \
 	    --universal --python-version 3.11 -o $(LOCK)
 	rm -rf .venv-lock
 

@@ -471,6 +471,12 @@ class Result:
         """The model as a :mod:`scipy.signal` LTI object (``dt`` set for discrete models)."""
         return self._lti().to_scipy()
 
+    def plot(self, **kw: Any) -> Any:
+        """The natural matplotlib figure of this result (:func:`flexid.plot.plot_result`)."""
+        from flexid.plot import plot_result
+
+        return plot_result(self, **kw)
+
     def summary(self) -> Summary:
         """Parameter table with 95 % intervals, fit, diagnostics and numbered notes."""
         ci = self.conf_int()

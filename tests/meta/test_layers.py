@@ -13,10 +13,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2] / "flexid"
 
 #: package -> layer (docs/architecture.md); "" is flexid/__init__.py and flexid/errors.py
-LAYERS = {"": 0, "errors": 0, "data": 1, "lti": 2, "signals": 3, "results": 4, "regressors": 5, "plants": 6,
+LAYERS = {"": 0, "errors": 0, "data": 1, "lti": 2, "signals": 3, "results": 4, "plot": 4, "regressors": 5, "plants": 6,
           "simulate": 7, "identify": 8, "control": 9, "validate": 10, "report": 11, "batch": 11, "demo": 12}
 #: same-layer imports that are allowed (importer -> imported)
-SIDEWAYS = {("batch", "report")}
+SIDEWAYS = {("batch", "report"), ("plot", "results"), ("results", "plot")}
 
 
 def _package(mod: str) -> str:
