@@ -456,7 +456,7 @@ class Experiment:
             if not dt > 0 or np.max(np.abs(steps - dt)) > 1e-6 * dt + 1e-12:
                 raise ValidationError(f"experiment '{name}': the time index is not equally spaced "
                                       f"(steps from {steps.min():.6g} to {steps.max():.6g} s)")
-            sample_rate = 1.0 / dt
+            sample_rate = (idx.size - 1) / float(idx[-1] - idx[0])
         return cls.from_arrays({c: v.to_numpy(dtype=float) for c, v in cols.items()}, units=units,
                                sample_rate=sample_rate, name=name, kind=kind, roles=roles, **attrs)
 
