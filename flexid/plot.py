@@ -31,7 +31,8 @@ from flexid.errors import OptionError
 from flexid.lti import StateSpace, TransferFunction
 from flexid.results import Result
 
-__all__ = ["arx_model_covariance", "plot_bode", "plot_compare", "plot_pzmap", "plot_residuals", "plot_result"]
+__all__ = ["arx_model_covariance", "model_response_stderr", "plot_bode", "plot_compare", "plot_pzmap",
+           "plot_residuals", "plot_result", "pole_covariances", "pole_ellipses"]
 
 _COEF = re.compile(r"^([ab])(\d+)$")
 
@@ -97,9 +98,25 @@ def arx_model_covariance(result: Result) -> tuple[np.ndarray, np.ndarray, np.nda
     return den_idx, num_idx, np.asarray(result.covariance, float)
 
 
-def _response_with_stderr(result: Result, f: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Model response at ``f`` [Hz] and, where the delta method applies, the standard
-    deviation of |G| and of the phase [rad]."""
+def model_response_stderr(result: Result, f: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """Model response and, where the delta method applies, its standard deviation.
+
+    Parameters
+    ----------
+    result : Result
+        With an LTI model (the first input and output of a state-space model).
+    f : ndarray, shape (F,)
+        Frequencies [Hz].
+
+    Returns
+    -------
+    G : ndarray, shape (F,), complex
+        The model's frequency response.
+    sd : ndarray, shape (2, F), or None
+        Standard deviation of ``|G|`` (output units / input units) and of ``arg G``
+        [rad], first-order propagation of the parameter covariance
+        (:func:`arx_model_covariance`); None when it does not apply.
+    """
     m = result.model
     G = m.freqresp(f) if isinstance(m, TransferFunction) else m.freqresp(f)[0, 0]
     info = arx_model_covariance(result)
@@ -194,14 +211,14 @@ def plot_bode(result: Result, *, ax: Any = None, freq_hz: np.ndarray | None = No
             top = nyq * 0.999 if nyq else max(fmax, 100.0)
             freq_hz = np.logspace(np.log10(top) - 3.0, np.log10(top), 400)
         f = np.asarray(freq_hz, float)
-        G, sd = _response_with_stderr(result, f)
+        G, sd = model_response_stderr(result, f)
         mag = np.abs(G)
         am.semilogx(f, 20 * np.log10(mag), color="C1", label=f"model {result.name}")
         ap.semilogx(f, np.degrees(np.angle(G)), color="C1")
         if sd is not None:
             z = norm.ppf(0.5 + level / 2)
             am.fill_between(f, 20 * np.log10(np.maximum(mag - z * sd[0], 1e-300)), 20 * np.log10(mag + z * sd[0]),
-                            color="C1", alpha=0.25, lw=0, label=f"model, {level:.0%} band (delta method)")
+                            color="C1", alpha=0.25, lw=0, label=f"model, {100 * level:.0f} % band (delta method)")
             ph = np.degrees(np.angle(G))
             ap.fill_between(f, ph - np.degrees(z * sd[1]), ph + np.degrees(z * sd[1]), color="C1", alpha=0.25, lw=0)
         else:
@@ -244,6 +261,31 @@ def pole_covariances(result: Result) -> list[np.ndarray] | None:
     return out
 
 
+def pole_ellipses(result: Result, level: float = 0.95, n_points: int = 90) -> list[np.ndarray]:
+    """Curves around each pole holding it with probability ``level`` (delta method).
+
+    Returns
+    -------
+    list of ndarray, each shape (2, n_points)
+        Real and imaginary parts of the ellipse of each pole (empty when
+        :func:`pole_covariances` does not apply).
+    """
+    from scipy.stats import chi2
+
+    covs = pole_covariances(result)
+    if covs is None:
+        return []
+    c = np.sqrt(chi2.ppf(level, 2))
+    t = np.linspace(0, 2 * np.pi, n_points)
+    circle = np.vstack([np.cos(t), np.sin(t)])
+    out = []
+    for r, S in zip(np.roots(result.model.den), covs):
+        w, V = np.linalg.eigh(0.5 * (S + S.T))
+        e = V @ (np.sqrt(np.maximum(w, 0.0))[:, None] * circle) * c
+        out.append(np.vstack([r.real + e[0], r.imag + e[1]]))
+    return out
+
+
 def plot_pzmap(result: Result, *, ax: Any = None, level: float = 0.95) -> Any:
     """Pole-zero map: the z-plane with the unit circle (or the s-plane), poles as x, zeros as o.
 
@@ -260,8 +302,6 @@ def plot_pzmap(result: Result, *, ax: Any = None, level: float = 0.95) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    from scipy.stats import chi2
-
     m = result.model
     if m is None:
         raise OptionError(f"plot_pzmap: result '{result.name}' (method {result.method!r}) holds no LTI model")
@@ -279,16 +319,8 @@ def plot_pzmap(result: Result, *, ax: Any = None, level: float = 0.95) -> Any:
     x.plot(poles.real, poles.imag, "x", color="C3", ms=8, mew=2, label="poles")
     if zeros.size:
         x.plot(zeros.real, zeros.imag, "o", mfc="none", color="C0", ms=8, mew=1.5, label="zeros")
-    covs = pole_covariances(result) if discrete and isinstance(m, TransferFunction) else None
-    if covs is not None:
-        c = np.sqrt(chi2.ppf(level, 2))
-        t = np.linspace(0, 2 * np.pi, 90)
-        circle = np.vstack([np.cos(t), np.sin(t)])
-        for k, (r, S) in enumerate(zip(np.roots(m.den), covs)):
-            w, V = np.linalg.eigh(0.5 * (S + S.T))
-            e = V @ (np.sqrt(np.maximum(w, 0.0))[:, None] * circle) * c
-            x.plot(r.real + e[0], r.imag + e[1], color="C3", lw=0.8,
-                   label=f"{level:.0%} ellipse (delta method)" if k == 0 else None)
+    for k, e in enumerate(pole_ellipses(result, level)):
+        x.plot(e[0], e[1], color="C3", lw=0.8, label=f"{100 * level:.0f} % ellipse (delta method)" if k == 0 else None)
     x.set_aspect("equal", adjustable="datalim")
     x.set_xlabel("real part" + (" (z-plane)" if discrete else " [rad/s] (s-plane)"))
     x.set_ylabel("imaginary part")
@@ -369,7 +401,7 @@ def plot_residuals(result: Result, *, ax: Any = None) -> Any:
     fig, axes = _axes(ax, 2)
     bound = result.diagnostics.get("residual_corr_bound")
     level = result.diagnostics.get("residual_test_level")
-    shade = f"{float(level):.0%} confidence region" if isinstance(level, (int, float)) else "confidence region"
+    shade = f"{100 * float(level):.0f} % confidence region" if isinstance(level, (int, float)) else "confidence region"
     for x, key, title in ((axes[0], "residual_autocorr", "residual autocorrelation"),
                           (axes[1], "residual_input_xcorr", "residual-input cross-correlation")):
         if key not in a:

@@ -45,6 +45,22 @@ __all__ = ["render_report", "write_report", "build_job_report", "write_index", "
 
 SECTION_HOOKS: dict[str, Callable[[Any, dict], list[tuple[str, str]]]] = {}
 
+#: readable names, units and scale of the closed-loop histories
+#: (:func:`flexid.validate.closed_loop.simulate_closed_loop`'s arrays); others keep their key
+CLOSED_LOOP_LABELS: dict[str, tuple[str, str, float]] = {
+    "u": ("torque", "N m", 1.0),
+    "q": ("coordinate q", "rad or m", 1.0),
+    "qd": ("velocity q\u0307", "rad/s or m/s", 1.0),
+    "x_hat": ("estimated state", "", 1.0),
+    "tip": ("tip position", "m", 1.0),
+    "tip_desired": ("desired tip position", "m", 1.0),
+    "error_normal": ("tip error, normal to the path", "mm", 1e3),
+    "error_tangential": ("tip error, along the path", "mm", 1e3),
+    "error": ("tip error", "mm", 1e3),
+    "y_tip": ("tip deflection", "mm", 1e3),
+    "y_desired": ("desired tip deflection", "mm", 1e3),
+}
+
 _CSS = """
 body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:24px auto;max-width:1100px;color:#222;line-height:1.4}
 h1{font-size:1.6em;margin-bottom:.2em} h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:2em}
@@ -54,7 +70,8 @@ td.s,th.s{text-align:left} .ok{color:#1a7f37;font-weight:600} .bad{color:#c62828
 .meta{color:#666;font-size:.9em} .warn{background:#fff8e1;border-left:4px solid #f9a825;padding:4px 10px}
 svg.plot text{font-size:11px;fill:#333} svg.plot text.t{font-size:12px;font-weight:600} svg.plot text.l{font-size:11px}
 pre{background:#f7f7f7;padding:8px;overflow-x:auto;font-size:.8em} details{margin:.4em 0}
-.plots{display:flex;flex-wrap:wrap;gap:8px}
+.plots{display:flex;flex-wrap:wrap;gap:8px} svg.plot{max-width:100%;height:auto}
+nav.toc{background:#fafafa;border:1px solid #e5e5e5;padding:6px 14px} nav.toc ol{columns:2;margin:.3em 0}
 """
 
 _TEMPLATE = """<!DOCTYPE html>
@@ -65,6 +82,8 @@ _TEMPLATE = """<!DOCTYPE html>
 <h1>{{ title }}</h1>
 {% if description %}<p>{{ description }}</p>{% endif %}
 <p class="meta">flexid {{ version }} &middot; generated {{ generated }} &middot; {{ results|length }} result(s)</p>
+{% if results|length > 3 %}<nav class="toc"><b>Contents</b><ol>{% if published %}<li><a href="#published">Published values and flexid</a></li>{% endif %}
+{% for r in results %}<li><a href="#r{{ loop.index }}">{{ r.label }}</a> <span class="meta">({{ r.method }})</span></li>{% endfor %}</ol></nav>{% endif %}
 {% if published %}
 <h2 id="published">Published values and flexid</h2>
 {% if pub_plot %}<div class="plots">{{ pub_plot }}</div>{% endif %}
@@ -187,7 +206,33 @@ def _frf_outputs(r: Any) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray |
     return res
 
 
+def _signal_units(r: Any) -> dict[str, str]:
+    """Units of the signals of the recording a result was computed from ({} when the file is
+    not at hand): axis labels only."""
+    for ref in r.inputs:
+        if not ref.path or not ref.experiment or not os.path.exists(ref.path):
+            continue
+        try:
+            with open_h5(ref.path, "a recording named in a result") as f:
+                g = f["experiments"][ref.experiment]
+                return {k: str(g[k].attrs.get("units", "")) for k in g if hasattr(g[k], "attrs") and "units" in g[k].attrs}
+        except Exception:  # noqa: BLE001 - labels only; a moved or foreign file must not break the report
+            continue
+    return {}
+
+
+def _ratio_units(units: Mapping[str, str], inp: str | None, out: str | None) -> str:
+    uo, ui = units.get(out or "", ""), units.get(inp or "", "")
+    if not uo or not ui:
+        return ""
+    return f"{uo}/({ui})" if any(c in ui for c in "*/") else f"{uo}/{ui}"
+
+
 def _model_curves(models: Sequence[Any], inp: str | None, out: str, fmin: float, fmax: float, own: Any) -> list:
+    """(label, f, G, sd_mag) of every model of this input/output; sd_mag (the delta-method
+    standard deviation of |G|) only for the result's own model."""
+    from flexid.plot import model_response_stderr
+
     curves = []
     f = np.logspace(math.log10(max(fmin, 1e-6) / 1.5), math.log10(fmax * 1.5), 400)
     for m in models:
@@ -200,22 +245,26 @@ def _model_curves(models: Sequence[Any], inp: str | None, out: str, fmin: float,
                     if m is not own:
                         continue
                 ff = f[f < 0.5 / tf.dt] if tf.dt else f
-                curves.append((f"model {_label(m)}", ff, tf.freqresp(ff)))
+                G, sd = model_response_stderr(m, ff)
+                curves.append((f"model {_label(m)}", ff, G, None if sd is None else sd[0]))
             else:
                 if out in tf.outputs and (not inp or inp in tf.inputs):
                     ff = f[f < 0.5 / tf.dt] if tf.dt else f
                     G = tf.freqresp(ff)[tf.outputs.index(out), tf.inputs.index(inp) if inp else 0]
-                    curves.append((f"model {_label(m)}", ff, G))
+                    curves.append((f"model {_label(m)}", ff, G, None))
         except Exception:  # noqa: BLE001 - a model that cannot be evaluated is left out of the plot
             continue
     return curves
 
 
 def _time_fit(r: Any, max_samples: int = 3000) -> list[tuple[str, Markup]]:
-    """Measured output against the model's simulation on the estimation data (first samples).
+    """Measured output against the model's simulation, on the validation record(s) when the
+    result names any (the convention of MATLAB's ``compare``) and on the estimation record,
+    with "fit: xx %" in the legend (first ``max_samples`` samples drawn; the fit is over them).
 
-    Rendering only: the identified model is simulated (``lfilter``) on the recorded input;
-    nothing is re-estimated. Skipped when the input file is not at hand.
+    Rendering only: the identified model is simulated on the recorded input with the initial
+    state fitted (:func:`flexid.signals.metrics.simulate_response`, as ``fit_arx`` and
+    ``validate-model`` do); nothing is re-estimated. Skipped when the input file is not at hand.
     """
     tf = r.model
     inp, out = r.settings.get("input"), r.settings.get("output")
@@ -223,36 +272,69 @@ def _time_fit(r: Any, max_samples: int = 3000) -> list[tuple[str, Markup]]:
             or not isinstance(out, str):
         return []
     ref = r.inputs[0]
-    if not ref.path or not ref.experiment or not os.path.exists(ref.path):
+    if not ref.path or not os.path.exists(ref.path):
+        return []
+    val = r.settings.get("validate_on") or []
+    est = r.settings.get("experiments") or ([ref.experiment] if ref.experiment else [])
+    records = [(str(e), "validation") for e in (val if isinstance(val, (list, tuple)) else [val])][:2]
+    records += [(str(e), "estimation") for e in (est if isinstance(est, (list, tuple)) else [est])][:1]
+    from flexid.signals.metrics import fit_percent, simulate_response
+
+    out_plots = []
+    for name, role in records:
+        try:
+            with open_h5(ref.path, "a recording named in a result") as f:
+                g = f["experiments"][name]
+                u = np.asarray(g[inp][:max_samples], float)
+                y = np.asarray(g[out][:max_samples], float)
+                unit = str(g[out].attrs.get("units", ""))
+            ysim = simulate_response(tf.num, tf.den, u, y)
+            fit = fit_percent(y, ysim)
+        except Exception:  # noqa: BLE001 - the plot is optional; the data may have moved or differ
+            continue
+        t = np.arange(u.size) * tf.dt
+        yl = f"{out} [{unit}]" if unit else out
+        out_plots.append((f"Simulation on the {role} record '{name}': measured {out} and the model (first {u.size} samples)",
+                          Markup(svg.plot([svg.Series(t, y, f"measured {out}"),
+                                           svg.Series(t, ysim, f"model {_label(r)} (fit: {fit:.1f} %)", dash=True)],
+                                          xlabel="time [s]", ylabel=yl)
+                                 + svg.plot([svg.Series(t, y - ysim, "measured - simulated")], xlabel="time [s]",
+                                            ylabel=f"simulation error [{unit}]" if unit else "simulation error",
+                                            height=180))))
+    return out_plots
+
+
+def _pzmap(r: Any) -> list[tuple[str, Markup]]:
+    """The pole-zero map of an LTI result, with the poles' 95 % regions where they apply."""
+    from flexid.plot import pole_ellipses
+
+    m = r.model
+    if m is None:
         return []
     try:
-        from flexid.signals.metrics import simulate_response
-
-        with open_h5(ref.path, "a recording named in a result") as f:
-            g = f["experiments"][ref.experiment]
-            u = np.asarray(g[inp][:max_samples], float)
-            y = np.asarray(g[out][:max_samples], float)
-        ysim = simulate_response(tf.num, tf.den, u, y)  # the initial state fitted, as fit_arx and validate-model do
-    except Exception:  # noqa: BLE001 - the plot is optional; the data may have moved or differ
+        if hasattr(m, "num"):
+            P, Z = m.poles(), m.zeros()
+        else:
+            P, Z = np.linalg.eigvals(m.A), np.array([])
+        ell = pole_ellipses(r) if hasattr(m, "num") else []
+    except Exception:  # noqa: BLE001 - a degenerate model is shown without its map
         return []
-    t = np.arange(u.size) * tf.dt
-    return [(f"Time-domain fit on '{ref.experiment}': measured {out} and the model's simulation (first {u.size} samples)",
-             Markup(svg.plot([svg.Series(t, y, f"measured {out}"), svg.Series(t, ysim, "model simulation", dash=True)],
-                             xlabel="time [s]", ylabel=out)
-                    + svg.plot([svg.Series(t, y - ysim, "measured - simulated")], xlabel="time [s]",
-                               ylabel="simulation error", height=180)))]
+    discrete = m.dt is not None
+    return [(f"Pole-zero map ({'z' if discrete else 's'}-plane)",
+             Markup(svg.pzmap(P, Z, discrete=discrete, ellipses=ell)))]
 
 
 def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     plots: list[tuple[str, Markup]] = []
     a = r.arrays
     models = [m for m in all_results if m.model is not None and m.method != "compare"]
+    units = _signal_units(r)
     if r.method in ("frf", "stepped_sine") or ("frf" in a and "freq_hz" in a and r.method != "compare"):
         for out, f, H, rad in _frf_outputs(r):
             own = r if r.model is not None else None
             curves = _model_curves(models, r.settings.get("input"), out, float(np.nanmin(f)), float(np.nanmax(f)), own)
             plots.append((f"Bode plot: {r.settings.get('input', 'u')} \u2192 {out}, measured FRF and models",
-                          Markup(svg.bode(f, H, rad, curves))))
+                          Markup(svg.bode(f, H, rad, curves, units=_ratio_units(units, r.settings.get("input"), out)))))
             if rad is not None and "residual_normalized" in a:
                 rn = np.asarray(a["residual_normalized"], float)
                 plots.append(("FRF fit residual |H - H_model| / std", Markup(svg.plot(
@@ -263,24 +345,47 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
         plots.append(("Model against measured FRF", Markup(svg.bode(f, a["frf"], None, [("model", f, a["model_frf"])]))))
     if "welch_freq_hz" in a and "welch_frf" in a:
         f = np.asarray(a["welch_freq_hz"], float)
-        curves = [("ARX model", f, a["model_frf"])] if "model_frf" in a and len(a["model_frf"]) == len(f) else []
+        curves = []
+        if r.model is not None and hasattr(r.model, "num") and r.model.dt:
+            from flexid.plot import model_response_stderr
+
+            ff = f[1:][f[1:] < 0.5 / r.model.dt]
+            G, sd = model_response_stderr(r, ff)
+            curves = [(f"model {_label(r)}", ff, G, None if sd is None else sd[0])]
+        elif "model_frf" in a and len(a["model_frf"]) == len(f):
+            curves = [("ARX model", f[1:], np.asarray(a["model_frf"])[1:])]
+        coh = a.get("welch_coherence")
+        cmin = r.diagnostics.get("welch_coherence_min", 0.9)
+        cmin = float(cmin) if isinstance(cmin, (int, float)) else 0.9
         plots.append(("Welch estimate from the time data against the model",
-                      Markup(svg.bode(f[1:], np.asarray(a["welch_frf"])[1:], None, [(lab, ff[1:], g[1:]) for lab, ff, g in curves],
-                                      measured_label="Welch estimate"))))
+                      Markup(svg.bode(f[1:], np.asarray(a["welch_frf"])[1:], None, curves, measured_label="Welch estimate",
+                                      units=_ratio_units(units, r.settings.get("input"), r.settings.get("output")),
+                                      quality=None if coh is None else np.asarray(coh, float)[1:], quality_min=cmin))))
     plots.extend(_time_fit(r))
+    plots.extend(_pzmap(r))
     bound = r.diagnostics.get("residual_corr_bound")
-    hl = [bound, -bound] if isinstance(bound, (int, float)) else []
+    level = r.diagnostics.get("residual_test_level")
+    shade = (f"{100 * float(level):.0f} % confidence region" if isinstance(level, (int, float)) else "confidence region")
     for key, title in (("residual_autocorr", "Residual autocorrelation (whiteness test)"),
                        ("residual_input_xcorr", "Residual-input cross-correlation (independence test)")):
         if key in a:
             v = np.asarray(a[key], float).ravel()
-            lags = np.arange(v.size) if key == "residual_autocorr" else np.arange(v.size) - v.size // 2
-            plots.append((title, Markup(svg.plot([svg.Series(lags, v, key, style="stem")], xlabel="lag [samples]",
-                                                 ylabel="correlation [1]", hlines=hl))))
+            if key == "residual_autocorr":
+                v = np.concatenate([v[:0:-1], v])  # r(-k) = r(k): the usual symmetric picture
+            lags = np.arange(v.size) - v.size // 2
+            rest = np.abs(v[lags != 0]) if key == "residual_autocorr" else np.abs(v)
+            top = max(float(rest.max(initial=0.0)), float(bound) if isinstance(bound, (int, float)) else 0.0) * 1.3
+            bands = [svg.Band(lags, np.full(lags.size, -bound), np.full(lags.size, bound), shade, svg.COLORS[2])] \
+                if isinstance(bound, (int, float)) else []
+            plots.append((title + (" (lag 0 = 1 is off the scale)" if key == "residual_autocorr" else ""),
+                          Markup(svg.plot([svg.Series(lags, v, key.replace("_", " "), style="stem")], bands=bands,
+                                          xlabel="lag [samples]", ylabel="correlation [1]",
+                                          ylim=(-top, top) if top > 0 else None))))
     tkey = "time" if "time" in a else ("t" if "t" in a else None)
     if tkey is not None:
         t = np.asarray(a[tkey], float).ravel()
         groups: dict[str, list] = {}
+        ylabels: dict[str, str] = {}
         for k, v in a.items():
             v = np.asarray(v)
             if k == tkey or np.iscomplexobj(v) or v.ndim > 2:
@@ -289,13 +394,18 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
                 v = v.T
             if v.shape[0] != t.size:
                 continue
+            name, unit, scale = CLOSED_LOOP_LABELS.get(k, (k, "", 1.0))
             cols = [v] if v.ndim == 1 else [v[:, i] for i in range(v.shape[1])]
             for i, c in enumerate(cols):
-                lab = k if len(cols) == 1 else f"{k}[{i + 1}]"
+                lab = name if len(cols) == 1 else f"{name} {i + 1}"
                 dash = any(w in k for w in ("desired", "ref", "setpoint"))
-                groups.setdefault(k.split("_")[0], []).append(svg.Series(t, np.asarray(c, float), lab, dash=dash))
+                g = k.split("_")[0]
+                groups.setdefault(g, []).append(svg.Series(t, scale * np.asarray(c, float), lab, dash=dash))
+                gname, gunit, _ = CLOSED_LOOP_LABELS.get(g, (name, unit, 1.0))  # the group's own name if it has one
+                ylabels.setdefault(g, f"{gname} [{gunit}]" if gunit else gname)
         for g, ss_ in list(groups.items())[:8]:
-            plots.append((f"Time history: {g}", Markup(svg.plot(ss_, xlabel="time [s]", ylabel=g))))
+            plots.append((f"Time history: {ylabels.get(g, g)}", Markup(svg.plot(ss_, xlabel="time [s]",
+                                                                                ylabel=ylabels.get(g, g)))))
     for name, tab in r.tables.items():
         cols = [c.lower() for c in tab.columns]
         vi = next((i for i, c in enumerate(cols) if c.startswith("velocity") or c.startswith("omega") or c.startswith("qd")), None)
@@ -431,19 +541,26 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
     return rows
 
 
-def _published_plot(rows: Sequence[dict]) -> Markup | None:
-    """flexid / published for every compared row (row numbers of the table), on a log scale."""
+def _published_plot(rows: Sequence[dict], clip: float = 2.0) -> Markup | None:
+    """flexid / published for every compared row (row numbers of the table), on a linear
+    axis from 0 to ``clip``: a ratio of 0 (a 100 % miss) or a negative one is drawn at 0 and
+    one above ``clip`` at ``clip``, hollow, so that every row is drawn."""
     pts = [(i + 1, r["value"] / r["published"], r["cls"]) for i, r in enumerate(rows)
-           if r.get("value") is not None and r.get("published") and r["value"] / r["published"] > 0]
+           if r.get("value") is not None and r.get("published")]
     if len(pts) < 2:
         return None
     ser = []
     for cls, col, lab in (("ok", "#1a7f37", "agrees"), ("bad", "#c62828", "differs"), ("", "#777777", "for information")):
         sel = [(i, q) for i, q, c in pts if c == cls]
-        if sel:
-            ser.append(svg.Series(np.array([i for i, _ in sel], float), np.array([q for _, q in sel]), lab, col, "points"))
+        inside = [(i, q) for i, q in sel if 0 <= q <= clip]
+        outside = [(i, min(max(q, 0.0), clip)) for i, q in sel if not 0 <= q <= clip]
+        if inside:
+            ser.append(svg.Series(np.array([i for i, _ in inside], float), np.array([q for _, q in inside]), lab, col, "points"))
+        if outside:
+            ser.append(svg.Series(np.array([i for i, _ in outside], float), np.array([q for _, q in outside]),
+                                  f"{lab} (off the scale, drawn at the edge)", col, "hollow"))
     return Markup(svg.plot(ser, title="flexid / published, per row of the table", xlabel="row", ylabel="ratio [1]",
-                           ylog=True, hlines=[1.0], height=220))
+                           hlines=[1.0], height=220, ylim=(-0.05, clip + 0.05)))
 
 
 def render_report(results: Sequence[Any], *, title: str = "flexid report", description: str = "",

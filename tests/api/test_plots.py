@@ -17,7 +17,7 @@ from flexid.data import Experiment  # noqa: E402
 from flexid.errors import OptionError  # noqa: E402
 from flexid.identify.arx import fit_arx  # noqa: E402
 from flexid.plot import (  # noqa: E402
-    _response_with_stderr,
+    model_response_stderr,
     plot_bode,
     plot_compare,
     plot_pzmap,
@@ -50,7 +50,7 @@ def fitted():
 def test_band_agrees_with_sampling_the_parameters(fitted):
     r = fitted[0]
     f = np.array([2.0, 11.0, 12.0, 13.0, 40.0])
-    G, sd = _response_with_stderr(r, f)
+    G, sd = model_response_stderr(r, f)
     rng = np.random.default_rng(7)
     draws = rng.multivariate_normal(r.values, r.covariance, size=4000)
     mags = []

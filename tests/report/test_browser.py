@@ -70,6 +70,10 @@ def test_report_in_headless_chromium(tmp_path):
     assert "<title>browser test</title>" in dom and "PWNED" not in re.sub(r"&lt;.*?&gt;", "", dom.split("<body")[0])
     assert "<script" not in dom.lower()
     assert dom.count("<svg") >= 6 and "<polyline" in dom and "<circle" in dom
+    # issue 19's figures, as the browser parsed them: the pole-zero map's unit circle and pole
+    # regions, the shaded residual region and model band, units on the magnitude axis
+    assert 'class="unit-circle"' in dom and 'class="ellipse"' in dom and "<polygon" in dom
+    assert "confidence region" in dom and "dB re 1 rad/(N*m)" in dom
     shot = tmp_path / "report.png"
     s = _run(browser, tmp_path, url, f"--screenshot={shot}", "--window-size=1200,2400", "--hide-scrollbars")
     assert s.returncode == 0 and shot.exists() and shot.stat().st_size > 10_000

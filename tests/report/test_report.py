@@ -20,7 +20,7 @@ def test_self_contained_with_plots_and_tables(tmp_path):
     assert html.count("<svg") >= 6  # Bode (mag+phase) x 2, Welch, residual tests
     assert "Bode plot" in html and "95 % confidence" in html
     assert "Residual autocorrelation" in html and "cross-correlation" in html
-    assert "Time-domain fit on &#39;noise_1&#39;" in html and "Welch estimate" in html
+    assert "Simulation on the estimation record &#39;noise_1&#39;" in html and "Welch estimate" in html
     # parameter table with intervals and /truth comparison from the input recording
     assert "95 % low" in html and "/truth" in html and "truth inside 95 %" in html
     assert "Provenance" in html and results[0].inputs[0].sha256 in html
