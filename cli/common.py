@@ -133,3 +133,38 @@ def with_inputs(result: Any, rec: Any, experiments: Sequence[Any]) -> Any:
 
     names = [e if isinstance(e, str) else e.name for e in experiments]
     return result.replace(inputs=tuple(input_ref(rec, n) for n in names))
+
+
+@contextlib.contextmanager
+def echo_warnings() -> Iterator[None]:
+    """Print each :class:`~flexid.errors.FlexidWarning` raised in the block as one line
+    ``flexid: warning: ...`` on stderr (instead of Python's two-line file:line format)."""
+    import warnings
+
+    from flexid.errors import FlexidWarning
+
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001 - the warnings hook
+        if issubclass(category, FlexidWarning):
+            typer.echo(f"flexid: warning: {' '.join(str(message).split())}", err=True)
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", FlexidWarning)
+        warnings.showwarning = show  # restored by catch_warnings on exit
+        yield
+
+
+def write_recording(rec: Any, output: Path, *, json_out: bool) -> None:
+    """Write a recording, read it back (validated) and print its inventory, as JSON with ``json_out``."""
+    from flexid.data import read, write
+    from flexid.data.inventory import format_inventory, inventory
+
+    write(rec, output)
+    rec = read(output)
+    if json_out:
+        print_json(inventory(rec))
+    else:
+        typer.echo(format_inventory(rec))

@@ -29,42 +29,60 @@ def register(app: typer.Typer) -> None:
 
     @app.command("import")
     def import_cmd(
-        files: List[Path] = typer.Argument(..., help="CSV or whitespace/tab separated text files, one experiment each."),
+        files: List[Path] = typer.Argument(..., help="Text tables (CSV, tab or whitespace separated) or MATLAB .mat "
+                                                     "files (v5 or v7.3), one experiment each."),
         output: Path = typer.Option(..., "-o", "--out", help="Recording to write (.h5)."),
         maps: List[str] = typer.Option(..., "--map",
-                                       help="COLUMN=SIGNAL[:UNITS[:SCALE[:OFFSET]]], e.g. theta=theta_m:rad:2*pi/4096"),
-        kind: str = typer.Option("random", "--kind", help="Experiment kind (docs/data-format.md)."),
+                                       help="COLUMN=SIGNAL[:UNITS[:SCALE[:OFFSET]]][:role=input|output]"
+                                            "[:quantity=NAME], e.g. theta=theta_m:rad:2*pi/4096:role=output; "
+                                            "a MATLAB matrix column as theta=data[:,2]:rad (0-based)."),
+        kind: Optional[str] = typer.Option(None, "--kind", help="Experiment kind (docs/data-format.md); not given: "
+                                                                "'random', with a warning."),
         sample_rate: Optional[float] = typer.Option(None, "--sample-rate", help="Sample rate [Hz]."),
-        time_column: Optional[str] = typer.Option(None, "--time-column", help="Column of times [s] (must be uniform)."),
+        time_column: Optional[str] = typer.Option(None, "--time-column",
+                                                  help="Column of times [s] (must be uniform), e.g. t or data[:,0]."),
+        rows: Optional[str] = typer.Option(None, "--rows", help="Data rows START:STOP to keep (0-based, STOP "
+                                                                "exclusive, either may be empty)."),
         names: Optional[List[str]] = typer.Option(None, "--name", help="Experiment name per file (default: file name)."),
         delimiter: Optional[str] = typer.Option(None, "--delimiter", help="',', 'tab' or 'whitespace' (default: detect)."),
         columns: Optional[str] = typer.Option(None, "--columns", help="Comma-separated column names overriding the header."),
         setup: Optional[str] = typer.Option(None, "--setup", help="Setup name stored in the file."),
         description: Optional[str] = typer.Option(None, "--description"),
-        role_inputs: Optional[str] = typer.Option(None, "--inputs", help="Comma-separated signals that are inputs."),
+        role_inputs: Optional[str] = typer.Option(None, "--inputs", help="Comma-separated signals that are inputs "
+                                                                         "(the other mapped signals: outputs)."),
         json_out: bool = typer.Option(False, "--json", help="Print the inventory as JSON."),
     ) -> None:
-        """Turn text data into a validated flexid recording."""
-        with common.run():
-            from dataclasses import replace
+        """Turn text tables or MATLAB files into a validated flexid recording.
 
-            from flexid.data import import_text, parse_column_map, write
-            from flexid.data.inventory import format_inventory, inventory
+        A column found in only some of the files becomes a signal of those files'
+        experiments only. The four public recordings of ../shared/data/real import with
+        (R = that folder):
+
+            flexid import R/daisy_robot_arm.csv -o daisy.h5 --kind random --sample-rate 1
+                --map u=u:N*m:role=input --map y=y:m/s^2:role=output
+            flexid import R/slfr_ruler_robot/swept*-0-10hz.txt -o ruler.h5 --kind random
+                --time-column t --map u=u:counts:role=input --map v=v:counts
+                --map theta=theta:counts:role=output --map a=a:counts:role=output
+            flexid import R/silverbox/SNLS80mV.csv -o silverbox.h5 --kind random
+                --sample-rate 610.3515625 --map V1=u:V:role=input --map V2=y:V:role=output
+            flexid import R/hsm150_motor/idf_neg_0.04_2.mat -o hsm.h5 --kind step
+                --time-column 'data[:,0]' --map 'torque=data[:,4]:N*m:role=input:quantity=torque'
+                --map 'theta=data[:,2]:rad:role=output:quantity=angle'
+                --map 'omega=data[:,3]:rad/s:role=output:quantity=velocity'
+
+        The .mat file's scalars (J, B, ...) are kept as experiment attributes mat.J, mat.B.
+        Split the Silverbox record into its test "arrow" and estimation part with
+        `flexid prep silverbox.h5 -o sb.h5 --split-at 40700 --split-first validation`.
+        """
+        with common.run(), common.echo_warnings():
+            from flexid.data import import_files, parse_column_map, parse_rows
 
             common.check_output(output, files)
             cmaps = [parse_column_map(m) for m in maps]
-            if role_inputs:
-                ins = {s.strip() for s in role_inputs.split(",")}
-                cmaps = [replace(c, role="input" if c.signal in ins else "output") for c in cmaps]
-            rec = import_text(files, columns=cmaps, kind=kind, sample_rate=sample_rate, time_column=time_column,
-                              experiment_names=names or None, delimiter=delimiter,
-                              names=[c.strip() for c in columns.split(",")] if columns else None,
-                              setup=setup, description=description)
-            write(rec, output)
-            from flexid.data import read
-
-            rec = read(output)
-            if json_out:
-                common.print_json(inventory(rec))
-            else:
-                typer.echo(format_inventory(rec))
+            rec = import_files(files, columns=cmaps, kind=kind, sample_rate=sample_rate, time_column=time_column,
+                               experiment_names=names or None, delimiter=delimiter,
+                               names=[c.strip() for c in columns.split(",")] if columns else None,
+                               setup=setup, description=description,
+                               rows=parse_rows(rows) if rows is not None else None,
+                               inputs=[s.strip() for s in role_inputs.split(",")] if role_inputs else None)
+            common.write_recording(rec, output, json_out=json_out)
