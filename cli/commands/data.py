@@ -55,24 +55,11 @@ def register(app: typer.Typer) -> None:
         """Turn text tables or MATLAB files into a validated flexid recording.
 
         A column found in only some of the files becomes a signal of those files'
-        experiments only. The four public recordings of ../shared/data/real import with
-        (R = that folder):
-
-            flexid import R/daisy_robot_arm.csv -o daisy.h5 --kind random --sample-rate 1
-                --map u=u:N*m:role=input --map y=y:m/s^2:role=output
-            flexid import R/slfr_ruler_robot/swept*-0-10hz.txt -o ruler.h5 --kind random
-                --time-column t --map u=u:counts:role=input --map v=v:counts
-                --map theta=theta:counts:role=output --map a=a:counts:role=output
-            flexid import R/silverbox/SNLS80mV.csv -o silverbox.h5 --kind random
-                --sample-rate 610.3515625 --map V1=u:V:role=input --map V2=y:V:role=output
-            flexid import R/hsm150_motor/idf_neg_0.04_2.mat -o hsm.h5 --kind step
-                --time-column 'data[:,0]' --map 'torque=data[:,4]:N*m:role=input:quantity=torque'
-                --map 'theta=data[:,2]:rad:role=output:quantity=angle'
-                --map 'omega=data[:,3]:rad/s:role=output:quantity=velocity'
-
-        The .mat file's scalars (J, B, ...) are kept as experiment attributes mat.J, mat.B.
-        Split the Silverbox record into its test "arrow" and estimation part with
-        `flexid prep silverbox.h5 -o sb.h5 --split-at 40700 --split-first validation`.
+        experiments only; a .mat file's scalars (J, B, ...) are kept as experiment
+        attributes mat.J, mat.B. docs/data-format.md ("Importing recordings") gives the
+        one command for each of the four public recordings, e.g. the HSM150 motor:
+        `flexid import idf_neg_0.04_2.mat -o hsm.h5 --kind step --time-column 'data[:,0]'
+        --map 'torque=data[:,4]:N*m:role=input' --map 'theta=data[:,2]:rad:role=output'`.
         """
         with common.run(), common.echo_warnings():
             from flexid.data import import_files, parse_column_map, parse_rows

@@ -252,6 +252,17 @@ def _head(p: Path) -> tuple[list[str] | None, int, str]:
     raise DataFormatError(f"{p}: holds no data rows")
 
 
+def _has_hash(p: Path) -> bool:
+    """Whether the file holds a ``#`` anywhere (a comment scan costs read_csv about a quarter of its time)."""
+    import mmap
+
+    with open(p, "rb") as fh:
+        if os.fstat(fh.fileno()).st_size == 0:
+            return False
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as m:
+            return m.find(b"#") >= 0
+
+
 def read_table(path: str | os.PathLike, *, delimiter: str | None = None,
                names: Sequence[str] | None = None) -> tuple[list[str], np.ndarray]:
     """Read a numeric text table with :func:`pandas.read_csv`.
@@ -301,7 +312,7 @@ def read_table(path: str | os.PathLike, *, delimiter: str | None = None,
         body_start += 1
     try:
         df = pd.read_csv(p, sep=r"\s+" if delim == "whitespace" else delim, header=None, skiprows=body_start,
-                         comment="#", skip_blank_lines=True, engine="c", encoding="utf-8")
+                         comment="#" if _has_hash(p) else None, skip_blank_lines=True, engine="c", encoding="utf-8")
     except pd.errors.EmptyDataError:
         raise DataFormatError(f"{p}: holds no data rows") from None
     except (ValueError, UnicodeDecodeError) as e:  # ParserError is a ValueError: ragged rows
