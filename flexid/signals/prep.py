@@ -27,6 +27,7 @@ periodogram) does not fit below :data:`PASSBAND` times the new Nyquist frequency
 from __future__ import annotations
 
 import math
+import numbers
 import warnings
 from dataclasses import dataclass
 from fractions import Fraction
@@ -356,7 +357,7 @@ def resample_experiment(exp: Experiment, *, sample_rate: float, resample_method:
     fs = exp.sample_rate
     if not fs:
         raise OptionError(f"prep: experiment '{exp.name}' (kind {exp.kind}) has no sample rate to change")
-    if not (isinstance(sample_rate, (int, float)) and math.isfinite(sample_rate) and sample_rate > 0):
+    if not (isinstance(sample_rate, numbers.Real) and math.isfinite(sample_rate) and sample_rate > 0):
         raise OptionError(f"prep: sample_rate must be a finite number > 0 Hz, got {sample_rate!r}")
     ratio = Fraction(sample_rate / fs).limit_denominator(1000)
     if ratio == 0 or abs(float(ratio) * fs - sample_rate) > 1e-9 * sample_rate:
