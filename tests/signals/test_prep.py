@@ -191,3 +191,26 @@ def test_cli_prep_writes_a_new_recording_and_refuses_bad_input(tmp_path):
         lines = r.stderr.strip().splitlines()
         assert r.exit_code == 2 and len(lines) == 1 and msg in lines[0], r.output
     assert src.read_bytes() == before and not (tmp_path / "x.h5").exists()
+
+
+REAL = __import__("pathlib").Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
+
+
+@pytest.mark.real
+@pytest.mark.skipif(not REAL.exists(), reason="shared/data/real is absent")
+def test_silverbox_split_and_a_refused_decimation(tmp_path):
+    """The benchmark's usual split (test "arrow" first, then the multisines) and a rate that
+    would fold its excitation (which reaches about 200 Hz of the 305 Hz Nyquist band)."""
+    f = REAL / "silverbox" / "SNLS80mV.csv"
+    ref = np.loadtxt(f, delimiter=",", skiprows=1, usecols=(0, 1))
+    e = Experiment("sb", "random", {"u": Signal("u", ref[:, 0], "V", role="input"),
+                                    "y": Signal("y", ref[:, 1], "V", role="output")}, 610.3515625)
+    sp = split_experiment(e, at=40700, first="validation")
+    np.testing.assert_array_equal(sp.validation["y"], ref[:40700, 1])
+    np.testing.assert_array_equal(sp.estimation["u"], ref[40700:, 0])
+    spec = np.abs(np.fft.rfft(ref[:, 0] - ref[:, 0].mean())) ** 2
+    freq = np.fft.rfftfreq(ref.shape[0], 1 / 610.3515625)
+    edge = freq[np.searchsorted(np.cumsum(spec) / spec.sum(), 0.99)]  # the 99 % power edge, by hand
+    assert excited_band(e).edge_hz == pytest.approx(edge, abs=freq[1])
+    with pytest.raises(OptionError, match=r"from 610.352 Hz to 305.176 Hz would alias its excited band"):
+        resample_experiment(e, sample_rate=610.3515625 / 2)
