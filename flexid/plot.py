@@ -235,8 +235,12 @@ def plot_bode(result: Result, *, ax: Any = None, freq_hz: np.ndarray | None = No
     return fig
 
 
-def pole_covariances(result: Result) -> list[np.ndarray] | None:
+def pole_covariances(result: Result) -> list[np.ndarray | None] | None:
     """2x2 covariance of (Re, Im) of each pole of an ARX result (delta method), or None.
+
+    An entry is None for a pole the first-order propagation does not describe: a repeated
+    root (the double integrator ``1 -2 1`` of the thesis' beam) or one of fixed
+    coefficients only.
 
     For ``A(z) = z^n + a1 z^(n-1) + ... + an`` a root ``r`` moves by
     ``dr/da_k = -r^(n-k) / A'(r)``; the (Re, Im) covariance follows from the ``a``
@@ -250,12 +254,17 @@ def pole_covariances(result: Result) -> list[np.ndarray] | None:
     n = len(den) - 1
     roots = np.roots(den)
     dpoly = np.polyder(den)
-    out = []
+    out: list[np.ndarray | None] = []
+    scale = float(np.max(np.abs(den)))
     for r in roots:
+        slope = np.polyval(dpoly, r)
+        if not np.any(den_idx[1:] >= 0) or abs(slope) < 1e-8 * scale * max(1.0, abs(r)) ** (n - 1):
+            out.append(None)  # a fixed or repeated root: no first-order region
+            continue
         g = np.zeros(result.values.size, complex)
         for k in range(1, n + 1):
             if den_idx[k] >= 0:
-                g[den_idx[k]] = -r ** (n - k) / np.polyval(dpoly, r)
+                g[den_idx[k]] = -r ** (n - k) / slope
         Jr = np.vstack([g.real, g.imag])
         out.append(Jr @ cov @ Jr.T)
     return out
@@ -280,6 +289,8 @@ def pole_ellipses(result: Result, level: float = 0.95, n_points: int = 90) -> li
     circle = np.vstack([np.cos(t), np.sin(t)])
     out = []
     for r, S in zip(np.roots(result.model.den), covs):
+        if S is None:
+            continue
         w, V = np.linalg.eigh(0.5 * (S + S.T))
         e = V @ (np.sqrt(np.maximum(w, 0.0))[:, None] * circle) * c
         out.append(np.vstack([r.real + e[0], r.imag + e[1]]))

@@ -126,3 +126,20 @@ def test_plot_bad_input(fitted):
         _, ax = plt.subplots()
         plot_bode(r, ax=ax)
     assert bare.plot().axes  # parameters with intervals
+
+
+def test_repeated_root_gets_no_region_and_no_warning():
+    # the beam's known double integrator 1 -2 1 (thesis 6.3.2) as a fixed denominator: the
+    # roots at z = 1 are repeated and fixed, so no first-order region exists for them
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal(2000)
+    y = signal.lfilter([0.0, 1e-3], [1.0, -2.0, 1.0], u) + 1e-6 * rng.standard_normal(2000)
+    e = Experiment.from_arrays({"eps": u, "theta": y}, units={"eps": "1", "theta": "rad"}, sample_rate=100.0)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        warnings.simplefilter("ignore", UserWarning)
+        r = fit_arx(e, input="eps", output="theta", na=2, nb=1, nk=1, fixed_den=[1, -2, 1])
+        assert pole_covariances(r) in (None, [None, None])
+        plot_pzmap(r)
