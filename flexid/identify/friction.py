@@ -93,34 +93,101 @@ class RundownSegment:
     ----------
     experiment : str
     start : int
-        First sample with zero torque (the torque-off instant).
+        First sample after the torque step (the switch-off instant).
     stop : int
-        First sample at rest (angle constant within the threshold from there on).
+        First sample at rest (angle constant within the threshold from there on), or the
+        record length when the motor is still turning at the end (``at_rest`` False).
     direction : int
         +1 or -1, sign of the velocity while coasting.
+    switch_time : float
+        ``start`` in seconds from the first sample [s].
+    noise_floor : float
+        Robust standard deviation of the torque after the switch, ``1.4826 MAD`` of the
+        record's tail [N*m] (0 for a noise-free torque).
+    offset : float
+        Median torque after the switch [N*m]: a sensor offset (or a residual drive
+        torque); it stays on the right-hand side of the fit.
+    offset_stderr : float
+        Standard error of ``offset``, ``1.2533 noise_floor / sqrt(n)`` [N*m].
+    at_rest : bool
+        The motor comes to rest before the end of the record.
     """
 
     experiment: str
     start: int
     stop: int
     direction: int
+    switch_time: float = 0.0
+    noise_floor: float = 0.0
+    offset: float = 0.0
+    offset_stderr: float = 0.0
+    at_rest: bool = True
+
+
+def _moving_mean(x: np.ndarray, w: int) -> np.ndarray:
+    """Centred moving mean over ``w`` samples (shrinking window at the ends)."""
+    if w <= 1:
+        return x.copy()
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    n = len(x)
+    lo = np.clip(np.arange(n) - w // 2, 0, n)
+    hi = np.clip(np.arange(n) + (w - w // 2), 0, n)
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def _switch_sample(u: np.ndarray, k: int, w: int) -> int:
+    """The sample near ``k`` that best splits ``u`` into two constant levels (least squares),
+    searched over ``k - 2w .. k + 2w`` with ``2w`` samples on each side."""
+    n = len(u)
+    best, kb = -np.inf, k
+    for j in range(max(1, k - 2 * w), min(n - 1, k + 2 * w) + 1):
+        a, b = u[max(0, j - 2 * w):j], u[j:min(n, j + 2 * w)]
+        stat = (a.mean() - b.mean()) ** 2 * len(a) * len(b) / (len(a) + len(b))
+        if stat > best:
+            best, kb = stat, j
+    return kb
 
 
 def detect_rundown(exp: Experiment, *, torque: str | None = None, angle: str | None = None,
                    torque_tol: float | None = None, stop_counts: float = 2.0,
                    resolution: float | None = None) -> RundownSegment:
-    """Find the torque-off instant and the stop of a run-down record.
+    """Find the switch-off (a step in the torque) and the stop of a run-down record.
 
-    The torque-off instant is the start of the last run of samples with
-    ``|torque| <= torque_tol`` (default 1e-6 of the peak torque) that lasts to the end of
-    the record; the stop is the first sample after which the angle stays within
-    ``stop_counts`` encoder counts of the final angle.
+    The torque after the switch is characterised by the record's tail (the last tenth,
+    at least 10 samples): its median is the ``offset`` and ``1.4826 MAD`` the noise floor
+    ``sigma``. The torque is smoothed by a centred moving mean of ``w`` samples (``w = 1``
+    for a noise-free torque, else ``n // 200``, at least 5) and the switch is the end of
+    the last stretch where the smoothed torque lies outside ``offset +- tol`` with
+    ``tol = torque_tol`` or ``max(5 sigma / sqrt(w), 1e-6 peak)`` (``peak`` the largest
+    ``|torque - offset|``). With noise the switch sample is refined to the best
+    two-level split within ``2w`` samples. The stop is the first sample after which
+    the angle stays within ``max(stop_counts counts, 5 sigma_angle)`` of its final
+    value; a motor still turning at the end is accepted only when the torque after the
+    switch is not zero (``|offset| > tol``, a step to another drive level: the fit then
+    runs to the end of the record).
+
+    Parameters
+    ----------
+    exp : Experiment
+        One run-down record (``sample_rate`` set).
+    torque, angle : str, optional
+        Signal names (default: the only torque input / angle output).
+    torque_tol : float, optional
+        Band around the offset that counts as "switched off" [N*m].
+    stop_counts : float
+        Rest threshold [encoder counts].
+    resolution : float, optional
+        Encoder step [rad] (default: the angle signal's ``resolution``).
+
+    Returns
+    -------
+    RundownSegment
 
     Raises
     ------
     IdentificationError
-        No zero-torque segment at the end of the record, no motion after torque-off, or
-        no stop before the end of the record.
+        No torque step in the record, no motion after the switch, or (with zero torque
+        after the switch) no stop before the end of the record.
     """
     who = f"rundown: experiment '{exp.name}'"
     tq = _pick(exp, torque, "torque", "rundown")
@@ -128,66 +195,107 @@ def detect_rundown(exp: Experiment, *, torque: str | None = None, angle: str | N
     u = np.asarray(exp[tq], float)
     th = np.asarray(exp[an], float)
     res = _resolution(exp, an, resolution)
-    peak = float(np.max(np.abs(u))) if u.size else 0.0
-    tol = torque_tol if torque_tol is not None else 1e-6 * max(peak, 1e-12)
-    off = np.abs(u) <= tol
-    if peak == 0.0 or not off[-1] or off.all():
-        raise IdentificationError(f"{who}: no zero-torque segment after a driven phase in signal '{tq}' "
-                                  f"(|torque| <= {tol:.3g} N*m must hold from the torque-off instant to the end; "
-                                  f"peak {peak:.3g} N*m, last value {u[-1] if u.size else float('nan'):.3g} N*m)")
+    n = len(u)
+    tail_u = u[n - max(10, n // 10):]
+    offset = float(np.median(tail_u))
+    sigma = 1.4826 * float(np.median(np.abs(tail_u - offset)))
+    w = 1 if sigma == 0.0 else max(5, n // 200)
+    peak = float(np.max(np.abs(u - offset))) if n else 0.0
+    tol = torque_tol if torque_tol is not None else max(5.0 * sigma / math.sqrt(w), 1e-6 * max(peak, 1e-12))
+    us = _moving_mean(u, w)
+    off = np.abs(us - offset) <= tol
+    if peak <= tol or not off[-1] or off.all():
+        raise IdentificationError(f"{who}: no switch-off in signal '{tq}' (no zero-torque segment after a driven "
+                                  f"phase: the torque must leave the band {offset:.3g} +- {tol:.3g} N*m of its final "
+                                  f"level and stay in it from the switch to the end; peak deviation {peak:.3g} N*m, "
+                                  f"noise floor {sigma:.3g} N*m)")
     k0 = int(np.nonzero(~off)[0][-1]) + 1
+    if w > 1:
+        k0 = _switch_sample(u, k0, w)
+    # the level and noise of the torque over the whole coast phase
+    offset = float(np.median(u[k0:]))
+    sigma = 1.4826 * float(np.median(np.abs(u[k0:] - offset)))
+    driven_after = abs(offset) > tol
     # rest angle and noise level from the tail (the record must end at rest)
     tail = th[max(k0, len(th) - max(10, (len(th) - k0) // 10)):]
     final = float(np.median(tail))
-    sigma = float(np.std(np.diff(tail, 2)) / math.sqrt(6.0)) if tail.size > 3 else 0.0
-    thr = max(stop_counts * res, 5.0 * sigma)
+    sig_th = float(np.std(np.diff(tail, 2)) / math.sqrt(6.0)) if tail.size > 3 else 0.0
+    thr = max(stop_counts * res, 5.0 * sig_th)
     far = np.abs(th - final) > thr
     far[:k0] = True
     idx = np.nonzero(far)[0]
     k1 = int(idx[-1]) + 1 if idx.size else k0
-    if k1 >= len(th) - 1:
-        raise IdentificationError(f"{who}: the motor does not come to rest before the end of the record "
-                                  f"(angle still changing by more than {thr:.3g} rad at the last samples)")
+    at_rest = k1 < len(th) - 1
+    if not at_rest:
+        if not driven_after:
+            raise IdentificationError(f"{who}: the motor does not come to rest before the end of the record "
+                                      f"(angle still changing by more than {thr:.3g} rad at the last samples)")
+        k1 = len(th)
     if k1 - k0 < 8:
         raise IdentificationError(f"{who}: only {k1 - k0} samples of coasting after torque-off at sample {k0}; "
                                   f"need at least 8 (start the run-down from a higher speed)")
-    d = int(np.sign(th[k1] - th[k0]))
+    d = int(np.sign(th[k1 - 1] - th[k0]))
     if d == 0:
         raise IdentificationError(f"{who}: no motion after torque-off (sample {k0})")
-    return RundownSegment(exp.name, k0, k1, d)
+    return RundownSegment(exp.name, k0, k1, d, switch_time=k0 / exp.sample_rate, noise_floor=sigma,
+                          offset=offset, offset_stderr=1.2533 * sigma / math.sqrt(n - k0), at_rest=bool(at_rest))
 
 
-def _closed_form(t: np.ndarray, v0: float, C: float, F: float, I: float) -> np.ndarray:
-    """Displacement from rest-free start with speed v0 (sign kept), Coulomb F for that direction."""
-    s = 1.0 if v0 >= 0 else -1.0
-    va = abs(v0)
+def _coast_trajectory(h: float, u: np.ndarray, v0: float, C: float, F: float, I: float) -> np.ndarray:
+    """Angle change from the first sample of ``I th'' = u - C th' - F sgn(th')`` [rad], shape (m,).
+
+    ``u`` [N*m] is held over each sample interval (zero-order hold); the speed starts at
+    ``v0`` [rad/s] and keeps its sign until it reaches zero, after which the motor rests
+    (the torque after a switch-off is below breakaway). Exact per interval, so for
+    ``u = 0`` it is the closed-form run-down.
+    """
     if C <= 0:
         raise IdentificationError(f"rundown: trajectory fit reached C = {C:.3g} N*m*s/rad <= 0")
+    from scipy.signal import lfilter
+
+    s = 1.0 if v0 >= 0 else -1.0
     tau = I / C
-    vf = max(F, 0.0) / C
-    t_stop = tau * math.log1p(va / vf) if vf > 0 else np.inf
-    tt = np.minimum(t, t_stop)
-    return s * ((va + vf) * tau * (-np.expm1(-tt / tau)) - vf * tt)
+    a = math.exp(-h / tau)
+    vinf = (np.asarray(u, float) - max(F, 0.0) * s) / C
+    vend = lfilter([1.0 - a], [1.0, -a], vinf, zi=[a * v0])[0]
+    vbeg = np.concatenate([[v0], vend[:-1]])
+    dth = vinf * h + (vbeg - vinf) * tau * (1.0 - a)
+    cross = np.nonzero(s * vend <= 0)[0]
+    if cross.size:
+        j = int(cross[0])
+        vb, vi = vbeg[j], vinf[j]
+        ts = tau * math.log((vb - vi) / -vi) if s * vb > 0 and s * vi < 0 else 0.0
+        dth[j] = vi * ts + (vb - vi) * tau * (-math.expm1(-ts / tau))
+        dth[j + 1:] = 0.0
+    return np.concatenate([[0.0], np.cumsum(dth)[:-1]])
 
 
 def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: float, method: str = "trajectory",
                 asymmetric: bool = False, torque: str | None = None, angle: str | None = None,
                 resolution: float | None = None, stop_counts: float = 2.0, edge_samples: int = 3,
-                **kwargs: Any) -> Result:
+                torque_tol: float | None = None, **kwargs: Any) -> Result:
     """Viscous and Coulomb friction from one or several run-downs (thesis 8.3 step 1).
+
+    The coast phase after the switch-off found by :func:`detect_rundown` obeys
+    ``I th'' = T - C th' - F sgn(th')`` with ``T`` the **measured** torque level after the
+    switch (its median, reported as the offset): a drive that records current times
+    torque constant leaves noise and a small residual torque there, and the residual
+    stays on the right-hand side while the measurement noise is not integrated. For
+    ``T = 0`` this is the thesis' ``-I th'' = C th' + F sgn(th')``.
 
     Parameters
     ----------
     experiments : Experiment or sequence of Experiment
-        Run-down records (torque then zero torque, coasting to rest), any speeds and
-        directions; fitted together.
+        Run-down records (torque then (near) zero torque, coasting to rest), any speeds and
+        directions; fitted together. A record whose torque steps to another non-zero
+        level is fitted the same way up to its end.
     inertia : float
         Known motor inertia ``I`` [kg*m^2] (``/nominal``, or an earlier result).
     method : {"trajectory", "ls"}
-        ``"trajectory"``: closed form ``th(t)`` fitted to the angle (per record the
-        initial angle and speed are nuisance parameters). ``"ls"``: least squares of
-        ``[th', sgn th'] [C, F]^T = -I th''`` on central differences, ``edge_samples``
-        dropped at torque-off and at the stop.
+        ``"trajectory"``: the exact solution ``th(t)`` under the torque level ``T``
+        fitted to the angle (per record the initial angle and speed are nuisance
+        parameters). ``"ls"``: least squares of ``[th', sgn th'] [C, F]^T = T - I th''``
+        on central differences, ``edge_samples`` dropped at the switch and at the stop.
     asymmetric : bool
         Separate Coulomb levels for positive and negative speed (``F..._pos``, ``F..._neg``).
     torque, angle : str, optional
@@ -196,12 +304,19 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
         Encoder step [rad] (default: the angle signal's ``resolution``).
     stop_counts : float
         Rest detection threshold [counts].
+    edge_samples : int
+        Samples dropped at each end of the coast phase by ``method="ls"``.
+    torque_tol : float, optional
+        Switch-off band around the final torque level [N*m] (default: from the noise
+        floor, see :func:`detect_rundown`).
 
     Returns
     -------
     Result
         ``method = "friction.rundown"``, params ``Cm<axis>`` [N*m*s/rad], ``Fm<axis>``
-        [N*m] (or ``_pos``/``_neg``) with standard errors; per-record table ``rundowns``.
+        [N*m] (or ``_pos``/``_neg``) with standard errors; per-record table ``rundowns``
+        with the detected switch-off sample and time [s], the torque noise floor and
+        offset after the switch [N*m] and whether the motor came to rest.
 
     Examples
     --------
@@ -218,8 +333,8 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
         raise OptionError(f"fit_rundown: inertia must be > 0 kg*m^2, got {inertia}")
     if method not in ("trajectory", "ls"):
         raise OptionError(f"fit_rundown: method must be 'trajectory' or 'ls', got {method!r}")
-    segs = [detect_rundown(e, torque=torque, angle=angle, stop_counts=stop_counts, resolution=resolution)
-            for e in exps]
+    segs = [detect_rundown(e, torque=torque, angle=angle, stop_counts=stop_counts, resolution=resolution,
+                           torque_tol=torque_tol) for e in exps]
     an = [_pick(e, angle, "angle", "rundown") for e in exps]
     axis = exps[0].signal(an[0]).axis
     dirs = {s.direction for s in segs}
@@ -230,18 +345,19 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
     units = ("N*m*s/rad",) + ("N*m",) * (len(names) - 1)
     I = float(inertia)
     warnings: list[str] = []
-    rows = []
+    speeds = []
     if method == "ls":
+        from flexid.signals import central_difference
+
         A_rows, b_rows = [], []
         for e, s, a in zip(exps, segs, an):
             th = np.asarray(e[a], float)
-            k0, k1 = s.start, s.stop
+            k0, k1 = s.start, min(s.stop, len(th) - 1)
             # derivatives from the coasting part only (no kink from the torque switch)
             part = th[k0:k1 + 1]
-            from flexid.signals import central_difference
-
             v = central_difference(part, e.sample_rate, order=1)
             acc = central_difference(part, e.sample_rate, order=2)
+            # the second difference at sample k spans the hold intervals k-1 and k
             sl = slice(edge_samples, len(part) - 1 - edge_samples)
             v, acc = v[sl], acc[sl]
             if v.size < 4:
@@ -253,15 +369,21 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
             else:
                 cols += [np.sign(v)]
             A_rows.append(np.column_stack(cols))
-            b_rows.append(-I * acc)
-            rows.append((e.name, k0, k1, s.direction, float(np.max(np.abs(v)))))
+            b_rows.append(s.offset - I * acc)
+            speeds.append(float(np.max(np.abs(v))))
         A = np.vstack(A_rows)
         b = np.concatenate(b_rows)
         theta, *_ = np.linalg.lstsq(A, b, rcond=None)
         r = b - A @ theta
         dof = max(len(b) - len(theta), 1)
         s2 = float(r @ r) / dof
-        cov = s2 * np.linalg.inv(A.T @ A)
+        AtA_inv = np.linalg.inv(A.T @ A)
+        cov = s2 * AtA_inv
+        # the torque level of each record is estimated too: propagate its standard error
+        ends = np.cumsum([0] + [len(br) for br in b_rows])
+        for k, sg in enumerate(segs):
+            g = AtA_inv @ A[ends[k]:ends[k + 1]].sum(axis=0)
+            cov = cov + np.outer(g, g) * sg.offset_stderr ** 2
         cond = float(np.linalg.cond(A))
         fit = {"rms_residual_Nm": math.sqrt(s2), "n_samples": int(len(b))}
         arrays = {"residual_Nm": r}
@@ -273,30 +395,26 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
             th = np.asarray(e[a], float)
             k0 = s.start
             k1 = min(len(th), s.stop + max(5, (s.stop - s.start) // 10))
-            t = (np.arange(k0, k1) - k0) / e.sample_rate
             y = th[k0:k1]
             v_init = (th[k0 + 2] - th[k0]) * e.sample_rate / 2
-            data.append((t, y, v_init))
+            data.append((1.0 / e.sample_rate, s.offset, y, v_init))
         nf = 2 if asymmetric else 1
         # start: from the LS method on the same data (robust and close)
-        x0_phys = _ls_start(exps, segs, an, I, asymmetric)
+        x0_phys = _ls_start(exps, segs, an, I, asymmetric, torque, torque_tol)
         x0 = list(x0_phys)
-        for t, y, v_init in data:
+        for h, T, y, v_init in data:
             x0 += [y[0], v_init]
         x0 = np.asarray(x0, float)
         scale = np.abs(x0) + 1e-6
 
-        def model(x: np.ndarray) -> list[np.ndarray]:
-            C = x[0]
-            out = []
-            for k, (t, y, _) in enumerate(data):
-                th0, v0 = x[1 + nf + 2 * k], x[2 + nf + 2 * k]
-                F = x[1] if nf == 1 else (x[1] if v0 >= 0 else x[2])
-                out.append(th0 + _closed_form(t, v0, C, F, I))
-            return out
+        def one(x: np.ndarray, k: int, T: float) -> np.ndarray:
+            h, _, y, _ = data[k]
+            th0, v0 = x[1 + nf + 2 * k], x[2 + nf + 2 * k]
+            F = x[1] if nf == 1 else (x[1] if v0 >= 0 else x[2])
+            return th0 + _coast_trajectory(h, np.full(len(y), T), v0, x[0], F, I) - y
 
         def resid(x: np.ndarray) -> np.ndarray:
-            return np.concatenate([m - d[1] for m, d in zip(model(x), data)])
+            return np.concatenate([one(x, k, d[1]) for k, d in enumerate(data)])
 
         sol = least_squares(resid, x0, x_scale=scale, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14)
         x = sol.x
@@ -309,30 +427,51 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
         except np.linalg.LinAlgError:
             raise IdentificationError("fit_rundown: the trajectory fit is singular (are C and F both "
                                       "identifiable? need a record that decays visibly and stops)") from None
+        # the torque level of each record is estimated too: propagate its standard error
+        ends = np.cumsum([0] + [len(d[2]) for d in data])
+        JtJ_inv = covx / s2 if s2 > 0 else np.linalg.inv(J.T @ J)
+        for k, (sg, d) in enumerate(zip(segs, data)):
+            if sg.offset_stderr > 0:
+                dT = 1e-3 * max(sg.offset_stderr, 1e-12)
+                dR = np.zeros(len(r))
+                dR[ends[k]:ends[k + 1]] = (one(x, k, d[1] + dT) - one(x, k, d[1] - dT)) / (2 * dT)
+                g = -JtJ_inv @ (J.T @ dR)
+                covx = covx + np.outer(g, g) * sg.offset_stderr ** 2
         theta = x[:1 + nf]
         cov = covx[:1 + nf, :1 + nf]
         cond = float(np.linalg.cond(J / np.maximum(np.abs(x), 1e-12)))
         fit = {"rms_residual_rad": math.sqrt(s2), "rms_residual_counts":
                math.sqrt(s2) / _resolution(exps[0], an[0], resolution), "n_samples": int(len(r))}
         arrays = {"residual_rad": r}
-        for k, (e, s) in enumerate(zip(exps, segs)):
-            rows.append((e.name, s.start, s.stop, s.direction, float(abs(x[2 + nf + 2 * k]))))
+        speeds = [float(abs(x[2 + nf + 2 * k])) for k in range(len(exps))]
         if not sol.success:
             warnings.append(f"trajectory fit did not converge: {sol.message}")
     if theta[0] <= 0 or np.any(theta[1:] < 0):
         warnings.append(f"non-physical estimate {dict(zip(names, np.round(theta, 6).tolist()))}: "
                         f"C must be > 0 and F >= 0")
-    table = Table(("experiment", "torque_off_sample", "stop_sample", "direction", "speed0_rad_s"), rows)
+    rows = []
+    for e, s, v0 in zip(exps, segs, speeds):
+        rows.append((e.name, s.start, s.switch_time, s.stop, s.direction, v0, s.noise_floor, s.offset, s.at_rest))
+        if not s.at_rest:
+            warnings.append(f"experiment '{e.name}': the torque steps to {s.offset:.3g} N*m, not to zero, and the "
+                            f"motor is still turning at the end; fitted as a driven transient with the measured "
+                            f"torque on the right-hand side (C and F then carry that torque's calibration)")
+    table = Table(("experiment", "torque_off_sample", "torque_off_time_s", "stop_sample", "direction",
+                   "speed0_rad_s", "torque_noise_floor_Nm", "torque_offset_Nm", "at_rest"), rows)
     return Result(method="friction.rundown", names=names, values=theta, units=units, covariance=cov,
                   settings={"method": method, "inertia_kgm2": I, "asymmetric": asymmetric,
-                            "stop_counts": stop_counts, "edge_samples": edge_samples,
+                            "stop_counts": stop_counts, "edge_samples": edge_samples, "torque_tol": torque_tol,
                             "experiments": [e.name for e in exps]},
-                  fit=fit, diagnostics={"condition_number": cond, "n_rundowns": len(exps)},
+                  fit=fit, diagnostics={"condition_number": cond, "n_rundowns": len(exps),
+                                        "torque_off_time_s": [s.switch_time for s in segs],
+                                        "torque_noise_floor_Nm": [s.noise_floor for s in segs],
+                                        "torque_offset_Nm": [s.offset for s in segs]},
                   warnings=tuple(warnings), tables={"rundowns": table}, arrays=arrays)
 
 
-def _ls_start(exps, segs, an, I, asymmetric) -> np.ndarray:
-    res = fit_rundown(exps, inertia=I, method="ls", asymmetric=asymmetric, angle=an[0] if len(set(an)) == 1 else None)
+def _ls_start(exps, segs, an, I, asymmetric, torque, torque_tol) -> np.ndarray:
+    res = fit_rundown(exps, inertia=I, method="ls", asymmetric=asymmetric, torque=torque, torque_tol=torque_tol,
+                      angle=an[0] if len(set(an)) == 1 else None)
     v = res.values.copy()
     v[0] = max(v[0], 1e-6)
     v[1:] = np.maximum(v[1:], 1e-9)
