@@ -479,30 +479,99 @@ def _ls_start(exps, segs, an, I, asymmetric, torque, torque_tol) -> np.ndarray:
 
 
 # ====================================================================== breakaway
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``(start, stop)`` of each run of True in ``mask`` (stop exclusive)."""
+    m = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.nonzero(d == 1)[0].tolist(), np.nonzero(d == -1)[0].tolist()))
+
+
+def _local_line(u: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, float]:
+    """Least-squares line through ``u[lo:hi]`` against the sample index: coefficients
+    (``polyfit`` order) and the residual variance [N*m^2]."""
+    k = np.arange(lo, hi, dtype=float)
+    p = np.polyfit(k, u[lo:hi], 1)
+    r = u[lo:hi] - np.polyval(p, k)
+    return p, float(r @ r) / max(hi - lo - 2, 1)
+
+
+def _motion_start(k: np.ndarray, d: np.ndarray) -> float | None:
+    """Start ``k0`` of ``d = A (k - k0)^p`` fitted to displacements ``d`` >= 0 at samples ``k``,
+    for ``p`` in 2..3 (2: a jump of the net torque at breakaway, static above kinetic
+    friction; 3: a torque ramp through a continuous friction level): for each ``p`` a line
+    through ``d^(1/p)`` gives ``k0``, ``A`` follows by least squares, and the ``p`` with the
+    smallest residual in ``d`` wins. None when no ``p`` gives a rising line."""
+    best, k_best = np.inf, None
+    for p in np.linspace(2.0, 3.0, 11):
+        c = np.polyfit(k, d ** (1.0 / p), 1)
+        if not c[0] > 0:
+            continue
+        k0 = -c[1] / c[0]
+        base = np.clip(k - k0, 0.0, None) ** p
+        A = float(base @ d) / max(float(base @ base), 1e-300)
+        r = float(np.sum((d - A * base) ** 2))
+        if r < best:
+            best, k_best = r, float(k0)
+    return k_best
+
+
 def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_counts: float = 1.0,
                   refine: bool = True, torque: str | None = None, angle: str | None = None,
                   resolution: float | None = None, **kwargs: Any) -> Result:
     """Coulomb friction from the breakaway torques of slow ramps, thesis 9.4.1.
 
-    For each direction the motion onset is the first sample, during the torque of that
-    sign, at which the angle has moved more than ``threshold_counts`` counts from where
-    it rested when the ramp began; ``T+``/``T-`` is the torque there. With ``refine``
-    the onset is moved back to where the motion began: after breakaway under a linear
-    torque ramp the displacement grows as ``(t - t0)^3``, so ``cbrt(dtheta)`` is fitted
-    by a line over the samples up to 20 thresholds and ``t0`` is its root.
-    ``F = (T+ - T-)/2`` and the offset ``(T+ + T-)/2``.
+    A record may hold any number of ramps ("excursions") in either direction, e.g. a lab
+    cycle: ramp up until the axis moves, back to the reference torque, down until it
+    moves the other way, repeated. The reference torque ``u_ref`` is the torque the record
+    starts with (the torque that holds the axis, or the sensor offset): ``u[0]`` for a
+    noise-free torque, else the median of the first ``w`` samples, with ``w = n // 200``
+    (at least 5) and the torque's noise floor ``sigma_u = 1.4826 median|diff2(u)| / sqrt(6)``
+    (zero for noise-free ramps).
+    An excursion is a run of samples where the torque, smoothed by a centred moving mean of
+    ``w`` samples (``w = 1`` without noise), lies more than ``5 sigma_u / sqrt(w)`` above
+    (positive) or below (negative) ``u_ref``. For **each** excursion the rest angle is the
+    median of its first 10 samples and the angle noise ``sigma`` comes from second
+    differences over its first tenth; the onset is the first sample of the excursion at
+    which the angle has moved more than ``max(threshold_counts counts, 5 sigma)`` from that
+    rest angle, and the breakaway torque is the torque there (with noise: a least-squares
+    line through the torque over ``w`` samples on either side). With ``refine`` the onset
+    is moved back to where the motion began: after breakaway under a linear torque ramp the
+    displacement grows as ``(t - t0)^p``, ``p = 3`` when the friction level is continuous and
+    ``p = 2`` when the static friction is above the kinetic one (a jump of the net torque);
+    ``d = A (t - t0)^p`` is fitted over the samples up to 20 thresholds for ``p`` in 2..3
+    and ``t0`` of the best fit is the onset. ``F = (T+ - T-)/2`` and the offset
+    ``(T+ + T-)/2`` from the means over all events of each direction.
+
+    Parameters
+    ----------
+    experiments : Experiment or sequence of Experiment
+        Breakaway records (``sample_rate`` set), each starting at rest at the reference
+        torque.
+    threshold_counts : float
+        Motion threshold [encoder counts].
+    refine : bool
+        Back-extrapolate the onset to the start of the motion.
+    torque, angle : str, optional
+        Signal names (default: the only torque input / angle output).
+    resolution : float, optional
+        Encoder step [rad] (default: the angle signal's ``resolution``).
 
     Returns
     -------
     Result
         ``method = "friction.breakaway"``, params ``Fm<axis>`` [N*m], ``T_pos``,
-        ``T_neg`` [N*m] (stderr: half a torque step of the ramp over sqrt(3) per
-        onset, combined over records).
+        ``T_neg``, ``T_offset`` [N*m]: means over the events of each direction with the
+        standard error of the mean (at least the per-event error: half a torque step of
+        the ramp over sqrt(3), or the local line's prediction error plus one sample of
+        ramp over sqrt(12), over sqrt(number of events)). Table ``onsets``: one row per
+        event (experiment, direction, cycle, onset sample and time, rest angle, torque).
 
     Raises
     ------
     IdentificationError
-        No onset detected in a direction (torque too small or threshold too large).
+        No motion onset in any excursion of a direction (torque too small or threshold too
+        large), or no excursion in a direction. Excursions without motion while the same
+        direction has events elsewhere are skipped, counted and named in a warning.
     """
     _check_kwargs("fit_breakaway", kwargs)
     exps = _as_list(experiments, "fit_breakaway")
@@ -510,6 +579,9 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         raise OptionError(f"fit_breakaway: threshold_counts must be > 0, got {threshold_counts}")
     tp, tn, se_p, se_n, rows = [], [], [], [], []
     axis = None
+    diag: dict[str, Any] = {"torque_noise_floor_Nm": [], "torque_reference_Nm": [], "smoothing_samples": []}
+    warnings: list[str] = []
+    skipped: list[str] = []
     for e in exps:
         tq = _pick(e, torque, "torque", "breakaway")
         an = _pick(e, angle, "angle", "breakaway")
@@ -517,53 +589,75 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         u = np.asarray(e[tq], float)
         th = np.asarray(e[an], float)
         res = _resolution(e, an, resolution)
+        n = len(u)
+        # noise floor from second differences: zero for noise-free ramps and plateaus
+        sig_u = 1.4826 * float(np.median(np.abs(np.diff(u, 2)))) / math.sqrt(6.0) if n > 3 else 0.0
+        w = 1 if sig_u == 0.0 else max(5, n // 200)
         # directions are taken relative to the torque the record starts with: an axis under
         # gravity is ramped up and down around the torque that holds it (T_offset)
-        u_rest = float(u[0])
-        du = u - u_rest
+        u_ref = float(u[0]) if w == 1 else float(np.median(u[:w]))
+        us = _moving_mean(u, w)
+        band = 5.0 * sig_u / math.sqrt(w) + 1e-12 * max(1.0, abs(u_ref))
+        diag["torque_noise_floor_Nm"].append(sig_u)
+        diag["torque_reference_Nm"].append(u_ref)
+        diag["smoothing_samples"].append(w)
+        du = us - u_ref
         for sgn, store, sstore in ((1, tp, se_p), (-1, tn, se_n)):
-            drive = sgn * du > 1e-12 * max(1.0, abs(u_rest))
-            if not drive.any():
-                # a record may hold one direction only (each started from rest, which keeps the
-                # elastic preload of a stiff joint out of the other direction); checked below
-                continue
-            first = int(np.nonzero(drive)[0][0])
-            # rest angle and sensor noise from the start of the ramp (before any motion)
-            quiet = th[first:first + max(10, int(np.sum(drive)) // 10)]
-            rest = float(np.median(quiet[:10]))
-            sigma = float(np.std(np.diff(quiet, 2)) / math.sqrt(6.0)) if quiet.size > 3 else 0.0
-            thr = max(threshold_counts * res, 5.0 * sigma)
-            moved = drive & (np.abs(th - rest) > thr)
-            moved[:first] = False
-            if not moved.any():
-                raise IdentificationError(
-                    f"breakaway: experiment '{e.name}': no motion onset detected for "
-                    f"{'positive' if sgn > 0 else 'negative'} torque (angle never moved more than "
-                    f"{threshold_counts} counts; peak torque {float(np.max(sgn * du)):.3g} N*m from rest); "
-                    f"raise the ramp peak or lower threshold_counts")
-            k = int(np.nonzero(moved)[0][0])
-            T = float(u[k])
-            step = float(np.median(np.abs(np.diff(u[first:k + 1])))) if k > first else abs(T)
-            se = step / math.sqrt(12.0)
-            how = "threshold"
-            if refine:
-                lim = np.nonzero(np.abs(th[k:] - rest) > 20 * thr)[0]
-                kend = k + (int(lim[0]) if lim.size else 0)
-                idx = np.arange(k, max(kend, k + 4))
-                idx = idx[idx < len(th)]
-                d = np.abs(th[idx] - rest)
-                if idx.size >= 4 and np.all(np.sign(du[idx]) == sgn):
-                    cb = np.cbrt(d)
-                    p = np.polyfit(idx.astype(float), cb, 1)
-                    if p[0] > 0:
-                        k0 = -p[1] / p[0]
-                        if first <= k0 <= k:
-                            T = float(np.interp(k0, np.arange(len(u)), u))
-                            how = "cubic back-extrapolation"
-            store.append(T)
-            sstore.append(se)
-            rows.append((e.name, "positive" if sgn > 0 else "negative", k, float(u[k]), T, how))
+            # a record may hold one direction only (each started from rest, which keeps the
+            # elastic preload of a stiff joint out of the other direction); checked below
+            runs = [(a, b) for a, b in _runs(sgn * du > band) if b - a >= max(4, w)]
+            for cycle, (a, b) in enumerate(runs, start=1):
+                word = "positive" if sgn > 0 else "negative"
+                # rest angle and sensor noise from the start of this excursion (before any motion)
+                quiet = th[a:a + max(10, (b - a) // 10)]
+                rest = float(np.median(quiet[:10]))
+                sigma = float(np.std(np.diff(quiet, 2)) / math.sqrt(6.0)) if quiet.size > 3 else 0.0
+                thr = max(threshold_counts * res, 5.0 * sigma)
+                moved = np.abs(th[a:b] - rest) > thr
+                if not moved.any():
+                    skipped.append(f"experiment '{e.name}': {word} excursion {cycle} (samples {a}-{b}, peak "
+                                   f"{float(np.max(sgn * (u[a:b] - u_ref))):.3g} N*m from the reference "
+                                   f"{u_ref:.3g} N*m; the angle never moved more than {thr / res:.3g} counts)")
+                    continue
+                k = a + int(np.nonzero(moved)[0][0])
+                if w == 1:
+                    def T_at(kf: float) -> float:
+                        return float(np.interp(kf, np.arange(n), u))
+                    step = float(np.median(np.abs(np.diff(u[a:k + 1])))) if k > a else abs(float(u[k]) - u_ref)
+                    se = step / math.sqrt(12.0)
+                else:
+                    lo, hi = max(a, k - w), min(b, k + w + 1)
+                    p, s2 = _local_line(u, lo, hi)
+                    def T_at(kf: float, p: np.ndarray = p) -> float:
+                        return float(np.polyval(p, kf))
+                    kk = np.arange(lo, hi, dtype=float)
+                    se = math.sqrt(s2 * (1.0 / len(kk) + (k - kk.mean()) ** 2 / float(np.sum((kk - kk.mean()) ** 2)))
+                                   + p[0] ** 2 / 12.0)
+                T_thr = T_at(k)
+                T = T_thr
+                how = "threshold"
+                if refine:
+                    lim = np.nonzero(np.abs(th[k:b] - rest) > 20 * thr)[0]
+                    kend = k + (int(lim[0]) if lim.size else 0)
+                    idx = np.arange(k, max(kend, k + 4))
+                    idx = idx[idx < b]
+                    d = np.abs(th[idx] - rest)
+                    k0 = _motion_start(idx.astype(float), d) if idx.size >= 4 else None
+                    if k0 is not None and a <= k0 <= k:
+                        T = T_at(k0)
+                        how = "power-law back-extrapolation"
+                if (k - a) < 10:
+                    warnings.append(f"experiment '{e.name}': {word} excursion {cycle} moved {k - a} samples after "
+                                    f"the torque left the reference: a step, not a slow ramp; its torque "
+                                    f"{T:.4g} N*m is an upper bound of the breakaway torque")
+                store.append(T)
+                sstore.append(se)
+                rows.append((e.name, word, cycle, k, k / e.sample_rate, rest, T_thr, T, se, how))
     for lst, word in ((tp, "positive"), (tn, "negative")):
+        miss = [m for m in skipped if f": {word} excursion" in m]
+        if not lst and miss:
+            raise IdentificationError(f"breakaway: no motion onset detected for {word} torque in "
+                                      f"{'; '.join(miss)}; raise the ramp peak or lower threshold_counts")
         if not lst:
             raise IdentificationError(f"breakaway: no {word} torque ramp in "
                                       f"{', '.join(repr(e.name) for e in exps)}; ramps in both directions are needed "
@@ -576,16 +670,20 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
     names = (friction_names(axis)[1], "T_pos", "T_neg", "T_offset")
     J = np.array([[0.5, -0.5], [1, 0], [0, 1], [0.5, 0.5]])
     cov = J @ np.diag([sp**2, sn**2]) @ J.T
-    warnings = []
+    if skipped:
+        warnings.append(f"{len(skipped)} torque excursion(s) without motion skipped: {'; '.join(skipped)}")
     if F <= 0:
         warnings.append(f"T+ = {Tp:.4g} N*m is not above T- = {Tn:.4g} N*m: no friction seen")
     return Result(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
                   units=("N*m",) * 4, covariance=cov,
                   settings={"threshold_counts": threshold_counts, "refine": refine,
                             "experiments": [e.name for e in exps]},
+                  diagnostics={**diag, "n_events_pos": len(tp), "n_events_neg": len(tn),
+                               "n_excursions_skipped": len(skipped)},
                   warnings=tuple(warnings),
-                  tables={"onsets": Table(("experiment", "direction", "onset_sample", "torque_at_threshold_Nm",
-                                           "breakaway_torque_Nm", "onset_method"), rows)})
+                  tables={"onsets": Table(("experiment", "direction", "cycle", "onset_sample", "onset_time_s",
+                                           "rest_angle_rad", "torque_at_threshold_Nm", "breakaway_torque_Nm",
+                                           "stderr_Nm", "onset_method"), rows)})
 
 
 # ====================================================================== friction map
