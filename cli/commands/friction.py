@@ -37,10 +37,20 @@ def rundown_cmd(
     asymmetric: bool = typer.Option(False, "--asymmetric", help="Separate F_pos / F_neg."),
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
+    resolution: Optional[float] = typer.Option(None, "--resolution",
+                                               help="Encoder step [rad] (default: the angle signal's resolution)."),
+    stop_counts: float = typer.Option(2.0, "--stop-counts", help="Rest detection threshold [encoder counts]."),
+    edge_samples: int = typer.Option(3, "--edge-samples", help="Samples dropped at each end of the coast (ls)."),
+    torque_tol: Optional[float] = typer.Option(None, "--torque-tol",
+                                               help="Switch-off band around the final torque level [N*m] "
+                                                    "(default: 5 noise floors of the smoothed torque)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
-    """Viscous and Coulomb friction from run-downs (torque off at speed, coasting to rest)."""
+    """Viscous and Coulomb friction from run-downs (torque off at speed, coasting to rest).
+
+    The switch-off is found as a step in the torque against the noise floor of the
+    record's tail; the measured torque level after it (noise, offset) stays in the fit."""
     with common.run():
         from flexid.data import read
         from flexid.identify.friction import fit_rundown
@@ -49,7 +59,9 @@ def rundown_cmd(
         rec = read(file)
         exps = common.select_experiments(rec, experiment, "rundown")
         I = inertia if inertia is not None else _nominal_inertia(rec, exps, angle)
-        res = fit_rundown(exps, inertia=I, method=method, asymmetric=asymmetric, torque=torque, angle=angle)
+        res = fit_rundown(exps, inertia=I, method=method, asymmetric=asymmetric, torque=torque, angle=angle,
+                          resolution=resolution, stop_counts=stop_counts, edge_samples=edge_samples,
+                          torque_tol=torque_tol)
         common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 
@@ -61,10 +73,18 @@ def breakaway_cmd(
     no_refine: bool = typer.Option(False, "--no-refine", help="Torque at the threshold crossing, no back-extrapolation."),
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
+    resolution: Optional[float] = typer.Option(None, "--resolution",
+                                               help="Encoder step [rad] (default: the angle signal's resolution)."),
+    reference_torque: Optional[float] = typer.Option(None, "--reference-torque",
+                                                     help="Torque at rest [N*m] the ramps start from "
+                                                          "(default: the torque the record starts with)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
-    """Coulomb friction F = (T+ - T-)/2 from slow torque ramps in both directions."""
+    """Coulomb friction F = (T+ - T-)/2 from slow torque ramps in both directions.
+
+    A record may hold several cycles (up, back, down, back, ...): every excursion is one
+    event, measured from the rest angle just before its own ramp."""
     with common.run():
         from flexid.data import read
         from flexid.identify.friction import fit_breakaway
@@ -72,7 +92,8 @@ def breakaway_cmd(
         common.check_output(out, [file])
         rec = read(file)
         exps = common.select_experiments(rec, experiment, "breakaway")
-        res = fit_breakaway(exps, threshold_counts=threshold_counts, refine=not no_refine, torque=torque, angle=angle)
+        res = fit_breakaway(exps, threshold_counts=threshold_counts, refine=not no_refine, torque=torque, angle=angle,
+                            resolution=resolution, reference_torque=reference_torque)
         common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 
@@ -85,6 +106,11 @@ def map_cmd(
     asymmetric: bool = typer.Option(False, "--asymmetric", help="Separate F_pos / F_neg."),
     torque: Optional[str] = typer.Option(None, "--torque", help="Torque signal."),
     angle: Optional[str] = typer.Option(None, "--angle", help="Angle signal."),
+    setpoint: str = typer.Option("velocity_setpoint", "--setpoint",
+                                 help="Signal whose constant stretches are the plateaus (a velocity setpoint, "
+                                      "or the torque input of a torque-controlled drive)."),
+    settle: float = typer.Option(0.5, "--settle", help="Fraction of each plateau dropped at its start, in [0, 1)."),
+    delta: float = typer.Option(2.0, "--delta", help="Stribeck shape exponent (fixed)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
@@ -96,7 +122,8 @@ def map_cmd(
         common.check_output(out, [file])
         rec = read(file)
         exps = common.select_experiments(rec, experiment, "constant_velocity")
-        res = fit_friction_map(exps, stribeck=stribeck, asymmetric=asymmetric, torque=torque, angle=angle)
+        res = fit_friction_map(exps, stribeck=stribeck, asymmetric=asymmetric, torque=torque, angle=angle,
+                               setpoint=setpoint, settle=settle, delta=delta)
         common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
 
 

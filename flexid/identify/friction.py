@@ -446,6 +446,10 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
         speeds = [float(abs(x[2 + nf + 2 * k])) for k in range(len(exps))]
         if not sol.success:
             warnings.append(f"trajectory fit did not converge: {sol.message}")
+        if fit["rms_residual_counts"] > 10.0:
+            warnings.append(f"trajectory fit residual {fit['rms_residual_counts']:.3g} encoder counts rms (more than 10): "
+                            f"the model I th'' = T - C th' - F sgn(th') does not describe the record; the standard "
+                            f"errors assume it does and are too small")
     if theta[0] <= 0 or np.any(theta[1:] < 0):
         warnings.append(f"non-physical estimate {dict(zip(names, np.round(theta, 6).tolist()))}: "
                         f"C must be > 0 and F >= 0")
@@ -517,7 +521,8 @@ def _motion_start(k: np.ndarray, d: np.ndarray) -> float | None:
 
 def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_counts: float = 1.0,
                   refine: bool = True, torque: str | None = None, angle: str | None = None,
-                  resolution: float | None = None, **kwargs: Any) -> Result:
+                  resolution: float | None = None, reference_torque: float | None = None,
+                  **kwargs: Any) -> Result:
     """Coulomb friction from the breakaway torques of slow ramps, thesis 9.4.1.
 
     A record may hold any number of ramps ("excursions") in either direction, e.g. a lab
@@ -555,6 +560,10 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         Signal names (default: the only torque input / angle output).
     resolution : float, optional
         Encoder step [rad] (default: the angle signal's ``resolution``).
+    reference_torque : float, optional
+        The torque at rest [N*m] that excursions are measured from (default: the torque
+        the record starts with, see above); e.g. 0 for a record that starts with the torque
+        already stepped on.
 
     Returns
     -------
@@ -595,7 +604,10 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         w = 1 if sig_u == 0.0 else max(5, n // 200)
         # directions are taken relative to the torque the record starts with: an axis under
         # gravity is ramped up and down around the torque that holds it (T_offset)
-        u_ref = float(u[0]) if w == 1 else float(np.median(u[:w]))
+        if reference_torque is not None:
+            u_ref = float(reference_torque)
+        else:
+            u_ref = float(u[0]) if w == 1 else float(np.median(u[:w]))
         us = _moving_mean(u, w)
         band = 5.0 * sig_u / math.sqrt(w) + 1e-12 * max(1.0, abs(u_ref))
         diag["torque_noise_floor_Nm"].append(sig_u)
@@ -677,7 +689,7 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
     return Result(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
                   units=("N*m",) * 4, covariance=cov,
                   settings={"threshold_counts": threshold_counts, "refine": refine,
-                            "experiments": [e.name for e in exps]},
+                            "reference_torque": reference_torque, "experiments": [e.name for e in exps]},
                   diagnostics={**diag, "n_events_pos": len(tp), "n_events_neg": len(tn),
                                "n_excursions_skipped": len(skipped)},
                   warnings=tuple(warnings),
