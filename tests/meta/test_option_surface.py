@@ -76,3 +76,28 @@ def test_stepped_sine_step_takes_den_factor_and_band():
     """The batch step refused both, which `flexid stepped-sine` accepts (issue 14)."""
     assert check_options("stepped_sine", {"input": "torque", "output": "theta_m", "na": 2, "nb": 3, "nk": 1,
                                           "den_factor": [1, -2, 1], "band": [1.0, 10.0], "detrend": "constant"}) is None
+
+
+#: friction (issue 15): (library function, ``flexid friction`` subcommand, batch step,
+#:  library options with another CLI spelling)
+FRICTION = {
+    "rundown": ("flexid.identify.friction:fit_rundown", "rundown", "friction.rundown", {}),
+    "breakaway": ("flexid.identify.friction:fit_breakaway", "breakaway", "friction.breakaway",
+                  {"refine": "--no-refine"}),
+    "map": ("flexid.identify.friction:fit_friction_map", "map", "friction.map", {}),
+}
+
+
+@pytest.mark.parametrize("name", sorted(FRICTION))
+def test_friction_options_are_on_the_cli_and_the_batch_step(name):
+    ref, command, step, spelled = FRICTION[name]
+    fn = _func(ref)
+    cmd = get_command(app).commands["friction"].commands[command]
+    on_cli = {o for p in cmd.params if p.param_type_name == "option" for o in p.opts + p.secondary_opts}
+    opts = _library_options(fn)
+    missing_cli = [o for o in opts if spelled.get(o, "--" + o.replace("_", "-")) not in on_cli]
+    assert not missing_cli, f"flexid friction {command} lacks options of {fn.__name__}: {missing_cli}"
+    in_step = set(STEPS[step].signature_params())
+    assert not [o for o in opts if o not in in_step]
+    res = check_options(step, {"settle_periodz": 3})
+    assert res is not None and "settle_periodz" in res[1]
