@@ -190,6 +190,10 @@ def detect_rundown(exp: Experiment, *, torque: str | None = None, angle: str | N
         after the switch) no stop before the end of the record.
     """
     who = f"rundown: experiment '{exp.name}'"
+    if torque_tol is not None and not (math.isfinite(torque_tol) and torque_tol > 0):
+        raise OptionError(f"rundown: torque_tol must be a finite torque > 0 N*m, got {torque_tol}")
+    if not (math.isfinite(stop_counts) and stop_counts > 0):
+        raise OptionError(f"rundown: stop_counts must be > 0 encoder counts, got {stop_counts}")
     tq = _pick(exp, torque, "torque", "rundown")
     an = _pick(exp, angle, "angle", "rundown")
     u = np.asarray(exp[tq], float)
@@ -586,6 +590,8 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
     exps = _as_list(experiments, "fit_breakaway")
     if not threshold_counts > 0:
         raise OptionError(f"fit_breakaway: threshold_counts must be > 0, got {threshold_counts}")
+    if reference_torque is not None and not math.isfinite(reference_torque):
+        raise OptionError(f"fit_breakaway: reference_torque must be a finite torque [N*m], got {reference_torque}")
     tp, tn, se_p, se_n, rows = [], [], [], [], []
     axis = None
     diag: dict[str, Any] = {"torque_noise_floor_Nm": [], "torque_reference_Nm": [], "smoothing_samples": []}

@@ -155,6 +155,8 @@ def test_hsm150_rundown_on_the_torque_step(hsm, name):
     assert row[cols.index("torque_off_time_s")] == pytest.approx(t[k] - t[0])
     assert row[cols.index("torque_offset_Nm")] == pytest.approx(u[-1]) and row[cols.index("at_rest")] is False
     assert any("not to zero" in w for w in j["warnings"])
+    # the residual is hundreds of counts: the first-order model is an approximation here, and says so
+    assert j["fit"]["rms_residual_counts"] > 10 and any("does not describe the record" in w for w in j["warnings"])
     v_end = v[-2000:].mean()
     tt = t[k:k + 4000].reshape(-1, 100).mean(axis=1)
     vv = v[k:k + 4000].reshape(-1, 100).mean(axis=1)
@@ -184,3 +186,10 @@ def test_hsm150_breakaway_from_steps_is_an_upper_bound(hsm):
     assert sum("upper bound" in w for w in j["warnings"]) == 12
     _, pa = _params(run("friction", "map", path, "--setpoint", "torque", "--asymmetric", "--json"))
     assert pa["Fm1_pos"][0] < p["T_pos"][0] and pa["Fm1_neg"][0] < -p["T_neg"][0]
+
+
+def test_cli_bad_reference_torque_is_one_line(generated):
+    r = run("friction", "breakaway", generated, "-e", "ba", "--reference-torque", "nan")
+    assert r.exit_code == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "reference_torque must be a finite torque" in lines[0]

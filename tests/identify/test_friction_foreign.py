@@ -196,3 +196,15 @@ def test_friction_map_asymmetric_on_noisy_plateaus():
         assert abs(r.values[k] - true) < 3 * r.stderr[k], (name, r.values[k], r.stderr[k])
     sym = fit_friction_map(e)
     assert sym.fit["rms_residual_Nm"] > 5 * r.fit["rms_residual_Nm"]
+
+
+def test_new_options_refuse_bad_values(noisy_rundowns):
+    from flexid.errors import OptionError
+
+    with pytest.raises(OptionError, match=r"rundown: torque_tol must be a finite torque > 0 N\*m, got -0.1"):
+        fit_rundown(noisy_rundowns, inertia=I, torque_tol=-0.1)
+    with pytest.raises(OptionError, match=r"rundown: stop_counts must be > 0 encoder counts, got 0"):
+        detect_rundown(noisy_rundowns[0], stop_counts=0)
+    e = breakaway_record(np.random.default_rng(0), cycles=1)
+    with pytest.raises(OptionError, match=r"fit_breakaway: reference_torque must be a finite torque \[N\*m\], got nan"):
+        fit_breakaway(e, reference_torque=float("nan"))
