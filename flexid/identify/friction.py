@@ -1,14 +1,19 @@
 """Motor friction: run-down (coast-down) fits, breakaway torques and friction maps.
 
-* :func:`fit_rundown` (thesis 8.3 step 1): after the torque is set to zero at speed,
-  ``-I th'' = C th' + F sgn(th')`` with the inertia ``I`` known. Two methods:
+* :func:`fit_rundown` (thesis 8.3 step 1): after the torque is switched off at speed,
+  ``I th'' = T - C th' - F sgn(th')`` with the inertia ``I`` known and ``T`` the measured
+  torque level after the switch (zero in the thesis; noise around a small offset when the
+  drive records current times torque constant). :func:`detect_rundown` finds the switch
+  as a step in the torque against the noise floor of the record's own tail. Two methods:
   ``"ls"`` (least squares on the decay, velocity and acceleration by central
   differences of the encoder) and ``"trajectory"`` (the closed-form piecewise solution
   fitted to the angle itself by nonlinear least squares, no differentiation). Several
   run-downs (different speeds, both directions) are fitted together; ``asymmetric=True``
   gives ``F_pos``/``F_neg``.
 * :func:`fit_breakaway` (thesis 9.4.1): ``F = (T+ - T-)/2`` from slow torque ramps in
-  both directions; motion onset from the encoder with a threshold in counts.
+  both directions, one event per ramp (a record may hold several cycles); motion onset
+  from the encoder with a threshold in counts, relative to the rest angle just before
+  each ramp.
 * :func:`fit_friction_map` (Farah fig. 8, thesis fig. 8.3): mean torque against mean
   velocity on constant-velocity plateaus, Coulomb + viscous by linear least squares,
   optionally a Stribeck curve by nonlinear least squares.
@@ -111,6 +116,10 @@ class RundownSegment:
         Standard error of ``offset``, ``1.2533 noise_floor / sqrt(n)`` [N*m].
     at_rest : bool
         The motor comes to rest before the end of the record.
+    band : float
+        Half-width of the switched-off band around the final level [N*m].
+    smoothing : int
+        Length of the moving mean the switch was detected on [samples].
     """
 
     experiment: str
@@ -122,6 +131,8 @@ class RundownSegment:
     offset: float = 0.0
     offset_stderr: float = 0.0
     at_rest: bool = True
+    band: float = 0.0
+    smoothing: int = 1
 
 
 def _moving_mean(x: np.ndarray, w: int) -> np.ndarray:
@@ -242,7 +253,8 @@ def detect_rundown(exp: Experiment, *, torque: str | None = None, angle: str | N
     if d == 0:
         raise IdentificationError(f"{who}: no motion after torque-off (sample {k0})")
     return RundownSegment(exp.name, k0, k1, d, switch_time=k0 / exp.sample_rate, noise_floor=sigma,
-                          offset=offset, offset_stderr=1.2533 * sigma / math.sqrt(n - k0), at_rest=bool(at_rest))
+                          offset=offset, offset_stderr=1.2533 * sigma / math.sqrt(n - k0), at_rest=bool(at_rest),
+                          band=float(tol), smoothing=int(w))
 
 
 def _coast_trajectory(h: float, u: np.ndarray, v0: float, C: float, F: float, I: float) -> np.ndarray:
@@ -473,7 +485,10 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
                   fit=fit, diagnostics={"condition_number": cond, "n_rundowns": len(exps),
                                         "torque_off_time_s": [s.switch_time for s in segs],
                                         "torque_noise_floor_Nm": [s.noise_floor for s in segs],
-                                        "torque_offset_Nm": [s.offset for s in segs]},
+                                        "torque_offset_Nm": [s.offset for s in segs],
+                                        "torque_offset_stderr_Nm": [s.offset_stderr for s in segs],
+                                        "switch_band_Nm": [s.band for s in segs],
+                                        "smoothing_samples": [s.smoothing for s in segs]},
                   warnings=tuple(warnings), tables={"rundowns": table}, arrays=arrays)
 
 
