@@ -111,7 +111,7 @@ def main() -> None:
         cmd = e.ctx.command_path if e.ctx is not None else "flexid"
         typer.echo(f"flexid: error: {cmd}: {msg}", err=True)
         sys.exit(2)
-    except click_exc.Abort:
+    except getattr(click_exc, "Abort", typer.Abort):  # typer 0.29 keeps Abort outside typer._click.exceptions
         typer.echo("flexid: aborted", err=True)
         sys.exit(1)
     except click_exc.ClickException as e:
