@@ -33,6 +33,8 @@ A job file lists its inputs, the steps to run on every input and where outputs g
     step = "H1"
     value = "pole.freq_hz"                   # see flexid.report.select_value
     tol_pct = 5.0
+    kind = "recovery"                        # or "reproduction" (required, counted apart)
+    why = "the simulated beam was built with the thesis' 4.89 Hz"   # one line (required)
 
 Steps run on the ``experiments`` of each input, on the results of earlier steps
 (``uses``), on the whole input recording (e.g. ``regress``) or on nothing but their
@@ -65,7 +67,11 @@ _NAME = re.compile(r"^[A-Za-z0-9_.\-]+$")
 _TOP_KEYS = {"name", "description", "inputs", "output", "steps", "report", "include", "workers"}
 _STEP_KEYS = {"name", "run", "experiments", "uses", "options", "description"}
 _REPORT_KEYS = {"file", "title", "description", "published", "conclusion"}
-_PUB_KEYS = {"quantity", "published", "units", "source", "step", "value", "tol_pct", "near_hz", "note", "bound"}
+_PUB_KEYS = {"quantity", "published", "units", "source", "step", "value", "tol_pct", "near_hz", "note", "bound", "kind",
+             "why"}
+#: what a published row tests (issue 20): getting back a number the simulator was built from,
+#: or a seed result from its own published data or stated conditions
+PUB_KINDS = ("recovery", "reproduction")
 
 
 # ----------------------------------------------------------------------------- key locator
@@ -216,6 +222,11 @@ class Published:
     near_hz: float | None = None
     note: str = ""
     bound: str = ""  # "upper": flexid agrees when at or below the published value; "lower": at or above
+    #: "recovery": the simulator was built from this published number and the row shows the
+    #: pipeline gets it back; "reproduction": a published result from the seed's own data, or a
+    #: published claim tested under the seed's stated conditions
+    kind: str = ""
+    why: str = ""  # one line: why the row is the kind it is
 
 
 @dataclass(frozen=True)
@@ -410,10 +421,17 @@ def parse_job(text: str, *, path: str | os.PathLike | None = None, base: str | o
             bound = c.typed(x, "bound", pp, str, "'upper' or 'lower'", default="")
             if bound not in ("", "upper", "lower"):
                 c.fail(pp + ("bound",), f"must be 'upper' or 'lower', got {bound!r}")
+            kind = c.typed(x, "kind", pp, str, "'recovery' or 'reproduction'", required=True)
+            if kind not in PUB_KINDS:
+                c.fail(pp + ("kind",), f"must be 'recovery' (the simulator was built from this number) or "
+                                       f"'reproduction' (the seed's own data or stated conditions), got {kind!r}")
+            why = c.typed(x, "why", pp, str, "one line saying why the row is a " + kind, required=True)
+            if not why.strip():
+                c.fail(pp + ("why",), f"must say in one line why the row is a {kind}")
             pubs.append(Published(q, float(v), c.typed(x, "units", pp, str, "a string", default=""),
                                   c.typed(x, "source", pp, str, "a string", default=""), st, sel,
                                   None if tol is None else float(tol), None if near is None else float(near),
-                                  c.typed(x, "note", pp, str, "a string", default=""), bound))
+                                  c.typed(x, "note", pp, str, "a string", default=""), bound, kind, why.strip()))
         report = ReportSpec(c.typed(r, "file", ("report",), str, "a file name", default="report.html"),
                             c.typed(r, "title", ("report",), str, "a string", default=name),
                             c.typed(r, "description", ("report",), str, "a string", default=description),

@@ -122,7 +122,8 @@ _DIR = np.array([-0.60, 0.80])
 
 def two_link_line_task(*, p0: tuple[float, float] = _P0, p1: tuple[float, float] | None = None,
                        T: float = 1.0, settle: float = 3.0, order: int = 9, elbow: int = 1) -> Task:
-    """Thesis 8.5: 0.858 m straight line in 1.0 s (order 9), tip tolerance 2 mm."""
+    """Thesis 8.5: 0.858 m straight line in 1.0 s (order 9); tolerance 2 mm, the error the thesis reports
+    for generalized decoupling after 1.3 s (fig. 8.7), not a bound it puts on the maximum error."""
     if p1 is None:
         p1 = tuple(float(v) for v in np.asarray(p0) + 0.858 * _DIR)
     return Task("two-link-line", "two-link-flexible-joint", "line", p0, p1, T, settle, order, elbow, 2e-3,

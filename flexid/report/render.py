@@ -41,7 +41,8 @@ from flexid.data.io import open_h5
 from flexid.report import svg
 from flexid.report.select import select_value
 
-__all__ = ["render_report", "write_report", "build_job_report", "write_index", "SECTION_HOOKS", "compare_published"]
+__all__ = ["render_report", "write_report", "build_job_report", "write_index", "SECTION_HOOKS", "compare_published",
+           "count_published"]
 
 SECTION_HOOKS: dict[str, Callable[[Any, dict], list[tuple[str, str]]]] = {}
 
@@ -86,9 +87,11 @@ _TEMPLATE = """<!DOCTYPE html>
 {% for r in results %}<li><a href="#r{{ loop.index }}">{{ r.label }}</a> <span class="meta">({{ r.method }})</span></li>{% endfor %}</ol></nav>{% endif %}
 {% if published %}
 <h2 id="published">Published values and flexid</h2>
+<p class="counts"><b>Reproductions</b> (a seed result from its own published data, or a published claim tested under its stated conditions): {{ pub_counts.reproduction.n }} row(s), <span class="ok">{{ pub_counts.reproduction.agree }} agree</span>, <span class="bad">{{ pub_counts.reproduction.differ }} differ</span>, {{ pub_counts.reproduction.info }} for information.<br>
+<b>Recoveries</b> (the simulator was built from the published number; the row shows the pipeline gets it back): {{ pub_counts.recovery.n }} row(s), <span class="ok">{{ pub_counts.recovery.agree }} agree</span>, <span class="bad">{{ pub_counts.recovery.differ }} differ</span>, {{ pub_counts.recovery.info }} for information.</p>
 {% if pub_plot %}<div class="plots">{{ pub_plot }}</div>{% endif %}
-<table><tr><th>#</th><th class="s">quantity</th><th class="s">source</th><th class="s">input</th><th>published</th><th>flexid</th><th>&plusmn; std</th><th class="s">units</th><th>difference</th><th class="s">agreement</th></tr>
-{% for p in published %}<tr><td>{{ loop.index }}</td><td class="s">{{ p.quantity }}</td><td class="s">{{ p.source }}</td><td class="s">{{ p.input }}</td>
+<table><tr><th>#</th><th class="s">kind</th><th class="s">quantity</th><th class="s">source</th><th class="s">input</th><th>published</th><th>flexid</th><th>&plusmn; std</th><th class="s">units</th><th>difference</th><th class="s">agreement</th></tr>
+{% for p in published %}<tr><td>{{ loop.index }}</td><td class="s"><b>{{ p.kind or "unlabelled" }}</b>{% if p.why %}<br><span class="meta">{{ p.why }}</span>{% endif %}</td><td class="s">{{ p.quantity }}</td><td class="s">{{ p.source }}</td><td class="s">{{ p.input }}</td>
 <td>{{ p.published|num }}</td><td>{{ p.value|num }}</td><td>{{ p.stderr|num }}</td><td class="s">{{ p.units }}</td>
 <td>{% if p.diff_pct is not none %}{{ "%+.2f"|format(p.diff_pct) }} %{% endif %}</td>
 <td class="s"><span class="{{ p.cls }}">{{ p.verdict }}</span> {{ p.sentence }}</td></tr>
@@ -489,13 +492,13 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
         matches = [r for r in results if (r.settings.get("batch") or {}).get("step") == p.step] if p.step else []
         if not matches:
             rows.append({"quantity": p.quantity, "source": p.source, "input": "", "published": p.published,
-                         "value": None, "stderr": None, "units": p.units, "diff_pct": None, "cls": "",
+                         "kind": getattr(p, "kind", ""), "why": getattr(p, "why", ""), "value": None, "stderr": None, "units": p.units, "diff_pct": None, "cls": "",
                          "verdict": "not compared" if not p.step else "missing",
                          "sentence": p.note or ("" if not p.step else f"step {p.step!r} has no result (failed?)")})
             continue
         for r in matches:
             row = {"quantity": p.quantity, "source": p.source, "input": Path(str(r.settings["batch"].get("input", ""))).name,
-                   "published": p.published, "units": p.units}
+                   "published": p.published, "units": p.units, "kind": getattr(p, "kind", ""), "why": getattr(p, "why", "")}
             try:
                 near = p.near_hz if p.near_hz is not None else (p.published if p.value.endswith("freq_hz") else None)
                 v = select_value(r, p.value, near=near)
@@ -539,6 +542,24 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
             row.update(value=float(v), stderr=se, diff_pct=diff, cls=cls, verdict=verdict, sentence=" ".join(parts))
             rows.append(row)
     return rows
+
+
+def count_published(rows: Sequence[dict]) -> dict[str, dict[str, int]]:
+    """``{kind: {"agree", "differ", "info", "n"}}`` for kinds ``reproduction`` and ``recovery``
+    (and ``""`` for rows that say neither): the two are never added together."""
+    out: dict[str, dict[str, int]] = {}
+    for r in rows:
+        c = out.setdefault(r.get("kind", ""), {"n": 0, "agree": 0, "differ": 0, "info": 0})
+        c["n"] += 1
+        if r["verdict"] == "agrees":
+            c["agree"] += 1
+        elif r["verdict"] in ("differs", "no value", "error", "missing"):
+            c["differ"] += 1
+        else:
+            c["info"] += 1
+    for k in ("reproduction", "recovery"):
+        out.setdefault(k, {"n": 0, "agree": 0, "differ": 0, "info": 0})
+    return out
 
 
 def _published_plot(rows: Sequence[dict], clip: float = 2.0) -> Markup | None:
@@ -606,6 +627,7 @@ def render_report(results: Sequence[Any], *, title: str = "flexid report", descr
     return _TPL.render(title=title, description=description, css=Markup(_CSS), version=__version__,
                        generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                        results=views, recordings=rec_views, published=pub, pub_plot=pub_plot,
+                       pub_counts=count_published(pub),
                        conclusion=conclusion, tasks=list(tasks), counts=counts)
 
 
@@ -637,10 +659,16 @@ _INDEX = """<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">
 <meta http-equiv="Content-Security-Policy" content="default-src 'none'; style-src 'unsafe-inline'">
 <title>{{ title }}</title><style>{{ css }}</style></head><body><h1>{{ title }}</h1>
 <p class="meta">flexid {{ version }} &middot; generated {{ generated }}</p>
-<table><tr><th class="s">report</th><th class="s">job</th><th>tasks</th><th>failed</th><th>published values</th><th>agree</th><th>differ</th><th>shown for information</th><th class="s">description</th></tr>
+<p>Reproductions test the seeds (their published data, or their claims under their stated conditions); recoveries test that a pipeline gets back the published number the simulator was built from. They are counted apart and never added.</p>
+<table><tr><th class="s" rowspan="2">report</th><th class="s" rowspan="2">job</th><th rowspan="2">tasks</th><th rowspan="2">failed</th><th colspan="3">reproductions</th><th colspan="3">recoveries</th><th class="s" rowspan="2">description</th></tr>
+<tr><th>agree</th><th>differ</th><th>for information</th><th>agree</th><th>differ</th><th>for information</th></tr>
 {% for r in rows %}<tr><td class="s"><a href="{{ r.href }}">{{ r.title }}</a></td><td class="s">{{ r.job }}</td><td>{{ r.tasks }}</td>
-<td class="{{ 'bad' if r.failed else '' }}">{{ r.failed }}</td><td>{{ r.n_pub }}</td><td class="ok">{{ r.agree }}</td><td class="bad">{{ r.differ }}</td><td>{{ r.n_pub - r.agree - r.differ }}</td><td class="s">{{ r.description }}</td></tr>
-{% endfor %}</table></body></html>
+<td class="{{ 'bad' if r.failed else '' }}">{{ r.failed }}</td>
+{% for k in ("reproduction", "recovery") %}<td class="ok">{{ r.counts[k].agree }}</td><td class="bad">{{ r.counts[k].differ }}</td><td>{{ r.counts[k].info }}</td>{% endfor %}
+<td class="s">{{ r.description }}</td></tr>
+{% endfor %}
+<tr><th class="s" colspan="4">all reports</th>{% for k in ("reproduction", "recovery") %}<th class="ok">{{ total[k].agree }}</th><th class="bad">{{ total[k].differ }}</th><th>{{ total[k].info }}</th>{% endfor %}<th></th></tr>
+</table></body></html>
 """
 
 
@@ -658,10 +686,13 @@ def write_index(entries: Sequence[tuple[Any, Any]], path: str | os.PathLike, *, 
         pub = compare_published(job.report.published, results)
         rows.append({"href": os.path.relpath(summary.reports[0], p.parent), "title": job.report.title or job.name,
                      "job": job.name, "tasks": len(summary.records), "failed": summary.n_failed, "n_pub": len(pub),
+                     "counts": count_published(pub),
                      "agree": sum(r["verdict"] == "agrees" for r in pub),
                      "differ": sum(r["verdict"] in ("differs", "no value", "error", "missing") for r in pub),
                      "description": job.description})
-    html_text = _ENV.from_string(_INDEX).render(title=title, css=Markup(_CSS), version=__version__, rows=rows,
+    total = {k: {c: sum(r["counts"][k][c] for r in rows) for c in ("n", "agree", "differ", "info")}
+             for k in ("reproduction", "recovery")}
+    html_text = _ENV.from_string(_INDEX).render(title=title, css=Markup(_CSS), version=__version__, rows=rows, total=total,
                                                 generated=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
     p.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(p, ".html.tmp") as tmp:

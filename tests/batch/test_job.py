@@ -56,3 +56,19 @@ def test_report_selector_checked(tmp_path):
     p = make_job(tmp_path, 1, text=text)
     with pytest.raises(ConfigError, match=r"report\.published\[0\]\.value: not a value selector"):
         load_job(p)
+
+
+def test_published_rows_say_what_they_test(tmp_path):
+    base = JOB + '\n[report]\ntitle = "x"\n[[report.published]]\nquantity = "f"\npublished = 1.0\n'
+    p = make_job(tmp_path, 1, text=base)
+    with pytest.raises(ConfigError, match=r"report\.published\[0\]: missing key 'kind' \('recovery' or 'reproduction'\)"):
+        load_job(p)
+    p = make_job(tmp_path, 1, text=base + 'kind = "agreement"\nwhy = "x"\n')
+    with pytest.raises(ConfigError, match=r"report\.published\[0\]\.kind: must be 'recovery' \(the simulator was built from "
+                                          r"this number\) or 'reproduction' .*got 'agreement'"):
+        load_job(p)
+    p = make_job(tmp_path, 1, text=base + 'kind = "reproduction"\nwhy = "  "\n')
+    with pytest.raises(ConfigError, match=r"report\.published\[0\]\.why: must say in one line why the row is a reproduction"):
+        load_job(p)
+    job = load_job(make_job(tmp_path, 1, text=base + 'kind = "reproduction"\nwhy = "the seed\'s own data"\n'))
+    assert job.report.published[0].kind == "reproduction" and job.report.published[0].why == "the seed's own data"

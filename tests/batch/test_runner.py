@@ -120,7 +120,7 @@ def test_include_job_builds_reports_and_index(tmp_path):
     from .helpers import JOB
 
     make_job(tmp_path, 1)
-    rep = '\n[report]\ntitle = "T"\n[[report.published]]\nquantity = "f"\npublished = 5.0\nunits = "Hz"\nstep = "fit"\nvalue = "pole.freq_hz"\ntol_pct = 5.0\n'
+    rep = '\n[report]\ntitle = "T"\n[[report.published]]\nquantity = "f"\npublished = 5.0\nunits = "Hz"\nstep = "fit"\nvalue = "pole.freq_hz"\ntol_pct = 5.0\nkind = "recovery"\nwhy = "the generator was built with it"\n'
     for k in ("a", "b"):
         (tmp_path / f"{k}.toml").write_text(JOB.replace('name = "t"', f'name = "{k}"').replace('output = "out"', f'output = "build/{k}"') + rep)
     (tmp_path / "all.toml").write_text('include = ["a.toml", "b.toml"]\n')
@@ -129,3 +129,6 @@ def test_include_job_builds_reports_and_index(tmp_path):
     html = s.index.read_text()
     assert s.index == tmp_path / "build" / "index.html" and 'href="a/report.html"' in html
     assert "agrees" in (tmp_path / "build" / "a" / "report.html").read_text()
+    # one recovery row per report, both agreeing; no reproduction: counted apart, never added
+    assert '<th class="s" colspan="4">all reports</th><th class="ok">0</th><th class="bad">0</th><th>0</th>' \
+           '<th class="ok">2</th><th class="bad">0</th><th>0</th>' in html
