@@ -156,16 +156,23 @@ class Kinematics:
     """Positions, velocities, accelerations and torques of one experiment, by signal name.
 
     Built by :func:`flexid.identify.regression.stages.build_regressor`; equation
-    functions only read it. ``x(name)`` position (after the prefilter when it acts on
-    the signals), ``v``/``a`` its first/second derivative, ``u(name)`` a torque (or any
-    signal used as is), ``sgn(name)`` the sign of the velocity with the dead zone,
-    ``c(name)`` a model constant.
+    functions only read it. Every array has shape ``(n,)``, on the record's sample grid,
+    in the recording's units:
+
+    * ``x(name)``: a position (after the prefilter when it acts on the signals);
+    * ``v(name)``, ``a(name)``: its first and second derivative;
+    * ``u(name)``: an input used as is (torque, force; any signal with ``role = "input"``,
+      zero-order-hold aligned, not differentiated);
+    * ``sgn(name)``: ``sgn(v)`` with 0 inside the velocity dead zone ``deadzone(name)``;
+    * ``cos(name)``, ``sin(name)``: of a position, computed once;
+    * ``c(name)``: a model constant (float); ``n``: the number of samples;
+      ``experiment``: the experiment's name.
     """
 
     def __init__(self, x: Mapping[str, np.ndarray], v: Mapping[str, np.ndarray], a: Mapping[str, np.ndarray],
-                 deadzone: float, constants: Mapping[str, float], experiment: str) -> None:
+                 deadzone: float | Mapping[str, float], constants: Mapping[str, float], experiment: str) -> None:
         self._x, self._v, self._a = x, v, a
-        self._dz = float(deadzone)
+        self._dz = dict(deadzone) if isinstance(deadzone, Mapping) else float(deadzone)
         self._c = dict(constants)
         self.experiment = experiment
         #: signals whose velocity sign was used (their dead-zone samples may be dropped)
@@ -191,12 +198,17 @@ class Kinematics:
     def a(self, name: str) -> np.ndarray:
         return self._get(self._a, name, "acceleration")
 
+    def deadzone(self, name: str) -> float:
+        """The velocity dead zone of signal ``name`` [its velocity units]."""
+        return float(self._dz.get(name, 0.0)) if isinstance(self._dz, dict) else self._dz
+
     def sgn(self, name: str) -> np.ndarray:
         """sgn(velocity) with 0 inside the dead zone ``|v| <= deadzone`` (thesis eq. 8.5: sgn(0) = 0)."""
         v = self.v(name)
         if name not in self.sign_used:
             self.sign_used.append(name)
-        return np.where(v > self._dz, 1.0, np.where(v < -self._dz, -1.0, 0.0))
+        dz = self.deadzone(name)
+        return np.where(v > dz, 1.0, np.where(v < -dz, -1.0, 0.0))
 
     def cos(self, name: str) -> np.ndarray:
         """cos of a position, computed once per experiment."""
@@ -256,10 +268,62 @@ def _module_origin(mod: str) -> str | None:
     return None if spec is None else (spec.origin or (list(spec.submodule_search_locations or [None])[0]))
 
 
-def get_model(name: str, *, allow_code: bool = False, source: str | None = None) -> RegressorModel:
-    """A registered model by name, or ``"package.module:ATTR"`` / ``"package.module"`` (attr ``MODEL``).
+def _split_model_ref(name: str) -> tuple[str, str]:
+    """``"a/b.py:NAME"`` -> (``"a/b.py"``, ``"NAME"``); the attribute defaults to ``""``."""
+    head, sep, tail = name.rpartition(":")
+    if sep and tail.isidentifier() and head:
+        return head, tail
+    return name, ""
 
-    The second form imports a user's own model module, which runs its code. Job files
+
+def _is_model_file(ref: str) -> bool:
+    return ref.endswith(".py") or "/" in ref or "\\" in ref
+
+
+def _load_model_file(name: str, path_text: str, attr: str, *, allow_code: bool, source: str | None
+                     ) -> RegressorModel:
+    import hashlib
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    where = f"{source}: " if source else ""
+    p = Path(path_text).expanduser()
+    if not p.is_absolute():
+        p = (Path(source).resolve().parent if source else Path.cwd()) / p
+    p = p.resolve()
+    rel = " (a relative path is relative to the job file)" if source and not Path(path_text).is_absolute() else ""
+    if not p.is_file():
+        raise NotFoundError(f"regress: {where}model = {name!r}: no file {p}{rel}")
+    if not allow_code:
+        raise ConfigError(f"regress: {where}model = {name!r} would run the code of {p}; models outside flexid "
+                          f"run only with --allow-model-code (allow_model_code=True)")
+    key = "flexid_user_model_" + hashlib.sha1(str(p).encode()).hexdigest()[:12]
+    module = sys.modules.get(key)
+    if module is None or getattr(module, "__file__", None) != str(p):
+        spec = importlib.util.spec_from_file_location(key, p)
+        if spec is None or spec.loader is None:
+            raise ConfigError(f"regress: {where}model = {name!r}: {p} is not a Python module")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[key] = module
+        try:
+            spec.loader.exec_module(module)
+        except Exception as e:  # the user's code: any error, as one line naming the file
+            del sys.modules[key]
+            raise ConfigError(f"regress: {where}model file {p} failed to import: {type(e).__name__}: {e}") from None
+    obj = getattr(module, attr or "MODEL", None)
+    if not isinstance(obj, RegressorModel):
+        have = [k for k, v in vars(module).items() if isinstance(v, RegressorModel)]
+        raise NotFoundError(f"regress: {where}model file {p} has no RegressorModel '{attr or 'MODEL'}' "
+                            f"(has: {', '.join(have) or 'none'})")
+    return obj
+
+
+def get_model(name: str, *, allow_code: bool = False, source: str | None = None) -> RegressorModel:
+    """A registered model by name, a model file ``"path/to/model.py:ATTR"``, or ``"package.module:ATTR"``.
+
+    ``ATTR`` defaults to ``MODEL``. A file path is relative to the job file (``source``),
+    else to the working directory. The file and module forms run a user's code. Job files
     travel with data, so that is refused unless ``allow_code`` is True (``flexid regress
     --allow-model-code``); flexid's own modules (``flexid.*``) need no permission.
 
@@ -267,18 +331,23 @@ def get_model(name: str, *, allow_code: bool = False, source: str | None = None)
     ----------
     name : str
     allow_code : bool
-        Allow importing a module outside flexid.
+        Allow importing a module or file outside flexid.
     source : str, optional
-        The job file that names the model (for the refusal message).
+        The job file that names the model (relative file paths, messages).
 
     Raises
     ------
     ConfigError
-        A module outside flexid without ``allow_code``; the message names the file whose
-        code would run.
+        Code outside flexid without ``allow_code`` (the message names the file whose code
+        would run); a model file that fails to import.
+    NotFoundError
+        Unknown name, missing file or module, or no :class:`RegressorModel` of that name.
     """
     if name in _MODELS:
         return _MODELS[name]
+    ref, attr = _split_model_ref(name)
+    if _is_model_file(ref):
+        return _load_model_file(name, ref, attr, allow_code=allow_code, source=source)
     if "." in name or ":" in name:
         mod, _, attr = name.partition(":")
         top = mod.split(".")[0]
@@ -298,7 +367,7 @@ def get_model(name: str, *, allow_code: bool = False, source: str | None = None)
             raise NotFoundError(f"regress: module '{mod}' has no RegressorModel '{attr or 'MODEL'}'")
         return obj
     raise NotFoundError(f"regress: unknown model '{name}' (has: {', '.join(sorted(_MODELS))}; "
-                        f"or 'package.module:MODEL' for a model of your own)")
+                        f"or 'path/to/model.py:MODEL' / 'package.module:MODEL' for a model of your own)")
 
 
 def check_columns(model: RegressorModel, eq: Equation, cols: Mapping[str, np.ndarray], n: int) -> None:

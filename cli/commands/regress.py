@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -22,13 +22,23 @@ def register(app: typer.Typer) -> None:
                                                  "(default: the job's [job] data, or the plant's embedded dataset)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         allow_model_code: bool = typer.Option(False, "--allow-model-code",
-                                              help="Let the job's model = \"package.module:ATTR\" import a module "
-                                                   "outside flexid (runs its code)."),
+                                              help="Let the job's model = \"path/to/model.py:MODEL\" (relative to "
+                                                   "the job file) or \"package.module:MODEL\" load a model of your "
+                                                   "own (runs its code)."),
+        validate_on: Optional[List[str]] = typer.Option(None, "--validate-on",
+                                                        help="Held-out experiment(s) to score the final parameters on: "
+                                                             "torque reconstructed from the measured motion against "
+                                                             "the measured one, relative error in % (repeatable)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out",
                                            help="Result file (.h5) when running a job; the job file (.toml) "
                                                 "with --template (default: print it)."),
     ) -> None:
-        """Run a staged regression job, or write a template job bound to a recording."""
+        """Run a staged regression job, or write a template job bound to a recording.
+
+        A job names its model in [job]: a built-in one (model = "motor-stand"), or your own
+        file, model = "my_axis.py:MODEL" (path relative to the job file; needs
+        --allow-model-code). docs/methods.md has a worked example of a user's model.
+        """
         with common.run():
             from flexid.data import read
 
@@ -66,5 +76,5 @@ def register(app: typer.Typer) -> None:
 
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FlexidWarning)
-                res = run_job(j, rec, allow_model_code=allow_model_code)
+                res = run_job(j, rec, allow_model_code=allow_model_code, validate_on=validate_on or None)
             common.emit(res, json_out=json_out, output=out)

@@ -277,18 +277,19 @@ _register_builtin()
 # Thin wrappers where the library function's call shape differs from the step's; each
 # calls exactly the function the CLI command calls.
 def regress_step(recording: Any, *, template: str | None = None, job: str | None = None,
-                 allow_model_code: bool = False) -> Any:
+                 allow_model_code: bool = False, validate_on: Any = None) -> Any:
     """Staged regression (``flexid regress``): a built-in ``template`` bound to the input, or a ``job`` file.
 
     ``allow_model_code``: the job may name a model module outside flexid (its code runs);
-    ``flexid batch --allow-model-code`` sets it for every regress step."""
+    ``flexid batch --allow-model-code`` sets it for every regress step. ``validate_on``:
+    held-out experiment name(s), as ``flexid regress --validate-on``."""
     from flexid.identify.regression import load_job, run_job
     from flexid.identify.regression.templates import template as make_template
 
     if (template is None) == (job is None):
         raise ConfigError("regress: give exactly one of the options 'template' (two-link, kuka, scara) or 'job'")
     j = make_template(template, recording) if template is not None else load_job(job)
-    return run_job(j, recording, allow_model_code=allow_model_code)
+    return run_job(j, recording, allow_model_code=allow_model_code, validate_on=validate_on)
 
 
 def scara_compare_step(*, params: Any = None, workers: int = 1) -> Any:

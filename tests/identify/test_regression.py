@@ -175,8 +175,9 @@ def test_staged_beats_one_step_on_the_same_data(two_link_result):
                     rec, model="two-link-flexible-joint")
     err_one = max(abs(one.value(n) / v - 1) for n, v in TWO_LINK.items())
     err_staged = max(abs(two_link_result[n] / v - 1) for n, v in TWO_LINK.items())
-    # one step: Cm1 about 5 % off (its column is small next to the spring and inertia terms); staged: < 1 %
-    assert err_staged < 0.02 < err_one and err_one > 3 * err_staged
+    # staged: < 1 %. One step: Cm1 was 4.9 % off with the fixed 0.01 rad/s dead zone, 0.6 %
+    # (worst: Cm2 1.4 %) with the dead zone that scales with the data (issue 15 item 3)
+    assert err_staged < 0.01 and err_one > err_staged
 
 
 def test_kuka_rigid_parameters_within_2pct():
@@ -335,10 +336,15 @@ def test_scara_template_friction_first_then_inertia():
         assert res[n] == pytest.approx(v, rel=tol), n
 
 
-@pytest.mark.parametrize("pr", [Processing(derivative="central"), Processing(derivative="gear5"),
-                                Processing(derivative="filtered", derivative_cutoff_hz=40.0),
-                                Processing(derivative="central", decimate=2),
-                                Processing(derivative="central", filter_on="signals")],
+# deadzone pinned to 0.01 rad/s (the default before it scaled with the data): on this
+# noise-free record the stiction rule keeps ~7 % of the rows and the friction estimates
+# swing by +-3 % between dead zones 0.009 and 0.012 rad/s; this test is about the
+# derivative options, not the dead zone.
+@pytest.mark.parametrize("pr", [Processing(derivative="central", deadzone=0.01),
+                                Processing(derivative="gear5", deadzone=0.01),
+                                Processing(derivative="filtered", derivative_cutoff_hz=40.0, deadzone=0.01),
+                                Processing(derivative="central", decimate=2, deadzone=0.01),
+                                Processing(derivative="central", filter_on="signals", deadzone=0.01)],
                          ids=["central", "gear5", "filtered", "decimate2", "filter-signals"])
 def test_processing_options_on_a_noise_free_stand(pr):
     """Every derivative estimator / option recovers the stand at 400 Hz; prefiltering the signals

@@ -18,9 +18,11 @@ from flexid.identify.regression.estimators import ESTIMATORS, Solution, solve
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
 from flexid.identify.regression.stages import (Job, Processing, RegressionResult, Regressor, Selection, StageConfig,
                                                StageResult, build_regressor, identifiability, load_job, parse_job,
-                                               regress, run_job, run_stage)
+                                               regress, run_job, run_stage, validate_parameters,
+                                               velocity_deadzone)
 
 __all__ = ["Equation", "Kinematics", "Param", "RegressorModel", "get_model", "model_names", "register_model",
            "ESTIMATORS", "Solution", "solve", "IdentifiabilityReport", "analyse",
            "Job", "Processing", "RegressionResult", "Regressor", "Selection", "StageConfig", "StageResult",
-           "build_regressor", "identifiability", "load_job", "parse_job", "regress", "run_job", "run_stage"]
+           "build_regressor", "identifiability", "load_job", "parse_job", "regress", "run_job", "run_stage",
+           "validate_parameters", "velocity_deadzone"]

@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping, Sequence
@@ -33,7 +34,7 @@ from typing import Any, Literal, Mapping, Sequence
 import numpy as np
 
 from flexid.data import Experiment, Recording
-from flexid.errors import ConfigError, IdentificationError, NotFoundError
+from flexid.errors import ConfigError, FlexidWarning, IdentificationError, NotFoundError
 from flexid.regressors import Kinematics, RegressorModel, check_columns, get_model
 from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
@@ -41,7 +42,8 @@ from flexid.results import InputRef, Result, Table, input_ref
 from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "Job", "Regressor", "StageResult", "RegressionResult",
-           "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability"]
+           "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
+           "validate_parameters", "velocity_deadzone"]
 
 _DERIV = ("gear5", "central", "filtered")
 _NON_DIFF = ("torque", "current", "force")
@@ -114,8 +116,12 @@ class Processing:
     trim : int or None
         Samples dropped at each end (default: the prefilter's settling length plus
         the differentiator's start-up).
-    deadzone : float
-        ``sgn(v) = 0`` for ``|v| <= deadzone`` [rad/s].
+    deadzone : float or None
+        ``sgn(v) = 0`` for ``|v| <= deadzone`` [units of the velocity: rad/s, m/s].
+        None (default, ``"auto"`` in a job file): from the data, per experiment and
+        signal, 3 times the velocity's noise level, between 0.1 % and 2 % of the 99th
+        percentile of ``|v|`` (:func:`velocity_deadzone`); the value used is reported in
+        the stage's diagnostics (``deadzone``).
     stiction : {"drop", "keep"}
         ``"drop"`` (default): samples where a velocity whose sign enters an equation
         is inside the dead zone (the axis sticks, and the friction torque is anything
@@ -125,7 +131,8 @@ class Processing:
         Samples dropped either side of a stuck interval (default: ``fs / cutoff_hz``
         of the prefilter, else 3).
     zoh_inputs : bool
-        The torques are zero-order-hold commands (``u[k]`` acts on ``[t_k, t_k+1)``,
+        The input signals (``role = "input"`` in the recording; without a role, a
+        quantity torque/current/force or a name ``torque*``) are zero-order-hold commands (``u[k]`` acts on ``[t_k, t_k+1)``,
         as the simulator and a digital controller apply them): the torque that goes
         with the accelerations at ``t_k`` is ``(u[k-1] + u[k]) / 2`` (a half-sample
         alignment). Without it the estimates are biased by several % at 100 Hz.
@@ -138,12 +145,14 @@ class Processing:
     derivative_cutoff_hz: float | None = None
     decimate: int = 1
     trim: int | None = None
-    deadzone: float = 0.01
+    deadzone: float | None = None
     stiction: Literal["drop", "keep"] = "drop"
     stiction_margin: int | None = None
     zoh_inputs: bool = True
 
     def __post_init__(self) -> None:
+        if isinstance(self.deadzone, str) and self.deadzone.lower() == "auto":
+            object.__setattr__(self, "deadzone", None)
         if self.filter_on not in ("signals", "columns"):
             raise ConfigError(f"regress: filter_on must be 'signals' or 'columns', got {self.filter_on!r}")
         if self.derivative not in _DERIV:
@@ -154,8 +163,9 @@ class Processing:
             raise ConfigError(f"regress: decimate must be an integer >= 1, got {self.decimate!r}")
         if self.trim is not None and not (isinstance(self.trim, int) and self.trim >= 0):
             raise ConfigError(f"regress: trim must be an integer >= 0 samples, got {self.trim!r}")
-        if not self.deadzone >= 0:
-            raise ConfigError(f"regress: deadzone must be >= 0 rad/s, got {self.deadzone!r}")
+        if self.deadzone is not None and not (isinstance(self.deadzone, (int, float)) and self.deadzone >= 0):
+            raise ConfigError(f"regress: deadzone must be a velocity >= 0 (rad/s, m/s) or \"auto\", "
+                              f"got {self.deadzone!r}")
         if self.stiction not in ("drop", "keep"):
             raise ConfigError(f"regress: stiction must be 'drop' or 'keep', got {self.stiction!r}")
         if (self.prefilter_order is None) != (self.prefilter_cutoff_hz is None):
@@ -163,7 +173,8 @@ class Processing:
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {"filter_on": self.filter_on, "derivative": self.derivative,
-                             "decimate": self.decimate, "deadzone": self.deadzone, "stiction": self.stiction}
+                             "decimate": self.decimate, "deadzone": "auto" if self.deadzone is None else self.deadzone,
+                             "stiction": self.stiction}
         if self.stiction_margin is not None:
             d["stiction_margin"] = self.stiction_margin
         d["zoh_inputs"] = self.zoh_inputs
@@ -184,7 +195,8 @@ class StageConfig:
     ----------
     name : str
     equations : tuple of str
-        Equation names of the model (``"8.2"``, ``"8.3"``).
+        Equation names of the model (``"8.2"``, ``"8.3"``); empty (default in a job file):
+        every equation of the model that has one of the ``unknowns``.
     unknowns : tuple of str
         Parameters estimated here.
     known : tuple of str
@@ -238,8 +250,6 @@ class StageConfig:
                               f"got {self.estimator!r}")
         if not self.unknowns:
             raise ConfigError(f"regress: stage '{self.name}': lists no unknowns")
-        if not self.equations:
-            raise ConfigError(f"regress: stage '{self.name}': lists no equations")
         if self.covariance not in ("batch", "iid"):
             raise ConfigError(f"regress: stage '{self.name}': covariance must be 'batch' or 'iid', "
                               f"got {self.covariance!r}")
@@ -252,6 +262,12 @@ class StageConfig:
         for p in self.fixed:
             if p in seen:
                 raise ConfigError(f"regress: stage '{self.name}': parameter '{p}' is both in {seen[p]} and fixed")
+
+    def equations_in(self, model: RegressorModel) -> tuple[str, ...]:
+        """The stage's equations: as listed, or every equation of ``model`` with one of the unknowns."""
+        if self.equations:
+            return self.equations
+        return tuple(e.name for e in model.equations if set(e.params) & set(self.unknowns))
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {"name": self.name, "equations": list(self.equations), "unknowns": list(self.unknowns)}
@@ -301,7 +317,12 @@ class Job:
         produced: list[str] = []
         for st in self.stages:
             where = f"regress: stage '{st.name}'"
-            for e in st.equations:
+            eqs = st.equations_in(m)
+            if not eqs:
+                raise ConfigError(f"{where}: no equation of model '{m.name}' has any of the unknowns "
+                                  f"{', '.join(st.unknowns)} (equations: "
+                                  + "; ".join(f"{q.name}: {', '.join(q.params)}" for q in m.equations) + ")")
+            for e in eqs:
                 if e not in [q.name for q in m.equations]:
                     raise ConfigError(f"{where}: model '{m.name}' has no equation '{e}' "
                                       f"(has: {', '.join(q.name for q in m.equations)})")
@@ -320,17 +341,17 @@ class Job:
                                       f"it (earlier stages estimate: {', '.join(produced) or 'nothing'}); "
                                       f"use fixed = {{{p} = VALUE}} for a given value")
             covered = set(st.unknowns) | set(st.known) | set(st.fixed) | set(st.neglect)
-            for e in st.equations:
+            for e in eqs:
                 eq = m.equation(e)
                 miss = [p for p in eq.params if p not in covered]
                 if miss:
                     raise ConfigError(f"{where}: equation '{e}' has parameter(s) {', '.join(miss)} that are neither "
                                       f"unknowns, known (earlier stage), fixed nor neglected")
-            used = set().union(*(m.equation(e).params for e in st.equations))
+            used = set().union(*(m.equation(e).params for e in eqs))
             idle = [p for p in st.unknowns if p not in used]
             if idle:
                 raise ConfigError(f"{where}: unknown(s) {', '.join(idle)} appear in none of the equations "
-                                  f"{', '.join(st.equations)}")
+                                  f"{', '.join(eqs)}")
             produced += [p for p in st.unknowns if p not in produced]
         return m
 
@@ -502,6 +523,10 @@ class Regressor:
     experiment_index : ndarray of int, shape (n,)
         Index into ``experiments`` of each row.
     experiments : tuple of str
+    rows : tuple of dict
+        One record per experiment and equation: ``samples`` recorded, rows removed by
+        each rule (``trim``, ``decimate``, ``stiction``), ``kept``, the ``deadzone`` used
+        per signal whose sign enters the equation and the ``stiction_margin`` [samples].
     """
 
     A: np.ndarray
@@ -511,10 +536,11 @@ class Regressor:
     equations: tuple[str, ...]
     experiment_index: np.ndarray
     experiments: tuple[str, ...]
+    rows: tuple[Mapping[str, Any], ...] = ()
 
     def take(self, mask: np.ndarray) -> "Regressor":
         return Regressor(self.A[mask], self.b[mask], self.names, self.groups[mask], self.equations,
-                         self.experiment_index[mask], self.experiments)
+                         self.experiment_index[mask], self.experiments, self.rows)
 
     @staticmethod
     def stack(parts: Sequence["Regressor"]) -> "Regressor":
@@ -529,7 +555,17 @@ class Regressor:
         A = np.concatenate([r.A.T for r in parts], axis=1).T  # Fortran order, like build_regressor's
         return Regressor(A, np.concatenate([r.b for r in parts]),
                          parts[0].names, np.concatenate([r.groups for r in parts]), parts[0].equations,
-                         np.concatenate(idx), tuple(exps))
+                         np.concatenate(idx), tuple(exps), tuple(x for r in parts for x in r.rows))
+
+
+def _is_input(sig: Any) -> bool:
+    """A signal the regressor uses as is (not differentiated; ZOH-aligned): ``role = "input"``.
+
+    Without a role (recordings of flexid's simulator), a quantity torque/current/force or a
+    name ``torque*``; ``role = "output"`` is a measured motion."""
+    if sig.role is not None:
+        return sig.role == "input"
+    return (sig.quantity or "") in _NON_DIFF or sig.name.startswith("torque")
 
 
 def _signal_values(exp: Experiment, model: RegressorModel, needed: Sequence[str], stage: str
@@ -544,7 +580,7 @@ def _signal_values(exp: Experiment, model: RegressorModel, needed: Sequence[str]
         if nm in exp.signals:
             sig = exp.signals[nm]
             raw[nm] = np.asarray(sig.values, float)
-            if (sig.quantity or "") in _NON_DIFF or nm.startswith("torque"):
+            if _is_input(sig):
                 nodiff.add(nm)
             return raw[nm]
         if nm in model.derived:
@@ -620,7 +656,12 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
             v[k], a[k] = D.velocity[i], D.acceleration[i]
     const = dict(model.constants)
     const.update(constants or {})
-    kin = Kinematics(x, v, a, pr.deadzone, const, experiment.name)
+    if pr.deadzone is None:
+        gain = _derivative_gain(pr, fs, filt) if v else 0.0
+        dzs = {k: velocity_deadzone(x[k], v[k], gain) for k in v}
+    else:
+        dzs = {k: float(pr.deadzone) for k in v}
+    kin = Kinematics(x, v, a, dzs, const, experiment.name)
     names = list(names)
     p = len(names)
     # per equation: {row index: column}, row p = right-hand side; zero columns are not stored
@@ -661,12 +702,18 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
             # torque there is anything up to the Coulomb level, not F sgn(v)
             stuck = np.zeros(n, bool)
             for nm in signs[i]:
-                stuck |= np.abs(v[nm]) <= pr.deadzone
+                stuck |= np.abs(v[nm]) <= dzs[nm]
             if stuck.any() and marg > 0:
                 stuck = np.convolve(stuck.astype(float), np.ones(2 * marg + 1), mode="same") > 0.5
             keep = base & ~stuck
         keeps.append(keep)
     counts = [int(k.sum()) for k in keeps]
+    n_trim = n - len(range(trim, max(n - trim, trim)))
+    n_base = int(base.sum())
+    info = tuple({"experiment": experiment.name, "equation": e.name, "samples": n, "trim": n_trim,
+                  "decimate": n - n_trim - n_base, "stiction": n_base - counts[i], "kept": counts[i],
+                  "deadzone": {nm: dzs[nm] for nm in signs[i]}, "stiction_margin": marg}
+                 for i, e in enumerate(eqs))
     R = np.zeros((p + 1, sum(counts)))  # C order: R[:p].T is the Fortran-ordered regressor
     off = 0
     for i, d in enumerate(rows):
@@ -677,7 +724,56 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     A = R[:p].T
     b = R[p]
     groups = np.repeat(np.arange(len(eqs)), counts)
-    return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,))
+    return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,), info)
+
+
+def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
+    """The default velocity dead zone of ``sgn(v)``: ``3 sigma_v``, within ``[0.1 %, 2 %]`` of ``v99``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N,)
+        The position the velocity is computed from [rad, m, ...].
+    v : ndarray, shape (N,)
+        Its velocity estimate [rad/s, m/s, ...].
+    gain : float
+        Noise gain of the differentiator (and prefilter) from ``x`` to ``v``: the RMS of
+        ``v`` for unit white noise on ``x`` [1/s].
+
+    Returns
+    -------
+    float
+        In the units of ``v``. ``sigma_v = gain sigma_x`` with the position noise level
+        ``sigma_x = 1.4826 MAD(diff^3 x) / sqrt 20`` (third differences remove a motion
+        that is smooth at the sample rate; they keep noise and quantisation). ``v99`` is
+        the 99th percentile of ``|v|``: the floor covers noise-free records, the cap
+        records whose motion is as rough as noise at the sample rate (random excitation),
+        which would otherwise lose most rows.
+    """
+    x = np.asarray(x, float)
+    v = np.asarray(v, float)
+    if x.size < 8:
+        return 0.0
+    d3 = np.diff(x, 3)
+    sig_x = 1.4826 * float(np.median(np.abs(d3 - np.median(d3)))) / math.sqrt(20.0)
+    v99 = float(np.percentile(np.abs(v), 99))
+    return float(np.clip(3.0 * gain * sig_x, DEADZONE_RANGE[0] * v99, DEADZONE_RANGE[1] * v99))
+
+
+#: the automatic dead zone lies within these fractions of the 99th percentile of |v|
+DEADZONE_RANGE = (0.03, 0.05)
+
+
+def _derivative_gain(pr: Processing, fs: float, filt: Any) -> float:
+    """RMS of the velocity for unit white noise on the position (impulse response norm) [1/s]."""
+    half = 64 + (filt.edge_samples() if filt is not None else 0)
+    imp = np.zeros(2 * half + 1)
+    imp[half] = 1.0
+    if filt is not None and pr.filter_on == "signals":
+        imp = filt.apply(imp, zero_phase=True, axis=-1)
+    opts = {"cutoff_hz": pr.derivative_cutoff_hz} if pr.derivative == "filtered" else {}
+    h = derivatives(imp[None], fs, method=pr.derivative, **opts).velocity[0]
+    return float(np.sqrt(np.sum(h[16:-16] ** 2)))
 
 
 # ====================================================================== results
@@ -699,6 +795,8 @@ class StageResult:
     n_samples : int
         Rows of the stacked regressor.
     condition_number : float
+        Of the regressor of the unknowns as it is, ``sigma_max / sigma_min`` (the usual
+        convention; depends on the units of the parameters).
     identifiability : IdentifiabilityReport
     residual_rms : mapping of str to float
         Per equation [N*m].
@@ -710,6 +808,15 @@ class StageResult:
     arrays : mapping of str to ndarray
         Measured (``<eq>:measured``) and reconstructed (``<eq>:reconstructed``)
         right-hand side of the first experiment.
+    inputs : tuple of InputRef
+    condition_number_scaled : float
+        Of the column-scaled regressor (unit-free; the rank decision uses it).
+    rows : tuple of dict
+        :attr:`Regressor.rows`: per experiment and equation, the rows each rule removed
+        and the dead zones used.
+    rows_removed : dict
+        Totals of ``rows`` with ``trim_pct`` (of the samples) and ``stiction_pct`` (of
+        the rows left after trimming and decimation).
     """
 
     config: StageConfig
@@ -729,6 +836,9 @@ class StageResult:
     warnings: tuple[str, ...] = ()
     arrays: Mapping[str, np.ndarray] = field(default_factory=dict)
     inputs: tuple[InputRef, ...] = ()
+    condition_number_scaled: float = float("nan")
+    rows: tuple[Mapping[str, Any], ...] = ()
+    rows_removed: Mapping[str, Any] = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -756,12 +866,33 @@ class StageResult:
         return Result(method="regress.stage", names=self.names, values=self.values, units=self.units,
                       covariance=self.covariance, settings=self.config.to_dict(), inputs=self.inputs,
                       fit={f"fit_pct:{k}": v for k, v in self.fit_pct.items()},
-                      diagnostics={"condition_number": self.condition_number, "rank": self.identifiability.rank,
+                      diagnostics={"condition_number": self.condition_number,
+                                   "condition_number_scaled": self.condition_number_scaled,
+                                   "rank": self.identifiability.rank,
+                                   "rows_removed": dict(self.rows_removed),
+                                   "rows_removed_stiction_pct": self.rows_removed.get("stiction_pct"),
+                                   "deadzone": _deadzones(self.rows),
                                    "n_samples": self.n_samples, "experiments": list(self.experiments),
                                    "residual_rms": dict(self.residual_rms), "rel_std_pct": rel,
                                    "identifiability": self.identifiability.to_dict(),
                                    "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()}},
                       warnings=self.warnings, tables=tables, arrays=dict(self.arrays), name=self.config.name)
+
+
+def _stage_line(r: StageResult) -> str:
+    """One summary line per stage: condition numbers (both, labelled) and the rows each rule removed."""
+    x = r.rows_removed
+    return (f"condition number {r.condition_number:.3g} (unscaled), {r.condition_number_scaled:.3g} "
+            f"(column-scaled); rows kept {x.get('kept')} of {x.get('samples')} (trim -{x.get('trim')}, "
+            f"decimate -{x.get('decimate')}, stiction -{x.get('stiction')} = {x.get('stiction_pct', 0.0):.1f} %; "
+            f"{_dz_text(r.rows)})")
+
+
+def _deadzones(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for r in rows:
+        out.setdefault(r["experiment"], {}).update(r["deadzone"])
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -882,6 +1013,8 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
         Covariance of ``cfg.known`` in that order (default diag(stderr^2)).
     """
     m = get_model(model) if isinstance(model, str) else model
+    if not cfg.equations:
+        cfg = dataclasses.replace(cfg, equations=cfg.equations_in(m))
     known = dict(known or {})
     miss = [k for k in cfg.known if k not in known]
     if miss:
@@ -901,11 +1034,12 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     parts = [build_regressor(e, m, cfg.equations, names, processing=cfg.processing, constants=cfg.constants,
                              stage=cfg.name) for e in exps]
     reg = Regressor.stack(parts)
+    removed = _rows_removed(reg.rows)
     if len(reg.b) <= len(cfg.unknowns):
         raise IdentificationError(f"regress: stage '{cfg.name}': {len(reg.b)} usable samples for {len(cfg.unknowns)} "
                                   f"unknowns after trimming and dropping the samples where an axis sticks "
-                                  f"(|v| <= deadzone = {cfg.processing.deadzone} rad/s); lower deadzone or "
-                                  f"stiction_margin, or use stiction = \"keep\"")
+                                  f"({_dz_text(reg.rows)}; {removed['stiction']} rows dropped as stuck); lower "
+                                  f"deadzone or stiction_margin, or use stiction = \"keep\"")
     nominal = {k: p.value for k, p in recording.nominal.items()}
     p = len(cfg.unknowns)
     big = cfg.estimator == "ols" and len(reg.b) > _GRAM_ROWS
@@ -927,7 +1061,9 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
         arrays[f"{eqn}:measured"] = b[first]
         arrays[f"{eqn}:reconstructed"] = fitted[first]
     repeats = []
-    warns = []
+    warns = _removal_warnings(f"stage '{cfg.name}'", removed)
+    for w in warns:
+        warnings.warn(w, FlexidWarning, stacklevel=2)
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
@@ -943,11 +1079,56 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     units = tuple(m.param(n).units for n in cfg.unknowns)
     inputs = tuple(input_ref(recording, e.name) for e in exps)
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
-                       len(reg.b), sol.condition_number, ident, rms, fit, tuple(repeats), tuple(warns), arrays,
-                       inputs)
+                       len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
+                       arrays, inputs, sol.condition_number, reg.rows, removed)
 
 
-def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: bool = False) -> RegressionResult:
+#: a rule that removes more than this share of a stage's rows [%] warns
+REMOVAL_WARN_PCT = 5.0
+
+
+def _rows_removed(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Totals over experiments and equations: samples, rows removed per rule, kept, percentages."""
+    tot = {k: int(sum(r[k] for r in rows)) for k in ("samples", "trim", "decimate", "stiction", "kept")}
+    n = max(tot["samples"], 1)
+    after = max(tot["samples"] - tot["trim"] - tot["decimate"], 1)
+    tot["trim_pct"] = 100.0 * tot["trim"] / n
+    tot["stiction_pct"] = 100.0 * tot["stiction"] / after
+    return tot
+
+
+def _dz_text(rows: Sequence[Mapping[str, Any]]) -> str:
+    dz: dict[str, list[float]] = {}
+    for r in rows:
+        for k, v in r["deadzone"].items():
+            dz.setdefault(k, []).append(v)
+    if not dz:
+        return "no sign of a velocity in the equations"
+    return ", ".join(f"|v({k})| <= {min(v):.3g}" + (f"..{max(v):.3g}" if max(v) > min(v) else "")
+                     for k, v in dz.items())
+
+
+def _removal_warnings(where: str, removed: Mapping[str, Any]) -> list[str]:
+    out = []
+    if removed["stiction_pct"] > REMOVAL_WARN_PCT:
+        out.append(f"{where}: the stiction rule dropped {removed['stiction']} of "
+                   f"{removed['samples'] - removed['trim'] - removed['decimate']} rows "
+                   f"({removed['stiction_pct']:.1f} %) where a velocity is inside its dead zone (plus the margin); "
+                   f"see diagnostics 'deadzone', or set deadzone / stiction_margin / stiction = \"keep\"")
+    if removed["trim_pct"] > REMOVAL_WARN_PCT:
+        out.append(f"{where}: trimming the filter edges removed {removed['trim']} of {removed['samples']} "
+                   f"samples ({removed['trim_pct']:.1f} %); the records are short for the prefilter (set trim)")
+    return out
+
+
+def _unscaled_condition(A: np.ndarray) -> float:
+    """Condition number of the regressor as it is (no column scaling): the usual convention."""
+    ev = np.linalg.eigvalsh(A.T @ A)
+    return float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
+
+
+def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: bool = False,
+            validate_on: Sequence[str] | str | None = None) -> RegressionResult:
     """Run every stage in order; later stages read earlier estimates (with covariance).
 
     Parameters
@@ -958,6 +1139,10 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
     allow_model_code : bool
         Let the job's ``model = "package.module:ATTR"`` import a module outside flexid
         (which runs its code). Off by default: job files travel with data.
+    validate_on : str or sequence of str, optional
+        Experiments of the recording to score the final parameters on (held-out
+        validation, :func:`validate_parameters`): the torque (force) of every equation
+        reconstructed from the measured motion, against the measured one.
 
     Returns
     -------
@@ -966,11 +1151,16 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
         stage's estimate of the same name supersedes an earlier one); ``stages`` one
         Result per stage; ``tables["nominal"]`` compares with ``/nominal``;
         ``tables["repeats"]`` has the statistics over experiments (poses, noise
-        records) of every stage that repeats.
+        records) of every stage that repeats. With ``validate_on``: ``fit`` has
+        ``validation_error_pct`` (overall), ``validation_error_pct:<exp>`` and
+        ``validation_error_pct:<exp>:<equation>``; ``tables["validation"]`` and the arrays
+        ``held-out <exp> <equation>:measured`` / ``:reconstructed`` (plotted by the report).
     """
     from flexid.data import read
 
     model = job.check(allow_model_code=allow_model_code)
+    job = dataclasses.replace(job, stages=tuple(dataclasses.replace(st, equations=st.equations_in(model))
+                                                for st in job.stages))
     if recording is None:
         if not job.data:
             raise ConfigError(f"regress: job '{job.name}' names no data file; pass a recording or set [job] data")
@@ -1016,38 +1206,155 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
         tables["repeats"] = Table(("stage", "parameter", "units", "n", "mean", "std", "deviation_pct", "min", "max"),
                                   rep_rows)
     tables["stages"] = Table(("stage", "equations", "unknowns", "known", "experiments", "n_samples",
-                              "condition_number") + ("fit_pct",),
+                              "condition_number", "condition_number_scaled", "fit_pct"),
                              [(r.config.name, ",".join(r.config.equations), ",".join(r.names),
                                ",".join(r.known), ",".join(r.experiments), r.n_samples, r.condition_number,
+                               r.condition_number_scaled,
                                ", ".join(f"{k}: {v:.2f}" for k, v in r.fit_pct.items())) for r in results])
+    tables["rows"] = Table(("stage", "experiment", "equation", "samples", "removed_trim", "removed_decimate",
+                            "removed_stiction", "kept", "deadzone"),
+                           [(r.config.name, x["experiment"], x["equation"], x["samples"], x["trim"], x["decimate"],
+                             x["stiction"], x["kept"], ", ".join(f"{k}: {v:.3g}" for k, v in x["deadzone"].items()))
+                            for r in results for x in r.rows])
     warns = [w for r in results for w in r.warnings]
     inputs: list[InputRef] = []
     for r in results:
         for i in r.inputs:
             if i not in inputs:
                 inputs.append(i)
+    fit = {f"fit_pct:{r.config.name}:{k}": v for r in results for k, v in r.fit_pct.items()}
+    settings: dict[str, Any] = {"job": job.name, "model": model.name, "source": job.source,
+                                "stages": [s.to_dict() for s in job.stages]}
+    arrays: dict[str, np.ndarray] = {}
+    if validate_on:
+        val = validate_parameters(job, recording, {n: v for n, (v, _) in est.items()}, validate_on, model=model)
+        fit.update(val.fit)
+        tables["validation"] = val.tables["validation"]
+        arrays.update(val.arrays)
+        warns += list(val.warnings)
+        settings["validate_on"] = list(val.settings["validate_on"])
+        for i in val.inputs:
+            if i not in inputs:
+                inputs.append(i)
     return RegressionResult(
         method="regress", names=tuple(names), values=values, units=units, stderr=stderr,
-        settings={"job": job.name, "model": model.name, "source": job.source, "stages": [s.to_dict() for s in job.stages]},
-        inputs=tuple(inputs), fit={f"fit_pct:{r.config.name}:{k}": v for r in results for k, v in r.fit_pct.items()},
+        settings=settings, inputs=tuple(inputs), fit=fit, arrays=arrays,
         diagnostics={"condition_number": {r.config.name: r.condition_number for r in results},
-                     "n_stages": len(results)},
+                     "condition_number_scaled": {r.config.name: r.condition_number_scaled for r in results},
+                     "rows_removed": {r.config.name: dict(r.rows_removed) for r in results},
+                     "deadzone": {r.config.name: _deadzones(r.rows) for r in results},
+                     "n_stages": len(results),
+                     **{f"stage {r.config.name}": _stage_line(r) for r in results}},
         warnings=tuple(warns), tables=tables, stages=tuple(r.to_result() for r in results), name=job.name,
         stage_results=tuple(results))
 
 
+def validate_parameters(job: Job, recording: Recording, params: Mapping[str, float],
+                        experiments: Sequence[str] | str, *, model: RegressorModel | None = None,
+                        allow_model_code: bool = False) -> Result:
+    """Held-out validation of regression parameters on experiments they were not fitted on.
+
+    For every equation the job's stages use, the right-hand side (the measured torque or
+    force, minus known terms of the model) is compared with the regressor of the measured
+    motion times the parameters, ``tau_hat = Psi theta``, with the processing of the last
+    stage that uses the equation (prefilter, derivatives, dead zone, stiction rule: the
+    rows the model does not describe are left out, and counted).
+
+    Parameters
+    ----------
+    job : Job
+    recording : Recording
+    params : mapping of str to float
+        Parameter values (e.g. ``dict(zip(result.names, result.values))``); a stage's
+        ``fixed`` values fill the parameters not given, neglected ones count as 0.
+    experiments : str or sequence of str
+        Experiment names.
+    model : RegressorModel, optional
+        Default: the job's model.
+    allow_model_code : bool
+        As in :func:`run_job`.
+
+    Returns
+    -------
+    Result
+        ``method = "regress.validation"``; ``fit`` holds the relative error
+        ``100 ||tau - tau_hat|| / ||tau||`` [%] per experiment and equation
+        (``validation_error_pct:<exp>:<eq>``), per experiment
+        (``validation_error_pct:<exp>``, all its equations pooled) and overall
+        (``validation_error_pct``); ``tables["validation"]`` the same with the rows used
+        and removed, RMS of the measured torque and of the error; ``arrays`` the measured
+        and reconstructed torque per experiment and equation.
+    """
+    m = model or job.check(allow_model_code=allow_model_code)
+    names = [experiments] if isinstance(experiments, str) else list(experiments)
+    if not names:
+        raise ConfigError("regress: validate_on names no experiment")
+    for n in names:
+        if n not in recording.experiments:
+            raise NotFoundError(f"regress: validate_on: no experiment '{n}' in {recording.path or 'the recording'} "
+                                f"(has: {', '.join(recording.experiments)})")
+    eq_stage: dict[str, StageConfig] = {}
+    values: dict[str, float] = {}
+    used: set[str] = set()
+    for st in job.stages:
+        for e in st.equations_in(m):
+            eq_stage[e] = st
+        values.update({k: float(v) for k, v in st.fixed.items()})
+        used |= {x.name for x in st.experiments.resolve(recording, st.name)}
+    values.update({k: float(v) for k, v in params.items()})
+    warns = []
+    rows = []
+    fit: dict[str, float] = {}
+    arrays: dict[str, np.ndarray] = {}
+    tot_r = tot_b = 0.0
+    for n in names:
+        exp = recording.experiments[n]
+        if n in used:
+            warns.append(f"validation: experiment '{n}' is one the parameters were fitted on (not held out)")
+        er = eb = 0.0
+        for e, st in eq_stage.items():
+            eq = m.equation(e)
+            absent = [p for p in eq.params if p not in values]
+            if absent:
+                warns.append(f"validation '{n}': equation '{e}': parameter(s) {', '.join(absent)} have no value "
+                             f"(neglected in every stage), counted as 0")
+            reg = build_regressor(exp, m, [e], list(eq.params), processing=st.processing, constants=st.constants,
+                                  stage=f"validation '{n}'")
+            removed = _rows_removed(reg.rows)
+            warns += _removal_warnings(f"validation on '{n}', equation '{e}'", removed)
+            theta = np.array([values.get(p, 0.0) for p in eq.params])
+            rec = reg.A @ theta
+            res = reg.b - rec
+            rr, bb = float(res @ res), float(reg.b @ reg.b)
+            pct = 100.0 * math.sqrt(rr / bb) if bb > 0 else float("nan")
+            fit[f"validation_error_pct:{n}:{e}"] = pct
+            arrays[f"held-out {n} {e}:measured"] = reg.b
+            arrays[f"held-out {n} {e}:reconstructed"] = rec
+            k = max(len(res), 1)
+            rows.append((n, e, eq.units, len(res), removed["stiction"], math.sqrt(bb / k), math.sqrt(rr / k), pct))
+            er, eb = er + rr, eb + bb
+        fit[f"validation_error_pct:{n}"] = 100.0 * math.sqrt(er / eb) if eb > 0 else float("nan")
+        tot_r, tot_b = tot_r + er, tot_b + eb
+    fit["validation_error_pct"] = 100.0 * math.sqrt(tot_r / tot_b) if tot_b > 0 else float("nan")
+    table = Table(("experiment", "equation", "units", "n_rows", "removed_stiction", "rms_measured", "rms_error",
+                   "error_pct"), rows)
+    return Result(method="regress.validation", settings={"validate_on": names, "job": job.name},
+                  inputs=tuple(input_ref(recording, n) for n in names), fit=fit, tables={"validation": table},
+                  arrays=arrays, warnings=tuple(warns), name="validation")
+
+
 def regress(job: Job | str | os.PathLike, recording: Recording | str | os.PathLike | None = None, *,
-            allow_model_code: bool = False) -> RegressionResult:
+            allow_model_code: bool = False, validate_on: Sequence[str] | str | None = None) -> RegressionResult:
     """Convenience: load a job (path or Job) and a recording (path or Recording), run it.
 
-    ``allow_model_code`` as in :func:`run_job`."""
+    ``allow_model_code`` and ``validate_on`` as in :func:`run_job`."""
     from flexid.data import read
 
     j = job if isinstance(job, Job) else load_job(job)
     rec = recording
     if isinstance(rec, (str, os.PathLike)):
         rec = read(rec)
-    return run_job(j, rec, allow_model_code=allow_model_code)
+    return run_job(j, rec, allow_model_code=allow_model_code, validate_on=validate_on)
 
 
 def identifiability(recording: Recording, *, model: RegressorModel | str, equations: Sequence[str],
