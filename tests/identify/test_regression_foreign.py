@@ -290,3 +290,20 @@ def test_cli_model_file_missing_exits_2(tmp_path):
     job = _job(tmp_path, "../axis.h5", model="missing.py:MODEL")
     r = CliRunner().invoke(app, ["regress", str(job), "--allow-model-code"])
     assert r.exit_code == 2 and "no file" in r.output and "Traceback" not in r.output
+
+
+def test_validate_on_is_one_option_on_library_cli_and_batch_step():
+    import inspect
+
+    from typer.main import get_command
+
+    from cli.main import app
+    from flexid.batch.steps import STEPS, check_options
+
+    lib = [p.name for p in inspect.signature(run_job).parameters.values() if p.kind is p.KEYWORD_ONLY]
+    assert "validate_on" in lib
+    cmd = get_command(app).commands["regress"]
+    on_cli = {o for p in cmd.params if p.param_type_name == "option" for o in p.opts}
+    assert {"--" + o.replace("_", "-") for o in lib} <= on_cli
+    assert set(lib) <= set(STEPS["regress"].signature_params())
+    assert check_options("regress", {"job": "j.toml", "validate_on": ["v"]}) is None
