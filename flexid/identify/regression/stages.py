@@ -895,7 +895,7 @@ def _deadzones(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]
     return out
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class RegressionResult(Result):
     """The result of :func:`run_job`: a :class:`Result` plus the typed stage results."""
 
