@@ -31,8 +31,11 @@ theta_m2, q1, q2``, all link side of the gearbox; inputs the joint motor torques
 Gains: eq. 9 (``wd = 5/t_r5%``, ``Kp = wd^2``, ``Kd = 2 wd``) for ``mbc`` and
 ``rigid-ct``; eq. 10 for ``ff-pd`` read as ``Kp = a11 wd^2``, ``Kd = 2 a11 xi wd - c11``
 (xi = 1). The printed eq. 10 has ``Kp = a11 wd``, and the text swaps Kp and Kd with
-respect to Table 4; ``a11 wd^2`` with a11 = 1.9117 and t_r5% = 0.103 s gives
-Table 4's Kp = 4441 (wd = 48.2) and Kd = 184, so Table 4 is followed.
+respect to Table 4. ``a11 wd^2`` with a11 = 1.9117 gives Table 4's Kp = 4441 for
+wd = 48.2 rad/s (t_r5% = 0.1037 s); the stated t_r5% = 0.103 s gives wd = 48.54 rad/s and
+Kp = 4505, so the paper rounded the time. Table 4 is followed. (a11 = 1.9117 is A11(q2 = 0)
+of the uncorrected eq. 2 with Lc1 in the coupling terms: 1.919 from Table 2, against 2.342
+with Lc2; docs/methods.md, errata.)
 
 Dry friction is compensated with the sign of the motor speed, and at rest (|speed|
 below ``v_rest``) with the sign of the PD/servo correction, so that the loop is not

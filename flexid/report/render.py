@@ -506,7 +506,11 @@ def compare_published(published: Sequence[Any], results: Sequence[Any]) -> list[
                 row.update(value=None, stderr=None, diff_pct=None, cls="bad", verdict="error", sentence=str(e))
                 rows.append(row)
                 continue
-            if not math.isfinite(float(v)):
+            try:
+                finite = math.isfinite(float(v))
+            except TypeError:  # the selected quantity is None: the event did not happen (e.g. never settled)
+                finite = False
+            if not finite:
                 row.update(value=None, stderr=None, diff_pct=None, cls="bad", verdict="no value",
                            sentence=f"flexid has no finite value for {p.value} (e.g. the event did not occur in the "
                                     f"range explored). " + p.note)

@@ -32,8 +32,8 @@ class SelectedValue(float):
 
     stderr: float | None
 
-    def __new__(cls, v: float, stderr: float | None = None):
-        o = super().__new__(cls, v)
+    def __new__(cls, v: float | None, stderr: float | None = None):
+        o = super().__new__(cls, float("nan") if v is None else v)  # None: the quantity does not exist (never settled)
         o.stderr = stderr
         return o
 
@@ -79,7 +79,7 @@ def select_value(result: Any, sel: str, *, near: float | None = None) -> Selecte
         d = result.fit if head == "fit" else result.diagnostics
         if rest not in d:
             raise NotFoundError(f"result '{result.name}': no {head} entry '{rest}' (has: {', '.join(d)})")
-        return SelectedValue(float(d[rest]))
+        return SelectedValue(None if d[rest] is None else float(d[rest]))
     m = re.match(r"^(num|den)\[(\d+)\]$", sel)
     if m:
         if result.model is None or not hasattr(result.model, "num"):

@@ -110,3 +110,29 @@ def test_published_rows_and_toc_absent_for_short_pages(tmp_path):
     r = _arx_with_validation(tmp_path)
     html = render_report([r], published=[Published("pole", 1.0, "Hz", "eq. 1", "", "pole.freq_hz")])
     assert '<nav class="toc">' not in html
+
+
+def test_a_quantity_that_does_not_exist_is_no_value():
+    from flexid.report import compare_published
+    from flexid.results import Result
+
+    r = Result(method="validate.closed_loop", fit={"settling_time_s": None},
+               settings={"batch": {"step": "rigid", "input": "x.h5"}})
+    rows = compare_published([Published("settling", 3.0, "s", "thesis 8.5.1", "rigid", "fit.settling_time_s",
+                                        kind="reproduction", why="stated")], [r])
+    assert rows[0]["verdict"] == "no value" and rows[0]["kind"] == "reproduction"
+
+
+def test_every_report_job_labels_every_row():
+    from pathlib import Path
+
+    from flexid.batch import load_job
+
+    root = Path(__file__).resolve().parents[2] / "reports"
+    kinds = {"recovery": 0, "reproduction": 0}
+    for f in sorted(root.glob("*.toml")):
+        job = load_job(f)  # refuses a row without kind or why
+        for p in (job.report.published if job.report else ()):
+            kinds[p.kind] += 1
+            assert "fraction_inside_ci95" not in p.value  # a number the thesis does not state
+    assert kinds["recovery"] > 0 and kinds["reproduction"] > 0
