@@ -17,7 +17,8 @@ def register(app: typer.Typer) -> None:
                                                "(regression) result."),
         h2: Optional[Path] = typer.Argument(None, help="H2 (strain -> theta_m) model file when MODEL is H1."),
         method: str = typer.Option(..., "--method", "-m",
-                                   help="pole-placement | lqr | decoupling | rigid-decoupling | mbc | rigid-ct | ff-pd."),
+                                   help="Design method, e.g. pole-placement, lqr, decoupling, rigid-decoupling, mbc, "
+                                        "rigid-ct, ff-pd (a name that is not registered is refused with the list)."),
         f_dominant: Optional[float] = typer.Option(None, "--f-dominant",
                                                    help="Replacing pole frequency [Hz] (linear)."),
         f_estimator: Optional[float] = typer.Option(None, "--f-estimator", help="Estimator bandwidth [Hz] (linear)."),
@@ -47,64 +48,61 @@ def register(app: typer.Typer) -> None:
             from flexid.control.design import design
 
             common.check_output(out, [model] + ([h2] if h2 else []))
-            opts: dict = {}
-            if method in ("pole-placement", "lqr"):
-                if f_dominant is not None:
-                    opts["f_dominant"] = f_dominant
-                if f_estimator is not None:
-                    opts["f_estimator"] = f_estimator
-                if tip and tip_from:
-                    common.fail("--tip and --tip-from: give one of them")
-                if tip:
-                    vals = common.parse_floats(tip, "--tip")
-                    if len(vals) != 2:
-                        common.fail(f"--tip: expected two numbers a_p1,a_p2, got {tip!r}")
-                    opts["tip"] = (vals[0], vals[1])
-                if tip_from:
-                    from flexid.control.linear import fit_tip_relation
-                    from flexid.data import read
+            from flexid.control.registry import design_method, methods
 
-                    rec = read(tip_from)
-                    if experiment is None:
-                        common.fail("--tip-from needs --experiment NAME")
-                    if experiment not in rec.experiments:
-                        common.fail(f"--experiment: {tip_from} has no experiment '{experiment}' "
-                                    f"(has: {', '.join(rec.experiments)})")
-                    opts["tip"] = fit_tip_relation(rec.experiments[experiment])
-                if desired_states is not None:
-                    opts["desired_states"] = desired_states
-                if friction is not None:
-                    try:
-                        opts["friction"] = float(friction)
-                    except ValueError:
-                        from flexid.results import load_result
+            m = design_method(method)
+            # flag -> (design option, value): each is checked against the method's own options
+            given = {"--f-dominant": ("f_dominant", f_dominant), "--f-estimator": ("f_estimator", f_estimator),
+                     "--tip": ("tip", tip), "--tip-from": ("tip", tip_from),
+                     "--desired-states": ("desired_states", desired_states), "--friction": ("friction", friction),
+                     "--t-r": ("t_r", t_r), "--task": ("task", task), "--fill-defaults": ("fill_defaults", fill_defaults),
+                     "--no-integral": ("integral", False if no_integral else None),
+                     "--no-phasing": ("phasing", False if no_phasing else None)}
+            def takes(name: str, flag: str, opt: str) -> bool:
+                dm = design_method(name)
+                # --friction is a level or a friction result, the linear laws' option; the decoupling
+                # laws' `friction` is a switch (compensate the identified Fm or not), not this value
+                return opt in dm.options and (flag != "--friction" or dm.takes_h2)
 
-                        fpath = Path(friction)
-                        if not fpath.is_file():
-                            common.fail(f"--friction: expected a level [N*m] or a friction result file, "
-                                        f"got {friction!r} (no such file)")
-                        opts["friction"] = load_result(fpath)
-            else:
-                for flag, val in (("--f-dominant", f_dominant), ("--f-estimator", f_estimator), ("--tip", tip),
-                                  ("--tip-from", tip_from), ("--friction", friction),
-                                  ("--desired-states", desired_states)):
-                    if val is not None:
-                        common.fail(f"{flag}: only for --method pole-placement or lqr")
-                if method in ("mbc", "rigid-ct", "ff-pd"):
-                    if t_r is None:
-                        common.fail(f"--t-r: method {method} needs the 5 % response time [s] (flexid scara compare "
-                                    "searches the shortest that settles)")
-                    opts["t_r"] = t_r
-                elif t_r is not None:
-                    common.fail("--t-r: only for --method mbc, rigid-ct or ff-pd")
-                if task:
-                    opts["task"] = task
-                if fill_defaults is not None:
-                    opts["fill_defaults"] = tuple(x for x in fill_defaults.replace(" ", "").split(",") if x)
-            if no_integral:
-                opts["integral"] = False
-            if no_phasing:
-                opts["phasing"] = False
+            for flag, (opt, val) in given.items():
+                if val is not None and not takes(method, flag, opt):
+                    takers = [n for n in methods() if takes(n, flag, opt)]
+                    common.fail(f"{flag}: only for --method {' or '.join(takers)}")
+            if tip and tip_from:
+                common.fail("--tip and --tip-from: give one of them")
+            if "t_r" in m.options and t_r is None:
+                common.fail(f"--t-r: method {method} needs the 5 % response time [s] (flexid scara compare "
+                            "searches the shortest that settles)")
+            opts: dict = {opt: val for opt, val in given.values() if val is not None}
+            if tip:
+                vals = common.parse_floats(tip, "--tip")
+                if len(vals) != 2:
+                    common.fail(f"--tip: expected two numbers a_p1,a_p2, got {tip!r}")
+                opts["tip"] = (vals[0], vals[1])
+            if tip_from:
+                from flexid.control.linear import fit_tip_relation
+                from flexid.data import read
+
+                rec = read(tip_from)
+                if experiment is None:
+                    common.fail("--tip-from needs --experiment NAME")
+                if experiment not in rec.experiments:
+                    common.fail(f"--experiment: {tip_from} has no experiment '{experiment}' "
+                                f"(has: {', '.join(rec.experiments)})")
+                opts["tip"] = fit_tip_relation(rec.experiments[experiment])
+            if friction is not None:
+                try:
+                    opts["friction"] = float(friction)
+                except ValueError:
+                    from flexid.results import load_result
+
+                    fpath = Path(friction)
+                    if not fpath.is_file():
+                        common.fail(f"--friction: expected a level [N*m] or a friction result file, "
+                                    f"got {friction!r} (no such file)")
+                    opts["friction"] = load_result(fpath)
+            if fill_defaults is not None:
+                opts["fill_defaults"] = tuple(x for x in fill_defaults.replace(" ", "").split(",") if x)
             ctrl = design(str(model), method=method, h2=str(h2) if h2 else None, **opts)
             ctrl.save(out)
             if json_out:

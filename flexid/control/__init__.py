@@ -6,12 +6,13 @@ from flexid.control.friction_compensation import CoulombCompensation, coulomb_co
 __all__ = ["CoulombCompensation", "coulomb_compensation"]
 
 # design from identified models (issue 7)
-from flexid.control.controller import METHODS, Controller, DesignError  # noqa: E402
+from flexid.control.controller import Controller, DesignError  # noqa: E402
+from flexid.control.registry import DesignMethod, design_method, methods  # noqa: E402
 from flexid.control.linear import CascadeModel, design_state_feedback, fit_tip_relation  # noqa: E402
 from flexid.control.tasks import Task, get_task, one_link_task, two_link_line_task  # noqa: E402
 from flexid.control.decoupling import TWO_LINK_PARAMS, design_decoupling, params_from_result  # noqa: E402
 from flexid.control.design import design, load_model  # noqa: E402
 
-__all__ += ["METHODS", "Controller", "DesignError", "CascadeModel", "design_state_feedback", "fit_tip_relation",
+__all__ += ["DesignMethod", "design_method", "methods", "Controller", "DesignError", "CascadeModel", "design_state_feedback", "fit_tip_relation",
             "Task", "get_task", "one_link_task", "two_link_line_task", "TWO_LINK_PARAMS", "design_decoupling",
             "params_from_result", "design", "load_model"]

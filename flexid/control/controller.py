@@ -31,10 +31,16 @@ from flexid.data.io import atomic_h5, open_h5, read_attr
 from flexid.errors import DataFormatError, FlexidError, NotFoundError
 from flexid.results import InputRef, _jsonable
 
-__all__ = ["Controller", "DesignError", "METHODS"]
+__all__ = ["Controller", "DesignError"]
 
-#: design methods (``flexid design --method``)
-METHODS = ("pole-placement", "lqr", "decoupling", "rigid-decoupling", "mbc", "rigid-ct", "ff-pd")
+
+def __getattr__(name: str) -> Any:
+    # METHODS: the registered design methods (flexid.control.registry), read when asked
+    if name == "METHODS":
+        from flexid.control.registry import methods
+
+        return methods()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class DesignError(FlexidError, ValueError):
@@ -48,7 +54,7 @@ class Controller:
     Attributes
     ----------
     method : str
-        One of :data:`METHODS`.
+        A registered design method (:func:`flexid.control.registry.methods`).
     plant : str
         Setup name the law is written for (``"one-link-beam"``, ``"two-link-flexible-joint"``).
     dt : float
@@ -95,15 +101,13 @@ class Controller:
         Returns an object with ``signals`` (measured signal names), ``step(k, y) -> u``,
         ``n_samples``, and ``get_state()``/``set_state()`` (for linearising the loop).
         """
-        if self.method in ("pole-placement", "lqr"):
-            from flexid.control.linear import LinearRuntime
+        from flexid.control.registry import design_method
 
-            return LinearRuntime(self, task, torque_limits=torque_limits)
-        if self.method in ("decoupling", "rigid-decoupling"):
-            from flexid.control.decoupling import DecouplingRuntime
-
-            return DecouplingRuntime(self, task, torque_limits=torque_limits)
-        raise DesignError(f"controller: unknown method '{self.method}' (has: {', '.join(METHODS)})")
+        m = design_method(self.method)
+        if m.runtime is None:
+            raise DesignError(f"controller '{self.method}' runs in a closed loop of its own "
+                              f"(flexid validate / flexid scara), not through a sampled runtime")
+        return m.runtime(self, task, torque_limits=torque_limits)
 
     def array(self, name: str) -> np.ndarray:
         if name not in self.arrays:

@@ -46,6 +46,7 @@ damped), velocities from a double-integrator current estimator per axis (poles a
 from __future__ import annotations
 
 import dataclasses
+import inspect
 import math
 import warnings
 from typing import Any, Sequence
@@ -53,6 +54,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexid.control.controller import Controller, DesignError, design_defaults
+from flexid.control.registry import register
 from flexid.control.linear import current_estimator_gain
 from flexid.control.tasks import Task, check_workspace, get_task, link_reference
 from flexid.errors import OptionError
@@ -604,3 +606,15 @@ class DecouplingRuntime:
         # time update of the double-integrator estimator with the commanded acceleration
         self.xr = np.column_stack([xh[:, 0] + dt * xh[:, 1] + 0.5 * dt * dt * acc, xh[:, 1] + dt * acc])
         return u
+
+
+def _register(name: str, rigid: bool, what: str) -> None:
+    def design(model: Result, h2: Any = None, **options: Any) -> Controller:
+        return design_decoupling(model, rigid=rigid, **options)
+
+    opts = tuple(o for o in inspect.signature(design_decoupling).parameters if o not in ("result", "rigid", "source"))
+    register(name, design, runtime=DecouplingRuntime, options=opts, description=what)
+
+
+_register("decoupling", False, "two-link: generalized nonlinear decoupling (thesis 8.4)")
+_register("rigid-decoupling", True, "two-link: rigid nonlinear decoupling, the baseline of thesis 8.5.1 (eq. 8.13)")

@@ -60,12 +60,14 @@ here is ``(1.5 mm / 0.84 m)^2``, the 1.5 mm reading.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any, Sequence
 
 import numpy as np
 
 from flexid.control.controller import Controller, DesignError, design_defaults
+from flexid.control.registry import register
 from flexid.errors import OptionError
 from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result
@@ -813,3 +815,16 @@ class LinearRuntime:
         self.th_prev = th
         self.u_last = u
         return np.array([u])
+
+
+def _register(method: str, what: str) -> None:
+    def design(model: Any, h2: Any = None, **options: Any) -> Controller:
+        return design_state_feedback(model, h2, method=method, **options)
+
+    opts = tuple(o for o in inspect.signature(design_state_feedback).parameters
+                 if o not in ("model", "h2", "method", "source"))
+    register(method, design, runtime=LinearRuntime, options=opts, takes_h2=True, description=what)
+
+
+_register("pole-placement", "one-link beam: state feedback by pole placement and a current estimator (thesis 6.4)")
+_register("lqr", "one-link beam: LQR state feedback and a current estimator")

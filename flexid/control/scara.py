@@ -61,8 +61,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from flexid.control.controller import Controller, DesignError
+from flexid.control.registry import register
 from flexid.errors import OptionError
 from flexid.plants.scara_s600 import ScaraS600, ScaraS600Params
+from flexid.results import InputRef, Result
 from flexid.signals.trajectories import PolyTrajectory, poly_limited
 
 __all__ = ["LAWS", "SCARA_MODEL_PARAMS", "ScaraModel", "ScaraGains", "ScaraController", "scara_model",
@@ -464,3 +467,61 @@ def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0
                 f"Kd = {fmt_gain(gains.kd)}) is unstable at the control rate {fs:g} Hz: the sampled closed loop has "
                 f"spectral radius {rho:.4f} >= 1 (wd*T = {gains.wd / fs:.3g}); choose a longer t_r5%")
     return ctrl
+
+
+def design_scara_controller(model: Result, *, law: str, t_r: float, fs: float = 1000.0,
+                            source: InputRef | None = None) -> Controller:
+    """A Farah et al. SCARA law (``mbc``, ``rigid-ct``, ``ff-pd``) as a :class:`Controller` file.
+
+    Parameters
+    ----------
+    model : Result
+        A SCARA parameter result (e.g. the modal fit with k1, k2, c1, c2, or a regression
+        of Farah eq. 2); what it lacks comes from the plant's named defaults, recorded in
+        ``settings["model_sources"]``.
+    law : {"mbc", "rigid-ct", "ff-pd"}
+    t_r : float
+        Response time at 5 % [s] for the gain rules eq. 9 / 10 (the shortest one at which
+        the closed loop still settles is searched by ``flexid scara compare``,
+        :func:`flexid.validate.scara.search_t_r`).
+    fs : float
+        Control rate [Hz].
+
+    Raises
+    ------
+    DesignError
+        The result names no SCARA parameter, or the gains make the sampled loop unstable.
+    """
+    names = set(getattr(model, "names", ()))
+    if not names & set(SCARA_MODEL_PARAMS):
+        raise DesignError(f"design: method '{law}' needs a SCARA (scara-s600) parameter result naming some of "
+                          f"{', '.join(SCARA_MODEL_PARAMS)}; got a '{getattr(model, 'method', '?')}' result with "
+                          f"{', '.join(sorted(names)) or 'no parameters'}")
+    if t_r is None or not float(t_r) > 0:
+        raise OptionError(f"design: method '{law}' needs t_r > 0 s (the 5 % response time of eq. 9), got {t_r}")
+    m = scara_model(model)
+    try:
+        ctrl = design_scara(law, float(t_r), m, fs=fs)
+    except OptionError as e:
+        raise DesignError(str(e)) from None
+    g = ctrl.gains
+    arrays = {"kp": np.asarray(g.kp_vec, float), "kd": np.asarray(g.kd_vec, float), "wd": np.array([g.wd])}
+    filled = m.from_defaults
+    warn = (f"parameters {', '.join(filled)} taken from the plant defaults",) if filled else ()
+    return Controller(method=law, plant="scara-s600", dt=1.0 / fs, arrays=arrays,
+                      settings={"t_r": float(t_r), "fs": float(fs), "model_sources": dict(m.sources),
+                                "spectral_radius": float(ctrl.spectral_radius), "gain_rule": g.rule},
+                      params={k: float(getattr(m.params, k)) for k in SCARA_MODEL_PARAMS},
+                      source=source, warnings=warn)
+
+
+def _register(law: str, what: str) -> None:
+    def design(model: Result, h2: Any = None, **options: Any) -> Controller:
+        return design_scara_controller(model, law=law, **options)
+
+    register(law, design, options=("t_r", "fs"), own_closed_loop=True, description=what)
+
+
+_register("mbc", "Farah et al. model-based vibration control (eq. 7, 9)")
+_register("rigid-ct", "Farah et al. rigid computed torque on the motor angles")
+_register("ff-pd", "Farah et al. rigid feedforward + PD (eq. 10)")

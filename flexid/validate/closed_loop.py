@@ -237,7 +237,9 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     -------
     ValidationResult
     """
-    if ctrl.method in ("mbc", "rigid-ct", "ff-pd"):  # the Farah et al. SCARA laws
+    from flexid.control.registry import design_method
+
+    if design_method(ctrl.method).own_closed_loop:  # the Farah et al. SCARA laws: their own loop
         from flexid.validate.scara import validate_scara_controller
 
         return validate_scara_controller(ctrl, plant, task if isinstance(task, str) else getattr(task, "name", task))

@@ -78,7 +78,13 @@ def test_the_quasi_static_desired_states_ring_the_beam_at_the_stop():
     _, exact = _run()
     _, qs = _run(desired_states="quasi-static")
     assert qs.fit["max_error_m"] > 2e-3
-    assert qs.fit["residual_amplitude_antires_m"] > 5 * exact.fit["residual_amplitude_antires_m"]
+    # the exact states leave less than one strain count of ringing (what the feedback can see),
+    # the quasi-static ones more than two and at least 3 times the exact ones' (the ratio was 5
+    # with the older breakaway fit's Fm = 5.952 N m; the back-extrapolated onset gives 5.985 for
+    # the true 6, and the 90 % compensation of it leaves the exact run 0.10 mm instead of less)
+    assert exact.fit["residual_amplitude_antires_m"] < STRAIN_COUNT_TIP_M
+    assert qs.fit["residual_amplitude_antires_m"] > 2 * STRAIN_COUNT_TIP_M
+    assert qs.fit["residual_amplitude_antires_m"] > 3 * exact.fit["residual_amplitude_antires_m"]
 
 
 def test_integral_action_zeroes_the_static_offset():
