@@ -30,28 +30,69 @@ def register(app: typer.Typer) -> None:
     def frf_cmd(
         file: Path = typer.Argument(..., help="Recording (.h5)."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e",
-                                             help="A stepped_sine experiment, or several sine experiments (repeat)."),
+                                             help="A stepped_sine experiment, several sine experiments (repeat), "
+                                                  "or one broadband experiment (noise, sweep, multisine)."),
         input: str = typer.Option(..., "-u", "--input", help="Excitation signal."),
         output_signal: List[str] = typer.Option(..., "-y", "--output", help="Response signal; repeat for several."),
+        method: Optional[str] = typer.Option(None, "--method",
+                                             help="welch, lpm, periodic or stepped_sine. Default from the experiment: "
+                                                  "stepped_sine for kinds stepped_sine/sine, periodic when it has the "
+                                                  "attribute period_samples, else lpm."),
         settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
-                                                     help="Periods to discard per segment (default: convergence check)."),
+                                                     help="Stepped sine: periods to discard per segment "
+                                                          "(default: convergence check)."),
         settle_tol: Optional[float] = _frf_options()["settle_tol"],
         detrend: Optional[str] = _frf_options()["detrend"],
         distortion_limit: Optional[float] = _frf_options()["distortion_limit"],
         level: Optional[float] = _frf_options()["level"],
+        band: Optional[str] = typer.Option(None, "--band", help="Broadband: keep lines in this band [Hz], as LOW,HIGH."),
+        segment_length: Optional[int] = typer.Option(None, "--segment-length",
+                                                     help="Welch: samples per segment (default: power of two <= N/8)."),
+        window: Optional[str] = typer.Option(None, "--window", help="Welch: hann (default), hamming, blackman, "
+                                                                    "boxcar, flattop, bartlett."),
+        overlap: Optional[float] = typer.Option(None, "--overlap", help="Welch: segment overlap fraction "
+                                                                        "(default 0.5)."),
+        estimator: Optional[str] = typer.Option(None, "--estimator", help="Welch: H1 (default) or H2."),
+        degree: Optional[int] = typer.Option(None, "--degree", help="LPM: local polynomial degree R (default 2)."),
+        half_width: Optional[int] = typer.Option(None, "--half-width",
+                                                 help="LPM: local window of 2n+1 lines, n (default R+2)."),
+        period_samples: Optional[int] = typer.Option(None, "--period-samples",
+                                                     help="Periodic: samples per period (default: the experiment "
+                                                          "attribute period_samples)."),
+        discard_periods: Optional[int] = typer.Option(None, "--discard-periods",
+                                                      help="Periodic: leading periods left out (default 0)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the FRF result (.h5)."),
     ) -> None:
-        """Measured frequency response (nonparametric FRF) of stepped-sine data."""
+        """Measured frequency response (nonparametric FRF): stepped sine, Welch H1/H2, LPM or periodic."""
         with common.run():
             from flexid.data import read
+            from flexid.identify.broadband import frf_method_for, measure_broadband_frf
             from flexid.identify.stepped_sine import measure_frf
 
             common.check_output(out, [file])
             rec = read(file)
-            res = measure_frf(common.select_experiments(rec, experiment), input=input, outputs=list(output_signal),
-                              **common.given(settle_periods=settle_periods, settle_tol=settle_tol, detrend=detrend,
-                                             distortion_limit=distortion_limit, level=level))
+            exps = common.select_experiments(rec, experiment)
+            chosen = method if method is not None else frf_method_for(exps[0])
+            shared = common.given(detrend=detrend, distortion_limit=distortion_limit, level=level)
+            if chosen == "stepped_sine":
+                res = measure_frf(exps, input=input, outputs=list(output_signal), **shared,
+                                  **common.given(settle_periods=settle_periods, settle_tol=settle_tol,
+                                                 band=band, segment_length=segment_length, window=window,
+                                                 overlap=overlap, estimator=estimator, degree=degree,
+                                                 half_width=half_width, period_samples=period_samples,
+                                                 discard_periods=discard_periods))
+            else:
+                bands = common.parse_floats(band, "--band") if band else None
+                if bands is not None and len(bands) != 2:
+                    common.fail(f"--band: expected LOW,HIGH in Hz, got {band!r}")
+                res = measure_broadband_frf(exps, input=input, outputs=list(output_signal), method=chosen, **shared,
+                                            **common.given(settle_periods=settle_periods, settle_tol=settle_tol,
+                                                           band=tuple(bands) if bands else None,
+                                                           segment_length=segment_length, window=window,
+                                                           overlap=overlap, estimator=estimator, degree=degree,
+                                                           half_width=half_width, period_samples=period_samples,
+                                                           discard_periods=discard_periods))
             common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("stepped-sine")

@@ -72,6 +72,7 @@ from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import total_least_squares
 from flexid.results import Result, Table
+from flexid.signals.frf import FrequencyResponse, ci_radius
 
 __all__ = [
     "FrfResult",
@@ -123,6 +124,28 @@ class FrfResult(Result):
     def std(self, output: str | None = None) -> np.ndarray:
         """Standard deviation of the complex FRF value, shape (K,)."""
         return np.sqrt(_frf_data(self, output)["var"])
+
+    def frequency_response(self, output: str | None = None) -> FrequencyResponse:
+        """The FRF of one output as the shared :class:`~flexid.signals.frf.FrequencyResponse` value.
+
+        ``dof`` is the array ``dof`` where the producer estimated the variance from few
+        degrees of freedom (the broadband methods), else infinite (the stepped-sine
+        variance, from many blocks, is taken as known: its 95 % circle is
+        ``sqrt(-ln 0.05 var)``). ``snr_db`` is ``quality_db``.
+        """
+        d = _frf_data(self, output)
+        K = d["freq"].size
+
+        def row(name: str) -> np.ndarray | None:
+            return np.atleast_2d(np.asarray(self.arrays[name], float))[d["j"]] if name in self.arrays else None
+
+        dof = row("dof")
+        tr = self.arrays.get("transient")
+        return FrequencyResponse(d["freq"], d["frf"], d["var"], np.full(K, np.inf) if dof is None else dof,
+                                 str(self.settings.get("method", "stepped_sine")), coherence=row("coherence"),
+                                 snr_db=row("quality_db"), noise_variance=row("noise_var"),
+                                 transient=None if tr is None else np.atleast_2d(np.asarray(tr))[d["j"]],
+                                 distortion=row("distortion"))
 
 
 class SteppedSineResult(FrfResult):
@@ -612,7 +635,7 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     used_out = gsum(periods_used)
     nseg = cnt.astype(int)
     nonlin = (dist > distortion_limit).astype(np.int8)
-    radius = np.sqrt(-np.log(1 - level) * V)
+    radius = ci_radius(V, np.inf, level)  # sqrt(-ln(1 - level) V)
 
     warn: list[str] = []
     for j, o in enumerate(outs):

@@ -16,13 +16,16 @@ from flexid.signals.excitation import (
     SteppedSinePlan,
     SteppedSineSegments,
     SteppedSineSignal,
+    OddMultisine,
     band_limited_noise,
     multisine,
+    random_odd_multisine,
     ramp,
     stepped_sine_plan,
     stepped_sine_signal,
     steps,
 )
+from flexid.signals.frf import FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf
 from flexid.signals.filters import Prefilter, butterworth, parse_prefilter
 from flexid.signals.fourier import fourier_coefficient, integer_periods, per_period_coefficients
 from flexid.signals.preprocess import DETREND_KINDS, Trend, detrend
@@ -41,7 +44,8 @@ __all__ = [
     "Prefilter", "butterworth", "parse_prefilter",
     "Derivatives", "gear5", "central_difference", "filtered_derivative", "savgol_derivative", "derivatives",
     "fourier_coefficient", "integer_periods", "per_period_coefficients",
-    "band_limited_noise", "multisine", "SteppedSinePlan", "SteppedSineSegments", "SteppedSineSignal",
+    "FrequencyResponse", "ci_radius", "welch_frf", "lpm_frf", "periodic_frf",
+    "band_limited_noise", "multisine", "OddMultisine", "random_odd_multisine", "SteppedSinePlan", "SteppedSineSegments", "SteppedSineSignal",
     "stepped_sine_plan", "stepped_sine_signal", "ramp", "steps",
     "PolyTrajectory", "TrajectorySamples", "poly5", "poly9", "poly5_limited", "poly_limited", "line_profile",
 ]

@@ -28,6 +28,8 @@ from flexid.signals.filters import butterworth
 __all__ = [
     "band_limited_noise",
     "multisine",
+    "OddMultisine",
+    "random_odd_multisine",
     "SteppedSinePlan",
     "SteppedSineSegments",
     "SteppedSineSignal",
@@ -148,6 +150,107 @@ def multisine(n: int, fs: float, *, freqs_hz: Sequence[float], rms: float,
     t = np.arange(n) / fs
     x = np.sin(2 * np.pi * np.outer(t, f) + phi).sum(axis=1)
     return x * (rms / np.sqrt(np.mean(x * x)))
+
+
+@dataclass(frozen=True, eq=False)
+class OddMultisine:
+    """A periodic random-phase odd multisine (:func:`random_odd_multisine`).
+
+    Attributes
+    ----------
+    values : ndarray, shape (periods * period_samples,)
+        The signal [signal unit].
+    fs : float
+        Sample rate [Hz].
+    period_samples : int
+        Samples per period ``N_p``; line ``k`` is the frequency ``k fs / N_p``.
+    excited_lines : ndarray of int
+        Excited DFT lines of one period (odd).
+    detection_lines : ndarray of int
+        Odd lines inside the band left out on purpose (they show odd nonlinearities);
+        every even line in the band shows even ones.
+    """
+
+    values: np.ndarray
+    fs: float
+    period_samples: int
+    excited_lines: np.ndarray
+    detection_lines: np.ndarray
+
+    @property
+    def freqs_hz(self) -> np.ndarray:
+        """Excited frequencies [Hz], shape (K,)."""
+        return self.excited_lines * (self.fs / self.period_samples)
+
+    @property
+    def periods(self) -> int:
+        """Number of periods in ``values``."""
+        return self.values.size // self.period_samples
+
+
+def random_odd_multisine(period_samples: int, fs: float, *, f_min: float, f_max: float, rms: float,
+                         periods: int = 1, group: int = 3, rng: np.random.Generator | int) -> OddMultisine:
+    """Random-phase odd multisine with detection lines (Pintelon and Schoukens 2012, sec. 3.7).
+
+    Only odd lines ``k = 1, 3, 5 ...`` of the period are excited, so even nonlinearities
+    show at the even lines; of every ``group`` consecutive odd lines in the band one,
+    chosen at random, is left out, so odd nonlinearities (a cubic spring, friction)
+    show there. Equal amplitudes, phases uniform in [0, 2 pi).
+
+    Parameters
+    ----------
+    period_samples : int
+        Samples per period ``N_p`` (frequency resolution ``fs / N_p``).
+    fs : float
+        Sample rate [Hz].
+    f_min, f_max : float
+        Band [Hz] of the excited lines, ``0 < f_min <= f_max < fs/2``.
+    rms : float
+        RMS of the signal [signal unit], exact.
+    periods : int
+        Number of identical periods.
+    group : int
+        One odd line of every ``group`` left out (``1``: none left out, a plain odd
+        multisine).
+    rng : numpy.random.Generator or int
+        Random source or seed.
+
+    Returns
+    -------
+    OddMultisine
+
+    Examples
+    --------
+    >>> m = random_odd_multisine(256, 256.0, f_min=1.0, f_max=40.0, rms=1.0, periods=2, rng=0)
+    >>> bool(np.all(m.excited_lines % 2 == 1)), m.values.shape
+    (True, (512,))
+    """
+    who = "random_odd_multisine"
+    Np = _int("period_samples", period_samples, who, minimum=8)
+    fs = _pos("fs", fs, who)
+    rms = _pos("rms", rms, who)
+    P = _int("periods", periods, who, minimum=1)
+    g = _int("group", group, who, minimum=1)
+    lo, hi = _pos("f_min", f_min, who), _pos("f_max", f_max, who)
+    if not (lo <= hi < fs / 2):
+        raise OptionError(f"{who}: need 0 < f_min <= f_max < fs/2 = {fs / 2:g} Hz, got f_min={lo:g}, f_max={hi:g}")
+    gen = _rng(rng, who)
+    k = np.arange(1, (Np + 1) // 2, 2)
+    f = k * fs / Np
+    odd = k[(f >= lo - 1e-9 * fs) & (f <= hi + 1e-9 * fs)]
+    if odd.size == 0:
+        raise OptionError(f"{who}: no odd line of {fs / Np:g} Hz spacing in [{lo:g}, {hi:g}] Hz; "
+                          f"widen the band or lengthen the period")
+    drop = np.zeros(odd.size, bool)
+    if g > 1:
+        for s in range(0, odd.size - g + 1, g):
+            drop[s + int(gen.integers(g))] = True
+    exc = odd[~drop]
+    X = np.zeros(Np // 2 + 1, complex)
+    X[exc] = np.exp(1j * gen.uniform(0, 2 * np.pi, exc.size))
+    x = np.fft.irfft(X, Np)
+    x = x * (rms / np.sqrt(np.mean(x * x)))
+    return OddMultisine(np.tile(x, P), fs, Np, exc, odd[drop])
 
 
 # -- stepped sine ------------------------------------------------------------------------

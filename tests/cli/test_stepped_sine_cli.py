@@ -101,7 +101,9 @@ def test_stepped_sine_with_a_known_denominator_factor(files):
       "--den-factor", "1,x"], "--den-factor"),
     (["stepped-sine", "{rec}", "-e", "sweep", "--input", "torque", "--output", "w_m", "--na", 2, "--nb", 3,
       "--den-factor", "0,1"], "nonzero leading"),
-    (["frf", "{rec}", "-e", "noise_1", "--input", "torque", "--output", "w_m"], "kind 'random'"),
+    # a random experiment gets the broadband FRF by default (issue 16); forcing the stepped-sine path still refuses it
+    (["frf", "{rec}", "-e", "noise_1", "--input", "torque", "--output", "w_m", "--method", "stepped_sine"],
+     "kind 'random'"),
     (["frf", "{rec}", "-e", "sweep", "--input", "torque", "--output", "nope"], "no signal 'nope'"),
     (["frf", "{rec}", "-e", "sweep", "--input", "torque", "--output", "w_m", "--settle-periods", "100000"],
      "need at least 2"),

@@ -22,6 +22,8 @@ CASES = {
             {"recording", "validate_on_recording", "name"}),
     "frf": ("flexid.identify.stepped_sine:measure_frf", "frf", "frf", {"input": "--input", "outputs": "--output"},
             set()),
+    "broadband_frf": ("flexid.identify.broadband:measure_broadband_frf", "frf", "broadband_frf",
+                      {"input": "--input", "outputs": "--output"}, set()),
     "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
                      {"input": "--input", "output": "--output", "refine": "--no-refine"}, set()),
 }

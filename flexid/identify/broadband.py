@@ -1,0 +1,335 @@
+"""Nonparametric FRF of broadband experiments: Welch H1/H2, the local polynomial method, periodic averaging.
+
+:func:`measure_broadband_frf` applies the kernels of :mod:`flexid.signals.frf` to one
+experiment and returns the same :class:`~flexid.identify.stepped_sine.FrfResult`
+(method ``"frf"``) as the stepped-sine :func:`~flexid.identify.stepped_sine.measure_frf`:
+the arrays ``freq_hz``, ``frf``, ``frf_var``, ``ci95_radius``, ``quality_db`` (output SNR
+[dB]), ``coherence``, ``distortion``, ``nonlinear`` that :func:`fit_frf`,
+:func:`compare_model_frf` and the report read, plus ``dof`` (degrees of freedom of
+``frf_var``) and, per method, ``noise_var`` and ``transient`` (LPM) or the even/odd
+distortion levels (periodic). :func:`frf_method_for` is the rule that picks the method
+from the experiment when none is given (``flexid frf`` without ``--method``).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import warnings
+from typing import Any, Sequence
+
+import numpy as np
+
+from flexid.data import Experiment
+from flexid.errors import DataFormatError, FlexidWarning, OptionError
+from flexid.identify.stepped_sine import FRF_COLUMNS, FrfResult
+from flexid.results import Table
+from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf
+from flexid.signals.preprocess import detrend as remove_trend
+
+__all__ = ["BROADBAND_METHODS", "frf_method_for", "measure_broadband_frf"]
+
+#: methods of :func:`measure_broadband_frf`
+BROADBAND_METHODS = ("welch", "lpm", "periodic")
+
+#: the options that apply to one method only (None = not given)
+_ONLY = {"segment_length": "welch", "window": "welch", "overlap": "welch", "estimator": "welch",
+         "degree": "lpm", "half_width": "lpm", "period_samples": "periodic", "discard_periods": "periodic"}
+
+
+def frf_method_for(experiment: Experiment) -> str:
+    """The FRF method for an experiment when none is given.
+
+    Parameters
+    ----------
+    experiment : Experiment
+
+    Returns
+    -------
+    str
+        ``"stepped_sine"`` for kinds ``stepped_sine`` and ``sine`` (the
+        :func:`~flexid.identify.stepped_sine.measure_frf` path); ``"periodic"`` when
+        the experiment has the attribute ``period_samples`` (a multisine of several
+        periods); ``"lpm"`` otherwise (noise, sweeps, any transient record).
+    """
+    if experiment.kind in ("stepped_sine", "sine"):
+        return "stepped_sine"
+    if experiment.attrs.get("period_samples") is not None:
+        return "periodic"
+    return "lpm"
+
+
+def _real(name: str, v: Any, who: str, lo: float, hi: float, closed_hi: bool = False) -> float:
+    ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and lo <= v
+    ok = ok and (v <= hi if closed_hi else v < hi)
+    if not ok:
+        raise OptionError(f"{who}: {name} must be in [{lo:g}, {hi:g}{']' if closed_hi else ')'}, got {v!r}")
+    return float(v)
+
+
+def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, input: str,
+                          outputs: str | Sequence[str], method: str | None = None, detrend: str = "constant",
+                          level: float = 0.95, distortion_limit: float = 0.05,
+                          band: tuple[float, float] | None = None, segment_length: int | None = None,
+                          window: str | None = None, overlap: float | None = None, estimator: str | None = None,
+                          degree: int | None = None, half_width: int | None = None,
+                          period_samples: int | None = None, discard_periods: int | None = None,
+                          **kwargs: Any) -> FrfResult:
+    """Nonparametric FRF of one broadband experiment (noise, sweep or multisine).
+
+    Parameters
+    ----------
+    experiments : Experiment or a one-element sequence of Experiment
+        The record (any kind but ``stepped_sine``/``sine``, which
+        :func:`~flexid.identify.stepped_sine.measure_frf` handles).
+    input : str
+        Excitation signal ``u``.
+    outputs : str or sequence of str
+        Response signal(s) ``y``; each gets its own SISO FRF from ``u``.
+    method : {"welch", "lpm", "periodic"}, optional
+        Default :func:`frf_method_for` (``"periodic"`` with an experiment attribute
+        ``period_samples``, else ``"lpm"``).
+    detrend : {"constant", "linear", "none"}
+        Trend removed from each signal before the transform (LPM, periodic: the whole
+        record, removed values in ``settings["trends"]``; Welch: every segment).
+        Default ``"constant"``: a straight line removed from a periodic record puts a
+        ramp's spectrum (falling as ``1/k``) on the low lines, and the LPM's transient
+        term already absorbs a slow drift.
+    level : float
+        Confidence level of ``ci95_radius`` (the array keeps its name).
+    distortion_limit : float
+        Distortion to output amplitude ratio [1] above which a line is flagged
+        ``nonlinear`` (periodic only; the other methods cannot see it).
+    band : (float, float), optional
+        Keep only lines with ``band[0] <= f <= band[1]`` [Hz].
+    segment_length : int, optional
+        Welch: samples per segment (default the largest power of two <= N/8).
+    window : str, optional
+        Welch: one of ``hann`` (default), ``hamming``, ``blackman``, ``boxcar``,
+        ``flattop``, ``bartlett``.
+    overlap : float, optional
+        Welch: fraction of a segment overlapping the next (default 0.5).
+    estimator : {"H1", "H2"}, optional
+        Welch: H1 (default, noise on the output) or H2 (noise on the input).
+    degree : int, optional
+        LPM: degree ``R`` of the local polynomials (default 2).
+    half_width : int, optional
+        LPM: ``n``, the local window holds ``2n + 1`` DFT lines (default ``R + 2``).
+    period_samples : int, optional
+        Periodic: samples per period (default the experiment attribute
+        ``period_samples``).
+    discard_periods : int, optional
+        Periodic: leading periods left out as transient (default 0; reported).
+
+    Returns
+    -------
+    FrfResult
+        Method ``"frf"``, ``settings["method"]`` the method used. Arrays (``m``
+        outputs, ``K`` lines): ``freq_hz`` (K,), ``frf``, ``frf_var``, ``ci95_radius``,
+        ``quality_db`` (output SNR [dB]), ``coherence``, ``distortion``, ``nonlinear``,
+        ``dof`` (m, K); LPM also ``noise_var`` (output noise variance per DFT line) and
+        ``transient`` (m, K). Table ``"frf"`` (or ``"frf:<output>"``) with the columns of
+        the stepped-sine FRF. Periodic: ``diagnostics["odd_distortion_db"]``,
+        ``["even_distortion_db"]``, ``["noise_level_db"]`` per output (relative to the
+        output at the excited lines) and ``["periods_used"]``.
+
+    Raises
+    ------
+    OptionError
+        An unknown option, an option of another method, bad values, several experiments.
+    DataFormatError
+        A stepped-sine/sine experiment, no sample rate, a periodic method without
+        ``period_samples``.
+
+    Examples
+    --------
+    >>> from flexid.data import Experiment, Signal
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(4096)
+    >>> y = 0.5 * u + 0.25 * np.concatenate([[0.0], u[:-1]])
+    >>> e = Experiment("noise", "random", {"u": Signal("u", u, "N*m"), "y": Signal("y", y, "rad")},
+    ...                sample_rate=100.0)
+    >>> r = measure_broadband_frf(e, input="u", outputs="y", method="lpm")
+    >>> H = 0.5 + 0.25 * np.exp(-2j * np.pi * r.freq_hz / 100.0)
+    >>> bool(np.max(np.abs(r.response() - H)) < 1e-3)
+    True
+    """
+    who = "measure_broadband_frf"
+    if kwargs:
+        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))} (options: "
+                          f"method, detrend, level, distortion_limit, band, {', '.join(_ONLY)})")
+    if isinstance(experiments, Experiment):
+        exps = [experiments]
+    elif isinstance(experiments, (list, tuple)) and all(isinstance(e, Experiment) for e in experiments):
+        exps = list(experiments)
+    else:
+        raise OptionError(f"{who}: expected an Experiment, got {type(experiments).__name__}")
+    if len(exps) != 1:
+        raise OptionError(f"{who}: takes one experiment, got {len(exps)} "
+                          f"({', '.join(e.name for e in exps) or 'none'}); run it per experiment")
+    exp = exps[0]
+    outs = [outputs] if isinstance(outputs, str) else list(outputs)
+    if not outs or not all(isinstance(o, str) for o in outs) or len(set(outs)) != len(outs):
+        raise OptionError(f"{who}: outputs must be a signal name or a list of distinct names, got {outputs!r}")
+    if not isinstance(input, str) or input in outs:
+        raise OptionError(f"{who}: input must be a signal name not among the outputs, got {input!r}")
+    if exp.kind in ("stepped_sine", "sine"):
+        raise DataFormatError(f"{who}: experiment '{exp.name}' is kind '{exp.kind}'; its FRF is measure_frf's "
+                              f"(flexid frf without --method)")
+    if method is None:
+        method = frf_method_for(exp)
+    if method not in BROADBAND_METHODS:
+        raise OptionError(f"{who}: method must be one of {', '.join(BROADBAND_METHODS)}, got {method!r}")
+    given = {"segment_length": segment_length, "window": window, "overlap": overlap, "estimator": estimator,
+             "degree": degree, "half_width": half_width, "period_samples": period_samples,
+             "discard_periods": discard_periods}
+    wrong = [k for k, v in given.items() if v is not None and _ONLY[k] != method]
+    if wrong:
+        raise OptionError(f"{who}: option(s) {', '.join(wrong)} do not apply to method '{method}' "
+                          f"({'; '.join(f'{k} is for {_ONLY[k]}' for k in wrong)})")
+    if detrend not in ("linear", "constant", "none"):
+        raise OptionError(f"{who}: detrend must be 'linear', 'constant' or 'none', got {detrend!r}")
+    level = _real("level", level, who, 0.0, 1.0)
+    if level <= 0:
+        raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
+    if isinstance(distortion_limit, bool) or not isinstance(distortion_limit, numbers.Real) or \
+            not distortion_limit > 0:
+        raise OptionError(f"{who}: distortion_limit must be > 0, got {distortion_limit!r}")
+    if band is not None:
+        try:
+            lo_b, hi_b = (float(band[0]), float(band[1]))
+        except (TypeError, ValueError, IndexError):
+            raise OptionError(f"{who}: band must be (f_low, f_high) [Hz], got {band!r}") from None
+        if not lo_b < hi_b:
+            raise OptionError(f"{who}: band must be (f_low, f_high) with f_low < f_high [Hz], got {band!r}")
+    fs = exp.sample_rate
+    if not fs:
+        raise DataFormatError(f"{who}: experiment '{exp.name}' has no sample_rate")
+    u_raw = np.asarray(exp.signal(input).values, float)
+    ys_raw = [np.asarray(exp.signal(o).values, float) for o in outs]
+    N = u_raw.size
+
+    notes: list[str] = []
+    trends: dict[str, Any] = {}
+    diag: dict[str, Any] = {"n_samples": int(N)}
+    settings: dict[str, Any] = {"input": input, "outputs": outs, "method": method, "detrend": detrend,
+                                "level": level, "distortion_limit": distortion_limit,
+                                "band": list(band) if band is not None else None, "sample_rate": float(fs),
+                                "experiments": [exp.name]}
+    if method == "welch":
+        opts = {"segment_length": segment_length, "window": window or "hann",
+                "overlap": 0.5 if overlap is None else overlap, "estimator": estimator or "H1"}
+        if opts["window"] not in WINDOWS:
+            raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
+        if opts["estimator"] not in ESTIMATORS:
+            raise OptionError(f"{who}: estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+        frfs = [welch_frf(u_raw, y, fs, detrend=detrend, **opts) for y in ys_raw]
+        nper = segment_length or int(round(fs / (frfs[0].freq_hz[1] - frfs[0].freq_hz[0])))
+        step = nper - min(int(round(opts["overlap"] * nper)), nper - 1)
+        unused = (N - nper) % step
+        settings.update(opts, segment_length=int(nper))
+        diag.update(samples_unused=int(unused), n_segments=int((N - nper) // step + 1))
+        if unused > 0.03 * N:
+            notes.append(f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
+                         f"are not used")
+    else:
+        u, tr = remove_trend(u_raw, detrend, who=who)
+        trends[input] = tr.to_dict()
+        ys = []
+        for o, y in zip(outs, ys_raw):
+            yd, tr = remove_trend(y, detrend, who=who)
+            trends[o] = tr.to_dict()
+            ys.append(yd)
+        settings["trends"] = trends
+        if method == "lpm":
+            R = 2 if degree is None else degree
+            frfs = [lpm_frf(u, y, fs, degree=R, half_width=half_width) for y in ys]
+            settings.update(degree=R, half_width=R + 2 if half_width is None else half_width)
+        else:
+            Np = period_samples if period_samples is not None else exp.attrs.get("period_samples")
+            if Np is None:
+                raise DataFormatError(f"{who}: method 'periodic' needs period_samples (option, or the attribute "
+                                      f"'period_samples' of experiment '{exp.name}')")
+            try:
+                Np = int(Np)
+            except (TypeError, ValueError):
+                raise DataFormatError(f"{who}: experiment '{exp.name}': period_samples must be an integer number "
+                                      f"of samples, got {Np!r}") from None
+            d = 0 if discard_periods is None else discard_periods
+            pairs = [periodic_frf(u, y, fs, period_samples=Np, discard_periods=d) for y in ys]
+            frfs = [p[0] for p in pairs]
+            P_all = N // Np
+            unused = N - P_all * Np
+            settings.update(period_samples=Np, discard_periods=d)
+            diag.update(periods_used=int(P_all - d), periods_discarded=int(d), samples_unused=int(unused),
+                        odd_distortion_db=[p[1].odd_level_db for p in pairs],
+                        even_distortion_db=[p[1].even_level_db for p in pairs],
+                        noise_level_db=[p[1].noise_level_db for p in pairs],
+                        n_detection_lines_odd=int(pairs[0][1].odd_lines.size),
+                        n_detection_lines_even=int(pairs[0][1].even_lines.size))
+            dropped = d * Np + unused
+            if dropped > 0.05 * N:
+                notes.append(f"periodic: {dropped} samples ({100 * dropped / N:.1f} %) not used ({d} discarded "
+                             f"period(s), {unused} samples after the last whole period)")
+            for o, p in zip(outs, pairs):
+                an = p[1]
+                if math.isfinite(an.odd_level_db) and an.odd_level_db > 20 * math.log10(distortion_limit):
+                    notes.append(f"output '{o}': odd nonlinear distortion at {an.odd_level_db:.1f} dB of the output "
+                                 f"(even {an.even_level_db:.1f} dB, noise {an.noise_level_db:.1f} dB): the FRF is a "
+                                 f"best linear approximation")
+    if band is not None:
+        keep = (frfs[0].freq_hz >= lo_b) & (frfs[0].freq_hz <= hi_b)
+        if not keep.any():
+            raise OptionError(f"{who}: no line of the FRF in band {band!r} Hz (lines {frfs[0].freq_hz[0]:g} .. "
+                              f"{frfs[0].freq_hz[-1]:g} Hz)")
+        frfs = [_subset(r, keep) for r in frfs]
+    for msg in notes:
+        warnings.warn(f"{who}: experiment '{exp.name}': {msg}", FlexidWarning, stacklevel=2)
+    return _to_result(frfs, outs, exp, input, settings, diag, notes, level, distortion_limit)
+
+
+def _subset(r: FrequencyResponse, keep: np.ndarray) -> FrequencyResponse:
+    def s(v: np.ndarray | None) -> np.ndarray | None:
+        return None if v is None else v[keep]
+
+    return FrequencyResponse(r.freq_hz[keep], r.response[keep], r.variance[keep], r.dof[keep], r.method,
+                             s(r.coherence), s(r.snr_db), s(r.noise_variance), s(r.transient), s(r.distortion))
+
+
+def _to_result(frfs: list[FrequencyResponse], outs: list[str], exp: Experiment, input: str,
+               settings: dict[str, Any], diag: dict[str, Any], notes: list[str], level: float,
+               distortion_limit: float) -> FrfResult:
+    """FrfResult arrays and tables (the contract :func:`fit_frf` and the report read) from the kernels' FRFs."""
+    f = frfs[0].freq_hz
+    K = f.size
+
+    def stack(name: str, fill: float) -> np.ndarray:
+        rows = [getattr(r, name) for r in frfs]
+        return np.vstack([np.full(K, fill) if v is None else v for v in rows])
+
+    H = np.vstack([r.response for r in frfs])
+    V = np.vstack([r.variance for r in frfs])
+    dof = np.vstack([r.dof for r in frfs])
+    q = stack("snr_db", np.nan)
+    dist = stack("distortion", np.nan)
+    arrays: dict[str, np.ndarray] = {
+        "freq_hz": f, "frf": H, "frf_var": V, "ci95_radius": ci_radius(V, dof, level), "quality_db": q,
+        "coherence": stack("coherence", np.nan), "distortion": dist,
+        "nonlinear": (np.nan_to_num(dist, nan=0.0) > distortion_limit).astype(np.int8), "dof": dof}
+    if frfs[0].transient is not None:
+        arrays["transient"] = np.vstack([r.transient for r in frfs])
+    if frfs[0].noise_variance is not None:
+        arrays["noise_var"] = stack("noise_variance", np.nan)
+    tables = {}
+    for j, o in enumerate(outs):
+        rows = [(float(f[k]), float(H[j, k].real), float(H[j, k].imag), float(np.sqrt(V[j, k])), float(q[j, k]),
+                 float(dist[j, k])) for k in range(K)]
+        tables["frf" if len(outs) == 1 else f"frf:{o}"] = Table(FRF_COLUMNS, rows)
+    settings["units"] = {"input": exp.signal(input).units, "outputs": [exp.signal(o).units for o in outs]}
+    fin = np.isfinite(q)
+    diag.update(n_points=int(K), frf_method=frfs[0].method, n_nonlinear=int(arrays["nonlinear"].sum()),
+                min_quality_db=float(np.min(q[fin])) if fin.any() else float("nan"),
+                median_quality_db=float(np.median(q[fin])) if fin.any() else float("nan"),
+                resolution_hz=float(f[1] - f[0]) if K > 1 else float("nan"))
+    return FrfResult(method="frf", settings=settings, diagnostics=diag, warnings=tuple(notes), tables=tables,
+                     arrays=arrays)

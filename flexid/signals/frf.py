@@ -1,0 +1,633 @@
+"""Nonparametric frequency responses from broadband data: Welch H1/H2, the local polynomial
+method (LPM) and periodic (multisine) averaging, all returning one :class:`FrequencyResponse`.
+
+Pure numerics on arrays (``u`` the input, ``y`` the output, time along the last axis,
+``fs`` in Hz); :func:`flexid.identify.broadband.measure_broadband_frf` applies them to
+experiments. The stepped-sine FRF (:func:`flexid.identify.stepped_sine.measure_frf`)
+returns the same type through ``FrfResult.frequency_response``.
+
+Conventions
+-----------
+``variance`` is ``E|H_hat - H|^2`` of the complex value (each of re and im carries half of
+it), as in the stepped-sine FRF. ``dof`` is the number of complex degrees of freedom of
+that variance estimate; the confidence region at ``level`` is the circle of radius
+``sqrt(var * dof ((1 - level)^(-1/dof) - 1))`` (the ``F(2, 2 dof)`` quantile of a
+circular complex Gaussian with an estimated variance), which tends to
+``sqrt(-ln(1 - level) var)`` (the stepped-sine radius) as ``dof -> inf``.
+
+Welch (H1, H2)
+    ``S_uu, S_yy, S_uy = mean_m conj(U_m) Y_m`` over windowed, detrended, overlapping
+    segments (``scipy.signal.spectrogram`` with ``mode="complex"``: one FFT pass over
+    each signal, the cost of one ``scipy.signal.csd``). ``H1 = S_uy / S_uu`` (noise on
+    ``y``), ``H2 = S_yy / S_yu`` (noise on ``u``), coherence
+    ``g2 = |S_uy|^2 / (S_uu S_yy)``. Variance (Bendat and Piersol, Random Data, eq. 9.90)
+    ``var = (1 - g2) / (g2 n_eff) |H|^2`` with ``n_eff`` the equivalent number of
+    independent averages of overlapping windowed segments (Welch 1967), ``dof = n_eff - 1``.
+
+Local polynomial method (Pintelon and Schoukens 2012, ch. 7, eq. 7-14 to 7-27; Pintelon
+et al. 2010)
+    With the DFT ``X(k) = sum_t x(t) exp(-2 pi j k t / N)`` of the whole record, around
+    every line ``k`` the ``2n + 1`` lines ``k + r`` (``r = -n .. n``, shifted at the band
+    edges) are fitted by least squares with
+    ``Y(k + r) = G(k + r) U(k + r) + T(k + r) + V(k + r)``, ``G`` and ``T`` polynomials of
+    degree ``R`` in ``r``. ``G(k)`` is the FRF, ``T(k)`` the transient (leakage) term the
+    Welch estimate cannot separate, and the residual gives the output noise variance
+    ``sigma_V^2(k) = |e|^2 / q`` with ``q = 2n + 1 - 2(R + 1)`` (eq. 7-24); the FRF
+    variance is ``sigma_V^2 [(K^H K)^-1]_00`` and ``dof = q``. The transient columns
+    are the same matrix for every line, so they are projected out once and the per-line
+    work is a ``(R+1)``-square Hermitian solve.
+
+Periodic excitation (ch. 2-3)
+    ``P`` periods of ``N_p`` samples: per-period DFTs ``U_p, Y_p``; means ``U, Y``,
+    ``G = Y / U`` at the excited lines, and the sample (co)variances of the means
+    ``var(G) = |G|^2 (s_Y^2/|Y|^2 + s_U^2/|U|^2 - 2 Re(s_YU^2 / (Y conj U)))`` with
+    ``dof = P - 1``. Lines not excited between the lowest and highest excited one hold
+    only noise and nonlinear distortion; for a random-phase odd multisine the even ones
+    detect even and the odd ones odd nonlinearities (the best linear approximation,
+    ch. 3). Their output power minus the noise variance is the distortion level.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexid.errors import IdentificationError, OptionError
+
+__all__ = ["FrequencyResponse", "DistortionAnalysis", "ci_radius", "welch_frf", "lpm_frf", "periodic_frf",
+           "WINDOWS", "ESTIMATORS"]
+
+#: windows accepted by :func:`welch_frf` (scipy.signal.get_window names without parameters)
+WINDOWS = ("hann", "hamming", "blackman", "boxcar", "flattop", "bartlett")
+#: Welch estimators
+ESTIMATORS = ("H1", "H2")
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """A nonparametric frequency response of one output to one input.
+
+    Attributes
+    ----------
+    freq_hz : ndarray, shape (K,)
+        Frequencies [Hz].
+    response : ndarray of complex, shape (K,)
+        ``H(f)`` [output unit / input unit].
+    variance : ndarray, shape (K,)
+        ``E|H_hat - H|^2`` of the complex value (the squared standard deviation).
+    dof : ndarray, shape (K,)
+        Complex degrees of freedom of ``variance`` (``inf``: the variance is taken as
+        known, e.g. the stepped-sine block spread over many blocks).
+    method : str
+        ``"welch_h1"``, ``"welch_h2"``, ``"lpm"``, ``"periodic"`` or ``"stepped_sine"``.
+    coherence : ndarray, shape (K,), or None
+        Ordinary coherence ``|S_uy|^2 / (S_uu S_yy)`` in [0, 1] (Welch), or the
+        coherence equivalent of the output SNR (``snr / (1 + snr)``) for the others.
+    snr_db : ndarray, shape (K,), or None
+        Output signal-to-noise ratio [dB] per line: ``|Y|^2 / sigma_V^2`` (LPM,
+        periodic), ``g2 / (1 - g2)`` (Welch), the stepped-sine quality.
+    noise_variance : ndarray, shape (K,), or None
+        Output noise variance ``sigma_V^2`` per DFT line (LPM, periodic) [output unit^2,
+        unnormalised DFT ``sum_t``].
+    transient : ndarray of complex, shape (K,), or None
+        The transient term ``T(k)`` removed by the LPM.
+    distortion : ndarray, shape (K,), or None
+        Nonlinear distortion to output ratio [1] (amplitudes), NaN where not measured.
+    """
+
+    freq_hz: np.ndarray
+    response: np.ndarray
+    variance: np.ndarray
+    dof: np.ndarray
+    method: str
+    coherence: np.ndarray | None = None
+    snr_db: np.ndarray | None = None
+    noise_variance: np.ndarray | None = None
+    transient: np.ndarray | None = None
+    distortion: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.freq_hz, float).ravel()
+        K = f.size
+        object.__setattr__(self, "freq_hz", f)
+        object.__setattr__(self, "response", np.asarray(self.response, complex).ravel())
+        object.__setattr__(self, "variance", np.asarray(self.variance, float).ravel())
+        object.__setattr__(self, "dof", np.broadcast_to(np.asarray(self.dof, float), (K,)).copy())
+        for name in ("coherence", "snr_db", "noise_variance", "distortion"):
+            v = getattr(self, name)
+            if v is not None:
+                object.__setattr__(self, name, np.asarray(v, float).ravel())
+        if self.transient is not None:
+            object.__setattr__(self, "transient", np.asarray(self.transient, complex).ravel())
+        for name in ("response", "variance", "dof", "coherence", "snr_db", "noise_variance", "transient",
+                     "distortion"):
+            v = getattr(self, name)
+            if v is not None and v.size != K:
+                raise OptionError(f"FrequencyResponse: {name} has {v.size} values for {K} frequencies")
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation of the complex value, shape (K,)."""
+        return np.sqrt(self.variance)
+
+    def ci_radius(self, level: float = 0.95) -> np.ndarray:
+        """Radius of the confidence circle at ``level`` around each point, shape (K,) (:func:`ci_radius`)."""
+        return ci_radius(self.variance, self.dof, level)
+
+    def covers(self, truth: np.ndarray, level: float = 0.95) -> np.ndarray:
+        """Whether each confidence circle holds the value ``truth`` (shape (K,)), as booleans."""
+        return np.abs(self.response - np.asarray(truth)) <= self.ci_radius(level)
+
+
+@dataclass(frozen=True, eq=False)
+class DistortionAnalysis:
+    """The even/odd-line analysis of a periodic record (best linear approximation, ch. 3).
+
+    Attributes
+    ----------
+    excited_lines, odd_lines, even_lines : ndarray of int
+        DFT lines (of one period) excited, and not excited (odd, even) inside the band.
+    odd_level_db, even_level_db : float
+        Distortion power at the unexcited odd / even lines with the noise variance
+        removed, relative to the mean output power at the excited lines [dB]
+        (``-inf`` when below the noise, NaN without such lines).
+    noise_level_db : float
+        Noise variance of the averaged output at the excited lines, same reference [dB].
+    distortion : ndarray, shape (len(excited_lines),)
+        Distortion to output amplitude ratio at each excited line: the distortion power
+        of the nearest unexcited odd and even lines (noise removed) interpolated.
+    """
+
+    excited_lines: np.ndarray
+    odd_lines: np.ndarray
+    even_lines: np.ndarray
+    odd_level_db: float
+    even_level_db: float
+    noise_level_db: float
+    distortion: np.ndarray
+
+
+# ----------------------------------------------------------------------------- checks
+def _level(level: object, who: str) -> float:
+    if isinstance(level, bool) or not isinstance(level, numbers.Real) or not (0 < level < 1):
+        raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
+    return float(level)
+
+
+def _fs(fs: object, who: str) -> float:
+    if isinstance(fs, bool) or not isinstance(fs, numbers.Real) or not (math.isfinite(fs) and fs > 0):
+        raise OptionError(f"{who}: fs must be a finite sample rate > 0 Hz, got {fs!r}")
+    return float(fs)
+
+
+def _pair(u: object, y: object, who: str, min_n: int) -> tuple[np.ndarray, np.ndarray]:
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    if u.ndim != 1 or y.ndim != 1 or u.size != y.size:
+        raise OptionError(f"{who}: u and y must be 1-D arrays of one length, got shapes {u.shape} and {y.shape}")
+    if u.size < min_n:
+        raise IdentificationError(f"{who}: {u.size} samples; need at least {min_n}")
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+        raise OptionError(f"{who}: u and y must be finite (NaN or inf found)")
+    return u, y
+
+
+def _int_opt(name: str, v: object, who: str, lo: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+        raise OptionError(f"{who}: {name} must be an integer >= {lo}, got {v!r}")
+    return int(v)
+
+
+def ci_radius(variance: np.ndarray, dof: np.ndarray | float, level: float = 0.95) -> np.ndarray:
+    """Radius of the confidence circle of a complex estimate with an estimated variance.
+
+    Parameters
+    ----------
+    variance : array_like
+        ``E|dH|^2`` per point.
+    dof : array_like or float
+        Complex degrees of freedom of the variance estimate (``inf``: known variance).
+    level : float
+        Confidence level in (0, 1).
+
+    Returns
+    -------
+    ndarray
+        ``sqrt(var * dof ((1 - level)^(-1/dof) - 1))`` (the ``F(2, 2 dof)`` quantile);
+        ``sqrt(-ln(1 - level) var)`` where ``dof`` is infinite.
+
+    Examples
+    --------
+    >>> round(float(ci_radius(1.0, np.inf, 0.95) ** 2), 6)  # -ln(0.05)
+    2.995732
+    >>> bool(ci_radius(1.0, 4, 0.95) > ci_radius(1.0, 40, 0.95))
+    True
+    """
+    level = _level(level, "ci_radius")
+    v = np.asarray(variance, float)
+    d = np.asarray(dof, float)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        fin = np.where(np.isfinite(d) & (d > 0), d * np.expm1(-np.log1p(-level) / np.where(d > 0, d, 1.0)), np.nan)
+    k = np.where(np.isinf(d), -np.log(1 - level), fin)
+    return np.sqrt(v * k)
+
+
+# ----------------------------------------------------------------------------- Welch
+def _n_eff(window: np.ndarray, step: int, n_seg: int) -> float:
+    """Equivalent number of independent averages of ``n_seg`` overlapping windowed segments (Welch 1967)."""
+    w2 = window ** 2
+    s = 0.0
+    L = window.size
+    for j in range(1, n_seg):
+        if j * step >= L:
+            break
+        rho = float(np.sum(w2[j * step:] * w2[:L - j * step]) / np.sum(w2 * w2))
+        s += (1 - j / n_seg) * rho ** 2
+    return n_seg / (1 + 2 * s)
+
+
+def welch_frf(u: np.ndarray, y: np.ndarray, fs: float, *, segment_length: int | None = None,
+              window: str = "hann", overlap: float = 0.5, estimator: str = "H1",
+              detrend: str = "constant") -> FrequencyResponse:
+    """Welch H1 or H2 frequency response with coherence and variance.
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        Input and output samples.
+    fs : float
+        Sample rate [Hz].
+    segment_length : int, optional
+        Samples per segment (frequency resolution ``fs / segment_length``); default the
+        largest power of two not above ``N / 8`` (at least 16; about 15 averages with
+        half overlap).
+    window : str
+        One of :data:`WINDOWS`.
+    overlap : float
+        Fraction of a segment shared with the next, in [0, 1).
+    estimator : {"H1", "H2"}
+        ``H1 = S_uy/S_uu`` (output noise) or ``H2 = S_yy/S_yu`` (input noise).
+    detrend : {"constant", "linear", "none"}
+        Trend removed from every segment before windowing.
+
+    Returns
+    -------
+    FrequencyResponse
+        Lines ``k fs / segment_length`` for ``k = 1 .. segment_length/2`` (DC left out),
+        with ``coherence``, ``snr_db = 10 log10(g2 / (1 - g2))`` and ``dof = n_eff - 1``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(4096)
+    >>> y = 2.0 * u
+    >>> r = welch_frf(u, y, 100.0, segment_length=256)
+    >>> bool(np.allclose(r.response, 2.0))
+    True
+    """
+    import scipy.signal as ss
+
+    who = "welch_frf"
+    fs = _fs(fs, who)
+    u, y = _pair(u, y, who, 16)
+    N = u.size
+    if window not in WINDOWS:
+        raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
+    if estimator not in ESTIMATORS:
+        raise OptionError(f"{who}: estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    if detrend not in ("constant", "linear", "none"):
+        raise OptionError(f"{who}: detrend must be 'constant', 'linear' or 'none', got {detrend!r}")
+    if isinstance(overlap, bool) or not isinstance(overlap, numbers.Real) or not (0 <= overlap < 1):
+        raise OptionError(f"{who}: overlap must be a fraction in [0, 1), got {overlap!r}")
+    if segment_length is None:
+        segment_length = max(16, 2 ** int(math.floor(math.log2(max(N / 8, 16)))))
+    nper = _int_opt("segment_length", segment_length, who, 8)
+    if nper > N:
+        raise OptionError(f"{who}: segment_length={nper} is longer than the record ({N} samples)")
+    nov = min(int(round(overlap * nper)), nper - 1)
+    step = nper - nov
+    n_seg = (N - nper) // step + 1
+    win = ss.get_window(window, nper)
+    # blocks of at most 512 segments: the same segments and averages as one call, in bounded memory
+    x = np.stack([u, y])
+    suu = syy = 0.0
+    suy: complex | np.ndarray = 0.0
+    f = np.zeros(0)
+    for k0 in range(0, n_seg, 512):
+        k = min(512, n_seg - k0)
+        sl = slice(k0 * step, k0 * step + (k - 1) * step + nper)
+        f, _, Z = ss.spectrogram(x[:, sl], fs=fs, window=win, nperseg=nper, noverlap=nov,
+                                 detrend=False if detrend == "none" else detrend, mode="complex",
+                                 scaling="spectrum")
+        U, Y = Z[0], Z[1]
+        suu = suu + np.einsum("ij,ij->i", U.real, U.real) + np.einsum("ij,ij->i", U.imag, U.imag)
+        syy = syy + np.einsum("ij,ij->i", Y.real, Y.real) + np.einsum("ij,ij->i", Y.imag, Y.imag)
+        suy = suy + np.einsum("ij,ij->i", U.conj(), Y)
+    keep = f > 0
+    f, suu, syy, suy = f[keep], np.asarray(suu)[keep], np.asarray(syy)[keep], np.asarray(suy)[keep]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H = suy / suu if estimator == "H1" else syy / np.conj(suy)
+        g2 = np.clip(np.abs(suy) ** 2 / (suu * syy), 0.0, 1.0)
+        ne = _n_eff(win, step, n_seg)
+        var = (1 - g2) / (g2 * ne) * np.abs(H) ** 2
+        snr = 10 * np.log10(g2 / (1 - g2))
+    return FrequencyResponse(f, H, var, max(ne - 1.0, 1.0), f"welch_{estimator.lower()}", coherence=g2, snr_db=snr)
+
+
+# ----------------------------------------------------------------------------- LPM
+def _hpd_solve(A: list[list[np.ndarray]], rhs: list[list[np.ndarray]]) -> list[list[np.ndarray]]:
+    """Solve many small Hermitian positive definite systems at once by Cholesky.
+
+    ``A[s][t]`` (L,) holds entry (s, t) of each of ``L`` matrices (only ``s <= t`` is
+    read); ``rhs[c][s]`` (L,) entry ``s`` of right-hand side ``c``. Returns the solutions
+    in the layout of ``rhs``. Vector operations over ``L`` with loops over the (small)
+    matrix size: the batched ``numpy.linalg`` routines cost a call per matrix here.
+    """
+    m = len(A)
+    Lc: list[list[np.ndarray]] = [[None] * m for _ in range(m)]  # type: ignore[list-item]
+    for j in range(m):
+        d = A[j][j].real - sum(np.abs(Lc[j][k]) ** 2 for k in range(j))
+        d = np.sqrt(np.maximum(d, 1e-300))
+        Lc[j][j] = d
+        for i in range(j + 1, m):
+            Lc[i][j] = (np.conj(A[j][i]) - sum(Lc[i][k] * np.conj(Lc[j][k]) for k in range(j))) / d
+    out = []
+    for b in rhs:
+        z: list[np.ndarray] = []
+        for i in range(m):                       # L z = b
+            z.append((b[i] - sum(Lc[i][k] * z[k] for k in range(i))) / Lc[i][i])
+        x: list[np.ndarray] = [None] * m  # type: ignore[list-item]
+        for i in reversed(range(m)):             # L^H x = z
+            x[i] = (z[i] - sum(np.conj(Lc[k][i]) * x[k] for k in range(i + 1, m))) / Lc[i][i]
+        out.append(x)
+    return out
+
+
+def _lpm_lines(Uw: np.ndarray, Yw: np.ndarray, r: np.ndarray, R: int) -> tuple[np.ndarray, ...]:
+    """LPM at lines whose windows share offsets ``r`` (W,): Uw, Yw (L, W) -> G, var G, T, sigma^2 (L,).
+
+    With ``V`` the (W, R+1) basis ``s^0 .. s^R`` of the scaled offsets and
+    ``P = I - V V^+`` the projector that removes the transient polynomial, the FRF
+    columns are ``Z_t = P diag(V_t) U`` and ``theta = (Z^H Z)^-1 Z^H P Y``; ``G(k)`` is
+    ``theta_0`` (``V`` is ``e_0`` at r = 0), its variance ``sigma^2 [(Z^H Z)^-1]_00``.
+    """
+    W = r.size
+    s = r / max(1.0, float(np.max(np.abs(r))))          # scaled offsets: a well-conditioned basis
+    V = np.vander(s, R + 1, increasing=True)              # (W, R+1): s^0 .. s^R
+    Vp = np.linalg.pinv(V)
+    P = np.eye(W) - V @ Vp                                # projector removing the transient polynomial
+    r0 = int(np.argmin(np.abs(r)))                        # the line itself (r = 0)
+    Uw = np.ascontiguousarray(Uw, complex)
+    Yw = np.ascontiguousarray(Yw, complex)
+    L = Uw.shape[0]
+    m = R + 1
+    w = Vp.T @ V[r0]                                      # T(k) = w^T (Y - sum_t diag(V_t) U theta_t)
+    # complex (L, W) times real matrices: real products on the interleaved (re, im) views
+    I2 = np.eye(2)
+    CU = np.hstack([np.kron(V[:, t, None] * P.T, I2) for t in range(m)] + [np.kron(w[:, None] * V, I2)])
+    CY = np.kron(np.hstack([P.T, w[:, None]]), I2)
+    Zb = np.empty((L, m + 1, W), complex)                 # rows: Z_0 .. Z_R, P Y
+    ZU = (Uw.view(float) @ CU).view(complex)              # (L, m W + m)
+    Zb[:, :m] = ZU[:, :m * W].reshape(L, m, W)
+    wU = ZU[:, m * W:]                                     # (L, m): w^T diag(V_t) U
+    ZY = (Yw.view(float) @ CY).view(complex)              # (L, W + 1)
+    Zb[:, m] = ZY[:, :W]
+    M = Zb.conj() @ Zb.transpose(0, 2, 1)                 # (L, m+1, m+1): Gram and Z^H P Y at once
+    Gram = [[M[:, i, j] if i <= j else None for j in range(m)] for i in range(m)]
+    bvec = [M[:, i, m] for i in range(m)]
+    e0 = [np.ones(L) if i == 0 else np.zeros(L) for i in range(m)]
+    theta, g00 = _hpd_solve(Gram, [bvec, e0])          # type: ignore[arg-type]
+    th = np.stack(theta, axis=1)                          # (L, m)
+    e = Zb[:, m] - np.einsum("lt,lti->li", th, Zb[:, :m])
+    q = W - 2 * m
+    sig2 = (np.einsum("li,li->l", e.real, e.real) + np.einsum("li,li->l", e.imag, e.imag)) / q
+    varG = sig2 * np.real(g00[0])
+    T = ZY[:, W] - np.einsum("lt,lt->l", th, wU)
+    return theta[0], varG, T, sig2
+
+
+def lpm_frf(u: np.ndarray, y: np.ndarray, fs: float, *, degree: int = 2, half_width: int | None = None,
+            f_min: float | None = None, f_max: float | None = None) -> FrequencyResponse:
+    """Local polynomial method FRF, transient and noise variance at every DFT line (ch. 7).
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        Input and output samples (any excitation: noise, sweep, multisine).
+    fs : float
+        Sample rate [Hz].
+    degree : int
+        Degree ``R`` of the local polynomials of ``G`` and ``T`` (Pintelon's default 2).
+    half_width : int, optional
+        ``n``: the local window holds ``2n + 1`` lines. Default ``n = R + 2`` (the
+        smallest window leaving ``q = 3`` degrees of freedom for R = 2; eq. 7-24
+        needs ``q = 2n + 1 - 2(R + 1) >= 1``).
+    f_min, f_max : float, optional
+        Frequency band [Hz] of the returned lines (default: every line from ``fs/N``
+        to below Nyquist). The windows near the ends of the available lines are shifted
+        inward.
+
+    Returns
+    -------
+    FrequencyResponse
+        Method ``"lpm"`` on the DFT lines ``k fs/N`` with ``variance``,
+        ``noise_variance`` (output, per line), ``transient``, ``snr_db``
+        (``|Y - T|^2 / sigma_V^2``), ``coherence`` (``snr / (1 + snr)``), ``dof = q``.
+
+    Raises
+    ------
+    IdentificationError
+        Fewer DFT lines than one local window.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(1)
+    >>> u = rng.standard_normal(2048)
+    >>> y = 0.5 * u + 0.3 * np.roll(u, 1)
+    >>> r = lpm_frf(u, y, 1.0)
+    >>> H = 0.5 + 0.3 * np.exp(-2j * np.pi * r.freq_hz)
+    >>> bool(np.max(np.abs(r.response - H)) < 1e-3)
+    True
+    """
+    who = "lpm_frf"
+    fs = _fs(fs, who)
+    R = _int_opt("degree", degree, who, 0)
+    n = R + 2 if half_width is None else _int_opt("half_width", half_width, who, 1)
+    W = 2 * n + 1
+    q = W - 2 * (R + 1)
+    if q < 1:
+        raise OptionError(f"{who}: half_width={n} with degree={R} leaves q = 2n+1-2(R+1) = {q} degrees of freedom; "
+                          f"need half_width >= {R + 1}")
+    u, y = _pair(u, y, who, 2 * W + 2)
+    N = u.size
+    nl = N // 2 if N % 2 else N // 2 - 1          # lines 1 .. nl strictly below Nyquist
+    Uf = np.fft.rfft(u)[1:nl + 1]
+    Yf = np.fft.rfft(y)[1:nl + 1]
+    lines = np.arange(1, nl + 1)
+    if nl < W:
+        raise IdentificationError(f"{who}: {N} samples give {nl} DFT lines below Nyquist; a local window needs "
+                                  f"{W} (2 half_width + 1)")
+    f_all = lines * fs / N
+    lo = 0 if f_min is None else int(np.searchsorted(f_all, float(f_min), side="left"))
+    hi = nl if f_max is None else int(np.searchsorted(f_all, float(f_max), side="right"))
+    if f_min is not None and f_max is not None and not float(f_min) < float(f_max):
+        raise OptionError(f"{who}: need f_min < f_max [Hz], got {f_min!r}, {f_max!r}")
+    if hi <= lo:
+        raise IdentificationError(f"{who}: no DFT line in [{f_min}, {f_max}] Hz (resolution {fs / N:g} Hz)")
+    G = np.empty(hi - lo, complex)
+    VG = np.empty(hi - lo)
+    T = np.empty(hi - lo, complex)
+    S2 = np.empty(hi - lo)
+    # centred windows for indices n .. nl-1-n, shifted ones at both ends
+    c0, c1 = max(lo, n), min(hi, nl - n)
+    if c1 > c0:
+        r = np.arange(-n, n + 1)
+        from numpy.lib.stride_tricks import sliding_window_view
+
+        Uv = sliding_window_view(Uf, W)
+        Yv = sliding_window_view(Yf, W)
+        chunk = 32768
+        for a in range(c0, c1, chunk):
+            b = min(c1, a + chunk)
+            out = _lpm_lines(Uv[a - n:b - n], Yv[a - n:b - n], r, R)
+            for arr, o in zip((G, VG, T, S2), out):
+                arr[a - lo:b - lo] = o
+    for i in [*range(lo, min(hi, n)), *range(max(lo, nl - n), hi)]:
+        st = min(max(i - n, 0), nl - W)
+        r = np.arange(st, st + W) - i
+        out = _lpm_lines(Uf[None, st:st + W], Yf[None, st:st + W], r.astype(float), R)
+        for arr, o in zip((G, VG, T, S2), out):
+            arr[i - lo] = o[0]
+    Yc = Yf[lo:hi] - T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        snr = np.abs(Yc) ** 2 / S2
+        coh = snr / (1 + snr)
+        snr_db = 10 * np.log10(snr)
+    return FrequencyResponse(f_all[lo:hi], G, VG, float(q), "lpm", coherence=coh, snr_db=snr_db,
+                             noise_variance=S2, transient=T)
+
+
+# ----------------------------------------------------------------------------- periodic
+def _excited(Um: np.ndarray, su2: np.ndarray, P: int) -> np.ndarray:
+    """Lines whose mean input power is above 1e-4 of the largest and well above its noise."""
+    p = np.abs(Um) ** 2
+    return (p > 1e-4 * p.max()) & (p > 100.0 * su2)
+
+
+def periodic_frf(u: np.ndarray, y: np.ndarray, fs: float, *, period_samples: int, discard_periods: int = 0,
+                 excited_lines: np.ndarray | None = None) -> tuple[FrequencyResponse, DistortionAnalysis]:
+    """FRF of a periodic record by averaging over periods, with the even/odd-line distortion analysis.
+
+    Parameters
+    ----------
+    u, y : array_like, shape (N,)
+        Input and output samples; ``N >= (discard_periods + 2) period_samples``.
+        Samples after the last whole period are not used.
+    fs : float
+        Sample rate [Hz].
+    period_samples : int
+        Samples per period ``N_p`` (lines ``k fs / N_p``).
+    discard_periods : int
+        Leading periods left out (the transient of the first period).
+    excited_lines : array_like of int, optional
+        DFT lines of one period that the input excites; default the lines whose mean
+        input power is above 1e-4 of the largest and 20 dB above its own noise.
+
+    Returns
+    -------
+    frf : FrequencyResponse
+        Method ``"periodic"`` at the excited lines, ``dof = P - 1`` (``P`` periods used),
+        ``noise_variance`` of the averaged output, ``snr_db``, ``distortion``.
+    distortion : DistortionAnalysis
+
+    Raises
+    ------
+    IdentificationError
+        Fewer than 2 periods after discarding, no excited line.
+
+    Examples
+    --------
+    >>> Np = 64
+    >>> k = np.arange(Np * 4)
+    >>> u = np.cos(2 * np.pi * 3 * k / Np) + np.cos(2 * np.pi * 7 * k / Np)
+    >>> y = 2 * u + 0.01 * np.random.default_rng(0).standard_normal(k.size)
+    >>> frf, nl = periodic_frf(u, y, 64.0, period_samples=Np)
+    >>> frf.freq_hz.tolist(), bool(np.allclose(frf.response, 2, atol=0.01))
+    ([3.0, 7.0], True)
+    """
+    who = "periodic_frf"
+    fs = _fs(fs, who)
+    Np = _int_opt("period_samples", period_samples, who, 4)
+    d = _int_opt("discard_periods", discard_periods, who, 0)
+    u, y = _pair(u, y, who, 1)
+    Pall = u.size // Np
+    P = Pall - d
+    if P < 2:
+        raise IdentificationError(f"{who}: {u.size} samples hold {Pall} period(s) of {Np} samples; need at least "
+                                  f"{d + 2} ({d} discarded + 2 for a noise estimate)")
+    seg = slice(d * Np, Pall * Np)
+    Uk = np.fft.rfft(u[seg].reshape(P, Np), axis=1)
+    Yk = np.fft.rfft(y[seg].reshape(P, Np), axis=1)
+    Um, Ym = Uk.mean(axis=0), Yk.mean(axis=0)
+    dU, dY = Uk - Um, Yk - Ym
+    su2 = np.sum(np.abs(dU) ** 2, axis=0) / ((P - 1) * P)       # variances of the means
+    sy2 = np.sum(np.abs(dY) ** 2, axis=0) / ((P - 1) * P)
+    syu = np.sum(dY * dU.conj(), axis=0) / ((P - 1) * P)
+    nlines = Um.size
+    if excited_lines is None:
+        exc = _excited(Um, su2, P)
+        exc[0] = False
+        if Np % 2 == 0:
+            exc[-1] = False
+    else:
+        el = np.asarray(excited_lines)
+        if el.ndim != 1 or el.size == 0 or not np.issubdtype(el.dtype, np.integer) or el.min() < 1 \
+                or el.max() >= (Np + 1) // 2:
+            raise OptionError(f"{who}: excited_lines must be DFT line numbers in 1 .. {(Np + 1) // 2 - 1}, "
+                              f"got {excited_lines!r}")
+        exc = np.zeros(nlines, bool)
+        exc[el] = True
+    ke = np.nonzero(exc)[0]
+    if ke.size == 0:
+        raise IdentificationError(f"{who}: no excited line found in the input (period {Np} samples)")
+    G = Ym[ke] / Um[ke]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = np.abs(G) ** 2 * (sy2[ke] / np.abs(Ym[ke]) ** 2 + su2[ke] / np.abs(Um[ke]) ** 2
+                                - 2 * np.real(syu[ke] / (Ym[ke] * Um[ke].conj())))
+    var = np.maximum(var, 0.0)
+    # unexcited lines inside the band: noise + nonlinear distortion
+    band = np.zeros(nlines, bool)
+    band[ke.min():ke.max() + 1] = True
+    idx = np.arange(nlines)
+    free = band & ~exc
+    odd = np.nonzero(free & (idx % 2 == 1))[0]
+    even = np.nonzero(free & (idx % 2 == 0))[0]
+    # distortion power of the averaged output: |Y|^2 - its noise variance (E|Y_mean|^2 = |Y_S|^2 + sy2)
+    pd = np.abs(Ym) ** 2 - sy2
+    ref = float(np.mean(np.abs(Ym[ke]) ** 2))
+
+    def level_db(lines: np.ndarray) -> float:
+        if lines.size == 0:
+            return float("nan")
+        v = float(np.mean(pd[lines]))
+        return 10 * math.log10(v / ref) if v > 0 else float("-inf")
+
+    # distortion at each excited line: interpolated from the unexcited lines (odd and even together)
+    dl = np.nonzero(free)[0]
+    if dl.size:
+        pint = np.interp(ke, dl, np.maximum(pd[dl], 0.0))
+        dist = np.sqrt(pint) / np.abs(Ym[ke])
+    else:
+        dist = np.full(ke.size, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        snr = np.abs(Ym[ke]) ** 2 / sy2[ke]
+        coh = np.where(np.isinf(snr), 1.0, snr / (1 + snr))
+        snr_db = 10 * np.log10(snr)
+    analysis = DistortionAnalysis(ke, odd, even, level_db(odd), level_db(even),
+                                  10 * math.log10(float(np.mean(sy2[ke])) / ref) if ref > 0 else float("nan"), dist)
+    frf = FrequencyResponse(ke * fs / Np, G, var, float(P - 1), "periodic", coherence=coh,
+                            snr_db=snr_db, noise_variance=sy2[ke], distortion=dist)
+    return frf, analysis
