@@ -409,6 +409,52 @@ def _lpm_lines(Uw: np.ndarray, Yw: np.ndarray, r: np.ndarray, R: int) -> tuple[n
     return theta[0], varG, T, sig2
 
 
+def _lpm_centred(Uf: np.ndarray, Yf: np.ndarray, n: int, R: int) -> tuple[np.ndarray, ...]:
+    """LPM at every line with a centred window: lines ``n .. len(Uf) - n - 1`` of the DFTs ``Uf``, ``Yf``.
+
+    The same least-squares problem as :func:`_lpm_lines`, written with sums over the
+    window that are correlations of whole spectra with the short kernels ``s^p``
+    (``s = r/n``): with ``M = diag(U) V``, ``C = (V^T V)^-1``, ``A_p = sum |U|^2 s^p``,
+    ``B_p = sum U s^p``, ``D_t = sum conj(U) Y s^t``, ``E_a = sum Y s^a``, ``F = sum |Y|^2``:
+    ``Z^H Z = [A_{s+t}] - H^H C H`` with the Hankel matrix ``H_at = B_{a+t}``,
+    ``Z^H P Y = D - H^H C E``, ``|P Y|^2 = F - E^H C E`` and
+    ``|e|^2 = |P Y|^2 - Re(b^H theta)``. Cost: ``4R + 4`` correlations and ``O(R^3)``
+    vector operations, independent of the window length. Returns G, var G, T, sigma^2
+    and ``F / q`` (the scale of sigma^2, to detect lost precision).
+    """
+    W = 2 * n + 1
+    m = R + 1
+    sk = np.arange(-n, n + 1) / n
+    C = np.linalg.inv(np.vander(sk, m, increasing=True).T @ np.vander(sk, m, increasing=True))
+
+    def corr(x: np.ndarray, p: int) -> np.ndarray:   # sum_i x[k - n + i] s_i^p for every centred k
+        ker = sk ** p
+        if x.dtype.kind == "c":
+            return np.correlate(x.real, ker, "valid") + 1j * np.correlate(x.imag, ker, "valid")
+        return np.correlate(x, ker, "valid")
+
+    A = [corr(Uf.real ** 2 + Uf.imag ** 2, p) for p in range(2 * R + 1)]
+    B = [corr(Uf, p) for p in range(2 * R + 1)]
+    D = [corr(np.conj(Uf) * Yf, t) for t in range(m)]
+    E = [corr(Yf, a) for a in range(m)]
+    F = corr(Yf.real ** 2 + Yf.imag ** 2, 0)
+    CB = [[sum(C[a, b] * B[b + t] for b in range(m)) for t in range(m)] for a in range(m)]   # C H
+    CE = [sum(C[a, b] * E[b] for b in range(m)) for a in range(m)]                            # C E
+    Gram = [[(A[s + t] - sum(np.conj(B[a + s]) * CB[a][t] for a in range(m))) if s <= t else None
+             for t in range(m)] for s in range(m)]
+    bvec = [D[s] - sum(np.conj(B[a + s]) * CE[a] for a in range(m)) for s in range(m)]
+    py2 = F - np.real(sum(np.conj(E[a]) * CE[a] for a in range(m)))
+    L = F.size
+    e0 = [np.ones(L) if i == 0 else np.zeros(L) for i in range(m)]
+    theta, g00 = _hpd_solve(Gram, [bvec, e0])          # type: ignore[arg-type]
+    q = W - 2 * m
+    sig2 = np.maximum(py2 - np.real(sum(np.conj(bvec[s]) * theta[s] for s in range(m))), 0.0) / q
+    varG = sig2 * np.real(g00[0])
+    # T(k) = c^T (E - H theta) with c = C e_0 (the transient polynomial at r = 0)
+    T = sum(C[a, 0] * (E[a] - sum(B[a + t] * theta[t] for t in range(m))) for a in range(m))
+    return theta[0], varG, T, sig2, F / q
+
+
 def lpm_frf(u: np.ndarray, y: np.ndarray, fs: float, *, degree: int = 2, half_width: int | None = None,
             f_min: float | None = None, f_max: float | None = None) -> FrequencyResponse:
     """Local polynomial method FRF, transient and noise variance at every DFT line (ch. 7).
@@ -484,17 +530,27 @@ def lpm_frf(u: np.ndarray, y: np.ndarray, fs: float, *, degree: int = 2, half_wi
     # centred windows for indices n .. nl-1-n, shifted ones at both ends
     c0, c1 = max(lo, n), min(hi, nl - n)
     if c1 > c0:
-        r = np.arange(-n, n + 1)
-        from numpy.lib.stride_tricks import sliding_window_view
-
-        Uv = sliding_window_view(Uf, W)
-        Yv = sliding_window_view(Yf, W)
-        chunk = 32768
-        for a in range(c0, c1, chunk):
-            b = min(c1, a + chunk)
-            out = _lpm_lines(Uv[a - n:b - n], Yv[a - n:b - n], r, R)
+        Uc, Yc_ = Uf[c0 - n:c1 + n], Yf[c0 - n:c1 + n]
+        scale = np.empty(c1 - c0)
+        # blocks of 4096 lines: the O(R^3) vector operations then run in cache
+        for a in range(c0, c1, 4096):
+            b = min(c1, a + 4096)
+            out = _lpm_centred(Uf[a - n:b + n], Yf[a - n:b + n], n, R)
             for arr, o in zip((G, VG, T, S2), out):
                 arr[a - lo:b - lo] = o
+            scale[a - c0:b - c0] = out[4]
+        # lines where the sums lose precision (noise power below 1e-10 of the output's): direct fit
+        redo = np.nonzero(~(S2[c0 - lo:c1 - lo] > 1e-10 * scale))[0]
+        if redo.size:
+            from numpy.lib.stride_tricks import sliding_window_view
+
+            Uv, Yv = sliding_window_view(Uc, W), sliding_window_view(Yc_, W)
+            r = np.arange(-n, n + 1).astype(float)
+            for a in range(0, redo.size, 32768):
+                idx = redo[a:a + 32768]
+                o2 = _lpm_lines(Uv[idx], Yv[idx], r, R)
+                for arr, o in zip((G, VG, T, S2), o2):
+                    arr[c0 - lo + idx] = o
     for i in [*range(lo, min(hi, n)), *range(max(lo, nl - n), hi)]:
         st = min(max(i - n, 0), nl - W)
         r = np.arange(st, st + W) - i
