@@ -1,7 +1,8 @@
-"""``flexid frf``, ``flexid stepped-sine`` and ``flexid compare`` (thesis 3.3.2, fig. 6.3)."""
+"""``flexid frf``, ``flexid stepped-sine``, ``flexid tf-fit`` and ``flexid compare`` (thesis 3.3.2, fig. 6.3)."""
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
 from typing import List, Optional
 
@@ -15,14 +16,69 @@ def _frf_options():
     return dict(
         settle_tol=typer.Option(None, "--settle-tol", help="Relative deviation from the steady value [1] below "
                                                            "which a block counts as settled (default check only)."),
-        detrend=typer.Option(None, "--detrend", help="Offset/drift terms fitted in every block next to the "
-                                                     "sines: linear, constant or none."),
+        detrend=typer.Option(None, "--detrend", help="linear, constant or none. Stepped sine: offset/drift terms "
+                                                     "fitted in every block next to the sines (default linear); "
+                                                     "broadband: trend removed from the record, per segment for "
+                                                     "Welch (default constant)."),
         distortion_limit=typer.Option(None, "--distortion-limit",
-                                      help="Harmonic-to-fundamental ratio above which a point is flagged "
-                                           "as nonlinear [1]."),
+                                      help="Harmonic-to-fundamental ratio (stepped sine) or distortion-to-output "
+                                           "ratio (periodic) above which a point is flagged as nonlinear [1]."),
         level=typer.Option(None, "--level", help="Confidence level of the FRF intervals (0-1)."),
     )
 
+
+
+# the transfer-function fit options of fit_frf, on `flexid stepped-sine` and `flexid tf-fit` alike
+def _fit_options():
+    return dict(
+        na=typer.Option(..., "--na", help="Denominator order."),
+        nb=typer.Option(..., "--nb", help="Numerator order."),
+        nk=typer.Option(0, "--nk", help="Delay [samples] (domain z)."),
+        domain=typer.Option("z", "--domain", help="z (discrete) or s (continuous)."),
+        dt=typer.Option(None, "--dt", help="Model sample time [s] (default 1/sample_rate)."),
+        weighting=typer.Option("variance", "--weighting", help="none or variance."),
+        no_refine=typer.Option(False, "--no-refine", help="Plain TLS (eq. 3.16), no SK/ML refinement."),
+        sk_iterations=typer.Option(None, "--sk-iterations", help="Most Sanathanan-Koerner iterations before the "
+                                                                 "ML step."),
+        freq_scale=typer.Option(None, "--freq-scale", help="Frequency scale of an s-domain fit [rad/s] "
+                                                           "(default 2 pi times the highest frequency)."),
+        band=typer.Option(None, "--band", help="Fit only in this band [Hz], as LOW,HIGH."),
+        exclude_nonlinear=typer.Option(False, "--exclude-nonlinear",
+                                       help="Leave out points flagged as dominated by nonlinearity."),
+        den_factor=typer.Option(None, "--den-factor",
+                                help="Known denominator factor, comma-separated (z: ascending powers of z^-1, e.g. "
+                                     "1,-1 for a rigid-body pole at z = 1; s: descending powers of s); --na is then "
+                                     "the order of the rest."),
+    )
+
+
+def _fit_kwargs(*, na, nb, nk, domain, dt, weighting, no_refine, sk_iterations, freq_scale, band, exclude_nonlinear,
+                den_factor) -> dict:
+    """The fit_frf keywords from the CLI values (band and den_factor parsed, None left to the library)."""
+    bands = common.parse_floats(band, "--band") if band else None
+    if bands is not None and len(bands) != 2:
+        common.fail(f"--band: expected LOW,HIGH in Hz, got {band!r}")
+    return dict(na=na, nb=nb, nk=nk, domain=domain, dt=dt, weighting=weighting, refine=not no_refine,
+                exclude_nonlinear=exclude_nonlinear,
+                den_factor=common.parse_floats(den_factor, "--den-factor") if den_factor else None,
+                **common.given(sk_iterations=sk_iterations, freq_scale=freq_scale,
+                               band=tuple(bands) if bands else None))
+
+
+_FIT_TYPES = {"na": int, "nb": int, "nk": int, "domain": str, "dt": Optional[float], "weighting": str,
+              "no_refine": bool, "sk_iterations": Optional[int], "freq_scale": Optional[float],
+              "band": Optional[str], "exclude_nonlinear": bool, "den_factor": Optional[str]}
+
+
+def _with_fit_options(fn):
+    """Give a command the fit options of :func:`_fit_options` (before its ``--json``); it gets them as ``**fit``."""
+    params = [p for p in inspect.signature(fn).parameters.values() if p.kind is not p.VAR_KEYWORD]
+    at = next(i for i, p in enumerate(params) if p.name == "json_out")
+    opts = _fit_options()
+    fit = [inspect.Parameter(k, inspect.Parameter.POSITIONAL_OR_KEYWORD, default=opts[k], annotation=t)
+           for k, t in _FIT_TYPES.items()]
+    fn.__signature__ = inspect.Signature(params[:at] + fit + params[at:])
+    return fn
 
 
 def register(app: typer.Typer) -> None:
@@ -96,39 +152,22 @@ def register(app: typer.Typer) -> None:
             common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
 
     @app.command("stepped-sine")
+    @_with_fit_options
     def stepped_sine_cmd(
         file: Path = typer.Argument(..., help="Recording (.h5)."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e",
                                              help="A stepped_sine experiment, or several sine experiments (repeat)."),
         input: str = typer.Option(..., "-u", "--input", help="Excitation signal."),
         output_signal: str = typer.Option(..., "-y", "--output", help="Response signal."),
-        na: int = typer.Option(..., "--na", help="Denominator order."),
-        nb: int = typer.Option(..., "--nb", help="Numerator order."),
-        nk: int = typer.Option(0, "--nk", help="Delay [samples] (domain z)."),
-        domain: str = typer.Option("z", "--domain", help="z (discrete) or s (continuous)."),
-        dt: Optional[float] = typer.Option(None, "--dt", help="Model sample time [s] (default 1/sample_rate)."),
-        weighting: str = typer.Option("variance", "--weighting", help="none or variance."),
         settle_periods: Optional[int] = typer.Option(None, "--settle-periods",
                                                      help="Periods to discard per segment (default: convergence check)."),
         settle_tol: Optional[float] = _frf_options()["settle_tol"],
         detrend: Optional[str] = _frf_options()["detrend"],
         distortion_limit: Optional[float] = _frf_options()["distortion_limit"],
         level: Optional[float] = _frf_options()["level"],
-        no_refine: bool = typer.Option(False, "--no-refine", help="Plain TLS (eq. 3.16), no SK/ML refinement."),
-        sk_iterations: Optional[int] = typer.Option(None, "--sk-iterations",
-                                                    help="Most Sanathanan-Koerner iterations before the ML step."),
-        freq_scale: Optional[float] = typer.Option(None, "--freq-scale",
-                                                   help="Frequency scale of an s-domain fit [rad/s] "
-                                                        "(default 2 pi times the highest frequency)."),
-        band: Optional[str] = typer.Option(None, "--band", help="Fit only in this band [Hz], as LOW,HIGH."),
-        exclude_nonlinear: bool = typer.Option(False, "--exclude-nonlinear",
-                                               help="Leave out points flagged as dominated by nonlinearity."),
-        den_factor: Optional[str] = typer.Option(None, "--den-factor",
-                                                 help="Known denominator factor, comma-separated (z: ascending powers "
-                                                      "of z^-1, e.g. 1,-1 for a rigid-body pole at z = 1; s: descending "
-                                                      "powers of s); --na is then the order of the rest."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model result (.h5)."),
+        **fit,
     ) -> None:
         """FRF plus a TLS transfer-function fit with SK and maximum-likelihood refinement."""
         with common.run():
@@ -137,18 +176,32 @@ def register(app: typer.Typer) -> None:
 
             common.check_output(out, [file])
             rec = read(file)
-            bands = common.parse_floats(band, "--band") if band else None
-            if bands is not None and len(bands) != 2:
-                common.fail(f"--band: expected LOW,HIGH in Hz, got {band!r}")
-            res = fit_stepped_sine(common.select_experiments(rec, experiment), input=input, output=output_signal, na=na, nb=nb,
-                                   nk=nk, domain=domain, dt=dt, weighting=weighting, refine=not no_refine,
-                                   exclude_nonlinear=exclude_nonlinear,
-                                   den_factor=common.parse_floats(den_factor, "--den-factor") if den_factor else None,
-                                   **common.given(settle_periods=settle_periods, settle_tol=settle_tol, detrend=detrend,
-                                                  distortion_limit=distortion_limit, level=level,
-                                                  sk_iterations=sk_iterations, freq_scale=freq_scale,
-                                                  band=tuple(bands) if bands else None))
+            measure = common.given(settle_periods=settle_periods, settle_tol=settle_tol, detrend=detrend,
+                                   distortion_limit=distortion_limit, level=level)
+            res = fit_stepped_sine(common.select_experiments(rec, experiment), input=input, output=output_signal,
+                                   **_fit_kwargs(**fit), **measure)
             common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
+
+    @app.command("tf-fit")
+    @_with_fit_options
+    def tf_fit_cmd(
+        frf: Path = typer.Argument(..., help="FRF result file (.h5) from `flexid frf -o` (any method)."),
+        name: Optional[str] = typer.Option(None, "--name", help="Result in the file (if it holds several)."),
+        output_signal: Optional[str] = typer.Option(None, "-y", "--output", help="Output of a multi-output FRF."),
+        json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+        out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model result (.h5)."),
+        **fit,
+    ) -> None:
+        """TLS transfer-function fit with SK and maximum-likelihood refinement on a saved FRF."""
+        with common.run():
+            from flexid.identify.stepped_sine import fit_frf
+            from flexid.results import Result, input_ref
+
+            common.check_output(out, [frf])
+            f = Result.load(frf, name)
+            res = fit_frf(f, output=output_signal, **_fit_kwargs(**fit))
+            res = res.replace(inputs=tuple(f.inputs) + (input_ref(frf),))
+            common.emit(res, json_out=json_out, output=out)
 
     @app.command("compare")
     def compare_cmd(

@@ -248,11 +248,19 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     a = r.arrays
     models = [m for m in all_results if m.model is not None and m.method != "compare"]
     if r.method in ("frf", "stepped_sine") or ("frf" in a and "freq_hz" in a and r.method != "compare"):
-        for out, f, H, rad in _frf_outputs(r):
+        for j, (out, f, H, rad) in enumerate(_frf_outputs(r)):
             own = r if r.model is not None else None
             curves = _model_curves(models, r.settings.get("input"), out, float(np.nanmin(f)), float(np.nanmax(f)), own)
             plots.append((f"Bode plot: {r.settings.get('input', 'u')} \u2192 {out}, measured FRF and models",
                           Markup(svg.bode(f, H, rad, curves))))
+            if "dof" in a and "quality_db" in a:  # a broadband FRF: how well each line is measured
+                q = np.atleast_2d(np.asarray(a["quality_db"], float))[j]
+                fin = np.isfinite(q)
+                if fin.any():
+                    plots.append((f"Output SNR per line ({r.settings.get('method', 'frf')}): {out}",
+                                  Markup(svg.plot([svg.Series(f[fin], q[fin], "output SNR [dB]")],
+                                                  xlabel="frequency [Hz]", ylabel="SNR [dB]", xlog=True,
+                                                  hlines=[0.0, 20.0]))))
             if rad is not None and "residual_normalized" in a:
                 rn = np.asarray(a["residual_normalized"], float)
                 plots.append(("FRF fit residual |H - H_model| / std", Markup(svg.plot(

@@ -386,3 +386,36 @@ def test_cli_frf_on_the_daisy_robot_arm(tmp_path):
 
     r = json.loads(res.output)
     assert r["settings"]["method"] == "welch" and r["diagnostics"]["n_points"] > 10
+
+
+def test_cli_tf_fit_on_a_saved_lpm_frf_recovers_the_two_mass_modes(tmp_path):
+    fs = 1000.0
+    b, a = two_mass_system(fs)
+    f_true, _ = modes_of(np.roots(a), fs)
+    fa_true, _ = modes_of(np.roots(b[np.flatnonzero(b)[0]:]), fs)
+    rng = np.random.default_rng(12)
+    u, y = run(b, a, rng.standard_normal(40_000), rng, y_noise=0.01)
+    p = tmp_path / "rig.h5"
+    write(Recording({"noise": experiment(u, y, fs, name="noise")}, source="synthetic"), p)
+    frf = tmp_path / "frf.h5"
+    res = _cli(["frf", str(p), "-e", "noise", "--input", "torque", "--output", "pos", "--band", "2,150", "-o", str(frf)])
+    assert res.exit_code == 0, res.output
+    model = tmp_path / "model.h5"
+    res = _cli(["tf-fit", str(frf), "--na", "3", "--nb", "2", "--nk", str(int(np.flatnonzero(b)[0])), "--json",
+                "-o", str(model)])
+    assert res.exit_code == 0, res.output
+    import json
+
+    j = json.loads(res.output)
+    poles = [m for m in j["poles"] if m["damping"] < 1]
+    zeros = [m for m in j["zeros"] if m["damping"] < 1]
+    assert poles[0]["freq_hz"] == pytest.approx(f_true[0], rel=0.002)
+    assert zeros[0]["freq_hz"] == pytest.approx(fa_true[0], rel=0.002)
+    assert j["settings"]["frf_settings"]["method"] == "lpm"
+    html = tmp_path / "report.html"
+    res = _cli(["report", str(frf), str(model), "-o", str(html)])
+    assert res.exit_code == 0, res.output
+    text = html.read_text()
+    assert "Output SNR per line (lpm): pos" in text and "Bode plot: torque \u2192 pos" in text
+    res = _cli(["tf-fit", str(p), "--na", "3", "--nb", "2"])
+    assert res.exit_code == 2 and "Traceback" not in res.output

@@ -22,6 +22,8 @@ CASES = {
             {"recording", "validate_on_recording", "name"}),
     "frf": ("flexid.identify.stepped_sine:measure_frf", "frf", "frf", {"input": "--input", "outputs": "--output"},
             set()),
+    "tf_fit": ("flexid.identify.stepped_sine:fit_frf", "tf-fit", "frf.fit",
+               {"output": "--output", "refine": "--no-refine"}, set()),
     "broadband_frf": ("flexid.identify.broadband:measure_broadband_frf", "frf", "broadband_frf",
                       {"input": "--input", "outputs": "--output"}, set()),
     "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
