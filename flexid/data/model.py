@@ -36,7 +36,7 @@ __all__ = [
 FORMAT_VERSION = 1
 #: experiment kinds of the contract
 KINDS = ("random", "stepped_sine", "sine", "rundown", "breakaway", "static", "quasi_static",
-         "constant_velocity", "trajectory", "step", "free")
+         "constant_velocity", "trajectory", "step", "free", "multisine")
 SOURCES = ("synthetic", "recorded")
 ROLES = ("input", "output")
 NAME_RE = re.compile(r"^[A-Za-z0-9_.-]+$")

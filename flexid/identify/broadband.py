@@ -117,9 +117,14 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
         LPM: ``n``, the local window holds ``2n + 1`` DFT lines (default ``R + 2``).
     period_samples : int, optional
         Periodic: samples per period (default the experiment attribute
-        ``period_samples``).
+        ``period_samples``). The excited lines are the experiment attribute
+        ``excited_lines`` when present (a closed loop puts the feedback's response
+        to noise and distortion on the other lines of the recorded input), else
+        detected in the input.
     discard_periods : int, optional
-        Periodic: leading periods left out as transient (default 0; reported).
+        Periodic: leading periods left out as transient (default the experiment
+        attribute ``settle_periods``, else 0; reported, and a warning when more than
+        5 % of the samples are left out).
 
     Returns
     -------
@@ -255,8 +260,21 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
             except (TypeError, ValueError):
                 raise DataFormatError(f"{who}: experiment '{exp.name}': period_samples must be an integer number "
                                       f"of samples, got {Np!r}") from None
-            d = 0 if discard_periods is None else discard_periods
-            pairs = [periodic_frf(u, y, fs, period_samples=Np, discard_periods=d) for y in ys]
+            d = discard_periods
+            if d is None:
+                d = exp.attrs.get("settle_periods", 0)
+                if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+                    raise DataFormatError(f"{who}: experiment '{exp.name}': attribute settle_periods must be an "
+                                          f"integer >= 0 (periods to discard), got {d!r}")
+                d = int(d)
+            lines = exp.attrs.get("excited_lines")   # the generator's lines, when it recorded them
+            if lines is not None:
+                lines = np.asarray(lines)
+                if lines.dtype.kind not in "iu":
+                    raise DataFormatError(f"{who}: experiment '{exp.name}': attribute excited_lines must be DFT "
+                                          f"line numbers (integers), got {exp.attrs.get('excited_lines')!r}")
+            pairs = [periodic_frf(u, y, fs, period_samples=Np, discard_periods=d, excited_lines=lines) for y in ys]
+            settings["excited_lines"] = "experiment attribute" if lines is not None else "detected in the input"
             frfs = [p[0] for p in pairs]
             P_all = N // Np
             unused = N - P_all * Np

@@ -30,7 +30,7 @@ from flexid.simulate.sensors import SensorOptions, apply_sensors
 __all__ = ["EXPERIMENT_KINDS", "simulate", "simulate_experiment", "stabilizer", "default_noise", "torque_limits", "kind_options"]
 
 EXPERIMENT_KINDS = ("random", "stepped_sine", "sine", "rundown", "breakaway", "static", "quasi_static",
-                    "constant_velocity", "trajectory", "step", "free")
+                    "constant_velocity", "trajectory", "step", "free", "multisine")
 
 
 def torque_limits(plant: Plant) -> np.ndarray:
@@ -192,6 +192,7 @@ _KIND_OPTIONS: dict[str, tuple[str, ...]] = {
     "trajectory": ("target", "order"),
     "step": ("excited", "amplitude", "feedback"),
     "free": ("deflection",),
+    "multisine": ("excited", "rms", "f_min", "f_max", "periods", "feedback"),
 }
 #: common options a kind does not read (its length comes from its plan, or it has no time axis)
 _KIND_IGNORES = {"stepped_sine": ("duration",), "breakaway": ("duration",),
@@ -280,7 +281,9 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         Range of a stepped sine [Hz]; the grid is denser near the plant's resonances
         and anti-resonances at the pose.
     periods, settle_periods : int
-        Measured and settling periods per stepped-sine segment.
+        Measured and settling periods per stepped-sine segment; ``multisine``: the
+        number of periods measured after one leading (transient) period, each
+        ``duration / (periods + 1)`` long, band ``f_min .. f_max``.
     velocity : float, optional
         Run-down start speed [rad/s]; constant-velocity level.
     velocities : sequence of float, optional
@@ -343,7 +346,7 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
     eq = plant.equilibrium(pose_v)
     common = dict(name=name, fs=fs, rng=rng, sensors=sensors, pose=pose_v)
     ctrl = None
-    if feedback and kind in ("random", "stepped_sine", "sine", "step", "quasi_static", "trajectory"):
+    if feedback and kind in ("random", "multisine", "stepped_sine", "sine", "step", "quasi_static", "trajectory"):
         K = stabilizer(plant, pose_v)
         ctrl = _Feedback(K, _const(eq.q), _const(np.zeros(plant.n)), eq.u, lim)
 
@@ -362,6 +365,27 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
                                 attrs={"cutoff_hz": cutoff_hz}, notes="band-limited random torque with a "
                                 "stabilising LQR feedback; recorded torques include the feedback" if ctrl else None,
                                 **common)
+
+    if kind == "multisine":
+        from flexid.signals.excitation import random_odd_multisine
+
+        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+        T = duration or 60.0
+        Np = 2 * int(round(T * fs / (periods + 1) / 2))   # one leading period for the transient
+        res, anti = _interesting_frequencies(plant, pose_v, idx[0])
+        lo = f_min or max(2 * fs / Np, 0.3 * (min(anti + res) if (anti + res) else 1.0))
+        hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
+        r = float(np.broadcast_to(np.asarray(0.05 * lim if rms is None else rms, float), (plant.m,))[idx[0]])
+        ms = random_odd_multisine(Np, fs, f_min=lo, f_max=hi, rms=r, periods=periods + 1, rng=rng)
+        u = np.zeros((plant.m, ms.values.size))
+        u[idx[0]] = ms.values
+        traj = integrate(plant, fs=fs, n_samples=ms.values.size, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
+        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]],
+                                attrs={"period_samples": Np, "settle_periods": 1, "f_min": lo, "f_max": hi,
+                                       "excited_lines": ms.excited_lines.tolist(),
+                                       "detection_lines": ms.detection_lines.tolist()},
+                                notes="random-phase odd multisine (one odd line in three left out); the first "
+                                      "period holds the transient", **common)
 
     if kind in ("stepped_sine", "sine"):
         from flexid.signals.excitation import stepped_sine_plan, stepped_sine_signal

@@ -384,7 +384,7 @@ def test_cli_frf_on_the_daisy_robot_arm(tmp_path):
         assert res.exit_code == 0, res.output
     import json
 
-    r = json.loads(res.output)
+    r = json.loads(res.stdout)
     assert r["settings"]["method"] == "welch" and r["diagnostics"]["n_points"] > 10
 
 
@@ -406,7 +406,7 @@ def test_cli_tf_fit_on_a_saved_lpm_frf_recovers_the_two_mass_modes(tmp_path):
     assert res.exit_code == 0, res.output
     import json
 
-    j = json.loads(res.output)
+    j = json.loads(res.stdout)
     poles = [m for m in j["poles"] if m["damping"] < 1]
     zeros = [m for m in j["zeros"] if m["damping"] < 1]
     assert poles[0]["freq_hz"] == pytest.approx(f_true[0], rel=0.002)
@@ -419,3 +419,23 @@ def test_cli_tf_fit_on_a_saved_lpm_frf_recovers_the_two_mass_modes(tmp_path):
     assert "Output SNR per line (lpm): pos" in text and "Bode plot: torque \u2192 pos" in text
     res = _cli(["tf-fit", str(p), "--na", "3", "--nb", "2"])
     assert res.exit_code == 2 and "Traceback" not in res.output
+
+
+def test_simulated_multisine_gets_the_periodic_frf_by_default(tmp_path):
+    p = tmp_path / "ms.h5"
+    res = _cli(["simulate", "one-link-beam", "-e", "multisine", "--duration", "30", "-o", str(p), "--seed", "3"])
+    assert res.exit_code == 0, res.output
+    from flexid.data import read
+
+    e = read(p).experiment("multisine")
+    assert e.kind == "multisine" and e.attrs["settle_periods"] == 1
+    Np = int(e.attrs["period_samples"])
+    assert e.n_samples == 21 * Np and Np * 21 == pytest.approx(30 * e.sample_rate, abs=21)   # 20 periods + 1
+    assert all(k % 2 == 1 for k in e.attrs["excited_lines"])
+    res = _cli(["frf", str(p), "-e", "multisine", "--input", "torque", "--output", "theta_m", "--json"])
+    assert res.exit_code == 0, res.output
+    import json
+
+    j = json.loads(res.stdout)
+    assert j["settings"]["method"] == "periodic" and j["diagnostics"]["periods_discarded"] == 1
+    assert j["diagnostics"]["n_points"] == len(e.attrs["excited_lines"])
