@@ -184,7 +184,8 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
     if method is None:
         method = frf_method_for(exp)
     if method not in BROADBAND_METHODS:
-        raise OptionError(f"{who}: method must be one of {', '.join(BROADBAND_METHODS)}, got {method!r}")
+        raise OptionError(f"{who}: method must be one of {', '.join(BROADBAND_METHODS)}, got {method!r} "
+                          f"(stepped_sine and sine experiments: measure_frf, flexid frf --method stepped_sine)")
     given = {"segment_length": segment_length, "window": window, "overlap": overlap, "estimator": estimator,
              "degree": degree, "half_width": half_width, "period_samples": period_samples,
              "discard_periods": discard_periods}

@@ -439,3 +439,24 @@ def test_simulated_multisine_gets_the_periodic_frf_by_default(tmp_path):
     j = json.loads(res.stdout)
     assert j["settings"]["method"] == "periodic" and j["diagnostics"]["periods_discarded"] == 1
     assert j["diagnostics"]["n_points"] == len(e.attrs["excited_lines"])
+
+
+def test_batch_steps_broadband_frf_then_frf_fit(tmp_path):
+    """The batch step runs the same library function as `flexid frf` (band given as a TOML list)."""
+    from flexid.batch.steps import StepInput, check_options, run_step
+
+    b, a = mode_system(F0, ZETA, FS)
+    rng = np.random.default_rng(4)
+    u, y = run(b, a, rng.standard_normal(8000), rng, y_noise=0.01)
+    p = tmp_path / "rec.h5"
+    write(Recording({"noise": experiment(u, y, FS, name="noise")}, source="synthetic"), p)
+    opts = {"input": "torque", "outputs": ["pos"], "method": "lpm", "band": [2.0, 40.0]}
+    assert check_options("broadband_frf", opts) is None
+    bad = check_options("broadband_frf", {**opts, "windw": "hann"})
+    assert bad is not None and "windw" in bad[1]
+    frf = run_step("broadband_frf", StepInput(str(p), ("noise",)), opts)
+    assert frf.settings["method"] == "lpm" and frf.inputs and frf.freq_hz.min() >= 2.0
+    fit = run_step("frf.fit", StepInput(str(p), (), {"frf": frf}), {"na": 2, "nb": 1, "nk": 1})
+    res = [m for m in fit.poles if m.damping < 1][0]
+    f_true, z_true = modes_of(np.roots(a), FS)
+    assert res.freq_hz == pytest.approx(f_true[0], rel=0.002) and res.damping == pytest.approx(z_true[0], rel=0.05)

@@ -1,7 +1,8 @@
 """One option surface per pipeline: every library option is reachable under the same name
 from the CLI and from a batch step, and a misspelled option is refused on all three
 (python-control's ``kwargs_test.py`` is the model). Issue 14, for the pipelines that have
-all three entry points: ARX, the measured FRF and the stepped-sine fit.
+all three entry points: ARX, the measured FRF (stepped sine and broadband), the stepped-sine fit
+and the transfer-function fit of a saved FRF.
 """
 
 from __future__ import annotations
