@@ -59,14 +59,6 @@ def frf_method_for(experiment: Experiment) -> str:
     return "lpm"
 
 
-def _real(name: str, v: Any, who: str, lo: float, hi: float, closed_hi: bool = False) -> float:
-    ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and lo <= v
-    ok = ok and (v <= hi if closed_hi else v < hi)
-    if not ok:
-        raise OptionError(f"{who}: {name} must be in [{lo:g}, {hi:g}{']' if closed_hi else ')'}, got {v!r}")
-    return float(v)
-
-
 def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, input: str,
                           outputs: str | Sequence[str], method: str | None = None, detrend: str = "constant",
                           level: float = 0.95, distortion_limit: float = 0.05,
@@ -134,7 +126,10 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
         ``quality_db`` (output SNR [dB]), ``coherence``, ``distortion``, ``nonlinear``,
         ``dof`` (m, K); LPM also ``noise_var`` (output noise variance per DFT line) and
         ``transient`` (m, K). Table ``"frf"`` (or ``"frf:<output>"``) with the columns of
-        the stepped-sine FRF. Periodic: ``diagnostics["odd_distortion_db"]``,
+        the stepped-sine FRF. ``diagnostics``: ``resolution_hz`` (line spacing of the
+        method: ``fs/segment_length``, ``fs/N``, ``fs/period_samples``), ``n_points``,
+        ``min_quality_db``, ``median_quality_db``, samples not used. Periodic:
+        ``diagnostics["odd_distortion_db"]``,
         ``["even_distortion_db"]``, ``["noise_level_db"]`` per output (relative to the
         output at the excited lines) and ``["periods_used"]``.
 
@@ -195,8 +190,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
                           f"({'; '.join(f'{k} is for {_ONLY[k]}' for k in wrong)})")
     if detrend not in ("linear", "constant", "none"):
         raise OptionError(f"{who}: detrend must be 'linear', 'constant' or 'none', got {detrend!r}")
-    level = _real("level", level, who, 0.0, 1.0)
-    if level <= 0:
+    if isinstance(level, bool) or not isinstance(level, numbers.Real) or not 0 < level < 1:
         raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
     if isinstance(distortion_limit, bool) or not isinstance(distortion_limit, numbers.Real) or \
             not distortion_limit > 0:
@@ -234,7 +228,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
         step = nper - min(int(round(opts["overlap"] * nper)), nper - 1)
         unused = (N - nper) % step
         settings.update(opts, segment_length=int(nper))
-        diag.update(samples_unused=int(unused), n_segments=int((N - nper) // step + 1))
+        diag.update(samples_unused=int(unused), n_segments=int((N - nper) // step + 1), resolution_hz=fs / nper)
         if unused > 0.03 * N:
             notes.append(f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
                          f"are not used")
@@ -251,6 +245,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
             R = 2 if degree is None else degree
             frfs = [lpm_frf(u, y, fs, degree=R, half_width=half_width) for y in ys]
             settings.update(degree=R, half_width=R + 2 if half_width is None else half_width)
+            diag["resolution_hz"] = fs / N
         else:
             Np = period_samples if period_samples is not None else exp.attrs.get("period_samples")
             if Np is None:
@@ -281,6 +276,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
             unused = N - P_all * Np
             settings.update(period_samples=Np, discard_periods=d)
             diag.update(periods_used=int(P_all - d), periods_discarded=int(d), samples_unused=int(unused),
+                        resolution_hz=fs / Np,
                         odd_distortion_db=[p[1].odd_level_db for p in pairs],
                         even_distortion_db=[p[1].even_level_db for p in pairs],
                         noise_level_db=[p[1].noise_level_db for p in pairs],
@@ -348,7 +344,6 @@ def _to_result(frfs: list[FrequencyResponse], outs: list[str], exp: Experiment, 
     fin = np.isfinite(q)
     diag.update(n_points=int(K), frf_method=frfs[0].method, n_nonlinear=int(arrays["nonlinear"].sum()),
                 min_quality_db=float(np.min(q[fin])) if fin.any() else float("nan"),
-                median_quality_db=float(np.median(q[fin])) if fin.any() else float("nan"),
-                resolution_hz=float(f[1] - f[0]) if K > 1 else float("nan"))
+                median_quality_db=float(np.median(q[fin])) if fin.any() else float("nan"))
     return FrfResult(method="frf", settings=settings, diagnostics=diag, warnings=tuple(notes), tables=tables,
                      arrays=arrays)
