@@ -32,6 +32,9 @@ __all__ = ["BROADBAND_METHODS", "frf_method_for", "measure_broadband_frf"]
 #: methods of :func:`measure_broadband_frf`
 BROADBAND_METHODS = ("welch", "lpm", "periodic")
 
+#: share of the samples left out above which a warning is raised
+_WARN_UNUSED = 0.05
+
 #: the options that apply to one method only (None = not given)
 _ONLY = {"segment_length": "welch", "window": "welch", "overlap": "welch", "estimator": "welch",
          "degree": "lpm", "half_width": "lpm", "period_samples": "periodic", "discard_periods": "periodic"}
@@ -229,7 +232,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
         unused = (N - nper) % step
         settings.update(opts, segment_length=int(nper))
         diag.update(samples_unused=int(unused), n_segments=int((N - nper) // step + 1), resolution_hz=fs / nper)
-        if unused > 0.03 * N:
+        if unused > _WARN_UNUSED * N:
             notes.append(f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
                          f"are not used")
     else:
@@ -283,7 +286,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
                         n_detection_lines_odd=int(pairs[0][1].odd_lines.size),
                         n_detection_lines_even=int(pairs[0][1].even_lines.size))
             dropped = d * Np + unused
-            if dropped > 0.05 * N:
+            if dropped > _WARN_UNUSED * N:
                 notes.append(f"periodic: {dropped} samples ({100 * dropped / N:.1f} %) not used ({d} discarded "
                              f"period(s), {unused} samples after the last whole period)")
             for o, p in zip(outs, pairs):
