@@ -1,7 +1,8 @@
 """One option surface per pipeline: every library option is reachable under the same name
 from the CLI and from a batch step, and a misspelled option is refused on all three
 (python-control's ``kwargs_test.py`` is the model). Issue 14, for the pipelines that have
-all three entry points: ARX, the measured FRF and the stepped-sine fit.
+all three entry points: ARX, the measured FRF (stepped sine and broadband), the stepped-sine fit
+and the transfer-function fit of a saved FRF.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ CASES = {
             {"recording", "validate_on_recording", "name"}),
     "frf": ("flexid.identify.stepped_sine:measure_frf", "frf", "frf", {"input": "--input", "outputs": "--output"},
             set()),
+    "tf_fit": ("flexid.identify.stepped_sine:fit_frf", "tf-fit", "frf.fit",
+               {"output": "--output", "refine": "--no-refine"}, set()),
+    "broadband_frf": ("flexid.identify.broadband:measure_broadband_frf", "frf", "broadband_frf",
+                      {"input": "--input", "outputs": "--output"}, set()),
     "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
                      {"input": "--input", "output": "--output", "refine": "--no-refine"}, set()),
 }
