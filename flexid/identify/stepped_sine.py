@@ -147,6 +147,19 @@ class FrfResult(Result):
                                  transient=None if tr is None else np.atleast_2d(np.asarray(tr))[d["j"]],
                                  distortion=row("distortion"))
 
+    def to_frd(self, output: str | None = None):
+        """The measured FRF of one output as a python-control ``FrequencyResponseData``.
+
+        Frequencies are given to python-control in rad/s (its unit); the input and output
+        signal names and the result's name are carried.
+        """
+        import control
+
+        fr = self.frequency_response(output)
+        out = output or (self.outputs[0] if self.outputs else "y")
+        return control.frd(np.asarray(fr.response, complex), 2 * np.pi * np.asarray(fr.freq_hz, float),
+                           inputs=str(self.settings.get("input", "u")), outputs=str(out), name=self.name)
+
 
 class SteppedSineResult(FrfResult):
     """A transfer function fitted to a stepped-sine FRF (method ``"stepped_sine"``).
