@@ -694,7 +694,7 @@ def write_index(entries: Sequence[tuple[Any, Any]], path: str | os.PathLike, *, 
     for job, summary in entries:
         if job.report is None or not summary.reports:
             continue
-        results = [load_result(t.result_file) for t in summary.records if t.status in ("ok", "cached") and t.result_file]
+        results = [load_result(t.result_file, check="warn") for t in summary.records if t.status in ("ok", "cached") and t.result_file]
         pub = compare_published(job.report.published, results)
         rows.append({"href": os.path.relpath(summary.reports[0], p.parent), "title": job.report.title or job.name,
                      "job": job.name, "tasks": len(summary.records), "failed": summary.n_failed, "n_pub": len(pub),
@@ -716,7 +716,7 @@ def build_job_report(job: Any, summary: Any) -> Path:
     """The ``[report]`` of a batch job, from the results of its tasks (ok or cached)."""
     from flexid.results import load_result
 
-    results = [load_result(t.result_file) for t in summary.records if t.status in ("ok", "cached") and t.result_file]
+    results = [load_result(t.result_file, check="warn") for t in summary.records if t.status in ("ok", "cached") and t.result_file]
     spec = job.report
     return write_report(results, Path(job.output) / spec.file, title=spec.title or job.name,
                         description=spec.description or job.description, published=spec.published,
