@@ -28,17 +28,14 @@ def circles_cmd(
         import json
 
         from flexid.errors import DataFormatError, OptionError
-        from flexid.identify.geometry import CircleMeasurements, fit_circles, simulate_circle_measurements
-        from flexid.plants import get_plant
+        from flexid.identify.geometry import CircleMeasurements, fit_circles, simulated_circles
         from flexid.results import input_ref
 
         common.check_output(out, [points] if points else [])
         if simulate == (points is not None):
             raise OptionError("geometry circles: give a points file or --simulate (exactly one)")
         if simulate:
-            p = get_plant(plant)
-            m = simulate_circle_measurements(p, seed=seed, noise_m=noise)
-            res = fit_circles(m, plant=p)
+            res = simulated_circles(plant=plant, seed=seed, noise_m=noise)
         else:
             from flexid.data.io import read_text
 

@@ -438,6 +438,9 @@ def _register_adapters() -> None:
 
     register_step("regress", regress_step, data="recording")
     register_step("scara.compare", scara_compare_step, data="none", uses=("params",))
+    from flexid.identify.geometry import simulated_circles
+
+    register_step("geometry.circles", simulated_circles, data="none")
     register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
     register_step("design.validate", design_validate_step, data="results", uses=("model", "h2", "tip"))
     register_step("tip_relation", tip_relation_step, data="experiments")

@@ -26,7 +26,7 @@ import numpy as np
 from flexid.errors import IdentificationError, OptionError
 from flexid.results import Result, Table
 
-__all__ = ["CircleMeasurements", "simulate_circle_measurements", "fit_plane", "fit_circle", "fit_circles"]
+__all__ = ["CircleMeasurements", "simulate_circle_measurements", "fit_plane", "fit_circle", "fit_circles", "simulated_circles"]
 
 
 @dataclass(frozen=True)
@@ -291,3 +291,28 @@ def fit_circles(measurements: CircleMeasurements, *, plant=None, **kwargs: Any) 
                                             "plant": None if plant is None else plant.name,
                                             "refinement": "algebraic (Kasa) then geometric Gauss-Newton"},
                   fit=fit, tables=tables)
+
+
+def simulated_circles(*, plant: str = "scara-s600", seed: int = 0, noise_m: float = 15e-6) -> Result:
+    """Farah sec. 2.3 end to end on a simulated laser tracker: the two displacements and the
+    five validation points of :func:`simulate_circle_measurements`, fitted by :func:`fit_circles`.
+
+    Parameters
+    ----------
+    plant : str
+        Plant whose kinematics make the points (``scara-s600``: Farah's identified lengths).
+    seed : int
+        Seed of the tracker noise.
+    noise_m : float
+        Tracker noise standard deviation [m].
+
+    Returns
+    -------
+    Result
+        As :func:`fit_circles`, with ``seed`` and ``noise_m`` in the settings.
+    """
+    from flexid.plants import get_plant
+
+    p = get_plant(plant)
+    res = fit_circles(simulate_circle_measurements(p, seed=seed, noise_m=noise_m), plant=p)
+    return res.replace(settings={**res.settings, "simulated": True, "seed": seed, "noise_m": noise_m})
