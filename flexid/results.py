@@ -371,10 +371,16 @@ class Result:
             lines.append(_text_table(columns, rows))
         if self.poles:
             lines.append("poles:")
-            lines += [f"  {m.freq_hz:10.4f} Hz  damping {m.damping:8.4f}" + _pm(m) for m in self.poles]
+            lines += [_mode_line(m, "pole") for m in self.poles]
         if self.zeros:
             lines.append("zeros:")
-            lines += [f"  {m.freq_hz:10.4f} Hz  damping {m.damping:8.4f}" + _pm(m) for m in self.zeros]
+            lines += [_mode_line(m, "zero") for m in self.zeros]
+        trends = self.settings.get("trends")
+        if trends:
+            lines.append(f"removed before the fit (detrend {self.settings.get('detrend')}): " + "; ".join(
+                f"{exp} " + ", ".join(f"{sig} {t['offset']:.6g} {t.get('units', '')}".rstrip()
+                                      + (f" + {t['slope']:.4g} {t.get('units', '')}/sample" if t.get("slope") else "")
+                                      for sig, t in sigs.items()) for exp, sigs in trends.items()))
         if self.fit:
             lines.append("fit: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in self.fit.items()))
         if self.diagnostics:
@@ -658,6 +664,19 @@ def check_result(result: Result, *, where: str | None = None, action: str = "rai
         for msg in problems:
             warnings.warn(msg, FlexidWarning, stacklevel=2)
     return problems
+
+
+def _mode_line(m: Mode, what: str) -> str:
+    """One pole or zero of the summary. A discrete root on the negative real axis has no
+    continuous-time equivalent (``log(z)`` puts it at the Nyquist frequency or, off the unit
+    circle, above it with a meaningless damping): it is printed as the real root it is; a
+    zero there is the sampling zero a zero-order hold adds."""
+    r = complex(m.root)
+    # a continuous real root has damping exactly 1; a discrete one on the negative axis below 1
+    if r.real < 0 and abs(r.imag) <= 1e-9 * max(1.0, abs(r)) and m.damping < 1.0 - 1e-12:
+        kind = "sampling zero" if what == "zero" else "negative real pole: alternates sign every sample"
+        return f"  real {what} at z = {r.real:.4g}  ({kind}, no continuous-time equivalent)"
+    return f"  {m.freq_hz:10.4f} Hz  damping {m.damping:8.4f}" + _pm(m)
 
 
 def _pm(m: Mode) -> str:

@@ -36,6 +36,10 @@ def register(app: typer.Typer) -> None:
         coherence_min: Optional[float] = typer.Option(None, "--coherence-min",
                                                       help="Coherence above which the Welch FRF counts as reliable "
                                                            "for the model check [1]."),
+        detrend: Optional[str] = typer.Option(None, "--detrend",
+                                              help="none | constant | linear: removed from input and output of "
+                                                   "every experiment before the fit (default none; use constant "
+                                                   "on a record taken at an operating point)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model/result file (.h5)."),
     ) -> None:
@@ -60,5 +64,5 @@ def register(app: typer.Typer) -> None:
                               prefilter=pf, fixed_den=fden, fixed_num=fnum, solver=solver,
                               validate_on=list(validate_on) if validate_on else None, diagnostics=not no_diagnostics,
                               **common.given(iv_max_iter=iv_max_iter, iv_tol=iv_tol, max_lag=max_lag,
-                                             coherence_min=coherence_min))
+                                             coherence_min=coherence_min, detrend=detrend))
             common.emit(res, json_out=json_out, output=out)

@@ -69,6 +69,9 @@ def register(app: typer.Typer) -> None:
         model: Path = typer.Argument(..., help="Model file (ARX / stepped-sine / series)."),
         data: Path = typer.Option(..., "--data", "-d", help="Recording with the validation experiment."),
         experiment: str = typer.Option(..., "--experiment", "-e", help="Experiment name."),
+        detrend: Optional[str] = typer.Option(None, "--detrend",
+                                              help="none | constant | linear: removed from the record's input and "
+                                                   "output (default: what the model was fitted with)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
@@ -84,5 +87,5 @@ def register(app: typer.Typer) -> None:
             if experiment not in rec.experiments:
                 common.fail(f"--experiment: {data} has no experiment '{experiment}' "
                             f"(has: {', '.join(rec.experiments)})")
-            res = validate_model(m, rec.experiments[experiment], recording=rec)
+            res = validate_model(m, rec.experiments[experiment], recording=rec, detrend=detrend)
             common.emit(res, json_out=json_out, output=out)

@@ -43,7 +43,9 @@ from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
 from flexid.results import Result, Table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
-from flexid.signals.metrics import fit_percent_from_sums, residual_tests, simulate_response
+from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
+from flexid.signals.preprocess import DETREND_KINDS
+from flexid.signals.preprocess import detrend as detrend_signal
 
 __all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
 
@@ -278,10 +280,7 @@ def _gram_direct(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
 def _equation_error(seg: _Seg, spec: _Spec, theta: np.ndarray) -> np.ndarray:
     """A(q) y - B(q) u over the rows k0..N-1, computed from the data directly."""
     num, den = spec.polys(theta)
-    n = seg.y.size
-    r = np.convolve(seg.y, den)[seg.k0:n]
-    r -= np.convolve(seg.u, num)[seg.k0:n] if np.any(num) else 0.0
-    return r
+    return equation_error(num, den, seg.u, seg.y, seg.k0)
 
 
 def _phi_t(seg: _Seg, spec: _Spec, r: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -631,6 +630,24 @@ def _signal(exp: Experiment, name: str, role: str) -> tuple[np.ndarray, str]:
     return v, s.units
 
 
+#: a signal whose |mean| exceeds this many standard deviations sits at an operating point
+OPERATING_POINT_RATIO = 1.0
+
+
+def _operating_point(exp: str, sigs: Mapping[str, tuple[np.ndarray, str]]) -> list[str]:
+    """Warnings for signals whose mean dominates their variation (a record at an operating
+    point fitted without ``detrend``: an ARX model has no offset term)."""
+    out = []
+    for nm, (v, units) in sigs.items():
+        m, sd = float(np.mean(v)), float(np.std(v))
+        if abs(m) > OPERATING_POINT_RATIO * sd:
+            out.append(f"operating point: experiment '{exp}' signal '{nm}' has mean {m:.4g} {units}, "
+                       f"{abs(m) / sd if sd > 0 else float('inf'):.3g} times its standard deviation {sd:.3g} {units}; "
+                       f"the model has no offset term and explains the offset with its dynamics: "
+                       f"use detrend='constant' (--detrend constant) or 'linear'")
+    return out
+
+
 def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
     if v is None:
         return None
@@ -664,7 +681,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
             solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
             recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
             iv_tol: float = 1e-10, max_lag: int = 25, coherence_min: float = 0.9,
-            name: str = "arx", **kwargs: Any) -> ArxResult:
+            detrend: str = "none", name: str = "arx", **kwargs: Any) -> ArxResult:
     """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
 
     Parameters
@@ -703,6 +720,19 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
         Lags of the residual correlation tests.
     coherence_min : float
         Coherence above which the Welch FRF counts as reliable for the model check.
+    detrend : {"none", "constant", "linear"}
+        Removed from ``u`` and ``y`` of every experiment (estimation and validation, each
+        its own) before the prefilter, by :func:`flexid.signals.preprocess.detrend`: the
+        mean or the least-squares line. Use ``"constant"`` on a record taken at an
+        operating point (a motor already turning, a bias torque): the ARX model has no
+        offset term and otherwise explains the operating point with its dynamics. The
+        default ``"none"`` leaves the data as measured: on data already in deviation
+        variables detrending is not lossless (a noise-free record is no longer fitted
+        exactly, and an integrating model loses the drift that the input's mean
+        causes). When the record looks like an operating point (a signal's mean larger
+        than its standard deviation) and ``detrend="none"``, a warning says so. What was
+        removed is in ``settings["trends"]`` (per experiment and signal, offset at the
+        first sample and slope per sample, in the signal's unit) and in the summary.
     name : str
         Result name.
 
@@ -750,6 +780,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     nk = _int_opt(nk, "nk")
     if solver not in SOLVERS:
         raise OptionError(f"arx: solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if detrend not in DETREND_KINDS:
+        raise OptionError(f"arx: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
     _int_opt(max_lag, "max_lag", 1)
     exps = _as_experiments(experiments, recording, "experiments")
     if not exps:
@@ -775,11 +807,21 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     pf = _resolve_prefilter(prefilter, fs)
     k0 = _first_row(na, nb, nk)
     edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
+    trends: dict[str, dict[str, dict[str, Any]]] = {}
+    op_points: list[str] = []
 
     def prepare(e: Experiment, role: str) -> _Seg:
         pre = "" if role == "experiment" else f"{role} "
         u, uu = _signal(e, input, f"{pre}input")
         y, yu = _signal(e, output, f"{pre}output")
+        if role == "experiment" and detrend == "none":
+            # a known denominator (an integrator, thesis 6.3.2) is blind to an output offset
+            op_points.extend(_operating_point(e.name, {input: (u, uu)} if fden is not None
+                                              else {input: (u, uu), output: (y, yu)}))
+        u, tu = detrend_signal(u, detrend, who=f"arx: experiment '{e.name}' input '{input}'")
+        y, ty = detrend_signal(y, detrend, who=f"arx: experiment '{e.name}' output '{output}'")
+        if detrend != "none":
+            trends[e.name] = {input: {**tu.to_dict(), "units": uu}, output: {**ty.to_dict(), "units": yu}}
         kk = k0 + min(edge, e.n_samples // 4)
         if e.n_samples - kk < spec.free.size + 1:
             raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
@@ -861,16 +903,17 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                                 "fixed_num": None if fnum is None else [None if np.isnan(v) else float(v) for v in fnum],
                                 "fixed": [spec.names[i] for i in spec.fixed],
                                 "experiments": [e.name for e in exps], "validate_on": [e.name for e in vals],
-                                "sample_rate_hz": fs}
+                                "sample_rate_hz": fs, "detrend": detrend, "trends": trends}
     arrays: dict[str, np.ndarray] = {}
     tables: dict[str, Table] = {"gains": gtable}
+    warn += op_points
     if sol.rank < spec.free.size:
         warn.append(f"order too high: the regressor has rank {sol.rank} for {spec.free.size} unknowns "
                     f"(na={na}, nb={nb}); the estimate is not unique, lower the orders")
 
     if diagnostics:
         _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output,
-                  exps, proots, zroots, poles, fit, diag, warn, arrays, tables)
+                  exps, proots, zroots, poles, fit, diag, warn, arrays, tables, at_operating_point=bool(op_points))
 
     for w in warn:
         warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=2)
@@ -881,6 +924,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                      tables=tables, arrays=arrays, name=name)
 
 
+#: the Welch model check uses the lines whose input power is within this many dB of its peak
+WELCH_EXCITED_DB = 20.0
 #: a model whose one-step and simulation fits both stay below this [%] explains nothing
 EXPLAINS_NOTHING_PCT = 5.0
 #: gross outliers: LS residual scale above this many times the robust one (1.4826*MAD)
@@ -915,7 +960,7 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
 
 
 def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
-              proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
+              proots, zroots, poles, fit, diag, warn, arrays, tables, at_operating_point=False) -> None:
     num, den = model.num, model.den
     stable = bool(np.all(np.abs(model.poles()) <= 1.0 + 1e-6)) if den.size > 1 else True
     diag["stable"] = stable
@@ -927,14 +972,10 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         the record: on 1e7 samples the concatenated arrays were most of the peak memory)."""
         acc = np.zeros(5)  # n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2
         for s in seg_list:
-            e1 = _equation_error(s, spec, theta)
-            yt = s.y[s.k0:]
-            d_sim = yt - simulate_response(num, den, s.u, s.y)[s.k0:]
-            sums = np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, d_sim @ d_sim])
-            rows.append((s.name, label, fit_percent_from_sums(*sums[[0, 1, 2, 3]]),
-                         fit_percent_from_sums(*sums[[0, 1, 2, 4]])))
-            acc += sums
-            del d_sim
+            mf = model_fit(num, den, s.u, s.y, k0=s.k0)   # the convention validate_model uses
+            e1 = mf.one_step_residual
+            rows.append((s.name, label, mf.one_step_pct, mf.simulation_pct))
+            acc += mf.sums
             if label == "estimation":
                 res_list.append(e1)
                 u_list.append(s.u[s.k0:])
@@ -965,8 +1006,12 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
                    output=output)
     if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
+        # at an operating point the offset, not the noise, is what biases the fit, and SRIV on the
+        # raw data is worse still (HSM150: time constant 2.8 times too slow with qr, 3.8 with iv)
+        advice = ("remove the operating point first (detrend='constant'), not the solver" if at_operating_point
+                  else "try --solver iv")
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
-                    f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; try --solver iv")
+                    f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; {advice}")
     if not exact and not xs.independent:
         warn.append(f"residuals correlate with the input (p = {xs.input_xcorr_p:.2g}): unmodelled dynamics; "
                     f"check na, nb and nk")
@@ -977,7 +1022,12 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     f, h, coh, puu, n_avg = _welch(segs, fs)
     with np.errstate(divide="ignore", invalid="ignore"):
         hm = model.freqresp(f)
-    good = (coh >= coherence_min) & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
+    # the check is made only where the input is excited (power within WELCH_EXCITED_DB of its
+    # peak) and the coherence is good: above the excited band the Welch FRF is noise over noise
+    # even where the coherence happens to be high (Silverbox: 22-25 dB "deviations" near Nyquist)
+    pk = float(np.max(puu[1:])) if puu.size > 1 else 0.0
+    excited = puu >= pk * 10 ** (-WELCH_EXCITED_DB / 10)
+    good = (coh >= coherence_min) & excited & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dev = 20 * np.log10(np.abs(hm) / np.abs(h))
     if np.any(good):
@@ -988,6 +1038,8 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     else:
         diag["welch_max_dev_db"] = None
         diag["welch_band_hz"] = None
+    diag["welch_lines_used"] = int(np.sum(good))
+    diag["welch_excited_db"] = WELCH_EXCITED_DB
     diag["welch_coherence_min"] = coherence_min
     diag["welch_nperseg"] = int(2 * (f.size - 1))
     with np.errstate(divide="ignore", invalid="ignore"):

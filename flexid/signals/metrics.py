@@ -40,7 +40,8 @@ from typing import Sequence
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["fit_percent", "fit_percent_from_sums", "simulate_response", "ResidualTests", "residual_tests"]
+__all__ = ["fit_percent", "fit_percent_from_sums", "simulate_response", "equation_error", "ModelFit", "model_fit",
+           "ResidualTests", "residual_tests"]
 
 
 def fit_percent(y: np.ndarray, y_model: np.ndarray) -> float:
@@ -130,6 +131,100 @@ def simulate_response(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.nda
         free, z = lfilter(num, den, zero[:m], zi=z)
         ys[k0:k0 + m] += free
     return ys
+
+
+def equation_error(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray, k0: int) -> np.ndarray:
+    """One-step-ahead prediction error ``A(q) y(k) - B(q) u(k)`` for ``k = k0 .. N-1``.
+
+    Parameters
+    ----------
+    num, den : ndarray
+        Numerator and denominator in ascending powers of ``z^-1`` (``den[0] = 1``).
+    u, y : ndarray, shape (N,)
+        Input and output samples.
+    k0 : int
+        First sample with all lags inside the record (``max(len(num), len(den)) - 1`` or more).
+
+    Returns
+    -------
+    ndarray, shape (N - k0,)
+        Residual in the output's unit.
+    """
+    n = y.size
+    r = np.convolve(y, den)[k0:n]
+    if np.any(num):
+        r -= np.convolve(u, num)[k0:n]
+    return r
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """One-step and simulation fit of a model on one record (:func:`model_fit`).
+
+    Attributes
+    ----------
+    sums : ndarray, shape (5,)
+        ``[n, sum y, sum y^2, ||e_1||^2, ||y - y_sim||^2]`` over samples ``k0 .. N-1``
+        (pool records by adding them; :func:`fit_percent_from_sums`).
+    one_step_residual : ndarray, shape (N - k0,)
+        ``A(q) y - B(q) u`` [output unit].
+    y_sim : ndarray, shape (N,) or None
+        Simulated output (initial state estimated), when asked for.
+    k0 : int
+        First sample scored.
+    """
+
+    sums: np.ndarray
+    one_step_residual: np.ndarray
+    y_sim: np.ndarray | None
+    k0: int
+
+    @property
+    def one_step_pct(self) -> float:
+        """One-step-ahead NRMSE fit [%]."""
+        return fit_percent_from_sums(*self.sums[[0, 1, 2, 3]])
+
+    @property
+    def simulation_pct(self) -> float:
+        """Simulation NRMSE fit [%] (initial state estimated from the record)."""
+        return fit_percent_from_sums(*self.sums[[0, 1, 2, 4]])
+
+
+def model_fit(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray, *, k0: int | None = None,
+              keep_simulation: bool = False) -> ModelFit:
+    """The one-step and simulation fit of ``num/den`` on a record, scored on one window.
+
+    Both fits are scored over samples ``k0 .. N-1``, the rows an ARX fit uses, so
+    ``fit_arx(..., validate_on=E)`` and ``validate_model(model, E)`` give the same
+    figures; the simulation runs over the whole record with its initial state estimated
+    (:func:`simulate_response`).
+
+    Parameters
+    ----------
+    num, den : ndarray
+        Ascending powers of ``z^-1``.
+    u, y : ndarray, shape (N,)
+        Input and output.
+    k0 : int, optional
+        First scored sample; default ``max(len(num), len(den)) - 1``.
+    keep_simulation : bool
+        Return the simulated output in ``y_sim``.
+
+    Returns
+    -------
+    ModelFit
+    """
+    num = np.atleast_1d(np.asarray(num, float))
+    den = np.atleast_1d(np.asarray(den, float))
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    k0 = max(num.size, den.size) - 1 if k0 is None else int(k0)
+    e1 = equation_error(num, den, u, y, k0)
+    ys = simulate_response(num, den, u, y)
+    yt = y[k0:]
+    d = yt - ys[k0:]
+    sums = np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, d @ d])
+    return ModelFit(sums, e1, ys if keep_simulation else None, k0)
 
 
 @dataclass(frozen=True)

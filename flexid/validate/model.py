@@ -4,8 +4,10 @@
 with the ascending ``z^-1`` coefficients) on the recorded input, compares the simulated
 with the recorded output and tests the residuals: the simulation fit
 ``100 (1 - ||y - y_sim|| / ||y - mean y||)`` [%] with the initial state estimated from
-the record (:mod:`flexid.signals.metrics`, the one convention of every caller), the
-one-step-ahead fit, and the
+the record and the one-step-ahead fit, both scored over the samples ``k0 .. N-1`` an ARX
+fit uses (:func:`flexid.signals.metrics.model_fit`, the one convention of every caller:
+``flexid arx --validate-on E`` reports the same figures), after the offset or trend the
+model was fitted with is removed from the record (``detrend``), and the
 whiteness (autocorrelation) and independence (cross-correlation with the input) of the
 one-step residuals at the 99 % level over ``max_lag`` lags (the tests of ``fit_arx``).
 """
@@ -13,18 +15,19 @@ one-step residuals at the 99 % level over ``max_lag`` lags (the tests of ``fit_a
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal as ss
 
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import TransferFunction
 from flexid.results import Result, input_ref
-from flexid.signals.metrics import fit_percent, residual_tests, simulate_response
+from flexid.signals.metrics import model_fit, residual_tests
+from flexid.signals.preprocess import DETREND_KINDS, detrend as detrend_signal
 
 __all__ = ["validate_model"]
 
 
 def validate_model(model: Result | TransferFunction, experiment, *, input: str | None = None,
-                   output: str | None = None, max_lag: int = 25, level: float = 0.99, recording=None) -> Result:
+                   output: str | None = None, max_lag: int = 25, level: float = 0.99, detrend: str | None = None,
+                   recording=None) -> Result:
     """Simulate ``model`` with the recorded input of ``experiment`` and compare with the output.
 
     Parameters
@@ -38,13 +41,22 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         Largest lag of the residual tests [samples].
     level : float
         Confidence level of the residual tests (:func:`flexid.signals.metrics.residual_tests`).
+    detrend : {"none", "constant", "linear"}, optional
+        Offset or line removed from the record's input and output before the comparison
+        (:func:`flexid.signals.preprocess.detrend`, the record's own mean or line, as
+        ``fit_arx`` does on its ``validate_on`` records). Default: the ``detrend`` the
+        model was fitted with (its ``settings``), ``"none"`` for a bare transfer function.
+    recording : Recording, optional
+        Provenance (file, SHA-256) of ``experiment``.
 
     Returns
     -------
     Result
         ``method = "validate.model"``; ``fit``: ``simulation_fit_pct``, ``one_step_fit_pct``,
         ``residual_rms``; ``diagnostics``: :meth:`ResidualTests.diagnostics` (the names
-        ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at ``level``); ``arrays``: ``y``, ``y_sim``, ``residual``.
+        ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at ``level``); ``arrays``: ``y``
+        (detrended), ``y_sim``, ``residual`` (one-step, samples ``k0 .. N-1``); ``settings["trends"]``: what was
+        removed (offset at the first sample, slope per sample, unit) per signal.
     """
     tf = model.model if isinstance(model, Result) else model
     if not isinstance(tf, TransferFunction) or tf.dt is None:
@@ -60,24 +72,29 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     if experiment.sample_rate and abs(1.0 / experiment.sample_rate - tf.dt) > 1e-9 * tf.dt:
         raise OptionError(f"validate-model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
                           f"Hz, the model at {1.0 / tf.dt:g} Hz")
-    u = np.asarray(experiment.signals[u_name].values, float)
-    y = np.asarray(experiment.signals[y_name].values, float)
-    num, den = tf.num, tf.den
-    # the simulation from the initial state that best fits the record (flexid.signals.metrics)
-    y_sim = simulate_response(num, den, u, y)
-    # one-step-ahead prediction: y^(k) = -sum a_i y(k-i) + sum b_j u(k-j)
-    pred = ss.lfilter(num, [1.0], u) - ss.lfilter(np.concatenate([[0.0], den[1:]]), [1.0], y)
-    res = y - pred
-    k0 = max(len(num), len(den))
-    r = res[k0:]
-    fit = {"simulation_fit_pct": fit_percent(y, y_sim), "one_step_fit_pct": fit_percent(y[k0:], pred[k0:]),
+    if detrend is None:
+        detrend = str(model.settings.get("detrend", "none")) if isinstance(model, Result) else "none"
+    if detrend not in DETREND_KINDS:
+        raise OptionError(f"validate-model: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
+    su, sy = experiment.signals[u_name], experiment.signals[y_name]
+    u, tu = detrend_signal(np.asarray(su.values, float), detrend,
+                           who=f"validate-model: experiment '{experiment.name}' input '{u_name}'")
+    y, ty = detrend_signal(np.asarray(sy.values, float), detrend,
+                           who=f"validate-model: experiment '{experiment.name}' output '{y_name}'")
+    trends = {} if detrend == "none" else {experiment.name: {u_name: {**tu.to_dict(), "units": su.units},
+                                                             y_name: {**ty.to_dict(), "units": sy.units}}}
+    # one-step and simulation fit on the rows an ARX fit scores (flexid.signals.metrics.model_fit)
+    mf = model_fit(tf.num, tf.den, u, y, keep_simulation=True)
+    r = mf.one_step_residual
+    fit = {"simulation_fit_pct": mf.simulation_pct, "one_step_fit_pct": mf.one_step_pct,
            "residual_rms": float(np.sqrt(np.mean(r * r)))}
     # the residual tests of fit_arx, under the same names and at the same level
-    diag = residual_tests([r], [u[k0:]], max_lag, level=level).diagnostics()
+    diag = residual_tests([r], [u[mf.k0:]], max_lag, level=level).diagnostics()
     inputs = list(model.inputs) if isinstance(model, Result) else []
     if recording is not None:
         inputs.append(input_ref(recording, experiment.name))
     return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
-                                                      "experiment": experiment.name},
+                                                      "experiment": experiment.name, "detrend": detrend,
+                                                      "trends": trends},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag,
-                  arrays={"y": y, "y_sim": y_sim, "residual": res}, name="validate_model")
+                  arrays={"y": y, "y_sim": mf.y_sim, "residual": r}, name="validate_model")
