@@ -30,7 +30,9 @@ def register(app: typer.Typer) -> None:
         no_diagnostics: bool = typer.Option(False, "--no-diagnostics",
                                             help="Skip the residual tests, fits, Welch check and warnings."),
         iv_max_iter: Optional[int] = typer.Option(None, "--iv-max-iter", help="SRIV iteration limit."),
-        iv_tol: Optional[float] = typer.Option(None, "--iv-tol", help="SRIV relative step tolerance [1]."),
+        iv_tol: Optional[float] = typer.Option(None, "--iv-tol",
+                                               help="SRIV convergence tolerance: relative change of the model's "
+                                                    "simulated output between iterations [1]."),
         max_lag: Optional[int] = typer.Option(None, "--max-lag",
                                               help="Lags of the residual correlation tests [samples]."),
         coherence_min: Optional[float] = typer.Option(None, "--coherence-min",

@@ -333,6 +333,26 @@ class _Solve:
     residuals: tuple[np.ndarray, ...] = ()
 
 
+def _rank(sv_scaled: np.ndarray) -> int:
+    """The one rank decision of every solver: the number of singular values of the
+    column-equilibrated regressor (each column scaled to unit norm) above ``p * eps`` times
+    the largest (numpy's ``matrix_rank`` rule). Column scaling makes the decision blind to
+    units (an input in mV and an output in rad); before, LS, TLS and SRIV used three rules
+    (none, unscaled R, and the singular values of the product Z^T Phi, whose spread is the
+    square of the regressor's: rank 11 of 17 on the Silverbox where LS reported 17)."""
+    sv = np.asarray(sv_scaled, float)
+    if sv.size == 0 or not sv[0] > 0:
+        return 0
+    return int(np.sum(sv > sv[0] * sv.size * _EPS))
+
+
+def _scaled_r(r11: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Column norms ``d`` of the regressor (those of its R factor) and ``R / d``."""
+    d = np.linalg.norm(r11, axis=0)
+    d = np.where(d > 0, d, 1.0)
+    return d, r11 / d
+
+
 def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
     f = spec.free
     pf = f.size
@@ -357,15 +377,23 @@ def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
         w = np.linalg.eigvalsh(gff)
         cond = float(math.sqrt(w[-1] / w[0])) if w[0] > 0 else float("inf")
         ds = np.sqrt(np.diag(gff))
-        ginv = np.linalg.inv(gff / np.outer(ds, ds)) / np.outer(ds, ds)
+        gs = gff / np.outer(ds, ds)
+        ginv = np.linalg.inv(gs) / np.outer(ds, ds)
         rss = max(float(rss), 0.0)
-        return _Solve(x, rss / dof * ginv, rss, pf, cond, "normal equations + iterative refinement", it + 1)
-    # badly conditioned: blocked Householder QR
+        # singular values of the equilibrated regressor (accurate far below the 1e-6 this
+        # path needs, since it runs only when the equilibrated condition number is small)
+        sv = np.sqrt(np.clip(np.linalg.eigvalsh(gs)[::-1], 0.0, None))
+        return _Solve(x, rss / dof * ginv, rss, _rank(sv), cond, "normal equations + iterative refinement", it + 1)
+    # badly conditioned: blocked Householder QR, solved on equilibrated columns (one rank rule)
     r = tsqr_r(_blocks(segs, spec, f))
-    sol = lstsq_from_r(r)
-    s = sol.singular_values
+    d, _ = _scaled_r(r[:pf, :pf])
+    rs = r.copy()
+    rs[:, :pf] /= d
+    sol = lstsq_from_r(rs)
+    s = np.linalg.svd(r[:pf, :pf], compute_uv=False)
     cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
-    return _Solve(sol.x, sol.rss / dof * sol.cov_unscaled, sol.rss, sol.rank, cond, "blocked QR (TSQR)")
+    return _Solve(sol.x / d, sol.rss / dof * sol.cov_unscaled / np.outer(d, d), sol.rss, _rank(sol.singular_values),
+                  cond, "blocked QR (TSQR)")
 
 
 def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
@@ -374,7 +402,7 @@ def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
     sol = total_least_squares(r, context="arx: solver 'tls'")
     s_a = np.linalg.svd(r[: f.size, : f.size], compute_uv=False)
     cond = float(s_a[0] / s_a[-1]) if s_a[-1] > 0 else float("inf")
-    rank = int(np.sum(s_a > s_a[0] * f.size * _EPS))
+    rank = _rank(np.linalg.svd(_scaled_r(r[: f.size, : f.size])[1], compute_uv=False))
     sigma2 = sol.singular_values[-1] ** 2 / max(n_rows - f.size, 1)
     rss = float(sum(float(e @ e) for e in (_equation_error(sg, spec, spec.full(sol.x)) for sg in segs)))
     return _Solve(sol.x, sigma2 * sol.cov_unscaled, rss, rank, cond, "total least squares (SVD)")
@@ -394,7 +422,72 @@ def _stable_den(den: np.ndarray) -> np.ndarray:
     return np.real(np.poly(roots))
 
 
+def _iv_pass(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray):
+    """One SRIV pass at the model ``x``: the auxiliary model B/A with A's unstable roots
+    reflected into the unit circle (:func:`_stable_den`) gives the noise-free instruments
+    ``xhat = B/A* u``; data and instruments are prefiltered by ``1/A*``. Returns the
+    instrument products ``Z^T Z``, ``Z^T Phi``, ``Z^T t``, the
+    column sums of squares of Phi, the per-segment (Phi, t) and the auxiliary simulations
+    (the model the convergence test compares)."""
+    f = spec.free
+    pf = f.size
+    num, den = spec.polys(spec.full(x))
+    fden = _stable_den(den)
+    zz = np.zeros((pf, pf))
+    zp = np.zeros((pf, pf))
+    zt = np.zeros(pf)
+    pp = np.zeros(pf)
+    parts, sims = [], []
+    for seg in segs:
+        xhat = ss.lfilter(num, fden, seg.u)
+        yf = ss.lfilter([1.0], fden, seg.y)
+        uf = ss.lfilter([1.0], fden, seg.u)
+        xf = ss.lfilter([1.0], fden, xhat)
+        phi, t = build_arx_regressor(yf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
+        zeta, _ = build_arx_regressor(xf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
+        skip = seg.k0 - _first_row(spec.na, spec.nb, spec.nk)
+        phi, t, zeta = phi[skip:], t[skip:], zeta[skip:]
+        t = t - phi[:, spec.fixed] @ spec.fixed_values[spec.fixed]
+        phi, zeta = phi[:, f], zeta[:, f]
+        zz += zeta.T @ zeta
+        zp += zeta.T @ phi
+        zt += zeta.T @ t
+        pp += np.einsum("ij,ij->j", phi, phi)
+        parts.append((phi, t))
+        sims.append(xhat[seg.k0:])
+    return zz, zp, zt, pp, parts, sims
+
+
+def _output_error(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray) -> float:
+    """``sum ||y - B/A u||^2`` over the fitted rows (the criterion SRIV approximates);
+    ``inf`` for a model with a pole outside the unit circle."""
+    num, den = spec.polys(spec.full(x))
+    if den.size > 1 and np.any(np.abs(np.roots(den)) > 1.0):
+        return float("inf")
+    tot = 0.0
+    for seg in segs:
+        d = seg.y[seg.k0:] - ss.lfilter(num, den, seg.u)[seg.k0:]
+        tot += float(d @ d)
+    return tot if np.isfinite(tot) else float("inf")
+
+
+#: SRIV stops when its best output error fell by less than IV_STALL_TOL (relative) over this many iterations
+IV_STALL_ITERATIONS = 5
+IV_STALL_TOL = 1e-7
+
+
 def _solve_iv(segs: Sequence[_Seg], spec: _Spec, n_rows: int, *, max_iter: int, tol: float) -> _Solve:
+    """SRIV (Young), iterated until the auxiliary model's simulated output changes by less
+    than ``tol`` (relative, 2-norm over all segments) from one iteration to the next: a test
+    on the model, not on coefficients that a near pole-zero cancellation leaves free to wander
+    (the Silverbox at orders 3-8 never met a coefficient test in 50 iterations). Without
+    convergence the iterate with the smallest output error is kept; the iteration also stops
+    (and counts as converged, with the reason in the path) when that output error has
+    stopped falling (:data:`IV_STALL_TOL` over :data:`IV_STALL_ITERATIONS`): the model then
+    moves along a flat direction of the criterion. A step that makes the model unstable is
+    shortened (halved up to six times). When no iterate improves on the LS start (or the
+    instrument matrix is singular first), the result is the LS estimate, flagged as a
+    fall-back."""
     f = spec.free
     pf = f.size
     ls = _solve_ls(segs, spec, n_rows)
@@ -402,48 +495,70 @@ def _solve_iv(segs: Sequence[_Seg], spec: _Spec, n_rows: int, *, max_iter: int, 
     if not y_free:  # denominator known: the regressors hold no output noise, LS is the IV estimate
         return replace(ls, path="least squares (denominator fixed: regressors are noise free)")
     x = ls.theta_free
-    converged = False
+    best_loss, best_x, best_it = _output_error(segs, spec, x), x, 0
+    converged = stalled = False
     it = 0
+    prev = None
+    reason = ""
+    history = [best_loss]
     for it in range(1, max_iter + 1):
-        num, den = spec.polys(spec.full(x))
-        fden = _stable_den(den)
-        zz = np.zeros((pf, pf))
-        zp = np.zeros((pf, pf))
-        zt = np.zeros(pf)
-        parts = []
-        for seg in segs:
-            xhat = ss.lfilter(num, den if np.all(np.abs(np.roots(den)) < 1) or den.size == 1 else fden, seg.u)
-            yf = ss.lfilter([1.0], fden, seg.y)
-            uf = ss.lfilter([1.0], fden, seg.u)
-            xf = ss.lfilter([1.0], fden, xhat)
-            phi, t = build_arx_regressor(yf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
-            zeta, _ = build_arx_regressor(xf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
-            skip = seg.k0 - _first_row(spec.na, spec.nb, spec.nk)
-            phi, t, zeta = phi[skip:], t[skip:], zeta[skip:]
-            t = t - phi[:, spec.fixed] @ spec.fixed_values[spec.fixed]
-            phi, zeta = phi[:, f], zeta[:, f]
-            zz += zeta.T @ zeta
-            zp += zeta.T @ phi
-            zt += zeta.T @ t
-            parts.append((phi, t))
-        try:
-            x_new = np.linalg.solve(zp, zt)
-        except np.linalg.LinAlgError:
-            raise IdentificationError("arx: the instrumental-variable normal matrix is singular "
-                                      "(instruments do not excite every parameter; lower na/nb or use --solver qr)") from None
-        step = np.linalg.norm(x_new - x)
-        x = x_new
-        if step <= tol * max(np.linalg.norm(x), 1e-300):
-            converged = True
+        zz, zp, zt, pp, parts, sims = _iv_pass(segs, spec, x)
+        if prev is not None:
+            num_ = math.sqrt(sum(float((a - b) @ (a - b)) for a, b in zip(sims, prev)))
+            den_ = math.sqrt(sum(float(a @ a) for a in sims))
+            if num_ <= tol * max(den_, 1e-300):
+                converged = True
+                it -= 1     # this pass only confirmed the previous iterate
+                break
+        prev = sims
+        # Z^T Phi with the columns of Z and of Phi scaled to unit norm
+        dz = np.sqrt(np.diag(zz))
+        dp = np.sqrt(pp)
+        dz, dp = np.where(dz > 0, dz, 1.0), np.where(dp > 0, dp, 1.0)
+        zps = zp / np.outer(dz, dp)
+        svz = np.linalg.svd(zps, compute_uv=False) if np.all(np.isfinite(zps)) else np.zeros(pf)
+        if _rank(svz) < pf:
+            reason = f"the instrument matrix Z^T Phi is singular at iteration {it}"
             break
+        x_new = np.linalg.solve(zps, zt / dz) / dp
+        loss = _output_error(segs, spec, x_new)
+        lam = 1.0
+        while not np.isfinite(loss) and lam > 1.0 / 64:
+            # an unstable step (over-parameterised models: a spurious pole leaves the circle):
+            # shorten it until the model is stable
+            lam /= 2
+            loss = _output_error(segs, spec, x + lam * (x_new - x))
+        x = x + lam * (x_new - x)
+        if loss < best_loss:
+            best_loss, best_x, best_it = loss, x, it
+        history.append(best_loss)
+        if len(history) > IV_STALL_ITERATIONS and \
+                history[-1 - IV_STALL_ITERATIONS] - best_loss <= IV_STALL_TOL * best_loss:
+            stalled = True
+            break
+    if not converged:
+        x = best_x
+        if stalled:
+            reason = (f"stopped at iteration {it}: the output error fell by less than {IV_STALL_TOL:g} (relative) "
+                      f"over {IV_STALL_ITERATIONS} iterations while the model still moved; a flat direction, "
+                      f"usually an order higher than the data support")
+        elif not reason:
+            reason = f"no convergence in {max_iter} iterations"
+    fallback = not converged and best_it == 0
+    converged = converged or (stalled and best_it > 0)
+    if fallback:
+        return replace(ls, path=f"least squares (SRIV fall-back: {reason}; no iterate improved the output error)",
+                       iterations=it, converged=False)
+    zz, zp, zt, _, parts, _ = _iv_pass(segs, spec, x)
     res = tuple(t - phi @ x for phi, t in parts)
     rss = float(sum(r @ r for r in res))
     sigma2 = rss / max(n_rows - pf, 1)
-    zpi = np.linalg.inv(zp)
+    zpi = np.linalg.pinv(zp)
     cov = sigma2 * zpi @ zz @ zpi.T
-    sv = np.linalg.svd(zp, compute_uv=False)
-    return _Solve(x, cov, rss, int(np.sum(sv > sv[0] * pf * _EPS)), ls.cond, "SRIV (simplified refined IV)",
-                  it, converged, res)
+    path = "SRIV (simplified refined IV)" if converged and not stalled else \
+        f"SRIV (simplified refined IV; {reason}: the iterate of least output error, number {best_it}, is kept)"
+    # one rank decision: the regressor's, as LS reports it
+    return _Solve(x, cov, rss, ls.rank, ls.cond, path, it, converged, res)
 
 
 # ----------------------------------------------------------------------------- uncertainty
@@ -680,7 +795,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
             fixed_den: Sequence[float] | None = None, fixed_num: Sequence[float] | None = None,
             solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
             recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
-            iv_tol: float = 1e-10, max_lag: int = 25, coherence_min: float = 0.9,
+            iv_tol: float = 1e-7, max_lag: int = 25, coherence_min: float = 0.9,
             detrend: str = "none", name: str = "arx", **kwargs: Any) -> ArxResult:
     """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
 
@@ -715,7 +830,10 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     diagnostics : bool
         False skips the residual tests, fits, Welch check and warnings (timing runs).
     iv_max_iter, iv_tol : int, float
-        SRIV iteration limit and relative step tolerance.
+        SRIV iteration limit, and the convergence tolerance on the model: the relative
+        change (2-norm) of the auxiliary model's simulated output between two iterations.
+        Without convergence the iterate of least output error is kept, and when no
+        iterate improves on the LS start the LS estimate is returned (both with a warning).
     max_lag : int
         Lags of the residual correlation tests.
     coherence_min : float
@@ -894,8 +1012,15 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     if solver == "iv":
         diag["iv_iterations"] = sol.iterations
         diag["iv_converged"] = sol.converged
-        if not sol.converged:
-            warn.append(f"SRIV did not converge in {sol.iterations} iterations; the estimate may be poor")
+        diag["iv_fallback"] = sol.path.startswith("least squares (SRIV fall-back")
+        if diag["iv_fallback"]:
+            warn.append(f"SRIV failed ({sol.path[len('least squares (SRIV fall-back: '):-1]}); the result is the "
+                        f"plain least-squares estimate")
+        elif "stopped at iteration" in sol.path:
+            warn.append(f"SRIV {sol.path[sol.path.index('stopped at'):-1]}; lower na and nb")
+        elif not sol.converged:
+            warn.append(f"SRIV did not converge ({sol.path[len('SRIV (simplified refined IV; '):-1]}); "
+                        f"the estimate may be poor")
     fit: dict[str, float] = {}
     settings: dict[str, Any] = {"input": input, "output": output, "na": na, "nb": nb, "nk": nk, "solver": solver,
                                 "prefilter": None if pf is None else {"order": pf.order, "cutoff_hz": pf.cutoff_hz},

@@ -177,3 +177,152 @@ def test_validate_model_and_validate_on_give_the_same_fit(detrend, tmp_path):
     assert fv["simulation_fit_pct"] == pytest.approx(fa["validation_nrmse_simulation_pct"], abs=1e-9)
     assert fv["one_step_fit_pct"] == pytest.approx(fa["validation_nrmse_one_step_pct"], abs=1e-9)
     assert fv["simulation_fit_pct"] > 50   # the initial state (and the offsets) are not charged to the model
+
+
+# ----------------------------------------------------------------------------- 15.8 SRIV
+FS2 = 200.0
+
+
+def _pair(f, z, fs=FS2):
+    w = 2 * np.pi * f
+    p = np.exp((-z * w + 1j * w * math.sqrt(1 - z * z)) / fs)
+    return np.real(np.poly([p, np.conj(p)]))
+
+
+def overparameterised_record(seed, n=4000):
+    """A 5 Hz pair (damping 0.05) driven by noise in mV, coloured output noise: fitted at
+    orders 4 and 6 the model has spurious pole-zero pairs, where SRIV's coefficients wander."""
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(n)
+    x = ss.lfilter([0, 0.02, 0.01], _pair(5.0, 0.05), u)
+    y = x + 0.03 * np.std(x) * ss.lfilter([1], [1, -0.9], rng.standard_normal(n))
+    return Experiment("e", "random", [Signal("u", 1e3 * u + 0.5 * rng.standard_normal(n), "mV"),
+                                      Signal("y", y, "rad")], FS2)
+
+
+@pytest.mark.parametrize("seed, order", [(1, 4), (2, 6), (3, 6)])
+def test_sriv_converges_on_the_model_and_shares_the_ls_rank(seed, order):
+    """Before: 50 iterations without convergence and rank 8 of 9 / 11 of 13 where LS reported
+    full rank. After: SRIV stops on the model (its simulated output or its output error),
+    reports the regressor's rank as LS does, and its 5 Hz mode is within 1 % of the truth."""
+    e = overparameterised_record(seed)
+    iv = quiet(e, input="u", output="y", na=order, nb=order, nk=1, solver="iv")
+    ls = quiet(e, input="u", output="y", na=order, nb=order, nk=1)
+    tls = quiet(e, input="u", output="y", na=order, nb=order, nk=1, solver="tls")
+    p = 2 * order + 1
+    assert iv.diagnostics["rank"] == ls.diagnostics["rank"] == tls.diagnostics["rank"] == p
+    assert iv.diagnostics["iv_converged"] and iv.diagnostics["iv_iterations"] < 50
+    assert iv.fit["nrmse_simulation_pct"] >= ls.fit["nrmse_simulation_pct"]
+    m = min(iv.poles, key=lambda m: abs(m.freq_hz - 5.0))
+    assert m.freq_hz == pytest.approx(5.0, rel=0.01)
+
+
+def test_sriv_falls_back_to_ls_with_a_warning(monkeypatch):
+    """When no SRIV iterate beats the LS start, the result is the LS estimate, said so."""
+    import flexid.identify.arx as arx_mod
+
+    e = overparameterised_record(4, n=1500)
+    real = arx_mod._output_error
+    calls = []
+
+    def only_ls_is_finite(segs, spec, x):   # every SRIV iterate made worse than the LS start
+        calls.append(1)
+        return real(segs, spec, x) if len(calls) == 1 else float("inf")
+
+    monkeypatch.setattr(arx_mod, "_output_error", only_ls_is_finite)
+    with pytest.warns(FlexidWarning, match="SRIV failed .*plain least-squares estimate"):
+        iv = fit_arx(e, input="u", output="y", na=2, nb=1, nk=1, solver="iv")
+    ls = quiet(e, input="u", output="y", na=2, nb=1, nk=1)
+    np.testing.assert_allclose(iv.values, ls.values, rtol=1e-12)
+    assert iv.diagnostics["iv_fallback"] is True
+
+
+def _silverbox():
+    import pandas as pd
+
+    path = REAL / "silverbox" / "SNLS80mV.csv"
+    if not path.exists():
+        pytest.skip(f"{path} absent")
+    d = pd.read_csv(path).values[:, :2].astype(float)
+    return d[:, 0], d[:, 1], 610.3515625
+
+
+def test_silverbox_sriv_order_8_rank_and_convergence():
+    """Silverbox multisine part (samples 40 700-55 700), na = nb = 8: before, SRIV ran 50
+    iterations without converging and reported rank 15 of 17 here (16 on the whole multisine
+    part; LS 17); the Welch check reported
+    22-35 dB deviations from lines above the excited band (to Nyquist, 305 Hz)."""
+    u, y, fs = _silverbox()
+    e = Experiment("est", "random", [Signal("u", u[40700:55700], "V"), Signal("y", y[40700:55700], "V")], fs)
+    iv = quiet(e, input="u", output="y", na=8, nb=8, nk=1, solver="iv", max_lag=10)
+    ls = quiet(e, input="u", output="y", na=8, nb=8, nk=1, max_lag=10)
+    assert iv.diagnostics["rank"] == ls.diagnostics["rank"] == 17
+    assert iv.diagnostics["iv_iterations"] < 50 and (iv.diagnostics["iv_converged"] or iv.diagnostics["iv_fallback"])
+    assert iv.fit["nrmse_simulation_pct"] >= ls.fit["nrmse_simulation_pct"] - 1e-9
+    # the Welch check: only where the input is excited (its power within 20 dB of the peak)
+    f, puu = ss.welch(u[40700:55700], fs=fs, nperseg=2048)
+    top = f[puu >= puu[1:].max() * 0.01].max()
+    lo, hi = ls.diagnostics["welch_band_hz"]
+    assert hi <= top + fs / 2048 and hi < 0.75 * fs / 2
+    assert ls.diagnostics["welch_max_dev_db"] < 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("order", [3, 4, 5, 6, 7, 8])
+def test_silverbox_sriv_every_order_converges_or_falls_back(order):
+    """The issue's sweep on the whole multisine part: no order ends on the iteration limit."""
+    u, y, fs = _silverbox()
+    e = Experiment("est", "random", [Signal("u", u[40700:], "V"), Signal("y", y[40700:], "V")], fs)
+    iv = quiet(e, input="u", output="y", na=order, nb=order, nk=1, solver="iv")
+    ls = quiet(e, input="u", output="y", na=order, nb=order, nk=1)
+    assert iv.diagnostics["rank"] == ls.diagnostics["rank"] == 2 * order + 1
+    assert iv.diagnostics["iv_converged"] or iv.diagnostics["iv_fallback"]
+    assert iv.fit["nrmse_simulation_pct"] >= ls.fit["nrmse_simulation_pct"] - 1e-9
+
+
+# ----------------------------------------------------------------------------- 15.9 output
+def zoh_mass_spring(seed, n=6000, fs=FS2):
+    """A 5 Hz mass-spring-damper (damping 0.05) sampled with a zero-order hold: the exact
+    discrete model has the sampling zero on the negative real axis. The input is white noise
+    low-passed at 20 Hz plus a weak (-50 dB) white floor, so above about 30 Hz the input
+    carries no usable power; noise on both signals."""
+    rng = np.random.default_rng(seed)
+    w = 2 * np.pi * 5.0
+    sysd = ss.cont2discrete(([w * w], [1, 2 * 0.05 * w, w * w]), 1 / fs, method="zoh")
+    num, den = np.ravel(sysd[0]), np.ravel(sysd[1])
+    b, a = ss.butter(6, 20.0, fs=fs)
+    u = ss.lfilter(b, a, rng.standard_normal(n)) + 10 ** (-50 / 20) * rng.standard_normal(n)
+    y = ss.lfilter(num, den, u) + 1e-4 * rng.standard_normal(n)
+    um = u + 1e-5 * rng.standard_normal(n)
+    return Experiment("zoh", "random", [Signal("torque", um, "N*m"), Signal("theta", y, "rad")], fs), num, den
+
+
+def test_sampling_zero_is_printed_as_a_real_zero():
+    """Before: ``zeros: 100.xx Hz damping 0.00xx`` (a mode at Nyquist); after: the real zero at
+    z = -b1/b0 of the ZOH model (here -0.9836, computed by scipy), named a sampling zero."""
+    e, num, den = zoh_mass_spring(0)
+    r = quiet(e, input="torque", output="theta", na=2, nb=1, nk=1)
+    z_true = float(np.roots(np.trim_zeros(num, "f"))[0].real)
+    text = str(r)
+    zero_lines = text.split("zeros:")[1].split("\n")[1:2]
+    assert "real zero at z = " in zero_lines[0] and "sampling zero" in zero_lines[0]
+    z_printed = float(zero_lines[0].split("z = ")[1].split()[0])
+    assert z_printed == pytest.approx(z_true, abs=5e-3)
+    assert "Hz  damping" not in zero_lines[0]
+    # the pole pair stays a mode
+    assert "5.0" in text.split("poles:")[1].split("\n")[1]
+
+
+def test_welch_check_is_made_only_in_the_excited_band():
+    """The model check ignores lines where the input has no power even when the coherence is
+    high there. Independent bound: the last frequency where scipy's Welch input power is
+    within 20 dB of its peak (27.7 Hz). Before: the band ran to 36 Hz, where the input is 40 dB
+    below its peak."""
+    e, num, den = zoh_mass_spring(1)
+    r = quiet(e, input="torque", output="theta", na=2, nb=1, nk=1)
+    f, puu = ss.welch(e.signal("torque").values, fs=e.sample_rate, nperseg=512)
+    top = f[puu >= puu[1:].max() * 0.01].max()
+    lo, hi = r.diagnostics["welch_band_hz"]
+    assert hi <= top + e.sample_rate / 512 and hi < 40.0
+    assert r.diagnostics["welch_lines_used"] > 10
+    assert r.diagnostics["welch_max_dev_db"] < 1.0   # the exact model structure: no real deviation
