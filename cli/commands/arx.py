@@ -18,14 +18,22 @@ def register(app: typer.Typer) -> None:
                                              help="Estimation experiment; repeat to stack several."),
         input: str = typer.Option(..., "--input", "-u", help="Input signal name."),
         output: str = typer.Option(..., "--output", "-y", help="Output signal name."),
-        na: int = typer.Option(..., "--na", help="Denominator order."),
-        nb: int = typer.Option(..., "--nb", help="Numerator order (nb + 1 coefficients b0..b_nb)."),
-        nk: int = typer.Option(1, "--nk", help="Input delay [samples]."),
+        na: Optional[int] = typer.Option(None, "--na", help="Denominator order (required without --orders)."),
+        nb: Optional[int] = typer.Option(None, "--nb",
+                                         help="Numerator order (nb + 1 coefficients b0..b_nb; required without "
+                                              "--orders)."),
+        nk: str = typer.Option("1", "--nk", help="Input delay [samples]. With --orders also a range LO:HI, e.g. 0:3."),
+        orders: Optional[str] = typer.Option(None, "--orders",
+                                             help="Order selection: fit na = n, nb = n - 1 for n in LO:HI (e.g. "
+                                                  "1:8) and every --nk, print loss, AIC, BIC, FPE (and the "
+                                                  "validation fit with --validate-on) and a recommended order."),
         fixed_den: Optional[str] = typer.Option(None, "--fixed-den",
                                                 help="Known denominator 1,a1,...,a_na (nan = estimate), e.g. 1,-2,1."),
         fixed_num: Optional[str] = typer.Option(None, "--fixed-num", help="Known numerator b0,...,b_nb (nan = estimate)."),
         prefilter: Optional[str] = typer.Option(None, "--prefilter", help="Butterworth low-pass ORDER:CUTOFF_HZ, e.g. 2:10."),
-        solver: str = typer.Option("qr", "--solver", help="qr | tls | iv (use iv under output noise)."),
+        solver: Optional[str] = typer.Option(None, "--solver",
+                                             help="qr | tls | iv (use iv under output noise; default qr, with "
+                                                  "--orders iv)."),
         validate_on: Optional[List[str]] = typer.Option(None, "--validate-on", help="Validation experiment(s)."),
         no_diagnostics: bool = typer.Option(False, "--no-diagnostics",
                                             help="Skip the residual tests, fits, Welch check and warnings."),
@@ -45,7 +53,9 @@ def register(app: typer.Typer) -> None:
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model/result file (.h5)."),
     ) -> None:
-        """Fit y(k) + a1 y(k-1) + ... = b0 u(k-nk) + ... and report parameters, modes, fits and checks."""
+        """Fit y(k) + a1 y(k-1) + ... = b0 u(k-nk) + ... and report parameters, modes, fits and checks.
+
+        With --orders LO:HI, fit a grid of orders (and delays) instead and recommend one."""
         with common.run():
             import warnings
 
@@ -54,17 +64,35 @@ def register(app: typer.Typer) -> None:
             from flexid.identify.arx import fit_arx
             from flexid.signals.filters import parse_prefilter
 
+            if orders is None and (na is None or nb is None):
+                missing = " and ".join(o for o, v in (("--na", na), ("--nb", nb)) if v is None)
+                common.fail(f"{missing}: required (or --orders LO:HI for an order selection)")
             common.check_output(out, [file])
             pf = parse_prefilter(prefilter) if prefilter else None
+            rec = read(file)
+            vals = list(validate_on) if validate_on else None
+            if orders is not None:
+                from flexid.identify.arx import select_arx_order
+
+                if na is not None or nb is not None or fixed_den or fixed_num:
+                    common.fail("--orders: give either --orders or --na/--nb (and --fixed-den/--fixed-num), not both")
+                res = select_arx_order(list(experiment), recording=rec, input=input, output=output, orders=orders,
+                                       nk=nk, prefilter=pf, validate_on=vals,
+                                       **common.given(solver=solver, detrend=detrend))
+                common.emit(res, json_out=json_out, output=out)
+                return
+            try:
+                nk_int = int(nk)
+            except ValueError:
+                common.fail(f"--nk: expected an integer number of samples, got {nk!r} (a range LO:HI needs --orders)")
             fden = common.parse_floats(fixed_den, "--fixed-den") if fixed_den else None
             fnum = common.parse_floats(fixed_num, "--fixed-num") if fixed_num else None
-            rec = read(file)
             with warnings.catch_warnings():
                 # the warnings are part of the result (printed in the notes / JSON)
                 warnings.simplefilter("ignore", FlexidWarning)
-                res = fit_arx(list(experiment), recording=rec, input=input, output=output, na=na, nb=nb, nk=nk,
-                              prefilter=pf, fixed_den=fden, fixed_num=fnum, solver=solver,
-                              validate_on=list(validate_on) if validate_on else None, diagnostics=not no_diagnostics,
+                res = fit_arx(list(experiment), recording=rec, input=input, output=output, na=na, nb=nb, nk=nk_int,
+                              prefilter=pf, fixed_den=fden, fixed_num=fnum,
+                              validate_on=vals, diagnostics=not no_diagnostics,
                               **common.given(iv_max_iter=iv_max_iter, iv_tol=iv_tol, max_lag=max_lag,
-                                             coherence_min=coherence_min, detrend=detrend))
+                                             coherence_min=coherence_min, detrend=detrend, solver=solver))
             common.emit(res, json_out=json_out, output=out)

@@ -259,11 +259,12 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
 
 # ----------------------------------------------------------------------------- built-in steps
 def _register_builtin() -> None:
-    from flexid.identify.arx import fit_arx, series_submodels
+    from flexid.identify.arx import fit_arx, select_arx_order, series_submodels
     from flexid.identify.stepped_sine import compare_model_frf, fit_frf, fit_stepped_sine, measure_frf
 
     conv = {"prefilter": _tuple, "fixed_den": _nan_list, "fixed_num": _nan_list, "band": _tuple}
     register_step("arx", fit_arx, convert=conv)
+    register_step("arx.orders", select_arx_order, convert={"prefilter": _tuple})
     register_step("frf", measure_frf)
     register_step("stepped_sine", fit_stepped_sine, convert={"band": _tuple})
     register_step("frf.fit", fit_frf, data="results", uses=("frf",), convert={"band": _tuple})

@@ -21,8 +21,8 @@ def _export(module: str, *names: str, **renamed: str) -> None:
         _EXPORTS[public] = (module, attr)
 
 
-_export("flexid.identify.arx", "ArxResult", "build_arx_regressor", "detect_saturation", "fit_arx",
-        "series_submodels")
+_export("flexid.identify.arx", "ArxResult", "ArxOrderResult", "build_arx_regressor", "detect_saturation", "fit_arx",
+        "select_arx_order", "series_submodels")
 # stepped sine (issue 4)
 _export("flexid.identify.stepped_sine", "FrfResult", "SteppedSineResult", "compare_model_frf", "fit_frf",
         "fit_stepped_sine", "measure_frf")

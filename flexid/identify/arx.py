@@ -41,13 +41,13 @@ from flexid.data.model import Experiment, Recording
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
-from flexid.results import Result, Table, input_ref
+from flexid.results import Result, Summary, Table, _text_table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS
 from flexid.signals.preprocess import detrend as detrend_signal
 
-__all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
+__all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "select_arx_order", "series_submodels", "detect_saturation"]
 
 SOLVERS = ("qr", "tls", "iv")
 _CHUNK = 65536
@@ -1008,7 +1008,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
 
     warn: list[str] = []
     diag: dict[str, Any] = {"condition_number": sol.cond, "rank": sol.rank, "n_parameters_free": int(spec.free.size),
-                            "n_rows": int(n_rows), "solver_path": sol.path}
+                            "n_rows": int(n_rows), "rss": float(sol.rss), "solver_path": sol.path}
     if solver == "iv":
         diag["iv_iterations"] = sol.iterations
         diag["iv_converged"] = sol.converged
@@ -1211,6 +1211,159 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         break
     if sol.cond > 1e10:
         warn.append(f"the regressor is badly conditioned (condition number {sol.cond:.2g}); estimates are fragile")
+
+
+# ----------------------------------------------------------------------------- order selection
+def _int_range(v: Any, name: str, lo: int) -> list[int]:
+    """``3``, ``[1, 2, 4]`` or ``"1:8"`` (inclusive) -> a sorted list of distinct integers >= lo."""
+    if isinstance(v, str):
+        parts = v.replace(" ", "").split(":")
+        try:
+            if len(parts) == 1:
+                vals = [int(parts[0])]
+            elif len(parts) == 2:
+                vals = list(range(int(parts[0]), int(parts[1]) + 1))
+            else:
+                raise ValueError
+        except ValueError:
+            raise OptionError(f"arx order selection: {name} must be an integer or a range LO:HI, got {v!r}") from None
+    elif isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        vals = [int(v)]
+    else:
+        try:
+            vals = [_int_opt(x, name, lo) for x in v]
+        except TypeError:
+            raise OptionError(f"arx order selection: {name} must be an integer, a list or LO:HI, got {v!r}") from None
+    if not vals or min(vals) < lo:
+        raise OptionError(f"arx order selection: {name} must hold integers >= {lo}, got {v!r}")
+    return sorted(set(vals))
+
+
+@dataclass(frozen=True, eq=False)
+class ArxOrderResult(Result):
+    """Result of :func:`select_arx_order` (method ``"arx.orders"``): the grid table and the
+    recommendation; its summary prints both."""
+
+    @property
+    def recommended(self) -> dict[str, int]:
+        """``{"na", "nb", "nk"}`` of the recommended model."""
+        return dict(self.settings["recommended"])
+
+    def summary(self) -> Summary:
+        """The grid as a table (loss, AIC, BIC, FPE, validation fit) and the recommendation with its reason."""
+        t = self.tables["orders"]
+        text = "\n".join([f"flexid {self.method} result '{self.name}' ({self.settings.get('order_convention')})",
+                          _text_table(t.columns, t.rows), f"recommended: {self.settings['reason']}"])
+        html = f"<h3>{self.method}</h3><pre>{text}</pre>"
+        return Summary(text, html, t.columns, tuple(t.rows))
+
+
+#: the recommendation with validation data: least BIC among the models whose validation
+#: simulation fit is within this many percentage points of the best one
+ORDER_FIT_MARGIN_PCT = 1.0
+
+
+def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str, output: str,
+                     orders: Any = "1:8", nk: Any = 1, solver: str = "iv", detrend: str = "none",
+                     prefilter: Prefilter | tuple[int, float] | None = None,
+                     validate_on: Experiment | Sequence[Experiment | str] | None = None,
+                     recording: Recording | None = None, name: str = "arx_orders") -> Result:
+    """Fit ARX models over a grid of orders and delays and recommend one (MATLAB ``arxstruc``/``selstruc``).
+
+    Order ``n`` is the model ``na = n``, ``nb = n - 1`` (``n`` numerator coefficients
+    ``b0 .. b_{n-1}`` after the delay ``nk``: the structure of an ``n``-th order system
+    sampled with a zero-order hold). For each grid point, with ``N`` regressor rows, ``p =
+    2n`` parameters and the loss ``V = RSS / N`` (the solver's residual sum of squares):
+
+    * ``AIC = N ln V + 2 p``, ``BIC = N ln V + p ln N``,
+      ``FPE = V (1 + p/N) / (1 - p/N)`` (Akaike; Ljung, *System Identification*, 2nd ed., sec. 16.4);
+    * with ``validate_on``, the validation one-step and simulation fits [%].
+
+    The recommendation is the grid point of least BIC (consistent in the order when the
+    model set holds the system); with validation data, the one of least BIC among those
+    whose validation simulation fit is within :data:`ORDER_FIT_MARGIN_PCT` points of the
+    best one (a model that does not validate is never recommended). The reason is stated in ``settings["reason"]`` and in the notes.
+
+    The default solver is ``"iv"``: under output noise the equation error of plain least
+    squares is the noise filtered by ``A`` (coloured), which every extra order reduces,
+    so the criteria keep choosing the largest order (a 4th-order system at 40 dB SNR: BIC
+    picked order 6 of 1-6 in 20 of 20 runs with ``"qr"``, the true order and delay in 20
+    of 20 with ``"iv"``, whose residuals are the white output error).
+
+    Parameters
+    ----------
+    experiments, input, output, detrend, prefilter, validate_on, recording
+        As :func:`fit_arx`.
+    solver : {"iv", "qr", "tls"}
+        As :func:`fit_arx`; default ``"iv"`` (above).
+    orders : int, sequence of int, or str "LO:HI"
+        Model orders ``n >= 1`` to try (inclusive range).
+    nk : int, sequence of int, or str "LO:HI"
+        Input delays [samples] to try.
+    name : str
+        Result name.
+
+    Returns
+    -------
+    Result
+        ``method = "arx.orders"``; ``tables["orders"]`` with columns ``n``, ``na``, ``nb``,
+        ``nk``, ``n_params``, ``loss``, ``aic``, ``bic``, ``fpe``, ``validation_fit_pct``
+        (NaN without ``validate_on``); ``settings["recommended"]`` ``{"na", "nb", "nk"}`` and
+        ``settings["reason"]``; ``arrays["bic"]`` etc. per grid row.
+
+    Raises
+    ------
+    OptionError
+        Bad ``orders`` or ``nk`` (not integers, empty range, order < 1, delay < 0) and
+        everything :func:`fit_arx` refuses.
+    """
+    ns = _int_range(orders, "orders", 1)
+    nks = _int_range(nk, "nk", 0)
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        for n in ns:
+            for k in nks:
+                r = fit_arx(experiments, input=input, output=output, na=n, nb=n - 1, nk=k, solver=solver,
+                            detrend=detrend, prefilter=prefilter, validate_on=validate_on, recording=recording,
+                            diagnostics=validate_on is not None)
+                nr = int(r.diagnostics["n_rows"])
+                p = int(r.diagnostics["n_parameters_free"])
+                v = max(float(r.diagnostics["rss"]) / nr, 1e-300)
+                fpe = v * (1 + p / nr) / (1 - p / nr) if p < nr else float("inf")
+                vf = float(r.fit.get("validation_nrmse_simulation_pct", float("nan")))
+                rows.append((n, n, n - 1, k, p, v, nr * math.log(v) + 2 * p, nr * math.log(v) + p * math.log(nr),
+                             fpe, vf))
+    cols = ("n", "na", "nb", "nk", "n_params", "loss", "aic", "bic", "fpe", "validation_fit_pct")
+    arr = np.array([r[4:] for r in rows], dtype=float)
+    ibic = int(np.argmin(arr[:, 3]))
+    pick = {c: int(np.argmin(arr[:, j])) for c, j in (("aic", 2), ("bic", 3), ("fpe", 4))}
+
+    def lab(i: int) -> str:
+        return f"na={rows[i][1]}, nb={rows[i][2]}, nk={rows[i][3]}"
+
+    if validate_on is not None and np.any(np.isfinite(arr[:, 5])):
+        best = float(np.nanmax(arr[:, 5]))
+        near = [j for j in range(len(rows)) if np.isfinite(arr[j, 5]) and arr[j, 5] >= best - ORDER_FIT_MARGIN_PCT]
+        i = min(near, key=lambda j: arr[j, 3])
+        reason = (f"{lab(i)}: least BIC ({arr[i, 3]:.6g}) among the {len(near)} models whose validation simulation "
+                  f"fit is within {ORDER_FIT_MARGIN_PCT:g} points of the best ({best:.2f} %; this one "
+                  f"{arr[i, 5]:.2f} %); BIC alone picks {lab(pick['bic'])}, AIC {lab(pick['aic'])}, "
+                  f"FPE {lab(pick['fpe'])}")
+    else:
+        i = ibic
+        reason = (f"{lab(i)}: least BIC ({arr[i, 3]:.6g}); AIC picks {lab(pick['aic'])}, FPE {lab(pick['fpe'])}"
+                  + ("" if pick["aic"] == i else "; AIC and FPE penalise extra parameters less and tend to overfit"))
+    settings = {"input": input, "output": output, "orders": ns, "nk": nks, "solver": solver, "detrend": detrend,
+                "order_convention": "na = n, nb = n - 1",
+                "recommended": {"na": rows[i][1], "nb": rows[i][2], "nk": rows[i][3]}, "reason": reason,
+                "criteria_picks": {c: {"na": rows[j][1], "nb": rows[j][2], "nk": rows[j][3]} for c, j in pick.items()}}
+    inputs = ()
+    if recording is not None:
+        names = [e if isinstance(e, str) else e.name for e in _as_experiments(experiments, recording, "experiments")]
+        inputs = tuple(input_ref(recording, e) for e in names)
+    return ArxOrderResult(method="arx.orders", settings=settings, tables={"orders": Table(cols, rows)},
+                          arrays={c: arr[:, j] for j, c in enumerate(cols[4:])}, inputs=inputs, name=name)
 
 
 # ----------------------------------------------------------------------------- series models

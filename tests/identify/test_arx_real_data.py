@@ -326,3 +326,77 @@ def test_welch_check_is_made_only_in_the_excited_band():
     assert hi <= top + e.sample_rate / 512 and hi < 40.0
     assert r.diagnostics["welch_lines_used"] > 10
     assert r.diagnostics["welch_max_dev_db"] < 1.0   # the exact model structure: no real deviation
+
+
+# ----------------------------------------------------------------------------- 16.4 order selection
+def fourth_order_record(seed, n=1000, fs=50.0, name="e"):
+    """Two modes (3 Hz, damping 0.05; 8 Hz, 0.1) sampled with a zero-order hold, one extra
+    sample of transport delay: the true structure is na = 4, nb = 3, nk = 2. White input,
+    white output noise at 40 dB SNR."""
+    rng = np.random.default_rng(seed)
+    w1, w2 = 2 * np.pi * 3, 2 * np.pi * 8
+    sysd = ss.cont2discrete(([w1 * w1 * w2 * w2], np.polymul([1, 2 * 0.05 * w1, w1 * w1],
+                                                              [1, 2 * 0.1 * w2, w2 * w2])), 1 / fs, method="zoh")
+    num = np.concatenate([[0.0], np.ravel(sysd[0])])
+    den = np.ravel(sysd[1])
+    u = rng.standard_normal(n)
+    x = ss.lfilter(num, den, u)
+    y = x + 0.01 * np.std(x) * rng.standard_normal(n)
+    return Experiment(name, "random", [Signal("u", u + 1e-3 * rng.standard_normal(n), "N*m"),
+                                       Signal("y", y, "rad")], fs)
+
+
+def test_order_selection_finds_the_true_order_and_delay(tmp_path):
+    from flexid.identify import select_arx_order
+
+    e = fourth_order_record(0)
+    r = select_arx_order(e, input="u", output="y", orders="1:6", nk="0:3")
+    assert r.recommended == {"na": 4, "nb": 3, "nk": 2}
+    t = r.tables["orders"]
+    assert len(t.rows) == 24 and t.columns[:4] == ("n", "na", "nb", "nk")
+    # the criteria from the table's own loss, by the textbook formulas
+    row = next(x for x in t.rows if x[1] == 4 and x[3] == 2)
+    n_rows = 1000 - max(4, 2 + 3)
+    assert row[6] == pytest.approx(n_rows * math.log(row[5]) + 2 * 8, rel=1e-12)
+    assert row[7] == pytest.approx(n_rows * math.log(row[5]) + 8 * math.log(n_rows), rel=1e-12)
+    assert "least BIC" in r.settings["reason"] and "recommended: na=4, nb=3, nk=2" in str(r)
+    # the CLI, with validation data
+    path = tmp_path / "r.h5"
+    write(Recording([e, fourth_order_record(1, name="val")]), path)
+    out = CliRunner().invoke(app, ["arx", str(path), "-e", "e", "-u", "u", "-y", "y", "--orders", "2:5", "--nk", "1:2",
+                                   "--validate-on", "val", "--json"])
+    assert out.exit_code == 0, out.output
+    d = json.loads(out.output)
+    assert d["settings"]["recommended"] == {"na": 4, "nb": 3, "nk": 2}
+    assert "validation simulation fit" in d["settings"]["reason"]
+
+
+def test_order_selection_bad_input(tmp_path):
+    from flexid.identify import select_arx_order
+
+    e = fourth_order_record(0, n=300)
+    with pytest.raises(OptionError, match="orders must be an integer or a range LO:HI, got '1-8'"):
+        select_arx_order(e, input="u", output="y", orders="1-8")
+    with pytest.raises(OptionError, match="orders must hold integers >= 1"):
+        select_arx_order(e, input="u", output="y", orders="0:3")
+    path = tmp_path / "r.h5"
+    write(Recording([e]), path)
+    out = CliRunner().invoke(app, ["arx", str(path), "-e", "e", "-u", "u", "-y", "y", "--na", "2", "--nb", "1",
+                                   "--nk", "0:3"])
+    assert out.exit_code == 2 and "--nk: expected an integer number of samples, got '0:3'" in out.output
+    out = CliRunner().invoke(app, ["arx", str(path), "-e", "e", "-u", "u", "-y", "y", "--orders", "1:3", "--na", "2"])
+    assert out.exit_code == 2 and "give either --orders or --na/--nb" in out.output
+    from flexid.batch.steps import check_options
+
+    assert check_options("arx.orders", {"input": "u", "output": "y", "orders": "1:8", "nk": "0:3"}) is None
+    assert check_options("arx", {"input": "u", "output": "y", "na": 1, "nb": 0, "detrend": "constant"}) is None
+
+
+@pytest.mark.slow
+def test_order_selection_finds_the_true_order_in_90_percent_of_100_runs():
+    from flexid.identify import select_arx_order
+
+    hits = sum(select_arx_order(fourth_order_record(1000 + s), input="u", output="y", orders="1:6",
+                                nk="0:3").recommended == {"na": 4, "nb": 3, "nk": 2} for s in range(100))
+    print(f"\norder selection: {hits} of 100 runs found na=4, nb=3, nk=2")
+    assert hits >= 90
