@@ -1051,6 +1051,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
 
 #: the Welch model check uses the lines whose input power is within this many dB of its peak
 WELCH_EXCITED_DB = 20.0
+#: SRIV is advised only for an input excited (in the WELCH_EXCITED_DB sense) on this share of the band
+IV_BROADBAND_FRACTION = 0.1
 #: a model whose one-step and simulation fits both stay below this [%] explains nothing
 EXPLAINS_NOTHING_PCT = 5.0
 #: gross outliers: LS residual scale above this many times the robust one (1.4826*MAD)
@@ -1129,12 +1131,25 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     exact = fit["rms_residual"] <= 1e-9 * max(y_rms, 1e-300)
     _robust_checks(res_list[0] if len(res_list) == 1 else np.concatenate(res_list), fit, diag, warn, exact=exact,
                    output=output)
+    # the Welch spectra (also the nonparametric check below); the input's excited share of the band
+    f, h, coh, puu, n_avg = _welch(segs, fs)
+    pk = float(np.max(puu[1:])) if puu.size > 1 else 0.0
+    excited = puu >= pk * 10 ** (-WELCH_EXCITED_DB / 10)
+    broadband = float(np.mean(excited[1:])) >= IV_BROADBAND_FRACTION if puu.size > 1 else False
     if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
         # at an operating point the offset, not the noise, is what biases the fit, and SRIV on the
         # raw data is worse still (HSM150: time constant 2.8 times too slow with qr, 3.8 with iv)
+        # and when the residuals also correlate with the input the structure is wrong (orders, delay,
+        # a nonlinearity), which no solver mends: SRIV is advised only for coloured noise alone
         advice = ("remove the operating point first (detrend='constant'), not the solver" if at_operating_point
-                  else "try --solver iv")
+                  else "the residuals also correlate with the input, so the model structure is what is wrong "
+                       "(na, nb, nk, a nonlinearity); another solver will not mend it" if not xs.independent
+                  else "try --solver iv" if broadband
+                  else f"the input is excited on only {100 * float(np.mean(excited[1:])):.2g} % of the band (a "
+                       f"step or a narrow-band signal), where SRIV is not reliably better (HSM150 step: time "
+                       f"constant 0.81 s with iv against 0.52 s with qr and an independent check): compare the "
+                       f"solvers on validation data (--validate-on)")
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
                     f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; {advice}")
     if not exact and not xs.independent:
@@ -1144,14 +1159,11 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         warn.append("the identified model is unstable (a pole outside the unit circle); simulation fits diverge")
 
     # nonparametric check: Welch FRF with coherence
-    f, h, coh, puu, n_avg = _welch(segs, fs)
     with np.errstate(divide="ignore", invalid="ignore"):
         hm = model.freqresp(f)
     # the check is made only where the input is excited (power within WELCH_EXCITED_DB of its
     # peak) and the coherence is good: above the excited band the Welch FRF is noise over noise
     # even where the coherence happens to be high (Silverbox: 22-25 dB "deviations" near Nyquist)
-    pk = float(np.max(puu[1:])) if puu.size > 1 else 0.0
-    excited = puu >= pk * 10 ** (-WELCH_EXCITED_DB / 10)
     good = (coh >= coherence_min) & excited & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dev = 20 * np.log10(np.abs(hm) / np.abs(h))

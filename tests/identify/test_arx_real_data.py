@@ -152,6 +152,12 @@ def test_hsm150_step_after_removing_the_operating_point(name, tmp_path):
     assert tau == pytest.approx(tau_ref, rel=0.05)
     raw = quiet(e, input="torque", output="velocity", na=1, nb=0, nk=1)
     assert abs(tau_of(raw, 1000.0) - 0.5) > abs(tau - 0.5)
+    # SRIV is worse on this step (raw: 1.98 s on the whole record; detrended: 0.81 s), so no
+    # warning may advise it: at an operating point the advice is detrend, on a step input caution
+    det = quiet(e, input="torque", output="velocity", na=1, nb=0, nk=1, detrend="constant")
+    assert not any("--solver iv" in w for w in raw.warnings + det.warnings)
+    assert any("detrend='constant'" in w for w in raw.warnings)
+    assert any("compare the solvers on validation data" in w for w in det.warnings)
 
 
 # ----------------------------------------------------------------------------- 15.5 one fit convention
