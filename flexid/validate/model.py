@@ -7,7 +7,9 @@ with the recorded output and tests the residuals: the simulation fit
 the record and the one-step-ahead fit, both scored over the samples ``k0 .. N-1`` an ARX
 fit uses (:func:`flexid.signals.metrics.model_fit`, the one convention of every caller:
 ``flexid arx --validate-on E`` reports the same figures), after the offset or trend the
-model was fitted with is removed from the record (``detrend``), and the
+model was fitted with is removed from the record (``detrend``) and, for a model fitted
+after a prefilter, on the record filtered the same way with the filter's start transient
+skipped (as ``fit_arx`` scores its ``validate_on`` records), and the
 whiteness (autocorrelation) and independence (cross-correlation with the input) of the
 one-step residuals at the 99 % level over ``max_lag`` lags (the tests of ``fit_arx``).
 """
@@ -19,6 +21,7 @@ import numpy as np
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import TransferFunction
 from flexid.results import Result, input_ref
+from flexid.signals.filters import butterworth
 from flexid.signals.metrics import model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS, detrend as detrend_signal
 
@@ -83,8 +86,17 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
                            who=f"validate-model: experiment '{experiment.name}' output '{y_name}'")
     trends = {} if detrend == "none" else {experiment.name: {u_name: {**tu.to_dict(), "units": su.units},
                                                              y_name: {**ty.to_dict(), "units": sy.units}}}
+    # a model fitted after a prefilter is scored on the prefiltered record, its start transient
+    # skipped, as fit_arx scores its validate_on records: one convention, one number
+    # (fit_arx results only: a series model with includes_prefilter holds the filter in its own TF)
+    pf_set = model.settings.get("prefilter") if isinstance(model, Result) and model.method == "arx" else None
+    k0 = max(tf.num.size, tf.den.size) - 1
+    if pf_set:
+        pf = butterworth(int(pf_set["order"]), float(pf_set["cutoff_hz"]), 1.0 / tf.dt)
+        u, y = pf.apply(u), pf.apply(y)
+        k0 += min(min(pf.edge_samples(tol=1e-6), 10**9), y.size // 4)
     # one-step and simulation fit on the rows an ARX fit scores (flexid.signals.metrics.model_fit)
-    mf = model_fit(tf.num, tf.den, u, y, keep_simulation=True)
+    mf = model_fit(tf.num, tf.den, u, y, k0=k0, keep_simulation=True)
     r = mf.one_step_residual
     fit = {"simulation_fit_pct": mf.simulation_pct, "one_step_fit_pct": mf.one_step_pct,
            "residual_rms": float(np.sqrt(np.mean(r * r)))}
@@ -95,6 +107,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         inputs.append(input_ref(recording, experiment.name))
     return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
                                                       "experiment": experiment.name, "detrend": detrend,
-                                                      "trends": trends},
+                                                      "trends": trends, "prefilter": pf_set or None,
+                                                      "first_scored_sample": int(k0)},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag,
                   arrays={"y": y, "y_sim": mf.y_sim, "residual": r}, name="validate_model")

@@ -161,8 +161,8 @@ def test_hsm150_step_after_removing_the_operating_point(name, tmp_path):
 
 
 # ----------------------------------------------------------------------------- 15.5 one fit convention
-@pytest.mark.parametrize("detrend", ["none", "constant"])
-def test_validate_model_and_validate_on_give_the_same_fit(detrend, tmp_path):
+@pytest.mark.parametrize("detrend, prefilter", [("none", None), ("constant", None), ("constant", "2:20")])
+def test_validate_model_and_validate_on_give_the_same_fit(detrend, prefilter, tmp_path):
     """The same model on the same record that does not start at zero (a large initial state,
     offsets on both signals): `flexid arx --validate-on val` and `flexid validate-model -e val`
     report the same one-step and simulation fit, to 1e-9 %. Before: the two scored different
@@ -174,7 +174,8 @@ def test_validate_model_and_validate_on_give_the_same_fit(detrend, tmp_path):
     write(Recording([est, val]), path)
     model = tmp_path / "m.h5"
     r = CliRunner().invoke(app, ["arx", str(path), "-e", "est", "-u", "torque", "-y", "theta", "--na", "2", "--nb",
-                                 "1", "--validate-on", "val", "--detrend", detrend, "--json", "-o", str(model)])
+                                 "1", "--validate-on", "val", "--detrend", detrend, "--json", "-o", str(model)]
+                       + (["--prefilter", prefilter] if prefilter else []))
     assert r.exit_code == 0, r.output
     fa = json.loads(r.output)["fit"]
     v = CliRunner().invoke(app, ["validate-model", str(model), "--data", str(path), "-e", "val", "--json"])
