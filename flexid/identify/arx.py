@@ -41,11 +41,13 @@ from flexid.data.model import Experiment, Recording
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
-from flexid.results import Result, Table, input_ref
+from flexid.results import Result, Summary, Table, _text_table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
-from flexid.signals.metrics import fit_percent_from_sums, residual_tests, simulate_response
+from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
+from flexid.signals.preprocess import DETREND_KINDS
+from flexid.signals.preprocess import detrend as detrend_signal
 
-__all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "series_submodels", "detect_saturation"]
+__all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "select_arx_order", "series_submodels", "detect_saturation"]
 
 SOLVERS = ("qr", "tls", "iv")
 _CHUNK = 65536
@@ -270,10 +272,7 @@ def _gram_direct(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
 def _equation_error(seg: _Seg, spec: _Spec, theta: np.ndarray) -> np.ndarray:
     """A(q) y - B(q) u over the rows k0..N-1, computed from the data directly."""
     num, den = spec.polys(theta)
-    n = seg.y.size
-    r = np.convolve(seg.y, den)[seg.k0:n]
-    r -= np.convolve(seg.u, num)[seg.k0:n] if np.any(num) else 0.0
-    return r
+    return equation_error(num, den, seg.u, seg.y, seg.k0)
 
 
 def _phi_t(seg: _Seg, spec: _Spec, r: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -326,6 +325,26 @@ class _Solve:
     residuals: tuple[np.ndarray, ...] = ()
 
 
+def _rank(sv_scaled: np.ndarray) -> int:
+    """The one rank decision of every solver: the number of singular values of the
+    column-equilibrated regressor (each column scaled to unit norm) above ``p * eps`` times
+    the largest (numpy's ``matrix_rank`` rule). Column scaling makes the decision blind to
+    units (an input in mV and an output in rad); before, LS, TLS and SRIV used three rules
+    (none, unscaled R, and the singular values of the product Z^T Phi, whose spread is the
+    square of the regressor's: rank 11 of 17 on the Silverbox where LS reported 17)."""
+    sv = np.asarray(sv_scaled, float)
+    if sv.size == 0 or not sv[0] > 0:
+        return 0
+    return int(np.sum(sv > sv[0] * sv.size * _EPS))
+
+
+def _scaled_r(r11: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Column norms ``d`` of the regressor (those of its R factor) and ``R / d``."""
+    d = np.linalg.norm(r11, axis=0)
+    d = np.where(d > 0, d, 1.0)
+    return d, r11 / d
+
+
 def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
     f = spec.free
     pf = f.size
@@ -350,15 +369,23 @@ def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
         w = np.linalg.eigvalsh(gff)
         cond = float(math.sqrt(w[-1] / w[0])) if w[0] > 0 else float("inf")
         ds = np.sqrt(np.diag(gff))
-        ginv = np.linalg.inv(gff / np.outer(ds, ds)) / np.outer(ds, ds)
+        gs = gff / np.outer(ds, ds)
+        ginv = np.linalg.inv(gs) / np.outer(ds, ds)
         rss = max(float(rss), 0.0)
-        return _Solve(x, rss / dof * ginv, rss, pf, cond, "normal equations + iterative refinement", it + 1)
-    # badly conditioned: blocked Householder QR
+        # singular values of the equilibrated regressor (accurate far below the 1e-6 this
+        # path needs, since it runs only when the equilibrated condition number is small)
+        sv = np.sqrt(np.clip(np.linalg.eigvalsh(gs)[::-1], 0.0, None))
+        return _Solve(x, rss / dof * ginv, rss, _rank(sv), cond, "normal equations + iterative refinement", it + 1)
+    # badly conditioned: blocked Householder QR, solved on equilibrated columns (one rank rule)
     r = tsqr_r(_blocks(segs, spec, f))
-    sol = lstsq_from_r(r)
-    s = sol.singular_values
+    d, _ = _scaled_r(r[:pf, :pf])
+    rs = r.copy()
+    rs[:, :pf] /= d
+    sol = lstsq_from_r(rs)
+    s = np.linalg.svd(r[:pf, :pf], compute_uv=False)
     cond = float(s[0] / s[-1]) if s.size and s[-1] > 0 else float("inf")
-    return _Solve(sol.x, sol.rss / dof * sol.cov_unscaled, sol.rss, sol.rank, cond, "blocked QR (TSQR)")
+    return _Solve(sol.x / d, sol.rss / dof * sol.cov_unscaled / np.outer(d, d), sol.rss, _rank(sol.singular_values),
+                  cond, "blocked QR (TSQR)")
 
 
 def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
@@ -367,7 +394,7 @@ def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
     sol = total_least_squares(r, context="arx: solver 'tls'")
     s_a = np.linalg.svd(r[: f.size, : f.size], compute_uv=False)
     cond = float(s_a[0] / s_a[-1]) if s_a[-1] > 0 else float("inf")
-    rank = int(np.sum(s_a > s_a[0] * f.size * _EPS))
+    rank = _rank(np.linalg.svd(_scaled_r(r[: f.size, : f.size])[1], compute_uv=False))
     sigma2 = sol.singular_values[-1] ** 2 / max(n_rows - f.size, 1)
     rss = float(sum(float(e @ e) for e in (_equation_error(sg, spec, spec.full(sol.x)) for sg in segs)))
     return _Solve(sol.x, sigma2 * sol.cov_unscaled, rss, rank, cond, "total least squares (SVD)")
@@ -387,7 +414,72 @@ def _stable_den(den: np.ndarray) -> np.ndarray:
     return np.real(np.poly(roots))
 
 
+def _iv_pass(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray):
+    """One SRIV pass at the model ``x``: the auxiliary model B/A with A's unstable roots
+    reflected into the unit circle (:func:`_stable_den`) gives the noise-free instruments
+    ``xhat = B/A* u``; data and instruments are prefiltered by ``1/A*``. Returns the
+    instrument products ``Z^T Z``, ``Z^T Phi``, ``Z^T t``, the
+    column sums of squares of Phi, the per-segment (Phi, t) and the auxiliary simulations
+    (the model the convergence test compares)."""
+    f = spec.free
+    pf = f.size
+    num, den = spec.polys(spec.full(x))
+    fden = _stable_den(den)
+    zz = np.zeros((pf, pf))
+    zp = np.zeros((pf, pf))
+    zt = np.zeros(pf)
+    pp = np.zeros(pf)
+    parts, sims = [], []
+    for seg in segs:
+        xhat = ss.lfilter(num, fden, seg.u)
+        yf = ss.lfilter([1.0], fden, seg.y)
+        uf = ss.lfilter([1.0], fden, seg.u)
+        xf = ss.lfilter([1.0], fden, xhat)
+        phi, t = build_arx_regressor(yf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
+        zeta, _ = build_arx_regressor(xf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
+        skip = seg.k0 - _first_row(spec.na, spec.nb, spec.nk)
+        phi, t, zeta = phi[skip:], t[skip:], zeta[skip:]
+        t = t - phi[:, spec.fixed] @ spec.fixed_values[spec.fixed]
+        phi, zeta = phi[:, f], zeta[:, f]
+        zz += zeta.T @ zeta
+        zp += zeta.T @ phi
+        zt += zeta.T @ t
+        pp += np.einsum("ij,ij->j", phi, phi)
+        parts.append((phi, t))
+        sims.append(xhat[seg.k0:])
+    return zz, zp, zt, pp, parts, sims
+
+
+def _output_error(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray) -> float:
+    """``sum ||y - B/A u||^2`` over the fitted rows (the criterion SRIV approximates);
+    ``inf`` for a model with a pole outside the unit circle."""
+    num, den = spec.polys(spec.full(x))
+    if den.size > 1 and np.any(np.abs(np.roots(den)) > 1.0):
+        return float("inf")
+    tot = 0.0
+    for seg in segs:
+        d = seg.y[seg.k0:] - ss.lfilter(num, den, seg.u)[seg.k0:]
+        tot += float(d @ d)
+    return tot if np.isfinite(tot) else float("inf")
+
+
+#: SRIV stops when its best output error fell by less than IV_STALL_TOL (relative) over this many iterations
+IV_STALL_ITERATIONS = 5
+IV_STALL_TOL = 1e-7
+
+
 def _solve_iv(segs: Sequence[_Seg], spec: _Spec, n_rows: int, *, max_iter: int, tol: float) -> _Solve:
+    """SRIV (Young), iterated until the auxiliary model's simulated output changes by less
+    than ``tol`` (relative, 2-norm over all segments) from one iteration to the next: a test
+    on the model, not on coefficients that a near pole-zero cancellation leaves free to wander
+    (the Silverbox at orders 3-8 never met a coefficient test in 50 iterations). Without
+    convergence the iterate with the smallest output error is kept; the iteration also stops
+    (and counts as converged, with the reason in the path) when that output error has
+    stopped falling (:data:`IV_STALL_TOL` over :data:`IV_STALL_ITERATIONS`): the model then
+    moves along a flat direction of the criterion. A step that makes the model unstable is
+    shortened (halved up to six times). When no iterate improves on the LS start (or the
+    instrument matrix is singular first), the result is the LS estimate, flagged as a
+    fall-back."""
     f = spec.free
     pf = f.size
     ls = _solve_ls(segs, spec, n_rows)
@@ -395,48 +487,70 @@ def _solve_iv(segs: Sequence[_Seg], spec: _Spec, n_rows: int, *, max_iter: int, 
     if not y_free:  # denominator known: the regressors hold no output noise, LS is the IV estimate
         return replace(ls, path="least squares (denominator fixed: regressors are noise free)")
     x = ls.theta_free
-    converged = False
+    best_loss, best_x, best_it = _output_error(segs, spec, x), x, 0
+    converged = stalled = False
     it = 0
+    prev = None
+    reason = ""
+    history = [best_loss]
     for it in range(1, max_iter + 1):
-        num, den = spec.polys(spec.full(x))
-        fden = _stable_den(den)
-        zz = np.zeros((pf, pf))
-        zp = np.zeros((pf, pf))
-        zt = np.zeros(pf)
-        parts = []
-        for seg in segs:
-            xhat = ss.lfilter(num, den if np.all(np.abs(np.roots(den)) < 1) or den.size == 1 else fden, seg.u)
-            yf = ss.lfilter([1.0], fden, seg.y)
-            uf = ss.lfilter([1.0], fden, seg.u)
-            xf = ss.lfilter([1.0], fden, xhat)
-            phi, t = build_arx_regressor(yf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
-            zeta, _ = build_arx_regressor(xf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
-            skip = seg.k0 - _first_row(spec.na, spec.nb, spec.nk)
-            phi, t, zeta = phi[skip:], t[skip:], zeta[skip:]
-            t = t - phi[:, spec.fixed] @ spec.fixed_values[spec.fixed]
-            phi, zeta = phi[:, f], zeta[:, f]
-            zz += zeta.T @ zeta
-            zp += zeta.T @ phi
-            zt += zeta.T @ t
-            parts.append((phi, t))
-        try:
-            x_new = np.linalg.solve(zp, zt)
-        except np.linalg.LinAlgError:
-            raise IdentificationError("arx: the instrumental-variable normal matrix is singular "
-                                      "(instruments do not excite every parameter; lower na/nb or use --solver qr)") from None
-        step = np.linalg.norm(x_new - x)
-        x = x_new
-        if step <= tol * max(np.linalg.norm(x), 1e-300):
-            converged = True
+        zz, zp, zt, pp, parts, sims = _iv_pass(segs, spec, x)
+        if prev is not None:
+            num_ = math.sqrt(sum(float((a - b) @ (a - b)) for a, b in zip(sims, prev)))
+            den_ = math.sqrt(sum(float(a @ a) for a in sims))
+            if num_ <= tol * max(den_, 1e-300):
+                converged = True
+                it -= 1     # this pass only confirmed the previous iterate
+                break
+        prev = sims
+        # Z^T Phi with the columns of Z and of Phi scaled to unit norm
+        dz = np.sqrt(np.diag(zz))
+        dp = np.sqrt(pp)
+        dz, dp = np.where(dz > 0, dz, 1.0), np.where(dp > 0, dp, 1.0)
+        zps = zp / np.outer(dz, dp)
+        svz = np.linalg.svd(zps, compute_uv=False) if np.all(np.isfinite(zps)) else np.zeros(pf)
+        if _rank(svz) < pf:
+            reason = f"the instrument matrix Z^T Phi is singular at iteration {it}"
             break
+        x_new = np.linalg.solve(zps, zt / dz) / dp
+        loss = _output_error(segs, spec, x_new)
+        lam = 1.0
+        while not np.isfinite(loss) and lam > 1.0 / 64:
+            # an unstable step (over-parameterised models: a spurious pole leaves the circle):
+            # shorten it until the model is stable
+            lam /= 2
+            loss = _output_error(segs, spec, x + lam * (x_new - x))
+        x = x + lam * (x_new - x)
+        if loss < best_loss:
+            best_loss, best_x, best_it = loss, x, it
+        history.append(best_loss)
+        if len(history) > IV_STALL_ITERATIONS and \
+                history[-1 - IV_STALL_ITERATIONS] - best_loss <= IV_STALL_TOL * best_loss:
+            stalled = True
+            break
+    if not converged:
+        x = best_x
+        if stalled:
+            reason = (f"stopped at iteration {it}: the output error fell by less than {IV_STALL_TOL:g} (relative) "
+                      f"over {IV_STALL_ITERATIONS} iterations while the model still moved; a flat direction, "
+                      f"usually an order higher than the data support")
+        elif not reason:
+            reason = f"no convergence in {max_iter} iterations"
+    fallback = not converged and best_it == 0
+    converged = converged or (stalled and best_it > 0)
+    if fallback:
+        return replace(ls, path=f"least squares (SRIV fall-back: {reason}; no iterate improved the output error)",
+                       iterations=it, converged=False)
+    zz, zp, zt, _, parts, _ = _iv_pass(segs, spec, x)
     res = tuple(t - phi @ x for phi, t in parts)
     rss = float(sum(r @ r for r in res))
     sigma2 = rss / max(n_rows - pf, 1)
-    zpi = np.linalg.inv(zp)
+    zpi = np.linalg.pinv(zp)
     cov = sigma2 * zpi @ zz @ zpi.T
-    sv = np.linalg.svd(zp, compute_uv=False)
-    return _Solve(x, cov, rss, int(np.sum(sv > sv[0] * pf * _EPS)), ls.cond, "SRIV (simplified refined IV)",
-                  it, converged, res)
+    path = "SRIV (simplified refined IV)" if converged and not stalled else \
+        f"SRIV (simplified refined IV; {reason}: the iterate of least output error, number {best_it}, is kept)"
+    # one rank decision: the regressor's, as LS reports it
+    return _Solve(x, cov, rss, ls.rank, ls.cond, path, it, converged, res)
 
 
 # ----------------------------------------------------------------------------- uncertainty
@@ -623,6 +737,24 @@ def _signal(exp: Experiment, name: str, role: str) -> tuple[np.ndarray, str]:
     return v, s.units
 
 
+#: a signal whose |mean| exceeds this many standard deviations sits at an operating point
+OPERATING_POINT_RATIO = 1.0
+
+
+def _operating_point(exp: str, sigs: Mapping[str, tuple[np.ndarray, str]]) -> list[str]:
+    """Warnings for signals whose mean dominates their variation (a record at an operating
+    point fitted without ``detrend``: an ARX model has no offset term)."""
+    out = []
+    for nm, (v, units) in sigs.items():
+        m, sd = float(np.mean(v)), float(np.std(v))
+        if abs(m) > OPERATING_POINT_RATIO * sd:
+            out.append(f"operating point: experiment '{exp}' signal '{nm}' has mean {m:.4g} {units}, "
+                       f"{abs(m) / sd if sd > 0 else float('inf'):.3g} times its standard deviation {sd:.3g} {units}; "
+                       f"the model has no offset term and explains the offset with its dynamics: "
+                       f"use detrend='constant' (--detrend constant) or 'linear'")
+    return out
+
+
 def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
     if v is None:
         return None
@@ -655,8 +787,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
             fixed_den: Sequence[float] | None = None, fixed_num: Sequence[float] | None = None,
             solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
             recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
-            iv_tol: float = 1e-10, max_lag: int = 25, coherence_min: float = 0.9,
-            name: str = "arx", **kwargs: Any) -> ArxResult:
+            iv_tol: float = 1e-7, max_lag: int = 25, coherence_min: float = 0.9,
+            detrend: str = "none", name: str = "arx", **kwargs: Any) -> ArxResult:
     """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
 
     Parameters
@@ -690,11 +822,27 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     diagnostics : bool
         False skips the residual tests, fits, Welch check and warnings (timing runs).
     iv_max_iter, iv_tol : int, float
-        SRIV iteration limit and relative step tolerance.
+        SRIV iteration limit, and the convergence tolerance on the model: the relative
+        change (2-norm) of the auxiliary model's simulated output between two iterations.
+        Without convergence the iterate of least output error is kept, and when no
+        iterate improves on the LS start the LS estimate is returned (both with a warning).
     max_lag : int
         Lags of the residual correlation tests.
     coherence_min : float
         Coherence above which the Welch FRF counts as reliable for the model check.
+    detrend : {"none", "constant", "linear"}
+        Removed from ``u`` and ``y`` of every experiment (estimation and validation, each
+        its own) before the prefilter, by :func:`flexid.signals.preprocess.detrend`: the
+        mean or the least-squares line. Use ``"constant"`` on a record taken at an
+        operating point (a motor already turning, a bias torque): the ARX model has no
+        offset term and otherwise explains the operating point with its dynamics. The
+        default ``"none"`` leaves the data as measured: on data already in deviation
+        variables detrending is not lossless (a noise-free record is no longer fitted
+        exactly, and an integrating model loses the drift that the input's mean
+        causes). When the record looks like an operating point (a signal's mean larger
+        than its standard deviation) and ``detrend="none"``, a warning says so. What was
+        removed is in ``settings["trends"]`` (per experiment and signal, offset at the
+        first sample and slope per sample, in the signal's unit) and in the summary.
     name : str
         Result name.
 
@@ -742,6 +890,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     nk = _int_opt(nk, "nk")
     if solver not in SOLVERS:
         raise OptionError(f"arx: solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if detrend not in DETREND_KINDS:
+        raise OptionError(f"arx: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
     _int_opt(max_lag, "max_lag", 1)
     exps = _as_experiments(experiments, recording, "experiments")
     if not exps:
@@ -767,11 +917,21 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     pf = _resolve_prefilter(prefilter, fs)
     k0 = _first_row(na, nb, nk)
     edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
+    trends: dict[str, dict[str, dict[str, Any]]] = {}
+    op_points: list[str] = []
 
     def prepare(e: Experiment, role: str) -> _Seg:
         pre = "" if role == "experiment" else f"{role} "
         u, uu = _signal(e, input, f"{pre}input")
         y, yu = _signal(e, output, f"{pre}output")
+        if role == "experiment" and detrend == "none":
+            # a known denominator (an integrator, thesis 6.3.2) is blind to an output offset
+            op_points.extend(_operating_point(e.name, {input: (u, uu)} if fden is not None
+                                              else {input: (u, uu), output: (y, yu)}))
+        u, tu = detrend_signal(u, detrend, who=f"arx: experiment '{e.name}' input '{input}'")
+        y, ty = detrend_signal(y, detrend, who=f"arx: experiment '{e.name}' output '{output}'")
+        if detrend != "none":
+            trends[e.name] = {input: {**tu.to_dict(), "units": uu}, output: {**ty.to_dict(), "units": yu}}
         kk = k0 + min(edge, e.n_samples // 4)
         if e.n_samples - kk < spec.free.size + 1:
             raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
@@ -840,12 +1000,19 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
 
     warn: list[str] = []
     diag: dict[str, Any] = {"condition_number": sol.cond, "rank": sol.rank, "n_parameters_free": int(spec.free.size),
-                            "n_rows": int(n_rows), "solver_path": sol.path}
+                            "n_rows": int(n_rows), "rss": float(sol.rss), "solver_path": sol.path}
     if solver == "iv":
         diag["iv_iterations"] = sol.iterations
         diag["iv_converged"] = sol.converged
-        if not sol.converged:
-            warn.append(f"SRIV did not converge in {sol.iterations} iterations; the estimate may be poor")
+        diag["iv_fallback"] = sol.path.startswith("least squares (SRIV fall-back")
+        if diag["iv_fallback"]:
+            warn.append(f"SRIV failed ({sol.path[len('least squares (SRIV fall-back: '):-1]}); the result is the "
+                        f"plain least-squares estimate")
+        elif "stopped at iteration" in sol.path:
+            warn.append(f"SRIV {sol.path[sol.path.index('stopped at'):-1]}; lower na and nb")
+        elif not sol.converged:
+            warn.append(f"SRIV did not converge ({sol.path[len('SRIV (simplified refined IV; '):-1]}); "
+                        f"the estimate may be poor")
     fit: dict[str, float] = {}
     settings: dict[str, Any] = {"input": input, "output": output, "na": na, "nb": nb, "nk": nk, "solver": solver,
                                 "prefilter": None if pf is None else {"order": pf.order, "cutoff_hz": pf.cutoff_hz},
@@ -853,16 +1020,17 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                                 "fixed_num": None if fnum is None else [None if np.isnan(v) else float(v) for v in fnum],
                                 "fixed": [spec.names[i] for i in spec.fixed],
                                 "experiments": [e.name for e in exps], "validate_on": [e.name for e in vals],
-                                "sample_rate_hz": fs}
+                                "sample_rate_hz": fs, "detrend": detrend, "trends": trends}
     arrays: dict[str, np.ndarray] = {}
     tables: dict[str, Table] = {"gains": gtable}
+    warn += op_points
     if sol.rank < spec.free.size:
         warn.append(f"order too high: the regressor has rank {sol.rank} for {spec.free.size} unknowns "
                     f"(na={na}, nb={nb}); the estimate is not unique, lower the orders")
 
     if diagnostics:
         _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output,
-                  exps, proots, zroots, poles, fit, diag, warn, arrays, tables)
+                  exps, proots, zroots, poles, fit, diag, warn, arrays, tables, at_operating_point=bool(op_points))
 
     for w in warn:
         warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=2)
@@ -873,6 +1041,10 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                      tables=tables, arrays=arrays, name=name)
 
 
+#: the Welch model check uses the lines whose input power is within this many dB of its peak
+WELCH_EXCITED_DB = 20.0
+#: SRIV is advised only for an input excited (in the WELCH_EXCITED_DB sense) on this share of the band
+IV_BROADBAND_FRACTION = 0.1
 #: a model whose one-step and simulation fits both stay below this [%] explains nothing
 EXPLAINS_NOTHING_PCT = 5.0
 #: gross outliers: LS residual scale above this many times the robust one (1.4826*MAD)
@@ -907,7 +1079,7 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
 
 
 def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
-              proots, zroots, poles, fit, diag, warn, arrays, tables) -> None:
+              proots, zroots, poles, fit, diag, warn, arrays, tables, at_operating_point=False) -> None:
     num, den = model.num, model.den
     stable = bool(np.all(np.abs(model.poles()) <= 1.0 + 1e-6)) if den.size > 1 else True
     diag["stable"] = stable
@@ -919,14 +1091,10 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         the record: on 1e7 samples the concatenated arrays were most of the peak memory)."""
         acc = np.zeros(5)  # n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2
         for s in seg_list:
-            e1 = _equation_error(s, spec, theta)
-            yt = s.y[s.k0:]
-            d_sim = yt - simulate_response(num, den, s.u, s.y)[s.k0:]
-            sums = np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, d_sim @ d_sim])
-            rows.append((s.name, label, fit_percent_from_sums(*sums[[0, 1, 2, 3]]),
-                         fit_percent_from_sums(*sums[[0, 1, 2, 4]])))
-            acc += sums
-            del d_sim
+            mf = model_fit(num, den, s.u, s.y, k0=s.k0)   # the convention validate_model uses
+            e1 = mf.one_step_residual
+            rows.append((s.name, label, mf.one_step_pct, mf.simulation_pct))
+            acc += mf.sums
             if label == "estimation":
                 res_list.append(e1)
                 u_list.append(s.u[s.k0:])
@@ -955,10 +1123,27 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     exact = fit["rms_residual"] <= 1e-9 * max(y_rms, 1e-300)
     _robust_checks(res_list[0] if len(res_list) == 1 else np.concatenate(res_list), fit, diag, warn, exact=exact,
                    output=output)
+    # the Welch spectra (also the nonparametric check below); the input's excited share of the band
+    f, h, coh, puu, n_avg = _welch(segs, fs)
+    pk = float(np.max(puu[1:])) if puu.size > 1 else 0.0
+    excited = puu >= pk * 10 ** (-WELCH_EXCITED_DB / 10)
+    broadband = float(np.mean(excited[1:])) >= IV_BROADBAND_FRACTION if puu.size > 1 else False
     if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
+        # at an operating point the offset, not the noise, is what biases the fit, and SRIV on the
+        # raw data is worse still (HSM150: time constant 2.8 times too slow with qr, 3.8 with iv)
+        # and when the residuals also correlate with the input the structure is wrong (orders, delay,
+        # a nonlinearity), which no solver mends: SRIV is advised only for coloured noise alone
+        advice = ("remove the operating point first (detrend='constant'), not the solver" if at_operating_point
+                  else "the residuals also correlate with the input, so the model structure is what is wrong "
+                       "(na, nb, nk, a nonlinearity); another solver will not mend it" if not xs.independent
+                  else "try --solver iv" if broadband
+                  else f"the input is excited on only {100 * float(np.mean(excited[1:])):.2g} % of the band (a "
+                       f"step or a narrow-band signal), where SRIV is not reliably better (HSM150 step: time "
+                       f"constant 0.81 s with iv against 0.52 s with qr and an independent check): compare the "
+                       f"solvers on validation data (--validate-on)")
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
-                    f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; try --solver iv")
+                    f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; {advice}")
     if not exact and not xs.independent:
         warn.append(f"residuals correlate with the input (p = {xs.input_xcorr_p:.2g}): unmodelled dynamics; "
                     f"check na, nb and nk")
@@ -966,10 +1151,12 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         warn.append("the identified model is unstable (a pole outside the unit circle); simulation fits diverge")
 
     # nonparametric check: Welch FRF with coherence
-    f, h, coh, puu, n_avg = _welch(segs, fs)
     with np.errstate(divide="ignore", invalid="ignore"):
         hm = model.freqresp(f)
-    good = (coh >= coherence_min) & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
+    # the check is made only where the input is excited (power within WELCH_EXCITED_DB of its
+    # peak) and the coherence is good: above the excited band the Welch FRF is noise over noise
+    # even where the coherence happens to be high (Silverbox: 22-25 dB "deviations" near Nyquist)
+    good = (coh >= coherence_min) & excited & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dev = 20 * np.log10(np.abs(hm) / np.abs(h))
     if np.any(good):
@@ -980,6 +1167,8 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     else:
         diag["welch_max_dev_db"] = None
         diag["welch_band_hz"] = None
+    diag["welch_lines_used"] = int(np.sum(good))
+    diag["welch_excited_db"] = WELCH_EXCITED_DB
     diag["welch_coherence_min"] = coherence_min
     diag["welch_nperseg"] = int(2 * (f.size - 1))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -1026,6 +1215,159 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         break
     if sol.cond > 1e10:
         warn.append(f"the regressor is badly conditioned (condition number {sol.cond:.2g}); estimates are fragile")
+
+
+# ----------------------------------------------------------------------------- order selection
+def _int_range(v: Any, name: str, lo: int) -> list[int]:
+    """``3``, ``[1, 2, 4]`` or ``"1:8"`` (inclusive) -> a sorted list of distinct integers >= lo."""
+    if isinstance(v, str):
+        parts = v.replace(" ", "").split(":")
+        try:
+            if len(parts) == 1:
+                vals = [int(parts[0])]
+            elif len(parts) == 2:
+                vals = list(range(int(parts[0]), int(parts[1]) + 1))
+            else:
+                raise ValueError
+        except ValueError:
+            raise OptionError(f"arx order selection: {name} must be an integer or a range LO:HI, got {v!r}") from None
+    elif isinstance(v, numbers.Integral) and not isinstance(v, bool):
+        vals = [int(v)]
+    else:
+        try:
+            vals = [_int_opt(x, name, lo) for x in v]
+        except TypeError:
+            raise OptionError(f"arx order selection: {name} must be an integer, a list or LO:HI, got {v!r}") from None
+    if not vals or min(vals) < lo:
+        raise OptionError(f"arx order selection: {name} must hold integers >= {lo}, got {v!r}")
+    return sorted(set(vals))
+
+
+@dataclass(frozen=True, eq=False)
+class ArxOrderResult(Result):
+    """Result of :func:`select_arx_order` (method ``"arx.orders"``): the grid table and the
+    recommendation; its summary prints both."""
+
+    @property
+    def recommended(self) -> dict[str, int]:
+        """``{"na", "nb", "nk"}`` of the recommended model."""
+        return dict(self.settings["recommended"])
+
+    def summary(self) -> Summary:
+        """The grid as a table (loss, AIC, BIC, FPE, validation fit) and the recommendation with its reason."""
+        t = self.tables["orders"]
+        text = "\n".join([f"flexid {self.method} result '{self.name}' ({self.settings.get('order_convention')})",
+                          _text_table(t.columns, t.rows), f"recommended: {self.settings['reason']}"])
+        html = f"<h3>{self.method}</h3><pre>{text}</pre>"
+        return Summary(text, html, t.columns, tuple(t.rows))
+
+
+#: the recommendation with validation data: least BIC among the models whose validation
+#: simulation fit is within this many percentage points of the best one
+ORDER_FIT_MARGIN_PCT = 1.0
+
+
+def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str, output: str,
+                     orders: Any = "1:8", nk: Any = 1, solver: str = "iv", detrend: str = "none",
+                     prefilter: Prefilter | tuple[int, float] | None = None,
+                     validate_on: Experiment | Sequence[Experiment | str] | None = None,
+                     recording: Recording | None = None, name: str = "arx_orders") -> Result:
+    """Fit ARX models over a grid of orders and delays and recommend one (MATLAB ``arxstruc``/``selstruc``).
+
+    Order ``n`` is the model ``na = n``, ``nb = n - 1`` (``n`` numerator coefficients
+    ``b0 .. b_{n-1}`` after the delay ``nk``: the structure of an ``n``-th order system
+    sampled with a zero-order hold). For each grid point, with ``N`` regressor rows, ``p =
+    2n`` parameters and the loss ``V = RSS / N`` (the solver's residual sum of squares):
+
+    * ``AIC = N ln V + 2 p``, ``BIC = N ln V + p ln N``,
+      ``FPE = V (1 + p/N) / (1 - p/N)`` (Akaike; Ljung, *System Identification*, 2nd ed., sec. 16.4);
+    * with ``validate_on``, the validation one-step and simulation fits [%].
+
+    The recommendation is the grid point of least BIC (consistent in the order when the
+    model set holds the system); with validation data, the one of least BIC among those
+    whose validation simulation fit is within :data:`ORDER_FIT_MARGIN_PCT` points of the
+    best one (a model that does not validate is never recommended). The reason is stated in ``settings["reason"]`` and in the notes.
+
+    The default solver is ``"iv"``: under output noise the equation error of plain least
+    squares is the noise filtered by ``A`` (coloured), which every extra order reduces,
+    so the criteria keep choosing the largest order (a 4th-order system at 40 dB SNR: BIC
+    picked order 6 of 1-6 in 20 of 20 runs with ``"qr"``, the true order and delay in 20
+    of 20 with ``"iv"``, whose residuals are the white output error).
+
+    Parameters
+    ----------
+    experiments, input, output, detrend, prefilter, validate_on, recording
+        As :func:`fit_arx`.
+    solver : {"iv", "qr", "tls"}
+        As :func:`fit_arx`; default ``"iv"`` (above).
+    orders : int, sequence of int, or str "LO:HI"
+        Model orders ``n >= 1`` to try (inclusive range).
+    nk : int, sequence of int, or str "LO:HI"
+        Input delays [samples] to try.
+    name : str
+        Result name.
+
+    Returns
+    -------
+    Result
+        ``method = "arx.orders"``; ``tables["orders"]`` with columns ``n``, ``na``, ``nb``,
+        ``nk``, ``n_params``, ``loss``, ``aic``, ``bic``, ``fpe``, ``validation_fit_pct``
+        (NaN without ``validate_on``); ``settings["recommended"]`` ``{"na", "nb", "nk"}`` and
+        ``settings["reason"]``; ``arrays["bic"]`` etc. per grid row.
+
+    Raises
+    ------
+    OptionError
+        Bad ``orders`` or ``nk`` (not integers, empty range, order < 1, delay < 0) and
+        everything :func:`fit_arx` refuses.
+    """
+    ns = _int_range(orders, "orders", 1)
+    nks = _int_range(nk, "nk", 0)
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        for n in ns:
+            for k in nks:
+                r = fit_arx(experiments, input=input, output=output, na=n, nb=n - 1, nk=k, solver=solver,
+                            detrend=detrend, prefilter=prefilter, validate_on=validate_on, recording=recording,
+                            diagnostics=validate_on is not None)
+                nr = int(r.diagnostics["n_rows"])
+                p = int(r.diagnostics["n_parameters_free"])
+                v = max(float(r.diagnostics["rss"]) / nr, 1e-300)
+                fpe = v * (1 + p / nr) / (1 - p / nr) if p < nr else float("inf")
+                vf = float(r.fit.get("validation_nrmse_simulation_pct", float("nan")))
+                rows.append((n, n, n - 1, k, p, v, nr * math.log(v) + 2 * p, nr * math.log(v) + p * math.log(nr),
+                             fpe, vf))
+    cols = ("n", "na", "nb", "nk", "n_params", "loss", "aic", "bic", "fpe", "validation_fit_pct")
+    arr = np.array([r[4:] for r in rows], dtype=float)
+    ibic = int(np.argmin(arr[:, 3]))
+    pick = {c: int(np.argmin(arr[:, j])) for c, j in (("aic", 2), ("bic", 3), ("fpe", 4))}
+
+    def lab(i: int) -> str:
+        return f"na={rows[i][1]}, nb={rows[i][2]}, nk={rows[i][3]}"
+
+    if validate_on is not None and np.any(np.isfinite(arr[:, 5])):
+        best = float(np.nanmax(arr[:, 5]))
+        near = [j for j in range(len(rows)) if np.isfinite(arr[j, 5]) and arr[j, 5] >= best - ORDER_FIT_MARGIN_PCT]
+        i = min(near, key=lambda j: arr[j, 3])
+        reason = (f"{lab(i)}: least BIC ({arr[i, 3]:.6g}) among the {len(near)} models whose validation simulation "
+                  f"fit is within {ORDER_FIT_MARGIN_PCT:g} points of the best ({best:.2f} %; this one "
+                  f"{arr[i, 5]:.2f} %); BIC alone picks {lab(pick['bic'])}, AIC {lab(pick['aic'])}, "
+                  f"FPE {lab(pick['fpe'])}")
+    else:
+        i = ibic
+        reason = (f"{lab(i)}: least BIC ({arr[i, 3]:.6g}); AIC picks {lab(pick['aic'])}, FPE {lab(pick['fpe'])}"
+                  + ("" if pick["aic"] == i else "; AIC and FPE penalise extra parameters less and tend to overfit"))
+    settings = {"input": input, "output": output, "orders": ns, "nk": nks, "solver": solver, "detrend": detrend,
+                "order_convention": "na = n, nb = n - 1",
+                "recommended": {"na": rows[i][1], "nb": rows[i][2], "nk": rows[i][3]}, "reason": reason,
+                "criteria_picks": {c: {"na": rows[j][1], "nb": rows[j][2], "nk": rows[j][3]} for c, j in pick.items()}}
+    inputs = ()
+    if recording is not None:
+        names = [e if isinstance(e, str) else e.name for e in _as_experiments(experiments, recording, "experiments")]
+        inputs = tuple(input_ref(recording, e) for e in names)
+    return ArxOrderResult(method="arx.orders", settings=settings, tables={"orders": Table(cols, rows)},
+                          arrays={c: arr[:, j] for j, c in enumerate(cols[4:])}, inputs=inputs, name=name)
 
 
 # ----------------------------------------------------------------------------- series models
