@@ -9,7 +9,9 @@ from flexid.signals.derivatives import (
     central_difference,
     derivatives,
     filtered_derivative,
+    KalmanDetails,
     gear5,
+    kalman_derivative,
     savgol_derivative,
 )
 from flexid.signals.excitation import (
@@ -40,6 +42,7 @@ __all__ = [
     "DETREND_KINDS", "Trend", "detrend",
     "Prefilter", "butterworth", "parse_prefilter",
     "Derivatives", "gear5", "central_difference", "filtered_derivative", "savgol_derivative", "derivatives",
+    "kalman_derivative", "KalmanDetails",
     "fourier_coefficient", "integer_periods", "per_period_coefficients",
     "band_limited_noise", "multisine", "SteppedSinePlan", "SteppedSineSegments", "SteppedSineSignal",
     "stepped_sine_plan", "stepped_sine_signal", "ramp", "steps",

@@ -43,7 +43,7 @@ from flexid.signals import butterworth, derivatives
 __all__ = ["Selection", "Processing", "StageConfig", "Job", "Regressor", "StageResult", "RegressionResult",
            "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability"]
 
-_DERIV = ("gear5", "central", "filtered")
+_DERIV = ("gear5", "central", "filtered", "kalman")
 _NON_DIFF = ("torque", "current", "force")
 
 
@@ -104,9 +104,11 @@ class Processing:
     filter_on : {"signals", "columns"}
         Filter the positions and torques before differentiation, or the assembled
         columns and right-hand side (see the module docstring).
-    derivative : {"gear5", "central", "filtered"}
-        Eq. 8.4 (applied twice for the acceleration), central differences, or
-        Butterworth-smoothed central differences (``derivative_cutoff_hz``).
+    derivative : {"gear5", "central", "filtered", "kalman"}
+        Eq. 8.4 (applied twice for the acceleration), central differences,
+        Butterworth-smoothed central differences (``derivative_cutoff_hz``), or the
+        Kalman (RTS) smoother of :func:`flexid.signals.kalman_derivative` (noise floor
+        from each signal's ``resolution``, noise PSDs by maximum likelihood).
     derivative_cutoff_hz : float or None
         Cut-off of the ``"filtered"`` differentiator [Hz].
     decimate : int
@@ -134,7 +136,7 @@ class Processing:
     prefilter_order: int | None = 2
     prefilter_cutoff_hz: float | None = 10.0
     filter_on: Literal["signals", "columns"] = "columns"
-    derivative: Literal["gear5", "central", "filtered"] = "gear5"
+    derivative: Literal["gear5", "central", "filtered", "kalman"] = "gear5"
     derivative_cutoff_hz: float | None = None
     decimate: int = 1
     trim: int | None = None
@@ -615,6 +617,8 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     a: dict[str, np.ndarray] = {}
     if dk:
         opts = {"cutoff_hz": pr.derivative_cutoff_hz} if pr.derivative == "filtered" else {}
+        if pr.derivative == "kalman":
+            opts = {"resolution": [getattr(experiment.signals.get(k), "resolution", None) for k in dk]}
         D = derivatives(np.vstack([x[k] for k in dk]), fs, method=pr.derivative, **opts)
         for i, k in enumerate(dk):
             v[k], a[k] = D.velocity[i], D.acceleration[i]
