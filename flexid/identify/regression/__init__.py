@@ -4,7 +4,8 @@
   (:class:`RegressorModel`, :class:`Equation`, :class:`Param`, :func:`register_model`),
   re-exported here; the built-in plants' models register when :mod:`flexid.plants` is
   imported, which this package does;
-* :mod:`.estimators` - OLS (QR), WLS, TLS, constrained (cvxpy), Huber;
+* :mod:`.estimators` - OLS (QR), WLS, TLS, box-constrained (lsq_linear), Huber;
+* :mod:`.physical` - physically consistent link inertias (pseudo-inertia LMIs, cvxpy);
 * :mod:`.identifiability` - rank, base parameters, identifiable combinations;
 * :mod:`.stages` - typed :class:`StageConfig` / :class:`StageResult` / :class:`Job`,
   TOML job files, :func:`run_job`;

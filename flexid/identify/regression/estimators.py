@@ -6,7 +6,9 @@
   OLS, estimate the per-equation variances, solve again);
 * ``"tls"``: total least squares on the scaled ``[A b]`` (errors in the columns too);
 * ``"constrained"``: least squares with physical bounds (lower/upper per parameter,
-  e.g. positive inertias or ``nominal * (1 +- 50 %)``) via cvxpy;
+  e.g. positive inertias or ``nominal * (1 +- 50 %)``) by ``scipy.optimize.lsq_linear``
+  (bounded-variable least squares); semidefinite constraints (physically consistent
+  link inertias) are :mod:`.physical` (cvxpy);
 * ``"huber"``: robust Huber loss by iteratively re-weighted LS (scale by the MAD).
 
 Every estimator checks the rank first (:func:`flexid.identify.regression.identifiability.analyse`)
@@ -210,7 +212,10 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
 
 def _constrained(A: np.ndarray, b: np.ndarray, names: list[str], lower: Mapping[str, float],
                  upper: Mapping[str, float], context: str) -> tuple[np.ndarray, tuple[str, ...]]:
-    import cvxpy as cp
+    """Box-bounded least squares: :func:`scipy.optimize.lsq_linear` (bounded-variable LS)
+    on the column-scaled, QR-reduced problem. (Constraints beyond a box, the pseudo-inertia
+    LMIs, are :mod:`.physical`, cvxpy.)"""
+    from scipy.optimize import lsq_linear
 
     bad = sorted((set(lower) | set(upper)) - set(names))
     if bad:
@@ -219,25 +224,21 @@ def _constrained(A: np.ndarray, b: np.ndarray, names: list[str], lower: Mapping[
     # QR first: minimise ||R z - Q^T b|| (p x p problem, independent of the number of samples)
     Q, R = np.linalg.qr(As)
     c = Q.T @ b
-    z = cp.Variable(len(names))
-    cons = []
+    lo = np.full(len(names), -np.inf)
+    hi = np.full(len(names), np.inf)
     for j, nm in enumerate(names):
-        if nm in lower and lower[nm] is not None:
-            cons.append(z[j] >= lower[nm] * s[j])
-        if nm in upper and upper[nm] is not None:
-            cons.append(z[j] <= upper[nm] * s[j])
-        if nm in lower and nm in upper and lower[nm] is not None and upper[nm] is not None and lower[nm] > upper[nm]:
+        if lower.get(nm) is not None:
+            lo[j] = lower[nm] * s[j]
+        if upper.get(nm) is not None:
+            hi[j] = upper[nm] * s[j]
+        if lower.get(nm) is not None and upper.get(nm) is not None and lower[nm] > upper[nm]:
             raise OptionError(f"{context}: bounds of '{nm}' are empty (lower {lower[nm]} > upper {upper[nm]})")
-    prob = cp.Problem(cp.Minimize(cp.sum_squares(R @ z - c)), cons)
-    try:
-        prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError:  # pragma: no cover - fallback solver
-        prob.solve()
-    if z.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
-        raise IdentificationError(f"{context}: constrained least squares failed (status {prob.status})")
-    theta = np.asarray(z.value, float) / s
+    res = lsq_linear(R, c, bounds=(lo, hi), method="bvls", tol=1e-12)
+    if not res.success:  # pragma: no cover - BVLS terminates on a full-rank R
+        raise IdentificationError(f"{context}: bounded least squares failed ({res.message})")
+    zs = np.asarray(res.x, float)
+    theta = zs / s
     active = []
-    zs = np.asarray(z.value, float)
     tol = 1e-6 * max(float(np.linalg.norm(zs)), 1e-300)
     for j, nm in enumerate(names):
         for bnd in (lower.get(nm), upper.get(nm)):
