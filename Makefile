@@ -3,7 +3,7 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-test
-# exact versions of every dependency (core, test and dask extras, and the build tools), made
+# exact versions of every dependency (core, test, dask, plot and parquet extras, and the build tools), made
 # from pyproject.toml's ranges by `make lock`; demo, test, bench and CI install from it
 LOCK := requirements.lock
 UV := uv==0.13.15
@@ -22,7 +22,7 @@ $(STAMP): $(BIN)/python $(LOCK) pyproject.toml
 lock:
 	$(PY) -m venv .venv-lock
 	.venv-lock/bin/python -m pip install -q '$(UV)'
-	.venv-lock/bin/uv pip compile pyproject.toml requirements-build.in --extra test --extra dask --extra plot \
+	.venv-lock/bin/uv pip compile pyproject.toml requirements-build.in --extra test --extra dask --extra plot --extra parquet \
 	    --universal --python-version 3.11 -o $(LOCK)
 	rm -rf .venv-lock
 

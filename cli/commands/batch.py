@@ -50,7 +50,7 @@ def register(app: typer.Typer) -> None:
         allow_model_code: bool = typer.Option(False, "--allow-model-code",
                                               help="Let regress jobs import model modules outside flexid (runs their code)."),
     ) -> None:
-        """Run every step on every input; one result file per task, summary.csv/.parquet, exit 1 if any failed."""
+        """Run every step on every input; one result file per task, summary.csv (+ .parquet with pyarrow), exit 1 if any failed."""
         with common.run():
             from flexid.batch import load_job, run_job
 
@@ -74,7 +74,7 @@ def register(app: typer.Typer) -> None:
                         typer.echo(f"  failed {r.job}:{r.id}: {r.error}")
                 for ch in summary.children or [summary]:
                     if ch.summary_csv is not None:
-                        typer.echo(f"summary: {ch.summary_csv} (+ .parquet)")
+                        typer.echo(f"summary: {ch.summary_csv}" + (" (+ .parquet)" if ch.summary_parquet else ""))
                 for p in summary.reports:
                     typer.echo(f"report: {p}")
                 if summary.index is not None:

@@ -21,7 +21,8 @@
   tasks that use its result fail with "dependency ... failed". A pool worker that dies
   fails only the task it was running (the summary says which signal or exit status);
   the pool is restarted for the rest. Workers exit when the runner dies.
-* The summary (one row per task) is written as ``summary.csv`` and ``summary.parquet``.
+* The summary (one row per task) is written as ``summary.csv``, and as
+  ``summary.parquet`` when pyarrow is installed (the optional extra ``flexid[parquet]``).
 
 BLAS threads are pinned to one per worker (``OMP_NUM_THREADS`` etc., set before numpy
 loads in the worker); Dask workers are started with ``threads_per_worker=1`` and the same
@@ -605,6 +606,14 @@ def _metrics_of(r: Any) -> dict:
     return m
 
 
+def _have_pyarrow() -> bool:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _write_summary(summary: BatchSummary, out: Path) -> None:
     from flexid.data import atomic_path
 
@@ -614,9 +623,13 @@ def _write_summary(summary: BatchSummary, out: Path) -> None:
             df[c] = df[c].map(lambda v: None if v is None else str(v))
     with atomic_path(out / "summary.csv") as tmp:
         df.to_csv(tmp, index=False)
-    with atomic_path(out / "summary.parquet") as tmp:
-        df.to_parquet(tmp, index=False)
     summary.summary_csv = out / "summary.csv"
+    summary.summary_parquet = None
+    if not _have_pyarrow():  # Parquet is the optional extra flexid[parquet]; the CSV is always written
+        (out / "summary.parquet").unlink(missing_ok=True)  # no stale one from an earlier run
+        return
+    with atomic_path(out / "summary.parquet") as tmp:
+        df.to_parquet(tmp, index=False, engine="pyarrow")
     summary.summary_parquet = out / "summary.parquet"
 
 
