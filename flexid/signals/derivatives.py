@@ -285,7 +285,6 @@ def _model(nx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 #: states of the model: 3 = [p, v, a] with white jerk, 4 = [p, v, a, j] with white snap
 _STATES = {"acceleration": 3, "jerk": 4}
-_LOG_LAMBDA = (np.log(1e-24), np.log(1e8))  # search range of log(q h^5 / r)
 
 
 @dataclass(frozen=True, eq=False)
@@ -344,12 +343,14 @@ class _SteadyState:
         K = Pp[:, :1] / S
         self.A = A = (np.eye(nx) - K @ H) @ F  # x_k|k = A x_k-1|k-1 + K z_k
         self.F, self.H, self.nx, self.S = F, H, nx, S
-        zeros = np.zeros(nx)
-        self.sos_f = signal.zpk2sos(zeros, np.linalg.eigvals(A), 1.0)  # 1 / D_f(q^-1)
-        # numerator (ascending powers of the delay) of the prediction H F x_k-1
-        self.num_pred = signal.ss2tf(A, K, H @ F, np.zeros((1, 1)))[0][0]
+        # the prediction H F x_k-1 as a transfer function of z (ascending powers of the delay):
+        # a single-output system without feedthrough has num = det(zI - A + K HF) - det(zI - A)
+        self.den_pred = np.poly(A)
+        self.num_pred = (np.poly(A - K @ H @ F) - self.den_pred)[None, :]
         if not smoother:  # enough for the likelihood
             return
+        zeros = np.zeros(nx)
+        self.sos_f = signal.zpk2sos(zeros, np.linalg.eigvals(A), 1.0)  # 1 / D_f(q^-1)
         Pf = Pp - K @ Pp[:1, :]
         Pf = 0.5 * (Pf + Pf.T)
         C = Pf @ F.T @ np.linalg.inv(Pp)
@@ -377,7 +378,9 @@ class _SteadyState:
     def nll(self, z: np.ndarray, r_known: bool) -> tuple[float, float, int]:
         """Negative log-likelihood of the innovations of z (r = 1 units, without the
         ``log 2 pi`` term), r's ML factor, and the number of innovations used."""
-        e = z - np.convolve(self.forward(z), self.num_pred)[:len(z)]
+        # (direct form: the likelihood needs no more than a few digits)
+        e = z - signal.lfilter(self.num_pred[0], self.den_pred, z, zi=signal.lfilter_zi(self.num_pred[0],
+                                                                                       self.den_pred) * z[0])[0]
         burn = max(_settle(self.A, len(e)), self.nx + 1)
         e = e[burn:]
         m = len(e)
@@ -396,9 +399,10 @@ def _filter_riccati(F: np.ndarray, Q: np.ndarray, H: np.ndarray) -> np.ndarray:
     """
     A, G, X = F.T.copy(), H.T @ H, Q.copy()
     eye = np.eye(len(F))
+    nx = len(F)
     for _ in range(100):
-        W = np.linalg.solve(eye + G @ X, A)  # (I + G X)^-1 A
-        V = np.linalg.solve(eye + G @ X, G)  # (I + G X)^-1 G
+        WV = np.linalg.solve(eye + G @ X, np.hstack([A, G]))  # (I + G X)^-1 [A G]
+        W, V = WV[:, :nx], WV[:, nx:]
         X_new = X + A.T @ X @ W
         G = G + A @ V @ A.T
         A = A @ W
@@ -481,15 +485,29 @@ def _smooth_row(z: np.ndarray, lam: float, exact: bool, nx: int) -> tuple[np.nda
 
 
 def _fit_lambda(z: np.ndarray, r_known: bool, nx: int) -> tuple[float, float, float, int]:
-    """ML of log(q h^5 / r) (and of r's factor when r is unknown) on scaled samples z."""
-    def f(t: float) -> float:
+    """ML of ``lam = q h^(2nx-1) / r`` (and of r's factor when r is unknown) on scaled samples z.
+
+    The search variable is the log of the bandwidth per sample, ``u = ln(lam) / (2 nx) =
+    ln(omega_c h)``, between one cycle per record and the Nyquist frequency. The
+    likelihood has more than one local maximum (a signal with a strong resonance is also
+    "explained" as all noise with a slow trend), so a grid of 12 values comes first and a
+    bounded Brent search refines the best one.
+    """
+    def f(u: float) -> float:
         try:
-            return _SteadyState(float(np.exp(t)), nx, smoother=False).nll(z, r_known)[0]
+            return _SteadyState(float(np.exp(2 * nx * u)), nx, smoother=False).nll(z, r_known)[0]
         except (np.linalg.LinAlgError, ValueError):
             return float("inf")
 
-    res = optimize.minimize_scalar(f, bounds=_LOG_LAMBDA, method="bounded", options={"xatol": 1e-2})
-    lam = float(np.exp(res.x))
+    lo, hi = np.log(2 * np.pi / len(z)), np.log(np.pi)
+    grid = np.linspace(lo, hi, 12)
+    vals = [f(u) for u in grid]
+    k = int(np.argmin(vals))
+    step = grid[1] - grid[0]
+    res = optimize.minimize_scalar(f, bounds=(max(grid[k] - step, lo), min(grid[k] + step, hi)), method="bounded",
+                                   options={"xatol": 3e-3})
+    u = float(res.x) if res.fun <= vals[k] else float(grid[k])
+    lam = float(np.exp(2 * nx * u))
     nll, rfac, m = _SteadyState(lam, nx, smoother=False).nll(z, r_known)
     return lam, rfac, -nll, m
 
