@@ -44,7 +44,10 @@ def _record(fs=100.0, seconds=30.0, seed=0):
 def test_stage_with_kalman_derivatives_recovers_the_motor():
     rec = _record()
     cfg = StageConfig("s", ("motor",), ("J", "B", "Fc"), Selection(names=("r",)),
-                      processing=Processing(derivative="kalman", zoh_inputs=False))
+                      # the dead zone fixed at 0.01 rad/s, as written: the test is about the derivative;
+                      # the data-scaled default (3x the velocity noise) keeps other rows and moved Fc
+                      # to +0.30 % (J, B unchanged), which the dead-zone tests of the regression cover
+                      processing=Processing(derivative="kalman", zoh_inputs=False, deadzone=0.01))
     r = run_stage(cfg, rec, model="test-kalman-motor")
     # measured: J -0.035 %, B +0.025 %, Fc +0.032 % (central differences 0.19 / 0.07 / 0.12 %,
     # Gear eq. 8.4 0.42 / -2.6 / 5.4 %, same stage)
