@@ -510,7 +510,11 @@ class Result:
             lines.append("diagnostics: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in self.diagnostics.items()
                                                      if not isinstance(v, (dict, list, tuple))))
         for s in self.stages:
-            lines.append(f"stage {s.name}: " + ", ".join(f"{e.name} = {e.value:.6g} {e.units}" for e in s.params.values()))
+            rates = s.diagnostics.get("sample_rates_hz")
+            how = (f" ({', '.join(f'{r:g}' for r in rates)} Hz, derivative {s.diagnostics.get('derivative', '?')})"
+                   if rates else "")
+            lines.append(f"stage {s.name}{how}: " + ", ".join(f"{e.name} = {e.value:.6g} {e.units}"
+                                                             for e in s.params.values()))
         if self.warnings:
             lines.append("notes:")
             lines += [f"  [{k + 1}] {w}" for k, w in enumerate(self.warnings)]

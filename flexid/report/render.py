@@ -133,7 +133,7 @@ _TEMPLATE = """<!DOCTYPE html>
 <table><tr>{% for c in t.columns %}<th>{{ c }}</th>{% endfor %}</tr>
 {% for row in t.rows %}<tr>{% for c in row %}<td{% if c is string %} class="s"{% endif %}>{{ c|num }}</td>{% endfor %}</tr>{% endfor %}</table>
 {% if t.big %}</details>{% endif %}{% endfor %}
-{% for s in r.stages %}<h3>Stage {{ s.name }}</h3><table><tr><th class="s">parameter</th><th>value</th><th>std</th><th class="s">units</th></tr>
+{% for s in r.stages %}<h3>Stage {{ s.name }}{% if s.how %} <small class="meta">({{ s.how }})</small>{% endif %}</h3><table><tr><th class="s">parameter</th><th>value</th><th>std</th><th class="s">units</th></tr>
 {% for p in s.params %}<tr><td class="s">{{ p[0] }}</td><td>{{ p[1]|num }}</td><td>{{ p[2]|num }}</td><td class="s">{{ p[3] }}</td></tr>{% endfor %}</table>{% endfor %}
 <details><summary>Provenance</summary>
 <table>{% for i in r.inputs %}<tr><td class="s">input</td><td class="s">{{ i.path }}{% if i.experiment %} [{{ i.experiment }}]{% endif %}</td><td class="s">{{ i.sha256 }}</td></tr>{% endfor %}
@@ -459,6 +459,14 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     return plots
 
 
+def _stage_how(s: Any) -> str:
+    """'400 Hz, derivative central': the rate and derivative a regression stage used."""
+    rates = s.diagnostics.get("sample_rates_hz")
+    if not rates:
+        return ""
+    return f"{', '.join(f'{float(x):g}' for x in rates)} Hz, derivative {s.diagnostics.get('derivative', '?')}"
+
+
 def _result_view(r: Any, all_results: Sequence[Any], rec: dict | None) -> dict:
     ci = r.conf_int() if len(r.names) else np.zeros((0, 2))
     nom = (rec or {}).get("nominal", {})
@@ -487,7 +495,7 @@ def _result_view(r: Any, all_results: Sequence[Any], rec: dict | None) -> dict:
             "has_nominal": any(p["nominal"] is not None for p in params),
             "has_truth": any(p["truth"] is not None for p in params), "modes": modes, "model": model,
             "fit": [(k, v) for k, v in r.fit.items()], "diag": diag, "plots": _plots(r, all_results),
-            "tables": tables, "stages": [{"name": s.name, "params": [(e.name, e.value, e.stderr, e.units)
+            "tables": tables, "stages": [{"name": s.name, "how": _stage_how(s), "params": [(e.name, e.value, e.stderr, e.units)
                                                                      for e in s.params.values()]} for s in r.stages],
             "inputs": [i.to_dict() for i in r.inputs], "version": r.flexid_version, "created": r.created,
             "settings": json.dumps(settings, indent=1, default=str, allow_nan=True)}

@@ -307,3 +307,16 @@ def test_validate_on_is_one_option_on_library_cli_and_batch_step():
     assert {"--" + o.replace("_", "-") for o in lib} <= on_cli
     assert set(lib) <= set(STEPS["regress"].signature_params())
     assert check_options("regress", {"job": "j.toml", "validate_on": ["v"]}) is None
+
+
+def test_every_stage_states_its_sample_rate_and_derivative(drive, model_file):
+    # issue 18.4: the result, its summary and the report say the rate the derivatives were taken at
+    from flexid.report import render_report
+
+    res = _run(Job(model=f"{model_file}:MODEL", stages=(
+        StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),)), drive)
+    st = res.stages[0]
+    fs = drive.experiments["r"].sample_rate
+    assert st.diagnostics["sample_rates_hz"] == [fs] and st.diagnostics["derivative"] == "gear5"
+    assert f"stage s ({fs:g} Hz, derivative gear5):" in res.summary().text
+    assert f"({fs:g} Hz, derivative gear5)" in render_report([res])

@@ -821,6 +821,9 @@ class StageResult:
     rows_removed : dict
         Totals of ``rows`` with ``trim_pct`` (of the samples) and ``stiction_pct`` (of
         the rows left after trimming and decimation).
+    sample_rates_hz : tuple of float
+        The sample rates of the stage's experiments [Hz] (issue 18: every result says the
+        rate its derivatives were taken at).
     """
 
     config: StageConfig
@@ -843,6 +846,7 @@ class StageResult:
     condition_number_scaled: float = float("nan")
     rows: tuple[Mapping[str, Any], ...] = ()
     rows_removed: Mapping[str, Any] = field(default_factory=dict)
+    sample_rates_hz: tuple[float, ...] = ()
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -877,6 +881,8 @@ class StageResult:
                                    "rows_removed_stiction_pct": self.rows_removed.get("stiction_pct"),
                                    "deadzone": _deadzones(self.rows),
                                    "n_samples": self.n_samples, "experiments": list(self.experiments),
+                                   "sample_rates_hz": list(self.sample_rates_hz),
+                                   "derivative": self.config.processing.derivative,
                                    "residual_rms": dict(self.residual_rms), "rel_std_pct": rel,
                                    "identifiability": self.identifiability.to_dict(),
                                    "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()}},
@@ -1084,7 +1090,8 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     inputs = tuple(input_ref(recording, e.name) for e in exps)
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
-                       arrays, inputs, sol.condition_number, reg.rows, removed)
+                       arrays, inputs, sol.condition_number, reg.rows, removed,
+                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})))
 
 
 #: a rule that removes more than this share of a stage's rows [%] warns
