@@ -307,6 +307,41 @@ def _time_fit(r: Any, max_samples: int = 3000) -> list[tuple[str, Markup]]:
     return out_plots
 
 
+def _order_selection(r: Any) -> list[tuple[str, Markup]]:
+    """AIC and BIC against the model order (one curve per delay), the recommended order marked,
+    and the validation fit where there is one (:func:`flexid.identify.arx.select_arx_order`)."""
+    t = r.tables.get("orders")
+    if t is None or not {"n", "nk", "aic", "bic"} <= set(t.columns):
+        return []
+    col = {c: i for i, c in enumerate(t.columns)}
+    rows = [row for row in t.rows if row[col["bic"]] is not None]
+    if not rows:
+        return []
+    rec = r.settings.get("recommended") or {}
+    crit, fits = [], []
+    for j, nk in enumerate(sorted({row[col["nk"]] for row in rows})):
+        sel = sorted((row for row in rows if row[col["nk"]] == nk), key=lambda row: row[col["n"]])
+        n = np.array([row[col["n"]] for row in sel], float)
+        c = svg.COLORS[j % len(svg.COLORS)]
+        crit += [svg.Series(n, np.array([row[col["bic"]] for row in sel], float), f"BIC, nk = {nk}", c, "line"),
+                 svg.Series(n, np.array([row[col["aic"]] for row in sel], float), f"AIC, nk = {nk}", c, "line", dash=True)]
+        if "validation_fit_pct" in col:
+            v = np.array([np.nan if row[col["validation_fit_pct"]] is None else row[col["validation_fit_pct"]]
+                          for row in sel], float)
+            if np.isfinite(v).any():
+                fits.append(svg.Series(n, v, f"validation fit, nk = {nk}", c, "line"))
+    if rec.get("na") is not None:
+        best = [row for row in rows if row[col["na"]] == rec.get("na") and row[col["nk"]] == rec.get("nk")]
+        if best:
+            crit.append(svg.Series(np.array([best[0][col["n"]]], float), np.array([best[0][col["bic"]]], float),
+                                   f"recommended: na = {rec.get('na')}, nb = {rec.get('nb')}, nk = {rec.get('nk')}",
+                                   "#000000", "cross"))
+    body = svg.plot(crit, xlabel="model order n (na = n, nb = n - 1)", ylabel="information criterion [1]")
+    if fits:
+        body += svg.plot(fits, xlabel="model order n", ylabel="validation simulation fit [%]", height=200)
+    return [("Order selection: AIC and BIC (lower is better)" + (" and the validation fit" if fits else ""), Markup(body))]
+
+
 def _pzmap(r: Any) -> list[tuple[str, Markup]]:
     """The pole-zero map of an LTI result, with the poles' 95 % regions where they apply."""
     from flexid.plot import pole_ellipses
@@ -374,6 +409,7 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
                                       quality=None if coh is None else np.asarray(coh, float)[1:], quality_min=cmin))))
     plots.extend(_time_fit(r))
     plots.extend(_pzmap(r))
+    plots.extend(_order_selection(r))
     bound = r.diagnostics.get("residual_corr_bound")
     level = r.diagnostics.get("residual_test_level")
     shade = (f"{100 * float(level):.0f} % confidence region" if isinstance(level, (int, float)) else "confidence region")

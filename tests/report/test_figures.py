@@ -136,3 +136,23 @@ def test_every_report_job_labels_every_row():
             kinds[p.kind] += 1
             assert "fraction_inside_ci95" not in p.value  # a number the thesis does not state
     assert kinds["recovery"] > 0 and kinds["reproduction"] > 0
+
+
+def test_order_selection_plot(tmp_path):
+    from flexid.identify.arx import select_arx_order
+
+    rng = np.random.default_rng(5)
+    den = [1.0, -1.6, 0.8]
+    exps = []
+    for name in ("est", "val"):
+        u = rng.standard_normal(2000)
+        y = ss.lfilter([0.0, 0.1, 0.05], den, u) + 0.01 * rng.standard_normal(2000)
+        exps.append(Experiment(name, "random", [Signal("torque", u, "N*m"), Signal("theta", y, "rad")], FS))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        r = select_arx_order([exps[0]], input="torque", output="theta", orders=(1, 2, 3, 4), nk=(1,),
+                             validate_on=[exps[1]])
+    assert r.settings["recommended"]["na"] == 2  # the generator's order
+    figs = _sections(render_report([r]))
+    body = figs["Order selection: AIC and BIC (lower is better) and the validation fit"]
+    assert "recommended: na = 2, nb = 1, nk = 1" in body and "BIC, nk = 1" in body and 'class="pole"' in body
