@@ -26,15 +26,23 @@ from flexid.report.render import _published_plot
 FS = 100.0
 
 
-def _arx_with_validation(tmp_path):
-    """2nd-order ARX system (independent generator); estimation and validation records."""
-    rng = np.random.default_rng(4)
+def _two_records(*, seed: int, n: int, arx_noise: bool) -> list:
+    """Estimation and validation records of the 2nd-order system (independent generator):
+    equation noise through 1/A (``arx_noise``) or white output noise."""
+    rng = np.random.default_rng(seed)
     den = [1.0, -1.6, 0.8]
     exps = []
     for name in ("est", "val"):
-        u = rng.standard_normal(3000)
-        y = ss.lfilter([0.0, 0.1, 0.05], den, u) + ss.lfilter([1.0], den, 0.01 * rng.standard_normal(3000))
+        u = rng.standard_normal(n)
+        e = 0.01 * rng.standard_normal(n)
+        y = ss.lfilter([0.0, 0.1, 0.05], den, u) + (ss.lfilter([1.0], den, e) if arx_noise else e)
         exps.append(Experiment(name, "random", [Signal("torque", u, "N*m"), Signal("theta", y, "rad")], FS))
+    return exps
+
+
+def _arx_with_validation(tmp_path):
+    """2nd-order ARX system (independent generator); estimation and validation records."""
+    exps = _two_records(seed=4, n=3000, arx_noise=True)
     path = tmp_path / "rec.h5"
     write(Recording(exps), path)
     rec = read(path)
@@ -141,13 +149,7 @@ def test_every_report_job_labels_every_row():
 def test_order_selection_plot(tmp_path):
     from flexid.identify.arx import select_arx_order
 
-    rng = np.random.default_rng(5)
-    den = [1.0, -1.6, 0.8]
-    exps = []
-    for name in ("est", "val"):
-        u = rng.standard_normal(2000)
-        y = ss.lfilter([0.0, 0.1, 0.05], den, u) + 0.01 * rng.standard_normal(2000)
-        exps.append(Experiment(name, "random", [Signal("torque", u, "N*m"), Signal("theta", y, "rad")], FS))
+    exps = _two_records(seed=5, n=2000, arx_noise=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
         r = select_arx_order([exps[0]], input="torque", output="theta", orders=(1, 2, 3, 4), nk=(1,),
