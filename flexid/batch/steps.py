@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import math
 import numbers
 import warnings
 from dataclasses import dataclass, field
@@ -417,8 +418,13 @@ def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: 
     return res.replace(settings={**res.settings, "controller": cinfo}, warnings=tuple(res.warnings) + tuple(ctrl.warnings))
 
 
-def validate_compare_step(results: list, *, labels: list | None = None) -> Any:
-    """The controller comparison table (:func:`flexid.validate.comparison_table`) as a result."""
+def validate_compare_step(results: list, *, labels: list | None = None, reference: str | None = None) -> Any:
+    """The controller comparison table (:func:`flexid.validate.comparison_table`) as a result.
+
+    With ``reference`` (one of ``labels``), every other result's fit metrics divided by the
+    reference's become parameters ``<label>/<reference>:<metric>`` [1] (a seed's "reduced
+    by a factor 8" is such a ratio).
+    """
     from flexid.results import Result
     from flexid.validate import comparison_table
 
@@ -429,9 +435,26 @@ def validate_compare_step(results: list, *, labels: list | None = None) -> Any:
         from flexid.results import Table
 
         t = Table((t.columns[0], *labels), t.rows)
+    names_, values_ = [], []
+    if reference is not None:
+        labs = list(t.columns[1:])
+        if reference not in labs:
+            raise ConfigError(f"validate.compare: reference {reference!r} is not one of the labels ({', '.join(labs)})")
+        ref = results[labs.index(reference)]
+        for lab, r in zip(labs, results):
+            if lab == reference:
+                continue
+            for k, v in r.fit.items():
+                rv = ref.fit.get(k)
+                if isinstance(v, (int, float)) and isinstance(rv, (int, float)) and rv not in (0, None) \
+                        and not isinstance(v, bool) and math.isfinite(v) and math.isfinite(rv):
+                    names_.append(f"{lab}/{reference}:{k}")
+                    values_.append(float(v) / float(rv))
     ins = tuple(dict.fromkeys(i for r in results for i in r.inputs))
-    return Result(method="validate.compare", tables={"comparison": t}, inputs=ins,
-                  settings={"compared": [r.settings.get("controller", {}).get("method", r.name) for r in results]})
+    return Result(method="validate.compare", tables={"comparison": t}, inputs=ins, names=tuple(names_),
+                  values=values_, units=("1",) * len(names_),
+                  settings={"compared": [r.settings.get("controller", {}).get("method", r.name) for r in results],
+                            "reference": reference})
 
 
 def _register_adapters() -> None:

@@ -64,6 +64,8 @@ PAPER_TABLE5 = {
     "stiffness": (0.0286, 30625.0, 350.0, 0.932, 0.03),
     "damping": (0.0358, 19600.0, 280.0, 0.942, 0.03),
 }
+#: the error each Table 5 row names (the text's onsets are PAPER_TABLE5[...][4])
+PAPER_TABLE5_ROW_ERROR = {"inertia": 0.12, "stiffness": 0.10, "damping": 0.10}
 #: sec. 4: error steps
 SENSITIVITY_STEPS = {"inertia": 0.02, "stiffness": 0.01, "damping": 0.01}
 
@@ -430,9 +432,13 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
     pp = PAPER_TABLE5[parameter]
     table = Table(("type of defect", "settles at nominal gains", "t_r5% [s]", "Kp", "Kd",
                    "time to 1 um [s]", "reason at nominal gains"), rows)
-    paper = Table(("type of defect", "t_r5% [s]", "Kp", "Kd", "time to 1 um [s]", "vibration from"),
+    # two readings of the paper: Table 5's row names the error it was retuned at (12 % inertia,
+    # 10 % stiffness and damping); the text (sec. 4.1-4.3) says where vibration starts (12 %,
+    # 3 %, 3 %). Both are shown; the onset is compared with the text.
+    paper = Table(("type of defect", "t_r5% [s]", "Kp", "Kd", "time to 1 um [s]", "vibration from (text)"),
                   (("no",) + PAPER_TABLE5["none"] + (None,),
-                   (f"{parameter} (paper: +10-12%)",) + pp[:4] + (pp[4],)))
+                   (f"{PAPER_TABLE5_ROW_ERROR[parameter] * 100:.0f}% on {parameter} (Table 5's row)",) + pp[:4]
+                   + (pp[4],)))
     return Result("scara.sensitivity", ("onset_error", "t_r0"),
                   np.array([math.nan if onset is None else onset, t_r0]), ("1", "s"),
                   settings={"parameter": parameter, "steps": int(steps), "step": step, "sign": sign,

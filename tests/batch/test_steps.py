@@ -62,3 +62,18 @@ def test_a_lazy_step_whose_module_fails_to_import_raises(monkeypatch):
     monkeypatch.setitem(steps._LAZY, "broken.step", ("flexid.no_such_module", "fit", "experiments", ()))
     with pytest.raises(ModuleNotFoundError, match="flexid.no_such_module"):
         steps.STEPS["broken.step"]
+
+
+def test_validate_compare_reference_ratios():
+    from flexid.batch.steps import validate_compare_step
+    from flexid.errors import ConfigError
+    from flexid.results import Result
+
+    a = Result(method="validate.closed_loop", fit={"steady_state_error_m": 1e-3, "max_error_m": 4e-3, "stable": True})
+    b = Result(method="validate.closed_loop", fit={"steady_state_error_m": 8e-3, "max_error_m": 5e-3, "stable": True})
+    r = validate_compare_step([a, b], labels=["eq_8_11", "none"], reference="eq_8_11")
+    assert r["none/eq_8_11:steady_state_error_m"] == pytest.approx(8.0, rel=1e-12)
+    assert r["none/eq_8_11:max_error_m"] == pytest.approx(1.25, rel=1e-12)
+    assert not any("stable" in n for n in r.names)  # booleans are not ratios
+    with pytest.raises(ConfigError, match=r"validate.compare: reference 'x' is not one of the labels \(eq_8_11, none\)"):
+        validate_compare_step([a, b], labels=["eq_8_11", "none"], reference="x")
