@@ -8,9 +8,11 @@ Measures, in one run on this machine:
   the process pool: ``(T_dask - T_pool) / tasks``, cluster start-up reported separately;
 * that the results are identical on both paths.
 
-The full size of the issue is 200 recordings (``FLEXID_BENCH_BATCH_N=200``); the default
-is a scaled-down 60 so that ``make bench`` stays short (the per-task cost does not depend
-on N; the section says which size ran).
+The full size of the issue is 200 tasks (``FLEXID_BENCH_BATCH_N=100`` recordings); the
+default is a scaled-down 30 recordings (60 tasks) so that ``make bench`` stays short on
+the shared 2 cores (the per-task cost does not depend on N; the section says which size
+ran). The start-up of the pool and of the cluster (workers ready, flexid imported) is
+reported apart, from ``BatchSummary.timings["startup"]``.
 """
 
 from __future__ import annotations
@@ -35,54 +37,41 @@ def _pair(f: float, z: float) -> np.ndarray:
     return np.real(np.poly([p, np.conj(p)]))
 
 
-def make_data(folder: Path, n: int) -> None:
+def make_data(folder: Path, n: int, *, n_noise: int = N_SAMPLES, freqs=None, seg: int | None = None,
+              damping: float = 0.03, stem: str = "rec{i:03d}") -> None:
+    """``n`` recordings: a random experiment of ``n_noise`` samples and a stepped sine at ``freqs``
+    (default 25 from 1 to 20 Hz) of ``seg`` samples each, through a resonance of 4-6 Hz, 1e-4 noise."""
     from flexid.data import Experiment, Recording, Segments, Signal, write
 
-    freqs = np.geomspace(1.0, 20.0, 25)
-    seg = N_SAMPLES // freqs.size
+    freqs = np.geomspace(1.0, 20.0, 25) if freqs is None else np.asarray(freqs, float)
+    seg = seg or N_SAMPLES // freqs.size
     starts = np.arange(freqs.size) * seg
     t = np.arange(seg) / FS
     su = np.concatenate([np.sin(2 * np.pi * f * t) for f in freqs])
     for i in range(n):
         rng = np.random.default_rng(i)
-        a = _pair(4.0 + 2.0 * i / n, 0.03)
+        a = _pair(4.0 + 2.0 * i / n, damping)
         b = [0, 0.01, 0.005]
-        u = rng.standard_normal(N_SAMPLES)
-        y = ss.lfilter(b, a, u) + 1e-4 * rng.standard_normal(N_SAMPLES)
+        u = rng.standard_normal(n_noise)
+        y = ss.lfilter(b, a, u) + 1e-4 * rng.standard_normal(n_noise)
         sy = ss.lfilter(b, a, su) + 1e-4 * rng.standard_normal(su.size)
         e1 = Experiment("noise", "random", [Signal("u", u, "N*m"), Signal("y", y, "rad")], FS)
         e2 = Experiment("sine", "stepped_sine", [Signal("u", su, "N*m"), Signal("y", sy, "rad")], FS,
                         segments=Segments(freqs, starts, starts + seg))
-        write(Recording([e1, e2]), folder / f"rec{i:03d}.h5")
+        write(Recording([e1, e2]), folder / f"{stem.format(i=i)}.h5")
 
 
-JOB = """
-name = "bench"
-inputs = ["data/*.h5"]
-output = "out"
+def job_toml(name: str, steps: list[tuple[str, str, str, dict]]) -> str:
+    """A job file over ``data/*.h5`` into ``out``: steps as (name, run, experiment, options)."""
+    out = [f'name = "{name}"', 'inputs = ["data/*.h5"]', 'output = "out"']
+    for sname, run, exp, opts in steps:
+        out += ["", "[[steps]]", f'name = "{sname}"', f'run = "{run}"', f'experiments = ["{exp}"]', "[steps.options]"]
+        out += [f"{k} = {v!r}".replace("'", '"') for k, v in opts.items()]
+    return "\n".join(out) + "\n"
 
-[[steps]]
-name = "arx"
-run = "arx"
-experiments = ["noise"]
-[steps.options]
-input = "u"
-output = "y"
-na = 2
-nb = 1
-nk = 1
 
-[[steps]]
-name = "ss"
-run = "stepped_sine"
-experiments = ["sine"]
-[steps.options]
-input = "u"
-output = "y"
-na = 2
-nb = 1
-nk = 1
-"""
+ARX = {"input": "u", "output": "y", "na": 2, "nb": 1, "nk": 1}
+JOB = job_toml("bench", [("arx", "arx", "noise", ARX), ("ss", "stepped_sine", "sine", ARX)])
 
 
 def _probe(_: int) -> float:
@@ -113,16 +102,28 @@ def machine_efficiency() -> float:
 
 
 def _timed(job, repeat: int = 2, **kw) -> tuple[float, object]:
-    """Best of ``repeat`` wall times (the machine is shared; the best run is the least disturbed)."""
+    """Best of ``repeat`` runs (the machine is shared; the best run is the least disturbed), by the
+    wall time after the start-up (``timings["startup"]``, reported apart); returns (wall, summary)."""
     from flexid.batch import run_job
 
-    best, s = float("inf"), None
+    best = None
     for _ in range(repeat):
         shutil.rmtree(Path(job.output), ignore_errors=True)
         t = time.perf_counter()
-        s = run_job(job, force=True, report=False, **kw)
-        best = min(best, time.perf_counter() - t)
-    return best, s
+        r = run_job(job, force=True, report=False, **kw)
+        w = time.perf_counter() - t
+        if best is None or w - _startup(r) < best[0] - _startup(best[1]):
+            best = (w, r)
+    return best
+
+
+def _timing(s, what: str) -> float:
+    """``s.timings[what]``, 0 where the runner does not time it (the runner before issue 21)."""
+    return float(getattr(s, "timings", {}).get(what, 0.0))
+
+
+def _startup(s) -> float:
+    return _timing(s, "startup")
 
 
 def _values(s) -> dict:
@@ -131,18 +132,27 @@ def _values(s) -> dict:
     return {r.id: load_result(r.result_file).values for r in s.records if r.result_file}
 
 
-def main() -> None:
+def same_values(a: dict, b: dict) -> str:
+    return "yes" if a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a) else "NO"
+
+
+def prepare(prefix: str, n: int, make, text: str):
+    """A temporary folder with ``make(folder / "data", n)`` and the job ``text`` on it: (folder, job, seconds)."""
     from flexid.batch import parse_job
 
-    n = int(os.environ.get("FLEXID_BENCH_BATCH_N", "60"))
-    tmp = Path(tempfile.mkdtemp(prefix="flexid_bench_batch_"))
+    tmp = Path(tempfile.mkdtemp(prefix=prefix))
+    (tmp / "data").mkdir()
+    t = time.perf_counter()
+    make(tmp / "data", n)
+    return tmp, parse_job(text, base=tmp), time.perf_counter() - t
+
+
+def main() -> None:
+    n = int(os.environ.get("FLEXID_BENCH_BATCH_N", "30"))
+    tmp, job, t_data = prepare("flexid_bench_batch_", n, make_data, JOB)
     try:
-        (tmp / "data").mkdir()
-        t = time.perf_counter()
-        make_data(tmp / "data", n)
-        t_data = time.perf_counter() - t
-        job = parse_job(JOB, base=tmp)
         tasks = 2 * n
+        load0 = os.getloadavg()[0]
         m_before = machine_efficiency()
         t1, s1 = _timed(job, workers=1)
         t2, s2 = _timed(job, workers=2)
@@ -150,51 +160,60 @@ def main() -> None:
         v2 = _values(s2)
         eff = t1 / (2 * t2)
         m_mean = 0.5 * (m_before + m_after)
-        dask_line = "Dask not installed"
+        rows = []
         same = "n/a"
+        dask_note = "Dask not installed"
         try:
             import distributed
 
             t = time.perf_counter()
             with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                           dashboard_address=None, silence_logs=40):
-                t_start = time.perf_counter() - t
+                t_bare = time.perf_counter() - t
             td, sd = _timed(job, workers=2, scheduler="local")
-            vd = _values(sd)
-            same = "yes" if v2.keys() == vd.keys() and all(np.array_equal(v2[k], vd[k]) for k in v2) else "NO"
-            over = (td - t_start - t2) / tasks * 1e3
+            same = same_values(v2, _values(sd))
+            steady_p = t2 - _startup(s2)
+            steady_d = td - _startup(sd)
+            over = (steady_d - steady_p) / tasks * 1e3
+            over_old = (td - t_bare - t2) / tasks * 1e3  # the definition of the first measurement
             busyd = sum(r.seconds for r in sd.records)
-            dask_line = (f"| Dask LocalCluster, 2 workers (start-up {t_start:.1f} s incl.) | {td:.2f} | "
-                         f"{tasks / td:.1f} | {1e3 * busyd / tasks:.1f} | {td - busyd / 2:.2f} | "
-                         f"task overhead vs pool {over:+.1f} ms/task |")
+            rows.append(f"| Dask LocalCluster, 2 workers | {td:.2f} | {_startup(sd):.2f} | {tasks / steady_d:.1f} | "
+                        f"{1e3 * busyd / tasks:.1f} | {1e3 * _timing(sd, 'runner') / tasks:.2f} | "
+                        f"**{over:+.1f} ms/task** vs the pool after start-up; {over_old:+.1f} ms/task by the first "
+                        f"definition (wall - a bare LocalCluster's start-up {t_bare:.1f} s - pool wall) |")
+            dask_note = ""
         except ImportError:
             pass
         fail = s1.n_failed + s2.n_failed
         print("## Batch jobs (`benchmarks/bench_batch.py`)\n")
         print(f"{n} recordings x (1e5-sample random + 1e5-sample stepped-sine experiment), ARX (2,1,1) step + "
               f"stepped-sine step = {tasks} tasks"
-              + ("" if n >= 200 else " (scaled down from the issue's 200; set FLEXID_BENCH_BATCH_N=200 for the full size)")
-              + f". Data generation {t_data:.1f} s, not timed below. Wall times include pool start-up and the "
-              f"summary; best of 2 runs; BLAS pinned to 1 thread per worker. Load average at the start: "
-              f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (a shared machine lowers the efficiency).\n")
+              + ("" if n >= 100 else " (scaled down from the issue's 200 because the 2 cores are shared; "
+                 "FLEXID_BENCH_BATCH_N=100 for the full size)")
+              + f". Data generation {t_data:.1f} s, not timed below. Best of 2 runs (by the time after start-up); "
+              f"BLAS pinned to 1 thread per worker. Load average at the start: {load0:.1f} on {os.cpu_count()} "
+              f"cores (a shared machine lowers the efficiency and inflates every time).\n")
         busy1 = sum(r.seconds for r in s1.records)
         busy2 = sum(r.seconds for r in s2.records)
-        print("| path | wall [s] | tasks/s | mean task time in the worker [ms] | runner overhead [s] | note |\n"
-              "|---|---:|---:|---:|---:|---|")
-        print(f"| process pool, 1 worker | {t1:.2f} | {tasks / t1:.1f} | {1e3 * busy1 / tasks:.1f} | "
-              f"{t1 - busy1:.2f} | |")
-        print(f"| process pool, 2 workers | {t2:.2f} | {tasks / t2:.1f} | {1e3 * busy2 / tasks:.1f} | "
-              f"{t2 - busy2 / 2:.2f} | parallel efficiency {100 * eff:.0f} % "
-              f"({'meets' if eff >= 0.85 else 'BELOW'} the 85 % target); relative to the machine's own 2-vs-1 "
-              f"efficiency {100 * eff / m_mean:.0f} % |")
-        print(dask_line)
+        print("| path | wall [s] | start-up [s] (in the wall) | tasks/s after start-up | mean task time in the "
+              "worker [ms] | runner's own time [ms/task] | note |\n|---|---:|---:|---:|---:|---:|---|")
+        print(f"| process pool, 1 worker | {t1:.2f} | {_startup(s1):.2f} | {tasks / (t1 - _startup(s1)):.1f} | "
+              f"{1e3 * busy1 / tasks:.1f} | {1e3 * _timing(s1, 'runner') / tasks:.2f} | |")
+        print(f"| process pool, 2 workers | {t2:.2f} | {_startup(s2):.2f} | {tasks / (t2 - _startup(s2)):.1f} | "
+              f"{1e3 * busy2 / tasks:.1f} | {1e3 * _timing(s2, 'runner') / tasks:.2f} | parallel efficiency "
+              f"{100 * eff:.0f} % ({'meets' if eff >= 0.85 else 'BELOW'} the 85 % target); relative to the "
+              f"machine's own 2-vs-1 efficiency {100 * eff / m_mean:.0f} % |")
+        for r in rows:
+            print(r)
+        if dask_note:
+            print(f"\n{dask_note}")
         print(f"\nMachine check (a fixed CPU load in 1 vs 2 processes, before and after the pool runs): "
               f"{100 * m_before:.0f} % / {100 * m_after:.0f} %; 100 % on an idle 2-core machine.")
-        print(f"\nIdentical results on the pool and Dask paths: {same}. Failed tasks: {fail}. "
-              f"'runner overhead' = wall - (sum of the task times measured inside the workers) / workers: "
-              f"pool start-up, scheduling, summary and the cache check. When the mean task time grows "
-              f"from 1 to 2 workers the cores were shared with other processes (efficiency limited by the "
-              f"machine, not by the runner).")
+        print(f"\nIdentical result values on the pool and Dask paths (bit for bit): {same}. Failed tasks: {fail}. "
+              "'start-up' = until every worker has imported flexid and the job's step modules (pool: forkserver "
+              "+ first fork; Dask: LocalCluster, client, the `flexid-setup` worker plugin). 'runner's own time' = "
+              "the runner's bookkeeping and progress callback per task (`BatchSummary.timings['runner']`). "
+              "Wall times include the plan (hashing the inputs), the cache check and the summary files.")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -42,7 +42,8 @@ def register(app: typer.Typer) -> None:
         workers: Optional[int] = typer.Option(None, "--workers", "-j",
                                               help="Worker processes (default: the job's, else the CPU count; 0 = in-process)."),
         scheduler: Optional[str] = typer.Option(None, "--scheduler",
-                                                help="Run on Dask: 'local' (a LocalCluster) or a scheduler ADDRESS."),
+                                                help="Run on Dask: 'local' (a LocalCluster of --workers processes) or the ADDRESS of a running scheduler "
+                                                     "(tcp://host:8786; its workers need flexid and the job's files at the same paths)."),
         force: bool = typer.Option(False, "--force", help="Recompute results that are already current, and write into an output folder another job owns (sharing it)."),
         no_report: bool = typer.Option(False, "--no-report", help="Do not build the job's HTML report."),
         no_progress: bool = typer.Option(False, "--no-progress", help="No progress bar."),

@@ -131,6 +131,11 @@ class BatchSummary:
     workers: int = 1
     children: list["BatchSummary"] = field(default_factory=list)
     index: Path | None = None
+    #: seconds spent in: ``plan`` (hashing inputs, task keys, output checks), ``cache_check``,
+    #: ``startup`` (pool or cluster until its workers are ready, imports included), ``runner``
+    #: (the runner's own bookkeeping and progress callback for every task), ``cached_rows``
+    #: (summary rows of reused results), ``summary`` (writing summary.csv/.parquet)
+    timings: dict = field(default_factory=dict)
 
     def count(self, status: str) -> int:
         return sum(r.status == status for r in self.records)
@@ -264,11 +269,16 @@ def _stored_key(path: str) -> str | None:
     return _stored_batch(path).get("key")
 
 
-def _is_current(task: Task, memo: dict[str, str | None]) -> bool:
-    """The result file of ``task`` has its key and every file it read is unchanged."""
+def _current_batch(task: Task, memo: dict[str, str | None]) -> dict | None:
+    """``settings["batch"]`` of the result file of ``task`` if it has the task's key and every file it
+    read is unchanged, else None."""
+    b = _stored_batch(task.out)
+    return b if _reads_unchanged(task, b, memo) else None
+
+
+def _reads_unchanged(task: Task, b: dict, memo: dict[str, str | None]) -> bool:
     from flexid.data import file_sha256
 
-    b = _stored_batch(task.out)
     if b.get("key") != task.key:
         return False
     for p, h in (b.get("reads") or {}).items():
@@ -371,7 +381,9 @@ def execute_task(task: Task) -> dict[str, Any]:
                      if q.is_file() and staging not in q.parents and str(q) != os.path.realpath(task.out)}
             settings = dict(res.settings)
             settings["batch"] = {"job": task.job, "step": task.step, "run": task.run, "key": task.key,
-                                 "input": task.input, "input_sha256": task.input_sha256, "reads": reads}
+                                 "input": task.input, "input_sha256": task.input_sha256, "reads": reads,
+                                 # the summary row of a rerun that reuses this file, without loading it
+                                 "row": {"method": res.method, "metrics": _metrics_of(res)}}
             res = res.replace(settings=settings, name=task.step.replace(".", "_"))
             guard_output(task.out)  # a result never replaces a file its task read
             Path(task.out).parent.mkdir(parents=True, exist_ok=True)
@@ -395,6 +407,19 @@ def execute_task(task: Task) -> dict[str, Any]:
 
 
 # ----------------------------------------------------------------------------- executors
+def warm_imports(runs: Sequence[str] = ()) -> int:
+    """Import what :func:`execute_task` needs and the modules of the step kinds ``runs``
+    (in each worker, once, before its first task); returns the worker's pid."""
+    from flexid.batch import steps
+    from flexid.data import io  # noqa: F401
+    from flexid.results import load_result  # noqa: F401
+
+    _pin_once()
+    for r in runs:
+        _ = r in steps.STEPS  # a lazy step imports its module here (an unknown one fails in its task)
+    return os.getpid()
+
+
 @contextlib.contextmanager
 def _blas_env() -> Iterator[None]:
     old = {k: os.environ.get(k) for k in blas_env()}
@@ -422,8 +447,9 @@ def _mp_context():
 
 
 def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callable[[dict], None], workers: int,
-              scheduler: str | None) -> None:
-    """Submit ready tasks, wait for any to finish, repeat, on a process pool or Dask."""
+              scheduler: str | None, timings: dict[str, float]) -> None:
+    """Submit ready tasks, wait for any to finish, repeat, on a process pool or Dask.
+    ``timings["startup"]``: seconds until the workers were ready (imports included)."""
     if workers == 0 and scheduler is None:
         while True:
             batch = ready()
@@ -432,43 +458,25 @@ def _run_pool(tasks: list[Task], ready: Callable[[], list[Task]], finish: Callab
             for t in batch:
                 finish(execute_task(t))
     if scheduler is None:
-        _run_process_pool(ready, finish, workers, Path(tasks[0].partial_dir) if tasks else None)
-    else:
-        try:
-            import distributed
-        except ImportError:
-            from flexid.errors import OptionError
+        return _run_process_pool(ready, finish, workers, Path(tasks[0].partial_dir) if tasks else None,
+                                 sorted({t.run for t in tasks}), timings)
+    try:
+        from flexid.batch import _dask
+    except ImportError:
+        from flexid.errors import OptionError
 
-            raise OptionError(f"batch: --scheduler {scheduler} needs dask.distributed, which is not installed "
-                              "(pip install 'flexid[dask]')") from None
-
-        cluster = None
-        if scheduler == "local":
-            with _blas_env():
-                cluster = distributed.LocalCluster(n_workers=max(workers, 1), threads_per_worker=1, processes=True,
-                                                   dashboard_address=None, env=blas_env(), silence_logs=40)
-            client = distributed.Client(cluster)
-        else:
-            client = distributed.Client(scheduler)
-        try:
-            pending = {}
-            while True:
-                for t in ready():
-                    pending[client.submit(execute_task, t, pure=False, key=f"flexid-{t.key[:16]}-{t.id}")] = t
-                if not pending:
-                    return
-                res = distributed.wait(list(pending), return_when="FIRST_COMPLETED")
-                for f in res.done:
-                    t = pending.pop(f)
-                    try:
-                        finish(f.result())
-                    except Exception as e:
-                        finish({"id": t.id, "status": "failed", "error": f"{type(e).__name__}: {e}", "seconds": 0.0,
-                                "method": None})
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        raise OptionError(f"batch: --scheduler {scheduler} needs dask.distributed, which is not installed "
+                          "(pip install 'flexid[dask]')") from None
+    with _blas_env():
+        client, cluster, startup = _dask.connect(scheduler, workers, sorted({t.run for t in tasks}))
+    timings["startup"] = startup
+    try:
+        _dask.run_dask(client, ready, finish, execute_task, _failed)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return None
 
 
 def _failed(t: Task, error: str) -> dict:
@@ -502,7 +510,7 @@ def _busy_workers(staging: Path | None) -> dict[int, str]:
 
 
 def _run_process_pool(ready: Callable[[], list[Task]], finish: Callable[[dict], None], workers: int,
-                      staging: Path | None) -> None:
+                      staging: Path | None, runs: Sequence[str] = (), timings: dict[str, float] | None = None) -> None:
     """The local process pool. At most ``workers`` tasks are on the pool at once, so that when a
     worker dies (``BrokenProcessPool``) the task it ran is known: that task fails with the signal
     or exit status, the pool is restarted, and the other tasks that were on it run again."""
@@ -517,7 +525,11 @@ def _run_process_pool(ready: Callable[[], list[Task]], finish: Callable[[dict], 
     queue: list[Task] = []
     again: set[str] = set()  # tasks already rerun once after a pool failure they did not cause
     with _blas_env():
+        t0 = time.perf_counter()
         ex = new_pool()
+        cf.wait([ex.submit(warm_imports, runs) for _ in range(workers)])  # the start-up, timed apart
+        if timings is not None:
+            timings["startup"] = time.perf_counter() - t0
         procs: dict[int, Any] = {}
         pending: dict = {}
         try:
@@ -695,8 +707,11 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
         top.seconds = time.perf_counter() - t0
         return top
 
+    timings: dict[str, float] = {}
+    tc = time.perf_counter()
     tasks = plan_tasks(job)
     check_job_outputs(job, tasks)  # before anything is written
+    timings["plan"] = time.perf_counter() - tc
     if allow_model_code:  # after the keys are computed: a permission, not a setting of the result
         for t in tasks:
             if t.run == "regress":
@@ -705,46 +720,67 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
     out.mkdir(parents=True, exist_ok=True)
     claim_output(job, out, share=share or force)
     _clean_partial(out)  # what killed runs left half-written
+    tc = time.perf_counter()
     records: dict[str, TaskRecord] = {}
     by_id = {t.id: t for t in tasks}
     status: dict[str, str] = {}
     memo: dict[str, str | None] = {t.input: t.input_sha256 for t in tasks}
+    stored: dict[str, dict] = {}
     for t in tasks:
         # current: same key, nothing it read has changed, and every result it uses is current too
-        if not force and all(status.get(d) == "cached" for d, _ in t.uses.values()) and _is_current(t, memo):
-            status[t.id] = "cached"
-            records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, "cached", t.out)
+        if not force and all(status.get(d) == "cached" for d, _ in t.uses.values()):
+            b = _current_batch(t, memo)
+            if b is not None:
+                status[t.id] = "cached"
+                stored[t.id] = b
+                records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, "cached", t.out)
+    timings["cache_check"] = time.perf_counter() - tc
     counts = {"ok": 0, "failed": 0, "cached": len(records), "running": 0}
+    own = [0.0]  # the runner's own time per task: ready(), finish(), the progress callback
 
     def emit(last: str | None = None) -> None:
         if progress is not None:
             progress(Progress(len(tasks), counts["ok"], counts["failed"], counts["cached"], counts["running"], last,
                               job.name))
 
-    submitted: set[str] = set(status)
+    # a task is submitted once all the tasks it uses are done: count what each waits for
+    waiting = {t.id: {d for d, _ in t.uses.values() if status.get(d) != "cached"} for t in tasks if t.id not in status}
+    users: dict[str, list[str]] = {}
+    for tid, deps in waiting.items():
+        for d in deps:
+            users.setdefault(d, []).append(tid)
+    order = {t.id: i for i, t in enumerate(tasks)}
+    fresh = [tid for tid, deps in waiting.items() if not deps]
 
     def ready() -> list[Task]:
-        out_ = []
-        for t in tasks:
-            if t.id in submitted:
-                continue
-            deps = [d for d, _ in t.uses.values()]
-            if any(status.get(d) == "failed" for d in deps):
-                bad = [by_id[d].step for d in deps if status.get(d) == "failed"]
-                submitted.add(t.id)
-                status[t.id] = "failed"
-                records[t.id] = TaskRecord(t.id, t.job, t.input, t.input_sha256, t.step, t.run, "failed",
-                                           error=f"dependency {', '.join(bad)} failed")
-                counts["failed"] += 1
-                emit(t.id)
-                continue
-            if all(status.get(d) in ("ok", "cached") for d in deps):
-                submitted.add(t.id)
-                counts["running"] += 1
-                out_.append(t)
+        tr = time.perf_counter()
+        out_ = [by_id[tid] for tid in sorted(fresh, key=order.__getitem__)]
+        fresh.clear()
+        counts["running"] += len(out_)
+        own[0] += time.perf_counter() - tr
         return out_
 
+    def settle(tid: str) -> None:
+        """Task ``tid`` finished: a user of it whose dependencies are all done is ready, or fails
+        (naming every dependency that failed)."""
+        for u in users.get(tid, ()):
+            waiting[u].discard(tid)
+            if waiting[u] or u in status:
+                continue
+            t = by_id[u]
+            bad = [by_id[d].step for d, _ in t.uses.values() if status.get(d) == "failed"]
+            if not bad:
+                fresh.append(u)
+                continue
+            status[u] = "failed"
+            records[u] = TaskRecord(u, t.job, t.input, t.input_sha256, t.step, t.run, "failed",
+                                    error=f"dependency {', '.join(bad)} failed")
+            counts["failed"] += 1
+            emit(u)
+            settle(u)
+
     def finish(r: dict) -> None:
+        tr = time.perf_counter()
         t = by_id[r["id"]]
         status[t.id] = r["status"]
         counts["running"] -= 1
@@ -753,9 +789,13 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
                                    t.out if r["status"] == "ok" else None, r["error"], float(r["seconds"]),
                                    r.get("method"), dict(r.get("metrics") or {}))
         emit(t.id)
+        settle(t.id)
+        own[0] += time.perf_counter() - tr
 
     emit()
-    _run_pool(tasks, ready, finish, workers, scheduler)
+    if len(status) < len(tasks):  # a rerun with every result current starts no pool and no cluster
+        _run_pool(tasks, ready, finish, workers, scheduler, timings)
+    timings["runner"] = own[0]
     with contextlib.suppress(OSError):
         (Path(tasks[0].partial_dir) / RUNNING).rmdir()
     with contextlib.suppress(OSError):
@@ -764,8 +804,13 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
         (out / PARTIAL).rmdir()
     summary = BatchSummary(job.name, [records[t.id] for t in tasks], out, scheduler=scheduler or "local",
                            workers=workers)
+    tc = time.perf_counter()
     for rec in summary.records:
         if rec.status == "cached" and rec.result_file:
+            row = stored.get(rec.id, {}).get("row")
+            if isinstance(row, dict) and isinstance(row.get("metrics"), dict):
+                rec.method, rec.metrics = row.get("method"), dict(row["metrics"])
+                continue
             try:
                 rec.method, rec.metrics = _metrics(rec.result_file)
             except Exception as e:  # noqa: BLE001 - reported, not fatal
@@ -777,6 +822,10 @@ def _run_job(job: Job | str | os.PathLike, *, workers: int | None, scheduler: st
             summary.reports.append(build_job_report(job, summary))
         except Exception as e:  # noqa: BLE001 - the results stay; the failure is reported
             summary.report_errors.append(f"{job.name}: report: {type(e).__name__}: {e}")
+    timings["cached_rows"] = time.perf_counter() - tc
+    tc = time.perf_counter()
     _write_summary(summary, out)
+    timings["summary"] = time.perf_counter() - tc
+    summary.timings = timings
     summary.seconds = time.perf_counter() - t0
     return summary

@@ -132,3 +132,36 @@ def test_include_job_builds_reports_and_index(tmp_path):
     # one recovery row per report, both agreeing; no reproduction: counted apart, never added
     assert '<th class="s" colspan="4">all reports</th><th class="ok">0</th><th class="bad">0</th><th>0</th>' \
            '<th class="ok">2</th><th class="bad">0</th><th>0</th>' in html
+
+
+def test_job_on_an_existing_cluster_by_address(tmp_path):
+    """A cluster flexid did not start, passed by its address: the same result values as the local pool,
+    the start-up timed apart, and a rerun reuses every result."""
+    distributed = pytest.importorskip("distributed")
+    job = load_job(make_job(tmp_path, 1))
+    a = run_job(job, workers=0)  # in-process: the same values as the pool (test above)
+    va = _values(a)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        b = run_job(job, workers=1, scheduler=cluster.scheduler_address, force=True)
+        assert b.scheduler == cluster.scheduler_address and b.n_ok == 2 and b.n_failed == 0
+        assert b.timings["startup"] > 0
+        vb = _values(b)
+        assert va.keys() == vb.keys()
+        for k in va:
+            np.testing.assert_array_equal(va[k], vb[k])
+        c = run_job(job, workers=1, scheduler=cluster.scheduler_address)
+        assert c.n_cached == 2 and "startup" not in c.timings  # nothing to run: no client, no plugin
+        # the summary row of a reused result equals the computed one
+        assert [r.metrics for r in c.records] == [r.metrics for r in b.records]
+
+
+def test_unreachable_scheduler_is_one_line_error(tmp_path):
+    pytest.importorskip("distributed")
+    from flexid.errors import OptionError
+
+    dask = pytest.importorskip("dask")
+    job = load_job(make_job(tmp_path, 1))
+    with dask.config.set({"distributed.comm.timeouts.connect": "0.5s"}), \
+            pytest.raises(OptionError, match=r"--scheduler tcp://127\.0\.0\.1:9: no Dask scheduler answers"):
+        run_job(job, workers=1, scheduler="tcp://127.0.0.1:9")
