@@ -109,9 +109,10 @@ def _timed(job, repeat: int = 2, **kw) -> tuple[float, object]:
     best = None
     for _ in range(repeat):
         shutil.rmtree(Path(job.output), ignore_errors=True)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = run_job(job, force=True, report=False, **kw)
         w = time.perf_counter() - t
+        r.runner_cpu = time.process_time() - c  # this process: the runner (and a LocalCluster's scheduler)
         if best is None or w - _startup(r) < best[0] - _startup(best[1]):
             best = (w, r)
     return best
@@ -178,7 +179,7 @@ def main() -> None:
             over_old = (td - t_bare - t2) / tasks * 1e3  # the definition of the first measurement
             busyd = sum(r.seconds for r in sd.records)
             rows.append(f"| Dask LocalCluster, 2 workers | {td:.2f} | {_startup(sd):.2f} | {tasks / steady_d:.1f} | "
-                        f"{1e3 * busyd / tasks:.1f} | {1e3 * _timing(sd, 'runner') / tasks:.2f} | "
+                        f"{1e3 * busyd / tasks:.1f} | {1e3 * _timing(sd, 'runner') / tasks:.2f} | {1e3 * sd.runner_cpu / tasks:.1f} | "
                         f"**{over:+.1f} ms/task** vs the pool after start-up; {over_old:+.1f} ms/task by the first "
                         f"definition (wall - a bare LocalCluster's start-up {t_bare:.1f} s - pool wall) |")
             dask_note = ""
@@ -196,11 +197,13 @@ def main() -> None:
         busy1 = sum(r.seconds for r in s1.records)
         busy2 = sum(r.seconds for r in s2.records)
         print("| path | wall [s] | start-up [s] (in the wall) | tasks/s after start-up | mean task time in the "
-              "worker [ms] | runner's own time [ms/task] | note |\n|---|---:|---:|---:|---:|---:|---|")
+              "worker [ms] | runner's own time [ms/task] | CPU of the runner's process [ms/task] | note |\n"
+              "|---|---:|---:|---:|---:|---:|---:|---|")
         print(f"| process pool, 1 worker | {t1:.2f} | {_startup(s1):.2f} | {tasks / (t1 - _startup(s1)):.1f} | "
-              f"{1e3 * busy1 / tasks:.1f} | {1e3 * _timing(s1, 'runner') / tasks:.2f} | |")
+              f"{1e3 * busy1 / tasks:.1f} | {1e3 * _timing(s1, 'runner') / tasks:.2f} | {1e3 * s1.runner_cpu / tasks:.1f} | |")
         print(f"| process pool, 2 workers | {t2:.2f} | {_startup(s2):.2f} | {tasks / (t2 - _startup(s2)):.1f} | "
-              f"{1e3 * busy2 / tasks:.1f} | {1e3 * _timing(s2, 'runner') / tasks:.2f} | parallel efficiency "
+              f"{1e3 * busy2 / tasks:.1f} | {1e3 * _timing(s2, 'runner') / tasks:.2f} | {1e3 * s2.runner_cpu / tasks:.1f} | "
+              f"parallel efficiency "
               f"{100 * eff:.0f} % ({'meets' if eff >= 0.85 else 'BELOW'} the 85 % target); relative to the "
               f"machine's own 2-vs-1 efficiency {100 * eff / m_mean:.0f} % |")
         for r in rows:

@@ -6,7 +6,7 @@ task reused, nothing recomputed), the summary written as Parquet and CSV, and th
 runner's own time per task (its bookkeeping and a progress callback that updates a rich
 progress bar like ``flexid batch``'s; goal under 2 ms).
 
-The issue's size is 2,000 recordings (``FLEXID_BENCH_FLEET_N=1000`` gives 2,000 tasks);
+The issue's size is 2,000 recordings (``FLEXID_BENCH_FLEET_N=2000``, 4,000 tasks);
 the default is 250 recordings (500 tasks) because the 2 cores are shared (the per-task
 costs do not depend on N once the runner is linear in it; the section says which size ran).
 """
@@ -102,8 +102,8 @@ def main() -> None:
         print("## Fleet-sized batch (`benchmarks/bench_fleet.py`)\n")
         print(f"{n} recordings x (2000-sample random + 6 x {SEG}-sample stepped-sine experiment), ARX (2,1,1) step "
               f"+ FRF step (`measure_frf`) = {tasks} tasks"
-              + ("" if n >= 1000 else " (scaled down from the issue's 2,000 recordings because the 2 cores are "
-                 "shared; FLEXID_BENCH_FLEET_N=1000 gives 2,000 tasks)")
+              + ("" if n >= 2000 else " (scaled down from the issue's 2,000 recordings because the 2 cores are "
+                 "shared; FLEXID_BENCH_FLEET_N=2000 for the full size)")
               + f". Data generation {t_data:.1f} s, not timed. One run each (the cores are shared: load average "
               f"{load0:.1f} on {os.cpu_count()} cores at the start), with a rich progress bar updated after every "
               "task.\n")
