@@ -75,3 +75,17 @@ def test_demo_command(tmp_path):
     assert r.exit_code == 0, r.output
     assert "report:" in r.stdout and (tmp_path / "demo" / "report.html").exists()
     assert "H1" in r.stdout and "arx.series" in r.stdout and "failed" not in r.stdout, r.stdout
+
+
+def test_batch_scheduler_without_answer_exit_2(tmp_path):
+    import pytest
+
+    dask = pytest.importorskip("dask")
+    pytest.importorskip("distributed")
+    job = make_job(tmp_path, 1)
+    with dask.config.set({"distributed.comm.timeouts.connect": "0.5s"}):
+        r = _runner().invoke(app, ["batch", str(job), "--scheduler", "tcp://127.0.0.1:9", "--no-progress"])
+    assert r.exit_code == 2
+    err = r.stderr if hasattr(r, "stderr") else r.output
+    assert "--scheduler tcp://127.0.0.1:9: no Dask scheduler answers" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
