@@ -236,14 +236,15 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
             notes.append(f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
                          f"are not used")
     else:
+        # {experiment: {signal: trend}}, the shape fit_arx and validate_model write
         u, tr = remove_trend(u_raw, detrend, who=who)
-        trends[input] = tr.to_dict()
+        trends[input] = {**tr.to_dict(), "units": exp.signal(input).units}
         ys = []
         for o, y in zip(outs, ys_raw):
             yd, tr = remove_trend(y, detrend, who=who)
-            trends[o] = tr.to_dict()
+            trends[o] = {**tr.to_dict(), "units": exp.signal(o).units}
             ys.append(yd)
-        settings["trends"] = trends
+        settings["trends"] = {exp.name: trends}
         if method == "lpm":
             R = 2 if degree is None else degree
             frfs = [lpm_frf(u, y, fs, degree=R, half_width=half_width) for y in ys]
