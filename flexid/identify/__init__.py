@@ -33,6 +33,8 @@ _export("flexid.identify.geometry", "CircleMeasurements", "fit_circles", "simula
 _export("flexid.identify.springs", "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_noise_springs",
         "fit_quasi_static_springs", "fit_spring_frequencies", "fit_static_springs", "frequency_from_result",
         "kuka_load_torques", "predict_frequencies", "table_9_4_measurements")
+# subspace state space, prediction-error refinement, modal parameters (issue 17)
+_export("flexid.identify.subspace", "SubspaceResult", "fit_subspace", "mac", "predict_kstep", "refine_pem")
 # staged regressor identification (issue 5)
 _export("flexid.identify.regression", "IdentifiabilityReport", "Job", "Processing", "RegressionResult",
         "RegressorModel", "Selection", "StageConfig", "StageResult", "build_regressor", "identifiability",

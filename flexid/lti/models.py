@@ -20,7 +20,7 @@ import numpy as np
 
 from flexid.errors import OptionError
 
-__all__ = ["Mode", "TransferFunction", "StateSpace", "roots_to_modes", "modes_with_stderr"]
+__all__ = ["Mode", "TransferFunction", "StateSpace", "roots_to_modes", "modes_with_stderr", "wn_zeta_gradients"]
 
 
 @dataclass(frozen=True)
@@ -111,6 +111,27 @@ def roots_to_modes(roots: Sequence[complex], dt: float | None = None, *, tol: fl
     return modes
 
 
+def wn_zeta_gradients(s: complex, ds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gradients of ``omega_n = |s|`` [rad/s] and ``zeta = -Re(s)/|s|`` given ``ds/dtheta``.
+
+    Parameters
+    ----------
+    s : complex
+        s-plane root [rad/s] (non-zero).
+    ds : ndarray, shape (q,) complex
+        Derivative of ``s`` with respect to each of ``q`` real parameters.
+
+    Returns
+    -------
+    g_wn, g_zeta : ndarray, shape (q,)
+        Real gradients; the delta-method variance is ``g^T cov g``.
+    """
+    wn = abs(s)
+    ds = np.asarray(ds, complex)
+    return (np.real(np.conj(s) * ds) / wn,
+            (-s.imag ** 2 * ds.real + s.real * s.imag * ds.imag) / wn ** 3)
+
+
 def modes_with_stderr(poly: Sequence[float], cov: np.ndarray | None = None, *, dt: float | None = None,
                       scale: float = 1.0) -> tuple[list[Mode], list[tuple[complex, float]]]:
     """Modes of the roots of a fitted polynomial, with delta-method standard errors.
@@ -180,8 +201,7 @@ def modes_with_stderr(poly: Sequence[float], cov: np.ndarray | None = None, *, d
         if ds is None or wn == 0 or not np.isfinite(wn):
             out.append(replace(m, freq_hz_stderr=None, damping_stderr=None))
             continue
-        gw = np.real(np.conj(s) * ds) / wn
-        gz = (-s.imag ** 2 * ds.real + s.real * s.imag * ds.imag) / wn ** 3
+        gw, gz = wn_zeta_gradients(s, ds)
         out.append(replace(m, freq_hz_stderr=math.sqrt(max(float(gw @ C @ gw), 0.0)) / (2 * np.pi),
                            damping_stderr=math.sqrt(max(float(gz @ C @ gz), 0.0))))
     return out, rinfo

@@ -1,0 +1,1164 @@
+"""Subspace state-space identification, prediction-error refinement and modal parameters.
+
+The model is the innovation form (Van Overschee & De Moor 1996, eq. 1.5-1.6)::
+
+    x(k+1) = A x(k) + B u(k) + K e(k)
+    y(k)   = C x(k) + D u(k) + e(k),        E[e e^T] = Lambda
+
+with ``m`` inputs, ``p`` outputs and ``n`` states, fitted to one experiment or several
+stacked (no Hankel column and no predictor run crosses an experiment boundary).
+
+Subspace step (:func:`fit_subspace`)
+------------------------------------
+Per-channel means are removed and channels scaled to unit RMS. With the horizon ``i``
+(past = future = ``i`` block rows), the block Hankel matrices ``U_p, U_f, Y_p, Y_f``
+(VODM eq. 2.1-2.3) are stacked as ``H = [U_f; W_p; Y_f]`` with ``W_p = [U_p; Y_p]`` and
+reduced by one LQ decomposition ``H = L Q^T`` (computed as a chunked QR of ``H^T``, so no
+``2i(m+p) x N`` matrix is held). With the blocks ``L_ij`` of ``L`` the three methods are one
+weighted SVD ``W1 O W2 = U S V^T`` (the unifying theorem, VODM Theorem 12):
+
+* ``"n4sid"`` (VODM 1996, sec. 2.3.1): ``W1 = I``, ``W2 = I``: the oblique projection
+  ``O_i = Y_f /_{U_f} W_p = L32 L22^+ [L21 L22] Q^T``;
+* ``"moesp"`` (Verhaegen 1994, PO-MOESP): ``W1 = I``, ``W2 = Pi_{U_f}^perp``: ``L32``;
+* ``"cva"`` (Larimore 1990): ``W1 = (Y_f Pi^perp Y_f^T)^(-1/2)``, ``W2 = Pi^perp``:
+  ``W1 L32``; its singular values are the canonical correlations of past and future.
+
+The extended observability matrix is ``Gamma_i = W1^-1 U_1 S_1^(1/2)``; ``C`` is its first
+block row and ``A = Gamma_up^+ Gamma_down`` (shift invariance, VODM eq. 2.41). ``B``, ``D``
+and one initial state per experiment follow by linear least squares on the output-error
+equation ``y(k) = C A^k x0 + sum C A^(k-1-l) B u(l) + D u(k)`` (consistent in open loop;
+MATLAB's ``n4sid`` does the same). ``K`` and ``Lambda`` follow by Durbin's two-stage method:
+a long vector AR model of the output-error residual ``v`` gives innovations ``e^``, and
+``v(k) - e^(k) = sum C A^(k-1-l) K e^(l)`` is linear in ``K``; ``Lambda`` is the covariance
+of the final predictor's residuals.
+
+Order rule (stated once): without ``order`` the model order is the ``n`` in the candidate
+range with the largest gap ``log(s_n / s_(n+1))`` of the singular values.
+
+Refinement (:func:`refine_pem`)
+-------------------------------
+The model is brought to the real modal (block-diagonal) form: one block ``[[a, b], [-b, a]]``
+per complex pole pair ``a +- jb`` (z-plane), one ``[lambda]`` per real pole, each mode's
+state scaled so that its mode shape is 1 at a reference output (that entry of ``C`` is
+fixed, which removes the similarity freedom and keeps the Jacobian full rank). The free
+parameters (poles, ``B``, the remaining ``C``, ``D`` if ``feedthrough``, ``K`` under the
+innovation criterion, one ``x0`` per experiment) minimise the sum of squared residuals,
+each output weighted by the inverse of its residual RMS, with
+:func:`scipy.optimize.least_squares`:
+
+* ``"output_error"``: ``y - y_sim`` (the model simulated from ``x0``; ``K`` is kept);
+* ``"innovation"``: the one-step predictor residual ``y - y^(k|k-1)`` of the innovation form.
+
+The parameter covariance is ``s^2 (J^T J)^-1`` with the Jacobian ``J`` at the optimum and
+``s^2`` the weighted residual variance (Ljung 1999, eq. 9.18-9.19); the natural
+frequency, damping and mode shapes have delta-method standard errors from it.
+
+Modal parameters
+----------------
+For a pole ``lambda`` and eigenvector ``v``: ``s = log(lambda)/dt``, natural frequency
+``|s| / 2 pi`` [Hz], damping ``-Re s / |s|``, mode shape ``C v`` normalised to 1 at the
+reference output. The modal assurance criterion is
+``MAC = |phi_a^H phi_b|^2 / ((phi_a^H phi_a)(phi_b^H phi_b))`` (Allemang 2003).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import warnings
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from scipy import linalg as sla
+from scipy import optimize
+from scipy.signal import lfilter
+
+from flexid.data.model import Experiment, Recording
+from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
+from flexid.lti import Mode, StateSpace, TransferFunction
+from flexid.lti.models import wn_zeta_gradients
+from flexid.results import Result, Table, input_ref
+from flexid.signals.metrics import fit_percent, residual_tests
+
+__all__ = ["SubspaceResult", "fit_subspace", "refine_pem", "mac", "predict_kstep", "WEIGHTINGS", "CRITERIA"]
+
+WEIGHTINGS = ("n4sid", "moesp", "cva")
+CRITERIA = ("output_error", "innovation")
+#: stabilisation criteria between consecutive orders (the usual ones of operational modal analysis)
+STAB_FREQ_REL = 0.01
+STAB_DAMPING_REL = 0.05
+STAB_MAC_MIN = 0.98
+#: a record needs at least this many Hankel columns per Hankel row
+MIN_COLS_PER_ROW = 5
+_CHUNK = 16384
+
+
+# ----------------------------------------------------------------------------- result
+@dataclass(frozen=True, eq=False, repr=False)
+class SubspaceResult(Result):
+    """Result of :func:`fit_subspace` (method ``"ss"``) or :func:`refine_pem` (``"pem"``).
+
+    ``model`` is the deterministic part ``(A, B, C, D)`` in real modal form (a discrete
+    :class:`~flexid.lti.StateSpace` with state, input and output names); ``arrays["K"]``
+    (n, p) and ``arrays["noise_covariance"]`` (p, p) complete the innovation form.
+    ``poles`` hold the modes with delta-method standard errors (after refinement),
+    ``tables["modes"]``, ``tables["mode_shapes"]``, ``tables["singular_values"]`` and
+    ``tables["stabilisation"]`` the modal results.
+    """
+
+    @property
+    def ss(self) -> StateSpace:
+        """The identified discrete state-space model (deterministic part)."""
+        if not isinstance(self.model, StateSpace):
+            raise OptionError(f"result '{self.name}': holds no state-space model")
+        return self.model
+
+    @property
+    def K(self) -> np.ndarray:
+        """Kalman (innovation) gain, shape (n, p)."""
+        return np.asarray(self.arrays["K"], float)
+
+    @property
+    def noise_covariance(self) -> np.ndarray:
+        """Innovation covariance ``Lambda``, shape (p, p) [output units^2]."""
+        return np.asarray(self.arrays["noise_covariance"], float)
+
+    def mode_shapes(self) -> np.ndarray:
+        """Mode shapes at the outputs, shape (p, n_modes) complex, 1 at each mode's reference output."""
+        t = self.tables["mode_shapes"]
+        n_modes = max(int(r[0]) for r in t.rows) if t.rows else 0
+        p = len(self.ss.outputs)
+        out = np.zeros((p, n_modes), complex)
+        for r in t.rows:
+            out[self.ss.outputs.index(r[1]), int(r[0]) - 1] = complex(r[2], r[3])
+        return out
+
+
+# ----------------------------------------------------------------------------- helpers
+def _int_opt(v: object, name: str, lo: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+        raise OptionError(f"ss: {name} must be an integer >= {lo}, got {v!r}")
+    return int(v)
+
+
+def _names(v: Any, what: str) -> tuple[str, ...]:
+    if isinstance(v, str):
+        v = [v]
+    try:
+        names = tuple(v)
+    except TypeError:
+        raise OptionError(f"ss: {what} must be a list of signal names, got {v!r}") from None
+    if not names or not all(isinstance(s, str) for s in names):
+        raise OptionError(f"ss: {what} must be one or more signal names, got {v!r}")
+    if len(set(names)) != len(names):
+        raise OptionError(f"ss: {what} names a signal twice: {list(names)}")
+    return names
+
+
+def _experiments(experiments: Any, recording: Recording | None) -> list[Experiment]:
+    if isinstance(experiments, Recording):
+        recording, experiments = experiments, list(experiments.experiments)
+    if isinstance(experiments, (Experiment, str)):
+        experiments = [experiments]
+    out = []
+    for e in experiments:
+        if isinstance(e, str):
+            if recording is None:
+                raise OptionError(f"ss: experiment name {e!r} given without recording=")
+            out.append(recording.experiment(e))
+        elif isinstance(e, Experiment):
+            out.append(e)
+        else:
+            raise OptionError(f"ss: expected an Experiment or a name, got {type(e).__name__}")
+    if not out:
+        raise OptionError("ss: no estimation experiment given")
+    return out
+
+
+@dataclass(frozen=True)
+class _Rec:
+    name: str
+    u: np.ndarray  # (N, m), mean removed
+    y: np.ndarray  # (N, p), mean removed
+
+
+def _records(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple[str, ...]
+             ) -> tuple[list[_Rec], float, np.ndarray, np.ndarray, tuple[str, ...], tuple[str, ...]]:
+    fs = exps[0].sample_rate
+    recs = []
+    for e in exps:
+        if not e.sample_rate or not e.sample_rate > 0:
+            raise OptionError(f"ss: experiment '{e.name}' has no sample_rate")
+        if abs(e.sample_rate - fs) > 1e-9 * fs:
+            raise OptionError(f"ss: experiments must share one sample rate; '{exps[0].name}' has {fs:g} Hz, "
+                              f"'{e.name}' has {e.sample_rate:g} Hz")
+        cols = []
+        for role, names in (("input", inputs), ("output", outputs)):
+            for nm in names:
+                if nm not in e.signals:
+                    raise NotFoundError(f"ss: experiment '{e.name}' has no {role} signal '{nm}' "
+                                        f"(has: {', '.join(e.signals)})")
+                v = np.asarray(e.signals[nm].values, float)
+                if v.ndim != 1:
+                    raise OptionError(f"ss: experiment '{e.name}' signal '{nm}' must be 1-D, got shape {v.shape}")
+                if not np.all(np.isfinite(v)):
+                    raise IdentificationError(f"ss: experiment '{e.name}' signal '{nm}' holds non-finite values; "
+                                              f"clean or cut the record before fitting")
+                cols.append(v)
+        X = np.column_stack(cols)
+        recs.append(_Rec(e.name, X[:, :len(inputs)], X[:, len(inputs):]))
+    u_mean = np.array([np.mean(np.concatenate([r.u[:, j] for r in recs])) for j in range(len(inputs))])
+    y_mean = np.array([np.mean(np.concatenate([r.y[:, j] for r in recs])) for j in range(len(outputs))])
+    for j, nm in enumerate(inputs):
+        if max(np.ptp(r.u[:, j]) for r in recs) == 0:
+            raise IdentificationError(f"ss: input '{nm}' is constant in every experiment: it excites nothing")
+    recs = [_Rec(r.name, r.u - u_mean, r.y - y_mean) for r in recs]
+    u_units = tuple(exps[0].signals[nm].units for nm in inputs)
+    y_units = tuple(exps[0].signals[nm].units for nm in outputs)
+    return recs, fs, u_mean, y_mean, u_units, y_units
+
+
+# ----------------------------------------------------------------------------- LQ of the Hankel matrix
+def _hankel_blocks(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray):
+    """Chunks of ``H^T`` (rows are Hankel columns), block rows ordered ``[U_f; U_p; Y_p; Y_f]``."""
+    for r in recs:
+        u, y = r.u / su, r.y / sy
+        j = u.shape[0] - 2 * i + 1
+        for c0 in range(0, j, _CHUNK):
+            c1 = min(j, c0 + _CHUNK)
+            yield np.hstack([u[i + l + c0: i + l + c1] for l in range(i)] + [u[l + c0: l + c1] for l in range(i)]
+                            + [y[l + c0: l + c1] for l in range(i)] + [y[i + l + c0: i + l + c1] for l in range(i)])
+
+
+def _hankel_r(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> tuple[np.ndarray, str]:
+    """Upper-triangular ``R`` with ``H H^T = R^T R`` (so ``L = R^T`` of the LQ ``H = L Q^T``).
+
+    The Gram matrix ``H H^T`` is accumulated chunk by chunk and Cholesky-factored (BLAS-3,
+    no ``2i(m+p) x N`` matrix is held); when it is numerically singular (noise-free data)
+    the factor comes from a chunked Householder QR of ``H^T`` instead.
+    """
+    G = None
+    for Ht in _hankel_blocks(recs, i, su, sy):
+        G = Ht.T @ Ht if G is None else G + Ht.T @ Ht
+    try:
+        Rc = np.linalg.cholesky(G).T
+        d = np.abs(np.diag(Rc))
+        if d.min() > 1e-7 * d.max():
+            return Rc, "cholesky"
+    except np.linalg.LinAlgError:
+        pass
+    R = None
+    for Ht in _hankel_blocks(recs, i, su, sy):
+        R = np.linalg.qr(Ht if R is None else np.vstack([R, Ht]), mode="r")
+    return R, "qr"
+
+
+@dataclass(frozen=True)
+class _Svd:
+    U: np.ndarray        # (i p, i p) left singular vectors
+    s: np.ndarray        # singular values
+    W1inv: np.ndarray    # (i p, i p)
+
+
+def _weighted_svd(R: np.ndarray, i: int, m: int, p: int, weighting: str) -> _Svd:
+    L = R.T
+    q = L.shape[0]
+    if q < 2 * i * (m + p):
+        L = np.vstack([L, np.zeros((2 * i * (m + p) - q, L.shape[1]))])
+    r1, r2 = i * m, i * (m + p)
+    L21, L22 = L[r1:r1 + r2, :r1], L[r1:r1 + r2, r1:r1 + r2]
+    L32, L33 = L[r1 + r2:, r1:r1 + r2], L[r1 + r2:, r1 + r2:]
+    ip = i * p
+    W1inv = np.eye(ip)
+    if weighting == "moesp":
+        M = L32
+    elif weighting == "n4sid":
+        M = L32 @ np.linalg.pinv(L22) @ np.hstack([L21, L22])
+    else:  # cva
+        Syy = L32 @ L32.T + L33 @ L33.T
+        w, V = np.linalg.eigh(Syy)
+        w = np.clip(w, w.max() * 1e-14, None)
+        W1 = (V / np.sqrt(w)) @ V.T
+        W1inv = (V * np.sqrt(w)) @ V.T
+        M = W1 @ L32
+    U, s, _ = np.linalg.svd(M, full_matrices=False)
+    return _Svd(U, s, W1inv)
+
+
+def _ac_from_svd(sv: _Svd, n: int, p: int, sy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    G = sv.W1inv @ (sv.U[:, :n] * np.sqrt(sv.s[:n]))
+    A = _lstsq(G[:-p], G[p:])
+    C = G[:p] * sy[:, None]
+    return A, C
+
+
+def order_by_gap(s: np.ndarray, orders: Sequence[int]) -> int:
+    """The order ``n`` in ``orders`` with the largest gap ``log(s_n / s_(n+1))`` of the singular values.
+
+    Parameters
+    ----------
+    s : ndarray, shape (q,)
+        Singular values in decreasing order.
+    orders : sequence of int
+        Candidate orders (each ``1 <= n < q``).
+    """
+    ls = np.log(np.maximum(s, s[0] * 1e-300))
+    cand = [n for n in orders if 1 <= n < s.size]
+    return max(cand, key=lambda n: ls[n - 1] - ls[n])
+
+
+# ----------------------------------------------------------------------------- simulation in modal coordinates
+def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least squares by complete orthogonal factorisation (LAPACK gelsy)."""
+    return sla.lstsq(a, b, lapack_driver="gelsy", check_finite=False)[0]
+
+
+def _eig(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > 1e8:
+        return None
+    return lam, V, np.linalg.inv(V)
+
+
+def _state_filter(lam: np.ndarray, drive: np.ndarray, z0: np.ndarray | None = None) -> np.ndarray:
+    """``z_l(k) = lam_l^k z0_l + sum_{t<k} lam_l^(k-1-t) drive_l(t)``, shape (N, n) complex.
+
+    One first-order recursive filter per pole (``scipy.signal.lfilter``, the initial
+    state as its ``zi``); the second of a conjugate pair is the conjugate of the first
+    when the drive is real, so only one of each pair is filtered.
+    """
+    out = np.empty(drive.shape, complex)
+    done = np.zeros(lam.size, bool)
+    for l, lm in enumerate(lam):
+        if done[l]:
+            continue
+        zi = [0.0 if z0 is None else z0[l]]
+        out[:, l] = lfilter([0.0, 1.0], [1.0, -lm], drive[:, l], zi=zi)[0]
+        done[l] = True
+        if lm.imag != 0:
+            j = int(np.argmin(np.abs(lam - np.conj(lm)) + done * 1e300))
+            if not done[j] and lam[j] == np.conj(lm):
+                out[:, j] = np.conj(out[:, l])
+                done[j] = True
+    return out
+
+
+def _powers(lam: np.ndarray, N: int) -> np.ndarray:
+    k = np.arange(N)[:, None]
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        P = np.exp(k * np.log(lam.astype(complex))[None, :])
+    P[0] = 1.0
+    return np.nan_to_num(P, nan=0.0, posinf=1e150, neginf=-1e150)
+
+
+def _states(A: np.ndarray, B: np.ndarray, u: np.ndarray, x0: np.ndarray) -> np.ndarray:
+    """States of ``x(k+1) = A x + B u`` from ``x(0) = x0``, shape (N, n) (modal filters, or a
+    plain recursion for a defective ``A``)."""
+    N = u.shape[0]
+    ev = _eig(A)
+    if ev is None:
+        x = np.empty((N, A.shape[0]))
+        xk = np.array(x0, float)
+        Bu = u @ B.T
+        for k in range(N):
+            x[k] = xk
+            xk = A @ xk + Bu[k]
+        return x
+    lam, V, Vi = ev
+    with np.errstate(over="ignore", invalid="ignore"):
+        z = _state_filter(lam, u @ (Vi @ B).T, Vi @ np.asarray(x0, complex))
+        return np.real(z @ V.T)
+
+
+def _simulate(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, u: np.ndarray,
+              x0: np.ndarray) -> np.ndarray:
+    """Output of ``x(k+1) = A x + B u, y = C x + D u`` from ``x(0) = x0``, shape (N, p)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        y = _states(A, B, u, x0) @ C.T + u @ D.T
+    return y if np.isfinite(y).all() else np.nan_to_num(y, nan=1e150, posinf=1e150, neginf=-1e150)
+
+
+def _kstep(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, X: np.ndarray, u: np.ndarray,
+           steps: int) -> np.ndarray:
+    """``y^(t|t-k)`` from the one-step predictor states ``X[t] = x^(t|t-1)``, shape (N, p)."""
+    for _ in range(steps - 1):  # x^(t|t-j-1) = A x^(t-1|t-j-1) + B u(t-1)
+        Xn = np.empty_like(X)
+        Xn[0] = X[0]
+        Xn[1:] = X[:-1] @ A.T + u[:-1] @ B.T
+        X = Xn
+    return X @ C.T + u @ D.T
+
+
+def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``Phi[k, o, j, :] = d y_o(k) / d B[:, j]``: the response of output o to unit input columns, (N, p, m, n)."""
+    N, m = u.shape
+    n, p = A.shape[0], C.shape[0]
+    ev = _eig(A)
+    out = np.empty((N, p, m, n))
+    if ev is None:
+        for j in range(m):
+            Z = np.zeros((N, n, n))
+            zk = np.zeros((n, n))
+            for k in range(N):
+                Z[k] = zk
+                zk = A @ zk + np.eye(n) * u[k, j]
+            out[:, :, j, :] = np.einsum("on,knl->kol", C, Z)
+        return out
+    lam, V, Vi = ev
+    CV = C @ V
+    for j in range(m):
+        W = _state_filter(lam, np.repeat(u[:, [j]], n, axis=1).astype(complex))
+        out[:, :, j, :] = np.real(np.einsum("kl,ol,li->koi", W, CV, Vi))
+    return out
+
+
+def _x0_regressor(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
+    """``d y(k) / d x0``, shape (N, p, n)."""
+    ev = _eig(A)
+    if ev is None:
+        out = np.empty((N, C.shape[0], A.shape[0]))
+        M = C.copy()
+        for k in range(N):
+            out[k] = M
+            M = M @ A
+        return out
+    lam, V, Vi = ev
+    return np.real(np.einsum("kl,ol,li->koi", _powers(lam, N), C @ V, Vi))
+
+
+def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: bool, wy: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """B, D and one x0 per record by linear least squares on the output-error equation."""
+    n, p = A.shape[0], C.shape[0]
+    m = recs[0].u.shape[1]
+    nb, nd = n * m, (p * m if feedthrough else 0)
+    cols = nb + nd + n * len(recs)
+    rows, rhs = [], []
+    for ir, r in enumerate(recs):
+        N = r.u.shape[0]
+        Phi = _regressors(A, C, r.u).reshape(N, p, nb)
+        blocks = [Phi]
+        if feedthrough:
+            Dp = np.zeros((N, p, p * m))
+            for o in range(p):
+                Dp[:, o, o * m:(o + 1) * m] = r.u
+            blocks.append(Dp)
+        X0 = np.zeros((N, p, n * len(recs)))
+        X0[:, :, ir * n:(ir + 1) * n] = _x0_regressor(A, C, N)
+        blocks.append(X0)
+        M = np.concatenate(blocks, axis=2) * wy[None, :, None]
+        rows.append(M.reshape(N * p, cols))
+        rhs.append((r.y * wy[None, :]).reshape(N * p))
+    theta = _lstsq(np.vstack(rows), np.concatenate(rhs))
+    B = theta[:nb].reshape(m, n).T
+    D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
+    x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
+    return B, D, x0
+
+
+def _predictor_states(A, B, C, D, K, u: np.ndarray, y: np.ndarray, x0) -> np.ndarray:
+    """One-step predictor states ``x^(t|t-1)`` of the innovation form, shape (N, n)."""
+    return _states(A - K @ C, np.hstack([B - K @ D, K]), np.hstack([u, y]), x0)
+
+
+def _predict_residuals(A, B, C, D, K, r: _Rec, x0) -> np.ndarray:
+    """One-step predictor residual ``y - y^(k|k-1)`` of the innovation form, shape (N, p)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = r.y - _predictor_states(A, B, C, D, K, r.u, r.y, x0) @ C.T - r.u @ D.T
+    return e if np.isfinite(e).all() else np.nan_to_num(e, nan=1e150, posinf=1e150, neginf=-1e150)
+
+
+def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """K by Durbin's two-stage method (see the module docstring)."""
+    notes: list[str] = []
+    n, p = A.shape[0], C.shape[0]
+    rows, rhs = [], []
+    for r, x0 in zip(recs, x0s):
+        v = r.y - _simulate(A, B, C, D, r.u, x0)
+        L = ar_order
+        N = v.shape[0]
+        if N <= 4 * L * p:
+            continue
+        Phi = np.hstack([v[L - l - 1: N - l - 1] for l in range(L)])
+        coef = _lstsq(Phi, v[L:])
+        e = np.zeros_like(v)
+        e[L:] = v[L:] - Phi @ coef
+        Rg = _regressors(A, C, e).reshape(N, p, n * p)[L:]
+        rows.append((Rg * wy[None, :, None]).reshape(-1, n * p))
+        rhs.append(((v - e)[L:] * wy[None, :]).reshape(-1))
+    if not rows:
+        notes.append("records too short for the noise model: K = 0")
+        return np.zeros((n, p)), notes
+    K = _lstsq(np.vstack(rows), np.concatenate(rhs)).reshape(p, n).T
+    rho = np.max(np.abs(np.linalg.eigvals(A - K @ C))) if n else 0.0
+    if rho >= 1.0:
+        notes.append(f"the estimated predictor A - K C was unstable (spectral radius {rho:.4g}); K set to 0")
+        K = np.zeros((n, p))
+    return K, notes
+
+
+# ----------------------------------------------------------------------------- modal form
+@dataclass(frozen=True)
+class _Modal:
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    x0: tuple[np.ndarray, ...]
+    blocks: tuple[tuple[int, int], ...]   # (first state, size 1 or 2)
+    refs: tuple[int, ...]                 # reference output per block
+
+
+def _to_modal(A, B, C, D, K, x0s, dt: float) -> _Modal:
+    """Real modal form, modes sorted by natural frequency, each shape 1 at its largest output."""
+    lam, V = np.linalg.eig(A)
+    s = np.log(lam.astype(complex)) / dt
+    order = np.argsort(np.abs(s))
+    cols, blocks, refs = [], [], []
+    used = np.zeros(lam.size, bool)
+    for k in order:
+        if used[k]:
+            continue
+        used[k] = True
+        v = V[:, k]
+        if abs(lam[k].imag) > 1e-9 * max(1.0, abs(lam[k])):
+            free = np.flatnonzero(~used)
+            if free.size:  # the conjugate partner
+                used[free[np.argmin(np.abs(lam[free] - np.conj(lam[k])))]] = True
+            if lam[k].imag < 0:
+                v = np.conj(v)
+            phi = C @ v
+            ref = int(np.argmax(np.abs(phi)))
+            v = v / phi[ref]
+            blocks.append((len(cols), 2))
+            cols += [v.real, v.imag]
+        else:
+            v = v.real
+            phi = C @ v
+            ref = int(np.argmax(np.abs(phi)))
+            v = v / phi[ref]
+            blocks.append((len(cols), 1))
+            cols.append(v)
+        refs.append(ref)
+    T = np.column_stack(cols) if cols else np.zeros((0, 0))
+    Ti = np.linalg.inv(T)
+    Am = Ti @ A @ T
+    for (i0, sz) in blocks:  # clean round-off outside the blocks
+        blk = Am[i0:i0 + sz, i0:i0 + sz].copy()
+        Am[i0:i0 + sz, :] = 0.0
+        Am[i0:i0 + sz, i0:i0 + sz] = blk
+    return _Modal(Am, Ti @ B, C @ T, D.copy(), Ti @ K, tuple(Ti @ x for x in x0s), tuple(blocks), tuple(refs))
+
+
+@dataclass
+class _Layout:
+    """Free parameters of the modal form: names, packing and unpacking."""
+
+    md: _Modal
+    feedthrough: bool
+    with_k: bool
+    n_rec: int
+
+    def __post_init__(self):
+        n, m = self.md.B.shape
+        p = self.md.C.shape[0]
+        self.n, self.m, self.p = n, m, p
+        cfree = np.ones((p, n), bool)
+        for (i0, sz), ref in zip(self.md.blocks, self.md.refs):
+            cfree[ref, i0:i0 + sz] = False
+        self.cfree = cfree
+
+    def pack(self, md: _Modal) -> np.ndarray:
+        poles = []
+        for i0, sz in md.blocks:
+            poles += [md.A[i0, i0], md.A[i0, i0 + 1]] if sz == 2 else [md.A[i0, i0]]
+        parts = [np.array(poles), md.B.ravel(), md.C[self.cfree]]
+        if self.feedthrough:
+            parts.append(md.D.ravel())
+        if self.with_k:
+            parts.append(md.K.ravel())
+        parts += list(md.x0)
+        return np.concatenate(parts)
+
+    def unpack(self, th: np.ndarray):
+        n, m, p = self.n, self.m, self.p
+        A = np.zeros((n, n))
+        k = 0
+        for i0, sz in self.md.blocks:
+            if sz == 2:
+                a, b = th[k], th[k + 1]
+                A[i0:i0 + 2, i0:i0 + 2] = [[a, b], [-b, a]]
+                k += 2
+            else:
+                A[i0, i0] = th[k]
+                k += 1
+        B = th[k:k + n * m].reshape(n, m)
+        k += n * m
+        C = self.md.C.copy()
+        nc = int(self.cfree.sum())
+        C[self.cfree] = th[k:k + nc]
+        k += nc
+        D = self.md.D
+        if self.feedthrough:
+            D = th[k:k + p * m].reshape(p, m)
+            k += p * m
+        K = self.md.K
+        if self.with_k:
+            K = th[k:k + n * p].reshape(n, p)
+            k += n * p
+        x0 = [th[k + r * n: k + (r + 1) * n] for r in range(self.n_rec)]
+        return A, B, C, D, K, x0
+
+    def names(self, states, inputs, outputs, recs) -> tuple[list[str], list[str]]:
+        names, units = [], []
+        for b, (i0, sz) in enumerate(self.md.blocks):
+            names += [f"pole{b + 1}.re", f"pole{b + 1}.im"] if sz == 2 else [f"pole{b + 1}"]
+        units += ["1"] * len(names)
+        names += [f"B[{s},{u}]" for s in states for u in inputs]
+        names += [f"C[{o},{s}]" for io, o in enumerate(outputs) for js, s in enumerate(states) if self.cfree[io, js]]
+        if self.feedthrough:
+            names += [f"D[{o},{u}]" for o in outputs for u in inputs]
+        if self.with_k:
+            names += [f"K[{s},{o}]" for s in states for o in outputs]
+        names += [f"x0[{r.name}][{s}]" for r in recs for s in states]
+        units += ["1"] * (len(names) - len(units))
+        return names, units
+
+
+def _state_names(md: _Modal) -> tuple[str, ...]:
+    out = []
+    for b, (i0, sz) in enumerate(md.blocks):
+        out += [f"mode{b + 1}.re", f"mode{b + 1}.im"] if sz == 2 else [f"real{b + 1}"]
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------- modal parameters
+def _modes(md: _Modal, dt: float, cov: np.ndarray | None, outputs: Sequence[str]
+           ) -> tuple[list[Mode], Table, Table]:
+    modes, mrows, srows = [], [], []
+    k = 0
+    for b, ((i0, sz), ref) in enumerate(zip(md.blocks, md.refs)):
+        if sz == 2:
+            lam = complex(md.A[i0, i0], md.A[i0, i0 + 1])
+            idx = [k, k + 1]
+            dlam = np.array([1.0, 1j])
+            phi = md.C[:, i0] + 1j * md.C[:, i0 + 1]
+            k += 2
+        else:
+            lam = complex(md.A[i0, i0], 0.0)
+            idx = [k]
+            dlam = np.array([1.0 + 0j])
+            phi = md.C[:, i0].astype(complex)
+            k += 1
+        s = np.log(lam) / dt
+        wn = abs(s)
+        zeta = -s.real / wn if wn > 0 else 1.0
+        fse = zse = None
+        if cov is not None and wn > 0:
+            gw, gz = wn_zeta_gradients(s, dlam / (lam * dt))
+            Ci = cov[np.ix_(idx, idx)]
+            fse = math.sqrt(max(float(gw @ Ci @ gw), 0.0)) / (2 * np.pi)
+            zse = math.sqrt(max(float(gz @ Ci @ gz), 0.0))
+        modes.append(Mode(freq_hz=wn / (2 * np.pi), damping=float(zeta), root=lam, freq_hz_stderr=fse,
+                          damping_stderr=zse))
+        mrows.append((b + 1, wn / (2 * np.pi), fse, float(zeta), zse, outputs[ref]))
+        for o, name in enumerate(outputs):
+            srows.append((b + 1, name, float(phi[o].real), float(phi[o].imag), float(abs(phi[o])),
+                          float(np.degrees(np.angle(phi[o])))))
+    mt = Table(("mode", "freq_hz", "freq_hz_stderr", "damping", "damping_stderr", "reference_output"), mrows)
+    st = Table(("mode", "output", "re", "im", "magnitude", "phase_deg"), srows)
+    return modes, mt, st
+
+
+def _shape_stderr(table: Table, layout: _Layout, cov: np.ndarray, outputs, states) -> Table:
+    """Add the standard errors of the mode shapes' real and imaginary parts (they are C entries)."""
+    md = layout.md
+    npole = sum(sz for _, sz in md.blocks)
+    base = npole + layout.n * layout.m
+    cidx = -np.ones((layout.p, layout.n), int)
+    cidx[layout.cfree] = base + np.arange(int(layout.cfree.sum()))
+    se = np.sqrt(np.clip(np.diag(cov), 0, None))
+    rows = []
+    for r in table.rows:
+        b = int(r[0]) - 1
+        o = list(outputs).index(r[1])
+        i0, sz = md.blocks[b]
+        re_se = float(se[cidx[o, i0]]) if cidx[o, i0] >= 0 else 0.0
+        im_se = float(se[cidx[o, i0 + 1]]) if sz == 2 and cidx[o, i0 + 1] >= 0 else 0.0
+        rows.append(tuple(r) + (re_se, im_se))
+    return Table(table.columns + ("re_stderr", "im_stderr"), rows)
+
+
+def mac(phi_a: np.ndarray, phi_b: np.ndarray) -> np.ndarray:
+    """Modal assurance criterion between two sets of mode shapes (Allemang 2003).
+
+    Parameters
+    ----------
+    phi_a : array_like, shape (p,) or (p, na)
+        Mode shapes (complex allowed) at the same ``p`` outputs.
+    phi_b : array_like, shape (p,) or (p, nb)
+
+    Returns
+    -------
+    ndarray, shape (na, nb), or float for two vectors
+        ``|phi_a^H phi_b|^2 / ((phi_a^H phi_a)(phi_b^H phi_b))`` in [0, 1].
+
+    Examples
+    --------
+    >>> float(mac(np.array([1.0, 2.0]), np.array([-2.0, -4.0])))
+    1.0
+    """
+    a = np.asarray(phi_a, complex)
+    b = np.asarray(phi_b, complex)
+    if a.shape[0] != b.shape[0]:
+        raise OptionError(f"mac: mode shapes at {a.shape[0]} and {b.shape[0]} outputs; they must share the outputs")
+    vec = a.ndim == 1 and b.ndim == 1
+    a2, b2 = a.reshape(a.shape[0], -1), b.reshape(b.shape[0], -1)
+    num = np.abs(a2.conj().T @ b2) ** 2
+    den = np.outer(np.sum(np.abs(a2) ** 2, 0), np.sum(np.abs(b2) ** 2, 0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(den > 0, num / den, 0.0)
+    return float(out[0, 0]) if vec else out
+
+
+def _stabilisation(sv: _Svd, orders: Sequence[int], p: int, sy: np.ndarray, dt: float) -> Table:
+    rows = []
+    prev: list[tuple[float, float, np.ndarray]] = []
+    nyq = 0.5 / dt
+    for n in orders:
+        A, C = _ac_from_svd(sv, n, p, sy)
+        lam, V = np.linalg.eig(A)
+        cur = []
+        for l in np.flatnonzero(lam.imag > 0):
+            s = np.log(lam[l]) / dt
+            f, z = abs(s) / (2 * np.pi), -s.real / abs(s)
+            if not (0 < f < nyq):
+                continue
+            cur.append((f, z, C @ V[:, l]))
+        for f, z, phi in sorted(cur, key=lambda t: t[0]):
+            sf = sd = sm = False
+            if prev:
+                j = int(np.argmin([abs(f - g[0]) for g in prev]))
+                g = prev[j]
+                sf = abs(f - g[0]) <= STAB_FREQ_REL * f
+                sd = abs(z - g[1]) <= STAB_DAMPING_REL * abs(z) if z != 0 else g[1] == 0
+                sm = mac(phi, g[2]) >= STAB_MAC_MIN
+            rows.append((int(n), float(f), float(z), bool(sf), bool(sd), bool(sm), bool(sf and sd and sm)))
+        prev = cur
+    return Table(("order", "freq_hz", "damping", "stable_freq", "stable_damping", "stable_shape", "stable"), rows)
+
+
+# ----------------------------------------------------------------------------- prediction
+def predict_kstep(model: StateSpace, K: np.ndarray, noise_covariance: np.ndarray, u: np.ndarray, y: np.ndarray,
+                  steps: int = 1, *, x0: np.ndarray | None = None) -> np.ndarray:
+    """k-step-ahead output prediction through the model's Kalman filter (filterpy ``KalmanFilter``).
+
+    The innovation form is written with uncorrelated noises (``e = y - C x - D u`` substituted):
+    ``x(k+1) = (A - K C) x + (B - K D) u + K y`` (no process noise), ``y = C x + D u + e``,
+    ``cov(e) = Lambda``, so filterpy's filter (``F = A - K C``, ``Q = 0``, ``R = Lambda``, the
+    control input ``[u; y]``) converges to the steady-state predictor. ``y^(t+k|t)`` then
+    propagates the filtered state ``k - 1`` further steps with ``A``, ``B`` and the known input.
+
+    Parameters
+    ----------
+    model : StateSpace
+        Discrete model (A, B, C, D), shapes (n, n), (n, m), (p, n), (p, m).
+    K : ndarray, shape (n, p)
+        Innovation gain.
+    noise_covariance : ndarray, shape (p, p)
+        Innovation covariance [output units^2].
+    u : ndarray, shape (N, m)
+        Inputs, offsets removed as for the fit [input units].
+    y : ndarray, shape (N, p)
+        Outputs, offsets removed [output units].
+    steps : int
+        Prediction horizon ``k >= 1`` [samples].
+    x0 : ndarray, shape (n,), optional
+        Initial state estimate (default 0, with a large initial covariance).
+
+    Returns
+    -------
+    ndarray, shape (N, p)
+        ``y^(t|t-k)``; the first ``k`` samples hold the prediction from ``x0``.
+    """
+    from filterpy.kalman import KalmanFilter
+
+    steps = _int_opt(steps, "predict", 1)
+    A, B, C, D = model.A, model.B, model.C, model.D
+    n, m = B.shape
+    p = C.shape[0]
+    N = u.shape[0]
+    kf = KalmanFilter(dim_x=n, dim_z=p, dim_u=m + p)
+    kf.F = A - K @ C
+    kf.B = np.hstack([B - K @ D, K])
+    kf.H = C
+    kf.Q = np.zeros((n, n))
+    kf.R = np.asarray(noise_covariance, float) + 1e-12 * np.eye(p) * max(np.trace(noise_covariance), 1e-300)
+    kf.x = np.zeros((n, 1)) if x0 is None else np.asarray(x0, float).reshape(n, 1)
+    kf.P = np.eye(n) * 1e-9  # the predictor is a deterministic recursion given y; x0 is taken as known
+    xpred = np.empty((N, n))  # x^(t|t-1)
+    for t in range(N):
+        xpred[t] = kf.x[:, 0]
+        kf.update((y[t] - D @ u[t])[:, None])
+        kf.predict(u=np.concatenate([u[t], y[t]])[:, None])
+        # filterpy's update moves x by its own gain, ~0 as P -> 0; the recursion F, B above
+        # carries the innovation, so the state after predict is x^(t+1|t)
+    return _kstep(A, B, C, D, xpred, u, steps)
+
+
+# ----------------------------------------------------------------------------- the fit
+def _fits(md: _Modal, recs, outputs, steps: int, Lam: np.ndarray, dt: float) -> tuple[dict, Table, list]:
+    fit: dict[str, float] = {}
+    rows = []
+    sim_res, pred_res = [], []
+    for r, x0 in zip(recs, md.x0):
+        ysim = _simulate(md.A, md.B, md.C, md.D, r.u, x0)
+        ypred = _kstep(md.A, md.B, md.C, md.D, _predictor_states(md.A, md.B, md.C, md.D, md.K, r.u, r.y, x0),
+                       r.u, steps)
+        e1 = _predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0)
+        sim_res.append(r.y - ysim)
+        pred_res.append(e1)
+        for o, name in enumerate(outputs):
+            rows.append((r.name, name, fit_percent(r.y[:, o], ysim[:, o]), fit_percent(r.y[:, o], ypred[:, o])))
+    for o, name in enumerate(outputs):
+        ys = np.concatenate([r.y[:, o] for r in recs])
+        fit[f"nrmse_simulation_pct[{name}]"] = fit_percent(ys, ys - np.concatenate([e[:, o] for e in sim_res]))
+        yp = [row[3] for row in rows if row[1] == name]
+        fit[f"nrmse_predict{steps}_pct[{name}]"] = float(np.mean(yp))
+    return fit, Table(("experiment", "output", "nrmse_simulation_pct", f"nrmse_predict{steps}_pct"), rows), pred_res
+
+
+def _lambda(md: _Modal, recs) -> np.ndarray:
+    E = np.vstack([_predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0) for r, x0 in zip(recs, md.x0)])
+    return E.T @ E / E.shape[0]
+
+
+def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
+              settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name) -> SubspaceResult:
+    dt = 1.0 / fs
+    states = _state_names(md)
+    Lam = _lambda(md, recs)
+    modes, mt, st = _modes(md, dt, cov, outputs)
+    if cov is not None:
+        st = _shape_stderr(st, _Layout(md, settings.get("feedthrough", False),
+                                       settings.get("criterion") == "innovation", len(recs)), cov, outputs, states)
+    fit, ftab, pred_res = _fits(md, recs, outputs, steps, Lam, dt)
+    tables = dict(tables, modes=mt, mode_shapes=st, fit=ftab)
+    m_ = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
+    for o, nm in enumerate(outputs):
+        xs = residual_tests([e[:, o] for e in pred_res], [r.u[:, 0] for r in recs], m_)
+        for k2, v in xs.diagnostics().items():
+            diag[f"{k2}[{nm}]"] = v
+    diag["stable"] = bool(np.all(np.abs(np.linalg.eigvals(md.A)) < 1.0))
+    if not diag["stable"]:
+        warn.append("the identified model is unstable (a pole outside the unit circle)")
+    arrays = dict(arrays, K=md.K, noise_covariance=Lam)
+    model = StateSpace(md.A, md.B, md.C, md.D, dt, states, inputs, outputs)
+    for w in warn:
+        warnings.warn(f"{method}: {w}", FlexidWarning, stacklevel=3)
+    ins = tuple(input_ref(recording, e.name) for e in exps) if recording is not None else ()
+    return SubspaceResult(method=method, names=tuple(names), values=values, units=tuple(units), covariance=cov,
+                          settings=settings, inputs=ins, model=model, poles=tuple(modes), fit=fit, diagnostics=diag,
+                          warnings=tuple(warn), tables=tables, arrays=arrays, name=name)
+
+
+def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recording, *, inputs: Sequence[str],
+                 outputs: Sequence[str], order: int | None = None, orders: Sequence[int] | None = None,
+                 horizon: int | None = None, weighting: str = "n4sid", feedthrough: bool = False,
+                 refine: bool = False, criterion: str = "output_error", predict: int = 1, max_lag: int = 25,
+                 recording: Recording | None = None, name: str = "ss", **kwargs: Any) -> SubspaceResult:
+    """Subspace identification of a MIMO innovation-form state-space model (N4SID, MOESP, CVA).
+
+    Parameters
+    ----------
+    experiments : Experiment, sequence of Experiment or names, or Recording
+        Estimation data; several are stacked (Hankel columns and initial states per record).
+    inputs, outputs : sequence of str
+        Signal names of ``u`` (m >= 1) and ``y`` (p >= 1); every experiment holds them all and
+        all share one sample rate [Hz].
+    order : int, optional
+        Model order ``n`` [states]. Default: the largest singular-value gap within ``orders``.
+    orders : sequence of int, optional
+        Orders of the stabilisation diagram (and candidates for the order rule). Default
+        ``1 .. min(horizon * p - 1, 20)``.
+    horizon : int, optional
+        Past and future block rows ``i`` [samples]. Default ``max(10, ceil(2 n_max / p) + 1)``
+        with ``n_max`` the largest requested order (``order`` or ``max(orders)``, else 10),
+        lowered when the shortest record has fewer than ``5 * 2 i (m + p)`` Hankel columns.
+    weighting : {"n4sid", "moesp", "cva"}
+        The SVD weighting (module docstring).
+    feedthrough : bool
+        Estimate ``D`` (default ``D = 0``: sampled physical systems have none).
+    refine : bool
+        Follow with :func:`refine_pem` (needed for parameter and modal standard errors).
+    criterion : {"output_error", "innovation"}
+        Criterion of the refinement.
+    predict : int
+        Horizon ``k`` [samples] of the k-step-ahead prediction fit reported beside the simulation fit.
+    max_lag : int
+        Lags of the residual whiteness tests [samples].
+    recording : Recording, optional
+        Resolves experiment names; provenance.
+    name : str
+        Result name.
+
+    Returns
+    -------
+    SubspaceResult
+        ``model`` (modal-form StateSpace with names), ``arrays["K"]``, ``arrays["noise_covariance"]``,
+        ``arrays["singular_values"]``, ``poles`` and ``tables`` ``modes``, ``mode_shapes``,
+        ``singular_values``, ``stabilisation``, ``fit``; ``fit`` per output
+        ``nrmse_simulation_pct[y]`` and ``nrmse_predict{k}_pct[y]`` [%].
+
+    Raises
+    ------
+    NotFoundError
+        An experiment or signal that does not exist.
+    OptionError
+        Unknown keyword, bad order, orders, horizon, weighting, criterion or sample rates.
+    IdentificationError
+        Too few samples for the horizon, constant inputs, non-finite samples.
+
+    Examples
+    --------
+    >>> from flexid.data import Experiment
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.standard_normal(2000)
+    >>> y = lfilter([0, 0.5], [1, -0.9], u)
+    >>> e = Experiment.from_arrays({"u": u, "y": y}, units={"u": "V", "y": "rad"}, sample_rate=100.0)
+    >>> r = fit_subspace(e, inputs=["u"], outputs=["y"], order=1)
+    >>> round(float(r.ss.A[0, 0]), 6)
+    0.9
+    """
+    if kwargs:
+        import inspect
+
+        known = [k for k in inspect.signature(fit_subspace).parameters if k not in ("experiments", "kwargs")]
+        raise OptionError(f"fit_subspace: unknown option(s) {', '.join(sorted(kwargs))} (options: {', '.join(known)})")
+    inputs = _names(inputs, "inputs")
+    outputs = _names(outputs, "outputs")
+    if set(inputs) & set(outputs):
+        raise OptionError(f"ss: {sorted(set(inputs) & set(outputs))} named as both input and output")
+    if weighting not in WEIGHTINGS:
+        raise OptionError(f"ss: weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
+    if criterion not in CRITERIA:
+        raise OptionError(f"ss: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    _int_opt(predict, "predict", 1)
+    _int_opt(max_lag, "max_lag", 1)
+    if order is not None:
+        order = _int_opt(order, "order", 1)
+    if orders is not None:
+        orders = sorted({_int_opt(o, "orders", 1) for o in orders})
+        if not orders:
+            raise OptionError("ss: orders is empty")
+    exps = _experiments(experiments, recording)
+    recs, fs, u_mean, y_mean, u_units, y_units = _records(exps, inputs, outputs)
+    m, p = len(inputs), len(outputs)
+    n_hi = order if order is not None else (max(orders) if orders else 10)
+    if orders and order is not None:
+        n_hi = max(n_hi, max(orders))
+    warn: list[str] = []
+    n_short = min(r.u.shape[0] for r in recs)
+    if horizon is None:
+        i = max(10, math.ceil(2 * n_hi / p) + 1)
+        while i > 1 and n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
+            i -= 1
+        if i * p <= n_hi:
+            raise IdentificationError(f"ss: the shortest experiment has {n_short} samples: too few for order "
+                                      f"{n_hi} with {m} inputs and {p} outputs; give longer records or a lower order")
+    else:
+        i = _int_opt(horizon, "horizon", 1)
+        if i * p <= n_hi:
+            raise OptionError(f"ss: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
+                              f"raise the horizon to at least {n_hi // p + 1}")
+        if n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
+            raise IdentificationError(f"ss: experiment with {n_short} samples is too short for horizon {i}: need "
+                                      f"{MIN_COLS_PER_ROW * 2 * i * (m + p) + 2 * i - 1} samples; lower the horizon")
+    if orders is None:
+        orders = list(range(1, min(i * p - 1, 20) + 1))
+    if max(orders) >= i * p:
+        raise OptionError(f"ss: orders up to {max(orders)} need horizon > {max(orders) // p}, horizon is {i}")
+    su = np.sqrt(np.mean(np.vstack([r.u for r in recs]) ** 2, axis=0))
+    sy = np.sqrt(np.mean(np.vstack([r.y for r in recs]) ** 2, axis=0))
+    for j, nm in enumerate(outputs):
+        if sy[j] == 0:
+            raise IdentificationError(f"ss: output '{nm}' is constant in every experiment")
+    R, lq_path = _hankel_r(recs, i, su, sy)
+    sv = _weighted_svd(R, i, m, p, weighting)
+    n = order if order is not None else order_by_gap(sv.s, orders)
+    A, C = _ac_from_svd(sv, n, p, sy)
+    wy = 1.0 / sy
+    B, D, x0s = _fit_bd(A, C, recs, feedthrough, wy)
+    K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy)
+    warn += notes
+    dt = 1.0 / fs
+    settings: dict[str, Any] = {"inputs": list(inputs), "outputs": list(outputs), "order": int(n),
+                                "order_rule": "given" if order is not None else "largest singular-value gap",
+                                "orders": [int(o) for o in orders], "horizon": int(i), "weighting": weighting,
+                                "feedthrough": bool(feedthrough), "refine": bool(refine), "criterion": criterion,
+                                "predict": int(predict), "experiments": [e.name for e in exps],
+                                "sample_rate_hz": fs, "input_offsets": u_mean.tolist(),
+                                "output_offsets": y_mean.tolist()}
+    diag: dict[str, Any] = {"hankel_columns": int(sum(r.u.shape[0] - 2 * i + 1 for r in recs)), "lq_path": lq_path}
+    sv_tab = Table(("n", "singular_value"), [(k + 1, float(v)) for k, v in enumerate(sv.s)])
+    tables = {"singular_values": sv_tab, "stabilisation": _stabilisation(sv, orders, p, sy, dt)}
+    arrays = {"singular_values": sv.s}
+    if refine:
+        ssm = StateSpace(A, B, C, D, dt, (), inputs, outputs)
+        return _refine(ssm, K, recs, exps, fs, x0s, criterion=criterion, feedthrough=feedthrough, predict=predict,
+                       max_lag=max_lag, max_nfev=None, recording=recording, name=name, method="ss", warn=warn,
+                       settings=settings, tables=tables, arrays=arrays, diag=diag)
+    md = _to_modal(A, B, C, D, K, x0s, dt)
+    names, units = _Layout(md, feedthrough, True, len(recs)).names(_state_names(md), inputs, outputs, recs)
+    return _assemble(md, recs, fs, inputs, outputs, None, names, units, _Layout(md, feedthrough, True, len(recs)).pack(md),
+                     settings, diag, warn, tables, arrays, "ss", recording, exps, predict, max_lag, name)
+
+
+def _model_parts(result: Result | StateSpace | TransferFunction):
+    m = result.model if isinstance(result, Result) else result
+    if isinstance(m, TransferFunction):
+        if m.dt is None:
+            raise OptionError("pem: the model is continuous; refine a discrete model")
+        m = StateSpace.controller_canonical(m)
+    if not isinstance(m, StateSpace) or m.dt is None:
+        raise OptionError("pem: needs a discrete LTI model (ARX, IV or subspace result, TransferFunction, StateSpace)")
+    K = np.asarray(result.arrays["K"], float) if isinstance(result, Result) and "K" in result.arrays \
+        else np.zeros((m.A.shape[0], m.C.shape[0]))
+    return m, K
+
+
+def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Experiment | Sequence[Experiment | str]
+               | Recording, *, criterion: str = "output_error", feedthrough: bool = False, predict: int = 1,
+               max_lag: int = 25, max_nfev: int | None = None, recording: Recording | None = None,
+               name: str = "pem", **kwargs: Any) -> SubspaceResult:
+    """Prediction-error refinement of a discrete LTI model in real modal form.
+
+    Parameters
+    ----------
+    model : Result, StateSpace or TransferFunction
+        Initial model: an ARX / IV result (SISO transfer function), a subspace result
+        (its ``K`` is the start of the innovation criterion) or a model object. Its input
+        and output names select the signals.
+    experiments : Experiment, sequence of Experiment or names, or Recording
+        Estimation data (stacked, one initial state each).
+    criterion : {"output_error", "innovation"}
+        Simulation error, or one-step predictor error of the innovation form (estimates K).
+    feedthrough : bool
+        Estimate ``D``.
+    predict : int
+        Horizon [samples] of the reported k-step prediction fit.
+    max_lag : int
+        Lags of the residual tests [samples].
+    max_nfev : int, optional
+        Residual evaluations allowed to ``least_squares`` (default ``100 * n_parameters``).
+    recording : Recording, optional
+    name : str
+
+    Returns
+    -------
+    SubspaceResult
+        As :func:`fit_subspace`, with ``covariance`` of the modal-form parameters and modal
+        standard errors (delta method); ``diagnostics`` ``pem_cost_start``, ``pem_cost``,
+        ``pem_nfev``, ``pem_status``.
+
+    Raises
+    ------
+    OptionError
+        Unknown keyword, bad criterion, a model that is not discrete LTI.
+    NotFoundError
+        A model input or output missing from an experiment.
+    """
+    if kwargs:
+        raise OptionError(f"refine_pem: unknown option(s) {', '.join(sorted(kwargs))} "
+                          f"(options: criterion, feedthrough, predict, max_lag, max_nfev, recording, name)")
+    if criterion not in CRITERIA:
+        raise OptionError(f"pem: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    _int_opt(predict, "predict", 1)
+    ssm, K0 = _model_parts(model)
+    inputs, outputs = tuple(ssm.inputs), tuple(ssm.outputs)
+    exps = _experiments(experiments, recording)
+    recs, fs, u_mean, y_mean, u_units, y_units = _records(exps, inputs, outputs)
+    if abs(1.0 / fs - ssm.dt) > 1e-9 * ssm.dt:
+        raise OptionError(f"pem: the model is sampled at {1 / ssm.dt:g} Hz, experiment '{exps[0].name}' at {fs:g} Hz")
+    if isinstance(model, SubspaceResult):
+        settings = dict(model.settings)
+        tables = {k: v for k, v in model.tables.items() if k in ("singular_values", "stabilisation")}
+        arrays = {k: v for k, v in model.arrays.items() if k == "singular_values"}
+        diag = {k: v for k, v in model.diagnostics.items() if k in ("hankel_columns", "lq_path")}
+    else:
+        settings = {"inputs": list(inputs), "outputs": list(outputs), "order": int(ssm.A.shape[0]),
+                    "initial_model": model.name if isinstance(model, Result) else type(model).__name__}
+        tables, arrays, diag = {}, {}, {}
+    settings.update({"experiments": [e.name for e in exps], "sample_rate_hz": fs,
+                     "input_offsets": u_mean.tolist(), "output_offsets": y_mean.tolist()})
+    return _refine(ssm, K0, recs, exps, fs, None, criterion=criterion, feedthrough=feedthrough or bool(np.any(ssm.D)),
+                   predict=predict, max_lag=max_lag, max_nfev=max_nfev, recording=recording, name=name, method="pem",
+                   warn=[], settings=settings, tables=tables, arrays=arrays, diag=diag)
+
+
+def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: float, x0s, *, criterion: str,
+            feedthrough: bool, predict: int, max_lag: int, max_nfev: int | None, recording, name: str, method: str,
+            warn: list, settings: dict, tables: dict, arrays: dict, diag: dict) -> SubspaceResult:
+    """The least-squares refinement shared by :func:`refine_pem` and ``fit_subspace(refine=True)``."""
+    inputs, outputs = tuple(ssm.inputs), tuple(ssm.outputs)
+    dt = 1.0 / fs
+    A, B, C, D = ssm.A, ssm.B, ssm.C, ssm.D
+    with_k = criterion == "innovation"
+    n = A.shape[0]
+    if x0s is None:  # initial states for these records by least squares, the model kept
+        wy0 = 1.0 / np.sqrt(np.mean(np.vstack([r.y for r in recs]) ** 2, axis=0))
+        x0s = []
+        for r in recs:
+            res = r.y - _simulate(A, B, C, D, r.u, np.zeros(n))
+            X0 = _x0_regressor(A, C, r.u.shape[0]) * wy0[None, :, None]
+            x0s.append(_lstsq(X0.reshape(-1, n), (res * wy0).ravel()))
+    md = _to_modal(A, B, C, D, K0, x0s, dt)
+    layout = _Layout(md, feedthrough, with_k, len(recs))
+
+    def residuals(th: np.ndarray, wy: np.ndarray) -> np.ndarray:
+        A_, B_, C_, D_, K_, x0_ = layout.unpack(th)
+        out = []
+        for r, x0 in zip(recs, x0_):
+            if with_k:
+                e = _predict_residuals(A_, B_, C_, D_, K_, r, x0)
+            else:
+                e = r.y - _simulate(A_, B_, C_, D_, r.u, x0)
+            out.append((e * wy[None, :]).ravel())
+        return np.concatenate(out)
+
+    th0 = layout.pack(md)
+    p = len(outputs)
+    res0 = residuals(th0, np.ones(p)).reshape(-1, p)
+    wy = 1.0 / np.maximum(np.sqrt(np.mean(res0 ** 2, axis=0)), 1e-300)
+    cost0 = float(np.sum(residuals(th0, wy) ** 2))
+    sol = None
+    for _ in range(2):  # re-weight once with the refined residual RMS
+        sol = optimize.least_squares(residuals, th0 if sol is None else sol.x, args=(wy,), x_scale="jac",
+                                     method="lm", max_nfev=max_nfev or 100 * th0.size)
+        e = residuals(sol.x, np.ones(p)).reshape(-1, p)
+        wy_new = 1.0 / np.maximum(np.sqrt(np.mean(e ** 2, axis=0)), 1e-300)
+        if np.allclose(wy_new, wy, rtol=0.05):
+            break
+        wy = wy_new
+    th, r_, J = sol.x, sol.fun, sol.jac
+    s2 = float(r_ @ r_) / max(r_.size - th.size, 1)
+    _, sj, Vt = np.linalg.svd(np.linalg.qr(J, mode="r"), full_matrices=False)  # SVD of R: J's singular values
+    keep = sj > sj[0] * 1e-10
+    cov = (Vt[keep].T / sj[keep] ** 2) @ Vt[keep] * s2
+    A1, B1, C1, D1, K1, x01 = layout.unpack(th)
+    md1 = _Modal(A1, B1, C1, D1, K1, tuple(x01), md.blocks, md.refs)
+    names, units = layout.names(_state_names(md1), inputs, outputs, recs)
+    if not keep.all():
+        warn.append(f"the refinement Jacobian has rank {int(keep.sum())} for {th.size} parameters; "
+                    f"the covariance is a pseudo-inverse (order too high?)")
+    if not sol.success:
+        warn.append(f"least_squares stopped without converging: {sol.message}")
+    settings = dict(settings, refine=True, criterion=criterion, feedthrough=bool(feedthrough), predict=int(predict),
+                    modal_stderr="delta method from the least-squares Jacobian covariance")
+    diag = dict(diag, pem_cost_start=cost0, pem_cost=float(r_ @ r_), pem_nfev=int(sol.nfev), pem_status=int(sol.status),
+                pem_residual_variance=s2, pem_weights=wy.tolist(), jacobian_rank=int(keep.sum()),
+                n_parameters=int(th.size))
+    return _assemble(md1, recs, fs, inputs, outputs, cov, names, units, th, settings, diag, warn,
+                     tables, arrays, method, recording, exps, predict, max_lag, name)
