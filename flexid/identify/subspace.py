@@ -32,8 +32,10 @@ a long vector AR model of the output-error residual ``v`` gives innovations ``e^
 ``v(k) - e^(k) = sum C A^(k-1-l) K e^(l)`` is linear in ``K``; ``Lambda`` is the covariance
 of the final predictor's residuals.
 
-Order rule (stated once): without ``order`` the model order is the ``n`` in the candidate
-range with the largest gap ``log(s_n / s_(n+1))`` of the singular values.
+Order rule (stated once, :func:`order_by_gap`): without ``order`` the model order is the
+``n >= 2`` in the candidate range with the largest gap ``log(s_n / s_(n+1))`` of the
+singular values (``n = 1`` holds no resonance, and a dominant first singular value, as of
+a low-frequency mode, would otherwise always win).
 
 Refinement (:func:`refine_pem`)
 -------------------------------
@@ -81,7 +83,8 @@ from flexid.lti.models import wn_zeta_gradients
 from flexid.results import Result, Table, input_ref
 from flexid.signals.metrics import fit_percent, residual_tests
 
-__all__ = ["SubspaceResult", "fit_subspace", "refine_pem", "mac", "predict_kstep", "WEIGHTINGS", "CRITERIA"]
+__all__ = ["SubspaceResult", "fit_subspace", "refine_pem", "mac", "predict_kstep", "order_by_gap", "WEIGHTINGS",
+           "CRITERIA"]
 
 WEIGHTINGS = ("n4sid", "moesp", "cva")
 CRITERIA = ("output_error", "innovation")
@@ -301,10 +304,19 @@ def order_by_gap(s: np.ndarray, orders: Sequence[int]) -> int:
     s : ndarray, shape (q,)
         Singular values in decreasing order.
     orders : sequence of int
-        Candidate orders (each ``1 <= n < q``).
+        Candidate orders (each ``1 <= n < q``); ``n = 1`` only when it is the sole candidate.
+
+    Examples
+    --------
+    >>> order_by_gap(np.array([100.0, 10.0, 8.0, 7.0, 0.1, 0.09]), range(1, 6))
+    4
     """
     ls = np.log(np.maximum(s, s[0] * 1e-300))
     cand = [n for n in orders if 1 <= n < s.size]
+    if not cand:
+        raise OptionError(f"ss: no candidate order in {list(orders)} below {s.size}")
+    if len(cand) > 1 and cand[0] == 1:
+        cand = cand[1:]  # n = 1 holds no resonance; a dominant first singular value is not an order
     return max(cand, key=lambda n: ls[n - 1] - ls[n])
 
 
@@ -1052,7 +1064,8 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
     max_lag : int
         Lags of the residual tests [samples].
     max_nfev : int, optional
-        Residual evaluations allowed to ``least_squares`` (default ``100 * n_parameters``).
+        Residual evaluations allowed to ``least_squares`` (Jacobian columns included; default
+        ``20 (n_parameters + 1)``, about 20 iterations).
     recording : Recording, optional
     name : str
 
@@ -1136,7 +1149,7 @@ def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: flo
     sol = None
     for _ in range(2):  # re-weight once with the refined residual RMS
         sol = optimize.least_squares(residuals, th0 if sol is None else sol.x, args=(wy,), x_scale="jac",
-                                     method="lm", max_nfev=max_nfev or 100 * th0.size)
+                                     method="lm", max_nfev=max_nfev or 20 * (th0.size + 1))
         e = residuals(sol.x, np.ones(p)).reshape(-1, p)
         wy_new = 1.0 / np.maximum(np.sqrt(np.mean(e ** 2, axis=0)), 1e-300)
         if np.allclose(wy_new, wy, rtol=0.05):

@@ -1,0 +1,284 @@
+"""Subspace identification, prediction-error refinement, modal parameters (issue 17).
+
+Truth from a generator written here: a lightly damped 3-mode structure (modal coordinates,
+2 torque inputs, 3 angle outputs), sampled exactly with ZOH (scipy.signal.cont2discrete),
+simulated by its own difference equation, with 40 dB output noise, noise on the measured
+torques (60 dB), offsets on every signal and quantised outputs.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from flexid.data import Experiment
+from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
+from flexid.identify.subspace import SubspaceResult, fit_subspace, mac, order_by_gap, predict_kstep, refine_pem
+from flexid.lti import StateSpace
+
+FS = 100.0  # Hz
+F_TRUE = np.array([3.0, 7.5, 13.0])        # Hz
+Z_TRUE = np.array([0.02, 0.015, 0.03])     # damping ratios
+PHI = np.array([[1.0, 0.8, 0.4], [0.7, -0.5, -0.9], [0.3, -0.9, 0.8]])   # outputs x modes
+BM = np.array([[1.0, 0.3], [0.5, -1.0], [-0.6, 0.8]])                    # modes x inputs [1/(kg m^2)]
+IN, OUT = ["tau1", "tau2"], ["theta1", "theta2", "theta3"]
+DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
+
+
+def _plant():
+    w = 2 * np.pi * F_TRUE
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.diag(w ** 2), -np.diag(2 * Z_TRUE * w)]])
+    B = np.vstack([np.zeros((3, 2)), BM])
+    C = np.hstack([PHI, np.zeros((3, 3))])
+    Ad, Bd, Cd, _, _ = signal.cont2discrete((A, B, C, np.zeros((3, 2))), 1 / FS, method="zoh")
+    return Ad, Bd, Cd
+
+
+def three_mode(seed: int, n: int = 5000, snr_db: float = 40.0) -> Experiment:
+    rng = np.random.default_rng(seed)
+    Ad, Bd, Cd = _plant()
+    u = 2.0 * rng.standard_normal((n, 2))  # N*m
+    x = np.zeros(6)
+    y = np.empty((n, 3))
+    for k in range(n):  # the exact ZOH difference equation, from rest
+        y[k] = Cd @ x
+        x = Ad @ x + Bd @ u[k]
+    y_meas = y + 10 ** (-snr_db / 20) * y.std(0) * rng.standard_normal(y.shape)
+    y_meas = np.round((y_meas + [0.3, -0.2, 0.1]) / 1e-6) * 1e-6       # offsets, 1 urad quantisation
+    u_meas = u + 10 ** (-60 / 20) * 2.0 * rng.standard_normal(u.shape) + [0.05, -0.02]
+    sig = {"tau1": u_meas[:, 0], "tau2": u_meas[:, 1], "theta1": y_meas[:, 0], "theta2": y_meas[:, 1],
+           "theta3": y_meas[:, 2]}
+    return Experiment.from_arrays(sig, units={"tau1": "N*m", "tau2": "N*m", "theta1": "rad", "theta2": "rad",
+                                              "theta3": "rad"}, sample_rate=FS, name=f"noise_{seed}")
+
+
+def _check_modes(r: SubspaceResult, f_tol: float, z_tol: float, mac_min: float) -> None:
+    assert len(r.poles) == 3
+    f = np.array([m.freq_hz for m in r.poles])
+    z = np.array([m.damping for m in r.poles])
+    np.testing.assert_array_less(np.abs(f / F_TRUE - 1), f_tol)
+    np.testing.assert_array_less(np.abs(z / Z_TRUE - 1), z_tol)
+    assert np.all(np.diag(mac(PHI, r.mode_shapes())) >= mac_min)
+
+
+def _quiet(fn, *a, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        return fn(*a, **kw)
+
+
+# ----------------------------------------------------------------------------- accuracy
+def test_subspace_and_refinement_recover_modes_fast():
+    """4000 samples: every frequency within 0.1 %, damping within 5 %, MAC >= 0.99."""
+    e = three_mode(1, 4000)
+    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, refine=True)
+    _check_modes(r, 1e-3, 0.05, 0.99)
+    assert r.settings["refine"] and r.covariance is not None
+    assert all(m.freq_hz_stderr > 0 and m.damping_stderr > 0 for m in r.poles)
+    # the refined errors are of the order of their standard errors (4 sigma)
+    for m, f, z in zip(r.poles, F_TRUE, Z_TRUE):
+        assert abs(m.freq_hz - f) < 4 * m.freq_hz_stderr
+        assert abs(m.damping - z) < 4 * m.damping_stderr
+    assert r.ss.inputs == tuple(IN) and r.ss.outputs == tuple(OUT) and len(r.ss.states) == 6
+    assert r.K.shape == (6, 3) and r.noise_covariance.shape == (3, 3)
+    # innovation covariance ~ output noise variance (40 dB below each output)
+    assert r.settings["modal_stderr"].startswith("delta method")
+
+
+@pytest.mark.slow
+def test_subspace_and_refinement_recover_modes_20000_samples():
+    e = three_mode(2, 20000)
+    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, refine=True)
+    assert r.settings["order"] == 6 and r.settings["order_rule"] == "largest singular-value gap"
+    _check_modes(r, 1e-3, 0.05, 0.99)
+
+
+@pytest.mark.parametrize("weighting", ["n4sid", "moesp", "cva"])
+def test_each_weighting_recovers_the_modes_without_refinement(weighting):
+    e = three_mode(3, 4000)
+    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, weighting=weighting)
+    _check_modes(r, 2e-3, 0.10, 0.99)
+    assert r.settings["weighting"] == weighting
+    assert r.covariance is None and all(m.freq_hz_stderr is None for m in r.poles)
+    if weighting == "cva":  # canonical correlations
+        assert np.all(r.arrays["singular_values"] <= 1 + 1e-9)
+
+
+def test_order_rule_and_stabilisation_diagram_find_six_states():
+    e = three_mode(4, 4000)
+    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, orders=range(2, 13))
+    assert r.settings["order"] == 6
+    s = r.arrays["singular_values"]
+    assert s[5] / s[6] > 50  # the noise floor after six states
+    st = r.tables["stabilisation"].to_pandas()
+    assert sorted(st["order"].unique()) == list(range(2, 13))
+    for f in F_TRUE:  # each true mode is marked stable at every order from 7 up
+        near = st[(abs(st.freq_hz / f - 1) < 0.005) & (st.order >= 7)]
+        assert set(near[near.stable].order) == set(range(7, 13)), f
+    assert not st[(st.order <= 6) & ~st.freq_hz.between(2.9, 13.1)].stable.any()
+
+
+def test_order_by_gap_skips_order_one():
+    assert order_by_gap(np.array([1000.0, 10.0, 9.0, 0.01]), range(1, 4)) == 3
+    assert order_by_gap(np.array([1000.0, 10.0]), [1]) == 1
+
+
+def test_stacked_experiments_fit_one_model_with_one_initial_state_each():
+    a, b = three_mode(5, 2000), three_mode(6, 2000)
+    r = _quiet(fit_subspace, [a, b], inputs=IN, outputs=OUT, order=6, refine=True)
+    _check_modes(r, 1e-3, 0.05, 0.99)
+    assert r.settings["experiments"] == [a.name, b.name]
+    assert sum(n.startswith("x0[") for n in r.names) == 12
+
+
+def test_refine_pem_of_a_biased_siso_arx_model():
+    """Least-squares ARX is biased under output noise; the output-error refinement is not."""
+    from flexid.identify.arx import fit_arx
+
+    rng = np.random.default_rng(7)
+    n, f0, z0 = 4000, 5.0, 0.02
+    w = 2 * np.pi * f0
+    Ad, Bd, Cd, _, _ = signal.cont2discrete((np.array([[0, 1], [-w * w, -2 * z0 * w]]), np.array([[0], [1.0]]),
+                                             np.array([[1.0, 0]]), np.zeros((1, 1))), 1 / FS, method="zoh")
+    u = rng.standard_normal(n)
+    x, y = np.zeros(2), np.empty(n)
+    for k in range(n):
+        y[k] = (Cd @ x)[0]
+        x = Ad @ x + Bd[:, 0] * u[k]
+    y = y + 0.03 * y.std() * rng.standard_normal(n)
+    e = Experiment.from_arrays({"u": u + 0.001 * rng.standard_normal(n), "y": y}, units={"u": "N*m", "y": "rad"},
+                               sample_rate=FS, name="siso")
+    arx = _quiet(fit_arx, e, input="u", output="y", na=2, nb=1, nk=1)
+    r = _quiet(refine_pem, arx, e)
+    assert r.method == "pem" and r.ss.inputs == ("u",)
+    (m,) = r.poles
+    assert abs(m.freq_hz / f0 - 1) < 1e-3 and abs(m.damping / z0 - 1) < 0.05
+    assert abs(m.damping - z0) < 4 * m.damping_stderr
+    assert abs(arx.poles[0].damping / z0 - 1) > abs(m.damping / z0 - 1)  # the ARX bias is removed
+
+
+# ----------------------------------------------------------------------------- prediction
+def test_one_and_k_step_predictions_match_the_innovations():
+    """y from a known innovation form: the 1-step error is e itself; the k-step error is
+    e(t) + sum_{j=1}^{k-1} C A^(j-1) K e(t-j)."""
+    rng = np.random.default_rng(8)
+    A = np.array([[0.9, 0.3], [-0.3, 0.9]])
+    B = np.array([[1.0], [0.5]])
+    C = np.array([[1.0, 0.0], [0.2, 1.0]])
+    K = np.array([[0.4, 0.1], [0.0, 0.3]])
+    N = 600
+    u = rng.standard_normal((N, 1))
+    e = 0.1 * rng.standard_normal((N, 2))
+    x = np.zeros(2)
+    y = np.empty((N, 2))
+    for k in range(N):
+        y[k] = C @ x + e[k]
+        x = A @ x + B @ u[k] + K @ e[k]
+    model = StateSpace(A, B, C, np.zeros((2, 1)), 0.01)
+    y1 = predict_kstep(model, K, 0.01 * np.eye(2), u, y, 1)
+    np.testing.assert_allclose(y - y1, e, atol=1e-9)
+    k = 3
+    yk = predict_kstep(model, K, 0.01 * np.eye(2), u, y, k)
+    expect = e.copy()
+    for j in range(1, k):
+        G = C @ np.linalg.matrix_power(A, j - 1) @ K
+        expect[j:] += e[:-j] @ G.T
+    np.testing.assert_allclose((y - yk)[k:], expect[k:], atol=1e-9)
+
+
+def test_fit_reports_simulation_and_k_step_fit():
+    e = three_mode(9, 3000)
+    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, predict=5)
+    for o in OUT:  # 40 dB noise: both fits near 99 %
+        assert 98.5 < r.fit[f"nrmse_simulation_pct[{o}]"] < 99.5
+        assert 98.5 < r.fit[f"nrmse_predict5_pct[{o}]"] < 99.5
+
+
+# ----------------------------------------------------------------------------- MAC, results, interop
+def test_mac_known_values():
+    assert mac(np.array([1.0, 0.0]), np.array([0.0, 2.0])) == pytest.approx(0.0)
+    assert mac(np.array([1.0, 1j]), np.array([2j, -2.0])) == pytest.approx(1.0)
+    assert mac(np.array([1.0, 1.0]), np.array([1.0, 0.0])) == pytest.approx(0.5)
+    M = mac(np.eye(3), np.eye(3))
+    np.testing.assert_allclose(M, np.eye(3))
+    with pytest.raises(OptionError, match="3 and 2 outputs"):
+        mac(np.ones(3), np.ones(2))
+
+
+def test_result_round_trip_and_to_control(tmp_path):
+    import tomllib
+
+    e = three_mode(10, 2500)
+    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6)
+    path = tmp_path / "ss.h5"
+    r.save(path)
+    from flexid.results import load_result
+
+    r2 = load_result(path, cls=SubspaceResult)
+    np.testing.assert_allclose(r2.ss.A, r.ss.A)
+    np.testing.assert_allclose(r2.K, r.K)
+    assert r2.tables["stabilisation"].rows == r.tables["stabilisation"].rows
+    sys = r2.to_control()
+    assert sys.input_labels == IN and sys.output_labels == OUT and sys.state_labels[0] == "mode1.re"
+    eps = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())
+    assert eps["project"]["entry-points"]["flexid.results"]["ss"] == "flexid.identify.subspace:SubspaceResult"
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_bad_input_is_refused_with_a_message():
+    e = three_mode(11, 1500)
+    with pytest.raises(OptionError, match="unknown option.*ordr"):
+        fit_subspace(e, inputs=IN, outputs=OUT, ordr=6)
+    with pytest.raises(OptionError, match="weighting must be one of n4sid, moesp, cva, got 'pca'"):
+        fit_subspace(e, inputs=IN, outputs=OUT, weighting="pca")
+    with pytest.raises(NotFoundError, match="experiment 'noise_11' has no input signal 'tau9'"):
+        fit_subspace(e, inputs=["tau9"], outputs=OUT)
+    with pytest.raises(OptionError, match="horizon 2 with 3 outputs allows orders below 6, got order 6"):
+        fit_subspace(e, inputs=IN, outputs=OUT, order=6, horizon=2)
+    with pytest.raises(IdentificationError, match="too short for horizon 40"):
+        fit_subspace(e, inputs=IN, outputs=OUT, order=6, horizon=40)
+    with pytest.raises(OptionError, match="named as both input and output"):
+        fit_subspace(e, inputs=IN, outputs=["tau1"])
+    with pytest.raises(OptionError, match="criterion must be one of"):
+        fit_subspace(e, inputs=IN, outputs=OUT, criterion="ml")
+    with pytest.raises(OptionError, match="order must be an integer >= 1, got 0"):
+        fit_subspace(e, inputs=IN, outputs=OUT, order=0)
+
+
+# ----------------------------------------------------------------------------- coverage
+@pytest.mark.slow
+def test_95_percent_intervals_cover_the_truth_in_90_to_99_percent_of_100_runs():
+    hits, total = 0, 0
+    for seed in range(100):
+        r = _quiet(fit_subspace, three_mode(1000 + seed, 20000), inputs=IN, outputs=OUT, order=6, refine=True)
+        for m, f, z in zip(r.poles, F_TRUE, Z_TRUE):
+            hits += abs(m.freq_hz - f) <= 1.96 * m.freq_hz_stderr
+            hits += abs(m.damping - z) <= 1.96 * m.damping_stderr
+            total += 2
+    assert 0.90 <= hits / total <= 0.99, hits / total
+
+
+# ----------------------------------------------------------------------------- real data
+def test_daisy_robot_arm_resonances_agree_with_arx():
+    """DaISy 96-009 flexible robot arm (1024 samples, SISO, period taken as 1 s)."""
+    from flexid.identify.arx import fit_arx
+
+    path = DATA / "daisy_robot_arm.csv"
+    if not path.exists():
+        pytest.skip("DaISy robot arm recording not present")
+    d = np.loadtxt(path, delimiter=",", skiprows=1)
+    e = Experiment.from_arrays({"u": d[:, 0], "y": d[:, 1]}, units={"u": "1", "y": "1"}, sample_rate=1.0, name="arm")
+    r = _quiet(fit_subspace, e, inputs=["u"], outputs=["y"], order=6, orders=range(2, 11), refine=True)
+    a = _quiet(fit_arx, e, input="u", output="y", na=6, nb=6, nk=0, solver="iv")
+    ss_modes = [m for m in r.poles if m.damping < 0.05]
+    arx_modes = [m for m in a.poles if m.damping < 0.05]
+    assert len(ss_modes) == len(arx_modes) == 2
+    for ms, ma in zip(ss_modes, arx_modes):
+        sd = math.hypot(ms.freq_hz_stderr, ma.freq_hz_stderr)
+        # model error dominates on real data: agreement within 0.5 % or 3 combined sigma
+        assert abs(ms.freq_hz - ma.freq_hz) <= max(3 * sd, 0.005 * ma.freq_hz)
