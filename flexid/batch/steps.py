@@ -456,5 +456,6 @@ for _name, _mod, _fn, _data, _uses in (
     ("friction.rundown", "flexid.identify.friction", "fit_rundown", "experiments", ()),
     ("friction.map", "flexid.identify.friction", "fit_friction_map", "experiments", ()),
     ("friction.breakaway", "flexid.identify.friction", "fit_breakaway", "experiments", ()),
+    ("ss", "flexid.identify.subspace", "fit_subspace", "experiments", ()),
 ):
     register_lazy(_name, _mod, _fn, data=_data, uses=_uses)

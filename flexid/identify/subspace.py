@@ -488,6 +488,8 @@ def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.nda
     rows, rhs = [], []
     for r, x0 in zip(recs, x0s):
         v = r.y - _simulate(A, B, C, D, r.u, x0)
+        if np.sqrt(np.mean(v ** 2)) <= 1e-9 * np.sqrt(np.mean(r.y ** 2)):
+            continue  # noise-free record: nothing to model
         L = ar_order
         N = v.shape[0]
         if N <= 4 * L * p:
@@ -500,7 +502,8 @@ def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.nda
         rows.append((Rg * wy[None, :, None]).reshape(-1, n * p))
         rhs.append(((v - e)[L:] * wy[None, :]).reshape(-1))
     if not rows:
-        notes.append("records too short for the noise model: K = 0")
+        if any(r.y.shape[0] <= 4 * ar_order * p for r in recs):
+            notes.append("records too short for the noise model: K = 0")
         return np.zeros((n, p)), notes
     K = _lstsq(np.vstack(rows), np.concatenate(rhs)).reshape(p, n).T
     rho = np.max(np.abs(np.linalg.eigvals(A - K @ C))) if n else 0.0

@@ -191,6 +191,31 @@ def test_one_and_k_step_predictions_match_the_innovations():
     np.testing.assert_allclose((y - yk)[k:], expect[k:], atol=1e-9)
 
 
+def test_innovation_form_k_and_noise_covariance_are_recovered():
+    """Data from a known innovation form (2 outputs): the noise model's first Markov
+    parameter C K within 0.05 (subspace, Durbin's two stages) and 0.03 (after the
+    innovation-criterion refinement), Lambda within 5 %."""
+    rng = np.random.default_rng(12)
+    A = np.array([[0.9, 0.3], [-0.3, 0.9]])
+    B = np.array([[1.0], [0.5]])
+    C = np.array([[1.0, 0.0], [0.2, 1.0]])
+    K = np.array([[0.4, 0.1], [0.0, 0.3]])
+    N = 8000
+    u = rng.standard_normal((N, 1))
+    e = 0.3 * rng.standard_normal((N, 2))
+    x, y = np.zeros(2), np.empty((N, 2))
+    for k in range(N):
+        y[k] = C @ x + e[k]
+        x = A @ x + B @ u[k] + K @ e[k]
+    ex = Experiment.from_arrays({"u": u[:, 0], "y1": y[:, 0] + 1.0, "y2": y[:, 1]},
+                                units={"u": "V", "y1": "rad", "y2": "rad"}, sample_rate=1.0)
+    for refine, tol in ((False, 0.05), (True, 0.03)):
+        r = _quiet(fit_subspace, ex, inputs=["u"], outputs=["y1", "y2"], order=2, refine=refine,
+                   criterion="innovation")
+        np.testing.assert_allclose(r.ss.C @ r.K, C @ K, atol=tol)
+        np.testing.assert_allclose(np.diag(r.noise_covariance), [0.09, 0.09], rtol=0.05)
+
+
 def test_fit_reports_simulation_and_k_step_fit():
     e = three_mode(9, 3000)
     r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, predict=5)

@@ -101,3 +101,33 @@ def test_friction_options_are_on_the_cli_and_the_batch_step(name):
     assert not [o for o in opts if o not in in_step]
     res = check_options(step, {"settle_periodz": 3})
     assert res is not None and "settle_periodz" in res[1]
+
+
+#: subspace (issue 17): multivariable, so its signal options are lists (``inputs`` / ``outputs``,
+#: repeated ``--input`` / ``--output``) and the misspelled-option probe names them
+SS = ("flexid.identify.subspace:fit_subspace", "ss", "ss", {"inputs": "--input", "outputs": "--output"},
+      {"recording", "name"})
+
+
+def test_subspace_options_are_on_the_cli_and_the_batch_step():
+    ref, command, step, spelled, cli_only = SS
+    fn = _func(ref)
+    opts = [o for o in _library_options(fn) if o not in cli_only]
+    on_cli = _cli_options(command)
+    assert not [o for o in opts if spelled.get(o, "--" + o.replace("_", "-")) not in on_cli]
+    in_step = set(STEPS[step].signature_params())
+    assert not [o for o in opts if o not in in_step]
+
+
+def test_subspace_misspelled_option_is_refused_on_all_three():
+    from typer.testing import CliRunner
+
+    from flexid.errors import OptionError
+
+    ref, command, step, _, _ = SS
+    with pytest.raises(OptionError, match="unknown option"):
+        _func(ref)([], inputs=["u"], outputs=["y"], settle_periodz=3)
+    res = check_options(step, {"settle_periodz": 3})
+    assert res is not None and "settle_periodz" in res[1] and "options of" in res[1]
+    out = CliRunner().invoke(app, [command, "x.h5", "--settle-periodz", "3"])
+    assert out.exit_code == 2 and "No such option: --settle-periodz" in out.output
