@@ -1,0 +1,121 @@
+"""Subspace identification benchmark (issue 17): N = 1e5, order 6, 2 inputs, 3 outputs.
+
+Data: a lightly damped 3-mode structure (3, 7.5, 13 Hz; damping 0.02, 0.015, 0.03) at
+100 Hz, ZOH-exact, 40 dB output noise. Ratios in one run against a plain numpy/scipy
+baseline of the same subspace step (MOESP): the full block Hankel matrix built in memory,
+``scipy.linalg.qr`` of its transpose, ``numpy.linalg.svd`` and A, C from shift
+invariance, then B, D by a dense least-squares regression whose columns are
+``scipy.signal.dlsim`` responses. SIPPY (``sippy_unipi``) is timed when importable; it
+is not a flexid dependency and is not installed here.
+
+Run: ``.venv/bin/python benchmarks/bench_ss.py [N]``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import warnings
+
+import numpy as np
+import scipy.linalg as sla
+from scipy import signal
+
+from flexid.data import Experiment
+from flexid.errors import FlexidWarning
+from flexid.identify.subspace import fit_subspace
+
+from _timing import best
+
+FS = 100.0
+F = np.array([3.0, 7.5, 13.0])
+Z = np.array([0.02, 0.015, 0.03])
+ORDER, HORIZON = 6, 10
+
+
+def plant():
+    w = 2 * np.pi * F
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.diag(w ** 2), -np.diag(2 * Z * w)]])
+    B = np.vstack([np.zeros((3, 2)), [[1.0, 0.3], [0.5, -1.0], [-0.6, 0.8]]])
+    C = np.hstack([[[1.0, 0.8, 0.4], [0.7, -0.5, -0.9], [0.3, -0.9, 0.8]], np.zeros((3, 3))])
+    return signal.cont2discrete((A, B, C, np.zeros((3, 2))), 1 / FS, method="zoh")[:4]
+
+
+def data(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    Ad, Bd, Cd, Dd = plant()
+    u = rng.standard_normal((n, 2))
+    _, y, _ = signal.dlsim((Ad, Bd, Cd, Dd, 1 / FS), u)
+    y = y + 0.01 * y.std(0) * rng.standard_normal(y.shape)
+    return u, y
+
+
+def baseline(u: np.ndarray, y: np.ndarray, n: int = ORDER, i: int = HORIZON):
+    """Textbook PO-MOESP with dense matrices, then B, D by regression on dlsim responses."""
+    N, m = u.shape
+    p = y.shape[1]
+    j = N - 2 * i + 1
+    hank = lambda x, s: np.vstack([x[s + k: s + k + j].T for k in range(i)])  # noqa: E731
+    H = np.vstack([hank(u, i), hank(u, 0), hank(y, 0), hank(y, i)])
+    R = sla.qr(H.T, mode="economic")[1]
+    L = R.T
+    r1, r2 = i * m, i * (m + p)
+    U, s, _ = np.linalg.svd(L[r1 + r2:, r1:r1 + r2])
+    G = U[:, :n] * np.sqrt(s[:n])
+    A = np.linalg.lstsq(G[:-p], G[p:], rcond=None)[0]
+    C = G[:p]
+    cols = []
+    for jj in range(m):
+        for k in range(n):
+            Bk = np.zeros((n, m))
+            Bk[k, jj] = 1.0
+            cols.append(signal.dlsim((A, Bk, C, np.zeros((p, m)), 1.0), u)[1])
+    Phi = np.stack(cols, axis=-1).reshape(N * p, -1)
+    b = np.linalg.lstsq(Phi, y.reshape(-1), rcond=None)[0]
+    return A, C, b
+
+
+def freq_err(A: np.ndarray) -> float:
+    lam = np.linalg.eigvals(A)
+    s = np.log(lam[lam.imag > 0]) * FS
+    f = np.sort(np.abs(s) / (2 * np.pi))
+    return float(np.max(np.abs(f / F - 1))) if f.size == 3 else float("nan")
+
+
+def main(n: int = 100_000) -> str:
+    u, y = data(n)
+    names = ["u1", "u2", "y1", "y2", "y3"]
+    e = Experiment.from_arrays(dict(zip(names, np.hstack([u, y]).T)), units={k: "1" for k in names},
+                               sample_rate=FS, name="bench")
+
+    def fit():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FlexidWarning)
+            return fit_subspace(e, inputs=names[:2], outputs=names[2:], order=ORDER, horizon=HORIZON,
+                                weighting="moesp", orders=[ORDER])
+
+    t_base, (A0, _, _) = best(lambda: baseline(u, y), repeat=2, clock=time.process_time)
+    t_fit, r = best(fit, repeat=2, clock=time.process_time)
+    try:
+        import sippy_unipi  # noqa: F401
+        sippy = "installed but not timed (add it here)"
+    except ImportError:
+        sippy = "not installed (not a flexid dependency; the shared venv gets no new packages)"
+    out = [f"## Subspace identification (issue 17): N = {n:.0e}, order {ORDER}, 2 inputs, 3 outputs, horizon "
+           f"{HORIZON}", "",
+           "Baseline = textbook PO-MOESP with dense matrices (full block Hankel matrix, `scipy.linalg.qr`, "
+           "`numpy.linalg.svd`) and B by least squares on `scipy.signal.dlsim` responses. `fit_subspace` = "
+           "chunked Gram/Cholesky LQ, SVD, A, C, B, x0, K (Durbin), modal form, stabilisation table, "
+           "simulation and prediction fits, residual tests. CPU time, best of 2.", "",
+           "| | CPU time [s] | / baseline | max rel. frequency error |", "|---|---:|---:|---:|",
+           f"| baseline | {t_base:.2f} | 1 | {freq_err(A0):.1e} |",
+           f"| fit_subspace (moesp) | {t_fit:.2f} | **{t_fit / t_base:.3f}** | "
+           f"{max(abs(m.freq_hz / f - 1) for m, f in zip(r.poles, F)):.1e} |", "",
+           f"SIPPY N4SID: {sippy}.", ""]
+    text = "\n".join(out)
+    print(text)
+    return text
+
+
+if __name__ == "__main__":
+    main(int(float(sys.argv[1])) if len(sys.argv) > 1 else 100_000)
