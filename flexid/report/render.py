@@ -324,6 +324,22 @@ def _pzmap(r: Any) -> list[tuple[str, Markup]]:
              Markup(svg.pzmap(P, Z, discrete=discrete, ellipses=ell)))]
 
 
+def _stabilisation(r: Any) -> list[tuple[str, Markup]]:
+    """Stabilisation diagram of a subspace result: modes over the orders, stable ones marked."""
+    t = r.tables.get("stabilisation")
+    if t is None or not t.rows:
+        return []
+    rows = [row for row in t.rows if row[1] is not None]
+    order = np.array([float(row[0]) for row in rows])
+    freq = np.array([float(row[1]) for row in rows])
+    stable = np.array([bool(row[-1]) for row in rows])
+    series = [svg.Series(freq[~stable], order[~stable], "new or moving mode", color=svg.COLORS[7], style="points"),
+              svg.Series(freq[stable], order[stable], "stable (frequency 1 %, damping 5 %, MAC 0.98)",
+                         color=svg.COLORS[1], style="points")]
+    return [("Stabilisation diagram: modes of each model order",
+             Markup(svg.plot([s_ for s_ in series if s_.x.size], xlabel="frequency [Hz]", ylabel="model order [states]")))]
+
+
 def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     plots: list[tuple[str, Markup]] = []
     a = r.arrays
@@ -445,6 +461,7 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     for prefix, hook in SECTION_HOOKS.items():
         if r.method.startswith(prefix):
             plots.extend((t, Markup(h)) for t, h in hook(r, {"results": all_results}))
+    plots.extend(_stabilisation(r))
     return plots
 
 

@@ -58,6 +58,10 @@ def test_ss_json_reports_modes_stabilisation_and_writes_the_result(rec_file, tmp
     assert all(m["freq_hz_stderr"] > 0 for m in d["poles"])
     assert "stabilisation" in d["tables"] and "mode_shapes" in d["tables"]
     assert out.exists()
+    html = tmp_path / "r.html"
+    res = CliRunner().invoke(app, ["report", str(out), "-o", str(html)])
+    assert res.exit_code == 0, res.output
+    assert "Stabilisation diagram" in html.read_text()
 
 
 def test_ss_bad_orders_and_unknown_signal_exit_2(rec_file):
