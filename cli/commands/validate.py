@@ -69,10 +69,13 @@ def register(app: typer.Typer) -> None:
         model: Path = typer.Argument(..., help="Model file (ARX / stepped-sine / series)."),
         data: Path = typer.Option(..., "--data", "-d", help="Recording with the validation experiment."),
         experiment: str = typer.Option(..., "--experiment", "-e", help="Experiment name."),
+        predict: Optional[int] = typer.Option(None, "--predict",
+                                              help="k-step prediction horizon through the Kalman filter "
+                                                   "(state-space models) [samples]."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
-        """Simulate the model with the recorded input; simulation fit and residual tests."""
+        """Simulate the model with the recorded input; simulation (and k-step prediction) fit, residual tests."""
         with common.run():
             from flexid.control.design import load_model
             from flexid.data import read
@@ -84,5 +87,5 @@ def register(app: typer.Typer) -> None:
             if experiment not in rec.experiments:
                 common.fail(f"--experiment: {data} has no experiment '{experiment}' "
                             f"(has: {', '.join(rec.experiments)})")
-            res = validate_model(m, rec.experiments[experiment], recording=rec)
+            res = validate_model(m, rec.experiments[experiment], recording=rec, **common.given(predict=predict))
             common.emit(res, json_out=json_out, output=out)

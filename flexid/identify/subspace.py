@@ -83,8 +83,8 @@ from flexid.lti.models import wn_zeta_gradients
 from flexid.results import Result, Table, input_ref
 from flexid.signals.metrics import fit_percent, residual_tests
 
-__all__ = ["SubspaceResult", "fit_subspace", "refine_pem", "mac", "predict_kstep", "order_by_gap", "WEIGHTINGS",
-           "CRITERIA"]
+__all__ = ["SubspaceResult", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep", "simulate_predict",
+           "order_by_gap", "WEIGHTINGS", "CRITERIA"]
 
 WEIGHTINGS = ("n4sid", "moesp", "cva")
 CRITERIA = ("output_error", "innovation")
@@ -488,8 +488,8 @@ def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.nda
     rows, rhs = [], []
     for r, x0 in zip(recs, x0s):
         v = r.y - _simulate(A, B, C, D, r.u, x0)
-        if np.sqrt(np.mean(v ** 2)) <= 1e-9 * np.sqrt(np.mean(r.y ** 2)):
-            continue  # noise-free record: nothing to model
+        if np.sqrt(np.mean(v ** 2)) <= 1e-6 * np.sqrt(np.mean(r.y ** 2)):
+            continue  # noise-free record (residual 120 dB below the output): nothing to model
         L = ar_order
         N = v.shape[0]
         if N <= 4 * L * p:
@@ -821,6 +821,66 @@ def predict_kstep(model: StateSpace, K: np.ndarray, noise_covariance: np.ndarray
         # filterpy's update moves x by its own gain, ~0 as P -> 0; the recursion F, B above
         # carries the innovation, so the state after predict is x^(t+1|t)
     return _kstep(A, B, C, D, xpred, u, steps)
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Simulation and k-step prediction of a state-space model on one record (:func:`simulate_predict`).
+
+    Attributes
+    ----------
+    y, y_sim, y_pred : ndarray, shape (N, p)
+        Measured output, simulation from the fitted initial state, and the k-step-ahead
+        prediction through the Kalman filter [output units, offsets included].
+    x0 : ndarray, shape (n,)
+        Initial state fitted to the record by least squares.
+    steps : int
+        The prediction horizon k [samples].
+    """
+
+    y: np.ndarray
+    y_sim: np.ndarray
+    y_pred: np.ndarray
+    x0: np.ndarray
+    steps: int
+
+
+def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1) -> Prediction:
+    """Simulate a state-space result on a record and predict k steps ahead (filterpy Kalman filter).
+
+    Parameters
+    ----------
+    result : Result
+        Holds a discrete :class:`~flexid.lti.StateSpace` ``model`` (its input and output names
+        select the signals) and, for the predictor, ``arrays["K"]`` and
+        ``arrays["noise_covariance"]`` (a result of :func:`fit_subspace`; without them K = 0).
+    experiment : Experiment
+        The record; per-signal means are removed and added back (as for the fit).
+    predict : int
+        Horizon k >= 1 [samples].
+
+    Returns
+    -------
+    Prediction
+    """
+    m = result.model
+    if not isinstance(m, StateSpace) or m.dt is None:
+        raise OptionError(f"predict: result '{result.name}' holds no discrete state-space model")
+    recs, fs, _, y_mean, _, _ = _records([experiment], tuple(m.inputs), tuple(m.outputs))
+    if abs(1.0 / fs - m.dt) > 1e-9 * m.dt:
+        raise OptionError(f"predict: experiment '{experiment.name}' is sampled at {fs:g} Hz, the model at "
+                          f"{1 / m.dt:g} Hz")
+    r = recs[0]
+    n, p = m.A.shape[0], m.C.shape[0]
+    K = np.asarray(result.arrays["K"], float) if "K" in result.arrays else np.zeros((n, p))
+    Lam = np.asarray(result.arrays["noise_covariance"], float) if "noise_covariance" in result.arrays else np.eye(p)
+    wy = 1.0 / np.maximum(np.sqrt(np.mean(r.y ** 2, axis=0)), 1e-300)
+    res = r.y - _simulate(m.A, m.B, m.C, m.D, r.u, np.zeros(n))
+    X0 = _x0_regressor(m.A, m.C, r.u.shape[0]) * wy[None, :, None]
+    x0 = _lstsq(X0.reshape(-1, n), (res * wy).ravel())
+    y_sim = _simulate(m.A, m.B, m.C, m.D, r.u, x0)
+    y_pred = predict_kstep(m, K, Lam, r.u, r.y, predict, x0=x0)
+    return Prediction(r.y + y_mean, y_sim + y_mean, y_pred + y_mean, x0, int(predict))
 
 
 # ----------------------------------------------------------------------------- the fit

@@ -16,7 +16,7 @@ import numpy as np
 from scipy import signal as ss
 
 from flexid.errors import NotFoundError, OptionError
-from flexid.lti import TransferFunction
+from flexid.lti import StateSpace, TransferFunction
 from flexid.results import Result, input_ref
 from flexid.signals.metrics import fit_percent, residual_tests, simulate_response
 
@@ -24,7 +24,8 @@ __all__ = ["validate_model"]
 
 
 def validate_model(model: Result | TransferFunction, experiment, *, input: str | None = None,
-                   output: str | None = None, max_lag: int = 25, level: float = 0.99, recording=None) -> Result:
+                   output: str | None = None, max_lag: int = 25, level: float = 0.99, recording=None,
+                   predict: int | None = None) -> Result:
     """Simulate ``model`` with the recorded input of ``experiment`` and compare with the output.
 
     Parameters
@@ -38,6 +39,12 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         Largest lag of the residual tests [samples].
     level : float
         Confidence level of the residual tests (:func:`flexid.signals.metrics.residual_tests`).
+    predict : int, optional
+        k-step-ahead prediction horizon [samples] for a state-space result (``flexid ss``):
+        the prediction runs through the model's Kalman filter (filterpy,
+        :func:`flexid.identify.subspace.simulate_predict`) and is reported beside the
+        simulation fit, per output. Default 1 for state-space models; transfer functions
+        report their one-step fit.
 
     Returns
     -------
@@ -47,6 +54,12 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at ``level``); ``arrays``: ``y``, ``y_sim``, ``residual``.
     """
     tf = model.model if isinstance(model, Result) else model
+    if isinstance(model, Result) and isinstance(tf, StateSpace):
+        return _validate_state_space(model, experiment, predict=1 if predict is None else predict, max_lag=max_lag,
+                                     level=level, recording=recording)
+    if predict not in (None, 1):
+        raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
+                          f"(flexid ss); '{getattr(model, 'name', type(model).__name__)}' is a transfer function")
     if not isinstance(tf, TransferFunction) or tf.dt is None:
         name = model.name if isinstance(model, Result) else type(model).__name__
         raise OptionError(f"validate-model: '{name}' holds no discrete transfer function (a parameter result "
@@ -81,3 +94,28 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
                                                       "experiment": experiment.name},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag,
                   arrays={"y": y, "y_sim": y_sim, "residual": res}, name="validate_model")
+
+
+def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: int, level: float,
+                          recording) -> Result:
+    """Simulation and k-step prediction fits of a state-space result, per output."""
+    from flexid.identify.subspace import simulate_predict
+
+    pr = simulate_predict(model, experiment, predict=predict)
+    m = model.model
+    fit, diag = {}, {}
+    for o, name in enumerate(m.outputs):
+        fit[f"simulation_fit_pct[{name}]"] = fit_percent(pr.y[:, o], pr.y_sim[:, o])
+        fit[f"predict{predict}_fit_pct[{name}]"] = fit_percent(pr.y[:, o], pr.y_pred[:, o])
+        r = pr.y[:, o] - pr.y_pred[:, o]
+        for k, v in residual_tests([r], [np.asarray(experiment.signals[m.inputs[0]].values, float)], max_lag,
+                                   level=level).diagnostics().items():
+            diag[f"{k}[{name}]"] = v
+    inputs = list(model.inputs)
+    if recording is not None:
+        inputs.append(input_ref(recording, experiment.name))
+    return Result(method="validate.model", settings={"inputs": list(m.inputs), "outputs": list(m.outputs),
+                                                      "predict": predict, "max_lag": max_lag, "level": level,
+                                                      "experiment": experiment.name},
+                  inputs=tuple(inputs), fit=fit, diagnostics=diag,
+                  arrays={"y": pr.y, "y_sim": pr.y_sim, "y_pred": pr.y_pred}, name="validate_model")

@@ -69,3 +69,17 @@ def test_ss_bad_orders_and_unknown_signal_exit_2(rec_file):
     assert res.exit_code == 2 and "--orders: expected LO:HI" in res.output
     res = CliRunner().invoke(app, ["ss", str(rec_file), "-e", "noise_1", "--input", "tau9", "--output", "q1"])
     assert res.exit_code == 2 and "no input signal 'tau9'" in res.output and "Traceback" not in res.output
+
+
+def test_validate_model_predicts_k_steps_through_the_kalman_filter(rec_file, tmp_path):
+    """40 dB output noise: simulation and 3-step prediction both explain ~99 % of each output."""
+    out = tmp_path / "ss.h5"
+    res = CliRunner().invoke(app, ["ss", str(rec_file), *ARGS, "--order", "4", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(app, ["validate-model", str(out), "--data", str(rec_file), "-e", "noise_1",
+                                   "--predict", "3", "--json"])
+    assert res.exit_code == 0, res.output
+    fit = json.loads(res.output)["fit"]
+    for o in ("q1", "q2"):
+        assert 98.5 < fit[f"simulation_fit_pct[{o}]"] < 99.5
+        assert 98.5 < fit[f"predict3_fit_pct[{o}]"] < 99.5
