@@ -72,10 +72,13 @@ def register(app: typer.Typer) -> None:
         detrend: Optional[str] = typer.Option(None, "--detrend",
                                               help="none | constant | linear: removed from the record's input and "
                                                    "output (default: what the model was fitted with)."),
+        predict: Optional[int] = typer.Option(None, "--predict",
+                                              help="k-step prediction horizon through the Kalman filter "
+                                                   "(state-space models) [samples]."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
-        """Simulate the model with the recorded input; simulation fit and residual tests."""
+        """Simulate the model with the recorded input; simulation (and k-step prediction) fit, residual tests."""
         with common.run():
             from flexid.control.design import load_model
             from flexid.data import read
@@ -87,5 +90,6 @@ def register(app: typer.Typer) -> None:
             if experiment not in rec.experiments:
                 common.fail(f"--experiment: {data} has no experiment '{experiment}' "
                             f"(has: {', '.join(rec.experiments)})")
-            res = validate_model(m, rec.experiments[experiment], recording=rec, detrend=detrend)
+            res = validate_model(m, rec.experiments[experiment], recording=rec, detrend=detrend,
+                                 **common.given(predict=predict))
             common.emit(res, json_out=json_out, output=out)
