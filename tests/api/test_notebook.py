@@ -209,9 +209,9 @@ def test_to_frd_carries_the_measured_frf_and_names(results):
     assert d.input_labels == ["torque"] and d.output_labels == ["theta_m"]
     np.testing.assert_allclose(d.omega, 2 * np.pi * np.sort(fr.freq_hz), rtol=1e-12)
     order = np.argsort(fr.freq_hz)
-    np.testing.assert_allclose(np.squeeze(d.fresp), fr.response[order], rtol=1e-12)
+    np.testing.assert_allclose(np.squeeze(d.frdata), fr.response[order], rtol=1e-12)
     # python-control evaluates the stepped-sine fit on it: the model agrees with the FRF at
     # the first line within the FRF's own 95 % circle (the fit is exact by design here)
     G = results["stepped_sine"].to_control()
     w0 = d.omega[0]
-    assert abs(G(np.exp(1j * w0 * G.dt)) - np.squeeze(d.fresp)[0]) < 3 * np.sqrt(fr.variance[order][0]) + 1e-9
+    assert abs(G(np.exp(1j * w0 * G.dt)) - np.squeeze(d.frdata)[0]) < 3 * np.sqrt(fr.variance[order][0]) + 1e-9
