@@ -50,6 +50,12 @@ def register(app: typer.Typer) -> None:
                                               help="none | constant | linear: removed from input and output of "
                                                    "every experiment before the fit (default none; use constant "
                                                    "on a record taken at an operating point)."),
+        stream: bool = typer.Option(False, "--stream",
+                                    help="Read the record from the file in chunks (records larger than memory): "
+                                         "least squares on one experiment, no prefilter, fixed coefficients, "
+                                         "validation or diagnostics."),
+        chunk_samples: Optional[int] = typer.Option(None, "--chunk-samples",
+                                                    help="Rows per chunk with --stream (default 262144)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model/result file (.h5)."),
     ) -> None:
@@ -68,6 +74,33 @@ def register(app: typer.Typer) -> None:
                 missing = " and ".join(o for o, v in (("--na", na), ("--nb", nb)) if v is None)
                 common.fail(f"{missing}: required (or --orders LO:HI for an order selection)")
             common.check_output(out, [file])
+            if chunk_samples is not None and not stream:
+                common.fail("--chunk-samples: only with --stream")
+            if stream:
+                from flexid.identify.streaming import fit_arx_stream
+
+                other = [flag for flag, v in (("--orders", orders), ("--fixed-den", fixed_den),
+                                              ("--fixed-num", fixed_num), ("--prefilter", prefilter),
+                                              ("--validate-on", validate_on), ("--iv-max-iter", iv_max_iter),
+                                              ("--iv-tol", iv_tol), ("--max-lag", max_lag),
+                                              ("--coherence-min", coherence_min)) if v]
+                if solver not in (None, "qr"):
+                    other.append(f"--solver {solver}")
+                if detrend not in (None, "none"):
+                    other.append(f"--detrend {detrend}")
+                if other:
+                    common.fail(f"--stream: fits plain least squares on the file as it is; {', '.join(other)} "
+                                f"need the in-memory fit (drop --stream)")
+                if len(experiment) != 1:
+                    common.fail(f"--stream: one experiment at a time, got {len(experiment)}")
+                try:
+                    nk_s = int(nk)
+                except ValueError:
+                    common.fail(f"--nk: expected an integer number of samples, got {nk!r}")
+                res = fit_arx_stream(file, experiment[0], input=input, output=output, na=na, nb=nb, nk=nk_s,
+                                     **common.given(chunk_samples=chunk_samples))
+                common.emit(res, json_out=json_out, output=out)
+                return
             pf = parse_prefilter(prefilter) if prefilter else None
             rec = read(file)
             vals = list(validate_on) if validate_on else None

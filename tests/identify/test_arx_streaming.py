@@ -64,3 +64,28 @@ def test_bad_input(tmp_path):
         fit_arx_stream(p, "run", input="force", output="theta", na=2, nb=1)
     with pytest.raises(IdentificationError, match=r"2000 samples are too few for na=1500"):
         fit_arx_stream(p, "run", input="torque", output="theta", na=1500, nb=1)
+
+
+def test_cli_stream_equals_the_in_memory_cli_and_refuses_what_it_cannot_do(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    p = _record(tmp_path / "r.h5", 30_000, seed=2)
+    before = p.read_bytes()
+    runner = CliRunner()
+    base = ["arx", str(p), "-e", "run", "-u", "torque", "-y", "theta", "--na", "2", "--nb", "1", "--json"]
+    a = runner.invoke(app, base + ["--no-diagnostics"])
+    b = runner.invoke(app, base + ["--stream", "--chunk-samples", "4096", "-o", str(tmp_path / "s.h5")])
+    assert a.exit_code == 0 and b.exit_code == 0, (a.output, b.output)
+    pa, pb = json.loads(a.output)["params"], json.loads(b.output)["params"]
+    for k in pa:
+        assert pb[k]["value"] == pytest.approx(pa[k]["value"], rel=1e-10)
+    assert p.read_bytes() == before and (tmp_path / "s.h5").exists()
+    bad = runner.invoke(app, base + ["--stream", "--prefilter", "2:10", "--detrend", "constant"])
+    assert bad.exit_code == 2 and "--stream: fits plain least squares on the file as it is; --prefilter, " \
+                                  "--detrend constant need the in-memory fit" in bad.output
+    bad = runner.invoke(app, base + ["--chunk-samples", "10"])
+    assert bad.exit_code == 2 and "--chunk-samples: only with --stream" in bad.output
