@@ -30,6 +30,7 @@ __all__ = [
     "Experiment",
     "Recording",
     "Parameter",
+    "resolve_experiments",
 ]
 
 #: the version of the HDF5 contract this code reads and writes
@@ -666,3 +667,51 @@ class Recording:
                     raise ValidationError(f"{w}: /{grp}/{n}: value must be finite, got {p.value}")
                 if not p.units:
                     raise ValidationError(f"{w}: /{grp}/{n}: attribute 'units' is required")
+
+
+def resolve_experiments(experiments: Any, recording: "Recording | None" = None, *, who: str,
+                        whole_recording: bool = False) -> list[Experiment]:
+    """The experiments a pipeline is given: Experiment objects, names in ``recording``, or a Recording.
+
+    Parameters
+    ----------
+    experiments : Experiment, str, sequence of them, Recording or None
+        None gives an empty list.
+    recording : Recording, optional
+        Resolves names.
+    who : str
+        Prefix of the error messages (``"arx: validate_on"``).
+    whole_recording : bool
+        A Recording stands for all its experiments; otherwise it must hold exactly one.
+
+    Raises
+    ------
+    OptionError
+        A name without ``recording``, an object that is neither, or a Recording of several
+        experiments where one is expected.
+    NotFoundError
+        A name the recording does not hold.
+    """
+    from flexid.errors import OptionError
+
+    if experiments is None:
+        return []
+    if isinstance(experiments, Recording):
+        if not whole_recording and len(experiments) != 1:
+            raise OptionError(f"{who}: the recording holds {len(experiments)} experiments "
+                              f"({', '.join(experiments.experiments)}); name the ones to use")
+        return list(experiments)
+    if isinstance(experiments, (Experiment, str)):
+        experiments = [experiments]
+    out = []
+    for e in experiments:
+        if isinstance(e, str):
+            if recording is None:
+                raise OptionError(f"{who}: experiment name {e!r} given without recording=")
+            out.append(recording.experiment(e))
+        elif isinstance(e, Experiment):
+            out.append(e)
+        else:
+            raise OptionError(f"{who}: expected an Experiment or a name, got {type(e).__name__}")
+    return out
+

@@ -37,7 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from scipy import signal as ss
 
-from flexid.data.model import Experiment, Recording
+from flexid.data.model import Experiment, Recording, resolve_experiments
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
@@ -698,26 +698,7 @@ def _welch(segs: Sequence[_Seg], fs: float) -> tuple[np.ndarray, np.ndarray, np.
 
 # ----------------------------------------------------------------------------- public fit
 def _as_experiments(experiments: Any, recording: Recording | None, what: str) -> list[Experiment]:
-    if experiments is None:
-        return []
-    if isinstance(experiments, Recording):
-        if len(experiments) != 1:
-            raise OptionError(f"arx: {what}: the recording holds {len(experiments)} experiments "
-                              f"({', '.join(experiments.experiments)}); name the ones to use")
-        return list(experiments)
-    if isinstance(experiments, (Experiment, str)):
-        experiments = [experiments]
-    out = []
-    for e in experiments:
-        if isinstance(e, str):
-            if recording is None:
-                raise OptionError(f"arx: {what}: experiment name {e!r} given without recording=")
-            out.append(recording.experiment(e))
-        elif isinstance(e, Experiment):
-            out.append(e)
-        else:
-            raise OptionError(f"arx: {what}: expected an Experiment or a name, got {type(e).__name__}")
-    return out
+    return resolve_experiments(experiments, recording, who=f"arx: {what}")
 
 
 def _signal(exp: Experiment, name: str, role: str) -> tuple[np.ndarray, str]:

@@ -76,7 +76,7 @@ from scipy import linalg as sla
 from scipy import optimize
 from scipy.signal import lfilter
 
-from flexid.data.model import Experiment, Recording
+from flexid.data.model import Experiment, Recording, resolve_experiments
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import wn_zeta_gradients
@@ -160,20 +160,7 @@ def _names(v: Any, what: str) -> tuple[str, ...]:
 
 
 def _experiments(experiments: Any, recording: Recording | None) -> list[Experiment]:
-    if isinstance(experiments, Recording):
-        recording, experiments = experiments, list(experiments.experiments)
-    if isinstance(experiments, (Experiment, str)):
-        experiments = [experiments]
-    out = []
-    for e in experiments:
-        if isinstance(e, str):
-            if recording is None:
-                raise OptionError(f"ss: experiment name {e!r} given without recording=")
-            out.append(recording.experiment(e))
-        elif isinstance(e, Experiment):
-            out.append(e)
-        else:
-            raise OptionError(f"ss: expected an Experiment or a name, got {type(e).__name__}")
+    out = resolve_experiments(experiments, recording, who="ss", whole_recording=True)
     if not out:
         raise OptionError("ss: no estimation experiment given")
     return out
