@@ -176,33 +176,329 @@ def _resolve_inputs(plant: Plant, excited: Sequence[str] | None) -> list[int]:
     return [plant.inputs.index(e) for e in excited]
 
 
-#: options every kind takes (besides ``seed`` and ``name``)
+#: options read by the context every kind shares (besides ``seed`` and ``name``)
+_CONTEXT_OPTIONS = ("fs", "pose", "noise", "quantize", "resolution")
+#: the common options in the order :func:`kind_options` lists them
 _COMMON_OPTIONS = ("fs", "pose", "noise", "quantize", "resolution", "substeps", "duration")
-#: the options each kind reads, beyond the common ones; anything else given is refused
-_KIND_OPTIONS: dict[str, tuple[str, ...]] = {
-    "random": ("excited", "rms", "cutoff_hz", "feedback"),
-    "stepped_sine": ("excited", "amplitude", "f_min", "f_max", "periods", "settle_periods", "feedback",
-                     "velocity_bias"),
-    "sine": ("excited", "amplitude", "frequency", "periods", "settle_periods", "feedback", "velocity_bias"),
-    "rundown": ("excited", "velocity"),
-    "breakaway": ("excited", "amplitude", "ramp_rate", "directions"),
-    "static": ("loads", "poses"),
-    "quasi_static": ("excited", "amplitude", "feedback"),
-    "constant_velocity": ("excited", "velocities"),
-    "trajectory": ("target", "order"),
-    "step": ("excited", "amplitude", "feedback"),
-    "free": ("deflection",),
-    "multisine": ("excited", "rms", "f_min", "f_max", "periods", "feedback"),
+#: kinds without a time axis (rows are load cases): they do not read ``fs``
+_NO_TIME_AXIS = ("static",)
+
+
+@dataclass(frozen=True)
+class _Ctx:
+    """What every generator shares: the plant at its pose, the sample rate, the sensors and the seed."""
+
+    plant: Plant
+    name: str
+    fs: float
+    rng: np.random.Generator
+    sensors: SensorOptions
+    pose: np.ndarray
+    lim: np.ndarray
+    eq: Any
+
+    def experiment(self, traj: Trajectory, **kw: Any) -> Experiment:
+        return _make_experiment(self.plant, traj, name=self.name, fs=self.fs, rng=self.rng, sensors=self.sensors,
+                                pose=self.pose, **kw)
+
+    def feedback(self, on: bool) -> "_Feedback | None":
+        """The stabilising LQR feedback about the pose's equilibrium, or None."""
+        if not on:
+            return None
+        K = stabilizer(self.plant, self.pose)
+        return _Feedback(K, _const(self.eq.q), _const(np.zeros(self.plant.n)), self.eq.u, self.lim)
+
+    def level(self, value: Any, default_fraction: float, j: int) -> float:
+        """A per-input level (rms, amplitude) for input ``j``: ``value`` or a fraction of the torque limit."""
+        return float(np.broadcast_to(np.asarray(default_fraction * self.lim if value is None else value, float),
+                                     (self.plant.m,))[j])
+
+    def run(self, n: int, *, substeps: int | None, u: np.ndarray | None = None, controller: Any = None,
+            q0: np.ndarray | None = None) -> Trajectory:
+        return integrate(self.plant, fs=self.fs, n_samples=n, u=u, controller=controller,
+                         q0=self.eq.q if q0 is None else q0, substeps=substeps)
+
+
+def _random(c: _Ctx, *, substeps, duration, excited, rms, cutoff_hz, feedback) -> Experiment:
+    from flexid.signals.excitation import band_limited_noise
+
+    plant = c.plant
+    ctrl = c.feedback(feedback)
+    N = int(round((duration or 60.0) * c.fs))
+    idx = _resolve_inputs(plant, excited)
+    u = np.zeros((plant.m, N))
+    for j in idx:
+        u[j] = band_limited_noise(N, c.fs, cutoff_hz=cutoff_hz, rms=c.level(rms, 0.05, j), rng=c.rng)
+    traj = c.run(N, u=u, controller=ctrl, substeps=substeps)
+    return c.experiment(traj, kind="random", excited=[plant.inputs[j] for j in idx], attrs={"cutoff_hz": cutoff_hz},
+                        notes="band-limited random torque with a stabilising LQR feedback; recorded torques "
+                              "include the feedback" if ctrl else None)
+
+
+def _multisine(c: _Ctx, *, substeps, duration, excited, rms, f_min, f_max, periods, feedback) -> Experiment:
+    from flexid.signals.excitation import random_odd_multisine
+
+    plant, fs = c.plant, c.fs
+    ctrl = c.feedback(feedback)
+    idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+    T = duration or 60.0
+    Np = 2 * int(round(T * fs / (periods + 1) / 2))   # one leading period for the transient
+    res, anti = _interesting_frequencies(plant, c.pose, idx[0])
+    lo = f_min or max(2 * fs / Np, 0.3 * (min(anti + res) if (anti + res) else 1.0))
+    hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
+    ms = random_odd_multisine(Np, fs, f_min=lo, f_max=hi, rms=c.level(rms, 0.05, idx[0]), periods=periods + 1,
+                              rng=c.rng)
+    u = np.zeros((plant.m, ms.values.size))
+    u[idx[0]] = ms.values
+    traj = c.run(ms.values.size, u=u, controller=ctrl, substeps=substeps)
+    return c.experiment(traj, kind="multisine", excited=[plant.inputs[idx[0]]],
+                        attrs={"period_samples": Np, "settle_periods": 1, "f_min": lo, "f_max": hi,
+                               "excited_lines": ms.excited_lines.tolist(),
+                               "detection_lines": ms.detection_lines.tolist()},
+                        notes="random-phase odd multisine (one odd line in three left out); the first "
+                              "period holds the transient")
+
+
+def _sine_drive(c: _Ctx, excited, amplitude, feedback: bool, velocity_bias: float | None):
+    """The driven input, its amplitude and the feedback (biased if asked) of a sine kind."""
+    j = _resolve_inputs(c.plant, excited or [c.plant.inputs[0]])[0]
+    ctrl = c.feedback(feedback)
+    if velocity_bias is not None and velocity_bias != 0:
+        ctrl = _biased_feedback(c.plant, ctrl, c.pose, j, float(velocity_bias), c.lim)
+    return j, c.level(amplitude, 0.05, j), ctrl
+
+
+def _stepped_sine(c: _Ctx, *, substeps, excited, amplitude, f_min, f_max, periods, settle_periods, feedback,
+                  velocity_bias) -> Experiment:
+    from flexid.signals.excitation import stepped_sine_plan, stepped_sine_signal
+
+    plant, fs = c.plant, c.fs
+    j, amp, ctrl = _sine_drive(c, excited, amplitude, feedback, velocity_bias)
+    idx = [j]
+    res, anti = _interesting_frequencies(plant, c.pose, idx[0])
+    lo = f_min or max(0.2, 0.3 * (min(anti + res) if (anti + res) else 1.0))
+    hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
+    res = [f for f in res if lo < f < hi]
+    anti = [f for f in anti if lo < f < hi]
+    plan = stepped_sine_plan(lo, hi, resonances=res, antiresonances=anti, periods=periods,
+                             settle_periods=settle_periods, fs=fs)
+    sig = stepped_sine_signal(plan, amplitude=amp, fs=fs)
+    N = len(sig.u)
+    u = np.zeros((plant.m, N))
+    u[idx[0]] = sig.u
+    traj = c.run(N, u=u, controller=ctrl, substeps=substeps)
+    seg = Segments(sig.segments.freq_hz, sig.segments.start, sig.segments.stop, None)
+    return c.experiment(traj, kind="stepped_sine", excited=[plant.inputs[idx[0]]], segments=seg,
+                        attrs={"resonances_hz": list(res), "antiresonances_hz": list(anti)})
+
+
+def _sine(c: _Ctx, *, substeps, duration, excited, amplitude, frequency, periods, settle_periods, feedback,
+          velocity_bias) -> Experiment:
+    plant, fs = c.plant, c.fs
+    j, amp, ctrl = _sine_drive(c, excited, amplitude, feedback, velocity_bias)
+    idx = [j]
+    if frequency is None or not frequency > 0:
+        raise OptionError(f"simulate: a sine experiment needs frequency > 0 Hz, got {frequency}")
+    if frequency >= fs / 2:
+        raise OptionError(f"simulate: frequency {frequency} Hz must be below the Nyquist frequency {fs / 2} Hz")
+    N = int(round((duration or (periods + settle_periods) / frequency) * fs))
+    u = np.zeros((plant.m, N))
+    u[idx[0]] = amp * np.sin(2 * np.pi * frequency * np.arange(N) / fs)
+    traj = c.run(N, u=u, controller=ctrl, substeps=substeps)
+    return c.experiment(traj, kind="sine", excited=[plant.inputs[idx[0]]], attrs={"frequency": float(frequency)})
+
+
+def _rundown(c: _Ctx, *, substeps, duration, excited, velocity) -> Experiment:
+    plant, lim = c.plant, c.lim
+    j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
+    i = _input_coordinates(plant)[j]
+    v0 = 5.0 if velocity is None else float(velocity)
+    if v0 == 0:
+        raise OptionError("simulate: a run-down needs a start velocity != 0 rad/s")
+    J = low_frequency_inertia(plant, c.pose, j)
+    spin = 1.0
+    kv = J * 2 * math.pi * 5.0  # 5 Hz velocity loop
+
+    def spin_up(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        u = np.zeros(plant.m)
+        if t < spin:
+            u[j] = np.clip(kv * (v0 * min(1.0, t / (0.5 * spin)) - qd[i]) + plant.coulomb()[i] * np.sign(v0)
+                           + plant.smooth_forces(q, qd)[i], -lim[j], lim[j])
+        return u
+
+    N = int(round((duration or (spin + _rundown_time(plant, i, v0) + 0.5)) * c.fs))
+    traj = c.run(N, controller=spin_up, substeps=substeps)
+    return c.experiment(traj, kind="rundown", excited=[plant.inputs[j]], attrs={"torque_off_s": spin, "velocity0": v0})
+
+
+def _breakaway(c: _Ctx, *, substeps, excited, amplitude, ramp_rate, directions) -> Experiment:
+    plant, fs = c.plant, c.fs
+    j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
+    i = _input_coordinates(plant)[j]
+    Fc = float(plant.coulomb()[i])
+    peak = float(amplitude) if amplitude is not None else max(1.5 * Fc, 0.01 * c.lim[j])
+    rate = ramp_rate or peak / 5.0
+    tr = peak / rate
+    # for each direction: 0 -> peak -> 0, then a 1 s pause (slow ramps, thesis 9.4.1)
+    if not directions or any(d not in (1, -1) for d in directions):
+        raise OptionError(f"simulate: breakaway directions must be 1 and/or -1, got {list(directions)}")
+    seq = np.concatenate([np.concatenate([np.linspace(0, d * peak, int(tr * fs)),
+                                          np.linspace(d * peak, 0, int(tr * fs)), np.zeros(int(fs))])
+                          for d in directions])
+    # ramps on top of the torques that hold the pose (gravity), so motion starts at breakaway
+    u = np.repeat(c.eq.u[:, None], len(seq), axis=1)
+    u[j] += seq
+    traj = c.run(len(seq), u=u, substeps=substeps)
+    return c.experiment(traj, kind="breakaway", excited=[plant.inputs[j]], attrs={"ramp_rate": rate})
+
+
+def _static_kind(c: _Ctx, *, loads, poses) -> Experiment:
+    return _static(c.plant, name=c.name, loads=loads, poses=poses, pose=c.pose, rng=c.rng, sensors=c.sensors)
+
+
+def _quasi_static(c: _Ctx, *, substeps, duration, excited, amplitude, feedback) -> Experiment:
+    from flexid.signals.excitation import steps
+
+    plant = c.plant
+    ctrl = c.feedback(feedback)
+    idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+    T = duration or 40.0
+    st = steps(c.fs, step=c.level(amplitude, 0.1, idx[0]) / 4, n_steps=4, hold_time=T / 17)
+    u = np.zeros((plant.m, len(st)))
+    u[idx[0]] = st
+    traj = c.run(len(st), u=u, controller=ctrl, substeps=substeps)
+    return c.experiment(traj, kind="quasi_static", excited=[plant.inputs[idx[0]]])
+
+
+def _constant_velocity(c: _Ctx, *, substeps, duration, excited, velocities) -> Experiment:
+    plant, fs, lim, eq = c.plant, c.fs, c.lim, c.eq
+    j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
+    i = _input_coordinates(plant)[j]
+    levels = list(velocities) if velocities is not None else [s * v for v in (0.05, 0.1, 0.2, 0.4, 0.8)
+                                                               for s in (1, -1)]
+    plateau = duration / len(levels) if duration else 3.0
+    J = low_frequency_inertia(plant, c.pose, j)
+    kv = J * 2 * math.pi * 8.0
+    ki = kv * 2 * math.pi * 1.0
+    N = int(round(plateau * fs)) * len(levels)
+    state = {"int": 0.0}
+    K = stabilizer(plant, c.pose)
+
+    def vel_loop(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        lev = levels[min(int(t // plateau), len(levels) - 1)]
+        e = lev - qd[i]
+        state["int"] += e / fs
+        u = eq.u - K @ np.concatenate([q - eq.q, qd]) if plant.m > 1 else np.zeros(plant.m)
+        u = np.array(u, float)
+        u[j] = kv * e + ki * state["int"]
+        return np.clip(u, -lim, lim)
+
+    traj = c.run(N, controller=vel_loop, substeps=substeps)
+    lv = np.repeat(np.asarray(levels, float), int(round(plateau * fs)))
+    extra = {"velocity_setpoint": Signal("velocity_setpoint", lv, "rad/s", "velocity", j + 1, None, "input")}
+    return c.experiment(traj, kind="constant_velocity", excited=[plant.inputs[j]], extra_signals=extra,
+                        attrs={"plateau_s": plateau})
+
+
+def _trajectory(c: _Ctx, *, substeps, duration, target, order) -> Experiment:
+    from flexid.signals.trajectories import poly5, poly9
+
+    plant, pose_v, eq = c.plant, c.pose, c.eq
+    npose = len(pose_v)
+    tgt = np.asarray(target if target is not None else pose_v + 0.5, float)
+    if tgt.shape != (npose,):
+        raise OptionError(f"simulate: target must have {npose} link angles, got {tgt.tolist()}")
+    if order not in (5, 9):
+        raise OptionError(f"simulate: trajectory order must be 5 or 9, got {order}")
+    Tm = 1.0
+    prof = (poly5 if order == 5 else poly9)(0.0, 1.0, Tm)  # normalised path s(t) in [0, 1]
+    names = plant.pose_names()
+    dq = plant.equilibrium(tgt).q - eq.q
+
+    def q_ref(t: float) -> np.ndarray:
+        return eq.q + float(np.ravel(prof.position(t))[0]) * dq
+
+    def qd_ref(t: float) -> np.ndarray:
+        return float(np.ravel(prof.velocity(t))[0]) * dq
+
+    fb = _Feedback(stabilizer(plant, pose_v, bandwidth_hz=2.0), q_ref, qd_ref, eq.u, c.lim)
+    N = int(round((duration or 3.0) * c.fs))
+    traj = c.run(N, controller=fb, substeps=substeps)
+    s_t = np.ravel(prof.position(np.arange(N) / c.fs))
+    extra = {f"{nm}_desired": Signal(f"{nm}_desired", pose_v[k] + s_t * (tgt[k] - pose_v[k]), "rad", "angle",
+                                     k + 1, None, "input") for k, nm in enumerate(names)}
+    return c.experiment(traj, kind="trajectory", extra_signals=extra,
+                        attrs={"order": order, "move_time_s": Tm, "target": tgt.tolist()})
+
+
+def _step(c: _Ctx, *, substeps, duration, excited, amplitude, feedback) -> Experiment:
+    plant = c.plant
+    ctrl = c.feedback(feedback)
+    idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
+    N = int(round((duration or 5.0) * c.fs))
+    u = np.zeros((plant.m, N))
+    u[idx[0], int(0.1 * N):] = c.level(amplitude, 0.05, idx[0])
+    traj = c.run(N, u=u, controller=ctrl, substeps=substeps)
+    return c.experiment(traj, kind="step", excited=[plant.inputs[idx[0]]])
+
+
+def _free(c: _Ctx, *, substeps, duration, deflection) -> Experiment:
+    """Free vibration: release from a deflected state with the inputs at their equilibrium values."""
+    plant = c.plant
+    N = int(round((duration or 5.0) * c.fs))
+    q0 = c.eq.q.copy()
+    if deflection is not None:
+        # an impact-like release: the link coordinates displaced from equilibrium by `deflection`
+        names = plant.pose_names()
+        d = np.asarray(deflection, float)
+        if d.shape != (len(names),):
+            raise OptionError(f"simulate: deflection must hold {len(names)} link offsets [rad] ({', '.join(names)}), "
+                              f"got {d.tolist()}")
+        for k, nm in enumerate(names):
+            q0[plant.coordinates.index(nm)] += d[k]
+        how = f"release from link offsets {d.tolist()} rad"
+    else:
+        lin = plant.linearize(c.pose)
+        nf = lin.A.shape[0] // 2
+        w2, V = np.linalg.eig(-lin.A[nf:, :nf])
+        flex = [k for k in np.argsort(w2.real) if w2[k].real > 1e-6]
+        if flex:
+            mode = V[:, flex[0]].real
+            # an eigenvector's sign is arbitrary and differs between LAPACK builds: fix it
+            # (largest component positive) so the release is the same on every machine
+            big = int(np.argmax(np.abs(mode)))
+            mode = mode * np.sign(mode[big]) / abs(mode[big])
+            q0 = q0 + 0.01 * mode
+        how = "release from a deflection along the first flexible mode"
+    traj = c.run(N, u=np.repeat(c.eq.u[:, None], N, axis=1), q0=q0, substeps=substeps)
+    return c.experiment(traj, kind="free", notes=how)
+
+
+#: one generator per kind; the keyword-only parameters of each are the options that kind reads
+_GENERATORS: dict[str, Callable[..., Experiment]] = {
+    "random": _random, "stepped_sine": _stepped_sine, "sine": _sine, "rundown": _rundown, "breakaway": _breakaway,
+    "static": _static_kind, "quasi_static": _quasi_static, "constant_velocity": _constant_velocity,
+    "trajectory": _trajectory, "step": _step, "free": _free, "multisine": _multisine,
 }
-#: common options a kind does not read (its length comes from its plan, or it has no time axis)
-_KIND_IGNORES = {"stepped_sine": ("duration",), "breakaway": ("duration",),
-                 "static": ("duration", "fs", "substeps")}
+
+
+def _generator_options(kind: str) -> tuple[str, ...]:
+    import inspect
+
+    return tuple(p.name for p in inspect.signature(_GENERATORS[kind]).parameters.values() if p.kind is p.KEYWORD_ONLY)
 
 
 def kind_options(kind: str) -> tuple[str, ...]:
-    """The options of :func:`simulate_experiment` that experiment ``kind`` reads (besides seed, name)."""
-    ign = _KIND_IGNORES.get(kind, ())
-    return tuple(o for o in _COMMON_OPTIONS if o not in ign) + _KIND_OPTIONS[kind]
+    """The options of :func:`simulate_experiment` that experiment ``kind`` reads (besides seed, name).
+
+    Derived from the kind's generator: the context options (``fs`` unless the kind has no
+    time axis, ``pose``, ``noise``, ``quantize``, ``resolution``) and the generator's own
+    keyword parameters.
+    """
+    own = _generator_options(kind)
+    ctx = tuple(o for o in _CONTEXT_OPTIONS if not (o == "fs" and kind in _NO_TIME_AXIS))
+    common = tuple(o for o in _COMMON_OPTIONS if o in ctx or o in own)
+    return common + tuple(o for o in own if o not in _COMMON_OPTIONS)
 
 
 def _same(a: Any, b: Any) -> bool:
@@ -331,264 +627,19 @@ def simulate_experiment(plant: Plant | str, kind: str, *, seed: int = 0, duratio
         plant = get_plant(plant)
     if kind not in EXPERIMENT_KINDS:
         raise OptionError(f"simulate: --experiment must be one of {', '.join(EXPERIMENT_KINDS)}; got {kind!r}")
-    _check_options([kind], {k: v for k, v in locals().items() if k not in ("plant", "kind")})
+    given = {k: v for k, v in locals().items() if k not in ("plant", "kind")}
+    _check_options([kind], given)
     fs = float(fs or plant.default_sample_rate())
     if not fs > 0:
         raise OptionError(f"simulate: fs must be > 0 Hz, got {fs}")
     if duration is not None and not duration > 0:
         raise OptionError(f"simulate: duration must be > 0 s, got {duration}")
-    rng = np.random.default_rng(seed)
     pose_v = _pose(plant, pose)
     sensors = SensorOptions(quantize=quantize, noise=default_noise(plant) if noise is None else noise,
                             resolution=resolution)
-    name = name or kind
-    lim = torque_limits(plant)
-    eq = plant.equilibrium(pose_v)
-    common = dict(name=name, fs=fs, rng=rng, sensors=sensors, pose=pose_v)
-    ctrl = None
-    if feedback and kind in ("random", "multisine", "stepped_sine", "sine", "step", "quasi_static", "trajectory"):
-        K = stabilizer(plant, pose_v)
-        ctrl = _Feedback(K, _const(eq.q), _const(np.zeros(plant.n)), eq.u, lim)
-
-    if kind == "random":
-        from flexid.signals.excitation import band_limited_noise
-
-        T = duration or 60.0
-        N = int(round(T * fs))
-        idx = _resolve_inputs(plant, excited)
-        r = np.broadcast_to(np.asarray(0.05 * lim if rms is None else rms, float), (plant.m,))
-        u = np.zeros((plant.m, N))
-        for j in idx:
-            u[j] = band_limited_noise(N, fs, cutoff_hz=cutoff_hz, rms=float(r[j]), rng=rng)
-        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j] for j in idx],
-                                attrs={"cutoff_hz": cutoff_hz}, notes="band-limited random torque with a "
-                                "stabilising LQR feedback; recorded torques include the feedback" if ctrl else None,
-                                **common)
-
-    if kind == "multisine":
-        from flexid.signals.excitation import random_odd_multisine
-
-        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
-        T = duration or 60.0
-        Np = 2 * int(round(T * fs / (periods + 1) / 2))   # one leading period for the transient
-        res, anti = _interesting_frequencies(plant, pose_v, idx[0])
-        lo = f_min or max(2 * fs / Np, 0.3 * (min(anti + res) if (anti + res) else 1.0))
-        hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
-        r = float(np.broadcast_to(np.asarray(0.05 * lim if rms is None else rms, float), (plant.m,))[idx[0]])
-        ms = random_odd_multisine(Np, fs, f_min=lo, f_max=hi, rms=r, periods=periods + 1, rng=rng)
-        u = np.zeros((plant.m, ms.values.size))
-        u[idx[0]] = ms.values
-        traj = integrate(plant, fs=fs, n_samples=ms.values.size, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]],
-                                attrs={"period_samples": Np, "settle_periods": 1, "f_min": lo, "f_max": hi,
-                                       "excited_lines": ms.excited_lines.tolist(),
-                                       "detection_lines": ms.detection_lines.tolist()},
-                                notes="random-phase odd multisine (one odd line in three left out); the first "
-                                      "period holds the transient", **common)
-
-    if kind in ("stepped_sine", "sine"):
-        from flexid.signals.excitation import stepped_sine_plan, stepped_sine_signal
-
-        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
-        amp = float(np.broadcast_to(np.asarray(0.05 * lim if amplitude is None else amplitude, float),
-                                    (plant.m,))[idx[0]])
-        if velocity_bias is not None and velocity_bias != 0:
-            ctrl = _biased_feedback(plant, ctrl, pose_v, idx[0], float(velocity_bias), lim)
-        if kind == "sine":
-            if frequency is None or not frequency > 0:
-                raise OptionError(f"simulate: a sine experiment needs frequency > 0 Hz, got {frequency}")
-            if frequency >= fs / 2:
-                raise OptionError(f"simulate: frequency {frequency} Hz must be below the Nyquist frequency {fs / 2} Hz")
-            T = duration or (periods + settle_periods) / frequency
-            N = int(round(T * fs))
-            u = np.zeros((plant.m, N))
-            u[idx[0]] = amp * np.sin(2 * np.pi * frequency * np.arange(N) / fs)
-            traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
-            return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]],
-                                    attrs={"frequency": float(frequency)}, **common)
-        res, anti = _interesting_frequencies(plant, pose_v, idx[0])
-        lo = f_min or max(0.2, 0.3 * (min(anti + res) if (anti + res) else 1.0))
-        hi = f_max or min(0.45 * fs, 2.5 * (max(anti + res) if (anti + res) else 10.0))
-        res = [f for f in res if lo < f < hi]
-        anti = [f for f in anti if lo < f < hi]
-        plan = stepped_sine_plan(lo, hi, resonances=res, antiresonances=anti, periods=periods,
-                                 settle_periods=settle_periods, fs=fs)
-        sig = stepped_sine_signal(plan, amplitude=amp, fs=fs)
-        N = len(sig.u)
-        u = np.zeros((plant.m, N))
-        u[idx[0]] = sig.u
-        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
-        seg = Segments(sig.segments.freq_hz, sig.segments.start, sig.segments.stop, None)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]], segments=seg,
-                                attrs={"resonances_hz": list(res), "antiresonances_hz": list(anti)}, **common)
-
-    if kind == "rundown":
-        j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
-        i = _input_coordinates(plant)[j]
-        v0 = 5.0 if velocity is None else float(velocity)
-        if v0 == 0:
-            raise OptionError("simulate: a run-down needs a start velocity != 0 rad/s")
-        J = low_frequency_inertia(plant, pose_v, j)
-        spin = 1.0
-        kv = J * 2 * math.pi * 5.0  # 5 Hz velocity loop
-
-        def spin_up(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-            u = np.zeros(plant.m)
-            if t < spin:
-                u[j] = np.clip(kv * (v0 * min(1.0, t / (0.5 * spin)) - qd[i]) + plant.coulomb()[i] * np.sign(v0)
-                               + plant.smooth_forces(q, qd)[i], -lim[j], lim[j])
-            return u
-
-        T = duration or (spin + _rundown_time(plant, i, v0) + 0.5)
-        N = int(round(T * fs))
-        traj = integrate(plant, fs=fs, n_samples=N, controller=spin_up, q0=eq.q, substeps=substeps)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]],
-                                attrs={"torque_off_s": spin, "velocity0": v0}, **common)
-
-    if kind == "breakaway":
-        j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
-        i = _input_coordinates(plant)[j]
-        Fc = float(plant.coulomb()[i])
-        peak = float(amplitude) if amplitude is not None else max(1.5 * Fc, 0.01 * lim[j])
-        rate = ramp_rate or peak / 5.0
-        tr = peak / rate
-        # for each direction: 0 -> peak -> 0, then a 1 s pause (slow ramps, thesis 9.4.1)
-        if not directions or any(d not in (1, -1) for d in directions):
-            raise OptionError(f"simulate: breakaway directions must be 1 and/or -1, got {list(directions)}")
-        seq = np.concatenate([np.concatenate([np.linspace(0, d * peak, int(tr * fs)),
-                                              np.linspace(d * peak, 0, int(tr * fs)), np.zeros(int(fs))])
-                              for d in directions])
-        # ramps on top of the torques that hold the pose (gravity), so motion starts at breakaway
-        u = np.repeat(eq.u[:, None], len(seq), axis=1)
-        u[j] += seq
-        traj = integrate(plant, fs=fs, n_samples=len(seq), u=u, q0=eq.q, substeps=substeps)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]],
-                                attrs={"ramp_rate": rate}, **common)
-
-    if kind == "static":
-        return _static(plant, name=name, loads=loads, poses=poses, pose=pose_v, rng=rng, sensors=sensors)
-
-    if kind == "quasi_static":
-        from flexid.signals.excitation import steps
-
-        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
-        T = duration or 40.0
-        N = int(round(T * fs))
-        amp = float(np.broadcast_to(np.asarray(0.1 * lim if amplitude is None else amplitude, float),
-                                    (plant.m,))[idx[0]])
-        u = np.zeros((plant.m, N))
-        st = steps(fs, step=amp / 4, n_steps=4, hold_time=T / 17)
-        N = len(st)
-        u = np.zeros((plant.m, N))
-        u[idx[0]] = st
-        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]], **common)
-
-    if kind == "constant_velocity":
-        j = _resolve_inputs(plant, excited or [plant.inputs[0]])[0]
-        i = _input_coordinates(plant)[j]
-        levels = list(velocities) if velocities is not None else [s * v for v in (0.05, 0.1, 0.2, 0.4, 0.8)
-                                                                   for s in (1, -1)]
-        plateau = duration / len(levels) if duration else 3.0
-        J = low_frequency_inertia(plant, pose_v, j)
-        kv = J * 2 * math.pi * 8.0
-        ki = kv * 2 * math.pi * 1.0
-        N = int(round(plateau * fs)) * len(levels)
-        state = {"int": 0.0}
-        K = stabilizer(plant, pose_v)
-
-        def vel_loop(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-            lev = levels[min(int(t // plateau), len(levels) - 1)]
-            e = lev - qd[i]
-            state["int"] += e / fs
-            u = eq.u - K @ np.concatenate([q - eq.q, qd]) if plant.m > 1 else np.zeros(plant.m)
-            u = np.array(u, float)
-            u[j] = kv * e + ki * state["int"]
-            return np.clip(u, -lim, lim)
-
-        traj = integrate(plant, fs=fs, n_samples=N, controller=vel_loop, q0=eq.q, substeps=substeps)
-        lv = np.repeat(np.asarray(levels, float), int(round(plateau * fs)))
-        extra = {"velocity_setpoint": Signal("velocity_setpoint", lv, "rad/s", "velocity", j + 1, None, "input")}
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[j]], extra_signals=extra,
-                                attrs={"plateau_s": plateau}, **common)
-
-    if kind == "trajectory":
-        from flexid.signals.trajectories import poly5, poly9
-
-        npose = len(pose_v)
-        tgt = np.asarray(target if target is not None else pose_v + 0.5, float)
-        if tgt.shape != (npose,):
-            raise OptionError(f"simulate: target must have {npose} link angles, got {tgt.tolist()}")
-        if order not in (5, 9):
-            raise OptionError(f"simulate: trajectory order must be 5 or 9, got {order}")
-        Tm = 1.0
-        T = duration or 3.0
-        prof = (poly5 if order == 5 else poly9)(0.0, 1.0, Tm)  # normalised path s(t) in [0, 1]
-        names = plant.pose_names()
-        eq1 = plant.equilibrium(tgt)
-        dq = eq1.q - eq.q
-
-        def q_ref(t: float) -> np.ndarray:
-            return eq.q + float(np.ravel(prof.position(t))[0]) * dq
-
-        def qd_ref(t: float) -> np.ndarray:
-            return float(np.ravel(prof.velocity(t))[0]) * dq
-
-        K = stabilizer(plant, pose_v, bandwidth_hz=2.0)
-        fb = _Feedback(K, q_ref, qd_ref, eq.u, lim)
-        N = int(round(T * fs))
-        traj = integrate(plant, fs=fs, n_samples=N, controller=fb, q0=eq.q, substeps=substeps)
-        t = np.arange(N) / fs
-        s_t = np.ravel(prof.position(t))
-        extra = {f"{nm}_desired": Signal(f"{nm}_desired", pose_v[c] + s_t * (tgt[c] - pose_v[c]), "rad", "angle",
-                                         c + 1, None, "input") for c, nm in enumerate(names)}
-        return _make_experiment(plant, traj, kind=kind, extra_signals=extra,
-                                attrs={"order": order, "move_time_s": Tm, "target": tgt.tolist()}, **common)
-
-    if kind == "step":
-        idx = _resolve_inputs(plant, excited or [plant.inputs[0]])
-        T = duration or 5.0
-        N = int(round(T * fs))
-        amp = float(np.broadcast_to(np.asarray(0.05 * lim if amplitude is None else amplitude, float),
-                                    (plant.m,))[idx[0]])
-        u = np.zeros((plant.m, N))
-        u[idx[0], int(0.1 * N):] = amp
-        traj = integrate(plant, fs=fs, n_samples=N, u=u, controller=ctrl, q0=eq.q, substeps=substeps)
-        return _make_experiment(plant, traj, kind=kind, excited=[plant.inputs[idx[0]]], **common)
-
-    # free vibration: release from a deflected state with the inputs at their equilibrium values
-    T = duration or 5.0
-    N = int(round(T * fs))
-    q0 = eq.q.copy()
-    if deflection is not None:
-        # an impact-like release: the link coordinates displaced from equilibrium by `deflection`
-        names = plant.pose_names()
-        d = np.asarray(deflection, float)
-        if d.shape != (len(names),):
-            raise OptionError(f"simulate: deflection must hold {len(names)} link offsets [rad] ({', '.join(names)}), "
-                              f"got {d.tolist()}")
-        for c, nm in enumerate(names):
-            q0[plant.coordinates.index(nm)] += d[c]
-        how = f"release from link offsets {d.tolist()} rad"
-    else:
-        lin = plant.linearize(pose_v)
-        nf = lin.A.shape[0] // 2
-        Kq = -lin.A[nf:, :nf]
-        w2, V = np.linalg.eig(Kq)
-        order_ = np.argsort(w2.real)
-        flex = [k for k in order_ if w2[k].real > 1e-6]
-        if flex:
-            mode = V[:, flex[0]].real
-            # an eigenvector's sign is arbitrary and differs between LAPACK builds: fix it
-            # (largest component positive) so the release is the same on every machine
-            big = int(np.argmax(np.abs(mode)))
-            mode = mode * np.sign(mode[big]) / abs(mode[big])
-            q0 = q0 + 0.01 * mode
-        how = "release from a deflection along the first flexible mode"
-    u = np.repeat(eq.u[:, None], N, axis=1)
-    traj = integrate(plant, fs=fs, n_samples=N, u=u, q0=q0, substeps=substeps)
-    return _make_experiment(plant, traj, kind=kind, notes=how, **common)
+    ctx = _Ctx(plant, name or kind, fs, np.random.default_rng(seed), sensors, pose_v, torque_limits(plant),
+               plant.equilibrium(pose_v))
+    return _GENERATORS[kind](ctx, **{o: given[o] for o in _generator_options(kind)})
 
 
 def _rundown_time(plant: Plant, i: int, v0: float) -> float:

@@ -212,3 +212,19 @@ def test_shared_options_go_to_the_kinds_that_read_them():
     assert rec["random"].attrs["cutoff_hz"] == 10.0 and rec["rundown"].attrs["velocity0"] == 3.0
     with pytest.raises(OptionError, match="none of the experiments random, rundown uses option 'target'"):
         simulate("motor-stand", ["random", "rundown"], duration=2.0, target=[1.0])
+
+
+def test_every_option_of_simulate_experiment_is_read_by_some_kind_and_no_kind_reads_an_unknown_one():
+    """The per-kind generators and the public signature agree: an option no generator reads
+    would be accepted and ignored; a generator parameter the signature lacks would crash."""
+    import inspect
+
+    from flexid.simulate.experiments import EXPERIMENT_KINDS, kind_options, simulate_experiment
+
+    public = {p.name for p in inspect.signature(simulate_experiment).parameters.values()
+              if p.kind is p.KEYWORD_ONLY} - {"seed", "name"}
+    read = {o for k in EXPERIMENT_KINDS for o in kind_options(k)}
+    assert read - public == set()
+    assert public - read == set()
+    # a time-free kind does not read the sample rate
+    assert "fs" not in kind_options("static") and "fs" in kind_options("random")
