@@ -69,6 +69,13 @@ def input_ref(recording: Any, experiment: str | None = None) -> InputRef:
     return InputRef(recording.path or "<memory>", recording.sha256, experiment)
 
 
+#: columns of every measured-FRF table (``tables["frf"]`` / ``"frf:<output>"``, docs/results.md):
+#: ``std`` is the standard deviation of the complex value, ``quality`` the output SNR [dB]
+#: (from the harmonic fit, the noise lines or the coherence ``g2 / (1 - g2)``, always in dB),
+#: ``distortion`` the harmonic-to-fundamental ratio
+FRF_COLUMNS = ("freq_hz", "re", "im", "std", "quality", "distortion")
+
+
 @dataclass(frozen=True)
 class Table:
     """A report table: column names (with units) and rows."""

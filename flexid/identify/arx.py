@@ -41,7 +41,7 @@ from flexid.data.model import Experiment, Recording, resolve_experiments
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
-from flexid.results import Result, Summary, Table, _text_table, input_ref
+from flexid.results import FRF_COLUMNS, Result, Summary, Table, _text_table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS
@@ -1154,9 +1154,13 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     diag["welch_nperseg"] = int(2 * (f.size - 1))
     with np.errstate(divide="ignore", invalid="ignore"):
         std = np.abs(h) * np.sqrt((1 - coh) / (2 * max(n_avg, 1) * coh))
-    tables["frf"] = Table(("freq_hz", "re", "im", "std", "quality", "distortion"),
-                          [(float(fi), float(hi.real), float(hi.imag), float(si), float(ci), None)
-                           for fi, hi, si, ci in zip(f, np.nan_to_num(h), np.nan_to_num(std, nan=np.inf), coh)])
+        # the table's quality is the output SNR in dB, as in every FRF table (stepped sine,
+        # broadband): gamma^2 / (1 - gamma^2) is the ratio of the output power explained by
+        # the input to the rest. The coherence itself is the array welch_coherence.
+        snr_db = 10 * np.log10(coh / (1 - coh))
+    tables["frf"] = Table(FRF_COLUMNS,
+                          [(float(fi), float(hi.real), float(hi.imag), float(si), float(qi), None)
+                           for fi, hi, si, qi in zip(f, np.nan_to_num(h), np.nan_to_num(std, nan=np.inf), snr_db)])
     arrays["welch_freq_hz"] = f
     arrays["welch_frf"] = np.nan_to_num(h)
     arrays["welch_coherence"] = coh

@@ -22,8 +22,8 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.errors import DataFormatError, FlexidWarning, OptionError
-from flexid.identify.stepped_sine import FRF_COLUMNS, FrfResult
-from flexid.results import Table
+from flexid.identify.stepped_sine import FrfResult
+from flexid.results import FRF_COLUMNS, Table
 from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf
 from flexid.signals.preprocess import detrend as remove_trend
 

@@ -71,7 +71,7 @@ from flexid.errors import DataFormatError, IdentificationError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import total_least_squares
-from flexid.results import Result, Table
+from flexid.results import FRF_COLUMNS, Result, Table
 from flexid.signals.frf import FrequencyResponse, ci_radius
 
 __all__ = [
@@ -83,7 +83,6 @@ __all__ = [
     "compare_model_frf",
 ]
 
-FRF_COLUMNS = ("freq_hz", "re", "im", "std", "quality", "distortion")
 _MIN_BLOCK = 64
 _MAX_BLOCKS = 128
 _HARMONICS = (1, 2, 3)

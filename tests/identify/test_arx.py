@@ -410,3 +410,30 @@ def test_welch_check_in_blocks_equals_one_scipy_call():
     np.testing.assert_allclose(f, f2)
     for got, ref in ((puu, a2), (pyy, b2), (puy, c2)):
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(ref)))
+
+
+def test_welch_table_quality_is_the_output_snr_in_db_like_every_frf_table():
+    """Issue 14: the ``quality`` column of an FRF table means one thing for every producer,
+    the output SNR in dB. Generator: white torque (var 1) through G(z) = z^-1 / (1 - 0.8 z^-1),
+    white output noise of variance s2; the true SNR at f is |G(f)|^2 / s2 (both spectra white)."""
+    rng = np.random.default_rng(7)
+    n, fs, s2 = 40000, 100.0, 0.5
+    u = rng.standard_normal(n)
+    y = ss.lfilter([0.0, 1.0], [1.0, -0.8], u) + np.sqrt(s2) * rng.standard_normal(n)
+    e = Experiment("e", "random", {"u": Signal("u", u, "N*m", "torque", 1, None, "input"),
+                                  "y": Signal("y", y, "rad", "angle", 1, None, "output")}, fs)
+    r = fit_arx(e, input="u", output="y", na=1, nb=0, nk=1, solver="iv")
+    t = r.tables["frf"]
+    assert t.columns[4] == "quality"
+    f = np.array([row[0] for row in t.rows])
+    q = np.array([row[4] for row in t.rows])
+    z = np.exp(2j * np.pi * f / fs)
+    true_db = 10 * np.log10(np.abs(1 / (z - 0.8)) ** 2 / s2)
+    inner = (f > 1) & (f < 45)   # away from DC and Nyquist, where Welch's Hann bins are one-sided
+    err = (q - true_db)[inner]
+    # one bin's coherence from ~ 19 averages scatters by several dB; over 100-bin bands the
+    # mean error is that of a 1900-average estimate
+    bands = err[: err.size // 100 * 100].reshape(-1, 100).mean(axis=1)
+    assert abs(np.median(err)) < 0.5
+    assert np.all(np.abs(bands) < 1.0), bands
+    # the old column, coherence in [0, 1], would sit 3-15 dB away from the SNR here
