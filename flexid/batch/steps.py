@@ -146,20 +146,86 @@ def known_steps() -> list[str]:
 
 
 # ----------------------------------------------------------------------------- option checks
+def _conforms(tp: Any, v: Any) -> bool:
+    """Whether a job-file value ``v`` (TOML: bool, int, float, str, list, table) can be an
+    argument of the resolved type ``tp``: unions, ``Literal``, tuples (fixed or ``...``),
+    sequences, mappings and the scalar types are checked; a class is checked by
+    ``isinstance`` (a job file reaches an Experiment or a Result only by reference); other
+    typing constructs (callables, type variables) are left to the function."""
+    import types
+    import typing
+
+    if tp is Any or tp is inspect.Parameter.empty:
+        return True
+    if tp is type(None):
+        return v is None
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin is typing.Union or origin is types.UnionType:
+        return any(_conforms(a, v) for a in args)
+    if origin is typing.Literal:
+        return v in args
+    if tp is bool:
+        return isinstance(v, bool)
+    if tp is int:
+        return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+    if tp is float:
+        return isinstance(v, numbers.Real) and not isinstance(v, bool)
+    if tp is str:
+        return isinstance(v, str)
+    import collections.abc as cabc
+
+    if origin is tuple:
+        if not isinstance(v, (list, tuple)):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_conforms(args[0], x) for x in v)
+        return not args or (len(v) == len(args) and all(_conforms(a, x) for a, x in zip(args, v)))
+    if origin in (list, cabc.Sequence, cabc.Collection, cabc.Iterable):
+        if isinstance(v, str) or not isinstance(v, (list, tuple)):
+            return False
+        return not args or all(_conforms(args[0], x) for x in v)
+    if origin in (dict, cabc.Mapping):
+        return isinstance(v, dict)
+    if origin is None and isinstance(tp, type):
+        return isinstance(v, tp)  # a class a job file cannot spell (Experiment, Prefilter): only a reference
+    return True
+
+
+def _resolved_hints(func: Callable[..., Any], params: Mapping[str, inspect.Parameter]) -> dict[str, Any]:
+    """The step options' annotations as types. Under ``from __future__ import annotations``
+    they are strings, evaluated in the function's module (a signature composed from other
+    functions, like ``fit_stepped_sine``'s, carries their annotations). An annotation that
+    does not resolve (a name imported only for type checking) counts as Any."""
+    glb = getattr(inspect.unwrap(func), "__globals__", {})
+    out: dict[str, Any] = {}
+    for name, p in params.items():
+        ann = p.annotation
+        if isinstance(ann, str):
+            try:
+                ann = eval(ann, dict(glb))  # noqa: S307 - the library's own source annotations
+            except Exception:
+                ann = Any
+        out[name] = ann
+    return out
+
+
+def _converted(kind: "StepKind", key: str, v: Any) -> Any:
+    """``v`` as the step's converter for ``key`` hands it to the function (a list of a TOML
+    array to a tuple, "nan" to a float, ...); a value the converter cannot take stays as it
+    is, and the type check refuses it."""
+    if key not in kind.convert or (isinstance(v, str) and v.startswith(("nominal:", "truth:", "result:"))):
+        return v
+    try:
+        return kind.convert[key](v)
+    except Exception:
+        return v
+
+
 def _type_ok(ann: Any, v: Any) -> bool:
     if isinstance(v, str) and v.startswith(("nominal:", "truth:", "result:")):
         return not v.startswith("truth:")  # pipelines may read /nominal and earlier results, never /truth
-    a = ann if isinstance(ann, str) else getattr(ann, "__name__", str(ann))
-    a = a.replace(" ", "")
-    if a == "int":
-        return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-    if a == "float":
-        return isinstance(v, numbers.Real) and not isinstance(v, bool)
-    if a == "bool":
-        return isinstance(v, bool)
-    if a == "str":
-        return isinstance(v, str)
-    return True
+    return _conforms(ann, v)
 
 
 #: keyword options a job file may not set: permissions the person running the job gives
@@ -170,6 +236,7 @@ def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str
     """``None`` if ``options`` suit step ``run``, else ``(key or None, message)``."""
     kind = STEPS[run]
     params = kind.signature_params()
+    hints = _resolved_hints(kind.func, params)
     for k, v in options.items():
         if k in PERMISSION_OPTIONS:
             return k, ("is a permission, given only on the command line (flexid batch --allow-model-code) or to "
@@ -177,7 +244,7 @@ def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str
         if k not in params:
             return k, (f"step {run!r} has no option {k!r} (options of {kind.func.__module__}.{kind.func.__name__}: "
                        f"{', '.join(params)})")
-        if k not in kind.convert and not _type_ok(params[k].annotation, v):
+        if not _type_ok(hints.get(k, Any), _converted(kind, k, v)):
             return k, f"must be of type {params[k].annotation}, got {v!r}"
     missing = [n for n, p in params.items() if p.default is inspect.Parameter.empty and n not in options]
     if missing:

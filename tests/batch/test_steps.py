@@ -77,3 +77,27 @@ def test_validate_compare_reference_ratios():
     assert not any("stable" in n for n in r.names)  # booleans are not ratios
     with pytest.raises(ConfigError, match=r"validate.compare: reference 'x' is not one of the labels \(eq_8_11, none\)"):
         validate_compare_step([a, b], labels=["eq_8_11", "none"], reference="x")
+
+
+@pytest.mark.parametrize("opts, key, seen", [
+    ({"fixed_den": "1,-2,1"}, "fixed_den", "'1,-2,1'"),        # Sequence[float] | None
+    ({"fixed_den": [1, "x"]}, "fixed_den", "[1, 'x']"),
+    ({"prefilter": [2, 10.0, 3]}, "prefilter", "[2, 10.0, 3]"),  # Prefilter | tuple[int, float] | None
+    ({"prefilter": [2.5, 10.0]}, "prefilter", "[2.5, 10.0]"),
+    ({"validate_on": 3}, "validate_on", "3"),
+    ({"iv_tol": "small"}, "iv_tol", "'small'"),
+    ({"diagnostics": 1}, "diagnostics", "1"),
+])
+def test_option_types_are_checked_against_the_resolved_annotation(opts, key, seen):
+    """Issue 14: batch compared annotation *names* as strings, so anything but a bare int,
+    float, bool or str passed unchecked and failed (or was misread) inside the task."""
+    base = {"input": "u", "output": "y", "na": 2, "nb": 1}
+    res = check_options("arx", {**base, **opts})
+    assert res is not None and res[0] == key and res[1].startswith("must be of type") and res[1].endswith(seen)
+
+
+def test_well_typed_job_values_pass_the_resolved_check():
+    base = {"input": "u", "output": "y", "na": 2, "nb": 1}
+    for opts in ({"prefilter": [2, 10]}, {"prefilter": [2, 10.0]}, {"fixed_den": [1.0, float("nan"), 1]},
+                 {"validate_on": ["a", "b"]}, {"validate_on": None}, {"iv_tol": 1}, {"solver": "iv"}):
+        assert check_options("arx", {**base, **opts}) is None, opts
