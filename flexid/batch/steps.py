@@ -288,10 +288,11 @@ def regress_step(recording: Any, *, template: str | None = None, job: str | None
     ``flexid batch --allow-model-code`` sets it for every regress step. ``validate_on``:
     held-out experiment name(s), as ``flexid regress --validate-on``."""
     from flexid.identify.regression import load_job, run_job
-    from flexid.identify.regression.templates import template as make_template
+    from flexid.identify.regression.templates import template as make_template, template_names
 
     if (template is None) == (job is None):
-        raise ConfigError("regress: give exactly one of the options 'template' (two-link, kuka, scara) or 'job'")
+        raise ConfigError(f"regress: give exactly one of the options 'template' ({', '.join(template_names())}) "
+                          f"or 'job'")
     j = make_template(template, recording) if template is not None else load_job(job)
     return run_job(j, recording, allow_model_code=allow_model_code, validate_on=validate_on)
 

@@ -294,8 +294,8 @@ class SpringFrequency:
     index : int
         0 = first (lowest) flexible mode / zero above ``min_hz``.
     formula : str or None
-        KUKA eq. 9.8-9.10 predictor for ``source="analytical"``: ``"wz"``, ``"wp3"``,
-        ``"wp2"`` or ``"wl"``.
+        Key of the plant's :meth:`~flexid.plants.Plant.resonance_formulas` for
+        ``source="analytical"`` (KUKA eq. 9.8-9.10: ``"wz"``, ``"wp3"``, ``"wp2"`` or ``"wl"``).
     label : str
     """
 
@@ -419,21 +419,15 @@ def _generic_predict(plant, m: SpringFrequency, pose, min_hz: float) -> float:
 
 
 def _analytical_predict(plant, m: SpringFrequency, pose) -> float:
-    from flexid.plants.kuka_ir161 import omega_l, omega_p, omega_z
-
-    th3 = float(np.asarray(pose if pose is not None else plant.default_pose(), float)[1])
-    p = plant.params
-    fn: dict[str, Callable[[], float]] = {"wz": lambda: omega_z(p, th3), "wp3": lambda: omega_p(p, th3, 3),
-                                          "wp2": lambda: omega_p(p, th3, 2), "wl": lambda: omega_l(p)}
+    fn = plant.resonance_formulas()
     if m.formula not in fn:
         raise OptionError(f"spring: measurement '{m.label}' needs formula in {sorted(fn)} for source='analytical', "
                           f"got {m.formula!r}")
     try:
-        w = fn[m.formula]()
+        return float(fn[m.formula](pose))
     except ValueError:
-        raise IdentificationError(f"spring: eq. 9.8-9.10 give a complex or negative omega^2 for '{m.label}' "
-                                  f"with {p}") from None
-    return w / (2 * math.pi)
+        raise IdentificationError(f"spring: the analytical formula '{m.formula}' ({plant.reference}) gives a complex "
+                                  f"or negative omega^2 for '{m.label}' with {plant.params}") from None
 
 
 def predict_frequencies(plant, measurements: Sequence[SpringFrequency], *, pose: Sequence[float] | None = None,
@@ -442,9 +436,12 @@ def predict_frequencies(plant, measurements: Sequence[SpringFrequency], *, pose:
     if source not in ("generic", "analytical"):
         raise OptionError(f"spring: source must be 'generic' or 'analytical', got {source!r}")
     if source == "analytical":
-        if plant.name != "kuka-ir161":
-            raise OptionError(f"spring: source='analytical' (eq. 9.8-9.10) exists for kuka-ir161 only, "
-                              f"not '{plant.name}'; use source='generic'")
+        if not plant.resonance_formulas():
+            from flexid.plants import Plant, plant_entries
+
+            have = [e.name for e in plant_entries() if e.cls.resonance_formulas is not Plant.resonance_formulas]
+            raise OptionError(f"spring: source='analytical' needs a plant with analytical resonance formulas "
+                              f"(has: {', '.join(have) or 'none'}), not '{plant.name}'; use source='generic'")
         return np.array([_analytical_predict(plant, m, pose) for m in measurements])
     return np.array([_generic_predict(plant, m, pose, min_hz) for m in measurements])
 
@@ -830,41 +827,6 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
 
 
 # ====================================================================== noise (regression stage)
-_KUKA_MOTOR_MODEL = "kuka-ir161-motor-springs"
-
-
-def _kuka_motor_model():
-    """Eq. 9.4-9.5 (the motor equations) as regressor columns, registered with the regression package once."""
-    from flexid.regressors import Equation, Param, RegressorModel, get_model, model_names, \
-        register_model
-    from flexid.plants.kuka_ir161 import KukaIR161Params
-
-    if _KUKA_MOTOR_MODEL in model_names():
-        return get_model(_KUKA_MOTOR_MODEL)
-
-    def motor(i: int):
-        def build(s):
-            return ({f"Im{i}": s.a(f"theta_m{i}"), f"Cm{i}": s.v(f"theta_m{i}"), f"Fm{i}": s.sgn(f"theta_m{i}"),
-                     f"Kj{i}": -s.x(f"q_j{i}") / s.c(f"r{i}")}, s.u(f"torque{i}"))
-        return build
-
-    p = KukaIR161Params()
-    params = []
-    for i in (2, 3):
-        params += [Param(f"Im{i}", "kg*m^2", 0.0, f"motor {i} inertia"),
-                   Param(f"Cm{i}", "N*m*s/rad", 0.0, f"viscous friction of motor {i}"),
-                   Param(f"Fm{i}", "N*m", 0.0, f"Coulomb friction of motor {i}"),
-                   Param(f"Kj{i}", _K_UNITS, 0.0, f"spring constant of joint {i}")]
-    eqs = tuple(Equation(f"9.{2 + i}", (f"Im{i}", f"Cm{i}", f"Fm{i}", f"Kj{i}"),
-                         (f"theta_m{i}", f"q_j{i}", f"torque{i}"), motor(i),
-                         f"Im{i} th_m{i}'' + Cm{i} th_m{i}' + Fm{i} sgn(th_m{i}') - Kj{i}/r{i} q_j{i} = T{i}")
-                for i in (2, 3))
-    return register_model(RegressorModel(name=_KUKA_MOTOR_MODEL, setup="kuka-ir161",
-                                         reference="Adams 1992, eq. 9.4-9.5 (motor equations)",
-                                         params=tuple(params), equations=eqs,
-                                         constants={"r2": p.r2, "r3": p.r3}))
-
-
 def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequence[str],
                       model: str | None = None, equations: Sequence[str] | None = None,
                       known: Mapping[str, tuple[float, float]] | None = None,
@@ -889,8 +851,9 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
         The unknowns (``("Kj1",)``, ``("Kj2", "Kj3")``); other unknowns of the equations
         must be in ``known``/``fixed``.
     model : str, optional
-        Regressor model name; default the recording's setup, and for ``kuka-ir161`` the
-        motor equations 9.4-9.5 (registered here as ``kuka-ir161-motor-springs``).
+        Regressor model name; default the recording's setup, or the plant's declared
+        ``spring_model`` (:class:`flexid.plants.PlantEntry`): for ``kuka-ir161`` the motor
+        equations 9.4-9.5, ``kuka-ir161-motor-springs``.
     equations : sequence of str, optional
         Default: every equation of the model that has a column of one of ``springs``.
 
@@ -906,10 +869,10 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
     name = model or recording.setup
     if name is None:
         raise OptionError("spring noise: the recording names no setup; pass model=")
-    if name == "kuka-ir161":
-        m = _kuka_motor_model()
-    else:
-        m = get_model(name)
+    from flexid.plants import plant_names, plant_entry
+
+    spring_model = plant_entry(name).spring_model if name in plant_names() else None
+    m = get_model(spring_model or name)
     springs = tuple(springs)
     eqs = tuple(equations) if equations is not None else tuple(e.name for e in m.equations
                                                                if any(k in e.params for k in springs))

@@ -1,18 +1,25 @@
-"""Simulated plants, one module per setup of the seeds (see :mod:`flexid.plants.base`)."""
+"""Simulated plants, one module per setup of the seeds (see :mod:`flexid.plants.base`).
 
-from flexid.plants.base import Equilibrium, Plant, SignalSpec, get_plant, param_table, plant_names, register
+Every module of this package is imported here, and each plant module registers its
+plant (``@register``) with what it declares about itself (:class:`PlantEntry`): its
+aliases, embedded datasets, friction parameters and regressor module, which is
+imported next. A new plant is one new module here (plus its regressor module and its
+dataset spec); no list elsewhere names the plants.
+"""
 
-__all__ = ["Equilibrium", "Plant", "SignalSpec", "get_plant", "param_table", "plant_names", "register"]
-
-# built-in plants register themselves on import; a module that is not written yet is skipped
 import importlib as _importlib
+import pkgutil as _pkgutil
 
-for _mod in ("motor_stand", "one_link_beam", "two_link", "kuka_ir161", "scara_s600"):
-    try:
-        _importlib.import_module(f"flexid.plants.{_mod}")
-    except ModuleNotFoundError as _e:  # pragma: no cover - only while a module is missing
-        if _e.name != f"flexid.plants.{_mod}":
-            raise
+from flexid.plants.base import (Equilibrium, Plant, PlantEntry, SignalSpec, get_plant, param_table, plant_entries,
+                                plant_entry, plant_names, register, resolve_plant_name)
 
-# the built-in regressor models (flexid.regressors) register with their plants
-import flexid.plants.regressors  # noqa: E402,F401
+__all__ = ["Equilibrium", "Plant", "PlantEntry", "SignalSpec", "get_plant", "param_table", "plant_entries",
+           "plant_entry", "plant_names", "register", "resolve_plant_name"]
+
+for _m in sorted(m.name for m in _pkgutil.iter_modules(__path__) if not m.ispkg):
+    _importlib.import_module(f"{__name__}.{_m}")
+
+# the plants' regressor models (flexid.regressors) register with their plants
+for _e in plant_entries():
+    if _e.regressor_module:
+        _importlib.import_module(_e.regressor_module)

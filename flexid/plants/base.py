@@ -28,14 +28,15 @@ from __future__ import annotations
 import dataclasses
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, Callable, ClassVar, Mapping, Sequence
 
 import numpy as np
 
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import StateSpace
 
-__all__ = ["Plant", "SignalSpec", "Equilibrium", "register", "get_plant", "plant_names", "param_table"]
+__all__ = ["Plant", "PlantEntry", "SignalSpec", "Equilibrium", "register", "get_plant", "plant_names", "plant_entry",
+           "plant_entries", "resolve_plant_name", "param_table"]
 
 
 @dataclass(frozen=True)
@@ -86,13 +87,74 @@ class Equilibrium:
 
 
 _REGISTRY: dict[str, type["Plant"]] = {}
+_ALIASES: dict[str, str] = {}
+
+
+@dataclass(frozen=True)
+class PlantEntry:
+    """What a registered plant declares about itself (the plant registry's row).
+
+    Every field comes from the plant class's own attributes (see :class:`Plant`), so a
+    new plant is made available to the simulator, the regression templates, the
+    closed-loop linearisation and the CLI by its own module alone.
+
+    Attributes
+    ----------
+    name : str
+        Setup name (``/`` attribute ``setup`` of its recordings).
+    cls : type
+        The :class:`Plant` subclass.
+    module : str
+        Module that defines it (``"flexid.plants.two_link"``).
+    aliases : tuple of str
+        Short names accepted wherever the setup name is (``"two-link"``).
+    datasets : tuple of str
+        Embedded datasets of this setup (names of :data:`flexid.simulate.datasets.DATASETS`);
+        the first is the default recording of the setup.
+    friction_params : tuple of str
+        Fields of the parameter dataclass that are Coulomb (dry) friction levels [N*m]:
+        the non-smooth terms a linearisation sets to zero.
+    regressor_module : str or None
+        Module that registers the plant's regressor model(s) with :mod:`flexid.regressors`.
+    spring_model : str or None
+        Regressor model to identify the springs from noise records with, when it is not
+        the plant's own (e.g. the motor equations only).
+    """
+
+    name: str
+    cls: type
+    module: str
+    aliases: tuple[str, ...] = ()
+    datasets: tuple[str, ...] = ()
+    friction_params: tuple[str, ...] = ()
+    regressor_module: str | None = None
+    spring_model: str | None = None
 
 
 def register(cls: type["Plant"]) -> type["Plant"]:
-    """Class decorator: make a plant available by its ``name`` (``flexid simulate NAME``)."""
-    if not getattr(cls, "name", None):
+    """Class decorator: make a plant available by its ``name`` (``flexid simulate NAME``).
+
+    The plant's :class:`PlantEntry` (aliases, datasets, friction parameters, regressor
+    module) is read from its class attributes; ``friction_params`` must be fields of its
+    ``params_type``, an alias must not name another plant.
+    """
+    name = getattr(cls, "name", None)
+    if not name:
         raise OptionError(f"plant class {cls.__name__} has no 'name'")
-    _REGISTRY[cls.name] = cls
+    fields = {f.name for f in dataclasses.fields(cls.params_type)} if dataclasses.is_dataclass(
+        getattr(cls, "params_type", None)) else set()
+    bad = [k for k in cls.friction_params if k not in fields]
+    if bad:
+        raise OptionError(f"plant '{name}': friction_params {bad} are not parameters of "
+                          f"{getattr(cls.params_type, '__name__', cls.params_type)} (has: {', '.join(sorted(fields))})")
+    for a in cls.aliases:
+        owner = _ALIASES.get(a, a if a in _REGISTRY else None)
+        if owner is not None and owner != name:
+            raise OptionError(f"plant '{name}': alias '{a}' already names plant '{owner}'")
+    for a in [a for a, n in _ALIASES.items() if n == name]:
+        del _ALIASES[a]
+    _REGISTRY[name] = cls
+    _ALIASES.update({a: name for a in cls.aliases})
     return cls
 
 
@@ -107,22 +169,47 @@ def plant_names() -> list[str]:
     return sorted(_REGISTRY)
 
 
+def resolve_plant_name(name: str) -> str:
+    """The setup name of ``name`` (a setup name or one of its aliases), unknown names unchanged."""
+    _load_builtin()
+    return _ALIASES.get(name, name)
+
+
+def plant_entry(name: str) -> PlantEntry:
+    """The registry entry of a plant, by setup name or alias.
+
+    Raises
+    ------
+    NotFoundError
+        No plant registers that name, with the list of the registered ones.
+    """
+    key = resolve_plant_name(name)
+    if key not in _REGISTRY:
+        raise NotFoundError(f"plant: unknown plant '{name}' (has: {', '.join(sorted(_REGISTRY))})")
+    cls = _REGISTRY[key]
+    return PlantEntry(name=key, cls=cls, module=cls.__module__, aliases=tuple(cls.aliases),
+                      datasets=tuple(cls.datasets), friction_params=tuple(cls.friction_params),
+                      regressor_module=cls.regressor_module, spring_model=cls.spring_model)
+
+
+def plant_entries() -> list[PlantEntry]:
+    """Every registered plant's entry, sorted by name."""
+    return [plant_entry(n) for n in plant_names()]
+
+
 def get_plant(name: str, params: Any = None, **overrides: float) -> "Plant":
     """Instantiate a registered plant by name.
 
     Parameters
     ----------
     name : str
-        Setup name, e.g. ``"two-link-flexible-joint"``.
+        Setup name, e.g. ``"two-link-flexible-joint"``, or one of its aliases (``"two-link"``).
     params : dataclass instance, optional
         Parameter set; defaults to the seeds' values.
     **overrides : float
         Individual parameters to change, by field name (e.g. ``Kj1=1100.0``).
     """
-    _load_builtin()
-    if name not in _REGISTRY:
-        raise NotFoundError(f"plant: unknown plant '{name}' (has: {', '.join(sorted(_REGISTRY))})")
-    cls = _REGISTRY[name]
+    cls = plant_entry(name).cls
     p = params if params is not None else cls.params_type()
     if overrides:
         fields = {f.name for f in dataclasses.fields(p)}
@@ -160,6 +247,16 @@ class Plant(ABC):
     inputs: ClassVar[tuple[str, ...]] = ()
     #: where the seed describes the setup, for docs and reports
     reference: ClassVar[str] = ""
+    #: short names accepted wherever the setup name is (see :class:`PlantEntry`)
+    aliases: ClassVar[tuple[str, ...]] = ()
+    #: embedded datasets of this setup, the default first (:data:`flexid.simulate.datasets.DATASETS`)
+    datasets: ClassVar[tuple[str, ...]] = ()
+    #: parameter fields that are Coulomb (dry) friction levels [N*m], zeroed to linearise
+    friction_params: ClassVar[tuple[str, ...]] = ()
+    #: module registering the plant's regressor model(s) (:mod:`flexid.regressors`), imported with the plants
+    regressor_module: ClassVar[str | None] = None
+    #: regressor model for the springs from noise records, when not the plant's own
+    spring_model: ClassVar[str | None] = None
 
     def __init__(self, params: Any = None) -> None:
         self.params = params if params is not None else self.params_type()
@@ -186,6 +283,13 @@ class Plant(ABC):
     def coulomb(self) -> np.ndarray:
         """Coulomb friction levels F, shape (n,), so that f_c = F * sgn(q') [N*m]."""
         return np.zeros(self.n)
+
+    def without_friction(self) -> "Plant":
+        """A copy whose Coulomb friction levels (the declared ``friction_params``) are zero.
+
+        What a linearisation works on: ``F sgn(q')`` is not smooth at rest.
+        """
+        return type(self)(dataclasses.replace(self.params, **{k: 0.0 for k in self.friction_params}))
 
     def input_matrix(self) -> np.ndarray:
         """B, shape (n, m): how the inputs enter the equations of motion."""
@@ -319,6 +423,15 @@ class Plant(ABC):
     def truth(self) -> dict[str, tuple[float, str]]:
         """``{name: (value, units)}`` of the parameters, written to ``/truth``."""
         return param_table(self.params)
+
+    def resonance_formulas(self) -> Mapping[str, Callable[[Sequence[float] | None], float]]:
+        """The seeds' analytical resonance / anti-resonance formulas, ``{formula: f(pose) -> Hz}``.
+
+        ``pose`` is the link angles [rad] (None: :meth:`default_pose`). Empty when the
+        seeds give none for this setup (the default); ``fit_spring_frequencies(source=
+        "analytical")`` uses them.
+        """
+        return {}
 
     def nominal(self) -> Mapping[str, tuple[float, str]]:
         """Analytical / data-sheet values (``/nominal``), e.g. Table 8.1's first column."""

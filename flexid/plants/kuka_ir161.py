@@ -45,7 +45,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -306,6 +306,11 @@ class KukaIR161(Plant):
     """
 
     name = "kuka-ir161"
+    aliases = ("kuka",)
+    datasets = ("kuka_ir161",)
+    friction_params = ("Fm2", "Fm3")
+    regressor_module = "flexid.plants.regressors.kuka_ir161"
+    spring_model = "kuka-ir161-motor-springs"
     params_type = KukaIR161Params
     coordinates = ("theta_m2", "theta_m3", "theta_l2", "theta_l3")
     inputs = ("torque2", "torque3")
@@ -422,6 +427,19 @@ class KukaIR161(Plant):
         k = 1.0 / (2.0 * math.pi)
         return KukaFrequencies(wz_hz=omega_z(p, th[1]) * k, wp3_hz=omega_p(p, th[1], 3) * k,
                                wp2_hz=omega_p(p, th[1], 2) * k, wl_hz=omega_l(p) * k)
+
+    def resonance_formulas(self) -> dict[str, Callable[[Sequence[float] | None], float]]:
+        """Eq. 9.8-9.10 one by one, ``{"wz", "wp3", "wp2", "wl": f(pose) -> Hz}`` (see
+        :meth:`analytical_frequencies`); a formula raises ValueError where it is complex."""
+        p = self.params
+
+        def th3(pose: Sequence[float] | None) -> float:
+            return float(np.asarray(pose if pose is not None else self.default_pose(), float)[1])
+
+        return {"wz": lambda pose: omega_z(p, th3(pose)) / (2 * math.pi),
+                "wp3": lambda pose: omega_p(p, th3(pose), 3) / (2 * math.pi),
+                "wp2": lambda pose: omega_p(p, th3(pose), 2) / (2 * math.pi),
+                "wl": lambda pose: omega_l(p) / (2 * math.pi)}
 
     # ------------------------------------------------------------------ sensors
     def signal_specs(self) -> tuple[SignalSpec, ...]:

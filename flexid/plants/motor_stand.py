@@ -34,6 +34,8 @@ class MotorStand(Plant):
     """One motor with inertia, viscous and Coulomb friction; input ``torque``, output ``theta``."""
 
     name = "motor-stand"
+    friction_params = ("F",)
+    regressor_module = "flexid.plants.regressors.motor_stand"
     params_type = MotorStandParams
     coordinates = ("theta",)
     inputs = ("torque",)

@@ -206,6 +206,8 @@ class OneLinkBeam(Plant):
     """
 
     name: ClassVar[str] = "one-link-beam"
+    datasets = ("one_link_beam",)
+    friction_params = ("Fm",)
     params_type: ClassVar[type] = OneLinkBeamParams
     coordinates: ClassVar[tuple[str, ...]] = ("theta_m", "q1")
     inputs: ClassVar[tuple[str, ...]] = ("torque",)

@@ -173,6 +173,10 @@ class ScaraS600(Plant):
     """
 
     name = "scara-s600"
+    aliases = ("scara",)
+    datasets = ("scara_s600",)
+    friction_params = ("Fs1", "Fs2")
+    regressor_module = "flexid.plants.regressors.scara_s600"
     params_type = ScaraS600Params
     coordinates = ("theta_m1", "theta_m2", "q1", "q2")
     inputs = ("torque1", "torque2")

@@ -117,6 +117,10 @@ class TwoLinkFlexibleJoint(Plant):
     """
 
     name: ClassVar[str] = "two-link-flexible-joint"
+    aliases = ("two-link",)
+    datasets = ("two_link",)
+    friction_params = ("Fm1", "Fm2")
+    regressor_module = "flexid.plants.regressors.two_link"
     params_type: ClassVar[type] = TwoLinkParams
     coordinates: ClassVar[tuple[str, ...]] = ("theta_m1", "theta_l1", "theta_l2")
     inputs: ClassVar[tuple[str, ...]] = ("torque1", "torque2")

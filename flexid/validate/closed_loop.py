@@ -106,14 +106,13 @@ def _start_state(plant: Plant, task: Task) -> tuple[np.ndarray, Any]:
 def closed_loop_poles(ctrl: Controller, plant: Plant, task: Task | str, *, eps: float = 1e-7) -> np.ndarray:
     """Eigenvalues of the sampled loop linearised at the task's final pose (see module doc).
 
-    The plant is copied with its Coulomb friction set to zero (non-smooth at rest); the
+    The plant is copied with its Coulomb friction (the parameters it declares as
+    ``friction_params``) set to zero (non-smooth at rest); the
     controller's integral action, phasing out and saturation are left out (they only act
     near the target or at the limits), and sensor quantisation is off.
     """
     task = get_task(task)
-    names = {f.name for f in dataclasses.fields(plant.params)}
-    zero_fric = {k: 0.0 for k in names if k.startswith("Fm")}
-    lin_plant = type(plant)(dataclasses.replace(plant.params, **zero_fric))
+    lin_plant = plant.without_friction()
     rt = ctrl.runtime(task)
     # final equilibrium of the plant: run the reference to its end point
     if task.kind == "line":

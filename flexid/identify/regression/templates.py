@@ -31,9 +31,6 @@ from flexid.identify.regression.stages import Job, Processing, Selection, StageC
 
 __all__ = ["TEMPLATES", "template", "template_names"]
 
-_ALIASES = {"two-link": "two-link-flexible-joint", "kuka": "kuka-ir161", "scara": "scara-s600"}
-
-
 def _processing(exps: Sequence[Experiment], cutoff_hz: float = 10.0) -> Processing:
     fs = min(e.sample_rate or 0.0 for e in exps)
     # the thesis' 100 Hz: eq. 8.4 (Gear) and a 10 Hz prefilter; at higher rates central
@@ -146,12 +143,12 @@ def _scara(rec: Recording) -> list[StageConfig]:
 TEMPLATES: dict[str, Callable[[Recording], list[StageConfig]]] = {
     "two-link-flexible-joint": _two_link, "kuka-ir161": _kuka, "scara-s600": _scara}
 
-_DEFAULT_DATA = {"two-link-flexible-joint": "two_link", "kuka-ir161": "kuka_ir161", "scara-s600": "scara_s600"}
-
 
 def template_names() -> list[str]:
-    """Template names accepted by :func:`template` (plant names and short aliases)."""
-    return sorted(TEMPLATES) + sorted(_ALIASES)
+    """Template names accepted by :func:`template` (plant names and their aliases, :class:`flexid.plants.PlantEntry`)."""
+    from flexid.plants import plant_entry, plant_names
+
+    return sorted(TEMPLATES) + sorted(a for n in plant_names() if n in TEMPLATES for a in plant_entry(n).aliases)
 
 
 def template(name: str, data: Recording | str | os.PathLike | None = None) -> Job:
@@ -165,13 +162,18 @@ def template(name: str, data: Recording | str | os.PathLike | None = None) -> Jo
     data : Recording or path, optional
         Default: the embedded dataset of that plant (``datasets/*.h5``).
     """
-    key = _ALIASES.get(name, name)
+    from flexid.plants import plant_entry, resolve_plant_name
+
+    key = resolve_plant_name(name)
     if key not in TEMPLATES:
         raise NotFoundError(f"regress: unknown template '{name}' (has: {', '.join(template_names())})")
     if data is None:
         from flexid.simulate.datasets import dataset_path
 
-        data = dataset_path(_DEFAULT_DATA[key])
+        sets = plant_entry(key).datasets
+        if not sets:
+            raise NotFoundError(f"regress: template '{key}': the plant declares no embedded dataset; give the data")
+        data = dataset_path(sets[0])
     rec = data if isinstance(data, Recording) else read(data)
     if rec.setup and rec.setup != key:
         raise ConfigError(f"regress: template '{key}' needs a recording of setup '{key}', "

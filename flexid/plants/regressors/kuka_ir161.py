@@ -25,9 +25,10 @@ import math
 
 import numpy as np
 
+from flexid.plants.kuka_ir161 import KukaIR161Params
 from flexid.regressors import Equation, Param, RegressorModel, register_model
 
-__all__ = ["MODEL"]
+__all__ = ["MODEL", "MOTOR_SPRINGS"]
 
 
 def _e96(s):
@@ -76,4 +77,31 @@ MODEL = register_model(RegressorModel(
                  _e97, "Im3 th_m3'' + (A23 th_l2'' + Iz3 th_l3'' + B3)/r3 + Tf3 = T3"),
     ),
     constants={"r2": 166.8, "r3": 129.268, "Kcomp": 3690.0},
+))
+
+
+def _motor(i: int):
+    def build(s):
+        return ({f"Im{i}": s.a(f"theta_m{i}"), f"Cm{i}": s.v(f"theta_m{i}"), f"Fm{i}": s.sgn(f"theta_m{i}"),
+                 f"Kj{i}": -s.x(f"q_j{i}") / s.c(f"r{i}")}, s.u(f"torque{i}"))
+    return build
+
+
+def _motor_params(i: int) -> tuple[Param, ...]:
+    return (Param(f"Im{i}", "kg*m^2", 0.0, f"motor {i} inertia"),
+            Param(f"Cm{i}", "N*m*s/rad", 0.0, f"viscous friction of motor {i}"),
+            Param(f"Fm{i}", "N*m", 0.0, f"Coulomb friction of motor {i}"),
+            Param(f"Kj{i}", "N*m/rad", 0.0, f"spring constant of joint {i}"))
+
+
+#: eq. 9.4-9.5 (the motor equations, springs seen through the deflection encoders): the
+#: plant's ``spring_model`` for ``fit_noise_springs`` (thesis 9.4.2)
+MOTOR_SPRINGS = register_model(RegressorModel(
+    name="kuka-ir161-motor-springs", setup="kuka-ir161", reference="Adams 1992, eq. 9.4-9.5 (motor equations)",
+    params=_motor_params(2) + _motor_params(3),
+    equations=tuple(Equation(f"9.{2 + i}", (f"Im{i}", f"Cm{i}", f"Fm{i}", f"Kj{i}"),
+                             (f"theta_m{i}", f"q_j{i}", f"torque{i}"), _motor(i),
+                             f"Im{i} th_m{i}'' + Cm{i} th_m{i}' + Fm{i} sgn(th_m{i}') - Kj{i}/r{i} q_j{i} = T{i}")
+                    for i in (2, 3)),
+    constants={"r2": KukaIR161Params().r2, "r3": KukaIR161Params().r3},
 ))
