@@ -8,6 +8,9 @@ option, the rule that was broken and the value seen.
 
 from __future__ import annotations
 
+import numbers
+from typing import Any, Callable, Iterable, Mapping
+
 __all__ = [
     "FlexidError",
     "DataFormatError",
@@ -19,6 +22,9 @@ __all__ = [
     "SimulationError",
     "OutputError",
     "FlexidWarning",
+    "check_int",
+    "keyword_options",
+    "refuse_unknown_options",
 ]
 
 
@@ -67,3 +73,54 @@ class OutputError(FlexidError, OSError):
 
 class FlexidWarning(UserWarning):
     """Warnings flexid emits when a result can still be produced but is doubtful."""
+
+
+# ---------------------------------------------------------------------- the option checks every pipeline shares
+def keyword_options(fn: Callable[..., Any]) -> list[str]:
+    """The keyword-only parameter names of ``fn``, in signature order (its options)."""
+    import inspect
+
+    return [p.name for p in inspect.signature(fn).parameters.values() if p.kind is p.KEYWORD_ONLY]
+
+
+def refuse_unknown_options(who: str, unknown: Mapping[str, Any], options: Iterable[str] | Callable[..., Any] = ()
+                           ) -> None:
+    """Raise the one-line :class:`OptionError` for options a function does not take.
+
+    Parameters
+    ----------
+    who : str
+        Prefix of the message (the function or command).
+    unknown : mapping
+        The leftover ``**kwargs``; nothing happens when it is empty.
+    options : iterable of str or callable
+        The valid option names, listed in the message; a function stands for its
+        keyword-only parameters (:func:`keyword_options`).
+
+    Raises
+    ------
+    OptionError
+        ``"{who}: unknown option(s) a, b (options: x, y, ...)"``.
+    """
+    if not unknown:
+        return
+    valid = keyword_options(options) if callable(options) else list(options)
+    tail = f" (options: {', '.join(valid)})" if valid else ""
+    raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(unknown))}{tail}")
+
+
+def check_int(who: str, name: str, value: object, minimum: int = 0, *, allow_none: bool = False) -> int | None:
+    """``value`` as an int if it is an integer (not a bool) >= ``minimum``.
+
+    Raises
+    ------
+    OptionError
+        ``"{who}: {name} must be an integer >= {minimum}, got {value!r}"`` (``or None``
+        appended when ``allow_none``).
+    """
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise OptionError(f"{who}: {name} must be an integer >= {minimum}{' or None' if allow_none else ''}, "
+                          f"got {value!r}")
+    return int(value)

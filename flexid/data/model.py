@@ -31,6 +31,9 @@ __all__ = [
     "Recording",
     "Parameter",
     "resolve_experiments",
+    "RATE_RTOL",
+    "same_rate",
+    "common_sample_rate",
 ]
 
 #: the version of the HDF5 contract this code reads and writes
@@ -715,3 +718,44 @@ def resolve_experiments(experiments: Any, recording: "Recording | None" = None, 
             raise OptionError(f"{who}: expected an Experiment or a name, got {type(e).__name__}")
     return out
 
+
+
+#: relative tolerance of "the same sample rate", for two rates or a rate and a model's 1/dt
+RATE_RTOL = 1e-9
+
+
+def same_rate(a: float, b: float) -> bool:
+    """Whether two sample rates [Hz] are the same within :data:`RATE_RTOL` (relative to ``b``)."""
+    return abs(float(a) - float(b)) <= RATE_RTOL * abs(float(b))
+
+
+def common_sample_rate(experiments: Sequence[Experiment], *, who: str, error: type[Exception] | None = None) -> float:
+    """The one sample rate [Hz] of ``experiments``, refused when one has none or they differ.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        Non-empty; the first one's rate is the reference.
+    who : str
+        Prefix of the error messages (``"arx"``).
+    error : exception type, optional
+        What to raise (default :class:`flexid.errors.OptionError`).
+
+    Raises
+    ------
+    OptionError (or ``error``)
+        ``"{who}: experiment 'e' has no sample_rate"`` (a static experiment) or
+        ``"{who}: experiments must share one sample rate; 'a' has 100 Hz, 'b' has 200 Hz"``
+        (beyond :data:`RATE_RTOL`).
+    """
+    from flexid.errors import OptionError
+
+    err = error or OptionError
+    first = experiments[0]
+    for e in experiments:
+        if not e.sample_rate:
+            raise err(f"{who}: experiment '{e.name}' has no sample_rate")
+        if not same_rate(e.sample_rate, first.sample_rate):
+            raise err(f"{who}: experiments must share one sample rate; '{first.name}' has {first.sample_rate:g} Hz, "
+                      f"'{e.name}' has {e.sample_rate:g} Hz")
+    return float(first.sample_rate)

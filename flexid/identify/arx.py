@@ -37,8 +37,9 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from scipy import signal as ss
 
-from flexid.data.model import Experiment, Recording, resolve_experiments
-from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
+from flexid.data.model import Experiment, Recording, common_sample_rate, resolve_experiments, same_rate
+from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int,
+                           refuse_unknown_options)
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
 from flexid.results import Result, Summary, Table, _text_table, input_ref
@@ -99,10 +100,6 @@ class ArxResult(Result):
 
 
 # ----------------------------------------------------------------------------- checks
-def _int_opt(v: object, name: str, lo: int = 0) -> int:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-        raise OptionError(f"arx: {name} must be an integer >= {lo}, got {v!r}")
-    return int(v)
 
 
 def _first_row(na: int, nb: int, nk: int) -> int:
@@ -136,9 +133,9 @@ def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int, nk: i
     >>> phi.tolist(), t.tolist()
     ([[-0.0, 1.0], [-1.0, 1.0], [-2.0, 1.0], [-3.0, 1.0]], [1.0, 2.0, 3.0, 4.0])
     """
-    na = _int_opt(na, "na")
-    nb = _int_opt(nb, "nb")
-    nk = _int_opt(nk, "nk")
+    na = check_int("arx", "na", na)
+    nb = check_int("arx", "nb", nb)
+    nk = check_int("arx", "nk", nk)
     y = np.asarray(y, dtype=float).ravel()
     u = np.asarray(u, dtype=float).ravel()
     if y.shape != u.shape:
@@ -753,7 +750,7 @@ def _resolve_prefilter(prefilter: Any, fs: float) -> Prefilter | None:
     if prefilter is None:
         return None
     if isinstance(prefilter, Prefilter):
-        if abs(prefilter.fs - fs) > 1e-9 * fs:
+        if not same_rate(prefilter.fs, fs):
             raise OptionError(f"arx: prefilter designed for fs={prefilter.fs:g} Hz, data sampled at {fs:g} Hz")
         return prefilter
     try:
@@ -857,23 +854,19 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     >>> np.round(r.values, 6).tolist()
     [-0.9, 0.5]
     """
-    if kwargs:
-        import inspect
-
-        known = [k for k in inspect.signature(fit_arx).parameters if k not in ("experiments", "kwargs")]
-        raise OptionError(f"fit_arx: unknown option(s) {', '.join(sorted(kwargs))} (options: {', '.join(known)})")
+    refuse_unknown_options("fit_arx", kwargs, fit_arx)
     for key, val in (("input", input), ("output", output)):
         if not isinstance(val, str):
             raise OptionError(f"fit_arx: {key} must be one signal name (str), got {val!r}; "
                               "multivariable ARX is not supported")
-    na = _int_opt(na, "na")
-    nb = _int_opt(nb, "nb")
-    nk = _int_opt(nk, "nk")
+    na = check_int("arx", "na", na)
+    nb = check_int("arx", "nb", nb)
+    nk = check_int("arx", "nk", nk)
     if solver not in SOLVERS:
         raise OptionError(f"arx: solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
     if detrend not in DETREND_KINDS:
         raise OptionError(f"arx: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
-    _int_opt(max_lag, "max_lag", 1)
+    check_int("arx", "max_lag", max_lag, 1)
     exps = _as_experiments(experiments, recording, "experiments")
     if not exps:
         raise OptionError("arx: no estimation experiment given")
@@ -882,13 +875,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
         raise OptionError(f"arx: na={na}, nb={nb}, nk={nk} need more than {na + nb + nk + 1} samples; the longest "
                           f"experiment '{longest.name}' has {longest.n_samples}; lower the orders")
     vals = _as_experiments(validate_on, recording, "validate_on")
-    fs = exps[0].sample_rate
-    for e in exps + vals:
-        if not e.sample_rate or not (e.sample_rate > 0):
-            raise OptionError(f"arx: experiment '{e.name}' has no sample_rate")
-        if abs(e.sample_rate - fs) > 1e-9 * fs:
-            raise OptionError(f"arx: experiments must share one sample rate; '{exps[0].name}' has {fs:g} Hz, "
-                              f"'{e.name}' has {e.sample_rate:g} Hz")
+    fs = common_sample_rate(exps + vals, who="arx")
     dt = 1.0 / fs
     fden = _coeffs(fixed_den, na + 1, "fixed_den", monic=True)
     fnum = _coeffs(fixed_num, nb + 1, "fixed_num", monic=False)
@@ -954,7 +941,7 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     elif solver == "tls":
         sol = _solve_tls(segs, spec, n_rows)
     else:
-        sol = _solve_iv(segs, spec, n_rows, max_iter=_int_opt(iv_max_iter, "iv_max_iter", 1), tol=iv_tol)
+        sol = _solve_iv(segs, spec, n_rows, max_iter=check_int("arx", "iv_max_iter", iv_max_iter, 1), tol=iv_tol)
 
     theta = spec.full(sol.theta_free)
     p = spec.p
@@ -1216,7 +1203,7 @@ def _int_range(v: Any, name: str, lo: int) -> list[int]:
         vals = [int(v)]
     else:
         try:
-            vals = [_int_opt(x, name, lo) for x in v]
+            vals = [check_int("arx", name, x, lo) for x in v]
         except TypeError:
             raise OptionError(f"arx order selection: {name} must be an integer, a list or LO:HI, got {v!r}") from None
     if not vals or min(vals) < lo:

@@ -21,7 +21,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import DataFormatError, FlexidWarning, OptionError
+from flexid.errors import DataFormatError, FlexidWarning, OptionError, refuse_unknown_options
 from flexid.identify.stepped_sine import FRF_COLUMNS, FrfResult
 from flexid.results import Table
 from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf
@@ -158,9 +158,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
     True
     """
     who = "measure_broadband_frf"
-    if kwargs:
-        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))} (options: "
-                          f"method, detrend, level, distortion_limit, band, {', '.join(_ONLY)})")
+    refuse_unknown_options(who, kwargs, measure_broadband_frf)
     if isinstance(experiments, Experiment):
         exps = [experiments]
     elif isinstance(experiments, (list, tuple)) and all(isinstance(e, Experiment) for e in experiments):

@@ -26,21 +26,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import IdentificationError, OptionError
+from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
 from flexid.results import Result, Table
 
 __all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
            "stribeck_torque", "friction_names"]
-
-
-def _check_kwargs(who: str, kwargs: Mapping[str, Any]) -> None:
-    if kwargs:
-        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))}")
 
 
 def _as_list(x: Experiment | Sequence[Experiment], who: str) -> list[Experiment]:
@@ -343,7 +338,7 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
     >>> abs(r["Cm1"] / 1.4 - 1) < 0.01 and abs(r["Fm1"] / 5.28 - 1) < 0.01
     True
     """
-    _check_kwargs("fit_rundown", kwargs)
+    refuse_unknown_options("fit_rundown", kwargs, fit_rundown)
     exps = _as_list(experiments, "fit_rundown")
     if not (inertia > 0 and math.isfinite(inertia)):
         raise OptionError(f"fit_rundown: inertia must be > 0 kg*m^2, got {inertia}")
@@ -601,7 +596,7 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         large), or no excursion in a direction. Excursions without motion while the same
         direction has events elsewhere are skipped, counted and named in a warning.
     """
-    _check_kwargs("fit_breakaway", kwargs)
+    refuse_unknown_options("fit_breakaway", kwargs, fit_breakaway)
     exps = _as_list(experiments, "fit_breakaway")
     if not threshold_counts > 0:
         raise OptionError(f"fit_breakaway: threshold_counts must be > 0, got {threshold_counts}")
@@ -759,7 +754,7 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, stribeck
         ``Fs<axis>``, ``vs<axis>`` [rad/s] with Stribeck; then ``Fm`` is the Coulomb
         level ``Fc``); table ``map`` with one row per plateau.
     """
-    _check_kwargs("fit_friction_map", kwargs)
+    refuse_unknown_options("fit_friction_map", kwargs, fit_friction_map)
     exps = _as_list(experiments, "fit_friction_map")
     if not 0 <= settle < 1:
         raise OptionError(f"fit_friction_map: settle must be in [0, 1), got {settle}")

@@ -23,7 +23,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from flexid.errors import IdentificationError, OptionError
+from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
 from flexid.results import Result, Table
 
 __all__ = ["CircleMeasurements", "simulate_circle_measurements", "fit_plane", "fit_circle", "fit_circles", "simulated_circles"]
@@ -252,8 +252,7 @@ def fit_circles(measurements: CircleMeasurements, *, plant=None, **kwargs: Any) 
         ``validation`` (measured and predicted distance to O1 and the error per point);
         fit ``validation_mean_error_m``, ``validation_std_error_m``, ``plane_rms_m``.
     """
-    if kwargs:
-        raise OptionError(f"fit_circles: unknown option(s) {', '.join(sorted(kwargs))}")
+    refuse_unknown_options("fit_circles", kwargs, fit_circles)
     m = measurements
     P1, P2 = m.points_q1, m.points_q2
     plane = fit_plane(P1 if len(P2) < 3 else np.vstack([P1, P2]))

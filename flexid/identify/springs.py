@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import IdentificationError, NotFoundError, OptionError
+from flexid.errors import IdentificationError, NotFoundError, OptionError, refuse_unknown_options
 from flexid.results import Result, Table
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
@@ -40,11 +40,6 @@ __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs"
            "modes_from_free_response", "fit_modal_springs_from_data"]
 
 _K_UNITS = "N*m/rad"
-
-
-def _check_kwargs(who: str, kwargs: Mapping[str, Any]) -> None:
-    if kwargs:
-        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))}")
 
 
 def _axis_of(name: str) -> int | None:
@@ -111,7 +106,7 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
         least-squares slope through the unloaded case over all load cases, stderr from
         its residual (None with a single loaded case).
     """
-    _check_kwargs("fit_static_springs", kwargs)
+    refuse_unknown_options("fit_static_springs", kwargs, fit_static_springs)
     e = experiment
     defl = list(deflections) if deflections is not None else \
         [s.name for s in e.signals.values() if s.quantity == "deflection"]
@@ -196,7 +191,7 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
     Result
         ``method = "spring.quasi_static"``, params ``Kj<i>`` [N*m/rad].
     """
-    _check_kwargs("fit_quasi_static_springs", kwargs)
+    refuse_unknown_options("fit_quasi_static_springs", kwargs, fit_quasi_static_springs)
     from flexid.signals import butterworth, central_difference
 
     exps = [experiments] if isinstance(experiments, Experiment) else list(experiments)
@@ -472,7 +467,7 @@ def fit_spring_frequencies(plant, measurements: Sequence[SpringFrequency], *, pa
     IdentificationError
         Fewer measurements than unknowns; an eigen-solution that is complex or negative.
     """
-    _check_kwargs("fit_spring_frequencies", kwargs)
+    refuse_unknown_options("fit_spring_frequencies", kwargs, fit_spring_frequencies)
     from scipy.optimize import least_squares
 
     meas = [m if isinstance(m, SpringFrequency) else SpringFrequency.from_dict(m) for m in measurements]
@@ -617,7 +612,7 @@ def fit_modal_springs(frequencies: Mapping[float, Sequence[float]], *, mass_matr
         [N*m*s/rad] with ``zeta``); table ``poses`` with measured / fitted frequencies
         and residual per pose; table ``damping`` with both readings.
     """
-    _check_kwargs("fit_modal_springs", kwargs)
+    refuse_unknown_options("fit_modal_springs", kwargs, fit_modal_springs)
     from scipy.optimize import least_squares
 
     poses = sorted(float(q) for q in frequencies)
@@ -750,7 +745,7 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
         ``method = "spring.compare"``, params the weighted means; tables ``comparison``
         (one row per constant) and ``estimates`` (one row per method and constant).
     """
-    _check_kwargs("compare_springs", kwargs)
+    refuse_unknown_options("compare_springs", kwargs, compare_springs)
     from scipy.stats import chi2 as chi2d, norm
 
     if not results:
@@ -863,7 +858,7 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
         ``method = "spring.noise"``, params the spring constants with the stage's
         covariance; ``stages`` holds the full regression stage result.
     """
-    _check_kwargs("fit_noise_springs", kwargs)
+    refuse_unknown_options("fit_noise_springs", kwargs, fit_noise_springs)
     from flexid.identify.regression import Processing, Selection, StageConfig, get_model, run_stage
 
     name = model or recording.setup

@@ -62,12 +62,13 @@ import dataclasses
 import inspect
 import math
 import numbers
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import DataFormatError, IdentificationError, OptionError
+from flexid.data.model import common_sample_rate
+from flexid.errors import DataFormatError, IdentificationError, OptionError, check_int, refuse_unknown_options
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import total_least_squares
@@ -172,11 +173,6 @@ class SteppedSineResult(FrfResult):
 
 
 # ====================================================================== helpers
-def _check_kwargs(who: str, kwargs: Mapping[str, Any]) -> None:
-    if kwargs:
-        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))}")
-
-
 def _as_experiments(x: Any, who: str) -> list[Experiment]:
     if isinstance(x, Experiment):
         return [x]
@@ -507,7 +503,7 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     True
     """
     who = "measure_frf"
-    _check_kwargs(who, kwargs)
+    refuse_unknown_options(who, kwargs, measure_frf)
     exps = _as_experiments(experiments, who)
     outs = [outputs] if isinstance(outputs, str) else list(outputs)
     if not outs or not all(isinstance(o, str) for o in outs):
@@ -518,9 +514,7 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
         raise OptionError(f"{who}: input must be a signal name, got {input!r}")
     if input in outs:
         raise OptionError(f"{who}: input '{input}' is also listed as an output")
-    if settle_periods is not None and (isinstance(settle_periods, bool) or not isinstance(settle_periods, numbers.Integral)
-                                       or settle_periods < 0):
-        raise OptionError(f"{who}: settle_periods must be an integer >= 0 or None, got {settle_periods!r}")
+    check_int(who, "settle_periods", settle_periods, 0, allow_none=True)
     if detrend not in ("linear", "constant", "none"):
         raise OptionError(f"{who}: detrend must be 'linear', 'constant' or 'none', got {detrend!r}")
     if not (isinstance(settle_tol, numbers.Real) and 0 < settle_tol < 1):
@@ -530,13 +524,7 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     if not (isinstance(level, numbers.Real) and 0 < level < 1):
         raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
 
-    fs = exps[0].sample_rate
-    if not fs:
-        raise DataFormatError(f"{who}: experiment '{exps[0].name}' has no sample_rate")
-    for e in exps[1:]:
-        if e.sample_rate != fs:
-            raise DataFormatError(f"{who}: experiments must share one sample rate; '{exps[0].name}' has {fs:g} Hz, "
-                                  f"'{e.name}' has {e.sample_rate} Hz")
+    fs = common_sample_rate(exps, who=who, error=DataFormatError)
     kinds = {e.kind for e in exps}
     if len(exps) > 1 and kinds != {"sine"}:
         raise DataFormatError(f"{who}: several experiments must all be kind 'sine' (got kinds {sorted(kinds)}); "
@@ -796,10 +784,9 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         Bad option values.
     """
     who = "fit_frf"
-    _check_kwargs(who, kwargs)
+    refuse_unknown_options(who, kwargs, fit_frf)
     for nm, v, lo in (("na", na, 1), ("nb", nb, 0), ("nk", nk, 0), ("sk_iterations", sk_iterations, 0)):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-            raise OptionError(f"{who}: {nm} must be an integer >= {lo}, got {v!r}")
+        check_int(who, nm, v, lo)
     if domain not in ("z", "s"):
         raise OptionError(f"{who}: domain must be 'z' or 's', got {domain!r}")
     if weighting not in ("variance", "none"):
@@ -1068,9 +1055,7 @@ def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: s
     """
     measure = {k: options.pop(k) for k in list(options) if k in _MEASURE_OPTIONS}
     fit = {k: options.pop(k) for k in list(options) if k in _FIT_OPTIONS}
-    if options:
-        raise OptionError(f"stepped_sine: unknown option(s) {', '.join(sorted(options))} (options: "
-                          f"{', '.join(_MEASURE_OPTIONS + _FIT_OPTIONS)})")
+    refuse_unknown_options("stepped_sine", options, _MEASURE_OPTIONS + _FIT_OPTIONS)
     missing = [k for k in ("na", "nb") if k not in fit]
     if missing:
         raise OptionError(f"stepped_sine: option(s) {', '.join(missing)} required (the fitted orders)")
@@ -1130,7 +1115,7 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
         ``freq_hz``, ``model_frf``, ``frf``, ``in_band``, ``inside``.
     """
     who = "compare_model_frf"
-    _check_kwargs(who, kwargs)
+    refuse_unknown_options(who, kwargs, compare_model_frf)
     inputs: tuple = ()
     if isinstance(model, Result):
         if model.model is None:

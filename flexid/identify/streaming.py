@@ -24,9 +24,9 @@ import os
 import numpy as np
 
 from flexid.data.io import file_sha256, open_h5, read_attr
-from flexid.errors import DataFormatError, IdentificationError, NotFoundError
+from flexid.errors import DataFormatError, IdentificationError, NotFoundError, check_int
 from flexid.identify._linalg import solve_scaled_spd
-from flexid.identify.arx import ArxResult, _first_row, _int_opt, _modes_with_stderr, build_arx_regressor
+from flexid.identify.arx import ArxResult, _first_row, _modes_with_stderr, build_arx_regressor
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
 
@@ -79,8 +79,8 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     IdentificationError
         Too few samples, or a regressor too badly conditioned for the normal equations.
     """
-    na, nb, nk = _int_opt(na, "na"), _int_opt(nb, "nb"), _int_opt(nk, "nk")
-    chunk = _int_opt(chunk_samples, "chunk_samples", 1)
+    na, nb, nk = check_int("arx", "na", na), check_int("arx", "nb", nb), check_int("arx", "nk", nk)
+    chunk = check_int("arx", "chunk_samples", chunk_samples, 1)
     p = na + nb + 1
     k0 = _first_row(na, nb, nk)
     src = str(path)

@@ -66,7 +66,6 @@ reference output. The modal assurance criterion is
 from __future__ import annotations
 
 import math
-import numbers
 import warnings
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -76,8 +75,9 @@ from scipy import linalg as sla
 from scipy import optimize
 from scipy.signal import lfilter
 
-from flexid.data.model import Experiment, Recording, resolve_experiments
-from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
+from flexid.data.model import Experiment, Recording, common_sample_rate, resolve_experiments, same_rate
+from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int,
+                           refuse_unknown_options)
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import wn_zeta_gradients
 from flexid.results import Result, Table, input_ref
@@ -139,12 +139,6 @@ class SubspaceResult(Result):
 
 
 # ----------------------------------------------------------------------------- helpers
-def _int_opt(v: object, name: str, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-        raise OptionError(f"ss: {name} must be an integer >= {lo}, got {v!r}")
-    return int(v)
-
-
 def _names(v: Any, what: str) -> tuple[str, ...]:
     if isinstance(v, str):
         v = [v]
@@ -175,14 +169,9 @@ class _Rec:
 
 def _records(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple[str, ...]
              ) -> tuple[list[_Rec], float, np.ndarray, np.ndarray, tuple[str, ...], tuple[str, ...]]:
-    fs = exps[0].sample_rate
+    fs = common_sample_rate(exps, who="ss")
     recs = []
     for e in exps:
-        if not e.sample_rate or not e.sample_rate > 0:
-            raise OptionError(f"ss: experiment '{e.name}' has no sample_rate")
-        if abs(e.sample_rate - fs) > 1e-9 * fs:
-            raise OptionError(f"ss: experiments must share one sample rate; '{exps[0].name}' has {fs:g} Hz, "
-                              f"'{e.name}' has {e.sample_rate:g} Hz")
         cols = []
         for role, names in (("input", inputs), ("output", outputs)):
             for nm in names:
@@ -787,7 +776,7 @@ def predict_kstep(model: StateSpace, K: np.ndarray, noise_covariance: np.ndarray
     """
     from filterpy.kalman import KalmanFilter
 
-    steps = _int_opt(steps, "predict", 1)
+    steps = check_int("ss", "predict", steps, 1)
     A, B, C, D = model.A, model.B, model.C, model.D
     n, m = B.shape
     p = C.shape[0]
@@ -854,7 +843,7 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
     if not isinstance(m, StateSpace) or m.dt is None:
         raise OptionError(f"predict: result '{result.name}' holds no discrete state-space model")
     recs, fs, _, y_mean, _, _ = _records([experiment], tuple(m.inputs), tuple(m.outputs))
-    if abs(1.0 / fs - m.dt) > 1e-9 * m.dt:
+    if not same_rate(fs, 1.0 / m.dt):
         raise OptionError(f"predict: experiment '{experiment.name}' is sampled at {fs:g} Hz, the model at "
                           f"{1 / m.dt:g} Hz")
     r = recs[0]
@@ -994,11 +983,7 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     >>> round(float(r.ss.A[0, 0]), 6)
     0.9
     """
-    if kwargs:
-        import inspect
-
-        known = [k for k in inspect.signature(fit_subspace).parameters if k not in ("experiments", "kwargs")]
-        raise OptionError(f"fit_subspace: unknown option(s) {', '.join(sorted(kwargs))} (options: {', '.join(known)})")
+    refuse_unknown_options("fit_subspace", kwargs, fit_subspace)
     inputs = _names(inputs, "inputs")
     outputs = _names(outputs, "outputs")
     if set(inputs) & set(outputs):
@@ -1007,12 +992,12 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
         raise OptionError(f"ss: weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
     if criterion not in CRITERIA:
         raise OptionError(f"ss: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    _int_opt(predict, "predict", 1)
-    _int_opt(max_lag, "max_lag", 1)
+    check_int("ss", "predict", predict, 1)
+    check_int("ss", "max_lag", max_lag, 1)
     if order is not None:
-        order = _int_opt(order, "order", 1)
+        order = check_int("ss", "order", order, 1)
     if orders is not None:
-        orders = sorted({_int_opt(o, "orders", 1) for o in orders})
+        orders = sorted({check_int("ss", "orders", o, 1) for o in orders})
         if not orders:
             raise OptionError("ss: orders is empty")
     exps = _experiments(experiments, recording)
@@ -1031,7 +1016,7 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
             raise IdentificationError(f"ss: the shortest experiment has {n_short} samples: too few for order "
                                       f"{n_hi} with {m} inputs and {p} outputs; give longer records or a lower order")
     else:
-        i = _int_opt(horizon, "horizon", 1)
+        i = check_int("ss", "horizon", horizon, 1)
         if i * p <= n_hi:
             raise OptionError(f"ss: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
                               f"raise the horizon to at least {n_hi // p + 1}")
@@ -1133,17 +1118,15 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
     NotFoundError
         A model input or output missing from an experiment.
     """
-    if kwargs:
-        raise OptionError(f"refine_pem: unknown option(s) {', '.join(sorted(kwargs))} "
-                          f"(options: criterion, feedthrough, predict, max_lag, max_nfev, recording, name)")
+    refuse_unknown_options("refine_pem", kwargs, refine_pem)
     if criterion not in CRITERIA:
         raise OptionError(f"pem: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    _int_opt(predict, "predict", 1)
+    check_int("ss", "predict", predict, 1)
     ssm, K0 = _model_parts(model)
     inputs, outputs = tuple(ssm.inputs), tuple(ssm.outputs)
     exps = _experiments(experiments, recording)
     recs, fs, u_mean, y_mean, u_units, y_units = _records(exps, inputs, outputs)
-    if abs(1.0 / fs - ssm.dt) > 1e-9 * ssm.dt:
+    if not same_rate(fs, 1.0 / ssm.dt):
         raise OptionError(f"pem: the model is sampled at {1 / ssm.dt:g} Hz, experiment '{exps[0].name}' at {fs:g} Hz")
     if isinstance(model, SubspaceResult):
         settings = dict(model.settings)

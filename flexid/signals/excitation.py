@@ -22,7 +22,8 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from flexid.errors import OptionError
+from flexid.data.model import same_rate
+from flexid.errors import OptionError, check_int
 from flexid.signals.filters import butterworth
 
 __all__ = [
@@ -46,12 +47,6 @@ def _pos(name: str, value: object, who: str, *, allow_zero: bool = False) -> flo
         rule = ">= 0" if allow_zero else "> 0"
         raise OptionError(f"{who}: {name} must be a finite number {rule}, got {value!r}")
     return float(value)
-
-
-def _int(name: str, value: object, who: str, *, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise OptionError(f"{who}: {name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _rng(rng: object, who: str) -> np.random.Generator:
@@ -90,7 +85,7 @@ def band_limited_noise(n: int, fs: float, *, cutoff_hz: float, rms: float, rng: 
         discarded, so the start has no filter transient.
     """
     who = "band_limited_noise"
-    n = _int("n", n, who, minimum=2)
+    n = check_int(who, "n", n, 2)
     fs = _pos("fs", fs, who)
     rms = _pos("rms", rms, who)
     gen = _rng(rng, who)
@@ -129,7 +124,7 @@ def multisine(n: int, fs: float, *, freqs_hz: Sequence[float], rms: float,
         ``sum_k sin(2 pi f_k t + phi_k)``, ``t = arange(n)/fs``, scaled to ``rms``.
     """
     who = "multisine"
-    n = _int("n", n, who, minimum=2)
+    n = check_int(who, "n", n, 2)
     fs = _pos("fs", fs, who)
     rms = _pos("rms", rms, who)
     f = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
@@ -226,11 +221,11 @@ def random_odd_multisine(period_samples: int, fs: float, *, f_min: float, f_max:
     (True, (512,))
     """
     who = "random_odd_multisine"
-    Np = _int("period_samples", period_samples, who, minimum=8)
+    Np = check_int(who, "period_samples", period_samples, 8)
     fs = _pos("fs", fs, who)
     rms = _pos("rms", rms, who)
-    P = _int("periods", periods, who, minimum=1)
-    g = _int("group", group, who, minimum=1)
+    P = check_int(who, "periods", periods, 1)
+    g = check_int(who, "group", group, 1)
     lo, hi = _pos("f_min", f_min, who), _pos("f_max", f_max, who)
     if not (lo <= hi < fs / 2):
         raise OptionError(f"{who}: need 0 < f_min <= f_max < fs/2 = {fs / 2:g} Hz, got f_min={lo:g}, f_max={hi:g}")
@@ -442,9 +437,9 @@ def stepped_sine_plan(f_min: float, f_max: float, *, fs: float, n_base: int = 20
         raise OptionError(f"{who}: f_min={f_min:g} Hz must be below f_max={f_max:g} Hz")
     if f_max >= fs / 2:
         raise OptionError(f"{who}: f_max={f_max:g} must be below the Nyquist frequency {fs / 2:g} Hz (fs={fs:g} Hz)")
-    n_base = _int("n_base", n_base, who, minimum=2)
-    n_dense = _int("n_dense", n_dense, who, minimum=0)
-    periods = _int("periods", periods, who, minimum=1)
+    n_base = check_int(who, "n_base", n_base, 2)
+    n_dense = check_int(who, "n_dense", n_dense, 0)
+    periods = check_int(who, "periods", periods, 1)
     if not (isinstance(dense_width, numbers.Real) and 0 < dense_width < 1):
         raise OptionError(f"{who}: dense_width must be a relative width in (0, 1), got {dense_width!r}")
     if not (isinstance(freq_tol, numbers.Real) and 0 <= freq_tol < 0.1):
@@ -459,7 +454,7 @@ def stepped_sine_plan(f_min: float, f_max: float, *, fs: float, n_base: int = 20
         raise OptionError(f"{who}: give settle_periods or settle_time, not both "
                           f"(got settle_periods={settle_periods!r}, settle_time={settle_time!r})")
     if settle_periods is not None:
-        settle_periods = _int("settle_periods", settle_periods, who, minimum=0)
+        settle_periods = check_int(who, "settle_periods", settle_periods, 0)
     if settle_time is not None:
         settle_time = _pos("settle_time", settle_time, who, allow_zero=True)
     if measure_time is not None:
@@ -510,7 +505,7 @@ def stepped_sine_signal(plan: SteppedSinePlan, *, amplitude: float | Sequence[fl
     who = "stepped_sine_signal"
     if not isinstance(plan, SteppedSinePlan):
         raise OptionError(f"{who}: plan must be a SteppedSinePlan, got {type(plan).__name__}")
-    if fs is not None and float(fs) != plan.fs:
+    if fs is not None and not same_rate(fs, plan.fs):
         raise OptionError(f"{who}: fs={fs!r} Hz differs from the plan's fs={plan.fs:g} Hz")
     seg = plan.segments
     amp = np.broadcast_to(np.asarray(amplitude, dtype=float), (len(seg),)) \
@@ -598,7 +593,7 @@ def steps(fs: float, *, step: float, n_steps: int, hold_time: float, both_direct
     fs = _pos("fs", fs, who)
     if not (isinstance(step, numbers.Real) and math.isfinite(step) and step != 0):
         raise OptionError(f"{who}: step must be a finite nonzero number, got {step!r}")
-    n_steps = _int("n_steps", n_steps, who, minimum=1)
+    n_steps = check_int(who, "n_steps", n_steps, 1)
     hold = _pos("hold_time", hold_time, who)
     up = np.arange(0, n_steps + 1)
     levels = np.concatenate([up, up[::-1][1:]])

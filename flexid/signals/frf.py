@@ -55,7 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flexid.errors import IdentificationError, OptionError
+from flexid.errors import IdentificationError, OptionError, check_int
 
 __all__ = ["FrequencyResponse", "DistortionAnalysis", "ci_radius", "welch_frf", "lpm_frf", "periodic_frf",
            "WINDOWS", "ESTIMATORS"]
@@ -195,12 +195,6 @@ def _pair(u: object, y: object, who: str, min_n: int) -> tuple[np.ndarray, np.nd
     return u, y
 
 
-def _int_opt(name: str, v: object, who: str, lo: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
-        raise OptionError(f"{who}: {name} must be an integer >= {lo}, got {v!r}")
-    return int(v)
-
-
 def ci_radius(variance: np.ndarray, dof: np.ndarray | float, level: float = 0.95) -> np.ndarray:
     """Radius of the confidence circle of a complex estimate with an estimated variance.
 
@@ -304,7 +298,7 @@ def welch_frf(u: np.ndarray, y: np.ndarray, fs: float, *, segment_length: int | 
         raise OptionError(f"{who}: overlap must be a fraction in [0, 1), got {overlap!r}")
     if segment_length is None:
         segment_length = max(16, 2 ** int(math.floor(math.log2(max(N / 8, 16)))))
-    nper = _int_opt("segment_length", segment_length, who, 8)
+    nper = check_int(who, "segment_length", segment_length, 8)
     if nper > N:
         raise OptionError(f"{who}: segment_length={nper} is longer than the record ({N} samples)")
     nov = min(int(round(overlap * nper)), nper - 1)
@@ -500,8 +494,8 @@ def lpm_frf(u: np.ndarray, y: np.ndarray, fs: float, *, degree: int = 2, half_wi
     """
     who = "lpm_frf"
     fs = _fs(fs, who)
-    R = _int_opt("degree", degree, who, 0)
-    n = R + 2 if half_width is None else _int_opt("half_width", half_width, who, 1)
+    R = check_int(who, "degree", degree, 0)
+    n = R + 2 if half_width is None else check_int(who, "half_width", half_width, 1)
     W = 2 * n + 1
     q = W - 2 * (R + 1)
     if q < 1:
@@ -616,8 +610,8 @@ def periodic_frf(u: np.ndarray, y: np.ndarray, fs: float, *, period_samples: int
     """
     who = "periodic_frf"
     fs = _fs(fs, who)
-    Np = _int_opt("period_samples", period_samples, who, 4)
-    d = _int_opt("discard_periods", discard_periods, who, 0)
+    Np = check_int(who, "period_samples", period_samples, 4)
+    d = check_int(who, "discard_periods", discard_periods, 0)
     u, y = _pair(u, y, who, 1)
     Pall = u.size // Np
     P = Pall - d

@@ -35,7 +35,7 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
-from flexid.data.model import Experiment, Recording, Segments
+from flexid.data.model import Experiment, Recording, Segments, same_rate
 from flexid.errors import FlexidWarning, OptionError
 from flexid.signals.preprocess import DETREND_KINDS, detrend
 
@@ -360,7 +360,7 @@ def resample_experiment(exp: Experiment, *, sample_rate: float, resample_method:
     if not (isinstance(sample_rate, numbers.Real) and math.isfinite(sample_rate) and sample_rate > 0):
         raise OptionError(f"prep: sample_rate must be a finite number > 0 Hz, got {sample_rate!r}")
     ratio = Fraction(sample_rate / fs).limit_denominator(1000)
-    if ratio == 0 or abs(float(ratio) * fs - sample_rate) > 1e-9 * sample_rate:
+    if ratio == 0 or not same_rate(float(ratio) * fs, sample_rate):
         raise OptionError(f"prep: sample_rate {sample_rate:.10g} Hz is not a ratio p/q (q <= 1000) of the "
                           f"{fs:.10g} Hz of experiment '{exp.name}'")
     up, down = ratio.numerator, ratio.denominator

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flexid.data.model import same_rate
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import StateSpace, TransferFunction
 from flexid.results import Result, input_ref
@@ -84,7 +85,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         if nm not in experiment.signals:
             raise NotFoundError(f"validate-model: experiment '{experiment.name}' has no signal '{nm}' "
                                 f"(has: {', '.join(experiment.signals)})")
-    if experiment.sample_rate and abs(1.0 / experiment.sample_rate - tf.dt) > 1e-9 * tf.dt:
+    if experiment.sample_rate and not same_rate(experiment.sample_rate, 1.0 / tf.dt):
         raise OptionError(f"validate-model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
                           f"Hz, the model at {1.0 / tf.dt:g} Hz")
     if detrend is None:
