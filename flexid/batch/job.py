@@ -56,9 +56,10 @@ import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping
 
 from flexid.data.io import parse_toml, read_toml
+from flexid.data.tomlcheck import TomlChecker as _Checker, locate_key
 from flexid.errors import ConfigError
 
 __all__ = ["Job", "Step", "ReportSpec", "Published", "load_job", "parse_job", "locate_key", "expand_inputs"]
@@ -72,122 +73,6 @@ _PUB_KEYS = {"quantity", "published", "units", "source", "step", "value", "tol_p
 #: what a published row tests (issue 20): getting back a number the simulator was built from,
 #: or a seed result from its own published data or stated conditions
 PUB_KINDS = ("recovery", "reproduction")
-
-
-# ----------------------------------------------------------------------------- key locator
-def _key_lines(text: str) -> dict[tuple, int]:
-    """Map key paths (str parts, int indices of arrays of tables) to 1-based line numbers."""
-    out: dict[tuple, int] = {}
-    counts: dict[tuple, int] = {}
-    header: tuple = ()
-    key_re = re.compile(r"""^\s*((?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*')(?:\s*\.\s*(?:[A-Za-z0-9_\-]+|"[^"]*"|'[^']*'))*)\s*=""")
-
-    def parts(s: str) -> list[str]:
-        return [p.strip().strip("\"'") for p in re.findall(r"""[A-Za-z0-9_\-]+|"[^"]*"|'[^']*'""", s)]
-
-    def resolve(raw: list[str]) -> tuple:
-        # insert the current index of every array of tables on the way
-        path: list = []
-        for p in raw:
-            path.append(p)
-            k = tuple(path)
-            if k in counts:
-                path.append(counts[k])
-        return tuple(path)
-
-    in_multiline = None
-    for no, line in enumerate(text.splitlines(), 1):
-        s = line.strip()
-        if in_multiline:
-            if in_multiline in s:
-                in_multiline = None
-            continue
-        if not s or s.startswith("#"):
-            continue
-        m = re.match(r"^\[\[\s*(.+?)\s*\]\]", s)
-        if m:
-            raw = parts(m.group(1))
-            parent = resolve(raw[:-1]) + (raw[-1],)
-            counts[parent] = counts.get(parent, -1) + 1
-            header = parent + (counts[parent],)
-            out.setdefault(header, no)
-            out.setdefault(parent, no)
-            continue
-        m = re.match(r"^\[\s*(.+?)\s*\]", s)
-        if m:
-            header = resolve(parts(m.group(1)))
-            out.setdefault(header, no)
-            continue
-        m = key_re.match(line)
-        if m:
-            path = header + tuple(parts(m.group(1)))
-            out.setdefault(path, no)
-            rest = line[m.end():]
-            for q in ('"""', "'''"):
-                if rest.count(q) == 1:
-                    in_multiline = q
-    return out
-
-
-def locate_key(text: str, path: Sequence[Any]) -> int | None:
-    """Line (1-based) where the key ``path`` (e.g. ``("steps", 1, "options", "na")``) is set.
-
-    Falls back to the nearest enclosing key that has a line (inline tables, arrays).
-    """
-    lines = _key_lines(text)
-    p = tuple(path)
-    while p:
-        if p in lines:
-            return lines[p]
-        p = p[:-1]
-    return None
-
-
-def _fmt_path(path: Sequence[Any]) -> str:
-    s = ""
-    for p in path:
-        s += f"[{p}]" if isinstance(p, int) else (f".{p}" if s else str(p))
-    return s
-
-
-class _Checker:
-    def __init__(self, file: str, text: str):
-        self.file, self.text = file, text
-
-    def fail(self, path: Sequence[Any], msg: str) -> None:
-        line = locate_key(self.text, path)
-        where = f"{self.file}:{line}" if line else self.file
-        key = _fmt_path(path)
-        raise ConfigError(f"{where}: {key}: {msg}" if key else f"{where}: {msg}")
-
-    def typed(self, d: Mapping, key: str, path: tuple, typ: type | tuple, what: str, *, required: bool = False,
-              default: Any = None) -> Any:
-        if key not in d:
-            if required:
-                self.fail(path, f"missing key '{key}' ({what})")
-            return default
-        v = d[key]
-        ok = isinstance(v, typ) and not (typ in (int, float, (int, float)) and isinstance(v, bool))
-        if not ok:
-            self.fail(path + (key,), f"must be {what}, got {v!r}")
-        return v
-
-    def str_list(self, d: Mapping, key: str, path: tuple, what: str, *, required: bool = False) -> list[str]:
-        if key not in d:
-            if required:
-                self.fail(path, f"missing key '{key}' ({what})")
-            return []
-        v = d[key]
-        if isinstance(v, str):
-            v = [v]
-        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            self.fail(path + (key,), f"must be {what} (a list of strings), got {v!r}")
-        return list(v)
-
-    def known(self, d: Mapping, allowed: set[str], path: tuple, what: str) -> None:
-        for k in d:
-            if k not in allowed:
-                self.fail(path + (k,), f"unknown key in {what} (allowed: {', '.join(sorted(allowed))})")
 
 
 # ----------------------------------------------------------------------------- objects

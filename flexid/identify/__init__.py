@@ -36,12 +36,15 @@ _export("flexid.identify.springs", "SpringFrequency", "compare_springs", "fit_mo
 # subspace state space, prediction-error refinement, modal parameters (issue 17)
 _export("flexid.identify.subspace", "SubspaceResult", "fit_subspace", "mac", "predict_kstep", "refine_pem")
 # staged regressor identification (issue 5)
-_export("flexid.identify.regression", "IdentifiabilityReport", "Job", "Processing", "RegressionResult",
+_export("flexid.identify.regression", "IdentifiabilityReport", "Job", "Processing", "RegressionPlan", "RegressionResult",
         "RegressorModel", "Selection", "StageConfig", "StageResult", "build_regressor", "identifiability",
         "load_job", "regress", "run_job", "run_stage")
 _export("flexid.identify.regression.templates", regression_template="template")
 
-__all__ = list(_EXPORTS)
+#: deprecated names, still importable (with a DeprecationWarning) but not in __all__
+_DEPRECATED = {"Job"}
+
+__all__ = [n for n in _EXPORTS if n not in _DEPRECATED]
 
 
 def __getattr__(name: str) -> Any:

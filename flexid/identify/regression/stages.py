@@ -1,7 +1,7 @@
 """Staged regressor identification (thesis 8.3, 9.4.1; Farah 2.4.2): typed jobs, stages, results.
 
 "Trying to identify all the parameters in one step gives unreliable identification
-results" (thesis 8.3): a :class:`Job` lists :class:`StageConfig` s. Each stage names its
+results" (thesis 8.3): a :class:`RegressionPlan` lists :class:`StageConfig` s. Each stage names its
 experiments (:class:`Selection`), the equations of the :class:`RegressorModel`, the
 unknown parameters, the parameters that come from earlier stages (``known``: moved to
 the right-hand side, their covariance carried into this stage's covariance), given
@@ -34,14 +34,15 @@ from typing import Any, Literal, Mapping, Sequence
 import numpy as np
 
 from flexid.data import Experiment, Recording
-from flexid.errors import ConfigError, FlexidWarning, IdentificationError, NotFoundError
+from flexid.data.tomlcheck import TomlChecker
+from flexid.errors import ConfigError, FlexidWarning, IdentificationError, NotFoundError, refuse_unknown_options
 from flexid.regressors import Kinematics, RegressorModel, check_columns, get_model
 from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
 from flexid.results import InputRef, Result, Table, input_ref
 from flexid.signals import butterworth, derivatives
 
-__all__ = ["Selection", "Processing", "StageConfig", "Job", "Regressor", "StageResult", "RegressionResult",
+__all__ = ["Selection", "Processing", "StageConfig", "RegressionPlan", "Regressor", "StageResult", "RegressionResult",
            "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
            "validate_parameters", "velocity_deadzone"]
 
@@ -294,14 +295,22 @@ class StageConfig:
 
 
 @dataclass(frozen=True)
-class Job:
-    """A staged identification job: model, stages, and optionally the data file."""
+class RegressionPlan:
+    """A staged identification plan: model, stages, and optionally the data file.
+
+    Read from a TOML file by :func:`load_job` (errors name the file, the line and the
+    key, as batch job errors do) or built in code; :func:`run_job` runs it. ``Job`` is
+    the deprecated name of this class.
+    """
 
     model: str
     stages: tuple[StageConfig, ...]
     data: str | None = None
     name: str = "regress"
     source: str | None = None
+    #: stage name -> ``"file:line"`` of its ``[[stage]]`` table (filled by :func:`load_job`),
+    #: so that :meth:`check` names the line too
+    locations: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "stages", tuple(self.stages))
@@ -318,7 +327,8 @@ class Job:
         m = model or get_model(self.model, allow_code=allow_model_code, source=self.source)
         produced: list[str] = []
         for st in self.stages:
-            where = f"regress: stage '{st.name}'"
+            loc = self.locations.get(st.name)
+            where = f"regress: {loc}: stage '{st.name}'" if loc else f"regress: stage '{st.name}'"
             eqs = st.equations_in(m)
             if not eqs:
                 raise ConfigError(f"{where}: no equation of model '{m.name}' has any of the unknowns "
@@ -364,7 +374,12 @@ class Job:
         return {"job": job, "stage": [s.to_dict() for s in self.stages]}
 
     def to_toml(self) -> str:
+        """The plan as a TOML file that :func:`load_job` reads back."""
         return _to_toml(self.to_dict())
+
+
+#: deprecated name of :class:`RegressionPlan` (the batch job files have their own ``Job``)
+Job = RegressionPlan
 
 
 # ====================================================================== TOML
@@ -407,50 +422,78 @@ def _strs(v: Any, key: str, where: str) -> tuple[str, ...]:
     return tuple(v)
 
 
-def parse_job(d: Mapping[str, Any], *, source: str | None = None) -> Job:
-    """Build a :class:`Job` from the TOML structure (``[job]``, ``[defaults]``, ``[[stage]]``)."""
+def parse_job(d: Mapping[str, Any], *, source: str | None = None, text: str | None = None) -> RegressionPlan:
+    """Build a :class:`RegressionPlan` from the TOML structure (``[job]``, ``[defaults]``, ``[[stage]]``).
+
+    Parameters
+    ----------
+    d : mapping
+        The parsed TOML.
+    source : str, optional
+        File name for the messages and the base of a relative ``data`` path.
+    text : str, optional
+        The file's text: errors then name the line of the offending key
+        (``plan.toml:12: stage 2 'inertia': ...``) with the batch parser's checker
+        (:class:`flexid.data.tomlcheck.TomlChecker`); :func:`load_job` passes it.
+
+    Raises
+    ------
+    ConfigError
+        An unknown key (with the allowed ones), a missing key, a value of the wrong type.
+    """
     src = source or "<job>"
+    chk = TomlChecker(src, text) if text is not None else None
+
+    def at(*path: Any) -> str:
+        return chk.where(path) if chk is not None else src
+
     bad = sorted(set(d) - {"job", "defaults", "stage"})
     if bad:
-        raise ConfigError(f"{src}: unknown top-level key(s) {bad} (allowed: job, defaults, stage)")
+        raise ConfigError(f"{at(bad[0])}: unknown top-level key(s) {bad} (allowed: job, defaults, stage)")
     job = d.get("job", {})
     if "model" not in job:
-        raise ConfigError(f"{src}: [job] needs 'model' (e.g. model = \"two-link-flexible-joint\")")
+        raise ConfigError(f"{at('job')}: [job] needs 'model' (e.g. model = \"two-link-flexible-joint\")")
     badj = sorted(set(job) - {"name", "model", "data"})
     if badj:
-        raise ConfigError(f"{src}: unknown [job] key(s) {badj} (allowed: name, model, data)")
-    base = _processing(d.get("defaults", {}), Processing(), f"{src}: [defaults]")
+        raise ConfigError(f"{at('job', badj[0])}: unknown [job] key(s) {badj} (allowed: name, model, data)")
+    dflt = d.get("defaults", {})
+    base = _processing(dflt, Processing(), f"{at('defaults', *sorted(set(dflt) - _PROC_KEYS)[:1])}: [defaults]")
     stages = []
     raw = d.get("stage", [])
     if not isinstance(raw, list) or not raw:
-        raise ConfigError(f"{src}: no [[stage]] tables")
+        raise ConfigError(f"{at('stage')}: no [[stage]] tables")
     for i, s in enumerate(raw):
-        where = f"{src}: stage {i + 1}" + (f" '{s['name']}'" if "name" in s else "")
+        label = f"stage {i + 1}" + (f" '{s['name']}'" if "name" in s else "")
+        where = f"{at('stage', i)}: {label}"
         badk = sorted(set(s) - _STAGE_KEYS)
         if badk:
-            raise ConfigError(f"{where}: unknown key(s) {badk} (allowed: {', '.join(sorted(_STAGE_KEYS))})")
+            raise ConfigError(f"{at('stage', i, badk[0])}: {label}: unknown key(s) {badk} "
+                              f"(allowed: {', '.join(sorted(_STAGE_KEYS))})")
         if "name" not in s:
             raise ConfigError(f"{where}: needs a 'name'")
         ex = s.get("experiments")
         if ex is None:
             raise ConfigError(f"{where}: needs 'experiments' (names = [...] or kind = ... with attributes)")
+        ex_where = f"{at('stage', i, 'experiments')}: {label}"
         if isinstance(ex, (list, str)):
-            sel = Selection(names=_strs(ex, "experiments", where))
+            sel = Selection(names=_strs(ex, "experiments", ex_where))
         elif isinstance(ex, Mapping):
             ex = dict(ex)
-            names = _strs(ex.pop("names"), "experiments.names", where) if "names" in ex else ()
+            names = _strs(ex.pop("names"), "experiments.names", ex_where) if "names" in ex else ()
             kind = ex.pop("kind", None)
             sel = Selection(names=names, kind=kind, attrs=ex)
         else:
-            raise ConfigError(f"{where}: 'experiments' must be a list of names or a table, got {ex!r}")
+            raise ConfigError(f"{ex_where}: 'experiments' must be a list of names or a table, got {ex!r}")
         fixed = s.get("fixed", {})
         if not isinstance(fixed, Mapping) or not all(isinstance(v, (int, float)) for v in fixed.values()):
-            raise ConfigError(f"{where}: 'fixed' must be a table of numbers, got {fixed!r}")
+            raise ConfigError(f"{at('stage', i, 'fixed')}: {label}: 'fixed' must be a table of numbers, got {fixed!r}")
         bounds = {}
         for k, v in dict(s.get("bounds", {})).items():
             if not (isinstance(v, list) and len(v) == 2):
-                raise ConfigError(f"{where}: bounds.{k} must be [lower, upper] (use \"none\" for open), got {v!r}")
+                raise ConfigError(f"{at('stage', i, 'bounds', k)}: {label}: bounds.{k} must be [lower, upper] "
+                                  f"(use \"none\" for open), got {v!r}")
             bounds[k] = tuple(None if x in ("none", None) else float(x) for x in v)
+        proc = s.get("processing", {})
         try:
             stages.append(StageConfig(
                 name=str(s["name"]), equations=_strs(s.get("equations", []), "equations", where),
@@ -460,24 +503,26 @@ def parse_job(d: Mapping[str, Any], *, source: str | None = None) -> Job:
                 estimator=str(s.get("estimator", "ols")), bounds=bounds,
                 nominal_bounds_pct=s.get("nominal_bounds_pct"), repeat=bool(s.get("repeat", True)),
                 covariance=str(s.get("covariance", "batch")),
-                processing=_processing(s.get("processing", {}), base, where),
+                processing=_processing(proc, base, f"{at('stage', i, 'processing')}: {label}"),
                 constants={k: float(v) for k, v in dict(s.get("constants", {})).items()}))
         except ConfigError as e:
-            raise ConfigError(f"{src}: {str(e).removeprefix('regress: ')}") from None
+            msg = str(e).removeprefix("regress: ")
+            raise ConfigError(msg if msg.startswith(src) else f"{at('stage', i)}: {msg}") from None
     data = job.get("data")
     if data and source and not os.path.isabs(data):
         data = str((Path(source).parent / data))
-    j = Job(model=str(job["model"]), stages=tuple(stages), data=data, name=str(job.get("name", "regress")),
-            source=source)
-    return j
+    locations = {st.name: at("stage", i) for i, st in enumerate(stages)} if chk is not None else {}
+    return RegressionPlan(model=str(job["model"]), stages=tuple(stages), data=data,
+                          name=str(job.get("name", "regress")), source=source, locations=locations)
 
 
-def load_job(path: str | os.PathLike) -> Job:
-    """Read a TOML job file; syntax errors carry the TOML line and column."""
+def load_job(path: str | os.PathLike) -> RegressionPlan:
+    """Read a TOML regression plan; syntax errors carry the TOML line and column, and
+    every other error the line of the offending key (``plan.toml:12: ...``)."""
     from flexid.data.io import read_toml
 
-    _, d = read_toml(path, "regression job file")
-    return parse_job(d, source=str(path))
+    text, d = read_toml(path, "regression job file")
+    return parse_job(d, source=str(path), text=text)
 
 
 def _toml_value(v: Any) -> str:
@@ -1138,13 +1183,13 @@ def _unscaled_condition(A: np.ndarray) -> float:
     return float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
 
 
-def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: bool = False,
-            validate_on: Sequence[str] | str | None = None) -> RegressionResult:
+def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_model_code: bool = False,
+            validate_on: Sequence[str] | str | None = None, **kwargs: Any) -> RegressionResult:
     """Run every stage in order; later stages read earlier estimates (with covariance).
 
     Parameters
     ----------
-    job : Job
+    job : RegressionPlan
     recording : Recording, optional
         Default: read ``job.data``.
     allow_model_code : bool
@@ -1166,7 +1211,13 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
         ``validation_error_pct`` (overall), ``validation_error_pct:<exp>`` and
         ``validation_error_pct:<exp>:<equation>``; ``tables["validation"]`` and the arrays
         ``held-out <exp> <equation>:measured`` / ``:reconstructed`` (plotted by the report).
+
+    Raises
+    ------
+    OptionError
+        An unknown option (with the list of the valid ones).
     """
+    refuse_unknown_options("run_job", kwargs, run_job)
     from flexid.data import read
 
     model = job.check(allow_model_code=allow_model_code)
@@ -1260,7 +1311,7 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
         stage_results=tuple(results))
 
 
-def validate_parameters(job: Job, recording: Recording, params: Mapping[str, float],
+def validate_parameters(job: RegressionPlan, recording: Recording, params: Mapping[str, float],
                         experiments: Sequence[str] | str, *, model: RegressorModel | None = None,
                         allow_model_code: bool = False) -> Result:
     """Held-out validation of regression parameters on experiments they were not fitted on.
@@ -1273,7 +1324,7 @@ def validate_parameters(job: Job, recording: Recording, params: Mapping[str, flo
 
     Parameters
     ----------
-    job : Job
+    job : RegressionPlan
     recording : Recording
     params : mapping of str to float
         Parameter values (e.g. ``dict(zip(result.names, result.values))``); a stage's
@@ -1354,14 +1405,14 @@ def validate_parameters(job: Job, recording: Recording, params: Mapping[str, flo
                   arrays=arrays, warnings=tuple(warns), name="validation")
 
 
-def regress(job: Job | str | os.PathLike, recording: Recording | str | os.PathLike | None = None, *,
+def regress(job: RegressionPlan | str | os.PathLike, recording: Recording | str | os.PathLike | None = None, *,
             allow_model_code: bool = False, validate_on: Sequence[str] | str | None = None) -> RegressionResult:
     """Convenience: load a job (path or Job) and a recording (path or Recording), run it.
 
     ``allow_model_code`` and ``validate_on`` as in :func:`run_job`."""
     from flexid.data import read
 
-    j = job if isinstance(job, Job) else load_job(job)
+    j = job if isinstance(job, RegressionPlan) else load_job(job)
     rec = recording
     if isinstance(rec, (str, os.PathLike)):
         rec = read(rec)
