@@ -136,3 +136,56 @@ def test_subspace_misspelled_option_is_refused_on_all_three():
     assert res is not None and "settle_periodz" in res[1] and "options of" in res[1]
     out = CliRunner().invoke(app, [command, "x.h5", "--settle-periodz", "3"])
     assert out.exit_code == 2 and "No such option: --settle-periodz" in out.output
+
+
+@pytest.mark.parametrize("name", sorted(FRICTION))
+def test_friction_misspelled_option_is_refused_on_all_three(name):
+    """The library lists the valid options; the step and the CLI refuse the name (issue 14)."""
+    from typer.testing import CliRunner
+
+    from flexid.errors import OptionError
+
+    ref, command, step, _ = FRICTION[name]
+    fn = _func(ref)
+    with pytest.raises(OptionError, match=rf"^{fn.__name__}: unknown option\(s\) settle_periodz \(options: "):
+        fn([], inertia=1.0, settle_periodz=3) if name == "rundown" else fn([], settle_periodz=3)
+    res = check_options(step, {"settle_periodz": 3})
+    assert res is not None and "settle_periodz" in res[1] and "options of" in res[1]
+    out = CliRunner().invoke(app, ["friction", command, "x.h5", "--settle-periodz", "3"])
+    assert out.exit_code == 2 and "No such option: --settle-periodz" in out.output
+
+
+#: staged regression (issue 14): the options of run_job; the plan itself is the job file.
+#: ``allow_model_code`` is a permission: on the CLI (``flexid regress`` / ``flexid batch
+#: --allow-model-code``) and the library, refused by name in a job file's step options
+REGRESS = ("flexid.identify.regression.stages:run_job", "regress", "regress", {"allow_model_code"})
+
+
+def test_regress_options_are_on_the_cli_and_the_batch_step():
+    ref, command, step, permissions = REGRESS
+    fn = _func(ref)
+    opts = _library_options(fn)
+    assert opts == ["allow_model_code", "validate_on"]
+    on_cli = _cli_options(command)
+    assert not [o for o in opts if "--" + o.replace("_", "-") not in on_cli]
+    in_step = set(STEPS[step].signature_params())
+    assert not [o for o in opts if o not in in_step]
+    for o in permissions:
+        res = check_options(step, {o: True})
+        assert res is not None and res[0] == o and "is a permission" in res[1]
+    assert check_options(step, {"template": "two-link", "validate_on": ["stand1_random"]}) is None
+
+
+def test_regress_misspelled_option_is_refused_on_all_three():
+    from typer.testing import CliRunner
+
+    from flexid.errors import OptionError
+
+    ref, command, step, _ = REGRESS
+    with pytest.raises(OptionError, match=r"^run_job: unknown option\(s\) validate_onn \(options: allow_model_code, "
+                                          r"validate_on\)$"):
+        _func(ref)(None, None, validate_onn=["x"])
+    res = check_options(step, {"validate_onn": ["x"]})
+    assert res is not None and res[0] == "validate_onn" and "options of" in res[1]
+    out = CliRunner().invoke(app, [command, "x.toml", "--validate-onn", "x"])
+    assert out.exit_code == 2 and "No such option: --validate-onn" in out.output
