@@ -31,7 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import IdentificationError, NotFoundError, OptionError
+from flexid.errors import IdentificationError, NotFoundError, OptionError, refuse_unknown_options
 from flexid.results import Result, Table
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
@@ -40,11 +40,6 @@ __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs"
            "modes_from_free_response", "fit_modal_springs_from_data"]
 
 _K_UNITS = "N*m/rad"
-
-
-def _check_kwargs(who: str, kwargs: Mapping[str, Any]) -> None:
-    if kwargs:
-        raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))}")
 
 
 def _axis_of(name: str) -> int | None:
@@ -111,7 +106,7 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
         least-squares slope through the unloaded case over all load cases, stderr from
         its residual (None with a single loaded case).
     """
-    _check_kwargs("fit_static_springs", kwargs)
+    refuse_unknown_options("fit_static_springs", kwargs, fit_static_springs)
     e = experiment
     defl = list(deflections) if deflections is not None else \
         [s.name for s in e.signals.values() if s.quantity == "deflection"]
@@ -196,7 +191,7 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
     Result
         ``method = "spring.quasi_static"``, params ``Kj<i>`` [N*m/rad].
     """
-    _check_kwargs("fit_quasi_static_springs", kwargs)
+    refuse_unknown_options("fit_quasi_static_springs", kwargs, fit_quasi_static_springs)
     from flexid.signals import butterworth, central_difference
 
     exps = [experiments] if isinstance(experiments, Experiment) else list(experiments)
@@ -294,8 +289,8 @@ class SpringFrequency:
     index : int
         0 = first (lowest) flexible mode / zero above ``min_hz``.
     formula : str or None
-        KUKA eq. 9.8-9.10 predictor for ``source="analytical"``: ``"wz"``, ``"wp3"``,
-        ``"wp2"`` or ``"wl"``.
+        Key of the plant's :meth:`~flexid.plants.Plant.resonance_formulas` for
+        ``source="analytical"`` (KUKA eq. 9.8-9.10: ``"wz"``, ``"wp3"``, ``"wp2"`` or ``"wl"``).
     label : str
     """
 
@@ -419,21 +414,15 @@ def _generic_predict(plant, m: SpringFrequency, pose, min_hz: float) -> float:
 
 
 def _analytical_predict(plant, m: SpringFrequency, pose) -> float:
-    from flexid.plants.kuka_ir161 import omega_l, omega_p, omega_z
-
-    th3 = float(np.asarray(pose if pose is not None else plant.default_pose(), float)[1])
-    p = plant.params
-    fn: dict[str, Callable[[], float]] = {"wz": lambda: omega_z(p, th3), "wp3": lambda: omega_p(p, th3, 3),
-                                          "wp2": lambda: omega_p(p, th3, 2), "wl": lambda: omega_l(p)}
+    fn = plant.resonance_formulas()
     if m.formula not in fn:
         raise OptionError(f"spring: measurement '{m.label}' needs formula in {sorted(fn)} for source='analytical', "
                           f"got {m.formula!r}")
     try:
-        w = fn[m.formula]()
+        return float(fn[m.formula](pose))
     except ValueError:
-        raise IdentificationError(f"spring: eq. 9.8-9.10 give a complex or negative omega^2 for '{m.label}' "
-                                  f"with {p}") from None
-    return w / (2 * math.pi)
+        raise IdentificationError(f"spring: the analytical formula '{m.formula}' ({plant.reference}) gives a complex "
+                                  f"or negative omega^2 for '{m.label}' with {plant.params}") from None
 
 
 def predict_frequencies(plant, measurements: Sequence[SpringFrequency], *, pose: Sequence[float] | None = None,
@@ -442,9 +431,12 @@ def predict_frequencies(plant, measurements: Sequence[SpringFrequency], *, pose:
     if source not in ("generic", "analytical"):
         raise OptionError(f"spring: source must be 'generic' or 'analytical', got {source!r}")
     if source == "analytical":
-        if plant.name != "kuka-ir161":
-            raise OptionError(f"spring: source='analytical' (eq. 9.8-9.10) exists for kuka-ir161 only, "
-                              f"not '{plant.name}'; use source='generic'")
+        if not plant.resonance_formulas():
+            from flexid.plants import Plant, plant_entries
+
+            have = [e.name for e in plant_entries() if e.cls.resonance_formulas is not Plant.resonance_formulas]
+            raise OptionError(f"spring: source='analytical' needs a plant with analytical resonance formulas "
+                              f"(has: {', '.join(have) or 'none'}), not '{plant.name}'; use source='generic'")
         return np.array([_analytical_predict(plant, m, pose) for m in measurements])
     return np.array([_generic_predict(plant, m, pose, min_hz) for m in measurements])
 
@@ -475,7 +467,7 @@ def fit_spring_frequencies(plant, measurements: Sequence[SpringFrequency], *, pa
     IdentificationError
         Fewer measurements than unknowns; an eigen-solution that is complex or negative.
     """
-    _check_kwargs("fit_spring_frequencies", kwargs)
+    refuse_unknown_options("fit_spring_frequencies", kwargs, fit_spring_frequencies)
     from scipy.optimize import least_squares
 
     meas = [m if isinstance(m, SpringFrequency) else SpringFrequency.from_dict(m) for m in measurements]
@@ -620,7 +612,7 @@ def fit_modal_springs(frequencies: Mapping[float, Sequence[float]], *, mass_matr
         [N*m*s/rad] with ``zeta``); table ``poses`` with measured / fitted frequencies
         and residual per pose; table ``damping`` with both readings.
     """
-    _check_kwargs("fit_modal_springs", kwargs)
+    refuse_unknown_options("fit_modal_springs", kwargs, fit_modal_springs)
     from scipy.optimize import least_squares
 
     poses = sorted(float(q) for q in frequencies)
@@ -753,7 +745,7 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
         ``method = "spring.compare"``, params the weighted means; tables ``comparison``
         (one row per constant) and ``estimates`` (one row per method and constant).
     """
-    _check_kwargs("compare_springs", kwargs)
+    refuse_unknown_options("compare_springs", kwargs, compare_springs)
     from scipy.stats import chi2 as chi2d, norm
 
     if not results:
@@ -830,41 +822,6 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
 
 
 # ====================================================================== noise (regression stage)
-_KUKA_MOTOR_MODEL = "kuka-ir161-motor-springs"
-
-
-def _kuka_motor_model():
-    """Eq. 9.4-9.5 (the motor equations) as regressor columns, registered with the regression package once."""
-    from flexid.regressors import Equation, Param, RegressorModel, get_model, model_names, \
-        register_model
-    from flexid.plants.kuka_ir161 import KukaIR161Params
-
-    if _KUKA_MOTOR_MODEL in model_names():
-        return get_model(_KUKA_MOTOR_MODEL)
-
-    def motor(i: int):
-        def build(s):
-            return ({f"Im{i}": s.a(f"theta_m{i}"), f"Cm{i}": s.v(f"theta_m{i}"), f"Fm{i}": s.sgn(f"theta_m{i}"),
-                     f"Kj{i}": -s.x(f"q_j{i}") / s.c(f"r{i}")}, s.u(f"torque{i}"))
-        return build
-
-    p = KukaIR161Params()
-    params = []
-    for i in (2, 3):
-        params += [Param(f"Im{i}", "kg*m^2", 0.0, f"motor {i} inertia"),
-                   Param(f"Cm{i}", "N*m*s/rad", 0.0, f"viscous friction of motor {i}"),
-                   Param(f"Fm{i}", "N*m", 0.0, f"Coulomb friction of motor {i}"),
-                   Param(f"Kj{i}", _K_UNITS, 0.0, f"spring constant of joint {i}")]
-    eqs = tuple(Equation(f"9.{2 + i}", (f"Im{i}", f"Cm{i}", f"Fm{i}", f"Kj{i}"),
-                         (f"theta_m{i}", f"q_j{i}", f"torque{i}"), motor(i),
-                         f"Im{i} th_m{i}'' + Cm{i} th_m{i}' + Fm{i} sgn(th_m{i}') - Kj{i}/r{i} q_j{i} = T{i}")
-                for i in (2, 3))
-    return register_model(RegressorModel(name=_KUKA_MOTOR_MODEL, setup="kuka-ir161",
-                                         reference="Adams 1992, eq. 9.4-9.5 (motor equations)",
-                                         params=tuple(params), equations=eqs,
-                                         constants={"r2": p.r2, "r3": p.r3}))
-
-
 def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequence[str],
                       model: str | None = None, equations: Sequence[str] | None = None,
                       known: Mapping[str, tuple[float, float]] | None = None,
@@ -889,8 +846,9 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
         The unknowns (``("Kj1",)``, ``("Kj2", "Kj3")``); other unknowns of the equations
         must be in ``known``/``fixed``.
     model : str, optional
-        Regressor model name; default the recording's setup, and for ``kuka-ir161`` the
-        motor equations 9.4-9.5 (registered here as ``kuka-ir161-motor-springs``).
+        Regressor model name; default the recording's setup, or the plant's declared
+        ``spring_model`` (:class:`flexid.plants.PlantEntry`): for ``kuka-ir161`` the motor
+        equations 9.4-9.5, ``kuka-ir161-motor-springs``.
     equations : sequence of str, optional
         Default: every equation of the model that has a column of one of ``springs``.
 
@@ -900,16 +858,16 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
         ``method = "spring.noise"``, params the spring constants with the stage's
         covariance; ``stages`` holds the full regression stage result.
     """
-    _check_kwargs("fit_noise_springs", kwargs)
+    refuse_unknown_options("fit_noise_springs", kwargs, fit_noise_springs)
     from flexid.identify.regression import Processing, Selection, StageConfig, get_model, run_stage
 
     name = model or recording.setup
     if name is None:
         raise OptionError("spring noise: the recording names no setup; pass model=")
-    if name == "kuka-ir161":
-        m = _kuka_motor_model()
-    else:
-        m = get_model(name)
+    from flexid.plants import plant_names, plant_entry
+
+    spring_model = plant_entry(name).spring_model if name in plant_names() else None
+    m = get_model(spring_model or name)
     springs = tuple(springs)
     eqs = tuple(equations) if equations is not None else tuple(e.name for e in m.equations
                                                                if any(k in e.params for k in springs))
