@@ -1,11 +1,11 @@
 """Controller design from identified models (pole placement, LQR, feedforward, friction compensation...)."""
 
-# friction compensation (issue 6)
+# friction compensation (thesis eq. 8.11-8.12)
 from flexid.control.friction_compensation import CoulombCompensation, coulomb_compensation  # noqa: E402
 
 __all__ = ["CoulombCompensation", "coulomb_compensation"]
 
-# design from identified models (issue 7)
+# design from identified models: registry, state feedback, decoupling, tasks
 from flexid.control.controller import Controller, DesignError  # noqa: E402
 from flexid.control.registry import DesignMethod, design_method, methods  # noqa: E402
 from flexid.control.linear import CascadeModel, design_state_feedback, fit_tip_relation  # noqa: E402

@@ -21,21 +21,22 @@ def _export(module: str, *names: str, **renamed: str) -> None:
         _EXPORTS[public] = (module, attr)
 
 
+# linear models: ARX least squares / IV / TLS (thesis 3.3.1, 6.3.2)
 _export("flexid.identify.arx", "ArxResult", "ArxOrderResult", "build_arx_regressor", "detect_saturation", "fit_arx",
         "select_arx_order", "series_submodels")
-# stepped sine (issue 4)
+# frequency responses: stepped sine (thesis 6.3.1) and its transfer-function fit
 _export("flexid.identify.stepped_sine", "FrfResult", "SteppedSineResult", "compare_model_frf", "fit_frf",
         "fit_stepped_sine", "measure_frf")
-# friction, springs, geometry (issue 6)
+# friction, spring constants and geometry (thesis ch. 9, Farah 2.3)
 _export("flexid.identify.friction", "detect_rundown", "fit_breakaway", "fit_friction_map", "fit_rundown",
         "stribeck_torque")
 _export("flexid.identify.geometry", "CircleMeasurements", "fit_circles", "simulate_circle_measurements")
 _export("flexid.identify.springs", "SpringFrequency", "compare_springs", "fit_modal_springs", "fit_noise_springs",
         "fit_quasi_static_springs", "fit_spring_frequencies", "fit_static_springs", "frequency_from_result",
         "kuka_load_torques", "predict_frequencies", "table_9_4_measurements")
-# subspace state space, prediction-error refinement, modal parameters (issue 17)
+# multivariable state space: subspace, prediction-error refinement, modal parameters
 _export("flexid.identify.subspace", "SubspaceResult", "fit_subspace", "mac", "predict_kstep", "refine_pem")
-# staged regressor identification (issue 5)
+# nonlinear robot models by staged regressor estimation (thesis ch. 8)
 _export("flexid.identify.regression", "IdentifiabilityReport", "Job", "Processing", "RegressionPlan", "RegressionResult",
         "RegressorModel", "Selection", "StageConfig", "StageResult", "build_regressor", "identifiability",
         "load_job", "regress", "run_job", "run_stage")
