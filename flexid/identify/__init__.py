@@ -27,6 +27,9 @@ _export("flexid.identify.arx", "ArxResult", "ArxOrderResult", "build_arx_regress
 # frequency responses: stepped sine (thesis 6.3.1) and its transfer-function fit
 _export("flexid.identify.stepped_sine", "FrfResult", "SteppedSineResult", "compare_model_frf", "fit_frf",
         "fit_stepped_sine", "measure_frf")
+_export("flexid.identify.broadband", "BROADBAND_METHODS", "frf_method_for", "measure_broadband_frf")
+# records larger than memory, read from the file in chunks
+_export("flexid.identify.streaming", "fit_arx_stream")
 # friction, spring constants and geometry (thesis ch. 9, Farah 2.3)
 _export("flexid.identify.friction", "detect_rundown", "fit_breakaway", "fit_friction_map", "fit_rundown",
         "stribeck_torque")
