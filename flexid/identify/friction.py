@@ -32,10 +32,11 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
+from flexid.identify.options import finite_positive, option, takes_options
 from flexid.results import Result, Table
 
 __all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
-           "stribeck_torque", "friction_names"]
+           "stribeck_torque", "friction_names", "RundownOptions"]
 
 
 def _as_list(x: Experiment | Sequence[Experiment], who: str) -> list[Experiment]:
@@ -281,10 +282,29 @@ def _coast_trajectory(h: float, u: np.ndarray, v0: float, C: float, F: float, I:
     return np.concatenate([[0.0], np.cumsum(dth)[:-1]])
 
 
-def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: float, method: str = "trajectory",
-                asymmetric: bool = False, torque: str | None = None, angle: str | None = None,
-                resolution: float | None = None, stop_counts: float = 2.0, edge_samples: int = 3,
-                torque_tol: float | None = None, **kwargs: Any) -> Result:
+@dataclass(frozen=True)
+class RundownOptions:
+    """The options of :func:`fit_rundown`: its signature and the ``friction.rundown``
+    batch step derive from them, ``flexid friction rundown`` is checked against them."""
+
+    method: str = option("trajectory", "trajectory (closed form to the angle) or ls.",
+                         choices=("trajectory", "ls"), short="-m")
+    asymmetric: bool = option(False, "Separate F_pos / F_neg.")
+    torque: str | None = option(None, "Torque signal.")
+    angle: str | None = option(None, "Angle signal.")
+    resolution: float | None = option(None, "Encoder step [rad] (default: the angle signal's resolution).",
+                                      units="rad", rule="a finite step > 0 rad", check=finite_positive)
+    stop_counts: float = option(2.0, "Rest detection threshold [encoder counts].", units="counts",
+                                rule="> 0 encoder counts", check=finite_positive)
+    edge_samples: int = option(3, "Samples dropped at each end of the coast (ls).", integer=True, minimum=0)
+    torque_tol: float | None = option(None, "Switch-off band around the final torque level [N*m] "
+                                            "(default: 5 noise floors of the smoothed torque).",
+                                      units="N*m", rule="a finite torque > 0 N*m", check=finite_positive)
+
+
+@takes_options(RundownOptions)
+def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: float,
+                options: RundownOptions) -> Result:
     """Viscous and Coulomb friction from one or several run-downs (thesis 8.3 step 1).
 
     The coast phase after the switch-off found by :func:`detect_rundown` obeys
@@ -338,12 +358,12 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
     >>> abs(r["Cm1"] / 1.4 - 1) < 0.01 and abs(r["Fm1"] / 5.28 - 1) < 0.01
     True
     """
-    refuse_unknown_options("fit_rundown", kwargs, fit_rundown)
+    method, asymmetric, torque, angle = options.method, options.asymmetric, options.torque, options.angle
+    resolution, stop_counts, edge_samples, torque_tol = (options.resolution, options.stop_counts,
+                                                         options.edge_samples, options.torque_tol)
     exps = _as_list(experiments, "fit_rundown")
     if not (inertia > 0 and math.isfinite(inertia)):
         raise OptionError(f"fit_rundown: inertia must be > 0 kg*m^2, got {inertia}")
-    if method not in ("trajectory", "ls"):
-        raise OptionError(f"fit_rundown: method must be 'trajectory' or 'ls', got {method!r}")
     segs = [detect_rundown(e, torque=torque, angle=angle, stop_counts=stop_counts, resolution=resolution,
                            torque_tol=torque_tol) for e in exps]
     an = [_pick(e, angle, "angle", "rundown") for e in exps]

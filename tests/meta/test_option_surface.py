@@ -189,3 +189,56 @@ def test_regress_misspelled_option_is_refused_on_all_three():
     assert res is not None and res[0] == "validate_onn" and "options of" in res[1]
     out = CliRunner().invoke(app, [command, "x.toml", "--validate-onn", "x"])
     assert out.exit_code == 2 and "No such option: --validate-onn" in out.output
+
+
+#: pipelines whose options are an options type (flexid.identify.options): the library
+#: signature and the batch step derive from it, the CLI command is checked against it
+OPTIONS_TYPES = {
+    "rundown": ("flexid.identify.friction:RundownOptions", "flexid.identify.friction:fit_rundown",
+                ("friction", "rundown"), "friction.rundown", ("inertia",)),
+}
+
+
+@pytest.mark.parametrize("name", sorted(OPTIONS_TYPES))
+def test_the_options_type_is_the_one_surface(name):
+    import dataclasses
+
+    tref, fref, cli_path, step, own = OPTIONS_TYPES[name]
+    cls, fn = _func(tref), _func(fref)
+    fields = dataclasses.fields(cls)
+    # library: its own keyword-only parameters, then every field with its default
+    sig = inspect.signature(fn).parameters
+    assert _library_options(fn) == list(own) + [f.name for f in fields]
+    assert all(sig[f.name].default == f.default for f in fields)
+    # batch step: the same options with the same defaults
+    params = STEPS[step].signature_params()
+    assert all(f.name in params and params[f.name].default == f.default for f in fields)
+    # CLI: same name (dashes), short alias, default and help as the field
+    cmd = get_command(app)
+    for part in cli_path:
+        cmd = cmd.commands[part]
+    by_name = {p.name: p for p in cmd.params}
+    for f in fields:
+        p = by_name.get(f.name)
+        assert p is not None, f"flexid {' '.join(cli_path)} lacks --{f.name.replace('_', '-')}"
+        assert "--" + f.name.replace("_", "-") in p.opts and (f.metadata["short"] is None or f.metadata["short"] in p.opts)
+        assert p.default == f.default and p.help == f.metadata["help"], f.name
+
+
+def test_the_options_type_checks_values_once():
+    from flexid.errors import OptionError
+    from flexid.identify.friction import RundownOptions, fit_rundown
+    from flexid.identify.options import build_options
+
+    with pytest.raises(OptionError, match=r"^fit_rundown: edge_samples must be an integer >= 0, got -1$"):
+        fit_rundown([], inertia=1.0, edge_samples=-1)
+    with pytest.raises(OptionError, match=r"^fit_rundown: method must be 'trajectory' or 'ls', got 'magic'$"):
+        fit_rundown([], inertia=1.0, method="magic")
+    with pytest.raises(OptionError, match=r"^fit_rundown: resolution must be a finite step > 0 rad, got -1e-05$"):
+        fit_rundown([], inertia=1.0, resolution=-1e-5)
+    with pytest.raises(OptionError, match=r"^x: unknown option\(s\) stop_count \(options: inertia, method, "):
+        build_options(RundownOptions, "x", {"stop_count": 2}, also=["inertia"])
+    o = build_options(RundownOptions, "x", {"stop_counts": 3.0, "method": "ls"})
+    assert (o.stop_counts, o.method, o.edge_samples) == (3.0, "ls", 3)
+    res = check_options("friction.rundown", {"inertia": 1.0, "stop_counts": "two"})
+    assert res is not None and res[0] == "stop_counts"

@@ -1,0 +1,151 @@
+"""Options types: one frozen dataclass per pipeline, the single source of its options.
+
+A pipeline's options are the fields of a frozen dataclass made with :func:`option`
+(default, one-line help, units, choices, the rule a value must satisfy). From it
+
+* the library signature is derived (:func:`takes_options`: the options become keyword-only
+  parameters with their defaults, so ``inspect.signature`` - and with it the batch step's
+  checks, :meth:`flexid.batch.steps.StepKind.signature_params` - lists them),
+* the values are checked once, when the options object is built (one-line
+  :class:`~flexid.errors.OptionError` naming the option, the rule and the value), and an
+  unknown option is refused with the list of the valid ones,
+* the command line's options are checked against it field by field (same name,
+  ``--stop-counts`` for ``stop_counts``, same default and help;
+  ``tests/meta/test_option_surface.py``). They are written out in the command rather
+  than generated from the type, because building the command tree at start-up must not
+  import ``flexid.identify`` (tests/meta/test_startup_imports.py).
+
+Example::
+
+    @dataclass(frozen=True)
+    class RundownOptions:
+        stop_counts: float = option(2.0, "Rest detection threshold [encoder counts].", units="counts",
+                                    rule="> 0 encoder counts", check=lambda v: v > 0)
+
+    @takes_options(RundownOptions)
+    def fit_rundown(experiments, *, inertia, options: RundownOptions): ...
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import inspect
+import math
+import numbers
+from typing import Any, Callable, Sequence
+
+from flexid.errors import OptionError, refuse_unknown_options
+
+__all__ = ["option", "option_fields", "build_options", "takes_options", "finite_positive"]
+
+
+def option(default: Any, help: str, *, units: str | None = None, choices: Sequence[Any] | None = None,
+           rule: str | None = None, check: Callable[[Any], bool] | None = None, integer: bool = False,
+           minimum: int | None = None, short: str | None = None) -> Any:
+    """A field of an options type.
+
+    Parameters
+    ----------
+    default : object
+        The default value (None: "derived from the data", say how in ``help``).
+    help : str
+        One line, with units in brackets; the CLI shows it.
+    units : str, optional
+        SI units of the value.
+    choices : sequence, optional
+        The allowed values.
+    rule, check : str and callable, optional
+        ``check(value)`` is False for a bad value; the message says ``must be {rule}``.
+        None values pass (they mean "the default rule").
+    integer, minimum : bool and int, optional
+        The value must be an integer (not a bool) >= ``minimum``.
+    short : str, optional
+        A one-letter command-line alias (``"-m"``) besides ``--name-with-dashes``.
+    """
+    meta = {"help": help, "units": units, "choices": tuple(choices) if choices is not None else None,
+            "rule": rule, "check": check, "integer": integer, "minimum": minimum, "short": short}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def option_fields(cls: type) -> list[dataclasses.Field]:
+    """The fields of an options type, in declaration order."""
+    return list(dataclasses.fields(cls))
+
+
+def finite_positive(v: Any) -> bool:
+    """True for a finite real number > 0 (not a bool)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+
+
+def _check(who: str, f: dataclasses.Field, v: Any) -> None:
+    m = f.metadata
+    if v is None:
+        return
+    if m.get("choices") is not None and v not in m["choices"]:
+        opts = " or ".join(repr(c) for c in m["choices"])
+        raise OptionError(f"{who}: {f.name} must be {opts}, got {v!r}")
+    if m.get("integer"):
+        lo = m.get("minimum") or 0
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < lo:
+            raise OptionError(f"{who}: {f.name} must be an integer >= {lo}, got {v!r}")
+    if m.get("check") is not None and not m["check"](v):
+        raise OptionError(f"{who}: {f.name} must be {m.get('rule') or 'valid'}, got {v!r}")
+
+
+def build_options(cls: type, who: str, values: dict[str, Any], also: Sequence[str] = ()) -> Any:
+    """An options object from keyword values, every value checked.
+
+    Parameters
+    ----------
+    cls : type
+        The options dataclass.
+    who : str
+        Prefix of the messages (the function).
+    values : dict
+        The keyword options given.
+    also : sequence of str
+        Other valid keywords of the function, listed when one is unknown.
+
+    Raises
+    ------
+    OptionError
+        An unknown option (with the valid ones), or a value that breaks its field's rule.
+    """
+    fields = option_fields(cls)
+    names = [f.name for f in fields]
+    refuse_unknown_options(who, {k: v for k, v in values.items() if k not in names}, list(also) + names)
+    for f in fields:
+        if f.name in values:
+            _check(who, f, values[f.name])
+    return cls(**values)
+
+
+def takes_options(cls: type) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorator: the function's keyword options are the fields of ``cls``.
+
+    The decorated function is declared with a keyword-only parameter ``options`` (the
+    options object) after its own parameters; the public signature replaces it by the
+    fields of ``cls`` as keyword-only parameters with their defaults, so callers (and the
+    batch step's checks, and the meta tests) see ``fit(experiments, *, inertia, method=...,
+    stop_counts=2.0, ...)``. Unknown keywords are refused with the valid ones listed.
+    """
+    def deco(fn: Callable[..., Any]) -> Callable[..., Any]:
+        sig = inspect.signature(fn)
+        own = [p for p in sig.parameters.values() if p.name != "options"]
+        own_kw = [p.name for p in own if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        extra = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default, annotation=f.type)
+                 for f in option_fields(cls)]
+
+        @functools.wraps(fn)
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            mine = {k: kwargs.pop(k) for k in list(kwargs) if k in own_kw}
+            opts = build_options(cls, fn.__name__, kwargs,
+                                 also=[p.name for p in own if p.kind is p.KEYWORD_ONLY])
+            return fn(*args, options=opts, **mine)
+
+        wrapper.__signature__ = sig.replace(parameters=own + extra)  # type: ignore[attr-defined]
+        wrapper.options_type = cls  # type: ignore[attr-defined]
+        return wrapper
+
+    return deco
