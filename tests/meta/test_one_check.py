@@ -38,6 +38,9 @@ def test_common_sample_rate_refuses_mixed_rates_and_static():
         common_sample_rate([_exp("a", 200.0), _exp("b", 250.0)], who="arx")
     with pytest.raises(DataFormatError, match="measure_frf: experiments must share one sample rate"):
         common_sample_rate([_exp("a", 200.0), _exp("b", 200.0 * (1 + 1e-6))], who="measure_frf", error=DataFormatError)
+    static = Experiment("poses", "static", [Signal("u", [1.0, 2.0], "N*m"), Signal("y", [0.1, 0.2], "rad")], None)
+    with pytest.raises(OptionError, match=r"^ss: experiment 'poses' has no sample_rate$"):
+        common_sample_rate([_exp("a", 200.0), static], who="ss")
 
 
 def test_pipelines_refuse_mixed_rates_through_the_helper():
