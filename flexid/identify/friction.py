@@ -36,7 +36,8 @@ from flexid.identify.options import finite_positive, option, takes_options
 from flexid.results import Result, Table
 
 __all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
-           "stribeck_torque", "friction_names", "RundownOptions"]
+           "stribeck_torque", "friction_names", "RundownOptions",
+           "FrictionMapOptions"]
 
 
 def _as_list(x: Experiment | Sequence[Experiment], who: str) -> list[Experiment]:
@@ -754,10 +755,28 @@ def _plateaus(exp: Experiment, setpoint: str, settle: float) -> list[tuple[int, 
     return out
 
 
-def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, stribeck: bool = False,
-                     asymmetric: bool = False, torque: str | None = None, angle: str | None = None,
-                     setpoint: str = "velocity_setpoint", settle: float = 0.5, delta: float = 2.0,
-                     **kwargs: Any) -> Result:
+def _fraction(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v < 1
+
+
+@dataclass(frozen=True)
+class FrictionMapOptions:
+    """The options of :func:`fit_friction_map`: its signature and the ``friction.map``
+    batch step derive from them, ``flexid friction map`` is checked against them."""
+
+    stribeck: bool = option(False, "Also fit a Stribeck curve (NLS).")
+    asymmetric: bool = option(False, "Separate F_pos / F_neg.")
+    torque: str | None = option(None, "Torque signal.")
+    angle: str | None = option(None, "Angle signal.")
+    setpoint: str = option("velocity_setpoint", "Signal whose constant stretches are the plateaus (a velocity "
+                                                "setpoint, or the torque input of a torque-controlled drive).")
+    settle: float = option(0.5, "Fraction of each plateau dropped at its start, in [0, 1).", units="1",
+                           rule="in [0, 1)", check=_fraction)
+    delta: float = option(2.0, "Stribeck shape exponent (fixed).", units="1")
+
+
+@takes_options(FrictionMapOptions)
+def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options: FrictionMapOptions) -> Result:
     """Friction torque against velocity from constant-velocity plateaus.
 
     Each plateau (a constant value of the ``setpoint`` signal) after its first
@@ -774,10 +793,9 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, stribeck
         ``Fs<axis>``, ``vs<axis>`` [rad/s] with Stribeck; then ``Fm`` is the Coulomb
         level ``Fc``); table ``map`` with one row per plateau.
     """
-    refuse_unknown_options("fit_friction_map", kwargs, fit_friction_map)
+    stribeck, asymmetric, torque, angle = options.stribeck, options.asymmetric, options.torque, options.angle
+    setpoint, settle, delta = options.setpoint, options.settle, options.delta
     exps = _as_list(experiments, "fit_friction_map")
-    if not 0 <= settle < 1:
-        raise OptionError(f"fit_friction_map: settle must be in [0, 1), got {settle}")
     V, T, rows = [], [], []
     axis = None
     for e in exps:

@@ -196,6 +196,8 @@ def test_regress_misspelled_option_is_refused_on_all_three():
 OPTIONS_TYPES = {
     "rundown": ("flexid.identify.friction:RundownOptions", "flexid.identify.friction:fit_rundown",
                 ("friction", "rundown"), "friction.rundown", ("inertia",)),
+    "map": ("flexid.identify.friction:FrictionMapOptions", "flexid.identify.friction:fit_friction_map",
+            ("friction", "map"), "friction.map", ()),
 }
 
 
@@ -236,6 +238,10 @@ def test_the_options_type_checks_values_once():
         fit_rundown([], inertia=1.0, method="magic")
     with pytest.raises(OptionError, match=r"^fit_rundown: resolution must be a finite step > 0 rad, got -1e-05$"):
         fit_rundown([], inertia=1.0, resolution=-1e-5)
+    from flexid.identify.friction import fit_friction_map
+
+    with pytest.raises(OptionError, match=r"^fit_friction_map: settle must be in \[0, 1\), got 1.0$"):
+        fit_friction_map([], settle=1.0)
     with pytest.raises(OptionError, match=r"^x: unknown option\(s\) stop_count \(options: inertia, method, "):
         build_options(RundownOptions, "x", {"stop_count": 2}, also=["inertia"])
     o = build_options(RundownOptions, "x", {"stop_counts": 3.0, "method": "ls"})
