@@ -5,8 +5,14 @@ Data: a lightly damped 3-mode structure (3, 7.5, 13 Hz; damping 0.02, 0.015, 0.0
 baseline of the same subspace step (MOESP): the full block Hankel matrix built in memory,
 ``scipy.linalg.qr`` of its transpose, ``numpy.linalg.svd`` and A, C from shift
 invariance, then B, D by a dense least-squares regression whose columns are
-``scipy.signal.dlsim`` responses. SIPPY (``sippy_unipi``) is timed when importable; it
-is not a flexid dependency and is not installed here.
+``scipy.signal.dlsim`` responses.
+
+Second comparison (issue 17's goal: flexid at least as accurate and >= 10 times faster):
+SIPPY's N4SID (``sippy_unipi.system_identification(y, u, "N4SID", SS_f=10,
+SS_fixed_order=6)``, the same horizon and order) against ``fit_subspace(weighting="n4sid")``
+on the same data, with the largest relative errors of the frequencies and dampings. SIPPY
+is not a flexid dependency (install it with ``pip install sippy_unipi``); without it that
+part is skipped and the section says so.
 
 Run: ``.venv/bin/python benchmarks/bench_ss.py [N]``.
 """
@@ -75,11 +81,51 @@ def baseline(u: np.ndarray, y: np.ndarray, n: int = ORDER, i: int = HORIZON):
     return A, C, b
 
 
-def freq_err(A: np.ndarray) -> float:
+def modal_err(A: np.ndarray) -> tuple[float, float]:
+    """Largest relative errors of the natural frequencies and of the dampings of a discrete ``A``."""
     lam = np.linalg.eigvals(A)
-    s = np.log(lam[lam.imag > 0]) * FS
-    f = np.sort(np.abs(s) / (2 * np.pi))
-    return float(np.max(np.abs(f / F - 1))) if f.size == 3 else float("nan")
+    s = np.log(lam[lam.imag > 0].astype(complex)) * FS
+    s = s[np.argsort(np.abs(s))]
+    if s.size != 3:
+        return float("nan"), float("nan")
+    f, z = np.abs(s) / (2 * np.pi), -s.real / np.abs(s)
+    return float(np.max(np.abs(f / F - 1))), float(np.max(np.abs(z / Z - 1)))
+
+
+def freq_err(A: np.ndarray) -> float:
+    return modal_err(A)[0]
+
+
+def sippy_section(e: Experiment, u: np.ndarray, y: np.ndarray, names: list[str]) -> list[str]:
+    """flexid N4SID vs SIPPY N4SID: accuracy and CPU time (skipped when SIPPY is not installed)."""
+    try:
+        import sippy_unipi
+        from importlib.metadata import version
+    except ImportError:
+        return ["SIPPY N4SID: skipped, `sippy_unipi` is not installed (not a flexid dependency; "
+                "`pip install sippy_unipi` to include it).", ""]
+
+    def fx():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FlexidWarning)
+            return fit_subspace(e, inputs=names[:2], outputs=names[2:], order=ORDER, horizon=HORIZON,
+                                weighting="n4sid", orders=[ORDER])
+
+    def sp():
+        return sippy_unipi.system_identification(y.T, u.T, "N4SID", SS_f=HORIZON, SS_fixed_order=ORDER,
+                                                 tsample=1 / FS)
+
+    t_sp, ms = best(sp, repeat=1, clock=time.process_time)
+    t_fx, r = best(fx, repeat=2, clock=time.process_time)
+    ef, ez = modal_err(r.ss.A)
+    sf, sz = modal_err(np.asarray(ms.A))
+    return [f"SIPPY {version('sippy_unipi')} N4SID against `fit_subspace(weighting=\"n4sid\")`, same data, horizon "
+            f"{HORIZON} (SIPPY's `SS_f`), order {ORDER}; CPU time (SIPPY once, flexid best of 2):", "",
+            "| | CPU time [s] | max rel. frequency error | max rel. damping error |", "|---|---:|---:|---:|",
+            f"| SIPPY N4SID | {t_sp:.2f} | {sf:.1e} | {sz:.1e} |",
+            f"| fit_subspace (n4sid) | {t_fx:.2f} | {ef:.1e} | {ez:.1e} |", "",
+            f"SIPPY / flexid CPU time: **{t_sp / t_fx:.1f}** (goal >= 10). flexid's errors / SIPPY's: "
+            f"frequency {ef / sf:.2f}, damping {ez / sz:.2f} (goal <= 1).", ""]
 
 
 def main(n: int = 100_000) -> str:
@@ -96,11 +142,6 @@ def main(n: int = 100_000) -> str:
 
     t_base, (A0, _, _) = best(lambda: baseline(u, y), repeat=2, clock=time.process_time)
     t_fit, r = best(fit, repeat=2, clock=time.process_time)
-    try:
-        import sippy_unipi  # noqa: F401
-        sippy = "installed but not timed (add it here)"
-    except ImportError:
-        sippy = "not installed (not a flexid dependency; the shared venv gets no new packages)"
     out = [f"## Subspace identification (issue 17): N = {n:.0e}, order {ORDER}, 2 inputs, 3 outputs, horizon "
            f"{HORIZON}", "",
            "Baseline = textbook PO-MOESP with dense matrices (full block Hankel matrix, `scipy.linalg.qr`, "
@@ -111,7 +152,7 @@ def main(n: int = 100_000) -> str:
            f"| baseline | {t_base:.2f} | 1 | {freq_err(A0):.1e} |",
            f"| fit_subspace (moesp) | {t_fit:.2f} | **{t_fit / t_base:.3f}** | "
            f"{max(abs(m.freq_hz / f - 1) for m, f in zip(r.poles, F)):.1e} |", "",
-           f"SIPPY N4SID: {sippy}.", ""]
+           ] + sippy_section(e, u, y, names)
     text = "\n".join(out)
     print(text)
     return text

@@ -51,9 +51,16 @@ each output weighted by the inverse of its residual RMS, with
 * ``"output_error"``: ``y - y_sim`` (the model simulated from ``x0``; ``K`` is kept);
 * ``"innovation"``: the one-step predictor residual ``y - y^(k|k-1)`` of the innovation form.
 
-The parameter covariance is ``s^2 (J^T J)^-1`` with the Jacobian ``J`` at the optimum and
-``s^2`` the weighted residual variance (Ljung 1999, eq. 9.18-9.19); the natural
-frequency, damping and mode shapes have delta-method standard errors from it.
+The parameter covariance is the robust (sandwich) covariance ``H^-1 M H^-1`` with
+``H = J^T J`` (``J`` the Jacobian of the weighted residuals at the optimum) and
+``M = sum_k sum_l j(k)^T R(l - k) j(l)``, ``R`` the residual autocovariance over ``|tau| <= L``
+lags with a flat-top lag window (:func:`_robust_cov`; Ljung 1999, eq. 9.17 for the
+asymptotic covariance of a prediction-error estimate under a wrong noise model). With white
+residuals it equals the classical ``s^2 (J^T J)^-1`` (Ljung eq. 9.18-9.19); when the
+residuals are coloured (the output-error criterion with a coloured disturbance, e.g. noise
+on measured torques passing through the plant) the classical one is too small. ``L`` is 8
+time constants of the slowest mode, within ``[10, N/4]``. The natural frequency, damping and
+mode shapes have delta-method standard errors from it.
 
 Modal parameters
 ----------------
@@ -309,7 +316,18 @@ def order_by_gap(s: np.ndarray, orders: Sequence[int]) -> int:
 
 # ----------------------------------------------------------------------------- simulation in modal coordinates
 def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Least squares by complete orthogonal factorisation (LAPACK gelsy)."""
+    """Least squares by complete orthogonal factorisation (LAPACK gelsy).
+
+    A tall problem is first reduced by a blocked Householder QR of ``[a, b]`` (LAPACK geqrf,
+    BLAS-3): ``min |a x - b|`` equals ``min |R11 x - r1|`` with ``[a, b] = Q [[R11, r1], [0, r2]]``,
+    so the rank-revealing gelsy runs on the small triangular system only.
+    """
+    q = a.shape[1]
+    if a.shape[0] > 4 * q and q > 0:
+        b2 = b.reshape(b.shape[0], -1)
+        R = np.linalg.qr(np.hstack([a, b2]), mode="r")
+        x = sla.lstsq(R[:q, :q], R[:q, q:], lapack_driver="gelsy", check_finite=False)[0]
+        return x.reshape((q,) + b.shape[1:])
     return sla.lstsq(a, b, lapack_driver="gelsy", check_finite=False)[0]
 
 
@@ -408,7 +426,7 @@ def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.ndarray:
     CV = C @ V
     for j in range(m):
         W = _state_filter(lam, np.repeat(u[:, [j]], n, axis=1).astype(complex))
-        out[:, :, j, :] = np.real(np.einsum("kl,ol,li->koi", W, CV, Vi))
+        out[:, :, j, :] = _modal_map(W, CV, Vi)
     return out
 
 
@@ -423,7 +441,15 @@ def _x0_regressor(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
             M = M @ A
         return out
     lam, V, Vi = ev
-    return np.real(np.einsum("kl,ol,li->koi", _powers(lam, N), C @ V, Vi))
+    return _modal_map(_powers(lam, N), C @ V, Vi)
+
+
+def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
+    """``Re sum_l W[k, l] CV[o, l] Vi[l, i]``, shape (N, p, n): modal responses back to physical states."""
+    out = np.empty((W.shape[0], CV.shape[0], Vi.shape[1]))
+    for o in range(CV.shape[0]):
+        out[:, o, :] = np.real((W * CV[o][None, :]) @ Vi)
+    return out
 
 
 def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: bool, wy: np.ndarray
@@ -1122,9 +1148,10 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
     Returns
     -------
     SubspaceResult
-        As :func:`fit_subspace`, with ``covariance`` of the modal-form parameters and modal
-        standard errors (delta method); ``diagnostics`` ``pem_cost_start``, ``pem_cost``,
-        ``pem_nfev``, ``pem_status``.
+        As :func:`fit_subspace`, with ``covariance`` (robust sandwich covariance, module
+        docstring) of the modal-form parameters and modal standard errors (delta method);
+        ``diagnostics`` ``pem_cost_start``, ``pem_cost``, ``pem_nfev``, ``pem_status``,
+        ``covariance_lags`` and ``stderr_ratio_robust_to_white`` (per pole parameter).
 
     Raises
     ------
@@ -1159,6 +1186,70 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
     return _refine(ssm, K0, recs, exps, fs, None, criterion=criterion, feedthrough=feedthrough or bool(np.any(ssm.D)),
                    predict=predict, max_lag=max_lag, max_nfev=max_nfev, recording=recording, name=name, method="pem",
                    warn=[], settings=settings, tables=tables, arrays=arrays, diag=diag)
+
+
+#: the residual autocovariance enters the robust covariance up to this many slowest-mode time constants
+COV_LAG_TIME_CONSTANTS = 8.0
+
+
+def _cov_lags(A: np.ndarray, n_short: int) -> int:
+    """Lag window ``L`` [samples] of :func:`_robust_cov`: ``8 T`` with ``T = -1 / ln|lambda|`` the
+    slowest mode's time constant [samples], at least 10 and at most a quarter of the shortest record."""
+    rho = np.max(np.abs(np.linalg.eigvals(A))) if A.size else 0.0
+    T = -1.0 / math.log(rho) if 0.0 < rho < 1.0 else (math.inf if rho >= 1.0 else 1.0)
+    lo, hi = 10, max(10, n_short // 4)
+    return int(min(hi, max(lo, math.ceil(COV_LAG_TIME_CONSTANTS * T)))) if math.isfinite(T) else hi
+
+
+def _robust_cov(J: np.ndarray, r: np.ndarray, sizes: Sequence[int], p: int, lags: int,
+                Hinv: np.ndarray) -> np.ndarray:
+    """Sandwich covariance ``H^-1 M H^-1`` of a least-squares estimate with serially correlated residuals.
+
+    ``H = J^T J``; ``M = sum_k sum_l j(k)^T R(l - k) j(l)`` with ``j(k)`` the ``p`` Jacobian rows
+    of sample ``k`` and ``R(tau) = E[r(k) r(k + tau)^T]`` (p x p) the residual autocovariance,
+    estimated from the residuals of all records for ``|tau| <= lags`` and tapered by a flat-top
+    (trapezoid) lag window: 1 up to ``lags / 2``, falling linearly to 0 at ``lags`` (a
+    heteroscedasticity-and-autocorrelation-consistent estimate, Newey & West 1987; the
+    trapezoid: Politis & Romano 1995). ``M`` is evaluated exactly in the frequency domain,
+    ``M = (1 / Nf) sum_w J(w)^H Phi(w) J(w)`` on an FFT grid of ``Nf >= N + lags`` points (no
+    circular wrap), each ``Phi(w)`` clipped to positive semi-definite so that ``M`` is.
+    """
+    offs = np.cumsum([0] + [n * p for n in sizes])
+    E = [r[offs[i]:offs[i + 1]].reshape(-1, p) for i in range(len(sizes))]
+    nf = [int(2 ** math.ceil(math.log2(n + lags + 1))) for n in sizes]
+    Rt = np.zeros((lags + 1, p, p))  # Rt[tau] = sum_k e(k) e(k + tau)^T / N_total
+    for e, f in zip(E, nf):
+        F = np.fft.rfft(e, n=f, axis=0)
+        Rt += np.fft.irfft(np.conj(F)[:, :, None] * F[:, None, :], n=f, axis=0)[:lags + 1]
+    Rt *= r.size / ((r.size // p) * max(r.size - J.shape[1], 1))  # per sample, degrees of freedom corrected
+    tau = np.arange(lags + 1)
+    w = np.clip(2.0 * (1.0 - tau / lags), 0.0, 1.0) if lags > 0 else np.ones(1)
+    M = np.zeros((J.shape[1], J.shape[1]))
+    for i, (n, f) in enumerate(zip(sizes, nf)):
+        # Phi(w) = sum_tau R(tau)^T e^{-i w tau} (R(-tau) = R(tau)^T), so that the grid average gives R(l - k)
+        seq = np.zeros((f, p, p))
+        seq[:lags + 1] = w[:, None, None] * np.transpose(Rt, (0, 2, 1))
+        seq[f - lags:] = (w[1:, None, None] * Rt[1:])[::-1]
+        Phi = np.fft.rfft(seq, axis=0)
+        Phi = 0.5 * (Phi + np.conj(np.transpose(Phi, (0, 2, 1))))
+        ev, V = np.linalg.eigh(Phi)
+        Phi = (V * np.clip(ev, 0.0, None)[:, None, :]) @ np.conj(np.transpose(V, (0, 2, 1)))
+        Jf = np.fft.rfft(J[offs[i]:offs[i + 1]].reshape(n, p, -1), n=f, axis=0)  # (f/2+1, p, q)
+        wt = np.full(Jf.shape[0], 2.0)
+        wt[0] = 1.0
+        if f % 2 == 0:
+            wt[-1] = 1.0
+        X = (Phi @ Jf) * wt[:, None, None]
+        q = Jf.shape[2]
+        M += np.real(np.conj(Jf).reshape(-1, q).T @ X.reshape(-1, q)) / f
+    return Hinv @ M @ Hinv
+
+
+def _se_ratio(cov: np.ndarray, cov_white: np.ndarray, layout: "_Layout") -> list[float]:
+    """Per pole parameter, the robust standard error over the white-noise one ``s (J^T J)^-1/2``."""
+    npole = sum(sz for _, sz in layout.md.blocks)
+    d, w = np.diag(cov)[:npole], np.diag(cov_white)[:npole]
+    return [float(math.sqrt(a / b)) if b > 0 else float("nan") for a, b in zip(d, w)]
 
 
 def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: float, x0s, *, criterion: str,
@@ -1209,8 +1300,11 @@ def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: flo
     s2 = float(r_ @ r_) / max(r_.size - th.size, 1)
     _, sj, Vt = np.linalg.svd(np.linalg.qr(J, mode="r"), full_matrices=False)  # SVD of R: J's singular values
     keep = sj > sj[0] * 1e-10
-    cov = (Vt[keep].T / sj[keep] ** 2) @ Vt[keep] * s2
+    Hinv = (Vt[keep].T / sj[keep] ** 2) @ Vt[keep]
+    cov_white = Hinv * s2
     A1, B1, C1, D1, K1, x01 = layout.unpack(th)
+    lags = _cov_lags(A1, min(rr.u.shape[0] for rr in recs))
+    cov = _robust_cov(J, r_, [rr.u.shape[0] for rr in recs], p, lags, Hinv)
     md1 = _Modal(A1, B1, C1, D1, K1, tuple(x01), md.blocks, md.refs)
     names, units = layout.names(_state_names(md1), inputs, outputs, recs)
     if not keep.all():
@@ -1219,9 +1313,11 @@ def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: flo
     if not sol.success:
         warn.append(f"least_squares stopped without converging: {sol.message}")
     settings = dict(settings, refine=True, criterion=criterion, feedthrough=bool(feedthrough), predict=int(predict),
-                    modal_stderr="delta method from the least-squares Jacobian covariance")
+                    modal_stderr=f"delta method from the robust (sandwich) covariance of the least-squares estimate: "
+                                 f"Jacobian and residual autocovariance up to {lags} lags")
     diag = dict(diag, pem_cost_start=cost0, pem_cost=float(r_ @ r_), pem_nfev=int(sol.nfev), pem_status=int(sol.status),
                 pem_residual_variance=s2, pem_weights=wy.tolist(), jacobian_rank=int(keep.sum()),
+                covariance_lags=int(lags), stderr_ratio_robust_to_white=_se_ratio(cov, cov_white, layout),
                 n_parameters=int(th.size))
     return _assemble(md1, recs, fs, inputs, outputs, cov, names, units, th, settings, diag, warn,
                      tables, arrays, method, recording, exps, predict, max_lag, name)

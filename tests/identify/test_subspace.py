@@ -277,22 +277,80 @@ def test_bad_input_is_refused_with_a_message():
 
 
 # ----------------------------------------------------------------------------- coverage
-@pytest.mark.slow
-def test_95_percent_intervals_cover_the_truth_in_90_to_99_percent_of_100_runs():
-    """Output noise only (the issue's 40 dB): the output-error covariance assumes white output
-    noise. With 60 dB noise on the measured torques the disturbance G n_u is coloured and, in
-    the 0.12 Hz band of the 3 Hz mode, ~3 times the white noise: the intervals then cover
-    only 82 % (measured, 100 runs of 20 000 samples); use criterion="innovation" there.
-    4000 samples per run: 100 runs of 20 000 took 29 min on the shared 2-core machine."""
+def _coverage(runs: range, n: int, torque_snr_db: float | None) -> float:
     hits, total = 0, 0
-    for seed in range(100):
-        r = _quiet(fit_subspace, three_mode(1000 + seed, 4000, torque_snr_db=None), inputs=IN, outputs=OUT,
+    for seed in runs:
+        r = _quiet(fit_subspace, three_mode(1000 + seed, n, torque_snr_db=torque_snr_db), inputs=IN, outputs=OUT,
                    order=6, refine=True)
         for m, f, z in zip(r.poles, F_TRUE, Z_TRUE):
             hits += abs(m.freq_hz - f) <= 1.96 * m.freq_hz_stderr
             hits += abs(m.damping - z) <= 1.96 * m.damping_stderr
             total += 2
-    assert 0.90 <= hits / total <= 0.99, hits / total
+    return hits / total
+
+
+def test_robust_covariance_equals_the_exact_sandwich_under_ar1_noise():
+    """Least squares ``y = X theta + v`` with two outputs whose noise is AR(1) (pole 0.9,
+    cross-correlated): the exact covariance is ``H^-1 X^T Sigma X H^-1`` with ``Sigma`` the
+    known block-Toeplitz noise covariance. The lag-window estimate from one realisation is
+    within 20 % of the exact standard errors; the white-noise formula ``s^2 H^-1`` is more
+    than 2.5 times too small (regressors of the same colour: variance ratio (1 + a^2)/(1 - a^2) = 9.5)."""
+    from flexid.identify.subspace import _robust_cov
+
+    rng = np.random.default_rng(21)
+    N, p, q, a = 6000, 2, 4, 0.9
+    X = signal.lfilter([1.0], [1.0, -a], rng.standard_normal((N, p, q)), axis=0).reshape(N * p, q)  # coloured
+    S = np.array([[1.0, 0.5], [0.5, 2.0]])  # innovation covariance of the AR(1) noise
+    w = rng.multivariate_normal(np.zeros(2), S, N)
+    v = np.empty((N, p))
+    v[0] = w[0] / math.sqrt(1 - a * a)
+    for k in range(1, N):
+        v[k] = a * v[k - 1] + w[k]
+    H = X.T @ X
+    Hinv = np.linalg.inv(H)
+    r = v.ravel() - X @ (Hinv @ (X.T @ v.ravel()))
+    R0 = S / (1 - a * a)  # E[v(k) v(k + tau)^T] = a^tau R0
+    Xk = X.reshape(N, p, q)
+    # sum_l a^|k-l| x(l): a causal plus an anti-causal first-order filter, minus the double-counted x(k)
+    Sk = (signal.lfilter([1.0], [1.0, -a], Xk, axis=0) + signal.lfilter([1.0], [1.0, -a], Xk[::-1], axis=0)[::-1]
+          - Xk)
+    M = sum(R0[i, j] * Xk[:, i, :].T @ Sk[:, j, :] for i in range(p) for j in range(p))
+    se_exact = np.sqrt(np.diag(Hinv @ M @ Hinv))
+    lags = math.ceil(8 / -math.log(a))
+    se = np.sqrt(np.diag(_robust_cov(X, r, [N], p, lags, Hinv)))
+    np.testing.assert_allclose(se, se_exact, rtol=0.20)
+    se_white = np.sqrt(np.diag(Hinv) * (r @ r) / (r.size - q))
+    assert np.all(se_exact / se_white > 2.5)
+
+
+@pytest.mark.slow
+def test_modal_intervals_cover_the_truth_in_15_runs():
+    """Short version of the 100-run coverage test below: 15 runs of 1500 samples with torque
+    noise. 90 intervals: at a true 95 % the count's standard deviation is 2.3 %, so the bound
+    is looser: 80-100 %. (The lag window is capped at a quarter of the record here.) ~25 s on
+    one core, so it is marked slow too; the fast check of the covariance formula itself is
+    test_robust_covariance_equals_the_exact_sandwich_under_ar1_noise."""
+    assert 0.80 <= _coverage(range(15), 1500, 60.0) <= 1.0
+
+
+@pytest.mark.slow
+def test_95_percent_intervals_cover_the_truth_in_90_to_99_percent_of_100_runs():
+    """The issue's case: 20 000 samples, 40 dB output noise and 60 dB noise on the measured
+    torques. The torque noise reaches the outputs as the coloured disturbance ``G n_u``,
+    about 3 times the white noise within the 0.12 Hz half-power band of the 3 Hz mode; the
+    white-noise covariance ``s^2 (J^T J)^-1`` then covered 82 % of the truths (measured on 100
+    runs). The robust (sandwich) covariance with the residual autocovariance restores it.
+    100 runs take ~10 min with one BLAS thread."""
+    cov = _coverage(range(100), 20000, 60.0)
+    assert 0.90 <= cov <= 0.99, cov
+
+
+@pytest.mark.slow
+def test_95_percent_intervals_cover_the_truth_with_output_noise_only():
+    """Output noise only, 4000 samples per run, 100 runs: with white residuals the robust
+    covariance is the classical one up to its estimation noise, and covers as well."""
+    cov = _coverage(range(100), 4000, None)
+    assert 0.90 <= cov <= 0.99, cov
 
 
 # ----------------------------------------------------------------------------- real data
