@@ -354,9 +354,17 @@ def test_95_percent_intervals_cover_the_truth_with_output_noise_only():
 
 
 # ----------------------------------------------------------------------------- real data
-def test_daisy_robot_arm_resonances_agree_with_arx():
-    """DaISy 96-009 flexible robot arm (1024 samples, SISO, period taken as 1 s)."""
+def test_daisy_robot_arm_resonances_agree_from_subspace_arx_and_frf():
+    """DaISy 96-009 flexible arm (SISO, 1024 samples, period taken as 1 s): the two lightly
+    damped resonances from subspace + refinement, from ARX (IV) and from the nonparametric
+    FRF (LPM, ``flexid.signals.frf.lpm_frf``) agree within their intervals. Subspace and
+    ARX: 95 % intervals (1.96 standard errors, delta method; the subspace one from the robust
+    covariance). FRF: the line of largest |G| near the mode, with half the line spacing as its
+    interval: both resonances are narrower (half-power bandwidth 2 zeta f ~ 5e-4 and 1.2e-3)
+    than or about one line (1/1024), so the FRF cannot place them closer than the nearest line
+    (a parabola through three lines moves the first one away, to 0.0588)."""
     from flexid.identify.arx import fit_arx
+    from flexid.signals.frf import lpm_frf
 
     path = DATA / "daisy_robot_arm.csv"
     if not path.exists():
@@ -365,10 +373,15 @@ def test_daisy_robot_arm_resonances_agree_with_arx():
     e = Experiment.from_arrays({"u": d[:, 0], "y": d[:, 1]}, units={"u": "1", "y": "1"}, sample_rate=1.0, name="arm")
     r = _quiet(fit_subspace, e, inputs=["u"], outputs=["y"], order=6, orders=range(2, 11), refine=True)
     a = _quiet(fit_arx, e, input="u", output="y", na=6, nb=6, nk=0, solver="iv")
+    frf = lpm_frf(d[:, 0] - d[:, 0].mean(), d[:, 1] - d[:, 1].mean(), 1.0)
+    mag, fl = np.abs(frf.response), frf.freq_hz
+    df = fl[1] - fl[0]
     ss_modes = [m for m in r.poles if m.damping < 0.05]
     arx_modes = [m for m in a.poles if m.damping < 0.05]
     assert len(ss_modes) == len(arx_modes) == 2
     for ms, ma in zip(ss_modes, arx_modes):
-        sd = math.hypot(ms.freq_hz_stderr, ma.freq_hz_stderr)
-        # model error dominates on real data: agreement within 0.5 % or 3 combined sigma
-        assert abs(ms.freq_hz - ma.freq_hz) <= max(3 * sd, 0.005 * ma.freq_hz)
+        assert abs(ms.freq_hz - ma.freq_hz) <= 1.96 * math.hypot(ms.freq_hz_stderr, ma.freq_hz_stderr)
+        near = np.flatnonzero(np.abs(fl / ms.freq_hz - 1) < 0.03)
+        f_frf = fl[near[np.argmax(mag[near])]]
+        for m in (ms, ma):
+            assert abs(m.freq_hz - f_frf) <= 1.96 * m.freq_hz_stderr + 0.5 * df, (m.freq_hz, f_frf)
