@@ -19,19 +19,25 @@ Run: ``.venv/bin/python benchmarks/bench_ss.py [N]``.
 
 from __future__ import annotations
 
-import sys
-import time
-import warnings
+import os
 
-import numpy as np
-import scipy.linalg as sla
-from scipy import signal
+# single-threaded BLAS: CPU times then measure work, not idle spinning of BLAS threads
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
 
-from flexid.data import Experiment
-from flexid.errors import FlexidWarning
-from flexid.identify.subspace import fit_subspace
+import sys  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
 
-from _timing import best
+import numpy as np  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+from scipy import signal  # noqa: E402
+
+from flexid.data import Experiment  # noqa: E402
+from flexid.errors import FlexidWarning  # noqa: E402
+from flexid.identify.subspace import fit_subspace  # noqa: E402
+
+from _timing import best  # noqa: E402
 
 FS = 100.0
 F = np.array([3.0, 7.5, 13.0])
@@ -147,7 +153,7 @@ def main(n: int = 100_000) -> str:
            "Baseline = textbook PO-MOESP with dense matrices (full block Hankel matrix, `scipy.linalg.qr`, "
            "`numpy.linalg.svd`) and B by least squares on `scipy.signal.dlsim` responses. `fit_subspace` = "
            "chunked Gram/Cholesky LQ, SVD, A, C, B, x0, K (Durbin), modal form, stabilisation table, "
-           "simulation and prediction fits, residual tests. CPU time, best of 2.", "",
+           "simulation and prediction fits, residual tests. CPU time with single-threaded BLAS, best of 2.", "",
            "| | CPU time [s] | / baseline | max rel. frequency error |", "|---|---:|---:|---:|",
            f"| baseline | {t_base:.2f} | 1 | {freq_err(A0):.1e} |",
            f"| fit_subspace (moesp) | {t_fit:.2f} | **{t_fit / t_base:.3f}** | "

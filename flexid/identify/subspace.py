@@ -315,16 +315,34 @@ def order_by_gap(s: np.ndarray, orders: Sequence[int]) -> int:
 
 
 # ----------------------------------------------------------------------------- simulation in modal coordinates
-def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Least squares by complete orthogonal factorisation (LAPACK gelsy).
+#: the normal-equation path of :func:`_lstsq` is taken up to this condition number of the column-scaled matrix
+_GRAM_COND_MAX = 1e6
 
-    A tall problem is first reduced by a blocked Householder QR of ``[a, b]`` (LAPACK geqrf,
-    BLAS-3): ``min |a x - b|`` equals ``min |R11 x - r1|`` with ``[a, b] = Q [[R11, r1], [0, r2]]``,
-    so the rank-revealing gelsy runs on the small triangular system only.
+
+def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least squares ``min |a x - b|``, tall ``a`` fast, any ``a`` by complete orthogonal factorisation.
+
+    A tall, well-conditioned problem (``rows > 4 cols``; the column-scaled ``a`` has condition
+    number ``<= 1e6``, from the eigenvalues of its Gram matrix) is solved by the normal
+    equations with one step of iterative refinement on the original residual (the corrected
+    semi-normal equations, Bjorck 1996, sec. 2.5: QR accuracy at these condition numbers;
+    one BLAS-3 pass over ``a``). Otherwise LAPACK gelsy (QR with column pivoting, rank
+    revealing); a tall problem is then first reduced by a blocked Householder QR of
+    ``[a, b]`` so that gelsy runs on the small triangular system only.
     """
     q = a.shape[1]
     if a.shape[0] > 4 * q and q > 0:
         b2 = b.reshape(b.shape[0], -1)
+        G = a.T @ a
+        d = np.sqrt(np.diag(G))
+        if d.min() > 0:
+            Gs = G / np.outer(d, d)
+            w = np.linalg.eigvalsh(Gs)
+            if w[0] > 0 and math.sqrt(w[-1] / w[0]) <= _GRAM_COND_MAX:
+                cf = sla.cho_factor(Gs, check_finite=False)
+                x = sla.cho_solve(cf, (a.T @ b2) / d[:, None], check_finite=False) / d[:, None]
+                x += sla.cho_solve(cf, (a.T @ (b2 - a @ x)) / d[:, None], check_finite=False) / d[:, None]
+                return x.reshape((q,) + b.shape[1:])
         R = np.linalg.qr(np.hstack([a, b2]), mode="r")
         x = sla.lstsq(R[:q, :q], R[:q, q:], lapack_driver="gelsy", check_finite=False)[0]
         return x.reshape((q,) + b.shape[1:])
