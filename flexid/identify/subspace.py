@@ -54,7 +54,7 @@ each output weighted by the inverse of its residual RMS, with
 The parameter covariance is the robust (sandwich) covariance ``H^-1 M H^-1`` with
 ``H = J^T J`` (``J`` the Jacobian of the weighted residuals at the optimum) and
 ``M = sum_k sum_l j(k)^T R(l - k) j(l)``, ``R`` the residual autocovariance over ``|tau| <= L``
-lags with a flat-top lag window (:func:`_robust_cov`; Ljung 1999, eq. 9.17 for the
+lags with a flat-top lag window (:func:`_robust_cov`; Ljung 1999, sec. 9.2, for the
 asymptotic covariance of a prediction-error estimate under a wrong noise model). With white
 residuals it equals the classical ``s^2 (J^T J)^-1`` (Ljung eq. 9.18-9.19); when the
 residuals are coloured (the output-error criterion with a coloured disturbance, e.g. noise
