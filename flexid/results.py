@@ -30,7 +30,7 @@ import numpy as np
 from flexid import __version__
 from flexid.data.io import atomic_h5, atomic_path, file_sha256, open_h5, read_attr
 from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundError, OptionError
-from flexid.lti import Mode, StateSpace, TransferFunction
+from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 
 __all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref",
            "check_result", "result_class"]
@@ -182,9 +182,11 @@ def _html_table(columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
     return f'<table class="dataframe"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
-def _model_from_dict(d: Mapping | None) -> TransferFunction | StateSpace | None:
+def _model_from_dict(d: Mapping | None) -> TransferFunction | StateSpace | TransferMatrix | None:
     if d is None:
         return None
+    if "matrix" in d:
+        return TransferMatrix.from_dict(dict(d))
     return StateSpace.from_dict(d) if "A" in d else TransferFunction.from_dict(d)
 
 
@@ -220,8 +222,8 @@ class Result:
         The options the pipeline ran with (JSON-serialisable).
     inputs : tuple of InputRef
         Provenance.
-    model : TransferFunction or StateSpace or None
-        LTI results only.
+    model : TransferFunction, StateSpace, TransferMatrix or None
+        LTI results only (a TransferMatrix for multivariable ARX).
     poles, zeros : tuple of Mode
     fit, diagnostics : mapping
         E.g. ``nrmse_simulation_pct``; ``condition_number``, ``rank``.
@@ -244,7 +246,7 @@ class Result:
     stderr: np.ndarray | None = None
     settings: Mapping[str, Any] = field(default_factory=dict)
     inputs: tuple[InputRef, ...] = ()
-    model: TransferFunction | StateSpace | None = None
+    model: TransferFunction | StateSpace | TransferMatrix | None = None
     poles: tuple[Mode, ...] = ()
     zeros: tuple[Mode, ...] = ()
     fit: Mapping[str, float] = field(default_factory=dict)
@@ -458,7 +460,7 @@ class Result:
         return self.summary().html
 
     # ------------------------------------------------------------- interop
-    def _lti(self) -> TransferFunction | StateSpace:
+    def _lti(self) -> TransferFunction | StateSpace | TransferMatrix:
         if self.model is None:
             raise OptionError(f"result '{self.name}' (method {self.method!r}) holds no LTI model")
         return self.model
@@ -565,6 +567,16 @@ class Result:
         elif isinstance(m, StateSpace):
             out.update(A=m.A, B=m.B, C=m.C, D=m.D, input=np.array(m.inputs, dtype=object),
                        output=np.array(m.outputs, dtype=object))
+        elif isinstance(m, TransferMatrix):
+            # cell arrays num{o, i}, den{o, i}: MATLAB's tf(num, den, Ts, 'Variable', 'z^-1') takes them
+            p_, m_ = m.shape
+            num, den = np.empty((p_, m_), dtype=object), np.empty((p_, m_), dtype=object)
+            for o in range(p_):
+                for i in range(m_):
+                    num[o, i] = np.asarray(m.tfs[o][i].num, float)
+                    den[o, i] = np.asarray(m.tfs[o][i].den, float)
+            out.update(num=num, den=den, input=np.array(m.inputs, dtype=object),
+                       output=np.array(m.outputs, dtype=object), variable="z^-1" if m.dt is not None else "s")
         if m is not None:
             out["Ts"] = 0.0 if m.dt is None else float(m.dt)
         if self.poles:

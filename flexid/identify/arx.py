@@ -40,8 +40,8 @@ from scipy import signal as ss
 from flexid.data.model import Experiment, Recording, resolve_experiments
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
-from flexid.lti import Mode, StateSpace, TransferFunction, modes_with_stderr
-from flexid.results import Result, Summary, Table, _text_table, input_ref
+from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix, modes_with_stderr
+from flexid.results import Result, Summary, Table, _html_table, _mode_line, _text_table, input_ref
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS
@@ -67,9 +67,38 @@ class ArxResult(Result):
     @property
     def tf(self) -> TransferFunction:
         """The identified discrete transfer function."""
+        if isinstance(self.model, TransferMatrix):
+            raise OptionError(f"result '{self.name}': a multivariable model ({self.model.shape[0]} outputs x "
+                              f"{self.model.shape[1]} inputs); use model.transfer_function(input, output)")
         if not isinstance(self.model, TransferFunction):
             raise OptionError(f"result '{self.name}': holds no transfer function")
         return self.model
+
+    def summary(self) -> Summary:
+        """As :meth:`Result.summary`; a multivariable fit lists its modes with the output they
+        belong to and one line per output (fits, residual tests) instead of the stages' parameters."""
+        if not (isinstance(self.model, TransferMatrix) and self.stages):
+            return super().summary()
+        base = Result.summary(self.replace(stages=(), poles=(), zeros=()))
+        extra = ["poles (of each output's A):"]
+        for st in self.stages:
+            extra += [f"  [{st.name}] " + _mode_line(mo, "pole").lstrip() for mo in st.poles]
+        for st in self.stages:
+            d, f = st.diagnostics, st.fit
+            parts = [f"one-step fit {f['nrmse_one_step_pct']:.2f} %" if "nrmse_one_step_pct" in f else "",
+                     f"simulation fit {f['nrmse_simulation_pct']:.2f} %" if "nrmse_simulation_pct" in f else "",
+                     f"whiteness p = {d['residual_whiteness_p']:.3g}" if "residual_whiteness_p" in d else "",
+                     f"input independence p = {d['residual_input_xcorr_p']:.3g}" if "residual_input_xcorr_p" in d
+                     else "",
+                     f"Welch deviation {d['welch_max_dev_db']:.2f} dB" if d.get("welch_max_dev_db") is not None
+                     else ""]
+            extra.append(f"output {st.name}: " + ", ".join(x for x in parts if x))
+        lines = base.text.split("\n")
+        at = next((k for k, ln in enumerate(lines) if ln.startswith(("fit:", "diagnostics:", "notes:"))), len(lines))
+        text = "\n".join(lines[:at] + extra + lines[at:])
+        t = self.tables["modes"]
+        html = base.html + "\n" + _html_table(t.columns, t.rows)
+        return Summary(text, html, base.columns, base.rows)
 
     def ss(self) -> StateSpace:
         """The model in controller canonical form (thesis eq. 3.8)."""
@@ -105,28 +134,51 @@ def _int_opt(v: object, name: str, lo: int = 0) -> int:
     return int(v)
 
 
-def _first_row(na: int, nb: int, nk: int) -> int:
-    return max(na, nk + nb)
+def _per_input(v: int | Sequence[int]) -> tuple[int, ...]:
+    """An order or delay shared by every input (an int) or one per input, as a tuple."""
+    return (v,) if isinstance(v, numbers.Integral) else tuple(v)
 
 
-def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int, nk: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ARX regressor matrix and target of eq. 3.13 for one record.
+def _per_input_opt(v: Any, name: str, inputs: Sequence[str]) -> tuple[int, ...]:
+    """``nb``/``nk`` checked: one integer >= 0 for every input, or a sequence of one per input."""
+    m = len(inputs)
+    if isinstance(v, str) or not isinstance(v, (numbers.Integral, Sequence, np.ndarray)) or isinstance(v, bool):
+        raise OptionError(f"arx: {name} must be an integer >= 0 or one per input, got {v!r}")
+    if isinstance(v, numbers.Integral):
+        return (_int_opt(v, name),) * m
+    vals = tuple(v)
+    if len(vals) != m:
+        raise OptionError(f"arx: {name} must be one integer or one per input ({m}: {', '.join(inputs)}), "
+                          f"got {len(vals)}: {list(vals)!r}")
+    return tuple(_int_opt(x, name) for x in vals)
+
+
+def _first_row(na: int, nb: int | Sequence[int], nk: int | Sequence[int]) -> int:
+    return max([na] + [k + b for b, k in zip(_per_input(nb), _per_input(nk))])
+
+
+def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int | Sequence[int],
+                        nk: int | Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The ARX regressor matrix and target of eq. 3.13 for one record (one or several inputs).
 
     Parameters
     ----------
     y : array_like, shape (N,)
         Output samples [output units].
-    u : array_like, shape (N,)
-        Input samples [input units].
-    na, nb, nk : int
-        Denominator order (>= 0), numerator order (>= 0; ``nb + 1`` coefficients
-        ``b0..b_nb``) and input delay in samples (>= 0).
+    u : array_like, shape (N,) or (N, m)
+        Input samples [input units], one column per input.
+    na : int
+        Denominator order (>= 0).
+    nb, nk : int or sequence of int (one per input)
+        Numerator order (>= 0; ``nb + 1`` coefficients ``b0..b_nb``) and input delay in
+        samples (>= 0); an int is shared by every input.
 
     Returns
     -------
-    phi : ndarray, shape (N - k0, na + nb + 1)
-        Rows ``psi(k)^T = [-y(k-1) ... -y(k-na), u(k-nk) ... u(k-nk-nb)]`` for
-        ``k = k0 .. N-1`` with ``k0 = max(na, nk + nb)`` (no row reaches before the start).
+    phi : ndarray, shape (N - k0, na + sum_i (nb_i + 1))
+        Rows ``psi(k)^T = [-y(k-1) ... -y(k-na), u1(k-nk1) ... u1(k-nk1-nb1), u2(k-nk2) ...]``
+        for ``k = k0 .. N-1`` with ``k0 = max(na, max_i(nk_i + nb_i))`` (no row reaches
+        before the start).
     target : ndarray, shape (N - k0,)
         ``y(k)`` for the same rows.
 
@@ -137,18 +189,27 @@ def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int, nk: i
     ([[-0.0, 1.0], [-1.0, 1.0], [-2.0, 1.0], [-3.0, 1.0]], [1.0, 2.0, 3.0, 4.0])
     """
     na = _int_opt(na, "na")
-    nb = _int_opt(nb, "nb")
-    nk = _int_opt(nk, "nk")
     y = np.asarray(y, dtype=float).ravel()
-    u = np.asarray(u, dtype=float).ravel()
-    if y.shape != u.shape:
-        raise OptionError(f"arx regressor: y and u must have equal lengths, got {y.size} and {u.size}")
+    u = np.asarray(u, dtype=float)
+    if u.ndim == 2:
+        U = u.T
+        if U.shape[1] != y.size:
+            raise OptionError(f"arx regressor: u must have shape (N, m) with N = {y.size} samples of y, "
+                              f"got {u.shape}")
+    else:
+        U = u.ravel()[None]
+        if U.shape[1] != y.size:
+            raise OptionError(f"arx regressor: y and u must have equal lengths, got {y.size} and {u.size}")
+    names = tuple(f"u{i + 1}" for i in range(U.shape[0]))
+    nbs = _per_input_opt(nb, "nb", names)
+    nks = _per_input_opt(nk, "nk", names)
     n = y.size
-    k0 = _first_row(na, nb, nk)
+    k0 = _first_row(na, nbs, nks)
     if n <= k0:
         raise IdentificationError(f"arx regressor: {n} samples are too few for na={na}, nb={nb}, nk={nk} "
                                   f"(the first row needs {k0} past samples)")
-    cols = [-y[k0 - i: n - i] for i in range(1, na + 1)] + [u[k0 - nk - j: n - nk - j] for j in range(nb + 1)]
+    cols = [-y[k0 - i: n - i] for i in range(1, na + 1)] + [
+        U[i][k0 - k - j: n - k - j] for i, (b, k) in enumerate(zip(nbs, nks)) for j in range(b + 1)]
     phi = np.column_stack(cols) if cols else np.zeros((n - k0, 0))
     return phi, y[k0:].copy()
 
@@ -156,7 +217,8 @@ def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int, nk: i
 # ----------------------------------------------------------------------------- internals
 @dataclass(frozen=True)
 class _Seg:
-    """One experiment ready for fitting: (prefiltered) u, y and the first row used."""
+    """One experiment ready for fitting: (prefiltered) u, y and the first row used. ``u``
+    is 1-D for one input, shape (m, N) for several (then ``sig(i)`` is input ``i``)."""
 
     name: str
     u: np.ndarray
@@ -169,15 +231,41 @@ class _Seg:
     def rows(self) -> int:
         return self.y.size - self.k0
 
+    @property
+    def us(self) -> tuple[np.ndarray, ...]:
+        """The inputs, one array each."""
+        return (self.u,) if self.u.ndim == 1 else tuple(self.u)
+
+    @property
+    def u_raws(self) -> tuple[np.ndarray, ...]:
+        return (self.u_raw,) if self.u_raw.ndim == 1 else tuple(self.u_raw)
+
+    def sig(self, w: str | int) -> np.ndarray:
+        """The output (``"y"``) or input number ``w``."""
+        if w == "y":
+            return self.y
+        return self.u if self.u.ndim == 1 else self.u[w]
+
 
 class _Spec:
-    """Column bookkeeping: parameter order a1..a_na, b0..b_nb; free/fixed split."""
+    """Column bookkeeping: parameter order a1..a_na, then b0..b_nb of each input in turn;
+    free/fixed split. ``nb``/``nk`` are ints (one input) or one per input. Parameter names
+    are ``a1``, ``b0`` for one input and one output; ``a1[y]``, ``b0[u1->y]`` when
+    ``labelled`` (multivariable fits: unique across outputs)."""
 
-    def __init__(self, na: int, nb: int, nk: int, fixed_den: np.ndarray | None, fixed_num: np.ndarray | None):
-        self.na, self.nb, self.nk = na, nb, nk
-        self.p = na + nb + 1
-        # column c: (signal 'y'|'u', lag, sign)
-        self.cols = [("y", i, -1.0) for i in range(1, na + 1)] + [("u", nk + j, 1.0) for j in range(nb + 1)]
+    def __init__(self, na: int, nb: int | Sequence[int], nk: int | Sequence[int], fixed_den: np.ndarray | None,
+                 fixed_num: np.ndarray | None, *, inputs: Sequence[str] = ("u",), output: str = "y",
+                 labelled: bool = False):
+        self.nbs, self.nks = _per_input(nb), _per_input(nk)
+        self.m = len(self.nbs)
+        self.na = na
+        self.nb, self.nk = (nb, nk) if self.m == 1 and isinstance(nb, numbers.Integral) else (self.nbs, self.nks)
+        self.p = na + sum(b + 1 for b in self.nbs)
+        # column c: (signal 'y' | input number, lag, sign)
+        self.cols = [("y", i, -1.0) for i in range(1, na + 1)] + [
+            (i, k + j, 1.0) for i, (b, k) in enumerate(zip(self.nbs, self.nks)) for j in range(b + 1)]
+        starts = np.cumsum([na] + [b + 1 for b in self.nbs])
+        self.bslices = [slice(int(starts[i]), int(starts[i + 1])) for i in range(self.m)]
         theta = np.full(self.p, np.nan)
         if fixed_den is not None:
             theta[:na] = fixed_den[1:]
@@ -187,24 +275,32 @@ class _Spec:
         self.fixed_values = np.where(self.fixed_mask, theta, 0.0)
         self.free = np.flatnonzero(~self.fixed_mask)
         self.fixed = np.flatnonzero(self.fixed_mask)
-        self.names = tuple(f"a{i}" for i in range(1, na + 1)) + tuple(f"b{j}" for j in range(nb + 1))
+        if labelled:
+            self.names = tuple(f"a{i}[{output}]" for i in range(1, na + 1)) + tuple(
+                f"b{j}[{u}->{output}]" for u, b in zip(inputs, self.nbs) for j in range(b + 1))
+        else:
+            self.names = tuple(f"a{i}" for i in range(1, na + 1)) + tuple(f"b{j}" for j in range(self.nbs[0] + 1))
 
     def full(self, theta_free: np.ndarray) -> np.ndarray:
         th = self.fixed_values.copy()
         th[self.free] = theta_free
         return th
 
-    def polys(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(num, den) in ascending powers of z^-1 (num with nk leading zeros)."""
+    def polys(self, theta: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+        """(nums, den) in ascending powers of z^-1: one numerator per input (with nk leading zeros)."""
         den = np.concatenate([[1.0], theta[: self.na]])
-        num = np.concatenate([np.zeros(self.nk), theta[self.na:]])
-        return num, den
+        nums = [np.concatenate([np.zeros(k), theta[sl]]) for k, sl in zip(self.nks, self.bslices)]
+        return nums, den
+
+    def signals(self) -> list[str | int]:
+        """Signal keys of the columns: ``"y"`` and the input numbers."""
+        return ["y"] + list(range(self.m))
 
 
 def _lag_products(seg: _Seg, x1: str, lags1: Sequence[int], x2: str, l2: int) -> np.ndarray:
     """``sum_{k=k0}^{N-1} s1(k - l1) s2(k - l2)`` for every l1 in ``lags1``."""
-    s1 = seg.y if x1 == "y" else seg.u
-    s2 = seg.y if x2 == "y" else seg.u
+    s1 = seg.sig(x1)
+    s2 = seg.sig(x2)
     n = s1.size
     v = s2[seg.k0 - l2: n - l2]
     return np.array([float(np.dot(s1[seg.k0 - l1: n - l1], v)) for l1 in lags1])
@@ -232,8 +328,8 @@ def _gram(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
             for j in range(i, q):
                 w2, l2, _ = cols[j]
                 a1, a2, m1, m2 = (w1, w2, l1, l2)
-                s1 = seg.y if a1 == "y" else seg.u
-                s2 = seg.y if a2 == "y" else seg.u
+                s1 = seg.sig(a1)
+                s2 = seg.sig(a2)
                 d = m1 - m2
                 dd = max(0, -d)
                 key = (a1, a2, d)
@@ -259,7 +355,7 @@ def _gram_direct(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
     g = np.zeros((q, q))
     sign = np.array([c[2] for c in cols])
     for seg in segs:
-        for which in ("y", "u"):
+        for which in spec.signals():
             idx = [i for i, c in enumerate(cols) if c[0] == which]
             if not idx:
                 continue
@@ -270,21 +366,27 @@ def _gram_direct(segs: Sequence[_Seg], spec: _Spec) -> np.ndarray:
 
 
 def _equation_error(seg: _Seg, spec: _Spec, theta: np.ndarray) -> np.ndarray:
-    """A(q) y - B(q) u over the rows k0..N-1, computed from the data directly."""
-    num, den = spec.polys(theta)
-    return equation_error(num, den, seg.u, seg.y, seg.k0)
+    """A(q) y - sum_i B_i(q) u_i over the rows k0..N-1, computed from the data directly."""
+    nums, den = spec.polys(theta)
+    us = seg.us
+    r = equation_error(nums[0], den, us[0], seg.y, seg.k0)
+    n = seg.y.size
+    for num, u in zip(nums[1:], us[1:]):
+        if np.any(num):
+            r -= np.convolve(u, num)[seg.k0:n]
+    return r
 
 
 def _phi_t(seg: _Seg, spec: _Spec, r: np.ndarray, idx: np.ndarray) -> np.ndarray:
     """Phi[:, idx]^T r by dot products of views."""
     out = np.empty(idx.size)
     n = seg.y.size
-    for which in ("y", "u"):
+    for which in spec.signals():
         sel = [m for m, c in enumerate(idx) if spec.cols[c][0] == which]
         if not sel:
             continue
         lags = [spec.cols[idx[m]][1] for m in sel]
-        s1 = seg.y if which == "y" else seg.u
+        s1 = seg.sig(which)
         for m, l1 in zip(sel, lags):
             out[m] = spec.cols[idx[m]][2] * float(np.dot(s1[seg.k0 - l1: n - l1], r))
     return out
@@ -300,13 +402,13 @@ def _blocks(segs: Sequence[_Seg], spec: _Spec, cols_idx: np.ndarray, *, chunk: i
             blk = np.empty((e - s, cols_idx.size + (1 if target else 0)))
             for m, c in enumerate(cols_idx):
                 w, lag, sign = spec.cols[c]
-                x = seg.y if w == "y" else seg.u
+                x = seg.sig(w)
                 blk[:, m] = sign * x[s - lag: e - lag]
             if target:
                 t = seg.y[s:e].copy()
                 for c in spec.fixed:
                     w, lag, sign = spec.cols[c]
-                    x = seg.y if w == "y" else seg.u
+                    x = seg.sig(w)
                     t -= spec.fixed_values[c] * sign * x[s - lag: e - lag]
                 blk[:, -1] = t
             yield blk
@@ -423,7 +525,7 @@ def _iv_pass(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray):
     (the model the convergence test compares)."""
     f = spec.free
     pf = f.size
-    num, den = spec.polys(spec.full(x))
+    nums, den = spec.polys(spec.full(x))
     fden = _stable_den(den)
     zz = np.zeros((pf, pf))
     zp = np.zeros((pf, pf))
@@ -431,9 +533,12 @@ def _iv_pass(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray):
     pp = np.zeros(pf)
     parts, sims = [], []
     for seg in segs:
-        xhat = ss.lfilter(num, fden, seg.u)
+        us = seg.us
+        xhat = ss.lfilter(nums[0], fden, us[0])
+        for num, u in zip(nums[1:], us[1:]):
+            xhat = xhat + ss.lfilter(num, fden, u)
         yf = ss.lfilter([1.0], fden, seg.y)
-        uf = ss.lfilter([1.0], fden, seg.u)
+        uf = ss.lfilter([1.0], fden, seg.u) if spec.m == 1 else np.column_stack([ss.lfilter([1.0], fden, u) for u in us])
         xf = ss.lfilter([1.0], fden, xhat)
         phi, t = build_arx_regressor(yf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
         zeta, _ = build_arx_regressor(xf, uf, na=spec.na, nb=spec.nb, nk=spec.nk)
@@ -453,12 +558,15 @@ def _iv_pass(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray):
 def _output_error(segs: Sequence[_Seg], spec: _Spec, x: np.ndarray) -> float:
     """``sum ||y - B/A u||^2`` over the fitted rows (the criterion SRIV approximates);
     ``inf`` for a model with a pole outside the unit circle."""
-    num, den = spec.polys(spec.full(x))
+    nums, den = spec.polys(spec.full(x))
     if den.size > 1 and np.any(np.abs(np.roots(den)) > 1.0):
         return float("inf")
     tot = 0.0
     for seg in segs:
-        d = seg.y[seg.k0:] - ss.lfilter(num, den, seg.u)[seg.k0:]
+        sim = ss.lfilter(nums[0], den, seg.us[0])
+        for num, u in zip(nums[1:], seg.us[1:]):
+            sim = sim + ss.lfilter(num, den, u)
+        d = seg.y[seg.k0:] - sim[seg.k0:]
         tot += float(d @ d)
     return tot if np.isfinite(tot) else float("inf")
 
@@ -763,8 +871,23 @@ def _resolve_prefilter(prefilter: Any, fs: float) -> Prefilter | None:
     return butterworth(order, cutoff, fs)
 
 
-def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str, output: str,
-            na: int, nb: int, nk: int = 1, prefilter: Prefilter | tuple[int, float] | None = None,
+def _signal_names(v: Any, key: str) -> list[str]:
+    """``input``/``output``: one signal name or a non-empty sequence of distinct names."""
+    if isinstance(v, str):
+        return [v]
+    if isinstance(v, (Sequence, np.ndarray)) and len(v) and all(isinstance(x, str) for x in v):
+        names = list(v)
+        dup = sorted({x for x in names if names.count(x) > 1})
+        if dup:
+            raise OptionError(f"fit_arx: {key} names must be distinct, got {', '.join(repr(d) for d in dup)} "
+                              f"more than once in {names!r}")
+        return names
+    raise OptionError(f"fit_arx: {key} must be a signal name (str) or a non-empty list of names, got {v!r}")
+
+
+def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str | Sequence[str],
+            output: str | Sequence[str], na: int, nb: int | Sequence[int], nk: int | Sequence[int] = 1,
+            prefilter: Prefilter | tuple[int, float] | None = None,
             fixed_den: Sequence[float] | None = None, fixed_num: Sequence[float] | None = None,
             solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
             recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
@@ -772,18 +895,28 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
             detrend: str = "none", name: str = "arx", **kwargs: Any) -> ArxResult:
     """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
 
+    One input and one output give the SISO model of the module docstring. Several inputs
+    give one numerator ``B_i`` per input (MISO, ``A(q) y = sum_i B_i(q) u_i(k - nk_i) + e``);
+    several outputs give one such MISO fit per output, each with its own denominator
+    ``A_o``, all with the same solver, prefilter, detrending and diagnostics
+    (docs/methods.md, "Multivariable ARX").
+
     Parameters
     ----------
     experiments : Experiment, sequence of Experiment or names, or Recording
         Estimation data. Several experiments are stacked: each contributes rows
         ``k = k0 .. N-1`` of its own, so no regressor row crosses a boundary. Names need
         ``recording``; a Recording must hold exactly one experiment.
-    input, output : str
-        Signal names of ``u`` and ``y``; all experiments must hold both and share one
-        sample rate [Hz].
-    na, nb, nk : int
-        Denominator order (>= 0), numerator order (>= 0; coefficients ``b0..b_nb``) and
-        input delay [samples] (>= 0).
+    input, output : str or sequence of str
+        Signal names of ``u`` and ``y`` (one name, or a list of distinct names for a
+        multivariable model); all experiments must hold them and share one sample
+        rate [Hz].
+    na : int
+        Denominator order (>= 0), the same for every output.
+    nb, nk : int or sequence of int
+        Numerator order (>= 0; coefficients ``b0..b_nb``) and input delay [samples]
+        (>= 0): one integer shared by every input, or one per input (in the order of
+        ``input``).
     prefilter : Prefilter or (order, cutoff_hz) or None
         Butterworth low-pass applied causally and identically to ``u`` and ``y`` of every
         experiment (thesis: 2nd order, cutoff a little above the highest mode). Rows in
@@ -791,8 +924,10 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     fixed_den : sequence of float, shape (na + 1,), optional
         Known denominator ``[1, a1, ..., a_na]``; NaN entries are estimated. Known terms
         move to the left-hand side (thesis 6.3.2: ``[1, -2, 1]`` for a double integrator).
-    fixed_num : sequence of float, shape (nb + 1,), optional
-        Known numerator ``[b0, ..., b_nb]``; NaN entries are estimated.
+        With several outputs it applies to each.
+    fixed_num : sequence of float, shape (sum_i (nb_i + 1),), optional
+        Known numerator ``[b0, ..., b_nb]`` (several inputs: the inputs' coefficients one
+        after the other); NaN entries are estimated. With several outputs it applies to each.
     solver : {"qr", "tls", "iv"}
         See the module docstring. ``"iv"`` is the one to use under output noise.
     validate_on : Experiment, sequence of Experiment or names, optional
@@ -810,7 +945,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     max_lag : int
         Lags of the residual correlation tests.
     coherence_min : float
-        Coherence above which the Welch FRF counts as reliable for the model check.
+        Coherence above which the Welch FRF counts as reliable for the model check
+        (several inputs: the multiple coherence of the output).
     detrend : {"none", "constant", "linear"}
         Removed from ``u`` and ``y`` of every experiment (estimation and validation, each
         its own) before the prefilter, by :func:`flexid.signals.preprocess.detrend`: the
@@ -830,11 +966,20 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     Returns
     -------
     ArxResult
-        ``params`` a1..a_na, b0..b_nb (fixed ones with stderr 0), ``covariance``,
+        SISO: ``params`` a1..a_na, b0..b_nb (fixed ones with stderr 0), ``covariance``,
         ``model`` (discrete TransferFunction), ``poles``/``zeros`` in Hz and damping with
         delta-method stderr, ``tables["gains"]`` (DC gain, N_a), ``fit`` (NRMSE [%],
         one-step and simulation, estimation and validation), ``diagnostics`` (condition
         number, rank, residual tests, Welch deviation), ``warnings``.
+        Several inputs or outputs: ``params`` named ``a1[y]``, ``b0[u1->y]``; ``model`` a
+        :class:`~flexid.lti.TransferMatrix` (outputs x inputs); the covariance
+        block-diagonal over the outputs; ``poles`` those of every output's ``A`` with
+        ``tables["modes"]`` naming the output; ``tables["zeros"]`` per input and output.
+        With one output the diagnostics are those of the SISO fit, the residual-input
+        test made against every input (``residual_input_xcorr_p_per_input``) and the
+        Welch check per input (multi-input H1 estimate); with several outputs each
+        output's MISO fit is a stage (``stages``, named after the output) with all of
+        these, and ``fit`` holds ``<key>[<output>]``.
 
     Raises
     ------
@@ -842,7 +987,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
         Unknown experiment or signal (the message lists what exists).
     OptionError
         Bad orders, solver, coefficients, prefilter (cutoff above Nyquist) or sample rates;
-        an unknown keyword; ``input`` or ``output`` not one signal name.
+        an unknown keyword; ``input`` or ``output`` neither a name nor a list of distinct
+        names, a signal both input and output, ``nb``/``nk`` lists of the wrong length.
     IdentificationError
         Too few samples, non-finite values, constant or not persistently exciting input.
 
@@ -862,13 +1008,93 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
 
         known = [k for k in inspect.signature(fit_arx).parameters if k not in ("experiments", "kwargs")]
         raise OptionError(f"fit_arx: unknown option(s) {', '.join(sorted(kwargs))} (options: {', '.join(known)})")
-    for key, val in (("input", input), ("output", output)):
-        if not isinstance(val, str):
-            raise OptionError(f"fit_arx: {key} must be one signal name (str), got {val!r}; "
-                              "multivariable ARX is not supported")
+    ins = _signal_names(input, "input")
+    outs = _signal_names(output, "output")
+    both = [x for x in ins if x in outs]
+    if both:
+        raise OptionError(f"fit_arx: signal {both[0]!r} is both an input and an output")
+    opts = dict(na=na, nb=nb, nk=nk, prefilter=prefilter, fixed_den=fixed_den, fixed_num=fixed_num, solver=solver,
+                validate_on=validate_on, recording=recording, diagnostics=diagnostics, iv_max_iter=iv_max_iter,
+                iv_tol=iv_tol, max_lag=max_lag, coherence_min=coherence_min, detrend=detrend, name=name)
+    multi = len(ins) > 1 or len(outs) > 1
+    if len(outs) == 1:
+        res, warn = _fit_one(experiments, ins, outs[0], labelled=multi, **opts)
+    else:
+        parts = [_fit_one(experiments, ins, y, labelled=True, **dict(opts, name=y)) for y in outs]
+        res = _combine_outputs([r for r, _ in parts], ins, outs, name)
+        warn = list(res.warnings)
+    for w in warn:
+        warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=2)
+    return res
+
+
+def _combine_outputs(parts: Sequence[ArxResult], ins: Sequence[str], outs: Sequence[str], name: str) -> ArxResult:
+    """One result of the per-output MISO fits: parameters and modes labelled with the output,
+    covariance block-diagonal (one least-squares problem per output), each fit a stage."""
+    names = tuple(n for r in parts for n in r.names)
+    values = np.concatenate([r.values for r in parts])
+    units = tuple(u for r in parts for u in r.units)
+    p = values.size
+    cov = np.zeros((p, p))
+    o = 0
+    for r in parts:
+        k = r.values.size
+        cov[o:o + k, o:o + k] = r.covariance
+        o += k
+    rows = []
+    for r in parts:
+        m = r.model
+        rows.append((m,) if isinstance(m, TransferFunction) else m.tfs[0])
+    model = TransferMatrix(tuple(rows))
+    poles = tuple(m for r in parts for m in r.poles)
+    zeros = tuple(m for r in parts for m in r.zeros)
+    mcols = ("output", "freq_hz", "freq_hz_stderr", "damping", "damping_stderr", "root_re", "root_im")
+    tables = {"modes": Table(mcols, [(y, m.freq_hz, m.freq_hz_stderr, m.damping, m.damping_stderr, m.root.real,
+                                      m.root.imag) for y, r in zip(outs, parts) for m in r.poles]),
+              "zeros": Table(("input", "output") + mcols[1:],
+                             [row for r in parts for row in r.tables["zeros"].rows]),
+              "gains": Table(parts[0].tables["gains"].columns, [row for r in parts for row in r.tables["gains"].rows])}
+    if all("fit" in r.tables for r in parts):
+        tables["fit"] = Table(("output",) + tuple(parts[0].tables["fit"].columns),
+                              [(y,) + tuple(row) for y, r in zip(outs, parts) for row in r.tables["fit"].rows])
+    fit = {f"{k}[{y}]": v for y, r in zip(outs, parts) for k, v in r.fit.items()}
+    d0 = [r.diagnostics for r in parts]
+    diag: dict[str, Any] = {"n_inputs": len(ins), "n_outputs": len(outs),
+                            "n_parameters_free": int(sum(d["n_parameters_free"] for d in d0)),
+                            "condition_number": float(max(d["condition_number"] for d in d0)),
+                            "rank_deficient_outputs": [y for y, d in zip(outs, d0)
+                                                       if d["rank"] < d["n_parameters_free"]]}
+    for key in ("stable", "residuals_white", "residuals_independent"):
+        if all(key in d for d in d0):
+            diag[key] = bool(all(d[key] for d in d0))
+    settings = dict(parts[0].settings)
+    settings["output"] = list(outs)
+    settings["trends"] = {e: {k: v for r in parts for k, v in r.settings["trends"].get(e, {}).items()}
+                          for e in parts[0].settings["trends"]}
+    warn = tuple(f"output '{y}': {w}" for y, r in zip(outs, parts) for w in r.warnings)
+    return ArxResult(method="arx", names=names, values=values, units=units, covariance=cov,
+                     stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), settings=settings, inputs=parts[0].inputs,
+                     model=model, poles=poles, zeros=zeros, fit=fit, diagnostics=diag, warnings=warn,
+                     tables=tables, stages=tuple(parts), name=name)
+
+
+def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, nb: Any, nk: Any, prefilter: Any,
+             fixed_den: Any, fixed_num: Any, solver: str, validate_on: Any, recording: Recording | None,
+             diagnostics: bool, iv_max_iter: int, iv_tol: float, max_lag: int, coherence_min: float, detrend: str,
+             name: str, labelled: bool) -> tuple[ArxResult, list[str]]:
+    """The fit of one output on one or several inputs (SISO or MISO): the result and its warnings."""
+    m_in = len(inputs)
+    input = inputs[0]
     na = _int_opt(na, "na")
-    nb = _int_opt(nb, "nb")
-    nk = _int_opt(nk, "nk")
+    nbs = _per_input_opt(nb, "nb", inputs)
+    nks = _per_input_opt(nk, "nk", inputs)
+    if m_in == 1:
+        nb, nk = nbs[0], nks[0]
+        nb_arg: Any = nb
+        nk_arg: Any = nk
+    else:
+        nb, nk = list(nbs), list(nks)
+        nb_arg, nk_arg = nbs, nks
     if solver not in SOLVERS:
         raise OptionError(f"arx: solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
     if detrend not in DETREND_KINDS:
@@ -878,8 +1104,9 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     if not exps:
         raise OptionError("arx: no estimation experiment given")
     longest = max(exps, key=lambda e: e.n_samples)
-    if na + nb + nk + 1 >= longest.n_samples:  # before anything of size na or nb is allocated
-        raise OptionError(f"arx: na={na}, nb={nb}, nk={nk} need more than {na + nb + nk + 1} samples; the longest "
+    need = na + sum(nbs) + max(nks) + m_in
+    if need >= longest.n_samples:  # before anything of size na or nb is allocated
+        raise OptionError(f"arx: na={na}, nb={nb}, nk={nk} need more than {need} samples; the longest "
                           f"experiment '{longest.name}' has {longest.n_samples}; lower the orders")
     vals = _as_experiments(validate_on, recording, "validate_on")
     fs = exps[0].sample_rate
@@ -891,63 +1118,76 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                               f"'{e.name}' has {e.sample_rate:g} Hz")
     dt = 1.0 / fs
     fden = _coeffs(fixed_den, na + 1, "fixed_den", monic=True)
-    fnum = _coeffs(fixed_num, nb + 1, "fixed_num", monic=False)
-    spec = _Spec(na, nb, nk, fden, fnum)
+    fnum = _coeffs(fixed_num, sum(b + 1 for b in nbs), "fixed_num", monic=False)
+    spec = _Spec(na, nb_arg, nk_arg, fden, fnum, inputs=inputs, output=output, labelled=labelled)
     if spec.free.size == 0:
         raise OptionError("arx: every coefficient is fixed; nothing to estimate")
     pf = _resolve_prefilter(prefilter, fs)
-    k0 = _first_row(na, nb, nk)
+    k0 = _first_row(na, nbs, nks)
     edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
     trends: dict[str, dict[str, dict[str, Any]]] = {}
     op_points: list[str] = []
 
     def prepare(e: Experiment, role: str) -> _Seg:
         pre = "" if role == "experiment" else f"{role} "
-        u, uu = _signal(e, input, f"{pre}input")
+        ulist, uunits = [], []
+        for nm in inputs:
+            u, uu = _signal(e, nm, f"{pre}input")
+            ulist.append(u)
+            uunits.append(uu)
         y, yu = _signal(e, output, f"{pre}output")
         if role == "experiment" and detrend == "none":
             # a known denominator (an integrator, thesis 6.3.2) is blind to an output offset
-            op_points.extend(_operating_point(e.name, {input: (u, uu)} if fden is not None
-                                              else {input: (u, uu), output: (y, yu)}))
-        u, tu = detrend_signal(u, detrend, who=f"arx: experiment '{e.name}' input '{input}'")
+            sigs = {nm: (u, uu) for nm, u, uu in zip(inputs, ulist, uunits)}
+            op_points.extend(_operating_point(e.name, sigs if fden is not None else {**sigs, output: (y, yu)}))
+        tr: dict[str, dict[str, Any]] = {}
+        for i, nm in enumerate(inputs):
+            ulist[i], tu = detrend_signal(ulist[i], detrend, who=f"arx: experiment '{e.name}' input '{nm}'")
+            tr[nm] = {**tu.to_dict(), "units": uunits[i]}
         y, ty = detrend_signal(y, detrend, who=f"arx: experiment '{e.name}' output '{output}'")
         if detrend != "none":
-            trends[e.name] = {input: {**tu.to_dict(), "units": uu}, output: {**ty.to_dict(), "units": yu}}
+            trends[e.name] = {**tr, output: {**ty.to_dict(), "units": yu}}
         kk = k0 + min(edge, e.n_samples // 4)
         if e.n_samples - kk < spec.free.size + 1:
             raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
                                       f"na={na}, nb={nb}, nk={nk}" + (f" and the prefilter transient ({edge} samples)" if edge else "")
                                       + f": need more than {kk + spec.free.size} samples")
-        if np.ptp(u) == 0:
-            raise IdentificationError(f"arx: input '{input}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
-                                      f"it excites nothing; use a random or swept excitation")
-        uf = pf.apply(u) if pf is not None else u
+        for nm, u, uu in zip(inputs, ulist, uunits):
+            if np.ptp(u) == 0:
+                raise IdentificationError(f"arx: input '{nm}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
+                                          f"it excites nothing; use a random or swept excitation")
+        u = ulist[0] if m_in == 1 else np.vstack(ulist)
+        uf = (pf.apply(u) if m_in == 1 else np.vstack([pf.apply(x) for x in ulist])) if pf is not None else u
         yf = pf.apply(y) if pf is not None else y
         return _Seg(e.name, uf, yf, kk, u, y)
 
     segs = [prepare(e, "experiment") for e in exps]
     vsegs = [prepare(e, "validate_on") for e in vals]
-    units_u = exps[0].signal(input).units
+    units_us = [exps[0].signal(nm).units for nm in inputs]
     units_y = exps[0].signal(output).units
     n_rows = sum(s.rows for s in segs)
     if n_rows <= spec.free.size:
         raise IdentificationError(f"arx: {n_rows} regressor rows for {spec.free.size} unknowns; need more data")
 
     # persistent excitation of the input block (exact linear dependence of the u lags)
-    ucols = [c for c in spec.free if spec.cols[c][0] == "u"]
+    ucols = [c for c in spec.free if spec.cols[c][0] != "y"]
     if len(ucols) > 1:
-        ulags = [spec.cols[c][1] for c in ucols]
         gu = np.zeros((len(ucols), len(ucols)))
         for sg in segs:
-            for j, l2 in enumerate(ulags):
-                gu[:, j] += _lag_products(sg, "u", ulags, "u", l2)
+            for j, c2 in enumerate(ucols):
+                w2, l2, _ = spec.cols[c2]
+                for w1 in sorted({spec.cols[c][0] for c in ucols}):
+                    rows_ = [i for i, c in enumerate(ucols) if spec.cols[c][0] == w1]
+                    gu[rows_, j] += _lag_products(sg, w1, [spec.cols[ucols[i]][1] for i in rows_], w2, l2)
         d = np.sqrt(np.diag(gu))
         w = np.linalg.eigvalsh(gu / np.outer(d, d))
         if w[0] <= 1e-11 * w[-1]:
             order = int(np.sum(w > 1e-11 * w[-1]))
-            raise IdentificationError(f"arx: input '{input}' is not persistently exciting of order {len(ucols)} "
+            what = f"input '{input}' is" if m_in == 1 else f"inputs {', '.join(repr(x) for x in inputs)} are"
+            raise IdentificationError(f"arx: {what} not persistently exciting of order {len(ucols)} "
                                       f"(the {len(ucols)} numerator regressors span only {order} dimensions); "
-                                      f"lower nb or use a richer excitation (random, swept sine)")
+                                      f"lower nb or use a richer excitation (random, swept sine)"
+                                      + ("" if m_in == 1 else "; inputs that move together cannot be told apart"))
 
     if solver == "qr":
         sol = _solve_ls(segs, spec, n_rows)
@@ -960,24 +1200,36 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     p = spec.p
     cov = np.zeros((p, p))
     cov[np.ix_(spec.free, spec.free)] = sol.cov_free
-    num, den = spec.polys(theta)
-    model = TransferFunction(num, den, dt, input, output)
+    nums, den = spec.polys(theta)
+    tfs = tuple(TransferFunction(num, den, dt, nm, output) for num, nm in zip(nums, inputs))
+    model: TransferFunction | TransferMatrix = tfs[0] if m_in == 1 else TransferMatrix((tfs,))
 
     # poles / zeros with stderr; parameter index maps for the polynomials (descending z)
     den_idx = np.array([-1] + list(range(na)))
-    num_idx = np.array([-1] * nk + list(range(na, p)))
     poles, proots = _modes_with_stderr(den, den_idx, cov, dt)
-    zeros, zroots = _modes_with_stderr(np.trim_zeros(num, "f") if np.any(num) else num,
-                                       num_idx[np.flatnonzero(num)[0]:] if np.any(num) else num_idx, cov, dt)
-    gains = _gains(num, den, num_idx, den_idx, cov, dt)
-    uu_ = f"({units_u})" if any(c in units_u for c in "*/ ^") else units_u
-    bu = units_y if units_u == "1" else (f"{units_y}/{uu_}" if units_y != "1" else f"1/{uu_}")
-    units = tuple("1" for _ in range(na)) + tuple(bu for _ in range(nb + 1))
+    zeros_all: list[Mode] = []
+    zroots_all: list[list] = []
+    zrows = []
+    grows = []
+    units: tuple[str, ...] = tuple("1" for _ in range(na))
     yu_ = f"({units_y})" if any(c in units_y for c in "*/ ^") else units_y
-    na_units = f"{units_u}*s^2/{yu_}" if units_y != "1" else f"{units_u}*s^2"
-    gtable = Table(("quantity", "value", "stderr", "units"),
-                   (("dc_gain", gains["dc_gain"][0], gains["dc_gain"][1], bu),
-                    ("N_a", gains["N_a"][0], gains["N_a"][1], na_units)))
+    for i, (num, nm, units_u) in enumerate(zip(nums, inputs, units_us)):
+        num_idx = np.array([-1] * nks[i] + list(range(spec.bslices[i].start, spec.bslices[i].stop)))
+        zeros, zroots = _modes_with_stderr(np.trim_zeros(num, "f") if np.any(num) else num,
+                                           num_idx[np.flatnonzero(num)[0]:] if np.any(num) else num_idx, cov, dt)
+        zeros_all += zeros
+        zroots_all.append(zroots)
+        zrows += [(nm, output, z.freq_hz, z.freq_hz_stderr, z.damping, z.damping_stderr, z.root.real, z.root.imag)
+                  for z in zeros]
+        gains = _gains(num, den, num_idx, den_idx, cov, dt)
+        uu_ = f"({units_u})" if any(c in units_u for c in "*/ ^") else units_u
+        bu = units_y if units_u == "1" else (f"{units_y}/{uu_}" if units_y != "1" else f"1/{uu_}")
+        units += tuple(bu for _ in range(nbs[i] + 1))
+        na_units = f"{units_u}*s^2/{yu_}" if units_y != "1" else f"{units_u}*s^2"
+        lab = f"[{nm}->{output}]" if labelled else ""
+        grows += [(f"dc_gain{lab}", gains["dc_gain"][0], gains["dc_gain"][1], bu),
+                  (f"N_a{lab}", gains["N_a"][0], gains["N_a"][1], na_units)]
+    gtable = Table(("quantity", "value", "stderr", "units"), tuple(grows))
 
     warn: list[str] = []
     diag: dict[str, Any] = {"condition_number": sol.cond, "rank": sol.rank, "n_parameters_free": int(spec.free.size),
@@ -995,7 +1247,8 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
             warn.append(f"SRIV did not converge ({sol.path[len('SRIV (simplified refined IV; '):-1]}); "
                         f"the estimate may be poor")
     fit: dict[str, float] = {}
-    settings: dict[str, Any] = {"input": input, "output": output, "na": na, "nb": nb, "nk": nk, "solver": solver,
+    settings: dict[str, Any] = {"input": input if m_in == 1 else list(inputs), "output": output, "na": na, "nb": nb,
+                                "nk": nk, "solver": solver,
                                 "prefilter": None if pf is None else {"order": pf.order, "cutoff_hz": pf.cutoff_hz},
                                 "fixed_den": None if fden is None else [None if np.isnan(v) else float(v) for v in fden],
                                 "fixed_num": None if fnum is None else [None if np.isnan(v) else float(v) for v in fnum],
@@ -1004,22 +1257,24 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
                                 "sample_rate_hz": fs, "detrend": detrend, "trends": trends}
     arrays: dict[str, np.ndarray] = {}
     tables: dict[str, Table] = {"gains": gtable}
+    if m_in > 1 or labelled:
+        tables["zeros"] = Table(("input", "output", "freq_hz", "freq_hz_stderr", "damping", "damping_stderr",
+                                 "root_re", "root_im"), zrows)
     warn += op_points
     if sol.rank < spec.free.size:
         warn.append(f"order too high: the regressor has rank {sol.rank} for {spec.free.size} unknowns "
                     f"(na={na}, nb={nb}); the estimate is not unique, lower the orders")
 
     if diagnostics:
-        _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output,
-                  exps, proots, zroots, poles, fit, diag, warn, arrays, tables, at_operating_point=bool(op_points))
+        _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, list(inputs), output,
+                  exps, proots, zroots_all, poles, fit, diag, warn, arrays, tables, at_operating_point=bool(op_points))
 
-    for w in warn:
-        warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=2)
-    inputs = tuple(input_ref(recording, e.name) for e in exps + vals) if recording is not None else ()
-    return ArxResult(method="arx", names=spec.names, values=theta, units=units, covariance=cov,
-                     stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), settings=settings, inputs=inputs, model=model,
-                     poles=tuple(poles), zeros=tuple(zeros), fit=fit, diagnostics=diag, warnings=tuple(warn),
-                     tables=tables, arrays=arrays, name=name)
+    inputs_ref = tuple(input_ref(recording, e.name) for e in exps + vals) if recording is not None else ()
+    res = ArxResult(method="arx", names=spec.names, values=theta, units=units, covariance=cov,
+                    stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), settings=settings, inputs=inputs_ref, model=model,
+                    poles=tuple(poles), zeros=tuple(zeros_all), fit=fit, diagnostics=diag, warnings=tuple(warn),
+                    tables=tables, arrays=arrays, name=name)
+    return res, warn
 
 
 #: the Welch model check uses the lines whose input power is within this many dB of its peak
@@ -1059,26 +1314,30 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
                     f"robust scale 1.4826*MAD = {robust:.4g}; remove or clip the outliers before fitting")
 
 
-def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, input, output, exps,
-              proots, zroots, poles, fit, diag, warn, arrays, tables, at_operating_point=False) -> None:
-    num, den = model.num, model.den
+def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, inputs, output, exps,
+              proots, zroots_all, poles, fit, diag, warn, arrays, tables, at_operating_point=False) -> None:
+    nums, den = spec.polys(theta)
+    m_in = len(inputs)
     stable = bool(np.all(np.abs(model.poles()) <= 1.0 + 1e-6)) if den.size > 1 else True
     diag["stable"] = stable
     rows = []
-    res_list, u_list = [], []
+    res_list = []
+    u_lists: list[list[np.ndarray]] = [[] for _ in inputs]
 
     def fits(seg_list, label):
         """Per-segment rows and the pooled one-step / simulation fits, from sums (no copies of
         the record: on 1e7 samples the concatenated arrays were most of the peak memory)."""
         acc = np.zeros(5)  # n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2
         for s in seg_list:
-            mf = model_fit(num, den, s.u, s.y, k0=s.k0)   # the convention validate_model uses
+            # the convention validate_model uses
+            mf = model_fit(nums[0], den, s.u, s.y, k0=s.k0) if m_in == 1 else model_fit(nums, den, s.u.T, s.y, k0=s.k0)
             e1 = mf.one_step_residual
             rows.append((s.name, label, mf.one_step_pct, mf.simulation_pct))
             acc += mf.sums
             if label == "estimation":
                 res_list.append(e1)
-                u_list.append(s.u[s.k0:])
+                for i, u in enumerate(s.us):
+                    u_lists[i].append(u[s.k0:])
                 est_acc[:] = acc
         return fit_percent_from_sums(*acc[[0, 1, 2, 3]]), fit_percent_from_sums(*acc[[0, 1, 2, 4]])
 
@@ -1087,7 +1346,7 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     fit["nrmse_one_step_pct"], fit["nrmse_simulation_pct"] = fits(segs, "estimation")
     if solver == "iv" and sol.residuals:
         res_list = list(sol.residuals)
-        u_list = [s.u[s.k0:][-r.size:] for s, r in zip(segs, res_list)]
+        u_lists = [[s.us[i][s.k0:][-r.size:] for s, r in zip(segs, res_list)] for i in range(m_in)]
     n_e = sum(r.size for r in res_list)
     fit["rms_residual"] = float(np.sqrt(sum(float(r @ r) for r in res_list) / max(n_e, 1)))
     if vsegs:
@@ -1095,20 +1354,35 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     tables["fit"] = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
 
     m = int(min(max_lag, max(1, min(r.size for r in res_list) // 4)))
-    xs = residual_tests(res_list, u_list, m)   # flexid.signals.metrics: one test, one level (99 %)
+    # flexid.signals.metrics: one test, one level (99 %); the independence test against every input
+    xss = [residual_tests(res_list, ul, m) for ul in u_lists]
+    xs = xss[0]
     diag.update(xs.diagnostics())
+    independent = all(x.independent for x in xss)
+    xcorr_p = min(x.input_xcorr_p for x in xss)
+    if m_in > 1:
+        diag["residual_input_xcorr_p"] = xcorr_p
+        diag["residual_input_xcorr_max"] = max(float(np.max(np.abs(x.input_xcorr))) for x in xss)
+        diag["residual_input_xcorr_outside"] = sum(x.input_xcorr_outside for x in xss)
+        diag["residuals_independent"] = independent
+        diag["residual_input_xcorr_p_per_input"] = {nm: x.input_xcorr_p for nm, x in zip(inputs, xss)}
     diag["residual_kind"] = "output error (SRIV)" if solver == "iv" else "equation error (one-step prediction)"
     arrays["residual_autocorr"] = np.concatenate([[1.0], xs.autocorr])
-    arrays["residual_input_xcorr"] = xs.input_xcorr
+    arrays["residual_input_xcorr"] = xs.input_xcorr if m_in == 1 else np.vstack([x.input_xcorr for x in xss])
     y_rms = math.sqrt(est_acc[2] / est_acc[0]) if est_acc[0] > 0 else 0.0
     exact = fit["rms_residual"] <= 1e-9 * max(y_rms, 1e-300)
     _robust_checks(res_list[0] if len(res_list) == 1 else np.concatenate(res_list), fit, diag, warn, exact=exact,
                    output=output)
-    # the Welch spectra (also the nonparametric check below); the input's excited share of the band
-    f, h, coh, puu, n_avg = _welch(segs, fs)
-    pk = float(np.max(puu[1:])) if puu.size > 1 else 0.0
-    excited = puu >= pk * 10 ** (-WELCH_EXCITED_DB / 10)
-    broadband = float(np.mean(excited[1:])) >= IV_BROADBAND_FRACTION if puu.size > 1 else False
+    # the Welch spectra (also the nonparametric check below); the inputs' excited share of the band
+    if m_in == 1:
+        f, h, coh, puu, n_avg = _welch(segs, fs)
+        h, puu = h[None], puu[None]
+    else:
+        f, h, coh, puu, n_avg, hstd = _welch_miso(segs, fs)
+    pk = np.max(puu[:, 1:], axis=1) if puu.shape[1] > 1 else np.zeros(m_in)
+    excited = puu >= pk[:, None] * 10 ** (-WELCH_EXCITED_DB / 10)
+    share = [float(np.mean(ex[1:])) if puu.shape[1] > 1 else 0.0 for ex in excited]
+    broadband = max(share) >= IV_BROADBAND_FRACTION
     if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
         # at an operating point the offset, not the noise, is what biases the fit, and SRIV on the
@@ -1117,34 +1391,38 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         # a nonlinearity), which no solver mends: SRIV is advised only for coloured noise alone
         advice = ("remove the operating point first (detrend='constant'), not the solver" if at_operating_point
                   else "the residuals also correlate with the input, so the model structure is what is wrong "
-                       "(na, nb, nk, a nonlinearity); another solver will not mend it" if not xs.independent
+                       "(na, nb, nk, a nonlinearity); another solver will not mend it" if not independent
                   else "try --solver iv" if broadband
-                  else f"the input is excited on only {100 * float(np.mean(excited[1:])):.2g} % of the band (a "
+                  else f"the input is excited on only {100 * max(share):.2g} % of the band (a "
                        f"step or a narrow-band signal), where SRIV is not reliably better (HSM150 step: time "
                        f"constant 0.81 s with iv against 0.52 s with qr and an independent check): compare the "
                        f"solvers on validation data (--validate-on)")
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
                     f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; {advice}")
-    if not exact and not xs.independent:
-        warn.append(f"residuals correlate with the input (p = {xs.input_xcorr_p:.2g}): unmodelled dynamics; "
+    if not exact and not independent:
+        which = "" if m_in == 1 else " '" + "', '".join(nm for nm, x in zip(inputs, xss) if not x.independent) + "'"
+        warn.append(f"residuals correlate with the input{which} (p = {xcorr_p:.2g}): unmodelled dynamics; "
                     f"check na, nb and nk")
     if not stable:
         warn.append("the identified model is unstable (a pole outside the unit circle); simulation fits diverge")
 
     # nonparametric check: Welch FRF with coherence
     with np.errstate(divide="ignore", invalid="ignore"):
-        hm = model.freqresp(f)
+        hm = np.array([TransferFunction(num, den, 1.0 / fs).freqresp(f) for num in nums])
     # the check is made only where the input is excited (power within WELCH_EXCITED_DB of its
     # peak) and the coherence is good: above the excited band the Welch FRF is noise over noise
     # even where the coherence happens to be high (Silverbox: 22-25 dB "deviations" near Nyquist)
-    good = (coh >= coherence_min) & excited & (f > 0) & np.isfinite(h) & (np.abs(h) > 0)
+    good = (coh >= coherence_min)[None] & excited & (f > 0)[None] & np.isfinite(h) & (np.abs(h) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dev = 20 * np.log10(np.abs(hm) / np.abs(h))
     if np.any(good):
-        k = int(np.nanargmax(np.where(good, np.abs(dev), -np.inf)))
-        diag["welch_max_dev_db"] = float(np.abs(dev[k]))
+        i_, k = np.unravel_index(int(np.nanargmax(np.where(good, np.abs(dev), -np.inf))), dev.shape)
+        diag["welch_max_dev_db"] = float(np.abs(dev[i_, k]))
         diag["welch_max_dev_freq_hz"] = float(f[k])
-        diag["welch_band_hz"] = [float(f[good].min()), float(f[good].max())]
+        if m_in > 1:
+            diag["welch_max_dev_input"] = inputs[i_]
+        anyg = np.any(good, axis=0)
+        diag["welch_band_hz"] = [float(f[anyg].min()), float(f[anyg].max())]
     else:
         diag["welch_max_dev_db"] = None
         diag["welch_band_hz"] = None
@@ -1152,50 +1430,104 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     diag["welch_excited_db"] = WELCH_EXCITED_DB
     diag["welch_coherence_min"] = coherence_min
     diag["welch_nperseg"] = int(2 * (f.size - 1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        std = np.abs(h) * np.sqrt((1 - coh) / (2 * max(n_avg, 1) * coh))
-    tables["frf"] = Table(("freq_hz", "re", "im", "std", "quality", "distortion"),
-                          [(float(fi), float(hi.real), float(hi.imag), float(si), float(ci), None)
-                           for fi, hi, si, ci in zip(f, np.nan_to_num(h), np.nan_to_num(std, nan=np.inf), coh)])
+    if m_in == 1:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hstd = (np.abs(h[0]) * np.sqrt((1 - coh) / (2 * max(n_avg, 1) * coh)))[None]
+    for i, nm in enumerate(inputs):
+        key = "frf" if m_in == 1 else f"frf[{nm}->{output}]"
+        tables[key] = Table(("freq_hz", "re", "im", "std", "quality", "distortion"),
+                            [(float(fi), float(hi.real), float(hi.imag), float(si), float(ci), None)
+                             for fi, hi, si, ci in zip(f, np.nan_to_num(h[i]), np.nan_to_num(hstd[i], nan=np.inf), coh)])
     arrays["welch_freq_hz"] = f
-    arrays["welch_frf"] = np.nan_to_num(h)
+    arrays["welch_frf"] = np.nan_to_num(h[0] if m_in == 1 else h)
     arrays["welch_coherence"] = coh
-    arrays["model_frf"] = np.nan_to_num(hm, nan=0.0, posinf=0.0, neginf=0.0)
+    hm_ = np.nan_to_num(hm, nan=0.0, posinf=0.0, neginf=0.0)
+    arrays["model_frf"] = hm_[0] if m_in == 1 else hm_
 
-    # poorly excited band: input power at each resonance
-    pmax = float(np.max(puu[1:])) if puu.size > 1 else 0.0
+    # poorly excited band: input power at each resonance (the best-excited input's)
+    pmax = np.max(puu[:, 1:], axis=1) if puu.shape[1] > 1 else np.zeros(m_in)
     for mo in poles:
-        if mo.damping < 1 and 0 < mo.freq_hz < 0.95 * fs / 2 and pmax > 0:
-            rel = float(np.interp(mo.freq_hz, f, puu)) / pmax
+        if mo.damping < 1 and 0 < mo.freq_hz < 0.95 * fs / 2 and np.all(pmax > 0):
+            rel = max(float(np.interp(mo.freq_hz, f, puu[i])) / pmax[i] for i in range(m_in))
             if rel < 1e-4:
-                warn.append(f"poorly excited band: the input power at the {mo.freq_hz:.3g} Hz pole is "
+                who = "input" if m_in == 1 else "best-excited input"
+                warn.append(f"poorly excited band: the {who} power at the {mo.freq_hz:.3g} Hz pole is "
                             f"{10 * math.log10(max(rel, 1e-300)):.0f} dB below its peak; the mode is weakly determined")
 
     # clipping / saturation
     for e in exps:
-        for sig in (input, output):
+        for sig in list(inputs) + [output]:
             msg = detect_saturation(e.signal(sig).values)
             if msg:
                 warn.append(f"clipped or saturated signal: experiment '{e.name}' signal '{sig}' has a {msg}; "
                             f"the data are not linear there (cut the clipped parts or lower the excitation)")
 
-    # near pole-zero cancellation
-    for pr, ps in proots:
+    # near pole-zero cancellation (several inputs: the pole cancels in every input's numerator,
+    # a common factor of A and all B_i that the data cannot see)
+    def cancels(pr, ps, zroots):
         for zr, zs in zroots:
             if abs(pr) < 1e-6 or abs(zr) < 1e-6:
                 continue
             d = abs(pr - zr)
             tol = max(1e-8 * max(abs(pr), 1.0), 2.0 * ((ps if np.isfinite(ps) else 0.0) + (zs if np.isfinite(zs) else 0.0)))
             if d <= tol and d < 0.02:
-                fr = abs(np.log(pr)) * fs / (2 * np.pi)
-                warn.append(f"order too high: a pole and a zero near {fr:.3g} Hz cancel within their uncertainty "
-                            f"(|p - z| = {d:.2g}); lower na and nb")
-                break
-        else:
-            continue
-        break
+                return d
+        return None
+
+    for pr, ps in proots:
+        ds_ = [cancels(pr, ps, zr) for zr in zroots_all]
+        if all(d is not None for d in ds_):
+            fr = abs(np.log(pr)) * fs / (2 * np.pi)
+            warn.append(f"order too high: a pole and a zero near {fr:.3g} Hz cancel within their uncertainty "
+                        f"(|p - z| = {max(ds_):.2g}); lower na and nb")
+            break
     if sol.cond > 1e10:
         warn.append(f"the regressor is badly conditioned (condition number {sol.cond:.2g}); estimates are fragile")
+
+
+def _welch_miso(segs: Sequence[_Seg], fs: float):
+    """Multi-input H1 estimate ``H(f) = S_uu(f)^-1 S_uy(f)`` (one row per input) from Welch
+    cross-spectra (Hann, half overlap, the segment length of :func:`_welch`), with the multiple
+    coherence ``S_yu S_uu^-1 S_uy / S_yy`` and the standard deviation of each entry
+    ``sqrt((1 - coh) S_yy [S_uu^-1]_ii / (2 n_avg))`` (Bendat and Piersol, multiple inputs)."""
+    nmin = min(s.y_raw.size for s in segs)
+    nper = int(min(4096, max(32, 2 ** int(math.floor(math.log2(max(nmin / 8, 32)))))))
+    nper = min(nper, nmin)
+    m = len(segs[0].u_raws)
+    f = np.zeros(0)
+    P = Pyy = Puy = 0.0
+    n_avg = 0
+    for s in segs:
+        us = s.u_raws
+        Ps = None
+        for i in range(m):
+            for j in range(m):
+                f, c = ss.csd(us[i], us[j], fs=fs, nperseg=nper)
+                if Ps is None:
+                    Ps = np.zeros((f.size, m, m), complex)
+                Ps[:, i, j] = c
+        _, yy = ss.welch(s.y_raw, fs=fs, nperseg=nper)
+        uy = np.column_stack([ss.csd(u, s.y_raw, fs=fs, nperseg=nper)[1] for u in us])
+        w = s.y_raw.size
+        P, Pyy, Puy = P + w * Ps, Pyy + w * yy, Puy + w * uy
+        n_avg += max(1, (s.y_raw.size - nper) // (nper // 2) + 1)
+    F = f.size
+    h = np.full((m, F), np.nan + 0j)
+    coh = np.zeros(F)
+    hstd = np.full((m, F), np.inf)
+    for k in range(F):
+        try:
+            Pinv = np.linalg.inv(P[k])
+        except np.linalg.LinAlgError:
+            continue
+        if not np.all(np.isfinite(Pinv)):
+            continue
+        h[:, k] = Pinv @ Puy[k]
+        if Pyy[k] > 0:
+            coh[k] = float(np.clip(np.real(np.conj(Puy[k]) @ h[:, k]) / Pyy[k], 0.0, 1.0))
+            hstd[:, k] = np.sqrt(np.maximum((1 - coh[k]) * Pyy[k] * np.real(np.diag(Pinv)), 0.0) / (2 * max(n_avg, 1)))
+    puu = np.real(np.array([P[:, i, i] for i in range(m)]))
+    return f, h, coh, puu, n_avg, hstd
 
 
 # ----------------------------------------------------------------------------- order selection

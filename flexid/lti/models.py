@@ -20,7 +20,7 @@ import numpy as np
 
 from flexid.errors import OptionError
 
-__all__ = ["Mode", "TransferFunction", "StateSpace", "roots_to_modes", "modes_with_stderr", "wn_zeta_gradients"]
+__all__ = ["Mode", "TransferFunction", "TransferMatrix", "StateSpace", "roots_to_modes", "modes_with_stderr", "wn_zeta_gradients"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,17 @@ def _trim(p: np.ndarray) -> np.ndarray:
     """Drop leading (highest-power) zero coefficients; keep one zero for a zero polynomial."""
     nz = np.flatnonzero(np.abs(p) > 0)
     return p[nz[0]:] if nz.size else np.zeros(1)
+
+
+def _channel_index(names: tuple[str, ...], key: str | int, what: str, who: str) -> int:
+    """Index of an input or output given by name or number (a NotFoundError names what exists)."""
+    if isinstance(key, int):
+        return key
+    if key not in names:
+        from flexid.errors import NotFoundError
+
+        raise NotFoundError(f"{who}: no {what} '{key}' (has: {', '.join(names)})")
+    return names.index(key)
 
 
 def _s_roots(roots: np.ndarray, dt: float | None) -> np.ndarray:
@@ -393,13 +404,7 @@ class StateSpace:
         return roots_to_modes(self.poles(), self.dt)
 
     def _index(self, names: tuple[str, ...], key: str | int, what: str) -> int:
-        if isinstance(key, int):
-            return key
-        if key not in names:
-            from flexid.errors import NotFoundError
-
-            raise NotFoundError(f"state space: no {what} '{key}' (has: {', '.join(names)})")
-        return names.index(key)
+        return _channel_index(names, key, what, "state space")
 
     def transfer_function(self, input: str | int = 0, output: str | int = 0) -> TransferFunction:
         """SISO transfer function from one input to one output."""
@@ -488,3 +493,179 @@ class StateSpace:
         return cls(np.asarray(d["A"], float), np.asarray(d["B"], float), np.asarray(d["C"], float),
                    np.asarray(d["D"], float), d.get("dt"), tuple(d.get("states", ())),
                    tuple(d.get("inputs", ())), tuple(d.get("outputs", ())))
+
+
+@dataclass(frozen=True)
+class TransferMatrix:
+    """A MIMO model as a ``p x m`` matrix of SISO transfer functions (outputs by inputs).
+
+    What multivariable ARX returns (:func:`flexid.identify.arx.fit_arx` with several inputs
+    or outputs): row ``o`` holds ``B_oi(z^-1) / A_o(z^-1)`` for every input ``i``, all of
+    one row sharing the denominator ``A_o`` of that output's difference equation. Each
+    entry keeps the conventions of :class:`TransferFunction` (ascending powers of
+    ``z^-1`` for discrete models).
+
+    Parameters
+    ----------
+    tfs : sequence of sequence of TransferFunction, shape (p, m)
+        ``tfs[o][i]`` from input ``i`` to output ``o``; one ``dt`` for all; the entries'
+        ``input`` names must agree down each column and the ``output`` names along each row.
+    """
+
+    tfs: tuple[tuple[TransferFunction, ...], ...]
+
+    def __post_init__(self) -> None:
+        rows = tuple(tuple(r) for r in self.tfs)
+        if not rows or not rows[0] or any(len(r) != len(rows[0]) for r in rows):
+            raise OptionError(f"transfer matrix: needs a non-empty rectangular p x m grid of transfer functions, "
+                              f"got row lengths {[len(r) for r in rows]}")
+        dts = {t.dt for r in rows for t in r}
+        if len(dts) != 1:
+            raise OptionError(f"transfer matrix: every entry needs the same dt, got {sorted(map(str, dts))}")
+        for o, r in enumerate(rows):
+            for i, t in enumerate(r):
+                if t.input != rows[0][i].input or t.output != r[0].output:
+                    raise OptionError(f"transfer matrix: entry ({o}, {i}) is {t.input} -> {t.output}, expected "
+                                      f"{rows[0][i].input} -> {r[0].output} (one input per column, one output per row)")
+        object.__setattr__(self, "tfs", rows)
+
+    @property
+    def dt(self) -> float | None:
+        """Sample time [s] (``None`` for continuous models)."""
+        return self.tfs[0][0].dt
+
+    @property
+    def domain(self) -> Literal["z", "s"]:
+        return "s" if self.dt is None else "z"
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        return tuple(t.input for t in self.tfs[0])
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        return tuple(r[0].output for r in self.tfs)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(p, m)``: outputs, inputs."""
+        return len(self.tfs), len(self.tfs[0])
+
+    def _index(self, names: tuple[str, ...], key: str | int, what: str) -> int:
+        return _channel_index(names, key, what, "transfer matrix")
+
+    def transfer_function(self, input: str | int = 0, output: str | int = 0) -> TransferFunction:
+        """The SISO entry from one input to one output (names or indices)."""
+        return self.tfs[self._index(self.outputs, output, "output")][self._index(self.inputs, input, "input")]
+
+    def _row_dens(self) -> list[np.ndarray]:
+        """One denominator per distinct (output row, denominator) pair: a row sharing ``A_o`` gives it once."""
+        out: list[np.ndarray] = []
+        for r in self.tfs:
+            seen: list[np.ndarray] = []
+            for t in r:
+                if not any(d.shape == t.den.shape and np.array_equal(d, t.den) for d in seen):
+                    seen.append(t.den)
+            out += seen
+        return out
+
+    def poles(self) -> np.ndarray:
+        """Poles of every output's denominator (a row's common denominator counted once), shape (n,)."""
+        parts = [TransferFunction(np.zeros(1), d, self.dt).poles() for d in self._row_dens()]
+        return np.concatenate(parts) if parts else np.zeros(0, complex)
+
+    def pole_modes(self) -> list[Mode]:
+        return roots_to_modes(self.poles(), self.dt)
+
+    def freqresp(self, freq_hz: np.ndarray) -> np.ndarray:
+        """Frequency response, shape (p, m, len(freq_hz)), like :meth:`StateSpace.freqresp`."""
+        f = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        return np.array([[t.freqresp(f) for t in r] for r in self.tfs])
+
+    def dcgain(self) -> np.ndarray:
+        """Gains at zero frequency, shape (p, m) (inf for an integrator)."""
+        return np.array([[t.dcgain() for t in r] for r in self.tfs])
+
+    def to_scipy(self):
+        """Refused: :mod:`scipy.signal` has no MIMO transfer function."""
+        raise OptionError(f"transfer matrix: scipy.signal has no MIMO transfer function ({self.shape[0]} outputs x "
+                          f"{self.shape[1]} inputs); use to_control(), to_state_space().to_scipy() or "
+                          f"transfer_function(input, output).to_scipy()")
+
+    def to_control(self, name: str | None = None):
+        """A MIMO :class:`control.TransferFunction` (python-control) with input and output names.
+
+        Parameters
+        ----------
+        name : str, optional
+            System name python-control shows.
+        """
+        import control
+
+        nums, dens = [], []
+        for r in self.tfs:
+            nrow, drow = [], []
+            for t in r:
+                if t.dt is None:
+                    n, d = _trim(t.num), t.den
+                else:
+                    n, d = t._z_polys()
+                    n = _trim(n)
+                nrow.append(n)
+                drow.append(d)
+            nums.append(nrow)
+            dens.append(drow)
+        labels: dict[str, Any] = {"inputs": list(self.inputs), "outputs": list(self.outputs)}
+        if name:
+            labels["name"] = name
+        if self.dt is None:
+            return control.tf(nums, dens, **labels)
+        return control.tf(nums, dens, self.dt, **labels)
+
+    def to_state_space(self) -> StateSpace:
+        """An exact state-space realisation: per output row the observer canonical form of
+        ``sum_i B_oi / A_o u_i`` (minimal for a row whose entries share the denominator),
+        stacked block-diagonally over the outputs. Discrete models only."""
+        if self.dt is None:
+            raise OptionError("transfer matrix: to_state_space is implemented for discrete models only")
+        p, m = self.shape
+        blocks = []
+        for o, r in enumerate(self.tfs):
+            if any(not (t.den.shape == r[0].den.shape and np.array_equal(t.den, r[0].den)) for t in r):
+                raise OptionError(f"transfer matrix: output '{self.outputs[o]}' has entries with different "
+                                  f"denominators; the observer form needs one per output")
+            a = r[0].den / r[0].den[0]
+            L = max([a.size] + [t.num.size for t in r])
+            a = np.concatenate([a, np.zeros(L - a.size)])
+            bs = [np.concatenate([t.num, np.zeros(L - t.num.size)]) / r[0].den[0] for t in r]
+            n = L - 1
+            A = np.zeros((n, n))
+            if n:
+                A[:, 0] = -a[1:]
+                A[:-1, 1:] = np.eye(n - 1)
+            B = np.column_stack([b[1:] - a[1:] * b[0] for b in bs]) if n else np.zeros((0, m))
+            C = np.zeros((1, n))
+            if n:
+                C[0, 0] = 1.0
+            D = np.array([[b[0] for b in bs]])
+            blocks.append((A, B, C, D))
+        ns = [b[0].shape[0] for b in blocks]
+        N = sum(ns)
+        A, B, C, D = np.zeros((N, N)), np.zeros((N, m)), np.zeros((p, N)), np.zeros((p, m))
+        k = 0
+        for o, (a_, b_, c_, d_) in enumerate(blocks):
+            A[k:k + ns[o], k:k + ns[o]] = a_
+            B[k:k + ns[o]] = b_
+            C[o, k:k + ns[o]] = c_
+            D[o] = d_
+            k += ns[o]
+        states = tuple(f"x{j + 1}[{self.outputs[o]}]" for o in range(p) for j in range(ns[o]))
+        return StateSpace(A, B, C, D, self.dt, states, self.inputs, self.outputs)
+
+    def to_dict(self) -> dict:
+        return {"domain": self.domain, "dt": self.dt, "inputs": list(self.inputs), "outputs": list(self.outputs),
+                "matrix": [[t.to_dict() for t in r] for r in self.tfs]}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TransferMatrix":
+        return cls(tuple(tuple(TransferFunction.from_dict(t) for t in r) for r in d["matrix"]))

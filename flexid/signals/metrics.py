@@ -202,9 +202,12 @@ def model_fit(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray, *,
     Parameters
     ----------
     num, den : ndarray
-        Ascending powers of ``z^-1``.
-    u, y : ndarray, shape (N,)
-        Input and output.
+        Ascending powers of ``z^-1``. Several inputs (a MISO model ``A y = sum_i B_i u_i``,
+        ``u`` of shape (N, m)): ``num`` is a sequence of ``m`` numerators.
+    u : ndarray, shape (N,) or (N, m)
+        Input(s).
+    y : ndarray, shape (N,)
+        Output.
     k0 : int, optional
         First scored sample; default ``max(len(num), len(den)) - 1``.
     keep_simulation : bool
@@ -213,7 +216,12 @@ def model_fit(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray, *,
     Returns
     -------
     ModelFit
+        For several inputs the one-step residual is ``A y - sum_i B_i u_i`` and the
+        simulation the sum of the forced responses plus the free response of ``1/A``
+        whose initial state fits ``y`` best (as :func:`simulate_response` for one input).
     """
+    if np.ndim(u) == 2:
+        return _model_fit_miso(num, den, u, y, k0=k0, keep_simulation=keep_simulation)
     num = np.atleast_1d(np.asarray(num, float))
     den = np.atleast_1d(np.asarray(den, float))
     u = np.asarray(u, float)
@@ -221,6 +229,32 @@ def model_fit(num: np.ndarray, den: np.ndarray, u: np.ndarray, y: np.ndarray, *,
     k0 = max(num.size, den.size) - 1 if k0 is None else int(k0)
     e1 = equation_error(num, den, u, y, k0)
     ys = simulate_response(num, den, u, y)
+    yt = y[k0:]
+    d = yt - ys[k0:]
+    sums = np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, d @ d])
+    return ModelFit(sums, e1, ys if keep_simulation else None, k0)
+
+
+def _model_fit_miso(nums: Sequence[np.ndarray], den: np.ndarray, u: np.ndarray, y: np.ndarray, *,
+                    k0: int | None, keep_simulation: bool) -> ModelFit:
+    """:func:`model_fit` for a MISO model: ``u`` of shape (N, m), one numerator per column."""
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    den = np.atleast_1d(np.asarray(den, float))
+    nums = [np.atleast_1d(np.asarray(b, float)) for b in nums]
+    if len(nums) != u.shape[1]:
+        raise ValueError(f"model_fit: {len(nums)} numerators for {u.shape[1]} input columns")
+    L = max(b.size for b in nums)
+    k0 = max(L, den.size) - 1 if k0 is None else int(k0)
+    n = y.size
+    e1 = np.convolve(y, den)[k0:n]
+    forced = np.zeros(n)
+    for i, b in enumerate(nums):
+        if np.any(b):
+            e1 -= np.convolve(u[:, i], b)[k0:n]
+            forced += lfilter(b, den, u[:, i])
+    # the free response of 1/A (it does not depend on the numerators) fitted to what the inputs leave
+    ys = forced + simulate_response(np.zeros(L), den, np.zeros(n), y - forced)
     yt = y[k0:]
     d = yt - ys[k0:]
     sums = np.array([yt.size, yt.sum(), yt @ yt, e1 @ e1, d @ d])
