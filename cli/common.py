@@ -102,6 +102,20 @@ def given(**options: Any) -> dict[str, Any]:
     return {k: v for k, v in options.items() if v is not None}
 
 
+def parse_per_input(text: str, option: str, n_inputs: int) -> int | list[int]:
+    """``"3"`` -> 3 (shared by every input), ``"3,2"`` -> [3, 2] (one per input); an error naming the option."""
+    try:
+        vals = [int(x) for x in text.replace(" ", "").split(",")]
+    except ValueError:
+        fail(f"{option}: expected an integer, or a comma list of one integer per input, got {text!r}")
+        raise  # unreachable
+    if len(vals) == 1:
+        return vals[0]
+    if len(vals) != n_inputs:
+        fail(f"{option}: {len(vals)} values {text!r} for {n_inputs} --input(s); give one for all or one per input")
+    return vals
+
+
 def parse_floats(text: str, option: str) -> list[float]:
     """``"1,-2,1"`` -> ``[1.0, -2.0, 1.0]`` with an error naming the option."""
     try:

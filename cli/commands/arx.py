@@ -16,13 +16,18 @@ def register(app: typer.Typer) -> None:
         file: Path = typer.Argument(..., help="A flexid HDF5 recording."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e",
                                              help="Estimation experiment; repeat to stack several."),
-        input: str = typer.Option(..., "--input", "-u", help="Input signal name."),
-        output: str = typer.Option(..., "--output", "-y", help="Output signal name."),
+        input: List[str] = typer.Option(..., "--input", "-u",
+                                        help="Input signal name; repeat for several inputs (one B polynomial each)."),
+        output: List[str] = typer.Option(..., "--output", "-y",
+                                         help="Output signal name; repeat for several outputs (one MISO fit each)."),
         na: Optional[int] = typer.Option(None, "--na", help="Denominator order (required without --orders)."),
-        nb: Optional[int] = typer.Option(None, "--nb",
+        nb: Optional[str] = typer.Option(None, "--nb",
                                          help="Numerator order (nb + 1 coefficients b0..b_nb; required without "
-                                              "--orders)."),
-        nk: str = typer.Option("1", "--nk", help="Input delay [samples]. With --orders also a range LO:HI, e.g. 0:3."),
+                                              "--orders); with several inputs one for all or a comma list, one per "
+                                              "input, e.g. 3,2."),
+        nk: str = typer.Option("1", "--nk", help="Input delay [samples]. With several inputs one for all or a comma "
+                                                 "list, one per input, e.g. 1,2. With --orders also a range LO:HI, "
+                                                 "e.g. 0:3."),
         orders: Optional[str] = typer.Option(None, "--orders",
                                              help="Order selection: fit na = n, nb = n - 1 for n in LO:HI (e.g. "
                                                   "1:8) and every --nk, print loss, AIC, BIC, FPE (and the "
@@ -73,6 +78,14 @@ def register(app: typer.Typer) -> None:
             if orders is None and (na is None or nb is None):
                 missing = " and ".join(o for o, v in (("--na", na), ("--nb", nb)) if v is None)
                 common.fail(f"{missing}: required (or --orders LO:HI for an order selection)")
+            multi = len(input) > 1 or len(output) > 1
+            for flag, v in (("--orders", orders), ("--stream", stream)):
+                if multi and v:
+                    common.fail(f"{flag}: one --input and one --output only (got {len(input)} inputs, "
+                                f"{len(output)} outputs); fit the multivariable model with --na/--nb/--nk")
+            ins = input[0] if len(input) == 1 else list(input)
+            outs = output[0] if len(output) == 1 else list(output)
+            nb_v = common.parse_per_input(nb, "--nb", len(input)) if nb is not None else None
             common.check_output(out, [file])
             if chunk_samples is not None and not stream:
                 common.fail("--chunk-samples: only with --stream")
@@ -97,7 +110,7 @@ def register(app: typer.Typer) -> None:
                     nk_s = int(nk)
                 except ValueError:
                     common.fail(f"--nk: expected an integer number of samples, got {nk!r}")
-                res = fit_arx_stream(file, experiment[0], input=input, output=output, na=na, nb=nb, nk=nk_s,
+                res = fit_arx_stream(file, experiment[0], input=ins, output=outs, na=na, nb=nb_v, nk=nk_s,
                                      **common.given(chunk_samples=chunk_samples))
                 common.emit(res, json_out=json_out, output=out)
                 return
@@ -109,21 +122,20 @@ def register(app: typer.Typer) -> None:
 
                 if na is not None or nb is not None or fixed_den or fixed_num:
                     common.fail("--orders: give either --orders or --na/--nb (and --fixed-den/--fixed-num), not both")
-                res = select_arx_order(list(experiment), recording=rec, input=input, output=output, orders=orders,
+                res = select_arx_order(list(experiment), recording=rec, input=ins, output=outs, orders=orders,
                                        nk=nk, prefilter=pf, validate_on=vals,
                                        **common.given(solver=solver, detrend=detrend))
                 common.emit(res, json_out=json_out, output=out)
                 return
-            try:
-                nk_int = int(nk)
-            except ValueError:
+            if ":" in nk:
                 common.fail(f"--nk: expected an integer number of samples, got {nk!r} (a range LO:HI needs --orders)")
+            nk_int = common.parse_per_input(nk, "--nk", len(input))
             fden = common.parse_floats(fixed_den, "--fixed-den") if fixed_den else None
             fnum = common.parse_floats(fixed_num, "--fixed-num") if fixed_num else None
             with warnings.catch_warnings():
                 # the warnings are part of the result (printed in the notes / JSON)
                 warnings.simplefilter("ignore", FlexidWarning)
-                res = fit_arx(list(experiment), recording=rec, input=input, output=output, na=na, nb=nb, nk=nk_int,
+                res = fit_arx(list(experiment), recording=rec, input=ins, output=outs, na=na, nb=nb_v, nk=nk_int,
                               prefilter=pf, fixed_den=fden, fixed_num=fnum,
                               validate_on=vals, diagnostics=not no_diagnostics,
                               **common.given(iv_max_iter=iv_max_iter, iv_tol=iv_tol, max_lag=max_lag,

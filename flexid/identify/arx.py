@@ -1634,6 +1634,10 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
         Bad ``orders`` or ``nk`` (not integers, empty range, order < 1, delay < 0) and
         everything :func:`fit_arx` refuses.
     """
+    for key, val in (("input", input), ("output", output)):
+        if not isinstance(val, str):
+            raise OptionError(f"select_arx_order: {key} must be one signal name (str), got {val!r}; the order "
+                              f"selection is SISO (fit a multivariable model with fit_arx and chosen orders)")
     ns = _int_range(orders, "orders", 1)
     nks = _int_range(nk, "nk", 0)
     rows = []

@@ -68,7 +68,7 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.errors import DataFormatError, IdentificationError, OptionError
-from flexid.lti import Mode, StateSpace, TransferFunction
+from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import total_least_squares
 from flexid.results import Result, Table
@@ -1104,10 +1104,11 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
 
     Parameters
     ----------
-    model : TransferFunction, StateSpace or Result
+    model : TransferFunction, StateSpace, TransferMatrix or Result
         The model (a result's ``model`` is used, e.g. ``Result.load("arx.h5")``). A
-        state-space model is compared from its input matching the FRF's input (or the
-        first) to the output matching the FRF's output (or the first).
+        state-space model or transfer matrix (multivariable ARX) is compared from its input
+        matching the FRF's input (or the first) to the output matching the FRF's output
+        (or the first).
     frf : Result
         A measured FRF (:func:`measure_frf` or a saved one).
     output : str, optional
@@ -1137,9 +1138,9 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
             raise DataFormatError(f"{who}: result '{model.name}' (method {model.method}) holds no LTI model")
         inputs = model.inputs
         model = model.model
-    if not isinstance(model, (TransferFunction, StateSpace)):
-        raise OptionError(f"{who}: model must be a TransferFunction, StateSpace or a result with a model, "
-                          f"got {type(model).__name__}")
+    if not isinstance(model, (TransferFunction, StateSpace, TransferMatrix)):
+        raise OptionError(f"{who}: model must be a TransferFunction, StateSpace, TransferMatrix or a result with a "
+                          f"model, got {type(model).__name__}")
     d = _frf_data(frf, output)
     f = d["freq"]
     fs = frf.settings.get("sample_rate")

@@ -352,6 +352,8 @@ def _pzmap(r: Any) -> list[tuple[str, Markup]]:
     try:
         if hasattr(m, "num"):
             P, Z = m.poles(), m.zeros()
+        elif hasattr(m, "tfs"):  # a transfer matrix: the poles of every output's denominator
+            P, Z = m.poles(), np.array([])
         else:
             P, Z = np.linalg.eigvals(m.A), np.array([])
         ell = pole_ellipses(r) if hasattr(m, "num") else []
@@ -405,7 +407,9 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     if r.method == "compare" and "frf" in a and "model_frf" in a:
         f = np.asarray(a["freq_hz"], float)
         plots.append(("Model against measured FRF", Markup(svg.bode(f, a["frf"], None, [("model", f, a["model_frf"])]))))
-    if "welch_freq_hz" in a and "welch_frf" in a:
+    if "welch_freq_hz" in a and "welch_frf" in a and np.ndim(a["welch_frf"]) == 2:
+        plots.extend(_welch_per_input(r, units))
+    elif "welch_freq_hz" in a and "welch_frf" in a:
         f = np.asarray(a["welch_freq_hz"], float)
         curves = []
         if r.model is not None and hasattr(r.model, "num") and r.model.dt:
@@ -429,10 +433,19 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     bound = r.diagnostics.get("residual_corr_bound")
     level = r.diagnostics.get("residual_test_level")
     shade = (f"{100 * float(level):.0f} % confidence region" if isinstance(level, (int, float)) else "confidence region")
-    for key, title in (("residual_autocorr", "Residual autocorrelation (whiteness test)"),
-                       ("residual_input_xcorr", "Residual-input cross-correlation (independence test)")):
-        if key in a:
-            v = np.asarray(a[key], float).ravel()
+    ins = r.settings.get("input")
+    xcorr_rows = np.atleast_2d(np.asarray(a["residual_input_xcorr"], float)) \
+        if "residual_input_xcorr" in a else np.zeros((0, 0))
+    series = [("residual_autocorr", "Residual autocorrelation (whiteness test)", a.get("residual_autocorr"))]
+    if xcorr_rows.shape[0] > 1 and isinstance(ins, list) and len(ins) == xcorr_rows.shape[0]:
+        series += [("residual_input_xcorr", f"Residual-input cross-correlation (independence test): input {nm}", row)
+                   for nm, row in zip(ins, xcorr_rows)]
+    else:
+        series.append(("residual_input_xcorr", "Residual-input cross-correlation (independence test)",
+                       a.get("residual_input_xcorr")))
+    for key, title, arr in series:
+        if arr is not None:
+            v = np.asarray(arr, float).ravel()
             if key == "residual_autocorr":
                 v = np.concatenate([v[:0:-1], v])  # r(-k) = r(k): the usual symmetric picture
             lags = np.arange(v.size) - v.size // 2
@@ -509,6 +522,32 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
         if r.method.startswith(prefix):
             plots.extend((t, Markup(h)) for t, h in hook(r, {"results": all_results}))
     plots.extend(_stabilisation(r))
+    if r.method == "arx" and r.stages and isinstance(r.settings.get("output"), list):
+        # multivariable ARX: each output's MISO fit carries its own checks (one Bode per pair)
+        for st in r.stages:
+            plots.extend((f"output {st.name}: {t}", h) for t, h in _plots(st, []))
+    return plots
+
+
+def _welch_per_input(r: Any, units: Mapping[str, str]) -> list[tuple[str, Markup]]:
+    """A MISO ARX fit: the multi-input Welch (H1) estimate of each input's path against the model's."""
+    a = r.arrays
+    f = np.asarray(a["welch_freq_hz"], float)
+    H = np.asarray(a["welch_frf"])
+    Hm = np.asarray(a.get("model_frf", np.zeros_like(H)))
+    ins = r.settings.get("input") or [f"u{i + 1}" for i in range(H.shape[0])]
+    out = r.settings.get("output")
+    coh = a.get("welch_coherence")
+    cmin = r.diagnostics.get("welch_coherence_min", 0.9)
+    cmin = float(cmin) if isinstance(cmin, (int, float)) else 0.9
+    plots = []
+    for i, nm in enumerate(ins[:H.shape[0]]):
+        plots.append((f"Welch estimate from the time data against the model: {nm} \u2192 {out}",
+                      Markup(svg.bode(f[1:], H[i, 1:], None, [(f"model {_label(r)}", f[1:], Hm[i, 1:])],
+                                      measured_label="Welch estimate (multi-input H1)",
+                                      units=_ratio_units(units, nm, out if isinstance(out, str) else None),
+                                      quality=None if coh is None else np.asarray(coh, float)[1:],
+                                      quality_min=cmin))))
     return plots
 
 
@@ -538,6 +577,11 @@ def _result_view(r: Any, all_results: Sequence[Any], rec: dict | None) -> dict:
         md = r.model
         model = (f"{md.input} \u2192 {md.output}: num = [{', '.join(f'{v:.6g}' for v in md.num)}], "
                  f"den = [{', '.join(f'{v:.6g}' for v in md.den)}]" + (f", dt = {md.dt:g} s" if md.dt else " (continuous)"))
+    elif r.model is not None and hasattr(r.model, "tfs"):
+        md = r.model
+        model = "; ".join(f"{t.input} \u2192 {t.output}: num = [{', '.join(f'{v:.6g}' for v in t.num)}], "
+                          f"den = [{', '.join(f'{v:.6g}' for v in t.den)}]" for row in md.tfs for t in row) \
+            + (f", dt = {md.dt:g} s" if md.dt else " (continuous)")
     tables = []
     for name, t in r.tables.items():
         tables.append({"name": name, "columns": t.columns, "rows": t.rows, "big": len(t.rows) > 12 or name.startswith("frf")})

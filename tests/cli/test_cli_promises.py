@@ -133,10 +133,11 @@ def test_every_command_has_json():
 
 # ------------------------------------------------------------------------------ strict options
 def test_non_repeatable_option_given_twice_is_an_error(beam):
-    r = runner.invoke(app, ["arx", str(beam), "-e", "noise_1", "--input", "torque", "--input", "strain",
-                            "--output", "strain", "--na", "1", "--nb", "1"])
+    # --input and --output repeat since issue 17 (multivariable ARX); --solver does not
+    r = runner.invoke(app, ["arx", str(beam), "-e", "noise_1", "--input", "torque", "--solver", "qr",
+                            "--output", "strain", "--na", "1", "--nb", "1", "--solver", "iv"])
     assert r.exit_code == 2
-    assert "--input" in r.output and "given 2 times" in r.output
+    assert "--solver" in r.output and "given 2 times" in r.output
     r = runner.invoke(app, ["arx", str(beam), "-e", "noise_1", "-u", "torque", "-y", "strain", "--na", "1",
                             "--nb", "1", "--na", "2"])
     assert r.exit_code == 2 and "--na given 2 times" in r.output
@@ -244,9 +245,10 @@ def test_fit_arx_one_signal_name_and_known_keywords(beam):
     from flexid.identify.arx import fit_arx
 
     e = read(beam)["noise_1"]
-    with pytest.raises(OptionError, match=r"fit_arx: input must be one signal name.*\['torque'\].*multivariable"):
-        fit_arx(e, input=["torque"], output="strain", na=1, nb=1)
-    with pytest.raises(OptionError, match=r"fit_arx: output must be one signal name.*multivariable"):
+    # lists of names are multivariable ARX since issue 17; what is not a name or a list of names is refused
+    with pytest.raises(OptionError, match=r"fit_arx: input must be a signal name \(str\) or a non-empty list.*got \[\]"):
+        fit_arx(e, input=[], output="strain", na=1, nb=1)
+    with pytest.raises(OptionError, match=r"fit_arx: signal 'torque' is both an input and an output"):
         fit_arx(e, input="torque", output=["strain", "torque"], na=1, nb=1)
     with pytest.raises(OptionError, match=r"fit_arx: unknown option\(s\) nkk \(options: input, output, na"):
         fit_arx(e, input="torque", output="strain", na=1, nb=1, nkk=1)
