@@ -1200,6 +1200,10 @@ def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, n
     p = spec.p
     cov = np.zeros((p, p))
     cov[np.ix_(spec.free, spec.free)] = sol.cov_free
+    if labelled:
+        # the IV covariance Z+ (Z^T Z) Z+^T is symmetric only to round-off (2e-7 relative on the two-link
+        # record), which check_result refuses on export; the SISO result is left bit for bit as it was
+        cov = (cov + cov.T) / 2
     nums, den = spec.polys(theta)
     tfs = tuple(TransferFunction(num, den, dt, nm, output) for num, nm in zip(nums, inputs))
     model: TransferFunction | TransferMatrix = tfs[0] if m_in == 1 else TransferMatrix((tfs,))
