@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from flexid.errors import OptionError
-from flexid.lti import StateSpace, TransferFunction
+from flexid.lti import StateSpace, TransferFunction, TransferMatrix
 from flexid.results import Result
 
 __all__ = ["arx_model_covariance", "model_response_stderr", "plot_bode", "plot_compare", "plot_pzmap",
@@ -178,8 +178,14 @@ def plot_bode(result: Result, *, ax: Any = None, freq_hz: np.ndarray | None = No
                          None if rad is None else np.atleast_2d(np.asarray(rad, float))[0], None))
     if "welch_freq_hz" in a and "welch_frf" in a:
         coh = a.get("welch_coherence")
-        measured.append(("Welch estimate", np.asarray(a["welch_freq_hz"], float)[1:], np.asarray(a["welch_frf"])[1:],
-                         None, None if coh is None else np.asarray(coh, float)[1:]))
+        W = np.asarray(a["welch_frf"])
+        ins = result.settings.get("input")
+        # several inputs (MISO ARX): one multi-input Welch estimate per input
+        rows = [("Welch estimate", W)] if W.ndim == 1 else [
+            (f"Welch estimate, {ins[i] if isinstance(ins, list) else i + 1}", W[i]) for i in range(W.shape[0])]
+        for label, Wi in rows:
+            measured.append((label, np.asarray(a["welch_freq_hz"], float)[1:], Wi[1:],
+                             None, None if coh is None else np.asarray(coh, float)[1:]))
     m = result.model
     if m is None and not measured:
         raise OptionError(f"plot_bode: result '{result.name}' (method {result.method!r}) holds no model and no FRF")
@@ -211,11 +217,22 @@ def plot_bode(result: Result, *, ax: Any = None, freq_hz: np.ndarray | None = No
             top = nyq * 0.999 if nyq else max(fmax, 100.0)
             freq_hz = np.logspace(np.log10(top) - 3.0, np.log10(top), 400)
         f = np.asarray(freq_hz, float)
-        G, sd = model_response_stderr(result, f)
-        mag = np.abs(G)
-        am.semilogx(f, 20 * np.log10(mag), color="C1", label=f"model {result.name}")
-        ap.semilogx(f, np.degrees(np.angle(G)), color="C1")
-        if sd is not None:
+        if isinstance(m, TransferMatrix):  # multivariable ARX: every input/output pair on the same axes
+            G_all = m.freqresp(f)
+            for o_, y_ in enumerate(m.outputs):
+                for i_, u_ in enumerate(m.inputs):
+                    am.semilogx(f, 20 * np.log10(np.abs(G_all[o_, i_])), label=f"model {u_} -> {y_}")
+                    ap.semilogx(f, np.degrees(np.angle(G_all[o_, i_])))
+            G, sd = G_all[0, 0], None
+            mag = np.abs(G)
+        else:
+            G, sd = model_response_stderr(result, f)
+            mag = np.abs(G)
+            am.semilogx(f, 20 * np.log10(mag), color="C1", label=f"model {result.name}")
+            ap.semilogx(f, np.degrees(np.angle(G)), color="C1")
+        if isinstance(m, TransferMatrix):
+            pass
+        elif sd is not None:
             z = norm.ppf(0.5 + level / 2)
             am.fill_between(f, 20 * np.log10(np.maximum(mag - z * sd[0], 1e-300)), 20 * np.log10(mag + z * sd[0]),
                             color="C1", alpha=0.25, lw=0, label=f"model, {100 * level:.0f} % band (delta method)")
@@ -319,6 +336,8 @@ def plot_pzmap(result: Result, *, ax: Any = None, level: float = 0.95) -> Any:
     fig, (x,) = _axes(ax, 1)
     if isinstance(m, StateSpace):
         poles, zeros = np.linalg.eigvals(m.A), np.array([])
+    elif isinstance(m, TransferMatrix):  # every output's poles; per-pair zeros are in tables["zeros"]
+        poles, zeros = m.poles(), np.array([])
     else:
         poles, zeros = m.poles(), m.zeros()
     discrete = m.dt is not None

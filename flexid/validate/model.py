@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexid.errors import NotFoundError, OptionError
-from flexid.lti import StateSpace, TransferFunction
+from flexid.lti import StateSpace, TransferFunction, TransferMatrix
 from flexid.results import Result, input_ref
 from flexid.signals.filters import butterworth
 from flexid.signals.metrics import fit_percent, model_fit, residual_tests
@@ -36,7 +36,9 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     Parameters
     ----------
     model : Result or TransferFunction
-        A discrete transfer-function model (ARX, stepped-sine, series).
+        A discrete transfer-function model (ARX, stepped-sine, series); a result holding a
+        state space (subspace) or a transfer matrix (multivariable ARX: per output the
+        fits and residual tests of its MISO model, keys ``<name>[<output>]``).
     experiment : Experiment
     input, output : str, optional
         Signal names; default the model's ``input``/``output`` names.
@@ -71,6 +73,12 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     if isinstance(model, Result) and isinstance(tf, StateSpace):
         return _validate_state_space(model, experiment, predict=1 if predict is None else predict, max_lag=max_lag,
                                      level=level, recording=recording)
+    if isinstance(model, Result) and isinstance(tf, TransferMatrix):
+        if predict not in (None, 1):
+            raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
+                              f"(flexid ss); '{model.name}' is a multivariable ARX model")
+        return _validate_transfer_matrix(model, experiment, detrend=detrend, max_lag=max_lag, level=level,
+                                         recording=recording)
     if predict not in (None, 1):
         raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
                           f"(flexid ss); '{getattr(model, 'name', type(model).__name__)}' is a transfer function")
@@ -80,13 +88,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
                           f"is validated by simulating the plant, not here)")
     u_name = input or tf.input
     y_name = output or tf.output
-    for nm in (u_name, y_name):
-        if nm not in experiment.signals:
-            raise NotFoundError(f"validate-model: experiment '{experiment.name}' has no signal '{nm}' "
-                                f"(has: {', '.join(experiment.signals)})")
-    if experiment.sample_rate and abs(1.0 / experiment.sample_rate - tf.dt) > 1e-9 * tf.dt:
-        raise OptionError(f"validate-model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
-                          f"Hz, the model at {1.0 / tf.dt:g} Hz")
+    _check_record(experiment, (u_name, y_name), tf.dt)
     if detrend is None:
         detrend = str(model.settings.get("detrend", "none")) if isinstance(model, Result) else "none"
     if detrend not in DETREND_KINDS:
@@ -123,6 +125,67 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
                                                       "first_scored_sample": int(k0)},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag,
                   arrays={"y": y, "y_sim": mf.y_sim, "residual": r}, name="validate_model")
+
+
+def _check_record(experiment, names, dt: float) -> None:
+    """The record holds every signal the model names and is sampled at the model's rate."""
+    for nm in names:
+        if nm not in experiment.signals:
+            raise NotFoundError(f"validate-model: experiment '{experiment.name}' has no signal '{nm}' "
+                                f"(has: {', '.join(experiment.signals)})")
+    if experiment.sample_rate and abs(1.0 / experiment.sample_rate - dt) > 1e-9 * dt:
+        raise OptionError(f"validate-model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
+                          f"Hz, the model at {1.0 / dt:g} Hz")
+
+
+def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None, max_lag: int, level: float,
+                              recording) -> Result:
+    """One-step and simulation fits of a multivariable ARX result, per output (each row of the
+    transfer matrix is a MISO model ``A_o y_o = sum_i B_oi u_i``), on the fit_arx conventions:
+    the result's detrending and prefilter, the rows ``k0 .. N-1``, the residual tests against
+    every input."""
+    m = model.model
+    _check_record(experiment, m.inputs + m.outputs, m.dt)
+    detrend = str(model.settings.get("detrend", "none")) if detrend is None else detrend
+    if detrend not in DETREND_KINDS:
+        raise OptionError(f"validate-model: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
+    pf_set = model.settings.get("prefilter") if model.method == "arx" else None
+    pf = butterworth(int(pf_set["order"]), float(pf_set["cutoff_hz"]), 1.0 / m.dt) if pf_set else None
+    sig: dict[str, np.ndarray] = {}
+    trends: dict[str, dict] = {}
+    for nm in m.inputs + m.outputs:
+        s_ = experiment.signals[nm]
+        x, t = detrend_signal(np.asarray(s_.values, float), detrend, who=f"validate-model: experiment "
+                              f"'{experiment.name}' signal '{nm}'")
+        trends[nm] = {**t.to_dict(), "units": s_.units}
+        sig[nm] = pf.apply(x) if pf is not None else x
+    U = np.column_stack([sig[nm] for nm in m.inputs])
+    fit, diag, arrays = {}, {}, {}
+    for o, row in enumerate(m.tfs):
+        y_name = m.outputs[o]
+        y = sig[y_name]
+        k0 = max(max(t.num.size for t in row), row[0].den.size) - 1
+        if pf is not None:
+            k0 += min(min(pf.edge_samples(tol=1e-6), 10**9), y.size // 4)
+        mf = model_fit([t.num for t in row], row[0].den, U, y, k0=k0, keep_simulation=True)
+        r = mf.one_step_residual
+        fit[f"simulation_fit_pct[{y_name}]"] = mf.simulation_pct
+        fit[f"one_step_fit_pct[{y_name}]"] = mf.one_step_pct
+        fit[f"residual_rms[{y_name}]"] = float(np.sqrt(np.mean(r * r)))
+        tests = [residual_tests([r], [U[mf.k0:, i]], max_lag, level=level) for i in range(U.shape[1])]
+        for k, v in tests[0].diagnostics().items():
+            diag[f"{k}[{y_name}]"] = v
+        diag[f"residual_input_xcorr_p[{y_name}]"] = min(t.input_xcorr_p for t in tests)
+        diag[f"residuals_independent[{y_name}]"] = all(t.independent for t in tests)
+        arrays[f"y_sim[{y_name}]"] = mf.y_sim
+        arrays[f"residual[{y_name}]"] = r
+    inputs = list(model.inputs) + ([input_ref(recording, experiment.name)] if recording is not None else [])
+    return Result(method="validate.model", settings={"input": list(m.inputs), "output": list(m.outputs),
+                                                      "max_lag": max_lag, "level": level,
+                                                      "experiment": experiment.name, "detrend": detrend,
+                                                      "trends": {} if detrend == "none" else {experiment.name: trends},
+                                                      "prefilter": pf_set or None},
+                  inputs=tuple(inputs), fit=fit, diagnostics=diag, arrays=arrays, name="validate_model")
 
 
 def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: int, level: float,

@@ -344,3 +344,28 @@ def test_two_link_two_torques_two_outputs_modes_near_the_subspace_ones():
         (row,) = [row for row in r.tables["modes"].rows if row[0] == y and row[3] < 0.5 and 1 < row[1] < 20]
         assert abs(row[1] - f_ss) < 3 * row[2] + 0.01 * f_ss, (y, row, f_ss)
     assert r.fit["nrmse_simulation_pct[q_j1]"] > 60
+
+
+def test_validate_model_and_plots_take_the_transfer_matrix(rec_file, tmp_path):
+    """validate-model scores each output's MISO model with fit_arx's conventions: on the
+    estimation record it gives fit_arx's own fits (to 1e-9 %), on a fresh record of the same
+    system fits above 90 %."""
+    from flexid.validate.model import validate_model
+
+    r = _fit(read(rec_file)["noise_1"])
+    v = validate_model(r, read(rec_file)["noise_1"])
+    for y, st in zip(("y1", "y2"), r.stages):
+        assert abs(v.fit[f"simulation_fit_pct[{y}]"] - st.fit["nrmse_simulation_pct"]) < 1e-9
+        assert abs(v.fit[f"one_step_fit_pct[{y}]"] - st.fit["nrmse_one_step_pct"]) < 1e-9
+    fresh = _experiment(21, n=3000, name="noise_2")
+    v2 = validate_model(r, fresh)
+    assert min(v2.fit["simulation_fit_pct[y1]"], v2.fit["simulation_fit_pct[y2]"]) > 90
+    with pytest.raises(OptionError, match=r"--predict 3 needs a state-space model.*multivariable ARX"):
+        validate_model(r, fresh, predict=3)
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from flexid.plot import plot_pzmap
+
+    assert len(r.plot().axes) >= 2 and r.stages[0].plot() is not None and plot_pzmap(r) is not None
