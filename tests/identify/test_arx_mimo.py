@@ -369,3 +369,43 @@ def test_validate_model_and_plots_take_the_transfer_matrix(rec_file, tmp_path):
     from flexid.plot import plot_pzmap
 
     assert len(r.plot().axes) >= 2 and r.stages[0].plot() is not None and plot_pzmap(r) is not None
+
+
+def test_compare_picks_the_pair_of_the_measured_frf(rec_file):
+    """A record exciting u1 alone (u2 held at its offset, only its sensor noise moves): its
+    broadband FRF u1 -> y2 is B_21/A_2, which compare_model_frf finds in the 2 x 2 model."""
+    from flexid.identify.broadband import measure_broadband_frf
+    from flexid.identify.stepped_sine import compare_model_frf
+
+    r = _fit(read(rec_file)["noise_1"])
+    rng = np.random.default_rng(30)
+    n = 8000
+    u1 = rng.standard_normal(n)
+    y2 = signal.lfilter(B[("u1", "y2")], A["y2"], u1) + 0.01 * rng.standard_normal(n)
+    e = Experiment("u1_only", "random", [Signal("u1", u1 + OFFSETS["u1"], "N*m"),
+                                         Signal("u2", OFFSETS["u2"] + SIGMA_U * rng.standard_normal(n), "N*m"),
+                                         Signal("y2", Q * np.round(y2 / Q), "rad")], FS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        frf = measure_broadband_frf(e, input="u1", outputs="y2", method="welch", band=(1.0, 60.0))
+        c = compare_model_frf(r, frf, band=(1.0, 60.0))
+    assert c.fit["rms_mag_error_db"] < 0.5 and c.fit["max_mag_error_db"] < 1.5, dict(c.fit)
+    # the other pair of that output is a different transfer function: the comparison would fail
+    tf21 = r.model.transfer_function("u2", "y2")
+    assert np.max(np.abs(20 * np.log10(np.abs(tf21.freqresp(np.array([5.0, 20.0])) /
+                                              r.model.transfer_function("u1", "y2").freqresp(np.array([5.0, 20.0])))))) > 1
+
+
+def test_report_of_a_miso_result(tmp_path):
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        r = fit_arx(_experiment(31, n=2000), input=["u1", "u2"], output="y1", na=2, nb=1, nk=[1, 2],
+                    detrend="constant")
+    p = tmp_path / "miso.h5"
+    r.save(p)
+    from flexid.report import render_report
+
+    text = render_report([load_result(p)])
+    assert "Welch estimate from the time data against the model: u2 \u2192 y1" in text
+    assert "Residual-input cross-correlation (independence test): input u2" in text
