@@ -434,7 +434,9 @@ class Result:
     def __repr__(self) -> str:
         """One short line: class, name, method, signals, the first parameters and the fit."""
         parts = [f"{type(self).__name__} {self.name!r} (method {self.method!r})"]
-        io = [str(self.settings[k]) for k in ("input", "output") if isinstance(self.settings.get(k), str)]
+        io = [str(v) if isinstance(v, str) else ",".join(map(str, v)) for v in
+              (self.settings.get(k) for k in ("input", "output"))
+              if isinstance(v, str) or (isinstance(v, (list, tuple)) and v and all(isinstance(x, str) for x in v))]
         if io:
             parts.append(" -> ".join(io))
         if self.names:
