@@ -78,11 +78,12 @@ def register(app: typer.Typer) -> None:
             if orders is None and (na is None or nb is None):
                 missing = " and ".join(o for o, v in (("--na", na), ("--nb", nb)) if v is None)
                 common.fail(f"{missing}: required (or --orders LO:HI for an order selection)")
-            multi = len(input) > 1 or len(output) > 1
-            for flag, v in (("--orders", orders), ("--stream", stream)):
-                if multi and v:
-                    common.fail(f"{flag}: one --input and one --output only (got {len(input)} inputs, "
-                                f"{len(output)} outputs); fit the multivariable model with --na/--nb/--nk")
+            if orders is not None and len(output) > 1:
+                common.fail(f"--orders: one --output at a time (got {len(output)}); several --input share the "
+                            f"orders of each grid point")
+            if stream and (len(input) > 1 or len(output) > 1):
+                common.fail(f"--stream: one --input and one --output only (got {len(input)} inputs, "
+                            f"{len(output)} outputs); fit the multivariable model in memory (drop --stream)")
             ins = input[0] if len(input) == 1 else list(input)
             outs = output[0] if len(output) == 1 else list(output)
             nb_v = common.parse_per_input(nb, "--nb", len(input)) if nb is not None else None

@@ -1614,7 +1614,8 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
     Parameters
     ----------
     experiments, input, output, detrend, prefilter, validate_on, recording
-        As :func:`fit_arx`.
+        As :func:`fit_arx`; ``output`` one signal. Several inputs (MISO) share the grid
+        point's ``nb = n - 1`` and ``nk`` (``p = n + len(input) n`` parameters).
     solver : {"iv", "qr", "tls"}
         As :func:`fit_arx`; default ``"iv"`` (above).
     orders : int, sequence of int, or str "LO:HI"
@@ -1638,10 +1639,10 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
         Bad ``orders`` or ``nk`` (not integers, empty range, order < 1, delay < 0) and
         everything :func:`fit_arx` refuses.
     """
-    for key, val in (("input", input), ("output", output)):
-        if not isinstance(val, str):
-            raise OptionError(f"select_arx_order: {key} must be one signal name (str), got {val!r}; the order "
-                              f"selection is SISO (fit a multivariable model with fit_arx and chosen orders)")
+    if not isinstance(output, str):
+        raise OptionError(f"select_arx_order: output must be one signal name (str), got {output!r}; the order "
+                          f"selection is for one output (several inputs share the orders and delay of each grid "
+                          f"point); select each output's orders on its own")
     ns = _int_range(orders, "orders", 1)
     nks = _int_range(nk, "nk", 0)
     rows = []

@@ -299,7 +299,7 @@ def test_cli_mimo_json_file_report_and_export(rec_file, tmp_path):
 @pytest.mark.parametrize("extra, message", [
     (["--na", "2", "--nb", "1", "--nk", "1,2,3"], "--nk: 3 values '1,2,3' for 2 --input(s)"),
     (["--na", "2", "--nb", "x"], "--nb: expected an integer, or a comma list"),
-    (["--orders", "1:3"], "--orders: one --input and one --output only (got 2 inputs, 2 outputs)"),
+    (["--orders", "1:3"], "--orders: one --output at a time (got 2)"),
     (["--na", "2", "--nb", "1", "--stream"], "--stream: one --input and one --output only"),
     (["--na", "2", "--nb", "1", "-u", "u9"], "no signal 'u9'"),
     (["--na", "2", "--nb", "1", "-u", "u1"], "input names must be distinct"),
@@ -409,3 +409,36 @@ def test_report_of_a_miso_result(tmp_path):
     text = render_report([load_result(p)])
     assert "Welch estimate from the time data against the model: u2 \u2192 y1" in text
     assert "Residual-input cross-correlation (independence test): input u2" in text
+
+
+def test_order_selection_with_two_inputs_finds_the_true_structure():
+    """MISO order selection (both inputs share nb = n - 1 and nk): a 2nd-order system with
+    one sample of delay on each input, 2 % equation noise, offsets and quantisation: BIC
+    with SRIV picks n = 2, nk = 1 of the grid 1..4 x 0..2."""
+    from flexid.identify.arx import select_arx_order
+
+    rng = np.random.default_rng(40)
+    n = 3000
+    u = rng.standard_normal((2, n))
+    y = (signal.lfilter([0, 0.5, 0.3], A["y1"], u[0]) + signal.lfilter([0, 0.4, -0.2], A["y1"], u[1])
+         + signal.lfilter([1.0], A["y1"], 0.02 * rng.standard_normal(n)))
+    e = Experiment("e", "random", [Signal("u1", u[0] + 0.7 + SIGMA_U * rng.standard_normal(n), "N*m"),
+                                   Signal("u2", u[1] - 1.3 + SIGMA_U * rng.standard_normal(n), "N*m"),
+                                   Signal("y1", Q * np.round((y + 2.0) / Q), "rad")], FS)
+    r = select_arx_order(e, input=["u1", "u2"], output="y1", orders="1:4", nk="0:2", detrend="constant")
+    assert r.recommended == {"na": 2, "nb": 1, "nk": 1}
+    t = r.tables["orders"]
+    row = [x for x in t.rows if x[0] == 2 and x[3] == 1][0]
+    assert row[4] == 2 + 2 * 2          # na + (nb + 1) per input
+    with pytest.raises(OptionError, match=r"select_arx_order: output must be one signal name"):
+        select_arx_order(e, input="u1", output=["y1", "u2"], orders="1:2")
+
+
+def test_cli_orders_with_two_inputs(rec_file):
+    res = CliRunner().invoke(app, ["arx", str(rec_file), "-e", "noise_1", "-u", "u1", "-u", "u2", "-y", "y1",
+                                   "--orders", "1:3", "--nk", "1", "--detrend", "constant", "--json"])
+    assert res.exit_code == 0, res.output
+    d = json.loads(res.stdout)
+    assert d["method"] == "arx.orders" and d["settings"]["input"] == ["u1", "u2"]
+    # the truth (nb = 1 with nk = (1, 2)) needs nb = 2 at a shared nk = 1: order 3
+    assert d["settings"]["recommended"] == {"na": 3, "nb": 2, "nk": 1}
