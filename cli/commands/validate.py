@@ -47,7 +47,7 @@ def register(app: typer.Typer) -> None:
         plant_params: Optional[Path] = typer.Option(None, "--plant-params",
                                                     help="Perturbed plant parameters: JSON {name: value} or a "
                                                          "result file."),
-        task: str = typer.Option(..., "--task", help="one-link-6.4.3 | two-link-line | farah-table3."),
+        task: str = typer.Option(..., "--task", help="one-link-6.4.3 | one-link-6.4.3-poly5 | two-link-line | farah-table3."),
         no_quantise: bool = typer.Option(False, "--no-quantise", help="Do not quantise the measurements."),
         json_out: bool = typer.Option(False, "--json", help="Print the validation result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the validation result (.h5)."),

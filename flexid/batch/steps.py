@@ -34,6 +34,8 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
+import numpy as np
+
 from flexid.errors import ConfigError, FlexidWarning
 
 __all__ = ["StepKind", "StepInput", "STEPS", "register_step", "check_options", "run_step", "known_steps"]
@@ -395,14 +397,64 @@ def tip_relation_step(experiments: list, *, strain: str = "strain", theta: str =
                   settings={"strain": strain, "theta": theta, "tip": tip})
 
 
+def _gain_params(ctrl: Any) -> tuple[tuple[str, ...], list[float]]:
+    """``K1..Kn`` of a state-feedback controller (a 1-D gain array ``K``), else nothing."""
+    K = ctrl.arrays.get("K") if hasattr(ctrl, "arrays") else None
+    if K is None or np.ndim(K) != 1:
+        return (), []
+    return tuple(f"K{i + 1}" for i in range(len(K))), [float(v) for v in K]
+
+
+def _plant(plant: str, plant_params: dict | None) -> Any:
+    from flexid.plants import get_plant
+
+    return get_plant(plant, **{k: (int(v) if k == "n_modes" else float(v)) for k, v in (plant_params or {}).items()})
+
+
+def design_step(*, model: Any, method: str, h2: Any = None, tip: Any = None, design_options: dict | None = None) -> Any:
+    """``flexid design``: the controller designed from ``model``, as a result whose parameters are the
+    state-feedback gains ``K1..Kn`` (in the model's input units per state unit) and whose
+    ``settings["controller"]`` holds the method, settings and design pole moduli."""
+    from flexid.control.design import design
+    from flexid.results import Result
+
+    opts = dict(design_options or {})
+    if tip is not None:
+        opts.setdefault("tip", (tip["a_p1"], tip["a_p2"]))
+    ctrl = design(model, method=method, h2=h2, **opts)
+    names, values = _gain_params(ctrl)
+    poles = np.asarray(ctrl.design_poles) if ctrl.design_poles is not None else np.zeros(0)
+    return Result(method="design", names=names, values=values, units=("input/state",) * len(names),
+                  fit={"max_design_pole_modulus": float(np.max(np.abs(poles))) if poles.size else None},
+                  settings={"controller": {"method": ctrl.method, "plant": ctrl.plant, "dt": ctrl.dt,
+                                           "settings": dict(ctrl.settings)}},
+                  inputs=tuple(getattr(model, "inputs", ())), warnings=tuple(ctrl.warnings))
+
+
+def stability_limit_step(*, model: Any, plant: str, task: str, h2: Any = None, tip: Any = None,
+                         plant_params: dict | None = None, f_lo: float = 2.0, f_hi: float = 15.0,
+                         tol_hz: float = 0.05, design_options: dict | None = None) -> Any:
+    """The dominant-pole frequency at which the one-link loop on ``plant`` turns unstable
+    (:func:`flexid.validate.stability.dominant_pole_limit`, thesis 6.4.2's 8 Hz)."""
+    from flexid.validate.stability import dominant_pole_limit
+
+    opts = dict(design_options or {})
+    if tip is not None:
+        opts.setdefault("tip", (tip["a_p1"], tip["a_p2"]))
+    return dominant_pole_limit(model, _plant(plant, plant_params), task, h2=h2, f_lo=f_lo, f_hi=f_hi, tol_hz=tol_hz,
+                               design_options=opts)
+
+
 def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: Any = None, tip: Any = None,
-                         quantise: bool = True, design_options: dict | None = None) -> Any:
+                         quantise: bool = True, design_options: dict | None = None,
+                         plant_params: dict | None = None) -> Any:
     """``flexid design`` then ``flexid validate``: the controller designed from ``model`` and simulated
     in closed loop on ``plant`` doing ``task``. Returns the validation result; the controller's
     method, gains and settings are kept in ``settings["controller"]`` (the batch stores results,
-    and a controller file is what ``flexid design -o`` writes)."""
+    and a controller file is what ``flexid design -o`` writes); a state-feedback gain vector
+    also as parameters ``K1..Kn``. ``plant_params``: parameters of the simulated plant to
+    change, by name (``flexid validate --plant-params``), e.g. ``{n_modes = 2}``."""
     from flexid.control.design import design
-    from flexid.plants import get_plant
     from flexid.validate import simulate_closed_loop
 
     opts = dict(design_options or {})
@@ -412,10 +464,13 @@ def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: 
         if isinstance(opts.get(k), list):
             opts[k] = tuple(opts[k])
     ctrl = design(model, method=method, h2=h2, **opts)
-    res = simulate_closed_loop(ctrl, get_plant(plant), task, quantise=quantise)
+    res = simulate_closed_loop(ctrl, _plant(plant, plant_params), task, quantise=quantise)
     cinfo = {"method": ctrl.method, "plant": ctrl.plant, "dt": ctrl.dt, "settings": dict(ctrl.settings),
              "params": dict(ctrl.params)}
-    return res.replace(settings={**res.settings, "controller": cinfo}, warnings=tuple(res.warnings) + tuple(ctrl.warnings))
+    names, values = _gain_params(ctrl)
+    extra = {"names": names, "values": values, "units": ("input/state",) * len(names)} if names else {}
+    return res.replace(settings={**res.settings, "controller": cinfo}, warnings=tuple(res.warnings) + tuple(ctrl.warnings),
+                       **extra)
 
 
 def validate_compare_step(results: list, *, labels: list | None = None, reference: str | None = None) -> Any:
@@ -467,6 +522,11 @@ def _register_adapters() -> None:
     register_step("geometry.circles", simulated_circles, data="none")
     register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
     register_step("design.validate", design_validate_step, data="results", uses=("model", "h2", "tip"))
+    register_step("design", design_step, data="results", uses=("model", "h2", "tip"))
+    register_step("design.stability_limit", stability_limit_step, data="results", uses=("model", "h2", "tip"))
+    from flexid.control.linear import published_one_link_model
+
+    register_step("one_link.published_model", published_one_link_model, data="none")
     register_step("tip_relation", tip_relation_step, data="experiments")
     register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
     register_step("spring.static", springs.fit_static_springs,

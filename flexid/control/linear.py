@@ -72,7 +72,7 @@ from flexid.errors import OptionError
 from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result
 
-__all__ = ["fit_tip_relation", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
+__all__ = ["fit_tip_relation", "published_one_link_model", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
            "inverse_reference",
            "LinearRuntime",
            "current_estimator_gain", "prediction_estimator_gain"]
@@ -103,6 +103,71 @@ def fit_tip_relation(experiment: Any, *, strain: str = "strain", theta: str = "t
     A = np.column_stack(cols[:2])
     sol, *_ = np.linalg.lstsq(A, cols[2], rcond=None)
     return float(sol[0]), float(sol[1])
+
+
+#: thesis 6.3.2-6.4.2 numbers the published one-link model is rebuilt from
+_THESIS_DT = 0.005                       # s, fs = 200 Hz (6.3.2)
+_THESIS_H1_PRINTED = ([0.0, -3.80], [1.0, -1.97, 0.990])                  # eq. 6.3, (um/m)/V
+_THESIS_H2_PRINTED = [-1.42e-4, 2.82e-4, -1.42e-4]                         # eq. 6.3, rad/(um/m)
+
+
+def _discrete_pair(f_hz: float, zeta: float, dt: float) -> np.ndarray:
+    """``[1, -2 r cos(w_d dt), r^2]`` of a pole (or zero) pair at ``f_hz``, ``zeta`` (z = exp(s dt))."""
+    w = 2 * math.pi * f_hz
+    r = math.exp(-zeta * w * dt)
+    return np.array([1.0, -2.0 * r * math.cos(w * math.sqrt(1.0 - zeta * zeta) * dt), r * r])
+
+
+def published_one_link_model(*, reading: str = "reconstructed") -> Result:
+    """The thesis' identified one-link model (eq. 6.3, 6.10, 6.11) in its own units.
+
+    Input ``u`` [V], strain [um/m], motor angle [rad], ``dt = 5 ms``; the submodels
+    ``H1 = strain/u = b11 z^-1 / a(z^-1)`` and ``H2 = theta_m/strain = c(z^-1)/(1 - z^-1)^2``
+    of eq. 6.2-6.3, as a series result with stages ``H1``, ``H2`` (what
+    :func:`design_state_feedback` takes; its gains are then in the thesis' units, V per
+    state, eq. 6.8).
+
+    Parameters
+    ----------
+    reading : {"reconstructed", "printed"}
+        ``"printed"``: eq. 6.3's three-digit coefficients as printed. They are too coarse
+        for a design: ``c(1)``, the rigid-body gain, is a difference of three numbers of
+        size 1.4e-4 and comes out as -2e-6 instead of the -1.10e-6 that eq. 6.10
+        (``1/N_a = 0.1577``) and eq. 6.11 imply, and ``a(z)`` gives 4.5 Hz instead of
+        the quoted 4.89 Hz (see the errata in docs/methods.md).
+        ``"reconstructed"`` (default): the model rebuilt from the numbers the thesis
+        states to more digits: the resonance 4.89 Hz / 0.03 and the anti-resonance
+        2.87 Hz / 0.008 (6.3.2) as pole and zero pairs (``z = exp(s dt)``), ``b11`` such
+        that ``H1(1) = -170.96 (um/m)/V`` (eq. 6.11, sign of eq. 6.3) and ``c`` scaled so
+        that ``1/N_a = a_p2 c(1) H1(1) = 0.1577 mm/V per sample^2`` (eq. 6.10, a_p2 = 840 mm).
+
+    Returns
+    -------
+    ArxResult
+        ``method = "arx.series"``, stages ``H1`` and ``H2``; ``settings["reading"]``.
+    """
+    from flexid.identify.arx import series_submodels
+
+    dt = _THESIS_DT
+    if reading == "printed":
+        b, a = _THESIS_H1_PRINTED
+        c = np.array(_THESIS_H2_PRINTED)
+        b, a = np.array(b), np.array(a)
+    elif reading == "reconstructed":
+        a = _discrete_pair(4.89, 0.03, dt)
+        b = np.array([0.0, -170.96 * a.sum()])
+        c = _discrete_pair(2.87, 0.008, dt)
+        c = c * (0.1577 / (840.0 * -170.96)) / c.sum()
+    else:
+        raise OptionError(f"published_one_link_model: reading must be 'reconstructed' or 'printed', got {reading!r}")
+    src = f"thesis eq. 6.3 ({reading})"
+    h1 = Result(method="published", name="H1", model=TransferFunction(b, a, dt, "u", "strain"),
+                settings={"source": src})
+    h2 = Result(method="published", name="H2", model=TransferFunction(c, [1.0, -2.0, 1.0], dt, "strain", "theta_m"),
+                settings={"source": src})
+    r = series_submodels(h1, h2, name=f"thesis_eq_6_3_{reading}")
+    return r.replace(settings={**r.settings, "reading": reading, "units": {"u": "V", "strain": "um/m",
+                                                                          "theta_m": "rad"}})
 
 
 class CascadeModel:

@@ -8,6 +8,7 @@
   steps at both ends - a 0.52 rad/s step of the motor reference at 1.34 s that stops the
   motor abruptly on its Coulomb friction and rings the beam (the argument of 5.4.3 for
   flexible joints applies to the tip-tracking one-link law as well).
+* ``"one-link-6.4.3-poly5"``: the same motion with the thesis' own fifth-order profile.
 * ``"two-link-line"`` (thesis 8.5): a 0.858 m straight line in the x-y plane in 1.0 s,
   starting with the arm almost completely extended, timed by a ninth-order profile
   (8.4.2: order 9 so that the snap, which the motor reference needs, is continuous);
@@ -58,6 +59,9 @@ class Task:
         Inverse-kinematics branch (``line`` only), sign of ``theta_l2``.
     tolerance : float
         Settling tolerance of the tip [m].
+    residual_after : float, optional
+        Time after ``T`` [s] from which the remaining tip oscillation is measured
+        (``residual_oscillation_m`` of the closed-loop validation); thesis 6.4.3: 0.86 s.
     """
 
     name: str
@@ -70,6 +74,7 @@ class Task:
     order: int = 5
     elbow: int = 1
     tolerance: float = 0.5e-3
+    residual_after: float | None = None
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -103,16 +108,21 @@ class Task:
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "plant": self.plant, "kind": self.kind, "start": list(self.start),
                 "end": list(self.end), "T_s": self.T, "settle_s": self.settle, "order": self.order,
-                "elbow": self.elbow, "tolerance_m": self.tolerance, "description": self.description}
+                "elbow": self.elbow, "tolerance_m": self.tolerance, "residual_after_s": self.residual_after,
+                "description": self.description}
 
 
 def one_link_task(*, revolutions: float = 1.0, T: float = 1.34, settle: float = 2.66, order: int = 9) -> Task:
     """Thesis 6.4.3: ``revolutions`` motor turns (1 = 5.28 m of tip arc) in ``T`` s.
 
-    ``order=9`` by default (see the module docstring); ``order=5`` is the thesis' profile.
+    ``order=9`` by default (see the module docstring); ``order=5`` is the thesis' profile
+    (task ``"one-link-6.4.3-poly5"``). The remaining oscillation is measured from 0.86 s
+    after the motion, where 6.4.3 bounds it by 0.1 mm.
     """
-    return Task("one-link-6.4.3", "one-link-beam", "joint", (0.0,), (2 * math.pi * revolutions,), T, settle, order,
-                tolerance=0.5e-3, description="thesis 6.4.3: 5.28 m (one motor revolution) in 1.34 s")
+    name = "one-link-6.4.3" if order == 9 else f"one-link-6.4.3-poly{order}"
+    return Task(name, "one-link-beam", "joint", (0.0,), (2 * math.pi * revolutions,), T, settle, order,
+                tolerance=0.5e-3, residual_after=0.86,
+                description=f"thesis 6.4.3: 5.28 m (one motor revolution) in 1.34 s, order-{order} profile")
 
 
 #: default line: 0.858 m long, from 0.99 of the reach
@@ -130,7 +140,8 @@ def two_link_line_task(*, p0: tuple[float, float] = _P0, p1: tuple[float, float]
                 "thesis 8.5: 0.858 m straight line in 1.0 s from an almost extended arm")
 
 
-TASKS = {"one-link-6.4.3": one_link_task, "two-link-line": two_link_line_task}
+TASKS = {"one-link-6.4.3": one_link_task, "one-link-6.4.3-poly5": lambda: one_link_task(order=5),
+         "two-link-line": two_link_line_task}
 
 
 def get_task(name: str | Task) -> Task:

@@ -26,7 +26,9 @@ Metrics (:class:`ValidationResult`, ``metrics``):
   oscillation amplitude at the true resonance and anti-resonance from 0.5 s after the
   motion to the end, ``final_amplitude_res_m`` / ``final_amplitude_antires_m`` the same
   over the last second, and ``limit_cycle_pp_rad`` - peak-to-peak motor angle over the
-  last second (with ``motor_velocity_reversals_last_s``).
+  last second (with ``motor_velocity_reversals_last_s``); ``residual_oscillation_m`` - half
+  the peak-to-peak tip error from the task's ``residual_after`` after the motion to the end
+  (thesis 6.4.3: "the amplitude of the remaining oscillation", from 0.86 s).
 """
 
 from __future__ import annotations
@@ -324,6 +326,9 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
             last_s = e[-int(fs):]
             metrics["final_amplitude_res_m"] = _amp_at(last_s, res_f[0], fs)
             metrics["final_amplitude_antires_m"] = _amp_at(last_s, anti_f[0], fs)
+        if task.residual_after is not None:
+            tail = e[t >= task.T + task.residual_after]
+            metrics["residual_oscillation_m"] = float(0.5 * np.ptp(tail)) if tail.size > 1 else None
         last = th[-int(fs):]
         metrics["limit_cycle_pp_rad"] = float(np.ptp(last))
         v = tr.qd[0, -int(fs):]
