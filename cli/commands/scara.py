@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import List, Optional
 
 import typer
 
@@ -30,15 +30,21 @@ def register(app: typer.Typer) -> None:
     def compare_cmd(
         params: Optional[Path] = typer.Option(None, "--params", help="Parameter result (.h5), e.g. the modal fit "
                                               "(k1, k2, c1, c2); what it lacks comes from named defaults."),
+        fs: float = typer.Option(1000.0, "--fs", help="Control rate [Hz] (the paper: 1 kHz)."),
+        link: str = typer.Option("measured", "--link", help="MBC link angle: measured (the plant's) or "
+                                 "estimated (eq. 7, from the motor side)."),
+        t_motion: Optional[float] = typer.Option(None, "--t-motion", help="Duration of the Table 3 motion [s] "
+                                                 "(default: the shortest within sec. 3.3's limits, 0.820 s)."),
+        law: Optional[List[str]] = typer.Option(None, "--law", help="Law to run (repeat; default all three)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         output: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
         """MBC vs rigid computed torque vs feedforward + PD on the Table 3 task (Table 4)."""
         with common.run():
-            from flexid.validate.scara import compare
+            from flexid.validate.scara import LAWS, compare
 
             common.check_output(output, [params] if params else [])
-            res = compare(_params(params))
+            res = compare(_params(params), fs=fs, link=link, t_motion=t_motion, laws=tuple(law) if law else LAWS)
             common.emit(res, json_out=json_out, output=output)
 
     @scara.command("sensitivity")

@@ -298,14 +298,29 @@ def regress_step(recording: Any, *, template: str | None = None, job: str | None
     return run_job(j, recording, allow_model_code=allow_model_code, validate_on=validate_on)
 
 
-def scara_compare_step(*, params: Any = None, workers: int = 1) -> Any:
+def scara_compare_step(*, params: Any = None, workers: int = 1, fs: float = 1000.0, link: str = "measured",
+                       t_motion: float | None = None, laws: list | None = None,
+                       plant_params: dict | None = None) -> Any:
     """Farah Table 4 (``flexid scara compare``): MBC vs rigid CT vs FF+PD on the Table 3 task.
 
     ``workers`` is the library's own process count; 1 by default inside a batch, whose
-    pool is the parallel layer."""
-    from flexid.validate.scara import compare
+    pool is the parallel layer. ``plant_params`` (e.g. ``{Jm1 = 0.2, Jm2 = 0.2}``) change
+    the simulated robot AND the controllers' model (an assumed value such as the rotor
+    inertia is an assumption of both); ``params`` still overrides the model."""
+    from flexid.control.scara import scara_model
+    from flexid.validate.scara import LAWS, compare
 
-    return compare(params, workers=workers)
+    plant = None
+    if plant_params:
+        import dataclasses
+
+        plant = _plant("scara-s600", plant_params)
+        base = scara_model(params)
+        over = {k: v for k, v in dataclasses.asdict(plant.params).items() if k in plant_params}
+        params = {**{k: getattr(base.params, k) for k in base.sources if not base.sources[k].startswith("default")},
+                  **over}
+    return compare(params, plant=plant, workers=workers, fs=fs, link=link, t_motion=t_motion,
+                   laws=tuple(laws) if laws else LAWS)
 
 
 def scara_sensitivity_step(*, parameter: str, steps: int, params: Any = None, t_r: float | None = None,

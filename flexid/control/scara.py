@@ -89,9 +89,23 @@ SCARA_AMAX = np.radians([386.0, 720.0])
 C11_PAPER = 1.14
 
 
-def table3_trajectory() -> PolyTrajectory:
-    """Farah Table 3 task: q = (pi/2, -pi/2) -> (3 pi/4, -1) rad, fifth-degree, within the joint limits."""
-    return poly_limited(TABLE3_Q0, TABLE3_Q1, vmax=SCARA_VMAX, amax=SCARA_AMAX, order=5)
+def table3_trajectory(t_motion: float | None = None) -> PolyTrajectory:
+    """Farah Table 3 task: q = (pi/2, -pi/2) -> (3 pi/4, -1) rad, fifth-degree.
+
+    Parameters
+    ----------
+    t_motion : float, optional
+        Motion duration [s]. Default: the shortest within sec. 3.3's joint limits
+        (0.820 s, acceleration-limited on axis 1; the paper does not give its duration,
+        and its acceleration limits repeat the velocity limits, see docs/methods.md).
+    """
+    if t_motion is None:
+        return poly_limited(TABLE3_Q0, TABLE3_Q1, vmax=SCARA_VMAX, amax=SCARA_AMAX, order=5)
+    if not (t_motion > 0 and math.isfinite(t_motion)):
+        raise OptionError(f"scara control: t_motion must be > 0 s, got {t_motion}")
+    from flexid.signals.trajectories import poly5
+
+    return poly5(TABLE3_Q0, TABLE3_Q1, float(t_motion))
 
 
 # ---------------------------------------------------------------------------- model

@@ -24,6 +24,13 @@ vibration. Wider sweeps: vibration from +26 % on damping and from -26 % on stiff
 (both lengthen the deflection filter xi/k of eq. 7; retuned t_r5% 0.0143 and 0.0167 s),
 inertia from +74 % / -66 %. Damping and stiffness are the critical ones, as the paper
 concludes, but at about ten times the paper's 3 % onset.
+
+Table 4's tracking errors (0.6-1.4 mm), one factor at a time (docs/methods.md): for rigid
+CT and FF+PD the trajectory (a 0.41 s motion gives 1.23 / 0.75-0.77 mm; the baseline
+0.820 s one 0.28-0.29 / 0.19 mm); the rotor inertia and the loop rate change them by less
+than 15 %. For the MBC only the estimated link angle (eq. 7 as written, ``link="estimated"``,
+stable from t_r5% = 0.35 s) gives tenths of a millimetre (0.13 / 0.21 mm); with the
+measured angle it stays below 2 um whatever the other factors.
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, ScaraModel, design_scara,
-                                  scara_model)
+                                  scara_model, table3_trajectory)
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.scara_s600 import ScaraS600
 from flexid.results import Result, Table
@@ -250,9 +257,10 @@ def task_metrics(plant: ScaraS600, ctrl: ScaraController, run: TaskRun, *, tol: 
     }
 
 
-def _try(law: str, t_r: float, model: ScaraModel, plant: ScaraS600, duration: float, substeps: int):
+def _try(law: str, t_r: float, model: ScaraModel, plant: ScaraS600, duration: float, substeps: int,
+         design: dict | None = None):
     try:
-        ctrl = design_scara(law, t_r, model, plant=plant)
+        ctrl = design_scara(law, t_r, model, plant=plant, **_design_kw(design))
     except OptionError as e:
         return None, None, f"refused: {e}"
     try:
@@ -264,9 +272,28 @@ def _try(law: str, t_r: float, model: ScaraModel, plant: ScaraS600, duration: fl
     return ctrl, run, ""
 
 
+def _design_kw(design: dict | None) -> dict:
+    """design_scara keywords from ``{fs, link, t_motion}`` (the trajectory built once here)."""
+    d = dict(design or {})
+    kw: dict = {}
+    if "fs" in d:
+        kw["fs"] = float(d["fs"])
+    if d.get("link") is not None:
+        kw["link"] = d["link"]
+    if d.get("t_motion") is not None:
+        from flexid.control.scara import table3_trajectory
+
+        kw["trajectory"] = table3_trajectory(d["t_motion"])
+    return kw
+
+
 def search_t_r(law: str, params: Any = None, *, plant: ScaraS600 | None = None,
-               grid: Sequence[float] = T_R_GRID, duration: float = 2.0, substeps: int = 6):
+               grid: Sequence[float] = T_R_GRID, duration: float = 2.0, substeps: int = 6,
+               fs: float = 1000.0, link: str = "measured", t_motion: float | None = None):
     """Shortest t_r5% of ``grid`` at which ``law`` is stable and settles on ``plant``.
+
+    ``fs`` [Hz], ``link`` (MBC: ``"measured"`` or ``"estimated"`` link angle, eq. 7) and
+    ``t_motion`` [s] are passed to :func:`flexid.control.scara.design_scara`.
 
     Returns
     -------
@@ -282,8 +309,9 @@ def search_t_r(law: str, params: Any = None, *, plant: ScaraS600 | None = None,
     model = scara_model(params)
     plant = plant if plant is not None else model.plant
     rejected = []
+    design = {"fs": fs, "link": link, "t_motion": t_motion}
     for t_r in sorted(grid):
-        ctrl, run, why = _try(law, t_r, model, plant, duration, substeps)
+        ctrl, run, why = _try(law, t_r, model, plant, duration, substeps, design)
         if not why:
             return ctrl, run, rejected
         rejected.append((t_r, why))
@@ -291,14 +319,16 @@ def search_t_r(law: str, params: Any = None, *, plant: ScaraS600 | None = None,
 
 
 def _law_job(args):
-    law, model, plant, grid, duration, substeps = args
-    ctrl, run, rejected = search_t_r(law, model, plant=plant, grid=grid, duration=duration, substeps=substeps)
+    law, model, plant, grid, duration, substeps, design = args
+    ctrl, run, rejected = search_t_r(law, model, plant=plant, grid=grid, duration=duration, substeps=substeps,
+                                     **design)
     return law, ctrl.gains, ctrl.spectral_radius, run.metrics, rejected
 
 
 def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | None = None,
             grid: Sequence[float] = T_R_GRID, duration: float = 2.0, substeps: int = 6,
-            workers: int = 2) -> Result:
+            workers: int = 2, fs: float = 1000.0, link: str = "measured", t_motion: float | None = None,
+            laws: Sequence[str] = LAWS) -> Result:
     """Table 4: the three laws on the Table 3 task, each at its shortest settling t_r5%.
 
     Parameters
@@ -310,20 +340,38 @@ def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | N
         The simulated robot; default the plant with its true (default) parameters.
     t_r : dict, optional
         ``{law: t_r5%}`` to skip the search for some laws.
+    fs : float
+        Control rate [Hz] (the paper: 1 kHz).
+    link : {"measured", "estimated"}
+        MBC link angle: the plant's link coordinate, or eq. 7's estimate from the motor
+        side (the paper's reading, see :class:`~flexid.control.scara.ScaraController`).
+    t_motion : float, optional
+        Duration of the Table 3 motion [s]; default the shortest within sec. 3.3's limits
+        (0.820 s).
+    laws : sequence of str
+        The laws to run (default all three; the ordering check needs all three).
 
     Returns
     -------
     Result
         method ``"scara.compare"``; ``tables['table4']`` with flexid's and the paper's
         numbers; ``diagnostics['ordering_holds']`` (MBC reaches 1 um first, FF+PD second,
-        rigid CT last) and ``diagnostics['all_stable']``.
+        rigid CT last) and ``diagnostics['all_stable']``; parameters ``<law>.paper_gains_spectral_radius``:
+        the spectral radius of the sampled loop with Table 4's own gains (FF+PD's Kp = 4441,
+        Kd = 184 give 5.1 at 1 kHz with the assumed rotor inertia 0.02 kg m^2: the motor-side
+        derivative loop needs ``Kd T / Jm < 2``; stable from Jm = 0.1 kg m^2 or fs = 5 kHz).
     """
     model = scara_model(params)
     plant = plant if plant is not None else ScaraS600()
+    bad = [law for law in laws if law not in LAWS]
+    if bad or not laws:
+        raise OptionError(f"scara compare: laws must be some of {', '.join(LAWS)}, got {list(laws)}")
+    design = {"fs": float(fs), "link": link, "t_motion": t_motion}
+    _design_kw(design)  # validates t_motion
     jobs = []
-    for law in LAWS:
+    for law in laws:
         g = (t_r[law],) if t_r and law in t_r else tuple(grid)
-        jobs.append((law, model, plant, g, duration, substeps))
+        jobs.append((law, model, plant, g, duration, substeps, design))
     if workers > 1:
         with ProcessPoolExecutor(workers) as ex:
             out = list(ex.map(_law_job, jobs))
@@ -346,9 +394,24 @@ def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | N
             names.append(f"{law}.{key}")
             values.append(val)
             units.append(unit)
-    t1 = {law: per[law]["t_1um"] for law in LAWS}
-    ordering = all(v is not None for v in t1.values()) and t1["mbc"] < t1["ff-pd"] < t1["rigid-ct"]
-    stable = all(per[law]["spectral_radius"] < 1 and per[law]["settled"] for law in LAWS)
+    # the paper's own Table 4 gains in flexid's sampled loop (stable or not: a finding, not a refusal)
+    from flexid.control.scara import ScaraGains, closed_loop_spectral_radius
+
+    kw = _design_kw(design)
+    for law in laws:
+        pp = PAPER_TABLE4[law]
+        g = ScaraGains(law, pp[2], 5.0 / pp[2], pp[3], pp[4], "Table 4")
+        c = ScaraController(law, g, model, kw.get("fs", 1000.0), kw.get("trajectory") or table3_trajectory(),
+                            link=kw.get("link", "measured"))
+        rho_paper = closed_loop_spectral_radius(c, plant)
+        per[law]["paper_gains_spectral_radius"] = rho_paper
+        names.append(f"{law}.paper_gains_spectral_radius")
+        values.append(rho_paper)
+        units.append("1")
+    t1 = {law: per[law]["t_1um"] for law in laws}
+    ordering = (set(laws) == set(LAWS) and all(v is not None for v in t1.values())
+                and t1["mbc"] < t1["ff-pd"] < t1["rigid-ct"])
+    stable = all(per[law]["spectral_radius"] < 1 and per[law]["settled"] for law in laws)
     table = Table(("law", "max err x flexid [mm]", "max err x paper [mm]", "max err y flexid [mm]",
                    "max err y paper [mm]", "t_r5% flexid [s]", "t_r5% paper [s]", "Kp flexid", "Kp paper",
                    "Kd flexid", "Kd paper", "time to 1 um flexid [s]", "time to 1 um paper [s]",
@@ -357,9 +420,11 @@ def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | N
     if model.from_defaults:
         warnings.append("model parameters filled from defaults: " + ", ".join(model.from_defaults))
     return Result("scara.compare", tuple(names), np.array(values, float), tuple(units),
-                  settings={"fs": 1000.0, "duration": duration, "substeps": substeps, "plant": "scara-s600",
-                            "grid": list(grid), "model_sources": dict(model.sources),
-                            "task": "Farah Table 3: q (pi/2, -pi/2) -> (3pi/4, -1) rad, poly5 within limits"},
+                  settings={"fs": float(fs), "duration": duration, "substeps": substeps, "plant": "scara-s600",
+                            "grid": list(grid), "model_sources": dict(model.sources), "link": link,
+                            "t_motion": t_motion, "laws": list(laws),
+                            "task": "Farah Table 3: q (pi/2, -pi/2) -> (3pi/4, -1) rad, poly5 "
+                                    + ("within limits" if t_motion is None else f"in {t_motion:g} s")},
                   diagnostics={"ordering_holds": bool(ordering), "all_stable": bool(stable),
                                "time_to_1um": t1, "laws": per},
                   warnings=tuple(warnings), tables={"table4": table}, name="scara_compare")
@@ -393,6 +458,16 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
     the exact model) is simulated; if it does not settle, the shortest longer t_r5% of
     ``grid`` that settles is found (the retuned gains).
 
+    Returns
+    -------
+    Result
+        ``method = "scara.sensitivity"``; parameters ``onset_error`` (first error at which
+        the nominal gains no longer settle, nan if none), ``t_r0`` [s], and at the error
+        Table 5's row names (12 % inertia, 10 % stiffness or damping; nan when the sweep
+        does not reach it) ``t_r_at_row_error`` [s] (the retuned t_r5%, or the nominal one
+        when no retuning is needed), ``t_r_ratio_at_row_error`` (over ``t_r0``; the paper:
+        1.077, 2.0, 2.5) and ``t_1um_at_row_error`` [s]; tables ``table5`` and ``table5_paper``.
+
     Raises
     ------
     OptionError
@@ -422,7 +497,11 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
         out = [_sens_job(j) for j in jobs]
     rows = []
     onset = None
+    row_err = sign * PAPER_TABLE5_ROW_ERROR[parameter]   # the error Table 5's row was retuned at
+    at_row = (math.nan, math.nan)
     for err, ok, why, gains, m in out:
+        if abs(err - row_err) < 1e-9 and gains is not None:
+            at_row = (gains.t_r, m["t_1um"] if m and m["t_1um"] is not None else math.nan)
         if not ok and onset is None and err != 0:
             onset = err
         rows.append((f"{err * 100:+.0f}% on {parameter}" if err else "no", bool(ok),
@@ -439,8 +518,10 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
                   (("no",) + PAPER_TABLE5["none"] + (None,),
                    (f"{PAPER_TABLE5_ROW_ERROR[parameter] * 100:.0f}% on {parameter} (Table 5's row)",) + pp[:4]
                    + (pp[4],)))
-    return Result("scara.sensitivity", ("onset_error", "t_r0"),
-                  np.array([math.nan if onset is None else onset, t_r0]), ("1", "s"),
+    return Result("scara.sensitivity", ("onset_error", "t_r0", "t_r_at_row_error", "t_r_ratio_at_row_error",
+                                        "t_1um_at_row_error"),
+                  np.array([math.nan if onset is None else onset, t_r0, at_row[0], at_row[0] / t_r0, at_row[1]]),
+                  ("1", "s", "s", "1", "s"),
                   settings={"parameter": parameter, "steps": int(steps), "step": step, "sign": sign,
                             "duration": duration, "substeps": substeps, "model_sources": dict(model.sources)},
                   diagnostics={"onset_error": onset, "paper_onset_error": pp[4],

@@ -127,3 +127,37 @@ def test_literal_eq7_link_estimate_refused_at_paper_gains():
         design_scara("mbc", 0.0143, link="estimated")
     with pytest.raises(OptionError, match="link must be"):
         design_scara("mbc", 0.0143, link="observer")
+
+
+# ---- issue 20.2: eq. 7 with the estimated link angle, the Table 4 factors
+def test_table3_motion_of_a_given_duration_and_bad_durations():
+    tr = table3_trajectory(0.5)
+    assert tr.T == pytest.approx(0.5)
+    np.testing.assert_allclose(tr.position(0.5), TABLE3_Q1, atol=1e-12)
+    assert table3_trajectory().T == pytest.approx(0.82, abs=0.005)   # sec. 3.3's limits: 0.820 s
+    with pytest.raises(OptionError, match="t_motion must be > 0 s, got -1"):
+        table3_trajectory(-1.0)
+
+
+def test_compare_refuses_unknown_laws_and_bad_link():
+    with pytest.raises(OptionError, match=r"laws must be some of mbc, rigid-ct, ff-pd, got \['pid'\]"):
+        compare(laws=("pid",), workers=1)
+    with pytest.raises(OptionError, match="link must be 'measured' or 'estimated', got 'guessed'"):
+        design_scara("mbc", 0.4, link="guessed", check=False)
+
+
+def test_paper_ff_pd_gains_need_a_heavier_rotor_at_1khz():
+    """Table 4's FF+PD Kp = 4441, Kd = 184 on the motor-side error: a sampled derivative loop on a
+    rotor of inertia Jm is stable only for about Kd T / Jm < 2 (T = 1 ms)."""
+    import dataclasses
+
+    from flexid.control.scara import ScaraController, ScaraGains, closed_loop_spectral_radius
+    from flexid.plants.scara_s600 import ScaraS600Params
+
+    g = ScaraGains("ff-pd", 0.103, 5 / 0.103, 4441.0, 184.0, "Table 4")
+    out = {}
+    for jm in (0.02, 0.2):                     # Kd T / Jm = 9.2 and 0.92
+        p = dataclasses.replace(ScaraS600Params(), Jm1=jm, Jm2=jm)
+        c = ScaraController("ff-pd", g, scara_model({"Jm1": jm, "Jm2": jm}), 1000.0, table3_trajectory())
+        out[jm] = closed_loop_spectral_radius(c, ScaraS600(p))
+    assert out[0.02] > 2.0 and out[0.2] < 1.0
