@@ -149,6 +149,10 @@ DATASETS: dict[str, DatasetSpec] = {
                            {"duration": 1.0, "pose": [math.pi / 2, math.radians(deg)], "deflection": [0.002, -0.002]},
                            params={"Jm1": 1e6, "Jm2": 1e6}, attrs={"motors": "held"})
             for deg in (0, 45, 90)
+        ) + (
+            # a second random motion, held out of the identification (attrs role = validation): Farah
+            # 2.4.2 validates the identified parameters on "a random trajectory" (torque error 1.4 / 3 N m)
+            ExperimentSpec("noise_validation", "random", {"duration": 10.0}, attrs={"role": "validation"}),
         ),
     ),
 }

@@ -320,3 +320,20 @@ def test_every_stage_states_its_sample_rate_and_derivative(drive, model_file):
     assert st.diagnostics["sample_rates_hz"] == [fs] and st.diagnostics["derivative"] == "gear5"
     assert f"stage s ({fs:g} Hz, derivative gear5):" in res.summary().text
     assert f"({fs:g} Hz, derivative gear5)" in render_report([res])
+
+
+# ---------------------------------------------------------------- issue 20.3: Farah 2.4.2's torque error statistics
+def test_residual_mean_and_std_on_the_estimation_and_the_held_out_record(drive, model_file):
+    job = Job(model=f"{model_file}:MODEL", stages=(
+        StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),))
+    res = _run(job, drive, validate_on="v")
+    model = get_model(f"{model_file}:MODEL", allow_code=True)
+    truth = np.array([TRUE[k] for k in ("m", "c", "Fc", "f0")])
+    for exp, pre in (("r", "residual_{}:s:axis"), ("v", "validation_residual_{}:v:axis")):
+        reg = build_regressor(drive.experiments[exp], model, ["axis"], ["m", "c", "Fc", "f0"])
+        r_true = reg.b - reg.A @ truth          # the noise floor of these rows, from the true parameters
+        assert res.fit[pre.format("std")] == pytest.approx(np.std(r_true, ddof=1), rel=0.05)
+        assert abs(res.fit[pre.format("mean")] - np.mean(r_true)) < 0.1 * np.std(r_true)
+        # near-Gaussian residual: mean |r| = sqrt(2/pi) std
+        assert res.fit[pre.format("mean_abs")] == pytest.approx(math.sqrt(2 / math.pi) * res.fit[pre.format("std")],
+                                                                rel=0.1)

@@ -806,6 +806,11 @@ class StageResult:
         Per equation [N*m].
     fit_pct : mapping of str to float
         Per equation, ``100 (1 - ||b - A theta|| / ||b - mean b||)``.
+    residual_stats : mapping of str to mapping
+        Per equation, the residual ``b - A theta`` of the rows used (after filtering,
+        trimming and decimation) as ``mean``, ``std`` and ``mean_abs`` [N*m], and under
+        ``"*"`` the same pooled over the stage's equations (Farah 2.4.2 quotes the mean
+        and standard deviation of the torque error over both motors).
     repeats : tuple of (str, ndarray)
         Estimates per experiment (when ``repeat`` and several experiments).
     warnings : tuple of str
@@ -847,6 +852,7 @@ class StageResult:
     rows: tuple[Mapping[str, Any], ...] = ()
     rows_removed: Mapping[str, Any] = field(default_factory=dict)
     sample_rates_hz: tuple[float, ...] = ()
+    residual_stats: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -873,7 +879,9 @@ class StageResult:
                                              [(e,) + tuple(float(x) for x in v) for e, v in self.repeats])
         return Result(method="regress.stage", names=self.names, values=self.values, units=self.units,
                       covariance=self.covariance, settings=self.config.to_dict(), inputs=self.inputs,
-                      fit={f"fit_pct:{k}": v for k, v in self.fit_pct.items()},
+                      fit={**{f"fit_pct:{k}": v for k, v in self.fit_pct.items()},
+                           **{(f"residual_{q}" if k == "*" else f"residual_{q}:{k}"): v
+                              for k, st in self.residual_stats.items() for q, v in st.items()}},
                       diagnostics={"condition_number": self.condition_number,
                                    "condition_number_scaled": self.condition_number_scaled,
                                    "rank": self.identifiability.rank,
@@ -1059,15 +1067,18 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     block = int(math.ceil(4 * fs0 / pr.prefilter_cutoff_hz / pr.decimate)) if pr.prefilter_cutoff_hz else 10
     sol, cov, b, ident = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
     fitted = b - sol.residual
-    rms, fit = {}, {}
+    rms, fit, rstats = {}, {}, {}
     arrays: dict[str, np.ndarray] = {}
     for gi, eqn in enumerate(reg.equations):
         mk = reg.groups == gi
         r = b[mk] - fitted[mk]
         rms[eqn] = float(np.sqrt(np.mean(r**2)))
+        rstats[eqn] = _residual_stats(r)
         den = float(np.linalg.norm(b[mk] - b[mk].mean()))
         fit[eqn] = float(100 * (1 - np.linalg.norm(r) / den)) if den > 0 else float("nan")
         first = mk & (reg.experiment_index == 0)
+        if gi == len(reg.equations) - 1 and len(reg.equations) > 1:
+            rstats["*"] = _residual_stats(b - fitted)
         arrays[f"{eqn}:measured"] = b[first]
         arrays[f"{eqn}:reconstructed"] = fitted[first]
     repeats = []
@@ -1091,7 +1102,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
                        arrays, inputs, sol.condition_number, reg.rows, removed,
-                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})))
+                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), rstats)
 
 
 #: a rule that removes more than this share of a stage's rows [%] warns
@@ -1138,6 +1149,15 @@ def _unscaled_condition(A: np.ndarray) -> float:
     return float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
 
 
+def _residual_stats(r: np.ndarray) -> dict[str, float]:
+    """``mean``, ``std`` (ddof 1) and ``mean_abs`` of a residual vector (nan when empty)."""
+    r = np.asarray(r, float)
+    if r.size == 0:
+        return {"mean": float("nan"), "std": float("nan"), "mean_abs": float("nan")}
+    return {"mean": float(r.mean()), "std": float(r.std(ddof=1)) if r.size > 1 else 0.0,
+            "mean_abs": float(np.abs(r).mean())}
+
+
 def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: bool = False,
             validate_on: Sequence[str] | str | None = None) -> RegressionResult:
     """Run every stage in order; later stages read earlier estimates (with covariance).
@@ -1162,9 +1182,13 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
         stage's estimate of the same name supersedes an earlier one); ``stages`` one
         Result per stage; ``tables["nominal"]`` compares with ``/nominal``;
         ``tables["repeats"]`` has the statistics over experiments (poses, noise
-        records) of every stage that repeats. With ``validate_on``: ``fit`` has
+        records) of every stage that repeats. ``fit`` has the residual statistics of every
+        stage (``residual_mean|std|mean_abs:<stage>:<equation>`` and pooled over the
+        stage's equations ``residual_mean|std|mean_abs:<stage>``, [N*m]; Farah 2.4.2).
+        With ``validate_on``: ``fit`` has
         ``validation_error_pct`` (overall), ``validation_error_pct:<exp>`` and
-        ``validation_error_pct:<exp>:<equation>``; ``tables["validation"]`` and the arrays
+        ``validation_error_pct:<exp>:<equation>``, the residual statistics
+        ``validation_residual_mean|std|mean_abs:<exp>[:<equation>]``; ``tables["validation"]`` and the arrays
         ``held-out <exp> <equation>:measured`` / ``:reconstructed`` (plotted by the report).
     """
     from flexid.data import read
@@ -1234,6 +1258,8 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
             if i not in inputs:
                 inputs.append(i)
     fit = {f"fit_pct:{r.config.name}:{k}": v for r in results for k, v in r.fit_pct.items()}
+    fit.update({(f"residual_{q}:{r.config.name}" if k == "*" else f"residual_{q}:{r.config.name}:{k}"): v
+                for r in results for k, st in r.residual_stats.items() for q, v in st.items()})
     settings: dict[str, Any] = {"job": job.name, "model": model.name, "source": job.source,
                                 "stages": [s.to_dict() for s in job.stages]}
     arrays: dict[str, np.ndarray] = {}
@@ -1323,6 +1349,7 @@ def validate_parameters(job: Job, recording: Recording, params: Mapping[str, flo
         if n in used:
             warns.append(f"validation: experiment '{n}' is one the parameters were fitted on (not held out)")
         er = eb = 0.0
+        pooled: list[np.ndarray] = []
         for e, st in eq_stage.items():
             eq = m.equation(e)
             absent = [p for p in eq.params if p not in values]
@@ -1339,12 +1366,16 @@ def validate_parameters(job: Job, recording: Recording, params: Mapping[str, flo
             rr, bb = float(res @ res), float(reg.b @ reg.b)
             pct = 100.0 * math.sqrt(rr / bb) if bb > 0 else float("nan")
             fit[f"validation_error_pct:{n}:{e}"] = pct
+            fit.update({f"validation_residual_{q}:{n}:{e}": v for q, v in _residual_stats(res).items()})
+            pooled.append(res)
             arrays[f"held-out {n} {e}:measured"] = reg.b
             arrays[f"held-out {n} {e}:reconstructed"] = rec
             k = max(len(res), 1)
             rows.append((n, e, eq.units, len(res), removed["stiction"], math.sqrt(bb / k), math.sqrt(rr / k), pct))
             er, eb = er + rr, eb + bb
         fit[f"validation_error_pct:{n}"] = 100.0 * math.sqrt(er / eb) if eb > 0 else float("nan")
+        if len(pooled) > 1:
+            fit.update({f"validation_residual_{q}:{n}": v for q, v in _residual_stats(np.concatenate(pooled)).items()})
         tot_r, tot_b = tot_r + er, tot_b + eb
     fit["validation_error_pct"] = 100.0 * math.sqrt(tot_r / tot_b) if tot_b > 0 else float("nan")
     table = Table(("experiment", "equation", "units", "n_rows", "removed_stiction", "rms_measured", "rms_error",

@@ -126,7 +126,9 @@ def _scara(rec: Recording) -> list[StageConfig]:
     sig = ("torque1", "torque2", "theta_m1", "theta_m2", "q1", "q2")
     slow = _need([e for e in rec if e.kind == "constant_velocity" and _has(e, *sig)],
                  "low-speed axis-by-axis motions (kind constant_velocity)", rec, t)
-    fast = _need([e for e in rec if e.kind in ("random", "trajectory") and _has(e, *sig)],
+    # experiments marked attrs["role"] = "validation" are held out (validate_on), never fitted
+    fast = _need([e for e in rec if e.kind in ("random", "trajectory") and _has(e, *sig)
+                  and e.attrs.get("role") != "validation"],
                  "faster motions (kind random or trajectory)", rec, t)
     stages = []
     for ax in (1, 2):
