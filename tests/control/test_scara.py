@@ -161,3 +161,21 @@ def test_paper_ff_pd_gains_need_a_heavier_rotor_at_1khz():
         c = ScaraController("ff-pd", g, scara_model({"Jm1": jm, "Jm2": jm}), 1000.0, table3_trajectory())
         out[jm] = closed_loop_spectral_radius(c, ScaraS600(p))
     assert out[0.02] > 2.0 and out[0.2] < 1.0
+
+
+@pytest.mark.slow
+def test_sensitivity_reports_the_row_error_of_table5_or_nan():
+    # Table 5's stiffness row is at 10 %: one step of 10 % reaches it, one of 1 % does not
+    r = sensitivity("stiffness", 1, step=0.10, t_r0=0.0125, workers=1)
+    row = [x for x in r.tables["table5"].rows if x[0] == "+10% on stiffness"][0]
+    assert r["t_r_at_row_error"] == pytest.approx(row[2])
+    assert r["t_r_ratio_at_row_error"] == pytest.approx(row[2] / 0.0125)
+    assert r["t_1um_at_row_error"] == pytest.approx(row[5])
+    short = sensitivity("stiffness", 1, step=0.01, t_r0=0.0125, workers=1)
+    assert np.isnan(short["t_r_at_row_error"]) and np.isnan(short["t_1um_at_row_error"])
+
+
+def test_cli_scara_compare_refuses_an_unknown_law_in_one_line():
+    out = runner.invoke(app, ["scara", "compare", "--law", "pid"])
+    assert out.exit_code == 2 and "laws must be some of mbc, rigid-ct, ff-pd, got ['pid']" in out.output
+    assert "Traceback" not in out.output
