@@ -71,3 +71,14 @@ def test_steps_take_plant_params_and_the_design_step_gives_the_gains():
     # thesis 6.4.2's printed gains (they belong to 8 Hz poles, see test_published_one_link.py)
     np.testing.assert_allclose(r.values, [0.641, -1.85, 1.46, -0.248, 1.12e4, -1.06e4], rtol=0.01)
     assert r.fit["max_design_pole_modulus"] < 1
+
+
+def test_the_thesis_profile_task():
+    from flexid.control.tasks import get_task
+
+    t = get_task("one-link-6.4.3-poly5")
+    assert (t.order, t.T, t.residual_after, t.end[0]) == (5, 1.34, 0.86, pytest.approx(2 * np.pi))
+    assert get_task("one-link-6.4.3").order == 9
+    # 6.4.3: 5.28 m of tip arc in 1.34 s; a fifth-order profile peaks at 1.875 and 5.774 times the mean rates
+    v = t.profile().velocity(np.linspace(0, 1.34, 2001)) * 0.84
+    assert np.max(v) == pytest.approx(1.875 * 5.28 / 1.34, rel=1e-3)
