@@ -42,7 +42,7 @@ from flexid.results import InputRef, Result, Table, input_ref
 from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "Job", "Regressor", "StageResult", "RegressionResult",
-           "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
+           "build_regressor", "zoh_align", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
            "validate_parameters", "velocity_deadzone"]
 
 _DERIV = ("gear5", "central", "filtered", "kalman")
@@ -641,8 +641,7 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     keys = list(raw)
     if pr.zoh_inputs:
         for k in nodiff:
-            u = raw[k]
-            raw[k] = np.concatenate([u[:1], 0.5 * (u[1:] + u[:-1])])
+            raw[k] = zoh_align(raw[k], pr.derivative)
     if filt is not None and pr.filter_on == "signals":
         X = filt.apply(np.vstack([raw[k] for k in keys]), zero_phase=True, axis=-1)
         x = {k: X[i] for i, k in enumerate(keys)}
@@ -729,6 +728,43 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     b = R[p]
     groups = np.repeat(np.arange(len(eqs)), counts)
     return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,), info)
+
+
+def zoh_align(u: np.ndarray, derivative: str = "central") -> np.ndarray:
+    """The zero-order-hold input that goes with the accelerations a ``derivative`` estimates.
+
+    Parameters
+    ----------
+    u : ndarray, shape (N,)
+        Input samples, ``u[k]`` held on ``[t_k, t_k+1)`` [N*m, A, N].
+    derivative : str
+        The stage's derivative method (:class:`Processing`).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``(u[k-1] + u[k]) / 2`` (the first sample kept): exact for central second
+        differences, since ``p[k+1] - 2 p[k] + p[k-1] = h^2 (a[k-1] + a[k]) / 2`` when the
+        acceleration is held. ``"kalman"``: the smoother estimates the second derivative of
+        the band-limited interpolant of the positions, whose response is the central
+        difference's divided by ``sinc^2(omega h / 2)`` (``sinc x = sin x / x``); the
+        averaged input is divided by the same factor (an FFT of the record with its
+        least-squares line removed, the line added back: 1.034 at fs/10, 1.08 at 0.15 fs).
+        Without it the input is too small by ``(omega h)^2 / 12``, which biases inertias
+        by -1 to -4 % at 100 Hz on a 20 Hz excitation.
+    """
+    u = np.asarray(u, float)
+    avg = np.concatenate([u[:1], 0.5 * (u[1:] + u[:-1])])
+    if derivative != "kalman" or len(avg) < 8:
+        return avg
+    n = len(avg)
+    k = np.arange(n) - 0.5 * (n - 1)
+    slope = float(k @ avg) / float(k @ k)
+    line = avg.mean() + slope * k
+    x = np.pi * np.fft.rfftfreq(n)  # omega h / 2
+    gain = np.ones_like(x)
+    gain[1:] = (x[1:] / np.sin(x[1:])) ** 2
+    return np.fft.irfft(np.fft.rfft(avg - line) * gain, n) + line
 
 
 def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
