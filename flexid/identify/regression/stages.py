@@ -860,6 +860,9 @@ class StageResult:
     sample_rates_hz : tuple of float
         The sample rates of the stage's experiments [Hz] (issue 18: every result says the
         rate its derivatives were taken at).
+    known_sensitivity : ndarray, shape (p, len(config.known))
+        ``G``: the estimate moves by ``-G d`` when the ``known`` values (from earlier
+        stages) move by ``d``; :func:`run_job` carries the cross-covariances with it.
     """
 
     config: StageConfig
@@ -883,6 +886,7 @@ class StageResult:
     rows: tuple[Mapping[str, Any], ...] = ()
     rows_removed: Mapping[str, Any] = field(default_factory=dict)
     sample_rates_hz: tuple[float, ...] = ()
+    known_sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -1009,7 +1013,9 @@ def _robust(sol: Solution, A: np.ndarray, reg: Regressor, cfg: StageConfig, bloc
 
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
                  known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None,
-                 block: int = 0) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None]:
+                 block: int = 0) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None, np.ndarray]:
+    """Solve a stage; the last item is ``G`` (p, n_known): the estimate moves by ``-G d`` when
+    the values moved to the right-hand side move by ``d`` (``cov`` includes ``G known_cov G^T``)."""
     p = len(cfg.unknowns)
     A = reg.A[:, :p]
     kn = list(known_vals)
@@ -1024,22 +1030,24 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
         sol, _ = solve_ols_gram(A, b, H[:p, :p], atb, cfg.unknowns, context=f"regress: stage '{cfg.name}'",
                                 report=rep)
         cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(H[:p, :p]))
+        G = np.linalg.solve(H[:p, :p], H[:p, p:]) if kn else np.zeros((p, 0))
         if kn and np.any(known_cov):
-            G = np.linalg.solve(H[:p, :p], H[:p, p:])
             cov = cov + G @ known_cov @ G.T
-        return sol, cov, b, rep
+        return sol, cov, b, rep, G
     lo, hi = _bounds(cfg, model, nominal)
     sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi,
                 context=f"regress: stage '{cfg.name}'", report=report)
     Aw0 = A * sol.row_weights[:, None]
     cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(Aw0.T @ Aw0))
-    if kn and np.any(known_cov):
+    G = np.zeros((p, 0))
+    if kn:
         w = sol.row_weights
         Aw = A * w[:, None] if sol.method in ("wls", "huber") else A
         Akw = Ak * w[:, None] if sol.method in ("wls", "huber") else Ak
         G = np.linalg.solve(Aw.T @ Aw, Aw.T @ Akw)
+    if kn and np.any(known_cov):
         cov = cov + G @ known_cov @ G.T
-    return sol, cov, b, report
+    return sol, cov, b, report, G
 
 
 def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel | str,
@@ -1093,7 +1101,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     fs0 = max(e.sample_rate or 0.0 for e in exps)
     pr = cfg.processing
     block = int(math.ceil(4 * fs0 / pr.prefilter_cutoff_hz / pr.decimate)) if pr.prefilter_cutoff_hz else 10
-    sol, cov, b, ident = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
+    sol, cov, b, ident, sens = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
     fitted = b - sol.residual
     rms, fit = {}, {}
     arrays: dict[str, np.ndarray] = {}
@@ -1113,7 +1121,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
-                s_i, _, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block)
+                s_i = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block)[0]
                 repeats.append((part.experiments[0], s_i.theta))
             except IdentificationError as e:
                 warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
@@ -1127,7 +1135,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
                        arrays, inputs, sol.condition_number, reg.rows, removed,
-                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})))
+                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), sens[:, :nknown])
 
 
 #: a rule that removes more than this share of a stage's rows [%] warns
@@ -1216,24 +1224,24 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
         raise ConfigError(f"regress: model '{model.name}' is for setup '{model.setup}', the recording "
                           f"{recording.path or ''} is of setup '{recording.setup}'")
     est: dict[str, tuple[float, float]] = {}
-    cov_of: dict[str, tuple[int, np.ndarray, tuple[str, ...]]] = {}
     results: list[StageResult] = []
+    # joint covariance of every stage's estimates (one row per stage and parameter); at(name)
+    # is the row of the latest estimate of a name
+    joint = np.zeros((0, 0))
+    at: dict[str, int] = {}
     for st in job.stages:
-        kc = np.diag([est[k][1] ** 2 for k in st.known]) if st.known else None
-        if st.known:
-            # full covariance when the known parameters come from one stage
-            srcs = {cov_of[k][0] for k in st.known}
-            if len(srcs) == 1:
-                _, C, nm = cov_of[st.known[0]]
-                ix = [nm.index(k) for k in st.known]
-                kc = C[np.ix_(ix, ix)]
+        ik = [at[k] for k in st.known]
+        kc = joint[np.ix_(ik, ik)] if st.known else None
         r = run_stage(st, recording, model=model, known=est, known_covariance=kc)
         results.append(r)
+        joint = _append_stage_covariance(joint, r.covariance, r.known_sensitivity, ik)
         for j, nm in enumerate(r.names):
             est[nm] = (float(r.values[j]), float(r.stderr[j]))
-            cov_of[nm] = (len(results) - 1, r.covariance, r.names)
+            at[nm] = len(joint) - len(r.names) + j
     names = list(est)
     values = np.array([est[n][0] for n in names])
+    ixn = [at[n] for n in names]
+    covariance = joint[np.ix_(ixn, ixn)]
     stderr = np.array([est[n][1] for n in names])
     units = tuple(model.param(n).units for n in names)
     rows = []
@@ -1284,7 +1292,7 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
             if i not in inputs:
                 inputs.append(i)
     return RegressionResult(
-        method="regress", names=tuple(names), values=values, units=units, stderr=stderr,
+        method="regress", names=tuple(names), values=values, units=units, stderr=stderr, covariance=covariance,
         settings=settings, inputs=tuple(inputs), fit=fit, arrays=arrays,
         diagnostics={"condition_number": {r.config.name: r.condition_number for r in results},
                      "condition_number_scaled": {r.config.name: r.condition_number_scaled for r in results},
@@ -1294,6 +1302,27 @@ def run_job(job: Job, recording: Recording | None = None, *, allow_model_code: b
                      **{f"stage {r.config.name}": _stage_line(r) for r in results}},
         warnings=tuple(warns), tables=tables, stages=tuple(r.to_result() for r in results), name=job.name,
         stage_results=tuple(results))
+
+
+def _append_stage_covariance(joint: np.ndarray, cov: np.ndarray, sens: np.ndarray, known_rows: Sequence[int]
+                             ) -> np.ndarray:
+    """The joint covariance with a stage's estimates appended.
+
+    The stage's estimate is ``theta = theta_0 - G theta_known`` to first order (``G`` =
+    ``sens``), so its cross-covariance with every earlier row ``j`` is
+    ``-G joint[known, j]``; ``cov`` (the stage's own) already holds ``G joint[known, known] G^T``.
+    The stage's own data noise is taken as independent of the earlier stages' (true for
+    different experiments; stages on the same records share it, which this leaves out).
+    """
+    n, p = len(joint), len(cov)
+    out = np.zeros((n + p, n + p))
+    out[:n, :n] = joint
+    out[n:, n:] = cov
+    if len(known_rows) and n:
+        cross = -sens @ joint[list(known_rows), :]
+        out[n:, :n] = cross
+        out[:n, n:] = cross.T
+    return out
 
 
 def validate_parameters(job: Job, recording: Recording, params: Mapping[str, float],
