@@ -650,6 +650,7 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     dk = [k for k in keys if k not in nodiff]
     v: dict[str, np.ndarray] = {}
     a: dict[str, np.ndarray] = {}
+    sig_v: dict[str, float] = {}  # the smoother's own velocity noise level (kalman)
     if dk:
         opts = {"cutoff_hz": pr.derivative_cutoff_hz} if pr.derivative == "filtered" else {}
         if pr.derivative == "kalman":
@@ -657,11 +658,13 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
         D = derivatives(np.vstack([x[k] for k in dk]), fs, method=pr.derivative, **opts)
         for i, k in enumerate(dk):
             v[k], a[k] = D.velocity[i], D.acceleration[i]
+            if D.velocity_variance is not None:
+                sig_v[k] = math.sqrt(float(np.median(D.velocity_variance[i])))
     const = dict(model.constants)
     const.update(constants or {})
     if pr.deadzone is None:
-        gain = _derivative_gain(pr, fs, filt) if v else 0.0
-        dzs = {k: velocity_deadzone(x[k], v[k], gain) for k in v}
+        gain = _derivative_gain(pr, fs, filt) if v and len(sig_v) < len(v) else 0.0
+        dzs = {k: velocity_deadzone(x[k], v[k], gain, sigma_v=sig_v.get(k)) for k in v}
     else:
         dzs = {k: float(pr.deadzone) for k in v}
     kin = Kinematics(x, v, a, dzs, const, experiment.name)
@@ -767,7 +770,7 @@ def zoh_align(u: np.ndarray, derivative: str = "central") -> np.ndarray:
     return np.fft.irfft(np.fft.rfft(avg - line) * gain, n) + line
 
 
-def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
+def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float, *, sigma_v: float | None = None) -> float:
     """The default velocity dead zone of ``sgn(v)``: ``3 sigma_v``, within ``[0.1 %, 2 %]`` of ``v99``.
 
     Parameters
@@ -779,11 +782,15 @@ def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
     gain : float
         Noise gain of the differentiator (and prefilter) from ``x`` to ``v``: the RMS of
         ``v`` for unit white noise on ``x`` [1/s].
+    sigma_v : float, optional
+        The velocity's noise level when the differentiator reports it (the Kalman
+        smoother: the square root of the median of its velocity variances) [units of
+        ``v``]; then ``gain`` is not used.
 
     Returns
     -------
     float
-        In the units of ``v``. ``sigma_v = gain sigma_x`` with the position noise level
+        In the units of ``v``: ``3 sigma_v`` clipped. ``sigma_v`` as given, else ``gain sigma_x`` with the position noise level
         ``sigma_x = 1.4826 MAD(diff^3 x) / sqrt 20`` (third differences remove a motion
         that is smooth at the sample rate; they keep noise and quantisation). ``v99`` is
         the 99th percentile of ``|v|``: the floor covers noise-free records, the cap
@@ -794,10 +801,11 @@ def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
     v = np.asarray(v, float)
     if x.size < 8:
         return 0.0
-    d3 = np.diff(x, 3)
-    sig_x = 1.4826 * float(np.median(np.abs(d3 - np.median(d3)))) / math.sqrt(20.0)
+    if sigma_v is None:
+        d3 = np.diff(x, 3)
+        sigma_v = gain * 1.4826 * float(np.median(np.abs(d3 - np.median(d3)))) / math.sqrt(20.0)
     v99 = float(np.percentile(np.abs(v), 99))
-    return float(np.clip(3.0 * gain * sig_x, DEADZONE_RANGE[0] * v99, DEADZONE_RANGE[1] * v99))
+    return float(np.clip(3.0 * sigma_v, DEADZONE_RANGE[0] * v99, DEADZONE_RANGE[1] * v99))
 
 
 #: the automatic dead zone lies within these fractions of the 99th percentile of |v|
