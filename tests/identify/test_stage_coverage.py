@@ -13,7 +13,6 @@ import math
 import warnings
 
 import numpy as np
-import pytest
 
 from flexid.data import Experiment, Recording
 from flexid.errors import FlexidWarning
