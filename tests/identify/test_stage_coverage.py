@@ -13,6 +13,7 @@ import math
 import warnings
 
 import numpy as np
+import pytest
 
 from flexid.data import Experiment, Recording
 from flexid.errors import FlexidWarning
@@ -112,3 +113,12 @@ def test_intervals_cover_the_truth_on_five_fresh_records():
     z = _z_scores(range(5))
     assert z.shape == (5, 3)
     assert np.count_nonzero(np.abs(z) < 1.96) >= 12
+
+
+@pytest.mark.slow
+def test_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
+    # issue 18.2: 100 runs x 3 parameters = 300 intervals; measured 93.7 % (J 93, B 93,
+    # Fc 95 %); 440 s on a loaded 2-core machine
+    z = _z_scores(range(100))
+    cover = float(np.mean(np.abs(z) < 1.96))
+    assert 0.90 <= cover <= 0.99

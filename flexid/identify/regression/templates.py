@@ -36,10 +36,12 @@ _ALIASES = {"two-link": "two-link-flexible-joint", "kuka": "kuka-ir161", "scara"
 
 def _processing(exps: Sequence[Experiment], cutoff_hz: float = 10.0) -> Processing:
     fs = min(e.sample_rate or 0.0 for e in exps)
-    # the thesis' 100 Hz: eq. 8.4 (Gear) and a 10 Hz prefilter; at higher rates central
-    # differences and, on the robot, a wider prefilter (measured in tests/identify)
+    # the thesis' 100 Hz: the Kalman smoother and a 10 Hz prefilter (on fresh simulated 100 Hz
+    # two-link records every Table 8.1 parameter within 0.85 %, and 84 % of the 95 % intervals
+    # cover, against 33 % with eq. 8.4: docs/methods.md); at higher rates central differences
+    # and, on the robot, a wider prefilter (measured in tests/identify)
     if fs < 150:
-        return Processing(derivative="gear5")
+        return Processing(derivative="kalman")
     return Processing(derivative="central", prefilter_cutoff_hz=min(cutoff_hz, 0.2 * fs))
 
 
