@@ -137,7 +137,8 @@ class Processing:
         quantity torque/current/force or a name ``torque*``) are zero-order-hold commands (``u[k]`` acts on ``[t_k, t_k+1)``,
         as the simulator and a digital controller apply them): the torque that goes
         with the accelerations at ``t_k`` is ``(u[k-1] + u[k]) / 2`` (a half-sample
-        alignment). Without it the estimates are biased by several % at 100 Hz.
+        alignment), with ``derivative = "kalman"`` also divided by ``sinc^2(omega h / 2)``
+        (:func:`zoh_align`). Without it the estimates are biased by several % at 100 Hz.
     """
 
     prefilter_order: int | None = 2
