@@ -43,7 +43,7 @@ from flexid.results import InputRef, Result, Table, input_ref
 from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "RegressionPlan", "Regressor", "StageResult", "RegressionResult",
-           "build_regressor", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
+           "build_regressor", "zoh_align", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
            "validate_parameters", "velocity_deadzone"]
 
 _DERIV = ("gear5", "central", "filtered", "kalman")
@@ -138,7 +138,8 @@ class Processing:
         quantity torque/current/force or a name ``torque*``) are zero-order-hold commands (``u[k]`` acts on ``[t_k, t_k+1)``,
         as the simulator and a digital controller apply them): the torque that goes
         with the accelerations at ``t_k`` is ``(u[k-1] + u[k]) / 2`` (a half-sample
-        alignment). Without it the estimates are biased by several % at 100 Hz.
+        alignment), with ``derivative = "kalman"`` also divided by ``sinc^2(omega h / 2)``
+        (:func:`zoh_align`). Without it the estimates are biased by several % at 100 Hz.
     """
 
     prefilter_order: int | None = 2
@@ -686,8 +687,7 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     keys = list(raw)
     if pr.zoh_inputs:
         for k in nodiff:
-            u = raw[k]
-            raw[k] = np.concatenate([u[:1], 0.5 * (u[1:] + u[:-1])])
+            raw[k] = zoh_align(raw[k], pr.derivative)
     if filt is not None and pr.filter_on == "signals":
         X = filt.apply(np.vstack([raw[k] for k in keys]), zero_phase=True, axis=-1)
         x = {k: X[i] for i, k in enumerate(keys)}
@@ -696,6 +696,7 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     dk = [k for k in keys if k not in nodiff]
     v: dict[str, np.ndarray] = {}
     a: dict[str, np.ndarray] = {}
+    sig_v: dict[str, float] = {}  # the smoother's own velocity noise level (kalman)
     if dk:
         opts = {"cutoff_hz": pr.derivative_cutoff_hz} if pr.derivative == "filtered" else {}
         if pr.derivative == "kalman":
@@ -703,11 +704,13 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
         D = derivatives(np.vstack([x[k] for k in dk]), fs, method=pr.derivative, **opts)
         for i, k in enumerate(dk):
             v[k], a[k] = D.velocity[i], D.acceleration[i]
+            if D.velocity_variance is not None:
+                sig_v[k] = math.sqrt(float(np.median(D.velocity_variance[i])))
     const = dict(model.constants)
     const.update(constants or {})
     if pr.deadzone is None:
-        gain = _derivative_gain(pr, fs, filt) if v else 0.0
-        dzs = {k: velocity_deadzone(x[k], v[k], gain) for k in v}
+        gain = _derivative_gain(pr, fs, filt) if v and len(sig_v) < len(v) else 0.0
+        dzs = {k: velocity_deadzone(x[k], v[k], gain, sigma_v=sig_v.get(k)) for k in v}
     else:
         dzs = {k: float(pr.deadzone) for k in v}
     kin = Kinematics(x, v, a, dzs, const, experiment.name)
@@ -776,7 +779,44 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,), info)
 
 
-def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
+def zoh_align(u: np.ndarray, derivative: str = "central") -> np.ndarray:
+    """The zero-order-hold input that goes with the accelerations a ``derivative`` estimates.
+
+    Parameters
+    ----------
+    u : ndarray, shape (N,)
+        Input samples, ``u[k]`` held on ``[t_k, t_k+1)`` [N*m, A, N].
+    derivative : str
+        The stage's derivative method (:class:`Processing`).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``(u[k-1] + u[k]) / 2`` (the first sample kept): exact for central second
+        differences, since ``p[k+1] - 2 p[k] + p[k-1] = h^2 (a[k-1] + a[k]) / 2`` when the
+        acceleration is held. ``"kalman"``: the smoother estimates the second derivative of
+        the band-limited interpolant of the positions, whose response is the central
+        difference's divided by ``sinc^2(omega h / 2)`` (``sinc x = sin x / x``); the
+        averaged input is divided by the same factor (an FFT of the record with its
+        least-squares line removed, the line added back: 1.034 at fs/10, 1.08 at 0.15 fs).
+        Without it the input is too small by ``(omega h)^2 / 12``, which biases inertias
+        by -1 to -4 % at 100 Hz on a 20 Hz excitation.
+    """
+    u = np.asarray(u, float)
+    avg = np.concatenate([u[:1], 0.5 * (u[1:] + u[:-1])])
+    if derivative != "kalman" or len(avg) < 8:
+        return avg
+    n = len(avg)
+    k = np.arange(n) - 0.5 * (n - 1)
+    slope = float(k @ avg) / float(k @ k)
+    line = avg.mean() + slope * k
+    x = np.pi * np.fft.rfftfreq(n)  # omega h / 2
+    gain = np.ones_like(x)
+    gain[1:] = (x[1:] / np.sin(x[1:])) ** 2
+    return np.fft.irfft(np.fft.rfft(avg - line) * gain, n) + line
+
+
+def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float, *, sigma_v: float | None = None) -> float:
     """The default velocity dead zone of ``sgn(v)``: ``3 sigma_v``, within ``[0.1 %, 2 %]`` of ``v99``.
 
     Parameters
@@ -788,11 +828,15 @@ def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
     gain : float
         Noise gain of the differentiator (and prefilter) from ``x`` to ``v``: the RMS of
         ``v`` for unit white noise on ``x`` [1/s].
+    sigma_v : float, optional
+        The velocity's noise level when the differentiator reports it (the Kalman
+        smoother: the square root of the median of its velocity variances) [units of
+        ``v``]; then ``gain`` is not used.
 
     Returns
     -------
     float
-        In the units of ``v``. ``sigma_v = gain sigma_x`` with the position noise level
+        In the units of ``v``: ``3 sigma_v`` clipped. ``sigma_v`` as given, else ``gain sigma_x`` with the position noise level
         ``sigma_x = 1.4826 MAD(diff^3 x) / sqrt 20`` (third differences remove a motion
         that is smooth at the sample rate; they keep noise and quantisation). ``v99`` is
         the 99th percentile of ``|v|``: the floor covers noise-free records, the cap
@@ -803,10 +847,11 @@ def velocity_deadzone(x: np.ndarray, v: np.ndarray, gain: float) -> float:
     v = np.asarray(v, float)
     if x.size < 8:
         return 0.0
-    d3 = np.diff(x, 3)
-    sig_x = 1.4826 * float(np.median(np.abs(d3 - np.median(d3)))) / math.sqrt(20.0)
+    if sigma_v is None:
+        d3 = np.diff(x, 3)
+        sigma_v = gain * 1.4826 * float(np.median(np.abs(d3 - np.median(d3)))) / math.sqrt(20.0)
     v99 = float(np.percentile(np.abs(v), 99))
-    return float(np.clip(3.0 * gain * sig_x, DEADZONE_RANGE[0] * v99, DEADZONE_RANGE[1] * v99))
+    return float(np.clip(3.0 * sigma_v, DEADZONE_RANGE[0] * v99, DEADZONE_RANGE[1] * v99))
 
 
 #: the automatic dead zone lies within these fractions of the 99th percentile of |v|
@@ -874,6 +919,9 @@ class StageResult:
     sample_rates_hz : tuple of float
         The sample rates of the stage's experiments [Hz] (issue 18: every result says the
         rate its derivatives were taken at).
+    known_sensitivity : ndarray, shape (p, len(config.known))
+        ``G``: the estimate moves by ``-G d`` when the ``known`` values (from earlier
+        stages) move by ``d``; :func:`run_job` carries the cross-covariances with it.
     """
 
     config: StageConfig
@@ -898,6 +946,7 @@ class StageResult:
     rows_removed: Mapping[str, Any] = field(default_factory=dict)
     sample_rates_hz: tuple[float, ...] = ()
     residual_stats: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    known_sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -1026,7 +1075,9 @@ def _robust(sol: Solution, A: np.ndarray, reg: Regressor, cfg: StageConfig, bloc
 
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
                  known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None,
-                 block: int = 0) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None]:
+                 block: int = 0) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None, np.ndarray]:
+    """Solve a stage; the last item is ``G`` (p, n_known): the estimate moves by ``-G d`` when
+    the values moved to the right-hand side move by ``d`` (``cov`` includes ``G known_cov G^T``)."""
     p = len(cfg.unknowns)
     A = reg.A[:, :p]
     kn = list(known_vals)
@@ -1041,22 +1092,24 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
         sol, _ = solve_ols_gram(A, b, H[:p, :p], atb, cfg.unknowns, context=f"regress: stage '{cfg.name}'",
                                 report=rep)
         cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(H[:p, :p]))
+        G = np.linalg.solve(H[:p, :p], H[:p, p:]) if kn else np.zeros((p, 0))
         if kn and np.any(known_cov):
-            G = np.linalg.solve(H[:p, :p], H[:p, p:])
             cov = cov + G @ known_cov @ G.T
-        return sol, cov, b, rep
+        return sol, cov, b, rep, G
     lo, hi = _bounds(cfg, model, nominal)
     sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi,
                 context=f"regress: stage '{cfg.name}'", report=report)
     Aw0 = A * sol.row_weights[:, None]
     cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(Aw0.T @ Aw0))
-    if kn and np.any(known_cov):
+    G = np.zeros((p, 0))
+    if kn:
         w = sol.row_weights
         Aw = A * w[:, None] if sol.method in ("wls", "huber") else A
         Akw = Ak * w[:, None] if sol.method in ("wls", "huber") else Ak
         G = np.linalg.solve(Aw.T @ Aw, Aw.T @ Akw)
+    if kn and np.any(known_cov):
         cov = cov + G @ known_cov @ G.T
-    return sol, cov, b, report
+    return sol, cov, b, report, G
 
 
 def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel | str,
@@ -1110,7 +1163,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     fs0 = max(e.sample_rate or 0.0 for e in exps)
     pr = cfg.processing
     block = int(math.ceil(4 * fs0 / pr.prefilter_cutoff_hz / pr.decimate)) if pr.prefilter_cutoff_hz else 10
-    sol, cov, b, ident = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
+    sol, cov, b, ident, sens = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
     fitted = b - sol.residual
     rms, fit, rstats = {}, {}, {}
     arrays: dict[str, np.ndarray] = {}
@@ -1133,7 +1186,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
-                s_i, _, _, _ = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block)
+                s_i = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block)[0]
                 repeats.append((part.experiments[0], s_i.theta))
             except IdentificationError as e:
                 warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
@@ -1147,7 +1200,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
                        arrays, inputs, sol.condition_number, reg.rows, removed,
-                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), rstats)
+                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), rstats, sens[:, :nknown])
 
 
 #: a rule that removes more than this share of a stage's rows [%] warns
@@ -1255,24 +1308,24 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
         raise ConfigError(f"regress: model '{model.name}' is for setup '{model.setup}', the recording "
                           f"{recording.path or ''} is of setup '{recording.setup}'")
     est: dict[str, tuple[float, float]] = {}
-    cov_of: dict[str, tuple[int, np.ndarray, tuple[str, ...]]] = {}
     results: list[StageResult] = []
+    # joint covariance of every stage's estimates (one row per stage and parameter); at(name)
+    # is the row of the latest estimate of a name
+    joint = np.zeros((0, 0))
+    at: dict[str, int] = {}
     for st in job.stages:
-        kc = np.diag([est[k][1] ** 2 for k in st.known]) if st.known else None
-        if st.known:
-            # full covariance when the known parameters come from one stage
-            srcs = {cov_of[k][0] for k in st.known}
-            if len(srcs) == 1:
-                _, C, nm = cov_of[st.known[0]]
-                ix = [nm.index(k) for k in st.known]
-                kc = C[np.ix_(ix, ix)]
+        ik = [at[k] for k in st.known]
+        kc = joint[np.ix_(ik, ik)] if st.known else None
         r = run_stage(st, recording, model=model, known=est, known_covariance=kc)
         results.append(r)
+        joint = _append_stage_covariance(joint, r.covariance, r.known_sensitivity, ik)
         for j, nm in enumerate(r.names):
             est[nm] = (float(r.values[j]), float(r.stderr[j]))
-            cov_of[nm] = (len(results) - 1, r.covariance, r.names)
+            at[nm] = len(joint) - len(r.names) + j
     names = list(est)
     values = np.array([est[n][0] for n in names])
+    ixn = [at[n] for n in names]
+    covariance = joint[np.ix_(ixn, ixn)]
     stderr = np.array([est[n][1] for n in names])
     units = tuple(model.param(n).units for n in names)
     rows = []
@@ -1325,7 +1378,7 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
             if i not in inputs:
                 inputs.append(i)
     return RegressionResult(
-        method="regress", names=tuple(names), values=values, units=units, stderr=stderr,
+        method="regress", names=tuple(names), values=values, units=units, stderr=stderr, covariance=covariance,
         settings=settings, inputs=tuple(inputs), fit=fit, arrays=arrays,
         diagnostics={"condition_number": {r.config.name: r.condition_number for r in results},
                      "condition_number_scaled": {r.config.name: r.condition_number_scaled for r in results},
@@ -1335,6 +1388,27 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
                      **{f"stage {r.config.name}": _stage_line(r) for r in results}},
         warnings=tuple(warns), tables=tables, stages=tuple(r.to_result() for r in results), name=job.name,
         stage_results=tuple(results))
+
+
+def _append_stage_covariance(joint: np.ndarray, cov: np.ndarray, sens: np.ndarray, known_rows: Sequence[int]
+                             ) -> np.ndarray:
+    """The joint covariance with a stage's estimates appended.
+
+    The stage's estimate is ``theta = theta_0 - G theta_known`` to first order (``G`` =
+    ``sens``), so its cross-covariance with every earlier row ``j`` is
+    ``-G joint[known, j]``; ``cov`` (the stage's own) already holds ``G joint[known, known] G^T``.
+    The stage's own data noise is taken as independent of the earlier stages' (true for
+    different experiments; stages on the same records share it, which this leaves out).
+    """
+    n, p = len(joint), len(cov)
+    out = np.zeros((n + p, n + p))
+    out[:n, :n] = joint
+    out[n:, n:] = cov
+    if len(known_rows) and n:
+        cross = -sens @ joint[list(known_rows), :]
+        out[n:, :n] = cross
+        out[:n, n:] = cross.T
+    return out
 
 
 def validate_parameters(job: RegressionPlan, recording: Recording, params: Mapping[str, float],
