@@ -497,6 +497,10 @@ def _read_params(f: h5py.File, group: str, file: str) -> dict[str, Parameter]:
 _KNOWN_EXP_ATTRS = {"kind", "sample_rate", "pose", "clamped", "excited", "notes"}
 
 
+#: samples per HDF5 chunk of a signal written by :func:`write` (512 KiB of float64; signals of
+#: more than 4096 samples are chunked, shuffled and gzip-compressed)
+SIGNAL_CHUNK = 1 << 16
+
 #: samples per chunk when values are checked without being kept (``read(..., samples=False)``)
 _CHUNK = 1 << 18
 
@@ -513,7 +517,7 @@ def _check_chunks(item: h5py.Dataset, where: str) -> np.ndarray:
     return np.broadcast_to(np.float64(0.0), (n,))
 
 
-def _read_experiment(g: h5py.Group, name: str, file: str, samples: bool = True) -> Experiment:
+def _read_experiment(g: h5py.Group, name: str, file: str, samples: bool | None = True) -> Experiment:
     w = f"{file}: experiment '{name}'"
     kind = read_attr(g, "kind")
     if kind is None:
@@ -548,8 +552,12 @@ def _read_experiment(g: h5py.Group, name: str, file: str, samples: bool = True) 
             raise DataFormatError(f"{w}: signal '{key}': attribute 'units' is required")
         axis = read_attr(item, "axis")
         res = read_attr(item, "resolution")
-        values = item[()].astype(np.float64) if samples or item.shape[0] < 2 else \
-            _check_chunks(item, f"{w}: signal '{key}'")
+        if samples is None:  # metadata only: the caller reads (and checks) the samples itself, in chunks
+            values = np.broadcast_to(np.float64(0.0), item.shape)
+        elif samples or item.shape[0] < 2:
+            values = item[()].astype(np.float64)
+        else:
+            values = _check_chunks(item, f"{w}: signal '{key}'")
         signals[key] = Signal(key, values, str(units), read_attr(item, "quantity"),
                               None if axis is None else int(axis), _opt_float(res, f"{w}: signal '{key}'", "resolution"),
                               read_attr(item, "role"))
@@ -679,8 +687,10 @@ def write(recording: Recording, path: str | os.PathLike, *, overwrite: bool = Tr
             for k, v in e.attrs.items():
                 g.attrs[k] = json.dumps(v) if isinstance(v, dict) else v
             for s in e.signals.values():
+                big = len(s) > 4096  # chunked and compressed, so that a long record is read in chunks
                 ds = g.create_dataset(s.name, data=np.asarray(s.values, np.float64),
-                                      compression="gzip" if len(s) > 4096 else None, shuffle=len(s) > 4096)
+                                      chunks=(min(len(s), SIGNAL_CHUNK),) if big else None,
+                                      compression="gzip" if big else None, shuffle=big)
                 ds.attrs["units"] = s.units
                 for key in ("quantity", "axis", "resolution", "role"):
                     v = getattr(s, key)

@@ -24,7 +24,8 @@ from flexid.data import Experiment
 from flexid.errors import DataFormatError, FlexidWarning, OptionError
 from flexid.identify.stepped_sine import FRF_COLUMNS, FrfResult
 from flexid.results import Table
-from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf
+from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf, \
+    welch_frf_from
 from flexid.signals.preprocess import detrend as remove_trend
 
 __all__ = ["BROADBAND_METHODS", "frf_method_for", "measure_broadband_frf"]
@@ -157,6 +158,22 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
     >>> bool(np.max(np.abs(r.response() - H)) < 1e-3)
     True
     """
+    return _measure_broadband_frf(experiments, input=input, outputs=outputs, method=method, detrend=detrend,
+                                  level=level, distortion_limit=distortion_limit, band=band,
+                                  segment_length=segment_length, window=window, overlap=overlap,
+                                  estimator=estimator, degree=degree, half_width=half_width,
+                                  period_samples=period_samples, discard_periods=discard_periods, **kwargs)
+
+
+def _measure_broadband_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], method: str | None,
+                           detrend: str, level: float, distortion_limit: float, band: tuple[float, float] | None,
+                           segment_length: int | None, window: str | None, overlap: float | None,
+                           estimator: str | None, degree: int | None, half_width: int | None,
+                           period_samples: int | None, discard_periods: int | None, source: Any = None,
+                           chunk: int | None = None, **kwargs: Any) -> FrfResult:
+    """:func:`measure_broadband_frf`; with ``source(experiment, signal)`` (sliceable HDF5 datasets,
+    :func:`flexid.identify.streaming.measure_broadband_frf_stream`) the Welch spectra are
+    accumulated over reads of at most ``chunk`` samples (the other methods need the whole record)."""
     who = "measure_broadband_frf"
     if kwargs:
         raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(kwargs))} (options: "
@@ -208,9 +225,12 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
     fs = exp.sample_rate
     if not fs:
         raise DataFormatError(f"{who}: experiment '{exp.name}' has no sample_rate")
-    u_raw = np.asarray(exp.signal(input).values, float)
-    ys_raw = [np.asarray(exp.signal(o).values, float) for o in outs]
-    N = u_raw.size
+    if source is not None and method != "welch":
+        raise OptionError(f"{who}: method '{method}' needs the whole record in memory; a record read in chunks "
+                          f"takes method 'welch' (experiment '{exp.name}')")
+    N = int(exp.signal(input).values.shape[0])
+    for o in outs:
+        exp.signal(o)
 
     notes: list[str] = []
     trends: dict[str, Any] = {}
@@ -226,7 +246,15 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
             raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
         if opts["estimator"] not in ESTIMATORS:
             raise OptionError(f"{who}: estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
-        frfs = [welch_frf(u_raw, y, fs, detrend=detrend, **opts) for y in ys_raw]
+        if source is None:
+            u_raw = np.asarray(exp.signal(input).values, float)
+            frfs = [welch_frf(u_raw, np.asarray(exp.signal(o).values, float), fs, detrend=detrend, **opts)
+                    for o in outs]
+        else:  # the same kernel on reads of whole segments (the spectra are sums over segments)
+            su = source(exp, input)
+            frfs = [welch_frf_from(lambda a, b, sy=source(exp, o): np.stack([su[a:b], sy[a:b]]), N, fs,
+                                   detrend=detrend, chunk_samples=chunk, who=who, **opts) for o in outs]
+            settings["chunk_samples"] = chunk
         nper = segment_length or int(round(fs / (frfs[0].freq_hz[1] - frfs[0].freq_hz[0])))
         step = nper - min(int(round(opts["overlap"] * nper)), nper - 1)
         unused = (N - nper) % step
@@ -236,6 +264,8 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
             notes.append(f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
                          f"are not used")
     else:
+        u_raw = np.asarray(exp.signal(input).values, float)
+        ys_raw = [np.asarray(exp.signal(o).values, float) for o in outs]
         # {experiment: {signal: trend}}, the shape fit_arx and validate_model write
         u, tr = remove_trend(u_raw, detrend, who=who)
         trends[input] = {**tr.to_dict(), "units": exp.signal(input).units}
@@ -303,7 +333,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
                               f"{frfs[0].freq_hz[-1]:g} Hz)")
         frfs = [_subset(r, keep) for r in frfs]
     for msg in notes:
-        warnings.warn(f"{who}: experiment '{exp.name}': {msg}", FlexidWarning, stacklevel=2)
+        warnings.warn(f"{who}: experiment '{exp.name}': {msg}", FlexidWarning, stacklevel=3)
     return _to_result(frfs, outs, exp, input, settings, diag, notes, level, distortion_limit)
 
 

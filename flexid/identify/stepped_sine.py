@@ -316,10 +316,14 @@ def _cis_rows(n: int, nu: np.ndarray) -> np.ndarray:
     return (big[:, :, None] * small[:, None, :]).reshape(nu.size, -1)[:, :n]
 
 
-def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -> dict[str, Any]:
+def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str,
+                 chunk: int | None = None) -> dict[str, Any]:
     """Per-block complex coefficients of the input and the outputs of every segment (the pass over the data).
 
-    ``jobs``: ``(u, [y...], f, where)`` per segment. Blocks hold a whole number of
+    ``jobs``: ``(u, [y...], start, n, f, where)`` per segment: the segment is samples
+    ``start .. start + n - 1`` of the sliceable sources ``u`` and ``y`` (arrays, or HDF5
+    datasets read by :mod:`flexid.identify.streaming`). ``chunk``: most samples per read
+    (whole blocks, at least one); None reads each segment at once. Blocks hold a whole number of
     periods (:func:`_block_layout`); in each block the samples are fitted by least
     squares with ``cos``/``sin`` of the harmonics below 0.98 Nyquist and the trend
     terms: the coefficients are ``X @ W^T`` with the projector ``W^T = B (B^T B)^-1`` of
@@ -335,14 +339,14 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     coefficient per unit white-noise variance.
     """
     S = len(jobs)
-    f = np.array([j[2] for j in jobs])
-    n = np.array([j[0].size for j in jobs])
+    f = np.array([j[4] for j in jobs])
+    n = np.array([j[3] for j in jobs])
     Ls, ppb = np.empty(S, int), np.empty(S)
     for i in range(S):
         Ls[i], ppb[i] = _block_layout(float(f[i]), fs, int(n[i]))
     Q = n // Ls
     for i in np.nonzero(Q < 2)[0][:1]:
-        raise IdentificationError(f"{who}: {jobs[i][3]}: segment of {n[i]} samples holds {n[i] * f[i] / fs:.3g} "
+        raise IdentificationError(f"{who}: {jobs[i][5]}: segment of {n[i]} samples holds {n[i] * f[i] / fs:.3g} "
                                   f"periods; need at least 2 periods after settling")
     H = len(_HARMONICS)
     hv = (np.asarray(_HARMONICS)[None, :] * f[:, None] < 0.98 * fs / 2) | (np.asarray(_HARMONICS)[None, :] == 1)
@@ -364,9 +368,10 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     diag = np.arange(2 * H)
     miss = np.repeat(~hv, 2, axis=1)  # columns of unmeasured harmonics: zero, keep G invertible
     partial = [not bool(x) for x in hv.all(axis=1)]
-    Bs: list[np.ndarray] = []
     G = np.empty((S, nc, nc))
-    for i in range(S):
+
+    def basis(i: int) -> np.ndarray:
+        """The block basis (L, columns) of segment i: cos, sin of the harmonics, the trend terms."""
         L, nb = int(Ls[i]), int(nbig[i])
         Bp = np.empty((nb * 32, nc))
         E = Bp[:, :2 * H].view(complex)  # cos, sin interleaved = complex exponentials
@@ -379,9 +384,15 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
             Bp[:, 2 * H] = 1.0
         if lead == 2:
             Bp[:, 2 * H + 1] = (ramp[:nb * 32] - (L - 1) / 2) / L
-        B = Bp[:L]
+        return Bp[:L]
+
+    # the bases are kept for the pass below when the signals are in memory; a streamed record
+    # rebuilds them per segment, so that memory holds one basis (L <= n/128 + 64 rows), not all
+    Bs: list[np.ndarray | None] = []
+    for i in range(S):
+        B = basis(i)
         np.matmul(B.T, B, out=G[i])
-        Bs.append(B)
+        Bs.append(B if chunk is None else None)
     G[:, diag, diag] += miss
     Gi = np.linalg.inv(G)  # all segments in one call
     gain = Gi[:, 0, 0] + Gi[:, 1, 1]  # W W^T = (B^T B)^-1: E|e_c|^2 per unit white-noise variance
@@ -393,13 +404,20 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str) -
     with _blas_single_thread():
         for i in range(S):
             L, q = int(Ls[i]), int(Q[i])
-            WT = Bs[i] @ Gi[i]  # the projector (L, columns); columns of unmeasured harmonics are zero
-            u, ys = jobs[i][0], jobs[i][1]
-            # one BLAS pass over each signal: X (q, L) @ W^T (L, columns); the outputs skip the trend columns
-            np.matmul(u[:q * L].reshape(q, L), WT, out=cu[i, :q])
+            B = Bs[i] if Bs[i] is not None else basis(i)
+            WT = B @ Gi[i]  # the projector (L, columns); columns of unmeasured harmonics are zero
+            Bs[i] = None
+            u, ys, s0 = jobs[i][0], jobs[i][1], int(jobs[i][2])
             WhT = WT[:, :2 * H]
-            for j in range(m):
-                np.matmul(ys[j][:q * L].reshape(q, L), WhT, out=cy[j, i, :q])
+            # one BLAS pass over each signal: X (q, L) @ W^T (L, columns); the outputs skip the trend columns.
+            # Read in runs of whole blocks (a block's coefficients do not depend on the others)
+            per = q if chunk is None else max(1, chunk // L)
+            for q0 in range(0, q, per):
+                q1 = min(q, q0 + per)
+                a, b = s0 + q0 * L, s0 + q1 * L
+                np.matmul(np.asarray(u[a:b], float).reshape(q1 - q0, L), WT, out=cu[i, q0:q1])
+                for j in range(m):
+                    np.matmul(np.asarray(ys[j][a:b], float).reshape(q1 - q0, L), WhT, out=cy[j, i, q0:q1])
     rot = _cis_rows(Qm, -f * Ls / fs)  # phase of each block start (fundamental)
     R = np.empty((S, Qm, H), complex)
     R[:, :, 0] = rot
@@ -506,6 +524,22 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     >>> bool(abs(abs(h) - 0.5) < 1e-9 and abs(np.angle(h) + 0.3) < 1e-9)
     True
     """
+    return _measure_frf(experiments, input=input, outputs=outputs, settle_periods=settle_periods,
+                        settle_tol=settle_tol, detrend=detrend, distortion_limit=distortion_limit, level=level,
+                        **kwargs)
+
+
+def _samples_in_memory(e: Experiment, name: str) -> np.ndarray:
+    return np.asarray(e.signal(name).values, float)
+
+
+def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], settle_periods: int | None = None,
+                 settle_tol: float = 1e-4, detrend: str = "linear", distortion_limit: float = 0.05,
+                 level: float = 0.95, source: Any = _samples_in_memory, chunk: int | None = None,
+                 **kwargs: Any) -> FrfResult:
+    """:func:`measure_frf` on samples from ``source(experiment, signal)`` (a sliceable 1-D array or
+    dataset), read ``chunk`` samples at a time (None: a segment at once); the one implementation
+    of the in-memory and the streamed (:func:`flexid.identify.streaming.measure_frf_stream`) FRF."""
     who = "measure_frf"
     _check_kwargs(who, kwargs)
     exps = _as_experiments(experiments, who)
@@ -548,8 +582,8 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     info: list[tuple[float, str, int | None]] = []
     for e in exps:
         freq, start, stop, settle_attr = _segments_of(e, who)
-        u_all = np.asarray(e.signal(input).values, float)
-        ys = [np.asarray(e.signal(o).values, float) for o in outs]
+        u_all = source(e, input)
+        ys = [source(e, o) for o in outs]
         settle_opt = settle_periods if settle_periods is not None else settle_attr
         for i, (f, s0, e0) in enumerate(zip(freq, start, stop)):
             f = float(f)
@@ -558,9 +592,9 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
             if not (f < fs / 2):
                 raise DataFormatError(f"{who}: {where}: excitation frequency {f:g} Hz is at or above the Nyquist "
                                       f"frequency {fs / 2:g} Hz (sample_rate {fs:g} Hz)")
-            jobs.append((u_all[s0:e0], [y[s0:e0] for y in ys], f, where))
+            jobs.append((u_all, ys, int(s0), int(e0) - int(s0), f, where))
             info.append((f, where, settle_opt))
-    pj = _project_all(jobs, fs, detrend, m, who)
+    pj = _project_all(jobs, fs, detrend, m, who, chunk)
 
     # ---- per-segment statistics, all segments at once (padded to the longest block count)
     S = len(jobs)

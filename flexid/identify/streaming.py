@@ -1,52 +1,187 @@
-"""ARX least squares on a recording read from HDF5 in chunks (issue 21, item 2, first part).
+"""Pipelines on a recording read from HDF5 in chunks (issue 21, item 2): records larger than memory.
 
-A record longer than memory cannot be given to :func:`flexid.identify.arx.fit_arx`, which
-holds the signals. The least-squares estimate needs only the sufficient statistics of the
-regressor: the Gram matrix ``Phi^T Phi`` [p x p], ``Phi^T y`` [p] and, for the residual
-variance, the sums of one refinement pass. :func:`fit_arx_stream` reads the input and
-output in chunks of ``chunk_samples`` (each chunk overlapping the previous one by the
-``k0 = max(na, nk + nb)`` samples its first rows look back on, so that the rows are exactly
-those of the in-memory fit), accumulates them, solves the normal equations after
-equilibration and refines the solution with further passes over the file, as
-``fit_arx``'s Gram path does. Memory is ``O(chunk_samples * p)``, whatever the length of the
-record; the result equals the in-memory one to about 1e-12 relative on a well-conditioned
-regressor (the test asks 1e-10).
+A record longer than memory cannot be given to the in-memory pipelines, which hold the
+signals. Each of them needs only sufficient statistics of the samples, accumulated
+over chunks, with the in-memory pipeline's own code:
 
-It covers the plain LS path: one experiment, no prefilter, no fixed coefficients, no
-diagnostics (they need the whole residual). A regressor whose equilibrated condition
-number is too large for the normal equations is refused with the advice to fit in memory.
+* :func:`fit_arx_stream` -- ARX least squares. The Gram matrix ``Phi^T Phi`` [p x p],
+  ``Phi^T y`` [p] and, for the residual variance, the sums of one refinement pass. The
+  input and output are read in chunks of ``chunk_samples`` rows (each chunk extended by
+  the ``k0 = max(na, nk + nb)`` samples its first rows look back on, kept from the
+  previous chunk, so that the rows are exactly those of the in-memory fit); the normal
+  equations are solved after equilibration and refined with further passes over the
+  file, as ``fit_arx``'s Gram path does. With ``scheduler`` the sums of every chunk are
+  one Dask task (the workers open the file at the same path) and are added up in the
+  caller. Memory is ``O(chunk_samples * p)`` whatever the length of the record; the
+  result equals the in-memory one to about 1e-12 relative on a well-conditioned
+  regressor (the tests ask 1e-10). Plain LS only: one experiment, no prefilter, no
+  fixed coefficients, no diagnostics (they need the whole residual); a regressor whose
+  equilibrated condition number is too large for the normal equations is refused with
+  the advice to fit in memory.
+* :func:`measure_frf_stream` -- the stepped-sine FRF of
+  :func:`~flexid.identify.stepped_sine.measure_frf`: the per-block projections of every
+  segment (a block's coefficients depend on its own samples only), read in runs of whole
+  blocks of at most ``chunk_samples`` samples.
+* :func:`measure_broadband_frf_stream` -- the Welch FRF of
+  :func:`~flexid.identify.broadband.measure_broadband_frf`: the spectra ``S_uu, S_yy,
+  S_uy`` are sums over segments, read in runs of whole segments
+  (:func:`flexid.signals.frf.welch_frf_from`, the kernel of ``welch_frf``). The LPM and
+  the periodic method need the whole record and are refused by name.
+
+Every chunk read is checked finite (the error names the file, experiment, signal and
+sample), since the record is never validated as a whole.
 """
 
 from __future__ import annotations
 
+import functools
+import inspect
 import os
+from typing import Any, Sequence
 
+import h5py
 import numpy as np
 
-from flexid.data.io import file_sha256, open_h5, read_attr
-from flexid.errors import DataFormatError, IdentificationError, NotFoundError
+from flexid.data import Experiment
+from flexid.data.io import _read_experiment, file_sha256, open_h5
+from flexid.errors import DataFormatError, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import solve_scaled_spd
 from flexid.identify.arx import ArxResult, _first_row, _int_opt, _modes_with_stderr, build_arx_regressor
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
 
-__all__ = ["fit_arx_stream"]
+__all__ = ["fit_arx_stream", "measure_frf_stream", "measure_broadband_frf_stream"]
 
 _EPS = np.finfo(float).eps
 
+#: default samples per read
+CHUNK_SAMPLES = 1 << 18
 
-def _chunks(du, dy, k0: int, n: int, chunk: int, orders: dict):
-    """(phi, target) of each chunk of rows ``k0 .. n-1``, reading samples ``start - k0 .. stop``."""
-    for start in range(k0, n, chunk):
-        stop = min(start + chunk, n)
-        y = np.asarray(dy[start - k0: stop], dtype=float)
-        u = np.asarray(du[start - k0: stop], dtype=float)
+
+# ----------------------------------------------------------------------------- reading
+class _Samples:
+    """A signal's HDF5 dataset, sliced into float64 arrays that are checked finite."""
+
+    def __init__(self, ds: h5py.Dataset, where: str):
+        self.ds, self.where = ds, where
+        self.shape = ds.shape
+        self.size = int(ds.shape[0])
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, sl: slice) -> np.ndarray:
+        v = np.asarray(self.ds[sl], dtype=np.float64)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise DataFormatError(f"{self.where}: values must be finite, got {v[i]} at sample "
+                                  f"{(sl.start or 0) + i}")
+        return v
+
+
+def _experiment(f: h5py.File, src: str, experiment: str, signals: Sequence[str]) -> Experiment:
+    """The experiment's metadata (kind, sample rate, segments, attributes, units; placeholder samples)."""
+    exps = f.get("experiments")
+    if not isinstance(exps, h5py.Group) or experiment not in exps:
+        have = ", ".join(exps) if isinstance(exps, h5py.Group) else "none"
+        raise NotFoundError(f"{src}: no experiment '{experiment}' (has: {have})")
+    g = exps[experiment]
+    for s in signals:
+        if s not in g or not isinstance(g[s], h5py.Dataset):
+            have = ", ".join(k for k in g if isinstance(g[k], h5py.Dataset))
+            raise NotFoundError(f"{src}: experiment '{experiment}' has no signal '{s}' (has: {have})")
+    return _read_experiment(g, experiment, src, samples=None)
+
+
+def _source(f: h5py.File, src: str):
+    """``source(experiment, signal)`` -> the checked dataset (what the in-memory kernels slice)."""
+    def get(e: Experiment, name: str) -> _Samples:
+        e.signal(name)  # a missing signal: the experiment's own message
+        return _Samples(f["experiments"][e.name][name], f"{src}: experiment '{e.name}': signal '{name}'")
+    return get
+
+
+def _inputs(src: str, names: Sequence[str]) -> tuple[InputRef, ...]:
+    sha = file_sha256(src)
+    return tuple(InputRef(path=os.path.abspath(src), sha256=sha, experiment=n) for n in names)
+
+
+# ----------------------------------------------------------------------------- ARX
+def _rows(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict):
+    """(phi, target) of each chunk of rows ``a .. b-1``; the ``k0`` samples a chunk looks back
+    on are those kept from the previous chunk (read once), or read for the first."""
+    tu = ty = None
+    for start in range(a, b, chunk):
+        stop = min(start + chunk, b)
+        if tu is None:
+            u, y = du[start - k0:stop], dy[start - k0:stop]
+        else:
+            u, y = np.concatenate([tu, du[start:stop]]), np.concatenate([ty, dy[start:stop]])
+        tu, ty = u[u.size - k0:].copy(), y[y.size - k0:].copy()
         yield build_arx_regressor(y, u, **orders)
 
 
+def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, x: np.ndarray | None):
+    """Sums over rows ``a .. b-1``: ``(Phi^T Phi, Phi^T y)`` (``x`` None), else for the residual
+    ``r = y - Phi x``: ``(Phi^T r, r^T r)``. The one accumulation of the local and the Dask path."""
+    p = orders["na"] + orders["nb"] + 1
+    if x is None:
+        G, h = np.zeros((p, p)), np.zeros(p)
+        for phi, t in _rows(du, dy, a, b, k0, chunk, orders):
+            G += phi.T @ phi
+            h += phi.T @ t
+        return G, h
+    hr, rr = np.zeros(p), 0.0
+    for phi, t in _rows(du, dy, a, b, k0, chunk, orders):
+        r = t - phi @ x
+        hr += phi.T @ r
+        rr += float(r @ r)
+    return hr, rr
+
+
+def _range_task(src: str, experiment: str, input: str, output: str, k0: int, chunk: int, orders: dict,
+                x: np.ndarray | None, a: int, b: int):
+    """One Dask task: the sums of rows ``a .. b-1``, the file opened on the worker."""
+    with open_h5(src, "a recording") as f:
+        e = _experiment(f, src, experiment, (input, output))
+        get = _source(f, src)
+        return _sums(get(e, input), get(e, output), a, b, k0, chunk, orders, x)
+
+
+class _Dask:
+    """The per-chunk sums as Dask tasks (one per chunk range), added up here in chunk order."""
+
+    def __init__(self, scheduler: str, args: tuple, k0: int, n: int, chunk: int):
+        try:
+            import distributed
+        except ImportError:  # pragma: no cover - the dask extra
+            raise OptionError(f"arx stream: scheduler={scheduler!r} needs dask.distributed, which is not installed "
+                              f"(pip install 'flexid[dask]')") from None
+        try:
+            self.client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise OptionError(f"arx stream: scheduler {scheduler!r}: cannot connect ({e})") from None
+        self.args = args
+        self.ranges = [(a, min(a + chunk, n)) for a in range(k0, n, chunk)]
+
+    def __call__(self, x: np.ndarray | None):
+        fn = functools.partial(_range_task, *self.args, x)
+        futs = self.client.map(fn, [a for a, _ in self.ranges], [b for _, b in self.ranges], pure=False)
+        parts = self.client.gather(futs)
+        out0, out1 = parts[0]
+        for u, v in parts[1:]:
+            out0 = out0 + u
+            out1 = out1 + v
+        return out0, out1
+
+    def close(self) -> None:
+        self.client.close()
+
+
 def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, output: str, na: int, nb: int,
-                   nk: int = 1, chunk_samples: int = 1 << 18, max_refinements: int = 4,
-                   name: str = "arx") -> ArxResult:
+                   nk: int = 1, chunk_samples: int = CHUNK_SAMPLES, max_refinements: int = 4,
+                   scheduler: str | None = None, name: str = "arx") -> ArxResult:
     """Least-squares ARX fit of one experiment of an HDF5 recording, read in chunks.
 
     Parameters
@@ -64,20 +199,28 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     max_refinements : int
         Most refinement passes over the file (stops when the step is below 1e-13 of
         the solution).
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``): the sums of every chunk of
+        ``chunk_samples`` rows are one task on its workers, which must have flexid
+        installed and see the file at the same path (shared storage). Default: here.
+    name : str
+        The result's name.
 
     Returns
     -------
     ArxResult
         Parameters ``a1..a_na, b0..b_nb`` with covariance ``sigma^2 (Phi^T Phi)^-1``,
         model, poles and zeros with standard errors; ``settings["streaming"]`` the chunk
-        size and the passes made.
+        size, the passes made and the scheduler.
 
     Raises
     ------
     NotFoundError, DataFormatError
-        A missing experiment or signal, or signals of unequal length.
+        A missing experiment or signal, signals of unequal length, a non-finite sample.
     IdentificationError
         Too few samples, or a regressor too badly conditioned for the normal equations.
+    OptionError
+        A scheduler that cannot be reached.
     """
     na, nb, nk = _int_opt(na, "na"), _int_opt(nb, "nb"), _int_opt(nk, "nk")
     chunk = _int_opt(chunk_samples, "chunk_samples", 1)
@@ -85,52 +228,49 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     k0 = _first_row(na, nb, nk)
     src = str(path)
     with open_h5(src, "a recording") as f:
-        exps = f.get("experiments")
-        if exps is None or experiment not in exps:
-            have = ", ".join(exps) if exps is not None else "none"
-            raise NotFoundError(f"{src}: no experiment '{experiment}' (has: {have})")
-        g = exps[experiment]
-        for s in (input, output):
-            if s not in g:
-                raise NotFoundError(f"{src}: experiment '{experiment}' has no signal '{s}' (has: {', '.join(g)})")
-        du, dy = g[input], g[output]
-        if du.shape != dy.shape or du.ndim != 1:
+        e = _experiment(f, src, experiment, (input, output))
+        get = _source(f, src)
+        du, dy = get(e, input), get(e, output)
+        if du.shape != dy.shape or len(du.shape) != 1:
             raise DataFormatError(f"{src}: experiment '{experiment}': signals '{input}' and '{output}' must be "
                                   f"1-D of equal length, got {du.shape} and {dy.shape}")
-        fs = read_attr(g, "sample_rate", None)
+        fs = e.sample_rate
         if fs is None or not float(fs) > 0:
             raise DataFormatError(f"{src}: experiment '{experiment}' has no sample_rate")
         dt = 1.0 / float(fs)
-        units_u, units_y = str(du.attrs.get("units", "1")), str(dy.attrs.get("units", "1"))
-        n = int(du.shape[0])
+        units_u, units_y = e.signal(input).units, e.signal(output).units
+        n = du.size
         if n <= k0 + p:
             raise IdentificationError(f"arx stream: {n} samples are too few for na={na}, nb={nb}, nk={nk}")
         orders = {"na": na, "nb": nb, "nk": nk}
-        G = np.zeros((p, p))
-        h = np.zeros(p)
-        for phi, t in _chunks(du, dy, k0, n, chunk, orders):
-            G += phi.T @ phi
-            h += phi.T @ t
-        x, kappa = solve_scaled_spd(G, h)
-        if not (np.isfinite(kappa) and kappa * _EPS < 1e-4 and np.all(np.isfinite(x))):
-            raise IdentificationError(f"arx stream: {src} [{experiment}]: the regressor is too badly conditioned "
-                                      f"for the normal equations (equilibrated condition number {kappa:.3g}); "
-                                      f"fit it in memory with fit_arx (QR)")
-        contraction = min(1.0, kappa * _EPS * 10 * p)
-        passes, rss = 1, None
-        for _ in range(max(1, int(max_refinements))):
-            hr = np.zeros(p)
-            rr = 0.0
-            for phi, t in _chunks(du, dy, k0, n, chunk, orders):
-                r = t - phi @ x
-                hr += phi.T @ r
-                rr += float(r @ r)
-            d, _ = solve_scaled_spd(G, hr)
-            x = x + d
-            rss = rr - float(d @ hr)
-            passes += 1
-            if np.linalg.norm(d) * contraction <= 1e-13 * max(np.linalg.norm(x), 1e-300):
-                break
+        if scheduler is None:
+            dask = None
+
+            def sums(x):
+                return _sums(du, dy, k0, n, k0, chunk, orders, x)
+        else:
+            dask = _Dask(str(scheduler), (src, experiment, input, output, k0, chunk, orders), k0, n, chunk)
+            sums = dask
+        try:
+            G, h = sums(None)
+            x, kappa = solve_scaled_spd(G, h)
+            if not (np.isfinite(kappa) and kappa * _EPS < 1e-4 and np.all(np.isfinite(x))):
+                raise IdentificationError(f"arx stream: {src} [{experiment}]: the regressor is too badly "
+                                          f"conditioned for the normal equations (equilibrated condition number "
+                                          f"{kappa:.3g}); fit it in memory with fit_arx (QR)")
+            contraction = min(1.0, kappa * _EPS * 10 * p)
+            passes, rss = 1, None
+            for _ in range(max(1, int(max_refinements))):
+                hr, rr = sums(x)
+                d, _ = solve_scaled_spd(G, hr)
+                x = x + d
+                rss = rr - float(d @ hr)
+                passes += 1
+                if np.linalg.norm(d) * contraction <= 1e-13 * max(np.linalg.norm(x), 1e-300):
+                    break
+        finally:
+            if dask is not None:
+                dask.close()
     n_rows = n - k0
     ds = np.sqrt(np.diag(G))
     ginv = np.linalg.inv(G / np.outer(ds, ds)) / np.outer(ds, ds)
@@ -151,11 +291,123 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     return ArxResult(method="arx", names=names, values=x, units=units, covariance=cov,
                      settings={"input": input, "output": output, "na": na, "nb": nb, "nk": nk, "solver": "qr",
                                "experiments": [experiment], "sample_rate_hz": float(fs),
-                               "streaming": {"chunk_samples": chunk, "passes_over_the_file": passes}},
-                     inputs=(InputRef(path=os.path.abspath(src), sha256=file_sha256(src), experiment=experiment),),
+                               "streaming": {"chunk_samples": chunk, "passes_over_the_file": passes,
+                                             "scheduler": scheduler}},
+                     inputs=_inputs(src, [experiment]),
                      model=model, poles=tuple(poles), zeros=tuple(zeros),
                      fit={"rms_residual": float(np.sqrt(max(rss, 0.0) / n_rows))},
                      diagnostics={"n_rows": n_rows, "condition_number": float(np.sqrt(w[-1] / w[0])) if w[0] > 0
                                   else float("inf"), "solver_path": "normal equations + iterative refinement, "
                                                                     "streamed from HDF5"},
                      name=name)
+
+
+# ----------------------------------------------------------------------------- FRFs
+def _chunk(v: object, who: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise OptionError(f"{who}: chunk_samples must be an integer >= 1, got {v!r}")
+    return int(v)
+
+
+def _names(experiment: str | Sequence[str], who: str) -> list[str]:
+    names = [experiment] if isinstance(experiment, str) else list(experiment)
+    if not names or not all(isinstance(n, str) for n in names):
+        raise OptionError(f"{who}: experiment must be a name or a non-empty list of names, got {experiment!r}")
+    return names
+
+
+def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str], *, input: str,
+                       outputs: str | Sequence[str], chunk_samples: int = CHUNK_SAMPLES,
+                       **options: Any) -> Any:
+    """Stepped-sine FRF (:func:`~flexid.identify.stepped_sine.measure_frf`) of a recording read in chunks.
+
+    The same computation as ``measure_frf`` on the experiment(s) read into memory (the
+    per-block projections of every segment; settling, statistics and repeats on the
+    block coefficients), reading each segment in runs of whole blocks of at most
+    ``chunk_samples`` samples (at least one block). Memory: one read, one block basis
+    and the block coefficients (at most about 128 blocks per segment), whatever the
+    length of the record.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A flexid recording.
+    experiment : str or sequence of str
+        One ``stepped_sine`` experiment, or several ``sine`` experiments.
+    input, outputs : str
+        Excitation and response signal name(s).
+    chunk_samples : int
+        Most samples per read.
+    **options
+        The options of ``measure_frf`` (``settle_periods``, ``settle_tol``,
+        ``detrend``, ``distortion_limit``, ``level``), same names and defaults.
+
+    Returns
+    -------
+    FrfResult
+        As ``measure_frf``; ``settings["chunk_samples"]``; ``inputs`` the file with
+        its SHA-256 and the experiment(s).
+    """
+    from flexid.identify.stepped_sine import _measure_frf
+
+    who = "measure_frf"
+    names = _names(experiment, who)
+    chunk = _chunk(chunk_samples, who)
+    src = str(path)
+    with open_h5(src, "a recording") as f:
+        exps = [_experiment(f, src, n, ()) for n in names]
+        res = _measure_frf(exps, input=input, outputs=outputs, source=_source(f, src), chunk=chunk, **options)
+    return res.replace(settings={**res.settings, "chunk_samples": chunk}, inputs=_inputs(src, names))
+
+
+def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, input: str,
+                                 outputs: str | Sequence[str], chunk_samples: int = CHUNK_SAMPLES,
+                                 method: str | None = "welch", **options: Any) -> Any:
+    """Welch FRF (:func:`~flexid.identify.broadband.measure_broadband_frf`) of a recording read in chunks.
+
+    The spectra are sums over the Welch segments, accumulated over reads of whole
+    segments of at most ``chunk_samples`` samples (at least one segment) by the kernel
+    of :func:`flexid.signals.frf.welch_frf`. The LPM and the periodic method need the
+    whole record and are refused by name.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A flexid recording.
+    experiment : str
+        The broadband experiment.
+    input, outputs : str
+        Excitation and response signal name(s).
+    chunk_samples : int
+        Most samples per read.
+    method : {"welch"}
+        Only Welch can be read in chunks.
+    **options
+        The other options of ``measure_broadband_frf`` (``detrend``, ``level``,
+        ``band``, ``segment_length``, ``window``, ``overlap``, ``estimator``), same
+        names and defaults.
+
+    Returns
+    -------
+    FrfResult
+        As ``measure_broadband_frf``; ``settings["chunk_samples"]``.
+    """
+    from flexid.identify.broadband import _measure_broadband_frf, measure_broadband_frf
+
+    who = "measure_broadband_frf"
+    if not isinstance(experiment, str):
+        names = _names(experiment, who)
+        if len(names) != 1:
+            raise OptionError(f"{who}: takes one experiment, got {len(names)} ({', '.join(names)}); "
+                              f"run it per experiment")
+        experiment = names[0]
+    chunk = _chunk(chunk_samples, who)
+    defaults = {k: p.default for k, p in inspect.signature(measure_broadband_frf).parameters.items()
+                if p.kind is p.KEYWORD_ONLY and p.default is not p.empty}
+    src = str(path)
+    with open_h5(src, "a recording") as f:
+        e = _experiment(f, src, experiment, ())
+        res = _measure_broadband_frf([e], input=input, outputs=outputs,
+                                     **{**defaults, **options, "method": method}, source=_source(f, src),
+                                     chunk=chunk)
+    return res.replace(inputs=_inputs(src, [experiment]))

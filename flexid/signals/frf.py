@@ -52,13 +52,14 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from flexid.errors import IdentificationError, OptionError
 
 __all__ = ["FrequencyResponse", "DistortionAnalysis", "ci_radius", "welch_frf", "lpm_frf", "periodic_frf",
-           "WINDOWS", "ESTIMATORS"]
+           "WINDOWS", "ESTIMATORS", "welch_frf_from"]
 
 #: windows accepted by :func:`welch_frf` (scipy.signal.get_window names without parameters)
 WINDOWS = ("hann", "hamming", "blackman", "boxcar", "flattop", "bartlett")
@@ -288,12 +289,51 @@ def welch_frf(u: np.ndarray, y: np.ndarray, fs: float, *, segment_length: int | 
     >>> bool(np.allclose(r.response, 2.0))
     True
     """
+    who = "welch_frf"
+    u, y = _pair(u, y, who, 16)
+    x = np.stack([u, y])
+    return welch_frf_from(lambda a, b: x[:, a:b], u.size, fs, segment_length=segment_length, window=window,
+                          overlap=overlap, estimator=estimator, detrend=detrend)
+
+
+def welch_frf_from(read: Callable[[int, int], np.ndarray], n: int, fs: float, *, segment_length: int | None = None,
+                   window: str = "hann", overlap: float = 0.5, estimator: str = "H1", detrend: str = "constant",
+                   chunk_samples: int | None = None, who: str = "welch_frf") -> FrequencyResponse:
+    """The Welch kernel of :func:`welch_frf` on samples delivered by ``read``, in bounded memory.
+
+    The spectra ``S_uu, S_yy, S_uy`` are sums over segments, so they are accumulated over
+    reads of whole segments: each read covers the next ``k`` segments (samples
+    ``k0 step .. (k0 + k - 1) step + segment_length``, consecutive reads overlapping by
+    ``segment_length - step``), and the result is the same as one pass over the record up
+    to rounding. :func:`welch_frf` calls it on arrays in memory,
+    :func:`flexid.identify.streaming.measure_broadband_frf_stream` on HDF5 datasets.
+
+    Parameters
+    ----------
+    read : callable
+        ``read(a, b)`` -> array of shape (2, b - a): input and output samples ``a .. b-1``
+        (finite: the caller checks).
+    n : int
+        Samples in the record.
+    fs, segment_length, window, overlap, estimator, detrend
+        As :func:`welch_frf`.
+    chunk_samples : int, optional
+        Most samples per read (at least one segment is read at a time). Default 512
+        segments per read.
+    who : str
+        Name in error messages.
+
+    Returns
+    -------
+    FrequencyResponse
+        As :func:`welch_frf`.
+    """
     import scipy.signal as ss
 
-    who = "welch_frf"
     fs = _fs(fs, who)
-    u, y = _pair(u, y, who, 16)
-    N = u.size
+    N = int(n)
+    if N < 16:
+        raise IdentificationError(f"{who}: {N} samples; need at least 16")
     if window not in WINDOWS:
         raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
     if estimator not in ESTIMATORS:
@@ -310,16 +350,17 @@ def welch_frf(u: np.ndarray, y: np.ndarray, fs: float, *, segment_length: int | 
     nov = min(int(round(overlap * nper)), nper - 1)
     step = nper - nov
     n_seg = (N - nper) // step + 1
+    per_read = 512 if chunk_samples is None else \
+        max(1, (_int_opt("chunk_samples", chunk_samples, who, 1) - nper) // step + 1)
     win = ss.get_window(window, nper)
-    # blocks of at most 512 segments: the same segments and averages as one call, in bounded memory
-    x = np.stack([u, y])
+    # blocks of at most per_read segments: the same segments and averages as one call, in bounded memory
     suu = syy = 0.0
     suy: complex | np.ndarray = 0.0
     f = np.zeros(0)
-    for k0 in range(0, n_seg, 512):
-        k = min(512, n_seg - k0)
-        sl = slice(k0 * step, k0 * step + (k - 1) * step + nper)
-        f, _, Z = ss.spectrogram(x[:, sl], fs=fs, window=win, nperseg=nper, noverlap=nov,
+    for k0 in range(0, n_seg, per_read):
+        k = min(per_read, n_seg - k0)
+        a = k0 * step
+        f, _, Z = ss.spectrogram(read(a, a + (k - 1) * step + nper), fs=fs, window=win, nperseg=nper, noverlap=nov,
                                  detrend=False if detrend == "none" else detrend, mode="complex",
                                  scaling="spectrum")
         U, Y = Z[0], Z[1]
