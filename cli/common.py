@@ -168,3 +168,11 @@ def write_recording(rec: Any, output: Path, *, json_out: bool) -> None:
         print_json(inventory(rec))
     else:
         typer.echo(format_inventory(rec))
+
+
+def stream_options(what: str, chunk_help: str) -> dict[str, Any]:
+    """``--stream`` and ``--chunk-samples`` (flexid.identify.streaming), one spelling on every command."""
+    return dict(stream=typer.Option(False, "--stream", help="Read the record from the file in chunks (records "
+                                                             f"larger than memory): {what}"),
+                chunk_samples=typer.Option(None, "--chunk-samples", help=f"{chunk_help} with --stream "
+                                                                          f"(default 262144)."))

@@ -50,12 +50,16 @@ def register(app: typer.Typer) -> None:
                                               help="none | constant | linear: removed from input and output of "
                                                    "every experiment before the fit (default none; use constant "
                                                    "on a record taken at an operating point)."),
-        stream: bool = typer.Option(False, "--stream",
-                                    help="Read the record from the file in chunks (records larger than memory): "
-                                         "least squares on one experiment, no prefilter, fixed coefficients, "
-                                         "validation or diagnostics."),
-        chunk_samples: Optional[int] = typer.Option(None, "--chunk-samples",
-                                                    help="Rows per chunk with --stream (default 262144)."),
+        stream: bool = common.stream_options("least squares on one experiment, no prefilter, fixed coefficients, "
+                                             "validation or diagnostics.", "Rows per chunk")["stream"],
+        chunk_samples: Optional[int] = common.stream_options("", "Rows per chunk")["chunk_samples"],
+        max_refinements: Optional[int] = typer.Option(None, "--max-refinements",
+                                                      help="With --stream: most refinement passes over the file "
+                                                           "(default 4; stops when the step is below 1e-13)."),
+        scheduler: Optional[str] = typer.Option(None, "--scheduler",
+                                                help="With --stream: address of a Dask scheduler "
+                                                     "(tcp://host:8786); every chunk's sums are one task on its "
+                                                     "workers, which read the file at the same path."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the model/result file (.h5)."),
     ) -> None:
@@ -74,8 +78,10 @@ def register(app: typer.Typer) -> None:
                 missing = " and ".join(o for o, v in (("--na", na), ("--nb", nb)) if v is None)
                 common.fail(f"{missing}: required (or --orders LO:HI for an order selection)")
             common.check_output(out, [file])
-            if chunk_samples is not None and not stream:
-                common.fail("--chunk-samples: only with --stream")
+            for flag, v in (("--chunk-samples", chunk_samples), ("--max-refinements", max_refinements),
+                            ("--scheduler", scheduler)):
+                if v is not None and not stream:
+                    common.fail(f"{flag}: only with --stream")
             if stream:
                 from flexid.identify.streaming import fit_arx_stream
 
@@ -98,7 +104,8 @@ def register(app: typer.Typer) -> None:
                 except ValueError:
                     common.fail(f"--nk: expected an integer number of samples, got {nk!r}")
                 res = fit_arx_stream(file, experiment[0], input=input, output=output, na=na, nb=nb, nk=nk_s,
-                                     **common.given(chunk_samples=chunk_samples))
+                                     **common.given(chunk_samples=chunk_samples, scheduler=scheduler,
+                                                    max_refinements=max_refinements))
                 common.emit(res, json_out=json_out, output=out)
                 return
             pf = parse_prefilter(prefilter) if prefilter else None

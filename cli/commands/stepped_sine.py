@@ -117,6 +117,9 @@ def register(app: typer.Typer) -> None:
                                                           "attribute period_samples)."),
         discard_periods: Optional[int] = typer.Option(None, "--discard-periods",
                                                       help="Periodic: leading periods left out (default 0)."),
+        stream: bool = common.stream_options("stepped sine, or --method welch (LPM and periodic need the whole "
+                                             "record).", "")["stream"],
+        chunk_samples: Optional[int] = common.stream_options("", "Most samples per read")["chunk_samples"],
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the FRF result (.h5)."),
     ) -> None:
@@ -127,6 +130,34 @@ def register(app: typer.Typer) -> None:
             from flexid.identify.stepped_sine import measure_frf
 
             common.check_output(out, [file])
+            if chunk_samples is not None and not stream:
+                common.fail("--chunk-samples: only with --stream")
+            if stream:
+                from flexid.identify import streaming
+
+                info = streaming.read_experiment_info(file, experiment[0])
+                chosen = method if method is not None else frf_method_for(info)
+                if chosen not in ("stepped_sine", "welch"):
+                    why = "" if method else f" (the default for experiment '{info.name}')"
+                    common.fail(f"--stream: method {chosen}{why} needs the whole record in memory; give --method "
+                                f"welch or drop --stream")
+                bands = common.parse_floats(band, "--band") if band else None
+                if bands is not None and len(bands) != 2:
+                    common.fail(f"--band: expected LOW,HIGH in Hz, got {band!r}")
+                opts = {**common.given(detrend=detrend, distortion_limit=distortion_limit, level=level,
+                                       chunk_samples=chunk_samples, settle_periods=settle_periods,
+                                       settle_tol=settle_tol, band=tuple(bands) if bands else None,
+                                       segment_length=segment_length, window=window, overlap=overlap,
+                                       estimator=estimator, degree=degree, half_width=half_width,
+                                       period_samples=period_samples, discard_periods=discard_periods)}
+                if chosen == "stepped_sine":
+                    res = streaming.measure_frf_stream(file, list(experiment), input=input,
+                                                       outputs=list(output_signal), **opts)
+                else:
+                    res = streaming.measure_broadband_frf_stream(file, list(experiment), input=input,
+                                                                 outputs=list(output_signal), method=chosen, **opts)
+                common.emit(res, json_out=json_out, output=out)
+                return
             rec = read(file)
             exps = common.select_experiments(rec, experiment)
             chosen = method if method is not None else frf_method_for(exps[0])

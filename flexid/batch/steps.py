@@ -277,6 +277,36 @@ def _register_builtin() -> None:
 
 _register_builtin()
 
+
+def _file_step(name: str, fn: Callable[..., Any]) -> None:
+    """Register step ``name`` running ``fn(input path, experiment, **options)``: a streamed pipeline
+    (:mod:`flexid.identify.streaming`) that reads the input file in chunks, never the whole recording."""
+    ps = list(inspect.signature(fn).parameters.values())
+
+    def call(data: StepInput, opts: dict) -> Any:
+        if len(data.experiments) != 1:
+            raise ConfigError(f"step {name!r}: runs on one experiment of the file, got {len(data.experiments)} "
+                              f"({', '.join(data.experiments) or 'none'})")
+        return fn(data.path, data.experiments[0], **opts)
+
+    def options(path: str, **kw: Any) -> Any:  # the signature the option check sees: fn's, without experiment
+        raise NotImplementedError
+
+    options.__signature__ = inspect.Signature([ps[0], *ps[2:]])  # type: ignore[attr-defined]
+    options.__name__, options.__module__, options.__doc__ = fn.__name__, fn.__module__, fn.__doc__
+    register_step(name, options, call=call, convert={"band": _tuple})
+
+
+def _register_streaming() -> None:
+    from flexid.identify import streaming
+
+    _file_step("arx.stream", streaming.fit_arx_stream)
+    _file_step("frf.stream", streaming.measure_frf_stream)
+    _file_step("broadband_frf.stream", streaming.measure_broadband_frf_stream)
+
+
+_register_streaming()
+
 # ----------------------------------------------------------------------------- adapters
 # Thin wrappers where the library function's call shape differs from the step's; each
 # calls exactly the function the CLI command calls.

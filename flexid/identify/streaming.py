@@ -50,7 +50,7 @@ from flexid.identify.arx import ArxResult, _first_row, _int_opt, _modes_with_std
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
 
-__all__ = ["fit_arx_stream", "measure_frf_stream", "measure_broadband_frf_stream"]
+__all__ = ["fit_arx_stream", "measure_frf_stream", "measure_broadband_frf_stream", "read_experiment_info"]
 
 _EPS = np.finfo(float).eps
 
@@ -92,6 +92,27 @@ def _experiment(f: h5py.File, src: str, experiment: str, signals: Sequence[str])
             have = ", ".join(k for k in g if isinstance(g[k], h5py.Dataset))
             raise NotFoundError(f"{src}: experiment '{experiment}' has no signal '{s}' (has: {have})")
     return _read_experiment(g, experiment, src, samples=None)
+
+
+def read_experiment_info(path: str | os.PathLike, experiment: str) -> Experiment:
+    """An experiment's kind, sample rate, attributes, segments table and signal units, without its samples.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A flexid recording.
+    experiment : str
+        The experiment.
+
+    Returns
+    -------
+    Experiment
+        Every signal holds a constant placeholder of its length (NOT for pipelines;
+        the streamed functions here read the samples).
+    """
+    src = str(path)
+    with open_h5(src, "a recording") as f:
+        return _experiment(f, src, experiment, ())
 
 
 def _source(f: h5py.File, src: str):
@@ -159,9 +180,10 @@ class _Dask:
             raise OptionError(f"arx stream: scheduler={scheduler!r} needs dask.distributed, which is not installed "
                               f"(pip install 'flexid[dask]')") from None
         try:
-            self.client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
+            self.client = distributed.Client(scheduler, set_as_default=False)  # waits distributed.comm.timeouts.connect
         except (OSError, TimeoutError, ValueError) as e:
-            raise OptionError(f"arx stream: scheduler {scheduler!r}: cannot connect ({e})") from None
+            raise OptionError(f"arx stream: scheduler {scheduler}: no Dask scheduler answers there "
+                              f"({type(e).__name__}: {e}); expected an address like tcp://host:8786") from None
         self.args = args
         self.ranges = [(a, min(a + chunk, n)) for a in range(k0, n, chunk)]
 
@@ -411,3 +433,24 @@ def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, in
                                      **{**defaults, **options, "method": method}, source=_source(f, src),
                                      chunk=chunk)
     return res.replace(inputs=_inputs(src, [experiment]))
+
+
+def _forwarding(fn: Any, base: Any, own: Sequence[str]) -> None:
+    """Give ``fn`` (which passes ``**options`` on to ``base``) the signature users, the CLI docs and the
+    batch step's option check see: its own parameters, then ``base``'s keyword options it forwards."""
+    mine = [p for p in inspect.signature(fn).parameters.values() if p.kind is not p.VAR_KEYWORD]
+    taken = {p.name for p in mine} | set(own)
+    extra = [p for p in inspect.signature(base).parameters.values()
+             if p.kind is p.KEYWORD_ONLY and p.name not in taken]
+    fn.__signature__ = inspect.Signature(mine + extra, return_annotation=inspect.signature(base).return_annotation)
+
+
+def _set_signatures() -> None:
+    from flexid.identify.broadband import measure_broadband_frf
+    from flexid.identify.stepped_sine import measure_frf
+
+    _forwarding(measure_frf_stream, measure_frf, ("input", "outputs"))
+    _forwarding(measure_broadband_frf_stream, measure_broadband_frf, ("input", "outputs", "method"))
+
+
+_set_signatures()

@@ -89,3 +89,58 @@ def test_cli_stream_equals_the_in_memory_cli_and_refuses_what_it_cannot_do(tmp_p
                                   "--detrend constant need the in-memory fit" in bad.output
     bad = runner.invoke(app, base + ["--chunk-samples", "10"])
     assert bad.exit_code == 2 and "--chunk-samples: only with --stream" in bad.output
+
+
+def test_dask_per_chunk_sums_equal_the_in_memory_fit(tmp_path):
+    """One task per chunk range on a LocalCluster started outside flexid, passed by address."""
+    distributed = pytest.importorskip("distributed")
+    p = _record(tmp_path / "r.h5", 40_000, seed=4)
+    ref = fit_arx(read(p)["run"], input="torque", output="theta", na=2, nb=1, nk=1, diagnostics=False)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                                  silence_logs=40) as cluster:
+        with distributed.Client(cluster.scheduler_address) as c, distributed.get_task_stream(client=c) as ts:
+            s = fit_arx_stream(p, "run", input="torque", output="theta", na=2, nb=1, nk=1, chunk_samples=6001,
+                               scheduler=cluster.scheduler_address)
+        done = sum("_range_task" in str(t["key"]) for t in ts.data)   # the tasks ran there: one per chunk and pass
+    np.testing.assert_allclose(s.values, ref.values, rtol=1e-10)
+    np.testing.assert_allclose(s.covariance, ref.covariance, rtol=1e-8)
+    passes = s.settings["streaming"]["passes_over_the_file"]
+    assert s.settings["streaming"]["scheduler"] == cluster.scheduler_address
+    assert done == 7 * passes, (done, passes)   # (40000 - 2 rows) / 6001 -> 7 chunks
+    truth = np.r_[DEN[1:], NUM[1:]]
+    assert np.all(np.abs(s.values - truth) < 4 * s.stderr)
+
+
+def test_unreachable_scheduler_is_one_line_error(tmp_path):
+    pytest.importorskip("distributed")
+    dask = pytest.importorskip("dask")
+    from flexid.errors import OptionError
+
+    p = _record(tmp_path / "r.h5", 2000)
+    with dask.config.set({"distributed.comm.timeouts.connect": "0.5s"}), \
+            pytest.raises(OptionError, match=r"arx stream: scheduler tcp://127\.0\.0\.1:9: no Dask scheduler answers"):
+        fit_arx_stream(p, "run", input="torque", output="theta", na=2, nb=1, scheduler="tcp://127.0.0.1:9")
+
+
+def test_batch_step_arx_stream_equals_the_in_memory_step(tmp_path):
+    from flexid.batch import load_job, run_job
+    from flexid.results import load_result
+
+    (tmp_path / "data").mkdir()
+    _record(tmp_path / "data" / "r.h5", 30_000, seed=5)
+    job = tmp_path / "job.toml"
+    step = ('[[steps]]\nname = "{n}"\nrun = "{r}"\nexperiments = ["run"]\n[steps.options]\ninput = "torque"\n'
+            'output = "theta"\nna = 2\nnb = 1\n{extra}\n')
+    job.write_text('name = "s"\ninputs = ["data/*.h5"]\noutput = "out"\n\n'
+                   + step.format(n="mem", r="arx", extra="diagnostics = false")
+                   + step.format(n="stream", r="arx.stream", extra="chunk_samples = 4099"))
+    s = run_job(load_job(job), workers=0)
+    assert s.n_ok == 2 and s.n_failed == 0, [r.error for r in s.records]
+    v = {r.id.split("/")[-1]: load_result(r.result_file) for r in s.records}
+    np.testing.assert_allclose(v["stream"].values, v["mem"].values, rtol=1e-10)
+    assert v["stream"].settings["streaming"]["chunk_samples"] == 4099
+    # an option the streamed fit does not have is refused by name before anything runs
+    from flexid.batch.steps import check_options
+
+    bad = check_options("arx.stream", {"input": "torque", "output": "theta", "na": 2, "nb": 1, "prefilter": [2, 10]})
+    assert bad is not None and bad[0] == "prefilter" and "step 'arx.stream' has no option 'prefilter'" in bad[1]

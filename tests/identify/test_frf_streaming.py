@@ -136,3 +136,30 @@ def test_streamed_frf_refuses_what_needs_the_whole_record_and_bad_samples(tmp_pa
     with pytest.raises(DataFormatError, match=r"n.h5: experiment 'noise': signal 'theta': values must be finite, "
                                               r"got nan at sample 1234"):
         measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", chunk_samples=1000)
+
+
+def test_cli_frf_stream_equals_the_in_memory_cli_and_refuses_what_it_cannot_do(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    runner = CliRunner()
+    p, _, _ = _stepped_sine(tmp_path / "s.h5", seg_len=3000, freqs=(4.1, 9.3, 17.0))
+    base = ["frf", str(p), "-e", "sweep", "-u", "torque", "-y", "theta", "--json"]
+    a = runner.invoke(app, base)
+    b = runner.invoke(app, base + ["--stream", "--chunk-samples", "777"])
+    assert a.exit_code == 0 and b.exit_code == 0, (a.output, b.output)
+    ta, tb = json.loads(a.output)["tables"]["frf"], json.loads(b.output)["tables"]["frf"]
+    ra, rb = np.asarray(ta["rows"], float), np.asarray(tb["rows"], float)
+    np.testing.assert_allclose(rb, ra, rtol=1e-10)
+    n, _ = _noise(tmp_path / "n.h5", n=8000)
+    nb = ["frf", str(n), "-e", "noise", "-u", "torque", "-y", "theta"]
+    w = runner.invoke(app, nb + ["--stream", "--method", "welch", "--segment-length", "512", "--json"])
+    assert w.exit_code == 0, w.output
+    bad = runner.invoke(app, nb + ["--stream"])
+    assert bad.exit_code == 2 and "--stream: method lpm (the default for experiment 'noise') needs the whole " \
+                                  "record in memory; give --method welch or drop --stream" in bad.output
+    bad = runner.invoke(app, nb + ["--chunk-samples", "100"])
+    assert bad.exit_code == 2 and "--chunk-samples: only with --stream" in bad.output

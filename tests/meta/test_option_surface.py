@@ -50,7 +50,10 @@ def _cli_options(command: str) -> set[str]:
 
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_every_library_option_is_on_the_cli_and_the_batch_step(name):
-    ref, command, step, spelled, cli_only = CASES[name]
+    _check_surface(*CASES[name])
+
+
+def _check_surface(ref, command, step, spelled, cli_only):
     fn = _func(ref)
     opts = [o for o in _library_options(fn) if o not in cli_only]
     on_cli = _cli_options(command)
@@ -136,3 +139,23 @@ def test_subspace_misspelled_option_is_refused_on_all_three():
     assert res is not None and "settle_periodz" in res[1] and "options of" in res[1]
     out = CliRunner().invoke(app, [command, "x.h5", "--settle-periodz", "3"])
     assert out.exit_code == 2 and "No such option: --settle-periodz" in out.output
+
+
+#: the streamed pipelines (issue 21.2): (library function, CLI command, batch step, other CLI spellings,
+#:  options the CLI sets itself); the CLI reaches them with --stream
+STREAMED = {
+    "arx": ("flexid.identify.streaming:fit_arx_stream", "arx", "arx.stream",
+            {"input": "--input", "output": "--output"}, {"name"}),
+    "frf": ("flexid.identify.streaming:measure_frf_stream", "frf", "frf.stream",
+            {"input": "--input", "outputs": "--output"}, set()),
+    "broadband_frf": ("flexid.identify.streaming:measure_broadband_frf_stream", "frf", "broadband_frf.stream",
+                      {"input": "--input", "outputs": "--output"}, set()),
+}
+
+
+@pytest.mark.parametrize("name", sorted(STREAMED))
+def test_streamed_options_are_on_the_cli_and_the_batch_step(name):
+    _check_surface(*STREAMED[name])
+    assert "--stream" in _cli_options(STREAMED[name][1])
+    res = check_options(STREAMED[name][2], {"settle_periodz": 3})
+    assert res is not None and "settle_periodz" in res[1]
