@@ -641,6 +641,18 @@ def _write_params(f: h5py.File, group: str, params: Any) -> None:
         ds.attrs["units"] = prm.units
 
 
+def signal_storage(n: int) -> dict[str, Any]:
+    """The ``h5py.create_dataset`` layout of a signal of ``n`` samples written by :func:`write`.
+
+    More than 4096 samples: chunks of :data:`SIGNAL_CHUNK` samples (the whole signal when
+    shorter), byte shuffle and gzip, so that a long record is read in chunks
+    (:mod:`flexid.identify.streaming`) and takes less disk; shorter ones contiguous.
+    """
+    big = n > 4096
+    return {"chunks": (min(n, SIGNAL_CHUNK),) if big else None, "compression": "gzip" if big else None,
+            "shuffle": big}
+
+
 def write(recording: Recording, path: str | os.PathLike, *, overwrite: bool = True) -> Path:
     """Validate ``recording`` and write it atomically to ``path``.
 
@@ -655,7 +667,8 @@ def write(recording: Recording, path: str | os.PathLike, *, overwrite: bool = Tr
     Returns
     -------
     Path
-        The path written.
+        The path written. Signals of more than 4096 samples are chunked and
+        compressed (:func:`signal_storage`).
     """
     path = Path(path)
     if path.exists() and not overwrite:
@@ -687,10 +700,7 @@ def write(recording: Recording, path: str | os.PathLike, *, overwrite: bool = Tr
             for k, v in e.attrs.items():
                 g.attrs[k] = json.dumps(v) if isinstance(v, dict) else v
             for s in e.signals.values():
-                big = len(s) > 4096  # chunked and compressed, so that a long record is read in chunks
-                ds = g.create_dataset(s.name, data=np.asarray(s.values, np.float64),
-                                      chunks=(min(len(s), SIGNAL_CHUNK),) if big else None,
-                                      compression="gzip" if big else None, shuffle=big)
+                ds = g.create_dataset(s.name, data=np.asarray(s.values, np.float64), **signal_storage(len(s)))
                 ds.attrs["units"] = s.units
                 for key in ("quantity", "axis", "resolution", "role"):
                     v = getattr(s, key)

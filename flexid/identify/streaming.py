@@ -46,7 +46,8 @@ from flexid.data import Experiment
 from flexid.data.io import _read_experiment, file_sha256, open_h5
 from flexid.errors import DataFormatError, IdentificationError, NotFoundError, OptionError
 from flexid.identify._linalg import solve_scaled_spd
-from flexid.identify.arx import ArxResult, _first_row, _int_opt, _modes_with_stderr, build_arx_regressor
+from flexid.identify.arx import ArxResult, _first_row, _int_opt, _modes_with_stderr
+from flexid.identify.stepped_sine import _blas_single_thread
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
 
@@ -129,9 +130,9 @@ def _inputs(src: str, names: Sequence[str]) -> tuple[InputRef, ...]:
 
 
 # ----------------------------------------------------------------------------- ARX
-def _rows(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict):
-    """(phi, target) of each chunk of rows ``a .. b-1``; the ``k0`` samples a chunk looks back
-    on are those kept from the previous chunk (read once), or read for the first."""
+def _chunks(du, dy, a: int, b: int, k0: int, chunk: int):
+    """``(y, u)`` samples of each chunk of rows ``a .. b-1``, starting ``k0`` samples before the chunk's
+    first row: those are kept from the previous chunk (each sample is read once), or read for the first."""
     tu = ty = None
     for start in range(a, b, chunk):
         stop = min(start + chunk, b)
@@ -140,24 +141,46 @@ def _rows(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict):
         else:
             u, y = np.concatenate([tu, du[start:stop]]), np.concatenate([ty, dy[start:stop]])
         tu, ty = u[u.size - k0:].copy(), y[y.size - k0:].copy()
-        yield build_arx_regressor(y, u, **orders)
+        yield y, u
+
+
+def _columns(y: np.ndarray, u: np.ndarray, k0: int, orders: dict) -> tuple[list[np.ndarray], list[float]]:
+    """The regressor's columns as views of the chunk (no copy), with their signs: column ``i`` of
+    :func:`~flexid.identify.arx.build_arx_regressor`'s ``phi`` is ``signs[i] * cols[i]``."""
+    n, na, nb, nk = y.size, orders["na"], orders["nb"], orders["nk"]
+    cols = [y[k0 - i: n - i] for i in range(1, na + 1)] + [u[k0 - nk - j: n - nk - j] for j in range(nb + 1)]
+    return cols, [-1.0] * na + [1.0] * (nb + 1)
 
 
 def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, x: np.ndarray | None):
     """Sums over rows ``a .. b-1``: ``(Phi^T Phi, Phi^T y)`` (``x`` None), else for the residual
-    ``r = y - Phi x``: ``(Phi^T r, r^T r)``. The one accumulation of the local and the Dask path."""
+    ``r = y - Phi x``: ``(Phi^T r, r^T r)``. The one accumulation of the local and the Dask path.
+
+    Every entry is a dot product of two shifted views of the chunk's samples (the columns of
+    ``phi`` are lagged copies of ``y`` and ``u``): the regressor matrix is never built, so a
+    chunk costs its ``p (p + 3) / 2`` dot products from cache."""
     p = orders["na"] + orders["nb"] + 1
     if x is None:
         G, h = np.zeros((p, p)), np.zeros(p)
-        for phi, t in _rows(du, dy, a, b, k0, chunk, orders):
-            G += phi.T @ phi
-            h += phi.T @ t
+        for y, u in _chunks(du, dy, a, b, k0, chunk):
+            cols, sg = _columns(y, u, k0, orders)
+            t = y[k0:]
+            for i in range(p):
+                h[i] += sg[i] * np.dot(cols[i], t)
+                for j in range(i, p):
+                    G[i, j] += sg[i] * sg[j] * np.dot(cols[i], cols[j])
+        iu = np.triu_indices(p, 1)
+        G.T[iu] = G[iu]
         return G, h
     hr, rr = np.zeros(p), 0.0
-    for phi, t in _rows(du, dy, a, b, k0, chunk, orders):
-        r = t - phi @ x
-        hr += phi.T @ r
-        rr += float(r @ r)
+    for y, u in _chunks(du, dy, a, b, k0, chunk):
+        cols, sg = _columns(y, u, k0, orders)
+        r = y[k0:].copy()
+        for i in range(p):
+            r -= (sg[i] * x[i]) * cols[i]
+        for i in range(p):
+            hr[i] += sg[i] * np.dot(cols[i], r)
+        rr += float(np.dot(r, r))
     return hr, rr
 
 
@@ -167,7 +190,8 @@ def _range_task(src: str, experiment: str, input: str, output: str, k0: int, chu
     with open_h5(src, "a recording") as f:
         e = _experiment(f, src, experiment, (input, output))
         get = _source(f, src)
-        return _sums(get(e, input), get(e, output), a, b, k0, chunk, orders, x)
+        with _blas_single_thread():
+            return _sums(get(e, input), get(e, output), a, b, k0, chunk, orders, x)
 
 
 class _Dask:
@@ -269,7 +293,8 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
             dask = None
 
             def sums(x):
-                return _sums(du, dy, k0, n, k0, chunk, orders, x)
+                with _blas_single_thread():  # dot products of one chunk: BLAS threads only add synchronisation
+                    return _sums(du, dy, k0, n, k0, chunk, orders, x)
         else:
             dask = _Dask(str(scheduler), (src, experiment, input, output, k0, chunk, orders), k0, n, chunk)
             sums = dask
