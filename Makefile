@@ -42,8 +42,10 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
+# the streaming benchmark at the issue's size (1e8 samples, 1.6 GB of signals in a temporary file)
+FLEXID_BENCH_STREAM_N ?= 1e8
 bench: $(STAMP)
-	$(BIN)/python benchmarks/run.py
+	FLEXID_BENCH_STREAM_N=$(FLEXID_BENCH_STREAM_N) $(BIN)/python benchmarks/run.py
 
 datasets: $(STAMP)
 	$(BIN)/flexid datasets build

@@ -7,8 +7,9 @@ chunk of 262144 rows). Goal: the fit takes at most 2 times one sequential read o
 signals (same file, same chunk size, in a fresh process), with peak memory under 300 MB
 (the process' max RSS and tracemalloc's peak are both stated).
 
-``FLEXID_BENCH_STREAM_N`` sets N (default 1e7; the issue's size is 1e8 = two 800 MB
-signals: ``FLEXID_BENCH_STREAM_N=1e8 python benchmarks/bench_stream.py``). The file is
+``FLEXID_BENCH_STREAM_N`` sets N: default 1e6 (a CI-size run of a few seconds); ``make
+bench`` runs the issue's 1e8 (two 800 MB signals; writing the file takes minutes), as does
+``FLEXID_BENCH_STREAM_N=1e8 python benchmarks/bench_stream.py``. The file is
 written to a temporary folder (``FLEXID_BENCH_STREAM_DIR``, default the system's) and
 deleted afterwards. Each measurement runs in a fresh interpreter; the file is in the page
 cache for all of them (it was just written), so the times are decompression, HDF5 and
@@ -108,7 +109,7 @@ def _child(mode: str, path: Path, chunk: int) -> dict:
 
 
 def main() -> str:
-    n = int(float(os.environ.get("FLEXID_BENCH_STREAM_N", "1e7")))
+    n = int(float(os.environ.get("FLEXID_BENCH_STREAM_N", "1e6")))
     chunk = 1 << 18
     load0 = os.getloadavg()
     tmp = Path(tempfile.mkdtemp(prefix="flexid-bench-stream-", dir=os.environ.get("FLEXID_BENCH_STREAM_DIR")))

@@ -163,3 +163,21 @@ def test_cli_frf_stream_equals_the_in_memory_cli_and_refuses_what_it_cannot_do(t
                                   "record in memory; give --method welch or drop --stream" in bad.output
     bad = runner.invoke(app, nb + ["--chunk-samples", "100"])
     assert bad.exit_code == 2 and "--chunk-samples: only with --stream" in bad.output
+
+
+def test_batch_steps_frf_stream_equal_the_in_memory_steps(tmp_path):
+    from flexid.batch import load_job, run_job
+    from flexid.results import load_result
+
+    (tmp_path / "data").mkdir()
+    _stepped_sine(tmp_path / "data" / "s.h5", seg_len=2500, freqs=(5.3, 13.1))
+    step = ('[[steps]]\nname = "{n}"\nrun = "{r}"\nexperiments = ["sweep"]\n[steps.options]\ninput = "torque"\n'
+            'outputs = ["theta"]\n{extra}\n')
+    job = tmp_path / "job.toml"
+    job.write_text('name = "s"\ninputs = ["data/*.h5"]\noutput = "out"\n\n'
+                   + step.format(n="mem", r="frf", extra="") + step.format(n="stream", r="frf.stream",
+                                                                          extra="chunk_samples = 1001"))
+    s = run_job(load_job(job), workers=0)
+    assert s.n_ok == 2 and s.n_failed == 0, [r.error for r in s.records]
+    v = {r.id.split("/")[-1]: load_result(r.result_file) for r in s.records}
+    _close(v["stream"], v["mem"])
