@@ -8,7 +8,8 @@ over chunks, with the in-memory pipeline's own code:
   ``Phi^T y`` [p] and, for the residual variance, the sums of one refinement pass. The
   input and output are read in chunks of ``chunk_samples`` rows (each chunk extended by
   the ``k0 = max(na, nk + nb)`` samples its first rows look back on, kept from the
-  previous chunk, so that the rows are exactly those of the in-memory fit); the normal
+  previous chunk, so that the rows are exactly those of the in-memory fit; every entry a
+  dot product of two shifted views of the chunk, the regressor never built); the normal
   equations are solved after equilibration and refined with further passes over the
   file, as ``fit_arx``'s Gram path does. With ``scheduler`` the sums of every chunk are
   one Dask task (the workers open the file at the same path) and are added up in the

@@ -144,3 +144,18 @@ def test_batch_step_arx_stream_equals_the_in_memory_step(tmp_path):
 
     bad = check_options("arx.stream", {"input": "torque", "output": "theta", "na": 2, "nb": 1, "prefilter": [2, 10]})
     assert bad is not None and bad[0] == "prefilter" and "step 'arx.stream' has no option 'prefilter'" in bad[1]
+
+
+@pytest.mark.parametrize("na,nb,nk", [(2, 1, 1), (0, 3, 0), (3, 0, 2)])
+def test_the_streamed_columns_are_the_regressor_of_fit_arx(na, nb, nk):
+    """The shifted views the sums are built from, with their signs, are build_arx_regressor's phi exactly."""
+    from flexid.identify.arx import build_arx_regressor
+    from flexid.identify.streaming import _columns
+
+    rng = np.random.default_rng(7)
+    y, u = rng.standard_normal(50), rng.standard_normal(50)
+    phi, t = build_arx_regressor(y, u, na=na, nb=nb, nk=nk)
+    k0 = max(na, nk + nb)
+    cols, signs = _columns(y, u, k0, {"na": na, "nb": nb, "nk": nk})
+    np.testing.assert_array_equal(np.column_stack([s * c for s, c in zip(signs, cols)]), phi)
+    np.testing.assert_array_equal(y[k0:], t)
