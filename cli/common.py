@@ -127,14 +127,6 @@ def select_experiments(rec: Any, names: Sequence[str], kind: str | None = None) 
     return exps
 
 
-def with_inputs(result: Any, rec: Any, experiments: Sequence[Any]) -> Any:
-    """``result`` with its provenance set to ``rec`` and the experiments (names or objects) used."""
-    from flexid.results import input_ref
-
-    names = [e if isinstance(e, str) else e.name for e in experiments]
-    return result.replace(inputs=tuple(input_ref(rec, n) for n in names))
-
-
 @contextlib.contextmanager
 def echo_warnings() -> Iterator[None]:
     """Print each :class:`~flexid.errors.FlexidWarning` raised in the block as one line

@@ -33,7 +33,7 @@ from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundE
 from flexid.lti import Mode, StateSpace, TransferFunction
 
 __all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref",
-           "check_result", "result_class"]
+           "provenance", "check_result", "result_class"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +67,60 @@ def input_ref(recording: Any, experiment: str | None = None) -> InputRef:
         p = str(recording)
         return InputRef(p, file_sha256(p) if os.path.exists(p) else None, experiment)
     return InputRef(recording.path or "<memory>", recording.sha256, experiment)
+
+
+def provenance(items: Any, recording: Any = None) -> tuple[InputRef, ...]:
+    """The ``inputs`` of a result computed from ``items``: the one way every pipeline fills them.
+
+    Parameters
+    ----------
+    items : Experiment, Result, Recording, str, or a sequence of them
+        What the pipeline was given, in order:
+
+        - an :class:`~flexid.data.Experiment` read from a file: that file's path and
+          SHA-256 (set by :func:`flexid.data.read`, hashed once per file) and the
+          experiment's name; one built in memory: ``recording``'s path and hash if
+          given, else ``"<memory>"`` (no hash);
+        - a name (str): the experiment of that name in ``recording``;
+        - a :class:`~flexid.data.Recording`: its file (or ``"<memory>"``), no experiment;
+        - a :class:`Result`: its own ``inputs`` (the data it was computed from), then,
+          if it was loaded by :func:`load_result`, its file with that file's SHA-256;
+        - any other object with a ``_source`` path (e.g. measurements read from a JSON
+          file): that file; without one, nothing.
+    recording : Recording, optional
+        Where names and in-memory experiments come from.
+
+    Returns
+    -------
+    tuple of InputRef
+        In order, each reference once.
+    """
+    from flexid.data.model import Experiment, Recording
+
+    if items is None:
+        items = ()
+    elif isinstance(items, (str, Experiment, Recording, Result)) or not isinstance(items, (list, tuple)):
+        items = (items,)
+    out: list[InputRef] = []
+    for it in items:
+        if isinstance(it, Experiment):
+            if it._source is not None:
+                out.append(InputRef(it._source[0], it._source[1], it.name))
+            elif recording is not None:
+                out.append(input_ref(recording, it.name))
+            else:
+                out.append(InputRef("<memory>", None, it.name))
+        elif isinstance(it, str):
+            out.append(input_ref(recording, it) if recording is not None else InputRef("<memory>", None, it))
+        elif isinstance(it, Recording):
+            out.append(input_ref(it))
+        elif isinstance(it, Result):
+            out.extend(it.inputs)
+            if getattr(it, "_source", None) is not None:
+                out.append(input_ref(it._source))
+        elif getattr(it, "_source", None) is not None:
+            out.append(input_ref(it._source))
+    return tuple(dict.fromkeys(out))
 
 
 #: columns of every measured-FRF table (``tables["frf"]`` / ``"frf:<output>"``, docs/results.md):
@@ -812,6 +866,7 @@ def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[R
     problems = check_result(r, where=where, action=check)
     if problems:  # "warn": the problems also become notes of the result (the report shows them)
         r = r.replace(warnings=r.warnings + tuple(problems))
+    object.__setattr__(r, "_source", p)  # a pipeline given this result records the file (provenance)
     return r
 
 

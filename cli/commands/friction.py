@@ -62,7 +62,7 @@ def rundown_cmd(
         res = fit_rundown(exps, inertia=I, method=method, asymmetric=asymmetric, torque=torque, angle=angle,
                           resolution=resolution, stop_counts=stop_counts, edge_samples=edge_samples,
                           torque_tol=torque_tol)
-        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 @friction_app.command("breakaway")
@@ -94,7 +94,7 @@ def breakaway_cmd(
         exps = common.select_experiments(rec, experiment, "breakaway")
         res = fit_breakaway(exps, threshold_counts=threshold_counts, refine=not no_refine, torque=torque, angle=angle,
                             resolution=resolution, reference_torque=reference_torque)
-        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 @friction_app.command("map")
@@ -124,7 +124,7 @@ def map_cmd(
         exps = common.select_experiments(rec, experiment, "constant_velocity")
         res = fit_friction_map(exps, stribeck=stribeck, asymmetric=asymmetric, torque=torque, angle=angle,
                                setpoint=setpoint, settle=settle, delta=delta)
-        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 def register(app: typer.Typer) -> None:

@@ -25,11 +25,8 @@ def circles_cmd(
 ) -> None:
     """Plane and circle fits: centres, radii, L1 = |O1 O2|, L2, validation error."""
     with common.run():
-        import json
-
-        from flexid.errors import DataFormatError, OptionError
+        from flexid.errors import OptionError
         from flexid.identify.geometry import CircleMeasurements, fit_circles, simulated_circles
-        from flexid.results import input_ref
 
         common.check_output(out, [points] if points else [])
         if simulate == (points is not None):
@@ -37,13 +34,7 @@ def circles_cmd(
         if simulate:
             res = simulated_circles(plant=plant, seed=seed, noise_m=noise)
         else:
-            from flexid.data.io import read_text
-
-            try:
-                d = json.loads(read_text(points, "points JSON"))
-            except json.JSONDecodeError as e:
-                raise DataFormatError(f"{points}: not valid JSON ({e.msg} at line {e.lineno})") from None
-            res = fit_circles(CircleMeasurements.from_dict(d)).replace(inputs=(input_ref(str(points)),))
+            res = fit_circles(CircleMeasurements.load(points))
         common.emit(res, json_out=json_out, output=out)
 
 

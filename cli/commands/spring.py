@@ -76,7 +76,7 @@ def static_cmd(
             res = fit_static_springs(exp, torques=kuka_load_torques(mass, poses, l2=l2, l3=l3), torque_sign=-1.0)
         else:
             res = fit_static_springs(exp)
-        common.emit(common.with_inputs(res, rec, [exp]), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 @spring_app.command("quasi-static")
@@ -114,7 +114,7 @@ def quasi_static_cmd(
         kn.update({k: v.value for k, v in rec.nominal.items()})
         kn.update(_known(known))
         res = fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff, friction=not no_friction)
-        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 @spring_app.command("noise")
@@ -135,7 +135,7 @@ def noise_cmd(
         common.check_output(out, [file])
         rec = read(file)
         res = fit_noise_springs(rec, experiments=experiment, springs=spring, fixed=_known(fixed), model=model)
-        common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 def _measurements(table: Optional[Path], table_9_4: bool):
@@ -229,7 +229,6 @@ def modal_cmd(
             res = fit_modal_springs_from_data([rec.experiment(n) for n in names],
                                               outputs=list(outputs),
                                               mass_matrix=p.link_mass_matrix, reference_k=ref)
-            res = common.with_inputs(res, rec, names)
             common.emit(res, json_out=json_out, output=out)
             _tables(res, json_out)
             return
@@ -263,13 +262,12 @@ def compare_cmd(
     with common.run():
         from flexid.identify.springs import compare_springs
         from flexid.plants.kuka_ir161 import TABLE_9_5
-        from flexid.results import Result, input_ref
+        from flexid.results import Result
 
         common.check_output(out, results)
         rs = [Result.load(r) for r in results]
         ref = {f"thesis {k}": v for k, v in TABLE_9_5.items() if "Kj2" in v} if table_9_5 else None
         res = compare_springs(rs, labels=label or None, level=level, reference=ref)
-        res = res.replace(inputs=tuple(input_ref(r) for r in results))
         if not json_out:
             typer.echo(_comparison_text(res))
         common.emit(res, json_out=json_out, output=out)

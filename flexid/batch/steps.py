@@ -289,7 +289,7 @@ def _resolve_ref(data: StepInput, key: str, v: Any) -> Any:
 
 def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
     """Run step ``run`` on ``data`` with ``options``; returns the library's result object."""
-    from flexid.results import input_ref
+    from flexid.results import input_ref, provenance
 
     kind = STEPS[run]
     opts = {k: _resolve_ref(data, k, v) for k, v in options.items()}
@@ -312,16 +312,20 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
             res = kind.func(list(data.results.values()), **opts)
         else:
             res = kind.func(**{a: data.results[a] for a in kind.uses if a in data.results}, **opts)
-    if hasattr(res, "inputs") and not res.inputs:  # provenance, when the pipeline left it empty
+    if hasattr(res, "inputs") and not res.inputs:
+        # Pipelines fill ``inputs`` themselves (flexid.results.provenance). This covers those
+        # that do not yet (measure_frf, measure_broadband_frf, fit_stepped_sine, the tip
+        # relation) with the same function, and steps on options only, which have no data:
+        # the job's input file is their provenance.
         if kind.data == "recording":
-            ins = [input_ref(data.recording)]
+            ins = provenance(data.recording)
         elif kind.data == "experiments":
-            ins = [input_ref(data.recording, n) for n in data.experiments]
+            ins = provenance(list(data.experiments), data.recording)
         else:
-            ins = [i for r in data.results.values() for i in getattr(r, "inputs", ())]
-            if not ins and data.path:  # a step on options only: the job's input is its provenance
-                ins = [input_ref(data.path)]
-        res = res.replace(inputs=tuple(dict.fromkeys(ins)))
+            ins = provenance(list(data.results.values()))
+            if not ins and data.path:
+                ins = (input_ref(data.path),)
+        res = res.replace(inputs=ins)
     return res
 
 

@@ -615,7 +615,10 @@ def read(path: str | os.PathLike, *, validate: bool = True, samples: bool = True
                             _read_params(f, "nominal", p), _read_params(f, "truth", p), p, None)
     if validate:
         rec.validate()
-    object.__setattr__(rec, "sha256", file_sha256(p))
+    sha = file_sha256(p)
+    object.__setattr__(rec, "sha256", sha)
+    for e in rec.experiments.values():  # provenance of every result computed from them
+        object.__setattr__(e, "_source", (p, sha))
     return rec
 
 

@@ -290,7 +290,17 @@ class Experiment:
         Only for ``stepped_sine``.
     attrs : mapping
         Further attributes (e.g. ``frequency`` [Hz] of a ``sine`` experiment).
+
+    Notes
+    -----
+    An experiment read from a file knows where it came from: :func:`flexid.data.read`
+    sets the private ``_source`` to ``(path, sha256)`` of the file (the recording's hash,
+    computed once per file). It is no field: not compared, not copied by ``slice`` or
+    ``from_arrays``; :func:`flexid.results.provenance` turns it into a result's ``inputs``.
     """
+
+    #: ``(path, sha256)`` of the file the reader took this experiment from; None in memory
+    _source = None
 
     name: str
     kind: str

@@ -33,7 +33,7 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
 from flexid.identify.options import finite_positive, option, takes_options
-from flexid.results import Result, Table
+from flexid.results import Result, Table, provenance
 
 __all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
            "stribeck_torque", "friction_names", "RundownOptions",
@@ -497,7 +497,7 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
     return Result(method="friction.rundown", names=names, values=theta, units=units, covariance=cov,
                   settings={"method": method, "inertia_kgm2": I, "asymmetric": asymmetric,
                             "stop_counts": stop_counts, "edge_samples": edge_samples, "torque_tol": torque_tol,
-                            "experiments": [e.name for e in exps]},
+                            "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   fit=fit, diagnostics={"condition_number": cond, "n_rundowns": len(exps),
                                         "torque_off_time_s": [s.switch_time for s in segs],
                                         "torque_noise_floor_Nm": [s.noise_floor for s in segs],
@@ -726,7 +726,7 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
     return Result(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
                   units=("N*m",) * 4, covariance=cov,
                   settings={"threshold_counts": threshold_counts, "refine": refine,
-                            "reference_torque": reference_torque, "experiments": [e.name for e in exps]},
+                            "reference_torque": reference_torque, "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   diagnostics={**diag, "n_events_pos": len(tp), "n_events_neg": len(tn),
                                "n_excursions_skipped": len(skipped)},
                   warnings=tuple(warnings),
@@ -869,6 +869,6 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
                   rows)
     return Result(method="friction.map", names=tuple(names), values=theta, units=tuple(units), covariance=cov,
                   settings={"stribeck": stribeck, "asymmetric": asymmetric, "settle": settle, "delta": delta,
-                            "experiments": [e.name for e in exps]},
+                            "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   fit=fit, diagnostics={"n_plateaus": int(len(T))}, warnings=tuple(warnings),
                   tables={"map": table}, stages=stages)

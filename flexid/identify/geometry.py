@@ -24,7 +24,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
-from flexid.results import Result, Table
+from flexid.results import Result, Table, provenance
 
 __all__ = ["CircleMeasurements", "simulate_circle_measurements", "fit_plane", "fit_circle", "fit_circles", "simulated_circles"]
 
@@ -79,6 +79,31 @@ class CircleMeasurements:
         return cls(np.asarray(d["points_q1"], float), np.asarray(d["points_q2"], float),
                    np.asarray(d.get("validation_points", np.zeros((0, 3))), float),
                    np.asarray(d.get("validation_q", np.zeros((0, 2))), float), d.get("noise_m"))
+
+    @classmethod
+    def load(cls, path: Any) -> "CircleMeasurements":
+        """Read the measurements from a JSON file (the keys of :meth:`from_dict`).
+
+        The file is their provenance: :func:`fit_circles` records its path and SHA-256
+        in the result's ``inputs``.
+
+        Raises
+        ------
+        DataFormatError
+            The file is missing or not valid JSON.
+        """
+        import json
+
+        from flexid.data.io import read_text
+        from flexid.errors import DataFormatError
+
+        try:
+            d = json.loads(read_text(path, "points JSON"))
+        except json.JSONDecodeError as e:
+            raise DataFormatError(f"{path}: not valid JSON ({e.msg} at line {e.lineno})") from None
+        m = cls.from_dict(d)
+        object.__setattr__(m, "_source", str(path))
+        return m
 
 
 def _rotation(rx: float, ry: float, rz: float) -> np.ndarray:
@@ -289,7 +314,7 @@ def fit_circles(measurements: CircleMeasurements, *, plant=None, **kwargs: Any) 
                   covariance=cov, settings={"n_points_q1": len(P1), "n_points_q2": len(P2),
                                             "plant": None if plant is None else plant.name,
                                             "refinement": "algebraic (Kasa) then geometric Gauss-Newton"},
-                  fit=fit, tables=tables)
+                  inputs=provenance(measurements), fit=fit, tables=tables)
 
 
 def simulated_circles(*, plant: str = "scara-s600", seed: int = 0, noise_m: float = 15e-6) -> Result:

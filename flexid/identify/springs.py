@@ -32,7 +32,7 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, NotFoundError, OptionError, refuse_unknown_options
-from flexid.results import Result, Table
+from flexid.results import Result, Table, provenance
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
            "table_9_4_measurements", "frequency_from_result", "predict_frequencies", "fit_spring_frequencies",
@@ -154,7 +154,7 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
             rows.append((d, k, float(x[k]), float(y[k]), float(y[k] / x[k]) if x[k] else None))
     return Result(method="spring.static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"experiment": e.name, "reference_row": ref, "torque_sign": torque_sign,
-                                        "deflections": defl},
+                                        "deflections": defl}, inputs=provenance(e),
                   tables={"load_cases": Table(("deflection", "case", "dq_rad", "dT_Nm", "K_Nm_per_rad"), rows)})
 
 
@@ -265,7 +265,7 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
     return Result(method="spring.quasi_static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"cutoff_hz": cutoff_hz, "friction": friction, "known": dict(known),
                                         "all_axes": all_axes,
-                                        "experiments": [e.name for e in exps]},
+                                        "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   tables={"fit": Table(("parameter", "n_samples", "rms_residual_Nm"), rows)})
 
 
@@ -816,7 +816,7 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
         rows.append(tuple(row))
     return Result(method="spring.compare", names=tuple(keys), values=means, units=(_K_UNITS,) * len(keys),
                   stderr=mses, settings={"level": level, "labels": labels, "reference_columns": list(ref)},
-                  diagnostics={"verdict": verdicts}, warnings=tuple(warnings),
+                  diagnostics={"verdict": verdicts}, warnings=tuple(warnings), inputs=provenance(list(results)),
                   tables={"comparison": Table(tuple(cols), rows),
                           "estimates": Table(("parameter", "method", "value", "stderr"), est_rows)})
 
@@ -975,7 +975,7 @@ def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], 
     return Result(method="spring.modes", names=names, values=vals, units=units, covariance=cv,
                   settings={"experiment": experiment.name, "outputs": list(outputs), "n_modes": int(n_modes),
                             "pose": list(experiment.pose) if experiment.pose is not None else None},
-                  fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})
+                  inputs=provenance(experiment), fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})
 
 
 def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: Sequence[str],
@@ -1014,4 +1014,4 @@ def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: S
     tables = dict(res.tables)
     tables["modes"] = Table(cols, rows)
     return res.replace(tables=tables, settings={**res.settings, "experiments": [e.name for e in experiments],
-                                                "outputs": list(outputs)})
+                                                "outputs": list(outputs)}, inputs=provenance(list(experiments)))
