@@ -31,8 +31,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
-from flexid.identify.options import finite_positive, option, takes_options
+from flexid.errors import IdentificationError, OptionError
+from flexid.identify.options import finite_positive, finite_real, option, takes_options
 from flexid.results import Result, Table, provenance
 
 __all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
@@ -554,10 +554,28 @@ def _motion_start(k: np.ndarray, d: np.ndarray) -> float | None:
     return k_best
 
 
-def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_counts: float = 1.0,
-                  refine: bool = True, torque: str | None = None, angle: str | None = None,
-                  resolution: float | None = None, reference_torque: float | None = None,
-                  **kwargs: Any) -> Result:
+@dataclass(frozen=True)
+class BreakawayOptions:
+    """The options of :func:`fit_breakaway`: its signature and the ``friction.breakaway``
+    batch step derive from them, ``flexid friction breakaway`` is checked against them
+    (``refine`` is on by default, so the command line spells only ``--no-refine``)."""
+
+    threshold_counts: float = option(1.0, "Motion onset threshold [encoder counts].", units="counts",
+                                     rule="> 0 encoder counts", check=finite_positive)
+    refine: bool = option(True, "Back-extrapolate the onset to the start of the motion.",
+                          negated="Torque at the threshold crossing, no back-extrapolation.")
+    torque: str | None = option(None, "Torque signal.")
+    angle: str | None = option(None, "Angle signal.")
+    resolution: float | None = option(None, "Encoder step [rad] (default: the angle signal's resolution).",
+                                      units="rad", rule="a finite step > 0 rad", check=finite_positive)
+    reference_torque: float | None = option(None, "Torque at rest [N*m] the ramps start from "
+                                                  "(default: the torque the record starts with).",
+                                            units="N*m", rule="a finite torque [N*m]",
+                                            check=finite_real)
+
+
+@takes_options(BreakawayOptions)
+def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: BreakawayOptions) -> Result:
     """Coulomb friction from the breakaway torques of slow ramps, thesis 9.4.1.
 
     A record may hold any number of ramps ("excursions") in either direction, e.g. a lab
@@ -617,12 +635,10 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, threshold_c
         large), or no excursion in a direction. Excursions without motion while the same
         direction has events elsewhere are skipped, counted and named in a warning.
     """
-    refuse_unknown_options("fit_breakaway", kwargs, fit_breakaway)
+    o = options
+    threshold_counts, refine, torque, angle, resolution, reference_torque = (
+        o.threshold_counts, o.refine, o.torque, o.angle, o.resolution, o.reference_torque)
     exps = _as_list(experiments, "fit_breakaway")
-    if not threshold_counts > 0:
-        raise OptionError(f"fit_breakaway: threshold_counts must be > 0, got {threshold_counts}")
-    if reference_torque is not None and not math.isfinite(reference_torque):
-        raise OptionError(f"fit_breakaway: reference_torque must be a finite torque [N*m], got {reference_torque}")
     tp, tn, se_p, se_n, rows = [], [], [], [], []
     axis = None
     diag: dict[str, Any] = {"torque_noise_floor_Nm": [], "torque_reference_Nm": [], "smoothing_samples": []}

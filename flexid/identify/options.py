@@ -10,7 +10,8 @@ A pipeline's options are the fields of a frozen dataclass made with :func:`optio
   :class:`~flexid.errors.OptionError` naming the option, the rule and the value), and an
   unknown option is refused with the list of the valid ones,
 * the command line's options are checked against it field by field (same name,
-  ``--stop-counts`` for ``stop_counts``, same default and help;
+  ``--stop-counts`` for ``stop_counts``, or ``--no-refine`` for a boolean on by default
+  declared ``negated``, :func:`cli_spelling`; same default and help;
   ``tests/meta/test_option_surface.py``). They are written out in the command rather
   than generated from the type, because building the command tree at start-up must not
   import ``flexid.identify`` (tests/meta/test_startup_imports.py).
@@ -37,12 +38,13 @@ from typing import Any, Callable, Sequence
 
 from flexid.errors import OptionError, refuse_unknown_options
 
-__all__ = ["option", "option_fields", "build_options", "takes_options", "finite_positive"]
+__all__ = ["option", "option_fields", "cli_spelling", "build_options", "takes_options", "finite_positive",
+           "finite_real"]
 
 
 def option(default: Any, help: str, *, units: str | None = None, choices: Sequence[Any] | None = None,
            rule: str | None = None, check: Callable[[Any], bool] | None = None, integer: bool = False,
-           minimum: int | None = None, short: str | None = None) -> Any:
+           minimum: int | None = None, short: str | None = None, negated: str | None = None) -> Any:
     """A field of an options type.
 
     Parameters
@@ -62,15 +64,40 @@ def option(default: Any, help: str, *, units: str | None = None, choices: Sequen
         The value must be an integer (not a bool) >= ``minimum``.
     short : str, optional
         A one-letter command-line alias (``"-m"``) besides ``--name-with-dashes``.
+    negated : str, optional
+        For a boolean that is on by default: the command line spells it only as the switch
+        ``--no-name-with-dashes`` (parameter ``no_<name>``, default False), and this is
+        that switch's help (:func:`cli_spelling`).
     """
+    if negated is not None and default is not True:
+        raise TypeError(f"option: negated= is for a boolean option on by default, got default {default!r}")
     meta = {"help": help, "units": units, "choices": tuple(choices) if choices is not None else None,
-            "rule": rule, "check": check, "integer": integer, "minimum": minimum, "short": short}
+            "rule": rule, "check": check, "integer": integer, "minimum": minimum, "short": short,
+            "negated": negated}
     return dataclasses.field(default=default, metadata=meta)
+
+
+def cli_spelling(f: dataclasses.Field) -> tuple[str, str, Any, str]:
+    """How the command line spells the option ``f``: parameter name, flag, default and help.
+
+    ``("stop_counts", "--stop-counts", 2.0, help)`` for most options; for a ``negated``
+    boolean ``("no_refine", "--no-refine", False, <the switch's help>)``.
+    """
+    m = f.metadata
+    if m.get("negated") is not None:
+        name = "no_" + f.name
+        return name, "--" + name.replace("_", "-"), False, m["negated"]
+    return f.name, "--" + f.name.replace("_", "-"), f.default, m["help"]
 
 
 def option_fields(cls: type) -> list[dataclasses.Field]:
     """The fields of an options type, in declaration order."""
     return list(dataclasses.fields(cls))
+
+
+def finite_real(v: Any) -> bool:
+    """True for a finite real number (not a bool)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def finite_positive(v: Any) -> bool:

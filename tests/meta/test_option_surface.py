@@ -83,20 +83,29 @@ def test_stepped_sine_step_takes_den_factor_and_band():
                                           "den_factor": [1, -2, 1], "band": [1.0, 10.0], "detrend": "constant"}) is None
 
 
-#: friction (issue 15): (library function, ``flexid friction`` subcommand, batch step,
-#:  library options with another CLI spelling)
+#: friction (issue 15): (library function, ``flexid friction`` subcommand, batch step);
+#: each has an options type, which gives the CLI spelling (``--no-refine``: cli_spelling)
 FRICTION = {
-    "rundown": ("flexid.identify.friction:fit_rundown", "rundown", "friction.rundown", {}),
-    "breakaway": ("flexid.identify.friction:fit_breakaway", "breakaway", "friction.breakaway",
-                  {"refine": "--no-refine"}),
-    "map": ("flexid.identify.friction:fit_friction_map", "map", "friction.map", {}),
+    "rundown": ("flexid.identify.friction:fit_rundown", "rundown", "friction.rundown"),
+    "breakaway": ("flexid.identify.friction:fit_breakaway", "breakaway", "friction.breakaway"),
+    "map": ("flexid.identify.friction:fit_friction_map", "map", "friction.map"),
 }
+
+
+def _spelled(fn) -> dict[str, str]:
+    """Library option -> CLI flag, from the function's options type."""
+    import dataclasses
+
+    from flexid.identify.options import cli_spelling
+
+    return {f.name: cli_spelling(f)[1] for f in dataclasses.fields(fn.options_type)}
 
 
 @pytest.mark.parametrize("name", sorted(FRICTION))
 def test_friction_options_are_on_the_cli_and_the_batch_step(name):
-    ref, command, step, spelled = FRICTION[name]
+    ref, command, step = FRICTION[name]
     fn = _func(ref)
+    spelled = _spelled(fn)
     cmd = get_command(app).commands["friction"].commands[command]
     on_cli = {o for p in cmd.params if p.param_type_name == "option" for o in p.opts + p.secondary_opts}
     opts = _library_options(fn)
@@ -145,7 +154,7 @@ def test_friction_misspelled_option_is_refused_on_all_three(name):
 
     from flexid.errors import OptionError
 
-    ref, command, step, _ = FRICTION[name]
+    ref, command, step = FRICTION[name]
     fn = _func(ref)
     with pytest.raises(OptionError, match=rf"^{fn.__name__}: unknown option\(s\) settle_periodz \(options: "):
         fn([], inertia=1.0, settle_periodz=3) if name == "rundown" else fn([], settle_periodz=3)
@@ -198,6 +207,8 @@ OPTIONS_TYPES = {
                 ("friction", "rundown"), "friction.rundown", ("inertia",)),
     "map": ("flexid.identify.friction:FrictionMapOptions", "flexid.identify.friction:fit_friction_map",
             ("friction", "map"), "friction.map", ()),
+    "breakaway": ("flexid.identify.friction:BreakawayOptions", "flexid.identify.friction:fit_breakaway",
+                  ("friction", "breakaway"), "friction.breakaway", ()),
 }
 
 
@@ -219,12 +230,17 @@ def test_the_options_type_is_the_one_surface(name):
     cmd = get_command(app)
     for part in cli_path:
         cmd = cmd.commands[part]
+    from flexid.identify.options import cli_spelling
+
     by_name = {p.name: p for p in cmd.params}
     for f in fields:
-        p = by_name.get(f.name)
-        assert p is not None, f"flexid {' '.join(cli_path)} lacks --{f.name.replace('_', '-')}"
-        assert "--" + f.name.replace("_", "-") in p.opts and (f.metadata["short"] is None or f.metadata["short"] in p.opts)
-        assert p.default == f.default and p.help == f.metadata["help"], f.name
+        pname, flag, default, help_ = cli_spelling(f)  # --no-refine for a negated boolean
+        p = by_name.get(pname)
+        assert p is not None, f"flexid {' '.join(cli_path)} lacks {flag}"
+        assert flag in p.opts and (f.metadata["short"] is None or f.metadata["short"] in p.opts)
+        assert p.default == default and p.help == help_, f.name
+        if f.metadata["negated"] is not None:
+            assert p.is_flag and not p.secondary_opts, f"{flag} must be a plain switch"
 
 
 def test_the_options_type_checks_values_once():
@@ -242,6 +258,12 @@ def test_the_options_type_checks_values_once():
 
     with pytest.raises(OptionError, match=r"^fit_friction_map: settle must be in \[0, 1\), got 1.0$"):
         fit_friction_map([], settle=1.0)
+    from flexid.identify.friction import fit_breakaway
+
+    with pytest.raises(OptionError, match=r"^fit_breakaway: threshold_counts must be > 0 encoder counts, got 0$"):
+        fit_breakaway([], threshold_counts=0)
+    with pytest.raises(OptionError, match=r"^fit_breakaway: unknown option\(s\) refin \(options: threshold_counts, refine, "):
+        fit_breakaway([], refin=False)
     with pytest.raises(OptionError, match=r"^x: unknown option\(s\) stop_count \(options: inertia, method, "):
         build_options(RundownOptions, "x", {"stop_count": 2}, also=["inertia"])
     o = build_options(RundownOptions, "x", {"stop_counts": 3.0, "method": "ls"})
