@@ -86,8 +86,15 @@ def quasi_static_cmd(
     plant: Optional[str] = typer.Option(None, "--plant", help="Take r, Im, Cm, Fm from this plant's parameters "
                                                              "(default: the recording's setup)."),
     known: Optional[str] = typer.Option(None, "--known", help="Overrides, e.g. 'Im2=0.0158,Fm2=0.67'."),
-    cutoff: float = typer.Option(5.0, "--cutoff", help="Zero-phase low-pass on every term [Hz]."),
+    axes: Optional[List[int]] = typer.Option(None, "--axes", help="Axis to fit (repeat; default: every axis with "
+                                                                  "torque<i>, theta_m<i> and q_j<i>)."),
+    cutoff_hz: float = typer.Option(5.0, "--cutoff-hz", "--cutoff", help="Zero-phase low-pass on every term [Hz]."),
     no_friction: bool = typer.Option(False, "--no-friction", help="Leave the motor friction out (thesis formula)."),
+    min_speed: Optional[float] = typer.Option(None, "--min-speed",
+                                              help="Motor speed [rad/s] below which samples are dropped with friction "
+                                                   "(default: 2 % of the peak speed)."),
+    all_axes: bool = typer.Option(False, "--all-axes",
+                                  help="Also use the axes an experiment did not excite (its 'excited' attribute)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
@@ -113,7 +120,8 @@ def quasi_static_cmd(
                   if isinstance(getattr(p, f.name), (int, float))}
         kn.update({k: v.value for k, v in rec.nominal.items()})
         kn.update(_known(known))
-        res = fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff, friction=not no_friction)
+        res = fit_quasi_static_springs(exps, known=kn, axes=axes or None, cutoff_hz=cutoff_hz, friction=not no_friction,
+                                       min_speed=min_speed, all_axes=all_axes)
         common.emit(res, json_out=json_out, output=out)
 
 

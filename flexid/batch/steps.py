@@ -386,10 +386,11 @@ def scara_sensitivity_step(*, parameter: str, steps: int, params: Any = None, t_
     return sensitivity(parameter, steps, params, t_r0=t_r, workers=workers)
 
 
-def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | None = None, cutoff_hz: float = 5.0,
-                             friction: bool = True) -> Any:
+def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | None = None, options: Any) -> Any:
     """``flexid spring quasi-static``: r, Im, Cm, Fm from the setup's plant parameters, then
-    ``/nominal``, then ``known`` overrides."""
+    ``/nominal``, then ``known`` overrides. ``options``: a
+    :class:`~flexid.identify.springs.QuasiStaticSpringOptions` (the step is registered with
+    its fields as keyword options)."""
     import dataclasses
 
     from flexid.identify.springs import fit_quasi_static_springs
@@ -403,7 +404,8 @@ def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | 
     kn.update({k: v.value for k, v in recording.nominal.items()})
     kn.update(known or {})
     exps = [recording.experiment(e) if isinstance(e, str) else e for e in experiments]
-    return fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff_hz, friction=friction)
+    return fit_quasi_static_springs(exps, known=kn, **{f.name: getattr(options, f.name)
+                                                       for f in dataclasses.fields(options)})
 
 
 def spring_frequencies_step(*, plant: str, table_9_4: bool = True, params: list | None = None,
@@ -543,7 +545,9 @@ def _register_adapters() -> None:
     register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
     register_step("spring.static", springs.fit_static_springs,
                   call=lambda d, o: springs.fit_static_springs(d.recording.experiment(d.experiments[0]), **o))
-    register_step("spring.quasi_static", spring_quasi_static_step)
+    from flexid.identify.options import takes_options
+
+    register_step("spring.quasi_static", takes_options(springs.QuasiStaticSpringOptions)(spring_quasi_static_step))
     register_step("spring.noise", springs.fit_noise_springs, data="recording")
     register_step("spring.frequencies", spring_frequencies_step, data="none")
     register_step("spring.modal", spring_modal_step, data="none")

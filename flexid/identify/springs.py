@@ -32,6 +32,7 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, NotFoundError, OptionError, refuse_unknown_options
+from flexid.identify.options import finite_positive, option, takes_options
 from flexid.results import Result, Table, provenance
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
@@ -159,9 +160,30 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
 
 
 # ====================================================================== quasi-static
+@dataclass(frozen=True)
+class QuasiStaticSpringOptions:
+    """The options of :func:`fit_quasi_static_springs`: its signature and the
+    ``spring.quasi_static`` batch step derive from them, ``flexid spring quasi-static`` is
+    checked against them (``friction`` is on by default: the CLI spells ``--no-friction``)."""
+
+    axes: tuple[int, ...] | None = option(None, "Axis to fit (repeat; default: every axis with torque<i>, "
+                                                "theta_m<i> and q_j<i>).",
+                                          rule="axis numbers >= 1",
+                                          check=lambda v: all(isinstance(i, int) and not isinstance(i, bool)
+                                                              and i >= 1 for i in v))
+    cutoff_hz: float = option(5.0, "Zero-phase low-pass on every term [Hz].", units="Hz",
+                              rule="a finite frequency > 0 Hz", check=finite_positive)
+    friction: bool = option(True, "Include the known motor friction (the thesis formula leaves it out).",
+                            negated="Leave the motor friction out (thesis formula).")
+    min_speed: float | None = option(None, "Motor speed [rad/s] below which samples are dropped with friction "
+                                           "(default: 2 % of the peak speed).",
+                                     units="rad/s", rule="a finite speed > 0 rad/s", check=finite_positive)
+    all_axes: bool = option(False, "Also use the axes an experiment did not excite (its 'excited' attribute).")
+
+
+@takes_options(QuasiStaticSpringOptions)
 def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, known: Mapping[str, float],
-                             axes: Sequence[int] | None = None, cutoff_hz: float = 5.0, friction: bool = True,
-                             min_speed: float | None = None, all_axes: bool = False, **kwargs: Any) -> Result:
+                             options: QuasiStaticSpringOptions) -> Result:
     """Spring constants from the motor equation, ``dq_j = -(r/K)(dT - Im th_m'' - dT_f)`` (thesis 9.4.2).
 
     For axis ``i`` the signals ``torque<i>``, ``theta_m<i>`` and ``q_j<i>`` are used.
@@ -178,10 +200,14 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
         [N*m*s/rad], ``Fm<i>`` [N*m], e.g. from the plant parameters or earlier results.
     axes : sequence of int, optional
         Default: every axis with the three signals in the experiments.
+    cutoff_hz : float
+        Low-pass corner [Hz] (2nd-order Butterworth, zero phase).
     friction : bool
         Include the known motor friction (the thesis formula leaves it out). Samples
         with ``|th_m'| < min_speed`` (default 2 % of the peak speed) are dropped, since
         the Coulomb torque at rest is unknown (stiction).
+    min_speed : float, optional
+        [rad/s]; see ``friction``.
     all_axes : bool
         Also use the axes an experiment did not excite (its ``excited`` attribute); off
         by default: there the torque varies little and stiction biases K by several %.
@@ -191,7 +217,8 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
     Result
         ``method = "spring.quasi_static"``, params ``Kj<i>`` [N*m/rad].
     """
-    refuse_unknown_options("fit_quasi_static_springs", kwargs, fit_quasi_static_springs)
+    axes, cutoff_hz, friction, min_speed, all_axes = (options.axes, options.cutoff_hz, options.friction,
+                                                      options.min_speed, options.all_axes)
     from flexid.signals import butterworth, central_difference
 
     exps = [experiments] if isinstance(experiments, Experiment) else list(experiments)

@@ -111,6 +111,20 @@ def test_spring_static_quasi_static_compare(files):
     assert r.exit_code == 0 and "Kj2" in r.stdout and "->" in r.stdout
 
 
+def test_spring_quasi_static_options_reach_the_fit(files):
+    """--axes, --cutoff-hz (old spelling --cutoff), --min-speed, --all-axes, --no-friction: the
+    options type's fields, recorded in the settings; Kj2 stays within 1 % of the truth."""
+    _, _, krec = files
+    r = run("spring", "quasi-static", krec, "-e", "qs2", "--axes", 2, "--cutoff", 4.0, "--min-speed", 0.01,
+            "--all-axes", "--json")
+    assert r.exit_code == 0, r.stderr
+    j = json.loads(r.stdout)
+    assert j["settings"]["cutoff_hz"] == 4.0 and j["settings"]["all_axes"] is True and list(j["params"]) == ["Kj2"]
+    assert abs(j["params"]["Kj2"]["value"] / 1.722e6 - 1) < 0.01
+    r = run("spring", "quasi-static", krec, "-e", "qs2", "--cutoff-hz", -1, "--no-friction")
+    _one_line_error(r, "cutoff_hz must be a finite frequency > 0 Hz, got -1.0")
+
+
 def test_spring_stepped_sine_and_modal(files):
     d, _, _ = files
     r = run("spring", "stepped-sine", "--plant", "kuka-ir161", "--table-9-4", "--source", "analytical", "--json")

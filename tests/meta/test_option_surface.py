@@ -209,6 +209,9 @@ OPTIONS_TYPES = {
             ("friction", "map"), "friction.map", ()),
     "breakaway": ("flexid.identify.friction:BreakawayOptions", "flexid.identify.friction:fit_breakaway",
                   ("friction", "breakaway"), "friction.breakaway", ()),
+    "quasi_static": ("flexid.identify.springs:QuasiStaticSpringOptions",
+                     "flexid.identify.springs:fit_quasi_static_springs", ("spring", "quasi-static"),
+                     "spring.quasi_static", ("known",)),
 }
 
 
@@ -264,6 +267,15 @@ def test_the_options_type_checks_values_once():
         fit_breakaway([], threshold_counts=0)
     with pytest.raises(OptionError, match=r"^fit_breakaway: unknown option\(s\) refin \(options: threshold_counts, refine, "):
         fit_breakaway([], refin=False)
+    from flexid.identify.springs import fit_quasi_static_springs
+
+    with pytest.raises(OptionError, match=r"^fit_quasi_static_springs: cutoff_hz must be a finite frequency > 0 Hz, "
+                                          r"got -1.0$"):
+        fit_quasi_static_springs([], known={}, cutoff_hz=-1.0)
+    with pytest.raises(OptionError, match=r"^fit_quasi_static_springs: axes must be axis numbers >= 1, got \[0\]$"):
+        fit_quasi_static_springs([], known={}, axes=[0])
+    res = check_options("spring.quasi_static", {"cutoff": 5.0})
+    assert res is not None and res[0] == "cutoff" and "cutoff_hz" in res[1]
     with pytest.raises(OptionError, match=r"^x: unknown option\(s\) stop_count \(options: inertia, method, "):
         build_options(RundownOptions, "x", {"stop_count": 2}, also=["inertia"])
     o = build_options(RundownOptions, "x", {"stop_counts": 3.0, "method": "ls"})
