@@ -99,7 +99,7 @@ def provenance(items: Any, recording: Any = None) -> tuple[InputRef, ...]:
 
     if items is None:
         items = ()
-    elif isinstance(items, (str, Experiment, Recording, Result)) or not isinstance(items, (list, tuple)):
+    elif isinstance(items, (str, Experiment, Recording, Result)) or not hasattr(items, "__iter__"):
         items = (items,)
     out: list[InputRef] = []
     for it in items:
