@@ -76,7 +76,7 @@ def static_cmd(
             res = fit_static_springs(exp, torques=kuka_load_torques(mass, poses, l2=l2, l3=l3), torque_sign=-1.0)
         else:
             res = fit_static_springs(exp)
-        common.emit(common.with_inputs(res, rec, [exp]), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 @spring_app.command("quasi-static")
@@ -86,8 +86,15 @@ def quasi_static_cmd(
     plant: Optional[str] = typer.Option(None, "--plant", help="Take r, Im, Cm, Fm from this plant's parameters "
                                                              "(default: the recording's setup)."),
     known: Optional[str] = typer.Option(None, "--known", help="Overrides, e.g. 'Im2=0.0158,Fm2=0.67'."),
-    cutoff: float = typer.Option(5.0, "--cutoff", help="Zero-phase low-pass on every term [Hz]."),
+    axes: Optional[List[int]] = typer.Option(None, "--axes", help="Axis to fit (repeat; default: every axis with "
+                                                                  "torque<i>, theta_m<i> and q_j<i>)."),
+    cutoff_hz: float = typer.Option(5.0, "--cutoff-hz", "--cutoff", help="Zero-phase low-pass on every term [Hz]."),
     no_friction: bool = typer.Option(False, "--no-friction", help="Leave the motor friction out (thesis formula)."),
+    min_speed: Optional[float] = typer.Option(None, "--min-speed",
+                                              help="Motor speed [rad/s] below which samples are dropped with friction "
+                                                   "(default: 2 % of the peak speed)."),
+    all_axes: bool = typer.Option(False, "--all-axes",
+                                  help="Also use the axes an experiment did not excite (its 'excited' attribute)."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
 ) -> None:
@@ -113,8 +120,9 @@ def quasi_static_cmd(
                   if isinstance(getattr(p, f.name), (int, float))}
         kn.update({k: v.value for k, v in rec.nominal.items()})
         kn.update(_known(known))
-        res = fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff, friction=not no_friction)
-        common.emit(common.with_inputs(res, rec, exps), json_out=json_out, output=out)
+        res = fit_quasi_static_springs(exps, known=kn, axes=axes or None, cutoff_hz=cutoff_hz, friction=not no_friction,
+                                       min_speed=min_speed, all_axes=all_axes)
+        common.emit(res, json_out=json_out, output=out)
 
 
 @spring_app.command("noise")
@@ -135,7 +143,7 @@ def noise_cmd(
         common.check_output(out, [file])
         rec = read(file)
         res = fit_noise_springs(rec, experiments=experiment, springs=spring, fixed=_known(fixed), model=model)
-        common.emit(common.with_inputs(res, rec, experiment), json_out=json_out, output=out)
+        common.emit(res, json_out=json_out, output=out)
 
 
 def _measurements(table: Optional[Path], table_9_4: bool):
@@ -229,7 +237,6 @@ def modal_cmd(
             res = fit_modal_springs_from_data([rec.experiment(n) for n in names],
                                               outputs=list(outputs),
                                               mass_matrix=p.link_mass_matrix, reference_k=ref)
-            res = common.with_inputs(res, rec, names)
             common.emit(res, json_out=json_out, output=out)
             _tables(res, json_out)
             return
@@ -263,13 +270,12 @@ def compare_cmd(
     with common.run():
         from flexid.identify.springs import compare_springs
         from flexid.plants.kuka_ir161 import TABLE_9_5
-        from flexid.results import Result, input_ref
+        from flexid.results import Result
 
         common.check_output(out, results)
         rs = [Result.load(r) for r in results]
         ref = {f"thesis {k}": v for k, v in TABLE_9_5.items() if "Kj2" in v} if table_9_5 else None
         res = compare_springs(rs, labels=label or None, level=level, reference=ref)
-        res = res.replace(inputs=tuple(input_ref(r) for r in results))
         if not json_out:
             typer.echo(_comparison_text(res))
         common.emit(res, json_out=json_out, output=out)

@@ -291,7 +291,7 @@ def _resolve_ref(data: StepInput, key: str, v: Any) -> Any:
 
 def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
     """Run step ``run`` on ``data`` with ``options``; returns the library's result object."""
-    from flexid.results import input_ref
+    from flexid.results import input_ref, provenance
 
     kind = STEPS[run]
     opts = {k: _resolve_ref(data, k, v) for k, v in options.items()}
@@ -314,16 +314,20 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
             res = kind.func(list(data.results.values()), **opts)
         else:
             res = kind.func(**{a: data.results[a] for a in kind.uses if a in data.results}, **opts)
-    if hasattr(res, "inputs") and not res.inputs:  # provenance, when the pipeline left it empty
+    if hasattr(res, "inputs") and not res.inputs:
+        # Pipelines fill ``inputs`` themselves (flexid.results.provenance). This covers those
+        # that do not yet (measure_frf, measure_broadband_frf, fit_stepped_sine, the tip
+        # relation) with the same function, and steps on options only, which have no data:
+        # the job's input file is their provenance.
         if kind.data == "recording":
-            ins = [input_ref(data.recording)]
+            ins = provenance(data.recording)
         elif kind.data == "experiments":
-            ins = [input_ref(data.recording, n) for n in data.experiments]
+            ins = provenance(list(data.experiments), data.recording)
         else:
-            ins = [i for r in data.results.values() for i in getattr(r, "inputs", ())]
-            if not ins and data.path:  # a step on options only: the job's input is its provenance
-                ins = [input_ref(data.path)]
-        res = res.replace(inputs=tuple(dict.fromkeys(ins)))
+            ins = provenance(list(data.results.values()))
+            if not ins and data.path:
+                ins = (input_ref(data.path),)
+        res = res.replace(inputs=ins)
     return res
 
 
@@ -429,10 +433,11 @@ def scara_sensitivity_step(*, parameter: str, steps: int, params: Any = None, t_
     return sensitivity(parameter, steps, params, t_r0=t_r, workers=workers)
 
 
-def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | None = None, cutoff_hz: float = 5.0,
-                             friction: bool = True) -> Any:
+def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | None = None, options: Any) -> Any:
     """``flexid spring quasi-static``: r, Im, Cm, Fm from the setup's plant parameters, then
-    ``/nominal``, then ``known`` overrides."""
+    ``/nominal``, then ``known`` overrides. ``options``: a
+    :class:`~flexid.identify.springs.QuasiStaticSpringOptions` (the step is registered with
+    its fields as keyword options)."""
     import dataclasses
 
     from flexid.identify.springs import fit_quasi_static_springs
@@ -446,7 +451,8 @@ def spring_quasi_static_step(experiments: Any, *, recording: Any, known: dict | 
     kn.update({k: v.value for k, v in recording.nominal.items()})
     kn.update(known or {})
     exps = [recording.experiment(e) if isinstance(e, str) else e for e in experiments]
-    return fit_quasi_static_springs(exps, known=kn, cutoff_hz=cutoff_hz, friction=friction)
+    return fit_quasi_static_springs(exps, known=kn, **{f.name: getattr(options, f.name)
+                                                       for f in dataclasses.fields(options)})
 
 
 def spring_frequencies_step(*, plant: str, table_9_4: bool = True, params: list | None = None,
@@ -644,7 +650,9 @@ def _register_adapters() -> None:
     register_step("validate.compare", validate_compare_step, data="results", uses=("*",))
     register_step("spring.static", springs.fit_static_springs,
                   call=lambda d, o: springs.fit_static_springs(d.recording.experiment(d.experiments[0]), **o))
-    register_step("spring.quasi_static", spring_quasi_static_step)
+    from flexid.identify.options import takes_options
+
+    register_step("spring.quasi_static", takes_options(springs.QuasiStaticSpringOptions)(spring_quasi_static_step))
     register_step("spring.noise", springs.fit_noise_springs, data="recording")
     register_step("spring.frequencies", spring_frequencies_step, data="none")
     register_step("spring.modal", spring_modal_step, data="none")

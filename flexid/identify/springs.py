@@ -32,7 +32,8 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, NotFoundError, OptionError, refuse_unknown_options
-from flexid.results import Result, Table
+from flexid.identify.options import finite_positive, option, takes_options
+from flexid.results import Result, Table, provenance
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
            "table_9_4_measurements", "frequency_from_result", "predict_frequencies", "fit_spring_frequencies",
@@ -154,14 +155,35 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
             rows.append((d, k, float(x[k]), float(y[k]), float(y[k] / x[k]) if x[k] else None))
     return Result(method="spring.static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"experiment": e.name, "reference_row": ref, "torque_sign": torque_sign,
-                                        "deflections": defl},
+                                        "deflections": defl}, inputs=provenance(e),
                   tables={"load_cases": Table(("deflection", "case", "dq_rad", "dT_Nm", "K_Nm_per_rad"), rows)})
 
 
 # ====================================================================== quasi-static
+@dataclass(frozen=True)
+class QuasiStaticSpringOptions:
+    """The options of :func:`fit_quasi_static_springs`: its signature and the
+    ``spring.quasi_static`` batch step derive from them, ``flexid spring quasi-static`` is
+    checked against them (``friction`` is on by default: the CLI spells ``--no-friction``)."""
+
+    axes: tuple[int, ...] | None = option(None, "Axis to fit (repeat; default: every axis with torque<i>, "
+                                                "theta_m<i> and q_j<i>).",
+                                          rule="axis numbers >= 1",
+                                          check=lambda v: all(isinstance(i, int) and not isinstance(i, bool)
+                                                              and i >= 1 for i in v))
+    cutoff_hz: float = option(5.0, "Zero-phase low-pass on every term [Hz].", units="Hz",
+                              rule="a finite frequency > 0 Hz", check=finite_positive)
+    friction: bool = option(True, "Include the known motor friction (the thesis formula leaves it out).",
+                            negated="Leave the motor friction out (thesis formula).")
+    min_speed: float | None = option(None, "Motor speed [rad/s] below which samples are dropped with friction "
+                                           "(default: 2 % of the peak speed).",
+                                     units="rad/s", rule="a finite speed > 0 rad/s", check=finite_positive)
+    all_axes: bool = option(False, "Also use the axes an experiment did not excite (its 'excited' attribute).")
+
+
+@takes_options(QuasiStaticSpringOptions)
 def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, known: Mapping[str, float],
-                             axes: Sequence[int] | None = None, cutoff_hz: float = 5.0, friction: bool = True,
-                             min_speed: float | None = None, all_axes: bool = False, **kwargs: Any) -> Result:
+                             options: QuasiStaticSpringOptions) -> Result:
     """Spring constants from the motor equation, ``dq_j = -(r/K)(dT - Im th_m'' - dT_f)`` (thesis 9.4.2).
 
     For axis ``i`` the signals ``torque<i>``, ``theta_m<i>`` and ``q_j<i>`` are used.
@@ -178,10 +200,14 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
         [N*m*s/rad], ``Fm<i>`` [N*m], e.g. from the plant parameters or earlier results.
     axes : sequence of int, optional
         Default: every axis with the three signals in the experiments.
+    cutoff_hz : float
+        Low-pass corner [Hz] (2nd-order Butterworth, zero phase).
     friction : bool
         Include the known motor friction (the thesis formula leaves it out). Samples
         with ``|th_m'| < min_speed`` (default 2 % of the peak speed) are dropped, since
         the Coulomb torque at rest is unknown (stiction).
+    min_speed : float, optional
+        [rad/s]; see ``friction``.
     all_axes : bool
         Also use the axes an experiment did not excite (its ``excited`` attribute); off
         by default: there the torque varies little and stiction biases K by several %.
@@ -191,7 +217,8 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
     Result
         ``method = "spring.quasi_static"``, params ``Kj<i>`` [N*m/rad].
     """
-    refuse_unknown_options("fit_quasi_static_springs", kwargs, fit_quasi_static_springs)
+    axes, cutoff_hz, friction, min_speed, all_axes = (options.axes, options.cutoff_hz, options.friction,
+                                                      options.min_speed, options.all_axes)
     from flexid.signals import butterworth, central_difference
 
     exps = [experiments] if isinstance(experiments, Experiment) else list(experiments)
@@ -265,7 +292,7 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
     return Result(method="spring.quasi_static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"cutoff_hz": cutoff_hz, "friction": friction, "known": dict(known),
                                         "all_axes": all_axes,
-                                        "experiments": [e.name for e in exps]},
+                                        "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   tables={"fit": Table(("parameter", "n_samples", "rms_residual_Nm"), rows)})
 
 
@@ -816,7 +843,7 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
         rows.append(tuple(row))
     return Result(method="spring.compare", names=tuple(keys), values=means, units=(_K_UNITS,) * len(keys),
                   stderr=mses, settings={"level": level, "labels": labels, "reference_columns": list(ref)},
-                  diagnostics={"verdict": verdicts}, warnings=tuple(warnings),
+                  diagnostics={"verdict": verdicts}, warnings=tuple(warnings), inputs=provenance(list(results)),
                   tables={"comparison": Table(tuple(cols), rows),
                           "estimates": Table(("parameter", "method", "value", "stderr"), est_rows)})
 
@@ -975,7 +1002,7 @@ def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], 
     return Result(method="spring.modes", names=names, values=vals, units=units, covariance=cv,
                   settings={"experiment": experiment.name, "outputs": list(outputs), "n_modes": int(n_modes),
                             "pose": list(experiment.pose) if experiment.pose is not None else None},
-                  fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})
+                  inputs=provenance(experiment), fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})
 
 
 def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: Sequence[str],
@@ -1014,4 +1041,4 @@ def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: S
     tables = dict(res.tables)
     tables["modes"] = Table(cols, rows)
     return res.replace(tables=tables, settings={**res.settings, "experiments": [e.name for e in experiments],
-                                                "outputs": list(outputs)})
+                                                "outputs": list(outputs)}, inputs=provenance(list(experiments)))
