@@ -40,7 +40,7 @@ import numpy as np
 
 from flexid.errors import ConfigError, NotFoundError
 
-__all__ = ["Param", "Equation", "RegressorModel", "Kinematics", "register_model", "get_model", "model_names"]
+__all__ = ["Param", "Equation", "MassMatrix", "RegressorModel", "Kinematics", "register_model", "get_model", "model_names"]
 
 
 @dataclass(frozen=True)
@@ -89,6 +89,47 @@ class Equation:
 
 
 @dataclass(frozen=True)
+class MassMatrix:
+    """Where a model's mass matrix ``M(q)`` is: its rows, coordinates and pose signals.
+
+    For a model whose equations are ``M(q) q'' + h(q, q') + friction + ... = tau`` with
+    ``M`` linear in the parameters, :meth:`RegressorModel.mass_matrix_basis` evaluates the
+    equations at a pose with ``q' = 0`` and ``q''`` a unit vector (minus the same with
+    ``q'' = 0``, which removes gravity, springs and constant terms), so ``M(q)`` is computed
+    from the regressor itself: nothing is written twice. Used by the ``"consistent"``
+    stage estimator (``M(q) >= 0`` on a grid of poses).
+
+    Attributes
+    ----------
+    equations : tuple of str
+        Row ``i``: the equation that is the generalised force of coordinate ``i``.
+    coordinates : tuple of mapping of str to (float or str)
+        Coordinate ``j``: the signals that move with it and ``d signal / d q_j`` (a number or
+        the name of a model constant), e.g. ``{"theta_l2": 1, "theta_m2": "r2"}`` for a
+        rigid geared joint in link coordinates.
+    row_scale : tuple of (float or str)
+        Factor of each row (number or constant name; default 1) that makes it the
+        generalised force of its coordinate (``r2`` for a motor torque in link coordinates).
+    pose : tuple of str
+        Position signals ``M`` depends on; the grid covers each over ``[-pi, pi]`` rad.
+    """
+
+    equations: tuple[str, ...]
+    coordinates: tuple[Mapping[str, "float | str"], ...]
+    pose: tuple[str, ...]
+    row_scale: tuple["float | str", ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "equations", tuple(self.equations))
+        object.__setattr__(self, "coordinates", tuple(dict(c) for c in self.coordinates))
+        object.__setattr__(self, "pose", tuple(self.pose))
+        object.__setattr__(self, "row_scale", tuple(self.row_scale) or (1.0,) * len(self.equations))
+        if not (len(self.equations) == len(self.coordinates) == len(self.row_scale)):
+            raise ConfigError(f"mass matrix: {len(self.equations)} equations, {len(self.coordinates)} coordinates "
+                              f"and {len(self.row_scale)} row scales; they must be as many")
+
+
+@dataclass(frozen=True)
 class RegressorModel:
     """A set of equations sharing parameters (one robot model).
 
@@ -110,6 +151,9 @@ class RegressorModel:
         equations through ``kin.c(name)`` and overridable per stage.
     reference : str
         Where the equations come from.
+    mass_matrix : MassMatrix or None
+        Declares the mass matrix (rows, coordinates, pose signals) when it is linear in
+        the parameters: the ``"consistent"`` estimator then keeps ``M(q) >= 0``.
     """
 
     name: str
@@ -119,6 +163,7 @@ class RegressorModel:
     derived: Mapping[str, tuple[tuple[str, ...], Callable[..., np.ndarray]]] = field(default_factory=dict)
     constants: Mapping[str, float] = field(default_factory=dict)
     reference: str = ""
+    mass_matrix: MassMatrix | None = None
 
     def __post_init__(self) -> None:
         names = [p.name for p in self.params]
@@ -132,6 +177,63 @@ class RegressorModel:
             if bad:
                 raise ConfigError(f"regressor model '{self.name}': equation '{e.name}' uses undeclared "
                                   f"parameter(s) {bad} (declared: {', '.join(names)})")
+
+        if self.mass_matrix is not None:
+            bad = [e for e in self.mass_matrix.equations if e not in eqs]
+            if bad:
+                raise ConfigError(f"regressor model '{self.name}': mass_matrix names equation(s) {bad} "
+                                  f"(has: {', '.join(eqs)})")
+
+    def mass_matrix_basis(self, pose: Mapping[str, float], names: "tuple[str, ...] | list[str]", *,
+                          constants: Mapping[str, float] | None = None) -> np.ndarray:
+        """The matrices multiplying each parameter in ``M(q)`` at one pose.
+
+        Parameters
+        ----------
+        pose : mapping of str to float
+            Value of each of ``mass_matrix.pose`` [rad] (other positions are 0).
+        names : sequence of str, length p
+            Parameters, in the order of the result.
+        constants : mapping of str to float, optional
+            Overrides of :attr:`constants`.
+
+        Returns
+        -------
+        ndarray, shape (p, k, k)
+            ``M(q) = sum_j theta_j B[j]`` (k coordinates); symmetrised.
+
+        Raises
+        ------
+        ConfigError
+            The model declares no mass matrix.
+        """
+        mm = self.mass_matrix
+        if mm is None:
+            raise ConfigError(f"regressor model '{self.name}' declares no mass_matrix")
+        c = {**self.constants, **(constants or {})}
+
+        def num(f: "float | str") -> float:
+            return float(c[f]) if isinstance(f, str) else float(f)
+
+        eqs = [self.equation(e) for e in mm.equations]
+        sigs = sorted({s for e in eqs for s in e.signals} | set(mm.pose)
+                      | {s for co in mm.coordinates for s in co} | set(self.derived))
+        k = len(eqs)
+        x = {s: np.full(k + 1, float(pose.get(s, 0.0))) for s in sigs}
+        v = {s: np.zeros(k + 1) for s in sigs}
+        a = {s: np.zeros(k + 1) for s in sigs}
+        for j, co in enumerate(mm.coordinates):  # sample j: unit acceleration of coordinate j; sample k: none
+            for s, f in co.items():
+                a[s][j] = num(f)
+        kin = Kinematics(x, v, a, 0.0, c, f"mass matrix of '{self.name}'")
+        B = np.zeros((len(names), k, k))
+        for i, e in enumerate(eqs):
+            cols, _ = e.build(kin)
+            for jn, nm in enumerate(names):
+                if nm in cols:
+                    col = np.broadcast_to(np.asarray(cols[nm], float), (k + 1,))
+                    B[jn, i, :] = num(mm.row_scale[i]) * (col[:k] - col[k])
+        return 0.5 * (B + B.transpose(0, 2, 1))
 
     @property
     def param_names(self) -> tuple[str, ...]:

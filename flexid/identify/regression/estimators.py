@@ -9,6 +9,10 @@
   e.g. positive inertias or ``nominal * (1 +- 50 %)``) by ``scipy.optimize.lsq_linear``
   (bounded-variable least squares); semidefinite constraints (physically consistent
   link inertias) are :mod:`.physical` (cvxpy);
+* ``"consistent"``: the ``"wls"`` weighting, then least squares with the model's mass
+  matrix positive semidefinite on a grid of poses (an LMI per pose, cvxpy:
+  :func:`.physical.solve_mass_matrix`) and the bounds of ``"constrained"``; without a
+  declared mass matrix only the bounds are left, and that box goes to ``lsq_linear``;
 * ``"huber"``: robust Huber loss by iteratively re-weighted LS (scale by the MAD).
 
 Every estimator checks the rank first (:func:`flexid.identify.regression.identifiability.analyse`)
@@ -20,7 +24,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import Literal, Mapping, Sequence
+from typing import Any, Literal, Mapping, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -30,8 +34,8 @@ from flexid.identify._linalg import total_least_squares
 
 __all__ = ["ESTIMATORS", "Solution", "solve", "solve_ols_gram"]
 
-ESTIMATORS = ("ols", "wls", "tls", "constrained", "huber")
-Method = Literal["ols", "wls", "tls", "constrained", "huber"]
+ESTIMATORS = ("ols", "wls", "tls", "constrained", "consistent", "huber")
+Method = Literal["ols", "wls", "tls", "constrained", "consistent", "huber"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,7 +57,13 @@ class Solution:
     rank : int
     method : str
     active_bounds : tuple of str
-        Parameters at a bound (constrained LS only).
+        Parameters at a bound (constrained LS only); for ``"consistent"`` also
+        ``"mass_matrix"`` when ``M(q)`` is singular at a grid pose.
+    physical : PhysicalSolution or None
+        ``"consistent"`` with a mass matrix: the unconstrained (weighted) estimate beside
+        the constrained one and the smallest eigenvalue of ``M(q)`` at either.
+    theta_unconstrained : ndarray, shape (p,), or None
+        ``"consistent"``: the weighted estimate without constraints.
     """
 
     theta: np.ndarray
@@ -64,6 +74,8 @@ class Solution:
     rank: int
     method: str
     active_bounds: tuple[str, ...] = ()
+    physical: Any = None
+    theta_unconstrained: np.ndarray | None = None
 
     @property
     def stderr(self) -> np.ndarray:
@@ -116,7 +128,7 @@ def _cov(inv: np.ndarray, r: np.ndarray, n: int, p: int) -> np.ndarray:
 
 def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method = "ols",
           groups: np.ndarray | None = None, lower: Mapping[str, float] | None = None,
-          upper: Mapping[str, float] | None = None, huber_k: float = 1.345, max_iter: int = 50,
+          upper: Mapping[str, float] | None = None, huber_k: float = 1.345, max_iter: int = 50, lmi=None,
           context: str = "regress", report=None) -> Solution:
     """Solve ``A theta = b`` in the least-squares sense with one of :data:`ESTIMATORS`.
 
@@ -128,13 +140,18 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
         Right-hand side.
     names : sequence of str, length p
         Parameter names (for messages and bounds).
-    method : {"ols", "wls", "tls", "constrained", "huber"}
+    method : {"ols", "wls", "tls", "constrained", "consistent", "huber"}
     groups : ndarray of int, shape (n,), optional
-        Equation index of each row (``"wls"`` scales each group by its residual std).
+        Equation index of each row (``"wls"``, ``"consistent"`` scale each group by its
+        residual std).
     lower, upper : mapping of str to float, optional
-        Bounds for ``"constrained"`` (parameters not named are free on that side).
+        Bounds for ``"constrained"`` and ``"consistent"`` (parameters not named are free on
+        that side).
     huber_k : float
         Huber threshold in robust standard deviations.
+    lmi : MassMatrixLMI, optional
+        ``"consistent"``: ``M(q) >= 0`` on a grid of poses
+        (:func:`flexid.identify.regression.physical.mass_matrix_lmis`); None: bounds only.
     context : str
         Prefix of error messages (the stage name).
 
@@ -167,14 +184,9 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
     r = b - A @ theta
     w = np.ones(n)
     active: tuple[str, ...] = ()
+    phys, theta_u = None, None
     if method == "wls":
-        if groups is None:
-            groups = np.zeros(n, int)
-        w = np.empty(n)
-        for g in np.unique(groups):
-            m = groups == g
-            sd = float(np.sqrt(np.mean(r[m] ** 2))) if m.any() else 1.0
-            w[m] = 1.0 / max(sd, 1e-300)
+        w = _equation_weights(r, groups)
         Aw, bw = A * w[:, None], b * w
         theta, inv, cond = _ls(Aw, bw)
         r = b - A @ theta
@@ -185,6 +197,19 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
                                     context=f"{context}: total least squares").x
         r = b - A @ theta
         cov = _cov(inv, r, n, p)
+    elif method == "consistent":
+        w = _equation_weights(r, groups)
+        Aw, bw = A * w[:, None], b * w
+        theta_u, inv, cond = _ls(Aw, bw)
+        if lmi is None:  # box only: bounded-variable least squares
+            theta, active = _constrained(Aw, bw, names, lower or {}, upper or {}, context)
+        else:
+            from flexid.identify.regression.physical import solve_mass_matrix
+
+            phys = solve_mass_matrix(Aw, bw, lmi, lower=lower, upper=upper, context=context)
+            theta, active = phys.theta, phys.active
+        r = b - A @ theta
+        cov = _cov(inv, r * w, n, p)
     elif method == "huber":
         for _ in range(max_iter):
             mad = float(np.median(np.abs(r - np.median(r)))) * 1.4826 or 1e-300
@@ -207,7 +232,19 @@ def solve(A: np.ndarray, b: np.ndarray, names: Sequence[str], *, method: Method 
     if cond > 1e8:
         warnings.warn(f"{context}: condition number {cond:.3g} of the scaled regressor: estimates are "
                       f"poorly determined", FlexidWarning, stacklevel=2)
-    return Solution(theta, cov, r, w, float(cond), rep.rank, method, active)
+    return Solution(theta, cov, r, w, float(cond), rep.rank, method, active, phys, theta_u)
+
+
+def _equation_weights(r: np.ndarray, groups: np.ndarray | None) -> np.ndarray:
+    """Row weights ``1 / std`` of each equation's residual (feasible GLS, ``"wls"``)."""
+    if groups is None:
+        groups = np.zeros(len(r), int)
+    w = np.empty(len(r))
+    for g in np.unique(groups):
+        m = groups == g
+        sd = float(np.sqrt(np.mean(r[m] ** 2))) if m.any() else 1.0
+        w[m] = 1.0 / max(sd, 1e-300)
+    return w
 
 
 def _constrained(A: np.ndarray, b: np.ndarray, names: list[str], lower: Mapping[str, float],

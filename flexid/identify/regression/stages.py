@@ -212,9 +212,13 @@ class StageConfig:
         Parameters whose columns are dropped in this stage (their terms assumed
         negligible in these experiments, e.g. inertia at constant low speed).
     experiments : Selection
-    estimator : {"ols", "wls", "tls", "constrained", "huber"}
+    estimator : {"ols", "wls", "tls", "constrained", "consistent", "huber"}
+        ``"consistent"``: weighted LS with the model's mass matrix ``M(q) >= 0`` on a grid
+        of poses and the bounds of ``"constrained"`` (cvxpy; bounds only, by
+        ``lsq_linear``, when the model declares no mass matrix); the stage result's
+        ``physical`` reports the unconstrained estimate beside it.
     bounds : mapping of str to (lower, upper)
-        Extra bounds for ``"constrained"`` (None = open).
+        Extra bounds for ``"constrained"`` and ``"consistent"`` (None = open).
     nominal_bounds_pct : float or None
         ``"constrained"``: bound every unknown with a ``/nominal`` value to
         ``nominal * (1 +- pct/100)``.
@@ -922,6 +926,13 @@ class StageResult:
     known_sensitivity : ndarray, shape (p, len(config.known))
         ``G``: the estimate moves by ``-G d`` when the ``known`` values (from earlier
         stages) move by ``d``; :func:`run_job` carries the cross-covariances with it.
+    physical : dict
+        ``estimator = "consistent"``: ``unconstrained`` (the weighted estimate without
+        constraints, by name), ``constraint`` (text), ``poses`` (grid size),
+        ``min_eig_unconstrained`` / ``min_eig`` (smallest eigenvalue of ``M(q)`` over the
+        grid [kg m^2], ``< 0``: not physically consistent) with the pose where it is,
+        ``consistent_unconstrained``, ``violated_unconstrained`` (bounds the unconstrained
+        estimate breaks), ``active`` (constraints active at the estimate); empty otherwise.
     """
 
     config: StageConfig
@@ -947,6 +958,7 @@ class StageResult:
     sample_rates_hz: tuple[float, ...] = ()
     residual_stats: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     known_sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    physical: Mapping[str, Any] = field(default_factory=dict)
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -987,7 +999,8 @@ class StageResult:
                                    "derivative": self.config.processing.derivative,
                                    "residual_rms": dict(self.residual_rms), "rel_std_pct": rel,
                                    "identifiability": self.identifiability.to_dict(),
-                                   "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()}},
+                                   "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()},
+                                   **({"physical": dict(self.physical)} if self.physical else {})},
                       warnings=self.warnings, tables=tables, arrays=dict(self.arrays), name=self.config.name)
 
 
@@ -997,7 +1010,37 @@ def _stage_line(r: StageResult) -> str:
     return (f"condition number {r.condition_number:.3g} (unscaled), {r.condition_number_scaled:.3g} "
             f"(column-scaled); rows kept {x.get('kept')} of {x.get('samples')} (trim -{x.get('trim')}, "
             f"decimate -{x.get('decimate')}, stiction -{x.get('stiction')} = {x.get('stiction_pct', 0.0):.1f} %; "
-            f"{_dz_text(r.rows)})")
+            f"{_dz_text(r.rows)})" + (f"; {_physical_text(r.physical)}" if r.physical else ""))
+
+
+def _physical_text(ph: Mapping[str, Any]) -> str:
+    if "min_eig" not in ph:
+        return (f"{ph['constraint']}; unconstrained breaks {', '.join(ph['violated_unconstrained']) or 'none'}, "
+                f"active: {', '.join(ph['active']) or 'none'}")
+    return (f"{ph['constraint']}: min eig {ph['min_eig_unconstrained']:.3g} unconstrained "
+            f"({'consistent' if ph['consistent_unconstrained'] else 'NOT physically consistent'}), "
+            f"{ph['min_eig']:.3g} constrained, active: {', '.join(ph['active']) or 'none'}")
+
+
+def _physical(sol: Solution, cfg: StageConfig, lmi: Any, lo: Mapping[str, float],
+              hi: Mapping[str, float]) -> dict[str, Any]:
+    """The ``physical`` entry of a ``"consistent"`` stage (see :class:`StageResult`)."""
+    names = list(cfg.unknowns)
+    tu = sol.theta_unconstrained if sol.theta_unconstrained is not None else sol.theta
+    viol = [n for j, n in enumerate(names) if (lo.get(n) is not None and tu[j] < lo[n])
+            or (hi.get(n) is not None and tu[j] > hi[n])]
+    out: dict[str, Any] = {"unconstrained": {n: float(v) for n, v in zip(names, tu)},
+                           "violated_unconstrained": viol, "active": list(sol.active_bounds)}
+    if lmi is None:
+        out["constraint"] = "bounds only (the model declares no mass matrix, or no unknown enters it): lsq_linear"
+        return out
+    e_u, q_u = lmi.min_eig(tu)
+    e_c, q_c = lmi.min_eig(sol.theta)
+    out.update(constraint=f"M(q) >= 0 at {len(lmi.poses)} poses of {', '.join(lmi.poses[0]) or 'none'} "
+                          f"in [-pi, pi] rad", poses=len(lmi.poses), min_eig_unconstrained=e_u,
+               min_eig_pose_unconstrained=q_u, min_eig=e_c, min_eig_pose=q_c,
+               consistent_unconstrained=bool(e_u >= 0 and not viol), solver=sol.physical.solver)
+    return out
 
 
 def _deadzones(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]:
@@ -1075,7 +1118,8 @@ def _robust(sol: Solution, A: np.ndarray, reg: Regressor, cfg: StageConfig, bloc
 
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
                  known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None,
-                 block: int = 0) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None, np.ndarray]:
+                 block: int = 0, lmi: Any = None
+                 ) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None, np.ndarray]:
     """Solve a stage; the last item is ``G`` (p, n_known): the estimate moves by ``-G d`` when
     the values moved to the right-hand side move by ``d`` (``cov`` includes ``G known_cov G^T``)."""
     p = len(cfg.unknowns)
@@ -1097,15 +1141,15 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
             cov = cov + G @ known_cov @ G.T
         return sol, cov, b, rep, G
     lo, hi = _bounds(cfg, model, nominal)
-    sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi,
+    sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi, lmi=lmi,
                 context=f"regress: stage '{cfg.name}'", report=report)
     Aw0 = A * sol.row_weights[:, None]
     cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(Aw0.T @ Aw0))
     G = np.zeros((p, 0))
     if kn:
         w = sol.row_weights
-        Aw = A * w[:, None] if sol.method in ("wls", "huber") else A
-        Akw = Ak * w[:, None] if sol.method in ("wls", "huber") else Ak
+        Aw = A * w[:, None] if sol.method in ("wls", "consistent", "huber") else A
+        Akw = Ak * w[:, None] if sol.method in ("wls", "consistent", "huber") else Ak
         G = np.linalg.solve(Aw.T @ Aw, Aw.T @ Akw)
     if kn and np.any(known_cov):
         cov = cov + G @ known_cov @ G.T
@@ -1163,7 +1207,12 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     fs0 = max(e.sample_rate or 0.0 for e in exps)
     pr = cfg.processing
     block = int(math.ceil(4 * fs0 / pr.prefilter_cutoff_hz / pr.decimate)) if pr.prefilter_cutoff_hz else 10
-    sol, cov, b, ident, sens = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block)
+    lmi = None
+    if cfg.estimator == "consistent":
+        from flexid.identify.regression.physical import mass_matrix_lmis
+
+        lmi = mass_matrix_lmis(m, cfg.unknowns, {k: v for k, (v, _) in kvals.items()}, constants=cfg.constants)
+    sol, cov, b, ident, sens = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block, lmi)
     fitted = b - sol.residual
     rms, fit, rstats = {}, {}, {}
     arrays: dict[str, np.ndarray] = {}
@@ -1186,13 +1235,18 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
-                s_i = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block)[0]
+                s_i = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block, lmi)[0]
                 repeats.append((part.experiments[0], s_i.theta))
             except IdentificationError as e:
                 warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
+    phys = _physical(sol, cfg, lmi, *_bounds(cfg, m, nominal)) if sol.method == "consistent" else {}
     if sol.active_bounds:
-        warns.append(f"stage '{cfg.name}': parameter(s) at a bound: {', '.join(sol.active_bounds)}")
-    if sol.method in ("tls", "constrained"):
+        what = "constraint(s) active" if sol.method == "consistent" else "parameter(s) at a bound"
+        warns.append(f"stage '{cfg.name}': {what}: {', '.join(sol.active_bounds)}")
+    if phys.get("consistent_unconstrained") is False or phys.get("violated_unconstrained"):
+        warns.append(f"stage '{cfg.name}': the unconstrained estimate is not physically consistent "
+                     f"({_physical_text(phys)})")
+    if sol.method in ("tls", "constrained", "consistent"):
         warns.append(f"stage '{cfg.name}': {sol.method} standard errors use the least-squares formula at the estimate")
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     units = tuple(m.param(n).units for n in cfg.unknowns)
@@ -1200,7 +1254,8 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
                        arrays, inputs, sol.condition_number, reg.rows, removed,
-                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), rstats, sens[:, :nknown])
+                       tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), rstats, sens[:, :nknown],
+                       phys)
 
 
 #: a rule that removes more than this share of a stage's rows [%] warns

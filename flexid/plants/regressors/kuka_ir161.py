@@ -17,6 +17,11 @@ hydraulic compensation ``Kcomp (pi/2 - th_l2)`` is a known constant term (eq. 9.
 counted once (eq. 9.6 adds ``T_comp`` a second time, an erratum) and moved to the
 right-hand side; the elbow angle is ``th_l3`` (the text of 9.4.1 prints ``th_l2``).
 The parameter ``m3gl2_m2gx2c`` is ``m3 g l2 + m2 g x2c``.
+
+Mass matrix in link coordinates (rigid, ``th_m = r th_l``; rows ``r2 * 9.6``, ``r3 * 9.7``;
+declared as ``mass_matrix``)::
+
+    M(th_l3) = [[Im2 r2^2 + A2 + 2 Ac c3, Iz3 + Ac c3], [Iz3 + Ac c3, Im3 r3^2 + Iz3]]
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import math
 import numpy as np
 
 from flexid.plants.kuka_ir161 import KukaIR161Params
-from flexid.regressors import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, MassMatrix, Param, RegressorModel, register_model
 
 __all__ = ["MODEL", "MOTOR_SPRINGS"]
 
@@ -77,6 +82,8 @@ MODEL = register_model(RegressorModel(
                  _e97, "Im3 th_m3'' + (A23 th_l2'' + Iz3 th_l3'' + B3)/r3 + Tf3 = T3"),
     ),
     constants={"r2": 166.8, "r3": 129.268, "Kcomp": 3690.0},
+    mass_matrix=MassMatrix(("9.6", "9.7"), ({"theta_l2": 1.0, "theta_m2": "r2"}, {"theta_l3": 1.0, "theta_m3": "r3"}),
+                           pose=("theta_l3",), row_scale=("r2", "r3")),
 ))
 
 

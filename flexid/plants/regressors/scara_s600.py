@@ -16,11 +16,21 @@ exactly (substituting the link equation of eq. 3)::
             + Fv2 th_m2' + Fs2 sgn(th_m2') = torque2
 
 ``Jm1``, ``Jm2`` are the plant's assumed motor-side inertias (not in the paper).
+
+Mass matrix (rigid, ``theta_m = q``; declared as ``mass_matrix``, computed from the
+columns above)::
+
+    M(q2) = [[Jm1 + ZZ1 + ZZ2 + 2 MXL c2, ZZ2 + MXL c2], [ZZ2 + MXL c2, Jm2 + ZZ2]]
+          = T [[ZZ1, MXL c2], [MXL c2, ZZ2]] T^T + diag(Jm1, Jm2),   T = [[1, 1], [0, 1]]
+
+so, with the motor inertias neglected, ``M(q2) >= 0`` for every ``q2`` exactly when
+``[[ZZ1, MXL], [MXL, ZZ2]] >= 0`` (the matrix is affine in ``c2 = cos q2``; the grid's
+poses ``q2 = 0`` and ``pi`` are its two ends).
 """
 
 from __future__ import annotations
 
-from flexid.regressors import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, MassMatrix, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
 
@@ -59,4 +69,6 @@ MODEL = register_model(RegressorModel(
         Equation("joint2", ("Jm2", "ZZ2", "MXL", "Fv2", "Fs2"),
                  ("q1", "q2", "theta_m2", "torque2"), _j2, "Farah eq. 2, row 2 (+ motor inertia)"),
     ),
+    mass_matrix=MassMatrix(("joint1", "joint2"), ({"q1": 1.0, "theta_m1": 1.0}, {"q2": 1.0, "theta_m2": 1.0}),
+                           pose=("q2",)),
 ))

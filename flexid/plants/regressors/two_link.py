@@ -22,7 +22,7 @@ side of eq. 8.2.
 
 from __future__ import annotations
 
-from flexid.regressors import Equation, Param, RegressorModel, register_model
+from flexid.regressors import Equation, MassMatrix, Param, RegressorModel, register_model
 
 __all__ = ["MODEL"]
 
@@ -83,4 +83,6 @@ MODEL = register_model(RegressorModel(
                  "- Ac (2 th_l1' th_l2' + th_l2'^2) sin th_l2 + Kj1 (th_l1 - th_m1) = 0"),
     ),
     derived={"theta_l1": (("theta_m1", "q_j1"), lambda m, q: m + q)},
+    # the link mass matrix [[A1 + 2 Ac c2, A2 + Ac c2], [A2 + Ac c2, A2]] (rows 8.3, 8.2)
+    mass_matrix=MassMatrix(("8.3", "8.2"), ({"theta_l1": 1.0}, {"theta_l2": 1.0}), pose=("theta_l2",)),
 ))
