@@ -61,19 +61,25 @@ def _mass(q2: float, p=TRUE) -> np.ndarray:
                      [p["ZZ2"] + p["MXL"] * c, p["ZZ2"]]])
 
 
+def sines(rng, t, joints, band, n, low=0.3):
+    """Each joint ``(amplitude, centre)``: ``centre + sum of n sines`` with random frequencies in
+    ``band`` [Hz], phases and amplitudes (``low`` to 1 of ``amplitude / n``); returns q, q', q'' lists."""
+    q, v, a = [], [], []
+    for amp, centre in joints:
+        w = 2 * np.pi * rng.uniform(*band, n)
+        ph = rng.uniform(0, 2 * np.pi, n)
+        am = amp * rng.uniform(low, 1.0, n) / n
+        q.append(centre + (am * np.sin(np.outer(t, w) + ph)).sum(1))
+        v.append((am * w * np.cos(np.outer(t, w) + ph)).sum(1))
+        a.append((-am * w**2 * np.sin(np.outer(t, w) + ph)).sum(1))
+    return q, v, a
+
+
 def _record(seed: int, seconds: float = 2.0, fs: float = 200.0, noise: float = 0.3) -> Recording:
     """A short record: q2 moves little about 0.6 rad (MXL and ZZ1 barely separable)."""
     rng = np.random.default_rng(seed)
     t = np.arange(int(seconds * fs)) / fs
-    q, v, a = [], [], []
-    for amp, centre in ((1.0, 0.0), (0.15, 0.6)):
-        f = rng.uniform(0.2, 1.5, 3)
-        ph = rng.uniform(0, 2 * np.pi, 3)
-        am = amp * rng.uniform(0.3, 1.0, 3) / 3
-        w = 2 * np.pi * f
-        q.append(centre + (am * np.sin(np.outer(t, w) + ph)).sum(1))
-        v.append((am * w * np.cos(np.outer(t, w) + ph)).sum(1))
-        a.append((-am * w**2 * np.sin(np.outer(t, w) + ph)).sum(1))
+    q, v, a = sines(rng, t, ((1.0, 0.0), (0.15, 0.6)), (0.2, 1.5), 3)
     c, sn = np.cos(q[1]), np.sin(q[1])
     p = TRUE
     tau1 = ((p["ZZ1"] + p["ZZ2"] + 2 * p["MXL"] * c) * a[0] + (p["ZZ2"] + p["MXL"] * c) * a[1]

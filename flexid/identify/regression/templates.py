@@ -11,7 +11,9 @@
   constants come out of the same stage because the poses differ.
 * ``scara-s600`` (Farah 2.4.2): dry and viscous friction first from the low-speed
   axis-by-axis motions (inertial terms neglected), then the inertial base parameters
-  from the faster motion with the friction known (eq. 6: least squares on the torque).
+  from the faster motion with the friction known (eq. 6: least squares on the torque),
+  estimator ``"consistent"``: ``M(q2) >= 0``, i.e. ``[[ZZ1, MXL], [MXL, ZZ2]] >= 0`` with
+  the motor inertias neglected (issue 18: a short record leaves MXL poorly determined).
 
 Experiments are picked from the recording by the plant's documented kinds and canonical
 signal names; when one setup has several sample rates of the same experiments the
@@ -117,7 +119,7 @@ def _kuka(rec: Recording) -> list[StageConfig]:
         fixed[k] = rec.nominal[k].value if k in rec.nominal else v
     return [StageConfig("rigid", ("9.6", "9.7"),
                         ("A2", "Ac", "Iz3", "Im2", "Im3", "m3gx3c", "m3gl2_m2gx2c", "Cm2", "Cm3"),
-                        _names(single), fixed=fixed, estimator="wls", processing=_processing(single))]
+                        _names(single), fixed=fixed, estimator="consistent", processing=_processing(single))]
 
 
 def _scara(rec: Recording) -> list[StageConfig]:
@@ -139,7 +141,7 @@ def _scara(rec: Recording) -> list[StageConfig]:
     # Farah eq. 2 is the rigid model: the motor-side inertias (an assumption of the plant, not
     # in the paper, 0.02 kg m^2 against link inertias near 1 kg m^2) are neglected
     stages.append(StageConfig("inertia", ("joint1", "joint2"), ("ZZ1", "ZZ2", "MXL"), _names(fast),
-                              known=("Fs1", "Fv1", "Fs2", "Fv2"), neglect=("Jm1", "Jm2"),
+                              known=("Fs1", "Fv1", "Fs2", "Fv2"), neglect=("Jm1", "Jm2"), estimator="consistent",
                               processing=dataclasses.replace(_processing(fast), stiction_margin=20)))
     return stages
 
