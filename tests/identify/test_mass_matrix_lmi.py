@@ -167,3 +167,52 @@ def test_mass_matrix_declaration_errors():
         MassMatrix(("j1", "j2"), ({"q1": 1.0},), pose=("q2",))
     with pytest.raises(ConfigError, match="declares no mass_matrix"):
         RegressorModel(name="x", params=MODEL.params, equations=MODEL.equations).mass_matrix_basis({}, NAMES)
+
+
+def test_kuka_basis_is_the_plants_mass_matrix_with_rigid_joints():
+    """KUKA (link coordinates, rows r2 * 9.6, r3 * 9.7) against the plant's 4x4 M(q) with the
+    rigid-joint constraint th_m = r th_l: T^T M T, T = [[r2, 0], [0, r3], [1, 0], [0, 1]]."""
+    from flexid.plants import get_plant
+    from flexid.regressors import get_model
+
+    plant = get_plant("kuka-ir161")
+    p = plant.params
+    m = get_model("kuka-ir161")
+    names = ("A2", "Ac", "Iz3", "Im2", "Im3")
+    theta = np.array([getattr(p, n) for n in names])
+    T = np.array([[p.r2, 0.0], [0.0, p.r3], [1.0, 0.0], [0.0, 1.0]])
+    for l3 in (-1.2, 0.0, 0.4, 2.0):
+        Mq = np.einsum("j,jab->ab", theta, m.mass_matrix_basis({"theta_l3": l3}, names,
+                                                              constants={"r2": p.r2, "r3": p.r3}))
+        assert Mq == pytest.approx(T.T @ plant.mass_matrix(np.array([0.0, 0.0, 0.3, l3])) @ T, rel=1e-12)
+
+
+def test_consistent_from_a_plan_file_and_bad_bounds():
+    from flexid.errors import OptionError
+    from flexid.identify.regression import parse_job
+    from flexid.identify.regression.physical import solve_mass_matrix
+
+    job = parse_job({"job": {"model": "test-planar-arm-lmi"},
+                     "stage": [{"name": "dyn", "unknowns": list(NAMES), "experiments": {"names": ["r"]},
+                                "estimator": "consistent"}]})
+    assert job.stages[0].estimator == "consistent"
+    lmi = mass_matrix_lmis(MODEL, NAMES)
+    A, b = np.eye(6, 5), np.ones(6)
+    with pytest.raises(OptionError, match=r"bounds on unknown parameter\(s\) \['Fs9'\]"):
+        solve_mass_matrix(A, b, lmi, lower={"Fs9": 0.0})
+    with pytest.raises(OptionError, match="bounds of 'Fv1' are empty"):
+        solve_mass_matrix(A, b, lmi, lower={"Fv1": 1.0}, upper={"Fv1": 0.0})
+
+
+def test_two_link_basis_is_the_plants_link_mass_matrix():
+    from flexid.plants import get_plant
+    from flexid.regressors import get_model
+
+    plant = get_plant("two-link-flexible-joint")
+    p = plant.params
+    names = ("A1", "A2", "Ac")
+    theta = np.array([getattr(p, n) for n in names])
+    for l2 in (-2.0, 0.0, 1.1):
+        B = get_model("two-link-flexible-joint").mass_matrix_basis({"theta_l2": l2}, names)
+        assert np.einsum("j,jab->ab", theta, B) == pytest.approx(
+            plant.mass_matrix(np.array([0.0, 0.0, l2]))[1:, 1:], rel=1e-12)
