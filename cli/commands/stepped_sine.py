@@ -128,7 +128,6 @@ def register(app: typer.Typer) -> None:
             from flexid.data import read
             from flexid.identify.broadband import frf_method_for, measure_broadband_frf
             from flexid.identify.stepped_sine import measure_frf
-            from flexid.results import provenance
 
             common.check_output(out, [file])
             if chunk_samples is not None and not stream:
@@ -181,9 +180,7 @@ def register(app: typer.Typer) -> None:
                                                            overlap=overlap, estimator=estimator, degree=degree,
                                                            half_width=half_width, period_samples=period_samples,
                                                            discard_periods=discard_periods))
-            # measure_frf, measure_broadband_frf and fit_stepped_sine do not yet fill ``inputs``
-            # themselves (identify/stepped_sine.py, broadband.py): the same provenance() here
-            common.emit(res.replace(inputs=provenance(experiment, rec)), json_out=json_out, output=out)
+            common.emit(res, json_out=json_out, output=out)
 
     @app.command("stepped-sine")
     @_with_fit_options
@@ -207,7 +204,6 @@ def register(app: typer.Typer) -> None:
         with common.run():
             from flexid.data import read
             from flexid.identify.stepped_sine import fit_stepped_sine
-            from flexid.results import provenance
 
             common.check_output(out, [file])
             rec = read(file)
@@ -215,9 +211,7 @@ def register(app: typer.Typer) -> None:
                                    distortion_limit=distortion_limit, level=level)
             res = fit_stepped_sine(common.select_experiments(rec, experiment), input=input, output=output_signal,
                                    **_fit_kwargs(**fit), **measure)
-            # measure_frf, measure_broadband_frf and fit_stepped_sine do not yet fill ``inputs``
-            # themselves (identify/stepped_sine.py, broadband.py): the same provenance() here
-            common.emit(res.replace(inputs=provenance(experiment, rec)), json_out=json_out, output=out)
+            common.emit(res, json_out=json_out, output=out)
 
     @app.command("tf-fit")
     @_with_fit_options

@@ -42,7 +42,7 @@ from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, Op
                            refuse_unknown_options)
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix, modes_with_stderr
-from flexid.results import FRF_COLUMNS, Result, Summary, Table, _html_table, _mode_line, _text_table, input_ref
+from flexid.results import FRF_COLUMNS, Result, Summary, Table, _html_table, _mode_line, _text_table, provenance
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS
@@ -1260,7 +1260,7 @@ def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, n
         _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, list(inputs), output,
                   exps, proots, zroots_all, poles, fit, diag, warn, arrays, tables, at_operating_point=bool(op_points))
 
-    inputs_ref = tuple(input_ref(recording, e.name) for e in exps + vals) if recording is not None else ()
+    inputs_ref = provenance(exps + vals, recording)
     res = ArxResult(method="arx", names=spec.names, values=theta, units=units, covariance=cov,
                     stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), settings=settings, inputs=inputs_ref, model=model,
                     poles=tuple(poles), zeros=tuple(zeros_all), fit=fit, diagnostics=diag, warnings=tuple(warn),
@@ -1677,10 +1677,7 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
                 "order_convention": "na = n, nb = n - 1",
                 "recommended": {"na": rows[i][1], "nb": rows[i][2], "nk": rows[i][3]}, "reason": reason,
                 "criteria_picks": {c: {"na": rows[j][1], "nb": rows[j][2], "nk": rows[j][3]} for c, j in pick.items()}}
-    inputs = ()
-    if recording is not None:
-        names = [e if isinstance(e, str) else e.name for e in _as_experiments(experiments, recording, "experiments")]
-        inputs = tuple(input_ref(recording, e) for e in names)
+    inputs = provenance(_as_experiments(experiments, recording, "experiments"), recording)
     return ArxOrderResult(method="arx.orders", settings=settings, tables={"orders": Table(cols, rows)},
                           arrays={c: arr[:, j] for j, c in enumerate(cols[4:])}, inputs=inputs, name=name)
 

@@ -23,7 +23,7 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import DataFormatError, FlexidWarning, OptionError, refuse_unknown_options
 from flexid.identify.stepped_sine import FrfResult
-from flexid.results import FRF_COLUMNS, Table
+from flexid.results import FRF_COLUMNS, Table, provenance
 from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf, \
     welch_frf_from
 from flexid.signals.preprocess import detrend as remove_trend
@@ -378,4 +378,4 @@ def _to_result(frfs: list[FrequencyResponse], outs: list[str], exp: Experiment, 
                 min_quality_db=float(np.min(q[fin])) if fin.any() else float("nan"),
                 median_quality_db=float(np.median(q[fin])) if fin.any() else float("nan"))
     return FrfResult(method="frf", settings=settings, diagnostics=diag, warnings=tuple(notes), tables=tables,
-                     arrays=arrays)
+                     arrays=arrays, inputs=provenance(exp))

@@ -72,7 +72,7 @@ from flexid.errors import DataFormatError, IdentificationError, OptionError, che
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import total_least_squares
-from flexid.results import FRF_COLUMNS, Result, Table
+from flexid.results import FRF_COLUMNS, Result, Table, provenance
 from flexid.signals.frf import FrequencyResponse, ci_radius
 
 __all__ = [
@@ -705,7 +705,7 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
     diagnostics = {"n_points": K, "n_segments": S, "n_nonlinear": int(nonlin.sum()),
                    "min_quality_db": float(qdb.min()), "max_settle_periods": float(settle_out.max())}
     return FrfResult(method="frf", settings=settings, diagnostics=diagnostics, warnings=tuple(warn), tables=tables,
-                     arrays=arrays)
+                     arrays=arrays, inputs=provenance(exps))
 
 
 # ====================================================================== FRF access

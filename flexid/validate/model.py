@@ -21,7 +21,7 @@ import numpy as np
 from flexid.data.model import same_rate
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import StateSpace, TransferFunction, TransferMatrix
-from flexid.results import Result, input_ref
+from flexid.results import Result, provenance
 from flexid.signals.filters import butterworth
 from flexid.signals.metrics import fit_percent, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS, detrend as detrend_signal
@@ -118,8 +118,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     # the residual tests of fit_arx, under the same names and at the same level
     diag = residual_tests([r], [u[mf.k0:]], max_lag, level=level).diagnostics()
     inputs = list(model.inputs) if isinstance(model, Result) else []
-    if recording is not None:
-        inputs.append(input_ref(recording, experiment.name))
+    inputs += provenance(experiment, recording)
     return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
                                                       "experiment": experiment.name, "detrend": detrend,
                                                       "trends": trends, "prefilter": pf_set or None,
@@ -180,7 +179,7 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
         diag[f"residuals_independent[{y_name}]"] = all(t.independent for t in tests)
         arrays[f"y_sim[{y_name}]"] = mf.y_sim
         arrays[f"residual[{y_name}]"] = r
-    inputs = list(model.inputs) + ([input_ref(recording, experiment.name)] if recording is not None else [])
+    inputs = list(model.inputs) + list(provenance(experiment, recording))
     return Result(method="validate.model", settings={"input": list(m.inputs), "output": list(m.outputs),
                                                       "max_lag": max_lag, "level": level,
                                                       "experiment": experiment.name, "detrend": detrend,
@@ -204,9 +203,7 @@ def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: i
         for k, v in residual_tests([r], [np.asarray(experiment.signals[m.inputs[0]].values, float)], max_lag,
                                    level=level).diagnostics().items():
             diag[f"{k}[{name}]"] = v
-    inputs = list(model.inputs)
-    if recording is not None:
-        inputs.append(input_ref(recording, experiment.name))
+    inputs = list(model.inputs) + list(provenance(experiment, recording))
     return Result(method="validate.model", settings={"inputs": list(m.inputs), "outputs": list(m.outputs),
                                                       "predict": predict, "max_lag": max_lag, "level": level,
                                                       "experiment": experiment.name},

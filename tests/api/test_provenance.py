@@ -125,9 +125,6 @@ def _lib_frf(rec):
     return measure_frf([rec["sweep"]], input="torque", outputs="y")
 
 
-_TO_SWITCH = pytest.mark.xfail(strict=True, reason="measure_frf does not call provenance() yet "
-                                                    "(identify/stepped_sine.py, switched after the merge)")
-
 # (id, file, experiments, library call, CLI arguments after the file, batch step and options)
 CASES = [
     ("friction.rundown", "motor.h5", ["rd0", "rd1"], _lib_rundown,
@@ -167,7 +164,7 @@ def test_cli_and_batch_step_record_the_file_and_experiments(files, case):
     assert _refs(run_step(run, StepInput(f, tuple(names)), options)) == want
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, marks=_TO_SWITCH) if c[0] == "frf" else c for c in CASES],
+@pytest.mark.parametrize("case", CASES,
                          ids=[c[0] for c in CASES])
 def test_library_records_the_same_provenance(files, case):
     _, fname, names, lib, _, _ = case

@@ -39,7 +39,7 @@ from flexid.errors import ConfigError, FlexidWarning, IdentificationError, NotFo
 from flexid.regressors import Kinematics, RegressorModel, check_columns, get_model
 from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
-from flexid.results import InputRef, Result, Table, input_ref
+from flexid.results import InputRef, Result, Table, provenance
 from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "RegressionPlan", "Regressor", "StageResult", "RegressionResult",
@@ -1250,7 +1250,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
         warns.append(f"stage '{cfg.name}': {sol.method} standard errors use the least-squares formula at the estimate")
     se = np.sqrt(np.clip(np.diag(cov), 0, None))
     units = tuple(m.param(n).units for n in cfg.unknowns)
-    inputs = tuple(input_ref(recording, e.name) for e in exps)
+    inputs = provenance(exps, recording)
     return StageResult(cfg, tuple(cfg.unknowns), units, sol.theta, se, cov, kvals, tuple(e.name for e in exps),
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
                        arrays, inputs, sol.condition_number, reg.rows, removed,
@@ -1561,7 +1561,7 @@ def validate_parameters(job: RegressionPlan, recording: Recording, params: Mappi
     table = Table(("experiment", "equation", "units", "n_rows", "removed_stiction", "rms_measured", "rms_error",
                    "error_pct"), rows)
     return Result(method="regress.validation", settings={"validate_on": names, "job": job.name},
-                  inputs=tuple(input_ref(recording, n) for n in names), fit=fit, tables={"validation": table},
+                  inputs=provenance(names, recording), fit=fit, tables={"validation": table},
                   arrays=arrays, warnings=tuple(warns), name="validation")
 
 
