@@ -217,6 +217,49 @@ def _hankel_blocks(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray)
                             + [y[l + c0: l + c1] for l in range(i)] + [y[i + l + c0: i + l + c1] for l in range(i)])
 
 
+def _lag_products(x: np.ndarray, w: int) -> np.ndarray:
+    """``S[(d, a), (e, b)] = sum_{c < j} x(c + d, a) x(c + e, b)`` for ``d, e < w``, ``j = N - w + 1``.
+
+    The Gram matrix of the ``w``-sample windows of ``x`` (N, q), shape (w q, w q), from
+    ``S_tau(0)`` (one product per lag) and ``S_tau(d + 1) = S_tau(d) - x(d) x(d + tau)^T +
+    x(d + j) x(d + j + tau)^T`` (see :func:`_hankel_gram`).
+    """
+    q = x.shape[1]
+    j = x.shape[0] - w + 1
+    S = np.zeros((w, w, q, q))
+    xt = np.ascontiguousarray(x.T)
+    for tau in range(w):
+        St = xt[:, :j] @ xt[:, tau:tau + j].T
+        S[0, tau] = St
+        for d in range(1, w - tau):
+            St = St - np.outer(x[d - 1], x[d - 1 + tau]) + np.outer(x[d - 1 + j], x[d - 1 + j + tau])
+            S[d, d + tau] = St
+    for d in range(w):
+        for e in range(d):
+            S[d, e] = S[e, d].T
+    return S.transpose(0, 2, 1, 3).reshape(w * q, w * q)
+
+
+def _hankel_gram(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> np.ndarray:
+    """``H H^T`` from the lagged products of the data, block rows ordered as :func:`_hankel_blocks`.
+
+    With ``x = [u / su, y / sy]`` and ``j`` Hankel columns, every block of ``H H^T`` is a
+    ``S_tau(d) = sum_{c<j} x(c + d) x(c + d + tau)^T`` (``d`` the block row's start,
+    ``tau`` the lag between two block rows). ``S_tau(0)`` is one product over the record,
+    ``S_tau(d + 1) = S_tau(d) - x(d) x(d + tau)^T + x(d + j) x(d + j + tau)^T`` (the window
+    slides by one sample): ``O(N (m + p)^2 i)`` work instead of ``O(N (m + p)^2 i^2)`` for
+    the product of the Hankel matrix with itself, the same sums up to round-off.
+    """
+    m, p = su.size, sy.size
+    q, w = m + p, 2 * i
+    full = sum(_lag_products(np.hstack([r.u / su, r.y / sy]), w) for r in recs)
+    idx = np.concatenate([[(i + l) * q + a for l in range(i) for a in range(m)],
+                          [l * q + a for l in range(i) for a in range(m)],
+                          [l * q + m + b for l in range(i) for b in range(p)],
+                          [(i + l) * q + m + b for l in range(i) for b in range(p)]])
+    return full[np.ix_(idx, idx)]
+
+
 def _hankel_r(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> tuple[np.ndarray, str]:
     """Upper-triangular ``R`` with ``H H^T = R^T R`` (so ``L = R^T`` of the LQ ``H = L Q^T``).
 
@@ -224,9 +267,7 @@ def _hankel_r(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> t
     no ``2i(m+p) x N`` matrix is held); when it is numerically singular (noise-free data)
     the factor comes from a chunked Householder QR of ``H^T`` instead.
     """
-    G = None
-    for Ht in _hankel_blocks(recs, i, su, sy):
-        G = Ht.T @ Ht if G is None else G + Ht.T @ Ht
+    G = _hankel_gram(recs, i, su, sy)
     try:
         Rc = np.linalg.cholesky(G).T
         d = np.abs(np.diag(Rc))
@@ -322,20 +363,61 @@ def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     q = a.shape[1]
     if a.shape[0] > 4 * q and q > 0:
         b2 = b.reshape(b.shape[0], -1)
-        G = a.T @ a
-        d = np.sqrt(np.diag(G))
-        if d.min() > 0:
-            Gs = G / np.outer(d, d)
-            w = np.linalg.eigvalsh(Gs)
-            if w[0] > 0 and math.sqrt(w[-1] / w[0]) <= _GRAM_COND_MAX:
-                cf = sla.cho_factor(Gs, check_finite=False)
-                x = sla.cho_solve(cf, (a.T @ b2) / d[:, None], check_finite=False) / d[:, None]
-                x += sla.cho_solve(cf, (a.T @ (b2 - a @ x)) / d[:, None], check_finite=False) / d[:, None]
-                return x.reshape((q,) + b.shape[1:])
+        x = _normal_solve(a.T @ a, a.T @ b2, lambda x: a.T @ (b2 - a @ x))
+        if x is not None:
+            return x.reshape((q,) + b.shape[1:])
         R = np.linalg.qr(np.hstack([a, b2]), mode="r")
         x = sla.lstsq(R[:q, :q], R[:q, q:], lapack_driver="gelsy", check_finite=False)[0]
         return x.reshape((q,) + b.shape[1:])
     return sla.lstsq(a, b, lapack_driver="gelsy", check_finite=False)[0]
+
+
+def _normal_solve(G: np.ndarray, atb: np.ndarray, correction) -> np.ndarray | None:
+    """The normal-equation path of :func:`_lstsq` from the Gram matrix ``G = a^T a`` and ``a^T b``.
+
+    ``correction(x)`` returns ``a^T (b - a x)`` (the refinement step). ``None`` when the
+    column-scaled ``G`` is singular or its condition number exceeds ``_GRAM_COND_MAX ** 2``.
+    """
+    d = np.sqrt(np.diag(G))
+    if not d.min() > 0:
+        return None
+    Gs = G / np.outer(d, d)
+    w = np.linalg.eigvalsh(Gs)
+    if not (w[0] > 0 and math.sqrt(w[-1] / w[0]) <= _GRAM_COND_MAX):
+        return None
+    cf = sla.cho_factor(Gs, check_finite=False)
+    x = sla.cho_solve(cf, atb / d[:, None], check_finite=False) / d[:, None]
+    x += sla.cho_solve(cf, correction(x) / d[:, None], check_finite=False) / d[:, None]
+    return x
+
+
+def _ar_innovations(v: np.ndarray, L: int) -> np.ndarray:
+    """Residual ``e(k) = v(k) - sum_l a_l v(k - 1 - l)`` (zero for ``k < L``) of the least-squares
+    vector AR(L) model of ``v`` (N, p): the lagged regressor ``[v(k-1) .. v(k-L)]`` enters only
+    through its lagged products (:func:`_lag_products`) and lagged sums, never as an (N, L p) matrix."""
+    N, p = v.shape
+    lag = [v[L - l - 1: N - l - 1] for l in range(L)]
+
+    def apply(x):  # Phi @ x
+        out = lag[0] @ x[:p]
+        for l in range(1, L):
+            out += lag[l] @ x[l * p:(l + 1) * p]
+        return out
+
+    S = _lag_products(v, L + 1)
+    idx = np.array([(L - 1 - l) * p + c for l in range(L) for c in range(p)])
+    G, atb = S[np.ix_(idx, idx)], S[idx, L * p:(L + 1) * p]
+    def correction(x):  # Phi^T (v - Phi x)
+        r = v[L:] - apply(x)
+        return np.vstack([lg.T @ r for lg in lag])
+
+    coef = _normal_solve(G, atb, correction)
+    if coef is None:
+        Phi = np.hstack(lag)
+        coef = _lstsq(Phi, v[L:])
+    e = np.zeros_like(v)
+    e[L:] = v[L:] - apply(coef)
+    return e
 
 
 def _eig(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -414,12 +496,18 @@ def _kstep(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, X: np.nda
     return X @ C.T + u @ D.T
 
 
-def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``Phi[k, o, j, :] = d y_o(k) / d B[:, j]``: the response of output o to unit input columns, (N, p, m, n)."""
+def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray, out: np.ndarray | None = None,
+                wy: np.ndarray | None = None) -> np.ndarray:
+    """``Phi[k, o, j, :] = d y_o(k) / d B[:, j]``: the response of output o to unit input columns, (N, p, m, n).
+
+    ``out``: an (N, p, m, n) array (a view into a larger regression matrix) to fill;
+    ``wy``: per-output weights (p,) applied to the rows.
+    """
     N, m = u.shape
     n, p = A.shape[0], C.shape[0]
     ev = _eig(A)
-    out = np.empty((N, p, m, n))
+    if out is None:
+        out = np.empty((N, p, m, n))
     if ev is None:
         for j in range(m):
             Z = np.zeros((N, n, n))
@@ -428,12 +516,29 @@ def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.ndarray:
                 Z[k] = zk
                 zk = A @ zk + np.eye(n) * u[k, j]
             out[:, :, j, :] = np.einsum("on,knl->kol", C, Z)
+        if wy is not None:
+            out *= wy[None, :, None, None]
         return out
     lam, V, Vi = ev
     CV = C @ V
+    T = _real_map(lam, CV, Vi)
+    if T is None:
+        for j in range(m):
+            W = _state_filter(lam, np.repeat(u[:, [j]], n, axis=1).astype(complex))
+            out[:, :, j, :] = _modal_map(W, CV, Vi)
+        if wy is not None:
+            out *= wy[None, :, None, None]
+        return out
+    reps, Tm = T
+    if wy is not None:
+        Tm = (Tm.reshape(-1, p, n) * wy[None, :, None]).reshape(Tm.shape)
+    Wri = np.empty((N, 2 * reps.size))
     for j in range(m):
-        W = _state_filter(lam, np.repeat(u[:, [j]], n, axis=1).astype(complex))
-        out[:, :, j, :] = _modal_map(W, CV, Vi)
+        uj = u[:, j].astype(complex)
+        for c, l in enumerate(reps):
+            w = lfilter([0.0, 1.0], [1.0, -lam[l]], uj, zi=[0.0])[0]
+            Wri[:, c], Wri[:, reps.size + c] = w.real, w.imag
+        out[:, :, j, :] = (Wri @ Tm).reshape(N, p, n)
     return out
 
 
@@ -448,7 +553,36 @@ def _x0_regressor(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
             M = M @ A
         return out
     lam, V, Vi = ev
-    return _modal_map(_powers(lam, N), C @ V, Vi)
+    T = _real_map(lam, C @ V, Vi)
+    if T is None:
+        return _modal_map(_powers(lam, N), C @ V, Vi)
+    P = _powers(lam[T[0]], N)
+    return (np.hstack([P.real, P.imag]) @ T[1]).reshape(N, C.shape[0], A.shape[0])
+
+
+def _real_map(lam: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_modal_map` as one real product: ``(reps, T)`` with ``_modal_map(W, CV, Vi)`` equal to
+    ``[Re W[:, reps], Im W[:, reps]] @ T`` reshaped to (N, p, n) whenever the columns of ``W``
+    of a conjugate pole pair are conjugate (a real drive); ``reps`` holds one pole of each pair
+    (its term counted twice) and each real pole. ``None`` when a complex pole has no exact
+    conjugate partner (the caller then keeps the complex map)."""
+    reps, fac = [], []
+    done = np.zeros(lam.size, bool)
+    for l, lm in enumerate(lam):
+        if done[l]:
+            continue
+        done[l] = True
+        reps.append(l)
+        fac.append(1.0)
+        if lm.imag != 0:
+            j = int(np.argmin(np.abs(lam - np.conj(lm)) + done * 1e300))
+            if done[j] or lam[j] != np.conj(lm):
+                return None
+            done[j] = True
+            fac[-1] = 2.0
+    r = np.array(reps)
+    F = (np.array(fac)[:, None, None] * CV.T[r][:, :, None] * Vi[r][:, None, :]).reshape(r.size, -1)
+    return r, np.vstack([F.real, -F.imag])
 
 
 def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
@@ -466,23 +600,20 @@ def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: boo
     m = recs[0].u.shape[1]
     nb, nd = n * m, (p * m if feedthrough else 0)
     cols = nb + nd + n * len(recs)
-    rows, rhs = [], []
-    for ir, r in enumerate(recs):
-        N = r.u.shape[0]
-        Phi = _regressors(A, C, r.u).reshape(N, p, nb)
-        blocks = [Phi]
+    sizes = [r.u.shape[0] for r in recs]
+    M = np.zeros((sum(sizes) * p, cols))   # the weighted regression matrix, filled in place
+    rhs = np.empty(sum(sizes) * p)
+    k0 = 0
+    for ir, (r, N) in enumerate(zip(recs, sizes)):
+        Mr = M[k0:k0 + N * p].reshape(N, p, cols)
+        _regressors(A, C, r.u, out=np.reshape(Mr[:, :, :nb], (N, p, m, n), copy=False), wy=wy)
         if feedthrough:
-            Dp = np.zeros((N, p, p * m))
             for o in range(p):
-                Dp[:, o, o * m:(o + 1) * m] = r.u
-            blocks.append(Dp)
-        X0 = np.zeros((N, p, n * len(recs)))
-        X0[:, :, ir * n:(ir + 1) * n] = _x0_regressor(A, C, N)
-        blocks.append(X0)
-        M = np.concatenate(blocks, axis=2) * wy[None, :, None]
-        rows.append(M.reshape(N * p, cols))
-        rhs.append((r.y * wy[None, :]).reshape(N * p))
-    theta = _lstsq(np.vstack(rows), np.concatenate(rhs))
+                Mr[:, o, nb + o * m:nb + (o + 1) * m] = r.u * wy[o]
+        Mr[:, :, nb + nd + ir * n:nb + nd + (ir + 1) * n] = _x0_regressor(A, C, N) * wy[None, :, None]
+        rhs[k0:k0 + N * p] = (r.y * wy[None, :]).reshape(N * p)
+        k0 += N * p
+    theta = _lstsq(M, rhs)
     B = theta[:nb].reshape(m, n).T
     D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
     x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
@@ -494,10 +625,15 @@ def _predictor_states(A, B, C, D, K, u: np.ndarray, y: np.ndarray, x0) -> np.nda
     return _states(A - K @ C, np.hstack([B - K @ D, K]), np.hstack([u, y]), x0)
 
 
-def _predict_residuals(A, B, C, D, K, r: _Rec, x0) -> np.ndarray:
-    """One-step predictor residual ``y - y^(k|k-1)`` of the innovation form, shape (N, p)."""
+def _predict_residuals(A, B, C, D, K, r: _Rec, x0, X: np.ndarray | None = None) -> np.ndarray:
+    """One-step predictor residual ``y - y^(k|k-1)`` of the innovation form, shape (N, p).
+
+    ``X``: the predictor states of :func:`_predictor_states` when already computed.
+    """
     with np.errstate(over="ignore", invalid="ignore"):
-        e = r.y - _predictor_states(A, B, C, D, K, r.u, r.y, x0) @ C.T - r.u @ D.T
+        if X is None:
+            X = _predictor_states(A, B, C, D, K, r.u, r.y, x0)
+        e = r.y - X @ C.T - r.u @ D.T
     return e if np.isfinite(e).all() else np.nan_to_num(e, nan=1e150, posinf=1e150, neginf=-1e150)
 
 
@@ -514,18 +650,16 @@ def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.nda
         N = v.shape[0]
         if N <= 4 * L * p:
             continue
-        Phi = np.hstack([v[L - l - 1: N - l - 1] for l in range(L)])
-        coef = _lstsq(Phi, v[L:])
-        e = np.zeros_like(v)
-        e[L:] = v[L:] - Phi @ coef
-        Rg = _regressors(A, C, e).reshape(N, p, n * p)[L:]
-        rows.append((Rg * wy[None, :, None]).reshape(-1, n * p))
+        e = _ar_innovations(v, L)
+        Rg = _regressors(A, C, e, wy=wy).reshape(N, p, n * p)[L:]
+        rows.append(Rg.reshape(-1, n * p))
         rhs.append(((v - e)[L:] * wy[None, :]).reshape(-1))
     if not rows:
         if any(r.y.shape[0] <= 4 * ar_order * p for r in recs):
             notes.append("records too short for the noise model: K = 0")
         return np.zeros((n, p)), notes
-    K = _lstsq(np.vstack(rows), np.concatenate(rhs)).reshape(p, n).T
+    K = _lstsq(rows[0] if len(rows) == 1 else np.vstack(rows),
+               rhs[0] if len(rhs) == 1 else np.concatenate(rhs)).reshape(p, n).T
     rho = np.max(np.abs(np.linalg.eigvals(A - K @ C))) if n else 0.0
     if rho >= 1.0:
         notes.append(f"the estimated predictor A - K C was unstable (spectral radius {rho:.4g}); K set to 0")
@@ -904,15 +1038,16 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
 
 
 # ----------------------------------------------------------------------------- the fit
-def _fits(md: _Modal, recs, outputs, steps: int, Lam: np.ndarray, dt: float) -> tuple[dict, Table, list]:
+def _fits(md: _Modal, recs, outputs, steps: int) -> tuple[dict, Table, list]:
+    """Simulation and k-step fits per record and output, and the one-step predictor residuals."""
     fit: dict[str, float] = {}
     rows = []
     sim_res, pred_res = [], []
     for r, x0 in zip(recs, md.x0):
         ysim = _simulate(md.A, md.B, md.C, md.D, r.u, x0)
-        ypred = _kstep(md.A, md.B, md.C, md.D, _predictor_states(md.A, md.B, md.C, md.D, md.K, r.u, r.y, x0),
-                       r.u, steps)
-        e1 = _predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0)
+        X = _predictor_states(md.A, md.B, md.C, md.D, md.K, r.u, r.y, x0)
+        ypred = _kstep(md.A, md.B, md.C, md.D, X, r.u, steps)
+        e1 = _predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0, X)
         sim_res.append(r.y - ysim)
         pred_res.append(e1)
         for o, name in enumerate(outputs):
@@ -925,8 +1060,9 @@ def _fits(md: _Modal, recs, outputs, steps: int, Lam: np.ndarray, dt: float) -> 
     return fit, Table(("experiment", "output", "nrmse_simulation_pct", f"nrmse_predict{steps}_pct"), rows), pred_res
 
 
-def _lambda(md: _Modal, recs) -> np.ndarray:
-    E = np.vstack([_predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0) for r, x0 in zip(recs, md.x0)])
+def _lambda(pred_res: Sequence[np.ndarray]) -> np.ndarray:
+    """``Lambda``: the covariance of the one-step predictor residuals of all records."""
+    E = np.vstack(pred_res)
     return E.T @ E / E.shape[0]
 
 
@@ -934,12 +1070,12 @@ def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
               settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name) -> SubspaceResult:
     dt = 1.0 / fs
     states = _state_names(md)
-    Lam = _lambda(md, recs)
     modes, mt, st = _modes(md, dt, cov, outputs)
     if cov is not None:
         st = _shape_stderr(st, _Layout(md, settings.get("feedthrough", False),
                                        settings.get("criterion") == "innovation", len(recs)), cov, outputs, states)
-    fit, ftab, pred_res = _fits(md, recs, outputs, steps, Lam, dt)
+    fit, ftab, pred_res = _fits(md, recs, outputs, steps)
+    Lam = _lambda(pred_res)
     tables = dict(tables, modes=mt, mode_shapes=st, fit=ftab)
     m_ = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
     for o, nm in enumerate(outputs):
