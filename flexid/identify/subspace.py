@@ -594,8 +594,9 @@ def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
 
 
 def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: bool, wy: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """B, D and one x0 per record by linear least squares on the output-error equation."""
+            ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """B, D, one x0 per record and the output-error residuals (N, p) per record, by linear
+    least squares on the output-error equation."""
     n, p = A.shape[0], C.shape[0]
     m = recs[0].u.shape[1]
     nb, nd = n * m, (p * m if feedthrough else 0)
@@ -617,7 +618,9 @@ def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: boo
     B = theta[:nb].reshape(m, n).T
     D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
     x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
-    return B, D, x0
+    res = (rhs - M @ theta).reshape(-1, p) / wy[None, :]
+    bounds = np.cumsum([0] + sizes)
+    return B, D, x0, [res[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def _predictor_states(A, B, C, D, K, u: np.ndarray, y: np.ndarray, x0) -> np.ndarray:
@@ -637,13 +640,20 @@ def _predict_residuals(A, B, C, D, K, r: _Rec, x0, X: np.ndarray | None = None) 
     return e if np.isfinite(e).all() else np.nan_to_num(e, nan=1e150, posinf=1e150, neginf=-1e150)
 
 
-def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    """K by Durbin's two-stage method (see the module docstring)."""
+def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray,
+           residuals: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, list[str]]:
+    """K by Durbin's two-stage method (see the module docstring).
+
+    ``residuals``: the output-error residuals ``y - y_sim`` per record when already known
+    (from :func:`_fit_bd`); otherwise (or where not finite) the model is simulated.
+    """
     notes: list[str] = []
     n, p = A.shape[0], C.shape[0]
     rows, rhs = [], []
-    for r, x0 in zip(recs, x0s):
-        v = r.y - _simulate(A, B, C, D, r.u, x0)
+    for ir, (r, x0) in enumerate(zip(recs, x0s)):
+        v = None if residuals is None else residuals[ir]
+        if v is None or not np.isfinite(v).all():
+            v = r.y - _simulate(A, B, C, D, r.u, x0)
         if np.sqrt(np.mean(v ** 2)) <= 1e-6 * np.sqrt(np.mean(r.y ** 2)):
             continue  # noise-free record (residual 120 dB below the output): nothing to model
         L = ar_order
@@ -1217,8 +1227,8 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     n = order if order is not None else order_by_gap(sv.s, orders)
     A, C = _ac_from_svd(sv, n, p, sy)
     wy = 1.0 / sy
-    B, D, x0s = _fit_bd(A, C, recs, feedthrough, wy)
-    K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy)
+    B, D, x0s, v_oe = _fit_bd(A, C, recs, feedthrough, wy)
+    K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy, v_oe)
     warn += notes
     dt = 1.0 / fs
     settings: dict[str, Any] = {"inputs": list(inputs), "outputs": list(outputs), "order": int(n),
