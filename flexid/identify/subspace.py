@@ -451,9 +451,21 @@ def _state_filter(lam: np.ndarray, drive: np.ndarray, z0: np.ndarray | None = No
 
 
 def _powers(lam: np.ndarray, N: int) -> np.ndarray:
-    k = np.arange(N)[:, None]
+    """``P[k, l] = lam_l^k``, shape (N, n) complex (overflow clipped at 1e150).
+
+    With every ``|lam| <= 1``, ``lam^(a b0 + b) = exp(a b0 log lam) exp(b log lam)`` with
+    ``b0 = ceil(sqrt(N))``: ``2 sqrt(N)`` complex exponentials and one product per entry
+    instead of ``N`` exponentials (the same powers to a few ulp).
+    """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        P = np.exp(k * np.log(lam.astype(complex))[None, :])
+        lg = np.log(lam.astype(complex))
+        if N > 64 and lam.size and np.all(np.abs(lam) <= 1.0):
+            b0 = math.isqrt(N - 1) + 1
+            hi = np.exp(np.arange(-(-N // b0))[:, None, None] * b0 * lg)
+            lo = np.exp(np.arange(b0)[None, :, None] * lg)
+            P = (hi * lo).reshape(-1, lam.size)[:N]
+        else:
+            P = np.exp(np.arange(N)[:, None] * lg[None, :])
     P[0] = 1.0
     return np.nan_to_num(P, nan=0.0, posinf=1e150, neginf=-1e150)
 
