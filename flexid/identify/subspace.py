@@ -597,6 +597,45 @@ def _real_map(lam: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> tuple[np.ndarr
     return r, np.vstack([F.real, -F.imag])
 
 
+def _modal_basis(lam: np.ndarray, reps: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``[Re w, Im w]`` per column of ``x`` (N, m), ``w_l = x_j / (q - lam_l)`` for ``l`` in ``reps``:
+    shape (N, m 2 len(reps)), column ``j 2R + c`` (the rows of :func:`_real_map`'s ``T``)."""
+    R = reps.size
+    Z = np.empty((x.shape[0], x.shape[1] * 2 * R))
+    for j in range(x.shape[1]):
+        xj = x[:, j].astype(complex)
+        for c, l in enumerate(reps):
+            w = lfilter([0.0, 1.0], [1.0, -lam[l]], xj, zi=[0.0])[0]
+            Z[:, j * 2 * R + c], Z[:, j * 2 * R + R + c] = w.real, w.imag
+    return Z
+
+
+def _structured_lstsq(parts: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray | None:
+    """:func:`_lstsq` of the stacked rows ``M_r[k, o, :] = sum_c Z_r[k, c] F_r[c, o, :]`` against ``b_r[k, o]``.
+
+    ``parts`` holds ``(Z_r (N_r, z_r), F_r (z_r, p, q), b_r (N_r, p))``. The normal equations
+    ``G = sum_r sum_o F_ro^T (Z_r^T Z_r) F_ro`` and the refinement step need only the small
+    ``Z^T Z`` and products with ``Z``: the (sum N_r p, q) matrix is never formed. ``None``
+    when the problem is not tall or the normal-equation path of :func:`_lstsq` refuses it
+    (the caller then builds the matrix).
+    """
+    q = parts[0][1].shape[2]
+    if sum(b.size for _, _, b in parts) <= 4 * q:
+        return None
+    G = sum(np.einsum("cox,cd,doy->xy", F, Z.T @ Z, F, optimize=True) for Z, F, _ in parts)
+    atb = sum(np.einsum("cox,co->x", F, Z.T @ b) for Z, F, b in parts)
+
+    def correction(x):
+        out = np.zeros(q)
+        for Z, F, b in parts:
+            res = b - Z @ np.einsum("cox,x->co", F, x[:, 0])
+            out += np.einsum("cox,co->x", F, Z.T @ res)
+        return out[:, None]
+
+    x = _normal_solve(G, atb[:, None], correction)
+    return None if x is None else x[:, 0]
+
+
 def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
     """``Re sum_l W[k, l] CV[o, l] Vi[l, i]``, shape (N, p, n): modal responses back to physical states."""
     out = np.empty((W.shape[0], CV.shape[0], Vi.shape[1]))
@@ -614,6 +653,31 @@ def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: boo
     nb, nd = n * m, (p * m if feedthrough else 0)
     cols = nb + nd + n * len(recs)
     sizes = [r.u.shape[0] for r in recs]
+    ev = _eig(A)
+    T = None if ev is None else _real_map(ev[0], C @ ev[1], ev[2])
+    if T is not None:  # structured regressors: modal responses of the inputs and powers of the poles
+        lam, (reps, Tm) = ev[0], T
+        R2 = 2 * reps.size
+        Tw = Tm.reshape(R2, p, n) * wy[None, :, None]
+        parts = []
+        for ir, (r, N) in enumerate(zip(recs, sizes)):
+            P = _powers(lam[reps], N)
+            Z = np.hstack([_modal_basis(lam, reps, r.u)] + ([r.u] if feedthrough else []) + [P.real, P.imag])
+            F = np.zeros((Z.shape[1], p, cols))
+            for j in range(m):
+                F[j * R2:(j + 1) * R2, :, j * n:(j + 1) * n] = Tw
+                if feedthrough:
+                    for o in range(p):
+                        F[m * R2 + j, o, nb + o * m + j] = wy[o]
+            F[Z.shape[1] - R2:, :, nb + nd + ir * n:nb + nd + (ir + 1) * n] = Tw
+            parts.append((Z, F, r.y * wy[None, :]))
+        theta = _structured_lstsq(parts)
+        if theta is not None:
+            B = theta[:nb].reshape(m, n).T
+            D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
+            x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
+            res = [(b - Z @ np.einsum("cox,x->co", F, theta)) / wy[None, :] for Z, F, b in parts]
+            return B, D, x0, res
     M = np.zeros((sum(sizes) * p, cols))   # the weighted regression matrix, filled in place
     rhs = np.empty(sum(sizes) * p)
     k0 = 0
@@ -673,15 +737,27 @@ def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray,
         if N <= 4 * L * p:
             continue
         e = _ar_innovations(v, L)
-        Rg = _regressors(A, C, e, wy=wy).reshape(N, p, n * p)[L:]
-        rows.append(Rg.reshape(-1, n * p))
-        rhs.append(((v - e)[L:] * wy[None, :]).reshape(-1))
+        rows.append((e, L))
+        rhs.append(((v - e)[L:] * wy[None, :]))
     if not rows:
         if any(r.y.shape[0] <= 4 * ar_order * p for r in recs):
             notes.append("records too short for the noise model: K = 0")
         return np.zeros((n, p)), notes
-    K = _lstsq(rows[0] if len(rows) == 1 else np.vstack(rows),
-               rhs[0] if len(rhs) == 1 else np.concatenate(rhs)).reshape(p, n).T
+    ev = _eig(A)
+    T = None if ev is None else _real_map(ev[0], C @ ev[1], ev[2])
+    theta = None
+    if T is not None:  # structured regressors (see _fit_bd)
+        reps, Tm = T
+        R2 = 2 * reps.size
+        Tw = Tm.reshape(R2, p, n) * wy[None, :, None]
+        F = np.zeros((p * R2, p, n * p))
+        for j in range(p):
+            F[j * R2:(j + 1) * R2, :, j * n:(j + 1) * n] = Tw
+        theta = _structured_lstsq([(_modal_basis(ev[0], reps, e)[L:], F, b) for (e, L), b in zip(rows, rhs)])
+    if theta is None:
+        Rg = [_regressors(A, C, e, wy=wy)[L:].reshape(-1, n * p) for e, L in rows]
+        theta = _lstsq(np.vstack(Rg), np.concatenate([b.reshape(-1) for b in rhs]))
+    K = theta.reshape(p, n).T
     rho = np.max(np.abs(np.linalg.eigvals(A - K @ C))) if n else 0.0
     if rho >= 1.0:
         notes.append(f"the estimated predictor A - K C was unstable (spectral radius {rho:.4g}); K set to 0")
