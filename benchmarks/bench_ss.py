@@ -102,6 +102,22 @@ def freq_err(A: np.ndarray) -> float:
     return modal_err(A)[0]
 
 
+def machine() -> str:
+    """Load average and library versions, for the record."""
+    import scipy
+    from importlib.metadata import PackageNotFoundError, version
+
+    vs = [f"numpy {np.__version__}", f"scipy {scipy.__version__}"]
+    for pkg in ("control", "sippy_unipi", "casadi"):
+        try:
+            vs.append(f"{pkg} {version(pkg)}")
+        except PackageNotFoundError:
+            pass
+    la = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    return (f"load average {la[0]:.1f} / {la[1]:.1f} / {la[2]:.1f} (1 / 5 / 15 min) on {os.cpu_count()} cores; "
+            + ", ".join(vs))
+
+
 def sippy_section(e: Experiment, u: np.ndarray, y: np.ndarray, names: list[str]) -> list[str]:
     """flexid N4SID vs SIPPY N4SID: accuracy and CPU time (skipped when SIPPY is not installed)."""
     try:
@@ -121,12 +137,17 @@ def sippy_section(e: Experiment, u: np.ndarray, y: np.ndarray, names: list[str])
         return sippy_unipi.system_identification(y.T, u.T, "N4SID", SS_f=HORIZON, SS_fixed_order=ORDER,
                                                  tsample=1 / FS)
 
-    t_sp, ms = best(sp, repeat=1, clock=time.process_time)
+    t_sp, ms = best(sp, repeat=2, clock=time.process_time)
     t_fx, r = best(fx, repeat=2, clock=time.process_time)
     ef, ez = modal_err(r.ss.A)
     sf, sz = modal_err(np.asarray(ms.A))
     return [f"SIPPY {version('sippy_unipi')} N4SID against `fit_subspace(weighting=\"n4sid\")`, same data, horizon "
-            f"{HORIZON} (SIPPY's `SS_f`), order {ORDER}; CPU time (SIPPY once, flexid best of 2):", "",
+            f"{HORIZON} (SIPPY's `SS_f`), order {ORDER}; CPU time, best of 2 each. SIPPY (`OLSims`) returns A, B, C, "
+            "D from one regression on the estimated states and K from a Riccati equation of its residual "
+            "covariances. `fit_subspace` (nothing switched off) returns A, C by shift invariance, B and one x0 "
+            "by output-error least squares, K and the noise covariance by Durbin's two stages, the modal form, "
+            "the singular-value and stabilisation tables, the simulation and 1-step prediction fits and the "
+            "residual tests.", "",
             "| | CPU time [s] | max rel. frequency error | max rel. damping error |", "|---|---:|---:|---:|",
             f"| SIPPY N4SID | {t_sp:.2f} | {sf:.1e} | {sz:.1e} |",
             f"| fit_subspace (n4sid) | {t_fx:.2f} | {ef:.1e} | {ez:.1e} |", "",
@@ -152,8 +173,9 @@ def main(n: int = 100_000) -> str:
            f"{HORIZON}", "",
            "Baseline = textbook PO-MOESP with dense matrices (full block Hankel matrix, `scipy.linalg.qr`, "
            "`numpy.linalg.svd`) and B by least squares on `scipy.signal.dlsim` responses. `fit_subspace` = "
-           "chunked Gram/Cholesky LQ, SVD, A, C, B, x0, K (Durbin), modal form, stabilisation table, "
-           "simulation and prediction fits, residual tests. CPU time with single-threaded BLAS, best of 2.", "",
+           "Hankel Gram from lagged products and Cholesky LQ, SVD, A, C, B, x0, K (Durbin), modal form, "
+           "stabilisation table, simulation and prediction fits, residual tests. CPU time with single-threaded "
+           f"BLAS, best of 2; {machine()}.", "",
            "| | CPU time [s] | / baseline | max rel. frequency error |", "|---|---:|---:|---:|",
            f"| baseline | {t_base:.2f} | 1 | {freq_err(A0):.1e} |",
            f"| fit_subspace (moesp) | {t_fit:.2f} | **{t_fit / t_base:.3f}** | "

@@ -13,8 +13,9 @@ Subspace step (:func:`fit_subspace`)
 Per-channel means are removed and channels scaled to unit RMS. With the horizon ``i``
 (past = future = ``i`` block rows), the block Hankel matrices ``U_p, U_f, Y_p, Y_f``
 (VODM eq. 2.1-2.3) are stacked as ``H = [U_f; W_p; Y_f]`` with ``W_p = [U_p; Y_p]`` and
-reduced by one LQ decomposition ``H = L Q^T`` (computed as a chunked QR of ``H^T``, so no
-``2i(m+p) x N`` matrix is held). With the blocks ``L_ij`` of ``L`` the three methods are one
+reduced by one LQ decomposition ``H = L Q^T`` (the Cholesky factor of ``H H^T``, whose
+blocks are lagged products of the data, :func:`_hankel_gram`; so no ``2i(m+p) x N`` matrix
+is held). With the blocks ``L_ij`` of ``L`` the three methods are one
 weighted SVD ``W1 O W2 = U S V^T`` (the unifying theorem, VODM Theorem 12):
 
 * ``"n4sid"`` (VODM 1996, sec. 2.3.1): ``W1 = I``, ``W2 = I``: the oblique projection
