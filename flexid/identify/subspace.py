@@ -1137,13 +1137,20 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
 
 
 # ----------------------------------------------------------------------------- the fit
-def _fits(md: _Modal, recs, outputs, steps: int) -> tuple[dict, Table, list]:
-    """Simulation and k-step fits per record and output, and the one-step predictor residuals."""
+def _fits(md: _Modal, recs, outputs, steps: int, ysims: Sequence[np.ndarray] | None = None
+          ) -> tuple[dict, Table, list]:
+    """Simulation and k-step fits per record and output, and the one-step predictor residuals.
+
+    ``ysims``: the simulated outputs per record when already known (the fitted values of the
+    B, D, x0 regression are the model's simulation); otherwise (or where not finite) simulated.
+    """
     fit: dict[str, float] = {}
     rows = []
     sim_res, pred_res = [], []
-    for r, x0 in zip(recs, md.x0):
-        ysim = _simulate(md.A, md.B, md.C, md.D, r.u, x0)
+    for ir, (r, x0) in enumerate(zip(recs, md.x0)):
+        ysim = None if ysims is None else ysims[ir]
+        if ysim is None or not np.isfinite(ysim).all():
+            ysim = _simulate(md.A, md.B, md.C, md.D, r.u, x0)
         X = _predictor_states(md.A, md.B, md.C, md.D, md.K, r.u, r.y, x0)
         ypred = _kstep(md.A, md.B, md.C, md.D, X, r.u, steps)
         e1 = _predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0, X)
@@ -1166,14 +1173,15 @@ def _lambda(pred_res: Sequence[np.ndarray]) -> np.ndarray:
 
 
 def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
-              settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name) -> SubspaceResult:
+              settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name,
+              ysims: Sequence[np.ndarray] | None = None) -> SubspaceResult:
     dt = 1.0 / fs
     states = _state_names(md)
     modes, mt, st = _modes(md, dt, cov, outputs)
     if cov is not None:
         st = _shape_stderr(st, _Layout(md, settings.get("feedthrough", False),
                                        settings.get("criterion") == "innovation", len(recs)), cov, outputs, states)
-    fit, ftab, pred_res = _fits(md, recs, outputs, steps)
+    fit, ftab, pred_res = _fits(md, recs, outputs, steps, ysims)
     Lam = _lambda(pred_res)
     tables = dict(tables, modes=mt, mode_shapes=st, fit=ftab)
     m_ = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
@@ -1339,7 +1347,8 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     md = _to_modal(A, B, C, D, K, x0s, dt)
     names, units = _Layout(md, feedthrough, True, len(recs)).names(_state_names(md), inputs, outputs, recs)
     return _assemble(md, recs, fs, inputs, outputs, None, names, units, _Layout(md, feedthrough, True, len(recs)).pack(md),
-                     settings, diag, warn, tables, arrays, "ss", recording, exps, predict, max_lag, name)
+                     settings, diag, warn, tables, arrays, "ss", recording, exps, predict, max_lag, name,
+                     ysims=[r.y - v for r, v in zip(recs, v_oe)])
 
 
 def _model_parts(result: Result | StateSpace | TransferFunction):
