@@ -385,3 +385,67 @@ def test_daisy_robot_arm_resonances_agree_from_subspace_arx_and_frf():
         f_frf = fl[near[np.argmax(mag[near])]]
         for m in (ms, ma):
             assert abs(m.freq_hz - f_frf) <= 1.96 * m.freq_hz_stderr + 0.5 * df, (m.freq_hz, f_frf)
+
+
+def test_hankel_gram_from_lagged_products_equals_the_explicit_product():
+    """The lagged-product Gram matrix (two records) equals ``H H^T`` of the block Hankel matrix
+    ``[U_f; U_p; Y_p; Y_f]`` built here explicitly (VODM eq. 2.1-2.3), to 1e-12 relative."""
+    from flexid.identify.subspace import _hankel_gram, _Rec
+
+    rng = np.random.default_rng(7)
+    i, m, p = 4, 2, 3
+    recs = [_Rec(f"r{k}", rng.standard_normal((n, m)) + 0.3, 5.0 * rng.standard_normal((n, p)) - 1.0)
+            for k, n in enumerate((300, 211))]
+    su, sy = np.array([0.5, 2.0]), np.array([1.0, 3.0, 0.2])
+    G = np.zeros((2 * i * (m + p),) * 2)
+    for r in recs:
+        u, y = r.u / su, r.y / sy
+        j = u.shape[0] - 2 * i + 1
+        blk = lambda x, s: np.vstack([x[s + l: s + l + j].T for l in range(i)])  # noqa: E731
+        H = np.vstack([blk(u, i), blk(u, 0), blk(y, 0), blk(y, i)])
+        G += H @ H.T
+    assert np.allclose(_hankel_gram(recs, i, su, sy), G, rtol=0, atol=1e-12 * np.abs(G).max())
+
+
+def test_ar_innovations_equal_the_explicit_vector_ar_least_squares():
+    """Durbin's first stage without the lagged regressor matrix: the residual of a vector AR(8)
+    fit of a coloured 2-channel signal equals the one from ``numpy.linalg.lstsq`` on the
+    explicit ``[v(k-1) .. v(k-8)]`` regressor, to 1e-10 relative."""
+    from flexid.identify.subspace import _ar_innovations
+
+    rng = np.random.default_rng(3)
+    N, L = 4000, 8
+    w = rng.standard_normal((N, 2))
+    v = signal.lfilter([1.0, 0.6], [1.0, -0.7], w, axis=0) + 0.2 * w[:, ::-1]
+    Phi = np.hstack([v[L - l - 1: N - l - 1] for l in range(L)])
+    e0 = v[L:] - Phi @ np.linalg.lstsq(Phi, v[L:], rcond=None)[0]
+    e = _ar_innovations(v, L)
+    assert np.all(e[:L] == 0)
+    assert np.allclose(e[L:], e0, rtol=0, atol=1e-10 * np.abs(e0).max())
+
+
+def test_structured_b_x0_regression_equals_the_explicit_dlsim_regression():
+    """B, D and x0 from the structured normal equations equal ``numpy.linalg.lstsq`` on the
+    explicit output-error regressor built here from the Markov parameters ``C A^t`` by convolution
+    (2 states, 2 inputs, 2 outputs, noisy outputs, weights per output), to 1e-9 relative."""
+    from flexid.identify.subspace import _fit_bd, _Rec
+
+    rng = np.random.default_rng(11)
+    A = np.array([[0.95, 0.2], [-0.2, 0.95]])
+    C = np.array([[1.0, 0.3], [-0.4, 2.0]])
+    N, n, m, p = 600, 2, 2, 2
+    u = rng.standard_normal((N, m))
+    y = signal.dlsim((A, np.array([[1.0, 0.2], [0.5, -1.0]]), C, np.zeros((p, m)), 1.0), u,
+                     x0=[1.0, -2.0])[1] + 0.05 * rng.standard_normal((N, p))
+    wy = np.array([1.0, 0.25])
+    markov = np.stack([C @ np.linalg.matrix_power(A, t) for t in range(N)])  # C A^t, (N, p, n)
+    cols = [np.column_stack([np.convolve(u[:, j], np.r_[0.0, markov[:-1, o, k]])[:N] for o in range(p)])
+            for j in range(m) for k in range(n)]                                 # d y / d B[k, j]
+    cols += [np.outer(u[:, j], np.eye(p)[o]) for o in range(p) for j in range(m)]  # d y / d D[o, j]
+    cols += [markov[:, :, k] for k in range(n)]                                  # d y / d x0[k]
+    Phi = np.stack(cols, axis=-1) * wy[None, :, None]
+    theta = np.linalg.lstsq(Phi.reshape(N * p, -1), (y * wy).ravel(), rcond=None)[0]
+    B, D, x0, res = _fit_bd(A, C, [_Rec("r", u, y)], True, wy)
+    got = np.concatenate([B.T.ravel(), D.ravel(), x0[0]])
+    assert np.allclose(got, theta, rtol=1e-9, atol=1e-12)
+    assert np.allclose(res[0], y - (Phi.reshape(N * p, -1) @ theta).reshape(N, p) / wy, rtol=0, atol=1e-9)
