@@ -13,8 +13,9 @@ Subspace step (:func:`fit_subspace`)
 Per-channel means are removed and channels scaled to unit RMS. With the horizon ``i``
 (past = future = ``i`` block rows), the block Hankel matrices ``U_p, U_f, Y_p, Y_f``
 (VODM eq. 2.1-2.3) are stacked as ``H = [U_f; W_p; Y_f]`` with ``W_p = [U_p; Y_p]`` and
-reduced by one LQ decomposition ``H = L Q^T`` (computed as a chunked QR of ``H^T``, so no
-``2i(m+p) x N`` matrix is held). With the blocks ``L_ij`` of ``L`` the three methods are one
+reduced by one LQ decomposition ``H = L Q^T`` (the Cholesky factor of ``H H^T``, whose
+blocks are lagged products of the data, :func:`_hankel_gram`; so no ``2i(m+p) x N`` matrix
+is held). With the blocks ``L_ij`` of ``L`` the three methods are one
 weighted SVD ``W1 O W2 = U S V^T`` (the unifying theorem, VODM Theorem 12):
 
 * ``"n4sid"`` (VODM 1996, sec. 2.3.1): ``W1 = I``, ``W2 = I``: the oblique projection
@@ -217,6 +218,49 @@ def _hankel_blocks(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray)
                             + [y[l + c0: l + c1] for l in range(i)] + [y[i + l + c0: i + l + c1] for l in range(i)])
 
 
+def _lag_products(x: np.ndarray, w: int) -> np.ndarray:
+    """``S[(d, a), (e, b)] = sum_{c < j} x(c + d, a) x(c + e, b)`` for ``d, e < w``, ``j = N - w + 1``.
+
+    The Gram matrix of the ``w``-sample windows of ``x`` (N, q), shape (w q, w q), from
+    ``S_tau(0)`` (one product per lag) and ``S_tau(d + 1) = S_tau(d) - x(d) x(d + tau)^T +
+    x(d + j) x(d + j + tau)^T`` (see :func:`_hankel_gram`).
+    """
+    q = x.shape[1]
+    j = x.shape[0] - w + 1
+    S = np.zeros((w, w, q, q))
+    xt = np.ascontiguousarray(x.T)
+    for tau in range(w):
+        St = xt[:, :j] @ xt[:, tau:tau + j].T
+        S[0, tau] = St
+        for d in range(1, w - tau):
+            St = St - np.outer(x[d - 1], x[d - 1 + tau]) + np.outer(x[d - 1 + j], x[d - 1 + j + tau])
+            S[d, d + tau] = St
+    for d in range(w):
+        for e in range(d):
+            S[d, e] = S[e, d].T
+    return S.transpose(0, 2, 1, 3).reshape(w * q, w * q)
+
+
+def _hankel_gram(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> np.ndarray:
+    """``H H^T`` from the lagged products of the data, block rows ordered as :func:`_hankel_blocks`.
+
+    With ``x = [u / su, y / sy]`` and ``j`` Hankel columns, every block of ``H H^T`` is a
+    ``S_tau(d) = sum_{c<j} x(c + d) x(c + d + tau)^T`` (``d`` the block row's start,
+    ``tau`` the lag between two block rows). ``S_tau(0)`` is one product over the record,
+    ``S_tau(d + 1) = S_tau(d) - x(d) x(d + tau)^T + x(d + j) x(d + j + tau)^T`` (the window
+    slides by one sample): ``O(N (m + p)^2 i)`` work instead of ``O(N (m + p)^2 i^2)`` for
+    the product of the Hankel matrix with itself, the same sums up to round-off.
+    """
+    m, p = su.size, sy.size
+    q, w = m + p, 2 * i
+    full = sum(_lag_products(np.hstack([r.u / su, r.y / sy]), w) for r in recs)
+    idx = np.concatenate([[(i + l) * q + a for l in range(i) for a in range(m)],
+                          [l * q + a for l in range(i) for a in range(m)],
+                          [l * q + m + b for l in range(i) for b in range(p)],
+                          [(i + l) * q + m + b for l in range(i) for b in range(p)]])
+    return full[np.ix_(idx, idx)]
+
+
 def _hankel_r(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> tuple[np.ndarray, str]:
     """Upper-triangular ``R`` with ``H H^T = R^T R`` (so ``L = R^T`` of the LQ ``H = L Q^T``).
 
@@ -224,9 +268,7 @@ def _hankel_r(recs: Sequence[_Rec], i: int, su: np.ndarray, sy: np.ndarray) -> t
     no ``2i(m+p) x N`` matrix is held); when it is numerically singular (noise-free data)
     the factor comes from a chunked Householder QR of ``H^T`` instead.
     """
-    G = None
-    for Ht in _hankel_blocks(recs, i, su, sy):
-        G = Ht.T @ Ht if G is None else G + Ht.T @ Ht
+    G = _hankel_gram(recs, i, su, sy)
     try:
         Rc = np.linalg.cholesky(G).T
         d = np.abs(np.diag(Rc))
@@ -322,20 +364,61 @@ def _lstsq(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     q = a.shape[1]
     if a.shape[0] > 4 * q and q > 0:
         b2 = b.reshape(b.shape[0], -1)
-        G = a.T @ a
-        d = np.sqrt(np.diag(G))
-        if d.min() > 0:
-            Gs = G / np.outer(d, d)
-            w = np.linalg.eigvalsh(Gs)
-            if w[0] > 0 and math.sqrt(w[-1] / w[0]) <= _GRAM_COND_MAX:
-                cf = sla.cho_factor(Gs, check_finite=False)
-                x = sla.cho_solve(cf, (a.T @ b2) / d[:, None], check_finite=False) / d[:, None]
-                x += sla.cho_solve(cf, (a.T @ (b2 - a @ x)) / d[:, None], check_finite=False) / d[:, None]
-                return x.reshape((q,) + b.shape[1:])
+        x = _normal_solve(a.T @ a, a.T @ b2, lambda x: a.T @ (b2 - a @ x))
+        if x is not None:
+            return x.reshape((q,) + b.shape[1:])
         R = np.linalg.qr(np.hstack([a, b2]), mode="r")
         x = sla.lstsq(R[:q, :q], R[:q, q:], lapack_driver="gelsy", check_finite=False)[0]
         return x.reshape((q,) + b.shape[1:])
     return sla.lstsq(a, b, lapack_driver="gelsy", check_finite=False)[0]
+
+
+def _normal_solve(G: np.ndarray, atb: np.ndarray, correction) -> np.ndarray | None:
+    """The normal-equation path of :func:`_lstsq` from the Gram matrix ``G = a^T a`` and ``a^T b``.
+
+    ``correction(x)`` returns ``a^T (b - a x)`` (the refinement step). ``None`` when the
+    column-scaled ``G`` is singular or its condition number exceeds ``_GRAM_COND_MAX ** 2``.
+    """
+    d = np.sqrt(np.diag(G))
+    if not d.min() > 0:
+        return None
+    Gs = G / np.outer(d, d)
+    w = np.linalg.eigvalsh(Gs)
+    if not (w[0] > 0 and math.sqrt(w[-1] / w[0]) <= _GRAM_COND_MAX):
+        return None
+    cf = sla.cho_factor(Gs, check_finite=False)
+    x = sla.cho_solve(cf, atb / d[:, None], check_finite=False) / d[:, None]
+    x += sla.cho_solve(cf, correction(x) / d[:, None], check_finite=False) / d[:, None]
+    return x
+
+
+def _ar_innovations(v: np.ndarray, L: int) -> np.ndarray:
+    """Residual ``e(k) = v(k) - sum_l a_l v(k - 1 - l)`` (zero for ``k < L``) of the least-squares
+    vector AR(L) model of ``v`` (N, p): the lagged regressor ``[v(k-1) .. v(k-L)]`` enters only
+    through its lagged products (:func:`_lag_products`) and lagged sums, never as an (N, L p) matrix."""
+    N, p = v.shape
+    lag = [v[L - l - 1: N - l - 1] for l in range(L)]
+
+    def apply(x):  # Phi @ x
+        out = lag[0] @ x[:p]
+        for l in range(1, L):
+            out += lag[l] @ x[l * p:(l + 1) * p]
+        return out
+
+    S = _lag_products(v, L + 1)
+    idx = np.array([(L - 1 - l) * p + c for l in range(L) for c in range(p)])
+    G, atb = S[np.ix_(idx, idx)], S[idx, L * p:(L + 1) * p]
+    def correction(x):  # Phi^T (v - Phi x)
+        r = v[L:] - apply(x)
+        return np.vstack([lg.T @ r for lg in lag])
+
+    coef = _normal_solve(G, atb, correction)
+    if coef is None:
+        Phi = np.hstack(lag)
+        coef = _lstsq(Phi, v[L:])
+    e = np.zeros_like(v)
+    e[L:] = v[L:] - apply(coef)
+    return e
 
 
 def _eig(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -369,9 +452,21 @@ def _state_filter(lam: np.ndarray, drive: np.ndarray, z0: np.ndarray | None = No
 
 
 def _powers(lam: np.ndarray, N: int) -> np.ndarray:
-    k = np.arange(N)[:, None]
+    """``P[k, l] = lam_l^k``, shape (N, n) complex (overflow clipped at 1e150).
+
+    With every ``|lam| <= 1``, ``lam^(a b0 + b) = exp(a b0 log lam) exp(b log lam)`` with
+    ``b0 = ceil(sqrt(N))``: ``2 sqrt(N)`` complex exponentials and one product per entry
+    instead of ``N`` exponentials (the same powers to a few ulp).
+    """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        P = np.exp(k * np.log(lam.astype(complex))[None, :])
+        lg = np.log(lam.astype(complex))
+        if N > 64 and lam.size and np.all(np.abs(lam) <= 1.0):
+            b0 = math.isqrt(N - 1) + 1
+            hi = np.exp(np.arange(-(-N // b0))[:, None, None] * b0 * lg)
+            lo = np.exp(np.arange(b0)[None, :, None] * lg)
+            P = (hi * lo).reshape(-1, lam.size)[:N]
+        else:
+            P = np.exp(np.arange(N)[:, None] * lg[None, :])
     P[0] = 1.0
     return np.nan_to_num(P, nan=0.0, posinf=1e150, neginf=-1e150)
 
@@ -414,12 +509,18 @@ def _kstep(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, X: np.nda
     return X @ C.T + u @ D.T
 
 
-def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``Phi[k, o, j, :] = d y_o(k) / d B[:, j]``: the response of output o to unit input columns, (N, p, m, n)."""
+def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray, out: np.ndarray | None = None,
+                wy: np.ndarray | None = None) -> np.ndarray:
+    """``Phi[k, o, j, :] = d y_o(k) / d B[:, j]``: the response of output o to unit input columns, (N, p, m, n).
+
+    ``out``: an (N, p, m, n) array (a view into a larger regression matrix) to fill;
+    ``wy``: per-output weights (p,) applied to the rows.
+    """
     N, m = u.shape
     n, p = A.shape[0], C.shape[0]
     ev = _eig(A)
-    out = np.empty((N, p, m, n))
+    if out is None:
+        out = np.empty((N, p, m, n))
     if ev is None:
         for j in range(m):
             Z = np.zeros((N, n, n))
@@ -428,12 +529,29 @@ def _regressors(A: np.ndarray, C: np.ndarray, u: np.ndarray) -> np.ndarray:
                 Z[k] = zk
                 zk = A @ zk + np.eye(n) * u[k, j]
             out[:, :, j, :] = np.einsum("on,knl->kol", C, Z)
+        if wy is not None:
+            out *= wy[None, :, None, None]
         return out
     lam, V, Vi = ev
     CV = C @ V
+    T = _real_map(lam, CV, Vi)
+    if T is None:
+        for j in range(m):
+            W = _state_filter(lam, np.repeat(u[:, [j]], n, axis=1).astype(complex))
+            out[:, :, j, :] = _modal_map(W, CV, Vi)
+        if wy is not None:
+            out *= wy[None, :, None, None]
+        return out
+    reps, Tm = T
+    if wy is not None:
+        Tm = (Tm.reshape(-1, p, n) * wy[None, :, None]).reshape(Tm.shape)
+    Wri = np.empty((N, 2 * reps.size))
     for j in range(m):
-        W = _state_filter(lam, np.repeat(u[:, [j]], n, axis=1).astype(complex))
-        out[:, :, j, :] = _modal_map(W, CV, Vi)
+        uj = u[:, j].astype(complex)
+        for c, l in enumerate(reps):
+            w = lfilter([0.0, 1.0], [1.0, -lam[l]], uj, zi=[0.0])[0]
+            Wri[:, c], Wri[:, reps.size + c] = w.real, w.imag
+        out[:, :, j, :] = (Wri @ Tm).reshape(N, p, n)
     return out
 
 
@@ -448,7 +566,75 @@ def _x0_regressor(A: np.ndarray, C: np.ndarray, N: int) -> np.ndarray:
             M = M @ A
         return out
     lam, V, Vi = ev
-    return _modal_map(_powers(lam, N), C @ V, Vi)
+    T = _real_map(lam, C @ V, Vi)
+    if T is None:
+        return _modal_map(_powers(lam, N), C @ V, Vi)
+    P = _powers(lam[T[0]], N)
+    return (np.hstack([P.real, P.imag]) @ T[1]).reshape(N, C.shape[0], A.shape[0])
+
+
+def _real_map(lam: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_modal_map` as one real product: ``(reps, T)`` with ``_modal_map(W, CV, Vi)`` equal to
+    ``[Re W[:, reps], Im W[:, reps]] @ T`` reshaped to (N, p, n) whenever the columns of ``W``
+    of a conjugate pole pair are conjugate (a real drive); ``reps`` holds one pole of each pair
+    (its term counted twice) and each real pole. ``None`` when a complex pole has no exact
+    conjugate partner (the caller then keeps the complex map)."""
+    reps, fac = [], []
+    done = np.zeros(lam.size, bool)
+    for l, lm in enumerate(lam):
+        if done[l]:
+            continue
+        done[l] = True
+        reps.append(l)
+        fac.append(1.0)
+        if lm.imag != 0:
+            j = int(np.argmin(np.abs(lam - np.conj(lm)) + done * 1e300))
+            if done[j] or lam[j] != np.conj(lm):
+                return None
+            done[j] = True
+            fac[-1] = 2.0
+    r = np.array(reps)
+    F = (np.array(fac)[:, None, None] * CV.T[r][:, :, None] * Vi[r][:, None, :]).reshape(r.size, -1)
+    return r, np.vstack([F.real, -F.imag])
+
+
+def _modal_basis(lam: np.ndarray, reps: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``[Re w, Im w]`` per column of ``x`` (N, m), ``w_l = x_j / (q - lam_l)`` for ``l`` in ``reps``:
+    shape (N, m 2 len(reps)), column ``j 2R + c`` (the rows of :func:`_real_map`'s ``T``)."""
+    R = reps.size
+    Z = np.empty((x.shape[0], x.shape[1] * 2 * R))
+    for j in range(x.shape[1]):
+        xj = x[:, j].astype(complex)
+        for c, l in enumerate(reps):
+            w = lfilter([0.0, 1.0], [1.0, -lam[l]], xj, zi=[0.0])[0]
+            Z[:, j * 2 * R + c], Z[:, j * 2 * R + R + c] = w.real, w.imag
+    return Z
+
+
+def _structured_lstsq(parts: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray | None:
+    """:func:`_lstsq` of the stacked rows ``M_r[k, o, :] = sum_c Z_r[k, c] F_r[c, o, :]`` against ``b_r[k, o]``.
+
+    ``parts`` holds ``(Z_r (N_r, z_r), F_r (z_r, p, q), b_r (N_r, p))``. The normal equations
+    ``G = sum_r sum_o F_ro^T (Z_r^T Z_r) F_ro`` and the refinement step need only the small
+    ``Z^T Z`` and products with ``Z``: the (sum N_r p, q) matrix is never formed. ``None``
+    when the problem is not tall or the normal-equation path of :func:`_lstsq` refuses it
+    (the caller then builds the matrix).
+    """
+    q = parts[0][1].shape[2]
+    if sum(b.size for _, _, b in parts) <= 4 * q:
+        return None
+    G = sum(np.einsum("cox,cd,doy->xy", F, Z.T @ Z, F, optimize=True) for Z, F, _ in parts)
+    atb = sum(np.einsum("cox,co->x", F, Z.T @ b) for Z, F, b in parts)
+
+    def correction(x):
+        out = np.zeros(q)
+        for Z, F, b in parts:
+            res = b - Z @ np.einsum("cox,x->co", F, x[:, 0])
+            out += np.einsum("cox,co->x", F, Z.T @ res)
+        return out[:, None]
+
+    x = _normal_solve(G, atb[:, None], correction)
+    return None if x is None else x[:, 0]
 
 
 def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
@@ -460,33 +646,58 @@ def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
 
 
 def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: bool, wy: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-    """B, D and one x0 per record by linear least squares on the output-error equation."""
+            ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """B, D, one x0 per record and the output-error residuals (N, p) per record, by linear
+    least squares on the output-error equation."""
     n, p = A.shape[0], C.shape[0]
     m = recs[0].u.shape[1]
     nb, nd = n * m, (p * m if feedthrough else 0)
     cols = nb + nd + n * len(recs)
-    rows, rhs = [], []
-    for ir, r in enumerate(recs):
-        N = r.u.shape[0]
-        Phi = _regressors(A, C, r.u).reshape(N, p, nb)
-        blocks = [Phi]
+    sizes = [r.u.shape[0] for r in recs]
+    ev = _eig(A)
+    T = None if ev is None else _real_map(ev[0], C @ ev[1], ev[2])
+    if T is not None:  # structured regressors: modal responses of the inputs and powers of the poles
+        lam, (reps, Tm) = ev[0], T
+        R2 = 2 * reps.size
+        Tw = Tm.reshape(R2, p, n) * wy[None, :, None]
+        parts = []
+        for ir, (r, N) in enumerate(zip(recs, sizes)):
+            P = _powers(lam[reps], N)
+            Z = np.hstack([_modal_basis(lam, reps, r.u)] + ([r.u] if feedthrough else []) + [P.real, P.imag])
+            F = np.zeros((Z.shape[1], p, cols))
+            for j in range(m):
+                F[j * R2:(j + 1) * R2, :, j * n:(j + 1) * n] = Tw
+                if feedthrough:
+                    for o in range(p):
+                        F[m * R2 + j, o, nb + o * m + j] = wy[o]
+            F[Z.shape[1] - R2:, :, nb + nd + ir * n:nb + nd + (ir + 1) * n] = Tw
+            parts.append((Z, F, r.y * wy[None, :]))
+        theta = _structured_lstsq(parts)
+        if theta is not None:
+            B = theta[:nb].reshape(m, n).T
+            D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
+            x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
+            res = [(b - Z @ np.einsum("cox,x->co", F, theta)) / wy[None, :] for Z, F, b in parts]
+            return B, D, x0, res
+    M = np.zeros((sum(sizes) * p, cols))   # the weighted regression matrix, filled in place
+    rhs = np.empty(sum(sizes) * p)
+    k0 = 0
+    for ir, (r, N) in enumerate(zip(recs, sizes)):
+        Mr = M[k0:k0 + N * p].reshape(N, p, cols)
+        _regressors(A, C, r.u, out=np.reshape(Mr[:, :, :nb], (N, p, m, n), copy=False), wy=wy)
         if feedthrough:
-            Dp = np.zeros((N, p, p * m))
             for o in range(p):
-                Dp[:, o, o * m:(o + 1) * m] = r.u
-            blocks.append(Dp)
-        X0 = np.zeros((N, p, n * len(recs)))
-        X0[:, :, ir * n:(ir + 1) * n] = _x0_regressor(A, C, N)
-        blocks.append(X0)
-        M = np.concatenate(blocks, axis=2) * wy[None, :, None]
-        rows.append(M.reshape(N * p, cols))
-        rhs.append((r.y * wy[None, :]).reshape(N * p))
-    theta = _lstsq(np.vstack(rows), np.concatenate(rhs))
+                Mr[:, o, nb + o * m:nb + (o + 1) * m] = r.u * wy[o]
+        Mr[:, :, nb + nd + ir * n:nb + nd + (ir + 1) * n] = _x0_regressor(A, C, N) * wy[None, :, None]
+        rhs[k0:k0 + N * p] = (r.y * wy[None, :]).reshape(N * p)
+        k0 += N * p
+    theta = _lstsq(M, rhs)
     B = theta[:nb].reshape(m, n).T
     D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
     x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
-    return B, D, x0
+    res = (rhs - M @ theta).reshape(-1, p) / wy[None, :]
+    bounds = np.cumsum([0] + sizes)
+    return B, D, x0, [res[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 def _predictor_states(A, B, C, D, K, u: np.ndarray, y: np.ndarray, x0) -> np.ndarray:
@@ -494,38 +705,60 @@ def _predictor_states(A, B, C, D, K, u: np.ndarray, y: np.ndarray, x0) -> np.nda
     return _states(A - K @ C, np.hstack([B - K @ D, K]), np.hstack([u, y]), x0)
 
 
-def _predict_residuals(A, B, C, D, K, r: _Rec, x0) -> np.ndarray:
-    """One-step predictor residual ``y - y^(k|k-1)`` of the innovation form, shape (N, p)."""
+def _predict_residuals(A, B, C, D, K, r: _Rec, x0, X: np.ndarray | None = None) -> np.ndarray:
+    """One-step predictor residual ``y - y^(k|k-1)`` of the innovation form, shape (N, p).
+
+    ``X``: the predictor states of :func:`_predictor_states` when already computed.
+    """
     with np.errstate(over="ignore", invalid="ignore"):
-        e = r.y - _predictor_states(A, B, C, D, K, r.u, r.y, x0) @ C.T - r.u @ D.T
+        if X is None:
+            X = _predictor_states(A, B, C, D, K, r.u, r.y, x0)
+        e = r.y - X @ C.T - r.u @ D.T
     return e if np.isfinite(e).all() else np.nan_to_num(e, nan=1e150, posinf=1e150, neginf=-1e150)
 
 
-def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray) -> tuple[np.ndarray, list[str]]:
-    """K by Durbin's two-stage method (see the module docstring)."""
+def _fit_k(A, B, C, D, recs, x0s, ar_order: int, wy: np.ndarray,
+           residuals: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, list[str]]:
+    """K by Durbin's two-stage method (see the module docstring).
+
+    ``residuals``: the output-error residuals ``y - y_sim`` per record when already known
+    (from :func:`_fit_bd`); otherwise (or where not finite) the model is simulated.
+    """
     notes: list[str] = []
     n, p = A.shape[0], C.shape[0]
     rows, rhs = [], []
-    for r, x0 in zip(recs, x0s):
-        v = r.y - _simulate(A, B, C, D, r.u, x0)
+    for ir, (r, x0) in enumerate(zip(recs, x0s)):
+        v = None if residuals is None else residuals[ir]
+        if v is None or not np.isfinite(v).all():
+            v = r.y - _simulate(A, B, C, D, r.u, x0)
         if np.sqrt(np.mean(v ** 2)) <= 1e-6 * np.sqrt(np.mean(r.y ** 2)):
             continue  # noise-free record (residual 120 dB below the output): nothing to model
         L = ar_order
         N = v.shape[0]
         if N <= 4 * L * p:
             continue
-        Phi = np.hstack([v[L - l - 1: N - l - 1] for l in range(L)])
-        coef = _lstsq(Phi, v[L:])
-        e = np.zeros_like(v)
-        e[L:] = v[L:] - Phi @ coef
-        Rg = _regressors(A, C, e).reshape(N, p, n * p)[L:]
-        rows.append((Rg * wy[None, :, None]).reshape(-1, n * p))
-        rhs.append(((v - e)[L:] * wy[None, :]).reshape(-1))
+        e = _ar_innovations(v, L)
+        rows.append((e, L))
+        rhs.append(((v - e)[L:] * wy[None, :]))
     if not rows:
         if any(r.y.shape[0] <= 4 * ar_order * p for r in recs):
             notes.append("records too short for the noise model: K = 0")
         return np.zeros((n, p)), notes
-    K = _lstsq(np.vstack(rows), np.concatenate(rhs)).reshape(p, n).T
+    ev = _eig(A)
+    T = None if ev is None else _real_map(ev[0], C @ ev[1], ev[2])
+    theta = None
+    if T is not None:  # structured regressors (see _fit_bd)
+        reps, Tm = T
+        R2 = 2 * reps.size
+        Tw = Tm.reshape(R2, p, n) * wy[None, :, None]
+        F = np.zeros((p * R2, p, n * p))
+        for j in range(p):
+            F[j * R2:(j + 1) * R2, :, j * n:(j + 1) * n] = Tw
+        theta = _structured_lstsq([(_modal_basis(ev[0], reps, e)[L:], F, b) for (e, L), b in zip(rows, rhs)])
+    if theta is None:
+        Rg = [_regressors(A, C, e, wy=wy)[L:].reshape(-1, n * p) for e, L in rows]
+        theta = _lstsq(np.vstack(Rg), np.concatenate([b.reshape(-1) for b in rhs]))
+    K = theta.reshape(p, n).T
     rho = np.max(np.abs(np.linalg.eigvals(A - K @ C))) if n else 0.0
     if rho >= 1.0:
         notes.append(f"the estimated predictor A - K C was unstable (spectral radius {rho:.4g}); K set to 0")
@@ -904,15 +1137,23 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
 
 
 # ----------------------------------------------------------------------------- the fit
-def _fits(md: _Modal, recs, outputs, steps: int, Lam: np.ndarray, dt: float) -> tuple[dict, Table, list]:
+def _fits(md: _Modal, recs, outputs, steps: int, ysims: Sequence[np.ndarray] | None = None
+          ) -> tuple[dict, Table, list]:
+    """Simulation and k-step fits per record and output, and the one-step predictor residuals.
+
+    ``ysims``: the simulated outputs per record when already known (the fitted values of the
+    B, D, x0 regression are the model's simulation); otherwise (or where not finite) simulated.
+    """
     fit: dict[str, float] = {}
     rows = []
     sim_res, pred_res = [], []
-    for r, x0 in zip(recs, md.x0):
-        ysim = _simulate(md.A, md.B, md.C, md.D, r.u, x0)
-        ypred = _kstep(md.A, md.B, md.C, md.D, _predictor_states(md.A, md.B, md.C, md.D, md.K, r.u, r.y, x0),
-                       r.u, steps)
-        e1 = _predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0)
+    for ir, (r, x0) in enumerate(zip(recs, md.x0)):
+        ysim = None if ysims is None else ysims[ir]
+        if ysim is None or not np.isfinite(ysim).all():
+            ysim = _simulate(md.A, md.B, md.C, md.D, r.u, x0)
+        X = _predictor_states(md.A, md.B, md.C, md.D, md.K, r.u, r.y, x0)
+        ypred = _kstep(md.A, md.B, md.C, md.D, X, r.u, steps)
+        e1 = _predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0, X)
         sim_res.append(r.y - ysim)
         pred_res.append(e1)
         for o, name in enumerate(outputs):
@@ -925,21 +1166,23 @@ def _fits(md: _Modal, recs, outputs, steps: int, Lam: np.ndarray, dt: float) -> 
     return fit, Table(("experiment", "output", "nrmse_simulation_pct", f"nrmse_predict{steps}_pct"), rows), pred_res
 
 
-def _lambda(md: _Modal, recs) -> np.ndarray:
-    E = np.vstack([_predict_residuals(md.A, md.B, md.C, md.D, md.K, r, x0) for r, x0 in zip(recs, md.x0)])
+def _lambda(pred_res: Sequence[np.ndarray]) -> np.ndarray:
+    """``Lambda``: the covariance of the one-step predictor residuals of all records."""
+    E = np.vstack(pred_res)
     return E.T @ E / E.shape[0]
 
 
 def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
-              settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name) -> SubspaceResult:
+              settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name,
+              ysims: Sequence[np.ndarray] | None = None) -> SubspaceResult:
     dt = 1.0 / fs
     states = _state_names(md)
-    Lam = _lambda(md, recs)
     modes, mt, st = _modes(md, dt, cov, outputs)
     if cov is not None:
         st = _shape_stderr(st, _Layout(md, settings.get("feedthrough", False),
                                        settings.get("criterion") == "innovation", len(recs)), cov, outputs, states)
-    fit, ftab, pred_res = _fits(md, recs, outputs, steps, Lam, dt)
+    fit, ftab, pred_res = _fits(md, recs, outputs, steps, ysims)
+    Lam = _lambda(pred_res)
     tables = dict(tables, modes=mt, mode_shapes=st, fit=ftab)
     m_ = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
     for o, nm in enumerate(outputs):
@@ -1081,8 +1324,8 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     n = order if order is not None else order_by_gap(sv.s, orders)
     A, C = _ac_from_svd(sv, n, p, sy)
     wy = 1.0 / sy
-    B, D, x0s = _fit_bd(A, C, recs, feedthrough, wy)
-    K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy)
+    B, D, x0s, v_oe = _fit_bd(A, C, recs, feedthrough, wy)
+    K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy, v_oe)
     warn += notes
     dt = 1.0 / fs
     settings: dict[str, Any] = {"inputs": list(inputs), "outputs": list(outputs), "order": int(n),
@@ -1104,7 +1347,8 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     md = _to_modal(A, B, C, D, K, x0s, dt)
     names, units = _Layout(md, feedthrough, True, len(recs)).names(_state_names(md), inputs, outputs, recs)
     return _assemble(md, recs, fs, inputs, outputs, None, names, units, _Layout(md, feedthrough, True, len(recs)).pack(md),
-                     settings, diag, warn, tables, arrays, "ss", recording, exps, predict, max_lag, name)
+                     settings, diag, warn, tables, arrays, "ss", recording, exps, predict, max_lag, name,
+                     ysims=[r.y - v for r, v in zip(recs, v_oe)])
 
 
 def _model_parts(result: Result | StateSpace | TransferFunction):
