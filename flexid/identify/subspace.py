@@ -88,7 +88,7 @@ from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, Op
                            refuse_unknown_options)
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import wn_zeta_gradients
-from flexid.results import Result, Table, input_ref
+from flexid.results import Result, Table, provenance
 from flexid.signals.metrics import fit_percent, residual_tests
 
 __all__ = ["SubspaceResult", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep", "simulate_predict",
@@ -1196,7 +1196,7 @@ def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
     model = StateSpace(md.A, md.B, md.C, md.D, dt, states, inputs, outputs)
     for w in warn:
         warnings.warn(f"{method}: {w}", FlexidWarning, stacklevel=3)
-    ins = tuple(input_ref(recording, e.name) for e in exps) if recording is not None else ()
+    ins = provenance(exps, recording)
     return SubspaceResult(method=method, names=tuple(names), values=values, units=tuple(units), covariance=cov,
                           settings=settings, inputs=ins, model=model, poles=tuple(modes), fit=fit, diagnostics=diag,
                           warnings=tuple(warn), tables=tables, arrays=arrays, name=name)
