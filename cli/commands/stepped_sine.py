@@ -226,12 +226,11 @@ def register(app: typer.Typer) -> None:
         """TLS transfer-function fit with SK and maximum-likelihood refinement on a saved FRF."""
         with common.run():
             from flexid.identify.stepped_sine import fit_frf
-            from flexid.results import Result, input_ref
+            from flexid.results import Result
 
             common.check_output(out, [frf])
             f = Result.load(frf, name)
             res = fit_frf(f, output=output_signal, **_fit_kwargs(**fit))
-            res = res.replace(inputs=tuple(f.inputs) + (input_ref(frf),))
             common.emit(res, json_out=json_out, output=out)
 
     @app.command("compare")
@@ -247,13 +246,12 @@ def register(app: typer.Typer) -> None:
         """Compare an LTI model with a measured FRF: dB/degree errors and the confidence-band check."""
         with common.run():
             from flexid.identify.stepped_sine import compare_model_frf
-            from flexid.results import Result, input_ref, list_results
+            from flexid.results import Result, list_results
 
             common.check_output(out, [model, frf])
             m = Result.load(model, name) if name or len(list_results(model)) == 1 else _first_model(model)
             f = Result.load(frf)
             res = compare_model_frf(m, f, output=output_signal, min_quality_db=min_quality)
-            res = res.replace(inputs=(input_ref(model), input_ref(frf)))
             common.emit(res, json_out=json_out, output=out)
 
 

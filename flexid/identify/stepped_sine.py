@@ -1039,7 +1039,7 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
     if "frf_points" in frf.tables:
         tables["frf_points"] = frf.tables["frf_points"]
     return SteppedSineResult(method="stepped_sine", names=tuple(names), values=values, units=tuple(units),
-                             covariance=cov, settings=settings, inputs=frf.inputs, model=tf, poles=tuple(poles),
+                             covariance=cov, settings=settings, inputs=provenance(frf), model=tf, poles=tuple(poles),
                              zeros=tuple(zeros), fit=fit, diagnostics=diagnostics,
                              warnings=tuple(list(frf.warnings) + notes), tables=tables, arrays=arrays)
 
@@ -1154,7 +1154,7 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
     if isinstance(model, Result):
         if model.model is None:
             raise DataFormatError(f"{who}: result '{model.name}' (method {model.method}) holds no LTI model")
-        inputs = model.inputs
+        inputs = provenance(model)
         model = model.model
     if not isinstance(model, (TransferFunction, StateSpace, TransferMatrix)):
         raise OptionError(f"{who}: model must be a TransferFunction, StateSpace, TransferMatrix or a result with a "
@@ -1204,7 +1204,7 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
                    "phase_error_deg", "inside_ci95", "in_band"), rows)
     settings = {"output": d["output"], "min_quality_db": min_quality_db, "exclude_nonlinear": exclude_nonlinear,
                 "band": list(band) if band is not None else None, "model": model.to_dict(), "sample_rate": fs}
-    return Result(method="compare", settings=settings, inputs=tuple(inputs) + tuple(frf.inputs), model=model,
+    return Result(method="compare", settings=settings, inputs=tuple(dict.fromkeys(inputs + provenance(frf))), model=model,
                   fit=fit, diagnostics=diagnostics, warnings=tuple(warn), tables={"compare": table},
                   arrays={"freq_hz": f, "model_frf": G, "frf": H, "in_band": ib.astype(np.int8),
                           "inside": inside.astype(np.int8)})

@@ -253,3 +253,25 @@ def test_in_memory_experiments_have_memory_provenance():
     # a slice is new data: it does not carry the file it was cut from
     rec_like = exps[0].slice(0, 100)
     assert provenance(rec_like) == (InputRef("<memory>", None, "up"),)
+
+
+def test_tf_fit_and_compare_record_the_data_then_the_result_files(files, tmp_path):
+    """flexid tf-fit and compare: the FRF's (and the model's) data, then each result file,
+    the same from the library (results loaded from files) and the CLI."""
+    from flexid.identify.stepped_sine import compare_model_frf, fit_frf
+
+    f = str(files / "lti.h5")
+    rec = read(f)
+    sha = _sha(Path(f))
+    frf_file, arx_file = str(tmp_path / "frf.h5"), str(tmp_path / "arx.h5")
+    _lib_frf(rec).save(frf_file)
+    _lib_arx(rec).save(arx_file)
+    frf_ref = (frf_file, _sha(Path(frf_file)), None)
+    want_fit = [(f, sha, "sweep"), frf_ref]
+    assert _refs(fit_frf(Result.load(frf_file), na=2, nb=2)) == want_fit
+    assert _cli_inputs(["tf-fit", frf_file, "--na", "2", "--nb", "2"]) == want_fit
+    want_cmp = [(f, sha, "noise_1"), (arx_file, _sha(Path(arx_file)), None), (f, sha, "sweep"), frf_ref]
+    assert _refs(compare_model_frf(Result.load(arx_file), Result.load(frf_file))) == want_cmp
+    assert _cli_inputs(["compare", arx_file, "--frf", frf_file]) == want_cmp
+    # in memory, results stand for the data they were computed from
+    assert _refs(compare_model_frf(_lib_arx(rec), _lib_frf(rec))) == [(f, sha, "noise_1"), (f, sha, "sweep")]
