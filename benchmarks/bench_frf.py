@@ -43,13 +43,13 @@ def main(n: int = 10_000_000) -> str:
     t_dot = best(lambda: np.dot(u, y), 15)[0]
     # the irreducible part: the same least-squares projections (8 columns for u, 6 for y),
     # with the projectors already built, as bare BLAS products over the same data
-    from flexid.identify.stepped_sine import _blas_single_thread
+    from flexid.identify._linalg import blas_single_thread
     prods = []
     for f, s0, s1 in zip(ex.segments.frequency, ex.segments.start, ex.segments.stop):
         L = int(round(FS / f * max(1, np.ceil((s1 - s0) / (128 * FS / f)))))
         q = (s1 - s0) // L
         prods.append((u[s0:s0 + q * L].reshape(q, L), y[s0:s0 + q * L].reshape(q, L), np.ones((L, 8))))
-    with _blas_single_thread():
+    with blas_single_thread():
         t_prod = best(lambda: [(a @ w, b @ w[:, :6]) for a, b, w in prods], 5)[0]
         t_dot1 = best(lambda: np.dot(u, y), 15)[0]  # the dot pass with BLAS on one thread, as measure_frf runs
     small = make(n // 10)

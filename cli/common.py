@@ -176,9 +176,12 @@ def write_recording(rec: Any, output: Path, *, json_out: bool) -> None:
         typer.echo(format_inventory(rec))
 
 
-def stream_options(what: str, chunk_help: str) -> dict[str, Any]:
-    """``--stream`` and ``--chunk-samples`` (flexid.identify.streaming), one spelling on every command."""
-    return dict(stream=typer.Option(False, "--stream", help="Read the record from the file in chunks (records "
-                                                             f"larger than memory): {what}"),
-                chunk_samples=typer.Option(None, "--chunk-samples", help=f"{chunk_help} with --stream "
-                                                                          f"(default 262144)."))
+def stream_option(what: str) -> Any:
+    """``--stream`` (flexid.identify.streaming), one spelling on every command."""
+    return typer.Option(False, "--stream", help=f"Read the record from the file in chunks (records larger than "
+                                                f"memory): {what}")
+
+
+def chunk_samples_option(chunk_help: str) -> Any:
+    """``--chunk-samples``, the companion of :func:`stream_option`."""
+    return typer.Option(None, "--chunk-samples", help=f"{chunk_help} with --stream (default 262144).")

@@ -55,9 +55,9 @@ def register(app: typer.Typer) -> None:
                                               help="none | constant | linear: removed from input and output of "
                                                    "every experiment before the fit (default none; use constant "
                                                    "on a record taken at an operating point)."),
-        stream: bool = common.stream_options("least squares on one experiment, no prefilter, fixed coefficients, "
-                                             "validation or diagnostics.", "Rows per chunk")["stream"],
-        chunk_samples: Optional[int] = common.stream_options("", "Rows per chunk")["chunk_samples"],
+        stream: bool = common.stream_option("least squares on one experiment, no prefilter, fixed coefficients, "
+                                            "validation or diagnostics."),
+        chunk_samples: Optional[int] = common.chunk_samples_option("Rows per chunk"),
         max_refinements: Optional[int] = typer.Option(None, "--max-refinements",
                                                       help="With --stream: most refinement passes over the file "
                                                            "(default 4; stops when the step is below 1e-13)."),

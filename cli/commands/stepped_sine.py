@@ -117,9 +117,9 @@ def register(app: typer.Typer) -> None:
                                                           "attribute period_samples)."),
         discard_periods: Optional[int] = typer.Option(None, "--discard-periods",
                                                       help="Periodic: leading periods left out (default 0)."),
-        stream: bool = common.stream_options("stepped sine, or --method welch (LPM and periodic need the whole "
-                                             "record).", "")["stream"],
-        chunk_samples: Optional[int] = common.stream_options("", "Most samples per read")["chunk_samples"],
+        stream: bool = common.stream_option("stepped sine, or --method welch (LPM and periodic need the whole "
+                                            "record)."),
+        chunk_samples: Optional[int] = common.chunk_samples_option("Most samples per read"),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the FRF result (.h5)."),
     ) -> None:

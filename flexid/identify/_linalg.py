@@ -21,7 +21,7 @@ import scipy.linalg as sla
 
 from flexid.errors import IdentificationError
 
-__all__ = ["tsqr_r", "LstsqSolution", "lstsq_from_r", "TlsSolution", "total_least_squares",
+__all__ = ["blas_single_thread", "tsqr_r", "LstsqSolution", "lstsq_from_r", "TlsSolution", "total_least_squares",
            "solve_scaled_spd"]
 
 
@@ -192,3 +192,16 @@ def solve_scaled_spd(g: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:
     hs = h / (d if np.ndim(h) == 1 else d[:, None])
     x = sla.cho_solve(c, hs, check_finite=False)
     return (x / d if np.ndim(h) == 1 else x / d[:, None]), kappa
+
+
+_CONTROLLER: list = []
+
+
+def blas_single_thread():
+    """Context manager limiting BLAS to one thread (the threadpoolctl controller is built once):
+    for loops of small products, where BLAS threads only add synchronisation."""
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")

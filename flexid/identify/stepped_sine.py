@@ -71,7 +71,7 @@ from flexid.data.model import common_sample_rate
 from flexid.errors import DataFormatError, IdentificationError, OptionError, check_int, refuse_unknown_options
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 from flexid.lti.models import modes_with_stderr, roots_to_modes
-from flexid.identify._linalg import total_least_squares
+from flexid.identify._linalg import blas_single_thread, total_least_squares
 from flexid.results import FRF_COLUMNS, Result, Table, provenance
 from flexid.signals.frf import FrequencyResponse, ci_radius
 
@@ -396,7 +396,7 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str,
     # synchronisation there (10x slower seen with OpenBLAS on 2 cores), so BLAS runs
     # single-threaded. (Splitting the segments over Python threads gained nothing measurable
     # on 2 cores: the per-segment work between the products holds the GIL.)
-    with _blas_single_thread():
+    with blas_single_thread():
         for i in range(S):
             L, q = int(Ls[i]), int(Q[i])
             B = Bs[i] if Bs[i] is not None else basis(i)
@@ -423,18 +423,6 @@ def _project_all(jobs: list[tuple], fs: float, detrend: str, m: int, who: str,
     level = np.max(np.abs(cu[:, :, 2 * H]), axis=1) if lead else np.zeros(S)
     level = level + np.max(np.sum(np.abs(U), axis=2), axis=1)
     return {"Q": Q, "ppb": ppb, "U": U, "Y": Y, "hv": hv, "level": level, "gain": gain}
-
-
-_CONTROLLER: list[Any] = []
-
-
-def _blas_single_thread() -> Any:
-    """Context manager limiting BLAS to one thread (the threadpoolctl controller is built once)."""
-    if not _CONTROLLER:
-        from threadpoolctl import ThreadpoolController
-
-        _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0].limit(limits=1, user_api="blas")
 
 
 def _distortion_rows(cq: np.ndarray, use: np.ndarray, nu: np.ndarray, hv: np.ndarray) -> np.ndarray:

@@ -46,9 +46,8 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.data.io import _read_experiment, file_sha256, open_h5
 from flexid.errors import DataFormatError, IdentificationError, NotFoundError, OptionError, check_int
-from flexid.identify._linalg import solve_scaled_spd
+from flexid.identify._linalg import blas_single_thread, solve_scaled_spd
 from flexid.identify.arx import ArxResult, _first_row, _modes_with_stderr
-from flexid.identify.stepped_sine import _blas_single_thread
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
 
@@ -191,7 +190,7 @@ def _range_task(src: str, experiment: str, input: str, output: str, k0: int, chu
     with open_h5(src, "a recording") as f:
         e = _experiment(f, src, experiment, (input, output))
         get = _source(f, src)
-        with _blas_single_thread():
+        with blas_single_thread():
             return _sums(get(e, input), get(e, output), a, b, k0, chunk, orders, x)
 
 
@@ -294,7 +293,7 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
             dask = None
 
             def sums(x):
-                with _blas_single_thread():  # dot products of one chunk: BLAS threads only add synchronisation
+                with blas_single_thread():  # dot products of one chunk: BLAS threads only add synchronisation
                     return _sums(du, dy, k0, n, k0, chunk, orders, x)
         else:
             dask = _Dask(str(scheduler), (src, experiment, input, output, k0, chunk, orders), k0, n, chunk)
