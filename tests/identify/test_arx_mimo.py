@@ -442,3 +442,25 @@ def test_cli_orders_with_two_inputs(rec_file):
     assert d["method"] == "arx.orders" and d["settings"]["input"] == ["u1", "u2"]
     # the truth (nb = 1 with nk = (1, 2)) needs nb = 2 at a shared nk = 1: order 3
     assert d["settings"]["recommended"] == {"na": 3, "nb": 2, "nk": 1}
+
+
+def test_an_output_in_millimetres_scales_only_its_numerators():
+    """Units other than rad: the same record with y2 measured in mm (x 1000) gives the same
+    denominators, modes and fits, y2's numerators x 1000 with their standard errors, and
+    y2's parameter units in mm (physics of a change of units; nothing else may move)."""
+    e = _experiment(3)
+    mm = Experiment(e.name, e.kind, [e.signal("u1"), e.signal("u2"), e.signal("y1"),
+                                     Signal("y2", 1000.0 * e["y2"], "mm")], e.sample_rate)
+    r, r_mm = _fit(e), _fit(mm)
+    for k, name in enumerate(r.names):
+        scale = 1000.0 if name.startswith("b") and name.endswith("->y2]") else 1.0
+        assert r_mm.values[k] == pytest.approx(scale * r.values[k], rel=1e-8, abs=1e-12)
+        assert r_mm.stderr[k] == pytest.approx(scale * r.stderr[k], rel=1e-6)
+        if scale != 1.0:
+            assert "mm" in r_mm.units[k]
+    f0 = sorted(m.freq_hz for m in r.poles)
+    f1 = sorted(m.freq_hz for m in r_mm.poles)
+    assert f1 == pytest.approx(f0, rel=1e-8)
+    for key, v in r.fit.items():   # fit percentages are unit-free, a residual RMS is in the output's unit
+        scale = 1000.0 if key.startswith("rms") and key.endswith("[y2]") else 1.0
+        assert r_mm.fit[key] == pytest.approx(scale * v, rel=1e-6, abs=1e-9), key
