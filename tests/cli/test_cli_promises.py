@@ -192,10 +192,16 @@ def test_demo_progress_on_stderr_json_on_stdout(tmp_path, monkeypatch):
 
 
 # ------------------------------------------------------------------------------ completion
-def test_shell_completion():
+def test_shell_completion(monkeypatch):
     r = runner.invoke(app, ["--help"])
     assert "--install-completion" in r.stdout
-    r = runner.invoke(app, ["--show-completion", "bash"], prog_name="flexid")
+    # with shellingham installed, typer's --show-completion is a switch that detects the
+    # calling shell from the process tree; a run with no shell above it (a detached CI job)
+    # detects none and exits 1, so the test names the shell instead of depending on its parent
+    import typer.completion
+
+    monkeypatch.setattr(typer.completion, "_get_shell_name", lambda: "bash")
+    r = runner.invoke(app, ["--show-completion"], prog_name="flexid")
     assert r.exit_code == 0 and "_FLEXID_COMPLETE" in r.stdout
     r = runner.invoke(app, [], prog_name="flexid",
                       env={"_FLEXID_COMPLETE": "complete_bash", "COMP_WORDS": "flexid fr", "COMP_CWORD": "1"})
