@@ -13,22 +13,24 @@ from the experiment when none is given (``flexid frf`` without ``--method``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
-import numbers
 import warnings
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 
 from flexid.data import Experiment
-from flexid.errors import DataFormatError, FlexidWarning, OptionError, refuse_unknown_options
-from flexid.identify.stepped_sine import FrfResult
+from flexid.errors import DataFormatError, FlexidWarning, OptionError
+from flexid.identify.options import option, option_settings, takes_options
+from flexid.identify.stepped_sine import FrfResult, band_option, detrend_option, distortion_limit_option, level_option
 from flexid.results import FRF_COLUMNS, Table, provenance
 from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf, \
     welch_frf_from
 from flexid.signals.preprocess import detrend as remove_trend
 
-__all__ = ["BROADBAND_METHODS", "frf_method_for", "measure_broadband_frf"]
+__all__ = ["BROADBAND_METHODS", "BroadbandFrfOptions", "frf_method_for", "measure_broadband_frf"]
 
 #: methods of :func:`measure_broadband_frf`
 BROADBAND_METHODS = ("welch", "lpm", "periodic")
@@ -63,15 +65,42 @@ def frf_method_for(experiment: Experiment) -> str:
     return "lpm"
 
 
+@dataclass(frozen=True)
+class BroadbandFrfOptions:
+    """The options of :func:`measure_broadband_frf`: its signature and the ``broadband_frf``
+    batch step derive from them; ``flexid frf`` is checked against them. ``detrend``,
+    ``level``, ``distortion_limit`` are the stepped-sine FRF's options
+    (:class:`~flexid.identify.stepped_sine.SteppedSineFrfOptions`), ``band`` the fit's
+    (:class:`~flexid.identify.stepped_sine.FrfFitOptions`); the others apply to one
+    method each (None: that method's default)."""
+
+    method: str | None = option(None, "welch, lpm or periodic (default: periodic when the experiment has the "
+                                      "attribute period_samples, else lpm).",
+                                rule="one of welch, lpm, periodic", check=lambda v: v in BROADBAND_METHODS)
+    detrend: str = detrend_option("constant")
+    level: float = level_option()
+    distortion_limit: float = distortion_limit_option()
+    band: tuple[float, float] | None = band_option("Broadband: keep lines in this band [Hz], as LOW,HIGH.")
+    segment_length: int | None = option(None, "Welch: samples per segment (default: power of two <= N/8).")
+    window: str | None = option(None, "Welch: hann (default), hamming, blackman, boxcar, flattop, bartlett.",
+                                rule=f"one of {', '.join(WINDOWS)}", check=lambda v: v in WINDOWS)
+    overlap: float | None = option(None, "Welch: segment overlap fraction (default 0.5).")
+    estimator: str | None = option(None, "Welch: H1 (default) or H2.", rule=f"one of {', '.join(ESTIMATORS)}",
+                                   check=lambda v: v in ESTIMATORS)
+    degree: int | None = option(None, "LPM: local polynomial degree R (default 2).")
+    half_width: int | None = option(None, "LPM: local window of 2n+1 lines, n (default R+2).")
+    period_samples: int | None = option(None, "Periodic: samples per period (default: the experiment attribute "
+                                              "period_samples).")
+    discard_periods: int | None = option(None, "Periodic: leading periods left out (default: the experiment "
+                                               "attribute settle_periods, else 0).")
+
+
+@takes_options(BroadbandFrfOptions)
 def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, input: str,
-                          outputs: str | Sequence[str], method: str | None = None, detrend: str = "constant",
-                          level: float = 0.95, distortion_limit: float = 0.05,
-                          band: tuple[float, float] | None = None, segment_length: int | None = None,
-                          window: str | None = None, overlap: float | None = None, estimator: str | None = None,
-                          degree: int | None = None, half_width: int | None = None,
-                          period_samples: int | None = None, discard_periods: int | None = None,
-                          **kwargs: Any) -> FrfResult:
+                          outputs: str | Sequence[str], options: BroadbandFrfOptions) -> FrfResult:
     """Nonparametric FRF of one broadband experiment (noise, sweep or multisine).
+
+    The options are the fields of :class:`BroadbandFrfOptions` (keyword arguments).
 
     Parameters
     ----------
@@ -135,12 +164,18 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
         ``min_quality_db``, ``median_quality_db``, samples not used. Periodic:
         ``diagnostics["odd_distortion_db"]``,
         ``["even_distortion_db"]``, ``["noise_level_db"]`` per output (relative to the
-        output at the excited lines) and ``["periods_used"]``.
+        output at the excited lines) and ``["periods_used"]``. ``settings``: ``input``,
+        ``outputs``, every option under its own name (``method`` and the chosen method's
+        options as applied, their None defaults resolved; the other methods' None), and
+        the derived ``sample_rate`` [Hz], ``experiments``, ``units``, ``trends`` (LPM,
+        periodic), ``excited_lines`` (periodic: where the lines came from),
+        ``chunk_samples`` (streamed).
 
     Raises
     ------
     OptionError
-        An unknown option, an option of another method, bad values, several experiments.
+        An unknown option, an option of another method, bad values (one line naming the
+        option, from :class:`BroadbandFrfOptions`), several experiments.
     DataFormatError
         A stepped-sine/sine experiment, no sample rate, a periodic method without
         ``period_samples``.
@@ -158,24 +193,55 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
     >>> bool(np.max(np.abs(r.response() - H)) < 1e-3)
     True
     """
-    return _measure_broadband_frf(experiments, input=input, outputs=outputs, method=method, detrend=detrend,
-                                  level=level, distortion_limit=distortion_limit, band=band,
-                                  segment_length=segment_length, window=window, overlap=overlap,
-                                  estimator=estimator, degree=degree, half_width=half_width,
-                                  period_samples=period_samples, discard_periods=discard_periods, **kwargs)
+    return _measure_broadband_frf(experiments, input=input, outputs=outputs, options=options)
 
 
-def _measure_broadband_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], method: str | None,
-                           detrend: str, level: float, distortion_limit: float, band: tuple[float, float] | None,
-                           segment_length: int | None, window: str | None, overlap: float | None,
-                           estimator: str | None, degree: int | None, half_width: int | None,
-                           period_samples: int | None, discard_periods: int | None, source: Any = None,
-                           chunk: int | None = None, **kwargs: Any) -> FrfResult:
+def _measure_broadband_frf(experiments: Any, *, input: str, outputs: str | Sequence[str],
+                           options: BroadbandFrfOptions, source: Any = None, chunk: int | None = None) -> FrfResult:
     """:func:`measure_broadband_frf`; with ``source(experiment, signal)`` (sliceable HDF5 datasets,
     :func:`flexid.identify.streaming.measure_broadband_frf_stream`) the Welch spectra are
     accumulated over reads of at most ``chunk`` samples (the other methods need the whole record)."""
     who = "measure_broadband_frf"
-    refuse_unknown_options(who, kwargs, measure_broadband_frf)
+    exp, outs = _broadband_inputs(experiments, input, outputs, who)
+    method = options.method if options.method is not None else frf_method_for(exp)
+    wrong = [k for k, m in _ONLY.items() if getattr(options, k) is not None and m != method]
+    if wrong:
+        raise OptionError(f"{who}: option(s) {', '.join(wrong)} do not apply to method '{method}' "
+                          f"({'; '.join(f'{k} is for {_ONLY[k]}' for k in wrong)})")
+    fs = exp.sample_rate
+    if not fs:
+        raise DataFormatError(f"{who}: experiment '{exp.name}' has no sample_rate")
+    if source is not None and method != "welch":
+        raise OptionError(f"{who}: method '{method}' needs the whole record in memory; a record read in chunks "
+                          f"takes method 'welch' (experiment '{exp.name}')")
+    N = int(exp.signal(input).values.shape[0])
+    for o in outs:
+        exp.signal(o)
+    if method == "welch":
+        run = _welch(exp, input, outs, options, N, source, chunk, who)
+    else:
+        u, ys, trends = _detrended(exp, input, outs, options.detrend, who)
+        run = (_lpm if method == "lpm" else _periodic)(exp, u, ys, outs, options, who)
+        run = dataclasses.replace(run, settings={"trends": {exp.name: trends}, **run.settings})
+    settings = {"input": input, "outputs": outs, **option_settings(options, method=method, **run.used),
+                "sample_rate": float(fs), "experiments": [exp.name], **run.settings}
+    frfs = run.frfs
+    if options.band is not None:
+        lo_b, hi_b = float(options.band[0]), float(options.band[1])
+        keep = (frfs[0].freq_hz >= lo_b) & (frfs[0].freq_hz <= hi_b)
+        if not keep.any():
+            raise OptionError(f"{who}: no line of the FRF in band {options.band!r} Hz (lines "
+                              f"{frfs[0].freq_hz[0]:g} .. {frfs[0].freq_hz[-1]:g} Hz)")
+        frfs = [_subset(r, keep) for r in frfs]
+    for msg in run.notes:
+        warnings.warn(f"{who}: experiment '{exp.name}': {msg}", FlexidWarning, stacklevel=4)
+    return _to_result(frfs, outs, exp, input, settings, {"n_samples": N, **run.diagnostics}, list(run.notes),
+                      options.level, options.distortion_limit)
+
+
+def _broadband_inputs(experiments: Any, input: str, outputs: str | Sequence[str],
+                      who: str) -> tuple[Experiment, list[str]]:
+    """Input checks: the one experiment (not a stepped sine) and the output names (a list)."""
     if isinstance(experiments, Experiment):
         exps = [experiments]
     elif isinstance(experiments, (list, tuple)) and all(isinstance(e, Experiment) for e in experiments):
@@ -194,145 +260,122 @@ def _measure_broadband_frf(experiments: Any, *, input: str, outputs: str | Seque
     if exp.kind in ("stepped_sine", "sine"):
         raise DataFormatError(f"{who}: experiment '{exp.name}' is kind '{exp.kind}'; its FRF is measure_frf's "
                               f"(flexid frf without --method)")
-    if method is None:
-        method = frf_method_for(exp)
-    if method not in BROADBAND_METHODS:
-        raise OptionError(f"{who}: method must be one of {', '.join(BROADBAND_METHODS)}, got {method!r} "
-                          f"(stepped_sine and sine experiments: measure_frf, flexid frf --method stepped_sine)")
-    given = {"segment_length": segment_length, "window": window, "overlap": overlap, "estimator": estimator,
-             "degree": degree, "half_width": half_width, "period_samples": period_samples,
-             "discard_periods": discard_periods}
-    wrong = [k for k, v in given.items() if v is not None and _ONLY[k] != method]
-    if wrong:
-        raise OptionError(f"{who}: option(s) {', '.join(wrong)} do not apply to method '{method}' "
-                          f"({'; '.join(f'{k} is for {_ONLY[k]}' for k in wrong)})")
-    if detrend not in ("linear", "constant", "none"):
-        raise OptionError(f"{who}: detrend must be 'linear', 'constant' or 'none', got {detrend!r}")
-    if isinstance(level, bool) or not isinstance(level, numbers.Real) or not 0 < level < 1:
-        raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
-    if isinstance(distortion_limit, bool) or not isinstance(distortion_limit, numbers.Real) or \
-            not distortion_limit > 0:
-        raise OptionError(f"{who}: distortion_limit must be > 0, got {distortion_limit!r}")
-    if band is not None:
-        try:
-            lo_b, hi_b = (float(band[0]), float(band[1]))
-        except (TypeError, ValueError, IndexError):
-            raise OptionError(f"{who}: band must be (f_low, f_high) [Hz], got {band!r}") from None
-        if not lo_b < hi_b:
-            raise OptionError(f"{who}: band must be (f_low, f_high) with f_low < f_high [Hz], got {band!r}")
-    fs = exp.sample_rate
-    if not fs:
-        raise DataFormatError(f"{who}: experiment '{exp.name}' has no sample_rate")
-    if source is not None and method != "welch":
-        raise OptionError(f"{who}: method '{method}' needs the whole record in memory; a record read in chunks "
-                          f"takes method 'welch' (experiment '{exp.name}')")
-    N = int(exp.signal(input).values.shape[0])
-    for o in outs:
-        exp.signal(o)
+    return exp, outs
 
-    notes: list[str] = []
-    trends: dict[str, Any] = {}
-    diag: dict[str, Any] = {"n_samples": int(N)}
-    settings: dict[str, Any] = {"input": input, "outputs": outs, "method": method, "detrend": detrend,
-                                "level": level, "distortion_limit": distortion_limit,
-                                "band": list(band) if band is not None else None, "sample_rate": float(fs),
-                                "experiments": [exp.name]}
-    if method == "welch":
-        opts = {"segment_length": segment_length, "window": window or "hann",
-                "overlap": 0.5 if overlap is None else overlap, "estimator": estimator or "H1"}
-        if opts["window"] not in WINDOWS:
-            raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
-        if opts["estimator"] not in ESTIMATORS:
-            raise OptionError(f"{who}: estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
-        if source is None:
-            u_raw = np.asarray(exp.signal(input).values, float)
-            frfs = [welch_frf(u_raw, np.asarray(exp.signal(o).values, float), fs, detrend=detrend, **opts)
-                    for o in outs]
-        else:  # the same kernel on reads of whole segments (the spectra are sums over segments)
-            su = source(exp, input)
-            frfs = [welch_frf_from(lambda a, b, sy=source(exp, o): np.stack([su[a:b], sy[a:b]]), N, fs,
-                                   detrend=detrend, chunk_samples=chunk, who=who, **opts) for o in outs]
-            settings["chunk_samples"] = chunk
-        nper = segment_length or int(round(fs / (frfs[0].freq_hz[1] - frfs[0].freq_hz[0])))
-        step = nper - min(int(round(opts["overlap"] * nper)), nper - 1)
-        unused = (N - nper) % step
-        settings.update(opts, segment_length=int(nper))
-        diag.update(samples_unused=int(unused), n_segments=int((N - nper) // step + 1), resolution_hz=fs / nper)
-        if unused > _WARN_UNUSED * N:
-            notes.append(f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
-                         f"are not used")
-    else:
+
+@dataclass(frozen=True)
+class _MethodRun:
+    """One method's FRFs (one per output) and what it reports."""
+
+    frfs: list[FrequencyResponse]
+    used: dict[str, Any]         # the method's options as applied (None defaults resolved)
+    settings: dict[str, Any]     # derived settings (trends, excited lines, chunk size)
+    diagnostics: dict[str, Any]
+    notes: tuple[str, ...] = ()
+
+
+def _welch(exp: Experiment, input: str, outs: list[str], o: BroadbandFrfOptions, N: int, source: Any,
+           chunk: int | None, who: str) -> _MethodRun:
+    """Welch H1/H2 (:func:`flexid.signals.frf.welch_frf`), from memory or from reads of whole segments."""
+    fs = exp.sample_rate
+    opts = {"segment_length": o.segment_length, "window": o.window or "hann",
+            "overlap": 0.5 if o.overlap is None else o.overlap, "estimator": o.estimator or "H1"}
+    extra: dict[str, Any] = {}
+    if source is None:
         u_raw = np.asarray(exp.signal(input).values, float)
-        ys_raw = [np.asarray(exp.signal(o).values, float) for o in outs]
-        # {experiment: {signal: trend}}, the shape fit_arx and validate_model write
-        u, tr = remove_trend(u_raw, detrend, who=who)
-        trends[input] = {**tr.to_dict(), "units": exp.signal(input).units}
-        ys = []
-        for o, y in zip(outs, ys_raw):
-            yd, tr = remove_trend(y, detrend, who=who)
-            trends[o] = {**tr.to_dict(), "units": exp.signal(o).units}
-            ys.append(yd)
-        settings["trends"] = {exp.name: trends}
-        if method == "lpm":
-            R = 2 if degree is None else degree
-            frfs = [lpm_frf(u, y, fs, degree=R, half_width=half_width) for y in ys]
-            settings.update(degree=R, half_width=R + 2 if half_width is None else half_width)
-            diag["resolution_hz"] = fs / N
-        else:
-            Np = period_samples if period_samples is not None else exp.attrs.get("period_samples")
-            if Np is None:
-                raise DataFormatError(f"{who}: method 'periodic' needs period_samples (option, or the attribute "
-                                      f"'period_samples' of experiment '{exp.name}')")
-            try:
-                Np = int(Np)
-            except (TypeError, ValueError):
-                raise DataFormatError(f"{who}: experiment '{exp.name}': period_samples must be an integer number "
-                                      f"of samples, got {Np!r}") from None
-            d = discard_periods
-            if d is None:
-                d = exp.attrs.get("settle_periods", 0)
-                if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
-                    raise DataFormatError(f"{who}: experiment '{exp.name}': attribute settle_periods must be an "
-                                          f"integer >= 0 (periods to discard), got {d!r}")
-                d = int(d)
-            lines = exp.attrs.get("excited_lines")   # the generator's lines, when it recorded them
-            if lines is not None:
-                lines = np.asarray(lines)
-                if lines.dtype.kind not in "iu":
-                    raise DataFormatError(f"{who}: experiment '{exp.name}': attribute excited_lines must be DFT "
-                                          f"line numbers (integers), got {exp.attrs.get('excited_lines')!r}")
-            pairs = [periodic_frf(u, y, fs, period_samples=Np, discard_periods=d, excited_lines=lines) for y in ys]
-            settings["excited_lines"] = "experiment attribute" if lines is not None else "detected in the input"
-            frfs = [p[0] for p in pairs]
-            P_all = N // Np
-            unused = N - P_all * Np
-            settings.update(period_samples=Np, discard_periods=d)
-            diag.update(periods_used=int(P_all - d), periods_discarded=int(d), samples_unused=int(unused),
-                        resolution_hz=fs / Np,
-                        odd_distortion_db=[p[1].odd_level_db for p in pairs],
-                        even_distortion_db=[p[1].even_level_db for p in pairs],
-                        noise_level_db=[p[1].noise_level_db for p in pairs],
-                        n_detection_lines_odd=int(pairs[0][1].odd_lines.size),
-                        n_detection_lines_even=int(pairs[0][1].even_lines.size))
-            dropped = d * Np + unused
-            if dropped > _WARN_UNUSED * N:
-                notes.append(f"periodic: {dropped} samples ({100 * dropped / N:.1f} %) not used ({d} discarded "
-                             f"period(s), {unused} samples after the last whole period)")
-            for o, p in zip(outs, pairs):
-                an = p[1]
-                if math.isfinite(an.odd_level_db) and an.odd_level_db > 20 * math.log10(distortion_limit):
-                    notes.append(f"output '{o}': odd nonlinear distortion at {an.odd_level_db:.1f} dB of the output "
-                                 f"(even {an.even_level_db:.1f} dB, noise {an.noise_level_db:.1f} dB): the FRF is a "
-                                 f"best linear approximation")
-    if band is not None:
-        keep = (frfs[0].freq_hz >= lo_b) & (frfs[0].freq_hz <= hi_b)
-        if not keep.any():
-            raise OptionError(f"{who}: no line of the FRF in band {band!r} Hz (lines {frfs[0].freq_hz[0]:g} .. "
-                              f"{frfs[0].freq_hz[-1]:g} Hz)")
-        frfs = [_subset(r, keep) for r in frfs]
-    for msg in notes:
-        warnings.warn(f"{who}: experiment '{exp.name}': {msg}", FlexidWarning, stacklevel=3)
-    return _to_result(frfs, outs, exp, input, settings, diag, notes, level, distortion_limit)
+        frfs = [welch_frf(u_raw, np.asarray(exp.signal(y).values, float), fs, detrend=o.detrend, **opts)
+                for y in outs]
+    else:  # the same kernel on reads of whole segments (the spectra are sums over segments)
+        su = source(exp, input)
+        frfs = [welch_frf_from(lambda a, b, sy=source(exp, y): np.stack([su[a:b], sy[a:b]]), N, fs,
+                               detrend=o.detrend, chunk_samples=chunk, who=who, **opts) for y in outs]
+        extra["chunk_samples"] = chunk
+    nper = o.segment_length or int(round(fs / (frfs[0].freq_hz[1] - frfs[0].freq_hz[0])))
+    step = nper - min(int(round(opts["overlap"] * nper)), nper - 1)
+    unused = (N - nper) % step
+    notes = ()
+    if unused > _WARN_UNUSED * N:
+        notes = (f"welch: the last {unused} samples ({100 * unused / N:.1f} %) fill no whole segment and "
+                 f"are not used",)
+    return _MethodRun(frfs, {**opts, "segment_length": int(nper)}, extra,
+                      {"samples_unused": int(unused), "n_segments": int((N - nper) // step + 1),
+                       "resolution_hz": fs / nper}, notes)
+
+
+def _detrended(exp: Experiment, input: str, outs: list[str], detrend: str,
+               who: str) -> tuple[np.ndarray, list[np.ndarray], dict[str, Any]]:
+    """The input and outputs with the trend removed from the whole record, and the trends removed
+    (``{signal: trend}``, the shape fit_arx and validate_model write per experiment)."""
+    u, tr = remove_trend(np.asarray(exp.signal(input).values, float), detrend, who=who)
+    trends = {input: {**tr.to_dict(), "units": exp.signal(input).units}}
+    ys = []
+    for o in outs:
+        yd, tr = remove_trend(np.asarray(exp.signal(o).values, float), detrend, who=who)
+        trends[o] = {**tr.to_dict(), "units": exp.signal(o).units}
+        ys.append(yd)
+    return u, ys, trends
+
+
+def _lpm(exp: Experiment, u: np.ndarray, ys: list[np.ndarray], outs: list[str], o: BroadbandFrfOptions,
+         who: str) -> _MethodRun:
+    """The local polynomial method (:func:`flexid.signals.frf.lpm_frf`)."""
+    fs = exp.sample_rate
+    R = 2 if o.degree is None else o.degree
+    frfs = [lpm_frf(u, y, fs, degree=R, half_width=o.half_width) for y in ys]
+    return _MethodRun(frfs, {"degree": R, "half_width": R + 2 if o.half_width is None else o.half_width}, {},
+                      {"resolution_hz": fs / u.size})
+
+
+def _periodic(exp: Experiment, u: np.ndarray, ys: list[np.ndarray], outs: list[str], o: BroadbandFrfOptions,
+              who: str) -> _MethodRun:
+    """Periodic averaging (:func:`flexid.signals.frf.periodic_frf`), with the even/odd distortion levels."""
+    fs, N = exp.sample_rate, u.size
+    Np = o.period_samples if o.period_samples is not None else exp.attrs.get("period_samples")
+    if Np is None:
+        raise DataFormatError(f"{who}: method 'periodic' needs period_samples (option, or the attribute "
+                              f"'period_samples' of experiment '{exp.name}')")
+    try:
+        Np = int(Np)
+    except (TypeError, ValueError):
+        raise DataFormatError(f"{who}: experiment '{exp.name}': period_samples must be an integer number "
+                              f"of samples, got {Np!r}") from None
+    d = o.discard_periods
+    if d is None:
+        d = exp.attrs.get("settle_periods", 0)
+        if isinstance(d, bool) or not isinstance(d, (int, np.integer)) or d < 0:
+            raise DataFormatError(f"{who}: experiment '{exp.name}': attribute settle_periods must be an "
+                                  f"integer >= 0 (periods to discard), got {d!r}")
+        d = int(d)
+    lines = exp.attrs.get("excited_lines")   # the generator's lines, when it recorded them
+    if lines is not None:
+        lines = np.asarray(lines)
+        if lines.dtype.kind not in "iu":
+            raise DataFormatError(f"{who}: experiment '{exp.name}': attribute excited_lines must be DFT "
+                                  f"line numbers (integers), got {exp.attrs.get('excited_lines')!r}")
+    pairs = [periodic_frf(u, y, fs, period_samples=Np, discard_periods=d, excited_lines=lines) for y in ys]
+    P_all = N // Np
+    unused = N - P_all * Np
+    diag = dict(periods_used=int(P_all - d), periods_discarded=int(d), samples_unused=int(unused),
+                resolution_hz=fs / Np,
+                odd_distortion_db=[p[1].odd_level_db for p in pairs],
+                even_distortion_db=[p[1].even_level_db for p in pairs],
+                noise_level_db=[p[1].noise_level_db for p in pairs],
+                n_detection_lines_odd=int(pairs[0][1].odd_lines.size),
+                n_detection_lines_even=int(pairs[0][1].even_lines.size))
+    notes = []
+    dropped = d * Np + unused
+    if dropped > _WARN_UNUSED * N:
+        notes.append(f"periodic: {dropped} samples ({100 * dropped / N:.1f} %) not used ({d} discarded "
+                     f"period(s), {unused} samples after the last whole period)")
+    for name, p in zip(outs, pairs):
+        an = p[1]
+        if math.isfinite(an.odd_level_db) and an.odd_level_db > 20 * math.log10(o.distortion_limit):
+            notes.append(f"output '{name}': odd nonlinear distortion at {an.odd_level_db:.1f} dB of the output "
+                         f"(even {an.even_level_db:.1f} dB, noise {an.noise_level_db:.1f} dB): the FRF is a "
+                         f"best linear approximation")
+    return _MethodRun([p[0] for p in pairs], {"period_samples": Np, "discard_periods": d},
+                      {"excited_lines": "experiment attribute" if lines is not None else "detected in the input"},
+                      diag, tuple(notes))
 
 
 def _subset(r: FrequencyResponse, keep: np.ndarray) -> FrequencyResponse:

@@ -38,8 +38,8 @@ from typing import Any, Callable, Sequence
 
 from flexid.errors import OptionError, refuse_unknown_options
 
-__all__ = ["option", "option_fields", "cli_spelling", "build_options", "takes_options", "finite_positive",
-           "finite_real"]
+__all__ = ["option", "option_fields", "cli_spelling", "build_options", "takes_options", "option_settings",
+           "finite_positive", "finite_real"]
 
 
 def option(default: Any, help: str, *, units: str | None = None, choices: Sequence[Any] | None = None,
@@ -50,7 +50,8 @@ def option(default: Any, help: str, *, units: str | None = None, choices: Sequen
     Parameters
     ----------
     default : object
-        The default value (None: "derived from the data", say how in ``help``).
+        The default value (None: "derived from the data", say how in ``help``; ``...``:
+        required, no default).
     help : str
         One line, with units in brackets; the CLI shows it.
     units : str, optional
@@ -74,25 +75,44 @@ def option(default: Any, help: str, *, units: str | None = None, choices: Sequen
     meta = {"help": help, "units": units, "choices": tuple(choices) if choices is not None else None,
             "rule": rule, "check": check, "integer": integer, "minimum": minimum, "short": short,
             "negated": negated}
+    if default is ...:
+        return dataclasses.field(metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
 
 
 def cli_spelling(f: dataclasses.Field) -> tuple[str, str, Any, str]:
     """How the command line spells the option ``f``: parameter name, flag, default and help.
 
-    ``("stop_counts", "--stop-counts", 2.0, help)`` for most options; for a ``negated``
-    boolean ``("no_refine", "--no-refine", False, <the switch's help>)``.
+    ``("stop_counts", "--stop-counts", 2.0, help)`` for most options (default ``...`` for
+    a required one); for a ``negated`` boolean ``("no_refine", "--no-refine", False, <the
+    switch's help>)``.
     """
     m = f.metadata
     if m.get("negated") is not None:
         name = "no_" + f.name
         return name, "--" + name.replace("_", "-"), False, m["negated"]
-    return f.name, "--" + f.name.replace("_", "-"), f.default, m["help"]
+    default = ... if f.default is dataclasses.MISSING else f.default
+    return f.name, "--" + f.name.replace("_", "-"), default, m["help"]
 
 
 def option_fields(cls: type) -> list[dataclasses.Field]:
     """The fields of an options type, in declaration order."""
     return list(dataclasses.fields(cls))
+
+
+def option_settings(opts: Any, **used: Any) -> dict[str, Any]:
+    """Every option of the options object ``opts`` under its own name, for a result's ``settings``.
+
+    ``used``: options whose value the pipeline derived (a None default resolved from the
+    data, a normalised value); they replace the given value, so the settings show what
+    was applied. Only names of fields are accepted (anything else is not an option: add
+    it to the settings under its own name next to these).
+    """
+    names = [f.name for f in option_fields(type(opts))]
+    bad = [k for k in used if k not in names]
+    if bad:
+        raise TypeError(f"option_settings: {', '.join(bad)} are not options of {type(opts).__name__}")
+    return {n: used[n] if n in used else getattr(opts, n) for n in names}
 
 
 def finite_real(v: Any) -> bool:
@@ -137,15 +157,23 @@ def build_options(cls: type, who: str, values: dict[str, Any], also: Sequence[st
     Raises
     ------
     OptionError
-        An unknown option (with the valid ones), or a value that breaks its field's rule.
+        An unknown option (with the valid ones), a required one missing, a value that
+        breaks its field's rule, or values that do not go together (the type's
+        ``check_together(who)``, if it has one).
     """
     fields = option_fields(cls)
     names = [f.name for f in fields]
     refuse_unknown_options(who, {k: v for k, v in values.items() if k not in names}, list(also) + names)
+    missing = [f.name for f in fields if f.default is dataclasses.MISSING and f.name not in values]
+    if missing:
+        raise OptionError(f"{who}: option(s) {', '.join(missing)} required")
     for f in fields:
         if f.name in values:
             _check(who, f, values[f.name])
-    return cls(**values)
+    opts = cls(**values)
+    if hasattr(opts, "check_together"):
+        opts.check_together(who)
+    return opts
 
 
 def takes_options(cls: type) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
@@ -161,7 +189,8 @@ def takes_options(cls: type) -> Callable[[Callable[..., Any]], Callable[..., Any
         sig = inspect.signature(fn)
         own = [p for p in sig.parameters.values() if p.name != "options"]
         own_kw = [p.name for p in own if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
-        extra = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default, annotation=f.type)
+        extra = [inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, annotation=f.type,
+                                   default=inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default)
                  for f in option_fields(cls)]
 
         @functools.wraps(fn)

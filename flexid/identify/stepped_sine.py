@@ -59,23 +59,26 @@ The 95 % confidence region of a point is the circle of radius
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
-import numbers
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 
 from flexid.data import Experiment
 from flexid.data.model import common_sample_rate
-from flexid.errors import DataFormatError, IdentificationError, OptionError, check_int, refuse_unknown_options
+from flexid.errors import DataFormatError, IdentificationError, OptionError, refuse_unknown_options
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import blas_single_thread, total_least_squares
+from flexid.identify.options import finite_positive, finite_real, option, option_fields, option_settings, takes_options
 from flexid.results import FRF_COLUMNS, Result, Table, provenance
 from flexid.signals.frf import FrequencyResponse, ci_radius
 
 __all__ = [
+    "SteppedSineFrfOptions",
+    "FrfFitOptions",
+    "SteppedSineOptions",
     "FrfResult",
     "SteppedSineResult",
     "measure_frf",
@@ -87,6 +90,125 @@ __all__ = [
 _MIN_BLOCK = 64
 _MAX_BLOCKS = 128
 _HARMONICS = (1, 2, 3)
+
+# ====================================================================== options
+_DETRENDS = ("linear", "constant", "none")
+
+
+def _in_unit_interval(v: Any) -> bool:
+    return finite_real(v) and 0 < v < 1
+
+
+def _is_band(v: Any) -> bool:
+    if isinstance(v, str):
+        return False
+    try:
+        return len(v) == 2 and float(v[0]) < float(v[1])
+    except (TypeError, ValueError, IndexError, KeyError):
+        return False
+
+
+def _is_den_factor(v: Any) -> bool:
+    try:
+        c = np.asarray(v, float).ravel()
+    except (TypeError, ValueError):
+        return False
+    return c.size >= 2 and bool(np.all(np.isfinite(c))) and c[0] != 0
+
+
+# The options the stepped-sine and the broadband FRF share: one name, one help, one rule each
+# (``detrend`` has a default per method: the stepped sine fits the trend in every block, the
+# broadband methods remove it from the record).
+_DETREND_HELP = ("linear, constant or none. Stepped sine: offset/drift terms fitted in every block next to the "
+                 "sines (default linear); broadband: trend removed from the record, per segment for Welch "
+                 "(default constant).")
+
+
+def detrend_option(default: str) -> Any:
+    """The ``detrend`` field of an FRF options type, with that method's default."""
+    return option(default, _DETREND_HELP, rule="'linear', 'constant' or 'none'", check=lambda v: v in _DETRENDS)
+
+
+def level_option() -> Any:
+    """The ``level`` field of an FRF options type (confidence level of ``ci95_radius``)."""
+    return option(0.95, "Confidence level of the FRF intervals (0-1).", rule="in (0, 1)", check=_in_unit_interval)
+
+
+def distortion_limit_option() -> Any:
+    """The ``distortion_limit`` field of an FRF options type."""
+    return option(0.05, "Harmonic-to-fundamental ratio (stepped sine) or distortion-to-output ratio (periodic) "
+                        "above which a point is flagged as nonlinear [1].", units="1", rule="> 0",
+                  check=finite_positive)
+
+
+def band_option(help: str) -> Any:
+    """A ``band`` field: (f_low, f_high) [Hz]."""
+    return option(None, help, units="Hz", rule="(f_low, f_high) with f_low < f_high [Hz]", check=_is_band)
+
+
+@dataclass(frozen=True)
+class SteppedSineFrfOptions:
+    """The options of :func:`measure_frf`: its signature and the ``frf`` batch step derive
+    from them; ``flexid frf`` and ``flexid stepped-sine`` are checked against them."""
+
+    settle_periods: int | None = option(None, "Periods to discard per segment (stepped sine; default: the "
+                                              "segments table's settle_periods, else a convergence check).",
+                                        integer=True, minimum=0)
+    settle_tol: float = option(1e-4, "Relative deviation from the steady value [1] below which a block counts as "
+                                     "settled (default check only).", units="1", rule="in (0, 1)",
+                               check=_in_unit_interval)
+    detrend: str = detrend_option("linear")
+    distortion_limit: float = distortion_limit_option()
+    level: float = level_option()
+
+
+@dataclass(frozen=True)
+class FrfFitOptions:
+    """The options of :func:`fit_frf`: its signature and the ``frf.fit`` batch step derive
+    from them; ``flexid tf-fit`` and ``flexid stepped-sine`` are checked against them."""
+
+    na: int = option(..., "Denominator order.", integer=True, minimum=1)
+    nb: int = option(..., "Numerator order.", integer=True, minimum=0)
+    domain: str = option("z", "z (discrete) or s (continuous).", rule="'z' or 's'", check=lambda v: v in ("z", "s"))
+    dt: float | None = option(None, "Model sample time [s] (default 1/sample_rate).", units="s",
+                              rule="a sample time > 0 s", check=finite_positive)
+    nk: int = option(0, "Delay [samples] (domain z).", units="samples", integer=True, minimum=0)
+    weighting: str = option("variance", "none or variance.", rule="'variance' or 'none'",
+                            check=lambda v: v in ("variance", "none"))
+    freq_scale: float | None = option(None, "Frequency scale of an s-domain fit [rad/s] (default 2 pi times the "
+                                            "highest frequency).", units="rad/s", rule="> 0 rad/s",
+                                      check=finite_positive)
+    refine: bool = option(True, "Sanathanan-Koerner iterations and the maximum-likelihood step after the TLS "
+                                "solution.", negated="Plain TLS (eq. 3.16), no SK/ML refinement.")
+    sk_iterations: int = option(20, "Most Sanathanan-Koerner iterations before the ML step.", integer=True,
+                                minimum=0)
+    band: tuple[float, float] | None = band_option("Fit only in this band [Hz], as LOW,HIGH.")
+    exclude_nonlinear: bool = option(False, "Leave out points flagged as dominated by nonlinearity.")
+    den_factor: Sequence[float] | None = option(
+        None, "Known denominator factor, comma-separated (z: ascending powers of z^-1, e.g. 1,-1 for a rigid-body "
+              "pole at z = 1; s: descending powers of s); na is then the order of the rest.",
+        rule="a list of numbers: at least 2 finite coefficients with a nonzero leading one (e.g. 1,-1 for a pole "
+             "at z = 1)",
+        check=_is_den_factor)
+
+    def check_together(self, who: str) -> None:
+        """The rules between options (called by :func:`~flexid.identify.options.build_options`)."""
+        if self.domain == "s" and self.nk:
+            raise OptionError(f"{who}: nk (a delay in samples) only applies to domain 'z', got nk={self.nk}")
+        if self.domain == "s" and self.nb > self.na:
+            raise OptionError(f"{who}: domain 's' needs nb <= na (a proper model), got na={self.na}, nb={self.nb}")
+
+
+@dataclass(frozen=True)
+class SteppedSineOptions(SteppedSineFrfOptions, FrfFitOptions):
+    """The options of :func:`fit_stepped_sine`: those of :func:`fit_frf` and of
+    :func:`measure_frf` (``flexid stepped-sine``, batch step ``stepped_sine``)."""
+
+
+def _part(cls: type, opts: Any) -> Any:
+    """The ``cls`` options (a base of ``type(opts)``) of an options object, already checked."""
+    return cls(**{f.name: getattr(opts, f.name) for f in option_fields(cls)})
+
 
 
 # ====================================================================== result classes
@@ -444,10 +566,12 @@ def _distortion_rows(cq: np.ndarray, use: np.ndarray, nu: np.ndarray, hv: np.nda
 
 
 # ====================================================================== measure_frf
+@takes_options(SteppedSineFrfOptions)
 def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, outputs: str | Sequence[str],
-                settle_periods: int | None = None, settle_tol: float = 1e-4, detrend: str = "linear",
-                distortion_limit: float = 0.05, level: float = 0.95, **kwargs: Any) -> FrfResult:
+                options: SteppedSineFrfOptions) -> FrfResult:
     """Nonparametric FRF from stepped-sine or sine experiments (thesis eq. 3.14).
+
+    The options are the fields of :class:`SteppedSineFrfOptions` (keyword arguments).
 
     Parameters
     ----------
@@ -480,7 +604,10 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
         Method ``"frf"``; table ``"frf"`` (one output) or ``"frf:<output>"`` with
         columns ``freq_hz, re, im, std, quality, distortion`` (``quality`` is the
         output SNR in dB); table ``"frf_points"`` with the settle periods, periods
-        used and repeats per point; arrays described in :class:`FrfResult`.
+        used and repeats per point; arrays described in :class:`FrfResult`;
+        ``settings``: ``input``, ``outputs``, every option under its own name (as given:
+        the settle periods used are the array ``settle_periods``) and the derived
+        ``sample_rate`` [Hz], ``experiments`` and ``units``.
 
     Raises
     ------
@@ -490,7 +617,7 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     IdentificationError
         A segment shorter than 2 periods after settling, zero input amplitude.
     OptionError
-        Bad option values.
+        Bad option values (one line naming the option, from :class:`SteppedSineFrfOptions`).
 
     Examples
     --------
@@ -507,24 +634,49 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     >>> bool(abs(abs(h) - 0.5) < 1e-9 and abs(np.angle(h) + 0.3) < 1e-9)
     True
     """
-    return _measure_frf(experiments, input=input, outputs=outputs, settle_periods=settle_periods,
-                        settle_tol=settle_tol, detrend=detrend, distortion_limit=distortion_limit, level=level,
-                        **kwargs)
+    return _measure_frf(experiments, input=input, outputs=outputs, options=options)
 
 
 def _samples_in_memory(e: Experiment, name: str) -> np.ndarray:
     return np.asarray(e.signal(name).values, float)
 
 
-def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], settle_periods: int | None = None,
-                 settle_tol: float = 1e-4, detrend: str = "linear", distortion_limit: float = 0.05,
-                 level: float = 0.95, source: Any = _samples_in_memory, chunk: int | None = None,
-                 **kwargs: Any) -> FrfResult:
+def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], options: SteppedSineFrfOptions,
+                 source: Any = _samples_in_memory, chunk: int | None = None) -> FrfResult:
     """:func:`measure_frf` on samples from ``source(experiment, signal)`` (a sliceable 1-D array or
     dataset), read ``chunk`` samples at a time (None: a segment at once); the one implementation
-    of the in-memory and the streamed (:func:`flexid.identify.streaming.measure_frf_stream`) FRF."""
+    of the in-memory and the streamed (:func:`flexid.identify.streaming.measure_frf_stream`) FRF.
+
+    The steps: the inputs (:func:`_frf_inputs`), the segments and the pass over the data
+    (:func:`_segment_jobs`, :func:`_project_all`), settling (:func:`_settle_blocks`), the
+    per-segment statistics (:func:`_segment_stats`), the repeats combined
+    (:func:`_combine_repeats`), the checks that become warnings (:func:`_frf_warnings`)
+    and the tables (:func:`_frf_tables`)."""
     who = "measure_frf"
-    refuse_unknown_options(who, kwargs, measure_frf)
+    exps, outs, fs = _frf_inputs(experiments, input, outputs, who)
+    jobs, segs = _segment_jobs(exps, input, outs, options.settle_periods, source, fs, who)
+    pj = _project_all(jobs, fs, options.detrend, len(outs), who, chunk)
+    settled = _settle_blocks(pj, segs, options.settle_tol)
+    st = _segment_stats(pj, segs, settled, fs, who)
+    pts = _combine_repeats(st, segs.freq_hz, settled.periods, options.distortion_limit, options.level)
+    warn = _frf_warnings(pts, outs, options.distortion_limit, settled.unsettled, st.input_snr, segs.where)
+    arrays = {"freq_hz": pts.freq_hz, "frf": pts.frf, "frf_var": pts.var, "ci95_radius": pts.radius,
+              "quality_db": pts.quality_db, "coherence": pts.coherence, "distortion": pts.distortion,
+              "input_distortion": pts.input_distortion, "nonlinear": pts.nonlinear, "u_coef": pts.u_coef,
+              "y_coef": pts.y_coef, "settle_periods": pts.settle_periods, "periods_used": pts.periods_used,
+              "n_segments": pts.n_segments}
+    units = {"input": exps[0].signal(input).units, "outputs": [exps[0].signal(o).units for o in outs]}
+    settings = {"input": input, "outputs": outs, **option_settings(options), "sample_rate": fs,
+                "experiments": [e.name for e in exps], "units": units}
+    diagnostics = {"n_points": pts.freq_hz.size, "n_segments": len(jobs), "n_nonlinear": int(pts.nonlinear.sum()),
+                   "min_quality_db": float(pts.quality_db.min()), "max_settle_periods": float(pts.settle_periods.max())}
+    return FrfResult(method="frf", settings=settings, diagnostics=diagnostics, warnings=tuple(warn),
+                     tables=_frf_tables(pts, outs), arrays=arrays, inputs=provenance(exps))
+
+
+def _frf_inputs(experiments: Any, input: str, outputs: str | Sequence[str],
+                who: str) -> tuple[list[Experiment], list[str], float]:
+    """Input checks: the experiments, the output names (a list) and the common sample rate [Hz]."""
     exps = _as_experiments(experiments, who)
     outs = [outputs] if isinstance(outputs, str) else list(outputs)
     if not outs or not all(isinstance(o, str) for o in outs):
@@ -535,24 +687,26 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
         raise OptionError(f"{who}: input must be a signal name, got {input!r}")
     if input in outs:
         raise OptionError(f"{who}: input '{input}' is also listed as an output")
-    check_int(who, "settle_periods", settle_periods, 0, allow_none=True)
-    if detrend not in ("linear", "constant", "none"):
-        raise OptionError(f"{who}: detrend must be 'linear', 'constant' or 'none', got {detrend!r}")
-    if not (isinstance(settle_tol, numbers.Real) and 0 < settle_tol < 1):
-        raise OptionError(f"{who}: settle_tol must be in (0, 1), got {settle_tol!r}")
-    if not (isinstance(distortion_limit, numbers.Real) and distortion_limit > 0):
-        raise OptionError(f"{who}: distortion_limit must be > 0, got {distortion_limit!r}")
-    if not (isinstance(level, numbers.Real) and 0 < level < 1):
-        raise OptionError(f"{who}: level must be in (0, 1), got {level!r}")
-
     fs = common_sample_rate(exps, who=who, error=DataFormatError)
     kinds = {e.kind for e in exps}
     if len(exps) > 1 and kinds != {"sine"}:
         raise DataFormatError(f"{who}: several experiments must all be kind 'sine' (got kinds {sorted(kinds)}); "
                               f"a stepped_sine experiment is passed alone")
+    return exps, outs, fs
 
-    m = len(outs)
-    # ---- pass over the data: per-block coefficients of every segment (one matrix product per signal)
+
+@dataclass(frozen=True)
+class _Segments:
+    """What is known of the ``S`` segments before the pass over the data."""
+
+    freq_hz: np.ndarray          # (S,) excitation frequency [Hz]
+    where: list[str]             # (S,) "experiment 'x' segment i (f Hz)", for messages
+    settle: list[int | None]     # (S,) periods to discard (option, else the segments table's), None: check
+
+
+def _segment_jobs(exps: list[Experiment], input: str, outs: list[str], settle_periods: int | None, source: Any,
+                  fs: float, who: str) -> tuple[list[tuple], _Segments]:
+    """The segments of every experiment: the jobs of :func:`_project_all` and their description."""
     jobs: list[tuple] = []
     info: list[tuple[float, str, int | None]] = []
     for e in exps:
@@ -569,21 +723,27 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
                                       f"frequency {fs / 2:g} Hz (sample_rate {fs:g} Hz)")
             jobs.append((u_all, ys, int(s0), int(e0) - int(s0), f, where))
             info.append((f, where, settle_opt))
-    pj = _project_all(jobs, fs, detrend, m, who, chunk)
+    return jobs, _Segments(np.array([x[0] for x in info]), [x[1] for x in info], [x[2] for x in info])
 
-    # ---- per-segment statistics, all segments at once (padded to the longest block count)
-    S = len(jobs)
-    Qs, ppb, Ub, Yb, hv, ulevel, gain = pj["Q"], pj["ppb"], pj["U"], pj["Y"], pj["hv"], pj["level"], pj["gain"]
-    Qm = Ub.shape[1]
-    fr = np.array([x[0] for x in info])
-    where_s = [x[1] for x in info]
-    opts = [x[2] for x in info]
-    blk = np.arange(Qm)
-    valid = blk[None, :] < Qs[:, None]
 
+@dataclass(frozen=True)
+class _Settled:
+    """Settling per segment: blocks discarded, which segments did not settle, periods discarded."""
+
+    blocks: np.ndarray           # (S,) blocks discarded
+    unsettled: np.ndarray        # (S,) bool: the check found no settling within half the segment
+    periods: np.ndarray          # (S,) periods discarded
+
+
+def _settle_blocks(pj: dict[str, Any], segs: _Segments, settle_tol: float) -> _Settled:
+    """The blocks to discard per segment: the given periods, or the convergence check (:func:`_settle_rows`)."""
+    Qs, ppb, Ub, Yb = pj["Q"], pj["ppb"], pj["U"], pj["Y"]
+    S, Qm = Ub.shape[:2]
+    m = Yb.shape[0]
+    valid = np.arange(Qm)[None, :] < Qs[:, None]
     s = np.zeros(S, int)
     unsettled = np.zeros(S, bool)
-    auto = np.array([o is None for o in opts])
+    auto = np.array([o is None for o in segs.settle])
     if auto.any():
         U0 = Ub[:, :, 0]
         ok = auto & np.all((U0 != 0) | ~valid, axis=1)
@@ -595,10 +755,36 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
         unsettled = auto & (s > Qs // 2)
         s = np.where(auto, np.minimum(s, Qs - 2), s)
     for i in np.nonzero(~auto)[0]:
-        s[i] = int(math.ceil(opts[i] / ppb[i] - 1e-9))
+        s[i] = int(math.ceil(segs.settle[i] / ppb[i] - 1e-9))
+    return _Settled(s, unsettled, s * ppb)
+
+
+@dataclass(frozen=True)
+class _SegmentStats:
+    """Per-segment statistics of the blocks used (``m`` outputs, ``S`` segments)."""
+
+    U: np.ndarray                # (S,) input coefficient
+    input_snr: np.ndarray        # (S,) input SNR (power ratio)
+    input_distortion: np.ndarray  # (S,)
+    Y: np.ndarray                # (m, S) output coefficients
+    H: np.ndarray                # (m, S) Y / U
+    var: np.ndarray              # (m, S) variance of H
+    snr: np.ndarray              # (m, S) output SNR (power ratio)
+    coherence: np.ndarray        # (m, S)
+    distortion: np.ndarray       # (m, S)
+    periods_used: np.ndarray     # (S,)
+
+
+def _segment_stats(pj: dict[str, Any], segs: _Segments, settled: _Settled, fs: float, who: str) -> _SegmentStats:
+    """Variance, SNR, coherence and distortion of every segment from its blocks after settling
+    (module docstring); a segment left with fewer than 2 periods, or without input, is refused."""
+    Qs, ppb, Ub, Yb, hv, ulevel, gain = pj["Q"], pj["ppb"], pj["U"], pj["Y"], pj["hv"], pj["level"], pj["gain"]
+    s = settled.blocks
+    blk = np.arange(Ub.shape[1])
+    valid = blk[None, :] < Qs[:, None]
     nu = Qs - s
     periods_used = nu * ppb
-    P = fs / fr
+    P = fs / segs.freq_hz
     bad = (nu < 2) | (periods_used < 2 - 1.0 / P)
     use = (blk[None, :] >= s[:, None]) & valid
     nuf = np.maximum(nu, 1).astype(float)
@@ -606,11 +792,11 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
     zero = (U == 0) | (np.abs(U) <= 1e-9 * ulevel) | ~np.isfinite(np.abs(U))
     for i in np.nonzero(bad | zero)[0][:1]:
         if bad[i]:
-            raise IdentificationError(f"{who}: {where_s[i]}: {max(periods_used[i], 0):.3g} periods left after "
+            raise IdentificationError(f"{who}: {segs.where[i]}: {max(periods_used[i], 0):.3g} periods left after "
                                       f"discarding {s[i] * ppb[i]:.3g} settle periods (segment of "
                                       f"{int(round(Qs[i] * ppb[i] * P[i]))} samples = {Qs[i] * ppb[i]:.3g} periods); "
                                       f"need at least 2")
-        raise IdentificationError(f"{who}: {where_s[i]}: input amplitude at the excitation frequency is zero "
+        raise IdentificationError(f"{who}: {segs.where[i]}: input amplitude at the excitation frequency is zero "
                                   f"(|U| = {abs(U[i]):.3g}, input level {ulevel[i]:.3g}); every segment must be excited")
     eu = (Ub[:, :, 0] - U[:, None]) * use
     u_snr = (np.abs(U) ** 2 / 2) / np.maximum(np.sum(np.abs(eu) ** 2, axis=1) / np.maximum(nu - 1, 1) / gain, 1e-300)
@@ -624,21 +810,46 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
     with np.errstate(divide="ignore", invalid="ignore"):
         coh_s = np.where(np.abs(Ys) + se2 > 0, np.abs(Ys) ** 2 / (np.abs(Ys) ** 2 + se2), 0.0)
     dist_s = _distortion_rows(Yb, use, nuf, hv)
+    return _SegmentStats(U, u_snr, udist_s, Ys, hs, var_s, snr_s, coh_s, dist_s, periods_used)
 
-    # ---- group repeats by frequency (segments at one frequency are combined)
+
+@dataclass(frozen=True)
+class _FrfPoints:
+    """The FRF at the ``K`` distinct frequencies (repeats combined), ``m`` outputs."""
+
+    freq_hz: np.ndarray          # (K,)
+    frf: np.ndarray              # (m, K)
+    var: np.ndarray              # (m, K)
+    radius: np.ndarray           # (m, K) confidence radius at the level asked
+    quality_db: np.ndarray       # (m, K)
+    coherence: np.ndarray        # (m, K)
+    distortion: np.ndarray       # (m, K)
+    nonlinear: np.ndarray        # (m, K) int8
+    y_coef: np.ndarray           # (m, K)
+    u_coef: np.ndarray           # (K,)
+    input_distortion: np.ndarray  # (K,)
+    settle_periods: np.ndarray   # (K,) largest over repeats
+    periods_used: np.ndarray     # (K,)
+    n_segments: np.ndarray       # (K,)
+
+
+def _combine_repeats(st: _SegmentStats, fr: np.ndarray, settle_periods: np.ndarray, distortion_limit: float,
+                     level: float) -> _FrfPoints:
+    """Segments at one frequency combined by inverse-variance weighting (variance: the larger of the
+    propagated one and the spread between repeats); the nonlinearity flag and the confidence radius."""
+    S = fr.size
     order = np.argsort(fr, kind="stable")
     fo = fr[order]
     new = np.ones(S, bool)
     new[1:] = np.abs(np.diff(fo)) > 1e-9 * fo[1:]
     starts = np.nonzero(new)[0]
-    K = starts.size
     cnt = np.diff(np.append(starts, S))
-    freq_hz = fo[starts]
 
     def gsum(a: np.ndarray) -> np.ndarray:
         return np.add.reduceat(a[..., order], starts, axis=-1)
 
-    w = 1.0 / np.maximum(var_s, 1e-300)
+    hs = st.H
+    w = 1.0 / np.maximum(st.var, 1e-300)
     H = gsum(w * hs) / gsum(w)
     V = 1.0 / gsum(w)
     rep = cnt > 1
@@ -647,53 +858,49 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
         dev2 = np.abs(hs[:, order] - np.repeat(hmean, cnt, axis=-1)) ** 2
         vb = np.add.reduceat(dev2, starts, axis=-1) / np.maximum(cnt * (cnt - 1), 1)
         V = np.where(rep, np.maximum(V, vb), V)
-    qdb = 10 * np.log10(gsum(snr_s) / cnt)
-    coh = gsum(coh_s) / cnt
-    dist = gsum(dist_s) / cnt
-    ycoef = gsum(Ys) / cnt
-    ucoef = gsum(U) / cnt
-    udist = gsum(udist_s) / cnt
-    settle_out = np.maximum.reduceat((s * ppb)[order], starts)
-    used_out = gsum(periods_used)
-    nseg = cnt.astype(int)
-    nonlin = (dist > distortion_limit).astype(np.int8)
-    radius = ci_radius(V, np.inf, level)  # sqrt(-ln(1 - level) V)
+    dist = gsum(st.distortion) / cnt
+    return _FrfPoints(freq_hz=fo[starts], frf=H, var=V, radius=ci_radius(V, np.inf, level),  # sqrt(-ln(1-level) V)
+                      quality_db=10 * np.log10(gsum(st.snr) / cnt), coherence=gsum(st.coherence) / cnt,
+                      distortion=dist, nonlinear=(dist > distortion_limit).astype(np.int8),
+                      y_coef=gsum(st.Y) / cnt, u_coef=gsum(st.U) / cnt,
+                      input_distortion=gsum(st.input_distortion) / cnt,
+                      settle_periods=np.maximum.reduceat(settle_periods[order], starts),
+                      periods_used=gsum(st.periods_used), n_segments=cnt.astype(int))
 
+
+def _frf_warnings(pts: _FrfPoints, outs: list[str], distortion_limit: float, unsettled: np.ndarray,
+                  input_snr: np.ndarray, where: list[str]) -> list[str]:
+    """The distortion, settling and input-SNR checks, as warnings of the result."""
     warn: list[str] = []
     for j, o in enumerate(outs):
-        bad = freq_hz[nonlin[j] > 0]
+        bad = pts.freq_hz[pts.nonlinear[j] > 0]
         if bad.size:
             warn.append(f"output '{o}': harmonic distortion above {distortion_limit:g} at {bad.size} point(s) "
                         f"({', '.join(f'{b:.4g}' for b in bad[:8])}{' ...' if bad.size > 8 else ''} Hz): "
                         f"nonlinearity (e.g. Coulomb friction) dominates there")
-    unsettled_w = [where_s[i] for i in np.nonzero(unsettled)[0]]
+    unsettled_w = [where[i] for i in np.nonzero(unsettled)[0]]
     if unsettled_w:
         warn.append(f"{len(unsettled_w)} segment(s) did not settle within half their length "
                     f"(first: {unsettled_w[0]}); lengthen the segments or give settle_periods")
-    lowin = [where_s[i] for i in np.nonzero(u_snr < 100.0)[0]]
+    lowin = [where[i] for i in np.nonzero(input_snr < 100.0)[0]]
     if lowin:
         warn.append(f"{len(lowin)} segment(s) with input SNR below 20 dB (first: {lowin[0]}); the FRF is biased there")
+    return warn
 
+
+def _frf_tables(pts: _FrfPoints, outs: list[str]) -> dict[str, Table]:
+    """Table ``"frf"`` (or ``"frf:<output>"`` per output) and ``"frf_points"``."""
+    K = pts.freq_hz.size
+    H, V, f = pts.frf, pts.var, pts.freq_hz
     tables = {}
     for j, o in enumerate(outs):
-        rows = [(float(freq_hz[k]), float(H[j, k].real), float(H[j, k].imag), float(np.sqrt(V[j, k])),
-                 float(qdb[j, k]), float(dist[j, k])) for k in range(K)]
-        tables["frf" if m == 1 else f"frf:{o}"] = Table(FRF_COLUMNS, rows)
+        rows = [(float(f[k]), float(H[j, k].real), float(H[j, k].imag), float(np.sqrt(V[j, k])),
+                 float(pts.quality_db[j, k]), float(pts.distortion[j, k])) for k in range(K)]
+        tables["frf" if len(outs) == 1 else f"frf:{o}"] = Table(FRF_COLUMNS, rows)
     tables["frf_points"] = Table(("freq_hz", "settle_periods", "periods_used", "n_segments"),
-                                 [(float(freq_hz[k]), float(settle_out[k]), float(used_out[k]), int(nseg[k]))
-                                  for k in range(K)])
-    arrays = {"freq_hz": freq_hz, "frf": H, "frf_var": V, "ci95_radius": radius, "quality_db": qdb,
-              "coherence": coh, "distortion": dist, "input_distortion": udist, "nonlinear": nonlin,
-              "u_coef": ucoef, "y_coef": ycoef, "settle_periods": settle_out, "periods_used": used_out,
-              "n_segments": nseg}
-    units = {"input": exps[0].signal(input).units, "outputs": [exps[0].signal(o).units for o in outs]}
-    settings = {"input": input, "outputs": outs, "settle_periods": settle_periods, "settle_tol": settle_tol,
-                "detrend": detrend, "distortion_limit": distortion_limit, "level": level, "sample_rate": fs,
-                "experiments": [e.name for e in exps], "units": units}
-    diagnostics = {"n_points": K, "n_segments": S, "n_nonlinear": int(nonlin.sum()),
-                   "min_quality_db": float(qdb.min()), "max_settle_periods": float(settle_out.max())}
-    return FrfResult(method="frf", settings=settings, diagnostics=diagnostics, warnings=tuple(warn), tables=tables,
-                     arrays=arrays, inputs=provenance(exps))
+                                 [(float(f[k]), float(pts.settle_periods[k]), float(pts.periods_used[k]),
+                                   int(pts.n_segments[k])) for k in range(K)])
+    return tables
 
 
 # ====================================================================== FRF access
@@ -735,12 +942,16 @@ def _phi(freq_hz: np.ndarray, domain: str, dt: float | None, scale: float, power
     return (1j * w[:, None] / scale) ** powers[None, :]
 
 
-def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | None = None, nk: int = 0,
-            weighting: str = "variance", freq_scale: float | None = None, refine: bool = True,
-            sk_iterations: int = 20, output: str | None = None, band: tuple[float, float] | None = None,
-            exclude_nonlinear: bool = False, den_factor: Sequence[float] | None = None,
-            **kwargs: Any) -> SteppedSineResult:
+@takes_options(FrfFitOptions)
+def fit_frf(frf: Result, *, output: str | None = None, options: FrfFitOptions) -> SteppedSineResult:
     """Fit ``H(z^-1)`` or ``H(s)`` to a measured FRF (thesis eq. 3.15-3.17, then refined).
+
+    The options are the fields of :class:`FrfFitOptions` (keyword arguments; ``na`` and
+    ``nb`` required). The steps: the points fitted (:func:`_fit_points`), their weights
+    (:func:`_fit_weights`), the initial TLS solution (:func:`_initial_tls`), the
+    refinement (:func:`_sanathanan_koerner`, :func:`_ml_refine`), the physical
+    coefficients and model (:func:`_fitted_model`), the modes (:func:`_fitted_modes`),
+    the diagnostics (:func:`_fit_diagnostics`) and the tables and arrays (:func:`_fit_arrays`).
 
     Parameters
     ----------
@@ -794,7 +1005,10 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         coefficients; the FRF table and arrays, plus ``model_frf``, ``residual``,
         ``residual_normalized``; ``fit`` (``rms_residual``, ``chi2_per_dof``,
         ``max_rel_error_pct``); ``diagnostics`` (condition number of the TLS system,
-        SK iterations, optimiser status).
+        SK iterations, optimiser status); ``settings``: every option under its own
+        name (``dt`` the sample time used, ``den_factor`` normalised to a leading 1),
+        ``output``, and the derived ``input``, ``outputs``, ``sample_rate`` and
+        ``frf_settings`` (the FRF's settings).
 
     Raises
     ------
@@ -802,234 +1016,327 @@ def fit_frf(frf: Result, *, na: int, nb: int, domain: str = "z", dt: float | Non
         Fewer real equations (2 per frequency point) than unknowns, or a degenerate
         solution.
     OptionError
-        Bad option values.
+        Bad option values (one line naming the option, from :class:`FrfFitOptions`), or
+        options the FRF does not allow (no positive variance for ``weighting``
+        "variance", points above the model's Nyquist frequency).
     """
+    return _fit_frf(frf, output=output, options=options)
+
+
+def _fit_frf(frf: Result, *, output: str | None, options: FrfFitOptions) -> SteppedSineResult:
+    """:func:`fit_frf` with its options object (also the second half of :func:`fit_stepped_sine`)."""
     who = "fit_frf"
-    refuse_unknown_options(who, kwargs, fit_frf)
-    for nm, v, lo in (("na", na, 1), ("nb", nb, 0), ("nk", nk, 0), ("sk_iterations", sk_iterations, 0)):
-        check_int(who, nm, v, lo)
-    if domain not in ("z", "s"):
-        raise OptionError(f"{who}: domain must be 'z' or 's', got {domain!r}")
-    if weighting not in ("variance", "none"):
-        raise OptionError(f"{who}: weighting must be 'variance' or 'none', got {weighting!r}")
-    if domain == "s" and nk:
-        raise OptionError(f"{who}: nk (a delay in samples) only applies to domain 'z', got nk={nk}")
-    if domain == "s" and nb > na:
-        raise OptionError(f"{who}: domain 's' needs nb <= na (a proper model), got na={na}, nb={nb}")
+    o = options
     d = _frf_data(frf, output)
     fsr = frf.settings.get("sample_rate")
-    Fk = None
-    if den_factor is not None:
-        try:
-            Fk = np.asarray(den_factor, float).ravel()
-        except (TypeError, ValueError):
-            raise OptionError(f"{who}: den_factor must be a list of numbers, got {den_factor!r}") from None
-        if Fk.size < 2 or not np.all(np.isfinite(Fk)) or Fk[0] == 0:
-            raise OptionError(f"{who}: den_factor must hold at least 2 finite coefficients with a nonzero leading "
-                              f"one (e.g. 1,-1 for a pole at z = 1), got {Fk.tolist()}")
-        Fk = Fk / Fk[0]
-    if domain == "z":
-        if dt is None:
-            if not fsr:
-                raise OptionError(f"{who}: domain 'z' needs dt [s] (the FRF has no sample_rate)")
-            dt = 1.0 / float(fsr)
-        if not (isinstance(dt, numbers.Real) and dt > 0):
-            raise OptionError(f"{who}: dt must be a sample time > 0 s, got {dt!r}")
-        dt = float(dt)
-    else:
-        dt = None
+    dt = _model_dt(o.domain, o.dt, fsr, who)
+    Fk = None if o.den_factor is None else np.asarray(o.den_factor, float).ravel()
+    Fk = None if Fk is None else Fk / Fk[0]
+    pts = _fit_points(d, o, dt, Fk, who)
+    wt = _fit_weights(pts.var, o.weighting, who)
+    bs = _fit_basis(pts.freq, o, dt, who)
+    est = _initial_tls(bs, pts.frf, wt, o.na, who)
+    if o.refine:
+        est = _ml_refine(bs, pts.frf, wt, _sanathanan_koerner(bs, pts.frf, wt, est, o.na, o.sk_iterations),
+                         o.na, o.weighting)
+    inname = frf.settings.get("input", "u")
+    md = _fitted_model(est, bs, o, dt, Fk, inname, pts.d["output"])
+    poles, zeros = _fitted_modes(est, bs, o, dt, Fk)
+    Gm = md.tf.freqresp(pts.d["freq"])
+    fit, diagnostics, notes = _fit_diagnostics(pts, Gm, est, bs, o, poles)
+    outname = pts.d["output"]
+    settings = {**option_settings(o, dt=dt, den_factor=None if Fk is None else Fk.tolist()), "output": outname,
+                "input": inname, "outputs": [outname], "sample_rate": fsr, "frf_settings": dict(frf.settings)}
+    tables, arrays = _fit_arrays(frf, pts, Gm)
+    return SteppedSineResult(method="stepped_sine", names=md.names, values=md.values, units=md.units,
+                             covariance=md.cov, settings=settings, inputs=provenance(frf), model=md.tf,
+                             poles=tuple(poles), zeros=tuple(zeros), fit=fit, diagnostics=diagnostics,
+                             warnings=tuple(list(frf.warnings) + notes), tables=tables, arrays=arrays)
+
+
+def _model_dt(domain: str, dt: float | None, sample_rate: float | None, who: str) -> float | None:
+    """The model's sample time [s]: ``dt``, else the FRF's ``1/sample_rate`` (domain "z"); None for "s"."""
+    if domain != "z":
+        return None
+    if dt is None:
+        if not sample_rate:
+            raise OptionError(f"{who}: domain 'z' needs dt [s] (the FRF has no sample_rate)")
+        dt = 1.0 / float(sample_rate)
+    return float(dt)
+
+
+@dataclass(frozen=True)
+class _FitPoints:
+    """The FRF of the fitted output (times the known denominator factor) and the points used."""
+
+    d: dict[str, Any]            # :func:`_frf_data` of the output, frf and var multiplied by the known factor
+    H0: np.ndarray               # (K0,) the measured FRF, every point
+    V0: np.ndarray               # (K0,) its variance
+    mask: np.ndarray             # (K0,) bool: the points fitted
+    freq: np.ndarray             # (K,) [Hz] of the points fitted
+    frf: np.ndarray              # (K,) complex
+    var: np.ndarray              # (K,)
+
+
+def _fit_points(d: dict[str, Any], o: FrfFitOptions, dt: float | None, Fk: np.ndarray | None,
+                who: str) -> _FitPoints:
+    """The points fitted: finite, in ``band``, not flagged nonlinear if asked, below Nyquist;
+    refused when they give no more real equations than unknowns."""
     H0, V0 = d["frf"], d["var"]
     if Fk is not None:  # fit the known factor times the FRF: F H = B / A
         w_ = 2 * np.pi * d["freq"]
-        Fv = (np.exp(-1j * np.outer(w_ * dt, np.arange(Fk.size))) @ Fk) if domain == "z" else np.polyval(Fk, 1j * w_)
+        Fv = (np.exp(-1j * np.outer(w_ * dt, np.arange(Fk.size))) @ Fk) if o.domain == "z" \
+            else np.polyval(Fk, 1j * w_)
         d = dict(d, frf=H0 * Fv, var=V0 * np.abs(Fv) ** 2)
     mask = np.isfinite(d["frf"])
-    if band is not None:
-        lo, hi = float(band[0]), float(band[1])
-        if not lo < hi:
-            raise OptionError(f"{who}: band must be (f_low, f_high) with f_low < f_high [Hz], got {band!r}")
-        mask &= (d["freq"] >= lo) & (d["freq"] <= hi)
-    if exclude_nonlinear:
+    if o.band is not None:
+        mask &= (d["freq"] >= float(o.band[0])) & (d["freq"] <= float(o.band[1]))
+    if o.exclude_nonlinear:
         mask &= ~d["nonlinear"]
-    if domain == "z" and np.any(d["freq"][mask] >= 0.5 / dt):
+    if o.domain == "z" and np.any(d["freq"][mask] >= 0.5 / dt):
         raise OptionError(f"{who}: FRF points at or above the model's Nyquist frequency {0.5 / dt:g} Hz (dt={dt:g} s)")
-    f = d["freq"][mask]
-    H = d["frf"][mask]
-    K = f.size
-    p = na + nb + 1
+    K, p = int(mask.sum()), o.na + o.nb + 1
     if 2 * K <= p:
         raise IdentificationError(f"{who}: {K} frequency points give {2 * K} real equations for {p} unknowns "
-                                  f"(na + nb + 1 with na={na}, nb={nb}); need more points than "
+                                  f"(na + nb + 1 with na={o.na}, nb={o.nb}); need more points than "
                                   f"{p / 2:g} or lower orders")
-    var = d["var"][mask]
+    return _FitPoints(d, H0, V0, mask, d["freq"][mask], d["frf"][mask], d["var"][mask])
+
+
+def _fit_weights(var: np.ndarray, weighting: str, who: str) -> np.ndarray:
+    """Weights of the points: ``1/std`` (weighting "variance") or 1."""
     if weighting == "variance":
         if not np.all(np.isfinite(var) & (var > 0)):
             raise OptionError(f"{who}: weighting 'variance' needs a positive variance at every point; "
                               f"use weighting='none'")
-        wt = 1.0 / np.sqrt(var)
-    else:
-        wt = np.ones(K)
-    scale = 1.0
-    if domain == "s":
-        scale = float(freq_scale) if freq_scale is not None else float(2 * np.pi * f.max())
-        if not (math.isfinite(scale) and scale > 0):
-            raise OptionError(f"{who}: freq_scale must be > 0 rad/s, got {freq_scale!r}")
-    den_pow = np.arange(na + 1)
-    num_pow = np.arange(nb + 1) + (nk if domain == "z" else 0)
-    PA = _phi(f, domain, dt, scale, den_pow)   # (K, na+1)
-    PB = _phi(f, domain, dt, scale, num_pow)   # (K, nb+1)
-    lead = 0 if domain == "z" else na          # normalised denominator coefficient
-    free_a = [k for k in range(na + 1) if k != lead]
+        return 1.0 / np.sqrt(var)
+    return np.ones(var.size)
 
-    # ---- eq. 3.16: homogeneous TLS by SVD
-    M = np.hstack([PA * H[:, None], -PB]) * wt[:, None]
+
+@dataclass(frozen=True)
+class _Basis:
+    """The polynomial bases at the fitted points: ``A = PA a``, ``B = PB b``."""
+
+    PA: np.ndarray               # (K, na+1)
+    PB: np.ndarray               # (K, nb+1)
+    den_pow: np.ndarray          # (na+1,) powers of z^-1 or s'
+    num_pow: np.ndarray          # (nb+1,)
+    lead: int                    # the denominator coefficient normalised to 1
+    free_a: list[int]            # the others
+    scale: float                 # s' = s / scale ("s"), 1 for "z"
+
+
+def _fit_basis(f: np.ndarray, o: FrfFitOptions, dt: float | None, who: str) -> _Basis:
+    scale = 1.0
+    if o.domain == "s":
+        scale = float(o.freq_scale) if o.freq_scale is not None else float(2 * np.pi * f.max())
+        if not (math.isfinite(scale) and scale > 0):
+            raise OptionError(f"{who}: the FRF's highest frequency gives no frequency scale; give freq_scale > 0 "
+                              f"rad/s")
+    den_pow = np.arange(o.na + 1)
+    num_pow = np.arange(o.nb + 1) + (o.nk if o.domain == "z" else 0)
+    lead = 0 if o.domain == "z" else o.na          # normalised denominator coefficient
+    return _Basis(_phi(f, o.domain, dt, scale, den_pow), _phi(f, o.domain, dt, scale, num_pow), den_pow, num_pow,
+                  lead, [k for k in range(o.na + 1) if k != lead], scale)
+
+
+@dataclass(frozen=True)
+class _Estimate:
+    """Coefficients in the fitted (scaled) coordinates, and how they were found."""
+
+    a: np.ndarray                # (na+1,) denominator, a[lead] = 1
+    b: np.ndarray                # (nb+1,) numerator
+    cond: float                  # condition number of the TLS system
+    sk_iterations: int = 0
+    status: str = "tls"
+    chi2: float | None = None    # chi-square per degree of freedom of the ML step
+    cov: np.ndarray | None = None  # covariance of the free coefficients (scaled)
+    notes: tuple[str, ...] = ()
+
+
+def _initial_tls(bs: _Basis, H: np.ndarray, wt: np.ndarray, na: int, who: str) -> _Estimate:
+    """Eq. 3.16: the homogeneous real TLS system solved by SVD, leading denominator coefficient 1."""
+    M = np.hstack([bs.PA * H[:, None], -bs.PB]) * wt[:, None]
     Mr = np.vstack([M.real, M.imag])
+    lead = bs.lead
     others = [k for k in range(Mr.shape[1]) if k != lead]
     # M theta = 0 with theta[lead] = 1: M[:, others] theta[others] ~ -M[:, lead]
     sol = total_least_squares(np.column_stack([Mr[:, others], -Mr[:, lead]]), scale_columns=True,
-                              context=f"{who}: TLS (na={na}, nb={nb}; the leading denominator coefficient "
-                                      f"comes out zero, try other orders)")
+                              context=f"{who}: TLS (na={na}, nb={bs.PB.shape[1] - 1}; the leading denominator "
+                                      f"coefficient comes out zero, try other orders)")
     sv = sol.singular_values
     cond = float(sv[0] / sv[-2]) if sv.size > 1 and sv[-2] > 0 else float("inf")
     theta = np.empty(Mr.shape[1])
     theta[lead] = 1.0
     theta[others] = sol.x
-    a = theta[:na + 1]
-    b = theta[na + 1:]
-    notes: list[str] = []
-    sk_done = 0
-    status = "tls"
-    cov_scaled = None
-    if refine:
-        # ---- Sanathanan-Koerner
-        for it in range(sk_iterations):
-            Aprev = PA @ a
-            w2 = wt / np.maximum(np.abs(Aprev), 1e-300)
-            Mf = np.hstack([PA[:, free_a] * H[:, None], -PB]) * w2[:, None]
-            rhs = -(PA[:, lead] * H) * w2
-            sol, *_ = np.linalg.lstsq(np.vstack([Mf.real, Mf.imag]), np.concatenate([rhs.real, rhs.imag]), rcond=None)
-            a_new = np.empty(na + 1)
-            a_new[lead] = 1.0
-            a_new[free_a] = sol[:na]
-            b_new = sol[na:]
-            change = np.linalg.norm(np.concatenate([a_new - a, b_new - b])) / max(np.linalg.norm(np.concatenate([a, b])), 1e-300)
-            a, b = a_new, b_new
-            sk_done = it + 1
-            if change < 1e-10:
-                break
-        # ---- weighted nonlinear least squares / ML
-        from scipy.optimize import least_squares
+    return _Estimate(theta[:na + 1], theta[na + 1:], cond)
 
-        def model(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            aa = np.empty(na + 1)
-            aa[lead] = 1.0
-            aa[free_a] = x[:na]
-            A = PA @ aa
-            B = PB @ x[na:]
-            return A, B, aa
 
-        wr = wt * (math.sqrt(2.0) if weighting == "variance" else 1.0)
+def _sanathanan_koerner(bs: _Basis, H: np.ndarray, wt: np.ndarray, est: _Estimate, na: int,
+                        iterations: int) -> _Estimate:
+    """Sanathanan-Koerner: linear least squares weighted by ``1/|A_prev|``, until the step is below 1e-10."""
+    PA, PB, lead, free_a = bs.PA, bs.PB, bs.lead, bs.free_a
+    a, b, done = est.a, est.b, 0
+    for it in range(iterations):
+        Aprev = PA @ a
+        w2 = wt / np.maximum(np.abs(Aprev), 1e-300)
+        Mf = np.hstack([PA[:, free_a] * H[:, None], -PB]) * w2[:, None]
+        rhs = -(PA[:, lead] * H) * w2
+        sol, *_ = np.linalg.lstsq(np.vstack([Mf.real, Mf.imag]), np.concatenate([rhs.real, rhs.imag]), rcond=None)
+        a_new = np.empty(na + 1)
+        a_new[lead] = 1.0
+        a_new[free_a] = sol[:na]
+        b_new = sol[na:]
+        change = np.linalg.norm(np.concatenate([a_new - a, b_new - b])) / max(np.linalg.norm(np.concatenate([a, b])), 1e-300)
+        a, b = a_new, b_new
+        done = it + 1
+        if change < 1e-10:
+            break
+    return dataclasses.replace(est, a=a, b=b, sk_iterations=done)
 
-        def fun(x: np.ndarray) -> np.ndarray:
-            A, B, _ = model(x)
-            r = wr * (H - B / A)
-            return np.concatenate([r.real, r.imag])
 
-        def jac(x: np.ndarray) -> np.ndarray:
-            A, B, _ = model(x)
-            dA = (B / A ** 2)[:, None] * PA[:, free_a]      # d(-G)/da = +B phi/A^2
-            dB = -(1.0 / A)[:, None] * PB                   # d(-G)/db = -phi/A
-            Jc = np.hstack([dA, dB]) * wr[:, None]
-            return np.vstack([Jc.real, Jc.imag])
+def _ml_refine(bs: _Basis, H: np.ndarray, wt: np.ndarray, est: _Estimate, na: int, weighting: str) -> _Estimate:
+    """Weighted nonlinear least squares on ``H_i - B/A`` (maximum likelihood for Gaussian FRF noise),
+    with the Jacobian covariance (scaled by the chi-square per degree of freedom, at least 1 when weighted)."""
+    from scipy.optimize import least_squares
 
-        x0 = np.concatenate([a[free_a], b])
-        sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
-        x = sol.x
-        status = f"lm: {sol.message}"
-        J = jac(x)
-        r = fun(x)
-        dof = 2 * K - p
-        chi2 = float(r @ r) / dof
-        U_, S_, Vt_ = np.linalg.svd(J, full_matrices=False)
-        Sinv = np.where(S_ > S_[0] * 1e-14, 1.0 / np.maximum(S_, 1e-300), 0.0)
-        cov0 = (Vt_.T * Sinv ** 2) @ Vt_
-        factor = chi2 if weighting == "none" else max(1.0, chi2)
-        cov_scaled = cov0 * factor
-        if weighting == "variance" and chi2 > 2.0:
-            notes.append(f"chi-square per degree of freedom is {chi2:.3g} (> 2): the model does not explain the FRF "
-                         f"within its noise (order too low, nonlinearity); the covariance is scaled by it")
-        _, _, aa = model(x)
-        a = aa
-        b = x[na:]
-    # ---- back to physical coefficients
+    PA, PB, lead, free_a = bs.PA, bs.PB, bs.lead, bs.free_a
+
+    def model(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        aa = np.empty(na + 1)
+        aa[lead] = 1.0
+        aa[free_a] = x[:na]
+        A = PA @ aa
+        B = PB @ x[na:]
+        return A, B, aa
+
+    wr = wt * (math.sqrt(2.0) if weighting == "variance" else 1.0)
+
+    def fun(x: np.ndarray) -> np.ndarray:
+        A, B, _ = model(x)
+        r = wr * (H - B / A)
+        return np.concatenate([r.real, r.imag])
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        A, B, _ = model(x)
+        dA = (B / A ** 2)[:, None] * PA[:, free_a]      # d(-G)/da = +B phi/A^2
+        dB = -(1.0 / A)[:, None] * PB                   # d(-G)/db = -phi/A
+        Jc = np.hstack([dA, dB]) * wr[:, None]
+        return np.vstack([Jc.real, Jc.imag])
+
+    x0 = np.concatenate([est.a[free_a], est.b])
+    sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+    x = sol.x
+    J = jac(x)
+    r = fun(x)
+    dof = 2 * H.size - x.size
+    chi2 = float(r @ r) / dof
+    U_, S_, Vt_ = np.linalg.svd(J, full_matrices=False)
+    Sinv = np.where(S_ > S_[0] * 1e-14, 1.0 / np.maximum(S_, 1e-300), 0.0)
+    cov0 = (Vt_.T * Sinv ** 2) @ Vt_
+    factor = chi2 if weighting == "none" else max(1.0, chi2)
+    notes = ()
+    if weighting == "variance" and chi2 > 2.0:
+        notes = (f"chi-square per degree of freedom is {chi2:.3g} (> 2): the model does not explain the FRF "
+                 f"within its noise (order too low, nonlinearity); the covariance is scaled by it",)
+    _, _, aa = model(x)
+    return dataclasses.replace(est, a=aa, b=x[na:], status=f"lm: {sol.message}", chi2=chi2, cov=cov0 * factor,
+                               notes=est.notes + notes)
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The fitted model in physical coefficients."""
+
+    tf: TransferFunction         # with the known denominator factor
+    names: tuple[str, ...]       # the free coefficients
+    units: tuple[str, ...]
+    values: np.ndarray
+    cov: np.ndarray | None
+
+
+def _fitted_model(est: _Estimate, bs: _Basis, o: FrfFitOptions, dt: float | None, Fk: np.ndarray | None,
+                  inname: str, outname: str) -> _Model:
+    """Back to physical coefficients (an s-domain fit undoes ``s' = s/scale``), the transfer function
+    (times the known factor) and the covariance of the free coefficients."""
+    na, nb, free_a = o.na, o.nb, bs.free_a
     # scaled s-polynomials: A'(s') with s' = s/scale -> multiply by scale^na to make the s^na coefficient 1
-    if domain == "s":
-        sa = scale ** (na - den_pow).astype(float)
-        sb = scale ** (na - num_pow).astype(float)
+    if o.domain == "s":
+        sa = bs.scale ** (na - bs.den_pow).astype(float)
+        sb = bs.scale ** (na - bs.num_pow).astype(float)
     else:
         sa = np.ones(na + 1)
         sb = np.ones(nb + 1)
-    a_phys = a * sa
-    b_phys = b * sb
+    a_phys = est.a * sa
+    b_phys = est.b * sb
     Dsc = np.concatenate([sa[free_a], sb])
-    cov = None if cov_scaled is None else cov_scaled * np.outer(Dsc, Dsc)
-    outname = d["output"]
-    inname = frf.settings.get("input", "u")
-    if domain == "z":
-        num = np.concatenate([np.zeros(nk), b_phys])
-        tf = TransferFunction(num, a_phys, dt, inname, outname)
-        names = [f"a{k}" for k in free_a] + [f"b{k}" for k in num_pow]
-        units = ["1"] * na + ["1"] * (nb + 1)
+    cov = None if est.cov is None else est.cov * np.outer(Dsc, Dsc)
+    names = tuple(f"a{k}" for k in free_a) + tuple(f"b{k}" for k in bs.num_pow)
+    if o.domain == "z":
+        tf = TransferFunction(np.concatenate([np.zeros(o.nk), b_phys]), a_phys, dt, inname, outname)
+        units = ("1",) * na + ("1",) * (nb + 1)
     else:
         tf = TransferFunction(b_phys[::-1], a_phys[::-1], None, inname, outname)
-        names = [f"a{k}" for k in free_a] + [f"b{k}" for k in num_pow]
-        units = [f"s^{k - na}" for k in free_a] + [f"s^{k - na}" for k in num_pow]
-    values = np.concatenate([a_phys[free_a], b_phys])
-    # ---- modes with delta-method standard errors (in the fitted, scaled coordinates)
-    poles = _modes(a, range(na + 1), free_a, 0, cov_scaled, domain, dt, scale)
-    zeros = _modes(b, list(num_pow), list(range(nb + 1)), na, cov_scaled, domain, dt, scale)
-    if Fk is not None:  # the known factor joins the model; its poles carry no estimation error
-        den_full = np.convolve(Fk, tf.den) if domain == "z" else np.polymul(Fk, tf.den)
+        units = tuple(f"s^{k - na}" for k in free_a) + tuple(f"s^{k - na}" for k in bs.num_pow)
+    if Fk is not None:  # the known factor joins the model
+        den_full = np.convolve(Fk, tf.den) if o.domain == "z" else np.polymul(Fk, tf.den)
         tf = TransferFunction(tf.num, den_full, tf.dt, inname, outname)
+    return _Model(tf, names, units, np.concatenate([a_phys[free_a], b_phys]), cov)
+
+
+def _fitted_modes(est: _Estimate, bs: _Basis, o: FrfFitOptions, dt: float | None,
+                  Fk: np.ndarray | None) -> tuple[list[Mode], list[Mode]]:
+    """Poles and zeros with delta-method standard errors (in the fitted, scaled coordinates); the
+    poles of the known factor join without standard errors (they are not estimated)."""
+    poles = _modes(est.a, range(o.na + 1), bs.free_a, 0, est.cov, o.domain, dt, bs.scale)
+    zeros = _modes(est.b, list(bs.num_pow), list(range(o.nb + 1)), o.na, est.cov, o.domain, dt, bs.scale)
+    if Fk is not None:
         froots = np.roots(Fk)  # z: the roots of z^m F(z^-1), whose coefficients are Fk too
         known = [dataclasses.replace(m_, freq_hz_stderr=0.0, damping_stderr=0.0) for m_ in roots_to_modes(froots, dt)]
         poles = sorted(list(poles) + known, key=lambda m_: m_.freq_hz)
-    Gm = tf.freqresp(d["freq"])
-    resid = H0 - Gm
+    return poles, zeros
+
+
+def _fit_diagnostics(pts: _FitPoints, Gm: np.ndarray, est: _Estimate, bs: _Basis, o: FrfFitOptions,
+                     poles: Sequence[Mode]) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
+    """``fit`` (residuals), ``diagnostics`` and the notes (the ML step's, unstable poles)."""
+    resid = pts.H0 - Gm
     with np.errstate(divide="ignore", invalid="ignore"):
-        rn = np.abs(resid) / np.sqrt(V0)
-        rel = np.abs(resid[mask]) / np.abs(H0[mask])
-    fit = {"rms_residual": float(np.sqrt(np.mean(np.abs(resid[mask]) ** 2))),
+        rel = np.abs(resid[pts.mask]) / np.abs(pts.H0[pts.mask])
+    fit = {"rms_residual": float(np.sqrt(np.mean(np.abs(resid[pts.mask]) ** 2))),
            "max_rel_error_pct": float(100 * rel.max())}
-    if refine:
-        fit["chi2_per_dof"] = chi2
-    diagnostics = {"tls_condition_number": cond, "n_points": int(K), "n_unknowns": int(p),
-                   "sk_iterations": int(sk_done), "optimizer": status, "domain": domain}
-    if domain == "s":
-        diagnostics["freq_scale_rad_s"] = scale
+    if o.refine:
+        fit["chi2_per_dof"] = est.chi2
+    diagnostics = {"tls_condition_number": est.cond, "n_points": int(pts.freq.size),
+                   "n_unknowns": int(o.na + o.nb + 1), "sk_iterations": int(est.sk_iterations),
+                   "optimizer": est.status, "domain": o.domain}
+    if o.domain == "s":
+        diagnostics["freq_scale_rad_s"] = bs.scale
+    notes = list(est.notes)
     unstable = [m_.freq_hz for m_ in poles if m_.damping < 0]
     if unstable:
         notes.append(f"the fitted model has unstable pole(s) at {', '.join(f'{u:.4g}' for u in unstable)} Hz")
-    settings = {"na": na, "nb": nb, "nk": nk, "domain": domain, "dt": dt, "weighting": weighting,
-                "freq_scale": freq_scale, "refine": refine, "sk_iterations": sk_iterations, "output": outname,
-                "band": list(band) if band is not None else None, "exclude_nonlinear": exclude_nonlinear,
-                "den_factor": None if Fk is None else Fk.tolist(),
-                "input": inname, "outputs": [outname], "sample_rate": fsr,
-                "frf_settings": dict(frf.settings)}
-    j = d["j"]
+    return fit, diagnostics, notes
+
+
+def _fit_arrays(frf: Result, pts: _FitPoints, Gm: np.ndarray) -> tuple[dict[str, Table], dict[str, np.ndarray]]:
+    """The FRF's tables and arrays for the fitted output, with ``model_frf``, ``residual``,
+    ``residual_normalized`` and ``fit_mask``."""
+    resid = pts.H0 - Gm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rn = np.abs(resid) / np.sqrt(pts.V0)
+    j, outname = pts.d["j"], pts.d["output"]
     arrays = {}
     for k_, v_ in frf.arrays.items():
         v_ = np.asarray(v_)
         arrays[k_] = v_[j:j + 1] if (v_.ndim == 2) else v_
-    arrays.update({"model_frf": Gm, "residual": resid, "residual_normalized": rn, "fit_mask": mask.astype(np.int8)})
+    arrays.update({"model_frf": Gm, "residual": resid, "residual_normalized": rn,
+                   "fit_mask": pts.mask.astype(np.int8)})
     tables = {"frf": frf.tables.get("frf" if "frf" in frf.tables else f"frf:{outname}")} \
         if ("frf" in frf.tables or f"frf:{outname}" in frf.tables) else {}
     if "frf_points" in frf.tables:
         tables["frf_points"] = frf.tables["frf_points"]
-    return SteppedSineResult(method="stepped_sine", names=tuple(names), values=values, units=tuple(units),
-                             covariance=cov, settings=settings, inputs=provenance(frf), model=tf, poles=tuple(poles),
-                             zeros=tuple(zeros), fit=fit, diagnostics=diagnostics,
-                             warnings=tuple(list(frf.warnings) + notes), tables=tables, arrays=arrays)
+    return tables, arrays
 
 
 def _modes(coef_asc: np.ndarray, powers: Sequence[int], free: Sequence[int], offset: int, cov: np.ndarray | None,
@@ -1059,47 +1366,33 @@ def _modes(coef_asc: np.ndarray, powers: Sequence[int], free: Sequence[int], off
 
 
 # ====================================================================== convenience
+@takes_options(SteppedSineOptions)
 def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: str, output: str,
-                     **options: Any) -> SteppedSineResult:
+                     options: SteppedSineOptions) -> SteppedSineResult:
     """:func:`measure_frf` then :func:`fit_frf` (what ``flexid stepped-sine`` runs).
 
-    Takes every option of the two functions, under their names and with their defaults
-    (its signature is theirs: the batch step and the CLI see them all): the FRF options
-    ``settle_periods``, ``settle_tol``, ``detrend``, ``distortion_limit``, ``level`` and
-    the fit options ``na``, ``nb`` (required), ``domain``, ``dt``, ``nk``, ``weighting``,
-    ``freq_scale``, ``refine``, ``sk_iterations``, ``band``, ``exclude_nonlinear``,
-    ``den_factor``. An unknown option is refused with the list of valid ones.
+    The options are the fields of :class:`SteppedSineOptions`: those of
+    :class:`FrfFitOptions` (``na``, ``nb`` required, ``domain``, ``dt``, ``nk``,
+    ``weighting``, ``freq_scale``, ``refine``, ``sk_iterations``, ``band``,
+    ``exclude_nonlinear``, ``den_factor``) and of :class:`SteppedSineFrfOptions`
+    (``settle_periods``, ``settle_tol``, ``detrend``, ``distortion_limit``, ``level``),
+    under their names and with their defaults. An unknown option is refused with the list
+    of valid ones.
+
+    Parameters
+    ----------
+    experiments : Experiment or sequence of Experiment
+        As :func:`measure_frf`.
+    input, output : str
+        The excitation and the response signal.
 
     Returns
     -------
     SteppedSineResult
+        As :func:`fit_frf`; ``settings["frf_settings"]`` the FRF's settings.
     """
-    measure = {k: options.pop(k) for k in list(options) if k in _MEASURE_OPTIONS}
-    fit = {k: options.pop(k) for k in list(options) if k in _FIT_OPTIONS}
-    refuse_unknown_options("stepped_sine", options, _MEASURE_OPTIONS + _FIT_OPTIONS)
-    missing = [k for k in ("na", "nb") if k not in fit]
-    if missing:
-        raise OptionError(f"stepped_sine: option(s) {', '.join(missing)} required (the fitted orders)")
-    frf = measure_frf(experiments, input=input, outputs=[output], **measure)
-    return fit_frf(frf, **fit)
-
-
-def _keyword_options(fn: Any, leave_out: Sequence[str]) -> list[inspect.Parameter]:
-    return [p for p in inspect.signature(fn).parameters.values()
-            if p.kind is p.KEYWORD_ONLY and p.name not in leave_out]
-
-
-_MEASURE_PARAMS = _keyword_options(measure_frf, ("input", "outputs"))
-_FIT_PARAMS = _keyword_options(fit_frf, ("output",))
-_MEASURE_OPTIONS = tuple(p.name for p in _MEASURE_PARAMS)
-_FIT_OPTIONS = tuple(p.name for p in _FIT_PARAMS)
-# the signature users, the CLI docs and the batch step's option check see: that of the two functions
-fit_stepped_sine.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
-    [inspect.Parameter("experiments", inspect.Parameter.POSITIONAL_OR_KEYWORD),
-     inspect.Parameter("input", inspect.Parameter.KEYWORD_ONLY, annotation=str),
-     inspect.Parameter("output", inspect.Parameter.KEYWORD_ONLY, annotation=str),
-     *sorted(_FIT_PARAMS + _MEASURE_PARAMS, key=lambda p: p.default is not inspect.Parameter.empty)],
-    return_annotation=SteppedSineResult)
+    frf = _measure_frf(experiments, input=input, outputs=[output], options=_part(SteppedSineFrfOptions, options))
+    return _fit_frf(frf, output=None, options=_part(FrfFitOptions, options))
 
 
 # ====================================================================== compare

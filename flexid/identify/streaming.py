@@ -395,15 +395,17 @@ def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str],
         As ``measure_frf``; ``settings["chunk_samples"]``; ``inputs`` the file with
         its SHA-256 and the experiment(s).
     """
-    from flexid.identify.stepped_sine import _measure_frf
+    from flexid.identify.options import build_options
+    from flexid.identify.stepped_sine import SteppedSineFrfOptions, _measure_frf
 
     who = "measure_frf"
+    opts = build_options(SteppedSineFrfOptions, who, options, also=("input", "outputs", "chunk_samples"))
     names = _names(experiment, who)
     chunk = _chunk(chunk_samples, who)
     src = str(path)
     with open_h5(src, "a recording") as f:
         exps = [_experiment(f, src, n, ()) for n in names]
-        res = _measure_frf(exps, input=input, outputs=outputs, source=_source(f, src), chunk=chunk, **options)
+        res = _measure_frf(exps, input=input, outputs=outputs, options=opts, source=_source(f, src), chunk=chunk)
     return res.replace(settings={**res.settings, "chunk_samples": chunk}, inputs=_inputs(src, names))
 
 
@@ -439,9 +441,12 @@ def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, in
     FrfResult
         As ``measure_broadband_frf``; ``settings["chunk_samples"]``.
     """
-    from flexid.identify.broadband import _measure_broadband_frf, measure_broadband_frf
+    from flexid.identify.broadband import BroadbandFrfOptions, _measure_broadband_frf
+    from flexid.identify.options import build_options
 
     who = "measure_broadband_frf"
+    opts = build_options(BroadbandFrfOptions, who, {**options, "method": method},
+                         also=("input", "outputs", "chunk_samples"))
     if not isinstance(experiment, str):
         names = _names(experiment, who)
         if len(names) != 1:
@@ -449,13 +454,10 @@ def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, in
                               f"run it per experiment")
         experiment = names[0]
     chunk = _chunk(chunk_samples, who)
-    defaults = {k: p.default for k, p in inspect.signature(measure_broadband_frf).parameters.items()
-                if p.kind is p.KEYWORD_ONLY and p.default is not p.empty}
     src = str(path)
     with open_h5(src, "a recording") as f:
         e = _experiment(f, src, experiment, ())
-        res = _measure_broadband_frf([e], input=input, outputs=outputs,
-                                     **{**defaults, **options, "method": method}, source=_source(f, src),
+        res = _measure_broadband_frf([e], input=input, outputs=outputs, options=opts, source=_source(f, src),
                                      chunk=chunk)
     return res.replace(inputs=_inputs(src, [experiment]))
 

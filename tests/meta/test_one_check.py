@@ -61,7 +61,7 @@ def test_unknown_options_are_named_with_the_valid_ones():
 
     with pytest.raises(OptionError, match=r"^fit_static_springs: unknown option\(s\) torqe \(options: torques, "):
         fit_static_springs([], torqe=1)
-    with pytest.raises(OptionError, match=r"^fit_frf: unknown option\(s\) domian \(options: na, nb, domain, "):
+    with pytest.raises(OptionError, match=r"^fit_frf: unknown option\(s\) domian \(options: output, na, nb, domain, "):
         fit_frf(None, na=1, nb=1, domian="z")
     with pytest.raises(OptionError, match=r"^fit_breakaway: unknown option\(s\) ramp \(options: "):
         fit_breakaway([], ramp=1)
