@@ -215,7 +215,32 @@ OPTIONS_TYPES = {
     "quasi_static": ("flexid.identify.springs:QuasiStaticSpringOptions",
                      "flexid.identify.springs:fit_quasi_static_springs", ("spring", "quasi-static"),
                      "spring.quasi_static", ("known",)),
+    "frf": ("flexid.identify.stepped_sine:SteppedSineFrfOptions", "flexid.identify.stepped_sine:measure_frf",
+            ("frf",), "frf", ("input", "outputs")),
+    "frf_stepped_sine_cli": ("flexid.identify.stepped_sine:SteppedSineFrfOptions",
+                             "flexid.identify.stepped_sine:measure_frf", ("stepped-sine",), "frf",
+                             ("input", "outputs")),
+    "broadband_frf": ("flexid.identify.broadband:BroadbandFrfOptions",
+                      "flexid.identify.broadband:measure_broadband_frf", ("frf",), "broadband_frf",
+                      ("input", "outputs")),
+    "tf_fit": ("flexid.identify.stepped_sine:FrfFitOptions", "flexid.identify.stepped_sine:fit_frf", ("tf-fit",),
+               "frf.fit", ("output",)),
+    "stepped_sine": ("flexid.identify.stepped_sine:SteppedSineOptions",
+                     "flexid.identify.stepped_sine:fit_stepped_sine", ("stepped-sine",), "stepped_sine",
+                     ("input", "output")),
 }
+
+#: options of a command that runs several pipelines whose defaults or help differ: the CLI
+#: default is None (the chosen pipeline's default applies) and its help covers them all.
+#: ``flexid frf`` runs measure_frf or measure_broadband_frf (detrend: linear / constant;
+#: --method also takes stepped_sine)
+SHARED_ON_CLI = {("frf",): {"detrend", "method"}}
+
+
+def _field_default(f):
+    import dataclasses
+
+    return inspect.Parameter.empty if f.default is dataclasses.MISSING else f.default
 
 
 @pytest.mark.parametrize("name", sorted(OPTIONS_TYPES))
@@ -228,10 +253,10 @@ def test_the_options_type_is_the_one_surface(name):
     # library: its own keyword-only parameters, then every field with its default
     sig = inspect.signature(fn).parameters
     assert _library_options(fn) == list(own) + [f.name for f in fields]
-    assert all(sig[f.name].default == f.default for f in fields)
+    assert all(sig[f.name].default == _field_default(f) for f in fields)
     # batch step: the same options with the same defaults
     params = STEPS[step].signature_params()
-    assert all(f.name in params and params[f.name].default == f.default for f in fields)
+    assert all(f.name in params and params[f.name].default == _field_default(f) for f in fields)
     # CLI: same name (dashes), short alias, default and help as the field
     cmd = get_command(app)
     for part in cli_path:
@@ -244,7 +269,14 @@ def test_the_options_type_is_the_one_surface(name):
         p = by_name.get(pname)
         assert p is not None, f"flexid {' '.join(cli_path)} lacks {flag}"
         assert flag in p.opts and (f.metadata["short"] is None or f.metadata["short"] in p.opts)
-        assert p.default == default and p.help == help_, f.name
+        if f.name in SHARED_ON_CLI.get(cli_path, ()):
+            assert p.default is None, f"{flag} runs several pipelines: None leaves the chosen one's default"
+            continue
+        if default is ...:
+            assert p.required, f"{flag} is required"
+        else:
+            assert p.default == default, f.name
+        assert p.help == help_, f.name
         if f.metadata["negated"] is not None:
             assert p.is_flag and not p.secondary_opts, f"{flag} must be a plain switch"
 
