@@ -196,8 +196,9 @@ def _conforms(tp: Any, v: Any) -> bool:
 
 def _resolved_hints(func: Callable[..., Any], params: Mapping[str, inspect.Parameter]) -> dict[str, Any]:
     """The step options' annotations as types. Under ``from __future__ import annotations``
-    they are strings, evaluated in the function's module (a signature composed from other
-    functions, like ``fit_stepped_sine``'s, carries their annotations). An annotation that
+    they are strings, evaluated in the function's module (a signature derived from an options
+    type, :func:`flexid.identify.options.takes_options`, carries the type's field annotations,
+    written in the same module). An annotation that
     does not resolve (a name imported only for type checking) counts as Any."""
     glb = getattr(inspect.unwrap(func), "__globals__", {})
     out: dict[str, Any] = {}
@@ -316,8 +317,8 @@ def run_step(run: str, data: StepInput, options: Mapping[str, Any]) -> Any:
             res = kind.func(**{a: data.results[a] for a in kind.uses if a in data.results}, **opts)
     if hasattr(res, "inputs") and not res.inputs:
         # Pipelines fill ``inputs`` themselves (flexid.results.provenance). This covers those
-        # that do not yet (measure_frf, measure_broadband_frf, fit_stepped_sine, the tip
-        # relation) with the same function, and steps on options only, which have no data:
+        # that do not yet (the tip relation) with the same function, and steps on options
+        # only, which have no data:
         # the job's input file is their provenance.
         if kind.data == "recording":
             ins = provenance(data.recording)

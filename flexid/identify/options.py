@@ -60,7 +60,8 @@ def option(default: Any, help: str, *, units: str | None = None, choices: Sequen
         The allowed values.
     rule, check : str and callable, optional
         ``check(value)`` is False for a bad value; the message says ``must be {rule}``.
-        None values pass (they mean "the default rule").
+        None passes when it is the default (it means "the default rule"); otherwise it is
+        refused.
     integer, minimum : bool and int, optional
         The value must be an integer (not a bool) >= ``minimum``.
     short : str, optional
@@ -128,7 +129,10 @@ def finite_positive(v: Any) -> bool:
 def _check(who: str, f: dataclasses.Field, v: Any) -> None:
     m = f.metadata
     if v is None:
-        return
+        if f.default is None:
+            return  # None: the default rule
+        raise OptionError(f"{who}: {f.name} must not be None"
+                          f"{'' if f.default is dataclasses.MISSING else f' (default {f.default!r})'}")
     if m.get("choices") is not None and v not in m["choices"]:
         opts = " or ".join(repr(c) for c in m["choices"])
         raise OptionError(f"{who}: {f.name} must be {opts}, got {v!r}")

@@ -21,6 +21,11 @@ Three public functions, one per step:
 
 :func:`fit_stepped_sine` chains the first two (the ``flexid stepped-sine`` command).
 
+Their options are frozen types (:mod:`flexid.identify.options`): :class:`SteppedSineFrfOptions`
+(``measure_frf``), :class:`FrfFitOptions` (``fit_frf``) and :class:`SteppedSineOptions`
+(both, ``fit_stepped_sine``); the signatures, the batch steps and the CLI's options are
+checked against them, and each result's ``settings`` holds every option under its own name.
+
 How a segment is reduced (``measure_frf``)
 ------------------------------------------
 The segment is cut into blocks of ``L = round(m fs/f)`` samples: a whole number ``m``

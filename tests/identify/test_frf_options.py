@@ -51,6 +51,7 @@ def _sines(freqs=(2.0, 5.0, 8.0, 13.0, 21.0, 5.0), n=1600, seed=4):
     (lambda m, f, b: m([], input="u", outputs="y", level=True), r"^measure_frf: level must be in \(0, 1\), got True$"),
     (lambda m, f, b: f(None, na=0, nb=0), r"^fit_frf: na must be an integer >= 1, got 0$"),
     (lambda m, f, b: f(None, nb=1), r"^fit_frf: option\(s\) na required$"),
+    (lambda m, f, b: f(None, na=1, nb=0, sk_iterations=None), r"^fit_frf: sk_iterations must not be None \(default 20\)$"),
     (lambda m, f, b: f(None, na=2, nb=1, domain="s", nk=1),
      r"^fit_frf: nk \(a delay in samples\) only applies to domain 'z', got nk=1$"),
     (lambda m, f, b: f(None, na=1, nb=2, domain="s"), r"^fit_frf: domain 's' needs nb <= na \(a proper model\)"),
