@@ -415,10 +415,10 @@ def _to_result(frfs: list[FrequencyResponse], outs: list[str], exp: Experiment, 
         rows = [(float(f[k]), float(H[j, k].real), float(H[j, k].imag), float(np.sqrt(V[j, k])), float(q[j, k]),
                  float(dist[j, k])) for k in range(K)]
         tables["frf" if len(outs) == 1 else f"frf:{o}"] = Table(FRF_COLUMNS, rows)
-    settings["units"] = {"input": exp.signal(input).units, "outputs": [exp.signal(o).units for o in outs]}
+    units = {"input": exp.signal(input).units, "outputs": [exp.signal(o).units for o in outs]}
     fin = np.isfinite(q)
-    diag.update(n_points=int(K), frf_method=frfs[0].method, n_nonlinear=int(arrays["nonlinear"].sum()),
-                min_quality_db=float(np.min(q[fin])) if fin.any() else float("nan"),
-                median_quality_db=float(np.median(q[fin])) if fin.any() else float("nan"))
-    return FrfResult(method="frf", settings=settings, diagnostics=diag, warnings=tuple(notes), tables=tables,
-                     arrays=arrays, inputs=provenance(exp))
+    diag = {**diag, "n_points": int(K), "frf_method": frfs[0].method, "n_nonlinear": int(arrays["nonlinear"].sum()),
+            "min_quality_db": float(np.min(q[fin])) if fin.any() else float("nan"),
+            "median_quality_db": float(np.median(q[fin])) if fin.any() else float("nan")}
+    return FrfResult(method="frf", settings={**settings, "units": units}, diagnostics=diag, warnings=tuple(notes),
+                     tables=tables, arrays=arrays, inputs=provenance(exp))
