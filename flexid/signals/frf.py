@@ -59,7 +59,7 @@ import numpy as np
 from flexid.errors import IdentificationError, OptionError, check_int
 
 __all__ = ["FrequencyResponse", "DistortionAnalysis", "ci_radius", "welch_frf", "lpm_frf", "periodic_frf",
-           "WINDOWS", "ESTIMATORS", "welch_frf_from"]
+           "WINDOWS", "ESTIMATORS", "welch_frf_from", "WelchSpectra", "welch_spectra_from"]
 
 #: windows accepted by :func:`welch_frf` (scipy.signal.get_window names without parameters)
 WINDOWS = ("hann", "hamming", "blackman", "boxcar", "flattop", "bartlett")
@@ -322,23 +322,112 @@ def welch_frf_from(read: Callable[[int, int], np.ndarray], n: int, fs: float, *,
     FrequencyResponse
         As :func:`welch_frf`.
     """
-    import scipy.signal as ss
-
     fs = _fs(fs, who)
     N = int(n)
     if N < 16:
         raise IdentificationError(f"{who}: {N} samples; need at least 16")
-    if window not in WINDOWS:
-        raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
     if estimator not in ESTIMATORS:
         raise OptionError(f"{who}: estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    if segment_length is None:
+        segment_length = max(16, 2 ** int(math.floor(math.log2(max(N / 8, 16)))))
+    sp = welch_spectra_from(read, N, fs, segment_length=check_int(who, "segment_length", segment_length, 8),
+                            window=window, overlap=overlap, detrend=detrend, chunk_samples=chunk_samples, who=who)
+    f, suu, syy, suy = sp.freq_hz, sp.cross[:, 0, 0].real, sp.cross[:, 1, 1].real, sp.cross[:, 0, 1]
+    keep = f > 0
+    f, suu, syy, suy = f[keep], np.asarray(suu)[keep], np.asarray(syy)[keep], np.asarray(suy)[keep]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H = suy / suu if estimator == "H1" else syy / np.conj(suy)
+        g2 = np.clip(np.abs(suy) ** 2 / (suu * syy), 0.0, 1.0)
+        ne = sp.n_eff
+        var = (1 - g2) / (g2 * ne) * np.abs(H) ** 2
+        snr = 10 * np.log10(g2 / (1 - g2))
+    return FrequencyResponse(f, H, var, max(ne - 1.0, 1.0), f"welch_{estimator.lower()}", coherence=g2, snr_db=snr)
+
+
+@dataclass(frozen=True, eq=False)
+class WelchSpectra:
+    """Welch auto- and cross-spectra of ``C`` channels, summed over segments (:func:`welch_spectra_from`).
+
+    Attributes
+    ----------
+    freq_hz : ndarray, shape (F,)
+        Lines ``k fs / segment_length``, ``k = 0 .. segment_length // 2`` (DC included).
+    cross : ndarray of complex, shape (F, C, C)
+        ``sum_m conj(Z_i,m) Z_j,m`` over the segments ``m`` of the windowed, detrended
+        channels' DFTs divided by ``sum(window)`` (``scipy.signal.spectrogram``,
+        ``mode="complex"``, ``scaling="spectrum"``): divided by ``n_segments`` it is the
+        two-sided power spectrum estimate in ``x_i x_j`` units; the diagonal is real.
+    n_segments : int
+        Segments averaged.
+    n_eff : float
+        Equivalent number of independent averages of the overlapping windowed segments (Welch 1967).
+    window : ndarray, shape (segment_length,)
+        The window.
+    step : int
+        Samples from one segment to the next.
+    fs : float
+        Sample rate [Hz].
+    """
+
+    freq_hz: np.ndarray
+    cross: np.ndarray
+    n_segments: int
+    n_eff: float
+    window: np.ndarray
+    step: int
+    fs: float
+
+    def density(self) -> np.ndarray:
+        """``cross`` as the one-sided spectral density of ``scipy.signal.welch`` / ``csd``
+        [x_i x_j / Hz], shape (F, C, C): mean over segments, scaled by ``(sum w)^2 / (fs sum w^2)``,
+        lines other than DC (and Nyquist for an even segment length) doubled."""
+        nper = self.window.size
+        w = self.window
+        d = self.cross * (float(np.sum(w)) ** 2 / (self.n_segments * self.fs * float(np.sum(w ** 2))))
+        d[1:self.freq_hz.size - (1 if nper % 2 == 0 else 0)] *= 2
+        return d
+
+
+def welch_spectra_from(read: Callable[[int, int], np.ndarray], n: int, fs: float, *, segment_length: int,
+                       window: str = "hann", overlap: float = 0.5, detrend: str = "constant",
+                       chunk_samples: int | None = None, who: str = "welch_frf") -> WelchSpectra:
+    """The Welch kernel: auto- and cross-spectra of the channels ``read`` delivers, in bounded memory.
+
+    The spectra are sums over segments, so they are accumulated over reads of whole
+    segments (each read covers the next ``k`` segments, consecutive reads overlapping by
+    ``segment_length - step``): the result is the same as one pass over the record up to
+    rounding. :func:`welch_frf_from` takes its ``S_uu, S_yy, S_uy`` from here, the ARX
+    Welch check (:func:`flexid.identify.arx.fit_arx`) its single- and multi-input H1.
+
+    Parameters
+    ----------
+    read : callable
+        ``read(a, b)`` -> array of shape (C, b - a): samples ``a .. b-1`` of every channel
+        (finite: the caller checks).
+    n : int
+        Samples in the record.
+    fs : float
+        Sample rate [Hz].
+    segment_length : int
+        Samples per segment (>= 2, at most ``n``).
+    window, overlap, detrend, chunk_samples, who
+        As :func:`welch_frf_from`.
+
+    Returns
+    -------
+    WelchSpectra
+    """
+    import scipy.signal as ss
+
+    fs = _fs(fs, who)
+    N = int(n)
+    if window not in WINDOWS:
+        raise OptionError(f"{who}: window must be one of {', '.join(WINDOWS)}, got {window!r}")
     if detrend not in ("constant", "linear", "none"):
         raise OptionError(f"{who}: detrend must be 'constant', 'linear' or 'none', got {detrend!r}")
     if isinstance(overlap, bool) or not isinstance(overlap, numbers.Real) or not (0 <= overlap < 1):
         raise OptionError(f"{who}: overlap must be a fraction in [0, 1), got {overlap!r}")
-    if segment_length is None:
-        segment_length = max(16, 2 ** int(math.floor(math.log2(max(N / 8, 16)))))
-    nper = check_int(who, "segment_length", segment_length, 8)
+    nper = check_int(who, "segment_length", segment_length, 2)
     if nper > N:
         raise OptionError(f"{who}: segment_length={nper} is longer than the record ({N} samples)")
     nov = min(int(round(overlap * nper)), nper - 1)
@@ -348,8 +437,8 @@ def welch_frf_from(read: Callable[[int, int], np.ndarray], n: int, fs: float, *,
         max(1, (check_int(who, "chunk_samples", chunk_samples, 1) - nper) // step + 1)
     win = ss.get_window(window, nper)
     # blocks of at most per_read segments: the same segments and averages as one call, in bounded memory
-    suu = syy = 0.0
-    suy: complex | np.ndarray = 0.0
+    auto: list = []     # real sums of |Z_i|^2, accumulated as (previous + re^2) + im^2
+    cross: dict = {}    # complex sums of conj(Z_i) Z_j, i < j
     f = np.zeros(0)
     for k0 in range(0, n_seg, per_read):
         k = min(per_read, n_seg - k0)
@@ -357,19 +446,18 @@ def welch_frf_from(read: Callable[[int, int], np.ndarray], n: int, fs: float, *,
         f, _, Z = ss.spectrogram(read(a, a + (k - 1) * step + nper), fs=fs, window=win, nperseg=nper, noverlap=nov,
                                  detrend=False if detrend == "none" else detrend, mode="complex",
                                  scaling="spectrum")
-        U, Y = Z[0], Z[1]
-        suu = suu + np.einsum("ij,ij->i", U.real, U.real) + np.einsum("ij,ij->i", U.imag, U.imag)
-        syy = syy + np.einsum("ij,ij->i", Y.real, Y.real) + np.einsum("ij,ij->i", Y.imag, Y.imag)
-        suy = suy + np.einsum("ij,ij->i", U.conj(), Y)
-    keep = f > 0
-    f, suu, syy, suy = f[keep], np.asarray(suu)[keep], np.asarray(syy)[keep], np.asarray(suy)[keep]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        H = suy / suu if estimator == "H1" else syy / np.conj(suy)
-        g2 = np.clip(np.abs(suy) ** 2 / (suu * syy), 0.0, 1.0)
-        ne = _n_eff(win, step, n_seg)
-        var = (1 - g2) / (g2 * ne) * np.abs(H) ** 2
-        snr = 10 * np.log10(g2 / (1 - g2))
-    return FrequencyResponse(f, H, var, max(ne - 1.0, 1.0), f"welch_{estimator.lower()}", coherence=g2, snr_db=snr)
+        if not auto:
+            auto = [0.0] * Z.shape[0]
+        for i in range(Z.shape[0]):
+            auto[i] = auto[i] + np.einsum("ij,ij->i", Z[i].real, Z[i].real) + np.einsum("ij,ij->i", Z[i].imag, Z[i].imag)
+            for j in range(i + 1, Z.shape[0]):
+                cross[i, j] = cross.get((i, j), 0.0) + np.einsum("ij,ij->i", Z[i].conj(), Z[j])
+    S = np.empty((f.size, len(auto), len(auto)), complex)
+    for i, v in enumerate(auto):
+        S[:, i, i] = v
+    for (i, j), v in cross.items():
+        S[:, i, j], S[:, j, i] = v, np.conj(v)
+    return WelchSpectra(f, np.asarray(S), n_seg, _n_eff(win, step, n_seg), win, step, fs)
 
 
 # ----------------------------------------------------------------------------- LPM
