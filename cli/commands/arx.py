@@ -10,9 +10,16 @@ import typer
 from cli import common
 
 
+def _given(ctx: typer.Context, name: str) -> bool:
+    """Whether option ``name`` was given (on the command line or by the environment), not left at its default."""
+    src = ctx.get_parameter_source(name)
+    return src is not None and src.name not in ("DEFAULT", "DEFAULT_MAP")
+
+
 def register(app: typer.Typer) -> None:
     @app.command("arx")
     def arx_cmd(
+        ctx: typer.Context,
         file: Path = typer.Argument(..., help="A flexid HDF5 recording."),
         experiment: List[str] = typer.Option(..., "--experiment", "-e",
                                              help="Estimation experiment; repeat to stack several."),
@@ -28,33 +35,34 @@ def register(app: typer.Typer) -> None:
         nk: str = typer.Option("1", "--nk", help="Input delay [samples]. With several inputs one for all or a comma "
                                                  "list, one per input, e.g. 1,2. With --orders also a range LO:HI, "
                                                  "e.g. 0:3."),
-        orders: Optional[str] = typer.Option(None, "--orders",
-                                             help="Order selection: fit na = n, nb = n - 1 for n in LO:HI (e.g. "
-                                                  "1:8) and every --nk, print loss, AIC, BIC, FPE (and the "
-                                                  "validation fit with --validate-on) and a recommended order."),
+        orders: Optional[str] = typer.Option(
+            None, "--orders", help="Order selection: fit na = n, nb = n - 1 for n in LO:HI (e.g. 1:8) and every --nk, "
+                                   "print loss, AIC, BIC, FPE (and the validation fit with --validate-on) and a "
+                                   "recommended order."),
         fixed_den: Optional[str] = typer.Option(None, "--fixed-den",
                                                 help="Known denominator 1,a1,...,a_na (nan = estimate), e.g. 1,-2,1."),
         fixed_num: Optional[str] = typer.Option(None, "--fixed-num", help="Known numerator b0,...,b_nb (nan = estimate)."),
-        prefilter: Optional[str] = typer.Option(None, "--prefilter", help="Butterworth low-pass ORDER:CUTOFF_HZ, e.g. 2:10."),
-        solver: Optional[str] = typer.Option(None, "--solver",
-                                             help="qr | tls | iv (use iv under output noise; default qr, with "
-                                                  "--orders iv)."),
+        prefilter: Optional[str] = typer.Option(None, "--prefilter",
+                                                help="Butterworth low-pass ORDER:CUTOFF_HZ, e.g. 2:10 (library: a "
+                                                     "Prefilter or (order, cutoff_hz)), applied to input and output "
+                                                     "alike."),
+        solver: str = typer.Option("qr", "--solver",
+                                   help="qr | tls | iv (use iv under output noise; default qr, with --orders iv)."),
         validate_on: Optional[List[str]] = typer.Option(None, "--validate-on", help="Validation experiment(s)."),
         no_diagnostics: bool = typer.Option(False, "--no-diagnostics",
                                             help="Skip the residual tests, fits, Welch check and warnings."),
-        iv_max_iter: Optional[int] = typer.Option(None, "--iv-max-iter", help="SRIV iteration limit."),
-        iv_tol: Optional[float] = typer.Option(None, "--iv-tol",
-                                               help="SRIV convergence tolerance: relative change of the model's "
-                                                    "simulated output between iterations [1]."),
-        max_lag: Optional[int] = typer.Option(None, "--max-lag",
-                                              help="Lags of the residual correlation tests [samples]."),
-        coherence_min: Optional[float] = typer.Option(None, "--coherence-min",
-                                                      help="Coherence above which the Welch FRF counts as reliable "
-                                                           "for the model check [1]."),
-        detrend: Optional[str] = typer.Option(None, "--detrend",
-                                              help="none | constant | linear: removed from input and output of "
-                                                   "every experiment before the fit (default none; use constant "
-                                                   "on a record taken at an operating point)."),
+        iv_max_iter: int = typer.Option(50, "--iv-max-iter", help="SRIV iteration limit."),
+        iv_tol: float = typer.Option(1e-7, "--iv-tol",
+                                     help="SRIV convergence tolerance: relative change of the model's simulated "
+                                          "output between iterations [1]."),
+        max_lag: int = typer.Option(25, "--max-lag", help="Lags of the residual correlation tests [samples]."),
+        coherence_min: float = typer.Option(0.9, "--coherence-min",
+                                            help="Coherence above which the Welch FRF counts as reliable for the "
+                                                 "model check [1]."),
+        detrend: str = typer.Option("none", "--detrend",
+                                    help="none | constant | linear: removed from input and output of every "
+                                         "experiment before the fit (use constant on a record taken at an operating "
+                                         "point)."),
         stream: bool = common.stream_option("least squares on one experiment, no prefilter, fixed coefficients, "
                                             "validation or diagnostics."),
         chunk_samples: Optional[int] = common.chunk_samples_option("Rows per chunk"),
@@ -99,14 +107,12 @@ def register(app: typer.Typer) -> None:
             if stream:
                 from flexid.identify.streaming import fit_arx_stream
 
-                other = [flag for flag, v in (("--orders", orders), ("--fixed-den", fixed_den),
-                                              ("--fixed-num", fixed_num), ("--prefilter", prefilter),
-                                              ("--validate-on", validate_on), ("--iv-max-iter", iv_max_iter),
-                                              ("--iv-tol", iv_tol), ("--max-lag", max_lag),
-                                              ("--coherence-min", coherence_min)) if v]
-                if solver not in (None, "qr"):
+                other = ["--" + o.replace("_", "-") for o in ("orders", "fixed_den", "fixed_num", "prefilter",
+                                                               "validate_on", "iv_max_iter", "iv_tol", "max_lag",
+                                                               "coherence_min") if _given(ctx, o)]
+                if solver != "qr":
                     other.append(f"--solver {solver}")
-                if detrend not in (None, "none"):
+                if detrend != "none":
                     other.append(f"--detrend {detrend}")
                 if other:
                     common.fail(f"--stream: fits plain least squares on the file as it is; {', '.join(other)} "
@@ -130,9 +136,10 @@ def register(app: typer.Typer) -> None:
 
                 if na is not None or nb is not None or fixed_den or fixed_num:
                     common.fail("--orders: give either --orders or --na/--nb (and --fixed-den/--fixed-num), not both")
+                # one --solver for both: without it the order selection takes its own default (iv)
                 res = select_arx_order(list(experiment), recording=rec, input=ins, output=outs, orders=orders,
-                                       nk=nk, prefilter=pf, validate_on=vals,
-                                       **common.given(solver=solver, detrend=detrend))
+                                       nk=nk, prefilter=pf, validate_on=vals, detrend=detrend,
+                                       **({"solver": solver} if _given(ctx, "solver") else {}))
                 common.emit(res, json_out=json_out, output=out)
                 return
             if ":" in nk:
@@ -144,8 +151,7 @@ def register(app: typer.Typer) -> None:
                 # the warnings are part of the result (printed in the notes / JSON)
                 warnings.simplefilter("ignore", FlexidWarning)
                 res = fit_arx(list(experiment), recording=rec, input=ins, output=outs, na=na, nb=nb_v, nk=nk_int,
-                              prefilter=pf, fixed_den=fden, fixed_num=fnum,
-                              validate_on=vals, diagnostics=not no_diagnostics,
-                              **common.given(iv_max_iter=iv_max_iter, iv_tol=iv_tol, max_lag=max_lag,
-                                             coherence_min=coherence_min, detrend=detrend, solver=solver))
+                              prefilter=pf, fixed_den=fden, fixed_num=fnum, solver=solver, validate_on=vals,
+                              diagnostics=not no_diagnostics, iv_max_iter=iv_max_iter, iv_tol=iv_tol,
+                              max_lag=max_lag, coherence_min=coherence_min, detrend=detrend)
             common.emit(res, json_out=json_out, output=out)

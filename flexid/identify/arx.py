@@ -38,17 +38,19 @@ import numpy as np
 from scipy import signal as ss
 
 from flexid.data.model import Experiment, Recording, common_sample_rate, resolve_experiments, same_rate
-from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int,
-                           refuse_unknown_options)
+from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix, modes_with_stderr
 from flexid.results import FRF_COLUMNS, Result, Summary, Table, _html_table, _mode_line, _text_table, provenance
+from flexid.identify.options import finite_positive, finite_real, option, option_fields, takes_options
 from flexid.signals.filters import Prefilter, butterworth
+from flexid.signals.frf import welch_spectra_from
 from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS
 from flexid.signals.preprocess import detrend as detrend_signal
 
-__all__ = ["ArxResult", "build_arx_regressor", "fit_arx", "select_arx_order", "series_submodels", "detect_saturation"]
+__all__ = ["ArxResult", "ArxOptions", "ArxOrderOptions", "build_arx_regressor", "fit_arx", "select_arx_order",
+           "series_submodels", "detect_saturation"]
 
 SOLVERS = ("qr", "tls", "iv")
 _CHUNK = 65536
@@ -761,46 +763,6 @@ def detect_saturation(x: np.ndarray, *, min_run: int = 3, ratio: float = 3.0) ->
     return "; ".join(found) if found else None
 
 
-def _welch_blocks(u: np.ndarray, y: np.ndarray, fs: float, nper: int,
-                  max_segments: int = 128) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``scipy.signal.welch``/``csd`` (Hann, half overlap) of ``u`` and ``y``, computed over
-    blocks of at most ``max_segments`` Welch segments: the same segments and the same
-    averages as one call on the whole record, in memory independent of its length (one
-    call on 1e8 samples allocated a (2049, 48827) complex array)."""
-    step = nper - nper // 2
-    n_seg = (u.size - nper) // step + 1
-    f = np.zeros(0)
-    puu = pyy = puy = 0.0
-    for k0 in range(0, n_seg, max_segments):
-        k = min(max_segments, n_seg - k0)
-        sl = slice(k0 * step, k0 * step + (k - 1) * step + nper)
-        f, a = ss.welch(u[sl], fs=fs, nperseg=nper)
-        _, b = ss.welch(y[sl], fs=fs, nperseg=nper)
-        _, c = ss.csd(u[sl], y[sl], fs=fs, nperseg=nper)
-        puu, pyy, puy = puu + k * a, pyy + k * b, puy + k * c
-    return f, puu / n_seg, pyy / n_seg, puy / n_seg
-
-
-def _welch(segs: Sequence[_Seg], fs: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
-    nmin = min(s.y_raw.size for s in segs)
-    nper = int(min(4096, max(32, 2 ** int(math.floor(math.log2(max(nmin / 8, 32)))))))
-    nper = min(nper, nmin)
-    puu = pyy = puy = 0.0
-    n_avg = 0
-    f = np.zeros(0)
-    for s in segs:
-        f, a, b, c = _welch_blocks(s.u_raw, s.y_raw, fs, nper)
-        w = s.y_raw.size
-        puu = puu + w * a
-        pyy = pyy + w * b
-        puy = puy + w * c
-        n_avg += max(1, (s.y_raw.size - nper) // (nper // 2) + 1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h = puy / puu
-        coh = np.abs(puy) ** 2 / (puu * pyy)
-    return f, h, np.nan_to_num(coh), np.asarray(puu, float), n_avg
-
-
 # ----------------------------------------------------------------------------- public fit
 def _as_experiments(experiments: Any, recording: Recording | None, what: str) -> list[Experiment]:
     return resolve_experiments(experiments, recording, who=f"arx: {what}")
@@ -841,7 +803,126 @@ def _operating_point(exp: str, sigs: Mapping[str, tuple[np.ndarray, str]]) -> li
     return out
 
 
+# ----------------------------------------------------------------------------- options
+def _prefilter_ok(v: Any) -> bool:
+    """A Prefilter, or (order, cutoff_hz) with an integer order >= 1 and a finite cutoff > 0 Hz."""
+    if isinstance(v, Prefilter):
+        return True
+    if isinstance(v, (str, bytes)) or not isinstance(v, (Sequence, np.ndarray)) or len(v) != 2:
+        return False
+    order, cutoff = v
+    return isinstance(order, numbers.Integral) and not isinstance(order, bool) and order >= 1 \
+        and finite_positive(cutoff)
+
+
+def _coefficients_ok(v: Any) -> bool:
+    """A sequence of numbers, none infinite (NaN marks a free coefficient)."""
+    if isinstance(v, (str, bytes)):
+        return False
+    try:
+        a = np.asarray(v, dtype=float).ravel()
+    except (TypeError, ValueError):
+        return False
+    return not np.any(np.isinf(a))
+
+
+def _prefilter_option() -> Any:
+    return option(None, "Butterworth low-pass ORDER:CUTOFF_HZ, e.g. 2:10 (library: a Prefilter or "
+                        "(order, cutoff_hz)), applied to input and output alike.",
+                  rule="None, a Prefilter or (order >= 1, cutoff_hz > 0)", check=_prefilter_ok)
+
+
+def _solver_option(default: str) -> Any:
+    return option(default, "qr | tls | iv (use iv under output noise; default qr, with --orders iv).",
+                  rule="one of qr, tls, iv", check=lambda v: v in SOLVERS)
+
+
+def _detrend_option() -> Any:
+    return option("none", "none | constant | linear: removed from input and output of every experiment before "
+                          "the fit (use constant on a record taken at an operating point).",
+                  rule="one of " + ", ".join(DETREND_KINDS), check=lambda v: v in DETREND_KINDS)
+
+
+def _prefilter_setting(v: Prefilter | tuple[int, float] | None) -> dict[str, Any] | None:
+    if v is None:
+        return None
+    if isinstance(v, Prefilter):
+        return {"order": v.order, "cutoff_hz": v.cutoff_hz}
+    return {"order": int(v[0]), "cutoff_hz": float(v[1])}
+
+
+def _coefficients_setting(v: Sequence[float] | None) -> list[float | None] | None:
+    if v is None:
+        return None
+    return [None if np.isnan(x) else float(x) for x in np.asarray(v, dtype=float).ravel()]
+
+
+@dataclass(frozen=True)
+class ArxOptions:
+    """The options of :func:`fit_arx`: its signature and the ``arx`` batch step derive from
+    them, ``flexid arx`` is checked against them (tests/meta/test_option_surface.py). The
+    orders ``na``, ``nb``, ``nk`` and the signals are the function's own parameters (their
+    checks depend on the number of inputs)."""
+
+    prefilter: Prefilter | tuple[int, float] | None = _prefilter_option()
+    fixed_den: Sequence[float] | None = option(
+        None, "Known denominator 1,a1,...,a_na (nan = estimate), e.g. 1,-2,1.",
+        rule="finite numbers (NaN = estimate)", check=_coefficients_ok)
+    fixed_num: Sequence[float] | None = option(
+        None, "Known numerator b0,...,b_nb (nan = estimate).", rule="finite numbers (NaN = estimate)",
+        check=_coefficients_ok)
+    solver: str = _solver_option("qr")
+    diagnostics: bool = option(True, "Residual tests, fits, Welch check and warnings.",
+                               negated="Skip the residual tests, fits, Welch check and warnings.")
+    iv_max_iter: int = option(50, "SRIV iteration limit.", integer=True, minimum=1)
+    iv_tol: float = option(1e-7, "SRIV convergence tolerance: relative change of the model's simulated output "
+                                 "between iterations [1].", units="1", rule="a finite tolerance > 0",
+                           check=finite_positive)
+    max_lag: int = option(25, "Lags of the residual correlation tests [samples].", units="samples", integer=True,
+                          minimum=1)
+    coherence_min: float = option(0.9, "Coherence above which the Welch FRF counts as reliable for the model "
+                                       "check [1].", units="1", rule="in [0, 1]",
+                                  check=lambda v: finite_real(v) and 0 <= v <= 1)
+    detrend: str = _detrend_option()
+
+    def settings(self) -> dict[str, Any]:
+        """Every option under its own name, as a result's settings hold it (JSON values)."""
+        out = {f.name: getattr(self, f.name) for f in option_fields(type(self))}
+        out["prefilter"] = _prefilter_setting(self.prefilter)
+        out["fixed_den"] = _coefficients_setting(self.fixed_den)
+        out["fixed_num"] = _coefficients_setting(self.fixed_num)
+        return out
+
+
+def _orders_ok(v: Any) -> bool:
+    """``orders`` parses (:func:`_int_range`, whose one-line error says which rule it breaks)."""
+    _int_range(v, "orders", 1)
+    return True
+
+
+@dataclass(frozen=True)
+class ArxOrderOptions:
+    """The options of :func:`select_arx_order` (the ``arx.orders`` batch step, ``flexid arx
+    --orders``): ``solver``, ``detrend`` and ``prefilter`` as in :class:`ArxOptions` (the
+    solver's default is ``"iv"``, see the function), and the grid of orders."""
+
+    orders: int | Sequence[int] | str = option(
+        "1:8", "Order selection: fit na = n, nb = n - 1 for n in LO:HI (e.g. 1:8) and every --nk, print loss, AIC, "
+               "BIC, FPE (and the validation fit with --validate-on) and a recommended order.",
+        rule="an integer >= 1, a list of them or a range LO:HI", check=_orders_ok)
+    solver: str = _solver_option("iv")
+    detrend: str = _detrend_option()
+    prefilter: Prefilter | tuple[int, float] | None = _prefilter_option()
+
+    def settings(self) -> dict[str, Any]:
+        """Every option under its own name (JSON values); ``orders`` as the list of orders tried."""
+        return {"orders": _int_range(self.orders, "orders", 1), "solver": self.solver, "detrend": self.detrend,
+                "prefilter": _prefilter_setting(self.prefilter)}
+
+
+
 def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
+    """``fixed_den``/``fixed_num`` (finite numbers or NaN: ArxOptions) against the orders."""
     if v is None:
         return None
     a = np.asarray(v, dtype=float).ravel()
@@ -849,22 +930,18 @@ def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
         raise OptionError(f"arx: {name} must hold {n} coefficients (NaN = estimate), got {a.size}: {a.tolist()}")
     if monic and a[0] != 1.0:
         raise OptionError(f"arx: {name} must start with 1 (monic denominator), got {a[0]!r}")
-    if np.any(np.isinf(a)):
-        raise OptionError(f"arx: {name} must be finite (or NaN for free coefficients), got {a.tolist()}")
     return a
 
 
-def _resolve_prefilter(prefilter: Any, fs: float) -> Prefilter | None:
+def _resolve_prefilter(prefilter: Prefilter | tuple[int, float] | None, fs: float) -> Prefilter | None:
+    """The prefilter (checked by ArxOptions) at the data's sample rate."""
     if prefilter is None:
         return None
     if isinstance(prefilter, Prefilter):
         if not same_rate(prefilter.fs, fs):
             raise OptionError(f"arx: prefilter designed for fs={prefilter.fs:g} Hz, data sampled at {fs:g} Hz")
         return prefilter
-    try:
-        order, cutoff = prefilter
-    except (TypeError, ValueError):
-        raise OptionError(f"arx: prefilter must be None, a Prefilter or (order, cutoff_hz), got {prefilter!r}") from None
+    order, cutoff = prefilter
     return butterworth(order, cutoff, fs)
 
 
@@ -882,14 +959,11 @@ def _signal_names(v: Any, key: str) -> list[str]:
     raise OptionError(f"fit_arx: {key} must be a signal name (str) or a non-empty list of names, got {v!r}")
 
 
+@takes_options(ArxOptions)
 def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str | Sequence[str],
             output: str | Sequence[str], na: int, nb: int | Sequence[int], nk: int | Sequence[int] = 1,
-            prefilter: Prefilter | tuple[int, float] | None = None,
-            fixed_den: Sequence[float] | None = None, fixed_num: Sequence[float] | None = None,
-            solver: str = "qr", validate_on: Experiment | Sequence[Experiment | str] | None = None,
-            recording: Recording | None = None, diagnostics: bool = True, iv_max_iter: int = 50,
-            iv_tol: float = 1e-7, max_lag: int = 25, coherence_min: float = 0.9,
-            detrend: str = "none", name: str = "arx", **kwargs: Any) -> ArxResult:
+            validate_on: Experiment | Sequence[Experiment | str] | None = None,
+            recording: Recording | None = None, name: str = "arx", options: ArxOptions) -> ArxResult:
     """Fit an ARX model by least squares, total least squares or SRIV (thesis eq. 3.11-3.13).
 
     One input and one output give the SISO model of the module docstring. Several inputs
@@ -967,7 +1041,10 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
         ``model`` (discrete TransferFunction), ``poles``/``zeros`` in Hz and damping with
         delta-method stderr, ``tables["gains"]`` (DC gain, N_a), ``fit`` (NRMSE [%],
         one-step and simulation, estimation and validation), ``diagnostics`` (condition
-        number, rank, residual tests, Welch deviation), ``warnings``.
+        number, rank, residual tests, Welch deviation), ``warnings``; ``settings`` the
+        signals, ``na``/``nb``/``nk``, every :class:`ArxOptions` field under its own name
+        (:meth:`ArxOptions.settings`), the experiments' names and the values computed from
+        the data, named in ``settings["derived"]`` (``fixed``, ``sample_rate_hz``, ``trends``).
         Several inputs or outputs: ``params`` named ``a1[y]``, ``b0[u1->y]``; ``model`` a
         :class:`~flexid.lti.TransferMatrix` (outputs x inputs); the covariance
         block-diagonal over the outputs; ``poles`` those of every output's ``A`` with
@@ -983,8 +1060,9 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     NotFoundError
         Unknown experiment or signal (the message lists what exists).
     OptionError
-        Bad orders, solver, coefficients, prefilter (cutoff above Nyquist) or sample rates;
-        an unknown keyword; ``input`` or ``output`` neither a name nor a list of distinct
+        An option that breaks its :class:`ArxOptions` rule (checked once, before any data
+        is read) or an unknown keyword (the valid ones listed); bad orders, coefficient
+        counts, a prefilter cutoff above Nyquist or mixed sample rates; ``input`` or ``output`` neither a name nor a list of distinct
         names, a signal both input and output, ``nb``/``nk`` lists of the wrong length.
     IdentificationError
         Too few samples, non-finite values, constant or not persistently exciting input.
@@ -1000,25 +1078,24 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     >>> np.round(r.values, 6).tolist()
     [-0.9, 0.5]
     """
-    refuse_unknown_options("fit_arx", kwargs, fit_arx)
     ins = _signal_names(input, "input")
     outs = _signal_names(output, "output")
     both = [x for x in ins if x in outs]
     if both:
         raise OptionError(f"fit_arx: signal {both[0]!r} is both an input and an output")
-    opts = dict(na=na, nb=nb, nk=nk, prefilter=prefilter, fixed_den=fixed_den, fixed_num=fixed_num, solver=solver,
-                validate_on=validate_on, recording=recording, diagnostics=diagnostics, iv_max_iter=iv_max_iter,
-                iv_tol=iv_tol, max_lag=max_lag, coherence_min=coherence_min, detrend=detrend, name=name)
     multi = len(ins) > 1 or len(outs) > 1
+    common = dict(na=na, nb=nb, nk=nk, options=options, validate_on=validate_on, recording=recording)
     if len(outs) == 1:
-        res, warn = _fit_one(experiments, ins, outs[0], labelled=multi, **opts)
+        res = _fit_one(experiments, ins, outs[0], labelled=multi, name=name, **common)
+        warn = list(res.warnings)
     else:
-        parts = [_fit_one(experiments, ins, y, labelled=True, **dict(opts, name=y)) for y in outs]
-        res = _combine_outputs([r for r, _ in parts], ins, outs, name)
+        res = _combine_outputs([_fit_one(experiments, ins, y, labelled=True, name=y, **common) for y in outs],
+                               ins, outs, name)
         warn = list(res.warnings)
     for w in warn:
-        warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=2)
+        warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=3)   # the caller of the takes_options wrapper
     return res
+
 
 
 def _combine_outputs(parts: Sequence[ArxResult], ins: Sequence[str], outs: Sequence[str], name: str) -> ArxResult:
@@ -1071,118 +1148,189 @@ def _combine_outputs(parts: Sequence[ArxResult], ins: Sequence[str], outs: Seque
                      tables=tables, stages=tuple(parts), name=name)
 
 
-def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, nb: Any, nk: Any, prefilter: Any,
-             fixed_den: Any, fixed_num: Any, solver: str, validate_on: Any, recording: Recording | None,
-             diagnostics: bool, iv_max_iter: int, iv_tol: float, max_lag: int, coherence_min: float, detrend: str,
-             name: str, labelled: bool) -> tuple[ArxResult, list[str]]:
-    """The fit of one output on one or several inputs (SISO or MISO): the result and its warnings."""
+@dataclass(frozen=True)
+class _Orders:
+    """``na`` and the per-input ``nb``/``nk`` of one fit, checked against the inputs."""
+
+    na: int
+    nbs: tuple[int, ...]
+    nks: tuple[int, ...]
+
+    @classmethod
+    def of(cls, na: Any, nb: Any, nk: Any, inputs: Sequence[str]) -> "_Orders":
+        return cls(check_int("arx", "na", na), _per_input_opt(nb, "nb", inputs), _per_input_opt(nk, "nk", inputs))
+
+    @property
+    def nb(self) -> int | list[int]:
+        """As messages and settings show it: an int for one input, a list for several."""
+        return self.nbs[0] if len(self.nbs) == 1 else list(self.nbs)
+
+    @property
+    def nk(self) -> int | list[int]:
+        return self.nks[0] if len(self.nks) == 1 else list(self.nks)
+
+    def spec(self, fden: np.ndarray | None, fnum: np.ndarray | None, inputs: Sequence[str], output: str,
+             labelled: bool) -> _Spec:
+        one = len(self.nbs) == 1
+        return _Spec(self.na, self.nbs[0] if one else self.nbs, self.nks[0] if one else self.nks, fden, fnum,
+                     inputs=inputs, output=output, labelled=labelled)
+
+
+@dataclass(frozen=True)
+class _Data:
+    """One output's estimation problem, ready to solve: the prepared segments, the column
+    bookkeeping, and what the preparation found (trends removed, operating points)."""
+
+    inputs: tuple[str, ...]
+    output: str
+    orders: _Orders
+    spec: _Spec
+    exps: tuple[Experiment, ...]
+    vals: tuple[Experiment, ...]
+    segs: tuple[_Seg, ...]
+    vsegs: tuple[_Seg, ...]
+    fs: float
+    fden: np.ndarray | None
+    fnum: np.ndarray | None
+    trends: Mapping[str, Mapping[str, Any]]
+    op_points: tuple[str, ...]
+    units_us: tuple[str, ...]
+    units_y: str
+    n_rows: int
+
+
+def _prepare_segment(e: Experiment, role: str, inputs: Sequence[str], output: str, *, detrend: str,
+                     pf: Prefilter | None, k0: int, edge: int, spec: _Spec, orders: _Orders,
+                     blind_output: bool) -> tuple[_Seg, dict[str, Any] | None, list[str]]:
+    """One experiment detrended, checked and prefiltered: the segment, the trends removed
+    (None without detrending) and the operating-point warnings (estimation data only)."""
+    pre = "" if role == "experiment" else f"{role} "
+    ulist, uunits = [], []
+    for nm in inputs:
+        u, uu = _signal(e, nm, f"{pre}input")
+        ulist.append(u)
+        uunits.append(uu)
+    y, yu = _signal(e, output, f"{pre}output")
+    op: list[str] = []
+    if role == "experiment" and detrend == "none":
+        # a known denominator (an integrator, thesis 6.3.2) is blind to an output offset
+        sigs = {nm: (u, uu) for nm, u, uu in zip(inputs, ulist, uunits)}
+        op = _operating_point(e.name, sigs if blind_output else {**sigs, output: (y, yu)})
+    tr: dict[str, Any] = {}
+    for i, nm in enumerate(inputs):
+        ulist[i], tu = detrend_signal(ulist[i], detrend, who=f"arx: experiment '{e.name}' input '{nm}'")
+        tr[nm] = {**tu.to_dict(), "units": uunits[i]}
+    y, ty = detrend_signal(y, detrend, who=f"arx: experiment '{e.name}' output '{output}'")
+    trend = {**tr, output: {**ty.to_dict(), "units": yu}} if detrend != "none" else None
+    kk = k0 + min(edge, e.n_samples // 4)
+    if e.n_samples - kk < spec.free.size + 1:
+        raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
+                                  f"na={orders.na}, nb={orders.nb}, nk={orders.nk}"
+                                  + (f" and the prefilter transient ({edge} samples)" if edge else "")
+                                  + f": need more than {kk + spec.free.size} samples")
+    for nm, u, uu in zip(inputs, ulist, uunits):
+        if np.ptp(u) == 0:
+            raise IdentificationError(f"arx: input '{nm}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
+                                      f"it excites nothing; use a random or swept excitation")
     m_in = len(inputs)
-    input = inputs[0]
-    na = check_int("arx", "na", na)
-    nbs = _per_input_opt(nb, "nb", inputs)
-    nks = _per_input_opt(nk, "nk", inputs)
-    if m_in == 1:
-        nb, nk = nbs[0], nks[0]
-        nb_arg: Any = nb
-        nk_arg: Any = nk
-    else:
-        nb, nk = list(nbs), list(nks)
-        nb_arg, nk_arg = nbs, nks
-    if solver not in SOLVERS:
-        raise OptionError(f"arx: solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
-    if detrend not in DETREND_KINDS:
-        raise OptionError(f"arx: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
-    check_int("arx", "max_lag", max_lag, 1)
+    u = ulist[0] if m_in == 1 else np.vstack(ulist)
+    uf = (pf.apply(u) if m_in == 1 else np.vstack([pf.apply(x) for x in ulist])) if pf is not None else u
+    yf = pf.apply(y) if pf is not None else y
+    return _Seg(e.name, uf, yf, kk, u, y), trend, op
+
+
+def _prepare(experiments: Any, inputs: Sequence[str], output: str, orders: _Orders, options: ArxOptions,
+             validate_on: Any, recording: Recording | None, labelled: bool) -> _Data:
+    """Resolve, check, detrend and prefilter the data of one output's fit."""
+    na, nbs, nks = orders.na, orders.nbs, orders.nks
     exps = _as_experiments(experiments, recording, "experiments")
     if not exps:
         raise OptionError("arx: no estimation experiment given")
     longest = max(exps, key=lambda e: e.n_samples)
-    need = na + sum(nbs) + max(nks) + m_in
+    need = na + sum(nbs) + max(nks) + len(inputs)
     if need >= longest.n_samples:  # before anything of size na or nb is allocated
-        raise OptionError(f"arx: na={na}, nb={nb}, nk={nk} need more than {need} samples; the longest "
+        raise OptionError(f"arx: na={na}, nb={orders.nb}, nk={orders.nk} need more than {need} samples; the longest "
                           f"experiment '{longest.name}' has {longest.n_samples}; lower the orders")
     vals = _as_experiments(validate_on, recording, "validate_on")
     fs = common_sample_rate(exps + vals, who="arx")
-    dt = 1.0 / fs
-    fden = _coeffs(fixed_den, na + 1, "fixed_den", monic=True)
-    fnum = _coeffs(fixed_num, sum(b + 1 for b in nbs), "fixed_num", monic=False)
-    spec = _Spec(na, nb_arg, nk_arg, fden, fnum, inputs=inputs, output=output, labelled=labelled)
+    fden = _coeffs(options.fixed_den, na + 1, "fixed_den", monic=True)
+    fnum = _coeffs(options.fixed_num, sum(b + 1 for b in nbs), "fixed_num", monic=False)
+    spec = orders.spec(fden, fnum, inputs, output, labelled)
     if spec.free.size == 0:
         raise OptionError("arx: every coefficient is fixed; nothing to estimate")
-    pf = _resolve_prefilter(prefilter, fs)
+    pf = _resolve_prefilter(options.prefilter, fs)
     k0 = _first_row(na, nbs, nks)
     edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
-    trends: dict[str, dict[str, dict[str, Any]]] = {}
-    op_points: list[str] = []
-
-    def prepare(e: Experiment, role: str) -> _Seg:
-        pre = "" if role == "experiment" else f"{role} "
-        ulist, uunits = [], []
-        for nm in inputs:
-            u, uu = _signal(e, nm, f"{pre}input")
-            ulist.append(u)
-            uunits.append(uu)
-        y, yu = _signal(e, output, f"{pre}output")
-        if role == "experiment" and detrend == "none":
-            # a known denominator (an integrator, thesis 6.3.2) is blind to an output offset
-            sigs = {nm: (u, uu) for nm, u, uu in zip(inputs, ulist, uunits)}
-            op_points.extend(_operating_point(e.name, sigs if fden is not None else {**sigs, output: (y, yu)}))
-        tr: dict[str, dict[str, Any]] = {}
-        for i, nm in enumerate(inputs):
-            ulist[i], tu = detrend_signal(ulist[i], detrend, who=f"arx: experiment '{e.name}' input '{nm}'")
-            tr[nm] = {**tu.to_dict(), "units": uunits[i]}
-        y, ty = detrend_signal(y, detrend, who=f"arx: experiment '{e.name}' output '{output}'")
-        if detrend != "none":
-            trends[e.name] = {**tr, output: {**ty.to_dict(), "units": yu}}
-        kk = k0 + min(edge, e.n_samples // 4)
-        if e.n_samples - kk < spec.free.size + 1:
-            raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
-                                      f"na={na}, nb={nb}, nk={nk}" + (f" and the prefilter transient ({edge} samples)" if edge else "")
-                                      + f": need more than {kk + spec.free.size} samples")
-        for nm, u, uu in zip(inputs, ulist, uunits):
-            if np.ptp(u) == 0:
-                raise IdentificationError(f"arx: input '{nm}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
-                                          f"it excites nothing; use a random or swept excitation")
-        u = ulist[0] if m_in == 1 else np.vstack(ulist)
-        uf = (pf.apply(u) if m_in == 1 else np.vstack([pf.apply(x) for x in ulist])) if pf is not None else u
-        yf = pf.apply(y) if pf is not None else y
-        return _Seg(e.name, uf, yf, kk, u, y)
-
-    segs = [prepare(e, "experiment") for e in exps]
-    vsegs = [prepare(e, "validate_on") for e in vals]
-    units_us = [exps[0].signal(nm).units for nm in inputs]
-    units_y = exps[0].signal(output).units
+    kw = dict(detrend=options.detrend, pf=pf, k0=k0, edge=edge, spec=spec, orders=orders,
+              blind_output=fden is not None)
+    est = [_prepare_segment(e, "experiment", inputs, output, **kw) for e in exps]
+    val = [_prepare_segment(e, "validate_on", inputs, output, **kw) for e in vals]
+    segs = tuple(s for s, _, _ in est)
     n_rows = sum(s.rows for s in segs)
     if n_rows <= spec.free.size:
         raise IdentificationError(f"arx: {n_rows} regressor rows for {spec.free.size} unknowns; need more data")
+    return _Data(tuple(inputs), output, orders, spec, tuple(exps), tuple(vals), segs, tuple(s for s, _, _ in val),
+                 fs, fden, fnum, {e.name: t for e, (_, t, _) in zip(exps + vals, est + val) if t is not None},
+                 tuple(w for _, _, op in est for w in op), tuple(exps[0].signal(nm).units for nm in inputs),
+                 exps[0].signal(output).units, n_rows)
 
-    # persistent excitation of the input block (exact linear dependence of the u lags)
+
+def _check_excitation(d: _Data) -> None:
+    """Refuse inputs that are not persistently exciting (exact linear dependence of the u lags)."""
+    spec = d.spec
     ucols = [c for c in spec.free if spec.cols[c][0] != "y"]
-    if len(ucols) > 1:
-        gu = np.zeros((len(ucols), len(ucols)))
-        for sg in segs:
-            for j, c2 in enumerate(ucols):
-                w2, l2, _ = spec.cols[c2]
-                for w1 in sorted({spec.cols[c][0] for c in ucols}):
-                    rows_ = [i for i, c in enumerate(ucols) if spec.cols[c][0] == w1]
-                    gu[rows_, j] += _lag_products(sg, w1, [spec.cols[ucols[i]][1] for i in rows_], w2, l2)
-        d = np.sqrt(np.diag(gu))
-        w = np.linalg.eigvalsh(gu / np.outer(d, d))
-        if w[0] <= 1e-11 * w[-1]:
-            order = int(np.sum(w > 1e-11 * w[-1]))
-            what = f"input '{input}' is" if m_in == 1 else f"inputs {', '.join(repr(x) for x in inputs)} are"
-            raise IdentificationError(f"arx: {what} not persistently exciting of order {len(ucols)} "
-                                      f"(the {len(ucols)} numerator regressors span only {order} dimensions); "
-                                      f"lower nb or use a richer excitation (random, swept sine)"
-                                      + ("" if m_in == 1 else "; inputs that move together cannot be told apart"))
+    if len(ucols) <= 1:
+        return
+    gu = np.zeros((len(ucols), len(ucols)))
+    for sg in d.segs:
+        for j, c2 in enumerate(ucols):
+            w2, l2, _ = spec.cols[c2]
+            for w1 in sorted({spec.cols[c][0] for c in ucols}):
+                rows_ = [i for i, c in enumerate(ucols) if spec.cols[c][0] == w1]
+                gu[rows_, j] += _lag_products(sg, w1, [spec.cols[ucols[i]][1] for i in rows_], w2, l2)
+    dd = np.sqrt(np.diag(gu))
+    w = np.linalg.eigvalsh(gu / np.outer(dd, dd))
+    if w[0] <= 1e-11 * w[-1]:
+        order = int(np.sum(w > 1e-11 * w[-1]))
+        m_in = len(d.inputs)
+        what = f"input '{d.inputs[0]}' is" if m_in == 1 else f"inputs {', '.join(repr(x) for x in d.inputs)} are"
+        raise IdentificationError(f"arx: {what} not persistently exciting of order {len(ucols)} "
+                                  f"(the {len(ucols)} numerator regressors span only {order} dimensions); "
+                                  f"lower nb or use a richer excitation (random, swept sine)"
+                                  + ("" if m_in == 1 else "; inputs that move together cannot be told apart"))
 
-    if solver == "qr":
-        sol = _solve_ls(segs, spec, n_rows)
-    elif solver == "tls":
-        sol = _solve_tls(segs, spec, n_rows)
-    else:
-        sol = _solve_iv(segs, spec, n_rows, max_iter=check_int("arx", "iv_max_iter", iv_max_iter, 1), tol=iv_tol)
 
+def _solve(d: _Data, options: ArxOptions) -> _Solve:
+    if options.solver == "qr":
+        return _solve_ls(d.segs, d.spec, d.n_rows)
+    if options.solver == "tls":
+        return _solve_tls(d.segs, d.spec, d.n_rows)
+    return _solve_iv(d.segs, d.spec, d.n_rows, max_iter=options.iv_max_iter, tol=options.iv_tol)
+
+
+@dataclass(frozen=True)
+class _Model:
+    """The estimate of one output's fit and what follows from it: parameters with their
+    covariance, the model, its poles and zeros (with the roots' standard errors for the
+    cancellation check), the gains table and the parameters' units."""
+
+    theta: np.ndarray
+    cov: np.ndarray
+    nums: tuple[np.ndarray, ...]
+    den: np.ndarray
+    model: TransferFunction | TransferMatrix
+    poles: tuple[Mode, ...]
+    proots: tuple[tuple[complex, float], ...]
+    zeros: tuple[Mode, ...]
+    zroots: tuple[tuple[tuple[complex, float], ...], ...]
+    zero_rows: tuple[tuple[Any, ...], ...]
+    gains: Table
+    units: tuple[str, ...]
+
+
+def _model(d: _Data, sol: _Solve, labelled: bool) -> _Model:
+    spec, na, output = d.spec, d.orders.na, d.output
+    dt = 1.0 / d.fs
     theta = spec.full(sol.theta_free)
     p = spec.p
     cov = np.zeros((p, p))
@@ -1192,39 +1340,45 @@ def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, n
         # record), which check_result refuses on export; the SISO result is left bit for bit as it was
         cov = (cov + cov.T) / 2
     nums, den = spec.polys(theta)
-    tfs = tuple(TransferFunction(num, den, dt, nm, output) for num, nm in zip(nums, inputs))
-    model: TransferFunction | TransferMatrix = tfs[0] if m_in == 1 else TransferMatrix((tfs,))
-
+    tfs = tuple(TransferFunction(num, den, dt, nm, output) for num, nm in zip(nums, d.inputs))
+    model: TransferFunction | TransferMatrix = tfs[0] if len(d.inputs) == 1 else TransferMatrix((tfs,))
     # poles / zeros with stderr; parameter index maps for the polynomials (descending z)
     den_idx = np.array([-1] + list(range(na)))
     poles, proots = _modes_with_stderr(den, den_idx, cov, dt)
     zeros_all: list[Mode] = []
-    zroots_all: list[list] = []
+    zroots_all: list[tuple] = []
     zrows = []
     grows = []
     units: tuple[str, ...] = tuple("1" for _ in range(na))
+    units_y = d.units_y
     yu_ = f"({units_y})" if any(c in units_y for c in "*/ ^") else units_y
-    for i, (num, nm, units_u) in enumerate(zip(nums, inputs, units_us)):
-        num_idx = np.array([-1] * nks[i] + list(range(spec.bslices[i].start, spec.bslices[i].stop)))
+    for i, (num, nm, units_u) in enumerate(zip(nums, d.inputs, d.units_us)):
+        num_idx = np.array([-1] * d.orders.nks[i] + list(range(spec.bslices[i].start, spec.bslices[i].stop)))
         zeros, zroots = _modes_with_stderr(np.trim_zeros(num, "f") if np.any(num) else num,
                                            num_idx[np.flatnonzero(num)[0]:] if np.any(num) else num_idx, cov, dt)
         zeros_all += zeros
-        zroots_all.append(zroots)
+        zroots_all.append(tuple(zroots))
         zrows += [(nm, output, z.freq_hz, z.freq_hz_stderr, z.damping, z.damping_stderr, z.root.real, z.root.imag)
                   for z in zeros]
         gains = _gains(num, den, num_idx, den_idx, cov, dt)
         uu_ = f"({units_u})" if any(c in units_u for c in "*/ ^") else units_u
         bu = units_y if units_u == "1" else (f"{units_y}/{uu_}" if units_y != "1" else f"1/{uu_}")
-        units += tuple(bu for _ in range(nbs[i] + 1))
+        units += tuple(bu for _ in range(d.orders.nbs[i] + 1))
         na_units = f"{units_u}*s^2/{yu_}" if units_y != "1" else f"{units_u}*s^2"
         lab = f"[{nm}->{output}]" if labelled else ""
         grows += [(f"dc_gain{lab}", gains["dc_gain"][0], gains["dc_gain"][1], bu),
                   (f"N_a{lab}", gains["N_a"][0], gains["N_a"][1], na_units)]
-    gtable = Table(("quantity", "value", "stderr", "units"), tuple(grows))
+    return _Model(theta, cov, tuple(nums), den, model, tuple(poles), tuple(proots), tuple(zeros_all),
+                  tuple(zroots_all), tuple(zrows), Table(("quantity", "value", "stderr", "units"), tuple(grows)),
+                  units)
 
+
+def _solver_report(d: _Data, sol: _Solve, solver: str) -> tuple[dict[str, Any], list[str]]:
+    """The solver's diagnostics and warnings (SRIV outcome, rank), with the operating-point warnings."""
+    free = d.spec.free.size
+    diag: dict[str, Any] = {"condition_number": sol.cond, "rank": sol.rank, "n_parameters_free": int(free),
+                            "n_rows": int(d.n_rows), "rss": float(sol.rss), "solver_path": sol.path}
     warn: list[str] = []
-    diag: dict[str, Any] = {"condition_number": sol.cond, "rank": sol.rank, "n_parameters_free": int(spec.free.size),
-                            "n_rows": int(n_rows), "rss": float(sol.rss), "solver_path": sol.path}
     if solver == "iv":
         diag["iv_iterations"] = sol.iterations
         diag["iv_converged"] = sol.converged
@@ -1237,35 +1391,52 @@ def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, n
         elif not sol.converged:
             warn.append(f"SRIV did not converge ({sol.path[len('SRIV (simplified refined IV; '):-1]}); "
                         f"the estimate may be poor")
-    fit: dict[str, float] = {}
-    settings: dict[str, Any] = {"input": input if m_in == 1 else list(inputs), "output": output, "na": na, "nb": nb,
-                                "nk": nk, "solver": solver,
-                                "prefilter": None if pf is None else {"order": pf.order, "cutoff_hz": pf.cutoff_hz},
-                                "fixed_den": None if fden is None else [None if np.isnan(v) else float(v) for v in fden],
-                                "fixed_num": None if fnum is None else [None if np.isnan(v) else float(v) for v in fnum],
-                                "fixed": [spec.names[i] for i in spec.fixed],
-                                "experiments": [e.name for e in exps], "validate_on": [e.name for e in vals],
-                                "sample_rate_hz": fs, "detrend": detrend, "trends": trends}
-    arrays: dict[str, np.ndarray] = {}
-    tables: dict[str, Table] = {"gains": gtable}
-    if m_in > 1 or labelled:
+    warn += d.op_points
+    if sol.rank < free:
+        warn.append(f"order too high: the regressor has rank {sol.rank} for {free} unknowns "
+                    f"(na={d.orders.na}, nb={d.orders.nb}); the estimate is not unique, lower the orders")
+    return diag, warn
+
+
+#: settings of an ARX fit that are computed from the data, not given (named in settings["derived"])
+DERIVED_SETTINGS = ("fixed", "sample_rate_hz", "trends")
+
+
+def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, nb: Any, nk: Any,
+             options: ArxOptions, validate_on: Any, recording: Recording | None, name: str,
+             labelled: bool) -> ArxResult:
+    """The fit of one output on one or several inputs (SISO or MISO); its warnings are the result's."""
+    orders = _Orders.of(na, nb, nk, inputs)
+    d = _prepare(experiments, inputs, output, orders, options, validate_on, recording, labelled)
+    _check_excitation(d)
+    sol = _solve(d, options)
+    mdl = _model(d, sol, labelled)
+    diag, warn = _solver_report(d, sol, options.solver)
+    spec = d.spec
+    settings: dict[str, Any] = {"input": inputs[0] if len(inputs) == 1 else list(inputs), "output": output,
+                                "na": orders.na, "nb": orders.nb, "nk": orders.nk, **options.settings(),
+                                "experiments": [e.name for e in d.exps], "validate_on": [e.name for e in d.vals],
+                                "fixed": [spec.names[i] for i in spec.fixed], "sample_rate_hz": d.fs,
+                                "trends": {k: dict(v) for k, v in d.trends.items()},
+                                "derived": list(DERIVED_SETTINGS)}
+    tables: dict[str, Table] = {"gains": mdl.gains}
+    if len(inputs) > 1 or labelled:
         tables["zeros"] = Table(("input", "output", "freq_hz", "freq_hz_stderr", "damping", "damping_stderr",
-                                 "root_re", "root_im"), zrows)
-    warn += op_points
-    if sol.rank < spec.free.size:
-        warn.append(f"order too high: the regressor has rank {sol.rank} for {spec.free.size} unknowns "
-                    f"(na={na}, nb={nb}); the estimate is not unique, lower the orders")
+                                 "root_re", "root_im"), mdl.zero_rows)
+    fit: dict[str, float] = {}
+    arrays: dict[str, np.ndarray] = {}
+    if options.diagnostics:
+        chk = _diagnose(d, sol, mdl, options)
+        fit, arrays = chk.fit, chk.arrays
+        diag = {**diag, **chk.diagnostics}
+        tables = {**tables, **chk.tables}
+        warn += chk.warnings
+    return ArxResult(method="arx", names=spec.names, values=mdl.theta, units=mdl.units, covariance=mdl.cov,
+                     stderr=np.sqrt(np.clip(np.diag(mdl.cov), 0, None)), settings=settings,
+                     inputs=provenance(list(d.exps + d.vals), recording), model=mdl.model, poles=mdl.poles,
+                     zeros=mdl.zeros, fit=fit, diagnostics=diag, warnings=tuple(warn), tables=tables, arrays=arrays,
+                     name=name)
 
-    if diagnostics:
-        _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, list(inputs), output,
-                  exps, proots, zroots_all, poles, fit, diag, warn, arrays, tables, at_operating_point=bool(op_points))
-
-    inputs_ref = provenance(exps + vals, recording)
-    res = ArxResult(method="arx", names=spec.names, values=theta, units=units, covariance=cov,
-                    stderr=np.sqrt(np.clip(np.diag(cov), 0, None)), settings=settings, inputs=inputs_ref, model=model,
-                    poles=tuple(poles), zeros=tuple(zeros_all), fit=fit, diagnostics=diag, warnings=tuple(warn),
-                    tables=tables, arrays=arrays, name=name)
-    return res, warn
 
 
 #: the Welch model check uses the lines whose input power is within this many dB of its peak
@@ -1280,8 +1451,92 @@ OUTLIER_SCALE_RATIO = 3.0
 OUTLIER_SIGMAS = 5.0
 
 
-def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: list, *, exact: bool,
-                   output: str) -> None:
+@dataclass(frozen=True)
+class _Checks:
+    """What the diagnostics of one output's fit add to its result."""
+
+    fit: dict[str, float]
+    diagnostics: dict[str, Any]
+    warnings: tuple[str, ...]
+    arrays: dict[str, np.ndarray]
+    tables: dict[str, Table]
+
+
+@dataclass(frozen=True)
+class _Fits:
+    """The one-step and simulation fits: the result's fit entries and table, the residuals
+    and inputs the whiteness and independence tests use, and the estimation data's sums
+    ``(n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2)``."""
+
+    fit: dict[str, float]
+    table: Table
+    residuals: tuple[np.ndarray, ...]
+    inputs: tuple[tuple[np.ndarray, ...], ...]
+    sums: np.ndarray
+
+
+def _segment_fits(mdl: _Model, segs: Sequence[_Seg], label: str) -> tuple[list[tuple], np.ndarray, list[np.ndarray]]:
+    """Per-segment fit rows, the pooled sums and the one-step residuals, from sums (no copies
+    of the record: on 1e7 samples the concatenated arrays were most of the peak memory)."""
+    acc = np.zeros(5)  # n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2
+    rows, res = [], []
+    for s in segs:
+        # the convention validate_model uses
+        mf = model_fit(mdl.nums[0], mdl.den, s.u, s.y, k0=s.k0) if len(mdl.nums) == 1 else \
+            model_fit(list(mdl.nums), mdl.den, s.u.T, s.y, k0=s.k0)
+        rows.append((s.name, label, mf.one_step_pct, mf.simulation_pct))
+        acc += mf.sums
+        res.append(mf.one_step_residual)
+    return rows, acc, res
+
+
+def _pooled(acc: np.ndarray) -> tuple[float, float]:
+    """One-step and simulation fit [%] of the pooled sums."""
+    return fit_percent_from_sums(*acc[[0, 1, 2, 3]]), fit_percent_from_sums(*acc[[0, 1, 2, 4]])
+
+
+def _fits(d: _Data, sol: _Solve, mdl: _Model, solver: str) -> _Fits:
+    rows, acc, res = _segment_fits(mdl, d.segs, "estimation")
+    fit: dict[str, float] = {}
+    fit["nrmse_one_step_pct"], fit["nrmse_simulation_pct"] = _pooled(acc)
+    m_in = len(d.inputs)
+    if solver == "iv" and sol.residuals:
+        res = list(sol.residuals)
+        us = tuple(tuple(s.us[i][s.k0:][-r.size:] for s, r in zip(d.segs, res)) for i in range(m_in))
+    else:
+        us = tuple(tuple(s.us[i][s.k0:] for s in d.segs) for i in range(m_in))
+    n_e = sum(r.size for r in res)
+    fit["rms_residual"] = float(np.sqrt(sum(float(r @ r) for r in res) / max(n_e, 1)))
+    if d.vsegs:
+        vrows, vacc, _ = _segment_fits(mdl, d.vsegs, "validation")
+        rows += vrows
+        fit["validation_nrmse_one_step_pct"], fit["validation_nrmse_simulation_pct"] = _pooled(vacc)
+    table = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
+    return _Fits(fit, table, tuple(res), us, acc)
+
+
+def _residual_tests(fits: _Fits, inputs: Sequence[str], max_lag: int,
+                    solver: str) -> tuple[list, dict[str, Any], dict[str, np.ndarray]]:
+    """Whiteness and independence tests (:func:`flexid.signals.metrics.residual_tests`: one
+    test, one level, 99 %), the independence test against every input."""
+    m = int(min(max_lag, max(1, min(r.size for r in fits.residuals) // 4)))
+    xss = [residual_tests(list(fits.residuals), list(ul), m) for ul in fits.inputs]
+    xs = xss[0]
+    diag: dict[str, Any] = dict(xs.diagnostics())
+    if len(inputs) > 1:
+        diag["residual_input_xcorr_p"] = min(x.input_xcorr_p for x in xss)
+        diag["residual_input_xcorr_max"] = max(float(np.max(np.abs(x.input_xcorr))) for x in xss)
+        diag["residual_input_xcorr_outside"] = sum(x.input_xcorr_outside for x in xss)
+        diag["residuals_independent"] = all(x.independent for x in xss)
+        diag["residual_input_xcorr_p_per_input"] = {nm: x.input_xcorr_p for nm, x in zip(inputs, xss)}
+    diag["residual_kind"] = "output error (SRIV)" if solver == "iv" else "equation error (one-step prediction)"
+    arrays = {"residual_autocorr": np.concatenate([[1.0], xs.autocorr]),
+              "residual_input_xcorr": xs.input_xcorr if len(inputs) == 1 else np.vstack([x.input_xcorr for x in xss])}
+    return xss, diag, arrays
+
+
+def _robust_checks(e: np.ndarray, fit: Mapping[str, float], *, exact: bool,
+                   output: str) -> tuple[dict[str, Any], list[str]]:
     """Warn when the model explains nothing, and when gross outliers inflate the residuals.
 
     The robust residual scale is 1.4826 * MAD (the standard deviation for Gaussian
@@ -1290,10 +1545,9 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
     ls = float(np.sqrt(np.mean(e**2)))
     med = float(np.median(e))
     robust = 1.4826 * float(np.median(np.abs(e - med)))
-    diag["residual_scale_ls"] = ls
-    diag["residual_scale_robust"] = robust
     n_out = int(np.sum(np.abs(e - med) > OUTLIER_SIGMAS * robust)) if robust > 0 else 0
-    diag["residual_outliers"] = n_out
+    diag = {"residual_scale_ls": ls, "residual_scale_robust": robust, "residual_outliers": n_out}
+    warn = []
     one, sim = fit.get("nrmse_one_step_pct"), fit.get("nrmse_simulation_pct")
     if not exact and one is not None and sim is not None and math.isfinite(one) and math.isfinite(sim) \
             and max(one, sim) < EXPLAINS_NOTHING_PCT:
@@ -1303,77 +1557,17 @@ def _robust_checks(e: np.ndarray, fit: Mapping[str, float], diag: dict, warn: li
         warn.append(f"gross outliers: {n_out} residuals ({100.0 * n_out / e.size:.2g} %) lie beyond "
                     f"{OUTLIER_SIGMAS:g} robust scales; LS residual scale {ls:.4g} is {ls / robust:.3g} times the "
                     f"robust scale 1.4826*MAD = {robust:.4g}; remove or clip the outliers before fitting")
+    return diag, warn
 
 
-def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coherence_min, inputs, output, exps,
-              proots, zroots_all, poles, fit, diag, warn, arrays, tables, at_operating_point=False) -> None:
-    nums, den = spec.polys(theta)
-    m_in = len(inputs)
-    stable = bool(np.all(np.abs(model.poles()) <= 1.0 + 1e-6)) if den.size > 1 else True
-    diag["stable"] = stable
-    rows = []
-    res_list = []
-    u_lists: list[list[np.ndarray]] = [[] for _ in inputs]
-
-    def fits(seg_list, label):
-        """Per-segment rows and the pooled one-step / simulation fits, from sums (no copies of
-        the record: on 1e7 samples the concatenated arrays were most of the peak memory)."""
-        acc = np.zeros(5)  # n, sum y, sum y^2, ||e1||^2, ||y - y_sim||^2
-        for s in seg_list:
-            # the convention validate_model uses
-            mf = model_fit(nums[0], den, s.u, s.y, k0=s.k0) if m_in == 1 else model_fit(nums, den, s.u.T, s.y, k0=s.k0)
-            e1 = mf.one_step_residual
-            rows.append((s.name, label, mf.one_step_pct, mf.simulation_pct))
-            acc += mf.sums
-            if label == "estimation":
-                res_list.append(e1)
-                for i, u in enumerate(s.us):
-                    u_lists[i].append(u[s.k0:])
-                est_acc[:] = acc
-        return fit_percent_from_sums(*acc[[0, 1, 2, 3]]), fit_percent_from_sums(*acc[[0, 1, 2, 4]])
-
-    est_acc = np.zeros(5)
-
-    fit["nrmse_one_step_pct"], fit["nrmse_simulation_pct"] = fits(segs, "estimation")
-    if solver == "iv" and sol.residuals:
-        res_list = list(sol.residuals)
-        u_lists = [[s.us[i][s.k0:][-r.size:] for s, r in zip(segs, res_list)] for i in range(m_in)]
-    n_e = sum(r.size for r in res_list)
-    fit["rms_residual"] = float(np.sqrt(sum(float(r @ r) for r in res_list) / max(n_e, 1)))
-    if vsegs:
-        fit["validation_nrmse_one_step_pct"], fit["validation_nrmse_simulation_pct"] = fits(vsegs, "validation")
-    tables["fit"] = Table(("experiment", "data", "nrmse_one_step_pct", "nrmse_simulation_pct"), rows)
-
-    m = int(min(max_lag, max(1, min(r.size for r in res_list) // 4)))
-    # flexid.signals.metrics: one test, one level (99 %); the independence test against every input
-    xss = [residual_tests(res_list, ul, m) for ul in u_lists]
+def _noise_warnings(d: _Data, xss: Sequence[Any], solver: str, *, exact: bool, stable: bool, share: Sequence[float],
+                    at_operating_point: bool) -> list[str]:
+    """Coloured residuals under plain least squares (with the advice that fits), residuals
+    correlated with an input, an unstable model."""
+    spec, inputs = d.spec, d.inputs
     xs = xss[0]
-    diag.update(xs.diagnostics())
     independent = all(x.independent for x in xss)
-    xcorr_p = min(x.input_xcorr_p for x in xss)
-    if m_in > 1:
-        diag["residual_input_xcorr_p"] = xcorr_p
-        diag["residual_input_xcorr_max"] = max(float(np.max(np.abs(x.input_xcorr))) for x in xss)
-        diag["residual_input_xcorr_outside"] = sum(x.input_xcorr_outside for x in xss)
-        diag["residuals_independent"] = independent
-        diag["residual_input_xcorr_p_per_input"] = {nm: x.input_xcorr_p for nm, x in zip(inputs, xss)}
-    diag["residual_kind"] = "output error (SRIV)" if solver == "iv" else "equation error (one-step prediction)"
-    arrays["residual_autocorr"] = np.concatenate([[1.0], xs.autocorr])
-    arrays["residual_input_xcorr"] = xs.input_xcorr if m_in == 1 else np.vstack([x.input_xcorr for x in xss])
-    y_rms = math.sqrt(est_acc[2] / est_acc[0]) if est_acc[0] > 0 else 0.0
-    exact = fit["rms_residual"] <= 1e-9 * max(y_rms, 1e-300)
-    _robust_checks(res_list[0] if len(res_list) == 1 else np.concatenate(res_list), fit, diag, warn, exact=exact,
-                   output=output)
-    # the Welch spectra (also the nonparametric check below); the inputs' excited share of the band
-    if m_in == 1:
-        f, h, coh, puu, n_avg = _welch(segs, fs)
-        h, puu = h[None], puu[None]
-    else:
-        f, h, coh, puu, n_avg, hstd = _welch_miso(segs, fs)
-    pk = np.max(puu[:, 1:], axis=1) if puu.shape[1] > 1 else np.zeros(m_in)
-    excited = puu >= pk[:, None] * 10 ** (-WELCH_EXCITED_DB / 10)
-    share = [float(np.mean(ex[1:])) if puu.shape[1] > 1 else 0.0 for ex in excited]
-    broadband = max(share) >= IV_BROADBAND_FRACTION
+    warn = []
     if solver in ("qr", "tls") and not exact and not xs.white and spec.free.size and \
             any(spec.cols[c][0] == "y" for c in spec.free):
         # at an operating point the offset, not the noise, is what biases the fit, and SRIV on the
@@ -1383,7 +1577,7 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         advice = ("remove the operating point first (detrend='constant'), not the solver" if at_operating_point
                   else "the residuals also correlate with the input, so the model structure is what is wrong "
                        "(na, nb, nk, a nonlinearity); another solver will not mend it" if not independent
-                  else "try --solver iv" if broadband
+                  else "try --solver iv" if max(share) >= IV_BROADBAND_FRACTION
                   else f"the input is excited on only {100 * max(share):.2g} % of the band (a "
                        f"step or a narrow-band signal), where SRIV is not reliably better (HSM150 step: time "
                        f"constant 0.81 s with iv against 0.52 s with qr and an independent check): compare the "
@@ -1391,21 +1585,40 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
         warn.append(f"output noise with plain least squares: the residuals are not white (Ljung-Box p = "
                     f"{xs.ljung_box_p:.2g}), so the estimates are likely biased; {advice}")
     if not exact and not independent:
-        which = "" if m_in == 1 else " '" + "', '".join(nm for nm, x in zip(inputs, xss) if not x.independent) + "'"
-        warn.append(f"residuals correlate with the input{which} (p = {xcorr_p:.2g}): unmodelled dynamics; "
-                    f"check na, nb and nk")
+        which = "" if len(inputs) == 1 else \
+            " '" + "', '".join(nm for nm, x in zip(inputs, xss) if not x.independent) + "'"
+        warn.append(f"residuals correlate with the input{which} (p = {min(x.input_xcorr_p for x in xss):.2g}): "
+                    f"unmodelled dynamics; check na, nb and nk")
     if not stable:
         warn.append("the identified model is unstable (a pole outside the unit circle); simulation fits diverge")
+    return warn
 
-    # nonparametric check: Welch FRF with coherence
+
+def _excited(w: _Welch) -> tuple[np.ndarray, list[float]]:
+    """Lines where each input's power is within WELCH_EXCITED_DB of its peak, and each input's excited share."""
+    puu = w.puu
+    pk = np.max(puu[:, 1:], axis=1) if puu.shape[1] > 1 else np.zeros(puu.shape[0])
+    excited = puu >= pk[:, None] * 10 ** (-WELCH_EXCITED_DB / 10)
+    share = [float(np.mean(ex[1:])) if puu.shape[1] > 1 else 0.0 for ex in excited]
+    return excited, share
+
+
+def _welch_check(mdl: _Model, w: _Welch, excited: np.ndarray, inputs: Sequence[str], output: str, fs: float,
+                 coherence_min: float) -> tuple[dict[str, Any], dict[str, Table], dict[str, np.ndarray]]:
+    """The nonparametric check: the model's FRF against the Welch FRF where the input is
+    excited and the coherence is good; the FRF tables (``quality`` the output SNR [dB],
+    FRF_COLUMNS) and arrays."""
+    m_in = len(inputs)
+    f, h, coh = w.freq_hz, w.h, w.coherence
     with np.errstate(divide="ignore", invalid="ignore"):
-        hm = np.array([TransferFunction(num, den, 1.0 / fs).freqresp(f) for num in nums])
+        hm = np.array([TransferFunction(num, mdl.den, 1.0 / fs).freqresp(f) for num in mdl.nums])
     # the check is made only where the input is excited (power within WELCH_EXCITED_DB of its
     # peak) and the coherence is good: above the excited band the Welch FRF is noise over noise
     # even where the coherence happens to be high (Silverbox: 22-25 dB "deviations" near Nyquist)
     good = (coh >= coherence_min)[None] & excited & (f > 0)[None] & np.isfinite(h) & (np.abs(h) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dev = 20 * np.log10(np.abs(hm) / np.abs(h))
+    diag: dict[str, Any] = {}
     if np.any(good):
         i_, k = np.unravel_index(int(np.nanargmax(np.where(good, np.abs(dev), -np.inf))), dev.shape)
         diag["welch_max_dev_db"] = float(np.abs(dev[i_, k]))
@@ -1422,27 +1635,30 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
     diag["welch_coherence_min"] = coherence_min
     diag["welch_nperseg"] = int(2 * (f.size - 1))
     with np.errstate(divide="ignore", invalid="ignore"):
-        if m_in == 1:
-            hstd = (np.abs(h[0]) * np.sqrt((1 - coh) / (2 * max(n_avg, 1) * coh)))[None]
         # the table's quality is the output SNR in dB, as in every FRF table (stepped sine,
         # broadband): gamma^2 / (1 - gamma^2) is the ratio of the output power explained by
         # the input(s) (multiple coherence with several) to the rest. The coherence itself is
         # the array welch_coherence.
         snr_db = 10 * np.log10(coh / (1 - coh))
+    tables = {}
     for i, nm in enumerate(inputs):
         key = "frf" if m_in == 1 else f"frf[{nm}->{output}]"
         tables[key] = Table(FRF_COLUMNS,
                             [(float(fi), float(hi.real), float(hi.imag), float(si), float(qi), None)
-                             for fi, hi, si, qi in zip(f, np.nan_to_num(h[i]), np.nan_to_num(hstd[i], nan=np.inf),
+                             for fi, hi, si, qi in zip(f, np.nan_to_num(h[i]), np.nan_to_num(w.hstd[i], nan=np.inf),
                                                        snr_db)])
-    arrays["welch_freq_hz"] = f
-    arrays["welch_frf"] = np.nan_to_num(h[0] if m_in == 1 else h)
-    arrays["welch_coherence"] = coh
     hm_ = np.nan_to_num(hm, nan=0.0, posinf=0.0, neginf=0.0)
-    arrays["model_frf"] = hm_[0] if m_in == 1 else hm_
+    arrays = {"welch_freq_hz": f, "welch_frf": np.nan_to_num(h[0] if m_in == 1 else h), "welch_coherence": coh,
+              "model_frf": hm_[0] if m_in == 1 else hm_}
+    return diag, tables, arrays
 
-    # poorly excited band: input power at each resonance (the best-excited input's)
+
+def _poorly_excited(poles: Sequence[Mode], w: _Welch, fs: float) -> list[str]:
+    """Resonances where the (best-excited) input carries little power."""
+    puu, f = w.puu, w.freq_hz
+    m_in = puu.shape[0]
     pmax = np.max(puu[:, 1:], axis=1) if puu.shape[1] > 1 else np.zeros(m_in)
+    warn = []
     for mo in poles:
         if mo.damping < 1 and 0 < mo.freq_hz < 0.95 * fs / 2 and np.all(pmax > 0):
             rel = max(float(np.interp(mo.freq_hz, f, puu[i])) / pmax[i] for i in range(m_in))
@@ -1450,81 +1666,135 @@ def _diagnose(segs, vsegs, spec, theta, model, sol, solver, fs, max_lag, coheren
                 who = "input" if m_in == 1 else "best-excited input"
                 warn.append(f"poorly excited band: the {who} power at the {mo.freq_hz:.3g} Hz pole is "
                             f"{10 * math.log10(max(rel, 1e-300)):.0f} dB below its peak; the mode is weakly determined")
+    return warn
 
-    # clipping / saturation
+
+def _clipping(exps: Sequence[Experiment], signals: Sequence[str]) -> list[str]:
+    """Clipped or saturated signals (:func:`detect_saturation`)."""
+    warn = []
     for e in exps:
-        for sig in list(inputs) + [output]:
+        for sig in signals:
             msg = detect_saturation(e.signal(sig).values)
             if msg:
                 warn.append(f"clipped or saturated signal: experiment '{e.name}' signal '{sig}' has a {msg}; "
                             f"the data are not linear there (cut the clipped parts or lower the excitation)")
+    return warn
 
-    # near pole-zero cancellation (several inputs: the pole cancels in every input's numerator,
-    # a common factor of A and all B_i that the data cannot see)
-    def cancels(pr, ps, zroots):
-        for zr, zs in zroots:
-            if abs(pr) < 1e-6 or abs(zr) < 1e-6:
-                continue
-            d = abs(pr - zr)
-            tol = max(1e-8 * max(abs(pr), 1.0), 2.0 * ((ps if np.isfinite(ps) else 0.0) + (zs if np.isfinite(zs) else 0.0)))
-            if d <= tol and d < 0.02:
-                return d
-        return None
 
-    for pr, ps in proots:
-        ds_ = [cancels(pr, ps, zr) for zr in zroots_all]
+def _cancels(pr: complex, ps: float, zroots: Sequence[tuple[complex, float]]) -> float | None:
+    """Distance of the pole root ``pr`` (stderr ``ps``) to a zero root it cancels with, or None."""
+    for zr, zs in zroots:
+        if abs(pr) < 1e-6 or abs(zr) < 1e-6:
+            continue
+        d = abs(pr - zr)
+        tol = max(1e-8 * max(abs(pr), 1.0), 2.0 * ((ps if np.isfinite(ps) else 0.0) + (zs if np.isfinite(zs) else 0.0)))
+        if d <= tol and d < 0.02:
+            return d
+    return None
+
+
+def _cancellation(mdl: _Model, fs: float) -> list[str]:
+    """A near pole-zero cancellation (several inputs: the pole cancels in every input's
+    numerator, a common factor of A and all B_i that the data cannot see)."""
+    for pr, ps in mdl.proots:
+        ds_ = [_cancels(pr, ps, zr) for zr in mdl.zroots]
         if all(d is not None for d in ds_):
             fr = abs(np.log(pr)) * fs / (2 * np.pi)
-            warn.append(f"order too high: a pole and a zero near {fr:.3g} Hz cancel within their uncertainty "
-                        f"(|p - z| = {max(ds_):.2g}); lower na and nb")
-            break
+            return [f"order too high: a pole and a zero near {fr:.3g} Hz cancel within their uncertainty "
+                    f"(|p - z| = {max(ds_):.2g}); lower na and nb"]
+    return []
+
+
+def _diagnose(d: _Data, sol: _Solve, mdl: _Model, options: ArxOptions) -> _Checks:
+    """Fits, residual tests, the Welch check and the warnings of one output's fit."""
+    stable = bool(np.all(np.abs(mdl.model.poles()) <= 1.0 + 1e-6)) if mdl.den.size > 1 else True
+    fits = _fits(d, sol, mdl, options.solver)
+    xss, diag, arrays = _residual_tests(fits, d.inputs, options.max_lag, options.solver)
+    y_rms = math.sqrt(fits.sums[2] / fits.sums[0]) if fits.sums[0] > 0 else 0.0
+    exact = fits.fit["rms_residual"] <= 1e-9 * max(y_rms, 1e-300)
+    res = fits.residuals
+    rdiag, warn = _robust_checks(res[0] if len(res) == 1 else np.concatenate(res), fits.fit, exact=exact,
+                                 output=d.output)
+    # the Welch spectra (also the nonparametric check); the inputs' excited share of the band
+    w = _welch(d.segs, d.fs)
+    excited, share = _excited(w)
+    warn += _noise_warnings(d, xss, options.solver, exact=exact, stable=stable, share=share,
+                            at_operating_point=bool(d.op_points))
+    wdiag, tables, warrays = _welch_check(mdl, w, excited, d.inputs, d.output, d.fs, options.coherence_min)
+    warn += _poorly_excited(mdl.poles, w, d.fs)
+    warn += _clipping(d.exps, list(d.inputs) + [d.output])
+    warn += _cancellation(mdl, d.fs)
     if sol.cond > 1e10:
         warn.append(f"the regressor is badly conditioned (condition number {sol.cond:.2g}); estimates are fragile")
+    return _Checks(fits.fit, {"stable": stable, **diag, **rdiag, **wdiag}, tuple(warn), {**arrays, **warrays},
+                   {"fit": fits.table, **tables})
 
 
-def _welch_miso(segs: Sequence[_Seg], fs: float):
-    """Multi-input H1 estimate ``H(f) = S_uu(f)^-1 S_uy(f)`` (one row per input) from Welch
-    cross-spectra (Hann, half overlap, the segment length of :func:`_welch`), with the multiple
-    coherence ``S_yu S_uu^-1 S_uy / S_yy`` and the standard deviation of each entry
-    ``sqrt((1 - coh) S_yy [S_uu^-1]_ii / (2 n_avg))`` (Bendat and Piersol, multiple inputs)."""
+@dataclass(frozen=True)
+class _Welch:
+    """The Welch H1 estimate of the output on the input(s): lines [Hz] (DC included),
+    ``h`` and its standard deviation ``hstd`` (one row per input), the (multiple) coherence,
+    each input's one-sided power density ``puu`` and the number of averages."""
+
+    freq_hz: np.ndarray
+    h: np.ndarray
+    coherence: np.ndarray
+    puu: np.ndarray
+    n_avg: int
+    hstd: np.ndarray
+
+
+def _welch(segs: Sequence[_Seg], fs: float) -> _Welch:
+    """Welch H1 of the raw (unfiltered, not detrended) data on the kernel
+    :func:`flexid.signals.frf.welch_spectra_from`: Hann, half overlap, segments of the
+    largest power of two within 32..4096 not above an eighth of the shortest record, each
+    segment's mean removed, the experiments' one-sided densities weighted by their lengths.
+    One input: ``H = S_uy / S_uu``, coherence ``|S_uy|^2 / (S_uu S_yy)``, standard deviation
+    ``|H| sqrt((1 - g2) / (2 n_avg g2))``. Several: ``H = S_uu^-1 S_uy`` (one row per input),
+    the multiple coherence ``S_yu S_uu^-1 S_uy / S_yy`` and the standard deviation of each
+    entry ``sqrt((1 - coh) S_yy [S_uu^-1]_ii / (2 n_avg))`` (Bendat and Piersol, multiple inputs)."""
     nmin = min(s.y_raw.size for s in segs)
     nper = int(min(4096, max(32, 2 ** int(math.floor(math.log2(max(nmin / 8, 32)))))))
     nper = min(nper, nmin)
     m = len(segs[0].u_raws)
-    f = np.zeros(0)
-    P = Pyy = Puy = 0.0
+    P: Any = 0.0
     n_avg = 0
+    f = np.zeros(0)
     for s in segs:
-        us = s.u_raws
-        Ps = None
-        for i in range(m):
-            for j in range(m):
-                f, c = ss.csd(us[i], us[j], fs=fs, nperseg=nper)
-                if Ps is None:
-                    Ps = np.zeros((f.size, m, m), complex)
-                Ps[:, i, j] = c
-        _, yy = ss.welch(s.y_raw, fs=fs, nperseg=nper)
-        uy = np.column_stack([ss.csd(u, s.y_raw, fs=fs, nperseg=nper)[1] for u in us])
-        w = s.y_raw.size
-        P, Pyy, Puy = P + w * Ps, Pyy + w * yy, Puy + w * uy
+        chans = s.u_raws + (s.y_raw,)
+        # reads of at most 128 segments, as before the kernel was shared (memory independent of the record)
+        sp = welch_spectra_from(lambda a, b, c=chans: np.stack([x[a:b] for x in c]), s.y_raw.size, fs,
+                                segment_length=nper, overlap=(nper // 2) / nper,
+                                chunk_samples=127 * (nper - nper // 2) + nper, who="arx: Welch check")
+        f = sp.freq_hz
+        P = P + s.y_raw.size * sp.density()
         n_avg += max(1, (s.y_raw.size - nper) // (nper // 2) + 1)
+    puu = np.real(np.array([P[:, i, i] for i in range(m)]))
+    pyy = np.real(P[:, m, m])
+    puy = P[:, :m, m]
+    if m == 1:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = puy[:, 0] / puu[0]
+            coh = np.nan_to_num(np.abs(puy[:, 0]) ** 2 / (puu[0] * pyy))
+            hstd = np.abs(h) * np.sqrt((1 - coh) / (2 * max(n_avg, 1) * coh))
+        return _Welch(f, h[None], coh, puu, n_avg, hstd[None])
     F = f.size
     h = np.full((m, F), np.nan + 0j)
     coh = np.zeros(F)
     hstd = np.full((m, F), np.inf)
     for k in range(F):
         try:
-            Pinv = np.linalg.inv(P[k])
+            Pinv = np.linalg.inv(P[k, :m, :m])
         except np.linalg.LinAlgError:
             continue
         if not np.all(np.isfinite(Pinv)):
             continue
-        h[:, k] = Pinv @ Puy[k]
-        if Pyy[k] > 0:
-            coh[k] = float(np.clip(np.real(np.conj(Puy[k]) @ h[:, k]) / Pyy[k], 0.0, 1.0))
-            hstd[:, k] = np.sqrt(np.maximum((1 - coh[k]) * Pyy[k] * np.real(np.diag(Pinv)), 0.0) / (2 * max(n_avg, 1)))
-    puu = np.real(np.array([P[:, i, i] for i in range(m)]))
-    return f, h, coh, puu, n_avg, hstd
+        h[:, k] = Pinv @ puy[k]
+        if pyy[k] > 0:
+            coh[k] = float(np.clip(np.real(np.conj(puy[k]) @ h[:, k]) / pyy[k], 0.0, 1.0))
+            hstd[:, k] = np.sqrt(np.maximum((1 - coh[k]) * pyy[k] * np.real(np.diag(Pinv)), 0.0) / (2 * max(n_avg, 1)))
+    return _Welch(f, h, coh, puu, n_avg, hstd)
+
 
 
 # ----------------------------------------------------------------------------- order selection
@@ -1577,11 +1847,11 @@ class ArxOrderResult(Result):
 ORDER_FIT_MARGIN_PCT = 1.0
 
 
+@takes_options(ArxOrderOptions)
 def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str, output: str,
-                     orders: Any = "1:8", nk: Any = 1, solver: str = "iv", detrend: str = "none",
-                     prefilter: Prefilter | tuple[int, float] | None = None,
-                     validate_on: Experiment | Sequence[Experiment | str] | None = None,
-                     recording: Recording | None = None, name: str = "arx_orders") -> Result:
+                     nk: Any = 1, validate_on: Experiment | Sequence[Experiment | str] | None = None,
+                     recording: Recording | None = None, name: str = "arx_orders",
+                     options: ArxOrderOptions) -> Result:
     """Fit ARX models over a grid of orders and delays and recommend one (MATLAB ``arxstruc``/``selstruc``).
 
     Order ``n`` is the model ``na = n``, ``nb = n - 1`` (``n`` numerator coefficients
@@ -1636,15 +1906,16 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
         raise OptionError(f"select_arx_order: output must be one signal name (str), got {output!r}; the order "
                           f"selection is for one output (several inputs share the orders and delay of each grid "
                           f"point); select each output's orders on its own")
-    ns = _int_range(orders, "orders", 1)
+    ns = _int_range(options.orders, "orders", 1)
     nks = _int_range(nk, "nk", 0)
     rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
         for n in ns:
             for k in nks:
-                r = fit_arx(experiments, input=input, output=output, na=n, nb=n - 1, nk=k, solver=solver,
-                            detrend=detrend, prefilter=prefilter, validate_on=validate_on, recording=recording,
+                r = fit_arx(experiments, input=input, output=output, na=n, nb=n - 1, nk=k, solver=options.solver,
+                            detrend=options.detrend, prefilter=options.prefilter, validate_on=validate_on,
+                            recording=recording,
                             diagnostics=validate_on is not None)
                 nr = int(r.diagnostics["n_rows"])
                 p = int(r.diagnostics["n_parameters_free"])
@@ -1673,7 +1944,7 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
         i = ibic
         reason = (f"{lab(i)}: least BIC ({arr[i, 3]:.6g}); AIC picks {lab(pick['aic'])}, FPE {lab(pick['fpe'])}"
                   + ("" if pick["aic"] == i else "; AIC and FPE penalise extra parameters less and tend to overfit"))
-    settings = {"input": input, "output": output, "orders": ns, "nk": nks, "solver": solver, "detrend": detrend,
+    settings = {"input": input, "output": output, **options.settings(), "nk": nks,
                 "order_convention": "na = n, nb = n - 1",
                 "recommended": {"na": rows[i][1], "nb": rows[i][2], "nk": rows[i][3]}, "reason": reason,
                 "criteria_picks": {c: {"na": rows[j][1], "nb": rows[j][2], "nk": rows[j][3]} for c, j in pick.items()}}

@@ -395,15 +395,20 @@ def test_toeplitz_gram_equals_entrywise_products(na, nb, nk):
 
 def test_welch_check_in_blocks_equals_one_scipy_call():
     """The Welch check is computed over blocks of segments (memory independent of the
-    record's length, issue 22) and gives scipy's one-call averages."""
+    record's length, issue 22) and gives scipy's one-call averages. Since issue 14 it runs on
+    the one FRF kernel, flexid.signals.frf.welch_spectra_from (its one-sided densities)."""
     from scipy import signal as ss_
 
-    from flexid.identify.arx import _welch_blocks
+    from flexid.signals.frf import welch_spectra_from
 
     rng = np.random.default_rng(3)
     u = rng.standard_normal(200_003)
     y = ss_.lfilter([0, 0.5], [1, -0.9], u) + 0.1 * rng.standard_normal(u.size)
-    f, puu, pyy, puy = _welch_blocks(u, y, 1000.0, 512, max_segments=50)
+    x = np.stack([u, y])
+    sp = welch_spectra_from(lambda a, b: x[:, a:b], u.size, 1000.0, segment_length=512,
+                            chunk_samples=50 * 256 + 256)   # reads of 50 segments
+    d = sp.density()
+    f, puu, pyy, puy = sp.freq_hz, d[:, 0, 0].real, d[:, 1, 1].real, d[:, 0, 1]
     f2, a2 = ss_.welch(u, fs=1000.0, nperseg=512)
     _, b2 = ss_.welch(y, fs=1000.0, nperseg=512)
     _, c2 = ss_.csd(u, y, fs=1000.0, nperseg=512)
@@ -437,3 +442,56 @@ def test_welch_table_quality_is_the_output_snr_in_db_like_every_frf_table():
     assert abs(np.median(err)) < 0.5
     assert np.all(np.abs(bands) < 1.0), bands
     # the old column, coherence in [0, 1], would sit 3-15 dB away from the SNR here
+
+
+@pytest.mark.parametrize("opts, msg", [
+    ({"solver": "svd"}, r"^fit_arx: solver must be one of qr, tls, iv, got 'svd'$"),
+    ({"prefilter": (2.5, 10.0)},
+     r"^fit_arx: prefilter must be None, a Prefilter or \(order >= 1, cutoff_hz > 0\), got \(2.5, 10.0\)$"),
+    ({"prefilter": "2:10"}, r"^fit_arx: prefilter must be None, a Prefilter or \(order >= 1, cutoff_hz > 0\), "
+                            r"got '2:10'$"),
+    ({"fixed_den": [1, float("inf"), 1]}, r"^fit_arx: fixed_den must be finite numbers \(NaN = estimate\), "
+                                          r"got \[1, inf, 1\]$"),
+    ({"fixed_num": "0.5"}, r"^fit_arx: fixed_num must be finite numbers \(NaN = estimate\), got '0.5'$"),
+    ({"iv_max_iter": 0}, r"^fit_arx: iv_max_iter must be an integer >= 1, got 0$"),
+    ({"iv_tol": 0.0}, r"^fit_arx: iv_tol must be a finite tolerance > 0, got 0.0$"),
+    ({"max_lag": 2.5}, r"^fit_arx: max_lag must be an integer >= 1, got 2.5$"),
+    ({"coherence_min": 1.5}, r"^fit_arx: coherence_min must be in \[0, 1\], got 1.5$"),
+    ({"detrend": "mean"}, r"^fit_arx: detrend must be one of none, constant, linear, got 'mean'$"),
+    ({"solvr": "iv"}, r"^fit_arx: unknown option\(s\) solvr \(options: input, output, na, nb, nk, validate_on, "),
+])
+def test_arx_options_are_checked_once_when_built(opts, msg):
+    """Issue 14: the values are checked by ArxOptions' rules (one line: option, rule, value),
+    before any data is read (here there is none)."""
+    with pytest.raises(OptionError, match=msg):
+        fit_arx([], input="u", output="y", na=1, nb=0, **opts)
+
+
+def test_arx_settings_hold_every_option_under_its_own_name():
+    """settings come from the options object: each ArxOptions field by its name, the derived
+    values named in settings["derived"]. Generator: G(z) = 0.4 z^-1 / (1 - 0.7 z^-1) from a
+    torque [N*m] with an offset to an angle [rad] with an offset, noise on both (the torque's
+    noise enters the plant), quantised angle; the fit recovers a1 = -0.7, b0 = 0.4."""
+    import dataclasses
+
+    from flexid.identify.arx import ArxOptions
+
+    rng = np.random.default_rng(11)
+    n, fs = 3000, 250.0
+    u = rng.standard_normal(n)
+    um = u + 0.01 * rng.standard_normal(n)
+    y = ss.lfilter([0, 0.4], [1, -0.7], um) + 0.005 * rng.standard_normal(n)
+    e = Experiment("e", "random", [Signal("torque", um + 0.3, "N*m"),
+                                   Signal("theta", np.round((y + 1.2) / 1e-4) * 1e-4, "rad")], fs)
+    given = dict(prefilter=(2, 100.0), fixed_den=None, fixed_num=[float("nan"), float("nan")], solver="iv",
+                 diagnostics=True, iv_max_iter=40, iv_tol=1e-8, max_lag=15, coherence_min=0.8, detrend="constant")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlexidWarning)
+        r = fit_arx(e, input="torque", output="theta", na=1, nb=1, nk=1, **given)
+    s = r.settings
+    assert [f.name for f in dataclasses.fields(ArxOptions)] == list(given)
+    assert {k: s[k] for k in given} == {**given, "prefilter": {"order": 2, "cutoff_hz": 100.0},
+                                         "fixed_num": [None, None]}
+    assert s["derived"] == ["fixed", "sample_rate_hz", "trends"] and s["sample_rate_hz"] == fs
+    assert s["trends"]["e"]["theta"]["units"] == "rad"
+    np.testing.assert_allclose(r.values[:2], [-0.7, 0.4], atol=0.02)

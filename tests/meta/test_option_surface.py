@@ -215,6 +215,8 @@ OPTIONS_TYPES = {
     "quasi_static": ("flexid.identify.springs:QuasiStaticSpringOptions",
                      "flexid.identify.springs:fit_quasi_static_springs", ("spring", "quasi-static"),
                      "spring.quasi_static", ("known",)),
+    "arx": ("flexid.identify.arx:ArxOptions", "flexid.identify.arx:fit_arx", ("arx",), "arx",
+            ("input", "output", "na", "nb", "nk", "validate_on", "recording", "name")),
 }
 
 
@@ -305,3 +307,36 @@ def test_streamed_options_are_on_the_cli_and_the_batch_step(name):
     assert "--stream" in _cli_options(STREAMED[name][1])
     res = check_options(STREAMED[name][2], {"settle_periodz": 3})
     assert res is not None and "settle_periodz" in res[1]
+
+
+def test_arx_order_options_are_one_surface():
+    """select_arx_order's options type: its signature and the ``arx.orders`` step derive from
+    it; ``flexid arx --orders`` shares --solver, --detrend and --prefilter with the fit (same
+    help). Two CLI defaults differ by design: --orders has none (giving it switches the
+    order selection on), and the one --solver shows the fit's default (qr) while the order
+    selection, when --solver is not given, keeps its own (iv)."""
+    import dataclasses
+
+    from flexid.identify.arx import ArxOptions, ArxOrderOptions, select_arx_order
+    from flexid.identify.options import cli_spelling
+
+    fields = dataclasses.fields(ArxOrderOptions)
+    own = ["input", "output", "nk", "validate_on", "recording", "name"]
+    assert _library_options(select_arx_order) == own + [f.name for f in fields]
+    sig = inspect.signature(select_arx_order).parameters
+    params = STEPS["arx.orders"].signature_params()
+    assert all(sig[f.name].default == f.default == params[f.name].default for f in fields)
+    by_name = {p.name: p for p in get_command(app).commands["arx"].params}
+    fit_fields = {f.name: f for f in dataclasses.fields(ArxOptions)}
+    for f in fields:
+        pname, flag, default, help_ = cli_spelling(f)
+        assert flag in by_name[pname].opts and by_name[pname].help == help_
+        if f.name in fit_fields:
+            assert fit_fields[f.name].metadata["help"] == help_
+        assert by_name[pname].default == (None if f.name == "orders" else "qr" if f.name == "solver" else default)
+    from flexid.errors import OptionError
+
+    with pytest.raises(OptionError, match=r"^select_arx_order: solver must be one of qr, tls, iv, got 'ls'$"):
+        select_arx_order([], input="u", output="y", solver="ls")
+    with pytest.raises(OptionError, match=r"^select_arx_order: unknown option\(s\) order \(options: input, "):
+        select_arx_order([], input="u", output="y", order="1:3")
