@@ -337,8 +337,7 @@ def _register_builtin() -> None:
     from flexid.identify.broadband import measure_broadband_frf
     from flexid.identify.stepped_sine import compare_model_frf, fit_frf, fit_stepped_sine, measure_frf
 
-    conv = {"prefilter": _tuple, "fixed_den": _nan_list, "fixed_num": _nan_list, "band": _tuple}
-    register_step("arx", fit_arx, convert=conv)
+    register_step("arx", fit_arx, convert={"prefilter": _tuple, "fixed_den": _nan_list, "fixed_num": _nan_list})
     register_step("arx.orders", select_arx_order, convert={"prefilter": _tuple})
     register_step("frf", measure_frf)
     register_step("broadband_frf", measure_broadband_frf, convert={"band": _tuple})

@@ -403,17 +403,19 @@ def test_welch_check_in_blocks_equals_one_scipy_call():
 
     rng = np.random.default_rng(3)
     u = rng.standard_normal(200_003)
+    u2 = 0.5 * u + rng.standard_normal(u.size)          # a second, correlated input (the MISO check)
     y = ss_.lfilter([0, 0.5], [1, -0.9], u) + 0.1 * rng.standard_normal(u.size)
-    x = np.stack([u, y])
+    x = np.stack([u, u2, y])
     sp = welch_spectra_from(lambda a, b: x[:, a:b], u.size, 1000.0, segment_length=512,
                             chunk_samples=50 * 256 + 256)   # reads of 50 segments
     d = sp.density()
-    f, puu, pyy, puy = sp.freq_hz, d[:, 0, 0].real, d[:, 1, 1].real, d[:, 0, 1]
+    f, puu, pyy, puy = sp.freq_hz, d[:, 0, 0].real, d[:, 2, 2].real, d[:, 0, 2]
     f2, a2 = ss_.welch(u, fs=1000.0, nperseg=512)
     _, b2 = ss_.welch(y, fs=1000.0, nperseg=512)
     _, c2 = ss_.csd(u, y, fs=1000.0, nperseg=512)
+    _, c12 = ss_.csd(u, u2, fs=1000.0, nperseg=512)
     np.testing.assert_allclose(f, f2)
-    for got, ref in ((puu, a2), (pyy, b2), (puy, c2)):
+    for got, ref in ((puu, a2), (pyy, b2), (puy, c2), (d[:, 0, 1], c12), (d[:, 1, 0], np.conj(c12))):
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12 * np.max(np.abs(ref)))
 
 
