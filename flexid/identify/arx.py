@@ -920,7 +920,6 @@ class ArxOrderOptions:
                 "prefilter": _prefilter_setting(self.prefilter)}
 
 
-
 def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
     """``fixed_den``/``fixed_num`` (finite numbers or NaN: ArxOptions) against the orders."""
     if v is None:
@@ -1087,15 +1086,12 @@ def fit_arx(experiments: Experiment | Sequence[Experiment | str] | Recording, *,
     common = dict(na=na, nb=nb, nk=nk, options=options, validate_on=validate_on, recording=recording)
     if len(outs) == 1:
         res = _fit_one(experiments, ins, outs[0], labelled=multi, name=name, **common)
-        warn = list(res.warnings)
     else:
         res = _combine_outputs([_fit_one(experiments, ins, y, labelled=True, name=y, **common) for y in outs],
                                ins, outs, name)
-        warn = list(res.warnings)
-    for w in warn:
+    for w in res.warnings:
         warnings.warn(f"arx: {w}", FlexidWarning, stacklevel=3)   # the caller of the takes_options wrapper
     return res
-
 
 
 def _combine_outputs(parts: Sequence[ArxResult], ins: Sequence[str], outs: Sequence[str], name: str) -> ArxResult:
@@ -1436,7 +1432,6 @@ def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, n
                      inputs=provenance(list(d.exps + d.vals), recording), model=mdl.model, poles=mdl.poles,
                      zeros=mdl.zeros, fit=fit, diagnostics=diag, warnings=tuple(warn), tables=tables, arrays=arrays,
                      name=name)
-
 
 
 #: the Welch model check uses the lines whose input power is within this many dB of its peak
@@ -1794,7 +1789,6 @@ def _welch(segs: Sequence[_Seg], fs: float) -> _Welch:
             coh[k] = float(np.clip(np.real(np.conj(puy[k]) @ h[:, k]) / pyy[k], 0.0, 1.0))
             hstd[:, k] = np.sqrt(np.maximum((1 - coh[k]) * pyy[k] * np.real(np.diag(Pinv)), 0.0) / (2 * max(n_avg, 1)))
     return _Welch(f, h, coh, puu, n_avg, hstd)
-
 
 
 # ----------------------------------------------------------------------------- order selection
