@@ -843,6 +843,16 @@ def _detrend_option() -> Any:
                   rule="one of " + ", ".join(DETREND_KINDS), check=lambda v: v in DETREND_KINDS)
 
 
+def _refuse_none(opts: Any, who: str) -> None:
+    """A None for an option whose default is not None (options.build_options lets None
+    through, as "the default rule"; here it would select a branch silently)."""
+    for f in option_fields(type(opts)):
+        if getattr(opts, f.name) is None and f.default is not None:
+            m = f.metadata
+            rule = m.get("rule") or f"an integer >= {m.get('minimum') or 0}"
+            raise OptionError(f"{who}: {f.name} must be {rule}, got None")
+
+
 def _prefilter_setting(v: Prefilter | tuple[int, float] | None) -> dict[str, Any] | None:
     if v is None:
         return None
@@ -872,7 +882,8 @@ class ArxOptions:
         None, "Known numerator b0,...,b_nb (nan = estimate).", rule="finite numbers (NaN = estimate)",
         check=_coefficients_ok)
     solver: str = _solver_option("qr")
-    diagnostics: bool = option(True, "Residual tests, fits, Welch check and warnings.",
+    diagnostics: bool = option(True, "Residual tests, fits, Welch check and warnings.", rule="True or False",
+                               check=lambda v: isinstance(v, (bool, np.bool_)),
                                negated="Skip the residual tests, fits, Welch check and warnings.")
     iv_max_iter: int = option(50, "SRIV iteration limit.", integer=True, minimum=1)
     iv_tol: float = option(1e-7, "SRIV convergence tolerance: relative change of the model's simulated output "
@@ -884,6 +895,9 @@ class ArxOptions:
                                        "check [1].", units="1", rule="in [0, 1]",
                                   check=lambda v: finite_real(v) and 0 <= v <= 1)
     detrend: str = _detrend_option()
+
+    def __post_init__(self) -> None:
+        _refuse_none(self, "fit_arx")
 
     def settings(self) -> dict[str, Any]:
         """Every option under its own name, as a result's settings hold it (JSON values)."""
@@ -913,6 +927,9 @@ class ArxOrderOptions:
     solver: str = _solver_option("iv")
     detrend: str = _detrend_option()
     prefilter: Prefilter | tuple[int, float] | None = _prefilter_option()
+
+    def __post_init__(self) -> None:
+        _refuse_none(self, "select_arx_order")
 
     def settings(self) -> dict[str, Any]:
         """Every option under its own name (JSON values); ``orders`` as the list of orders tried."""

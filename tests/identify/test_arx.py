@@ -460,6 +460,9 @@ def test_welch_table_quality_is_the_output_snr_in_db_like_every_frf_table():
     ({"max_lag": 2.5}, r"^fit_arx: max_lag must be an integer >= 1, got 2.5$"),
     ({"coherence_min": 1.5}, r"^fit_arx: coherence_min must be in \[0, 1\], got 1.5$"),
     ({"detrend": "mean"}, r"^fit_arx: detrend must be one of none, constant, linear, got 'mean'$"),
+    ({"solver": None}, r"^fit_arx: solver must be one of qr, tls, iv, got None$"),
+    ({"max_lag": None}, r"^fit_arx: max_lag must be an integer >= 1, got None$"),
+    ({"diagnostics": 1}, r"^fit_arx: diagnostics must be True or False, got 1$"),
     ({"solvr": "iv"}, r"^fit_arx: unknown option\(s\) solvr \(options: input, output, na, nb, nk, validate_on, "),
 ])
 def test_arx_options_are_checked_once_when_built(opts, msg):
