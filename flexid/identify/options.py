@@ -131,6 +131,10 @@ def _check(who: str, f: dataclasses.Field, v: Any) -> None:
     if v is None:
         if f.default is None:
             return  # None: the default rule
+        rule = (m.get("rule") or (" or ".join(repr(c) for c in m["choices"]) if m.get("choices") else None)
+                or (f"an integer >= {m.get('minimum') or 0}" if m.get("integer") else None))
+        if rule:
+            raise OptionError(f"{who}: {f.name} must be {rule}, got None")
         raise OptionError(f"{who}: {f.name} must not be None"
                           f"{'' if f.default is dataclasses.MISSING else f' (default {f.default!r})'}")
     if m.get("choices") is not None and v not in m["choices"]:
