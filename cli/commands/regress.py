@@ -20,6 +20,13 @@ def register(app: typer.Typer) -> None:
         data: Optional[Path] = typer.Option(None, "--data", "-d",
                                             help="Recording to bind the template to / to run the job on "
                                                  "(default: the job's [job] data, or the plant's embedded dataset)."),
+        fs: Optional[float] = typer.Option(None, "--fs",
+                                           help="With --template: use the experiments sampled at this rate [Hz] "
+                                                "(default: the highest rate in the recording)."),
+        derivative: Optional[str] = typer.Option(None, "--derivative",
+                                                 help="With --template: every stage's derivative estimator, gear5, "
+                                                      "central, filtered (cut-off 0.2 fs) or kalman (default: the "
+                                                      "template's for the rate)."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         allow_model_code: bool = typer.Option(False, "--allow-model-code",
                                               help="Let the job's model = \"path/to/model.py:MODEL\" (relative to "
@@ -47,7 +54,7 @@ def register(app: typer.Typer) -> None:
                     common.fail("regress: give either a JOB file or --template, not both")
                 from flexid.identify.regression.templates import template as make_template
 
-                j = make_template(template, str(data) if data else None)
+                j = make_template(template, str(data) if data else None, fs=fs, derivative=derivative)
                 text = j.to_toml()
                 if out is None:
                     typer.echo(text, nl=False)
@@ -61,6 +68,9 @@ def register(app: typer.Typer) -> None:
                 return
             if job is None:
                 common.fail("regress: give a JOB.toml file or --template NAME (see flexid regress --help)")
+            if fs is not None or derivative is not None:
+                common.fail(f"regress: --fs and --derivative go with --template; {job} names its own experiments "
+                            f"and processing")
             from flexid.identify.regression import load_job, run_job
 
             j = load_job(job)

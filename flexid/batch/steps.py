@@ -384,9 +384,13 @@ _register_streaming()
 # Thin wrappers where the library function's call shape differs from the step's; each
 # calls exactly the function the CLI command calls.
 def regress_step(recording: Any, *, template: str | None = None, job: str | None = None,
-                 allow_model_code: bool = False, validate_on: Any = None) -> Any:
+                 allow_model_code: bool = False, validate_on: Any = None, fs: float | None = None,
+                 derivative: str | None = None) -> Any:
     """Staged regression (``flexid regress``): a built-in ``template`` bound to the input, or a ``job`` file.
 
+    ``fs`` [Hz]: with ``template``, the experiments sampled at that rate (``flexid regress
+    --template ... --fs``; default the highest rate); ``derivative``: every stage's derivative
+    estimator (``--derivative``; default the template's for the rate).
     ``allow_model_code``: the job may name a model module outside flexid (its code runs);
     ``flexid batch --allow-model-code`` sets it for every regress step. ``validate_on``:
     held-out experiment name(s), as ``flexid regress --validate-on``."""
@@ -396,7 +400,10 @@ def regress_step(recording: Any, *, template: str | None = None, job: str | None
     if (template is None) == (job is None):
         raise ConfigError(f"regress: give exactly one of the options 'template' ({', '.join(template_names())}) "
                           f"or 'job'")
-    j = make_template(template, recording) if template is not None else load_job(job)
+    if template is None and (fs is not None or derivative is not None):
+        raise ConfigError(f"regress: options 'fs' ({fs!r}) and 'derivative' ({derivative!r}) go with 'template'; "
+                          f"a job file names its experiments and processing itself")
+    j = make_template(template, recording, fs=fs, derivative=derivative) if template is not None else load_job(job)
     return run_job(j, recording, allow_model_code=allow_model_code, validate_on=validate_on)
 
 

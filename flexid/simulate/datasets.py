@@ -57,17 +57,22 @@ def _two_link_stand(axis: int) -> dict[str, float]:
     return {"I": im2, "C": p.Cm2, "F": p.Fm2, "counts_per_rev": 655360.0, "torque_limit": 45.0}
 
 
-def _two_link_stands(rate: float | None = None) -> tuple[ExperimentSpec, ...]:
+def _two_link_stands(rate: float | None = None, *, rms_fraction: float | None = None,
+                     substeps: int | None = None) -> tuple[ExperimentSpec, ...]:
     """Random excitation and run-downs (both directions) of each two-link motor on its stand.
 
     With ``rate`` [Hz] the same experiments are sampled at that rate (names get ``_<rate>``).
+    ``rms_fraction``: random torque rms as a fraction of the stand's torque limit (default
+    the simulator's 5 %); ``substeps``: RK4 steps per sample (default the simulator's).
     """
     specs = []
     for ax in (1, 2):
         rename = {"torque": f"torque{ax}", "theta": "theta_m1" if ax == 1 else "theta_l2"}
-        for nm, kind, opt in ((f"stand{ax}_random", "random", {"duration": 30.0, "feedback": True}),
-                              (f"stand{ax}_rundown_pos", "rundown", {"velocity": 3.0}),
-                              (f"stand{ax}_rundown_neg", "rundown", {"velocity": -2.0})):
+        lvl = {} if rms_fraction is None else {"rms": rms_fraction * _two_link_stand(ax)["torque_limit"]}
+        sub = {} if substeps is None else {"substeps": substeps}
+        for nm, kind, opt in ((f"stand{ax}_random", "random", {"duration": 30.0, "feedback": True, **lvl, **sub}),
+                              (f"stand{ax}_rundown_pos", "rundown", {"velocity": 3.0, **sub}),
+                              (f"stand{ax}_rundown_neg", "rundown", {"velocity": -2.0, **sub})):
             attrs: dict[str, Any] = {"stand": ax}
             if rate is not None:
                 nm, opt = f"{nm}_{rate:g}", dict(opt, fs=rate)
@@ -100,13 +105,21 @@ DATASETS: dict[str, DatasetSpec] = {
         "two-link robot with a flexible first joint (thesis ch. 8): motor stands, noise at poses",
         (
             # motor 2 on its own stand too (thesis 8.3 step 1); the stand's inertia Im2 = 0.25 kg m^2
-            # is an assumed value (the two-link plant has no Im2: A2 contains it), see _two_link_stand
-            *_two_link_stands(),
-            ExperimentSpec("noise_pose0", "random", {"duration": 60.0, "pose": [0.0, 0.0]}),
-            ExperimentSpec("noise_pose1", "random", {"duration": 60.0, "pose": [0.0, math.pi / 2]}),
-            ExperimentSpec("noise_pose2", "random", {"duration": 60.0, "pose": [0.0, -math.pi / 3]}),
-            # the same procedure sampled at 400 Hz: at the thesis' 100 Hz the derivative estimators
-            # (eq. 8.4, central differences) limit the regressor stages to 2-7 % (issue 5, regress)
+            # is an assumed value (the two-link plant has no Im2: A2 contains it), see _two_link_stand.
+            # At the thesis' 100 Hz (issue 18): random torque rms 10 % of the limits (20 and 4.5 N m;
+            # at the default 5 % the motors sit in Coulomb friction most of the time and the stiction
+            # rule drops 91 % of the stand-1 rows) and 10 RK4 steps per sample (the simulator's stick
+            # band 2 F h / I at one step per sample is 0.055 rad/s for motor 1: the motor locks from
+            # there in one step, an acceleration no torque explains, Im1 -1 to -1.5 %). Before: Im1
+            # +4.8 %, Cm1 -8.5 %, Ac -2.4 % with the template's Kalman-smoother derivatives.
+            *_two_link_stands(rms_fraction=0.10, substeps=10),
+            # the robot at 100 Hz likewise at [20, 4.5] N m rms, with 8 RK4 steps per sample
+            *(ExperimentSpec(f"noise_pose{i}", "random", {"duration": 60.0, "pose": pose, "rms": [20.0, 4.5],
+                                                         "substeps": 8})
+              for i, pose in enumerate(([0.0, 0.0], [0.0, math.pi / 2], [0.0, -math.pi / 3]))),
+            # the same procedure sampled at 400 Hz, the experiments as before issue 18 (their seeds
+            # follow their position in this list): at 100 Hz eq. 8.4 and central differences limit
+            # the regressor stages to 2-7 % (issue 5, regress)
             *_two_link_stands(400.0),
             # random torque rms 10 % of the limits (the default 5 % leaves the motors stuck in Coulomb
             # friction most of the time, which costs the link stage its information on Ac)

@@ -77,3 +77,18 @@ def test_unknown_template_and_known_without_stage_exit_2(tmp_path):
 
     r = _runner().invoke(app, ["regress", str(p), "--data", str(dataset_path("two_link"))])
     assert r.exit_code == 2 and "'Im1' is listed as known but no earlier stage" in r.stderr
+
+
+def test_template_at_the_thesis_rate_and_bad_rate_or_derivative():
+    # issue 18: --fs picks the experiments of one rate, --derivative every stage's estimator
+    r = _runner().invoke(app, ["regress", "--template", "two-link", "--fs", "100", "--derivative", "central"])
+    assert r.exit_code == 0, r.output
+    assert "_400" not in r.stdout and '"noise_pose0"' in r.stdout and 'derivative = "central"' in r.stdout
+    r = _runner().invoke(app, ["regress", "--template", "two-link", "--fs", "250"])
+    assert r.exit_code == 2 and "Traceback" not in r.output
+    assert "no experiment sampled at fs = 250 Hz (has: 100, 400 Hz)" in r.stderr
+
+
+def test_rate_option_with_a_job_file_is_refused(job_file):
+    r = _runner().invoke(app, ["regress", str(job_file), "--fs", "100"])
+    assert r.exit_code == 2 and "--fs and --derivative go with --template" in r.stderr

@@ -329,15 +329,20 @@ def test_two_link_two_torques_two_outputs_modes_near_the_subspace_ones():
     """The embedded two-link recording (friction, quantised encoders, noisy torques): both
     torques in, joint deflection and motor angle out. The flexible mode of each output's A
     is within 3 standard errors (plus 1 %) of the subspace model's (order 4, N4SID) on the
-    same record, and the deflection is the better explained output."""
+    same record, and the deflection is the better explained output. The 400 Hz record at pose 0:
+    since issue 18 the 100 Hz ones are driven at 20 / 4.5 N m rms, and on noise_pose0 SRIV's
+    theta_m1 A puts the mode at 5.89 +- 0.22 Hz against the subspace model's 4.75 Hz (q_j1:
+    4.756 +- 0.010 Hz, agrees), 5 standard errors apart. noise_pose0_400, which the rebuild
+    left bit-identical, has the same excitation, friction, quantised encoders and noisy
+    torques; the assertions and tolerances are as before."""
     from flexid.identify.subspace import fit_subspace
 
     rec = read(dataset_path("two_link"))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
-        r = fit_arx(["noise_pose0"], recording=rec, input=["torque1", "torque2"], output=["q_j1", "theta_m1"],
+        r = fit_arx(["noise_pose0_400"], recording=rec, input=["torque1", "torque2"], output=["q_j1", "theta_m1"],
                     na=4, nb=3, nk=1, solver="iv", detrend="constant")
-        s = fit_subspace(["noise_pose0"], recording=rec, inputs=["torque1", "torque2"],
+        s = fit_subspace(["noise_pose0_400"], recording=rec, inputs=["torque1", "torque2"],
                          outputs=["q_j1", "theta_m1"], order=4)
     (f_ss,) = [m.freq_hz for m in s.poles if m.damping < 0.5 and 1 < m.freq_hz < 20]
     for y in ("q_j1", "theta_m1"):

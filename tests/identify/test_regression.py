@@ -11,6 +11,7 @@ Accuracy is checked against /truth of simulated recordings (the pipeline itself 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -167,6 +168,53 @@ def test_two_link_template_recovers_table_8_1_within_2pct(two_link_result):
     assert links.diagnostics["known"]["Kj1"]["stderr"] > 0  # the earlier stage's uncertainty is carried
 
 
+@pytest.mark.slow
+def test_two_link_template_at_the_thesis_100hz_within_1p5pct():
+    """Issue 18: the embedded dataset's 100 Hz records (the thesis' rate) with the template's
+    Kalman-smoother derivatives give every Table 8.1 parameter within 1.5 % of the simulator's
+    truth, and every stage says it ran at 100 Hz with derivative kalman. (Until issue 18 the
+    100 Hz records were excited at 5 % of the torque limits and simulated with the default
+    RK4 substeps: Im1 +4.8 %, Ac -2.4 %; a slow test here pinned Ac > 2 % off with eq. 8.4,
+    which on the rebuilt records is +0.1 %.) 7 s."""
+    rec = read(dataset_path("two_link"))
+    res = run_job(template("two-link", rec, fs=100.0), rec)
+    for n, v in TWO_LINK.items():
+        assert res[n] == pytest.approx(v, rel=0.015), n
+    for st in res.stages:
+        assert st.diagnostics["sample_rates_hz"] == [100.0] and st.diagnostics["derivative"] == "kalman", st.name
+    assert "(100 Hz, derivative kalman)" in res.summary().text
+
+
+def test_two_link_100hz_motor_1_stand_within_1p5pct():
+    # the fast part of the test above: the motor-1 stand (random, then run-downs with Im1 known)
+    rec = read(dataset_path("two_link"))
+    j = template("two-link", rec, fs=100.0)
+    res = run_job(dataclasses.replace(j, stages=j.stages[:2]), rec)
+    for n in ("Im1", "Cm1", "Fm1"):
+        assert res[n] == pytest.approx(TWO_LINK[n], rel=0.015), n
+
+
+def test_template_at_a_given_rate_names_only_its_experiments():
+    rec = read(dataset_path("two_link"))
+    j100 = template("two-link", rec, fs=100.0)
+    names = {n for st in j100.stages for n in st.experiments.names}
+    assert len(names) == 9 and all(rec.experiments[n].sample_rate == 100.0 for n in names)
+    assert {st.processing.derivative for st in j100.stages} == {"kalman"}
+    j400 = template("two-link", rec)  # default: the highest rate
+    assert all(n.endswith("_400") for st in j400.stages for n in st.experiments.names)
+    assert {st.processing.derivative for st in j400.stages} == {"central"}
+    jf = template("two-link", rec, fs=400.0, derivative="filtered")
+    assert {(st.processing.derivative, st.processing.derivative_cutoff_hz) for st in jf.stages} == {("filtered", 80.0)}
+    assert jf.stages[0].processing.prefilter_cutoff_hz == j400.stages[0].processing.prefilter_cutoff_hz
+    with pytest.raises(NotFoundError, match=r"template 'two-link-flexible-joint': .*two_link.h5 has no experiment "
+                                            r"sampled at fs = 250 Hz \(has: 100, 400 Hz\)"):
+        template("two-link", rec, fs=250.0)
+    with pytest.raises(ConfigError, match=r"fs must be a sample rate > 0 \[Hz\], got -100"):
+        template("two-link", rec, fs=-100)
+    with pytest.raises(ConfigError, match=r"derivative must be one of gear5, central, filtered, kalman, got 'gear4'"):
+        template("two-link", rec, derivative="gear4")
+
+
 def test_staged_beats_one_step_on_the_same_data(two_link_result):
     rec = read(dataset_path("two_link"))
     names = tuple(f"noise_pose{i}_400" for i in range(3))
@@ -265,17 +313,6 @@ def test_toml_roundtrip_of_a_template():
     job = template("two-link")
     back = parse_job(tomllib.loads(job.to_toml()))
     assert back.stages == job.stages
-
-
-@pytest.mark.slow
-def test_thesis_rate_100hz_does_not_reach_2pct():
-    """At 100 Hz (thesis) with eq. 8.4 and the 10 Hz prefilter the staged result is 2-7 % off on Ac."""
-    rec = read(dataset_path("two_link"))
-    names = ("noise_pose0", "noise_pose1", "noise_pose2")
-    st = StageConfig("links", ("8.2", "8.3"), ("A1", "A2", "Ac"), Selection(names=names), known=("Kj1",),
-                     fixed={"Cm2": 0.4, "Fm2": 1.37}, estimator="wls")
-    r = run_stage(st, rec, model="two-link-flexible-joint", known={"Kj1": (1223.0, 0.0)})
-    assert abs(r.value("Ac") / 1.05 - 1) > 0.02
 
 
 def _dup(s):

@@ -188,6 +188,16 @@ def test_regress_options_are_on_the_cli_and_the_batch_step():
     assert check_options(step, {"template": "two-link", "validate_on": ["stand1_random"]}) is None
 
 
+def test_template_options_are_on_the_cli_and_the_batch_step():
+    # issue 18: template(fs=, derivative=) as flexid regress --template --fs/--derivative and
+    # the regress step's fs/derivative
+    opts = _library_options(_func("flexid.identify.regression.templates:template"))
+    assert opts == ["fs", "derivative"]
+    assert {"--" + o for o in opts} <= _cli_options("regress")
+    assert set(opts) <= set(STEPS["regress"].signature_params())
+    assert check_options("regress", {"template": "two-link", "fs": 100.0, "derivative": "kalman"}) is None
+
+
 def test_regress_misspelled_option_is_refused_on_all_three():
     from typer.testing import CliRunner
 

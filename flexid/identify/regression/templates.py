@@ -17,8 +17,9 @@
 
 Experiments are picked from the recording by the plant's documented kinds and canonical
 signal names; when one setup has several sample rates of the same experiments the
-highest is used (the derivative estimator is the accuracy limit, see ``regress`` in
-docs). The job lists them by name, so it is explicit and editable.
+highest is used unless ``fs`` names one (the derivative estimator is the accuracy limit,
+see ``regress`` in docs; every stage result states its ``sample_rates_hz`` and
+``derivative``). The job lists them by name, so it is explicit and editable.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from typing import Callable, Sequence
 
 from flexid.data import Experiment, Recording, read
 from flexid.errors import ConfigError, NotFoundError
-from flexid.identify.regression.stages import Job, Processing, Selection, StageConfig
+from flexid.identify.regression.stages import _DERIV, Job, Processing, Selection, StageConfig
 
 __all__ = ["TEMPLATES", "template", "template_names"]
 
@@ -157,7 +158,35 @@ def template_names() -> list[str]:
     return sorted(TEMPLATES) + sorted(a for n in plant_names() if n in TEMPLATES for a in plant_entry(n).aliases)
 
 
-def template(name: str, data: Recording | str | os.PathLike | None = None) -> Job:
+def _at_rate(rec: Recording, fs: float, template: str) -> Recording:
+    """The experiments of ``rec`` sampled at ``fs`` [Hz] (the error lists the rates there are)."""
+    if not (isinstance(fs, (int, float)) and fs > 0):
+        raise ConfigError(f"regress: template '{template}': fs must be a sample rate > 0 [Hz], got {fs!r}")
+    keep = [e for e in rec if e.sample_rate is not None and abs(e.sample_rate - fs) <= 1e-9 * fs]
+    if not keep:
+        rates = sorted({float(e.sample_rate) for e in rec if e.sample_rate})
+        raise NotFoundError(f"regress: template '{template}': {rec.path or 'the recording'} has no experiment "
+                            f"sampled at fs = {fs:g} Hz (has: {', '.join(f'{r:g}' for r in rates) or 'none'} Hz)")
+    return dataclasses.replace(rec, experiments={e.name: e for e in keep})
+
+
+def _with_derivative(stages: list[StageConfig], rec: Recording, derivative: str, template: str) -> list[StageConfig]:
+    """Every stage's ``processing.derivative`` replaced (``"filtered"``: cut-off 0.2 fs of the stage's records)."""
+    if derivative not in _DERIV:
+        raise ConfigError(f"regress: template '{template}': derivative must be one of {', '.join(_DERIV)}, "
+                          f"got {derivative!r}")
+    out = []
+    for st in stages:
+        cut = None
+        if derivative == "filtered":
+            cut = 0.2 * min(rec.experiment(n).sample_rate or 0.0 for n in st.experiments.names)
+        out.append(dataclasses.replace(st, processing=dataclasses.replace(st.processing, derivative=derivative,
+                                                                          derivative_cutoff_hz=cut)))
+    return out
+
+
+def template(name: str, data: Recording | str | os.PathLike | None = None, *, fs: float | None = None,
+             derivative: str | None = None) -> Job:
     """The seeds' procedure for a plant as a :class:`Job` bound to a recording.
 
     Parameters
@@ -167,6 +196,25 @@ def template(name: str, data: Recording | str | os.PathLike | None = None) -> Jo
         ``"scara-s600"`` (``"scara"``).
     data : Recording or path, optional
         Default: the embedded dataset of that plant (``datasets/*.h5``).
+    fs : float, optional
+        Sample rate [Hz] of the experiments to use, when the recording has the same
+        experiments at several rates (the embedded two-link dataset: 100 Hz, the thesis',
+        and 400 Hz). Default: the highest rate of each kind of experiment.
+    derivative : {"gear5", "central", "filtered", "kalman"}, optional
+        Every stage's ``processing.derivative`` (``"filtered"`` with the cut-off
+        ``0.2 fs`` [Hz] of the stage's records). Default: the template's choice for the
+        rate (the Kalman smoother below 150 Hz, central differences above).
+
+    Returns
+    -------
+    Job
+        The stages, each naming its experiments; the processing (derivative, prefilter)
+        follows the rate (``derivative = "kalman"`` below 150 Hz, central differences above).
+
+    Raises
+    ------
+    NotFoundError
+        Unknown template, or no experiment at ``fs``.
     """
     from flexid.plants import plant_entry, resolve_plant_name
 
@@ -184,6 +232,9 @@ def template(name: str, data: Recording | str | os.PathLike | None = None) -> Jo
     if rec.setup and rec.setup != key:
         raise ConfigError(f"regress: template '{key}' needs a recording of setup '{key}', "
                           f"{rec.path or 'the recording'} is of setup '{rec.setup}'")
-    stages = TEMPLATES[key](rec)
+    sub = rec if fs is None else _at_rate(rec, fs, key)
+    stages = TEMPLATES[key](sub)
+    if derivative is not None:
+        stages = _with_derivative(stages, sub, derivative, key)
     path = rec.path if rec.path else None
     return Job(model=key, stages=tuple(stages), data=os.path.abspath(path) if path else None, name=key.replace("-", "_"))
