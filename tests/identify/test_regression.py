@@ -185,17 +185,22 @@ def test_two_link_template_at_the_thesis_100hz_within_1p5pct():
     assert "(100 Hz, derivative kalman)" in res.summary().text
 
 
-def test_two_link_100hz_motor_1_stand_within_1p5pct():
+@pytest.fixture(scope="module")
+def two_link_rec():
+    return read(dataset_path("two_link"))
+
+
+def test_two_link_100hz_motor_1_stand_within_1p5pct(two_link_rec):
     # the fast part of the test above: the motor-1 stand (random, then run-downs with Im1 known)
-    rec = read(dataset_path("two_link"))
+    rec = two_link_rec
     j = template("two-link", rec, fs=100.0)
     res = run_job(dataclasses.replace(j, stages=j.stages[:2]), rec)
     for n in ("Im1", "Cm1", "Fm1"):
         assert res[n] == pytest.approx(TWO_LINK[n], rel=0.015), n
 
 
-def test_template_at_a_given_rate_names_only_its_experiments():
-    rec = read(dataset_path("two_link"))
+def test_template_at_a_given_rate_names_only_its_experiments(two_link_rec):
+    rec = two_link_rec
     j100 = template("two-link", rec, fs=100.0)
     names = {n for st in j100.stages for n in st.experiments.names}
     assert len(names) == 9 and all(rec.experiments[n].sample_rate == 100.0 for n in names)
