@@ -166,6 +166,9 @@ def test_two_link_template_recovers_table_8_1_within_2pct(two_link_result):
     assert "repeats" in d["tables"]
     links = res.stage("links")
     assert links.diagnostics["known"]["Kj1"]["stderr"] > 0  # the earlier stage's uncertainty is carried
+    t = res.tables["stages"]  # the default: the highest rate, central differences there
+    i, j = t.columns.index("sample_rates_hz"), t.columns.index("derivative")
+    assert {(r[i], r[j]) for r in t.rows} == {("400", "central")}
 
 
 @pytest.mark.slow
@@ -183,6 +186,9 @@ def test_two_link_template_at_the_thesis_100hz_within_1p5pct():
     for st in res.stages:
         assert st.diagnostics["sample_rates_hz"] == [100.0] and st.diagnostics["derivative"] == "kalman", st.name
     assert "(100 Hz, derivative kalman)" in res.summary().text
+    t = res.tables["stages"]
+    i, j = t.columns.index("sample_rates_hz"), t.columns.index("derivative")
+    assert {(r[i], r[j]) for r in t.rows} == {("100", "kalman")}
 
 
 @pytest.fixture(scope="module")

@@ -1335,7 +1335,8 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
         stage's estimate of the same name supersedes an earlier one); ``stages`` one
         Result per stage; ``tables["nominal"]`` compares with ``/nominal``;
         ``tables["repeats"]`` has the statistics over experiments (poses, noise
-        records) of every stage that repeats. ``fit`` has the residual statistics of every
+        records) of every stage that repeats; ``tables["stages"]`` one row per stage
+        with its experiments, their ``sample_rates_hz`` and the ``derivative``. ``fit`` has the residual statistics of every
         stage (``residual_mean|std|mean_abs:<stage>:<equation>`` and pooled over the
         stage's equations ``residual_mean|std|mean_abs:<stage>``, [N*m]; Farah 2.4.2).
         With ``validate_on``: ``fit`` has
@@ -1399,10 +1400,12 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
     if rep_rows:
         tables["repeats"] = Table(("stage", "parameter", "units", "n", "mean", "std", "deviation_pct", "min", "max"),
                                   rep_rows)
-    tables["stages"] = Table(("stage", "equations", "unknowns", "known", "experiments", "n_samples",
-                              "condition_number", "condition_number_scaled", "fit_pct"),
+    tables["stages"] = Table(("stage", "equations", "unknowns", "known", "experiments", "sample_rates_hz",
+                              "derivative", "n_samples", "condition_number", "condition_number_scaled", "fit_pct"),
                              [(r.config.name, ",".join(r.config.equations), ",".join(r.names),
-                               ",".join(r.known), ",".join(r.experiments), r.n_samples, r.condition_number,
+                               ",".join(r.known), ",".join(r.experiments),
+                               ",".join(f"{x:g}" for x in r.sample_rates_hz), r.config.processing.derivative,
+                               r.n_samples, r.condition_number,
                                r.condition_number_scaled,
                                ", ".join(f"{k}: {v:.2f}" for k, v in r.fit_pct.items())) for r in results])
     tables["rows"] = Table(("stage", "experiment", "equation", "samples", "removed_trim", "removed_decimate",
