@@ -70,6 +70,8 @@ class StepKind:
     call: Callable[[StepInput, dict], Any] | None = None
     convert: Mapping[str, Callable[[Any], Any]] = field(default_factory=dict)
     doc: str = ""
+    #: a further check of the options (after the signature's): ``(key, message)`` or None
+    check: Callable[[Mapping[str, Any]], tuple[str | None, str] | None] | None = None
 
     def signature_params(self) -> dict[str, inspect.Parameter]:
         sig = inspect.signature(self.func)
@@ -124,11 +126,15 @@ _LAZY: dict[str, tuple[str, str, str, tuple[str, ...]]] = {}
 
 def register_step(name: str, func: Callable[..., Any], *, data: str = "experiments", uses: Sequence[str] = (),
                   call: Callable[[StepInput, dict], Any] | None = None,
-                  convert: Mapping[str, Callable[[Any], Any]] | None = None, doc: str = "") -> StepKind:
-    """Register (or replace) a step kind; see the module docstring."""
+                  convert: Mapping[str, Callable[[Any], Any]] | None = None, doc: str = "",
+                  check: Callable[[Mapping[str, Any]], tuple[str | None, str] | None] | None = None) -> StepKind:
+    """Register (or replace) a step kind; see the module docstring. ``check(options)``: a further
+    check of a job's options, ``(key, message)`` for a bad one (e.g. the design options of the
+    method a design step names)."""
     if data not in DATA_KINDS:
         raise ConfigError(f"register_step: data must be one of {', '.join(DATA_KINDS)}, got {data!r}")
-    k = StepKind(name, func, data, tuple(uses), call, dict(convert or {}), doc or (inspect.getdoc(func) or "").split("\n")[0])
+    k = StepKind(name, func, data, tuple(uses), call, dict(convert or {}), doc or (inspect.getdoc(func) or "").split("\n")[0],
+                 check)
     dict.__setitem__(STEPS, name, k)
     return k
 
@@ -251,7 +257,7 @@ def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str
     missing = [n for n, p in params.items() if p.default is inspect.Parameter.empty and n not in options]
     if missing:
         return None, f"step {run!r} needs option(s) {', '.join(missing)}"
-    return None
+    return kind.check(options) if kind.check is not None else None
 
 
 # ----------------------------------------------------------------------------- running
@@ -530,6 +536,19 @@ def _plant(plant: str, plant_params: dict | None) -> Any:
     return get_plant(plant, **{k: (int(v) if k == "n_modes" else float(v)) for k, v in (plant_params or {}).items()})
 
 
+def _check_design_options(options: Mapping[str, Any]) -> tuple[str | None, str] | None:
+    """The ``method`` of a design step is a registered one, and its ``design_options`` are that
+    method's options with values its options type accepts (:func:`flexid.control.registry.check_design_options`)."""
+    from flexid.control.registry import check_design_options
+    from flexid.errors import OptionError
+
+    try:
+        check_design_options(options["method"], dict(options.get("design_options") or {}))
+    except OptionError as e:
+        return ("method" if "method must be one of" in str(e) else "design_options"), str(e)
+    return None
+
+
 def design_step(*, model: Any, method: str, h2: Any = None, tip: Any = None, design_options: dict | None = None) -> Any:
     """``flexid design``: the controller designed from ``model``, as a result whose parameters are the
     state-feedback gains ``K1..Kn`` (in the model's input units per state unit) and whose
@@ -640,9 +659,12 @@ def _register_adapters() -> None:
 
     register_step("geometry.circles", simulated_circles, data="none")
     register_step("scara.sensitivity", scara_sensitivity_step, data="none", uses=("params",))
-    register_step("design.validate", design_validate_step, data="results", uses=("model", "h2", "tip"))
-    register_step("design", design_step, data="results", uses=("model", "h2", "tip"))
-    register_step("design.stability_limit", stability_limit_step, data="results", uses=("model", "h2", "tip"))
+    design_uses = ("model", "h2", "tip")
+    register_step("design.validate", design_validate_step, data="results", uses=design_uses,
+                  check=_check_design_options)
+    register_step("design", design_step, data="results", uses=design_uses, check=_check_design_options)
+    register_step("design.stability_limit", stability_limit_step, data="results", uses=design_uses,
+                  check=lambda o: _check_design_options({"method": "pole-placement", **o}))
     from flexid.control.linear import published_one_link_model
 
     register_step("one_link.published_model", published_one_link_model, data="none")

@@ -17,12 +17,11 @@ File layout (``content = "controller"``)::
 from __future__ import annotations
 
 import datetime as _dt
-import inspect
 import json
 import os
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -186,27 +185,3 @@ class Controller:
                        design_poles=g["design_poles"][()] if "design_poles" in g else np.zeros(0, complex),
                        warnings=tuple(json.loads(read_attr(g, "warnings", "[]"))),
                        flexid_version=read_attr(g, "flexid_version", ""), created=read_attr(g, "created", ""))
-
-
-def design_defaults(design: Callable[..., Any], names: Mapping[str, str]) -> dict[str, Any]:
-    """The defaults ``design`` declares, under the settings keys its controller files use.
-
-    A runtime fills the keys a controller file lacks from these, so a file written by an
-    older flexid (or edited by hand) runs the law the design function specifies, not a
-    fallback written a second time in the runtime.
-
-    Parameters
-    ----------
-    design : callable
-        The design function (e.g. :func:`flexid.control.design_state_feedback`).
-    names : mapping of str to str
-        Settings key -> keyword of ``design`` that sets it.
-
-    Returns
-    -------
-    dict
-        Settings key -> the keyword's default.
-    """
-    params = inspect.signature(design).parameters
-    return {key: params[kw].default for key, kw in names.items()}
-

@@ -46,22 +46,27 @@ damped), velocities from a double-integrator current estimator per axis (poles a
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import math
+import numbers
 import warnings
-from typing import Any, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from flexid.control.controller import Controller, DesignError, design_defaults
+from flexid.control.controller import Controller, DesignError
+from flexid.control.options import (deadband_option, fraction_option, integral_option, is_poles,
+                                    phase_compensation_option, phasing_option, phasing_scope_option, ramp_option,
+                                    settings_options)
 from flexid.control.registry import register
-from flexid.control.linear import current_estimator_gain
 from flexid.control.tasks import Task, check_workspace, get_task, link_reference
 from flexid.errors import OptionError
+from flexid.identify.options import finite_positive, finite_real, option, takes_options
 from flexid.results import InputRef, Result
 
 __all__ = ["TWO_LINK_PARAMS", "FlexibleJointModel", "params_from_result", "design_decoupling",
-           "DecouplingRuntime", "desired_states", "DEFAULT_POLES_HZ", "DEFAULT_ESTIMATOR_POLES_HZ"]
+           "DecouplingOptions", "DecouplingRuntime", "desired_states", "DEFAULT_POLES_HZ", "DEFAULT_ESTIMATOR_POLES_HZ"]
 
 #: dynamic parameters a regression result must provide (thesis Table 8.1)
 TWO_LINK_PARAMS = ("Im1", "Cm1", "Fm1", "Kj1", "A1", "A2", "Ac", "Cm2", "Fm2")
@@ -254,16 +259,209 @@ def _check_torques(T: np.ndarray, limits: np.ndarray, task: Task, dt: float, who
                               f"slow the motion down (T = {task.T:g} s)")
 
 
-def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rigid: bool = False,
-                      plant: str = "two-link-flexible-joint", poles: Sequence[complex] | None = None,
-                      estimator_poles: Sequence[complex] | None = None, dt: float | None = None,
-                      f_rigid: float = 1.5, friction: bool = True, deadband: float = 0.01,
-                      fraction: float = 0.9, ramp: bool = False, integral: bool = True, ki_hz: float = 1.0,
-                      delta_i: float = 5e-3,
-                      phasing: bool = True, delta_m: float = (2e-3) ** 2, phasing_on: str = "motor",
-                      phasing_scope: str = "all", phase_compensation: bool = True,
-                      integral_reset: bool = True, gain_table: int = 0, fill_defaults: Sequence[str] = ("l1", "l2"),
-                      source: InputRef | None = None) -> Controller:
+@dataclass(frozen=True)
+class DecouplingOptions:
+    """The options of :func:`design_decoupling` (``decoupling``, ``rigid-decoupling``). Made and read back
+    like :class:`flexid.control.linear.StateFeedbackOptions` (see :mod:`flexid.control.options`)."""
+
+    task: Task | str = option("two-link-line", "Line task the decoupling gains are designed for (two-link).",
+                              rule="a task name or Task", check=lambda v: isinstance(v, (str, Task)))
+    plant: str = option("two-link-flexible-joint", "Plant the decoupling law is written for.",
+                        rule="a plant name", check=lambda v: isinstance(v, str))
+    poles: Sequence[complex] | None = option(None, "Closed-loop poles instead of the rule: z-plane (one-link) or "
+                                                   "continuous [rad/s] (two-link), e.g. 0.9+0.1j,0.9-0.1j.",
+                                             rule="a list of finite poles", check=is_poles)
+    estimator_poles: Sequence[complex] | None = option(None, "Estimator poles instead of the rule: z-plane "
+                                                             "(one-link) or continuous [rad/s] (two-link).",
+                                                       rule="a list of finite poles", check=is_poles)
+    dt: float | None = option(None, "Control sample time [s] (default: the plant's, 100 Hz).", units="s",
+                              rule="a finite time > 0 s", check=finite_positive)
+    f_rigid: float = option(1.5, "Bandwidth of the rigid decoupling baseline [Hz] (8.5.1).", units="Hz",
+                            rule="> 0 Hz", check=finite_positive)
+    friction: bool = option(True, "Coulomb compensation of the identified F_m1, F_m2 (eq. 8.11).",
+                            negated="No Coulomb compensation of the identified friction (two-link).")
+    deadband: float = deadband_option()
+    fraction: float = fraction_option()
+    ramp: bool = ramp_option()
+    integral: bool = integral_option()
+    ki_hz: float = option(1.0, "Integral gain as a frequency [Hz] times the loop's static stiffness.", units="Hz",
+                          rule="a finite frequency >= 0 Hz", check=lambda v: finite_real(v) and v >= 0)
+    delta_i: float = option(5e-3, "Integral action zone around the target [rad] (two-link: 5 mrad).", units="rad",
+                            rule="a finite zone > 0 rad", check=finite_positive)
+    phasing: bool = phasing_option()
+    delta_m: float = option((2e-3) ** 2, "Phasing-out threshold on V [rad^2] (two-link: (2 mrad)^2).",
+                            units="rad^2", rule="a finite threshold > 0 rad^2", check=finite_positive)
+    phasing_on: str = option("motor", "Phasing-out V on the motor angles (eq. 3.29) or the link angles.",
+                             choices=("link", "motor"))
+    phasing_scope: str = phasing_scope_option()
+    phase_compensation: bool = phase_compensation_option()
+    integral_reset: bool = option(True, "Anti-windup: drop an axis' integral torque when its error changes sign.",
+                                  negated="No anti-windup reset of the integral torque.")
+    gain_table: int = option(0, "0: constant gains; n >= 2: gains placed at n poses along the path (4.5.4).",
+                             rule="0 (constant gains) or >= 2 poses",
+                             check=lambda v: isinstance(v, numbers.Integral) and not isinstance(v, bool)
+                             and (v == 0 or v >= 2))
+    fill_defaults: Sequence[str] = option(("l1", "l2"), "Parameters to take from the plant defaults, e.g. l1,l2.",
+                                          rule="a list of parameter names",
+                                          check=lambda v: isinstance(v, (list, tuple))
+                                          and all(isinstance(x, str) for x in v))
+
+    #: field -> controller settings key, for the options the runtime reads back
+    SETTINGS_KEYS: ClassVar[Mapping[str, str]] = MappingProxyType({
+        "integral": "integral", "integral_reset": "integral_reset", "phasing": "phasing",
+        "phasing_on": "phasing_on", "phasing_scope": "phasing_scope", "phase_compensation": "phase_compensation",
+        "friction": "friction", "ramp": "ramp", "deadband": "deadband_rad_s", "fraction": "fraction",
+        "delta_i": "delta_i_rad", "delta_m": "delta_m_rad2"})
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What the design steps share: the task, the identified model at its sample time, the desired motion."""
+
+    who: str
+    task: Task
+    params: Any
+    filled: list
+    model: "FlexibleJointModel"
+    dt: float
+    N: int
+    ds: dict
+    pose: np.ndarray
+    limits: np.ndarray
+
+    @property
+    def q_final(self) -> np.ndarray:
+        return np.array([self.pose[0], self.pose[1], 0.0])
+
+
+def _setup(result: Result, o: DecouplingOptions, who: str) -> _Setup:
+    """Model and task: the identified plant model, the sample time, the desired states of the task."""
+    from flexid.plants.base import get_plant
+
+    task = get_task(o.task)
+    if task.plant != o.plant or task.kind != "line":
+        raise DesignError(f"{who}: task '{task.name}' is not a Cartesian task of plant '{o.plant}'")
+    params, filled = params_from_result(result, o.plant, fill_defaults=o.fill_defaults)
+    model = FlexibleJointModel(params)
+    pl = get_plant(o.plant)
+    dt = 1.0 / pl.default_sample_rate() if o.dt is None else float(o.dt)
+    check_workspace(task, params.l1, params.l2)
+    N = task.n_samples(dt)
+    return _Setup(who, task, params, filled, model, dt, N, desired_states(model, task, dt, N),
+                  _final_pose(task, params.l1, params.l2), np.array([pl.max_torque1, pl.max_torque2], float))
+
+
+def _rigid_design(st: _Setup, o: DecouplingOptions) -> tuple[dict, dict, np.ndarray]:
+    """The rigid baseline (eq. 8.13): feedforward check, PD gains, per-axis estimator; ``(arrays, settings, poles)``."""
+    from flexid.control.linear import current_estimator_gain
+
+    who, dt = st.who, st.dt
+    T = np.empty((2, st.N))
+    th = st.ds["theta"]
+    for k in range(st.N):
+        M, F = _rigid_terms(st.params, th[0, :, k], th[1, :, k])
+        T[:, k] = F + M @ th[2, :, k]
+    _check_torques(T, st.limits, st.task, dt, who)
+    if o.poles is not None:
+        sp = np.asarray(o.poles, complex)
+        if sp.size != 2 or np.any(sp.real >= 0):
+            raise DesignError(f"{who}: poles {sp.tolist()} cannot be placed: give 2 stable continuous poles "
+                              f"[rad/s] per axis")
+        kp, kd = float(np.real(sp[0] * sp[1])), float(np.real(-(sp[0] + sp[1])))
+    else:
+        w = 2 * np.pi * o.f_rigid
+        kp, kd = w * w, 2 * w
+    if not (kp > 0 and kd > 0):
+        raise DesignError(f"{who}: poles {np.asarray(o.poles, complex).tolist()} give no positive PD gains")
+    Ad = np.array([[1.0, dt], [0.0, 1.0]])
+    ep = np.exp(_s_poles(((15.0, 1.0), (15.0, 1.0))) * dt) if o.estimator_poles is None else \
+        np.exp(np.asarray(o.estimator_poles, complex) * dt)
+    Le = current_estimator_gain(Ad, np.array([1.0, 0.0]), ep, f"{who} estimator")
+    arrays = {"Kp": np.array([kp, kp]), "Kd": np.array([kd, kd]), "Le": Le}
+    settings = {"f_rigid_hz": o.f_rigid, "integral": False, "phasing": False, "friction": False}
+    # closed loop on the rigid model: per axis s^2 + kd s + kp
+    s_cl = np.roots([1.0, kd, kp])
+    return arrays, settings, np.exp(np.concatenate([s_cl, s_cl]) * dt)
+
+
+def _continuous_poles(given: Sequence[complex] | None, default: Sequence[tuple[float, float]], who: str,
+                      what: str) -> np.ndarray:
+    """Six stable continuous poles [rad/s]: ``given``, else the ``default`` (frequency, damping) pattern."""
+    sp = _s_poles(default) if given is None else np.asarray(given, complex)
+    if sp.size != 6 or np.any(sp.real >= 0):
+        raise DesignError(f"{who}: {what} {np.round(sp, 3).tolist()} cannot be placed: give 6 stable continuous "
+                          f"poles [rad/s] (real part < 0)")
+    return sp
+
+
+def _place(Ad: np.ndarray, Bd: np.ndarray, sp: np.ndarray, dt: float, who: str) -> tuple[np.ndarray, np.ndarray]:
+    """Gain computation: ``K`` placing the z-plane images of ``sp`` on ``(Ad, Bd)``, accuracy checked; ``(K, poles)``."""
+    from scipy.signal import place_poles
+
+    zp = np.exp(sp * dt)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # YT convergence; accuracy is checked below
+            K = place_poles(Ad, Bd, zp).gain_matrix
+    except ValueError as e:
+        raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: {e}") from None
+    ev = np.linalg.eigvals(Ad - Bd @ K)
+    if max(float(np.min(np.abs(ev - z))) for z in zp) > 1e-4:
+        raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed (the placement is "
+                          f"inaccurate: the linearised model is not controllable enough from the torques)")
+    return K, ev
+
+
+def _gain_table(st: _Setup, sp: np.ndarray, n: int) -> dict[str, np.ndarray]:
+    """Gains placed at ``n`` poses along the desired path (4.5.4), interpolated in time by the runtime."""
+    kt = np.linspace(0, int(math.ceil(st.task.T / st.dt)), int(n)).round().astype(int)
+    table = []
+    for k in kt:
+        qk = np.array([st.ds["theta"][0, 0, k], st.ds["theta"][0, 1, k], 0.0])
+        Ak, Bk, _ = st.model.linearize(qk)
+        table.append(_place(*_zoh(Ak, Bk, st.dt), sp, st.dt, st.who)[0])
+    return {"K_table": np.array(table), "K_table_k": kt.astype(float)}
+
+
+def _observer(A: np.ndarray, BT: np.ndarray, se: np.ndarray, dt: float, who: str) -> np.ndarray:
+    """Observer: the current estimator's constant gain ``L`` on the linearised, discretised model (8.4.1)."""
+    from scipy.signal import place_poles
+
+    Phi, _ = _zoh(A, BT, dt)
+    C = np.hstack([np.eye(3), np.zeros((3, 3))])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return place_poles(Phi.T, (C @ Phi).T, np.exp(se * dt)).gain_matrix.T
+    except ValueError as e:
+        raise DesignError(f"{who}: estimator poles cannot be placed: {e}") from None
+
+
+def _flexible_design(st: _Setup, o: DecouplingOptions) -> tuple[dict, dict, np.ndarray]:
+    """Generalized nonlinear decoupling (8.4): ``(arrays, settings, design poles)``."""
+    _check_torques(_feedforward(st.model, st.ds["x"], st.ds["qdd0"]), st.limits, st.task, st.dt, st.who)
+    A, Bfb, BT = st.model.linearize(st.q_final)
+    Ad, Bd = _zoh(A, Bfb, st.dt)
+    sp = _continuous_poles(o.poles, DEFAULT_POLES_HZ, st.who, "poles")
+    K, dpoles = _place(Ad, Bd, sp, st.dt, st.who)
+    arrays: dict[str, np.ndarray] = _gain_table(st, sp, o.gain_table) if o.gain_table else {}
+    se = _continuous_poles(o.estimator_poles, DEFAULT_ESTIMATOR_POLES_HZ, st.who, "estimator poles")
+    L = _observer(A, BT, se, st.dt, st.who)
+    W = st.model.W(st.q_final)
+    kstat = np.abs(np.diag(np.linalg.inv(W[:2, :2]) @ K[:, :2]))
+    arrays.update({"K": K, "L": L, "Ad": Ad, "Bd": Bd, "ki": kstat * 2 * np.pi * o.ki_hz})
+    settings = {"poles_rad_s": [[float(p.real), float(p.imag)] for p in sp],
+                "estimator_poles_rad_s": [[float(p.real), float(p.imag)] for p in se],
+                "integral": bool(o.integral), "ki_hz": o.ki_hz, "delta_i_rad": float(o.delta_i),
+                "phasing": bool(o.phasing), "delta_m_rad2": float(o.delta_m), "phasing_on": o.phasing_on,
+                "phasing_scope": o.phasing_scope, "phase_compensation": bool(o.phase_compensation),
+                "integral_reset": bool(o.integral_reset)}
+    return arrays, settings, dpoles
+
+
+@takes_options(DecouplingOptions)
+def design_decoupling(result: Result, *, rigid: bool = False, source: InputRef | None = None,
+                      options: DecouplingOptions) -> Controller:
     """Generalized nonlinear decoupling (or the rigid baseline) from a parameter result.
 
     Parameters
@@ -317,133 +515,19 @@ def design_decoupling(result: Result, *, task: Task | str = "two-link-line", rig
         Wrong result kind, missing parameters, poles that cannot be placed, a task past
         the torque limits; OptionError for a task outside the workspace.
     """
-    from scipy.signal import place_poles
-
-    from flexid.plants.base import get_plant
-
+    o = options
     who = "rigid-decoupling" if rigid else "decoupling"
-    task = get_task(task)
-    if task.plant != plant or task.kind != "line":
-        raise DesignError(f"{who}: task '{task.name}' is not a Cartesian task of plant '{plant}'")
-    params, filled = params_from_result(result, plant, fill_defaults=fill_defaults)
-    model = FlexibleJointModel(params)
-    pl = get_plant(plant)
-    dt = 1.0 / pl.default_sample_rate() if dt is None else float(dt)
-    if not dt > 0:
-        raise OptionError(f"{who}: dt must be > 0 s, got {dt}")
-    if phasing_scope not in ("all", "rigid"):
-        raise OptionError(f"{who}: phasing_scope must be 'all' or 'rigid', got {phasing_scope!r}")
-    if phasing_on not in ("link", "motor"):
-        raise OptionError(f"{who}: phasing_on must be 'link' or 'motor', got {phasing_on!r}")
-    check_workspace(task, params.l1, params.l2)
-    limits = np.array([pl.max_torque1, pl.max_torque2], float)
-    N = task.n_samples(dt)
-    ds = desired_states(model, task, dt, N)
-    pose = _final_pose(task, params.l1, params.l2)
-    q_f = np.array([pose[0], pose[1], 0.0])
-    settings: dict[str, Any] = {"task": task.to_dict(), "filled_from_defaults": list(filled),
-                                "friction": bool(friction), "deadband_rad_s": float(deadband),
-                                "fraction": float(fraction), "ramp": bool(ramp), "final_pose_rad": pose.tolist()}
-    arrays: dict[str, np.ndarray] = {}
-    if rigid:
-        T = np.empty((2, N))
-        th = ds["theta"]
-        for k in range(N):
-            M, F = _rigid_terms(params, th[0, :, k], th[1, :, k])
-            T[:, k] = F + M @ th[2, :, k]
-        _check_torques(T, limits, task, dt, who)
-        if poles is not None:
-            sp = np.asarray(poles, complex)
-            if sp.size != 2 or np.any(sp.real >= 0):
-                raise DesignError(f"{who}: poles {sp.tolist()} cannot be placed: give 2 stable continuous poles "
-                                  f"[rad/s] per axis")
-            kp, kd = float(np.real(sp[0] * sp[1])), float(np.real(-(sp[0] + sp[1])))
-        else:
-            w = 2 * np.pi * f_rigid
-            kp, kd = w * w, 2 * w
-        if not (kp > 0 and kd > 0):
-            raise DesignError(f"{who}: f_rigid must be > 0 Hz, got {f_rigid}")
-        Ad = np.array([[1.0, dt], [0.0, 1.0]])
-        ep = np.exp(_s_poles(((15.0, 1.0), (15.0, 1.0))) * dt) if estimator_poles is None else \
-            np.exp(np.asarray(estimator_poles, complex) * dt)
-        Le = current_estimator_gain(Ad, np.array([1.0, 0.0]), ep, f"{who} estimator")
-        arrays.update({"Kp": np.array([kp, kp]), "Kd": np.array([kd, kd]), "Le": Le})
-        settings.update({"f_rigid_hz": f_rigid, "integral": False, "phasing": False})
-        settings["friction"] = False
-        # closed loop on the rigid model: per axis s^2 + kd s + kp
-        s_cl = np.roots([1.0, kd, kp])
-        dpoles = np.exp(np.concatenate([s_cl, s_cl]) * dt)
-    else:
-        T = _feedforward(model, ds["x"], ds["qdd0"])
-        _check_torques(T, limits, task, dt, who)
-        A, Bfb, BT = model.linearize(q_f)
-        Ad, Bd = _zoh(A, Bfb, dt)
-        sp = _s_poles(DEFAULT_POLES_HZ) if poles is None else np.asarray(poles, complex)
-        if sp.size != 6 or np.any(sp.real >= 0):
-            raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: give 6 stable continuous "
-                              f"poles [rad/s] (real part < 0)")
-        zp = np.exp(sp * dt)
-
-        def place(Ad: np.ndarray, Bd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", UserWarning)  # YT convergence; accuracy is checked below
-                    K = place_poles(Ad, Bd, zp).gain_matrix
-            except ValueError as e:
-                raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed: {e}") from None
-            ev = np.linalg.eigvals(Ad - Bd @ K)
-            if max(float(np.min(np.abs(ev - z))) for z in zp) > 1e-4:
-                raise DesignError(f"{who}: poles {np.round(sp, 3).tolist()} cannot be placed (the placement is "
-                                  f"inaccurate: the linearised model is not controllable enough from the torques)")
-            return K, ev
-
-        K, dpoles = place(Ad, Bd)
-        if gain_table:
-            if int(gain_table) < 2:
-                raise OptionError(f"{who}: gain_table must be 0 (constant gains) or >= 2 poses, got {gain_table}")
-            kt = np.linspace(0, int(math.ceil(task.T / dt)), int(gain_table)).round().astype(int)
-            table = []
-            for k in kt:
-                qk = np.array([ds["theta"][0, 0, k], ds["theta"][0, 1, k], 0.0])
-                Ak, Bk, _ = model.linearize(qk)
-                table.append(place(*_zoh(Ak, Bk, dt))[0])
-            arrays.update({"K_table": np.array(table), "K_table_k": kt.astype(float)})
-        Phi, Gam = _zoh(A, BT, dt)
-        se = _s_poles(DEFAULT_ESTIMATOR_POLES_HZ) if estimator_poles is None else np.asarray(estimator_poles, complex)
-        if se.size != 6 or np.any(se.real >= 0):
-            raise DesignError(f"{who}: estimator poles {np.round(se, 3).tolist()} cannot be placed: give 6 stable "
-                              f"continuous poles [rad/s]")
-        C = np.hstack([np.eye(3), np.zeros((3, 3))])
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
-                L = place_poles(Phi.T, (C @ Phi).T, np.exp(se * dt)).gain_matrix.T
-        except ValueError as e:
-            raise DesignError(f"{who}: estimator poles cannot be placed: {e}") from None
-        W = model.W(q_f)
-        W11i = np.linalg.inv(W[:2, :2])
-        kstat = np.abs(np.diag(W11i @ K[:, :2]))
-        ki = kstat * 2 * np.pi * ki_hz
-        arrays.update({"K": K, "L": L, "Ad": Ad, "Bd": Bd, "ki": ki})
-        settings.update({"poles_rad_s": [[float(p.real), float(p.imag)] for p in sp],
-                         "estimator_poles_rad_s": [[float(p.real), float(p.imag)] for p in se],
-                         "integral": bool(integral), "ki_hz": ki_hz, "delta_i_rad": float(delta_i),
-                         "phasing": bool(phasing), "delta_m_rad2": float(delta_m), "phasing_on": phasing_on,
-                         "phasing_scope": phasing_scope, "phase_compensation": bool(phase_compensation),
-                         "integral_reset": bool(integral_reset)})
-    notes = [f"parameters {', '.join(filled)} taken from the plant defaults"] if filled else []
+    st = _setup(result, o, who)
+    settings: dict[str, Any] = {"task": st.task.to_dict(), "filled_from_defaults": list(st.filled),
+                                "friction": bool(o.friction), "deadband_rad_s": float(o.deadband),
+                                "fraction": float(o.fraction), "ramp": bool(o.ramp), "final_pose_rad": st.pose.tolist()}
+    arrays, more, dpoles = (_rigid_design if rigid else _flexible_design)(st, o)
+    settings.update(more)
+    notes = [f"parameters {', '.join(st.filled)} taken from the plant defaults"] if st.filled else []
     src = source if source is not None else (result.inputs[0] if result.inputs else None)
-    return Controller(method=who, plant=plant, dt=dt, arrays=arrays, settings=settings,
-                      params={f.name: getattr(params, f.name) for f in dataclasses.fields(params)},
+    return Controller(method=who, plant=o.plant, dt=st.dt, arrays=arrays, settings=settings,
+                      params={f.name: getattr(st.params, f.name) for f in dataclasses.fields(st.params)},
                       source=src, design_poles=dpoles, warnings=tuple(notes))
-
-
-#: settings keys of a decoupling controller file the runtime reads -> keyword of design_decoupling
-_RUNTIME_KEYS = {"integral": "integral", "integral_reset": "integral_reset", "phasing": "phasing",
-                 "phasing_on": "phasing_on", "phasing_scope": "phasing_scope",
-                 "phase_compensation": "phase_compensation", "friction": "friction", "ramp": "ramp",
-                 "deadband_rad_s": "deadband", "fraction": "fraction", "delta_i_rad": "delta_i",
-                 "delta_m_rad2": "delta_m"}
 
 
 class DecouplingRuntime:
@@ -471,12 +555,9 @@ class DecouplingRuntime:
         dm = desired_states(self.model, task, self.dt, self.N, t0=0.5 * self.dt)
         self.ds = ds
         self.k_end = int(math.ceil(task.T / self.dt))
-        # keys a controller file may lack take design_decoupling's own defaults (the rigid
-        # baseline has no integral action, phasing or friction compensation: thesis 8.5.1)
-        defaults = design_defaults(design_decoupling, _RUNTIME_KEYS)
-        if self.rigid:
-            defaults.update(integral=False, phasing=False, friction=False)
-        s = {**defaults, **ctrl.settings}
+        # the options read back into the design's options type: a key the file lacks takes the design's
+        # default (the rigid baseline's law, 8.5.1, reads none of them)
+        s = settings_options(DecouplingOptions, ctrl.settings, f"controller '{ctrl.method}'")
         if self.rigid:
             th = ds["theta"]
             self.Mr = np.empty((self.N, 2, 2))
@@ -553,9 +634,9 @@ class DecouplingRuntime:
             e = xd[:2] - meas[:2]
             scale = 1.0
             if kk >= self.k_end:
-                if s["integral"]:
-                    near = np.abs(e) < s["delta_i_rad"]
-                    if s["integral_reset"]:
+                if s.integral:
+                    near = np.abs(e) < s.delta_i
+                    if s.integral_reset:
                         # anti-windup: an axis whose error changed sign has crossed its target;
                         # the torque integrated to break it away would now drive it on
                         # (kinetic friction = breakaway friction), so it is dropped
@@ -563,25 +644,25 @@ class DecouplingRuntime:
                         self.Ti = np.where(crossed, 0.0, self.Ti)
                     self.Ti = self.Ti + near * self.ki * self.dt * e
                 self.e_prev = e.copy()
-                if s["phasing"]:
-                    if s["phasing_on"] == "link":
+                if s.phasing:
+                    if s.phasing_on == "link":
                         el = np.array([xd[0] + xd[2] - meas[0] - meas[2], e[1]])
                         V = float(el @ el)
                     else:
                         V = float(e @ e)
-                    if V < s["delta_m_rad2"]:
-                        scale = V / s["delta_m_rad2"]
-                        if s["phasing_scope"] == "rigid":
-                            fb = fb_flex + (fb - fb_flex) * (V / s["delta_m_rad2"])
+                    if V < s.delta_m:
+                        scale = V / s.delta_m
+                        if s.phasing_scope == "rigid":
+                            fb = fb_flex + (fb - fb_flex) * (V / s.delta_m)
                         else:
-                            fb = fb * (V / s["delta_m_rad2"])
-            if s["friction"]:
+                            fb = fb * (V / s.delta_m)
+            if s.friction:
                 from flexid.control.friction_compensation import coulomb_compensation
 
                 Tc = coulomb_compensation(np.array([xh[3], xh[4]]), F=np.array([self.p.Fm1, self.p.Fm2]),
-                                          deadband=s["deadband_rad_s"], fraction=s["fraction"],
-                                          ramp=bool(s["ramp"]))
-                if s["phase_compensation"]:
+                                          deadband=s.deadband, fraction=s.fraction,
+                                          ramp=bool(s.ramp))
+                if s.phase_compensation:
                     Tc = Tc * scale
         T = T + fb + self.Ti
         u = T + Tc
@@ -612,8 +693,7 @@ def _register(name: str, rigid: bool, what: str) -> None:
     def design(model: Result, h2: Any = None, **options: Any) -> Controller:
         return design_decoupling(model, rigid=rigid, **options)
 
-    opts = tuple(o for o in inspect.signature(design_decoupling).parameters if o not in ("result", "rigid", "source"))
-    register(name, design, runtime=DecouplingRuntime, options=opts, description=what)
+    register(name, design, runtime=DecouplingRuntime, options=DecouplingOptions, description=what)
 
 
 _register("decoupling", False, "two-link: generalized nonlinear decoupling (thesis 8.4)")

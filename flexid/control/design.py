@@ -6,7 +6,7 @@ import os
 from typing import Any
 
 from flexid.control.controller import Controller
-from flexid.control.registry import design_method
+from flexid.control.registry import check_design_options, design_method
 from flexid.errors import OptionError
 from flexid.results import InputRef, Result, input_ref, list_results
 
@@ -54,10 +54,7 @@ def design(model: Result | str | os.PathLike, *, method: str, h2: Result | str |
         h2 = ArxResult.load(h2)
     if h2 is not None and not m.takes_h2:
         raise OptionError(f"design: method '{method}' takes one parameter result, not an H2 model")
-    unknown = sorted(set(options) - set(m.options) - {"source"})
-    if unknown:
-        raise OptionError(f"design: method '{method}' has no option(s) {', '.join(unknown)} "
-                          f"(its options: {', '.join(m.options)})")
+    check_design_options(method, options, values=False)  # the values: by the method's options type
     if src is not None:
         options.setdefault("source", src)
     return m.design(model, h2, **options)

@@ -60,19 +60,26 @@ here is ``(1.5 mm / 0.84 m)^2``, the 1.5 mm reading.
 
 from __future__ import annotations
 
-import inspect
 import math
-from typing import Any, Sequence
+import numbers
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 
-from flexid.control.controller import Controller, DesignError, design_defaults
+from flexid.control.controller import Controller, DesignError
+from flexid.control.options import (deadband_option, fraction_option, integral_option, is_pair, is_poles,
+                                    phase_compensation_option, phasing_option, phasing_scope_option, ramp_option,
+                                    settings_options)
 from flexid.control.registry import register
 from flexid.errors import OptionError
+from flexid.identify.options import finite_positive, finite_real, option, takes_options
 from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result
 
 __all__ = ["fit_tip_relation", "published_one_link_model", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
+           "StateFeedbackOptions",
            "inverse_reference",
            "LinearRuntime",
            "current_estimator_gain", "prediction_estimator_gain"]
@@ -473,28 +480,190 @@ def _coulomb_level(friction: float | Result | None) -> float | None:
             raise OptionError(f"design_state_feedback: friction result '{friction.name}' has no Coulomb parameter "
                               f"Fm/Fm1/F (has: {', '.join(friction.names)})")
         return float(friction[names[0]])
-    try:
-        F = float(friction)
-    except (TypeError, ValueError):
-        raise OptionError(f"design_state_feedback: friction must be a Coulomb level [N m] or a friction result, "
-                          f"got {type(friction).__name__}") from None
-    if not (F >= 0 and math.isfinite(F)):
-        raise OptionError(f"design_state_feedback: friction must be >= 0 N m, got {F}")
-    return F
+    return float(friction)
 
 
-def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-placement", f_dominant: float = 5.0,
-                          poles: Sequence[complex] | None = None, f_estimator: float = 20.0,
-                          estimator_poles: Sequence[complex] | None = None, estimator: str = "current",
-                          q_weight: float | None = None,
-                          r_weight: float | None = None, tip: tuple[float, float] | None = None,
-                          ki: float | None = None, ki_hz: float = 0.5, delta_i: float | None = None,
-                          delta_m: float | None = None, phasing_scope: str = "all", integral: bool = True,
-                          phasing: bool = True, phasing_measure: str = "position", max_torque: float = 200.0,
-                          measurement_filter: tuple[int, float] | None = None,
-                          friction: float | Result | None = None, deadband: float = 0.01, fraction: float = 0.9,
-                          ramp: bool = False, phase_compensation: bool = True, desired_states: str = "inverse",
-                          source: InputRef | None = None) -> Controller:
+def _is_friction(v: Any) -> bool:
+    return isinstance(v, Result) or (finite_real(v) and v >= 0)
+
+
+def _is_filter(v: Any) -> bool:
+    return (isinstance(v, (tuple, list)) and len(v) == 2 and isinstance(v[0], numbers.Integral)
+            and not isinstance(v[0], bool) and v[0] >= 1 and finite_positive(v[1]))
+
+
+@dataclass(frozen=True)
+class StateFeedbackOptions:
+    """The options of :func:`design_state_feedback` (``pole-placement``, ``lqr``).
+
+    The design's signature, the ``design`` batch steps' ``design_options`` checks and the
+    runtime's read-back of a controller file (:func:`flexid.control.options.settings_options`,
+    through ``SETTINGS_KEYS``: field -> settings key) derive from them; ``flexid design``
+    is checked against them (``tests/meta/test_option_surface.py``).
+    """
+
+    f_dominant: float = option(5.0, "Frequency of the replacing closed-loop poles [Hz] (pole placement, 6.4.2).",
+                               units="Hz", rule="a finite frequency > 0 Hz", check=finite_positive)
+    poles: Sequence[complex] | None = option(None, "Closed-loop poles instead of the rule: z-plane (one-link) or "
+                                                   "continuous [rad/s] (two-link), e.g. 0.9+0.1j,0.9-0.1j.",
+                                             rule="a list of finite poles", check=is_poles)
+    f_estimator: float = option(20.0, "Estimator bandwidth [Hz] (6.4.1), pairs with zeta = 0.707.", units="Hz",
+                                rule="a finite frequency > 0 Hz", check=finite_positive)
+    estimator_poles: Sequence[complex] | None = option(None, "Estimator poles instead of the rule: z-plane "
+                                                             "(one-link) or continuous [rad/s] (two-link).",
+                                                       rule="a list of finite poles", check=is_poles)
+    estimator: str = option("current", "Reduced-order estimator: current (eq. 3.19-3.21) or prediction.",
+                            choices=("current", "prediction"))
+    q_weight: float | None = option(None, "LQR output weight [1/output^2] (default 1/(1 mrad)^2).",
+                                    rule="a finite weight > 0", check=finite_positive)
+    r_weight: float | None = option(None, "LQR torque weight [1/(N*m)^2] (default 1/(2 N*m)^2).",
+                                    rule="a finite weight > 0", check=finite_positive)
+    tip: tuple[float, float] | None = option(None, "Static tip relation a_p1,a_p2 (eq. 6.6) [m, m/rad]; "
+                                                   "default: track the motor angle.",
+                                             rule="two finite numbers a_p1, a_p2 with a_p2 != 0",
+                                             check=lambda v: is_pair(v) and v[1] != 0)
+    ki: float | None = option(None, "Integral gain [N*m/(output unit*s)] (default: K_static 2 pi ki_hz).",
+                              rule="a finite gain >= 0", check=lambda v: finite_real(v) and v >= 0)
+    ki_hz: float = option(0.5, "Integral gain as a frequency [Hz] times the loop's static stiffness.", units="Hz",
+                          rule="a finite frequency >= 0 Hz", check=lambda v: finite_real(v) and v >= 0)
+    delta_i: float | None = option(None, "Integral action zone around the target [output units] (default: "
+                                         "2.5 mm for the tip, 3 mrad for the motor angle).",
+                                   rule="a finite zone > 0", check=finite_positive)
+    delta_m: float | None = option(None, "Phasing-out threshold on V [rad^2] (eq. 3.29; default (1.8 mrad)^2).",
+                                   units="rad^2", rule="a finite threshold > 0 rad^2", check=finite_positive)
+    phasing_scope: str = phasing_scope_option()
+    integral: bool = integral_option()
+    phasing: bool = phasing_option()
+    phasing_measure: str = option("position", "V of eq. 3.28: position (eq. 3.29) or energy (adds the beam's "
+                                              "vibration energy).", choices=("position", "energy"))
+    max_torque: float = option(200.0, "Torque limit the law saturates to [N*m].", units="N*m",
+                               rule="a finite torque > 0 N*m", check=finite_positive)
+    measurement_filter: tuple[int, float] | None = option(
+        None, "Butterworth low-pass ORDER:CUTOFF_HZ on the measured strain and motor angle, in the model "
+              "(eq. 6.5: 2:10).", rule="(order >= 1, cutoff > 0 Hz)", check=_is_filter)
+    friction: float | Result | None = option(None, "Motor Coulomb friction to compensate (eq. 5.22/8.11): a level "
+                                                   "[N*m] or a friction result.",
+                                             rule=">= 0 N m (a Coulomb level) or a friction result",
+                                             check=_is_friction)
+    deadband: float = deadband_option()
+    fraction: float = fraction_option()
+    ramp: bool = ramp_option()
+    phase_compensation: bool = phase_compensation_option()
+    desired_states: str = option("inverse", "Desired states: inverse (stable inversion of the identified model) "
+                                            "or quasi-static (eq. 6.11-6.20).", choices=("quasi-static", "inverse"))
+
+    #: field -> controller settings key, for the options the runtime reads back
+    SETTINGS_KEYS: ClassVar[Mapping[str, str]] = MappingProxyType({
+        "desired_states": "desired_states", "estimator": "estimator", "integral": "integral", "phasing": "phasing",
+        "phasing_scope": "phasing_scope", "phasing_measure": "phasing_measure",
+        "phase_compensation": "phase_compensation", "ramp": "ramp", "deadband": "deadband_rad_s",
+        "fraction": "fraction", "max_torque": "max_torque", "ki": "ki", "delta_i": "delta_i",
+        "delta_m": "delta_m", "friction": "friction_Fm"})
+
+
+def _delta_i(o: StateFeedbackOptions, tracks_tip: bool) -> float:
+    """Integral zone [output units]: the option, else 2.5 mm of tip (6.4.3) or 3 mrad of motor angle."""
+    if o.delta_i is not None:
+        return float(o.delta_i)
+    return 2.5e-3 if tracks_tip else 3e-3
+
+
+def _delta_m(o: StateFeedbackOptions) -> float:
+    """Phasing-out threshold [rad^2]: the option, else (1.8 mrad)^2 (1.5 mm of tip arc)."""
+    return float(o.delta_m) if o.delta_m is not None else (1.8e-3) ** 2
+
+
+def _ki(o: StateFeedbackOptions, k_static: float) -> float:
+    """Integral gain: the option, else ``|K_static| 2 pi ki_hz``."""
+    return float(o.ki) if o.ki is not None else float(abs(k_static) * 2 * np.pi * o.ki_hz)
+
+
+def _design_model(model: Any, h2: Any, o: StateFeedbackOptions, method: str):
+    """Model reduction / augmentation: H1, H2, the measurement filter (appended to H1) and the eq. 6.7 model.
+
+    Returns ``(t1, t2, refs, filt, cm)``; ``filt`` is None without ``measurement_filter``.
+    """
+    t1, t2, refs = _submodels(model, h2)
+    filt = None
+    t1_model = t1
+    if o.measurement_filter is not None:
+        from flexid.signals.filters import butterworth
+
+        if t1.dt is None:
+            raise DesignError(f"{method}: H1 must be discrete")
+        order, fc = o.measurement_filter
+        filt = butterworth(int(order), float(fc), 1.0 / t1.dt)
+        t1_model = filt.transfer_function(input=t1.output, output=t1.output).series(t1)
+    cm = CascadeModel(t1_model, t2)
+    for name in ("f_dominant", "f_estimator"):
+        f = getattr(o, name)
+        if not f < 0.5 / cm.dt:
+            raise DesignError(f"{method}: {name} must be in (0, {0.5 / cm.dt:g}) Hz (Nyquist), got {f}")
+    return t1, t2, refs, filt, cm
+
+
+def _feedback_gain(cm: CascadeModel, o: StateFeedbackOptions, method: str, c_y: np.ndarray, a_p2: float):
+    """Gain computation: ``K`` by pole placement (the replacing rule or ``poles``) or LQR.
+
+    Returns ``(K, closed-loop poles, open-loop poles, replaced mask or None)``.
+    """
+    open_loop = np.linalg.eigvals(cm.F)
+    replaced = None
+    if method == "pole-placement":
+        if o.poles is not None:
+            desired = _check_poles(np.asarray(o.poles, complex), cm.n, method)
+        else:
+            desired, replaced = replaced_pole_targets(open_loop, cm.dt, o.f_dominant)
+        K = _acker(cm.F, cm.G, desired, method)
+    else:
+        import control
+
+        q = (1.0 / 1e-3**2) if o.q_weight is None else float(o.q_weight)
+        r = (1.0 / 2.0**2) if o.r_weight is None else float(o.r_weight)
+        Q = q * np.outer(c_y, c_y) / a_p2**2 + 1e-9 * np.eye(cm.n)
+        try:
+            Kl, _, _ = control.dlqr(cm.F, cm.G.reshape(-1, 1), Q, np.array([[r]]))
+        except Exception as e:  # python-control raises plain ValueError/LinAlgError
+            raise DesignError(f"lqr: no stabilising solution of the Riccati equation ({e})") from None
+        K = np.asarray(Kl, float).ravel()
+    cl = np.linalg.eigvals(cm.F - np.outer(cm.G, K))
+    if np.max(np.abs(cl)) >= 1.0:
+        raise DesignError(f"{method}: the designed loop is unstable on the model (largest |z| = "
+                          f"{np.max(np.abs(cl)):.4f})")
+    return K, cl, open_loop, replaced
+
+
+def _observer(cm: CascadeModel, o: StateFeedbackOptions) -> tuple[np.ndarray, np.ndarray]:
+    """Observer: the reduced-order estimator's gain ``L`` and its z-plane poles, on the first ``n1`` states."""
+    A1 = cm.F[:cm.n1, :cm.n1]
+    c1 = cm.c_strain[:cm.n1]
+    if o.estimator_poles is not None:
+        ep = _check_poles(np.asarray(o.estimator_poles, complex), cm.n1, "estimator")
+    else:
+        ep = np.exp(np.array(_pattern(cm.n1, 2 * np.pi * o.f_estimator, (0.707,))) * cm.dt)
+    gain = current_estimator_gain if o.estimator == "current" else prediction_estimator_gain
+    return gain(A1, c1, ep, "estimator"), ep
+
+
+def _feedforward_gain(cm: CascadeModel, method: str, a_p1: float, a_p2: float) -> float:
+    """Desired states and feedforward: ``1/N_a`` of eq. 3.26 (the runtime builds the states from it)."""
+    inv_na = cm.inv_na(a_p1, a_p2)
+    if not (np.isfinite(inv_na) and inv_na != 0):
+        raise DesignError(f"{method}: the model has no rigid-body gain (1/N_a = {inv_na}); H2 numerator sums to "
+                          f"{cm.c2_sum:g}")
+    return inv_na
+
+
+def _filter_settings(filt: Any) -> dict | None:
+    """Filter: the measurement filter as the runtime applies it (coefficients, order, cut-off)."""
+    if filt is None:
+        return None
+    return {"b": filt.b.tolist(), "a": filt.a.tolist(), "order": int(filt.order), "cutoff_hz": float(filt.cutoff_hz)}
+
+
+@takes_options(StateFeedbackOptions)
+def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-placement",
+                          source: InputRef | None = None, options: StateFeedbackOptions) -> Controller:
     """State feedback with estimator, feedforward and near-target actions (thesis 3.4-3.5, 6.4).
 
     Parameters
@@ -586,123 +755,41 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
     DesignError
         Wrong model kind, uncontrollable/unobservable model, poles outside the unit circle.
     """
+    o = options
     if method not in ("pole-placement", "lqr"):
         raise OptionError(f"design_state_feedback: method must be 'pole-placement' or 'lqr', got {method!r}")
-    t1, t2, refs = _submodels(model, h2)
-    filt = None
-    if measurement_filter is not None:
-        from flexid.signals.filters import butterworth
-
-        if t1.dt is None:
-            raise DesignError(f"{method}: H1 must be discrete")
-        order, fc = measurement_filter
-        filt = butterworth(int(order), float(fc), 1.0 / t1.dt)
-        t1_model = filt.transfer_function(input=t1.output, output=t1.output).series(t1)
-    else:
-        t1_model = t1
-    cm = CascadeModel(t1_model, t2)
-    dt = cm.dt
-    if not (f_dominant > 0 and f_dominant < 0.5 / dt):
-        raise DesignError(f"{method}: f_dominant must be in (0, {0.5 / dt:g}) Hz (Nyquist), got {f_dominant}")
-    if not (f_estimator > 0 and f_estimator < 0.5 / dt):
-        raise DesignError(f"{method}: f_estimator must be in (0, {0.5 / dt:g}) Hz (Nyquist), got {f_estimator}")
-    a_p1, a_p2 = (0.0, 1.0) if tip is None else (float(tip[0]), float(tip[1]))
-    if a_p2 == 0:
-        raise OptionError("design_state_feedback: tip a_p2 must be nonzero")
+    t1, t2, refs, filt, cm = _design_model(model, h2, o, method)
+    a_p1, a_p2 = (0.0, 1.0) if o.tip is None else (float(o.tip[0]), float(o.tip[1]))
     c_y = a_p2 * cm.c_theta + a_p1 * cm.c_strain
-    if delta_i is None:
-        delta_i = 2.5e-3 if tip is not None else 3e-3
-    if delta_m is None:
-        delta_m = (1.8e-3) ** 2
-    if phasing_scope not in ("all", "rigid"):
-        raise OptionError(f"design_state_feedback: phasing_scope must be 'all' or 'rigid', got {phasing_scope!r}")
-    if phasing_measure not in ("position", "energy"):
-        raise OptionError(f"design_state_feedback: phasing_measure must be 'position' or 'energy', "
-                          f"got {phasing_measure!r}")
-    if desired_states not in ("quasi-static", "inverse"):
-        raise OptionError(f"design_state_feedback: desired_states must be 'quasi-static' or 'inverse', "
-                          f"got {desired_states!r}")
-    F_c = _coulomb_level(friction)
-    if F_c is not None:
-        from flexid.control.friction_compensation import coulomb_compensation
-
-        coulomb_compensation(0.0, F=F_c, deadband=deadband, fraction=fraction)  # validates the options
-    if not (delta_i > 0 and delta_m > 0):
-        raise OptionError(f"design_state_feedback: delta_i and delta_m must be > 0, got {delta_i}, {delta_m}")
-    open_loop = np.linalg.eigvals(cm.F)
-    replaced = None
-    if method == "pole-placement":
-        if poles is not None:
-            desired = _check_poles(np.asarray(poles, complex), cm.n, method)
-        else:
-            desired, replaced = replaced_pole_targets(open_loop, dt, f_dominant)
-        K = _acker(cm.F, cm.G, desired, method)
-    else:
-        import control
-
-        q = (1.0 / 1e-3**2) if q_weight is None else float(q_weight)
-        r = (1.0 / 2.0**2) if r_weight is None else float(r_weight)
-        if not (q > 0 and r > 0):
-            raise OptionError(f"lqr: q_weight and r_weight must be > 0, got {q}, {r}")
-        Q = q * np.outer(c_y, c_y) / a_p2**2 + 1e-9 * np.eye(cm.n)
-        try:
-            Kl, _, _ = control.dlqr(cm.F, cm.G.reshape(-1, 1), Q, np.array([[r]]))
-        except Exception as e:  # python-control raises plain ValueError/LinAlgError
-            raise DesignError(f"lqr: no stabilising solution of the Riccati equation ({e})") from None
-        K = np.asarray(Kl, float).ravel()
-    cl = np.linalg.eigvals(cm.F - np.outer(cm.G, K))
-    if np.max(np.abs(cl)) >= 1.0:
-        raise DesignError(f"{method}: the designed loop is unstable on the model (largest |z| = "
-                          f"{np.max(np.abs(cl)):.4f})")
-    A1 = cm.F[:cm.n1, :cm.n1]
-    c1 = cm.c_strain[:cm.n1]
-    if estimator_poles is not None:
-        ep = _check_poles(np.asarray(estimator_poles, complex), cm.n1, "estimator")
-    else:
-        ep = np.exp(np.array(_pattern(cm.n1, 2 * np.pi * f_estimator, (0.707,))) * dt)
-    if estimator not in ("current", "prediction"):
-        raise OptionError(f"design_state_feedback: estimator must be 'current' or 'prediction', got {estimator!r}")
-    gain = current_estimator_gain if estimator == "current" else prediction_estimator_gain
-    L = gain(A1, c1, ep, "estimator")
-    inv_na = cm.inv_na(a_p1, a_p2)
-    if not (np.isfinite(inv_na) and inv_na != 0):
-        raise DesignError(f"{method}: the model has no rigid-body gain (1/N_a = {inv_na}); H2 numerator sums to "
-                          f"{cm.c2_sum:g}")
+    F_c = _coulomb_level(o.friction)
+    K, cl, open_loop, replaced = _feedback_gain(cm, o, method, c_y, a_p2)
+    L, ep = _observer(cm, o)
+    inv_na = _feedforward_gain(cm, method, a_p1, a_p2)
     k_static = float(K[cm.n1] + K[cm.n1 + 1]) / a_p2
-    if ki is None:
-        ki = abs(k_static) * 2 * np.pi * ki_hz
-    settings = {"measurement_filter": None if filt is None else {"b": filt.b.tolist(), "a": filt.a.tolist(),
-                                                                  "order": int(filt.order),
-                                                                  "cutoff_hz": float(filt.cutoff_hz)},
-                "estimator": estimator, "N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1, "a_p1": a_p1, "a_p2": a_p2,
-                "f_dominant_hz": f_dominant, "f_estimator_hz": f_estimator, "ki": float(ki),
-                "delta_i": float(delta_i), "delta_m": None if delta_m is None else float(delta_m),
-                "integral": bool(integral), "phasing": bool(phasing), "phasing_scope": phasing_scope,
-                "desired_states": desired_states,
-                "phasing_measure": phasing_measure, "energy_window": _clamped_period_samples(t2, dt),
-                "friction_Fm": F_c, "deadband_rad_s": float(deadband), "fraction": float(fraction),
-                "phase_compensation": bool(phase_compensation),
-                "ramp": bool(ramp),
-                "max_torque": float(max_torque), "k_static": k_static, "h1_dc": cm.h1_dc, "a_sum": cm.a_sum,
-                "output": "tip" if tip is not None else "theta_m",
+    settings = {"measurement_filter": _filter_settings(filt),
+                "estimator": o.estimator, "N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1,
+                "a_p1": a_p1, "a_p2": a_p2, "f_dominant_hz": o.f_dominant, "f_estimator_hz": o.f_estimator,
+                "ki": _ki(o, k_static), "delta_i": _delta_i(o, o.tip is not None), "delta_m": _delta_m(o),
+                "integral": bool(o.integral), "phasing": bool(o.phasing), "phasing_scope": o.phasing_scope,
+                "desired_states": o.desired_states,
+                "phasing_measure": o.phasing_measure, "energy_window": _clamped_period_samples(t2, cm.dt),
+                "friction_Fm": F_c, "deadband_rad_s": float(o.deadband), "fraction": float(o.fraction),
+                "phase_compensation": bool(o.phase_compensation),
+                "ramp": bool(o.ramp),
+                "max_torque": float(o.max_torque), "k_static": k_static, "h1_dc": cm.h1_dc, "a_sum": cm.a_sum,
+                "output": "tip" if o.tip is not None else "theta_m",
                 "h1": {"num": t1.num.tolist(), "den": t1.den.tolist()},
                 "h2": {"num": t2.num.tolist(), "den": t2.den.tolist()},
                 "replaced_open_loop_poles": [] if replaced is None else
                 [[float(p.real), float(p.imag)] for p in open_loop[replaced]]}
     if method == "lqr":
-        settings.update({"q_weight": q_weight, "r_weight": r_weight})
+        settings.update({"q_weight": o.q_weight, "r_weight": o.r_weight})
     src = source if source is not None else (refs[0] if refs else None)
-    return Controller(method=method, plant="one-link-beam", dt=dt,
+    return Controller(method=method, plant="one-link-beam", dt=cm.dt,
                       arrays={"F": cm.F, "G": cm.G, "K": K, "L": L, "c_strain": cm.c_strain, "c_theta": cm.c_theta,
                               "estimator_poles": ep},
                       settings=settings, source=src, design_poles=cl)
 
-
-#: settings keys of a one-link controller file the runtime reads -> keyword of design_state_feedback
-_RUNTIME_KEYS = {"desired_states": "desired_states", "estimator": "estimator", "integral": "integral",
-                 "phasing": "phasing", "phasing_scope": "phasing_scope", "phasing_measure": "phasing_measure",
-                 "phase_compensation": "phase_compensation", "ramp": "ramp", "deadband_rad_s": "deadband",
-                 "fraction": "fraction", "max_torque": "max_torque"}
 
 
 class LinearRuntime:
@@ -721,8 +808,9 @@ class LinearRuntime:
         if task.kind != "joint":
             raise OptionError(f"controller '{ctrl.method}': task '{task.name}' is a '{task.kind}' task; the one-link "
                               f"state feedback needs a joint-angle task such as 'one-link-6.4.3'")
-        # keys a controller file may lack take design_state_feedback's own defaults
-        s = self.s = {**design_defaults(design_state_feedback, _RUNTIME_KEYS), **ctrl.settings}
+        s = self.s = dict(ctrl.settings)
+        # the options read back into the design's options type: a key the file lacks takes the design's default
+        o = self.o = settings_options(StateFeedbackOptions, s, f"controller '{ctrl.method}'")
         self.ctrl, self.task = ctrl, task
         self.dt = ctrl.dt
         self.F, self.G = ctrl.array("F"), ctrl.array("G")
@@ -730,15 +818,43 @@ class LinearRuntime:
         self.c_strain = ctrl.array("c_strain")
         self.n1 = int(s["n1"])
         self.a_p1, self.a_p2 = float(s["a_p1"]), float(s["a_p2"])
+        self.ki, self.delta_i, self.delta_m = _ki(o, s["k_static"]), _delta_i(o, s["output"] == "tip"), _delta_m(o)
         self.N = task.n_samples(self.dt)
-        lim = float(s["max_torque"]) if torque_limits is None else float(np.min(np.asarray(torque_limits)))
+        lim = float(o.max_torque) if torque_limits is None else float(np.min(np.asarray(torque_limits)))
         self.umax = lim
         prof = task.profile()
         t = np.arange(self.N) * self.dt
         theta_task = np.asarray(prof.position(t), float).reshape(-1)
         # the torque is held over [t_k, t_k+1): feedforward from the mid-sample acceleration
         acc_task = np.asarray(prof.acceleration(t + 0.5 * self.dt), float).reshape(-1)
+        self.mf = s.get("measurement_filter")
+        if self.mf:
+            from scipy.signal import lfilter_zi
+
+            self._fb, self._fa = np.asarray(self.mf["b"], float), np.asarray(self.mf["a"], float)
+            self._zi0 = lfilter_zi(self._fb, self._fa)
         y_d = self.a_p2 * theta_task
+        uff, xd, theta_d, eps_d = self._quasi_static_states(y_d, acc_task)
+        if o.desired_states == "inverse":
+            uff, xd, theta_d, eps_d = self._inverse_states(y_d, theta_d, ctrl.array("c_theta"))
+        self.uff, self.xd, self.theta_d, self.y_d = uff, xd, theta_d, y_d
+        self.k_end = int(math.ceil(task.T / self.dt))
+        self.y_final = float(y_d[-1])
+        self.theta_final = float(theta_d[-1])
+        self.eps_final = float(eps_d[-1])
+        self.n_window = int(s["energy_window"]) if "energy_window" in s else _clamped_period_samples(
+            TransferFunction(s["h2"]["num"], s["h2"]["den"], self.dt), self.dt)
+        self.reset()
+
+    def _filtered(self, v: np.ndarray) -> np.ndarray:
+        """``v`` through the measurement filter, started at rest at ``v[0]`` (eq. 6.14)."""
+        from scipy.signal import lfilter
+
+        return lfilter(self._fb, self._fa, v, zi=self._zi0 * v[0])[0]
+
+    def _quasi_static_states(self, y_d: np.ndarray, acc_task: np.ndarray):
+        """Desired states of eq. 6.11-6.20: ``(u_ff, x_d, theta_d, strain_d)``."""
+        s = self.s
         uff = float(s["N_a"]) * self.a_p2 * acc_task
         eps_d = float(s["h1_dc"]) * uff
         theta_d = (y_d - self.a_p1 * eps_d) / self.a_p2
@@ -747,37 +863,20 @@ class LinearRuntime:
         for i in range(self.n1):
             xd[i, i + 1:] = ytil[: self.N - i - 1]
             xd[i, : i + 1] = ytil[0]
-        mf = s.get("measurement_filter")
-        self.mf = mf
-        if mf:
-            from scipy.signal import lfilter, lfilter_zi
-
-            b, a = np.asarray(mf["b"], float), np.asarray(mf["a"], float)
-            zi = lfilter_zi(b, a)
-            theta_df = lfilter(b, a, theta_d, zi=zi * theta_d[0])[0]        # eq. 6.14
-            self._fb, self._fa, self._zi0 = b, a, zi
-        else:
-            theta_df = theta_d
+        theta_df = self._filtered(theta_d) if self.mf else theta_d
         xd[self.n1] = theta_df
         xd[self.n1 + 1, 1:] = theta_df[:-1]
         xd[self.n1 + 1, 0] = theta_df[0]
-        if s["desired_states"] == "inverse":
-            y_t = y_d
-            if mf:
-                from scipy.signal import lfilter
+        return uff, xd, theta_d, eps_d
 
-                y_t = lfilter(self._fb, self._fa, y_d, zi=self._zi0 * y_d[0])[0]   # the filtered tip
-            c_y = self.a_p2 * ctrl.array("c_theta") + self.a_p1 * self.c_strain
-            uff, xd = inverse_reference(self.F, self.G, c_y, y_t)
-            theta_d = xd[self.n1] if not mf else theta_d
-            eps_d = self.c_strain @ xd
-        self.uff, self.xd, self.theta_d, self.y_d = uff, xd, theta_d, y_d
-        self.k_end = int(math.ceil(task.T / self.dt))
-        self.y_final = float(y_d[-1])
-        self.theta_final = float(theta_d[-1])
-        self.eps_final = float(eps_d[-1])
-        self.n_window = int(s.get("energy_window", 1))
-        self.reset()
+    def _inverse_states(self, y_d: np.ndarray, theta_qs: np.ndarray, c_theta: np.ndarray):
+        """Desired states by stable inversion of the model (:func:`inverse_reference`), of the filtered tip
+        with the measurement filter: ``(u_ff, x_d, theta_d, strain_d)``."""
+        y_t = self._filtered(y_d) if self.mf else y_d
+        c_y = self.a_p2 * c_theta + self.a_p1 * self.c_strain
+        uff, xd = inverse_reference(self.F, self.G, c_y, y_t)
+        theta_d = xd[self.n1] if not self.mf else theta_qs
+        return uff, xd, theta_d, self.c_strain @ xd
 
     def reset(self) -> None:
         self.xt = np.zeros(self.n1)
@@ -821,15 +920,15 @@ class LinearRuntime:
 
             if self._zth is None:
                 self._zth, self._zeps = self._zi0 * th_raw, self._zi0 * eps_raw
-            o, self._zth = lfilter(self._fb, self._fa, [th_raw], zi=self._zth)
-            th = float(o[0])
-            o, self._zeps = lfilter(self._fb, self._fa, [eps_raw], zi=self._zeps)
-            eps = float(o[0])
+            out, self._zth = lfilter(self._fb, self._fa, [th_raw], zi=self._zth)
+            th = float(out[0])
+            out, self._zeps = lfilter(self._fb, self._fa, [eps_raw], zi=self._zeps)
+            eps = float(out[0])
         if self.th_prev is None:
             self.th_prev = th
         kk = min(int(k), self.N - 1)
         innov = eps - self.c_strain[: self.n1] @ self.xt
-        prediction = self.s["estimator"] == "prediction"
+        prediction = self.o.estimator == "prediction"
         xh1 = self.xt if prediction else self.xt + self.L * innov
         x = np.concatenate([xh1, [th, self.th_prev]])
         self.x_hat = x
@@ -837,38 +936,38 @@ class LinearRuntime:
         u_flex = -float(self.K[: self.n1] @ dx[: self.n1])
         u_rigid = -float(self.K[self.n1:] @ dx[self.n1:])
         u_fb = u_flex + u_rigid
-        s = self.s
+        o = self.o
         scale = 1.0                                         # phasing-out factor V / delta_m
         if linear:
             u = self.uff[kk] + u_fb
         else:
             y_meas = self.a_p2 * th_raw + self.a_p1 * eps_raw
             e = self.y_final - y_meas
-            if s["integral"] and abs(e) < s["delta_i"]:
-                self.Ti += s["ki"] * self.dt * e
-            if s["phasing_measure"] == "energy":
+            if o.integral and abs(e) < self.delta_i:
+                self.Ti += self.ki * self.dt * e
+            if o.phasing_measure == "energy":
                 self._eps_hist.append(eps_raw - self.eps_final)
                 if len(self._eps_hist) > self.n_window:
                     del self._eps_hist[0]
-            if s["phasing"] and kk >= self.k_end:
+            if o.phasing and kk >= self.k_end:
                 V = (th_raw - self.theta_final) ** 2
-                if s["phasing_measure"] == "energy":
+                if o.phasing_measure == "energy":
                     V += (self.a_p1 / self.a_p2) ** 2 * max(d * d for d in self._eps_hist)
-                if V < s["delta_m"]:
-                    scale = V / s["delta_m"]
-                    if s["phasing_scope"] == "rigid":
-                        u_fb = u_flex + u_rigid * V / s["delta_m"]
+                if V < self.delta_m:
+                    scale = V / self.delta_m
+                    if o.phasing_scope == "rigid":
+                        u_fb = u_flex + u_rigid * V / self.delta_m
                     else:
-                        u_fb *= V / s["delta_m"]
+                        u_fb *= V / self.delta_m
             u = float(np.clip(self.uff[kk] + u_fb + self.Ti, -self.umax, self.umax))
         Tc = 0.0
-        if not linear and s.get("friction_Fm") is not None:
+        if not linear and o.friction is not None:
             from flexid.control.friction_compensation import coulomb_compensation
 
             v = 0.0 if self.th_raw_prev is None else (th_raw - self.th_raw_prev) / self.dt
-            Tc = float(coulomb_compensation(v, F=s["friction_Fm"], deadband=s["deadband_rad_s"],
-                                            fraction=s["fraction"], ramp=bool(s["ramp"])))
-            if s["phase_compensation"]:
+            Tc = float(coulomb_compensation(v, F=o.friction, deadband=o.deadband, fraction=o.fraction,
+                                            ramp=bool(o.ramp)))
+            if o.phase_compensation:
                 Tc *= scale
         self.th_raw_prev = th_raw
         # the estimator sees the torque before compensation (the compensation cancels the
@@ -886,9 +985,7 @@ def _register(method: str, what: str) -> None:
     def design(model: Any, h2: Any = None, **options: Any) -> Controller:
         return design_state_feedback(model, h2, method=method, **options)
 
-    opts = tuple(o for o in inspect.signature(design_state_feedback).parameters
-                 if o not in ("model", "h2", "method", "source"))
-    register(method, design, runtime=LinearRuntime, options=opts, takes_h2=True, description=what)
+    register(method, design, runtime=LinearRuntime, options=StateFeedbackOptions, takes_h2=True, description=what)
 
 
 _register("pole-placement", "one-link beam: state feedback by pole placement and a current estimator (thesis 6.4)")

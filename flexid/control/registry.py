@@ -15,6 +15,7 @@ the controller, the linear laws and the decoupling laws used to have.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import pkgutil
@@ -24,7 +25,7 @@ from typing import Any
 
 from flexid.errors import OptionError
 
-__all__ = ["DesignMethod", "design_method", "methods", "register"]
+__all__ = ["DesignMethod", "check_design_options", "design_method", "methods", "register"]
 
 
 @dataclass(frozen=True)
@@ -42,7 +43,12 @@ class DesignMethod:
         ``runtime(controller, task, torque_limits=...)``: the stateful sampled law
         (``signals``, ``step(k, y)``, ``N``); None when ``own_closed_loop``.
     options : tuple of str
-        The design options the method accepts (its keywords), for the CLI's checks.
+        The design options the method accepts (its keywords), for the checks of
+        :func:`flexid.control.design.design`, ``flexid design`` and the batch steps.
+    options_type : type or None
+        The method's options type (a frozen dataclass of
+        :func:`flexid.identify.options.option` fields) when it has one: the values are
+        checked against its rules up front (:func:`check_design_options`).
     takes_h2 : bool
         Whether a second model (H2 of the one-link beam) is accepted.
     own_closed_loop : bool
@@ -57,6 +63,7 @@ class DesignMethod:
     design: Callable[..., Any]
     runtime: Callable[..., Any] | None = None
     options: tuple[str, ...] = ()
+    options_type: type | None = None
     takes_h2: bool = False
     own_closed_loop: bool = False
     description: str = ""
@@ -68,7 +75,7 @@ _LOADED = False
 
 
 def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., Any] | None = None,
-             options: Callable[..., Any] | tuple[str, ...] | None = None, takes_h2: bool = False,
+             options: type | Callable[..., Any] | tuple[str, ...] | None = None, takes_h2: bool = False,
              own_closed_loop: bool = False, description: str = "") -> DesignMethod:
     """Register a design method (called by the module that implements it, at import).
 
@@ -80,9 +87,10 @@ def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., An
         ``design(model, h2, **options) -> Controller``.
     runtime : callable, optional
         ``runtime(controller, task, torque_limits=...)``.
-    options : callable or tuple of str, optional
-        The accepted design options, or a function whose keyword-only parameters they are
-        (default: those of ``design``).
+    options : options type, callable or tuple of str, optional
+        The method's options type (its fields are the options), the accepted design
+        options, or a function whose keyword-only parameters they are (default: those of
+        ``design``).
     takes_h2, own_closed_loop, description
         See :class:`DesignMethod`.
 
@@ -90,8 +98,11 @@ def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., An
     -------
     DesignMethod
     """
-    src = options if callable(options) else (design if options is None else None)
-    if src is not None:
+    otype = options if isinstance(options, type) and dataclasses.is_dataclass(options) else None
+    src = options if callable(options) and otype is None else (design if options is None else None)
+    if otype is not None:
+        opts = tuple(f.name for f in dataclasses.fields(otype))
+    elif src is not None:
         params = inspect.signature(src).parameters.values()
         opts = tuple(p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name != "source")
     else:
@@ -100,7 +111,7 @@ def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., An
     old = _REGISTRY.get(name)
     if old is not None and old.module != module:
         raise OptionError(f"design method {name!r} is registered twice ({old.module} and {module})")
-    m = DesignMethod(name, design, runtime, opts, takes_h2, own_closed_loop, description, module)
+    m = DesignMethod(name, design, runtime, opts, otype, takes_h2, own_closed_loop, description, module)
     _REGISTRY[name] = m
     return m
 
@@ -130,3 +141,23 @@ def design_method(name: str) -> DesignMethod:
         return _REGISTRY[name]
     except KeyError:
         raise OptionError(f"design: method must be one of {', '.join(_REGISTRY)}, got {name!r}") from None
+
+
+def check_design_options(method: str, options: dict[str, Any], *, values: bool = True) -> None:
+    """Refuse design options ``method`` does not take (listing those it does) or, with ``values``,
+    values that break their rule (for a method with an options type), before anything is designed.
+
+    Raises
+    ------
+    OptionError
+        An unknown method (with the registered ones), an unknown option, or a bad value.
+    """
+    m = design_method(method)
+    unknown = sorted(set(options) - set(m.options) - {"source"})
+    if unknown:
+        raise OptionError(f"design: method '{method}' has no option(s) {', '.join(unknown)} "
+                          f"(its options: {', '.join(m.options)})")
+    if values and m.options_type is not None:
+        from flexid.identify.options import build_options
+
+        build_options(m.options_type, f"design: method '{method}'", {k: v for k, v in options.items() if k != "source"})

@@ -5,7 +5,10 @@ The runtimes used to carry fallbacks of their own (``desired_states`` fell back 
 ``integral_reset`` to False where the design's are True), so a file missing a key ran a
 different control law in silence (issue 14). Each case writes the designed controller,
 removes one optional key from the file, reads it back, and drives both runtimes with the
-same measurements: the torques must agree to the last bit of the law (1e-12 N m).
+same measurements: the torques must agree to the last bit of the law (1e-12 N m). The
+runtimes read the settings back into the design's options type
+(:func:`flexid.control.options.settings_options`), whose ``SETTINGS_KEYS`` are the keys
+tested here.
 """
 
 from __future__ import annotations
@@ -17,18 +20,31 @@ import numpy as np
 import pytest
 
 from flexid.control.controller import Controller
-from flexid.control.decoupling import _RUNTIME_KEYS as DECOUPLING_KEYS
-from flexid.control.linear import _RUNTIME_KEYS as LINEAR_KEYS
+from flexid.control.decoupling import DecouplingOptions
+from flexid.control.linear import StateFeedbackOptions
 
 from _issue7_fixtures import beam_models, two_link_regression
 
 
-@pytest.fixture(scope="module")
-def beam_controller():
+#: settings key -> option, of the keys a runtime reads back
+LINEAR_KEYS = {v: k for k, v in StateFeedbackOptions.SETTINGS_KEYS.items()}
+DECOUPLING_KEYS = {v: k for k, v in DecouplingOptions.SETTINGS_KEYS.items()}
+
+
+def _beam_design(**options):
     from flexid.control.linear import design_state_feedback
 
     _, _, series, tip, _ = beam_models()
-    return design_state_feedback(series, tip=tip, friction=6.0)
+    return design_state_feedback(series, tip=tip, **options)
+
+
+#: the one-link controller's options besides the tip; friction on, so that the compensation's keys matter
+BEAM_OPTIONS = {"friction": 6.0}
+
+
+@pytest.fixture(scope="module")
+def beam_controller():
+    return _beam_design(**BEAM_OPTIONS)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +89,12 @@ def _drive(ctrl: Controller, task: str, seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize("key", sorted(LINEAR_KEYS))
 def test_one_link_file_missing_a_key_runs_the_designed_law(beam_controller, key, tmp_path):
-    ref = _drive(beam_controller, "one-link-6.4.3", 0)
+    """Without ``key`` the law is the design's with that option at its default (for the
+    friction level: no compensation, the design's default)."""
+    option = LINEAR_KEYS[key]
+    designed = beam_controller if option not in BEAM_OPTIONS else \
+        _beam_design(**{k: v for k, v in BEAM_OPTIONS.items() if k != option})
+    ref = _drive(designed, "one-link-6.4.3", 0)
     got = _drive(_without(beam_controller, key, tmp_path), "one-link-6.4.3", 0)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12, err_msg=key)
 
@@ -94,3 +115,18 @@ def test_runtime_keys_name_real_design_keywords():
     for fn, keys in ((design_state_feedback, LINEAR_KEYS), (design_decoupling, DECOUPLING_KEYS)):
         params = inspect.signature(fn).parameters
         assert set(keys.values()) <= set(params), fn.__name__
+
+
+def test_a_hand_edited_setting_breaks_the_option_rule(beam_controller, tmp_path):
+    """The file's settings are checked by the same rules as the design's options."""
+    from flexid.errors import OptionError
+
+    path = tmp_path / "edited.h5"
+    beam_controller.save(path)
+    with h5py.File(path, "r+") as f:
+        settings = json.loads(f["controller"].attrs["settings"])
+        settings["deadband_rad_s"] = -0.01
+        f["controller"].attrs["settings"] = json.dumps(settings)
+    with pytest.raises(OptionError, match=r"^controller 'pole-placement': deadband must be a finite velocity > 0 "
+                                          r"rad/s, got -0.01 \(in the controller settings\)$"):
+        Controller.load(path).runtime("one-link-6.4.3")

@@ -305,3 +305,81 @@ def test_streamed_options_are_on_the_cli_and_the_batch_step(name):
     assert "--stream" in _cli_options(STREAMED[name][1])
     res = check_options(STREAMED[name][2], {"settle_periodz": 3})
     assert res is not None and "settle_periodz" in res[1]
+
+
+#: design methods (issue 14): one options type per method; ``flexid design`` serves them all, so
+#: its flags mean "not given" by default (the method's own default applies) and a flag's help holds
+#: the help of every options type that has the option; the batch design steps take them, under
+#: the same names, in ``design_options``, checked against the method's options type up front
+DESIGN_OPTIONS_TYPES = {
+    "pole-placement": ("flexid.control.linear:StateFeedbackOptions", "flexid.control.linear:design_state_feedback",
+                       ("method", "source")),
+    "decoupling": ("flexid.control.decoupling:DecouplingOptions", "flexid.control.decoupling:design_decoupling",
+                   ("rigid", "source")),
+}
+
+
+@pytest.mark.parametrize("name", sorted(DESIGN_OPTIONS_TYPES))
+def test_each_design_options_type_is_the_one_surface(name):
+    import dataclasses
+
+    from flexid.control.registry import design_method
+    from flexid.identify.options import cli_spelling
+
+    tref, fref, own = DESIGN_OPTIONS_TYPES[name]
+    cls, fn = _func(tref), _func(fref)
+    fields = dataclasses.fields(cls)
+    sig = inspect.signature(fn).parameters
+    assert _library_options(fn) == list(own) + [f.name for f in fields]
+    assert all(sig[f.name].default == f.default for f in fields)
+    m = design_method(name)
+    assert m.options_type is cls and m.options == tuple(f.name for f in fields)
+    defaults = {f.name: list(f.default) if isinstance(f.default, tuple) else f.default for f in fields
+                if f.default is not None}
+    assert check_options("design", {"method": name, "design_options": defaults}) is None
+    assert check_options("design.validate", {"method": name, "plant": "p", "task": "t",
+                                             "design_options": defaults}) is None
+    cmd = get_command(app).commands["design"]
+    by_name = {p.name: p for p in cmd.params}
+    for f in fields:
+        pname, flag, _, help_ = cli_spelling(f)
+        p = by_name.get(pname)
+        assert p is not None and flag in p.opts, f"flexid design lacks {flag}"
+        assert p.default in (None, False), f"{flag}: the CLI default must be 'not given' (the method's own)"
+        assert help_ in p.help, f"{flag}: help {p.help!r} lacks {cls.__name__}.{f.name}'s {help_!r}"
+
+
+@pytest.mark.parametrize("name", sorted(DESIGN_OPTIONS_TYPES))
+def test_a_misspelled_design_option_is_refused_on_all_three(name):
+    from typer.testing import CliRunner
+
+    from flexid.errors import OptionError
+
+    _, fref, _ = DESIGN_OPTIONS_TYPES[name]
+    fn = _func(fref)
+    with pytest.raises(OptionError, match=rf"^{fn.__name__}: unknown option\(s\) delta_ii \(options: "):
+        fn(None, delta_ii=1.0)
+    res = check_options("design", {"method": name, "design_options": {"delta_ii": 1.0}})
+    assert res is not None and res[0] == "design_options"
+    assert res[1].startswith(f"design: method '{name}' has no option(s) delta_ii (its options: ")
+    res = check_options("design", {"method": name, "design_options": {"delta_i": -1.0}})
+    assert res == ("design_options", f"design: method '{name}': delta_i must be "
+                                     f"{'a finite zone > 0 rad' if name == 'decoupling' else 'a finite zone > 0'}, "
+                                     f"got -1.0")
+    res = check_options("design", {"method": "pid", "design_options": {}})
+    assert res is not None and res[0] == "method" and "method must be one of" in res[1]
+    out = CliRunner().invoke(app, ["design", "x.h5", "-m", name, "--delta-ii", "1", "-o", "c.h5"])
+    assert out.exit_code == 2 and "No such option: --delta-ii" in out.output
+
+
+def test_a_job_file_design_option_is_checked_with_its_line():
+    from flexid.batch.job import parse_job
+    from flexid.errors import ConfigError
+
+    text = ('name = "x"\ninputs = ["a.h5"]\n[[steps]]\nname = "m"\nrun = "one_link.published_model"\n[[steps]]\n'
+            'name = "g"\nrun = "design"\nuses = { model = "m" }\n[steps.options]\nmethod = "pole-placement"\n'
+            'design_options = { f_dominant = 7.0, measurement_filter = [0, 10.0] }\n')
+    with pytest.raises(ConfigError, match=r"^job\.toml:12: steps\[1\]\.options\.design_options: design: method "
+                                          r"'pole-placement': measurement_filter must be \(order >= 1, cutoff > 0 Hz\), "
+                                          r"got \[0, 10\.0\]$"):
+        parse_job(text, path="job.toml")
