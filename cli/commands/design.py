@@ -4,14 +4,15 @@ One command for every registered design method (:mod:`flexid.control.registry`).
 flag below is a design option of one or more methods, spelled as that method's options
 type spells it (:func:`flexid.identify.options.cli_spelling`: ``--no-integral`` for
 ``integral``); which method takes which option, and so which flags a method refuses, is
-read from the registry, so a new method whose options already have a flag here needs no
-change in this file. Defaults are the method's own (``None`` here means "not given").
+read from the registry, so a new method needs no change in this file: its options that
+have no flag here are reached as ``--design-option NAME=VALUE`` (the job file's
+``design_options`` spelling). Defaults are the method's own (``None`` here: "not given").
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, List, Optional
 
 import typer
 
@@ -38,6 +39,23 @@ def _friction(text: str) -> Any:
         return load_result(fpath)
 
 
+def _design_options(items: List[str]) -> dict[str, Any]:
+    """``["f_dominant=7.0", "measurement_filter=[2, 10.0]"]`` -> their values, read as TOML (a bare word as a string)."""
+    import tomllib
+
+    out: dict[str, Any] = {}
+    for item in items:
+        name, eq, text = item.partition("=")
+        name = name.strip()
+        if not eq or not name.isidentifier() or name == "source":
+            common.fail(f"--design-option: expected NAME=VALUE such as f_dominant=7.0, got {item!r}")
+        try:
+            out[name] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[name] = text.strip()
+    return out
+
+
 def _takes(method: str, flag: str, option: str) -> bool:
     """Whether ``method`` has the design option ``option``, spelled ``flag`` on the command line."""
     from flexid.control.registry import design_method
@@ -62,8 +80,8 @@ def register(app: typer.Typer) -> None:
                                                "(regression) result."),
         h2: Optional[Path] = typer.Argument(None, help="H2 (strain -> theta_m) model file when MODEL is H1."),
         method: str = typer.Option(..., "--method", "-m",
-                                   help="Design method, e.g. pole-placement, lqr, decoupling, rigid-decoupling, mbc, "
-                                        "rigid-ct, ff-pd (a name that is not registered is refused with the list)."),
+                                   help="Design method: a registered one, e.g. pole-placement, lqr, decoupling, "
+                                        "rigid-decoupling, mbc (an unknown name is refused with the list of them)."),
         f_dominant: Optional[float] = typer.Option(
             None, "--f-dominant", help="Frequency of the replacing closed-loop poles [Hz] (pole placement, 6.4.2)."),
         poles: Optional[str] = typer.Option(
@@ -144,6 +162,9 @@ def register(app: typer.Typer) -> None:
         t_r: Optional[float] = typer.Option(None, "--t-r", help="5 % response time [s] of the SCARA laws "
                                             "(mbc | rigid-ct | ff-pd; eq. 9-10)."),
         fs: Optional[float] = typer.Option(None, "--fs", help="Control rate [Hz] of the SCARA laws (default 1000)."),
+        design_option: List[str] = typer.Option(
+            [], "--design-option", help="Any design option of the method as NAME=VALUE, VALUE spelled as in a job "
+                                        "file's design_options (TOML: 7.0, true, [2, 10.0], \"inverse\"); repeat."),
         json_out: bool = typer.Option(False, "--json", help="Print the controller as JSON."),
         out: Path = typer.Option(..., "-o", "--out", help="Controller file to write (.h5)."),
     ) -> None:
@@ -189,6 +210,10 @@ def register(app: typer.Typer) -> None:
                 common.fail(f"--t-r: method {method} needs the 5 % response time [s] (flexid scara compare "
                             "searches the shortest that settles)")
             opts: dict = {opt: val for opt, val in given.values() if val is not None}
+            for name, val in _design_options(design_option).items():
+                if name in opts:
+                    common.fail(f"--design-option {name}: given twice (also by its own flag)")
+                opts[name] = val
             if tip:
                 vals = common.parse_floats(tip, "--tip")
                 if len(vals) != 2:

@@ -112,3 +112,34 @@ def test_design_friction_bad_input(beam_file, tmp_path, args, message):
     assert r.exit_code == 2 and message in r.output and not out.exists()
     r = runner.invoke(app, ["design", str(beam_file), "--method", "decoupling", *args, "-o", str(out)])
     assert r.exit_code == 2 and "only for --method pole-placement or lqr" in r.output
+
+
+def test_design_options_without_a_library_call_reach_the_design(beam_file, tmp_path):
+    """--measurement-filter (the --prefilter spelling ORDER:CUTOFF) and --design-option NAME=VALUE
+    (a job file's design_options spelling) set the options they name (issue 14)."""
+    out = tmp_path / "mf.h5"
+    r = runner.invoke(app, ["design", str(beam_file), "-m", "pole-placement", "--measurement-filter", "2:10",
+                            "--design-option", "f_dominant=4.0", "--design-option", 'desired_states="quasi-static"',
+                            "--max-torque", "150", "--json", "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    s = json.loads(r.output)["settings"]
+    assert (s["measurement_filter"]["order"], s["measurement_filter"]["cutoff_hz"]) == (2, 10.0)
+    assert (s["f_dominant_hz"], s["desired_states"], s["max_torque"]) == (4.0, "quasi-static", 150.0)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["-m", "pole-placement", "--measurement-filter", "2-10"], "--measurement-filter: expected 'ORDER:CUTOFF_HZ'"),
+    (["-m", "pole-placement", "--gain-table", "3"], "--gain-table: only for --method decoupling or rigid-decoupling"),
+    (["-m", "decoupling", "--f-dominant", "3"], "--f-dominant: only for --method pole-placement or lqr"),
+    (["-m", "pole-placement", "--f-dominant", "3", "--design-option", "f_dominant=4"],
+     "--design-option f_dominant: given twice"),
+    (["-m", "pole-placement", "--design-option", "gain_table=3"],
+     "design: method 'pole-placement' has no option(s) gain_table (its options: f_dominant, "),
+    (["-m", "pole-placement", "--design-option", "7"], "--design-option: expected NAME=VALUE"),
+    (["-m", "pole-placement", "--design-option", "f_dominant=-1"],
+     "design_state_feedback: f_dominant must be a finite frequency > 0 Hz, got -1"),
+])
+def test_design_option_bad_input(beam_file, tmp_path, args, message):
+    out = tmp_path / "bad.h5"
+    r = runner.invoke(app, ["design", str(beam_file), *args, "-o", str(out)])
+    assert r.exit_code == 2 and message in r.output and not out.exists(), r.output

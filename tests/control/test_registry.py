@@ -62,3 +62,41 @@ def test_unknown_method_lists_the_registered_ones():
         design_method("pid")
     with pytest.raises(OptionError, match=r"registered twice"):
         register("lqr", _design_hold)
+
+
+def test_a_method_with_an_options_type_needs_no_other_file(monkeypatch, tmp_path):
+    """Its options type is checked by design(), the batch design steps and flexid design
+    (--design-option for an option that has no flag of its own): issue 14, point 4."""
+    from dataclasses import dataclass
+
+    from typer.testing import CliRunner
+
+    from cli.main import app
+    from flexid.batch.steps import check_options
+    from flexid.identify.options import finite_positive, option, takes_options
+
+    @dataclass(frozen=True)
+    class HoldOptions:
+        level: float = option(1.0, "Constant torque [N*m].", units="N*m", rule="> 0 N*m", check=finite_positive)
+
+    @takes_options(HoldOptions)
+    def design_hold(model, h2=None, *, source=None, options: HoldOptions):
+        return Controller(method="test-hold2", plant="one-link-beam", dt=0.01, settings={"level": options.level})
+
+    monkeypatch.setattr(registry, "_REGISTRY", dict(registry._REGISTRY))
+    register("test-hold2", design_hold, runtime=_Hold, options=HoldOptions)
+    assert design_method("test-hold2").options == ("level",)
+    model = Result(method="regress", names=("Kj1",), values=[1.0])
+    with pytest.raises(OptionError, match=r"^design_hold: level must be > 0 N\*m, got -1.0$"):
+        design(model, method="test-hold2", level=-1.0)
+    assert check_options("design", {"method": "test-hold2", "design_options": {"level": 2.0}}) is None
+    res = check_options("design", {"method": "test-hold2", "design_options": {"level": -1.0}})
+    assert res == ("design_options", "design: method 'test-hold2': level must be > 0 N*m, got -1.0")
+    mfile, out = tmp_path / "m.h5", tmp_path / "c.h5"
+    model.save(mfile)
+    r = CliRunner().invoke(app, ["design", str(mfile), "-m", "test-hold2", "--design-option", "level=2.5",
+                                 "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert Controller.load(out).settings["level"] == 2.5
+    r = CliRunner().invoke(app, ["design", str(mfile), "-m", "test-hold2", "--f-dominant", "3", "-o", str(out)])
+    assert r.exit_code == 2 and "--f-dominant: only for --method pole-placement or lqr" in r.output
