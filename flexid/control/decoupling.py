@@ -58,7 +58,7 @@ import numpy as np
 from flexid.control.controller import Controller, DesignError
 from flexid.control.options import (deadband_option, fraction_option, integral_option, is_poles,
                                     phase_compensation_option, phasing_option, phasing_scope_option, ramp_option,
-                                    settings_options)
+                                    refuse_inapplicable, settings_options)
 from flexid.control.registry import register
 from flexid.control.tasks import Task, check_workspace, get_task, link_reference
 from flexid.errors import OptionError
@@ -314,6 +314,12 @@ class DecouplingOptions:
         "delta_i": "delta_i_rad", "delta_m": "delta_m_rad2"})
 
 
+#: the options of the rigid baseline (8.5.1: no friction compensation, integral action or phasing out)
+RIGID_OPTIONS = ("task", "plant", "poles", "estimator_poles", "dt", "f_rigid", "fill_defaults")
+#: the options of the generalized decoupling (all but the baseline's bandwidth)
+FLEXIBLE_OPTIONS = tuple(f.name for f in dataclasses.fields(DecouplingOptions) if f.name != "f_rigid")
+
+
 @dataclass(frozen=True)
 class _Setup:
     """What the design steps share: the task, the identified model at its sample time, the desired motion."""
@@ -351,8 +357,17 @@ def _setup(result: Result, o: DecouplingOptions, who: str) -> _Setup:
                   _final_pose(task, params.l1, params.l2), np.array([pl.max_torque1, pl.max_torque2], float))
 
 
-def _rigid_design(st: _Setup, o: DecouplingOptions) -> tuple[dict, dict, np.ndarray]:
-    """The rigid baseline (eq. 8.13): feedforward check, PD gains, per-axis estimator; ``(arrays, settings, poles)``."""
+@dataclass(frozen=True)
+class _Law:
+    """What a design step gives the controller: its arrays, settings and design poles."""
+
+    arrays: dict
+    settings: dict
+    poles: np.ndarray
+
+
+def _rigid_design(st: _Setup, o: DecouplingOptions) -> _Law:
+    """The rigid baseline (eq. 8.13): feedforward check, PD gains, per-axis estimator."""
     from flexid.control.linear import current_estimator_gain
 
     who, dt = st.who, st.dt
@@ -381,7 +396,7 @@ def _rigid_design(st: _Setup, o: DecouplingOptions) -> tuple[dict, dict, np.ndar
     settings = {"f_rigid_hz": o.f_rigid, "integral": False, "phasing": False, "friction": False}
     # closed loop on the rigid model: per axis s^2 + kd s + kp
     s_cl = np.roots([1.0, kd, kp])
-    return arrays, settings, np.exp(np.concatenate([s_cl, s_cl]) * dt)
+    return _Law(arrays, settings, np.exp(np.concatenate([s_cl, s_cl]) * dt))
 
 
 def _continuous_poles(given: Sequence[complex] | None, default: Sequence[tuple[float, float]], who: str,
@@ -437,8 +452,8 @@ def _observer(A: np.ndarray, BT: np.ndarray, se: np.ndarray, dt: float, who: str
         raise DesignError(f"{who}: estimator poles cannot be placed: {e}") from None
 
 
-def _flexible_design(st: _Setup, o: DecouplingOptions) -> tuple[dict, dict, np.ndarray]:
-    """Generalized nonlinear decoupling (8.4): ``(arrays, settings, design poles)``."""
+def _flexible_design(st: _Setup, o: DecouplingOptions) -> _Law:
+    """Generalized nonlinear decoupling (8.4): torque check, gains (and gain table), observer, integral gains."""
     _check_torques(_feedforward(st.model, st.ds["x"], st.ds["qdd0"]), st.limits, st.task, st.dt, st.who)
     A, Bfb, BT = st.model.linearize(st.q_final)
     Ad, Bd = _zoh(A, Bfb, st.dt)
@@ -456,7 +471,7 @@ def _flexible_design(st: _Setup, o: DecouplingOptions) -> tuple[dict, dict, np.n
                 "phasing": bool(o.phasing), "delta_m_rad2": float(o.delta_m), "phasing_on": o.phasing_on,
                 "phasing_scope": o.phasing_scope, "phase_compensation": bool(o.phase_compensation),
                 "integral_reset": bool(o.integral_reset)}
-    return arrays, settings, dpoles
+    return _Law(arrays, settings, dpoles)
 
 
 @takes_options(DecouplingOptions)
@@ -517,17 +532,18 @@ def design_decoupling(result: Result, *, rigid: bool = False, source: InputRef |
     """
     o = options
     who = "rigid-decoupling" if rigid else "decoupling"
+    refuse_inapplicable(who, o, RIGID_OPTIONS if rigid else FLEXIBLE_OPTIONS)
     st = _setup(result, o, who)
     settings: dict[str, Any] = {"task": st.task.to_dict(), "filled_from_defaults": list(st.filled),
                                 "friction": bool(o.friction), "deadband_rad_s": float(o.deadband),
                                 "fraction": float(o.fraction), "ramp": bool(o.ramp), "final_pose_rad": st.pose.tolist()}
-    arrays, more, dpoles = (_rigid_design if rigid else _flexible_design)(st, o)
-    settings.update(more)
+    law = (_rigid_design if rigid else _flexible_design)(st, o)
+    settings.update(law.settings)
     notes = [f"parameters {', '.join(st.filled)} taken from the plant defaults"] if st.filled else []
     src = source if source is not None else (result.inputs[0] if result.inputs else None)
-    return Controller(method=who, plant=o.plant, dt=st.dt, arrays=arrays, settings=settings,
+    return Controller(method=who, plant=o.plant, dt=st.dt, arrays=law.arrays, settings=settings,
                       params={f.name: getattr(st.params, f.name) for f in dataclasses.fields(st.params)},
-                      source=src, design_poles=dpoles, warnings=tuple(notes))
+                      source=src, design_poles=law.poles, warnings=tuple(notes))
 
 
 class DecouplingRuntime:
@@ -693,7 +709,8 @@ def _register(name: str, rigid: bool, what: str) -> None:
     def design(model: Result, h2: Any = None, **options: Any) -> Controller:
         return design_decoupling(model, rigid=rigid, **options)
 
-    register(name, design, runtime=DecouplingRuntime, options=DecouplingOptions, description=what)
+    register(name, design, runtime=DecouplingRuntime, options=DecouplingOptions, description=what,
+             only=RIGID_OPTIONS if rigid else FLEXIBLE_OPTIONS)
 
 
 _register("decoupling", False, "two-link: generalized nonlinear decoupling (thesis 8.4)")

@@ -60,6 +60,7 @@ here is ``(1.5 mm / 0.84 m)^2``, the 1.5 mm reading.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -71,7 +72,7 @@ import numpy as np
 from flexid.control.controller import Controller, DesignError
 from flexid.control.options import (deadband_option, fraction_option, integral_option, is_pair, is_poles,
                                     phase_compensation_option, phasing_option, phasing_scope_option, ramp_option,
-                                    settings_options)
+                                    refuse_inapplicable, settings_options)
 from flexid.control.registry import register
 from flexid.errors import OptionError
 from flexid.identify.options import finite_positive, finite_real, option, takes_options
@@ -561,6 +562,12 @@ class StateFeedbackOptions:
         "delta_m": "delta_m", "friction": "friction_Fm"})
 
 
+_ALL = tuple(f.name for f in dataclasses.fields(StateFeedbackOptions))
+#: the options each method takes: the pole rule's and LQR's weights exclude each other
+METHOD_OPTIONS = {"pole-placement": tuple(n for n in _ALL if n not in ("q_weight", "r_weight")),
+                  "lqr": tuple(n for n in _ALL if n not in ("f_dominant", "poles"))}
+
+
 def _delta_i(o: StateFeedbackOptions, tracks_tip: bool) -> float:
     """Integral zone [output units]: the option, else 2.5 mm of tip (6.4.3) or 3 mrad of motor angle."""
     if o.delta_i is not None:
@@ -578,11 +585,30 @@ def _ki(o: StateFeedbackOptions, k_static: float) -> float:
     return float(o.ki) if o.ki is not None else float(abs(k_static) * 2 * np.pi * o.ki_hz)
 
 
-def _design_model(model: Any, h2: Any, o: StateFeedbackOptions, method: str):
-    """Model reduction / augmentation: H1, H2, the measurement filter (appended to H1) and the eq. 6.7 model.
+@dataclass(frozen=True)
+class _DesignModel:
+    """The identified submodels as given (``t1``, ``t2``, their provenance ``refs``), the
+    measurement filter (None without one) and the eq. 6.7 model with the filter in it (``cm``)."""
 
-    Returns ``(t1, t2, refs, filt, cm)``; ``filt`` is None without ``measurement_filter``.
-    """
+    t1: TransferFunction
+    t2: TransferFunction
+    refs: list
+    filt: Any
+    cm: CascadeModel
+
+
+@dataclass(frozen=True)
+class _Gain:
+    """The state-feedback gain, the closed- and open-loop poles of the model, the replaced open-loop poles."""
+
+    K: np.ndarray
+    closed_loop: np.ndarray
+    open_loop: np.ndarray
+    replaced: np.ndarray | None
+
+
+def _design_model(model: Any, h2: Any, o: StateFeedbackOptions, method: str) -> _DesignModel:
+    """Model reduction / augmentation: H1, H2, the measurement filter appended to H1, the eq. 6.7 model."""
     t1, t2, refs = _submodels(model, h2)
     filt = None
     t1_model = t1
@@ -599,14 +625,11 @@ def _design_model(model: Any, h2: Any, o: StateFeedbackOptions, method: str):
         f = getattr(o, name)
         if not f < 0.5 / cm.dt:
             raise DesignError(f"{method}: {name} must be in (0, {0.5 / cm.dt:g}) Hz (Nyquist), got {f}")
-    return t1, t2, refs, filt, cm
+    return _DesignModel(t1, t2, refs, filt, cm)
 
 
-def _feedback_gain(cm: CascadeModel, o: StateFeedbackOptions, method: str, c_y: np.ndarray, a_p2: float):
-    """Gain computation: ``K`` by pole placement (the replacing rule or ``poles``) or LQR.
-
-    Returns ``(K, closed-loop poles, open-loop poles, replaced mask or None)``.
-    """
+def _feedback_gain(cm: CascadeModel, o: StateFeedbackOptions, method: str, c_y: np.ndarray, a_p2: float) -> _Gain:
+    """Gain computation: ``K`` by pole placement (the replacing rule or ``poles``) or LQR."""
     open_loop = np.linalg.eigvals(cm.F)
     replaced = None
     if method == "pole-placement":
@@ -630,7 +653,7 @@ def _feedback_gain(cm: CascadeModel, o: StateFeedbackOptions, method: str, c_y: 
     if np.max(np.abs(cl)) >= 1.0:
         raise DesignError(f"{method}: the designed loop is unstable on the model (largest |z| = "
                           f"{np.max(np.abs(cl)):.4f})")
-    return K, cl, open_loop, replaced
+    return _Gain(K, cl, open_loop, replaced)
 
 
 def _observer(cm: CascadeModel, o: StateFeedbackOptions) -> tuple[np.ndarray, np.ndarray]:
@@ -756,17 +779,20 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
         Wrong model kind, uncontrollable/unobservable model, poles outside the unit circle.
     """
     o = options
-    if method not in ("pole-placement", "lqr"):
+    if method not in METHOD_OPTIONS:
         raise OptionError(f"design_state_feedback: method must be 'pole-placement' or 'lqr', got {method!r}")
-    t1, t2, refs, filt, cm = _design_model(model, h2, o, method)
+    refuse_inapplicable(method, o, METHOD_OPTIONS[method])
+    dm = _design_model(model, h2, o, method)
+    t1, t2, cm = dm.t1, dm.t2, dm.cm
     a_p1, a_p2 = (0.0, 1.0) if o.tip is None else (float(o.tip[0]), float(o.tip[1]))
     c_y = a_p2 * cm.c_theta + a_p1 * cm.c_strain
     F_c = _coulomb_level(o.friction)
-    K, cl, open_loop, replaced = _feedback_gain(cm, o, method, c_y, a_p2)
+    g = _feedback_gain(cm, o, method, c_y, a_p2)
+    K = g.K
     L, ep = _observer(cm, o)
     inv_na = _feedforward_gain(cm, method, a_p1, a_p2)
     k_static = float(K[cm.n1] + K[cm.n1 + 1]) / a_p2
-    settings = {"measurement_filter": _filter_settings(filt),
+    settings = {"measurement_filter": _filter_settings(dm.filt),
                 "estimator": o.estimator, "N_a": 1.0 / inv_na, "N_a_units": "N*m*s^2/output", "n1": cm.n1,
                 "a_p1": a_p1, "a_p2": a_p2, "f_dominant_hz": o.f_dominant, "f_estimator_hz": o.f_estimator,
                 "ki": _ki(o, k_static), "delta_i": _delta_i(o, o.tip is not None), "delta_m": _delta_m(o),
@@ -780,15 +806,15 @@ def design_state_feedback(model: Any, h2: Any = None, *, method: str = "pole-pla
                 "output": "tip" if o.tip is not None else "theta_m",
                 "h1": {"num": t1.num.tolist(), "den": t1.den.tolist()},
                 "h2": {"num": t2.num.tolist(), "den": t2.den.tolist()},
-                "replaced_open_loop_poles": [] if replaced is None else
-                [[float(p.real), float(p.imag)] for p in open_loop[replaced]]}
+                "replaced_open_loop_poles": [] if g.replaced is None else
+                [[float(p.real), float(p.imag)] for p in g.open_loop[g.replaced]]}
     if method == "lqr":
         settings.update({"q_weight": o.q_weight, "r_weight": o.r_weight})
-    src = source if source is not None else (refs[0] if refs else None)
+    src = source if source is not None else (dm.refs[0] if dm.refs else None)
     return Controller(method=method, plant="one-link-beam", dt=cm.dt,
                       arrays={"F": cm.F, "G": cm.G, "K": K, "L": L, "c_strain": cm.c_strain, "c_theta": cm.c_theta,
                               "estimator_poles": ep},
-                      settings=settings, source=src, design_poles=cl)
+                      settings=settings, source=src, design_poles=g.closed_loop)
 
 
 
@@ -985,7 +1011,8 @@ def _register(method: str, what: str) -> None:
     def design(model: Any, h2: Any = None, **options: Any) -> Controller:
         return design_state_feedback(model, h2, method=method, **options)
 
-    register(method, design, runtime=LinearRuntime, options=StateFeedbackOptions, takes_h2=True, description=what)
+    register(method, design, runtime=LinearRuntime, options=StateFeedbackOptions, takes_h2=True, description=what,
+             only=METHOD_OPTIONS[method])
 
 
 _register("pole-placement", "one-link beam: state feedback by pole placement and a current estimator (thesis 6.4)")

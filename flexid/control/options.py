@@ -18,12 +18,13 @@ alike.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Mapping
 
 from flexid.errors import OptionError
 from flexid.identify.options import build_options, finite_positive, finite_real, option
 
-__all__ = ["settings_options", "deadband_option", "fraction_option", "ramp_option", "integral_option",
+__all__ = ["settings_options", "refuse_inapplicable", "deadband_option", "fraction_option", "ramp_option", "integral_option",
            "phasing_option", "phasing_scope_option", "phase_compensation_option", "is_poles", "is_pair"]
 
 
@@ -53,6 +54,21 @@ def settings_options(cls: type, settings: Mapping[str, Any], who: str) -> Any:
         return build_options(cls, who, values)
     except OptionError as e:
         raise OptionError(f"{e} (in the controller settings)") from None
+
+
+def refuse_inapplicable(who: str, options: Any, applies: tuple[str, ...]) -> None:
+    """Refuse an option set away from its default that method ``who`` does not use.
+
+    Raises
+    ------
+    OptionError
+        ``"rigid-decoupling: integral does not apply (its options: task, ...)"``.
+    """
+    bad = [f.name for f in dataclasses.fields(options) if f.name not in applies
+           and getattr(options, f.name) != f.default]
+    if bad:
+        raise OptionError(f"{who}: {', '.join(bad)} {'does' if len(bad) == 1 else 'do'} not apply "
+                          f"(its options: {', '.join(applies)})")
 
 
 def is_poles(v: Any) -> bool:

@@ -76,7 +76,8 @@ _LOADED = False
 
 def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., Any] | None = None,
              options: type | Callable[..., Any] | tuple[str, ...] | None = None, takes_h2: bool = False,
-             own_closed_loop: bool = False, description: str = "") -> DesignMethod:
+             own_closed_loop: bool = False, description: str = "",
+             only: tuple[str, ...] | None = None) -> DesignMethod:
     """Register a design method (called by the module that implements it, at import).
 
     Parameters
@@ -93,6 +94,9 @@ def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., An
         ``design``).
     takes_h2, own_closed_loop, description
         See :class:`DesignMethod`.
+    only : tuple of str, optional
+        With an options type shared by several methods: the fields this method takes (the
+        others do not apply to it and are refused).
 
     Returns
     -------
@@ -101,7 +105,7 @@ def register(name: str, design: Callable[..., Any], *, runtime: Callable[..., An
     otype = options if isinstance(options, type) and dataclasses.is_dataclass(options) else None
     src = options if callable(options) and otype is None else (design if options is None else None)
     if otype is not None:
-        opts = tuple(f.name for f in dataclasses.fields(otype))
+        opts = tuple(f.name for f in dataclasses.fields(otype) if only is None or f.name in only)
     elif src is not None:
         params = inspect.signature(src).parameters.values()
         opts = tuple(p.name for p in params if p.kind is inspect.Parameter.KEYWORD_ONLY and p.name != "source")

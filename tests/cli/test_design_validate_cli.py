@@ -129,8 +129,8 @@ def test_design_options_without_a_library_call_reach_the_design(beam_file, tmp_p
 
 @pytest.mark.parametrize("args, message", [
     (["-m", "pole-placement", "--measurement-filter", "2-10"], "--measurement-filter: expected 'ORDER:CUTOFF_HZ'"),
-    (["-m", "pole-placement", "--gain-table", "3"], "--gain-table: only for --method decoupling or rigid-decoupling"),
-    (["-m", "decoupling", "--f-dominant", "3"], "--f-dominant: only for --method pole-placement or lqr"),
+    (["-m", "pole-placement", "--gain-table", "3"], "--gain-table: only for --method decoupling\n"),
+    (["-m", "decoupling", "--f-dominant", "3"], "--f-dominant: only for --method pole-placement\n"),
     (["-m", "pole-placement", "--f-dominant", "3", "--design-option", "f_dominant=4"],
      "--design-option f_dominant: given twice"),
     (["-m", "pole-placement", "--design-option", "gain_table=3"],

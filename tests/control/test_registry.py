@@ -99,4 +99,4 @@ def test_a_method_with_an_options_type_needs_no_other_file(monkeypatch, tmp_path
     assert r.exit_code == 0, r.output
     assert Controller.load(out).settings["level"] == 2.5
     r = CliRunner().invoke(app, ["design", str(mfile), "-m", "test-hold2", "--f-dominant", "3", "-o", str(out)])
-    assert r.exit_code == 2 and "--f-dominant: only for --method pole-placement or lqr" in r.output
+    assert r.exit_code == 2 and "--f-dominant: only for --method pole-placement\n" in r.output

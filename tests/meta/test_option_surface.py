@@ -332,13 +332,19 @@ def test_each_design_options_type_is_the_one_surface(name):
     sig = inspect.signature(fn).parameters
     assert _library_options(fn) == list(own) + [f.name for f in fields]
     assert all(sig[f.name].default == f.default for f in fields)
-    m = design_method(name)
-    assert m.options_type is cls and m.options == tuple(f.name for f in fields)
-    defaults = {f.name: list(f.default) if isinstance(f.default, tuple) else f.default for f in fields
-                if f.default is not None}
-    assert check_options("design", {"method": name, "design_options": defaults}) is None
-    assert check_options("design.validate", {"method": name, "plant": "p", "task": "t",
-                                             "design_options": defaults}) is None
+    from flexid.control.registry import methods
+
+    # registry: each method sharing the type takes a part of its fields (the others do not apply), all together all
+    sharing = [design_method(n) for n in methods() if design_method(n).options_type is cls]
+    assert name in [m.name for m in sharing]
+    assert {o for m in sharing for o in m.options} == {f.name for f in fields}
+    assert all(m.options == tuple(f.name for f in fields if f.name in m.options) for m in sharing)
+    for m in sharing:
+        defaults = {f.name: list(f.default) if isinstance(f.default, tuple) else f.default for f in fields
+                    if f.default is not None and f.name in m.options}
+        assert check_options("design", {"method": m.name, "design_options": defaults}) is None
+        assert check_options("design.validate", {"method": m.name, "plant": "p", "task": "t",
+                                                 "design_options": defaults}) is None
     cmd = get_command(app).commands["design"]
     by_name = {p.name: p for p in cmd.params}
     for f in fields:
@@ -383,3 +389,31 @@ def test_a_job_file_design_option_is_checked_with_its_line():
                                           r"'pole-placement': measurement_filter must be \(order >= 1, cutoff > 0 Hz\), "
                                           r"got \[0, 10\.0\]$"):
         parse_job(text, path="job.toml")
+
+
+@pytest.mark.parametrize("method, option, value, flag", [
+    ("rigid-decoupling", "integral", False, "--no-integral"),
+    ("decoupling", "f_rigid", 2.0, "--f-rigid"),
+    ("pole-placement", "q_weight", 1e5, "--q-weight"),
+    ("lqr", "f_dominant", 7.0, "--f-dominant"),
+])
+def test_an_option_that_does_not_apply_to_the_method_is_refused(method, option, value, flag):
+    """The rigid baseline has no integral action (thesis 8.5.1), pole placement no LQR weights:
+    the options type is shared, the method's part of it is refused elsewhere on all three."""
+    from typer.testing import CliRunner
+
+    from flexid.control.decoupling import design_decoupling
+    from flexid.control.linear import design_state_feedback
+    from flexid.errors import OptionError
+
+    with pytest.raises(OptionError, match=rf"^{method}: {option} does not apply \(its options: "):
+        if "decoupling" in method:
+            design_decoupling(None, rigid=method == "rigid-decoupling", **{option: value})
+        else:
+            design_state_feedback(None, method=method, **{option: value})
+    res = check_options("design", {"method": method, "design_options": {option: value}})
+    assert res is not None and res[1].startswith(f"design: method '{method}' has no option(s) {option} (its options: ")
+    args = [flag] if isinstance(value, bool) else [flag, str(value)]
+    out = CliRunner().invoke(app, ["design", "x.h5", "-m", method, *args, "-o", "c.h5"])
+    assert out.exit_code == 2 and f"{flag}: only for --method " in out.output and method not in \
+        out.output.split("only for --method ")[1].split(" or "), out.output
