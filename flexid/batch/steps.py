@@ -598,9 +598,6 @@ def design_validate_step(*, model: Any, method: str, plant: str, task: str, h2: 
     opts = dict(design_options or {})
     if tip is not None:  # a tip-relation result (step "tip_relation"): track the tip, eq. 6.6
         opts.setdefault("tip", (tip["a_p1"], tip["a_p2"]))
-    for k in ("fill_defaults",):
-        if isinstance(opts.get(k), list):
-            opts[k] = tuple(opts[k])
     ctrl = design(model, method=method, h2=h2, **opts)
     res = simulate_closed_loop(ctrl, _plant(plant, plant_params), task, quantise=quantise)
     cinfo = {"method": ctrl.method, "plant": ctrl.plant, "dt": ctrl.dt, "settings": dict(ctrl.settings),
