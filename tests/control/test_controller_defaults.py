@@ -69,6 +69,17 @@ def _without(ctrl: Controller, key: str, tmp_path) -> Controller:
     return back
 
 
+_REF: dict = {}
+
+
+def _reference(ctrl: Controller, task: str, seed: int) -> np.ndarray:
+    """``_drive`` of a designed controller, once per module (every key compares with it)."""
+    key = (id(ctrl), task, seed)
+    if key not in _REF:
+        _REF[key] = (ctrl, _drive(ctrl, task, seed))
+    return _REF[key][1]
+
+
 def _drive(ctrl: Controller, task: str, seed: int) -> np.ndarray:
     """Torques of ``ctrl``'s runtime fed its own desired states plus 0.1 mrad noise, through
     the motion and 0.5 s past its end (where integral action and phasing-out act)."""
@@ -92,16 +103,17 @@ def test_one_link_file_missing_a_key_runs_the_designed_law(beam_controller, key,
     """Without ``key`` the law is the design's with that option at its default (for the
     friction level: no compensation, the design's default)."""
     option = LINEAR_KEYS[key]
-    designed = beam_controller if option not in BEAM_OPTIONS else \
-        _beam_design(**{k: v for k, v in BEAM_OPTIONS.items() if k != option})
-    ref = _drive(designed, "one-link-6.4.3", 0)
+    if option in BEAM_OPTIONS:
+        ref = _drive(_beam_design(**{k: v for k, v in BEAM_OPTIONS.items() if k != option}), "one-link-6.4.3", 0)
+    else:
+        ref = _reference(beam_controller, "one-link-6.4.3", 0)
     got = _drive(_without(beam_controller, key, tmp_path), "one-link-6.4.3", 0)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12, err_msg=key)
 
 
 @pytest.mark.parametrize("key", sorted(DECOUPLING_KEYS))
 def test_decoupling_file_missing_a_key_runs_the_designed_law(decoupling_controller, key, tmp_path):
-    ref = _drive(decoupling_controller, "two-link-line", 1)
+    ref = _reference(decoupling_controller, "two-link-line", 1)
     got = _drive(_without(decoupling_controller, key, tmp_path), "two-link-line", 1)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12, err_msg=key)
 
