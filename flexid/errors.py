@@ -25,6 +25,7 @@ __all__ = [
     "check_int",
     "keyword_options",
     "refuse_unknown_options",
+    "did_you_mean",
 ]
 
 
@@ -83,6 +84,21 @@ def keyword_options(fn: Callable[..., Any]) -> list[str]:
     return [p.name for p in inspect.signature(fn).parameters.values() if p.kind is p.KEYWORD_ONLY]
 
 
+def did_you_mean(unknown: Iterable[str], valid: Iterable[str]) -> str:
+    """``"; did you mean 'input'?"`` for an unknown option close to a valid one (a renamed or
+    misspelled option, :func:`difflib.get_close_matches` at 0.8), else ``""``; with several,
+    ``"; did you mean 'input' for 'inputs', 'output' for 'outputs'?"``."""
+    import difflib
+
+    valid = list(valid)
+    pairs = [(k, m[0]) for k in unknown for m in [difflib.get_close_matches(k, valid, n=1, cutoff=0.8)] if m]
+    if not pairs:
+        return ""
+    if len(pairs) == 1:
+        return f"; did you mean {pairs[0][1]!r}?"
+    return "; did you mean " + ", ".join(f"{v!r} for {k!r}" for k, v in pairs) + "?"
+
+
 def refuse_unknown_options(who: str, unknown: Mapping[str, Any], options: Iterable[str] | Callable[..., Any] = ()
                            ) -> None:
     """Raise the one-line :class:`OptionError` for options a function does not take.
@@ -100,13 +116,15 @@ def refuse_unknown_options(who: str, unknown: Mapping[str, Any], options: Iterab
     Raises
     ------
     OptionError
-        ``"{who}: unknown option(s) a, b (options: x, y, ...)"``.
+        ``"{who}: unknown option(s) a, b (options: x, y, ...)"``, followed by
+        ``"; did you mean 'x'?"`` when one is close to a valid option (:func:`did_you_mean`).
     """
     if not unknown:
         return
     valid = keyword_options(options) if callable(options) else list(options)
     tail = f" (options: {', '.join(valid)})" if valid else ""
-    raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(unknown))}{tail}")
+    raise OptionError(f"{who}: unknown option(s) {', '.join(sorted(unknown))}{tail}"
+                      f"{did_you_mean(sorted(unknown), valid)}")
 
 
 def check_int(who: str, name: str, value: object, minimum: int = 0, *, allow_none: bool = False) -> int | None:

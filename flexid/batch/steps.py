@@ -36,7 +36,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from flexid.errors import ConfigError, FlexidWarning
+from flexid.errors import ConfigError, FlexidWarning, did_you_mean
 
 __all__ = ["StepKind", "StepInput", "STEPS", "register_step", "check_options", "run_step", "known_steps"]
 
@@ -245,7 +245,7 @@ def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str
                        "run_job(allow_model_code=True), never by a job file")
         if k not in params:
             return k, (f"step {run!r} has no option {k!r} (options of {kind.func.__module__}.{kind.func.__name__}: "
-                       f"{', '.join(params)})")
+                       f"{', '.join(params)}){did_you_mean([k], params)}")
         if not _type_ok(hints.get(k, Any), _converted(kind, k, v)):
             return k, f"must be of type {params[k].annotation}, got {v!r}"
     missing = [n for n, p in params.items() if p.default is inspect.Parameter.empty and n not in options]

@@ -195,7 +195,7 @@ def test_regress_misspelled_option_is_refused_on_all_three():
 
     ref, command, step, _ = REGRESS
     with pytest.raises(OptionError, match=r"^run_job: unknown option\(s\) validate_onn \(options: allow_model_code, "
-                                          r"validate_on\)$"):
+                                          r"validate_on\); did you mean 'validate_on'\?$"):
         _func(ref)(None, None, validate_onn=["x"])
     res = check_options(step, {"validate_onn": ["x"]})
     assert res is not None and res[0] == "validate_onn" and "options of" in res[1]
