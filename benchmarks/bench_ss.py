@@ -130,7 +130,7 @@ def sippy_section(e: Experiment, u: np.ndarray, y: np.ndarray, names: list[str])
     def fx():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FlexidWarning)
-            return fit_subspace(e, inputs=names[:2], outputs=names[2:], order=ORDER, horizon=HORIZON,
+            return fit_subspace(e, input=names[:2], output=names[2:], order=ORDER, horizon=HORIZON,
                                 weighting="n4sid", orders=[ORDER])
 
     def sp():
@@ -164,7 +164,7 @@ def main(n: int = 100_000) -> str:
     def fit():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FlexidWarning)
-            return fit_subspace(e, inputs=names[:2], outputs=names[2:], order=ORDER, horizon=HORIZON,
+            return fit_subspace(e, input=names[:2], output=names[2:], order=ORDER, horizon=HORIZON,
                                 weighting="moesp", orders=[ORDER])
 
     t_base, (A0, _, _) = best(lambda: baseline(u, y), repeat=2, clock=time.process_time)

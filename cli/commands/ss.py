@@ -45,9 +45,8 @@ def register(app: typer.Typer) -> None:
         refine: bool = typer.Option(False, "--refine",
                                     help="Prediction-error refinement (gives modal standard errors)."),
         criterion: str = typer.Option("output_error", "--criterion", help="output_error | innovation (refinement)."),
-        predict: Optional[int] = typer.Option(None, "--predict",
-                                              help="Horizon of the k-step prediction fit [samples]."),
-        max_lag: Optional[int] = typer.Option(None, "--max-lag", help="Lags of the residual tests [samples]."),
+        predict: int = typer.Option(1, "--predict", help="Horizon of the k-step prediction fit [samples]."),
+        max_lag: int = typer.Option(25, "--max-lag", help="Lags of the residual tests [samples]."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON (docs/results.md)."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result file (.h5)."),
     ) -> None:
@@ -64,8 +63,8 @@ def register(app: typer.Typer) -> None:
             rec = read(file)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", FlexidWarning)  # they are part of the result
-                res = fit_subspace(list(experiment), recording=rec, inputs=list(input), outputs=list(output),
+                res = fit_subspace(list(experiment), recording=rec, input=list(input), output=list(output),
                                    order=order, orders=ords, horizon=horizon, weighting=weighting,
                                    feedthrough=feedthrough, refine=refine, criterion=criterion,
-                                   **common.given(predict=predict, max_lag=max_lag))
+                                   predict=predict, max_lag=max_lag)
             common.emit(res, json_out=json_out, output=out)

@@ -73,7 +73,9 @@ reference output. The modal assurance criterion is
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
 import warnings
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -86,12 +88,13 @@ from scipy.signal import lfilter
 from flexid.data.model import Experiment, Recording, common_sample_rate, resolve_experiments, same_rate
 from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int,
                            refuse_unknown_options)
+from flexid.identify.options import option, takes_options
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import wn_zeta_gradients
 from flexid.results import Result, Table, provenance
 from flexid.signals.metrics import fit_percent, residual_tests
 
-__all__ = ["SubspaceResult", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep", "simulate_predict",
+__all__ = ["SubspaceResult", "SubspaceOptions", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep", "simulate_predict",
            "order_by_gap", "WEIGHTINGS", "CRITERIA"]
 
 WEIGHTINGS = ("n4sid", "moesp", "cva")
@@ -103,6 +106,44 @@ STAB_MAC_MIN = 0.98
 #: a record needs at least this many Hankel columns per Hankel row
 MIN_COLS_PER_ROW = 5
 _CHUNK = 16384
+
+
+def _order_list(v: Any) -> bool:
+    """True for a non-empty sequence of integers >= 1 (not bools)."""
+    if isinstance(v, (str, bytes)):
+        return False
+    try:
+        vs = list(v)
+    except TypeError:
+        return False
+    return bool(vs) and all(isinstance(o, numbers.Integral) and not isinstance(o, bool) and o >= 1 for o in vs)
+
+
+def _is_bool(v: Any) -> bool:
+    return isinstance(v, (bool, np.bool_))
+
+
+@dataclass(frozen=True)
+class SubspaceOptions:
+    """The options of :func:`fit_subspace`: its signature and the ``ss`` batch step derive
+    from them, ``flexid ss`` is checked against them (tests/meta/test_option_surface.py).
+    ``result.settings`` holds them as used (``order``, ``orders`` and ``horizon`` resolved)."""
+
+    order: int | None = option(None, "Model order [states] (default: singular-value gap).", units="states",
+                               integer=True, minimum=1)
+    orders: Sequence[int] | None = option(None, "Orders of the stabilisation diagram, LO:HI or a comma list.",
+                                          units="states", rule="a non-empty list of integers >= 1",
+                                          check=_order_list)
+    horizon: int | None = option(None, "Past/future block rows [samples].", units="samples", integer=True,
+                                 minimum=1)
+    weighting: str = option("n4sid", "n4sid | moesp | cva.", choices=WEIGHTINGS)
+    feedthrough: bool = option(False, "Estimate the direct term D.", rule="True or False", check=_is_bool)
+    refine: bool = option(False, "Prediction-error refinement (gives modal standard errors).", rule="True or False",
+                          check=_is_bool)
+    criterion: str = option("output_error", "output_error | innovation (refinement).", choices=CRITERIA)
+    predict: int = option(1, "Horizon of the k-step prediction fit [samples].", units="samples", integer=True,
+                          minimum=1)
+    max_lag: int = option(25, "Lags of the residual tests [samples].", units="samples", integer=True, minimum=1)
 
 
 # ----------------------------------------------------------------------------- result
@@ -1202,20 +1243,23 @@ def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
                           warnings=tuple(warn), tables=tables, arrays=arrays, name=name)
 
 
-def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recording, *, inputs: Sequence[str],
-                 outputs: Sequence[str], order: int | None = None, orders: Sequence[int] | None = None,
-                 horizon: int | None = None, weighting: str = "n4sid", feedthrough: bool = False,
-                 refine: bool = False, criterion: str = "output_error", predict: int = 1, max_lag: int = 25,
-                 recording: Recording | None = None, name: str = "ss", **kwargs: Any) -> SubspaceResult:
+@takes_options(SubspaceOptions)
+def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str | Sequence[str],
+                 output: str | Sequence[str], recording: Recording | None = None, name: str = "ss",
+                 options: SubspaceOptions) -> SubspaceResult:
     """Subspace identification of a MIMO innovation-form state-space model (N4SID, MOESP, CVA).
 
     Parameters
     ----------
     experiments : Experiment, sequence of Experiment or names, or Recording
         Estimation data; several are stacked (Hankel columns and initial states per record).
-    inputs, outputs : sequence of str
-        Signal names of ``u`` (m >= 1) and ``y`` (p >= 1); every experiment holds them all and
-        all share one sample rate [Hz].
+    input, output : str or sequence of str
+        Signal name(s) of ``u`` (m >= 1) and ``y`` (p >= 1), as in :func:`~flexid.identify.fit_arx`;
+        every experiment holds them all and all share one sample rate [Hz].
+    recording : Recording, optional
+        Resolves experiment names; provenance.
+    name : str
+        Result name.
     order : int, optional
         Model order ``n`` [states]. Default: the largest singular-value gap within ``orders``.
     orders : sequence of int, optional
@@ -1237,10 +1281,8 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
         Horizon ``k`` [samples] of the k-step-ahead prediction fit reported beside the simulation fit.
     max_lag : int
         Lags of the residual whiteness tests [samples].
-    recording : Recording, optional
-        Resolves experiment names; provenance.
-    name : str
-        Result name.
+
+    The options after ``name`` are the fields of :class:`SubspaceOptions` (checked there).
 
     Returns
     -------
@@ -1248,14 +1290,17 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
         ``model`` (modal-form StateSpace with names), ``arrays["K"]``, ``arrays["noise_covariance"]``,
         ``arrays["singular_values"]``, ``poles`` and ``tables`` ``modes``, ``mode_shapes``,
         ``singular_values``, ``stabilisation``, ``fit``; ``fit`` per output
-        ``nrmse_simulation_pct[y]`` and ``nrmse_predict{k}_pct[y]`` [%].
+        ``nrmse_simulation_pct[y]`` and ``nrmse_predict{k}_pct[y]`` [%]; ``settings`` the
+        input and output names, the options as used (order, orders and horizon resolved),
+        ``order_rule``, the experiments, sample rate and removed offsets.
 
     Raises
     ------
     NotFoundError
         An experiment or signal that does not exist.
     OptionError
-        Unknown keyword, bad order, orders, horizon, weighting, criterion or sample rates.
+        Unknown keyword (the old ``inputs`` / ``outputs`` included: the message names
+        ``input`` / ``output``), bad order, orders, horizon, weighting, criterion or sample rates.
     IdentificationError
         Too few samples for the horizon, constant inputs, non-finite samples.
 
@@ -1266,27 +1311,18 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     >>> u = rng.standard_normal(2000)
     >>> y = lfilter([0, 0.5], [1, -0.9], u)
     >>> e = Experiment.from_arrays({"u": u, "y": y}, units={"u": "V", "y": "rad"}, sample_rate=100.0)
-    >>> r = fit_subspace(e, inputs=["u"], outputs=["y"], order=1)
+    >>> r = fit_subspace(e, input="u", output="y", order=1)
     >>> round(float(r.ss.A[0, 0]), 6)
     0.9
     """
-    refuse_unknown_options("fit_subspace", kwargs, fit_subspace)
-    inputs = _names(inputs, "inputs")
-    outputs = _names(outputs, "outputs")
+    inputs = _names(input, "input")
+    outputs = _names(output, "output")
     if set(inputs) & set(outputs):
         raise OptionError(f"ss: {sorted(set(inputs) & set(outputs))} named as both input and output")
-    if weighting not in WEIGHTINGS:
-        raise OptionError(f"ss: weighting must be one of {', '.join(WEIGHTINGS)}, got {weighting!r}")
-    if criterion not in CRITERIA:
-        raise OptionError(f"ss: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    check_int("ss", "predict", predict, 1)
-    check_int("ss", "max_lag", max_lag, 1)
-    if order is not None:
-        order = check_int("ss", "order", order, 1)
-    if orders is not None:
-        orders = sorted({check_int("ss", "orders", o, 1) for o in orders})
-        if not orders:
-            raise OptionError("ss: orders is empty")
+    order = options.order
+    orders = None if options.orders is None else sorted({int(o) for o in options.orders})
+    feedthrough, refine, criterion = options.feedthrough, options.refine, options.criterion
+    predict, max_lag = options.predict, options.max_lag
     exps = _experiments(experiments, recording)
     recs, fs, u_mean, y_mean, u_units, y_units = _records(exps, inputs, outputs)
     m, p = len(inputs), len(outputs)
@@ -1295,7 +1331,7 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
         n_hi = max(n_hi, max(orders))
     warn: list[str] = []
     n_short = min(r.u.shape[0] for r in recs)
-    if horizon is None:
+    if options.horizon is None:
         i = max(10, math.ceil(2 * n_hi / p) + 1)
         while i > 1 and n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
             i -= 1
@@ -1303,7 +1339,7 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
             raise IdentificationError(f"ss: the shortest experiment has {n_short} samples: too few for order "
                                       f"{n_hi} with {m} inputs and {p} outputs; give longer records or a lower order")
     else:
-        i = check_int("ss", "horizon", horizon, 1)
+        i = int(options.horizon)
         if i * p <= n_hi:
             raise OptionError(f"ss: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
                               f"raise the horizon to at least {n_hi // p + 1}")
@@ -1320,7 +1356,7 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
         if sy[j] == 0:
             raise IdentificationError(f"ss: output '{nm}' is constant in every experiment")
     R, lq_path = _hankel_r(recs, i, su, sy)
-    sv = _weighted_svd(R, i, m, p, weighting)
+    sv = _weighted_svd(R, i, m, p, options.weighting)
     n = order if order is not None else order_by_gap(sv.s, orders)
     A, C = _ac_from_svd(sv, n, p, sy)
     wy = 1.0 / sy
@@ -1328,13 +1364,11 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy, v_oe)
     warn += notes
     dt = 1.0 / fs
-    settings: dict[str, Any] = {"inputs": list(inputs), "outputs": list(outputs), "order": int(n),
+    used = dataclasses.replace(options, order=int(n), orders=[int(o) for o in orders], horizon=int(i))
+    settings: dict[str, Any] = {"input": list(inputs), "output": list(outputs), **dataclasses.asdict(used),
                                 "order_rule": "given" if order is not None else "largest singular-value gap",
-                                "orders": [int(o) for o in orders], "horizon": int(i), "weighting": weighting,
-                                "feedthrough": bool(feedthrough), "refine": bool(refine), "criterion": criterion,
-                                "predict": int(predict), "experiments": [e.name for e in exps],
-                                "sample_rate_hz": fs, "input_offsets": u_mean.tolist(),
-                                "output_offsets": y_mean.tolist()}
+                                "experiments": [e.name for e in exps], "sample_rate_hz": fs,
+                                "input_offsets": u_mean.tolist(), "output_offsets": y_mean.tolist()}
     diag: dict[str, Any] = {"hankel_columns": int(sum(r.u.shape[0] - 2 * i + 1 for r in recs)), "lq_path": lq_path}
     sv_tab = Table(("n", "singular_value"), [(k + 1, float(v)) for k, v in enumerate(sv.s)])
     tables = {"singular_values": sv_tab, "stabilisation": _stabilisation(sv, orders, p, sy, dt)}
@@ -1423,7 +1457,7 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
         arrays = {k: v for k, v in model.arrays.items() if k == "singular_values"}
         diag = {k: v for k, v in model.diagnostics.items() if k in ("hankel_columns", "lq_path")}
     else:
-        settings = {"inputs": list(inputs), "outputs": list(outputs), "order": int(ssm.A.shape[0]),
+        settings = {"input": list(inputs), "output": list(outputs), "order": int(ssm.A.shape[0]),
                     "initial_model": model.name if isinstance(model, Result) else type(model).__name__}
         tables, arrays, diag = {}, {}, {}
     settings.update({"experiments": [e.name for e in exps], "sample_rate_hz": fs,

@@ -117,7 +117,7 @@ def _lib_arx(rec):
 
 def _lib_ss(rec):
     from flexid.identify.subspace import fit_subspace
-    return fit_subspace(["noise_1"], recording=rec, inputs=["torque"], outputs=["y"], order=2)
+    return fit_subspace(["noise_1"], recording=rec, input=["torque"], output=["y"], order=2)
 
 
 def _lib_frf(rec):
@@ -139,7 +139,7 @@ CASES = [
      ["arx", "{f}", "-e", "noise_1", "-u", "torque", "-y", "y", "--na", "2", "--nb", "2"],
      ("arx", {"input": "torque", "output": "y", "na": 2, "nb": 2})),
     ("ss", "lti.h5", ["noise_1"], _lib_ss, ["ss", "{f}", "-e", "noise_1", "-u", "torque", "-y", "y", "--order", "2"],
-     ("ss", {"inputs": ["torque"], "outputs": ["y"], "order": 2})),
+     ("ss", {"input": ["torque"], "output": ["y"], "order": 2})),
     ("frf", "lti.h5", ["sweep"], _lib_frf, ["frf", "{f}", "-e", "sweep", "-u", "torque", "-y", "y"],
      ("frf", {"input": "torque", "outputs": "y"})),
 ]

@@ -50,7 +50,7 @@ def test_ss_json_reports_modes_stabilisation_and_writes_the_result(rec_file, tmp
                                    "--json", "-o", str(out)])
     assert res.exit_code == 0, res.output
     d = json.loads(res.output)
-    assert d["method"] == "ss" and d["settings"]["inputs"] == ["tau1", "tau2"]
+    assert d["method"] == "ss" and d["settings"]["input"] == ["tau1", "tau2"]
     f = [m["freq_hz"] for m in d["poles"]]
     z = [m["damping"] for m in d["poles"]]
     np.testing.assert_allclose(f, F_TRUE, rtol=1e-3)

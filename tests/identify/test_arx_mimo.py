@@ -337,8 +337,8 @@ def test_two_link_two_torques_two_outputs_modes_near_the_subspace_ones():
         warnings.simplefilter("ignore", FlexidWarning)
         r = fit_arx(["noise_pose0"], recording=rec, input=["torque1", "torque2"], output=["q_j1", "theta_m1"],
                     na=4, nb=3, nk=1, solver="iv", detrend="constant")
-        s = fit_subspace(["noise_pose0"], recording=rec, inputs=["torque1", "torque2"],
-                         outputs=["q_j1", "theta_m1"], order=4)
+        s = fit_subspace(["noise_pose0"], recording=rec, input=["torque1", "torque2"],
+                         output=["q_j1", "theta_m1"], order=4)
     (f_ss,) = [m.freq_hz for m in s.poles if m.damping < 0.5 and 1 < m.freq_hz < 20]
     for y in ("q_j1", "theta_m1"):
         (row,) = [row for row in r.tables["modes"].rows if row[0] == y and row[3] < 0.5 and 1 < row[1] < 20]

@@ -77,7 +77,7 @@ def _quiet(fn, *a, **kw):
 def test_subspace_and_refinement_recover_modes_fast():
     """4000 samples: every frequency within 0.1 %, damping within 5 %, MAC >= 0.99."""
     e = three_mode(1, 4000)
-    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, refine=True)
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, order=6, refine=True)
     _check_modes(r, 1e-3, 0.05, 0.99)
     assert r.settings["refine"] and r.covariance is not None
     assert all(m.freq_hz_stderr > 0 and m.damping_stderr > 0 for m in r.poles)
@@ -94,7 +94,7 @@ def test_subspace_and_refinement_recover_modes_fast():
 @pytest.mark.slow
 def test_subspace_and_refinement_recover_modes_20000_samples():
     e = three_mode(2, 20000)
-    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, refine=True)
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, refine=True)
     assert r.settings["order"] == 6 and r.settings["order_rule"] == "largest singular-value gap"
     _check_modes(r, 1e-3, 0.05, 0.99)
 
@@ -102,7 +102,7 @@ def test_subspace_and_refinement_recover_modes_20000_samples():
 @pytest.mark.parametrize("weighting", ["n4sid", "moesp", "cva"])
 def test_each_weighting_recovers_the_modes_without_refinement(weighting):
     e = three_mode(3, 4000)
-    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, weighting=weighting)
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, order=6, weighting=weighting)
     _check_modes(r, 2e-3, 0.10, 0.99)
     assert r.settings["weighting"] == weighting
     assert r.covariance is None and all(m.freq_hz_stderr is None for m in r.poles)
@@ -112,7 +112,7 @@ def test_each_weighting_recovers_the_modes_without_refinement(weighting):
 
 def test_order_rule_and_stabilisation_diagram_find_six_states():
     e = three_mode(4, 4000)
-    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, orders=range(2, 13))
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, orders=range(2, 13))
     assert r.settings["order"] == 6
     s = r.arrays["singular_values"]
     assert s[5] / s[6] > 50  # the noise floor after six states
@@ -131,7 +131,7 @@ def test_order_by_gap_skips_order_one():
 
 def test_stacked_experiments_fit_one_model_with_one_initial_state_each():
     a, b = three_mode(5, 2000), three_mode(6, 2000)
-    r = _quiet(fit_subspace, [a, b], inputs=IN, outputs=OUT, order=6, refine=True)
+    r = _quiet(fit_subspace, [a, b], input=IN, output=OUT, order=6, refine=True)
     _check_modes(r, 1e-3, 0.05, 0.99)
     assert r.settings["experiments"] == [a.name, b.name]
     assert sum(n.startswith("x0[") for n in r.names) == 12
@@ -211,7 +211,7 @@ def test_innovation_form_k_and_noise_covariance_are_recovered():
     ex = Experiment.from_arrays({"u": u[:, 0], "y1": y[:, 0] + 1.0, "y2": y[:, 1]},
                                 units={"u": "V", "y1": "rad", "y2": "rad"}, sample_rate=1.0)
     for refine, tol in ((False, 0.05), (True, 0.03)):
-        r = _quiet(fit_subspace, ex, inputs=["u"], outputs=["y1", "y2"], order=2, refine=refine,
+        r = _quiet(fit_subspace, ex, input=["u"], output=["y1", "y2"], order=2, refine=refine,
                    criterion="innovation")
         np.testing.assert_allclose(r.ss.C @ r.K, C @ K, atol=tol)
         np.testing.assert_allclose(np.diag(r.noise_covariance), [0.09, 0.09], rtol=0.05)
@@ -219,7 +219,7 @@ def test_innovation_form_k_and_noise_covariance_are_recovered():
 
 def test_fit_reports_simulation_and_k_step_fit():
     e = three_mode(9, 3000)
-    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6, predict=5)
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, order=6, predict=5)
     for o in OUT:  # 40 dB noise: both fits near 99 %
         assert 98.5 < r.fit[f"nrmse_simulation_pct[{o}]"] < 99.5
         assert 98.5 < r.fit[f"nrmse_predict5_pct[{o}]"] < 99.5
@@ -240,7 +240,7 @@ def test_result_round_trip_and_to_control(tmp_path):
     import tomllib
 
     e = three_mode(10, 2500)
-    r = _quiet(fit_subspace, e, inputs=IN, outputs=OUT, order=6)
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, order=6)
     path = tmp_path / "ss.h5"
     r.save(path)
     from flexid.results import load_result
@@ -259,28 +259,44 @@ def test_result_round_trip_and_to_control(tmp_path):
 def test_bad_input_is_refused_with_a_message():
     e = three_mode(11, 1500)
     with pytest.raises(OptionError, match="unknown option.*ordr"):
-        fit_subspace(e, inputs=IN, outputs=OUT, ordr=6)
-    with pytest.raises(OptionError, match="weighting must be one of n4sid, moesp, cva, got 'pca'"):
-        fit_subspace(e, inputs=IN, outputs=OUT, weighting="pca")
+        fit_subspace(e, input=IN, output=OUT, ordr=6)
+    with pytest.raises(OptionError, match=r"^fit_subspace: weighting must be 'n4sid' or 'moesp' or 'cva', got 'pca'$"):
+        fit_subspace(e, input=IN, output=OUT, weighting="pca")
     with pytest.raises(NotFoundError, match="experiment 'noise_11' has no input signal 'tau9'"):
-        fit_subspace(e, inputs=["tau9"], outputs=OUT)
+        fit_subspace(e, input=["tau9"], output=OUT)
     with pytest.raises(OptionError, match="horizon 2 with 3 outputs allows orders below 6, got order 6"):
-        fit_subspace(e, inputs=IN, outputs=OUT, order=6, horizon=2)
+        fit_subspace(e, input=IN, output=OUT, order=6, horizon=2)
     with pytest.raises(IdentificationError, match="too short for horizon 40"):
-        fit_subspace(e, inputs=IN, outputs=OUT, order=6, horizon=40)
+        fit_subspace(e, input=IN, output=OUT, order=6, horizon=40)
     with pytest.raises(OptionError, match="named as both input and output"):
-        fit_subspace(e, inputs=IN, outputs=["tau1"])
-    with pytest.raises(OptionError, match="criterion must be one of"):
-        fit_subspace(e, inputs=IN, outputs=OUT, criterion="ml")
+        fit_subspace(e, input=IN, output=["tau1"])
+    with pytest.raises(OptionError, match=r"^fit_subspace: criterion must be 'output_error' or 'innovation', got 'ml'$"):
+        fit_subspace(e, input=IN, output=OUT, criterion="ml")
     with pytest.raises(OptionError, match="order must be an integer >= 1, got 0"):
-        fit_subspace(e, inputs=IN, outputs=OUT, order=0)
+        fit_subspace(e, input=IN, output=OUT, order=0)
+
+
+@pytest.mark.parametrize("opts, msg", [
+    ({"orders": []}, r"orders must be a non-empty list of integers >= 1, got \[\]"),
+    ({"orders": [0, 2]}, r"orders must be a non-empty list of integers >= 1, got \[0, 2\]"),
+    ({"orders": "2:8"}, r"orders must be a non-empty list of integers >= 1, got '2:8'"),
+    ({"horizon": 0}, r"horizon must be an integer >= 1, got 0"),
+    ({"predict": 2.0}, r"predict must be an integer >= 1, got 2.0"),
+    ({"max_lag": 0}, r"max_lag must be an integer >= 1, got 0"),
+    ({"feedthrough": "yes"}, r"feedthrough must be True or False, got 'yes'"),
+    ({"criterion": "ml"}, r"criterion must be 'output_error' or 'innovation', got 'ml'"),
+])
+def test_options_are_checked_once_by_the_options_type(opts, msg):
+    """Checked when SubspaceOptions is built, before any data is read (no experiment given)."""
+    with pytest.raises(OptionError, match=rf"^fit_subspace: {msg}$"):
+        fit_subspace([], input=IN, output=OUT, **opts)
 
 
 # ----------------------------------------------------------------------------- coverage
 def _coverage(runs: range, n: int, torque_snr_db: float | None) -> float:
     hits, total = 0, 0
     for seed in runs:
-        r = _quiet(fit_subspace, three_mode(1000 + seed, n, torque_snr_db=torque_snr_db), inputs=IN, outputs=OUT,
+        r = _quiet(fit_subspace, three_mode(1000 + seed, n, torque_snr_db=torque_snr_db), input=IN, output=OUT,
                    order=6, refine=True)
         for m, f, z in zip(r.poles, F_TRUE, Z_TRUE):
             hits += abs(m.freq_hz - f) <= 1.96 * m.freq_hz_stderr
@@ -371,7 +387,7 @@ def test_daisy_robot_arm_resonances_agree_from_subspace_arx_and_frf():
         pytest.skip("DaISy robot arm recording not present")
     d = np.loadtxt(path, delimiter=",", skiprows=1)
     e = Experiment.from_arrays({"u": d[:, 0], "y": d[:, 1]}, units={"u": "1", "y": "1"}, sample_rate=1.0, name="arm")
-    r = _quiet(fit_subspace, e, inputs=["u"], outputs=["y"], order=6, orders=range(2, 11), refine=True)
+    r = _quiet(fit_subspace, e, input=["u"], output=["y"], order=6, orders=range(2, 11), refine=True)
     a = _quiet(fit_arx, e, input="u", output="y", na=6, nb=6, nk=0, solver="iv")
     frf = lpm_frf(d[:, 0] - d[:, 0].mean(), d[:, 1] - d[:, 1].mean(), 1.0)
     mag, fl = np.abs(frf.response), frf.freq_hz

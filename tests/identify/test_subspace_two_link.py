@@ -65,7 +65,7 @@ def _check(r, s_lin: np.ndarray, tol: float) -> None:
 def _fit(e: Experiment):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
-        return fit_subspace(e, inputs=["torque1", "torque2"], outputs=OUT, order=4, feedthrough=True)
+        return fit_subspace(e, input=["torque1", "torque2"], output=OUT, order=4, feedthrough=True)
 
 
 def test_subspace_modes_of_the_two_link_robot_match_its_linearisation():

@@ -51,7 +51,7 @@ def test_pipelines_refuse_mixed_rates_through_the_helper():
     with pytest.raises(OptionError, match="^arx: experiments must share one sample rate; 'a' has 100 Hz"):
         fit_arx(exps, input="u", output="y", na=1, nb=1)
     with pytest.raises(OptionError, match="^ss: experiments must share one sample rate; 'a' has 100 Hz"):
-        fit_subspace(exps, inputs="u", outputs="y", order=1)
+        fit_subspace(exps, input="u", output="y", order=1)
 
 
 def test_unknown_options_are_named_with_the_valid_ones():

@@ -120,9 +120,9 @@ def test_friction_options_are_on_the_cli_and_the_batch_step(name):
     assert res is not None and "settle_periodz" in res[1]
 
 
-#: subspace (issue 17): multivariable, so its signal options are lists (``inputs`` / ``outputs``,
-#: repeated ``--input`` / ``--output``) and the misspelled-option probe names them
-SS = ("flexid.identify.subspace:fit_subspace", "ss", "ss", {"inputs": "--input", "outputs": "--output"},
+#: subspace (issue 17): multivariable, its signal options take one name or a list (``input`` /
+#: ``output`` as in fit_arx, repeated ``--input`` / ``--output``) and the misspelled-option probe names them
+SS = ("flexid.identify.subspace:fit_subspace", "ss", "ss", {"input": "--input", "output": "--output"},
       {"recording", "name"})
 
 
@@ -143,11 +143,32 @@ def test_subspace_misspelled_option_is_refused_on_all_three():
 
     ref, command, step, _, _ = SS
     with pytest.raises(OptionError, match="unknown option"):
-        _func(ref)([], inputs=["u"], outputs=["y"], settle_periodz=3)
+        _func(ref)([], input=["u"], output=["y"], settle_periodz=3)
     res = check_options(step, {"settle_periodz": 3})
     assert res is not None and "settle_periodz" in res[1] and "options of" in res[1]
     out = CliRunner().invoke(app, [command, "x.h5", "--settle-periodz", "3"])
     assert out.exit_code == 2 and "No such option: --settle-periodz" in out.output
+
+
+def test_subspace_old_signal_option_names_are_refused_naming_the_new_ones():
+    """``inputs`` / ``outputs`` became ``input`` / ``output`` (one concept, one name, as fit_arx):
+    the library and a job's step options refuse the old names and name the new ones."""
+    from flexid.errors import OptionError
+    from flexid.identify.subspace import fit_subspace
+
+    with pytest.raises(OptionError, match=r"^fit_subspace: unknown option\(s\) inputs \(options: input, output, "
+                                          r".*\); did you mean 'input'\?$"):
+        fit_subspace([], inputs=["u"], output=["y"])
+    with pytest.raises(OptionError, match=r"^fit_subspace: unknown option\(s\) inputs, outputs \(options: .*\); "
+                                          r"did you mean 'input' for 'inputs', 'output' for 'outputs'\?$"):
+        fit_subspace([], inputs=["u"], outputs=["y"])
+    res = check_options("ss", {"inputs": ["u"], "output": ["y"]})
+    assert res is not None and res[0] == "inputs"
+    assert res[1].startswith("step 'ss' has no option 'inputs' (options of flexid.identify.subspace.fit_subspace: "
+                             "input, output, ") and res[1].endswith("; did you mean 'input'?")
+    res = check_options("ss", {"input": ["u"], "outputs": "y"})
+    assert res is not None and res[0] == "outputs" and res[1].endswith("; did you mean 'output'?")
+    assert check_options("ss", {"input": "u", "output": ["y1", "y2"], "order": 4}) is None
 
 
 @pytest.mark.parametrize("name", sorted(FRICTION))
@@ -212,6 +233,8 @@ OPTIONS_TYPES = {
             ("friction", "map"), "friction.map", ()),
     "breakaway": ("flexid.identify.friction:BreakawayOptions", "flexid.identify.friction:fit_breakaway",
                   ("friction", "breakaway"), "friction.breakaway", ()),
+    "ss": ("flexid.identify.subspace:SubspaceOptions", "flexid.identify.subspace:fit_subspace", ("ss",), "ss",
+           ("input", "output", "recording", "name")),
     "quasi_static": ("flexid.identify.springs:QuasiStaticSpringOptions",
                      "flexid.identify.springs:fit_quasi_static_springs", ("spring", "quasi-static"),
                      "spring.quasi_static", ("known",)),
