@@ -94,8 +94,8 @@ from flexid.lti.models import wn_zeta_gradients
 from flexid.results import Result, Table, provenance
 from flexid.signals.metrics import fit_percent, residual_tests
 
-__all__ = ["SubspaceResult", "SubspaceOptions", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep", "simulate_predict",
-           "order_by_gap", "WEIGHTINGS", "CRITERIA"]
+__all__ = ["SubspaceResult", "SubspaceOptions", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep",
+           "simulate_predict", "order_by_gap", "WEIGHTINGS", "CRITERIA"]
 
 WEIGHTINGS = ("n4sid", "moesp", "cva")
 CRITERIA = ("output_error", "innovation")
@@ -216,8 +216,33 @@ class _Rec:
     y: np.ndarray  # (N, p), mean removed
 
 
-def _records(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple[str, ...]
-             ) -> tuple[list[_Rec], float, np.ndarray, np.ndarray, tuple[str, ...], tuple[str, ...]]:
+@dataclass(frozen=True)
+class _Data:
+    """The data of a fit: one record per experiment (per-signal means over all of them removed)."""
+
+    exps: tuple[Experiment, ...]
+    recs: tuple[_Rec, ...]
+    fs: float                 # the common sample rate [Hz]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    u_mean: np.ndarray        # (m,) removed input offsets
+    y_mean: np.ndarray        # (p,) removed output offsets
+    recording: Recording | None = None
+
+    @property
+    def n_short(self) -> int:
+        """Samples of the shortest record."""
+        return min(r.u.shape[0] for r in self.recs)
+
+    def settings(self) -> dict[str, Any]:
+        """What a result records of its data."""
+        return {"experiments": [e.name for e in self.exps], "sample_rate_hz": self.fs,
+                "input_offsets": self.u_mean.tolist(), "output_offsets": self.y_mean.tolist()}
+
+
+def _data(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple[str, ...],
+          recording: Recording | None = None) -> _Data:
+    """The records of ``exps`` for these signals, checked (present, 1-D, finite, inputs not constant)."""
     fs = common_sample_rate(exps, who="ss")
     recs = []
     for e in exps:
@@ -242,9 +267,7 @@ def _records(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple
         if max(np.ptp(r.u[:, j]) for r in recs) == 0:
             raise IdentificationError(f"ss: input '{nm}' is constant in every experiment: it excites nothing")
     recs = [_Rec(r.name, r.u - u_mean, r.y - y_mean) for r in recs]
-    u_units = tuple(exps[0].signals[nm].units for nm in inputs)
-    y_units = tuple(exps[0].signals[nm].units for nm in outputs)
-    return recs, fs, u_mean, y_mean, u_units, y_units
+    return _Data(tuple(exps), tuple(recs), fs, tuple(inputs), tuple(outputs), u_mean, y_mean, recording)
 
 
 # ----------------------------------------------------------------------------- LQ of the Hankel matrix
@@ -686,41 +709,70 @@ def _modal_map(W: np.ndarray, CV: np.ndarray, Vi: np.ndarray) -> np.ndarray:
     return out
 
 
+def _bd_unpack(theta: np.ndarray, n: int, m: int, p: int, feedthrough: bool, n_rec: int
+               ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """``B`` (n, m), ``D`` (p, m) and one ``x0`` (n,) per record from the parameter vector of :func:`_fit_bd`."""
+    nb, nd = n * m, (p * m if feedthrough else 0)
+    B = theta[:nb].reshape(m, n).T
+    D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
+    x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(n_rec)]
+    return B, D, x0
+
+
 def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: bool, wy: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray, list[np.ndarray], list[np.ndarray]]:
     """B, D, one x0 per record and the output-error residuals (N, p) per record, by linear
-    least squares on the output-error equation."""
+    least squares on the output-error equation: the structured normal equations when ``A``
+    is diagonalisable with conjugate pairs and the problem well conditioned, else the
+    explicit regression matrix."""
+    ev = _eig(A)
+    T = None if ev is None else _real_map(ev[0], C @ ev[1], ev[2])
+    if T is not None:
+        out = _fit_bd_structured(ev[0], T, A.shape[0], recs, feedthrough, wy)
+        if out is not None:
+            return out
+    return _fit_bd_dense(A, C, recs, feedthrough, wy)
+
+
+def _fit_bd_structured(lam: np.ndarray, T: tuple[np.ndarray, np.ndarray], n: int, recs: Sequence[_Rec],
+                       feedthrough: bool, wy: np.ndarray):
+    """:func:`_fit_bd` from the modal responses of the inputs and powers of the poles
+    (:func:`_structured_lstsq`); ``None`` when its normal equations refuse the problem."""
+    p = wy.size
+    m = recs[0].u.shape[1]
+    nb, nd = n * m, (p * m if feedthrough else 0)
+    cols = nb + nd + n * len(recs)
+    reps, Tm = T
+    R2 = 2 * reps.size
+    Tw = Tm.reshape(R2, p, n) * wy[None, :, None]
+    parts = []
+    for ir, r in enumerate(recs):
+        P = _powers(lam[reps], r.u.shape[0])
+        Z = np.hstack([_modal_basis(lam, reps, r.u)] + ([r.u] if feedthrough else []) + [P.real, P.imag])
+        F = np.zeros((Z.shape[1], p, cols))
+        for j in range(m):
+            F[j * R2:(j + 1) * R2, :, j * n:(j + 1) * n] = Tw
+            if feedthrough:
+                for o in range(p):
+                    F[m * R2 + j, o, nb + o * m + j] = wy[o]
+        F[Z.shape[1] - R2:, :, nb + nd + ir * n:nb + nd + (ir + 1) * n] = Tw
+        parts.append((Z, F, r.y * wy[None, :]))
+    theta = _structured_lstsq(parts)
+    if theta is None:
+        return None
+    B, D, x0 = _bd_unpack(theta, n, m, p, feedthrough, len(recs))
+    res = [(b - Z @ np.einsum("cox,x->co", F, theta)) / wy[None, :] for Z, F, b in parts]
+    return B, D, x0, res
+
+
+def _fit_bd_dense(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: bool, wy: np.ndarray):
+    """:func:`_fit_bd` on the explicit weighted regression matrix (filled in place) by :func:`_lstsq`."""
     n, p = A.shape[0], C.shape[0]
     m = recs[0].u.shape[1]
     nb, nd = n * m, (p * m if feedthrough else 0)
     cols = nb + nd + n * len(recs)
     sizes = [r.u.shape[0] for r in recs]
-    ev = _eig(A)
-    T = None if ev is None else _real_map(ev[0], C @ ev[1], ev[2])
-    if T is not None:  # structured regressors: modal responses of the inputs and powers of the poles
-        lam, (reps, Tm) = ev[0], T
-        R2 = 2 * reps.size
-        Tw = Tm.reshape(R2, p, n) * wy[None, :, None]
-        parts = []
-        for ir, (r, N) in enumerate(zip(recs, sizes)):
-            P = _powers(lam[reps], N)
-            Z = np.hstack([_modal_basis(lam, reps, r.u)] + ([r.u] if feedthrough else []) + [P.real, P.imag])
-            F = np.zeros((Z.shape[1], p, cols))
-            for j in range(m):
-                F[j * R2:(j + 1) * R2, :, j * n:(j + 1) * n] = Tw
-                if feedthrough:
-                    for o in range(p):
-                        F[m * R2 + j, o, nb + o * m + j] = wy[o]
-            F[Z.shape[1] - R2:, :, nb + nd + ir * n:nb + nd + (ir + 1) * n] = Tw
-            parts.append((Z, F, r.y * wy[None, :]))
-        theta = _structured_lstsq(parts)
-        if theta is not None:
-            B = theta[:nb].reshape(m, n).T
-            D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
-            x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
-            res = [(b - Z @ np.einsum("cox,x->co", F, theta)) / wy[None, :] for Z, F, b in parts]
-            return B, D, x0, res
-    M = np.zeros((sum(sizes) * p, cols))   # the weighted regression matrix, filled in place
+    M = np.zeros((sum(sizes) * p, cols))
     rhs = np.empty(sum(sizes) * p)
     k0 = 0
     for ir, (r, N) in enumerate(zip(recs, sizes)):
@@ -733,9 +785,7 @@ def _fit_bd(A: np.ndarray, C: np.ndarray, recs: Sequence[_Rec], feedthrough: boo
         rhs[k0:k0 + N * p] = (r.y * wy[None, :]).reshape(N * p)
         k0 += N * p
     theta = _lstsq(M, rhs)
-    B = theta[:nb].reshape(m, n).T
-    D = theta[nb:nb + nd].reshape(p, m) if feedthrough else np.zeros((p, m))
-    x0 = [theta[nb + nd + ir * n: nb + nd + (ir + 1) * n] for ir in range(len(recs))]
+    B, D, x0 = _bd_unpack(theta, n, m, p, feedthrough, len(recs))
     res = (rhs - M @ theta).reshape(-1, p) / wy[None, :]
     bounds = np.cumsum([0] + sizes)
     return B, D, x0, [res[a:b] for a, b in zip(bounds[:-1], bounds[1:])]
@@ -1160,21 +1210,31 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
     m = result.model
     if not isinstance(m, StateSpace) or m.dt is None:
         raise OptionError(f"predict: result '{result.name}' holds no discrete state-space model")
-    recs, fs, _, y_mean, _, _ = _records([experiment], tuple(m.inputs), tuple(m.outputs))
-    if not same_rate(fs, 1.0 / m.dt):
-        raise OptionError(f"predict: experiment '{experiment.name}' is sampled at {fs:g} Hz, the model at "
+    data = _data([experiment], tuple(m.inputs), tuple(m.outputs))
+    if not same_rate(data.fs, 1.0 / m.dt):
+        raise OptionError(f"predict: experiment '{experiment.name}' is sampled at {data.fs:g} Hz, the model at "
                           f"{1 / m.dt:g} Hz")
-    r = recs[0]
+    r = data.recs[0]
     n, p = m.A.shape[0], m.C.shape[0]
     K = np.asarray(result.arrays["K"], float) if "K" in result.arrays else np.zeros((n, p))
     Lam = np.asarray(result.arrays["noise_covariance"], float) if "noise_covariance" in result.arrays else np.eye(p)
-    wy = 1.0 / np.maximum(np.sqrt(np.mean(r.y ** 2, axis=0)), 1e-300)
-    res = r.y - _simulate(m.A, m.B, m.C, m.D, r.u, np.zeros(n))
-    X0 = _x0_regressor(m.A, m.C, r.u.shape[0]) * wy[None, :, None]
-    x0 = _lstsq(X0.reshape(-1, n), (res * wy).ravel())
+    x0 = _fit_x0s(m.A, m.B, m.C, m.D, [r])[0]
     y_sim = _simulate(m.A, m.B, m.C, m.D, r.u, x0)
     y_pred = predict_kstep(m, K, Lam, r.u, r.y, predict, x0=x0)
-    return Prediction(r.y + y_mean, y_sim + y_mean, y_pred + y_mean, x0, int(predict))
+    return Prediction(r.y + data.y_mean, y_sim + data.y_mean, y_pred + data.y_mean, x0, int(predict))
+
+
+def _fit_x0s(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, recs: Sequence[_Rec]) -> list[np.ndarray]:
+    """One initial state (n,) per record by linear least squares on the output error, the model
+    kept; the outputs weighted by their inverse RMS over all records."""
+    n = A.shape[0]
+    wy = 1.0 / np.maximum(np.sqrt(np.mean(np.vstack([r.y for r in recs]) ** 2, axis=0)), 1e-300)
+    x0s = []
+    for r in recs:
+        res = r.y - _simulate(A, B, C, D, r.u, np.zeros(n))
+        X0 = _x0_regressor(A, C, r.u.shape[0]) * wy[None, :, None]
+        x0s.append(_lstsq(X0.reshape(-1, n), (res * wy).ravel()))
+    return x0s
 
 
 # ----------------------------------------------------------------------------- the fit
@@ -1213,34 +1273,114 @@ def _lambda(pred_res: Sequence[np.ndarray]) -> np.ndarray:
     return E.T @ E / E.shape[0]
 
 
-def _assemble(md: _Modal, recs, fs, inputs, outputs, cov, names, units, values,
-              settings, diag, warn, tables, arrays, method, recording, exps, steps, max_lag, name,
+@dataclass
+class _Partial:
+    """What a fit hands to :func:`_assemble` besides the model: the settings, diagnostics,
+    tables, arrays and warnings so far (of the subspace step, or kept from an initial model)."""
+
+    settings: dict[str, Any]
+    diagnostics: dict[str, Any] = dataclasses.field(default_factory=dict)
+    tables: dict[str, Table] = dataclasses.field(default_factory=dict)
+    arrays: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
+    warnings: list[str] = dataclasses.field(default_factory=list)
+
+
+def _residual_diagnostics(pred_res: Sequence[np.ndarray], data: _Data, max_lag: int) -> dict[str, Any]:
+    """Whiteness and input-independence tests of the one-step predictor residuals, per output
+    (``min(max_lag, N_shortest / 4)`` lags)."""
+    out: dict[str, Any] = {}
+    lags = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
+    for o, nm in enumerate(data.outputs):
+        xs = residual_tests([e[:, o] for e in pred_res], [r.u[:, 0] for r in data.recs], lags)
+        for k, v in xs.diagnostics().items():
+            out[f"{k}[{nm}]"] = v
+    return out
+
+
+def _assemble(md: _Modal, data: _Data, layout: _Layout, values: np.ndarray, cov: np.ndarray | None,
+              part: _Partial, *, method: str, predict: int, max_lag: int, name: str,
               ysims: Sequence[np.ndarray] | None = None) -> SubspaceResult:
-    dt = 1.0 / fs
+    """The result of a model in modal form ``md`` on ``data``: parameters ``values`` named by
+    ``layout`` (with covariance ``cov`` after refinement), modes and mode shapes, fits, ``Lambda``,
+    residual tests and stability, added to ``part``; its warnings are issued."""
+    dt = 1.0 / data.fs
     states = _state_names(md)
-    modes, mt, st = _modes(md, dt, cov, outputs)
+    names, units = layout.names(states, data.inputs, data.outputs, data.recs)
+    modes, mt, st = _modes(md, dt, cov, data.outputs)
     if cov is not None:
-        st = _shape_stderr(st, _Layout(md, settings.get("feedthrough", False),
-                                       settings.get("criterion") == "innovation", len(recs)), cov, outputs, states)
-    fit, ftab, pred_res = _fits(md, recs, outputs, steps, ysims)
-    Lam = _lambda(pred_res)
-    tables = dict(tables, modes=mt, mode_shapes=st, fit=ftab)
-    m_ = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
-    for o, nm in enumerate(outputs):
-        xs = residual_tests([e[:, o] for e in pred_res], [r.u[:, 0] for r in recs], m_)
-        for k2, v in xs.diagnostics().items():
-            diag[f"{k2}[{nm}]"] = v
+        st = _shape_stderr(st, layout, cov, data.outputs, states)
+    fit, ftab, pred_res = _fits(md, data.recs, data.outputs, predict, ysims)
+    tables = dict(part.tables, modes=mt, mode_shapes=st, fit=ftab)
+    diag = {**part.diagnostics, **_residual_diagnostics(pred_res, data, max_lag)}
     diag["stable"] = bool(np.all(np.abs(np.linalg.eigvals(md.A)) < 1.0))
+    warn = list(part.warnings)
     if not diag["stable"]:
         warn.append("the identified model is unstable (a pole outside the unit circle)")
-    arrays = dict(arrays, K=md.K, noise_covariance=Lam)
-    model = StateSpace(md.A, md.B, md.C, md.D, dt, states, inputs, outputs)
+    arrays = dict(part.arrays, K=md.K, noise_covariance=_lambda(pred_res))
+    model = StateSpace(md.A, md.B, md.C, md.D, dt, states, data.inputs, data.outputs)
     for w in warn:
         warnings.warn(f"{method}: {w}", FlexidWarning, stacklevel=3)
-    ins = provenance(exps, recording)
     return SubspaceResult(method=method, names=tuple(names), values=values, units=tuple(units), covariance=cov,
-                          settings=settings, inputs=ins, model=model, poles=tuple(modes), fit=fit, diagnostics=diag,
-                          warnings=tuple(warn), tables=tables, arrays=arrays, name=name)
+                          settings=part.settings, inputs=provenance(list(data.exps), data.recording), model=model,
+                          poles=tuple(modes), fit=fit, diagnostics=diag, warnings=tuple(warn), tables=tables,
+                          arrays=arrays, name=name)
+
+
+def _signal_roles(input: Any, output: Any) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The input and output names (one name or a list each), no signal in both."""
+    inputs, outputs = _names(input, "input"), _names(output, "output")
+    if set(inputs) & set(outputs):
+        raise OptionError(f"ss: {sorted(set(inputs) & set(outputs))} named as both input and output")
+    return inputs, outputs
+
+
+def _largest_order(order: int | None, orders: Sequence[int] | None) -> int:
+    """The largest order asked for (``order`` and ``orders``), 10 when neither is given."""
+    n_hi = order if order is not None else (max(orders) if orders else 10)
+    if orders and order is not None:
+        n_hi = max(n_hi, max(orders))
+    return n_hi
+
+
+def _horizon(horizon: int | None, n_hi: int, data: _Data) -> int:
+    """The horizon ``i`` (block rows): given, checked against the order ``n_hi`` and the shortest
+    record, or by the default rule of :func:`fit_subspace`."""
+    m, p, n_short = len(data.inputs), len(data.outputs), data.n_short
+    if horizon is None:
+        i = max(10, math.ceil(2 * n_hi / p) + 1)
+        while i > 1 and n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
+            i -= 1
+        if i * p <= n_hi:
+            raise IdentificationError(f"ss: the shortest experiment has {n_short} samples: too few for order "
+                                      f"{n_hi} with {m} inputs and {p} outputs; give longer records or a lower order")
+        return i
+    i = int(horizon)
+    if i * p <= n_hi:
+        raise OptionError(f"ss: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
+                          f"raise the horizon to at least {n_hi // p + 1}")
+    if n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
+        raise IdentificationError(f"ss: experiment with {n_short} samples is too short for horizon {i}: need "
+                                  f"{MIN_COLS_PER_ROW * 2 * i * (m + p) + 2 * i - 1} samples; lower the horizon")
+    return i
+
+
+def _diagram_orders(orders: list[int] | None, i: int, p: int) -> list[int]:
+    """The orders of the stabilisation diagram: given (each below ``i p``) or ``1 .. min(i p - 1, 20)``."""
+    if orders is None:
+        orders = list(range(1, min(i * p - 1, 20) + 1))
+    if max(orders) >= i * p:
+        raise OptionError(f"ss: orders up to {max(orders)} need horizon > {max(orders) // p}, horizon is {i}")
+    return orders
+
+
+def _channel_scales(data: _Data) -> tuple[np.ndarray, np.ndarray]:
+    """Input and output RMS over all records (the channel scaling of the subspace step)."""
+    su = np.sqrt(np.mean(np.vstack([r.u for r in data.recs]) ** 2, axis=0))
+    sy = np.sqrt(np.mean(np.vstack([r.y for r in data.recs]) ** 2, axis=0))
+    for j, nm in enumerate(data.outputs):
+        if sy[j] == 0:
+            raise IdentificationError(f"ss: output '{nm}' is constant in every experiment")
+    return su, sy
 
 
 @takes_options(SubspaceOptions)
@@ -1315,74 +1455,38 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     >>> round(float(r.ss.A[0, 0]), 6)
     0.9
     """
-    inputs = _names(input, "input")
-    outputs = _names(output, "output")
-    if set(inputs) & set(outputs):
-        raise OptionError(f"ss: {sorted(set(inputs) & set(outputs))} named as both input and output")
+    inputs, outputs = _signal_roles(input, output)
     order = options.order
     orders = None if options.orders is None else sorted({int(o) for o in options.orders})
-    feedthrough, refine, criterion = options.feedthrough, options.refine, options.criterion
-    predict, max_lag = options.predict, options.max_lag
-    exps = _experiments(experiments, recording)
-    recs, fs, u_mean, y_mean, u_units, y_units = _records(exps, inputs, outputs)
+    data = _data(_experiments(experiments, recording), inputs, outputs, recording)
     m, p = len(inputs), len(outputs)
-    n_hi = order if order is not None else (max(orders) if orders else 10)
-    if orders and order is not None:
-        n_hi = max(n_hi, max(orders))
-    warn: list[str] = []
-    n_short = min(r.u.shape[0] for r in recs)
-    if options.horizon is None:
-        i = max(10, math.ceil(2 * n_hi / p) + 1)
-        while i > 1 and n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
-            i -= 1
-        if i * p <= n_hi:
-            raise IdentificationError(f"ss: the shortest experiment has {n_short} samples: too few for order "
-                                      f"{n_hi} with {m} inputs and {p} outputs; give longer records or a lower order")
-    else:
-        i = int(options.horizon)
-        if i * p <= n_hi:
-            raise OptionError(f"ss: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
-                              f"raise the horizon to at least {n_hi // p + 1}")
-        if n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
-            raise IdentificationError(f"ss: experiment with {n_short} samples is too short for horizon {i}: need "
-                                      f"{MIN_COLS_PER_ROW * 2 * i * (m + p) + 2 * i - 1} samples; lower the horizon")
-    if orders is None:
-        orders = list(range(1, min(i * p - 1, 20) + 1))
-    if max(orders) >= i * p:
-        raise OptionError(f"ss: orders up to {max(orders)} need horizon > {max(orders) // p}, horizon is {i}")
-    su = np.sqrt(np.mean(np.vstack([r.u for r in recs]) ** 2, axis=0))
-    sy = np.sqrt(np.mean(np.vstack([r.y for r in recs]) ** 2, axis=0))
-    for j, nm in enumerate(outputs):
-        if sy[j] == 0:
-            raise IdentificationError(f"ss: output '{nm}' is constant in every experiment")
-    R, lq_path = _hankel_r(recs, i, su, sy)
+    i = _horizon(options.horizon, _largest_order(order, orders), data)
+    orders = _diagram_orders(orders, i, p)
+    su, sy = _channel_scales(data)
+    R, lq_path = _hankel_r(data.recs, i, su, sy)
     sv = _weighted_svd(R, i, m, p, options.weighting)
     n = order if order is not None else order_by_gap(sv.s, orders)
     A, C = _ac_from_svd(sv, n, p, sy)
     wy = 1.0 / sy
-    B, D, x0s, v_oe = _fit_bd(A, C, recs, feedthrough, wy)
-    K, notes = _fit_k(A, B, C, D, recs, x0s, max(2 * i, 10), wy, v_oe)
-    warn += notes
-    dt = 1.0 / fs
+    B, D, x0s, v_oe = _fit_bd(A, C, data.recs, options.feedthrough, wy)
+    K, notes = _fit_k(A, B, C, D, data.recs, x0s, max(2 * i, 10), wy, v_oe)
+    dt = 1.0 / data.fs
     used = dataclasses.replace(options, order=int(n), orders=[int(o) for o in orders], horizon=int(i))
-    settings: dict[str, Any] = {"input": list(inputs), "output": list(outputs), **dataclasses.asdict(used),
-                                "order_rule": "given" if order is not None else "largest singular-value gap",
-                                "experiments": [e.name for e in exps], "sample_rate_hz": fs,
-                                "input_offsets": u_mean.tolist(), "output_offsets": y_mean.tolist()}
-    diag: dict[str, Any] = {"hankel_columns": int(sum(r.u.shape[0] - 2 * i + 1 for r in recs)), "lq_path": lq_path}
-    sv_tab = Table(("n", "singular_value"), [(k + 1, float(v)) for k, v in enumerate(sv.s)])
-    tables = {"singular_values": sv_tab, "stabilisation": _stabilisation(sv, orders, p, sy, dt)}
-    arrays = {"singular_values": sv.s}
-    if refine:
-        ssm = StateSpace(A, B, C, D, dt, (), inputs, outputs)
-        return _refine(ssm, K, recs, exps, fs, x0s, criterion=criterion, feedthrough=feedthrough, predict=predict,
-                       max_lag=max_lag, max_nfev=None, recording=recording, name=name, method="ss", warn=warn,
-                       settings=settings, tables=tables, arrays=arrays, diag=diag)
+    part = _Partial(
+        settings={"input": list(inputs), "output": list(outputs), **dataclasses.asdict(used),
+                  "order_rule": "given" if order is not None else "largest singular-value gap", **data.settings()},
+        diagnostics={"hankel_columns": int(sum(r.u.shape[0] - 2 * i + 1 for r in data.recs)), "lq_path": lq_path},
+        tables={"singular_values": Table(("n", "singular_value"), [(k + 1, float(v)) for k, v in enumerate(sv.s)]),
+                "stabilisation": _stabilisation(sv, orders, p, sy, dt)},
+        arrays={"singular_values": sv.s}, warnings=notes)
+    if options.refine:
+        return _refine(StateSpace(A, B, C, D, dt, (), inputs, outputs), K, data, x0s, part,
+                       criterion=options.criterion, feedthrough=options.feedthrough, predict=options.predict,
+                       max_lag=options.max_lag, max_nfev=None, name=name, method="ss")
     md = _to_modal(A, B, C, D, K, x0s, dt)
-    names, units = _Layout(md, feedthrough, True, len(recs)).names(_state_names(md), inputs, outputs, recs)
-    return _assemble(md, recs, fs, inputs, outputs, None, names, units, _Layout(md, feedthrough, True, len(recs)).pack(md),
-                     settings, diag, warn, tables, arrays, "ss", recording, exps, predict, max_lag, name,
-                     ysims=[r.y - v for r, v in zip(recs, v_oe)])
+    layout = _Layout(md, options.feedthrough, True, len(data.recs))
+    return _assemble(md, data, layout, layout.pack(md), None, part, method="ss", predict=options.predict,
+                     max_lag=options.max_lag, name=name, ysims=[r.y - v for r, v in zip(data.recs, v_oe)])
 
 
 def _model_parts(result: Result | StateSpace | TransferFunction):
@@ -1446,25 +1550,26 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
         raise OptionError(f"pem: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
     check_int("ss", "predict", predict, 1)
     ssm, K0 = _model_parts(model)
-    inputs, outputs = tuple(ssm.inputs), tuple(ssm.outputs)
-    exps = _experiments(experiments, recording)
-    recs, fs, u_mean, y_mean, u_units, y_units = _records(exps, inputs, outputs)
-    if not same_rate(fs, 1.0 / ssm.dt):
-        raise OptionError(f"pem: the model is sampled at {1 / ssm.dt:g} Hz, experiment '{exps[0].name}' at {fs:g} Hz")
+    data = _data(_experiments(experiments, recording), tuple(ssm.inputs), tuple(ssm.outputs), recording)
+    if not same_rate(data.fs, 1.0 / ssm.dt):
+        raise OptionError(f"pem: the model is sampled at {1 / ssm.dt:g} Hz, experiment '{data.exps[0].name}' "
+                          f"at {data.fs:g} Hz")
+    part = _kept_from(model, ssm)
+    part.settings.update(data.settings())
+    return _refine(ssm, K0, data, None, part, criterion=criterion, feedthrough=feedthrough or bool(np.any(ssm.D)),
+                   predict=predict, max_lag=max_lag, max_nfev=max_nfev, name=name, method="pem")
+
+
+def _kept_from(model: Result | StateSpace | TransferFunction, ssm: StateSpace) -> _Partial:
+    """What :func:`refine_pem` keeps of its initial model: a subspace result's settings, singular
+    values, stabilisation diagram and Hankel diagnostics; else the signal names, order and model."""
     if isinstance(model, SubspaceResult):
-        settings = dict(model.settings)
-        tables = {k: v for k, v in model.tables.items() if k in ("singular_values", "stabilisation")}
-        arrays = {k: v for k, v in model.arrays.items() if k == "singular_values"}
-        diag = {k: v for k, v in model.diagnostics.items() if k in ("hankel_columns", "lq_path")}
-    else:
-        settings = {"input": list(inputs), "output": list(outputs), "order": int(ssm.A.shape[0]),
-                    "initial_model": model.name if isinstance(model, Result) else type(model).__name__}
-        tables, arrays, diag = {}, {}, {}
-    settings.update({"experiments": [e.name for e in exps], "sample_rate_hz": fs,
-                     "input_offsets": u_mean.tolist(), "output_offsets": y_mean.tolist()})
-    return _refine(ssm, K0, recs, exps, fs, None, criterion=criterion, feedthrough=feedthrough or bool(np.any(ssm.D)),
-                   predict=predict, max_lag=max_lag, max_nfev=max_nfev, recording=recording, name=name, method="pem",
-                   warn=[], settings=settings, tables=tables, arrays=arrays, diag=diag)
+        return _Partial(settings=dict(model.settings),
+                        diagnostics={k: v for k, v in model.diagnostics.items() if k in ("hankel_columns", "lq_path")},
+                        tables={k: v for k, v in model.tables.items() if k in ("singular_values", "stabilisation")},
+                        arrays={k: v for k, v in model.arrays.items() if k == "singular_values"})
+    return _Partial(settings={"input": list(ssm.inputs), "output": list(ssm.outputs), "order": int(ssm.A.shape[0]),
+                              "initial_model": model.name if isinstance(model, Result) else type(model).__name__})
 
 
 #: the residual autocovariance enters the robust covariance up to this many slowest-mode time constants
@@ -1531,25 +1636,45 @@ def _se_ratio(cov: np.ndarray, cov_white: np.ndarray, layout: "_Layout") -> list
     return [float(math.sqrt(a / b)) if b > 0 else float("nan") for a, b in zip(d, w)]
 
 
-def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: float, x0s, *, criterion: str,
-            feedthrough: bool, predict: int, max_lag: int, max_nfev: int | None, recording, name: str, method: str,
-            warn: list, settings: dict, tables: dict, arrays: dict, diag: dict) -> SubspaceResult:
-    """The least-squares refinement shared by :func:`refine_pem` and ``fit_subspace(refine=True)``."""
-    inputs, outputs = tuple(ssm.inputs), tuple(ssm.outputs)
-    dt = 1.0 / fs
+def _refine(ssm: StateSpace, K0: np.ndarray, data: _Data, x0s: Sequence[np.ndarray] | None, part: _Partial, *,
+            criterion: str, feedthrough: bool, predict: int, max_lag: int, max_nfev: int | None, name: str,
+            method: str) -> SubspaceResult:
+    """The least-squares refinement shared by :func:`refine_pem` and ``fit_subspace(refine=True)``:
+    the model ``ssm`` (with ``K0``, and initial states ``x0s`` or fitted here) in real modal form,
+    minimised, its robust covariance, then :func:`_assemble`."""
     A, B, C, D = ssm.A, ssm.B, ssm.C, ssm.D
     with_k = criterion == "innovation"
-    n = A.shape[0]
     if x0s is None:  # initial states for these records by least squares, the model kept
-        wy0 = 1.0 / np.sqrt(np.mean(np.vstack([r.y for r in recs]) ** 2, axis=0))
-        x0s = []
-        for r in recs:
-            res = r.y - _simulate(A, B, C, D, r.u, np.zeros(n))
-            X0 = _x0_regressor(A, C, r.u.shape[0]) * wy0[None, :, None]
-            x0s.append(_lstsq(X0.reshape(-1, n), (res * wy0).ravel()))
-    md = _to_modal(A, B, C, D, K0, x0s, dt)
-    layout = _Layout(md, feedthrough, with_k, len(recs))
+        x0s = _fit_x0s(A, B, C, D, data.recs)
+    md = _to_modal(A, B, C, D, K0, x0s, 1.0 / data.fs)
+    layout = _Layout(md, feedthrough, with_k, len(data.recs))
+    best = _minimise(_pem_residuals(layout, data.recs, with_k), layout.pack(md), len(data.outputs), max_nfev)
+    sol = best.sol
+    th, r_ = sol.x, sol.fun
+    A1, B1, C1, D1, K1, x01 = layout.unpack(th)
+    cv = _covariance(sol.jac, r_, A1, data)
+    md1 = _Modal(A1, B1, C1, D1, K1, tuple(x01), md.blocks, md.refs)
+    warn = list(part.warnings)
+    if cv.rank < th.size:
+        warn.append(f"the refinement Jacobian has rank {cv.rank} for {th.size} parameters; "
+                    f"the covariance is a pseudo-inverse (order too high?)")
+    if not sol.success:
+        warn.append(f"least_squares stopped without converging: {sol.message}")
+    settings = dict(part.settings, refine=True, criterion=criterion, feedthrough=bool(feedthrough),
+                    predict=int(predict),
+                    modal_stderr=f"delta method from the robust (sandwich) covariance of the least-squares estimate: "
+                                 f"Jacobian and residual autocovariance up to {cv.lags} lags")
+    diag = dict(part.diagnostics, pem_cost_start=best.cost_start, pem_cost=float(r_ @ r_), pem_nfev=int(sol.nfev),
+                pem_status=int(sol.status), pem_residual_variance=cv.s2, pem_weights=best.weights.tolist(),
+                jacobian_rank=cv.rank, covariance_lags=int(cv.lags),
+                stderr_ratio_robust_to_white=_se_ratio(cv.cov, cv.white, layout), n_parameters=int(th.size))
+    return _assemble(md1, data, layout, th, cv.cov, _Partial(settings, diag, part.tables, part.arrays, warn),
+                     method=method, predict=predict, max_lag=max_lag, name=name)
 
+
+def _pem_residuals(layout: _Layout, recs: Sequence[_Rec], with_k: bool):
+    """``residuals(theta, wy)``: the weighted residuals of all records, stacked (simulation error,
+    or one-step predictor error when ``with_k``), for the parameters ``theta`` of ``layout``."""
     def residuals(th: np.ndarray, wy: np.ndarray) -> np.ndarray:
         A_, B_, C_, D_, K_, x0_ = layout.unpack(th)
         out = []
@@ -1561,8 +1686,19 @@ def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: flo
             out.append((e * wy[None, :]).ravel())
         return np.concatenate(out)
 
-    th0 = layout.pack(md)
-    p = len(outputs)
+    return residuals
+
+
+@dataclass(frozen=True)
+class _Minimum:
+    sol: Any                 # scipy.optimize.OptimizeResult of the last least_squares run
+    weights: np.ndarray      # (p,) the output weights it used
+    cost_start: float        # weighted cost at the start
+
+
+def _minimise(residuals, th0: np.ndarray, p: int, max_nfev: int | None) -> _Minimum:
+    """Levenberg-Marquardt from ``th0``, each output weighted by the inverse of its residual RMS,
+    re-weighted once with the refined residuals (``20 (n_parameters + 1)`` evaluations by default)."""
     res0 = residuals(th0, np.ones(p)).reshape(-1, p)
     wy = 1.0 / np.maximum(np.sqrt(np.mean(res0 ** 2, axis=0)), 1e-300)
     cost0 = float(np.sum(residuals(th0, wy) ** 2))
@@ -1575,28 +1711,26 @@ def _refine(ssm: StateSpace, K0: np.ndarray, recs: Sequence[_Rec], exps, fs: flo
         if np.allclose(wy_new, wy, rtol=0.05):
             break
         wy = wy_new
-    th, r_, J = sol.x, sol.fun, sol.jac
-    s2 = float(r_ @ r_) / max(r_.size - th.size, 1)
+    return _Minimum(sol, wy, cost0)
+
+
+@dataclass(frozen=True)
+class _Covariance:
+    cov: np.ndarray      # robust (sandwich) covariance, :func:`_robust_cov`
+    white: np.ndarray    # the white-noise one s^2 (J^T J)^-1
+    s2: float            # residual variance per degree of freedom
+    rank: int            # of the Jacobian
+    lags: int            # residual autocovariance lags in the sandwich
+
+
+def _covariance(J: np.ndarray, r: np.ndarray, A: np.ndarray, data: _Data) -> _Covariance:
+    """The covariances of the refined parameters from the Jacobian ``J`` and residuals ``r`` at the
+    optimum (``A`` the refined one, for the lag window); a rank-deficient ``J`` by pseudo-inverse."""
+    s2 = float(r @ r) / max(r.size - J.shape[1], 1)
     _, sj, Vt = np.linalg.svd(np.linalg.qr(J, mode="r"), full_matrices=False)  # SVD of R: J's singular values
     keep = sj > sj[0] * 1e-10
     Hinv = (Vt[keep].T / sj[keep] ** 2) @ Vt[keep]
-    cov_white = Hinv * s2
-    A1, B1, C1, D1, K1, x01 = layout.unpack(th)
-    lags = _cov_lags(A1, min(rr.u.shape[0] for rr in recs))
-    cov = _robust_cov(J, r_, [rr.u.shape[0] for rr in recs], p, lags, Hinv)
-    md1 = _Modal(A1, B1, C1, D1, K1, tuple(x01), md.blocks, md.refs)
-    names, units = layout.names(_state_names(md1), inputs, outputs, recs)
-    if not keep.all():
-        warn.append(f"the refinement Jacobian has rank {int(keep.sum())} for {th.size} parameters; "
-                    f"the covariance is a pseudo-inverse (order too high?)")
-    if not sol.success:
-        warn.append(f"least_squares stopped without converging: {sol.message}")
-    settings = dict(settings, refine=True, criterion=criterion, feedthrough=bool(feedthrough), predict=int(predict),
-                    modal_stderr=f"delta method from the robust (sandwich) covariance of the least-squares estimate: "
-                                 f"Jacobian and residual autocovariance up to {lags} lags")
-    diag = dict(diag, pem_cost_start=cost0, pem_cost=float(r_ @ r_), pem_nfev=int(sol.nfev), pem_status=int(sol.status),
-                pem_residual_variance=s2, pem_weights=wy.tolist(), jacobian_rank=int(keep.sum()),
-                covariance_lags=int(lags), stderr_ratio_robust_to_white=_se_ratio(cov, cov_white, layout),
-                n_parameters=int(th.size))
-    return _assemble(md1, recs, fs, inputs, outputs, cov, names, units, th, settings, diag, warn,
-                     tables, arrays, method, recording, exps, predict, max_lag, name)
+    sizes = [rr.u.shape[0] for rr in data.recs]
+    lags = _cov_lags(A, min(sizes))
+    cov = _robust_cov(J, r, sizes, len(data.outputs), lags, Hinv)
+    return _Covariance(cov, Hinv * s2, s2, int(keep.sum()), lags)
