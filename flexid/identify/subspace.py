@@ -194,7 +194,7 @@ def _names(v: Any, what: str) -> tuple[str, ...]:
     try:
         names = tuple(v)
     except TypeError:
-        raise OptionError(f"ss: {what} must be a list of signal names, got {v!r}") from None
+        raise OptionError(f"ss: {what} must be a signal name or a list of them, got {v!r}") from None
     if not names or not all(isinstance(s, str) for s in names):
         raise OptionError(f"ss: {what} must be one or more signal names, got {v!r}")
     if len(set(names)) != len(names):

@@ -292,6 +292,17 @@ def test_options_are_checked_once_by_the_options_type(opts, msg):
         fit_subspace([], input=IN, output=OUT, **opts)
 
 
+@pytest.mark.parametrize("sig, msg", [
+    ({"input": 3, "output": "y"}, r"ss: input must be a signal name or a list of them, got 3"),
+    ({"input": [], "output": "y"}, r"ss: input must be one or more signal names, got \[\]"),
+    ({"input": "u", "output": ["y", "y"]}, r"ss: output names a signal twice: \['y', 'y'\]"),
+    ({"input": ["u", "y"], "output": "y"}, r"ss: \['y'\] named as both input and output"),
+])
+def test_signal_names_are_checked(sig, msg):
+    with pytest.raises(OptionError, match=rf"^{msg}$"):
+        fit_subspace([], **sig)
+
+
 # ----------------------------------------------------------------------------- coverage
 def _coverage(runs: range, n: int, torque_snr_db: float | None) -> float:
     hits, total = 0, 0

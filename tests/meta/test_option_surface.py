@@ -171,6 +171,20 @@ def test_subspace_old_signal_option_names_are_refused_naming_the_new_ones():
     assert check_options("ss", {"input": "u", "output": ["y1", "y2"], "order": 4}) is None
 
 
+def test_a_subspace_job_with_the_old_names_is_refused_at_its_line(tmp_path):
+    from flexid.batch.job import parse_job
+    from flexid.errors import ConfigError
+
+    (tmp_path / "x.h5").touch()
+    text = ('inputs = ["x.h5"]\noutput = "out"\n\n[[steps]]\nname = "ss"\nrun = "ss"\nexperiments = ["e"]\n'
+            '[steps.options]\ninput = "tau1"\noutputs = ["theta1", "theta2"]\n')
+    with pytest.raises(ConfigError, match=r"job\.toml:10: steps\[0\]\.options\.outputs: step 'ss' has no option "
+                                          r"'outputs' \(options of .*\); did you mean 'output'\?$"):
+        parse_job(text, path=tmp_path / "job.toml")
+    assert parse_job(text.replace("outputs", "output"), path=tmp_path / "job.toml").steps[0].options["output"] \
+        == ["theta1", "theta2"]
+
+
 @pytest.mark.parametrize("name", sorted(FRICTION))
 def test_friction_misspelled_option_is_refused_on_all_three(name):
     """The library lists the valid options; the step and the CLI refuse the name (issue 14)."""
