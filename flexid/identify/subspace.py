@@ -76,6 +76,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import sys
 import warnings
 from dataclasses import dataclass
 from typing import Any, Sequence
@@ -1297,6 +1298,16 @@ def _residual_diagnostics(pred_res: Sequence[np.ndarray], data: _Data, max_lag: 
     return out
 
 
+def _caller_stacklevel() -> int:
+    """The ``stacklevel`` that makes a warning issued by the function calling this one point at
+    the first frame outside ``flexid.identify`` (the user's call of :func:`fit_subspace` or
+    :func:`refine_pem`, through the options wrapper and the refinement)."""
+    f, level = sys._getframe(2), 2
+    while f is not None and f.f_globals.get("__name__", "").startswith("flexid.identify"):
+        f, level = f.f_back, level + 1
+    return level
+
+
 def _assemble(md: _Modal, data: _Data, layout: _Layout, values: np.ndarray, cov: np.ndarray | None,
               part: _Partial, *, method: str, predict: int, max_lag: int, name: str,
               ysims: Sequence[np.ndarray] | None = None) -> SubspaceResult:
@@ -1318,8 +1329,9 @@ def _assemble(md: _Modal, data: _Data, layout: _Layout, values: np.ndarray, cov:
         warn.append("the identified model is unstable (a pole outside the unit circle)")
     arrays = dict(part.arrays, K=md.K, noise_covariance=_lambda(pred_res))
     model = StateSpace(md.A, md.B, md.C, md.D, dt, states, data.inputs, data.outputs)
+    level = _caller_stacklevel()
     for w in warn:
-        warnings.warn(f"{method}: {w}", FlexidWarning, stacklevel=3)
+        warnings.warn(f"{method}: {w}", FlexidWarning, stacklevel=level)
     return SubspaceResult(method=method, names=tuple(names), values=values, units=tuple(units), covariance=cov,
                           settings=part.settings, inputs=provenance(list(data.exps), data.recording), model=model,
                           poles=tuple(modes), fit=fit, diagnostics=diag, warnings=tuple(warn), tables=tables,

@@ -303,6 +303,15 @@ def test_signal_names_are_checked(sig, msg):
         fit_subspace([], **sig)
 
 
+def test_warnings_point_at_the_callers_line():
+    """A FlexidWarning names this file, not a frame of the refinement inside flexid.identify."""
+    e = three_mode(12, 1500)
+    r = _quiet(fit_subspace, e, input=IN, output=OUT, order=6)
+    with pytest.warns(FlexidWarning, match="pem: least_squares stopped without converging") as rec:
+        refine_pem(r, e, max_nfev=2)
+    assert {w.filename for w in rec if issubclass(w.category, FlexidWarning)} == {__file__}
+
+
 # ----------------------------------------------------------------------------- coverage
 def _coverage(runs: range, n: int, torque_snr_db: float | None) -> float:
     hits, total = 0, 0
