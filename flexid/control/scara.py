@@ -255,6 +255,11 @@ def gains_eq10(t_r: float, a11, c11: float = C11_PAPER, xi: float = 1.0) -> Scar
 class ScaraController:
     """A sampled SCARA law, callable as ``u = ctrl(k, t, q, qd)`` (see :func:`flexid.simulate.integrate`).
 
+    A law on the plant's state (the simulator's
+    :class:`~flexid.simulate.integrate.Controller` protocol), not a runtime on measured
+    signals (``step(k, y)``, run through :class:`flexid.validate.closed_loop.MeasuredLaw`):
+    it reads the exact motor and link angles and speeds, as the paper's co-simulation
+    gives them, and the speeds are not outputs of the plant.
     Stateful for ``mbc`` (the deflection filter): call :meth:`reset` before a new run.
     """
 

@@ -35,7 +35,7 @@ import numpy as np
 from flexid.errors import NotFoundError, OptionError
 from flexid.lti import StateSpace
 
-__all__ = ["Plant", "PlantEntry", "SignalSpec", "Equilibrium", "register", "get_plant", "plant_names", "plant_entry",
+__all__ = ["Plant", "PlantEntry", "SignalSpec", "Equilibrium", "RotorDynamics", "register", "get_plant", "plant_names", "plant_entry",
            "plant_entries", "resolve_plant_name", "param_table"]
 
 
@@ -84,6 +84,45 @@ class Equilibrium:
 
     q: np.ndarray
     u: np.ndarray
+
+
+@dataclass(frozen=True)
+class RotorDynamics:
+    """Scalar equations of motion of a plant whose rotors are decoupled in the mass matrix.
+
+    A plant whose mass matrix is block diagonal, ``M(q) = diag(J_1, ..., J_r, A(q))``
+    with constant rotor inertias ``J_i`` (the rotors joined to the links by springs
+    only, as in a flexible-joint robot), and whose Coulomb friction acts on the rotors
+    only, may declare it by returning one of these from :meth:`Plant.rotor_dynamics`.
+    :func:`flexid.simulate.integrate.integrate` then runs its scalar fast path: the
+    Karnopp stick test is one scalar per rotor (a locked rotor does not change the
+    other equations, since it is coupled to them by forces only), and the RK4 stages
+    call :attr:`accelerations` on Python floats instead of solving ``M a = f`` with
+    numpy. The results are those of the general path (to rounding, checked in
+    ``tests/simulate/test_rotor_fast_path.py``).
+
+    Contract: row ``i`` of ``M`` is ``J_i e_i`` for every rotor ``i``; the smooth force
+    ``h_i`` on rotor ``i`` does not depend on the speed of another rotor; ``coulomb()``
+    is zero outside :attr:`rotors`.
+
+    Attributes
+    ----------
+    rotors : tuple of int
+        Indices of the rotor coordinates in ``q`` (0-based).
+    accelerations : callable
+        ``accelerations(q, qd, u, sign, stuck) -> sequence of n floats``: ``q''`` with
+        ``q``, ``qd`` lists of n floats [rad, rad/s], ``u`` a list of m floats [N*m],
+        and per rotor (in :attr:`rotors` order) the Coulomb sign ``sign`` (-1, 0 or 1)
+        and ``stuck`` (bool: the rotor is locked, its acceleration is 0).
+    holding_torque : callable
+        ``holding_torque(j, q, qd, u) -> float``: the friction torque [N*m] that holds
+        rotor ``rotors[j]`` at rest, ``(B u)_i - h_i(q, qd)`` with that rotor's speed
+        set to zero.
+    """
+
+    rotors: tuple[int, ...]
+    accelerations: Callable[..., Sequence[float]]
+    holding_torque: Callable[..., float]
 
 
 _REGISTRY: dict[str, type["Plant"]] = {}
@@ -290,6 +329,13 @@ class Plant(ABC):
         What a linearisation works on: ``F sgn(q')`` is not smooth at rest.
         """
         return type(self)(dataclasses.replace(self.params, **{k: 0.0 for k in self.friction_params}))
+
+    def rotor_dynamics(self) -> RotorDynamics | None:
+        """The scalar rotor/link structure for the integrator's fast path, or None (default).
+
+        See :class:`RotorDynamics` for what a plant declares by returning one.
+        """
+        return None
 
     def input_matrix(self) -> np.ndarray:
         """B, shape (n, m): how the inputs enter the equations of motion."""

@@ -47,7 +47,7 @@ import numpy as np
 import scipy.linalg
 
 from flexid.errors import OptionError
-from flexid.plants.base import Equilibrium, Plant, SignalSpec, register
+from flexid.plants.base import Equilibrium, Plant, RotorDynamics, SignalSpec, register
 
 __all__ = ["ScaraS600Params", "ScaraS600", "TABLE_1", "modal_damping"]
 
@@ -273,6 +273,43 @@ class ScaraS600(Plant):
                          (float(u[1]) - h[1] - p.Fs2 * s1) / p.Jm2,
                          (a22 * r2 - a12 * r3) / det,
                          (a11 * r3 - a12 * r2) / det])
+
+    def rotor_dynamics(self) -> RotorDynamics:
+        """The motors are decoupled in M (diag(Jm1, Jm2) beside A(q2)): the integrator's scalar fast path.
+
+        The accelerations are :meth:`accelerations` in scalars (same equations), the
+        holding torque of motor i is ``Gamma_m,i - k_i (theta_m,i - q_i) + c_i q_i'``.
+        """
+        p = self.params
+        hcc = p.m2 * p.L1 * p.Lc2
+        a22 = p.m2 * p.Lc2 ** 2 + p.I2
+        a11c = p.m1 * p.Lc1 ** 2 + p.m2 * p.L1 ** 2 + p.I1 + a22
+        k1, k2, c1, c2 = p.k1, p.k2, p.c1, p.c2
+        fv1, fv2, fs1, fs2 = p.Fv1, p.Fv2, p.Fs1, p.Fs2
+        ij1, ij2 = 1.0 / p.Jm1, 1.0 / p.Jm2
+        sin, cos = math.sin, math.cos
+
+        def accelerations(q, qd, u, sign, stuck):
+            x0, x1, x2, x3 = q
+            v0, v1, v2, v3 = qd
+            e1 = k1 * (x0 - x2) + c1 * (v0 - v2)
+            e2 = k2 * (x1 - x3) + c2 * (v1 - v3)
+            sn, cs = sin(x3), cos(x3)
+            r2 = hcc * sn * (2.0 * v2 * v3 + v3 * v3) + e1
+            r3 = -hcc * sn * v2 * v2 + e2
+            a12 = a22 + hcc * cs
+            a11 = a11c + 2.0 * hcc * cs
+            det = a11 * a22 - a12 * a12
+            b0 = 0.0 if stuck[0] else (u[0] - e1 - fv1 * v0 - fs1 * sign[0]) * ij1
+            b1 = 0.0 if stuck[1] else (u[1] - e2 - fv2 * v1 - fs2 * sign[1]) * ij2
+            return b0, b1, (a22 * r2 - a12 * r3) / det, (a11 * r3 - a12 * r2) / det
+
+        def holding_torque(j, q, qd, u):
+            if j == 0:
+                return u[0] - (k1 * (q[0] - q[2]) - c1 * qd[2])
+            return u[1] - (k2 * (q[1] - q[3]) - c2 * qd[3])
+
+        return RotorDynamics((0, 1), accelerations, holding_torque)
 
     def coulomb(self) -> np.ndarray:
         """[Fs1, Fs2, 0, 0] [N*m]: dry friction on the motor side (eq. 3)."""

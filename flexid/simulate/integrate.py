@@ -17,6 +17,13 @@ within ``F``. Otherwise it slips with the sign of the force that drives it. The 
 frozen over a step. This reproduces the exact stop of a run-down and the breakaway
 torque of a ramp, which a smoothed sign cannot (it creeps below breakaway).
 
+A plant whose rotors are decoupled in the mass matrix and carry all its Coulomb
+friction (a flexible-joint robot) may declare it (:meth:`Plant.rotor_dynamics
+<flexid.plants.base.Plant.rotor_dynamics>`); :func:`integrate` then runs the same
+scheme on Python floats with one scalar stick test per rotor, several times faster than
+the general numpy loop (``benchmarks/bench_scara.py``), with the same results to
+rounding (``tests/simulate/test_rotor_fast_path.py``).
+
 Integration error is measured in ``tests/simulate/test_simulate.py`` against
 ``scipy.integrate.solve_ivp(method="DOP853", rtol=1e-11)`` integrated interval by
 interval: on 2 s of the two-link plant under random torques at 100 Hz the largest
@@ -27,14 +34,16 @@ angle error is 2.4e-6 of the motion with the default substeps (2), 1.5e-7 with 4
 from __future__ import annotations
 
 import contextlib
+import functools
+import math
 from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Iterator, Protocol
+from typing import Callable, Iterator, Protocol
 
 import numpy as np
 
 from flexid.errors import OptionError, SimulationError
-from flexid.plants.base import Plant
+from flexid.plants.base import Plant, RotorDynamics
 
 __all__ = ["Trajectory", "Controller", "integrate", "choose_substeps", "stick_band", "sample_horizon"]
 
@@ -67,7 +76,12 @@ def sample_horizon(n_samples: int) -> Iterator[None]:
 
 
 class Controller(Protocol):
-    """A sampled feedback law: ``u_k = controller(k, t_k, q_k, qd_k)``, shape (m,)."""
+    """A sampled feedback law on the plant's state: ``u_k = controller(k, t_k, q_k, qd_k)``, shape (m,).
+
+    The simulator's protocol. A designed controller's runtime, which sees measured
+    signals (``step(k, y)``), is run through it by the one adapter
+    :class:`flexid.validate.closed_loop.MeasuredLaw`.
+    """
 
     def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray: ...
 
@@ -212,7 +226,11 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
     t = np.arange(n_samples) / fs
     horizon = _HORIZON.get()
     n_run = n_samples if horizon is None else min(n_samples, horizon)
-    for k in range(n_run):
+    rotors = plant.rotor_dynamics()
+    if rotors is not None:
+        _check_rotors(plant, rotors, q, F)
+        q, qd = _integrate_rotors(plant, rotors, h, substeps, u, controller, q, qd, t, n_run, Q, QD, QDD, U)
+    for k in range(n_run if rotors is None else 0):
         uk = u[:, k]
         if controller is not None:
             uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(m)
@@ -256,3 +274,117 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
         QDD[:, n_run:] = 0.0
         U[:, n_run:] = u[:, n_run:]
     return Trajectory(t, Q, QD, QDD, U, substeps)
+
+
+def _check_rotors(plant: Plant, rd: RotorDynamics, q: np.ndarray, F: np.ndarray) -> None:
+    """Refuse a :class:`~flexid.plants.base.RotorDynamics` declaration the plant does not satisfy (at ``q``)."""
+    M = np.asarray(plant.mass_matrix(q), float)
+    rot = list(rd.rotors)
+    off = M[rot].copy()
+    off[np.arange(len(rot)), rot] = 0.0
+    others = np.setdiff1d(np.arange(plant.n), rot)
+    if np.any(off != 0.0) or np.any(F[others] != 0.0):
+        raise SimulationError(f"simulate: plant '{plant.name}' declares rotors {rot} decoupled in M (rotor_dynamics) "
+                              f"but its mass matrix couples them or another coordinate has Coulomb friction")
+
+
+@functools.lru_cache(maxsize=32)
+def _scalar_rk4(n: int, h: float) -> Callable[..., tuple]:
+    """One classical RK4 step of ``q'' = acc(q, q', *args)`` on ``n`` Python floats, unrolled.
+
+    ``step(acc, q, qd, *args) -> (q1, qd1, a)`` with ``a`` the acceleration at the start.
+    The same stages and order of operations as :func:`integrate`'s numpy loop
+    (``q + h/6 (k1 + 2 k2 + 2 k3 + k4)``); written out per coordinate because on four
+    floats a loop or a comprehension per stage costs more than the arithmetic (the source
+    is generated once per ``n``, as :mod:`dataclasses` generates its methods).
+    """
+    ix = range(n)
+
+    def vec(fmt: str) -> str:
+        return "(" + ", ".join(fmt.format(i=i) for i in ix) + ",)"
+
+    def unpack(name: str) -> str:
+        return ", ".join(f"{name}{i}" for i in ix) + ","
+
+    src = "\n".join([
+        "def step(acc, x, v, *args):",
+        f"    {unpack('x')} = x",
+        f"    {unpack('v')} = v",
+        "    a = acc(x, v, *args)",
+        f"    {unpack('a')} = a",
+        f"    y = {vec('v{i} + hh * a{i}')}",
+        f"    {unpack('b')} = acc({vec('x{i} + hh * v{i}')}, y, *args)",
+        f"    {unpack('y')} = y",
+        f"    z = {vec('v{i} + hh * b{i}')}",
+        f"    {unpack('c')} = acc({vec('x{i} + hh * y{i}')}, z, *args)",
+        f"    {unpack('z')} = z",
+        f"    r = {vec('v{i} + h * c{i}')}",
+        f"    {unpack('d')} = acc({vec('x{i} + h * z{i}')}, r, *args)",
+        f"    {unpack('r')} = r",
+        f"    return ([{', '.join(f'x{i} + h6 * (v{i} + 2 * y{i} + 2 * z{i} + r{i})' for i in ix)}],",
+        f"            [{', '.join(f'v{i} + h6 * (a{i} + 2 * b{i} + 2 * c{i} + d{i})' for i in ix)}], a)",
+    ])
+    env = {"h": h, "hh": 0.5 * h, "h6": h / 6.0}
+    exec(compile(src, f"<flexid.simulate.integrate rk4 n={n}>", "exec"), env)  # noqa: S102 - generated above
+    return env["step"]
+
+
+def _integrate_rotors(plant: Plant, rd: RotorDynamics, h: float, substeps: int, u: np.ndarray,
+                      controller: Controller | None, q: np.ndarray, qd: np.ndarray, t: np.ndarray, n_run: int,
+                      Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`integrate`'s loop for a plant with decoupled rotors, in Python floats (fills Q, QD, QDD, U).
+
+    The same RK4 stages, zero-order hold and Karnopp test as the general loop, in the same
+    order of operations; the stick test of rotor ``i`` is the scalar ``|(B u)_i - h_i| <= F_i``
+    with its speed set to zero (the general loop's locked solve reduces to it when row
+    ``i`` of ``M`` is ``J_i e_i``), and its band ``2 F_i / J_i h`` (:func:`stick_band`).
+    """
+    from math import copysign
+
+    m = plant.m
+    M0 = plant.mass_matrix(q)
+    Fc = plant.coulomb()
+    rot = tuple(int(i) for i in rd.rotors)
+    fric = [float(Fc[i]) for i in rot]
+    vt = [2.0 * fric[j] / float(M0[i, i]) * h for j, i in enumerate(rot)]
+    tested = [(j, i, fric[j], vt[j]) for j, i in enumerate(rot) if fric[j] > 0]
+    acc, hold = rd.accelerations, rd.holding_torque
+    rk4 = _scalar_rk4(plant.n, h)
+    sign = [0.0] * len(rot)
+    stuck = [False] * len(rot)
+    x, v = q.tolist(), qd.tolist()
+    for k in range(n_run):
+        qk, qdk = np.array(x), np.array(v)
+        uk = u[:, k]
+        if controller is not None:
+            uk = uk + np.asarray(controller(k, t[k], qk, qdk), float).reshape(m)
+        U[:, k] = uk
+        Q[:, k] = qk
+        QD[:, k] = qdk
+        ul = uk.tolist()
+        try:
+            for s in range(substeps):
+                for j, i, Fj, vtj in tested:  # Karnopp, one scalar per rotor
+                    vi = v[i]
+                    if abs(vi) <= vtj:
+                        need = hold(j, x, v, ul)
+                        if abs(need) <= Fj:
+                            stuck[j], sign[j] = True, 0.0
+                            v[i] = 0.0
+                        else:
+                            stuck[j], sign[j] = False, copysign(1.0, need)
+                    else:
+                        stuck[j], sign[j] = False, copysign(1.0, vi)
+                x, v, a = rk4(acc, x, v, ul, sign, stuck)
+                if s == 0:
+                    QDD[:, k] = a
+                for j, i, Fj, vtj in tested:  # a slipping rotor whose speed changed sign within the step stopped in it
+                    sj = sign[j]
+                    if sj != 0 and v[i] * sj < 0 and abs(v[i]) <= vtj:
+                        v[i] = 0.0
+        except (ValueError, OverflowError, ZeroDivisionError):  # math on inf / nan: the state diverged
+            x = v = [float("nan")] * len(x)
+        if not all(map(math.isfinite, x + v)):
+            raise SimulationError(f"simulate: plant '{plant.name}' diverged at t = {t[k]:.4g} s "
+                                  f"(substeps={substeps}; increase substeps or lower the excitation)")
+    return np.array(x), np.array(v)

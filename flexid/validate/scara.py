@@ -1,11 +1,11 @@
 """SCARA S600: the Table 3 task, the Table 4 comparison and the Table 5 sensitivity (Farah et al. 2021).
 
 * :func:`simulate_task` runs one closed loop of the Table 3 pick-and-place motion on the
-  ``scara-s600`` plant (RK4, zero-order hold at the control rate, Karnopp stick-slip of
-  the motors' dry friction). Because the plant's mass matrix is block diagonal (rotors
-  decoupled from the links), the stick test is one scalar per motor; the result is the
-  same as :func:`flexid.simulate.integrate` (checked in the tests) and several times
-  faster when the motors stand still.
+  ``scara-s600`` plant with :func:`flexid.simulate.integrate.integrate` (RK4, zero-order
+  hold at the control rate, Karnopp stick-slip of the motors' dry friction). The plant's
+  mass matrix is block diagonal (rotors decoupled from the links), which it declares
+  (:meth:`~flexid.plants.base.Plant.rotor_dynamics`), so the integrator takes its scalar
+  fast path: one scalar stick test per motor, RK4 stages on Python floats.
 * :func:`task_metrics`: the largest Cartesian tracking error in x and y, the time from
   which the tip stays within 1 um of the target of Table 3, and the final precision
   (largest distance to the target over the last 50 ms).
@@ -48,6 +48,7 @@ from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, Sc
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.scara_s600 import ScaraS600
 from flexid.results import Result, Table
+from flexid.simulate.integrate import integrate
 
 __all__ = ["TaskRun", "simulate_task", "task_metrics", "search_t_r", "compare", "sensitivity",
            "T_R_GRID", "PAPER_TABLE4", "PAPER_TABLE5", "SENSITIVITY_STEPS"]
@@ -95,10 +96,13 @@ def simulate_task(ctrl: ScaraController, plant: ScaraS600 | None = None, *, dura
                   substeps: int = 6) -> TaskRun:
     """Closed loop of the Table 3 task at ``ctrl.fs`` for ``duration`` s.
 
+    :func:`flexid.simulate.integrate.integrate` with the law in the loop (its scalar
+    fast path: the plant's motors are decoupled in M), from rest at Table 3's start.
+
     Raises
     ------
     SimulationError
-        If the state diverges (reported with the time).
+        If the state diverges (non-finite, or an angle beyond 1000 rad; reported with the time).
     """
     plant = plant if plant is not None else ctrl.model.plant
     if not isinstance(plant, ScaraS600):
@@ -106,113 +110,23 @@ def simulate_task(ctrl: ScaraController, plant: ScaraS600 | None = None, *, dura
     fs = ctrl.fs
     n = int(round(duration * fs))
     T = 1.0 / fs
-    h = T / substeps
-    p = plant.params
-    Fs = np.array([p.Fs1, p.Fs2])
-    Jm = np.array([p.Jm1, p.Jm2])
-    vtol = 2.0 * Fs / Jm * h
     ctrl.reset()
-    q = np.concatenate([TABLE3_Q0, TABLE3_Q0]).astype(float)
-    qd = np.zeros(4)
-    Q = np.empty((4, n))
-    QD = np.empty((4, n))
-    U = np.empty((2, n))
-    m2, L1, Lc2 = p.m2, p.L1, p.Lc2
-    hcc = m2 * L1 * Lc2
-    a22 = m2 * Lc2 ** 2 + p.I2
-    a11c = p.m1 * p.Lc1 ** 2 + m2 * L1 ** 2 + p.I1 + a22
-    k1, k2, c1, c2 = p.k1, p.k2, p.c1, p.c2
-    fv1, fv2, fs1, fs2 = p.Fv1, p.Fv2, p.Fs1, p.Fs2
-    ij1, ij2 = 1.0 / p.Jm1, 1.0 / p.Jm2
-    vt1, vt2 = float(vtol[0]), float(vtol[1])
-    sin, cos, copysign = math.sin, math.cos, math.copysign
+    last = [0]
 
-    def f(x0, x1, x2, x3, v0, v1, v2, v3, u0, u1, s0, s1, st0, st1):
-        # closed-form accelerations of the plant (ScaraS600.accelerations), scalars only
-        e1 = k1 * (x0 - x2) + c1 * (v0 - v2)
-        e2 = k2 * (x1 - x3) + c2 * (v1 - v3)
-        sn, cs = sin(x3), cos(x3)
-        r2 = hcc * sn * (2.0 * v2 * v3 + v3 * v3) + e1
-        r3 = -hcc * sn * v2 * v2 + e2
-        a12 = a22 + hcc * cs
-        a11 = a11c + 2.0 * hcc * cs
-        det = a11 * a22 - a12 * a12
-        b0 = 0.0 if st0 else (u0 - e1 - fv1 * v0 - fs1 * s0) * ij1
-        b1 = 0.0 if st1 else (u1 - e2 - fv2 * v1 - fs2 * s1) * ij2
-        return b0, b1, (a22 * r2 - a12 * r3) / det, (a11 * r3 - a12 * r2) / det
+    def law(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        if k and np.max(np.abs(q)) > 1e3:  # diverging (still finite) after sample k - 1
+            raise SimulationError(f"the state left |q| <= 1e3 rad after sample {k - 1}")
+        last[0] = k
+        return ctrl(k, k * T, q, qd)  # the law's clock: k T (integrate's t_k is k / fs, one ulp apart)
 
-    def _substeps(x0, x1, x2, x3, v0, v1, v2, v3, u0, u1):
-        for _ in range(substeps):
-            # Karnopp stick test per rotor (the rotors are decoupled in M)
-            st0 = st1 = False
-            if abs(v0) <= vt1:
-                need = u0 - (k1 * (x0 - x2) - c1 * v2)
-                if abs(need) <= fs1:
-                    st0, v0, s0 = True, 0.0, 0.0
-                else:
-                    s0 = copysign(1.0, need)
-            else:
-                s0 = copysign(1.0, v0)
-            if abs(v1) <= vt2:
-                need = u1 - (k2 * (x1 - x3) - c2 * v3)
-                if abs(need) <= fs2:
-                    st1, v1, s1 = True, 0.0, 0.0
-                else:
-                    s1 = copysign(1.0, need)
-            else:
-                s1 = copysign(1.0, v1)
-            a = f(x0, x1, x2, x3, v0, v1, v2, v3, u0, u1, s0, s1, st0, st1)
-            hh = 0.5 * h
-            y0, y1, y2, y3 = v0 + hh * a[0], v1 + hh * a[1], v2 + hh * a[2], v3 + hh * a[3]
-            b = f(x0 + hh * v0, x1 + hh * v1, x2 + hh * v2, x3 + hh * v3, y0, y1, y2, y3, u0, u1, s0, s1, st0, st1)
-            z0, z1, z2, z3 = v0 + hh * b[0], v1 + hh * b[1], v2 + hh * b[2], v3 + hh * b[3]
-            c = f(x0 + hh * y0, x1 + hh * y1, x2 + hh * y2, x3 + hh * y3, z0, z1, z2, z3, u0, u1, s0, s1, st0, st1)
-            r0, r1, r2_, r3_ = v0 + h * c[0], v1 + h * c[1], v2 + h * c[2], v3 + h * c[3]
-            d = f(x0 + h * z0, x1 + h * z1, x2 + h * z2, x3 + h * z3, r0, r1, r2_, r3_, u0, u1, s0, s1, st0, st1)
-            h6 = h / 6.0
-            x0 += h6 * (v0 + 2 * y0 + 2 * z0 + r0)
-            x1 += h6 * (v1 + 2 * y1 + 2 * z1 + r1)
-            x2 += h6 * (v2 + 2 * y2 + 2 * z2 + r2_)
-            x3 += h6 * (v3 + 2 * y3 + 2 * z3 + r3_)
-            v0 += h6 * (a[0] + 2 * b[0] + 2 * c[0] + d[0])
-            v1 += h6 * (a[1] + 2 * b[1] + 2 * c[1] + d[1])
-            v2 += h6 * (a[2] + 2 * b[2] + 2 * c[2] + d[2])
-            v3 += h6 * (a[3] + 2 * b[3] + 2 * c[3] + d[3])
-            if s0 != 0 and v0 * s0 < 0 and abs(v0) <= vt1:
-                v0 = 0.0
-            if s1 != 0 and v1 * s1 < 0 and abs(v1) <= vt2:
-                v1 = 0.0
-        return [x0, x1, x2, x3], [v0, v1, v2, v3]
-
-    x = [float(z) for z in q]
-    w = [float(z) for z in qd]
-    for k in range(n):
-        q = np.array(x)
-        qd = np.array(w)
-        u = np.asarray(ctrl(k, k * T, q, qd), float)
-        Q[:, k] = q
-        QD[:, k] = qd
-        U[:, k] = u
-        u0, u1 = float(u[0]), float(u[1])
-        x0, x1, x2, x3 = x
-        v0, v1, v2, v3 = w
-        try:
-            x, w = _substeps(x0, x1, x2, x3, v0, v1, v2, v3, u0, u1)
-        except (ValueError, OverflowError, ZeroDivisionError):
-            x, w = [math.nan] * 4, [math.nan] * 4
-        q = np.array(x)
-        qd = np.array(w)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))) or np.max(np.abs(q)) > 1e3:
-            Q[:, k + 1:] = np.nan
-            QD[:, k + 1:] = np.nan
-            U[:, k + 1:] = np.nan
-            raise SimulationError(f"scara {ctrl.law}: closed loop diverged at t = {k * T:.4g} s "
-                                  f"(t_r5% = {ctrl.gains.t_r:g} s)") from None
-    t = np.arange(n) * T
-    run = TaskRun(ctrl.law, t, Q, QD, U, {})
+    try:
+        tr = integrate(plant, fs=fs, n_samples=n, controller=law, q0=np.concatenate([TABLE3_Q0, TABLE3_Q0]),
+                       qd0=np.zeros(4), substeps=substeps)
+    except SimulationError:
+        raise SimulationError(f"scara {ctrl.law}: closed loop diverged at t = {last[0] * T:.4g} s "
+                              f"(t_r5% = {ctrl.gains.t_r:g} s)") from None
+    run = TaskRun(ctrl.law, np.arange(n) * T, tr.q, tr.qd, tr.u, {})
     return dataclasses.replace(run, metrics=task_metrics(plant, ctrl, run))
-
-
 
 
 def task_metrics(plant: ScaraS600, ctrl: ScaraController, run: TaskRun, *, tol: float = TOL) -> dict:

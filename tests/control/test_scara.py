@@ -45,12 +45,19 @@ def test_table3_task():
     assert (x, y) == pytest.approx((-0.1709, 0.498), abs=2e-3)  # Table 3 desired position
 
 
+class _GeneralScara(ScaraS600):
+    """The plant without its rotor declaration: integrate's general (numpy, locked-solve) loop."""
+
+    def rotor_dynamics(self):
+        return None
+
+
 def test_fast_simulation_matches_integrate():
     plant = ScaraS600()
     ctrl = design_scara("rigid-ct", 0.3, plant)
     run = simulate_task(ctrl, plant, duration=1.0, substeps=6)
     ctrl.reset()
-    ref = integrate(plant, fs=1000.0, n_samples=1000, controller=ctrl,
+    ref = integrate(_GeneralScara(), fs=1000.0, n_samples=1000, controller=ctrl,
                     q0=np.concatenate([TABLE3_Q0, TABLE3_Q0]), substeps=6)
     np.testing.assert_allclose(run.q, ref.q, atol=1e-10)
 
