@@ -231,12 +231,7 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
         _check_rotors(plant, rotors, q, F)
         q, qd = _integrate_rotors(plant, rotors, h, substeps, u, controller, q, qd, t, n_run, Q, QD, QDD, U)
     for k in range(n_run if rotors is None else 0):
-        uk = u[:, k]
-        if controller is not None:
-            uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(m)
-        U[:, k] = uk
-        Q[:, k] = q
-        QD[:, k] = qd
+        uk = _sample(k, t, u, controller, q, qd, Q, QD, U)
         for s in range(substeps):
             if has_coulomb:
                 sign, stuck = stick_state(q, qd, uk, vtol)
@@ -274,6 +269,18 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
         QDD[:, n_run:] = 0.0
         U[:, n_run:] = u[:, n_run:]
     return Trajectory(t, Q, QD, QDD, U, substeps)
+
+
+def _sample(k: int, t: np.ndarray, u: np.ndarray, controller: Controller | None, q: np.ndarray, qd: np.ndarray,
+            Q: np.ndarray, QD: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """Input held over sample ``k`` (open loop + feedback on the state), recorded with the state."""
+    uk = u[:, k]
+    if controller is not None:
+        uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(u.shape[0])
+    U[:, k] = uk
+    Q[:, k] = q
+    QD[:, k] = qd
+    return uk
 
 
 def _check_rotors(plant: Plant, rd: RotorDynamics, q: np.ndarray, F: np.ndarray) -> None:
@@ -341,7 +348,6 @@ def _integrate_rotors(plant: Plant, rd: RotorDynamics, h: float, substeps: int, 
     """
     from math import copysign
 
-    m = plant.m
     M0 = plant.mass_matrix(q)
     Fc = plant.coulomb()
     rot = tuple(int(i) for i in rd.rotors)
@@ -354,14 +360,7 @@ def _integrate_rotors(plant: Plant, rd: RotorDynamics, h: float, substeps: int, 
     stuck = [False] * len(rot)
     x, v = q.tolist(), qd.tolist()
     for k in range(n_run):
-        qk, qdk = np.array(x), np.array(v)
-        uk = u[:, k]
-        if controller is not None:
-            uk = uk + np.asarray(controller(k, t[k], qk, qdk), float).reshape(m)
-        U[:, k] = uk
-        Q[:, k] = qk
-        QD[:, k] = qdk
-        ul = uk.tolist()
+        ul = _sample(k, t, u, controller, np.array(x), np.array(v), Q, QD, U).tolist()
         try:
             for s in range(substeps):
                 for j, i, Fj, vtj in tested:  # Karnopp, one scalar per rotor
