@@ -1,9 +1,11 @@
 """SCARA S600 closed loop (Farah Table 3 task): real-time factor and the Table 5 sweep time.
 
 * One closed-loop simulation of the Table 3 task, 2 s at a 1 kHz control rate, for each
-  law (flexid's SCARA loop, ``flexid.validate.scara.simulate_task``, 6 RK4 substeps),
-  against the generic ``flexid.simulate.integrate`` with the same controller: real-time
-  factor = simulated time / wall time (target >= 2).
+  law (``flexid.validate.scara.simulate_task``, 6 RK4 substeps): ``integrate``'s scalar
+  fast path, taken because the plant declares its motors decoupled in M
+  (``Plant.rotor_dynamics``), against its general numpy path on the same plant with the
+  declaration removed (same controller, same results to rounding): real-time factor =
+  simulated time / wall time (target >= 2).
 * The Table 5 sweep (inertia 6 x 2 %, stiffness 5 x 1 %, damping 5 x 1 %, plus the
   nominal cases) with ``ProcessPoolExecutor(2)`` against one worker (target < 120 s).
 """
@@ -24,6 +26,13 @@ T_R = {"mbc": 0.0125, "rigid-ct": 0.27, "ff-pd": 0.21}
 SWEEP = (("inertia", 6), ("stiffness", 5), ("damping", 5))
 
 
+class _General(ScaraS600):
+    """The same plant without its rotor declaration: integrate's general loop."""
+
+    def rotor_dynamics(self):
+        return None
+
+
 def _sweep(workers: int) -> float:
     t0 = time.perf_counter()
     for p, n in SWEEP:
@@ -34,9 +43,12 @@ def _sweep(workers: int) -> float:
 def main() -> None:
     plant = ScaraS600()
     lines = ["## SCARA S600 closed loop (Farah Table 3 task, 2 s at 1 kHz)", "",
-             f"{os.cpu_count()} cores. Real-time factor = 2 s simulated / wall time (target >= 2).", "",
-             "| law | t_r5% [s] | flexid SCARA loop [s] | real-time factor | generic integrate [s] | RTF generic |",
-             "|---|---|---|---|---|---|"]
+             f"{os.cpu_count()} cores. Real-time factor = 2 s simulated / wall time (target >= 2). "
+             "`simulate_task` runs `integrate`'s scalar fast path (the plant declares its motors decoupled "
+             "in M); 'general path' is `integrate` on the same plant without the declaration.", "",
+             "| law | t_r5% [s] | simulate_task (fast path) [s] | real-time factor | general path [s] | "
+             "RTF general | general / fast |",
+             "|---|---|---|---|---|---|---|"]
     for law, t_r in T_R.items():
         ctrl = design_scara(law, t_r, plant)
         simulate_task(ctrl, plant, duration=0.1)  # warm-up
@@ -45,10 +57,10 @@ def main() -> None:
         w = time.perf_counter() - t0
         ctrl.reset()
         t0 = time.perf_counter()
-        integrate(plant, fs=1000.0, n_samples=2000, controller=ctrl,
+        integrate(_General(), fs=1000.0, n_samples=2000, controller=ctrl,
                   q0=np.concatenate([TABLE3_Q0, TABLE3_Q0]), substeps=6)
         g = time.perf_counter() - t0
-        lines.append(f"| {law} | {t_r:g} | {w:.3f} | {2.0 / w:.2f}x | {g:.3f} | {2.0 / g:.2f}x |")
+        lines.append(f"| {law} | {t_r:g} | {w:.3f} | {2.0 / w:.2f}x | {g:.3f} | {2.0 / g:.2f}x | {g / w:.2f} |")
     s2 = _sweep(2)
     s1 = _sweep(1)
     n = sum(n + 1 for _, n in SWEEP)

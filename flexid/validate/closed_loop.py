@@ -48,7 +48,7 @@ from flexid.results import Result, Table
 from flexid.simulate.integrate import integrate
 from flexid.simulate.sensors import quantize
 
-__all__ = ["ValidationResult", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs",
+__all__ = ["ValidationResult", "MeasuredLaw", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs",
            "stick_substeps"]
 
 
@@ -85,6 +85,65 @@ def measure_outputs(plant: Plant, q: np.ndarray, qd: np.ndarray, names: Sequence
         v = float(np.asarray(vals[nm]).ravel()[0])
         out[nm] = float(quantize(v, res.get(nm))) if quantise else v
     return out
+
+
+class MeasuredLaw:
+    """A controller runtime on sampled measurements as a law on the plant's state: the one adapter.
+
+    flexid has two controller protocols, at two levels:
+
+    * the simulator's, :class:`flexid.simulate.integrate.Controller`:
+      ``u = law(k, t, q, qd)``, the plant's exact state at sample ``k``;
+    * the runtime's, :meth:`flexid.control.controller.Controller.runtime`:
+      ``u = runtime.step(k, y)`` with ``y`` the measured signals by name (``runtime.signals``),
+      plus ``N`` and ``get_state``/``set_state``/``equilibrium_state`` to linearise the loop.
+
+    A runtime is a sampled law on what the sensors give; this class runs it inside
+    :func:`~flexid.simulate.integrate.integrate` by measuring the plant's outputs at each
+    sample (:func:`measure_outputs`, quantised at the plant's resolutions unless
+    ``quantise`` is false), calling ``step`` and clipping the torque at
+    ``torque_limits``. It records which samples saturated (``saturated``) and the
+    runtime's state estimate when it exposes one (``x_hat``, in ``estimates``).
+
+    The Farah et al. SCARA laws (:class:`flexid.control.scara.ScaraController`) are
+    simulator-level laws: they read the exact motor and link angles and speeds (as the
+    paper's co-simulation gives them), and the speeds are not outputs of the plant, so
+    they run in ``integrate`` directly (:func:`flexid.validate.scara.simulate_task`).
+
+    Parameters
+    ----------
+    runtime : object
+        ``signals``, ``step(k, y, *, linear=False) -> u`` (m,) [N*m].
+    plant : Plant
+        The simulated plant whose outputs are measured.
+    quantise : bool
+        Quantise the measured outputs.
+    torque_limits : ndarray, shape (m,), optional
+        Saturation [N*m]; default none.
+    linear : bool
+        Call ``step(..., linear=True)`` (the law without integral action, phasing and
+        saturation, for the loop's linearisation).
+    """
+
+    def __init__(self, runtime: Any, plant: Plant, *, quantise: bool = True, torque_limits: np.ndarray | None = None,
+                 linear: bool = False) -> None:
+        self.runtime, self.plant, self.quantise, self.lim, self.linear = runtime, plant, quantise, torque_limits, linear
+        self.saturated: list[bool] = []
+        self.estimates: list[np.ndarray] = []
+
+    def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        rt = self.runtime
+        y = measure_outputs(self.plant, q, qd, rt.signals, quantise=self.quantise)
+        if self.linear:
+            return rt.step(k, y, linear=True)
+        u = np.asarray(rt.step(k, y), float)
+        if getattr(rt, "x_hat", None) is not None:
+            self.estimates.append(np.array(rt.x_hat, float))
+        if self.lim is None:
+            return u
+        uc = np.clip(u, -self.lim, self.lim)
+        self.saturated.append(bool(np.any(uc != u)))
+        return uc
 
 
 def _limits(plant: Plant) -> np.ndarray:
@@ -129,12 +188,12 @@ def closed_loop_poles(ctrl: Controller, plant: Plant, task: Task | str, *, eps: 
     kf = rt.N - 1
     c0 = rt.equilibrium_state()
     fs = 1.0 / ctrl.dt
+    law = MeasuredLaw(rt, lin_plant, quantise=False, linear=True)
 
     def one(x: np.ndarray) -> np.ndarray:
         q, qd, c = x[:n], x[n:2 * n], x[2 * n:]
         rt.set_state(c)
-        y = measure_outputs(lin_plant, q, qd, rt.signals, quantise=False)
-        u = rt.step(kf, y, linear=True)
+        u = law(kf, kf * ctrl.dt, q, qd)
         c1 = rt.get_state()
         tr = integrate(lin_plant, fs=fs, n_samples=2, u=np.column_stack([u, u]), q0=q, qd0=qd)
         return np.concatenate([tr.q[:, 1], tr.qd[:, 1], c1])
@@ -255,22 +314,13 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     N = rt.N
     fs = 1.0 / ctrl.dt
     q0, pose = _start_state(plant, task)
-    sat = np.zeros(N, bool)
-    est: list[np.ndarray] = []
-
-    def law(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        y = measure_outputs(plant, q, qd, rt.signals, quantise=quantise)
-        u = np.asarray(rt.step(k, y), float)
-        if getattr(rt, "x_hat", None) is not None:
-            est.append(np.array(rt.x_hat, float))
-        uc = np.clip(u, -lim, lim)
-        sat[k] = bool(np.any(uc != u))
-        return uc
-
+    law = MeasuredLaw(rt, plant, quantise=quantise, torque_limits=lim)
     if substeps is None:
         substeps = stick_substeps(plant, fs, q0, stick_velocity=stick_velocity)
     tr = integrate(plant, fs=fs, n_samples=N, controller=law, q0=q0, substeps=substeps)
     t = tr.t
+    sat, est = np.zeros(N, bool), law.estimates
+    sat[:len(law.saturated)] = law.saturated
     metrics: dict[str, float | None] = {}
     arrays: dict[str, np.ndarray] = {"t": t, "u": tr.u, "q": tr.q, "qd": tr.qd}
     if len(est) == N:
