@@ -296,14 +296,18 @@ def _check_rotors(plant: Plant, rd: RotorDynamics, q: np.ndarray, F: np.ndarray)
 
 
 @functools.lru_cache(maxsize=32)
-def _scalar_rk4(n: int, h: float) -> Callable[..., tuple]:
-    """One classical RK4 step of ``q'' = acc(q, q', *args)`` on ``n`` Python floats, unrolled.
+def _scalar_substep(n: int, tested: tuple[tuple[int, int, float, float], ...], h: float) -> Callable[..., tuple]:
+    """One RK4 step with the rotors' Karnopp test on ``n`` Python floats, unrolled.
 
-    ``step(acc, q, qd, *args) -> (q1, qd1, a)`` with ``a`` the acceleration at the start.
-    The same stages and order of operations as :func:`integrate`'s numpy loop
-    (``q + h/6 (k1 + 2 k2 + 2 k3 + k4)``); written out per coordinate because on four
-    floats a loop or a comprehension per stage costs more than the arithmetic (the source
-    is generated once per ``n``, as :mod:`dataclasses` generates its methods).
+    ``step(acc, hold, q, qd, u, sign, stuck) -> (q1, qd1, a)`` (lists; ``a`` the
+    acceleration at the start of the step; ``sign`` and ``stuck`` updated in place).
+    ``tested`` lists ``(j, i, F_i, v_tol_i)`` per rotor with friction: the stick test at
+    the start, ``|hold(j, q, qd, u)| <= F_i`` when ``|qd_i| <= v_tol_i``, and the stop of
+    a rotor whose speed changed sign within the step at the end, as :func:`integrate`'s
+    general loop does them; the stages and their order of operations are those of the
+    general loop (``q + h/6 (k1 + 2 k2 + 2 k3 + k4)``). Written out per coordinate because
+    on a few floats a loop or a comprehension per stage costs more than the arithmetic
+    (generated once per structure, as :mod:`dataclasses` generates its methods).
     """
     ix = range(n)
 
@@ -313,26 +317,41 @@ def _scalar_rk4(n: int, h: float) -> Callable[..., tuple]:
     def unpack(name: str) -> str:
         return ", ".join(f"{name}{i}" for i in ix) + ","
 
-    src = "\n".join([
-        "def step(acc, x, v, *args):",
+    lines = ["def step(acc, hold, x, v, u, sign, stuck):"]
+    for j, i, _, _ in tested:
+        lines += [f"    w = v[{i}]",
+                  f"    if abs(w) <= VT{j}:",
+                  f"        need = hold({j}, x, v, u)",
+                  f"        if abs(need) <= F{j}:",
+                  f"            stuck[{j}] = True; sign[{j}] = 0.0; v[{i}] = 0.0",
+                  "        else:",
+                  f"            stuck[{j}] = False; sign[{j}] = copysign(1.0, need)",
+                  "    else:",
+                  f"        stuck[{j}] = False; sign[{j}] = copysign(1.0, w)"]
+    lines += [
         f"    {unpack('x')} = x",
         f"    {unpack('v')} = v",
-        "    a = acc(x, v, *args)",
+        "    a = acc(x, v, u, sign, stuck)",
         f"    {unpack('a')} = a",
         f"    y = {vec('v{i} + hh * a{i}')}",
-        f"    {unpack('b')} = acc({vec('x{i} + hh * v{i}')}, y, *args)",
+        f"    {unpack('b')} = acc({vec('x{i} + hh * v{i}')}, y, u, sign, stuck)",
         f"    {unpack('y')} = y",
         f"    z = {vec('v{i} + hh * b{i}')}",
-        f"    {unpack('c')} = acc({vec('x{i} + hh * y{i}')}, z, *args)",
+        f"    {unpack('c')} = acc({vec('x{i} + hh * y{i}')}, z, u, sign, stuck)",
         f"    {unpack('z')} = z",
         f"    r = {vec('v{i} + h * c{i}')}",
-        f"    {unpack('d')} = acc({vec('x{i} + h * z{i}')}, r, *args)",
+        f"    {unpack('d')} = acc({vec('x{i} + h * z{i}')}, r, u, sign, stuck)",
         f"    {unpack('r')} = r",
-        f"    return ([{', '.join(f'x{i} + h6 * (v{i} + 2 * y{i} + 2 * z{i} + r{i})' for i in ix)}],",
-        f"            [{', '.join(f'v{i} + h6 * (a{i} + 2 * b{i} + 2 * c{i} + d{i})' for i in ix)}], a)",
-    ])
-    env = {"h": h, "hh": 0.5 * h, "h6": h / 6.0}
-    exec(compile(src, f"<flexid.simulate.integrate rk4 n={n}>", "exec"), env)  # noqa: S102 - generated above
+        f"    v = [{', '.join(f'v{i} + h6 * (a{i} + 2 * b{i} + 2 * c{i} + d{i})' for i in ix)}]"]
+    for j, i, _, _ in tested:  # a slipping rotor whose speed changed sign within the step stopped in it
+        lines += [f"    s = sign[{j}]",
+                  f"    if s != 0 and v[{i}] * s < 0 and abs(v[{i}]) <= VT{j}:",
+                  f"        v[{i}] = 0.0"]
+    lines.append(f"    return [{', '.join(f'x{i} + h6 * (v{i} + 2 * y{i} + 2 * z{i} + r{i})' for i in ix)}], v, a")
+    env: dict = {"h": h, "hh": 0.5 * h, "h6": h / 6.0, "copysign": math.copysign}
+    for j, _, Fj, vtj in tested:
+        env[f"F{j}"], env[f"VT{j}"] = Fj, vtj
+    exec(compile("\n".join(lines), f"<flexid.simulate.integrate substep n={n}>", "exec"), env)  # noqa: S102
     return env["step"]
 
 
@@ -346,8 +365,6 @@ def _integrate_rotors(plant: Plant, rd: RotorDynamics, h: float, substeps: int, 
     with its speed set to zero (the general loop's locked solve reduces to it when row
     ``i`` of ``M`` is ``J_i e_i``), and its band ``2 F_i / J_i h`` (:func:`stick_band`).
     """
-    from math import copysign
-
     M0 = plant.mass_matrix(q)
     Fc = plant.coulomb()
     rot = tuple(int(i) for i in rd.rotors)
@@ -355,32 +372,17 @@ def _integrate_rotors(plant: Plant, rd: RotorDynamics, h: float, substeps: int, 
     vt = [2.0 * fric[j] / float(M0[i, i]) * h for j, i in enumerate(rot)]
     tested = [(j, i, fric[j], vt[j]) for j, i in enumerate(rot) if fric[j] > 0]
     acc, hold = rd.accelerations, rd.holding_torque
-    rk4 = _scalar_rk4(plant.n, h)
+    step = _scalar_substep(plant.n, tuple(tested), h)
     sign = [0.0] * len(rot)
     stuck = [False] * len(rot)
     x, v = q.tolist(), qd.tolist()
     for k in range(n_run):
         ul = _sample(k, t, u, controller, np.array(x), np.array(v), Q, QD, U).tolist()
         try:
-            for s in range(substeps):
-                for j, i, Fj, vtj in tested:  # Karnopp, one scalar per rotor
-                    vi = v[i]
-                    if abs(vi) <= vtj:
-                        need = hold(j, x, v, ul)
-                        if abs(need) <= Fj:
-                            stuck[j], sign[j] = True, 0.0
-                            v[i] = 0.0
-                        else:
-                            stuck[j], sign[j] = False, copysign(1.0, need)
-                    else:
-                        stuck[j], sign[j] = False, copysign(1.0, vi)
-                x, v, a = rk4(acc, x, v, ul, sign, stuck)
-                if s == 0:
-                    QDD[:, k] = a
-                for j, i, Fj, vtj in tested:  # a slipping rotor whose speed changed sign within the step stopped in it
-                    sj = sign[j]
-                    if sj != 0 and v[i] * sj < 0 and abs(v[i]) <= vtj:
-                        v[i] = 0.0
+            x, v, a = step(acc, hold, x, v, ul, sign, stuck)
+            QDD[:, k] = a
+            for _ in range(substeps - 1):
+                x, v, a = step(acc, hold, x, v, ul, sign, stuck)
         except (ValueError, OverflowError, ZeroDivisionError):  # math on inf / nan: the state diverged
             x = v = [float("nan")] * len(x)
         if not all(map(math.isfinite, x + v)):
