@@ -17,6 +17,13 @@ within ``F``. Otherwise it slips with the sign of the force that drives it. The 
 frozen over a step. This reproduces the exact stop of a run-down and the breakaway
 torque of a ramp, which a smoothed sign cannot (it creeps below breakaway).
 
+A plant whose rotors are decoupled in the mass matrix and carry all its Coulomb
+friction (a flexible-joint robot) may declare it (:meth:`Plant.rotor_dynamics
+<flexid.plants.base.Plant.rotor_dynamics>`); :func:`integrate` then runs the same
+scheme on Python floats with one scalar stick test per rotor, several times faster than
+the general numpy loop (``benchmarks/bench_scara.py``), with the same results to
+rounding (``tests/simulate/test_rotor_fast_path.py``).
+
 Integration error is measured in ``tests/simulate/test_simulate.py`` against
 ``scipy.integrate.solve_ivp(method="DOP853", rtol=1e-11)`` integrated interval by
 interval: on 2 s of the two-link plant under random torques at 100 Hz the largest
@@ -27,14 +34,16 @@ angle error is 2.4e-6 of the motion with the default substeps (2), 1.5e-7 with 4
 from __future__ import annotations
 
 import contextlib
+import functools
+import math
 from contextvars import ContextVar
 from dataclasses import dataclass
-from typing import Iterator, Protocol
+from typing import Callable, Iterator, Protocol
 
 import numpy as np
 
 from flexid.errors import OptionError, SimulationError
-from flexid.plants.base import Plant
+from flexid.plants.base import Plant, RotorDynamics
 
 __all__ = ["Trajectory", "Controller", "integrate", "choose_substeps", "stick_band", "sample_horizon"]
 
@@ -67,7 +76,12 @@ def sample_horizon(n_samples: int) -> Iterator[None]:
 
 
 class Controller(Protocol):
-    """A sampled feedback law: ``u_k = controller(k, t_k, q_k, qd_k)``, shape (m,)."""
+    """A sampled feedback law on the plant's state: ``u_k = controller(k, t_k, q_k, qd_k)``, shape (m,).
+
+    The simulator's protocol. A designed controller's runtime, which sees measured
+    signals (``step(k, y)``), is run through it by the one adapter
+    :class:`flexid.validate.closed_loop.MeasuredLaw`.
+    """
 
     def __call__(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray: ...
 
@@ -212,13 +226,12 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
     t = np.arange(n_samples) / fs
     horizon = _HORIZON.get()
     n_run = n_samples if horizon is None else min(n_samples, horizon)
-    for k in range(n_run):
-        uk = u[:, k]
-        if controller is not None:
-            uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(m)
-        U[:, k] = uk
-        Q[:, k] = q
-        QD[:, k] = qd
+    rotors = plant.rotor_dynamics()
+    if rotors is not None:
+        _check_rotors(plant, rotors, q, F)
+        q, qd = _integrate_rotors(plant, rotors, h, substeps, u, controller, q, qd, t, n_run, Q, QD, QDD, U)
+    for k in range(n_run if rotors is None else 0):
+        uk = _sample(k, t, u, controller, q, qd, Q, QD, U)
         for s in range(substeps):
             if has_coulomb:
                 sign, stuck = stick_state(q, qd, uk, vtol)
@@ -256,3 +269,123 @@ def integrate(plant: Plant, *, fs: float, n_samples: int, u: np.ndarray | None =
         QDD[:, n_run:] = 0.0
         U[:, n_run:] = u[:, n_run:]
     return Trajectory(t, Q, QD, QDD, U, substeps)
+
+
+def _sample(k: int, t: np.ndarray, u: np.ndarray, controller: Controller | None, q: np.ndarray, qd: np.ndarray,
+            Q: np.ndarray, QD: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """Input held over sample ``k`` (open loop + feedback on the state), recorded with the state."""
+    uk = u[:, k]
+    if controller is not None:
+        uk = uk + np.asarray(controller(k, t[k], q, qd), float).reshape(u.shape[0])
+    U[:, k] = uk
+    Q[:, k] = q
+    QD[:, k] = qd
+    return uk
+
+
+def _check_rotors(plant: Plant, rd: RotorDynamics, q: np.ndarray, F: np.ndarray) -> None:
+    """Refuse a :class:`~flexid.plants.base.RotorDynamics` declaration the plant does not satisfy (at ``q``)."""
+    M = np.asarray(plant.mass_matrix(q), float)
+    rot = list(rd.rotors)
+    off = M[rot].copy()
+    off[np.arange(len(rot)), rot] = 0.0
+    others = np.setdiff1d(np.arange(plant.n), rot)
+    if np.any(off != 0.0) or np.any(F[others] != 0.0):
+        raise SimulationError(f"simulate: plant '{plant.name}' declares rotors {rot} decoupled in M (rotor_dynamics) "
+                              f"but its mass matrix couples them or another coordinate has Coulomb friction")
+
+
+@functools.lru_cache(maxsize=32)
+def _scalar_substep(n: int, tested: tuple[tuple[int, int, float, float], ...], h: float) -> Callable[..., tuple]:
+    """One RK4 step with the rotors' Karnopp test on ``n`` Python floats, unrolled.
+
+    ``step(acc, hold, q, qd, u, sign, stuck) -> (q1, qd1, a)`` (lists; ``a`` the
+    acceleration at the start of the step; ``sign`` and ``stuck`` updated in place).
+    ``tested`` lists ``(j, i, F_i, v_tol_i)`` per rotor with friction: the stick test at
+    the start, ``|hold(j, q, qd, u)| <= F_i`` when ``|qd_i| <= v_tol_i``, and the stop of
+    a rotor whose speed changed sign within the step at the end, as :func:`integrate`'s
+    general loop does them; the stages and their order of operations are those of the
+    general loop (``q + h/6 (k1 + 2 k2 + 2 k3 + k4)``). Written out per coordinate because
+    on a few floats a loop or a comprehension per stage costs more than the arithmetic
+    (generated once per structure, as :mod:`dataclasses` generates its methods).
+    """
+    ix = range(n)
+
+    def vec(fmt: str) -> str:
+        return "(" + ", ".join(fmt.format(i=i) for i in ix) + ",)"
+
+    def unpack(name: str) -> str:
+        return ", ".join(f"{name}{i}" for i in ix) + ","
+
+    lines = ["def step(acc, hold, x, v, u, sign, stuck):"]
+    for j, i, _, _ in tested:
+        lines += [f"    w = v[{i}]",
+                  f"    if abs(w) <= VT{j}:",
+                  f"        need = hold({j}, x, v, u)",
+                  f"        if abs(need) <= F{j}:",
+                  f"            stuck[{j}] = True; sign[{j}] = 0.0; v[{i}] = 0.0",
+                  "        else:",
+                  f"            stuck[{j}] = False; sign[{j}] = copysign(1.0, need)",
+                  "    else:",
+                  f"        stuck[{j}] = False; sign[{j}] = copysign(1.0, w)"]
+    lines += [
+        f"    {unpack('x')} = x",
+        f"    {unpack('v')} = v",
+        "    a = acc(x, v, u, sign, stuck)",
+        f"    {unpack('a')} = a",
+        f"    y = {vec('v{i} + hh * a{i}')}",
+        f"    {unpack('b')} = acc({vec('x{i} + hh * v{i}')}, y, u, sign, stuck)",
+        f"    {unpack('y')} = y",
+        f"    z = {vec('v{i} + hh * b{i}')}",
+        f"    {unpack('c')} = acc({vec('x{i} + hh * y{i}')}, z, u, sign, stuck)",
+        f"    {unpack('z')} = z",
+        f"    r = {vec('v{i} + h * c{i}')}",
+        f"    {unpack('d')} = acc({vec('x{i} + h * z{i}')}, r, u, sign, stuck)",
+        f"    {unpack('r')} = r",
+        f"    v = [{', '.join(f'v{i} + h6 * (a{i} + 2 * b{i} + 2 * c{i} + d{i})' for i in ix)}]"]
+    for j, i, _, _ in tested:  # a slipping rotor whose speed changed sign within the step stopped in it
+        lines += [f"    s = sign[{j}]",
+                  f"    if s != 0 and v[{i}] * s < 0 and abs(v[{i}]) <= VT{j}:",
+                  f"        v[{i}] = 0.0"]
+    lines.append(f"    return [{', '.join(f'x{i} + h6 * (v{i} + 2 * y{i} + 2 * z{i} + r{i})' for i in ix)}], v, a")
+    env: dict = {"h": h, "hh": 0.5 * h, "h6": h / 6.0, "copysign": math.copysign}
+    for j, _, Fj, vtj in tested:
+        env[f"F{j}"], env[f"VT{j}"] = Fj, vtj
+    exec(compile("\n".join(lines), f"<flexid.simulate.integrate substep n={n}>", "exec"), env)  # noqa: S102
+    return env["step"]
+
+
+def _integrate_rotors(plant: Plant, rd: RotorDynamics, h: float, substeps: int, u: np.ndarray,
+                      controller: Controller | None, q: np.ndarray, qd: np.ndarray, t: np.ndarray, n_run: int,
+                      Q: np.ndarray, QD: np.ndarray, QDD: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`integrate`'s loop for a plant with decoupled rotors, in Python floats (fills Q, QD, QDD, U).
+
+    The same RK4 stages, zero-order hold and Karnopp test as the general loop, in the same
+    order of operations; the stick test of rotor ``i`` is the scalar ``|(B u)_i - h_i| <= F_i``
+    with its speed set to zero (the general loop's locked solve reduces to it when row
+    ``i`` of ``M`` is ``J_i e_i``), and its band ``2 F_i / J_i h`` (:func:`stick_band`).
+    """
+    M0 = plant.mass_matrix(q)
+    Fc = plant.coulomb()
+    rot = tuple(int(i) for i in rd.rotors)
+    fric = [float(Fc[i]) for i in rot]
+    vt = [2.0 * fric[j] / float(M0[i, i]) * h for j, i in enumerate(rot)]
+    tested = [(j, i, fric[j], vt[j]) for j, i in enumerate(rot) if fric[j] > 0]
+    acc, hold = rd.accelerations, rd.holding_torque
+    step = _scalar_substep(plant.n, tuple(tested), h)
+    sign = [0.0] * len(rot)
+    stuck = [False] * len(rot)
+    x, v = q.tolist(), qd.tolist()
+    for k in range(n_run):
+        ul = _sample(k, t, u, controller, np.array(x), np.array(v), Q, QD, U).tolist()
+        try:
+            x, v, a = step(acc, hold, x, v, ul, sign, stuck)
+            QDD[:, k] = a
+            for _ in range(substeps - 1):
+                x, v, a = step(acc, hold, x, v, ul, sign, stuck)
+        except (ValueError, OverflowError, ZeroDivisionError):  # math on inf / nan: the state diverged
+            x = v = [float("nan")] * len(x)
+        if not all(map(math.isfinite, x + v)):
+            raise SimulationError(f"simulate: plant '{plant.name}' diverged at t = {t[k]:.4g} s "
+                                  f"(substeps={substeps}; increase substeps or lower the excitation)")
+    return np.array(x), np.array(v)
