@@ -35,9 +35,10 @@ sample), since the record is never validated as a whole.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-import inspect
 import os
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import h5py
@@ -48,15 +49,64 @@ from flexid.data.io import _read_experiment, file_sha256, open_h5
 from flexid.errors import DataFormatError, IdentificationError, NotFoundError, OptionError, check_int
 from flexid.identify._linalg import blas_single_thread, solve_scaled_spd
 from flexid.identify.arx import ArxResult, _first_row, _modes_with_stderr
+from flexid.identify.broadband import BroadbandFrfOptions, _measure_broadband_frf
+from flexid.identify.options import option, option_fields, takes_options
+from flexid.identify.stepped_sine import SteppedSineFrfOptions, _measure_frf
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
 
-__all__ = ["fit_arx_stream", "measure_frf_stream", "measure_broadband_frf_stream", "read_experiment_info"]
+__all__ = ["fit_arx_stream", "measure_frf_stream", "measure_broadband_frf_stream", "read_experiment_info",
+           "ArxStreamOptions", "SteppedSineFrfStreamOptions", "BroadbandFrfStreamOptions"]
 
 _EPS = np.finfo(float).eps
 
 #: default samples per read
 CHUNK_SAMPLES = 1 << 18
+
+
+# ----------------------------------------------------------------------------- options
+def _chunk_samples_option(what: str) -> Any:
+    """The ``chunk_samples`` field (``--chunk-samples``, help as ``cli.common.chunk_samples_option``)."""
+    return option(CHUNK_SAMPLES, f"{what} with --stream (default {CHUNK_SAMPLES}).", units="samples", integer=True,
+                  minimum=1)
+
+
+@dataclass(frozen=True)
+class ArxStreamOptions:
+    """The options of :func:`fit_arx_stream` (batch step ``arx.stream``, ``flexid arx --stream``); the
+    orders and signals are the function's own parameters, as in :func:`~flexid.identify.arx.fit_arx`."""
+
+    chunk_samples: int = _chunk_samples_option("Rows per chunk")
+    max_refinements: int = option(4, "With --stream: most refinement passes over the file (default 4; stops when "
+                                     "the step is below 1e-13).", integer=True, minimum=1)
+    scheduler: str | None = option(None, "With --stream: address of a Dask scheduler (tcp://host:8786); every "
+                                         "chunk's sums are one task on its workers, which read the file at the same "
+                                         "path.", rule="an address like tcp://host:8786",
+                                   check=lambda v: isinstance(v, str) and bool(v))
+
+
+@dataclass(frozen=True)
+class SteppedSineFrfStreamOptions(SteppedSineFrfOptions):
+    """The options of :func:`measure_frf_stream` (batch step ``frf.stream``, ``flexid frf --stream``):
+    those of :func:`~flexid.identify.stepped_sine.measure_frf`, same names and defaults, and
+    ``chunk_samples``."""
+
+    chunk_samples: int = _chunk_samples_option("Most samples per read")
+
+
+@dataclass(frozen=True)
+class BroadbandFrfStreamOptions(BroadbandFrfOptions):
+    """The options of :func:`measure_broadband_frf_stream` (batch step ``broadband_frf.stream``,
+    ``flexid frf --stream``): those of :func:`~flexid.identify.broadband.measure_broadband_frf`,
+    same names and defaults (``method`` None is Welch here, the one method read in chunks), and
+    ``chunk_samples``."""
+
+    chunk_samples: int = _chunk_samples_option("Most samples per read")
+
+
+def _base(cls: type, opts: Any) -> Any:
+    """The ``cls`` options (the in-memory pipeline's, a base of ``type(opts)``), already checked."""
+    return cls(**{f.name: getattr(opts, f.name) for f in option_fields(cls)})
 
 
 # ----------------------------------------------------------------------------- reading
@@ -225,10 +275,12 @@ class _Dask:
         self.client.close()
 
 
+@takes_options(ArxStreamOptions)
 def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, output: str, na: int, nb: int,
-                   nk: int = 1, chunk_samples: int = CHUNK_SAMPLES, max_refinements: int = 4,
-                   scheduler: str | None = None, name: str = "arx") -> ArxResult:
+                   nk: int = 1, name: str = "arx", options: ArxStreamOptions) -> ArxResult:
     """Least-squares ARX fit of one experiment of an HDF5 recording, read in chunks.
+
+    The options are the fields of :class:`ArxStreamOptions` (keyword arguments).
 
     Parameters
     ----------
@@ -266,10 +318,11 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     IdentificationError
         Too few samples, or a regressor too badly conditioned for the normal equations.
     OptionError
-        A scheduler that cannot be reached.
+        A scheduler that cannot be reached, a bad option value (one line naming the option,
+        from :class:`ArxStreamOptions`).
     """
     na, nb, nk = check_int("arx", "na", na), check_int("arx", "nb", nb), check_int("arx", "nk", nk)
-    chunk = check_int("arx", "chunk_samples", chunk_samples, 1)
+    chunk, scheduler = options.chunk_samples, options.scheduler
     p = na + nb + 1
     k0 = _first_row(na, nb, nk)
     src = str(path)
@@ -307,7 +360,7 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
                                           f"{kappa:.3g}); fit it in memory with fit_arx (QR)")
             contraction = min(1.0, kappa * _EPS * 10 * p)
             passes, rss = 1, None
-            for _ in range(max(1, int(max_refinements))):
+            for _ in range(options.max_refinements):
                 hr, rr = sums(x)
                 d, _ = solve_scaled_spd(G, hr)
                 x = x + d
@@ -350,12 +403,6 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
 
 
 # ----------------------------------------------------------------------------- FRFs
-def _chunk(v: object, who: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        raise OptionError(f"{who}: chunk_samples must be an integer >= 1, got {v!r}")
-    return int(v)
-
-
 def _names(experiment: str | Sequence[str], who: str) -> list[str]:
     names = [experiment] if isinstance(experiment, str) else list(experiment)
     if not names or not all(isinstance(n, str) for n in names):
@@ -363,9 +410,9 @@ def _names(experiment: str | Sequence[str], who: str) -> list[str]:
     return names
 
 
+@takes_options(SteppedSineFrfStreamOptions)
 def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str], *, input: str,
-                       outputs: str | Sequence[str], chunk_samples: int = CHUNK_SAMPLES,
-                       **options: Any) -> Any:
+                       outputs: str | Sequence[str], options: SteppedSineFrfStreamOptions) -> Any:
     """Stepped-sine FRF (:func:`~flexid.identify.stepped_sine.measure_frf`) of a recording read in chunks.
 
     The same computation as ``measure_frf`` on the experiment(s) read into memory (the
@@ -373,7 +420,9 @@ def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str],
     block coefficients), reading each segment in runs of whole blocks of at most
     ``chunk_samples`` samples (at least one block). Memory: one read, one block basis
     and the block coefficients (at most about 128 blocks per segment), whatever the
-    length of the record.
+    length of the record. The options are the fields of
+    :class:`SteppedSineFrfStreamOptions` (keyword arguments): those of ``measure_frf``,
+    same names and defaults, and ``chunk_samples`` (most samples per read).
 
     Parameters
     ----------
@@ -383,11 +432,6 @@ def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str],
         One ``stepped_sine`` experiment, or several ``sine`` experiments.
     input, outputs : str
         Excitation and response signal name(s).
-    chunk_samples : int
-        Most samples per read.
-    **options
-        The options of ``measure_frf`` (``settle_periods``, ``settle_tol``,
-        ``detrend``, ``distortion_limit``, ``level``), same names and defaults.
 
     Returns
     -------
@@ -395,29 +439,28 @@ def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str],
         As ``measure_frf``; ``settings["chunk_samples"]``; ``inputs`` the file with
         its SHA-256 and the experiment(s).
     """
-    from flexid.identify.options import build_options
-    from flexid.identify.stepped_sine import SteppedSineFrfOptions, _measure_frf
-
-    who = "measure_frf"
-    opts = build_options(SteppedSineFrfOptions, who, options, also=("input", "outputs", "chunk_samples"))
-    names = _names(experiment, who)
-    chunk = _chunk(chunk_samples, who)
+    names = _names(experiment, "measure_frf")
+    chunk = options.chunk_samples
     src = str(path)
     with open_h5(src, "a recording") as f:
         exps = [_experiment(f, src, n, ()) for n in names]
-        res = _measure_frf(exps, input=input, outputs=outputs, options=opts, source=_source(f, src), chunk=chunk)
+        res = _measure_frf(exps, input=input, outputs=outputs, options=_base(SteppedSineFrfOptions, options),
+                           source=_source(f, src), chunk=chunk)
     return res.replace(settings={**res.settings, "chunk_samples": chunk}, inputs=_inputs(src, names))
 
 
+@takes_options(BroadbandFrfStreamOptions)
 def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, input: str,
-                                 outputs: str | Sequence[str], chunk_samples: int = CHUNK_SAMPLES,
-                                 method: str | None = "welch", **options: Any) -> Any:
+                                 outputs: str | Sequence[str], options: BroadbandFrfStreamOptions) -> Any:
     """Welch FRF (:func:`~flexid.identify.broadband.measure_broadband_frf`) of a recording read in chunks.
 
     The spectra are sums over the Welch segments, accumulated over reads of whole
     segments of at most ``chunk_samples`` samples (at least one segment) by the kernel
-    of :func:`flexid.signals.frf.welch_frf`. The LPM and the periodic method need the
-    whole record and are refused by name.
+    of :func:`flexid.signals.frf.welch_frf`. The options are the fields of
+    :class:`BroadbandFrfStreamOptions` (keyword arguments): those of
+    ``measure_broadband_frf``, same names and defaults, and ``chunk_samples``. Only Welch
+    can be read in chunks: ``method`` None (the default) is Welch here, and the LPM and
+    the periodic method, which need the whole record, are refused by name.
 
     Parameters
     ----------
@@ -427,57 +470,25 @@ def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, in
         The broadband experiment.
     input, outputs : str
         Excitation and response signal name(s).
-    chunk_samples : int
-        Most samples per read.
-    method : {"welch"}
-        Only Welch can be read in chunks.
-    **options
-        The other options of ``measure_broadband_frf`` (``detrend``, ``level``,
-        ``band``, ``segment_length``, ``window``, ``overlap``, ``estimator``), same
-        names and defaults.
 
     Returns
     -------
     FrfResult
-        As ``measure_broadband_frf``; ``settings["chunk_samples"]``.
+        As ``measure_broadband_frf`` (``settings["method"]`` is ``"welch"``).
     """
-    from flexid.identify.broadband import BroadbandFrfOptions, _measure_broadband_frf
-    from flexid.identify.options import build_options
-
     who = "measure_broadband_frf"
-    opts = build_options(BroadbandFrfOptions, who, {**options, "method": method},
-                         also=("input", "outputs", "chunk_samples"))
     if not isinstance(experiment, str):
         names = _names(experiment, who)
         if len(names) != 1:
             raise OptionError(f"{who}: takes one experiment, got {len(names)} ({', '.join(names)}); "
                               f"run it per experiment")
         experiment = names[0]
-    chunk = _chunk(chunk_samples, who)
+    opts = _base(BroadbandFrfOptions, options)
+    if opts.method is None:
+        opts = dataclasses.replace(opts, method="welch")  # the one method that reads in chunks
     src = str(path)
     with open_h5(src, "a recording") as f:
         e = _experiment(f, src, experiment, ())
         res = _measure_broadband_frf([e], input=input, outputs=outputs, options=opts, source=_source(f, src),
-                                     chunk=chunk)
+                                     chunk=options.chunk_samples)
     return res.replace(inputs=_inputs(src, [experiment]))
-
-
-def _forwarding(fn: Any, base: Any, own: Sequence[str]) -> None:
-    """Give ``fn`` (which passes ``**options`` on to ``base``) the signature users, the CLI docs and the
-    batch step's option check see: its own parameters, then ``base``'s keyword options it forwards."""
-    mine = [p for p in inspect.signature(fn).parameters.values() if p.kind is not p.VAR_KEYWORD]
-    taken = {p.name for p in mine} | set(own)
-    extra = [p for p in inspect.signature(base).parameters.values()
-             if p.kind is p.KEYWORD_ONLY and p.name not in taken]
-    fn.__signature__ = inspect.Signature(mine + extra, return_annotation=inspect.signature(base).return_annotation)
-
-
-def _set_signatures() -> None:
-    from flexid.identify.broadband import measure_broadband_frf
-    from flexid.identify.stepped_sine import measure_frf
-
-    _forwarding(measure_frf_stream, measure_frf, ("input", "outputs"))
-    _forwarding(measure_broadband_frf_stream, measure_broadband_frf, ("input", "outputs", "method"))
-
-
-_set_signatures()

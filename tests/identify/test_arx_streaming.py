@@ -159,3 +159,19 @@ def test_the_streamed_columns_are_the_regressor_of_fit_arx(na, nb, nk):
     cols, signs = _columns(y, u, k0, {"na": na, "nb": nb, "nk": nk})
     np.testing.assert_array_equal(np.column_stack([s * c for s, c in zip(signs, cols)]), phi)
     np.testing.assert_array_equal(y[k0:], t)
+
+
+def test_streamed_fit_refuses_bad_options_by_name():
+    """The options type's rules (ArxStreamOptions), before the file is opened."""
+    from flexid.errors import OptionError
+
+    kw = dict(input="torque", output="theta", na=2, nb=1)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: max_refinements must be an integer >= 1, got 0$"):
+        fit_arx_stream("missing.h5", "run", max_refinements=0, **kw)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: scheduler must be an address like tcp://host:8786, "
+                                          r"got 8786$"):
+        fit_arx_stream("missing.h5", "run", scheduler=8786, **kw)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: chunk_samples must be an integer >= 1, got 2.5$"):
+        fit_arx_stream("missing.h5", "run", chunk_samples=2.5, **kw)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: unknown option\(s\) chunk \(options: input, output, "):
+        fit_arx_stream("missing.h5", "run", chunk=100, **kw)

@@ -129,7 +129,7 @@ def test_streamed_frf_refuses_what_needs_the_whole_record_and_bad_samples(tmp_pa
         measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", method="lpm")
     with pytest.raises(OptionError, match=r"unknown option\(s\) settle_periodz"):
         measure_frf_stream(p, "noise", input="torque", outputs="theta", settle_periodz=3)
-    with pytest.raises(OptionError, match=r"measure_broadband_frf: chunk_samples must be an integer >= 1, got 0"):
+    with pytest.raises(OptionError, match=r"^measure_broadband_frf_stream: chunk_samples must be an integer >= 1, got 0$"):
         measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", chunk_samples=0)
     with h5py.File(p, "a") as f:
         f["experiments/noise/theta"][1234] = np.nan

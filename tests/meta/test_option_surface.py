@@ -240,6 +240,15 @@ OPTIONS_TYPES = {
                      ("input", "output")),
     "arx": ("flexid.identify.arx:ArxOptions", "flexid.identify.arx:fit_arx", ("arx",), "arx",
             ("input", "output", "na", "nb", "nk", "validate_on", "recording", "name")),
+    # the streamed pipelines (issue 21.2): the in-memory sibling's options plus chunk_samples (the
+    # CLI reaches them with --stream)
+    "frf_stream": ("flexid.identify.streaming:SteppedSineFrfStreamOptions",
+                   "flexid.identify.streaming:measure_frf_stream", ("frf",), "frf.stream", ("input", "outputs")),
+    "broadband_frf_stream": ("flexid.identify.streaming:BroadbandFrfStreamOptions",
+                             "flexid.identify.streaming:measure_broadband_frf_stream", ("frf",),
+                             "broadband_frf.stream", ("input", "outputs")),
+    "arx_stream": ("flexid.identify.streaming:ArxStreamOptions", "flexid.identify.streaming:fit_arx_stream",
+                   ("arx",), "arx.stream", ("input", "output", "na", "nb", "nk", "name")),
 }
 
 #: options of a command that runs several pipelines whose defaults or help differ: the CLI
@@ -247,6 +256,10 @@ OPTIONS_TYPES = {
 #: ``flexid frf`` runs measure_frf or measure_broadband_frf (detrend: linear / constant;
 #: --method also takes stepped_sine)
 SHARED_ON_CLI = {("frf",): {"detrend", "method"}}
+
+#: options only a streamed pipeline has: the command's default is None (refused without
+#: --stream, the library's default applies with it); help as the field's
+STREAM_ONLY_ON_CLI = {"chunk_samples", "max_refinements", "scheduler"}
 
 
 def _field_default(f):
@@ -283,6 +296,9 @@ def test_the_options_type_is_the_one_surface(name):
         assert flag in p.opts and (f.metadata["short"] is None or f.metadata["short"] in p.opts)
         if f.name in SHARED_ON_CLI.get(cli_path, ()):
             assert p.default is None, f"{flag} runs several pipelines: None leaves the chosen one's default"
+            continue
+        if name.endswith("_stream") and f.name in STREAM_ONLY_ON_CLI:
+            assert p.default is None and p.help == help_, f"{flag}: only with --stream, default None"
             continue
         if default is ...:
             assert p.required, f"{flag} is required"
