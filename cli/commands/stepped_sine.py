@@ -242,7 +242,12 @@ def register(app: typer.Typer) -> None:
         frf: Path = typer.Option(..., "--frf", help="FRF result file (.h5) from `flexid frf -o`."),
         name: Optional[str] = typer.Option(None, "--name", help="Result in the model file (if it holds several)."),
         output_signal: Optional[str] = typer.Option(None, "-y", "--output", help="Output of a multi-output FRF."),
-        min_quality: float = typer.Option(20.0, "--min-quality", help="Least output SNR [dB] of compared points."),
+        min_quality_db: float = typer.Option(20.0, "--min-quality-db", "--min-quality",
+                                             help="Least output SNR [dB] of compared points."),
+        no_exclude_nonlinear: bool = typer.Option(False, "--no-exclude-nonlinear",
+                                                  help="Compare also at points flagged as dominated by "
+                                                       "nonlinearity."),
+        band: Optional[str] = typer.Option(None, "--band", help="Compare only in this band [Hz], as LOW,HIGH."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the comparison (.h5)."),
     ) -> None:
@@ -254,7 +259,8 @@ def register(app: typer.Typer) -> None:
             common.check_output(out, [model, frf])
             m = Result.load(model, name) if name or len(list_results(model)) == 1 else _first_model(model)
             f = Result.load(frf)
-            res = compare_model_frf(m, f, output=output_signal, min_quality_db=min_quality)
+            res = compare_model_frf(m, f, output=output_signal, min_quality_db=min_quality_db,
+                                    exclude_nonlinear=not no_exclude_nonlinear, band=_band(band))
             common.emit(res, json_out=json_out, output=out)
 
 

@@ -75,6 +75,9 @@ def register(app: typer.Typer) -> None:
         predict: Optional[int] = typer.Option(None, "--predict",
                                               help="k-step prediction horizon through the Kalman filter "
                                                    "(state-space models) [samples]."),
+        max_lag: int = typer.Option(25, "--max-lag", help="Lags of the residual correlation tests [samples]."),
+        level: float = typer.Option(0.99, "--level",
+                                    help="Confidence level of the residual whiteness and independence tests [1]."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
@@ -90,6 +93,6 @@ def register(app: typer.Typer) -> None:
             if experiment not in rec.experiments:
                 common.fail(f"--experiment: {data} has no experiment '{experiment}' "
                             f"(has: {', '.join(rec.experiments)})")
-            res = validate_model(m, rec.experiments[experiment], recording=rec, detrend=detrend,
-                                 **common.given(predict=predict))
+            res = validate_model(m, rec.experiments[experiment], recording=rec, detrend=detrend, predict=predict,
+                                 max_lag=max_lag, level=level)
             common.emit(res, json_out=json_out, output=out)

@@ -351,23 +351,58 @@ def _register_builtin() -> None:
 _register_builtin()
 
 
+def _signature_only(fn: Callable[..., Any], params: Sequence[inspect.Parameter]) -> Callable[..., Any]:
+    """What the option check of a step whose adapter (``call=``) calls ``fn`` sees: ``fn``'s name,
+    module, doc and annotations (``__wrapped__``), with the parameters ``params``."""
+    def options(*args: Any, **kw: Any) -> Any:
+        raise NotImplementedError
+
+    options.__signature__ = inspect.Signature(list(params))  # type: ignore[attr-defined]
+    options.__name__, options.__module__, options.__doc__ = fn.__name__, fn.__module__, fn.__doc__
+    options.__wrapped__ = fn  # type: ignore[attr-defined]
+    return options
+
+
+def _one_experiment(name: str, data: StepInput) -> str:
+    if len(data.experiments) != 1:
+        raise ConfigError(f"step {name!r}: runs on one experiment of the file, got {len(data.experiments)} "
+                          f"({', '.join(data.experiments) or 'none'})")
+    return data.experiments[0]
+
+
 def _file_step(name: str, fn: Callable[..., Any]) -> None:
     """Register step ``name`` running ``fn(input path, experiment, **options)``: a streamed pipeline
     (:mod:`flexid.identify.streaming`) that reads the input file in chunks, never the whole recording."""
     ps = list(inspect.signature(fn).parameters.values())
 
     def call(data: StepInput, opts: dict) -> Any:
-        if len(data.experiments) != 1:
-            raise ConfigError(f"step {name!r}: runs on one experiment of the file, got {len(data.experiments)} "
-                              f"({', '.join(data.experiments) or 'none'})")
-        return fn(data.path, data.experiments[0], **opts)
+        return fn(data.path, _one_experiment(name, data), **opts)
 
-    def options(path: str, **kw: Any) -> Any:  # the signature the option check sees: fn's, without experiment
-        raise NotImplementedError
+    # the signature the option check sees: fn's, without experiment
+    register_step(name, _signature_only(fn, [ps[0], *ps[2:]]), call=call, convert={"band": _tuple})
 
-    options.__signature__ = inspect.Signature([ps[0], *ps[2:]])  # type: ignore[attr-defined]
-    options.__name__, options.__module__, options.__doc__ = fn.__name__, fn.__module__, fn.__doc__
-    register_step(name, options, call=call, convert={"band": _tuple})
+
+def _register_validate_model() -> None:
+    """Step ``validate.model`` (``flexid validate-model``): the model result it uses (``uses.model``)
+    simulated on one experiment of the input."""
+    from flexid.validate.model import validate_model
+
+    ps = {p.name: p for p in inspect.signature(validate_model).parameters.values()}
+
+    def call(data: StepInput, opts: dict) -> Any:
+        e = _one_experiment("validate.model", data)
+        if "model" not in data.results:
+            raise ConfigError("step 'validate.model': needs 'uses.model', the step whose model it validates")
+        rec = data.recording
+        return validate_model(data.results["model"], rec.experiment(e), recording=rec, **opts)
+
+    # the check sees (experiment, model, *, options): the data argument first, the result it uses next
+    order = [ps["experiment"], ps["model"], *(p for n, p in ps.items() if n not in ("experiment", "model"))]
+    register_step("validate.model", _signature_only(validate_model, order), data="experiments", uses=("model",),
+                  call=call)
+
+
+_register_validate_model()
 
 
 def _register_streaming() -> None:

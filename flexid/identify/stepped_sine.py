@@ -72,7 +72,7 @@ import numpy as np
 
 from flexid.data import Experiment
 from flexid.data.model import common_sample_rate
-from flexid.errors import DataFormatError, IdentificationError, OptionError, refuse_unknown_options
+from flexid.errors import DataFormatError, IdentificationError, OptionError
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import blas_single_thread, total_least_squares
@@ -84,6 +84,7 @@ __all__ = [
     "SteppedSineFrfOptions",
     "FrfFitOptions",
     "SteppedSineOptions",
+    "CompareOptions",
     "FrfResult",
     "SteppedSineResult",
     "measure_frf",
@@ -1401,10 +1402,28 @@ def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: s
 
 
 # ====================================================================== compare
+@dataclass(frozen=True)
+class CompareOptions:
+    """The options of :func:`compare_model_frf`: its signature and the ``compare`` batch step
+    derive from them; ``flexid compare`` is checked against them."""
+
+    min_quality_db: float = option(20.0, "Least output SNR [dB] of compared points.", units="dB",
+                                   rule="a finite level [dB]", check=finite_real)
+    exclude_nonlinear: bool = option(True, "Leave out points flagged as dominated by nonlinearity.",
+                                     rule="True or False", check=lambda v: isinstance(v, (bool, np.bool_)),
+                                     negated="Compare also at points flagged as dominated by nonlinearity.")
+    band: tuple[float, float] | None = band_option("Compare only in this band [Hz], as LOW,HIGH.")
+
+
+@takes_options(CompareOptions)
 def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result, *, output: str | None = None,
-                      min_quality_db: float = 20.0, exclude_nonlinear: bool = True,
-                      band: tuple[float, float] | None = None, **kwargs: Any) -> Result:
+                      options: CompareOptions) -> Result:
     """Compare an LTI model with a measured FRF (thesis fig. 6.3).
+
+    The options are the fields of :class:`CompareOptions` (keyword arguments):
+    ``min_quality_db`` [dB] (points with output SNR below it are outside the compared
+    band), ``exclude_nonlinear`` (leave out points flagged as dominated by nonlinearity)
+    and ``band`` (f_low, f_high) [Hz] to compare in.
 
     Parameters
     ----------
@@ -1417,12 +1436,6 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
         A measured FRF (:func:`measure_frf` or a saved one).
     output : str, optional
         Which output of a multi-output FRF.
-    min_quality_db : float
-        Points with output SNR below this [dB] are outside the compared band.
-    exclude_nonlinear : bool
-        Leave out points flagged as dominated by nonlinearity.
-    band : (float, float), optional
-        Frequency band [Hz] to compare in.
 
     Returns
     -------
@@ -1435,7 +1448,7 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
         ``freq_hz``, ``model_frf``, ``frf``, ``in_band``, ``inside``.
     """
     who = "compare_model_frf"
-    refuse_unknown_options(who, kwargs, compare_model_frf)
+    min_quality_db, exclude_nonlinear, band = options.min_quality_db, options.exclude_nonlinear, options.band
     inputs: tuple = ()
     if isinstance(model, Result):
         if model.model is None:
@@ -1488,8 +1501,8 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
              bool(inside[k]), bool(ib[k])) for k in range(f.size)]
     table = Table(("freq_hz", "frf_mag_db", "model_mag_db", "frf_phase_deg", "model_phase_deg", "mag_error_db",
                    "phase_error_deg", "inside_ci95", "in_band"), rows)
-    settings = {"output": d["output"], "min_quality_db": min_quality_db, "exclude_nonlinear": exclude_nonlinear,
-                "band": list(band) if band is not None else None, "model": model.to_dict(), "sample_rate": fs}
+    settings = {"output": d["output"], **option_settings(options, band=list(band) if band is not None else None),
+                "model": model.to_dict(), "sample_rate": fs}
     return Result(method="compare", settings=settings, inputs=tuple(dict.fromkeys(inputs + provenance(frf))), model=model,
                   fit=fit, diagnostics=diagnostics, warnings=tuple(warn), tables={"compare": table},
                   arrays={"freq_hz": f, "model_frf": G, "frf": H, "in_band": ib.astype(np.int8),

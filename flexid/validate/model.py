@@ -16,23 +16,58 @@ one-step residuals at the 99 % level over ``max_lag`` lags (the tests of ``fit_a
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from flexid.data.model import same_rate
-from flexid.errors import NotFoundError, OptionError
+from flexid.errors import DataFormatError, NotFoundError, OptionError
+from flexid.identify.options import finite_real, option, takes_options
 from flexid.lti import StateSpace, TransferFunction, TransferMatrix
 from flexid.results import Result, provenance
 from flexid.signals.filters import butterworth
 from flexid.signals.metrics import fit_percent, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS, detrend as detrend_signal
 
-__all__ = ["validate_model"]
+__all__ = ["validate_model", "ValidateModelOptions"]
 
 
+@dataclass(frozen=True)
+class ValidateModelOptions:
+    """The options of :func:`validate_model`: its signature and the ``validate.model`` batch
+    step derive from them; ``flexid validate-model`` is checked against them."""
+
+    max_lag: int = option(25, "Lags of the residual correlation tests [samples].", units="samples", integer=True,
+                          minimum=1)
+    level: float = option(0.99, "Confidence level of the residual whiteness and independence tests [1].",
+                          units="1", rule="in (0, 1)", check=lambda v: finite_real(v) and 0 < v < 1)
+    detrend: str | None = option(None, "none | constant | linear: removed from the record's input and output "
+                                       "(default: what the model was fitted with).", choices=DETREND_KINDS)
+    predict: int | None = option(None, "k-step prediction horizon through the Kalman filter (state-space models) "
+                                       "[samples].", units="samples", integer=True, minimum=1)
+
+
+def _model_detrend(model, detrend: str | None) -> str:
+    """``detrend`` as given (checked by :class:`ValidateModelOptions`), else the one the model was
+    fitted with (its settings), ``"none"`` for a bare transfer function."""
+    if detrend is not None:
+        return detrend
+    if not isinstance(model, Result):
+        return "none"
+    d = str(model.settings.get("detrend", "none"))
+    if d not in DETREND_KINDS:
+        raise DataFormatError(f"validate-model: result '{model.name}': settings detrend must be one of "
+                              f"{', '.join(DETREND_KINDS)}, got {d!r}")
+    return d
+
+
+@takes_options(ValidateModelOptions)
 def validate_model(model: Result | TransferFunction, experiment, *, input: str | None = None,
-                   output: str | None = None, max_lag: int = 25, level: float = 0.99, detrend: str | None = None,
-                   recording=None, predict: int | None = None) -> Result:
+                   output: str | None = None, recording=None, options: ValidateModelOptions) -> Result:
     """Simulate ``model`` with the recorded input of ``experiment`` and compare with the output.
+
+    The options are the fields of :class:`ValidateModelOptions` (keyword arguments; the
+    parameters below).
 
     Parameters
     ----------
@@ -70,6 +105,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         (detrended), ``y_sim``, ``residual`` (one-step, samples ``k0 .. N-1``); ``settings["trends"]``: what was
         removed (offset at the first sample, slope per sample, unit) per signal.
     """
+    max_lag, level, detrend, predict = options.max_lag, options.level, options.detrend, options.predict
     tf = model.model if isinstance(model, Result) else model
     if isinstance(model, Result) and isinstance(tf, StateSpace):
         return _validate_state_space(model, experiment, predict=1 if predict is None else predict, max_lag=max_lag,
@@ -90,10 +126,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     u_name = input or tf.input
     y_name = output or tf.output
     _check_record(experiment, (u_name, y_name), tf.dt)
-    if detrend is None:
-        detrend = str(model.settings.get("detrend", "none")) if isinstance(model, Result) else "none"
-    if detrend not in DETREND_KINDS:
-        raise OptionError(f"validate-model: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
+    detrend = _model_detrend(model, detrend)
     su, sy = experiment.signals[u_name], experiment.signals[y_name]
     u, tu = detrend_signal(np.asarray(su.values, float), detrend,
                            who=f"validate-model: experiment '{experiment.name}' input '{u_name}'")
@@ -146,9 +179,7 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
     every input."""
     m = model.model
     _check_record(experiment, m.inputs + m.outputs, m.dt)
-    detrend = str(model.settings.get("detrend", "none")) if detrend is None else detrend
-    if detrend not in DETREND_KINDS:
-        raise OptionError(f"validate-model: detrend must be one of {', '.join(DETREND_KINDS)}, got {detrend!r}")
+    detrend = _model_detrend(model, detrend)
     pf_set = model.settings.get("prefilter") if model.method == "arx" else None
     pf = butterworth(int(pf_set["order"]), float(pf_set["cutoff_hz"]), 1.0 / m.dt) if pf_set else None
     sig: dict[str, np.ndarray] = {}

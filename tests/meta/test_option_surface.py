@@ -249,6 +249,10 @@ OPTIONS_TYPES = {
                              "broadband_frf.stream", ("input", "outputs")),
     "arx_stream": ("flexid.identify.streaming:ArxStreamOptions", "flexid.identify.streaming:fit_arx_stream",
                    ("arx",), "arx.stream", ("input", "output", "na", "nb", "nk", "name")),
+    "compare": ("flexid.identify.stepped_sine:CompareOptions", "flexid.identify.stepped_sine:compare_model_frf",
+                ("compare",), "compare", ("output",)),
+    "validate_model": ("flexid.validate.model:ValidateModelOptions", "flexid.validate.model:validate_model",
+                       ("validate-model",), "validate.model", ("input", "output", "recording")),
 }
 
 #: options of a command that runs several pipelines whose defaults or help differ: the CLI
