@@ -69,6 +69,10 @@ def register(app: typer.Typer) -> None:
         model: Path = typer.Argument(..., help="Model file (ARX / stepped-sine / series)."),
         data: Path = typer.Option(..., "--data", "-d", help="Recording with the validation experiment."),
         experiment: str = typer.Option(..., "--experiment", "-e", help="Experiment name."),
+        input: Optional[str] = typer.Option(None, "-u", "--input",
+                                            help="Input signal (default: the model's input name)."),
+        output_signal: Optional[str] = typer.Option(None, "-y", "--output",
+                                                    help="Output signal (default: the model's output name)."),
         detrend: Optional[str] = typer.Option(None, "--detrend",
                                               help="none | constant | linear: removed from the record's input and "
                                                    "output (default: what the model was fitted with)."),
@@ -93,6 +97,7 @@ def register(app: typer.Typer) -> None:
             if experiment not in rec.experiments:
                 common.fail(f"--experiment: {data} has no experiment '{experiment}' "
                             f"(has: {', '.join(rec.experiments)})")
-            res = validate_model(m, rec.experiments[experiment], recording=rec, detrend=detrend, predict=predict,
+            res = validate_model(m, rec.experiments[experiment], recording=rec, input=input, output=output_signal,
+                                 detrend=detrend, predict=predict,
                                  max_lag=max_lag, level=level)
             common.emit(res, json_out=json_out, output=out)

@@ -107,6 +107,11 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     """
     max_lag, level, detrend, predict = options.max_lag, options.level, options.detrend, options.predict
     tf = model.model if isinstance(model, Result) else model
+    if isinstance(model, Result) and isinstance(tf, (StateSpace, TransferMatrix)) and (input or output):
+        given = ", ".join(f"{k}={v!r}" for k, v in (("input", input), ("output", output)) if v)
+        raise OptionError(f"validate-model: {given} selects the signals of a transfer function; '{model.name}' is a "
+                          f"multivariable model with its own (inputs {', '.join(tf.inputs)}; outputs "
+                          f"{', '.join(tf.outputs)})")
     if isinstance(model, Result) and isinstance(tf, StateSpace):
         return _validate_state_space(model, experiment, predict=1 if predict is None else predict, max_lag=max_lag,
                                      level=level, recording=recording)

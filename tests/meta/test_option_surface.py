@@ -29,6 +29,10 @@ CASES = {
                       {"input": "--input", "outputs": "--output"}, set()),
     "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
                      {"input": "--input", "output": "--output", "refine": "--no-refine"}, set()),
+    "compare": ("flexid.identify.stepped_sine:compare_model_frf", "compare", "compare",
+                {"exclude_nonlinear": "--no-exclude-nonlinear"}, set()),
+    "validate_model": ("flexid.validate.model:validate_model", "validate-model", "validate.model", {},
+                       {"recording"}),
 }
 
 

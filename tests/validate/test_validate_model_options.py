@@ -61,3 +61,16 @@ def test_the_batch_step_validates_the_model_it_uses_on_one_experiment(tmp_path):
         run_step("validate.model", StepInput(str(tmp_path / "r.h5"), ("run", "run"), {"model": tf}), {})
     with pytest.raises(ConfigError, match=r"^step 'validate.model': needs 'uses.model'"):
         run_step("validate.model", StepInput(str(tmp_path / "r.h5"), ("run",), {}), {})
+
+
+def test_signal_names_are_refused_for_a_multivariable_model():
+    """``input``/``output`` pick a transfer function's signals; a transfer matrix has its own."""
+    from flexid.lti import TransferMatrix
+    from flexid.results import Result
+
+    row = tuple(TransferFunction(np.array(NUM), np.array(DEN), 1 / FS, u, "theta") for u in ("u1", "u2"))
+    res = Result(method="arx", model=TransferMatrix((row,)), name="mimo")
+    with pytest.raises(OptionError, match=r"^validate-model: input='u1' selects the signals of a transfer function; "
+                                          r"'mimo' is a multivariable model with its own \(inputs u1, u2; outputs "
+                                          r"theta\)$"):
+        validate_model(res, None, input="u1")
