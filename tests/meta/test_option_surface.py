@@ -29,6 +29,10 @@ CASES = {
                       {"input": "--input", "outputs": "--output"}, set()),
     "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
                      {"input": "--input", "output": "--output", "refine": "--no-refine"}, set()),
+    "compare": ("flexid.identify.stepped_sine:compare_model_frf", "compare", "compare",
+                {"exclude_nonlinear": "--no-exclude-nonlinear"}, set()),
+    "validate_model": ("flexid.validate.model:validate_model", "validate-model", "validate.model", {},
+                       {"recording"}),
 }
 
 
@@ -277,6 +281,19 @@ OPTIONS_TYPES = {
                      ("input", "output")),
     "arx": ("flexid.identify.arx:ArxOptions", "flexid.identify.arx:fit_arx", ("arx",), "arx",
             ("input", "output", "na", "nb", "nk", "validate_on", "recording", "name")),
+    # the streamed pipelines (issue 21.2): the in-memory sibling's options plus chunk_samples (the
+    # CLI reaches them with --stream)
+    "frf_stream": ("flexid.identify.streaming:SteppedSineFrfStreamOptions",
+                   "flexid.identify.streaming:measure_frf_stream", ("frf",), "frf.stream", ("input", "outputs")),
+    "broadband_frf_stream": ("flexid.identify.streaming:BroadbandFrfStreamOptions",
+                             "flexid.identify.streaming:measure_broadband_frf_stream", ("frf",),
+                             "broadband_frf.stream", ("input", "outputs")),
+    "arx_stream": ("flexid.identify.streaming:ArxStreamOptions", "flexid.identify.streaming:fit_arx_stream",
+                   ("arx",), "arx.stream", ("input", "output", "na", "nb", "nk", "name")),
+    "compare": ("flexid.identify.stepped_sine:CompareOptions", "flexid.identify.stepped_sine:compare_model_frf",
+                ("compare",), "compare", ("output",)),
+    "validate_model": ("flexid.validate.model:ValidateModelOptions", "flexid.validate.model:validate_model",
+                       ("validate-model",), "validate.model", ("input", "output", "recording")),
 }
 
 #: options of a command that runs several pipelines whose defaults or help differ: the CLI
@@ -284,6 +301,10 @@ OPTIONS_TYPES = {
 #: ``flexid frf`` runs measure_frf or measure_broadband_frf (detrend: linear / constant;
 #: --method also takes stepped_sine)
 SHARED_ON_CLI = {("frf",): {"detrend", "method"}}
+
+#: options only a streamed pipeline has: the command's default is None (refused without
+#: --stream, the library's default applies with it); help as the field's
+STREAM_ONLY_ON_CLI = {"chunk_samples", "max_refinements", "scheduler"}
 
 
 def _field_default(f):
@@ -320,6 +341,9 @@ def test_the_options_type_is_the_one_surface(name):
         assert flag in p.opts and (f.metadata["short"] is None or f.metadata["short"] in p.opts)
         if f.name in SHARED_ON_CLI.get(cli_path, ()):
             assert p.default is None, f"{flag} runs several pipelines: None leaves the chosen one's default"
+            continue
+        if name.endswith("_stream") and f.name in STREAM_ONLY_ON_CLI:
+            assert p.default is None and p.help == help_, f"{flag}: only with --stream, default None"
             continue
         if default is ...:
             assert p.required, f"{flag} is required"
