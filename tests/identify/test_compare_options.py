@@ -15,7 +15,7 @@ from flexid.identify.stepped_sine import compare_model_frf
     ({"exclude_nonlinear": "yes"}, r"exclude_nonlinear must be True or False, got 'yes'"),
     ({"band": (20.0, 5.0)}, r"band must be \(f_low, f_high\) with f_low < f_high \[Hz\], got \(20.0, 5.0\)"),
     ({"min_quality": 10.0}, r"unknown option\(s\) min_quality \(options: output, min_quality_db, "
-                            r"exclude_nonlinear, band\)"),
+                            r"exclude_nonlinear, band\); did you mean 'min_quality_db'\?"),
 ])
 def test_bad_option_values_are_refused_by_name(kw, msg):
     with pytest.raises(OptionError, match=rf"^compare_model_frf: {msg}$"):
