@@ -42,7 +42,8 @@ class ValidateModelOptions:
     level: float = option(0.99, "Confidence level of the residual whiteness and independence tests [1].",
                           units="1", rule="in (0, 1)", check=lambda v: finite_real(v) and 0 < v < 1)
     detrend: str | None = option(None, "none | constant | linear: removed from the record's input and output "
-                                       "(default: what the model was fitted with).", choices=DETREND_KINDS)
+                                       "(default: what the model was fitted with).",
+                                 rule="one of " + ", ".join(DETREND_KINDS), check=lambda v: v in DETREND_KINDS)
     predict: int | None = option(None, "k-step prediction horizon through the Kalman filter (state-space models) "
                                        "[samples].", units="samples", integer=True, minimum=1)
 

@@ -105,7 +105,7 @@ def test_detrend_bad_value_is_refused_everywhere(tmp_path):
     with pytest.raises(OptionError, match="arx: detrend must be one of none, constant, linear, got 'mean'"):
         fit_arx(e, input="torque", output="speed", na=1, nb=0, nk=1, detrend="mean")
     m = quiet(e, input="torque", output="speed", na=1, nb=0, nk=1)
-    with pytest.raises(OptionError, match="validate-model: detrend must be one of none, constant, linear, got 'x'"):
+    with pytest.raises(OptionError, match="validate_model: detrend must be one of none, constant, linear, got 'x'"):
         validate_model(m, e, detrend="x")
     path = tmp_path / "r.h5"
     write(Recording([e]), path)

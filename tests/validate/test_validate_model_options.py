@@ -23,7 +23,7 @@ FS = 100.0
 @pytest.mark.parametrize("kw,msg", [
     ({"max_lag": 0}, r"max_lag must be an integer >= 1, got 0"),
     ({"level": 1.5}, r"level must be in \(0, 1\), got 1.5"),
-    ({"detrend": "mean"}, r"detrend must be 'none' or 'constant' or 'linear', got 'mean'"),
+    ({"detrend": "mean"}, r"detrend must be one of none, constant, linear, got 'mean'"),
     ({"predict": 0}, r"predict must be an integer >= 1, got 0"),
     ({"lags": 5}, r"unknown option\(s\) lags \(options: input, output, recording, max_lag, level, detrend, "
                   r"predict\)"),
