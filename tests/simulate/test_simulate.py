@@ -98,7 +98,7 @@ def test_kuka_static_deflection_gravity_over_stiffness():
 def test_rundown_matches_closed_form(v0):
     plant = get_plant("motor-stand")
     fs = 1000.0
-    tr = integrate(plant, fs=fs, n_samples=3000, qd0=np.array([v0]), substeps=4)
+    tr = integrate(plant, fs=fs, n_samples=2000, qd0=np.array([v0]), substeps=4)  # stops by 1.0 s: >= 1 s at rest
     x, v = plant.rundown_closed_form(tr.t, v0)
     assert np.abs(tr.q[0] - x).max() < 2e-6
     t_stop = plant.params.I / plant.params.C * math.log1p(abs(v0) * plant.params.C / plant.params.F)
@@ -142,7 +142,8 @@ def test_quantisation_and_noise_models():
 
 def test_stepped_sine_has_segments_dense_near_resonance():
     plant = get_plant("one-link-beam")
-    e = simulate_experiment(plant, "stepped_sine", f_min=1.0, f_max=10.0, periods=4, settle_periods=4, noise={})
+    # one settling period per line (was 4): the same 34 lines, 9 near the resonance, 3 near 8 Hz
+    e = simulate_experiment(plant, "stepped_sine", f_min=1.0, f_max=10.0, periods=4, settle_periods=1, noise={})
     f = e.segments.frequency
     assert e.kind == "stepped_sine" and len(f) >= 10
     e.validate()
@@ -155,9 +156,12 @@ def test_stepped_sine_has_segments_dense_near_resonance():
 def test_every_kind_runs_on_the_two_link_plant():
     for kind in ["random", "sine", "rundown", "breakaway", "static", "quasi_static", "constant_velocity",
                  "trajectory", "step", "free"]:
-        kw = {"frequency": 2.0} if kind == "sine" else {}
-        if kind in ("random", "quasi_static"):
+        # short records (each kind's layout and validation do not depend on the length)
+        kw = {"frequency": 2.0, "periods": 2, "settle_periods": 2} if kind == "sine" else {}
+        if kind in ("random", "quasi_static", "constant_velocity"):
             kw["duration"] = 3.0
+        if kind == "breakaway":  # 1 s ramps to 1.5x motor 1's 5.28 N m Coulomb friction (default: 5 s ramps)
+            kw.update(amplitude=8.0, ramp_rate=8.0)
         e = simulate_experiment("two-link-flexible-joint", kind, **kw)
         e.validate()
         assert e.kind == kind
