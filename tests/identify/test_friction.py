@@ -185,8 +185,10 @@ def test_breakaway_on_a_stiff_joint_from_separate_records():
     second direction breaks away early; separate records from rest recover Fm2 within 2 %.
     """
     p = get_plant("kuka-ir161")
-    es = [simulate_experiment(p, "breakaway", excited=["torque2"], directions=[d], name=f"b{d}", seed=i)
-          for i, d in enumerate([1, -1])]
+    # ramps 0 -> 1 N m -> 0 at 0.6 N m/s, 3x the default (time is the simulation): Fm2 within 0.22 %
+    # (default 0.2 N m/s: 0.42 %), the offset within 0.05 % (0.3 %)
+    es = [simulate_experiment(p, "breakaway", excited=["torque2"], directions=[d], name=f"b{d}", seed=i,
+                              ramp_rate=0.6) for i, d in enumerate([1, -1])]
     r = fit_breakaway(es, torque="torque2", angle="theta_m2")
     assert abs(r["Fm2"] / p.params.Fm2 - 1) < 0.02
     # the offset is the torque that holds the axis against gravity (equilibrium of the pose)

@@ -37,7 +37,7 @@ def _frf(bias):
     # periods and settling periods per line (the simulation is most of these tests' time). Biased: 6 + 14
     # settles every line to SNR >= 53.8 dB, errors 0.016 % / 0.008 deg (10 + 30: 54.9 dB, 0.008 % / 0.008 deg).
     # Unbiased: 3 + 6 shows the distortion (0.33 / 17.7 deg near the antiresonance, 5 lines flagged; 10 + 30:
-    # the same size) and is not a transient: biased with 3 + 6, the lines near the antiresonance are within 0.05 %.
+    # 0.29 / 17.6 deg, 5) and is not a transient: biased with 3 + 6, the lines near the antiresonance are within 0.05 %.
     periods, settle = (6, 14) if bias else (3, 6)
     plant = get_plant("one-link-beam")
     e = simulate_experiment(plant, "stepped_sine", seed=3, f_min=1.5, f_max=8.0, periods=periods,
