@@ -141,8 +141,10 @@ def test_quantisation_and_noise_models():
 
 
 def test_stepped_sine_has_segments_dense_near_resonance():
-    plant = get_plant("one-link-beam")
-    # one settling period per line (was 4): the same 34 lines, 9 near the resonance, 3 near 8 Hz
+    # the grid is checked, not the motion: one settling period per line (was 4) and no stick-slip (Fm = 0;
+    # the linearisation the grid is planned on does not depend on it) keep the 34 lines, 9 near the
+    # resonance and 3 near 8 Hz, in a quarter of the time
+    plant = get_plant("one-link-beam", Fm=0.0)
     e = simulate_experiment(plant, "stepped_sine", f_min=1.0, f_max=10.0, periods=4, settle_periods=1, noise={})
     f = e.segments.frequency
     assert e.kind == "stepped_sine" and len(f) >= 10
