@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -28,8 +29,9 @@ def kuka():
 
 @pytest.fixture(scope="module")
 def quasi(kuka):
-    return [simulate_experiment(kuka, "quasi_static", seed=1, excited=["torque2"], name="qs2", duration=20.0),
-            simulate_experiment(kuka, "quasi_static", seed=2, excited=["torque3"], name="qs3", duration=20.0)]
+    # 15 s records (was 20 s): Kj2 within 0.06 %, Kj3 within 0.43 % (20 s: 0.03 %, 0.35 %)
+    return [simulate_experiment(kuka, "quasi_static", seed=1, excited=["torque2"], name="qs2", duration=15.0),
+            simulate_experiment(kuka, "quasi_static", seed=2, excited=["torque3"], name="qs3", duration=15.0)]
 
 
 def _known(kuka):
@@ -236,6 +238,7 @@ def test_noise_springs_through_regression_stage(kuka):
     assert cmp.diagnostics["verdict"]["Kj3"].startswith("consistent")
 
 
+@functools.lru_cache(maxsize=None)  # the default-parameter set serves two tests (experiments are immutable)
 def _modal_tests(**params):
     import math as _m
 
