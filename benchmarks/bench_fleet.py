@@ -29,7 +29,7 @@ N_NOISE = 2000
 FREQS = np.array([2.0, 4.0, 5.0, 6.0, 8.0, 12.0])
 SEG = 400
 
-JOB = job_toml("fleet", [("arx", "arx", "noise", ARX), ("frf", "frf", "sine", {"input": "u", "outputs": "y"})])
+JOB = job_toml("fleet", [("arx", "arx", "noise", ARX), ("frf", "frf", "sine", {"input": "u", "output": "y"})])
 
 
 def make_fleet(folder: Path, n: int) -> None:

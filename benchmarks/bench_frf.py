@@ -38,8 +38,8 @@ def make(n: int, n_seg: int = 100, seed: int = 0) -> Experiment:
 def main(n: int = 10_000_000) -> str:
     ex = make(n)
     u, y = ex["u"], ex["y"]
-    measure_frf(ex, input="u", outputs="y")  # warm up
-    t_frf = best(lambda: measure_frf(ex, input="u", outputs="y"), 9)[0]
+    measure_frf(ex, input="u", output="y")  # warm up
+    t_frf = best(lambda: measure_frf(ex, input="u", output="y"), 9)[0]
     t_dot = best(lambda: np.dot(u, y), 15)[0]
     # the irreducible part: the same least-squares projections (8 columns for u, 6 for y),
     # with the projectors already built, as bare BLAS products over the same data
@@ -53,8 +53,8 @@ def main(n: int = 10_000_000) -> str:
         t_prod = best(lambda: [(a @ w, b @ w[:, :6]) for a, b, w in prods], 5)[0]
         t_dot1 = best(lambda: np.dot(u, y), 15)[0]  # the dot pass with BLAS on one thread, as measure_frf runs
     small = make(n // 10)
-    t_small = best(lambda: measure_frf(small, input="u", outputs="y"), 3)[0]
-    r = measure_frf(ex, input="u", outputs="y")
+    t_small = best(lambda: measure_frf(small, input="u", output="y"), 3)[0]
+    r = measure_frf(ex, input="u", output="y")
     err = float(np.max(np.abs(r.response() / (0.5 * np.exp(-0.3j)) - 1)))
     lines = [
         "## Stepped-sine FRF extraction (benchmarks/bench_frf.py)",

@@ -175,16 +175,16 @@ def register(app: typer.Typer) -> None:
             outs = list(output_signal)
             if stream:
                 fn = streaming.measure_frf_stream if stepped else streaming.measure_broadband_frf_stream
-                res = fn(file, list(experiment), input=input, outputs=outs,
+                res = fn(file, list(experiment), input=input, output=outs,
                          **common.given(chunk_samples=chunk_samples), **opts)
             elif stepped:
                 from flexid.identify.stepped_sine import measure_frf
 
-                res = measure_frf(exps, input=input, outputs=outs, **opts)
+                res = measure_frf(exps, input=input, output=outs, **opts)
             else:
                 from flexid.identify.broadband import measure_broadband_frf
 
-                res = measure_broadband_frf(exps, input=input, outputs=outs, **opts)
+                res = measure_broadband_frf(exps, input=input, output=outs, **opts)
             common.emit(res, json_out=json_out, output=out)
 
     @app.command("stepped-sine")

@@ -97,7 +97,7 @@ class BroadbandFrfOptions:
 
 @takes_options(BroadbandFrfOptions)
 def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, input: str,
-                          outputs: str | Sequence[str], options: BroadbandFrfOptions) -> FrfResult:
+                          output: str | Sequence[str], options: BroadbandFrfOptions) -> FrfResult:
     """Nonparametric FRF of one broadband experiment (noise, sweep or multisine).
 
     The options are the fields of :class:`BroadbandFrfOptions` (keyword arguments).
@@ -109,7 +109,7 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
         :func:`~flexid.identify.stepped_sine.measure_frf` handles).
     input : str
         Excitation signal ``u``.
-    outputs : str or sequence of str
+    output : str or sequence of str
         Response signal(s) ``y``; each gets its own SISO FRF from ``u``.
     method : {"welch", "lpm", "periodic"}, optional
         Default :func:`frf_method_for` (``"periodic"`` with an experiment attribute
@@ -188,21 +188,21 @@ def measure_broadband_frf(experiments: Experiment | Sequence[Experiment], *, inp
     >>> y = 0.5 * u + 0.25 * np.concatenate([[0.0], u[:-1]])
     >>> e = Experiment("noise", "random", {"u": Signal("u", u, "N*m"), "y": Signal("y", y, "rad")},
     ...                sample_rate=100.0)
-    >>> r = measure_broadband_frf(e, input="u", outputs="y", method="lpm")
+    >>> r = measure_broadband_frf(e, input="u", output="y", method="lpm")
     >>> H = 0.5 + 0.25 * np.exp(-2j * np.pi * r.freq_hz / 100.0)
     >>> bool(np.max(np.abs(r.response() - H)) < 1e-3)
     True
     """
-    return _measure_broadband_frf(experiments, input=input, outputs=outputs, options=options)
+    return _measure_broadband_frf(experiments, input=input, output=output, options=options)
 
 
-def _measure_broadband_frf(experiments: Any, *, input: str, outputs: str | Sequence[str],
+def _measure_broadband_frf(experiments: Any, *, input: str, output: str | Sequence[str],
                            options: BroadbandFrfOptions, source: Any = None, chunk: int | None = None) -> FrfResult:
     """:func:`measure_broadband_frf`; with ``source(experiment, signal)`` (sliceable HDF5 datasets,
     :func:`flexid.identify.streaming.measure_broadband_frf_stream`) the Welch spectra are
     accumulated over reads of at most ``chunk`` samples (the other methods need the whole record)."""
     who = "measure_broadband_frf"
-    exp, outs = _broadband_inputs(experiments, input, outputs, who)
+    exp, outs = _broadband_inputs(experiments, input, output, who)
     method = options.method if options.method is not None else frf_method_for(exp)
     wrong = [k for k, m in _ONLY.items() if getattr(options, k) is not None and m != method]
     if wrong:
@@ -239,7 +239,7 @@ def _measure_broadband_frf(experiments: Any, *, input: str, outputs: str | Seque
                       options.level, options.distortion_limit)
 
 
-def _broadband_inputs(experiments: Any, input: str, outputs: str | Sequence[str],
+def _broadband_inputs(experiments: Any, input: str, output: str | Sequence[str],
                       who: str) -> tuple[Experiment, list[str]]:
     """Input checks: the one experiment (not a stepped sine) and the output names (a list)."""
     if isinstance(experiments, Experiment):
@@ -252,9 +252,9 @@ def _broadband_inputs(experiments: Any, input: str, outputs: str | Sequence[str]
         raise OptionError(f"{who}: takes one experiment, got {len(exps)} "
                           f"({', '.join(e.name for e in exps) or 'none'}); run it per experiment")
     exp = exps[0]
-    outs = [outputs] if isinstance(outputs, str) else list(outputs)
+    outs = [output] if isinstance(output, str) else list(output)
     if not outs or not all(isinstance(o, str) for o in outs) or len(set(outs)) != len(outs):
-        raise OptionError(f"{who}: outputs must be a signal name or a list of distinct names, got {outputs!r}")
+        raise OptionError(f"{who}: output must be a signal name or a list of distinct names, got {output!r}")
     if not isinstance(input, str) or input in outs:
         raise OptionError(f"{who}: input must be a signal name not among the outputs, got {input!r}")
     if exp.kind in ("stepped_sine", "sine"):

@@ -573,7 +573,7 @@ def _distortion_rows(cq: np.ndarray, use: np.ndarray, nu: np.ndarray, hv: np.nda
 
 # ====================================================================== measure_frf
 @takes_options(SteppedSineFrfOptions)
-def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, outputs: str | Sequence[str],
+def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, output: str | Sequence[str],
                 options: SteppedSineFrfOptions) -> FrfResult:
     """Nonparametric FRF from stepped-sine or sine experiments (thesis eq. 3.14).
 
@@ -587,7 +587,7 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
         Segments (or experiments) at the same frequency are repeats and are combined.
     input : str
         Name of the excitation signal ``u``.
-    outputs : str or sequence of str
+    output : str or sequence of str
         Name(s) of the response signal(s) ``y``.
     settle_periods : int, optional
         Periods to discard at the start of every segment. Default: the segments
@@ -635,19 +635,19 @@ def measure_frf(experiments: Experiment | Sequence[Experiment], *, input: str, o
     >>> y = 0.5 * np.sin(2 * np.pi * f * t - 0.3)
     >>> e = Experiment("s1", "sine", {"u": Signal("u", u, "N*m"), "y": Signal("y", y, "rad")},
     ...                sample_rate=fs, attrs={"frequency": f})
-    >>> r = measure_frf(e, input="u", outputs="y", settle_periods=0)
+    >>> r = measure_frf(e, input="u", output="y", settle_periods=0)
     >>> h = r.response()[0]
     >>> bool(abs(abs(h) - 0.5) < 1e-9 and abs(np.angle(h) + 0.3) < 1e-9)
     True
     """
-    return _measure_frf(experiments, input=input, outputs=outputs, options=options)
+    return _measure_frf(experiments, input=input, output=output, options=options)
 
 
 def _samples_in_memory(e: Experiment, name: str) -> np.ndarray:
     return np.asarray(e.signal(name).values, float)
 
 
-def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], options: SteppedSineFrfOptions,
+def _measure_frf(experiments: Any, *, input: str, output: str | Sequence[str], options: SteppedSineFrfOptions,
                  source: Any = _samples_in_memory, chunk: int | None = None) -> FrfResult:
     """:func:`measure_frf` on samples from ``source(experiment, signal)`` (a sliceable 1-D array or
     dataset), read ``chunk`` samples at a time (None: a segment at once); the one implementation
@@ -659,7 +659,7 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
     (:func:`_combine_repeats`), the checks that become warnings (:func:`_frf_warnings`)
     and the tables (:func:`_frf_tables`)."""
     who = "measure_frf"
-    exps, outs, fs = _frf_inputs(experiments, input, outputs, who)
+    exps, outs, fs = _frf_inputs(experiments, input, output, who)
     jobs, segs = _segment_jobs(exps, input, outs, options.settle_periods, source, fs, who)
     pj = _project_all(jobs, fs, options.detrend, len(outs), who, chunk)
     settled = _settle_blocks(pj, segs, options.settle_tol)
@@ -680,15 +680,15 @@ def _measure_frf(experiments: Any, *, input: str, outputs: str | Sequence[str], 
                      tables=_frf_tables(pts, outs), arrays=arrays, inputs=provenance(exps))
 
 
-def _frf_inputs(experiments: Any, input: str, outputs: str | Sequence[str],
+def _frf_inputs(experiments: Any, input: str, output: str | Sequence[str],
                 who: str) -> tuple[list[Experiment], list[str], float]:
     """Input checks: the experiments, the output names (a list) and the common sample rate [Hz]."""
     exps = _as_experiments(experiments, who)
-    outs = [outputs] if isinstance(outputs, str) else list(outputs)
+    outs = [output] if isinstance(output, str) else list(output)
     if not outs or not all(isinstance(o, str) for o in outs):
-        raise OptionError(f"{who}: outputs must be a signal name or a non-empty list of names, got {outputs!r}")
+        raise OptionError(f"{who}: output must be a signal name or a non-empty list of names, got {output!r}")
     if len(set(outs)) != len(outs):
-        raise OptionError(f"{who}: outputs must be distinct, got {outs}")
+        raise OptionError(f"{who}: output names must be distinct, got {outs}")
     if not isinstance(input, str):
         raise OptionError(f"{who}: input must be a signal name, got {input!r}")
     if input in outs:
@@ -1397,7 +1397,7 @@ def fit_stepped_sine(experiments: Experiment | Sequence[Experiment], *, input: s
     SteppedSineResult
         As :func:`fit_frf`; ``settings["frf_settings"]`` the FRF's settings.
     """
-    frf = _measure_frf(experiments, input=input, outputs=[output], options=_part(SteppedSineFrfOptions, options))
+    frf = _measure_frf(experiments, input=input, output=[output], options=_part(SteppedSineFrfOptions, options))
     return _fit_frf(frf, output=None, options=_part(FrfFitOptions, options))
 
 

@@ -412,7 +412,7 @@ def _names(experiment: str | Sequence[str], who: str) -> list[str]:
 
 @takes_options(SteppedSineFrfStreamOptions)
 def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str], *, input: str,
-                       outputs: str | Sequence[str], options: SteppedSineFrfStreamOptions) -> Any:
+                       output: str | Sequence[str], options: SteppedSineFrfStreamOptions) -> Any:
     """Stepped-sine FRF (:func:`~flexid.identify.stepped_sine.measure_frf`) of a recording read in chunks.
 
     The same computation as ``measure_frf`` on the experiment(s) read into memory (the
@@ -430,7 +430,7 @@ def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str],
         A flexid recording.
     experiment : str or sequence of str
         One ``stepped_sine`` experiment, or several ``sine`` experiments.
-    input, outputs : str
+    input, output : str
         Excitation and response signal name(s).
 
     Returns
@@ -444,14 +444,14 @@ def measure_frf_stream(path: str | os.PathLike, experiment: str | Sequence[str],
     src = str(path)
     with open_h5(src, "a recording") as f:
         exps = [_experiment(f, src, n, ()) for n in names]
-        res = _measure_frf(exps, input=input, outputs=outputs, options=_base(SteppedSineFrfOptions, options),
+        res = _measure_frf(exps, input=input, output=output, options=_base(SteppedSineFrfOptions, options),
                            source=_source(f, src), chunk=chunk)
     return res.replace(settings={**res.settings, "chunk_samples": chunk}, inputs=_inputs(src, names))
 
 
 @takes_options(BroadbandFrfStreamOptions)
 def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, input: str,
-                                 outputs: str | Sequence[str], options: BroadbandFrfStreamOptions) -> Any:
+                                 output: str | Sequence[str], options: BroadbandFrfStreamOptions) -> Any:
     """Welch FRF (:func:`~flexid.identify.broadband.measure_broadband_frf`) of a recording read in chunks.
 
     The spectra are sums over the Welch segments, accumulated over reads of whole
@@ -468,7 +468,7 @@ def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, in
         A flexid recording.
     experiment : str
         The broadband experiment.
-    input, outputs : str
+    input, output : str
         Excitation and response signal name(s).
 
     Returns
@@ -489,6 +489,6 @@ def measure_broadband_frf_stream(path: str | os.PathLike, experiment: str, *, in
     src = str(path)
     with open_h5(src, "a recording") as f:
         e = _experiment(f, src, experiment, ())
-        res = _measure_broadband_frf([e], input=input, outputs=outputs, options=opts, source=_source(f, src),
+        res = _measure_broadband_frf([e], input=input, output=output, options=opts, source=_source(f, src),
                                      chunk=options.chunk_samples)
     return res.replace(inputs=_inputs(src, [experiment]))

@@ -38,7 +38,7 @@ def results():
     arx = fit_arx(e, input="torque", output="theta_m", na=1, nb=0, nk=1)
     beam = read(dataset_path("one_link_beam"))
     ss = beam.experiments["stepped_sine"]
-    frf = measure_frf(ss, input="torque", outputs="theta_m")
+    frf = measure_frf(ss, input="torque", output="theta_m")
     tf = fit_stepped_sine(ss, input="torque", output="theta_m", na=4, nb=3, nk=1, domain="z")
     return {"arx": arx, "frf": frf, "stepped_sine": tf}
 

@@ -122,7 +122,7 @@ def _lib_ss(rec):
 
 def _lib_frf(rec):
     from flexid.identify.stepped_sine import measure_frf
-    return measure_frf([rec["sweep"]], input="torque", outputs="y")
+    return measure_frf([rec["sweep"]], input="torque", output="y")
 
 
 # (id, file, experiments, library call, CLI arguments after the file, batch step and options)
@@ -141,7 +141,7 @@ CASES = [
     ("ss", "lti.h5", ["noise_1"], _lib_ss, ["ss", "{f}", "-e", "noise_1", "-u", "torque", "-y", "y", "--order", "2"],
      ("ss", {"input": ["torque"], "output": ["y"], "order": 2})),
     ("frf", "lti.h5", ["sweep"], _lib_frf, ["frf", "{f}", "-e", "sweep", "-u", "torque", "-y", "y"],
-     ("frf", {"input": "torque", "outputs": "y"})),
+     ("frf", {"input": "torque", "output": "y"})),
 ]
 
 

@@ -392,7 +392,7 @@ def test_compare_picks_the_pair_of_the_measured_frf(rec_file):
                                          Signal("y2", Q * np.round(y2 / Q), "rad")], FS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
-        frf = measure_broadband_frf(e, input="u1", outputs="y2", method="welch", band=(1.0, 60.0))
+        frf = measure_broadband_frf(e, input="u1", output="y2", method="welch", band=(1.0, 60.0))
         c = compare_model_frf(r, frf, band=(1.0, 60.0))
     assert c.fit["rms_mag_error_db"] < 0.5 and c.fit["max_mag_error_db"] < 1.5, dict(c.fit)
     # the other pair of that output is a different transfer function: the comparison would fail

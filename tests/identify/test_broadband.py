@@ -97,12 +97,12 @@ def test_lpm_error_at_the_resonance_is_below_a_fifth_of_welch_h1():
     for seed in range(8):
         b, a, N, u, y = _mode_record(seed)
         e = experiment(u, y, FS)
-        r = measure_broadband_frf(e, input="torque", outputs="pos", method="lpm")
+        r = measure_broadband_frf(e, input="torque", output="pos", method="lpm")
         k = np.argmin(np.abs(r.freq_hz - F0))
         G = freqresp(b, a, r.freq_hz[k], FS)
         errs["lpm"].append(abs(r.response()[k] - G) / abs(G))
         for div in (1, 2, 4):
-            w = measure_broadband_frf(e, input="torque", outputs="pos", method="welch", segment_length=N // div)
+            w = measure_broadband_frf(e, input="torque", output="pos", method="welch", segment_length=N // div)
             kw = np.argmin(np.abs(w.freq_hz - F0))
             Gw = freqresp(b, a, w.freq_hz[kw], FS)
             errs[div].append(abs(w.response()[kw] - Gw) / abs(Gw))
@@ -116,7 +116,7 @@ def _coverage(seeds):
     hits = []
     for seed in seeds:
         b, a, N, u, y = _mode_record(seed)
-        r = measure_broadband_frf(experiment(u, y, FS), input="torque", outputs="pos", method="lpm",
+        r = measure_broadband_frf(experiment(u, y, FS), input="torque", output="pos", method="lpm",
                                   band=(F0 / 2, 2 * F0))
         fr = r.frequency_response()
         hits.append(fr.covers(freqresp(b, a, fr.freq_hz, FS), 0.95))
@@ -141,7 +141,7 @@ def test_lpm_removes_the_transient_of_a_record_that_does_not_start_at_rest():
     rng = np.random.default_rng(7)
     N = 4000
     u, y = run(b, a, rng.standard_normal(N), rng, y_noise=0.01, x0_scale=500.0)
-    r = measure_broadband_frf(experiment(u, y, FS), input="torque", outputs="pos", band=(5.0, 20.0))
+    r = measure_broadband_frf(experiment(u, y, FS), input="torque", output="pos", band=(5.0, 20.0))
     G = freqresp(b, a, r.freq_hz, FS)
     rel = np.abs(r.response() - G) / np.abs(G)
     etfe = np.fft.rfft(y - y.mean())[1:N // 2] / np.fft.rfft(u - u.mean())[1:N // 2]
@@ -163,8 +163,8 @@ def test_welch_h2_is_unbiased_with_input_noise_and_h1_is_low_by_the_input_snr():
     y = signal.lfilter(b, a, u0)
     u = u0 + 0.5 * rng.standard_normal(N)          # input noise: S_uu is 1.25 times the true one
     e = experiment(u, y, FS)
-    h1 = measure_broadband_frf(e, input="torque", outputs="pos", method="welch", segment_length=512)
-    h2 = measure_broadband_frf(e, input="torque", outputs="pos", method="welch", segment_length=512, estimator="H2")
+    h1 = measure_broadband_frf(e, input="torque", output="pos", method="welch", segment_length=512)
+    h2 = measure_broadband_frf(e, input="torque", output="pos", method="welch", segment_length=512, estimator="H2")
     sel = (h1.freq_hz > 2) & (h1.freq_hz < 30)
     G = freqresp(b, a, h1.freq_hz[sel], FS)
     assert np.median(np.abs(h1.response()[sel] / G)) == pytest.approx(1 / 1.25, rel=0.02)
@@ -205,7 +205,7 @@ def test_periodic_even_odd_analysis_reports_the_cubic_distortion_within_3_db():
         e = experiment(u, y, fs, attrs={"period_samples": Np})
         assert frf_method_for(e) == "periodic"
         with pytest.warns(Warning):
-            r = measure_broadband_frf(e, input="torque", outputs="pos", discard_periods=1)
+            r = measure_broadband_frf(e, input="torque", output="pos", discard_periods=1)
         odd_db = r.diagnostics["odd_distortion_db"][0]
         even_db = r.diagnostics["even_distortion_db"][0]
         assert abs(odd_db - truth_db) <= 3.0, (alpha, odd_db, truth_db)
@@ -222,7 +222,7 @@ def test_periodic_frf_of_a_linear_system_is_inside_its_intervals():
     u, y = run(b, a, u0, rng, y_noise=0.01)
     with pytest.warns(Warning, match=r"512 samples \(16.7 %\) not used \(1 discarded period"):
         r = measure_broadband_frf(experiment(u, y, fs, attrs={"period_samples": Np}), input="torque",
-                                  outputs="pos", discard_periods=1)
+                                  output="pos", discard_periods=1)
     G = freqresp(b, a, r.freq_hz, fs)
     inside = np.mean(np.abs(r.response() - G) <= r.arrays["ci95_radius"][0])
     assert 0.85 <= inside <= 1.0
@@ -238,7 +238,7 @@ def test_tls_ml_fit_on_an_lpm_frf_of_a_two_mass_system_recovers_the_modes():
     rng = np.random.default_rng(11)
     N = 60_000
     u, y = run(b, a, rng.standard_normal(N), rng, y_noise=0.01, u_noise=1e-3)   # 40 dB output SNR
-    frf = measure_broadband_frf(experiment(u, y, fs), input="torque", outputs="pos", method="lpm", band=(2.0, 150.0))
+    frf = measure_broadband_frf(experiment(u, y, fs), input="torque", output="pos", method="lpm", band=(2.0, 150.0))
     nk = int(np.flatnonzero(b)[0])
     fit = fit_frf(frf, na=3, nb=2, nk=nk)
     res = [m for m in fit.poles if m.damping < 1]
@@ -264,7 +264,7 @@ def test_measure_frf_gives_the_same_frequency_response_type_with_its_own_numbers
     seg = Segments(freqs, np.arange(3) * n, np.arange(1, 4) * n, settle_periods=0)
     e = Experiment("ss", "stepped_sine", {"torque": Signal("torque", u, "N*m"), "pos": Signal("pos", y, "mm")},
                    sample_rate=fs, segments=seg)
-    r = measure_frf(e, input="torque", outputs="pos")
+    r = measure_frf(e, input="torque", output="pos")
     fr = r.frequency_response()
     np.testing.assert_allclose(np.abs(fr.response - H), 0, atol=5e-3)
     np.testing.assert_array_equal(fr.ci_radius(0.95), r.arrays["ci95_radius"][0])
@@ -293,19 +293,19 @@ def noise_exp():
 ])
 def test_bad_options_are_refused_with_one_line(noise_exp, opts, match):
     with pytest.raises(OptionError, match=match):
-        measure_broadband_frf(noise_exp, input="torque", outputs="pos", **opts)
+        measure_broadband_frf(noise_exp, input="torque", output="pos", **opts)
 
 
 def test_bad_experiments_are_refused(noise_exp):
     with pytest.raises(DataFormatError, match=r"method 'periodic' needs period_samples .* experiment 'e1'"):
-        measure_broadband_frf(noise_exp, input="torque", outputs="pos", method="periodic")
+        measure_broadband_frf(noise_exp, input="torque", output="pos", method="periodic")
     with pytest.raises(OptionError, match=r"takes one experiment, got 2 \(e1, e1\)"):
-        measure_broadband_frf([noise_exp, noise_exp], input="torque", outputs="pos")
+        measure_broadband_frf([noise_exp, noise_exp], input="torque", output="pos")
     with pytest.raises(Exception, match=r"experiment 'e1' has no signal 'theta' \(has: torque, pos\)"):
-        measure_broadband_frf(noise_exp, input="torque", outputs="theta")
+        measure_broadband_frf(noise_exp, input="torque", output="theta")
     sine = Experiment("s", "sine", dict(noise_exp.signals), sample_rate=100.0, attrs={"frequency": 5.0})
     with pytest.raises(DataFormatError, match=r"experiment 's' is kind 'sine'; its FRF is measure_frf's"):
-        measure_broadband_frf(sine, input="torque", outputs="pos")
+        measure_broadband_frf(sine, input="torque", output="pos")
 
 
 # --------------------------------------------------------------------------- CLI
@@ -450,7 +450,7 @@ def test_batch_steps_broadband_frf_then_frf_fit(tmp_path):
     u, y = run(b, a, rng.standard_normal(8000), rng, y_noise=0.01)
     p = tmp_path / "rec.h5"
     write(Recording({"noise": experiment(u, y, FS, name="noise")}, source="synthetic"), p)
-    opts = {"input": "torque", "outputs": ["pos"], "method": "lpm", "band": [2.0, 40.0]}
+    opts = {"input": "torque", "output": ["pos"], "method": "lpm", "band": [2.0, 40.0]}
     assert check_options("broadband_frf", opts) is None
     bad = check_options("broadband_frf", {**opts, "windw": "hann"})
     assert bad is not None and "windw" in bad[1]

@@ -44,11 +44,11 @@ def _sines(freqs=(2.0, 5.0, 8.0, 13.0, 21.0, 5.0), n=1600, seed=4):
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda m, f, b: m([], input="u", outputs="y", settle_tol=1.5),
+    (lambda m, f, b: m([], input="u", output="y", settle_tol=1.5),
      r"^measure_frf: settle_tol must be in \(0, 1\), got 1.5$"),
-    (lambda m, f, b: m([], input="u", outputs="y", detrend="quadratic"),
+    (lambda m, f, b: m([], input="u", output="y", detrend="quadratic"),
      r"^measure_frf: detrend must be 'linear', 'constant' or 'none', got 'quadratic'$"),
-    (lambda m, f, b: m([], input="u", outputs="y", level=True), r"^measure_frf: level must be in \(0, 1\), got True$"),
+    (lambda m, f, b: m([], input="u", output="y", level=True), r"^measure_frf: level must be in \(0, 1\), got True$"),
     (lambda m, f, b: f(None, na=0, nb=0), r"^fit_frf: na must be an integer >= 1, got 0$"),
     (lambda m, f, b: f(None, nb=1), r"^fit_frf: option\(s\) na required$"),
     (lambda m, f, b: f(None, na=1, nb=0, sk_iterations=None), r"^fit_frf: sk_iterations must be an integer >= 0, got None$"),
@@ -58,9 +58,9 @@ def _sines(freqs=(2.0, 5.0, 8.0, 13.0, 21.0, 5.0), n=1600, seed=4):
     (lambda m, f, b: f(None, na=1, nb=0, band=(5.0, 5.0)),
      r"^fit_frf: band must be \(f_low, f_high\) with f_low < f_high \[Hz\], got \(5.0, 5.0\)$"),
     (lambda m, f, b: f(None, na=1, nb=0, freq_scale=-1.0), r"^fit_frf: freq_scale must be > 0 rad/s, got -1.0$"),
-    (lambda m, f, b: b([], input="u", outputs="y", estimator="H3"),
+    (lambda m, f, b: b([], input="u", output="y", estimator="H3"),
      r"^measure_broadband_frf: estimator must be one of H1, H2, got 'H3'$"),
-    (lambda m, f, b: b([], input="u", outputs="y", distortion_limit=0),
+    (lambda m, f, b: b([], input="u", output="y", distortion_limit=0),
      r"^measure_broadband_frf: distortion_limit must be > 0, got 0$"),
 ])
 def test_bad_options_are_refused_by_the_options_rules_before_the_data(call, match):
@@ -106,7 +106,7 @@ def test_settings_are_the_options_and_the_fit_recovers_the_lag():
     from flexid.identify.stepped_sine import FrfFitOptions, SteppedSineFrfOptions, fit_frf, measure_frf
 
     exps = _sines()
-    frf = measure_frf(exps, input="torque", outputs="speed", settle_periods=1, detrend="constant", level=0.9)
+    frf = measure_frf(exps, input="torque", output="speed", settle_periods=1, detrend="constant", level=0.9)
     for f in dataclasses.fields(SteppedSineFrfOptions):
         assert f.name in frf.settings
     assert (frf.settings["settle_periods"], frf.settings["detrend"], frf.settings["level"],

@@ -84,8 +84,8 @@ def _close(streamed, ref, rtol=1e-10):
 @pytest.mark.parametrize("chunk", [1000, 4097, 1 << 20])
 def test_streamed_stepped_sine_frf_equals_the_in_memory_one(tmp_path, chunk):
     p, freqs, (b, a) = _stepped_sine(tmp_path / "s.h5")
-    ref = measure_frf(read(p)["sweep"], input="torque", outputs="theta")
-    s = measure_frf_stream(p, "sweep", input="torque", outputs="theta", chunk_samples=chunk)
+    ref = measure_frf(read(p)["sweep"], input="torque", output="theta")
+    s = measure_frf_stream(p, "sweep", input="torque", output="theta", chunk_samples=chunk)
     _close(s, ref)
     np.testing.assert_array_equal(s.arrays["settle_periods"], ref.arrays["settle_periods"])
     assert s.settings["chunk_samples"] == chunk and s.inputs[0].experiment == "sweep"
@@ -98,8 +98,8 @@ def test_streamed_stepped_sine_frf_equals_the_in_memory_one(tmp_path, chunk):
                                         (1 << 20, {"window": "hamming", "estimator": "H2"})])
 def test_streamed_welch_frf_equals_the_in_memory_one(tmp_path, chunk, opts):
     p, (b, a) = _noise(tmp_path / "n.h5")
-    ref = measure_broadband_frf(read(p)["noise"], input="torque", outputs="theta", method="welch", **opts)
-    s = measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", chunk_samples=chunk, **opts)
+    ref = measure_broadband_frf(read(p)["noise"], input="torque", output="theta", method="welch", **opts)
+    s = measure_broadband_frf_stream(p, "noise", input="torque", output="theta", chunk_samples=chunk, **opts)
     _close(s, ref)
     assert s.diagnostics["n_segments"] == ref.diagnostics["n_segments"]
     f = s.freq_hz
@@ -114,7 +114,7 @@ def test_streamed_frf_memory_does_not_grow_with_the_record(tmp_path):
     for n in (100_000, 400_000):
         p, _ = _noise(tmp_path / f"n{n}.h5", n=n, seed=3)
         tracemalloc.start()
-        measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", chunk_samples=20_000,
+        measure_broadband_frf_stream(p, "noise", input="torque", output="theta", chunk_samples=20_000,
                                      segment_length=1024)
         peaks.append(tracemalloc.get_traced_memory()[1])
         tracemalloc.stop()
@@ -126,16 +126,16 @@ def test_streamed_frf_refuses_what_needs_the_whole_record_and_bad_samples(tmp_pa
     p, _ = _noise(tmp_path / "n.h5", n=5000)
     with pytest.raises(OptionError, match=r"method 'lpm' needs the whole record in memory; a record read in "
                                           r"chunks takes method 'welch' \(experiment 'noise'\)"):
-        measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", method="lpm")
+        measure_broadband_frf_stream(p, "noise", input="torque", output="theta", method="lpm")
     with pytest.raises(OptionError, match=r"unknown option\(s\) settle_periodz"):
-        measure_frf_stream(p, "noise", input="torque", outputs="theta", settle_periodz=3)
+        measure_frf_stream(p, "noise", input="torque", output="theta", settle_periodz=3)
     with pytest.raises(OptionError, match=r"^measure_broadband_frf_stream: chunk_samples must be an integer >= 1, got 0$"):
-        measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", chunk_samples=0)
+        measure_broadband_frf_stream(p, "noise", input="torque", output="theta", chunk_samples=0)
     with h5py.File(p, "a") as f:
         f["experiments/noise/theta"][1234] = np.nan
     with pytest.raises(DataFormatError, match=r"n.h5: experiment 'noise': signal 'theta': values must be finite, "
                                               r"got nan at sample 1234"):
-        measure_broadband_frf_stream(p, "noise", input="torque", outputs="theta", chunk_samples=1000)
+        measure_broadband_frf_stream(p, "noise", input="torque", output="theta", chunk_samples=1000)
 
 
 def test_cli_frf_stream_equals_the_in_memory_cli_and_refuses_what_it_cannot_do(tmp_path):
@@ -172,7 +172,7 @@ def test_batch_steps_frf_stream_equal_the_in_memory_steps(tmp_path):
     (tmp_path / "data").mkdir()
     _stepped_sine(tmp_path / "data" / "s.h5", seg_len=2500, freqs=(5.3, 13.1))
     step = ('[[steps]]\nname = "{n}"\nrun = "{r}"\nexperiments = ["sweep"]\n[steps.options]\ninput = "torque"\n'
-            'outputs = ["theta"]\n{extra}\n')
+            'output = ["theta"]\n{extra}\n')
     job = tmp_path / "job.toml"
     job.write_text('name = "s"\ninputs = ["data/*.h5"]\noutput = "out"\n\n'
                    + step.format(n="mem", r="frf", extra="") + step.format(n="stream", r="frf.stream",

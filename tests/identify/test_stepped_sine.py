@@ -158,7 +158,7 @@ def test_plan_signal_matches_simulated_input(two_mass_data):
 
 def test_frf_accuracy_where_snr_above_40db(two_mass_data):
     A, B, C, freqs, u, y, s, e = two_mass_data
-    r = measure_frf(make_exp(u, noisy(y, 2e-3, 1), s, e, freqs, FS), input="u", outputs="y")
+    r = measure_frf(make_exp(u, noisy(y, 2e-3, 1), s, e, freqs, FS), input="u", output="y")
     assert isinstance(r, FrfResult) and r.method == "frf"
     H, Ht = r.response(), exact_frf(A, B, C, r.freq_hz, FS)
     q = r.arrays["quality_db"][0]
@@ -182,9 +182,9 @@ def test_settling_default_matters_on_lightly_damped_mode(two_mass_data):
     near = np.abs(np.sort(freqs) - 20.0) < 2.0
     err = {}
     for sp in (None, 0):
-        r = measure_frf(ex, input="u", outputs="y", settle_periods=sp)
+        r = measure_frf(ex, input="u", output="y", settle_periods=sp)
         err[sp] = np.max(np.abs(r.response()[near] / Ht[near] - 1))
-    chosen = measure_frf(ex, input="u", outputs="y").arrays["settle_periods"][near]
+    chosen = measure_frf(ex, input="u", output="y").arrays["settle_periods"][near]
     assert np.all(chosen >= 10)                  # a zeta = 0.02 mode needs many periods
     assert err[None] < 0.005
     assert err[0] > 5 * err[None]
@@ -195,7 +195,7 @@ def test_repeated_segments_are_combined(two_mass_data):
     freqs = np.array([5.0, 12.0, 5.0, 12.0])
     lengths = np.full(4, 6000)
     u, y, s, e = simulate(A, B, C, freqs, lengths, FS)
-    r = measure_frf(make_exp(u, noisy(y, 1e-3, 3), s, e, freqs, FS), input="u", outputs="y")
+    r = measure_frf(make_exp(u, noisy(y, 1e-3, 3), s, e, freqs, FS), input="u", output="y")
     assert np.allclose(r.freq_hz, [5.0, 12.0])
     assert list(r.arrays["n_segments"]) == [2, 2]
     assert np.allclose(r.response(), exact_frf(A, B, C, [5.0, 12.0], FS), rtol=2e-3)
@@ -209,7 +209,7 @@ def test_several_sine_experiments_and_two_outputs():
         exps.append(Experiment(f"sine{i}", "sine", {"u": Signal("u", u, "V"), "y": Signal("y", 0.5 * u + 0.3, "rad"),
                                                     "z": Signal("z", -u, "m")}, sample_rate=fs,
                                attrs={"frequency": f}))
-    r = measure_frf(exps, input="u", outputs=["y", "z"])
+    r = measure_frf(exps, input="u", output=["y", "z"])
     assert set(r.tables) == {"frf:y", "frf:z", "frf_points"}
     assert np.allclose(r.response("y"), 0.5) and np.allclose(r.response("z"), -1.0)
     with pytest.raises(OptionError, match="name one with output="):
@@ -224,7 +224,7 @@ def test_fourier_coefficient_agrees_with_signals_module():
     y = 0.7 * np.sin(2 * np.pi * f * np.arange(8000) / fs + 0.4) + 0.01 * rng.standard_normal(8000)
     ex = Experiment("s", "sine", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=fs,
                     attrs={"frequency": f})
-    r = measure_frf(ex, input="u", outputs="y", settle_periods=0, detrend="none")
+    r = measure_frf(ex, input="u", output="y", settle_periods=0, detrend="none")
     cy = fourier.fourier_coefficient(y, f, fs)
     cu = fourier.fourier_coefficient(u, f, fs)
     assert np.isclose(r.arrays["y_coef"][0, 0], cy, rtol=1e-10, atol=1e-12)
@@ -238,7 +238,7 @@ def test_nonlinearity_is_flagged():
     y = np.clip(np.sin(2 * np.pi * f * t - 0.5), -0.6, 0.6)  # odd harmonics, like Coulomb friction
     ex = Experiment("s", "sine", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=fs,
                     attrs={"frequency": f})
-    r = measure_frf(ex, input="u", outputs="y")
+    r = measure_frf(ex, input="u", output="y")
     assert r.arrays["distortion"][0, 0] > 0.1 and r.arrays["nonlinear"][0, 0] == 1
     assert any("nonlinearity" in w for w in r.warnings)
 
@@ -246,7 +246,7 @@ def test_nonlinearity_is_flagged():
 # --------------------------------------------------------------------------- fits
 def test_fit_two_mass_z_resonance_and_antiresonance(two_mass_data):
     A, B, C, freqs, u, y, s, e = two_mass_data
-    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 5), s, e, freqs, FS), input="u", outputs="y")
+    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 5), s, e, freqs, FS), input="u", output="y")
     res = fit_frf(frf, na=3, nb=3, domain="z")
     (pr,), (zr,) = true_modes(A, B, C, FS)
     p, z = closest(res.poles, pr[0]), closest(res.zeros, zr[0])
@@ -265,7 +265,7 @@ def test_fit_two_mass_s_domain_continuous_excitation():
     A, B, C = two_mass()
     freqs, lengths = grid_two_mass()
     u, y, s, e = simulate(A, B, C, freqs, lengths, FS, mode="continuous")
-    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 6), s, e, freqs, FS), input="u", outputs="y")
+    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 6), s, e, freqs, FS), input="u", output="y")
     assert np.allclose(frf.response(), exact_frf(A, B, C, frf.freq_hz, FS, mode="continuous"), rtol=0.02)
     res = fit_frf(frf, na=3, nb=2, domain="s")
     (pr,), (zr,) = true_modes(A, B, C)
@@ -282,7 +282,7 @@ def test_known_integrator_factor_in_the_s_domain():
     A, B, C = two_mass()
     freqs, lengths = grid_two_mass()
     u, y, s, e = simulate(A, B, C, freqs, lengths, FS, mode="continuous")
-    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 6), s, e, freqs, FS), input="u", outputs="y")
+    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 6), s, e, freqs, FS), input="u", output="y")
     res = fit_frf(frf, na=2, nb=2, domain="s", den_factor=[1.0, 0.0])
     (pr,), (zr,) = true_modes(A, B, C)
     assert res.model.den[-1] == 0.0 and res.model.den.size == 4       # s (s^2 + ...): the pole at s = 0 exactly
@@ -302,7 +302,7 @@ def test_fit_beam_two_modes():
     freqs = np.sort(np.concatenate([base, dense]))
     lengths = np.maximum((14.0 * fs + 30 * fs / freqs).astype(int), 600)  # 14 s settle+measure
     u, y, s, e = simulate(A, B, C, freqs, lengths, fs, mode="continuous")
-    frf = measure_frf(make_exp(u, noisy(y, 1e-3, 7), s, e, freqs, fs), input="u", outputs="y")
+    frf = measure_frf(make_exp(u, noisy(y, 1e-3, 7), s, e, freqs, fs), input="u", output="y")
     res = fit_frf(frf, na=5, nb=4, domain="s")
     for truth, got in ((pt, res.poles), (zt, res.zeros)):
         for f0, z0 in truth:
@@ -319,7 +319,7 @@ def _coverage(n_runs: int) -> float:
     (pr,), _ = true_modes(A, B, C, FS)
     hit = 0
     for i in range(n_runs):
-        frf = measure_frf(make_exp(u, noisy(y, 0.02, 100 + i), s, e, freqs, FS), input="u", outputs="y")
+        frf = measure_frf(make_exp(u, noisy(y, 0.02, 100 + i), s, e, freqs, FS), input="u", output="y")
         p = closest(fit_frf(frf, na=3, nb=3, domain="z").poles, 20.0)
         hit += abs(p.freq_hz - pr[0]) <= 1.96 * p.freq_hz_stderr
     return hit / n_runs
@@ -339,7 +339,7 @@ def test_monte_carlo_coverage_of_resonance_interval():
 # --------------------------------------------------------------------------- compare, round trip
 def test_save_load_fit_and_compare(tmp_path, two_mass_data):
     A, B, C, freqs, u, y, s, e = two_mass_data
-    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 8), s, e, freqs, FS), input="u", outputs="y")
+    frf = measure_frf(make_exp(u, noisy(y, 2e-3, 8), s, e, freqs, FS), input="u", output="y")
     frf.save(tmp_path / "frf.h5")
     back = Result.load(tmp_path / "frf.h5")
     assert np.allclose(back.arrays["frf"], frf.arrays["frf"]) and back.arrays["frf"].dtype.kind == "c"
@@ -369,7 +369,7 @@ def test_bad_kind_or_missing_segments():
     u, y = _one_segment()
     rnd = Experiment("noise_1", "random", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=1000.0)
     with pytest.raises(DataFormatError, match="noise_1' is kind 'random'.*stepped_sine.*segments"):
-        measure_frf(rnd, input="u", outputs="y")
+        measure_frf(rnd, input="u", output="y")
     # a stepped sine without its segments table cannot even be built (validated on construction)
     with pytest.raises(DataFormatError, match="experiment 'ss': kind 'stepped_sine' needs a segments/ table"):
         Experiment("ss", "stepped_sine", {"u": Signal("u", u, "V"), "y": Signal("y", y, "V")}, sample_rate=1000.0)
@@ -379,10 +379,10 @@ def test_segment_shorter_than_two_periods_after_settling():
     u, y = _one_segment(f=5.0, n=2000)  # 10 periods
     ex = make_exp(u, y, np.array([0]), np.array([2000]), np.array([5.0]), 1000.0)
     with pytest.raises(IdentificationError, match=r"segment 0 \(5 Hz\).*periods left after discarding 9.*need at least 2"):
-        measure_frf(ex, input="u", outputs="y", settle_periods=9)
+        measure_frf(ex, input="u", output="y", settle_periods=9)
     short = make_exp(u[:300], y[:300], np.array([0]), np.array([300]), np.array([5.0]), 1000.0)
     with pytest.raises(IdentificationError, match="1.5 periods; need at least 2"):
-        measure_frf(short, input="u", outputs="y", settle_periods=0)
+        measure_frf(short, input="u", output="y", settle_periods=0)
 
 
 def test_frequency_at_or_above_nyquist():
@@ -399,14 +399,14 @@ def test_zero_input_amplitude_in_a_segment():
     u[2000:] = 0.0
     ex = make_exp(u, y, np.array([0, 2000]), np.array([2000, 4000]), np.array([5.0, 5.0]), 1000.0)
     with pytest.raises(IdentificationError, match="segment 1 \\(5 Hz\\): input amplitude .* is zero"):
-        measure_frf(ex, input="u", outputs="y")
+        measure_frf(ex, input="u", output="y")
 
 
 def test_fewer_points_than_unknowns_and_bad_options(two_mass_data):
     A, B, C, *_ = two_mass_data
     freqs, lengths = np.array([5.0, 12.0, 30.0]), np.full(3, 4000)
     u, y, s, e = simulate(A, B, C, freqs, lengths, FS)
-    frf = measure_frf(make_exp(u, noisy(y, 1e-4, 9), s, e, freqs, FS), input="u", outputs="y")
+    frf = measure_frf(make_exp(u, noisy(y, 1e-4, 9), s, e, freqs, FS), input="u", output="y")
     with pytest.raises(IdentificationError, match="3 frequency points give 6 real equations for 7 unknowns"):
         fit_frf(frf, na=3, nb=3)
     with pytest.raises(OptionError, match="domain must be 'z' or 's'"):
@@ -414,7 +414,7 @@ def test_fewer_points_than_unknowns_and_bad_options(two_mass_data):
     with pytest.raises(OptionError, match="unknown option"):
         fit_frf(frf, na=1, nb=0, order=3)
     with pytest.raises(OptionError, match="settle_periods must be an integer"):
-        measure_frf(make_exp(u, y, s, e, freqs, FS), input="u", outputs="y", settle_periods=-1)
+        measure_frf(make_exp(u, y, s, e, freqs, FS), input="u", output="y", settle_periods=-1)
 
 
 def test_fit_stepped_sine_chains_both(two_mass_data):

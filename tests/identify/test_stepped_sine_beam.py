@@ -37,7 +37,7 @@ def _frf(bias):
     plant = get_plant("one-link-beam")
     e = simulate_experiment(plant, "stepped_sine", seed=3, f_min=1.5, f_max=8.0, periods=10, settle_periods=30,
                             amplitude=60.0, velocity_bias=bias)
-    return plant, e, measure_frf(e, input="torque", outputs="theta_m")
+    return plant, e, measure_frf(e, input="torque", output="theta_m")
 
 
 def _errors(bias):

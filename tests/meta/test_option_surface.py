@@ -21,12 +21,12 @@ CASES = {
     "arx": ("flexid.identify.arx:fit_arx", "arx", "arx", {"input": "--input", "output": "--output",
                                                                "diagnostics": "--no-diagnostics"},
             {"recording", "validate_on_recording", "name"}),
-    "frf": ("flexid.identify.stepped_sine:measure_frf", "frf", "frf", {"input": "--input", "outputs": "--output"},
+    "frf": ("flexid.identify.stepped_sine:measure_frf", "frf", "frf", {"input": "--input", "output": "--output"},
             set()),
     "tf_fit": ("flexid.identify.stepped_sine:fit_frf", "tf-fit", "frf.fit",
                {"output": "--output", "refine": "--no-refine"}, set()),
     "broadband_frf": ("flexid.identify.broadband:measure_broadband_frf", "frf", "broadband_frf",
-                      {"input": "--input", "outputs": "--output"}, set()),
+                      {"input": "--input", "output": "--output"}, set()),
     "stepped_sine": ("flexid.identify.stepped_sine:fit_stepped_sine", "stepped-sine", "stepped_sine",
                      {"input": "--input", "output": "--output", "refine": "--no-refine"}, set()),
     "compare": ("flexid.identify.stepped_sine:compare_model_frf", "compare", "compare",
@@ -189,6 +189,30 @@ def test_a_subspace_job_with_the_old_names_is_refused_at_its_line(tmp_path):
         == ["theta1", "theta2"]
 
 
+@pytest.mark.parametrize("fn_ref, step", [
+    ("flexid.identify.stepped_sine:measure_frf", "frf"),
+    ("flexid.identify.broadband:measure_broadband_frf", "broadband_frf"),
+    ("flexid.identify.streaming:measure_frf_stream", "frf.stream"),
+    ("flexid.identify.streaming:measure_broadband_frf_stream", "broadband_frf.stream"),
+])
+def test_frf_old_outputs_name_is_refused_naming_output(fn_ref, step):
+    """``outputs`` became ``output`` on the FRFs (one concept, one name, as fit_arx and
+    fit_subspace): the library and a job's step options refuse the old name and name the new one."""
+    from flexid.errors import OptionError
+
+    fn = _func(fn_ref)
+    who = fn.__name__
+    args = ("x.h5", "e") if "stream" in fn_ref else ([],)
+    with pytest.raises(OptionError, match=rf"^{who}: unknown option\(s\) outputs \(options: input, output, "
+                                          r".*\); did you mean 'output'\?$"):
+        fn(*args, input="u", outputs="y")
+    res = check_options(step, {"input": "u", "outputs": ["y"]})
+    assert res is not None and res[0] == "outputs"
+    assert res[1].startswith(f"step '{step}' has no option 'outputs' (options of ") and \
+        res[1].endswith("; did you mean 'output'?")
+    assert check_options(step, {"input": "u", "output": ["y1", "y2"]}) is None
+
+
 @pytest.mark.parametrize("name", sorted(FRICTION))
 def test_friction_misspelled_option_is_refused_on_all_three(name):
     """The library lists the valid options; the step and the CLI refuse the name (issue 14)."""
@@ -267,13 +291,13 @@ OPTIONS_TYPES = {
                      "flexid.identify.springs:fit_quasi_static_springs", ("spring", "quasi-static"),
                      "spring.quasi_static", ("known",)),
     "frf": ("flexid.identify.stepped_sine:SteppedSineFrfOptions", "flexid.identify.stepped_sine:measure_frf",
-            ("frf",), "frf", ("input", "outputs")),
+            ("frf",), "frf", ("input", "output")),
     "frf_stepped_sine_cli": ("flexid.identify.stepped_sine:SteppedSineFrfOptions",
                              "flexid.identify.stepped_sine:measure_frf", ("stepped-sine",), "frf",
-                             ("input", "outputs")),
+                             ("input", "output")),
     "broadband_frf": ("flexid.identify.broadband:BroadbandFrfOptions",
                       "flexid.identify.broadband:measure_broadband_frf", ("frf",), "broadband_frf",
-                      ("input", "outputs")),
+                      ("input", "output")),
     "tf_fit": ("flexid.identify.stepped_sine:FrfFitOptions", "flexid.identify.stepped_sine:fit_frf", ("tf-fit",),
                "frf.fit", ("output",)),
     "stepped_sine": ("flexid.identify.stepped_sine:SteppedSineOptions",
@@ -284,10 +308,10 @@ OPTIONS_TYPES = {
     # the streamed pipelines (issue 21.2): the in-memory sibling's options plus chunk_samples (the
     # CLI reaches them with --stream)
     "frf_stream": ("flexid.identify.streaming:SteppedSineFrfStreamOptions",
-                   "flexid.identify.streaming:measure_frf_stream", ("frf",), "frf.stream", ("input", "outputs")),
+                   "flexid.identify.streaming:measure_frf_stream", ("frf",), "frf.stream", ("input", "output")),
     "broadband_frf_stream": ("flexid.identify.streaming:BroadbandFrfStreamOptions",
                              "flexid.identify.streaming:measure_broadband_frf_stream", ("frf",),
-                             "broadband_frf.stream", ("input", "outputs")),
+                             "broadband_frf.stream", ("input", "output")),
     "arx_stream": ("flexid.identify.streaming:ArxStreamOptions", "flexid.identify.streaming:fit_arx_stream",
                    ("arx",), "arx.stream", ("input", "output", "na", "nb", "nk", "name")),
     "compare": ("flexid.identify.stepped_sine:CompareOptions", "flexid.identify.stepped_sine:compare_model_frf",
@@ -398,9 +422,9 @@ STREAMED = {
     "arx": ("flexid.identify.streaming:fit_arx_stream", "arx", "arx.stream",
             {"input": "--input", "output": "--output"}, {"name"}),
     "frf": ("flexid.identify.streaming:measure_frf_stream", "frf", "frf.stream",
-            {"input": "--input", "outputs": "--output"}, set()),
+            {"input": "--input", "output": "--output"}, set()),
     "broadband_frf": ("flexid.identify.streaming:measure_broadband_frf_stream", "frf", "broadband_frf.stream",
-                      {"input": "--input", "outputs": "--output"}, set()),
+                      {"input": "--input", "output": "--output"}, set()),
 }
 
 

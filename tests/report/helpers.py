@@ -51,7 +51,7 @@ def make_results(tmp_path, *, description: str = "beam"):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
         arx = fit_arx(["noise_1"], recording=rec, input="torque", output="theta", na=2, nb=1, nk=1, name="arx")
-        frf = measure_frf(rec.experiment("stepped_sine"), input="torque", outputs="theta")
+        frf = measure_frf(rec.experiment("stepped_sine"), input="torque", output="theta")
         ssr = fit_frf(frf, na=2, nb=1, nk=1)
     from flexid.results import input_ref
 
