@@ -85,3 +85,81 @@ def test_joint_covariance_of_the_stages_matches_monte_carlo():
     assert rho(mc)[0, 1] < -0.3
     assert np.abs(rho(rep) - rho(mc)).max() < 0.15
     assert np.mean(est, axis=0) == pytest.approx([P, Q, R], abs=0.05)
+
+
+# ------------------------------------------------------------------ shared records
+# Two stages on the SAME experiment (as the two-link spring and link stages share the
+# robot records): stage 1 ``t1 = P z1 + e1``, stage 2 ``t2 = Q z2 + P z3 + e2`` with P
+# known, and ``e1, e2`` correlated (rho) at the same instant, white in time. With the
+# regressors fixed the covariance is exact:
+#   var P = s1^2 / z1'z1,
+#   Q - Q0 = (z2'e2 - z2'z3 (P - P0)) / z2'z2, cov(z2'e2, P) = rho s1 s2 z1'z2 / z1'z1,
+# so var Q and cov(P, Q) carry a cross term that independent stages would not have. A
+# third equation ``t4 = P z4 + e4`` (e4 correlated with e1) fitted with e1 in one stage
+# checks the rows of two equations at the same instants: var P = (s^2 z1'z1 + s^2 z4'z4
+# + 2 rho s^2 z1'z4) / (z1'z1 + z4'z4)^2.
+
+S1, S2, RHO, NS = 0.3, 0.5, 0.8, 2000
+
+
+def _f1(s):
+    return {"P": s.x("z1")}, s.u("torque1")
+
+
+def _f2(s):
+    return {"Q": s.x("z2"), "P": s.x("z3")}, s.u("torque2")
+
+
+def _f4(s):
+    return {"P": s.x("z4")}, s.u("torque4")
+
+
+SHARED = register_model(RegressorModel(
+    name="test-stage-covariance-shared", params=(Param("P", "1"), Param("Q", "1")),
+    equations=(Equation("f1", ("P",), ("z1", "torque1"), _f1), Equation("f2", ("Q", "P"), ("z2", "z3", "torque2"), _f2),
+               Equation("f4", ("P",), ("z4", "torque4"), _f4))))
+
+_W = np.random.default_rng(5).normal(size=(4, NS))
+_W[1] += 0.9 * _W[0]  # z2 with z1: the stages' scores correlate
+_W[2] += 0.9 * _W[1]  # z3 with z2: Q leans on P
+_W[3] += 0.7 * _W[0]
+
+
+def _shared_run(rng, equations):
+    z1, z2, z3, z4 = _W
+    e1 = rng.normal(0, 1, NS)
+    e2 = RHO * e1 + np.sqrt(1 - RHO ** 2) * rng.normal(0, 1, NS)
+    sig = {"z1": z1, "z2": z2, "z3": z3, "z4": z4, "torque1": P * z1 + S1 * e1,
+           "torque2": Q * z2 + P * z3 + S2 * e2, "torque4": P * z4 + S1 * e2}
+    pr = Processing(prefilter_order=None, prefilter_cutoff_hz=None, zoh_inputs=False, trim=0)
+    if equations == "two stages":
+        stages = (StageConfig("s1", ("f1",), ("P",), Selection(names=("a",)), processing=pr),
+                  StageConfig("s2", ("f2",), ("Q",), Selection(names=("a",)), known=("P",), processing=pr))
+    else:
+        stages = (StageConfig("s1", ("f1", "f4"), ("P",), Selection(names=("a",)), processing=pr),)
+    return run_job(Job(model="test-stage-covariance-shared", stages=stages), Recording([_exp("a", sig)], setup=None))
+
+
+def test_stages_on_the_same_records_carry_their_cross_covariance():
+    z1, z2, z3, z4 = _W
+    a11, a22, a12, a23 = z1 @ z1, z2 @ z2, z1 @ z2, z2 @ z3
+    vp = S1 ** 2 / a11
+    cross = RHO * S1 * S2 * a12 / a11
+    vq = (S2 ** 2 * a22 + a23 ** 2 * vp - 2 * a23 * cross) / a22 ** 2
+    cpq = (cross - a23 * vp) / a22
+    vq_indep = (S2 ** 2 * a22 + a23 ** 2 * vp) / a22 ** 2
+    assert vq / vq_indep < 0.6  # the case is one where the cross term matters (0.50 here)
+    rng = np.random.default_rng(7)
+    covs = [_shared_run(rng, "two stages").covariance for _ in range(12)]
+    rep = np.mean(covs, axis=0)
+    # 12 runs x 200 blocks of 10 rows: the mean batch-means variance has a relative sd of
+    # about 3 %; within 12 %
+    assert rep[0, 0] == pytest.approx(vp, rel=0.12)
+    assert rep[1, 1] == pytest.approx(vq, rel=0.12)
+    assert rep[0, 1] == pytest.approx(cpq, rel=0.12)
+    # two equations of one stage, their rows at the same instants
+    a44, a14 = z4 @ z4, z1 @ z4
+    v1 = S1 ** 2 * (a11 + a44 + 2 * RHO * a14) / (a11 + a44) ** 2
+    assert v1 / (S1 ** 2 / (a11 + a44)) > 1.3  # 1.43: the rows' correlation matters
+    rep1 = np.mean([_shared_run(rng, "one stage").covariance[0, 0] for _ in range(12)])
+    assert rep1 == pytest.approx(v1, rel=0.12)

@@ -44,7 +44,7 @@ from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "RegressionPlan", "Regressor", "StageResult", "RegressionResult",
            "build_regressor", "zoh_align", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
-           "validate_parameters", "velocity_deadzone"]
+           "validate_parameters", "velocity_deadzone", "Influence"]
 
 _DERIV = ("gear5", "central", "filtered", "kalman")
 _NON_DIFF = ("torque", "current", "force")
@@ -579,6 +579,9 @@ class Regressor:
         One record per experiment and equation: ``samples`` recorded, rows removed by
         each rule (``trim``, ``decimate``, ``stiction``), ``kept``, the ``deadzone`` used
         per signal whose sign enters the equation and the ``stiction_margin`` [samples].
+    sample : ndarray of int, shape (n,), optional
+        Index of each row's sample in its experiment (rows of different equations at
+        the same instant share it; the batch covariance groups rows by time with it).
     """
 
     A: np.ndarray
@@ -589,10 +592,12 @@ class Regressor:
     experiment_index: np.ndarray
     experiments: tuple[str, ...]
     rows: tuple[Mapping[str, Any], ...] = ()
+    sample: np.ndarray | None = None
 
     def take(self, mask: np.ndarray) -> "Regressor":
         return Regressor(self.A[mask], self.b[mask], self.names, self.groups[mask], self.equations,
-                         self.experiment_index[mask], self.experiments, self.rows)
+                         self.experiment_index[mask], self.experiments, self.rows,
+                         None if self.sample is None else self.sample[mask])
 
     @staticmethod
     def stack(parts: Sequence["Regressor"]) -> "Regressor":
@@ -607,7 +612,8 @@ class Regressor:
         A = np.concatenate([r.A.T for r in parts], axis=1).T  # Fortran order, like build_regressor's
         return Regressor(A, np.concatenate([r.b for r in parts]),
                          parts[0].names, np.concatenate([r.groups for r in parts]), parts[0].equations,
-                         np.concatenate(idx), tuple(exps), tuple(x for r in parts for x in r.rows))
+                         np.concatenate(idx), tuple(exps), tuple(x for r in parts for x in r.rows),
+                         None if any(r.sample is None for r in parts) else np.concatenate([r.sample for r in parts]))
 
 
 def _is_input(sig: Any) -> bool:
@@ -780,7 +786,9 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     A = R[:p].T
     b = R[p]
     groups = np.repeat(np.arange(len(eqs)), counts)
-    return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,), info)
+    sample = np.concatenate([np.flatnonzero(k) for k in keeps])
+    return Regressor(A, b, tuple(names), groups, tuple(equations), np.zeros(len(b), int), (experiment.name,), info,
+                     sample)
 
 
 def zoh_align(u: np.ndarray, derivative: str = "central") -> np.ndarray:
@@ -933,6 +941,9 @@ class StageResult:
         grid [kg m^2], ``< 0``: not physically consistent) with the pose where it is,
         ``consistent_unconstrained``, ``violated_unconstrained`` (bounds the unconstrained
         estimate breaks), ``active`` (constraints active at the estimate); empty otherwise.
+    influence : Influence or None
+        Each row's share of the estimation error behind the batch covariance (None with
+        the iid one); :func:`run_job` correlates stages on the same records through it.
     """
 
     config: StageConfig
@@ -959,6 +970,7 @@ class StageResult:
     residual_stats: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     known_sensitivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     physical: Mapping[str, Any] = field(default_factory=dict)
+    influence: Influence | None = None
 
     def value(self, name: str) -> float:
         return float(self.values[self.names.index(name)])
@@ -1079,49 +1091,125 @@ def _bounds(cfg: StageConfig, model: RegressorModel, nominal: Mapping[str, float
     return lo, hi
 
 
-def _batch_cov(A: np.ndarray, r: np.ndarray, w: np.ndarray, bounds: np.ndarray, block: int,
-               inv: np.ndarray) -> np.ndarray | None:
-    """Batch-means sandwich ``inv S inv`` with ``S = sum_b g_b g_b^T``, ``g_b = sum_{t in b} a_t w_t^2 r_t``.
+@dataclass(frozen=True)
+class Influence:
+    """Each row's share of a stage's estimation error, for the batch-means covariance.
 
-    Blocks of ``block`` rows never cross the boundaries of equations/experiments. None
-    when there are fewer than 10 blocks (then the iid formula is kept).
+    ``theta_hat - theta ~ sum_t psi_t`` with ``psi_t = (A^T W A)^-1 a_t w_t^2 r_t``
+    (the row's regressor ``a_t``, weight ``w_t``, residual ``r_t``). Rows are summed over
+    blocks of ``block`` samples of each experiment (every equation's rows at the same
+    instants together); the stage's covariance is the sum of the block sums' outer
+    products, and two stages on the same records are correlated through the blocks they
+    share (:func:`run_job`).
+
+    Attributes
+    ----------
+    experiments : tuple of str
+        Experiment names.
+    experiment_index : ndarray of int, shape (n,)
+        Index into ``experiments`` of each row.
+    sample : ndarray of int, shape (n,)
+        The row's sample in its experiment.
+    psi : ndarray, shape (n, p)
+        ``psi_t`` [units of the parameters].
+    block : int
+        Block length [samples].
     """
-    g = A * (w * w * r)[:, None]
-    sums = []
-    for lo, hi in zip(bounds[:-1], bounds[1:]):
-        m = (hi - lo) // block
-        if m:
-            sums.append(g[lo:lo + m * block].reshape(m, block, -1).sum(axis=1))
-            rest = g[lo + m * block:hi]
-            if len(rest):
-                sums.append(rest.sum(axis=0, keepdims=True) * np.sqrt(block / len(rest)))
-        elif hi > lo:
-            sums.append(g[lo:hi].sum(axis=0, keepdims=True))
-    if not sums:
-        return None
-    Gb = np.concatenate(sums)
-    if len(Gb) < 10:
-        return None
-    S = Gb.T @ Gb
-    return inv @ S @ inv
+
+    experiments: tuple[str, ...]
+    experiment_index: np.ndarray
+    sample: np.ndarray
+    psi: np.ndarray
+    block: int
+
+    def blocks(self, block: int | None = None) -> tuple[dict[tuple[str, int], int], np.ndarray]:
+        """Block sums: ``({(experiment, block number): row of sums}, sums (n_blocks, p))``."""
+        L = int(block or self.block)
+        key = self.experiment_index.astype(np.int64) * (int(self.sample.max(initial=0)) // L + 2) + self.sample // L
+        u, inv = np.unique(key, return_inverse=True)
+        sums = np.zeros((len(u), self.psi.shape[1]))
+        np.add.at(sums, inv.ravel(), self.psi)
+        width = int(self.sample.max(initial=0)) // L + 2
+        index = {(self.experiments[int(k // width)], int(k % width)): i for i, k in enumerate(u)}
+        return index, sums
+
+    def bartlett(self) -> np.ndarray:
+        """``sum_|l|<block (1 - |l|/block) sum_t psi_t psi_(t+l)^T`` within each experiment
+        (Newey-West, a Bartlett window of ``block`` samples; positive semidefinite): for the
+        stages too short for ten blocks (run-downs)."""
+        p = self.psi.shape[1]
+        S = np.zeros((p, p))
+        for i in np.unique(self.experiment_index):
+            m = self.experiment_index == i
+            t = self.sample[m] - self.sample[m].min()
+            g = np.zeros((int(t.max()) + 1, p))
+            np.add.at(g, t, self.psi[m])
+            S += g.T @ g
+            for lag in range(1, min(self.block, len(g))):
+                c = g[:-lag].T @ g[lag:]
+                S += (1.0 - lag / self.block) * (c + c.T)
+        return S
+
+
+def _influence(A: np.ndarray, r: np.ndarray, w: np.ndarray, reg: Regressor, block: int,
+               inv: np.ndarray) -> Influence:
+    sample = reg.sample if reg.sample is not None else np.arange(len(r))
+    return Influence(tuple(reg.experiments), np.asarray(reg.experiment_index), np.asarray(sample),
+                     (A * (w * w * r)[:, None]) @ inv, max(int(block), 1))
+
+
+def _shared_covariance(a: Influence, b: Influence) -> np.ndarray:
+    """Cross-covariance of two stages' own estimation errors from the records they share.
+
+    ``sum_blocks (sum_t psi_a,t)(sum_t psi_b,t)^T`` over the blocks (the longer of the two
+    stages' block lengths) of the experiments both use; zero when they share none.
+
+    Parameters
+    ----------
+    a, b : Influence
+        Of the two stages (``StageResult.influence``).
+
+    Returns
+    -------
+    ndarray, shape (p_a, p_b)
+    """
+    out = np.zeros((a.psi.shape[1], b.psi.shape[1]))
+    if not set(a.experiments) & set(b.experiments):
+        return out
+    L = max(a.block, b.block)
+    ia, sa = a.blocks(L)
+    ib, sb = b.blocks(L)
+    common = [k for k in ia if k in ib]
+    if common:
+        out = sa[[ia[k] for k in common]].T @ sb[[ib[k] for k in common]]
+    return out
 
 
 def _robust(sol: Solution, A: np.ndarray, reg: Regressor, cfg: StageConfig, block: int,
-            inv: np.ndarray) -> np.ndarray:
+            inv: np.ndarray) -> tuple[np.ndarray, Influence | None]:
+    """Batch-means sandwich ``inv S inv``, ``S = sum_b g_b g_b^T``, ``g_b = sum_{t in b} a_t w_t^2 r_t``
+    over blocks of ``block`` samples of each experiment, every equation's rows at those
+    instants in the same block (their errors share the derivatives' noise). With fewer than
+    10 blocks (run-downs) the Bartlett-window sum of :meth:`Influence.bartlett`; the iid
+    formula when asked or with fewer than two blocks' rows (then no influence)."""
     if cfg.covariance == "iid" or block <= 1:
-        return sol.covariance
-    key = reg.groups.astype(np.int64) * (len(reg.experiments) + 1) + reg.experiment_index
-    bounds = np.concatenate([[0], np.flatnonzero(np.diff(key)) + 1, [len(key)]])
-    c = _batch_cov(A, sol.residual, sol.row_weights, bounds, block, inv)
-    return sol.covariance if c is None else c
+        return sol.covariance, None
+    inf = _influence(A, sol.residual, sol.row_weights, reg, block, inv)
+    _, sums = inf.blocks()
+    if len(sums) >= 10:
+        return sums.T @ sums, inf
+    if len(sol.residual) < 2 * block:
+        return sol.covariance, None
+    return inf.bartlett(), inf
 
 
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
                  known_cov: np.ndarray, nominal: Mapping[str, float], report: IdentifiabilityReport | None = None,
                  block: int = 0, lmi: Any = None
-                 ) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None, np.ndarray]:
-    """Solve a stage; the last item is ``G`` (p, n_known): the estimate moves by ``-G d`` when
-    the values moved to the right-hand side move by ``d`` (``cov`` includes ``G known_cov G^T``)."""
+                 ) -> tuple[Solution, np.ndarray, np.ndarray, IdentifiabilityReport | None, np.ndarray, Influence | None]:
+    """Solve a stage; ``G`` (p, n_known): the estimate moves by ``-G d`` when the values moved
+    to the right-hand side move by ``d`` (``cov`` includes ``G known_cov G^T``); the last item
+    the rows' influence behind the batch covariance (None with the iid one)."""
     p = len(cfg.unknowns)
     A = reg.A[:, :p]
     kn = list(known_vals)
@@ -1135,16 +1223,16 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
         rep = analyse(None, cfg.unknowns, gram=H[:p, :p])
         sol, _ = solve_ols_gram(A, b, H[:p, :p], atb, cfg.unknowns, context=f"regress: stage '{cfg.name}'",
                                 report=rep)
-        cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(H[:p, :p]))
+        cov, inf = _robust(sol, A, reg, cfg, block, np.linalg.inv(H[:p, :p]))
         G = np.linalg.solve(H[:p, :p], H[:p, p:]) if kn else np.zeros((p, 0))
         if kn and np.any(known_cov):
             cov = cov + G @ known_cov @ G.T
-        return sol, cov, b, rep, G
+        return sol, cov, b, rep, G, inf
     lo, hi = _bounds(cfg, model, nominal)
     sol = solve(A, b, cfg.unknowns, method=cfg.estimator, groups=reg.groups, lower=lo, upper=hi, lmi=lmi,
                 context=f"regress: stage '{cfg.name}'", report=report)
     Aw0 = A * sol.row_weights[:, None]
-    cov = _robust(sol, A, reg, cfg, block, np.linalg.inv(Aw0.T @ Aw0))
+    cov, inf = _robust(sol, A, reg, cfg, block, np.linalg.inv(Aw0.T @ Aw0))
     G = np.zeros((p, 0))
     if kn:
         w = sol.row_weights
@@ -1153,7 +1241,7 @@ def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_
         G = np.linalg.solve(Aw.T @ Aw, Aw.T @ Akw)
     if kn and np.any(known_cov):
         cov = cov + G @ known_cov @ G.T
-    return sol, cov, b, report, G
+    return sol, cov, b, report, G, inf
 
 
 def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel | str,
@@ -1212,7 +1300,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
         from flexid.identify.regression.physical import mass_matrix_lmis
 
         lmi = mass_matrix_lmis(m, cfg.unknowns, {k: v for k, (v, _) in kvals.items()}, constants=cfg.constants)
-    sol, cov, b, ident, sens = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block, lmi)
+    sol, cov, b, ident, sens, inf = _solve_stage(reg, cfg, m, kvals, kc, nominal, ident, block * pr.decimate, lmi)
     fitted = b - sol.residual
     rms, fit, rstats = {}, {}, {}
     arrays: dict[str, np.ndarray] = {}
@@ -1235,7 +1323,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
     if cfg.repeat and len(parts) > 1:
         for i, part in enumerate(parts):
             try:
-                s_i = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block, lmi)[0]
+                s_i = _solve_stage(part, cfg, m, kvals, kc, nominal, None, block * pr.decimate, lmi)[0]
                 repeats.append((part.experiments[0], s_i.theta))
             except IdentificationError as e:
                 warns.append(f"repeat on '{part.experiments[0]}' skipped: {e}")
@@ -1255,7 +1343,7 @@ def run_stage(cfg: StageConfig, recording: Recording, *, model: RegressorModel |
                        len(reg.b), _unscaled_condition(reg.A[:, :p]), ident, rms, fit, tuple(repeats), tuple(warns),
                        arrays, inputs, sol.condition_number, reg.rows, removed,
                        tuple(sorted({float(e.sample_rate) for e in exps if e.sample_rate})), rstats, sens[:, :nknown],
-                       phys)
+                       phys, inf)
 
 
 #: a rule that removes more than this share of a stage's rows [%] warns
@@ -1367,13 +1455,19 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
     # joint covariance of every stage's estimates (one row per stage and parameter); at(name)
     # is the row of the latest estimate of a name
     joint = np.zeros((0, 0))
+    L = np.zeros((0, 0))  # the joint rows as a linear map of the stages' own errors (see _joint_update)
     at: dict[str, int] = {}
     for st in job.stages:
         ik = [at[k] for k in st.known]
         kc = joint[np.ix_(ik, ik)] if st.known else None
         r = run_stage(st, recording, model=model, known=est, known_covariance=kc)
+        own = np.hstack([_shared_covariance(r.influence, q.influence) if r.influence is not None
+                         and q.influence is not None else np.zeros((len(r.names), len(q.names))) for q in results]
+                        + [np.zeros((len(r.names), 0))])
+        joint, L, cov = _joint_update(joint, L, r.covariance, r.known_sensitivity, ik, own)
+        if not np.array_equal(cov, r.covariance):
+            r = dataclasses.replace(r, covariance=cov, stderr=np.sqrt(np.clip(np.diag(cov), 0, None)))
         results.append(r)
-        joint = _append_stage_covariance(joint, r.covariance, r.known_sensitivity, ik)
         for j, nm in enumerate(r.names):
             est[nm] = (float(r.values[j]), float(r.stderr[j]))
             at[nm] = len(joint) - len(r.names) + j
@@ -1445,25 +1539,38 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
         stage_results=tuple(results))
 
 
-def _append_stage_covariance(joint: np.ndarray, cov: np.ndarray, sens: np.ndarray, known_rows: Sequence[int]
-                             ) -> np.ndarray:
-    """The joint covariance with a stage's estimates appended.
+def _joint_update(joint: np.ndarray, L: np.ndarray, cov: np.ndarray, sens: np.ndarray, known_rows: Sequence[int],
+                  own: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The joint covariance with a stage's estimates appended; returns ``(joint, L, cov)``.
 
-    The stage's estimate is ``theta = theta_0 - G theta_known`` to first order (``G`` =
-    ``sens``), so its cross-covariance with every earlier row ``j`` is
-    ``-G joint[known, j]``; ``cov`` (the stage's own) already holds ``G joint[known, known] G^T``.
-    The stage's own data noise is taken as independent of the earlier stages' (true for
-    different experiments; stages on the same records share it, which this leaves out).
+    To first order the stage's error is ``e = u - G e_k``: ``u`` its own (data) error,
+    ``e_k`` the error of its ``known`` values (rows ``known_rows`` of the joint), ``G`` =
+    ``sens``. ``L`` maps the stages' own errors to the joint rows (``e_all = L u_all``),
+    ``own`` = ``cov(u, u_earlier)`` (nonzero for stages on the same records, from the
+    blocks they share). Then ``X = cov(u, e_all) = own L^T``, the cross-covariance with
+    every earlier row is ``X - G joint[known, :]`` and the stage's covariance is
+    ``cov - X_k G^T - G X_k^T`` (``cov`` = ``cov(u) + G joint[known, known] G^T``, what
+    :func:`run_stage` reports); ``X_k = X[:, known_rows]``.
     """
     n, p = len(joint), len(cov)
+    kr = list(known_rows)
+    X = own @ L.T if n else np.zeros((p, 0))
+    if kr and np.any(X[:, kr]):
+        Xk = X[:, kr]
+        cov = cov - Xk @ sens.T - sens @ Xk.T
     out = np.zeros((n + p, n + p))
     out[:n, :n] = joint
     out[n:, n:] = cov
-    if len(known_rows) and n:
-        cross = -sens @ joint[list(known_rows), :]
+    Ln = np.zeros((n + p, n + p))
+    Ln[:n, :n] = L
+    Ln[n:, n:] = np.eye(p)
+    if n:
+        cross = X - sens @ joint[kr, :] if kr else X
         out[n:, :n] = cross
         out[:n, n:] = cross.T
-    return out
+        if kr:
+            Ln[n:, :n] = -sens @ L[kr, :]
+    return out, Ln, cov
 
 
 def validate_parameters(job: RegressionPlan, recording: Recording, params: Mapping[str, float],
