@@ -122,3 +122,146 @@ def test_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     z = _z_scores(range(100))
     cover = float(np.mean(np.abs(z) < 1.96))
     assert 0.90 <= cover <= 0.99
+
+
+# --------------------------------------------------------------------------- two-link
+# The built-in two-link template (thesis 8.3) on records generated here at the thesis'
+# 100 Hz: the two motor stands (random torque, run-downs both directions, the motor model
+# above) and the robot of eq. 8.1-8.3 at three poses, integrated by RK4 (20 steps per
+# sample, ZOH torque, Coulomb friction sgn(v)) under a PD feedback at the sample rate (the
+# recorded torque includes it); encoders and the LVDT quantised at the setup's
+# resolutions with half a count of noise before the rounding, an offset on the motor-1
+# encoder, noise on both torques. Table 8.1 values perturbed by up to +-20 % per run.
+
+TL_TRUTH = {"Im1": 1.936, "Cm1": 1.4, "Fm1": 5.28, "Im2": 0.25, "Cm2": 0.4, "Fm2": 1.37, "Kj1": 1223.0,
+            "A1": 6.42, "A2": 0.853, "Ac": 1.05}
+TL_RES = {"theta_m1": 2 * np.pi / 1024000, "theta_l2": 2 * np.pi / 655360, "q_j1": 4.071e-5}
+TL_POSES = ((0.0, 0.0), (0.0, np.pi / 2), (0.0, -np.pi / 3))
+
+
+def _band(rng, n, rms):
+    from scipy import signal as sps
+
+    w = sps.sosfilt(sps.butter(4, 20.0, fs=FS, output="sos"), rng.normal(0, 1, n))
+    return rms * w / np.std(w)
+
+
+def _robot(p, u_ext, pose, sub=20):
+    """RK4 of eq. 8.1-8.3 (``p`` arrays of shape (m,), one per trajectory), ``u_ext`` shape
+    (2, m, n) [N m] plus PD feedback about ``pose`` (shape (2, m)) held over each sample.
+    Returns theta_m1, q_j1, theta_l2 and the applied torques, each shape (m, n)."""
+    m, n = u_ext.shape[1:]
+    h = 1.0 / (FS * sub)
+    x = np.zeros((6, m))
+    x[0] = x[1] = pose[0]
+    x[2] = pose[1]
+
+    def f(x, u1, u2):
+        q0, q1, q2, w0, w1, w2 = x
+        c, sn = np.cos(q2), p["Ac"] * np.sin(q2)
+        spring = p["Kj1"] * (q1 - q0)
+        r0 = u1 - p["Cm1"] * w0 + spring - p["Fm1"] * np.sign(w0)
+        r1 = sn * (2.0 * w1 * w2 + w2 * w2) - spring
+        r2 = u2 - sn * w1 * w1 - p["Cm2"] * w2 - p["Fm2"] * np.sign(w2)
+        a11, a12 = p["A1"] + 2.0 * p["Ac"] * c, p["A2"] + p["Ac"] * c
+        mcc = p["A2"] * a11 - a12 * a12
+        return np.array([w0, w1, w2, r0 / p["Im1"], (p["A2"] * r1 - a12 * r2) / mcc, (a11 * r2 - a12 * r1) / mcc])
+
+    out = np.empty((5, m, n))
+    for k in range(n):
+        u1 = u_ext[0, :, k] - 300.0 * (x[0] - pose[0]) - 30.0 * x[3]
+        u2 = u_ext[1, :, k] - 20.0 * (x[2] - pose[1]) - 3.0 * x[5]
+        out[:, :, k] = x[0], x[1] - x[0], x[2], u1, u2
+        for _ in range(sub):
+            k1 = f(x, u1, u2)
+            k2 = f(x + 0.5 * h * k1, u1, u2)
+            k3 = f(x + 0.5 * h * k2, u1, u2)
+            k4 = f(x + h * k3, u1, u2)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return out
+
+
+def _quantised(rng, y, res):
+    return np.round((y + rng.normal(0, 0.5 * res, y.shape)) / res) * res
+
+
+def _two_link_records(seeds, n_stand=3000, n_robot=3000):
+    """One Recording and its truth per seed (the robot trajectories of all seeds at once)."""
+    rngs = [np.random.default_rng(1000 + s) for s in seeds]
+    truths = [{k: v * (1 + r.uniform(-0.2, 0.2)) for k, v in TL_TRUTH.items()} for r in rngs]
+    m = len(seeds) * len(TL_POSES)
+    p = {k: np.repeat([t[k] for t in truths], len(TL_POSES)) for k in TL_TRUTH}
+    u_ext = np.empty((2, m, n_robot))
+    for i, r in enumerate(rngs):
+        for j in range(len(TL_POSES)):
+            u_ext[0, i * len(TL_POSES) + j] = _band(r, n_robot, 20.0)
+            u_ext[1, i * len(TL_POSES) + j] = _band(r, n_robot, 4.5)
+    pose = np.array(TL_POSES * len(seeds)).T
+    rob = _robot(p, u_ext, pose)
+    out = []
+    for i, (r, t) in enumerate(zip(rngs, truths)):
+        exps = []
+        for ax, (inn, cc, ff, sig, rms, v0) in enumerate((("Im1", "Cm1", "Fm1", "theta_m1", 20.0, 8.0),
+                                                          ("Im2", "Cm2", "Fm2", "theta_l2", 4.5, 12.0)), 1):
+            for nm, u, vel in (("random", _band(r, n_stand, rms), 0.0), ("rundown_pos", np.zeros(600), v0),
+                               ("rundown_neg", np.zeros(600), -v0)):
+                th = _simulate(u, t[inn], t[cc], t[ff], v0=vel)
+                tq = u + r.normal(0, 0.02 * rms, len(u))
+                e = Experiment.from_arrays({f"torque{ax}": tq, sig: _quantised(r, th, TL_RES[sig])},
+                                           units={f"torque{ax}": "N*m", sig: "rad"}, sample_rate=FS,
+                                           name=f"stand{ax}_{nm}", kind="random" if nm == "random" else "rundown",
+                                           stand=ax)
+                exps.append(_with_resolution(e))
+        for j, ps in enumerate(TL_POSES):
+            q0, qj, q2, u1, u2 = rob[:, i * len(TL_POSES) + j]
+            sigs = {"torque1": u1 + r.normal(0, 0.4, len(u1)), "torque2": u2 + r.normal(0, 0.09, len(u2)),
+                    "theta_m1": _quantised(r, q0 + 0.37, TL_RES["theta_m1"]),
+                    "theta_l2": _quantised(r, q2, TL_RES["theta_l2"]), "q_j1": _quantised(r, qj, TL_RES["q_j1"])}
+            e = Experiment.from_arrays(sigs, units={k: "N*m" if k.startswith("torque") else "rad" for k in sigs},
+                                       sample_rate=FS, name=f"noise_pose{j}", kind="random", pose=list(ps))
+            exps.append(_with_resolution(e))
+        out.append((Recording(exps, setup=None), t))
+    return out
+
+
+def _with_resolution(e):
+    return dataclasses.replace(e, signals={k: dataclasses.replace(s, resolution=TL_RES[k]) if k in TL_RES else s
+                                           for k, s in e.signals.items()})
+
+
+def _two_link_z(seeds):
+    """(estimate - truth) / stderr of every Table 8.1 parameter (and Im2) per run, by name."""
+    from flexid.identify.regression.templates import template
+
+    z = []
+    for rec, truth in _two_link_records(seeds):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FlexidWarning)  # the stiction rule's share of rows
+            r = run_job(template("two-link", rec), rec)
+        z.append({n: (v - truth[n]) / s for n, v, s in zip(r.names, r.values, r.stderr) if n in truth})
+    return z
+
+
+def _coverage_table(z):
+    names = list(z[0])
+    Z = np.array([[d[n] for n in names] for d in z])
+    return float(np.mean(np.abs(Z) < 1.96)), {n: float(np.mean(np.abs(Z[:, j]) < 1.96)) for j, n in enumerate(names)}
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured 77.8 % (issue 18.2 open): Kj1, A1, Ac biased by -1.3 to -1.8 "
+                   "of their spread (-0.33 to -0.67 %), not too small standard errors")
+def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
+    """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
+
+    Measured (seeds 0-99, ~10 min on a loaded 2-core machine): 77.8 % overall (71.0 %
+    before the stage-covariance changes of docs/methods.md); per parameter Im1 93, Cm1 91,
+    Fm1 90, Im2 89, Cm2 76, Fm2 77, Kj1 67, A1 67, A2 83, Ac 45 % (before: 92, 63, 70,
+    87, 65, 63, 67, 71, 84, 48 %). Ratio of the estimates' spread to the mean standard
+    error: 1.00-1.25 except Cm2 2.00, Fm2 1.79, A2 1.34; the mean error of Kj1 is -1.34
+    of its spread (-0.38 %), A1 -1.26, Ac -1.84, A2 -0.75: a bias, which no covariance
+    covers. It stays without Coulomb friction, with 30 times finer encoder steps and with
+    60 RK4 steps per sample, and shrinks to -0.1..-0.2 % at 400 Hz."""
+    cover, per = _coverage_table(_two_link_z(range(100)))
+    assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
+                                   + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))
