@@ -250,7 +250,7 @@ def _coverage_table(z):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured 77.8 % (issue 18.2 open): Kj1, A1, Ac biased by -1.3 to -1.8 "
-                   "of their spread (-0.33 to -0.67 %), not too small standard errors")
+                   "times their spread (-0.33 to -0.67 %), not too small standard errors")
 def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
 
@@ -260,8 +260,11 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     87, 65, 63, 67, 71, 84, 48 %). Ratio of the estimates' spread to the mean standard
     error: 1.00-1.25 except Cm2 2.00, Fm2 1.79, A2 1.34; the mean error of Kj1 is -1.34
     of its spread (-0.38 %), A1 -1.26, Ac -1.84, A2 -0.75: a bias, which no covariance
-    covers. It stays without Coulomb friction, with 30 times finer encoder steps and with
-    60 RK4 steps per sample, and shrinks to -0.1..-0.2 % at 400 Hz."""
+    covers. Kj1 alone (spring stage, the true Im1, Cm1, Fm1 given; 3 records each): -0.2 to
+    -0.65 %, the same with 30 times finer encoder steps, 100 times finer LVDT steps, 60 RK4
+    steps per sample, no prefilter or a wider stiction margin; near zero without motor 1's
+    Coulomb friction. With Karnopp sticking, softer feedback and 60 N m: -0.7 % even
+    without Coulomb friction, -0.1 to -0.2 % at 400 Hz (measured once, not tests)."""
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))
