@@ -108,8 +108,8 @@ def _z_scores(seeds):
 
 def test_intervals_cover_the_truth_on_five_fresh_records():
     # 5 runs x (J, B, Fc) = 15 intervals (fast: the 100-run test is below); measured: all 15
-    # cover (largest |z| 1.10). Bound: at least 12; at a true 95 % coverage 11 or fewer of 15
-    # has probability 0.5 %
+    # cover (largest |z| 1.24; 1.10 before the time-blocked covariance). Bound: at least 12;
+    # at a true 95 % coverage 11 or fewer of 15 has probability 0.5 %
     z = _z_scores(range(5))
     assert z.shape == (5, 3)
     assert np.count_nonzero(np.abs(z) < 1.96) >= 12
