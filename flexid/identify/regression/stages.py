@@ -1125,11 +1125,11 @@ class Influence:
     def blocks(self, block: int | None = None) -> tuple[dict[tuple[str, int], int], np.ndarray]:
         """Block sums: ``({(experiment, block number): row of sums}, sums (n_blocks, p))``."""
         L = int(block or self.block)
-        key = self.experiment_index.astype(np.int64) * (int(self.sample.max(initial=0)) // L + 2) + self.sample // L
+        width = int(self.sample.max(initial=0)) // L + 2
+        key = self.experiment_index.astype(np.int64) * width + self.sample // L
         u, inv = np.unique(key, return_inverse=True)
         sums = np.zeros((len(u), self.psi.shape[1]))
         np.add.at(sums, inv.ravel(), self.psi)
-        width = int(self.sample.max(initial=0)) // L + 2
         index = {(self.experiments[int(k // width)], int(k % width)): i for i, k in enumerate(u)}
         return index, sums
 
