@@ -117,8 +117,9 @@ def test_intervals_cover_the_truth_on_five_fresh_records():
 
 @pytest.mark.slow
 def test_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
-    # issue 18.2: 100 runs x 3 parameters = 300 intervals; measured 93.7 % (J 93, B 93,
-    # Fc 95 %); 440 s on a loaded 2-core machine
+    # issue 18.2: 100 runs x 3 parameters = 300 intervals; measured 93.0 % (J 94, B 91,
+    # Fc 94 %; 93.7 %, J 93, B 93, Fc 95 % with the earlier row-run blocks); 300-440 s on a
+    # loaded 2-core machine
     z = _z_scores(range(100))
     cover = float(np.mean(np.abs(z) < 1.96))
     assert 0.90 <= cover <= 0.99
