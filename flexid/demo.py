@@ -36,7 +36,7 @@ DEMO_STEPS: dict[str, list[dict[str, Any]]] = {
                      "fixed_den": [1.0, -2.0, 1.0], "prefilter": [2, 10.0]}},
         {"name": "H3", "run": "arx.series", "uses": {"h1": "H1", "h2": "H2"}},
         {"name": "FRF", "run": "frf", "experiments": ["stepped_sine"],
-         "options": {"input": "torque", "outputs": ["theta_m", "strain"]}},
+         "options": {"input": "torque", "output": ["theta_m", "strain"]}},
         {"name": "SS", "run": "frf.fit", "uses": {"frf": "FRF"}, "options": {"output": "theta_m", "na": 2, "nb": 3, "nk": 1,
                                                                        "den_factor": [1.0, -2.0, 1.0]}},
         {"name": "H3_vs_FRF", "run": "compare", "uses": {"model": "H3", "frf": "FRF"}, "options": {"output": "theta_m"}},
