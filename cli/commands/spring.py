@@ -205,8 +205,8 @@ def modal_cmd(
     data: Optional[Path] = typer.Option(None, "--data", "-d", help="Recording with free-vibration (modal test) experiments."),
     experiment: List[str] = typer.Option([], "--experiment", "-e", help="Modal-test experiment of --data (repeat, "
                                                                         "one per pose)."),
-    outputs: List[str] = typer.Option(["q1", "q2"], "-y", "--output",
-                                      help="Signal of the free response; repeat for several."),
+    output: List[str] = typer.Option(["q1", "q2"], "-y", "--output",
+                                     help="Signal of the free response; repeat for several."),
     plant: str = typer.Option("scara-s600", "--plant", help="Plant with link_mass_matrix(q2)."),
     reference_k: Optional[str] = typer.Option(None, "--reference-k", help="Published K to compare, e.g. '124743,12062'."),
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
@@ -235,7 +235,7 @@ def modal_cmd(
                 raise OptionError(f"spring modal: {data} has no modal-test experiment; name them with -e "
                                   f"(has: {', '.join(rec.experiments)})")
             res = fit_modal_springs_from_data([rec.experiment(n) for n in names],
-                                              outputs=list(outputs),
+                                              output=list(output),
                                               mass_matrix=p.link_mass_matrix, reference_k=ref)
             common.emit(res, json_out=json_out, output=out)
             _tables(res, json_out)

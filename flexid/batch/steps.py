@@ -528,14 +528,14 @@ def spring_modal_step(*, plant: str = "scara-s600", farah: bool = True) -> Any:
                              reference_k=[p.params.k1, p.params.k2])
 
 
-def spring_modal_data_step(experiments: list, *, plant: str = "scara-s600", outputs: list | None = None,
+def spring_modal_data_step(experiments: list, *, plant: str = "scara-s600", output: str | list | None = None,
                            n_modes: int = 2) -> Any:
     """``flexid spring modal --data``: Farah eq. 4 on modal tests (free responses at several poses)."""
     from flexid.identify.springs import fit_modal_springs_from_data
     from flexid.plants import get_plant
 
     p = get_plant(plant)
-    return fit_modal_springs_from_data(experiments, outputs=list(outputs or ["q1", "q2"]),
+    return fit_modal_springs_from_data(experiments, output=output or ["q1", "q2"],
                                        mass_matrix=p.link_mass_matrix, n_modes=n_modes)
 
 

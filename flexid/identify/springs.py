@@ -918,8 +918,8 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
 
 
 # ====================================================================== modal data from records
-def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], n_modes: int = 2,
-                             skip: int = 5) -> Result:
+def modes_from_free_response(experiment: Experiment, *, output: str | Sequence[str] | None = None, n_modes: int = 2,
+                             skip: int = 5, **kwargs: Any) -> Result:
     """Natural frequencies and damping of a free vibration record (modal test, Farah 2.4.3).
 
     The outputs (e.g. the link angles after an impact, motors held) share one
@@ -932,8 +932,9 @@ def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], 
     ----------
     experiment : Experiment
         Kind ``free`` (or any record of a free response), with ``sample_rate``.
-    outputs : sequence of str
-        Signals of the free response.
+    output : str or sequence of str
+        Name(s) of the signal(s) of the free response (required; keyword ``None``
+        only so that a misspelled name is reported as such).
     n_modes : int
         Number of lightly damped modes (AR order ``2 n_modes``).
     skip : int
@@ -949,9 +950,15 @@ def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], 
     ------
     IdentificationError
         Too few samples, or fewer lightly damped complex modes than ``n_modes``.
+    OptionError
+        No ``output``, or an unknown option (the earlier ``outputs`` is refused naming ``output``).
     """
     from flexid.lti import roots_to_modes
 
+    refuse_unknown_options("modes_from_free_response", kwargs, modes_from_free_response)
+    if output is None:
+        raise OptionError("modes_from_free_response: give output, the signal(s) of the free response")
+    outputs = [output] if isinstance(output, str) else list(output)
     if not n_modes >= 1:
         raise OptionError(f"modes_from_free_response: n_modes must be >= 1, got {n_modes}")
     fs = experiment.sample_rate
@@ -1005,16 +1012,51 @@ def modes_from_free_response(experiment: Experiment, *, outputs: Sequence[str], 
                   inputs=provenance(experiment), fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})
 
 
-def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: Sequence[str],
+def fit_modal_springs_from_data(experiments: Sequence[Experiment], *,
+                                output: str | Sequence[str] | None = None,
                                 mass_matrix: Callable[[float], np.ndarray], zeta_pose: float | None = None,
-                                n_modes: int = 2, reference_k: Sequence[float] | None = None) -> Result:
+                                n_modes: int = 2, reference_k: Sequence[float] | None = None,
+                                **kwargs: Any) -> Result:
     """Farah eq. 4 on measured modal data: modes of free responses at several poses, then K and C.
 
     Each experiment's pose gives the elbow angle ``q2`` (its second entry, [rad]); the
     modes come from :func:`modes_from_free_response`, their standard errors are the
     frequency errors of :func:`fit_modal_springs`, and the damping ratios measured at
     ``zeta_pose`` [deg] (default: the first pose) give the damping coefficients.
+
+    Parameters
+    ----------
+    experiments : sequence of Experiment
+        Free responses (modal tests), one per pose; attribute ``pose`` ``(q1, q2)`` [rad].
+    output : str or sequence of str
+        Name(s) of the signal(s) of the free response (as :func:`modes_from_free_response`).
+    mass_matrix : callable
+        ``M(q2)`` [kg*m^2], shape (2, 2), of the links.
+    zeta_pose : float, optional
+        Pose ``q2`` [deg] whose damping ratios give the damping (default: the first pose).
+    n_modes : int
+        Number of modes per pose.
+    reference_k : sequence of float, optional
+        Published stiffness [N*m/rad] to compare.
+
+    Returns
+    -------
+    Result
+        As :func:`fit_modal_springs`, with table ``"modes"`` (one row per experiment) and
+        ``settings["experiments"]``, ``settings["outputs"]``.
+
+    Raises
+    ------
+    OptionError
+        No experiment or no ``output``, ``zeta_pose`` not a measured pose, or an unknown option (the earlier
+        ``outputs`` is refused naming ``output``).
+    IdentificationError
+        An experiment without pose, two at the same pose, or as :func:`modes_from_free_response`.
     """
+    refuse_unknown_options("fit_modal_springs_from_data", kwargs, fit_modal_springs_from_data)
+    if output is None:
+        raise OptionError("fit_modal_springs_from_data: give output, the signal(s) of the free response")
+    outputs = [output] if isinstance(output, str) else list(output)
     if len(experiments) < 1:
         raise OptionError("fit_modal_springs_from_data: no experiment given")
     freqs: dict[float, list[float]] = {}
@@ -1027,7 +1069,7 @@ def fit_modal_springs_from_data(experiments: Sequence[Experiment], *, outputs: S
         q2 = round(math.degrees(e.pose[1]), 6)
         if q2 in freqs:
             raise IdentificationError(f"modal: two experiments at q2 = {q2} deg; give one per pose")
-        m = modes_from_free_response(e, outputs=outputs, n_modes=n_modes)
+        m = modes_from_free_response(e, output=outputs, n_modes=n_modes)
         freqs[q2] = [m[f"f{i + 1}"] for i in range(n_modes)]
         se[q2] = [max(m.param(f"f{i + 1}").stderr or 0.0, 1e-6 * m[f"f{i + 1}"]) for i in range(n_modes)]
         zetas[q2] = [m[f"zeta{i + 1}"] for i in range(n_modes)]

@@ -259,13 +259,13 @@ def test_modal_springs_from_simulated_modal_tests():
 
     p = get_plant("scara-s600")
     es = _modal_tests(c1=0.0, c2=0.0)
-    m = modes_from_free_response(es[0], outputs=["q1", "q2"])
+    m = modes_from_free_response(es[0], output=["q1", "q2"])
     f_true = p.modal_frequencies([math.pi / 2, 0.0])
     assert m["f1"] == pytest.approx(f_true[0], rel=1e-4) and m["f2"] == pytest.approx(f_true[1], rel=1e-4)
-    r = fit_modal_springs_from_data(es, outputs=["q1", "q2"], mass_matrix=p.link_mass_matrix)
+    r = fit_modal_springs_from_data(es, output=["q1", "q2"], mass_matrix=p.link_mass_matrix)
     assert r["k1"] == pytest.approx(p.params.k1, rel=1e-3) and r["k2"] == pytest.approx(p.params.k2, rel=1e-3)
     assert "modes" in r.tables
-    rd = fit_modal_springs_from_data(_modal_tests(), outputs=["q1", "q2"], mass_matrix=p.link_mass_matrix)
+    rd = fit_modal_springs_from_data(_modal_tests(), output=["q1", "q2"], mass_matrix=p.link_mass_matrix)
     assert rd["k1"] == pytest.approx(p.params.k1, rel=0.01) and rd["k2"] == pytest.approx(p.params.k2, rel=0.01)
     assert rd.fit["chi2"] / rd.fit["dof"] > 10  # the undamped eq. 4 does not fit damped modes exactly
 
@@ -275,6 +275,9 @@ def test_modal_from_free_response_errors():
 
     e = _modal_tests()[0]
     with pytest.raises(IdentificationError, match="found .* lightly damped mode"):
-        modes_from_free_response(e, outputs=["q1", "q2"], n_modes=3)
+        modes_from_free_response(e, output=["q1", "q2"], n_modes=3)
     with pytest.raises(NotFoundError, match="has no signal 'nope'"):
-        modes_from_free_response(e, outputs=["nope"])
+        modes_from_free_response(e, output="nope")
+    with pytest.raises(OptionError, match=r"^modes_from_free_response: give output, the signal\(s\) of the free "
+                                          r"response$"):
+        modes_from_free_response(e)

@@ -213,6 +213,25 @@ def test_frf_old_outputs_name_is_refused_naming_output(fn_ref, step):
     assert check_options(step, {"input": "u", "output": ["y1", "y2"]}) is None
 
 
+@pytest.mark.parametrize("fn_ref", ["flexid.identify.springs:modes_from_free_response",
+                                    "flexid.identify.springs:fit_modal_springs_from_data"])
+def test_modal_old_outputs_name_is_refused_naming_output(fn_ref):
+    """``outputs`` became ``output`` on the spring modal functions (as the FRFs, fit_arx and
+    fit_subspace): the library and the ``spring.modal_data`` step refuse the old name and name the new one."""
+    from flexid.errors import OptionError
+
+    fn = _func(fn_ref)
+    with pytest.raises(OptionError, match=rf"^{fn.__name__}: unknown option\(s\) outputs \(options: output, "
+                                          r".*\); did you mean 'output'\?$"):
+        fn([], outputs=["q1", "q2"], **({"mass_matrix": None} if "springs_from" in fn_ref else {}))
+    res = check_options("spring.modal_data", {"outputs": ["q1", "q2"]})
+    assert res is not None and res[0] == "outputs"
+    assert res[1].startswith("step 'spring.modal_data' has no option 'outputs' (options of ") and \
+        res[1].endswith("; did you mean 'output'?")
+    assert check_options("spring.modal_data", {"output": ["q1", "q2"]}) is None
+    assert check_options("spring.modal_data", {"output": "q1"}) is None
+
+
 @pytest.mark.parametrize("name", sorted(FRICTION))
 def test_friction_misspelled_option_is_refused_on_all_three(name):
     """The library lists the valid options; the step and the CLI refuse the name (issue 14)."""
