@@ -87,16 +87,15 @@ from scipy import optimize
 from scipy.signal import lfilter
 
 from flexid.data.model import Experiment, Recording, common_sample_rate, resolve_experiments, same_rate
-from flexid.errors import (FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int,
-                           refuse_unknown_options)
+from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int
 from flexid.identify.options import option, takes_options
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import wn_zeta_gradients
 from flexid.results import Result, Table, provenance
 from flexid.signals.metrics import fit_percent, residual_tests
 
-__all__ = ["SubspaceResult", "SubspaceOptions", "Prediction", "fit_subspace", "refine_pem", "mac", "predict_kstep",
-           "simulate_predict", "order_by_gap", "WEIGHTINGS", "CRITERIA"]
+__all__ = ["SubspaceResult", "SubspaceOptions", "RefinePemOptions", "Prediction", "fit_subspace", "refine_pem", "mac",
+           "predict_kstep", "simulate_predict", "order_by_gap", "WEIGHTINGS", "CRITERIA"]
 
 WEIGHTINGS = ("n4sid", "moesp", "cva")
 CRITERIA = ("output_error", "innovation")
@@ -145,6 +144,21 @@ class SubspaceOptions:
     predict: int = option(1, "Horizon of the k-step prediction fit [samples].", units="samples", integer=True,
                           minimum=1)
     max_lag: int = option(25, "Lags of the residual tests [samples].", units="samples", integer=True, minimum=1)
+
+
+@dataclass(frozen=True)
+class RefinePemOptions:
+    """The options of :func:`refine_pem`: its signature derives from them and each value is
+    checked once, when they are built (the refinement's share of :class:`SubspaceOptions`,
+    same names, defaults and rules, plus ``max_nfev``)."""
+
+    criterion: str = option("output_error", "output_error | innovation (refinement).", choices=CRITERIA)
+    feedthrough: bool = option(False, "Estimate the direct term D.", rule="True or False", check=_is_bool)
+    predict: int = option(1, "Horizon of the k-step prediction fit [samples].", units="samples", integer=True,
+                          minimum=1)
+    max_lag: int = option(25, "Lags of the residual tests [samples].", units="samples", integer=True, minimum=1)
+    max_nfev: int | None = option(None, "Residual evaluations allowed to least_squares (default: "
+                                        "20 (n_parameters + 1)).", integer=True, minimum=1)
 
 
 # ----------------------------------------------------------------------------- result
@@ -1514,11 +1528,13 @@ def _model_parts(result: Result | StateSpace | TransferFunction):
     return m, K
 
 
+@takes_options(RefinePemOptions)
 def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Experiment | Sequence[Experiment | str]
-               | Recording, *, criterion: str = "output_error", feedthrough: bool = False, predict: int = 1,
-               max_lag: int = 25, max_nfev: int | None = None, recording: Recording | None = None,
-               name: str = "pem", **kwargs: Any) -> SubspaceResult:
+               | Recording, *, recording: Recording | None = None, name: str = "pem",
+               options: RefinePemOptions) -> SubspaceResult:
     """Prediction-error refinement of a discrete LTI model in real modal form.
+
+    The options are the fields of :class:`RefinePemOptions` (keyword arguments).
 
     Parameters
     ----------
@@ -1540,7 +1556,9 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
         Residual evaluations allowed to ``least_squares`` (Jacobian columns included; default
         ``20 (n_parameters + 1)``, about 20 iterations).
     recording : Recording, optional
+        Where experiment names are looked up.
     name : str
+        Name of the result.
 
     Returns
     -------
@@ -1553,14 +1571,14 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
     Raises
     ------
     OptionError
-        Unknown keyword, bad criterion, a model that is not discrete LTI.
+        Unknown keyword, an option that breaks its rule (checked when :class:`RefinePemOptions`
+        is built: ``refine_pem: predict must be an integer >= 1, got 0``), a model that is not
+        discrete LTI.
     NotFoundError
         A model input or output missing from an experiment.
     """
-    refuse_unknown_options("refine_pem", kwargs, refine_pem)
-    if criterion not in CRITERIA:
-        raise OptionError(f"pem: criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
-    check_int("ss", "predict", predict, 1)
+    o = options
+    criterion, feedthrough, predict, max_lag, max_nfev = o.criterion, o.feedthrough, o.predict, o.max_lag, o.max_nfev
     ssm, K0 = _model_parts(model)
     data = _data(_experiments(experiments, recording), tuple(ssm.inputs), tuple(ssm.outputs), recording)
     if not same_rate(data.fs, 1.0 / ssm.dt):

@@ -292,6 +292,29 @@ def test_options_are_checked_once_by_the_options_type(opts, msg):
         fit_subspace([], input=IN, output=OUT, **opts)
 
 
+@pytest.mark.parametrize("opts, msg", [
+    ({"predict": 0}, r"predict must be an integer >= 1, got 0"),
+    ({"max_lag": 1.5}, r"max_lag must be an integer >= 1, got 1.5"),
+    ({"max_nfev": 0}, r"max_nfev must be an integer >= 1, got 0"),
+    ({"feedthrough": 1}, r"feedthrough must be True or False, got 1"),
+    ({"criterion": "ml"}, r"criterion must be 'output_error' or 'innovation', got 'ml'"),
+    ({"max_nfevs": 5}, r"unknown option\(s\) max_nfevs \(options: recording, name, criterion, feedthrough, "
+                       r"predict, max_lag, max_nfev\); did you mean 'max_nfev'\?"),
+])
+def test_refine_pem_options_are_checked_once_by_the_options_type(opts, msg):
+    """Checked when RefinePemOptions is built, before the model or any data is looked at."""
+    import inspect
+
+    from flexid.identify.subspace import RefinePemOptions
+
+    assert refine_pem.options_type is RefinePemOptions
+    assert list(inspect.signature(refine_pem).parameters) == ["model", "experiments", "recording", "name",
+                                                              "criterion", "feedthrough", "predict", "max_lag",
+                                                              "max_nfev"]
+    with pytest.raises(OptionError, match=rf"^refine_pem: {msg}$"):
+        refine_pem(None, [], **opts)
+
+
 @pytest.mark.parametrize("sig, msg", [
     ({"input": 3, "output": "y"}, r"ss: input must be a signal name or a list of them, got 3"),
     ({"input": [], "output": "y"}, r"ss: input must be one or more signal names, got \[\]"),
