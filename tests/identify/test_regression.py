@@ -19,7 +19,7 @@ import pytest
 
 from flexid.data import Recording, read
 from flexid.errors import ConfigError, IdentificationError, NotFoundError
-from flexid.identify.regression import (Equation, Job, Param, Processing, RegressorModel, Selection, StageConfig,
+from flexid.identify.regression import (Equation, RegressionPlan, Param, Processing, RegressorModel, Selection, StageConfig,
                                         analyse, get_model, identifiability, load_job, parse_job,
                                         register_model, run_job, run_stage, solve)
 from flexid.identify.regression.templates import template
@@ -298,7 +298,7 @@ def test_unknown_experiment_and_signal_list_what_exists():
 
 
 def test_uncovered_parameter_and_unknown_keys_are_config_errors():
-    job = Job("two-link-flexible-joint", (StageConfig("s", ("8.2",), ("A2", "Ac"), Selection(names=("x",))),))
+    job = RegressionPlan("two-link-flexible-joint", (StageConfig("s", ("8.2",), ("A2", "Ac"), Selection(names=("x",))),))
     with pytest.raises(ConfigError, match=r"equation '8.2' has parameter\(s\) Cm2, Fm2 that are neither"):
         job.check()
     import tomllib

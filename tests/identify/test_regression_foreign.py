@@ -19,7 +19,7 @@ import pytest
 
 from flexid.data import Experiment, Recording, Signal, write
 from flexid.errors import ConfigError, FlexidWarning, NotFoundError
-from flexid.identify.regression import (Job, Processing, Selection, StageConfig, build_regressor, get_model,
+from flexid.identify.regression import (RegressionPlan, Processing, Selection, StageConfig, build_regressor, get_model,
                                         load_job, run_job, run_stage, validate_parameters)
 
 TRUE = {"m": 25.0, "c": 300.0, "Fc": 12.0, "f0": 3.0}   # kg, N*s/m, N, N
@@ -174,7 +174,7 @@ def test_every_rule_reports_rows_removed_and_a_large_removal_warns(drive, model_
 
 
 def test_summary_shows_rows_removed_deadzone_and_both_condition_numbers(drive, model_file):
-    res = _run(Job(model=f"{model_file}:MODEL", stages=(
+    res = _run(RegressionPlan(model=f"{model_file}:MODEL", stages=(
         StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),)), drive)
     text = res.summary().text
     assert "(unscaled)" in text and "(column-scaled)" in text
@@ -214,7 +214,7 @@ def test_condition_number_unscaled_and_column_scaled(drive, model_file):
 
 # ---------------------------------------------------------------- item 6: held-out validation
 def test_validate_on_scores_the_parameters_on_a_held_out_record(drive, model_file):
-    job = Job(model=f"{model_file}:MODEL", stages=(
+    job = RegressionPlan(model=f"{model_file}:MODEL", stages=(
         StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),))
     res = _run(job, drive, validate_on="v")
     err = res.fit["validation_error_pct"]
@@ -235,7 +235,7 @@ def test_validate_on_scores_the_parameters_on_a_held_out_record(drive, model_fil
 
 
 def test_validate_on_an_unknown_experiment_is_one_line(drive, model_file):
-    job = Job(model=f"{model_file}:MODEL", stages=(
+    job = RegressionPlan(model=f"{model_file}:MODEL", stages=(
         StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),))
     with pytest.raises(NotFoundError, match=r"validate_on: no experiment 'nope' in .* \(has: r, v\)"):
         _run(job, drive, validate_on=["nope"])
@@ -313,7 +313,7 @@ def test_every_stage_states_its_sample_rate_and_derivative(drive, model_file):
     # issue 18.4: the result, its summary and the report say the rate the derivatives were taken at
     from flexid.report import render_report
 
-    res = _run(Job(model=f"{model_file}:MODEL", stages=(
+    res = _run(RegressionPlan(model=f"{model_file}:MODEL", stages=(
         StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),)), drive)
     st = res.stages[0]
     fs = drive.experiments["r"].sample_rate
@@ -324,7 +324,7 @@ def test_every_stage_states_its_sample_rate_and_derivative(drive, model_file):
 
 # ---------------------------------------------------------------- issue 20.3: Farah 2.4.2's torque error statistics
 def test_residual_mean_and_std_on_the_estimation_and_the_held_out_record(drive, model_file):
-    job = Job(model=f"{model_file}:MODEL", stages=(
+    job = RegressionPlan(model=f"{model_file}:MODEL", stages=(
         StageConfig("s", (), ("m", "c", "Fc", "f0"), Selection(names=("r",))),))
     res = _run(job, drive, validate_on="v")
     model = get_model(f"{model_file}:MODEL", allow_code=True)

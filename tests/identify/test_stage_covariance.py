@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from flexid.data import Experiment, Recording
-from flexid.identify.regression import (Equation, Job, Param, Processing, RegressorModel, Selection, StageConfig,
+from flexid.identify.regression import (Equation, RegressionPlan, Param, Processing, RegressorModel, Selection, StageConfig,
                                         register_model, run_job)
 
 P, Q, R = 2.0, -1.0, 0.5
@@ -58,7 +58,7 @@ def _recording(rng):
 
 def _job():
     pr = Processing(prefilter_order=None, prefilter_cutoff_hz=None, zoh_inputs=False, trim=0)
-    return Job(model="test-stage-covariance", stages=(
+    return RegressionPlan(model="test-stage-covariance", stages=(
         StageConfig("s1", ("e1",), ("P",), Selection(names=("a",)), covariance="iid", processing=pr),
         StageConfig("s2", ("e2",), ("Q",), Selection(names=("b",)), known=("P",), covariance="iid", processing=pr),
         StageConfig("s3", ("e3",), ("R",), Selection(names=("c",)), known=("P", "Q"), covariance="iid",
@@ -137,7 +137,7 @@ def _shared_run(rng, equations):
                   StageConfig("s2", ("f2",), ("Q",), Selection(names=("a",)), known=("P",), processing=pr))
     else:
         stages = (StageConfig("s1", ("f1", "f4"), ("P",), Selection(names=("a",)), processing=pr),)
-    return run_job(Job(model="test-stage-covariance-shared", stages=stages), Recording([_exp("a", sig)], setup=None))
+    return run_job(RegressionPlan(model="test-stage-covariance-shared", stages=stages), Recording([_exp("a", sig)], setup=None))
 
 
 def test_stages_on_the_same_records_carry_their_cross_covariance():

@@ -17,7 +17,7 @@ import pytest
 
 from flexid.data import Experiment, Recording
 from flexid.errors import FlexidWarning
-from flexid.identify.regression import (Equation, Job, Param, Processing, RegressorModel, Selection, StageConfig,
+from flexid.identify.regression import (Equation, RegressionPlan, Param, Processing, RegressorModel, Selection, StageConfig,
                                         register_model, run_job)
 
 FS = 100.0
@@ -87,7 +87,7 @@ def _record(seed):
 
 def _job():
     pr = Processing(derivative="kalman")
-    return Job(model="test-coverage-motor", stages=(
+    return RegressionPlan(model="test-coverage-motor", stages=(
         StageConfig("random", ("motor",), ("J", "B", "Fc"), Selection(names=("random",)), processing=pr,
                     repeat=False),
         StageConfig("rundown", ("motor",), ("B", "Fc"), Selection(names=("rundown_pos", "rundown_neg")),
