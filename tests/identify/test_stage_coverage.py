@@ -251,7 +251,9 @@ def _coverage_table(z):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured 77.8 % (issue 18.2 open): Kj1, A1, Ac biased by -1.3 to -1.8 "
-                   "times their spread (-0.33 to -0.67 %), not too small standard errors")
+                   "times their spread (-0.33 to -0.67 %), not too small standard errors; the Kj1 bias "
+                   "is motor 1's friction steps, which the smoother's acceleration carries and the sign "
+                   "column does not (docs/methods.md)")
 def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
 
@@ -265,7 +267,11 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     -0.65 %, the same with 30 times finer encoder steps, 100 times finer LVDT steps, 60 RK4
     steps per sample, no prefilter or a wider stiction margin; near zero without motor 1's
     Coulomb friction. With Karnopp sticking, softer feedback and 60 N m: -0.7 % even
-    without Coulomb friction, -0.1 to -0.2 % at 400 Hz (measured once, not tests)."""
+    without Coulomb friction, -0.1 to -0.2 % at 400 Hz (measured once, not tests). The
+    cause (docs/methods.md, stage covariance, item 5): the friction term ``Fm1 sgn`` is not
+    consistent with the smoother's band-limited acceleration near motor 1's reversals and
+    stuck intervals (-0.32 % on the stage's rows); the spring and torque columns are
+    (+0.005 %)."""
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))
