@@ -275,3 +275,28 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))
+
+
+def test_reversal_margin_drops_and_reports_the_rows_around_velocity_reversals():
+    # the motor model above under a 2 Hz sine torque well above Fc: it reverses twice a
+    # period without sticking long; rows within 2 samples of a reversal go, counted apart
+    from flexid.errors import ConfigError
+    from flexid.identify.regression.stages import build_regressor
+
+    with pytest.raises(ConfigError, match="reversal_margin must be an integer >= 0"):
+        Processing(reversal_margin=-1)
+    rng = np.random.default_rng(3)
+    t = np.arange(800) / FS
+    u = 2.0 * np.sin(2 * np.pi * 2.0 * t)
+    e = _experiment("sine", _simulate(u, 0.5, 0.2, 0.3), u, rng)
+    rows = {}
+    for m in (None, 2):
+        r = build_regressor(e, MODEL, ("motor",), ("J", "B", "Fc"),
+                            processing=Processing(derivative="kalman", stiction_margin=0, reversal_margin=m))
+        rows[m] = r.rows[0]
+        assert sum(r.rows[0][k] for k in ("trim", "decimate", "stiction", "reversal", "kept")) == 800
+    assert rows[None]["reversal"] == 0
+    # 32 reversals in 8 s, at most 6 rows each (the pair and 2 either side); the ones with a
+    # sample inside the dead zone are the stiction rule's (measured: 30 rows)
+    assert 10 <= rows[2]["reversal"] <= 32 * 6
+    assert rows[2]["kept"] == rows[None]["kept"] - rows[2]["reversal"]

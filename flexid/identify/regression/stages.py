@@ -133,6 +133,16 @@ class Processing:
     stiction_margin : int or None
         Samples dropped either side of a stuck interval (default: ``fs / cutoff_hz``
         of the prefilter, else 3).
+    reversal_margin : int or None
+        With ``stiction = "drop"``: samples dropped either side of a velocity reversal
+        (the sign of a velocity whose sign enters the equation differs between two
+        consecutive samples, both outside the dead zone). The Coulomb friction steps by
+        ``2 F`` between them, ``sgn(v)`` is wrong for part of the sample interval and the
+        derivative carries the step's image over several samples, while the sign column
+        does not. None (default): such rows are kept. Reported as ``reversal`` in the
+        stage's row counts. Measured (docs/methods.md, stage covariance): on the two-link
+        spring stage at 100 Hz (Kalman smoother) the Kj1 bias goes from -0.41 % to -0.04 %
+        with 3.
     zoh_inputs : bool
         The input signals (``role = "input"`` in the recording; without a role, a
         quantity torque/current/force or a name ``torque*``) are zero-order-hold commands (``u[k]`` acts on ``[t_k, t_k+1)``,
@@ -152,6 +162,7 @@ class Processing:
     deadzone: float | None = None
     stiction: Literal["drop", "keep"] = "drop"
     stiction_margin: int | None = None
+    reversal_margin: int | None = None
     zoh_inputs: bool = True
 
     def __post_init__(self) -> None:
@@ -172,6 +183,10 @@ class Processing:
                               f"got {self.deadzone!r}")
         if self.stiction not in ("drop", "keep"):
             raise ConfigError(f"regress: stiction must be 'drop' or 'keep', got {self.stiction!r}")
+        if self.reversal_margin is not None and not (isinstance(self.reversal_margin, int)
+                                                     and not isinstance(self.reversal_margin, bool)
+                                                     and self.reversal_margin >= 0):
+            raise ConfigError(f"regress: reversal_margin must be an integer >= 0 samples, got {self.reversal_margin!r}")
         if (self.prefilter_order is None) != (self.prefilter_cutoff_hz is None):
             raise ConfigError("regress: prefilter needs both order and cutoff_hz (or neither)")
 
@@ -181,6 +196,8 @@ class Processing:
                              "stiction": self.stiction}
         if self.stiction_margin is not None:
             d["stiction_margin"] = self.stiction_margin
+        if self.reversal_margin is not None:
+            d["reversal_margin"] = self.reversal_margin
         d["zoh_inputs"] = self.zoh_inputs
         if self.prefilter_order is not None:
             d["prefilter"] = {"order": self.prefilter_order, "cutoff_hz": self.prefilter_cutoff_hz}
@@ -391,7 +408,7 @@ Job = RegressionPlan
 _STAGE_KEYS = {"name", "equations", "unknowns", "known", "fixed", "neglect", "experiments", "estimator", "bounds",
                "nominal_bounds_pct", "repeat", "covariance", "processing", "constants"}
 _PROC_KEYS = {"prefilter", "filter_on", "derivative", "derivative_cutoff_hz", "decimate", "trim", "deadzone",
-              "stiction", "stiction_margin", "zoh_inputs"}
+              "stiction", "stiction_margin", "reversal_margin", "zoh_inputs"}
 
 
 def _processing(d: Mapping[str, Any], base: Processing, where: str) -> Processing:
@@ -410,7 +427,7 @@ def _processing(d: Mapping[str, Any], base: Processing, where: str) -> Processin
         else:
             raise ConfigError(f"{where}: prefilter must be {{order = 2, cutoff_hz = 10.0}} or false, got {pf!r}")
     for k in ("filter_on", "derivative", "derivative_cutoff_hz", "decimate", "trim", "deadzone", "stiction",
-              "stiction_margin", "zoh_inputs"):
+              "stiction_margin", "reversal_margin", "zoh_inputs"):
         if k in d:
             kw[k] = d[k]
     try:
@@ -756,9 +773,10 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
     marg = pr.stiction_margin
     if marg is None:
         marg = int(math.ceil(fs / pr.prefilter_cutoff_hz)) if filt is not None else 3
-    keeps = []
+    keeps, n_rev = [], []
     for i, e in enumerate(eqs):
         keep = base
+        n_rev.append(0)
         if pr.stiction == "drop" and signs[i]:
             # rows where an axis whose friction sign enters this equation sticks: the friction
             # torque there is anything up to the Coulomb level, not F sgn(v)
@@ -768,13 +786,26 @@ def build_regressor(experiment: Experiment, model: RegressorModel, equations: Se
             if stuck.any() and marg > 0:
                 stuck = np.convolve(stuck.astype(float), np.ones(2 * marg + 1), mode="same") > 0.5
             keep = base & ~stuck
+            if pr.reversal_margin is not None:
+                # a reversal between two samples outside the dead zone: the friction steps by 2 F
+                rev = np.zeros(n, bool)
+                for nm in signs[i]:
+                    sv = np.where(v[nm] > dzs[nm], 1, np.where(v[nm] < -dzs[nm], -1, 0))
+                    r = (sv[1:] * sv[:-1]) < 0
+                    rev[1:] |= r
+                    rev[:-1] |= r
+                if rev.any() and pr.reversal_margin > 0:
+                    rev = np.convolve(rev.astype(float), np.ones(2 * pr.reversal_margin + 1), mode="same") > 0.5
+                n_rev[i] = int(np.count_nonzero(keep & rev))
+                keep = keep & ~rev
         keeps.append(keep)
     counts = [int(k.sum()) for k in keeps]
     n_trim = n - len(range(trim, max(n - trim, trim)))
     n_base = int(base.sum())
     info = tuple({"experiment": experiment.name, "equation": e.name, "samples": n, "trim": n_trim,
-                  "decimate": n - n_trim - n_base, "stiction": n_base - counts[i], "kept": counts[i],
-                  "deadzone": {nm: dzs[nm] for nm in signs[i]}, "stiction_margin": marg}
+                  "decimate": n - n_trim - n_base, "stiction": n_base - counts[i] - n_rev[i], "reversal": n_rev[i], "kept": counts[i],
+                  "deadzone": {nm: dzs[nm] for nm in signs[i]}, "stiction_margin": marg,
+                  "reversal_margin": pr.reversal_margin}
                  for i, e in enumerate(eqs))
     R = np.zeros((p + 1, sum(counts)))  # C order: R[:p].T is the Fortran-ordered regressor
     off = 0
@@ -1005,6 +1036,7 @@ class StageResult:
                                    "rank": self.identifiability.rank,
                                    "rows_removed": dict(self.rows_removed),
                                    "rows_removed_stiction_pct": self.rows_removed.get("stiction_pct"),
+                                   "rows_removed_reversal_pct": self.rows_removed.get("reversal_pct"),
                                    "deadzone": _deadzones(self.rows),
                                    "n_samples": self.n_samples, "experiments": list(self.experiments),
                                    "sample_rates_hz": list(self.sample_rates_hz),
@@ -1021,7 +1053,7 @@ def _stage_line(r: StageResult) -> str:
     x = r.rows_removed
     return (f"condition number {r.condition_number:.3g} (unscaled), {r.condition_number_scaled:.3g} "
             f"(column-scaled); rows kept {x.get('kept')} of {x.get('samples')} (trim -{x.get('trim')}, "
-            f"decimate -{x.get('decimate')}, stiction -{x.get('stiction')} = {x.get('stiction_pct', 0.0):.1f} %; "
+            f"decimate -{x.get('decimate')}, stiction -{x.get('stiction')} = {x.get('stiction_pct', 0.0):.1f} %, reversal -{x.get('reversal', 0)}; "
             f"{_dz_text(r.rows)})" + (f"; {_physical_text(r.physical)}" if r.physical else ""))
 
 
@@ -1352,11 +1384,13 @@ REMOVAL_WARN_PCT = 5.0
 
 def _rows_removed(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Totals over experiments and equations: samples, rows removed per rule, kept, percentages."""
-    tot = {k: int(sum(r[k] for r in rows)) for k in ("samples", "trim", "decimate", "stiction", "kept")}
+    tot = {k: int(sum(r.get(k, 0) for r in rows)) for k in ("samples", "trim", "decimate", "stiction", "reversal",
+                                                              "kept")}
     n = max(tot["samples"], 1)
     after = max(tot["samples"] - tot["trim"] - tot["decimate"], 1)
     tot["trim_pct"] = 100.0 * tot["trim"] / n
     tot["stiction_pct"] = 100.0 * tot["stiction"] / after
+    tot["reversal_pct"] = 100.0 * tot["reversal"] / after
     return tot
 
 
@@ -1378,6 +1412,11 @@ def _removal_warnings(where: str, removed: Mapping[str, Any]) -> list[str]:
                    f"{removed['samples'] - removed['trim'] - removed['decimate']} rows "
                    f"({removed['stiction_pct']:.1f} %) where a velocity is inside its dead zone (plus the margin); "
                    f"see diagnostics 'deadzone', or set deadzone / stiction_margin / stiction = \"keep\"")
+    if removed.get("reversal_pct", 0.0) > REMOVAL_WARN_PCT:
+        out.append(f"{where}: the reversal rule dropped {removed['reversal']} of "
+                   f"{removed['samples'] - removed['trim'] - removed['decimate']} rows "
+                   f"({removed['reversal_pct']:.1f} %) within reversal_margin samples of a velocity reversal; "
+                   f"lower reversal_margin or leave it unset")
     if removed["trim_pct"] > REMOVAL_WARN_PCT:
         out.append(f"{where}: trimming the filter edges removed {removed['trim']} of {removed['samples']} "
                    f"samples ({removed['trim_pct']:.1f} %); the records are short for the prefilter (set trim)")
