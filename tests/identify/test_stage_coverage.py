@@ -250,10 +250,9 @@ def _coverage_table(z):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 77.8 % (issue 18.2 open): Kj1, A1, Ac biased by -1.3 to -1.8 "
-                   "times their spread (-0.33 to -0.67 %), not too small standard errors; the Kj1 bias "
-                   "is motor 1's friction steps, which the smoother's acceleration carries and the sign "
-                   "column does not (docs/methods.md)")
+@pytest.mark.xfail(strict=True, reason="measured 86.3 % (issue 18.2 open; 77.8 % before reversal_margin): "
+                   "Cm2, Fm2 76-77 % (spread twice the standard error), Kj1, A1, A2, Ac 85-88 % (bias "
+                   "-0.65 to -0.89 of the spread)")
 def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
 
@@ -271,7 +270,12 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     cause (docs/methods.md, stage covariance, item 5): the friction term ``Fm1 sgn`` is not
     consistent with the smoother's band-limited acceleration near motor 1's reversals and
     stuck intervals (-0.32 % on the stage's rows); the spring and torque columns are
-    (+0.005 %)."""
+    (+0.005 %). Most reversals fall between two samples outside the dead zone; with the
+    template's ``reversal_margin = 3`` (spring and link stages) 86.3 %: Im1 93, Cm1 91, Fm1
+    90, Im2 89, Cm2 76, Fm2 77, Kj1 88, A1 87, A2 87, Ac 85 %; mean error / spread Kj1
+    -0.66, A1 -0.74, A2 -0.65, Ac -0.89; spread / mean standard error Cm2, Fm2 2.04, the
+    others 1.04-1.40 (85.0 % with the rule on the spring stage only: Kj1 88, A1 89, A2 90,
+    Ac 67 %)."""
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))

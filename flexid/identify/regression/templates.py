@@ -38,7 +38,7 @@ def _processing(exps: Sequence[Experiment], cutoff_hz: float = 10.0) -> Processi
     fs = min(e.sample_rate or 0.0 for e in exps)
     # the thesis' 100 Hz: the Kalman smoother and a 10 Hz prefilter (on fresh simulated 100 Hz
     # two-link records every Table 8.1 parameter within 0.85 %, and 84 % of the 95 % intervals
-    # cover, against 33 % with eq. 8.4; on the embedded dataset's 100 Hz records within 0.25 %:
+    # cover, against 33 % with eq. 8.4; on the embedded dataset's 100 Hz records within 0.12 %:
     # docs/methods.md, benchmarks/two_link_derivatives.py); at higher rates central differences
     # and, on the robot, a wider prefilter (measured in tests/identify)
     if fs < 150:
@@ -97,13 +97,13 @@ def _two_link(rec: Recording) -> list[StageConfig]:
     prr = _processing(robot, 20.0)
     prs = prr
     if prr.derivative == "kalman":
-        # motor 1 reverses every few samples at 100 Hz: rows within 3 samples of a reversal or a
+        # the motors reverse every few samples at 100 Hz: rows within 3 samples of a reversal or a
         # stop go (reported, with a warning); Kj1 bias -0.41 % -> -0.05 % (docs/methods.md)
         prs = dataclasses.replace(prr, reversal_margin=3, stiction_margin=3)
     stages.append(StageConfig("spring", ("8.1",), ("Kj1",), _names(robot), known=("Im1", "Cm1", "Fm1"), processing=prs))
     if motor2:
         stages.append(StageConfig("links", ("8.2", "8.3"), ("A1", "A2", "Ac"), _names(robot),
-                                  known=("Kj1", "Cm2", "Fm2"), estimator="wls", processing=prr))
+                                  known=("Kj1", "Cm2", "Fm2"), estimator="wls", processing=prs))
     else:  # no motor-2 stand: its friction is estimated with the link inertias
         stages.append(StageConfig("links", ("8.2", "8.3"), ("A1", "A2", "Ac", "Cm2", "Fm2"), _names(robot),
                                   known=("Kj1",), estimator="wls", processing=prr))
