@@ -250,8 +250,9 @@ def _coverage_table(z):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 77.8 % (issue 18.2 open): Kj1, A1, Ac biased by -1.3 to -1.8 "
-                   "times their spread (-0.33 to -0.67 %), not too small standard errors")
+@pytest.mark.xfail(strict=True, reason="measured 86.3 % (issue 18.2 open; 77.8 % before reversal_margin): "
+                   "Cm2, Fm2 76-77 % (spread twice the standard error), Kj1, A1, A2, Ac 85-88 % (bias "
+                   "-0.65 to -0.89 of the spread)")
 def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
 
@@ -265,7 +266,41 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     -0.65 %, the same with 30 times finer encoder steps, 100 times finer LVDT steps, 60 RK4
     steps per sample, no prefilter or a wider stiction margin; near zero without motor 1's
     Coulomb friction. With Karnopp sticking, softer feedback and 60 N m: -0.7 % even
-    without Coulomb friction, -0.1 to -0.2 % at 400 Hz (measured once, not tests)."""
+    without Coulomb friction, -0.1 to -0.2 % at 400 Hz (measured once, not tests). The
+    cause (docs/methods.md, stage covariance, item 5): the friction term ``Fm1 sgn`` is not
+    consistent with the smoother's band-limited acceleration near motor 1's reversals and
+    stuck intervals (-0.32 % on the stage's rows); the spring and torque columns are
+    (+0.005 %). Most reversals fall between two samples outside the dead zone; with the
+    template's ``reversal_margin = 3`` (spring and link stages) 86.3 %: Im1 93, Cm1 91, Fm1
+    90, Im2 89, Cm2 76, Fm2 77, Kj1 88, A1 87, A2 87, Ac 85 %; mean error / spread Kj1
+    -0.66, A1 -0.74, A2 -0.65, Ac -0.89; spread / mean standard error Cm2, Fm2 2.04, the
+    others 1.04-1.40 (85.0 % with the rule on the spring stage only: Kj1 88, A1 89, A2 90,
+    Ac 67 %)."""
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))
+
+
+def test_reversal_margin_drops_and_reports_the_rows_around_velocity_reversals():
+    # the motor model above under a 2 Hz sine torque well above Fc: it reverses twice a
+    # period without sticking long; rows within 2 samples of a reversal go, counted apart
+    from flexid.errors import ConfigError
+    from flexid.identify.regression.stages import build_regressor
+
+    with pytest.raises(ConfigError, match="reversal_margin must be an integer >= 0"):
+        Processing(reversal_margin=-1)
+    rng = np.random.default_rng(3)
+    t = np.arange(800) / FS
+    u = 2.0 * np.sin(2 * np.pi * 2.0 * t)
+    e = _experiment("sine", _simulate(u, 0.5, 0.2, 0.3), u, rng)
+    rows = {}
+    for m in (None, 2):
+        r = build_regressor(e, MODEL, ("motor",), ("J", "B", "Fc"),
+                            processing=Processing(derivative="kalman", stiction_margin=0, reversal_margin=m))
+        rows[m] = r.rows[0]
+        assert sum(r.rows[0][k] for k in ("trim", "decimate", "stiction", "reversal", "kept")) == 800
+    assert rows[None]["reversal"] == 0
+    # 32 reversals in 8 s, at most 6 rows each (the pair and 2 either side); the ones with a
+    # sample inside the dead zone are the stiction rule's (measured: 30 rows)
+    assert 10 <= rows[2]["reversal"] <= 32 * 6
+    assert rows[2]["kept"] == rows[None]["kept"] - rows[2]["reversal"]
