@@ -42,7 +42,7 @@ from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, Opt
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix, modes_with_stderr
 from flexid.results import FRF_COLUMNS, Result, Summary, Table, _html_table, _mode_line, _text_table, provenance
-from flexid.identify.options import finite_positive, finite_real, option, option_fields, takes_options
+from flexid.identify.options import finite_positive, finite_real, option, option_settings, takes_options
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.frf import welch_spectra_from
 from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_fit, residual_tests
@@ -888,11 +888,9 @@ class ArxOptions:
 
     def settings(self) -> dict[str, Any]:
         """Every option under its own name, as a result's settings hold it (JSON values)."""
-        out = {f.name: getattr(self, f.name) for f in option_fields(type(self))}
-        out["prefilter"] = _prefilter_setting(self.prefilter)
-        out["fixed_den"] = _coefficients_setting(self.fixed_den)
-        out["fixed_num"] = _coefficients_setting(self.fixed_num)
-        return out
+        return option_settings(self, prefilter=_prefilter_setting(self.prefilter),
+                               fixed_den=_coefficients_setting(self.fixed_den),
+                               fixed_num=_coefficients_setting(self.fixed_num))
 
 
 def _orders_ok(v: Any) -> bool:
@@ -917,8 +915,8 @@ class ArxOrderOptions:
 
     def settings(self) -> dict[str, Any]:
         """Every option under its own name (JSON values); ``orders`` as the list of orders tried."""
-        return {"orders": _int_range(self.orders, "orders", 1), "solver": self.solver, "detrend": self.detrend,
-                "prefilter": _prefilter_setting(self.prefilter)}
+        return option_settings(self, orders=_int_range(self.orders, "orders", 1),
+                               prefilter=_prefilter_setting(self.prefilter))
 
 
 def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
