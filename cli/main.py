@@ -22,6 +22,11 @@ from typing import Any, Optional
 import typer
 from typer.core import TyperCommand
 
+try:  # typer >= 0.20 vendors click as typer._click; its exceptions are not click's
+    from typer._click.exceptions import NoSuchOption
+except ImportError:  # pragma: no cover - older typer on the real click
+    from click.exceptions import NoSuchOption
+
 from cli import common
 
 
@@ -30,13 +35,30 @@ class StrictCommand(TyperCommand):
 
     def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
         if not ctx.resilient_parsing:  # not during shell completion
-            _, _, order = self.make_parser(ctx).parse_args(args=list(args))
+            try:
+                _, _, order = self.make_parser(ctx).parse_args(args=list(args))
+            except NoSuchOption as e:
+                _refuse_renamed(self, ctx, e)
+                raise
             seen = Counter(id(p) for p in order)
             for p in self.get_params(ctx):
                 if p.param_type_name == "option" and not p.multiple and seen[id(p)] > 1:
                     names = "/".join(p.opts + p.secondary_opts)
                     ctx.fail(f"option {names} given {seen[id(p)]} times; it takes one value")
         return super().parse_args(ctx, args)
+
+
+def _refuse_renamed(cmd: Any, ctx: Any, e: Any) -> None:
+    """An option renamed because its name meant two concepts (:data:`flexid.errors.RENAMED_OPTIONS`,
+    ``--level`` of the residual tests is ``--residual-test-level``) is refused naming its new flag."""
+    from flexid.errors import renamed_option
+
+    flags = {o for p in cmd.get_params(ctx) if p.param_type_name == "option" for o in p.opts + p.secondary_opts}
+    new = renamed_option(e.option_name.lstrip("-").replace("-", "_"),
+                         [f.lstrip("-").replace("-", "_") for f in flags if f.startswith("--")])
+    if new is not None:
+        raise NoSuchOption(e.option_name, message=f"No such option: {e.option_name}; did you mean "
+                                                  f"--{new.replace('_', '-')}?", ctx=ctx) from None
 
 
 def _show_version(value: bool) -> None:

@@ -26,6 +26,8 @@ __all__ = [
     "keyword_options",
     "refuse_unknown_options",
     "did_you_mean",
+    "RENAMED_OPTIONS",
+    "renamed_option",
 ]
 
 
@@ -84,14 +86,32 @@ def keyword_options(fn: Callable[..., Any]) -> list[str]:
     return [p.name for p in inspect.signature(fn).parameters.values() if p.kind is p.KEYWORD_ONLY]
 
 
+#: Options renamed because one name meant two concepts: old name -> new name. A refused
+#: option found here is answered with its new name wherever the new name is an option
+#: (``level`` stays the confidence level of intervals, ``conf_int(level=)``; the level of the
+#: residual whiteness and independence tests is ``residual_test_level``, the name of its
+#: diagnostic).
+RENAMED_OPTIONS: dict[str, str] = {"level": "residual_test_level"}
+
+
+def renamed_option(name: str, valid: Iterable[str]) -> str | None:
+    """The new name of the renamed option ``name`` (:data:`RENAMED_OPTIONS`) if it is among
+    ``valid``, else ``None``."""
+    new = RENAMED_OPTIONS.get(name)
+    return new if new is not None and new in set(valid) else None
+
+
 def did_you_mean(unknown: Iterable[str], valid: Iterable[str]) -> str:
-    """``"; did you mean 'input'?"`` for an unknown option close to a valid one (a renamed or
-    misspelled option, :func:`difflib.get_close_matches` at 0.8), else ``""``; with several,
-    ``"; did you mean 'input' for 'inputs', 'output' for 'outputs'?"``."""
+    """``"; did you mean 'input'?"`` for an unknown option close to a valid one (a renamed
+    option, :func:`renamed_option`, or a misspelled one, :func:`difflib.get_close_matches` at
+    0.8), else ``""``; with several, ``"; did you mean 'input' for 'inputs', 'output' for
+    'outputs'?"``."""
     import difflib
 
     valid = list(valid)
-    pairs = [(k, m[0]) for k in unknown for m in [difflib.get_close_matches(k, valid, n=1, cutoff=0.8)] if m]
+    pairs = [(k, m[0]) for k in unknown
+             for m in [[renamed_option(k, valid)] if renamed_option(k, valid)
+                       else difflib.get_close_matches(k, valid, n=1, cutoff=0.8)] if m]
     if not pairs:
         return ""
     if len(pairs) == 1:

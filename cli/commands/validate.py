@@ -80,8 +80,9 @@ def register(app: typer.Typer) -> None:
                                               help="k-step prediction horizon through the Kalman filter "
                                                    "(state-space models) [samples]."),
         max_lag: int = typer.Option(25, "--max-lag", help="Lags of the residual correlation tests [samples]."),
-        level: float = typer.Option(0.99, "--level",
-                                    help="Confidence level of the residual whiteness and independence tests [1]."),
+        residual_test_level: float = typer.Option(0.99, "--residual-test-level",
+                                                  help="Confidence level of the residual whiteness and independence "
+                                                       "tests [1]."),
         json_out: bool = typer.Option(False, "--json", help="Print the result as JSON."),
         out: Optional[Path] = typer.Option(None, "-o", "--out", help="Write the result (.h5)."),
     ) -> None:
@@ -99,5 +100,5 @@ def register(app: typer.Typer) -> None:
                             f"(has: {', '.join(rec.experiments)})")
             res = validate_model(m, rec.experiments[experiment], recording=rec, input=input, output=output_signal,
                                  detrend=detrend, predict=predict,
-                                 max_lag=max_lag, level=level)
+                                 max_lag=max_lag, residual_test_level=residual_test_level)
             common.emit(res, json_out=json_out, output=out)

@@ -23,7 +23,7 @@ The fit is the normalised root-mean-square error fit of MATLAB's ``compare``:
 the mean, negative is worse.
 
 The residual tests (:func:`residual_tests`) are those of MATLAB's ``resid``, at one
-level for every caller (default 99 %, MATLAB's): the sample autocorrelation of the
+level for every caller (``residual_test_level``, default 99 %, MATLAB's): the sample autocorrelation of the
 (demeaned) residuals at lags 1..M with the Ljung-Box portmanteau statistic (whiteness),
 and their cross-correlation with the (demeaned) input at lags -M..M with the sum of
 squares of the lags >= 0 (independence); each correlation has the band
@@ -35,10 +35,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from scipy.signal import lfilter
+
+from flexid.errors import OptionError, refuse_unknown_options
 
 __all__ = ["fit_percent", "fit_percent_from_sums", "simulate_response", "equation_error", "ModelFit", "model_fit",
            "ResidualTests", "residual_tests"]
@@ -272,9 +274,10 @@ class ResidualTests:
     input_xcorr : ndarray, shape (2M+1,)
         Residual-input cross-correlation at lags -M..M, ``sum e(k) u(k - tau)`` [1].
     bound : float
-        Band of each correlation at ``level`` [1].
+        Band of each correlation at ``level`` [1] (diagnostic ``residual_corr_bound``).
     level : float
-        Confidence level of the band and of the two tests.
+        Confidence level of the band and of the two tests (the ``residual_test_level`` of
+        :func:`residual_tests` and of the diagnostics).
     ljung_box_q, ljung_box_p : float
         Portmanteau statistic of the autocorrelation and its p-value (chi^2, M dof).
     input_xcorr_p : float
@@ -329,7 +332,7 @@ class ResidualTests:
 
 
 def residual_tests(residuals: Sequence[np.ndarray], inputs: Sequence[np.ndarray], max_lag: int, *,
-                   level: float = 0.99) -> ResidualTests:
+                   residual_test_level: float = 0.99, **unknown: Any) -> ResidualTests:
     """Whiteness and input independence of residuals, pooled over segments.
 
     Parameters
@@ -338,19 +341,28 @@ def residual_tests(residuals: Sequence[np.ndarray], inputs: Sequence[np.ndarray]
         One residual and one input array per segment, equal lengths within a segment.
     max_lag : int
         Largest lag M [samples], >= 1.
-    level : float
-        Confidence level in (0, 1); default 0.99 (MATLAB ``resid``).
+    residual_test_level : float
+        Confidence level in (0, 1); default 0.99 (MATLAB ``resid``). The diagnostic of the
+        same name; ``level`` (the confidence level of intervals elsewhere) is refused.
 
     Returns
     -------
     ResidualTests
+
+    Raises
+    ------
+    OptionError
+        An unknown keyword (``level``: named with its new name), a level outside (0, 1) or
+        ``max_lag < 1``.
     """
     from scipy import stats
 
+    refuse_unknown_options("residual_tests", unknown, ["residual_test_level"])
+    level = residual_test_level
     if not 0.0 < level < 1.0:
-        raise ValueError(f"residual_tests: level must be in (0, 1), got {level}")
+        raise OptionError(f"residual_tests: residual_test_level must be in (0, 1), got {level}")
     if int(max_lag) < 1:
-        raise ValueError(f"residual_tests: max_lag must be >= 1, got {max_lag}")
+        raise OptionError(f"residual_tests: max_lag must be >= 1, got {max_lag}")
     M = int(max_lag)
     res = [np.asarray(r, float) for r in residuals]
     inp = [np.asarray(v, float) for v in inputs]

@@ -39,8 +39,9 @@ class ValidateModelOptions:
 
     max_lag: int = option(25, "Lags of the residual correlation tests [samples].", units="samples", integer=True,
                           minimum=1)
-    level: float = option(0.99, "Confidence level of the residual whiteness and independence tests [1].",
-                          units="1", rule="in (0, 1)", check=lambda v: finite_real(v) and 0 < v < 1)
+    residual_test_level: float = option(0.99, "Confidence level of the residual whiteness and independence tests "
+                                                "[1].",
+                                        units="1", rule="in (0, 1)", check=lambda v: finite_real(v) and 0 < v < 1)
     detrend: str | None = option(None, "none | constant | linear: removed from the record's input and output "
                                        "(default: what the model was fitted with).",
                                  rule="one of " + ", ".join(DETREND_KINDS), check=lambda v: v in DETREND_KINDS)
@@ -81,8 +82,9 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         Signal names; default the model's ``input``/``output`` names.
     max_lag : int
         Largest lag of the residual tests [samples].
-    level : float
-        Confidence level of the residual tests (:func:`flexid.signals.metrics.residual_tests`).
+    residual_test_level : float
+        Confidence level of the residual tests (:func:`flexid.signals.metrics.residual_tests`;
+        the diagnostic ``residual_test_level``; formerly ``level``, which is refused).
     detrend : {"none", "constant", "linear"}, optional
         Offset or line removed from the record's input and output before the comparison
         (:func:`flexid.signals.preprocess.detrend`, the record's own mean or line, as
@@ -102,11 +104,13 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     Result
         ``method = "validate.model"``; ``fit``: ``simulation_fit_pct``, ``one_step_fit_pct``,
         ``residual_rms``; ``diagnostics``: :meth:`ResidualTests.diagnostics` (the names
-        ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at ``level``); ``arrays``: ``y``
+        ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at
+        ``residual_test_level``); ``arrays``: ``y``
         (detrended), ``y_sim``, ``residual`` (one-step, samples ``k0 .. N-1``); ``settings["trends"]``: what was
         removed (offset at the first sample, slope per sample, unit) per signal.
     """
-    max_lag, level, detrend, predict = options.max_lag, options.level, options.detrend, options.predict
+    max_lag, detrend, predict = options.max_lag, options.detrend, options.predict
+    residual_test_level = options.residual_test_level
     tf = model.model if isinstance(model, Result) else model
     if isinstance(model, Result) and isinstance(tf, (StateSpace, TransferMatrix)) and (input or output):
         given = ", ".join(f"{k}={v!r}" for k, v in (("input", input), ("output", output)) if v)
@@ -115,13 +119,13 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
                           f"{', '.join(tf.outputs)})")
     if isinstance(model, Result) and isinstance(tf, StateSpace):
         return _validate_state_space(model, experiment, predict=1 if predict is None else predict, max_lag=max_lag,
-                                     level=level, recording=recording)
+                                     residual_test_level=residual_test_level, recording=recording)
     if isinstance(model, Result) and isinstance(tf, TransferMatrix):
         if predict not in (None, 1):
             raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
                               f"(flexid ss); '{model.name}' is a multivariable ARX model")
-        return _validate_transfer_matrix(model, experiment, detrend=detrend, max_lag=max_lag, level=level,
-                                         recording=recording)
+        return _validate_transfer_matrix(model, experiment, detrend=detrend, max_lag=max_lag,
+                                         residual_test_level=residual_test_level, recording=recording)
     if predict not in (None, 1):
         raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
                           f"(flexid ss); '{getattr(model, 'name', type(model).__name__)}' is a transfer function")
@@ -155,10 +159,11 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     fit = {"simulation_fit_pct": mf.simulation_pct, "one_step_fit_pct": mf.one_step_pct,
            "residual_rms": float(np.sqrt(np.mean(r * r)))}
     # the residual tests of fit_arx, under the same names and at the same level
-    diag = residual_tests([r], [u[mf.k0:]], max_lag, level=level).diagnostics()
+    diag = residual_tests([r], [u[mf.k0:]], max_lag, residual_test_level=residual_test_level).diagnostics()
     inputs = list(model.inputs) if isinstance(model, Result) else []
     inputs += provenance(experiment, recording)
-    return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
+    return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag,
+                                                      "residual_test_level": residual_test_level,
                                                       "experiment": experiment.name, "detrend": detrend,
                                                       "trends": trends, "prefilter": pf_set or None,
                                                       "first_scored_sample": int(k0)},
@@ -177,8 +182,8 @@ def _check_record(experiment, names, dt: float) -> None:
                           f"Hz, the model at {1.0 / dt:g} Hz")
 
 
-def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None, max_lag: int, level: float,
-                              recording) -> Result:
+def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None, max_lag: int,
+                              residual_test_level: float, recording) -> Result:
     """One-step and simulation fits of a multivariable ARX result, per output (each row of the
     transfer matrix is a MISO model ``A_o y_o = sum_i B_oi u_i``), on the fit_arx conventions:
     the result's detrending and prefilter, the rows ``k0 .. N-1``, the residual tests against
@@ -209,7 +214,8 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
         fit[f"simulation_fit_pct[{y_name}]"] = mf.simulation_pct
         fit[f"one_step_fit_pct[{y_name}]"] = mf.one_step_pct
         fit[f"residual_rms[{y_name}]"] = float(np.sqrt(np.mean(r * r)))
-        tests = [residual_tests([r], [U[mf.k0:, i]], max_lag, level=level) for i in range(U.shape[1])]
+        tests = [residual_tests([r], [U[mf.k0:, i]], max_lag, residual_test_level=residual_test_level)
+                 for i in range(U.shape[1])]
         for k, v in tests[0].diagnostics().items():
             diag[f"{k}[{y_name}]"] = v
         diag[f"residual_input_xcorr_p[{y_name}]"] = min(t.input_xcorr_p for t in tests)
@@ -218,14 +224,14 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
         arrays[f"residual[{y_name}]"] = r
     inputs = list(model.inputs) + list(provenance(experiment, recording))
     return Result(method="validate.model", settings={"input": list(m.inputs), "output": list(m.outputs),
-                                                      "max_lag": max_lag, "level": level,
+                                                      "max_lag": max_lag, "residual_test_level": residual_test_level,
                                                       "experiment": experiment.name, "detrend": detrend,
                                                       "trends": {} if detrend == "none" else {experiment.name: trends},
                                                       "prefilter": pf_set or None},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag, arrays=arrays, name="validate_model")
 
 
-def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: int, level: float,
+def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: int, residual_test_level: float,
                           recording) -> Result:
     """Simulation and k-step prediction fits of a state-space result, per output."""
     from flexid.identify.subspace import simulate_predict
@@ -238,11 +244,12 @@ def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: i
         fit[f"predict{predict}_fit_pct[{name}]"] = fit_percent(pr.y[:, o], pr.y_pred[:, o])
         r = pr.y[:, o] - pr.y_pred[:, o]
         for k, v in residual_tests([r], [np.asarray(experiment.signals[m.inputs[0]].values, float)], max_lag,
-                                   level=level).diagnostics().items():
+                                   residual_test_level=residual_test_level).diagnostics().items():
             diag[f"{k}[{name}]"] = v
     inputs = list(model.inputs) + list(provenance(experiment, recording))
     return Result(method="validate.model", settings={"inputs": list(m.inputs), "outputs": list(m.outputs),
-                                                      "predict": predict, "max_lag": max_lag, "level": level,
+                                                      "predict": predict, "max_lag": max_lag,
+                                                      "residual_test_level": residual_test_level,
                                                       "experiment": experiment.name},
                   inputs=tuple(inputs), fit=fit, diagnostics=diag,
                   arrays={"y": pr.y, "y_sim": pr.y_sim, "y_pred": pr.y_pred}, name="validate_model")

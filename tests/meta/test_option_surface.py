@@ -232,6 +232,37 @@ def test_modal_old_outputs_name_is_refused_naming_output(fn_ref):
     assert check_options("spring.modal_data", {"output": "q1"}) is None
 
 
+def test_residual_test_level_old_name_is_refused_on_all_three(tmp_path):
+    """``level`` is the confidence level of intervals (FRF, ``conf_int``, spring comparison); the
+    residual tests' level is ``residual_test_level`` (its diagnostic's name). The old name is
+    refused, naming the new one, by the library, a job's step options and the CLI; the FRF keeps
+    ``level``."""
+    from typer.testing import CliRunner
+
+    from flexid.batch.job import parse_job
+    from flexid.errors import ConfigError, OptionError
+    from flexid.validate import validate_model
+
+    with pytest.raises(OptionError, match=r"^validate_model: unknown option\(s\) level \(options: .*\); "
+                                          r"did you mean 'residual_test_level'\?$"):
+        validate_model(None, None, level=0.95)
+    res = check_options("validate.model", {"level": 0.95})
+    assert res is not None and res[0] == "level" and res[1].endswith("; did you mean 'residual_test_level'?")
+    assert check_options("validate.model", {"residual_test_level": 0.95}) is None
+    (tmp_path / "x.h5").touch()
+    text = ('inputs = ["x.h5"]\noutput = "out"\n\n[[steps]]\nname = "m"\nrun = "arx"\nexperiments = ["e"]\n'
+            '[steps.options]\ninput = "u"\noutput = "y"\nna = 2\nnb = 2\n\n'
+            '[[steps]]\nname = "v"\nrun = "validate.model"\nexperiments = ["e"]\nuses = { model = "m" }\n'
+            '[steps.options]\nlevel = 0.95\n')
+    with pytest.raises(ConfigError, match=r"job\.toml:20: steps\[1\]\.options\.level: step 'validate.model' has "
+                                          r"no option 'level' .*; did you mean 'residual_test_level'\?$"):
+        parse_job(text, path=tmp_path / "job.toml")
+    out = CliRunner().invoke(app, ["validate-model", "m.h5", "-d", "x.h5", "-e", "e", "--level", "0.95"])
+    assert out.exit_code == 2
+    assert "No such option: --level; did you mean --residual-test-level?" in " ".join(out.output.split())
+    assert "--level" in _cli_options("frf") and "level" in _library_options(_func(CASES["frf"][0]))
+
+
 @pytest.mark.parametrize("name", sorted(FRICTION))
 def test_friction_misspelled_option_is_refused_on_all_three(name):
     """The library lists the valid options; the step and the CLI refuse the name (issue 14)."""

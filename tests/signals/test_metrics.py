@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
+from flexid.errors import OptionError
 from flexid.signals.metrics import fit_percent, simulate_response
 
 # resonance at 2 Hz with zeta 0.05, fs = 100 Hz; a gain of ~1 at DC
@@ -71,7 +72,7 @@ def test_residual_tests_band_is_the_stated_level():
     rng = np.random.default_rng(0)
     t = residual_tests([rng.standard_normal(2500)], [rng.standard_normal(2500)], 20)
     assert t.bound == pytest.approx(2.5758293 / 50.0, rel=1e-6) and t.level == 0.99
-    assert residual_tests([rng.standard_normal(2500)], [rng.standard_normal(2500)], 20, level=0.95).bound == \
+    assert residual_tests([rng.standard_normal(2500)], [rng.standard_normal(2500)], 20, residual_test_level=0.95).bound == \
         pytest.approx(1.959964 / 50.0, rel=1e-6)
 
 
@@ -99,8 +100,12 @@ def test_coloured_or_input_dependent_residuals_are_rejected():
 
 
 def test_residual_tests_refuse_bad_options():
-    with pytest.raises(ValueError, match="level must be in \\(0, 1\\), got 99"):
-        residual_tests([np.zeros(10)], [np.zeros(10)], 3, level=99)
+    with pytest.raises(ValueError, match=r"^residual_tests: residual_test_level must be in \(0, 1\), got 99$"):
+        residual_tests([np.zeros(10)], [np.zeros(10)], 3, residual_test_level=99)
+    # the old name meant the confidence level of intervals elsewhere: refused, naming the new one
+    with pytest.raises(OptionError, match=r"^residual_tests: unknown option\(s\) level \(options: "
+                                          r"residual_test_level\); did you mean 'residual_test_level'\?$"):
+        residual_tests([np.zeros(10)], [np.zeros(10)], 3, level=0.95)
     with pytest.raises(ValueError, match="max_lag must be >= 1, got 0"):
         residual_tests([np.zeros(10)], [np.zeros(10)], 0)
 

@@ -22,11 +22,11 @@ FS = 100.0
 
 @pytest.mark.parametrize("kw,msg", [
     ({"max_lag": 0}, r"max_lag must be an integer >= 1, got 0"),
-    ({"level": 1.5}, r"level must be in \(0, 1\), got 1.5"),
+    ({"residual_test_level": 1.5}, r"residual_test_level must be in \(0, 1\), got 1.5"),
     ({"detrend": "mean"}, r"detrend must be one of none, constant, linear, got 'mean'"),
     ({"predict": 0}, r"predict must be an integer >= 1, got 0"),
-    ({"lags": 5}, r"unknown option\(s\) lags \(options: input, output, recording, max_lag, level, detrend, "
-                  r"predict\)"),
+    ({"lags": 5}, r"unknown option\(s\) lags \(options: input, output, recording, max_lag, residual_test_level, "
+                  r"detrend, predict\)"),
 ])
 def test_bad_option_values_are_refused_by_name(kw, msg):
     with pytest.raises(OptionError, match=rf"^validate_model: {msg}$"):
@@ -47,10 +47,12 @@ def _record(path, n=4000, seed=0):
 def test_the_batch_step_validates_the_model_it_uses_on_one_experiment(tmp_path):
     um, ym = _record(tmp_path / "r.h5")
     tf = TransferFunction(np.array(NUM), np.array(DEN), 1 / FS, "torque", "theta")
-    assert check_options("validate.model", {"detrend": "constant", "max_lag": 10, "level": 0.95}) is None
+    assert check_options("validate.model", {"detrend": "constant", "max_lag": 10, "residual_test_level": 0.95}) is None
     res = run_step("validate.model", StepInput(str(tmp_path / "r.h5"), ("run",), {"model": tf}),
-                   {"detrend": "constant", "max_lag": 10, "level": 0.95})
-    assert (res.settings["max_lag"], res.settings["level"], res.settings["detrend"]) == (10, 0.95, "constant")
+                   {"detrend": "constant", "max_lag": 10, "residual_test_level": 0.95})
+    assert (res.settings["max_lag"], res.settings["residual_test_level"], res.settings["detrend"]) == \
+        (10, 0.95, "constant")
+    assert res.diagnostics["residual_test_level"] == 0.95
     # the generator's system on the de-meaned measured input; the initial transient is gone after 200 samples
     ud, yd = um - um.mean(), ym - ym.mean()
     e = (yd - signal.lfilter(NUM, DEN, ud))[200:]
