@@ -63,8 +63,8 @@ def register(app: typer.Typer) -> None:
                                     help="none | constant | linear: removed from input and output of every "
                                          "experiment before the fit (use constant on a record taken at an operating "
                                          "point)."),
-        stream: bool = common.stream_option("least squares on one experiment, no prefilter, fixed coefficients, "
-                                            "validation or diagnostics."),
+        stream: bool = common.stream_option("least squares on one experiment (--detrend too), no prefilter, "
+                                            "fixed coefficients, validation or diagnostics."),
         chunk_samples: Optional[int] = common.chunk_samples_option("Rows per chunk"),
         max_refinements: Optional[int] = typer.Option(None, "--max-refinements",
                                                       help="With --stream: most refinement passes over the file "
@@ -107,16 +107,19 @@ def register(app: typer.Typer) -> None:
             if stream:
                 from flexid.identify.streaming import fit_arx_stream
 
-                other = ["--" + o.replace("_", "-") for o in ("orders", "fixed_den", "fixed_num", "prefilter",
-                                                               "validate_on", "iv_max_iter", "iv_tol", "max_lag",
-                                                               "coherence_min") if _given(ctx, o)]
-                if solver != "qr":
-                    other.append(f"--solver {solver}")
-                if detrend != "none":
-                    other.append(f"--detrend {detrend}")
-                if other:
-                    common.fail(f"--stream: fits plain least squares on the file as it is; {', '.join(other)} "
-                                f"need the in-memory fit (drop --stream)")
+                if orders is not None:
+                    common.fail("--stream: fits one order; an order selection (--orders) needs the in-memory fits "
+                                "(drop --stream)")
+                # fit_arx's options as given: the streamed fit takes the ones it can honour and refuses the
+                # others with the reason (ArxStreamOptions.REFUSED, the one place); --no-diagnostics asks
+                # for what the streamed fit does anyway
+                mine = {"prefilter": lambda: parse_prefilter(prefilter),
+                        "fixed_den": lambda: common.parse_floats(fixed_den, "--fixed-den"),
+                        "fixed_num": lambda: common.parse_floats(fixed_num, "--fixed-num"),
+                        "validate_on": lambda: list(validate_on), "solver": lambda: solver,
+                        "detrend": lambda: detrend, "iv_max_iter": lambda: iv_max_iter, "iv_tol": lambda: iv_tol,
+                        "max_lag": lambda: max_lag, "coherence_min": lambda: coherence_min}
+                shared = {k: v() for k, v in mine.items() if _given(ctx, k)}
                 if len(experiment) != 1:
                     common.fail(f"--stream: one experiment at a time, got {len(experiment)}")
                 try:
@@ -124,8 +127,8 @@ def register(app: typer.Typer) -> None:
                 except ValueError:
                     common.fail(f"--nk: expected an integer number of samples, got {nk!r}")
                 res = fit_arx_stream(file, experiment[0], input=ins, output=outs, na=na, nb=nb_v, nk=nk_s,
-                                     **common.given(chunk_samples=chunk_samples, scheduler=scheduler,
-                                                    max_refinements=max_refinements))
+                                     **shared, **common.given(chunk_samples=chunk_samples, scheduler=scheduler,
+                                                              max_refinements=max_refinements))
                 common.emit(res, json_out=json_out, output=out)
                 return
             pf = parse_prefilter(prefilter) if prefilter else None

@@ -37,6 +37,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from flexid.errors import ConfigError, FlexidWarning, did_you_mean
+from flexid.identify.options import refused_options
 
 __all__ = ["StepKind", "StepInput", "STEPS", "register_step", "check_options", "run_step", "known_steps"]
 
@@ -241,6 +242,13 @@ def _type_ok(ann: Any, v: Any) -> bool:
 PERMISSION_OPTIONS = frozenset({"allow_model_code"})
 
 
+def _options_type(fn: Callable[..., Any]) -> type | None:
+    """The options type of the library function behind a step (``takes_options``), if it has one."""
+    while fn is not None and not hasattr(fn, "options_type"):
+        fn = getattr(fn, "__wrapped__", None)
+    return getattr(fn, "options_type", None)
+
+
 def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str] | None:
     """``None`` if ``options`` suit step ``run``, else ``(key or None, message)``."""
     kind = STEPS[run]
@@ -250,6 +258,9 @@ def check_options(run: str, options: Mapping[str, Any]) -> tuple[str | None, str
         if k in PERMISSION_OPTIONS:
             return k, ("is a permission, given only on the command line (flexid batch --allow-model-code) or to "
                        "run_job(allow_model_code=True), never by a job file")
+        why = refused_options(_options_type(kind.func), f"step {run!r}", [k]) if k not in params else None
+        if why is not None:   # an option of the sibling pipeline this one cannot honour, with the reason
+            return k, why
         if k not in params:
             return k, (f"step {run!r} has no option {k!r} (options of {kind.func.__module__}.{kind.func.__name__}: "
                        f"{', '.join(params)}){did_you_mean([k], params)}")

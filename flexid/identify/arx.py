@@ -49,8 +49,8 @@ from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_
 from flexid.signals.preprocess import DETREND_KINDS
 from flexid.signals.preprocess import detrend as detrend_signal
 
-__all__ = ["ArxResult", "ArxOptions", "ArxOrderOptions", "build_arx_regressor", "fit_arx", "select_arx_order",
-           "series_submodels", "detect_saturation"]
+__all__ = ["ArxResult", "ArxBaseOptions", "ArxOptions", "ArxOrderOptions", "build_arx_regressor", "fit_arx",
+           "select_arx_order", "series_submodels", "detect_saturation"]
 
 SOLVERS = ("qr", "tls", "iv")
 _CHUNK = 65536
@@ -858,11 +858,22 @@ def _coefficients_setting(v: Sequence[float] | None) -> list[float | None] | Non
 
 
 @dataclass(frozen=True)
-class ArxOptions:
+class ArxBaseOptions:
+    """The options every ARX least-squares fit takes, in memory (:class:`ArxOptions`) or
+    streamed from a file (:class:`flexid.identify.streaming.ArxStreamOptions`): same names,
+    defaults and rules."""
+
+    solver: str = _solver_option("qr")
+    detrend: str = _detrend_option()
+
+
+@dataclass(frozen=True)
+class ArxOptions(ArxBaseOptions):
     """The options of :func:`fit_arx`: its signature and the ``arx`` batch step derive from
     them, ``flexid arx`` is checked against them (tests/meta/test_option_surface.py). The
     orders ``na``, ``nb``, ``nk`` and the signals are the function's own parameters (their
-    checks depend on the number of inputs)."""
+    checks depend on the number of inputs). ``solver`` and ``detrend`` come first, from
+    :class:`ArxBaseOptions` (the streamed fit's too)."""
 
     prefilter: Prefilter | tuple[int, float] | None = _prefilter_option()
     fixed_den: Sequence[float] | None = option(
@@ -871,7 +882,6 @@ class ArxOptions:
     fixed_num: Sequence[float] | None = option(
         None, "Known numerator b0,...,b_nb (nan = estimate).", rule="finite numbers (NaN = estimate)",
         check=_coefficients_ok)
-    solver: str = _solver_option("qr")
     diagnostics: bool = option(True, "Residual tests, fits, Welch check and warnings.", rule="True or False",
                                check=lambda v: isinstance(v, (bool, np.bool_)),
                                negated="Skip the residual tests, fits, Welch check and warnings.")
@@ -884,7 +894,6 @@ class ArxOptions:
     coherence_min: float = option(0.9, "Coherence above which the Welch FRF counts as reliable for the model "
                                        "check [1].", units="1", rule="in [0, 1]",
                                   check=lambda v: finite_real(v) and 0 <= v <= 1)
-    detrend: str = _detrend_option()
 
     def settings(self) -> dict[str, Any]:
         """Every option under its own name, as a result's settings hold it (JSON values)."""

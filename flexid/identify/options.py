@@ -38,8 +38,8 @@ from typing import Any, Callable, Sequence
 
 from flexid.errors import OptionError, refuse_unknown_options
 
-__all__ = ["option", "option_fields", "cli_spelling", "build_options", "takes_options", "option_settings",
-           "finite_positive", "finite_real"]
+__all__ = ["option", "option_fields", "cli_spelling", "build_options", "refused_options", "takes_options",
+           "option_settings", "finite_positive", "finite_real"]
 
 
 def option(default: Any, help: str, *, units: str | None = None, choices: Sequence[Any] | None = None,
@@ -148,6 +148,26 @@ def _check(who: str, f: dataclasses.Field, v: Any) -> None:
         raise OptionError(f"{who}: {f.name} must be {m.get('rule') or 'valid'}, got {v!r}")
 
 
+def refused_options(cls: type, who: str, names: Sequence[str]) -> str | None:
+    """The one-line reason why ``names`` are refused by the options type ``cls``, or None.
+
+    An options type may declare ``REFUSED``, a mapping of option names it does not take
+    (the options of a sibling pipeline it cannot honour, e.g. what a streamed fit cannot do
+    on chunks) to the reason, a clause that follows the name (``"needs the whole record"``);
+    such a name is refused with its reason instead of as an unknown option, by the library
+    (:func:`build_options`) and by a batch step's check: ``"{who}: {name} {reason}"``,
+    names with the same reason listed together, several reasons joined by ``"; "``.
+    """
+    refused = getattr(cls, "REFUSED", None) or {}
+    bad = [k for k in names if k in refused]
+    if not bad:
+        return None
+    groups: dict[str, list[str]] = {}
+    for k in bad:   # names refused for the same reason share it
+        groups.setdefault(refused[k], []).append(k)
+    return f"{who}: " + "; ".join(f"{', '.join(ks)} {why}" for why, ks in groups.items())
+
+
 def build_options(cls: type, who: str, values: dict[str, Any], also: Sequence[str] = ()) -> Any:
     """An options object from keyword values, every value checked.
 
@@ -165,12 +185,16 @@ def build_options(cls: type, who: str, values: dict[str, Any], also: Sequence[st
     Raises
     ------
     OptionError
-        An unknown option (with the valid ones), a required one missing, a value that
+        An unknown option (with the valid ones), one the type refuses with a reason
+        (:func:`refused_options`), a required one missing, a value that
         breaks its field's rule, or values that do not go together (the type's
         ``check_together(who)``, if it has one).
     """
     fields = option_fields(cls)
     names = [f.name for f in fields]
+    why = refused_options(cls, who, [k for k in values if k not in names])
+    if why is not None:
+        raise OptionError(why)
     refuse_unknown_options(who, {k: v for k, v in values.items() if k not in names}, list(also) + names)
     missing = [f.name for f in fields if f.default is dataclasses.MISSING and f.name not in values]
     if missing:

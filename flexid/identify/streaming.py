@@ -15,10 +15,12 @@ over chunks, with the in-memory pipeline's own code:
   one Dask task (the workers open the file at the same path) and are added up in the
   caller. Memory is ``O(chunk_samples * p)`` whatever the length of the record; the
   result equals the in-memory one to about 1e-12 relative on a well-conditioned
-  regressor (the tests ask 1e-10). Plain LS only: one experiment, no prefilter, no
-  fixed coefficients, no diagnostics (they need the whole residual); a regressor whose
-  equilibrated condition number is too large for the normal equations is refused with
-  the advice to fit in memory.
+  regressor (the tests ask 1e-10). ``detrend`` as ``fit_arx`` (the trend from one more
+  pass, removed from every chunk read). Least squares only: one experiment, no prefilter,
+  no fixed coefficients, no diagnostics (they need the whole residual): those options of
+  ``fit_arx`` are refused by name with the reason (:attr:`ArxStreamOptions.REFUSED`); a
+  regressor whose equilibrated condition number is too large for the normal equations is
+  refused with the advice to fit in memory.
 * :func:`measure_frf_stream` -- the stepped-sine FRF of
   :func:`~flexid.identify.stepped_sine.measure_frf`: the per-block projections of every
   segment (a block's coefficients depend on its own samples only), read in runs of whole
@@ -39,7 +41,7 @@ import dataclasses
 import functools
 import os
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
 import h5py
 import numpy as np
@@ -48,12 +50,13 @@ from flexid.data import Experiment
 from flexid.data.io import _read_experiment, file_sha256, open_h5
 from flexid.errors import DataFormatError, IdentificationError, NotFoundError, OptionError, check_int
 from flexid.identify._linalg import blas_single_thread, solve_scaled_spd
-from flexid.identify.arx import ArxResult, _first_row, _modes_with_stderr
+from flexid.identify.arx import ArxBaseOptions, ArxResult, _first_row, _modes_with_stderr
 from flexid.identify.broadband import BroadbandFrfOptions, _measure_broadband_frf
 from flexid.identify.options import option, option_fields, takes_options
 from flexid.identify.stepped_sine import SteppedSineFrfOptions, _measure_frf
 from flexid.lti import TransferFunction
 from flexid.results import InputRef
+from flexid.signals.preprocess import Trend
 
 __all__ = ["fit_arx_stream", "measure_frf_stream", "measure_broadband_frf_stream", "read_experiment_info",
            "ArxStreamOptions", "SteppedSineFrfStreamOptions", "BroadbandFrfStreamOptions"]
@@ -71,10 +74,34 @@ def _chunk_samples_option(what: str) -> Any:
                   minimum=1)
 
 
+def _in_memory(why: str) -> str:
+    return f"needs the in-memory fit (fit_arx; flexid arx without --stream): {why}"
+
+
+_WHOLE_RESIDUAL = _in_memory("the residual tests, fits and Welch check need the whole residual and record")
+
+
 @dataclass(frozen=True)
-class ArxStreamOptions:
-    """The options of :func:`fit_arx_stream` (batch step ``arx.stream``, ``flexid arx --stream``); the
-    orders and signals are the function's own parameters, as in :func:`~flexid.identify.arx.fit_arx`."""
+class ArxStreamOptions(ArxBaseOptions):
+    """The options of :func:`fit_arx_stream` (batch step ``arx.stream``, ``flexid arx --stream``):
+    those of :func:`~flexid.identify.arx.fit_arx` the streamed sums can honour
+    (:class:`~flexid.identify.arx.ArxBaseOptions`: ``solver`` ``"qr"`` only, ``detrend``),
+    same names, defaults and rules, and the chunking; the orders and signals are the
+    function's own parameters, as in ``fit_arx``. The other options of ``fit_arx`` are
+    refused by name with the reason (:attr:`REFUSED`, the one place: library, batch step and
+    ``flexid arx --stream``)."""
+
+    #: fit_arx's options and parameters the streamed fit cannot honour -> why (one line each)
+    REFUSED: ClassVar[dict[str, str]] = {
+        "prefilter": _in_memory("the streamed sums are made of the samples as stored (filter the record first)"),
+        "fixed_den": _in_memory("the streamed fit estimates every coefficient"),
+        "fixed_num": _in_memory("the streamed fit estimates every coefficient"),
+        "diagnostics": _WHOLE_RESIDUAL, "max_lag": _WHOLE_RESIDUAL, "coherence_min": _WHOLE_RESIDUAL,
+        "iv_max_iter": _in_memory("SRIV (solver 'iv') simulates the model over the whole record"),
+        "iv_tol": _in_memory("SRIV (solver 'iv') simulates the model over the whole record"),
+        "validate_on": _in_memory("the streamed fit scores one estimation record (flexid validate-model scores "
+                                  "another)"),
+    }
 
     chunk_samples: int = _chunk_samples_option("Rows per chunk")
     max_refinements: int = option(4, "With --stream: most refinement passes over the file (default 4; stops when "
@@ -83,6 +110,13 @@ class ArxStreamOptions:
                                          "chunk's sums are one task on its workers, which read the file at the same "
                                          "path.", rule="an address like tcp://host:8786",
                                    check=lambda v: isinstance(v, str) and bool(v))
+
+    def check_together(self, who: str) -> None:
+        """The one solver the sums serve: least squares on the normal equations."""
+        if self.solver != "qr":
+            raise OptionError(f"{who}: solver {self.solver!r} " + _in_memory(
+                "the streamed fit is least squares on the normal equations (qr); tls and iv need the whole "
+                "regressor"))
 
 
 @dataclass(frozen=True)
@@ -180,16 +214,43 @@ def _inputs(src: str, names: Sequence[str]) -> tuple[InputRef, ...]:
 
 
 # ----------------------------------------------------------------------------- ARX
-def _chunks(du, dy, a: int, b: int, k0: int, chunk: int):
+def _read(ds, start: int, stop: int, trend: Trend | None) -> np.ndarray:
+    """Samples ``start .. stop-1`` of ``ds`` less the trend (``x - (offset + slope k)``, as
+    :func:`flexid.signals.preprocess.detrend` removes it from the whole record)."""
+    x = ds[start:stop]
+    return x if trend is None else x - (trend.offset + trend.slope * np.arange(start, stop, dtype=float))
+
+
+def _trend(ds, n: int, chunk: int, kind: str) -> Trend | None:
+    """The trend :func:`flexid.signals.preprocess.detrend` removes from the whole record (its mean, or
+    its least-squares line about the centre sample), from sums over chunks: one pass over the signal."""
+    if kind == "none":
+        return None
+    c = (n - 1) / 2.0
+    s0 = s1 = 0.0
+    for start in range(0, n, chunk):
+        x = ds[start:min(start + chunk, n)]
+        s0 += float(np.sum(x))
+        s1 += float(np.dot(np.arange(start, start + x.size, dtype=float) - c, x))
+    mean = s0 / n
+    if kind == "constant" or n == 1:
+        return Trend(kind, mean, 0.0)
+    slope = s1 / (n * (n * n - 1.0) / 12.0)      # sum of (k - c)^2 over k = 0 .. n-1
+    return Trend(kind, mean - slope * c, slope)
+
+
+def _chunks(du, dy, a: int, b: int, k0: int, chunk: int, trends: tuple[Trend | None, Trend | None] = (None, None)):
     """``(y, u)`` samples of each chunk of rows ``a .. b-1``, starting ``k0`` samples before the chunk's
-    first row: those are kept from the previous chunk (each sample is read once), or read for the first."""
+    first row: those are kept from the previous chunk (each sample is read once), or read for the first;
+    ``trends`` (of ``u`` and ``y``) removed."""
     tu = ty = None
     for start in range(a, b, chunk):
         stop = min(start + chunk, b)
         if tu is None:
-            u, y = du[start - k0:stop], dy[start - k0:stop]
+            u, y = _read(du, start - k0, stop, trends[0]), _read(dy, start - k0, stop, trends[1])
         else:
-            u, y = np.concatenate([tu, du[start:stop]]), np.concatenate([ty, dy[start:stop]])
+            u = np.concatenate([tu, _read(du, start, stop, trends[0])])
+            y = np.concatenate([ty, _read(dy, start, stop, trends[1])])
         tu, ty = u[u.size - k0:].copy(), y[y.size - k0:].copy()
         yield y, u
 
@@ -202,9 +263,10 @@ def _columns(y: np.ndarray, u: np.ndarray, k0: int, orders: dict) -> tuple[list[
     return cols, [-1.0] * na + [1.0] * (nb + 1)
 
 
-def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, x: np.ndarray | None):
-    """Sums over rows ``a .. b-1``: ``(Phi^T Phi, Phi^T y)`` (``x`` None), else for the residual
-    ``r = y - Phi x``: ``(Phi^T r, r^T r)``. The one accumulation of the local and the Dask path.
+def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, trends: tuple, x: np.ndarray | None):
+    """Sums over rows ``a .. b-1`` of the detrended record (``trends`` of ``u`` and ``y``):
+    ``(Phi^T Phi, Phi^T y)`` (``x`` None), else for the residual ``r = y - Phi x``:
+    ``(Phi^T r, r^T r)``. The one accumulation of the local and the Dask path.
 
     Every entry is a dot product of two shifted views of the chunk's samples (the columns of
     ``phi`` are lagged copies of ``y`` and ``u``): the regressor matrix is never built, so a
@@ -212,7 +274,7 @@ def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, x: np.ndarr
     p = orders["na"] + orders["nb"] + 1
     if x is None:
         G, h = np.zeros((p, p)), np.zeros(p)
-        for y, u in _chunks(du, dy, a, b, k0, chunk):
+        for y, u in _chunks(du, dy, a, b, k0, chunk, trends):
             cols, sg = _columns(y, u, k0, orders)
             t = y[k0:]
             for i in range(p):
@@ -223,7 +285,7 @@ def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, x: np.ndarr
         G.T[iu] = G[iu]
         return G, h
     hr, rr = np.zeros(p), 0.0
-    for y, u in _chunks(du, dy, a, b, k0, chunk):
+    for y, u in _chunks(du, dy, a, b, k0, chunk, trends):
         cols, sg = _columns(y, u, k0, orders)
         r = y[k0:].copy()
         for i in range(p):
@@ -235,13 +297,13 @@ def _sums(du, dy, a: int, b: int, k0: int, chunk: int, orders: dict, x: np.ndarr
 
 
 def _range_task(src: str, experiment: str, input: str, output: str, k0: int, chunk: int, orders: dict,
-                x: np.ndarray | None, a: int, b: int):
+                trends: tuple, x: np.ndarray | None, a: int, b: int):
     """One Dask task: the sums of rows ``a .. b-1``, the file opened on the worker."""
     with open_h5(src, "a recording") as f:
         e = _experiment(f, src, experiment, (input, output))
         get = _source(f, src)
         with blas_single_thread():
-            return _sums(get(e, input), get(e, output), a, b, k0, chunk, orders, x)
+            return _sums(get(e, input), get(e, output), a, b, k0, chunk, orders, trends, x)
 
 
 class _Dask:
@@ -292,6 +354,13 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
         Signal names of ``u`` and ``y``.
     na, nb, nk : int
         Orders and delay as :func:`flexid.identify.arx.fit_arx`.
+    solver : {"qr"}
+        Least squares, as ``fit_arx``'s default (``"tls"`` and ``"iv"`` are refused: they
+        need the whole regressor).
+    detrend : {"none", "constant", "linear"}
+        Removed from input and output before the fit, as ``fit_arx`` does: the record's
+        mean or least-squares line, from one more pass over the file (made here, also with
+        ``scheduler``); reported in ``settings["trends"]``.
     chunk_samples : int
         Rows per chunk (memory is about ``8 * chunk_samples * (na + nb + 3)`` bytes).
     max_refinements : int
@@ -308,8 +377,9 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     -------
     ArxResult
         Parameters ``a1..a_na, b0..b_nb`` with covariance ``sigma^2 (Phi^T Phi)^-1``,
-        model, poles and zeros with standard errors; ``settings["streaming"]`` the chunk
-        size, the passes made and the scheduler.
+        model, poles and zeros with standard errors; ``settings``: ``solver``, ``detrend``,
+        ``trends`` (what was removed, as ``fit_arx`` reports it) and ``streaming`` (the
+        chunk size, the passes made and the scheduler).
 
     Raises
     ------
@@ -319,7 +389,8 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
         Too few samples, or a regressor too badly conditioned for the normal equations.
     OptionError
         A scheduler that cannot be reached, a bad option value (one line naming the option,
-        from :class:`ArxStreamOptions`).
+        from :class:`ArxStreamOptions`), an option of ``fit_arx`` the streamed sums cannot
+        honour (:attr:`ArxStreamOptions.REFUSED`: the reason) or a solver other than qr.
     """
     na, nb, nk = check_int("arx", "na", na), check_int("arx", "nb", nb), check_int("arx", "nk", nk)
     chunk, scheduler = options.chunk_samples, options.scheduler
@@ -342,14 +413,15 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
         if n <= k0 + p:
             raise IdentificationError(f"arx stream: {n} samples are too few for na={na}, nb={nb}, nk={nk}")
         orders = {"na": na, "nb": nb, "nk": nk}
+        trends = (_trend(du, n, chunk, options.detrend), _trend(dy, n, chunk, options.detrend))
         if scheduler is None:
             dask = None
 
             def sums(x):
                 with blas_single_thread():  # dot products of one chunk: BLAS threads only add synchronisation
-                    return _sums(du, dy, k0, n, k0, chunk, orders, x)
+                    return _sums(du, dy, k0, n, k0, chunk, orders, trends, x)
         else:
-            dask = _Dask(str(scheduler), (src, experiment, input, output, k0, chunk, orders), k0, n, chunk)
+            dask = _Dask(str(scheduler), (src, experiment, input, output, k0, chunk, orders, trends), k0, n, chunk)
             sums = dask
         try:
             G, h = sums(None)
@@ -359,7 +431,7 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
                                           f"conditioned for the normal equations (equilibrated condition number "
                                           f"{kappa:.3g}); fit it in memory with fit_arx (QR)")
             contraction = min(1.0, kappa * _EPS * 10 * p)
-            passes, rss = 1, None
+            passes, rss = (1 if options.detrend == "none" else 2), None
             for _ in range(options.max_refinements):
                 hr, rr = sums(x)
                 d, _ = solve_scaled_spd(G, hr)
@@ -390,6 +462,10 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
     w = np.linalg.eigvalsh(G)
     return ArxResult(method="arx", names=names, values=x, units=units, covariance=cov,
                      settings={"input": input, "output": output, "na": na, "nb": nb, "nk": nk, "solver": "qr",
+                               "detrend": options.detrend,
+                               "trends": {} if trends[0] is None else {experiment: {
+                                   input: {**trends[0].to_dict(), "units": units_u},
+                                   output: {**trends[1].to_dict(), "units": units_y}}},
                                "experiments": [experiment], "sample_rate_hz": float(fs),
                                "streaming": {"chunk_samples": chunk, "passes_over_the_file": passes,
                                              "scheduler": scheduler}},

@@ -488,8 +488,10 @@ def test_arx_settings_hold_every_option_under_its_own_name():
     y = ss.lfilter([0, 0.4], [1, -0.7], um) + 0.005 * rng.standard_normal(n)
     e = Experiment("e", "random", [Signal("torque", um + 0.3, "N*m"),
                                    Signal("theta", np.round((y + 1.2) / 1e-4) * 1e-4, "rad")], fs)
-    given = dict(prefilter=(2, 100.0), fixed_den=None, fixed_num=[float("nan"), float("nan")], solver="iv",
-                 diagnostics=True, iv_max_iter=40, iv_tol=1e-8, max_lag=15, coherence_min=0.8, detrend="constant")
+    # solver and detrend first: ArxBaseOptions, shared with the streamed fit
+    given = dict(solver="iv", detrend="constant", prefilter=(2, 100.0), fixed_den=None,
+                 fixed_num=[float("nan"), float("nan")], diagnostics=True, iv_max_iter=40, iv_tol=1e-8, max_lag=15,
+                 coherence_min=0.8)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
         r = fit_arx(e, input="torque", output="theta", na=1, nb=1, nk=1, **given)

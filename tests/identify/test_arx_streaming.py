@@ -85,8 +85,14 @@ def test_cli_stream_equals_the_in_memory_cli_and_refuses_what_it_cannot_do(tmp_p
         assert pb[k]["value"] == pytest.approx(pa[k]["value"], rel=1e-10)
     assert p.read_bytes() == before and (tmp_path / "s.h5").exists()
     bad = runner.invoke(app, base + ["--stream", "--prefilter", "2:10", "--detrend", "constant"])
-    assert bad.exit_code == 2 and "--stream: fits plain least squares on the file as it is; --prefilter, " \
-                                  "--detrend constant need the in-memory fit" in bad.output
+    assert bad.exit_code == 2 and "fit_arx_stream: prefilter needs the in-memory fit (fit_arx; flexid arx without " \
+                                  "--stream): the streamed sums are made of the samples as stored" in bad.output
+    c = runner.invoke(app, base + ["--stream", "--detrend", "linear"])     # a shared option reaches the stream
+    ref = fit_arx(read(p)["run"], input="torque", output="theta", na=2, nb=1, diagnostics=False, detrend="linear")
+    assert c.exit_code == 0, c.output
+    np.testing.assert_allclose([v["value"] for v in json.loads(c.output)["params"].values()], ref.values, rtol=1e-10)
+    bad = runner.invoke(app, base + ["--stream", "--solver", "iv"])
+    assert bad.exit_code == 2 and "fit_arx_stream: solver 'iv' needs the in-memory fit" in bad.output
     bad = runner.invoke(app, base + ["--chunk-samples", "10"])
     assert bad.exit_code == 2 and "--chunk-samples: only with --stream" in bad.output
 
@@ -143,7 +149,9 @@ def test_batch_step_arx_stream_equals_the_in_memory_step(tmp_path):
     from flexid.batch.steps import check_options
 
     bad = check_options("arx.stream", {"input": "torque", "output": "theta", "na": 2, "nb": 1, "prefilter": [2, 10]})
-    assert bad is not None and bad[0] == "prefilter" and "step 'arx.stream' has no option 'prefilter'" in bad[1]
+    assert bad == ("prefilter", "step 'arx.stream': prefilter needs the in-memory fit (fit_arx; flexid arx without "
+                                "--stream): the streamed sums are made of the samples as stored (filter the record "
+                                "first)")
 
 
 @pytest.mark.parametrize("na,nb,nk", [(2, 1, 1), (0, 3, 0), (3, 0, 2)])
@@ -175,3 +183,62 @@ def test_streamed_fit_refuses_bad_options_by_name():
         fit_arx_stream("missing.h5", "run", chunk_samples=2.5, **kw)
     with pytest.raises(OptionError, match=r"^fit_arx_stream: unknown option\(s\) chunk \(options: input, output, "):
         fit_arx_stream("missing.h5", "run", chunk=100, **kw)
+
+
+def _offset_record(path, n, seed):
+    """The generator's system measured as a rig measures it: the input sensor with noise, an offset
+    and a drift, the output encoder quantised (1e-4 rad) with an offset and a drift."""
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(n)
+    y = signal.lfilter(NUM, DEN, u) + signal.lfilter([1.0], DEN, 0.02 * rng.standard_normal(n))
+    k = np.arange(n)
+    um = u + 0.01 * rng.standard_normal(n) + 0.4 + 2e-5 * k
+    ym = np.round((y - 1.2 + 1e-5 * k) / 1e-4) * 1e-4
+    e = Experiment("run", "random", [Signal("torque", um, "N*m"), Signal("theta", ym, "rad")], 1000.0)
+    write(Recording([e], source="recorded"), path)
+    return path
+
+
+@pytest.mark.parametrize("detrend", ["constant", "linear"])
+def test_streamed_detrend_is_the_in_memory_fits(tmp_path, detrend):
+    """``detrend`` is shared with fit_arx (ArxBaseOptions): the streamed trend (one more pass over the
+    file) and fit equal the in-memory ones to 1e-10 relative, and the trends are reported alike."""
+    p = _offset_record(tmp_path / "r.h5", 20_000, seed=3)
+    kw = dict(input="torque", output="theta", na=2, nb=1, nk=1, detrend=detrend)
+    ref = fit_arx(read(p)["run"], diagnostics=False, **kw)
+    s = fit_arx_stream(p, "run", chunk_samples=997, **kw)
+    np.testing.assert_allclose(s.values, ref.values, rtol=1e-10)
+    np.testing.assert_allclose(s.covariance, ref.covariance, rtol=1e-8)
+    for sig in ("torque", "theta"):
+        a, b = s.settings["trends"]["run"][sig], ref.settings["trends"]["run"][sig]
+        assert a["kind"] == b["kind"] == detrend and a["units"] == b["units"]
+        assert a["offset"] == pytest.approx(b["offset"], rel=1e-12) and a["slope"] == pytest.approx(b["slope"],
+                                                                                                    rel=1e-9, abs=0)
+    if detrend == "linear":   # the drift removed: the generator's truth within 4 standard errors
+        assert np.all(np.abs(s.values - np.r_[DEN[1:], NUM[1:]]) < 4 * s.stderr)
+
+
+def test_fit_arx_options_the_stream_cannot_honour_are_refused_with_the_reason(tmp_path):
+    """Every option of fit_arx is either shared (ArxBaseOptions) or refused by name with a reason."""
+    import dataclasses
+
+    from flexid.errors import OptionError
+    from flexid.identify.arx import ArxBaseOptions, ArxOptions
+    from flexid.identify.streaming import ArxStreamOptions
+
+    shared = {f.name for f in dataclasses.fields(ArxBaseOptions)}
+    assert {f.name for f in dataclasses.fields(ArxOptions)} - shared <= set(ArxStreamOptions.REFUSED)
+    assert shared <= {f.name for f in dataclasses.fields(ArxStreamOptions)}
+    kw = dict(input="torque", output="theta", na=2, nb=1)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: fixed_den needs the in-memory fit \(fit_arx; flexid arx "
+                                          r"without --stream\): the streamed fit estimates every coefficient$"):
+        fit_arx_stream("missing.h5", "run", fixed_den=[1.0, float("nan"), float("nan")], **kw)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: max_lag, coherence_min needs the in-memory fit .*the "
+                                          r"whole residual and record$"):
+        fit_arx_stream("missing.h5", "run", max_lag=5, coherence_min=0.5, **kw)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: solver 'tls' needs the in-memory fit .*tls and iv need "
+                                          r"the whole regressor$"):
+        fit_arx_stream("missing.h5", "run", solver="tls", **kw)
+    with pytest.raises(OptionError, match=r"^fit_arx_stream: detrend must be one of none, constant, linear, "
+                                          r"got 'mean'$"):
+        fit_arx_stream("missing.h5", "run", detrend="mean", **kw)
