@@ -296,6 +296,10 @@ class Plant(ABC):
     regressor_module: ClassVar[str | None] = None
     #: regressor model for the springs from noise records, when not the plant's own
     spring_model: ClassVar[str | None] = None
+    #: design methods whose state laws (registered ``own_closed_loop``, :mod:`flexid.control.registry`)
+    #: are written for this plant's coordinates and parameters, so their closed loop runs on it
+    #: (:func:`flexid.validate.scara.validate_scara_controller`); none by default
+    state_laws: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, params: Any = None) -> None:
         self.params = params if params is not None else self.params_type()

@@ -177,6 +177,7 @@ class ScaraS600(Plant):
     datasets = ("scara_s600",)
     friction_params = ("Fs1", "Fs2")
     regressor_module = "flexid.plants.regressors.scara_s600"
+    state_laws = ("mbc", "rigid-ct", "ff-pd")   # Farah et al. (flexid.control.scara)
     params_type = ScaraS600Params
     coordinates = ("theta_m1", "theta_m2", "q1", "q2")
     inputs = ("torque1", "torque2")

@@ -443,6 +443,13 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
                   tables={"table5": table, "table5_paper": paper}, name=f"scara_sensitivity_{parameter}")
 
 
+def _plants_running(method: str) -> list[str]:
+    """The registered plants that declare the state law ``method`` (:attr:`flexid.plants.base.Plant.state_laws`)."""
+    from flexid.plants import plant_entries
+
+    return [e.name for e in plant_entries() if method in e.cls.state_laws]
+
+
 def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Result:
     """:func:`sensitivity` for a saved MBC controller (``flexid sensitivity CONTROLLER.h5``).
 
@@ -451,7 +458,8 @@ def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Resul
     """
     from flexid.control.controller import DesignError
 
-    if getattr(controller, "method", None) != "mbc" or getattr(controller, "plant", None) != "scara-s600":
+    if getattr(controller, "method", None) != "mbc" or \
+            getattr(controller, "plant", None) not in _plants_running("mbc"):
         raise DesignError(f"sensitivity: needs an MBC controller for the scara-s600 (flexid design --method mbc); "
                           f"got method {getattr(controller, 'method', None)!r} for {getattr(controller, 'plant', None)!r}")
     return sensitivity(parameter, steps, dict(controller.params), t_r0=float(controller.settings["t_r"]))
@@ -471,9 +479,11 @@ def validate_scara_controller(controller: Any, plant: Any = None, task: str = "f
     if plant is None or isinstance(plant, str):
         from flexid.plants import get_plant
 
-        plant = get_plant(plant or "scara-s600")
-    if plant.name != "scara-s600":
-        raise OptionError(f"validate: controller '{controller.method}' is for plant 'scara-s600', got '{plant.name}'")
+        plant = get_plant(plant or controller.plant)
+    if controller.method not in getattr(plant, "state_laws", ()):   # the plant declares the laws it runs
+        raise OptionError(f"validate: controller '{controller.method}' is for plant "
+                          f"{' or '.join(map(repr, _plants_running(controller.method)))}, "
+                          f"got '{getattr(plant, 'name', plant)}'")
     sc = design_scara(controller.method, float(controller.settings["t_r"]), dict(controller.params),
                       fs=float(controller.settings.get("fs", 1000.0)))
     run = simulate_task(sc, plant)

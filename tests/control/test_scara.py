@@ -186,3 +186,23 @@ def test_cli_scara_compare_refuses_an_unknown_law_in_one_line():
     out = runner.invoke(app, ["scara", "compare", "--law", "pid"])
     assert out.exit_code == 2 and "laws must be some of mbc, rigid-ct, ff-pd, got ['pid']" in out.output
     assert "Traceback" not in out.output
+
+
+def test_a_scara_controller_runs_only_on_a_plant_that_declares_its_law():
+    """The plant declares the state laws it runs (Plant.state_laws), not a plant-name literal: a
+    SCARA controller file on another plant (given by name or as an object) is refused before any
+    simulation, and so is a sensitivity of a controller for another plant."""
+    from flexid.control.controller import Controller, DesignError
+    from flexid.validate.scara import controller_sensitivity, validate_scara_controller
+
+    assert ScaraS600.state_laws == ("mbc", "rigid-ct", "ff-pd") and get_plant("kuka-ir161").state_laws == ()
+    ctrl = Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"t_r": 0.0125, "fs": 1000.0})
+    msg = r"^validate: controller 'mbc' is for plant 'scara-s600', got 'two-link-flexible-joint'$"
+    with pytest.raises(OptionError, match=msg):
+        validate_scara_controller(ctrl, "two-link-flexible-joint")
+    with pytest.raises(OptionError, match=msg):
+        validate_scara_controller(ctrl, get_plant("two-link-flexible-joint"))
+    other = Controller(method="mbc", plant="kuka-ir161", dt=1e-3, settings={"t_r": 0.0125})
+    with pytest.raises(DesignError, match=r"^sensitivity: needs an MBC controller for the scara-s600 .*for "
+                                          r"'kuka-ir161'$"):
+        controller_sensitivity(other, "damping", 1)

@@ -148,7 +148,6 @@ ALLOWED = {
     ("flexid/identify/regression/templates.py", "kuka-ir161"): "same: TEMPLATES",
     ("flexid/identify/regression/templates.py", "scara-s600"): "same: TEMPLATES",
     ("flexid/control/scara.py", "scara-s600"): "the Farah SCARA laws check that a model is of their own plant",
-    ("flexid/validate/scara.py", "scara-s600"): "the SCARA closed loop checks that it runs its own plant",
 }
 
 
