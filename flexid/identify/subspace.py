@@ -1156,10 +1156,15 @@ def predict_kstep(model: StateSpace, K: np.ndarray, noise_covariance: np.ndarray
     -------
     ndarray, shape (N, p)
         ``y^(t|t-k)``; the first ``k`` samples hold the prediction from ``x0``.
+
+    Raises
+    ------
+    OptionError
+        ``steps`` not an integer >= 1 (``"predict_kstep: steps must be ..."``).
     """
     from filterpy.kalman import KalmanFilter
 
-    steps = check_int("ss", "predict", steps, 1)
+    steps = check_int("predict_kstep", "steps", steps, 1)
     A, B, C, D = model.A, model.B, model.C, model.D
     n, m = B.shape
     p = C.shape[0]
@@ -1221,13 +1226,20 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
     Returns
     -------
     Prediction
+
+    Raises
+    ------
+    OptionError
+        A result without a discrete state-space model, a record at another sample rate, or
+        ``predict`` not an integer >= 1 (each message begins ``"simulate_predict: "``).
     """
+    predict = check_int("simulate_predict", "predict", predict, 1)
     m = result.model
     if not isinstance(m, StateSpace) or m.dt is None:
-        raise OptionError(f"predict: result '{result.name}' holds no discrete state-space model")
+        raise OptionError(f"simulate_predict: result '{result.name}' holds no discrete state-space model")
     data = _data([experiment], tuple(m.inputs), tuple(m.outputs))
     if not same_rate(data.fs, 1.0 / m.dt):
-        raise OptionError(f"predict: experiment '{experiment.name}' is sampled at {data.fs:g} Hz, the model at "
+        raise OptionError(f"simulate_predict: experiment '{experiment.name}' is sampled at {data.fs:g} Hz, the model at "
                           f"{1 / m.dt:g} Hz")
     r = data.recs[0]
     n, p = m.A.shape[0], m.C.shape[0]

@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from flexid.data import Experiment
+from flexid.data import Experiment, Signal
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError
 from flexid.identify.subspace import SubspaceResult, fit_subspace, mac, order_by_gap, predict_kstep, refine_pem
 from flexid.lti import StateSpace
+from flexid.results import Result
 
 FS = 100.0  # Hz
 F_TRUE = np.array([3.0, 7.5, 13.0])        # Hz
@@ -190,6 +191,17 @@ def test_one_and_k_step_predictions_match_the_innovations():
         G = C @ np.linalg.matrix_power(A, j - 1) @ K
         expect[j:] += e[:-j] @ G.T
     np.testing.assert_allclose((y - yk)[k:], expect[k:], atol=1e-9)
+    # the checks name the function and its parameter (as fit_arx:, refine_pem:)
+    with pytest.raises(OptionError, match=r"^predict_kstep: steps must be an integer >= 1, got 0$"):
+        predict_kstep(model, K, 0.01 * np.eye(2), u, y, 0)
+    from flexid.identify.subspace import simulate_predict
+
+    rec = Experiment("r", "random", [Signal("u", u[:, 0], "N*m"), Signal("y1", y[:, 0], "rad"),
+                                     Signal("y2", y[:, 1], "rad")], 100.0)
+    with pytest.raises(OptionError, match=r"^simulate_predict: result 'arx' holds no discrete state-space model$"):
+        simulate_predict(Result("arx", ("a1",), [0.5], name="arx"), rec)
+    with pytest.raises(OptionError, match=r"^simulate_predict: predict must be an integer >= 1, got 0$"):
+        simulate_predict(Result("ss", ("a1",), [0.5], name="ss"), rec, predict=0)
 
 
 def test_innovation_form_k_and_noise_covariance_are_recovered():
