@@ -2,7 +2,7 @@
 
 Each design method has one options type (a frozen dataclass of
 :func:`flexid.identify.options.option` fields: :class:`flexid.control.linear.StateFeedbackOptions`,
-:class:`flexid.control.decoupling.DecouplingOptions`). The design function takes its
+:class:`flexid.control.decoupling.DecouplingOptions`, :class:`flexid.control.scara.ScaraLawOptions`). The design function takes its
 fields as keywords (:func:`~flexid.identify.options.takes_options`), checks them once,
 and writes the ones its runtime needs into the controller's ``settings``, some under a
 settings key with units (``deadband`` -> ``deadband_rad_s``: the type's ``SETTINGS_KEYS``).

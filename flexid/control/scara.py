@@ -57,20 +57,23 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
 from flexid.control.controller import Controller, DesignError
+from flexid.control.options import settings_options
 from flexid.control.registry import register
 from flexid.errors import OptionError
+from flexid.identify.options import finite_positive, option, takes_options
 from flexid.plants.scara_s600 import ScaraS600, ScaraS600Params
 from flexid.results import InputRef, Result
 from flexid.signals.trajectories import PolyTrajectory, poly_limited
 
 __all__ = ["LAWS", "SCARA_MODEL_PARAMS", "ScaraModel", "ScaraGains", "ScaraController", "scara_model",
            "gains_eq9", "gains_eq10", "fmt_gain", "design_scara", "table3_trajectory", "closed_loop_spectral_radius",
-           "TABLE3_Q0", "TABLE3_Q1", "SCARA_VMAX", "SCARA_AMAX"]
+           "TABLE3_Q0", "TABLE3_Q1", "SCARA_VMAX", "SCARA_AMAX", "ScaraLawOptions", "law_options",
+           "design_scara_controller"]
 
 LAWS = ("mbc", "rigid-ct", "ff-pd")
 
@@ -488,9 +491,45 @@ def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0
     return ctrl
 
 
-def design_scara_controller(model: Result, *, law: str, t_r: float, fs: float = 1000.0,
-                            source: InputRef | None = None) -> Controller:
+@dataclass(frozen=True)
+class ScaraLawOptions:
+    """The options of :func:`design_scara_controller` (methods ``mbc``, ``rigid-ct``, ``ff-pd``):
+    the design function's keywords, the batch design steps' check of ``design_options`` and
+    ``flexid design --t-r/--fs`` derive from them, and the closed loop and the sensitivity of a
+    controller file read them back from its settings (:func:`flexid.control.options.settings_options`,
+    through :attr:`SETTINGS_KEYS`), so a file without ``fs`` takes this default."""
+
+    t_r: float | None = option(None, "5 % response time [s] of the SCARA laws (mbc | rigid-ct | ff-pd; eq. 9-10).",
+                               units="s", rule="> 0 s", check=finite_positive)
+    fs: float = option(1000.0, "Control rate [Hz] of the SCARA laws (default 1000).", units="Hz", rule="> 0 Hz",
+                       check=finite_positive)
+
+    #: field -> controller settings key
+    SETTINGS_KEYS: ClassVar[dict[str, str]] = {"t_r": "t_r", "fs": "fs"}
+
+
+def law_options(controller: Any, who: str) -> ScaraLawOptions:
+    """The :class:`ScaraLawOptions` a SCARA controller file was designed with (its ``settings``).
+
+    Raises
+    ------
+    OptionError
+        A stored value that breaks its rule, or no ``t_r`` (the gains are made from it).
+    """
+    o = settings_options(ScaraLawOptions, controller.settings, who)
+    if o.t_r is None:
+        raise OptionError(f"{who}: controller '{controller.method}' holds no t_r (the 5 % response time [s] its "
+                          f"gains are made from) in its settings")
+    return o
+
+
+@takes_options(ScaraLawOptions)
+def design_scara_controller(model: Result, *, law: str, source: InputRef | None = None,
+                            options: ScaraLawOptions) -> Controller:
     """A Farah et al. SCARA law (``mbc``, ``rigid-ct``, ``ff-pd``) as a :class:`Controller` file.
+
+    The options are the fields of :class:`ScaraLawOptions` (keyword arguments; the
+    parameters below).
 
     Parameters
     ----------
@@ -502,15 +541,21 @@ def design_scara_controller(model: Result, *, law: str, t_r: float, fs: float = 
     t_r : float
         Response time at 5 % [s] for the gain rules eq. 9 / 10 (the shortest one at which
         the closed loop still settles is searched by ``flexid scara compare``,
-        :func:`flexid.validate.scara.search_t_r`).
+        :func:`flexid.validate.scara.search_t_r`); required.
     fs : float
-        Control rate [Hz].
+        Control rate [Hz], default 1000.
+    source : InputRef, optional
+        Provenance of ``model``.
 
     Raises
     ------
     DesignError
         The result names no SCARA parameter, or the gains make the sampled loop unstable.
+    OptionError
+        ``t_r`` not given, a value that breaks its :class:`ScaraLawOptions` rule, or an
+        unknown keyword.
     """
+    t_r, fs = options.t_r, options.fs
     names = set(getattr(model, "names", ()))
     if not names & set(SCARA_MODEL_PARAMS):
         raise DesignError(f"design: method '{law}' needs a SCARA (scara-s600) parameter result naming some of "
@@ -538,7 +583,7 @@ def _register(law: str, what: str) -> None:
     def design(model: Result, h2: Any = None, **options: Any) -> Controller:
         return design_scara_controller(model, law=law, **options)
 
-    register(law, design, options=("t_r", "fs"), own_closed_loop=True, description=what)
+    register(law, design, options=ScaraLawOptions, own_closed_loop=True, description=what)
 
 
 _register("mbc", "Farah et al. model-based vibration control (eq. 7, 9)")

@@ -43,7 +43,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, ScaraModel, design_scara,
+from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, ScaraModel, design_scara, law_options,
                                   scara_model, table3_trajectory)
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.scara_s600 import ScaraS600
@@ -462,7 +462,7 @@ def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Resul
             getattr(controller, "plant", None) not in _plants_running("mbc"):
         raise DesignError(f"sensitivity: needs an MBC controller for the scara-s600 (flexid design --method mbc); "
                           f"got method {getattr(controller, 'method', None)!r} for {getattr(controller, 'plant', None)!r}")
-    return sensitivity(parameter, steps, dict(controller.params), t_r0=float(controller.settings["t_r"]))
+    return sensitivity(parameter, steps, dict(controller.params), t_r0=law_options(controller, "sensitivity").t_r)
 
 
 def validate_scara_controller(controller: Any, plant: Any = None, task: str = "farah-table3") -> Result:
@@ -484,12 +484,12 @@ def validate_scara_controller(controller: Any, plant: Any = None, task: str = "f
         raise OptionError(f"validate: controller '{controller.method}' is for plant "
                           f"{' or '.join(map(repr, _plants_running(controller.method)))}, "
                           f"got '{getattr(plant, 'name', plant)}'")
-    sc = design_scara(controller.method, float(controller.settings["t_r"]), dict(controller.params),
-                      fs=float(controller.settings.get("fs", 1000.0)))
+    o = law_options(controller, "validate")   # t_r and fs as designed; a missing fs: the design's default
+    sc = design_scara(controller.method, float(o.t_r), dict(controller.params), fs=float(o.fs))
     run = simulate_task(sc, plant)
     m = task_metrics(plant, sc, run)
     fit = {k: v for k, v in m.items() if isinstance(v, (int, float, bool)) or v is None}
     return Result(method="validate.closed_loop", name=f"{controller.method}_farah_table3",
                   settings={"controller": controller.method, "plant": plant.name, "task": "farah-table3",
-                            "t_r": float(controller.settings["t_r"])},
+                            "t_r": float(o.t_r)},
                   fit=fit, arrays={"t": run.t, "q": run.q, "u": run.u}, warnings=tuple(controller.warnings))

@@ -206,3 +206,27 @@ def test_a_scara_controller_runs_only_on_a_plant_that_declares_its_law():
     with pytest.raises(DesignError, match=r"^sensitivity: needs an MBC controller for the scara-s600 .*for "
                                           r"'kuka-ir161'$"):
         controller_sensitivity(other, "damping", 1)
+
+
+def test_scara_law_options_are_one_type_designed_and_read_back():
+    """t_r and fs are ScaraLawOptions: refused by their rule on design, and read back from a
+    controller file with the same rules and the design's default fs."""
+    from flexid.control.controller import Controller
+    from flexid.control.design import design
+    from flexid.control.scara import ScaraLawOptions, design_scara_controller, law_options
+    from flexid.validate.scara import validate_scara_controller
+
+    modal = Result("modal", ("k1", "k2"), [3.5e4, 1.2e4])
+    with pytest.raises(OptionError, match=r"^design_scara_controller: fs must be > 0 Hz, got -1.0$"):
+        design(modal, method="mbc", t_r=0.0125, fs=-1.0)
+    with pytest.raises(OptionError, match=r"^design_scara_controller: unknown option\(s\) tr \(options: law, source, "
+                                          r"t_r, fs\)"):
+        design_scara_controller(modal, law="mbc", tr=0.0125)
+    assert law_options(Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"t_r": 0.02}),
+                       "validate") == ScaraLawOptions(t_r=0.02, fs=1000.0)
+    bad = Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"t_r": -0.02})
+    with pytest.raises(OptionError, match=r"^validate: t_r must be > 0 s, got -0.02 \(in the controller settings\)$"):
+        validate_scara_controller(bad)
+    none = Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"fs": 500.0})
+    with pytest.raises(OptionError, match=r"^validate: controller 'mbc' holds no t_r "):
+        validate_scara_controller(none)

@@ -528,7 +528,13 @@ DESIGN_OPTIONS_TYPES = {
                        ("method", "source")),
     "decoupling": ("flexid.control.decoupling:DecouplingOptions", "flexid.control.decoupling:design_decoupling",
                    ("rigid", "source")),
+    "mbc": ("flexid.control.scara:ScaraLawOptions", "flexid.control.scara:design_scara_controller",
+            ("law", "source")),
 }
+
+#: per method: an option, a value that breaks its rule and the rule the message states
+BAD_DESIGN_VALUE = {"pole-placement": ("delta_i", -1.0, "a finite zone > 0"),
+                    "decoupling": ("delta_i", -1.0, "a finite zone > 0 rad"), "mbc": ("fs", -1.0, "> 0 Hz")}
 
 
 @pytest.mark.parametrize("name", sorted(DESIGN_OPTIONS_TYPES))
@@ -580,10 +586,9 @@ def test_a_misspelled_design_option_is_refused_on_all_three(name):
     res = check_options("design", {"method": name, "design_options": {"delta_ii": 1.0}})
     assert res is not None and res[0] == "design_options"
     assert res[1].startswith(f"design: method '{name}' has no option(s) delta_ii (its options: ")
-    res = check_options("design", {"method": name, "design_options": {"delta_i": -1.0}})
-    assert res == ("design_options", f"design: method '{name}': delta_i must be "
-                                     f"{'a finite zone > 0 rad' if name == 'decoupling' else 'a finite zone > 0'}, "
-                                     f"got -1.0")
+    opt, bad, rule = BAD_DESIGN_VALUE[name]
+    res = check_options("design", {"method": name, "design_options": {opt: bad}})
+    assert res == ("design_options", f"design: method '{name}': {opt} must be {rule}, got {bad}")
     res = check_options("design", {"method": "pid", "design_options": {}})
     assert res is not None and res[0] == "method" and "method must be one of" in res[1]
     out = CliRunner().invoke(app, ["design", "x.h5", "-m", name, "--delta-ii", "1", "-o", "c.h5"])
