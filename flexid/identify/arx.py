@@ -138,18 +138,19 @@ def _per_input(v: int | Sequence[int]) -> tuple[int, ...]:
     return (v,) if isinstance(v, numbers.Integral) else tuple(v)
 
 
-def _per_input_opt(v: Any, name: str, inputs: Sequence[str]) -> tuple[int, ...]:
-    """``nb``/``nk`` checked: one integer >= 0 for every input, or a sequence of one per input."""
+def _per_input_opt(v: Any, name: str, inputs: Sequence[str], *, who: str = "fit_arx") -> tuple[int, ...]:
+    """``nb``/``nk`` checked: one integer >= 0 for every input, or a sequence of one per input (messages
+    begin ``who: ``)."""
     m = len(inputs)
     if isinstance(v, str) or not isinstance(v, (numbers.Integral, Sequence, np.ndarray)) or isinstance(v, bool):
-        raise OptionError(f"arx: {name} must be an integer >= 0 or one per input, got {v!r}")
+        raise OptionError(f"{who}: {name} must be an integer >= 0 or one per input, got {v!r}")
     if isinstance(v, numbers.Integral):
-        return (check_int("arx", name, v),) * m
+        return (check_int(who, name, v),) * m
     vals = tuple(v)
     if len(vals) != m:
-        raise OptionError(f"arx: {name} must be one integer or one per input ({m}: {', '.join(inputs)}), "
+        raise OptionError(f"{who}: {name} must be one integer or one per input ({m}: {', '.join(inputs)}), "
                           f"got {len(vals)}: {list(vals)!r}")
-    return tuple(check_int("arx", name, x) for x in vals)
+    return tuple(check_int(who, name, x) for x in vals)
 
 
 def _first_row(na: int, nb: int | Sequence[int], nk: int | Sequence[int]) -> int:
@@ -187,25 +188,25 @@ def build_arx_regressor(y: np.ndarray, u: np.ndarray, *, na: int, nb: int | Sequ
     >>> phi.tolist(), t.tolist()
     ([[-0.0, 1.0], [-1.0, 1.0], [-2.0, 1.0], [-3.0, 1.0]], [1.0, 2.0, 3.0, 4.0])
     """
-    na = check_int("arx", "na", na)
+    na = check_int("build_arx_regressor", "na", na)
     y = np.asarray(y, dtype=float).ravel()
     u = np.asarray(u, dtype=float)
     if u.ndim == 2:
         U = u.T
         if U.shape[1] != y.size:
-            raise OptionError(f"arx regressor: u must have shape (N, m) with N = {y.size} samples of y, "
+            raise OptionError(f"build_arx_regressor: u must have shape (N, m) with N = {y.size} samples of y, "
                               f"got {u.shape}")
     else:
         U = u.ravel()[None]
         if U.shape[1] != y.size:
-            raise OptionError(f"arx regressor: y and u must have equal lengths, got {y.size} and {u.size}")
+            raise OptionError(f"build_arx_regressor: y and u must have equal lengths, got {y.size} and {u.size}")
     names = tuple(f"u{i + 1}" for i in range(U.shape[0]))
-    nbs = _per_input_opt(nb, "nb", names)
-    nks = _per_input_opt(nk, "nk", names)
+    nbs = _per_input_opt(nb, "nb", names, who="build_arx_regressor")
+    nks = _per_input_opt(nk, "nk", names, who="build_arx_regressor")
     n = y.size
     k0 = _first_row(na, nbs, nks)
     if n <= k0:
-        raise IdentificationError(f"arx regressor: {n} samples are too few for na={na}, nb={nb}, nk={nk} "
+        raise IdentificationError(f"build_arx_regressor: {n} samples are too few for na={na}, nb={nb}, nk={nk} "
                                   f"(the first row needs {k0} past samples)")
     cols = [-y[k0 - i: n - i] for i in range(1, na + 1)] + [
         U[i][k0 - k - j: n - k - j] for i, (b, k) in enumerate(zip(nbs, nks)) for j in range(b + 1)]
@@ -492,7 +493,7 @@ def _solve_ls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
 def _solve_tls(segs: Sequence[_Seg], spec: _Spec, n_rows: int) -> _Solve:
     f = spec.free
     r = tsqr_r(_blocks(segs, spec, f))
-    sol = total_least_squares(r, context="arx: solver 'tls'")
+    sol = total_least_squares(r, context="fit_arx: solver 'tls'")
     s_a = np.linalg.svd(r[: f.size, : f.size], compute_uv=False)
     cond = float(s_a[0] / s_a[-1]) if s_a[-1] > 0 else float("inf")
     rank = _rank(np.linalg.svd(_scaled_r(r[: f.size, : f.size])[1], compute_uv=False))
@@ -765,21 +766,21 @@ def detect_saturation(x: np.ndarray, *, min_run: int = 3, ratio: float = 3.0) ->
 
 # ----------------------------------------------------------------------------- public fit
 def _as_experiments(experiments: Any, recording: Recording | None, what: str) -> list[Experiment]:
-    return resolve_experiments(experiments, recording, who=f"arx: {what}")
+    return resolve_experiments(experiments, recording, who=f"fit_arx: {what}")
 
 
 def _signal(exp: Experiment, name: str, role: str) -> tuple[np.ndarray, str]:
     try:
         s = exp.signal(name)
     except NotFoundError as e:
-        raise NotFoundError(f"arx: {role}: {e}") from None
+        raise NotFoundError(f"fit_arx: {role}: {e}") from None
     v = s.values
     if v.ndim != 1:
-        raise OptionError(f"arx: experiment '{exp.name}' signal '{name}' must be 1-D, got shape {v.shape}")
+        raise OptionError(f"fit_arx: experiment '{exp.name}' signal '{name}' must be 1-D, got shape {v.shape}")
     bad = ~np.isfinite(v)
     if bad.any():
         i = int(np.argmax(bad))
-        raise IdentificationError(f"arx: experiment '{exp.name}' signal '{name}' holds non-finite values "
+        raise IdentificationError(f"fit_arx: experiment '{exp.name}' signal '{name}' holds non-finite values "
                                   f"({int(bad.sum())} samples, first {v[i]} at sample {i}); "
                                   f"clean or cut the record before fitting")
     return v, s.units
@@ -934,19 +935,20 @@ def _coeffs(v: Any, n: int, name: str, *, monic: bool) -> np.ndarray | None:
         return None
     a = np.asarray(v, dtype=float).ravel()
     if a.size != n:
-        raise OptionError(f"arx: {name} must hold {n} coefficients (NaN = estimate), got {a.size}: {a.tolist()}")
+        raise OptionError(f"fit_arx: {name} must hold {n} coefficients (NaN = estimate), got {a.size}: {a.tolist()}")
     if monic and a[0] != 1.0:
-        raise OptionError(f"arx: {name} must start with 1 (monic denominator), got {a[0]!r}")
+        raise OptionError(f"fit_arx: {name} must start with 1 (monic denominator), got {a[0]!r}")
     return a
 
 
-def _resolve_prefilter(prefilter: Prefilter | tuple[int, float] | None, fs: float) -> Prefilter | None:
-    """The prefilter (checked by ArxOptions) at the data's sample rate."""
+def _resolve_prefilter(prefilter: Prefilter | tuple[int, float] | None, fs: float, *,
+                       who: str = "fit_arx") -> Prefilter | None:
+    """The prefilter (checked by ArxOptions) at the data's sample rate (messages begin ``who: ``)."""
     if prefilter is None:
         return None
     if isinstance(prefilter, Prefilter):
         if not same_rate(prefilter.fs, fs):
-            raise OptionError(f"arx: prefilter designed for fs={prefilter.fs:g} Hz, data sampled at {fs:g} Hz")
+            raise OptionError(f"{who}: prefilter designed for fs={prefilter.fs:g} Hz, data sampled at {fs:g} Hz")
         return prefilter
     order, cutoff = prefilter
     return butterworth(order, cutoff, fs)
@@ -1162,7 +1164,7 @@ class _Orders:
 
     @classmethod
     def of(cls, na: Any, nb: Any, nk: Any, inputs: Sequence[str]) -> "_Orders":
-        return cls(check_int("arx", "na", na), _per_input_opt(nb, "nb", inputs), _per_input_opt(nk, "nk", inputs))
+        return cls(check_int("fit_arx", "na", na), _per_input_opt(nb, "nb", inputs), _per_input_opt(nk, "nk", inputs))
 
     @property
     def nb(self) -> int | list[int]:
@@ -1222,19 +1224,19 @@ def _prepare_segment(e: Experiment, role: str, inputs: Sequence[str], output: st
         op = _operating_point(e.name, sigs if blind_output else {**sigs, output: (y, yu)})
     tr: dict[str, Any] = {}
     for i, nm in enumerate(inputs):
-        ulist[i], tu = detrend_signal(ulist[i], detrend, who=f"arx: experiment '{e.name}' input '{nm}'")
+        ulist[i], tu = detrend_signal(ulist[i], detrend, who=f"fit_arx: experiment '{e.name}' input '{nm}'")
         tr[nm] = {**tu.to_dict(), "units": uunits[i]}
-    y, ty = detrend_signal(y, detrend, who=f"arx: experiment '{e.name}' output '{output}'")
+    y, ty = detrend_signal(y, detrend, who=f"fit_arx: experiment '{e.name}' output '{output}'")
     trend = {**tr, output: {**ty.to_dict(), "units": yu}} if detrend != "none" else None
     kk = k0 + min(edge, e.n_samples // 4)
     if e.n_samples - kk < spec.free.size + 1:
-        raise IdentificationError(f"arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
+        raise IdentificationError(f"fit_arx: experiment '{e.name}' has {e.n_samples} samples, too few for "
                                   f"na={orders.na}, nb={orders.nb}, nk={orders.nk}"
                                   + (f" and the prefilter transient ({edge} samples)" if edge else "")
                                   + f": need more than {kk + spec.free.size} samples")
     for nm, u, uu in zip(inputs, ulist, uunits):
         if np.ptp(u) == 0:
-            raise IdentificationError(f"arx: input '{nm}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
+            raise IdentificationError(f"fit_arx: input '{nm}' of experiment '{e.name}' is constant ({u[0]:g} {uu}): "
                                       f"it excites nothing; use a random or swept excitation")
     m_in = len(inputs)
     u = ulist[0] if m_in == 1 else np.vstack(ulist)
@@ -1249,19 +1251,19 @@ def _prepare(experiments: Any, inputs: Sequence[str], output: str, orders: _Orde
     na, nbs, nks = orders.na, orders.nbs, orders.nks
     exps = _as_experiments(experiments, recording, "experiments")
     if not exps:
-        raise OptionError("arx: no estimation experiment given")
+        raise OptionError("fit_arx: no estimation experiment given")
     longest = max(exps, key=lambda e: e.n_samples)
     need = na + sum(nbs) + max(nks) + len(inputs)
     if need >= longest.n_samples:  # before anything of size na or nb is allocated
-        raise OptionError(f"arx: na={na}, nb={orders.nb}, nk={orders.nk} need more than {need} samples; the longest "
+        raise OptionError(f"fit_arx: na={na}, nb={orders.nb}, nk={orders.nk} need more than {need} samples; the longest "
                           f"experiment '{longest.name}' has {longest.n_samples}; lower the orders")
     vals = _as_experiments(validate_on, recording, "validate_on")
-    fs = common_sample_rate(exps + vals, who="arx")
+    fs = common_sample_rate(exps + vals, who="fit_arx")
     fden = _coeffs(options.fixed_den, na + 1, "fixed_den", monic=True)
     fnum = _coeffs(options.fixed_num, sum(b + 1 for b in nbs), "fixed_num", monic=False)
     spec = orders.spec(fden, fnum, inputs, output, labelled)
     if spec.free.size == 0:
-        raise OptionError("arx: every coefficient is fixed; nothing to estimate")
+        raise OptionError("fit_arx: every coefficient is fixed; nothing to estimate")
     pf = _resolve_prefilter(options.prefilter, fs)
     k0 = _first_row(na, nbs, nks)
     edge = min(pf.edge_samples(tol=1e-6), 10**9) if pf is not None else 0
@@ -1272,7 +1274,7 @@ def _prepare(experiments: Any, inputs: Sequence[str], output: str, orders: _Orde
     segs = tuple(s for s, _, _ in est)
     n_rows = sum(s.rows for s in segs)
     if n_rows <= spec.free.size:
-        raise IdentificationError(f"arx: {n_rows} regressor rows for {spec.free.size} unknowns; need more data")
+        raise IdentificationError(f"fit_arx: {n_rows} regressor rows for {spec.free.size} unknowns; need more data")
     return _Data(tuple(inputs), output, orders, spec, tuple(exps), tuple(vals), segs, tuple(s for s, _, _ in val),
                  fs, fden, fnum, {e.name: t for e, (_, t, _) in zip(exps + vals, est + val) if t is not None},
                  tuple(w for _, _, op in est for w in op), tuple(exps[0].signal(nm).units for nm in inputs),
@@ -1298,7 +1300,7 @@ def _check_excitation(d: _Data) -> None:
         order = int(np.sum(w > 1e-11 * w[-1]))
         m_in = len(d.inputs)
         what = f"input '{d.inputs[0]}' is" if m_in == 1 else f"inputs {', '.join(repr(x) for x in d.inputs)} are"
-        raise IdentificationError(f"arx: {what} not persistently exciting of order {len(ucols)} "
+        raise IdentificationError(f"fit_arx: {what} not persistently exciting of order {len(ucols)} "
                                   f"(the {len(ucols)} numerator regressors span only {order} dimensions); "
                                   f"lower nb or use a richer excitation (random, swept sine)"
                                   + ("" if m_in == 1 else "; inputs that move together cannot be told apart"))
@@ -1768,7 +1770,7 @@ def _welch(segs: Sequence[_Seg], fs: float) -> _Welch:
         # reads of at most 128 segments, as before the kernel was shared (memory independent of the record)
         sp = welch_spectra_from(lambda a, b, c=chans: np.stack([x[a:b] for x in c]), s.y_raw.size, fs,
                                 segment_length=nper, overlap=(nper // 2) / nper,
-                                chunk_samples=127 * (nper - nper // 2) + nper, who="arx: Welch check")
+                                chunk_samples=127 * (nper - nper // 2) + nper, who="fit_arx: Welch check")
         f = sp.freq_hz
         P = P + s.y_raw.size * sp.density()
         n_avg += max(1, (s.y_raw.size - nper) // (nper // 2) + 1)
@@ -1812,16 +1814,16 @@ def _int_range(v: Any, name: str, lo: int) -> list[int]:
             else:
                 raise ValueError
         except ValueError:
-            raise OptionError(f"arx order selection: {name} must be an integer or a range LO:HI, got {v!r}") from None
+            raise OptionError(f"select_arx_order: {name} must be an integer or a range LO:HI, got {v!r}") from None
     elif isinstance(v, numbers.Integral) and not isinstance(v, bool):
         vals = [int(v)]
     else:
         try:
-            vals = [check_int("arx", name, x, lo) for x in v]
+            vals = [check_int("select_arx_order", name, x, lo) for x in v]
         except TypeError:
-            raise OptionError(f"arx order selection: {name} must be an integer, a list or LO:HI, got {v!r}") from None
+            raise OptionError(f"select_arx_order: {name} must be an integer, a list or LO:HI, got {v!r}") from None
     if not vals or min(vals) < lo:
-        raise OptionError(f"arx order selection: {name} must hold integers >= {lo}, got {v!r}")
+        raise OptionError(f"select_arx_order: {name} must hold integers >= {lo}, got {v!r}")
     return sorted(set(vals))
 
 
@@ -2028,7 +2030,7 @@ def series_submodels(h1: ArxResult | TransferFunction, h2: ArxResult | TransferF
     model = h3
     pf = None
     if prefilter is not None:
-        pf = _resolve_prefilter(prefilter, 1.0 / dt)
+        pf = _resolve_prefilter(prefilter, 1.0 / dt, who="series_submodels")
         ftf = pf.transfer_function(input=h3.output, output=h3.output)
         model = ftf.series(h3)
         poles += [replace(m, freq_hz_stderr=0.0, damping_stderr=0.0) for m in ftf.pole_modes()]

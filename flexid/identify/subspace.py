@@ -209,18 +209,18 @@ def _names(v: Any, what: str) -> tuple[str, ...]:
     try:
         names = tuple(v)
     except TypeError:
-        raise OptionError(f"ss: {what} must be a signal name or a list of them, got {v!r}") from None
+        raise OptionError(f"fit_subspace: {what} must be a signal name or a list of them, got {v!r}") from None
     if not names or not all(isinstance(s, str) for s in names):
-        raise OptionError(f"ss: {what} must be one or more signal names, got {v!r}")
+        raise OptionError(f"fit_subspace: {what} must be one or more signal names, got {v!r}")
     if len(set(names)) != len(names):
-        raise OptionError(f"ss: {what} names a signal twice: {list(names)}")
+        raise OptionError(f"fit_subspace: {what} names a signal twice: {list(names)}")
     return names
 
 
-def _experiments(experiments: Any, recording: Recording | None) -> list[Experiment]:
-    out = resolve_experiments(experiments, recording, who="ss", whole_recording=True)
+def _experiments(experiments: Any, recording: Recording | None, who: str) -> list[Experiment]:
+    out = resolve_experiments(experiments, recording, who=who, whole_recording=True)
     if not out:
-        raise OptionError("ss: no estimation experiment given")
+        raise OptionError(f"{who}: no estimation experiment given")
     return out
 
 
@@ -256,22 +256,23 @@ class _Data:
 
 
 def _data(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple[str, ...],
-          recording: Recording | None = None) -> _Data:
-    """The records of ``exps`` for these signals, checked (present, 1-D, finite, inputs not constant)."""
-    fs = common_sample_rate(exps, who="ss")
+          recording: Recording | None = None, *, who: str) -> _Data:
+    """The records of ``exps`` for these signals, checked (present, 1-D, finite, inputs not constant;
+    messages begin ``who: ``)."""
+    fs = common_sample_rate(exps, who=who)
     recs = []
     for e in exps:
         cols = []
         for role, names in (("input", inputs), ("output", outputs)):
             for nm in names:
                 if nm not in e.signals:
-                    raise NotFoundError(f"ss: experiment '{e.name}' has no {role} signal '{nm}' "
+                    raise NotFoundError(f"{who}: experiment '{e.name}' has no {role} signal '{nm}' "
                                         f"(has: {', '.join(e.signals)})")
                 v = np.asarray(e.signals[nm].values, float)
                 if v.ndim != 1:
-                    raise OptionError(f"ss: experiment '{e.name}' signal '{nm}' must be 1-D, got shape {v.shape}")
+                    raise OptionError(f"{who}: experiment '{e.name}' signal '{nm}' must be 1-D, got shape {v.shape}")
                 if not np.all(np.isfinite(v)):
-                    raise IdentificationError(f"ss: experiment '{e.name}' signal '{nm}' holds non-finite values; "
+                    raise IdentificationError(f"{who}: experiment '{e.name}' signal '{nm}' holds non-finite values; "
                                               f"clean or cut the record before fitting")
                 cols.append(v)
         X = np.column_stack(cols)
@@ -280,7 +281,7 @@ def _data(exps: Sequence[Experiment], inputs: tuple[str, ...], outputs: tuple[st
     y_mean = np.array([np.mean(np.concatenate([r.y[:, j] for r in recs])) for j in range(len(outputs))])
     for j, nm in enumerate(inputs):
         if max(np.ptp(r.u[:, j]) for r in recs) == 0:
-            raise IdentificationError(f"ss: input '{nm}' is constant in every experiment: it excites nothing")
+            raise IdentificationError(f"{who}: input '{nm}' is constant in every experiment: it excites nothing")
     recs = [_Rec(r.name, r.u - u_mean, r.y - y_mean) for r in recs]
     return _Data(tuple(exps), tuple(recs), fs, tuple(inputs), tuple(outputs), u_mean, y_mean, recording)
 
@@ -418,7 +419,7 @@ def order_by_gap(s: np.ndarray, orders: Sequence[int]) -> int:
     ls = np.log(np.maximum(s, s[0] * 1e-300))
     cand = [n for n in orders if 1 <= n < s.size]
     if not cand:
-        raise OptionError(f"ss: no candidate order in {list(orders)} below {s.size}")
+        raise OptionError(f"order_by_gap: no candidate order in {list(orders)} below {s.size}")
     if len(cand) > 1 and cand[0] == 1:
         cand = cand[1:]  # n = 1 holds no resonance; a dominant first singular value is not an order
     return max(cand, key=lambda n: ls[n - 1] - ls[n])
@@ -1237,7 +1238,7 @@ def simulate_predict(result: Result, experiment: Experiment, *, predict: int = 1
     m = result.model
     if not isinstance(m, StateSpace) or m.dt is None:
         raise OptionError(f"simulate_predict: result '{result.name}' holds no discrete state-space model")
-    data = _data([experiment], tuple(m.inputs), tuple(m.outputs))
+    data = _data([experiment], tuple(m.inputs), tuple(m.outputs), who="simulate_predict")
     if not same_rate(data.fs, 1.0 / m.dt):
         raise OptionError(f"simulate_predict: experiment '{experiment.name}' is sampled at {data.fs:g} Hz, the model at "
                           f"{1 / m.dt:g} Hz")
@@ -1368,7 +1369,7 @@ def _signal_roles(input: Any, output: Any) -> tuple[tuple[str, ...], tuple[str, 
     """The input and output names (one name or a list each), no signal in both."""
     inputs, outputs = _names(input, "input"), _names(output, "output")
     if set(inputs) & set(outputs):
-        raise OptionError(f"ss: {sorted(set(inputs) & set(outputs))} named as both input and output")
+        raise OptionError(f"fit_subspace: {sorted(set(inputs) & set(outputs))} named as both input and output")
     return inputs, outputs
 
 
@@ -1389,15 +1390,15 @@ def _horizon(horizon: int | None, n_hi: int, data: _Data) -> int:
         while i > 1 and n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
             i -= 1
         if i * p <= n_hi:
-            raise IdentificationError(f"ss: the shortest experiment has {n_short} samples: too few for order "
+            raise IdentificationError(f"fit_subspace: the shortest experiment has {n_short} samples: too few for order "
                                       f"{n_hi} with {m} inputs and {p} outputs; give longer records or a lower order")
         return i
     i = int(horizon)
     if i * p <= n_hi:
-        raise OptionError(f"ss: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
+        raise OptionError(f"fit_subspace: horizon {i} with {p} outputs allows orders below {i * p}, got order {n_hi}; "
                           f"raise the horizon to at least {n_hi // p + 1}")
     if n_short - 2 * i + 1 < MIN_COLS_PER_ROW * 2 * i * (m + p):
-        raise IdentificationError(f"ss: experiment with {n_short} samples is too short for horizon {i}: need "
+        raise IdentificationError(f"fit_subspace: experiment with {n_short} samples is too short for horizon {i}: need "
                                   f"{MIN_COLS_PER_ROW * 2 * i * (m + p) + 2 * i - 1} samples; lower the horizon")
     return i
 
@@ -1407,7 +1408,7 @@ def _diagram_orders(orders: list[int] | None, i: int, p: int) -> list[int]:
     if orders is None:
         orders = list(range(1, min(i * p - 1, 20) + 1))
     if max(orders) >= i * p:
-        raise OptionError(f"ss: orders up to {max(orders)} need horizon > {max(orders) // p}, horizon is {i}")
+        raise OptionError(f"fit_subspace: orders up to {max(orders)} need horizon > {max(orders) // p}, horizon is {i}")
     return orders
 
 
@@ -1417,7 +1418,7 @@ def _channel_scales(data: _Data) -> tuple[np.ndarray, np.ndarray]:
     sy = np.sqrt(np.mean(np.vstack([r.y for r in data.recs]) ** 2, axis=0))
     for j, nm in enumerate(data.outputs):
         if sy[j] == 0:
-            raise IdentificationError(f"ss: output '{nm}' is constant in every experiment")
+            raise IdentificationError(f"fit_subspace: output '{nm}' is constant in every experiment")
     return su, sy
 
 
@@ -1496,7 +1497,7 @@ def fit_subspace(experiments: Experiment | Sequence[Experiment | str] | Recordin
     inputs, outputs = _signal_roles(input, output)
     order = options.order
     orders = None if options.orders is None else sorted({int(o) for o in options.orders})
-    data = _data(_experiments(experiments, recording), inputs, outputs, recording)
+    data = _data(_experiments(experiments, recording, "fit_subspace"), inputs, outputs, recording, who="fit_subspace")
     m, p = len(inputs), len(outputs)
     i = _horizon(options.horizon, _largest_order(order, orders), data)
     orders = _diagram_orders(orders, i, p)
@@ -1531,10 +1532,10 @@ def _model_parts(result: Result | StateSpace | TransferFunction):
     m = result.model if isinstance(result, Result) else result
     if isinstance(m, TransferFunction):
         if m.dt is None:
-            raise OptionError("pem: the model is continuous; refine a discrete model")
+            raise OptionError("refine_pem: the model is continuous; refine a discrete model")
         m = StateSpace.controller_canonical(m)
     if not isinstance(m, StateSpace) or m.dt is None:
-        raise OptionError("pem: needs a discrete LTI model (ARX, IV or subspace result, TransferFunction, StateSpace)")
+        raise OptionError("refine_pem: needs a discrete LTI model (ARX, IV or subspace result, TransferFunction, StateSpace)")
     K = np.asarray(result.arrays["K"], float) if isinstance(result, Result) and "K" in result.arrays \
         else np.zeros((m.A.shape[0], m.C.shape[0]))
     return m, K
@@ -1592,9 +1593,10 @@ def refine_pem(model: Result | StateSpace | TransferFunction, experiments: Exper
     o = options
     criterion, feedthrough, predict, max_lag, max_nfev = o.criterion, o.feedthrough, o.predict, o.max_lag, o.max_nfev
     ssm, K0 = _model_parts(model)
-    data = _data(_experiments(experiments, recording), tuple(ssm.inputs), tuple(ssm.outputs), recording)
+    data = _data(_experiments(experiments, recording, "refine_pem"), tuple(ssm.inputs), tuple(ssm.outputs), recording,
+                 who="refine_pem")
     if not same_rate(data.fs, 1.0 / ssm.dt):
-        raise OptionError(f"pem: the model is sampled at {1 / ssm.dt:g} Hz, experiment '{data.exps[0].name}' "
+        raise OptionError(f"refine_pem: the model is sampled at {1 / ssm.dt:g} Hz, experiment '{data.exps[0].name}' "
                           f"at {data.fs:g} Hz")
     part = _kept_from(model, ssm)
     part.settings.update(data.settings())

@@ -58,7 +58,7 @@ def _model_detrend(model, detrend: str | None) -> str:
         return "none"
     d = str(model.settings.get("detrend", "none"))
     if d not in DETREND_KINDS:
-        raise DataFormatError(f"validate-model: result '{model.name}': settings detrend must be one of "
+        raise DataFormatError(f"validate_model: result '{model.name}': settings detrend must be one of "
                               f"{', '.join(DETREND_KINDS)}, got {d!r}")
     return d
 
@@ -114,7 +114,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     tf = model.model if isinstance(model, Result) else model
     if isinstance(model, Result) and isinstance(tf, (StateSpace, TransferMatrix)) and (input or output):
         given = ", ".join(f"{k}={v!r}" for k, v in (("input", input), ("output", output)) if v)
-        raise OptionError(f"validate-model: {given} selects the signals of a transfer function; '{model.name}' is a "
+        raise OptionError(f"validate_model: {given} selects the signals of a transfer function; '{model.name}' is a "
                           f"multivariable model with its own (inputs {', '.join(tf.inputs)}; outputs "
                           f"{', '.join(tf.outputs)})")
     if isinstance(model, Result) and isinstance(tf, StateSpace):
@@ -122,16 +122,16 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
                                      residual_test_level=residual_test_level, recording=recording)
     if isinstance(model, Result) and isinstance(tf, TransferMatrix):
         if predict not in (None, 1):
-            raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
+            raise OptionError(f"validate_model: predict={predict} needs a state-space model with a noise model "
                               f"(flexid ss); '{model.name}' is a multivariable ARX model")
         return _validate_transfer_matrix(model, experiment, detrend=detrend, max_lag=max_lag,
                                          residual_test_level=residual_test_level, recording=recording)
     if predict not in (None, 1):
-        raise OptionError(f"validate-model: --predict {predict} needs a state-space model with a noise model "
+        raise OptionError(f"validate_model: predict={predict} needs a state-space model with a noise model "
                           f"(flexid ss); '{getattr(model, 'name', type(model).__name__)}' is a transfer function")
     if not isinstance(tf, TransferFunction) or tf.dt is None:
         name = model.name if isinstance(model, Result) else type(model).__name__
-        raise OptionError(f"validate-model: '{name}' holds no discrete transfer function (a parameter result "
+        raise OptionError(f"validate_model: '{name}' holds no discrete transfer function (a parameter result "
                           f"is validated by simulating the plant, not here)")
     u_name = input or tf.input
     y_name = output or tf.output
@@ -139,9 +139,9 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     detrend = _model_detrend(model, detrend)
     su, sy = experiment.signals[u_name], experiment.signals[y_name]
     u, tu = detrend_signal(np.asarray(su.values, float), detrend,
-                           who=f"validate-model: experiment '{experiment.name}' input '{u_name}'")
+                           who=f"validate_model: experiment '{experiment.name}' input '{u_name}'")
     y, ty = detrend_signal(np.asarray(sy.values, float), detrend,
-                           who=f"validate-model: experiment '{experiment.name}' output '{y_name}'")
+                           who=f"validate_model: experiment '{experiment.name}' output '{y_name}'")
     trends = {} if detrend == "none" else {experiment.name: {u_name: {**tu.to_dict(), "units": su.units},
                                                              y_name: {**ty.to_dict(), "units": sy.units}}}
     # a model fitted after a prefilter is scored on the prefiltered record, its start transient
@@ -175,10 +175,10 @@ def _check_record(experiment, names, dt: float) -> None:
     """The record holds every signal the model names and is sampled at the model's rate."""
     for nm in names:
         if nm not in experiment.signals:
-            raise NotFoundError(f"validate-model: experiment '{experiment.name}' has no signal '{nm}' "
+            raise NotFoundError(f"validate_model: experiment '{experiment.name}' has no signal '{nm}' "
                                 f"(has: {', '.join(experiment.signals)})")
     if experiment.sample_rate and not same_rate(experiment.sample_rate, 1.0 / dt):
-        raise OptionError(f"validate-model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
+        raise OptionError(f"validate_model: experiment '{experiment.name}' is sampled at {experiment.sample_rate:g} "
                           f"Hz, the model at {1.0 / dt:g} Hz")
 
 
@@ -197,7 +197,7 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
     trends: dict[str, dict] = {}
     for nm in m.inputs + m.outputs:
         s_ = experiment.signals[nm]
-        x, t = detrend_signal(np.asarray(s_.values, float), detrend, who=f"validate-model: experiment "
+        x, t = detrend_signal(np.asarray(s_.values, float), detrend, who=f"validate_model: experiment "
                               f"'{experiment.name}' signal '{nm}'")
         trends[nm] = {**t.to_dict(), "units": s_.units}
         sig[nm] = pf.apply(x) if pf is not None else x
@@ -247,7 +247,7 @@ def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: i
                                    residual_test_level=residual_test_level).diagnostics().items():
             diag[f"{k}[{name}]"] = v
     inputs = list(model.inputs) + list(provenance(experiment, recording))
-    return Result(method="validate.model", settings={"inputs": list(m.inputs), "outputs": list(m.outputs),
+    return Result(method="validate.model", settings={"input": list(m.inputs), "output": list(m.outputs),
                                                       "predict": predict, "max_lag": max_lag,
                                                       "residual_test_level": residual_test_level,
                                                       "experiment": experiment.name},

@@ -234,15 +234,15 @@ def test_single_name_lists_are_siso():
 # ------------------------------------------------------------------------------ bad input
 def test_bad_signal_lists_and_orders_are_refused_by_name():
     e = _experiment(8, n=500)
-    with pytest.raises(NotFoundError, match=r"arx: input: .*no signal 'u9'"):
+    with pytest.raises(NotFoundError, match=r"^fit_arx: input: .*no signal 'u9'"):
         fit_arx(e, input=["u1", "u9"], output="y1", na=2, nb=1)
-    with pytest.raises(NotFoundError, match=r"arx: output: .*no signal 'y9'"):
+    with pytest.raises(NotFoundError, match=r"^fit_arx: output: .*no signal 'y9'"):
         fit_arx(e, input=["u1", "u2"], output=["y1", "y9"], na=2, nb=1)
-    with pytest.raises(OptionError, match=r"arx: nb must be one integer or one per input \(2: u1, u2\), got 3"):
+    with pytest.raises(OptionError, match=r"^fit_arx: nb must be one integer or one per input \(2: u1, u2\), got 3"):
         fit_arx(e, input=["u1", "u2"], output="y1", na=2, nb=[1, 1, 1])
-    with pytest.raises(OptionError, match=r"arx: nk must be one integer or one per input \(2: u1, u2\), got 1"):
+    with pytest.raises(OptionError, match=r"^fit_arx: nk must be one integer or one per input \(2: u1, u2\), got 1"):
         fit_arx(e, input=["u1", "u2"], output="y1", na=2, nb=1, nk=[1])
-    with pytest.raises(OptionError, match=r"arx: nb must be an integer >= 0, got -1"):
+    with pytest.raises(OptionError, match=r"^fit_arx: nb must be an integer >= 0, got -1"):
         fit_arx(e, input=["u1", "u2"], output="y1", na=2, nb=[1, -1])
     with pytest.raises(OptionError, match=r"fit_arx: input names must be distinct, got 'u1' more than once"):
         fit_arx(e, input=["u1", "u1"], output="y1", na=2, nb=1)
@@ -250,7 +250,7 @@ def test_bad_signal_lists_and_orders_are_refused_by_name():
         fit_arx(e, input="u1", output=["y1", "y1"], na=2, nb=1)
     with pytest.raises(OptionError, match=r"fit_arx: signal 'y1' is both an input and an output"):
         fit_arx(e, input=["u1", "y1"], output=["y1", "y2"], na=2, nb=1)
-    with pytest.raises(OptionError, match=r"arx: fixed_num must hold 4 coefficients"):
+    with pytest.raises(OptionError, match=r"^fit_arx: fixed_num must hold 4 coefficients"):
         fit_arx(e, input=["u1", "u2"], output="y1", na=2, nb=1, fixed_num=[0.5, 0.3])
     # two inputs that move together cannot be told apart
     x = e.signal("u1").values
@@ -365,7 +365,7 @@ def test_validate_model_and_plots_take_the_transfer_matrix(rec_file, tmp_path):
     fresh = _experiment(21, n=3000, name="noise_2")
     v2 = validate_model(r, fresh)
     assert min(v2.fit["simulation_fit_pct[y1]"], v2.fit["simulation_fit_pct[y2]"]) > 90
-    with pytest.raises(OptionError, match=r"--predict 3 needs a state-space model.*multivariable ARX"):
+    with pytest.raises(OptionError, match=r"^validate_model: predict=3 needs a state-space model.*multivariable ARX"):
         validate_model(r, fresh, predict=3)
     pytest.importorskip("matplotlib")
     import matplotlib

@@ -102,7 +102,7 @@ def test_operating_point_warns_and_does_not_advise_iv():
 
 def test_detrend_bad_value_is_refused_everywhere(tmp_path):
     e = motor_at_operating_point(n=600)
-    with pytest.raises(OptionError, match="arx: detrend must be one of none, constant, linear, got 'mean'"):
+    with pytest.raises(OptionError, match="^fit_arx: detrend must be one of none, constant, linear, got 'mean'"):
         fit_arx(e, input="torque", output="speed", na=1, nb=0, nk=1, detrend="mean")
     m = quiet(e, input="torque", output="speed", na=1, nb=0, nk=1)
     with pytest.raises(OptionError, match="validate_model: detrend must be one of none, constant, linear, got 'x'"):

@@ -52,6 +52,6 @@ def test_no_solution_is_refused_with_the_context():
     """A column of A that is (numerically) zero is the smallest singular direction: it holds no b."""
     q, _ = np.linalg.qr(np.random.default_rng(1).standard_normal((20, 3)))
     ab = np.column_stack([q[:, 0], 1e-15 * q[:, 1], q[:, 2]])
-    with pytest.raises(IdentificationError, match="arx: solver 'tls': the smallest singular vector has no "
+    with pytest.raises(IdentificationError, match="^fit_arx: solver 'tls': the smallest singular vector has no "
                                                   "right-hand-side component"):
-        total_least_squares(ab, context="arx: solver 'tls'")
+        total_least_squares(ab, context="fit_arx: solver 'tls'")

@@ -328,10 +328,10 @@ def test_refine_pem_options_are_checked_once_by_the_options_type(opts, msg):
 
 
 @pytest.mark.parametrize("sig, msg", [
-    ({"input": 3, "output": "y"}, r"ss: input must be a signal name or a list of them, got 3"),
-    ({"input": [], "output": "y"}, r"ss: input must be one or more signal names, got \[\]"),
-    ({"input": "u", "output": ["y", "y"]}, r"ss: output names a signal twice: \['y', 'y'\]"),
-    ({"input": ["u", "y"], "output": "y"}, r"ss: \['y'\] named as both input and output"),
+    ({"input": 3, "output": "y"}, r"fit_subspace: input must be a signal name or a list of them, got 3"),
+    ({"input": [], "output": "y"}, r"fit_subspace: input must be one or more signal names, got \[\]"),
+    ({"input": "u", "output": ["y", "y"]}, r"fit_subspace: output names a signal twice: \['y', 'y'\]"),
+    ({"input": ["u", "y"], "output": "y"}, r"fit_subspace: \['y'\] named as both input and output"),
 ])
 def test_signal_names_are_checked(sig, msg):
     with pytest.raises(OptionError, match=rf"^{msg}$"):

@@ -33,14 +33,14 @@ def test_same_rate_is_one_relative_tolerance():
 
 
 def test_common_sample_rate_refuses_mixed_rates_and_static():
-    assert common_sample_rate([_exp("a", 200.0), _exp("b", 200.0 * (1 + 1e-12))], who="arx") == 200.0
-    with pytest.raises(OptionError, match=r"^arx: experiments must share one sample rate; 'a' has 200 Hz, 'b' has 250 Hz$"):
-        common_sample_rate([_exp("a", 200.0), _exp("b", 250.0)], who="arx")
+    assert common_sample_rate([_exp("a", 200.0), _exp("b", 200.0 * (1 + 1e-12))], who="fit_arx") == 200.0
+    with pytest.raises(OptionError, match=r"^fit_arx: experiments must share one sample rate; 'a' has 200 Hz, 'b' has 250 Hz$"):
+        common_sample_rate([_exp("a", 200.0), _exp("b", 250.0)], who="fit_arx")
     with pytest.raises(DataFormatError, match="measure_frf: experiments must share one sample rate"):
         common_sample_rate([_exp("a", 200.0), _exp("b", 200.0 * (1 + 1e-6))], who="measure_frf", error=DataFormatError)
     static = Experiment("poses", "static", [Signal("u", [1.0, 2.0], "N*m"), Signal("y", [0.1, 0.2], "rad")], None)
-    with pytest.raises(OptionError, match=r"^ss: experiment 'poses' has no sample_rate$"):
-        common_sample_rate([_exp("a", 200.0), static], who="ss")
+    with pytest.raises(OptionError, match=r"^fit_subspace: experiment 'poses' has no sample_rate$"):
+        common_sample_rate([_exp("a", 200.0), static], who="fit_subspace")
 
 
 def test_pipelines_refuse_mixed_rates_through_the_helper():
@@ -48,9 +48,9 @@ def test_pipelines_refuse_mixed_rates_through_the_helper():
     from flexid.identify.subspace import fit_subspace
 
     exps = [_exp("a", 100.0), _exp("b", 100.0 * (1 + 1e-6))]
-    with pytest.raises(OptionError, match="^arx: experiments must share one sample rate; 'a' has 100 Hz"):
+    with pytest.raises(OptionError, match="^fit_arx: experiments must share one sample rate; 'a' has 100 Hz"):
         fit_arx(exps, input="u", output="y", na=1, nb=1)
-    with pytest.raises(OptionError, match="^ss: experiments must share one sample rate; 'a' has 100 Hz"):
+    with pytest.raises(OptionError, match="^fit_subspace: experiments must share one sample rate; 'a' has 100 Hz"):
         fit_subspace(exps, input="u", output="y", order=1)
 
 
@@ -71,10 +71,10 @@ def test_unknown_options_are_named_with_the_valid_ones():
 
 
 def test_check_int():
-    assert check_int("arx", "na", np.int64(3), 1) == 3 and check_int("f", "s", None, 0, allow_none=True) is None
+    assert check_int("fit_arx", "na", np.int64(3), 1) == 3 and check_int("f", "s", None, 0, allow_none=True) is None
     for bad in (True, 2.0, -1, "3"):
-        with pytest.raises(OptionError, match=r"^arx: nk must be an integer >= 0, got "):
-            check_int("arx", "nk", bad, 0)
+        with pytest.raises(OptionError, match=r"^fit_arx: nk must be an integer >= 0, got "):
+            check_int("fit_arx", "nk", bad, 0)
     with pytest.raises(OptionError, match=r"^f: s must be an integer >= 0 or None, got 1.5$"):
         check_int("f", "s", 1.5, 0, allow_none=True)
 

@@ -30,7 +30,7 @@ def test_constant_and_none():
 
 
 def test_bad_kind_and_shape():
-    with pytest.raises(OptionError, match=r"arx: detrend must be one of none, constant, linear; got 'quadratic'"):
-        detrend([1.0, 2.0], "quadratic", who="arx")
+    with pytest.raises(OptionError, match=r"^fit_arx: detrend must be one of none, constant, linear; got 'quadratic'"):
+        detrend([1.0, 2.0], "quadratic", who="fit_arx")
     with pytest.raises(OptionError, match=r"needs a 1-D signal; got shape \(2, 2\)"):
         detrend(np.ones((2, 2)))

@@ -72,7 +72,29 @@ def test_signal_names_are_refused_for_a_multivariable_model():
 
     row = tuple(TransferFunction(np.array(NUM), np.array(DEN), 1 / FS, u, "theta") for u in ("u1", "u2"))
     res = Result(method="arx", model=TransferMatrix((row,)), name="mimo")
-    with pytest.raises(OptionError, match=r"^validate-model: input='u1' selects the signals of a transfer function; "
+    with pytest.raises(OptionError, match=r"^validate_model: input='u1' selects the signals of a transfer function; "
                                           r"'mimo' is a multivariable model with its own \(inputs u1, u2; outputs "
                                           r"theta\)$"):
         validate_model(res, None, input="u1")
+
+
+def test_every_branch_writes_the_signals_under_input_and_output(tmp_path):
+    """The state-space branch names its signals ``input``/``output`` (lists), as fit_subspace's
+    options and the transfer-function branch do; its simulation fit is the generator's own."""
+    from flexid.data import read
+    from flexid.lti import StateSpace
+    from flexid.results import Result
+
+    um, ym = _record(tmp_path / "r.h5")
+    e = read(tmp_path / "r.h5")["run"]
+    tf = TransferFunction(np.array(NUM), np.array(DEN), 1 / FS, "torque", "theta")
+    ss = StateSpace.controller_canonical(tf)
+    res_ss = validate_model(Result(method="ss", model=ss, name="ss"), e, max_lag=10)
+    res_tf = validate_model(tf, e, max_lag=10)
+    assert (res_ss.settings["input"], res_ss.settings["output"]) == (["torque"], ["theta"])
+    assert (res_tf.settings["input"], res_tf.settings["output"]) == ("torque", "theta")
+    assert not {"inputs", "outputs"} & (set(res_ss.settings) | set(res_tf.settings))
+    ud, yd = um - um.mean(), ym - ym.mean()
+    err = (yd - signal.lfilter(NUM, DEN, ud))[200:]
+    expected = 100 * (1 - np.linalg.norm(err) / np.linalg.norm(yd[200:] - yd[200:].mean()))
+    assert res_ss.fit["simulation_fit_pct[theta]"] == pytest.approx(expected, abs=0.3)
