@@ -430,7 +430,7 @@ def inverse_reference(F: np.ndarray, G: np.ndarray, c: np.ndarray, y_d: np.ndarr
     num = np.trim_zeros(np.asarray(num[0], float), "f")
     den = np.asarray(den, float)
     if num.size == 0:
-        raise DesignError("inverse reference: the model output does not depend on the input")
+        raise DesignError("inverse_reference: the model output does not depend on the input")
     zr = np.roots(num)
     Nu = np.real(np.poly(zr[np.abs(zr) > 1.0]))
     Ns = np.real(np.poly(zr[np.abs(zr) <= 1.0])) * num[0]

@@ -105,7 +105,7 @@ def table3_trajectory(t_motion: float | None = None) -> PolyTrajectory:
     if t_motion is None:
         return poly_limited(TABLE3_Q0, TABLE3_Q1, vmax=SCARA_VMAX, amax=SCARA_AMAX, order=5)
     if not (t_motion > 0 and math.isfinite(t_motion)):
-        raise OptionError(f"scara control: t_motion must be > 0 s, got {t_motion}")
+        raise OptionError(f"table3_trajectory: t_motion must be > 0 s, got {t_motion}")
     from flexid.signals.trajectories import poly5
 
     return poly5(TABLE3_Q0, TABLE3_Q1, float(t_motion))
@@ -178,12 +178,12 @@ def scara_model(params: Any = None) -> ScaraModel:
         return ScaraModel(defaults, {k: f"default:{meta[k]}" for k in SCARA_MODEL_PARAMS})
     if hasattr(params, "params") and hasattr(params, "coordinates") and hasattr(params, "name"):  # a Plant
         if not isinstance(params, ScaraS600):
-            raise OptionError(f"scara control: model '{params.name}' is not a SCARA S600 model "
+            raise OptionError(f"scara_model: model '{params.name}' is not a SCARA S600 model "
                               f"(need plant 'scara-s600' with coordinates theta_m1, theta_m2, q1, q2)")
         return ScaraModel(params.params, {k: "plant" for k in SCARA_MODEL_PARAMS})
     name = _model_name(params)
     if name is not None and name != "scara-s600":
-        raise OptionError(f"scara control: model '{name}' is not a SCARA S600 model (need 'scara-s600')")
+        raise OptionError(f"scara_model: model '{name}' is not a SCARA S600 model (need 'scara-s600')")
     if hasattr(params, "names") and hasattr(params, "values"):
         vals = {n: float(v) for n, v in zip(params.names, params.values)}
         tag = f"result:{getattr(params, 'method', 'result')}"
@@ -191,10 +191,10 @@ def scara_model(params: Any = None) -> ScaraModel:
         vals = {str(k): float(v) for k, v in params.items()}
         tag = "result:mapping"
     else:
-        raise OptionError(f"scara control: cannot read a SCARA model from {type(params).__name__}")
+        raise OptionError(f"scara_model: cannot read a SCARA model from {type(params).__name__}")
     found = {k: v for k, v in vals.items() if k in SCARA_MODEL_PARAMS}
     if not found:
-        raise OptionError(f"scara control: the parameter result holds none of the SCARA S600 parameters "
+        raise OptionError(f"scara_model: the parameter result holds none of the SCARA S600 parameters "
                           f"({', '.join(SCARA_MODEL_PARAMS)}); got {sorted(vals)[:8]} — not a SCARA model")
     p = dataclasses.replace(defaults, **found)
     return ScaraModel(p, {k: (tag if k in found else f"default:{meta[k]}") for k in SCARA_MODEL_PARAMS})
@@ -231,7 +231,7 @@ def fmt_gain(g) -> str:
 def gains_eq9(t_r: float, law: str = "mbc") -> ScaraGains:
     """Eq. 9: ``wd = 5/t_r5%``, ``Kp = wd^2``, ``Kd = 2 wd``."""
     if not (t_r > 0 and math.isfinite(t_r)):
-        raise OptionError(f"scara control: t_r5% must be > 0 s, got {t_r}")
+        raise OptionError(f"gains_eq9: t_r5% must be > 0 s, got {t_r}")
     wd = 5.0 / t_r
     return ScaraGains(law, float(t_r), wd, wd * wd, 2.0 * wd, "eq. 9")
 
@@ -243,7 +243,7 @@ def gains_eq10(t_r: float, a11, c11: float = C11_PAPER, xi: float = 1.0) -> Scar
     axes) or one per axis (``diag A_max``, then the gains are per axis).
     """
     if not (t_r > 0 and math.isfinite(t_r)):
-        raise OptionError(f"scara control: t_r5% must be > 0 s, got {t_r}")
+        raise OptionError(f"gains_eq10: t_r5% must be > 0 s, got {t_r}")
     wd = 5.0 / t_r
     a = np.asarray(a11, float)
     kp = a * wd * wd
@@ -387,7 +387,7 @@ class ScaraController:
             pd = g.kp_vec * e + g.kd_vec * ed
             ffv = self._fv * vd_d if self.friction else 0.0
             return ff + ffv + pd + self._coulomb(thd, pd)
-        raise OptionError(f"scara control: unknown law '{self.law}' (choose {', '.join(LAWS)})")
+        raise OptionError(f"ScaraController: unknown law '{self.law}' (choose {', '.join(LAWS)})")
 
 
 # ---------------------------------------------------------------------------- discrete stability
@@ -466,9 +466,9 @@ def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0
         gives the spectral radius, wd * T and the control rate).
     """
     if law not in LAWS:
-        raise OptionError(f"scara control: unknown law '{law}' (choose {', '.join(LAWS)})")
+        raise OptionError(f"design_scara: unknown law '{law}' (choose {', '.join(LAWS)})")
     if not (fs > 0):
-        raise OptionError(f"scara control: control rate must be > 0 Hz, got {fs}")
+        raise OptionError(f"design_scara: control rate must be > 0 Hz, got {fs}")
     model = scara_model(params)
     if law == "ff-pd":
         amax = np.max([np.diag(model.plant.link_mass_matrix(q2)) for q2 in np.linspace(-math.pi, math.pi, 73)],
@@ -478,14 +478,14 @@ def design_scara(law: str, t_r: float, params: Any = None, *, fs: float = 1000.0
         gains = gains_eq9(t_r, law)
     gains = dataclasses.replace(gains, law=law)
     if link not in ("measured", "estimated"):
-        raise OptionError(f"scara control: link must be 'measured' or 'estimated', got {link!r}")
+        raise OptionError(f"design_scara: link must be 'measured' or 'estimated', got {link!r}")
     ctrl = ScaraController(law, gains, model, float(fs), trajectory or table3_trajectory(), link=link)
     if check:
         rho = closed_loop_spectral_radius(ctrl, plant if plant is not None else model.plant)
         ctrl.spectral_radius = rho
         if not (rho < margin):
             raise OptionError(
-                f"scara control: {law} with t_r5% = {t_r:g} s (wd = {gains.wd:.4g} rad/s, Kp = {fmt_gain(gains.kp)}, "
+                f"design_scara: {law} with t_r5% = {t_r:g} s (wd = {gains.wd:.4g} rad/s, Kp = {fmt_gain(gains.kp)}, "
                 f"Kd = {fmt_gain(gains.kd)}) is unstable at the control rate {fs:g} Hz: the sampled closed loop has "
                 f"spectral radius {rho:.4f} >= 1 (wd*T = {gains.wd / fs:.3g}); choose a longer t_r5%")
     return ctrl

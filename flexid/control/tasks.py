@@ -149,7 +149,7 @@ def get_task(name: str | Task) -> Task:
     if isinstance(name, Task):
         return name
     if name not in TASKS:
-        raise NotFoundError(f"task: unknown task '{name}' (has: {', '.join(TASKS)})")
+        raise NotFoundError(f"get_task: unknown task '{name}' (has: {', '.join(TASKS)})")
     return TASKS[name]()
 
 

@@ -50,7 +50,7 @@ def tsqr_r(blocks: Iterable[np.ndarray]) -> np.ndarray:
         rr = sla.qr(stacked, mode="r", overwrite_a=True, check_finite=False)[0]
         r = rr[: min(rr.shape[0], q)]
     if r is None or q is None:
-        raise IdentificationError("tsqr: no rows given")
+        raise IdentificationError("tsqr_r: no rows given")
     out = np.zeros((q, q))
     out[: r.shape[0]] = r
     return out

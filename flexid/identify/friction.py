@@ -197,13 +197,13 @@ def detect_rundown(exp: Experiment, *, torque: str | None = None, angle: str | N
         No torque step in the record, no motion after the switch, or (with zero torque
         after the switch) no stop before the end of the record.
     """
-    who = f"rundown: experiment '{exp.name}'"
+    who = f"detect_rundown: experiment '{exp.name}'"
     if torque_tol is not None and not (math.isfinite(torque_tol) and torque_tol > 0):
-        raise OptionError(f"rundown: torque_tol must be a finite torque > 0 N*m, got {torque_tol}")
+        raise OptionError(f"detect_rundown: torque_tol must be a finite torque > 0 N*m, got {torque_tol}")
     if not (math.isfinite(stop_counts) and stop_counts > 0):
-        raise OptionError(f"rundown: stop_counts must be > 0 encoder counts, got {stop_counts}")
-    tq = _pick(exp, torque, "torque", "rundown")
-    an = _pick(exp, angle, "angle", "rundown")
+        raise OptionError(f"detect_rundown: stop_counts must be > 0 encoder counts, got {stop_counts}")
+    tq = _pick(exp, torque, "torque", "detect_rundown")
+    an = _pick(exp, angle, "angle", "detect_rundown")
     u = np.asarray(exp[tq], float)
     th = np.asarray(exp[an], float)
     res = _resolution(exp, an, resolution)
@@ -263,7 +263,7 @@ def _coast_trajectory(h: float, u: np.ndarray, v0: float, C: float, F: float, I:
     ``u = 0`` it is the closed-form run-down.
     """
     if C <= 0:
-        raise IdentificationError(f"rundown: trajectory fit reached C = {C:.3g} N*m*s/rad <= 0")
+        raise IdentificationError(f"fit_rundown: trajectory fit reached C = {C:.3g} N*m*s/rad <= 0")
     from scipy.signal import lfilter
 
     s = 1.0 if v0 >= 0 else -1.0
@@ -367,7 +367,7 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
         raise OptionError(f"fit_rundown: inertia must be > 0 kg*m^2, got {inertia}")
     segs = [detect_rundown(e, torque=torque, angle=angle, stop_counts=stop_counts, resolution=resolution,
                            torque_tol=torque_tol) for e in exps]
-    an = [_pick(e, angle, "angle", "rundown") for e in exps]
+    an = [_pick(e, angle, "angle", "fit_rundown") for e in exps]
     axis = exps[0].signal(an[0]).axis
     dirs = {s.direction for s in segs}
     if asymmetric and len(dirs) < 2:
@@ -645,8 +645,8 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
     warnings: list[str] = []
     skipped: list[str] = []
     for e in exps:
-        tq = _pick(e, torque, "torque", "breakaway")
-        an = _pick(e, angle, "angle", "breakaway")
+        tq = _pick(e, torque, "torque", "fit_breakaway")
+        an = _pick(e, angle, "angle", "fit_breakaway")
         axis = e.signal(an).axis
         u = np.asarray(e[tq], float)
         th = np.asarray(e[an], float)
@@ -721,10 +721,10 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
     for lst, word in ((tp, "positive"), (tn, "negative")):
         miss = [m for m in skipped if f": {word} excursion" in m]
         if not lst and miss:
-            raise IdentificationError(f"breakaway: no motion onset detected for {word} torque in "
+            raise IdentificationError(f"fit_breakaway: no motion onset detected for {word} torque in "
                                       f"{'; '.join(miss)}; raise the ramp peak or lower threshold_counts")
         if not lst:
-            raise IdentificationError(f"breakaway: no {word} torque ramp in "
+            raise IdentificationError(f"fit_breakaway: no {word} torque ramp in "
                                       f"{', '.join(repr(e.name) for e in exps)}; ramps in both directions are needed "
                                       f"(in one record or in separate records)")
     Tp = float(np.mean(tp))
@@ -815,11 +815,11 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
     V, T, rows = [], [], []
     axis = None
     for e in exps:
-        tq = _pick(e, torque, "torque", "friction map")
-        an = _pick(e, angle, "angle", "friction map")
+        tq = _pick(e, torque, "torque", "fit_friction_map")
+        an = _pick(e, angle, "angle", "fit_friction_map")
         axis = e.signal(an).axis
         if setpoint not in e:
-            raise IdentificationError(f"friction map: experiment '{e.name}' has no plateau signal '{setpoint}' "
+            raise IdentificationError(f"fit_friction_map: experiment '{e.name}' has no plateau signal '{setpoint}' "
                                       f"(has: {', '.join(e.signals)})")
         th = np.asarray(e[an], float)
         u = np.asarray(e[tq], float)
@@ -835,13 +835,13 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
     V = np.asarray(V)
     T = np.asarray(T)
     if V.size < 3 or not (np.any(V > 0) or np.any(V < 0)):
-        raise IdentificationError(f"friction map: {V.size} non-zero velocity plateaus found; need at least 3")
+        raise IdentificationError(f"fit_friction_map: {V.size} non-zero velocity plateaus found; need at least 3")
     if asymmetric and not (np.any(V > 0) and np.any(V < 0)):
-        raise IdentificationError("friction map: asymmetric friction needs plateaus in both directions")
+        raise IdentificationError("fit_friction_map: asymmetric friction needs plateaus in both directions")
     names = list(friction_names(axis, asymmetric))
     A = np.column_stack([V, (V > 0) * 1.0, (V < 0) * -1.0]) if asymmetric else np.column_stack([V, np.sign(V)])
     if A.shape[0] <= A.shape[1]:
-        raise IdentificationError(f"friction map: {A.shape[0]} plateaus for {A.shape[1]} parameters")
+        raise IdentificationError(f"fit_friction_map: {A.shape[0]} plateaus for {A.shape[1]} parameters")
     theta, *_ = np.linalg.lstsq(A, T, rcond=None)
     r = T - A @ theta
     s2 = float(r @ r) / (len(T) - len(theta))
@@ -858,7 +858,7 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
         if asymmetric:
             raise OptionError("fit_friction_map: stribeck=True with asymmetric=True is not supported")
         if len(T) <= 4:
-            raise IdentificationError(f"friction map: Stribeck model has 4 parameters; {len(T)} plateaus given")
+            raise IdentificationError(f"fit_friction_map: Stribeck model has 4 parameters; {len(T)} plateaus given")
         C0, F0 = theta
         lowv = np.min(np.abs(V))
         x0 = np.array([C0, F0, F0 * 1.3, max(lowv, 1e-3) * 2])

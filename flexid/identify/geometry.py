@@ -183,11 +183,11 @@ def fit_plane(points: np.ndarray) -> Plane:
     """Least-squares plane of 3-D points by SVD of the centred coordinates."""
     P = np.asarray(points, float)
     if P.ndim != 2 or P.shape[1] != 3 or len(P) < 3:
-        raise IdentificationError(f"geometry: a plane needs >= 3 points of (x, y, z), got shape {P.shape}")
+        raise IdentificationError(f"fit_plane: a plane needs >= 3 points of (x, y, z), got shape {P.shape}")
     c = P.mean(axis=0)
     _, s, Vt = np.linalg.svd(P - c, full_matrices=False)
     if s[1] <= 1e-9 * max(s[0], 1e-300):
-        raise IdentificationError("geometry: the points are collinear; they do not define a plane (or a circle)")
+        raise IdentificationError("fit_plane: the points are collinear; they do not define a plane (or a circle)")
     return Plane(c, Vt, float(s[2] / math.sqrt(len(P))))
 
 
@@ -213,17 +213,17 @@ def fit_circle(uv: np.ndarray, *, who: str = "circle") -> Circle:
     """
     P = np.asarray(uv, float)
     if P.ndim != 2 or P.shape[1] != 2 or len(P) < 3:
-        raise IdentificationError(f"geometry: {who}: a circle needs >= 3 points, got {len(P)}")
+        raise IdentificationError(f"fit_circle: {who}: a circle needs >= 3 points, got {len(P)}")
     c0 = P.mean(axis=0)
     X = P - c0
     scale = float(np.max(np.linalg.norm(X, axis=1)))
     if scale == 0:
-        raise IdentificationError(f"geometry: {who}: all points coincide")
+        raise IdentificationError(f"fit_circle: {who}: all points coincide")
     Xs = X / scale
     # collinearity: the smallest singular value of the centred points
     sv = np.linalg.svd(Xs, compute_uv=False)
     if sv[1] < 1e-9 * sv[0]:
-        raise IdentificationError(f"geometry: {who}: the {len(P)} points are collinear; a circle through them "
+        raise IdentificationError(f"fit_circle: {who}: the {len(P)} points are collinear; a circle through them "
                                   f"has infinite radius (move the joint over a larger angle)")
     A = np.column_stack([Xs, np.ones(len(Xs))])
     b = -(Xs**2).sum(axis=1)
@@ -231,10 +231,10 @@ def fit_circle(uv: np.ndarray, *, who: str = "circle") -> Circle:
     ca = np.array([-D / 2, -E / 2])
     ra2 = ca @ ca - F
     if not ra2 > 0 or np.linalg.cond(A) > 1e12:
-        raise IdentificationError(f"geometry: {who}: the points are (nearly) collinear; no circle")
+        raise IdentificationError(f"fit_circle: {who}: the points are (nearly) collinear; no circle")
     ra = math.sqrt(ra2)
     if ra > 1e6:
-        raise IdentificationError(f"geometry: {who}: the points are (nearly) collinear (radius {ra * scale:.3g} m)")
+        raise IdentificationError(f"fit_circle: {who}: the points are (nearly) collinear (radius {ra * scale:.3g} m)")
     # geometric refinement (Gauss-Newton on d_i = |p_i - c| - r)
     c, r = ca.copy(), ra
     for _ in range(50):

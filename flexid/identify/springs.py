@@ -112,27 +112,27 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
     defl = list(deflections) if deflections is not None else \
         [s.name for s in e.signals.values() if s.quantity == "deflection"]
     if not defl:
-        raise IdentificationError(f"spring static: experiment '{e.name}' has no deflection signals "
+        raise IdentificationError(f"fit_static_springs: experiment '{e.name}' has no deflection signals "
                                   f"(has: {', '.join(e.signals)}); name them with deflections=")
     Q = np.column_stack([np.asarray(e[d], float) for d in defl])
     if torques is None:
         tn = [f"load_torque{c + 1}" for c in range(len(defl))]
         miss = [t for t in tn if t not in e]
         if miss:
-            raise IdentificationError(f"spring static: experiment '{e.name}' has no {', '.join(miss)} "
+            raise IdentificationError(f"fit_static_springs: experiment '{e.name}' has no {', '.join(miss)} "
                                       f"(has: {', '.join(e.signals)}); pass torques=")
         T = np.column_stack([np.asarray(e[t], float) for t in tn])
     else:
         T = np.atleast_2d(np.asarray(torques, float))
         if T.shape != Q.shape:
-            raise OptionError(f"spring static: torques shape {T.shape} does not match {Q.shape[0]} load cases x "
+            raise OptionError(f"fit_static_springs: torques shape {T.shape} does not match {Q.shape[0]} load cases x "
                               f"{Q.shape[1]} deflections ({', '.join(defl)})")
     n = Q.shape[0]
     if n < 2:
-        raise IdentificationError(f"spring static: {n} load case(s); need an unloaded and a loaded case")
+        raise IdentificationError(f"fit_static_springs: {n} load case(s); need an unloaded and a loaded case")
     ref = int(np.argmin(np.sum(np.abs(T), axis=1))) if reference is None else int(reference)
     if not 0 <= ref < n:
-        raise OptionError(f"spring static: reference row must be in [0, {n}), got {reference}")
+        raise OptionError(f"fit_static_springs: reference row must be in [0, {n}), got {reference}")
     dQ = np.delete(Q - Q[ref], ref, axis=0)
     dT = np.delete(T - T[ref], ref, axis=0) * float(torque_sign)
     names, vals, ses, rows = [], [], [], []
@@ -140,12 +140,12 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
         x, y = dQ[:, c], dT[:, c]
         sxx = float(x @ x)
         if sxx == 0:
-            raise IdentificationError(f"spring static: deflection '{d}' does not change between load cases")
+            raise IdentificationError(f"fit_static_springs: deflection '{d}' does not change between load cases")
         K = float(x @ y) / sxx
         r = y - K * x
         se = math.sqrt(float(r @ r) / (len(x) - 1) / sxx) if len(x) > 1 else None
         if not K > 0:
-            raise IdentificationError(f"spring static: K for '{d}' is {K:.4g} N*m/rad (<= 0); check torque_sign "
+            raise IdentificationError(f"fit_static_springs: K for '{d}' is {K:.4g} N*m/rad (<= 0); check torque_sign "
                                       f"(+1 applied torque, -1 gravity torque of the load)")
         ax = e.signal(d).axis or _axis_of(d)
         names.append(f"Kj{ax}" if ax is not None else f"K_{d}")
@@ -228,11 +228,12 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
         axes = sorted({i for e in exps for i in range(1, 10)
                        if all(f"{s}{i}" in e for s in ("torque", "theta_m", "q_j"))})
     if not axes:
-        raise IdentificationError("spring quasi-static: no axis with signals torque<i>, theta_m<i> and q_j<i>")
+        raise IdentificationError("fit_quasi_static_springs: no axis with signals torque<i>, theta_m<i> and q_j<i>")
     need = [f"{p}{i}" for i in axes for p in (("r", "Im", "Cm", "Fm") if friction else ("r", "Im"))]
     miss = [n for n in need if n not in known]
     if miss:
-        raise OptionError(f"spring quasi-static: known values missing: {', '.join(miss)} (given: {', '.join(known)})")
+        raise OptionError(f"fit_quasi_static_springs: known values missing: {', '.join(miss)} (given: "
+                          f"{', '.join(known)})")
     names, vals, ses, rows = [], [], [], []
     for i in axes:
         X, Y = [], []
@@ -275,20 +276,20 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
         A = np.vstack(cols)
         y = np.concatenate(Y)
         if A.shape[0] <= A.shape[1]:
-            raise IdentificationError(f"spring quasi-static: axis {i}: {A.shape[0]} usable samples")
+            raise IdentificationError(f"fit_quasi_static_springs: axis {i}: {A.shape[0]} usable samples")
         th_, *_ = np.linalg.lstsq(A, y, rcond=None)
         r = y - A @ th_
         s2 = float(r @ r) / (len(y) - A.shape[1])
         cov = s2 * np.linalg.inv(A.T @ A)
         K = float(th_[0])
         if not K > 0:
-            raise IdentificationError(f"spring quasi-static: axis {i}: K = {K:.4g} N*m/rad (<= 0)")
+            raise IdentificationError(f"fit_quasi_static_springs: axis {i}: K = {K:.4g} N*m/rad (<= 0)")
         names.append(f"Kj{i}")
         vals.append(K)
         ses.append(math.sqrt(cov[0, 0]))
         rows.append((f"Kj{i}", int(len(y)), math.sqrt(s2)))
     if not names:
-        raise IdentificationError("spring quasi-static: no experiment has the signals of the requested axes")
+        raise IdentificationError("fit_quasi_static_springs: no experiment has the signals of the requested axes")
     return Result(method="spring.quasi_static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"cutoff_hz": cutoff_hz, "friction": friction, "known": dict(known),
                                         "all_axes": all_axes,
@@ -386,7 +387,7 @@ def frequency_from_result(result: Result, *, kind: str = "resonance", index: int
     modes = result.poles if kind == "resonance" else result.zeros
     cand = sorted((m for m in modes if m.freq_hz > min_hz and m.damping < 1.0), key=lambda m: m.freq_hz)
     if len(cand) <= index:
-        raise IdentificationError(f"spring: result '{result.name}' has {len(cand)} complex "
+        raise IdentificationError(f"frequency_from_result: result '{result.name}' has {len(cand)} complex "
                                   f"{'poles' if kind == 'resonance' else 'zeros'} above {min_hz} Hz; "
                                   f"index {index} asked")
     m = cand[index]
@@ -412,7 +413,7 @@ def _generic_predict(plant, m: SpringFrequency, pose, min_hz: float) -> float:
     lin = plant.linearize(pose, clamped=m.clamped)
     nf = lin.A.shape[0] // 2
     MK = -lin.A[nf:, :nf]
-    who = f"spring: {m.label or m.kind}"
+    who = f"predict_frequencies: {m.label or m.kind}"
     if m.kind == "resonance":
         f = np.sort(_real_sqrt_hz(np.linalg.eigvals(MK), who, 1e-9))
     else:
@@ -443,12 +444,14 @@ def _generic_predict(plant, m: SpringFrequency, pose, min_hz: float) -> float:
 def _analytical_predict(plant, m: SpringFrequency, pose) -> float:
     fn = plant.resonance_formulas()
     if m.formula not in fn:
-        raise OptionError(f"spring: measurement '{m.label}' needs formula in {sorted(fn)} for source='analytical', "
+        raise OptionError(f"predict_frequencies: measurement '{m.label}' needs formula in {sorted(fn)} for "
+                          "source='analytical', "
                           f"got {m.formula!r}")
     try:
         return float(fn[m.formula](pose))
     except ValueError:
-        raise IdentificationError(f"spring: the analytical formula '{m.formula}' ({plant.reference}) gives a complex "
+        raise IdentificationError(f"predict_frequencies: the analytical formula '{m.formula}' ({plant.reference}) "
+                                  "gives a complex "
                                   f"or negative omega^2 for '{m.label}' with {plant.params}") from None
 
 
@@ -456,13 +459,14 @@ def predict_frequencies(plant, measurements: Sequence[SpringFrequency], *, pose:
                         source: str = "generic", min_hz: float = 0.5) -> np.ndarray:
     """Model frequencies [Hz] matching each measurement (see :func:`fit_spring_frequencies`)."""
     if source not in ("generic", "analytical"):
-        raise OptionError(f"spring: source must be 'generic' or 'analytical', got {source!r}")
+        raise OptionError(f"predict_frequencies: source must be 'generic' or 'analytical', got {source!r}")
     if source == "analytical":
         if not plant.resonance_formulas():
             from flexid.plants import Plant, plant_entries
 
             have = [e.name for e in plant_entries() if e.cls.resonance_formulas is not Plant.resonance_formulas]
-            raise OptionError(f"spring: source='analytical' needs a plant with analytical resonance formulas "
+            raise OptionError("predict_frequencies: source='analytical' needs a plant with analytical resonance "
+                              "formulas "
                               f"(has: {', '.join(have) or 'none'}), not '{plant.name}'; use source='generic'")
         return np.array([_analytical_predict(plant, m, pose) for m in measurements])
     return np.array([_generic_predict(plant, m, pose, min_hz) for m in measurements])
@@ -500,12 +504,13 @@ def fit_spring_frequencies(plant, measurements: Sequence[SpringFrequency], *, pa
     meas = [m if isinstance(m, SpringFrequency) else SpringFrequency.from_dict(m) for m in measurements]
     params = list(params)
     if len(meas) < len(params):
-        raise IdentificationError(f"spring stepped-sine: {len(meas)} measured frequencies for {len(params)} unknowns "
+        raise IdentificationError(f"fit_spring_frequencies: {len(meas)} measured frequencies for {len(params)} "
+                                  "unknowns "
                                   f"({', '.join(params)}); need at least as many frequencies as spring constants")
     fields = {f.name for f in dataclasses.fields(plant.params)}
     bad = [p for p in params if p not in fields]
     if bad:
-        raise OptionError(f"spring stepped-sine: plant '{plant.name}' has no parameter(s) {bad}")
+        raise OptionError(f"fit_spring_frequencies: plant '{plant.name}' has no parameter(s) {bad}")
     f_meas = np.array([m.freq_hz for m in meas])
     have_se = all(m.stderr_hz is not None for m in meas)
     w = np.array([1.0 / m.stderr_hz for m in meas]) if have_se else np.ones(len(meas)) / np.maximum(f_meas, 1e-9)
@@ -527,7 +532,7 @@ def fit_spring_frequencies(plant, measurements: Sequence[SpringFrequency], *, pa
     try:
         covx = np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
-        raise IdentificationError(f"spring stepped-sine: the frequencies do not determine {', '.join(params)} "
+        raise IdentificationError(f"fit_spring_frequencies: the frequencies do not determine {', '.join(params)} "
                                   f"(singular Jacobian)") from None
     warnings = []
     if not have_se:
@@ -654,7 +659,7 @@ def fit_modal_springs(frequencies: Mapping[float, Sequence[float]], *, mass_matr
     if len(f_meas) != n * len(poses):
         raise OptionError(f"fit_modal_springs: every pose needs {n} frequencies")
     if len(f_meas) < n:
-        raise IdentificationError(f"spring modal: {len(f_meas)} frequencies for {n} unknowns")
+        raise IdentificationError(f"fit_modal_springs: {len(f_meas)} frequencies for {n} unknowns")
     if stderr_hz is None:
         se = None
     elif isinstance(stderr_hz, Mapping):
@@ -668,7 +673,7 @@ def fit_modal_springs(frequencies: Mapping[float, Sequence[float]], *, mass_matr
     starts = [np.asarray(start, float)] if start is not None else \
         [k0 for q in poses for k0 in _exact_diagonal_k(A_of[q], np.asarray(frequencies[q], float))]
     if not starts:
-        raise IdentificationError(f"spring modal: the eigen-solution for a diagonal K is complex or negative at "
+        raise IdentificationError(f"fit_modal_springs: the eigen-solution for a diagonal K is complex or negative at "
                                   f"every pose ({', '.join(f'{q:g}' for q in poses)} deg): no positive diagonal "
                                   f"K gives the measured frequency pairs with these mass matrices")
     sol = None
@@ -890,7 +895,7 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
 
     name = model or recording.setup
     if name is None:
-        raise OptionError("spring noise: the recording names no setup; pass model=")
+        raise OptionError("fit_noise_springs: the recording names no setup; pass model=")
     from flexid.plants import plant_names, plant_entry
 
     spring_model = plant_entry(name).spring_model if name in plant_names() else None
@@ -899,7 +904,7 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
     eqs = tuple(equations) if equations is not None else tuple(e.name for e in m.equations
                                                                if any(k in e.params for k in springs))
     if not eqs:
-        raise IdentificationError(f"spring noise: model '{m.name}' has no equation with {', '.join(springs)}")
+        raise IdentificationError(f"fit_noise_springs: model '{m.name}' has no equation with {', '.join(springs)}")
     known = dict(known or {})
     fixed = dict(fixed or {})
     cfg = StageConfig("noise_springs", eqs, springs, Selection(names=tuple(experiments)), known=tuple(known),
@@ -963,14 +968,15 @@ def modes_from_free_response(experiment: Experiment, *, output: str | Sequence[s
         raise OptionError(f"modes_from_free_response: n_modes must be >= 1, got {n_modes}")
     fs = experiment.sample_rate
     if not fs:
-        raise IdentificationError(f"modal: experiment '{experiment.name}' has no sample_rate")
+        raise IdentificationError(f"modes_from_free_response: experiment '{experiment.name}' has no sample_rate")
     na = 2 * int(n_modes)
     rows, rhs = [], []
     for nm in outputs:
         y = np.asarray(experiment.signal(nm).values, float)[skip:]
         y = y - y.mean()
         if y.size < 10 * na:
-            raise IdentificationError(f"modal: experiment '{experiment.name}' signal '{nm}' has {y.size} samples "
+            raise IdentificationError(f"modes_from_free_response: experiment '{experiment.name}' signal '{nm}' has "
+                                      f"{y.size} samples "
                                       f"after the release; need at least {10 * na}")
         rows.append(np.column_stack([-y[na - i - 1: y.size - i - 1] for i in range(na)]))
         rhs.append(y[na:])
@@ -990,7 +996,8 @@ def modes_from_free_response(experiment: Experiment, *, output: str | Sequence[s
 
     ms = modes_of(a)
     if len(ms) < n_modes:
-        raise IdentificationError(f"modal: experiment '{experiment.name}': found {len(ms)} lightly damped mode(s) in "
+        raise IdentificationError(f"modes_from_free_response: experiment '{experiment.name}': found {len(ms)} "
+                                  "lightly damped mode(s) in "
                                   f"{', '.join(outputs)}, expected {n_modes}; the release does not excite them all")
     ms = ms[:n_modes]
     vals = np.array([x for m in ms for x in (m.freq_hz, m.damping)])
@@ -1065,10 +1072,12 @@ def fit_modal_springs_from_data(experiments: Sequence[Experiment], *,
     rows = []
     for e in experiments:
         if e.pose is None or len(e.pose) < 2:
-            raise IdentificationError(f"modal: experiment '{e.name}' has no pose (q1, q2) attribute")
+            raise IdentificationError(f"fit_modal_springs_from_data: experiment '{e.name}' has no pose (q1, q2) "
+                                      "attribute")
         q2 = round(math.degrees(e.pose[1]), 6)
         if q2 in freqs:
-            raise IdentificationError(f"modal: two experiments at q2 = {q2} deg; give one per pose")
+            raise IdentificationError(f"fit_modal_springs_from_data: two experiments at q2 = {q2} deg; give one per "
+                                      "pose")
         m = modes_from_free_response(e, output=outputs, n_modes=n_modes)
         freqs[q2] = [m[f"f{i + 1}"] for i in range(n_modes)]
         se[q2] = [max(m.param(f"f{i + 1}").stderr or 0.0, 1e-6 * m[f"f{i + 1}"]) for i in range(n_modes)]

@@ -313,12 +313,12 @@ class _Dask:
         try:
             import distributed
         except ImportError:  # pragma: no cover - the dask extra
-            raise OptionError(f"arx stream: scheduler={scheduler!r} needs dask.distributed, which is not installed "
+            raise OptionError(f"fit_arx_stream: scheduler={scheduler!r} needs dask.distributed, which is not installed "
                               f"(pip install 'flexid[dask]')") from None
         try:
             self.client = distributed.Client(scheduler, set_as_default=False)  # waits distributed.comm.timeouts.connect
         except (OSError, TimeoutError, ValueError) as e:
-            raise OptionError(f"arx stream: scheduler {scheduler}: no Dask scheduler answers there "
+            raise OptionError(f"fit_arx_stream: scheduler {scheduler}: no Dask scheduler answers there "
                               f"({type(e).__name__}: {e}); expected an address like tcp://host:8786") from None
         self.args = args
         self.ranges = [(a, min(a + chunk, n)) for a in range(k0, n, chunk)]
@@ -392,7 +392,7 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
         from :class:`ArxStreamOptions`), an option of ``fit_arx`` the streamed sums cannot
         honour (:attr:`ArxStreamOptions.REFUSED`: the reason) or a solver other than qr.
     """
-    na, nb, nk = check_int("arx", "na", na), check_int("arx", "nb", nb), check_int("arx", "nk", nk)
+    na, nb, nk = (check_int("fit_arx_stream", k, v) for k, v in (("na", na), ("nb", nb), ("nk", nk)))
     chunk, scheduler = options.chunk_samples, options.scheduler
     p = na + nb + 1
     k0 = _first_row(na, nb, nk)
@@ -411,7 +411,7 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
         units_u, units_y = e.signal(input).units, e.signal(output).units
         n = du.size
         if n <= k0 + p:
-            raise IdentificationError(f"arx stream: {n} samples are too few for na={na}, nb={nb}, nk={nk}")
+            raise IdentificationError(f"fit_arx_stream: {n} samples are too few for na={na}, nb={nb}, nk={nk}")
         orders = {"na": na, "nb": nb, "nk": nk}
         trends = (_trend(du, n, chunk, options.detrend), _trend(dy, n, chunk, options.detrend))
         if scheduler is None:
@@ -427,7 +427,7 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
             G, h = sums(None)
             x, kappa = solve_scaled_spd(G, h)
             if not (np.isfinite(kappa) and kappa * _EPS < 1e-4 and np.all(np.isfinite(x))):
-                raise IdentificationError(f"arx stream: {src} [{experiment}]: the regressor is too badly "
+                raise IdentificationError(f"fit_arx_stream: {src} [{experiment}]: the regressor is too badly "
                                           f"conditioned for the normal equations (equilibrated condition number "
                                           f"{kappa:.3g}); fit it in memory with fit_arx (QR)")
             contraction = min(1.0, kappa * _EPS * 10 * p)

@@ -80,7 +80,7 @@ def measure_outputs(plant: Plant, q: np.ndarray, qd: np.ndarray, names: Sequence
     out = {}
     for nm in names:
         if nm not in vals:
-            raise OptionError(f"validate: plant '{plant.name}' has no output '{nm}' the controller needs "
+            raise OptionError(f"measure_outputs: plant '{plant.name}' has no output '{nm}' the controller needs "
                               f"(has: {', '.join(vals)})")
         v = float(np.asarray(vals[nm]).ravel()[0])
         out[nm] = float(quantize(v, res.get(nm))) if quantise else v
@@ -245,7 +245,7 @@ def stick_substeps(plant: Plant, fs: float, q0: np.ndarray | None = None, *,
     from flexid.simulate.integrate import choose_substeps, stick_band
 
     if not stick_velocity > 0:
-        raise OptionError(f"validate: stick_velocity must be > 0 rad/s, got {stick_velocity}")
+        raise OptionError(f"stick_substeps: stick_velocity must be > 0 rad/s, got {stick_velocity}")
     base = choose_substeps(plant, fs)
     if not np.any(np.asarray(plant.coulomb(), float) > 0):
         return base
@@ -306,9 +306,11 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
     plant = get_plant(plant) if isinstance(plant, str) else plant
     task = get_task(task)
     if plant.name != ctrl.plant:
-        raise OptionError(f"validate: controller '{ctrl.method}' is for plant '{ctrl.plant}', got plant '{plant.name}'")
+        raise OptionError(f"simulate_closed_loop: controller '{ctrl.method}' is for plant '{ctrl.plant}', got plant "
+                          f"'{plant.name}'")
     if task.plant != plant.name:
-        raise OptionError(f"validate: task '{task.name}' is for plant '{task.plant}', got plant '{plant.name}'")
+        raise OptionError(f"simulate_closed_loop: task '{task.name}' is for plant '{task.plant}', got plant "
+                          f"'{plant.name}'")
     lim = _limits(plant)
     rt = ctrl.runtime(task, torque_limits=lim)
     N = rt.N

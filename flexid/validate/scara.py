@@ -106,7 +106,7 @@ def simulate_task(ctrl: ScaraController, plant: ScaraS600 | None = None, *, dura
     """
     plant = plant if plant is not None else ctrl.model.plant
     if not isinstance(plant, ScaraS600):
-        raise OptionError(f"scara validation: plant '{getattr(plant, 'name', plant)}' is not scara-s600")
+        raise OptionError(f"simulate_task: plant '{getattr(plant, 'name', plant)}' is not scara-s600")
     fs = ctrl.fs
     n = int(round(duration * fs))
     T = 1.0 / fs
@@ -279,7 +279,7 @@ def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | N
     plant = plant if plant is not None else ScaraS600()
     bad = [law for law in laws if law not in LAWS]
     if bad or not laws:
-        raise OptionError(f"scara compare: laws must be some of {', '.join(LAWS)}, got {list(laws)}")
+        raise OptionError(f"compare: laws must be some of {', '.join(LAWS)}, got {list(laws)}")
     design = {"fs": float(fs), "link": link, "t_motion": t_motion}
     _design_kw(design)  # validates t_motion
     jobs = []
@@ -388,15 +388,15 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
         Unknown parameter, or ``steps < 1``.
     """
     if parameter not in SENSITIVITY_STEPS:
-        raise OptionError(f"scara sensitivity: parameter must be one of {', '.join(SENSITIVITY_STEPS)}, "
+        raise OptionError(f"sensitivity: parameter must be one of {', '.join(SENSITIVITY_STEPS)}, "
                           f"got {parameter!r}")
     if not isinstance(steps, (int, np.integer)) or steps < 1:
-        raise OptionError(f"scara sensitivity: need at least one error step (--steps >= 1), got {steps!r}")
+        raise OptionError(f"sensitivity: need at least one error step (--steps >= 1), got {steps!r}")
     step = SENSITIVITY_STEPS[parameter] if step is None else float(step)
     if not (step > 0):
-        raise OptionError(f"scara sensitivity: step must be > 0, got {step}")
+        raise OptionError(f"sensitivity: step must be > 0, got {step}")
     if sign * step * steps <= -1.0:
-        raise OptionError(f"scara sensitivity: {steps} steps of {-step * 100:g} % would make {parameter} <= 0")
+        raise OptionError(f"sensitivity: {steps} steps of {-step * 100:g} % would make {parameter} <= 0")
     model = scara_model(params)
     plant = plant if plant is not None else ScaraS600(model.params)
     if t_r0 is None:
@@ -460,9 +460,11 @@ def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Resul
 
     if getattr(controller, "method", None) != "mbc" or \
             getattr(controller, "plant", None) not in _plants_running("mbc"):
-        raise DesignError(f"sensitivity: needs an MBC controller for the scara-s600 (flexid design --method mbc); "
+        raise DesignError("controller_sensitivity: needs an MBC controller for the scara-s600 (flexid design "
+                          "--method mbc); "
                           f"got method {getattr(controller, 'method', None)!r} for {getattr(controller, 'plant', None)!r}")
-    return sensitivity(parameter, steps, dict(controller.params), t_r0=law_options(controller, "sensitivity").t_r)
+    t_r0 = law_options(controller, "controller_sensitivity").t_r
+    return sensitivity(parameter, steps, dict(controller.params), t_r0=t_r0)
 
 
 def validate_scara_controller(controller: Any, plant: Any = None, task: str = "farah-table3") -> Result:
@@ -475,16 +477,18 @@ def validate_scara_controller(controller: Any, plant: Any = None, task: str = "f
     from flexid.control.scara import design_scara
 
     if task not in ("farah-table3", "table3"):
-        raise OptionError(f"validate: a SCARA controller runs the task 'farah-table3' (Farah Table 3), got {task!r}")
+        raise OptionError("validate_scara_controller: a SCARA controller runs the task 'farah-table3' (Farah Table "
+                          f"3), got {task!r}")
     if plant is None or isinstance(plant, str):
         from flexid.plants import get_plant
 
         plant = get_plant(plant or controller.plant)
     if controller.method not in getattr(plant, "state_laws", ()):   # the plant declares the laws it runs
-        raise OptionError(f"validate: controller '{controller.method}' is for plant "
+        raise OptionError(f"validate_scara_controller: controller '{controller.method}' is for plant "
                           f"{' or '.join(map(repr, _plants_running(controller.method)))}, "
                           f"got '{getattr(plant, 'name', plant)}'")
-    o = law_options(controller, "validate")   # t_r and fs as designed; a missing fs: the design's default
+    # t_r and fs as designed; a missing fs: the design's default
+    o = law_options(controller, "validate_scara_controller")
     sc = design_scara(controller.method, float(o.t_r), dict(controller.params), fs=float(o.fs))
     run = simulate_task(sc, plant)
     m = task_metrics(plant, sc, run)

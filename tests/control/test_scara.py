@@ -197,13 +197,13 @@ def test_a_scara_controller_runs_only_on_a_plant_that_declares_its_law():
 
     assert ScaraS600.state_laws == ("mbc", "rigid-ct", "ff-pd") and get_plant("kuka-ir161").state_laws == ()
     ctrl = Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"t_r": 0.0125, "fs": 1000.0})
-    msg = r"^validate: controller 'mbc' is for plant 'scara-s600', got 'two-link-flexible-joint'$"
+    msg = r"^validate_scara_controller: controller 'mbc' is for plant 'scara-s600', got 'two-link-flexible-joint'$"
     with pytest.raises(OptionError, match=msg):
         validate_scara_controller(ctrl, "two-link-flexible-joint")
     with pytest.raises(OptionError, match=msg):
         validate_scara_controller(ctrl, get_plant("two-link-flexible-joint"))
     other = Controller(method="mbc", plant="kuka-ir161", dt=1e-3, settings={"t_r": 0.0125})
-    with pytest.raises(DesignError, match=r"^sensitivity: needs an MBC controller for the scara-s600 .*for "
+    with pytest.raises(DesignError, match=r"^controller_sensitivity: needs an MBC controller for the scara-s600 .*for "
                                           r"'kuka-ir161'$"):
         controller_sensitivity(other, "damping", 1)
 
@@ -223,10 +223,11 @@ def test_scara_law_options_are_one_type_designed_and_read_back():
                                           r"t_r, fs\)"):
         design_scara_controller(modal, law="mbc", tr=0.0125)
     assert law_options(Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"t_r": 0.02}),
-                       "validate") == ScaraLawOptions(t_r=0.02, fs=1000.0)
+                       "validate_scara_controller") == ScaraLawOptions(t_r=0.02, fs=1000.0)
     bad = Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"t_r": -0.02})
-    with pytest.raises(OptionError, match=r"^validate: t_r must be > 0 s, got -0.02 \(in the controller settings\)$"):
+    with pytest.raises(OptionError, match=r"^validate_scara_controller: t_r must be > 0 s, got -0.02 "
+                                          r"\(in the controller settings\)$"):
         validate_scara_controller(bad)
     none = Controller(method="mbc", plant="scara-s600", dt=1e-3, settings={"fs": 500.0})
-    with pytest.raises(OptionError, match=r"^validate: controller 'mbc' holds no t_r "):
+    with pytest.raises(OptionError, match=r"^validate_scara_controller: controller 'mbc' holds no t_r "):
         validate_scara_controller(none)

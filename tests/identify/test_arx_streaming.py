@@ -124,7 +124,8 @@ def test_unreachable_scheduler_is_one_line_error(tmp_path):
 
     p = _record(tmp_path / "r.h5", 2000)
     with dask.config.set({"distributed.comm.timeouts.connect": "0.5s"}), \
-            pytest.raises(OptionError, match=r"arx stream: scheduler tcp://127\.0\.0\.1:9: no Dask scheduler answers"):
+            pytest.raises(OptionError, match=r"^fit_arx_stream: scheduler tcp://127\.0\.0\.1:9: no Dask scheduler "
+                                             r"answers"):
         fit_arx_stream(p, "run", input="torque", output="theta", na=2, nb=1, scheduler="tcp://127.0.0.1:9")
 
 

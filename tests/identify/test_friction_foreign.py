@@ -201,9 +201,9 @@ def test_friction_map_asymmetric_on_noisy_plateaus():
 def test_new_options_refuse_bad_values(noisy_rundowns):
     from flexid.errors import OptionError
 
-    with pytest.raises(OptionError, match=r"rundown: torque_tol must be a finite torque > 0 N\*m, got -0.1"):
+    with pytest.raises(OptionError, match=r"^fit_rundown: torque_tol must be a finite torque > 0 N\*m, got -0.1"):
         fit_rundown(noisy_rundowns, inertia=I, torque_tol=-0.1)
-    with pytest.raises(OptionError, match=r"rundown: stop_counts must be > 0 encoder counts, got 0"):
+    with pytest.raises(OptionError, match=r"^detect_rundown: stop_counts must be > 0 encoder counts, got 0"):
         detect_rundown(noisy_rundowns[0], stop_counts=0)
     e = breakaway_record(np.random.default_rng(0), cycles=1)
     with pytest.raises(OptionError, match=r"fit_breakaway: reference_torque must be a finite torque \[N\*m\], got nan"):
