@@ -121,10 +121,11 @@ def excited_band(exp: Experiment, *, power_fraction: float = 0.99, signals: Sequ
     Band
     """
     if not (0 < power_fraction <= 1):
-        raise OptionError(f"prep: power_fraction must be in (0, 1], got {power_fraction!r}")
+        raise OptionError(f"excited_band: power_fraction must be in (0, 1], got {power_fraction!r}")
     fs = exp.sample_rate
     if not fs:
-        raise OptionError(f"prep: experiment '{exp.name}' (kind {exp.kind}) has no sample rate; cannot estimate its band")
+        raise OptionError(f"excited_band: experiment '{exp.name}' (kind {exp.kind}) has no sample rate; cannot "
+                          "estimate its band")
     names = list(signals) if signals else _inputs(exp)
     edge = 0.0
     for n in names:
@@ -154,10 +155,10 @@ def _sample_range(exp: Experiment, samples: tuple[int | None, int | None] | None
                   time: tuple[float | None, float | None] | None) -> tuple[int, int]:
     n = exp.n_samples
     if samples is not None and time is not None:
-        raise OptionError("prep: give either samples or time, not both")
+        raise OptionError("slice_experiment: give either samples or time, not both")
     if time is not None:
         if not exp.sample_rate:
-            raise OptionError(f"prep: experiment '{exp.name}' has no sample rate; slice it by samples")
+            raise OptionError(f"slice_experiment: experiment '{exp.name}' has no sample rate; slice it by samples")
         t0, t1 = time
         fs = exp.sample_rate
         a = 0 if t0 is None else int(math.ceil(t0 * fs - 1e-9))
@@ -171,7 +172,7 @@ def _sample_range(exp: Experiment, samples: tuple[int | None, int | None] | None
         what = f"samples {a}:{b}"
         limit = f"0 <= start < stop <= {n}"
     if not 0 <= a < b <= n:
-        raise OptionError(f"prep: {what} is outside experiment '{exp.name}' ({n} samples; need {limit})")
+        raise OptionError(f"slice_experiment: {what} is outside experiment '{exp.name}' ({n} samples; need {limit})")
     return a, b
 
 
@@ -202,7 +203,7 @@ def slice_experiment(exp: Experiment, *, samples: tuple[int | None, int | None] 
     if exp.segments is not None:
         keep = (exp.segments.start >= a) & (exp.segments.stop <= b)
         if not keep.any():
-            raise OptionError(f"prep: samples {a}:{b} of experiment '{exp.name}' hold none of its "
+            raise OptionError(f"slice_experiment: samples {a}:{b} of experiment '{exp.name}' hold none of its "
                               f"{len(exp.segments)} stepped-sine segments whole")
         if not keep.all():
             warnings.warn(f"prep: slicing experiment '{exp.name}' to samples {a}:{b} drops {int((~keep).sum())} of "
@@ -245,16 +246,17 @@ def split_experiment(exp: Experiment, *, at: int | None = None, fraction: float 
         Both parts carry the provenance attributes of :func:`slice_experiment`.
     """
     if (at is None) == (fraction is None):
-        raise OptionError("prep: give exactly one of split_at (a sample) and split_fraction (a share)")
+        raise OptionError("split_experiment: give exactly one of split_at (a sample) and split_fraction (a share)")
     if first not in ("estimation", "validation"):
-        raise OptionError(f"prep: split_first must be 'estimation' or 'validation', got {first!r}")
+        raise OptionError(f"split_experiment: split_first must be 'estimation' or 'validation', got {first!r}")
     n = exp.n_samples
     if fraction is not None:
         if not (0 < fraction < 1):
-            raise OptionError(f"prep: split_fraction must be in (0, 1), got {fraction!r}")
+            raise OptionError(f"split_experiment: split_fraction must be in (0, 1), got {fraction!r}")
         at = int(round(fraction * n))
     if not 2 <= int(at) <= n - 2:
-        raise OptionError(f"prep: split at sample {at} leaves a part of experiment '{exp.name}' shorter than 2 "
+        raise OptionError(f"split_experiment: split at sample {at} leaves a part of experiment '{exp.name}' shorter "
+                          "than 2 "
                           f"samples (it has {n}; need 2 <= split_at <= {n - 2})")
     at = int(at)
     est_name, val_name = names or (f"{exp.name}_est", f"{exp.name}_val")
@@ -264,7 +266,8 @@ def split_experiment(exp: Experiment, *, at: int | None = None, fraction: float 
         p1 = slice_experiment(exp, samples=(0, at), name=head) if _has_segments(exp, 0, at) else None
         p2 = slice_experiment(exp, samples=(at, n), name=tail) if _has_segments(exp, at, n) else None
     if p1 is None or p2 is None:
-        raise OptionError(f"prep: splitting experiment '{exp.name}' at sample {at} leaves a part with no whole "
+        raise OptionError(f"split_experiment: splitting experiment '{exp.name}' at sample {at} leaves a part with "
+                          "no whole "
                           "stepped-sine segment")
     if exp.segments is not None:
         lost = len(exp.segments) - len(p1.segments) - len(p2.segments)
@@ -304,7 +307,7 @@ def detrend_experiment(exp: Experiment, kind: Literal["none", "constant", "linea
         and ``trend_slope.SIGNAL`` [unit/s] (added to what an earlier detrend removed).
     """
     if kind not in DETREND_KINDS:
-        raise OptionError(f"prep: detrend must be one of {', '.join(DETREND_KINDS)}; got {kind!r}")
+        raise OptionError(f"detrend_experiment: detrend must be one of {', '.join(DETREND_KINDS)}; got {kind!r}")
     names = list(signals) if signals else list(exp.signals)
     for n in names:
         exp.signal(n)  # NotFoundError listing the signals
@@ -315,7 +318,7 @@ def detrend_experiment(exp: Experiment, kind: Literal["none", "constant", "linea
     before = exp.attrs.get("trend_kind")
     attrs: dict[str, Any] = {"trend_kind": "linear" if "linear" in (kind, before) else "constant"}
     for n in names:
-        y, tr = detrend(exp[n], kind, who=f"prep: experiment '{exp.name}' signal '{n}'")
+        y, tr = detrend(exp[n], kind, who=f"detrend_experiment: experiment '{exp.name}' signal '{n}'")
         sigs[n] = exp.signal(n).with_values(y)
         attrs[f"trend_offset.{n}"] = float(exp.attrs.get(f"trend_offset.{n}", 0.0)) + tr.offset
         attrs[f"trend_slope.{n}"] = float(exp.attrs.get(f"trend_slope.{n}", 0.0)) + tr.slope * fs
@@ -353,19 +356,23 @@ def resample_experiment(exp: Experiment, *, sample_rate: float, resample_method:
     import scipy.signal as ss
 
     if resample_method not in RESAMPLE_METHODS:
-        raise OptionError(f"prep: resample_method must be one of {', '.join(RESAMPLE_METHODS)}; got {resample_method!r}")
+        raise OptionError(f"resample_experiment: resample_method must be one of {', '.join(RESAMPLE_METHODS)}; got "
+                          f"{resample_method!r}")
     fs = exp.sample_rate
     if not fs:
-        raise OptionError(f"prep: experiment '{exp.name}' (kind {exp.kind}) has no sample rate to change")
+        raise OptionError(f"resample_experiment: experiment '{exp.name}' (kind {exp.kind}) has no sample rate to "
+                          "change")
     if not (isinstance(sample_rate, numbers.Real) and math.isfinite(sample_rate) and sample_rate > 0):
-        raise OptionError(f"prep: sample_rate must be a finite number > 0 Hz, got {sample_rate!r}")
+        raise OptionError(f"resample_experiment: sample_rate must be a finite number > 0 Hz, got {sample_rate!r}")
     ratio = Fraction(sample_rate / fs).limit_denominator(1000)
     if ratio == 0 or not same_rate(float(ratio) * fs, sample_rate):
-        raise OptionError(f"prep: sample_rate {sample_rate:.10g} Hz is not a ratio p/q (q <= 1000) of the "
+        raise OptionError(f"resample_experiment: sample_rate {sample_rate:.10g} Hz is not a ratio p/q (q <= 1000) "
+                          "of the "
                           f"{fs:.10g} Hz of experiment '{exp.name}'")
     up, down = ratio.numerator, ratio.denominator
     if resample_method == "decimate" and up != 1:
-        raise OptionError(f"prep: resample_method 'decimate' needs an integer factor; {fs:g} Hz / {sample_rate:g} Hz "
+        raise OptionError(f"resample_experiment: resample_method 'decimate' needs an integer factor; {fs:g} Hz / "
+                          f"{sample_rate:g} Hz "
                           f"= {fs / sample_rate:g} (use resample_method 'poly')")
     if up == down:
         return exp
@@ -376,7 +383,8 @@ def resample_experiment(exp: Experiment, *, sample_rate: float, resample_method:
         passband = PASSBAND * new_fs / 2
         if band.edge_hz > passband:
             need = band.edge_hz / PASSBAND * 2
-            raise OptionError(f"prep: resampling experiment '{exp.name}' from {fs:g} Hz to {new_fs:g} Hz would alias its "
+            raise OptionError(f"resample_experiment: resampling experiment '{exp.name}' from {fs:g} Hz to "
+                              f"{new_fs:g} Hz would alias its "
                               f"excited band: {100 * power_fraction:g} % of the power of {', '.join(band.signals)} lies "
                               f"below {band.edge_hz:.4g} Hz, above {PASSBAND:g} x the new Nyquist frequency "
                               f"({passband:.4g} Hz); use a sample rate of at least {need:.4g} Hz")
@@ -460,5 +468,5 @@ def prepare(recording: Recording, *, experiments: Sequence[str] | None = None,
     seen = [e.name for e in out]
     dup = sorted({s for s in seen if seen.count(s) > 1})
     if dup:
-        raise OptionError(f"prep: the output would hold experiment name(s) {dup} twice")
+        raise OptionError(f"prepare: the output would hold experiment name(s) {dup} twice")
     return recording.with_experiments(out)

@@ -179,7 +179,7 @@ def dataset_dir() -> Path:
 def dataset_path(name: str) -> Path:
     """Path of an embedded dataset by name (``one_link_beam``...); the error lists the names."""
     if name not in DATASETS:
-        raise NotFoundError(f"datasets: no dataset '{name}' (has: {', '.join(DATASETS)})")
+        raise NotFoundError(f"dataset_path: no dataset '{name}' (has: {', '.join(DATASETS)})")
     return dataset_dir() / f"{name}.h5"
 
 
@@ -215,7 +215,7 @@ def build_dataset(name: str, *, folder: Path | None = None, progress: Callable[[
     """Simulate and write one dataset; returns its path."""
     spec = DATASETS.get(name)
     if spec is None:
-        raise NotFoundError(f"datasets: no dataset '{name}' (has: {', '.join(DATASETS)})")
+        raise NotFoundError(f"build_dataset: no dataset '{name}' (has: {', '.join(DATASETS)})")
     plant = get_plant(spec.plant)
     exps = []
     for i, es in enumerate(spec.experiments):
