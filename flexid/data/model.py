@@ -693,7 +693,7 @@ def resolve_experiments(experiments: Any, recording: "Recording | None" = None, 
     recording : Recording, optional
         Resolves names.
     who : str
-        Prefix of the error messages (``"arx: validate_on"``).
+        Prefix of the error messages (``"fit_arx: validate_on"``).
     whole_recording : bool
         A Recording stands for all its experiments; otherwise it must hold exactly one.
 
