@@ -175,7 +175,8 @@ def test_two_link_template_recovers_table_8_1_within_2pct(two_link_result):
 def test_two_link_template_at_the_thesis_100hz_within_1p5pct():
     """Issue 18: the embedded dataset's 100 Hz records (the thesis' rate) with the template's
     Kalman-smoother derivatives give every Table 8.1 parameter within 1.5 % of the simulator's
-    truth, and every stage says it ran at 100 Hz with derivative kalman. (Until issue 18 the
+    truth, and every stage says it ran at 100 Hz with its derivative (kalman; central on the
+    run-downs, whose stop the smoother spreads: templates.py). (Until issue 18 the
     100 Hz records were excited at 5 % of the torque limits and simulated with the default
     RK4 substeps: Im1 +4.8 %, Ac -2.4 %; a slow test here pinned Ac > 2 % off with eq. 8.4,
     which on the rebuilt records is +0.1 %.) 7 s."""
@@ -184,11 +185,13 @@ def test_two_link_template_at_the_thesis_100hz_within_1p5pct():
     for n, v in TWO_LINK.items():
         assert res[n] == pytest.approx(v, rel=0.015), n
     for st in res.stages:
-        assert st.diagnostics["sample_rates_hz"] == [100.0] and st.diagnostics["derivative"] == "kalman", st.name
+        want = "central" if st.name.endswith("_rundown") else "kalman"
+        assert st.diagnostics["sample_rates_hz"] == [100.0] and st.diagnostics["derivative"] == want, st.name
     assert "(100 Hz, derivative kalman)" in res.summary().text
+    assert "(100 Hz, derivative central)" in res.summary().text
     t = res.tables["stages"]
     i, j = t.columns.index("sample_rates_hz"), t.columns.index("derivative")
-    assert {(r[i], r[j]) for r in t.rows} == {("100", "kalman")}
+    assert {(r[i], r[j]) for r in t.rows} == {("100", "kalman"), ("100", "central")}
 
 
 @pytest.fixture(scope="module")
@@ -210,7 +213,10 @@ def test_template_at_a_given_rate_names_only_its_experiments(two_link_rec):
     j100 = template("two-link", rec, fs=100.0)
     names = {n for st in j100.stages for n in st.experiments.names}
     assert len(names) == 9 and all(rec.experiments[n].sample_rate == 100.0 for n in names)
-    assert {st.processing.derivative for st in j100.stages} == {"kalman"}
+    # the smoother, except on the run-downs (their stop's acceleration step: templates.py)
+    assert {st.name: st.processing.derivative for st in j100.stages} == {
+        "stand1": "kalman", "stand1_rundown": "central", "stand2": "kalman", "stand2_rundown": "central",
+        "spring": "kalman", "links": "kalman"}
     j400 = template("two-link", rec)  # default: the highest rate
     assert all(n.endswith("_400") for st in j400.stages for n in st.experiments.names)
     assert {st.processing.derivative for st in j400.stages} == {"central"}

@@ -1165,10 +1165,14 @@ class Influence:
         index = {(self.experiments[int(k // width)], int(k % width)): i for i, k in enumerate(u)}
         return index, sums
 
-    def bartlett(self) -> np.ndarray:
-        """``sum_|l|<block (1 - |l|/block) sum_t psi_t psi_(t+l)^T`` within each experiment
-        (Newey-West, a Bartlett window of ``block`` samples; positive semidefinite): for the
-        stages too short for ten blocks (run-downs)."""
+    def bartlett(self, lags: int | None = None) -> np.ndarray:
+        """``sum_|l|<L (1 - |l|/L) sum_t psi_t psi_(t+l)^T`` within each experiment
+        (Newey-West, a Bartlett window of ``L = lags`` samples, default ``block``; positive
+        semidefinite), divided by ``1 - b + b^2 / 3``, ``b = L / T`` (``T`` the
+        experiment's span of rows): the expectation of the Bartlett sum of residuals on
+        a record not much longer than the window (Kiefer and Vogelsang 2005, fixed-b); for
+        the stages too short for ten blocks (run-downs)."""
+        L = int(lags or self.block)
         p = self.psi.shape[1]
         S = np.zeros((p, p))
         for i in np.unique(self.experiment_index):
@@ -1176,10 +1180,12 @@ class Influence:
             t = self.sample[m] - self.sample[m].min()
             g = np.zeros((int(t.max()) + 1, p))
             np.add.at(g, t, self.psi[m])
-            S += g.T @ g
-            for lag in range(1, min(self.block, len(g))):
+            Se = g.T @ g
+            for lag in range(1, min(L, len(g))):
                 c = g[:-lag].T @ g[lag:]
-                S += (1.0 - lag / self.block) * (c + c.T)
+                Se += (1.0 - lag / L) * (c + c.T)
+            b = min(L / len(g), 1.0)
+            S += Se / (1.0 - b + b * b / 3.0)
         return S
 
 
@@ -1230,9 +1236,15 @@ def _robust(sol: Solution, A: np.ndarray, reg: Regressor, cfg: StageConfig, bloc
     _, sums = inf.blocks()
     if len(sums) >= 10:
         return sums.T @ sums, inf
-    if len(sol.residual) < 2 * block:
+    # the window at most half the shortest experiment's rows: a window as long as the
+    # record sums the residuals that the normal equations make orthogonal to the
+    # columns, and reports a fraction of the variance (issue 18.2: the motor-2
+    # run-downs, 35-50 rows each, fell back to the iid formula: spread 2.3x the stderr)
+    span = min(int(np.ptp(inf.sample[inf.experiment_index == i])) + 1 for i in np.unique(inf.experiment_index))
+    lags = max(min(block, span // 2), 1)
+    if len(sol.residual) < 2 * lags:
         return sol.covariance, None
-    return inf.bartlett(), inf
+    return inf.bartlett(lags), inf
 
 
 def _solve_stage(reg: Regressor, cfg: StageConfig, model: RegressorModel, known_vals: Mapping[str, tuple[float, float]],
