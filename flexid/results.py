@@ -22,18 +22,19 @@ import os
 import warnings
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence
 
 import h5py
 import numpy as np
 
 from flexid import __version__
 from flexid.data.io import atomic_h5, atomic_path, file_sha256, open_h5, read_attr
-from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundError, OptionError
+from flexid.errors import DataFormatError, FlexidError, FlexidWarning, NotFoundError, OptionError, ValidationError
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 
 __all__ = ["Estimate", "InputRef", "Table", "Result", "Summary", "load_result", "list_results", "input_ref",
-           "provenance", "check_result", "result_class"]
+           "provenance", "check_result", "result_class", "Diagnostics", "NoDiagnostics", "ResidualDiagnostics",
+           "diagnostic", "ABSENT"]
 
 
 @dataclass(frozen=True)
@@ -261,6 +262,171 @@ def _mode_from_dict(d: Mapping) -> Mode:
                 d.get("freq_hz_stderr"), d.get("damping_stderr"))
 
 
+# ----------------------------------------------------------------------------- typed diagnostics
+class _Absent:
+    """The value of a diagnostic a pipeline did not compute: its key is not stored (falsy)."""
+
+    def __repr__(self) -> str:
+        return "ABSENT"
+
+    def __bool__(self) -> bool:
+        return False
+
+    def __reduce__(self) -> str:
+        return "ABSENT"  # one object, also across processes (the batch pool pickles results)
+
+
+#: a diagnostic that was not computed: the result holds no such key
+ABSENT: Any = _Absent()
+
+
+def diagnostic(help: str, *, key: str | None = None, prefix: str | None = None,
+               per_output: type | None = None) -> Any:
+    """A field of a :class:`Diagnostics` type; :data:`ABSENT` unless the pipeline sets it.
+
+    Parameters
+    ----------
+    help : str
+        What the value is, in one line, with its units in brackets.
+    key : str, optional
+        The stored key, when the field's name must differ from the key the files have
+        always used (default: the field's name).
+    prefix : str, optional
+        The field is a mapping ``{name: value}`` stored as one key per entry,
+        ``prefix + name`` (``"stage "``: ``"stage link"``).
+    per_output : type, optional
+        A :class:`Diagnostics` type: the field is a mapping ``{output: diagnostics}``
+        stored as ``key[output]`` for each of that type's keys, output after output.
+    """
+    return field(default=ABSENT, metadata={"help": help, "key": key, "prefix": prefix, "per_output": per_output})
+
+
+@dataclass(frozen=True, repr=False)
+class Diagnostics(Mapping):
+    """The typed diagnostics of one method: a frozen dataclass of :func:`diagnostic` fields.
+
+    A :class:`Result` subclass names its type (``diagnostics_type``); the pipeline builds
+    the object and the report, the plots and ``summary()`` read its attributes. It is also
+    a read-only mapping of the stored keys of the fields that are set (``d["rank"]``,
+    ``d.get``, ``d.items()``, ``"rank" in d``), in field order: what ``to_dict`` writes
+    and ``save`` stores, the keys files have always held. A key the type does not declare
+    is refused (:meth:`from_mapping`), when a pipeline builds the result as when a file is
+    read: an unknown key is a pipeline that changed without its type, or a file of another
+    program.
+    """
+
+    @classmethod
+    def keys_doc(cls) -> dict[str, str]:
+        """``{stored key: help}`` of every field (``"stage <name>"``, ``"<key>[<output>]"`` for
+        the mapping fields)."""
+        out = {}
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            k = (m["prefix"] + "<name>" if m.get("prefix") else "<key>[<output>]" if m.get("per_output")
+                 else m.get("key") or f.name)
+            out[k] = m.get("help", "")
+        return out
+
+    def _entries(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            m = f.metadata
+            if v is ABSENT:
+                continue
+            if m.get("prefix"):
+                out.update((m["prefix"] + k, x) for k, x in v.items())
+            elif m.get("per_output"):
+                out.update((f"{k}[{o}]", x) for o, d in v.items() for k, x in d.items())
+            else:
+                out[m.get("key") or f.name] = v
+        return out
+
+    def __getitem__(self, key: str) -> Any:
+        return self._entries()[key]
+
+    def __iter__(self):
+        return iter(self._entries())
+
+    def __len__(self) -> int:
+        return len(self._entries())
+
+    def __repr__(self) -> str:
+        shown = ", ".join(f"{f.name}={getattr(self, f.name)!r}" for f in dataclasses.fields(self)
+                          if getattr(self, f.name) is not ABSENT)
+        return f"{type(self).__name__}({shown})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The stored keys and values (JSON-ready through :func:`_jsonable`)."""
+        return _jsonable(self._entries())
+
+    @classmethod
+    def from_mapping(cls, d: Mapping[str, Any], *, who: str) -> "Diagnostics":
+        """The typed object of the stored keys ``d`` (the inverse of the mapping view).
+
+        Raises
+        ------
+        ValidationError
+            A key the type does not declare; the message names ``who`` (the method) and
+            the valid keys.
+        """
+        fields = dataclasses.fields(cls)
+        plain = {f.metadata.get("key") or f.name: f for f in fields
+                 if not (f.metadata.get("prefix") or f.metadata.get("per_output"))}
+        prefixed = [f for f in fields if f.metadata.get("prefix")]
+        per = [f for f in fields if f.metadata.get("per_output")]
+        values: dict[str, Any] = {}
+        unknown = []
+        for k, v in d.items():
+            k = str(k)
+            if k in plain:
+                values[plain[k].name] = v
+                continue
+            f = next((f for f in prefixed if k.startswith(f.metadata["prefix"])), None)
+            if f is not None:
+                values.setdefault(f.name, {})[k[len(f.metadata["prefix"]):]] = v
+                continue
+            head, _, out = k[:-1].partition("[") if k.endswith("]") else (k, "", "")
+            f = next((f for f in per if out and head in f.metadata["per_output"].keys_doc()), None)
+            if f is None:
+                unknown.append(k)
+                continue
+            values.setdefault(f.name, {}).setdefault(out, {})[head] = v
+        if unknown:
+            raise ValidationError(f"{who}: unknown diagnostics {', '.join(repr(k) for k in unknown)} "
+                                  f"(valid for {cls.__name__}: {', '.join(cls.keys_doc())})")
+        for f in per:
+            if f.name in values:
+                sub = f.metadata["per_output"]
+                values[f.name] = {o: sub.from_mapping(x, who=f"{who} [{o}]") for o, x in values[f.name].items()}
+        return cls(**values)
+
+
+@dataclass(frozen=True, repr=False)
+class NoDiagnostics(Diagnostics):
+    """The diagnostics of a method that reports none."""
+
+
+@dataclass(frozen=True, repr=False)
+class ResidualDiagnostics(Diagnostics):
+    """The residual tests of :func:`flexid.signals.metrics.residual_tests` under the names every
+    pipeline uses (``ResidualTests.diagnostics()``: ``fit_arx``, ``validate_model``)."""
+
+    residual_whiteness_p: float = diagnostic("Ljung-Box p-value of the residual autocorrelation [1].")
+    residual_ljung_box_q: float = diagnostic("Ljung-Box statistic of the residual autocorrelation [1].")
+    residual_corr_bound: float = diagnostic("Band of each residual correlation at residual_test_level [1].")
+    residual_test_level: float = diagnostic("Confidence level of the band and of the two tests [1].")
+    residual_autocorr_max: float = diagnostic("Largest |autocorrelation| at lags 1..residual_max_lag [1].")
+    residual_autocorr_outside: int = diagnostic("Lags whose autocorrelation leaves the band [count].")
+    residual_input_xcorr_max: float = diagnostic("Largest |residual-input cross-correlation| [1].")
+    residual_input_xcorr_outside: int = diagnostic("Lags whose cross-correlation leaves the band [count].")
+    residual_input_xcorr_p: float = diagnostic("p-value of the input independence test (least over inputs) [1].")
+    residual_max_lag: int = diagnostic("Largest lag of the tests [samples].")
+    residuals_white: bool = diagnostic("The whiteness test does not reject at residual_test_level.")
+    residuals_independent: bool = diagnostic("The independence test does not reject at residual_test_level "
+                                             "(for every input).")
+
+
 @dataclass(frozen=True, eq=False)
 class Result:
     """Result of an identification (or design/validation) step.
@@ -320,6 +486,12 @@ class Result:
     flexid_version: str = __version__
     created: str = ""
 
+    #: the type of ``diagnostics`` (a :class:`Diagnostics` subclass) a subclass declares; None:
+    #: an untyped mapping (the methods not converted yet)
+    diagnostics_type: ClassVar[type[Diagnostics] | None] = None
+    #: the class of ``stages`` when read back (default: the class registered for each stage's method)
+    stage_class: ClassVar[type["Result"] | None] = None
+
     def __post_init__(self) -> None:
         values = np.asarray(self.values, dtype=float).ravel()
         p = values.size
@@ -350,7 +522,7 @@ class Result:
         object.__setattr__(self, "stages", tuple(self.stages))
         object.__setattr__(self, "settings", MappingProxyType(dict(self.settings)))
         object.__setattr__(self, "fit", MappingProxyType(dict(self.fit)))
-        object.__setattr__(self, "diagnostics", MappingProxyType(dict(self.diagnostics)))
+        object.__setattr__(self, "diagnostics", self._typed_diagnostics())
         object.__setattr__(self, "tables", MappingProxyType({k: (v if isinstance(v, Table) else Table.from_dict(v))
                                                              for k, v in dict(self.tables).items()}))
         object.__setattr__(self, "arrays", MappingProxyType({k: np.asarray(v) for k, v in dict(self.arrays).items()}))
@@ -358,6 +530,24 @@ class Result:
             object.__setattr__(self, "name", self.method.replace(".", "_"))
         if not self.created:
             object.__setattr__(self, "created", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+
+    def _typed_diagnostics(self) -> Mapping[str, Any]:
+        """``diagnostics`` as the declared type: a mapping given (stored keys) is converted, a key
+        the type does not declare refused (:meth:`Diagnostics.from_mapping`)."""
+        typ, d = type(self).diagnostics_type, self.diagnostics
+        if typ is None:
+            return d if isinstance(d, Diagnostics) else MappingProxyType(dict(d))
+        if isinstance(d, typ):
+            return d
+        if isinstance(d, Diagnostics):
+            raise ValidationError(f"result '{self.method}': diagnostics must be {typ.__name__}, got {type(d).__name__}")
+        return typ.from_mapping(d, who=f"result '{self.method}' ({type(self).__name__})")
+
+    @classmethod
+    def _from_stored(cls, fields: dict[str, Any]) -> "Result":
+        """The result of the base fields read from a file or a dict (:meth:`from_dict`,
+        :func:`load_result`); a subclass with typed fields of its own rebuilds them here."""
+        return cls(**fields)
 
     # ------------------------------------------------------------- access
     @property
@@ -462,7 +652,7 @@ class Result:
             se = [params[n].get("stderr") for n in names]
             cov = d.get("covariance")
             cov = None if cov is None else np.array([[np.nan if v is None else v for v in row] for row in cov], float)
-            return target(
+            return target._from_stored(dict(
                 method=str(d["method"]), names=names, values=np.asarray(values, float),
                 units=tuple(params[n].get("units", "1") for n in names), covariance=cov,
                 stderr=None if cov is not None or all(v is None for v in se) else
@@ -473,10 +663,11 @@ class Result:
                 zeros=tuple(_mode_from_dict(m) for m in d.get("zeros", ())),
                 fit=d.get("fit", {}), diagnostics=d.get("diagnostics", {}), warnings=tuple(d.get("warnings", ())),
                 tables={k: Table.from_dict(t) for k, t in d.get("tables", {}).items()},
-                stages=tuple(Result.from_dict(st, where=f"{where}: stage {i}") for i, st in enumerate(d.get("stages", ()))),
+                stages=tuple((target.stage_class or Result).from_dict(st, where=f"{where}: stage {i}")
+                             for i, st in enumerate(d.get("stages", ()))),
                 arrays={k: np.asarray(v) for k, v in d.get("arrays", {}).items()},
                 name=str(d.get("name", "")), flexid_version=str(d.get("flexid_version", "")),
-                created=str(d.get("created", "")))
+                created=str(d.get("created", ""))))
         except FlexidError as e:
             raise DataFormatError(f"{where}: {e}") from None
         except (KeyError, TypeError, ValueError, AttributeError) as e:
@@ -743,7 +934,8 @@ class Result:
                 raise DataFormatError(f"{where}/model: not a valid model ({e.__class__.__name__}: {e})") from None
         stages = ()
         if "stages" in g:
-            stages = tuple(Result._read(g["stages"][k], read_attr(g["stages"][k], "name", k)) for k in sorted(g["stages"]))
+            stages = tuple((cls.stage_class or result_class(str(read_attr(g["stages"][k], "method", ""))))
+                           ._read(g["stages"][k], read_attr(g["stages"][k], "name", k)) for k in sorted(g["stages"]))
         names = read_attr(ds, "names", [])
         units = read_attr(ds, "units", [])
         for key, v in (("names", names), ("units", units)):
@@ -757,7 +949,7 @@ class Result:
             inputs = tuple(InputRef(**i) for i in _json_attr(g, "inputs", "[]", where, list))
         except TypeError as e:
             raise DataFormatError(f"{where}: attribute 'inputs' is malformed ({e})") from None
-        return cls(method=read_attr(g, "method"), names=tuple(names), values=ds[()],
+        return cls._from_stored(dict(method=read_attr(g, "method"), names=tuple(names), values=ds[()],
                    units=tuple(units),
                    covariance=num_ds("covariance"),
                    stderr=num_ds("stderr"),
@@ -769,7 +961,7 @@ class Result:
                    warnings=tuple(extra.get("warnings", [])),
                    tables={k: Table.from_dict(t) for k, t in extra.get("tables", {}).items()},
                    stages=stages, arrays={k: v[()] for k, v in g["arrays"].items()} if "arrays" in g else {},
-                   name=name, flexid_version=read_attr(g, "flexid_version", ""), created=read_attr(g, "created", ""))
+                   name=name, flexid_version=read_attr(g, "flexid_version", ""), created=read_attr(g, "created", "")))
 
     def save(self, path: str | os.PathLike, *, also: Sequence["Result"] = ()) -> None:
         """Write this result (and ``also``) to a NEW result file, atomically.
