@@ -29,7 +29,7 @@ import numpy as np
 
 from flexid.errors import OptionError
 from flexid.lti import StateSpace, TransferFunction, TransferMatrix
-from flexid.results import Result
+from flexid.results import ResidualDiagnostics, Result
 
 __all__ = ["arx_model_covariance", "model_response_stderr", "plot_bode", "plot_compare", "plot_pzmap",
            "plot_residuals", "plot_result", "pole_covariances", "pole_ellipses"]
@@ -429,9 +429,9 @@ def plot_residuals(result: Result, *, ax: Any = None) -> Any:
     if "residual_autocorr" not in a and "residual_input_xcorr" not in a:
         raise OptionError(f"plot_residuals: result '{result.name}' holds no residual correlations")
     fig, axes = _axes(ax, 2)
-    bound = result.diagnostics.get("residual_corr_bound")
-    level = result.diagnostics.get("residual_test_level")
-    shade = f"{100 * float(level):.0f} % confidence region" if isinstance(level, (int, float)) else "confidence region"
+    d = result.diagnostics
+    bound, level = (d.band() if isinstance(d, ResidualDiagnostics) else None) or (None, None)
+    shade = f"{100 * level:.0f} % confidence region" if level is not None else "confidence region"
     for x, key, title in ((axes[0], "residual_autocorr", "residual autocorrelation"),
                           (axes[1], "residual_input_xcorr", "residual-input cross-correlation")):
         if key not in a:
@@ -443,10 +443,10 @@ def plot_residuals(result: Result, *, ax: Any = None) -> Any:
         lags = np.arange(v.size) - v.size // 2
         x.vlines(lags, 0, v, color="C0")
         x.plot(lags, v, "o", ms=3, color="C0", label=title)
-        if isinstance(bound, (int, float)):
+        if bound is not None:
             x.axhspan(-bound, bound, color="C2", alpha=0.15, label=shade)
         rest = np.abs(v[lags != 0]) if key == "residual_autocorr" else np.abs(v)
-        top = max(float(rest.max(initial=0.0)), float(bound) if isinstance(bound, (int, float)) else 0.0) * 1.3
+        top = max(float(rest.max(initial=0.0)), bound or 0.0) * 1.3
         if top > 0:
             x.set_ylim(-top, top)
         x.set_ylabel("correlation [1]")

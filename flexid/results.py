@@ -426,6 +426,13 @@ class ResidualDiagnostics(Diagnostics):
     residuals_independent: bool = diagnostic("The independence test does not reject at residual_test_level "
                                              "(for every input).")
 
+    def band(self) -> tuple[float, float] | None:
+        """``(residual_corr_bound, residual_test_level)``: the confidence band the residual
+        correlation plots shade, None when the tests were not run."""
+        if self.residual_corr_bound is ABSENT or self.residual_test_level is ABSENT:
+            return None
+        return float(self.residual_corr_bound), float(self.residual_test_level)
+
 
 @dataclass(frozen=True, eq=False)
 class Result:

@@ -41,7 +41,8 @@ from flexid.data.model import Experiment, Recording, common_sample_rate, resolve
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix, modes_with_stderr
-from flexid.results import FRF_COLUMNS, Result, Summary, Table, _html_table, _mode_line, _text_table, provenance
+from flexid.results import (ABSENT, FRF_COLUMNS, Diagnostics, ResidualDiagnostics, Result, Summary, Table, _html_table, _mode_line,
+                            _text_table, diagnostic, provenance)
 from flexid.identify.options import finite_positive, finite_real, option, option_settings, takes_options
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.frf import welch_spectra_from
@@ -49,7 +50,7 @@ from flexid.signals.metrics import equation_error, fit_percent_from_sums, model_
 from flexid.signals.preprocess import DETREND_KINDS
 from flexid.signals.preprocess import detrend as detrend_signal
 
-__all__ = ["ArxResult", "ArxOptions", "ArxOrderOptions", "build_arx_regressor", "fit_arx", "select_arx_order",
+__all__ = ["ArxResult", "ArxDiagnostics", "ArxGains", "ArxOptions", "ArxOrderOptions", "build_arx_regressor", "fit_arx", "select_arx_order",
            "series_submodels", "detect_saturation"]
 
 SOLVERS = ("qr", "tls", "iv")
@@ -58,14 +59,104 @@ _EPS = np.finfo(float).eps
 
 
 # ----------------------------------------------------------------------------- result
+@dataclass(frozen=True, repr=False)
+class _ArxSolverDiagnostics(Diagnostics):
+    """The solver's part of :class:`ArxDiagnostics` (first, in the order the fit stores them)."""
+
+    n_inputs: int = diagnostic("Inputs of a multivariable fit [count].")
+    n_outputs: int = diagnostic("Outputs of a multivariable fit [count].")
+    condition_number: float = diagnostic("Condition number of the column-scaled regressor (the largest over "
+                                         "outputs) [1].")
+    rank: int = diagnostic("Numerical rank of the regressor [1].")
+    n_parameters_free: int = diagnostic("Estimated (not fixed) coefficients [count].")
+    rank_deficient_outputs: list = diagnostic("Outputs whose regressor rank is below its unknowns (multivariable).")
+    n_rows: int = diagnostic("Regressor rows, the equations of the fit [count].")
+    rss: float = diagnostic("Residual sum of squares of the solver [output units^2].")
+    solver_path: str = diagnostic("How the estimate was computed (the solver and any fall-back).")
+    iv_iterations: int = diagnostic("SRIV iterations [count].")
+    iv_converged: bool = diagnostic("SRIV converged.")
+    iv_fallback: bool = diagnostic("SRIV failed: the estimate is the plain least-squares one.")
+    stable: bool = diagnostic("Every pole inside the unit circle (of every output).")
+
+
+@dataclass(frozen=True, repr=False)
+class ArxDiagnostics(ResidualDiagnostics, _ArxSolverDiagnostics):
+    """The diagnostics of an ARX fit (``fit_arx``, ``fit_arx_streaming``, ``series_submodels``),
+    stored under these keys: the solver's, the residual tests
+    (:class:`~flexid.results.ResidualDiagnostics`), the robust residual scales and the Welch
+    check. A multivariable fit keeps the counts, the largest condition number, the outputs
+    whose regressor is rank deficient and the verdicts over all outputs (each output's own
+    diagnostics are its stage's)."""
+
+    residual_input_xcorr_p_per_input: dict = diagnostic("{input: p-value of its independence test} (several "
+                                                        "inputs) [1].")
+    residual_kind: str = diagnostic("The residual the tests use: equation error or SRIV output error.")
+    residual_scale_ls: float = diagnostic("RMS of the residuals [output units].")
+    residual_scale_robust: float = diagnostic("1.4826 * MAD of the residuals [output units].")
+    residual_outliers: int = diagnostic("Residuals beyond OUTLIER_SIGMAS robust scales [count].")
+    welch_max_dev_db: float | None = diagnostic("Largest |model / Welch FRF| deviation on the checked lines [dB] "
+                                                "(None: no line checked).")
+    welch_max_dev_freq_hz: float = diagnostic("Line of the largest deviation [Hz].")
+    welch_max_dev_input: str = diagnostic("Input of the largest deviation (several inputs).")
+    welch_band_hz: list | None = diagnostic("[lowest, highest] checked line [Hz] (None: none).")
+    welch_lines_used: int = diagnostic("Welch lines checked: input excited and coherence >= welch_coherence_min "
+                                       "[count].")
+    welch_excited_db: float = diagnostic("A line is excited when its input power is within this of the peak [dB].")
+    welch_coherence_min: float = diagnostic("Least (multiple) coherence of a checked Welch line [1] (a coherence, "
+                                            "not the SNR in dB of the FRF table).")
+    welch_nperseg: int = diagnostic("Welch segment length [samples].")
+
+
+@dataclass(frozen=True)
+class ArxGains:
+    """The DC gain and the acceleration feedforward gain N_a (thesis eq. 3.24-3.26) of a
+    single-input model, with their delta-method standard errors; None where not defined
+    (a DC gain at an integrator, N_a without a double root at z = 1)."""
+
+    dc_gain: float | None
+    dc_gain_stderr: float | None
+    n_a: float | None
+    n_a_stderr: float | None
+
+    @classmethod
+    def of(cls, gains: Mapping[str, tuple[float | None, float | None]]) -> "ArxGains":
+        """From ``{"dc_gain": (value, stderr), "N_a": (value, stderr)}`` (:func:`_gains`)."""
+        (dc, dcs), (na, nas) = gains["dc_gain"], gains["N_a"]
+        return cls(dc, dcs, na, nas)
+
+    @classmethod
+    def from_table(cls, t: Table | None) -> "ArxGains | None":
+        """From the ``gains`` table of a result read back (rows ``dc_gain`` and ``N_a``; a
+        multi-input table labels them per input and has none)."""
+        rows = {r[0]: r for r in (t.rows if t is not None else ())}
+        if "dc_gain" not in rows and "N_a" not in rows:
+            return None
+
+        def cell(key: str, j: int) -> float | None:
+            v = rows.get(key, (None,) * 3)[j]
+            return None if v is None else float(v)
+
+        return cls(cell("dc_gain", 1), cell("dc_gain", 2), cell("N_a", 1), cell("N_a", 2))
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class ArxResult(Result):
     """Result of :func:`fit_arx` / :func:`series_submodels` (method ``"arx"``).
 
     All content lives in the :class:`flexid.results.Result` fields; this class adds
     accessors. ``model`` is the discrete :class:`~flexid.lti.TransferFunction`
-    (ascending powers of ``z^-1``, ``dt`` in s).
+    (ascending powers of ``z^-1``, ``dt`` in s). ``diagnostics`` is an
+    :class:`ArxDiagnostics`; ``gains`` the single-input model's :class:`ArxGains` (None
+    with several inputs, whose gains are the labelled rows of ``tables["gains"]``).
     """
+
+    gains: ArxGains | None = None
+
+    diagnostics_type = ArxDiagnostics
+
+    @classmethod
+    def _from_stored(cls, fields: dict[str, Any]) -> "ArxResult":
+        return cls(**fields, gains=ArxGains.from_table(fields["tables"].get("gains")))
 
     @property
     def tf(self) -> TransferFunction:
@@ -90,10 +181,10 @@ class ArxResult(Result):
             d, f = st.diagnostics, st.fit
             parts = [f"one-step fit {f['nrmse_one_step_pct']:.2f} %" if "nrmse_one_step_pct" in f else "",
                      f"simulation fit {f['nrmse_simulation_pct']:.2f} %" if "nrmse_simulation_pct" in f else "",
-                     f"whiteness p = {d['residual_whiteness_p']:.3g}" if "residual_whiteness_p" in d else "",
-                     f"input independence p = {d['residual_input_xcorr_p']:.3g}" if "residual_input_xcorr_p" in d
-                     else "",
-                     f"Welch deviation {d['welch_max_dev_db']:.2f} dB" if d.get("welch_max_dev_db") is not None
+                     f"whiteness p = {d.residual_whiteness_p:.3g}" if d.residual_whiteness_p is not ABSENT else "",
+                     f"input independence p = {d.residual_input_xcorr_p:.3g}"
+                     if d.residual_input_xcorr_p is not ABSENT else "",
+                     f"Welch deviation {d.welch_max_dev_db:.2f} dB" if d.welch_max_dev_db not in (None, ABSENT)
                      else ""]
             extra.append(f"output {st.name}: " + ", ".join(x for x in parts if x))
         lines = base.text.split("\n")
@@ -107,19 +198,11 @@ class ArxResult(Result):
         """The model in controller canonical form (thesis eq. 3.8)."""
         return self.tf.to_state_space()
 
-    def _gain(self, name: str) -> float | None:
-        t = self.tables.get("gains")
-        if t is None:
-            return None
-        for row in t.rows:
-            if row[0] == name:
-                return None if row[1] is None else float(row[1])
-        return None
-
     @property
     def dcgain(self) -> float | None:
-        """Gain at zero frequency [output units / input units] (None for an integrator)."""
-        return self._gain("dc_gain")
+        """Gain at zero frequency [output units / input units] (None for an integrator, or with
+        several inputs)."""
+        return None if self.gains is None else self.gains.dc_gain
 
     @property
     def n_a(self) -> float | None:
@@ -127,7 +210,7 @@ class ArxResult(Result):
 
         None unless the denominator holds a double root at z = 1 (a double integrator).
         """
-        return self._gain("N_a")
+        return None if self.gains is None else self.gains.n_a
 
 
 # ----------------------------------------------------------------------------- checks
@@ -1124,14 +1207,14 @@ def _combine_outputs(parts: Sequence[ArxResult], ins: Sequence[str], outs: Seque
                               [(y,) + tuple(row) for y, r in zip(outs, parts) for row in r.tables["fit"].rows])
     fit = {f"{k}[{y}]": v for y, r in zip(outs, parts) for k, v in r.fit.items()}
     d0 = [r.diagnostics for r in parts]
-    diag: dict[str, Any] = {"n_inputs": len(ins), "n_outputs": len(outs),
-                            "n_parameters_free": int(sum(d["n_parameters_free"] for d in d0)),
-                            "condition_number": float(max(d["condition_number"] for d in d0)),
-                            "rank_deficient_outputs": [y for y, d in zip(outs, d0)
-                                                       if d["rank"] < d["n_parameters_free"]]}
-    for key in ("stable", "residuals_white", "residuals_independent"):
-        if all(key in d for d in d0):
-            diag[key] = bool(all(d[key] for d in d0))
+    verdicts = {key: bool(all(getattr(d, key) for d in d0)) for key in ("stable", "residuals_white",
+                                                                         "residuals_independent")
+                if all(getattr(d, key) is not ABSENT for d in d0)}
+    diag = ArxDiagnostics(n_inputs=len(ins), n_outputs=len(outs),
+                          n_parameters_free=int(sum(d.n_parameters_free for d in d0)),
+                          condition_number=float(max(d.condition_number for d in d0)),
+                          rank_deficient_outputs=[y for y, d in zip(outs, d0) if d.rank < d.n_parameters_free],
+                          **verdicts)
     settings = dict(parts[0].settings)
     settings["output"] = list(outs)
     settings["trends"] = {e: {k: v for r in parts for k, v in r.settings["trends"].get(e, {}).items()}
@@ -1307,7 +1390,7 @@ def _solve(d: _Data, options: ArxOptions) -> _Solve:
 class _Model:
     """The estimate of one output's fit and what follows from it: parameters with their
     covariance, the model, its poles and zeros (with the roots' standard errors for the
-    cancellation check), the gains table and the parameters' units."""
+    cancellation check), the gains table, the parameters' units and the single-input gains."""
 
     theta: np.ndarray
     cov: np.ndarray
@@ -1321,6 +1404,7 @@ class _Model:
     zero_rows: tuple[tuple[Any, ...], ...]
     gains: Table
     units: tuple[str, ...]
+    gain_values: ArxGains | None
 
 
 def _model(d: _Data, sol: _Solve, labelled: bool) -> _Model:
@@ -1365,7 +1449,7 @@ def _model(d: _Data, sol: _Solve, labelled: bool) -> _Model:
                   (f"N_a{lab}", gains["N_a"][0], gains["N_a"][1], na_units)]
     return _Model(theta, cov, tuple(nums), den, model, tuple(poles), tuple(proots), tuple(zeros_all),
                   tuple(zroots_all), tuple(zrows), Table(("quantity", "value", "stderr", "units"), tuple(grows)),
-                  units)
+                  units, None if labelled else ArxGains.of(gains))
 
 
 def _solver_report(d: _Data, sol: _Solve, solver: str) -> tuple[dict[str, Any], list[str]]:
@@ -1430,7 +1514,7 @@ def _fit_one(experiments: Any, inputs: Sequence[str], output: str, *, na: Any, n
                      stderr=np.sqrt(np.clip(np.diag(mdl.cov), 0, None)), settings=settings,
                      inputs=provenance(list(d.exps + d.vals), recording), model=mdl.model, poles=mdl.poles,
                      zeros=mdl.zeros, fit=fit, diagnostics=diag, warnings=tuple(warn), tables=tables, arrays=arrays,
-                     name=name)
+                     name=name, gains=mdl.gain_values)
 
 
 #: the Welch model check uses the lines whose input power is within this many dB of its peak
@@ -1910,9 +1994,9 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
                             detrend=options.detrend, prefilter=options.prefilter, validate_on=validate_on,
                             recording=recording,
                             diagnostics=validate_on is not None)
-                nr = int(r.diagnostics["n_rows"])
-                p = int(r.diagnostics["n_parameters_free"])
-                v = max(float(r.diagnostics["rss"]) / nr, 1e-300)
+                nr = int(r.diagnostics.n_rows)
+                p = int(r.diagnostics.n_parameters_free)
+                v = max(float(r.diagnostics.rss) / nr, 1e-300)
                 fpe = v * (1 + p / nr) / (1 - p / nr) if p < nr else float("inf")
                 vf = float(r.fit.get("validation_nrmse_simulation_pct", float("nan")))
                 rows.append((n, n, n - 1, k, p, v, nr * math.log(v) + 2 * p, nr * math.log(v) + p * math.log(nr),
@@ -2038,7 +2122,7 @@ def series_submodels(h1: ArxResult | TransferFunction, h2: ArxResult | TransferF
                 "includes_prefilter": pf is not None, "dt": dt}
     return ArxResult(method="arx.series", names=tuple(names), values=np.array(values), units=tuple(units),
                      covariance=cov if names else None, settings=settings, model=model, poles=tuple(poles),
-                     zeros=tuple(zeros), tables={"gains": gtable}, stages=stages, name=name,
+                     zeros=tuple(zeros), tables={"gains": gtable}, stages=stages, name=name, gains=ArxGains.of(gains),
                      inputs=tuple(i for _, _, r, _, _, _ in blocks if r is not None for i in r.inputs))
 
 

@@ -40,6 +40,7 @@ from flexid import __version__
 from flexid.data.io import open_h5
 from flexid.report import svg
 from flexid.report.select import select_value
+from flexid.results import ABSENT, ResidualDiagnostics
 
 __all__ = ["render_report", "write_report", "build_job_report", "write_index", "SECTION_HOOKS", "compare_published",
            "count_published"]
@@ -421,8 +422,7 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
         elif "model_frf" in a and len(a["model_frf"]) == len(f):
             curves = [("ARX model", f[1:], np.asarray(a["model_frf"])[1:])]
         coh = a.get("welch_coherence")
-        cmin = r.diagnostics.get("welch_coherence_min", 0.9)
-        cmin = float(cmin) if isinstance(cmin, (int, float)) else 0.9
+        cmin = _welch_coherence_min(r)
         plots.append(("Welch estimate from the time data against the model",
                       Markup(svg.bode(f[1:], np.asarray(a["welch_frf"])[1:], None, curves, measured_label="Welch estimate",
                                       units=_ratio_units(units, r.settings.get("input"), r.settings.get("output")),
@@ -430,9 +430,9 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     plots.extend(_time_fit(r))
     plots.extend(_pzmap(r))
     plots.extend(_order_selection(r))
-    bound = r.diagnostics.get("residual_corr_bound")
-    level = r.diagnostics.get("residual_test_level")
-    shade = (f"{100 * float(level):.0f} % confidence region" if isinstance(level, (int, float)) else "confidence region")
+    d = r.diagnostics
+    bound, level = (d.band() if isinstance(d, ResidualDiagnostics) else None) or (None, None)
+    shade = f"{100 * level:.0f} % confidence region" if level is not None else "confidence region"
     ins = r.settings.get("input")
     xcorr_rows = np.atleast_2d(np.asarray(a["residual_input_xcorr"], float)) \
         if "residual_input_xcorr" in a else np.zeros((0, 0))
@@ -450,9 +450,9 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
                 v = np.concatenate([v[:0:-1], v])  # r(-k) = r(k): the usual symmetric picture
             lags = np.arange(v.size) - v.size // 2
             rest = np.abs(v[lags != 0]) if key == "residual_autocorr" else np.abs(v)
-            top = max(float(rest.max(initial=0.0)), float(bound) if isinstance(bound, (int, float)) else 0.0) * 1.3
+            top = max(float(rest.max(initial=0.0)), bound or 0.0) * 1.3
             bands = [svg.Band(lags, np.full(lags.size, -bound), np.full(lags.size, bound), shade, svg.COLORS[2])] \
-                if isinstance(bound, (int, float)) else []
+                if bound is not None else []
             plots.append((title + (" (lag 0 = 1 is off the scale)" if key == "residual_autocorr" else ""),
                           Markup(svg.plot([svg.Series(lags, v, key.replace("_", " "), style="stem")], bands=bands,
                                           xlabel="lag [samples]", ylabel="correlation [1]",
@@ -529,6 +529,16 @@ def _plots(r: Any, all_results: Sequence[Any]) -> list[tuple[str, Markup]]:
     return plots
 
 
+def _welch_coherence_min(r: Any) -> float | None:
+    """The least coherence of the Welch lines an ARX fit checked (its diagnostics), None for
+    another result (the plot then marks no line)."""
+    from flexid.identify.arx import ArxDiagnostics
+
+    d = r.diagnostics
+    return float(d.welch_coherence_min) if isinstance(d, ArxDiagnostics) and d.welch_coherence_min is not ABSENT \
+        else None
+
+
 def _welch_per_input(r: Any, units: Mapping[str, str]) -> list[tuple[str, Markup]]:
     """A MISO ARX fit: the multi-input Welch (H1) estimate of each input's path against the model's."""
     a = r.arrays
@@ -538,8 +548,7 @@ def _welch_per_input(r: Any, units: Mapping[str, str]) -> list[tuple[str, Markup
     ins = r.settings.get("input") or [f"u{i + 1}" for i in range(H.shape[0])]
     out = r.settings.get("output")
     coh = a.get("welch_coherence")
-    cmin = r.diagnostics.get("welch_coherence_min", 0.9)
-    cmin = float(cmin) if isinstance(cmin, (int, float)) else 0.9
+    cmin = _welch_coherence_min(r)
     plots = []
     for i, nm in enumerate(ins[:H.shape[0]]):
         plots.append((f"Welch estimate from the time data against the model: {nm} \u2192 {out}",
