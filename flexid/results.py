@@ -734,6 +734,11 @@ class Result:
         """The model as a :mod:`scipy.signal` LTI object (``dt`` set for discrete models)."""
         return self._lti().to_scipy()
 
+    def how(self) -> str:
+        """How the result was computed, in a few words, for a stage's line in a summary or a
+        report (a regression stage: ``"400 Hz, derivative central"``); ``""`` here."""
+        return ""
+
     def plot(self, **kw: Any) -> Any:
         """The natural matplotlib figure of this result (:func:`flexid.plot.plot_result`)."""
         from flexid.plot import plot_result
@@ -773,9 +778,7 @@ class Result:
             lines.append("diagnostics: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in self.diagnostics.items()
                                                      if not isinstance(v, (dict, list, tuple))))
         for s in self.stages:
-            rates = s.diagnostics.get("sample_rates_hz")
-            how = (f" ({', '.join(f'{r:g}' for r in rates)} Hz, derivative {s.diagnostics.get('derivative', '?')})"
-                   if rates else "")
+            how = f" ({s.how()})" if s.how() else ""
             lines.append(f"stage {s.name}{how}: " + ", ".join(f"{e.name} = {e.value:.6g} {e.units}"
                                                              for e in s.params.values()))
         if self.warnings:

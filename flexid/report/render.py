@@ -560,14 +560,6 @@ def _welch_per_input(r: Any, units: Mapping[str, str]) -> list[tuple[str, Markup
     return plots
 
 
-def _stage_how(s: Any) -> str:
-    """'400 Hz, derivative central': the rate and derivative a regression stage used."""
-    rates = s.diagnostics.get("sample_rates_hz")
-    if not rates:
-        return ""
-    return f"{', '.join(f'{float(x):g}' for x in rates)} Hz, derivative {s.diagnostics.get('derivative', '?')}"
-
-
 def _result_view(r: Any, all_results: Sequence[Any], rec: dict | None) -> dict:
     ci = r.conf_int() if len(r.names) else np.zeros((0, 2))
     nom = (rec or {}).get("nominal", {})
@@ -601,7 +593,7 @@ def _result_view(r: Any, all_results: Sequence[Any], rec: dict | None) -> dict:
             "has_nominal": any(p["nominal"] is not None for p in params),
             "has_truth": any(p["truth"] is not None for p in params), "modes": modes, "model": model,
             "fit": [(k, v) for k, v in r.fit.items()], "diag": diag, "plots": _plots(r, all_results),
-            "tables": tables, "stages": [{"name": s.name, "how": _stage_how(s), "params": [(e.name, e.value, e.stderr, e.units)
+            "tables": tables, "stages": [{"name": s.name, "how": s.how(), "params": [(e.name, e.value, e.stderr, e.units)
                                                                      for e in s.params.values()]} for s in r.stages],
             "inputs": [i.to_dict() for i in r.inputs], "version": r.flexid_version, "created": r.created,
             "settings": json.dumps(settings, indent=1, default=str, allow_nan=True)}

@@ -39,10 +39,11 @@ from flexid.errors import ConfigError, FlexidWarning, IdentificationError, NotFo
 from flexid.regressors import Kinematics, RegressorModel, check_columns, get_model
 from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
-from flexid.results import InputRef, Result, Table, provenance
+from flexid.results import ABSENT, Diagnostics, InputRef, Result, Table, diagnostic, provenance
 from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "RegressionPlan", "Regressor", "StageResult", "RegressionResult",
+           "RegressionDiagnostics", "RegressionStageResult", "RegressionStageDiagnostics",
            "build_regressor", "zoh_align", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
            "validate_parameters", "velocity_deadzone", "Influence"]
 
@@ -1026,25 +1027,22 @@ class StageResult:
         if self.repeats:
             tables["per_experiment"] = Table(("experiment",) + self.names,
                                              [(e,) + tuple(float(x) for x in v) for e, v in self.repeats])
-        return Result(method="regress.stage", names=self.names, values=self.values, units=self.units,
+        return RegressionStageResult(method="regress.stage", names=self.names, values=self.values, units=self.units,
                       covariance=self.covariance, settings=self.config.to_dict(), inputs=self.inputs,
                       fit={**{f"fit_pct:{k}": v for k, v in self.fit_pct.items()},
                            **{(f"residual_{q}" if k == "*" else f"residual_{q}:{k}"): v
                               for k, st in self.residual_stats.items() for q, v in st.items()}},
-                      diagnostics={"condition_number": self.condition_number,
-                                   "condition_number_scaled": self.condition_number_scaled,
-                                   "rank": self.identifiability.rank,
-                                   "rows_removed": dict(self.rows_removed),
-                                   "rows_removed_stiction_pct": self.rows_removed.get("stiction_pct"),
-                                   "rows_removed_reversal_pct": self.rows_removed.get("reversal_pct"),
-                                   "deadzone": _deadzones(self.rows),
-                                   "n_samples": self.n_samples, "experiments": list(self.experiments),
-                                   "sample_rates_hz": list(self.sample_rates_hz),
-                                   "derivative": self.config.processing.derivative,
-                                   "residual_rms": dict(self.residual_rms), "rel_std_pct": rel,
-                                   "identifiability": self.identifiability.to_dict(),
-                                   "known": {k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()},
-                                   **({"physical": dict(self.physical)} if self.physical else {})},
+                      diagnostics=RegressionStageDiagnostics(
+                          condition_number=self.condition_number, condition_number_scaled=self.condition_number_scaled,
+                          rank=self.identifiability.rank, rows_removed=dict(self.rows_removed),
+                          rows_removed_stiction_pct=self.rows_removed.get("stiction_pct"),
+                          rows_removed_reversal_pct=self.rows_removed.get("reversal_pct"),
+                          deadzone=_deadzones(self.rows), n_samples=self.n_samples,
+                          experiments=list(self.experiments), sample_rates_hz=list(self.sample_rates_hz),
+                          derivative=self.config.processing.derivative, residual_rms=dict(self.residual_rms),
+                          rel_std_pct=rel, identifiability=self.identifiability.to_dict(),
+                          known={k: {"value": v, "stderr": s} for k, (v, s) in self.known.items()},
+                          physical=dict(self.physical) if self.physical else ABSENT),
                       warnings=self.warnings, tables=tables, arrays=dict(self.arrays), name=self.config.name)
 
 
@@ -1094,11 +1092,73 @@ def _deadzones(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, float]]
     return out
 
 
+@dataclass(frozen=True, repr=False)
+class RegressionStageDiagnostics(Diagnostics):
+    """The diagnostics of one regression stage (method ``"regress.stage"``), stored under these keys."""
+
+    condition_number: float = diagnostic("Condition number of the stage's regressor as it is, sigma_max / "
+                                         "sigma_min (depends on the parameters' units) [1].")
+    condition_number_scaled: float = diagnostic("Condition number of the column-scaled regressor (the rank "
+                                                "decision's) [1].")
+    rank: int = diagnostic("Numerical rank of the regressor of the unknowns [1].")
+    rows_removed: dict = diagnostic("Rows: samples, kept and removed by each rule (trim, decimate, stiction, "
+                                    "reversal) [rows], with trim_pct, stiction_pct and reversal_pct [%].")
+    rows_removed_stiction_pct: float | None = diagnostic("Share of the rows the stiction rule removed [%].")
+    rows_removed_reversal_pct: float | None = diagnostic("Share of the rows the reversal margin removed [%].")
+    deadzone: dict = diagnostic("{experiment: {signal: dead zone}} of the stiction rule [signal units].")
+    n_samples: int = diagnostic("Rows of the stacked regressor [count].")
+    experiments: list = diagnostic("The experiments the stage used.")
+    sample_rates_hz: list = diagnostic("Sample rate of each experiment, the rate of its derivatives [Hz].")
+    derivative: str = diagnostic("How velocities and accelerations were differentiated (processing.derivative).")
+    residual_rms: dict = diagnostic("{equation: RMS residual} [equation units].")
+    rel_std_pct: dict = diagnostic("{parameter: standard error / |value|} [%] (None at a zero value).")
+    identifiability: dict = diagnostic("Rank, null space and unidentifiable combinations of the regressor.")
+    known: dict = diagnostic("{parameter: {value, stderr}} moved to the right-hand side (earlier stages, "
+                             "fixed) [parameter units].")
+    physical: dict = diagnostic("The physical-consistency constraint and its outcome (estimator 'consistent').")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class RegressionStageResult(Result):
+    """One stage of a :class:`RegressionResult` in the shared Result shape (method
+    ``"regress.stage"``, :meth:`StageResult.to_result`)."""
+
+    diagnostics_type = RegressionStageDiagnostics
+
+    def how(self) -> str:
+        """``"400 Hz, derivative central"``: the rates and the derivative the stage used."""
+        d = self.diagnostics
+        if not d.sample_rates_hz:
+            return ""
+        return f"{', '.join(f'{float(x):g}' for x in d.sample_rates_hz)} Hz, derivative {d.derivative or '?'}"
+
+
+@dataclass(frozen=True, repr=False)
+class RegressionDiagnostics(Diagnostics):
+    """The diagnostics of a staged regression (method ``"regress"``), stored under these keys:
+    each stage's condition numbers, rows removed and dead zones by stage name, and one
+    summary line per stage (``"stage <name>"``)."""
+
+    condition_number_by_stage: dict = diagnostic("{stage: condition number of its regressor as it is} [1].",
+                                                 key="condition_number")
+    condition_number_scaled_by_stage: dict = diagnostic("{stage: condition number of its column-scaled "
+                                                        "regressor} [1].", key="condition_number_scaled")
+    rows_removed_by_stage: dict = diagnostic("{stage: rows kept and removed by each rule} (see the stages') "
+                                             "[rows, %].", key="rows_removed")
+    deadzone_by_stage: dict = diagnostic("{stage: {experiment: {signal: dead zone}}} [signal units].",
+                                         key="deadzone")
+    n_stages: int = diagnostic("Stages run [count].")
+    stage_lines: dict = diagnostic("{stage: its condition numbers and rows removed, in words}.", prefix="stage ")
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class RegressionResult(Result):
     """The result of :func:`run_job`: a :class:`Result` plus the typed stage results."""
 
     stage_results: tuple[StageResult, ...] = ()
+
+    diagnostics_type = RegressionDiagnostics
+    stage_class = RegressionStageResult
 
 
 def _bounds(cfg: StageConfig, model: RegressorModel, nominal: Mapping[str, float]
@@ -1571,12 +1631,12 @@ def run_job(job: RegressionPlan, recording: Recording | None = None, *, allow_mo
     return RegressionResult(
         method="regress", names=tuple(names), values=values, units=units, stderr=stderr, covariance=covariance,
         settings=settings, inputs=tuple(inputs), fit=fit, arrays=arrays,
-        diagnostics={"condition_number": {r.config.name: r.condition_number for r in results},
-                     "condition_number_scaled": {r.config.name: r.condition_number_scaled for r in results},
-                     "rows_removed": {r.config.name: dict(r.rows_removed) for r in results},
-                     "deadzone": {r.config.name: _deadzones(r.rows) for r in results},
-                     "n_stages": len(results),
-                     **{f"stage {r.config.name}": _stage_line(r) for r in results}},
+        diagnostics=RegressionDiagnostics(
+            condition_number_by_stage={r.config.name: r.condition_number for r in results},
+            condition_number_scaled_by_stage={r.config.name: r.condition_number_scaled for r in results},
+            rows_removed_by_stage={r.config.name: dict(r.rows_removed) for r in results},
+            deadzone_by_stage={r.config.name: _deadzones(r.rows) for r in results}, n_stages=len(results),
+            stage_lines={r.config.name: _stage_line(r) for r in results}),
         warnings=tuple(warns), tables=tables, stages=tuple(r.to_result() for r in results), name=job.name,
         stage_results=tuple(results))
 
