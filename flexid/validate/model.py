@@ -24,12 +24,12 @@ from flexid.data.model import same_rate
 from flexid.errors import DataFormatError, NotFoundError, OptionError
 from flexid.identify.options import finite_real, option, takes_options
 from flexid.lti import StateSpace, TransferFunction, TransferMatrix
-from flexid.results import Result, provenance
+from flexid.results import ResidualDiagnostics, Result, diagnostic, provenance
 from flexid.signals.filters import butterworth
 from flexid.signals.metrics import fit_percent, model_fit, residual_tests
 from flexid.signals.preprocess import DETREND_KINDS, detrend as detrend_signal
 
-__all__ = ["validate_model", "ValidateModelOptions"]
+__all__ = ["validate_model", "ValidateModelOptions", "ModelValidationResult", "ModelValidationDiagnostics"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,23 @@ class ValidateModelOptions:
                                        "[samples].", units="samples", integer=True, minimum=1)
 
 
+@dataclass(frozen=True, repr=False)
+class ModelValidationDiagnostics(ResidualDiagnostics):
+    """The diagnostics of :func:`validate_model`: the residual tests of ``fit_arx`` under the
+    same keys (:class:`~flexid.results.ResidualDiagnostics`) for one output; for several
+    outputs (a transfer matrix, a state-space model) each output's under ``key[output]``."""
+
+    per_output: dict = diagnostic("{output: its residual tests}, stored as key[output].",
+                                  per_output=ResidualDiagnostics)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class ModelValidationResult(Result):
+    """Result of :func:`validate_model` (method ``"validate.model"``)."""
+
+    diagnostics_type = ModelValidationDiagnostics
+
+
 def _model_detrend(model, detrend: str | None) -> str:
     """``detrend`` as given (checked by :class:`ValidateModelOptions`), else the one the model was
     fitted with (its settings), ``"none"`` for a bare transfer function."""
@@ -64,7 +81,7 @@ def _model_detrend(model, detrend: str | None) -> str:
 
 @takes_options(ValidateModelOptions)
 def validate_model(model: Result | TransferFunction, experiment, *, input: str | None = None,
-                   output: str | None = None, recording=None, options: ValidateModelOptions) -> Result:
+                   output: str | None = None, recording=None, options: ValidateModelOptions) -> ModelValidationResult:
     """Simulate ``model`` with the recorded input of ``experiment`` and compare with the output.
 
     The options are the fields of :class:`ValidateModelOptions` (keyword arguments; the
@@ -99,10 +116,11 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
 
     Returns
     -------
-    Result
+    ModelValidationResult
         ``method = "validate.model"``; ``fit``: ``simulation_fit_pct``, ``one_step_fit_pct``,
-        ``residual_rms``; ``diagnostics``: :meth:`ResidualTests.diagnostics` (the names
-        ``fit_arx`` uses: Ljung-Box p, correlation maxima, lags outside the band at ``level``); ``arrays``: ``y``
+        ``residual_rms``; ``diagnostics``: a :class:`ModelValidationDiagnostics`, the residual tests
+        under the names ``fit_arx`` uses (Ljung-Box p, correlation maxima, lags outside the band at
+        ``level``; one set per output, ``key[output]``, for a multivariable model); ``arrays``: ``y``
         (detrended), ``y_sim``, ``residual`` (one-step, samples ``k0 .. N-1``); ``settings["trends"]``: what was
         removed (offset at the first sample, slope per sample, unit) per signal.
     """
@@ -155,15 +173,15 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
     fit = {"simulation_fit_pct": mf.simulation_pct, "one_step_fit_pct": mf.one_step_pct,
            "residual_rms": float(np.sqrt(np.mean(r * r)))}
     # the residual tests of fit_arx, under the same names and at the same level
-    diag = residual_tests([r], [u[mf.k0:]], max_lag, level=level).diagnostics()
+    diag = ModelValidationDiagnostics(**residual_tests([r], [u[mf.k0:]], max_lag, level=level).diagnostics())
     inputs = list(model.inputs) if isinstance(model, Result) else []
     inputs += provenance(experiment, recording)
-    return Result(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
-                                                      "experiment": experiment.name, "detrend": detrend,
-                                                      "trends": trends, "prefilter": pf_set or None,
-                                                      "first_scored_sample": int(k0)},
-                  inputs=tuple(inputs), fit=fit, diagnostics=diag,
-                  arrays={"y": y, "y_sim": mf.y_sim, "residual": r}, name="validate_model")
+    return ModelValidationResult(method="validate.model", settings={"input": u_name, "output": y_name, "max_lag": max_lag, "level": level,
+                                                                     "experiment": experiment.name, "detrend": detrend,
+                                                                     "trends": trends, "prefilter": pf_set or None,
+                                                                     "first_scored_sample": int(k0)},
+                                 inputs=tuple(inputs), fit=fit, diagnostics=diag,
+                                 arrays={"y": y, "y_sim": mf.y_sim, "residual": r}, name="validate_model")
 
 
 def _check_record(experiment, names, dt: float) -> None:
@@ -197,7 +215,7 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
         trends[nm] = {**t.to_dict(), "units": s_.units}
         sig[nm] = pf.apply(x) if pf is not None else x
     U = np.column_stack([sig[nm] for nm in m.inputs])
-    fit, diag, arrays = {}, {}, {}
+    fit, per, arrays = {}, {}, {}
     for o, row in enumerate(m.tfs):
         y_name = m.outputs[o]
         y = sig[y_name]
@@ -210,19 +228,19 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
         fit[f"one_step_fit_pct[{y_name}]"] = mf.one_step_pct
         fit[f"residual_rms[{y_name}]"] = float(np.sqrt(np.mean(r * r)))
         tests = [residual_tests([r], [U[mf.k0:, i]], max_lag, level=level) for i in range(U.shape[1])]
-        for k, v in tests[0].diagnostics().items():
-            diag[f"{k}[{y_name}]"] = v
-        diag[f"residual_input_xcorr_p[{y_name}]"] = min(t.input_xcorr_p for t in tests)
-        diag[f"residuals_independent[{y_name}]"] = all(t.independent for t in tests)
+        per[y_name] = ResidualDiagnostics(**{**tests[0].diagnostics(),
+                                             "residual_input_xcorr_p": min(t.input_xcorr_p for t in tests),
+                                             "residuals_independent": all(t.independent for t in tests)})
         arrays[f"y_sim[{y_name}]"] = mf.y_sim
         arrays[f"residual[{y_name}]"] = r
     inputs = list(model.inputs) + list(provenance(experiment, recording))
-    return Result(method="validate.model", settings={"input": list(m.inputs), "output": list(m.outputs),
-                                                      "max_lag": max_lag, "level": level,
-                                                      "experiment": experiment.name, "detrend": detrend,
-                                                      "trends": {} if detrend == "none" else {experiment.name: trends},
-                                                      "prefilter": pf_set or None},
-                  inputs=tuple(inputs), fit=fit, diagnostics=diag, arrays=arrays, name="validate_model")
+    return ModelValidationResult(method="validate.model", settings={"input": list(m.inputs), "output": list(m.outputs),
+                                                                     "max_lag": max_lag, "level": level,
+                                                                     "experiment": experiment.name, "detrend": detrend,
+                                                                     "trends": {} if detrend == "none" else {experiment.name: trends},
+                                                                     "prefilter": pf_set or None},
+                                 inputs=tuple(inputs), fit=fit, diagnostics=ModelValidationDiagnostics(per_output=per), arrays=arrays,
+                                 name="validate_model")
 
 
 def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: int, level: float,
@@ -232,17 +250,16 @@ def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: i
 
     pr = simulate_predict(model, experiment, predict=predict)
     m = model.model
-    fit, diag = {}, {}
+    fit, per = {}, {}
     for o, name in enumerate(m.outputs):
         fit[f"simulation_fit_pct[{name}]"] = fit_percent(pr.y[:, o], pr.y_sim[:, o])
         fit[f"predict{predict}_fit_pct[{name}]"] = fit_percent(pr.y[:, o], pr.y_pred[:, o])
         r = pr.y[:, o] - pr.y_pred[:, o]
-        for k, v in residual_tests([r], [np.asarray(experiment.signals[m.inputs[0]].values, float)], max_lag,
-                                   level=level).diagnostics().items():
-            diag[f"{k}[{name}]"] = v
+        per[name] = ResidualDiagnostics(**residual_tests([r], [np.asarray(experiment.signals[m.inputs[0]].values, float)],
+                                                         max_lag, level=level).diagnostics())
     inputs = list(model.inputs) + list(provenance(experiment, recording))
-    return Result(method="validate.model", settings={"inputs": list(m.inputs), "outputs": list(m.outputs),
-                                                      "predict": predict, "max_lag": max_lag, "level": level,
-                                                      "experiment": experiment.name},
-                  inputs=tuple(inputs), fit=fit, diagnostics=diag,
-                  arrays={"y": pr.y, "y_sim": pr.y_sim, "y_pred": pr.y_pred}, name="validate_model")
+    return ModelValidationResult(method="validate.model", settings={"inputs": list(m.inputs), "outputs": list(m.outputs),
+                                                                     "predict": predict, "max_lag": max_lag, "level": level,
+                                                                     "experiment": experiment.name},
+                                 inputs=tuple(inputs), fit=fit, diagnostics=ModelValidationDiagnostics(per_output=per),
+                                 arrays={"y": pr.y, "y_sim": pr.y_sim, "y_pred": pr.y_pred}, name="validate_model")
