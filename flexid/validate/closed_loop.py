@@ -44,7 +44,7 @@ from flexid.control.controller import Controller
 from flexid.control.tasks import Task, get_task, link_reference
 from flexid.errors import OptionError
 from flexid.plants.base import Plant, get_plant
-from flexid.results import Result, Table
+from flexid.results import NoDiagnostics, Result, Table
 from flexid.simulate.integrate import integrate
 from flexid.simulate.sensors import quantize
 
@@ -57,8 +57,11 @@ class ValidationResult(Result):
     """Result of :func:`simulate_closed_loop` (method ``"validate.closed_loop"``).
 
     ``fit`` holds the metrics (see the module docstring), ``arrays`` the time histories
-    (``t``, ``u``, ``q``, tip and desired tip, errors), ``settings`` the task and controller.
+    (``t``, ``u``, ``q``, tip and desired tip, errors), ``settings`` the task and controller;
+    no diagnostics (:class:`~flexid.results.NoDiagnostics`).
     """
+
+    diagnostics_type = NoDiagnostics
 
     @property
     def metrics(self) -> Mapping[str, float]:

@@ -1,0 +1,247 @@
+"""Typed results (issue 14, deliverable 2): every registered Result class declares the type of
+its diagnostics, its pipeline builds that type, and the type survives to_dict/from_dict and
+save/load with the same stored keys; a key the type does not declare is refused.
+
+The registered classes are those of ``[project.entry-points."flexid.results"]`` in
+pyproject.toml (read from the file, so that a class added there is walked before the package
+is reinstalled) and the stage classes they name (``stage_class``). The round trips pass the
+class explicitly for the same reason.
+
+The inputs are generated here: a first-order discrete plant (``y(k) = 0.8 y(k-1) + 0.4 u(k-1)``,
+DC gain 2 deg/(N*m)) with noise and offsets on the measured torque and angle and the angle
+quantised, and a motor (J a + B v + Fc sign(v) = torque) turning both ways with a noisy
+torque and a quantised, noisy angle.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexid.data import Experiment, Recording
+from flexid.errors import DataFormatError, ValidationError
+from flexid.results import ABSENT, Diagnostics, Result, load_result
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: classes whose diagnostics are still an untyped mapping (issue 14, deliverable 2: left for a
+#: later change); the test fails when one of them declares a type and is still listed here
+NOT_YET_TYPED = {"FrfResult", "SteppedSineResult", "SubspaceResult"}
+
+
+def _registered() -> dict[str, type[Result]]:
+    eps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]["flexid.results"]
+    out: dict[str, type[Result]] = {}
+    for method, ref in eps.items():
+        mod, _, name = ref.partition(":")
+        cls = getattr(importlib.import_module(mod), name)
+        out[method] = cls
+        if cls.stage_class is not None:
+            out[f"{method} (stage)"] = cls.stage_class
+    return out
+
+
+REGISTERED = _registered()
+
+
+@pytest.mark.parametrize("method", sorted(REGISTERED))
+def test_each_registered_class_declares_its_diagnostics_type(method):
+    cls = REGISTERED[method]
+    assert issubclass(cls, Result)
+    if cls.__name__ in NOT_YET_TYPED:
+        assert cls.diagnostics_type is None, f"{cls.__name__} is typed now: remove it from NOT_YET_TYPED"
+        return
+    typ = cls.diagnostics_type
+    assert isinstance(typ, type) and issubclass(typ, Diagnostics), f"{cls.__name__} declares no diagnostics type"
+    for key, help_ in typ.keys_doc().items():
+        assert help_.strip(), f"{typ.__name__}: key '{key}' has no help"
+
+
+def test_not_yet_typed_names_only_registered_classes():
+    assert NOT_YET_TYPED <= {c.__name__ for c in REGISTERED.values()}
+
+
+# ----------------------------------------------------------------------------- generated inputs
+FS = 100.0
+DC_GAIN = 0.4 / (1 - 0.8)  # deg/(N*m)
+
+
+def _first_order(seed: int, name: str) -> Experiment:
+    rng = np.random.default_rng(seed)
+    n = 1500
+    u = np.repeat(rng.choice([-1.0, 1.0], n // 10), 10)  # a random binary torque, both directions [N*m]
+    y = np.zeros(n)
+    for k in range(1, n):
+        y[k] = 0.8 * y[k - 1] + 0.4 * u[k - 1]
+    u_m = u + 0.05 + 0.01 * rng.standard_normal(n)  # offset and noise on the measured torque
+    y_m = np.round((y + 3.0 + 0.005 * rng.standard_normal(n)) / 0.01) * 0.01  # offset, noise, 0.01 deg steps
+    return Experiment.from_arrays({"torque": u_m, "angle": y_m}, units={"torque": "N*m", "angle": "deg"},
+                                  sample_rate=FS, name=name)
+
+
+@functools.lru_cache(maxsize=None)
+def _arx():
+    from flexid.identify.arx import fit_arx
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_arx(_first_order(1, "e1"), input="torque", output="angle", na=1, nb=0, nk=1, detrend="constant")
+
+
+def _series():
+    from flexid.identify.arx import series_submodels
+
+    r = _arx()
+    return series_submodels(r, r)
+
+
+def _validate_model():
+    from flexid.validate.model import validate_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return validate_model(_arx(), _first_order(2, "e2"), max_lag=10)
+
+
+MOTOR = {"J": 0.05, "B": 0.2, "Fc": 0.3}  # kg*m^2, N*m*s/rad, N*m
+MOTOR_FS = 200.0
+
+
+def _motor_recording() -> Recording:
+    rng = np.random.default_rng(5)
+    t = np.arange(int(8 * MOTOR_FS)) / MOTOR_FS
+    w = 2 * np.pi * np.array([0.3, 0.7, 1.3])
+    amp = np.array([1.0, 0.5, 0.2])
+    th = (amp * np.sin(np.outer(t, w))).sum(1)
+    v = (amp * w * np.cos(np.outer(t, w))).sum(1)
+    a = -(amp * w**2 * np.sin(np.outer(t, w))).sum(1)
+    tau = MOTOR["J"] * a + MOTOR["B"] * v + MOTOR["Fc"] * np.sign(v) + 0.005 * rng.standard_normal(t.size)
+    res = 2 * np.pi / 4096
+    th_m = np.round((th + 1e-4 * rng.standard_normal(t.size)) / res) * res
+    e = Experiment.from_arrays({"theta": th_m, "torque": tau}, units={"theta": "rad", "torque": "N*m"},
+                               sample_rate=MOTOR_FS, name="r")
+    return Recording([e], setup="meta-typed-motor")
+
+
+@functools.lru_cache(maxsize=None)
+def _regress():
+    from flexid.identify.regression import (Equation, Param, Processing, RegressionPlan, RegressorModel, Selection,
+                                            StageConfig, register_model, run_job)
+
+    def motor(s):
+        return {"J": s.a("theta"), "B": s.v("theta"), "Fc": s.sgn("theta")}, s.u("torque")
+
+    register_model(RegressorModel(
+        name="meta-typed-motor", params=(Param("J", "kg*m^2"), Param("B", "N*m*s/rad"), Param("Fc", "N*m")),
+        equations=(Equation("motor", ("J", "B", "Fc"), ("theta", "torque"), motor),)))
+    plan = RegressionPlan("meta-typed-motor", (StageConfig("motor", ("motor",), ("J", "B", "Fc"),
+                                                           Selection(names=("r",)),
+                                                           processing=Processing(derivative="central")),))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return run_job(plan, _motor_recording())
+
+
+#: method -> (pipeline on a generated input, the result to check in it)
+MAKERS = {
+    "arx": (_arx, lambda r: r),
+    "arx.series": (_series, lambda r: r),
+    "validate.model": (_validate_model, lambda r: r),
+    "regress": (_regress, lambda r: r),
+    "regress (stage)": (_regress, lambda r: r.stages[0]),
+}
+#: typed classes whose pipeline is too slow for the fast suite (a designed controller and a
+#: closed-loop simulation): their construction and round trip are checked on an empty result
+NO_FAST_PIPELINE = {"validate.closed_loop"}
+
+
+def test_every_typed_class_has_a_pipeline_case():
+    typed = {m for m, c in REGISTERED.items() if c.__name__ not in NOT_YET_TYPED}
+    assert typed == set(MAKERS) | NO_FAST_PIPELINE
+
+
+def _stored(r: Result) -> dict:
+    d = r.to_dict()
+    d.pop("created")
+    for s in d.get("stages", ()):
+        s.pop("created")
+    return d
+
+
+@pytest.mark.parametrize("method", sorted(MAKERS))
+def test_pipeline_result_is_typed_and_round_trips(method, tmp_path):
+    cls = REGISTERED[method]
+    make, pick = MAKERS[method]
+    r = pick(make())
+    assert type(r) is cls and type(r.diagnostics) is cls.diagnostics_type
+    via_dict = cls.from_dict(r.to_dict())
+    r.save(tmp_path / "r.h5")
+    via_file = load_result(tmp_path / "r.h5", cls=cls)
+    for back in (via_dict, via_file):
+        assert type(back.diagnostics) is cls.diagnostics_type
+        assert back.diagnostics == r.diagnostics
+        assert list(back.diagnostics) == list(r.diagnostics)  # the same stored keys, in the same order
+        assert _stored(back) == _stored(r)
+        assert all(type(a) is type(b) for a, b in zip(back.stages, r.stages))
+
+
+def test_arx_typed_values_match_the_generator():
+    r = _arx()
+    d = r.diagnostics
+    assert r.dcgain == pytest.approx(DC_GAIN, rel=0.02)  # 2 deg/(N*m)
+    assert r.gains.dc_gain == r.dcgain and r.n_a is None  # no double integrator
+    assert d.residual_test_level == 0.99 and d.n_rows == 1499 and d.n_parameters_free == 2
+    assert d["n_rows"] == d.n_rows and "iv_iterations" not in d and d.iv_iterations is ABSENT
+    assert _series().dcgain == pytest.approx(DC_GAIN**2, rel=0.04)
+    back = Result.from_dict(r.to_dict())
+    assert back.dcgain == r.dcgain and back.gains == r.gains
+
+
+def test_regress_stage_diagnostics_name_the_rate_and_derivative():
+    res = _regress()
+    st = res.stages[0]
+    assert st.diagnostics.sample_rates_hz == [MOTOR_FS]
+    assert st.diagnostics.derivative == "central"
+    assert st.how() == "200 Hz, derivative central"
+    assert st.diagnostics.rows_removed["samples"] == int(8 * MOTOR_FS)
+    assert res.diagnostics.n_stages == 1 and list(res.diagnostics.stage_lines) == ["motor"]
+    assert "stage motor" in res.diagnostics  # stored as before: one key per stage
+    np.testing.assert_allclose([res["J"], res["B"], res["Fc"]], list(MOTOR.values()), rtol=0.03)
+
+
+def test_validate_model_diagnostics_per_output_keys():
+    from flexid.validate.model import ModelValidationDiagnostics
+    from flexid.results import ResidualDiagnostics
+
+    base = ResidualDiagnostics(residual_whiteness_p=0.5, residuals_white=True)
+    d = ModelValidationDiagnostics(per_output={"y1": base, "y2": base})
+    assert dict(d) == {"residual_whiteness_p[y1]": 0.5, "residuals_white[y1]": True,
+                       "residual_whiteness_p[y2]": 0.5, "residuals_white[y2]": True}
+    assert ModelValidationDiagnostics.from_mapping(dict(d), who="t") == d
+
+
+@pytest.mark.parametrize("method", sorted(m for m, c in REGISTERED.items() if c.__name__ not in NOT_YET_TYPED))
+def test_unknown_diagnostics_key_is_refused(method, tmp_path):
+    cls = REGISTERED[method]
+    with pytest.raises(ValidationError, match=rf"result '{method.split()[0]}' \({cls.__name__}\): unknown "
+                                              r"diagnostics 'no_such_key' \(valid for "):
+        cls(method=method.split()[0], diagnostics={"no_such_key": 1.0})
+    good = cls(method=method.split()[0])
+    assert type(good.diagnostics) is cls.diagnostics_type and dict(good.diagnostics) == {}
+    d = good.to_dict()
+    assert cls.from_dict(d).diagnostics == good.diagnostics
+    d["diagnostics"] = {"no_such_key": 1.0}
+    with pytest.raises(DataFormatError, match=r"from a file: result .*unknown diagnostics 'no_such_key'"):
+        cls.from_dict(d, where="from a file")
+
+
+def test_absent_is_one_falsy_object_across_pickling():
+    import pickle
+
+    assert pickle.loads(pickle.dumps(ABSENT)) is ABSENT and not ABSENT and repr(ABSENT) == "ABSENT"
