@@ -91,10 +91,10 @@ from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, Opt
 from flexid.identify.options import option, takes_options
 from flexid.lti import Mode, StateSpace, TransferFunction
 from flexid.lti.models import wn_zeta_gradients
-from flexid.results import Result, Table, provenance
+from flexid.results import ABSENT, Diagnostics, ResidualDiagnostics, Result, Table, diagnostic, provenance
 from flexid.signals.metrics import fit_percent, residual_tests
 
-__all__ = ["SubspaceResult", "SubspaceOptions", "RefinePemOptions", "Prediction", "fit_subspace", "refine_pem", "mac",
+__all__ = ["SubspaceResult", "SubspaceDiagnostics", "SubspaceOptions", "RefinePemOptions", "Prediction", "fit_subspace", "refine_pem", "mac",
            "predict_kstep", "simulate_predict", "order_by_gap", "WEIGHTINGS", "CRITERIA"]
 
 WEIGHTINGS = ("n4sid", "moesp", "cva")
@@ -162,6 +162,30 @@ class RefinePemOptions:
 
 
 # ----------------------------------------------------------------------------- result
+@dataclass(frozen=True, repr=False)
+class SubspaceDiagnostics(Diagnostics):
+    """The diagnostics of :func:`fit_subspace` (``"ss"``) and :func:`refine_pem` (``"pem"``),
+    stored under these keys: the subspace step's, the refinement's, each output's residual
+    tests (``key[output]``) and the stability of the model."""
+
+    hankel_columns: int = diagnostic("Columns of the block Hankel matrices, over all records [count].")
+    lq_path: str = diagnostic("How the LQ factor of the Hankel data was computed.")
+    pem_cost_start: float = diagnostic("Refinement cost (sum of squared weighted residuals) at the start [1].")
+    pem_cost: float = diagnostic("Refinement cost at the estimate [1].")
+    pem_nfev: int = diagnostic("Residual evaluations of least_squares [count].")
+    pem_status: int = diagnostic("least_squares status code.")
+    pem_residual_variance: float = diagnostic("Residual variance per degree of freedom [1].")
+    pem_weights: list = diagnostic("Weight of each output in the cost [1/output units].")
+    jacobian_rank: int = diagnostic("Rank of the refinement Jacobian [1].")
+    covariance_lags: int = diagnostic("Lags of the residual autocovariance in the robust covariance [samples].")
+    stderr_ratio_robust_to_white: list = diagnostic("Per pole parameter, the robust standard error over the "
+                                                    "white-noise one [1].")
+    n_parameters: int = diagnostic("Parameters refined [count].")
+    per_output: dict = diagnostic("{output: residual tests of its one-step predictor}, stored as key[output].",
+                                  per_output=ResidualDiagnostics)
+    stable: bool = diagnostic("Every eigenvalue of A inside the unit circle.")
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class SubspaceResult(Result):
     """Result of :func:`fit_subspace` (method ``"ss"``) or :func:`refine_pem` (``"pem"``).
@@ -171,8 +195,10 @@ class SubspaceResult(Result):
     (n, p) and ``arrays["noise_covariance"]`` (p, p) complete the innovation form.
     ``poles`` hold the modes with delta-method standard errors (after refinement),
     ``tables["modes"]``, ``tables["mode_shapes"]``, ``tables["singular_values"]`` and
-    ``tables["stabilisation"]`` the modal results.
+    ``tables["stabilisation"]`` the modal results; ``diagnostics`` a :class:`SubspaceDiagnostics`.
     """
+
+    diagnostics_type = SubspaceDiagnostics
 
     @property
     def ss(self) -> StateSpace:
@@ -1300,16 +1326,13 @@ class _Partial:
     warnings: list[str] = dataclasses.field(default_factory=list)
 
 
-def _residual_diagnostics(pred_res: Sequence[np.ndarray], data: _Data, max_lag: int) -> dict[str, Any]:
+def _residual_diagnostics(pred_res: Sequence[np.ndarray], data: _Data, max_lag: int) -> dict[str, ResidualDiagnostics]:
     """Whiteness and input-independence tests of the one-step predictor residuals, per output
     (``min(max_lag, N_shortest / 4)`` lags)."""
-    out: dict[str, Any] = {}
     lags = max(1, min(max_lag, min(e.shape[0] for e in pred_res) // 4))
-    for o, nm in enumerate(data.outputs):
-        xs = residual_tests([e[:, o] for e in pred_res], [r.u[:, 0] for r in data.recs], lags)
-        for k, v in xs.diagnostics().items():
-            out[f"{k}[{nm}]"] = v
-    return out
+    return {nm: ResidualDiagnostics(**residual_tests([e[:, o] for e in pred_res], [r.u[:, 0] for r in data.recs],
+                                                     lags).diagnostics())
+            for o, nm in enumerate(data.outputs)}
 
 
 def _caller_stacklevel() -> int:
@@ -1336,10 +1359,10 @@ def _assemble(md: _Modal, data: _Data, layout: _Layout, values: np.ndarray, cov:
         st = _shape_stderr(st, layout, cov, data.outputs, states)
     fit, ftab, pred_res = _fits(md, data.recs, data.outputs, predict, ysims)
     tables = dict(part.tables, modes=mt, mode_shapes=st, fit=ftab)
-    diag = {**part.diagnostics, **_residual_diagnostics(pred_res, data, max_lag)}
-    diag["stable"] = bool(np.all(np.abs(np.linalg.eigvals(md.A)) < 1.0))
+    diag = SubspaceDiagnostics(**part.diagnostics, per_output=_residual_diagnostics(pred_res, data, max_lag),
+                               stable=bool(np.all(np.abs(np.linalg.eigvals(md.A)) < 1.0)))
     warn = list(part.warnings)
-    if not diag["stable"]:
+    if not diag.stable:
         warn.append("the identified model is unstable (a pole outside the unit circle)")
     arrays = dict(part.arrays, K=md.K, noise_covariance=_lambda(pred_res))
     model = StateSpace(md.A, md.B, md.C, md.D, dt, states, data.inputs, data.outputs)
@@ -1595,7 +1618,8 @@ def _kept_from(model: Result | StateSpace | TransferFunction, ssm: StateSpace) -
     values, stabilisation diagram and Hankel diagnostics; else the signal names, order and model."""
     if isinstance(model, SubspaceResult):
         return _Partial(settings=dict(model.settings),
-                        diagnostics={k: v for k, v in model.diagnostics.items() if k in ("hankel_columns", "lq_path")},
+                        diagnostics={k: getattr(model.diagnostics, k) for k in ("hankel_columns", "lq_path")
+                                     if getattr(model.diagnostics, k) is not ABSENT},
                         tables={k: v for k, v in model.tables.items() if k in ("singular_values", "stabilisation")},
                         arrays={k: v for k, v in model.arrays.items() if k == "singular_values"})
     return _Partial(settings={"input": list(ssm.inputs), "output": list(ssm.outputs), "order": int(ssm.A.shape[0]),

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 #: classes whose diagnostics are still an untyped mapping (issue 14, deliverable 2: left for a
 #: later change); the test fails when one of them declares a type and is still listed here
-NOT_YET_TYPED = {"FrfResult", "SteppedSineResult", "SubspaceResult"}
+NOT_YET_TYPED = {"FrfResult", "SteppedSineResult"}
 
 
 def _registered() -> dict[str, type[Result]]:
@@ -72,7 +72,8 @@ FS = 100.0
 DC_GAIN = 0.4 / (1 - 0.8)  # deg/(N*m)
 
 
-def _first_order(seed: int, name: str) -> Experiment:
+def _first_order(seed: int, name: str, *, centred: bool = False) -> Experiment:
+    """The generated record; ``centred``: the measured means removed (fit_subspace has no detrend)."""
     rng = np.random.default_rng(seed)
     n = 1500
     u = np.repeat(rng.choice([-1.0, 1.0], n // 10), 10)  # a random binary torque, both directions [N*m]
@@ -81,6 +82,8 @@ def _first_order(seed: int, name: str) -> Experiment:
         y[k] = 0.8 * y[k - 1] + 0.4 * u[k - 1]
     u_m = u + 0.05 + 0.01 * rng.standard_normal(n)  # offset and noise on the measured torque
     y_m = np.round((y + 3.0 + 0.005 * rng.standard_normal(n)) / 0.01) * 0.01  # offset, noise, 0.01 deg steps
+    if centred:
+        u_m, y_m = u_m - u_m.mean(), y_m - y_m.mean()
     return Experiment.from_arrays({"torque": u_m, "angle": y_m}, units={"torque": "N*m", "angle": "deg"},
                                   sample_rate=FS, name=name)
 
@@ -107,6 +110,23 @@ def _validate_model():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return validate_model(_arx(), _first_order(2, "e2"), max_lag=10)
+
+
+@functools.lru_cache(maxsize=None)
+def _ss():
+    from flexid.identify.subspace import fit_subspace
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_subspace(_first_order(3, "e3", centred=True), input="torque", output="angle", order=1)
+
+
+def _pem():
+    from flexid.identify.subspace import refine_pem
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return refine_pem(_ss(), _first_order(3, "e3", centred=True))
 
 
 MOTOR = {"J": 0.05, "B": 0.2, "Fc": 0.3}  # kg*m^2, N*m*s/rad, N*m
@@ -153,6 +173,8 @@ MAKERS = {
     "arx": (_arx, lambda r: r),
     "arx.series": (_series, lambda r: r),
     "validate.model": (_validate_model, lambda r: r),
+    "ss": (_ss, lambda r: r),
+    "pem": (_pem, lambda r: r),
     "regress": (_regress, lambda r: r),
     "regress (stage)": (_regress, lambda r: r.stages[0]),
 }
@@ -213,6 +235,15 @@ def test_regress_stage_diagnostics_name_the_rate_and_derivative():
     assert res.diagnostics.n_stages == 1 and list(res.diagnostics.stage_lines) == ["motor"]
     assert "stage motor" in res.diagnostics  # stored as before: one key per stage
     np.testing.assert_allclose([res["J"], res["B"], res["Fc"]], list(MOTOR.values()), rtol=0.03)
+
+
+def test_subspace_typed_values_match_the_generator():
+    for r in (_ss(), _pem()):
+        d = r.diagnostics
+        assert d.stable and list(d.per_output) == ["angle"]
+        assert d.per_output["angle"].residual_test_level == 0.99 and "stable" in d and "residual_whiteness_p[angle]" in d
+        assert r.poles[0].root.real == pytest.approx(0.8, abs=0.01)  # the generator's pole
+    assert _pem().diagnostics.n_parameters == len(_pem().names) and _ss().diagnostics.pem_cost is ABSENT
 
 
 def test_validate_model_diagnostics_per_output_keys():
