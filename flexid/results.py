@@ -327,6 +327,22 @@ class Diagnostics(Mapping):
             out[k] = m.get("help", "")
         return out
 
+    @classmethod
+    def declares(cls, key: str) -> bool:
+        """Whether ``key`` is one this type stores (a field's key, ``prefix<name>``, ``key[output]``)."""
+        for f in dataclasses.fields(cls):
+            m = f.metadata
+            if m.get("prefix"):
+                if key.startswith(m["prefix"]):
+                    return True
+            elif m.get("per_output"):
+                head, sep, _ = key.partition("[")
+                if sep and key.endswith("]") and m["per_output"].declares(head):
+                    return True
+            elif key == (m.get("key") or f.name):
+                return True
+        return False
+
     def _entries(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
         for f in dataclasses.fields(self):
@@ -493,9 +509,10 @@ class Result:
     flexid_version: str = __version__
     created: str = ""
 
-    #: the type of ``diagnostics`` (a :class:`Diagnostics` subclass) a subclass declares; None:
-    #: an untyped mapping (the methods not converted yet)
-    diagnostics_type: ClassVar[type[Diagnostics] | None] = None
+    #: the type of ``diagnostics`` (a :class:`Diagnostics` subclass) a subclass declares, or a
+    #: tuple of them when several producers share the class (the first that declares every
+    #: stored key is built); None: an untyped mapping (the methods not converted yet)
+    diagnostics_type: ClassVar[type[Diagnostics] | tuple[type[Diagnostics], ...] | None] = None
     #: the class of ``stages`` when read back (default: the class registered for each stage's method)
     stage_class: ClassVar[type["Result"] | None] = None
 
@@ -544,11 +561,17 @@ class Result:
         typ, d = type(self).diagnostics_type, self.diagnostics
         if typ is None:
             return d if isinstance(d, Diagnostics) else MappingProxyType(dict(d))
-        if isinstance(d, typ):
+        types = typ if isinstance(typ, tuple) else (typ,)
+        if isinstance(d, types):
             return d
         if isinstance(d, Diagnostics):
-            raise ValidationError(f"result '{self.method}': diagnostics must be {typ.__name__}, got {type(d).__name__}")
-        return typ.from_mapping(d, who=f"result '{self.method}' ({type(self).__name__})")
+            raise ValidationError(f"result '{self.method}': diagnostics must be "
+                                  f"{' or '.join(t.__name__ for t in types)}, got {type(d).__name__}")
+        who = f"result '{self.method}' ({type(self).__name__})"
+        for t in types[:-1]:
+            if all(t.declares(k) for k in d):
+                return t.from_mapping(d, who=who)
+        return types[-1].from_mapping(d, who=who)
 
     @classmethod
     def _from_stored(cls, fields: dict[str, Any]) -> "Result":

@@ -8,6 +8,7 @@ from typing import Any
 from flexid.control.controller import Controller
 from flexid.control.registry import check_design_options, design_method
 from flexid.errors import OptionError
+from flexid.lti import TransferFunction
 from flexid.results import InputRef, Result, input_ref, list_results
 
 __all__ = ["design", "load_model"]
@@ -19,7 +20,10 @@ def load_model(path: str | os.PathLike) -> Result:
 
     names = list_results(path)
     if len(names) == 1:
-        return ArxResult.load(path) if Result.load(path).model is not None else Result.load(path)
+        # the class registered for the stored method (its diagnostics type); ARX accessors for a
+        # transfer function of a method without a class of its own
+        r = Result.load(path)
+        return ArxResult.load(path) if type(r) is Result and isinstance(r.model, TransferFunction) else r
     if {"H1", "H2"} <= set(names):
         return series_submodels(ArxResult.load(path, "H1"), ArxResult.load(path, "H2"))
     raise OptionError(f"{path}: holds {len(names)} results ({', '.join(names)}); a model file must hold one model "

@@ -24,7 +24,8 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import DataFormatError, FlexidWarning, OptionError
 from flexid.identify.options import option, option_settings, takes_options
-from flexid.identify.stepped_sine import FrfResult, band_option, detrend_option, distortion_limit_option, level_option
+from flexid.identify.stepped_sine import (BroadbandFrfDiagnostics, FrfResult, band_option, detrend_option,
+                                         distortion_limit_option, level_option)
 from flexid.results import FRF_COLUMNS, Table, provenance
 from flexid.signals.frf import ESTIMATORS, WINDOWS, FrequencyResponse, ci_radius, lpm_frf, periodic_frf, welch_frf, \
     welch_frf_from
@@ -420,5 +421,6 @@ def _to_result(frfs: list[FrequencyResponse], outs: list[str], exp: Experiment, 
     diag = {**diag, "n_points": int(K), "frf_method": frfs[0].method, "n_nonlinear": int(arrays["nonlinear"].sum()),
             "min_quality_db": float(np.min(q[fin])) if fin.any() else float("nan"),
             "median_quality_db": float(np.median(q[fin])) if fin.any() else float("nan")}
-    return FrfResult(method="frf", settings={**settings, "units": units}, diagnostics=diag, warnings=tuple(notes),
+    return FrfResult(method="frf", settings={**settings, "units": units}, diagnostics=BroadbandFrfDiagnostics(**diag),
+                     warnings=tuple(notes),
                      tables=tables, arrays=arrays, inputs=provenance(exp))

@@ -77,7 +77,7 @@ from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix
 from flexid.lti.models import modes_with_stderr, roots_to_modes
 from flexid.identify._linalg import blas_single_thread, total_least_squares
 from flexid.identify.options import finite_positive, finite_real, option, option_fields, option_settings, takes_options
-from flexid.results import FRF_COLUMNS, Result, Table, provenance
+from flexid.results import FRF_COLUMNS, Diagnostics, Result, Table, diagnostic, provenance
 from flexid.signals.frf import FrequencyResponse, ci_radius
 
 __all__ = [
@@ -87,6 +87,9 @@ __all__ = [
     "CompareOptions",
     "FrfResult",
     "SteppedSineResult",
+    "SteppedSineFrfDiagnostics",
+    "BroadbandFrfDiagnostics",
+    "SteppedSineFitDiagnostics",
     "measure_frf",
     "fit_frf",
     "fit_stepped_sine",
@@ -218,6 +221,56 @@ def _part(cls: type, opts: Any) -> Any:
 
 
 # ====================================================================== result classes
+@dataclass(frozen=True, repr=False)
+class SteppedSineFrfDiagnostics(Diagnostics):
+    """The diagnostics of :func:`measure_frf` (a stepped-sine FRF, method ``"frf"``)."""
+
+    n_points: int = diagnostic("Frequencies measured [count].")
+    n_segments: int = diagnostic("Stepped-sine segments (one frequency each) analysed [count].")
+    n_nonlinear: int = diagnostic("Frequencies whose harmonic distortion exceeds distortion_limit [count].")
+    min_quality_db: float = diagnostic("Least output SNR of a measured frequency [dB].")
+    max_settle_periods: float = diagnostic("Most periods skipped as the transient of a segment [periods].")
+
+
+@dataclass(frozen=True, repr=False)
+class BroadbandFrfDiagnostics(Diagnostics):
+    """The diagnostics of :func:`~flexid.identify.broadband.measure_broadband_frf` (method
+    ``"frf"``): the record, the chosen method's own (Welch segments, periods, distortion
+    levels per output) and the FRF's lines."""
+
+    n_samples: int = diagnostic("Samples of the record [count].")
+    periods_used: int = diagnostic("Periods averaged (periodic) [count].")
+    periods_discarded: int = diagnostic("Periods discarded as the transient (periodic) [count].")
+    samples_unused: int = diagnostic("Samples in no whole Welch segment or period [count].")
+    n_segments: int = diagnostic("Welch segments averaged [count].")
+    resolution_hz: float = diagnostic("Line spacing of the method [Hz].")
+    odd_distortion_db: list = diagnostic("Per output, the odd nonlinear distortion relative to the output at "
+                                         "the excited lines (periodic) [dB].")
+    even_distortion_db: list = diagnostic("Per output, the even nonlinear distortion, likewise (periodic) [dB].")
+    noise_level_db: list = diagnostic("Per output, the noise level, likewise (periodic) [dB].")
+    n_detection_lines_odd: int = diagnostic("Odd non-excited lines the odd distortion is measured on [count].")
+    n_detection_lines_even: int = diagnostic("Even lines the even distortion is measured on [count].")
+    n_points: int = diagnostic("Lines of the FRF [count].")
+    frf_method: str = diagnostic("The estimator of the FRF kernel.")
+    n_nonlinear: int = diagnostic("Lines whose distortion exceeds distortion_limit [count].")
+    min_quality_db: float = diagnostic("Least output SNR of a line [dB].")
+    median_quality_db: float = diagnostic("Median output SNR of the lines [dB].")
+
+
+@dataclass(frozen=True, repr=False)
+class SteppedSineFitDiagnostics(Diagnostics):
+    """The diagnostics of a transfer function fitted to an FRF (:func:`fit_frf`,
+    :func:`fit_stepped_sine`, method ``"stepped_sine"``)."""
+
+    tls_condition_number: float = diagnostic("Condition number of the total-least-squares system [1].")
+    n_points: int = diagnostic("Frequencies of the FRF [count].")
+    n_unknowns: int = diagnostic("Coefficients of the fit, na + nb + 1 [count].")
+    sk_iterations: int = diagnostic("Sanathanan-Koerner iterations [count].")
+    optimizer: str = diagnostic("Outcome of the last step (the linear solve or the ML refinement).")
+    domain: str = diagnostic("'s' (continuous) or 'z' (discrete) model.")
+    freq_scale_rad_s: float = diagnostic("Frequency scale of the s-domain basis [rad/s].")
+
+
 class FrfResult(Result):
     """A measured frequency response (method ``"frf"``).
 
@@ -234,7 +287,12 @@ class FrfResult(Result):
     ``nonlinear`` (m, K) 1 where distortion exceeds the limit; ``u_coef`` (K,) and
     ``y_coef`` (m, K) complex Fourier coefficients; ``settle_periods`` (K,) periods
     discarded (largest over repeats); ``periods_used`` (K,); ``n_segments`` (K,).
+    ``diagnostics``: a :class:`SteppedSineFrfDiagnostics` (:func:`measure_frf`) or a
+    :class:`BroadbandFrfDiagnostics` (``measure_broadband_frf``), the first whose keys a
+    result read back holds.
     """
+
+    diagnostics_type = (SteppedSineFrfDiagnostics, BroadbandFrfDiagnostics)
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -297,6 +355,8 @@ class SteppedSineResult(FrfResult):
     ``residual_normalized`` (K,) ``|H - H_model| / std``, ``fit_mask`` (K,) 1 for
     the points used. ``params`` are the free coefficients (``a0 = 1`` not included).
     """
+
+    diagnostics_type = SteppedSineFitDiagnostics
 
 
 # ====================================================================== helpers
@@ -674,8 +734,10 @@ def _measure_frf(experiments: Any, *, input: str, output: str | Sequence[str], o
     units = {"input": exps[0].signal(input).units, "outputs": [exps[0].signal(o).units for o in outs]}
     settings = {"input": input, "outputs": outs, **option_settings(options), "sample_rate": fs,
                 "experiments": [e.name for e in exps], "units": units}
-    diagnostics = {"n_points": pts.freq_hz.size, "n_segments": len(jobs), "n_nonlinear": int(pts.nonlinear.sum()),
-                   "min_quality_db": float(pts.quality_db.min()), "max_settle_periods": float(pts.settle_periods.max())}
+    diagnostics = SteppedSineFrfDiagnostics(n_points=pts.freq_hz.size, n_segments=len(jobs),
+                                            n_nonlinear=int(pts.nonlinear.sum()),
+                                            min_quality_db=float(pts.quality_db.min()),
+                                            max_settle_periods=float(pts.settle_periods.max()))
     return FrfResult(method="frf", settings=settings, diagnostics=diagnostics, warnings=tuple(warn),
                      tables=_frf_tables(pts, outs), arrays=arrays, inputs=provenance(exps))
 
@@ -1056,7 +1118,8 @@ def _fit_frf(frf: Result, *, output: str | None, options: FrfFitOptions) -> Step
     tables, arrays = _fit_arrays(frf, pts, Gm)
     return SteppedSineResult(method="stepped_sine", names=md.names, values=md.values, units=md.units,
                              covariance=md.cov, settings=settings, inputs=provenance(frf), model=md.tf,
-                             poles=tuple(poles), zeros=tuple(zeros), fit=fit, diagnostics=diagnostics,
+                             poles=tuple(poles), zeros=tuple(zeros), fit=fit,
+                             diagnostics=SteppedSineFitDiagnostics(**diagnostics),
                              warnings=tuple(list(frf.warnings) + notes), tables=tables, arrays=arrays)
 
 

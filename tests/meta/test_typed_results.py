@@ -30,9 +30,9 @@ from flexid.results import ABSENT, Diagnostics, Result, load_result
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: classes whose diagnostics are still an untyped mapping (issue 14, deliverable 2: left for a
-#: later change); the test fails when one of them declares a type and is still listed here
-NOT_YET_TYPED = {"FrfResult", "SteppedSineResult"}
+#: classes whose diagnostics are still an untyped mapping (issue 14, deliverable 2: none left);
+#: the test fails when one of them declares a type and is still listed here
+NOT_YET_TYPED: set[str] = set()
 
 
 def _registered() -> dict[str, type[Result]]:
@@ -57,10 +57,11 @@ def test_each_registered_class_declares_its_diagnostics_type(method):
     if cls.__name__ in NOT_YET_TYPED:
         assert cls.diagnostics_type is None, f"{cls.__name__} is typed now: remove it from NOT_YET_TYPED"
         return
-    typ = cls.diagnostics_type
-    assert isinstance(typ, type) and issubclass(typ, Diagnostics), f"{cls.__name__} declares no diagnostics type"
-    for key, help_ in typ.keys_doc().items():
-        assert help_.strip(), f"{typ.__name__}: key '{key}' has no help"
+    assert cls.diagnostics_type is not None, f"{cls.__name__} declares no diagnostics type"
+    for typ in _types(cls):
+        assert isinstance(typ, type) and issubclass(typ, Diagnostics), f"{cls.__name__}: {typ!r} is not a Diagnostics"
+        for key, help_ in typ.keys_doc().items():
+            assert help_.strip(), f"{typ.__name__}: key '{key}' has no help"
 
 
 def test_not_yet_typed_names_only_registered_classes():
@@ -129,6 +130,59 @@ def _pem():
         return refine_pem(_ss(), _first_order(3, "e3", centred=True))
 
 
+FREQS = (1.0, 2.5, 8.0, 20.0)  # Hz
+
+
+def _h_true(f_hz):
+    z1 = np.exp(-2j * np.pi * np.asarray(f_hz) / FS)  # z^-1 on the unit circle
+    return 0.4 * z1 / (1 - 0.8 * z1)
+
+
+def _stepped_sine() -> Experiment:
+    """Four 4 s segments of a sine each, through the first-order plant; noise and offsets on both
+    measured signals, the angle quantised."""
+    from flexid.data import Segments, Signal
+
+    rng = np.random.default_rng(7)
+    n_seg = int(4 * FS)
+    t = np.arange(n_seg) / FS
+    u = np.concatenate([np.sin(2 * np.pi * f * t) for f in FREQS])
+    y = np.zeros(u.size)
+    for k in range(1, u.size):
+        y[k] = 0.8 * y[k - 1] + 0.4 * u[k - 1]
+    u_m = u + 0.02 + 0.002 * rng.standard_normal(u.size)
+    y_m = np.round((y - 1.0 + 0.002 * rng.standard_normal(u.size)) / 0.001) * 0.001
+    starts = np.arange(len(FREQS)) * n_seg
+    return Experiment("sweep", "stepped_sine", {"torque": Signal("torque", u_m, "N*m"),
+                                                "angle": Signal("angle", y_m, "deg")},
+                      sample_rate=FS, segments=Segments(np.array(FREQS), starts, starts + n_seg, None))
+
+
+@functools.lru_cache(maxsize=None)
+def _frf():
+    from flexid.identify.stepped_sine import measure_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return measure_frf(_stepped_sine(), input="torque", output="angle")
+
+
+def _frf_fit():
+    from flexid.identify.stepped_sine import fit_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_frf(_frf(), na=1, nb=0, nk=1)
+
+
+def _broadband():
+    from flexid.identify.broadband import measure_broadband_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return measure_broadband_frf(_first_order(4, "e4"), input="torque", output="angle", method="welch")
+
+
 MOTOR = {"J": 0.05, "B": 0.2, "Fc": 0.3}  # kg*m^2, N*m*s/rad, N*m
 MOTOR_FS = 200.0
 
@@ -168,15 +222,18 @@ def _regress():
         return run_job(plan, _motor_recording())
 
 
-#: method -> (pipeline on a generated input, the result to check in it)
+#: case -> (the registered method, its pipeline on a generated input, the result to check in it)
 MAKERS = {
-    "arx": (_arx, lambda r: r),
-    "arx.series": (_series, lambda r: r),
-    "validate.model": (_validate_model, lambda r: r),
-    "ss": (_ss, lambda r: r),
-    "pem": (_pem, lambda r: r),
-    "regress": (_regress, lambda r: r),
-    "regress (stage)": (_regress, lambda r: r.stages[0]),
+    "arx": ("arx", _arx, lambda r: r),
+    "arx.series": ("arx.series", _series, lambda r: r),
+    "validate.model": ("validate.model", _validate_model, lambda r: r),
+    "ss": ("ss", _ss, lambda r: r),
+    "pem": ("pem", _pem, lambda r: r),
+    "regress": ("regress", _regress, lambda r: r),
+    "regress (stage)": ("regress (stage)", _regress, lambda r: r.stages[0]),
+    "frf (stepped sine)": ("frf", _frf, lambda r: r),
+    "frf (broadband)": ("frf", _broadband, lambda r: r),
+    "stepped_sine": ("stepped_sine", _frf_fit, lambda r: r),
 }
 #: typed classes whose pipeline is too slow for the fast suite (a designed controller and a
 #: closed-loop simulation): their construction and round trip are checked on an empty result
@@ -185,7 +242,7 @@ NO_FAST_PIPELINE = {"validate.closed_loop"}
 
 def test_every_typed_class_has_a_pipeline_case():
     typed = {m for m, c in REGISTERED.items() if c.__name__ not in NOT_YET_TYPED}
-    assert typed == set(MAKERS) | NO_FAST_PIPELINE
+    assert typed == {m for m, _, _ in MAKERS.values()} | NO_FAST_PIPELINE
 
 
 def _stored(r: Result) -> dict:
@@ -196,17 +253,22 @@ def _stored(r: Result) -> dict:
     return d
 
 
-@pytest.mark.parametrize("method", sorted(MAKERS))
-def test_pipeline_result_is_typed_and_round_trips(method, tmp_path):
+def _types(cls) -> tuple:
+    t = cls.diagnostics_type
+    return t if isinstance(t, tuple) else (t,)
+
+
+@pytest.mark.parametrize("case", sorted(MAKERS))
+def test_pipeline_result_is_typed_and_round_trips(case, tmp_path):
+    method, make, pick = MAKERS[case]
     cls = REGISTERED[method]
-    make, pick = MAKERS[method]
     r = pick(make())
-    assert type(r) is cls and type(r.diagnostics) is cls.diagnostics_type
+    assert type(r) is cls and type(r.diagnostics) in _types(cls)
     via_dict = cls.from_dict(r.to_dict())
     r.save(tmp_path / "r.h5")
     via_file = load_result(tmp_path / "r.h5", cls=cls)
     for back in (via_dict, via_file):
-        assert type(back.diagnostics) is cls.diagnostics_type
+        assert type(back.diagnostics) is type(r.diagnostics)
         assert back.diagnostics == r.diagnostics
         assert list(back.diagnostics) == list(r.diagnostics)  # the same stored keys, in the same order
         assert _stored(back) == _stored(r)
@@ -246,6 +308,21 @@ def test_subspace_typed_values_match_the_generator():
     assert _pem().diagnostics.n_parameters == len(_pem().names) and _ss().diagnostics.pem_cost is ABSENT
 
 
+def test_frf_typed_values_match_the_generator():
+    from flexid.identify.stepped_sine import BroadbandFrfDiagnostics, SteppedSineFrfDiagnostics
+
+    frf = _frf()
+    assert type(frf.diagnostics) is SteppedSineFrfDiagnostics
+    assert frf.diagnostics.n_points == len(FREQS) and frf.diagnostics.n_segments == len(FREQS)
+    np.testing.assert_allclose(frf.response(), _h_true(FREQS), rtol=0.01)
+    bb = _broadband()
+    assert type(bb.diagnostics) is BroadbandFrfDiagnostics and bb.diagnostics.n_samples == 1500
+    assert bb.diagnostics.resolution_hz == pytest.approx(FS / bb.settings["segment_length"])
+    fit = _frf_fit()
+    assert fit.diagnostics.domain == "z" and fit.diagnostics.n_points == len(FREQS)
+    assert fit.poles[0].root.real == pytest.approx(0.8, abs=0.01)
+
+
 def test_validate_model_diagnostics_per_output_keys():
     from flexid.validate.model import ModelValidationDiagnostics
     from flexid.results import ResidualDiagnostics
@@ -264,7 +341,7 @@ def test_unknown_diagnostics_key_is_refused(method, tmp_path):
                                               r"diagnostics 'no_such_key' \(valid for "):
         cls(method=method.split()[0], diagnostics={"no_such_key": 1.0})
     good = cls(method=method.split()[0])
-    assert type(good.diagnostics) is cls.diagnostics_type and dict(good.diagnostics) == {}
+    assert type(good.diagnostics) is _types(cls)[0] and dict(good.diagnostics) == {}
     d = good.to_dict()
     assert cls.from_dict(d).diagnostics == good.diagnostics
     d["diagnostics"] = {"no_such_key": 1.0}
