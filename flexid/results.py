@@ -6,9 +6,11 @@ standard errors, ``conf_int()``, fit diagnostics, the settings it ran with, prov
 HTML and a table), ``to_dict()`` (what ``--json`` prints) and ``save()``/``load()`` to
 HDF5 under ``/results/<name>/``. LTI results also carry the model object.
 
-Pipelines subclass it only to add convenience accessors; everything that must survive
-``save``/``load`` lives in the base fields (``arrays`` for time/frequency histories,
-``tables`` for report tables).
+Pipelines subclass it to add convenience accessors and to declare the type of their
+diagnostics (``diagnostics_type``, a :class:`Diagnostics` dataclass stored under the same
+keys as a mapping); everything that must survive ``save``/``load`` lives in the base fields
+(``arrays`` for time/frequency histories, ``tables`` for report tables), and a subclass's
+own typed fields are rebuilt from them when a result is read (``_from_stored``).
 """
 
 from __future__ import annotations
@@ -403,7 +405,7 @@ class Diagnostics(Mapping):
                 values.setdefault(f.name, {})[k[len(f.metadata["prefix"]):]] = v
                 continue
             head, _, out = k[:-1].partition("[") if k.endswith("]") else (k, "", "")
-            f = next((f for f in per if out and head in f.metadata["per_output"].keys_doc()), None)
+            f = next((f for f in per if out and f.metadata["per_output"].declares(head)), None)
             if f is None:
                 unknown.append(k)
                 continue
@@ -475,8 +477,12 @@ class Result:
     model : TransferFunction, StateSpace, TransferMatrix or None
         LTI results only (a TransferMatrix for multivariable ARX).
     poles, zeros : tuple of Mode
-    fit, diagnostics : mapping
-        E.g. ``nrmse_simulation_pct``; ``condition_number``, ``rank``.
+    fit : mapping
+        E.g. ``nrmse_simulation_pct``.
+    diagnostics : Diagnostics or mapping
+        E.g. ``condition_number``, ``rank``: an object of the class's ``diagnostics_type``
+        (built from a mapping of its stored keys, an unknown key refused), or a read-only
+        mapping for a class that declares none.
     warnings : tuple of str
     tables : mapping of str to Table
     stages : tuple of Result
