@@ -1,0 +1,355 @@
+"""Typed results (issue 14, deliverable 2): every registered Result class declares the type of
+its diagnostics, its pipeline builds that type, and the type survives to_dict/from_dict and
+save/load with the same stored keys; a key the type does not declare is refused.
+
+The registered classes are those of ``[project.entry-points."flexid.results"]`` in
+pyproject.toml (read from the file, so that a class added there is walked before the package
+is reinstalled) and the stage classes they name (``stage_class``). The round trips pass the
+class explicitly for the same reason.
+
+The inputs are generated here: a first-order discrete plant (``y(k) = 0.8 y(k-1) + 0.4 u(k-1)``,
+DC gain 2 deg/(N*m)) with noise and offsets on the measured torque and angle and the angle
+quantised, and a motor (J a + B v + Fc sign(v) = torque) turning both ways with a noisy
+torque and a quantised, noisy angle.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexid.data import Experiment, Recording
+from flexid.errors import DataFormatError, ValidationError
+from flexid.results import ABSENT, Diagnostics, Result, load_result
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: classes whose diagnostics are still an untyped mapping (issue 14, deliverable 2: none left);
+#: the test fails when one of them declares a type and is still listed here
+NOT_YET_TYPED: set[str] = set()
+
+
+def _registered() -> dict[str, type[Result]]:
+    eps = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["entry-points"]["flexid.results"]
+    out: dict[str, type[Result]] = {}
+    for method, ref in eps.items():
+        mod, _, name = ref.partition(":")
+        cls = getattr(importlib.import_module(mod), name)
+        out[method] = cls
+        if cls.stage_class is not None:
+            out[f"{method} (stage)"] = cls.stage_class
+    return out
+
+
+REGISTERED = _registered()
+
+
+@pytest.mark.parametrize("method", sorted(REGISTERED))
+def test_each_registered_class_declares_its_diagnostics_type(method):
+    cls = REGISTERED[method]
+    assert issubclass(cls, Result)
+    if cls.__name__ in NOT_YET_TYPED:
+        assert cls.diagnostics_type is None, f"{cls.__name__} is typed now: remove it from NOT_YET_TYPED"
+        return
+    assert cls.diagnostics_type is not None, f"{cls.__name__} declares no diagnostics type"
+    for typ in _types(cls):
+        assert isinstance(typ, type) and issubclass(typ, Diagnostics), f"{cls.__name__}: {typ!r} is not a Diagnostics"
+        for key, help_ in typ.keys_doc().items():
+            assert help_.strip(), f"{typ.__name__}: key '{key}' has no help"
+
+
+def test_not_yet_typed_names_only_registered_classes():
+    assert NOT_YET_TYPED <= {c.__name__ for c in REGISTERED.values()}
+
+
+# ----------------------------------------------------------------------------- generated inputs
+FS = 100.0
+DC_GAIN = 0.4 / (1 - 0.8)  # deg/(N*m)
+
+
+def _first_order(seed: int, name: str, *, centred: bool = False) -> Experiment:
+    """The generated record; ``centred``: the measured means removed (fit_subspace has no detrend)."""
+    rng = np.random.default_rng(seed)
+    n = 1500
+    u = np.repeat(rng.choice([-1.0, 1.0], n // 10), 10)  # a random binary torque, both directions [N*m]
+    y = np.zeros(n)
+    for k in range(1, n):
+        y[k] = 0.8 * y[k - 1] + 0.4 * u[k - 1]
+    u_m = u + 0.05 + 0.01 * rng.standard_normal(n)  # offset and noise on the measured torque
+    y_m = np.round((y + 3.0 + 0.005 * rng.standard_normal(n)) / 0.01) * 0.01  # offset, noise, 0.01 deg steps
+    if centred:
+        u_m, y_m = u_m - u_m.mean(), y_m - y_m.mean()
+    return Experiment.from_arrays({"torque": u_m, "angle": y_m}, units={"torque": "N*m", "angle": "deg"},
+                                  sample_rate=FS, name=name)
+
+
+@functools.lru_cache(maxsize=None)
+def _arx():
+    from flexid.identify.arx import fit_arx
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_arx(_first_order(1, "e1"), input="torque", output="angle", na=1, nb=0, nk=1, detrend="constant")
+
+
+def _series():
+    from flexid.identify.arx import series_submodels
+
+    r = _arx()
+    return series_submodels(r, r)
+
+
+def _validate_model():
+    from flexid.validate.model import validate_model
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return validate_model(_arx(), _first_order(2, "e2"), max_lag=10)
+
+
+@functools.lru_cache(maxsize=None)
+def _ss():
+    from flexid.identify.subspace import fit_subspace
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_subspace(_first_order(3, "e3", centred=True), input="torque", output="angle", order=1)
+
+
+def _pem():
+    from flexid.identify.subspace import refine_pem
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return refine_pem(_ss(), _first_order(3, "e3", centred=True))
+
+
+FREQS = (1.0, 2.5, 8.0, 20.0)  # Hz
+
+
+def _h_true(f_hz):
+    z1 = np.exp(-2j * np.pi * np.asarray(f_hz) / FS)  # z^-1 on the unit circle
+    return 0.4 * z1 / (1 - 0.8 * z1)
+
+
+def _stepped_sine() -> Experiment:
+    """Four 4 s segments of a sine each, through the first-order plant; noise and offsets on both
+    measured signals, the angle quantised."""
+    from flexid.data import Segments, Signal
+
+    rng = np.random.default_rng(7)
+    n_seg = int(4 * FS)
+    t = np.arange(n_seg) / FS
+    u = np.concatenate([np.sin(2 * np.pi * f * t) for f in FREQS])
+    y = np.zeros(u.size)
+    for k in range(1, u.size):
+        y[k] = 0.8 * y[k - 1] + 0.4 * u[k - 1]
+    u_m = u + 0.02 + 0.002 * rng.standard_normal(u.size)
+    y_m = np.round((y - 1.0 + 0.002 * rng.standard_normal(u.size)) / 0.001) * 0.001
+    starts = np.arange(len(FREQS)) * n_seg
+    return Experiment("sweep", "stepped_sine", {"torque": Signal("torque", u_m, "N*m"),
+                                                "angle": Signal("angle", y_m, "deg")},
+                      sample_rate=FS, segments=Segments(np.array(FREQS), starts, starts + n_seg, None))
+
+
+@functools.lru_cache(maxsize=None)
+def _frf():
+    from flexid.identify.stepped_sine import measure_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return measure_frf(_stepped_sine(), input="torque", output="angle")
+
+
+def _frf_fit():
+    from flexid.identify.stepped_sine import fit_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_frf(_frf(), na=1, nb=0, nk=1)
+
+
+def _broadband():
+    from flexid.identify.broadband import measure_broadband_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return measure_broadband_frf(_first_order(4, "e4"), input="torque", output="angle", method="welch")
+
+
+MOTOR = {"J": 0.05, "B": 0.2, "Fc": 0.3}  # kg*m^2, N*m*s/rad, N*m
+MOTOR_FS = 200.0
+
+
+def _motor_recording() -> Recording:
+    rng = np.random.default_rng(5)
+    t = np.arange(int(8 * MOTOR_FS)) / MOTOR_FS
+    w = 2 * np.pi * np.array([0.3, 0.7, 1.3])
+    amp = np.array([1.0, 0.5, 0.2])
+    th = (amp * np.sin(np.outer(t, w))).sum(1)
+    v = (amp * w * np.cos(np.outer(t, w))).sum(1)
+    a = -(amp * w**2 * np.sin(np.outer(t, w))).sum(1)
+    tau = MOTOR["J"] * a + MOTOR["B"] * v + MOTOR["Fc"] * np.sign(v) + 0.005 * rng.standard_normal(t.size)
+    res = 2 * np.pi / 4096
+    th_m = np.round((th + 1e-4 * rng.standard_normal(t.size)) / res) * res
+    e = Experiment.from_arrays({"theta": th_m, "torque": tau}, units={"theta": "rad", "torque": "N*m"},
+                               sample_rate=MOTOR_FS, name="r")
+    return Recording([e], setup="meta-typed-motor")
+
+
+@functools.lru_cache(maxsize=None)
+def _regress():
+    from flexid.identify.regression import (Equation, Param, Processing, RegressionPlan, RegressorModel, Selection,
+                                            StageConfig, register_model, run_job)
+
+    def motor(s):
+        return {"J": s.a("theta"), "B": s.v("theta"), "Fc": s.sgn("theta")}, s.u("torque")
+
+    register_model(RegressorModel(
+        name="meta-typed-motor", params=(Param("J", "kg*m^2"), Param("B", "N*m*s/rad"), Param("Fc", "N*m")),
+        equations=(Equation("motor", ("J", "B", "Fc"), ("theta", "torque"), motor),)))
+    plan = RegressionPlan("meta-typed-motor", (StageConfig("motor", ("motor",), ("J", "B", "Fc"),
+                                                           Selection(names=("r",)),
+                                                           processing=Processing(derivative="central")),))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return run_job(plan, _motor_recording())
+
+
+#: case -> (the registered method, its pipeline on a generated input, the result to check in it)
+MAKERS = {
+    "arx": ("arx", _arx, lambda r: r),
+    "arx.series": ("arx.series", _series, lambda r: r),
+    "validate.model": ("validate.model", _validate_model, lambda r: r),
+    "ss": ("ss", _ss, lambda r: r),
+    "pem": ("pem", _pem, lambda r: r),
+    "regress": ("regress", _regress, lambda r: r),
+    "regress (stage)": ("regress (stage)", _regress, lambda r: r.stages[0]),
+    "frf (stepped sine)": ("frf", _frf, lambda r: r),
+    "frf (broadband)": ("frf", _broadband, lambda r: r),
+    "stepped_sine": ("stepped_sine", _frf_fit, lambda r: r),
+}
+#: typed classes whose pipeline is too slow for the fast suite (a designed controller and a
+#: closed-loop simulation): their construction and round trip are checked on an empty result
+NO_FAST_PIPELINE = {"validate.closed_loop"}
+
+
+def test_every_typed_class_has_a_pipeline_case():
+    typed = {m for m, c in REGISTERED.items() if c.__name__ not in NOT_YET_TYPED}
+    assert typed == {m for m, _, _ in MAKERS.values()} | NO_FAST_PIPELINE
+
+
+def _stored(r: Result) -> dict:
+    d = r.to_dict()
+    d.pop("created")
+    for s in d.get("stages", ()):
+        s.pop("created")
+    return d
+
+
+def _types(cls) -> tuple:
+    t = cls.diagnostics_type
+    return t if isinstance(t, tuple) else (t,)
+
+
+@pytest.mark.parametrize("case", sorted(MAKERS))
+def test_pipeline_result_is_typed_and_round_trips(case, tmp_path):
+    method, make, pick = MAKERS[case]
+    cls = REGISTERED[method]
+    r = pick(make())
+    assert type(r) is cls and type(r.diagnostics) in _types(cls)
+    via_dict = cls.from_dict(r.to_dict())
+    r.save(tmp_path / "r.h5")
+    via_file = load_result(tmp_path / "r.h5", cls=cls)
+    for back in (via_dict, via_file):
+        assert type(back.diagnostics) is type(r.diagnostics)
+        assert back.diagnostics == r.diagnostics
+        assert list(back.diagnostics) == list(r.diagnostics)  # the same stored keys, in the same order
+        assert _stored(back) == _stored(r)
+        assert all(type(a) is type(b) for a, b in zip(back.stages, r.stages))
+
+
+def test_arx_typed_values_match_the_generator():
+    r = _arx()
+    d = r.diagnostics
+    assert r.dcgain == pytest.approx(DC_GAIN, rel=0.02)  # 2 deg/(N*m)
+    assert r.gains.dc_gain == r.dcgain and r.n_a is None  # no double integrator
+    assert d.residual_test_level == 0.99 and d.n_rows == 1499 and d.n_parameters_free == 2
+    assert d["n_rows"] == d.n_rows and "iv_iterations" not in d and d.iv_iterations is ABSENT
+    assert _series().dcgain == pytest.approx(DC_GAIN**2, rel=0.04)
+    back = Result.from_dict(r.to_dict())
+    assert back.dcgain == r.dcgain and back.gains == r.gains
+
+
+def test_regress_stage_diagnostics_name_the_rate_and_derivative():
+    res = _regress()
+    st = res.stages[0]
+    assert st.diagnostics.sample_rates_hz == [MOTOR_FS]
+    assert st.diagnostics.derivative == "central"
+    assert st.how() == "200 Hz, derivative central"
+    assert st.diagnostics.rows_removed["samples"] == int(8 * MOTOR_FS)
+    assert res.diagnostics.n_stages == 1 and list(res.diagnostics.stage_lines) == ["motor"]
+    assert "stage motor" in res.diagnostics  # stored as before: one key per stage
+    np.testing.assert_allclose([res["J"], res["B"], res["Fc"]], list(MOTOR.values()), rtol=0.03)
+
+
+def test_subspace_typed_values_match_the_generator():
+    for r in (_ss(), _pem()):
+        d = r.diagnostics
+        assert d.stable and list(d.per_output) == ["angle"]
+        assert d.per_output["angle"].residual_test_level == 0.99 and "stable" in d and "residual_whiteness_p[angle]" in d
+        assert r.poles[0].root.real == pytest.approx(0.8, abs=0.01)  # the generator's pole
+    assert _pem().diagnostics.n_parameters == len(_pem().names) and _ss().diagnostics.pem_cost is ABSENT
+
+
+def test_frf_typed_values_match_the_generator():
+    from flexid.identify.stepped_sine import BroadbandFrfDiagnostics, SteppedSineFrfDiagnostics
+
+    frf = _frf()
+    assert type(frf.diagnostics) is SteppedSineFrfDiagnostics
+    assert frf.diagnostics.n_points == len(FREQS) and frf.diagnostics.n_segments == len(FREQS)
+    np.testing.assert_allclose(frf.response(), _h_true(FREQS), rtol=0.01)
+    bb = _broadband()
+    assert type(bb.diagnostics) is BroadbandFrfDiagnostics and bb.diagnostics.n_samples == 1500
+    assert bb.diagnostics.resolution_hz == pytest.approx(FS / bb.settings["segment_length"])
+    fit = _frf_fit()
+    assert fit.diagnostics.domain == "z" and fit.diagnostics.n_points == len(FREQS)
+    assert fit.poles[0].root.real == pytest.approx(0.8, abs=0.01)
+
+
+def test_validate_model_diagnostics_per_output_keys():
+    from flexid.validate.model import ModelValidationDiagnostics
+    from flexid.results import ResidualDiagnostics
+
+    base = ResidualDiagnostics(residual_whiteness_p=0.5, residuals_white=True)
+    d = ModelValidationDiagnostics(per_output={"y1": base, "y2": base})
+    assert dict(d) == {"residual_whiteness_p[y1]": 0.5, "residuals_white[y1]": True,
+                       "residual_whiteness_p[y2]": 0.5, "residuals_white[y2]": True}
+    assert ModelValidationDiagnostics.from_mapping(dict(d), who="t") == d
+
+
+@pytest.mark.parametrize("method", sorted(m for m, c in REGISTERED.items() if c.__name__ not in NOT_YET_TYPED))
+def test_unknown_diagnostics_key_is_refused(method, tmp_path):
+    cls = REGISTERED[method]
+    with pytest.raises(ValidationError, match=rf"result '{method.split()[0]}' \({cls.__name__}\): unknown "
+                                              r"diagnostics 'no_such_key' \(valid for "):
+        cls(method=method.split()[0], diagnostics={"no_such_key": 1.0})
+    good = cls(method=method.split()[0])
+    assert type(good.diagnostics) is _types(cls)[0] and dict(good.diagnostics) == {}
+    d = good.to_dict()
+    assert cls.from_dict(d).diagnostics == good.diagnostics
+    d["diagnostics"] = {"no_such_key": 1.0}
+    with pytest.raises(DataFormatError, match=r"from a file: result .*unknown diagnostics 'no_such_key'"):
+        cls.from_dict(d, where="from a file")
+
+
+def test_absent_is_one_falsy_object_across_pickling():
+    import pickle
+
+    assert pickle.loads(pickle.dumps(ABSENT)) is ABSENT and not ABSENT and repr(ABSENT) == "ABSENT"
