@@ -163,3 +163,34 @@ def test_stages_on_the_same_records_carry_their_cross_covariance():
     assert v1 / (S1 ** 2 / (a11 + a44)) > 1.3  # 1.43: the rows' correlation matters
     rep1 = np.mean([_shared_run(rng, "one stage").covariance[0, 0] for _ in range(12)])
     assert rep1 == pytest.approx(v1, rel=0.12)
+
+
+def test_short_stage_bartlett_sum_matches_the_spread_of_the_estimate():
+    # a run-down-like regression: two records of 40 rows, columns a smooth decay and a
+    # constant (v and sgn v), errors a zero-phase 10 Hz filtered white noise at 100 Hz
+    # (correlated over ~10 rows). The variance of theta_hat over 400 seeded records is the
+    # truth; the mean reported variance must match it within 15 % (measured 1.06, 1.04; 0.62,
+    # 0.61 without the fixed-b division; 0.17 with the iid formula the motor-2 run-downs had)
+    from scipy import signal as sps
+
+    from flexid.identify.regression.stages import Influence
+
+    rng = np.random.default_rng(7)
+    T, L = 40, 20
+    t = np.arange(T) / 100.0
+    A1 = np.column_stack([5.0 * np.exp(-1.6 * t) - 1.0, np.ones(T)])
+    A = np.vstack([A1, -A1])
+    inv = np.linalg.inv(A.T @ A)
+    sos = sps.butter(2, 10.0, fs=100.0, output="sos")
+    est, rep, iid = [], [], []
+    for _ in range(400):
+        e = np.concatenate([sps.sosfiltfilt(sos, rng.normal(0, 1, T + 60))[30:-30] for _ in range(2)])
+        th = inv @ A.T @ e
+        r = e - A @ th
+        inf = Influence(("pos", "neg"), np.repeat([0, 1], T), np.tile(np.arange(T), 2), (A * r[:, None]) @ inv, 40)
+        est.append(th)
+        rep.append(np.diag(inf.bartlett(L)))
+        iid.append(np.diag(r @ r / (2 * T - 2) * inv))
+    true = np.var(np.array(est), axis=0)
+    assert np.mean(rep, axis=0) == pytest.approx(true, rel=0.15)
+    assert np.all(np.mean(iid, axis=0) < 0.5 * true)

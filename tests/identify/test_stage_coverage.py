@@ -250,9 +250,9 @@ def _coverage_table(z):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 86.3 % (issue 18.2 open; 77.8 % before reversal_margin): "
-                   "Cm2, Fm2 76-77 % (spread twice the standard error), Kj1, A1, A2, Ac 85-88 % (bias "
-                   "-0.65 to -0.89 of the spread)")
+@pytest.mark.xfail(strict=True, reason="measured 89.1 % (issue 18.2 open; 86.3 % before the short-stage "
+                   "covariance and central-difference run-downs, 77.8 % before reversal_margin): Ac 83 %, A1 86 % "
+                   "(bias -1.0 and -0.76 of the spread), Cm2 84 % (spread 1.31 of the standard error)")
 def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
 
@@ -275,7 +275,12 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     90, Im2 89, Cm2 76, Fm2 77, Kj1 88, A1 87, A2 87, Ac 85 %; mean error / spread Kj1
     -0.66, A1 -0.74, A2 -0.65, Ac -0.89; spread / mean standard error Cm2, Fm2 2.04, the
     others 1.04-1.40 (85.0 % with the rule on the spring stage only: Kj1 88, A1 89, A2 90,
-    Ac 67 %)."""
+    Ac 67 %). Seventh session: the short stages' Bartlett window at most half the
+    experiment and divided by its fixed-b expectation (the motor-2 run-downs had the iid
+    formula), and central differences on the run-downs: 89.1 %: Im1 93, Cm1 93, Fm1 93,
+    Im2 89, Cm2 84, Fm2 90, Kj1 91, A1 86, A2 89, Ac 83 %; spread / mean standard error
+    1.00-1.31 (Cm2 1.31, Fm2 1.26, Im2 1.24); mean error / spread Kj1 -0.65, A1 -0.76, A2
+    -0.73, Ac -1.00."""
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))
