@@ -31,8 +31,9 @@ METHODS = (("gear5", "Gear eq. 8.4"), ("central", "central differences"),
 RATES = (100.0, 400.0)
 
 
-def errors(rec, fs: float, derivative: str) -> dict[str, float]:
-    """Error of each Table 8.1 parameter [%] with every stage's derivative replaced."""
+def errors(rec, fs: float, derivative: str | None) -> dict[str, float]:
+    """Error of each Table 8.1 parameter [%] with every stage's derivative replaced (None:
+    the template's own choice)."""
     job = template("two-link", rec, fs=fs, derivative=derivative)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlexidWarning)
@@ -47,15 +48,17 @@ def main() -> None:
     a = ap.parse_args()
     rec = read(a.data)
     table = {(fs, m): errors(rec, fs, m) for fs in RATES for m, _ in METHODS}
+    table[(100.0, None)] = errors(rec, 100.0, None)
     print("| fs [Hz] | derivative | " + " | ".join(PARAMS) + " | max abs |")
     print("|---|---|" + "---:|" * (len(PARAMS) + 1))
     for (fs, m), e in table.items():
-        label = dict(METHODS)[m] + (" (the template)" if m == ("kalman" if fs < 150 else "central") else "")
+        label = ("the template: Kalman smoother, central differences on the run-downs" if m is None
+                 else dict(METHODS)[m] + (" (the template)" if m == "central" and fs >= 150 else ""))
         print(f"| {fs:g} | {label} | " + " | ".join(f"{e[n]:+.2f}" for n in PARAMS)
               + f" | {max(abs(v) for v in e.values()):.2f} |")
     if a.toml:
         for (fs, m), e in table.items():
-            print(f"\n# {fs:g} Hz, {dict(METHODS)[m]}: " + ", ".join(f"{n} {e[n]:+.2f} %" for n in PARAMS))
+            print(f"\n# {fs:g} Hz, {dict(METHODS).get(m, 'the template')}: " + ", ".join(f"{n} {e[n]:+.2f} %" for n in PARAMS))
 
 
 if __name__ == "__main__":
