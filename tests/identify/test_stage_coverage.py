@@ -250,9 +250,6 @@ def _coverage_table(z):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 89.1 % (issue 18.2 open; 86.3 % before the short-stage "
-                   "covariance and central-difference run-downs, 77.8 % before reversal_margin): Ac 83 %, A1 86 % "
-                   "(bias -1.0 and -0.76 of the spread), Cm2 84 % (spread 1.31 of the standard error)")
 def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     """issue 18.2 on the built-in two-link template: 100 runs x 10 parameters = 1000 intervals.
 
@@ -280,7 +277,13 @@ def test_two_link_intervals_cover_the_truth_in_90_to_99_pct_of_100_runs():
     formula), and central differences on the run-downs: 89.1 %: Im1 93, Cm1 93, Fm1 93,
     Im2 89, Cm2 84, Fm2 90, Kj1 91, A1 86, A2 89, Ac 83 %; spread / mean standard error
     1.00-1.31 (Cm2 1.31, Fm2 1.26, Im2 1.24); mean error / spread Kj1 -0.65, A1 -0.76, A2
-    -0.73, Ac -1.00."""
+    -0.73, Ac -1.00. With the spring stage's prefilter at 20 Hz (the template at 100 Hz;
+    Kj1's bias came from the 10 Hz filter spreading the friction column's mismatch at the
+    reversals past the margin): **91.3 %**: Im1 93, Cm1 93, Fm1 93, Im2 89, Cm2 84, Fm2
+    90, Kj1 92, A1 94, A2 92, Ac 93 %; mean error / spread Kj1 +0.17, A1 +0.04, A2 -0.19,
+    Ac -0.44; spread / mean standard error 0.99-1.31 (Cm2 1.31, Fm2 1.26, Im2 1.24: the
+    run-down friction and motor 2's inertia stay a little under-covered). No longer an
+    xfail."""
     cover, per = _coverage_table(_two_link_z(range(100)))
     assert 0.90 <= cover <= 0.99, (f"coverage {100 * cover:.1f} %; per parameter "
                                    + ", ".join(f"{n} {100 * c:.0f} %" for n, c in per.items()))

@@ -110,7 +110,13 @@ def _two_link(rec: Recording) -> list[StageConfig]:
         # the motors reverse every few samples at 100 Hz: rows within 3 samples of a reversal or a
         # stop go (reported, with a warning); Kj1 bias -0.41 % -> -0.05 % (docs/methods.md)
         prs = dataclasses.replace(prr, reversal_margin=3, stiction_margin=3)
-    stages.append(StageConfig("spring", ("8.1",), ("Kj1",), _names(robot), known=("Im1", "Cm1", "Fm1"), processing=prs))
+    # the spring stage at 100 Hz with a 20 Hz prefilter (the robot's cut-off at 400 Hz): at
+    # 10 Hz the friction column's mismatch near motor 1's reversals spreads past the
+    # reversal margin and Kj1 comes out -0.08 % (0.65 of its spread; A1, Ac inherit it); at
+    # 20 Hz +0.01 % (30 fresh records, docs/methods.md). The link stage stays at 10 Hz (at
+    # 20 Hz A2 -0.9 %, Ac -1.3 %).
+    prk = dataclasses.replace(prs, prefilter_cutoff_hz=20.0) if prr.derivative == "kalman" else prs
+    stages.append(StageConfig("spring", ("8.1",), ("Kj1",), _names(robot), known=("Im1", "Cm1", "Fm1"), processing=prk))
     if motor2:
         stages.append(StageConfig("links", ("8.2", "8.3"), ("A1", "A2", "Ac"), _names(robot),
                                   known=("Kj1", "Cm2", "Fm2"), estimator="wls", processing=prs))
