@@ -38,7 +38,7 @@ def _processing(exps: Sequence[Experiment], cutoff_hz: float = 10.0) -> Processi
     fs = min(e.sample_rate or 0.0 for e in exps)
     # the thesis' 100 Hz: the Kalman smoother and a 10 Hz prefilter (on fresh simulated 100 Hz
     # two-link records every Table 8.1 parameter within 0.85 %, and 84 % of the 95 % intervals
-    # cover, against 33 % with eq. 8.4; on the embedded dataset's 100 Hz records within 0.12 %:
+    # cover, against 33 % with eq. 8.4; on the embedded dataset's 100 Hz records within 0.11 %:
     # docs/methods.md, benchmarks/two_link_derivatives.py); at higher rates central differences
     # and, on the robot, a wider prefilter (measured in tests/identify)
     if fs < 150:
