@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import functools
 import html as _html
 import json
 import math
@@ -1042,7 +1043,9 @@ def result_class(method: str) -> type[Result]:
     Pipelines register their result classes as entry points of the group
     ``flexid.results`` in ``pyproject.toml`` (``arx = "flexid.identify.arx:ArxResult"``),
     so that this layer finds them without importing the pipelines, and a user's own
-    package can register its own methods the same way.
+    package can register its own methods the same way. A method the installed metadata
+    does not list is looked up in the source tree's ``pyproject.toml`` (a checkout, an
+    editable install not reinstalled since a class was registered).
 
     Parameters
     ----------
@@ -1054,14 +1057,35 @@ def result_class(method: str) -> type[Result]:
     DataFormatError
         A registered entry point does not name a Result subclass.
     """
-    from importlib.metadata import entry_points
+    from importlib.metadata import EntryPoint, entry_points
 
-    for ep in entry_points(group=_RESULT_GROUP, name=method):
+    eps = list(entry_points(group=_RESULT_GROUP, name=method))
+    if not eps and method in _source_entry_points():
+        eps = [EntryPoint(method, _source_entry_points()[method], _RESULT_GROUP)]
+    for ep in eps:
         target = ep.load()
         if not (isinstance(target, type) and issubclass(target, Result)):
             raise DataFormatError(f"entry point {_RESULT_GROUP}:{method} = {ep.value} is not a Result subclass")
         return target
     return Result
+
+
+@functools.lru_cache(maxsize=1)
+def _source_entry_points() -> dict[str, str]:
+    """The ``flexid.results`` entry points of the source tree's ``pyproject.toml`` (a checkout
+    or an editable install): a class registered there is found before the package is
+    reinstalled (the installed metadata is read first; a wheel has no such file)."""
+    import tomllib
+    from pathlib import Path
+
+    p = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    try:
+        proj = tomllib.loads(p.read_text())["project"]
+    except (OSError, KeyError, ValueError):
+        return {}
+    if proj.get("name") != "flexid":
+        return {}
+    return dict(proj.get("entry-points", {}).get(_RESULT_GROUP, {}))
 
 
 def load_result(path: str | os.PathLike, name: str | None = None, *, cls: type[Result] | None = None,
