@@ -33,11 +33,80 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, OptionError
 from flexid.identify.options import finite_positive, finite_real, option, takes_options
-from flexid.results import Result, Table, provenance
+from flexid.results import Diagnostics, Result, Table, diagnostic, provenance
 
 __all__ = ["RundownSegment", "detect_rundown", "fit_rundown", "fit_breakaway", "fit_friction_map",
            "stribeck_torque", "friction_names", "RundownOptions",
-           "FrictionMapOptions"]
+           "FrictionMapOptions", "RundownDiagnostics", "RundownResult", "BreakawayDiagnostics",
+           "BreakawayResult", "FrictionMapDiagnostics", "FrictionMapResult"]
+
+
+# ====================================================================== result classes
+@dataclass(frozen=True, repr=False)
+class RundownDiagnostics(Diagnostics):
+    """The diagnostics of :func:`fit_rundown` (method ``"friction.rundown"``); the lists hold
+    one entry per run-down, in the order of the experiments."""
+
+    condition_number: float = diagnostic("Condition number of the fit's Jacobian, columns scaled by the "
+                                         "estimates [1].")
+    n_rundowns: int = diagnostic("Run-downs fitted [count].")
+    torque_off_time_s: list = diagnostic("Per run-down, the switch-off instant from the first sample [s].")
+    torque_noise_floor_Nm: list = diagnostic("Per run-down, the robust standard deviation of the torque after "
+                                             "the switch (1.4826 MAD) [N*m].")
+    torque_offset_Nm: list = diagnostic("Per run-down, the median torque after the switch (kept on the "
+                                        "right-hand side of the fit) [N*m].")
+    torque_offset_stderr_Nm: list = diagnostic("Per run-down, the standard error of torque_offset_Nm [N*m].")
+    switch_band_Nm: list = diagnostic("Per run-down, the half-width of the switched-off band around the "
+                                      "final torque level [N*m].")
+    smoothing_samples: list = diagnostic("Per run-down, the moving mean the switch was detected on [samples].")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class RundownResult(Result):
+    """Result of :func:`fit_rundown` (method ``"friction.rundown"``): ``C`` and ``F`` (or
+    ``F_pos``/``F_neg``), the table ``rundowns``; diagnostics a :class:`RundownDiagnostics`."""
+
+    diagnostics_type = RundownDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class BreakawayDiagnostics(Diagnostics):
+    """The diagnostics of :func:`fit_breakaway` (method ``"friction.breakaway"``); the lists
+    hold one entry per experiment."""
+
+    torque_noise_floor_Nm: list = diagnostic("Per experiment, the torque noise from second differences "
+                                             "(1.4826 MAD / sqrt 6; 0 for a noise-free torque) [N*m].")
+    torque_reference_Nm: list = diagnostic("Per experiment, the torque the excursions are measured from [N*m].")
+    smoothing_samples: list = diagnostic("Per experiment, the moving mean the excursions were detected on "
+                                         "[samples].")
+    n_events_pos: int = diagnostic("Motion onsets under positive torque [count].")
+    n_events_neg: int = diagnostic("Motion onsets under negative torque [count].")
+    n_excursions_skipped: int = diagnostic("Torque excursions without motion, skipped [count].")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class BreakawayResult(Result):
+    """Result of :func:`fit_breakaway` (method ``"friction.breakaway"``): ``F``, ``T_pos``,
+    ``T_neg``, ``T_offset``, the table ``onsets``; diagnostics a :class:`BreakawayDiagnostics`."""
+
+    diagnostics_type = BreakawayDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class FrictionMapDiagnostics(Diagnostics):
+    """The diagnostics of :func:`fit_friction_map` (method ``"friction.map"``; none on its
+    Coulomb + viscous stage)."""
+
+    n_plateaus: int = diagnostic("Constant-velocity plateaus fitted [count].")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class FrictionMapResult(Result):
+    """Result of :func:`fit_friction_map` (method ``"friction.map"``): the Coulomb + viscous
+    (or Stribeck, its linear fit then the stage ``coulomb_viscous``) parameters, the table
+    ``map``; diagnostics a :class:`FrictionMapDiagnostics`."""
+
+    diagnostics_type = FrictionMapDiagnostics
 
 
 def _as_list(x: Experiment | Sequence[Experiment], who: str) -> list[Experiment]:
@@ -305,7 +374,7 @@ class RundownOptions:
 
 @takes_options(RundownOptions)
 def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: float,
-                options: RundownOptions) -> Result:
+                options: RundownOptions) -> RundownResult:
     """Viscous and Coulomb friction from one or several run-downs (thesis 8.3 step 1).
 
     The coast phase after the switch-off found by :func:`detect_rundown` obeys
@@ -344,7 +413,7 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
 
     Returns
     -------
-    Result
+    RundownResult
         ``method = "friction.rundown"``, params ``Cm<axis>`` [N*m*s/rad], ``Fm<axis>``
         [N*m] (or ``_pos``/``_neg``) with standard errors; per-record table ``rundowns``
         with the detected switch-off sample and time [s], the torque noise floor and
@@ -494,17 +563,16 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
                             f"torque on the right-hand side (C and F then carry that torque's calibration)")
     table = Table(("experiment", "torque_off_sample", "torque_off_time_s", "stop_sample", "direction",
                    "speed0_rad_s", "torque_noise_floor_Nm", "torque_offset_Nm", "at_rest"), rows)
-    return Result(method="friction.rundown", names=names, values=theta, units=units, covariance=cov,
+    diagnostics = RundownDiagnostics(
+        condition_number=cond, n_rundowns=len(exps), torque_off_time_s=[s.switch_time for s in segs],
+        torque_noise_floor_Nm=[s.noise_floor for s in segs], torque_offset_Nm=[s.offset for s in segs],
+        torque_offset_stderr_Nm=[s.offset_stderr for s in segs], switch_band_Nm=[s.band for s in segs],
+        smoothing_samples=[s.smoothing for s in segs])
+    return RundownResult(method="friction.rundown", names=names, values=theta, units=units, covariance=cov,
                   settings={"method": method, "inertia_kgm2": I, "asymmetric": asymmetric,
                             "stop_counts": stop_counts, "edge_samples": edge_samples, "torque_tol": torque_tol,
                             "experiments": [e.name for e in exps]}, inputs=provenance(exps),
-                  fit=fit, diagnostics={"condition_number": cond, "n_rundowns": len(exps),
-                                        "torque_off_time_s": [s.switch_time for s in segs],
-                                        "torque_noise_floor_Nm": [s.noise_floor for s in segs],
-                                        "torque_offset_Nm": [s.offset for s in segs],
-                                        "torque_offset_stderr_Nm": [s.offset_stderr for s in segs],
-                                        "switch_band_Nm": [s.band for s in segs],
-                                        "smoothing_samples": [s.smoothing for s in segs]},
+                  fit=fit, diagnostics=diagnostics,
                   warnings=tuple(warnings), tables={"rundowns": table}, arrays=arrays)
 
 
@@ -575,7 +643,7 @@ class BreakawayOptions:
 
 
 @takes_options(BreakawayOptions)
-def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: BreakawayOptions) -> Result:
+def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: BreakawayOptions) -> BreakawayResult:
     """Coulomb friction from the breakaway torques of slow ramps, thesis 9.4.1.
 
     A record may hold any number of ramps ("excursions") in either direction, e.g. a lab
@@ -620,7 +688,7 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
 
     Returns
     -------
-    Result
+    BreakawayResult
         ``method = "friction.breakaway"``, params ``Fm<axis>`` [N*m], ``T_pos``,
         ``T_neg``, ``T_offset`` [N*m]: means over the events of each direction with the
         standard error of the mean (at least the per-event error: half a torque step of
@@ -641,7 +709,9 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
     exps = _as_list(experiments, "fit_breakaway")
     tp, tn, se_p, se_n, rows = [], [], [], [], []
     axis = None
-    diag: dict[str, Any] = {"torque_noise_floor_Nm": [], "torque_reference_Nm": [], "smoothing_samples": []}
+    floors: list[float] = []
+    refs: list[float] = []
+    smoothing: list[int] = []
     warnings: list[str] = []
     skipped: list[str] = []
     for e in exps:
@@ -663,9 +733,9 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
             u_ref = float(u[0]) if w == 1 else float(np.median(u[:w]))
         us = _moving_mean(u, w)
         band = 5.0 * sig_u / math.sqrt(w) + 1e-12 * max(1.0, abs(u_ref))
-        diag["torque_noise_floor_Nm"].append(sig_u)
-        diag["torque_reference_Nm"].append(u_ref)
-        diag["smoothing_samples"].append(w)
+        floors.append(sig_u)
+        refs.append(u_ref)
+        smoothing.append(w)
         du = us - u_ref
         for sgn, store, sstore in ((1, tp, se_p), (-1, tn, se_n)):
             # a record may hold one direction only (each started from rest, which keeps the
@@ -739,12 +809,13 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
         warnings.append(f"{len(skipped)} torque excursion(s) without motion skipped: {'; '.join(skipped)}")
     if F <= 0:
         warnings.append(f"T+ = {Tp:.4g} N*m is not above T- = {Tn:.4g} N*m: no friction seen")
-    return Result(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
+    return BreakawayResult(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
                   units=("N*m",) * 4, covariance=cov,
                   settings={"threshold_counts": threshold_counts, "refine": refine,
                             "reference_torque": reference_torque, "experiments": [e.name for e in exps]}, inputs=provenance(exps),
-                  diagnostics={**diag, "n_events_pos": len(tp), "n_events_neg": len(tn),
-                               "n_excursions_skipped": len(skipped)},
+                  diagnostics=BreakawayDiagnostics(
+                      torque_noise_floor_Nm=floors, torque_reference_Nm=refs, smoothing_samples=smoothing,
+                      n_events_pos=len(tp), n_events_neg=len(tn), n_excursions_skipped=len(skipped)),
                   warnings=tuple(warnings),
                   tables={"onsets": Table(("experiment", "direction", "cycle", "onset_sample", "onset_time_s",
                                            "rest_angle_rad", "torque_at_threshold_Nm", "breakaway_torque_Nm",
@@ -792,7 +863,7 @@ class FrictionMapOptions:
 
 
 @takes_options(FrictionMapOptions)
-def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options: FrictionMapOptions) -> Result:
+def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options: FrictionMapOptions) -> FrictionMapResult:
     """Friction torque against velocity from constant-velocity plateaus.
 
     Each plateau (a constant value of the ``setpoint`` signal) after its first
@@ -804,7 +875,7 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
 
     Returns
     -------
-    Result
+    FrictionMapResult
         ``method = "friction.map"``, params ``Cm<axis>``, ``Fm<axis>`` (and
         ``Fs<axis>``, ``vs<axis>`` [rad/s] with Stribeck; then ``Fm`` is the Coulomb
         level ``Fc``); table ``map`` with one row per plateau.
@@ -850,7 +921,7 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
     fit = {"rms_residual_Nm": math.sqrt(s2)}
     warnings = []
     stages = ()
-    lin = Result(method="friction.map", names=names, values=theta, units=units, covariance=cov,
+    lin = FrictionMapResult(method="friction.map", names=names, values=theta, units=units, covariance=cov,
                  name="coulomb_viscous", fit=fit)
     if stribeck:
         from scipy.optimize import least_squares
@@ -883,8 +954,8 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
         fit = {"rms_residual_Nm": math.sqrt(s2s), "rms_residual_coulomb_viscous_Nm": lin.fit["rms_residual_Nm"]}
     table = Table(("experiment", "start", "stop", "setpoint_rad_s", "velocity_rad_s", "torque_Nm", "torque_stderr_Nm"),
                   rows)
-    return Result(method="friction.map", names=tuple(names), values=theta, units=tuple(units), covariance=cov,
-                  settings={"stribeck": stribeck, "asymmetric": asymmetric, "settle": settle, "delta": delta,
-                            "experiments": [e.name for e in exps]}, inputs=provenance(exps),
-                  fit=fit, diagnostics={"n_plateaus": int(len(T))}, warnings=tuple(warnings),
+    return FrictionMapResult(method="friction.map", names=tuple(names), values=theta, units=tuple(units),
+                  covariance=cov, settings={"stribeck": stribeck, "asymmetric": asymmetric, "settle": settle,
+                                            "delta": delta, "experiments": [e.name for e in exps]},
+                  inputs=provenance(exps), fit=fit, diagnostics=FrictionMapDiagnostics(n_plateaus=int(len(T))), warnings=tuple(warnings),
                   tables={"map": table}, stages=stages)

@@ -222,6 +222,104 @@ def _regress():
         return run_job(plan, _motor_recording())
 
 
+# ----------------------------------------------------------------------------- friction
+FR = {"I": 2e-3, "C": 1e-3, "F": 0.05}  # kg*m^2, N*m*s/rad, N*m
+FR_FS = 500.0
+FR_RES = 2 * np.pi / 16384  # encoder step [rad]
+
+
+def _coulomb_axis(T: np.ndarray, v0: float, sub: int = 4) -> np.ndarray:
+    """Angle [rad] of ``I th'' = T - C th' - F sgn(th')`` under the zero-order-held torque ``T``; it
+    sticks when the speed crosses zero and the torque is below F."""
+    h = 1.0 / FR_FS / sub
+    th = np.empty(len(T))
+    v, x = float(v0), 0.3
+    for k, Tk in enumerate(T):
+        th[k] = x
+        for _ in range(sub):
+            if v == 0.0 and abs(Tk) <= FR["F"]:
+                continue
+            fr = FR["F"] * (np.sign(v) if v != 0.0 else np.sign(Tk))
+            vn = v + h * (Tk - FR["C"] * v - fr) / FR["I"]
+            if v != 0.0 and vn * v <= 0:
+                vn = 0.0
+            x += 0.5 * (v + vn) * h
+            v = vn
+    return th
+
+
+def _friction_experiment(rng, name: str, kind: str, T: np.ndarray, th: np.ndarray, offset: float, extra=None):
+    """Torque measured with noise and an offset, the angle quantised to encoder counts after noise."""
+    from flexid.data import Signal
+
+    th_m = np.round((th + 0.3 * FR_RES * rng.standard_normal(len(th))) / FR_RES) * FR_RES
+    sig = {"torque": Signal("torque", T + offset + 0.004 * rng.standard_normal(len(T)), "N*m", "torque", 1, None,
+                            "input"),
+           "theta": Signal("theta", th_m, "rad", "angle", 1, FR_RES, "output"), **(extra or {})}
+    return Experiment(name, kind, sig, sample_rate=FR_FS)
+
+
+@functools.lru_cache(maxsize=None)
+def _rundown():
+    """Driven at +-20 rad/s for 0.4 s, then switched off (a residual 2 mN*m): both directions."""
+    from flexid.identify.friction import fit_rundown
+
+    rng = np.random.default_rng(11)
+    es = []
+    for i, v0 in enumerate((20.0, -20.0)):
+        n, k_off = int(1.6 * FR_FS), int(0.4 * FR_FS)
+        T = np.where(np.arange(n) < k_off, FR["C"] * v0 + FR["F"] * np.sign(v0), 0.002)
+        es.append(_friction_experiment(rng, f"rd{i}", "rundown", T, _coulomb_axis(T, v0), 0.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_rundown(es, inertia=FR["I"])
+
+
+@functools.lru_cache(maxsize=None)
+def _breakaway():
+    """Slow torque ramps to +-1.5 F and back, the sensor reading 3 mN*m high."""
+    from flexid.identify.friction import fit_breakaway
+
+    rng = np.random.default_rng(12)
+    seg = [np.zeros(int(0.2 * FR_FS))]
+    for d in (1, -1):
+        seg += [np.linspace(0, d * 1.5 * FR["F"], int(1.0 * FR_FS)), np.linspace(d * 1.5 * FR["F"], 0, int(0.5 * FR_FS)),
+                np.zeros(int(0.2 * FR_FS))]
+    T = np.concatenate(seg)
+    e = _friction_experiment(rng, "ba", "breakaway", T, _coulomb_axis(T, 0.0), 0.003)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_breakaway(e, threshold_counts=2)
+
+
+@functools.lru_cache(maxsize=None)
+def _friction_map():
+    """Velocity plateaus in both directions (0.5 to 4 rad/s), the torque the friction of the speed."""
+    from flexid.data import Signal
+    from flexid.identify.friction import fit_friction_map
+
+    rng = np.random.default_rng(13)
+    sp = np.repeat([0.5, -0.5, 1.0, -1.0, 2.0, -2.0, 4.0, -4.0], int(1.0 * FR_FS))
+    th = 0.7 + np.concatenate([[0.0], np.cumsum(sp[:-1])]) / FR_FS
+    T = FR["C"] * sp + FR["F"] * np.sign(sp)
+    extra = {"velocity_setpoint": Signal("velocity_setpoint", sp, "rad/s", "velocity", 1, None, "input")}
+    e = _friction_experiment(rng, "cv", "constant_velocity", T, th, 0.002, extra)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_friction_map(e)
+
+
+def test_friction_typed_values_match_the_generator():
+    rd, ba, fm = _rundown(), _breakaway(), _friction_map()
+    assert rd.diagnostics.n_rundowns == 2 and rd.diagnostics.torque_off_time_s == pytest.approx([0.4, 0.4], abs=0.01)
+    assert rd.diagnostics.torque_offset_Nm == pytest.approx([0.002] * 2, abs=1e-3)
+    assert rd["Cm1"] == pytest.approx(FR["C"], rel=0.05) and rd["Fm1"] == pytest.approx(FR["F"], rel=0.02)
+    assert ba.diagnostics.n_events_pos == 1 and ba.diagnostics.n_events_neg == 1
+    assert ba.diagnostics.torque_noise_floor_Nm[0] == pytest.approx(0.004, rel=0.2)  # the generator's noise
+    assert ba["Fm1"] == pytest.approx(FR["F"], rel=0.05) and ba["T_offset"] == pytest.approx(0.003, abs=0.002)
+    assert fm.diagnostics.n_plateaus == 8 and fm["Fm1"] == pytest.approx(FR["F"], rel=0.02)
+
+
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
 MAKERS = {
     "arx": ("arx", _arx, lambda r: r),
@@ -234,6 +332,9 @@ MAKERS = {
     "frf (stepped sine)": ("frf", _frf, lambda r: r),
     "frf (broadband)": ("frf", _broadband, lambda r: r),
     "stepped_sine": ("stepped_sine", _frf_fit, lambda r: r),
+    "friction.rundown": ("friction.rundown", _rundown, lambda r: r),
+    "friction.breakaway": ("friction.breakaway", _breakaway, lambda r: r),
+    "friction.map": ("friction.map", _friction_map, lambda r: r),
 }
 #: typed classes whose pipeline is too slow for the fast suite (a designed controller and a
 #: closed-loop simulation): their construction and round trip are checked on an empty result
