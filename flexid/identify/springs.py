@@ -33,14 +33,81 @@ import numpy as np
 from flexid.data import Experiment
 from flexid.errors import IdentificationError, NotFoundError, OptionError, refuse_unknown_options
 from flexid.identify.options import finite_positive, option, takes_options
-from flexid.results import Result, Table, provenance
+from flexid.identify.regression.stages import RegressionStageResult
+from flexid.results import Diagnostics, NoDiagnostics, Result, Table, diagnostic, provenance
 
 __all__ = ["fit_static_springs", "kuka_load_torques", "fit_quasi_static_springs", "SpringFrequency",
            "table_9_4_measurements", "frequency_from_result", "predict_frequencies", "fit_spring_frequencies",
            "fit_modal_springs", "farah_table_1", "compare_springs", "fit_noise_springs",
-           "modes_from_free_response", "fit_modal_springs_from_data"]
+           "modes_from_free_response", "fit_modal_springs_from_data", "SpringResult",
+           "SpringFrequencyDiagnostics", "SpringFrequencyResult", "SpringCompareDiagnostics",
+           "SpringCompareResult", "SpringNoiseDiagnostics", "SpringNoiseResult"]
 
 _K_UNITS = "N*m/rad"
+
+
+# ====================================================================== result classes
+@dataclass(frozen=True, eq=False, repr=False)
+class SpringResult(Result):
+    """Result of the spring fits without diagnostics (:class:`~flexid.results.NoDiagnostics`):
+    :func:`fit_static_springs` (``"spring.static"``), :func:`fit_quasi_static_springs`
+    (``"spring.quasi_static"``), :func:`fit_modal_springs` and :func:`fit_modal_springs_from_data`
+    (``"spring.modal"``), :func:`modes_from_free_response` (``"spring.modes"``)."""
+
+    diagnostics_type = NoDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class SpringFrequencyDiagnostics(Diagnostics):
+    """The diagnostics of :func:`fit_spring_frequencies` (method ``"spring.stepped_sine"``)."""
+
+    condition_number: float = diagnostic("Condition number of the Jacobian of the weighted frequency "
+                                         "residuals in the log spring constants, at the solution [1].")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class SpringFrequencyResult(Result):
+    """Result of :func:`fit_spring_frequencies` (method ``"spring.stepped_sine"``);
+    diagnostics a :class:`SpringFrequencyDiagnostics`."""
+
+    diagnostics_type = SpringFrequencyDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class SpringCompareDiagnostics(Diagnostics):
+    """The diagnostics of :func:`compare_springs` (method ``"spring.compare"``)."""
+
+    verdict: dict = diagnostic("Per spring constant, the verdict of the chi-square test of the methods' "
+                               "estimates at the level (consistent / inconsistent with p, or why untested).")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class SpringCompareResult(Result):
+    """Result of :func:`compare_springs` (method ``"spring.compare"``); diagnostics a
+    :class:`SpringCompareDiagnostics`."""
+
+    diagnostics_type = SpringCompareDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class SpringNoiseDiagnostics(Diagnostics):
+    """The diagnostics of :func:`fit_noise_springs` (method ``"spring.noise"``): the regression
+    stage's."""
+
+    condition_number: float = diagnostic("Condition number of the stage's regressor of the unknowns, "
+                                         "sigma_max / sigma_min [1].")
+    n_samples: int = diagnostic("Rows of the stage's stacked regressor [count].")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class SpringNoiseResult(Result):
+    """Result of :func:`fit_noise_springs` (method ``"spring.noise"``): the requested spring
+    constants of one regression stage (``stages``: that stage, a
+    :class:`~flexid.identify.regression.stages.RegressionStageResult`); diagnostics a
+    :class:`SpringNoiseDiagnostics`."""
+
+    diagnostics_type = SpringNoiseDiagnostics
+    stage_class = RegressionStageResult
 
 
 def _axis_of(name: str) -> int | None:
@@ -153,7 +220,7 @@ def fit_static_springs(experiment: Experiment, *, torques: np.ndarray | None = N
         ses.append(np.nan if se is None else se)
         for k in range(len(x)):
             rows.append((d, k, float(x[k]), float(y[k]), float(y[k] / x[k]) if x[k] else None))
-    return Result(method="spring.static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
+    return SpringResult(method="spring.static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"experiment": e.name, "reference_row": ref, "torque_sign": torque_sign,
                                         "deflections": defl}, inputs=provenance(e),
                   tables={"load_cases": Table(("deflection", "case", "dq_rad", "dT_Nm", "K_Nm_per_rad"), rows)})
@@ -290,7 +357,7 @@ def fit_quasi_static_springs(experiments: Experiment | Sequence[Experiment], *, 
         rows.append((f"Kj{i}", int(len(y)), math.sqrt(s2)))
     if not names:
         raise IdentificationError("fit_quasi_static_springs: no experiment has the signals of the requested axes")
-    return Result(method="spring.quasi_static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
+    return SpringResult(method="spring.quasi_static", names=tuple(names), values=vals, units=(_K_UNITS,) * len(names),
                   stderr=ses, settings={"cutoff_hz": cutoff_hz, "friction": friction, "known": dict(known),
                                         "all_axes": all_axes,
                                         "experiments": [e.name for e in exps]}, inputs=provenance(exps),
@@ -563,10 +630,10 @@ def fit_spring_frequencies(plant, measurements: Sequence[SpringFrequency], *, pa
         warnings.append(f"NLS did not converge: {sol.message}")
     cols = ("measurement", "kind", "measured_hz", "measured_stderr_hz", "fitted_hz", "fitted_stderr_hz",
             "residual_hz", "residual_sigma")
-    return Result(method="spring.stepped_sine", names=tuple(params), values=K, units=(_K_UNITS,) * len(params),
+    return SpringFrequencyResult(method="spring.stepped_sine", names=tuple(params), values=K, units=(_K_UNITS,) * len(params),
                   covariance=cov, settings={"source": source, "pose": pose_v, "plant": plant.name,
                                             "measurements": [m.to_dict() for m in meas], "min_hz": min_hz},
-                  fit=fit, diagnostics={"condition_number": float(np.linalg.cond(J))}, warnings=tuple(warnings),
+                  fit=fit, diagnostics=SpringFrequencyDiagnostics(condition_number=float(np.linalg.cond(J))), warnings=tuple(warnings),
                   tables={"frequencies": Table(cols, rows)})
 
 
@@ -754,7 +821,7 @@ def fit_modal_springs(frequencies: Mapping[float, Sequence[float]], *, mass_matr
             cr = damping(kr)
             tables["damping"] = Table(tables["damping"].columns + ("c_modal_diagonal_reference_k_Nms_rad",),
                                       [r_ + (float(cr[i]),) for i, r_ in enumerate(tables["damping"].rows)])
-    return Result(method="spring.modal", names=tuple(names_all), values=vals, units=tuple(units), covariance=cov_all,
+    return SpringResult(method="spring.modal", names=tuple(names_all), values=vals, units=tuple(units), covariance=cov_all,
                   settings={"poses_deg": poses, "zeta": None if zeta is None else list(zeta), "zeta_pose_deg": zeta_pose,
                             "damping_rule": "C = diag(Phi^-T diag(2 zeta w) Phi^-1), Phi^T A Phi = I (Farah 2.4.3)"},
                   fit=fit, warnings=tuple(warnings), tables=tables)
@@ -846,9 +913,9 @@ def compare_springs(results: Sequence[Result], *, level: float = 0.95, labels: S
         means.append(m)
         mses.append(ms)
         rows.append(tuple(row))
-    return Result(method="spring.compare", names=tuple(keys), values=means, units=(_K_UNITS,) * len(keys),
+    return SpringCompareResult(method="spring.compare", names=tuple(keys), values=means, units=(_K_UNITS,) * len(keys),
                   stderr=mses, settings={"level": level, "labels": labels, "reference_columns": list(ref)},
-                  diagnostics={"verdict": verdicts}, warnings=tuple(warnings), inputs=provenance(list(results)),
+                  diagnostics=SpringCompareDiagnostics(verdict=verdicts), warnings=tuple(warnings), inputs=provenance(list(results)),
                   tables={"comparison": Table(tuple(cols), rows),
                           "estimates": Table(("parameter", "method", "value", "stderr"), est_rows)})
 
@@ -914,11 +981,11 @@ def fit_noise_springs(recording, *, experiments: Sequence[str], springs: Sequenc
     idx = [list(st.names).index(k) for k in springs]
     cov = np.asarray(st.covariance)[np.ix_(idx, idx)]
     stage = st.to_result()
-    return Result(method="spring.noise", names=springs, values=[st.values[i] for i in idx],
+    return SpringNoiseResult(method="spring.noise", names=springs, values=[st.values[i] for i in idx],
                   units=tuple(st.units[i] for i in idx), covariance=cov,
                   settings={"model": m.name, "equations": list(eqs), "experiments": list(experiments),
                             "known": {k: list(v) for k, v in known.items()}, "fixed": fixed, "estimator": estimator},
-                  diagnostics={"condition_number": st.condition_number, "n_samples": st.n_samples},
+                  diagnostics=SpringNoiseDiagnostics(condition_number=st.condition_number, n_samples=st.n_samples),
                   warnings=tuple(st.warnings), stages=(stage,), inputs=stage.inputs)
 
 
@@ -1013,7 +1080,7 @@ def modes_from_free_response(experiment: Experiment, *, output: str | Sequence[s
     cv = J @ cov @ J.T
     names = tuple(x for i in range(n_modes) for x in (f"f{i + 1}", f"zeta{i + 1}"))
     units = tuple(x for _ in range(n_modes) for x in ("Hz", "1"))
-    return Result(method="spring.modes", names=names, values=vals, units=units, covariance=cv,
+    return SpringResult(method="spring.modes", names=names, values=vals, units=units, covariance=cv,
                   settings={"experiment": experiment.name, "outputs": list(outputs), "n_modes": int(n_modes),
                             "pose": list(experiment.pose) if experiment.pose is not None else None},
                   inputs=provenance(experiment), fit={"rms_residual": float(np.sqrt(np.mean(r * r)))})

@@ -320,6 +320,84 @@ def test_friction_typed_values_match_the_generator():
     assert fm.diagnostics.n_plateaus == 8 and fm["Fm1"] == pytest.approx(FR["F"], rel=0.02)
 
 
+# ----------------------------------------------------------------------------- springs
+SPRING_K = (2.0e4, 5.0e3)  # N*m/rad
+
+
+def _static_springs():
+    """Six load cases on joint 2, both directions; noise on the applied torque and on the deflection."""
+    from flexid.data import Signal
+    from flexid.identify.springs import fit_static_springs
+
+    rng = np.random.default_rng(21)
+    T = np.array([0.0, 50.0, 100.0, 150.0, -50.0, -100.0])  # N*m
+    q = T / SPRING_K[0] + 2e-6 * rng.standard_normal(T.size)  # rad
+    e = Experiment("st", "static", {"q_j2": Signal("q_j2", q, "rad", "deflection", 2, None, "output"),
+                                    "load_torque1": Signal("load_torque1", T + 0.2 * rng.standard_normal(T.size),
+                                                           "N*m", "torque", 2, None, "input")}, sample_rate=1.0)
+    return fit_static_springs(e)
+
+
+def _mass(q2: float) -> np.ndarray:
+    """A two-link arm's link inertia at elbow angle ``q2`` [kg*m^2]."""
+    c = np.cos(q2)
+    return np.array([[3.0 + 1.0 * c, 0.4 + 0.5 * c], [0.4 + 0.5 * c, 0.4]])
+
+
+def _modal_springs():
+    """Natural frequencies of det(K - w^2 A(q2)) = 0 at three poses, 0.02 Hz noise."""
+    from flexid.identify.springs import fit_modal_springs
+
+    rng = np.random.default_rng(22)
+    freqs = {}
+    for q2 in (0.0, 45.0, 90.0):
+        w2 = np.sort(np.linalg.eigvals(np.linalg.solve(_mass(np.radians(q2)), np.diag(SPRING_K))).real)
+        freqs[q2] = tuple(np.sqrt(w2) / (2 * np.pi) + 0.02 * rng.standard_normal(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_modal_springs(freqs, mass_matrix=_mass, stderr_hz=0.02)
+
+
+MODES = ((4.0, 0.02), (11.0, 0.01))  # (Hz, damping ratio)
+
+
+def _modes():
+    """A two-mode free response on two outputs (noise, offsets, a 26-bit encoder's 1e-7 rad steps), 200 Hz."""
+    from flexid.data import Signal
+    from flexid.identify.springs import modes_from_free_response
+
+    rng = np.random.default_rng(23)
+    t = np.arange(int(3 * 200.0)) / 200.0
+    m = [np.exp(-z * 2 * np.pi * f * t) * np.cos(2 * np.pi * f * np.sqrt(1 - z * z) * t) for f, z in MODES]
+    sig = {}
+    for name, (a, b), off in (("q1", (2e-2, 1e-2), 0.1), ("q2", (1e-2, -2e-2), -0.2)):
+        y = a * m[0] + b * m[1] + off + 1e-7 * rng.standard_normal(t.size)
+        sig[name] = Signal(name, np.round(y / 1e-7) * 1e-7, "rad", "angle", int(name[1]), 1e-7, "output")
+    return modes_from_free_response(Experiment("free", "free", sig, sample_rate=200.0), output=["q1", "q2"])
+
+
+def _spring_compare():
+    """Two estimates of Kj2 (static and modal) 1.5 of their combined standard errors apart."""
+    from flexid.identify.springs import compare_springs
+
+    a = Result(method="spring.static", names=("Kj2",), values=[2.0e4], units=("N*m/rad",), stderr=[200.0])
+    b = Result(method="spring.modal", names=("Kj2",), values=[2.0e4 + 1.5 * 250.0], units=("N*m/rad",), stderr=[150.0])
+    return compare_springs([a, b], labels=["static", "modal"])
+
+
+def test_spring_typed_values_match_the_generator():
+    from flexid.results import NoDiagnostics
+
+    st, mo, md, cm = _static_springs(), _modal_springs(), _modes(), _spring_compare()
+    assert type(st.diagnostics) is NoDiagnostics and st["Kj2"] == pytest.approx(SPRING_K[0], rel=0.01)
+    np.testing.assert_allclose([mo["k1"], mo["k2"]], SPRING_K, rtol=0.02)
+    np.testing.assert_allclose([md["f1"], md["f2"]], [f for f, _ in MODES], rtol=1e-3)
+    np.testing.assert_allclose([md["zeta1"], md["zeta2"]], [z for _, z in MODES], atol=1e-3)
+    w = np.array([1 / 200.0**2, 1 / 150.0**2])
+    assert cm["Kj2"] == pytest.approx(float(w @ [2.0e4, 2.0e4 + 375.0] / w.sum()), rel=1e-9)
+    assert cm.diagnostics.verdict["Kj2"].startswith("consistent")  # chi2 = 2.25, 1 dof: p = 0.13
+
+
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
 MAKERS = {
     "arx": ("arx", _arx, lambda r: r),
@@ -335,10 +413,18 @@ MAKERS = {
     "friction.rundown": ("friction.rundown", _rundown, lambda r: r),
     "friction.breakaway": ("friction.breakaway", _breakaway, lambda r: r),
     "friction.map": ("friction.map", _friction_map, lambda r: r),
+    "spring.static": ("spring.static", _static_springs, lambda r: r),
+    "spring.modal": ("spring.modal", _modal_springs, lambda r: r),
+    "spring.modes": ("spring.modes", _modes, lambda r: r),
+    "spring.compare": ("spring.compare", _spring_compare, lambda r: r),
 }
-#: typed classes whose pipeline is too slow for the fast suite (a designed controller and a
-#: closed-loop simulation): their construction and round trip are checked on an empty result
-NO_FAST_PIPELINE = {"validate.closed_loop"}
+#: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
+#: regressor model (a designed controller and a closed-loop simulation; the spring fits from
+#: a plant's predicted frequencies, from quasi-static records and from a noise regression stage,
+#: run in tests/identify/test_springs.py): their construction and round trip are checked on an
+#: empty result
+NO_FAST_PIPELINE = {"validate.closed_loop", "spring.stepped_sine", "spring.quasi_static", "spring.noise",
+                    "spring.noise (stage)"}
 
 
 def test_every_typed_class_has_a_pipeline_case():
