@@ -90,6 +90,8 @@ __all__ = [
     "SteppedSineFrfDiagnostics",
     "BroadbandFrfDiagnostics",
     "SteppedSineFitDiagnostics",
+    "CompareDiagnostics",
+    "CompareResult",
     "measure_frf",
     "fit_frf",
     "fit_stepped_sine",
@@ -357,6 +359,26 @@ class SteppedSineResult(FrfResult):
     """
 
     diagnostics_type = SteppedSineFitDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class CompareDiagnostics(Diagnostics):
+    """The diagnostics of :func:`compare_model_frf` (method ``"compare"``), over the compared band."""
+
+    inside_confidence_band: bool = diagnostic("Whether the model lies inside the FRF's 95 % confidence "
+                                              "circle at every frequency of the band.")
+    n_points: int = diagnostic("Frequencies of the band [count].")
+    band_hz: list = diagnostic("Lowest and highest frequency of the band [Hz].")
+    worst_mag_freq_hz: float = diagnostic("Frequency of the largest magnitude error in the band [Hz].")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class CompareResult(Result):
+    """A model compared with a measured FRF (method ``"compare"``, :func:`compare_model_frf`):
+    ``fit`` the errors, the table ``compare``, ``arrays`` ``freq_hz``, ``frf``, ``model_frf``,
+    ``in_band``, ``inside``; diagnostics a :class:`CompareDiagnostics`."""
+
+    diagnostics_type = CompareDiagnostics
 
 
 # ====================================================================== helpers
@@ -1557,8 +1579,9 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
            "rms_mag_error_db": float(np.sqrt(np.mean(emag[ib] ** 2))),
            "fraction_inside_ci95": float(np.mean(inside[ib]))}
     worst = int(np.argmax(np.where(ib, np.abs(emag), -np.inf)))
-    diagnostics = {"inside_confidence_band": bool(np.all(inside[ib])), "n_points": int(ib.sum()),
-                   "band_hz": [float(f[ib].min()), float(f[ib].max())], "worst_mag_freq_hz": float(f[worst])}
+    diagnostics = CompareDiagnostics(inside_confidence_band=bool(np.all(inside[ib])), n_points=int(ib.sum()),
+                                     band_hz=[float(f[ib].min()), float(f[ib].max())],
+                                     worst_mag_freq_hz=float(f[worst]))
     rows = [(float(f[k]), float(20 * np.log10(abs(H[k]))), float(20 * np.log10(abs(G[k]))),
              float(np.degrees(np.angle(H[k]))), float(np.degrees(np.angle(G[k]))), float(emag[k]), float(eph[k]),
              bool(inside[k]), bool(ib[k])) for k in range(f.size)]
@@ -1566,7 +1589,7 @@ def compare_model_frf(model: TransferFunction | StateSpace | Result, frf: Result
                    "phase_error_deg", "inside_ci95", "in_band"), rows)
     settings = {"output": d["output"], **option_settings(options, band=list(band) if band is not None else None),
                 "model": model.to_dict(), "sample_rate": fs}
-    return Result(method="compare", settings=settings, inputs=tuple(dict.fromkeys(inputs + provenance(frf))), model=model,
+    return CompareResult(method="compare", settings=settings, inputs=tuple(dict.fromkeys(inputs + provenance(frf))), model=model,
                   fit=fit, diagnostics=diagnostics, warnings=tuple(warn), tables={"compare": table},
                   arrays={"freq_hz": f, "model_frf": G, "frf": H, "in_band": ib.astype(np.int8),
                           "inside": inside.astype(np.int8)})

@@ -398,6 +398,14 @@ def test_spring_typed_values_match_the_generator():
     assert cm.diagnostics.verdict["Kj2"].startswith("consistent")  # chi2 = 2.25, 1 dof: p = 0.13
 
 
+def _compare():
+    from flexid.identify.stepped_sine import compare_model_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return compare_model_frf(_arx(), _frf(), output="angle")
+
+
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
 MAKERS = {
     "arx": ("arx", _arx, lambda r: r),
@@ -417,6 +425,7 @@ MAKERS = {
     "spring.modal": ("spring.modal", _modal_springs, lambda r: r),
     "spring.modes": ("spring.modes", _modes, lambda r: r),
     "spring.compare": ("spring.compare", _spring_compare, lambda r: r),
+    "compare": ("compare", _compare, lambda r: r),
 }
 #: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
 #: regressor model (a designed controller and a closed-loop simulation; the spring fits from
