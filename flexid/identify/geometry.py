@@ -24,9 +24,18 @@ from typing import Any, Mapping
 import numpy as np
 
 from flexid.errors import IdentificationError, OptionError, refuse_unknown_options
-from flexid.results import Result, Table, provenance
+from flexid.results import NoDiagnostics, Result, Table, provenance
 
-__all__ = ["CircleMeasurements", "simulate_circle_measurements", "fit_plane", "fit_circle", "fit_circles", "simulated_circles"]
+__all__ = ["CircleMeasurements", "simulate_circle_measurements", "fit_plane", "fit_circle", "fit_circles", "simulated_circles",
+           "CirclesResult"]
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class CirclesResult(Result):
+    """Result of :func:`fit_circles` (method ``"geometry.circles"``): ``L1``, ``L2``, ``R1``, the
+    tables ``circles`` and ``validation``; no diagnostics (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
 
 
 @dataclass(frozen=True)
@@ -310,7 +319,7 @@ def fit_circles(measurements: CircleMeasurements, *, plant=None, **kwargs: Any) 
                                        float(err[i])) for i in range(len(err))])
         fit["validation_mean_error_m"] = float(err.mean())
         fit["validation_std_error_m"] = float(err.std(ddof=1)) if len(err) > 1 else 0.0
-    return Result(method="geometry.circles", names=names, values=[L1, L2, c1.radius], units=("m", "m", "m"),
+    return CirclesResult(method="geometry.circles", names=names, values=[L1, L2, c1.radius], units=("m", "m", "m"),
                   covariance=cov, settings={"n_points_q1": len(P1), "n_points_q2": len(P2),
                                             "plant": None if plant is None else plant.name,
                                             "refinement": "algebraic (Kasa) then geometric Gauss-Newton"},

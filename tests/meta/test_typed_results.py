@@ -203,6 +203,9 @@ def _motor_recording() -> Recording:
     return Recording([e], setup="meta-typed-motor")
 
 
+_MOTOR_PLAN: list = []  # the plan _regress runs (its model registered there)
+
+
 @functools.lru_cache(maxsize=None)
 def _regress():
     from flexid.identify.regression import (Equation, Param, Processing, RegressionPlan, RegressorModel, Selection,
@@ -217,6 +220,7 @@ def _regress():
     plan = RegressionPlan("meta-typed-motor", (StageConfig("motor", ("motor",), ("J", "B", "Fc"),
                                                            Selection(names=("r",)),
                                                            processing=Processing(derivative="central")),))
+    _MOTOR_PLAN[:] = [plan]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return run_job(plan, _motor_recording())
@@ -406,6 +410,35 @@ def _compare():
         return compare_model_frf(_arx(), _frf(), output="angle")
 
 
+ARM = (0.35, 0.25)  # L1, L2 [m]
+
+
+def _circles():
+    """Tracker points of the two circle experiments of a planar two-link arm (q1 swept with q2 =
+    0.5 rad, then q2 swept with q1 = 0.3 rad), in a tracker frame shifted and tilted from the
+    arm's, with 15 um noise per coordinate."""
+    from flexid.identify.geometry import CircleMeasurements, fit_circles
+
+    rng = np.random.default_rng(31)
+    L1, L2 = ARM
+    a = np.radians(10.0)
+    R = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+
+    def tracker(q1, q2):
+        x = L1 * np.cos(q1) + L2 * np.cos(q1 + q2)
+        y = L1 * np.sin(q1) + L2 * np.sin(q1 + q2)
+        p = np.column_stack([x, y, np.zeros_like(x)]) @ R.T + [1.0, -0.5, 0.2]
+        return p + 15e-6 * rng.standard_normal(p.shape)
+
+    q = np.linspace(-0.8, 0.8, 20)
+    return fit_circles(CircleMeasurements(tracker(q, np.full_like(q, 0.5)), tracker(np.full_like(q, 0.3), q)))
+
+
+def test_geometry_and_validation_typed():
+    c = _circles()
+    assert dict(c.diagnostics) == {} and [c["L1"], c["L2"]] == pytest.approx(ARM, abs=1e-4)
+
+
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
 MAKERS = {
     "arx": ("arx", _arx, lambda r: r),
@@ -426,6 +459,7 @@ MAKERS = {
     "spring.modes": ("spring.modes", _modes, lambda r: r),
     "spring.compare": ("spring.compare", _spring_compare, lambda r: r),
     "compare": ("compare", _compare, lambda r: r),
+    "geometry.circles": ("geometry.circles", _circles, lambda r: r),
 }
 #: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
 #: regressor model (a designed controller and a closed-loop simulation; the spring fits from
