@@ -410,6 +410,15 @@ def _compare():
         return compare_model_frf(_arx(), _frf(), output="angle")
 
 
+def _regress_validation():
+    from flexid.identify.regression import validate_parameters
+
+    _regress()  # registers the model, sets the plan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return validate_parameters(_MOTOR_PLAN[0], _motor_recording(), MOTOR, "r")
+
+
 ARM = (0.35, 0.25)  # L1, L2 [m]
 
 
@@ -437,6 +446,8 @@ def _circles():
 def test_geometry_and_validation_typed():
     c = _circles()
     assert dict(c.diagnostics) == {} and [c["L1"], c["L2"]] == pytest.approx(ARM, abs=1e-4)
+    v = _regress_validation()
+    assert v.fit["validation_error_pct"] < 5.0  # the generator's torque noise is ~1 % of its rms
 
 
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
@@ -460,6 +471,7 @@ MAKERS = {
     "spring.compare": ("spring.compare", _spring_compare, lambda r: r),
     "compare": ("compare", _compare, lambda r: r),
     "geometry.circles": ("geometry.circles", _circles, lambda r: r),
+    "regress.validation": ("regress.validation", _regress_validation, lambda r: r),
 }
 #: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
 #: regressor model (a designed controller and a closed-loop simulation; the spring fits from

@@ -39,13 +39,13 @@ from flexid.errors import ConfigError, FlexidWarning, IdentificationError, NotFo
 from flexid.regressors import Kinematics, RegressorModel, check_columns, get_model
 from flexid.identify.regression.estimators import _GRAM_ROWS, ESTIMATORS, Solution, solve, solve_ols_gram
 from flexid.identify.regression.identifiability import IdentifiabilityReport, analyse
-from flexid.results import ABSENT, Diagnostics, InputRef, Result, Table, diagnostic, provenance
+from flexid.results import ABSENT, Diagnostics, InputRef, NoDiagnostics, Result, Table, diagnostic, provenance
 from flexid.signals import butterworth, derivatives
 
 __all__ = ["Selection", "Processing", "StageConfig", "RegressionPlan", "Regressor", "StageResult", "RegressionResult",
            "RegressionDiagnostics", "RegressionStageResult", "RegressionStageDiagnostics",
            "build_regressor", "zoh_align", "run_stage", "run_job", "load_job", "parse_job", "regress", "identifiability",
-           "validate_parameters", "velocity_deadzone", "Influence"]
+           "validate_parameters", "velocity_deadzone", "Influence", "RegressionValidationResult"]
 
 _DERIV = ("gear5", "central", "filtered", "kalman")
 _NON_DIFF = ("torque", "current", "force")
@@ -1152,6 +1152,14 @@ class RegressionDiagnostics(Diagnostics):
 
 
 @dataclass(frozen=True, eq=False, repr=False)
+class RegressionValidationResult(Result):
+    """Result of :func:`validate_parameters` (method ``"regress.validation"``): ``fit`` the
+    relative errors, the table ``validation``; no diagnostics (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
+
+
+@dataclass(frozen=True, eq=False, repr=False)
 class RegressionResult(Result):
     """The result of :func:`run_job`: a :class:`Result` plus the typed stage results."""
 
@@ -1781,7 +1789,7 @@ def validate_parameters(job: RegressionPlan, recording: Recording, params: Mappi
     fit["validation_error_pct"] = 100.0 * math.sqrt(tot_r / tot_b) if tot_b > 0 else float("nan")
     table = Table(("experiment", "equation", "units", "n_rows", "removed_stiction", "rms_measured", "rms_error",
                    "error_pct"), rows)
-    return Result(method="regress.validation", settings={"validate_on": names, "job": job.name},
+    return RegressionValidationResult(method="regress.validation", settings={"validate_on": names, "job": job.name},
                   inputs=provenance(names, recording), fit=fit, tables={"validation": table},
                   arrays=arrays, warnings=tuple(warns), name="validation")
 
