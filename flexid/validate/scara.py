@@ -493,7 +493,9 @@ def validate_scara_controller(controller: Any, plant: Any = None, task: str = "f
     run = simulate_task(sc, plant)
     m = task_metrics(plant, sc, run)
     fit = {k: v for k, v in m.items() if isinstance(v, (int, float, bool)) or v is None}
-    return Result(method="validate.closed_loop", name=f"{controller.method}_farah_table3",
+    from flexid.validate.closed_loop import ValidationResult
+
+    return ValidationResult(method="validate.closed_loop", name=f"{controller.method}_farah_table3",
                   settings={"controller": controller.method, "plant": plant.name, "task": "farah-table3",
                             "t_r": float(o.t_r)},
                   fit=fit, arrays={"t": run.t, "q": run.q, "u": run.u}, warnings=tuple(controller.warnings))

@@ -14,14 +14,24 @@ identified damping).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from flexid.errors import OptionError
-from flexid.results import Result
+from flexid.results import NoDiagnostics, Result
 
-__all__ = ["dominant_pole_limit"]
+__all__ = ["dominant_pole_limit", "DominantPoleLimitResult"]
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class DominantPoleLimitResult(Result):
+    """Result of :func:`dominant_pole_limit` (method ``"validate.dominant_pole_limit"``): ``fit``
+    the limit and the moduli, ``arrays`` ``f_hz`` and ``modulus``; no diagnostics
+    (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
 
 
 def dominant_pole_limit(model: Any, plant: Any, task: Any, *, h2: Any = None, f_lo: float = 2.0,
@@ -91,7 +101,7 @@ def dominant_pole_limit(model: Any, plant: Any, task: Any, *, h2: Any = None, f_
     elif limit == f_hi:
         warnings.append(f"the loop is stable on the plant over the whole interval up to {f_hi} Hz")
     tested.sort()
-    return Result(method="validate.dominant_pole_limit", name="dominant_pole_limit",
+    return DominantPoleLimitResult(method="validate.dominant_pole_limit", name="dominant_pole_limit",
                   fit={"limit_hz": limit, "modulus_at_lo": m_lo, "modulus_at_hi": m_hi, "stable_at_lo": m_lo < 1.0},
                   arrays={"f_hz": np.array([f for f, _ in tested]), "modulus": np.array([m for _, m in tested])},
                   settings={"plant": plant.name, "task": getattr(task, "name", task), "f_lo": f_lo, "f_hi": f_hi,

@@ -479,7 +479,7 @@ MAKERS = {
 #: run in tests/identify/test_springs.py): their construction and round trip are checked on an
 #: empty result
 NO_FAST_PIPELINE = {"validate.closed_loop", "spring.stepped_sine", "spring.quasi_static", "spring.noise",
-                    "spring.noise (stage)"}
+                    "spring.noise (stage)", "validate.dominant_pole_limit"}
 
 
 def test_every_typed_class_has_a_pipeline_case():
@@ -595,3 +595,16 @@ def test_absent_is_one_falsy_object_across_pickling():
     import pickle
 
     assert pickle.loads(pickle.dumps(ABSENT)) is ABSENT and not ABSENT and repr(ABSENT) == "ABSENT"
+
+
+def test_result_class_reads_the_source_tree_when_the_installed_metadata_lacks_a_method(monkeypatch):
+    """A class registered in pyproject.toml is found before the package is reinstalled."""
+    import importlib.metadata as md
+
+    from flexid.identify.friction import RundownResult
+    from flexid.results import result_class
+    from flexid.validate.closed_loop import ValidationResult
+
+    monkeypatch.setattr(md, "entry_points", lambda **kw: [])
+    assert result_class("friction.rundown") is RundownResult and result_class("no.such.method") is Result
+    assert result_class("validate.closed_loop") is ValidationResult  # also the SCARA closed-loop check's class
