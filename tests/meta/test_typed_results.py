@@ -203,6 +203,9 @@ def _motor_recording() -> Recording:
     return Recording([e], setup="meta-typed-motor")
 
 
+_MOTOR_PLAN: list = []  # the plan _regress runs (its model registered there)
+
+
 @functools.lru_cache(maxsize=None)
 def _regress():
     from flexid.identify.regression import (Equation, Param, Processing, RegressionPlan, RegressorModel, Selection,
@@ -217,9 +220,234 @@ def _regress():
     plan = RegressionPlan("meta-typed-motor", (StageConfig("motor", ("motor",), ("J", "B", "Fc"),
                                                            Selection(names=("r",)),
                                                            processing=Processing(derivative="central")),))
+    _MOTOR_PLAN[:] = [plan]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return run_job(plan, _motor_recording())
+
+
+# ----------------------------------------------------------------------------- friction
+FR = {"I": 2e-3, "C": 1e-3, "F": 0.05}  # kg*m^2, N*m*s/rad, N*m
+FR_FS = 500.0
+FR_RES = 2 * np.pi / 16384  # encoder step [rad]
+
+
+def _coulomb_axis(T: np.ndarray, v0: float, sub: int = 4) -> np.ndarray:
+    """Angle [rad] of ``I th'' = T - C th' - F sgn(th')`` under the zero-order-held torque ``T``; it
+    sticks when the speed crosses zero and the torque is below F."""
+    h = 1.0 / FR_FS / sub
+    th = np.empty(len(T))
+    v, x = float(v0), 0.3
+    for k, Tk in enumerate(T):
+        th[k] = x
+        for _ in range(sub):
+            if v == 0.0 and abs(Tk) <= FR["F"]:
+                continue
+            fr = FR["F"] * (np.sign(v) if v != 0.0 else np.sign(Tk))
+            vn = v + h * (Tk - FR["C"] * v - fr) / FR["I"]
+            if v != 0.0 and vn * v <= 0:
+                vn = 0.0
+            x += 0.5 * (v + vn) * h
+            v = vn
+    return th
+
+
+def _friction_experiment(rng, name: str, kind: str, T: np.ndarray, th: np.ndarray, offset: float, extra=None):
+    """Torque measured with noise and an offset, the angle quantised to encoder counts after noise."""
+    from flexid.data import Signal
+
+    th_m = np.round((th + 0.3 * FR_RES * rng.standard_normal(len(th))) / FR_RES) * FR_RES
+    sig = {"torque": Signal("torque", T + offset + 0.004 * rng.standard_normal(len(T)), "N*m", "torque", 1, None,
+                            "input"),
+           "theta": Signal("theta", th_m, "rad", "angle", 1, FR_RES, "output"), **(extra or {})}
+    return Experiment(name, kind, sig, sample_rate=FR_FS)
+
+
+@functools.lru_cache(maxsize=None)
+def _rundown():
+    """Driven at +-20 rad/s for 0.4 s, then switched off (a residual 2 mN*m): both directions."""
+    from flexid.identify.friction import fit_rundown
+
+    rng = np.random.default_rng(11)
+    es = []
+    for i, v0 in enumerate((20.0, -20.0)):
+        n, k_off = int(1.6 * FR_FS), int(0.4 * FR_FS)
+        T = np.where(np.arange(n) < k_off, FR["C"] * v0 + FR["F"] * np.sign(v0), 0.002)
+        es.append(_friction_experiment(rng, f"rd{i}", "rundown", T, _coulomb_axis(T, v0), 0.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_rundown(es, inertia=FR["I"])
+
+
+@functools.lru_cache(maxsize=None)
+def _breakaway():
+    """Slow torque ramps to +-1.5 F and back, the sensor reading 3 mN*m high."""
+    from flexid.identify.friction import fit_breakaway
+
+    rng = np.random.default_rng(12)
+    seg = [np.zeros(int(0.2 * FR_FS))]
+    for d in (1, -1):
+        seg += [np.linspace(0, d * 1.5 * FR["F"], int(1.0 * FR_FS)), np.linspace(d * 1.5 * FR["F"], 0, int(0.5 * FR_FS)),
+                np.zeros(int(0.2 * FR_FS))]
+    T = np.concatenate(seg)
+    e = _friction_experiment(rng, "ba", "breakaway", T, _coulomb_axis(T, 0.0), 0.003)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_breakaway(e, threshold_counts=2)
+
+
+@functools.lru_cache(maxsize=None)
+def _friction_map():
+    """Velocity plateaus in both directions (0.5 to 4 rad/s), the torque the friction of the speed."""
+    from flexid.data import Signal
+    from flexid.identify.friction import fit_friction_map
+
+    rng = np.random.default_rng(13)
+    sp = np.repeat([0.5, -0.5, 1.0, -1.0, 2.0, -2.0, 4.0, -4.0], int(1.0 * FR_FS))
+    th = 0.7 + np.concatenate([[0.0], np.cumsum(sp[:-1])]) / FR_FS
+    T = FR["C"] * sp + FR["F"] * np.sign(sp)
+    extra = {"velocity_setpoint": Signal("velocity_setpoint", sp, "rad/s", "velocity", 1, None, "input")}
+    e = _friction_experiment(rng, "cv", "constant_velocity", T, th, 0.002, extra)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_friction_map(e)
+
+
+def test_friction_typed_values_match_the_generator():
+    rd, ba, fm = _rundown(), _breakaway(), _friction_map()
+    assert rd.diagnostics.n_rundowns == 2 and rd.diagnostics.torque_off_time_s == pytest.approx([0.4, 0.4], abs=0.01)
+    assert rd.diagnostics.torque_offset_Nm == pytest.approx([0.002] * 2, abs=1e-3)
+    assert rd["Cm1"] == pytest.approx(FR["C"], rel=0.05) and rd["Fm1"] == pytest.approx(FR["F"], rel=0.02)
+    assert ba.diagnostics.n_events_pos == 1 and ba.diagnostics.n_events_neg == 1
+    assert ba.diagnostics.torque_noise_floor_Nm[0] == pytest.approx(0.004, rel=0.2)  # the generator's noise
+    assert ba["Fm1"] == pytest.approx(FR["F"], rel=0.05) and ba["T_offset"] == pytest.approx(0.003, abs=0.002)
+    assert fm.diagnostics.n_plateaus == 8 and fm["Fm1"] == pytest.approx(FR["F"], rel=0.02)
+
+
+# ----------------------------------------------------------------------------- springs
+SPRING_K = (2.0e4, 5.0e3)  # N*m/rad
+
+
+def _static_springs():
+    """Six load cases on joint 2, both directions; noise on the applied torque and on the deflection."""
+    from flexid.data import Signal
+    from flexid.identify.springs import fit_static_springs
+
+    rng = np.random.default_rng(21)
+    T = np.array([0.0, 50.0, 100.0, 150.0, -50.0, -100.0])  # N*m
+    q = T / SPRING_K[0] + 2e-6 * rng.standard_normal(T.size)  # rad
+    e = Experiment("st", "static", {"q_j2": Signal("q_j2", q, "rad", "deflection", 2, None, "output"),
+                                    "load_torque1": Signal("load_torque1", T + 0.2 * rng.standard_normal(T.size),
+                                                           "N*m", "torque", 2, None, "input")}, sample_rate=1.0)
+    return fit_static_springs(e)
+
+
+def _mass(q2: float) -> np.ndarray:
+    """A two-link arm's link inertia at elbow angle ``q2`` [kg*m^2]."""
+    c = np.cos(q2)
+    return np.array([[3.0 + 1.0 * c, 0.4 + 0.5 * c], [0.4 + 0.5 * c, 0.4]])
+
+
+def _modal_springs():
+    """Natural frequencies of det(K - w^2 A(q2)) = 0 at three poses, 0.02 Hz noise."""
+    from flexid.identify.springs import fit_modal_springs
+
+    rng = np.random.default_rng(22)
+    freqs = {}
+    for q2 in (0.0, 45.0, 90.0):
+        w2 = np.sort(np.linalg.eigvals(np.linalg.solve(_mass(np.radians(q2)), np.diag(SPRING_K))).real)
+        freqs[q2] = tuple(np.sqrt(w2) / (2 * np.pi) + 0.02 * rng.standard_normal(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_modal_springs(freqs, mass_matrix=_mass, stderr_hz=0.02)
+
+
+MODES = ((4.0, 0.02), (11.0, 0.01))  # (Hz, damping ratio)
+
+
+def _modes():
+    """A two-mode free response on two outputs (noise, offsets, a 26-bit encoder's 1e-7 rad steps), 200 Hz."""
+    from flexid.data import Signal
+    from flexid.identify.springs import modes_from_free_response
+
+    rng = np.random.default_rng(23)
+    t = np.arange(int(3 * 200.0)) / 200.0
+    m = [np.exp(-z * 2 * np.pi * f * t) * np.cos(2 * np.pi * f * np.sqrt(1 - z * z) * t) for f, z in MODES]
+    sig = {}
+    for name, (a, b), off in (("q1", (2e-2, 1e-2), 0.1), ("q2", (1e-2, -2e-2), -0.2)):
+        y = a * m[0] + b * m[1] + off + 1e-7 * rng.standard_normal(t.size)
+        sig[name] = Signal(name, np.round(y / 1e-7) * 1e-7, "rad", "angle", int(name[1]), 1e-7, "output")
+    return modes_from_free_response(Experiment("free", "free", sig, sample_rate=200.0), output=["q1", "q2"])
+
+
+def _spring_compare():
+    """Two estimates of Kj2 (static and modal) 1.5 of their combined standard errors apart."""
+    from flexid.identify.springs import compare_springs
+
+    a = Result(method="spring.static", names=("Kj2",), values=[2.0e4], units=("N*m/rad",), stderr=[200.0])
+    b = Result(method="spring.modal", names=("Kj2",), values=[2.0e4 + 1.5 * 250.0], units=("N*m/rad",), stderr=[150.0])
+    return compare_springs([a, b], labels=["static", "modal"])
+
+
+def test_spring_typed_values_match_the_generator():
+    from flexid.results import NoDiagnostics
+
+    st, mo, md, cm = _static_springs(), _modal_springs(), _modes(), _spring_compare()
+    assert type(st.diagnostics) is NoDiagnostics and st["Kj2"] == pytest.approx(SPRING_K[0], rel=0.01)
+    np.testing.assert_allclose([mo["k1"], mo["k2"]], SPRING_K, rtol=0.02)
+    np.testing.assert_allclose([md["f1"], md["f2"]], [f for f, _ in MODES], rtol=1e-3)
+    np.testing.assert_allclose([md["zeta1"], md["zeta2"]], [z for _, z in MODES], atol=1e-3)
+    w = np.array([1 / 200.0**2, 1 / 150.0**2])
+    assert cm["Kj2"] == pytest.approx(float(w @ [2.0e4, 2.0e4 + 375.0] / w.sum()), rel=1e-9)
+    assert cm.diagnostics.verdict["Kj2"].startswith("consistent")  # chi2 = 2.25, 1 dof: p = 0.13
+
+
+def _compare():
+    from flexid.identify.stepped_sine import compare_model_frf
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return compare_model_frf(_arx(), _frf(), output="angle")
+
+
+def _regress_validation():
+    from flexid.identify.regression import validate_parameters
+
+    _regress()  # registers the model, sets the plan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return validate_parameters(_MOTOR_PLAN[0], _motor_recording(), MOTOR, "r")
+
+
+ARM = (0.35, 0.25)  # L1, L2 [m]
+
+
+def _circles():
+    """Tracker points of the two circle experiments of a planar two-link arm (q1 swept with q2 =
+    0.5 rad, then q2 swept with q1 = 0.3 rad), in a tracker frame shifted and tilted from the
+    arm's, with 15 um noise per coordinate."""
+    from flexid.identify.geometry import CircleMeasurements, fit_circles
+
+    rng = np.random.default_rng(31)
+    L1, L2 = ARM
+    a = np.radians(10.0)
+    R = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+
+    def tracker(q1, q2):
+        x = L1 * np.cos(q1) + L2 * np.cos(q1 + q2)
+        y = L1 * np.sin(q1) + L2 * np.sin(q1 + q2)
+        p = np.column_stack([x, y, np.zeros_like(x)]) @ R.T + [1.0, -0.5, 0.2]
+        return p + 15e-6 * rng.standard_normal(p.shape)
+
+    q = np.linspace(-0.8, 0.8, 20)
+    return fit_circles(CircleMeasurements(tracker(q, np.full_like(q, 0.5)), tracker(np.full_like(q, 0.3), q)))
+
+
+def test_geometry_and_validation_typed():
+    c = _circles()
+    assert dict(c.diagnostics) == {} and [c["L1"], c["L2"]] == pytest.approx(ARM, abs=1e-4)
+    v = _regress_validation()
+    assert v.fit["validation_error_pct"] < 5.0  # the generator's torque noise is ~1 % of its rms
 
 
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
@@ -234,10 +462,24 @@ MAKERS = {
     "frf (stepped sine)": ("frf", _frf, lambda r: r),
     "frf (broadband)": ("frf", _broadband, lambda r: r),
     "stepped_sine": ("stepped_sine", _frf_fit, lambda r: r),
+    "friction.rundown": ("friction.rundown", _rundown, lambda r: r),
+    "friction.breakaway": ("friction.breakaway", _breakaway, lambda r: r),
+    "friction.map": ("friction.map", _friction_map, lambda r: r),
+    "spring.static": ("spring.static", _static_springs, lambda r: r),
+    "spring.modal": ("spring.modal", _modal_springs, lambda r: r),
+    "spring.modes": ("spring.modes", _modes, lambda r: r),
+    "spring.compare": ("spring.compare", _spring_compare, lambda r: r),
+    "compare": ("compare", _compare, lambda r: r),
+    "geometry.circles": ("geometry.circles", _circles, lambda r: r),
+    "regress.validation": ("regress.validation", _regress_validation, lambda r: r),
 }
-#: typed classes whose pipeline is too slow for the fast suite (a designed controller and a
-#: closed-loop simulation): their construction and round trip are checked on an empty result
-NO_FAST_PIPELINE = {"validate.closed_loop"}
+#: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
+#: regressor model (a designed controller and a closed-loop simulation; the spring fits from
+#: a plant's predicted frequencies, from quasi-static records and from a noise regression stage,
+#: run in tests/identify/test_springs.py): their construction and round trip are checked on an
+#: empty result
+NO_FAST_PIPELINE = {"validate.closed_loop", "spring.stepped_sine", "spring.quasi_static", "spring.noise",
+                    "spring.noise (stage)", "validate.dominant_pole_limit"}
 
 
 def test_every_typed_class_has_a_pipeline_case():
@@ -353,3 +595,16 @@ def test_absent_is_one_falsy_object_across_pickling():
     import pickle
 
     assert pickle.loads(pickle.dumps(ABSENT)) is ABSENT and not ABSENT and repr(ABSENT) == "ABSENT"
+
+
+def test_result_class_reads_the_source_tree_when_the_installed_metadata_lacks_a_method(monkeypatch):
+    """A class registered in pyproject.toml is found before the package is reinstalled."""
+    import importlib.metadata as md
+
+    from flexid.identify.friction import RundownResult
+    from flexid.results import result_class
+    from flexid.validate.closed_loop import ValidationResult
+
+    monkeypatch.setattr(md, "entry_points", lambda **kw: [])
+    assert result_class("friction.rundown") is RundownResult and result_class("no.such.method") is Result
+    assert result_class("validate.closed_loop") is ValidationResult  # also the SCARA closed-loop check's class
