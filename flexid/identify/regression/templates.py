@@ -225,13 +225,16 @@ def template(name: str, data: Recording | str | os.PathLike | None = None, *, fs
     derivative : {"gear5", "central", "filtered", "kalman"}, optional
         Every stage's ``processing.derivative`` (``"filtered"`` with the cut-off
         ``0.2 fs`` [Hz] of the stage's records). Default: the template's choice for the
-        rate (the Kalman smoother below 150 Hz, central differences above).
+        rate (the Kalman smoother below 150 Hz, central differences above; the two-link
+        run-downs take central differences at every rate).
 
     Returns
     -------
     Job
         The stages, each naming its experiments; the processing (derivative, prefilter)
-        follows the rate (``derivative = "kalman"`` below 150 Hz, central differences above).
+        follows the rate (``derivative = "kalman"`` below 150 Hz, central differences above;
+        two-link: central differences on the run-downs, a 20 Hz prefilter on the spring
+        stage at 100 Hz).
 
     Raises
     ------
