@@ -186,7 +186,7 @@ def validate_model(model: Result | TransferFunction, experiment, *, input: str |
         settings={"input": u_name, "output": y_name, "max_lag": max_lag, "residual_test_level": residual_test_level,
                   "experiment": experiment.name, "detrend": detrend, "trends": trends, "prefilter": pf_set or None,
                   "first_scored_sample": int(k0)},
-        inputs=tuple(inputs), fit=fit, diagnostics=diag, arrays={"y": y, "y_sim": mf.y_sim, "residual": r},
+        inputs=tuple(dict.fromkeys(inputs)), fit=fit, diagnostics=diag, arrays={"y": y, "y_sim": mf.y_sim, "residual": r},
         name="validate_model")
 
 
@@ -246,7 +246,7 @@ def _validate_transfer_matrix(model: Result, experiment, *, detrend: str | None,
         settings={"input": list(m.inputs), "output": list(m.outputs), "max_lag": max_lag,
                   "residual_test_level": residual_test_level, "experiment": experiment.name, "detrend": detrend,
                   "trends": {} if detrend == "none" else {experiment.name: trends}, "prefilter": pf_set or None},
-        inputs=tuple(inputs), fit=fit, diagnostics=ModelValidationDiagnostics(per_output=per), arrays=arrays,
+        inputs=tuple(dict.fromkeys(inputs)), fit=fit, diagnostics=ModelValidationDiagnostics(per_output=per), arrays=arrays,
         name="validate_model")
 
 
@@ -270,5 +270,5 @@ def _validate_state_space(model: Result, experiment, *, predict: int, max_lag: i
         method="validate.model",
         settings={"input": list(m.inputs), "output": list(m.outputs), "predict": predict, "max_lag": max_lag,
                   "residual_test_level": residual_test_level, "experiment": experiment.name},
-        inputs=tuple(inputs), fit=fit, diagnostics=ModelValidationDiagnostics(per_output=per),
+        inputs=tuple(dict.fromkeys(inputs)), fit=fit, diagnostics=ModelValidationDiagnostics(per_output=per),
         arrays={"y": pr.y, "y_sim": pr.y_sim, "y_pred": pr.y_pred}, name="validate_model")

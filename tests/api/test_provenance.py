@@ -275,3 +275,17 @@ def test_tf_fit_and_compare_record_the_data_then_the_result_files(files, tmp_pat
     assert _cli_inputs(["compare", arx_file, "--frf", frf_file]) == want_cmp
     # in memory, results stand for the data they were computed from
     assert _refs(compare_model_frf(_lib_arx(rec), _lib_frf(rec))) == [(f, sha, "noise_1"), (f, sha, "sweep")]
+
+
+def test_validating_on_the_record_the_model_was_fitted_on_lists_it_once(files):
+    # validate_model adds the validation record to the model's inputs; the same file and
+    # experiment is one input, listed once (it was listed twice)
+    from flexid.identify.arx import fit_arx
+    from flexid.validate.model import validate_model
+
+    f = str(files / "lti.h5")
+    rec = read(f)
+    model = fit_arx(["noise_1"], recording=rec, input="torque", output="y", na=2, nb=2)
+    assert _refs(model) == [(f, _sha(files / "lti.h5"), "noise_1")]
+    v = validate_model(model, rec.experiments["noise_1"], recording=rec)
+    assert _refs(v) == [(f, _sha(files / "lti.h5"), "noise_1")]
