@@ -47,11 +47,52 @@ from flexid.control.scara import (LAWS, fmt_gain, TABLE3_Q0, ScaraController, Sc
                                   scara_model, table3_trajectory)
 from flexid.errors import OptionError, SimulationError
 from flexid.plants.scara_s600 import ScaraS600
-from flexid.results import Result, Table
+from flexid.results import Diagnostics, Result, Table, diagnostic
 from flexid.simulate.integrate import integrate
 
 __all__ = ["TaskRun", "simulate_task", "task_metrics", "search_t_r", "compare", "sensitivity",
-           "T_R_GRID", "PAPER_TABLE4", "PAPER_TABLE5", "SENSITIVITY_STEPS"]
+           "T_R_GRID", "PAPER_TABLE4", "PAPER_TABLE5", "SENSITIVITY_STEPS", "ScaraCompareDiagnostics",
+           "ScaraCompareResult", "ScaraSensitivityDiagnostics", "ScaraSensitivityResult"]
+
+
+@dataclass(frozen=True, repr=False)
+class ScaraCompareDiagnostics(Diagnostics):
+    """The diagnostics of :func:`compare` (method ``"scara.compare"``)."""
+
+    ordering_holds: bool = diagnostic("Whether the laws reach 1 um in the paper's order: MBC first, FF+PD "
+                                      "second, rigid CT last (false unless all three ran and reached it).")
+    all_stable: bool = diagnostic("Whether every law's sampled loop has spectral radius < 1 and its run settled.")
+    time_to_1um: dict = diagnostic("``{law: time to 1 um [s]}`` (None: never within the run).")
+    laws: dict = diagnostic("``{law: {t_r [s], kp, kd, rule, spectral_radius, the run's metrics, rejected "
+                            "[[t_r, reason]], paper_gains_spectral_radius}}``: each law's tuning and run.")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class ScaraCompareResult(Result):
+    """Result of :func:`compare` (method ``"scara.compare"``, Farah Table 4): parameters
+    ``<law>.<quantity>``, table ``table4``; diagnostics a :class:`ScaraCompareDiagnostics`."""
+
+    diagnostics_type = ScaraCompareDiagnostics
+
+
+@dataclass(frozen=True, repr=False)
+class ScaraSensitivityDiagnostics(Diagnostics):
+    """The diagnostics of :func:`sensitivity` (method ``"scara.sensitivity"``)."""
+
+    onset_error: float = diagnostic("First model error (fraction, signed) at which the nominal gains no longer "
+                                    "settle [1]; None if none in the sweep.")
+    paper_onset_error: float = diagnostic("Where the paper's text says vibration starts for this parameter "
+                                          "(fraction) [1].")
+    rows: list = diagnostic("The rows of table ``table5`` (defect, settles, t_r5% [s], Kp, Kd, time to 1 um [s], "
+                            "reason).")
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class ScaraSensitivityResult(Result):
+    """Result of :func:`sensitivity` (method ``"scara.sensitivity"``, Farah Table 5): tables
+    ``table5``, ``table5_paper``; diagnostics a :class:`ScaraSensitivityDiagnostics`."""
+
+    diagnostics_type = ScaraSensitivityDiagnostics
 
 #: candidate t_r5% [s], shortest first: wd = 5 / t_r from 500 down to 6 rad/s, 10 ms steps in 0.2-0.4 s
 T_R_GRID = tuple(sorted(set([round(5.0 / wd, 5) for wd in (500, 400, 350, 300, 250, 200, 175, 150, 125, 100, 85, 70,
@@ -242,7 +283,7 @@ def _law_job(args):
 def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | None = None,
             grid: Sequence[float] = T_R_GRID, duration: float = 2.0, substeps: int = 6,
             workers: int = 2, fs: float = 1000.0, link: str = "measured", t_motion: float | None = None,
-            laws: Sequence[str] = LAWS) -> Result:
+            laws: Sequence[str] = LAWS) -> ScaraCompareResult:
     """Table 4: the three laws on the Table 3 task, each at its shortest settling t_r5%.
 
     Parameters
@@ -267,7 +308,7 @@ def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | N
 
     Returns
     -------
-    Result
+    ScaraCompareResult
         method ``"scara.compare"``; ``tables['table4']`` with flexid's and the paper's
         numbers; ``diagnostics['ordering_holds']`` (MBC reaches 1 um first, FF+PD second,
         rigid CT last) and ``diagnostics['all_stable']``; parameters ``<law>.paper_gains_spectral_radius``:
@@ -333,14 +374,14 @@ def compare(params: Any = None, *, plant: ScaraS600 | None = None, t_r: dict | N
     warnings = []
     if model.from_defaults:
         warnings.append("model parameters filled from defaults: " + ", ".join(model.from_defaults))
-    return Result("scara.compare", tuple(names), np.array(values, float), tuple(units),
+    return ScaraCompareResult("scara.compare", tuple(names), np.array(values, float), tuple(units),
                   settings={"fs": float(fs), "duration": duration, "substeps": substeps, "plant": "scara-s600",
                             "grid": list(grid), "model_sources": dict(model.sources), "link": link,
                             "t_motion": t_motion, "laws": list(laws),
                             "task": "Farah Table 3: q (pi/2, -pi/2) -> (3pi/4, -1) rad, poly5 "
                                     + ("within limits" if t_motion is None else f"in {t_motion:g} s")},
-                  diagnostics={"ordering_holds": bool(ordering), "all_stable": bool(stable),
-                               "time_to_1um": t1, "laws": per},
+                  diagnostics=ScaraCompareDiagnostics(ordering_holds=bool(ordering), all_stable=bool(stable),
+                                                      time_to_1um=t1, laws=per),
                   warnings=tuple(warnings), tables={"table4": table}, name="scara_compare")
 
 
@@ -362,7 +403,7 @@ def _sens_job(args):
 
 def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float | None = None,
                 plant: ScaraS600 | None = None, t_r0: float | None = None, grid: Sequence[float] = T_R_GRID,
-                duration: float = 2.0, substeps: int = 6, workers: int = 2, sign: float = 1.0) -> Result:
+                duration: float = 2.0, substeps: int = 6, workers: int = 2, sign: float = 1.0) -> ScaraSensitivityResult:
     """Table 5: MBC with a model error on one parameter, in ``steps`` steps.
 
     The controller's model carries ``(1 + sign * i * step)`` times the plant's inertial
@@ -374,7 +415,7 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
 
     Returns
     -------
-    Result
+    ScaraSensitivityResult
         ``method = "scara.sensitivity"``; parameters ``onset_error`` (first error at which
         the nominal gains no longer settle, nan if none), ``t_r0`` [s], and at the error
         Table 5's row names (12 % inertia, 10 % stiffness or damping; nan when the sweep
@@ -432,14 +473,14 @@ def sensitivity(parameter: str, steps: int, params: Any = None, *, step: float |
                   (("no",) + PAPER_TABLE5["none"] + (None,),
                    (f"{PAPER_TABLE5_ROW_ERROR[parameter] * 100:.0f}% on {parameter} (Table 5's row)",) + pp[:4]
                    + (pp[4],)))
-    return Result("scara.sensitivity", ("onset_error", "t_r0", "t_r_at_row_error", "t_r_ratio_at_row_error",
+    return ScaraSensitivityResult("scara.sensitivity", ("onset_error", "t_r0", "t_r_at_row_error", "t_r_ratio_at_row_error",
                                         "t_1um_at_row_error"),
                   np.array([math.nan if onset is None else onset, t_r0, at_row[0], at_row[0] / t_r0, at_row[1]]),
                   ("1", "s", "s", "1", "s"),
                   settings={"parameter": parameter, "steps": int(steps), "step": step, "sign": sign,
                             "duration": duration, "substeps": substeps, "model_sources": dict(model.sources)},
-                  diagnostics={"onset_error": onset, "paper_onset_error": pp[4],
-                               "rows": [list(r) for r in rows]},
+                  diagnostics=ScaraSensitivityDiagnostics(onset_error=onset, paper_onset_error=pp[4],
+                                                          rows=[list(r) for r in rows]),
                   tables={"table5": table, "table5_paper": paper}, name=f"scara_sensitivity_{parameter}")
 
 
@@ -450,7 +491,7 @@ def _plants_running(method: str) -> list[str]:
     return [e.name for e in plant_entries() if method in e.cls.state_laws]
 
 
-def controller_sensitivity(controller: Any, parameter: str, steps: int) -> Result:
+def controller_sensitivity(controller: Any, parameter: str, steps: int) -> ScaraSensitivityResult:
     """:func:`sensitivity` for a saved MBC controller (``flexid sensitivity CONTROLLER.h5``).
 
     The controller's model parameters and t_r5% are the nominal design; the sweep puts

@@ -476,10 +476,11 @@ MAKERS = {
 #: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
 #: regressor model (a designed controller and a closed-loop simulation; the spring fits from
 #: a plant's predicted frequencies, from quasi-static records and from a noise regression stage,
-#: run in tests/identify/test_springs.py): their construction and round trip are checked on an
-#: empty result
+#: run in tests/identify/test_springs.py; the SCARA Table 4 and Table 5 runs, closed-loop
+#: simulations of seconds each, in tests/control/test_scara.py): their construction and
+#: round trip are checked on an empty result
 NO_FAST_PIPELINE = {"validate.closed_loop", "spring.stepped_sine", "spring.quasi_static", "spring.noise",
-                    "spring.noise (stage)", "validate.dominant_pole_limit"}
+                    "spring.noise (stage)", "validate.dominant_pole_limit", "scara.compare", "scara.sensitivity"}
 
 
 def test_every_typed_class_has_a_pipeline_case():
