@@ -567,12 +567,11 @@ def tip_relation_step(experiments: list, *, strain: str = "strain", theta: str =
                       tip: str = "y_tip") -> Any:
     """The static tip relation ``y_tip = a_p1 strain + a_p2 theta_m`` (thesis eq. 6.6) as a result,
     fitted by :func:`flexid.control.linear.fit_tip_relation` on the first experiment."""
-    from flexid.control.linear import fit_tip_relation
-    from flexid.results import Result
+    from flexid.control.linear import TipRelationResult, fit_tip_relation
 
     a1, a2 = fit_tip_relation(experiments[0], strain=strain, theta=theta, tip=tip)
-    return Result(method="tip_relation", names=("a_p1", "a_p2"), values=[a1, a2], units=("m", "m/rad"),
-                  settings={"strain": strain, "theta": theta, "tip": tip})
+    return TipRelationResult(method="tip_relation", names=("a_p1", "a_p2"), values=[a1, a2], units=("m", "m/rad"),
+                             settings={"strain": strain, "theta": theta, "tip": tip})
 
 
 def _gain_params(ctrl: Any) -> tuple[tuple[str, ...], list[float]]:
@@ -606,8 +605,7 @@ def design_step(*, model: Any, method: str, h2: Any = None, tip: Any = None, des
     """``flexid design``: the controller designed from ``model``, as a result whose parameters are the
     state-feedback gains ``K1..Kn`` (in the model's input units per state unit) and whose
     ``settings["controller"]`` holds the method, settings and design pole moduli."""
-    from flexid.control.design import design
-    from flexid.results import Result
+    from flexid.control.design import DesignResult, design
 
     opts = dict(design_options or {})
     if tip is not None:
@@ -615,11 +613,11 @@ def design_step(*, model: Any, method: str, h2: Any = None, tip: Any = None, des
     ctrl = design(model, method=method, h2=h2, **opts)
     names, values = _gain_params(ctrl)
     poles = np.asarray(ctrl.design_poles) if ctrl.design_poles is not None else np.zeros(0)
-    return Result(method="design", names=names, values=values, units=("input/state",) * len(names),
-                  fit={"max_design_pole_modulus": float(np.max(np.abs(poles))) if poles.size else None},
-                  settings={"controller": {"method": ctrl.method, "plant": ctrl.plant, "dt": ctrl.dt,
-                                           "settings": dict(ctrl.settings)}},
-                  inputs=tuple(getattr(model, "inputs", ())), warnings=tuple(ctrl.warnings))
+    return DesignResult(method="design", names=names, values=values, units=("input/state",) * len(names),
+                        fit={"max_design_pole_modulus": float(np.max(np.abs(poles))) if poles.size else None},
+                        settings={"controller": {"method": ctrl.method, "plant": ctrl.plant, "dt": ctrl.dt,
+                                                 "settings": dict(ctrl.settings)}},
+                        inputs=tuple(getattr(model, "inputs", ())), warnings=tuple(ctrl.warnings))
 
 
 def stability_limit_step(*, model: Any, plant: str, task: str, h2: Any = None, tip: Any = None,
@@ -668,8 +666,8 @@ def validate_compare_step(results: list, *, labels: list | None = None, referenc
     reference's become parameters ``<label>/<reference>:<metric>`` [1] (a seed's "reduced
     by a factor 8" is such a ratio).
     """
-    from flexid.results import Result
     from flexid.validate import comparison_table
+    from flexid.validate.closed_loop import ComparisonResult
 
     t = comparison_table(results)
     if labels:
@@ -694,10 +692,10 @@ def validate_compare_step(results: list, *, labels: list | None = None, referenc
                     names_.append(f"{lab}/{reference}:{k}")
                     values_.append(float(v) / float(rv))
     ins = tuple(dict.fromkeys(i for r in results for i in r.inputs))
-    return Result(method="validate.compare", tables={"comparison": t}, inputs=ins, names=tuple(names_),
-                  values=values_, units=("1",) * len(names_),
-                  settings={"compared": [r.settings.get("controller", {}).get("method", r.name) for r in results],
-                            "reference": reference})
+    return ComparisonResult(method="validate.compare", tables={"comparison": t}, inputs=ins, names=tuple(names_),
+                            values=values_, units=("1",) * len(names_),
+                            settings={"compared": [r.settings.get("controller", {}).get("method", r.name)
+                                                   for r in results], "reference": reference})
 
 
 def _register_adapters() -> None:

@@ -3,15 +3,26 @@
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from typing import Any
 
 from flexid.control.controller import Controller
 from flexid.control.registry import check_design_options, design_method
 from flexid.errors import OptionError
 from flexid.lti import TransferFunction
-from flexid.results import InputRef, Result, input_ref, list_results
+from flexid.results import InputRef, NoDiagnostics, Result, input_ref, list_results
 
-__all__ = ["design", "load_model"]
+__all__ = ["design", "load_model", "DesignResult"]
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class DesignResult(Result):
+    """A designed controller as a result (method ``"design"``, the batch step ``design``):
+    parameters the state-feedback gains ``K1..Kn`` (none for other controllers),
+    ``fit["max_design_pole_modulus"]``, ``settings["controller"]``; no diagnostics
+    (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
 
 
 def load_model(path: str | os.PathLike) -> Result:

@@ -77,13 +77,31 @@ from flexid.control.registry import register
 from flexid.errors import OptionError
 from flexid.identify.options import finite_positive, finite_real, option, takes_options
 from flexid.lti import TransferFunction
-from flexid.results import InputRef, Result
+from flexid.results import InputRef, NoDiagnostics, Result
 
-__all__ = ["fit_tip_relation", "published_one_link_model", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
+__all__ = ["fit_tip_relation", "TipRelationResult", "published_one_link_model", "PublishedModelResult", "CascadeModel", "cascade_model", "design_state_feedback", "replaced_pole_targets",
            "StateFeedbackOptions",
            "inverse_reference",
            "LinearRuntime",
            "current_estimator_gain", "prediction_estimator_gain"]
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class TipRelationResult(Result):
+    """The static tip relation as a result (method ``"tip_relation"``, the batch step
+    ``tip_relation``): parameters ``a_p1`` [m], ``a_p2`` [m/rad] of :func:`fit_tip_relation`;
+    no diagnostics (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class PublishedModelResult(Result):
+    """A submodel as printed in the thesis (method ``"published"``): the stages ``H1``, ``H2``
+    of :func:`published_one_link_model`, a ``model`` and ``settings["source"]``; no
+    diagnostics (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
 
 
 def fit_tip_relation(experiment: Any, *, strain: str = "strain", theta: str = "theta_m",
@@ -169,10 +187,10 @@ def published_one_link_model(*, reading: str = "reconstructed") -> Result:
     else:
         raise OptionError(f"published_one_link_model: reading must be 'reconstructed' or 'printed', got {reading!r}")
     src = f"thesis eq. 6.3 ({reading})"
-    h1 = Result(method="published", name="H1", model=TransferFunction(b, a, dt, "u", "strain"),
-                settings={"source": src})
-    h2 = Result(method="published", name="H2", model=TransferFunction(c, [1.0, -2.0, 1.0], dt, "strain", "theta_m"),
-                settings={"source": src})
+    h1 = PublishedModelResult(method="published", name="H1", model=TransferFunction(b, a, dt, "u", "strain"),
+                              settings={"source": src})
+    h2 = PublishedModelResult(method="published", name="H2",
+                              model=TransferFunction(c, [1.0, -2.0, 1.0], dt, "strain", "theta_m"), settings={"source": src})
     r = series_submodels(h1, h2, name=f"thesis_eq_6_3_{reading}")
     return r.replace(settings={**r.settings, "reading": reading, "units": {"u": "V", "strain": "um/m",
                                                                           "theta_m": "rad"}})

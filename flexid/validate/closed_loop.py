@@ -48,7 +48,7 @@ from flexid.results import NoDiagnostics, Result, Table
 from flexid.simulate.integrate import integrate
 from flexid.simulate.sensors import quantize
 
-__all__ = ["ValidationResult", "MeasuredLaw", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs",
+__all__ = ["ValidationResult", "ComparisonResult", "MeasuredLaw", "simulate_closed_loop", "closed_loop_poles", "comparison_table", "measure_outputs",
            "stick_substeps"]
 
 
@@ -413,6 +413,16 @@ def simulate_closed_loop(ctrl: Controller, plant: Plant | str, task: Task | str,
         fit[k] = v
     return ValidationResult(method="validate.closed_loop", settings=settings, fit=fit, arrays=arrays,
                             warnings=tuple(warn), name=name or f"{ctrl.method}_{task.name}".replace("-", "_"))
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class ComparisonResult(Result):
+    """Controllers compared (method ``"validate.compare"``, the batch step ``validate.compare``):
+    the table ``comparison`` (:func:`comparison_table`), parameters
+    ``<label>/<reference>:<metric>`` [1] when a reference is named; no diagnostics
+    (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
 
 
 def comparison_table(results: Sequence[ValidationResult], *, keys: Sequence[str] | None = None) -> Table:

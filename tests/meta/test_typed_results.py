@@ -450,6 +450,67 @@ def test_geometry_and_validation_typed():
     assert v.fit["validation_error_pct"] < 5.0  # the generator's torque noise is ~1 % of its rms
 
 
+TIP = (1.2e-4, 0.84)  # a_p1 [m per um/m], a_p2 [m/rad]
+
+
+def _tip_relation():
+    """A beam swung both ways: strain [um/m] and motor angle [rad] measured with noise (the angle
+    quantised to a 4096-count encoder), the tip [m] = a_p1 strain + a_p2 theta_m with 50 um noise
+    (no offsets: eq. 6.6 has no constant term)."""
+    from flexid.batch.steps import tip_relation_step
+
+    rng = np.random.default_rng(41)
+    t = np.arange(2000) / 200.0
+    th = 0.4 * np.sin(2 * np.pi * 0.3 * t) + 0.1 * np.sin(2 * np.pi * 1.1 * t)  # rad
+    sg = 300.0 * np.sin(2 * np.pi * 1.7 * t + 0.5)  # um/m
+    y = TIP[0] * sg + TIP[1] * th + 50e-6 * rng.standard_normal(t.size)
+    res = 2 * np.pi / 4096
+    e = Experiment.from_arrays({"strain": sg + 0.5 * rng.standard_normal(t.size),
+                                "theta_m": np.round((th + 1e-4 * rng.standard_normal(t.size)) / res) * res,
+                                "y_tip": y}, units={"strain": "um/m", "theta_m": "rad", "y_tip": "m"},
+                               sample_rate=200.0, name="tip")
+    return tip_relation_step([e])
+
+
+def _published():
+    from flexid.control.linear import published_one_link_model
+
+    return published_one_link_model()
+
+
+def _design():
+    """A pole-placement design on the thesis' one-link model, the tip relation given."""
+    from flexid.batch.steps import design_step
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return design_step(model=_published(), method="pole-placement", tip={"a_p1": 123.4, "a_p2": 0.84})
+
+
+def _validate_compare():
+    """Two closed-loop results whose errors are 8 and 1.25 times the reference's."""
+    from flexid.batch.steps import validate_compare_step
+    from flexid.validate.closed_loop import ValidationResult
+
+    a = ValidationResult(method="validate.closed_loop", fit={"steady_state_error_m": 1e-3, "max_error_m": 4e-3})
+    b = ValidationResult(method="validate.closed_loop", fit={"steady_state_error_m": 8e-3, "max_error_m": 5e-3})
+    return validate_compare_step([a, b], labels=["ref", "other"], reference="ref")
+
+
+def test_design_family_typed_values_match_the_inputs():
+    from flexid.results import NoDiagnostics
+
+    tip, pub, des, cmp_ = _tip_relation(), _published(), _design(), _validate_compare()
+    assert [tip["a_p1"], tip["a_p2"]] == pytest.approx(TIP, rel=0.01)
+    assert pub.stages[0].model.dcgain() == pytest.approx(-170.96, rel=1e-9)  # eq. 6.11, the stage's construction
+    assert des.names == ("K1", "K2", "K3", "K4") and 0 < des.fit["max_design_pole_modulus"] < 1
+    assert des.settings["controller"]["settings"]["a_p1"] == 123.4
+    assert cmp_["other/ref:steady_state_error_m"] == pytest.approx(8.0, rel=1e-12)
+    assert cmp_["other/ref:max_error_m"] == pytest.approx(1.25, rel=1e-12)
+    for r in (tip, pub.stages[0], des, cmp_):
+        assert type(r.diagnostics) is NoDiagnostics and dict(r.diagnostics) == {}
+
+
 #: case -> (the registered method, its pipeline on a generated input, the result to check in it)
 MAKERS = {
     "arx": ("arx", _arx, lambda r: r),
@@ -472,6 +533,10 @@ MAKERS = {
     "compare": ("compare", _compare, lambda r: r),
     "geometry.circles": ("geometry.circles", _circles, lambda r: r),
     "regress.validation": ("regress.validation", _regress_validation, lambda r: r),
+    "tip_relation": ("tip_relation", _tip_relation, lambda r: r),
+    "published": ("published", _published, lambda r: r.stages[0]),
+    "design": ("design", _design, lambda r: r),
+    "validate.compare": ("validate.compare", _validate_compare, lambda r: r),
 }
 #: typed classes whose pipeline is too slow for the fast suite or needs a plant or a registered
 #: regressor model (a designed controller and a closed-loop simulation; the spring fits from
