@@ -41,8 +41,8 @@ from flexid.data.model import Experiment, Recording, common_sample_rate, resolve
 from flexid.errors import FlexidWarning, IdentificationError, NotFoundError, OptionError, check_int
 from flexid.identify._linalg import lstsq_from_r, solve_scaled_spd, total_least_squares, tsqr_r
 from flexid.lti import Mode, StateSpace, TransferFunction, TransferMatrix, modes_with_stderr
-from flexid.results import (ABSENT, FRF_COLUMNS, Diagnostics, ResidualDiagnostics, Result, Summary, Table, _html_table, _mode_line,
-                            _text_table, diagnostic, provenance)
+from flexid.results import (ABSENT, FRF_COLUMNS, Diagnostics, NoDiagnostics, ResidualDiagnostics, Result, Summary, Table,
+                            _html_table, _mode_line, _text_table, diagnostic, provenance)
 from flexid.identify.options import finite_positive, finite_real, option, option_settings, takes_options
 from flexid.signals.filters import Prefilter, butterworth
 from flexid.signals.frf import welch_spectra_from
@@ -1914,7 +1914,9 @@ def _int_range(v: Any, name: str, lo: int) -> list[int]:
 @dataclass(frozen=True, eq=False)
 class ArxOrderResult(Result):
     """Result of :func:`select_arx_order` (method ``"arx.orders"``): the grid table and the
-    recommendation; its summary prints both."""
+    recommendation; its summary prints both. No diagnostics (:class:`~flexid.results.NoDiagnostics`)."""
+
+    diagnostics_type = NoDiagnostics
 
     @property
     def recommended(self) -> dict[str, int]:
@@ -1939,7 +1941,7 @@ ORDER_FIT_MARGIN_PCT = 1.0
 def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Recording, *, input: str, output: str,
                      nk: Any = 1, validate_on: Experiment | Sequence[Experiment | str] | None = None,
                      recording: Recording | None = None, name: str = "arx_orders",
-                     options: ArxOrderOptions) -> Result:
+                     options: ArxOrderOptions) -> ArxOrderResult:
     """Fit ARX models over a grid of orders and delays and recommend one (MATLAB ``arxstruc``/``selstruc``).
 
     Order ``n`` is the model ``na = n``, ``nb = n - 1`` (``n`` numerator coefficients
@@ -1978,7 +1980,7 @@ def select_arx_order(experiments: Experiment | Sequence[Experiment | str] | Reco
 
     Returns
     -------
-    Result
+    ArxOrderResult
         ``method = "arx.orders"``; ``tables["orders"]`` with columns ``n``, ``na``, ``nb``,
         ``nk``, ``n_params``, ``loss``, ``aic``, ``bic``, ``fpe``, ``validation_fit_pct``
         (NaN without ``validate_on``); ``settings["recommended"]`` ``{"na", "nb", "nk"}`` and

@@ -98,6 +98,15 @@ def _arx():
         return fit_arx(_first_order(1, "e1"), input="torque", output="angle", na=1, nb=0, nk=1, detrend="constant")
 
 
+def _orders():
+    from flexid.identify.arx import select_arx_order
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return select_arx_order(_first_order(1, "e1"), input="torque", output="angle", orders="1:3", nk="1:2",
+                                detrend="constant")
+
+
 def _series():
     from flexid.identify.arx import series_submodels
 
@@ -515,6 +524,7 @@ def test_design_family_typed_values_match_the_inputs():
 MAKERS = {
     "arx": ("arx", _arx, lambda r: r),
     "arx.series": ("arx.series", _series, lambda r: r),
+    "arx.orders": ("arx.orders", _orders, lambda r: r),
     "validate.model": ("validate.model", _validate_model, lambda r: r),
     "ss": ("ss", _ss, lambda r: r),
     "pem": ("pem", _pem, lambda r: r),
@@ -591,6 +601,7 @@ def test_arx_typed_values_match_the_generator():
     assert d.residual_test_level == 0.99 and d.n_rows == 1499 and d.n_parameters_free == 2
     assert d["n_rows"] == d.n_rows and "iv_iterations" not in d and d.iv_iterations is ABSENT
     assert _series().dcgain == pytest.approx(DC_GAIN**2, rel=0.04)
+    assert _orders().recommended["nk"] == 1  # the generator's delay (nk = 2 loses two orders of magnitude)
     back = Result.from_dict(r.to_dict())
     assert back.dcgain == r.dcgain and back.gains == r.gains
 
