@@ -685,3 +685,22 @@ def test_result_class_reads_the_source_tree_when_the_installed_metadata_lacks_a_
     monkeypatch.setattr(md, "entry_points", lambda **kw: [])
     assert result_class("friction.rundown") is RundownResult and result_class("no.such.method") is Result
     assert result_class("validate.closed_loop") is ValidationResult  # also the SCARA closed-loop check's class
+
+
+def test_no_pipeline_builds_a_plain_result():
+    """Every result flexid's pipelines build is of a registered class (a plain ``Result(...)``
+    holds an untyped mapping); only flexid/results.py itself constructs the base class."""
+    import ast
+    import re
+
+    bad = []
+    for path in sorted((ROOT / "flexid").rglob("*.py")):
+        if path.name == "results.py" and path.parent.name == "flexid":
+            continue
+        text = path.read_text(encoding="utf-8")
+        if not re.search(r"(?<![\w.])Result\(", text):
+            continue
+        for n in ast.walk(ast.parse(text)):
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "Result":
+                bad.append(f"{path.relative_to(ROOT)}:{n.lineno}")
+    assert not bad, f"plain Result(...) built at {', '.join(bad)}: give the method a registered class"
