@@ -518,7 +518,7 @@ class Result:
 
     #: the type of ``diagnostics`` (a :class:`Diagnostics` subclass) a subclass declares, or a
     #: tuple of them when several producers share the class (the first that declares every
-    #: stored key is built); None: an untyped mapping (the methods not converted yet)
+    #: stored key is built); None: an untyped mapping (a plain Result: a method no class is registered for)
     diagnostics_type: ClassVar[type[Diagnostics] | tuple[type[Diagnostics], ...] | None] = None
     #: the class of ``stages`` when read back (default: the class registered for each stage's method)
     stage_class: ClassVar[type["Result"] | None] = None
