@@ -453,6 +453,21 @@ class ResidualDiagnostics(Diagnostics):
         return float(self.residual_corr_bound), float(self.residual_test_level)
 
 
+def _resolve_ref(t: Any) -> Any:
+    """A class, or the class named ``"module:Name"`` (imported on use)."""
+    if not isinstance(t, str):
+        return t
+    import importlib
+
+    mod, _, name = t.partition(":")
+    return getattr(importlib.import_module(mod), name)
+
+
+#: ``build_options`` of flexid.identify.options, handed over when that module is imported (the
+#: options types live above this layer, docs/architecture.md); :meth:`Result.options` uses it
+_OPTIONS_BUILDER: list[Any] = [None]
+
+
 @dataclass(frozen=True, eq=False)
 class Result:
     """Result of an identification (or design/validation) step.
@@ -522,6 +537,11 @@ class Result:
     diagnostics_type: ClassVar[type[Diagnostics] | tuple[type[Diagnostics], ...] | None] = None
     #: the class of ``stages`` when read back (default: the class registered for each stage's method)
     stage_class: ClassVar[type["Result"] | None] = None
+    #: the options type of the pipeline that made the result (:meth:`options`): a frozen options
+    #: dataclass, a tuple of them when several pipelines produce the class (the one missing fewest
+    #: of its fields from ``settings`` is built, the first on a tie), or ``{method: type}``; None: none.
+    #: A type may be named ``"module:Name"`` (a module that imports the class's own)
+    options_type: ClassVar[Any] = None
 
     def __post_init__(self) -> None:
         values = np.asarray(self.values, dtype=float).ravel()
@@ -615,6 +635,42 @@ class Result:
         z = norm.ppf(0.5 + level / 2)
         se = self.stderr if self.stderr is not None else np.full(self.values.shape, np.nan)
         return np.column_stack([self.values - z * se, self.values + z * se])
+
+    def options(self) -> Any:
+        """The options object the result was computed with, rebuilt from ``settings``.
+
+        Every field of the class's ``options_type`` is read from ``settings`` under its own
+        name (as applied: a value the pipeline derived replaces the given one); a key missing
+        from an older file takes the option's default; keys that are not fields (derived
+        values, the pipeline's extras) stay in ``settings`` only. Stored lists (JSON) come
+        back as tuples, a field the type lists in its ``STORED`` (field -> function) through
+        that function (ARX's ``prefilter``: the stored dict as ``(order, cutoff_hz)``). The
+        values are checked as a call's keywords are (:func:`flexid.identify.options.build_options`).
+
+        Raises
+        ------
+        OptionError
+            The method has no options type, or a stored value breaks its option's rule
+            (``"result 'arx' (arx): na must be ..., got -1 (in the result settings)"``).
+        """
+        typ, who = type(self).options_type, f"result '{self.name}' ({self.method})"
+        if isinstance(typ, Mapping):
+            typ = typ.get(self.method)
+        if typ is None or _OPTIONS_BUILDER[0] is None:
+            raise OptionError(f"{who}: method '{self.method}' has no options type ({type(self).__name__})")
+        types = [_resolve_ref(t) for t in (typ if isinstance(typ, tuple) else (typ,))]
+        typ = min(types, key=lambda t: sum(f.name not in self.settings for f in dataclasses.fields(t)))  # first on a tie
+
+        def frozen(v: Any) -> Any:
+            return tuple(frozen(x) for x in v) if isinstance(v, (list, tuple)) else v
+
+        read = getattr(typ, "STORED", None) or {}  # field -> its accepted form from the stored value
+        values = {f.name: (read[f.name] if f.name in read else frozen)(self.settings[f.name])
+                  for f in dataclasses.fields(typ) if f.name in self.settings}
+        try:
+            return _OPTIONS_BUILDER[0](typ, who, values)
+        except OptionError as e:
+            raise OptionError(f"{e} (in the result settings)") from None
 
     def stage(self, name: str) -> "Result":
         for s in self.stages:

@@ -32,7 +32,7 @@ import math
 import numbers
 import warnings
 from dataclasses import dataclass, replace
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, ClassVar, Iterable, Mapping, Sequence
 
 import numpy as np
 from scipy import signal as ss
@@ -153,6 +153,7 @@ class ArxResult(Result):
     gains: ArxGains | None = None
 
     diagnostics_type = ArxDiagnostics
+    options_type = "flexid.identify.arx:ArxOptions"
 
     @classmethod
     def _from_stored(cls, fields: dict[str, Any]) -> "ArxResult":
@@ -935,10 +936,20 @@ def _prefilter_setting(v: Prefilter | tuple[int, float] | None) -> dict[str, Any
     return {"order": int(v[0]), "cutoff_hz": float(v[1])}
 
 
+def _prefilter_from_setting(v: Any) -> Any:
+    """The stored prefilter (``{"order", "cutoff_hz"}``) as the option takes it, ``(order, cutoff_hz)``."""
+    return (v["order"], v["cutoff_hz"]) if isinstance(v, Mapping) and set(v) == {"order", "cutoff_hz"} else v
+
+
 def _coefficients_setting(v: Sequence[float] | None) -> list[float | None] | None:
     if v is None:
         return None
     return [None if np.isnan(x) else float(x) for x in np.asarray(v, dtype=float).ravel()]
+
+
+def _coefficients_from_setting(v: Any) -> Any:
+    """Stored coefficients (None = estimate) as the option takes them: a tuple with NaN."""
+    return tuple(math.nan if x is None else x for x in v) if isinstance(v, (list, tuple)) else v
 
 
 @dataclass(frozen=True)
@@ -979,6 +990,10 @@ class ArxOptions(ArxBaseOptions):
                                        "check [1].", units="1", rule="in [0, 1]",
                                   check=lambda v: finite_real(v) and 0 <= v <= 1)
 
+    #: the stored form read back (Result.options): prefilter (order, cutoff_hz), None coefficients NaN
+    STORED: ClassVar[dict[str, Any]] = {"prefilter": _prefilter_from_setting,
+                                        "fixed_den": _coefficients_from_setting, "fixed_num": _coefficients_from_setting}
+
     def settings(self) -> dict[str, Any]:
         """Every option under its own name, as a result's settings hold it (JSON values)."""
         return option_settings(self, prefilter=_prefilter_setting(self.prefilter),
@@ -1005,6 +1020,9 @@ class ArxOrderOptions:
     solver: str = _solver_option("iv")
     detrend: str = _detrend_option()
     prefilter: Prefilter | tuple[int, float] | None = _prefilter_option()
+
+    #: the stored form read back (Result.options): prefilter (order, cutoff_hz)
+    STORED: ClassVar[dict[str, Any]] = {"prefilter": _prefilter_from_setting}
 
     def settings(self) -> dict[str, Any]:
         """Every option under its own name (JSON values); ``orders`` as the list of orders tried."""
@@ -1915,6 +1933,8 @@ def _int_range(v: Any, name: str, lo: int) -> list[int]:
 class ArxOrderResult(Result):
     """Result of :func:`select_arx_order` (method ``"arx.orders"``): the grid table and the
     recommendation; its summary prints both."""
+
+    options_type = ArxOrderOptions
 
     @property
     def recommended(self) -> dict[str, int]:

@@ -67,6 +67,7 @@ class RundownResult(Result):
     ``F_pos``/``F_neg``), the table ``rundowns``; diagnostics a :class:`RundownDiagnostics`."""
 
     diagnostics_type = RundownDiagnostics
+    options_type = "flexid.identify.friction:RundownOptions"
 
 
 @dataclass(frozen=True, repr=False)
@@ -90,6 +91,7 @@ class BreakawayResult(Result):
     ``T_neg``, ``T_offset``, the table ``onsets``; diagnostics a :class:`BreakawayDiagnostics`."""
 
     diagnostics_type = BreakawayDiagnostics
+    options_type = "flexid.identify.friction:BreakawayOptions"
 
 
 @dataclass(frozen=True, repr=False)
@@ -107,6 +109,7 @@ class FrictionMapResult(Result):
     ``map``; diagnostics a :class:`FrictionMapDiagnostics`."""
 
     diagnostics_type = FrictionMapDiagnostics
+    options_type = "flexid.identify.friction:FrictionMapOptions"
 
 
 def _as_list(x: Experiment | Sequence[Experiment], who: str) -> list[Experiment]:
@@ -571,6 +574,7 @@ def fit_rundown(experiments: Experiment | Sequence[Experiment], *, inertia: floa
     return RundownResult(method="friction.rundown", names=names, values=theta, units=units, covariance=cov,
                   settings={"method": method, "inertia_kgm2": I, "asymmetric": asymmetric,
                             "stop_counts": stop_counts, "edge_samples": edge_samples, "torque_tol": torque_tol,
+                            "torque": torque, "angle": angle, "resolution": resolution,
                             "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   fit=fit, diagnostics=diagnostics,
                   warnings=tuple(warnings), tables={"rundowns": table}, arrays=arrays)
@@ -812,7 +816,8 @@ def fit_breakaway(experiments: Experiment | Sequence[Experiment], *, options: Br
     return BreakawayResult(method="friction.breakaway", names=names, values=[F, Tp, Tn, 0.5 * (Tp + Tn)],
                   units=("N*m",) * 4, covariance=cov,
                   settings={"threshold_counts": threshold_counts, "refine": refine,
-                            "reference_torque": reference_torque, "experiments": [e.name for e in exps]}, inputs=provenance(exps),
+                            "reference_torque": reference_torque, "torque": torque, "angle": angle,
+                            "resolution": resolution, "experiments": [e.name for e in exps]}, inputs=provenance(exps),
                   diagnostics=BreakawayDiagnostics(
                       torque_noise_floor_Nm=floors, torque_reference_Nm=refs, smoothing_samples=smoothing,
                       n_events_pos=len(tp), n_events_neg=len(tn), n_excursions_skipped=len(skipped)),
@@ -956,6 +961,7 @@ def fit_friction_map(experiments: Experiment | Sequence[Experiment], *, options:
                   rows)
     return FrictionMapResult(method="friction.map", names=tuple(names), values=theta, units=tuple(units),
                   covariance=cov, settings={"stribeck": stribeck, "asymmetric": asymmetric, "settle": settle,
-                                            "delta": delta, "experiments": [e.name for e in exps]},
+                                            "delta": delta, "torque": torque, "angle": angle, "setpoint": setpoint,
+                                            "experiments": [e.name for e in exps]},
                   inputs=provenance(exps), fit=fit, diagnostics=FrictionMapDiagnostics(n_plateaus=int(len(T))), warnings=tuple(warnings),
                   tables={"map": table}, stages=stages)

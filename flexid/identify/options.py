@@ -36,6 +36,7 @@ import math
 import numbers
 from typing import Any, Callable, Sequence
 
+from flexid import results as _results
 from flexid.errors import OptionError, refuse_unknown_options
 
 __all__ = ["option", "option_fields", "cli_spelling", "build_options", "refused_options", "takes_options",
@@ -237,3 +238,6 @@ def takes_options(cls: type) -> Callable[[Callable[..., Any]], Callable[..., Any
         return wrapper
 
     return deco
+
+
+_results._OPTIONS_BUILDER[0] = build_options   # Result.options() rebuilds a result's options with it

@@ -66,7 +66,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -295,6 +295,7 @@ class FrfResult(Result):
     """
 
     diagnostics_type = (SteppedSineFrfDiagnostics, BroadbandFrfDiagnostics)
+    options_type = (SteppedSineFrfOptions, "flexid.identify.broadband:BroadbandFrfOptions")
 
     @property
     def outputs(self) -> tuple[str, ...]:
@@ -359,6 +360,16 @@ class SteppedSineResult(FrfResult):
     """
 
     diagnostics_type = SteppedSineFitDiagnostics
+    options_type = (SteppedSineOptions, FrfFitOptions)
+
+    def options(self) -> Any:
+        """:class:`SteppedSineOptions` when the FRF fitted was a stepped-sine one (its options
+        read from ``settings["frf_settings"]``, the fit's from ``settings``), otherwise
+        :class:`FrfFitOptions` (see :meth:`flexid.results.Result.options`)."""
+        frf = self.settings.get("frf_settings")
+        if not isinstance(frf, Mapping):
+            return super().options()
+        return Result.options(self.replace(settings={**frf, **self.settings}))
 
 
 @dataclass(frozen=True, repr=False)
@@ -379,6 +390,7 @@ class CompareResult(Result):
     ``in_band``, ``inside``; diagnostics a :class:`CompareDiagnostics`."""
 
     diagnostics_type = CompareDiagnostics
+    options_type = "flexid.identify.stepped_sine:CompareOptions"
 
 
 # ====================================================================== helpers

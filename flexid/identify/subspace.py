@@ -199,6 +199,7 @@ class SubspaceResult(Result):
     """
 
     diagnostics_type = SubspaceDiagnostics
+    options_type = {"ss": SubspaceOptions, "pem": RefinePemOptions}
 
     @property
     def ss(self) -> StateSpace:
@@ -1729,7 +1730,7 @@ def _refine(ssm: StateSpace, K0: np.ndarray, data: _Data, x0s: Sequence[np.ndarr
     if not sol.success:
         warn.append(f"least_squares stopped without converging: {sol.message}")
     settings = dict(part.settings, refine=True, criterion=criterion, feedthrough=bool(feedthrough),
-                    predict=int(predict),
+                    predict=int(predict), max_lag=int(max_lag), **({"max_nfev": max_nfev} if method == "pem" else {}),
                     modal_stderr=f"delta method from the robust (sandwich) covariance of the least-squares estimate: "
                                  f"Jacobian and residual autocovariance up to {cv.lags} lags")
     diag = dict(part.diagnostics, pem_cost_start=best.cost_start, pem_cost=float(r_ @ r_), pem_nfev=int(sol.nfev),

@@ -64,6 +64,7 @@ class ModelValidationResult(Result):
     """Result of :func:`validate_model` (method ``"validate.model"``)."""
 
     diagnostics_type = ModelValidationDiagnostics
+    options_type = ValidateModelOptions
 
 
 def _model_detrend(model, detrend: str | None) -> str:

@@ -263,54 +263,65 @@ def _friction_experiment(rng, name: str, kind: str, T: np.ndarray, th: np.ndarra
     return Experiment(name, kind, sig, sample_rate=FR_FS)
 
 
-@functools.lru_cache(maxsize=None)
-def _rundown():
+def _rundown_experiments() -> list:
     """Driven at +-20 rad/s for 0.4 s, then switched off (a residual 2 mN*m): both directions."""
-    from flexid.identify.friction import fit_rundown
-
     rng = np.random.default_rng(11)
     es = []
     for i, v0 in enumerate((20.0, -20.0)):
         n, k_off = int(1.6 * FR_FS), int(0.4 * FR_FS)
         T = np.where(np.arange(n) < k_off, FR["C"] * v0 + FR["F"] * np.sign(v0), 0.002)
         es.append(_friction_experiment(rng, f"rd{i}", "rundown", T, _coulomb_axis(T, v0), 0.0))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return fit_rundown(es, inertia=FR["I"])
+    return es
 
 
 @functools.lru_cache(maxsize=None)
-def _breakaway():
-    """Slow torque ramps to +-1.5 F and back, the sensor reading 3 mN*m high."""
-    from flexid.identify.friction import fit_breakaway
+def _rundown():
+    from flexid.identify.friction import fit_rundown
 
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_rundown(_rundown_experiments(), inertia=FR["I"])
+
+
+def _breakaway_experiment() -> Experiment:
+    """Slow torque ramps to +-1.5 F and back, the sensor reading 3 mN*m high."""
     rng = np.random.default_rng(12)
     seg = [np.zeros(int(0.2 * FR_FS))]
     for d in (1, -1):
         seg += [np.linspace(0, d * 1.5 * FR["F"], int(1.0 * FR_FS)), np.linspace(d * 1.5 * FR["F"], 0, int(0.5 * FR_FS)),
                 np.zeros(int(0.2 * FR_FS))]
     T = np.concatenate(seg)
-    e = _friction_experiment(rng, "ba", "breakaway", T, _coulomb_axis(T, 0.0), 0.003)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return fit_breakaway(e, threshold_counts=2)
+    return _friction_experiment(rng, "ba", "breakaway", T, _coulomb_axis(T, 0.0), 0.003)
 
 
 @functools.lru_cache(maxsize=None)
-def _friction_map():
+def _breakaway():
+    from flexid.identify.friction import fit_breakaway
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return fit_breakaway(_breakaway_experiment(), threshold_counts=2)
+
+
+def _friction_map_experiment() -> Experiment:
     """Velocity plateaus in both directions (0.5 to 4 rad/s), the torque the friction of the speed."""
     from flexid.data import Signal
-    from flexid.identify.friction import fit_friction_map
 
     rng = np.random.default_rng(13)
     sp = np.repeat([0.5, -0.5, 1.0, -1.0, 2.0, -2.0, 4.0, -4.0], int(1.0 * FR_FS))
     th = 0.7 + np.concatenate([[0.0], np.cumsum(sp[:-1])]) / FR_FS
     T = FR["C"] * sp + FR["F"] * np.sign(sp)
     extra = {"velocity_setpoint": Signal("velocity_setpoint", sp, "rad/s", "velocity", 1, None, "input")}
-    e = _friction_experiment(rng, "cv", "constant_velocity", T, th, 0.002, extra)
+    return _friction_experiment(rng, "cv", "constant_velocity", T, th, 0.002, extra)
+
+
+@functools.lru_cache(maxsize=None)
+def _friction_map():
+    from flexid.identify.friction import fit_friction_map
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return fit_friction_map(e)
+        return fit_friction_map(_friction_map_experiment())
 
 
 def test_friction_typed_values_match_the_generator():
