@@ -539,7 +539,8 @@ class Result:
     stage_class: ClassVar[type["Result"] | None] = None
     #: the options type of the pipeline that made the result (:meth:`options`): a frozen options
     #: dataclass, a tuple of them when several pipelines produce the class (the one missing fewest
-    #: of its fields from ``settings`` is built, the first on a tie), or ``{method: type}``; None: none.
+    #: of its fields from ``settings`` is built; on a tie the one with more fields, then the first),
+    #: or ``{method: type}``; None: none.
     #: A type may be named ``"module:Name"`` (a module that imports the class's own)
     options_type: ClassVar[Any] = None
 
@@ -659,7 +660,8 @@ class Result:
         if typ is None or _OPTIONS_BUILDER[0] is None:
             raise OptionError(f"{who}: method '{self.method}' has no options type ({type(self).__name__})")
         types = [_resolve_ref(t) for t in (typ if isinstance(typ, tuple) else (typ,))]
-        typ = min(types, key=lambda t: sum(f.name not in self.settings for f in dataclasses.fields(t)))  # first on a tie
+        typ = min(types, key=lambda t: (sum(f.name not in self.settings for f in dataclasses.fields(t)),
+                                        -len(dataclasses.fields(t))))  # then the larger type, then the first
 
         def frozen(v: Any) -> Any:
             return tuple(frozen(x) for x in v) if isinstance(v, (list, tuple)) else v

@@ -153,7 +153,7 @@ class ArxResult(Result):
     gains: ArxGains | None = None
 
     diagnostics_type = ArxDiagnostics
-    options_type = "flexid.identify.arx:ArxOptions"
+    options_type = ("flexid.identify.arx:ArxOptions", "flexid.identify.streaming:ArxStreamOptions")
 
     @classmethod
     def _from_stored(cls, fields: dict[str, Any]) -> "ArxResult":

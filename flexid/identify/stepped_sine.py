@@ -295,7 +295,9 @@ class FrfResult(Result):
     """
 
     diagnostics_type = (SteppedSineFrfDiagnostics, BroadbandFrfDiagnostics)
-    options_type = (SteppedSineFrfOptions, "flexid.identify.broadband:BroadbandFrfOptions")
+    options_type = (SteppedSineFrfOptions, "flexid.identify.broadband:BroadbandFrfOptions",
+                    "flexid.identify.streaming:SteppedSineFrfStreamOptions",
+                    "flexid.identify.streaming:BroadbandFrfStreamOptions")
 
     @property
     def outputs(self) -> tuple[str, ...]:

@@ -466,7 +466,8 @@ def fit_arx_stream(path: str | os.PathLike, experiment: str, *, input: str, outp
                                "trends": {} if trends[0] is None else {experiment: {
                                    input: {**trends[0].to_dict(), "units": units_u},
                                    output: {**trends[1].to_dict(), "units": units_y}}},
-                               "experiments": [experiment], "sample_rate_hz": float(fs),
+                               "experiments": [experiment], "sample_rate_hz": float(fs), "chunk_samples": chunk,
+                               "max_refinements": options.max_refinements, "scheduler": scheduler,
                                "streaming": {"chunk_samples": chunk, "passes_over_the_file": passes,
                                              "scheduler": scheduler}},
                      inputs=_inputs(src, [experiment]),

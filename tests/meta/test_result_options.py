@@ -14,7 +14,6 @@ passed explicitly).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import warnings
 
 import pytest
@@ -32,83 +31,118 @@ def _quiet(fn, *args, **kw):
         return fn(*args, **kw)
 
 
-def _arx():
+def _arx(tmp=None):
     from flexid.identify.arx import fit_arx
 
     return _quiet(fit_arx, gen._first_order(1, "e1"), input="torque", output="angle", na=1, nb=0, nk=1,
                   detrend="constant", prefilter=(2, 20.0), fixed_den=(1.0, float("nan")), max_lag=10)
 
 
-def _orders():
+def _orders(tmp=None):
     from flexid.identify.arx import select_arx_order
 
     return _quiet(select_arx_order, gen._first_order(1, "e1"), input="torque", output="angle", orders=(1, 2),
                   solver="qr", detrend="constant")
 
 
-def _ss():
+def _ss(tmp=None):
     from flexid.identify.subspace import fit_subspace
 
     return _quiet(fit_subspace, gen._first_order(3, "e3", centred=True), input="torque", output="angle", order=1,
                   orders=(1, 2, 3), horizon=8, weighting="moesp", max_lag=10)
 
 
-def _pem():
+def _pem(tmp=None):
     from flexid.identify.subspace import refine_pem
 
     return _quiet(refine_pem, gen._ss(), gen._first_order(3, "e3", centred=True), predict=2, max_lag=12, max_nfev=400)
 
 
-def _frf():
+def _frf(tmp=None):
     from flexid.identify.stepped_sine import measure_frf
 
     return _quiet(measure_frf, gen._stepped_sine(), input="torque", output="angle", settle_tol=2e-4, level=0.9)
 
 
-def _broadband():
+def _broadband(tmp=None):
     from flexid.identify.broadband import measure_broadband_frf
 
     return _quiet(measure_broadband_frf, gen._first_order(4, "e4"), input="torque", output="angle", method="welch",
                   segment_length=256, band=(0.5, 30.0), window="hann", overlap=0.5, estimator="H1")
 
 
-def _stepped_sine():
+def _stepped_sine(tmp=None):
     from flexid.identify.stepped_sine import fit_stepped_sine
 
     return _quiet(fit_stepped_sine, gen._stepped_sine(), input="torque", output="angle", na=1, nb=0, nk=1, dt=1 / gen.FS,
                   level=0.9)
 
 
-def _validate():
+def _validate(tmp=None):
     from flexid.validate.model import validate_model
 
     return _quiet(validate_model, gen._arx(), gen._first_order(2, "e2"), max_lag=10, residual_test_level=0.95,
                   detrend="constant")
 
 
-def _compare():
+def _compare(tmp=None):
     from flexid.identify.stepped_sine import compare_model_frf
 
     return _quiet(compare_model_frf, gen._arx(), gen._frf(), output="angle", min_quality_db=15.0)
 
 
-def _rundown():
+def _rundown(tmp=None):
     from flexid.identify.friction import fit_rundown
 
     return _quiet(fit_rundown, gen._rundown_experiments(), inertia=gen.FR["I"], torque="torque", angle="theta",
                   stop_counts=3.0)
 
 
-def _breakaway():
+def _breakaway(tmp=None):
     from flexid.identify.friction import fit_breakaway
 
     return _quiet(fit_breakaway, gen._breakaway_experiment(), threshold_counts=3, refine=False)
 
 
-def _friction_map():
+def _friction_map(tmp=None):
     from flexid.identify.friction import fit_friction_map
 
     return _quiet(fit_friction_map, gen._friction_map_experiment(), settle=0.4)
+
+
+def _file(tmp, e) -> str:
+    from flexid.data import Recording, write
+
+    p = str(tmp / f"{e.name}.h5")
+    write(Recording([e], source="recorded"), p)
+    return p
+
+
+def _arx_stream(tmp):
+    from flexid.identify.streaming import fit_arx_stream
+
+    return _quiet(fit_arx_stream, _file(tmp, gen._first_order(1, "e1")), "e1", input="torque", output="angle", na=1,
+                  nb=0, nk=1, detrend="constant", chunk_samples=400, max_refinements=2)
+
+
+def _frf_stream(tmp):
+    from flexid.identify.streaming import measure_frf_stream
+
+    return _quiet(measure_frf_stream, _file(tmp, gen._stepped_sine()), "sweep", input="torque", output="angle",
+                  chunk_samples=500, level=0.9)
+
+
+def _broadband_stream(tmp):
+    from flexid.identify.streaming import measure_broadband_frf_stream
+
+    return _quiet(measure_broadband_frf_stream, _file(tmp, gen._first_order(4, "e4")), "e4", input="torque",
+                  output="angle", chunk_samples=500, segment_length=256, window="hann", overlap=0.5, estimator="H1")
+
+
+def _fit_broadband(tmp=None):
+    from flexid.identify.stepped_sine import fit_frf
+
+    return _quiet(fit_frf, _broadband(), na=1, nb=0, nk=1, dt=1 / gen.FS, weighting="none")
 
 
 def _type(ref: str) -> type:
@@ -122,6 +156,15 @@ def _type(ref: str) -> type:
 CASES = {
     "arx": (_arx, "flexid.identify.arx:ArxOptions",
             {"detrend": "constant", "prefilter": (2, 20.0), "fixed_den": (1.0, float("nan")), "max_lag": 10}),
+    "arx.stream": (_arx_stream, "flexid.identify.streaming:ArxStreamOptions",
+                   {"detrend": "constant", "chunk_samples": 400, "max_refinements": 2}),
+    "frf.stream": (_frf_stream, "flexid.identify.streaming:SteppedSineFrfStreamOptions",
+                   {"chunk_samples": 500, "level": 0.9}),
+    "broadband.stream": (_broadband_stream, "flexid.identify.streaming:BroadbandFrfStreamOptions",
+                         {"method": "welch", "chunk_samples": 500, "segment_length": 256, "window": "hann",
+                          "overlap": 0.5, "estimator": "H1"}),
+    "frf_fit.broadband": (_fit_broadband, "flexid.identify.stepped_sine:FrfFitOptions",  # no stepped-sine FRF options
+                          {"na": 1, "nb": 0, "nk": 1, "dt": 1 / gen.FS, "weighting": "none"}),
     "arx.orders": (_orders, "flexid.identify.arx:ArxOrderOptions", {"orders": (1, 2), "solver": "qr",
                                                                      "detrend": "constant"}),
     "ss": (_ss, "flexid.identify.subspace:SubspaceOptions",
@@ -144,9 +187,8 @@ CASES = {
 }
 
 
-@functools.lru_cache(maxsize=None)
-def _result(case: str) -> Result:
-    return CASES[case][0]()
+def _result(case: str, tmp=None) -> Result:
+    return CASES[case][0](tmp)
 
 
 def _same(a, b) -> bool:
@@ -158,7 +200,7 @@ def _same(a, b) -> bool:
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_options_round_trip(case, tmp_path):
-    r = _result(case)
+    r = _result(case, tmp_path)
     _, ref, kw = CASES[case]
     typ = _type(ref)
     want = build_options(typ, case, kw)
@@ -187,7 +229,8 @@ def test_a_bad_stored_value_is_a_one_line_error():
     with pytest.raises(OptionError, match=r"^result 'arx' \(arx\): max_lag must be an integer >= 1, got 0 "
                                           r"\(in the result settings\)$"):
         bad.options()
-    bad = _result("friction.map").replace(settings={**_result("friction.map").settings, "settle": -1.0})
+    fm = _result("friction.map")
+    bad = fm.replace(settings={**fm.settings, "settle": -1.0})
     with pytest.raises(OptionError, match=r"result 'friction_map' \(friction.map\): settle must be"):
         bad.options()
 
