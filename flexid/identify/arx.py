@@ -1929,7 +1929,7 @@ def _int_range(v: Any, name: str, lo: int) -> list[int]:
     return sorted(set(vals))
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class ArxOrderResult(Result):
     """Result of :func:`select_arx_order` (method ``"arx.orders"``): the grid table and the
     recommendation; its summary prints both. No diagnostics (:class:`~flexid.results.NoDiagnostics`)."""
