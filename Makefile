@@ -24,6 +24,7 @@ lock:
 	.venv-lock/bin/python -m pip install -q '$(UV)'
 	.venv-lock/bin/uv pip compile pyproject.toml requirements-build.in --extra test --extra dask --extra plot --extra parquet \
 	    --universal --python-version 3.11 -o $(LOCK)
+	.venv-lock/bin/python .ci/lock_inputs.py >> $(LOCK)
 	rm -rf .venv-lock
 
 # the suite on the newest versions pyproject.toml allows, in a venv of its own (.venv-latest):

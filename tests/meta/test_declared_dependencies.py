@@ -63,3 +63,20 @@ def test_the_scan_sees_the_lazy_imports():
     """The check reads imports inside functions too (flexid imports heavy packages lazily)."""
     imported = _imported_top_level()
     assert {"filterpy", "cvxpy", "numpy", "scipy"} <= imported
+
+
+def test_the_lock_was_made_from_the_declared_dependencies():
+    # requirements.lock ends with the fingerprint of what `make lock` resolved (.ci/lock_inputs.py);
+    # a dependency, extra or requires-python changed in pyproject.toml since then fails here
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("lock_inputs", ROOT / ".ci" / "lock_inputs.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    lines = [ln for ln in (ROOT / "requirements.lock").read_text(encoding="utf-8").splitlines()
+             if ln.startswith(mod.PREFIX)]
+    assert len(lines) == 1, "requirements.lock has no lock-inputs line: run make lock"
+    assert lines[0].split()[4] == mod.fingerprint(), "pyproject.toml's dependencies changed: run make lock"
+    # the Makefile locks the extras the fingerprint covers
+    make = (ROOT / "Makefile").read_text(encoding="utf-8")
+    assert all(f"--extra {e}" in make for e in mod.LOCKED_EXTRAS)
